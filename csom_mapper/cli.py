@@ -1,0 +1,54 @@
+"""`csom`: one command for the offline tools (demo, bench, simulate, replay, eval, launch).
+
+Each subcommand lives in its own module that provides `add_arguments(parser)` and
+`run(args) -> int`; modules are imported only when their subcommand runs, so
+`csom --help` stays fast and a tool's heavy imports never slow another.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+# name -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    'demo': ('csom_mapper.tools.demo', 'run the main job on the built-in default world'),
+    'bench': ('csom_mapper.tools.bench', 'run a benchmark and print its figures'),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser; subcommand arguments are added when that subcommand is chosen."""
+    parser = argparse.ArgumentParser(prog='csom', description=__doc__.splitlines()[0])
+    parser.add_argument('command', choices=sorted(COMMANDS), help='the tool to run')
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Dispatch to a subcommand; every expected failure ends in a message and exit code, not a trace."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ('-h', '--help'):
+        build_parser().print_help()
+        print('\ncommands:')
+        for name, (_, text) in sorted(COMMANDS.items()):
+            print(f'  {name:10s} {text}')
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        build_parser().error(f'unknown command {name!r} (choose from {", ".join(sorted(COMMANDS))})')
+    module_name, text = COMMANDS[name]
+    module = importlib.import_module(module_name)
+    sub = argparse.ArgumentParser(prog=f'csom {name}', description=text)
+    module.add_arguments(sub)
+    args = sub.parse_args(rest)
+    try:
+        return int(module.run(args) or 0)
+    except KeyboardInterrupt:
+        print(f'csom {name}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())
