@@ -27,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Dispatch to a subcommand; every expected failure ends in a message and exit code, not a trace."""
+    """Dispatch to a subcommand; an expected failure ends in a message and an exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ('-h', '--help'):
         build_parser().print_help()
@@ -37,7 +37,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
-        build_parser().error(f'unknown command {name!r} (choose from {", ".join(sorted(COMMANDS))})')
+        choices = ', '.join(sorted(COMMANDS))
+        build_parser().error(f'unknown command {name!r} (choose from {choices})')
     module_name, text = COMMANDS[name]
     module = importlib.import_module(module_name)
     sub = argparse.ArgumentParser(prog=f'csom {name}', description=text)

@@ -50,7 +50,9 @@ class Observation:
         try:
             conf = float(self.confidence)
         except (TypeError, ValueError):
-            raise ObservationError(f'confidence must be a number, got {self.confidence!r}') from None
+            raise ObservationError(
+                f'confidence must be a number, got {self.confidence!r}'
+            ) from None
         if not (0.0 <= conf <= 1.0):
             raise ObservationError(f'confidence must be in [0, 1], got {conf}')
         object.__setattr__(self, 'confidence', conf)
