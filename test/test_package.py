@@ -1,0 +1,74 @@
+"""The package installs as ROS expects: colcon build gives what `ros2 run` and the ament index need."""
+
+from __future__ import annotations
+
+import ast
+import configparser
+import os
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PACKAGE = 'csom_mapper'
+
+
+def console_scripts() -> list[str]:
+    """Executable names declared in setup.py's console_scripts, read without running setup.py."""
+    tree = ast.parse((REPO / 'setup.py').read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            for key, value in zip(node.keys, node.values, strict=True):
+                if isinstance(key, ast.Constant) and key.value == 'console_scripts':
+                    entries = ast.literal_eval(value)
+                    return [entry.split('=')[0].strip() for entry in entries]
+    raise AssertionError('setup.py declares no console_scripts')
+
+
+def test_package_xml_is_format_3_ament_python_with_its_dependencies() -> None:
+    """package.xml: format 3, the right name, build type and the runtime dependencies."""
+    root = ET.parse(REPO / 'package.xml').getroot()
+    assert root.get('format') == '3'
+    assert root.findtext('name') == PACKAGE
+    assert root.findtext('export/build_type') == 'ament_python'
+    exec_deps = {e.text for e in root.findall('exec_depend')}
+    for dep in ('rclpy', 'sensor_msgs', 'std_msgs', 'std_srvs', 'nav_msgs', 'geometry_msgs',
+                'visualization_msgs', 'rosgraph_msgs', 'python3-numpy', 'python3-scipy'):
+        assert dep in exec_deps, f'package.xml lacks exec_depend {dep}'
+    assert 'python3-pytest' in {e.text for e in root.findall('test_depend')}
+
+
+def test_setup_cfg_puts_scripts_where_ros2_run_looks() -> None:
+    """setup.cfg sends console scripts to lib/<package>, the folder `ros2 run` searches."""
+    cfg = configparser.ConfigParser(interpolation=None)
+    cfg.read(REPO / 'setup.cfg')
+    assert cfg['develop']['script_dir'] == f'$base/lib/{PACKAGE}'
+    assert cfg['install']['install_scripts'] == f'$base/lib/{PACKAGE}'
+    assert (REPO / 'resource' / PACKAGE).is_file()
+
+
+def test_colcon_build_installs_every_executable_and_the_ament_marker(tmp_path: Path) -> None:
+    """colcon build into a temporary folder; every console script lands in lib/csom_mapper."""
+    colcon = Path(sys.executable).with_name('colcon')
+    if not colcon.exists():
+        pytest.fail(f'colcon is not installed next to {sys.executable} (test extra)')
+    env = dict(os.environ, COLCON_HOME=str(tmp_path / 'colcon_home'))
+    result = subprocess.run(
+        [str(colcon), '--log-base', str(tmp_path / 'log'), 'build',
+         '--base-paths', str(REPO), '--packages-select', PACKAGE,
+         '--build-base', str(tmp_path / 'build'), '--install-base', str(tmp_path / 'install')],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300, check=False,
+    )
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    prefix = tmp_path / 'install' / PACKAGE
+    marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
+    assert marker.is_file(), 'ament index marker missing'
+    assert (prefix / 'share' / PACKAGE / 'package.xml').is_file()
+    scripts = console_scripts()
+    assert 'csom' in scripts
+    for name in scripts:
+        exe = prefix / 'lib' / PACKAGE / name
+        assert exe.is_file() and os.access(exe, os.X_OK), f'{exe} missing or not executable'
