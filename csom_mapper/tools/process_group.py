@@ -1,0 +1,131 @@
+"""Run several child processes as one unit: prefixed output, Ctrl-C forwarded, all stop together.
+
+`csom launch` uses it where `ros2 launch` does not exist (a pip install of ROS 2): the
+nodes run as their real console scripts, each line of their output prefixed with the
+node name, and when one of them ends (or the duration is over, or the user presses
+Ctrl-C) every other one is asked to stop with SIGINT, then SIGTERM, then SIGKILL.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TextIO
+
+
+@dataclass
+class ChildSpec:
+    """One child: a name for the prefix, the command line, whether its end ends the group."""
+
+    name: str
+    argv: Sequence[str]
+    required: bool = True  # when a required child exits, the whole group shuts down
+    env: Mapping[str, str] | None = None
+
+
+@dataclass
+class _Child:
+    spec: ChildSpec
+    proc: subprocess.Popen[str]
+    reader: threading.Thread
+    returncode: int | None = None
+    lines: list[str] = field(default_factory=list)
+
+
+class ProcessGroup:
+    """Start children, forward their output with a prefix, and stop them all cleanly."""
+
+    def __init__(self, *, out: TextIO | None = None, grace_s: float = 10.0,
+                 keep_lines: int = 200) -> None:
+        self._out = out or sys.stdout
+        self._grace_s = grace_s
+        self._keep = keep_lines
+        self._children: list[_Child] = []
+        self._lock = threading.Lock()
+        self._stopping = False
+
+    def start(self, spec: ChildSpec) -> subprocess.Popen[str]:
+        """Start one child in its own process group, so a terminal's Ctrl-C reaches us first."""
+        proc = subprocess.Popen(
+            list(spec.argv), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            bufsize=1, env=None if spec.env is None else dict(spec.env), start_new_session=True,
+        )
+        child = _Child(spec, proc, threading.Thread(target=lambda: None))
+        child.reader = threading.Thread(target=self._pump, args=(child,), daemon=True)
+        child.reader.start()
+        self._children.append(child)
+        return proc
+
+    def _pump(self, child: _Child) -> None:
+        assert child.proc.stdout is not None
+        for line in child.proc.stdout:
+            text = line.rstrip('\n')
+            child.lines.append(text)
+            del child.lines[:-self._keep]
+            with self._lock:
+                self._out.write(f'[{child.spec.name}] {text}\n')
+                self._out.flush()
+
+    def wait_for_line(self, name: str, text: str, *, timeout_s: float) -> bool:
+        """Wait until child `name` printed a line containing `text` (True) or the time is up."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if any(text in line for line in self.output(name)):
+                return True
+            time.sleep(0.02)
+        return False
+
+    def output(self, name: str) -> list[str]:
+        """The last lines a child printed (for error messages and tests)."""
+        return next((list(c.lines) for c in self._children if c.spec.name == name), [])
+
+    def wait(self, *, duration_s: float | None = None, poll_s: float = 0.1) -> dict[str, int]:
+        """Run until a required child ends, the duration is over or SIGINT/SIGTERM; then stop all.
+
+        Returns each child's exit code by name.
+        """
+        deadline = None if duration_s is None else time.monotonic() + duration_s
+        stop = threading.Event()
+        old = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                old[sig] = signal.signal(sig, lambda *_: stop.set())
+        try:
+            while not stop.is_set():
+                if any(c.spec.required and c.proc.poll() is not None for c in self._children):
+                    break
+                if deadline is not None and time.monotonic() >= deadline:
+                    break
+                stop.wait(poll_s)
+        finally:
+            self.stop_all()
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
+        return {c.spec.name: c.returncode if c.returncode is not None else -1
+                for c in self._children}
+
+    def stop_all(self) -> None:
+        """SIGINT every live child (a ROS node's clean shutdown), then SIGTERM, then SIGKILL."""
+        if self._stopping:
+            return
+        self._stopping = True
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            live = [c for c in self._children if c.proc.poll() is None]
+            if not live:
+                break
+            for child in live:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(child.proc.pid, sig)
+            end = time.monotonic() + (self._grace_s if sig != signal.SIGKILL else 5.0)
+            while time.monotonic() < end and any(c.proc.poll() is None for c in live):
+                time.sleep(0.05)
+        for child in self._children:
+            child.returncode = child.proc.wait()
+            child.reader.join(timeout=2.0)

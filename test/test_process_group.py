@@ -1,0 +1,57 @@
+"""ProcessGroup: prefixed output, the group ends when a required child ends, all stop cleanly."""
+
+from __future__ import annotations
+
+import io
+import sys
+import time
+
+from csom_mapper.tools.process_group import ChildSpec, ProcessGroup
+
+SLEEPER = [sys.executable, '-c',
+           'import signal, sys, time\n'
+           'def bye(*a):\n    print("got sigint", flush=True)\n    sys.exit(3)\n'
+           'signal.signal(signal.SIGINT, bye)\n'
+           'print("ready", flush=True)\n'
+           'time.sleep(60)\n']
+
+
+def test_output_is_prefixed_and_a_finished_required_child_stops_the_rest() -> None:
+    """When the short child ends, the long one gets SIGINT and exits by its handler."""
+    out = io.StringIO()
+    group = ProcessGroup(out=out, grace_s=5.0)
+    group.start(ChildSpec('sleeper', SLEEPER))
+    assert group.wait_for_line('sleeper', 'ready', timeout_s=10.0)
+    group.start(ChildSpec('short', [sys.executable, '-c', 'print("hello")']))
+    t0 = time.monotonic()
+    codes = group.wait(duration_s=30.0)
+    assert time.monotonic() - t0 < 20.0
+    assert codes['short'] == 0
+    assert codes['sleeper'] == 3
+    text = out.getvalue()
+    assert '[short] hello' in text
+    assert 'got sigint' in text
+
+
+def test_duration_ends_the_group() -> None:
+    """With only long-running children, the duration is what stops them."""
+    group = ProcessGroup(out=io.StringIO(), grace_s=5.0)
+    group.start(ChildSpec('sleeper', SLEEPER))
+    assert group.wait_for_line('sleeper', 'ready', timeout_s=10.0)
+    t0 = time.monotonic()
+    codes = group.wait(duration_s=1.0)
+    assert 0.9 <= time.monotonic() - t0 < 15.0
+    assert codes['sleeper'] == 3
+    assert group.output('sleeper')[0] == 'ready'
+
+
+def test_a_child_that_ignores_sigint_is_terminated() -> None:
+    """A stuck child does not hang the group: SIGTERM follows after the grace period."""
+    stubborn = [sys.executable, '-c',
+                'import signal, time\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n'
+                'print("ready", flush=True)\ntime.sleep(60)\n']
+    group = ProcessGroup(out=io.StringIO(), grace_s=0.5)
+    group.start(ChildSpec('stubborn', stubborn))
+    assert group.wait_for_line('stubborn', 'ready', timeout_s=10.0)
+    codes = group.wait(duration_s=0.5)
+    assert codes['stubborn'] == -15
