@@ -1,0 +1,119 @@
+"""Map quality against ground truth; each metric is defined in its docstring (README repeats them).
+
+All positions are compared in the ground plane (x, y, metres, map frame): the victims lie on
+the floor and the sims have no vertical displacement.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
+
+Point = tuple[float, float]
+
+
+class VictimMatch(NamedTuple):
+    """One victim node matched to one true victim, and their distance (m)."""
+
+    node: int
+    truth: int
+    distance: float
+
+
+def _xy(points: ArrayLike) -> np.ndarray:
+    array = np.asarray(points, dtype=float)
+    if array.size == 0:
+        return np.zeros((0, 2))
+    if array.ndim != 2 or array.shape[1] < 2:
+        raise ValueError(f'expected an n x 2 (or n x 3) array of positions, got {array.shape}')
+    return array[:, :2]
+
+
+def match_victims(nodes: ArrayLike, truth: ArrayLike, *, radius: float) -> list[VictimMatch]:
+    """Optimal one-to-one matching of victim nodes to true victims, within `radius` metres.
+
+    The assignment minimises the summed distance over all pairs (scipy's
+    linear_sum_assignment on the full distance matrix); assigned pairs farther apart
+    than `radius` are then dropped (they are a miss and a false node, not a match).
+    """
+    a, b = _xy(nodes), _xy(truth)
+    if len(a) == 0 or len(b) == 0:
+        return []
+    cost = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
+    rows, cols = linear_sum_assignment(cost)
+    return [VictimMatch(int(i), int(j), float(cost[i, j]))
+            for i, j in zip(rows, cols, strict=True) if cost[i, j] <= radius]
+
+
+def victim_metrics(nodes: ArrayLike, truth: ArrayLike, *, radius: float) -> dict[str, float | None]:
+    """victim_error_m, recall and false_victims of a set of victim nodes.
+
+    - victim_error_m: mean distance of the matched pairs (None when nothing matched);
+    - recall: matched true victims / true victims;
+    - false_victims: victim nodes not matched to any true victim.
+    """
+    matches = match_victims(nodes, truth, radius=radius)
+    n_nodes, n_truth = len(_xy(nodes)), len(_xy(truth))
+    return {
+        'victim_error_m': float(np.mean([m.distance for m in matches])) if matches else None,
+        'recall': len(matches) / n_truth if n_truth else None,
+        'false_victims': float(n_nodes - len(matches)),
+    }
+
+
+def coverage(path: ArrayLike, waypoints: ArrayLike, *, radius: float,
+             spacing: float = 0.05) -> float:
+    """Share of the true path that lies within `radius` metres of some waypoint node.
+
+    The path (a polyline) is resampled every `spacing` metres of arc length, so a long
+    straight stretch counts as much as its length, however many poses were logged on it.
+    """
+    poly = _xy(path)
+    if len(poly) == 0:
+        raise ValueError('coverage needs a non-empty true path')
+    samples = _resample(poly, spacing)
+    wps = _xy(waypoints)
+    if len(wps) == 0:
+        return 0.0
+    dist, _ = cKDTree(wps).query(samples)
+    return float(np.mean(dist <= radius))
+
+
+def _resample(poly: np.ndarray, spacing: float) -> np.ndarray:
+    seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    if arc[-1] == 0.0:
+        return poly[:1]
+    s = np.linspace(0.0, arc[-1], max(2, int(np.ceil(arc[-1] / spacing)) + 1))
+    return np.column_stack([np.interp(s, arc, poly[:, 0]), np.interp(s, arc, poly[:, 1])])
+
+
+def invalid_edges(segments: Sequence[tuple[Sequence[float], Sequence[float]]],
+                  crosses_obstacle: Callable[[Point, Point], bool]) -> int:
+    """Number of map edges whose straight segment crosses an obstacle (ground-truth test).
+
+    Every edge counts, trusted or not: an edge through a wall is wrong whatever its evidence.
+    """
+    return sum(1 for a, b in segments
+               if crosses_obstacle((float(a[0]), float(a[1])), (float(b[0]), float(b[1]))))
+
+
+def route_ratio(graph_lengths: Sequence[float | None],
+                true_lengths: Sequence[float]) -> float | None:
+    """Mean of (route length over the map's graph) / (true shortest path length), per victim.
+
+    Taken over the true victims that were matched to a victim node reachable from the
+    entrance (others have a None graph length and are left out: `reachable` counts them);
+    1.0 means the map's routes are as short as the best possible path. None when no victim
+    was reachable.
+    """
+    if len(graph_lengths) != len(true_lengths):
+        raise ValueError('route_ratio needs one graph length per true length')
+    ratios = [g / t for g, t in zip(graph_lengths, true_lengths, strict=True)
+              if g is not None and t > 0.0]
+    return float(np.mean(ratios)) if ratios else None

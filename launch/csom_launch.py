@@ -1,0 +1,40 @@
+"""ros2 launch csom_mapper csom_launch.py [world:=paper] [seed:=0] [real_time_factor:=1.0] [record:=DIR]
+
+For full ROS 2 installs; on a pip install of ROS 2 (no `launch` package) use `csom launch`.
+Starts the simulated debris world and the CSOM mapper with the parameters in config/.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, ExecuteProcess
+from launch.conditions import IfCondition
+from launch.substitutions import LaunchConfiguration, PythonExpression
+from launch_ros.actions import Node
+
+
+def generate_launch_description():
+    share = get_package_share_directory('csom_mapper')
+    world = LaunchConfiguration('world')
+    record = LaunchConfiguration('record')
+    return LaunchDescription([
+        DeclareLaunchArgument('world', default_value=os.path.join(share, 'config', 'worlds',
+                                                                  'paper.yaml')),
+        DeclareLaunchArgument('seed', default_value='0'),
+        DeclareLaunchArgument('real_time_factor', default_value='1.0'),
+        DeclareLaunchArgument('record', default_value='',
+                              description='folder to record a rosbag2 bag into (empty: none)'),
+        Node(package='csom_mapper', executable='sim_node', name='sim_node', output='screen',
+             parameters=[os.path.join(share, 'config', 'sim.yaml'),
+                         {'world_file': world,
+                          'seed': LaunchConfiguration('seed'),
+                          'real_time_factor': LaunchConfiguration('real_time_factor'),
+                          'use_sim_time': False}]),
+        Node(package='csom_mapper', executable='mapper_node', name='mapper_node', output='screen',
+             parameters=[os.path.join(share, 'config', 'mapper.yaml'), {'use_sim_time': True}]),
+        ExecuteProcess(
+            cmd=['ros2', 'run', 'csom_mapper', 'bag_record', '--all', '-o', record],
+            output='screen',
+            condition=IfCondition(PythonExpression(["'", record, "' != ''"]))),
+    ])
