@@ -1,0 +1,311 @@
+"""The topic and service contract of DESIGN §3 as code: names, types, QoS, frames, rates.
+
+One place; the nodes, the sim, the bag tools and the tests import it. Names are relative
+(no leading slash, so a node namespace applies) except `/clock`, which ROS defines as
+global. Nothing here imports rclpy at module level: `to_rclpy_qos` imports it when called.
+
+QoS choices (the reason for each is in `TopicSpec`'s docstring):
+
+- sensor topics (`gps/fix`, `imu/data`, `ir/front_*`, `victim/detections`, the optional
+  pose sources): publishers RELIABLE / VOLATILE, subscribers BEST_EFFORT / VOLATILE, keep
+  last 10. A reliable publisher serves both reliable and best-effort subscribers, and a
+  best-effort subscriber matches any publisher, so nothing on the graph is ever
+  incompatible (the same idea as `rclpy.qos.qos_profile_sensor_data` on the reading side).
+- `sim/ground_truth`, `csom/markers`: RELIABLE / TRANSIENT_LOCAL, keep last 1 on both
+  sides, so RViz or the evaluator joining late still gets the last message.
+- `/clock`: publisher RELIABLE / VOLATILE depth 10; subscribers BEST_EFFORT depth 1,
+  which is what rclpy's own TimeSource subscribes with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+from typing import TYPE_CHECKING, Final
+
+if TYPE_CHECKING:
+    from rclpy.qos import QoSProfile
+
+__all__ = [
+    'BASE_FRAME',
+    'CAMERA_FRAME',
+    'CLOCK',
+    'CLOCK_PUB_QOS',
+    'CLOCK_SUB_QOS',
+    'DETECTIONS',
+    'GET_GRAPH',
+    'GPS_FIX',
+    'GPS_FRAME',
+    'GROUND_TRUTH',
+    'IMU',
+    'IMU_FRAME',
+    'IR_COUNT',
+    'IR_KEYS',
+    'IR_TOPICS',
+    'LATCHED_QOS',
+    'MAP_FRAME',
+    'MARKERS',
+    'ODOMETRY',
+    'ODOM_FRAME',
+    'PLAN_TO_VICTIM',
+    'POSE',
+    'RESET',
+    'SAVE_MAP',
+    'SENSOR_PUB_QOS',
+    'SENSOR_SUB_QOS',
+    'SERVICES',
+    'TOPICS',
+    'Durability',
+    'History',
+    'QosSpec',
+    'Reliability',
+    'ServiceSpec',
+    'TopicSpec',
+    'ir_frame',
+    'ir_key',
+    'ir_topic',
+    'to_rclpy_qos',
+    'topic_by_name',
+]
+
+
+class Reliability(str, Enum):
+    """DDS reliability kind."""
+
+    RELIABLE = 'reliable'
+    BEST_EFFORT = 'best_effort'
+
+
+class Durability(str, Enum):
+    """DDS durability kind."""
+
+    VOLATILE = 'volatile'
+    TRANSIENT_LOCAL = 'transient_local'
+
+
+class History(str, Enum):
+    """DDS history kind."""
+
+    KEEP_LAST = 'keep_last'
+    KEEP_ALL = 'keep_all'
+
+
+@dataclass(frozen=True, slots=True)
+class QosSpec:
+    """A ROS-free QoS profile: reliability, durability, history and its depth."""
+
+    reliability: Reliability
+    durability: Durability
+    depth: int
+    history: History = History.KEEP_LAST
+
+    def __post_init__(self) -> None:
+        if self.history is History.KEEP_LAST and self.depth < 1:
+            raise ValueError(f'keep-last history needs a depth >= 1, got {self.depth}')
+
+
+SENSOR_PUB_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 10)
+"""Sensor publishers: reliable, so both reliable and best-effort subscribers match."""
+SENSOR_SUB_QOS: Final = QosSpec(Reliability.BEST_EFFORT, Durability.VOLATILE, 10)
+"""Sensor subscribers: best effort, so they match any publisher (sim, bag_play, real robot)."""
+LATCHED_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.TRANSIENT_LOCAL, 1)
+"""Markers and ground truth: the last message waits for late joiners (RViz, the evaluator)."""
+CLOCK_PUB_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 10)
+CLOCK_SUB_QOS: Final = QosSpec(Reliability.BEST_EFFORT, Durability.VOLATILE, 1)
+
+# Frames, REP 105 (coordinate frames for mobile platforms) and REP 103 (ENU, x forward).
+MAP_FRAME: Final = 'map'
+"""The CSOM's frame: local ENU metres around the datum (GPS) or the odometry frame."""
+ODOM_FRAME: Final = 'odom'
+BASE_FRAME: Final = 'base_link'
+GPS_FRAME: Final = 'gps_link'
+IMU_FRAME: Final = 'imu_link'
+CAMERA_FRAME: Final = 'camera_link'
+
+IR_COUNT: Final = 4
+IR_KEYS: Final = tuple(f'front_{i}' for i in range(IR_COUNT))
+"""The keys of the four front IR sensors, in order: 'front_0' .. 'front_3'."""
+
+
+def ir_key(index: int) -> str:
+    """The key of IR sensor `index` ('front_0' for 0)."""
+    if index < 0:
+        raise ValueError(f'IR index must be >= 0, got {index}')
+    return f'front_{index}'
+
+
+def ir_topic(index: int) -> str:
+    """The relative topic name of IR sensor `index` ('ir/front_0' for 0)."""
+    return f'ir/{ir_key(index)}'
+
+
+def ir_frame(index: int) -> str:
+    """The frame id of IR sensor `index` ('ir_front_0_link' for 0)."""
+    return f'ir_{ir_key(index)}_link'
+
+
+@dataclass(frozen=True, slots=True)
+class TopicSpec:
+    """One row of the contract.
+
+    `name` is relative unless ROS defines it as global (`/clock`); `msg_type` is the
+    'pkg/msg/Name' form both rosbags and rosbag2 use; `frame_id` is the header frame the
+    publisher stamps ('' when the message has no header); `rate_hz` is the default
+    publishing rate (None: on change or once). `pub_qos` / `sub_qos` are the profiles the
+    publishers and subscribers of this project use.
+    """
+
+    name: str
+    msg_type: str
+    pub_qos: QosSpec
+    sub_qos: QosSpec
+    frame_id: str
+    rate_hz: float | None
+    description: str
+
+
+@dataclass(frozen=True, slots=True)
+class ServiceSpec:
+    """A service of the mapper: relative name, 'pkg/srv/Name' type, what it does."""
+
+    name: str
+    srv_type: str
+    description: str
+
+
+CLOCK: Final = TopicSpec(
+    '/clock',
+    'rosgraph_msgs/msg/Clock',
+    CLOCK_PUB_QOS,
+    CLOCK_SUB_QOS,
+    '',
+    None,
+    'sim time, one message per sim step; every node honours use_sim_time',
+)
+GPS_FIX: Final = TopicSpec(
+    'gps/fix',
+    'sensor_msgs/msg/NavSatFix',
+    SENSOR_PUB_QOS,
+    SENSOR_SUB_QOS,
+    GPS_FRAME,
+    5.0,
+    'lat/lon/alt of the robot (local ENU + noise around the datum); NO_FIX when invalid',
+)
+IMU: Final = TopicSpec(
+    'imu/data',
+    'sensor_msgs/msg/Imu',
+    SENSOR_PUB_QOS,
+    SENSOR_SUB_QOS,
+    IMU_FRAME,
+    50.0,
+    'orientation (yaw with noise), for the projected victim mode',
+)
+IR_TOPICS: Final = tuple(
+    TopicSpec(
+        ir_topic(i),
+        'sensor_msgs/msg/Range',
+        SENSOR_PUB_QOS,
+        SENSOR_SUB_QOS,
+        ir_frame(i),
+        10.0,
+        f'front IR sensor {i}: INFRARED; REP 117: +inf nothing in range, -inf too close',
+    )
+    for i in range(IR_COUNT)
+)
+DETECTIONS: Final = TopicSpec(
+    'victim/detections',
+    'sensor_msgs/msg/PointCloud2',
+    SENSOR_PUB_QOS,
+    SENSOR_SUB_QOS,
+    BASE_FRAME,
+    10.0,
+    'fields x, y, z, confidence (float32) in the robot frame, one point per detected person;'
+    ' an empty cloud = looked and saw nobody',
+)
+ODOMETRY: Final = TopicSpec(
+    'odom',
+    'nav_msgs/msg/Odometry',
+    SENSOR_PUB_QOS,
+    SENSOR_SUB_QOS,
+    ODOM_FRAME,
+    None,
+    'optional pose source for robots without GPS (pose_source=odometry)',
+)
+POSE: Final = TopicSpec(
+    'pose',
+    'geometry_msgs/msg/PoseStamped',
+    SENSOR_PUB_QOS,
+    SENSOR_SUB_QOS,
+    MAP_FRAME,
+    None,
+    'optional pose source (pose_source=pose)',
+)
+GROUND_TRUTH: Final = TopicSpec(
+    'sim/ground_truth',
+    'visualization_msgs/msg/MarkerArray',
+    LATCHED_QOS,
+    LATCHED_QOS,
+    MAP_FRAME,
+    None,
+    'obstacles, victims, entrance; for evaluation and RViz only, never used by the mapper',
+)
+MARKERS: Final = TopicSpec(
+    'csom/markers',
+    'visualization_msgs/msg/MarkerArray',
+    LATCHED_QOS,
+    LATCHED_QOS,
+    MAP_FRAME,
+    2.0,
+    'the map: waypoints light grey, victims dark grey, variable sphere, fixed cube,'
+    ' edges one LINE_LIST, victim labels',
+)
+
+TOPICS: Final = (CLOCK, GPS_FIX, IMU, *IR_TOPICS, DETECTIONS, GROUND_TRUTH, MARKERS)
+"""Every topic the sim and the mapper publish (the optional pose sources are not here)."""
+
+GET_GRAPH: Final = ServiceSpec(
+    'csom/get_graph', 'std_srvs/srv/Trigger', 'message = the graph as JSON (map file schema)'
+)
+PLAN_TO_VICTIM: Final = ServiceSpec(
+    'csom/plan_to_victim',
+    'nav_msgs/srv/GetPlan',
+    'path through waypoint nodes from start (or the entrance) to goal (or the nearest victim)',
+)
+SAVE_MAP: Final = ServiceSpec(
+    'csom/save_map', 'std_srvs/srv/Trigger', 'atomic write of the map JSON and its GeoJSON'
+)
+RESET: Final = ServiceSpec(
+    'csom/reset', 'std_srvs/srv/Trigger', 'back to the single fixed entrance node'
+)
+SERVICES: Final = (GET_GRAPH, PLAN_TO_VICTIM, SAVE_MAP, RESET)
+
+
+def topic_by_name(name: str) -> TopicSpec:
+    """The contract row of a topic, by its name with or without a leading slash."""
+    bare = name.lstrip('/')
+    for spec in (*TOPICS, ODOMETRY, POSE):
+        if spec.name.lstrip('/') == bare:
+            return spec
+    known = ', '.join(s.name for s in (*TOPICS, ODOMETRY, POSE))
+    raise KeyError(f'topic {name!r} is not in the contract (known: {known})')
+
+
+def to_rclpy_qos(spec: QosSpec) -> QoSProfile:
+    """The rclpy QoSProfile of a spec; imports rclpy here, so msg_defs stays ROS-free."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    reliability = {
+        Reliability.RELIABLE: ReliabilityPolicy.RELIABLE,
+        Reliability.BEST_EFFORT: ReliabilityPolicy.BEST_EFFORT,
+    }[spec.reliability]
+    durability = {
+        Durability.VOLATILE: DurabilityPolicy.VOLATILE,
+        Durability.TRANSIENT_LOCAL: DurabilityPolicy.TRANSIENT_LOCAL,
+    }[spec.durability]
+    history = {
+        History.KEEP_LAST: HistoryPolicy.KEEP_LAST,
+        History.KEEP_ALL: HistoryPolicy.KEEP_ALL,
+    }[spec.history]
+    return QoSProfile(
+        reliability=reliability, durability=durability, history=history, depth=spec.depth
+    )

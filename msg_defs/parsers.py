@@ -1,0 +1,433 @@
+"""Messages -> plain values, duck-typed over rclpy and rosbags messages; never raises.
+
+Every parser returns a small NamedTuple, or a `Rejection(reason, detail)` that the caller
+counts (`RejectionCounter`) and logs. Reasons are short, stable snake_case strings; the
+full list is `REASONS`. The parsers read fields by name only, so they accept rclpy
+messages, rosbags-deserialized messages of any distro (Humble's Range has no `variance`:
+it is never read), and any object of the same shape. Array fields may be numpy arrays,
+bytes, array.array or lists.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import struct
+from collections.abc import Callable, Iterable
+from typing import Any, Final, NamedTuple, ParamSpec, TypeVar
+
+from msg_defs.builders import NS_ENTRANCE, NS_OBSTACLES, NS_VICTIMS, Box, VictimShape
+from msg_defs.pointcloud import DETECTION_FIELDS, PointCloudError, unpack_points
+
+__all__ = [
+    'REASONS',
+    'Detection',
+    'DetectionCloud',
+    'Fix',
+    'GroundTruth',
+    'ImuReading',
+    'PoseReading',
+    'RangeReading',
+    'Rejection',
+    'RejectionCounter',
+    'float32',
+    'normalised_range',
+    'parse_detections',
+    'parse_ground_truth_markers',
+    'parse_imu',
+    'parse_navsatfix',
+    'parse_odometry',
+    'parse_pose_stamped',
+    'parse_range',
+    'quaternion_to_yaw',
+    'stamp_ns',
+    'stamp_seconds',
+]
+
+REASONS: Final = {
+    'malformed_message': 'a field is missing or of the wrong type (not the expected message)',
+    'stamp_invalid': 'header stamp with negative seconds or nanosec outside [0, 1e9)',
+    'gps_no_fix': 'NavSatFix status below STATUS_FIX (NO_FIX, UNKNOWN)',
+    'gps_nan': 'NavSatFix latitude or longitude not finite',
+    'gps_out_of_range': 'NavSatFix latitude outside [-90, 90] or longitude outside [-180, 180]',
+    'range_nan': 'Range reading is NaN',
+    'range_limits_invalid': 'Range min_range/max_range not finite, negative or min > max',
+    'range_outside_limits': 'finite Range reading outside [min_range, max_range] (REP 117'
+    ' says +inf / -inf there)',
+    'imu_no_orientation': 'Imu orientation_covariance[0] == -1 (no orientation estimate)',
+    'imu_nan': 'Imu orientation not finite',
+    'imu_orientation_invalid': 'Imu orientation quaternion of zero length',
+    'pose_nan': 'Odometry / PoseStamped position or orientation not finite',
+    'cloud_layout': 'PointCloud2 sizes disagree (offsets, point_step, row_step, data length)',
+    'cloud_fields': 'PointCloud2 lacks x, y, z, confidence as FLOAT32 count 1',
+    'cloud_nan': 'PointCloud2 point with a non-finite coordinate or confidence',
+    'confidence_out_of_range': 'detection confidence outside [0, 1]',
+    'ground_truth_layout': 'ground-truth MarkerArray without the expected namespaces',
+    'no_pose': 'detections before any pose is known (assembler)',
+    'no_yaw': 'projected victim mode without a yaw from the pose source or IMU (assembler)',
+    'unknown_ir_sensor': 'Range for an IR key or index the assembler does not have',
+    'observation_invalid': 'the core refused the observation (assembler)',
+}
+"""Every rejection reason, with what it means."""
+
+
+class Rejection(NamedTuple):
+    """Why a message did not become data: a stable `reason` (see REASONS) and a `detail`."""
+
+    reason: str
+    detail: str
+
+
+class RejectionCounter:
+    """Rejections counted by reason; deterministic order (first seen) in `as_dict`."""
+
+    __slots__ = ('_counts',)
+
+    def __init__(self) -> None:
+        self._counts: dict[str, int] = {}
+
+    def __repr__(self) -> str:
+        return f'RejectionCounter({self._counts!r})'
+
+    def add(self, rejection: Rejection | str) -> None:
+        """Count one rejection (a Rejection or its reason)."""
+        reason = rejection if isinstance(rejection, str) else rejection.reason
+        self._counts[reason] = self._counts.get(reason, 0) + 1
+
+    def count(self, reason: str) -> int:
+        """How many rejections had this reason."""
+        return self._counts.get(reason, 0)
+
+    def as_dict(self) -> dict[str, int]:
+        """reason -> count, sorted by reason."""
+        return dict(sorted(self._counts.items()))
+
+    @property
+    def total(self) -> int:
+        """All rejections."""
+        return sum(self._counts.values())
+
+    def clear(self) -> None:
+        """Forget every count."""
+        self._counts.clear()
+
+
+class Fix(NamedTuple):
+    """A valid GNSS fix. `altitude` is NaN when the receiver gave none (NavSatFix allows it)."""
+
+    latitude: float
+    longitude: float
+    altitude: float
+    stamp: float
+    frame_id: str
+    covariance_diag: tuple[float, float, float] | None  # east, north, up m^2; None unknown
+
+
+class RangeReading(NamedTuple):
+    """A valid Range: the raw reading, its limits, and the Khepera-style value `gamma`.
+
+    gamma in [0, 1]: 0 nothing in range (+inf), 1 touching (-inf or min_range),
+    (max - r) / (max - min) in between. `clamped`: a finite reading outside the limits was
+    taken as +/-inf (only with `clamp=True`).
+    """
+
+    range: float
+    min_range: float
+    max_range: float
+    gamma: float
+    stamp: float
+    frame_id: str
+    clamped: bool = False
+
+
+class ImuReading(NamedTuple):
+    """An orientation from an Imu: yaw (rad, about +z, ENU) and the normalised quaternion."""
+
+    yaw: float
+    quaternion: tuple[float, float, float, float]
+    stamp: float
+    frame_id: str
+
+
+class PoseReading(NamedTuple):
+    """A position (m) and yaw (rad; None when the orientation is the zero quaternion)."""
+
+    x: float
+    y: float
+    z: float
+    yaw: float | None
+    stamp: float
+    frame_id: str
+
+
+class Detection(NamedTuple):
+    """One detected person in the robot frame (m) with the detector's confidence."""
+
+    x: float
+    y: float
+    z: float
+    confidence: float
+
+
+class DetectionCloud(NamedTuple):
+    """A parsed detection cloud; no points = looked and saw nobody."""
+
+    points: tuple[Detection, ...]
+    stamp: float
+    frame_id: str
+
+
+class GroundTruth(NamedTuple):
+    """The sim's ground truth read back from its MarkerArray."""
+
+    obstacles: tuple[Box, ...]
+    victims: tuple[VictimShape, ...]
+    entrance: tuple[float, float, float]
+
+
+class _Reject(Exception):
+    """Internal: unwinds a parser to its guard with a Rejection."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(reason, detail)
+        self.rejection = Rejection(reason, detail)
+
+
+_P = ParamSpec('_P')
+_R = TypeVar('_R')
+
+
+def _guarded(func: Callable[_P, _R]) -> Callable[_P, _R | Rejection]:
+    """Turn _Reject into its Rejection and any other error into 'malformed_message'."""
+
+    @functools.wraps(func)
+    def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> _R | Rejection:
+        try:
+            return func(*args, **kwargs)
+        except _Reject as exc:
+            return exc.rejection
+        except PointCloudError as exc:
+            return Rejection(exc.reason, exc.detail)
+        except Exception as exc:  # a callback must never raise on bad data
+            return Rejection('malformed_message', f'{type(exc).__name__}: {exc}')
+
+    return wrapper
+
+
+# -- shared pieces ----------------------------------------------------------------------------
+
+
+def stamp_ns(header: Any) -> int:
+    """A header's stamp in integer nanoseconds (raises ValueError on an invalid stamp)."""
+    sec = int(header.stamp.sec)
+    nanosec = int(header.stamp.nanosec)
+    if not 0 <= nanosec < 1_000_000_000:
+        raise ValueError(f'nanosec {nanosec} outside [0, 1e9)')
+    return sec * 1_000_000_000 + nanosec
+
+
+def stamp_seconds(header: Any) -> float:
+    """A header's stamp in seconds (float)."""
+    return stamp_ns(header) * 1e-9
+
+
+def _stamp(msg: Any) -> tuple[float, str]:
+    header = msg.header
+    try:
+        seconds = stamp_seconds(header)
+    except ValueError as exc:
+        raise _Reject('stamp_invalid', str(exc)) from None
+    if seconds < 0.0:
+        raise _Reject('stamp_invalid', f'negative stamp {seconds} s')
+    return seconds, str(header.frame_id)
+
+
+_F32: Final = struct.Struct('<f')
+
+
+def float32(value: float) -> float:
+    """`value` rounded to float32, as the wire carries a float32 field.
+
+    An rclpy message built in this process keeps the Python float it was given; the same
+    message after DDS or a bag carries the float32. Parsers round float32 fields, so live,
+    in-process and offline paths see the very same numbers.
+    """
+    try:
+        return _F32.unpack(_F32.pack(value))[0]
+    except OverflowError:
+        return math.copysign(math.inf, value)
+
+
+def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
+    """The yaw (rad, about +z) of a quaternion, which need not be normalised."""
+    return math.atan2(2.0 * (w * z + x * y), (w * w + x * x) - (y * y + z * z))
+
+
+def normalised_range(value: float, min_range: float, max_range: float) -> float:
+    """The Khepera-style reading of a REP 117 range: +inf -> 0, -inf -> 1, else (max-r)/span.
+
+    Values outside [min, max] clip to [0, 1]; NaN is the caller's to refuse.
+    """
+    if value == math.inf:
+        return 0.0
+    if value == -math.inf:
+        return 1.0
+    gamma = (max_range - value) / (max_range - min_range)
+    return min(1.0, max(0.0, gamma))
+
+
+def _quaternion(q: Any, reason: str) -> tuple[float, float, float, float] | None:
+    x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)
+    if not all(math.isfinite(v) for v in (x, y, z, w)):
+        raise _Reject(reason, f'orientation ({x}, {y}, {z}, {w})')
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if norm < 1e-9:
+        return None
+    return (x / norm, y / norm, z / norm, w / norm)
+
+
+# -- sensors ----------------------------------------------------------------------------------
+
+
+@_guarded
+def parse_navsatfix(msg: Any) -> Fix:
+    """sensor_msgs/NavSatFix -> Fix | Rejection ('gps_no_fix', 'gps_nan', 'gps_out_of_range')."""
+    stamp, frame_id = _stamp(msg)
+    status = int(msg.status.status)
+    if status < 0:
+        raise _Reject('gps_no_fix', f'status {status}')
+    lat = float(msg.latitude)
+    lon = float(msg.longitude)
+    alt = float(msg.altitude)
+    if not (math.isfinite(lat) and math.isfinite(lon)) or math.isinf(alt):
+        raise _Reject('gps_nan', f'lat {lat}, lon {lon}, alt {alt}')
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise _Reject('gps_out_of_range', f'lat {lat}, lon {lon}')
+    cov_diag: tuple[float, float, float] | None = None
+    if int(msg.position_covariance_type) != 0:  # COVARIANCE_TYPE_UNKNOWN
+        cov = msg.position_covariance
+        cov_diag = (float(cov[0]), float(cov[4]), float(cov[8]))
+    return Fix(lat, lon, alt, stamp, frame_id, cov_diag)
+
+
+@_guarded
+def parse_range(msg: Any, *, clamp: bool = False) -> RangeReading:
+    """sensor_msgs/Range -> RangeReading | Rejection.
+
+    Rejections: 'range_nan', 'range_limits_invalid', and 'range_outside_limits' for a finite
+    reading outside [min_range, max_range] (REP 117 wants +inf / -inf there). With `clamp`,
+    such a reading is taken as +inf above max and -inf below min instead (robots that do not
+    follow REP 117, such as the Webots e-puck, report the raw distance). `variance` is never
+    read (Humble has none). The float32 fields are rounded to float32 first (see `float32`).
+    """
+    stamp, frame_id = _stamp(msg)
+    value = float32(float(msg.range))
+    lo = float32(float(msg.min_range))
+    hi = float32(float(msg.max_range))
+    if math.isnan(value):
+        raise _Reject('range_nan', f'range NaN in frame {frame_id!r}')
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo < 0.0 or hi <= lo:
+        raise _Reject('range_limits_invalid', f'min_range {lo}, max_range {hi}')
+    clamped = False
+    if math.isfinite(value) and not lo <= value <= hi:
+        if not clamp:
+            raise _Reject(
+                'range_outside_limits', f'range {value} outside [{lo}, {hi}] in {frame_id!r}'
+            )
+        value = math.inf if value > hi else -math.inf
+        clamped = True
+    return RangeReading(value, lo, hi, normalised_range(value, lo, hi), stamp, frame_id, clamped)
+
+
+@_guarded
+def parse_imu(msg: Any) -> ImuReading:
+    """sensor_msgs/Imu -> ImuReading | Rejection ('imu_no_orientation', 'imu_nan',
+    'imu_orientation_invalid')."""
+    stamp, frame_id = _stamp(msg)
+    if float(msg.orientation_covariance[0]) == -1.0:
+        raise _Reject('imu_no_orientation', 'orientation_covariance[0] == -1')
+    q = _quaternion(msg.orientation, 'imu_nan')
+    if q is None:
+        raise _Reject('imu_orientation_invalid', 'zero quaternion')
+    return ImuReading(quaternion_to_yaw(*q), q, stamp, frame_id)
+
+
+def _pose(pose: Any, stamp: float, frame_id: str) -> PoseReading:
+    p = pose.position
+    x, y, z = float(p.x), float(p.y), float(p.z)
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        raise _Reject('pose_nan', f'position ({x}, {y}, {z})')
+    q = _quaternion(pose.orientation, 'pose_nan')
+    yaw = None if q is None else quaternion_to_yaw(*q)
+    return PoseReading(x, y, z, yaw, stamp, frame_id)
+
+
+@_guarded
+def parse_odometry(msg: Any) -> PoseReading:
+    """nav_msgs/Odometry -> PoseReading | Rejection ('pose_nan'); frame is header.frame_id."""
+    stamp, frame_id = _stamp(msg)
+    return _pose(msg.pose.pose, stamp, frame_id)
+
+
+@_guarded
+def parse_pose_stamped(msg: Any) -> PoseReading:
+    """geometry_msgs/PoseStamped -> PoseReading | Rejection ('pose_nan')."""
+    stamp, frame_id = _stamp(msg)
+    return _pose(msg.pose, stamp, frame_id)
+
+
+@_guarded
+def parse_detections(msg: Any) -> DetectionCloud:
+    """sensor_msgs/PointCloud2 of detections -> DetectionCloud | Rejection.
+
+    Rejections: 'cloud_layout', 'cloud_fields' (see msg_defs.pointcloud.unpack_points),
+    'cloud_nan' (any non-finite value), 'confidence_out_of_range'. The whole cloud is
+    refused on any bad point: a detector that emits NaN is not to be trusted for the rest.
+    """
+    stamp, frame_id = _stamp(msg)
+    values = unpack_points(msg, DETECTION_FIELDS)
+    points: list[Detection] = []
+    for i, (x, y, z, c) in enumerate(values.tolist()):
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(c)):
+            raise _Reject('cloud_nan', f'point {i} = ({x}, {y}, {z}, {c})')
+        if not 0.0 <= c <= 1.0:
+            raise _Reject('confidence_out_of_range', f'point {i} confidence {c}')
+        points.append(Detection(x, y, z, c))
+    return DetectionCloud(tuple(points), stamp, frame_id)
+
+
+def _xyz(v: Any) -> tuple[float, float, float]:
+    return (float(v.x), float(v.y), float(v.z))
+
+
+@_guarded
+def parse_ground_truth_markers(msg: Any) -> GroundTruth:
+    """visualization_msgs/MarkerArray from `build_ground_truth_markers` -> GroundTruth.
+
+    Obstacles from ns 'obstacles' (CUBE: centre, scale as size, orientation), victims from
+    ns 'victims' (CYLINDER: centre, radius = scale.x / 2, height = scale.z), both sorted by
+    marker id; the entrance from ns 'entrance'. 'ground_truth_layout' when it has none.
+    """
+    obstacles: list[tuple[int, Box]] = []
+    victims: list[tuple[int, VictimShape]] = []
+    entrance: tuple[float, float, float] | None = None
+    markers: Iterable[Any] = msg.markers
+    for m in markers:
+        centre = _xyz(m.pose.position)
+        if m.ns == NS_OBSTACLES:
+            q = m.pose.orientation
+            quat = (float(q.x), float(q.y), float(q.z), float(q.w))
+            box = Box(centre, _xyz(m.scale), quaternion_to_yaw(*quat), quat)
+            obstacles.append((int(m.id), box))
+        elif m.ns == NS_VICTIMS:
+            shape = VictimShape(centre, float(m.scale.x) / 2.0, float(m.scale.z))
+            victims.append((int(m.id), shape))
+        elif m.ns == NS_ENTRANCE:
+            entrance = centre
+    if entrance is None:
+        raise _Reject('ground_truth_layout', "no marker in namespace 'entrance'")
+    return GroundTruth(
+        tuple(b for _, b in sorted(obstacles, key=lambda t: t[0])),
+        tuple(v for _, v in sorted(victims, key=lambda t: t[0])),
+        entrance,
+    )
