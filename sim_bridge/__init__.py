@@ -1,1 +1,13 @@
-"""sim_bridge: the PyBullet debris world, the robot and its sensors (no rclpy here)."""
+"""sim_bridge: the PyBullet debris world, the robot and its sensors (no rclpy here).
+
+Modules (imported on demand, so `import sim_bridge` stays cheap):
+  world         WorldSpec/Box/Victim, generate_world, save_world/load_world, validate_world
+  ground_truth  GroundTruth: occupancy grid, clearance, segment test, shortest paths (eval only)
+  physics       PhysicsWorld: one PyBullet DIRECT client, bodies, rays, TinyRenderer images
+  robot         DiffDriveRobot, Pose2D, WheelCommand, RobotConfig
+  sensors       IrArray/Gps/Imu/Camera and their readings (IrReading, GpsReading, ...)
+  controllers   PurePursuit (scripted path), ReactiveExplorer (IR only), RandomWheels, Idle
+  sim           Simulation, SimConfig, SensorFrame
+  bench         bench_sim (`csom bench sim`)
+  errors        SimError, WorldError, SimConfigError
+"""

@@ -1,0 +1,48 @@
+"""`csom bench sim`: how much faster than real time the paper world runs with the camera on."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from typing import Any
+
+from sim_bridge.sim import SimConfig, Simulation
+from sim_bridge.world import load_world
+
+
+def bench_sim(args: argparse.Namespace | None = None) -> dict[str, Any]:
+    """Run `world` (default paper) for `duration` s of sim time (default 30) with the camera
+    at `camera_rate` Hz (default 10) and the path controller; return the real-time factor
+    (sim seconds per wall second; excludes loading the world and building the bodies)."""
+    world_name = getattr(args, 'world', None) or 'paper'
+    duration = float(getattr(args, 'duration', None) or 30.0)
+    camera_rate = getattr(args, 'camera_rate', None)
+    seed = int(getattr(args, 'seed', None) or 0)
+    world = load_world(world_name)
+    config = replace(SimConfig(), camera_rate_hz=10.0 if camera_rate is None else camera_rate)
+    with Simulation(world, config, seed) as sim:
+        steps = detections = 0
+        start = time.perf_counter()
+        for frame in sim.run(duration):
+            steps += 1
+            detections += len(frame.detections or ())
+        wall = time.perf_counter() - start
+    return {'real_time_factor': duration / wall, 'sim_seconds': duration,
+            'wall_seconds': wall, 'steps': steps, 'camera_rate_hz': config.camera_rate_hz,
+            'detections': detections, 'world': world.name}
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Print bench_sim's result as JSON: `python -m sim_bridge.bench [--duration 30]`."""
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument('--world', default='paper')
+    ap.add_argument('--duration', type=float, default=30.0)
+    ap.add_argument('--camera-rate', type=float, default=10.0)
+    ap.add_argument('--seed', type=int, default=0)
+    print(json.dumps(bench_sim(ap.parse_args(argv))))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,180 @@
+"""Who drives: pure pursuit along the world's scripted path (the paper's remotely guided
+run; it stands in for the human operator and so may use the true pose), a reactive
+explorer that uses only the robot's IR readings, and seeded random wheel commands (tests).
+
+All controllers answer `command(pose, ir, t)` every sim step; `ir` is the latest IR
+reading (None until the first one arrives); `done` tells the sim to stop early.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Protocol
+
+import numpy as np
+
+from sim_bridge.robot import Pose2D, RobotConfig, WheelCommand, wrap_angle
+from sim_bridge.sensors import IrReading
+
+
+class Controller(Protocol):
+    """Anything that turns (pose, latest IR, time) into wheel speeds."""
+
+    done: bool
+
+    def command(self, pose: Pose2D, ir: Sequence[IrReading] | None, t: float) -> WheelCommand:
+        """Wheel speeds for this step."""
+        ...
+
+
+def _wheels(v: float, w: float, robot: RobotConfig) -> WheelCommand:
+    """Unicycle (v m/s, w rad/s) to wheel speeds, scaled down together to the speed limit."""
+    half = w * robot.wheel_base / 2
+    left, right = v - half, v + half
+    peak = max(abs(left), abs(right))
+    if peak > robot.max_wheel_speed:
+        left, right = left * robot.max_wheel_speed / peak, right * robot.max_wheel_speed / peak
+    return WheelCommand(left, right)
+
+
+class Idle:
+    """Stands still (sensor tests)."""
+
+    done = False
+
+    def command(self, pose: Pose2D, ir: Sequence[IrReading] | None, t: float) -> WheelCommand:
+        """Zero wheel speeds."""
+        return WheelCommand(0.0, 0.0)
+
+
+class PurePursuit:
+    """Pure pursuit through the waypoints; turns on the spot when the target is behind.
+
+    The segment index only moves forward, so a path that doubles back (into a dead end to
+    look at a victim, then out again) is followed leg by leg.
+    """
+
+    def __init__(self, path: Sequence[tuple[float, float]], robot: RobotConfig, *,
+                 speed: float = 0.3, lookahead: float = 0.15, goal_tolerance: float = 0.08,
+                 turn_in_place: float = math.radians(60)) -> None:
+        self.path = [tuple(map(float, p)) for p in path]
+        self.robot = robot
+        self.speed = speed
+        self.lookahead = lookahead
+        self.goal_tolerance = goal_tolerance
+        self.turn_in_place = turn_in_place
+        self.segment = 0
+        self.done = len(self.path) < 2
+
+    def _target(self, x: float, y: float) -> tuple[float, float]:
+        """Advance the segment index past reached corners; the lookahead point on the path."""
+        p = self.path
+        while self.segment < len(p) - 2:
+            (ax, ay), (bx, by) = p[self.segment], p[self.segment + 1]
+            if math.hypot(bx - x, by - y) < self.lookahead:
+                self.segment += 1
+                continue
+            sx, sy = bx - ax, by - ay
+            if ((x - ax) * sx + (y - ay) * sy) / max(sx * sx + sy * sy, 1e-12) >= 1.0:
+                self.segment += 1
+                continue
+            break
+        (ax, ay), (bx, by) = p[self.segment], p[self.segment + 1]
+        sx, sy = bx - ax, by - ay
+        ll = max(math.hypot(sx, sy), 1e-12)
+        t = min(max(((x - ax) * sx + (y - ay) * sy) / (ll * ll), 0.0), 1.0)
+        along = min(ll, t * ll + self.lookahead)
+        return ax + sx / ll * along, ay + sy / ll * along
+
+    def command(self, pose: Pose2D, ir: Sequence[IrReading] | None, t: float) -> WheelCommand:
+        """Steer towards the lookahead point at cruise speed; stop at the last waypoint."""
+        if self.done:
+            return WheelCommand(0.0, 0.0)
+        x, y, yaw = pose
+        gx, gy = self.path[-1]
+        if self.segment >= len(self.path) - 2 and math.hypot(gx - x, gy - y) < self.goal_tolerance:
+            self.done = True
+            return WheelCommand(0.0, 0.0)
+        tx, ty = self._target(x, y)
+        alpha = wrap_angle(math.atan2(ty - y, tx - x) - yaw)
+        max_w = 2 * self.robot.max_wheel_speed / self.robot.wheel_base
+        if abs(alpha) > self.turn_in_place:
+            return _wheels(0.0, math.copysign(0.5 * max_w, alpha), self.robot)
+        dist = max(math.hypot(tx - x, ty - y), 1e-6)
+        v = self.speed * max(0.2, math.cos(alpha))
+        if self.segment >= len(self.path) - 2:
+            v = min(v, max(0.05, math.hypot(gx - x, gy - y)))
+        w = v * 2 * math.sin(alpha) / dist
+        return _wheels(v, w, self.robot)
+
+
+class ReactiveExplorer:
+    """Braitenberg-style wandering from the four front IR values only (no pose, no map).
+
+    Drives forward, veers away from the side with the larger IR values, and when the front
+    is blocked turns on the spot for a random while towards the freer side; a slow random
+    drift of the heading keeps it from circling one loop forever. Stops at `time_limit`.
+    """
+
+    def __init__(self, robot: RobotConfig, rng: np.random.Generator, *, speed: float = 0.25,
+                 time_limit: float = math.inf, blocked_value: float = 0.5) -> None:
+        self.robot = robot
+        self.rng = rng
+        self.speed = speed
+        self.time_limit = time_limit
+        self.blocked_value = blocked_value
+        self.done = False
+        self._turn_until = -1.0
+        self._turn_sign = 1.0
+        self._bias = 0.0
+        self._next_bias = 0.0
+
+    def command(self, pose: Pose2D, ir: Sequence[IrReading] | None, t: float) -> WheelCommand:
+        """Wheel speeds from the latest IR reading (pose is ignored)."""
+        if t >= self.time_limit:
+            self.done = True
+            return WheelCommand(0.0, 0.0)
+        max_w = 2 * self.robot.max_wheel_speed / self.robot.wheel_base
+        if t >= self._next_bias:
+            self._bias = float(self.rng.uniform(-0.6, 0.6))
+            self._next_bias = t + float(self.rng.uniform(1.0, 4.0))
+        if t < self._turn_until:
+            return _wheels(0.0, self._turn_sign * 0.4 * max_w, self.robot)
+        if not ir:
+            return _wheels(self.speed, self._bias, self.robot)
+        left = [r.value for r in ir if r.angle > 0]
+        right = [r.value for r in ir if r.angle <= 0]
+        front = [r.value for r in ir if abs(r.angle) < math.radians(30)]
+        lv = max(left, default=0.0)
+        rv = max(right, default=0.0)
+        if max(front, default=0.0) > self.blocked_value:
+            self._turn_sign = -1.0 if lv > rv else 1.0
+            if abs(lv - rv) < 0.05:
+                self._turn_sign = 1.0 if self.rng.random() < 0.5 else -1.0
+            self._turn_until = t + float(self.rng.uniform(0.4, 1.2))
+            return _wheels(0.0, self._turn_sign * 0.4 * max_w, self.robot)
+        v = self.speed * (1.0 - 0.6 * max(lv, rv))
+        w = 3.0 * (rv - lv) + self._bias
+        return _wheels(v, w, self.robot)
+
+
+class RandomWheels:
+    """Random wheel speeds, redrawn every `hold` seconds (stress tests of the collision check)."""
+
+    def __init__(self, robot: RobotConfig, rng: np.random.Generator, *, hold: float = 0.5) -> None:
+        self.robot = robot
+        self.rng = rng
+        self.hold = hold
+        self.done = False
+        self._next = 0.0
+        self._cmd = WheelCommand(0.0, 0.0)
+
+    def command(self, pose: Pose2D, ir: Sequence[IrReading] | None, t: float) -> WheelCommand:
+        """The current random command; a new one every `hold` seconds."""
+        if t >= self._next:
+            lim = self.robot.max_wheel_speed
+            a, b = self.rng.uniform(-0.3 * lim, lim, 2)
+            self._cmd = WheelCommand(float(a), float(b))
+            self._next = t + self.hold
+        return self._cmd

@@ -1,0 +1,336 @@
+"""Ground truth of a world, for evaluation and for planning the scripted path only.
+
+Obstacles are the exact floor footprints of walls and rubble (oriented rectangles) and the
+victims (circles). From them: an occupancy grid at a few centimetres, exact clearances,
+a segment-crosses-obstacle test, and true shortest path lengths over free space inflated
+by the robot radius (8-connected Dijkstra on the grid, then line-of-sight shortening).
+Nothing here is ever given to the mapper.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Final
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from sim_bridge.world import Vec2, Victim, WorldSpec
+
+#: Clearances further than this from every obstacle are stored as this value (metres).
+CLEARANCE_CAP: Final = 1.0
+#: An end point inside an inflated obstacle is moved to the nearest free cell within this.
+MAX_SNAP: Final = 0.5
+
+
+class GroundTruth:
+    """Exact obstacle geometry plus a cached occupancy/clearance grid of one world."""
+
+    def __init__(self, world: WorldSpec, *, resolution: float = 0.02) -> None:
+        self.world = world
+        self.resolution = float(resolution)
+        self.entrance = world.entrance
+        self.victims: tuple[Victim, ...] = world.victims
+        boxes = [('wall', k, b) for k, b in enumerate(world.walls)]
+        boxes += [('rubble', k, b) for k, b in enumerate(world.rubble)]
+        self.rect_names = [f'{kind} {k}' for kind, k, _ in boxes]
+        rects = []
+        for _, _, b in boxes:
+            hx, hy = b.footprint_half_extents()
+            rects.append((b.center[0], b.center[1], hx, hy, b.yaw))
+        #: (N, 5) rectangles: cx, cy, half x, half y, yaw (floor footprints of walls, rubble).
+        self.rects = np.array(rects, dtype=float).reshape(-1, 5)
+        #: (M, 3) circles: x, y, radius (victims).
+        self.circles = np.array([(v.x, v.y, v.radius) for v in world.victims],
+                                dtype=float).reshape(-1, 3)
+        xmin, ymin, xmax, ymax = world.bounds
+        self.origin: Vec2 = (xmin, ymin)
+        self.shape = (math.ceil((ymax - ymin) / resolution),
+                      math.ceil((xmax - xmin) / resolution))
+        self._xs = xmin + (np.arange(self.shape[1]) + 0.5) * resolution
+        self._ys = ymin + (np.arange(self.shape[0]) + 0.5) * resolution
+        #: Clearance (m, capped at CLEARANCE_CAP) of every cell centre; <= 0 inside obstacles.
+        self.clearance_grid = self._rasterise()
+        #: Occupancy grid, indexed [iy, ix]: True where a wall, rubble or victim is.
+        self.occupancy = self.clearance_grid <= 0.0
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray, object, np.ndarray]] = {}
+
+    # ------------------------------------------------------------------ geometry
+
+    def _rect_sdf(self, px: np.ndarray, py: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Signed distance of points to one rectangle r = (cx, cy, hx, hy, yaw)."""
+        c, s = math.cos(r[4]), math.sin(r[4])
+        dx, dy = px - r[0], py - r[1]
+        qx = np.abs(c * dx + s * dy) - r[2]
+        qy = np.abs(-s * dx + c * dy) - r[3]
+        outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
+        return outside + np.minimum(np.maximum(qx, qy), 0.0)
+
+    def _rasterise(self) -> np.ndarray:
+        """Clearance of every grid cell, computed exactly near each obstacle."""
+        grid = np.full(self.shape, CLEARANCE_CAP)
+        res, (x0, y0) = self.resolution, self.origin
+        shapes = [(r, math.hypot(r[2], r[3])) for r in self.rects]
+        shapes += [(c, c[2]) for c in self.circles]
+        for sh, reach in shapes:
+            ext = reach + CLEARANCE_CAP
+            i0 = max(0, int((sh[0] - ext - x0) / res))
+            i1 = min(self.shape[1], int((sh[0] + ext - x0) / res) + 2)
+            j0 = max(0, int((sh[1] - ext - y0) / res))
+            j1 = min(self.shape[0], int((sh[1] + ext - y0) / res) + 2)
+            if i0 >= i1 or j0 >= j1:
+                continue
+            px, py = np.meshgrid(self._xs[i0:i1], self._ys[j0:j1])
+            if len(sh) == 5:
+                d = self._rect_sdf(px, py, sh)
+            else:
+                d = np.hypot(px - sh[0], py - sh[1]) - sh[2]
+            np.minimum(grid[j0:j1, i0:i1], d, out=grid[j0:j1, i0:i1])
+        return grid
+
+    def _distances(self, x: float, y: float, victims: bool) -> tuple[np.ndarray, list[str]]:
+        r = self.rects
+        c, s = np.cos(r[:, 4]), np.sin(r[:, 4])
+        dx, dy = x - r[:, 0], y - r[:, 1]
+        qx = np.abs(c * dx + s * dy) - r[:, 2]
+        qy = np.abs(-s * dx + c * dy) - r[:, 3]
+        d = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(
+            np.maximum(qx, qy), 0.0)
+        names = list(self.rect_names)
+        if victims and len(self.circles):
+            cc = self.circles
+            d = np.concatenate([d, np.hypot(x - cc[:, 0], y - cc[:, 1]) - cc[:, 2]])
+            names += [f'victim {k}' for k in range(len(cc))]
+        return d, names
+
+    def obstacle_clearance(self, x: float, y: float, *, victims: bool = True) -> float:
+        """Exact distance (m) from a point to the nearest obstacle; negative inside one."""
+        d, _ = self._distances(x, y, victims)
+        return float(d.min()) if d.size else math.inf
+
+    def clearance(self, x: float, y: float) -> float:
+        """Exact distance from a point to the nearest wall, rubble or victim."""
+        return self.obstacle_clearance(x, y, victims=True)
+
+    def nearest_obstacle(self, x: float, y: float, *, victims: bool = True) -> tuple[str, float]:
+        """Name ('wall 3', 'rubble 0', 'victim 2') and signed distance of the nearest obstacle."""
+        d, names = self._distances(x, y, victims)
+        if not d.size:
+            return 'nothing', math.inf
+        k = int(np.argmin(d))
+        return names[k], float(d[k])
+
+    def is_free(self, x: float, y: float, *, inflate: float = 0.0) -> bool:
+        """True when a disc of radius `inflate` at (x, y) touches no obstacle and is in bounds."""
+        xmin, ymin, xmax, ymax = self.world.bounds
+        if not (xmin <= x <= xmax and ymin <= y <= ymax):
+            return False
+        return self.clearance(x, y) > inflate
+
+    def _segment_distances(self, a: Vec2, b: Vec2, victims: bool) -> np.ndarray:
+        """Exact distances from segment ab to every rectangle (then circle); 0 if crossing."""
+        ax, ay = float(a[0]), float(a[1])
+        bx, by = float(b[0]), float(b[1])
+        out = []
+        if len(self.rects):
+            r = self.rects
+            c, s = np.cos(r[:, 4]), np.sin(r[:, 4])
+            dax, day, dbx, dby = ax - r[:, 0], ay - r[:, 1], bx - r[:, 0], by - r[:, 1]
+            lax, lay = c * dax + s * day, -s * dax + c * day
+            lbx, lby = c * dbx + s * dby, -s * dbx + c * dby
+            hx, hy = r[:, 2], r[:, 3]
+            # Liang-Barsky clip of the segment against each box: crossing -> distance 0.
+            t0, t1 = np.zeros(len(r)), np.ones(len(r))
+            ok = np.ones(len(r), dtype=bool)
+            for p0, d, h in ((lax, lbx - lax, hx), (lay, lby - lay, hy)):
+                small = np.abs(d) < 1e-12
+                ok &= ~small | (np.abs(p0) <= h)
+                with np.errstate(divide='ignore', invalid='ignore'):
+                    ta, tb = (-h - p0) / d, (h - p0) / d
+                lo, hi = np.minimum(ta, tb), np.maximum(ta, tb)
+                t0 = np.where(small, t0, np.maximum(t0, lo))
+                t1 = np.where(small, t1, np.minimum(t1, hi))
+            crossing = ok & (t0 <= t1)
+
+            def point_box(px: np.ndarray, py: np.ndarray) -> np.ndarray:
+                return np.hypot(np.maximum(np.abs(px) - hx, 0), np.maximum(np.abs(py) - hy, 0))
+
+            dist = np.minimum(point_box(lax, lay), point_box(lbx, lby))
+            ex, ey = lbx - lax, lby - lay
+            ll = np.maximum(ex * ex + ey * ey, 1e-18)
+            for sx, sy in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+                cx, cy = sx * hx, sy * hy
+                t = np.clip(((cx - lax) * ex + (cy - lay) * ey) / ll, 0, 1)
+                dist = np.minimum(dist, np.hypot(lax + t * ex - cx, lay + t * ey - cy))
+            out.append(np.where(crossing, 0.0, dist))
+        if victims and len(self.circles):
+            cc = self.circles
+            ex, ey = bx - ax, by - ay
+            ll = max(ex * ex + ey * ey, 1e-18)
+            t = np.clip(((cc[:, 0] - ax) * ex + (cc[:, 1] - ay) * ey) / ll, 0, 1)
+            d = np.hypot(ax + t * ex - cc[:, 0], ay + t * ey - cc[:, 1]) - cc[:, 2]
+            out.append(np.maximum(d, 0.0))
+        return np.concatenate(out) if out else np.zeros(0)
+
+    def segment_obstacle(self, a: Vec2, b: Vec2, *, inflate: float = 0.0,
+                         victims: bool = False) -> str | None:
+        """Name of the first obstacle within `inflate` of segment ab, or None."""
+        d = self._segment_distances(a, b, victims)
+        hits = np.nonzero(d <= inflate)[0]
+        if not hits.size:
+            return None
+        k = int(hits[np.argmin(d[hits])])
+        names = self.rect_names + [f'victim {i}' for i in range(len(self.circles))]
+        return names[k]
+
+    def segment_crosses_obstacle(self, a: Vec2, b: Vec2, *, inflate: float = 0.0,
+                                 victims: bool = False) -> bool:
+        """True when segment ab passes through (or within `inflate` of) a wall or rubble.
+
+        Victims count only with `victims=True`: an edge may end at a victim's position.
+        """
+        return self.segment_obstacle(a, b, inflate=inflate, victims=victims) is not None
+
+    # ------------------------------------------------------------------ grid search
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int]:
+        """Grid index (iy, ix) of a point (clipped to the grid)."""
+        ix = int(np.clip((x - self.origin[0]) / self.resolution, 0, self.shape[1] - 1))
+        iy = int(np.clip((y - self.origin[1]) / self.resolution, 0, self.shape[0] - 1))
+        return iy, ix
+
+    def cell_center(self, iy: int, ix: int) -> Vec2:
+        """Map coordinates of a grid cell's centre."""
+        return float(self._xs[ix]), float(self._ys[iy])
+
+    def _prepared(self, inflate: float) -> tuple[np.ndarray, np.ndarray, object, np.ndarray]:
+        """Free mask, cell->node index, sparse graph and nearest-free-cell indices (cached)."""
+        key = round(float(inflate), 6)
+        if key not in self._cache:
+            free = self.clearance_grid > inflate
+            idx = np.full(self.shape, -1, dtype=np.int64)
+            idx[free] = np.arange(int(free.sum()))
+            h, w = self.shape
+            rows, cols, wts = [], [], []
+            res = self.resolution
+            for dy, dx, cost in ((0, 1, res), (1, 0, res), (1, 1, res * math.sqrt(2)),
+                                 (1, -1, res * math.sqrt(2))):
+                src = idx[0:h - dy, max(0, -dx):w - max(0, dx)]
+                dst = idx[dy:h, max(0, dx):w - max(0, -dx)]
+                ok = (src >= 0) & (dst >= 0)
+                rows.append(src[ok])
+                cols.append(dst[ok])
+                wts.append(np.full(int(ok.sum()), cost))
+            n = int(free.sum())
+            graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
+                               shape=(n, n)).tocsr()
+            _, nearest = ndimage.distance_transform_edt(~free, return_indices=True)
+            self._cache[key] = (free, idx, graph, nearest)
+        return self._cache[key]
+
+    def _snap(self, p: Vec2, inflate: float) -> tuple[int, int, float] | None:
+        """Grid cell of p, or of the nearest free cell within MAX_SNAP; with the snap distance."""
+        free, _, _, nearest = self._prepared(inflate)
+        iy, ix = self.cell_of(*p)
+        if not free[iy, ix]:
+            iy, ix = int(nearest[0][iy, ix]), int(nearest[1][iy, ix])
+            if not free[iy, ix]:
+                return None
+        cx, cy = self.cell_center(iy, ix)
+        d = math.hypot(p[0] - cx, p[1] - cy)
+        if d > MAX_SNAP:
+            return None
+        return iy, ix, d
+
+    def reachable_mask(self, start: Vec2, *, inflate: float | None = None) -> np.ndarray:
+        """Grid cells a robot of radius `inflate` (default: the world's) reaches from start."""
+        inflate = self.world.robot_radius if inflate is None else inflate
+        free, _, _, _ = self._prepared(inflate)
+        s = self._snap(start, inflate)
+        if s is None:
+            return np.zeros(self.shape, dtype=bool)
+        labels, _ = ndimage.label(free, structure=np.ones((3, 3), dtype=bool))
+        return labels == labels[s[0], s[1]]
+
+    def region_reachable(self, mask: np.ndarray, x0: float, y0: float, x1: float,
+                         y1: float) -> bool:
+        """True when any cell of the axis-aligned box [x0, x1] x [y0, y1] is set in mask."""
+        j0, i0 = self.cell_of(x0, y0)
+        j1, i1 = self.cell_of(x1, y1)
+        return bool(mask[j0:j1 + 1, i0:i1 + 1].any())
+
+    def victim_reachable(self, mask: np.ndarray, victim: Victim, clearance: float,
+                         reach: float = 0.25) -> bool:
+        """True when a reachable cell lies within `reach` of the victim's surface + clearance."""
+        r = victim.radius + clearance + reach
+        j0, i0 = self.cell_of(victim.x - r, victim.y - r)
+        j1, i1 = self.cell_of(victim.x + r, victim.y + r)
+        sub = mask[j0:j1 + 1, i0:i1 + 1]
+        px, py = np.meshgrid(self._xs[i0:i1 + 1], self._ys[j0:j1 + 1])
+        near = np.hypot(px - victim.x, py - victim.y) <= r
+        return bool((sub & near).any())
+
+    def shortest_path(self, a: Vec2, b: Vec2, *, inflate: float | None = None) -> list[Vec2]:
+        """Grid shortest path from a to b (cell centres, ends replaced by a and b); [] if none."""
+        inflate = self.world.robot_radius if inflate is None else inflate
+        _, idx, graph, _ = self._prepared(inflate)
+        sa, sb = self._snap(a, inflate), self._snap(b, inflate)
+        if sa is None or sb is None:
+            return []
+        na, nb = int(idx[sa[0], sa[1]]), int(idx[sb[0], sb[1]])
+        dist, pred = dijkstra(graph, directed=False, indices=na, return_predecessors=True)
+        if not math.isfinite(dist[nb]):
+            return []
+        cells = np.argwhere(idx >= 0)  # node k -> (iy, ix), in index order
+        chain = [nb]
+        while chain[-1] != na:
+            chain.append(int(pred[chain[-1]]))
+        pts = [self.cell_center(int(cells[k][0]), int(cells[k][1])) for k in reversed(chain)]
+        return [tuple(map(float, a)), *pts[1:-1], tuple(map(float, b))]  # type: ignore[list-item]
+
+    def segment_clear_on_grid(self, a: Vec2, b: Vec2, inflate: float) -> bool:
+        """Fast conservative test: True only if segment ab surely keeps `inflate` clearance.
+
+        Samples every half cell and looks up the clearance grid with one cell of margin
+        (covering both the lookup and the sampling error), so True is never wrong.
+        """
+        n = max(2, int(math.dist(a, b) / (self.resolution / 2)) + 2)
+        t = np.linspace(0.0, 1.0, n)
+        xs = a[0] + t * (b[0] - a[0])
+        ys = a[1] + t * (b[1] - a[1])
+        ix = ((xs - self.origin[0]) / self.resolution).astype(int)
+        iy = ((ys - self.origin[1]) / self.resolution).astype(int)
+        if ix.min() < 0 or iy.min() < 0 or ix.max() >= self.shape[1] or iy.max() >= self.shape[0]:
+            return False
+        return bool((self.clearance_grid[iy, ix] > inflate + self.resolution).all())
+
+    def simplify_path(self, path: list[Vec2], *, inflate: float | None = None) -> list[Vec2]:
+        """Drop points while the straight segment surely keeps `inflate` clearance."""
+        inflate = self.world.robot_radius if inflate is None else inflate
+        if len(path) <= 2:
+            return list(path)
+        out = [path[0]]
+        i = 0
+        while i < len(path) - 1:
+            j = i + 1
+            while j + 1 < len(path) and self.segment_clear_on_grid(path[i], path[j + 1], inflate):
+                j += 1
+            out.append(path[j])
+            i = j
+        return out
+
+    def shortest_path_length(self, a: Vec2, b: Vec2, *, inflate: float | None = None) -> float:
+        """True shortest route length (m) from a to b for a robot of radius `inflate`; inf if none.
+
+        The 8-connected grid path is shortened by line of sight, so the value is close to the
+        Euclidean-optimal route (within a grid cell or two), not the grid's zig-zag length.
+        """
+        inflate = self.world.robot_radius if inflate is None else inflate
+        path = self.shortest_path(a, b, inflate=inflate)
+        if not path:
+            return math.inf
+        path = self.simplify_path(path, inflate=inflate - self.resolution)
+        return float(sum(math.dist(p, q) for p, q in itertools.pairwise(path)))

@@ -1,0 +1,183 @@
+"""The PyBullet side of a world: one DIRECT client per instance, the static bodies, the
+robot's collision body, ray casts and TinyRenderer images.
+
+Every call passes this instance's `physicsClientId`, so several worlds live in one
+process without interfering. The robot is kinematic: nothing ever calls stepSimulation;
+collisions are queried with getClosestPoints on demand.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from types import TracebackType
+from typing import Any, Final
+
+import numpy as np
+import pybullet as pb
+
+from sim_bridge.errors import SimError
+from sim_bridge.world import Box, WorldSpec
+
+# Indices into PyBullet's result tuples.
+RAY_OBJECT_UID: Final = 0
+RAY_HIT_FRACTION: Final = 2
+CONTACT_BODY_B: Final = 2
+CONTACT_DISTANCE: Final = 8
+IMAGE_RGB: Final = 2
+IMAGE_DEPTH: Final = 3
+
+# Colours (RGBA): victims light grey (the paper); everything else clearly not grey.
+VICTIM_RGBA: Final = (0.8, 0.8, 0.8, 1.0)
+WALL_RGBA: Final = (0.62, 0.32, 0.18, 1.0)
+RUBBLE_RGBA: Final = (0.55, 0.45, 0.12, 1.0)
+FLOOR_RGBA: Final = (0.30, 0.42, 0.22, 1.0)
+
+#: PyBullet's limit on the shapes of one compound (MAX_COMPOUND_COLLISION_SHAPES).
+MAX_COMPOUND_SHAPES: Final = 16
+#: The robot's collision body is taller than every obstacle, so a 3-D contact query is the
+#: same as the 2-D footprint test that the ground truth uses.
+ROBOT_COLLISION_HEIGHT: Final = 2.0
+
+
+def _quat(b: Box) -> list[float]:
+    return list(pb.getQuaternionFromEuler([b.tilt, 0.0, b.yaw]))
+
+
+class PhysicsWorld:
+    """Static world bodies plus a cylindrical robot collision body in a private DIRECT client."""
+
+    def __init__(self, world: WorldSpec, *, robot_radius: float | None = None) -> None:
+        self.world = world
+        self.client = pb.connect(pb.DIRECT)
+        if self.client < 0:
+            raise SimError('could not connect a PyBullet DIRECT client')
+        try:
+            self._build(robot_radius if robot_radius is not None else world.robot_radius)
+        except Exception:
+            self.close()
+            raise
+
+    def _compound(self, shapes: list[dict[str, Any]], rgba: tuple[float, ...]) -> list[int]:
+        """Static multibodies of up to MAX_COMPOUND_SHAPES shapes each (fewer bodies: cheaper
+        queries and renders). Each shape: type, position, orientation and its sizes."""
+        cid = self.client
+        bodies = []
+        for k in range(0, len(shapes), MAX_COMPOUND_SHAPES):
+            chunk = shapes[k:k + MAX_COMPOUND_SHAPES]
+            n = len(chunk)
+            kw: dict[str, Any] = {
+                'shapeTypes': [c['type'] for c in chunk],
+                'halfExtents': [c.get('half_extents', [0.0, 0.0, 0.0]) for c in chunk],
+                'radii': [c.get('radius', 0.0) for c in chunk],
+            }
+            lengths = [c.get('length', 0.0) for c in chunk]
+            pos = [c['position'] for c in chunk]
+            orn = [c.get('orientation', [0.0, 0.0, 0.0, 1.0]) for c in chunk]
+            col = pb.createCollisionShapeArray(
+                **kw, lengths=lengths, collisionFramePositions=pos,
+                collisionFrameOrientations=orn, physicsClientId=cid)
+            vis = pb.createVisualShapeArray(
+                **kw, lengths=lengths, visualFramePositions=pos, visualFrameOrientations=orn,
+                physicsClientId=cid)
+            if col < 0 or vis < 0:
+                raise SimError(f'PyBullet refused a compound of {n} shapes')
+            body = pb.createMultiBody(0, col, vis, [0, 0, 0], physicsClientId=cid)
+            pb.changeVisualShape(body, -1, rgbaColor=list(rgba), physicsClientId=cid)
+            bodies.append(body)
+        return bodies
+
+    def _build(self, robot_radius: float) -> None:
+        cid = self.client
+        xmin, ymin, xmax, ymax = self.world.bounds
+        floor = pb.createVisualShape(
+            pb.GEOM_BOX, halfExtents=[(xmax - xmin) / 2 + 2, (ymax - ymin) / 2 + 2, 0.01],
+            rgbaColor=list(FLOOR_RGBA), physicsClientId=cid)
+        pb.createMultiBody(0, -1, floor, [(xmin + xmax) / 2, (ymin + ymax) / 2, -0.01],
+                           physicsClientId=cid)
+        self.obstacle_bodies: list[int] = []
+        self.body_kind: dict[int, str] = {}
+
+        def boxes(bs: tuple[Box, ...]) -> list[dict[str, Any]]:
+            return [{'type': pb.GEOM_BOX, 'half_extents': list(b.half_extents),
+                     'position': list(b.center), 'orientation': _quat(b)} for b in bs]
+
+        victims = [{'type': pb.GEOM_CYLINDER, 'radius': v.radius, 'length': v.height,
+                    'position': [v.x, v.y, v.height / 2]} for v in self.world.victims]
+        for kind, shapes, rgba in (('wall', boxes(self.world.walls), WALL_RGBA),
+                                   ('rubble', boxes(self.world.rubble), RUBBLE_RGBA),
+                                   ('victim', victims, VICTIM_RGBA)):
+            for body in self._compound(shapes, rgba):
+                self.obstacle_bodies.append(body)
+                self.body_kind[body] = kind
+        col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=robot_radius,
+                                      height=ROBOT_COLLISION_HEIGHT, physicsClientId=cid)
+        # No visual shape: the camera sits in front of the body and must not see it.
+        self.robot = pb.createMultiBody(0, col, -1, [0, 0, ROBOT_COLLISION_HEIGHT / 2],
+                                        physicsClientId=cid)
+        self.robot_radius = robot_radius
+
+    # ------------------------------------------------------------------ queries
+
+    def robot_clearance(self, x: float, y: float, *, horizon: float = 0.5) -> float:
+        """Distance (m) from the robot's body at (x, y) to the nearest obstacle, capped at
+        `horizon`; negative when penetrating. One getClosestPoints query per body."""
+        cid = self.client
+        pb.resetBasePositionAndOrientation(self.robot, [x, y, ROBOT_COLLISION_HEIGHT / 2],
+                                           [0, 0, 0, 1], physicsClientId=cid)
+        best = horizon
+        for body in self.obstacle_bodies:
+            for p in pb.getClosestPoints(self.robot, body, horizon, physicsClientId=cid):
+                if p[CONTACT_DISTANCE] < best:
+                    best = p[CONTACT_DISTANCE]
+        return best
+
+    def robot_collides(self, x: float, y: float, *, margin: float = 0.0) -> bool:
+        """True when the robot at (x, y) would come closer than `margin` to any obstacle."""
+        return self.robot_clearance(x, y, horizon=margin) < margin
+
+    def cast_rays(self, starts: list[list[float]],
+                  ends: list[list[float]]) -> list[tuple[int, float]]:
+        """(hit body id or -1, hit fraction) of each ray; rays start inside the robot body,
+        which Bullet does not report (a ray starting inside a convex shape misses it)."""
+        res = pb.rayTestBatch(starts, ends, physicsClientId=self.client)
+        return [(r[RAY_OBJECT_UID], r[RAY_HIT_FRACTION]) for r in res]
+
+    def render(self, eye: list[float], target: list[float], *, width: int, height: int,
+               vfov_deg: float, near: float, far: float) -> tuple[np.ndarray, np.ndarray]:
+        """RGB (h, w, 3) uint8 and linear depth (h, w) metres from a TinyRenderer image."""
+        cid = self.client
+        view = pb.computeViewMatrix(eye, target, [0, 0, 1], physicsClientId=cid)
+        proj = pb.computeProjectionMatrixFOV(vfov_deg, width / height, near, far,
+                                             physicsClientId=cid)
+        img = pb.getCameraImage(width, height, view, proj, shadow=0,
+                                renderer=pb.ER_TINY_RENDERER,
+                                flags=pb.ER_NO_SEGMENTATION_MASK, physicsClientId=cid)
+        rgb = np.asarray(img[IMAGE_RGB], dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
+        d = np.asarray(img[IMAGE_DEPTH], dtype=np.float64).reshape(height, width)
+        depth = far * near / (far - (far - near) * d)
+        return rgb, depth
+
+    # ------------------------------------------------------------------ lifetime
+
+    def close(self) -> None:
+        """Disconnect this client (idempotent)."""
+        if getattr(self, 'client', -1) >= 0:
+            with contextlib.suppress(pb.error):
+                pb.disconnect(physicsClientId=self.client)
+            self.client = -1
+
+    def __enter__(self) -> PhysicsWorld:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        self.close()
+
+
+def hfov_to_vfov(hfov_deg: float, width: int, height: int) -> float:
+    """Vertical field of view (deg) of a pinhole camera with the given horizontal one."""
+    return math.degrees(2 * math.atan(math.tan(math.radians(hfov_deg) / 2) * height / width))

@@ -1,0 +1,236 @@
+"""The simulation loop: it owns time (fixed step, integer step counter, integer
+nanosecond stamps), samples each sensor on its own period of steps, asks the controller
+for wheel speeds and moves the robot. One `SensorFrame` per step.
+
+All randomness comes from numpy Generators spawned from the seed (one per sensor and one
+for the controller), so the same world, config and seed give the same frames to the bit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field, fields, replace
+from types import TracebackType
+from typing import Any, Final, Literal
+
+import numpy as np
+
+from sim_bridge.controllers import Controller, Idle, PurePursuit, RandomWheels, ReactiveExplorer
+from sim_bridge.errors import SimConfigError
+from sim_bridge.physics import PhysicsWorld
+from sim_bridge.robot import DiffDriveRobot, Pose2D, RobotConfig, WheelCommand
+from sim_bridge.sensors import (
+    Camera,
+    CameraConfig,
+    Detection,
+    Gps,
+    GpsConfig,
+    GpsReading,
+    Imu,
+    ImuConfig,
+    ImuReading,
+    IrArray,
+    IrConfig,
+    IrReading,
+)
+from sim_bridge.world import WorldSpec
+
+ControllerName = Literal['path', 'explore', 'random', 'idle']
+NS_PER_S: Final = 1_000_000_000
+NO_COMMAND: Final = WheelCommand(0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class SimConfig:
+    """Step length (ns), sensor rates (Hz, 0 = off), controller choice and the parts' configs.
+
+    A rate must divide the step rate into a whole number of steps (e.g. 5, 10, 20 Hz with
+    the default 100 Hz step); `controller` is 'path' (pure pursuit through the world's
+    scripted path), 'explore' (IR-only reactive explorer), 'random' or 'idle';
+    `time_limit` (s) ends the explorer's run.
+    """
+
+    dt_ns: int = 10_000_000
+    gps_rate_hz: float = 5.0
+    imu_rate_hz: float = 20.0
+    ir_rate_hz: float = 10.0
+    camera_rate_hz: float = 10.0
+    controller: ControllerName = 'path'
+    speed: float = 0.3
+    time_limit: float = math.inf
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    ir: IrConfig = field(default_factory=IrConfig)
+    gps: GpsConfig = field(default_factory=GpsConfig)
+    imu: ImuConfig = field(default_factory=ImuConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.dt_ns, int) or self.dt_ns <= 0:
+            raise SimConfigError(f'dt_ns must be a positive integer, got {self.dt_ns!r}')
+        for name in ('gps_rate_hz', 'imu_rate_hz', 'ir_rate_hz', 'camera_rate_hz'):
+            self.period_steps(getattr(self, name), name)
+        if self.controller not in ('path', 'explore', 'random', 'idle'):
+            raise SimConfigError(f'unknown controller {self.controller!r}')
+
+    def period_steps(self, rate_hz: float, name: str = 'rate') -> int:
+        """Steps between two samples of a sensor at rate_hz (0 = never)."""
+        if rate_hz == 0:
+            return 0
+        if not (rate_hz > 0 and math.isfinite(rate_hz)):
+            raise SimConfigError(f'{name} must be >= 0, got {rate_hz!r}')
+        exact = NS_PER_S / (rate_hz * self.dt_ns)
+        period = round(exact)
+        if period < 1 or abs(period - exact) > 1e-6 * exact:
+            raise SimConfigError(f'{name} = {rate_hz} Hz is not a whole number of '
+                                 f'{self.dt_ns} ns steps')
+        return period
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> SimConfig:
+        """Build from nested plain mappings (e.g. CLI or YAML): {'gps': {'model': ...}, ...}."""
+        parts = {'robot': RobotConfig, 'ir': IrConfig, 'gps': GpsConfig, 'imu': ImuConfig,
+                 'camera': CameraConfig}
+        known = {f.name for f in fields(cls)}
+        kw: dict[str, Any] = {}
+        for key, val in values.items():
+            if key not in known:
+                raise SimConfigError(f'unknown simulation parameter {key!r}')
+            if key in parts and isinstance(val, Mapping):
+                sub = parts[key]
+                sub_known = {f.name for f in fields(sub)}
+                bad = set(val) - sub_known
+                if bad:
+                    raise SimConfigError(f'unknown {key} parameter(s): {sorted(bad)}')
+                if key == 'ir' and 'angles_deg' in val:
+                    val = {**val, 'angles_deg': tuple(val['angles_deg'])}
+                val = sub(**val)
+            kw[key] = val
+        return cls(**kw)
+
+
+@dataclass(frozen=True, slots=True)
+class SensorFrame:
+    """What happened at one step. Sensor fields are None unless that sensor was due.
+
+    `true_pose` is for ground truth only (never for the mapper); `detections` == [] means
+    the camera looked and saw nobody; `command` is the wheel command applied after it.
+    """
+
+    step: int
+    stamp_ns: int
+    true_pose: Pose2D
+    gps: GpsReading | None = None
+    imu: ImuReading | None = None
+    ir: list[IrReading] | None = None
+    detections: list[Detection] | None = None
+    command: WheelCommand = NO_COMMAND
+
+
+class Simulation:
+    """A world, a robot, its sensors and a controller in a private PyBullet client.
+
+    Use as a context manager (or call close()); `step()` returns one frame and advances,
+    `run(duration_s)` yields frames. `controller` overrides the config's choice.
+    """
+
+    def __init__(self, world: WorldSpec, config: SimConfig | None = None, seed: int = 0, *,
+                 controller: Controller | None = None,
+                 start_pose: Pose2D | None = None) -> None:
+        self.world = world
+        self.config = config = config or SimConfig()
+        self.seed = int(seed)
+        c = config
+        self.dt_ns = c.dt_ns
+        self.dt = c.dt_ns / NS_PER_S
+        self.periods = {name: c.period_steps(getattr(c, f'{name}_rate_hz'), f'{name}_rate_hz')
+                        for name in ('gps', 'imu', 'ir', 'camera')}
+        gens = [np.random.Generator(np.random.PCG64(s))
+                for s in np.random.SeedSequence(self.seed).spawn(5)]
+        self._rng_gps, self._rng_imu, self._rng_ir, self._rng_cam, rng_ctl = gens
+        self.physics = PhysicsWorld(world, robot_radius=c.robot.radius)
+        try:
+            self.ir = IrArray(self.physics, c.ir, c.robot.radius)
+            self.gps = Gps(c.gps)
+            self.imu = Imu(c.imu)
+            self.camera = Camera(self.physics, c.camera, c.robot.radius)
+            if start_pose is None:
+                yaw = 0.0
+                if len(world.path) >= 2:
+                    (ax, ay), (bx, by) = world.path[0], world.path[1]
+                    yaw = math.atan2(by - ay, bx - ax)
+                start_pose = Pose2D(world.entrance[0], world.entrance[1], yaw)
+            self.robot = DiffDriveRobot(self.physics, c.robot, start_pose)
+            self.controller = controller or self._make_controller(rng_ctl)
+        except Exception:
+            self.physics.close()
+            raise
+        self.step_count = 0
+        self._last_ir: list[IrReading] | None = None
+
+    def _make_controller(self, rng: np.random.Generator) -> Controller:
+        c = self.config
+        if c.controller == 'path':
+            if len(self.world.path) < 2:
+                raise SimConfigError(f'world {self.world.name!r} has no scripted path; '
+                                     "use controller='explore'")
+            return PurePursuit(self.world.path, c.robot, speed=c.speed)
+        if c.controller == 'explore':
+            return ReactiveExplorer(c.robot, rng, speed=c.speed, time_limit=c.time_limit)
+        if c.controller == 'random':
+            return RandomWheels(c.robot, rng)
+        return Idle()
+
+    @property
+    def stamp_ns(self) -> int:
+        """Sim time of the next frame, in integer nanoseconds."""
+        return self.step_count * self.dt_ns
+
+    @property
+    def done(self) -> bool:
+        """True once the controller has finished (path end reached, time limit)."""
+        return bool(self.controller.done)
+
+    def _due(self, name: str) -> bool:
+        p = self.periods[name]
+        return p > 0 and self.step_count % p == 0
+
+    def step(self) -> SensorFrame:
+        """Sample the due sensors at the current pose, apply the controller, advance one step."""
+        k = self.step_count
+        pose = self.robot.pose
+        gps = self.gps.read(pose, self._rng_gps) if self._due('gps') else None
+        imu = self.imu.read(pose, self.robot.angular, self._rng_imu) if self._due('imu') else None
+        ir = None
+        if self._due('ir'):
+            ir = self.ir.read(pose, self._rng_ir)
+            self._last_ir = ir
+        det = self.camera.detect(pose, self._rng_cam) if self._due('camera') else None
+        cmd = self.controller.command(pose, self._last_ir, k * self.dt)
+        self.robot.step(cmd, self.dt)
+        self.step_count = k + 1
+        return SensorFrame(k, k * self.dt_ns, pose, gps, imu, ir, det, cmd)
+
+    def run(self, duration_s: float, *, stop_when_done: bool = False) -> Iterator[SensorFrame]:
+        """Yield the frames of the next `duration_s` seconds of sim time (whole steps)."""
+        n = round(duration_s * NS_PER_S / self.dt_ns)
+        for _ in range(n):
+            if stop_when_done and self.done:
+                return
+            yield self.step()
+
+    def close(self) -> None:
+        """Release the PyBullet client."""
+        self.physics.close()
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+
+def with_rates(config: SimConfig, **rates_hz: float) -> SimConfig:
+    """A copy of config with some sensor rates changed, e.g. with_rates(c, camera=0)."""
+    return replace(config, **{f'{k}_rate_hz': v for k, v in rates_hz.items()})

@@ -1,0 +1,157 @@
+"""World generator, world files and ground truth of sim_bridge."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+import yaml
+
+from sim_bridge.errors import WorldError
+from sim_bridge.ground_truth import GroundTruth
+from sim_bridge.world import (
+    Box,
+    Victim,
+    WorldSpec,
+    generate_world,
+    load_world,
+    save_world,
+    validate_world,
+    world_from_dict,
+    world_to_dict,
+)
+
+
+def room(**changes: object) -> WorldSpec:
+    """A 4 m x 2 m walled room with a short inner wall at x = 1 and a victim behind it."""
+    t, h = 0.05, 0.2
+    walls = (
+        Box((1.0, -1.0 + t, h), (2.0, t, h)), Box((1.0, 1.0 - t, h), (2.0, t, h)),
+        Box((-1.0 + t, 0.0, h), (t, 1.0, h)), Box((3.0 - t, 0.0, h), (t, 1.0, h)),
+        Box((1.0, 0.0, h), (t, 0.5, h)),
+    )
+    spec = WorldSpec(name='room', bounds=(-1.0, -1.0, 3.0, 1.0), cell_size=1.0,
+                     entrance=(0.0, 0.0), walls=walls, victims=(Victim(1.6, 0.0),))
+    return replace(spec, **changes)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize('seed', [0, 7])
+def test_generated_world_every_cell_reachable(seed: int) -> None:
+    """Every maze cell and victim of a generated world is reachable from the entrance."""
+    spec = generate_world(seed, (6, 5), n_victims=3, with_path=False)
+    assert len(spec.victims) == 3
+    assert spec.rubble, 'some rubble is expected'
+    gt = GroundTruth(spec, resolution=0.02)
+    # Rubble never narrows a passage below the robot's width (plus the generator's margin).
+    reach = gt.reachable_mask(spec.entrance, inflate=spec.robot_radius + 0.07)
+    cs = spec.cell_size
+    for i in range(6):
+        for j in range(5):
+            assert gt.region_reachable(reach, (i - 0.4) * cs, (j - 0.4) * cs,
+                                       (i + 0.4) * cs, (j + 0.4) * cs), (i, j)
+    for v in spec.victims:
+        assert gt.victim_reachable(reach, v, spec.robot_radius)
+        assert math.isfinite(gt.shortest_path_length(spec.entrance, (v.x, v.y)))
+
+
+def test_generator_is_deterministic() -> None:
+    """The same seed gives the same world; another seed another one."""
+    a = generate_world(3, (4, 4), n_victims=2, with_path=False)
+    assert a == generate_world(3, (4, 4), n_victims=2, with_path=False)
+    assert a != generate_world(4, (4, 4), n_victims=2, with_path=False)
+
+
+def test_world_file_round_trip(tmp_path: Path) -> None:
+    """save_world then load_world gives an equal spec, and saving again the same text."""
+    spec = generate_world(5, (4, 4), n_victims=2)
+    p = save_world(spec, tmp_path / 'w.yaml')
+    back = load_world(p)
+    assert back == spec
+    p2 = save_world(back, tmp_path / 'w2.yaml')
+    assert p.read_text() == p2.read_text()
+
+
+def test_paper_world() -> None:
+    """paper.yaml: five victims, a path from the entrance that keeps robot clearance."""
+    spec = load_world('paper')
+    assert len(spec.victims) == 5
+    assert spec.path[0] == spec.entrance == (0.0, 0.0)
+    gt = GroundTruth(spec)
+    for a, b in zip(spec.path, spec.path[1:], strict=False):
+        assert not gt.segment_crosses_obstacle(a, b, inflate=spec.robot_radius, victims=True)
+    # The route passes within camera view of every victim.
+    for v in spec.victims:
+        assert min(math.dist((v.x, v.y), p) for p in spec.path) < 0.6
+
+
+def _write(tmp_path: Path, data: dict) -> Path:
+    p = tmp_path / 'bad.yaml'
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def test_reject_missing_field(tmp_path: Path) -> None:
+    """A world file without victims names the missing field."""
+    d = world_to_dict(room())
+    del d['victims']
+    with pytest.raises(WorldError, match="missing field 'victims'"):
+        load_world(_write(tmp_path, d))
+    d = world_to_dict(room())
+    del d['walls'][2]['half_extents']
+    with pytest.raises(WorldError, match=r"walls\[2\]: missing field 'half_extents'"):
+        world_from_dict(d)
+
+
+def test_reject_entrance_overlap() -> None:
+    """An entrance on top of a wall is rejected, naming the wall."""
+    with pytest.raises(WorldError, match=r'entrance .* overlaps wall 4'):
+        validate_world(room(entrance=(1.05, 0.0)))
+
+
+def test_reject_victim_in_wall() -> None:
+    """A victim inside a wall is rejected."""
+    with pytest.raises(WorldError, match=r'victim 0 at \(1.0, 0.3\) is inside wall 4'):
+        validate_world(room(victims=(Victim(1.0, 0.3),)))
+
+
+def test_reject_unreachable_victim() -> None:
+    """A victim walled off from the entrance is rejected."""
+    spec = room()
+    barrier = Box((2.0, 0.0, 0.2), (0.05, 1.0, 0.2))
+    with pytest.raises(WorldError, match=r'victim 0 at \(2.5, 0.0\) is unreachable'):
+        validate_world(replace(spec, walls=(*spec.walls, barrier), victims=(Victim(2.5, 0.0),)))
+
+
+def test_reject_path_through_wall() -> None:
+    """A scripted path through a wall is rejected."""
+    with pytest.raises(WorldError, match=r'path segment 0 .* wall 4'):
+        validate_world(room(path=((0.0, 0.0), (2.0, 0.0))))
+
+
+def test_reject_bad_number_and_format() -> None:
+    """Non-numbers and foreign files get messages that say so."""
+    d = world_to_dict(room())
+    d['cell_size'] = 'big'
+    with pytest.raises(WorldError, match='cell_size must be a finite number'):
+        world_from_dict(d)
+    with pytest.raises(WorldError, match='not a world file'):
+        world_from_dict({**world_to_dict(room()), 'format': 'other'})
+
+
+def test_ground_truth_geometry() -> None:
+    """Occupancy, clearance, segment test and shortest path on the room."""
+    spec = room()
+    gt = GroundTruth(spec, resolution=0.02)
+    assert gt.occupancy[gt.cell_of(1.0, 0.0)]
+    assert not gt.occupancy[gt.cell_of(0.0, 0.0)]
+    assert gt.clearance(0.0, 0.0) == pytest.approx(0.9)  # left wall face at x = -0.9
+    assert gt.segment_crosses_obstacle((0.0, 0.0), (2.0, 0.0))
+    assert not gt.segment_crosses_obstacle((0.0, 0.7), (2.0, 0.7))
+    assert gt.segment_crosses_obstacle((0.0, 0.58), (2.0, 0.58), inflate=0.1)
+    # Around the inner wall's end, keeping the robot radius (0.1 m) from it: two diagonals
+    # to the inflated corners and the 0.3 m across (rounded corners make it a bit shorter).
+    length = gt.shortest_path_length((0.5, 0.0), (1.5, 0.0))
+    assert length == pytest.approx(2 * math.hypot(0.35, 0.6) + 0.3, abs=0.04)
+    assert gt.shortest_path_length((0.5, 0.0), (0.5, 0.5)) == pytest.approx(0.5, abs=0.03)
