@@ -17,3 +17,7 @@ class MapFileError(CsomError):
 
 class RouteGraphError(CsomError):
     """A Nav2 route-graph GeoJSON file that does not have the expected structure."""
+
+
+class BagError(CsomError):
+    """A rosbag2 recording that cannot be read or written: missing, truncated, corrupt, misused."""

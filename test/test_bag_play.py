@@ -1,0 +1,162 @@
+"""bag_play end to end: the real console script plays a bag written by BagWriter to a test node."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.typesys import Stores, get_typestore
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
+
+from csom_mapper.bag_play import parse_remaps, publisher_qos
+from csom_mapper.bag_writer import BagWriter, make_qos
+from csom_mapper.errors import BagError
+from csom_mapper.ros_env import isolated_ros_env
+
+BAG_PLAY = shutil.which('bag_play', path=str(Path(sys.executable).parent)) or 'bag_play'
+STORE = get_typestore(Stores.ROS2_JAZZY)
+START_NS = 1_700_000_000_000_000_000
+STEP_NS = 10_000_000  # 10 ms between messages in the bag
+
+
+class RosHarness:
+    """A test node in a private context, spun by its own executor until a condition holds."""
+
+    def __init__(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node: Node = rclpy.create_node('bag_play_test', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_until(self, condition: Callable[[], bool], timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not condition():
+            if time.monotonic() > deadline:
+                pytest.fail(f'timed out after {timeout_s} s waiting for {what}')
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def ros() -> Iterator[RosHarness]:
+    harness = RosHarness()
+    yield harness
+    harness.close()
+
+
+def _write_bag(path: Path, n: int, storage: str = 'mcap') -> None:
+    string = STORE.types['std_msgs/msg/String']
+    with BagWriter(path, storage=storage) as bag:
+        bag.add_topic('/chatter', 'std_msgs/msg/String', qos=make_qos(depth=10))
+        bag.add_topic(
+            '/latched', 'std_msgs/msg/String', qos=make_qos(durability='transient_local', depth=1)
+        )
+        bag.write(
+            '/latched', START_NS, STORE.serialize_cdr(string(data='map'), 'std_msgs/msg/String')
+        )
+        for i in range(n):
+            raw = STORE.serialize_cdr(string(data=f'msg {i}'), 'std_msgs/msg/String')
+            bag.write('/chatter', START_NS + i * STEP_NS, raw)
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_play_remapped_with_clock_and_timing(ros: RosHarness, tmp_path: Path, storage: str) -> None:
+    """Every message arrives in order on the remapped topic, /clock follows the bag times."""
+    n = 50
+    bag = tmp_path / 'bag'
+    _write_bag(bag, n, storage)
+    received: list[tuple[float, str]] = []
+    clocks: list[int] = []
+    latched: list[str] = []
+    ros.node.create_subscription(
+        String,
+        '/played',
+        lambda m: received.append((time.monotonic(), m.data)),
+        QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
+    )
+    ros.node.create_subscription(
+        Clock, '/clock', lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec), 100
+    )
+    ros.node.create_subscription(
+        String,
+        '/latched',
+        lambda m: latched.append(m.data),
+        QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+    )
+    proc = subprocess.Popen(
+        [
+            BAG_PLAY,
+            str(bag),
+            '--clock',
+            '--rate',
+            '2',
+            '--remap',
+            '/chatter:=/played',
+            '--wait-for-subscribers',
+            '1',
+        ],
+        env=isolated_ros_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        ros.spin_until(
+            lambda: (len(received) >= n and bool(latched)) or proc.poll() is not None,
+            30,
+            f'{n} played messages',
+        )
+        out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert f'published {n + 1} message(s)' in out
+    assert [data for _, data in received] == [f'msg {i}' for i in range(n)]
+    assert latched == ['map']
+    # 49 steps of 10 ms at rate 2: about 0.245 s; a player that ignores timing takes ~0 s.
+    span = received[-1][0] - received[0][0]
+    assert 0.15 < span < 3.0, span
+    assert clocks and min(clocks) >= START_NS and max(clocks) <= START_NS + (n - 1) * STEP_NS
+
+
+def test_play_missing_bag_fails_cleanly(tmp_path: Path) -> None:
+    """A bag that is not there: a one-line error and exit code 1, no traceback."""
+    proc = subprocess.run(
+        [BAG_PLAY, str(tmp_path / 'nothere')],
+        env=isolated_ros_env(),
+        capture_output=True,
+        text=True,
+        timeout=20,
+    )
+    assert proc.returncode == 1 and 'does not exist' in proc.stderr
+    assert 'Traceback' not in proc.stderr
+
+
+def test_publisher_qos_and_remaps() -> None:
+    """Recorded profiles map to the replay profile; remaps parse to absolute names."""
+    latched = publisher_qos([make_qos(durability='transient_local', depth=1)])
+    assert latched.durability == DurabilityPolicy.TRANSIENT_LOCAL and latched.depth == 1
+    mixed = publisher_qos([make_qos(), make_qos(reliability='best_effort')])
+    assert mixed.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert publisher_qos([]).reliability == ReliabilityPolicy.RELIABLE
+    assert parse_remaps(['chatter:=/a/b']) == {'/chatter': '/a/b'}
+    with pytest.raises(BagError, match='OLD:=NEW'):
+        parse_remaps(['chatter'])
