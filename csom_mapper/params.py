@@ -1,0 +1,194 @@
+"""The CSOM's parameters: one frozen, validated dataclass, with the range of every value.
+
+Defaults are in metres and suit a world of ~1 m wide corridors explored by a ~0.2 m robot
+(the paper's Khepera in a debris maze). The paper gives no values; these are this project's:
+
+- waypoint_insertion_distance 0.5 m: about two robot lengths, half a corridor, so a corridor
+  gets a chain of waypoints and a junction gets one per branch.
+- victim_insertion_distance 1.0 m: two people closer than a metre are one victim node.
+- learning_rate 0.1 (Kohonen's alpha), neighbour_factor 0.5 (h for a node one hop away,
+  h = neighbour_factor ** hops), vicinity_hops 1 and vicinity_radius 1.5 m (a neighbour
+  farther than that from the winner is not moved, however it is linked).
+- victim_confidence_threshold 0.3: weaker detections are counted and ignored.
+- fix_hits 20 and fix_confidence 0.6: a node won 20 times with average confidence >= 0.6 is
+  fixed for good.
+- link_radius 1.2 m (> waypoint_insertion_distance, so consecutive winners on a walk link)
+  and victim_link_radius 3.0 m (about the camera's useful range): the farthest two nodes may
+  be apart and still be linked by one piece of evidence.
+- max_step 0.5 m: consecutive waypoint observations farther apart than this are a GPS jump
+  (a slow robot with fixes at >= 1 Hz and ~0.1 m noise moves well under 0.5 m between two),
+  and the transition adds no evidence: a jump never links, even within link_radius.
+- min_edge_evidence 1: edges with less evidence are kept but not used by the Kohonen vicinity
+  or the graph queries. Not 2, on purpose: a count cannot tell a jump from a walk (a jump
+  there and back is two transitions of one edge), while a corridor walked there and back
+  leaves many edges with one transition each (the way back inserts nodes in the gaps the way
+  out left, as the winner is dragged along). The max_step filter keeps jumps out; raise this
+  for a robot whose position source is noisier than its step.
+- victim_position_mode 'robot' (the paper: a victim is where the robot stood) or
+  'projected' (bearing and range applied to the robot pose); read by the message layer, stored
+  here so a map file records how it was made.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+__all__ = ['VICTIM_POSITION_MODES', 'CsomParams', 'ParamSpec']
+
+VICTIM_POSITION_MODES: tuple[str, ...] = ('robot', 'projected')
+
+
+class ParamSpec(NamedTuple):
+    """What a parameter is and what it may be: enough for a ROS ParameterDescriptor."""
+
+    name: str
+    type: type
+    default: Any
+    low: float | None
+    high: float | None
+    low_open: bool
+    description: str
+    choices: tuple[str, ...] = ()
+
+    def allowed(self) -> str:
+        """The allowed values in words, for error messages."""
+        if self.choices:
+            return 'one of ' + ', '.join(repr(c) for c in self.choices)
+        left = '(' if self.low_open else '['
+        kind = 'an integer' if self.type is int else 'a number'
+        return f'{kind} in {left}{self.low:g}, {self.high:g}]'
+
+
+@dataclass(frozen=True, slots=True)
+class CsomParams:
+    """Every tunable of the constructive SOM; a bad value raises ValueError with its range."""
+
+    waypoint_insertion_distance: float = dataclasses.field(
+        default=0.5, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
+                               'text': 'a waypoint observation farther than this (m) from '
+                                       'every waypoint creates a new waypoint'})
+    victim_insertion_distance: float = dataclasses.field(
+        default=1.0, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
+                               'text': 'a victim observation farther than this (m) from every '
+                                       'victim creates a new victim'})
+    learning_rate: float = dataclasses.field(
+        default=0.1, metadata={'low': 0.0, 'high': 1.0, 'low_open': True,
+                               'text': "Kohonen's alpha: the winner moves this fraction of "
+                                       'the way to the observation'})
+    neighbour_factor: float = dataclasses.field(
+        default=0.5, metadata={'low': 0.0, 'high': 1.0, 'low_open': False,
+                               'text': 'h of a node k hops from the winner is '
+                                       'neighbour_factor ** k'})
+    vicinity_hops: int = dataclasses.field(
+        default=1, metadata={'low': 0, 'high': 10, 'low_open': False,
+                             'text': 'graph hops (over trusted edges) of the Kohonen '
+                                     'vicinity; 0 = winner only'})
+    vicinity_radius: float = dataclasses.field(
+        default=1.5, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
+                               'text': 'a neighbour farther than this (m) from the winner is '
+                                       'not updated'})
+    victim_confidence_threshold: float = dataclasses.field(
+        default=0.3, metadata={'low': 0.0, 'high': 1.0, 'low_open': False,
+                               'text': 'victim observations below this confidence are counted '
+                                       'and ignored'})
+    fix_hits: int = dataclasses.field(
+        default=20, metadata={'low': 1, 'high': 1_000_000_000, 'low_open': False,
+                              'text': 'a node won at least this many times (with fix_confidence) '
+                                      'becomes fixed'})
+    fix_confidence: float = dataclasses.field(
+        default=0.6, metadata={'low': 0.0, 'high': 1.0, 'low_open': False,
+                               'text': 'a node with this average confidence or more (and '
+                                       'fix_hits) becomes fixed'})
+    link_radius: float = dataclasses.field(
+        default=1.2, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
+                               'text': 'consecutive waypoint winners closer than this (m) add '
+                                       'evidence to their edge; must exceed '
+                                       'waypoint_insertion_distance'})
+    victim_link_radius: float = dataclasses.field(
+        default=3.0, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
+                               'text': 'a victim seen from a waypoint closer than this (m) adds '
+                                       'evidence to their edge'})
+    max_step: float = dataclasses.field(
+        default=0.5, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
+                               'text': 'a move between consecutive waypoint observations longer '
+                                       'than this (m) is a GPS jump: it links nothing'})
+    min_edge_evidence: int = dataclasses.field(
+        default=1, metadata={'low': 1, 'high': 1_000_000, 'low_open': False,
+                             'text': 'edges with less evidence are kept but not trusted by the '
+                                     'vicinity and the graph queries'})
+    victim_position_mode: str = dataclasses.field(
+        default='robot', metadata={'choices': VICTIM_POSITION_MODES,
+                                   'text': "'robot': a victim is where the robot stood (the "
+                                           "paper); 'projected': bearing and range applied"})
+
+    def __post_init__(self) -> None:
+        for spec in self.specs():
+            value = getattr(self, spec.name)
+            object.__setattr__(self, spec.name, _checked(spec, value))
+        if not self.link_radius > self.waypoint_insertion_distance:
+            raise ValueError(
+                f'link_radius must exceed waypoint_insertion_distance '
+                f'({self.waypoint_insertion_distance:g}), got {self.link_radius:g}'
+            )
+
+    @classmethod
+    def specs(cls) -> tuple[ParamSpec, ...]:
+        """Name, type, default, range and description of every parameter, in field order."""
+        out = []
+        for f in dataclasses.fields(cls):
+            md = f.metadata
+            ftype = {'float': float, 'int': int, 'str': str}[str(f.type)]
+            out.append(ParamSpec(
+                name=f.name, type=ftype, default=f.default, low=md.get('low'),
+                high=md.get('high'), low_open=bool(md.get('low_open', False)),
+                description=md['text'], choices=tuple(md.get('choices', ())),
+            ))
+        return tuple(out)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain values by name, in field order (the map file's `params`)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> CsomParams:
+        """Build from a mapping; unknown names are an error (a typo must not pass silently)."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise ValueError(
+                f'unknown parameter(s) {", ".join(unknown)} (known: {", ".join(names)})'
+            )
+        return cls(**dict(values))
+
+    def replace(self, **changes: Any) -> CsomParams:
+        """A copy with some values changed, validated like a new one."""
+        return self.from_dict({**self.to_dict(), **changes})
+
+
+def _checked(spec: ParamSpec, value: Any) -> Any:
+    """The value converted to the parameter's type, or ValueError naming it and its range."""
+    bad = ValueError(f'{spec.name} must be {spec.allowed()}, got {value!r}')
+    if spec.type is str:
+        if not isinstance(value, str) or value not in spec.choices:
+            raise bad
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise bad
+    if spec.type is int:
+        if isinstance(value, float) and not value.is_integer():
+            raise bad
+        if isinstance(value, float) and not math.isfinite(value):
+            raise bad
+        value = int(value)
+    else:
+        value = float(value)
+        if not math.isfinite(value):
+            raise bad
+    assert spec.low is not None and spec.high is not None
+    if value > spec.high or value < spec.low or (spec.low_open and value == spec.low):
+        raise bad
+    return value

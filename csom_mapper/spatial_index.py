@@ -1,0 +1,184 @@
+"""Exact nearest-node search that does not slow down as the map grows: a uniform grid per class.
+
+The grid is 2-D (x, y) with square cells of side `cell` (the class's insertion distance);
+distances are full 3-D. That is exact: a lower bound on the x-y distance is a lower bound on
+the 3-D distance. Ground robots keep z nearly constant, so a 3-D grid would only multiply the
+number of empty cells looked at.
+
+- `within(p)`: the nearest node strictly closer than `cell` to p, looking at the 3 x 3 cells
+  around p only (every point closer than one cell side is in them): O(1), the winner search
+  of `observe`.
+- `nearest(p)`: the exact nearest node anywhere, ring by ring outwards; it stops as soon as the
+  best distance found is below the distance to the unsearched rings, and falls back to brute
+  force when the rings would hold more cells than the class has nodes (a sparse or far query).
+
+Both agree exactly with `brute_force_nearest`, ties included (lowest id wins): every
+candidate's squared distance is computed with the same expression, and a ring search only
+stops with a safety margin far above rounding error.
+
+Positions are not copied: the index reads the owner's coordinate lists by node id, and the
+owner calls `move` after changing a node's coordinates.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+
+__all__ = ['GridIndex', 'brute_force_nearest']
+
+# Cell (ix, iy) is the dict key ix * _K + iy. Two cells only collide when |iy| >= _K / 2
+# (y beyond ~1e8 cells); a collision merely adds candidates, it never hides one.
+_K = 1 << 31
+_MARGIN = 1e-9
+
+
+def _d2(xs: Sequence[float], ys: Sequence[float], zs: Sequence[float], i: int,
+        px: float, py: float, pz: float) -> float:
+    dx = xs[i] - px
+    dy = ys[i] - py
+    dz = zs[i] - pz
+    return dx * dx + dy * dy + dz * dz
+
+
+def brute_force_nearest(ids: Iterable[int], xs: Sequence[float], ys: Sequence[float],
+                        zs: Sequence[float], p: Sequence[float]) -> int:
+    """The id nearest to p among `ids` (lowest id on a tie), or -1 when there are none."""
+    px, py, pz = p
+    best = -1
+    best_d2 = math.inf
+    for i in ids:
+        d2 = _d2(xs, ys, zs, i, px, py, pz)
+        if d2 < best_d2 or (d2 == best_d2 and i < best):
+            best, best_d2 = i, d2
+    return best
+
+
+class GridIndex:
+    """A uniform grid over the nodes of one class; see the module docstring."""
+
+    __slots__ = ('_cell_of', '_cells', '_inv', 'cell', 'xs', 'ys', 'zs')
+
+    def __init__(self, cell: float, xs: Sequence[float], ys: Sequence[float],
+                 zs: Sequence[float]) -> None:
+        if not (cell > 0.0 and math.isfinite(cell)):
+            raise ValueError(f'cell size must be a positive number, got {cell!r}')
+        self.cell = float(cell)
+        self._inv = 1.0 / self.cell
+        self.xs = xs
+        self.ys = ys
+        self.zs = zs
+        self._cells: dict[int, list[int]] = {}
+        self._cell_of: dict[int, int] = {}
+
+    def __len__(self) -> int:
+        return len(self._cell_of)
+
+    def __contains__(self, node_id: object) -> bool:
+        return node_id in self._cell_of
+
+    def ids(self) -> list[int]:
+        """Every indexed id, ascending."""
+        return sorted(self._cell_of)
+
+    def _key(self, x: float, y: float) -> int:
+        return math.floor(x * self._inv) * _K + math.floor(y * self._inv)
+
+    def insert(self, node_id: int) -> None:
+        """Index a node at its current position."""
+        key = self._key(self.xs[node_id], self.ys[node_id])
+        self._cell_of[node_id] = key
+        cell = self._cells.get(key)
+        if cell is None:
+            self._cells[key] = [node_id]
+        else:
+            cell.append(node_id)
+
+    def move(self, node_id: int) -> None:
+        """Re-file a node after its coordinates changed (cheap when it stays in its cell)."""
+        key = self._key(self.xs[node_id], self.ys[node_id])
+        old = self._cell_of[node_id]
+        if key == old:
+            return
+        cell = self._cells[old]
+        cell.remove(node_id)
+        if not cell:
+            del self._cells[old]
+        self._cell_of[node_id] = key
+        new = self._cells.get(key)
+        if new is None:
+            self._cells[key] = [node_id]
+        else:
+            new.append(node_id)
+
+    def clear(self) -> None:
+        """Forget every node."""
+        self._cells.clear()
+        self._cell_of.clear()
+
+    def within(self, px: float, py: float, pz: float) -> int:
+        """The nearest id strictly closer than `cell` to p (lowest id on a tie), else -1."""
+        inv, s = self._inv, self.cell
+        # floor(x * inv) is monotonic in x, so these bounds hold every node with |x - px| < s
+        # even where rounding moves a product across a cell border (normally 3 x 3 cells).
+        ix0 = math.floor((px - s) * inv)
+        ix1 = math.floor((px + s) * inv)
+        iy0 = math.floor((py - s) * inv)
+        iy1 = math.floor((py + s) * inv) + 1
+        cells = self._cells
+        xs, ys, zs = self.xs, self.ys, self.zs
+        best = -1
+        best_d2 = s * s
+        for ix in range(ix0, ix1 + 1):
+            base = ix * _K
+            for iy in range(iy0, iy1):
+                members = cells.get(base + iy)
+                if members is None:
+                    continue
+                for i in members:
+                    dx = xs[i] - px
+                    dy = ys[i] - py
+                    dz = zs[i] - pz
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if d2 < best_d2 or (d2 == best_d2 and i < best):
+                        best, best_d2 = i, d2
+        return best
+
+    def nearest(self, px: float, py: float, pz: float) -> int:
+        """The exact nearest id to p (lowest id on a tie), or -1 when the index is empty."""
+        n = len(self._cell_of)
+        if n == 0:
+            return -1
+        inv, s = self._inv, self.cell
+        cx = math.floor(px * inv)
+        cy = math.floor(py * inv)
+        cells = self._cells
+        xs, ys, zs = self.xs, self.ys, self.zs
+        best = -1
+        best_d2 = math.inf
+        r = 0
+        while True:
+            side = 2 * r + 1
+            if side * side > 4 * n + 16:
+                # More cells than nodes: a scan of all nodes is cheaper, and exact.
+                return brute_force_nearest(self._cell_of, xs, ys, zs, (px, py, pz))
+            for ix in range(cx - r, cx + r + 1):
+                edge_x = ix in (cx - r, cx + r)
+                step = 1 if edge_x else 2 * r
+                iy = cy - r
+                while iy <= cy + r:
+                    members = cells.get(ix * _K + iy)
+                    if members is not None:
+                        for i in members:
+                            d2 = _d2(xs, ys, zs, i, px, py, pz)
+                            if d2 < best_d2 or (d2 == best_d2 and i < best):
+                                best, best_d2 = i, d2
+                    iy += step
+            # Every unsearched node lies outside the (2r+1)^2 block around p's cell.
+            # The margin covers the rounding of the cell arithmetic, far above it.
+            bound = min(px - (cx - r) * s, (cx + r + 1) * s - px,
+                        py - (cy - r) * s, (cy + r + 1) * s - py)
+            bound -= _MARGIN * (abs(px) + abs(py) + s)
+            if best >= 0 and bound > 0.0 and best_d2 < bound * bound:
+                return best
+            r += 1

@@ -1,0 +1,165 @@
+"""The map file: round trips, atomic save, and load errors that say what is wrong."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from csom_mapper import ConstructiveSOM, CsomParams, MapFileError, NodeClass, Observation
+from csom_mapper.mapfile import SCHEMA_VERSION
+from csom_mapper.tools import demo
+
+
+def sample_map() -> ConstructiveSOM:
+    som = ConstructiveSOM(CsomParams(fix_hits=5), frame='odom', datum=(48.0, 11.0, 500.5))
+    for obs in demo.synthetic_run(seed=3)[:400]:
+        som.observe(obs)
+    return som
+
+
+def test_save_load_save_identical(tmp_path: Path) -> None:
+    """save -> load -> save gives the identical bytes and the same map."""
+    som = sample_map()
+    first, second = tmp_path / 'a.json', tmp_path / 'b.json'
+    som.save(first)
+    loaded = ConstructiveSOM.load(first)
+    loaded.save(second)
+    assert first.read_bytes() == second.read_bytes()
+    assert loaded.nodes == som.nodes and loaded.edges == som.edges
+    assert (loaded.params, loaded.frame, loaded.datum) == (som.params, som.frame, som.datum)
+    assert loaded.stats == som.stats
+    d = json.loads(first.read_text())
+    assert d['schema_version'] == SCHEMA_VERSION
+    assert list(d) == ['schema', 'schema_version', 'frame', 'datum', 'params', 'state',
+                       'nodes', 'edges']
+
+
+def test_loaded_map_continues_like_the_original(tmp_path: Path) -> None:
+    """A map saved mid-run and loaded learns the rest of the run exactly like the original."""
+    run = demo.synthetic_run(seed=4)
+    a = ConstructiveSOM()
+    for obs in run[:300]:
+        a.observe(obs)
+    a.save(tmp_path / 'mid.json')
+    b = ConstructiveSOM.load(tmp_path / 'mid.json')
+    for obs in run[300:]:
+        a.observe(obs)
+        b.observe(obs)
+    assert a.to_dict() == b.to_dict()
+
+
+def test_save_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A failed write leaves the old file intact and no temporary file behind."""
+    target = tmp_path / 'map.json'
+    ConstructiveSOM().save(target)
+    old = target.read_bytes()
+
+    def crash(src: Any, dst: Any) -> None:
+        raise OSError('disk on fire')
+
+    monkeypatch.setattr(os, 'replace', crash)
+    with pytest.raises(OSError, match='disk on fire'):
+        sample_map().save(target)
+    assert target.read_bytes() == old
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['map.json']
+
+
+def test_save_into_missing_folder(tmp_path: Path) -> None:
+    """Saving into a folder that does not exist says so."""
+    with pytest.raises(MapFileError, match='does not exist'):
+        ConstructiveSOM().save(tmp_path / 'nope' / 'map.json')
+
+
+def good_dict() -> dict[str, Any]:
+    som = ConstructiveSOM()
+    som.observe(Observation(NodeClass.WAYPOINT, (0.3, 0.0, 0.0)))
+    som.observe(Observation(NodeClass.WAYPOINT, (0.6, 0.0, 0.0)))
+    som.observe(Observation(NodeClass.VICTIM, (1.0, 0.0, 0.0), 0.8))
+    return som.to_dict()
+
+
+def set_path(d: dict[str, Any], path: list[Any], value: Any) -> dict[str, Any]:
+    target: Any = d
+    for key in path[:-1]:
+        target = target[key]
+    if value is KeyError:
+        del target[path[-1]]
+    else:
+        target[path[-1]] = value
+    return d
+
+
+@pytest.mark.parametrize(('path', 'value', 'match'), [
+    (['schema_version'], 2, r'schema version 2 is not supported \(this version reads 1\)'),
+    (['schema'], 'something', 'not a csom_mapper map file'),
+    (['nodes'], KeyError, r'missing key\(s\): nodes'),
+    (['colour'], 'red', r'unknown key\(s\): colour'),
+    (['frame'], '', 'frame: must be a non-empty string'),
+    (['datum'], {'latitude': 1.0}, 'datum: must be null or'),
+    (['params', 'learning_rate'], 7.0, r'params: learning_rate must be a number in \(0, 1\]'),
+    (['params', 'learnig_rate'], 0.1, r'params: unknown parameter\(s\) learnig_rate'),
+    (['nodes', 1, 'id'], 5, r'nodes\[1\]: id must be 1'),
+    (['nodes', 1, 'kind'], 'rubble', r"nodes\[1\]: unknown kind 'rubble'"),
+    (['nodes', 1, 'position'], [0.0, 1.0], r'nodes\[1\]: position must be 3 finite numbers'),
+    (['nodes', 1, 'confidence'], 1.5, r'nodes\[1\]: confidence must be in \[0, 1\]'),
+    (['nodes', 1, 'hits'], -1, r'nodes\[1\]: hits must be an integer >= 0'),
+    (['nodes', 0, 'fixed'], False, r'nodes\[0\]: must be the entrance'),
+    (['edges', 0, 'b'], 99, r'edges\[0\]: needs node ids a < b below'),
+    (['edges', 0, 'evidence'], 0, r'edges\[0\]: evidence must be an integer >= 1'),
+    (['state', 'last_waypoint'], 3, r'state.last_waypoint: 3 is not a waypoint id'),
+])
+def test_load_errors_say_what_is_wrong(tmp_path: Path, path: list[Any], value: Any,
+                                       match: str) -> None:
+    """Each kind of damage gets its own message, with the file and the place."""
+    file = tmp_path / 'bad.json'
+    file.write_text(json.dumps(set_path(good_dict(), path, value)))
+    with pytest.raises(MapFileError, match=match):
+        ConstructiveSOM.load(file)
+
+
+def test_load_rejects_nan_and_duplicate_edges(tmp_path: Path) -> None:
+    """NaN (which Python's json accepts) and duplicated edges are errors."""
+    d = good_dict()
+    d['nodes'][1]['position'][0] = float('nan')
+    file = tmp_path / 'nan.json'
+    file.write_text(json.dumps(d))
+    with pytest.raises(MapFileError, match='position must be 3 finite numbers'):
+        ConstructiveSOM.load(file)
+    d = good_dict()
+    d['edges'].append(dict(d['edges'][0]))
+    with pytest.raises(MapFileError, match='duplicated or out of order'):
+        ConstructiveSOM.from_dict(d)
+
+
+def test_load_truncated_empty_missing(tmp_path: Path) -> None:
+    """A truncated, empty, non-JSON or missing file: a MapFileError naming the problem."""
+    file = tmp_path / 'map.json'
+    sample_map().save(file)
+    data = file.read_bytes()
+    file.write_bytes(data[: len(data) // 2])
+    with pytest.raises(MapFileError, match=r'not valid JSON \(truncated or corrupt\?\)'):
+        ConstructiveSOM.load(file)
+    file.write_bytes(b'')
+    with pytest.raises(MapFileError, match='the map file is empty'):
+        ConstructiveSOM.load(file)
+    file.write_text('[1, 2]')
+    with pytest.raises(MapFileError, match='a map file is a JSON object, got list'):
+        ConstructiveSOM.load(file)
+    with pytest.raises(MapFileError, match='no such map file'):
+        ConstructiveSOM.load(tmp_path / 'missing.json')
+
+
+def test_demo_writes_map_and_route_graph(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                         ) -> None:
+    """`csom demo` finds every victim reachable and writes both files."""
+    assert demo.run(argparse.Namespace(out=tmp_path / 'demo', seed=0)) == 0
+    text = capsys.readouterr().out
+    assert text.count('reachable from the entrance') == 3 and 'NOT reachable' not in text
+    som = ConstructiveSOM.load(tmp_path / 'demo' / 'map.json')
+    assert som.stats['victims'] == 3 and som.stats['ignored_low_confidence'] > 0
+    assert (tmp_path / 'demo' / 'map.geojson').is_file()
