@@ -17,6 +17,7 @@ ROS_WHEELS = [
     'ros-jazzy-nav-msgs',
     'ros-jazzy-geometry-msgs',
     'ros-jazzy-rosgraph-msgs',
+    'ros-jazzy-diagnostic-msgs',
 ]
 
 setup(
@@ -48,6 +49,9 @@ setup(
     entry_points={
         'console_scripts': [
             'csom = csom_mapper.cli:main',
+            'bag_record = csom_mapper.bag_record:main',
+            'bag_play = csom_mapper.bag_play:main',
+            'mapper_node = csom_mapper.mapper_node:main',
         ],
     },
 )

@@ -1,4 +1,4 @@
-"""ros2 launch csom_mapper csom_launch.py [world:=paper] [seed:=0] [real_time_factor:=1.0] [record:=DIR]
+"""ros2 launch csom_mapper csom_launch.py [world:=W] [seed:=0] [real_time_factor:=1] [record:=DIR]
 
 For full ROS 2 installs; on a pip install of ROS 2 (no `launch` package) use `csom launch`.
 Starts the simulated debris world and the CSOM mapper with the parameters in config/.
@@ -7,11 +7,12 @@ Starts the simulated debris world and the CSOM mapper with the parameters in con
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, ExecuteProcess
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
+
+from launch import LaunchDescription
 
 
 def generate_launch_description():

@@ -1,4 +1,4 @@
-"""The package installs as ROS expects: colcon build gives what `ros2 run` and the ament index need."""
+"""The package installs as ROS expects: what `ros2 run` and the ament index need is there."""
 
 from __future__ import annotations
 

@@ -1,0 +1,104 @@
+"""Helpers for tests that talk to real nodes over DDS (loopback, this run's ROS_DOMAIN_ID).
+
+Nodes run as their real console scripts in subprocesses; the test side is an rclpy node in
+a private Context spun by an explicit executor until a condition holds, with a cap.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+BIN = Path(sys.executable).parent
+
+
+def ros_env() -> dict[str, str]:
+    """The test run's environment: conftest set loopback discovery and the domain id."""
+    env = dict(os.environ)
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert env['ROS_DOMAIN_ID']
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+class NodeProcess:
+    """A console script in a subprocess with its output in a log file."""
+
+    def __init__(self, script: str, args: Sequence[str], log: Path) -> None:
+        self.log = log
+        self._fh = open(log, 'w')  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen([str(BIN / script), *args], stdout=self._fh,
+                                     stderr=subprocess.STDOUT, env=ros_env())
+
+    def output(self) -> str:
+        return self.log.read_text()
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        self._fh.close()
+        return self.proc.returncode
+
+
+class TestClient:
+    """An rclpy node in its own Context, spun until conditions hold."""
+
+    __test__ = False
+
+    def __init__(self, name: str = 'csom_test_client') -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def call(self, srv_type: Any, name: str, request: Any, timeout: float = 20.0,
+             retry_every: float = 3.0) -> Any:
+        """Call a service; resend every `retry_every` s until `timeout`.
+
+        A resend matters after a server was killed and restarted: discovery still lists the
+        dead server for a while, and a request sent before the new one is matched is lost.
+        """
+        client = self.node.create_client(srv_type, name)
+        end = time.monotonic() + timeout
+        try:
+            if not self.spin_until(client.service_is_ready, timeout):
+                raise AssertionError(f'service {name} not available within {timeout} s')
+            while time.monotonic() < end:
+                future = client.call_async(request)
+                wait = min(retry_every, max(0.0, end - time.monotonic()))
+                if self.spin_until(future.done, wait):
+                    return future.result()
+                client.remove_pending_request(future)
+            raise AssertionError(f'service {name} did not answer within {timeout} s')
+        finally:
+            self.node.destroy_client(client)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)

@@ -1,0 +1,315 @@
+"""mapper_node over real DDS (loopback): inputs, markers, services, parameters, crash recovery."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.srv import GetPlan
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from ros_harness import NodeProcess, TestClient
+from sensor_msgs.msg import NavSatFix, PointCloud2, Range
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+
+from csom_mapper import ConstructiveSOM, NodeClass
+from csom_mapper.geodesy import enu_to_geodetic
+from msg_defs import builders
+from msg_defs.types import RclpyTypes
+
+T = RclpyTypes()
+DATUM = (47.0, 8.0, 400.0)
+VICTIM_AT = (2.5, 0.0)
+RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class Robot:
+    """Publishes a synthetic run: GPS fixes, four IR ranges and victim detections."""
+
+    def __init__(self, client: TestClient, ns: str = '') -> None:
+        node = client.node
+        self.client = client
+        self.gps = node.create_publisher(NavSatFix, f'{ns}gps/fix', RELIABLE)
+        self.ir = [node.create_publisher(Range, f'{ns}ir/front_{i}', RELIABLE)
+                   for i in range(4)]
+        self.det = node.create_publisher(PointCloud2, f'{ns}victim/detections', RELIABLE)
+
+    def wait_for_mapper(self, timeout: float = 30.0) -> None:
+        pubs = [self.gps, self.det, *self.ir]
+        assert self.client.spin_until(
+            lambda: all(p.get_subscription_count() > 0 for p in pubs), timeout), \
+            'mapper_node did not subscribe to every input'
+
+    def walk(self, passes: int = 2, step: float = 0.1, length: float = 5.0) -> int:
+        """Back and forth along +x; sees the victim from within 0.6 m.
+
+        Returns the number of observations the mapper must make of it: one free-space
+        observation per step (its four IR readings) plus one per victim sighting.
+        """
+        n = round(length / step)
+        xs = [k * step for k in range(n + 1)]
+        stamp, observations = 0, 0
+        for p in range(passes):
+            for x in xs if p % 2 == 0 else xs[::-1]:
+                stamp += 100_000_000
+                lat, lon, alt = enu_to_geodetic(x, 0.0, 0.0, *DATUM)
+                self.gps.publish(builders.build_navsatfix(T, stamp, 'gps_link', lat, lon, alt,
+                                                          (0.01, 0.01, 0.04)))
+                for i, pub in enumerate(self.ir):
+                    pub.publish(builders.build_range(T, stamp, f'ir_front_{i}_link', 0.6,
+                                                     0.02, 1.0, 0.2))
+                seen = abs(x - VICTIM_AT[0]) < 0.6
+                points = [(VICTIM_AT[0] - x, 0.0, 0.0, 0.9)] if seen else []
+                self.det.publish(builders.build_detections(T, stamp, 'base_link', points))
+                observations += 1 + len(points)
+                self.client.executor.spin_once(timeout_sec=0.0)
+        return observations
+
+
+def get_graph(client: TestClient, ns: str = '') -> dict[str, Any]:
+    res = client.call(Trigger, f'{ns}csom/get_graph', Trigger.Request())
+    assert res.success
+    return json.loads(res.message)
+
+
+def wait_observed(client: TestClient, proc: NodeProcess, expected: int, ns: str = '') -> bool:
+    """Wait until the mapper has made `expected` observations (all sent, reliable QoS)."""
+    def done() -> bool:
+        return proc.proc.poll() is not None or (
+            get_graph(client, ns)['state']['observations'] >= expected)
+    return client.spin_until(done, 30.0) and proc.proc.poll() is None and (
+        get_graph(client, ns)['state']['observations'] == expected)
+
+
+def start_mapper(tmp_path: Path, name: str, *extra: str, ns: str = '') -> NodeProcess:
+    """A mapper_node with the package's config, a map file in tmp_path, in namespace ns."""
+    remap = ['-r', f'__ns:=/{ns.strip("/")}'] if ns else []
+    return NodeProcess('mapper_node', [
+        '--ros-args', '--params-file', str(Path(__file__).parents[1] / 'config' / 'mapper.yaml'),
+        '-p', f'map_file:={tmp_path / "map.json"}', '-p', 'autosave_period:=0.5',
+        '-p', 'marker_rate:=5.0', *remap, *extra], tmp_path / f'{name}.log')
+
+
+Mapped = tuple[TestClient, Path, NodeProcess]
+
+
+@pytest.fixture(scope='module')
+def mapped(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Mapped]:
+    """One mapper that has learned the synthetic run, and a client talking to it."""
+    tmp = tmp_path_factory.mktemp('mapper')
+    proc = start_mapper(tmp, 'mapper')
+    client = TestClient()
+    try:
+        robot = Robot(client)
+        robot.wait_for_mapper()
+        expected = robot.walk(passes=4)
+        assert wait_observed(client, proc, expected), proc.output()
+        yield client, tmp, proc
+    finally:
+        client.close()
+        code = proc.stop()
+        assert code == 0, proc.output()
+
+
+def test_markers_arrive_and_match_the_graph(mapped: tuple[TestClient, Path, NodeProcess]) -> None:
+    """csom/markers (transient local) holds one marker per node, as get_graph has them."""
+    client, _, _ = mapped
+    got: list[MarkerArray] = []
+    sub = client.node.create_subscription(MarkerArray, 'csom/markers', got.append, LATCHED)
+    graph = get_graph(client)
+
+    def node_markers() -> dict[int, Marker]:
+        return {m.id: m for m in got[-1].markers if m.ns in ('csom_waypoints', 'csom_victims')}
+
+    def matches() -> bool:  # the map is settled; the next marker publication shows it
+        return bool(got) and {
+            i: (m.pose.position.x, m.pose.position.y) for i, m in node_markers().items()
+        } == {n['id']: tuple(n['position'][:2]) for n in graph['nodes']}
+
+    assert client.spin_until(matches, 15.0), 'no marker array matching the graph arrived'
+    client.node.destroy_subscription(sub)
+    markers = got[-1].markers
+    assert markers[0].action == Marker.DELETEALL
+    for n in graph['nodes']:
+        m = node_markers()[n['id']]
+        assert m.type == (Marker.CUBE if n['fixed'] else Marker.SPHERE)
+        assert m.ns == ('csom_victims' if n['kind'] == 'victim' else 'csom_waypoints')
+    assert any(m.type == Marker.LINE_LIST for m in markers)
+    labels = [m for m in markers if m.type == Marker.TEXT_VIEW_FACING]
+    assert len(labels) == sum(n['kind'] == 'victim' for n in graph['nodes'])
+
+
+def test_the_victim_is_near_where_it_was_seen(mapped: tuple[TestClient, Path, NodeProcess]) -> None:
+    """Robot mode: the victim node lies on the stretch it was seen from, near the truth."""
+    client, _, _ = mapped
+    victims = [n for n in get_graph(client)['nodes'] if n['kind'] == 'victim']
+    assert len(victims) == 1
+    assert math.dist(victims[0]['position'][:2], VICTIM_AT) < 0.7
+
+
+def test_plan_to_victim_starts_at_the_entrance_and_is_connected(
+        mapped: tuple[TestClient, Path, NodeProcess]) -> None:
+    """An empty request plans from the entrance to the nearest victim over trusted edges."""
+    client, _, _ = mapped
+    graph = get_graph(client)
+    res = client.call(GetPlan, 'csom/plan_to_victim', GetPlan.Request())
+    poses = [(p.pose.position.x, p.pose.position.y) for p in res.plan.poses]
+    assert len(poses) >= 2, 'empty plan'
+    assert poses[0] == pytest.approx((0.0, 0.0))
+    assert res.plan.header.frame_id == 'map'
+    by_pos = {tuple(round(c, 6) for c in n['position'][:2]): n for n in graph['nodes']}
+    kinds = [by_pos[tuple(round(c, 6) for c in p)]['kind'] for p in poses]
+    assert kinds[:-1] == ['waypoint'] * (len(kinds) - 1) and kinds[-1] == 'victim'
+    trusted = {tuple(sorted((e['a'], e['b']))) for e in graph['edges']
+               if e['evidence'] >= graph['params']['min_edge_evidence']}
+    ids = [by_pos[tuple(round(c, 6) for c in p)]['id'] for p in poses]
+    for a, b in itertools.pairwise(ids):
+        assert tuple(sorted((a, b))) in trusted, f'plan uses an untrusted or missing edge {a}-{b}'
+
+
+def test_plan_with_a_goal_in_another_frame_is_refused(
+        mapped: tuple[TestClient, Path, NodeProcess]) -> None:
+    """A goal in 'odom' (the map is in 'map') gets an empty plan, not a wrong one."""
+    client, _, proc = mapped
+    req = GetPlan.Request()
+    req.goal.header.frame_id = 'odom'
+    req.goal.pose.position.x = 2.5
+    res = client.call(GetPlan, 'csom/plan_to_victim', req)
+    assert res.plan.poses == []
+    assert client.spin_until(lambda: "frame 'odom'" in proc.output(), 10.0)
+
+
+def test_save_map_writes_files_that_load(mapped: tuple[TestClient, Path, NodeProcess]) -> None:
+    """csom/save_map: the JSON loads with ConstructiveSOM.load, the GeoJSON is next to it."""
+    client, tmp, _ = mapped
+    res = client.call(Trigger, 'csom/save_map', Trigger.Request())
+    assert res.success, res.message
+    som = ConstructiveSOM.load(tmp / 'map.json')
+    assert (tmp / 'map.geojson').is_file()
+    assert [n.id for n in som.nodes] == [n['id'] for n in get_graph(client)['nodes']]
+    assert som.datum == pytest.approx(DATUM)
+
+
+def _set(client: TestClient, name: str, value: float) -> Any:
+    param = Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                      double_value=value))
+    req = SetParameters.Request(parameters=[param])
+    return client.call(SetParameters, 'mapper_node/set_parameters', req).results[0]
+
+
+def test_a_bad_parameter_is_refused_and_a_good_one_taken(
+        mapped: tuple[TestClient, Path, NodeProcess]) -> None:
+    """learning_rate 2 is out of range; link_radius under the insertion distance is refused."""
+    client, _, _ = mapped
+    assert not _set(client, 'learning_rate', 2.0).successful
+    bad = _set(client, 'link_radius', 0.2)
+    assert not bad.successful and 'waypoint_insertion_distance' in bad.reason
+    assert _set(client, 'learning_rate', 0.2).successful
+    assert get_graph(client)['params']['learning_rate'] == 0.2
+
+
+def test_malformed_messages_are_counted_and_the_node_keeps_running(
+        mapped: tuple[TestClient, Path, NodeProcess]) -> None:
+    """A flood of NaN fixes, broken clouds and out-of-limit ranges: counted, not fatal."""
+    client, _, proc = mapped
+    robot = Robot(client)
+    robot.wait_for_mapper()
+    before = len(get_graph(client)['nodes'])
+    for k in range(300):
+        nan_fix = builders.build_navsatfix(T, k, 'gps_link', 0.0, 0.0, 0.0, (1.0, 1.0, 1.0))
+        nan_fix.latitude = math.nan
+        robot.gps.publish(nan_fix)
+        cloud = builders.build_detections(T, k, 'base_link', [(1.0, 0.0, 0.0, 0.9)])
+        cloud.row_step = 7
+        robot.det.publish(cloud)
+        bad_range = builders.build_range(T, k, 'ir_front_0_link', 0.5, 0.02, 1.0, 0.2)
+        bad_range.range = 5.0
+        robot.ir[0].publish(bad_range)
+    diags: list[DiagnosticArray] = []
+    client.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+
+    def counted() -> bool:
+        if not diags:
+            return False
+        values = {v.key: v.value for v in diags[-1].status[0].values}
+        return (int(values.get('rejected.gps_nan', 0)) >= 300
+                and int(values.get('rejected.cloud_layout', 0)) >= 300
+                and int(values.get('rejected.range_outside_limits', 0)) >= 300)
+
+    assert client.spin_until(counted, 30.0), diags[-1] if diags else 'no diagnostics'
+    assert proc.proc.poll() is None
+    assert len(get_graph(client)['nodes']) == before
+    assert 'Traceback' not in proc.output()
+
+
+def test_reset_leaves_one_fixed_node(mapped: tuple[TestClient, Path, NodeProcess]) -> None:
+    """csom/reset: back to the single fixed entrance at the origin."""
+    client, _, _ = mapped
+    assert client.call(Trigger, 'csom/reset', Trigger.Request()).success
+    nodes = get_graph(client)['nodes']
+    assert len(nodes) == 1 and nodes[0]['fixed'] and nodes[0]['position'] == [0.0, 0.0, 0.0]
+
+
+def test_sigkill_and_restart_restore_the_autosaved_map(tmp_path: Path) -> None:
+    """Killed with SIGKILL, the mapper comes back with the map of its last autosave.
+
+    In a namespace of its own (relative names at work), apart from the module's mapper.
+    """
+    ns = '/crash/'
+    proc = start_mapper(tmp_path, 'first', ns=ns)
+    client = TestClient()
+    try:
+        robot = Robot(client, ns)
+        robot.wait_for_mapper()
+        assert wait_observed(client, proc, robot.walk(passes=2), ns), proc.output()
+        saved: dict[str, Any] = {}
+
+        def autosaved_with_victim() -> bool:
+            path = tmp_path / 'map.json'
+            if not path.exists():
+                return False
+            data = json.loads(path.read_text())
+            if any(n['kind'] == NodeClass.VICTIM.value for n in data['nodes']):
+                saved.update(data)
+                return True
+            return False
+
+        assert client.spin_until(autosaved_with_victim, 30.0), proc.output()
+        time.sleep(1.2)  # let one more autosave pass, so the file holds the final map
+        saved = json.loads((tmp_path / 'map.json').read_text())
+        proc.proc.send_signal(signal.SIGKILL)
+        proc.proc.wait(10)
+        restarted = start_mapper(tmp_path, 'second', ns=ns)
+        try:
+            graph = get_graph(client, ns)
+            assert graph['nodes'] == saved['nodes']
+            assert graph['edges'] == saved['edges']
+        finally:
+            assert restarted.stop() == 0, restarted.output()
+    finally:
+        client.close()
+        proc.stop()
+
+
+def test_a_corrupt_map_file_stops_the_node_and_is_left_alone(tmp_path: Path) -> None:
+    """A truncated map file: a clear error, exit code 2, and the file is not overwritten."""
+    path = tmp_path / 'map.json'
+    path.write_text('{"schema": "csom_map", "nodes": [')
+    proc = start_mapper(tmp_path, 'corrupt', ns='/corrupt/')
+    proc.proc.wait(30)
+    assert proc.stop() == 2
+    assert 'refusing to start' in proc.output()
+    assert 'Traceback' not in proc.output()
+    assert path.read_text() == '{"schema": "csom_map", "nodes": ['
