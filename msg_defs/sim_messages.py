@@ -1,0 +1,90 @@
+"""The simulation's outputs as contract messages: one function for sim_node and `csom simulate`.
+
+Both the live sim node (rclpy messages) and the headless bag writer (rosbags messages) call
+`SimMessages.frame_messages`, so a bag and a live run carry the same messages, field for field.
+Reads sim_bridge's plain records by attribute (duck-typed), imports nothing from it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+from csom_mapper.geodesy import EnuFrame
+from msg_defs import builders, contract
+
+# The datum of the simulated world's entrance when none is given: a documented, fixed
+# place (the EPFL campus, Lausanne), so GPS messages of a seed are the same everywhere.
+DEFAULT_DATUM: tuple[float, float, float] = (46.5191, 6.5668, 400.0)
+
+
+@dataclass(frozen=True, slots=True)
+class TopicMessage:
+    """A message for a contract topic (relative name) at a sim time (ns)."""
+
+    topic: str
+    stamp_ns: int
+    msg: Any
+
+
+def _box_quaternion(yaw: float, tilt: float) -> tuple[float, float, float, float]:
+    """Rz(yaw) * Rx(tilt) as (x, y, z, w): the orientation sim_bridge gives its boxes."""
+    cy, sy = math.cos(yaw / 2.0), math.sin(yaw / 2.0)
+    cr, sr = math.cos(tilt / 2.0), math.sin(tilt / 2.0)
+    return (cy * sr, sy * sr, sy * cr, cy * cr)
+
+
+class SimMessages:
+    """Builds the contract messages of sim frames with a message-type namespace `T`."""
+
+    def __init__(self, T: Any, *, datum: tuple[float, float, float] = DEFAULT_DATUM,
+                 clock_every: int = 1) -> None:
+        if clock_every < 1:
+            raise ValueError(f'clock_every must be >= 1 step, got {clock_every}')
+        self.T = T
+        self.enu = EnuFrame(*datum)
+        self.clock_every = clock_every
+
+    def frame_messages(self, frame: Any) -> list[TopicMessage]:
+        """Every message due at this frame, in a fixed order: clock, GPS, IMU, IR, detections."""
+        T, stamp = self.T, int(frame.stamp_ns)
+        out: list[TopicMessage] = []
+        if frame.step % self.clock_every == 0:
+            out.append(TopicMessage(contract.CLOCK.name, stamp, builders.build_clock(T, stamp)))
+        if frame.gps is not None:
+            lat, lon, alt = self.enu.to_geodetic(*frame.gps.enu)
+            out.append(TopicMessage(contract.GPS_FIX.name, stamp, builders.build_navsatfix(
+                T, stamp, contract.GPS_FRAME, lat, lon, alt, frame.gps.covariance_diag)))
+        if frame.imu is not None:
+            imu = frame.imu
+            out.append(TopicMessage(contract.IMU.name, stamp, builders.build_imu(
+                T, stamp, contract.IMU_FRAME, imu.orientation, imu.yaw_variance,
+                angular_velocity=(0.0, 0.0, imu.angular_velocity_z))))
+        if frame.ir is not None:
+            for i, reading in enumerate(frame.ir):
+                out.append(TopicMessage(contract.ir_topic(i), stamp, builders.build_range(
+                    T, stamp, contract.ir_frame(i), reading.range_m, reading.min_range,
+                    reading.max_range, reading.fov)))
+        if frame.detections is not None:
+            points = [(d.x, d.y, d.z, d.confidence) for d in frame.detections]
+            out.append(TopicMessage(contract.DETECTIONS.name, stamp, builders.build_detections(
+                T, stamp, contract.BASE_FRAME, points)))
+        return out
+
+    def ground_truth(self, world: Any, stamp_ns: int = 0) -> TopicMessage:
+        """sim/ground_truth: walls and rubble as boxes, victims as cylinders, the entrance."""
+        obstacles = [builders.Box(tuple(b.center), tuple(2.0 * h for h in b.half_extents),
+                                  float(b.yaw), _box_quaternion(float(b.yaw), float(b.tilt)))
+                     for b in _boxes(world)]
+        victims = [builders.VictimShape((v.x, v.y, v.height / 2.0), v.radius, v.height)
+                   for v in world.victims]
+        entrance = (float(world.entrance[0]), float(world.entrance[1]), 0.0)
+        msg = builders.build_ground_truth_markers(self.T, stamp_ns, obstacles, victims, entrance)
+        return TopicMessage(contract.GROUND_TRUTH.name, stamp_ns, msg)
+
+
+def _boxes(world: Any) -> Iterable[Any]:
+    yield from world.walls
+    yield from world.rubble
