@@ -52,6 +52,7 @@ setup(
             'bag_record = csom_mapper.bag_record:main',
             'bag_play = csom_mapper.bag_play:main',
             'mapper_node = csom_mapper.mapper_node:main',
+            'sim_node = sim_bridge.sim_node:main',
         ],
     },
 )

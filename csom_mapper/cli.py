@@ -16,6 +16,10 @@ from collections.abc import Sequence
 COMMANDS: dict[str, tuple[str, str]] = {
     'demo': ('csom_mapper.tools.demo', 'run the main job on the built-in default world'),
     'bench': ('csom_mapper.tools.bench', 'run a benchmark and print its figures'),
+    'simulate': ('csom_mapper.tools.simulate', 'run a world headless into a rosbag2 bag'),
+    'replay': ('csom_mapper.tools.replay', 'feed a rosbag2 bag into the CSOM, no DDS'),
+    'launch': ('csom_mapper.tools.launch', 'sim_node and mapper_node together (no ros2 launch)'),
+    'synthetic': ('csom_mapper.tools.synthetic', 'the core alone on a synthetic run (no DDS)'),
 }
 
 

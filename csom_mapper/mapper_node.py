@@ -37,6 +37,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, NavSatFix, PointCloud2, Range
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from csom_mapper.errors import CsomError, MapFileError
 from csom_mapper.params import CsomParams, ParamSpec
@@ -121,8 +122,7 @@ class MapperNode(Node):
             self._want(topic, Range, lambda m, k=key: self._feed('range', m, k))
 
         latched = contract.to_rclpy_qos(contract.LATCHED_QOS)
-        self.markers_pub = self.create_publisher(
-            type(build_map_markers(_T, 0, [], [])), contract.MARKERS.name, latched)
+        self.markers_pub = self.create_publisher(MarkerArray, contract.MARKERS.name, latched)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(Trigger, contract.GET_GRAPH.name, self._on_get_graph)
         self.create_service(GetPlan, contract.PLAN_TO_VICTIM.name, self._on_plan)

@@ -12,7 +12,7 @@ import pytest
 
 from csom_mapper import ConstructiveSOM, CsomParams, MapFileError, NodeClass, Observation
 from csom_mapper.mapfile import SCHEMA_VERSION
-from csom_mapper.tools import demo
+from csom_mapper.tools import synthetic
 
 
 def sample_map() -> ConstructiveSOM:
@@ -154,10 +154,10 @@ def test_load_truncated_empty_missing(tmp_path: Path) -> None:
         ConstructiveSOM.load(tmp_path / 'missing.json')
 
 
-def test_demo_writes_map_and_route_graph(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+def test_synthetic_run_writes_map_and_route_graph(tmp_path: Path, capsys: pytest.CaptureFixture[str]
                                          ) -> None:
-    """`csom demo` finds every victim reachable and writes both files."""
-    assert demo.run(argparse.Namespace(out=tmp_path / 'demo', seed=0)) == 0
+    """`csom synthetic` finds every victim reachable and writes both files."""
+    assert synthetic.run(argparse.Namespace(out=tmp_path / 'demo', seed=0)) == 0
     text = capsys.readouterr().out
     assert text.count('reachable from the entrance') == 3 and 'NOT reachable' not in text
     som = ConstructiveSOM.load(tmp_path / 'demo' / 'map.json')

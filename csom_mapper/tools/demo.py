@@ -1,91 +1,170 @@
-"""`csom demo`: the core on a built-in synthetic run; prints the map and writes its files.
+"""`csom demo`: the main job on the default world, as a user first sees it.
 
-Until the simulation exists this is the main job: a remotely guided robot (as in the paper)
-walks a small layout of 1 m corridors from the entrance and back, its GPS off by up to
-0.1 m (uniform noise, seeded), reporting free space at every step and people when it is
-close to one. Layout (metres):
-
-    (4, 6) V1                         (7, 4) V2 ---- (10, 4)
-      |                                                 |
-      |                                                 |
-    (0, 0) entrance ---- (4, 0) ------------------- (10, 0) V3
-
-Detections within 1 m of a victim have a confidence falling with distance; one false
-detection (confidence 0.15) is under the threshold and ignored. Victim positions are the
-robot's (the paper's mode). The map is written as map.json and map.geojson (Nav2 route
-graph) into --out.
+Runs sim_node and mapper_node over real DDS (loopback, a domain of its own) on the paper
+world, faster than real time, until the robot reaches the end of its scripted path; then
+asks the mapper for its graph (`csom/get_graph`) and to save it (`csom/save_map`), and
+writes into --out: map.json, map.geojson (Nav2 route graph), map.png (the learned graph
+over the ground-truth world, like the paper's Fig. 3b), and prints a short summary: nodes,
+edges, and each victim found with its distance to the nearest true victim.
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
+import json
 import math
-import random
+import os
+import sys
+import time
 from pathlib import Path
+from typing import Any
 
-from csom_mapper.observation import NodeClass, Observation
-from csom_mapper.route_graph import export_route_graph
-from csom_mapper.som import ConstructiveSOM
-
-# The guided path: out along every corridor and back to the entrance.
-PATH: tuple[tuple[float, float], ...] = (
-    (0, 0), (4, 0), (4, 6), (4, 0), (10, 0), (10, 4), (7, 4), (10, 4), (10, 0), (0, 0),
-)
-VICTIMS: tuple[tuple[float, float], ...] = ((4.2, 6.3), (6.7, 4.2), (10.4, -0.3))
-FALSE_DETECTION = (2.0, 0.2)
-STEP = 0.05  # m between observations (0.2 m/s at 4 Hz)
-GPS_NOISE = 0.1  # m, uniform
-DETECTION_RANGE = 1.0  # m
-
-
-def synthetic_run(seed: int = 0) -> list[Observation]:
-    """The observations of the demo run, in order (deterministic for a seed)."""
-    rnd = random.Random(seed)
-    out: list[Observation] = []
-    t = 0.0
-    for (x0, y0), (x1, y1) in itertools.pairwise(PATH):
-        steps = max(1, round(math.hypot(x1 - x0, y1 - y0) / STEP))
-        for k in range(steps):
-            f = k / steps
-            x, y = x0 + f * (x1 - x0), y0 + f * (y1 - y0)
-            gx = x + rnd.uniform(-GPS_NOISE, GPS_NOISE)
-            gy = y + rnd.uniform(-GPS_NOISE, GPS_NOISE)
-            gamma = rnd.uniform(0.05, 0.35)  # IR: walls 0.5 m away, sometimes debris
-            out.append(Observation(NodeClass.WAYPOINT, (gx, gy, 0.0), 1.0 - gamma, t))
-            for vx, vy in VICTIMS:
-                d = math.hypot(vx - x, vy - y)
-                if d < DETECTION_RANGE:
-                    conf = 0.95 * (1.0 - 0.6 * d / DETECTION_RANGE)
-                    out.append(Observation(NodeClass.VICTIM, (gx, gy, 0.0), conf, t))
-            if math.hypot(x - FALSE_DETECTION[0], y - FALSE_DETECTION[1]) < 0.3:
-                out.append(Observation(NodeClass.VICTIM, (gx, gy, 0.0), 0.15, t))
-            t += 0.25
-    return out
+from csom_mapper.observation import NodeClass
+from csom_mapper.ros_env import isolated_ros_env
+from csom_mapper.tools.launch import config_file, mapper_argv, sim_argv
+from csom_mapper.tools.process_group import ChildSpec, ProcessGroup
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of `csom demo`."""
+    """Options of `csom demo`."""
     parser.add_argument('--out', type=Path, default=Path('runs/demo'),
-                        help='folder for map.json and map.geojson (default: runs/demo)')
-    parser.add_argument('--seed', type=int, default=0, help='seed of the GPS and IR noise')
+                        help='folder for map.json, map.geojson, map.png (default: runs/demo)')
+    parser.add_argument('--world', default='paper', help='world file or name (default: paper)')
+    parser.add_argument('--seed', type=int, default=0, help='seed of the sensor noise')
+    parser.add_argument('--real-time-factor', type=float, default=8.0,
+                        help='sim speed over real time (default 8; 0 = as fast as possible)')
+    parser.add_argument('--timeout', type=float, default=300.0,
+                        help='give up after this many wall seconds (default 300)')
+
+
+def _client_call(executor: Any, node: Any, srv_type: Any, name: str, timeout: float) -> Any:
+    """Call a service of the mapper from the demo's own node; None if it does not answer."""
+    client = node.create_client(srv_type, name)
+    try:
+        if not client.wait_for_service(timeout_sec=timeout):
+            return None
+        future = client.call_async(srv_type.Request())
+        executor.spin_until_future_complete(future, timeout_sec=timeout)
+        return future.result() if future.done() else None
+    finally:
+        node.destroy_client(client)
+
+
+def _query_mapper(env: dict[str, str]) -> tuple[dict[str, Any], str]:
+    """get_graph and save_map from an rclpy node in this process (same domain as the nodes)."""
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import Trigger
+
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('csom_demo', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        graph = _client_call(executor, node, Trigger, 'csom/get_graph', 20.0)
+        saved = _client_call(executor, node, Trigger, 'csom/save_map', 20.0)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    if graph is None or not graph.success:
+        raise RuntimeError('the mapper did not answer csom/get_graph')
+    if saved is None or not saved.success:
+        raise RuntimeError(f'csom/save_map failed: {saved.message if saved else "no answer"}')
+    return json.loads(graph.message), saved.message
+
+
+def _true_trajectory(world: Any, seed: int) -> list[tuple[float, float]]:
+    """The robot's true path, re-simulated headless: the sim is deterministic for a seed."""
+    from sim_bridge.sim import SimConfig, Simulation
+
+    with Simulation(world, SimConfig(camera_rate_hz=0.0), seed) as sim:
+        return [(f.true_pose.x, f.true_pose.y)
+                for f in sim.run(3600.0, stop_when_done=True) if f.step % 10 == 0]
 
 
 def run(args: argparse.Namespace) -> int:
-    """Feed the synthetic run to the CSOM, print the map summary, write the map files."""
-    som = ConstructiveSOM()
-    for obs in synthetic_run(args.seed):
-        som.observe(obs)
-    print(som.summary())
-    path = som.route_to_victim()
-    if path is None:
-        print('route to the nearest victim: none (no victim reachable over trusted edges)')
-    else:
-        print(f'route to the nearest victim ({path[-1]}): {len(path)} nodes, '
-              f'{som.route_length(path):.2f} m: {" -> ".join(map(str, path))}')
+    """Run both nodes to the end of the path, query and save the map, draw and summarise."""
+    from csom_mapper.plotting import save_map_figure
+    from csom_mapper.som import ConstructiveSOM
+    from sim_bridge.errors import SimError
+    from sim_bridge.world import load_world
+
+    try:
+        world = load_world(args.world)
+    except SimError as exc:
+        print(f'csom demo: {exc}', file=sys.stderr)
+        return 2
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    som.save(out / 'map.json')
-    export_route_graph(som, out / 'map.geojson')
-    print(f'wrote {out / "map.json"} and {out / "map.geojson"}')
+    map_file = (out / 'map.json').resolve()
+    for stale in (map_file, map_file.with_suffix('.geojson')):
+        stale.unlink(missing_ok=True)  # the mapper would resume from an old map
+    env = isolated_ros_env()
+    print(f'csom demo: world {world.name!r}, seed {args.seed}, ROS_DOMAIN_ID '
+          f'{env["ROS_DOMAIN_ID"]} (localhost only), {args.real_time_factor:g}x real time',
+          flush=True)
+    group = ProcessGroup()
+    t0 = time.monotonic()
+    try:
+        mapper = group.start(ChildSpec('mapper', mapper_argv(
+            params=config_file('mapper.yaml'), map_file=map_file, extra=[]), env=env))
+        sim = group.start(ChildSpec('sim', sim_argv(
+            params=config_file('sim.yaml'), world=args.world, seed=args.seed,
+            rtf=args.real_time_factor,
+            extra=['exit_at_path_end:=true', 'wait_for_subscribers:=true']), env=env))
+        while sim.poll() is None:
+            if mapper.poll() is not None:
+                print('csom demo: mapper_node ended early', file=sys.stderr)
+                return 1
+            if time.monotonic() - t0 > args.timeout:
+                print(f'csom demo: no end of path within {args.timeout:g} s', file=sys.stderr)
+                return 1
+            time.sleep(0.1)
+        if sim.returncode != 0:
+            print(f'csom demo: sim_node failed ({sim.returncode})', file=sys.stderr)
+            return 1
+        time.sleep(1.0)  # the mapper applies what its reorder window holds once input stops
+        graph, saved = _query_mapper(env)
+    except RuntimeError as exc:
+        print(f'csom demo: {exc}', file=sys.stderr)
+        return 1
+    finally:
+        group.stop_all()
+    wall = time.monotonic() - t0
+    som = ConstructiveSOM.load(map_file)
+    if json.loads(json.dumps(som.to_dict())) != graph:
+        print('csom demo: warning: get_graph and the saved map differ', file=sys.stderr)
+    save_map_figure(out / 'map.png', som, world=world,
+                    trajectory=_true_trajectory(world, args.seed),
+                    title=f'CSOM on {world.name!r} (seed {args.seed}): {len(som.nodes)} nodes, '
+                          f'{len(som.edges)} edges')
+    print(summary(som, world, wall_s=wall))
+    print(f'wrote {saved.split()[0]}, {saved.split()[-1]}, {out / "map.png"}')
     return 0
+
+
+def summary(som: Any, world: Any, *, wall_s: float) -> str:
+    """Nodes, edges and each victim found with its distance to the nearest true victim."""
+    stats = som.stats
+    lines = [f'map: {stats["nodes"]} nodes ({stats["waypoints"]} waypoints, '
+             f'{stats["victims"]} victims, {stats["fixed"]} fixed), {stats["edges"]} edges '
+             f'({stats["trusted_edges"]} trusted); {stats["observations"]} observations in '
+             f'{wall_s:.1f} s wall']
+    reachable = set(som.reachable_victims())
+    truth = [(v.x, v.y) for v in world.victims]
+    for n in som.nodes:
+        if n.kind is not NodeClass.VICTIM:
+            continue
+        d = min(math.dist(n.position[:2], t) for t in truth) if truth else math.nan
+        lines.append(f'  victim {n.id} at ({n.position[0]:.2f}, {n.position[1]:.2f}) '
+                     f'confidence {n.confidence:.2f}, {n.hits} hits: {d:.2f} m from the '
+                     f'nearest true victim, {"" if n.id in reachable else "NOT "}reachable '
+                     'from the entrance')
+    found = sum(1 for t in truth if any(
+        n.kind is NodeClass.VICTIM and math.dist(n.position[:2], t) <= 1.0 for n in som.nodes))
+    lines.append(f'true victims with a victim node within 1 m: {found} of {len(truth)}')
+    return '\n'.join(lines)

@@ -1,0 +1,30 @@
+# sim_node parameters (ros2 run csom_mapper sim_node --ros-args --params-file config/sim.yaml).
+/**:
+  ros__parameters:
+    # world YAML path, or a name in config/worlds
+    world_file: 'paper'
+    # seed of all sensor noise and the controller
+    seed: 0
+    # 'path' (the world's scripted path, like the paper's remotely guided run), 'explore', 'random', 'idle'
+    controller: 'path'
+    # 1 = real time, 0 = as fast as possible
+    real_time_factor: 1.0
+    # sensor rates (Hz, 0 = off); each must be a whole number of 10 ms steps
+    gps_rate: 5.0
+    imu_rate: 20.0
+    ir_rate: 10.0
+    camera_rate: 10.0
+    # GPS noise: 'uniform' (the paper; gps_noise = half-width, m) or 'gaussian' (gps_noise = sigma, m)
+    gps_model: 'uniform'
+    gps_noise: 0.1
+    # IR range noise amplitude (m)
+    ir_noise: 0.005
+    # [lat, lon, alt] of the entrance
+    datum: [46.5191, 6.5668, 400.0]
+    # sim seconds to run (0 = no limit); shut down when the controller is done
+    duration: 0.0
+    exit_at_path_end: false
+    # hold sim time until every sensor topic has a subscriber
+    wait_for_subscribers: false
+    # publish /clock every this many 10 ms steps
+    clock_every: 1

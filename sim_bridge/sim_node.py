@@ -1,0 +1,163 @@
+"""sim_node: the PyBullet debris world as a ROS 2 node (a thin adapter over sim_bridge.sim).
+
+Steps the simulation on a steady-clock timer, `real_time_factor` times real time (0 = as
+fast as the machine goes), and publishes every contract topic through
+msg_defs.sim_messages (the same messages `csom simulate` writes to bags), /clock from
+its integer step counter, and sim/ground_truth once, transient local.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from msg_defs import contract
+from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
+from msg_defs.types import RclpyTypes
+from sim_bridge.errors import SimError
+from sim_bridge.sim import SimConfig, Simulation
+from sim_bridge.world import load_world
+
+_BATCH_WALL_S = 0.02  # at most this much wall time stepping per timer callback
+
+
+class SimNode(Node):
+    """Publishers, one steady timer, and the Simulation it steps."""
+
+    def __init__(self) -> None:
+        super().__init__('sim_node')
+        p = self._declare
+        world_file = p('world_file', 'paper', "world YAML path, or a name in config/worlds")
+        seed = p('seed', 0, 'seed of all sensor noise and the controller')
+        controller = p('controller', 'path', "'path' (scripted), 'explore' (IR only), "
+                       "'random' or 'idle'")
+        self.rtf = float(p('real_time_factor', 1.0, '1 = real time, 0 = as fast as possible'))
+        rates = {name: float(p(f'{name}_rate', default, f'{name} rate (Hz, 0 = off)'))
+                 for name, default in (('gps', 5.0), ('imu', 20.0), ('ir', 10.0),
+                                       ('camera', 10.0))}
+        gps_model = p('gps_model', 'uniform', "'uniform' (the paper) or 'gaussian'")
+        gps_noise = float(p('gps_noise', 0.1, 'GPS noise: uniform half-width or sigma (m)'))
+        ir_noise = float(p('ir_noise', 0.005, 'IR range noise amplitude (m)'))
+        datum = [float(v) for v in p('datum', list(DEFAULT_DATUM),
+                                     '[lat, lon, alt] of the entrance')]
+        self.duration = float(p('duration', 0.0, 'sim seconds to run (0 = no limit)'))
+        self.exit_at_path_end = bool(p('exit_at_path_end', False,
+                                       'shut down when the controller is done'))
+        clock_every = int(p('clock_every', 1, 'publish /clock every this many steps'))
+        self.wait_for_subscribers = bool(p(
+            'wait_for_subscribers', False, 'hold time still until every sensor topic has a '
+            'subscriber (so a mapper started alongside misses nothing)'))
+        if self.rtf < 0.0:
+            raise SimError(f'real_time_factor must be >= 0, got {self.rtf}')
+        if len(datum) != 3:
+            raise SimError(f'datum must be [lat, lon, alt], got {datum}')
+        world = load_world(world_file)
+        config = SimConfig.from_mapping({
+            'controller': controller,
+            **{f'{k}_rate_hz': v for k, v in rates.items()},
+            'gps': {'model': gps_model, 'horizontal': gps_noise, 'vertical': gps_noise},
+            'ir': {'noise': ir_noise},
+        })
+        self.sim = Simulation(world, config, seed)
+        self.messages = SimMessages(RclpyTypes(), datum=(datum[0], datum[1], datum[2]),
+                                    clock_every=clock_every)
+        self.pubs: dict[str, Any] = {}
+        for spec in (contract.CLOCK, contract.GPS_FIX, contract.IMU, *contract.IR_TOPICS,
+                     contract.DETECTIONS, contract.GROUND_TRUTH):
+            msg_type = self.messages.T.get(spec.msg_type)
+            self.pubs[spec.name] = self.create_publisher(msg_type, spec.name,
+                                                         contract.to_rclpy_qos(spec.pub_qos))
+        gt = self.messages.ground_truth(world)
+        self.pubs[gt.topic].publish(gt.msg)
+        self.finished = False
+        self._t0 = time.monotonic()
+        self._last_report = self._t0
+        period = 0.001 if self.rtf == 0.0 else min(self.sim.dt / self.rtf, 0.01)
+        self.create_timer(period, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f'world {world.name!r} ({len(world.victims)} victims), seed {seed}, controller '
+            f'{controller}, real_time_factor {self.rtf:g}')
+
+    def _declare(self, name: str, default: Any, text: str) -> Any:
+        return self.declare_parameter(
+            name, default, ParameterDescriptor(description=text, read_only=True)).value
+
+    def _tick(self) -> None:
+        """Step until sim time catches up with rtf x wall time (or a wall-time batch ends)."""
+        if self.finished or not self._started():
+            return
+        start = time.monotonic()
+        if self.rtf > 0.0:
+            target = int((start - self._t0) * self.rtf / self.sim.dt)
+        else:
+            target = self.sim.step_count + 1_000_000
+        while self.sim.step_count < target and time.monotonic() - start < _BATCH_WALL_S:
+            if self._end_reached():
+                return
+            frame = self.sim.step()
+            for m in self.messages.frame_messages(frame):
+                self.pubs[m.topic].publish(m.msg)
+        now = time.monotonic()
+        if now - self._last_report >= 5.0:
+            sim_s = self.sim.step_count * self.sim.dt
+            self.get_logger().info(f'sim time {sim_s:.1f} s ({sim_s / (now - self._t0):.1f}x '
+                                   'real time)')
+            self._last_report = now
+
+    def _started(self) -> bool:
+        if not self.wait_for_subscribers:
+            return True
+        sensors = [pub for name, pub in self.pubs.items()
+                   if name not in (contract.CLOCK.name, contract.GROUND_TRUTH.name)]
+        if all(pub.get_subscription_count() > 0 for pub in sensors):
+            self.wait_for_subscribers = False
+            self._t0 = time.monotonic()
+            self.get_logger().info('every sensor topic has a subscriber: starting')
+            return True
+        return False
+
+    def _end_reached(self) -> bool:
+        sim_s = self.sim.step_count * self.sim.dt
+        if (self.duration > 0.0 and sim_s >= self.duration) or (
+                self.exit_at_path_end and self.sim.done):
+            self.finished = True
+            why = 'controller done' if self.sim.done else 'duration reached'
+            self.get_logger().info(f'{why} at sim time {sim_s:.2f} s; stopping')
+            return True
+        return False
+
+    def close(self) -> None:
+        """Release the PyBullet client."""
+        self.sim.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script `sim_node` (ros2 run csom_mapper sim_node)."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = SimNode()
+        while rclpy.ok() and not node.finished:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SimError as exc:
+        print(f'sim_node: {exc}', flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
