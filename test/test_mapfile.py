@@ -17,7 +17,7 @@ from csom_mapper.tools import synthetic
 
 def sample_map() -> ConstructiveSOM:
     som = ConstructiveSOM(CsomParams(fix_hits=5), frame='odom', datum=(48.0, 11.0, 500.5))
-    for obs in demo.synthetic_run(seed=3)[:400]:
+    for obs in synthetic.synthetic_run(seed=3)[:400]:
         som.observe(obs)
     return som
 
@@ -41,7 +41,7 @@ def test_save_load_save_identical(tmp_path: Path) -> None:
 
 def test_loaded_map_continues_like_the_original(tmp_path: Path) -> None:
     """A map saved mid-run and loaded learns the rest of the run exactly like the original."""
-    run = demo.synthetic_run(seed=4)
+    run = synthetic.synthetic_run(seed=4)
     a = ConstructiveSOM()
     for obs in run[:300]:
         a.observe(obs)
