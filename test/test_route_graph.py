@@ -11,7 +11,7 @@ import pytest
 
 from csom_mapper import ConstructiveSOM, NodeClass, RouteGraphError
 from csom_mapper.route_graph import export_route_graph, load_route_graph, parse_route_graph
-from csom_mapper.tools import demo
+from csom_mapper.tools import synthetic
 
 # file, nodes, directed edges, undirected links after import
 REFERENCE = [
@@ -51,7 +51,7 @@ def test_reference_costs(shared_data: Path) -> None:
 
 def learned_map() -> ConstructiveSOM:
     som = ConstructiveSOM(frame='map')
-    for obs in demo.synthetic_run(seed=1):
+    for obs in synthetic.synthetic_run(seed=1):
         som.observe(obs)
     return som
 
