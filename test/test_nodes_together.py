@@ -1,0 +1,60 @@
+"""sim_node and mapper_node together over loopback DDS: `csom demo` and `csom launch`."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+from ros_harness import ros_env
+
+from csom_mapper import ConstructiveSOM, NodeClass
+from sim_bridge.world import load_world
+
+CSOM = str(Path(sys.executable).with_name('csom'))
+
+
+def test_demo_on_the_paper_world_finds_the_victims(tmp_path: Path) -> None:
+    """The demo runs both nodes to the end of the path; victims appear near true victims."""
+    out = tmp_path / 'demo'
+    result = subprocess.run([CSOM, 'demo', '--out', str(out)], env=ros_env(), text=True,
+                            capture_output=True, timeout=300, check=False)
+    assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-4000:]
+    assert 'Traceback' not in result.stdout + result.stderr
+    for name in ('map.json', 'map.geojson', 'map.png'):
+        assert (out / name).is_file(), name
+    som = ConstructiveSOM.load(out / 'map.json')
+    truth = [(v.x, v.y) for v in load_world('paper').victims]
+    victims = [n for n in som.nodes if n.kind is NodeClass.VICTIM]
+    # Robot mode (the paper): a victim node is where the robot stood when it saw the person,
+    # so about a camera distance away; each one must still be close to some true victim.
+    for v in victims:
+        assert min(math.dist(v.position[:2], t) for t in truth) < 2.0, v
+    found = [t for t in truth if any(math.dist(v.position[:2], t) < 1.5 for v in victims)]
+    assert len(found) >= 4, (victims, truth)
+    assert set(som.reachable_victims()) == {v.id for v in victims}
+    assert 'true victims with a victim node within 1 m' in result.stdout
+
+
+def test_launch_runs_both_nodes_and_stops_them_cleanly(tmp_path: Path) -> None:
+    """`csom launch --duration`: prefixed output of both nodes, both end with exit 0."""
+    result = subprocess.run([CSOM, 'launch', '--duration', '6', '--real-time-factor', '2',
+                             '--map-file', str(tmp_path / 'map.json')], env=ros_env(),
+                            text=True, capture_output=True, timeout=120, check=False)
+    text = result.stdout + result.stderr
+    assert result.returncode == 0, text[-4000:]
+    assert '[sim] ' in text and '[mapper] ' in text
+    assert 'Traceback' not in text
+    assert 'mapper 0' in text and 'sim 0' in text
+    saved = ConstructiveSOM.load(tmp_path / 'map.json')  # saved on shutdown
+    assert len(saved.nodes) > 1
+
+
+def test_launch_refuses_a_bad_option() -> None:
+    """A malformed parameter override is a one-line error, not a trace."""
+    result = subprocess.run([CSOM, 'launch', '-p', 'learning_rate:=0.2'], env=ros_env(),
+                            text=True, capture_output=True, timeout=60, check=False)
+    assert result.returncode != 0
+    assert "want 'mapper:NAME:=VALUE'" in result.stderr
+    assert 'Traceback' not in result.stderr
