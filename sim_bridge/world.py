@@ -344,7 +344,7 @@ def validate_world(spec: WorldSpec) -> None:
                          f'< robot radius {spec.robot_radius} m')
     for k, v in enumerate(spec.victims):
         name, dist = gt.nearest_obstacle(v.x, v.y, victims=False)
-        if dist < v.radius:
+        if dist < v.radius - 1e-9:  # touching is allowed (generated victims touch outer walls)
             raise WorldError(f'victim {k} at ({v.x}, {v.y}) is inside {name}')
     reach = gt.reachable_mask(spec.entrance, inflate=spec.robot_radius)
     for k, v in enumerate(spec.victims):

@@ -1,0 +1,498 @@
+"""`csom eval` without ROS: simulate a run, feed its messages to every method, score the maps.
+
+One run (a seed) goes like this:
+
+1. World: 'paper' is config/worlds/paper.yaml; 'small', 'medium', 'large' are
+   `generate_world(seed, size)` with 6x6 / 10x10 / 14x14 cells of 1 m and 3 / 5 / 8
+   victims (the world seed is the run seed). The robot follows the world's scripted path
+   (pure pursuit, the paper's remotely guided robot) until it ends, capped at `duration` s.
+2. Messages: every sim frame becomes its contract messages (`SimMessages.frame_messages`,
+   rosbags' Jazzy types): exactly what a live run or a bag carries.
+3. Methods, all on the messages of that one run:
+   - `csom-robot`: a `MappingSession` (the live node's code) with victim_position_mode
+     'robot', the paper's mode; `csom-projected`: the same with 'projected'.
+   - `som`: the paper's baseline (`train_som_baseline`: MiniSom 5x5, 100 epochs) on the
+     VICTIM observations that csom-robot's assembler produced with confidence >= the
+     CSOM's victim_confidence_threshold (the ones the CSOM learned from; x, y only); all 25
+     neurons are victim nodes (the paper's Fig. 3a).
+   - `gng`: Growing Neural Gas (Fritzke 1995, his standard parameters: eps_b 0.2, eps_n
+     0.006, a_max 50, lambda 100, alpha 0.5, d 0.995) on the same samples, with the SOM's
+     budget: at most 25 nodes, 100 epochs. All its nodes are victim nodes; its edges link
+     victim nodes.
+   A method with no sample to learn from has no victim node.
+4. Map frame: the map's datum is the sim's geodetic datum of the entrance (`datum='known'`,
+   default), so map and world frames coincide and the scores measure the mapping, not the
+   noise of one fix; `datum='first-fix'` is the live node's default (first fix = entrance).
+
+Metrics (in the ground plane, x and y; `None` where a metric does not apply to a method, or
+is undefined for a run, e.g. no matched victim):
+
+- victim_error_m: optimal one-to-one matching of the method's victim nodes to the true
+  victims (scipy `linear_sum_assignment` on the distance matrix, minimising the summed
+  distance); pairs farther apart than `match_radius` (default 1.0 m) are dropped; the mean
+  distance (m) of the kept pairs. Undefined when nothing matched.
+- recall: matched true victims / true victims.
+- false_victims: victim nodes not matched to any true victim (a count).
+- coverage (CSOM only): the robot's true path (its ground-truth poses, resampled every
+  0.05 m of arc length) is covered where it lies within `coverage_radius` (default 0.5 m,
+  the waypoint insertion distance) of a waypoint node; coverage is the covered share.
+- invalid_edges: map edges whose straight segment crosses a wall or rubble footprint
+  (`GroundTruth.segment_crosses_obstacle`, victims excluded since edges end at victims);
+  for the CSOM every edge, trusted or not; for GNG its edges between victim nodes; None for
+  the SOM (its grid links are not map edges).
+- reachable (CSOM only): the share of true victims whose matched victim node has a route
+  from the entrance over trusted edges (`ConstructiveSOM.reachable_victims`); an unmatched
+  true victim counts as not reachable.
+- route_ratio (CSOM only): for each true victim whose matched node is reachable, the length
+  of the map's shortest route entrance -> that node (trusted edges, Euclidean lengths) over
+  the true shortest path length entrance -> the true victim (`GroundTruth.shortest_path_
+  length`, obstacles inflated by the robot radius); the mean of those ratios. Below 1 is
+  possible (in robot mode the node is where the robot stood, short of the victim).
+- train_s: the method's training time (s): for the CSOM the time spent in `observe` over the
+  whole run (one pass, online); for SOM and GNG the time of their `epochs` passes.
+- us_per_obs: train_s / the number of observations the method consumed, in microseconds.
+  The CSOM consumes every waypoint and victim observation once; the SOM and GNG consume the
+  victim samples, each presented `epochs` times (so theirs includes all 100 passes).
+
+`summarise` gives per method and metric the mean and population std over the runs where the
+metric is defined, and how many runs that was.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field, replace
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+
+from csom_mapper.evaluation.baselines import GngParams, GrowingNeuralGas, train_som_baseline
+from csom_mapper.evaluation.errors import EvalError
+from csom_mapper.evaluation.metrics import (
+    coverage,
+    invalid_edges,
+    match_victims,
+    route_ratio,
+    victim_metrics,
+)
+from csom_mapper.observation import NodeClass, Observation
+from csom_mapper.params import CsomParams
+from csom_mapper.session import MappingSession, SessionOptions
+from csom_mapper.som import ENTRANCE, ConstructiveSOM, ObserveResult
+
+__all__ = [
+    'METHODS',
+    'METRICS',
+    'SCENARIOS',
+    'EvalOptions',
+    'SeedResult',
+    'evaluate',
+    'evaluate_seed',
+    'markdown_table',
+    'parse_seeds',
+    'summarise',
+    'summary_json',
+]
+
+# scenario -> (nx, ny, victims) of a generated world; None = the paper world file.
+SCENARIOS: Final[dict[str, tuple[int, int, int] | None]] = {
+    'paper': None,
+    'small': (6, 6, 3),
+    'medium': (10, 10, 5),
+    'large': (14, 14, 8),
+}
+METHODS: Final = ('csom-robot', 'csom-projected', 'som', 'gng')
+METRICS: Final = ('victim_error_m', 'recall', 'false_victims', 'coverage', 'invalid_edges',
+                  'reachable', 'route_ratio', 'us_per_obs', 'train_s')
+TIMING: Final = ('us_per_obs', 'train_s')
+GPS_MODELS: Final = ('uniform', 'gaussian')
+DATUMS: Final = ('known', 'first-fix')
+MAX_SEEDS: Final = 10_000
+
+Trajectory = list[tuple[float, float]]
+
+# contract topic -> session channel (ir/front_i -> 'range', key front_i)
+_CHANNELS: Final = {'gps/fix': 'gps', 'imu/data': 'imu', 'victim/detections': 'detections'}
+
+
+@dataclass(frozen=True, slots=True)
+class EvalOptions:
+    """What to run and how to score it; None noise = the simulator's default."""
+
+    scenario: str = 'paper'
+    duration: float = 1200.0         # s of sim time at most (the path usually ends first)
+    gps_noise: float | None = None   # m: +-scale (uniform) or sigma (gaussian), both axes
+    gps_model: str = 'uniform'
+    ir_noise: float | None = None    # m, uniform IR range noise amplitude
+    match_radius: float = 1.0        # m, victim matching
+    coverage_radius: float = 0.5     # m, path coverage
+    epochs: int = 100                # SOM and GNG passes over their samples
+    datum: str = 'known'
+    params: CsomParams = field(default_factory=CsomParams)
+
+    def __post_init__(self) -> None:
+        if self.scenario not in SCENARIOS:
+            raise EvalError(f'unknown scenario {self.scenario!r} '
+                            f'(choose from {", ".join(SCENARIOS)})')
+        if self.gps_model not in GPS_MODELS:
+            raise EvalError(f'unknown GPS model {self.gps_model!r} (choose from '
+                            f'{", ".join(GPS_MODELS)})')
+        if self.datum not in DATUMS:
+            raise EvalError(f'unknown datum {self.datum!r} (choose from {", ".join(DATUMS)})')
+        for name in ('duration', 'match_radius', 'coverage_radius'):
+            value = getattr(self, name)
+            if not (value > 0 and math.isfinite(value)):
+                raise EvalError(f'{name} must be a positive number, got {value!r}')
+        for name in ('gps_noise', 'ir_noise'):
+            value = getattr(self, name)
+            if value is not None and not (value >= 0 and math.isfinite(value)):
+                raise EvalError(f'{name} must be >= 0 m, got {value!r}')
+        if self.epochs < 1:
+            raise EvalError(f'epochs must be >= 1, got {self.epochs}')
+
+
+@dataclass(frozen=True, slots=True)
+class SeedResult:
+    """One run's scores: method -> metric -> value (None = not applicable), and its facts."""
+
+    seed: int
+    methods: dict[str, dict[str, float | None]]
+    info: dict[str, Any]
+
+
+def parse_seeds(text: str) -> list[int]:
+    """'0-9' (inclusive), '0,2,5', '3', or a mix ('0-2,7'): distinct seeds >= 0, in order."""
+    seeds: list[int] = []
+    seen: set[int] = set()
+    for part in str(text).split(','):
+        part = part.strip()
+        try:
+            if '-' in part:
+                first, last = part.split('-', 1)
+                lo, hi = int(first), int(last)
+                if hi < lo:
+                    raise EvalError(f'seed range {part!r} runs backwards (write {hi}-{lo})')
+                if hi - lo >= MAX_SEEDS:
+                    raise EvalError(f'too many seeds in {text!r} (at most {MAX_SEEDS})')
+                chunk = list(range(lo, hi + 1))
+            else:
+                chunk = [int(part)]
+        except ValueError as exc:
+            if isinstance(exc, EvalError):
+                raise
+            raise EvalError(f"bad seeds {text!r}: use '0-9', '0,2,5' or '3' "
+                            '(non-negative integers)') from None
+        for seed in chunk:
+            if seed not in seen:
+                seen.add(seed)
+                seeds.append(seed)
+        if len(seeds) > MAX_SEEDS:
+            raise EvalError(f'too many seeds in {text!r} (at most {MAX_SEEDS})')
+    return seeds
+
+
+# --------------------------------------------------------------------------- one run
+
+class _RecordingSOM(ConstructiveSOM):
+    """The CSOM, timing observe() and keeping the victim samples it learned from."""
+
+    def __init__(self, params: CsomParams) -> None:
+        super().__init__(params)
+        self.train_ns = 0
+        self.consumed = 0
+        self.victim_samples: list[tuple[float, float]] = []
+
+    def observe(self, obs: Observation) -> ObserveResult:
+        """ConstructiveSOM.observe, timed; victim samples above the threshold are recorded."""
+        start = time.perf_counter_ns()
+        result = super().observe(obs)
+        self.train_ns += time.perf_counter_ns() - start
+        self.consumed += 1
+        if obs.kind is NodeClass.VICTIM \
+                and obs.confidence >= self.params.victim_confidence_threshold:
+            self.victim_samples.append((obs.position[0], obs.position[1]))
+        return result
+
+
+def make_world(scenario: str, seed: int) -> Any:
+    """The world of a scenario and run seed (sim_bridge.world.WorldSpec)."""
+    from sim_bridge.world import generate_world, load_world
+
+    size = SCENARIOS[scenario]
+    if size is None:
+        return load_world(scenario)
+    nx, ny, n_victims = size
+    return generate_world(seed, size=(nx, ny), n_victims=n_victims, name=f'{scenario}_{seed}')
+
+
+def sim_config(options: EvalOptions) -> Any:
+    """The SimConfig of the options: path controller, noise as asked, defaults elsewhere."""
+    from sim_bridge.sensors import GpsConfig, IrConfig
+    from sim_bridge.sim import SimConfig
+
+    gps = GpsConfig(model=options.gps_model)  # type: ignore[arg-type]
+    if options.gps_noise is not None:
+        gps = replace(gps, horizontal=options.gps_noise, vertical=options.gps_noise)
+    ir = IrConfig() if options.ir_noise is None else IrConfig(noise=options.ir_noise)
+    return SimConfig(controller='path', gps=gps, ir=ir)
+
+
+def simulate(world: Any, options: EvalOptions,
+             seed: int) -> tuple[list[Any], Trajectory, dict[str, Any]]:
+    """Run the sim: its contract messages (TopicMessage), the true trajectory, and facts."""
+    from msg_defs.sim_messages import SimMessages
+    from msg_defs.types import RosbagsTypes, jazzy_typestore
+    from sim_bridge.sim import Simulation
+
+    builder = SimMessages(RosbagsTypes(jazzy_typestore()))
+    messages: list[Any] = []
+    path: list[tuple[float, float]] = []
+    with Simulation(world, sim_config(options), seed) as sim:
+        for frame in sim.run(options.duration, stop_when_done=True):
+            path.append((frame.true_pose.x, frame.true_pose.y))
+            messages.extend(builder.frame_messages(frame))
+        done = sim.done
+        sim_s = sim.stamp_ns / 1e9
+    return messages, path, {'sim_s': sim_s, 'path_completed': bool(done),
+                            'messages': len(messages)}
+
+
+def map_messages(messages: Iterable[Any], params: CsomParams, *,
+                 datum: tuple[float, float, float] | None) -> _RecordingSOM:
+    """Feed contract messages to a MappingSession (the live node's code); its CSOM."""
+    som = _RecordingSOM(params)
+    session = MappingSession(options=SessionOptions(datum=datum), som=som)
+    for m in messages:
+        channel = _CHANNELS.get(m.topic)
+        if channel is not None:
+            session.handle(channel, m.msg)
+        elif m.topic.startswith('ir/'):
+            session.handle('range', m.msg, m.topic.rsplit('/', 1)[-1])
+    session.flush()
+    return som
+
+
+def _segments(points: np.ndarray, edges: Iterable[tuple[int, int]]) -> list[tuple[Any, Any]]:
+    return [(points[a][:2], points[b][:2]) for a, b in edges]
+
+
+def score_csom(som: _RecordingSOM, world: Any, gt: Any, path: Sequence[tuple[float, float]],
+               options: EvalOptions) -> dict[str, float | None]:
+    """Every metric of a CSOM map (see the module docstring)."""
+    truth = np.array([(v.x, v.y) for v in world.victims], dtype=float).reshape(-1, 2)
+    nodes = som.nodes
+    victim_ids = [n.id for n in nodes if n.kind is NodeClass.VICTIM]
+    positions = np.array([n.position for n in nodes], dtype=float)
+    victims_xy = positions[victim_ids, :2] if victim_ids else np.zeros((0, 2))
+    waypoints_xy = np.array([n.position[:2] for n in nodes if n.kind is NodeClass.WAYPOINT])
+    scores = victim_metrics(victims_xy, truth, radius=options.match_radius)
+    scores['coverage'] = coverage(path, waypoints_xy, radius=options.coverage_radius)
+    scores['invalid_edges'] = float(invalid_edges(
+        _segments(positions, [(e.a, e.b) for e in som.edges]), gt.segment_crosses_obstacle))
+    reachable = set(som.reachable_victims())
+    graph_lengths: list[float | None] = []
+    true_lengths: list[float] = []
+    n_reached = 0
+    for match in match_victims(victims_xy, truth, radius=options.match_radius):
+        node_id = victim_ids[match.node]
+        route = som.route(ENTRANCE, node_id) if node_id in reachable else None
+        n_reached += route is not None
+        true_length = gt.shortest_path_length(world.entrance, tuple(truth[match.truth]))
+        if route is None or not math.isfinite(true_length):
+            graph_lengths.append(None)
+            true_lengths.append(0.0)
+        else:
+            graph_lengths.append(som.route_length(route))
+            true_lengths.append(true_length)
+    scores['reachable'] = n_reached / len(truth) if len(truth) else None
+    scores['route_ratio'] = route_ratio(graph_lengths, true_lengths)
+    scores['train_s'] = som.train_ns / 1e9
+    scores['us_per_obs'] = som.train_ns / 1e3 / som.consumed if som.consumed else None
+    return scores
+
+
+def score_points(nodes: np.ndarray, edges: Sequence[tuple[int, int]] | None, world: Any,
+                 gt: Any, train_s: float, consumed: int,
+                 options: EvalOptions) -> dict[str, float | None]:
+    """The metrics of a method whose every node is a victim node (SOM: edges=None; GNG)."""
+    truth = np.array([(v.x, v.y) for v in world.victims], dtype=float).reshape(-1, 2)
+    scores = victim_metrics(nodes, truth, radius=options.match_radius)
+    scores['coverage'] = None
+    scores['invalid_edges'] = None if edges is None else float(
+        invalid_edges(_segments(nodes, edges), gt.segment_crosses_obstacle))
+    scores['reachable'] = None
+    scores['route_ratio'] = None
+    scores['train_s'] = train_s
+    scores['us_per_obs'] = train_s * 1e6 / consumed if consumed else None
+    return scores
+
+
+def train_gng(samples: np.ndarray, *, epochs: int,
+              seed: int) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """GNG with Fritzke's parameters and 25 nodes at most; fewer than 2 samples: the samples."""
+    if len(samples) < 2:
+        return samples.reshape(-1, 2), []
+    gng = GrowingNeuralGas(2, GngParams(max_nodes=25), seed=seed).fit(samples, epochs=epochs)
+    return gng.nodes, gng.edge_list
+
+
+def evaluate_seed(options: EvalOptions, seed: int,
+                  figure: str | Path | None = None) -> SeedResult:
+    """Simulate one run, map it with every method, score each; optionally save its figure."""
+    from msg_defs.sim_messages import DEFAULT_DATUM
+    from sim_bridge.ground_truth import GroundTruth
+
+    wall_start = time.perf_counter()
+    world = make_world(options.scenario, seed)
+    messages, path, info = simulate(world, options, seed)
+    gt = GroundTruth(world)
+    datum = DEFAULT_DATUM if options.datum == 'known' else None
+    methods: dict[str, dict[str, float | None]] = {}
+    maps: dict[str, _RecordingSOM] = {}
+    for name, mode in (('csom-robot', 'robot'), ('csom-projected', 'projected')):
+        som = map_messages(messages, replace(options.params, victim_position_mode=mode),
+                           datum=datum)
+        maps[name] = som
+        methods[name] = score_csom(som, world, gt, path, options)
+    samples = np.array(maps['csom-robot'].victim_samples, dtype=float).reshape(-1, 2)
+    start = time.perf_counter()
+    neurons = (train_som_baseline(samples, epochs=options.epochs, seed=seed) if len(samples)
+               else np.zeros((0, 2)))
+    som_s = time.perf_counter() - start
+    methods['som'] = score_points(neurons, None, world, gt, som_s, len(samples), options)
+    start = time.perf_counter()
+    gng_nodes, gng_edges = train_gng(samples, epochs=options.epochs, seed=seed)
+    gng_s = time.perf_counter() - start
+    methods['gng'] = score_points(gng_nodes, gng_edges, world, gt, gng_s, len(samples), options)
+    robot = maps['csom-robot']
+    info.update({
+        'world': world.name,
+        'true_victims': len(world.victims),
+        'victim_samples': len(samples),
+        'csom_observations': robot.consumed,
+        'som_neurons': len(neurons),
+        'som_epochs': options.epochs,
+        'gng_nodes': len(gng_nodes),
+        'gng_edges': len(gng_edges),
+        'victim_nodes': {name: maps[name].stats['victims'] for name in maps},
+        'csom_nodes': {name: maps[name].stats['nodes'] for name in maps},
+        'csom_edges': {name: maps[name].stats['edges'] for name in maps},
+    })
+    if figure is not None:
+        from csom_mapper.plotting import save_comparison_figure
+
+        m_som, m_csom = methods['som'], methods['csom-robot']
+        save_comparison_figure(
+            figure, world=world, som_neurons=neurons.tolist(), csom=robot,
+            trajectory=path[::10],
+            titles=(f'(a) SOM, 5x5, {options.epochs} epochs: '
+                    f'{_fmt(m_som["false_victims"], 0)} false victim nodes',
+                    f'(b) CSOM (robot mode), one pass: '
+                    f'{_fmt(m_csom["false_victims"], 0)} false victim nodes'))
+        info['figure'] = Path(figure).name
+    info['wall_s'] = time.perf_counter() - wall_start
+    return SeedResult(seed, methods, info)
+
+
+def _run_one(options: EvalOptions, seed: int, out_dir: str | None) -> SeedResult:
+    figure = None if out_dir is None else Path(out_dir) / f'seed_{seed}.png'
+    return evaluate_seed(options, seed, figure)
+
+
+def evaluate(options: EvalOptions, seeds: Sequence[int], *, out_dir: str | Path | None = None,
+             workers: int = 1,
+             progress: Callable[[int, int, SeedResult], None] | None = None) -> list[SeedResult]:
+    """Every seed, in `workers` processes (spawned: one PyBullet client each); by seed."""
+    if not seeds:
+        raise EvalError('no seeds to run')
+    out = None if out_dir is None else str(out_dir)
+    results: list[SeedResult] = []
+    workers = max(1, min(int(workers), len(seeds)))
+    if workers == 1:
+        for seed in seeds:
+            results.append(_run_one(options, seed, out))
+            if progress is not None:
+                progress(len(results), len(seeds), results[-1])
+    else:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context('spawn')) as pool:
+            futures = [pool.submit(_run_one, options, seed, out) for seed in seeds]
+            for future in as_completed(futures):
+                results.append(future.result())
+                if progress is not None:
+                    progress(len(results), len(seeds), results[-1])
+    return sorted(results, key=lambda r: seeds.index(r.seed))
+
+
+# --------------------------------------------------------------------------- summaries
+
+def summarise(results: Sequence[SeedResult]) -> dict[str, dict[str, dict[str, float | int | None]]]:
+    """method -> metric -> {mean, std, n}: over the runs where the metric is defined."""
+    out: dict[str, dict[str, dict[str, float | int | None]]] = {}
+    for method in METHODS:
+        out[method] = {}
+        for metric in METRICS:
+            values = [r.methods[method][metric] for r in results]
+            defined = [float(v) for v in values if v is not None]
+            out[method][metric] = {
+                'mean': statistics.fmean(defined) if defined else None,
+                'std': statistics.pstdev(defined) if defined else None,
+                'n': len(defined),
+            }
+    return out
+
+
+def summary_json(scenario: str, seeds: Sequence[int],
+                 summary: dict[str, dict[str, dict[str, float | int | None]]]) -> dict[str, Any]:
+    """The `--json` line: means over the seeds, None where not applicable."""
+    return {'scenario': scenario, 'seeds': list(seeds),
+            'methods': {m: {k: summary[m][k]['mean'] for k in METRICS} for m in METHODS}}
+
+
+_DIGITS: Final = {'victim_error_m': 3, 'recall': 2, 'false_victims': 1, 'coverage': 3,
+                  'invalid_edges': 1, 'reachable': 2, 'route_ratio': 2, 'us_per_obs': 1,
+                  'train_s': 3}
+
+
+def _fmt(value: float | int | None, digits: int) -> str:
+    return '—' if value is None else f'{value:.{digits}f}'
+
+
+def markdown_table(summary: dict[str, dict[str, dict[str, float | int | None]]]) -> str:
+    """One row per method, one column per metric: mean ± std over the seeds ('—' = n/a)."""
+    lines = ['| method | ' + ' | '.join(METRICS) + ' |',
+             '|---|' + '---:|' * len(METRICS)]
+    for method in METHODS:
+        cells = []
+        for metric in METRICS:
+            s = summary[method][metric]
+            digits = _DIGITS[metric]
+            if s['mean'] is None:
+                cells.append('—')
+            else:
+                cell = f'{_fmt(s["mean"], digits)} ± {_fmt(s["std"], digits)}'
+                n_runs = max(summary[method][k]['n'] or 0 for k in METRICS)
+                if s['n'] != n_runs:
+                    cell += f' (n={s["n"]})'
+                cells.append(cell)
+        lines.append(f'| {method} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+def results_document(options: EvalOptions, seeds: Sequence[int],
+                     results: Sequence[SeedResult]) -> dict[str, Any]:
+    """results.json: options, the summary (mean, std, n) and every run's values."""
+    opts = asdict(options)
+    opts['params'] = asdict(options.params)
+    return {
+        'scenario': options.scenario,
+        'seeds': list(seeds),
+        'options': opts,
+        'summary': summarise(results),
+        'runs': [{'seed': r.seed, 'methods': r.methods, 'info': r.info} for r in results],
+    }

@@ -1,0 +1,150 @@
+"""`csom eval`: seeds syntax, the JSON shape, the paper's SOM setting, determinism, bad input."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from csom_mapper import cli
+from csom_mapper.evaluation import runner
+from csom_mapper.evaluation.errors import EvalError
+from csom_mapper.evaluation.runner import (
+    METHODS,
+    METRICS,
+    TIMING,
+    EvalOptions,
+    evaluate_seed,
+    parse_seeds,
+)
+
+# A short run on the paper world: the robot passes the first victim within ~25 s.
+SHORT = 30.0
+NOT_APPLICABLE = {
+    'som': {'coverage', 'invalid_edges', 'reachable', 'route_ratio'},
+    'gng': {'coverage', 'reachable', 'route_ratio'},
+}
+
+
+@pytest.mark.parametrize(('text', 'seeds'), [
+    ('0-9', list(range(10))),
+    ('0,2,5', [0, 2, 5]),
+    ('3', [3]),
+    (' 0-2, 7 ', [0, 1, 2, 7]),
+    ('4,4,2-4', [4, 2, 3]),
+])
+def test_parse_seeds(text: str, seeds: list[int]) -> None:
+    """Ranges are inclusive, lists keep their order, duplicates are dropped."""
+    assert parse_seeds(text) == seeds
+
+
+@pytest.mark.parametrize(('text', 'match'), [
+    ('9-0', 'backwards'),
+    ('a', 'bad seeds'),
+    ('1,,2', 'bad seeds'),
+    ('-3', 'bad seeds'),
+    ('0-1-2', 'bad seeds'),
+    ('0-99999', 'too many'),
+])
+def test_parse_seeds_rejects(text: str, match: str) -> None:
+    """Bad seed syntax raises EvalError with a message that says what to write."""
+    with pytest.raises(EvalError, match=match):
+        parse_seeds(text)
+
+
+def test_options_reject_unknown_scenario() -> None:
+    """An unknown scenario names the known ones."""
+    with pytest.raises(EvalError, match='paper, small, medium, large'):
+        EvalOptions(scenario='moon')
+
+
+def test_cli_bad_input_is_a_message_not_a_traceback(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    """Unknown scenario or bad seeds: exit 2, one line on stderr, nothing written."""
+    for argv in (['eval', '--scenario', 'moon', '--seeds', '0'],
+                 ['eval', '--seeds', '5-1'],
+                 ['eval', '--seeds', '0', '--match-radius', '-1']):
+        assert cli.main([*argv, '--out', str(tmp_path / 'out')]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith('csom eval: ') and 'Traceback' not in err
+    assert not (tmp_path / 'out').exists()
+
+
+@pytest.fixture(scope='module')
+def short_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
+    """`csom eval --seeds 1 --duration 30 --json` on the paper world: stdout and out dir."""
+    out = tmp_path_factory.mktemp('eval')
+    stdout = io.StringIO()
+    with contextlib.redirect_stdout(stdout):
+        code = cli.main(['eval', '--scenario', 'paper', '--seeds', '1', '--duration', str(SHORT),
+                         '--json', '--out', str(out), '--jobs', '1'])
+    assert code == 0
+    return stdout.getvalue(), out
+
+
+def test_eval_json_shape_and_nulls(short_run: tuple[str, Path]) -> None:
+    """The last line is the summary: every method, every metric, null exactly where n/a."""
+    stdout, _ = short_run
+    summary = json.loads(stdout.strip().splitlines()[-1])
+    assert summary['scenario'] == 'paper' and summary['seeds'] == [1]
+    assert list(summary['methods']) == list(METHODS)
+    for method, metrics in summary['methods'].items():
+        assert list(metrics) == list(METRICS)
+        for name, value in metrics.items():
+            if name in NOT_APPLICABLE.get(method, set()):
+                assert value is None, f'{method}.{name} should be null'
+            elif name != 'victim_error_m':  # None only when nothing matched
+                assert isinstance(value, float), f'{method}.{name} = {value!r}'
+    assert summary['methods']['som']['false_victims'] >= 25 - 5
+
+
+def test_eval_writes_table_json_and_figure(short_run: tuple[str, Path]) -> None:
+    """results.md holds the table, results.json the per-seed values, seed_1.png the figure."""
+    stdout, out = short_run
+    table = (out / 'results.md').read_text(encoding='utf-8')
+    assert all(f'| {m} |' in table for m in METHODS)
+    assert '| method | victim_error_m |' in stdout
+    doc = json.loads((out / 'results.json').read_text(encoding='utf-8'))
+    assert [r['seed'] for r in doc['runs']] == [1]
+    run = doc['runs'][0]
+    assert set(run['methods']) == set(METHODS)
+    assert run['info']['som_neurons'] == 25 and run['info']['som_epochs'] == 100
+    assert doc['summary']['som']['coverage'] == {'mean': None, 'std': None, 'n': 0}
+    assert (out / 'seed_1.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_som_baseline_in_runner_is_the_papers_setting(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The runner trains MiniSom 5x5 for 100 epochs on the CSOM's victim samples."""
+    calls: list[dict[str, Any]] = []
+    real = runner.train_som_baseline
+
+    def spy(samples: np.ndarray, **kw: Any) -> np.ndarray:
+        calls.append({'n': len(samples), **kw})
+        weights = real(samples, **kw)
+        calls[-1]['shape'] = weights.shape
+        return weights
+
+    monkeypatch.setattr(runner, 'train_som_baseline', spy)
+    result = evaluate_seed(EvalOptions(duration=SHORT), 1)
+    assert len(calls) == 1
+    assert calls[0]['epochs'] == 100 and calls[0]['shape'] == (25, 2)
+    assert calls[0]['n'] == result.info['victim_samples'] > 0
+    assert result.methods['som']['false_victims'] == 25 - result.methods['som']['recall'] \
+        * result.info['true_victims']
+
+
+def test_results_are_deterministic_for_a_seed() -> None:
+    """The same seed gives the same scores (timing aside), a different seed other ones."""
+    def scores(seed: int) -> dict[str, dict[str, float | None]]:
+        res = evaluate_seed(EvalOptions(duration=SHORT), seed)
+        return {m: {k: v for k, v in vals.items() if k not in TIMING}
+                for m, vals in res.methods.items()}
+
+    first = scores(3)
+    assert first == scores(3)
+    assert first != scores(4)
