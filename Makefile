@@ -42,6 +42,9 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/csom bench core --json
+	$(VENV)/bin/csom bench sim --json
+	$(VENV)/bin/csom bench replay --json
+	$(VENV)/bin/csom bench live --json
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .ruff_cache

@@ -50,7 +50,10 @@
     map_file: ''
     # seconds between autosaves (steady clock)
     autosave_period: 10.0
-    # seconds of header time messages are held to be applied in stamp order (0 = arrival order)
-    reorder_window: 0.5
+    # at most this many seconds of header time a message waits for slower topics, to be
+    # applied in stamp order (0 = arrival order; see csom_mapper/session.py)
+    reorder_window: 5.0
     # seconds without input after which held messages are applied
     idle_flush: 0.5
+    # publish the header of every n-th applied input on csom/processed (latency benchmarks; 0 = off)
+    echo_every: 0

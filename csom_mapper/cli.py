@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'bench': ('csom_mapper.tools.bench', 'run a benchmark and print its figures'),
     'simulate': ('csom_mapper.tools.simulate', 'run a world headless into a rosbag2 bag'),
     'replay': ('csom_mapper.tools.replay', 'feed a rosbag2 bag into the CSOM, no DDS'),
+    'eval': ('csom_mapper.tools.eval', 'the CSOM against the SOM baseline and GNG, over seeds'),
     'launch': ('csom_mapper.tools.launch', 'sim_node and mapper_node together (no ros2 launch)'),
     'synthetic': ('csom_mapper.tools.synthetic', 'the core alone on a synthetic run (no DDS)'),
 }

@@ -36,6 +36,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, NavSatFix, PointCloud2, Range
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -51,7 +52,11 @@ from msg_defs.types import RclpyTypes
 
 _T = RclpyTypes()
 _STEADY = ClockType.STEADY_TIME
-_READ_ONLY_CSOM = ('victim_position_mode',)  # fixed for a run: see MappingSession.set_params
+_READ_ONLY_CSOM = ('victim_position_mode',)
+# One executor round trip per message tops out near 2,000-3,000 msg/s in Jazzy's Python
+# executor; a callback that also takes what is already queued on its subscription (as the
+# executor itself takes: rclpy's Subscription.handle.take_message) keeps up far beyond.
+_TAKE_BATCH = 50  # fixed for a run: see MappingSession.set_params
 
 
 class StartupError(RuntimeError):
@@ -102,8 +107,14 @@ class MapperNode(Node):
         self.autosave_period = self._declare('autosave_period', 10.0,
                                              'seconds (steady clock) between autosaves')
         self.reorder_window = self._declare(
-            'reorder_window', 0.5, 'seconds of header time messages are held to be applied '
-            'in stamp order (0 = arrival order); see csom_mapper.session')
+            'reorder_window', 5.0, 'at most this many seconds of header time a message waits '
+            'for slower topics to be applied in stamp order (0 = arrival order); see '
+            'csom_mapper.session')
+        self.echo_every = int(self._declare(
+            'echo_every', 0, 'every n-th input, once applied, publish its stamp on '
+            'csom/processed with the wall time (ns) it was applied as frame_id (latency '
+            'benchmarks; 0 = off)'))
+        self._echo_count = 0
         self.idle_flush = self._declare(
             'idle_flush', 0.5, 'seconds without input after which held messages are applied')
         self.session = MappingSession(self._csom_params(), self._options(),
@@ -124,6 +135,9 @@ class MapperNode(Node):
         latched = contract.to_rclpy_qos(contract.LATCHED_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, contract.MARKERS.name, latched)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.processed_pub = (self.create_publisher(Header, 'csom/processed', QoSProfile(
+            depth=1000, reliability=ReliabilityPolicy.RELIABLE)) if self.echo_every > 0
+            else None)
         self.create_service(Trigger, contract.GET_GRAPH.name, self._on_get_graph)
         self.create_service(GetPlan, contract.PLAN_TO_VICTIM.name, self._on_plan)
         self.create_service(Trigger, contract.SAVE_MAP.name, self._on_save_map)
@@ -235,10 +249,23 @@ class MapperNode(Node):
                 self._subscribe(topic, msg_type, callback, reliable=False)
 
     def _subscribe(self, topic: str, msg_type: type, callback: Any, *, reliable: bool) -> None:
+        """Subscribe; each callback also takes the topic's queued backlog (see _TAKE_BATCH)."""
         policy = ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
         qos = QoSProfile(depth=1000, reliability=policy)
-        sub = self.create_subscription(msg_type, topic, callback, qos)
-        self._subs[topic] = (sub, reliable, msg_type, callback)
+        subs: list[Any] = []
+
+        def on_message(msg: Any) -> None:
+            callback(msg)
+            sub = subs[0]
+            with sub.handle:
+                for _ in range(_TAKE_BATCH):
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if taken is None:
+                        break
+                    callback(taken[0])
+
+        subs.append(self.create_subscription(msg_type, topic, on_message, qos))
+        self._subs[topic] = (subs[0], reliable, msg_type, callback)
 
     def _flush_if_idle(self) -> None:
         """The input went quiet (end of a run or a bag): apply what the window holds."""
@@ -249,6 +276,11 @@ class MapperNode(Node):
         self._last_input = time.monotonic()
         before = self.session.assembler.rejections.total
         self.session.handle(channel, msg, key)
+        if self.processed_pub is not None and not self.session.held:
+            self._echo_count += 1
+            if self._echo_count % self.echo_every == 0:  # stamp as sent, frame_id = applied at
+                self.processed_pub.publish(Header(stamp=msg.header.stamp,
+                                                  frame_id=str(time.time_ns())))
         if self.session.assembler.rejections.total != before:
             counts = self.session.rejections
             self.get_logger().warning(
@@ -280,7 +312,7 @@ class MapperNode(Node):
         rejected = sum(summary['rejected'].values())
         status = DiagnosticStatus(
             level=DiagnosticStatus.OK if not rejected else DiagnosticStatus.WARN,
-            name='csom_mapper: mapper_node', hardware_id='csom_mapper',
+            name=f'csom_mapper: {self.get_fully_qualified_name()}', hardware_id='csom_mapper',
             message=f'{summary["nodes"]} nodes, {rejected} messages rejected', values=values)
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -5,15 +5,19 @@
 ignored. The mapper node calls `handle` from its subscription callbacks; `csom replay`
 calls it in bag order: there is no second implementation to drift.
 
-Order: DDS keeps each topic in order but not the order *between* topics, and a bag's log
-times are receive times. The assembler's result depends on that order (which pose a set
-of IR readings is placed at), so the session does not apply messages as they arrive: it
-holds them for `reorder_window` seconds of header time and applies them sorted by
-(header stamp, channel, sensor key, arrival within the topic): the pose before the IR
-readings of the same instant, the IR before the detections. Any interleaving of the same
-per-topic streams gives the same sequence, hence the same map, live or offline. `flush`
-applies what is held (end of a bag, an idle input, shutdown). A message whose stamp
-cannot be read is applied at once (the parser rejects it).
+Order: DDS keeps each topic in order but not the order *between* topics (and a node may
+drain one topic's backlog before another's); a bag's log times are receive times. The
+assembler's result depends on that order (which pose a set of IR readings is placed at),
+so the session does not apply messages as they arrive. It holds them and applies them
+sorted by (header stamp, channel, sensor key, arrival within the topic) once every input
+(those in `expected_inputs` from the start, any other once it has spoken) has delivered
+a stamp at least as new (a watermark: nothing older can
+still come from a topic whose stamps rise), or once the message is `reorder_window`
+seconds of header time older than the newest stamp (a topic that fell silent must not
+hold the map back forever). Any interleaving of the same per-topic streams therefore
+gives the same sequence, hence the same map, live or offline. `flush` applies what is
+held (end of a bag, an input gone quiet, shutdown). A message whose stamp cannot be read
+is applied at once (its parser rejects it).
 """
 
 from __future__ import annotations
@@ -47,7 +51,10 @@ class SessionOptions:
     ir_keys: tuple[str, ...] = ('front_0', 'front_1', 'front_2', 'front_3')
     datum: tuple[float, float, float] | None = None
     clamp_ranges: bool = False
-    reorder_window: float = 0.5  # seconds of header time; 0 = apply in arrival order
+    reorder_window: float = 5.0  # header seconds a message may wait; 0 = arrival order
+    # (channel, key) of the inputs to wait for from the start (others count once they speak);
+    # None: the pose source, the IR sensors (free space from IR) and the detections
+    expected_inputs: tuple[tuple[str, str | None], ...] | None = None
 
 
 class MappingSession:
@@ -66,10 +73,24 @@ class MappingSession:
         self._held: list[tuple[int, int, str, int, str, Any, str | int | None]] = []
         self._seq = itertools.count()
         self._newest_ns = 0
+        self._last_ns: dict[tuple[str, str], int] = {}  # newest stamp of each input
+        self._expect()
         self._window_ns = round(self.options.reorder_window * 1e9)
         if self._window_ns < 0:
             raise ValueError(f'reorder_window must be >= 0 s, got {self.options.reorder_window}')
         self._new_assembler()
+
+    def _expect(self) -> None:
+        """Inputs known to come hold the watermark until they speak (or the window passes)."""
+        o = self.options
+        inputs = o.expected_inputs
+        if inputs is None:
+            ir = [('range', k) for k in o.ir_keys] if o.free_space_from == 'ir' else []
+            inputs = ((o.pose_source, None), *ir, ('detections', None))
+        for channel, key in inputs:
+            if channel not in _RANK:
+                raise ValueError(f'unknown channel {channel!r} in expected_inputs')
+            self._last_ns[(channel, str(key or ''))] = -1
 
     def _new_assembler(self) -> None:
         o = self.options
@@ -106,10 +127,15 @@ class MappingSession:
             stamp = stamp_ns(msg.header)
         except (AttributeError, TypeError, ValueError, OverflowError):
             return self._apply(channel, msg, key)
-        heapq.heappush(self._held, (stamp, _RANK[channel], str(key or ''), next(self._seq),
+        skey = str(key or '')
+        heapq.heappush(self._held, (stamp, _RANK[channel], skey, next(self._seq),
                                     channel, msg, key))
+        last = self._last_ns
+        source = (channel, skey)
+        if stamp > last.get(source, -1):
+            last[source] = stamp
         self._newest_ns = max(self._newest_ns, stamp)
-        return self._release(self._newest_ns - self._window_ns)
+        return self._release(max(min(last.values()), self._newest_ns - self._window_ns))
 
     def flush(self) -> int:
         """Apply every held message, in order; returns observations applied."""
@@ -168,6 +194,8 @@ class MappingSession:
         """
         self.som.reset()
         self._held.clear()
+        self._last_ns.clear()
+        self._expect()
         self._newest_ns = 0
         self.received.clear()
         self.used.clear()

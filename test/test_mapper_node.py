@@ -28,6 +28,7 @@ from msg_defs import builders
 from msg_defs.types import RclpyTypes
 
 T = RclpyTypes()
+NS = '/mapped/'  # the module's mapper lives in a namespace, apart from other tests' nodes
 DATUM = (47.0, 8.0, 400.0)
 VICTIM_AT = (2.5, 0.0)
 RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -38,19 +39,51 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 class Robot:
     """Publishes a synthetic run: GPS fixes, four IR ranges and victim detections."""
 
-    def __init__(self, client: TestClient, ns: str = '') -> None:
+    def __init__(self, client: TestClient, ns: str = NS) -> None:
         node = client.node
         self.client = client
         self.gps = node.create_publisher(NavSatFix, f'{ns}gps/fix', RELIABLE)
         self.ir = [node.create_publisher(Range, f'{ns}ir/front_{i}', RELIABLE)
                    for i in range(4)]
         self.det = node.create_publisher(PointCloud2, f'{ns}victim/detections', RELIABLE)
+        self.ns = ns
+        self.stamp = 0
 
-    def wait_for_mapper(self, timeout: float = 30.0) -> None:
+    def step(self, x: float, victim_confidence: float | None) -> int:
+        """One step at (x, 0): a fix, four IR ranges, a detection cloud; observations due."""
+        self.stamp += 100_000_000
+        stamp = self.stamp
+        lat, lon, alt = enu_to_geodetic(x, 0.0, 0.0, *DATUM)
+        self.gps.publish(builders.build_navsatfix(T, stamp, 'gps_link', lat, lon, alt,
+                                                  (0.01, 0.01, 0.04)))
+        for i, pub in enumerate(self.ir):
+            pub.publish(builders.build_range(T, stamp, f'ir_front_{i}_link', 0.6, 0.02, 1.0,
+                                             0.2))
+        points = [] if victim_confidence is None else [
+            (VICTIM_AT[0] - x, 0.0, 0.0, victim_confidence)]
+        self.det.publish(builders.build_detections(T, stamp, 'base_link', points))
+        self.client.executor.spin_once(timeout_sec=0.0)
+        return 1 + len(points)
+
+    def wait_for_mapper(self, timeout: float = 30.0) -> int:
+        """Steps at the entrance until the mapper has heard every topic; its observation count.
+
+        A publisher seeing a subscriber does not mean the subscriber already accepts its
+        data (discovery runs both ways), so the first messages of a run could be lost; a
+        warm-up that must come through (a free-space observation, and a detection too weak
+        to make a victim) proves every topic is connected before the counted run.
+        """
         pubs = [self.gps, self.det, *self.ir]
         assert self.client.spin_until(
             lambda: all(p.get_subscription_count() > 0 for p in pubs), timeout), \
             'mapper_node did not subscribe to every input'
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.step(0.0, 0.1)
+            if self.client.spin_until(lambda: _heard_everything(self.client, self.ns), 1.0):
+                break
+        assert _heard_everything(self.client, self.ns), 'the warm-up never came through'
+        return settled(self.client, self.ns)
 
     def walk(self, passes: int = 2, step: float = 0.1, length: float = 5.0) -> int:
         """Back and forth along +x; sees the victim from within 0.6 m.
@@ -60,42 +93,51 @@ class Robot:
         """
         n = round(length / step)
         xs = [k * step for k in range(n + 1)]
-        stamp, observations = 0, 0
+        observations = 0
         for p in range(passes):
             for x in xs if p % 2 == 0 else xs[::-1]:
-                stamp += 100_000_000
-                lat, lon, alt = enu_to_geodetic(x, 0.0, 0.0, *DATUM)
-                self.gps.publish(builders.build_navsatfix(T, stamp, 'gps_link', lat, lon, alt,
-                                                          (0.01, 0.01, 0.04)))
-                for i, pub in enumerate(self.ir):
-                    pub.publish(builders.build_range(T, stamp, f'ir_front_{i}_link', 0.6,
-                                                     0.02, 1.0, 0.2))
                 seen = abs(x - VICTIM_AT[0]) < 0.6
-                points = [(VICTIM_AT[0] - x, 0.0, 0.0, 0.9)] if seen else []
-                self.det.publish(builders.build_detections(T, stamp, 'base_link', points))
-                observations += 1 + len(points)
-                self.client.executor.spin_once(timeout_sec=0.0)
+                observations += self.step(x, 0.9 if seen else None)
         return observations
 
 
-def get_graph(client: TestClient, ns: str = '') -> dict[str, Any]:
+def get_graph(client: TestClient, ns: str = NS) -> dict[str, Any]:
     res = client.call(Trigger, f'{ns}csom/get_graph', Trigger.Request())
     assert res.success
     return json.loads(res.message)
 
 
-def wait_observed(client: TestClient, proc: NodeProcess, expected: int, ns: str = '') -> bool:
+def _heard_everything(client: TestClient, ns: str) -> bool:
+    state = get_graph(client, ns)['state']
+    return state['observations'] > state['ignored_low_confidence'] > 0
+
+
+def settled(client: TestClient, ns: str = NS) -> int:
+    """The mapper's observation count once it stops changing (its window flushed)."""
+    last = -1
+    for _ in range(40):
+        count = get_graph(client, ns)['state']['observations']
+        if count == last:
+            return count
+        last = count
+        client.spin_until(lambda: False, 0.6)
+    raise AssertionError('the observation count never settled')
+
+
+def wait_observed(client: TestClient, proc: NodeProcess, expected: int, ns: str = NS) -> bool:
     """Wait until the mapper has made `expected` observations (all sent, reliable QoS)."""
     def done() -> bool:
         return proc.proc.poll() is not None or (
             get_graph(client, ns)['state']['observations'] >= expected)
-    return client.spin_until(done, 30.0) and proc.proc.poll() is None and (
-        get_graph(client, ns)['state']['observations'] == expected)
+    client.spin_until(done, 30.0)
+    made = get_graph(client, ns)['state']['observations']
+    assert made == expected, f'{made} observations made of {expected} sent'
+    return proc.proc.poll() is None
 
 
-def start_mapper(tmp_path: Path, name: str, *extra: str, ns: str = '') -> NodeProcess:
+def start_mapper(tmp_path: Path, name: str, *extra: str, ns: str = NS) -> NodeProcess:
     """A mapper_node with the package's config, a map file in tmp_path, in namespace ns."""
-    remap = ['-r', f'__ns:=/{ns.strip("/")}'] if ns else []
+    remap = ['-r', f'__ns:=/{ns.strip("/")}']
     return NodeProcess('mapper_node', [
         '--ros-args', '--params-file', str(Path(__file__).parents[1] / 'config' / 'mapper.yaml'),
         '-p', f'map_file:={tmp_path / "map.json"}', '-p', 'autosave_period:=0.5',
@@ -113,8 +155,8 @@ def mapped(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Mapped]:
     client = TestClient()
     try:
         robot = Robot(client)
-        robot.wait_for_mapper()
-        expected = robot.walk(passes=4)
+        baseline = robot.wait_for_mapper()
+        expected = baseline + robot.walk(passes=4)
         assert wait_observed(client, proc, expected), proc.output()
         yield client, tmp, proc
     finally:
@@ -127,7 +169,7 @@ def test_markers_arrive_and_match_the_graph(mapped: tuple[TestClient, Path, Node
     """csom/markers (transient local) holds one marker per node, as get_graph has them."""
     client, _, _ = mapped
     got: list[MarkerArray] = []
-    sub = client.node.create_subscription(MarkerArray, 'csom/markers', got.append, LATCHED)
+    sub = client.node.create_subscription(MarkerArray, f'{NS}csom/markers', got.append, LATCHED)
     graph = get_graph(client)
 
     def node_markers() -> dict[int, Marker]:
@@ -164,7 +206,7 @@ def test_plan_to_victim_starts_at_the_entrance_and_is_connected(
     """An empty request plans from the entrance to the nearest victim over trusted edges."""
     client, _, _ = mapped
     graph = get_graph(client)
-    res = client.call(GetPlan, 'csom/plan_to_victim', GetPlan.Request())
+    res = client.call(GetPlan, f'{NS}csom/plan_to_victim', GetPlan.Request())
     poses = [(p.pose.position.x, p.pose.position.y) for p in res.plan.poses]
     assert len(poses) >= 2, 'empty plan'
     assert poses[0] == pytest.approx((0.0, 0.0))
@@ -186,7 +228,7 @@ def test_plan_with_a_goal_in_another_frame_is_refused(
     req = GetPlan.Request()
     req.goal.header.frame_id = 'odom'
     req.goal.pose.position.x = 2.5
-    res = client.call(GetPlan, 'csom/plan_to_victim', req)
+    res = client.call(GetPlan, f'{NS}csom/plan_to_victim', req)
     assert res.plan.poses == []
     assert client.spin_until(lambda: "frame 'odom'" in proc.output(), 10.0)
 
@@ -194,7 +236,7 @@ def test_plan_with_a_goal_in_another_frame_is_refused(
 def test_save_map_writes_files_that_load(mapped: tuple[TestClient, Path, NodeProcess]) -> None:
     """csom/save_map: the JSON loads with ConstructiveSOM.load, the GeoJSON is next to it."""
     client, tmp, _ = mapped
-    res = client.call(Trigger, 'csom/save_map', Trigger.Request())
+    res = client.call(Trigger, f'{NS}csom/save_map', Trigger.Request())
     assert res.success, res.message
     som = ConstructiveSOM.load(tmp / 'map.json')
     assert (tmp / 'map.geojson').is_file()
@@ -206,7 +248,7 @@ def _set(client: TestClient, name: str, value: float) -> Any:
     param = Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
                                                       double_value=value))
     req = SetParameters.Request(parameters=[param])
-    return client.call(SetParameters, 'mapper_node/set_parameters', req).results[0]
+    return client.call(SetParameters, f'{NS}mapper_node/set_parameters', req).results[0]
 
 
 def test_a_bad_parameter_is_refused_and_a_good_one_taken(
@@ -243,7 +285,10 @@ def test_malformed_messages_are_counted_and_the_node_keeps_running(
     def counted() -> bool:
         if not diags:
             return False
-        values = {v.key: v.value for v in diags[-1].status[0].values}
+        mine = [st for d in diags for st in d.status if st.name.endswith(f'{NS}mapper_node')]
+        if not mine:
+            return False
+        values = {v.key: v.value for v in mine[-1].values}
         return (int(values.get('rejected.gps_nan', 0)) >= 300
                 and int(values.get('rejected.cloud_layout', 0)) >= 300
                 and int(values.get('rejected.range_outside_limits', 0)) >= 300)
@@ -257,7 +302,7 @@ def test_malformed_messages_are_counted_and_the_node_keeps_running(
 def test_reset_leaves_one_fixed_node(mapped: tuple[TestClient, Path, NodeProcess]) -> None:
     """csom/reset: back to the single fixed entrance at the origin."""
     client, _, _ = mapped
-    assert client.call(Trigger, 'csom/reset', Trigger.Request()).success
+    assert client.call(Trigger, f'{NS}csom/reset', Trigger.Request()).success
     nodes = get_graph(client)['nodes']
     assert len(nodes) == 1 and nodes[0]['fixed'] and nodes[0]['position'] == [0.0, 0.0, 0.0]
 
@@ -272,8 +317,8 @@ def test_sigkill_and_restart_restore_the_autosaved_map(tmp_path: Path) -> None:
     client = TestClient()
     try:
         robot = Robot(client, ns)
-        robot.wait_for_mapper()
-        assert wait_observed(client, proc, robot.walk(passes=2), ns), proc.output()
+        baseline = robot.wait_for_mapper()
+        assert wait_observed(client, proc, baseline + robot.walk(passes=2), ns), proc.output()
         saved: dict[str, Any] = {}
 
         def autosaved_with_victim() -> bool:

@@ -17,7 +17,8 @@ median of --repeats runs, after an untimed warm-up run.
 The last line with --json is one JSON object:
 {"sizes": [...], "obs_per_s": [...], "us_per_obs": [...]}.
 
-Other benchmarks (sim, live, replay) register in BENCHES.
+`sim`: sim_bridge.bench (the paper world, camera 10 Hz). `replay`: `csom replay` on a
+simulated paper-world bag (bench_replay). Other benchmarks register in BENCHES.
 """
 
 from __future__ import annotations
@@ -134,8 +135,74 @@ def bench_core(args: argparse.Namespace) -> int:
     return 0
 
 
+def bench_sim(args: argparse.Namespace) -> int:
+    """sim_bridge.bench: the paper world with the camera at 10 Hz; real_time_factor last."""
+    from sim_bridge.bench import bench_sim as run_sim
+
+    result = run_sim(argparse.Namespace(world='paper', duration=args.duration or 30.0,
+                                        camera_rate=10.0, seed=args.seed))
+    print(f'{result["world"]}: {result["sim_seconds"]:g} s of sim time in '
+          f'{result["wall_seconds"]:.2f} s wall, {result["steps"]} steps, camera '
+          f'{result["camera_rate_hz"]:g} Hz: {result["real_time_factor"]:.1f}x real time')
+    if args.json:
+        print(json.dumps({'real_time_factor': round(result['real_time_factor'], 2)}))
+    return 0
+
+
+def bench_replay(args: argparse.Namespace) -> int:
+    """`csom replay` speed on a recorded paper-world bag (module csom_mapper.tools.replay).
+
+    The bag is `csom simulate --world paper` (defaults: path controller, 120 s at most, so
+    the whole guided run, ~84 s; `--duration` shortens it) written to a temporary folder.
+    Timed: replay() from opening the bag to the flushed map (no output files), median of
+    --repeats runs after an untimed warm-up run (the process's first replay also pays
+    one-off imports and code generation). msgs_per_s = messages read (every topic, /clock
+    included) / wall; x_real_time = bag duration / wall.
+    """
+    import tempfile
+
+    from csom_mapper.tools.replay import ReplayConfig, replay
+    from csom_mapper.tools.simulate import BAG_DIR, SimulateOptions, simulate
+
+    with tempfile.TemporaryDirectory(prefix='csom-bench-replay-') as tmp:
+        info = simulate(tmp, SimulateOptions(duration=args.duration or 120.0, seed=args.seed))
+        bag = f'{tmp}/{BAG_DIR}'
+        replay(bag, None, ReplayConfig())
+        runs = [replay(bag, None, ReplayConfig()).report for _ in range(max(1, args.repeats))]
+    walls = sorted(r['wall_seconds'] for r in runs)
+    report = runs[0]
+    wall = statistics.median(walls)
+    cpu = statistics.median(r['cpu_seconds'] for r in runs)
+    msgs_per_s = report['read'] / wall
+    x_real_time = report['duration_s'] / wall
+    print(f'paper world, seed {args.seed}: {info["sim_seconds"]:.1f} s bag, {report["read"]} '
+          f'messages ({report["storage"]}); replay {wall:.3f} s wall (median of {len(walls)}): '
+          f'{msgs_per_s:,.0f} msgs/s, {x_real_time:.0f}x real time (CPU {cpu:.3f} s: '
+          f'{report["duration_s"] / cpu:.0f}x); map {report["nodes"]} '
+          f'nodes, {report["edges"]} edges, {report["victims"]} victims')
+    if args.json:
+        print(json.dumps({'msgs_per_s': round(msgs_per_s), 'x_real_time': round(x_real_time, 1)}))
+    return 0
+
+
+def bench_live(args: argparse.Namespace) -> int:
+    """A real mapper_node flooded over loopback DDS (module csom_mapper.tools.bench_live)."""
+    from csom_mapper.tools.bench_live import bench_live as run_live
+
+    result = run_live()
+    best = result['max_msgs_per_s']
+    print(f'mapper_node keeps up with {best} msgs/s (reliable QoS, nothing lost), p99 publish '
+          f'-> map update {result["p99_latency_ms"]} ms')
+    if args.json:
+        print(json.dumps({k: result[k] for k in ('max_msgs_per_s', 'lost', 'p99_latency_ms')}))
+    return 0 if best else 1
+
+
 BENCHES: dict[str, Callable[[argparse.Namespace], int]] = {
     'core': bench_core,
+    'sim': bench_sim,
+    'replay': bench_replay,
+    'live': bench_live,
 }
 
 
@@ -150,6 +217,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='core: timed observations per run')
     parser.add_argument('--repeats', type=int, default=3, help='core: runs per size (median)')
     parser.add_argument('--seed', type=int, default=1, help='random seed of the streams')
+    parser.add_argument('--duration', type=float, default=None,
+                        help='sim, replay: sim seconds (default 30 for sim; the whole paper '
+                        'run, at most 120, for replay)')
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,0 +1,102 @@
+"""MappingSession: the map does not depend on how the topics' streams interleave."""
+
+from __future__ import annotations
+
+import json
+import random
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from csom_mapper.geodesy import enu_to_geodetic
+from csom_mapper.session import MappingSession, SessionOptions
+from msg_defs import builders
+from msg_defs.types import RosbagsTypes, jazzy_typestore
+
+T = RosbagsTypes(jazzy_typestore())
+DATUM = (46.5, 6.5, 400.0)
+
+
+def streams(steps: int = 60) -> dict[tuple[str, str | None], list[object]]:
+    """Per-topic message streams of a walk past a victim (each topic in stamp order)."""
+    out: dict[tuple[str, str | None], list[object]] = {('gps', None): [], ('detections', None): []}
+    for i in range(4):
+        out[('range', f'front_{i}')] = []
+    for k in range(steps):
+        stamp = (k + 1) * 100_000_000
+        x = 0.1 * k
+        lat, lon, alt = enu_to_geodetic(x, 0.02 * (k % 3), 0.0, *DATUM)
+        out[('gps', None)].append(builders.build_navsatfix(T, stamp, 'gps_link', lat, lon, alt,
+                                                           (0.01, 0.01, 0.01)))
+        for i in range(4):
+            r = 0.2 + 0.05 * ((k + i) % 4)
+            out[('range', f'front_{i}')].append(builders.build_range(
+                T, stamp, f'ir_front_{i}_link', r, 0.02, 0.4, 0.3))
+        pts = [(1.0, 0.1, 0.0, 0.8)] if 20 <= k < 35 else []
+        out[('detections', None)].append(builders.build_detections(T, stamp, 'base_link', pts))
+    return out
+
+
+def replay(order: list[tuple[str, str | None]], window: float = 5.0) -> str:
+    """Feed the streams in the given topic order (one entry = that topic's next message)."""
+    data = {k: list(v) for k, v in streams().items()}
+    session = MappingSession(options=SessionOptions(reorder_window=window,
+                                                    expected_inputs=tuple(data)))
+    for source in order:
+        channel, key = source
+        session.handle(channel, data[source].pop(0), key)
+    session.flush()
+    return json.dumps(session.som.to_dict(), sort_keys=True)
+
+
+def in_stamp_order() -> list[tuple[str, str | None]]:
+    keys = list(streams())
+    return [k for _ in range(60) for k in keys]
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.randoms(use_true_random=False))
+def test_any_interleaving_of_the_topics_gives_the_same_map(rnd: random.Random) -> None:
+    """Shuffle which topic delivers next (each topic stays in order): the map is identical."""
+    order = in_stamp_order()
+    rnd.shuffle(order)
+    assert replay(order) == replay(in_stamp_order())
+
+
+def test_one_topic_drained_ahead_of_the_others_gives_the_same_map() -> None:
+    """All fixes first, then the IR, then the detections (a backlog drained topic by topic).
+
+    The 6 s of messages fit in a 10 s window; with a 2 s window the fixes are applied before
+    the ranges arrive, and the map differs: the window bounds the skew it undoes.
+    """
+    keys = list(streams())
+    order = [k for k in keys for _ in range(60)]
+    assert replay(order, window=10.0) == replay(in_stamp_order(), window=10.0)
+    assert replay(order, window=2.0) != replay(in_stamp_order(), window=2.0)
+
+
+def test_without_the_window_order_matters() -> None:
+    """The control: applied on arrival, the same drained order gives another map."""
+    keys = list(streams())
+    order = [k for k in keys for _ in range(60)]
+    assert replay(order, window=0.0) != replay(in_stamp_order(), window=0.0)
+
+
+def test_a_silent_topic_holds_nothing_back_longer_than_the_window() -> None:
+    """Detections stop early: fixes and ranges still reach the map within the window."""
+    data = streams()
+    session = MappingSession(options=SessionOptions(reorder_window=1.0))
+    session.handle('detections', data[('detections', None)][0])
+    for k in range(60):
+        session.handle('gps', data[('gps', None)][k])
+        for i in range(4):
+            session.handle('range', data[('range', f'front_{i}')][k], f'front_{i}')
+    assert session.held <= 6 * 11  # at most the last second of messages is held
+    assert session.som.stats['observations'] >= 45
+
+
+def test_unknown_channel_is_refused() -> None:
+    """A typo in a channel name is a programming error, said plainly."""
+    with pytest.raises(ValueError, match='unknown channel'):
+        MappingSession().handle('gsp', object())
