@@ -1,0 +1,61 @@
+"""Live equals offline: mapper_node fed by bag_play builds the map `csom replay` builds."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+from ros_harness import BIN, NodeProcess, TestClient, ros_env
+from std_srvs.srv import Trigger
+
+from csom_mapper.tools.replay import ReplayConfig, replay
+from csom_mapper.tools.simulate import BAG_DIR, SimulateOptions, simulate
+
+NS = '/live'
+INPUTS = ('/gps/fix', '/imu/data', '/ir/front_0', '/ir/front_1', '/ir/front_2', '/ir/front_3',
+          '/victim/detections')
+
+
+def _graph(client: TestClient) -> dict:
+    res = client.call(Trigger, f'{NS}/csom/get_graph', Trigger.Request())
+    assert res.success
+    return json.loads(res.message)
+
+
+def test_bag_play_into_mapper_node_equals_replay(tmp_path: Path) -> None:
+    """A 25 s paper run: the live map and the offline map have the same nodes and edges."""
+    simulate(tmp_path / 'run', SimulateOptions(duration=25.0, seed=3))
+    bag = tmp_path / 'run' / BAG_DIR
+    offline = replay(bag, None, ReplayConfig()).session.som.to_dict()
+
+    config = Path(__file__).resolve().parents[1] / 'config' / 'mapper.yaml'
+    mapper = NodeProcess('mapper_node', ['--ros-args', '--params-file', str(config),
+                                         '-r', f'__ns:={NS}'], tmp_path / 'mapper.log')
+    client = TestClient()
+    try:
+        play = subprocess.run(
+            [str(BIN / 'bag_play'), str(bag), '--rate', '4', '--wait-for-subscribers',
+             '--topics', *INPUTS, '--remap', *(f'{t}:={NS}{t}' for t in INPUTS)],
+            env=ros_env(), capture_output=True, text=True, timeout=180, check=False)
+        assert play.returncode == 0, play.stdout[-3000:] + play.stderr[-3000:]
+        live, previous = _graph(client), None
+        for _ in range(40):  # the mapper flushes its reorder window once the input stops
+            if live == previous:
+                break
+            client.spin_until(lambda: False, 0.7)
+            live, previous = _graph(client), live
+        assert live == previous, 'the live map never settled'
+
+    finally:
+        client.close()
+        assert mapper.stop() == 0, mapper.output()
+    assert live['state']['observations'] == offline['state']['observations']
+    assert [(n['id'], n['kind'], n['hits'], n['fixed']) for n in live['nodes']] == \
+        [(n['id'], n['kind'], n['hits'], n['fixed']) for n in offline['nodes']]
+    for a, b in zip(live['nodes'], offline['nodes'], strict=True):
+        assert a['position'] == pytest.approx(b['position'], abs=1e-9)
+        assert a['confidence'] == pytest.approx(b['confidence'], abs=1e-12)
+    assert live['edges'] == offline['edges']
+    assert live['datum'] == pytest.approx(offline['datum'])
