@@ -31,6 +31,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -41,6 +42,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from csom_mapper.errors import CsomError, MapFileError
+from csom_mapper.node_params import StartupError, accept_integers_for_floats
 from csom_mapper.params import CsomParams, ParamSpec
 from csom_mapper.planning import plan_to_victim
 from csom_mapper.route_graph import export_route_graph
@@ -57,10 +59,6 @@ _READ_ONLY_CSOM = ('victim_position_mode',)
 # executor; a callback that also takes what is already queued on its subscription (as the
 # executor itself takes: rclpy's Subscription.handle.take_message) keeps up far beyond.
 _TAKE_BATCH = 50  # fixed for a run: see MappingSession.set_params
-
-
-class StartupError(RuntimeError):
-    """The node must not start (a corrupt map file it would otherwise overwrite, ...)."""
 
 
 def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -87,6 +85,7 @@ class MapperNode(Node):
     def __init__(self) -> None:
         super().__init__('mapper_node')
         for spec in CsomParams.specs():
+            accept_integers_for_floats(self, spec.name, spec.default)
             self.declare_parameter(spec.name, spec.default, _descriptor(spec))
         self.pose_source = self._declare('pose_source', 'gps', "'gps', 'odometry' or 'pose'")
         self.free_space_from = self._declare(
@@ -117,8 +116,12 @@ class MapperNode(Node):
         self._echo_count = 0
         self.idle_flush = self._declare(
             'idle_flush', 0.5, 'seconds without input after which held messages are applied')
-        self.session = MappingSession(self._csom_params(), self._options(),
-                                      som=self._load_map())
+        self._check_settings()
+        try:
+            params = self._csom_params()
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
+        self.session = MappingSession(params, self._options(), som=self._load_map())
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._subs: dict[str, tuple[Any, bool, type, Any]] = {}
@@ -162,8 +165,28 @@ class MapperNode(Node):
     # ------------------------------------------------------------ parameters
 
     def _declare(self, name: str, default: Any, text: str, *, read_only: bool = True) -> Any:
+        accept_integers_for_floats(self, name, default)
         return self.declare_parameter(
             name, default, ParameterDescriptor(description=text, read_only=read_only)).value
+
+    def _check_settings(self) -> None:
+        """The node's own parameters: a bad value stops the start with a one-line reason."""
+        choices = {'pose_source': ('gps', 'odometry', 'pose'), 'free_space_from': ('ir', 'pose'),
+                   'input_qos': ('auto', 'reliable', 'best_effort')}
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise StartupError(f'{name} must be one of {", ".join(allowed)}, '
+                                   f'got {getattr(self, name)!r}')
+        for name in ('marker_rate', 'autosave_period', 'idle_flush'):
+            if not getattr(self, name) > 0.0:
+                raise StartupError(f'{name} must be > 0, got {getattr(self, name)}')
+        if self.reorder_window < 0.0:
+            raise StartupError(f'reorder_window must be >= 0, got {self.reorder_window}')
+        if not 0.0 <= self.default_free_confidence <= 1.0:
+            raise StartupError('default_free_confidence must be in [0, 1], got '
+                               f'{self.default_free_confidence}')
+        if self.echo_every < 0:
+            raise StartupError(f'echo_every must be >= 0, got {self.echo_every}')
 
     def _csom_params(self) -> CsomParams:
         return CsomParams.from_dict({s.name: self.get_parameter(s.name).value
@@ -384,11 +407,12 @@ class MapperNode(Node):
     def shutdown(self) -> None:
         """Last save on the way out (Ctrl-C, SIGTERM), so nothing since the autosave is lost."""
         self.session.flush()
-        if self.map_file:
-            try:
-                self.get_logger().info(f'saved {self.save_map()}')
-            except (OSError, CsomError) as exc:
-                self.get_logger().error(f'final save failed: {exc}')
+        if not self.map_file:
+            return
+        try:  # the ROS context may be gone (Ctrl-C): say it on stdout, not /rosout
+            print(f'[mapper_node] saved {self.save_map()}', flush=True)
+        except (OSError, CsomError) as exc:
+            print(f'[mapper_node] final save failed: {exc}', flush=True)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -401,7 +425,7 @@ def main(args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except StartupError as exc:
+    except (StartupError, ParameterException) as exc:
         print(f'mapper_node: {exc}', flush=True)
         code = 2
     finally:

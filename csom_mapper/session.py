@@ -166,6 +166,8 @@ class MappingSession:
         if isinstance(result, Rejection):
             return 0
         self.used[channel] += 1
+        if channel in ('odometry', 'pose') and channel == self.options.pose_source:
+            self._adopt_frame(msg)
         if self.som.datum is None and assembler.datum is not None:
             self.som.set_datum(tuple(assembler.datum))
         applied = 0
@@ -178,6 +180,15 @@ class MappingSession:
             self.observations[obs.kind.value] += 1
             applied += 1
         return applied
+
+    def _adopt_frame(self, msg: Any) -> None:
+        """A map built from odometry or poses is in their frame (REP 105: 'odom', ...).
+
+        Taken from the first pose of a new map; a map that has grown keeps its frame.
+        """
+        frame = str(getattr(msg.header, 'frame_id', '') or '').lstrip('/')
+        if frame and frame != self.som.frame and len(self.som) == 1:
+            self.som.set_frame(frame)
 
     def set_params(self, params: CsomParams) -> None:
         """A live parameter change; the victim position mode is fixed for a session's life."""

@@ -365,6 +365,10 @@ class ConstructiveSOM:
         """(latitude, longitude, altitude) of the local origin (the entrance), or None."""
         return self._datum
 
+    def set_frame(self, frame: str) -> None:
+        """Name the frame the positions are in (e.g. 'odom' for a map built from odometry)."""
+        self._frame = _check_frame(frame)
+
     def set_datum(self, datum: Sequence[float] | None) -> None:
         """Set (or clear) the geodetic datum; ValueError when it is not a valid one."""
         self._datum = _check_datum(datum)

@@ -14,9 +14,11 @@ from typing import Any
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from csom_mapper.node_params import accept_integers_for_floats
 from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RclpyTypes
@@ -55,6 +57,10 @@ class SimNode(Node):
             'subscriber (so a mapper started alongside misses nothing)'))
         if self.rtf < 0.0:
             raise SimError(f'real_time_factor must be >= 0, got {self.rtf}')
+        if seed < 0:
+            raise SimError(f'seed must be >= 0, got {seed}')
+        if clock_every < 1:
+            raise SimError(f'clock_every must be >= 1, got {clock_every}')
         if len(datum) != 3:
             raise SimError(f'datum must be [lat, lon, alt], got {datum}')
         world = load_world(world_file)
@@ -85,6 +91,7 @@ class SimNode(Node):
             f'{controller}, real_time_factor {self.rtf:g}')
 
     def _declare(self, name: str, default: Any, text: str) -> Any:
+        accept_integers_for_floats(self, name, default)
         return self.declare_parameter(
             name, default, ParameterDescriptor(description=text, read_only=True)).value
 
@@ -148,7 +155,7 @@ def main(args: list[str] | None = None) -> int:
             rclpy.spin_once(node, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except SimError as exc:
+    except (SimError, ParameterException) as exc:
         print(f'sim_node: {exc}', flush=True)
         code = 2
     finally:

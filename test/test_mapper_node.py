@@ -358,3 +358,30 @@ def test_a_corrupt_map_file_stops_the_node_and_is_left_alone(tmp_path: Path) -> 
     assert 'refusing to start' in proc.output()
     assert 'Traceback' not in proc.output()
     assert path.read_text() == '{"schema": "csom_map", "nodes": ['
+
+
+@pytest.mark.parametrize(('param', 'message'), [
+    ('learning_rate:=5.0', 'out of range'),
+    ('link_radius:=0.1', 'must exceed waypoint_insertion_distance'),
+    ('pose_source:=sonar', 'pose_source must be one of gps, odometry, pose'),
+    ('autosave_period:=0.0', 'autosave_period must be > 0'),
+])
+def test_a_bad_start_parameter_is_one_clear_line(tmp_path: Path, param: str, message: str) -> None:
+    """A bad value on the command line: exit 2 and the reason, never a traceback."""
+    proc = start_mapper(tmp_path, 'bad', '-p', param, ns='/bad/')
+    proc.proc.wait(30)
+    assert proc.stop() == 2
+    assert message in proc.output()
+    assert 'Traceback' not in proc.output()
+
+
+def test_an_integer_for_a_float_parameter_is_taken(tmp_path: Path) -> None:
+    """`-p marker_rate:=1` (what ros2 launch passes for 1) starts the node as 1.0 Hz."""
+    proc = start_mapper(tmp_path, 'int', '-p', 'marker_rate:=1', '-p', 'learning_rate:=1',
+                        ns='/int/')
+    client = TestClient()
+    try:
+        assert get_graph(client, '/int/')['params']['learning_rate'] == 1.0
+    finally:
+        client.close()
+        assert proc.stop() == 0, proc.output()

@@ -377,6 +377,12 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
         duration_s = bag.duration_ns / 1e9
         n_read = sum(read.values())
         summary = session.summary()
+        if summary['waypoints'] >= 10 and summary['edges'] < summary['waypoints'] // 4:
+            p = session.som.params
+            warn(f'only {summary["edges"]} edges for {summary["waypoints"]} waypoints: '
+                 f'consecutive positions more than max_step ({p.max_step:g} m) apart count as '
+                 'jumps and link nothing; for a vehicle whose fixes are metres apart use a '
+                 'parameter file scaled to it (config/gps_route.yaml)')
         report: dict[str, Any] = {
             'tool': 'csom replay',
             'bag': str(path),
