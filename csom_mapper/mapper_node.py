@@ -126,7 +126,8 @@ class MapperNode(Node):
 
         self._subs: dict[str, tuple[Any, bool, type, Any]] = {}
         self._pending: dict[str, tuple[type, Any]] = {}
-        self._want(contract.IMU.name, Imu, lambda m: self._feed('imu', m))
+        if params.victim_position_mode == 'projected':  # the IMU's yaw serves nothing else
+            self._want(contract.IMU.name, Imu, lambda m: self._feed('imu', m))
         self._want(contract.DETECTIONS.name, PointCloud2, lambda m: self._feed('detections', m))
         pose_topic = {'gps': (contract.GPS_FIX.name, NavSatFix),
                       'odometry': (contract.ODOMETRY.name, Odometry),

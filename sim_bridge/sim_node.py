@@ -53,8 +53,8 @@ class SimNode(Node):
                                        'shut down when the controller is done'))
         clock_every = int(p('clock_every', 1, 'publish /clock every this many steps'))
         self.wait_for_subscribers = bool(p(
-            'wait_for_subscribers', False, 'hold time still until every sensor topic has a '
-            'subscriber (so a mapper started alongside misses nothing)'))
+            'wait_for_subscribers', False, 'hold time still until the GPS, IR and detection '
+            'topics have a subscriber (so a mapper started alongside misses nothing)'))
         if self.rtf < 0.0:
             raise SimError(f'real_time_factor must be >= 0, got {self.rtf}')
         if seed < 0:
@@ -120,8 +120,9 @@ class SimNode(Node):
     def _started(self) -> bool:
         if not self.wait_for_subscribers:
             return True
-        sensors = [pub for name, pub in self.pubs.items()
-                   if name not in (contract.CLOCK.name, contract.GROUND_TRUTH.name)]
+        # Every input a mapper always reads; the IMU only serves the projected victim mode.
+        optional = (contract.CLOCK.name, contract.GROUND_TRUTH.name, contract.IMU.name)
+        sensors = [pub for name, pub in self.pubs.items() if name not in optional]
         if all(pub.get_subscription_count() > 0 for pub in sensors):
             self.wait_for_subscribers = False
             self._t0 = time.monotonic()

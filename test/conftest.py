@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -24,3 +25,16 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.fail(f'shared data folder missing: {SHARED_DATA}')
     return SHARED_DATA
+
+
+@pytest.fixture(autouse=True)
+def _no_node_outlives_its_test() -> Iterator[None]:
+    """Whatever a test leaves running (it failed before its own stop) is stopped after it."""
+    import sys
+
+    harness = sys.modules.get('ros_harness')
+    before = harness.live_nodes() if harness is not None else set()
+    yield
+    harness = sys.modules.get('ros_harness')
+    if harness is not None:
+        harness.stop_leftovers(before)

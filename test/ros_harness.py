@@ -32,6 +32,23 @@ def ros_env() -> dict[str, str]:
     return env
 
 
+_LIVE: list[NodeProcess] = []
+
+
+def live_nodes() -> set[int]:
+    """Ids of the node processes running now (see stop_leftovers)."""
+    return {id(p) for p in _LIVE}
+
+
+def stop_leftovers(keep: set[int]) -> None:
+    """Stop the nodes a test started and left running (a failed assertion, a timeout).
+
+    Those in `keep` (started before the test, by a module fixture) stay.
+    """
+    for proc in [p for p in _LIVE if id(p) not in keep]:
+        proc.stop(timeout=5.0)
+
+
 class NodeProcess:
     """A console script in a subprocess with its output in a log file."""
 
@@ -40,6 +57,7 @@ class NodeProcess:
         self._fh = open(log, 'w')  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen([str(BIN / script), *args], stdout=self._fh,
                                      stderr=subprocess.STDOUT, env=ros_env())
+        _LIVE.append(self)
 
     def output(self) -> str:
         return self.log.read_text()
@@ -53,6 +71,8 @@ class NodeProcess:
                 self.proc.kill()
                 self.proc.wait(5)
         self._fh.close()
+        if self in _LIVE:
+            _LIVE.remove(self)
         return self.proc.returncode
 
 

@@ -148,3 +148,109 @@ def test_results_are_deterministic_for_a_seed() -> None:
     first = scores(3)
     assert first == scores(3)
     assert first != scores(4)
+
+
+# --------------------------------------------------------------------------- --bags
+
+BAG_SECONDS = 20.0
+
+
+@pytest.fixture(scope='module')
+def recorded_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """`csom simulate --seed 1 --duration 20` on the paper world: the run folder."""
+    from csom_mapper.tools.simulate import SimulateOptions, simulate
+
+    run = tmp_path_factory.mktemp('recorded') / 'r'
+    simulate(run, SimulateOptions(duration=BAG_SECONDS, seed=1))
+    return run
+
+
+def test_eval_bags_cli_json_and_files(recorded_run: Path, tmp_path: Path,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    """`csom eval --bags RUN_DIR --json`: scenario 'bags', the run.json seed, four methods."""
+    out = tmp_path / 'out'
+    assert cli.main(['eval', '--bags', str(recorded_run), '--json', '--out', str(out),
+                     '--jobs', '1']) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary['scenario'] == 'bags' and summary['seeds'] == [1]
+    assert list(summary['methods']) == list(METHODS)
+    for method, metrics in summary['methods'].items():
+        assert list(metrics) == list(METRICS)
+        for name in NOT_APPLICABLE.get(method, set()):
+            assert metrics[name] is None, f'{method}.{name} should be null'
+    doc = json.loads((out / 'results.json').read_text(encoding='utf-8'))
+    assert doc['scenario'] == 'bags' and doc['seeds'] == [1]
+    assert doc['runs'][0]['info']['run_dir'] == str(recorded_run)
+    assert doc['runs'][0]['info']['messages_read'] > 0
+    assert doc['runs'][0]['info']['run_options']['duration'] == BAG_SECONDS
+    assert all(f'| {m} |' in (out / 'results.md').read_text(encoding='utf-8') for m in METHODS)
+    assert (out / 'seed_1.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_bag_path_scores_equal_the_simulated_path(recorded_run: Path) -> None:
+    """The bag of a run and the simulated eval of the same seed and duration score alike.
+
+    Same world, seed, sim options and datum give the same messages; read back from the bag
+    they map to the same CSOMs (both modes) and hence the same SOM/GNG samples: every
+    metric but the timings is equal, exactly.
+    """
+    options = EvalOptions(duration=BAG_SECONDS)
+    simulated = evaluate_seed(options, 1)
+    recorded = runner.evaluate_bag_run(options, runner.load_bag_run(recorded_run), 1)
+    assert recorded.seed == simulated.seed == 1
+    for method in METHODS:
+        want = {k: v for k, v in simulated.methods[method].items() if k not in TIMING}
+        got = {k: v for k, v in recorded.methods[method].items() if k not in TIMING}
+        assert got == want, method
+    for key in ('victim_samples', 'csom_observations', 'csom_nodes', 'csom_edges',
+                'victim_nodes', 'sim_s', 'path_completed'):
+        assert recorded.info[key] == simulated.info[key], key
+
+
+def test_eval_bags_in_parallel_names_duplicate_seeds_by_index(recorded_run: Path) -> None:
+    """Two workers over the same run twice: two equal results, named 0 and 1 (seeds clash)."""
+    run = runner.load_bag_run(recorded_run)
+    results = runner.evaluate_bags(EvalOptions(), [run, run], workers=2)
+    assert [r.seed for r in results] == [0, 1]
+    first, second = ({m: {k: v for k, v in vals.items() if k not in TIMING}
+                      for m, vals in r.methods.items()} for r in results)
+    assert first == second
+
+
+def test_eval_bags_errors_are_one_line(recorded_run: Path, tmp_path: Path,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    """No run.json or world.yaml: exit 2; an unreadable bag: exit 1; never a traceback."""
+    import shutil
+
+    def run_eval(folder: Path) -> tuple[int, str]:
+        code = cli.main(['eval', '--bags', str(folder), '--out', str(tmp_path / 'out'),
+                         '--jobs', '1', '--no-figures'])
+        return code, capsys.readouterr().err
+
+    for missing, code in (('run.json', 2), ('world.yaml', 2), ('bag', 1)):
+        folder = tmp_path / f'no_{missing}'
+        shutil.copytree(recorded_run, folder)
+        target = folder / missing
+        shutil.rmtree(target) if target.is_dir() else target.unlink()
+        got, err = run_eval(folder)
+        assert got == code, (missing, err)
+        assert err.startswith('csom eval: ') and err.count('\n') == 1, err
+        assert 'Traceback' not in err
+    corrupt = tmp_path / 'corrupt'
+    shutil.copytree(recorded_run, corrupt)
+    mcap = next((corrupt / 'bag').glob('*.mcap'))
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 3])
+    got, err = run_eval(corrupt)
+    assert got == 1 and err.startswith('csom eval: ') and 'Traceback' not in err, err
+    assert not (tmp_path / 'out').exists()
+
+
+@pytest.mark.parametrize('other', [['--scenario', 'paper'], ['--seeds', '0']])
+def test_bags_excludes_scenario_and_seeds(other: list[str],
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """--bags with --scenario or --seeds, in either order, is an argparse error (exit 2)."""
+    for argv in (['eval', '--bags', 'r', *other], ['eval', *other, '--bags', 'r']):
+        with pytest.raises(SystemExit) as exc:
+            cli.main(argv)
+        assert exc.value.code == 2
+        assert 'not allowed with argument' in capsys.readouterr().err

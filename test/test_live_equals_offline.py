@@ -14,7 +14,8 @@ from csom_mapper.tools.replay import ReplayConfig, replay
 from csom_mapper.tools.simulate import BAG_DIR, SimulateOptions, simulate
 
 NS = '/live'
-INPUTS = ('/gps/fix', '/imu/data', '/ir/front_0', '/ir/front_1', '/ir/front_2', '/ir/front_3',
+# What mapper_node reads in the robot victim mode (the IMU only serves the projected mode).
+INPUTS = ('/gps/fix', '/ir/front_0', '/ir/front_1', '/ir/front_2', '/ir/front_3',
           '/victim/detections')
 
 

@@ -73,7 +73,9 @@ def test_simulate_replay_round_trip(paper_run: Path, tmp_path: Path,
     assert 'free space from ir (default: the bag has every IR topic)' in capsys.readouterr().out
     report = json.loads((tmp_path / 'replay.json').read_text())
     assert report['complete'] and report['read'] == report['listed']
-    assert report['used'] == {'detections': 200, 'gps': 100, 'imu': 400, 'range': 800}
+    # Robot mode (the default): the IMU's yaw serves only projected victims, so it is not read.
+    assert report['used'] == {'detections': 200, 'gps': 100, 'range': 800}
+    assert report['topics']['/imu/data']['input'] is None
     assert report['rejected'] == {}
     assert report['topics']['/clock']['input'] is None
     assert report['nodes'] >= 8 and report['edges'] >= report['nodes'] - 1
@@ -250,3 +252,13 @@ def test_truncated_bags_clear_error(paper_run: Path, realbags: Path, tmp_path: P
         assert proc.returncode == 1, (proc.stdout, proc.stderr)
         assert 'Traceback' not in proc.stderr + proc.stdout
         assert 'csom replay: error' in proc.stderr or 'INCOMPLETE' in proc.stderr
+
+
+def test_projected_mode_reads_the_imu(paper_run: Path, tmp_path: Path) -> None:
+    """The projected victim mode places victims with the IMU's yaw: then the IMU is used."""
+    params = tmp_path / 'projected.yaml'
+    params.write_text("/**:\n  ros__parameters:\n    victim_position_mode: 'projected'\n")
+    assert cli.main(['replay', str(paper_run), '--out', str(tmp_path / 'out'),
+                     '--params', str(params)]) == 0
+    report = json.loads((tmp_path / 'out' / 'replay.json').read_text())
+    assert report['used']['imu'] == 400

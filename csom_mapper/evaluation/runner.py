@@ -8,6 +8,11 @@ One run (a seed) goes like this:
    (pure pursuit, the paper's remotely guided robot) until it ends, capped at `duration` s.
 2. Messages: every sim frame becomes its contract messages (`SimMessages.frame_messages`,
    rosbags' Jazzy types): exactly what a live run or a bag carries.
+   Or a recorded run (`evaluate_bags`, `csom eval --bags`): a `csom simulate --out RUN_DIR`
+   folder, whose bag/ is read (`open_bag`, mapper topics only) for the messages, world.yaml
+   for the ground truth and run.json for the true trajectory (10 Hz), the seed and the datum.
+   Both feed `evaluate_messages`, the one code path of methods and metrics; a bag of the same
+   world, seed, sim options and duration scores exactly like the simulated run (timing aside).
 3. Methods, all on the messages of that one run:
    - `csom-robot`: a `MappingSession` (the live node's code) with victim_position_mode
      'robot', the paper's mode; `csom-projected`: the same with 'projected'.
@@ -60,10 +65,11 @@ metric is defined, and how many runs that was.
 
 from __future__ import annotations
 
+import json
 import math
 import statistics
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
 from multiprocessing import get_context
@@ -87,13 +93,21 @@ from csom_mapper.session import MappingSession, SessionOptions
 from csom_mapper.som import ENTRANCE, ConstructiveSOM, ObserveResult
 
 __all__ = [
+    'BAGS_SCENARIO',
     'METHODS',
     'METRICS',
     'SCENARIOS',
+    'BagRun',
     'EvalOptions',
     'SeedResult',
+    'bag_run_labels',
+    'channel_of',
     'evaluate',
+    'evaluate_bag_run',
+    'evaluate_bags',
+    'evaluate_messages',
     'evaluate_seed',
+    'load_bag_run',
     'markdown_table',
     'parse_seeds',
     'summarise',
@@ -114,10 +128,12 @@ TIMING: Final = ('us_per_obs', 'train_s')
 GPS_MODELS: Final = ('uniform', 'gaussian')
 DATUMS: Final = ('known', 'first-fix')
 MAX_SEEDS: Final = 10_000
+# EvalOptions.scenario of an evaluation of recorded runs (`evaluate_bags`), not a world.
+BAGS_SCENARIO: Final = 'bags'
 
 Trajectory = list[tuple[float, float]]
 
-# contract topic -> session channel (ir/front_i -> 'range', key front_i)
+# contract topic -> session channel (ir/front_i -> 'range', key front_i); see `channel_of`
 _CHANNELS: Final = {'gps/fix': 'gps', 'imu/data': 'imu', 'victim/detections': 'detections'}
 
 
@@ -137,7 +153,7 @@ class EvalOptions:
     params: CsomParams = field(default_factory=CsomParams)
 
     def __post_init__(self) -> None:
-        if self.scenario not in SCENARIOS:
+        if self.scenario not in SCENARIOS and self.scenario != BAGS_SCENARIO:
             raise EvalError(f'unknown scenario {self.scenario!r} '
                             f'(choose from {", ".join(SCENARIOS)})')
         if self.gps_model not in GPS_MODELS:
@@ -263,19 +279,37 @@ def simulate(world: Any, options: EvalOptions,
                             'messages': len(messages)}
 
 
-def map_messages(messages: Iterable[Any], params: CsomParams, *,
-                 datum: tuple[float, float, float] | None) -> _RecordingSOM:
-    """Feed contract messages to a MappingSession (the live node's code); its CSOM."""
-    som = _RecordingSOM(params)
-    session = MappingSession(options=SessionOptions(datum=datum), som=som)
-    for m in messages:
-        channel = _CHANNELS.get(m.topic)
-        if channel is not None:
-            session.handle(channel, m.msg)
-        elif m.topic.startswith('ir/'):
-            session.handle('range', m.msg, m.topic.rsplit('/', 1)[-1])
-    session.flush()
-    return som
+def channel_of(topic: str) -> tuple[str, str] | None:
+    """The MappingSession channel and key of a contract topic, with or without the leading
+    slash of a bag ('/ir/front_2' -> ('range', 'front_2')); None for any other topic."""
+    name = topic.lstrip('/')
+    channel = _CHANNELS.get(name)
+    if channel is not None:
+        return channel, ''
+    if name.startswith('ir/'):
+        return 'range', name.rsplit('/', 1)[-1]
+    return None
+
+
+def map_messages(messages: Iterable[tuple[str, Any]], params: Sequence[CsomParams], *,
+                 datum: tuple[float, float, float] | None) -> list[_RecordingSOM]:
+    """Feed (topic, message) pairs, in one pass, to one MappingSession (the live node's code)
+    per CsomParams; their CSOMs, in the order of `params`."""
+    soms = [_RecordingSOM(p) for p in params]
+    sessions = [MappingSession(options=SessionOptions(datum=datum), som=som) for som in soms]
+    for topic, msg in messages:
+        route = channel_of(topic)
+        if route is None:
+            continue
+        channel, key = route
+        for session in sessions:
+            if key:
+                session.handle(channel, msg, key)
+            else:
+                session.handle(channel, msg)
+    for session in sessions:
+        session.flush()
+    return soms
 
 
 def _segments(points: np.ndarray, edges: Iterable[tuple[int, int]]) -> list[tuple[Any, Any]]:
@@ -342,22 +376,30 @@ def train_gng(samples: np.ndarray, *, epochs: int,
     return gng.nodes, gng.edge_list
 
 
-def evaluate_seed(options: EvalOptions, seed: int,
-                  figure: str | Path | None = None) -> SeedResult:
-    """Simulate one run, map it with every method, score each; optionally save its figure."""
-    from msg_defs.sim_messages import DEFAULT_DATUM
+def evaluate_messages(messages: Iterable[tuple[str, Any]], world: Any,
+                      path: Sequence[tuple[float, float]], options: EvalOptions, *,
+                      seed: int, datum: tuple[float, float, float] | None,
+                      label: int | None = None, figure: str | Path | None = None,
+                      figure_every: int = 10,
+                      info: dict[str, Any] | None = None) -> SeedResult:
+    """Map one run's (topic, message) pairs with every method and score each against `world`
+    and the true `path` (x, y); optionally save its figure.
+
+    The one code path of a simulated run (`evaluate_seed`) and a recorded one
+    (`evaluate_bag_run`). `seed` seeds the SOM and GNG, `label` (default `seed`) names the
+    run in the result; `datum` is the map's ENU origin (None: the first fix); the figure draws
+    every `figure_every`-th sample of `path`; `info` (facts of the run) is extended with the
+    mapping's facts and returned in the result.
+    """
     from sim_bridge.ground_truth import GroundTruth
 
-    wall_start = time.perf_counter()
-    world = make_world(options.scenario, seed)
-    messages, path, info = simulate(world, options, seed)
     gt = GroundTruth(world)
-    datum = DEFAULT_DATUM if options.datum == 'known' else None
     methods: dict[str, dict[str, float | None]] = {}
+    names_modes = (('csom-robot', 'robot'), ('csom-projected', 'projected'))
+    soms = map_messages(messages, [replace(options.params, victim_position_mode=mode)
+                                   for _, mode in names_modes], datum=datum)
     maps: dict[str, _RecordingSOM] = {}
-    for name, mode in (('csom-robot', 'robot'), ('csom-projected', 'projected')):
-        som = map_messages(messages, replace(options.params, victim_position_mode=mode),
-                           datum=datum)
+    for (name, _), som in zip(names_modes, soms, strict=True):
         maps[name] = som
         methods[name] = score_csom(som, world, gt, path, options)
     samples = np.array(maps['csom-robot'].victim_samples, dtype=float).reshape(-1, 2)
@@ -371,6 +413,7 @@ def evaluate_seed(options: EvalOptions, seed: int,
     gng_s = time.perf_counter() - start
     methods['gng'] = score_points(gng_nodes, gng_edges, world, gt, gng_s, len(samples), options)
     robot = maps['csom-robot']
+    info = {} if info is None else info
     info.update({
         'world': world.name,
         'true_victims': len(world.victims),
@@ -390,19 +433,189 @@ def evaluate_seed(options: EvalOptions, seed: int,
         m_som, m_csom = methods['som'], methods['csom-robot']
         save_comparison_figure(
             figure, world=world, som_neurons=neurons.tolist(), csom=robot,
-            trajectory=path[::10],
+            trajectory=list(path[::max(1, figure_every)]),
             titles=(f'(a) SOM, 5x5, {options.epochs} epochs: '
                     f'{_fmt(m_som["false_victims"], 0)} false victim nodes',
                     f'(b) CSOM (robot mode), one pass: '
                     f'{_fmt(m_csom["false_victims"], 0)} false victim nodes'))
         info['figure'] = Path(figure).name
-    info['wall_s'] = time.perf_counter() - wall_start
-    return SeedResult(seed, methods, info)
+    return SeedResult(seed if label is None else label, methods, info)
 
+
+def evaluate_seed(options: EvalOptions, seed: int,
+                  figure: str | Path | None = None) -> SeedResult:
+    """Simulate one run, map it with every method, score each; optionally save its figure."""
+    from msg_defs.sim_messages import DEFAULT_DATUM
+
+    if options.scenario == BAGS_SCENARIO:
+        raise EvalError(f'scenario {BAGS_SCENARIO!r} is for recorded runs (evaluate_bags)')
+    wall_start = time.perf_counter()
+    world = make_world(options.scenario, seed)
+    messages, path, info = simulate(world, options, seed)
+    datum = DEFAULT_DATUM if options.datum == 'known' else None
+    result = evaluate_messages(((m.topic, m.msg) for m in messages), world, path, options,
+                               seed=seed, datum=datum, figure=figure, info=info)
+    result.info['wall_s'] = time.perf_counter() - wall_start
+    return result
+
+
+# --------------------------------------------------------------------------- recorded runs
+
+@dataclass(frozen=True, slots=True)
+class BagRun:
+    """A `csom simulate --out RUN_DIR` folder, checked: its bag, world file and run.json facts.
+
+    `seed` is run.json's seed (None if it has none), `datum` the sim's geodetic datum of the
+    entrance, `path` the true (x, y) trajectory of run.json (10 Hz), `run_info` the rest of
+    run.json (seed, options, counts, ...) without the trajectory.
+    """
+
+    run_dir: str
+    bag: str
+    world_file: str
+    seed: int | None
+    datum: tuple[float, float, float] | None
+    path: tuple[tuple[float, float], ...]
+    run_info: dict[str, Any]
+
+
+def load_bag_run(run_dir: str | Path) -> BagRun:
+    """Check a run folder (world.yaml, run.json with its trajectory, bag/) and load its facts.
+
+    Raises EvalError (missing or malformed files; the world file is loaded to check it) and
+    BagError (the bag does not open). Nothing is mapped here.
+    """
+    from csom_mapper.bag_reader import open_bag
+    from csom_mapper.tools.simulate import BAG_DIR, RUN_FILE, WORLD_FILE
+    from sim_bridge.world import load_world
+
+    folder = Path(run_dir)
+    if not folder.is_dir():
+        raise EvalError(f'{folder}: no such run folder (expected the --out of csom simulate)')
+    run_file = folder / RUN_FILE
+    if not run_file.is_file():
+        raise EvalError(f'{folder}: no {RUN_FILE} (the true trajectory of csom simulate)')
+    try:
+        doc = json.loads(run_file.read_text(encoding='utf-8'))
+        rows = doc['trajectory']
+        path = tuple((float(r[1]), float(r[2])) for r in rows)
+    except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
+        raise EvalError(f'{run_file}: not a csom simulate run file '
+                        f'({type(exc).__name__}: {exc})') from None
+    if not path:
+        raise EvalError(f'{run_file}: the trajectory is empty')
+    seed = doc.get('seed')
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        seed = None
+    datum = doc.get('datum')
+    try:
+        datum = None if datum is None else tuple(float(v) for v in datum)
+        if datum is not None and len(datum) != 3:
+            raise ValueError(f'{len(datum)} values')
+    except (TypeError, ValueError) as exc:
+        raise EvalError(f'{run_file}: bad datum {doc.get("datum")!r} ({exc})') from None
+    world_file = folder / doc.get('world_file', WORLD_FILE)
+    if not world_file.is_file():
+        raise EvalError(f'{folder}: no {world_file.name} (the world csom simulate ran)')
+    try:
+        load_world(world_file)
+    except (OSError, ValueError) as exc:  # WorldError is a ValueError
+        raise EvalError(f'{world_file}: {exc}') from None
+    bag = folder / doc.get('bag', BAG_DIR)
+    with open_bag(bag):  # BagError: missing, truncated, corrupt
+        pass
+    info = {k: v for k, v in doc.items() if k != 'trajectory'}
+    return BagRun(str(folder), str(bag), str(world_file), seed, datum, path,  # type: ignore[arg-type]
+                  info)
+
+
+def _bag_messages(bag: Any) -> Iterator[tuple[str, Any]]:
+    """(topic, message) of the topics that feed the mapper, decoded, in log-time order."""
+    topics = [t for t, spec in bag.topics.items()
+              if not spec.skipped and channel_of(t) is not None]
+    deserialize = bag.typestore.deserialize_cdr
+    for message in bag.messages(topics):
+        try:
+            msg = deserialize(message.rawdata, message.msgtype)
+        except Exception:  # rosbags SerdeError, struct.error: bag.deserialize says which
+            bag.deserialize(message)
+            raise
+        yield message.topic, msg
+
+
+def evaluate_bag_run(options: EvalOptions, run: BagRun, label: int,
+                     figure: str | Path | None = None) -> SeedResult:
+    """Read one recorded run's bag, map it with every method, score each against its world
+    file and run.json trajectory; optionally save its figure.
+
+    The datum is run.json's with `datum='known'` (the sim's entrance), else the first fix.
+    SOM and GNG are seeded with run.json's seed (`label` when it has none). Raises BagError
+    when the bag is damaged or yields fewer messages than it lists.
+    """
+    from csom_mapper.bag_reader import open_bag
+    from csom_mapper.errors import BagError
+    from sim_bridge.world import load_world
+
+    wall_start = time.perf_counter()
+    world = load_world(run.world_file)
+    datum = run.datum if options.datum == 'known' else None
+    if options.datum == 'known' and datum is None:
+        raise EvalError(f'{run.run_dir}: run.json has no datum (use datum first-fix)')
+    info: dict[str, Any] = {'run_dir': run.run_dir, 'run_seed': run.seed,
+                            'sim_s': run.run_info.get('sim_seconds'),
+                            'path_completed': run.run_info.get('ended') == 'controller done',
+                            'run_options': run.run_info.get('options')}
+    with open_bag(run.bag) as bag:
+        result = evaluate_messages(_bag_messages(bag), world, run.path, options,
+                                   seed=label if run.seed is None else run.seed, label=label,
+                                   datum=datum, figure=figure, figure_every=1, info=info)
+        shortfall = bag.shortfall([t for t in bag.topics if channel_of(t) is not None])
+        if shortfall:
+            raise BagError(shortfall)
+        info['messages_read'] = bag.yielded_count  # of the mapper's topics
+    result.info['wall_s'] = time.perf_counter() - wall_start
+    return result
+
+
+def bag_run_labels(runs: Sequence[BagRun]) -> list[int]:
+    """The runs' names in results: their run.json seeds when all are distinct, else 0..n-1."""
+    seeds = [r.seed for r in runs]
+    if all(s is not None for s in seeds) and len(set(seeds)) == len(seeds):
+        return [int(s) for s in seeds]  # type: ignore[arg-type]
+    return list(range(len(runs)))
+
+
+# --------------------------------------------------------------------------- many runs
 
 def _run_one(options: EvalOptions, seed: int, out_dir: str | None) -> SeedResult:
     figure = None if out_dir is None else Path(out_dir) / f'seed_{seed}.png'
     return evaluate_seed(options, seed, figure)
+
+
+def _run_bag(options: EvalOptions, run: BagRun, label: int, out_dir: str | None) -> SeedResult:
+    figure = None if out_dir is None else Path(out_dir) / f'seed_{label}.png'
+    return evaluate_bag_run(options, run, label, figure)
+
+
+def _run_all(jobs: Sequence[tuple[Any, ...]], job: Callable[..., SeedResult], labels: list[int],
+             workers: int,
+             progress: Callable[[int, int, SeedResult], None] | None) -> list[SeedResult]:
+    """`job(*args)` for every args of `jobs`, in `workers` spawned processes; by label."""
+    results: list[SeedResult] = []
+    workers = max(1, min(int(workers), len(jobs)))
+    if workers == 1:
+        for args in jobs:
+            results.append(job(*args))
+            if progress is not None:
+                progress(len(results), len(jobs), results[-1])
+    else:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context('spawn')) as pool:
+            futures = [pool.submit(job, *args) for args in jobs]
+            for future in as_completed(futures):
+                results.append(future.result())
+                if progress is not None:
+                    progress(len(results), len(jobs), results[-1])
+    return sorted(results, key=lambda r: labels.index(r.seed))
 
 
 def evaluate(options: EvalOptions, seeds: Sequence[int], *, out_dir: str | Path | None = None,
@@ -411,22 +624,27 @@ def evaluate(options: EvalOptions, seeds: Sequence[int], *, out_dir: str | Path 
     """Every seed, in `workers` processes (spawned: one PyBullet client each); by seed."""
     if not seeds:
         raise EvalError('no seeds to run')
+    if options.scenario == BAGS_SCENARIO:
+        raise EvalError(f'scenario {BAGS_SCENARIO!r} is for recorded runs (evaluate_bags)')
     out = None if out_dir is None else str(out_dir)
-    results: list[SeedResult] = []
-    workers = max(1, min(int(workers), len(seeds)))
-    if workers == 1:
-        for seed in seeds:
-            results.append(_run_one(options, seed, out))
-            if progress is not None:
-                progress(len(results), len(seeds), results[-1])
-    else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context('spawn')) as pool:
-            futures = [pool.submit(_run_one, options, seed, out) for seed in seeds]
-            for future in as_completed(futures):
-                results.append(future.result())
-                if progress is not None:
-                    progress(len(results), len(seeds), results[-1])
-    return sorted(results, key=lambda r: seeds.index(r.seed))
+    return _run_all([(options, seed, out) for seed in seeds], _run_one, list(seeds), workers,
+                    progress)
+
+
+def evaluate_bags(options: EvalOptions, runs: Sequence[BagRun], *,
+                  out_dir: str | Path | None = None, workers: int = 1,
+                  progress: Callable[[int, int, SeedResult], None] | None = None,
+                  ) -> list[SeedResult]:
+    """Every recorded run (see `load_bag_run`), in `workers` processes; in the runs' order.
+
+    Results are named by `bag_run_labels` (run.json seeds, or indices).
+    """
+    if not runs:
+        raise EvalError('no runs to evaluate')
+    out = None if out_dir is None else str(out_dir)
+    labels = bag_run_labels(runs)
+    return _run_all([(options, run, label, out) for run, label in zip(runs, labels, strict=True)],
+                    _run_bag, labels, workers, progress)
 
 
 # --------------------------------------------------------------------------- summaries

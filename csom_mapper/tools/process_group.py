@@ -9,6 +9,7 @@ Ctrl-C) every other one is asked to stop with SIGINT, then SIGTERM, then SIGKILL
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import signal
 import subprocess
@@ -18,6 +19,22 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TextIO
+
+
+def _die_with_parent() -> None:
+    """In the child: get SIGTERM when the parent dies, even by SIGKILL (Linux prctl).
+
+    The children run in sessions of their own (so a terminal's Ctrl-C reaches the group
+    first); without this, a killed `csom launch` would leave its nodes running.
+    """
+    try:
+        libc = ctypes.CDLL('libc.so.6', use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:  # not Linux: the group's own shutdown still stops them
+        pass
+
+
+_PR_SET_PDEATHSIG = 1
 
 
 @dataclass
@@ -56,6 +73,7 @@ class ProcessGroup:
         proc = subprocess.Popen(
             list(spec.argv), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             bufsize=1, env=None if spec.env is None else dict(spec.env), start_new_session=True,
+            preexec_fn=_die_with_parent,
         )
         child = _Child(spec, proc, threading.Thread(target=lambda: None))
         child.reader = threading.Thread(target=self._pump, args=(child,), daemon=True)

@@ -228,9 +228,13 @@ def _resolve_bag(path: Path) -> Path:
     return path
 
 
-def _pick_topics(bag: BagReader, config: ReplayConfig,
-                 notes: list[str]) -> tuple[dict[str, tuple[str, str | None]], str, str]:
-    """topic -> (channel, IR key); and the free-space source and why."""
+def _pick_topics(bag: BagReader, config: ReplayConfig, notes: list[str], *,
+                 use_imu: bool) -> tuple[dict[str, tuple[str, str | None]], str, str]:
+    """topic -> (channel, IR key); and the free-space source and why.
+
+    The IMU feeds only the projected victim mode (its yaw); in the robot mode it is not
+    read, as mapper_node does not subscribe to it then.
+    """
     types = {name: t.msgtype for name, t in bag.topics.items()}
 
     def check(channel: str, topic: str) -> None:
@@ -248,7 +252,7 @@ def _pick_topics(bag: BagReader, config: ReplayConfig,
     pose = config.pose_source
     if pose not in _POSE_DEFAULT_TOPIC:
         raise ReplayError(f"pose_source must be 'gps', 'odometry' or 'pose', got {pose!r}")
-    for channel in (pose, 'imu', 'detections'):
+    for channel in (pose, 'imu', 'detections') if use_imu else (pose, 'detections'):
         default = {'imu': contract.IMU.name, 'detections': contract.DETECTIONS.name,
                    **_POSE_DEFAULT_TOPIC}[channel]
         if channel in config.topics:
@@ -326,7 +330,8 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
         for text in [*config.notes, *bag.warnings]:
             warn(text)
         notes: list[str] = []
-        mapping, free, free_why = _pick_topics(bag, config, notes)
+        mapping, free, free_why = _pick_topics(
+            bag, config, notes, use_imu=params.victim_position_mode == 'projected')
         for text in notes:
             warn(text)
         options = SessionOptions(
