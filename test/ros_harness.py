@@ -96,6 +96,11 @@ class TestClient:
             self.executor.spin_once(timeout_sec=0.05)
         return condition()
 
+    def require(self, condition: Callable[[], bool], timeout: float, what: str) -> None:
+        """Spin until the condition holds; fail the test naming `what` when the time is up."""
+        if not self.spin_until(condition, timeout):
+            raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+
     def call(self, srv_type: Any, name: str, request: Any, timeout: float = 20.0,
              retry_every: float = 3.0) -> Any:
         """Call a service; resend every `retry_every` s until `timeout`.

@@ -6,15 +6,12 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from ros_harness import TestClient
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
@@ -30,34 +27,11 @@ START_NS = 1_700_000_000_000_000_000
 STEP_NS = 10_000_000  # 10 ms between messages in the bag
 
 
-class RosHarness:
-    """A test node in a private context, spun by its own executor until a condition holds."""
-
-    def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.node: Node = rclpy.create_node('bag_play_test', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def spin_until(self, condition: Callable[[], bool], timeout_s: float, what: str) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not condition():
-            if time.monotonic() > deadline:
-                pytest.fail(f'timed out after {timeout_s} s waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
-
-
 @pytest.fixture
-def ros() -> Iterator[RosHarness]:
-    harness = RosHarness()
-    yield harness
-    harness.close()
+def ros() -> Iterator[TestClient]:
+    client = TestClient()
+    yield client
+    client.close()
 
 
 def _write_bag(path: Path, n: int, storage: str = 'mcap') -> None:
@@ -76,7 +50,7 @@ def _write_bag(path: Path, n: int, storage: str = 'mcap') -> None:
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_play_remapped_with_clock_and_timing(ros: RosHarness, tmp_path: Path, storage: str) -> None:
+def test_play_remapped_with_clock_and_timing(ros: TestClient, tmp_path: Path, storage: str) -> None:
     """Every message arrives in order on the remapped topic, /clock follows the bag times."""
     n = 50
     bag = tmp_path / 'bag'
@@ -117,7 +91,7 @@ def test_play_remapped_with_clock_and_timing(ros: RosHarness, tmp_path: Path, st
         text=True,
     )
     try:
-        ros.spin_until(
+        ros.require(
             lambda: (len(received) >= n and bool(latched)) or proc.poll() is not None,
             30,
             f'{n} played messages',

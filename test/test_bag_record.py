@@ -6,17 +6,13 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from ros_harness import TestClient
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.typesys import Stores, get_typestore
@@ -27,34 +23,11 @@ from csom_mapper.ros_env import isolated_ros_env
 BAG_RECORD = shutil.which('bag_record', path=str(Path(sys.executable).parent)) or 'bag_record'
 
 
-class RosHarness:
-    """A test node in a private context, spun by its own executor until a condition holds."""
-
-    def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.node: Node = rclpy.create_node('bag_test', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def spin_until(self, condition: Callable[[], bool], timeout_s: float, what: str) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not condition():
-            if time.monotonic() > deadline:
-                pytest.fail(f'timed out after {timeout_s} s waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
-
-
 @pytest.fixture
-def ros() -> Iterator[RosHarness]:
-    harness = RosHarness()
-    yield harness
-    harness.close()
+def ros() -> Iterator[TestClient]:
+    client = TestClient()
+    yield client
+    client.close()
 
 
 def _stop(proc: subprocess.Popen[str], sig: int) -> str:
@@ -71,7 +44,7 @@ def _stop(proc: subprocess.Popen[str], sig: int) -> str:
 
 @pytest.mark.parametrize(('storage', 'sig'), [('mcap', signal.SIGINT), ('sqlite3', signal.SIGTERM)])
 def test_record_until_signal_every_message_decodes(
-    ros: RosHarness, tmp_path: Path, storage: str, sig: int
+    ros: TestClient, tmp_path: Path, storage: str, sig: int
 ) -> None:
     """N messages at full speed, a topic that appears later, a latched one; stop; all decode."""
     n = 3000
@@ -97,7 +70,7 @@ def test_record_until_signal_every_message_decodes(
         text=True,
     )
     try:
-        ros.spin_until(lambda: chatter.get_subscription_count() >= 1, 20, 'bag_record to subscribe')
+        ros.require(lambda: chatter.get_subscription_count() >= 1, 20, 'bag_record to subscribe')
         for i in range(n):
             chatter.publish(String(data=f'msg {i}'))
         latched = ros.node.create_publisher(
@@ -105,7 +78,7 @@ def test_record_until_signal_every_message_decodes(
         )
         latched.publish(String(data='latched before the recorder subscribed'))
         late = ros.node.create_publisher(String, '/late_topic', reliable)
-        ros.spin_until(
+        ros.require(
             lambda: late.get_subscription_count() >= 1 and latched.get_subscription_count() >= 1,
             20,
             'the late topics',
