@@ -12,7 +12,7 @@ import time
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -36,22 +36,25 @@ class SimNode(Node):
         super().__init__('sim_node')
         p = self._declare
         world_file = p('world_file', 'paper', "world YAML path, or a name in config/worlds")
-        seed = p('seed', 0, 'seed of all sensor noise and the controller')
+        seed = p('seed', 0, 'seed of all sensor noise and the controller', (0, 2**31 - 1))
         controller = p('controller', 'path', "'path' (scripted), 'explore' (IR only), "
                        "'random' or 'idle'")
-        self.rtf = float(p('real_time_factor', 1.0, '1 = real time, 0 = as fast as possible'))
-        rates = {name: float(p(f'{name}_rate', default, f'{name} rate (Hz, 0 = off)'))
+        self.rtf = float(p('real_time_factor', 1.0, '1 = real time, 0 = as fast as possible',
+                           (0.0, 1000.0)))
+        rates = {name: float(p(f'{name}_rate', default, f'{name} rate (Hz, 0 = off)', (0.0, 100.0)))
                  for name, default in (('gps', 5.0), ('imu', 20.0), ('ir', 10.0),
                                        ('camera', 10.0))}
         gps_model = p('gps_model', 'uniform', "'uniform' (the paper) or 'gaussian'")
-        gps_noise = float(p('gps_noise', 0.1, 'GPS noise: uniform half-width or sigma (m)'))
-        ir_noise = float(p('ir_noise', 0.005, 'IR range noise amplitude (m)'))
+        gps_noise = float(p('gps_noise', 0.1, 'GPS noise: uniform half-width or sigma (m)',
+                            (0.0, 100.0)))
+        ir_noise = float(p('ir_noise', 0.005, 'IR range noise amplitude (m)', (0.0, 1.0)))
         datum = [float(v) for v in p('datum', list(DEFAULT_DATUM),
                                      '[lat, lon, alt] of the entrance')]
-        self.duration = float(p('duration', 0.0, 'sim seconds to run (0 = no limit)'))
+        self.duration = float(p('duration', 0.0, 'sim seconds to run (0 = no limit)',
+                                (0.0, 1e9)))
         self.exit_at_path_end = bool(p('exit_at_path_end', False,
                                        'shut down when the controller is done'))
-        clock_every = int(p('clock_every', 1, 'publish /clock every this many steps'))
+        clock_every = int(p('clock_every', 1, 'publish /clock every this many steps', (1, 1000)))
         self.wait_for_subscribers = bool(p(
             'wait_for_subscribers', False, 'hold time still until the GPS, IR and detection '
             'topics have a subscriber (so a mapper started alongside misses nothing)'))
@@ -90,10 +93,18 @@ class SimNode(Node):
             f'world {world.name!r} ({len(world.victims)} victims), seed {seed}, controller '
             f'{controller}, real_time_factor {self.rtf:g}')
 
-    def _declare(self, name: str, default: Any, text: str) -> Any:
+    def _declare(self, name: str, default: Any, text: str,
+                 limits: tuple[float, float] | None = None) -> Any:
+        """Declare a read-only parameter, with its range when it has one."""
         accept_integers_for_floats(self, name, default)
-        return self.declare_parameter(
-            name, default, ParameterDescriptor(description=text, read_only=True)).value
+        d = ParameterDescriptor(description=text, read_only=True)
+        if limits is not None and isinstance(default, float):
+            d.floating_point_range = [FloatingPointRange(
+                from_value=float(limits[0]), to_value=float(limits[1]), step=0.0)]
+        elif limits is not None and isinstance(default, int):
+            d.integer_range = [IntegerRange(from_value=int(limits[0]), to_value=int(limits[1]),
+                                            step=1)]
+        return self.declare_parameter(name, default, d).value
 
     def _tick(self) -> None:
         """Step until sim time catches up with rtf x wall time (or a wall-time batch ends)."""

@@ -1,0 +1,58 @@
+"""sim_node over loopback DDS: latched ground truth, /clock in steps, bad parameters refused."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import pytest
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from ros_harness import NodeProcess, TestClient
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import NavSatFix
+from visualization_msgs.msg import MarkerArray
+
+from sim_bridge.world import load_world
+
+
+def test_sim_node_publishes_ground_truth_clock_and_gps(tmp_path: Path) -> None:
+    """Late joiners get sim/ground_truth; /clock advances in 10 ms steps; fixes arrive."""
+    proc = NodeProcess('sim_node', ['--ros-args', '-r', '__ns:=/simtest', '-p',
+                                    'real_time_factor:=2', '-p', 'duration:=20.0'],
+                       tmp_path / 'sim.log')
+    client = TestClient()
+    try:
+        truth: list[MarkerArray] = []
+        clocks: list[Clock] = []
+        fixes: list[NavSatFix] = []
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node = client.node
+        node.create_subscription(MarkerArray, '/simtest/sim/ground_truth', truth.append, latched)
+        node.create_subscription(Clock, '/clock', clocks.append, 100)
+        node.create_subscription(NavSatFix, '/simtest/gps/fix', fixes.append, 100)
+        client.require(lambda: bool(truth) and len(clocks) > 20 and len(fixes) > 3, 30.0,
+                       'ground truth, clock and fixes')
+        victims = [m for m in truth[0].markers if m.ns == 'victims']
+        assert len(victims) == len(load_world('paper').victims)
+        ns = [c.clock.sec * 1_000_000_000 + c.clock.nanosec for c in clocks]
+        assert all(b > a and (b - a) % 10_000_000 == 0 for a, b in itertools.pairwise(ns))
+        assert fixes[-1].header.frame_id == 'gps_link'
+    finally:
+        client.close()
+        assert proc.stop() == 0, proc.output()
+
+
+@pytest.mark.parametrize(('param', 'message'), [
+    ('seed:=-1', 'out of range'),
+    ('world_file:=no_such_world', 'no_such_world'),
+    ('gps_rate:=3.0', 'gps_rate'),
+])
+def test_a_bad_sim_parameter_is_one_clear_line(tmp_path: Path, param: str, message: str) -> None:
+    """A bad value: exit 2 with the reason, never a traceback."""
+    proc = NodeProcess('sim_node', ['--ros-args', '-r', '__ns:=/badsim', '-p', param],
+                       tmp_path / 'sim.log')
+    proc.proc.wait(60)
+    assert proc.stop() == 2
+    assert message in proc.output()
+    assert 'Traceback' not in proc.output()
