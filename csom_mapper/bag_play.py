@@ -42,6 +42,8 @@ ACK_WAIT_S = 5.0  # cap on waiting for subscribers to acknowledge the last messa
 MIN_VOLATILE_DEPTH = 100  # a burst at high rate must not overwrite unsent samples
 
 
+_MATCH_SETTLE_S = 0.3  # after subscribers appear, before the first message
+
 def publisher_qos(profiles: Sequence[Qos]) -> QoSProfile:
     """The rclpy profile to replay a topic with, from its recorded offered profiles."""
     if not profiles:
@@ -158,6 +160,10 @@ class BagPlayNode(Node):
                 p.get_subscription_count() >= self.wait_for_subscribers
                 for p in self.publishers_by_topic.values()
             ):
+                # Discovery runs both ways: the publisher has matched the subscriber, the
+                # subscriber may not yet have matched the publisher; played now, the first
+                # messages would come late, in a burst, by reliable repair.
+                self._stop.wait(_MATCH_SETTLE_S)
                 return
             time.sleep(0.02)
 
