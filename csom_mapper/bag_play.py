@@ -40,9 +40,8 @@ from csom_mapper.errors import BagError
 
 ACK_WAIT_S = 5.0  # cap on waiting for subscribers to acknowledge the last messages
 MIN_VOLATILE_DEPTH = 100  # a burst at high rate must not overwrite unsent samples
+MATCH_SETTLE_S = 0.3  # after subscribers appear, before the first message
 
-
-_MATCH_SETTLE_S = 0.3  # after subscribers appear, before the first message
 
 def publisher_qos(profiles: Sequence[Qos]) -> QoSProfile:
     """The rclpy profile to replay a topic with, from its recorded offered profiles."""
@@ -163,7 +162,7 @@ class BagPlayNode(Node):
                 # Discovery runs both ways: the publisher has matched the subscriber, the
                 # subscriber may not yet have matched the publisher; played now, the first
                 # messages would come late, in a burst, by reliable repair.
-                self._stop.wait(_MATCH_SETTLE_S)
+                self._stop.wait(MATCH_SETTLE_S)
                 return
             time.sleep(0.02)
 
