@@ -46,9 +46,10 @@ from csom_mapper.node_params import StartupError, accept_integers_for_floats
 from csom_mapper.params import CsomParams, ParamSpec
 from csom_mapper.planning import plan_to_victim
 from csom_mapper.route_graph import export_route_graph
-from csom_mapper.session import MappingSession, SessionOptions
+from csom_mapper.session import MappingSession, SessionOptions, ir_keys_from
 from csom_mapper.som import ConstructiveSOM
 from msg_defs import contract
+from msg_defs.assembler import FREE_SPACE_SOURCES, POSE_SOURCES
 from msg_defs.builders import build_map_markers
 from msg_defs.types import RclpyTypes
 
@@ -172,7 +173,7 @@ class MapperNode(Node):
 
     def _check_settings(self) -> None:
         """The node's own parameters: a bad value stops the start with a one-line reason."""
-        choices = {'pose_source': ('gps', 'odometry', 'pose'), 'free_space_from': ('ir', 'pose'),
+        choices = {'pose_source': POSE_SOURCES, 'free_space_from': FREE_SPACE_SOURCES,
                    'input_qos': ('auto', 'reliable', 'best_effort')}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -200,7 +201,7 @@ class MapperNode(Node):
         return SessionOptions(
             pose_source=self.pose_source, free_space_from=self.free_space_from,
             default_free_confidence=float(self.default_free_confidence),
-            ir_keys=tuple(t.rstrip('/').rsplit('/', 1)[-1] for t in self.ir_topics),
+            ir_keys=ir_keys_from(self.ir_topics),
             datum=datum if len(datum) == 3 else None, clamp_ranges=bool(self.clamp_ranges),
             reorder_window=float(self.reorder_window))
 

@@ -30,7 +30,6 @@ from dataclasses import dataclass
 from typing import Any
 
 from csom_mapper.errors import CsomError
-from csom_mapper.observation import NodeClass
 from csom_mapper.params import CsomParams
 from csom_mapper.som import ConstructiveSOM
 from msg_defs.assembler import ObservationAssembler
@@ -228,11 +227,6 @@ class MappingSession:
             'edges': stats['edges'],
             'trusted_edges': stats['trusted_edges'],
         }
-
-
-def victim_positions(som: ConstructiveSOM) -> list[tuple[float, float, float]]:
-    """Positions of the map's victim nodes, by id."""
-    return [n.position for n in som.nodes if n.kind is NodeClass.VICTIM]
 
 
 def ir_keys_from(names: Sequence[str]) -> tuple[str, ...]:
