@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from rclpy.duration import Duration
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_harness import TestClient
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosDurability, QosReliability
@@ -49,7 +49,11 @@ def test_record_until_signal_every_message_decodes(
     """N messages at full speed, a topic that appears later, a latched one; stop; all decode."""
     n = 3000
     bag = tmp_path / 'rec'
-    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    # KEEP_ALL: a KEEP_LAST writer overwrites samples the reader has not yet acknowledged
+    # when a burst outruns it, and wait_for_all_acked cannot bring them back (issue 11 §1).
+    reliable = QoSProfile(
+        depth=1, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE
+    )
     chatter = ros.node.create_publisher(String, '/chatter', reliable)
     proc = subprocess.Popen(
         [

@@ -16,7 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_harness import NodeProcess, TestClient
 from sensor_msgs.msg import NavSatFix, PointCloud2, Range
 from std_srvs.srv import Trigger
@@ -31,7 +31,9 @@ T = RclpyTypes()
 NS = '/mapped/'  # the module's mapper lives in a namespace, apart from other tests' nodes
 DATUM = (47.0, 8.0, 400.0)
 VICTIM_AT = (2.5, 0.0)
-RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+# KEEP_ALL: a KEEP_LAST writer may overwrite unacknowledged samples in a burst.
+RELIABLE = QoSProfile(depth=1, history=HistoryPolicy.KEEP_ALL,
+                      reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
