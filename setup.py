@@ -49,9 +49,9 @@ setup(
     entry_points={
         'console_scripts': [
             'csom = csom_mapper.cli:main',
-            'bag_record = csom_mapper.bag_record:main',
-            'bag_play = csom_mapper.bag_play:main',
-            'mapper_node = csom_mapper.mapper_node:main',
+            'bag_record = csom_mapper.ros.bag_record:main',
+            'bag_play = csom_mapper.ros.bag_play:main',
+            'mapper_node = csom_mapper.ros.mapper_node:main',
             'sim_node = sim_bridge.sim_node:main',
         ],
     },

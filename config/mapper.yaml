@@ -1,5 +1,5 @@
 # mapper_node parameters (ros2 run csom_mapper mapper_node --ros-args --params-file config/mapper.yaml).
-# The CSOM parameters are csom_mapper.params.CsomParams; each has a ROS descriptor with its range.
+# The CSOM parameters are csom_mapper.core.params.CsomParams; each has a ROS descriptor with its range.
 /**:
   ros__parameters:
     # a waypoint observation farther than this (m) from every waypoint creates a new waypoint (a number in (0, 100])
@@ -51,7 +51,7 @@
     # seconds between autosaves (steady clock)
     autosave_period: 10.0
     # at most this many seconds of header time a message waits for slower topics, to be
-    # applied in stamp order (0 = arrival order; see csom_mapper/session.py)
+    # applied in stamp order (0 = arrival order; see csom_mapper/pipeline/session.py)
     reorder_window: 5.0
     # seconds without input after which held messages are applied
     idle_flush: 0.5

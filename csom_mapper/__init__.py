@@ -1,14 +1,35 @@
 """csom_mapper: a constructive self-organizing map of waypoints and victims (no rclpy here).
 
-The core API: `ConstructiveSOM` learns from `Observation`s with `CsomParams`; the route-graph
-functions export the learned map to (and import priors from) Nav2 Route Server GeoJSON.
+The package is layered; `docs/architecture.md` says what each layer is and may import:
+`core` (the CSOM, numpy/scipy only) <- `formats` and `bags` <- `pipeline` <- `ros` and
+`evaluation` <- `cli`. This module re-exports the core API and the map-file functions.
 """
 
-from csom_mapper.errors import CsomError, MapFileError, ObservationError, RouteGraphError
-from csom_mapper.observation import NodeClass, Observation
-from csom_mapper.params import CsomParams, ParamSpec
-from csom_mapper.route_graph import RouteGraph, export_route_graph, load_route_graph
-from csom_mapper.som import ENTRANCE, ConstructiveSOM, Edge, Node, ObserveResult
+from csom_mapper.core import (
+    ENTRANCE,
+    ConstructiveSOM,
+    CsomError,
+    CsomParams,
+    Edge,
+    Node,
+    NodeClass,
+    Observation,
+    ObservationError,
+    ObserveResult,
+    ParamSpec,
+)
+from csom_mapper.formats import (
+    MapFileError,
+    RouteGraph,
+    RouteGraphError,
+    export_route_graph,
+    load_route_graph,
+    load_som,
+    save_som,
+    som_from_dict,
+    som_from_route_graph,
+    som_to_dict,
+)
 
 __all__ = [
     'ENTRANCE',
@@ -27,4 +48,9 @@ __all__ = [
     'RouteGraphError',
     'export_route_graph',
     'load_route_graph',
+    'load_som',
+    'save_som',
+    'som_from_dict',
+    'som_from_route_graph',
+    'som_to_dict',
 ]

@@ -35,9 +35,9 @@ import math
 from collections.abc import Sequence
 from typing import Any, Final
 
-from csom_mapper.errors import ObservationError
-from csom_mapper.geodesy import Datum, EnuFrame
-from csom_mapper.observation import NodeClass, Observation
+from csom_mapper.core.errors import ObservationError
+from csom_mapper.core.geodesy import Datum, EnuFrame
+from csom_mapper.core.observation import NodeClass, Observation
 from msg_defs import parsers
 from msg_defs.contract import ir_key
 from msg_defs.parsers import Rejection, RejectionCounter

@@ -2,7 +2,7 @@
 
 One place; the nodes, the sim, the bag tools and the tests import it. Names are relative
 (no leading slash, so a node namespace applies) except `/clock`, which ROS defines as
-global. Nothing here imports rclpy at module level: `to_rclpy_qos` imports it when called.
+global. Nothing here imports rclpy: `csom_mapper.ros.qos` turns a QosSpec into an rclpy profile.
 
 QoS choices (the reason for each is in `TopicSpec`'s docstring):
 
@@ -21,10 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
-from typing import TYPE_CHECKING, Final
-
-if TYPE_CHECKING:
-    from rclpy.qos import QoSProfile
+from typing import Final
 
 __all__ = [
     'BASE_FRAME',
@@ -64,7 +61,6 @@ __all__ = [
     'ir_frame',
     'ir_key',
     'ir_topic',
-    'to_rclpy_qos',
     'topic_by_name',
 ]
 
@@ -288,24 +284,3 @@ def topic_by_name(name: str) -> TopicSpec:
             return spec
     known = ', '.join(s.name for s in (*TOPICS, ODOMETRY, POSE))
     raise KeyError(f'topic {name!r} is not in the contract (known: {known})')
-
-
-def to_rclpy_qos(spec: QosSpec) -> QoSProfile:
-    """The rclpy QoSProfile of a spec; imports rclpy here, so msg_defs stays ROS-free."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    reliability = {
-        Reliability.RELIABLE: ReliabilityPolicy.RELIABLE,
-        Reliability.BEST_EFFORT: ReliabilityPolicy.BEST_EFFORT,
-    }[spec.reliability]
-    durability = {
-        Durability.VOLATILE: DurabilityPolicy.VOLATILE,
-        Durability.TRANSIENT_LOCAL: DurabilityPolicy.TRANSIENT_LOCAL,
-    }[spec.durability]
-    history = {
-        History.KEEP_LAST: HistoryPolicy.KEEP_LAST,
-        History.KEEP_ALL: HistoryPolicy.KEEP_ALL,
-    }[spec.history]
-    return QoSProfile(
-        reliability=reliability, durability=durability, history=history, depth=spec.depth
-    )

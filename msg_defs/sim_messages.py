@@ -12,7 +12,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from csom_mapper.geodesy import EnuFrame
+from csom_mapper.core.geodesy import EnuFrame
 from msg_defs import builders, contract
 
 # The datum of the simulated world's entrance when none is given: a documented, fixed

@@ -18,7 +18,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from sim_bridge.world import Vec2, Victim, WorldSpec
+from sim_bridge.world_spec import Vec2, Victim, WorldSpec
 
 #: Clearances further than this from every obstacle are stored as this value (metres).
 CLEARANCE_CAP: Final = 1.0

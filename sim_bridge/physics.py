@@ -17,7 +17,7 @@ import numpy as np
 import pybullet as pb
 
 from sim_bridge.errors import SimError
-from sim_bridge.world import Box, WorldSpec
+from sim_bridge.world_spec import Box, WorldSpec
 
 # Indices into PyBullet's result tuples.
 RAY_OBJECT_UID: Final = 0

@@ -34,7 +34,7 @@ from sim_bridge.sensors import (
     IrConfig,
     IrReading,
 )
-from sim_bridge.world import WorldSpec
+from sim_bridge.world_spec import WorldSpec
 
 ControllerName = Literal['path', 'explore', 'random', 'idle']
 NS_PER_S: Final = 1_000_000_000

@@ -18,7 +18,8 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from csom_mapper.node_params import accept_integers_for_floats
+from csom_mapper.ros.node_params import accept_integers_for_floats
+from csom_mapper.ros.qos import to_rclpy_qos
 from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RclpyTypes
@@ -81,7 +82,7 @@ class SimNode(Node):
                      contract.DETECTIONS, contract.GROUND_TRUTH):
             msg_type = self.messages.T.get(spec.msg_type)
             self.pubs[spec.name] = self.create_publisher(msg_type, spec.name,
-                                                         contract.to_rclpy_qos(spec.pub_qos))
+                                                         to_rclpy_qos(spec.pub_qos))
         gt = self.messages.ground_truth(world)
         self.pubs[gt.topic].publish(gt.msg)
         self.finished = False

@@ -2,15 +2,16 @@
 generator, and the YAML world file with an exact save/load round trip and validation.
 
 Coordinates are metres in the map frame (x east, y north, z up); the entrance is at the
-origin. Everything here is plain data: PyBullet bodies are built from it in `physics`,
-and the evaluation's ground truth in `ground_truth`.
+origin. The values themselves live in `world_spec` (plain data: PyBullet bodies are built from them
+in `physics`, the evaluation's ground truth in `ground_truth`); this module makes, checks,
+saves and loads them.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Final
 
@@ -18,72 +19,12 @@ import numpy as np
 import yaml
 
 from sim_bridge.errors import WorldError
+from sim_bridge.ground_truth import GroundTruth
+from sim_bridge.world_spec import Box, Vec2, Victim, WorldSpec
 
 WORLD_FORMAT: Final = 'csom_world'
 WORLD_VERSION: Final = 1
 WORLDS_DIR: Final = Path(__file__).resolve().parents[1] / 'config' / 'worlds'
-
-Vec2 = tuple[float, float]
-Vec3 = tuple[float, float, float]
-
-
-@dataclass(frozen=True, slots=True)
-class Box:
-    """A static box obstacle: centre (m), half extents (m), yaw about z, tilt about its own x.
-
-    Tilt makes a slab lean on the ground (rubble); walls have tilt 0. The orientation is
-    Rz(yaw) * Rx(tilt), the same as PyBullet's Euler (roll=tilt, pitch=0, yaw).
-    """
-
-    center: Vec3
-    half_extents: Vec3
-    yaw: float = 0.0
-    tilt: float = 0.0
-
-    def footprint_half_extents(self) -> Vec2:
-        """Half extents of the box's exact projection onto the floor, in its yawed frame."""
-        hx, hy, hz = self.half_extents
-        c, s = abs(math.cos(self.tilt)), abs(math.sin(self.tilt))
-        return hx, hy * c + hz * s
-
-
-@dataclass(frozen=True, slots=True)
-class Victim:
-    """A person, stood in for by a light grey upright cylinder (as in the paper)."""
-
-    x: float
-    y: float
-    radius: float = 0.1
-    height: float = 0.25
-
-
-@dataclass(frozen=True, slots=True)
-class WorldSpec:
-    """Everything that defines a world; equal specs give identical simulations.
-
-    `bounds` is (xmin, ymin, xmax, ymax) of the area inside the outer walls' outer faces;
-    `cell_size` is the maze's corridor pitch; `path` is the scripted (remotely guided)
-    route from the entrance, as waypoints.
-    """
-
-    name: str
-    bounds: tuple[float, float, float, float]
-    cell_size: float
-    entrance: Vec2
-    walls: tuple[Box, ...]
-    rubble: tuple[Box, ...] = ()
-    victims: tuple[Victim, ...] = ()
-    path: tuple[Vec2, ...] = ()
-    robot_radius: float = 0.1
-    seed: int | None = None
-    description: str = field(default='', compare=True)
-
-    @property
-    def size(self) -> Vec2:
-        """Width and depth of the world in metres."""
-        xmin, ymin, xmax, ymax = self.bounds
-        return xmax - xmin, ymax - ymin
-
 
 # --------------------------------------------------------------------------- generation
 
@@ -175,8 +116,6 @@ def generate_world(seed: int, size: tuple[int, int] = (8, 8), *, n_victims: int 
     `robot_radius + rubble_margin`, so no passage closes below the robot's width.
     With `with_path`, a scripted tour past every victim is planned on the ground truth.
     """
-    from sim_bridge.ground_truth import GroundTruth
-
     nx, ny = int(size[0]), int(size[1])
     if nx < 2 or ny < 2:
         raise WorldError(f'world size must be at least 2 x 2 cells, got {nx} x {ny}')
@@ -264,7 +203,7 @@ def _box_distance(b: Box, x: float, y: float) -> float:
     return math.hypot(max(qx, 0.0), max(qy, 0.0))
 
 
-def _all_cells_reachable(gt: Any, nx: int, ny: int, cs: float, clearance: float) -> bool:
+def _all_cells_reachable(gt: GroundTruth, nx: int, ny: int, cs: float, clearance: float) -> bool:
     """True when every maze cell, and every victim's surroundings, is reachable."""
     reach = gt.reachable_mask(gt.world.entrance, inflate=clearance)
     for i in range(nx):
@@ -283,8 +222,6 @@ def plan_tour(spec: WorldSpec, *, approach: float = 0.45, clearance_margin: floa
     path with clearance `robot_radius + clearance_margin`, shortened by line of sight. The
     goal in front of a victim lies towards the free side, so the robot arrives facing it.
     """
-    from sim_bridge.ground_truth import GroundTruth
-
     gt = GroundTruth(spec, resolution=resolution)
     inflate = spec.robot_radius + clearance_margin
     goals = [_approach_point(gt, v, approach, inflate) for v in spec.victims]
@@ -304,7 +241,7 @@ def plan_tour(spec: WorldSpec, *, approach: float = 0.45, clearance_margin: floa
     return [(round(x, 3), round(y, 3)) for x, y in route]
 
 
-def _approach_point(gt: Any, v: Victim, approach: float, inflate: float) -> Vec2:
+def _approach_point(gt: GroundTruth, v: Victim, approach: float, inflate: float) -> Vec2:
     """The free point at `approach` m from the victim with the most clearance, facing it."""
     best, best_c = (v.x, v.y), -1.0
     for a in np.linspace(-math.pi, math.pi, 72, endpoint=False):
@@ -320,8 +257,6 @@ def _approach_point(gt: Any, v: Victim, approach: float, inflate: float) -> Vec2
 
 def validate_world(spec: WorldSpec) -> None:
     """Raise WorldError naming the first problem: overlap, buried/unreachable victim, bad path."""
-    from sim_bridge.ground_truth import GroundTruth
-
     xmin, ymin, xmax, ymax = spec.bounds
     if not (xmax > xmin and ymax > ymin):
         raise WorldError(f'bounds {spec.bounds} are empty')

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from csom_mapper.ros_env import reserve_domain_id
+from csom_mapper.ros.ros_env import reserve_domain_id
 
 # Set before any test imports rclpy or starts a subprocess, so all of them inherit it.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

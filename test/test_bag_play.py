@@ -16,10 +16,10 @@ from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from csom_mapper.bag_play import parse_remaps, publisher_qos
-from csom_mapper.bag_writer import BagWriter, make_qos
-from csom_mapper.errors import BagError
-from csom_mapper.ros_env import isolated_ros_env
+from csom_mapper.bags.errors import BagError
+from csom_mapper.bags.writer import BagWriter, make_qos
+from csom_mapper.ros.bag_play import parse_remaps, publisher_qos
+from csom_mapper.ros.ros_env import isolated_ros_env
 
 BAG_PLAY = shutil.which('bag_play', path=str(Path(sys.executable).parent)) or 'bag_play'
 STORE = get_typestore(Stores.ROS2_JAZZY)

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from csom_mapper.bag_reader import BagReader, open_bag
-from csom_mapper.errors import BagError
+from csom_mapper.bags.errors import BagError
+from csom_mapper.bags.reader import BagReader, open_bag
 
 
 @pytest.fixture(scope='module')

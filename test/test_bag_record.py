@@ -18,7 +18,7 @@ from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import String
 
-from csom_mapper.ros_env import isolated_ros_env
+from csom_mapper.ros.ros_env import isolated_ros_env
 
 BAG_RECORD = shutil.which('bag_record', path=str(Path(sys.executable).parent)) or 'bag_record'
 

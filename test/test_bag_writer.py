@@ -12,9 +12,9 @@ from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML
 
-from csom_mapper.bag_reader import open_bag
-from csom_mapper.bag_writer import INFINITE_NS, BagWriter, make_qos
-from csom_mapper.errors import BagError
+from csom_mapper.bags.errors import BagError
+from csom_mapper.bags.reader import open_bag
+from csom_mapper.bags.writer import INFINITE_NS, BagWriter, make_qos
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 FIX = 'sensor_msgs/msg/NavSatFix'

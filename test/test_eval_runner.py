@@ -158,7 +158,7 @@ BAG_SECONDS = 20.0
 @pytest.fixture(scope='module')
 def recorded_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """`csom simulate --seed 1 --duration 20` on the paper world: the run folder."""
-    from csom_mapper.tools.simulate import SimulateOptions, simulate
+    from csom_mapper.pipeline.simulate import SimulateOptions, simulate
 
     run = tmp_path_factory.mktemp('recorded') / 'r'
     simulate(run, SimulateOptions(duration=BAG_SECONDS, seed=1))

@@ -10,8 +10,9 @@ import pytest
 from ros_harness import BIN, NodeProcess, TestClient, ros_env
 from std_srvs.srv import Trigger
 
-from csom_mapper.tools.replay import ReplayConfig, replay
-from csom_mapper.tools.simulate import BAG_DIR, SimulateOptions, simulate
+from csom_mapper.formats.mapfile import som_to_dict
+from csom_mapper.pipeline.replay import ReplayConfig, replay
+from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 
 NS = '/live'
 # What mapper_node reads in the robot victim mode (the IMU only serves the projected mode).
@@ -29,7 +30,7 @@ def test_bag_play_into_mapper_node_equals_replay(tmp_path: Path) -> None:
     """A 25 s paper run: the live map and the offline map have the same nodes and edges."""
     simulate(tmp_path / 'run', SimulateOptions(duration=25.0, seed=3))
     bag = tmp_path / 'run' / BAG_DIR
-    offline = replay(bag, None, ReplayConfig()).session.som.to_dict()
+    offline = som_to_dict(replay(bag, None, ReplayConfig()).session.som)
 
     config = Path(__file__).resolve().parents[1] / 'config' / 'mapper.yaml'
     mapper = NodeProcess('mapper_node', ['--ros-args', '--params-file', str(config),

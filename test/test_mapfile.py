@@ -11,8 +11,14 @@ from typing import Any
 import pytest
 
 from csom_mapper import ConstructiveSOM, CsomParams, MapFileError, NodeClass, Observation
-from csom_mapper.mapfile import SCHEMA_VERSION
-from csom_mapper.tools import synthetic
+from csom_mapper.cli import synthetic
+from csom_mapper.formats.mapfile import (
+    SCHEMA_VERSION,
+    load_som,
+    save_som,
+    som_from_dict,
+    som_to_dict,
+)
 
 
 def sample_map() -> ConstructiveSOM:
@@ -26,9 +32,9 @@ def test_save_load_save_identical(tmp_path: Path) -> None:
     """save -> load -> save gives the identical bytes and the same map."""
     som = sample_map()
     first, second = tmp_path / 'a.json', tmp_path / 'b.json'
-    som.save(first)
-    loaded = ConstructiveSOM.load(first)
-    loaded.save(second)
+    save_som(som, first)
+    loaded = load_som(first)
+    save_som(loaded, second)
     assert first.read_bytes() == second.read_bytes()
     assert loaded.nodes == som.nodes and loaded.edges == som.edges
     assert (loaded.params, loaded.frame, loaded.datum) == (som.params, som.frame, som.datum)
@@ -45,18 +51,18 @@ def test_loaded_map_continues_like_the_original(tmp_path: Path) -> None:
     a = ConstructiveSOM()
     for obs in run[:300]:
         a.observe(obs)
-    a.save(tmp_path / 'mid.json')
-    b = ConstructiveSOM.load(tmp_path / 'mid.json')
+    save_som(a, tmp_path / 'mid.json')
+    b = load_som(tmp_path / 'mid.json')
     for obs in run[300:]:
         a.observe(obs)
         b.observe(obs)
-    assert a.to_dict() == b.to_dict()
+    assert som_to_dict(a) == som_to_dict(b)
 
 
 def test_save_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A failed write leaves the old file intact and no temporary file behind."""
     target = tmp_path / 'map.json'
-    ConstructiveSOM().save(target)
+    save_som(ConstructiveSOM(), target)
     old = target.read_bytes()
 
     def crash(src: Any, dst: Any) -> None:
@@ -64,7 +70,7 @@ def test_save_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None
 
     monkeypatch.setattr(os, 'replace', crash)
     with pytest.raises(OSError, match='disk on fire'):
-        sample_map().save(target)
+        save_som(sample_map(), target)
     assert target.read_bytes() == old
     assert sorted(p.name for p in tmp_path.iterdir()) == ['map.json']
 
@@ -72,7 +78,7 @@ def test_save_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None
 def test_save_into_missing_folder(tmp_path: Path) -> None:
     """Saving into a folder that does not exist says so."""
     with pytest.raises(MapFileError, match='does not exist'):
-        ConstructiveSOM().save(tmp_path / 'nope' / 'map.json')
+        save_som(ConstructiveSOM(), tmp_path / 'nope' / 'map.json')
 
 
 def good_dict() -> dict[str, Any]:
@@ -80,7 +86,7 @@ def good_dict() -> dict[str, Any]:
     som.observe(Observation(NodeClass.WAYPOINT, (0.3, 0.0, 0.0)))
     som.observe(Observation(NodeClass.WAYPOINT, (0.6, 0.0, 0.0)))
     som.observe(Observation(NodeClass.VICTIM, (1.0, 0.0, 0.0), 0.8))
-    return som.to_dict()
+    return som_to_dict(som)
 
 
 def set_path(d: dict[str, Any], path: list[Any], value: Any) -> dict[str, Any]:
@@ -119,7 +125,7 @@ def test_load_errors_say_what_is_wrong(tmp_path: Path, path: list[Any], value: A
     file = tmp_path / 'bad.json'
     file.write_text(json.dumps(set_path(good_dict(), path, value)))
     with pytest.raises(MapFileError, match=match):
-        ConstructiveSOM.load(file)
+        load_som(file)
 
 
 def test_load_rejects_nan_and_duplicate_edges(tmp_path: Path) -> None:
@@ -129,29 +135,29 @@ def test_load_rejects_nan_and_duplicate_edges(tmp_path: Path) -> None:
     file = tmp_path / 'nan.json'
     file.write_text(json.dumps(d))
     with pytest.raises(MapFileError, match='position must be 3 finite numbers'):
-        ConstructiveSOM.load(file)
+        load_som(file)
     d = good_dict()
     d['edges'].append(dict(d['edges'][0]))
     with pytest.raises(MapFileError, match='duplicated or out of order'):
-        ConstructiveSOM.from_dict(d)
+        som_from_dict(d)
 
 
 def test_load_truncated_empty_missing(tmp_path: Path) -> None:
     """A truncated, empty, non-JSON or missing file: a MapFileError naming the problem."""
     file = tmp_path / 'map.json'
-    sample_map().save(file)
+    save_som(sample_map(), file)
     data = file.read_bytes()
     file.write_bytes(data[: len(data) // 2])
     with pytest.raises(MapFileError, match=r'not valid JSON \(truncated or corrupt\?\)'):
-        ConstructiveSOM.load(file)
+        load_som(file)
     file.write_bytes(b'')
     with pytest.raises(MapFileError, match='the map file is empty'):
-        ConstructiveSOM.load(file)
+        load_som(file)
     file.write_text('[1, 2]')
     with pytest.raises(MapFileError, match='a map file is a JSON object, got list'):
-        ConstructiveSOM.load(file)
+        load_som(file)
     with pytest.raises(MapFileError, match='no such map file'):
-        ConstructiveSOM.load(tmp_path / 'missing.json')
+        load_som(tmp_path / 'missing.json')
 
 
 def test_synthetic_run_writes_map_and_route_graph(tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -160,6 +166,6 @@ def test_synthetic_run_writes_map_and_route_graph(tmp_path: Path, capsys: pytest
     assert synthetic.run(argparse.Namespace(out=tmp_path / 'demo', seed=0)) == 0
     text = capsys.readouterr().out
     assert text.count('reachable from the entrance') == 3 and 'NOT reachable' not in text
-    som = ConstructiveSOM.load(tmp_path / 'demo' / 'map.json')
+    som = load_som(tmp_path / 'demo' / 'map.json')
     assert som.stats['victims'] == 3 and som.stats['ignored_low_confidence'] > 0
     assert (tmp_path / 'demo' / 'map.geojson').is_file()

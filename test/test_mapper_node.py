@@ -22,8 +22,9 @@ from sensor_msgs.msg import NavSatFix, PointCloud2, Range
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
-from csom_mapper import ConstructiveSOM, NodeClass
-from csom_mapper.geodesy import enu_to_geodetic
+from csom_mapper import NodeClass
+from csom_mapper.core.geodesy import enu_to_geodetic
+from csom_mapper.formats.mapfile import load_som
 from msg_defs import builders
 from msg_defs.types import RclpyTypes
 
@@ -240,7 +241,7 @@ def test_save_map_writes_files_that_load(mapped: tuple[TestClient, Path, NodePro
     client, tmp, _ = mapped
     res = client.call(Trigger, f'{NS}csom/save_map', Trigger.Request())
     assert res.success, res.message
-    som = ConstructiveSOM.load(tmp / 'map.json')
+    som = load_som(tmp / 'map.json')
     assert (tmp / 'map.geojson').is_file()
     assert [n.id for n in som.nodes] == [n['id'] for n in get_graph(client)['nodes']]
     assert som.datum == pytest.approx(DATUM)

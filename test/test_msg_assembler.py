@@ -8,8 +8,8 @@ from typing import Any
 import pytest
 from rclpy.serialization import serialize_message
 
-from csom_mapper.geodesy import enu_to_geodetic
-from csom_mapper.observation import NodeClass, Observation
+from csom_mapper.core.geodesy import enu_to_geodetic
+from csom_mapper.core.observation import NodeClass, Observation
 from msg_defs import builders, contract
 from msg_defs.assembler import ObservationAssembler
 from msg_defs.parsers import Rejection

@@ -7,6 +7,7 @@ import sys
 
 import pytest
 
+from csom_mapper.ros.qos import to_rclpy_qos
 from msg_defs import contract
 from msg_defs.contract import Durability, QosSpec, Reliability
 from msg_defs.types import MESSAGE_NAMES, RclpyTypes, RosbagsTypes, jazzy_typestore
@@ -62,11 +63,11 @@ def test_to_rclpy_qos():
     """The rclpy profile carries the same policies (no rclpy.init, no DDS)."""
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
-    profile = contract.to_rclpy_qos(contract.MARKERS.pub_qos)
+    profile = to_rclpy_qos(contract.MARKERS.pub_qos)
     assert profile.reliability == ReliabilityPolicy.RELIABLE
     assert profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
     assert profile.depth == 1
-    sensor = contract.to_rclpy_qos(contract.GPS_FIX.sub_qos)
+    sensor = to_rclpy_qos(contract.GPS_FIX.sub_qos)
     assert sensor.reliability == ReliabilityPolicy.BEST_EFFORT and sensor.depth == 10
 
 
@@ -75,7 +76,7 @@ def test_msg_defs_does_not_import_rclpy():
     code = (
         'import sys\n'
         'import msg_defs.contract, msg_defs.types, msg_defs.builders, msg_defs.pointcloud\n'
-        'import msg_defs.parsers, msg_defs.assembler, csom_mapper.geodesy\n'
+        'import msg_defs.parsers, msg_defs.assembler, csom_mapper.core.geodesy\n'
         'assert "rclpy" not in sys.modules, "rclpy imported"\n'
         'assert not any(m.endswith(".msg") for m in sys.modules), "messages imported"\n'
     )

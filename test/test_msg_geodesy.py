@@ -7,7 +7,7 @@ import random
 
 import pytest
 
-from csom_mapper.geodesy import (
+from csom_mapper.core.geodesy import (
     WGS84_A,
     WGS84_B,
     EnuFrame,

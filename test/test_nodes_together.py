@@ -9,7 +9,8 @@ from pathlib import Path
 
 from ros_harness import ros_env
 
-from csom_mapper import ConstructiveSOM, NodeClass
+from csom_mapper import NodeClass
+from csom_mapper.formats.mapfile import load_som
 from sim_bridge.world import load_world
 
 CSOM = str(Path(sys.executable).with_name('csom'))
@@ -24,7 +25,7 @@ def test_demo_on_the_paper_world_finds_the_victims(tmp_path: Path) -> None:
     assert 'Traceback' not in result.stdout + result.stderr
     for name in ('map.json', 'map.geojson', 'map.png'):
         assert (out / name).is_file(), name
-    som = ConstructiveSOM.load(out / 'map.json')
+    som = load_som(out / 'map.json')
     truth = [(v.x, v.y) for v in load_world('paper').victims]
     victims = [n for n in som.nodes if n.kind is NodeClass.VICTIM]
     # Robot mode (the paper): a victim node is where the robot stood when it saw the person,
@@ -47,7 +48,7 @@ def test_launch_runs_both_nodes_and_stops_them_cleanly(tmp_path: Path) -> None:
     assert '[sim] ' in text and '[mapper] ' in text
     assert 'Traceback' not in text
     assert 'mapper 0' in text and 'sim 0' in text
-    saved = ConstructiveSOM.load(tmp_path / 'map.json')  # saved on shutdown
+    saved = load_som(tmp_path / 'map.json')  # saved on shutdown
     assert len(saved.nodes) > 1
 
 

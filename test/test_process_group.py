@@ -6,7 +6,7 @@ import io
 import sys
 import time
 
-from csom_mapper.tools.process_group import ChildSpec, ProcessGroup
+from csom_mapper.cli.process_group import ChildSpec, ProcessGroup
 
 SLEEPER = [sys.executable, '-c',
            'import signal, sys, time\n'

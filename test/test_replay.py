@@ -15,13 +15,13 @@ from typing import Any
 import pytest
 
 from csom_mapper import cli
-from csom_mapper.geodesy import EnuFrame
-from csom_mapper.tools.replay import (
+from csom_mapper.core.geodesy import EnuFrame
+from csom_mapper.pipeline.replay import (
     ReplayConfig,
     load_params_file,
     replay,
 )
-from csom_mapper.tools.simulate import BAG_DIR, SimulateOptions, simulate
+from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config'

@@ -10,8 +10,13 @@ from typing import Any
 import pytest
 
 from csom_mapper import ConstructiveSOM, NodeClass, RouteGraphError
-from csom_mapper.route_graph import export_route_graph, load_route_graph, parse_route_graph
-from csom_mapper.tools import synthetic
+from csom_mapper.cli import synthetic
+from csom_mapper.formats.route_graph import (
+    export_route_graph,
+    load_route_graph,
+    parse_route_graph,
+    som_from_route_graph,
+)
 
 # file, nodes, directed edges, undirected links after import
 REFERENCE = [
@@ -30,7 +35,7 @@ def test_reference_graphs_load(shared_data: Path, name: str, n_nodes: int, n_edg
     by_id = {n.id: n for n in graph.nodes}
     for e in graph.edges:
         assert e.start in by_id and e.end in by_id and e.cost >= 0
-    som = ConstructiveSOM.from_route_graph(shared_data / 'nav2_route' / name)
+    som = som_from_route_graph(shared_data / 'nav2_route' / name)
     merged = sum(1 for n in graph.nodes if (n.x, n.y) == (0.0, 0.0))  # onto the entrance
     assert len(som.nodes) == 1 + n_nodes - merged
     assert len(som.edges) == n_links
@@ -87,7 +92,7 @@ def test_export_import_round_trip(tmp_path: Path) -> None:
     assert [(n.id, n.x, n.y) for n in graph.nodes] == [
         (n.id, n.position[0], n.position[1]) for n in som.nodes
     ]
-    back = ConstructiveSOM.from_route_graph(graph)
+    back = som_from_route_graph(graph)
     assert back.nodes == som.nodes
     assert back.edges == som.trusted_edges()
     assert back.route_to_victim() == som.route_to_victim()

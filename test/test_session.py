@@ -9,8 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from csom_mapper.geodesy import enu_to_geodetic
-from csom_mapper.session import MappingSession, SessionOptions
+from csom_mapper.core.geodesy import enu_to_geodetic
+from csom_mapper.formats.mapfile import som_to_dict
+from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from msg_defs import builders
 from msg_defs.types import RosbagsTypes, jazzy_typestore
 
@@ -47,7 +48,7 @@ def replay(order: list[tuple[str, str | None]], window: float = 5.0) -> str:
         channel, key = source
         session.handle(channel, data[source].pop(0), key)
     session.flush()
-    return json.dumps(session.som.to_dict(), sort_keys=True)
+    return json.dumps(som_to_dict(session.som), sort_keys=True)
 
 
 def in_stamp_order() -> list[tuple[str, str | None]]:

@@ -22,7 +22,7 @@ from sim_bridge.sensors import (
     IrConfig,
     victim_mask,
 )
-from sim_bridge.world import Box, Victim, WorldSpec
+from sim_bridge.world_spec import Box, Victim, WorldSpec
 
 
 def room() -> WorldSpec:

@@ -15,7 +15,7 @@ from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.typesys import Stores, get_typestore
 
 from csom_mapper import cli
-from csom_mapper.tools.simulate import BAG_DIR, RUN_FILE, WORLD_FILE, SimulateOptions, simulate
+from csom_mapper.pipeline.simulate import BAG_DIR, RUN_FILE, WORLD_FILE, SimulateOptions, simulate
 from sim_bridge.world import load_world
 
 DURATION = 10.0

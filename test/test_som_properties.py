@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from csom_mapper import ConstructiveSOM, CsomParams, NodeClass, Observation
-from csom_mapper.mapfile import encode_map
-from csom_mapper.spatial_index import GridIndex, brute_force_nearest
+from csom_mapper.core.spatial_index import GridIndex, brute_force_nearest
+from csom_mapper.formats.mapfile import encode_map, som_from_dict, som_to_dict
 
 SETTINGS = settings(max_examples=60, deadline=None)
 
@@ -142,8 +142,8 @@ def test_deterministic_bit_for_bit(p: CsomParams, stream: list[Observation]) -> 
     for obs in stream[:half]:
         a.observe(obs)
         b.observe(obs)
-    b = ConstructiveSOM.from_dict(b.to_dict())  # continue from a reloaded copy
+    b = som_from_dict(som_to_dict(b))  # continue from a reloaded copy
     for obs in stream[half:]:
         a.observe(obs)
         b.observe(obs)
-    assert encode_map(a.to_dict()) == encode_map(b.to_dict())
+    assert encode_map(som_to_dict(a)) == encode_map(som_to_dict(b))

@@ -14,7 +14,8 @@ from csom_mapper import (
     Observation,
     ObservationError,
 )
-from csom_mapper.route_graph import RouteEdge, RouteGraph, RouteNode
+from csom_mapper.formats.mapfile import som_to_dict
+from csom_mapper.formats.route_graph import RouteEdge, RouteGraph, RouteNode, add_route_graph
 
 WP = NodeClass.WAYPOINT
 VI = NodeClass.VICTIM
@@ -46,7 +47,7 @@ def prior(nodes: list[tuple[float, float]], edges: list[tuple[int, int]],
         tuple(RouteEdge(100 + k, a, b, 1.0, {}) for k, (a, b) in enumerate(edges)),
     )
     som = ConstructiveSOM(params)
-    som.add_prior_graph(graph, fixed=False)
+    add_route_graph(som, graph, fixed=False)
     return som
 
 
@@ -115,12 +116,12 @@ def test_victims_under_threshold_counted_and_ignored() -> None:
     """Victim observations under the threshold change nothing but the counter."""
     som = ConstructiveSOM(CsomParams(victim_confidence_threshold=0.3))
     som.observe(vi(1.0, 1.0, conf=0.9))
-    before = som.to_dict()
+    before = som_to_dict(som)
     res = som.observe(vi(1.1, 1.0, conf=0.29))
     assert res.action == 'ignored' and res.node_id is None and 'threshold' in res.reason
     res = som.observe(vi(9.0, 9.0, conf=0.0))
     assert res.action == 'ignored'
-    after = som.to_dict()
+    after = som_to_dict(som)
     assert after['nodes'] == before['nodes'] and after['edges'] == before['edges']
     assert som.stats['ignored_low_confidence'] == 2
     assert som.stats['observations'] == 3
@@ -319,7 +320,7 @@ def test_params_validated() -> None:
 def test_observations_validated_and_map_unchanged() -> None:
     """Invalid observations never reach the map."""
     som = ConstructiveSOM()
-    before = som.to_dict()
+    before = som_to_dict(som)
     for bad in [dict(position=(math.nan, 0, 0)), dict(position=(math.inf, 0, 0)),
                 dict(confidence=1.5), dict(confidence=-0.1), dict(kind='rubble')]:
         args = {'kind': WP, 'position': (0.0, 0.0, 0.0), 'confidence': 0.5, **bad}
@@ -327,7 +328,7 @@ def test_observations_validated_and_map_unchanged() -> None:
             som.observe(Observation(**args))
     with pytest.raises(ObservationError, match='expected an Observation'):
         som.observe((0.0, 0.0, 0.0))  # type: ignore[arg-type]
-    assert som.to_dict() == before
+    assert som_to_dict(som) == before
 
 
 def test_live_parameter_change_and_datum() -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from csom_mapper.errors import CsomError
+from csom_mapper.core.errors import CsomError
 
 
 class EvalError(CsomError, ValueError):

@@ -78,6 +78,9 @@ from typing import Any, Final
 
 import numpy as np
 
+from csom_mapper.core.observation import NodeClass, Observation
+from csom_mapper.core.params import CsomParams
+from csom_mapper.core.som import ENTRANCE, ConstructiveSOM, ObserveResult
 from csom_mapper.evaluation.baselines import GngParams, GrowingNeuralGas, train_som_baseline
 from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.metrics import (
@@ -87,10 +90,7 @@ from csom_mapper.evaluation.metrics import (
     route_ratio,
     victim_metrics,
 )
-from csom_mapper.observation import NodeClass, Observation
-from csom_mapper.params import CsomParams
-from csom_mapper.session import MappingSession, SessionOptions
-from csom_mapper.som import ENTRANCE, ConstructiveSOM, ObserveResult
+from csom_mapper.pipeline.session import MappingSession, SessionOptions
 
 __all__ = [
     'BAGS_SCENARIO',
@@ -428,7 +428,7 @@ def evaluate_messages(messages: Iterable[tuple[str, Any]], world: Any,
         'csom_edges': {name: maps[name].stats['edges'] for name in maps},
     })
     if figure is not None:
-        from csom_mapper.plotting import save_comparison_figure
+        from csom_mapper.formats.plotting import save_comparison_figure
 
         m_som, m_csom = methods['som'], methods['csom-robot']
         save_comparison_figure(
@@ -485,8 +485,8 @@ def load_bag_run(run_dir: str | Path) -> BagRun:
     Raises EvalError (missing or malformed files; the world file is loaded to check it) and
     BagError (the bag does not open). Nothing is mapped here.
     """
-    from csom_mapper.bag_reader import open_bag
-    from csom_mapper.tools.simulate import BAG_DIR, RUN_FILE, WORLD_FILE
+    from csom_mapper.bags.reader import open_bag
+    from csom_mapper.pipeline.simulate import BAG_DIR, RUN_FILE, WORLD_FILE
     from sim_bridge.world import load_world
 
     folder = Path(run_dir)
@@ -552,8 +552,8 @@ def evaluate_bag_run(options: EvalOptions, run: BagRun, label: int,
     SOM and GNG are seeded with run.json's seed (`label` when it has none). Raises BagError
     when the bag is damaged or yields fewer messages than it lists.
     """
-    from csom_mapper.bag_reader import open_bag
-    from csom_mapper.errors import BagError
+    from csom_mapper.bags.errors import BagError
+    from csom_mapper.bags.reader import open_bag
     from sim_bridge.world import load_world
 
     wall_start = time.perf_counter()

@@ -1,0 +1,60 @@
+"""`csom`: one command for the offline tools (demo, bench, simulate, replay, eval, launch).
+
+Each subcommand lives in its own module that provides `add_arguments(parser)` and
+`run(args) -> int`; modules are imported only when their subcommand runs, so
+`csom --help` stays fast and a tool's heavy imports never slow another.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+# name -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    'demo': ('csom_mapper.cli.demo', 'run the main job on the built-in default world'),
+    'bench': ('csom_mapper.cli.bench', 'run a benchmark and print its figures'),
+    'simulate': ('csom_mapper.cli.simulate', 'run a world headless into a rosbag2 bag'),
+    'replay': ('csom_mapper.cli.replay', 'feed a rosbag2 bag into the CSOM, no DDS'),
+    'eval': ('csom_mapper.cli.eval', 'the CSOM against the SOM baseline and GNG, over seeds'),
+    'launch': ('csom_mapper.cli.launch', 'sim_node and mapper_node together (no ros2 launch)'),
+    'synthetic': ('csom_mapper.cli.synthetic', 'the core alone on a synthetic run (no DDS)'),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser; subcommand arguments are added when that subcommand is chosen."""
+    parser = argparse.ArgumentParser(prog='csom', description=__doc__.splitlines()[0])
+    parser.add_argument('command', choices=sorted(COMMANDS), help='the tool to run')
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Dispatch to a subcommand; an expected failure ends in a message and an exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ('-h', '--help'):
+        build_parser().print_help()
+        print('\ncommands:')
+        for name, (_, text) in sorted(COMMANDS.items()):
+            print(f'  {name:10s} {text}')
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        choices = ', '.join(sorted(COMMANDS))
+        build_parser().error(f'unknown command {name!r} (choose from {choices})')
+    module_name, text = COMMANDS[name]
+    module = importlib.import_module(module_name)
+    sub = argparse.ArgumentParser(prog=f'csom {name}', description=text)
+    module.add_arguments(sub)
+    args = sub.parse_args(rest)
+    try:
+        return int(module.run(args) or 0)
+    except KeyboardInterrupt:
+        print(f'csom {name}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

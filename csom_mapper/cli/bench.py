@@ -1,0 +1,227 @@
+"""`csom bench WHICH`: benchmarks that print their figures (not timed tests).
+
+`core`: the CSOM's observe() on maps of 1,000 / 10,000 / 100,000 nodes spread over a large
+area. Every map holds the same explored block at the origin (30 x 30 waypoints 1 m apart,
+built by a serpentine walk so neighbours link, and a victim every 5 m), and the rest of its
+nodes on a square 1 m lattice around it (317 m wide at 100,000 nodes). Parameters are the
+defaults but max_step 1.5 m, so 1 m moves link. The timed stream is the same for every size:
+a seeded random walk of the robot in the block, 90 % waypoint observations (0.2 m noise
+around the robot's lattice point, a step to a neighbour every 5 observations, so edges gain
+evidence and the vicinity is updated) and 10 % victim observations near the nearest victim
+with a uniform confidence (about a third fall under the threshold and are ignored). So the
+sizes differ only in how much map there is elsewhere, which is what "does not slow down as
+the map grows" means. Walking the block for long makes its nodes denser (Kohonen pulls
+neighbours together, gaps get new nodes), the same at every size; the table shows the node
+count after the run. The stream is built before the clock starts; only observe() is timed,
+median of --repeats runs, after an untimed warm-up run.
+The last line with --json is one JSON object:
+{"sizes": [...], "obs_per_s": [...], "us_per_obs": [...]}.
+
+`sim`: sim_bridge.bench (the paper world, camera 10 Hz). `replay`: `csom replay` on a
+simulated paper-world bag (bench_replay). Other benchmarks register in BENCHES.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import random
+import statistics
+import time
+from collections.abc import Callable
+
+from csom_mapper.core.observation import NodeClass, Observation
+from csom_mapper.core.params import CsomParams
+from csom_mapper.core.som import ConstructiveSOM
+
+_WP = NodeClass.WAYPOINT
+_VI = NodeClass.VICTIM
+BLOCK = 30  # the explored block: BLOCK x BLOCK waypoints 1 m apart at the origin
+VICTIM_SPACING = 5  # a victim every 5 m in the block, both directions
+N_BLOCK_VICTIMS = (BLOCK // VICTIM_SPACING) ** 2
+BLOCK_NODES = BLOCK * BLOCK + N_BLOCK_VICTIMS
+# Defaults, except that a 1 m step between observations is a move, not a GPS jump (the lattice
+# is 1 m; with the default max_step of 0.5 m nothing would link and the vicinity would idle).
+BENCH_PARAMS = CsomParams(max_step=1.5)
+
+
+def build_map(size: int) -> ConstructiveSOM:
+    """A map of exactly `size` nodes: the block, then waypoints over a large square lattice."""
+    if size < BLOCK_NODES:
+        raise ValueError(f'size must be at least {BLOCK_NODES} nodes, got {size}')
+    som = ConstructiveSOM(BENCH_PARAMS)
+    observe = som.observe
+    for j in range(BLOCK):  # serpentine: consecutive points are neighbours and link
+        for k in range(BLOCK):
+            i = BLOCK - 1 - k if j % 2 else k
+            observe(Observation(_WP, (float(i), float(j), 0.0), 0.9))
+    for a in range(BLOCK // VICTIM_SPACING):
+        for b in range(BLOCK // VICTIM_SPACING):
+            i, j = VICTIM_SPACING * a, VICTIM_SPACING * b
+            observe(Observation(_WP, (float(i), float(j), 0.0), 0.9))  # stand next to it
+            observe(Observation(_VI, (i + 0.5, j + 0.5, 0.0), 0.9))
+    side = math.isqrt(size) + 1
+    left = size - len(som)
+    for j in range(side):
+        if left == 0:
+            break
+        for k in range(side):
+            i = side - 1 - k if j % 2 else k
+            if i < BLOCK and j < BLOCK:
+                continue
+            observe(Observation(_WP, (float(i), float(j), 0.0), 0.9))
+            left -= 1
+            if left == 0:
+                break
+    if len(som) != size:
+        raise RuntimeError(f'benchmark map has {len(som)} nodes, expected {size}')
+    return som
+
+
+def make_stream(count: int, seed: int) -> list[Observation]:
+    """The timed observations: a random walk in the block (module docstring)."""
+    rnd = random.Random(seed)
+    i = j = BLOCK // 2
+    top = VICTIM_SPACING * (BLOCK // VICTIM_SPACING - 1)
+    out = []
+    for k in range(count):
+        if k % 5 == 0:
+            di, dj = rnd.choice(((1, 0), (-1, 0), (0, 1), (0, -1)))
+            if 0 <= i + di < BLOCK and 0 <= j + dj < BLOCK:
+                i, j = i + di, j + dj
+        if k % 10 == 9:
+            vx = min(max(VICTIM_SPACING * round(i / VICTIM_SPACING), 0), top) + 0.5
+            vy = min(max(VICTIM_SPACING * round(j / VICTIM_SPACING), 0), top) + 0.5
+            pos = (vx + rnd.uniform(-0.3, 0.3), vy + rnd.uniform(-0.3, 0.3), 0.0)
+            out.append(Observation(_VI, pos, rnd.random()))
+        else:
+            pos = (i + rnd.uniform(-0.2, 0.2), j + rnd.uniform(-0.2, 0.2), 0.0)
+            out.append(Observation(_WP, pos, rnd.uniform(0.5, 1.0)))
+    return out
+
+
+def bench_core(args: argparse.Namespace) -> int:
+    """Time observe() at each map size; print a table and (with --json) the JSON line."""
+    sizes = [int(s) for s in args.sizes.split(',')]
+    obs_per_s: list[int] = []
+    us_per_obs: list[float] = []
+    warm = build_map(BLOCK_NODES)  # untimed: the first loop of a process runs cold
+    for obs in make_stream(min(args.observations, 50_000), args.seed - 1):
+        warm.observe(obs)
+    for size in sizes:
+        times = []
+        som = None
+        for rep in range(args.repeats):
+            som = build_map(size)
+            stream = make_stream(args.observations, args.seed + rep)
+            observe = som.observe
+            t0 = time.perf_counter()
+            for obs in stream:
+                observe(obs)
+            times.append(time.perf_counter() - t0)
+        assert som is not None
+        t = statistics.median(times)
+        obs_per_s.append(round(args.observations / t))
+        us_per_obs.append(round(t / args.observations * 1e6, 2))
+        s = som.stats
+        print(f'{size:>8d} nodes: {obs_per_s[-1]:>9,d} obs/s  {us_per_obs[-1]:6.2f} us/obs  '
+              f'(after: {s["nodes"]} nodes, {s["trusted_edges"]} trusted edges; stream: '
+              f'{args.observations} obs, median of {args.repeats})', flush=True)
+    if len(sizes) > 1:
+        print(f'us/obs at {sizes[-1]} over {sizes[0]}: {us_per_obs[-1] / us_per_obs[0]:.2f}x')
+    if args.json:
+        print(json.dumps({'sizes': sizes, 'obs_per_s': obs_per_s, 'us_per_obs': us_per_obs}))
+    return 0
+
+
+def bench_sim(args: argparse.Namespace) -> int:
+    """sim_bridge.bench: the paper world with the camera at 10 Hz; real_time_factor last."""
+    from sim_bridge.bench import bench_sim as run_sim
+
+    result = run_sim(argparse.Namespace(world='paper', duration=args.duration or 30.0,
+                                        camera_rate=10.0, seed=args.seed))
+    print(f'{result["world"]}: {result["sim_seconds"]:g} s of sim time in '
+          f'{result["wall_seconds"]:.2f} s wall, {result["steps"]} steps, camera '
+          f'{result["camera_rate_hz"]:g} Hz: {result["real_time_factor"]:.1f}x real time')
+    if args.json:
+        print(json.dumps({'real_time_factor': round(result['real_time_factor'], 2)}))
+    return 0
+
+
+def bench_replay(args: argparse.Namespace) -> int:
+    """`csom replay` speed on a recorded paper-world bag (module csom_mapper.cli.replay).
+
+    The bag is `csom simulate --world paper` (defaults: path controller, 120 s at most, so
+    the whole guided run, ~84 s; `--duration` shortens it) written to a temporary folder.
+    Timed: replay() from opening the bag to the flushed map (no output files), median of
+    --repeats runs after an untimed warm-up run (the process's first replay also pays
+    one-off imports and code generation). msgs_per_s = messages read (every topic, /clock
+    included) / wall; x_real_time = bag duration / wall.
+    """
+    import tempfile
+
+    from csom_mapper.pipeline.replay import ReplayConfig, replay
+    from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
+
+    with tempfile.TemporaryDirectory(prefix='csom-bench-replay-') as tmp:
+        info = simulate(tmp, SimulateOptions(duration=args.duration or 120.0, seed=args.seed))
+        bag = f'{tmp}/{BAG_DIR}'
+        replay(bag, None, ReplayConfig())
+        runs = [replay(bag, None, ReplayConfig()).report for _ in range(max(1, args.repeats))]
+    walls = sorted(r['wall_seconds'] for r in runs)
+    report = runs[0]
+    wall = statistics.median(walls)
+    cpu = statistics.median(r['cpu_seconds'] for r in runs)
+    msgs_per_s = report['read'] / wall
+    x_real_time = report['duration_s'] / wall
+    print(f'paper world, seed {args.seed}: {info["sim_seconds"]:.1f} s bag, {report["read"]} '
+          f'messages ({report["storage"]}); replay {wall:.3f} s wall (median of {len(walls)}): '
+          f'{msgs_per_s:,.0f} msgs/s, {x_real_time:.0f}x real time (CPU {cpu:.3f} s: '
+          f'{report["duration_s"] / cpu:.0f}x); map {report["nodes"]} '
+          f'nodes, {report["edges"]} edges, {report["victims"]} victims')
+    if args.json:
+        print(json.dumps({'msgs_per_s': round(msgs_per_s), 'x_real_time': round(x_real_time, 1)}))
+    return 0
+
+
+def bench_live(args: argparse.Namespace) -> int:
+    """A real mapper_node flooded over loopback DDS (module csom_mapper.ros.bench_live)."""
+    from csom_mapper.ros.bench_live import bench_live as run_live
+
+    result = run_live()
+    best = result['max_msgs_per_s']
+    print(f'mapper_node keeps up with {best} msgs/s (reliable QoS, nothing lost), p99 publish '
+          f'-> map update {result["p99_latency_ms"]} ms')
+    if args.json:
+        print(json.dumps({k: result[k] for k in ('max_msgs_per_s', 'lost', 'p99_latency_ms')}))
+    return 0 if best else 1
+
+
+BENCHES: dict[str, Callable[[argparse.Namespace], int]] = {
+    'core': bench_core,
+    'sim': bench_sim,
+    'replay': bench_replay,
+    'live': bench_live,
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of `csom bench`."""
+    parser.add_argument('which', choices=sorted(BENCHES), help='the benchmark to run')
+    parser.add_argument('--json', action='store_true',
+                        help='end with one JSON line of the figures')
+    parser.add_argument('--sizes', default='1000,10000,100000',
+                        help='core: map sizes in nodes, comma-separated')
+    parser.add_argument('--observations', type=int, default=100_000,
+                        help='core: timed observations per run')
+    parser.add_argument('--repeats', type=int, default=3, help='core: runs per size (median)')
+    parser.add_argument('--seed', type=int, default=1, help='random seed of the streams')
+    parser.add_argument('--duration', type=float, default=None,
+                        help='sim, replay: sim seconds (default 30 for sim; the whole paper '
+                        'run, at most 120, for replay)')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the chosen benchmark."""
+    return BENCHES[args.which](args)

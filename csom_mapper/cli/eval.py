@@ -1,0 +1,184 @@
+"""`csom eval`: the CSOM against the paper's SOM baseline and GNG, over seeded simulated runs.
+
+`csom eval --scenario paper --seeds 0-9 --json --out DIR` simulates every seed, maps each run
+with csom-robot, csom-projected, som and gng on the same messages, and writes DIR/results.md
+(mean ± std over the seeds), DIR/results.json (options, summary, every run's values) and a
+figure DIR/seed_<n>.png per run like the paper's Fig. 3 (a: SOM, b: CSOM in robot mode).
+The methods and every metric are defined in `csom_mapper.evaluation.runner`.
+With --json the last line printed is one JSON object:
+{"scenario": ..., "seeds": [...], "methods": {"csom-robot": {"victim_error_m": ..., ...}, ...}}
+with the means over the seeds (null where a metric does not apply).
+
+`csom eval --bags RUN_DIR [RUN_DIR ...]` evaluates recorded runs instead of simulating: each
+RUN_DIR is what `csom simulate --out RUN_DIR` writes. Its bag/ is read (no DDS) and fed to
+the same methods and metrics, against its world.yaml and the true trajectory of its run.json;
+the datum is run.json's (with --datum known). The output is the same, with scenario 'bags'
+and as seeds the run.json seeds (the runs' indices 0..n-1 when those are not distinct); the
+simulation options (--duration, --gps-noise, --gps-model, --ir-noise) do not apply, the runs'
+own are in results.json. A missing or malformed world.yaml or run.json exits 2, a bag that
+cannot be read exits 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from csom_mapper.bags.errors import BagError
+from csom_mapper.evaluation.errors import EvalError
+from csom_mapper.evaluation.runner import (
+    BAGS_SCENARIO,
+    DATUMS,
+    GPS_MODELS,
+    SCENARIOS,
+    EvalOptions,
+    SeedResult,
+    evaluate,
+    evaluate_bags,
+    load_bag_run,
+    markdown_table,
+    parse_seeds,
+    results_document,
+    summarise,
+    summary_json,
+)
+
+DEFAULT_SEEDS = '0-9'
+_SOURCES = {'bags': '--bags', 'scenario': '--scenario', 'seeds': '--seeds'}
+
+
+class _Source(argparse.Action):
+    """Store the value; --bags together with --scenario or --seeds is a usage error (exit 2)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        setattr(namespace, self.dest, values)
+        others = ('scenario', 'seeds') if self.dest == 'bags' else ('bags',)
+        for other in others:
+            if getattr(namespace, other, None) is not None:
+                parser.error(f'argument {_SOURCES[self.dest]}: not allowed with argument '
+                             f'{_SOURCES[other]}')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of `csom eval`."""
+    d = EvalOptions()
+    parser.add_argument('--scenario', action=_Source, default=None,
+                        help=f'world: {", ".join(SCENARIOS)} (paper = config/worlds/paper.yaml; '
+                             'small/medium/large = generated 6x6/10x10/14x14 cells, world seed '
+                             '= run seed); default paper')
+    parser.add_argument('--seeds', action=_Source, default=None,
+                        help=f"run seeds: '0-9' (inclusive), '0,2,5', '3' (default "
+                             f"{DEFAULT_SEEDS})")
+    parser.add_argument('--bags', action=_Source, nargs='+', type=Path, default=None,
+                        metavar='RUN_DIR',
+                        help='evaluate these csom simulate runs (RUN_DIR/bag, world.yaml, '
+                             'run.json) instead of simulating; not with --scenario/--seeds')
+    parser.add_argument('--out', type=Path, default=Path('runs/eval'),
+                        help='folder for results.md, results.json, seed_<n>.png '
+                             '(default runs/eval)')
+    parser.add_argument('--json', action='store_true',
+                        help='print the summary as one JSON object on the last line')
+    parser.add_argument('--duration', type=float, default=d.duration,
+                        help=f'sim time cap per run, s (default {d.duration:g}; the run '
+                             'ends when the scripted path does)')
+    parser.add_argument('--gps-noise', type=float, default=None,
+                        help='GPS noise scale, m (+-scale uniform, sigma gaussian; '
+                             'default: the sim default 0.1)')
+    parser.add_argument('--gps-model', choices=GPS_MODELS, default=d.gps_model,
+                        help=f'GPS noise model (default {d.gps_model}, the paper)')
+    parser.add_argument('--ir-noise', type=float, default=None,
+                        help='IR range noise amplitude, m, uniform (default: the sim default '
+                             '0.005)')
+    parser.add_argument('--match-radius', type=float, default=d.match_radius,
+                        help='a victim node farther than this (m) from its matched true '
+                             f'victim is no match (default {d.match_radius:g})')
+    parser.add_argument('--coverage-radius', type=float, default=d.coverage_radius,
+                        help='the true path is covered within this distance (m) of a '
+                             f'waypoint (default {d.coverage_radius:g})')
+    parser.add_argument('--epochs', type=int, default=d.epochs,
+                        help=f'SOM and GNG training epochs (default {d.epochs}, the paper)')
+    parser.add_argument('--datum', choices=DATUMS, default=d.datum,
+                        help="map datum: 'known' (the sim's entrance, default) or "
+                             "'first-fix' (the live node's default)")
+    parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
+                        help='parallel runs (default: the number of cores)')
+    parser.add_argument('--no-figures', action='store_true', help='skip the seed_<n>.png files')
+
+
+def _progress(done: int, total: int, result: SeedResult) -> None:
+    width = 20
+    bar = '#' * round(width * done / total)
+    line = (f'csom eval: [{bar:<{width}}] {done}/{total} runs (seed {result.seed}: '
+            f'{result.info["wall_s"]:.1f} s)')
+    if sys.stderr.isatty():
+        end = '\n' if done == total else ''
+        print(f'\r{line}', end=end, file=sys.stderr, flush=True)
+    else:
+        print(line, file=sys.stderr, flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the evaluation, print the table (and the JSON line), write the files."""
+    bags: list[Path] | None = args.bags
+    try:
+        options = EvalOptions(scenario=BAGS_SCENARIO if bags else args.scenario or 'paper',
+                              duration=args.duration,
+                              gps_noise=args.gps_noise, gps_model=args.gps_model,
+                              ir_noise=args.ir_noise, match_radius=args.match_radius,
+                              coverage_radius=args.coverage_radius, epochs=args.epochs,
+                              datum=args.datum)
+        if not bags and options.scenario == BAGS_SCENARIO:
+            raise EvalError(f'scenario {BAGS_SCENARIO!r} needs --bags RUN_DIR [RUN_DIR ...] '
+                            'instead of --scenario')
+        if args.jobs < 1:
+            raise EvalError(f'--jobs must be >= 1, got {args.jobs}')
+        seeds_text = args.seeds or DEFAULT_SEEDS
+        runs = [load_bag_run(path) for path in bags] if bags else []
+        seeds = [] if bags else parse_seeds(seeds_text)
+    except EvalError as exc:
+        print(f'csom eval: {exc}', file=sys.stderr)
+        return 2
+    except BagError as exc:
+        print(f'csom eval: {exc}', file=sys.stderr)
+        return 1
+    out: Path = args.out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f'csom eval: cannot create {out}: {exc.strerror}', file=sys.stderr)
+        return 1
+    figures = None if args.no_figures else out
+    try:
+        if bags:
+            results = evaluate_bags(options, runs, out_dir=figures, workers=args.jobs,
+                                    progress=_progress)
+            seeds = [r.seed for r in results]
+        else:
+            results = evaluate(options, seeds, out_dir=figures, workers=args.jobs,
+                               progress=_progress)
+    except BagError as exc:
+        print(f'csom eval: {exc}', file=sys.stderr)
+        return 1
+    except (EvalError, ValueError, OSError) as exc:  # WorldError, SimConfigError are ValueErrors
+        print(f'csom eval: {type(exc).__name__}: {exc}', file=sys.stderr)
+        return 1
+    summary = summarise(results)
+    table = markdown_table(summary)
+    what = (f'{len(runs)} recorded runs (--bags)' if bags
+            else f'scenario {options.scenario}, seeds {seeds_text} ({len(seeds)} runs)')
+    title = f'csom eval: {what}, mean ± std over the runs'
+    (out / 'results.md').write_text(f'# {title}\n\n{table}\n', encoding='utf-8')
+    (out / 'results.json').write_text(
+        json.dumps(results_document(options, seeds, results), indent=2) + '\n', encoding='utf-8')
+    print(title)
+    print(table)
+    print(f'wrote {out / "results.md"}, {out / "results.json"}'
+          + ('' if args.no_figures else f' and {len(results)} figures'))
+    if args.json:
+        print(json.dumps(summary_json(options.scenario, seeds, summary)))
+    return 0

@@ -1,0 +1,104 @@
+"""`csom launch`: sim_node and mapper_node (and bag_record) together, where `ros2 launch` is absent.
+
+On a pip install of ROS 2 there is no `launch` package; this starts the nodes' real console
+scripts as child processes with the package's parameter files, prefixes their output,
+forwards Ctrl-C, and stops them all when one ends or the duration is over. A full ROS
+install can use `ros2 launch csom_mapper csom_launch.py` instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from csom_mapper.cli.process_group import ChildSpec, ProcessGroup
+from csom_mapper.ros.ros_env import find_executable, isolated_ros_env
+
+CONFIG_DIRS = (Path(__file__).resolve().parents[2] / 'config',
+               Path(sys.prefix) / 'share' / 'csom_mapper' / 'config')
+
+
+def config_file(name: str) -> Path:
+    """A parameter file of the package (source tree or installed share folder)."""
+    for folder in CONFIG_DIRS:
+        if (folder / name).is_file():
+            return folder / name
+    raise SystemExit(f'csom: cannot find config/{name}')
+
+
+def mapper_argv(*, params: Path, map_file: Path | None, extra: list[str]) -> list[str]:
+    """The mapper_node command line: the params file, sim time, and overrides."""
+    argv = [find_executable('mapper_node'), '--ros-args', '--params-file', str(params),
+            '-p', 'use_sim_time:=true']
+    if map_file is not None:
+        argv += ['-p', f'map_file:={map_file}']
+    for item in extra:
+        argv += ['-p', item]
+    return argv
+
+
+def sim_argv(*, params: Path, world: str, seed: int, rtf: float, extra: list[str]) -> list[str]:
+    """The sim_node command line: the params file, world, seed and speed."""
+    argv = [find_executable('sim_node'), '--ros-args', '--params-file', str(params),
+            '-p', f'world_file:={world}', '-p', f'seed:={seed}',
+            '-p', f'real_time_factor:={float(rtf)}']
+    for item in extra:
+        argv += ['-p', item]
+    return argv
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of `csom launch`."""
+    parser.add_argument('--world', default='paper', help='world file or name (default: paper)')
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--real-time-factor', type=float, default=1.0,
+                        help='sim speed: 1 = real time, 0 = as fast as possible')
+    parser.add_argument('--duration', type=float, default=None,
+                        help='wall seconds to run (default: until Ctrl-C or a node ends)')
+    parser.add_argument('--record', type=Path, default=None,
+                        help='record every topic to this rosbag2 folder')
+    parser.add_argument('--map-file', type=Path, default=None, help="mapper_node's map_file")
+    parser.add_argument('--mapper-params', type=Path, default=None,
+                        help='mapper parameter YAML (default: config/mapper.yaml)')
+    parser.add_argument('--sim-params', type=Path, default=None,
+                        help='sim parameter YAML (default: config/sim.yaml)')
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
+                        help="a parameter override, e.g. 'mapper:learning_rate:=0.2'")
+
+
+def _overrides(items: list[str], node: str) -> list[str]:
+    out = []
+    for item in items:
+        prefix, sep, rest = item.partition(':')
+        if not sep or prefix not in ('mapper', 'sim') or ':=' not in rest:
+            raise SystemExit(f"csom launch: bad -p {item!r} (want 'mapper:NAME:=VALUE' or "
+                             "'sim:NAME:=VALUE')")
+        if prefix == node:
+            out.append(rest)
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start the nodes, forward their output, stop them together."""
+    if args.duration is not None and args.duration <= 0:
+        raise SystemExit('csom launch: --duration must be > 0 seconds')
+    if args.real_time_factor < 0:
+        raise SystemExit('csom launch: --real-time-factor must be >= 0')
+    env = isolated_ros_env()
+    print(f'csom launch: ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, discovery on localhost only',
+          flush=True)
+    group = ProcessGroup()
+    group.start(ChildSpec('mapper', mapper_argv(
+        params=args.mapper_params or config_file('mapper.yaml'), map_file=args.map_file,
+        extra=_overrides(args.param, 'mapper')), env=env))
+    group.start(ChildSpec('sim', sim_argv(
+        params=args.sim_params or config_file('sim.yaml'), world=args.world, seed=args.seed,
+        rtf=args.real_time_factor, extra=_overrides(args.param, 'sim')), env=env))
+    if args.record is not None:
+        group.start(ChildSpec('record', [find_executable('bag_record'), '--all', '-o',
+                                         str(args.record)], env=env))
+    codes = group.wait(duration_s=args.duration)
+    failed = {name: code for name, code in codes.items() if code not in (0, -2, 130)}
+    print(f'csom launch: stopped ({", ".join(f"{k} {v}" for k, v in codes.items())})')
+    return 1 if failed else 0

@@ -1,0 +1,134 @@
+"""`csom simulate`: the command line of `csom_mapper.pipeline.simulate` (a world headless
+into a rosbag2 bag).
+
+    csom simulate --world paper --seed 0 --duration 120 --out runs/paper0
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from csom_mapper.bags.errors import BagError
+from csom_mapper.pipeline.simulate import (
+    BAG_DIR,
+    RUN_FILE,
+    WORLD_FILE,
+    SimulateOptions,
+    simulate,
+)
+from sim_bridge.errors import SimError
+
+
+def _rate(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f'a rate must be a number >= 0 (Hz), got {text!r}')
+    return value
+
+
+def _noise(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f'noise must be a number >= 0 (m), got {text!r}')
+    return value
+
+
+def _duration(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f'duration must be a number > 0 (s), got {text!r}')
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of `csom simulate` (defaults are the sim node's, config/sim.yaml)."""
+    d = SimulateOptions()
+    parser.add_argument('--world', default=d.world,
+                        help="world file, or a name in config/worlds (default 'paper')")
+    parser.add_argument('--seed', type=int, default=d.seed, help='seed of all noise and the '
+                        'controller (default 0)')
+    parser.add_argument('--duration', type=_duration, default=d.duration,
+                        help='sim seconds to run at most (default 120)')
+    parser.add_argument('--out', required=True, help='output folder (bag/, world.yaml, run.json)')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace a run already in --out')
+    parser.add_argument('--controller', choices=('path', 'explore', 'random'), default='path',
+                        help="'path': the world's scripted path (the paper's guided run); "
+                        "'explore': IR-only reactive; 'random'")
+    parser.add_argument('--stop-at-path-end', action=argparse.BooleanOptionalAction,
+                        default=None, help='end when the controller is done (default: on '
+                        'for the path controller)')
+    parser.add_argument('--gps-model', choices=('uniform', 'gaussian'), default=d.gps_model,
+                        help="GPS noise model (default 'uniform', the paper)")
+    parser.add_argument('--gps-noise', type=_noise, default=d.gps_noise,
+                        help='GPS noise: uniform half-width or Gaussian sigma, m (default 0.1)')
+    parser.add_argument('--ir-noise', type=_noise, default=d.ir_noise,
+                        help='IR range noise amplitude, m (default 0.005)')
+    for name, default in (('gps', d.gps_rate), ('imu', d.imu_rate), ('ir', d.ir_rate),
+                          ('camera', d.camera_rate)):
+        parser.add_argument(f'--{name}-rate', type=_rate, default=default,
+                            help=f'{name} rate, Hz, 0 = off (default {default:g}); a whole '
+                            'number of 10 ms steps')
+    parser.add_argument('--clock-every', type=int, default=d.clock_every,
+                        help='/clock every this many 10 ms steps (default 1)')
+    parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default=d.storage,
+                        help="bag storage (default 'mcap')")
+    parser.add_argument('--datum', type=float, nargs=3, metavar=('LAT', 'LON', 'ALT'),
+                        default=list(d.datum), help='geodetic position of the entrance '
+                        f'(default {" ".join(f"{v:g}" for v in d.datum)})')
+    parser.add_argument('--quiet', action='store_true', help='no progress line')
+
+
+def options_from_args(args: argparse.Namespace) -> SimulateOptions:
+    """SimulateOptions from parsed arguments (ValueError on a bad combination)."""
+    lat, lon, alt = (float(v) for v in args.datum)
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0 and math.isfinite(alt)):
+        raise ValueError(f'--datum {lat} {lon} {alt}: latitude must be in [-90, 90], '
+                         'longitude in [-180, 180], altitude finite')
+    if args.clock_every < 1:
+        raise ValueError(f'--clock-every must be >= 1, got {args.clock_every}')
+    return SimulateOptions(
+        world=args.world, seed=args.seed, duration=args.duration, controller=args.controller,
+        gps_model=args.gps_model, gps_noise=args.gps_noise, ir_noise=args.ir_noise,
+        gps_rate=args.gps_rate, imu_rate=args.imu_rate, ir_rate=args.ir_rate,
+        camera_rate=args.camera_rate, storage=args.storage, datum=(lat, lon, alt),
+        stop_at_path_end=args.stop_at_path_end, clock_every=args.clock_every)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run `csom simulate`; an expected failure is one line on stderr and exit status 2 or 1."""
+    try:
+        options = options_from_args(args)
+        options.sim_config()  # refuse bad rates and noise before anything is written
+    except (ValueError, SimError) as exc:
+        print(f'csom simulate: error: {exc}', file=sys.stderr)
+        return 2
+    try:
+        info = simulate(args.out, options, progress=None if args.quiet else sys.stderr,
+                        overwrite=args.overwrite)
+    except (SimError, BagError, FileExistsError, OSError) as exc:
+        print(f'csom simulate: error: {exc}', file=sys.stderr)
+        return 1
+    out = Path(args.out)
+    counts = ', '.join(f'{k} {v}' for k, v in info['counts'].items())
+    print(f'{out / BAG_DIR}: {info["storage"]}, {info["sim_seconds"]:.2f} s of world '
+          f'{info["world"]!r} (seed {info["seed"]}, {info["ended"]}), '
+          f'{info["real_time_factor"]}x real time')
+    print(f'  messages: {counts}')
+    print(f'  also: {out / WORLD_FILE}, {out / RUN_FILE}')
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """`python -m csom_mapper.cli.simulate ...`, the same as `csom simulate ...`."""
+    parser = argparse.ArgumentParser(prog='csom simulate', description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == '__main__':
+    sys.exit(main())

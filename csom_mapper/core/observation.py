@@ -1,0 +1,62 @@
+"""What the CSOM learns from: a classed, positioned, confidence-weighted observation."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+from csom_mapper.core.errors import ObservationError
+
+
+class NodeClass(str, Enum):
+    """The two node classes of the paper: free space reachable from the entrance, and people."""
+
+    WAYPOINT = 'waypoint'
+    VICTIM = 'victim'
+
+
+@dataclass(frozen=True, slots=True)
+class Observation:
+    """One sample: a class, a 3-D position (metres, map frame), a confidence in [0, 1], a stamp (s).
+
+    Built by msg_defs from ROS messages, or by hand in users' scripts; `validate`
+    runs in the constructor, so an invalid observation never exists.
+    """
+
+    kind: NodeClass
+    position: tuple[float, float, float]
+    confidence: float = 1.0
+    stamp: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, NodeClass):
+            try:
+                object.__setattr__(self, 'kind', NodeClass(self.kind))
+            except ValueError:
+                allowed = ', '.join(c.value for c in NodeClass)
+                raise ObservationError(
+                    f'unknown observation class {self.kind!r} (allowed: {allowed})'
+                ) from None
+        try:
+            pos = tuple(float(v) for v in self.position)
+        except (TypeError, ValueError):
+            raise ObservationError(f'position must be 3 numbers, got {self.position!r}') from None
+        if len(pos) != 3:
+            raise ObservationError(f'position must have 3 coordinates, got {len(pos)}')
+        if not all(math.isfinite(v) for v in pos):
+            raise ObservationError(f'position must be finite, got {pos}')
+        object.__setattr__(self, 'position', pos)
+        try:
+            conf = float(self.confidence)
+        except (TypeError, ValueError):
+            raise ObservationError(
+                f'confidence must be a number, got {self.confidence!r}'
+            ) from None
+        if not (0.0 <= conf <= 1.0):
+            raise ObservationError(f'confidence must be in [0, 1], got {conf}')
+        object.__setattr__(self, 'confidence', conf)
+        stamp = float(self.stamp)
+        if not math.isfinite(stamp):
+            raise ObservationError(f'stamp must be finite, got {stamp}')
+        object.__setattr__(self, 'stamp', stamp)

@@ -1,0 +1,607 @@
+"""The constructive self-organizing map (CSOM) of waypoints and victims (DESIGN §2).
+
+Rules of the paper, as implemented by `ConstructiveSOM.observe`:
+
+- Start: node 0, a fixed WAYPOINT at (0, 0, 0): the entrance (hits 0, confidence 1.0).
+- The winner is the nearest node *of the observation's class only* (`GridIndex`, exact).
+- Victim observations with confidence below `victim_confidence_threshold` are counted
+  (`stats['ignored_low_confidence']`) and change nothing else.
+- Winner closer than the class's insertion distance (strictly): Kohonen's rule
+  `w += h * alpha * (p - w)` on the winner (h = 1) and on its graph neighbours up to
+  `vicinity_hops` away over *trusted* edges (h = neighbour_factor ** hops), same class only,
+  never a fixed node, never a neighbour farther than `vicinity_radius` from the winner. Victim
+  steps are multiplied by the observation's confidence; waypoint steps are not (the paper
+  weights victims only). The winner's hits grow by one and its average confidence is the
+  running mean of the confidences of the observations it won. Otherwise a new node of the
+  observation's class is created there (hits 1, confidence = the observation's).
+- Fix rule: a node with hits >= fix_hits and average confidence >= fix_confidence becomes
+  fixed and never moves again (it still wins, counts hits and links).
+
+Where the paper is silent (DESIGN §2, "Accessibility evidence"):
+
+- Edges come from evidence only. Waypoint-waypoint: when the waypoint node of this
+  observation (winner or new node) differs from the previous one, they lie within
+  `link_radius`, and the robot moved at most `max_step` since the previous waypoint
+  observation (more is a GPS jump, not a traversal), their edge gains 1 evidence (one
+  transition = one piece of evidence).
+  Victim-waypoint: each accepted victim observation adds 1 evidence to the edge between its
+  victim node and the last waypoint node (where the robot was), if within `victim_link_radius`.
+- Edges with evidence below `min_edge_evidence` (default 1, see `csom_mapper.core.params` for
+  why) are kept (and saved) but not trusted: neither the Kohonen vicinity nor the graph
+  queries use them.
+- Queries run over trusted edges with the Euclidean length as the edge cost. Victims are dead
+  ends: a route may end (or start) at a victim, never pass through one (a victim seen from two
+  waypoints is no passage between them).
+
+Determinism: no randomness, no iteration over sets; the same observations give the same map
+bit for bit, and a saved map continues learning exactly as the original would.
+
+Speed: observe() is O(1) in the map size (grid lookup of 3 x 3 cells, the winner's
+neighbours), with pure-Python floats; scipy is used only by the graph queries.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+from csom_mapper.core import graph
+from csom_mapper.core.checks import check_datum
+from csom_mapper.core.errors import ObservationError
+from csom_mapper.core.observation import NodeClass, Observation
+from csom_mapper.core.params import CsomParams
+from csom_mapper.core.spatial_index import GridIndex
+from csom_mapper.core.state import Edge, MapState, Node, PriorEdge, PriorNode
+
+__all__ = ['ENTRANCE', 'ConstructiveSOM', 'Edge', 'Node', 'ObserveResult']
+
+ENTRANCE = 0
+_WP = NodeClass.WAYPOINT
+_VI = NodeClass.VICTIM
+
+UPDATED = 'updated'
+INSERTED = 'inserted'
+IGNORED = 'ignored'
+_R_WON = 'winner within insertion distance'
+_R_NEW = 'no node of this class within insertion distance'
+_R_LOW = 'victim confidence below victim_confidence_threshold'
+
+
+class ObserveResult(NamedTuple):
+    """What one observation did: 'updated' | 'inserted' | 'ignored', which node, and why."""
+
+    action: str
+    node_id: int | None
+    reason: str
+
+
+def _check_frame(frame: Any) -> str:
+    if not isinstance(frame, str) or not frame:
+        raise ValueError(f'frame must be a non-empty string, got {frame!r}')
+    return frame
+
+
+def _check_position(position: Any, what: str = 'position') -> tuple[float, float, float]:
+    try:
+        p = tuple(float(v) for v in position)
+    except (TypeError, ValueError):
+        raise ValueError(f'{what} must be 3 numbers, got {position!r}') from None
+    if len(p) != 3 or not all(math.isfinite(v) for v in p):
+        raise ValueError(f'{what} must be 3 finite numbers, got {position!r}')
+    return (p[0], p[1], p[2])
+
+
+class ConstructiveSOM:
+    """A constructive SOM of waypoints and victims; see the module docstring for the rules."""
+
+    def __init__(self, params: CsomParams | None = None, *, frame: str = 'map',
+                 datum: Sequence[float] | None = None) -> None:
+        if params is None:
+            params = CsomParams()
+        if not isinstance(params, CsomParams):
+            raise TypeError(f'params must be a CsomParams, got {type(params).__name__}')
+        self._params = params
+        self._frame = _check_frame(frame)
+        self._datum = check_datum(datum)
+        self._kinds: list[NodeClass] = []
+        self._xs: list[float] = []
+        self._ys: list[float] = []
+        self._zs: list[float] = []
+        self._hits: list[int] = []
+        self._conf: list[float] = []
+        self._fixed: list[bool] = []
+        self._adj: list[dict[int, int]] = []
+        self._index: dict[NodeClass, GridIndex] = {}
+        self._make_indexes()
+        self._clear()
+        self._add_node(_WP, 0.0, 0.0, 0.0, hits=0, confidence=1.0, fixed=True)
+
+    # ----------------------------------------------------------------- state
+
+    def _make_indexes(self) -> None:
+        p = self._params
+        self._index = {
+            _WP: GridIndex(p.waypoint_insertion_distance, self._xs, self._ys, self._zs),
+            _VI: GridIndex(p.victim_insertion_distance, self._xs, self._ys, self._zs),
+        }
+        for i, kind in enumerate(self._kinds):
+            self._index[kind].insert(i)
+
+    def _clear(self) -> None:
+        for lst in (self._kinds, self._xs, self._ys, self._zs, self._hits, self._conf,
+                    self._fixed, self._adj):
+            lst.clear()
+        for index in self._index.values():
+            index.clear()
+        self._last_wp = -1
+        self._last_pos = (0.0, 0.0, 0.0)
+        self._n_obs = 0
+        self._n_ins = 0
+        self._n_upd = 0
+        self._n_ign = 0
+        self._n_edges = 0
+        self._version = 0
+        self._nodes_cache: tuple[int, tuple[Node, ...]] = (-1, ())
+        self._graph_cache: tuple[Any, ...] = (-1,)
+
+    def _add_node(self, kind: NodeClass, x: float, y: float, z: float, *, hits: int,
+                  confidence: float, fixed: bool) -> int:
+        i = len(self._kinds)
+        self._kinds.append(kind)
+        self._xs.append(x)
+        self._ys.append(y)
+        self._zs.append(z)
+        self._hits.append(hits)
+        self._conf.append(confidence)
+        self._fixed.append(fixed)
+        self._adj.append({})
+        self._index[kind].insert(i)
+        return i
+
+    def _add_evidence(self, a: int, b: int, amount: int = 1) -> None:
+        ev = self._adj[a].get(b, 0)
+        if ev == 0:
+            self._n_edges += 1
+        ev += amount
+        self._adj[a][b] = ev
+        self._adj[b][a] = ev
+
+    def reset(self) -> None:
+        """Back to the single fixed entrance node; parameters, frame and datum are kept."""
+        self._clear()
+        self._add_node(_WP, 0.0, 0.0, 0.0, hits=0, confidence=1.0, fixed=True)
+
+    # -------------------------------------------------------------- learning
+
+    def observe(self, obs: Observation) -> ObserveResult:
+        """Learn from one observation (the rules of the module docstring)."""
+        if not isinstance(obs, Observation):
+            raise ObservationError(f'expected an Observation, got {type(obs).__name__}')
+        p = self._params
+        px, py, pz = obs.position
+        conf = obs.confidence
+        self._n_obs += 1
+        if obs.kind is _VI:
+            if conf < p.victim_confidence_threshold:
+                self._n_ign += 1
+                return ObserveResult(IGNORED, None, _R_LOW)
+            node = self._index[_VI].within(px, py, pz)
+            if node >= 0:
+                self._learn(node, _VI, px, py, pz, conf, conf)
+                result = ObserveResult(UPDATED, node, _R_WON)
+            else:
+                node = self._insert(_VI, px, py, pz, conf)
+                result = ObserveResult(INSERTED, node, _R_NEW)
+            last = self._last_wp
+            if last >= 0:
+                r = p.victim_link_radius
+                if self._dist2(node, last) <= r * r:
+                    self._add_evidence(last, node)
+        else:
+            node = self._index[_WP].within(px, py, pz)
+            if node >= 0:
+                self._learn(node, _WP, px, py, pz, conf, 1.0)
+                result = ObserveResult(UPDATED, node, _R_WON)
+            else:
+                node = self._insert(_WP, px, py, pz, conf)
+                result = ObserveResult(INSERTED, node, _R_NEW)
+            last = self._last_wp
+            if last >= 0 and last != node:
+                lx, ly, lz = self._last_pos
+                dx, dy, dz = px - lx, py - ly, pz - lz
+                r = p.link_radius
+                if (dx * dx + dy * dy + dz * dz <= p.max_step * p.max_step
+                        and self._dist2(node, last) <= r * r):
+                    self._add_evidence(last, node)
+            self._last_wp = node
+            self._last_pos = (px, py, pz)
+        self._version += 1
+        return result
+
+    def _dist2(self, a: int, b: int) -> float:
+        xs, ys, zs = self._xs, self._ys, self._zs
+        dx = xs[a] - xs[b]
+        dy = ys[a] - ys[b]
+        dz = zs[a] - zs[b]
+        return dx * dx + dy * dy + dz * dz
+
+    def _insert(self, kind: NodeClass, px: float, py: float, pz: float, conf: float) -> int:
+        p = self._params
+        self._n_ins += 1
+        fixed = p.fix_hits <= 1 and conf >= p.fix_confidence
+        return self._add_node(kind, px, py, pz, hits=1, confidence=conf, fixed=fixed)
+
+    def _learn(self, w: int, kind: NodeClass, px: float, py: float, pz: float, conf: float,
+               scale: float) -> None:
+        """Kohonen update of winner w and its vicinity, then hits, confidence, fix rule."""
+        p = self._params
+        xs, ys, zs = self._xs, self._ys, self._zs
+        fixed = self._fixed
+        self._n_upd += 1
+        wx, wy, wz = xs[w], ys[w], zs[w]
+        a = p.learning_rate * scale
+        if not fixed[w]:
+            xs[w] = wx + a * (px - wx)
+            ys[w] = wy + a * (py - wy)
+            zs[w] = wz + a * (pz - wz)
+            self._index[kind].move(w)
+        if p.vicinity_hops > 0 and self._adj[w]:
+            self._update_vicinity(w, kind, wx, wy, wz, px, py, pz, a)
+        h = self._hits[w] + 1
+        self._hits[w] = h
+        c = self._conf[w]
+        c += (conf - c) / h
+        self._conf[w] = c
+        if not fixed[w] and h >= p.fix_hits and c >= p.fix_confidence:
+            fixed[w] = True
+
+    def _update_vicinity(self, w: int, kind: NodeClass, wx: float, wy: float, wz: float,
+                         px: float, py: float, pz: float, a: float) -> None:
+        """Move same-class, variable nodes up to vicinity_hops trusted hops from w."""
+        p = self._params
+        adj, kinds, fixed = self._adj, self._kinds, self._fixed
+        xs, ys, zs = self._xs, self._ys, self._zs
+        index = self._index[kind]
+        min_ev = p.min_edge_evidence
+        r2 = p.vicinity_radius * p.vicinity_radius
+        if p.vicinity_hops == 1:  # the default: the winner's direct neighbours, no search
+            step = p.neighbour_factor * a
+            if step == 0.0:
+                return
+            for v, ev in adj[w].items():
+                if ev < min_ev or kinds[v] is not kind or fixed[v]:
+                    continue
+                vx, vy, vz = xs[v], ys[v], zs[v]
+                dx, dy, dz = vx - wx, vy - wy, vz - wz
+                if dx * dx + dy * dy + dz * dz > r2:
+                    continue
+                xs[v] = vx + step * (px - vx)
+                ys[v] = vy + step * (py - vy)
+                zs[v] = vz + step * (pz - vz)
+                index.move(v)
+            return
+        frontier = [w]
+        seen = {w}  # membership only, never iterated: order stays deterministic
+        h = 1.0
+        for _ in range(p.vicinity_hops):
+            h *= p.neighbour_factor
+            if h == 0.0:
+                return
+            step = h * a
+            nxt = []
+            for u in frontier:
+                for v, ev in adj[u].items():
+                    if ev < min_ev or v in seen:
+                        continue
+                    seen.add(v)
+                    if kinds[v] is not kind:
+                        continue  # victims are dead ends, and never moved by waypoints
+                    nxt.append(v)
+                    if fixed[v]:
+                        continue
+                    vx, vy, vz = xs[v], ys[v], zs[v]
+                    dx, dy, dz = vx - wx, vy - wy, vz - wz
+                    if dx * dx + dy * dy + dz * dz > r2:
+                        continue
+                    xs[v] = vx + step * (px - vx)
+                    ys[v] = vy + step * (py - vy)
+                    zs[v] = vz + step * (pz - vz)
+                    index.move(v)
+            if not nxt:
+                return
+            frontier = nxt
+
+    # ------------------------------------------------------------ properties
+
+    @property
+    def params(self) -> CsomParams:
+        """The parameters in force."""
+        return self._params
+
+    @property
+    def frame(self) -> str:
+        """The frame of every position (ROS frame id)."""
+        return self._frame
+
+    @property
+    def datum(self) -> tuple[float, float, float] | None:
+        """(latitude, longitude, altitude) of the local origin (the entrance), or None."""
+        return self._datum
+
+    def set_frame(self, frame: str) -> None:
+        """Name the frame the positions are in (e.g. 'odom' for a map built from odometry)."""
+        self._frame = _check_frame(frame)
+
+    def set_datum(self, datum: Sequence[float] | None) -> None:
+        """Set (or clear) the geodetic datum; ValueError when it is not a valid one."""
+        self._datum = check_datum(datum)
+
+    def set_params(self, params: CsomParams) -> None:
+        """Change the parameters live; the map is kept, the indexes rebuilt if needed."""
+        if not isinstance(params, CsomParams):
+            raise TypeError(f'params must be a CsomParams, got {type(params).__name__}')
+        old = self._params
+        self._params = params
+        if (old.waypoint_insertion_distance != params.waypoint_insertion_distance
+                or old.victim_insertion_distance != params.victim_insertion_distance):
+            self._make_indexes()
+        self._version += 1
+
+    def with_params(self, params: CsomParams) -> ConstructiveSOM:
+        """A copy of this map with other parameters (this map is unchanged)."""
+        copy = ConstructiveSOM.from_state(self.state())
+        copy.set_params(params)
+        return copy
+
+    def __len__(self) -> int:
+        return len(self._kinds)
+
+    @property
+    def nodes(self) -> tuple[Node, ...]:
+        """Every node, ordered by id (a snapshot, cached until the map changes)."""
+        version, cached = self._nodes_cache
+        if version != self._version or len(cached) != len(self._kinds):
+            cached = tuple(self.node(i) for i in range(len(self._kinds)))
+            self._nodes_cache = (self._version, cached)
+        return cached
+
+    def node(self, node_id: int) -> Node:
+        """The node with this id; KeyError when there is none."""
+        if isinstance(node_id, bool) or not isinstance(node_id, int) \
+                or not 0 <= node_id < len(self._kinds):
+            raise KeyError(f'no node with id {node_id!r}')
+        i = node_id
+        return Node(i, self._kinds[i], (self._xs[i], self._ys[i], self._zs[i]),
+                    self._hits[i], self._conf[i], self._fixed[i])
+
+    @property
+    def edges(self) -> tuple[Edge, ...]:
+        """Every edge (trusted or not) as Edge(a, b, evidence), a < b, sorted."""
+        out = []
+        for a, nbrs in enumerate(self._adj):
+            for b in sorted(nbrs):
+                if b > a:
+                    out.append(Edge(a, b, nbrs[b]))
+        return tuple(out)
+
+    def trusted_edges(self) -> tuple[Edge, ...]:
+        """The edges with evidence >= min_edge_evidence: the ones queries use."""
+        m = self._params.min_edge_evidence
+        return tuple(e for e in self.edges if e.evidence >= m)
+
+    def neighbours(self, node_id: int, *, trusted: bool = True) -> list[int]:
+        """Ids linked to a node (over trusted edges unless trusted=False), ascending."""
+        self.node(node_id)
+        m = self._params.min_edge_evidence if trusted else 1
+        return sorted(v for v, ev in self._adj[node_id].items() if ev >= m)
+
+    @property
+    def last_waypoint(self) -> int | None:
+        """The waypoint node of the latest waypoint observation (where the robot is), or None."""
+        return None if self._last_wp < 0 else self._last_wp
+
+    @property
+    def stats(self) -> dict[str, int]:
+        """Counters of what observe() did, and the size of the map."""
+        n_vi = len(self._index[_VI])
+        m = self._params.min_edge_evidence
+        trusted = sum(1 for a, nbrs in enumerate(self._adj)
+                      for b, ev in nbrs.items() if b > a and ev >= m)
+        return {
+            'observations': self._n_obs,
+            'inserted': self._n_ins,
+            'updated': self._n_upd,
+            'ignored_low_confidence': self._n_ign,
+            'nodes': len(self._kinds),
+            'waypoints': len(self._kinds) - n_vi,
+            'victims': n_vi,
+            'fixed': sum(self._fixed),
+            'edges': self._n_edges,
+            'trusted_edges': trusted,
+        }
+
+    # --------------------------------------------------------------- queries
+
+    def nearest(self, kind: NodeClass | str, position: Sequence[float]) -> Node | None:
+        """The node of this class nearest to position (lowest id on a tie), None if none."""
+        kind = NodeClass(kind)
+        px, py, pz = _check_position(position)
+        i = self._index[kind].nearest(px, py, pz)
+        return None if i < 0 else self.node(i)
+
+    def _routing_edges(self) -> tuple[list[int], list[int], list[float]]:
+        """Directed trusted edges: waypoint <-> waypoint, waypoint -> victim (cached)."""
+        if self._graph_cache[0] == self._version:
+            return self._graph_cache[1]
+        m = self._params.min_edge_evidence
+        rows: list[int] = []
+        cols: list[int] = []
+        weights: list[float] = []
+        kinds = self._kinds
+        for a, nbrs in enumerate(self._adj):
+            if kinds[a] is not _WP:
+                continue
+            for b, ev in nbrs.items():
+                if ev >= m:
+                    rows.append(a)
+                    cols.append(b)
+                    weights.append(math.sqrt(self._dist2(a, b)))
+        out = (rows, cols, weights)
+        self._graph_cache = (self._version, out)
+        return out
+
+    def _shortest_from(self, source: int) -> tuple[Any, Any]:
+        rows, cols, weights = self._routing_edges()
+        if self._kinds[source] is _VI:  # a route may start at a victim: its edges out
+            m = self._params.min_edge_evidence
+            extra = [(b, ev) for b, ev in self._adj[source].items() if ev >= m]
+            rows = rows + [source] * len(extra)
+            cols = cols + [b for b, _ in extra]
+            weights = weights + [math.sqrt(self._dist2(source, b)) for b, _ in extra]
+        return graph.shortest_from(len(self._kinds), rows, cols, weights, source)
+
+    def route(self, a_id: int, b_id: int) -> list[int] | None:
+        """Shortest route a -> b over trusted edges (Euclidean lengths), None if unreachable."""
+        self.node(a_id)
+        self.node(b_id)
+        if a_id == b_id:
+            return [a_id]
+        dist, pred = self._shortest_from(a_id)
+        return graph.extract_path(dist, pred, a_id, b_id)
+
+    def route_length(self, path: Sequence[int]) -> float:
+        """The length (m) of a route given as node ids."""
+        return sum(math.sqrt(self._dist2(a, b)) for a, b in itertools.pairwise(path))
+
+    def nearest_waypoint_id(self, position: Sequence[float]) -> int:
+        """The id of the waypoint nearest to a position (the entrance always exists)."""
+        px, py, pz = _check_position(position, 'start')
+        return self._index[_WP].nearest(px, py, pz)
+
+    def route_to_victim(self, victim_id: int | None = None,
+                        start: Sequence[float] | None = None) -> list[int] | None:
+        """Route from the entrance (or the waypoint nearest to `start`) to a victim.
+
+        victim_id None: the victim with the shortest route (lowest id on a tie). The path
+        ends with the victim node; None when no (such) victim is reachable.
+        """
+        if victim_id is not None and self.node(victim_id).kind is not _VI:
+            raise KeyError(f'node {victim_id} is not a victim')
+        source = ENTRANCE if start is None else self.nearest_waypoint_id(start)
+        dist, pred = self._shortest_from(source)
+        if victim_id is None:
+            best, best_d = -1, math.inf
+            for i in self._index[_VI].ids():
+                d = float(dist[i])
+                if d < best_d:
+                    best, best_d = i, d
+            if best < 0:
+                return None
+            victim_id = best
+        return graph.extract_path(dist, pred, source, victim_id)
+
+    def reachable_victims(self) -> list[int]:
+        """Ids of the victims with a trusted route from the entrance, ascending."""
+        victims = self._index[_VI].ids()
+        if not victims:
+            return []
+        dist, _ = self._shortest_from(ENTRANCE)
+        return [i for i in victims if math.isfinite(float(dist[i]))]
+
+    # ----------------------------------------------------------- prior graph
+
+    def add_prior(self, nodes: Sequence[PriorNode], edges: Sequence[PriorEdge], *,
+                  merge_distance: float = 1e-6) -> dict[int, int]:
+        """Add prior nodes and edges (a graph known before the run, e.g. a Nav2 route graph).
+
+        A prior node maps to an existing node of its class within merge_distance (default:
+        the same point, e.g. the entrance at the origin), which then takes the prior's hits
+        and confidence if it was never observed; else it becomes a new node. Prior edges are
+        undirected; an edge gets at least the prior's evidence. Reading a file's metadata into
+        `PriorNode`s is the formats layer's job (`csom_mapper.formats.route_graph`).
+        Returns prior node id -> map node id.
+        """
+        if not (merge_distance >= 0.0 and math.isfinite(merge_distance)):
+            raise ValueError(f'merge_distance must be a number >= 0, got {merge_distance!r}')
+        mapping: dict[int, int] = {}
+        for rn in nodes:
+            kind, z = rn.kind, rn.z
+            existing = self._index[kind].nearest(rn.x, rn.y, z)
+            if existing >= 0:
+                dx, dy, dz = (self._xs[existing] - rn.x, self._ys[existing] - rn.y,
+                              self._zs[existing] - z)
+                if dx * dx + dy * dy + dz * dz <= merge_distance * merge_distance:
+                    mapping[rn.id] = existing
+                    if self._hits[existing] == 0:  # never observed (a fresh entrance)
+                        self._hits[existing] = rn.hits
+                        self._conf[existing] = rn.confidence
+                        self._fixed[existing] = self._fixed[existing] or rn.fixed
+                    continue
+            mapping[rn.id] = self._add_node(kind, float(rn.x), float(rn.y), z, hits=rn.hits,
+                                            confidence=rn.confidence, fixed=rn.fixed)
+        for re in edges:
+            a, b = mapping[re.start], mapping[re.end]
+            if a == b:
+                continue
+            have = self._adj[a].get(b, 0)
+            if re.evidence > have:
+                self._add_evidence(a, b, re.evidence - have)
+        self._version += 1
+        return mapping
+
+    # ------------------------------------------------------------- snapshot
+
+    def state(self) -> MapState:
+        """Everything the map needs to continue learning exactly where it stopped (a copy)."""
+        return MapState(
+            frame=self._frame,
+            datum=self._datum,
+            params=self._params,
+            nodes=list(self.nodes),
+            edges=[(e.a, e.b, e.evidence) for e in self.edges],
+            last_waypoint=self.last_waypoint,
+            last_position=self._last_pos if self._last_wp >= 0 else None,
+            counters={'observations': self._n_obs, 'inserted': self._n_ins,
+                      'updated': self._n_upd, 'ignored_low_confidence': self._n_ign},
+        )
+
+    @classmethod
+    def from_state(cls, data: MapState) -> ConstructiveSOM:
+        """The map a `state()` snapshot describes (the map file's loader builds on this)."""
+        som = cls(data.params, frame=data.frame, datum=data.datum)
+        som._clear()
+        for n in data.nodes:
+            som._add_node(n.kind, *n.position, hits=n.hits, confidence=n.confidence,
+                          fixed=n.fixed)
+        for a, b, ev in data.edges:
+            som._add_evidence(a, b, ev)
+        som._last_wp = -1 if data.last_waypoint is None else data.last_waypoint
+        if data.last_position is not None:
+            som._last_pos = data.last_position
+        som._n_obs = data.counters['observations']
+        som._n_ins = data.counters['inserted']
+        som._n_upd = data.counters['updated']
+        som._n_ign = data.counters['ignored_low_confidence']
+        return som
+
+    def summary(self) -> str:
+        """A few lines for people: sizes, victims and whether they are reachable."""
+        s = self.stats
+        reachable = set(self.reachable_victims())
+        lines = [
+            f'map: {s["waypoints"]} waypoints, {s["victims"]} victims, {s["fixed"]} fixed, '
+            f'{s["edges"]} edges ({s["trusted_edges"]} trusted)',
+            f'observations: {s["observations"]} ({s["inserted"]} inserted, {s["updated"]} '
+            f'updated, {s["ignored_low_confidence"]} ignored as low-confidence victims)',
+        ]
+        for i in self._index[_VI].ids():
+            n = self.node(i)
+            x, y, z = n.position
+            state = 'reachable' if i in reachable else 'NOT reachable'
+            lines.append(f'victim {i}: ({x:.2f}, {y:.2f}, {z:.2f}) hits {n.hits} '
+                         f'confidence {n.confidence:.2f} {"fixed" if n.fixed else "variable"},'
+                         f' {state} from the entrance')
+        return '\n'.join(lines)
+

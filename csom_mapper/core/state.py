@@ -1,0 +1,69 @@
+"""Plain values of a map: its nodes, its edges, a whole snapshot, and priors to add.
+
+Immutable and free of any file format: the formats layer (`csom_mapper/formats/`) turns a
+`MapState` into a map file and back, and a Nav2 route graph into `PriorNode`s and
+`PriorEdge`s.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from csom_mapper.core.observation import NodeClass
+from csom_mapper.core.params import CsomParams
+
+__all__ = ['Edge', 'MapState', 'Node', 'PriorEdge', 'PriorNode']
+
+
+class Node(NamedTuple):
+    """A node of the map as the API shows it (a snapshot; the map does not change it)."""
+
+    id: int
+    kind: NodeClass
+    position: tuple[float, float, float]
+    hits: int
+    confidence: float
+    fixed: bool
+
+
+class Edge(NamedTuple):
+    """An accessibility edge between nodes a < b and how many times it was evidenced."""
+
+    a: int
+    b: int
+    evidence: int
+
+
+class MapState(NamedTuple):
+    """A whole map, enough to continue learning exactly where it stopped."""
+
+    frame: str
+    datum: tuple[float, float, float] | None
+    params: CsomParams
+    nodes: list[Node]
+    edges: list[tuple[int, int, int]]
+    last_waypoint: int | None
+    last_position: tuple[float, float, float] | None
+    counters: dict[str, int]
+
+
+class PriorNode(NamedTuple):
+    """A node known before the run: its id in the prior graph, class, position (m), and the
+    hits, confidence and fixed status it starts with."""
+
+    id: int
+    kind: NodeClass
+    x: float
+    y: float
+    z: float
+    hits: int
+    confidence: float
+    fixed: bool
+
+
+class PriorEdge(NamedTuple):
+    """An edge known before the run, between prior node ids, with its evidence (>= 1)."""
+
+    start: int
+    end: int
+    evidence: int

@@ -1,0 +1,284 @@
+"""The map file: JSON with a schema version; atomic save; load errors that say what is wrong.
+
+Layout (schema 'csom_mapper.map', version 1), keys in this order:
+
+    schema, schema_version, frame, datum (null or {latitude, longitude, altitude}),
+    params (CsomParams by name), state ({last_waypoint, last_position, observations,
+    inserted, updated, ignored_low_confidence}: what the map needs to continue learning
+    exactly where it stopped; last_position is the latest waypoint observation's position),
+    nodes ([{id, kind, position: [x, y, z], hits, confidence, fixed}], ids 0..n-1 in order,
+    node 0 the entrance, a fixed waypoint), edges ([{a, b, evidence}], a < b, sorted).
+
+The top level is indented, each node and edge is one line. Floats are written with Python's
+shortest round-trip repr, so save -> load -> save gives the identical bytes.
+`write_atomic` writes a temporary file in the target's folder, fsyncs it, `os.replace`s it
+over the target and fsyncs the folder: a crash mid-write leaves the old file or the new one,
+never a broken one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from csom_mapper.core.checks import is_finite_number, is_int
+from csom_mapper.core.observation import NodeClass
+from csom_mapper.core.params import CsomParams
+from csom_mapper.core.som import ConstructiveSOM
+from csom_mapper.core.state import MapState, Node
+from csom_mapper.formats.errors import MapFileError
+from csom_mapper.formats.io import write_atomic
+
+__all__ = [
+    'COUNTERS',
+    'SCHEMA',
+    'SCHEMA_VERSION',
+    'MapData',
+    'encode_map',
+    'load_som',
+    'map_to_dict',
+    'parse_map',
+    'read_map',
+    'save_map',
+    'save_som',
+    'som_from_dict',
+    'som_to_dict',
+]
+
+SCHEMA = 'csom_mapper.map'
+SCHEMA_VERSION = 1
+COUNTERS: tuple[str, ...] = ('observations', 'inserted', 'updated', 'ignored_low_confidence')
+_KEYS = ('schema', 'schema_version', 'frame', 'datum', 'params', 'state', 'nodes', 'edges')
+
+
+#: A map file's content, validated: the core's snapshot of a map.
+MapData = MapState
+
+
+def map_to_dict(data: MapData) -> dict[str, Any]:
+    """The JSON-ready dict of a map (the schema above)."""
+    datum = None
+    if data.datum is not None:
+        lat, lon, alt = data.datum
+        datum = {'latitude': lat, 'longitude': lon, 'altitude': alt}
+    last_pos = None if data.last_position is None else list(data.last_position)
+    state: dict[str, Any] = {'last_waypoint': data.last_waypoint, 'last_position': last_pos}
+    state.update({name: data.counters.get(name, 0) for name in COUNTERS})
+    return {
+        'schema': SCHEMA,
+        'schema_version': SCHEMA_VERSION,
+        'frame': data.frame,
+        'datum': datum,
+        'params': data.params.to_dict(),
+        'state': state,
+        'nodes': [
+            {'id': n.id, 'kind': n.kind.value, 'position': list(n.position), 'hits': n.hits,
+             'confidence': n.confidence, 'fixed': n.fixed}
+            for n in data.nodes
+        ],
+        'edges': [{'a': a, 'b': b, 'evidence': ev} for a, b, ev in data.edges],
+    }
+
+
+def encode_map(d: Mapping[str, Any]) -> bytes:
+    """The file's bytes: top level indented, one node or edge per line, trailing newline."""
+    parts = []
+    for key, value in d.items():
+        if key in ('nodes', 'edges') and value:
+            items = ',\n'.join('    ' + json.dumps(x, allow_nan=False) for x in value)
+            text = '[\n' + items + '\n  ]'
+        else:
+            text = json.dumps(value, indent=2, allow_nan=False).replace('\n', '\n  ')
+        parts.append(f'  {json.dumps(key)}: {text}')
+    return ('{\n' + ',\n'.join(parts) + '\n}\n').encode('utf-8')
+
+
+def save_map(d: Mapping[str, Any], path: str | os.PathLike[str]) -> Path:
+    """Encode a map dict and write it atomically; MapFileError when the folder is missing."""
+    try:
+        return write_atomic(path, encode_map(d))
+    except FileNotFoundError as exc:
+        raise MapFileError(str(exc)) from None
+
+
+def read_map(path: str | os.PathLike[str]) -> MapData:
+    """Read and validate a map file; MapFileError says what is wrong and where."""
+    try:
+        text = Path(path).read_text(encoding='utf-8')
+    except FileNotFoundError:
+        raise MapFileError(f'{path}: no such map file') from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MapFileError(f'{path}: cannot read map file: {exc}') from None
+    if not text.strip():
+        raise MapFileError(f'{path}: the map file is empty')
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise MapFileError(
+            f'{path}: not valid JSON (truncated or corrupt?): {exc.msg} '
+            f'at line {exc.lineno} column {exc.colno}'
+        ) from None
+    return parse_map(d, source=str(path))
+
+
+def _fail(source: str, where: str, what: str) -> MapFileError:
+    return MapFileError(f'{source}: {where}: {what}')
+
+
+def parse_map(d: Any, *, source: str = 'map') -> MapData:
+    """Validate a map dict (as loaded from JSON) and return its content."""
+    if not isinstance(d, dict):
+        raise MapFileError(f'{source}: a map file is a JSON object, got {type(d).__name__}')
+    if d.get('schema') != SCHEMA:
+        raise MapFileError(
+            f'{source}: not a csom_mapper map file (schema {d.get("schema")!r}, '
+            f'expected {SCHEMA!r})'
+        )
+    version = d.get('schema_version')
+    if version != SCHEMA_VERSION or not is_int(version):
+        raise MapFileError(
+            f'{source}: map schema version {version!r} is not supported '
+            f'(this version reads {SCHEMA_VERSION})'
+        )
+    missing = [k for k in _KEYS if k not in d]
+    if missing:
+        raise MapFileError(f'{source}: missing key(s): {", ".join(missing)}')
+    unknown = sorted(set(d) - set(_KEYS))
+    if unknown:
+        raise MapFileError(f'{source}: unknown key(s): {", ".join(unknown)}')
+
+    frame = d['frame']
+    if not isinstance(frame, str) or not frame:
+        raise _fail(source, 'frame', f'must be a non-empty string, got {frame!r}')
+    datum = _parse_datum(d['datum'], source)
+    if not isinstance(d['params'], dict):
+        raise _fail(source, 'params', 'must be an object')
+    try:
+        params = CsomParams.from_dict(d['params'])
+    except (ValueError, TypeError) as exc:
+        raise _fail(source, 'params', str(exc)) from None
+
+    nodes = _parse_nodes(d['nodes'], source)
+    edges = _parse_edges(d['edges'], len(nodes), source)
+
+    state = d['state']
+    if not isinstance(state, dict):
+        raise _fail(source, 'state', 'must be an object')
+    extra = sorted(set(state) - {'last_waypoint', 'last_position', *COUNTERS})
+    if extra:
+        raise _fail(source, 'state', f'unknown key(s): {", ".join(extra)}')
+    last = state.get('last_waypoint')
+    if last is not None and (
+        not is_int(last) or not 0 <= last < len(nodes)
+        or nodes[last].kind is not NodeClass.WAYPOINT
+    ):
+        raise _fail(source, 'state.last_waypoint', f'{last!r} is not a waypoint id')
+    raw_pos = state.get('last_position')
+    last_pos = None
+    if raw_pos is not None:
+        if not isinstance(raw_pos, list) or len(raw_pos) != 3 \
+                or not all(is_finite_number(v) for v in raw_pos):
+            raise _fail(source, 'state.last_position',
+                        f'must be null or 3 finite numbers, got {raw_pos!r}')
+        last_pos = (float(raw_pos[0]), float(raw_pos[1]), float(raw_pos[2]))
+    if (last is None) != (last_pos is None):
+        raise _fail(source, 'state', 'last_waypoint and last_position must both be null or set')
+    counters = {}
+    for name in COUNTERS:
+        value = state.get(name, 0)
+        if not is_int(value) or value < 0:
+            raise _fail(source, f'state.{name}', f'must be an integer >= 0, got {value!r}')
+        counters[name] = value
+    return MapData(frame, datum, params, nodes, edges, last, last_pos, counters)
+
+
+def _parse_datum(raw: Any, source: str) -> tuple[float, float, float] | None:
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or set(raw) != {'latitude', 'longitude', 'altitude'}:
+        raise _fail(source, 'datum', 'must be null or {latitude, longitude, altitude}')
+    lat, lon, alt = raw['latitude'], raw['longitude'], raw['altitude']
+    if not all(is_finite_number(v) for v in (lat, lon, alt)):
+        raise _fail(source, 'datum', f'values must be finite numbers, got {raw!r}')
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise _fail(source, 'datum', f'latitude/longitude out of range: {lat}, {lon}')
+    return (float(lat), float(lon), float(alt))
+
+
+def _parse_nodes(raw: Any, source: str) -> list[Node]:
+    if not isinstance(raw, list) or not raw:
+        raise _fail(source, 'nodes', 'must be a non-empty list (node 0 is the entrance)')
+    kinds = {c.value: c for c in NodeClass}
+    out = []
+    for i, n in enumerate(raw):
+        where = f'nodes[{i}]'
+        if not isinstance(n, dict):
+            raise _fail(source, where, 'must be an object')
+        keys = {'id', 'kind', 'position', 'hits', 'confidence', 'fixed'}
+        if set(n) != keys:
+            raise _fail(source, where, f'keys must be {", ".join(sorted(keys))}, '
+                                       f'got {", ".join(sorted(n))}')
+        if n['id'] != i or not is_int(n['id']):
+            raise _fail(source, where, f'id must be {i} (ids are 0..n-1 in order), '
+                                       f'got {n["id"]!r}')
+        if n['kind'] not in kinds:
+            raise _fail(source, where, f'unknown kind {n["kind"]!r} '
+                                       f'(allowed: {", ".join(kinds)})')
+        pos = n['position']
+        if not isinstance(pos, list) or len(pos) != 3 or not all(is_finite_number(v) for v in pos):
+            raise _fail(source, where, f'position must be 3 finite numbers, got {pos!r}')
+        if not is_int(n['hits']) or n['hits'] < 0:
+            raise _fail(source, where, f'hits must be an integer >= 0, got {n["hits"]!r}')
+        conf = n['confidence']
+        if not is_finite_number(conf) or not 0.0 <= conf <= 1.0:
+            raise _fail(source, where, f'confidence must be in [0, 1], got {conf!r}')
+        if not isinstance(n['fixed'], bool):
+            raise _fail(source, where, f'fixed must be true or false, got {n["fixed"]!r}')
+        out.append(Node(i, kinds[n['kind']], (float(pos[0]), float(pos[1]),
+                                                     float(pos[2])),
+                              n['hits'], float(conf), n['fixed']))
+    if out[0].kind is not NodeClass.WAYPOINT or not out[0].fixed:
+        raise _fail(source, 'nodes[0]', 'must be the entrance: a fixed waypoint')
+    return out
+
+
+def _parse_edges(raw: Any, n_nodes: int, source: str) -> list[tuple[int, int, int]]:
+    if not isinstance(raw, list):
+        raise _fail(source, 'edges', 'must be a list')
+    out: list[tuple[int, int, int]] = []
+    for i, e in enumerate(raw):
+        where = f'edges[{i}]'
+        if not isinstance(e, dict) or set(e) != {'a', 'b', 'evidence'}:
+            raise _fail(source, where, 'must be an object with keys a, b, evidence')
+        a, b, ev = e['a'], e['b'], e['evidence']
+        if not (is_int(a) and is_int(b) and 0 <= a < b < n_nodes):
+            raise _fail(source, where, f'needs node ids a < b below {n_nodes}, got {a!r}, {b!r}')
+        if not is_int(ev) or ev < 1:
+            raise _fail(source, where, f'evidence must be an integer >= 1, got {ev!r}')
+        if out and (a, b) <= out[-1][:2]:
+            raise _fail(source, where, f'edge ({a}, {b}) is duplicated or out of order')
+        out.append((a, b, ev))
+    return out
+
+
+def som_to_dict(som: ConstructiveSOM) -> dict[str, Any]:
+    """The map as a JSON-ready dict: the map-file schema above."""
+    return map_to_dict(som.state())
+
+
+def som_from_dict(d: Any, *, source: str = 'map') -> ConstructiveSOM:
+    """A map from a map-file dict; MapFileError when it is not a valid one."""
+    return ConstructiveSOM.from_state(parse_map(d, source=source))
+
+
+def save_som(som: ConstructiveSOM, path: str | os.PathLike[str]) -> Path:
+    """Write the map file of `som` atomically (fsync'd temporary file + os.replace)."""
+    return save_map(som_to_dict(som), path)
+
+
+def load_som(path: str | os.PathLike[str]) -> ConstructiveSOM:
+    """Read a map file; MapFileError says what is wrong with a bad one."""
+    return ConstructiveSOM.from_state(read_map(path))

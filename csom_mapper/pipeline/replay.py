@@ -1,0 +1,481 @@
+"""`csom replay BAG --out DIR`: feed a rosbag2 bag straight into the CSOM, no DDS.
+
+    csom replay runs/paper0/bag --out runs/paper0/replay
+
+Every message is read in bag (log-time) order and handed to `MappingSession.handle`, the
+very code the live mapper node runs, with the same options and defaults as the node's
+parameters (config/mapper.yaml); `--params FILE` reads such a ROS parameter file
+(`/**: ros__parameters:` or `mapper_node: ros__parameters:`). So the same messages give the
+same map live and offline. Writes into DIR:
+
+- `map.json`: the map file (`ConstructiveSOM.save`), `map.geojson`: its Nav2 route graph;
+- `map.png`: the graph, over the world and the true trajectory when the bag comes from
+  `csom simulate` (`world.yaml` / `run.json` next to the bag folder); skip with
+  `--no-figure`;
+- `replay.json`: messages listed and read per topic, which topic fed which input, messages
+  used per input, rejected per reason, skipped types, nodes, edges, victims, wall time and
+  speed (messages per second, bag duration over wall time; wall and CPU time from opening
+  the bag to the flushed map).
+
+Inputs (topic -> session channel). Defaults are the contract's names ('/gps/fix',
+'/imu/data', '/ir/front_0'..'/ir/front_3', '/victim/detections', '/odom', '/pose'); the
+`--*-topic` options change them. Auto-detection: when the pose source's default topic is
+not in the bag and the bag has exactly one topic of that source's type, that topic is used
+and the output says so (the real GPS bags publish NavSatFix on '/gps'). A topic given on
+the command line must exist and have the channel's type (else exit 2).
+
+Free space: `--free-space-from ir` (one waypoint observation per set of IR readings) or
+`pose` (every pose is a waypoint observation with `default_free_confidence`). Default:
+'ir' when the bag has every IR topic, else 'pose', announced in the output and replay.json.
+Bags without IR (the GPS-only bags) thus map the driven route as free space with
+confidence `default_free_confidence` = 1.0 (the node's default; the robot drove there, so
+the place was passable). A parameter file or the option overrides the choice.
+
+Completeness: the number of messages read is compared with the number the metadata lists
+(types no store knows are skipped with a warning and do not count). A shortfall, a message
+that does not decode, or storage damaged part way is said loudly on stderr, and the exit
+status is 1 with no map written, unless `--allow-partial` (the map of what was read is then
+written; replay.json always is). A bag that cannot be opened (truncated, corrupt, not a
+bag) is one line on stderr and exit status 1. A bag none of whose topics feeds the mapper
+(such as rosbag2's MCAP test bag) is read completely, warned about, and gives the map of
+the entrance alone with exit status 0: the bag is fine, it just holds nothing to map.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import yaml
+
+from csom_mapper.bags.errors import BagError
+from csom_mapper.bags.reader import BagReader, open_bag
+from csom_mapper.core.errors import CsomError
+from csom_mapper.core.params import CsomParams
+from csom_mapper.formats.mapfile import save_som
+from csom_mapper.formats.route_graph import export_route_graph
+from csom_mapper.pipeline.session import MappingSession, SessionOptions, ir_keys_from
+from msg_defs import contract
+
+__all__ = [
+    'CHANNEL_TYPES',
+    'NODE_ONLY_PARAMETERS',
+    'ReplayConfig',
+    'ReplayError',
+    'ReplayResult',
+    'load_params_file',
+    'replay',
+]
+MAP_FILE = 'map.json'
+GEOJSON_FILE = 'map.geojson'
+FIGURE_FILE = 'map.png'
+REPORT_FILE = 'replay.json'
+
+
+# The message type each session channel parses.
+CHANNEL_TYPES: dict[str, str] = {
+    'gps': contract.GPS_FIX.msg_type,
+    'odometry': contract.ODOMETRY.msg_type,
+    'pose': contract.POSE.msg_type,
+    'imu': contract.IMU.msg_type,
+    'range': contract.IR_TOPICS[0].msg_type,
+    'detections': contract.DETECTIONS.msg_type,
+}
+_POSE_DEFAULT_TOPIC = {'gps': contract.GPS_FIX.name, 'odometry': contract.ODOMETRY.name,
+                       'pose': contract.POSE.name}
+
+
+# Session options the mapper node reads from its parameters (names as in config/mapper.yaml).
+SESSION_PARAMETERS = ('pose_source', 'free_space_from', 'default_free_confidence', 'ir_topics',
+                      'clamp_ranges', 'datum', 'reorder_window')
+
+
+# Parameters of the live node that mean nothing offline; a parameter file may hold them.
+NODE_ONLY_PARAMETERS = ('input_qos', 'marker_rate', 'map_file', 'autosave_period', 'idle_flush',
+                        'use_sim_time', 'echo_processed', 'executor')
+
+
+class ReplayError(CsomError):
+    """A replay that cannot run as asked (bad option, parameter file or topic): exit 2."""
+
+
+def _absolute(name: str) -> str:
+    return name if name.startswith('/') else f'/{name}'
+
+
+@dataclass(slots=True)
+class ReplayConfig:
+    """What a replay does besides reading the bag: the node's parameters, as values.
+
+    None means "not given": the node's default, or for `free_space_from` the bag's choice
+    (module docstring); topics None are the contract's names.
+    """
+
+    params: dict[str, Any] = field(default_factory=dict)  # CSOM parameters (CsomParams names)
+    pose_source: str = 'gps'
+    free_space_from: str | None = None
+    default_free_confidence: float = 1.0
+    ir_topics: tuple[str, ...] = tuple(t.name for t in contract.IR_TOPICS)
+    clamp_ranges: bool = False
+    datum: tuple[float, float, float] | None = None
+    reorder_window: float = SessionOptions().reorder_window
+    topics: dict[str, str] = field(default_factory=dict)  # channel -> topic, given explicitly
+    ir_topics_given: bool = False
+    allow_partial: bool = False
+    figure: bool = True
+    sources: dict[str, str] = field(default_factory=dict)  # option -> where its value came from
+    notes: list[str] = field(default_factory=list)  # warnings found while configuring
+
+
+@dataclass(slots=True)
+class ReplayResult:
+    """A finished replay: the session, the report (replay.json) and the exit status."""
+
+    session: MappingSession
+    report: dict[str, Any]
+    status: int
+
+
+def load_params_file(path: str | Path, config: ReplayConfig) -> ReplayConfig:
+    """Apply a ROS 2 parameter YAML (the mapper node's, like config/mapper.yaml) to `config`.
+
+    Sections `/**` (first) and `mapper_node` / `/mapper_node` / `/**/mapper_node` are read;
+    node-only parameters are ignored, unknown names too (with a note in `config.notes`, as
+    the node ignores parameters it does not declare); a bad value is a ReplayError.
+    """
+    where = str(path)
+    try:
+        data = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ReplayError(f'cannot read parameter file {where}: {exc}') from None
+    except yaml.YAMLError as exc:
+        raise ReplayError(f'parameter file {where} is not valid YAML: {exc}') from None
+    if not isinstance(data, Mapping):
+        raise ReplayError(f'parameter file {where} must be a mapping of node names')
+    values: dict[str, Any] = {}
+    found = False
+    for key in ('/**', 'mapper_node', '/mapper_node', '/**/mapper_node'):
+        section = data.get(key)
+        if section is None:
+            continue
+        if not isinstance(section, Mapping) or not isinstance(
+                section.get('ros__parameters', {}), Mapping):
+            raise ReplayError(f'parameter file {where}: {key} must hold ros__parameters: {{...}}')
+        values.update(section.get('ros__parameters') or {})
+        found = True
+    if not found:
+        raise ReplayError(f"parameter file {where} has no '/**' or 'mapper_node' section with "
+                          f'ros__parameters (it has {sorted(map(str, data))})')
+    csom_names = {s.name for s in CsomParams.specs()}
+    for name, value in values.items():
+        if name in csom_names:
+            config.params[name] = value
+        elif name in SESSION_PARAMETERS:
+            _set_session_value(config, name, value, where)
+        elif name in NODE_ONLY_PARAMETERS:
+            continue
+        else:  # the node ignores parameters it does not declare; so does replay, but says so
+            config.notes.append(f'parameter file {where}: {name!r} is not a mapper parameter '
+                                'replay knows; ignored')
+            continue
+        config.sources[name] = 'params file'
+    try:
+        CsomParams().replace(**config.params)
+    except ValueError as exc:
+        raise ReplayError(f'parameter file {where}: {exc}') from None
+    return config
+
+
+def _set_session_value(config: ReplayConfig, name: str, value: Any, where: str) -> None:
+    bad = ReplayError(f'parameter file {where}: bad value {value!r} for {name}')
+    if name in ('pose_source', 'free_space_from'):
+        if not isinstance(value, str):
+            raise bad
+        setattr(config, name, value)
+    elif name in ('default_free_confidence', 'reorder_window'):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad
+        setattr(config, name, float(value))
+    elif name == 'clamp_ranges':
+        if not isinstance(value, bool):
+            raise bad
+        config.clamp_ranges = value
+    elif name == 'ir_topics':
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise bad
+        config.ir_topics = tuple(value)
+    elif name == 'datum':
+        if not isinstance(value, list) or len(value) not in (1, 3) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            raise bad
+        lat, lon, alt = (float(v) for v in value) if len(value) == 3 else (0.0, 0.0, math.nan)
+        config.datum = None if math.isnan(alt) else (lat, lon, alt)
+
+
+def _resolve_bag(path: Path) -> Path:
+    """A `csom simulate` run folder stands for its bag/ subfolder."""
+    if path.is_dir() and not (path / 'metadata.yaml').exists() and \
+            (path / 'bag' / 'metadata.yaml').is_file():
+        return path / 'bag'
+    return path
+
+
+def _pick_topics(bag: BagReader, config: ReplayConfig, notes: list[str], *,
+                 use_imu: bool) -> tuple[dict[str, tuple[str, str | None]], str, str]:
+    """topic -> (channel, IR key); and the free-space source and why.
+
+    The IMU feeds only the projected victim mode (its yaw); in the robot mode it is not
+    read, as mapper_node does not subscribe to it then.
+    """
+    types = {name: t.msgtype for name, t in bag.topics.items()}
+
+    def check(channel: str, topic: str) -> None:
+        want = CHANNEL_TYPES[channel]
+        if topic not in types:
+            have = sorted(n for n, t in types.items() if t == want)
+            raise ReplayError(f'topic {topic} ({channel}) is not in the bag; its {want} '
+                              f'topics: {have or "none"}')
+        if types[topic] != want:
+            raise ReplayError(f'topic {topic} is {types[topic]}; the {channel} input needs {want}')
+        if bag.topics[topic].skipped:
+            raise ReplayError(f'topic {topic} cannot be decoded: {bag.topics[topic].skipped}')
+
+    mapping: dict[str, tuple[str, str | None]] = {}
+    pose = config.pose_source
+    if pose not in _POSE_DEFAULT_TOPIC:
+        raise ReplayError(f"pose_source must be 'gps', 'odometry' or 'pose', got {pose!r}")
+    for channel in (pose, 'imu', 'detections') if use_imu else (pose, 'detections'):
+        default = {'imu': contract.IMU.name, 'detections': contract.DETECTIONS.name,
+                   **_POSE_DEFAULT_TOPIC}[channel]
+        if channel in config.topics:
+            topic = _absolute(config.topics[channel])
+            check(channel, topic)
+        else:
+            topic = _absolute(default)
+            if types.get(topic) != CHANNEL_TYPES[channel] or bag.topics[topic].skipped:
+                if channel != pose:
+                    continue
+                same = [n for n, t in types.items()
+                        if t == CHANNEL_TYPES[channel] and not bag.topics[n].skipped]
+                if len(same) != 1:
+                    notes.append(f'no {channel} topic: {topic} is not in the bag'
+                                 + (f' and it has several {CHANNEL_TYPES[channel]} topics '
+                                    f'{sorted(same)} (choose one with --{_OPTION[channel]})'
+                                    if same else ''))
+                    continue
+                notes.append(f'{channel}: {topic} is not in the bag; using {same[0]}, its only '
+                             f'{CHANNEL_TYPES[channel]} topic (auto-detected)')
+                topic = same[0]
+        mapping[topic] = (channel, None)
+    ir_topics = [_absolute(t) for t in config.ir_topics]
+    keys = ir_keys_from(ir_topics)
+    present = [t for t in ir_topics if types.get(t) == CHANNEL_TYPES['range']
+               and not bag.topics[t].skipped]
+    if config.ir_topics_given:
+        for t in ir_topics:
+            check('range', t)
+    if config.free_space_from is not None:
+        free, why = config.free_space_from, config.sources.get('free_space_from', 'option')
+    elif len(present) == len(ir_topics):
+        free, why = 'ir', 'default: the bag has every IR topic'
+    else:
+        free, why = 'pose', (f'default: the bag lacks IR topic(s) '
+                             f'{sorted(set(ir_topics) - set(present))}; every pose is free '
+                             f'space with confidence {config.default_free_confidence:g}')
+    if free == 'ir':
+        if len(present) < len(ir_topics):
+            notes.append(f'free space from IR, but the bag lacks '
+                         f'{sorted(set(ir_topics) - set(present))}: no waypoint will come '
+                         'from IR (a set needs every sensor)')
+        for topic, key in zip(ir_topics, keys, strict=True):
+            if topic in present:
+                mapping[topic] = ('range', key)
+    return mapping, free, why
+
+
+_OPTION = {'gps': 'gps-topic', 'odometry': 'odom-topic', 'pose': 'pose-topic',
+           'imu': 'imu-topic', 'detections': 'detections-topic'}
+
+
+def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *,
+           log: TextIO | None = None) -> ReplayResult:
+    """Replay one bag into a MappingSession; write the outputs into `out` (None: nothing).
+
+    Raises BagError (cannot open), ReplayError (options); a shortfall or damage part way
+    is reported in the result (status 1 unless config.allow_partial).
+    """
+    warnings: list[str] = []
+
+    def warn(text: str) -> None:
+        warnings.append(text)
+        if log is not None:
+            print(f'csom replay: warning: {text}', file=log, flush=True)
+
+    path = _resolve_bag(Path(bag_path))
+    try:
+        params = CsomParams().replace(**config.params)
+    except ValueError as exc:
+        raise ReplayError(str(exc)) from None
+    wall0 = time.perf_counter()
+    cpu0 = time.process_time()
+    with open_bag(path) as bag:
+        for text in [*config.notes, *bag.warnings]:
+            warn(text)
+        notes: list[str] = []
+        mapping, free, free_why = _pick_topics(
+            bag, config, notes, use_imu=params.victim_position_mode == 'projected')
+        for text in notes:
+            warn(text)
+        options = SessionOptions(
+            pose_source=config.pose_source, free_space_from=free,
+            default_free_confidence=config.default_free_confidence,
+            ir_keys=ir_keys_from([_absolute(t) for t in config.ir_topics]),
+            datum=config.datum, clamp_ranges=config.clamp_ranges,
+            reorder_window=config.reorder_window)
+        try:
+            session = MappingSession(params, options)
+        except ValueError as exc:
+            raise ReplayError(str(exc)) from None
+        if not mapping:
+            warn(f'no topic of bag {path.name} feeds the mapper (topics: '
+                 f'{", ".join(sorted(bag.topics)) or "none"}); the map is the entrance alone')
+        read: Counter[str] = Counter()
+        undecodable: Counter[str] = Counter()
+        first_error: dict[str, str] = {}
+        damage: str | None = None
+        handle = session.handle
+        deserialize = bag.typestore.deserialize_cdr
+        try:
+            for message in bag.messages():
+                topic = message.topic
+                read[topic] += 1
+                route = mapping.get(topic)
+                if route is None:
+                    continue
+                try:
+                    msg = deserialize(message.rawdata, message.msgtype)
+                except Exception:  # rosbags SerdeError, struct.error on a short buffer
+                    try:
+                        bag.deserialize(message)
+                    except BagError as exc:
+                        first_error.setdefault(topic, str(exc))
+                    undecodable[topic] += 1
+                    continue
+                handle(route[0], msg, route[1])
+        except BagError as exc:
+            damage = str(exc)
+        session.flush()
+        wall = time.perf_counter() - wall0
+        cpu = time.process_time() - cpu0
+        shortfall = bag.shortfall()
+        problems = [p for p in (damage, shortfall) if p]
+        for topic, n in sorted(undecodable.items()):
+            problems.append(f'{n} message(s) of {topic} do not decode: {first_error[topic]}')
+        duration_s = bag.duration_ns / 1e9
+        n_read = sum(read.values())
+        summary = session.summary()
+        if summary['waypoints'] >= 10 and summary['edges'] < summary['waypoints'] // 4:
+            p = session.som.params
+            warn(f'only {summary["edges"]} edges for {summary["waypoints"]} waypoints: '
+                 f'consecutive positions more than max_step ({p.max_step:g} m) apart count as '
+                 'jumps and link nothing; for a vehicle whose fixes are metres apart use a '
+                 'parameter file scaled to it (config/gps_route.yaml)')
+        report: dict[str, Any] = {
+            'tool': 'csom replay',
+            'bag': str(path),
+            'storage': bag.storage,
+            'ros_distro': bag.distro,
+            'distro_source': bag.distro_source,
+            'duration_s': round(duration_s, 6),
+            'listed': bag.listed_count,
+            'read': n_read,
+            'complete': not problems,
+            'problems': problems,
+            'topics': {
+                name: {'type': t.msgtype, 'listed': t.listed, 'read': read.get(name, 0),
+                       'input': mapping[name][0] if name in mapping else None,
+                       **({'skipped': t.skipped} if t.skipped else {}),
+                       **({'undecodable': undecodable[name]} if name in undecodable else {})}
+                for name, t in sorted(bag.topics.items())},
+            'inputs': {ch: sorted(t for t, (c, _) in mapping.items() if c == ch)
+                       for ch in dict.fromkeys(c for c, _ in mapping.values())},
+            'free_space_from': free,
+            'free_space_from_reason': free_why,
+            'options': {k: v for k, v in asdict(options).items()},
+            'params': params.to_dict(),
+            'skipped_types': dict(bag.skipped_types),
+            **{k: summary[k] for k in ('received', 'used', 'rejected', 'observations')},
+            'clamped_ranges': session.assembler.clamped_ranges,
+            'datum': list(session.som.datum) if session.som.datum else None,
+            **{k: summary[k] for k in ('nodes', 'waypoints', 'victims', 'edges',
+                                       'trusted_edges')},
+            'reachable_victims': len(session.som.reachable_victims()),
+            'wall_seconds': round(wall, 4),
+            'cpu_seconds': round(cpu, 4),
+            'msgs_per_s': round(n_read / wall, 1) if wall > 0 else None,
+            'x_real_time': round(duration_s / wall, 2) if wall > 0 else None,
+            'warnings': warnings,
+            'outputs': [],
+        }
+    for text in problems:
+        if log is not None:
+            print(f'csom replay: INCOMPLETE: {text}', file=log, flush=True)
+    status = 1 if problems and not config.allow_partial else 0
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        if status == 0:
+            report['outputs'] = _write_outputs(session, out, path, config.figure, warn)
+        elif log is not None:
+            print('csom replay: no map written (pass --allow-partial to map what was read)',
+                  file=log, flush=True)
+        tmp = out / (REPORT_FILE + '.tmp')
+        tmp.write_text(json.dumps(report, indent=1, allow_nan=False) + '\n', encoding='utf-8')
+        tmp.replace(out / REPORT_FILE)
+    return ReplayResult(session, report, status)
+
+
+def _write_outputs(session: MappingSession, out: Path, bag_path: Path, figure: bool,
+                   warn: Any) -> list[str]:
+    som = session.som
+    save_som(som, out / MAP_FILE)
+    written = [MAP_FILE]
+    export_route_graph(som, out / GEOJSON_FILE)
+    written.append(GEOJSON_FILE)
+    if figure:
+        try:
+            _save_figure(som, out / FIGURE_FILE, bag_path)
+            written.append(FIGURE_FILE)
+        except ImportError as exc:
+            warn(f'no {FIGURE_FILE}: matplotlib is missing ({exc}); install the plot extra')
+    return written
+
+
+def _save_figure(som: Any, path: Path, bag_path: Path) -> None:
+    """map.png, over world.yaml and run.json's trajectory when they sit next to the bag."""
+    from csom_mapper.formats.plotting import save_map_figure
+
+    run_dir = bag_path.parent if bag_path.is_dir() else bag_path.parent.parent
+    world = None
+    trajectory: list[tuple[float, float]] = []
+    for folder in (bag_path if bag_path.is_dir() else bag_path.parent, run_dir):
+        if world is None and (folder / 'world.yaml').is_file():
+            try:
+                from sim_bridge.world import load_world
+
+                world = load_world(folder / 'world.yaml')
+            except Exception:  # a figure must not fail a replay: draw the graph alone
+                world = None
+        if not trajectory and (folder / 'run.json').is_file():
+            try:
+                rows = json.loads((folder / 'run.json').read_text(encoding='utf-8'))['trajectory']
+                trajectory = [(float(r[1]), float(r[2])) for r in rows]
+            except (ValueError, KeyError, TypeError, IndexError):
+                trajectory = []
+    save_map_figure(path, som, world=world, trajectory=trajectory)

@@ -1,0 +1,234 @@
+"""One mapping run: messages in, a map out. Shared by the live node and offline replay.
+
+`MappingSession` owns an `ObservationAssembler` (msg_defs: messages -> observations) and a
+`ConstructiveSOM`, and counts what happened to every message: used, rejected (per reason),
+ignored. The mapper node calls `handle` from its subscription callbacks; `csom replay`
+calls it in bag order: there is no second implementation to drift.
+
+Order: DDS keeps each topic in order but not the order *between* topics (and a node may
+drain one topic's backlog before another's); a bag's log times are receive times. The
+assembler's result depends on that order (which pose a set of IR readings is placed at),
+so the session does not apply messages as they arrive. It holds them and applies them
+sorted by (header stamp, channel, sensor key, arrival within the topic) once every input
+(those in `expected_inputs` from the start, any other once it has spoken) has delivered
+a stamp at least as new (a watermark: nothing older can
+still come from a topic whose stamps rise), or once the message is `reorder_window`
+seconds of header time older than the newest stamp (a topic that fell silent must not
+hold the map back forever). Any interleaving of the same per-topic streams therefore
+gives the same sequence, hence the same map, live or offline. `flush` applies what is
+held (end of a bag, an input gone quiet, shutdown). A message whose stamp cannot be read
+is applied at once (its parser rejects it).
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from csom_mapper.core.errors import CsomError
+from csom_mapper.core.params import CsomParams
+from csom_mapper.core.som import ConstructiveSOM
+from msg_defs.assembler import ObservationAssembler
+from msg_defs.parsers import Rejection, stamp_ns
+
+# The kinds of input a session understands; a channel names how a message is parsed.
+CHANNELS = ('gps', 'odometry', 'pose', 'imu', 'range', 'detections')
+_RANK = {name: rank for rank, name in enumerate(CHANNELS)}
+
+
+@dataclass(frozen=True, slots=True)
+class SessionOptions:
+    """How messages become observations (not CSOM parameters: those are CsomParams)."""
+
+    pose_source: str = 'gps'
+    free_space_from: str = 'ir'
+    default_free_confidence: float = 1.0
+    ir_keys: tuple[str, ...] = ('front_0', 'front_1', 'front_2', 'front_3')
+    datum: tuple[float, float, float] | None = None
+    clamp_ranges: bool = False
+    reorder_window: float = 5.0  # header seconds a message may wait; 0 = arrival order
+    # (channel, key) of the inputs to wait for from the start (others count once they speak);
+    # None: the pose source, the IR sensors (free space from IR) and the detections
+    expected_inputs: tuple[tuple[str, str | None], ...] | None = None
+
+
+class MappingSession:
+    """Feed messages by channel; read the map, the counts and the rejections."""
+
+    def __init__(self, params: CsomParams | None = None,
+                 options: SessionOptions | None = None, *,
+                 som: ConstructiveSOM | None = None) -> None:
+        self.options = options or SessionOptions()
+        self.som = som if som is not None else ConstructiveSOM(params or CsomParams())
+        if som is not None and params is not None:
+            self.som.set_params(params)
+        self.received: Counter[str] = Counter()
+        self.used: Counter[str] = Counter()
+        self.observations: Counter[str] = Counter()
+        self._held: list[tuple[int, int, str, int, str, Any, str | int | None]] = []
+        self._seq = itertools.count()
+        self._newest_ns = 0
+        self._last_ns: dict[tuple[str, str], int] = {}  # newest stamp of each input
+        self._expect()
+        self._window_ns = round(self.options.reorder_window * 1e9)
+        if self._window_ns < 0:
+            raise ValueError(f'reorder_window must be >= 0 s, got {self.options.reorder_window}')
+        self._new_assembler()
+
+    def _expect(self) -> None:
+        """Inputs known to come hold the watermark until they speak (or the window passes)."""
+        o = self.options
+        inputs = o.expected_inputs
+        if inputs is None:
+            ir = [('range', k) for k in o.ir_keys] if o.free_space_from == 'ir' else []
+            inputs = ((o.pose_source, None), *ir, ('detections', None))
+        for channel, key in inputs:
+            if channel not in _RANK:
+                raise ValueError(f'unknown channel {channel!r} in expected_inputs')
+            self._last_ns[(channel, str(key or ''))] = -1
+
+    def _new_assembler(self) -> None:
+        o = self.options
+        datum = o.datum if o.datum is not None else self.som.datum
+        self.assembler = ObservationAssembler(
+            pose_source=o.pose_source,
+            victim_mode=self.som.params.victim_position_mode,
+            ir_count=list(o.ir_keys), datum=datum, free_space_from=o.free_space_from,
+            default_free_confidence=o.default_free_confidence, clamp_ranges=o.clamp_ranges,
+        )
+
+    @property
+    def rejections(self) -> dict[str, int]:
+        """Rejected messages by reason (msg_defs.parsers.REASONS), sorted by reason."""
+        return self.assembler.rejections.as_dict()
+
+    @property
+    def held(self) -> int:
+        """Messages received but not yet applied (inside the reorder window)."""
+        return len(self._held)
+
+    def handle(self, channel: str, msg: Any, key: str | int | None = None) -> int:
+        """Take one message, apply those the reorder window releases; the observations applied.
+
+        Never raises for a bad message: a rejection is counted. `key` names the IR sensor
+        for the 'range' channel.
+        """
+        if channel not in _RANK:
+            raise ValueError(f'unknown channel {channel!r} (known: {", ".join(CHANNELS)})')
+        self.received[channel] += 1
+        if self._window_ns == 0:
+            return self._apply(channel, msg, key)
+        try:
+            stamp = stamp_ns(msg.header)
+        except (AttributeError, TypeError, ValueError, OverflowError):
+            return self._apply(channel, msg, key)
+        skey = str(key or '')
+        heapq.heappush(self._held, (stamp, _RANK[channel], skey, next(self._seq),
+                                    channel, msg, key))
+        last = self._last_ns
+        source = (channel, skey)
+        if stamp > last.get(source, -1):
+            last[source] = stamp
+        self._newest_ns = max(self._newest_ns, stamp)
+        return self._release(max(min(last.values()), self._newest_ns - self._window_ns))
+
+    def flush(self) -> int:
+        """Apply every held message, in order; returns observations applied."""
+        return self._release(None)
+
+    def _release(self, until_ns: int | None) -> int:
+        applied = 0
+        held = self._held
+        while held and (until_ns is None or held[0][0] <= until_ns):
+            _, _, _, _, channel, msg, key = heapq.heappop(held)
+            applied += self._apply(channel, msg, key)
+        return applied
+
+    def _apply(self, channel: str, msg: Any, key: str | int | None) -> int:
+        assembler = self.assembler
+        if channel == 'gps':
+            result = assembler.on_navsatfix(msg)
+        elif channel == 'odometry':
+            result = assembler.on_odometry(msg)
+        elif channel == 'pose':
+            result = assembler.on_pose(msg)
+        elif channel == 'imu':
+            result = assembler.on_imu(msg)
+        elif channel == 'range':
+            result = assembler.on_range(key if key is not None else 0, msg)
+        else:
+            result = assembler.on_detections(msg)
+        if isinstance(result, Rejection):
+            return 0
+        self.used[channel] += 1
+        if channel in ('odometry', 'pose') and channel == self.options.pose_source:
+            self._adopt_frame(msg)
+        if self.som.datum is None and assembler.datum is not None:
+            self.som.set_datum(tuple(assembler.datum))
+        applied = 0
+        for obs in result:
+            try:
+                self.som.observe(obs)
+            except CsomError as exc:  # validated upstream; kept so a callback never raises
+                assembler.rejections.add(Rejection('observation_invalid', str(exc)))
+                continue
+            self.observations[obs.kind.value] += 1
+            applied += 1
+        return applied
+
+    def _adopt_frame(self, msg: Any) -> None:
+        """A map built from odometry or poses is in their frame (REP 105: 'odom', ...).
+
+        Taken from the first pose of a new map; a map that has grown keeps its frame.
+        """
+        frame = str(getattr(msg.header, 'frame_id', '') or '').lstrip('/')
+        if frame and frame != self.som.frame and len(self.som) == 1:
+            self.som.set_frame(frame)
+
+    def set_params(self, params: CsomParams) -> None:
+        """A live parameter change; the victim position mode is fixed for a session's life."""
+        if params.victim_position_mode != self.som.params.victim_position_mode:
+            raise ValueError('victim_position_mode cannot change during a run: the map would '
+                             'mix victims placed two ways (restart with the new mode)')
+        self.som.set_params(params)
+
+    def reset(self) -> None:
+        """Back to the single fixed entrance; counters start again, the datum is kept.
+
+        The datum stays: the entrance is where it is, wherever the robot is now, and
+        taking the next fix as a new datum would shift every new node.
+        """
+        self.som.reset()
+        self._held.clear()
+        self._last_ns.clear()
+        self._expect()
+        self._newest_ns = 0
+        self.received.clear()
+        self.used.clear()
+        self.observations.clear()
+        self._new_assembler()
+
+    def summary(self) -> dict[str, Any]:
+        """Counts for reports (replay.json, diagnostics): messages, observations, the map."""
+        stats = self.som.stats
+        return {
+            'received': dict(sorted(self.received.items())),
+            'held': len(self._held),
+            'used': dict(sorted(self.used.items())),
+            'rejected': self.rejections,
+            'observations': dict(sorted(self.observations.items())),
+            'nodes': stats['nodes'],
+            'waypoints': stats['waypoints'],
+            'victims': stats['victims'],
+            'edges': stats['edges'],
+            'trusted_edges': stats['trusted_edges'],
+        }
+
+
+def ir_keys_from(names: Sequence[str]) -> tuple[str, ...]:
+    """IR sensor keys from topic names: the last path element ('ir/front_0' -> 'front_0')."""
+    return tuple(name.rstrip('/').rsplit('/', 1)[-1] for name in names)

@@ -1,0 +1,249 @@
+"""`csom simulate`: run a debris world headless, as fast as the machine goes, into a rosbag2 bag.
+
+    csom simulate --world paper --seed 0 --duration 120 --out runs/paper0
+
+writes, in the folder `--out`:
+
+- `bag/`: a rosbag2 recording (MCAP by default, `--storage sqlite3` on request, ROS 2 Jazzy
+  metadata) with every contract topic the sim node publishes: /clock, /gps/fix, /imu/data,
+  /ir/front_0..3, /victim/detections, and /sim/ground_truth once at sim time 0. The
+  messages are built by msg_defs.sim_messages, the same builder the live sim node uses, and
+  each topic records the publisher QoS the sim node offers (msg_defs.contract: sensors
+  reliable / volatile, ground truth reliable / transient local, /clock reliable), so
+  `ros2 bag play` republishes it as the node would. Log time = header stamp = sim time.
+- `world.yaml`: a copy of the world file, for plots and evaluation.
+- `run.json`: the seed, the options, per-topic message counts, and the *true* trajectory
+  sampled at 10 Hz (`[t_s, x, y, yaw]`): ground truth for evaluation and figures, never
+  read by the mapper.
+
+The options mirror the sim node's parameters (config/sim.yaml). Same world, options and
+seed give the same messages, to the bit (all randomness comes from the seed; no wall clock
+reaches a message). Progress (sim time, x real time) goes to stderr, updated in place on a
+terminal, one final line otherwise.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from csom_mapper.bags.writer import BagWriter, make_qos
+from msg_defs import contract
+from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
+from msg_defs.types import RosbagsTypes, jazzy_typestore
+from sim_bridge.sim import NS_PER_S, SimConfig, Simulation
+from sim_bridge.world import load_world, resolve_world
+
+__all__ = ['BAG_DIR', 'RECORDED', 'RUN_FILE', 'WORLD_FILE', 'SimulateOptions', 'bag_topic',
+           'simulate']
+
+BAG_DIR = 'bag'
+WORLD_FILE = 'world.yaml'
+RUN_FILE = 'run.json'
+TRAJECTORY_HZ = 10.0
+
+
+# What the sim node publishes (csom/markers is the mapper's output, not the sim's).
+RECORDED: tuple[contract.TopicSpec, ...] = (
+    contract.CLOCK, contract.GPS_FIX, contract.IMU, *contract.IR_TOPICS, contract.DETECTIONS,
+    contract.GROUND_TRUTH)
+
+
+def bag_topic(name: str) -> str:
+    """The absolute bag topic of a contract name ('gps/fix' -> '/gps/fix'), no namespace."""
+    return name if name.startswith('/') else f'/{name}'
+
+
+@dataclass(frozen=True, slots=True)
+class SimulateOptions:
+    """Everything a run depends on, besides the output folder."""
+
+    world: str = 'paper'
+    seed: int = 0
+    duration: float = 120.0
+    controller: str = 'path'
+    gps_model: str = 'uniform'
+    gps_noise: float = 0.1
+    ir_noise: float = 0.005
+    gps_rate: float = 5.0
+    imu_rate: float = 20.0
+    ir_rate: float = 10.0
+    camera_rate: float = 10.0
+    storage: str = 'mcap'
+    datum: tuple[float, float, float] = DEFAULT_DATUM
+    stop_at_path_end: bool | None = None  # None: on for the path controller, off otherwise
+    clock_every: int = 1
+    extra: dict[str, Any] = field(default_factory=dict)  # more SimConfig.from_mapping values
+
+    def sim_config(self) -> SimConfig:
+        """The SimConfig, built the way the sim node builds it from its parameters."""
+        values: dict[str, Any] = {
+            'controller': self.controller,
+            'gps_rate_hz': self.gps_rate, 'imu_rate_hz': self.imu_rate,
+            'ir_rate_hz': self.ir_rate, 'camera_rate_hz': self.camera_rate,
+            'gps': {'model': self.gps_model, 'horizontal': self.gps_noise,
+                    'vertical': self.gps_noise},
+            'ir': {'noise': self.ir_noise},
+        }
+        if self.controller == 'explore':
+            values['time_limit'] = self.duration
+        values.update(self.extra)
+        return SimConfig.from_mapping(values)
+
+    @property
+    def stops_at_path_end(self) -> bool:
+        """Whether the run ends when the controller is done (default: path controller)."""
+        if self.stop_at_path_end is None:
+            return self.controller == 'path'
+        return self.stop_at_path_end
+
+
+class Progress:
+    """'sim 12.0/120.0 s, 85x real time' on a stream: in place on a terminal, else once at end."""
+
+    def __init__(self, stream: TextIO | None, total_s: float, *, every_s: float = 0.25) -> None:
+        self.stream = stream
+        self.total_s = total_s
+        self.every_s = every_s
+        self.live = bool(stream is not None and stream.isatty())
+        self.start = time.perf_counter()
+        self._last = -math.inf
+
+    def _line(self, sim_s: float) -> str:
+        wall = time.perf_counter() - self.start
+        rtf = sim_s / wall if wall > 0 else math.inf
+        return f'sim {sim_s:6.1f}/{self.total_s:.1f} s, {rtf:6.1f}x real time'
+
+    def update(self, sim_s: float) -> None:
+        """Redraw, at most every `every_s` wall seconds, on a terminal only."""
+        if not self.live:
+            return
+        now = time.perf_counter()
+        if now - self._last >= self.every_s:
+            self._last = now
+            assert self.stream is not None
+            self.stream.write('\r' + self._line(sim_s))
+            self.stream.flush()
+
+    def done(self, sim_s: float, note: str = '') -> None:
+        """The final line (ends the in-place line)."""
+        if self.stream is None:
+            return
+        self.stream.write(('\r' if self.live else '') + self._line(sim_s) + note + '\n')
+        self.stream.flush()
+
+
+def _qos(spec: contract.QosSpec) -> Any:
+    return make_qos(reliability=spec.reliability.value, durability=spec.durability.value,
+                    history=spec.history.value, depth=spec.depth)
+
+
+def _jsonable(value: Any) -> Any:
+    """Options and configs as strict JSON: tuples as lists, inf as a string."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value
+
+
+def simulate(out: str | Path, options: SimulateOptions, *,
+             progress: TextIO | None = None, overwrite: bool = False) -> dict[str, Any]:
+    """Run the simulation into `out` (bag/, world.yaml, run.json); returns run.json's content.
+
+    Raises SimError (world, config), BagError (bag) or FileExistsError (`out` holds a run
+    and not `overwrite`).
+    """
+    out = Path(out)
+    world_path = resolve_world(options.world)
+    world = load_world(world_path)
+    config = options.sim_config()
+    store = jazzy_typestore()
+    messages = SimMessages(RosbagsTypes(store), datum=options.datum,
+                           clock_every=options.clock_every)
+    bag_path = out / BAG_DIR
+    if bag_path.exists() or (out / RUN_FILE).exists():
+        if not overwrite:
+            raise FileExistsError(f'{out} already holds a run ({BAG_DIR}/ or {RUN_FILE}); '
+                                  'choose another --out or pass --overwrite')
+        shutil.rmtree(bag_path, ignore_errors=True)
+        (out / RUN_FILE).unlink(missing_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(world_path, out / WORLD_FILE)
+
+    sample_every = max(1, round(NS_PER_S / (TRAJECTORY_HZ * config.dt_ns)))
+    trajectory: list[list[float]] = []
+    bar = Progress(progress, options.duration)
+    wall0 = time.perf_counter()
+    steps = 0
+    with BagWriter(bag_path, storage=options.storage, typestore=store) as bag, \
+            Simulation(world, config, options.seed) as sim:
+        serialize = store.serialize_cdr
+        names: dict[str, tuple[str, str]] = {}
+        for spec in RECORDED:
+            name = bag_topic(spec.name)
+            bag.add_topic(name, spec.msg_type, qos=_qos(spec.pub_qos))
+            names[spec.name] = (name, spec.msg_type)
+        gt = messages.ground_truth(world)
+        name, msgtype = names[gt.topic]
+        bag.write(name, gt.stamp_ns, serialize(gt.msg, msgtype))
+        write = bag.write
+        for frame in sim.run(options.duration, stop_when_done=options.stops_at_path_end):
+            for m in messages.frame_messages(frame):
+                name, msgtype = names[m.topic]
+                write(name, m.stamp_ns, serialize(m.msg, msgtype))
+            if frame.step % sample_every == 0:
+                p = frame.true_pose
+                trajectory.append([frame.stamp_ns / NS_PER_S, p.x, p.y, p.yaw])
+            steps = frame.step + 1
+            if steps % 100 == 0:
+                bar.update(sim.stamp_ns / NS_PER_S)
+        sim_s = sim.stamp_ns / NS_PER_S
+        ended = 'controller done' if sim.done and options.stops_at_path_end and \
+            sim_s < options.duration - 1e-9 else 'duration reached'
+        p = sim.robot.pose
+        if not trajectory or trajectory[-1][0] < sim_s:
+            trajectory.append([sim_s, p.x, p.y, p.yaw])
+        counts = dict(bag.counts)
+    wall = time.perf_counter() - wall0
+    bar.done(sim_s, f'; {sum(counts.values())} messages, {ended}')
+    info: dict[str, Any] = {
+        'tool': 'csom simulate',
+        'world': world.name,
+        'world_file': WORLD_FILE,
+        'bag': BAG_DIR,
+        'storage': options.storage,
+        'seed': options.seed,
+        'options': _jsonable({k: v for k, v in asdict(options).items() if k != 'extra'}),
+        'sim_config': _jsonable(asdict(config)),
+        'datum': list(options.datum),
+        'steps': steps,
+        'sim_seconds': sim_s,
+        'ended': ended,
+        'counts': counts,
+        'wall_seconds': round(wall, 3),
+        'real_time_factor': round(sim_s / wall, 2) if wall > 0 else None,
+        'trajectory_note': 'ground truth for evaluation and figures; never used by the mapper',
+        'trajectory_hz': TRAJECTORY_HZ,
+        'trajectory': [[round(v, 6) for v in row] for row in trajectory],
+    }
+    _write_run_file(out / RUN_FILE, info)
+    return info
+
+
+def _write_run_file(path: Path, info: dict[str, Any]) -> None:
+    """run.json, atomically: indented, one trajectory sample per line."""
+    head = {k: v for k, v in info.items() if k != 'trajectory'}
+    text = json.dumps(head, indent=1, allow_nan=False)[:-2]
+    rows = ',\n'.join('  ' + json.dumps(row, allow_nan=False) for row in info['trajectory'])
+    text += f',\n "trajectory": [\n{rows}\n ]\n}}\n'
+    tmp = path.with_name(path.name + '.tmp')
+    tmp.write_text(text, encoding='utf-8')
+    tmp.replace(path)

@@ -1,0 +1,309 @@
+"""`bag_record`: record topics to rosbag2 (MCAP default) from raw subscriptions, never decoding.
+
+    bag_record -o run1 --topics /gps/fix /imu/data
+    bag_record --regex '^/ir/' --storage sqlite3
+    bag_record --all
+
+- Topics are discovered every `--poll` seconds, so a topic that appears later is picked up.
+- The subscription QoS matches the publishers (rosbag2's rule): reliable only if every
+  publisher is reliable, transient local only if every one is; the publishers' offered
+  profiles are recorded in the bag.
+- The log time of a message is its receive time on the node's clock (honours use_sim_time).
+- SIGINT and SIGTERM stop the recording: messages already received by DDS are drained, the
+  bag is closed (metadata written), and a summary of counts is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import re
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from datetime import datetime
+from functools import partial
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.topic_endpoint_info import TopicEndpointInfo
+from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
+from rosbags.interfaces import Qos
+
+from csom_mapper.bags.errors import BagError
+from csom_mapper.bags.writer import STORAGES, BagWriter, make_qos
+
+# Subscription history: deep enough that a burst at 5,000 msg/s never overwrites a sample
+# before the callback takes it (KEEP_LAST drops the oldest when the reader falls behind).
+SUBSCRIPTION_DEPTH = 5000
+TAKE_BATCH = 500  # queued messages taken per callback before other callbacks get a turn
+DRAIN_CAP_S = 3.0  # at most this long to take what DDS already holds after a stop request
+
+
+def message_class(msgtype: str) -> Any:
+    """The Python message class of 'pkg/msg/Type' (rosidl_runtime_py when present)."""
+    try:
+        from rosidl_runtime_py.utilities import get_message  # optional: full ROS installs
+    except ImportError:
+        get_message = None
+    if get_message is not None:
+        try:
+            return get_message(msgtype)
+        except (ImportError, AttributeError, ValueError):
+            msg = f'message type {msgtype} is not installed'
+            raise BagError(msg) from None
+    parts = msgtype.split('/')
+    if len(parts) != 3:
+        msg = f'not a ROS 2 message type name: {msgtype!r}'
+        raise BagError(msg)
+    package, kind, name = parts
+    try:
+        return getattr(importlib.import_module(f'{package}.{kind}'), name)
+    except (ImportError, AttributeError):
+        msg = f'message type {msgtype} is not installed (no Python module {package}.{kind})'
+        raise BagError(msg) from None
+
+
+def offered_qos(info: TopicEndpointInfo) -> Qos:
+    """The rosbags form of a publisher's offered QoS profile, as rosbag2 records it."""
+    q = info.qos_profile
+    return make_qos(
+        reliability=q.reliability.name,
+        durability=q.durability.name,
+        history=q.history.name,
+        depth=q.depth,
+        deadline_ns=q.deadline.nanoseconds,
+        lifespan_ns=q.lifespan.nanoseconds,
+        liveliness=q.liveliness.name,
+        liveliness_lease_duration_ns=q.liveliness_lease_duration.nanoseconds,
+        avoid_ros_namespace_conventions=q.avoid_ros_namespace_conventions,
+    )
+
+
+def subscription_qos(publishers: Sequence[TopicEndpointInfo]) -> QoSProfile:
+    """A profile compatible with every publisher that loses nothing the publishers offer."""
+    reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in publishers)
+    latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=SUBSCRIPTION_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """(the tool's own arguments, the arguments for rclpy.init) from a full argv.
+
+    Only what follows `--ros-args` goes to rcl: the legacy `OLD:=NEW` form that
+    `remove_ros_args` strips and rcl applies would swallow bag_play's own `--remap OLD:=NEW`.
+    """
+    argv = list(argv)
+    if '--ros-args' in argv:
+        cut = argv.index('--ros-args')
+        return argv[1:cut], [argv[0], *argv[cut:]]
+    return argv[1:], argv[:1]
+
+
+def _absolute(name: str) -> str:
+    return name if name.startswith('/') else f'/{name}'
+
+
+class BagRecordNode(Node):
+    """Subscribes raw to the selected topics as they appear and writes what arrives."""
+
+    def __init__(
+        self,
+        output: Path,
+        *,
+        storage: str = 'mcap',
+        topics: Sequence[str] = (),
+        regex: str | None = None,
+        record_all: bool = False,
+        poll_s: float = 0.2,
+    ) -> None:
+        """Create the bag and start discovering topics."""
+        super().__init__('bag_record')
+        self.topics = {_absolute(t) for t in topics}
+        self.regex = re.compile(regex) if regex else None
+        self.record_all = record_all
+        self.writer = BagWriter(output, storage=storage)
+        self.writer.open()
+        self.received = 0
+        self._raw_subscriptions: dict[str, Any] = {}
+        self._rejected: set[str] = set()
+        self._closed = False
+        self.get_logger().info(f'recording to {output} ({storage})')
+        self.discover_timer = self.create_timer(poll_s, self.discover)
+        try:
+            self.discover()
+        except BaseException:
+            self.writer.close()
+            raise
+
+    def selected(self, name: str) -> bool:
+        """Whether a topic is one the user asked for."""
+        if name in self.topics:
+            return True
+        if self.regex is not None and self.regex.search(name):
+            return True
+        return self.record_all and not topic_or_service_is_hidden(name)
+
+    def discover(self) -> None:
+        """Subscribe to every selected topic that has publishers and is not recorded yet."""
+        for name, types in self.get_topic_names_and_types():
+            if name in self._raw_subscriptions or name in self._rejected or not self.selected(name):
+                continue
+            publishers = self.get_publishers_info_by_topic(name)
+            if not publishers:
+                continue  # its QoS is unknown until a publisher appears
+            if len(types) != 1:
+                self._reject(name, f'has several types {types}')
+                continue
+            try:
+                self._subscribe(name, types[0], publishers)
+            except BagError as err:
+                self._reject(name, str(err))
+
+    def _subscribe(self, name: str, msgtype: str, publishers: list[TopicEndpointInfo]) -> None:
+        cls = message_class(msgtype)
+        self.writer.add_topic(name, msgtype, qos=[offered_qos(p) for p in publishers])
+        qos = subscription_qos(publishers)
+        self._raw_subscriptions[name] = self.create_subscription(
+            cls, name, partial(self.on_message, name), qos, raw=True
+        )
+        self.get_logger().info(
+            f'recording {name} ({msgtype}, {qos.reliability.name.lower()}, '
+            f'{qos.durability.name.lower()})'
+        )
+
+    def _reject(self, name: str, reason: str) -> None:
+        self._rejected.add(name)
+        self.get_logger().warning(f'not recording {name}: {reason}')
+
+    def on_message(self, topic: str, data: bytes) -> None:
+        """Write one serialized message at its receive time, then take what else is queued."""
+        clock = self.get_clock()
+        self.writer.write(topic, clock.now().nanoseconds, data)
+        self.received += 1
+        # One executor round trip per message tops out near 3,000 msg/s on Jazzy's Python
+        # executor; taking the queued backlog here (as the executor itself takes) does not.
+        sub = self._raw_subscriptions[topic]
+        with sub.handle:
+            for _ in range(TAKE_BATCH):
+                taken = sub.handle.take_message(sub.msg_type, True)
+                if taken is None:
+                    break
+                self.writer.write(topic, clock.now().nanoseconds, taken[0])
+                self.received += 1
+
+    def close_bag(self) -> str:
+        """Close the bag (once) and return the summary of what it holds."""
+        if self._closed:
+            return ''
+        self._closed = True
+        self.writer.close()
+        lines = [
+            f'bag_record: wrote {self.writer.message_count} message(s) on '
+            f'{len(self.writer.counts)} topic(s) to {self.writer.path} ({self.writer.storage})'
+        ]
+        lines += [f'  {name}: {count}' for name, count in sorted(self.writer.counts.items())]
+        lines += [f'  not recorded: {name}' for name in sorted(self._rejected)]
+        return '\n'.join(lines)
+
+    def destroy_node(self) -> None:
+        """Close the bag and print the summary before the node goes."""
+        summary = self.close_bag()
+        if summary:
+            print(summary, flush=True)
+        super().destroy_node()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of bag_record."""
+    parser = argparse.ArgumentParser(prog='bag_record', description=__doc__.splitlines()[0])
+    parser.add_argument(
+        '-o',
+        '--output',
+        type=Path,
+        default=None,
+        help='bag folder to create (default rosbag2_YYYY_MM_DD-HH_MM_SS)',
+    )
+    parser.add_argument('-s', '--storage', choices=sorted(STORAGES), default='mcap')
+    parser.add_argument('--topics', nargs='+', default=[], metavar='T', help='topics to record')
+    parser.add_argument('-e', '--regex', default=None, help='record topics matching this RE')
+    parser.add_argument('-a', '--all', action='store_true', help='record every visible topic')
+    parser.add_argument(
+        '--poll', type=float, default=0.2, help='topic discovery period in seconds (default 0.2)'
+    )
+    return parser
+
+
+def _drain(executor: SingleThreadedExecutor, node: BagRecordNode) -> None:
+    """Take what DDS already delivered: spin until nothing new arrives (capped)."""
+    deadline = time.monotonic() + DRAIN_CAP_S
+    idle = 0
+    while idle < 3 and time.monotonic() < deadline:
+        before = node.received
+        executor.spin_once(timeout_sec=0.05)
+        idle = idle + 1 if node.received == before else 0
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Record until SIGINT or SIGTERM, then close the bag properly.
+
+    rclpy's own signal handler would shut the context down at once and lose the messages
+    still queued in DDS; here SIGINT/SIGTERM only set a flag, the loop then drains and
+    closes the bag.
+    """
+    own, ros_args = split_ros_args(sys.argv if args is None else args)
+    opts = build_parser().parse_args(own)
+    if not (opts.topics or opts.regex or opts.all):
+        build_parser().error('choose what to record: --topics T ..., --regex RE or --all')
+    output = opts.output or Path(datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S'))
+    stop = threading.Event()
+
+    def request_stop(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, request_stop)
+    signal.signal(signal.SIGTERM, request_stop)
+    try:
+        node = BagRecordNode(
+            output,
+            storage=opts.storage,
+            topics=opts.topics,
+            regex=opts.regex,
+            record_all=opts.all,
+            poll_s=opts.poll,
+        )
+    except BagError as err:
+        print(f'bag_record: {err}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+        _drain(executor, node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

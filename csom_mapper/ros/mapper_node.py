@@ -1,0 +1,445 @@
+"""mapper_node: the CSOM as a ROS 2 node (a thin adapter over csom_mapper.pipeline.session).
+
+Subscribes to the contract's sensor topics, feeds every message to a `MappingSession`
+(the same code `csom replay` runs offline), publishes the map as RViz markers and
+/diagnostics, answers the csom/* services, and keeps the map file saved.
+
+Input QoS ('input_qos' parameter): 'auto' (default) subscribes once a topic has a
+publisher, reliable when every publisher is reliable (no message lost under load) and
+best effort otherwise (so a best-effort sensor driver still matches); 'best_effort'
+matches any publisher from the start; 'reliable' only reliable ones.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from nav_msgs.srv import GetPlan
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, NavSatFix, PointCloud2, Range
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from csom_mapper.core.errors import CsomError
+from csom_mapper.core.params import CsomParams, ParamSpec
+from csom_mapper.core.planning import plan_to_victim
+from csom_mapper.core.som import ConstructiveSOM
+from csom_mapper.formats.errors import MapFileError
+from csom_mapper.formats.mapfile import load_som, save_som, som_to_dict
+from csom_mapper.formats.route_graph import export_route_graph
+from csom_mapper.pipeline.session import MappingSession, SessionOptions, ir_keys_from
+from csom_mapper.ros.node_params import StartupError, accept_integers_for_floats
+from csom_mapper.ros.qos import to_rclpy_qos
+from msg_defs import contract
+from msg_defs.assembler import FREE_SPACE_SOURCES, POSE_SOURCES
+from msg_defs.builders import build_map_markers
+from msg_defs.types import RclpyTypes
+
+_T = RclpyTypes()
+_STEADY = ClockType.STEADY_TIME
+_READ_ONLY_CSOM = ('victim_position_mode',)
+# One executor round trip per message tops out near 2,000-3,000 msg/s in Jazzy's Python
+# executor; a callback that also takes what is already queued on its subscription (as the
+# executor itself takes: rclpy's Subscription.handle.take_message) keeps up far beyond.
+_TAKE_BATCH = 50  # fixed for a run: see MappingSession.set_params
+
+
+def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """A ROS parameter descriptor with the range CsomParams enforces."""
+    d = ParameterDescriptor(name=spec.name, description=spec.description,
+                            read_only=spec.name in _READ_ONLY_CSOM)
+    if spec.type is float:
+        d.type = ParameterType.PARAMETER_DOUBLE
+        d.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+    elif spec.type is int:
+        d.type = ParameterType.PARAMETER_INTEGER
+        d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                        step=1)]
+    else:
+        d.type = ParameterType.PARAMETER_STRING
+        d.additional_constraints = spec.allowed()
+    return d
+
+
+class MapperNode(Node):
+    """Subscriptions -> MappingSession -> markers, diagnostics, services, map file."""
+
+    def __init__(self) -> None:
+        super().__init__('mapper_node')
+        for spec in CsomParams.specs():
+            accept_integers_for_floats(self, spec.name, spec.default)
+            self.declare_parameter(spec.name, spec.default, _descriptor(spec))
+        self.pose_source = self._declare('pose_source', 'gps', "'gps', 'odometry' or 'pose'")
+        self.free_space_from = self._declare(
+            'free_space_from', 'ir', "'ir': IR readings; 'pose': every pose is free space")
+        self.default_free_confidence = self._declare(
+            'default_free_confidence', 1.0, "free-space confidence when free_space_from='pose'")
+        self.ir_topics = self._declare('ir_topics', [t.name for t in contract.IR_TOPICS],
+                                       'the IR Range topics whose mean reading is gamma')
+        self.clamp_ranges = self._declare(
+            'clamp_ranges', False, 'take finite ranges outside [min, max] as +/-inf (non-REP 117)')
+        self.datum = self._declare('datum', [0.0], '[lat, lon, alt] of the entrance; '
+                                   '[0.0] = the first valid fix')
+        self.input_qos = self._declare('input_qos', 'auto', "'auto', 'reliable', 'best_effort'")
+        self.marker_rate = self._declare('marker_rate', contract.MARKERS.rate_hz or 2.0,
+                                         'csom/markers publish rate (Hz)')
+        self.map_file = self._declare('map_file', '', 'map JSON to load at start and autosave '
+                                      "('' = none)")
+        self.autosave_period = self._declare('autosave_period', 10.0,
+                                             'seconds (steady clock) between autosaves')
+        self.reorder_window = self._declare(
+            'reorder_window', 5.0, 'at most this many seconds of header time a message waits '
+            'for slower topics to be applied in stamp order (0 = arrival order); see '
+            'csom_mapper.pipeline.session')
+        self.echo_every = int(self._declare(
+            'echo_every', 0, 'every n-th input, once applied, publish its stamp on '
+            'csom/processed with the wall time (ns) it was applied as frame_id (latency '
+            'benchmarks; 0 = off)'))
+        self._echo_count = 0
+        self.idle_flush = self._declare(
+            'idle_flush', 0.5, 'seconds without input after which held messages are applied')
+        self._check_settings()
+        try:
+            params = self._csom_params()
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
+        self.session = MappingSession(params, self._options(), som=self._load_map())
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._subs: dict[str, tuple[Any, bool, type, Any]] = {}
+        self._pending: dict[str, tuple[type, Any]] = {}
+        if params.victim_position_mode == 'projected':  # the IMU's yaw serves nothing else
+            self._want(contract.IMU.name, Imu, lambda m: self._feed('imu', m))
+        self._want(contract.DETECTIONS.name, PointCloud2, lambda m: self._feed('detections', m))
+        pose_topic = {'gps': (contract.GPS_FIX.name, NavSatFix),
+                      'odometry': (contract.ODOMETRY.name, Odometry),
+                      'pose': (contract.POSE.name, PoseStamped)}[self.pose_source]
+        self._want(pose_topic[0], pose_topic[1], lambda m: self._feed(self.pose_source, m))
+        for topic, key in zip(self.ir_topics, self.session.options.ir_keys, strict=True):
+            self._want(topic, Range, lambda m, k=key: self._feed('range', m, k))
+
+        latched = to_rclpy_qos(contract.LATCHED_QOS)
+        self.markers_pub = self.create_publisher(MarkerArray, contract.MARKERS.name, latched)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.processed_pub = (self.create_publisher(Header, 'csom/processed', QoSProfile(
+            depth=1000, reliability=ReliabilityPolicy.RELIABLE)) if self.echo_every > 0
+            else None)
+        self.create_service(Trigger, contract.GET_GRAPH.name, self._on_get_graph)
+        self.create_service(GetPlan, contract.PLAN_TO_VICTIM.name, self._on_plan)
+        self.create_service(Trigger, contract.SAVE_MAP.name, self._on_save_map)
+        self.create_service(Trigger, contract.RESET.name, self._on_reset)
+        steady = Clock(clock_type=_STEADY)
+        self.create_timer(0.2, self._subscribe_pending, clock=steady)
+        self._marker_timer = self.create_timer(1.0 / self.marker_rate, self._publish_markers,
+                                               clock=steady)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.create_timer(0.1, self._flush_if_idle, clock=steady)
+        self._last_input = time.monotonic()
+        if self.map_file:
+            self.create_timer(self.autosave_period, self._autosave, clock=steady)
+        self._published_version: tuple[int, ...] | None = None
+        self._subscribe_pending()
+        self._publish_markers()
+        self.get_logger().info(
+            f'mapping from {self.pose_source} ({self.free_space_from} free space, victims '
+            f'{self.session.som.params.victim_position_mode}); map: '
+            f'{self.map_file or "(no file)"} with {len(self.session.som)} nodes')
+
+    # ------------------------------------------------------------ parameters
+
+    def _declare(self, name: str, default: Any, text: str, *, read_only: bool = True) -> Any:
+        accept_integers_for_floats(self, name, default)
+        return self.declare_parameter(
+            name, default, ParameterDescriptor(description=text, read_only=read_only)).value
+
+    def _check_settings(self) -> None:
+        """The node's own parameters: a bad value stops the start with a one-line reason."""
+        choices = {'pose_source': POSE_SOURCES, 'free_space_from': FREE_SPACE_SOURCES,
+                   'input_qos': ('auto', 'reliable', 'best_effort')}
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise StartupError(f'{name} must be one of {", ".join(allowed)}, '
+                                   f'got {getattr(self, name)!r}')
+        for name in ('marker_rate', 'autosave_period', 'idle_flush'):
+            if not getattr(self, name) > 0.0:
+                raise StartupError(f'{name} must be > 0, got {getattr(self, name)}')
+        if self.reorder_window < 0.0:
+            raise StartupError(f'reorder_window must be >= 0, got {self.reorder_window}')
+        if not 0.0 <= self.default_free_confidence <= 1.0:
+            raise StartupError('default_free_confidence must be in [0, 1], got '
+                               f'{self.default_free_confidence}')
+        if self.echo_every < 0:
+            raise StartupError(f'echo_every must be >= 0, got {self.echo_every}')
+
+    def _csom_params(self) -> CsomParams:
+        return CsomParams.from_dict({s.name: self.get_parameter(s.name).value
+                                     for s in CsomParams.specs()})
+
+    def _options(self) -> SessionOptions:
+        datum = tuple(float(v) for v in self.datum)
+        if len(datum) not in (1, 3):
+            raise StartupError(f'datum must be [lat, lon, alt] or [0.0], got {list(datum)}')
+        return SessionOptions(
+            pose_source=self.pose_source, free_space_from=self.free_space_from,
+            default_free_confidence=float(self.default_free_confidence),
+            ir_keys=ir_keys_from(self.ir_topics),
+            datum=datum if len(datum) == 3 else None, clamp_ranges=bool(self.clamp_ranges),
+            reorder_window=float(self.reorder_window))
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate a live change of CSOM parameters as a whole; refuse with the reason."""
+        names = {s.name for s in CsomParams.specs()}
+        changes = {p.name: p.value for p in params if p.name in names}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            new = self.session.som.params.replace(**changes)
+            self.session.set_params(new)
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.get_logger().info(f'parameters changed: {changes}')
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------- map file
+
+    def _load_map(self) -> ConstructiveSOM | None:
+        if not self.map_file or not Path(self.map_file).exists():
+            return None
+        try:
+            som = load_som(self.map_file)
+        except (MapFileError, OSError) as exc:
+            raise StartupError(f'cannot load map file {self.map_file}: {exc}; refusing to '
+                               'start rather than overwrite it (move it away or fix it)') from None
+        self.get_logger().info(f'loaded {self.map_file}: {len(som)} nodes')
+        return som
+
+    def save_map(self) -> str:
+        """Write the map file and its Nav2 route graph next to it, atomically; the paths."""
+        path = Path(self.map_file)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save_som(self.session.som, path)
+        geojson = export_route_graph(self.session.som, path.with_suffix('.geojson'))
+        return f'{path} {geojson}'
+
+    def _autosave(self) -> None:
+        try:
+            self.save_map()
+        except (OSError, CsomError) as exc:
+            self.get_logger().error(f'autosave failed: {exc}', throttle_duration_sec=30.0)
+
+    # ------------------------------------------------------------- inputs
+
+    def _want(self, topic: str, msg_type: type, callback: Any) -> None:
+        self._pending[topic] = (msg_type, callback)
+
+    def _subscribe_pending(self) -> None:
+        """Create subscriptions whose QoS suits the publishers seen (see module docstring)."""
+        for topic, (msg_type, callback) in list(self._pending.items()):
+            infos = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
+            if self.input_qos == 'auto' and not infos:
+                continue
+            reliable = self.input_qos == 'reliable' or (self.input_qos == 'auto' and all(
+                i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos))
+            self._subscribe(topic, msg_type, callback, reliable=reliable)
+            del self._pending[topic]
+        if self.input_qos != 'auto':
+            return
+        for topic, (sub, reliable, msg_type, callback) in list(self._subs.items()):
+            if not reliable:
+                continue
+            infos = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
+            if any(i.qos_profile.reliability != ReliabilityPolicy.RELIABLE for i in infos):
+                self.get_logger().warning(f'{topic}: a best-effort publisher appeared; '
+                                          'subscribing best effort from now on')
+                self.destroy_subscription(sub)
+                self._subscribe(topic, msg_type, callback, reliable=False)
+
+    def _subscribe(self, topic: str, msg_type: type, callback: Any, *, reliable: bool) -> None:
+        """Subscribe; each callback also takes the topic's queued backlog (see _TAKE_BATCH)."""
+        policy = ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
+        qos = QoSProfile(depth=1000, reliability=policy)
+        subs: list[Any] = []
+
+        def on_message(msg: Any) -> None:
+            callback(msg)
+            sub = subs[0]
+            with sub.handle:
+                for _ in range(_TAKE_BATCH):
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if taken is None:
+                        break
+                    callback(taken[0])
+
+        subs.append(self.create_subscription(msg_type, topic, on_message, qos))
+        self._subs[topic] = (subs[0], reliable, msg_type, callback)
+
+    def _flush_if_idle(self) -> None:
+        """The input went quiet (end of a run or a bag): apply what the window holds."""
+        if self.session.held and time.monotonic() - self._last_input >= self.idle_flush:
+            self.session.flush()
+
+    def _feed(self, channel: str, msg: Any, key: str | None = None) -> None:
+        self._last_input = time.monotonic()
+        before = self.session.assembler.rejections.total
+        self.session.handle(channel, msg, key)
+        if self.processed_pub is not None and not self.session.held:
+            self._echo_count += 1
+            if self._echo_count % self.echo_every == 0:  # stamp as sent, frame_id = applied at
+                self.processed_pub.publish(Header(stamp=msg.header.stamp,
+                                                  frame_id=str(time.time_ns())))
+        if self.session.assembler.rejections.total != before:
+            counts = self.session.rejections
+            self.get_logger().warning(
+                f'rejected {channel} message(s); so far {counts}', throttle_duration_sec=5.0)
+
+    # ------------------------------------------------------------- outputs
+
+    def _version(self) -> tuple[int, ...]:
+        s = self.session.som.stats
+        return (s['inserted'], s['updated'], s['nodes'], s['edges'], s['trusted_edges'])
+
+    def _publish_markers(self, *, force: bool = False) -> None:
+        version = self._version()
+        if version == self._published_version and not force:
+            return
+        som = self.session.som
+        stamp = self.get_clock().now().nanoseconds
+        self.markers_pub.publish(build_map_markers(_T, stamp, som.nodes, som.edges,
+                                                   frame_id=som.frame))
+        self._published_version = version
+
+    def _publish_diagnostics(self) -> None:
+        summary = self.session.summary()
+        values = [KeyValue(key=f'{group}.{k}', value=str(v))
+                  for group in ('received', 'used', 'rejected', 'observations')
+                  for k, v in summary[group].items()]
+        values += [KeyValue(key=k, value=str(summary[k]))
+                   for k in ('nodes', 'waypoints', 'victims', 'edges', 'trusted_edges')]
+        rejected = sum(summary['rejected'].values())
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.OK if not rejected else DiagnosticStatus.WARN,
+            name=f'csom_mapper: {self.get_fully_qualified_name()}', hardware_id='csom_mapper',
+            message=f'{summary["nodes"]} nodes, {rejected} messages rejected', values=values)
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
+    # ------------------------------------------------------------- services
+
+    def _on_get_graph(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        res.success = True
+        res.message = json.dumps(som_to_dict(self.session.som), allow_nan=False)
+        return res
+
+    def _on_plan(self, req: GetPlan.Request, res: GetPlan.Response) -> GetPlan.Response:
+        som = self.session.som
+        res.plan.header.frame_id = som.frame
+        res.plan.header.stamp = self.get_clock().now().to_msg()
+        start = self._request_point(req.start, 'start')
+        goal = self._request_point(req.goal, 'goal')
+        for refused in (start, goal):
+            if isinstance(refused, str):
+                self.get_logger().warning(f'plan_to_victim refused: {refused}')
+                return res
+        plan = plan_to_victim(som, start=start, goal=goal, tolerance=float(req.tolerance))
+        if not plan.node_ids:
+            self.get_logger().warning(f'plan_to_victim: empty plan: {plan.reason}')
+            return res
+        for node_id in plan.node_ids:
+            pose = PoseStamped()
+            pose.header = res.plan.header
+            x, y, z = som.node(node_id).position
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = x, y, z
+            pose.pose.orientation.w = 1.0
+            res.plan.poses.append(pose)
+        self.get_logger().info(f'plan_to_victim: {plan.reason}')
+        return res
+
+    def _request_point(self, pose: PoseStamped,
+                       what: str) -> tuple[float, float, float] | str | None:
+        """None for an empty pose (no frame, all zeros), the point, or why it is refused."""
+        p = pose.pose.position
+        xyz = (float(p.x), float(p.y), float(p.z))
+        frame = pose.header.frame_id
+        if not frame and xyz == (0.0, 0.0, 0.0):
+            return None
+        if frame and frame.lstrip('/') != self.session.som.frame:
+            return f'{what} is in frame {frame!r}, the map is in {self.session.som.frame!r}'
+        if not all(math.isfinite(v) for v in xyz):
+            return f'{what} position is not finite: {xyz}'
+        return xyz
+
+    def _on_save_map(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        if not self.map_file:
+            res.success, res.message = False, "no map_file parameter set ('' = none)"
+            return res
+        try:
+            res.message = self.save_map()
+            res.success = True
+        except (OSError, CsomError) as exc:
+            res.success, res.message = False, f'save failed: {exc}'
+        return res
+
+    def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        self.session.reset()
+        self._publish_markers(force=True)
+        res.success, res.message = True, 'map reset to the fixed entrance node'
+        self.get_logger().info('map reset')
+        return res
+
+    def shutdown(self) -> None:
+        """Last save on the way out (Ctrl-C, SIGTERM), so nothing since the autosave is lost."""
+        self.session.flush()
+        if not self.map_file:
+            return
+        try:  # the ROS context may be gone (Ctrl-C): say it on stdout, not /rosout
+            print(f'[mapper_node] saved {self.save_map()}', flush=True)
+        except (OSError, CsomError) as exc:
+            print(f'[mapper_node] final save failed: {exc}', flush=True)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script `mapper_node` (ros2 run csom_mapper mapper_node)."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = MapperNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (StartupError, ParameterException) as exc:
+        print(f'mapper_node: {exc}', flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            node.shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

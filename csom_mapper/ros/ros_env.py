@@ -1,0 +1,62 @@
+"""DDS isolation for everything this project starts: loopback discovery, a domain of its own."""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+from typing import IO
+
+# ROS_DOMAIN_ID 0..101 is safe with Fast DDS default ports; 0 is everyone's default: skip it.
+_DOMAIN_RANGE = range(1, 102)
+_held: list[IO[str]] = []
+
+
+def reserve_domain_id() -> int:
+    """Return a ROS_DOMAIN_ID no other process of this machine holds, and hold it until exit.
+
+    Each id is an flock-ed file in the temp folder, so concurrent test runs and demos never
+    share a domain (they would hear each other's topics).
+    """
+    lock_dir = Path(tempfile.gettempdir()) / 'csom_mapper_domains'
+    lock_dir.mkdir(exist_ok=True)
+    start = os.getpid() % len(_DOMAIN_RANGE)
+    for k in range(len(_DOMAIN_RANGE)):
+        domain = _DOMAIN_RANGE[(start + k) % len(_DOMAIN_RANGE)]
+        handle = open(lock_dir / f'{domain}.lock', 'w')  # noqa: SIM115 - held until exit
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        _held.append(handle)
+        return domain
+    raise RuntimeError('no free ROS_DOMAIN_ID in 1..101 on this machine')
+
+
+def isolated_ros_env(base: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment for a child ROS process: loopback-only discovery and a reserved domain.
+
+    An explicit ROS_DOMAIN_ID in `base` is kept (the user chose it); otherwise one is reserved.
+    """
+    env = dict(os.environ if base is None else base)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    if not env.get('ROS_DOMAIN_ID'):
+        env['ROS_DOMAIN_ID'] = str(reserve_domain_id())
+    return env
+
+
+def find_executable(name: str) -> str:
+    """A console script of this package: next to `csom` itself, in this Python's bin, or PATH."""
+    for folder in (Path(sys.argv[0]).resolve().parent, Path(sys.executable).parent):
+        candidate = folder / name
+        if candidate.is_file():
+            return str(candidate)
+    found = shutil.which(name)
+    if found is None:
+        raise SystemExit(f'csom: cannot find the {name} executable (is the package installed?)')
+    return found

@@ -1,1 +1,0 @@
-"""The `csom` command's subcommands: offline tools that call the cores without DDS."""

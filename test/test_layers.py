@@ -1,0 +1,119 @@
+"""The layers of docs/architecture.md hold: every import points down, rclpy stays in the ROS layer.
+
+Reads the source (AST), so a forbidden import fails here even when no test runs that code path.
+"""
+
+from __future__ import annotations
+
+import ast
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ('csom_mapper', 'msg_defs', 'sim_bridge')
+
+#: What each layer (a module-name prefix) may import of the project, besides itself.
+ALLOWED: dict[str, tuple[str, ...]] = {
+    'csom_mapper.core': (),
+    'csom_mapper.formats': ('csom_mapper.core',),
+    'csom_mapper.bags': ('csom_mapper.core', 'csom_mapper.formats'),
+    'msg_defs': ('csom_mapper.core',),
+    'sim_bridge': ('csom_mapper.core', 'csom_mapper.formats'),
+    'csom_mapper.pipeline': ('csom_mapper.core', 'csom_mapper.formats', 'csom_mapper.bags',
+                             'msg_defs', 'sim_bridge'),
+    'csom_mapper.evaluation': ('csom_mapper.core', 'csom_mapper.formats', 'csom_mapper.bags',
+                               'csom_mapper.pipeline', 'msg_defs', 'sim_bridge'),
+    'csom_mapper.ros': ('csom_mapper.core', 'csom_mapper.formats', 'csom_mapper.bags',
+                        'csom_mapper.pipeline', 'msg_defs'),
+    'sim_bridge.sim_node': ('csom_mapper.core', 'csom_mapper.ros', 'msg_defs', 'sim_bridge'),
+    'csom_mapper.cli': ('csom_mapper', 'msg_defs', 'sim_bridge'),
+    'csom_mapper': ('csom_mapper.core', 'csom_mapper.formats'),  # the package's re-exports
+}
+#: Only these may import rclpy (the ROS layer and the sim's node module).
+RCLPY_ALLOWED = ('csom_mapper.ros', 'sim_bridge.sim_node')
+#: Third-party modules the core may use.
+CORE_THIRD_PARTY = ('numpy', 'scipy')
+
+
+def _modules() -> Iterator[tuple[str, Path]]:
+    for package in PACKAGES:
+        for path in sorted((ROOT / package).rglob('*.py')):
+            parts = list(path.relative_to(ROOT).with_suffix('').parts)
+            if parts[-1] == '__init__':
+                parts.pop()
+            yield '.'.join(parts), path
+
+
+def _imports(path: Path) -> Iterator[tuple[int, str]]:
+    """(line, absolute module name) of every import in the file, at any depth."""
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield node.lineno, alias.name
+        elif isinstance(node, ast.ImportFrom):
+            assert node.level == 0, f'{path}:{node.lineno}: relative import'
+            assert node.module is not None
+            yield node.lineno, node.module
+
+
+def _within(name: str, prefix: str) -> bool:
+    return name == prefix or name.startswith(prefix + '.')
+
+
+def _layer(module: str) -> str:
+    """The most specific layer prefix a module belongs to."""
+    return max((p for p in ALLOWED if _within(module, p)), key=len)
+
+
+def _violations() -> list[str]:
+    out = []
+    for module, path in _modules():
+        layer = _layer(module)
+        for line, name in _imports(path):
+            where = f'{path.relative_to(ROOT)}:{line}: {module} imports {name}'
+            if _within(name, 'rclpy') and not any(_within(module, p) for p in RCLPY_ALLOWED):
+                out.append(f'{where} (rclpy outside the ROS layer)')
+            top = name.split('.')[0]
+            if top not in PACKAGES:
+                if layer == 'csom_mapper.core' and top not in CORE_THIRD_PARTY \
+                        and not _is_stdlib(top):
+                    out.append(f'{where} (the core uses numpy and scipy only)')
+                continue
+            if _within(name, layer) and layer != 'csom_mapper':
+                continue
+            if not any(_within(name, allowed) for allowed in ALLOWED[layer]):
+                out.append(f'{where} (layer {layer} may import {ALLOWED[layer] or "nothing"})')
+    return out
+
+
+def _is_stdlib(top: str) -> bool:
+    return top in sys.stdlib_module_names or top == '__future__'
+
+
+def test_every_import_points_down() -> None:
+    """No module imports a layer above its own, and rclpy only in the ROS layer."""
+    violations = _violations()
+    assert not violations, '\n'.join(violations)
+
+
+@pytest.mark.parametrize('module', [m for m, _ in _modules()])
+def test_every_module_has_a_layer(module: str) -> None:
+    """A new folder must be given its place in ALLOWED before it can hold code."""
+    assert _layer(module) in ALLOWED
+
+
+def test_the_check_catches_a_wrong_import(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A core module importing the pipeline, and a formats module importing rclpy, are caught."""
+    fake = tmp_path / 'csom_mapper'
+    (fake / 'core').mkdir(parents=True)
+    (fake / 'formats').mkdir()
+    (fake / 'core' / 'bad.py').write_text('from csom_mapper.pipeline.session import x\n')
+    (fake / 'formats' / 'worse.py').write_text('def f():\n    import rclpy\n')
+    monkeypatch.setattr(__import__(__name__), 'ROOT', tmp_path)
+    monkeypatch.setattr(__import__(__name__), 'PACKAGES', ('csom_mapper',))
+    found = _violations()
+    assert any('core/bad.py:1' in v and 'may import nothing' in v for v in found), found
+    assert any('formats/worse.py:2' in v and 'rclpy outside' in v for v in found), found
