@@ -115,6 +115,10 @@ class GroundTruth:
         """Exact distance from a point to the nearest wall, rubble or victim."""
         return self.obstacle_clearance(x, y, victims=True)
 
+    def inside_obstacle(self, p: Vec2) -> bool:
+        """True when point p lies strictly inside a wall or rubble footprint (not a victim)."""
+        return self.obstacle_clearance(float(p[0]), float(p[1]), victims=False) < 0.0
+
     def nearest_obstacle(self, x: float, y: float, *, victims: bool = True) -> tuple[str, float]:
         """Name ('wall 3', 'rubble 0', 'victim 2') and signed distance of the nearest obstacle."""
         d, names = self._distances(x, y, victims)
@@ -130,30 +134,60 @@ class GroundTruth:
             return False
         return self.clearance(x, y) > inflate
 
+    def _rect_frames(self, a: Vec2, b: Vec2) -> tuple[np.ndarray, ...]:
+        """End points a and b in every rectangle's own frame: lax, lay, lbx, lby (N each)."""
+        r = self.rects
+        c, s = np.cos(r[:, 4]), np.sin(r[:, 4])
+        dax, day = float(a[0]) - r[:, 0], float(a[1]) - r[:, 1]
+        dbx, dby = float(b[0]) - r[:, 0], float(b[1]) - r[:, 1]
+        return c * dax + s * day, -s * dax + c * day, c * dbx + s * dby, -s * dbx + c * dby
+
+    def _clip(self, lax: np.ndarray, lay: np.ndarray, lbx: np.ndarray,
+              lby: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Liang-Barsky: the parameters [t0, t1] of segment ab inside each rectangle.
+
+        t runs from 0 at a to 1 at b; t0 > t1 where the segment misses the rectangle. Touching
+        it (a boundary point, or a stretch of a side) gives t0 <= t1.
+        """
+        hx, hy = self.rects[:, 2], self.rects[:, 3]
+        t0, t1 = np.zeros(len(hx)), np.ones(len(hx))
+        for p0, d, h in ((lax, lbx - lax, hx), (lay, lby - lay, hy)):
+            small = np.abs(d) < 1e-12
+            with np.errstate(divide='ignore', invalid='ignore'):
+                ta, tb = (-h - p0) / d, (h - p0) / d
+            lo, hi = np.minimum(ta, tb), np.maximum(ta, tb)
+            t0 = np.where(small, t0, np.maximum(t0, lo))
+            t1 = np.where(small, np.where(np.abs(p0) <= h, t1, -1.0), np.minimum(t1, hi))
+        return t0, t1
+
+    def segment_inside_length(self, a: Vec2, b: Vec2) -> float:
+        """Length (m) of segment ab inside the union of the wall and rubble footprints.
+
+        Each rectangle clips the segment to one interval (`_clip`); overlapping intervals are
+        merged, so where footprints overlap (two walls meeting at a corner) the segment is
+        counted once. Victims are not obstacles here.
+        """
+        if not len(self.rects):
+            return 0.0
+        t0, t1 = self._clip(*self._rect_frames(a, b))
+        hits = sorted((lo, hi) for lo, hi in zip(t0.tolist(), t1.tolist(), strict=True)
+                      if hi > lo)
+        inside, end = 0.0, 0.0
+        for lo, hi in hits:
+            inside += max(0.0, hi - max(lo, end))
+            end = max(end, hi)
+        return inside * math.dist(a, b)
+
     def _segment_distances(self, a: Vec2, b: Vec2, victims: bool) -> np.ndarray:
         """Exact distances from segment ab to every rectangle (then circle); 0 if crossing."""
         ax, ay = float(a[0]), float(a[1])
         bx, by = float(b[0]), float(b[1])
         out = []
         if len(self.rects):
-            r = self.rects
-            c, s = np.cos(r[:, 4]), np.sin(r[:, 4])
-            dax, day, dbx, dby = ax - r[:, 0], ay - r[:, 1], bx - r[:, 0], by - r[:, 1]
-            lax, lay = c * dax + s * day, -s * dax + c * day
-            lbx, lby = c * dbx + s * dby, -s * dbx + c * dby
-            hx, hy = r[:, 2], r[:, 3]
-            # Liang-Barsky clip of the segment against each box: crossing -> distance 0.
-            t0, t1 = np.zeros(len(r)), np.ones(len(r))
-            ok = np.ones(len(r), dtype=bool)
-            for p0, d, h in ((lax, lbx - lax, hx), (lay, lby - lay, hy)):
-                small = np.abs(d) < 1e-12
-                ok &= ~small | (np.abs(p0) <= h)
-                with np.errstate(divide='ignore', invalid='ignore'):
-                    ta, tb = (-h - p0) / d, (h - p0) / d
-                lo, hi = np.minimum(ta, tb), np.maximum(ta, tb)
-                t0 = np.where(small, t0, np.maximum(t0, lo))
-                t1 = np.where(small, t1, np.minimum(t1, hi))
-            crossing = ok & (t0 <= t1)
+            lax, lay, lbx, lby = self._rect_frames(a, b)
+            hx, hy = self.rects[:, 2], self.rects[:, 3]
+            t0, t1 = self._clip(lax, lay, lbx, lby)
+            crossing = t0 <= t1  # the segment touches or enters the box: distance 0
 
             def point_box(px: np.ndarray, py: np.ndarray) -> np.ndarray:
                 return np.hypot(np.maximum(np.abs(px) - hx, 0), np.maximum(np.abs(py) - hy, 0))

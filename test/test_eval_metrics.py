@@ -7,12 +7,38 @@ import math
 import pytest
 
 from csom_mapper.evaluation import (
+    THROUGH_WALL_M,
+    components,
     coverage,
+    edges_through_walls,
     invalid_edges,
     match_victims,
+    nodes_in_obstacles,
     route_ratio,
     victim_metrics,
 )
+from sim_bridge.ground_truth import GroundTruth
+from sim_bridge.world import Box, Victim, WorldSpec
+
+H = 0.2  # half height of every box: footprints do not depend on it (no tilt)
+
+
+@pytest.fixture(scope='module')
+def gt() -> GroundTruth:
+    """Ground truth of a tiny world: a 0.1 m wall, a 45-degree slab, two overlapping slabs.
+
+    - wall: x in [0.95, 1.05], y in [-1, 1];
+    - yawed: 1 m x 0.1 m centred on (0, 3), its long side along the 45-degree diagonal;
+    - a: x in [2.5, 3.5], b: x in [2.9, 3.9], both y in [-0.05, 0.05] (rubble, overlapping);
+    - a victim of radius 0.1 at (0, -2).
+    """
+    walls = (Box((1.0, 0.0, H), (0.05, 1.0, H)),
+             Box((0.0, 3.0, H), (0.5, 0.05, H), yaw=math.pi / 4))
+    rubble = (Box((3.0, 0.0, H), (0.5, 0.05, H)), Box((3.4, 0.0, H), (0.5, 0.05, H)))
+    world = WorldSpec(name='tiny', bounds=(-2.0, -3.0, 5.0, 4.0), cell_size=1.0,
+                      entrance=(0.0, 0.0), walls=walls, rubble=rubble,
+                      victims=(Victim(0.0, -2.0),))
+    return GroundTruth(world, resolution=0.05)
 
 
 def test_victim_error_of_one_node_point_three_metres_away() -> None:
@@ -60,6 +86,64 @@ def test_an_edge_through_a_wall_counts_one() -> None:
 
     edges = [((0.0, 0.0), (2.0, 0.0)), ((0.0, 0.0), (0.5, 1.0))]
     assert invalid_edges(edges, crosses) == 1
+
+
+# A segment cutting the wall's corner (1.05, 1.0) along x + y = 2.03: inside for x in
+# [1.03, 1.05], i.e. 0.02 * sqrt(2) = 0.028 m. invalid_edges counts it, edges_through_walls not.
+CORNER = ((0.83, 1.2), (1.23, 0.8))
+DIAGONAL = (-1.0 / math.sqrt(2), 3.0 - 1.0 / math.sqrt(2)), (1.0 / math.sqrt(2),
+                                                            3.0 + 1.0 / math.sqrt(2))
+
+
+@pytest.mark.parametrize(('segment', 'inside'), [
+    (((0.0, 0.0), (2.0, 0.0)), 0.1),              # the 0.1 m wall crossed square-on
+    (((0.0, 0.5), (2.0, -0.5)), 0.1 * math.hypot(2.0, 1.0) / 2.0),  # crossed slantwise
+    (CORNER, 0.02 * math.sqrt(2)),                # a corner cut by 2 cm
+    (((1.0, -0.5), (1.0, 0.5)), 1.0),             # along the wall's inside
+    (((0.0, 0.0), (0.9, 0.9)), 0.0),              # beside the wall
+    (DIAGONAL, 1.0),                              # the long axis of the 45-degree slab
+    (((2.0, 0.0), (5.0, 0.0)), 1.4),              # two overlapping slabs: [2.5, 3.9], once
+    (((0.0, -3.0), (0.0, -1.0)), 0.0),            # through the victim: not an obstacle
+])
+def test_segment_inside_length_is_exact(gt: GroundTruth, segment: tuple[tuple[float, float], ...],
+                                        inside: float) -> None:
+    """The length of a segment inside the union of the oriented footprints, by clipping."""
+    assert gt.segment_inside_length(*segment) == pytest.approx(inside, abs=1e-9)
+    assert gt.segment_inside_length(segment[1], segment[0]) == pytest.approx(inside, abs=1e-9)
+
+
+def test_edges_through_walls_skip_corner_cuts(gt: GroundTruth) -> None:
+    """Of four edges, two cross a body (wall, slabs); the corner cut is invalid, not through."""
+    edges = [((0.0, 0.0), (2.0, 0.0)), CORNER, ((0.0, 0.0), (0.9, 0.9)),
+             ((2.0, 0.0), (5.0, 0.0))]
+    assert edges_through_walls(edges, gt.segment_inside_length) == 2
+    assert invalid_edges(edges, gt.segment_crosses_obstacle) == 3
+    assert THROUGH_WALL_M == 0.05
+    # The threshold is an argument: below the corner's 2.8 cm the cut counts too.
+    assert edges_through_walls(edges, gt.segment_inside_length, min_inside=0.02) == 3
+    assert edges_through_walls([], gt.segment_inside_length) == 0
+
+
+def test_nodes_in_obstacles(gt: GroundTruth) -> None:
+    """Nodes in the wall and in a slab count; beside the wall and on the victim they do not."""
+    nodes = [(1.0, 0.0, 0.0),     # the wall's centre
+             (1.04, 0.99, 0.0),   # inside, near its corner
+             (1.06, 0.0, 0.0),    # 1 cm beside it
+             (0.3, 3.3, 0.0),     # on the 45-degree slab's axis
+             (0.3, 2.7, 0.0),     # beside the slab (0.42 m off its axis)
+             (0.0, -2.0, 0.0),    # on the victim
+             (3.7, 0.0, 0.0)]     # in the second slab only
+    assert nodes_in_obstacles(nodes, gt.inside_obstacle) == 4
+    assert nodes_in_obstacles([], gt.inside_obstacle) == 0
+
+
+def test_components_of_a_hand_built_graph() -> None:
+    """0-1-2 and 3-4 and the lone 5: three components; no edge, one per node; no node, none."""
+    assert components(6, [(0, 1), (1, 2), (3, 4)]) == 3
+    assert components(6, [(0, 1), (1, 2), (3, 4), (2, 3), (4, 5)]) == 1
+    assert components(6, [(0, 1), (0, 1)]) == 5
+    assert components(3, []) == 3
+    assert components(0, []) == 0
 
 
 def test_route_ratio_leaves_out_unreachable_victims() -> None:

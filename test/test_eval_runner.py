@@ -26,8 +26,9 @@ from csom_mapper.evaluation.runner import (
 # A short run on the paper world: the robot passes the first victim within ~25 s.
 SHORT = 30.0
 NOT_APPLICABLE = {
-    'som': {'coverage', 'invalid_edges', 'reachable', 'route_ratio'},
-    'gng': {'coverage', 'reachable', 'route_ratio'},
+    'som': {'coverage', 'invalid_edges', 'edges_through_walls', 'components', 'reachable',
+            'route_ratio'},
+    'gng': {'coverage', 'components', 'reachable', 'route_ratio'},
 }
 
 

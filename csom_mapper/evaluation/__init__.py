@@ -4,26 +4,34 @@
 from csom_mapper.evaluation.baselines import GngParams, GrowingNeuralGas, train_som_baseline
 from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.metrics import (
+    THROUGH_WALL_M,
     VictimMatch,
+    components,
     coverage,
+    edges_through_walls,
     invalid_edges,
     match_victims,
+    nodes_in_obstacles,
     route_ratio,
     victim_metrics,
 )
 from csom_mapper.evaluation.runner import EvalOptions, SeedResult, evaluate, parse_seeds
 
 __all__ = [
+    'THROUGH_WALL_M',
     'EvalError',
     'EvalOptions',
     'GngParams',
     'GrowingNeuralGas',
     'SeedResult',
     'VictimMatch',
+    'components',
     'coverage',
+    'edges_through_walls',
     'evaluate',
     'invalid_edges',
     'match_victims',
+    'nodes_in_obstacles',
     'parse_seeds',
     'route_ratio',
     'train_som_baseline',

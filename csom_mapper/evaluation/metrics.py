@@ -7,14 +7,20 @@ the floor and the sims have no vertical displacement.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import linear_sum_assignment
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 Point = tuple[float, float]
+
+#: An edge runs through a wall when more than this much of it (m) lies inside obstacle
+#: footprints: a 0.1 m wall crossed square-on is through it, a corner cut by 3 cm is not.
+THROUGH_WALL_M: Final = 0.05
 
 
 class VictimMatch(NamedTuple):
@@ -101,6 +107,39 @@ def invalid_edges(segments: Sequence[tuple[Sequence[float], Sequence[float]]],
     """
     return sum(1 for a, b in segments
                if crosses_obstacle((float(a[0]), float(a[1])), (float(b[0]), float(b[1]))))
+
+
+def edges_through_walls(segments: Sequence[tuple[Sequence[float], Sequence[float]]],
+                        inside_length: Callable[[Point, Point], float], *,
+                        min_inside: float = THROUGH_WALL_M) -> int:
+    """Number of edges whose straight segment runs more than `min_inside` m inside obstacles.
+
+    `inside_length` is the ground truth's length of a segment inside the union of the wall
+    and rubble footprints (`GroundTruth.segment_inside_length`). Unlike invalid_edges, a
+    corner cut by a few centimetres does not count; crossing a wall's body does.
+    """
+    return sum(1 for a, b in segments
+               if inside_length((float(a[0]), float(a[1])),
+                                (float(b[0]), float(b[1]))) > min_inside)
+
+
+def nodes_in_obstacles(points: ArrayLike, inside: Callable[[Point], bool]) -> int:
+    """Number of nodes whose position (x, y) lies inside an obstacle (ground-truth test)."""
+    return sum(1 for x, y in _xy(points) if inside((float(x), float(y))))
+
+
+def components(n_nodes: int, edges: Sequence[tuple[int, int]]) -> int:
+    """Number of connected components of the graph of nodes 0..n_nodes-1 over `edges`.
+
+    An isolated node is a component of its own; a map with no node has none.
+    """
+    if n_nodes == 0:
+        return 0
+    pairs = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                       shape=(n_nodes, n_nodes))
+    count, _ = connected_components(graph, directed=False)
+    return int(count)
 
 
 def route_ratio(graph_lengths: Sequence[float | None],

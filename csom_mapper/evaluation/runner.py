@@ -45,6 +45,21 @@ is undefined for a run, e.g. no matched victim):
   (`GroundTruth.segment_crosses_obstacle`, victims excluded since edges end at victims);
   for the CSOM every edge, trusted or not; for GNG its edges between victim nodes; None for
   the SOM (its grid links are not map edges).
+- edges_through_walls: map edges whose straight segment runs more than THROUGH_WALL_M
+  (0.05 m) inside the wall and rubble footprints: the segment's length inside their union
+  (`GroundTruth.segment_inside_length`: a Liang-Barsky clip per oriented footprint, the
+  intervals merged so overlapping footprints count once). A 0.1 m wall crossed square-on
+  counts, a corner cut by a few centimetres (which invalid_edges counts) does not. For the
+  CSOM its trusted edges (`ConstructiveSOM.trusted_edges`, evidence >= min_edge_evidence:
+  the ones routes use); for GNG its edges; None for the SOM.
+- nodes_in_obstacles: nodes whose position lies strictly inside a wall or rubble footprint
+  (`GroundTruth.inside_obstacle`; victims' cylinders are not obstacles here, a victim node
+  may sit on its victim). For the CSOM every node, waypoints and victims; for the SOM and
+  GNG every neuron (all of them are victim nodes, so a neuron inside a wall is a victim
+  placed in a wall).
+- components (CSOM only): the number of connected components of the trusted graph (every
+  node, waypoints and victims, over trusted edges; an isolated node is one); 1 means every
+  node has a trusted route to every other.
 - reachable (CSOM only): the share of true victims whose matched victim node has a route
   from the entrance over trusted edges (`ConstructiveSOM.reachable_victims`); an unmatched
   true victim counts as not reachable.
@@ -81,9 +96,13 @@ import numpy as np
 from csom_mapper.evaluation.baselines import GngParams, GrowingNeuralGas, train_som_baseline
 from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.metrics import (
+    THROUGH_WALL_M,
+    components,
     coverage,
+    edges_through_walls,
     invalid_edges,
     match_victims,
+    nodes_in_obstacles,
     route_ratio,
     victim_metrics,
 )
@@ -123,7 +142,8 @@ SCENARIOS: Final[dict[str, tuple[int, int, int] | None]] = {
 }
 METHODS: Final = ('csom-robot', 'csom-projected', 'som', 'gng')
 METRICS: Final = ('victim_error_m', 'recall', 'false_victims', 'coverage', 'invalid_edges',
-                  'reachable', 'route_ratio', 'us_per_obs', 'train_s')
+                  'edges_through_walls', 'nodes_in_obstacles', 'components', 'reachable',
+                  'route_ratio', 'us_per_obs', 'train_s')
 TIMING: Final = ('us_per_obs', 'train_s')
 GPS_MODELS: Final = ('uniform', 'gaussian')
 DATUMS: Final = ('known', 'first-fix')
@@ -329,6 +349,11 @@ def score_csom(som: _RecordingSOM, world: Any, gt: Any, path: Sequence[tuple[flo
     scores['coverage'] = coverage(path, waypoints_xy, radius=options.coverage_radius)
     scores['invalid_edges'] = float(invalid_edges(
         _segments(positions, [(e.a, e.b) for e in som.edges]), gt.segment_crosses_obstacle))
+    trusted = [(e.a, e.b) for e in som.trusted_edges()]
+    scores['edges_through_walls'] = float(edges_through_walls(
+        _segments(positions, trusted), gt.segment_inside_length, min_inside=THROUGH_WALL_M))
+    scores['nodes_in_obstacles'] = float(nodes_in_obstacles(positions, gt.inside_obstacle))
+    scores['components'] = float(components(len(nodes), trusted))
     reachable = set(som.reachable_victims())
     graph_lengths: list[float | None] = []
     true_lengths: list[float] = []
@@ -360,6 +385,10 @@ def score_points(nodes: np.ndarray, edges: Sequence[tuple[int, int]] | None, wor
     scores['coverage'] = None
     scores['invalid_edges'] = None if edges is None else float(
         invalid_edges(_segments(nodes, edges), gt.segment_crosses_obstacle))
+    scores['edges_through_walls'] = None if edges is None else float(edges_through_walls(
+        _segments(nodes, edges), gt.segment_inside_length, min_inside=THROUGH_WALL_M))
+    scores['nodes_in_obstacles'] = float(nodes_in_obstacles(nodes, gt.inside_obstacle))
+    scores['components'] = None
     scores['reachable'] = None
     scores['route_ratio'] = None
     scores['train_s'] = train_s
@@ -673,7 +702,8 @@ def summary_json(scenario: str, seeds: Sequence[int],
 
 
 _DIGITS: Final = {'victim_error_m': 3, 'recall': 2, 'false_victims': 1, 'coverage': 3,
-                  'invalid_edges': 1, 'reachable': 2, 'route_ratio': 2, 'us_per_obs': 1,
+                  'invalid_edges': 1, 'edges_through_walls': 1, 'nodes_in_obstacles': 1,
+                  'components': 1, 'reachable': 2, 'route_ratio': 2, 'us_per_obs': 1,
                   'train_s': 3}
 
 
