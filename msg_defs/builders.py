@@ -23,6 +23,7 @@ __all__ = [
     'ENTRANCE_COLOUR',
     'LIGHT_GREY',
     'OBSTACLE_COLOUR',
+    'UNUSED_VARIANCE',
     'Box',
     'Colour',
     'VictimShape',
@@ -33,6 +34,7 @@ __all__ = [
     'build_imu',
     'build_map_markers',
     'build_navsatfix',
+    'build_odometry',
     'build_range',
     'build_time',
     'yaw_to_quaternion',
@@ -174,6 +176,67 @@ def build_navsatfix(
         altitude=float(alt),
         position_covariance=_diag9(T, covariance_diag),
         position_covariance_type=T.NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN,
+    )
+
+
+UNUSED_VARIANCE: Final = 1e6
+"""Variance of an axis a message does not measure (z, roll, pitch of planar odometry): large,
+not 0, so a filter such as robot_localization does not take it as exact."""
+# Indices of x, y, yaw in the 6 x 6 covariances (x, y, z, roll, pitch, yaw) of ROS messages.
+_PLANAR: Final = (0, 1, 5)
+
+
+def _covariance6(T: Any, planar: Sequence[float], axes: Sequence[int],
+                 unused_variance: float) -> Any:
+    """A 6 x 6 row-major covariance with the n x n block `planar` on `axes`, the unused
+    variance on the other diagonal entries, and 0 elsewhere."""
+    n = len(axes)
+    if len(planar) != n * n:
+        raise ValueError(f'a {n} x {n} covariance has {n * n} values, got {len(planar)}')
+    _finite('covariance', *planar)
+    cov = [0.0] * 36
+    for i in range(6):
+        cov[7 * i] = float(unused_variance)
+    for i, a in enumerate(axes):
+        for j, b in enumerate(axes):
+            cov[6 * a + b] = float(planar[n * i + j])
+    return T.float64_array(cov)
+
+
+def build_odometry(
+    T: Any,
+    stamp_ns: int,
+    frame_id: str,
+    child_frame_id: str,
+    x: float,
+    y: float,
+    yaw: float,
+    pose_covariance: Sequence[float],
+    linear: float,
+    angular: float,
+    twist_covariance: Sequence[float],
+    *,
+    unused_variance: float = UNUSED_VARIANCE,
+) -> Any:
+    """nav_msgs/Odometry of a planar robot (REP 105 frames, REP 103 units).
+
+    The pose (x, y m, yaw rad) is in `frame_id` ('odom'), the twist (`linear` m/s ahead,
+    `angular` rad/s about z) in `child_frame_id` ('base_link'). `pose_covariance` is the
+    3 x 3 (x, y, yaw) and `twist_covariance` the 2 x 2 (vx, wz) block, row-major; z, roll
+    and pitch (and vy, vz, wx, wy) get `unused_variance`.
+    """
+    _finite('odometry pose/twist', x, y, yaw, linear, angular)
+    pose = T.Pose(position=_point(T, (x, y, 0.0)),
+                  orientation=_quaternion(T, yaw_to_quaternion(yaw)))
+    twist = T.Twist(linear=_vector3(T, (linear, 0.0, 0.0)),
+                    angular=_vector3(T, (0.0, 0.0, angular)))
+    return T.Odometry(
+        header=build_header(T, stamp_ns, frame_id),
+        child_frame_id=str(child_frame_id),
+        pose=T.PoseWithCovariance(
+            pose=pose, covariance=_covariance6(T, pose_covariance, _PLANAR, unused_variance)),
+        twist=T.TwistWithCovariance(
+            twist=twist, covariance=_covariance6(T, twist_covariance, (0, 5), unused_variance)),
     )
 
 

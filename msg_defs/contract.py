@@ -228,8 +228,9 @@ ODOMETRY: Final = TopicSpec(
     SENSOR_PUB_QOS,
     SENSOR_SUB_QOS,
     ODOM_FRAME,
-    None,
-    'optional pose source for robots without GPS (pose_source=odometry)',
+    20.0,
+    'wheel odometry (pose in odom, twist in base_link, covariances); the sim publishes it;'
+    ' optional pose source for robots without GPS (pose_source=odometry)',
 )
 POSE: Final = TopicSpec(
     'pose',

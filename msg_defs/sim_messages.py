@@ -48,7 +48,8 @@ class SimMessages:
         self.clock_every = clock_every
 
     def frame_messages(self, frame: Any) -> list[TopicMessage]:
-        """Every message due at this frame, in a fixed order: clock, GPS, IMU, IR, detections."""
+        """Every message due at this frame, in a fixed order: clock, GPS, odometry, IMU, IR,
+        detections. A GPS reading in a dropout (`valid` False) is sent with status NO_FIX."""
         T, stamp = self.T, int(frame.stamp_ns)
         out: list[TopicMessage] = []
         if frame.step % self.clock_every == 0:
@@ -56,7 +57,13 @@ class SimMessages:
         if frame.gps is not None:
             lat, lon, alt = self.enu.to_geodetic(*frame.gps.enu)
             out.append(TopicMessage(contract.GPS_FIX.name, stamp, builders.build_navsatfix(
-                T, stamp, contract.GPS_FRAME, lat, lon, alt, frame.gps.covariance_diag)))
+                T, stamp, contract.GPS_FRAME, lat, lon, alt, frame.gps.covariance_diag,
+                status_ok=bool(getattr(frame.gps, 'valid', True)))))
+        odom = getattr(frame, 'odom', None)
+        if odom is not None:
+            out.append(TopicMessage(contract.ODOMETRY.name, stamp, builders.build_odometry(
+                T, stamp, contract.ODOM_FRAME, contract.BASE_FRAME, odom.x, odom.y, odom.yaw,
+                odom.pose_covariance, odom.linear, odom.angular, odom.twist_covariance)))
         if frame.imu is not None:
             imu = frame.imu
             out.append(TopicMessage(contract.IMU.name, stamp, builders.build_imu(

@@ -6,8 +6,10 @@ Modules (imported on demand, so `import sim_bridge` stays cheap):
   physics       PhysicsWorld: one PyBullet DIRECT client, bodies, rays, TinyRenderer images
   robot         DiffDriveRobot, Pose2D, WheelCommand, RobotConfig
   sensors       IrArray/Gps/Imu/Camera and their readings (IrReading, GpsReading, ...)
+  gps_faults    GpsFaults: wandering bias, outliers, NO_FIX dropouts; GPS_FAULT_PRESETS
+  odometry      WheelOdometer, OdometryConfig, OdometryReading (odom frame, slip)
   controllers   PurePursuit (scripted path), ReactiveExplorer (IR only), RandomWheels, Idle
-  sim           Simulation, SimConfig, SensorFrame
+  sim           Simulation, SimConfig, SensorFrame, with_rates, with_gps_faults
   bench         bench_sim (`csom bench sim`)
   errors        SimError, WorldError, SimConfigError
 """

@@ -1,5 +1,6 @@
-"""The robot's senses: four front IR rays, GPS (local ENU + covariance), IMU (yaw), and a
-camera whose victim detector sees only the RGB image and the depth buffer.
+"""The robot's senses: four front IR rays, GPS (local ENU + covariance, optionally with the
+faults of sim_bridge.gps_faults), IMU (yaw), and a camera whose victim detector sees only
+the RGB image and the depth buffer. Wheel odometry is in sim_bridge.odometry.
 
 Each sensor takes the true pose and a numpy Generator; the same generator state gives the
 same reading. Readings are small immutable values; the ROS messages are built from them
@@ -16,6 +17,7 @@ import numpy as np
 from scipy import ndimage
 
 from sim_bridge.errors import SimConfigError
+from sim_bridge.gps_faults import GpsFaults, check_fault_fields, faults_enabled
 from sim_bridge.physics import PhysicsWorld, hfov_to_vfov
 from sim_bridge.robot import Pose2D
 
@@ -127,44 +129,80 @@ class IrArray:
 
 class GpsReading(NamedTuple):
     """Noisy position in local ENU metres around the datum (the entrance), with the
-    per-axis variance that matches the noise (the NavSatFix covariance diagonal)."""
+    per-axis variance that matches the noise (the NavSatFix covariance diagonal: white
+    noise plus the fault bias's stationary variance); `valid` False in a dropout (NO_FIX)."""
 
     enu: tuple[float, float, float]
     covariance_diag: tuple[float, float, float]
     model: str
+    valid: bool = True
 
 
 @dataclass(frozen=True, slots=True)
 class GpsConfig:
     """GPS noise: `model` uniform (the paper; +-scale) or gaussian (sigma = scale), with
-    separate horizontal and vertical scales (m); `antenna_height` is the true up value."""
+    separate horizontal and vertical scales (m); `antenna_height` is the true up value.
+
+    Faults (sim_bridge.gps_faults; all off by default, presets in GPS_FAULT_PRESETS): a
+    Gauss-Markov bias per axis with stationary sigma `bias_sigma` (m) and time constant
+    `bias_tau` (s); outlier jumps of `outlier_magnitude` m at `outlier_rate` per second held
+    `outlier_duration` s (0 = one fix); NO_FIX dropouts at `dropout_rate` per second lasting
+    `dropout_duration` s.
+    """
 
     model: NoiseModel = 'uniform'
     horizontal: float = 0.1
     vertical: float = 0.1
     antenna_height: float = 0.0
+    bias_sigma: float = 0.0
+    bias_tau: float = 30.0
+    outlier_rate: float = 0.0
+    outlier_magnitude: float = 5.0
+    outlier_duration: float = 0.0
+    dropout_rate: float = 0.0
+    dropout_duration: float = 3.0
 
     def __post_init__(self) -> None:
         _check_model(self.model, 'GPS')
         if self.horizontal < 0 or self.vertical < 0:
             raise SimConfigError('GPS noise scales must be >= 0')
+        check_fault_fields(self)
 
 
 class Gps:
-    """True position plus independent per-axis noise."""
+    """True position plus independent per-axis white noise, plus the faults when any is on.
 
-    def __init__(self, config: GpsConfig) -> None:
+    The white noise is drawn from the `rng` of `read` exactly as without faults; the faults
+    use the generator given here (`fault_rng`, its own stream), advanced once per fix of
+    period `period_s` (s).
+    """
+
+    def __init__(self, config: GpsConfig, *, period_s: float = 0.2,
+                 fault_rng: np.random.Generator | None = None) -> None:
         self.config = config
-        h = noise_variance(config.model, config.horizontal)
-        self.covariance_diag = (h, h, noise_variance(config.model, config.vertical))
+        self.faults: GpsFaults | None = None
+        bias_var = 0.0
+        if faults_enabled(config):
+            if fault_rng is None:
+                raise SimConfigError('GPS faults need a fault_rng')
+            self.faults = GpsFaults(config, period_s, fault_rng)
+            bias_var = self.faults.bias_variance
+        h = noise_variance(config.model, config.horizontal) + bias_var
+        v = noise_variance(config.model, config.vertical) + bias_var
+        self.covariance_diag = (h, h, v)
 
     def read(self, pose: Pose2D, rng: np.random.Generator) -> GpsReading:
-        """One fix: ENU position with noise."""
+        """One fix: ENU position with noise (and faults)."""
         c = self.config
         nh = _noise(rng, c.model, c.horizontal, 2)
         nv = _noise(rng, c.model, c.vertical, 1)
         enu = (pose.x + float(nh[0]), pose.y + float(nh[1]), c.antenna_height + float(nv[0]))
-        return GpsReading(enu, self.covariance_diag, c.model)
+        if self.faults is None:
+            return GpsReading(enu, self.covariance_diag, c.model)
+        fault = self.faults.sample()
+        ox, oy, oz = fault.offset
+        return GpsReading((enu[0] + ox, enu[1] + oy, enu[2] + oz), self.covariance_diag,
+                          c.model, fault.valid)
 
 
 # --------------------------------------------------------------------------- IMU

@@ -4,6 +4,10 @@ for wheel speeds and moves the robot. One `SensorFrame` per step.
 
 All randomness comes from numpy Generators spawned from the seed (one per sensor and one
 for the controller), so the same world, config and seed give the same frames to the bit.
+The streams are the children of `np.random.SeedSequence(seed).spawn(STREAMS)` in a fixed
+order: GPS white noise, IMU, IR, camera, controller, then odometry slip and GPS faults.
+Spawned children depend only on their index, so the two added last leave the first five,
+and so every older reading, bit-identical to the runs before they existed.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ import numpy as np
 
 from sim_bridge.controllers import Controller, Idle, PurePursuit, RandomWheels, ReactiveExplorer
 from sim_bridge.errors import SimConfigError
+from sim_bridge.gps_faults import FAULT_FIELDS, preset_values
+from sim_bridge.odometry import OdometryConfig, OdometryReading, WheelOdometer
 from sim_bridge.physics import PhysicsWorld
 from sim_bridge.robot import DiffDriveRobot, Pose2D, RobotConfig, WheelCommand
 from sim_bridge.sensors import (
@@ -39,6 +45,9 @@ from sim_bridge.world import WorldSpec
 ControllerName = Literal['path', 'explore', 'random', 'idle']
 NS_PER_S: Final = 1_000_000_000
 NO_COMMAND: Final = WheelCommand(0.0, 0.0)
+#: Generator streams spawned from the seed; see the module docstring for their order.
+STREAMS: Final = 7
+SENSORS: Final = ('gps', 'imu', 'ir', 'camera', 'odom')
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,8 +55,9 @@ class SimConfig:
     """Step length (ns), sensor rates (Hz, 0 = off), controller choice and the parts' configs.
 
     A rate must divide the step rate into a whole number of steps (e.g. 5, 10, 20 Hz with
-    the default 100 Hz step); `controller` is 'path' (pure pursuit through the world's
-    scripted path), 'explore' (IR-only reactive explorer), 'random' or 'idle';
+    the default 100 Hz step); `odom_rate_hz` is the wheel odometry's (on by default; it
+    integrates every step whatever its rate). `controller` is 'path' (pure pursuit through
+    the world's scripted path), 'explore' (IR-only reactive explorer), 'random' or 'idle';
     `time_limit` (s) ends the explorer's run.
     """
 
@@ -56,6 +66,7 @@ class SimConfig:
     imu_rate_hz: float = 20.0
     ir_rate_hz: float = 10.0
     camera_rate_hz: float = 10.0
+    odom_rate_hz: float = 20.0
     controller: ControllerName = 'path'
     speed: float = 0.3
     time_limit: float = math.inf
@@ -64,12 +75,13 @@ class SimConfig:
     gps: GpsConfig = field(default_factory=GpsConfig)
     imu: ImuConfig = field(default_factory=ImuConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
+    odom: OdometryConfig = field(default_factory=OdometryConfig)
 
     def __post_init__(self) -> None:
         if not isinstance(self.dt_ns, int) or self.dt_ns <= 0:
             raise SimConfigError(f'dt_ns must be a positive integer, got {self.dt_ns!r}')
-        for name in ('gps_rate_hz', 'imu_rate_hz', 'ir_rate_hz', 'camera_rate_hz'):
-            self.period_steps(getattr(self, name), name)
+        for name in SENSORS:
+            self.period_steps(getattr(self, f'{name}_rate_hz'), f'{name}_rate_hz')
         if self.controller not in ('path', 'explore', 'random', 'idle'):
             raise SimConfigError(f'unknown controller {self.controller!r}')
 
@@ -88,9 +100,13 @@ class SimConfig:
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> SimConfig:
-        """Build from nested plain mappings (e.g. CLI or YAML): {'gps': {'model': ...}, ...}."""
+        """Build from nested plain mappings (e.g. CLI or YAML): {'gps': {'model': ...}, ...}.
+
+        `gps` may name a fault preset, {'faults': 'realistic', ...}: its knobs are the base
+        that the other keys of the mapping override.
+        """
         parts = {'robot': RobotConfig, 'ir': IrConfig, 'gps': GpsConfig, 'imu': ImuConfig,
-                 'camera': CameraConfig}
+                 'camera': CameraConfig, 'odom': OdometryConfig}
         known = {f.name for f in fields(cls)}
         kw: dict[str, Any] = {}
         for key, val in values.items():
@@ -98,6 +114,8 @@ class SimConfig:
                 raise SimConfigError(f'unknown simulation parameter {key!r}')
             if key in parts and isinstance(val, Mapping):
                 sub = parts[key]
+                if key == 'gps' and 'faults' in val:
+                    val = _with_preset(val)
                 sub_known = {f.name for f in fields(sub)}
                 bad = set(val) - sub_known
                 if bad:
@@ -109,12 +127,27 @@ class SimConfig:
         return cls(**kw)
 
 
+def _with_preset(gps: Mapping[str, Any]) -> dict[str, Any]:
+    """A gps mapping with its 'faults' preset expanded under its explicit keys."""
+    values = {k: v for k, v in gps.items() if k != 'faults'}
+    return {**preset_values(str(gps['faults'])), **values}
+
+
+def with_gps_faults(config: SimConfig, preset: str, **knobs: float) -> SimConfig:
+    """A copy of config with a GPS fault preset, and any single knobs over it."""
+    bad = set(knobs) - set(FAULT_FIELDS)
+    if bad:
+        raise SimConfigError(f'unknown GPS fault knob(s): {sorted(bad)}')
+    return replace(config, gps=replace(config.gps, **{**preset_values(preset), **knobs}))
+
+
 @dataclass(frozen=True, slots=True)
 class SensorFrame:
     """What happened at one step. Sensor fields are None unless that sensor was due.
 
     `true_pose` is for ground truth only (never for the mapper); `detections` == [] means
-    the camera looked and saw nobody; `command` is the wheel command applied after it.
+    the camera looked and saw nobody; `command` is the wheel command applied after it;
+    `odom` is the wheel odometry at this step's time (before the command is applied).
     """
 
     step: int
@@ -125,6 +158,7 @@ class SensorFrame:
     ir: list[IrReading] | None = None
     detections: list[Detection] | None = None
     command: WheelCommand = NO_COMMAND
+    odom: OdometryReading | None = None
 
 
 class Simulation:
@@ -144,14 +178,17 @@ class Simulation:
         self.dt_ns = c.dt_ns
         self.dt = c.dt_ns / NS_PER_S
         self.periods = {name: c.period_steps(getattr(c, f'{name}_rate_hz'), f'{name}_rate_hz')
-                        for name in ('gps', 'imu', 'ir', 'camera')}
+                        for name in SENSORS}
         gens = [np.random.Generator(np.random.PCG64(s))
-                for s in np.random.SeedSequence(self.seed).spawn(5)]
-        self._rng_gps, self._rng_imu, self._rng_ir, self._rng_cam, rng_ctl = gens
+                for s in np.random.SeedSequence(self.seed).spawn(STREAMS)]
+        self._rng_gps, self._rng_imu, self._rng_ir, self._rng_cam, rng_ctl = gens[:5]
+        self._rng_odom, rng_gps_faults = gens[5:]
         self.physics = PhysicsWorld(world, robot_radius=c.robot.radius)
         try:
             self.ir = IrArray(self.physics, c.ir, c.robot.radius)
-            self.gps = Gps(c.gps)
+            gps_period = self.periods['gps'] * self.dt
+            self.gps = Gps(c.gps, period_s=gps_period or self.dt, fault_rng=rng_gps_faults)
+            self.odometer = WheelOdometer(c.odom, c.robot.wheel_base)
             self.imu = Imu(c.imu)
             self.camera = Camera(self.physics, c.camera, c.robot.radius)
             if start_pose is None:
@@ -206,10 +243,13 @@ class Simulation:
             ir = self.ir.read(pose, self._rng_ir)
             self._last_ir = ir
         det = self.camera.detect(pose, self._rng_cam) if self._due('camera') else None
+        odom = self.odometer.reading() if self._due('odom') else None
         cmd = self.controller.command(pose, self._last_ir, k * self.dt)
-        self.robot.step(cmd, self.dt)
+        after = self.robot.step(cmd, self.dt)
+        if self.periods['odom'] > 0:
+            self.odometer.update(pose, after, self.dt, self._rng_odom)
         self.step_count = k + 1
-        return SensorFrame(k, k * self.dt_ns, pose, gps, imu, ir, det, cmd)
+        return SensorFrame(k, k * self.dt_ns, pose, gps, imu, ir, det, cmd, odom)
 
     def run(self, duration_s: float, *, stop_when_done: bool = False) -> Iterator[SensorFrame]:
         """Yield the frames of the next `duration_s` seconds of sim time (whole steps)."""
