@@ -17,8 +17,26 @@
     # GPS noise: 'uniform' (the paper; gps_noise = half-width, m) or 'gaussian' (gps_noise = sigma, m)
     gps_model: 'uniform'
     gps_noise: 0.1
+    # GPS errors beyond white noise (sim_bridge/gps_faults.py): 'none' (default) or
+    # 'realistic' = a bias wandering with sigma 0.5 m per axis and a 30 s time constant (it is
+    # added to the NavSatFix covariance), a 5 m multipath jump 0.02 times a second held 1 s,
+    # and a 3 s NO_FIX dropout 0.01 times a second
+    gps_faults: 'none'
+    # Single fault knobs override the preset's value when set (m, s, per second):
+    # gps_bias_sigma: 0.5
+    # gps_bias_tau: 30.0
+    # gps_outlier_rate: 0.02
+    # gps_outlier_magnitude: 5.0
+    # gps_outlier_duration: 1.0
+    # gps_dropout_rate: 0.01
+    # gps_dropout_duration: 3.0
     # IR range noise amplitude (m)
     ir_noise: 0.005
+    # wheel odometry on odom (nav_msgs/Odometry, frame odom, child base_link), dead-reckoned
+    # with wheel slip: std of each wheel's travel per 10 ms step, as a fraction of it
+    odometry: true
+    odom_rate: 20.0
+    odom_slip: 0.02
     # [lat, lon, alt] of the entrance
     datum: [46.5191, 6.5668, 400.0]
     # sim seconds to run (0 = no limit); shut down when the controller is done

@@ -17,12 +17,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from csom_mapper.node_params import accept_integers_for_floats
 from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RclpyTypes
 from sim_bridge.errors import SimError
+from sim_bridge.gps_faults import FAULT_FIELDS, GPS_FAULT_PRESETS
 from sim_bridge.sim import SimConfig, Simulation
 from sim_bridge.world import load_world
 
@@ -48,6 +50,14 @@ class SimNode(Node):
         gps_noise = float(p('gps_noise', 0.1, 'GPS noise: uniform half-width or sigma (m)',
                             (0.0, 100.0)))
         ir_noise = float(p('ir_noise', 0.005, 'IR range noise amplitude (m)', (0.0, 1.0)))
+        gps_faults = p('gps_faults', 'none', 'GPS fault preset: '
+                       + ', '.join(f"'{k}'" for k in GPS_FAULT_PRESETS))
+        fault_knobs = {name: v for name in FAULT_FIELDS
+                       if (v := self._declare_override(f'gps_{name}')) is not None}
+        odometry = bool(p('odometry', True, 'publish wheel odometry on odom'))
+        odom_rate = float(p('odom_rate', 20.0, 'odometry rate (Hz)', (0.0, 100.0)))
+        odom_slip = float(p('odom_slip', 0.02, 'wheel slip: std of each wheel\'s travel per '
+                            'step, as a fraction of it', (0.0, 0.5)))
         datum = [float(v) for v in p('datum', list(DEFAULT_DATUM),
                                      '[lat, lon, alt] of the entrance')]
         self.duration = float(p('duration', 0.0, 'sim seconds to run (0 = no limit)',
@@ -70,14 +80,18 @@ class SimNode(Node):
         config = SimConfig.from_mapping({
             'controller': controller,
             **{f'{k}_rate_hz': v for k, v in rates.items()},
-            'gps': {'model': gps_model, 'horizontal': gps_noise, 'vertical': gps_noise},
+            'odom_rate_hz': odom_rate if odometry else 0.0,
+            'gps': {'model': gps_model, 'horizontal': gps_noise, 'vertical': gps_noise,
+                    'faults': gps_faults, **fault_knobs},
             'ir': {'noise': ir_noise},
+            'odom': {'slip': odom_slip},
         })
         self.sim = Simulation(world, config, seed)
         self.messages = SimMessages(RclpyTypes(), datum=(datum[0], datum[1], datum[2]),
                                     clock_every=clock_every)
         self.pubs: dict[str, Any] = {}
-        for spec in (contract.CLOCK, contract.GPS_FIX, contract.IMU, *contract.IR_TOPICS,
+        odom = (contract.ODOMETRY,) if config.odom_rate_hz > 0 else ()
+        for spec in (contract.CLOCK, contract.GPS_FIX, *odom, contract.IMU, *contract.IR_TOPICS,
                      contract.DETECTIONS, contract.GROUND_TRUTH):
             msg_type = self.messages.T.get(spec.msg_type)
             self.pubs[spec.name] = self.create_publisher(msg_type, spec.name,
@@ -89,9 +103,11 @@ class SimNode(Node):
         self._last_report = self._t0
         period = 0.001 if self.rtf == 0.0 else min(self.sim.dt / self.rtf, 0.01)
         self.create_timer(period, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        odom_text = f'{config.odom_rate_hz:g} Hz' if config.odom_rate_hz > 0 else 'off'
         self.get_logger().info(
             f'world {world.name!r} ({len(world.victims)} victims), seed {seed}, controller '
-            f'{controller}, real_time_factor {self.rtf:g}')
+            f'{controller}, real_time_factor {self.rtf:g}, GPS faults {gps_faults!r}, '
+            f'odometry {odom_text}')
 
     def _declare(self, name: str, default: Any, text: str,
                  limits: tuple[float, float] | None = None) -> Any:
@@ -105,6 +121,15 @@ class SimNode(Node):
             d.integer_range = [IntegerRange(from_value=int(limits[0]), to_value=int(limits[1]),
                                             step=1)]
         return self.declare_parameter(name, default, d).value
+
+    def _declare_override(self, name: str) -> float | None:
+        """A read-only float with no default: None unless given (then it overrides the
+        gps_faults preset's value of that knob)."""
+        accept_integers_for_floats(self, name, 0.0)
+        d = ParameterDescriptor(description=f'GPS fault knob {name[4:]}, overrides the '
+                                'gps_faults preset when set', read_only=True)
+        value = self.declare_parameter(name, Parameter.Type.DOUBLE, d).value
+        return None if value is None else float(value)
 
     def _tick(self) -> None:
         """Step until sim time catches up with rtf x wall time (or a wall-time batch ends)."""
@@ -132,7 +157,8 @@ class SimNode(Node):
         if not self.wait_for_subscribers:
             return True
         # Every input a mapper always reads; the IMU only serves the projected victim mode.
-        optional = (contract.CLOCK.name, contract.GROUND_TRUTH.name, contract.IMU.name)
+        optional = (contract.CLOCK.name, contract.GROUND_TRUTH.name, contract.IMU.name,
+                    contract.ODOMETRY.name)
         sensors = [pub for name, pub in self.pubs.items() if name not in optional]
         if all(pub.get_subscription_count() > 0 for pub in sensors):
             self.wait_for_subscribers = False

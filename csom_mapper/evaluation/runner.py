@@ -94,6 +94,7 @@ from csom_mapper.som import ENTRANCE, ConstructiveSOM, ObserveResult
 
 __all__ = [
     'BAGS_SCENARIO',
+    'GPS_FAULTS',
     'METHODS',
     'METRICS',
     'SCENARIOS',
@@ -126,6 +127,8 @@ METRICS: Final = ('victim_error_m', 'recall', 'false_victims', 'coverage', 'inva
                   'reachable', 'route_ratio', 'us_per_obs', 'train_s')
 TIMING: Final = ('us_per_obs', 'train_s')
 GPS_MODELS: Final = ('uniform', 'gaussian')
+# sim_bridge.gps_faults.GPS_FAULT_PRESETS's names (a test keeps the two the same).
+GPS_FAULTS: Final = ('none', 'realistic')
 DATUMS: Final = ('known', 'first-fix')
 MAX_SEEDS: Final = 10_000
 # EvalOptions.scenario of an evaluation of recorded runs (`evaluate_bags`), not a world.
@@ -139,13 +142,21 @@ _CHANNELS: Final = {'gps/fix': 'gps', 'imu/data': 'imu', 'victim/detections': 'd
 
 @dataclass(frozen=True, slots=True)
 class EvalOptions:
-    """What to run and how to score it; None noise = the simulator's default."""
+    """What to run and how to score it; None noise or slip = the simulator's default.
+
+    `odometry` adds the sim's wheel odometry to the messages (the methods read only GPS, so
+    it changes no score; it is there so a run's messages are a bag's); `gps_faults` is a
+    preset of sim_bridge.gps_faults.
+    """
 
     scenario: str = 'paper'
     duration: float = 1200.0         # s of sim time at most (the path usually ends first)
     gps_noise: float | None = None   # m: +-scale (uniform) or sigma (gaussian), both axes
     gps_model: str = 'uniform'
+    gps_faults: str = 'none'
     ir_noise: float | None = None    # m, uniform IR range noise amplitude
+    odometry: bool = True
+    odom_slip: float | None = None   # wheel slip, a fraction of each wheel's travel per step
     match_radius: float = 1.0        # m, victim matching
     coverage_radius: float = 0.5     # m, path coverage
     epochs: int = 100                # SOM and GNG passes over their samples
@@ -159,16 +170,20 @@ class EvalOptions:
         if self.gps_model not in GPS_MODELS:
             raise EvalError(f'unknown GPS model {self.gps_model!r} (choose from '
                             f'{", ".join(GPS_MODELS)})')
+        if self.gps_faults not in GPS_FAULTS:
+            raise EvalError(f'unknown GPS fault preset {self.gps_faults!r} (choose from '
+                            f'{", ".join(GPS_FAULTS)})')
         if self.datum not in DATUMS:
             raise EvalError(f'unknown datum {self.datum!r} (choose from {", ".join(DATUMS)})')
         for name in ('duration', 'match_radius', 'coverage_radius'):
             value = getattr(self, name)
             if not (value > 0 and math.isfinite(value)):
                 raise EvalError(f'{name} must be a positive number, got {value!r}')
-        for name in ('gps_noise', 'ir_noise'):
+        for name in ('gps_noise', 'ir_noise', 'odom_slip'):
             value = getattr(self, name)
             if value is not None and not (value >= 0 and math.isfinite(value)):
-                raise EvalError(f'{name} must be >= 0 m, got {value!r}')
+                unit = '' if name == 'odom_slip' else ' m'
+                raise EvalError(f'{name} must be >= 0{unit}, got {value!r}')
         if self.epochs < 1:
             raise EvalError(f'epochs must be >= 1, got {self.epochs}')
 
@@ -248,15 +263,22 @@ def make_world(scenario: str, seed: int) -> Any:
 
 
 def sim_config(options: EvalOptions) -> Any:
-    """The SimConfig of the options: path controller, noise as asked, defaults elsewhere."""
+    """The SimConfig of the options: path controller, noise, faults and odometry as asked,
+    defaults elsewhere (SimConfigError, a ValueError, on a value the sim refuses)."""
+    from sim_bridge.odometry import OdometryConfig
     from sim_bridge.sensors import GpsConfig, IrConfig
-    from sim_bridge.sim import SimConfig
+    from sim_bridge.sim import SimConfig, with_gps_faults
 
     gps = GpsConfig(model=options.gps_model)  # type: ignore[arg-type]
     if options.gps_noise is not None:
         gps = replace(gps, horizontal=options.gps_noise, vertical=options.gps_noise)
     ir = IrConfig() if options.ir_noise is None else IrConfig(noise=options.ir_noise)
-    return SimConfig(controller='path', gps=gps, ir=ir)
+    odom = OdometryConfig() if options.odom_slip is None else OdometryConfig(
+        slip=options.odom_slip)
+    config = SimConfig(controller='path', gps=gps, ir=ir, odom=odom)
+    if not options.odometry:
+        config = replace(config, odom_rate_hz=0.0)
+    return with_gps_faults(config, options.gps_faults)
 
 
 def simulate(world: Any, options: EvalOptions,

@@ -14,9 +14,9 @@ RUN_DIR is what `csom simulate --out RUN_DIR` writes. Its bag/ is read (no DDS) 
 the same methods and metrics, against its world.yaml and the true trajectory of its run.json;
 the datum is run.json's (with --datum known). The output is the same, with scenario 'bags'
 and as seeds the run.json seeds (the runs' indices 0..n-1 when those are not distinct); the
-simulation options (--duration, --gps-noise, --gps-model, --ir-noise) do not apply, the runs'
-own are in results.json. A missing or malformed world.yaml or run.json exits 2, a bag that
-cannot be read exits 1.
+simulation options (--duration, --gps-noise, --gps-model, --gps-faults, --ir-noise,
+--odometry, --odom-slip) do not apply, the runs' own are in results.json. A missing or
+malformed world.yaml or run.json exits 2, a bag that cannot be read exits 1.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.runner import (
     BAGS_SCENARIO,
     DATUMS,
+    GPS_FAULTS,
     GPS_MODELS,
     SCENARIOS,
     EvalOptions,
@@ -43,6 +44,7 @@ from csom_mapper.evaluation.runner import (
     markdown_table,
     parse_seeds,
     results_document,
+    sim_config,
     summarise,
     summary_json,
 )
@@ -91,6 +93,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'default: the sim default 0.1)')
     parser.add_argument('--gps-model', choices=GPS_MODELS, default=d.gps_model,
                         help=f'GPS noise model (default {d.gps_model}, the paper)')
+    parser.add_argument('--gps-faults', choices=GPS_FAULTS, default=d.gps_faults,
+                        help="GPS errors beyond white noise: 'none' (default) or 'realistic' "
+                             '(wandering bias, outlier jumps, NO_FIX dropouts)')
+    parser.add_argument('--odometry', action=argparse.BooleanOptionalAction, default=d.odometry,
+                        help='wheel odometry among the messages (default: on; the methods '
+                             'map from GPS, so scores do not change)')
+    parser.add_argument('--odom-slip', type=float, default=None,
+                        help="wheel slip, std of each wheel's travel per step as a fraction "
+                             'of it (default: the sim default 0.02)')
     parser.add_argument('--ir-noise', type=float, default=None,
                         help='IR range noise amplitude, m, uniform (default: the sim default '
                              '0.005)')
@@ -129,7 +140,9 @@ def run(args: argparse.Namespace) -> int:
         options = EvalOptions(scenario=BAGS_SCENARIO if bags else args.scenario or 'paper',
                               duration=args.duration,
                               gps_noise=args.gps_noise, gps_model=args.gps_model,
-                              ir_noise=args.ir_noise, match_radius=args.match_radius,
+                              gps_faults=args.gps_faults, ir_noise=args.ir_noise,
+                              odometry=args.odometry, odom_slip=args.odom_slip,
+                              match_radius=args.match_radius,
                               coverage_radius=args.coverage_radius, epochs=args.epochs,
                               datum=args.datum)
         if not bags and options.scenario == BAGS_SCENARIO:
@@ -137,10 +150,13 @@ def run(args: argparse.Namespace) -> int:
                             'instead of --scenario')
         if args.jobs < 1:
             raise EvalError(f'--jobs must be >= 1, got {args.jobs}')
+        if not bags:
+            sim_config(options)  # refuse what the sim refuses before any run starts
+
         seeds_text = args.seeds or DEFAULT_SEEDS
         runs = [load_bag_run(path) for path in bags] if bags else []
         seeds = [] if bags else parse_seeds(seeds_text)
-    except EvalError as exc:
+    except (EvalError, ValueError) as exc:  # SimConfigError is a ValueError
         print(f'csom eval: {exc}', file=sys.stderr)
         return 2
     except BagError as exc:

@@ -5,8 +5,9 @@
 writes, in the folder `--out`:
 
 - `bag/`: a rosbag2 recording (MCAP by default, `--storage sqlite3` on request, ROS 2 Jazzy
-  metadata) with every contract topic the sim node publishes: /clock, /gps/fix, /imu/data,
-  /ir/front_0..3, /victim/detections, and /sim/ground_truth once at sim time 0. The
+  metadata) with every contract topic the sim node publishes: /clock, /gps/fix, /odom (wheel
+  odometry, unless --no-odometry), /imu/data, /ir/front_0..3, /victim/detections, and
+  /sim/ground_truth once at sim time 0. The
   messages are built by msg_defs.sim_messages, the same builder the live sim node uses, and
   each topic records the publisher QoS the sim node offers (msg_defs.contract: sensors
   reliable / volatile, ground truth reliable / transient local, /clock reliable), so
@@ -41,20 +42,22 @@ from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RosbagsTypes, jazzy_typestore
 from sim_bridge.errors import SimError
+from sim_bridge.gps_faults import GPS_FAULT_PRESETS
 from sim_bridge.sim import NS_PER_S, SimConfig, Simulation
 from sim_bridge.world import load_world, resolve_world
 
 __all__ = ['BAG_DIR', 'RECORDED', 'RUN_FILE', 'WORLD_FILE', 'SimulateOptions', 'add_arguments',
-           'bag_topic', 'run', 'simulate']
+           'bag_topic', 'recorded', 'run', 'simulate']
 
 BAG_DIR = 'bag'
 WORLD_FILE = 'world.yaml'
 RUN_FILE = 'run.json'
 TRAJECTORY_HZ = 10.0
 # What the sim node publishes (csom/markers is the mapper's output, not the sim's).
+# /odom only when odometry is on (see `recorded`).
 RECORDED: tuple[contract.TopicSpec, ...] = (
-    contract.CLOCK, contract.GPS_FIX, contract.IMU, *contract.IR_TOPICS, contract.DETECTIONS,
-    contract.GROUND_TRUTH)
+    contract.CLOCK, contract.GPS_FIX, contract.ODOMETRY, contract.IMU, *contract.IR_TOPICS,
+    contract.DETECTIONS, contract.GROUND_TRUTH)
 
 
 def bag_topic(name: str) -> str:
@@ -72,7 +75,11 @@ class SimulateOptions:
     controller: str = 'path'
     gps_model: str = 'uniform'
     gps_noise: float = 0.1
+    gps_faults: str = 'none'
     ir_noise: float = 0.005
+    odometry: bool = True
+    odom_rate: float = 20.0
+    odom_slip: float = 0.02
     gps_rate: float = 5.0
     imu_rate: float = 20.0
     ir_rate: float = 10.0
@@ -89,9 +96,11 @@ class SimulateOptions:
             'controller': self.controller,
             'gps_rate_hz': self.gps_rate, 'imu_rate_hz': self.imu_rate,
             'ir_rate_hz': self.ir_rate, 'camera_rate_hz': self.camera_rate,
+            'odom_rate_hz': self.odom_rate if self.odometry else 0.0,
             'gps': {'model': self.gps_model, 'horizontal': self.gps_noise,
-                    'vertical': self.gps_noise},
+                    'vertical': self.gps_noise, 'faults': self.gps_faults},
             'ir': {'noise': self.ir_noise},
+            'odom': {'slip': self.odom_slip},
         }
         if self.controller == 'explore':
             values['time_limit'] = self.duration
@@ -139,6 +148,13 @@ class Progress:
             return
         self.stream.write(('\r' if self.live else '') + self._line(sim_s) + note + '\n')
         self.stream.flush()
+
+
+def recorded(config: SimConfig) -> tuple[contract.TopicSpec, ...]:
+    """The topics a run with this config writes: RECORDED, /odom only if odometry is on."""
+    if config.odom_rate_hz > 0:
+        return RECORDED
+    return tuple(spec for spec in RECORDED if spec is not contract.ODOMETRY)
 
 
 def _qos(spec: contract.QosSpec) -> Any:
@@ -190,7 +206,7 @@ def simulate(out: str | Path, options: SimulateOptions, *,
             Simulation(world, config, options.seed) as sim:
         serialize = store.serialize_cdr
         names: dict[str, tuple[str, str]] = {}
-        for spec in RECORDED:
+        for spec in recorded(config):
             name = bag_topic(spec.name)
             bag.add_topic(name, spec.msg_type, qos=_qos(spec.pub_qos))
             names[spec.name] = (name, spec.msg_type)
@@ -266,6 +282,13 @@ def _noise(text: str) -> float:
     return value
 
 
+def _fraction(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f'a fraction must be a number >= 0, got {text!r}')
+    return value
+
+
 def _duration(text: str) -> float:
     value = float(text)
     if not (math.isfinite(value) and value > 0.0):
@@ -295,10 +318,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="GPS noise model (default 'uniform', the paper)")
     parser.add_argument('--gps-noise', type=_noise, default=d.gps_noise,
                         help='GPS noise: uniform half-width or Gaussian sigma, m (default 0.1)')
+    parser.add_argument('--gps-faults', choices=tuple(GPS_FAULT_PRESETS), default=d.gps_faults,
+                        help="GPS errors beyond white noise: 'none' (default) or 'realistic' "
+                        '(wandering bias, outlier jumps, NO_FIX dropouts; '
+                        'sim_bridge/gps_faults.py)')
     parser.add_argument('--ir-noise', type=_noise, default=d.ir_noise,
                         help='IR range noise amplitude, m (default 0.005)')
+    parser.add_argument('--odometry', action=argparse.BooleanOptionalAction, default=d.odometry,
+                        help='record wheel odometry on /odom (default: on)')
+    parser.add_argument('--odom-slip', type=_fraction, default=d.odom_slip,
+                        help='wheel slip: std of each wheel\'s travel per step as a fraction '
+                        f'of it (default {d.odom_slip:g})')
     for name, default in (('gps', d.gps_rate), ('imu', d.imu_rate), ('ir', d.ir_rate),
-                          ('camera', d.camera_rate)):
+                          ('camera', d.camera_rate), ('odom', d.odom_rate)):
         parser.add_argument(f'--{name}-rate', type=_rate, default=default,
                             help=f'{name} rate, Hz, 0 = off (default {default:g}); a whole '
                             'number of 10 ms steps')
@@ -322,9 +354,11 @@ def options_from_args(args: argparse.Namespace) -> SimulateOptions:
         raise ValueError(f'--clock-every must be >= 1, got {args.clock_every}')
     return SimulateOptions(
         world=args.world, seed=args.seed, duration=args.duration, controller=args.controller,
-        gps_model=args.gps_model, gps_noise=args.gps_noise, ir_noise=args.ir_noise,
-        gps_rate=args.gps_rate, imu_rate=args.imu_rate, ir_rate=args.ir_rate,
-        camera_rate=args.camera_rate, storage=args.storage, datum=(lat, lon, alt),
+        gps_model=args.gps_model, gps_noise=args.gps_noise, gps_faults=args.gps_faults,
+        ir_noise=args.ir_noise, odometry=args.odometry, odom_rate=args.odom_rate,
+        odom_slip=args.odom_slip, gps_rate=args.gps_rate, imu_rate=args.imu_rate,
+        ir_rate=args.ir_rate, camera_rate=args.camera_rate, storage=args.storage,
+        datum=(lat, lon, alt),
         stop_at_path_end=args.stop_at_path_end, clock_every=args.clock_every)
 
 
