@@ -6,6 +6,7 @@ import itertools
 from pathlib import Path
 
 import pytest
+from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_harness import NodeProcess, TestClient
 from rosgraph_msgs.msg import Clock
@@ -16,7 +17,8 @@ from sim_bridge.world import load_world
 
 
 def test_sim_node_publishes_ground_truth_clock_and_gps(tmp_path: Path) -> None:
-    """Late joiners get sim/ground_truth; /clock advances in 10 ms steps; fixes arrive."""
+    """Late joiners get sim/ground_truth; /clock advances in 10 ms steps; fixes and wheel
+    odometry (odom -> base_link) arrive."""
     proc = NodeProcess('sim_node', ['--ros-args', '-r', '__ns:=/simtest', '-p',
                                     'real_time_factor:=2', '-p', 'duration:=20.0'],
                        tmp_path / 'sim.log')
@@ -25,19 +27,23 @@ def test_sim_node_publishes_ground_truth_clock_and_gps(tmp_path: Path) -> None:
         truth: list[MarkerArray] = []
         clocks: list[Clock] = []
         fixes: list[NavSatFix] = []
+        odoms: list[Odometry] = []
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         node = client.node
         node.create_subscription(MarkerArray, '/simtest/sim/ground_truth', truth.append, latched)
         node.create_subscription(Clock, '/clock', clocks.append, 100)
         node.create_subscription(NavSatFix, '/simtest/gps/fix', fixes.append, 100)
-        client.require(lambda: bool(truth) and len(clocks) > 20 and len(fixes) > 3, 30.0,
-                       'ground truth, clock and fixes')
+        node.create_subscription(Odometry, '/simtest/odom', odoms.append, 100)
+        client.require(lambda: bool(truth) and len(clocks) > 20 and len(fixes) > 3
+                       and len(odoms) > 3, 30.0, 'ground truth, clock, fixes and odometry')
         victims = [m for m in truth[0].markers if m.ns == 'victims']
         assert len(victims) == len(load_world('paper').victims)
         ns = [c.clock.sec * 1_000_000_000 + c.clock.nanosec for c in clocks]
         assert all(b > a and (b - a) % 10_000_000 == 0 for a, b in itertools.pairwise(ns))
         assert fixes[-1].header.frame_id == 'gps_link'
+        assert (odoms[-1].header.frame_id, odoms[-1].child_frame_id) == ('odom', 'base_link')
+        assert odoms[-1].pose.covariance[14] == 1e6  # z: unused axis
     finally:
         client.close()
         assert proc.stop() == 0, proc.output()
@@ -47,6 +53,8 @@ def test_sim_node_publishes_ground_truth_clock_and_gps(tmp_path: Path) -> None:
     ('seed:=-1', 'out of range'),
     ('world_file:=no_such_world', 'no_such_world'),
     ('gps_rate:=3.0', 'gps_rate'),
+    ('gps_faults:=bogus', "unknown GPS fault preset 'bogus'"),
+    ('gps_bias_tau:=0.0', 'GPS bias_tau must be > 0'),
 ])
 def test_a_bad_sim_parameter_is_one_clear_line(tmp_path: Path, param: str, message: str) -> None:
     """A bad value: exit 2 with the reason, never a traceback."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import itertools
 import math
 from collections.abc import Iterator
 from dataclasses import replace
@@ -134,7 +135,7 @@ def test_scale_error_is_a_bias_not_noise() -> None:
     poses = _arc(500, w=0.0)
     odo = WheelOdometer(OdometryConfig(slip=0.0, scale_error=0.01), 0.16)
     rng = np.random.default_rng(0)
-    for a, b in zip(poses, poses[1:], strict=False):
+    for a, b in itertools.pairwise(poses):
         odo.update(a, b, 0.01, rng)
     assert odo.x == pytest.approx(1.01 * poses[-1].x, rel=1e-9)
     assert odo.reading().pose_covariance == (0.0,) * 9

@@ -62,6 +62,7 @@ def test_bag_decodes_with_jazzy_store_and_counts_match_rates(runs: tuple[Path, P
             counts[connection.topic] += 1
     steps = round(DURATION * 100)
     assert counts == {'/clock': steps, '/gps/fix': 5 * DURATION, '/imu/data': 20 * DURATION,
+                      '/odom': 20 * DURATION,
                       **{f'/ir/front_{i}': 10 * DURATION for i in range(4)},
                       '/victim/detections': 10 * DURATION, '/sim/ground_truth': 1}
     assert qos['/sim/ground_truth'].durability == QosDurability.TRANSIENT_LOCAL
