@@ -21,6 +21,7 @@ from csom_mapper.pipeline.simulate import (
     simulate,
 )
 from sim_bridge.errors import SimError
+from sim_bridge.gps_faults import GPS_FAULT_PRESETS
 
 
 def _rate(text: str) -> float:
@@ -34,6 +35,13 @@ def _noise(text: str) -> float:
     value = float(text)
     if not (math.isfinite(value) and value >= 0.0):
         raise argparse.ArgumentTypeError(f'noise must be a number >= 0 (m), got {text!r}')
+    return value
+
+
+def _fraction(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f'a fraction must be a number >= 0, got {text!r}')
     return value
 
 
@@ -66,10 +74,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="GPS noise model (default 'uniform', the paper)")
     parser.add_argument('--gps-noise', type=_noise, default=d.gps_noise,
                         help='GPS noise: uniform half-width or Gaussian sigma, m (default 0.1)')
+    parser.add_argument('--gps-faults', choices=tuple(GPS_FAULT_PRESETS), default=d.gps_faults,
+                        help="GPS errors beyond white noise: 'none' (default) or 'realistic' "
+                        '(wandering bias, outlier jumps, NO_FIX dropouts; '
+                        'sim_bridge/gps_faults.py)')
     parser.add_argument('--ir-noise', type=_noise, default=d.ir_noise,
                         help='IR range noise amplitude, m (default 0.005)')
+    parser.add_argument('--odometry', action=argparse.BooleanOptionalAction, default=d.odometry,
+                        help='record wheel odometry on /odom (default: on)')
+    parser.add_argument('--odom-slip', type=_fraction, default=d.odom_slip,
+                        help='wheel slip: std of each wheel\'s travel per step as a fraction '
+                        f'of it (default {d.odom_slip:g})')
     for name, default in (('gps', d.gps_rate), ('imu', d.imu_rate), ('ir', d.ir_rate),
-                          ('camera', d.camera_rate)):
+                          ('camera', d.camera_rate), ('odom', d.odom_rate)):
         parser.add_argument(f'--{name}-rate', type=_rate, default=default,
                             help=f'{name} rate, Hz, 0 = off (default {default:g}); a whole '
                             'number of 10 ms steps')
@@ -93,9 +110,11 @@ def options_from_args(args: argparse.Namespace) -> SimulateOptions:
         raise ValueError(f'--clock-every must be >= 1, got {args.clock_every}')
     return SimulateOptions(
         world=args.world, seed=args.seed, duration=args.duration, controller=args.controller,
-        gps_model=args.gps_model, gps_noise=args.gps_noise, ir_noise=args.ir_noise,
-        gps_rate=args.gps_rate, imu_rate=args.imu_rate, ir_rate=args.ir_rate,
-        camera_rate=args.camera_rate, storage=args.storage, datum=(lat, lon, alt),
+        gps_model=args.gps_model, gps_noise=args.gps_noise, gps_faults=args.gps_faults,
+        ir_noise=args.ir_noise, odometry=args.odometry, odom_rate=args.odom_rate,
+        odom_slip=args.odom_slip, gps_rate=args.gps_rate, imu_rate=args.imu_rate,
+        ir_rate=args.ir_rate, camera_rate=args.camera_rate, storage=args.storage,
+        datum=(lat, lon, alt),
         stop_at_path_end=args.stop_at_path_end, clock_every=args.clock_every)
 
 

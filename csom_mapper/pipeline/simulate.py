@@ -5,8 +5,9 @@
 writes, in the folder `--out`:
 
 - `bag/`: a rosbag2 recording (MCAP by default, `--storage sqlite3` on request, ROS 2 Jazzy
-  metadata) with every contract topic the sim node publishes: /clock, /gps/fix, /imu/data,
-  /ir/front_0..3, /victim/detections, and /sim/ground_truth once at sim time 0. The
+  metadata) with every contract topic the sim node publishes: /clock, /gps/fix, /odom (wheel
+  odometry, unless --no-odometry), /imu/data, /ir/front_0..3, /victim/detections, and
+  /sim/ground_truth once at sim time 0. The
   messages are built by msg_defs.sim_messages, the same builder the live sim node uses, and
   each topic records the publisher QoS the sim node offers (msg_defs.contract: sensors
   reliable / volatile, ground truth reliable / transient local, /clock reliable), so
@@ -40,8 +41,7 @@ from sim_bridge.sim import NS_PER_S, SimConfig, Simulation
 from sim_bridge.world import load_world, resolve_world
 
 __all__ = ['BAG_DIR', 'RECORDED', 'RUN_FILE', 'WORLD_FILE', 'SimulateOptions', 'bag_topic',
-           'simulate']
-
+           'recorded', 'simulate']
 BAG_DIR = 'bag'
 WORLD_FILE = 'world.yaml'
 RUN_FILE = 'run.json'
@@ -49,9 +49,10 @@ TRAJECTORY_HZ = 10.0
 
 
 # What the sim node publishes (csom/markers is the mapper's output, not the sim's).
+# /odom only when odometry is on (see `recorded`).
 RECORDED: tuple[contract.TopicSpec, ...] = (
-    contract.CLOCK, contract.GPS_FIX, contract.IMU, *contract.IR_TOPICS, contract.DETECTIONS,
-    contract.GROUND_TRUTH)
+    contract.CLOCK, contract.GPS_FIX, contract.ODOMETRY, contract.IMU, *contract.IR_TOPICS,
+    contract.DETECTIONS, contract.GROUND_TRUTH)
 
 
 def bag_topic(name: str) -> str:
@@ -69,7 +70,11 @@ class SimulateOptions:
     controller: str = 'path'
     gps_model: str = 'uniform'
     gps_noise: float = 0.1
+    gps_faults: str = 'none'
     ir_noise: float = 0.005
+    odometry: bool = True
+    odom_rate: float = 20.0
+    odom_slip: float = 0.02
     gps_rate: float = 5.0
     imu_rate: float = 20.0
     ir_rate: float = 10.0
@@ -86,9 +91,11 @@ class SimulateOptions:
             'controller': self.controller,
             'gps_rate_hz': self.gps_rate, 'imu_rate_hz': self.imu_rate,
             'ir_rate_hz': self.ir_rate, 'camera_rate_hz': self.camera_rate,
+            'odom_rate_hz': self.odom_rate if self.odometry else 0.0,
             'gps': {'model': self.gps_model, 'horizontal': self.gps_noise,
-                    'vertical': self.gps_noise},
+                    'vertical': self.gps_noise, 'faults': self.gps_faults},
             'ir': {'noise': self.ir_noise},
+            'odom': {'slip': self.odom_slip},
         }
         if self.controller == 'explore':
             values['time_limit'] = self.duration
@@ -136,6 +143,13 @@ class Progress:
             return
         self.stream.write(('\r' if self.live else '') + self._line(sim_s) + note + '\n')
         self.stream.flush()
+
+
+def recorded(config: SimConfig) -> tuple[contract.TopicSpec, ...]:
+    """The topics a run with this config writes: RECORDED, /odom only if odometry is on."""
+    if config.odom_rate_hz > 0:
+        return RECORDED
+    return tuple(spec for spec in RECORDED if spec is not contract.ODOMETRY)
 
 
 def _qos(spec: contract.QosSpec) -> Any:
@@ -187,7 +201,7 @@ def simulate(out: str | Path, options: SimulateOptions, *,
             Simulation(world, config, options.seed) as sim:
         serialize = store.serialize_cdr
         names: dict[str, tuple[str, str]] = {}
-        for spec in RECORDED:
+        for spec in recorded(config):
             name = bag_topic(spec.name)
             bag.add_topic(name, spec.msg_type, qos=_qos(spec.pub_qos))
             names[spec.name] = (name, spec.msg_type)
