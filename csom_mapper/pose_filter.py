@@ -1,0 +1,568 @@
+"""A 2-D EKF over the robot's (x, y, yaw) in the ENU `map` frame: wheel odometry, GPS and yaw.
+
+No ROS here (issue 9 §2): the caller turns messages into floats and feeds them in stamp order.
+Frames follow REP 103/105 and robot_localization: `map` is ENU metres around the datum, wheel
+odometry is in `odom`, and the estimate against the last odometry pose gives the `map -> odom`
+transform (`map_from_odom`). Decisions the issue leaves open:
+
+- State and motion. The state is (x, y, yaw) in `map`, yaw wrapped to [-pi, pi). The input of a
+  prediction is the increment between two consecutive odometry poses, expressed in the earlier
+  odometry body frame, composed onto the state (x += R(yaw) (dx, dy), yaw += dyaw); covariance
+  F P F^T + G Q G^T with G = R(yaw). The first odometry pose only sets the reference and, if no
+  yaw has been measured yet, the yaw (the REP 105 prior: odom starts aligned with map).
+- Increment noise Q. From the reported odometry covariances, when both are given: inverting
+  the driver's own propagation, Q = G_o^T (P_k - F_o P_k-1 F_o^T) G_o. Used when positive
+  semi-definite; drivers that publish a constant covariance give an indefinite difference and
+  fall back to the default model, which is linear in distance and turn (variance per metre, per
+  radian), so the same path gives the same covariance at 10 Hz or 100 Hz (Thrun's alphas on
+  squared motions shrink with the rate): along-track a_tt*d + a_tr*|dyaw|, yaw a_rr*|dyaw| +
+  a_rt*d, cross-track a_tr*|dyaw| + d^2*var_yaw/4 (heading error at mid-step). The default
+  a_tt = 0.004 m^2/m is about 2 % slip (sigma 0.2 m after 10 m).
+- Gating. Squared Mahalanobis distance of the innovation against the chi-square quantile of
+  `gate_probability` (2 dof for a fix, 1 dof for a yaw; 0.999 gives 13.82 and 10.83).
+- Lock-out rule. A rejected fix starts (or extends) a run; it extends the run when its
+  innovation agrees with the run's first one (their difference within the same gate, under the
+  sum of both fix covariances plus the position variance the prediction added since). After
+  `reinit_count` agreeing rejections in a row the position is re-initialised from the last fix
+  (position covariance = that fix's, cross terms zero, yaw kept): a long dropout or a true
+  divergence is a steady offset, an outlier is not. Yaw has the same rule with its own run. An
+  accepted update ends the run. The price: GPS multipath that holds one offset for
+  `reinit_count` fixes is believed.
+- GPS-only. Odometry is missing when none arrived within `odometry_timeout` of an update. Then
+  position is a random walk: the update first adds gps_only_process_noise * dt (m^2/s, dt since
+  the state was last propagated) to each position variance, and gps_only_yaw_noise * dt to the
+  yaw's (without odometry nothing else turns it, and a yaw that only shrinks would lock IMU yaw
+  out on the first turn). The default 0.4 m^2/s suits 0.3-1 m/s at 1-5 Hz: with 0.3 m fixes at
+  1 Hz the predicted innovation covariance settles near 0.6 m^2, so a 5 m jump is d^2 ~ 40 and a
+  0.3 m/s walk lags at d^2 ~ 0.2. When odometry comes back after updates carried the position,
+  its first pose only resets the reference (its increment would count the same motion twice).
+- Initialisation. The first fix sets the position and its covariance; before it, `initialised`
+  is False and x, y are dead reckoning from (0, 0). The yaw starts at 0 with variance
+  `initial_yaw_variance` (default pi^2/3: uniform on the circle) until odometry or a yaw update.
+- Bad input raises PoseFilterError and leaves the filter unchanged: a NaN or infinite value, a
+  stamp earlier than the previous input's (equal is allowed), a covariance of the wrong shape,
+  asymmetric or not positive semi-definite (odometry) or not positive definite (fix, yaw). A
+  fix that fails the gate is not bad input: it is a rejected `UpdateResult`.
+- Speed. Plain Python floats on the six distinct covariance entries: ~2-4 us per predict or
+  update on CPython 3.12, where numpy 3x3 matrix products cost ~1 us each (~15-25 us per step).
+  Deterministic: no randomness, no clock; the same inputs give bit-identical outputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Final, NamedTuple
+
+import numpy as np
+
+from csom_mapper.errors import CsomError
+
+__all__ = [
+    'FilterCounters',
+    'Pose2D',
+    'PoseEstimate',
+    'PoseFilter',
+    'PoseFilterError',
+    'PoseFilterParams',
+    'UpdateResult',
+    'chi2_quantile',
+]
+
+_TWO_PI: Final = 2.0 * math.pi
+_PSD_TOL: Final = 1e-9  # relative to the largest diagonal entry
+
+
+class PoseFilterError(CsomError, ValueError):
+    """An input the filter must not take: NaN, a bad covariance, a stamp going backwards."""
+
+
+@dataclass(frozen=True, slots=True)
+class PoseFilterParams:
+    """Every tunable of the pose filter; a bad value raises ValueError with its range."""
+
+    gate_probability: float = dataclasses.field(
+        default=0.999, metadata={'low': 0.5, 'high': 0.999999, 'low_open': False,
+                                 'text': 'an update whose squared Mahalanobis distance exceeds '
+                                         'the chi-square quantile of this probability is '
+                                         'rejected'})
+    odom_alpha_trans_trans: float = dataclasses.field(
+        default=0.004, metadata={'low': 0.0, 'high': 10.0, 'low_open': False,
+                                 'text': 'default odometry model: along-track variance per '
+                                         'metre travelled (m^2/m)'})
+    odom_alpha_trans_rot: float = dataclasses.field(
+        default=0.0005, metadata={'low': 0.0, 'high': 10.0, 'low_open': False,
+                                  'text': 'default odometry model: along- and cross-track '
+                                          'variance per radian turned (m^2/rad)'})
+    odom_alpha_rot_rot: float = dataclasses.field(
+        default=0.01, metadata={'low': 0.0, 'high': 10.0, 'low_open': False,
+                                'text': 'default odometry model: yaw variance per radian '
+                                        'turned (rad^2/rad)'})
+    odom_alpha_rot_trans: float = dataclasses.field(
+        default=0.0005, metadata={'low': 0.0, 'high': 10.0, 'low_open': False,
+                                  'text': 'default odometry model: yaw variance per metre '
+                                          'travelled (rad^2/m)'})
+    initial_yaw_variance: float = dataclasses.field(
+        default=math.pi ** 2 / 3.0, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
+                                              'text': 'yaw variance (rad^2) before any yaw '
+                                                      'is measured; pi^2/3 = unknown'})
+    gps_only_process_noise: float = dataclasses.field(
+        default=0.4, metadata={'low': 0.0, 'high': 1000.0, 'low_open': True,
+                               'text': 'without odometry, position variance added per second '
+                                       '(m^2/s) before an update'})
+    gps_only_yaw_noise: float = dataclasses.field(
+        default=0.5, metadata={'low': 0.0, 'high': 1000.0, 'low_open': True,
+                               'text': 'without odometry, yaw variance added per second '
+                                       '(rad^2/s) before an update'})
+    odometry_timeout: float = dataclasses.field(
+        default=1.0, metadata={'low': 0.0, 'high': 3600.0, 'low_open': True,
+                               'text': 'odometry older than this (s) at an update counts as '
+                                       'missing; set above the odometry period'})
+    reinit_count: int = dataclasses.field(
+        default=5, metadata={'low': 2, 'high': 1_000_000, 'low_open': False,
+                             'text': 'this many agreeing rejected updates in a row '
+                                     're-initialise the position (or yaw) from the last'})
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, _checked_param(f, getattr(self, f.name)))
+
+
+def _checked_param(f: dataclasses.Field[Any], value: Any) -> float | int:
+    """The value as its field's type, or ValueError naming the field and its range."""
+    md = f.metadata
+    integer = str(f.type) == 'int'
+    left = '(' if md['low_open'] else '['
+    bad = ValueError(f"{f.name} must be {'an integer' if integer else 'a number'} in "
+                     f"{left}{md['low']:g}, {md['high']:g}], got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise bad
+    if not math.isfinite(value) or (integer and not float(value).is_integer()):
+        raise bad
+    value = int(value) if integer else float(value)
+    if value > md['high'] or value < md['low'] or (md['low_open'] and value == md['low']):
+        raise bad
+    return value
+
+
+class Pose2D(NamedTuple):
+    """A planar pose: position (m) and yaw (rad, counter-clockwise from the x axis)."""
+
+    x: float
+    y: float
+    yaw: float
+
+
+Cov3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+
+
+class PoseEstimate(NamedTuple):
+    """The filter's belief at `stamp` (s; None before any input), in `map`.
+
+    `cov` is the 3x3 covariance of (x, y, yaw), rows of floats. Until `initialised` (the first
+    fix) x and y are dead reckoning from (0, 0), not a map position.
+    """
+
+    stamp: float | None
+    x: float
+    y: float
+    yaw: float
+    cov: Cov3
+    initialised: bool
+
+
+class UpdateResult(NamedTuple):
+    """What one fix or yaw did: accepted or gated out, its squared Mahalanobis distance.
+
+    `reset` is True when the value was taken as is instead of fused (the first fix, or the
+    re-initialisation after a run of agreeing rejections); then `accepted` is True too.
+    """
+
+    accepted: bool
+    mahalanobis_sq: float
+    reset: bool
+
+
+class FilterCounters(NamedTuple):
+    """Inputs processed per source, for diagnostics; each update counts in exactly one field."""
+
+    odometry: int
+    gps_accepted: int
+    gps_rejected: int
+    gps_resets: int
+    yaw_accepted: int
+    yaw_rejected: int
+    yaw_resets: int
+
+
+class _Run(NamedTuple):
+    """Consecutive rejected updates that agree: how many, and the first one's numbers."""
+
+    count: int
+    innovation: tuple[float, float]
+    cov: tuple[float, float, float]  # the measurement's (xx, xy, yy), or (var, 0, 0) for yaw
+    prior: tuple[float, float]  # the filter's variances then: (pxx, pyy), or (ptt, 0)
+
+
+class _Odom(NamedTuple):
+    stamp: float
+    x: float
+    y: float
+    yaw: float
+    cov: tuple[float, ...] | None  # (xx, xy, xt, yy, yt, tt)
+
+
+def chi2_quantile(probability: float, dof: int) -> float:
+    """The chi-square quantile for 1 or 2 degrees of freedom (closed form / erf inverted)."""
+    if dof == 2:
+        return -2.0 * math.log1p(-probability)
+    if dof != 1:
+        raise ValueError(f'dof must be 1 or 2, got {dof!r}')
+    z = 1.0  # Newton on erf(z) = p; converges from 1 for p in [0.5, 1)
+    for _ in range(100):
+        step = (math.erf(z) - probability) / (2.0 / math.sqrt(math.pi) * math.exp(-z * z))
+        z -= step
+        if abs(step) < 1e-15 * z:
+            break
+    return 2.0 * z * z
+
+
+def _wrap(angle: float) -> float:
+    """The angle in [-pi, pi)."""
+    return (angle + math.pi) % _TWO_PI - math.pi
+
+
+class PoseFilter:
+    """The EKF; feed it in stamp order, read `state()`. See the module docstring for the model."""
+
+    def __init__(self, params: PoseFilterParams | None = None) -> None:
+        self.params = params if params is not None else PoseFilterParams()
+        p = self.params
+        self._gate2 = chi2_quantile(p.gate_probability, 2)
+        self._gate1 = chi2_quantile(p.gate_probability, 1)
+        self._x = self._y = self._yaw = 0.0
+        # the six distinct entries of the symmetric covariance of (x, y, yaw)
+        self._pxx = self._pxy = self._pxt = self._pyy = self._pyt = 0.0
+        self._ptt = p.initial_yaw_variance
+        self._stamp: float | None = None
+        self._t_prop: float | None = None  # the state's process noise is accounted up to here
+        self._odom: _Odom | None = None
+        self._walked = False  # updates carried the position while odometry was missing
+        self._initialised = False
+        self._yaw_measured = False
+        self._gps_run: _Run | None = None
+        self._yaw_run: _Run | None = None
+        self._counts = [0] * len(FilterCounters._fields)
+
+    # -- inputs ---------------------------------------------------------------------------
+
+    def predict_odometry(self, stamp: float, x: float, y: float, yaw: float,
+                         cov: Sequence[Sequence[float]] | np.ndarray | None = None) -> None:
+        """A wheel-odometry pose in `odom` (its x, y, yaw covariance, if the driver gives one)."""
+        stamp = self._checked_stamp(stamp)
+        x, y, yaw = _finite('odometry pose', x, y, yaw)
+        c6 = None if cov is None else _psd3(cov, 'odometry covariance')
+        ref = self._odom
+        self._stamp = stamp
+        self._odom = _Odom(stamp, x, y, yaw, c6)
+        self._counts[0] += 1
+        if ref is None or self._walked:
+            if ref is None and not self._yaw_measured:
+                self._yaw = _wrap(yaw)
+            self._walked = False
+            self._t_prop = stamp
+            return
+        ex, ey = x - ref.x, y - ref.y
+        c, s = math.cos(ref.yaw), math.sin(ref.yaw)
+        dx, dy, dyaw = c * ex + s * ey, c * ey - s * ex, _wrap(yaw - ref.yaw)
+        q = None
+        if c6 is not None and ref.cov is not None:
+            grown = _fpf(ref.cov, ex, ey)
+            q = _rotated(tuple(a - b for a, b in zip(c6, grown, strict=True)), c, -s)
+            if not _is_psd(q):
+                q = None
+        if q is None:
+            q = self._default_increment_cov(dx, dy, dyaw)
+        c, s = math.cos(self._yaw), math.sin(self._yaw)
+        mx, my = c * dx - s * dy, s * dx + c * dy
+        pxx, pxy, pxt, pyy, pyt, ptt = _fpf(
+            (self._pxx, self._pxy, self._pxt, self._pyy, self._pyt, self._ptt), mx, my)
+        qxx, qxy, qxt, qyy, qyt, qtt = _rotated(q, c, s)
+        self._pxx, self._pxy, self._pxt = pxx + qxx, pxy + qxy, pxt + qxt
+        self._pyy, self._pyt, self._ptt = pyy + qyy, pyt + qyt, ptt + qtt
+        self._x += mx
+        self._y += my
+        self._yaw = _wrap(self._yaw + dyaw)
+        self._t_prop = stamp
+
+    def update_gps(self, stamp: float, east: float, north: float,
+                   cov: Sequence[Sequence[float]] | np.ndarray) -> UpdateResult:
+        """A fix in local ENU metres with its 2x2 covariance (NavSatFix position_covariance)."""
+        stamp = self._checked_stamp(stamp)
+        east, north = _finite('fix', east, north)
+        r = _pd2(cov, 'fix covariance')
+        self._stamp = stamp
+        if not self._initialised:
+            self._reset_position(stamp, east, north, r)
+            self._counts[3] += 1
+            return UpdateResult(True, 0.0, True)
+        self._propagate_without_odometry(stamp)
+        nx, ny = east - self._x, north - self._y
+        pxx, pxy, pyy = self._pxx, self._pxy, self._pyy
+        d2 = _mahalanobis_sq(nx, ny, pxx + r[0], pxy + r[1], pyy + r[2])
+        if d2 > self._gate2:
+            run = self._gps_run
+            if run is None or not _agrees(run, (nx, ny), r, (pxx, pyy), self._gate2, False):
+                run = _Run(0, (nx, ny), r, (pxx, pyy))
+            run = run._replace(count=run.count + 1)
+            if run.count >= self.params.reinit_count:
+                self._reset_position(stamp, east, north, r)
+                self._counts[3] += 1
+                return UpdateResult(True, d2, True)
+            self._gps_run = run
+            self._counts[2] += 1
+            return UpdateResult(False, d2, False)
+        pxt, pyt, ptt = self._pxt, self._pyt, self._ptt
+        s11, s12, s22 = pxx + r[0], pxy + r[1], pyy + r[2]
+        det = s11 * s22 - s12 * s12
+        i11, i12, i22 = s22 / det, -s12 / det, s11 / det
+        # K = P H^T S^-1 (rows x, y, yaw); P -= K H P
+        kx0, kx1 = pxx * i11 + pxy * i12, pxx * i12 + pxy * i22
+        ky0, ky1 = pxy * i11 + pyy * i12, pxy * i12 + pyy * i22
+        kt0, kt1 = pxt * i11 + pyt * i12, pxt * i12 + pyt * i22
+        self._x += kx0 * nx + kx1 * ny
+        self._y += ky0 * nx + ky1 * ny
+        self._yaw = _wrap(self._yaw + kt0 * nx + kt1 * ny)
+        self._pxx = pxx - (kx0 * pxx + kx1 * pxy)
+        self._pxy = pxy - (kx0 * pxy + kx1 * pyy)
+        self._pxt = pxt - (kx0 * pxt + kx1 * pyt)
+        self._pyy = pyy - (ky0 * pxy + ky1 * pyy)
+        self._pyt = pyt - (ky0 * pxt + ky1 * pyt)
+        self._ptt = ptt - (kt0 * pxt + kt1 * pyt)
+        self._gps_run = None
+        self._counts[1] += 1
+        return UpdateResult(True, d2, False)
+
+    def update_yaw(self, stamp: float, yaw: float, variance: float) -> UpdateResult:
+        """An absolute yaw in `map` (rad, e.g. an ENU IMU orientation) with its variance."""
+        stamp = self._checked_stamp(stamp)
+        yaw, variance = _finite('yaw', yaw, variance)
+        if not variance > 0.0:
+            raise PoseFilterError(f'yaw variance must be positive, got {variance!r}')
+        self._stamp = stamp
+        self._propagate_without_odometry(stamp)
+        pxt, pyt, ptt = self._pxt, self._pyt, self._ptt
+        nu = _wrap(yaw - self._yaw)
+        s = ptt + variance
+        d2 = nu * nu / s
+        if d2 > self._gate1:
+            run = self._yaw_run
+            r = (variance, 0.0, 0.0)
+            if run is None or not _agrees(run, (nu, 0.0), r, (ptt, 0.0), self._gate1, True):
+                run = _Run(0, (nu, 0.0), r, (ptt, 0.0))
+            run = run._replace(count=run.count + 1)
+            if run.count < self.params.reinit_count:
+                self._yaw_run = run
+                self._counts[5] += 1
+                return UpdateResult(False, d2, False)
+            self._yaw, self._ptt, self._pxt, self._pyt = _wrap(yaw), variance, 0.0, 0.0
+            self._yaw_run = None
+            self._yaw_measured = True
+            self._counts[6] += 1
+            return UpdateResult(True, d2, True)
+        kx, ky, kt = pxt / s, pyt / s, ptt / s
+        self._x += kx * nu
+        self._y += ky * nu
+        self._yaw = _wrap(self._yaw + kt * nu)
+        self._pxx -= kx * pxt
+        self._pxy -= kx * pyt
+        self._pxt -= kx * ptt
+        self._pyy -= ky * pyt
+        self._pyt -= ky * ptt
+        self._ptt -= kt * ptt
+        self._yaw_run = None
+        self._yaw_measured = True
+        self._counts[4] += 1
+        return UpdateResult(True, d2, False)
+
+    # -- outputs --------------------------------------------------------------------------
+
+    def state(self) -> PoseEstimate:
+        """The current estimate, an immutable snapshot."""
+        pxx, pxy, pxt, pyy, pyt, ptt = (self._pxx, self._pxy, self._pxt,
+                                        self._pyy, self._pyt, self._ptt)
+        cov = ((pxx, pxy, pxt), (pxy, pyy, pyt), (pxt, pyt, ptt))
+        return PoseEstimate(self._stamp, self._x, self._y, self._yaw, cov, self._initialised)
+
+    def position_sigma(self) -> float:
+        """The square root of the largest eigenvalue of the position covariance (m)."""
+        half_sum = 0.5 * (self._pxx + self._pyy)
+        half_diff = 0.5 * (self._pxx - self._pyy)
+        return math.sqrt(max(half_sum + math.hypot(half_diff, self._pxy), 0.0))
+
+    def counters(self) -> FilterCounters:
+        """How many inputs of each source were processed, accepted, rejected or reset."""
+        return FilterCounters(*self._counts)
+
+    def map_from_odom(self) -> Pose2D | None:
+        """The pose of `odom` in `map` (the TF map -> odom); None before a fix and an odometry."""
+        if self._odom is None or not self._initialised:
+            return None
+        o = self._odom
+        yaw = _wrap(self._yaw - o.yaw)
+        c, s = math.cos(yaw), math.sin(yaw)
+        return Pose2D(self._x - (c * o.x - s * o.y), self._y - (s * o.x + c * o.y), yaw)
+
+    # -- internals ------------------------------------------------------------------------
+
+    def _checked_stamp(self, stamp: float) -> float:
+        (stamp,) = _finite('stamp', stamp)
+        if self._stamp is not None and stamp < self._stamp:
+            raise PoseFilterError(
+                f'time went backwards: stamp {stamp!r} s after {self._stamp!r} s')
+        return stamp
+
+    def _default_increment_cov(self, dx: float, dy: float, dyaw: float) -> tuple[float, ...]:
+        """The default increment covariance in the earlier body frame (module docstring)."""
+        p = self.params
+        d2 = dx * dx + dy * dy
+        d, turn = math.sqrt(d2), abs(dyaw)
+        v_yaw = p.odom_alpha_rot_rot * turn + p.odom_alpha_rot_trans * d
+        v_side = p.odom_alpha_trans_rot * turn
+        v_along = p.odom_alpha_trans_trans * d + v_side
+        v_cross = v_side + 0.25 * d2 * v_yaw
+        if d2 == 0.0:
+            return (v_along, 0.0, 0.0, v_cross, 0.0, v_yaw)
+        ux, uy = dx / d, dy / d  # along-track unit vector in the body frame
+        return (v_along * ux * ux + v_cross * uy * uy, (v_along - v_cross) * ux * uy, 0.0,
+                v_along * uy * uy + v_cross * ux * ux, 0.0, v_yaw)
+
+    def _propagate_without_odometry(self, stamp: float) -> None:
+        """The random walk of GPS-only mode, when no odometry came within the timeout."""
+        odom = self._odom
+        if odom is not None and stamp - odom.stamp <= self.params.odometry_timeout:
+            return
+        if self._t_prop is not None and stamp > self._t_prop:
+            dt = stamp - self._t_prop
+            q = self.params.gps_only_process_noise * dt
+            self._pxx += q
+            self._pyy += q
+            self._ptt += self.params.gps_only_yaw_noise * dt
+        self._t_prop = stamp
+        self._walked = odom is not None
+
+    def _reset_position(self, stamp: float, east: float, north: float,
+                        r: tuple[float, float, float]) -> None:
+        self._x, self._y = east, north
+        self._pxx, self._pxy, self._pyy = r
+        self._pxt = self._pyt = 0.0
+        self._initialised = True
+        self._gps_run = None
+        self._t_prop = stamp
+
+
+def _agrees(run: _Run, innovation: tuple[float, float], r: tuple[float, float, float],
+            prior: tuple[float, float], gate: float, angular: bool) -> bool:
+    """Whether a rejected update's innovation matches the run's first (module docstring)."""
+    ax = innovation[0] - run.innovation[0]
+    gx = max(prior[0] - run.prior[0], 0.0)
+    if angular:
+        ax = _wrap(ax)
+        return ax * ax <= gate * (r[0] + run.cov[0] + gx)
+    ay = innovation[1] - run.innovation[1]
+    gy = max(prior[1] - run.prior[1], 0.0)
+    return _mahalanobis_sq(ax, ay, r[0] + run.cov[0] + gx, r[1] + run.cov[1],
+                           r[2] + run.cov[2] + gy) <= gate
+
+
+def _finite(what: str, *values: float) -> tuple[float, ...]:
+    """The values as floats, or PoseFilterError if one is not a finite number."""
+    try:
+        out = tuple(float(v) for v in values)
+    except (TypeError, ValueError):
+        raise PoseFilterError(f'{what} must be numbers, got {values!r}') from None
+    if not all(math.isfinite(v) for v in out):
+        raise PoseFilterError(f'{what} must be finite, got {values!r}')
+    return out
+
+
+def _matrix(cov: Any, n: int, what: str) -> list[list[float]]:
+    """A finite, symmetric n x n matrix as rows of floats, or PoseFilterError."""
+    try:
+        a = np.asarray(cov, dtype=float)
+    except (TypeError, ValueError):
+        raise PoseFilterError(f'{what} must be a {n}x{n} matrix of numbers') from None
+    if a.shape != (n, n):
+        raise PoseFilterError(f'{what} must be {n}x{n}, got shape {a.shape}')
+    rows: list[list[float]] = a.tolist()
+    if not all(math.isfinite(v) for row in rows for v in row):
+        raise PoseFilterError(f'{what} must be finite, got {rows}')
+    scale = max(abs(rows[i][i]) for i in range(n))
+    for i in range(n):
+        for j in range(i):
+            if abs(rows[i][j] - rows[j][i]) > _PSD_TOL * scale:
+                raise PoseFilterError(f'{what} must be symmetric, got {rows}')
+    return rows
+
+
+def _psd3(cov: Any, what: str) -> tuple[float, ...]:
+    """A 3x3 positive semi-definite covariance as (xx, xy, xt, yy, yt, tt)."""
+    m = _matrix(cov, 3, what)
+    c6 = (m[0][0], m[0][1], m[0][2], m[1][1], m[1][2], m[2][2])
+    if not _is_psd(c6):
+        raise PoseFilterError(f'{what} must be positive semi-definite, got {m}')
+    return c6
+
+
+def _pd2(cov: Any, what: str) -> tuple[float, float, float]:
+    """A 2x2 positive definite covariance as (xx, xy, yy)."""
+    m = _matrix(cov, 2, what)
+    xx, xy, yy = m[0][0], m[0][1], m[1][1]
+    if not (xx > 0.0 and yy > 0.0 and xx * yy - xy * xy > 0.0):
+        raise PoseFilterError(f'{what} must be positive definite, got {m}')
+    return (xx, xy, yy)
+
+
+def _is_psd(c: tuple[float, ...]) -> bool:
+    """Whether a symmetric 3x3 (xx, xy, xt, yy, yt, tt) is PSD: all principal minors >= 0."""
+    xx, xy, xt, yy, yt, tt = c
+    scale = max(xx, yy, tt, 0.0)
+    tol = _PSD_TOL * scale
+    if min(xx, yy, tt) < -tol:
+        return False
+    tol2 = tol * scale
+    if xx * yy - xy * xy < -tol2 or xx * tt - xt * xt < -tol2 or yy * tt - yt * yt < -tol2:
+        return False
+    det = xx * (yy * tt - yt * yt) - xy * (xy * tt - yt * xt) + xt * (xy * yt - yy * xt)
+    return det >= -tol2 * scale
+
+
+def _fpf(c: tuple[float, ...], mx: float, my: float) -> tuple[float, ...]:
+    """F P F^T for the composition Jacobian F = [[1, 0, -my], [0, 1, mx], [0, 0, 1]]."""
+    xx, xy, xt, yy, yt, tt = c
+    return (xx - 2.0 * my * xt + my * my * tt,
+            xy + mx * xt - my * yt - mx * my * tt,
+            xt - my * tt,
+            yy + 2.0 * mx * yt + mx * mx * tt,
+            yt + mx * tt,
+            tt)
+
+
+def _rotated(c: tuple[float, ...], cos_a: float, sin_a: float) -> tuple[float, ...]:
+    """G Q G^T for G = the rotation by a on (x, y), identity on yaw."""
+    xx, xy, xt, yy, yt, tt = c
+    cc, ss, cs = cos_a * cos_a, sin_a * sin_a, cos_a * sin_a
+    return (cc * xx - 2.0 * cs * xy + ss * yy,
+            cs * (xx - yy) + (cc - ss) * xy,
+            cos_a * xt - sin_a * yt,
+            ss * xx + 2.0 * cs * xy + cc * yy,
+            sin_a * xt + cos_a * yt,
+            tt)
+
+
+def _mahalanobis_sq(nx: float, ny: float, sxx: float, sxy: float, syy: float) -> float:
+    """v^T S^-1 v for a 2-vector and a symmetric positive definite 2x2 S."""
+    det = sxx * syy - sxy * sxy
+    return (nx * nx * syy - 2.0 * nx * ny * sxy + ny * ny * sxx) / det
