@@ -43,9 +43,11 @@ transform (`map_from_odom`). Decisions the issue leaves open:
   stamp earlier than the previous input's (equal is allowed), a covariance of the wrong shape,
   asymmetric or not positive semi-definite (odometry) or not positive definite (fix, yaw). A
   fix that fails the gate is not bad input: it is a rejected `UpdateResult`.
-- Speed. Plain Python floats on the six distinct covariance entries: ~2-4 us per predict or
-  update on CPython 3.12, where numpy 3x3 matrix products cost ~1 us each (~15-25 us per step).
-  Deterministic: no randomness, no clock; the same inputs give bit-identical outputs.
+- Speed. Plain Python floats on the six distinct covariance entries, and covariances unpacked
+  by hand (np.asarray on a 2x2 list costs more than the update): measured on CPython 3.11,
+  ~3-4 us a prediction and ~3-4 us a fix, where the same EKF in numpy 3x3 products took ~7-12
+  us a prediction and ~20 us a fix. Deterministic: no randomness, no clock; the same inputs
+  give bit-identical outputs.
 """
 
 from __future__ import annotations
@@ -304,11 +306,11 @@ class PoseFilter:
         east, north = _finite('fix', east, north)
         r = _pd2(cov, 'fix covariance')
         self._stamp = stamp
+        self._propagate_without_odometry(stamp)
         if not self._initialised:
             self._reset_position(stamp, east, north, r)
             self._counts[3] += 1
             return UpdateResult(True, 0.0, True)
-        self._propagate_without_odometry(stamp)
         nx, ny = east - self._x, north - self._y
         pxx, pxy, pyy = self._pxx, self._pxy, self._pyy
         d2 = _mahalanobis_sq(nx, ny, pxx + r[0], pxy + r[1], pyy + r[2])
@@ -480,48 +482,53 @@ def _agrees(run: _Run, innovation: tuple[float, float], r: tuple[float, float, f
 def _finite(what: str, *values: float) -> tuple[float, ...]:
     """The values as floats, or PoseFilterError if one is not a finite number."""
     try:
-        out = tuple(float(v) for v in values)
+        out = tuple(map(float, values))
     except (TypeError, ValueError):
         raise PoseFilterError(f'{what} must be numbers, got {values!r}') from None
-    if not all(math.isfinite(v) for v in out):
+    if not all(map(math.isfinite, out)):
         raise PoseFilterError(f'{what} must be finite, got {values!r}')
     return out
 
 
-def _matrix(cov: Any, n: int, what: str) -> list[list[float]]:
-    """A finite, symmetric n x n matrix as rows of floats, or PoseFilterError."""
-    try:
-        a = np.asarray(cov, dtype=float)
-    except (TypeError, ValueError):
-        raise PoseFilterError(f'{what} must be a {n}x{n} matrix of numbers') from None
-    if a.shape != (n, n):
-        raise PoseFilterError(f'{what} must be {n}x{n}, got shape {a.shape}')
-    rows: list[list[float]] = a.tolist()
-    if not all(math.isfinite(v) for row in rows for v in row):
-        raise PoseFilterError(f'{what} must be finite, got {rows}')
-    scale = max(abs(rows[i][i]) for i in range(n))
-    for i in range(n):
-        for j in range(i):
-            if abs(rows[i][j] - rows[j][i]) > _PSD_TOL * scale:
-                raise PoseFilterError(f'{what} must be symmetric, got {rows}')
-    return rows
-
-
 def _psd3(cov: Any, what: str) -> tuple[float, ...]:
-    """A 3x3 positive semi-definite covariance as (xx, xy, xt, yy, yt, tt)."""
-    m = _matrix(cov, 3, what)
-    c6 = (m[0][0], m[0][1], m[0][2], m[1][1], m[1][2], m[2][2])
+    """A 3x3 positive semi-definite covariance as (xx, xy, xt, yy, yt, tt).
+
+    Rows of numbers are unpacked by hand: through np.asarray the check would cost more than
+    the prediction it guards.
+    """
+    try:
+        (xx, xy, xt), (yx, yy, yt), (tx, ty, tt) = (
+            cov.tolist() if isinstance(cov, np.ndarray) else cov)
+        xx, xy, xt, yx, yy = float(xx), float(xy), float(xt), float(yx), float(yy)
+        yt, tx, ty, tt = float(yt), float(tx), float(ty), float(tt)
+    except (TypeError, ValueError):
+        raise PoseFilterError(f'{what} must be a 3x3 matrix of numbers, got {cov!r}') from None
+    values = (xx, xy, xt, yx, yy, yt, tx, ty, tt)
+    if not all(map(math.isfinite, values)):
+        raise PoseFilterError(f'{what} must be finite, got {values}')
+    tol = _PSD_TOL * max(abs(xx), abs(yy), abs(tt))
+    if abs(xy - yx) > tol or abs(xt - tx) > tol or abs(yt - ty) > tol:
+        raise PoseFilterError(f'{what} must be symmetric, got {values}')
+    c6 = (xx, xy, xt, yy, yt, tt)
     if not _is_psd(c6):
-        raise PoseFilterError(f'{what} must be positive semi-definite, got {m}')
+        raise PoseFilterError(f'{what} must be positive semi-definite, got {values}')
     return c6
 
 
 def _pd2(cov: Any, what: str) -> tuple[float, float, float]:
-    """A 2x2 positive definite covariance as (xx, xy, yy)."""
-    m = _matrix(cov, 2, what)
-    xx, xy, yy = m[0][0], m[0][1], m[1][1]
+    """A 2x2 positive definite covariance as (xx, xy, yy); unpacked by hand like _psd3."""
+    try:
+        (xx, xy), (yx, yy) = cov.tolist() if isinstance(cov, np.ndarray) else cov
+        xx, xy, yx, yy = float(xx), float(xy), float(yx), float(yy)
+    except (TypeError, ValueError):
+        raise PoseFilterError(f'{what} must be a 2x2 matrix of numbers, got {cov!r}') from None
+    isfinite = math.isfinite
+    if not (isfinite(xx) and isfinite(xy) and isfinite(yx) and isfinite(yy)):
+        raise PoseFilterError(f'{what} must be finite, got {(xx, xy, yx, yy)}')
+    if abs(xy - yx) > _PSD_TOL * max(abs(xx), abs(yy)):
+        raise PoseFilterError(f'{what} must be symmetric, got {(xx, xy, yx, yy)}')
     if not (xx > 0.0 and yy > 0.0 and xx * yy - xy * xy > 0.0):
-        raise PoseFilterError(f'{what} must be positive definite, got {m}')
+        raise PoseFilterError(f'{what} must be positive definite, got {(xx, xy, yx, yy)}')
     return (xx, xy, yy)
 
 

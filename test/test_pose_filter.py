@@ -1,0 +1,397 @@
+"""The pose EKF: fusion beats raw GPS, gating, dropouts, lock-out recovery, GPS-only, bad input."""
+
+from __future__ import annotations
+
+import ast
+import itertools
+import math
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pytest
+
+from csom_mapper import CsomError
+from csom_mapper.pose_filter import (
+    PoseFilter,
+    PoseFilterError,
+    PoseFilterParams,
+    UpdateResult,
+    chi2_quantile,
+)
+
+ODOM_DT = 0.05  # 20 Hz wheel odometry
+GPS_EVERY = 4  # a fix every 4th odometry step: 5 Hz
+HEADING = math.radians(30.0)  # the robot starts facing 30 deg in ENU; odom starts at yaw 0
+SPEED = 0.3
+
+
+class Truth(NamedTuple):
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+
+
+def truth(shape: str, duration: float = 60.0) -> Truth:
+    """True poses at the odometry rate: a straight line, or an L (a 90 deg left turn half way)."""
+    n = round(duration / ODOM_DT)
+    v = np.full(n, SPEED)
+    w = np.zeros(n)
+    if shape == 'L':
+        turn = round(3.0 / ODOM_DT)  # in place, 3 s
+        v[n // 2:n // 2 + turn] = 0.0
+        w[n // 2:n // 2 + turn] = (math.pi / 2.0) / 3.0
+    x, y, yaw = [0.0], [0.0], [HEADING]
+    for i in range(n):
+        mid = yaw[-1] + 0.5 * w[i] * ODOM_DT
+        x.append(x[-1] + v[i] * ODOM_DT * math.cos(mid))
+        y.append(y[-1] + v[i] * ODOM_DT * math.sin(mid))
+        yaw.append(yaw[-1] + w[i] * ODOM_DT)
+    return Truth(np.arange(n + 1) * ODOM_DT, np.array(x), np.array(y), np.array(yaw))
+
+
+def odometry(tr: Truth, rng: np.random.Generator, slip: float = 0.02) -> np.ndarray:
+    """Wheel odometry (x, y, yaw) in `odom` (starts at 0, 0, 0): the true increments 2 % long,
+    with 2 mrad of yaw noise a step."""
+    out = [(0.0, 0.0, 0.0)]
+    for k in range(1, len(tr.t)):
+        c, s = math.cos(tr.yaw[k - 1]), math.sin(tr.yaw[k - 1])
+        ex, ey = tr.x[k] - tr.x[k - 1], tr.y[k] - tr.y[k - 1]
+        bx, by = (1.0 + slip) * (c * ex + s * ey), (1.0 + slip) * (c * ey - s * ex)
+        dyaw = (1.0 + slip) * (tr.yaw[k] - tr.yaw[k - 1]) + rng.normal(0.0, 0.002)
+        ox, oy, oyaw = out[-1]
+        c, s = math.cos(oyaw), math.sin(oyaw)
+        out.append((ox + c * bx - s * by, oy + s * bx + c * by, oyaw + dyaw))
+    return np.array(out)
+
+
+def gps_noise(rng: np.random.Generator, noise: str) -> tuple[float, float, float]:
+    """(east error, north error, variance): 'uniform' has sigma 0.3 m, 'gauss' sigma 1.0 m."""
+    if noise == 'uniform':
+        half = 0.3 * math.sqrt(3.0)
+        ex, ey = rng.uniform(-half, half, 2)
+        return float(ex), float(ey), 0.09
+    ex, ey = rng.normal(0.0, 1.0, 2)
+    return float(ex), float(ey), 1.0
+
+
+class Run(NamedTuple):
+    fused_sq: list[float]  # squared position error after each fix past the warm-up
+    raw_sq: list[float]  # squared error of those fixes
+    results: dict[int, UpdateResult]  # by odometry step
+    states: list[tuple]  # state() after every input
+    filt: PoseFilter
+
+
+def run(shape: str, noise: str, seed: int, *, dropout: tuple[float, float] | None = None,
+        outliers: dict[int, tuple[float, float]] | None = None, warm_up: float = 10.0,
+        params: PoseFilterParams | None = None) -> Run:
+    """Odometry at 20 Hz and fixes at 5 Hz through one filter; outliers add (de, dn) to the fix
+    at an odometry step."""
+    rng = np.random.default_rng(seed)
+    tr = truth(shape)
+    odom = odometry(tr, rng)
+    f = PoseFilter(params)
+    out = Run([], [], {}, [], f)
+    for k, stamp in enumerate(tr.t.tolist()):
+        f.predict_odometry(stamp, *odom[k].tolist())
+        out.states.append(tuple(f.state()))
+        if k % GPS_EVERY or (dropout and dropout[0] < stamp < dropout[1]):
+            continue
+        ex, ey, var = gps_noise(rng, noise)
+        jump = (outliers or {}).get(k, (0.0, 0.0))
+        res = f.update_gps(stamp, tr.x[k] + ex + jump[0], tr.y[k] + ey + jump[1],
+                           [[var, 0.0], [0.0, var]])
+        out.results[k] = res
+        out.states.append(tuple(f.state()))
+        if stamp >= warm_up:
+            st = f.state()
+            out.fused_sq.append((st.x - tr.x[k]) ** 2 + (st.y - tr.y[k]) ** 2)
+            out.raw_sq.append(ex * ex + ey * ey)
+    return out
+
+
+def rms(values: list[float]) -> float:
+    return math.sqrt(sum(values) / len(values))
+
+
+@pytest.mark.parametrize('shape', ['straight', 'L'])
+@pytest.mark.parametrize('noise', ['uniform', 'gauss'])
+@pytest.mark.parametrize('seed', [1, 2])
+def test_fusion_beats_raw_gps(shape: str, noise: str, seed: int) -> None:
+    """With 2 % slip and a rotated odom frame the fused RMS error is well under the fixes'."""
+    r = run(shape, noise, seed)
+    assert rms(r.fused_sq) < 0.5 * rms(r.raw_sq)
+    tr = truth(shape)
+    yaw_error = math.remainder(r.filt.state().yaw - tr.yaw[-1], 2.0 * math.pi)
+    assert abs(yaw_error) < math.radians(8.0)  # the 30 deg odom -> map rotation was learned
+    assert r.filt.counters().gps_rejected <= 2
+
+
+def test_a_5_m_outlier_is_gated_out() -> None:
+    """A fix 5 m off (0.3 m noise) is rejected; the estimate does not move; the next is taken."""
+    clean = run('straight', 'uniform', 3)
+    bad = run('straight', 'uniform', 3, outliers={600: (3.0, -4.0)})  # at 30 s
+    res = bad.results[600]
+    assert not res.accepted and not res.reset
+    assert res.mahalanobis_sq > chi2_quantile(0.999, 2)
+    assert bad.results[604].accepted
+    assert bad.filt.counters().gps_rejected == clean.filt.counters().gps_rejected + 1
+    moved = max(math.hypot(a[1] - b[1], a[2] - b[2]) for a, b in zip(clean.states, bad.states,
+                                                                     strict=True))
+    assert moved < 0.03
+
+
+def test_dropout_dead_reckons_and_recovers() -> None:
+    """Through 10 s without fixes the estimate follows odometry, its sigma grows, fixes return."""
+    tr = truth('L')
+    r = run('L', 'uniform', 4, dropout=(25.0, 35.0))
+    sigma = [math.sqrt(max(np.linalg.eigvalsh(np.array(s[4])[:2, :2]))) for s in r.states]
+    stamps = [s[0] for s in r.states]
+    inside = [sg for st, sg in zip(stamps, sigma, strict=True) if 25.0 < st < 35.0]
+    assert all(b >= a for a, b in itertools.pairwise(inside))
+    assert inside[-1] > 2.0 * inside[0]
+    for st, s in zip(stamps, r.states, strict=True):  # dead reckoning stays close to the truth
+        if 25.0 < st < 35.0:
+            k = round(st / ODOM_DT)
+            assert math.hypot(s[1] - tr.x[k], s[2] - tr.y[k]) < 0.4
+    after = [res for k, res in r.results.items() if k * ODOM_DT >= 35.0]
+    assert all(res.accepted and not res.reset for res in after[:5])
+    assert rms(r.fused_sq) < 0.5 * rms(r.raw_sq)
+
+
+def test_agreeing_rejections_reinitialise_the_position() -> None:
+    """A true divergence (odometry teleported 8 m) is not a lock-out: after reinit_count
+    agreeing rejected fixes the position is reset from the fixes and fusion resumes."""
+    f = PoseFilter(PoseFilterParams(reinit_count=4))
+    results = []
+    for k in range(200):
+        stamp = k * 0.1
+        ox = 0.03 * k + (8.0 if k >= 100 else 0.0)  # the wheels' pose jumps at 10 s
+        f.predict_odometry(stamp, ox, 0.0, 0.0)
+        f.update_yaw(stamp, 0.0, 1e-4)
+        if k % 2 == 0:
+            results.append((k, f.update_gps(stamp, 0.03 * k, 0.0, [[0.09, 0.0], [0.0, 0.09]])))
+    after = [res for k, res in results if k >= 100]
+    assert [res.accepted for res in after[:3]] == [False, False, False]
+    assert after[3].accepted and after[3].reset
+    assert all(res.accepted and not res.reset for res in after[4:])
+    assert abs(f.state().x - 0.03 * 199) < 0.2
+    assert f.counters().gps_resets == 2  # the first fix and the re-initialisation
+
+
+def test_disagreeing_outliers_never_reinitialise() -> None:
+    """Consecutive 5 m outliers in different directions stay rejected: no reset."""
+    f = PoseFilter(PoseFilterParams(reinit_count=3))
+    f.update_gps(0.0, 0.0, 0.0, [[0.09, 0.0], [0.0, 0.09]])
+    for k in range(1, 13):
+        f.predict_odometry(k * 0.2, 0.0, 0.0, 0.0)
+        angle = k * 2.0 * math.pi / 5.0
+        res = f.update_gps(k * 0.2, 5.0 * math.cos(angle), 5.0 * math.sin(angle),
+                           [[0.09, 0.0], [0.0, 0.09]])
+        assert not res.accepted
+    assert f.counters().gps_resets == 1
+    assert math.hypot(f.state().x, f.state().y) < 1e-9
+
+
+def test_yaw_update_wraps() -> None:
+    """An estimate at 179 deg and a measurement at -179 deg are 2 deg apart, not 358."""
+    f = PoseFilter()
+    assert f.update_yaw(0.0, math.radians(179.0), 0.01).accepted
+    res = f.update_yaw(1.0, math.radians(-179.0), 0.01)
+    assert res.accepted and res.mahalanobis_sq < 0.2
+    yaw = f.state().yaw
+    assert -math.pi <= yaw < math.pi
+    assert abs(math.remainder(yaw - math.pi, 2.0 * math.pi)) < math.radians(1.1)
+    assert not f.update_yaw(2.0, 0.0, 0.01).accepted  # 180 deg away is gated out
+
+
+def test_deterministic() -> None:
+    """The same inputs give bit-identical states and results."""
+    a = run('L', 'gauss', 5, outliers={400: (5.0, 0.0)})
+    b = run('L', 'gauss', 5, outliers={400: (5.0, 0.0)})
+    assert a.states == b.states
+    assert a.results == b.results
+    assert a.filt.counters() == b.filt.counters()
+
+
+@pytest.mark.parametrize('rate', [1.0, 5.0])
+def test_gps_only_follows_a_walk_and_rejects_a_jump(rate: float) -> None:
+    """No odometry: a 0.3 m/s L-shaped walk with 0.3 m fixes is followed, a 5 m jump is not."""
+    rng = np.random.default_rng(6)
+    f = PoseFilter()
+    errors, raw = [], []
+    n = round(120.0 * rate)
+    jump_at = n // 3
+    for k in range(n):
+        stamp = k / rate
+        d = SPEED * stamp
+        tx, ty = (d, 0.0) if d < 18.0 else (18.0, d - 18.0)  # east, then north
+        ex, ey = rng.normal(0.0, 0.3, 2)
+        jump = 5.0 if k == jump_at else 0.0
+        res = f.update_gps(stamp, tx + ex, ty + ey + jump, [[0.09, 0.0], [0.0, 0.09]])
+        if k == jump_at:
+            assert not res.accepted
+            before = errors[-1]
+        else:
+            errors.append(math.hypot(f.state().x - tx, f.state().y - ty))
+            raw.append(math.hypot(ex, ey))
+        if k == jump_at + 1:
+            assert abs(errors[-1] - before) < 0.5  # the jump did not drag the estimate
+    c = f.counters()
+    assert c.gps_rejected <= 2 and c.gps_resets == 1  # the first fix
+    # following, not smoothing: about the fixes' own error, and no lag building up
+    assert rms([e * e for e in errors]) < rms([e * e for e in raw])
+    assert max(errors) < 1.0
+    assert f.state().initialised
+
+
+def test_reported_odometry_covariance_is_used_when_consistent() -> None:
+    """A driver that propagates its covariance properly: the filter's covariance matches it;
+    a driver that publishes a constant one: the default model, as without a covariance."""
+    q_body = np.diag([1e-4, 2e-5, 4e-5])
+    params = PoseFilterParams(initial_yaw_variance=0.01)
+    reported = PoseFilter(params)
+    constant = PoseFilter(params)
+    none = PoseFilter(params)
+    x = y = yaw = 0.0
+    p = np.diag([0.0, 0.0, 0.01])
+    for k in range(50):
+        reported.predict_odometry(k * 0.1, x, y, yaw, p)
+        constant.predict_odometry(k * 0.1, x, y, yaw, np.diag([1e-3, 1e-3, 1e-3]))
+        none.predict_odometry(k * 0.1, x, y, yaw)
+        dx, dy, dyaw = 0.05, 0.002, 0.03
+        c, s = math.cos(yaw), math.sin(yaw)
+        f_jac = np.array([[1.0, 0.0, -(s * dx + c * dy)], [0.0, 1.0, c * dx - s * dy],
+                          [0.0, 0.0, 1.0]])
+        g = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        p = f_jac @ p @ f_jac.T + g @ q_body @ g.T
+        x, y, yaw = x + c * dx - s * dy, y + s * dx + c * dy, yaw + dyaw
+    reported.predict_odometry(5.0, x, y, yaw, p)
+    constant.predict_odometry(5.0, x, y, yaw, np.diag([1e-3, 1e-3, 1e-3]))
+    none.predict_odometry(5.0, x, y, yaw)
+    np.testing.assert_allclose(np.array(reported.state().cov), p, rtol=1e-6, atol=1e-12)
+    assert constant.state().cov == none.state().cov
+    assert constant.state().cov != reported.state().cov
+
+
+def test_default_odometry_noise_does_not_depend_on_the_rate() -> None:
+    """The same 10 m straight path at 10 Hz and at 100 Hz: the same position covariance."""
+    covs = []
+    for hz in (10, 100):
+        f = PoseFilter(PoseFilterParams(initial_yaw_variance=1e-4))
+        f.update_gps(0.0, 0.0, 0.0, [[0.01, 0.0], [0.0, 0.01]])
+        for k in range(10 * hz + 1):
+            f.predict_odometry(k / hz, k / hz, 0.0, 0.0)
+        covs.append(np.array(f.state().cov))
+    np.testing.assert_allclose(covs[0][:2, :2], covs[1][:2, :2], rtol=0.03)
+    assert covs[0][0][0] == pytest.approx(0.01 + 0.004 * 10.0, rel=1e-9)
+
+
+def test_first_fix_initialises_and_map_from_odom_composes() -> None:
+    """Odometry alone is not a map position; the first fix is; odom pose + map_from_odom = state."""
+    f = PoseFilter()
+    f.predict_odometry(0.0, 2.0, 1.0, 0.5)
+    assert not f.state().initialised and f.map_from_odom() is None
+    res = f.update_gps(0.1, 10.0, 20.0, [[0.25, 0.01], [0.01, 0.16]])
+    assert res == UpdateResult(True, 0.0, True)
+    st = f.state()
+    assert (st.x, st.y, st.initialised) == (10.0, 20.0, True)
+    assert st.cov[0][:2] == (0.25, 0.01) and st.cov[1][:2] == (0.01, 0.16)
+    f.predict_odometry(0.2, 3.0, 1.5, 0.9)
+    t = f.map_from_odom()
+    assert t is not None
+    c, s = math.cos(t.yaw), math.sin(t.yaw)
+    st = f.state()
+    assert (t.x + c * 3.0 - s * 1.5, t.y + s * 3.0 + c * 1.5) == pytest.approx((st.x, st.y))
+    assert math.remainder(t.yaw + 0.9 - st.yaw, 2.0 * math.pi) == pytest.approx(0.0, abs=1e-12)
+    assert f.position_sigma() == pytest.approx(math.sqrt(max(np.linalg.eigvalsh(
+        np.array(st.cov)[:2, :2]))))
+
+
+GOOD2 = [[0.09, 0.0], [0.0, 0.09]]
+
+
+@pytest.mark.parametrize(('call', 'match'), [
+    (lambda f: f.predict_odometry(1.0, math.nan, 0.0, 0.0), 'finite'),
+    (lambda f: f.predict_odometry(1.0, 0.0, 0.0, 0.0, np.diag([1.0, -1.0, 1.0])),
+     'positive semi-definite'),
+    (lambda f: f.predict_odometry(1.0, 0.0, 0.0, 0.0, [[1, 2, 0], [2, 1, 0], [0, 0, 1]]),
+     'positive semi-definite'),
+    (lambda f: f.predict_odometry(1.0, 0.0, 0.0, 0.0, [[1, 0.5, 0], [0, 1, 0], [0, 0, 1]]),
+     'symmetric'),
+    (lambda f: f.predict_odometry(1.0, 0.0, 0.0, 0.0, np.eye(2)), '3x3'),
+    (lambda f: f.update_gps(1.0, 0.0, 0.0, [[1.0, 0.0], [0.0]]), '2x2'),
+    (lambda f: f.update_gps(1.0, 0.0, 0.0, 0.09), '2x2'),
+    (lambda f: f.update_gps(1.0, 0.0, 0.0, [[0.0, 0.0], [0.0, 0.0]]), 'positive definite'),
+    (lambda f: f.update_gps(1.0, 0.0, math.inf, GOOD2), 'finite'),
+    (lambda f: f.update_gps(1.0, 0.0, 0.0, [[math.nan, 0.0], [0.0, 1.0]]), 'finite'),
+    (lambda f: f.update_gps(1.0, 'east', 0.0, GOOD2), 'numbers'),
+    (lambda f: f.update_yaw(1.0, 0.0, 0.0), 'positive'),
+    (lambda f: f.update_yaw(0.5, 0.0, 0.1), 'backwards'),
+    (lambda f: f.predict_odometry(0.99, 0.0, 0.0, 0.0), 'backwards'),
+    (lambda f: f.update_gps(math.nan, 0.0, 0.0, GOOD2), 'finite'),
+])
+def test_bad_input_raises_and_changes_nothing(call, match: str) -> None:
+    """Bad input raises the named error, which is a CsomError and a ValueError, state intact."""
+    f = PoseFilter()
+    f.predict_odometry(0.0, 0.0, 0.0, 0.0)
+    f.update_gps(1.0, 1.0, 2.0, GOOD2)
+    before = (f.state(), f.counters())
+    with pytest.raises(PoseFilterError, match=match) as info:
+        call(f)
+    assert isinstance(info.value, CsomError) and isinstance(info.value, ValueError)
+    assert (f.state(), f.counters()) == before
+    f.update_gps(1.0, 1.0, 2.0, GOOD2)  # an equal stamp is fine
+
+
+@pytest.mark.parametrize(('name', 'value'), [
+    ('gate_probability', 0.3), ('gate_probability', 1.0), ('reinit_count', 1),
+    ('reinit_count', 2.5), ('gps_only_process_noise', 0.0), ('odom_alpha_rot_rot', -1.0),
+    ('initial_yaw_variance', math.nan), ('odometry_timeout', True),
+])
+def test_bad_params_are_refused(name: str, value: object) -> None:
+    """Out-of-range parameters raise ValueError naming the parameter."""
+    with pytest.raises(ValueError, match=name):
+        PoseFilterParams(**{name: value})
+
+
+def test_gate_thresholds() -> None:
+    """p = 0.999 gives the textbook chi-square quantiles for 2 and 1 degrees of freedom."""
+    assert chi2_quantile(0.999, 2) == pytest.approx(13.8155, abs=1e-4)
+    assert chi2_quantile(0.999, 1) == pytest.approx(10.8276, abs=1e-4)
+    assert chi2_quantile(0.95, 1) == pytest.approx(3.8415, abs=1e-4)
+
+
+def test_imports_no_ros() -> None:
+    """pose_filter stays ROS-free: the standard library, numpy and csom_mapper.errors only."""
+    source = Path(__file__).resolve().parents[1] / 'csom_mapper' / 'pose_filter.py'
+    modules = set()
+    for node in ast.walk(ast.parse(source.read_text())):
+        if isinstance(node, ast.Import):
+            modules.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            modules.add(node.module or '')
+    allowed = {'__future__', 'dataclasses', 'math', 'collections.abc', 'typing', 'numpy',
+               'csom_mapper.errors'}
+    assert modules <= allowed, modules - allowed
+
+
+def test_timing_print() -> None:
+    """Not an assertion: microseconds per predict and per predict + GPS update, printed."""
+    f = PoseFilter()
+    f.update_gps(0.0, 0.0, 0.0, GOOD2)
+    n = 20000
+    start = time.perf_counter()
+    for k in range(1, n + 1):
+        f.predict_odometry(k * 0.01, k * 0.003, 0.0, 0.0)
+    mid = time.perf_counter()
+    for k in range(n + 1, 2 * n + 1):
+        f.predict_odometry(k * 0.01, k * 0.003, 0.0, 0.0)
+        f.update_gps(k * 0.01, k * 0.003, 0.01, GOOD2)
+    end = time.perf_counter()
+    assert f.counters().gps_accepted == n
+    print(f'\npose_filter: predict {(mid - start) / n * 1e6:.2f} us, '
+          f'predict + gps update {(end - mid) / n * 1e6:.2f} us')
