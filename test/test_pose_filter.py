@@ -25,6 +25,7 @@ ODOM_DT = 0.05  # 20 Hz wheel odometry
 GPS_EVERY = 4  # a fix every 4th odometry step: 5 Hz
 HEADING = math.radians(30.0)  # the robot starts facing 30 deg in ENU; odom starts at yaw 0
 SPEED = 0.3
+GOOD2 = [[0.09, 0.0], [0.0, 0.09]]  # a fix covariance, 0.3 m sigma
 
 
 class Truth(NamedTuple):
@@ -160,6 +161,23 @@ def test_dropout_dead_reckons_and_recovers() -> None:
     after = [res for k, res in r.results.items() if k * ODOM_DT >= 35.0]
     assert all(res.accepted and not res.reset for res in after[:5])
     assert rms(r.fused_sq) < 0.5 * rms(r.raw_sq)
+
+
+def test_odometry_gap_carried_by_fixes_is_not_counted_twice() -> None:
+    """Odometry stops for 5 s while fixes go on (GPS-only meanwhile); when it resumes, its
+    first increment (the whole gap) is not applied on top of what the fixes did."""
+    rng = np.random.default_rng(7)
+    f = PoseFilter()
+    f.update_yaw(0.0, 0.0, 1e-4)
+    for k in range(400):  # 20 s at 20 Hz, heading east at 0.3 m/s
+        stamp = k * ODOM_DT
+        if not 10.0 <= stamp < 15.0:
+            f.predict_odometry(stamp, SPEED * stamp, 0.0, 0.0)
+        if k % GPS_EVERY == 0:
+            ex, ey = rng.normal(0.0, 0.3, 2)
+            assert f.update_gps(stamp, SPEED * stamp + ex, ey, GOOD2).accepted
+        assert abs(f.state().x - SPEED * stamp) < 0.8, stamp  # the gap's 1.5 m is not added
+    assert f.counters().gps_rejected == 0
 
 
 def test_agreeing_rejections_reinitialise_the_position() -> None:
@@ -310,8 +328,6 @@ def test_first_fix_initialises_and_map_from_odom_composes() -> None:
     assert f.position_sigma() == pytest.approx(math.sqrt(max(np.linalg.eigvalsh(
         np.array(st.cov)[:2, :2]))))
 
-
-GOOD2 = [[0.09, 0.0], [0.0, 0.09]]
 
 
 @pytest.mark.parametrize(('call', 'match'), [
