@@ -36,6 +36,8 @@ transform (`map_from_odom`). Decisions the issue leaves open:
   1 Hz the predicted innovation covariance settles near 0.6 m^2, so a 5 m jump is d^2 ~ 40 and a
   0.3 m/s walk lags at d^2 ~ 0.2. When odometry comes back after updates carried the position,
   its first pose only resets the reference (its increment would count the same motion twice).
+  Within the timeout after the last odometry the position is held: a stalled driver costs up
+  to `odometry_timeout` of motion before the fixes take over.
 - Initialisation. The first fix sets the position and its covariance; before it, `initialised`
   is False and x, y are dead reckoning from (0, 0). The yaw starts at 0 with variance
   `initial_yaw_variance` (default pi^2/3: uniform on the circle) until odometry or a yaw update.
