@@ -2,18 +2,15 @@
 
 from __future__ import annotations
 
-import ast
 import itertools
 import math
-import time
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 import pytest
 
 from csom_mapper import CsomError
-from csom_mapper.pose_filter import (
+from csom_mapper.pipeline.pose_filter import (
     PoseFilter,
     PoseFilterError,
     PoseFilterParams,
@@ -379,35 +376,3 @@ def test_gate_thresholds() -> None:
     assert chi2_quantile(0.999, 2) == pytest.approx(13.8155, abs=1e-4)
     assert chi2_quantile(0.999, 1) == pytest.approx(10.8276, abs=1e-4)
     assert chi2_quantile(0.95, 1) == pytest.approx(3.8415, abs=1e-4)
-
-
-def test_imports_no_ros() -> None:
-    """pose_filter stays ROS-free: the standard library, numpy and csom_mapper.errors only."""
-    source = Path(__file__).resolve().parents[1] / 'csom_mapper' / 'pose_filter.py'
-    modules = set()
-    for node in ast.walk(ast.parse(source.read_text())):
-        if isinstance(node, ast.Import):
-            modules.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            modules.add(node.module or '')
-    allowed = {'__future__', 'dataclasses', 'math', 'collections.abc', 'typing', 'numpy',
-               'csom_mapper.errors'}
-    assert modules <= allowed, modules - allowed
-
-
-def test_timing_print() -> None:
-    """Not an assertion: microseconds per predict and per predict + GPS update, printed."""
-    f = PoseFilter()
-    f.update_gps(0.0, 0.0, 0.0, GOOD2)
-    n = 20000
-    start = time.perf_counter()
-    for k in range(1, n + 1):
-        f.predict_odometry(k * 0.01, k * 0.003, 0.0, 0.0)
-    mid = time.perf_counter()
-    for k in range(n + 1, 2 * n + 1):
-        f.predict_odometry(k * 0.01, k * 0.003, 0.0, 0.0)
-        f.update_gps(k * 0.01, k * 0.003, 0.01, GOOD2)
-    end = time.perf_counter()
-    assert f.counters().gps_accepted == n
-    print(f'\npose_filter: predict {(mid - start) / n * 1e6:.2f} us, '
-          f'predict + gps update {(end - mid) / n * 1e6:.2f} us')

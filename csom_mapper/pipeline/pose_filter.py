@@ -62,7 +62,7 @@ from typing import Any, Final, NamedTuple
 
 import numpy as np
 
-from csom_mapper.errors import CsomError
+from csom_mapper.core.errors import CsomError
 
 __all__ = [
     'FilterCounters',
