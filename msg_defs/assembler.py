@@ -9,11 +9,23 @@ every observation carries its message's header stamp.
 
 Decisions (the paper is silent on these):
 
-- Pose: 'gps' (NavSatFix -> local ENU metres around the datum; the datum is the
-  constructor's, else the first valid fix, so the entrance is at (0, 0, 0)), 'odometry'
-  (nav_msgs/Odometry pose, metres in its frame) or 'pose' (geometry_msgs/PoseStamped).
-  Messages of the other sources are ignored (an empty list, no rejection). A fix without
-  altitude (NaN, which NavSatFix allows) is taken at the datum's altitude.
+- Pose: 'fused' (the default: a `PoseEstimator`, the pipeline's EKF in
+  csom_mapper/pipeline/pose_filter.py, fuses wheel odometry, GPS fixes in local ENU weighted
+  by their covariance, and IMU yaw; the position is its estimate, on the ground plane, z = 0),
+  'gps' (NavSatFix -> local ENU metres around the datum, each fix as it comes: the raw
+  pipeline), 'odometry' (nav_msgs/Odometry pose, metres in its frame) or 'pose'
+  (geometry_msgs/PoseStamped). The datum is the constructor's, else the first valid fix, so
+  the entrance is at (0, 0, 0). Messages of the other sources are ignored (an empty list, no
+  rejection). A fix without altitude (NaN, which NavSatFix allows) is taken at the datum's
+  altitude. In 'fused', the robot starts at the entrance (the map's origin, node 0): the
+  estimator starts there when the datum is known; with the first fix as datum that is the
+  same point. A fix the estimator gates out (Mahalanobis distance) is counted as the
+  rejection 'gps_outlier'; a fix without covariance (COVARIANCE_TYPE_UNKNOWN) is taken with
+  `gps_fallback_sigma`; an IMU without orientation covariance with `yaw_fallback_sigma`.
+- Continuity: every observation says whether the pose moved continuously since the one
+  before (`Observation.continuous`). In 'fused' it is False right after the estimator was
+  re-initialised (a jump of the estimate, which must link nothing); in the other sources it
+  is always True and the core's `max_step` is the only jump test.
 - Free space ('ir'): the latest reading of each IR sensor is kept; when every sensor has a
   reading newer than the last free-space observation and a pose is known, one WAYPOINT
   observation is emitted at the robot's position with confidence 1 - gamma, gamma = the
@@ -33,7 +45,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, Final
+from typing import Any, Final, Protocol
 
 from csom_mapper.core.errors import ObservationError
 from csom_mapper.core.geodesy import Datum, EnuFrame
@@ -44,11 +56,53 @@ from msg_defs.parsers import Rejection, RejectionCounter
 
 __all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_MODES', 'ObservationAssembler']
 
-POSE_SOURCES: Final = ('gps', 'odometry', 'pose')
+POSE_SOURCES: Final = ('fused', 'gps', 'odometry', 'pose')
 VICTIM_MODES: Final = ('robot', 'projected')
 FREE_SPACE_SOURCES: Final = ('ir', 'pose')
 
 Result = list[Observation] | Rejection
+#: The start's standard deviation (m) when the datum is known: the robot is put down at the
+#: entrance, within a few centimetres.
+START_SIGMA: Final = 0.05
+
+
+class UpdateOutcome(Protocol):
+    """What an estimator says of one fix or yaw: taken, and whether it re-initialised."""
+
+    @property
+    def accepted(self) -> bool: ...
+
+    @property
+    def reset(self) -> bool: ...
+
+
+class PlanarEstimate(Protocol):
+    """An estimator's belief: position (m) and yaw (rad) in `map`."""
+
+    @property
+    def x(self) -> float: ...
+
+    @property
+    def y(self) -> float: ...
+
+    @property
+    def yaw(self) -> float: ...
+
+
+class PoseEstimator(Protocol):
+    """A planar pose filter (the pipeline's `PoseFilter`); raises ValueError on bad input."""
+
+    def start_at(self, stamp: float, x: float, y: float, variance: float) -> None: ...
+
+    def predict_odometry(self, stamp: float, x: float, y: float, yaw: float,
+                         cov: Sequence[Sequence[float]] | None = None) -> None: ...
+
+    def update_gps(self, stamp: float, east: float, north: float,
+                   cov: Sequence[Sequence[float]]) -> UpdateOutcome: ...
+
+    def update_yaw(self, stamp: float, yaw: float, variance: float) -> UpdateOutcome: ...
+
+    def state(self) -> PlanarEstimate: ...
 
 
 class ObservationAssembler:
@@ -59,7 +113,9 @@ class ObservationAssembler:
     list of keys such as ['ps0', 'ps1']), `datum` (None = first valid fix, or (lat0, lon0,
     alt0)), `free_space_from` ('ir' | 'pose'), `default_free_confidence` (in [0, 1], for
     'pose'), `clamp_ranges` (take finite Range readings outside the limits as +/-inf instead
-    of rejecting them; for robots that do not follow REP 117).
+    of rejecting them; for robots that do not follow REP 117), `pose_estimator` (required
+    for 'fused'), `gps_fallback_sigma` and `yaw_fallback_sigma` (m and rad, for inputs that
+    carry no covariance).
     """
 
     def __init__(
@@ -72,6 +128,9 @@ class ObservationAssembler:
         free_space_from: str = 'ir',
         default_free_confidence: float = 1.0,
         clamp_ranges: bool = False,
+        pose_estimator: PoseEstimator | None = None,
+        gps_fallback_sigma: float = 3.0,
+        yaw_fallback_sigma: float = 0.3,
     ) -> None:
         if pose_source not in POSE_SOURCES:
             raise ValueError(f'pose_source must be one of {POSE_SOURCES}, got {pose_source!r}')
@@ -85,6 +144,12 @@ class ObservationAssembler:
             raise ValueError(
                 f'default_free_confidence must be in [0, 1], got {default_free_confidence}'
             )
+        if pose_source == 'fused' and pose_estimator is None:
+            raise ValueError("pose_source 'fused' needs a pose_estimator")
+        for name, value in (('gps_fallback_sigma', gps_fallback_sigma),
+                            ('yaw_fallback_sigma', yaw_fallback_sigma)):
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f'{name} must be a number > 0, got {value!r}')
         if isinstance(ir_count, int):
             if ir_count < 1:
                 raise ValueError(f'ir_count must be >= 1, got {ir_count}')
@@ -108,6 +173,11 @@ class ObservationAssembler:
                 raise ValueError(f'datum must be (lat0, lon0, alt0), got {datum!r}')
             self._frame = EnuFrame(float(datum[0]), float(datum[1]), float(datum[2]))
         self.position: tuple[float, float, float] | None = None
+        self._estimator = pose_estimator if pose_source == 'fused' else None
+        self._gps_fallback_var = gps_fallback_sigma * gps_fallback_sigma
+        self._yaw_fallback_var = yaw_fallback_sigma * yaw_fallback_sigma
+        self._started = False
+        self._continuous = True
         self._pose_yaw: float | None = None
         self._imu_yaw: float | None = None
         self._gamma: dict[str, float] = {}
@@ -131,7 +201,10 @@ class ObservationAssembler:
 
     @property
     def yaw(self) -> float | None:
-        """The robot's yaw (rad): from the pose source when it has one, else the IMU's."""
+        """The robot's yaw (rad): the estimator's ('fused'), else the pose source's when it has
+        one, else the IMU's."""
+        if self._estimator is not None:
+            return self._estimator.state().yaw if self.position is not None else None
         return self._pose_yaw if self._pose_yaw is not None else self._imu_yaw
 
     def _reject(self, rejection: Rejection) -> Rejection:
@@ -142,7 +215,7 @@ class ObservationAssembler:
         self, kind: NodeClass, position: tuple[float, float, float], conf: float, stamp: float
     ) -> Observation | Rejection:
         try:
-            obs = Observation(kind, position, conf, stamp)
+            obs = Observation(kind, position, conf, stamp, self._continuous)
         except ObservationError as exc:
             return self._reject(Rejection('observation_invalid', str(exc)))
         self.emitted[kind] += 1
@@ -154,7 +227,10 @@ class ObservationAssembler:
             obs = self._observation(
                 NodeClass.WAYPOINT, self.position, self.default_free_confidence, stamp
             )
-            return obs if isinstance(obs, Rejection) else [obs]
+            if isinstance(obs, Rejection):
+                return obs
+            self._continuous = True
+            return [obs]
         return self._try_free_space(stamp)
 
     def _try_free_space(self, stamp: float) -> Result:
@@ -163,12 +239,17 @@ class ObservationAssembler:
         gamma = sum(self._gamma[k] for k in self.ir_keys) / len(self.ir_keys)
         self._fresh.clear()
         obs = self._observation(NodeClass.WAYPOINT, self.position, 1.0 - gamma, stamp)
-        return obs if isinstance(obs, Rejection) else [obs]
+        if isinstance(obs, Rejection):
+            return obs
+        self._continuous = True
+        return [obs]
 
     # -- pose sources ----------------------------------------------------------------------
 
     def on_navsatfix(self, msg: Any) -> Result:
-        """sensor_msgs/NavSatFix: the pose when pose_source='gps' (ignored otherwise)."""
+        """sensor_msgs/NavSatFix: the pose ('gps'), or a fix for the estimator ('fused')."""
+        if self._estimator is not None:
+            return self._fuse_fix(msg)
         if self.pose_source != 'gps':
             return []
         fix = parsers.parse_navsatfix(msg)
@@ -189,7 +270,10 @@ class ObservationAssembler:
         return self._after_pose(reading.stamp)
 
     def on_odometry(self, msg: Any) -> Result:
-        """nav_msgs/Odometry: the pose and yaw when pose_source='odometry' (else ignored)."""
+        """nav_msgs/Odometry: the pose and yaw ('odometry'), or a motion for the estimator
+        ('fused'); ignored otherwise."""
+        if self._estimator is not None:
+            return self._fuse_odometry(msg)
         if self.pose_source != 'odometry':
             return []
         return self._on_pose_reading(parsers.parse_odometry(msg))
@@ -206,7 +290,74 @@ class ObservationAssembler:
         if isinstance(reading, Rejection):
             return self._reject(reading)
         self._imu_yaw = reading.yaw
+        if self._estimator is not None:
+            var = reading.yaw_variance or self._yaw_fallback_var
+            try:
+                outcome = self._estimator.update_yaw(reading.stamp, reading.yaw, var)
+            except ValueError as exc:
+                return self._reject(Rejection('pose_filter', str(exc)))
+            if not outcome.accepted:
+                return self._reject(Rejection('yaw_outlier', 'gated out by the pose filter'))
+            if self.position is not None:
+                return self._estimated(reading.stamp, outcome.reset, emit=False)
         return []
+
+    # -- the fused pose ----------------------------------------------------------------------
+
+    def _start(self, stamp: float) -> None:
+        """With a known datum the robot starts at the entrance (the origin), see the module."""
+        if not self._started:
+            self._started = True
+            if self._frame is not None and self._estimator is not None:
+                self._estimator.start_at(stamp, 0.0, 0.0, START_SIGMA * START_SIGMA)
+
+    def _estimated(self, stamp: float, reset: bool, *, emit: bool = True) -> Result:
+        """Take the estimator's position; a re-initialisation breaks continuity."""
+        assert self._estimator is not None
+        est = self._estimator.state()
+        self.position = (est.x, est.y, 0.0)
+        if reset:
+            self._continuous = False
+        return self._after_pose(stamp) if emit else []
+
+    def _fuse_fix(self, msg: Any) -> Result:
+        assert self._estimator is not None
+        fix = parsers.parse_navsatfix(msg)
+        if isinstance(fix, Rejection):
+            return self._reject(fix)
+        if self._frame is None:
+            alt0 = fix.altitude if math.isfinite(fix.altitude) else 0.0
+            self._frame = EnuFrame(fix.latitude, fix.longitude, alt0)
+        self._start(fix.stamp)
+        alt = fix.altitude if math.isfinite(fix.altitude) else self._frame.datum.alt
+        east, north, _ = self._frame.to_enu(fix.latitude, fix.longitude, alt)
+        cov = fix.covariance_diag
+        vx = cov[0] if cov is not None and cov[0] > 0.0 else self._gps_fallback_var
+        vy = cov[1] if cov is not None and cov[1] > 0.0 else self._gps_fallback_var
+        try:
+            outcome = self._estimator.update_gps(fix.stamp, east, north, ((vx, 0.0), (0.0, vy)))
+        except ValueError as exc:
+            return self._reject(Rejection('pose_filter', str(exc)))
+        if not outcome.accepted:
+            return self._reject(Rejection('gps_outlier', 'gated out by the pose filter'))
+        return self._estimated(fix.stamp, outcome.reset)
+
+    def _fuse_odometry(self, msg: Any) -> Result:
+        assert self._estimator is not None
+        reading = parsers.parse_odometry(msg)
+        if isinstance(reading, Rejection):
+            return self._reject(reading)
+        if reading.yaw is None:
+            return self._reject(Rejection('pose_nan', 'odometry without an orientation'))
+        self._start(reading.stamp)
+        c = reading.planar_cov
+        cov = None if c is None else ((c[0], c[1], c[2]), (c[3], c[4], c[5]), (c[6], c[7], c[8]))
+        try:
+            self._estimator.predict_odometry(reading.stamp, reading.x, reading.y, reading.yaw,
+                                             cov)
+        except ValueError as exc:
+            return self._reject(Rejection('pose_filter', str(exc)))
+        return self._estimated(reading.stamp, False)
 
     # -- sensors ---------------------------------------------------------------------------
 

@@ -67,6 +67,9 @@ REASONS: Final = {
     'no_yaw': 'projected victim mode without a yaw from the pose source or IMU (assembler)',
     'unknown_ir_sensor': 'Range for an IR key or index the assembler does not have',
     'observation_invalid': 'the core refused the observation (assembler)',
+    'gps_outlier': 'fix gated out by the fused pose filter (Mahalanobis distance, assembler)',
+    'yaw_outlier': 'IMU yaw gated out by the fused pose filter (assembler)',
+    'pose_filter': 'the fused pose filter refused the input (time backwards, bad covariance)',
 }
 """Every rejection reason, with what it means."""
 
@@ -147,10 +150,14 @@ class ImuReading(NamedTuple):
     quaternion: tuple[float, float, float, float]
     stamp: float
     frame_id: str
+    yaw_variance: float = 0.0  # orientation_covariance[8], rad^2; 0 = not given
 
 
 class PoseReading(NamedTuple):
-    """A position (m) and yaw (rad; None when the orientation is the zero quaternion)."""
+    """A position (m) and yaw (rad; None when the orientation is the zero quaternion).
+
+    `planar_cov`: the (x, y, yaw) block of the message's 6x6 covariance, row-major, or None
+    when the message has no covariance (PoseStamped) or an all-zero one (unknown)."""
 
     x: float
     y: float
@@ -158,6 +165,7 @@ class PoseReading(NamedTuple):
     yaw: float | None
     stamp: float
     frame_id: str
+    planar_cov: tuple[float, ...] | None = None
 
 
 class Detection(NamedTuple):
@@ -349,24 +357,37 @@ def parse_imu(msg: Any) -> ImuReading:
     q = _quaternion(msg.orientation, 'imu_nan')
     if q is None:
         raise _Reject('imu_orientation_invalid', 'zero quaternion')
-    return ImuReading(quaternion_to_yaw(*q), q, stamp, frame_id)
+    yaw_var = float(msg.orientation_covariance[8])
+    yaw_var = yaw_var if math.isfinite(yaw_var) and yaw_var > 0.0 else 0.0
+    return ImuReading(quaternion_to_yaw(*q), q, stamp, frame_id, yaw_var)
 
 
-def _pose(pose: Any, stamp: float, frame_id: str) -> PoseReading:
+#: Indices of x, y and yaw in a 6x6 pose covariance (x, y, z, roll, pitch, yaw).
+_PLANAR = (0, 1, 5)
+
+
+def _pose(pose: Any, stamp: float, frame_id: str,
+          covariance: Any = None) -> PoseReading:
     p = pose.position
     x, y, z = float(p.x), float(p.y), float(p.z)
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise _Reject('pose_nan', f'position ({x}, {y}, {z})')
     q = _quaternion(pose.orientation, 'pose_nan')
     yaw = None if q is None else quaternion_to_yaw(*q)
-    return PoseReading(x, y, z, yaw, stamp, frame_id)
+    planar = None
+    if covariance is not None:
+        block = tuple(float(covariance[6 * a + b]) for a in _PLANAR for b in _PLANAR)
+        if all(math.isfinite(v) for v in block) and any(v != 0.0 for v in block):
+            planar = block
+    return PoseReading(x, y, z, yaw, stamp, frame_id, planar)
 
 
 @_guarded
 def parse_odometry(msg: Any) -> PoseReading:
-    """nav_msgs/Odometry -> PoseReading | Rejection ('pose_nan'); frame is header.frame_id."""
+    """nav_msgs/Odometry -> PoseReading | Rejection ('pose_nan'); frame is header.frame_id;
+    the (x, y, yaw) block of pose.covariance as `planar_cov` (None when all zero)."""
     stamp, frame_id = _stamp(msg)
-    return _pose(msg.pose.pose, stamp, frame_id)
+    return _pose(msg.pose.pose, stamp, frame_id, msg.pose.covariance)
 
 
 @_guarded

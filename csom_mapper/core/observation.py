@@ -20,7 +20,9 @@ class NodeClass(str, Enum):
 class Observation:
     """One sample: a class, a 3-D position (metres, map frame), a confidence in [0, 1], a stamp (s).
 
-    Built by msg_defs from ROS messages, or by hand in users' scripts; `validate`
+    `continuous`: the pose moved continuously since the previous observation; False right
+    after a jump of the pose estimate (a re-initialised filter), so the transition links
+    nothing. Built by msg_defs from ROS messages, or by hand in users' scripts; `validate`
     runs in the constructor, so an invalid observation never exists.
     """
 
@@ -28,6 +30,7 @@ class Observation:
     position: tuple[float, float, float]
     confidence: float = 1.0
     stamp: float = 0.0
+    continuous: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.kind, NodeClass):
@@ -60,3 +63,5 @@ class Observation:
         if not math.isfinite(stamp):
             raise ObservationError(f'stamp must be finite, got {stamp}')
         object.__setattr__(self, 'stamp', stamp)
+        if not isinstance(self.continuous, bool):
+            raise ObservationError(f'continuous must be True or False, got {self.continuous!r}')

@@ -24,9 +24,10 @@ Defaults are in metres and suit a world of ~1 m wide corridors explored by a ~0.
   leaves many edges with one transition each (the way back inserts nodes in the gaps the way
   out left, as the winner is dragged along). The max_step filter keeps jumps out; raise this
   for a robot whose position source is noisier than its step.
-- victim_position_mode 'robot' (the paper: a victim is where the robot stood) or
-  'projected' (bearing and range applied to the robot pose); read by the message layer, stored
-  here so a map file records how it was made.
+- victim_position_mode 'projected' (the default: the detection's bearing and range applied to
+  the robot pose; the paper assumes a detector that returns the person's coordinates) or
+  'robot' (the paper's experiments: a victim is where the robot stood); read by the message
+  layer, stored here so a map file records how it was made.
 """
 
 from __future__ import annotations
@@ -116,12 +117,18 @@ class CsomParams:
         default=0.5, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
                                'text': 'a move between consecutive waypoint observations longer '
                                        'than this (m) is a GPS jump: it links nothing'})
+    chord_tolerance: float = dataclasses.field(
+        default=0.1, metadata={'low': 0.0, 'high': 100.0, 'low_open': False,
+                               'text': 'a move from one waypoint to another links them only if '
+                                       'the robot crossed within this (m) of their segment, '
+                                       'else a waypoint is inserted where it crossed; about '
+                                       'the robot radius; 0 = off'})
     min_edge_evidence: int = dataclasses.field(
         default=1, metadata={'low': 1, 'high': 1_000_000, 'low_open': False,
                              'text': 'edges with less evidence are kept but not trusted by the '
                                      'vicinity and the graph queries'})
     victim_position_mode: str = dataclasses.field(
-        default='robot', metadata={'choices': VICTIM_POSITION_MODES,
+        default='projected', metadata={'choices': VICTIM_POSITION_MODES,
                                    'text': "'robot': a victim is where the robot stood (the "
                                            "paper); 'projected': bearing and range applied"})
 

@@ -67,6 +67,7 @@ IGNORED = 'ignored'
 _R_WON = 'winner within insertion distance'
 _R_NEW = 'no node of this class within insertion distance'
 _R_LOW = 'victim confidence below victim_confidence_threshold'
+_R_CHORD = 'crossed between two waypoints off their chord (a corner between them)'
 
 
 class ObserveResult(NamedTuple):
@@ -201,24 +202,42 @@ class ConstructiveSOM:
                     self._add_evidence(last, node)
         else:
             node = self._index[_WP].within(px, py, pz)
-            if node >= 0:
+            last = self._last_wp
+            linked = last >= 0 and obs.continuous
+            if linked:
+                lx, ly, lz = self._last_pos
+                dx, dy, dz = px - lx, py - ly, pz - lz
+                linked = dx * dx + dy * dy + dz * dz <= p.max_step * p.max_step
+            r2 = p.link_radius * p.link_radius
+            if node >= 0 and not (linked and node != last and self._dist2(node, last) <= r2
+                                  and self._off_chord(last, node, px, py, pz)):
                 self._learn(node, _WP, px, py, pz, conf, 1.0)
                 result = ObserveResult(UPDATED, node, _R_WON)
             else:
+                reason = _R_NEW if node < 0 else _R_CHORD
                 node = self._insert(_WP, px, py, pz, conf)
-                result = ObserveResult(INSERTED, node, _R_NEW)
-            last = self._last_wp
-            if last >= 0 and last != node:
-                lx, ly, lz = self._last_pos
-                dx, dy, dz = px - lx, py - ly, pz - lz
-                r = p.link_radius
-                if (dx * dx + dy * dy + dz * dz <= p.max_step * p.max_step
-                        and self._dist2(node, last) <= r * r):
-                    self._add_evidence(last, node)
+                result = ObserveResult(INSERTED, node, reason)
+            if linked and last != node and self._dist2(node, last) <= r2:
+                self._add_evidence(last, node)
             self._last_wp = node
             self._last_pos = (px, py, pz)
         self._version += 1
         return result
+
+    def _off_chord(self, a: int, b: int, px: float, py: float, pz: float) -> bool:
+        """The robot crossed from a's region to b's at p farther than chord_tolerance from the
+        segment ab (ground plane): a corner or a wall end lies between a and b."""
+        tol = self._params.chord_tolerance
+        if tol == 0.0:
+            return False
+        xs, ys = self._xs, self._ys
+        ax, ay = xs[a], ys[a]
+        ex, ey = xs[b] - ax, ys[b] - ay
+        qx, qy = px - ax, py - ay
+        ee = ex * ex + ey * ey
+        t = 0.0 if ee == 0.0 else min(1.0, max(0.0, (qx * ex + qy * ey) / ee))
+        dx, dy = qx - t * ex, qy - t * ey
+        return dx * dx + dy * dy > tol * tol
 
     def _dist2(self, a: int, b: int) -> float:
         xs, ys, zs = self._xs, self._ys, self._zs

@@ -141,7 +141,15 @@ SCENARIOS: Final[dict[str, tuple[int, int, int] | None]] = {
     'medium': (10, 10, 5),
     'large': (14, 14, 8),
 }
-METHODS: Final = ('csom-robot', 'csom-projected', 'som', 'gng')
+METHODS: Final = ('csom-projected', 'csom-robot', 'csom-raw', 'som', 'gng')
+#: The CSOM methods: (victim position mode, pose source, parameter changes). csom-raw is the
+#: GPS-only pipeline as it was before the fused pose (each fix as it comes, the `max_step`
+#: jump filter), with projected victims so that its difference to csom-projected is the pose.
+CSOM_METHODS: Final = (
+    ('csom-projected', 'projected', 'fused'),
+    ('csom-robot', 'robot', 'fused'),
+    ('csom-raw', 'projected', 'gps'),
+)
 METRICS: Final = ('victim_error_m', 'recall', 'false_victims', 'coverage', 'invalid_edges',
                   'edges_through_walls', 'nodes_in_obstacles', 'components', 'reachable',
                   'route_ratio', 'us_per_obs', 'train_s')
@@ -157,7 +165,8 @@ BAGS_SCENARIO: Final = 'bags'
 Trajectory = list[tuple[float, float]]
 
 # contract topic -> session channel (ir/front_i -> 'range', key front_i); see `channel_of`
-_CHANNELS: Final = {'gps/fix': 'gps', 'imu/data': 'imu', 'victim/detections': 'detections'}
+_CHANNELS: Final = {'gps/fix': 'gps', 'imu/data': 'imu', 'victim/detections': 'detections',
+                    'odom': 'odometry'}
 
 
 @dataclass(frozen=True, slots=True)
@@ -334,11 +343,16 @@ def channel_of(topic: str) -> tuple[str, str] | None:
 
 
 def map_messages(messages: Iterable[tuple[str, Any]], params: Sequence[CsomParams], *,
-                 datum: tuple[float, float, float] | None) -> list[_RecordingSOM]:
+                 datum: tuple[float, float, float] | None,
+                 pose_sources: Sequence[str] | None = None) -> list[_RecordingSOM]:
     """Feed (topic, message) pairs, in one pass, to one MappingSession (the live node's code)
-    per CsomParams; their CSOMs, in the order of `params`."""
+    per CsomParams (with the pose source of the same place in `pose_sources`, default the
+    session's); their CSOMs, in the order of `params`."""
     soms = [_RecordingSOM(p) for p in params]
-    sessions = [MappingSession(options=SessionOptions(datum=datum), som=som) for som in soms]
+    sources = list(pose_sources) if pose_sources is not None else [None] * len(soms)
+    sessions = [MappingSession(options=SessionOptions(datum=datum) if src is None else
+                               SessionOptions(datum=datum, pose_source=src), som=som)
+                for som, src in zip(soms, sources, strict=True)]
     for topic, msg in messages:
         route = channel_of(topic)
         if route is None:
@@ -446,11 +460,11 @@ def evaluate_messages(messages: Iterable[tuple[str, Any]], world: Any,
 
     gt = GroundTruth(world)
     methods: dict[str, dict[str, float | None]] = {}
-    names_modes = (('csom-robot', 'robot'), ('csom-projected', 'projected'))
     soms = map_messages(messages, [replace(options.params, victim_position_mode=mode)
-                                   for _, mode in names_modes], datum=datum)
+                                   for _, mode, _ in CSOM_METHODS], datum=datum,
+                        pose_sources=[source for _, _, source in CSOM_METHODS])
     maps: dict[str, _RecordingSOM] = {}
-    for (name, _), som in zip(names_modes, soms, strict=True):
+    for (name, _, _), som in zip(CSOM_METHODS, soms, strict=True):
         maps[name] = som
         methods[name] = score_csom(som, world, gt, path, options)
     samples = np.array(maps['csom-robot'].victim_samples, dtype=float).reshape(-1, 2)

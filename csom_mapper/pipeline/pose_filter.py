@@ -38,9 +38,11 @@ transform (`map_from_odom`). Decisions the issue leaves open:
   its first pose only resets the reference (its increment would count the same motion twice).
   Within the timeout after the last odometry the position is held: a stalled driver costs up
   to `odometry_timeout` of motion before the fixes take over.
-- Initialisation. The first fix sets the position and its covariance; before it, `initialised`
-  is False and x, y are dead reckoning from (0, 0). The yaw starts at 0 with variance
-  `initial_yaw_variance` (default pi^2/3: uniform on the circle) until odometry or a yaw update.
+- Initialisation. `start_at` puts the robot at a known place (the entrance, when the datum is
+  known: csom_mapper's map starts there); else the first fix sets the position and its
+  covariance; before either, `initialised` is False and x, y are dead reckoning from (0, 0).
+  The yaw starts at 0 with variance `initial_yaw_variance` (default pi^2/3: uniform on the
+  circle) until odometry or a yaw update.
 - Bad input raises PoseFilterError and leaves the filter unchanged: a NaN or infinite value, a
   stamp earlier than the previous input's (equal is allowed), a covariance of the wrong shape,
   asymmetric or not positive semi-definite (odometry) or not positive definite (fix, yaw). A
@@ -261,6 +263,15 @@ class PoseFilter:
         self._counts = [0] * len(FilterCounters._fields)
 
     # -- inputs ---------------------------------------------------------------------------
+
+    def start_at(self, stamp: float, x: float, y: float, variance: float) -> None:
+        """The robot is known to be at (x, y) (m, in `map`) within `variance` (m^2 per axis)."""
+        stamp = self._checked_stamp(stamp)
+        x, y, variance = _finite('start', x, y, variance)
+        if not variance > 0.0:
+            raise PoseFilterError(f'start variance must be positive, got {variance!r}')
+        self._stamp = stamp
+        self._reset_position(stamp, x, y, (variance, 0.0, variance))
 
     def predict_odometry(self, stamp: float, x: float, y: float, yaw: float,
                          cov: Sequence[Sequence[float]] | np.ndarray | None = None) -> None:

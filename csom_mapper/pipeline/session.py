@@ -32,6 +32,7 @@ from typing import Any
 from csom_mapper.core.errors import CsomError
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
+from csom_mapper.pipeline.pose_filter import PoseFilter
 from msg_defs.assembler import ObservationAssembler
 from msg_defs.parsers import Rejection, stamp_ns
 
@@ -85,7 +86,12 @@ class MappingSession:
         inputs = o.expected_inputs
         if inputs is None:
             ir = [('range', k) for k in o.ir_keys] if o.free_space_from == 'ir' else []
-            inputs = ((o.pose_source, None), *ir, ('detections', None))
+            # 'fused' waits for the fixes and the odometry (a GPS-only run: odometry never
+            # speaks, and messages wait the reorder window)
+            pose: list[tuple[str, str | None]] = (
+                [('gps', None), ('odometry', None)] if o.pose_source == 'fused'
+                else [(o.pose_source, None)])
+            inputs = (*pose, *ir, ('detections', None))
         for channel, key in inputs:
             if channel not in _RANK:
                 raise ValueError(f'unknown channel {channel!r} in expected_inputs')
@@ -99,6 +105,7 @@ class MappingSession:
             victim_mode=self.som.params.victim_position_mode,
             ir_count=list(o.ir_keys), datum=datum, free_space_from=o.free_space_from,
             default_free_confidence=o.default_free_confidence, clamp_ranges=o.clamp_ranges,
+            pose_estimator=PoseFilter() if o.pose_source == 'fused' else None,
         )
 
     @property
