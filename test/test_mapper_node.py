@@ -237,7 +237,7 @@ def test_plan_with_a_goal_in_another_frame_is_refused(
 
 
 def test_save_map_writes_files_that_load(mapped: tuple[TestClient, Path, NodeProcess]) -> None:
-    """csom/save_map: the JSON loads with ConstructiveSOM.load, the GeoJSON is next to it."""
+    """csom/save_map: the JSON loads with load_som, the GeoJSON is next to it."""
     client, tmp, _ = mapped
     res = client.call(Trigger, f'{NS}csom/save_map', Trigger.Request())
     assert res.success, res.message

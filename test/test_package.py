@@ -5,6 +5,7 @@ from __future__ import annotations
 import ast
 import configparser
 import os
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -14,6 +15,10 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = 'csom_mapper'
+#: Folders that hold no source of the project (tools' output and caches).
+NOT_SOURCE = {'build', 'install', 'log', 'runs', '__pycache__'}
+#: A document outside the repository; written in two pieces so this file does not cite it.
+OUTSIDE_DOC = 'DES' + 'IGN'
 
 
 def console_scripts() -> list[str]:
@@ -72,3 +77,37 @@ def test_colcon_build_installs_every_executable_and_the_ament_marker(tmp_path: P
     for name in scripts:
         exe = prefix / 'lib' / PACKAGE / name
         assert exe.is_file() and os.access(exe, os.X_OK), f'{exe} missing or not executable'
+
+
+def repository_files(*suffixes: str) -> list[Path]:
+    """The repository's files with these suffixes, without hidden folders or build output."""
+    out = []
+    for path in sorted(REPO.rglob('*')):
+        parts = path.relative_to(REPO).parts
+        if any(p.startswith('.') or p in NOT_SOURCE or p.endswith('.egg-info') for p in parts):
+            continue
+        if path.suffix in suffixes and path.is_file():
+            out.append(path)
+    return out
+
+
+def test_no_file_cites_a_document_outside_the_repository() -> None:
+    """Comments and docs cite files of the repository, never the design notes kept elsewhere."""
+    needles = (f'{OUTSIDE_DOC}.md', f'{OUTSIDE_DOC} §')
+    files = repository_files('.py', '.md', '.yaml')
+    assert REPO / 'docs' / 'architecture.md' in files
+    found = [f'{path.relative_to(REPO)}:{n}: {line.strip()}'
+             for path in files
+             for n, line in enumerate(path.read_text(encoding='utf-8').splitlines(), 1)
+             if any(needle in line for needle in needles)]
+    assert not found, '\n'.join(found)
+
+
+def test_every_path_in_the_architecture_doc_exists() -> None:
+    """Each `dir/file.py|.md|.yaml` (or `dir/`) in backticks in docs/architecture.md is there."""
+    text = (REPO / 'docs' / 'architecture.md').read_text(encoding='utf-8')
+    quoted = re.findall(r'`([^`\s]+)`', text)
+    paths = [q for q in quoted if '/' in q and q.endswith(('.py', '.md', '.yaml', '/'))]
+    assert len(paths) >= 20, f'too few paths found, is the pattern right? {paths}'
+    missing = [p for p in paths if not (REPO / p).exists()]
+    assert not missing, f'docs/architecture.md names paths that do not exist: {missing}'

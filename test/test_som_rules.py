@@ -1,4 +1,4 @@
-"""One test per rule of the paper (DESIGN §2), plus the rules this project added and the API."""
+"""One test per rule listed in csom_mapper/core/som.py (the paper's and ours), and the API."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The constructive self-organizing map (CSOM) of waypoints and victims (DESIGN §2).
+"""The constructive self-organizing map (CSOM) of waypoints and victims (docs/architecture.md).
 
 Rules of the paper, as implemented by `ConstructiveSOM.observe`:
 
@@ -17,7 +17,7 @@ Rules of the paper, as implemented by `ConstructiveSOM.observe`:
 - Fix rule: a node with hits >= fix_hits and average confidence >= fix_confidence becomes
   fixed and never moves again (it still wins, counts hits and links).
 
-Where the paper is silent (DESIGN §2, "Accessibility evidence"):
+Where the paper is silent (README "Decisions"; docs/architecture.md says where each lives):
 
 - Edges come from evidence only. Waypoint-waypoint: when the waypoint node of this
   observation (winner or new node) differs from the previous one, they lie within

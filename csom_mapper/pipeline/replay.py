@@ -8,7 +8,7 @@ parameters (config/mapper.yaml); `--params FILE` reads such a ROS parameter file
 (`/**: ros__parameters:` or `mapper_node: ros__parameters:`). So the same messages give the
 same map live and offline. Writes into DIR:
 
-- `map.json`: the map file (`ConstructiveSOM.save`), `map.geojson`: its Nav2 route graph;
+- `map.json`: the map file (`save_som`), `map.geojson`: its Nav2 route graph;
 - `map.png`: the graph, over the world and the true trajectory when the bag comes from
   `csom simulate` (`world.yaml` / `run.json` next to the bag folder); skip with
   `--no-figure`;
