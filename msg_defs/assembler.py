@@ -22,6 +22,11 @@ Decisions (the paper is silent on these):
   same point. A fix the estimator gates out (Mahalanobis distance) is counted as the
   rejection 'gps_outlier'; a fix without covariance (COVARIANCE_TYPE_UNKNOWN) is taken with
   `gps_fallback_sigma`; an IMU without orientation covariance with `yaw_fallback_sigma`.
+- Obstacles: when a set of IR readings completes and the yaw is known, every finite reading
+  gives the point it hit, pose + R(yaw + angle) (offset + range) with the sensors' angles and
+  offset (`ir_angles`, `ir_offset`; the contract's robot by default, none for other sensor
+  counts), emitted as an `ObstacleSighting` before the waypoint observation; the core keeps
+  them as evidence against edges through them (csom_mapper/core/som.py).
 - Continuity: every observation says whether the pose moved continuously since the one
   before (`Observation.continuous`). In 'fused' it is False right after the estimator was
   re-initialised (a jump of the estimate, which must link nothing); in the other sources it
@@ -49,9 +54,9 @@ from typing import Any, Final, Protocol
 
 from csom_mapper.core.errors import ObservationError
 from csom_mapper.core.geodesy import Datum, EnuFrame
-from csom_mapper.core.observation import NodeClass, Observation
+from csom_mapper.core.observation import NodeClass, Observation, ObstacleSighting
 from msg_defs import parsers
-from msg_defs.contract import ir_key
+from msg_defs.contract import IR_ANGLES, IR_COUNT, IR_OFFSET, ir_key
 from msg_defs.parsers import Rejection, RejectionCounter
 
 __all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_MODES', 'ObservationAssembler']
@@ -60,7 +65,7 @@ POSE_SOURCES: Final = ('fused', 'gps', 'odometry', 'pose')
 VICTIM_MODES: Final = ('robot', 'projected')
 FREE_SPACE_SOURCES: Final = ('ir', 'pose')
 
-Result = list[Observation] | Rejection
+Result = list[Observation | ObstacleSighting] | Rejection
 #: The start's standard deviation (m) when the datum is known: the robot is put down at the
 #: entrance, within a few centimetres.
 START_SIGMA: Final = 0.05
@@ -131,6 +136,8 @@ class ObservationAssembler:
         pose_estimator: PoseEstimator | None = None,
         gps_fallback_sigma: float = 3.0,
         yaw_fallback_sigma: float = 0.3,
+        ir_angles: Sequence[float] | None = None,
+        ir_offset: float = IR_OFFSET,
     ) -> None:
         if pose_source not in POSE_SOURCES:
             raise ValueError(f'pose_source must be one of {POSE_SOURCES}, got {pose_source!r}')
@@ -164,6 +171,18 @@ class ObservationAssembler:
         self.default_free_confidence = float(default_free_confidence)
         self.clamp_ranges = bool(clamp_ranges)
         self.ir_keys: tuple[str, ...] = keys
+        if ir_angles is None:
+            ir_angles = IR_ANGLES if len(keys) == IR_COUNT else ()
+        angles = tuple(float(a) for a in ir_angles)
+        if angles and len(angles) != len(keys):
+            raise ValueError(f'ir_angles must give one angle per IR sensor ({len(keys)}), '
+                             f'got {len(angles)}')
+        if not (all(math.isfinite(a) for a in angles) and math.isfinite(ir_offset)
+                and ir_offset >= 0.0):
+            raise ValueError('ir_angles must be finite and ir_offset a number >= 0')
+        self._ir_angles = dict(zip(keys, angles, strict=False))
+        self._ir_offset = float(ir_offset)
+        self._range: dict[str, float] = {}
         self.rejections = RejectionCounter()
         self.emitted: dict[NodeClass, int] = {NodeClass.WAYPOINT: 0, NodeClass.VICTIM: 0}
         self.clamped_ranges = 0
@@ -242,7 +261,22 @@ class ObservationAssembler:
         if isinstance(obs, Rejection):
             return obs
         self._continuous = True
-        return [obs]
+        hits = self._hits()
+        return [hits, obs] if hits is not None else [obs]
+
+    def _hits(self) -> ObstacleSighting | None:
+        """The points the latest IR readings hit, in the map frame (None: no yaw, no geometry)."""
+        yaw = self.yaw
+        if not self._ir_angles or yaw is None or self.position is None:
+            return None
+        px, py, _ = self.position
+        points = []
+        for key, angle in self._ir_angles.items():
+            r = self._range.get(key, math.inf)
+            if math.isfinite(r):
+                d = self._ir_offset + max(r, 0.0)
+                points.append((px + d * math.cos(yaw + angle), py + d * math.sin(yaw + angle)))
+        return ObstacleSighting(tuple(points)) if points else None
 
     # -- pose sources ----------------------------------------------------------------------
 
@@ -387,6 +421,7 @@ class ObservationAssembler:
         if reading.clamped:
             self.clamped_ranges += 1
         self._gamma[key] = reading.gamma
+        self._range[key] = reading.range
         self._fresh.add(key)
         return self._try_free_space(reading.stamp)
 

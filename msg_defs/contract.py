@@ -19,6 +19,7 @@ QoS choices (the reason for each is in `TopicSpec`'s docstring):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import Enum
 from typing import Final
@@ -36,8 +37,10 @@ __all__ = [
     'GROUND_TRUTH',
     'IMU',
     'IMU_FRAME',
+    'IR_ANGLES',
     'IR_COUNT',
     'IR_KEYS',
+    'IR_OFFSET',
     'IR_TOPICS',
     'LATCHED_QOS',
     'MAP_FRAME',
@@ -120,6 +123,12 @@ CAMERA_FRAME: Final = 'camera_link'
 
 IR_COUNT: Final = 4
 IR_KEYS: Final = tuple(f'front_{i}' for i in range(IR_COUNT))
+#: Where the IR sensors look (rad, about +z from base_link's x axis, left positive; REP 103)
+#: and how far from base_link their ranges start (m: the body's surface). With no TF on a pip
+#: install, the mapper takes this geometry as settings; these are the sim robot's.
+IR_ANGLES: Final = (math.radians(45.0), math.radians(15.0), math.radians(-15.0),
+                    math.radians(-45.0))
+IR_OFFSET: Final = 0.1
 """The keys of the four front IR sensors, in order: 'front_0' .. 'front_3'."""
 
 

@@ -65,3 +65,11 @@ class Observation:
         object.__setattr__(self, 'stamp', stamp)
         if not isinstance(self.continuous, bool):
             raise ObservationError(f'continuous must be True or False, got {self.continuous!r}')
+
+
+@dataclass(frozen=True, slots=True)
+class ObstacleSighting:
+    """Points (m, map frame, ground plane) where range sensors hit something at one instant:
+    evidence that no edge runs through them (`ConstructiveSOM.see_obstacles`)."""
+
+    points: tuple[tuple[float, float], ...]

@@ -123,6 +123,11 @@ class CsomParams:
                                        'the robot crossed within this (m) of their segment, '
                                        'else a waypoint is inserted where it crossed; about '
                                        'the robot radius; 0 = off'})
+    obstacle_cell: float = dataclasses.field(
+        default=0.05, metadata={'low': 0.0, 'high': 10.0, 'low_open': False,
+                                'text': 'cell (m) of the grid of range-sensor hits; a segment '
+                                        'through a cell with a hit neither links nor wins; '
+                                        '0 = off'})
     min_edge_evidence: int = dataclasses.field(
         default=1, metadata={'low': 1, 'high': 1_000_000, 'low_open': False,
                              'text': 'edges with less evidence are kept but not trusted by the '

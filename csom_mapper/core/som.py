@@ -67,7 +67,8 @@ IGNORED = 'ignored'
 _R_WON = 'winner within insertion distance'
 _R_NEW = 'no node of this class within insertion distance'
 _R_LOW = 'victim confidence below victim_confidence_threshold'
-_R_CHORD = 'crossed between two waypoints off their chord (a corner between them)'
+_R_CHORD = 'crossed between two waypoints off their chord or through an obstacle'
+_R_WALL = 'the waypoints within insertion distance are behind an obstacle seen'
 
 
 class ObserveResult(NamedTuple):
@@ -138,6 +139,7 @@ class ConstructiveSOM:
             index.clear()
         self._last_wp = -1
         self._last_pos = (0.0, 0.0, 0.0)
+        self._walls: dict[tuple[int, int], int] = {}  # obstacle cell -> IR hits in it
         self._n_obs = 0
         self._n_ins = 0
         self._n_upd = 0
@@ -198,10 +200,11 @@ class ConstructiveSOM:
             last = self._last_wp
             if last >= 0:
                 r = p.victim_link_radius
-                if self._dist2(node, last) <= r * r:
+                if self._dist2(node, last) <= r * r and not self._blocked(
+                        self._xs[last], self._ys[last], self._xs[node], self._ys[node]):
                     self._add_evidence(last, node)
         else:
-            node = self._index[_WP].within(px, py, pz)
+            node, reason = self._waypoint_winner(px, py, pz)
             last = self._last_wp
             linked = last >= 0 and obs.continuous
             if linked:
@@ -209,20 +212,76 @@ class ConstructiveSOM:
                 dx, dy, dz = px - lx, py - ly, pz - lz
                 linked = dx * dx + dy * dy + dz * dz <= p.max_step * p.max_step
             r2 = p.link_radius * p.link_radius
-            if node >= 0 and not (linked and node != last and self._dist2(node, last) <= r2
-                                  and self._off_chord(last, node, px, py, pz)):
+            if node >= 0 and linked and node != last and self._dist2(node, last) <= r2 and (
+                    self._off_chord(last, node, px, py, pz)
+                    or self._blocked(self._xs[last], self._ys[last],
+                                     self._xs[node], self._ys[node])):
+                node, reason = -1, _R_CHORD
+            if node >= 0:
                 self._learn(node, _WP, px, py, pz, conf, 1.0)
                 result = ObserveResult(UPDATED, node, _R_WON)
             else:
-                reason = _R_NEW if node < 0 else _R_CHORD
                 node = self._insert(_WP, px, py, pz, conf)
                 result = ObserveResult(INSERTED, node, reason)
-            if linked and last != node and self._dist2(node, last) <= r2:
+            if linked and last != node and self._dist2(node, last) <= r2 and not self._blocked(
+                    self._xs[last], self._ys[last], self._xs[node], self._ys[node]):
                 self._add_evidence(last, node)
             self._last_wp = node
             self._last_pos = (px, py, pz)
         self._version += 1
         return result
+
+    def see_obstacles(self, points: Sequence[tuple[float, float]]) -> None:
+        """Evidence of obstacles: points (m, map frame, ground plane) where a range sensor hit
+        something (see `csom_mapper.core.params`: obstacle_cell). A segment through a cell with
+        a hit is not traversable: no edge along it, no winner behind it."""
+        cell = self._params.obstacle_cell
+        if cell == 0.0 or not points:
+            return
+        inv = 1.0 / cell
+        walls = self._walls
+        for x, y in points:
+            if not (math.isfinite(x) and math.isfinite(y)):
+                raise ObservationError(f'obstacle point must be finite, got ({x}, {y})')
+            key = (math.floor(x * inv), math.floor(y * inv))
+            walls[key] = walls.get(key, 0) + 1
+        self._version += 1
+
+    def _blocked(self, ax: float, ay: float, bx: float, by: float) -> bool:
+        """A cell with an obstacle hit lies on segment ab (its end cells excepted: a node or
+        the robot stands there, so a hit in them is the noise of the pose)."""
+        walls = self._walls
+        if not walls:
+            return False
+        cell = self._params.obstacle_cell
+        inv = 1.0 / cell
+        ia, ja = math.floor(ax * inv), math.floor(ay * inv)
+        ib, jb = math.floor(bx * inv), math.floor(by * inv)
+        steps = int(math.hypot(bx - ax, by - ay) * inv * 2.0) + 1
+        for k in range(1, steps):
+            t = k / steps
+            key = (math.floor((ax + t * (bx - ax)) * inv), math.floor((ay + t * (by - ay)) * inv))
+            if key in walls and key != (ia, ja) and key != (ib, jb):
+                return True
+        return False
+
+    def _waypoint_winner(self, px: float, py: float, pz: float) -> tuple[int, str]:
+        """The nearest waypoint within insertion distance that is not behind an obstacle seen
+        from p; failing that the previous winner when it is within reach; else -1."""
+        node = self._index[_WP].within(px, py, pz)
+        if node < 0 or not self._walls:
+            return node, _R_NEW
+        xs, ys = self._xs, self._ys
+        if not self._blocked(px, py, xs[node], ys[node]):
+            return node, _R_NEW
+        last = self._last_wp
+        d = self._params.waypoint_insertion_distance
+        if last >= 0 and last != node:
+            dx, dy, dz = xs[last] - px, ys[last] - py, self._zs[last] - pz
+            if dx * dx + dy * dy + dz * dz < d * d and not self._blocked(px, py, xs[last],
+                                                                         ys[last]):
+                return last, _R_NEW
+        return -1, _R_WALL
 
     def _off_chord(self, a: int, b: int, px: float, py: float, pz: float) -> bool:
         """The robot crossed from a's region to b's at p farther than chord_tolerance from the
@@ -366,6 +425,8 @@ class ConstructiveSOM:
         if (old.waypoint_insertion_distance != params.waypoint_insertion_distance
                 or old.victim_insertion_distance != params.victim_insertion_distance):
             self._make_indexes()
+        if old.obstacle_cell != params.obstacle_cell:
+            self._walls.clear()  # hits were binned in the old cells; new ones rebuild it
         self._version += 1
 
     def with_params(self, params: CsomParams) -> ConstructiveSOM:
@@ -439,6 +500,7 @@ class ConstructiveSOM:
             'fixed': sum(self._fixed),
             'edges': self._n_edges,
             'trusted_edges': trusted,
+            'obstacle_cells': len(self._walls),
         }
 
     # --------------------------------------------------------------- queries
@@ -584,6 +646,7 @@ class ConstructiveSOM:
             last_position=self._last_pos if self._last_wp >= 0 else None,
             counters={'observations': self._n_obs, 'inserted': self._n_ins,
                       'updated': self._n_upd, 'ignored_low_confidence': self._n_ign},
+            obstacles=tuple((i, j, n) for (i, j), n in sorted(self._walls.items())),
         )
 
     @classmethod
@@ -603,6 +666,7 @@ class ConstructiveSOM:
         som._n_ins = data.counters['inserted']
         som._n_upd = data.counters['updated']
         som._n_ign = data.counters['ignored_low_confidence']
+        som._walls = {(i, j): n for i, j, n in data.obstacles}
         return som
 
     def summary(self) -> str:

@@ -45,6 +45,8 @@ class MapState(NamedTuple):
     last_waypoint: int | None
     last_position: tuple[float, float, float] | None
     counters: dict[str, int]
+    #: obstacle evidence: (i, j, hits) of the cells of params.obstacle_cell with range hits
+    obstacles: tuple[tuple[int, int, int], ...] = ()
 
 
 class PriorNode(NamedTuple):

@@ -1,16 +1,19 @@
 """The map file: JSON with a schema version; atomic save; load errors that say what is wrong.
 
-Layout (schema 'csom_mapper.map', version 1), keys in this order:
+Layout (schema 'csom_mapper.map', version 2; version 1 files, which have no obstacles, are
+read too), keys in this order:
 
     schema, schema_version, frame, datum (null or {latitude, longitude, altitude}),
     params (CsomParams by name), state ({last_waypoint, last_position, observations,
     inserted, updated, ignored_low_confidence}: what the map needs to continue learning
     exactly where it stopped; last_position is the latest waypoint observation's position),
     nodes ([{id, kind, position: [x, y, z], hits, confidence, fixed}], ids 0..n-1 in order,
-    node 0 the entrance, a fixed waypoint), edges ([{a, b, evidence}], a < b, sorted).
+    node 0 the entrance, a fixed waypoint), edges ([{a, b, evidence}], a < b, sorted),
+    obstacles ([[i, j, hits]]: the cells of params.obstacle_cell where range sensors hit
+    something, sorted; version 2).
 
-The top level is indented, each node and edge is one line. Floats are written with Python's
-shortest round-trip repr, so save -> load -> save gives the identical bytes.
+The top level is indented, each node, edge and obstacle cell is one line. Floats are written
+with Python's shortest round-trip repr, so save -> load -> save gives the identical bytes.
 `write_atomic` writes a temporary file in the target's folder, fsyncs it, `os.replace`s it
 over the target and fsyncs the folder: a crash mid-write leaves the old file or the new one,
 never a broken one.
@@ -49,9 +52,13 @@ __all__ = [
 ]
 
 SCHEMA = 'csom_mapper.map'
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: The versions this module reads (1: before obstacle evidence).
+READABLE_VERSIONS: tuple[int, ...] = (1, 2)
 COUNTERS: tuple[str, ...] = ('observations', 'inserted', 'updated', 'ignored_low_confidence')
-_KEYS = ('schema', 'schema_version', 'frame', 'datum', 'params', 'state', 'nodes', 'edges')
+_KEYS = ('schema', 'schema_version', 'frame', 'datum', 'params', 'state', 'nodes', 'edges',
+         'obstacles')
+_V1_KEYS = _KEYS[:-1]
 
 
 #: A map file's content, validated: the core's snapshot of a map.
@@ -80,6 +87,7 @@ def map_to_dict(data: MapData) -> dict[str, Any]:
             for n in data.nodes
         ],
         'edges': [{'a': a, 'b': b, 'evidence': ev} for a, b, ev in data.edges],
+        'obstacles': [[i, j, n] for i, j, n in data.obstacles],
     }
 
 
@@ -87,7 +95,7 @@ def encode_map(d: Mapping[str, Any]) -> bytes:
     """The file's bytes: top level indented, one node or edge per line, trailing newline."""
     parts = []
     for key, value in d.items():
-        if key in ('nodes', 'edges') and value:
+        if key in ('nodes', 'edges', 'obstacles') and value:
             items = ',\n'.join('    ' + json.dumps(x, allow_nan=False) for x in value)
             text = '[\n' + items + '\n  ]'
         else:
@@ -138,15 +146,16 @@ def parse_map(d: Any, *, source: str = 'map') -> MapData:
             f'expected {SCHEMA!r})'
         )
     version = d.get('schema_version')
-    if version != SCHEMA_VERSION or not is_int(version):
+    if not is_int(version) or version not in READABLE_VERSIONS:
         raise MapFileError(
             f'{source}: map schema version {version!r} is not supported '
-            f'(this version reads {SCHEMA_VERSION})'
+            f'(this version reads {", ".join(map(str, READABLE_VERSIONS))})'
         )
-    missing = [k for k in _KEYS if k not in d]
+    keys = _KEYS if version == SCHEMA_VERSION else _V1_KEYS
+    missing = [k for k in keys if k not in d]
     if missing:
         raise MapFileError(f'{source}: missing key(s): {", ".join(missing)}')
-    unknown = sorted(set(d) - set(_KEYS))
+    unknown = sorted(set(d) - set(keys))
     if unknown:
         raise MapFileError(f'{source}: unknown key(s): {", ".join(unknown)}')
 
@@ -192,7 +201,22 @@ def parse_map(d: Any, *, source: str = 'map') -> MapData:
         if not is_int(value) or value < 0:
             raise _fail(source, f'state.{name}', f'must be an integer >= 0, got {value!r}')
         counters[name] = value
-    return MapData(frame, datum, params, nodes, edges, last, last_pos, counters)
+    obstacles = _parse_obstacles(d.get('obstacles', []), source)
+    return MapData(frame, datum, params, nodes, edges, last, last_pos, counters, obstacles)
+
+
+def _parse_obstacles(raw: Any, source: str) -> tuple[tuple[int, int, int], ...]:
+    if not isinstance(raw, list):
+        raise _fail(source, 'obstacles', 'must be a list of [i, j, hits]')
+    out: list[tuple[int, int, int]] = []
+    for k, cell in enumerate(raw):
+        if not (isinstance(cell, list) and len(cell) == 3 and all(is_int(v) for v in cell)
+                and cell[2] >= 1):
+            raise _fail(source, f'obstacles[{k}]', f'must be [i, j, hits >= 1], got {cell!r}')
+        out.append((cell[0], cell[1], cell[2]))
+    if len({(i, j) for i, j, _ in out}) != len(out):
+        raise _fail(source, 'obstacles', 'a cell is listed twice')
+    return tuple(out)
 
 
 def _parse_datum(raw: Any, source: str) -> tuple[float, float, float] | None:

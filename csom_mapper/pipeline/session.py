@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from csom_mapper.core.errors import CsomError
+from csom_mapper.core.observation import ObstacleSighting
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.pipeline.pose_filter import PoseFilter
@@ -178,6 +179,9 @@ class MappingSession:
             self.som.set_datum(tuple(assembler.datum))
         applied = 0
         for obs in result:
+            if isinstance(obs, ObstacleSighting):
+                self.som.see_obstacles(obs.points)
+                continue
             try:
                 self.som.observe(obs)
             except CsomError as exc:  # validated upstream; kept so a callback never raises
