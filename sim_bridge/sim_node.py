@@ -19,7 +19,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from csom_mapper.ros.node_params import accept_integers_for_floats
+from csom_mapper.ros.node_params import declare_parameter
 from csom_mapper.ros.qos import to_rclpy_qos
 from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
@@ -113,7 +113,6 @@ class SimNode(Node):
     def _declare(self, name: str, default: Any, text: str,
                  limits: tuple[float, float] | None = None) -> Any:
         """Declare a read-only parameter, with its range when it has one."""
-        accept_integers_for_floats(self, name, default)
         d = ParameterDescriptor(description=text, read_only=True)
         if limits is not None and isinstance(default, float):
             d.floating_point_range = [FloatingPointRange(
@@ -121,15 +120,14 @@ class SimNode(Node):
         elif limits is not None and isinstance(default, int):
             d.integer_range = [IntegerRange(from_value=int(limits[0]), to_value=int(limits[1]),
                                             step=1)]
-        return self.declare_parameter(name, default, d).value
+        return declare_parameter(self, name, default, d).value
 
     def _declare_override(self, name: str) -> float | None:
         """A read-only float with no default: None unless given (then it overrides the
         gps_faults preset's value of that knob)."""
-        accept_integers_for_floats(self, name, 0.0)
         d = ParameterDescriptor(description=f'GPS fault knob {name[4:]}, overrides the '
                                 'gps_faults preset when set', read_only=True)
-        value = self.declare_parameter(name, Parameter.Type.DOUBLE, d).value
+        value = declare_parameter(self, name, Parameter.Type.DOUBLE, d).value
         return None if value is None else float(value)
 
     def _tick(self) -> None:

@@ -37,6 +37,7 @@ from ruamel.yaml import YAML
 
 from csom_mapper.bags.errors import BagError
 from csom_mapper.bags.reader import typestore_for_distro
+from csom_mapper.bags.rosbags_compat import close_naming_distro
 
 __all__ = ['DEFAULT_QOS', 'INFINITE_NS', 'STORAGES', 'BagWriter', 'make_qos']
 
@@ -226,20 +227,9 @@ class BagWriter:
         writer, self._writer = self._writer, None
         if writer is None:
             return
-        storage = writer.storage
-        assert storage is not None
-        storage_close = storage.close
         distro = self.distro
-
-        def close_with_distro(version: int, metadata: str) -> None:
-            cursor = getattr(storage, 'cursor', None)
-            if cursor is not None:  # sqlite3: the schema table names the distro too
-                cursor.execute('UPDATE schema SET ros_distro = ?', (distro,))
-            storage_close(version, _with_distro(metadata, distro).strip())
-
-        storage.close = close_with_distro  # type: ignore[method-assign]
         try:
-            writer.close()
+            close_naming_distro(writer, distro, lambda text: _with_distro(text, distro).strip())
             meta = self.path / 'metadata.yaml'
             tmp = meta.with_suffix('.yaml.tmp')
             tmp.write_text(_with_distro(meta.read_text('utf8'), distro), 'utf8')

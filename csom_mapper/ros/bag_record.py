@@ -40,6 +40,7 @@ from rosbags.interfaces import Qos
 
 from csom_mapper.bags.errors import BagError
 from csom_mapper.bags.writer import STORAGES, BagWriter, make_qos
+from csom_mapper.ros.rclpy_compat import take_queued
 
 # Subscription history: deep enough that a burst at 5,000 msg/s never overwrites a sample
 # before the callback takes it (KEEP_LAST drops the oldest when the reader falls behind).
@@ -196,14 +197,9 @@ class BagRecordNode(Node):
         self.received += 1
         # One executor round trip per message tops out near 3,000 msg/s on Jazzy's Python
         # executor; taking the queued backlog here (as the executor itself takes) does not.
-        sub = self._raw_subscriptions[topic]
-        with sub.handle:
-            for _ in range(TAKE_BATCH):
-                taken = sub.handle.take_message(sub.msg_type, True)
-                if taken is None:
-                    break
-                self.writer.write(topic, clock.now().nanoseconds, taken[0])
-                self.received += 1
+        for queued in take_queued(self._raw_subscriptions[topic], TAKE_BATCH):
+            self.writer.write(topic, clock.now().nanoseconds, queued)
+            self.received += 1
 
     def close_bag(self) -> str:
         """Close the bag (once) and return the summary of what it holds."""

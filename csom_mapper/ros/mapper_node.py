@@ -49,8 +49,9 @@ from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import load_som, save_som, som_to_dict
 from csom_mapper.formats.route_graph import export_route_graph
 from csom_mapper.pipeline.session import MappingSession, SessionOptions, ir_keys_from
-from csom_mapper.ros.node_params import StartupError, accept_integers_for_floats
+from csom_mapper.ros.node_params import StartupError, declare_parameter
 from csom_mapper.ros.qos import to_rclpy_qos
+from csom_mapper.ros.rclpy_compat import take_queued
 from msg_defs import contract
 from msg_defs.assembler import FREE_SPACE_SOURCES, POSE_SOURCES
 from msg_defs.builders import build_map_markers
@@ -61,7 +62,7 @@ _STEADY = ClockType.STEADY_TIME
 _READ_ONLY_CSOM = ('victim_position_mode',)
 # One executor round trip per message tops out near 2,000-3,000 msg/s in Jazzy's Python
 # executor; a callback that also takes what is already queued on its subscription (as the
-# executor itself takes: rclpy's Subscription.handle.take_message) keeps up far beyond.
+# executor itself takes: see csom_mapper.ros.rclpy_compat) keeps up far beyond.
 _TAKE_BATCH = 50  # fixed for a run: see MappingSession.set_params
 
 
@@ -89,8 +90,7 @@ class MapperNode(Node):
     def __init__(self) -> None:
         super().__init__('mapper_node')
         for spec in CsomParams.specs():
-            accept_integers_for_floats(self, spec.name, spec.default)
-            self.declare_parameter(spec.name, spec.default, _descriptor(spec))
+            declare_parameter(self, spec.name, spec.default, _descriptor(spec))
         self.pose_source = self._declare('pose_source', 'gps', "'gps', 'odometry' or 'pose'")
         self.free_space_from = self._declare(
             'free_space_from', 'ir', "'ir': IR readings; 'pose': every pose is free space")
@@ -170,9 +170,8 @@ class MapperNode(Node):
     # ------------------------------------------------------------ parameters
 
     def _declare(self, name: str, default: Any, text: str, *, read_only: bool = True) -> Any:
-        accept_integers_for_floats(self, name, default)
-        return self.declare_parameter(
-            name, default, ParameterDescriptor(description=text, read_only=read_only)).value
+        return declare_parameter(
+            self, name, default, ParameterDescriptor(description=text, read_only=read_only)).value
 
     def _check_settings(self) -> None:
         """The node's own parameters: a bad value stops the start with a one-line reason."""
@@ -284,13 +283,8 @@ class MapperNode(Node):
 
         def on_message(msg: Any) -> None:
             callback(msg)
-            sub = subs[0]
-            with sub.handle:
-                for _ in range(_TAKE_BATCH):
-                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
-                    if taken is None:
-                        break
-                    callback(taken[0])
+            for queued in take_queued(subs[0], _TAKE_BATCH):
+                callback(queued)
 
         subs.append(self.create_subscription(msg_type, topic, on_message, qos))
         self._subs[topic] = (subs[0], reliable, msg_type, callback)
