@@ -25,10 +25,10 @@ from csom_mapper.bags.errors import BagError
 __all__ = ['close_naming_distro']
 
 
-def close_naming_distro(writer: Writer, distro: str, metadata: Callable[[str], str]) -> None:
-    """`writer.close()`, with `metadata(text)` stored in the file and `distro` in its schema.
+def close_naming_distro(writer: Writer, distro: str, rewrite: Callable[[str], str]) -> None:
+    """`writer.close()`, storing `rewrite(metadata)` in the file and `distro` in its schema.
 
-    `metadata` maps the serialized metadata rosbags stores to the text to store instead.
+    `rewrite` maps the serialized metadata rosbags stores to the text to store instead.
     """
     storage = writer.storage
     if storage is None:
@@ -40,10 +40,10 @@ def close_naming_distro(writer: Writer, distro: str, metadata: Callable[[str], s
         # Looked up now, so a renamed attribute fails before anything is closed.
         cursor = storage.cursor  # type: ignore[attr-defined]
 
-    def close(version: int, text: str) -> None:
+    def close(version: int, metadata: str) -> None:
         if cursor is not None:
             cursor.execute('UPDATE schema SET ros_distro = ?', (distro,))
-        close_storage(version, metadata(text))
+        close_storage(version, rewrite(metadata))
 
-    storage.close = close  # type: ignore[method-assign]
+    storage.close = close  # type: ignore[method-assign, assignment]
     writer.close()
