@@ -265,6 +265,12 @@ class ConstructiveSOM:
                 return True
         return False
 
+    def _may_move(self, v: int, nx: float, ny: float) -> bool:
+        """Moving node v to (nx, ny) keeps each of its edges clear of obstacle evidence (a
+        node never drags an edge through a wall the sensors saw)."""
+        xs, ys = self._xs, self._ys
+        return not any(self._blocked(nx, ny, xs[u], ys[u]) for u in self._adj[v])
+
     def _waypoint_winner(self, px: float, py: float, pz: float) -> tuple[int, str]:
         """The nearest waypoint within insertion distance that is not behind an obstacle seen
         from p; failing that the previous winner when it is within reach; else -1."""
@@ -321,10 +327,12 @@ class ConstructiveSOM:
         wx, wy, wz = xs[w], ys[w], zs[w]
         a = p.learning_rate * scale
         if not fixed[w]:
-            xs[w] = wx + a * (px - wx)
-            ys[w] = wy + a * (py - wy)
-            zs[w] = wz + a * (pz - wz)
-            self._index[kind].move(w)
+            nx, ny = wx + a * (px - wx), wy + a * (py - wy)
+            if not self._walls or self._may_move(w, nx, ny):
+                xs[w] = nx
+                ys[w] = ny
+                zs[w] = wz + a * (pz - wz)
+                self._index[kind].move(w)
         if p.vicinity_hops > 0 and self._adj[w]:
             self._update_vicinity(w, kind, wx, wy, wz, px, py, pz, a)
         h = self._hits[w] + 1
@@ -355,8 +363,11 @@ class ConstructiveSOM:
                 dx, dy, dz = vx - wx, vy - wy, vz - wz
                 if dx * dx + dy * dy + dz * dz > r2:
                     continue
-                xs[v] = vx + step * (px - vx)
-                ys[v] = vy + step * (py - vy)
+                nx, ny = vx + step * (px - vx), vy + step * (py - vy)
+                if self._walls and not self._may_move(v, nx, ny):
+                    continue
+                xs[v] = nx
+                ys[v] = ny
                 zs[v] = vz + step * (pz - vz)
                 index.move(v)
             return
@@ -383,8 +394,11 @@ class ConstructiveSOM:
                     dx, dy, dz = vx - wx, vy - wy, vz - wz
                     if dx * dx + dy * dy + dz * dz > r2:
                         continue
-                    xs[v] = vx + step * (px - vx)
-                    ys[v] = vy + step * (py - vy)
+                    nx, ny = vx + step * (px - vx), vy + step * (py - vy)
+                    if self._walls and not self._may_move(v, nx, ny):
+                        continue
+                    xs[v] = nx
+                    ys[v] = ny
                     zs[v] = vz + step * (pz - vz)
                     index.move(v)
             if not nxt:
