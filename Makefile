@@ -21,7 +21,7 @@ VENV_FLAGS :=
 EXTRAS := ros,plot,eval,test
 endif
 
-.PHONY: venv test lint demo bench clean
+.PHONY: venv test lint typecheck demo bench clean
 
 venv: $(STAMP)
 
@@ -34,7 +34,11 @@ $(STAMP): setup.py
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
-test: $(STAMP) lint
+# mypy.ini: strict on the core, the formats and the pose filter, checked elsewhere.
+typecheck: $(STAMP)
+	$(VENV)/bin/mypy
+
+test: $(STAMP) lint typecheck
 	$(VENV)/bin/pytest -q test
 
 demo: $(STAMP)
@@ -47,4 +51,4 @@ bench: $(STAMP)
 	$(VENV)/bin/csom bench live --json
 
 clean:
-	rm -rf $(VENV) build install log .pytest_cache .ruff_cache
+	rm -rf $(VENV) build install log .pytest_cache .ruff_cache .mypy_cache

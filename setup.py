@@ -38,7 +38,7 @@ setup(
         'ros': ROS_WHEELS,
         'plot': ['matplotlib'],
         'eval': ['minisom'],
-        'test': ['pytest', 'hypothesis', 'ruff', 'colcon-core', 'colcon-ros',
+        'test': ['pytest', 'hypothesis', 'ruff', 'mypy', 'colcon-core', 'colcon-ros',
                  'colcon-python-setup-py'],
     },
     zip_safe=True,

@@ -43,7 +43,7 @@ class FieldSpec(NamedTuple):
     name: str
     offset: int
     datatype: int = FLOAT32
-    count: int = 1
+    count: int = 1  # type: ignore[assignment]  # PointField's name; shadows tuple.count
 
 
 def detection_fields() -> tuple[FieldSpec, ...]:

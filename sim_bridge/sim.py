@@ -138,7 +138,8 @@ def with_gps_faults(config: SimConfig, preset: str, **knobs: float) -> SimConfig
     bad = set(knobs) - set(FAULT_FIELDS)
     if bad:
         raise SimConfigError(f'unknown GPS fault knob(s): {sorted(bad)}')
-    return replace(config, gps=replace(config.gps, **{**preset_values(preset), **knobs}))
+    fields: dict[str, Any] = {**preset_values(preset), **knobs}  # names checked by replace
+    return replace(config, gps=replace(config.gps, **fields))
 
 
 @dataclass(frozen=True, slots=True)
@@ -273,4 +274,5 @@ class Simulation:
 
 def with_rates(config: SimConfig, **rates_hz: float) -> SimConfig:
     """A copy of config with some sensor rates changed, e.g. with_rates(c, camera=0)."""
-    return replace(config, **{f'{k}_rate_hz': v for k, v in rates_hz.items()})
+    fields: dict[str, Any] = {f'{k}_rate_hz': v for k, v in rates_hz.items()}  # checked by replace
+    return replace(config, **fields)

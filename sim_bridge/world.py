@@ -13,7 +13,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Final
+from typing import Any, Final, Literal, overload
 
 import numpy as np
 import yaml
@@ -135,9 +135,9 @@ def generate_world(seed: int, size: tuple[int, int] = (8, 8), *, n_victims: int 
 
     # Victims: dead ends first (far from the entrance cell), against a closed side.
     cells = [(i, j) for i in range(nx) for j in range(ny) if (i, j) not in ((0, 0), (1, 0), (0, 1))]
-    order = rng.permutation(len(cells))
-    dead = [cells[k] for k in order if len(_open_sides(*cells[k], nx, ny, open_pairs)) == 1]
-    other = [cells[k] for k in order if cells[k] not in dead]
+    shuffled = [cells[int(k)] for k in rng.permutation(len(cells))]
+    dead = [c for c in shuffled if len(_open_sides(*c, nx, ny, open_pairs)) == 1]
+    other = [c for c in shuffled if c not in dead]
     victims: list[Victim] = []
     victim_cells: list[tuple[int, int]] = []
     vr = 0.1
@@ -263,9 +263,9 @@ def validate_world(spec: WorldSpec) -> None:
     if spec.cell_size <= 0 or spec.robot_radius <= 0:
         raise WorldError('cell_size and robot_radius must be positive')
     for kind, boxes in (('wall', spec.walls), ('rubble', spec.rubble)):
-        for k, b in enumerate(boxes):
-            if min(b.half_extents) <= 0:
-                raise WorldError(f'{kind} {k} has non-positive half extents {b.half_extents}')
+        for k, box in enumerate(boxes):
+            if min(box.half_extents) <= 0:
+                raise WorldError(f'{kind} {k} has non-positive half extents {box.half_extents}')
     for k, v in enumerate(spec.victims):
         if v.radius <= 0 or v.height <= 0:
             raise WorldError(f'victim {k} has non-positive radius or height')
@@ -327,6 +327,12 @@ def _num(value: Any, where: str) -> float:
     return float(value)
 
 
+@overload
+def _vec(value: Any, n: Literal[2], where: str) -> tuple[float, float]: ...
+@overload
+def _vec(value: Any, n: Literal[3], where: str) -> tuple[float, float, float]: ...
+@overload
+def _vec(value: Any, n: Literal[4], where: str) -> tuple[float, float, float, float]: ...
 def _vec(value: Any, n: int, where: str) -> tuple[float, ...]:
     if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != n:
         raise WorldError(f'{where} must be a list of {n} numbers, got {value!r}')
@@ -352,8 +358,8 @@ def world_from_dict(d: Mapping[str, Any], *, validate: bool = True) -> WorldSpec
         raise WorldError(f'unsupported world file version {version!r} (expected {WORLD_VERSION})')
 
     def box(b: Any, w: str) -> Box:
-        return Box(_vec(_get(b, 'center', w), 3, f'{w}.center'),  # type: ignore[arg-type]
-                   _vec(_get(b, 'half_extents', w), 3, f'{w}.half_extents'),  # type: ignore[arg-type]
+        return Box(_vec(_get(b, 'center', w), 3, f'{w}.center'),
+                   _vec(_get(b, 'half_extents', w), 3, f'{w}.half_extents'),
                    _num(b.get('yaw', 0.0), f'{w}.yaw'), _num(b.get('tilt', 0.0), f'{w}.tilt'))
 
     seed = d.get('seed')
@@ -361,9 +367,9 @@ def world_from_dict(d: Mapping[str, Any], *, validate: bool = True) -> WorldSpec
         raise WorldError(f'seed must be an integer or null, got {seed!r}')
     spec = WorldSpec(
         name=str(_get(d, 'name', where)),
-        bounds=_vec(_get(d, 'bounds', where), 4, 'bounds'),  # type: ignore[arg-type]
+        bounds=_vec(_get(d, 'bounds', where), 4, 'bounds'),
         cell_size=_num(_get(d, 'cell_size', where), 'cell_size'),
-        entrance=_vec(_get(d, 'entrance', where), 2, 'entrance'),  # type: ignore[arg-type]
+        entrance=_vec(_get(d, 'entrance', where), 2, 'entrance'),
         walls=tuple(box(b, f'walls[{k}]')
                     for k, b in enumerate(_list(_get(d, 'walls', where), 'walls'))),
         rubble=tuple(box(b, f'rubble[{k}]')
@@ -374,7 +380,7 @@ def world_from_dict(d: Mapping[str, Any], *, validate: bool = True) -> WorldSpec
                    _num(_get(v, 'radius', f'victims[{k}]'), f'victims[{k}].radius'),
                    _num(_get(v, 'height', f'victims[{k}]'), f'victims[{k}].height'))
             for k, v in enumerate(_list(_get(d, 'victims', where), 'victims'))),
-        path=tuple(_vec(p, 2, f'path[{k}]')  # type: ignore[misc]
+        path=tuple(_vec(p, 2, f'path[{k}]')
                    for k, p in enumerate(_list(d.get('path', []), 'path'))),
         robot_radius=_num(_get(d, 'robot_radius', where), 'robot_radius'),
         seed=seed,

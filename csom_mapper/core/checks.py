@@ -3,18 +3,18 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, TypeGuard
 
 __all__ = ['check_datum', 'is_finite_number', 'is_int']
 
 
-def is_int(v: Any) -> bool:
+def is_int(v: object) -> TypeGuard[int]:
     """An int that is not a bool (JSON and YAML give bools where ints are expected)."""
     return isinstance(v, int) and not isinstance(v, bool)
 
 
-def is_finite_number(v: Any) -> bool:
-    """An int or float (not a bool) that is finite."""
+def is_finite_number(v: object) -> TypeGuard[float]:
+    """An int or float (not a bool) that is finite (typed float: an int is one to mypy)."""
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 

@@ -9,9 +9,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, TypeAlias
 
-__all__ = ['MIN_EDGE_LENGTH', 'extract_path', 'shortest_from']
+if TYPE_CHECKING:  # numpy is imported on first use, like scipy
+    import numpy as np
+    import numpy.typing as npt
+
+__all__ = ['MIN_EDGE_LENGTH', 'Distances', 'Predecessors', 'extract_path', 'shortest_from']
+
+Distances: TypeAlias = 'npt.NDArray[np.float64]'
+Predecessors: TypeAlias = 'npt.NDArray[np.int32]'
 
 # csgraph drops zero weights from a sparse matrix (no edge); two nodes at the same point are
 # still linked, at this length.
@@ -19,7 +26,7 @@ MIN_EDGE_LENGTH = 1e-9
 
 
 def shortest_from(n_nodes: int, rows: Sequence[int], cols: Sequence[int],
-                  weights: Sequence[float], source: int) -> tuple[Any, Any]:
+                  weights: Sequence[float], source: int) -> tuple[Distances, Predecessors]:
     """Dijkstra from `source` over directed edges rows[k] -> cols[k] of weights[k].
 
     Returns (distances, predecessors) as numpy arrays of length n_nodes: inf / -9999 where a
@@ -44,7 +51,8 @@ def shortest_from(n_nodes: int, rows: Sequence[int], cols: Sequence[int],
     return dist, pred
 
 
-def extract_path(distances: Any, predecessors: Any, source: int, target: int) -> list[int] | None:
+def extract_path(distances: Distances, predecessors: Predecessors, source: int,
+                 target: int) -> list[int] | None:
     """The node ids from source to target, or None when target is unreachable."""
     if not math.isfinite(float(distances[target])):
         return None

@@ -37,9 +37,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-__all__ = ['VICTIM_POSITION_MODES', 'CsomParams', 'ParamSpec']
+__all__ = ['VICTIM_POSITION_MODES', 'CsomParams', 'ParamSpec', 'ParamValue']
 
 VICTIM_POSITION_MODES: tuple[str, ...] = ('robot', 'projected')
+
+ParamValue = int | float | str
+"""The value of a parameter once checked: int, float or str as its field says."""
 
 
 class ParamSpec(NamedTuple):
@@ -47,7 +50,7 @@ class ParamSpec(NamedTuple):
 
     name: str
     type: type
-    default: Any
+    default: ParamValue
     low: float | None
     high: float | None
     low_open: bool
@@ -142,6 +145,7 @@ class CsomParams:
         for f in dataclasses.fields(cls):
             md = f.metadata
             ftype = {'float': float, 'int': int, 'str': str}[str(f.type)]
+            assert f.default is not dataclasses.MISSING, f.name  # every field has a default
             out.append(ParamSpec(
                 name=f.name, type=ftype, default=f.default, low=md.get('low'),
                 high=md.get('high'), low_open=bool(md.get('low_open', False)),
@@ -149,7 +153,7 @@ class CsomParams:
             ))
         return tuple(out)
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, ParamValue]:
         """Plain values by name, in field order (the map file's `params`)."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
@@ -164,12 +168,12 @@ class CsomParams:
             )
         return cls(**dict(values))
 
-    def replace(self, **changes: Any) -> CsomParams:
+    def replace(self, **changes: object) -> CsomParams:
         """A copy with some values changed, validated like a new one."""
         return self.from_dict({**self.to_dict(), **changes})
 
 
-def _checked(spec: ParamSpec, value: Any) -> Any:
+def _checked(spec: ParamSpec, value: object) -> ParamValue:
     """The value converted to the parameter's type, or ValueError naming it and its range."""
     bad = ValueError(f'{spec.name} must be {spec.allowed()}, got {value!r}')
     if spec.type is str:
@@ -183,12 +187,12 @@ def _checked(spec: ParamSpec, value: Any) -> Any:
             raise bad
         if isinstance(value, float) and not math.isfinite(value):
             raise bad
-        value = int(value)
+        number: float = int(value)
     else:
-        value = float(value)
-        if not math.isfinite(value):
+        number = float(value)
+        if not math.isfinite(number):
             raise bad
     assert spec.low is not None and spec.high is not None
-    if value > spec.high or value < spec.low or (spec.low_open and value == spec.low):
+    if number > spec.high or number < spec.low or (spec.low_open and number == spec.low):
         raise bad
-    return value
+    return number

@@ -58,6 +58,7 @@ from csom_mapper.core.state import Edge, MapState, Node, PriorEdge, PriorNode
 __all__ = ['ENTRANCE', 'ConstructiveSOM', 'Edge', 'Node', 'ObserveResult']
 
 ENTRANCE = 0
+_Edges = tuple[list[int], list[int], list[float]]  # rows, cols, weights of directed edges
 _WP = NodeClass.WAYPOINT
 _VI = NodeClass.VICTIM
 
@@ -77,7 +78,7 @@ class ObserveResult(NamedTuple):
     reason: str
 
 
-def _check_frame(frame: Any) -> str:
+def _check_frame(frame: object) -> str:
     if not isinstance(frame, str) or not frame:
         raise ValueError(f'frame must be a non-empty string, got {frame!r}')
     return frame
@@ -144,7 +145,7 @@ class ConstructiveSOM:
         self._n_edges = 0
         self._version = 0
         self._nodes_cache: tuple[int, tuple[Node, ...]] = (-1, ())
-        self._graph_cache: tuple[Any, ...] = (-1,)
+        self._graph_cache: tuple[int, _Edges] = (-1, ([], [], []))
 
     def _add_node(self, kind: NodeClass, x: float, y: float, z: float, *, hits: int,
                   confidence: float, fixed: bool) -> int:
@@ -431,7 +432,7 @@ class ConstructiveSOM:
         i = self._index[kind].nearest(px, py, pz)
         return None if i < 0 else self.node(i)
 
-    def _routing_edges(self) -> tuple[list[int], list[int], list[float]]:
+    def _routing_edges(self) -> _Edges:
         """Directed trusted edges: waypoint <-> waypoint, waypoint -> victim (cached)."""
         if self._graph_cache[0] == self._version:
             return self._graph_cache[1]
@@ -452,7 +453,7 @@ class ConstructiveSOM:
         self._graph_cache = (self._version, out)
         return out
 
-    def _shortest_from(self, source: int) -> tuple[Any, Any]:
+    def _shortest_from(self, source: int) -> tuple[graph.Distances, graph.Predecessors]:
         rows, cols, weights = self._routing_edges()
         if self._kinds[source] is _VI:  # a route may start at a victim: its edges out
             m = self._params.min_edge_evidence

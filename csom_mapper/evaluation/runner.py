@@ -576,7 +576,7 @@ def load_bag_run(run_dir: str | Path) -> BagRun:
     with open_bag(bag):  # BagError: missing, truncated, corrupt
         pass
     info = {k: v for k, v in doc.items() if k != 'trajectory'}
-    return BagRun(str(folder), str(bag), str(world_file), seed, datum, path,  # type: ignore[arg-type]
+    return BagRun(str(folder), str(bag), str(world_file), seed, datum, path,
                   info)
 
 

@@ -145,10 +145,10 @@ def _checked_param(f: dataclasses.Field[Any], value: Any) -> float | int:
         raise bad
     if not math.isfinite(value) or (integer and not float(value).is_integer()):
         raise bad
-    value = int(value) if integer else float(value)
-    if value > md['high'] or value < md['low'] or (md['low_open'] and value == md['low']):
+    number = int(value) if integer else float(value)
+    if number > md['high'] or number < md['low'] or (md['low_open'] and number == md['low']):
         raise bad
-    return value
+    return number
 
 
 class Pose2D(NamedTuple):
@@ -204,7 +204,7 @@ class FilterCounters(NamedTuple):
 class _Run(NamedTuple):
     """Consecutive rejected updates that agree: how many, and the first one's numbers."""
 
-    count: int
+    length: int
     innovation: tuple[float, float]
     cov: tuple[float, float, float]  # the measurement's (xx, xy, yy), or (var, 0, 0) for yaw
     prior: tuple[float, float]  # the filter's variances then: (pxx, pyy), or (ptt, 0)
@@ -320,8 +320,8 @@ class PoseFilter:
             run = self._gps_run
             if run is None or not _agrees(run, (nx, ny), r, (pxx, pyy), self._gate2, False):
                 run = _Run(0, (nx, ny), r, (pxx, pyy))
-            run = run._replace(count=run.count + 1)
-            if run.count >= self.params.reinit_count:
+            run = run._replace(length=run.length + 1)
+            if run.length >= self.params.reinit_count:
                 self._reset_position(stamp, east, north, r)
                 self._counts[3] += 1
                 return UpdateResult(True, d2, True)
@@ -366,8 +366,8 @@ class PoseFilter:
             r = (variance, 0.0, 0.0)
             if run is None or not _agrees(run, (nu, 0.0), r, (ptt, 0.0), self._gate1, True):
                 run = _Run(0, (nu, 0.0), r, (ptt, 0.0))
-            run = run._replace(count=run.count + 1)
-            if run.count < self.params.reinit_count:
+            run = run._replace(length=run.length + 1)
+            if run.length < self.params.reinit_count:
                 self._yaw_run = run
                 self._counts[5] += 1
                 return UpdateResult(False, d2, False)

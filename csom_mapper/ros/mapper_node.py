@@ -70,10 +70,12 @@ def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
     d = ParameterDescriptor(name=spec.name, description=spec.description,
                             read_only=spec.name in _READ_ONLY_CSOM)
     if spec.type is float:
+        assert spec.low is not None and spec.high is not None  # numeric specs have a range
         d.type = ParameterType.PARAMETER_DOUBLE
         d.floating_point_range = [FloatingPointRange(
             from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
     elif spec.type is int:
+        assert spec.low is not None and spec.high is not None
         d.type = ParameterType.PARAMETER_INTEGER
         d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
                                         step=1)]
@@ -359,10 +361,10 @@ class MapperNode(Node):
         res.plan.header.stamp = self.get_clock().now().to_msg()
         start = self._request_point(req.start, 'start')
         goal = self._request_point(req.goal, 'goal')
-        for refused in (start, goal):
-            if isinstance(refused, str):
-                self.get_logger().warning(f'plan_to_victim refused: {refused}')
-                return res
+        if isinstance(start, str) or isinstance(goal, str):
+            refused = start if isinstance(start, str) else goal
+            self.get_logger().warning(f'plan_to_victim refused: {refused}')
+            return res
         plan = plan_to_victim(som, start=start, goal=goal, tolerance=float(req.tolerance))
         if not plan.node_ids:
             self.get_logger().warning(f'plan_to_victim: empty plan: {plan.reason}')
