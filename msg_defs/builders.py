@@ -16,6 +16,7 @@ from typing import Any, Final, NamedTuple
 
 from msg_defs import contract
 from msg_defs.pointcloud import DETECTION_POINT_STEP, detection_fields, pack_points
+from msg_defs.types import MessageTypes
 
 __all__ = [
     'DARK_GREY',
@@ -98,7 +99,7 @@ def _finite(name: str, *values: float) -> None:
             raise ValueError(f'{name} must be finite, got {values}')
 
 
-def build_time(T: Any, stamp_ns: int) -> Any:
+def build_time(T: MessageTypes, stamp_ns: int) -> Any:
     """builtin_interfaces/Time from integer nanoseconds (>= 0)."""
     stamp_ns = int(stamp_ns)
     if stamp_ns < 0:
@@ -107,12 +108,12 @@ def build_time(T: Any, stamp_ns: int) -> Any:
     return T.Time(sec=sec, nanosec=nanosec)
 
 
-def build_header(T: Any, stamp_ns: int, frame_id: str) -> Any:
+def build_header(T: MessageTypes, stamp_ns: int, frame_id: str) -> Any:
     """std_msgs/Header with a stamp in integer nanoseconds."""
     return T.Header(stamp=build_time(T, stamp_ns), frame_id=str(frame_id))
 
 
-def build_clock(T: Any, stamp_ns: int) -> Any:
+def build_clock(T: MessageTypes, stamp_ns: int) -> Any:
     """rosgraph_msgs/Clock for sim time `stamp_ns`."""
     return T.Clock(clock=build_time(T, stamp_ns))
 
@@ -123,23 +124,23 @@ def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, math.sin(half), math.cos(half))
 
 
-def _point(T: Any, p: Sequence[float]) -> Any:
+def _point(T: MessageTypes, p: Sequence[float]) -> Any:
     return T.Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 
 
-def _quaternion(T: Any, q: Sequence[float]) -> Any:
+def _quaternion(T: MessageTypes, q: Sequence[float]) -> Any:
     return T.Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
 
 
-def _vector3(T: Any, v: Sequence[float]) -> Any:
+def _vector3(T: MessageTypes, v: Sequence[float]) -> Any:
     return T.Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
 
-def _colour(T: Any, c: Colour) -> Any:
+def _colour(T: MessageTypes, c: Colour) -> Any:
     return T.ColorRGBA(r=float(c.r), g=float(c.g), b=float(c.b), a=float(c.a))
 
 
-def _diag9(T: Any, diag: Sequence[float]) -> Any:
+def _diag9(T: MessageTypes, diag: Sequence[float]) -> Any:
     if len(diag) != 3:
         raise ValueError(f'a covariance diagonal has 3 values, got {len(diag)}')
     d0, d1, d2 = (float(v) for v in diag)
@@ -150,7 +151,7 @@ def _diag9(T: Any, diag: Sequence[float]) -> Any:
 
 
 def build_navsatfix(
-    T: Any,
+    T: MessageTypes,
     stamp_ns: int,
     frame_id: str,
     lat: float,
@@ -186,7 +187,7 @@ not 0, so a filter such as robot_localization does not take it as exact."""
 _PLANAR: Final = (0, 1, 5)
 
 
-def _covariance6(T: Any, planar: Sequence[float], axes: Sequence[int],
+def _covariance6(T: MessageTypes, planar: Sequence[float], axes: Sequence[int],
                  unused_variance: float) -> Any:
     """A 6 x 6 row-major covariance with the n x n block `planar` on `axes`, the unused
     variance on the other diagonal entries, and 0 elsewhere."""
@@ -204,7 +205,7 @@ def _covariance6(T: Any, planar: Sequence[float], axes: Sequence[int],
 
 
 def build_odometry(
-    T: Any,
+    T: MessageTypes,
     stamp_ns: int,
     frame_id: str,
     child_frame_id: str,
@@ -241,7 +242,7 @@ def build_odometry(
 
 
 def build_range(
-    T: Any,
+    T: MessageTypes,
     stamp_ns: int,
     frame_id: str,
     range_m: float | None,
@@ -280,7 +281,7 @@ def build_range(
 
 
 def build_imu(
-    T: Any,
+    T: MessageTypes,
     stamp_ns: int,
     frame_id: str,
     quaternion: Sequence[float],
@@ -324,7 +325,7 @@ def build_imu(
 
 
 def build_detections(
-    T: Any, stamp_ns: int, frame_id: str, points: Sequence[Sequence[float]]
+    T: MessageTypes, stamp_ns: int, frame_id: str, points: Sequence[Sequence[float]]
 ) -> Any:
     """sensor_msgs/PointCloud2 of detections: fields x, y, z, confidence (FLOAT32), 16 bytes a
     point, little endian, height 1, dense. An empty list gives an empty cloud with the same
@@ -358,7 +359,7 @@ def build_detections(
 
 
 def _marker(
-    T: Any,
+    T: MessageTypes,
     header: Any,
     *,
     ns: str,
@@ -439,7 +440,7 @@ def _as_victim(victim: Any) -> VictimShape:
 
 
 def build_ground_truth_markers(
-    T: Any,
+    T: MessageTypes,
     stamp_ns: int,
     obstacles: Iterable[Any],
     victims: Iterable[Any],
@@ -511,7 +512,7 @@ def _kind_name(kind: Any) -> str:
 
 
 def build_map_markers(
-    T: Any,
+    T: MessageTypes,
     stamp_ns: int,
     nodes: Iterable[Any],
     edges: Iterable[Any],

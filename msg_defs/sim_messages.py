@@ -14,6 +14,7 @@ from typing import Any
 
 from csom_mapper.core.geodesy import EnuFrame
 from msg_defs import builders, contract
+from msg_defs.types import MessageTypes
 
 # The datum of the simulated world's entrance when none is given: a documented, fixed
 # place (the EPFL campus, Lausanne), so GPS messages of a seed are the same everywhere.
@@ -39,7 +40,7 @@ def _box_quaternion(yaw: float, tilt: float) -> tuple[float, float, float, float
 class SimMessages:
     """Builds the contract messages of sim frames with a message-type namespace `T`."""
 
-    def __init__(self, T: Any, *, datum: tuple[float, float, float] = DEFAULT_DATUM,
+    def __init__(self, T: MessageTypes, *, datum: tuple[float, float, float] = DEFAULT_DATUM,
                  clock_every: int = 1) -> None:
         if clock_every < 1:
             raise ValueError(f'clock_every must be >= 1 step, got {clock_every}')

@@ -17,10 +17,13 @@ from __future__ import annotations
 import array
 import importlib
 from collections.abc import Iterable
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 import numpy.typing as npt
+
+if TYPE_CHECKING:  # rosbags is imported when a store is made, not with this module
+    from rosbags.typesys.store import Typestore
 
 __all__ = ['MESSAGE_NAMES', 'MessageTypes', 'RclpyTypes', 'RosbagsTypes', 'jazzy_typestore']
 
@@ -109,11 +112,11 @@ class MessageTypes:
             self._by_type[msgtype] = cls
         return cls
 
-    def float64_array(self, values: Iterable[float]) -> Any:
+    def float64_array(self, values: Iterable[float]) -> npt.NDArray[np.float64]:
         """A fixed-size float64 array field (covariances): numpy in both worlds."""
         return np.array(list(values), dtype=np.float64)
 
-    def uint8_array(self, data: bytes) -> Any:
+    def uint8_array(self, data: bytes) -> array.array[int] | npt.NDArray[np.uint8]:
         """A uint8 sequence field (PointCloud2.data, ...)."""
         raise NotImplementedError
 
@@ -141,7 +144,7 @@ class RosbagsTypes(MessageTypes):
 
     world = 'rosbags'
 
-    def __init__(self, typestore: Any) -> None:
+    def __init__(self, typestore: Typestore) -> None:
         self.typestore = typestore
         super().__init__()
 
@@ -159,7 +162,7 @@ class RosbagsTypes(MessageTypes):
         return np.frombuffer(bytes(data), dtype=np.uint8).copy()
 
 
-def jazzy_typestore() -> Any:
+def jazzy_typestore() -> Typestore:
     """The rosbags type store of ROS 2 Jazzy (what this project writes)."""
     from rosbags.typesys import Stores, get_typestore
 

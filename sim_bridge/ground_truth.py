@@ -323,7 +323,7 @@ class GroundTruth:
         while chain[-1] != na:
             chain.append(int(pred[chain[-1]]))
         pts = [self.cell_center(int(cells[k][0]), int(cells[k][1])) for k in reversed(chain)]
-        return [tuple(map(float, a)), *pts[1:-1], tuple(map(float, b))]  # type: ignore[list-item]
+        return [(float(a[0]), float(a[1])), *pts[1:-1], (float(b[0]), float(b[1]))]
 
     def segment_clear_on_grid(self, a: Vec2, b: Vec2, inflate: float) -> bool:
         """Fast conservative test: True only if segment ab surely keeps `inflate` clearance.

@@ -237,6 +237,7 @@ class BagWriter:
                 cursor.execute('UPDATE schema SET ros_distro = ?', (distro,))
             storage_close(version, _with_distro(metadata, distro).strip())
 
+        # rosbags has no option for the distro it records: wrap this one storage's close.
         storage.close = close_with_distro  # type: ignore[method-assign]
         try:
             writer.close()

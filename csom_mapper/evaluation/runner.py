@@ -89,7 +89,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
@@ -110,6 +110,14 @@ from csom_mapper.evaluation.metrics import (
     victim_metrics,
 )
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
+
+if TYPE_CHECKING:  # the sim and the bag reader are imported where a run needs them
+    from csom_mapper.bags.reader import BagReader
+    from msg_defs.sim_messages import TopicMessage
+    from sim_bridge.ground_truth import GroundTruth
+    from sim_bridge.sensors import NoiseModel
+    from sim_bridge.sim import SimConfig
+    from sim_bridge.world import WorldSpec
 
 __all__ = [
     'BAGS_SCENARIO',
@@ -172,7 +180,7 @@ class EvalOptions:
     scenario: str = 'paper'
     duration: float = 1200.0         # s of sim time at most (the path usually ends first)
     gps_noise: float | None = None   # m: +-scale (uniform) or sigma (gaussian), both axes
-    gps_model: str = 'uniform'
+    gps_model: NoiseModel = 'uniform'
     gps_faults: str = 'none'
     ir_noise: float | None = None    # m, uniform IR range noise amplitude
     odometry: bool = True
@@ -271,8 +279,8 @@ class _RecordingSOM(ConstructiveSOM):
         return result
 
 
-def make_world(scenario: str, seed: int) -> Any:
-    """The world of a scenario and run seed (sim_bridge.world.WorldSpec)."""
+def make_world(scenario: str, seed: int) -> WorldSpec:
+    """The world of a scenario and run seed."""
     from sim_bridge.world import generate_world, load_world
 
     size = SCENARIOS[scenario]
@@ -282,14 +290,14 @@ def make_world(scenario: str, seed: int) -> Any:
     return generate_world(seed, size=(nx, ny), n_victims=n_victims, name=f'{scenario}_{seed}')
 
 
-def sim_config(options: EvalOptions) -> Any:
+def sim_config(options: EvalOptions) -> SimConfig:
     """The SimConfig of the options: path controller, noise, faults and odometry as asked,
     defaults elsewhere (SimConfigError, a ValueError, on a value the sim refuses)."""
     from sim_bridge.odometry import OdometryConfig
     from sim_bridge.sensors import GpsConfig, IrConfig
     from sim_bridge.sim import SimConfig, with_gps_faults
 
-    gps = GpsConfig(model=options.gps_model)  # type: ignore[arg-type]
+    gps = GpsConfig(model=options.gps_model)
     if options.gps_noise is not None:
         gps = replace(gps, horizontal=options.gps_noise, vertical=options.gps_noise)
     ir = IrConfig() if options.ir_noise is None else IrConfig(noise=options.ir_noise)
@@ -301,15 +309,15 @@ def sim_config(options: EvalOptions) -> Any:
     return with_gps_faults(config, options.gps_faults)
 
 
-def simulate(world: Any, options: EvalOptions,
-             seed: int) -> tuple[list[Any], Trajectory, dict[str, Any]]:
+def simulate(world: WorldSpec, options: EvalOptions,
+             seed: int) -> tuple[list[TopicMessage], Trajectory, dict[str, Any]]:
     """Run the sim: its contract messages (TopicMessage), the true trajectory, and facts."""
     from msg_defs.sim_messages import SimMessages
     from msg_defs.types import RosbagsTypes, jazzy_typestore
     from sim_bridge.sim import Simulation
 
     builder = SimMessages(RosbagsTypes(jazzy_typestore()))
-    messages: list[Any] = []
+    messages: list[TopicMessage] = []
     path: list[tuple[float, float]] = []
     with Simulation(world, sim_config(options), seed) as sim:
         for frame in sim.run(options.duration, stop_when_done=True):
@@ -358,7 +366,8 @@ def _segments(points: np.ndarray, edges: Iterable[tuple[int, int]]) -> list[tupl
     return [(points[a][:2], points[b][:2]) for a, b in edges]
 
 
-def score_csom(som: _RecordingSOM, world: Any, gt: Any, path: Sequence[tuple[float, float]],
+def score_csom(som: _RecordingSOM, world: WorldSpec, gt: GroundTruth,
+               path: Sequence[tuple[float, float]],
                options: EvalOptions) -> dict[str, float | None]:
     """Every metric of a CSOM map (see the module docstring)."""
     truth = np.array([(v.x, v.y) for v in world.victims], dtype=float).reshape(-1, 2)
@@ -398,8 +407,8 @@ def score_csom(som: _RecordingSOM, world: Any, gt: Any, path: Sequence[tuple[flo
     return scores
 
 
-def score_points(nodes: np.ndarray, edges: Sequence[tuple[int, int]] | None, world: Any,
-                 gt: Any, train_s: float, consumed: int,
+def score_points(nodes: np.ndarray, edges: Sequence[tuple[int, int]] | None, world: WorldSpec,
+                 gt: GroundTruth, train_s: float, consumed: int,
                  options: EvalOptions) -> dict[str, float | None]:
     """The metrics of a method whose every node is a victim node (SOM: edges=None; GNG)."""
     truth = np.array([(v.x, v.y) for v in world.victims], dtype=float).reshape(-1, 2)
@@ -427,7 +436,7 @@ def train_gng(samples: np.ndarray, *, epochs: int,
     return gng.nodes, gng.edge_list
 
 
-def evaluate_messages(messages: Iterable[tuple[str, Any]], world: Any,
+def evaluate_messages(messages: Iterable[tuple[str, Any]], world: WorldSpec,
                       path: Sequence[tuple[float, float]], options: EvalOptions, *,
                       seed: int, datum: tuple[float, float, float] | None,
                       label: int | None = None, figure: str | Path | None = None,
@@ -580,7 +589,7 @@ def load_bag_run(run_dir: str | Path) -> BagRun:
                   info)
 
 
-def _bag_messages(bag: Any) -> Iterator[tuple[str, Any]]:
+def _bag_messages(bag: BagReader) -> Iterator[tuple[str, Any]]:
     """(topic, message) of the topics that feed the mapper, decoded, in log-time order."""
     topics = [t for t, spec in bag.topics.items()
               if not spec.skipped and channel_of(t) is not None]
@@ -630,9 +639,9 @@ def evaluate_bag_run(options: EvalOptions, run: BagRun, label: int,
 
 def bag_run_labels(runs: Sequence[BagRun]) -> list[int]:
     """The runs' names in results: their run.json seeds when all are distinct, else 0..n-1."""
-    seeds = [r.seed for r in runs]
-    if all(s is not None for s in seeds) and len(set(seeds)) == len(seeds):
-        return [int(s) for s in seeds]  # type: ignore[arg-type]
+    seeds = [r.seed for r in runs if r.seed is not None]
+    if len(seeds) == len(runs) and len(set(seeds)) == len(seeds):
+        return seeds
     return list(range(len(runs)))
 
 

@@ -9,9 +9,13 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from csom_mapper.core.observation import NodeClass
+from csom_mapper.core.som import ConstructiveSOM
+
+if TYPE_CHECKING:  # matplotlib is imported where a figure is drawn
+    from matplotlib.axes import Axes
 
 LIGHT_GREY = '#b0b0b0'   # waypoints, as in the paper and the RViz markers
 DARK_GREY = '#404040'    # victims
@@ -29,7 +33,7 @@ def _pyplot() -> Any:
     return plt
 
 
-def draw_world(ax: Any, world: Any) -> None:
+def draw_world(ax: Axes, world: Any) -> None:
     """Walls and rubble footprints (rotated rectangles) and true victims (green rings)."""
     from matplotlib.patches import Circle, Polygon
 
@@ -47,7 +51,7 @@ def draw_world(ax: Any, world: Any) -> None:
     ax.plot([], [], 'o', mfc='none', mec=TRUE_VICTIM, mew=2, label='true victim')
 
 
-def draw_csom(ax: Any, som: Any, *, label: str = 'CSOM') -> None:
+def draw_csom(ax: Axes, som: ConstructiveSOM, *, label: str = 'CSOM') -> None:
     """Edges (trusted solid, untrusted dotted), waypoints light grey, victims dark grey.
 
     Fixed nodes are squares, variable ones circles (as the RViz markers: cubes and spheres).
@@ -68,7 +72,7 @@ def draw_csom(ax: Any, som: Any, *, label: str = 'CSOM') -> None:
                            label=f'{label} {kind.value}s{" (fixed)" if fixed else ""}')
 
 
-def draw_points(ax: Any, points: Sequence[Sequence[float]], *, label: str,
+def draw_points(ax: Axes, points: Sequence[Sequence[float]], *, label: str,
                 colour: str = DARK_GREY, marker: str = 'o') -> None:
     """Victim nodes of a method without a graph (the SOM's neurons, GNG's nodes)."""
     if len(points):
@@ -76,14 +80,14 @@ def draw_points(ax: Any, points: Sequence[Sequence[float]], *, label: str,
                    marker=marker, edgecolors='black', linewidths=0.4, zorder=3, label=label)
 
 
-def draw_path(ax: Any, path: Sequence[Sequence[float]], *, label: str = 'robot path') -> None:
+def draw_path(ax: Axes, path: Sequence[Sequence[float]], *, label: str = 'robot path') -> None:
     """The robot's true trajectory, thin and light."""
     if len(path):
         ax.plot([p[0] for p in path], [p[1] for p in path], color='#4a7fd0', lw=0.6,
                 alpha=0.6, label=label, zorder=1)
 
 
-def save_map_figure(path: str | os.PathLike[str], som: Any, *, world: Any = None,
+def save_map_figure(path: str | os.PathLike[str], som: ConstructiveSOM, *, world: Any = None,
                     trajectory: Sequence[Sequence[float]] = (), title: str = '') -> None:
     """One panel: the learned graph over the ground truth when a world is given."""
     plt = _pyplot()
@@ -100,7 +104,7 @@ def save_map_figure(path: str | os.PathLike[str], som: Any, *, world: Any = None
 
 
 def save_comparison_figure(path: str | os.PathLike[str], *, world: Any,
-                           som_neurons: Sequence[Sequence[float]], csom: Any,
+                           som_neurons: Sequence[Sequence[float]], csom: ConstructiveSOM,
                            trajectory: Sequence[Sequence[float]] = (),
                            titles: tuple[str, str] = ('(a) SOM', '(b) CSOM')) -> None:
     """Two panels like the paper's Fig. 3: (a) the classical SOM, (b) the CSOM."""
@@ -119,7 +123,7 @@ def save_comparison_figure(path: str | os.PathLike[str], *, world: Any,
         plt.close(fig)
 
 
-def _finish(ax: Any, title: str) -> None:
+def _finish(ax: Axes, title: str) -> None:
     ax.set_aspect('equal')
     ax.autoscale_view()
     ax.set_xlabel('x (m, east)')

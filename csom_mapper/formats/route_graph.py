@@ -146,7 +146,7 @@ def parse_route_graph(d: Any, *, source: str = 'route graph') -> RouteGraph:
     if not isinstance(features, list):
         raise RouteGraphError(f'{source}: "features" must be a list')
     nodes: list[RouteNode] = []
-    raw_edges: list[tuple[int, int, int, Any, Mapping[str, Any], int]] = []
+    raw_edges: list[tuple[int, int, int, float | None, Mapping[str, Any], int]] = []
     ids: dict[int, int] = {}
     for i, f in enumerate(features):
         where = f'{source}: features[{i}]'
