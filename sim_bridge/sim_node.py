@@ -18,6 +18,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 
 from csom_mapper.ros.node_params import accept_integers_for_floats
 from csom_mapper.ros.qos import to_rclpy_qos
@@ -90,7 +91,7 @@ class SimNode(Node):
         self.sim = Simulation(world, config, seed)
         self.messages = SimMessages(RclpyTypes(), datum=(datum[0], datum[1], datum[2]),
                                     clock_every=clock_every)
-        self.pubs: dict[str, Any] = {}
+        self.pubs: dict[str, Publisher] = {}
         odom = (contract.ODOMETRY,) if config.odom_rate_hz > 0 else ()
         for spec in (contract.CLOCK, contract.GPS_FIX, *odom, contract.IMU, *contract.IR_TOPICS,
                      contract.DETECTIONS, contract.GROUND_TRUTH):

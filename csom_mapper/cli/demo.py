@@ -16,14 +16,18 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from csom_mapper.cli.launch import config_file, mapper_argv, sim_argv
 from csom_mapper.cli.process_group import ChildSpec, ProcessGroup
 from csom_mapper.core.observation import NodeClass
+from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.formats.mapfile import load_som, som_to_dict
 from csom_mapper.ros.ros_env import isolated_ros_env
 from csom_mapper.ros.service_client import query_mapper
+
+if TYPE_CHECKING:  # the sim is imported where the demo runs it
+    from sim_bridge.world import WorldSpec
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='give up after this many wall seconds (default 300)')
 
 
-def _true_trajectory(world: Any, seed: int) -> list[tuple[float, float]]:
+def _true_trajectory(world: WorldSpec, seed: int) -> list[tuple[float, float]]:
     """The robot's true path, re-simulated headless: the sim is deterministic for a seed."""
     from sim_bridge.sim import SimConfig, Simulation
 
@@ -107,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def summary(som: Any, world: Any, *, wall_s: float) -> str:
+def summary(som: ConstructiveSOM, world: WorldSpec, *, wall_s: float) -> str:
     """Nodes, edges and each victim found with its distance to the nearest true victim."""
     stats = som.stats
     lines = [f'map: {stats["nodes"]} nodes ({stats["waypoints"]} waypoints, '

@@ -10,9 +10,8 @@ import argparse
 import logging
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
 
 from csom_mapper.bags.errors import BagError
 from csom_mapper.pipeline.replay import (
@@ -27,7 +26,7 @@ from csom_mapper.pipeline.replay import (
 from msg_defs import contract
 
 
-def _float_in(low: float, high: float) -> Any:
+def _float_in(low: float, high: float) -> Callable[[str], float]:
     def parse(text: str) -> float:
         value = float(text)
         if not (math.isfinite(value) and low <= value <= high):

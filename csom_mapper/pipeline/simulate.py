@@ -33,6 +33,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+from rosbags.interfaces import Qos
+
 from csom_mapper.bags.writer import BagWriter, make_qos
 from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
@@ -152,7 +154,7 @@ def recorded(config: SimConfig) -> tuple[contract.TopicSpec, ...]:
     return tuple(spec for spec in RECORDED if spec is not contract.ODOMETRY)
 
 
-def _qos(spec: contract.QosSpec) -> Any:
+def _qos(spec: contract.QosSpec) -> Qos:
     return make_qos(reliability=spec.reliability.value, durability=spec.durability.value,
                     history=spec.history.value, depth=spec.depth)
 
