@@ -448,7 +448,7 @@ class ObservationAssembler:
             positions = [
                 (px + c * d.x - s * d.y, py + s * d.x + c * d.y, pz + d.z) for d in cloud.points
             ]
-        out: list[Observation] = []
+        out: list[Observation | ObstacleSighting] = []
         for d, pos in zip(cloud.points, positions, strict=True):
             obs = self._observation(NodeClass.VICTIM, pos, d.confidence, cloud.stamp)
             if isinstance(obs, Rejection):

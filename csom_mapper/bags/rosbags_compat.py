@@ -45,5 +45,5 @@ def close_naming_distro(writer: Writer, distro: str, rewrite: Callable[[str], st
             cursor.execute('UPDATE schema SET ros_distro = ?', (distro,))
         close_storage(version, rewrite(metadata))
 
-    storage.close = close  # type: ignore[method-assign, assignment]
+    storage.close = close  # type: ignore[method-assign]  # no public option: see above
     writer.close()
