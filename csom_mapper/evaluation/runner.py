@@ -150,13 +150,15 @@ SCENARIOS: Final[dict[str, tuple[int, int, int] | None]] = {
     'large': (14, 14, 8),
 }
 METHODS: Final = ('csom-projected', 'csom-robot', 'csom-raw', 'som', 'gng')
-#: The CSOM methods: (victim position mode, pose source, parameter changes). csom-raw is the
-#: GPS-only pipeline as it was before the fused pose (each fix as it comes, the `max_step`
-#: jump filter), with projected victims so that its difference to csom-projected is the pose.
+#: The CSOM methods: (name, victim position mode, pose source, parameter changes). csom-raw
+#: is the GPS-only pipeline as it was before the fused pose and the obstacle evidence (each
+#: fix as it comes, the `max_step` jump filter, no chord test, no IR hits), with projected
+#: victims so that what tells it from csom-projected is the pose and the linking.
+RAW_CHANGES: Final = {'chord_tolerance': 0.0, 'obstacle_cell': 0.0}
 CSOM_METHODS: Final = (
-    ('csom-projected', 'projected', 'fused'),
-    ('csom-robot', 'robot', 'fused'),
-    ('csom-raw', 'projected', 'gps'),
+    ('csom-projected', 'projected', 'fused', {}),
+    ('csom-robot', 'robot', 'fused', {}),
+    ('csom-raw', 'projected', 'gps', RAW_CHANGES),
 )
 METRICS: Final = ('victim_error_m', 'recall', 'false_victims', 'coverage', 'invalid_edges',
                   'edges_through_walls', 'nodes_in_obstacles', 'components', 'reachable',
@@ -469,11 +471,11 @@ def evaluate_messages(messages: Iterable[tuple[str, Any]], world: WorldSpec,
 
     gt = GroundTruth(world)
     methods: dict[str, dict[str, float | None]] = {}
-    soms = map_messages(messages, [replace(options.params, victim_position_mode=mode)
-                                   for _, mode, _ in CSOM_METHODS], datum=datum,
-                        pose_sources=[source for _, _, source in CSOM_METHODS])
+    soms = map_messages(messages, [replace(options.params, victim_position_mode=mode, **changes)
+                                   for _, mode, _, changes in CSOM_METHODS], datum=datum,
+                        pose_sources=[source for _, _, source, _ in CSOM_METHODS])
     maps: dict[str, _RecordingSOM] = {}
-    for (name, _, _), som in zip(CSOM_METHODS, soms, strict=True):
+    for (name, _, _, _), som in zip(CSOM_METHODS, soms, strict=True):
         maps[name] = som
         methods[name] = score_csom(som, world, gt, path, options)
     samples = np.array(maps['csom-robot'].victim_samples, dtype=float).reshape(-1, 2)
