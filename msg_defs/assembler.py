@@ -38,15 +38,14 @@ from typing import Any, Final
 from csom_mapper.core.errors import ObservationError
 from csom_mapper.core.geodesy import Datum, EnuFrame
 from csom_mapper.core.observation import NodeClass, Observation
+from csom_mapper.core.params import FREE_SPACE_SOURCES, POSE_SOURCES, VICTIM_POSITION_MODES
 from msg_defs import parsers
 from msg_defs.contract import ir_key
 from msg_defs.parsers import Rejection, RejectionCounter
 
 __all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_MODES', 'ObservationAssembler']
 
-POSE_SOURCES: Final = ('gps', 'odometry', 'pose')
-VICTIM_MODES: Final = ('robot', 'projected')
-FREE_SPACE_SOURCES: Final = ('ir', 'pose')
+VICTIM_MODES: Final = VICTIM_POSITION_MODES  # the choices live in csom_mapper.core.params
 
 Result = list[Observation] | Rejection
 

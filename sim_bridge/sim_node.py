@@ -9,17 +9,16 @@ its integer step counter, and sim/ground_truth once, transient local.
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, Final
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 
-from csom_mapper.ros.node_params import accept_integers_for_floats
+from csom_mapper.core.params import ParamSpec
+from csom_mapper.ros.node_params import declare
 from csom_mapper.ros.qos import to_rclpy_qos
 from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
@@ -32,43 +31,68 @@ from sim_bridge.world import load_world
 _BATCH_WALL_S = 0.02  # at most this much wall time stepping per timer callback
 
 
+def _param(name: str, default: Any, text: str,
+           limits: tuple[float, float] | None = None) -> ParamSpec:
+    """A read-only sim_node parameter, with its range when it has one."""
+    low, high = limits if limits is not None else (None, None)
+    item = type(default[0]) if isinstance(default, tuple) else None
+    return ParamSpec(name=name, type=list if item else type(default), default=default,
+                     low=low, high=high, low_open=False, description=text, read_only=True,
+                     scope='sim', item=item)
+
+
+_RATES: Final = (('gps', 5.0), ('imu', 20.0), ('ir', 10.0), ('camera', 10.0))
+
+# Every parameter sim_node declares (config/sim.yaml sets them), in declaration order.
+PARAMETERS: Final[tuple[ParamSpec, ...]] = (
+    _param('world_file', 'paper', 'world YAML path, or a name in config/worlds'),
+    _param('seed', 0, 'seed of all sensor noise and the controller', (0, 2**31 - 1)),
+    _param('controller', 'path', "'path' (scripted), 'explore' (IR only), 'random' or 'idle'"),
+    _param('real_time_factor', 1.0, '1 = real time, 0 = as fast as possible', (0.0, 1000.0)),
+    *(_param(f'{name}_rate', default, f'{name} rate (Hz, 0 = off)', (0.0, 100.0))
+      for name, default in _RATES),
+    _param('gps_model', 'uniform', "'uniform' (the paper) or 'gaussian'"),
+    _param('gps_noise', 0.1, 'GPS noise: uniform half-width or sigma (m)', (0.0, 100.0)),
+    _param('ir_noise', 0.005, 'IR range noise amplitude (m)', (0.0, 1.0)),
+    _param('gps_faults', 'none',
+           'GPS fault preset: ' + ', '.join(f"'{k}'" for k in GPS_FAULT_PRESETS)),
+    *(ParamSpec(name=f'gps_{name}', type=float, default=None, low=None, high=None,
+                low_open=False, description=f'GPS fault knob {name}, overrides the gps_faults '
+                'preset when set', read_only=True, scope='sim')
+      for name in FAULT_FIELDS),
+    _param('odometry', True, 'publish wheel odometry on odom'),
+    _param('odom_rate', 20.0, 'odometry rate (Hz)', (0.0, 100.0)),
+    _param('odom_slip', 0.02, "wheel slip: std of each wheel's travel per step, as a fraction "
+           'of it', (0.0, 0.5)),
+    _param('datum', tuple(DEFAULT_DATUM), '[lat, lon, alt] of the entrance'),
+    _param('duration', 0.0, 'sim seconds to run (0 = no limit)', (0.0, 1e9)),
+    _param('exit_at_path_end', False, 'shut down when the controller is done'),
+    _param('clock_every', 1, 'publish /clock every this many steps', (1, 1000)),
+    _param('wait_for_subscribers', False, 'hold time still until the GPS, IR and detection '
+           'topics have a subscriber (so a mapper started alongside misses nothing)'),
+)
+
+
 class SimNode(Node):
     """Publishers, one steady timer, and the Simulation it steps."""
 
     def __init__(self) -> None:
         super().__init__('sim_node')
-        p = self._declare
-        world_file = p('world_file', 'paper', "world YAML path, or a name in config/worlds")
-        seed = p('seed', 0, 'seed of all sensor noise and the controller', (0, 2**31 - 1))
-        controller = p('controller', 'path', "'path' (scripted), 'explore' (IR only), "
-                       "'random' or 'idle'")
-        self.rtf = float(p('real_time_factor', 1.0, '1 = real time, 0 = as fast as possible',
-                           (0.0, 1000.0)))
-        rates = {name: float(p(f'{name}_rate', default, f'{name} rate (Hz, 0 = off)', (0.0, 100.0)))
-                 for name, default in (('gps', 5.0), ('imu', 20.0), ('ir', 10.0),
-                                       ('camera', 10.0))}
-        gps_model = p('gps_model', 'uniform', "'uniform' (the paper) or 'gaussian'")
-        gps_noise = float(p('gps_noise', 0.1, 'GPS noise: uniform half-width or sigma (m)',
-                            (0.0, 100.0)))
-        ir_noise = float(p('ir_noise', 0.005, 'IR range noise amplitude (m)', (0.0, 1.0)))
-        gps_faults = p('gps_faults', 'none', 'GPS fault preset: '
-                       + ', '.join(f"'{k}'" for k in GPS_FAULT_PRESETS))
-        fault_knobs = {name: v for name in FAULT_FIELDS
-                       if (v := self._declare_override(f'gps_{name}')) is not None}
-        odometry = bool(p('odometry', True, 'publish wheel odometry on odom'))
-        odom_rate = float(p('odom_rate', 20.0, 'odometry rate (Hz)', (0.0, 100.0)))
-        odom_slip = float(p('odom_slip', 0.02, 'wheel slip: std of each wheel\'s travel per '
-                            'step, as a fraction of it', (0.0, 0.5)))
-        datum = [float(v) for v in p('datum', list(DEFAULT_DATUM),
-                                     '[lat, lon, alt] of the entrance')]
-        self.duration = float(p('duration', 0.0, 'sim seconds to run (0 = no limit)',
-                                (0.0, 1e9)))
-        self.exit_at_path_end = bool(p('exit_at_path_end', False,
-                                       'shut down when the controller is done'))
-        clock_every = int(p('clock_every', 1, 'publish /clock every this many steps', (1, 1000)))
-        self.wait_for_subscribers = bool(p(
-            'wait_for_subscribers', False, 'hold time still until the GPS, IR and detection '
-            'topics have a subscriber (so a mapper started alongside misses nothing)'))
+        v = {spec.name: declare(self, spec) for spec in PARAMETERS}
+        world_file, seed, controller = v['world_file'], v['seed'], v['controller']
+        self.rtf = float(v['real_time_factor'])
+        rates = {name: float(v[f'{name}_rate']) for name, _ in _RATES}
+        gps_model, gps_faults = v['gps_model'], v['gps_faults']
+        gps_noise, ir_noise = float(v['gps_noise']), float(v['ir_noise'])
+        fault_knobs = {name: float(v[f'gps_{name}']) for name in FAULT_FIELDS
+                       if v[f'gps_{name}'] is not None}
+        odometry = bool(v['odometry'])
+        odom_rate, odom_slip = float(v['odom_rate']), float(v['odom_slip'])
+        datum = [float(x) for x in v['datum']]
+        self.duration = float(v['duration'])
+        self.exit_at_path_end = bool(v['exit_at_path_end'])
+        clock_every = int(v['clock_every'])
+        self.wait_for_subscribers = bool(v['wait_for_subscribers'])
         if self.rtf < 0.0:
             raise SimError(f'real_time_factor must be >= 0, got {self.rtf}')
         if seed < 0:
@@ -109,28 +133,6 @@ class SimNode(Node):
             f'world {world.name!r} ({len(world.victims)} victims), seed {seed}, controller '
             f'{controller}, real_time_factor {self.rtf:g}, GPS faults {gps_faults!r}, '
             f'odometry {odom_text}')
-
-    def _declare(self, name: str, default: Any, text: str,
-                 limits: tuple[float, float] | None = None) -> Any:
-        """Declare a read-only parameter, with its range when it has one."""
-        accept_integers_for_floats(self, name, default)
-        d = ParameterDescriptor(description=text, read_only=True)
-        if limits is not None and isinstance(default, float):
-            d.floating_point_range = [FloatingPointRange(
-                from_value=float(limits[0]), to_value=float(limits[1]), step=0.0)]
-        elif limits is not None and isinstance(default, int):
-            d.integer_range = [IntegerRange(from_value=int(limits[0]), to_value=int(limits[1]),
-                                            step=1)]
-        return self.declare_parameter(name, default, d).value
-
-    def _declare_override(self, name: str) -> float | None:
-        """A read-only float with no default: None unless given (then it overrides the
-        gps_faults preset's value of that knob)."""
-        accept_integers_for_floats(self, name, 0.0)
-        d = ParameterDescriptor(description=f'GPS fault knob {name[4:]}, overrides the '
-                                'gps_faults preset when set', read_only=True)
-        value = self.declare_parameter(name, Parameter.Type.DOUBLE, d).value
-        return None if value is None else float(value)
 
     def _tick(self) -> None:
         """Step until sim time catches up with rtf x wall time (or a wall-time batch ends)."""

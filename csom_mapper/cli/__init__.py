@@ -1,4 +1,4 @@
-"""`csom`: one command for the offline tools (demo, bench, simulate, replay, eval, launch).
+"""`csom`: one command for the offline tools (demo, bench, simulate, replay, eval, launch, ...).
 
 Each subcommand lives in its own module that provides `add_arguments(parser)` and
 `run(args) -> int`; modules are imported only when their subcommand runs, so
@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'eval': ('csom_mapper.cli.eval', 'the CSOM against the SOM baseline and GNG, over seeds'),
     'launch': ('csom_mapper.cli.launch', 'sim_node and mapper_node together (no ros2 launch)'),
     'synthetic': ('csom_mapper.cli.synthetic', 'the core alone on a synthetic run (no DDS)'),
+    'params': ('csom_mapper.cli.params', "print mapper_node's parameter file from the spec"),
 }
 
 

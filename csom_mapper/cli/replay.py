@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from csom_mapper.bags.errors import BagError
+from csom_mapper.core.params import CsomParams, ParamSpec
 from csom_mapper.pipeline.replay import (
     FIGURE_FILE,
     REPORT_FILE,
@@ -24,52 +24,73 @@ from csom_mapper.pipeline.replay import (
     load_params_file,
     replay,
 )
+from csom_mapper.pipeline.settings import check_settings, settings_of
 from msg_defs import contract
 
+# How a session setting that is a list is given on the command line.
+_LISTS: dict[str, tuple[int | str, str | tuple[str, ...]]] = {
+    'ir_topics': ('+', 'TOPIC'), 'datum': (3, ('LAT', 'LON', 'ALT'))}
+# Where replay's default is not the node's default value (csom_mapper.pipeline.replay).
+_DEFAULT_TEXT = {'free_space_from': "'ir' when the bag has every IR topic, else 'pose'",
+                 'datum': 'the first valid fix'}
 
-def _float_in(low: float, high: float) -> Any:
-    def parse(text: str) -> float:
-        value = float(text)
-        if not (math.isfinite(value) and low <= value <= high):
-            raise argparse.ArgumentTypeError(f'must be in [{low:g}, {high:g}], got {text!r}')
-        return value
+
+def _checked(spec: ParamSpec) -> Any:
+    """An argparse type: the text as the setting's type, checked by its spec."""
+    def parse(text: str) -> Any:
+        try:
+            return spec.check(spec.type(text))
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
     return parse
 
 
+def _add_setting(parser: argparse.ArgumentParser, spec: ParamSpec) -> None:
+    """--NAME for a session setting: its type, choices and help from the spec."""
+    flag = '--' + spec.name.replace('_', '-')
+    default = _DEFAULT_TEXT.get(spec.name, _text(spec.default))
+    text = f'{spec.description} (default: {default})'
+    if spec.type is bool:
+        parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=None,
+                            help=text)
+    elif spec.type is list:
+        nargs, metavar = _LISTS[spec.name]
+        parser.add_argument(flag, nargs=nargs, type=spec.item, metavar=metavar, help=text)
+    elif spec.choices:
+        parser.add_argument(flag, choices=spec.choices, help=text)
+    else:
+        parser.add_argument(flag, type=_checked(spec), metavar=spec.type.__name__.upper(),
+                            help=text)
+
+
+def _text(value: Any) -> str:
+    """A default as the command line writes it."""
+    if isinstance(value, bool):
+        return 'on' if value else 'off'
+    if isinstance(value, tuple):
+        return ' '.join(str(v) for v in value)
+    return repr(value) if isinstance(value, str) else str(value)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of `csom replay`; defaults are the mapper node's parameters."""
+    """Arguments of `csom replay`; the settings' defaults are the mapper node's parameters."""
     parser.add_argument('bag', help='rosbag2 folder, .db3/.mcap file, or a csom simulate run')
     parser.add_argument('--out', required=True, help='output folder (map.json, map.geojson, '
                         'map.png, replay.json)')
     parser.add_argument('--params', metavar='FILE',
                         help='ROS 2 parameter YAML of mapper_node (e.g. config/mapper.yaml)')
-    parser.add_argument('--pose-source', choices=('gps', 'odometry', 'pose'),
-                        help="position from NavSatFix (default 'gps'), Odometry or PoseStamped")
+    for spec in settings_of('session'):
+        _add_setting(parser, spec)
+    mode = next(s for s in CsomParams.specs() if s.name == 'victim_position_mode')
+    parser.add_argument('--victim-mode', choices=mode.choices,
+                        help=f'{mode.description} (default: {mode.default!r})')
     parser.add_argument('--gps-topic', help=f'NavSatFix topic (default /{contract.GPS_FIX.name};'
                         ' auto-detected when absent and the bag has exactly one)')
     parser.add_argument('--odom-topic', help=f'Odometry topic (default /{contract.ODOMETRY.name})')
     parser.add_argument('--pose-topic', help=f'PoseStamped topic (default /{contract.POSE.name})')
     parser.add_argument('--imu-topic', help=f'Imu topic (default /{contract.IMU.name})')
-    parser.add_argument('--ir-topics', nargs='+', metavar='TOPIC',
-                        help='IR Range topics whose mean reading is gamma (default '
-                        '/ir/front_0 .. /ir/front_3)')
     parser.add_argument('--detections-topic',
                         help=f'PointCloud2 detections (default /{contract.DETECTIONS.name})')
-    parser.add_argument('--victim-mode', choices=('robot', 'projected'),
-                        help="victims at the robot's position (default 'robot', the paper) or "
-                        'projected by bearing and range')
-    parser.add_argument('--free-space-from', choices=('ir', 'pose'),
-                        help="free space from the IR readings or from every pose (default: "
-                        "'ir' when the bag has the IR topics, else 'pose')")
-    parser.add_argument('--default-free-confidence', type=_float_in(0.0, 1.0),
-                        help='free-space confidence with --free-space-from pose (default 1.0)')
-    parser.add_argument('--clamp-ranges', action=argparse.BooleanOptionalAction, default=None,
-                        help='take finite ranges outside [min, max] as +/-inf (sensors that do '
-                        'not follow REP 117, such as the Webots e-puck)')
-    parser.add_argument('--datum', type=float, nargs=3, metavar=('LAT', 'LON', 'ALT'),
-                        help='ENU origin (default: the first valid fix)')
-    parser.add_argument('--reorder-window', type=_float_in(0.0, 3600.0),
-                        help='seconds of header time held to apply in stamp order (default 0.5)')
     parser.add_argument('--allow-partial', action='store_true',
                         help='map what was read even when the bag yields fewer messages than '
                         'it lists (exit 0)')
@@ -84,19 +105,16 @@ def config_from_args(args: argparse.Namespace) -> ReplayConfig:
         load_params_file(args.params, config)
     if args.victim_mode is not None:
         config.params['victim_position_mode'] = args.victim_mode
-    for name in ('pose_source', 'free_space_from', 'default_free_confidence', 'clamp_ranges',
-                 'reorder_window'):
-        value = getattr(args, name)
-        if value is not None:
-            setattr(config, name, value)
-            config.sources[name] = 'option'
-    if args.datum is not None:
-        lat, lon, alt = (float(v) for v in args.datum)
-        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0 and math.isfinite(alt)):
-            raise ReplayError(f'--datum {lat} {lon} {alt} is not a valid position')
-        config.datum = (lat, lon, alt)
-    if args.ir_topics:
-        config.ir_topics = tuple(args.ir_topics)
+    given = {s.name: getattr(args, s.name) for s in settings_of('session')
+             if getattr(args, s.name) is not None}
+    try:
+        given = check_settings(given)
+    except ValueError as exc:
+        raise ReplayError(str(exc)) from None
+    for name, value in given.items():
+        setattr(config, name, value)
+        config.sources[name] = 'option'
+    if 'ir_topics' in given:
         config.ir_topics_given = True
     for channel, name in (('gps', 'gps_topic'), ('odometry', 'odom_topic'),
                           ('pose', 'pose_topic'), ('imu', 'imu_topic'),

@@ -31,19 +31,31 @@ Defaults are in metres and suit a world of ~1 m wide corridors explored by a ~0.
 
 from __future__ import annotations
 
+import array
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-__all__ = ['VICTIM_POSITION_MODES', 'CsomParams', 'ParamSpec']
+__all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_POSITION_MODES', 'CsomParams',
+           'ParamSpec']
 
+# The choices of the settings that name a way of mapping, here so that every layer above
+# (msg_defs' assembler, the pipeline's settings, the node) reads the one list.
 VICTIM_POSITION_MODES: tuple[str, ...] = ('robot', 'projected')
+POSE_SOURCES: tuple[str, ...] = ('gps', 'odometry', 'pose')
+FREE_SPACE_SOURCES: tuple[str, ...] = ('ir', 'pose')
 
 
 class ParamSpec(NamedTuple):
-    """What a parameter is and what it may be: enough for a ROS ParameterDescriptor."""
+    """What a parameter is and what it may be: enough for a ROS ParameterDescriptor.
+
+    `type` is bool, int, float, str, or list (of `item`: str or float); `low` and `high`
+    bound a number (None: unbounded on that side), `choices` a string. `read_only`: fixed
+    for a run (a live change is refused). `scope` says who reads it: 'csom' (CsomParams);
+    csom_mapper.pipeline.settings adds 'session' and 'node'.
+    """
 
     name: str
     type: type
@@ -53,14 +65,47 @@ class ParamSpec(NamedTuple):
     low_open: bool
     description: str
     choices: tuple[str, ...] = ()
+    read_only: bool = False
+    scope: str = 'csom'
+    item: type | None = None
 
     def allowed(self) -> str:
         """The allowed values in words, for error messages."""
         if self.choices:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
-        left = '(' if self.low_open else '['
+        if self.type is list:
+            return 'a list of ' + {str: 'strings', float: 'numbers'}[self.item or str]
+        if self.type is bool:
+            return 'true or false'
+        if self.type is str:
+            return 'a string'
         kind = 'an integer' if self.type is int else 'a number'
+        if self.low is None:
+            return kind
+        if self.high is None:
+            return f'{">" if self.low_open else ">="} {self.low:g}'
+        left = '(' if self.low_open else '['
         return f'{kind} in {left}{self.low:g}, {self.high:g}]'
+
+    def check(self, value: Any) -> Any:
+        """The value converted to the parameter's type (a list becomes a tuple), or
+        ValueError naming the parameter and what it may be."""
+        bad = ValueError(f'{self.name} must be {self.allowed()}, got {value!r}')
+        try:
+            if self.type is list:
+                if isinstance(value, str) or not isinstance(value, (Sequence, array.array)):
+                    raise TypeError
+                return tuple(_scalar(self.item or str, v) for v in value)
+            value = _scalar(self.type, value)
+        except TypeError:
+            raise bad from None
+        if self.choices and value not in self.choices:
+            raise bad
+        if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
+            raise bad
+        if self.high is not None and value > self.high:
+            raise bad
+        return value
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,14 +166,14 @@ class CsomParams:
                              'text': 'edges with less evidence are kept but not trusted by the '
                                      'vicinity and the graph queries'})
     victim_position_mode: str = dataclasses.field(
-        default='robot', metadata={'choices': VICTIM_POSITION_MODES,
+        default='robot', metadata={'choices': VICTIM_POSITION_MODES, 'read_only': True,
                                    'text': "'robot': a victim is where the robot stood (the "
                                            "paper); 'projected': bearing and range applied"})
 
     def __post_init__(self) -> None:
         for spec in self.specs():
             value = getattr(self, spec.name)
-            object.__setattr__(self, spec.name, _checked(spec, value))
+            object.__setattr__(self, spec.name, spec.check(value))
         if not self.link_radius > self.waypoint_insertion_distance:
             raise ValueError(
                 f'link_radius must exceed waypoint_insertion_distance '
@@ -146,6 +191,7 @@ class CsomParams:
                 name=f.name, type=ftype, default=f.default, low=md.get('low'),
                 high=md.get('high'), low_open=bool(md.get('low_open', False)),
                 description=md['text'], choices=tuple(md.get('choices', ())),
+                read_only=bool(md.get('read_only', False)),
             ))
         return tuple(out)
 
@@ -169,26 +215,19 @@ class CsomParams:
         return self.from_dict({**self.to_dict(), **changes})
 
 
-def _checked(spec: ParamSpec, value: Any) -> Any:
-    """The value converted to the parameter's type, or ValueError naming it and its range."""
-    bad = ValueError(f'{spec.name} must be {spec.allowed()}, got {value!r}')
-    if spec.type is str:
-        if not isinstance(value, str) or value not in spec.choices:
-            raise bad
+def _scalar(kind: type, value: Any) -> Any:
+    """`value` as `kind` (bool, str, int, or a finite float); TypeError when it is not one."""
+    if kind is bool or kind is str:
+        if not isinstance(value, kind):
+            raise TypeError
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise bad
-    if spec.type is int:
-        if isinstance(value, float) and not value.is_integer():
-            raise bad
-        if isinstance(value, float) and not math.isfinite(value):
-            raise bad
-        value = int(value)
-    else:
-        value = float(value)
-        if not math.isfinite(value):
-            raise bad
-    assert spec.low is not None and spec.high is not None
-    if value > spec.high or value < spec.low or (spec.low_open and value == spec.low):
-        raise bad
+        raise TypeError
+    if kind is int:
+        if isinstance(value, float) and not value.is_integer():  # also inf and nan
+            raise TypeError
+        return int(value)
+    value = float(value)
+    if not math.isfinite(value):
+        raise TypeError
     return value

@@ -3,10 +3,12 @@
     csom replay runs/paper0/bag --out runs/paper0/replay
 
 Every message is read in bag (log-time) order and handed to `MappingSession.handle`, the
-very code the live mapper node runs, with the same options and defaults as the node's
-parameters (config/mapper.yaml); `--params FILE` reads such a ROS parameter file
-(`/**: ros__parameters:` or `mapper_node: ros__parameters:`). So the same messages give the
-same map live and offline. Writes into DIR:
+very code the live mapper node runs, with the same settings and defaults as the node's
+parameters (one spec: csom_mapper.pipeline.settings; config/mapper.yaml); `--params FILE`
+reads such a ROS parameter file (`/**: ros__parameters:` or `mapper_node: ros__parameters:`):
+the CSOM and session parameters apply, the node-only ones (map_file, input_qos, ...) are
+accepted and do not apply offline, and a name mapper_node does not declare is warned about
+and ignored. So the same messages give the same map live and offline. Writes into DIR:
 
 - `map.json`: the map file (`ConstructiveSOM.save`), `map.geojson`: its Nav2 route graph;
 - `map.png`: the graph, over the world and the true trajectory when the bag comes from
@@ -44,7 +46,6 @@ the entrance alone with exit status 0: the bag is fine, it just holds nothing to
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections import Counter
 from collections.abc import Mapping
@@ -61,11 +62,16 @@ from csom_mapper.core.params import CsomParams
 from csom_mapper.formats.mapfile import save_som
 from csom_mapper.formats.route_graph import export_route_graph
 from csom_mapper.pipeline.session import MappingSession, SessionOptions, ir_keys_from
+from csom_mapper.pipeline.settings import (
+    ROS_BUILTIN_PARAMETERS,
+    check_settings,
+    setting,
+    settings_of,
+)
 from msg_defs import contract
 
 __all__ = [
     'CHANNEL_TYPES',
-    'NODE_ONLY_PARAMETERS',
     'ReplayConfig',
     'ReplayError',
     'ReplayResult',
@@ -91,16 +97,6 @@ _POSE_DEFAULT_TOPIC = {'gps': contract.GPS_FIX.name, 'odometry': contract.ODOMET
                        'pose': contract.POSE.name}
 
 
-# Session options the mapper node reads from its parameters (names as in config/mapper.yaml).
-SESSION_PARAMETERS = ('pose_source', 'free_space_from', 'default_free_confidence', 'ir_topics',
-                      'clamp_ranges', 'datum', 'reorder_window')
-
-
-# Parameters of the live node that mean nothing offline; a parameter file may hold them.
-NODE_ONLY_PARAMETERS = ('input_qos', 'marker_rate', 'map_file', 'autosave_period', 'idle_flush',
-                        'use_sim_time', 'echo_processed', 'executor')
-
-
 class ReplayError(CsomError):
     """A replay that cannot run as asked (bad option, parameter file or topic): exit 2."""
 
@@ -113,18 +109,20 @@ def _absolute(name: str) -> str:
 class ReplayConfig:
     """What a replay does besides reading the bag: the node's parameters, as values.
 
-    None means "not given": the node's default, or for `free_space_from` the bag's choice
-    (module docstring); topics None are the contract's names.
+    `params`: CSOM parameters given (CsomParams names). Then one field per session setting
+    (csom_mapper.pipeline.settings), as the node's parameter of that name, with its default;
+    `free_space_from` None is the bag's choice (module docstring), `datum` (0.0,) the first
+    valid fix. Topics not in `topics` are the contract's names.
     """
 
-    params: dict[str, Any] = field(default_factory=dict)  # CSOM parameters (CsomParams names)
-    pose_source: str = 'gps'
+    params: dict[str, Any] = field(default_factory=dict)
+    pose_source: str = setting('pose_source').default
     free_space_from: str | None = None
-    default_free_confidence: float = 1.0
-    ir_topics: tuple[str, ...] = tuple(t.name for t in contract.IR_TOPICS)
-    clamp_ranges: bool = False
-    datum: tuple[float, float, float] | None = None
-    reorder_window: float = SessionOptions().reorder_window
+    default_free_confidence: float = setting('default_free_confidence').default
+    ir_topics: tuple[str, ...] = setting('ir_topics').default
+    clamp_ranges: bool = setting('clamp_ranges').default
+    datum: tuple[float, ...] = setting('datum').default
+    reorder_window: float = setting('reorder_window').default
     topics: dict[str, str] = field(default_factory=dict)  # channel -> topic, given explicitly
     ir_topics_given: bool = False
     allow_partial: bool = False
@@ -146,8 +144,9 @@ def load_params_file(path: str | Path, config: ReplayConfig) -> ReplayConfig:
     """Apply a ROS 2 parameter YAML (the mapper node's, like config/mapper.yaml) to `config`.
 
     Sections `/**` (first) and `mapper_node` / `/mapper_node` / `/**/mapper_node` are read;
-    node-only parameters are ignored, unknown names too (with a note in `config.notes`, as
-    the node ignores parameters it does not declare); a bad value is a ReplayError.
+    node-only parameters (and rclpy's own, use_sim_time) are accepted and not used; an
+    unknown name is ignored with a note in `config.notes` (as the node ignores parameters
+    it does not declare, but a typo must not pass unseen); a bad value is a ReplayError.
     """
     where = str(path)
     try:
@@ -173,49 +172,32 @@ def load_params_file(path: str | Path, config: ReplayConfig) -> ReplayConfig:
         raise ReplayError(f"parameter file {where} has no '/**' or 'mapper_node' section with "
                           f'ros__parameters (it has {sorted(map(str, data))})')
     csom_names = {s.name for s in CsomParams.specs()}
+    session_names = {s.name for s in settings_of('session')}
+    offline_unused = {*(s.name for s in settings_of('node')), *ROS_BUILTIN_PARAMETERS}
+    session: dict[str, Any] = {}
     for name, value in values.items():
         if name in csom_names:
             config.params[name] = value
-        elif name in SESSION_PARAMETERS:
-            _set_session_value(config, name, value, where)
-        elif name in NODE_ONLY_PARAMETERS:
-            continue
-        else:  # the node ignores parameters it does not declare; so does replay, but says so
-            config.notes.append(f'parameter file {where}: {name!r} is not a mapper parameter '
-                                'replay knows; ignored')
+        elif name in session_names:
+            session[name] = value
+        elif name not in offline_unused:  # the node ignores it unseen; replay says so
+            config.notes.append(f'parameter file {where}: {name!r} is not a mapper_node '
+                                'parameter (a typo?); ignored')
             continue
         config.sources[name] = 'params file'
     try:
         CsomParams().replace(**config.params)
+        for name, value in check_settings(session).items():
+            setattr(config, name, value)
     except ValueError as exc:
         raise ReplayError(f'parameter file {where}: {exc}') from None
     return config
 
 
-def _set_session_value(config: ReplayConfig, name: str, value: Any, where: str) -> None:
-    bad = ReplayError(f'parameter file {where}: bad value {value!r} for {name}')
-    if name in ('pose_source', 'free_space_from'):
-        if not isinstance(value, str):
-            raise bad
-        setattr(config, name, value)
-    elif name in ('default_free_confidence', 'reorder_window'):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise bad
-        setattr(config, name, float(value))
-    elif name == 'clamp_ranges':
-        if not isinstance(value, bool):
-            raise bad
-        config.clamp_ranges = value
-    elif name == 'ir_topics':
-        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-            raise bad
-        config.ir_topics = tuple(value)
-    elif name == 'datum':
-        if not isinstance(value, list) or len(value) not in (1, 3) or not all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-            raise bad
-        lat, lon, alt = (float(v) for v in value) if len(value) == 3 else (0.0, 0.0, math.nan)
-        config.datum = None if math.isnan(alt) else (lat, lon, alt)
+def _session_settings(config: ReplayConfig, free_space_from: str) -> dict[str, Any]:
+    """The session settings of a replay by name, with the free-space source chosen."""
+    values = {s.name: getattr(config, s.name) for s in settings_of('session')}
+    return {**values, 'free_space_from': free_space_from}
 
 
 def _resolve_bag(path: Path) -> Path:
@@ -248,8 +230,6 @@ def _pick_topics(bag: BagReader, config: ReplayConfig, notes: list[str], *,
 
     mapping: dict[str, tuple[str, str | None]] = {}
     pose = config.pose_source
-    if pose not in _POSE_DEFAULT_TOPIC:
-        raise ReplayError(f"pose_source must be 'gps', 'odometry' or 'pose', got {pose!r}")
     for channel in (pose, 'imu', 'detections') if use_imu else (pose, 'detections'):
         default = {'imu': contract.IMU.name, 'detections': contract.DETECTIONS.name,
                    **_POSE_DEFAULT_TOPIC}[channel]
@@ -320,6 +300,7 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
     path = _resolve_bag(Path(bag_path))
     try:
         params = CsomParams().replace(**config.params)
+        check_settings(_session_settings(config, config.free_space_from or 'ir'))
     except ValueError as exc:
         raise ReplayError(str(exc)) from None
     wall0 = time.perf_counter()
@@ -332,13 +313,8 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
             bag, config, notes, use_imu=params.victim_position_mode == 'projected')
         for text in notes:
             warn(text)
-        options = SessionOptions(
-            pose_source=config.pose_source, free_space_from=free,
-            default_free_confidence=config.default_free_confidence,
-            ir_keys=ir_keys_from([_absolute(t) for t in config.ir_topics]),
-            datum=config.datum, clamp_ranges=config.clamp_ranges,
-            reorder_window=config.reorder_window)
         try:
+            options = SessionOptions.from_settings(_session_settings(config, free))
             session = MappingSession(params, options)
         except ValueError as exc:
             raise ReplayError(str(exc)) from None

@@ -25,13 +25,14 @@ from __future__ import annotations
 import heapq
 import itertools
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from csom_mapper.core.errors import CsomError
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
+from csom_mapper.pipeline.settings import check_settings, datum_from, setting, settings_of
 from msg_defs.assembler import ObservationAssembler
 from msg_defs.parsers import Rejection, stamp_ns
 
@@ -40,20 +41,39 @@ CHANNELS = ('gps', 'odometry', 'pose', 'imu', 'range', 'detections')
 _RANK = {name: rank for rank, name in enumerate(CHANNELS)}
 
 
+def ir_keys_from(names: Sequence[str]) -> tuple[str, ...]:
+    """IR sensor keys from topic names: the last path element ('ir/front_0' -> 'front_0')."""
+    return tuple(name.rstrip('/').rsplit('/', 1)[-1] for name in names)
+
+
 @dataclass(frozen=True, slots=True)
 class SessionOptions:
-    """How messages become observations (not CSOM parameters: those are CsomParams)."""
+    """How messages become observations (not CSOM parameters: those are CsomParams).
 
-    pose_source: str = 'gps'
-    free_space_from: str = 'ir'
-    default_free_confidence: float = 1.0
-    ir_keys: tuple[str, ...] = ('front_0', 'front_1', 'front_2', 'front_3')
-    datum: tuple[float, float, float] | None = None
-    clamp_ranges: bool = False
-    reorder_window: float = 5.0  # header seconds a message may wait; 0 = arrival order
+    The session settings of csom_mapper.pipeline.settings, as the session uses them: the
+    defaults are theirs; `from_settings` builds one from parameter values.
+    """
+
+    pose_source: str = setting('pose_source').default
+    free_space_from: str = setting('free_space_from').default
+    default_free_confidence: float = setting('default_free_confidence').default
+    ir_keys: tuple[str, ...] = ir_keys_from(setting('ir_topics').default)
+    datum: tuple[float, float, float] | None = datum_from(setting('datum').default)
+    clamp_ranges: bool = setting('clamp_ranges').default
+    reorder_window: float = setting('reorder_window').default
     # (channel, key) of the inputs to wait for from the start (others count once they speak);
     # None: the pose source, the IR sensors (free space from IR) and the detections
     expected_inputs: tuple[tuple[str, str | None], ...] | None = None
+
+    @classmethod
+    def from_settings(cls, values: Mapping[str, Any]) -> SessionOptions:
+        """From session setting values by name (ROS parameters, a parameter file, options);
+        those not given take their defaults. A bad value raises ValueError naming it."""
+        v = {**{s.name: s.default for s in settings_of('session')}, **check_settings(values)}
+        return cls(pose_source=v['pose_source'], free_space_from=v['free_space_from'],
+                   default_free_confidence=v['default_free_confidence'],
+                   ir_keys=ir_keys_from(v['ir_topics']), datum=datum_from(v['datum']),
+                   clamp_ranges=v['clamp_ranges'], reorder_window=v['reorder_window'])
 
 
 class MappingSession:
@@ -228,7 +248,3 @@ class MappingSession:
             'trusted_edges': stats['trusted_edges'],
         }
 
-
-def ir_keys_from(names: Sequence[str]) -> tuple[str, ...]:
-    """IR sensor keys from topic names: the last path element ('ir/front_0' -> 'front_0')."""
-    return tuple(name.rstrip('/').rsplit('/', 1)[-1] for name in names)

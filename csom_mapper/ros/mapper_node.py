@@ -23,13 +23,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from nav_msgs.srv import GetPlan
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -42,45 +36,26 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from csom_mapper.core.errors import CsomError
-from csom_mapper.core.params import CsomParams, ParamSpec
+from csom_mapper.core.params import CsomParams
 from csom_mapper.core.planning import plan_to_victim
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import load_som, save_som, som_to_dict
 from csom_mapper.formats.route_graph import export_route_graph
-from csom_mapper.pipeline.session import MappingSession, SessionOptions, ir_keys_from
-from csom_mapper.ros.node_params import StartupError, accept_integers_for_floats
+from csom_mapper.pipeline.session import MappingSession, SessionOptions
+from csom_mapper.pipeline.settings import SETTINGS, check_settings, settings_of
+from csom_mapper.ros.node_params import StartupError, declare
 from csom_mapper.ros.qos import to_rclpy_qos
 from msg_defs import contract
-from msg_defs.assembler import FREE_SPACE_SOURCES, POSE_SOURCES
 from msg_defs.builders import build_map_markers
 from msg_defs.types import RclpyTypes
 
 _T = RclpyTypes()
 _STEADY = ClockType.STEADY_TIME
-_READ_ONLY_CSOM = ('victim_position_mode',)
 # One executor round trip per message tops out near 2,000-3,000 msg/s in Jazzy's Python
 # executor; a callback that also takes what is already queued on its subscription (as the
 # executor itself takes: rclpy's Subscription.handle.take_message) keeps up far beyond.
 _TAKE_BATCH = 50  # fixed for a run: see MappingSession.set_params
-
-
-def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """A ROS parameter descriptor with the range CsomParams enforces."""
-    d = ParameterDescriptor(name=spec.name, description=spec.description,
-                            read_only=spec.name in _READ_ONLY_CSOM)
-    if spec.type is float:
-        d.type = ParameterType.PARAMETER_DOUBLE
-        d.floating_point_range = [FloatingPointRange(
-            from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
-    elif spec.type is int:
-        d.type = ParameterType.PARAMETER_INTEGER
-        d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
-                                        step=1)]
-    else:
-        d.type = ParameterType.PARAMETER_STRING
-        d.additional_constraints = spec.allowed()
-    return d
 
 
 class MapperNode(Node):
@@ -89,43 +64,25 @@ class MapperNode(Node):
     def __init__(self) -> None:
         super().__init__('mapper_node')
         for spec in CsomParams.specs():
-            accept_integers_for_floats(self, spec.name, spec.default)
-            self.declare_parameter(spec.name, spec.default, _descriptor(spec))
-        self.pose_source = self._declare('pose_source', 'gps', "'gps', 'odometry' or 'pose'")
-        self.free_space_from = self._declare(
-            'free_space_from', 'ir', "'ir': IR readings; 'pose': every pose is free space")
-        self.default_free_confidence = self._declare(
-            'default_free_confidence', 1.0, "free-space confidence when free_space_from='pose'")
-        self.ir_topics = self._declare('ir_topics', [t.name for t in contract.IR_TOPICS],
-                                       'the IR Range topics whose mean reading is gamma')
-        self.clamp_ranges = self._declare(
-            'clamp_ranges', False, 'take finite ranges outside [min, max] as +/-inf (non-REP 117)')
-        self.datum = self._declare('datum', [0.0], '[lat, lon, alt] of the entrance; '
-                                   '[0.0] = the first valid fix')
-        self.input_qos = self._declare('input_qos', 'auto', "'auto', 'reliable', 'best_effort'")
-        self.marker_rate = self._declare('marker_rate', contract.MARKERS.rate_hz or 2.0,
-                                         'csom/markers publish rate (Hz)')
-        self.map_file = self._declare('map_file', '', 'map JSON to load at start and autosave '
-                                      "('' = none)")
-        self.autosave_period = self._declare('autosave_period', 10.0,
-                                             'seconds (steady clock) between autosaves')
-        self.reorder_window = self._declare(
-            'reorder_window', 5.0, 'at most this many seconds of header time a message waits '
-            'for slower topics to be applied in stamp order (0 = arrival order); see '
-            'csom_mapper.pipeline.session')
-        self.echo_every = int(self._declare(
-            'echo_every', 0, 'every n-th input, once applied, publish its stamp on '
-            'csom/processed with the wall time (ns) it was applied as frame_id (latency '
-            'benchmarks; 0 = off)'))
-        self._echo_count = 0
-        self.idle_flush = self._declare(
-            'idle_flush', 0.5, 'seconds without input after which held messages are applied')
-        self._check_settings()
+            declare(self, spec)
         try:
+            settings = check_settings({s.name: declare(self, s) for s in SETTINGS})
+            options = SessionOptions.from_settings(
+                {s.name: settings[s.name] for s in settings_of('session')})
             params = self._csom_params()
         except ValueError as exc:
             raise StartupError(str(exc)) from None
-        self.session = MappingSession(params, self._options(), som=self._load_map())
+        self.pose_source: str = settings['pose_source']
+        self.free_space_from: str = settings['free_space_from']
+        self.ir_topics: tuple[str, ...] = settings['ir_topics']
+        self.input_qos: str = settings['input_qos']
+        self.marker_rate: float = settings['marker_rate']
+        self.map_file: str = settings['map_file']
+        self.autosave_period: float = settings['autosave_period']
+        self.idle_flush: float = settings['idle_flush']
+        self.echo_every: int = settings['echo_every']
+        self._echo_count = 0
+        self.session = MappingSession(params, options, som=self._load_map())
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._subs: dict[str, tuple[Any, bool, type, Any]] = {}
@@ -169,44 +126,9 @@ class MapperNode(Node):
 
     # ------------------------------------------------------------ parameters
 
-    def _declare(self, name: str, default: Any, text: str, *, read_only: bool = True) -> Any:
-        accept_integers_for_floats(self, name, default)
-        return self.declare_parameter(
-            name, default, ParameterDescriptor(description=text, read_only=read_only)).value
-
-    def _check_settings(self) -> None:
-        """The node's own parameters: a bad value stops the start with a one-line reason."""
-        choices = {'pose_source': POSE_SOURCES, 'free_space_from': FREE_SPACE_SOURCES,
-                   'input_qos': ('auto', 'reliable', 'best_effort')}
-        for name, allowed in choices.items():
-            if getattr(self, name) not in allowed:
-                raise StartupError(f'{name} must be one of {", ".join(allowed)}, '
-                                   f'got {getattr(self, name)!r}')
-        for name in ('marker_rate', 'autosave_period', 'idle_flush'):
-            if not getattr(self, name) > 0.0:
-                raise StartupError(f'{name} must be > 0, got {getattr(self, name)}')
-        if self.reorder_window < 0.0:
-            raise StartupError(f'reorder_window must be >= 0, got {self.reorder_window}')
-        if not 0.0 <= self.default_free_confidence <= 1.0:
-            raise StartupError('default_free_confidence must be in [0, 1], got '
-                               f'{self.default_free_confidence}')
-        if self.echo_every < 0:
-            raise StartupError(f'echo_every must be >= 0, got {self.echo_every}')
-
     def _csom_params(self) -> CsomParams:
         return CsomParams.from_dict({s.name: self.get_parameter(s.name).value
                                      for s in CsomParams.specs()})
-
-    def _options(self) -> SessionOptions:
-        datum = tuple(float(v) for v in self.datum)
-        if len(datum) not in (1, 3):
-            raise StartupError(f'datum must be [lat, lon, alt] or [0.0], got {list(datum)}')
-        return SessionOptions(
-            pose_source=self.pose_source, free_space_from=self.free_space_from,
-            default_free_confidence=float(self.default_free_confidence),
-            ir_keys=ir_keys_from(self.ir_topics),
-            datum=datum if len(datum) == 3 else None, clamp_ranges=bool(self.clamp_ranges),
-            reorder_window=float(self.reorder_window))
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate a live change of CSOM parameters as a whole; refuse with the reason."""

@@ -1,0 +1,164 @@
+"""Every setting of the mapper besides the CSOM's own, defined once: name, type, default,
+range or choices, help, and who reads it.
+
+The CSOM's parameters are `CsomParams` (csom_mapper.core.params); the settings here are the
+rest of mapper_node's parameters, as `ParamSpec`s with a scope:
+
+- 'session': how messages become observations (`SessionOptions`); the live node and
+  `csom replay` both read them, from ROS parameters or a parameter file and options.
+- 'node': the live node alone (QoS, markers, the map file, timers); a parameter file read
+  offline may hold them, and replay accepts them without a word: they do not apply there.
+
+All of them are read-only: they are fixed for a run. From this one list come mapper_node's
+parameter declarations and descriptors, `csom replay`'s options and `--params` handling,
+`SessionOptions`' defaults and config/mapper.yaml (`parameters_yaml`, printed by
+`csom params`; test/test_settings.py checks the file is that text).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any, Final
+
+from csom_mapper.core.params import FREE_SPACE_SOURCES, POSE_SOURCES, CsomParams, ParamSpec
+from msg_defs import contract
+
+__all__ = [
+    'INPUT_QOS',
+    'ROS_BUILTIN_PARAMETERS',
+    'SETTINGS',
+    'check_settings',
+    'datum_from',
+    'parameters_yaml',
+    'setting',
+    'settings_of',
+]
+
+INPUT_QOS: Final = ('auto', 'reliable', 'best_effort')
+# Declared by rclpy on every node: a parameter file may set them; they mean nothing offline.
+ROS_BUILTIN_PARAMETERS: Final = ('use_sim_time', 'start_type_description_service')
+
+
+def _setting(name: str, default: Any, text: str, *, scope: str, low: float | None = None,
+             high: float | None = None, low_open: bool = False,
+             choices: tuple[str, ...] = ()) -> ParamSpec:
+    """A read-only setting; its type is its default's (a tuple is a list of its items' type)."""
+    kind, item = (list, type(default[0])) if isinstance(default, tuple) else (type(default), None)
+    return ParamSpec(name=name, type=kind, default=default, low=low, high=high,
+                     low_open=low_open, description=text, choices=choices, read_only=True,
+                     scope=scope, item=item)
+
+
+SETTINGS: Final[tuple[ParamSpec, ...]] = (
+    _setting('pose_source', 'gps', "where the robot's position comes from: NavSatFix, Odometry "
+             'or PoseStamped', scope='session', choices=POSE_SOURCES),
+    _setting('free_space_from', 'ir', "'ir': one free-space observation per set of IR "
+             "readings; 'pose': every pose is free space", scope='session',
+             choices=FREE_SPACE_SOURCES),
+    _setting('default_free_confidence', 1.0, "free-space confidence of a pose when "
+             "free_space_from is 'pose' (no IR)", scope='session', low=0.0, high=1.0),
+    _setting('ir_topics', tuple(t.name for t in contract.IR_TOPICS),
+             'the IR Range topics whose mean reading is gamma', scope='session'),
+    _setting('clamp_ranges', False, 'take finite ranges outside [min, max] as +/-inf '
+             '(sensors not following REP 117)', scope='session'),
+    _setting('datum', (0.0,), '[lat, lon, alt] of the entrance; [0.0] = the first valid fix',
+             scope='session'),
+    _setting('reorder_window', 5.0, 'at most this many seconds of header time a message waits '
+             'for slower topics, to be applied in stamp order (0 = arrival order; see '
+             'csom_mapper/pipeline/session.py)', scope='session', low=0.0),
+    _setting('input_qos', 'auto', "the inputs' QoS: 'auto' = reliable when every publisher "
+             'is, else best effort (see csom_mapper/ros/mapper_node.py)', scope='node',
+             choices=INPUT_QOS),
+    _setting('marker_rate', contract.MARKERS.rate_hz or 2.0, 'csom/markers publish rate (Hz)',
+             scope='node', low=0.0, low_open=True),
+    _setting('map_file', '', "map JSON to load at start and autosave ('' = none)",
+             scope='node'),
+    _setting('autosave_period', 10.0, 'seconds (steady clock) between autosaves', scope='node',
+             low=0.0, low_open=True),
+    _setting('idle_flush', 0.5, 'seconds without input after which held messages are applied',
+             scope='node', low=0.0, low_open=True),
+    _setting('echo_every', 0, 'every n-th input, once applied, publish its stamp on '
+             'csom/processed with the wall time (ns) it was applied as frame_id (latency '
+             'benchmarks; 0 = off)', scope='node', low=0),
+)
+_BY_NAME: Final = {s.name: s for s in SETTINGS}
+
+
+def setting(name: str) -> ParamSpec:
+    """The spec of one setting (KeyError for a name that is none)."""
+    return _BY_NAME[name]
+
+
+def settings_of(scope: str) -> tuple[ParamSpec, ...]:
+    """The settings of one scope ('session' or 'node'), in spec order."""
+    return tuple(s for s in SETTINGS if s.scope == scope)
+
+
+def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
+    """The values checked and converted by their specs; ValueError names the first bad one.
+
+    Only the names given are checked (any subset of SETTINGS); an unknown name is an error.
+    """
+    out = {}
+    for name, value in values.items():
+        if name not in _BY_NAME:
+            raise ValueError(f'unknown setting {name!r} (known: {", ".join(_BY_NAME)})')
+        out[name] = _BY_NAME[name].check(value)
+    if 'datum' in out:
+        datum_from(out['datum'])
+    return out
+
+
+def datum_from(value: tuple[float, ...]) -> tuple[float, float, float] | None:
+    """The datum parameter as a session option: [lat, lon, alt], or [x] = None (first fix)."""
+    bad = ValueError(f'datum must be [lat, lon, alt] or [0.0], got {list(value)}')
+    if len(value) == 1:
+        return None
+    if len(value) != 3:
+        raise bad
+    lat, lon, alt = (float(v) for v in value)
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0 and math.isfinite(alt)):
+        raise bad
+    return (lat, lon, alt)
+
+
+_SECTIONS: Final = (
+    ('csom', 'The CSOM (CsomParams): a change at run time is validated as a whole; '
+             'victim_position_mode is read-only.'),
+    ('session', 'How messages become observations (read-only; csom replay reads them too).'),
+    ('node', 'The live node alone (read-only; csom replay accepts them: they do not apply '
+             'offline).'),
+)
+
+
+def parameters_yaml() -> str:
+    """The text of config/mapper.yaml: every parameter with its default, help and range."""
+    specs = (*CsomParams.specs(), *SETTINGS)
+    lines = [
+        '# mapper_node parameters (ros2 run csom_mapper mapper_node --ros-args --params-file '
+        'config/mapper.yaml).',
+        '# Generated by `csom params` from the spec (csom_mapper.core.params, '
+        'csom_mapper.pipeline.settings):',
+        '# change the spec, then regenerate; test/test_settings.py checks that they agree.',
+        '/**:',
+        '  ros__parameters:',
+    ]
+    for scope, title in _SECTIONS:
+        lines += ['', f'    # --- {title}']
+        for spec in (s for s in specs if s.scope == scope):
+            bounded = spec.choices or spec.low is not None
+            lines.append(f'    # {spec.description}' + (f' ({spec.allowed()})' if bounded else ''))
+            lines.append(f'    {spec.name}: {_yaml_value(spec.default)}')
+    return '\n'.join(lines) + '\n'
+
+
+def _yaml_value(value: Any) -> str:
+    """A default as YAML flow text (strings quoted, as ROS parameter files write them)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, str):
+        return "'" + value.replace("'", "''") + "'"
+    if isinstance(value, tuple):
+        return '[' + ', '.join(_yaml_value(v) for v in value) + ']'
+    return repr(value)
