@@ -55,7 +55,8 @@ def _add_setting(parser: argparse.ArgumentParser, spec: ParamSpec) -> None:
                             help=text)
     elif spec.type is list:
         nargs, metavar = _LISTS[spec.name]
-        parser.add_argument(flag, nargs=nargs, type=spec.item, metavar=metavar, help=text)
+        parser.add_argument(flag, nargs=nargs, type=spec.item or str, metavar=metavar,
+                            help=text)
     elif spec.choices:
         parser.add_argument(flag, choices=spec.choices, help=text)
     else:

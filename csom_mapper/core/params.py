@@ -32,6 +32,7 @@ Defaults are in metres and suit a world of ~1 m wide corridors explored by a ~0.
 from __future__ import annotations
 
 import array
+import builtins
 import dataclasses
 import math
 from collections.abc import Mapping, Sequence
@@ -67,7 +68,7 @@ class ParamSpec(NamedTuple):
     choices: tuple[str, ...] = ()
     read_only: bool = False
     scope: str = 'csom'
-    item: type | None = None
+    item: builtins.type | None = None
 
     def allowed(self) -> str:
         """The allowed values in words, for error messages."""

@@ -35,13 +35,12 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     d = ParameterDescriptor(name=spec.name, description=spec.description,
                             read_only=spec.read_only)
     d.type = _ARRAY_TYPES[spec.item or str] if spec.type is list else _TYPES[spec.type]
-    bounded = spec.low is not None and spec.high is not None
-    if spec.type is float and bounded:
-        d.floating_point_range = [FloatingPointRange(
-            from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
-    elif spec.type is int and bounded:
-        d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
-                                        step=1)]
+    low, high = spec.low, spec.high
+    if spec.type is float and low is not None and high is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high),
+                                                     step=0.0)]
+    elif spec.type is int and low is not None and high is not None:
+        d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
     if spec.choices or (spec.type in (int, float) and spec.low is not None):
         d.additional_constraints = spec.allowed()
     return d
