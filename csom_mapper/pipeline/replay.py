@@ -194,10 +194,10 @@ def load_params_file(path: str | Path, config: ReplayConfig) -> ReplayConfig:
     return config
 
 
-def _session_settings(config: ReplayConfig, free_space_from: str) -> dict[str, Any]:
-    """The session settings of a replay by name, with the free-space source chosen."""
+def _session_settings(config: ReplayConfig) -> dict[str, Any]:
+    """The session settings of a replay by name (free_space_from only when given)."""
     values = {s.name: getattr(config, s.name) for s in settings_of('session')}
-    return {**values, 'free_space_from': free_space_from}
+    return {k: v for k, v in values.items() if v is not None}
 
 
 def _resolve_bag(path: Path) -> Path:
@@ -300,7 +300,7 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
     path = _resolve_bag(Path(bag_path))
     try:
         params = CsomParams().replace(**config.params)
-        check_settings(_session_settings(config, config.free_space_from or 'ir'))
+        check_settings(_session_settings(config))  # before the bag is opened
     except ValueError as exc:
         raise ReplayError(str(exc)) from None
     wall0 = time.perf_counter()
@@ -314,7 +314,8 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
         for text in notes:
             warn(text)
         try:
-            options = SessionOptions.from_settings(_session_settings(config, free))
+            options = SessionOptions.from_settings(
+                {**_session_settings(config), 'free_space_from': free})
             session = MappingSession(params, options)
         except ValueError as exc:
             raise ReplayError(str(exc)) from None
