@@ -55,15 +55,14 @@ from typing import Any, Final, Protocol
 from csom_mapper.core.errors import ObservationError
 from csom_mapper.core.geodesy import Datum, EnuFrame
 from csom_mapper.core.observation import NodeClass, Observation, ObstacleSighting
+from csom_mapper.core.params import FREE_SPACE_SOURCES, POSE_SOURCES, VICTIM_POSITION_MODES
 from msg_defs import parsers
 from msg_defs.contract import IR_ANGLES, IR_COUNT, IR_OFFSET, ir_key
 from msg_defs.parsers import Rejection, RejectionCounter
 
 __all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_MODES', 'ObservationAssembler']
 
-POSE_SOURCES: Final = ('fused', 'gps', 'odometry', 'pose')
-VICTIM_MODES: Final = ('robot', 'projected')
-FREE_SPACE_SOURCES: Final = ('ir', 'pose')
+VICTIM_MODES: Final = VICTIM_POSITION_MODES  # the choices live in csom_mapper.core.params
 
 Result = list[Observation | ObstacleSighting] | Rejection
 #: The start's standard deviation (m) when the datum is known: the robot is put down at the

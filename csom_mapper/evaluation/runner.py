@@ -154,8 +154,8 @@ METHODS: Final = ('csom-projected', 'csom-robot', 'csom-raw', 'som', 'gng')
 #: is the GPS-only pipeline as it was before the fused pose and the obstacle evidence (each
 #: fix as it comes, the `max_step` jump filter, no chord test, no IR hits), with projected
 #: victims so that what tells it from csom-projected is the pose and the linking.
-RAW_CHANGES: Final = {'chord_tolerance': 0.0, 'obstacle_cell': 0.0}
-CSOM_METHODS: Final = (
+RAW_CHANGES: Final[dict[str, float]] = {'chord_tolerance': 0.0, 'obstacle_cell': 0.0}
+CSOM_METHODS: Final[tuple[tuple[str, str, str, dict[str, float]], ...]] = (
     ('csom-projected', 'projected', 'fused', {}),
     ('csom-robot', 'robot', 'fused', {}),
     ('csom-raw', 'projected', 'gps', RAW_CHANGES),
@@ -471,7 +471,7 @@ def evaluate_messages(messages: Iterable[tuple[str, Any]], world: WorldSpec,
 
     gt = GroundTruth(world)
     methods: dict[str, dict[str, float | None]] = {}
-    soms = map_messages(messages, [replace(options.params, victim_position_mode=mode, **changes)
+    soms = map_messages(messages, [options.params.replace(victim_position_mode=mode, **changes)
                                    for _, mode, _, changes in CSOM_METHODS], datum=datum,
                         pose_sources=[source for _, _, source, _ in CSOM_METHODS])
     maps: dict[str, _RecordingSOM] = {}

@@ -1,13 +1,61 @@
-"""Parameter helpers shared by the two nodes (rclpy adapters only; the cores never see them)."""
+"""Parameter helpers shared by the two nodes (rclpy adapters only; the cores never see them).
+
+A node's parameters are `ParamSpec`s (csom_mapper.core.params): `declare` turns one into a
+declared ROS parameter whose `descriptor` carries its type, range or choices, help text and
+read-only flag.
+"""
 
 from __future__ import annotations
 
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+)
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+from csom_mapper.core.params import ParamSpec
+
+_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+          float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+_ARRAY_TYPES = {float: ParameterType.PARAMETER_DOUBLE_ARRAY,
+                str: ParameterType.PARAMETER_STRING_ARRAY}
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """A ROS parameter descriptor: type, description, read-only, and the range or choices.
+
+    A range needs both ends; a number bounded on one side only (`> 0`) has none here and is
+    checked by the spec after declaring.
+    """
+    d = ParameterDescriptor(name=spec.name, description=spec.description,
+                            read_only=spec.read_only)
+    d.type = _ARRAY_TYPES[spec.item or str] if spec.type is list else _TYPES[spec.type]
+    low, high = spec.low, spec.high
+    if spec.type is float and low is not None and high is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high),
+                                                     step=0.0)]
+    elif spec.type is int and low is not None and high is not None:
+        d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
+    if spec.choices or (spec.type in (int, float) and spec.low is not None):
+        d.additional_constraints = spec.allowed()
+    return d
+
+
+def declare(node: Node, spec: ParamSpec) -> Any:
+    """Declare the parameter with its default and descriptor; its value (an override's).
+
+    A spec whose default is None declares a typed parameter without one: None unless given.
+    """
+    value: Any = spec.default
+    if value is None:
+        value = Parameter.Type(descriptor(spec).type)
+    return declare_parameter(node, spec.name, value, descriptor(spec)).value
 
 
 def declare_parameter(node: Node, name: str, value: Any,
