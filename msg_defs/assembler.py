@@ -35,6 +35,7 @@ import math
 from collections.abc import Sequence
 from typing import Any, Final
 
+from csom_mapper.core.checks import check_datum
 from csom_mapper.core.errors import ObservationError
 from csom_mapper.core.geodesy import Datum, EnuFrame
 from csom_mapper.core.observation import NodeClass, Observation
@@ -103,10 +104,9 @@ class ObservationAssembler:
         self.emitted: dict[NodeClass, int] = {NodeClass.WAYPOINT: 0, NodeClass.VICTIM: 0}
         self.clamped_ranges = 0
         self._frame: EnuFrame | None = None
-        if datum is not None:
-            if len(datum) != 3:
-                raise ValueError(f'datum must be (lat0, lon0, alt0), got {datum!r}')
-            self._frame = EnuFrame(float(datum[0]), float(datum[1]), float(datum[2]))
+        checked = check_datum(datum)
+        if checked is not None:
+            self._frame = EnuFrame(*checked)
         self.position: tuple[float, float, float] | None = None
         self._pose_yaw: float | None = None
         self._imu_yaw: float | None = None

@@ -9,7 +9,9 @@ saves and loads them.
 
 from __future__ import annotations
 
+import argparse
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -18,6 +20,7 @@ from typing import Any, Final
 import numpy as np
 import yaml
 
+from csom_mapper.formats.io import write_text_atomic
 from sim_bridge.errors import WorldError
 from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.world_spec import Box, Vec2, Victim, WorldSpec
@@ -391,10 +394,8 @@ def save_world(spec: WorldSpec, path: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     text = yaml.safe_dump(world_to_dict(spec), sort_keys=False, default_flow_style=None,
                           width=100)
-    tmp = path.with_suffix(path.suffix + '.tmp')
-    tmp.write_text('# csom_mapper debris world (sim_bridge.world); metres, radians\n' + text)
-    tmp.replace(path)
-    return path
+    return write_text_atomic(
+        path, '# csom_mapper debris world (sim_bridge.world); metres, radians\n' + text)
 
 
 def resolve_world(name_or_path: str | Path) -> Path:
@@ -402,8 +403,6 @@ def resolve_world(name_or_path: str | Path) -> Path:
     p = Path(name_or_path)
     if p.is_file():
         return p
-    import sys
-
     for base in (WORLDS_DIR, Path(sys.prefix) / 'share' / 'csom_mapper' / 'config' / 'worlds'):
         for cand in (base / p.name, base / f'{p.name}.yaml'):
             if cand.is_file():
@@ -428,8 +427,6 @@ def load_world(path: str | Path, *, validate: bool = True) -> WorldSpec:
 
 def main(argv: list[str] | None = None) -> None:
     """Generate a world file: `python -m sim_bridge.world --seed 3 --out config/worlds/x.yaml`."""
-    import argparse
-
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--size', type=int, nargs=2, default=(8, 8))

@@ -37,6 +37,7 @@ from ruamel.yaml import YAML
 
 from csom_mapper.bags.errors import BagError
 from csom_mapper.bags.reader import typestore_for_distro
+from csom_mapper.formats.io import write_text_atomic
 
 __all__ = ['DEFAULT_QOS', 'INFINITE_NS', 'STORAGES', 'BagWriter', 'make_qos']
 
@@ -241,9 +242,7 @@ class BagWriter:
         try:
             writer.close()
             meta = self.path / 'metadata.yaml'
-            tmp = meta.with_suffix('.yaml.tmp')
-            tmp.write_text(_with_distro(meta.read_text('utf8'), distro), 'utf8')
-            tmp.replace(meta)
+            write_text_atomic(meta, _with_distro(meta.read_text('utf8'), distro))
         except Exception as err:
             msg = f'cannot finish bag {str(self.path)!r}: {err}'
             raise BagError(msg) from None

@@ -48,6 +48,7 @@ from csom_mapper.evaluation.runner import (
     summarise,
     summary_json,
 )
+from csom_mapper.formats.io import write_text_atomic
 
 DEFAULT_SEEDS = '0-9'
 _SOURCES = {'bags': '--bags', 'scenario': '--scenario', 'seeds': '--seeds'}
@@ -188,9 +189,9 @@ def run(args: argparse.Namespace) -> int:
     what = (f'{len(runs)} recorded runs (--bags)' if bags
             else f'scenario {options.scenario}, seeds {seeds_text} ({len(seeds)} runs)')
     title = f'csom eval: {what}, mean ± std over the runs'
-    (out / 'results.md').write_text(f'# {title}\n\n{table}\n', encoding='utf-8')
-    (out / 'results.json').write_text(
-        json.dumps(results_document(options, seeds, results), indent=2) + '\n', encoding='utf-8')
+    write_text_atomic(out / 'results.md', f'# {title}\n\n{table}\n')
+    write_text_atomic(out / 'results.json',
+                      json.dumps(results_document(options, seeds, results), indent=2) + '\n')
     print(title)
     print(table)
     print(f'wrote {out / "results.md"}, {out / "results.json"}'

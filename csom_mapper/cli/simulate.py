@@ -9,10 +9,11 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from csom_mapper.bags.errors import BagError
+from csom_mapper.core.checks import check_datum
 from csom_mapper.pipeline.simulate import (
     BAG_DIR,
     RUN_FILE,
@@ -24,32 +25,27 @@ from sim_bridge.errors import SimError
 from sim_bridge.gps_faults import GPS_FAULT_PRESETS
 
 
-def _rate(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value >= 0.0):
-        raise argparse.ArgumentTypeError(f'a rate must be a number >= 0 (Hz), got {text!r}')
-    return value
+def _number(name: str, what: str, *, positive: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite float >= 0 (> 0 if `positive`), else '`what` must be ...'.
+
+    `name` is what argparse calls it when the text is no number ('invalid _rate value').
+    """
+    bound = '> 0' if positive else '>= 0'
+
+    def parse(text: str) -> float:
+        value = float(text)
+        if not (math.isfinite(value) and (value > 0.0 if positive else value >= 0.0)):
+            raise argparse.ArgumentTypeError(f'{what.format(bound)}, got {text!r}')
+        return value
+
+    parse.__name__ = name
+    return parse
 
 
-def _noise(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value >= 0.0):
-        raise argparse.ArgumentTypeError(f'noise must be a number >= 0 (m), got {text!r}')
-    return value
-
-
-def _fraction(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value >= 0.0):
-        raise argparse.ArgumentTypeError(f'a fraction must be a number >= 0, got {text!r}')
-    return value
-
-
-def _duration(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f'duration must be a number > 0 (s), got {text!r}')
-    return value
+_rate = _number('_rate', 'a rate must be a number {} (Hz)')
+_noise = _number('_noise', 'noise must be a number {} (m)')
+_fraction = _number('_fraction', 'a fraction must be a number {}')
+_duration = _number('_duration', 'duration must be a number {} (s)', positive=True)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -102,10 +98,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def options_from_args(args: argparse.Namespace) -> SimulateOptions:
     """SimulateOptions from parsed arguments (ValueError on a bad combination)."""
-    lat, lon, alt = (float(v) for v in args.datum)
-    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0 and math.isfinite(alt)):
-        raise ValueError(f'--datum {lat} {lon} {alt}: latitude must be in [-90, 90], '
-                         'longitude in [-180, 180], altitude finite')
+    try:
+        datum = check_datum(args.datum)
+    except ValueError as exc:
+        raise ValueError(f'--datum: {exc}') from None
+    assert datum is not None  # nargs=3: always three values
     if args.clock_every < 1:
         raise ValueError(f'--clock-every must be >= 1, got {args.clock_every}')
     return SimulateOptions(
@@ -114,7 +111,7 @@ def options_from_args(args: argparse.Namespace) -> SimulateOptions:
         ir_noise=args.ir_noise, odometry=args.odometry, odom_rate=args.odom_rate,
         odom_slip=args.odom_slip, gps_rate=args.gps_rate, imu_rate=args.imu_rate,
         ir_rate=args.ir_rate, camera_rate=args.camera_rate, storage=args.storage,
-        datum=(lat, lon, alt),
+        datum=datum,
         stop_at_path_end=args.stop_at_path_end, clock_every=args.clock_every)
 
 

@@ -80,7 +80,6 @@ metric is defined, and how many runs that was.
 
 from __future__ import annotations
 
-import json
 import math
 import statistics
 import time
@@ -93,6 +92,9 @@ from typing import Any, Final
 
 import numpy as np
 
+from csom_mapper.bags.errors import BagError
+from csom_mapper.bags.reader import BagReader, open_bag
+from csom_mapper.core.checks import check_datum, is_int
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ENTRANCE, ConstructiveSOM, ObserveResult
@@ -109,7 +111,23 @@ from csom_mapper.evaluation.metrics import (
     route_ratio,
     victim_metrics,
 )
+from csom_mapper.formats.plotting import save_comparison_figure
+from csom_mapper.pipeline.channels import absolute_topic, topic_routes
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
+from csom_mapper.pipeline.simulate import (
+    BAG_DIR,
+    RUN_FILE,
+    WORLD_FILE,
+    RunFileError,
+    read_run_file,
+)
+from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
+from msg_defs.types import RosbagsTypes, jazzy_typestore
+from sim_bridge.ground_truth import GroundTruth
+from sim_bridge.odometry import OdometryConfig
+from sim_bridge.sensors import GpsConfig, IrConfig
+from sim_bridge.sim import SimConfig, Simulation, with_gps_faults
+from sim_bridge.world import generate_world, load_world
 
 __all__ = [
     'BAGS_SCENARIO',
@@ -121,7 +139,6 @@ __all__ = [
     'EvalOptions',
     'SeedResult',
     'bag_run_labels',
-    'channel_of',
     'evaluate',
     'evaluate_bag_run',
     'evaluate_bags',
@@ -156,8 +173,9 @@ BAGS_SCENARIO: Final = 'bags'
 
 Trajectory = list[tuple[float, float]]
 
-# contract topic -> session channel (ir/front_i -> 'range', key front_i); see `channel_of`
-_CHANNELS: Final = {'gps/fix': 'gps', 'imu/data': 'imu', 'victim/detections': 'detections'}
+# topic (absolute, as a bag has it) -> (session channel, IR key): every input of the mapper
+# node with the default settings, the IMU included (both CSOM modes read the same messages)
+_ROUTES: Final = {absolute_topic(t): route for t, route in topic_routes(imu=True).items()}
 
 
 @dataclass(frozen=True, slots=True)
@@ -273,8 +291,6 @@ class _RecordingSOM(ConstructiveSOM):
 
 def make_world(scenario: str, seed: int) -> Any:
     """The world of a scenario and run seed (sim_bridge.world.WorldSpec)."""
-    from sim_bridge.world import generate_world, load_world
-
     size = SCENARIOS[scenario]
     if size is None:
         return load_world(scenario)
@@ -285,10 +301,6 @@ def make_world(scenario: str, seed: int) -> Any:
 def sim_config(options: EvalOptions) -> Any:
     """The SimConfig of the options: path controller, noise, faults and odometry as asked,
     defaults elsewhere (SimConfigError, a ValueError, on a value the sim refuses)."""
-    from sim_bridge.odometry import OdometryConfig
-    from sim_bridge.sensors import GpsConfig, IrConfig
-    from sim_bridge.sim import SimConfig, with_gps_faults
-
     gps = GpsConfig(model=options.gps_model)  # type: ignore[arg-type]
     if options.gps_noise is not None:
         gps = replace(gps, horizontal=options.gps_noise, vertical=options.gps_noise)
@@ -304,10 +316,6 @@ def sim_config(options: EvalOptions) -> Any:
 def simulate(world: Any, options: EvalOptions,
              seed: int) -> tuple[list[Any], Trajectory, dict[str, Any]]:
     """Run the sim: its contract messages (TopicMessage), the true trajectory, and facts."""
-    from msg_defs.sim_messages import SimMessages
-    from msg_defs.types import RosbagsTypes, jazzy_typestore
-    from sim_bridge.sim import Simulation
-
     builder = SimMessages(RosbagsTypes(jazzy_typestore()))
     messages: list[Any] = []
     path: list[tuple[float, float]] = []
@@ -321,18 +329,6 @@ def simulate(world: Any, options: EvalOptions,
                             'messages': len(messages)}
 
 
-def channel_of(topic: str) -> tuple[str, str] | None:
-    """The MappingSession channel and key of a contract topic, with or without the leading
-    slash of a bag ('/ir/front_2' -> ('range', 'front_2')); None for any other topic."""
-    name = topic.lstrip('/')
-    channel = _CHANNELS.get(name)
-    if channel is not None:
-        return channel, ''
-    if name.startswith('ir/'):
-        return 'range', name.rsplit('/', 1)[-1]
-    return None
-
-
 def map_messages(messages: Iterable[tuple[str, Any]], params: Sequence[CsomParams], *,
                  datum: tuple[float, float, float] | None) -> list[_RecordingSOM]:
     """Feed (topic, message) pairs, in one pass, to one MappingSession (the live node's code)
@@ -340,15 +336,12 @@ def map_messages(messages: Iterable[tuple[str, Any]], params: Sequence[CsomParam
     soms = [_RecordingSOM(p) for p in params]
     sessions = [MappingSession(options=SessionOptions(datum=datum), som=som) for som in soms]
     for topic, msg in messages:
-        route = channel_of(topic)
+        route = _ROUTES.get(absolute_topic(topic))
         if route is None:
             continue
         channel, key = route
         for session in sessions:
-            if key:
-                session.handle(channel, msg, key)
-            else:
-                session.handle(channel, msg)
+            session.handle(channel, msg, key)
     for session in sessions:
         session.flush()
     return soms
@@ -442,8 +435,6 @@ def evaluate_messages(messages: Iterable[tuple[str, Any]], world: Any,
     every `figure_every`-th sample of `path`; `info` (facts of the run) is extended with the
     mapping's facts and returned in the result.
     """
-    from sim_bridge.ground_truth import GroundTruth
-
     gt = GroundTruth(world)
     methods: dict[str, dict[str, float | None]] = {}
     names_modes = (('csom-robot', 'robot'), ('csom-projected', 'projected'))
@@ -479,8 +470,6 @@ def evaluate_messages(messages: Iterable[tuple[str, Any]], world: Any,
         'csom_edges': {name: maps[name].stats['edges'] for name in maps},
     })
     if figure is not None:
-        from csom_mapper.formats.plotting import save_comparison_figure
-
         m_som, m_csom = methods['som'], methods['csom-robot']
         save_comparison_figure(
             figure, world=world, som_neurons=neurons.tolist(), csom=robot,
@@ -496,8 +485,6 @@ def evaluate_messages(messages: Iterable[tuple[str, Any]], world: Any,
 def evaluate_seed(options: EvalOptions, seed: int,
                   figure: str | Path | None = None) -> SeedResult:
     """Simulate one run, map it with every method, score each; optionally save its figure."""
-    from msg_defs.sim_messages import DEFAULT_DATUM
-
     if options.scenario == BAGS_SCENARIO:
         raise EvalError(f'scenario {BAGS_SCENARIO!r} is for recorded runs (evaluate_bags)')
     wall_start = time.perf_counter()
@@ -536,10 +523,6 @@ def load_bag_run(run_dir: str | Path) -> BagRun:
     Raises EvalError (missing or malformed files; the world file is loaded to check it) and
     BagError (the bag does not open). Nothing is mapped here.
     """
-    from csom_mapper.bags.reader import open_bag
-    from csom_mapper.pipeline.simulate import BAG_DIR, RUN_FILE, WORLD_FILE
-    from sim_bridge.world import load_world
-
     folder = Path(run_dir)
     if not folder.is_dir():
         raise EvalError(f'{folder}: no such run folder (expected the --out of csom simulate)')
@@ -547,23 +530,17 @@ def load_bag_run(run_dir: str | Path) -> BagRun:
     if not run_file.is_file():
         raise EvalError(f'{folder}: no {RUN_FILE} (the true trajectory of csom simulate)')
     try:
-        doc = json.loads(run_file.read_text(encoding='utf-8'))
-        rows = doc['trajectory']
-        path = tuple((float(r[1]), float(r[2])) for r in rows)
-    except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
-        raise EvalError(f'{run_file}: not a csom simulate run file '
-                        f'({type(exc).__name__}: {exc})') from None
+        doc, path = read_run_file(run_file)
+    except RunFileError as exc:
+        raise EvalError(str(exc)) from None
     if not path:
         raise EvalError(f'{run_file}: the trajectory is empty')
     seed = doc.get('seed')
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+    if not is_int(seed) or seed < 0:
         seed = None
-    datum = doc.get('datum')
     try:
-        datum = None if datum is None else tuple(float(v) for v in datum)
-        if datum is not None and len(datum) != 3:
-            raise ValueError(f'{len(datum)} values')
-    except (TypeError, ValueError) as exc:
+        datum = check_datum(doc.get('datum'))
+    except ValueError as exc:
         raise EvalError(f'{run_file}: bad datum {doc.get("datum")!r} ({exc})') from None
     world_file = folder / doc.get('world_file', WORLD_FILE)
     if not world_file.is_file():
@@ -575,23 +552,15 @@ def load_bag_run(run_dir: str | Path) -> BagRun:
     bag = folder / doc.get('bag', BAG_DIR)
     with open_bag(bag):  # BagError: missing, truncated, corrupt
         pass
-    info = {k: v for k, v in doc.items() if k != 'trajectory'}
-    return BagRun(str(folder), str(bag), str(world_file), seed, datum, path,  # type: ignore[arg-type]
-                  info)
+    return BagRun(str(folder), str(bag), str(world_file), seed, datum, path, doc)
 
 
-def _bag_messages(bag: Any) -> Iterator[tuple[str, Any]]:
+def _bag_messages(bag: BagReader) -> Iterator[tuple[str, Any]]:
     """(topic, message) of the topics that feed the mapper, decoded, in log-time order."""
-    topics = [t for t, spec in bag.topics.items()
-              if not spec.skipped and channel_of(t) is not None]
-    deserialize = bag.typestore.deserialize_cdr
+    topics = [t for t, spec in bag.topics.items() if not spec.skipped and t in _ROUTES]
+    decode = bag.deserialize
     for message in bag.messages(topics):
-        try:
-            msg = deserialize(message.rawdata, message.msgtype)
-        except Exception:  # rosbags SerdeError, struct.error: bag.deserialize says which
-            bag.deserialize(message)
-            raise
-        yield message.topic, msg
+        yield message.topic, decode(message)
 
 
 def evaluate_bag_run(options: EvalOptions, run: BagRun, label: int,
@@ -603,10 +572,6 @@ def evaluate_bag_run(options: EvalOptions, run: BagRun, label: int,
     SOM and GNG are seeded with run.json's seed (`label` when it has none). Raises BagError
     when the bag is damaged or yields fewer messages than it lists.
     """
-    from csom_mapper.bags.errors import BagError
-    from csom_mapper.bags.reader import open_bag
-    from sim_bridge.world import load_world
-
     wall_start = time.perf_counter()
     world = load_world(run.world_file)
     datum = run.datum if options.datum == 'known' else None
@@ -620,7 +585,7 @@ def evaluate_bag_run(options: EvalOptions, run: BagRun, label: int,
         result = evaluate_messages(_bag_messages(bag), world, run.path, options,
                                    seed=label if run.seed is None else run.seed, label=label,
                                    datum=datum, figure=figure, figure_every=1, info=info)
-        shortfall = bag.shortfall([t for t in bag.topics if channel_of(t) is not None])
+        shortfall = bag.shortfall([t for t in bag.topics if t in _ROUTES])
         if shortfall:
             raise BagError(shortfall)
         info['messages_read'] = bag.yielded_count  # of the mapper's topics

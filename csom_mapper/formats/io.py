@@ -1,13 +1,17 @@
-"""Writing files so that a crash never leaves a broken one: one helper for every layer."""
+"""Files every layer reads and writes: atomic writes (a crash never leaves a broken file) and
+JSON reads whose errors say what is wrong; one helper each for every layer."""
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-__all__ = ['write_atomic', 'write_text_atomic']
+__all__ = ['read_json', 'write_atomic', 'write_text_atomic']
 
 
 def write_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
@@ -46,3 +50,23 @@ def write_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     """`write_atomic` of UTF-8 text."""
     return write_atomic(path, text.encode('utf-8'))
+
+
+def read_json(path: str | os.PathLike[str], *, what: str,
+              error: Callable[[str], Exception]) -> Any:
+    """The JSON document in the file `what` (e.g. 'map file') at `path`; `error(message)` is
+    raised when it is missing, unreadable, empty or not valid JSON, the message naming the
+    path and what is wrong."""
+    try:
+        text = Path(path).read_text(encoding='utf-8')
+    except FileNotFoundError:
+        raise error(f'{path}: no such {what}') from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f'{path}: cannot read {what}: {exc}') from None
+    if not text.strip():
+        raise error(f'{path}: the {what} is empty')
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise error(f'{path}: not valid JSON (truncated or corrupt?): {exc.msg} '
+                    f'at line {exc.lineno} column {exc.colno}') from None

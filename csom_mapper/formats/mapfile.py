@@ -24,13 +24,13 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from csom_mapper.core.checks import is_finite_number, is_int
+from csom_mapper.core.checks import check_datum, is_finite_number, is_int
 from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.core.state import MapState, Node
 from csom_mapper.formats.errors import MapFileError
-from csom_mapper.formats.io import write_atomic
+from csom_mapper.formats.io import read_json, write_atomic
 
 __all__ = [
     'COUNTERS',
@@ -106,22 +106,7 @@ def save_map(d: Mapping[str, Any], path: str | os.PathLike[str]) -> Path:
 
 def read_map(path: str | os.PathLike[str]) -> MapData:
     """Read and validate a map file; MapFileError says what is wrong and where."""
-    try:
-        text = Path(path).read_text(encoding='utf-8')
-    except FileNotFoundError:
-        raise MapFileError(f'{path}: no such map file') from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MapFileError(f'{path}: cannot read map file: {exc}') from None
-    if not text.strip():
-        raise MapFileError(f'{path}: the map file is empty')
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise MapFileError(
-            f'{path}: not valid JSON (truncated or corrupt?): {exc.msg} '
-            f'at line {exc.lineno} column {exc.colno}'
-        ) from None
-    return parse_map(d, source=str(path))
+    return parse_map(read_json(path, what='map file', error=MapFileError), source=str(path))
 
 
 def _fail(source: str, where: str, what: str) -> MapFileError:
@@ -200,12 +185,13 @@ def _parse_datum(raw: Any, source: str) -> tuple[float, float, float] | None:
         return None
     if not isinstance(raw, dict) or set(raw) != {'latitude', 'longitude', 'altitude'}:
         raise _fail(source, 'datum', 'must be null or {latitude, longitude, altitude}')
-    lat, lon, alt = raw['latitude'], raw['longitude'], raw['altitude']
-    if not all(is_finite_number(v) for v in (lat, lon, alt)):
+    values = (raw['latitude'], raw['longitude'], raw['altitude'])
+    if not all(is_finite_number(v) for v in values):  # JSON numbers, not strings or booleans
         raise _fail(source, 'datum', f'values must be finite numbers, got {raw!r}')
-    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
-        raise _fail(source, 'datum', f'latitude/longitude out of range: {lat}, {lon}')
-    return (float(lat), float(lon), float(alt))
+    try:
+        return check_datum(values)
+    except ValueError as exc:
+        raise MapFileError(f'{source}: {exc}') from None
 
 
 def _parse_nodes(raw: Any, source: str) -> list[Node]:

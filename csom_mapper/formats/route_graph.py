@@ -30,7 +30,7 @@ from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.core.state import PriorEdge, PriorNode
 from csom_mapper.formats.errors import RouteGraphError
-from csom_mapper.formats.io import write_atomic
+from csom_mapper.formats.io import read_json, write_atomic
 
 __all__ = [
     'RouteEdge',
@@ -122,19 +122,7 @@ def export_route_graph(som: ConstructiveSOM, path: str | os.PathLike[str], *,
 
 def load_route_graph(path: str | os.PathLike[str]) -> RouteGraph:
     """Read a Nav2 route-graph GeoJSON file; RouteGraphError says what is wrong."""
-    try:
-        text = Path(path).read_text(encoding='utf-8')
-    except FileNotFoundError:
-        raise RouteGraphError(f'{path}: no such route-graph file') from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RouteGraphError(f'{path}: cannot read route-graph file: {exc}') from None
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise RouteGraphError(
-            f'{path}: not valid JSON (truncated or corrupt?): {exc.msg} '
-            f'at line {exc.lineno} column {exc.colno}'
-        ) from None
+    d = read_json(path, what='route-graph file', error=RouteGraphError)
     return parse_route_graph(d, source=str(path))
 
 

@@ -58,10 +58,14 @@ from csom_mapper.bags.errors import BagError
 from csom_mapper.bags.reader import BagReader, open_bag
 from csom_mapper.core.errors import CsomError
 from csom_mapper.core.params import CsomParams
+from csom_mapper.formats.io import write_text_atomic
 from csom_mapper.formats.mapfile import save_som
+from csom_mapper.formats.plotting import save_map_figure
 from csom_mapper.formats.route_graph import export_route_graph
+from csom_mapper.pipeline.channels import CHANNEL_TYPES, DEFAULT_TOPICS, absolute_topic
 from csom_mapper.pipeline.session import MappingSession, SessionOptions, ir_keys_from
 from msg_defs import contract
+from msg_defs.assembler import POSE_SOURCES
 
 __all__ = [
     'CHANNEL_TYPES',
@@ -78,19 +82,6 @@ FIGURE_FILE = 'map.png'
 REPORT_FILE = 'replay.json'
 
 
-# The message type each session channel parses.
-CHANNEL_TYPES: dict[str, str] = {
-    'gps': contract.GPS_FIX.msg_type,
-    'odometry': contract.ODOMETRY.msg_type,
-    'pose': contract.POSE.msg_type,
-    'imu': contract.IMU.msg_type,
-    'range': contract.IR_TOPICS[0].msg_type,
-    'detections': contract.DETECTIONS.msg_type,
-}
-_POSE_DEFAULT_TOPIC = {'gps': contract.GPS_FIX.name, 'odometry': contract.ODOMETRY.name,
-                       'pose': contract.POSE.name}
-
-
 # Session options the mapper node reads from its parameters (names as in config/mapper.yaml).
 SESSION_PARAMETERS = ('pose_source', 'free_space_from', 'default_free_confidence', 'ir_topics',
                       'clamp_ranges', 'datum', 'reorder_window')
@@ -103,10 +94,6 @@ NODE_ONLY_PARAMETERS = ('input_qos', 'marker_rate', 'map_file', 'autosave_period
 
 class ReplayError(CsomError):
     """A replay that cannot run as asked (bad option, parameter file or topic): exit 2."""
-
-
-def _absolute(name: str) -> str:
-    return name if name.startswith('/') else f'/{name}'
 
 
 @dataclass(slots=True)
@@ -248,16 +235,14 @@ def _pick_topics(bag: BagReader, config: ReplayConfig, notes: list[str], *,
 
     mapping: dict[str, tuple[str, str | None]] = {}
     pose = config.pose_source
-    if pose not in _POSE_DEFAULT_TOPIC:
+    if pose not in POSE_SOURCES:
         raise ReplayError(f"pose_source must be 'gps', 'odometry' or 'pose', got {pose!r}")
     for channel in (pose, 'imu', 'detections') if use_imu else (pose, 'detections'):
-        default = {'imu': contract.IMU.name, 'detections': contract.DETECTIONS.name,
-                   **_POSE_DEFAULT_TOPIC}[channel]
         if channel in config.topics:
-            topic = _absolute(config.topics[channel])
+            topic = absolute_topic(config.topics[channel])
             check(channel, topic)
         else:
-            topic = _absolute(default)
+            topic = absolute_topic(DEFAULT_TOPICS[channel])
             if types.get(topic) != CHANNEL_TYPES[channel] or bag.topics[topic].skipped:
                 if channel != pose:
                     continue
@@ -273,7 +258,7 @@ def _pick_topics(bag: BagReader, config: ReplayConfig, notes: list[str], *,
                              f'{CHANNEL_TYPES[channel]} topic (auto-detected)')
                 topic = same[0]
         mapping[topic] = (channel, None)
-    ir_topics = [_absolute(t) for t in config.ir_topics]
+    ir_topics = [absolute_topic(t) for t in config.ir_topics]
     keys = ir_keys_from(ir_topics)
     present = [t for t in ir_topics if types.get(t) == CHANNEL_TYPES['range']
                and not bag.topics[t].skipped]
@@ -335,7 +320,7 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
         options = SessionOptions(
             pose_source=config.pose_source, free_space_from=free,
             default_free_confidence=config.default_free_confidence,
-            ir_keys=ir_keys_from([_absolute(t) for t in config.ir_topics]),
+            ir_keys=ir_keys_from([absolute_topic(t) for t in config.ir_topics]),
             datum=config.datum, clamp_ranges=config.clamp_ranges,
             reorder_window=config.reorder_window)
         try:
@@ -350,7 +335,7 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
         first_error: dict[str, str] = {}
         damage: str | None = None
         handle = session.handle
-        deserialize = bag.typestore.deserialize_cdr
+        decode = bag.deserialize
         try:
             for message in bag.messages():
                 topic = message.topic
@@ -359,12 +344,9 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
                 if route is None:
                     continue
                 try:
-                    msg = deserialize(message.rawdata, message.msgtype)
-                except Exception:  # rosbags SerdeError, struct.error on a short buffer
-                    try:
-                        bag.deserialize(message)
-                    except BagError as exc:
-                        first_error.setdefault(topic, str(exc))
+                    msg = decode(message)
+                except BagError as exc:
+                    first_error.setdefault(topic, str(exc))
                     undecodable[topic] += 1
                     continue
                 handle(route[0], msg, route[1])
@@ -435,9 +417,7 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
         elif log is not None:
             print('csom replay: no map written (pass --allow-partial to map what was read)',
                   file=log, flush=True)
-        tmp = out / (REPORT_FILE + '.tmp')
-        tmp.write_text(json.dumps(report, indent=1, allow_nan=False) + '\n', encoding='utf-8')
-        tmp.replace(out / REPORT_FILE)
+        write_text_atomic(out / REPORT_FILE, json.dumps(report, indent=1, allow_nan=False) + '\n')
     return ReplayResult(session, report, status)
 
 
@@ -459,23 +439,23 @@ def _write_outputs(session: MappingSession, out: Path, bag_path: Path, figure: b
 
 def _save_figure(som: Any, path: Path, bag_path: Path) -> None:
     """map.png, over world.yaml and run.json's trajectory when they sit next to the bag."""
-    from csom_mapper.formats.plotting import save_map_figure
+    # The sim's modules only for the figure: at the top they would add pybullet and scipy
+    # (~0.3 s) to every replay.
+    from csom_mapper.pipeline.simulate import RUN_FILE, WORLD_FILE, RunFileError, read_run_file
+    from sim_bridge.world import load_world  # likewise (scipy.ndimage)
 
     run_dir = bag_path.parent if bag_path.is_dir() else bag_path.parent.parent
     world = None
     trajectory: list[tuple[float, float]] = []
     for folder in (bag_path if bag_path.is_dir() else bag_path.parent, run_dir):
-        if world is None and (folder / 'world.yaml').is_file():
+        if world is None and (folder / WORLD_FILE).is_file():
             try:
-                from sim_bridge.world import load_world
-
-                world = load_world(folder / 'world.yaml')
+                world = load_world(folder / WORLD_FILE)
             except Exception:  # a figure must not fail a replay: draw the graph alone
                 world = None
-        if not trajectory and (folder / 'run.json').is_file():
+        if not trajectory and (folder / RUN_FILE).is_file():
             try:
-                rows = json.loads((folder / 'run.json').read_text(encoding='utf-8'))['trajectory']
-                trajectory = [(float(r[1]), float(r[2])) for r in rows]
-            except (ValueError, KeyError, TypeError, IndexError):
+                trajectory = list(read_run_file(folder / RUN_FILE).trajectory)
+            except RunFileError:
                 trajectory = []
     save_map_figure(path, som, world=world, trajectory=trajectory)

@@ -31,17 +31,20 @@ import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, NamedTuple, TextIO
 
 from csom_mapper.bags.writer import BagWriter, make_qos
+from csom_mapper.core.errors import CsomError
+from csom_mapper.formats.io import read_json, write_text_atomic
+from csom_mapper.pipeline.channels import absolute_topic
 from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RosbagsTypes, jazzy_typestore
 from sim_bridge.sim import NS_PER_S, SimConfig, Simulation
 from sim_bridge.world import load_world, resolve_world
 
-__all__ = ['BAG_DIR', 'RECORDED', 'RUN_FILE', 'WORLD_FILE', 'SimulateOptions', 'bag_topic',
-           'recorded', 'simulate']
+__all__ = ['BAG_DIR', 'RECORDED', 'RUN_FILE', 'WORLD_FILE', 'RunFile', 'RunFileError',
+           'SimulateOptions', 'read_run_file', 'recorded', 'simulate']
 BAG_DIR = 'bag'
 WORLD_FILE = 'world.yaml'
 RUN_FILE = 'run.json'
@@ -53,11 +56,6 @@ TRAJECTORY_HZ = 10.0
 RECORDED: tuple[contract.TopicSpec, ...] = (
     contract.CLOCK, contract.GPS_FIX, contract.ODOMETRY, contract.IMU, *contract.IR_TOPICS,
     contract.DETECTIONS, contract.GROUND_TRUTH)
-
-
-def bag_topic(name: str) -> str:
-    """The absolute bag topic of a contract name ('gps/fix' -> '/gps/fix'), no namespace."""
-    return name if name.startswith('/') else f'/{name}'
 
 
 @dataclass(frozen=True, slots=True)
@@ -202,7 +200,7 @@ def simulate(out: str | Path, options: SimulateOptions, *,
         serialize = store.serialize_cdr
         names: dict[str, tuple[str, str]] = {}
         for spec in recorded(config):
-            name = bag_topic(spec.name)
+            name = absolute_topic(spec.name)
             bag.add_topic(name, spec.msg_type, qos=_qos(spec.pub_qos))
             names[spec.name] = (name, spec.msg_type)
         gt = messages.ground_truth(world)
@@ -258,6 +256,26 @@ def _write_run_file(path: Path, info: dict[str, Any]) -> None:
     text = json.dumps(head, indent=1, allow_nan=False)[:-2]
     rows = ',\n'.join('  ' + json.dumps(row, allow_nan=False) for row in info['trajectory'])
     text += f',\n "trajectory": [\n{rows}\n ]\n}}\n'
-    tmp = path.with_name(path.name + '.tmp')
-    tmp.write_text(text, encoding='utf-8')
-    tmp.replace(path)
+    write_text_atomic(path, text)
+
+
+class RunFileError(CsomError, ValueError):
+    """A run.json that cannot be read, or not one `simulate` wrote."""
+
+
+class RunFile(NamedTuple):
+    """run.json as `simulate` wrote it: its facts and the true trajectory."""
+
+    info: dict[str, Any]  # seed, options, counts, datum, ...: all but the trajectory
+    trajectory: tuple[tuple[float, float], ...]  # the true (x, y), TRAJECTORY_HZ
+
+
+def read_run_file(path: str | Path) -> RunFile:
+    """Read a run.json (`_write_run_file`'s); RunFileError says what is wrong."""
+    doc = read_json(path, what='run file', error=RunFileError)
+    try:
+        trajectory = tuple((float(r[1]), float(r[2])) for r in doc['trajectory'])
+    except (ValueError, KeyError, TypeError, IndexError) as exc:
+        raise RunFileError(f'{path}: not a csom simulate run file '
+                           f'({type(exc).__name__}: {exc})') from None
+    return RunFile({k: v for k, v in doc.items() if k != 'trajectory'}, trajectory)

@@ -40,6 +40,7 @@ from rosbags.interfaces import Qos
 
 from csom_mapper.bags.errors import BagError
 from csom_mapper.bags.writer import STORAGES, BagWriter, make_qos
+from csom_mapper.pipeline.channels import absolute_topic
 
 # Subscription history: deep enough that a burst at 5,000 msg/s never overwrites a sample
 # before the callback takes it (KEEP_LAST drops the oldest when the reader falls behind).
@@ -113,10 +114,6 @@ def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
     return argv[1:], argv[:1]
 
 
-def _absolute(name: str) -> str:
-    return name if name.startswith('/') else f'/{name}'
-
-
 class BagRecordNode(Node):
     """Subscribes raw to the selected topics as they appear and writes what arrives."""
 
@@ -132,7 +129,7 @@ class BagRecordNode(Node):
     ) -> None:
         """Create the bag and start discovering topics."""
         super().__init__('bag_record')
-        self.topics = {_absolute(t) for t in topics}
+        self.topics = {absolute_topic(t) for t in topics}
         self.regex = re.compile(regex) if regex else None
         self.record_all = record_all
         self.writer = BagWriter(output, storage=storage)

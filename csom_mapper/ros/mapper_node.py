@@ -41,6 +41,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from csom_mapper.core.checks import check_datum
 from csom_mapper.core.errors import CsomError
 from csom_mapper.core.params import CsomParams, ParamSpec
 from csom_mapper.core.planning import plan_to_victim
@@ -48,6 +49,7 @@ from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import load_som, save_som, som_to_dict
 from csom_mapper.formats.route_graph import export_route_graph
+from csom_mapper.pipeline.channels import topic_routes
 from csom_mapper.pipeline.session import MappingSession, SessionOptions, ir_keys_from
 from csom_mapper.ros.node_params import StartupError, accept_integers_for_floats
 from csom_mapper.ros.qos import to_rclpy_qos
@@ -63,6 +65,9 @@ _READ_ONLY_CSOM = ('victim_position_mode',)
 # executor; a callback that also takes what is already queued on its subscription (as the
 # executor itself takes: rclpy's Subscription.handle.take_message) keeps up far beyond.
 _TAKE_BATCH = 50  # fixed for a run: see MappingSession.set_params
+# The rclpy message type of each session channel (pipeline.channels.CHANNEL_TYPES's names).
+_MSG_TYPES: dict[str, type] = {'gps': NavSatFix, 'odometry': Odometry, 'pose': PoseStamped,
+                               'imu': Imu, 'range': Range, 'detections': PointCloud2}
 
 
 def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -130,15 +135,11 @@ class MapperNode(Node):
 
         self._subs: dict[str, tuple[Any, bool, type, Any]] = {}
         self._pending: dict[str, tuple[type, Any]] = {}
-        if params.victim_position_mode == 'projected':  # the IMU's yaw serves nothing else
-            self._want(contract.IMU.name, Imu, lambda m: self._feed('imu', m))
-        self._want(contract.DETECTIONS.name, PointCloud2, lambda m: self._feed('detections', m))
-        pose_topic = {'gps': (contract.GPS_FIX.name, NavSatFix),
-                      'odometry': (contract.ODOMETRY.name, Odometry),
-                      'pose': (contract.POSE.name, PoseStamped)}[self.pose_source]
-        self._want(pose_topic[0], pose_topic[1], lambda m: self._feed(self.pose_source, m))
-        for topic, key in zip(self.ir_topics, self.session.options.ir_keys, strict=True):
-            self._want(topic, Range, lambda m, k=key: self._feed('range', m, k))
+        routes = topic_routes(self.pose_source, self.ir_topics,
+                              imu=params.victim_position_mode == 'projected')
+        for topic, (channel, key) in routes.items():
+            self._want(topic, _MSG_TYPES[channel],
+                       lambda m, c=channel, k=key: self._feed(c, m, k))
 
         latched = to_rclpy_qos(contract.LATCHED_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, contract.MARKERS.name, latched)
@@ -198,14 +199,15 @@ class MapperNode(Node):
                                      for s in CsomParams.specs()})
 
     def _options(self) -> SessionOptions:
-        datum = tuple(float(v) for v in self.datum)
-        if len(datum) not in (1, 3):
-            raise StartupError(f'datum must be [lat, lon, alt] or [0.0], got {list(datum)}')
+        try:  # [0.0] (any one value): the first valid fix
+            datum = None if len(self.datum) == 1 else check_datum(self.datum)
+        except ValueError as exc:
+            raise StartupError(f'{exc} (or [0.0] for the first fix)') from None
         return SessionOptions(
             pose_source=self.pose_source, free_space_from=self.free_space_from,
             default_free_confidence=float(self.default_free_confidence),
             ir_keys=ir_keys_from(self.ir_topics),
-            datum=datum if len(datum) == 3 else None, clamp_ranges=bool(self.clamp_ranges),
+            datum=datum, clamp_ranges=bool(self.clamp_ranges),
             reorder_window=float(self.reorder_window))
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:

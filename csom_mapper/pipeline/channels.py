@@ -1,0 +1,64 @@
+"""Which topic feeds which `MappingSession` channel: one mapping for the mapper node, `csom
+replay` and `csom eval`.
+
+A channel names how a message is parsed (`session.CHANNELS`); the 'range' channel also
+takes the IR sensor's key, the last element of its topic ('ir/front_2' -> 'front_2',
+`session.ir_keys_from`). The contract's names are relative ('gps/fix'), so a node's
+namespace applies to them; a bag stores absolute ones ('/gps/fix'): `absolute_topic`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Final
+
+from csom_mapper.pipeline.session import ir_keys_from
+from msg_defs import contract
+from msg_defs.assembler import POSE_SOURCES
+
+__all__ = ['CHANNEL_TYPES', 'DEFAULT_TOPICS', 'IR_TOPICS', 'absolute_topic', 'topic_routes']
+
+#: The message type each session channel parses.
+CHANNEL_TYPES: Final[dict[str, str]] = {
+    'gps': contract.GPS_FIX.msg_type,
+    'odometry': contract.ODOMETRY.msg_type,
+    'pose': contract.POSE.msg_type,
+    'imu': contract.IMU.msg_type,
+    'range': contract.IR_TOPICS[0].msg_type,
+    'detections': contract.DETECTIONS.msg_type,
+}
+#: The contract's topic of every channel but 'range' (whose topics are IR_TOPICS).
+DEFAULT_TOPICS: Final[dict[str, str]] = {
+    'gps': contract.GPS_FIX.name,
+    'odometry': contract.ODOMETRY.name,
+    'pose': contract.POSE.name,
+    'imu': contract.IMU.name,
+    'detections': contract.DETECTIONS.name,
+}
+#: The contract's IR Range topics, front_0 .. front_3.
+IR_TOPICS: Final[tuple[str, ...]] = tuple(t.name for t in contract.IR_TOPICS)
+
+
+def absolute_topic(name: str) -> str:
+    """The absolute form of a topic name, as a bag stores it ('gps/fix' -> '/gps/fix')."""
+    return name if name.startswith('/') else f'/{name}'
+
+
+def topic_routes(pose_source: str = 'gps', ir_topics: Sequence[str] = IR_TOPICS, *,
+                 imu: bool) -> dict[str, tuple[str, str | None]]:
+    """topic -> (channel, IR key or None): what the mapper reads with these settings.
+
+    In this order: the IMU (only with `imu`: its yaw serves the projected victim mode
+    alone), the detections, the pose source's topic and every IR topic (names as given).
+    ValueError for an unknown pose source.
+    """
+    if pose_source not in POSE_SOURCES:
+        raise ValueError(f'pose_source must be one of {POSE_SOURCES}, got {pose_source!r}')
+    routes: dict[str, tuple[str, str | None]] = {}
+    if imu:
+        routes[DEFAULT_TOPICS['imu']] = ('imu', None)
+    routes[DEFAULT_TOPICS['detections']] = ('detections', None)
+    routes[DEFAULT_TOPICS[pose_source]] = (pose_source, None)
+    for topic, key in zip(ir_topics, ir_keys_from(ir_topics), strict=True):
+        routes[topic] = ('range', key)
+    return routes
