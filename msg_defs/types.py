@@ -161,6 +161,7 @@ class RosbagsTypes(MessageTypes):
 
 def jazzy_typestore() -> Any:
     """The rosbags type store of ROS 2 Jazzy (what this project writes)."""
+    # rosbags is not in package.xml: on a ROS install the nodes (RclpyTypes) run without it
     from rosbags.typesys import Stores, get_typestore
 
     return get_typestore(Stores.ROS2_JAZZY)

@@ -117,3 +117,63 @@ def test_the_check_catches_a_wrong_import(tmp_path: Path, monkeypatch: pytest.Mo
     found = _violations()
     assert any('core/bad.py:1' in v and 'may import nothing' in v for v in found), found
     assert any('formats/worse.py:2' in v and 'rclpy outside' in v for v in found), found
+
+
+def _function_imports(path: Path) -> set[int]:
+    """Lines of the imports inside a function body (not the module's, nor `if TYPE_CHECKING:`)."""
+    lines: set[int] = set()
+    for func in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(func, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            lines.update(node.lineno for node in ast.walk(func)
+                         if isinstance(node, (ast.Import, ast.ImportFrom)))
+    return lines
+
+
+def _unexplained_imports() -> list[str]:
+    out = []
+    for _, path in _modules():
+        source = path.read_text().splitlines()
+        for line in sorted(_function_imports(path)):
+            above = source[line - 2] if line > 1 else ''
+            if '#' not in source[line - 1] and '#' not in above:
+                out.append(f'{path.relative_to(ROOT)}:{line}: {source[line - 1].strip()}')
+    return out
+
+
+def test_every_function_level_import_says_why() -> None:
+    """An import inside a function carries its reason (a comment on its line or the one above)."""
+    unexplained = _unexplained_imports()
+    assert not unexplained, ('imports belong at the top; one kept in a function (an optional, '
+                             'heavy dependency) says why:\n' + '\n'.join(unexplained))
+
+
+def test_the_check_catches_an_unexplained_import(tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """Only the function-level import without a comment is caught, not the module's."""
+    fake = tmp_path / 'csom_mapper' / 'formats'
+    fake.mkdir(parents=True)
+    (fake / 'lazy.py').write_text(
+        'import json\n'
+        'from typing import TYPE_CHECKING\n'
+        'if TYPE_CHECKING:\n'
+        '    import os\n'
+        '\n'
+        'def bare():\n'
+        '    import csv\n'
+        '\n'
+        'def beside():\n'
+        '    import sys  # the reason\n'
+        '\n'
+        'def above():\n'
+        '    # the reason\n'
+        '    from math import pi\n'
+        '\n'
+        'class Holder:\n'
+        '    def method(self):\n'
+        '        def inner():\n'
+        '            import zlib\n')
+    monkeypatch.setattr(__import__(__name__), 'ROOT', tmp_path)
+    monkeypatch.setattr(__import__(__name__), 'PACKAGES', ('csom_mapper',))
+    found = _unexplained_imports()
+    assert [v.split(': ', 1)[0] for v in found] == [
+        'csom_mapper/formats/lazy.py:7', 'csom_mapper/formats/lazy.py:19'], found

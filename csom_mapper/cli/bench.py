@@ -28,12 +28,14 @@ import json
 import math
 import random
 import statistics
+import tempfile
 import time
 from collections.abc import Callable
 
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
+from csom_mapper.pipeline.replay import ReplayConfig, replay
 
 _WP = NodeClass.WAYPOINT
 _VI = NodeClass.VICTIM
@@ -137,7 +139,7 @@ def bench_core(args: argparse.Namespace) -> int:
 
 def bench_sim(args: argparse.Namespace) -> int:
     """sim_bridge.bench: the paper world with the camera at 10 Hz; real_time_factor last."""
-    from sim_bridge.bench import bench_sim as run_sim
+    from sim_bridge.bench import bench_sim as run_sim  # pybullet: `bench sim` alone needs it
 
     result = run_sim(argparse.Namespace(world='paper', duration=args.duration or 30.0,
                                         camera_rate=10.0, seed=args.seed))
@@ -159,9 +161,7 @@ def bench_replay(args: argparse.Namespace) -> int:
     one-off imports and code generation). msgs_per_s = messages read (every topic, /clock
     included) / wall; x_real_time = bag duration / wall.
     """
-    import tempfile
-
-    from csom_mapper.pipeline.replay import ReplayConfig, replay
+    # pybullet (the sim writes the bag) for `bench replay` alone: `bench core` stays light
     from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 
     with tempfile.TemporaryDirectory(prefix='csom-bench-replay-') as tmp:
@@ -187,7 +187,7 @@ def bench_replay(args: argparse.Namespace) -> int:
 
 def bench_live(args: argparse.Namespace) -> int:
     """A real mapper_node flooded over loopback DDS (module csom_mapper.ros.bench_live)."""
-    from csom_mapper.ros.bench_live import bench_live as run_live
+    from csom_mapper.ros.bench_live import bench_live as run_live  # rclpy: `bench live` alone
 
     result = run_live()
     best = result['max_msgs_per_s']

@@ -22,8 +22,12 @@ from csom_mapper.cli.launch import config_file, mapper_argv, sim_argv
 from csom_mapper.cli.process_group import ChildSpec, ProcessGroup
 from csom_mapper.core.observation import NodeClass
 from csom_mapper.formats.mapfile import load_som, som_to_dict
+from csom_mapper.formats.plotting import save_map_figure
 from csom_mapper.ros.ros_env import isolated_ros_env
 from csom_mapper.ros.service_client import query_mapper
+from sim_bridge.errors import SimError
+from sim_bridge.sim import SimConfig, Simulation
+from sim_bridge.world import load_world
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,8 +44,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _true_trajectory(world: Any, seed: int) -> list[tuple[float, float]]:
     """The robot's true path, re-simulated headless: the sim is deterministic for a seed."""
-    from sim_bridge.sim import SimConfig, Simulation
-
     with Simulation(world, SimConfig(camera_rate_hz=0.0), seed) as sim:
         return [(f.true_pose.x, f.true_pose.y)
                 for f in sim.run(3600.0, stop_when_done=True) if f.step % 10 == 0]
@@ -49,10 +51,6 @@ def _true_trajectory(world: Any, seed: int) -> list[tuple[float, float]]:
 
 def run(args: argparse.Namespace) -> int:
     """Run both nodes to the end of the path, query and save the map, draw and summarise."""
-    from csom_mapper.formats.plotting import save_map_figure
-    from sim_bridge.errors import SimError
-    from sim_bridge.world import load_world
-
     try:
         world = load_world(args.world)
     except SimError as exc:

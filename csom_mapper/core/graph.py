@@ -1,8 +1,7 @@
 """Shortest paths over the map's accessibility graph, with scipy.sparse.csgraph.
 
 Pure functions over directed, weighted edge lists; the map decides which edges exist (trusted
-ones only, victims as dead ends). scipy is imported on first use, so importing the core (and
-`csom --help`) stays fast.
+ones only, victims as dead ends).
 """
 
 from __future__ import annotations
@@ -10,6 +9,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from typing import Any
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
 __all__ = ['MIN_EDGE_LENGTH', 'extract_path', 'shortest_from']
 
@@ -25,10 +28,6 @@ def shortest_from(n_nodes: int, rows: Sequence[int], cols: Sequence[int],
     Returns (distances, predecessors) as numpy arrays of length n_nodes: inf / -9999 where a
     node is unreachable. Parallel edges keep their shortest weight.
     """
-    import numpy as np
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import dijkstra
-
     w = np.maximum(np.asarray(weights, dtype=float), MIN_EDGE_LENGTH)
     r = np.asarray(rows, dtype=np.int64)
     c = np.asarray(cols, dtype=np.int64)

@@ -86,13 +86,7 @@ class GridIndex:
 
     def insert(self, node_id: int) -> None:
         """Index a node at its current position."""
-        key = self._key(self.xs[node_id], self.ys[node_id])
-        self._cell_of[node_id] = key
-        cell = self._cells.get(key)
-        if cell is None:
-            self._cells[key] = [node_id]
-        else:
-            cell.append(node_id)
+        self._file(node_id, self._key(self.xs[node_id], self.ys[node_id]))
 
     def move(self, node_id: int) -> None:
         """Re-file a node after its coordinates changed (cheap when it stays in its cell)."""
@@ -104,12 +98,16 @@ class GridIndex:
         cell.remove(node_id)
         if not cell:
             del self._cells[old]
+        self._file(node_id, key)
+
+    def _file(self, node_id: int, key: int) -> None:
+        """Put a node in the cell of `key` (the last of that cell's nodes)."""
         self._cell_of[node_id] = key
-        new = self._cells.get(key)
-        if new is None:
+        cell = self._cells.get(key)
+        if cell is None:
             self._cells[key] = [node_id]
         else:
-            new.append(node_id)
+            cell.append(node_id)
 
     def clear(self) -> None:
         """Forget every node."""

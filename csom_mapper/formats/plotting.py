@@ -21,17 +21,17 @@ TRUE_VICTIM = '#2a9d2a'
 
 
 def _pyplot() -> Any:
-    import matplotlib
+    import matplotlib  # optional: the plot extra (module docstring)
 
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # optional too, and only after use('Agg')
 
     return plt
 
 
 def draw_world(ax: Any, world: Any) -> None:
     """Walls and rubble footprints (rotated rectangles) and true victims (green rings)."""
-    from matplotlib.patches import Circle, Polygon
+    from matplotlib.patches import Circle, Polygon  # optional: the plot extra
 
     for boxes, colour in ((world.walls, WALL), (world.rubble, RUBBLE)):
         for box in boxes:

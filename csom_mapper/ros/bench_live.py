@@ -23,6 +23,13 @@ import time
 from typing import Any
 
 import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
 
 from csom_mapper.ros.ros_env import find_executable, isolated_ros_env
 
@@ -34,10 +41,6 @@ NS = '/bench'
 
 def _flood(rate: int, count: int) -> None:
     """The flood publisher (a child process): `count` poses at `rate` per second, then a report."""
-    import rclpy
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-
     rclpy.init()
     node = rclpy.create_node('csom_bench_flood')
     pub = node.create_publisher(PoseStamped, f'{NS}/pose', QoSProfile(
@@ -73,13 +76,6 @@ def bench_live(rates: tuple[int, ...] = RATES,
     """Flood at each rate in turn; the highest rate with nothing lost, its figures, all rows."""
     env = isolated_ros_env()
     os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Header
-    from std_srvs.srv import Trigger
-
     mapper = subprocess.Popen(
         [find_executable('mapper_node'), '--ros-args', '-r', f'__ns:={NS}',
          '-p', 'pose_source:=pose', '-p', 'free_space_from:=pose', '-p', 'reorder_window:=0.0',
