@@ -266,7 +266,9 @@ class ConstructiveSOM:
         index = self._index[kind]
         min_ev = p.min_edge_evidence
         r2 = p.vicinity_radius * p.vicinity_radius
-        if p.vicinity_hops == 1:  # the default: the winner's direct neighbours, no search
+        # The default, 1 hop: the winner's direct neighbours, no search. The same result as
+        # the loop below, kept apart because it saves ~12 % of observe() (csom bench core).
+        if p.vicinity_hops == 1:
             step = p.neighbour_factor * a
             if step == 0.0:
                 return
