@@ -42,6 +42,7 @@ from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import load_som, save_som, som_to_dict
 from csom_mapper.formats.route_graph import export_route_graph
+from csom_mapper.pipeline.channels import topic_routes
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.settings import SETTINGS, check_settings, settings_of
 from csom_mapper.ros.node_params import StartupError, declare
@@ -57,6 +58,9 @@ _STEADY = ClockType.STEADY_TIME
 # executor; a callback that also takes what is already queued on its subscription (as the
 # executor itself takes: see csom_mapper.ros.rclpy_compat) keeps up far beyond.
 _TAKE_BATCH = 50  # fixed for a run: see MappingSession.set_params
+# The rclpy message type of each session channel (pipeline.channels.CHANNEL_TYPES's names).
+_MSG_TYPES: dict[str, type] = {'gps': NavSatFix, 'odometry': Odometry, 'pose': PoseStamped,
+                               'imu': Imu, 'range': Range, 'detections': PointCloud2}
 
 
 class MapperNode(Node):
@@ -88,15 +92,11 @@ class MapperNode(Node):
 
         self._subs: dict[str, tuple[Any, bool, type, Any]] = {}
         self._pending: dict[str, tuple[type, Any]] = {}
-        if params.victim_position_mode == 'projected':  # the IMU's yaw serves nothing else
-            self._want(contract.IMU.name, Imu, lambda m: self._feed('imu', m))
-        self._want(contract.DETECTIONS.name, PointCloud2, lambda m: self._feed('detections', m))
-        pose_topic = {'gps': (contract.GPS_FIX.name, NavSatFix),
-                      'odometry': (contract.ODOMETRY.name, Odometry),
-                      'pose': (contract.POSE.name, PoseStamped)}[self.pose_source]
-        self._want(pose_topic[0], pose_topic[1], lambda m: self._feed(self.pose_source, m))
-        for topic, key in zip(self.ir_topics, self.session.options.ir_keys, strict=True):
-            self._want(topic, Range, lambda m, k=key: self._feed('range', m, k))
+        routes = topic_routes(self.pose_source, self.ir_topics,
+                              imu=params.victim_position_mode == 'projected')
+        for topic, (channel, key) in routes.items():
+            self._want(topic, _MSG_TYPES[channel],
+                       lambda m, c=channel, k=key: self._feed(c, m, k))
 
         latched = to_rclpy_qos(contract.LATCHED_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, contract.MARKERS.name, latched)
