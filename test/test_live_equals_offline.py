@@ -15,9 +15,9 @@ from csom_mapper.pipeline.replay import ReplayConfig, replay
 from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 
 NS = '/live'
-# What mapper_node reads in the robot victim mode (the IMU only serves the projected mode).
-INPUTS = ('/gps/fix', '/ir/front_0', '/ir/front_1', '/ir/front_2', '/ir/front_3',
-          '/victim/detections')
+# What mapper_node reads by default: the fused pose's fixes, odometry and IMU, IR, detections.
+INPUTS = ('/gps/fix', '/odom', '/imu/data', '/ir/front_0', '/ir/front_1', '/ir/front_2',
+          '/ir/front_3', '/victim/detections')
 
 
 def _graph(client: TestClient) -> dict:

@@ -366,7 +366,7 @@ def test_a_corrupt_map_file_stops_the_node_and_is_left_alone(tmp_path: Path) -> 
 @pytest.mark.parametrize(('param', 'message'), [
     ('learning_rate:=5.0', 'out of range'),
     ('link_radius:=0.1', 'must exceed waypoint_insertion_distance'),
-    ('pose_source:=sonar', "pose_source must be one of 'gps', 'odometry', 'pose'"),
+    ('pose_source:=sonar', "pose_source must be one of 'fused', 'gps', 'odometry', 'pose'"),
     ('autosave_period:=0.0', 'autosave_period must be > 0'),
 ])
 def test_a_bad_start_parameter_is_one_clear_line(tmp_path: Path, param: str, message: str) -> None:

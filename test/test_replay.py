@@ -73,9 +73,11 @@ def test_simulate_replay_round_trip(paper_run: Path, tmp_path: Path,
     assert 'free space from ir (default: the bag has every IR topic)' in capsys.readouterr().out
     report = json.loads((tmp_path / 'replay.json').read_text())
     assert report['complete'] and report['read'] == report['listed']
-    # Robot mode (the default): the IMU's yaw serves only projected victims, so it is not read.
-    assert report['used'] == {'detections': 200, 'gps': 100, 'range': 800}
-    assert report['topics']['/imu/data']['input'] is None
+    # The fused pose (the default) reads the fixes, the odometry and the IMU.
+    assert report['used'] == {'detections': 200, 'gps': 100, 'imu': 400, 'odometry': 400,
+                              'range': 800}
+    assert report['topics']['/imu/data']['input'] == 'imu'
+    assert report['topics']['/odom']['input'] == 'odometry'
     assert report['rejected'] == {}
     assert report['topics']['/clock']['input'] is None
     assert report['nodes'] >= 8 and report['edges'] >= report['nodes'] - 1

@@ -113,7 +113,7 @@ def test_a_bad_value_in_a_params_file_names_the_setting(tmp_path: Path) -> None:
     """The spec's check, with the file's name: exit 2 in the command line."""
     path = tmp_path / 'p.yaml'
     path.write_text("/**:\n  ros__parameters:\n    pose_source: 'sonar'\n")
-    with pytest.raises(ReplayError, match=r"p\.yaml: pose_source must be one of 'gps'"):
+    with pytest.raises(ReplayError, match=r"p\.yaml: pose_source must be one of 'fused', 'gps'"):
         load_params_file(path, ReplayConfig())
 
 
@@ -160,7 +160,7 @@ def test_mapper_node_starts_with_mapper_yaml_declaring_the_spec(tmp_path: Path) 
         code = proc.stop()
     output = proc.output()
     assert code == 0, output
-    assert 'mapping from gps' in output
+    assert 'mapping from fused' in output
     assert 'WARN' not in output and 'warning' not in output.lower(), output
 
 

@@ -29,7 +29,7 @@ from msg_defs import contract
 
 # How a session setting that is a list is given on the command line.
 _LISTS: dict[str, tuple[int | str, str | tuple[str, ...]]] = {
-    'ir_topics': ('+', 'TOPIC'), 'datum': (3, ('LAT', 'LON', 'ALT'))}
+    'ir_topics': ('+', 'TOPIC'), 'datum': (3, ('LAT', 'LON', 'ALT')), 'ir_angles': ('+', 'RAD')}
 # Where replay's default is not the node's default value (csom_mapper.pipeline.replay).
 _DEFAULT_TEXT = {'free_space_from': "'ir' when the bag has every IR topic, else 'pose'",
                  'datum': 'the first valid fix'}

@@ -114,10 +114,10 @@ class MappingSession:
         inputs = o.expected_inputs
         if inputs is None:
             ir = [('range', k) for k in o.ir_keys] if o.free_space_from == 'ir' else []
-            # 'fused' waits for the fixes and the odometry (a GPS-only run: odometry never
-            # speaks, and messages wait the reorder window)
+            # 'fused' waits for the fixes, the odometry and the IMU, whose order changes the
+            # estimate (in a GPS-only run odometry never speaks: messages wait the window)
             pose: list[tuple[str, str | None]] = (
-                [('gps', None), ('odometry', None)] if o.pose_source == 'fused'
+                [('gps', None), ('odometry', None), ('imu', None)] if o.pose_source == 'fused'
                 else [(o.pose_source, None)])
             inputs = (*pose, *ir, ('detections', None))
         for channel, key in inputs:
