@@ -68,6 +68,8 @@ IGNORED = 'ignored'
 _R_WON = 'winner within insertion distance'
 _R_NEW = 'no node of this class within insertion distance'
 _R_LOW = 'victim confidence below victim_confidence_threshold'
+#: The longest trail of positions kept for `_link_along_trail` (at 10 Hz, several metres).
+_TRAIL_MAX = 200
 _R_CHORD = 'crossed between two waypoints off their chord or through an obstacle'
 _R_WALL = 'the waypoints within insertion distance are behind an obstacle seen'
 
@@ -141,6 +143,8 @@ class ConstructiveSOM:
         self._last_wp = -1
         self._last_pos = (0.0, 0.0, 0.0)
         self._walls: dict[tuple[int, int], int] = {}  # obstacle cell -> IR hits in it
+        # waypoint observations since the robot entered the last winner's region
+        self._trail: list[tuple[float, float, float]] = []
         self._n_obs = 0
         self._n_ins = 0
         self._n_upd = 0
@@ -224,9 +228,18 @@ class ConstructiveSOM:
             else:
                 node = self._insert(_WP, px, py, pz, conf)
                 result = ObserveResult(INSERTED, node, reason)
-            if linked and last != node and self._dist2(node, last) <= r2 and not self._blocked(
-                    self._xs[last], self._ys[last], self._xs[node], self._ys[node]):
-                self._add_evidence(last, node)
+            if linked and last != node and self._dist2(node, last) <= r2:
+                if not self._blocked(self._xs[last], self._ys[last], self._xs[node],
+                                     self._ys[node]):
+                    self._add_evidence(last, node)
+                else:
+                    self._link_along_trail(last, node, conf)
+            trail = self._trail
+            if node != last or not linked:
+                trail.clear()
+            elif len(trail) >= _TRAIL_MAX:
+                del trail[0]
+            trail.append((px, py, pz))
             self._last_wp = node
             self._last_pos = (px, py, pz)
         self._version += 1
@@ -265,6 +278,29 @@ class ConstructiveSOM:
             if key in walls and key != (ia, ja) and key != (ib, jb):
                 return True
         return False
+
+    def _link_along_trail(self, a: int, b: int, conf: float) -> None:
+        """Link a to b where their segment crosses obstacle evidence (a corner between them):
+        along the robot's own path since it entered a's region, with waypoints inserted at
+        the farthest points of that path each previous one sees clear ("string pulling").
+        Gives up (no link) when no point of the path is clear from the current one."""
+        xs, ys = self._xs, self._ys
+        trail = self._trail
+        anchor, start = a, 0
+        for _ in range(len(trail) + 1):
+            ax, ay = xs[anchor], ys[anchor]
+            if not self._blocked(ax, ay, xs[b], ys[b]):
+                self._add_evidence(anchor, b)
+                return
+            k = len(trail) - 1
+            while k >= start and self._blocked(ax, ay, trail[k][0], trail[k][1]):
+                k -= 1
+            if k < start:
+                return
+            tx, ty, tz = trail[k]
+            node = self._insert(_WP, tx, ty, tz, conf)
+            self._add_evidence(anchor, node)
+            anchor, start = node, k + 1
 
     def _may_move(self, v: int, nx: float, ny: float) -> bool:
         """Moving node v to (nx, ny) keeps each of its edges clear of obstacle evidence (a
@@ -664,6 +700,7 @@ class ConstructiveSOM:
             counters={'observations': self._n_obs, 'inserted': self._n_ins,
                       'updated': self._n_upd, 'ignored_low_confidence': self._n_ign},
             obstacles=tuple((i, j, n) for (i, j), n in sorted(self._walls.items())),
+            trail=tuple(self._trail),
         )
 
     @classmethod
@@ -684,6 +721,7 @@ class ConstructiveSOM:
         som._n_upd = data.counters['updated']
         som._n_ign = data.counters['ignored_low_confidence']
         som._walls = {(i, j): n for i, j, n in data.obstacles}
+        som._trail = list(data.trail)
         return som
 
     def summary(self) -> str:

@@ -47,6 +47,8 @@ class MapState(NamedTuple):
     counters: dict[str, int]
     #: obstacle evidence: (i, j, hits) of the cells of params.obstacle_cell with range hits
     obstacles: tuple[tuple[int, int, int], ...] = ()
+    #: the waypoint observations since the robot entered the last winner's region
+    trail: tuple[tuple[float, float, float], ...] = ()
 
 
 class PriorNode(NamedTuple):

@@ -10,7 +10,8 @@ read too), keys in this order:
     nodes ([{id, kind, position: [x, y, z], hits, confidence, fixed}], ids 0..n-1 in order,
     node 0 the entrance, a fixed waypoint), edges ([{a, b, evidence}], a < b, sorted),
     obstacles ([[i, j, hits]]: the cells of params.obstacle_cell where range sensors hit
-    something, sorted; version 2).
+    something, sorted; version 2), trail ([[x, y, z]]: the waypoint observations since the
+    last winner changed, oldest first; version 2).
 
 The top level is indented, each node, edge and obstacle cell is one line. Floats are written
 with Python's shortest round-trip repr, so save -> load -> save gives the identical bytes.
@@ -57,8 +58,8 @@ SCHEMA_VERSION = 2
 READABLE_VERSIONS: tuple[int, ...] = (1, 2)
 COUNTERS: tuple[str, ...] = ('observations', 'inserted', 'updated', 'ignored_low_confidence')
 _KEYS = ('schema', 'schema_version', 'frame', 'datum', 'params', 'state', 'nodes', 'edges',
-         'obstacles')
-_V1_KEYS = _KEYS[:-1]
+         'obstacles', 'trail')
+_V1_KEYS = _KEYS[:-2]
 
 
 #: A map file's content, validated: the core's snapshot of a map.
@@ -74,6 +75,7 @@ def map_to_dict(data: MapData) -> dict[str, Any]:
     last_pos = None if data.last_position is None else list(data.last_position)
     state: dict[str, Any] = {'last_waypoint': data.last_waypoint, 'last_position': last_pos}
     state.update({name: data.counters.get(name, 0) for name in COUNTERS})
+
     return {
         'schema': SCHEMA,
         'schema_version': SCHEMA_VERSION,
@@ -88,6 +90,7 @@ def map_to_dict(data: MapData) -> dict[str, Any]:
         ],
         'edges': [{'a': a, 'b': b, 'evidence': ev} for a, b, ev in data.edges],
         'obstacles': [[i, j, n] for i, j, n in data.obstacles],
+        'trail': [list(t) for t in data.trail],
     }
 
 
@@ -95,7 +98,7 @@ def encode_map(d: Mapping[str, Any]) -> bytes:
     """The file's bytes: top level indented, one node or edge per line, trailing newline."""
     parts = []
     for key, value in d.items():
-        if key in ('nodes', 'edges', 'obstacles') and value:
+        if key in ('nodes', 'edges', 'obstacles', 'trail') and value:
             items = ',\n'.join('    ' + json.dumps(x, allow_nan=False) for x in value)
             text = '[\n' + items + '\n  ]'
         else:
@@ -187,7 +190,14 @@ def parse_map(d: Any, *, source: str = 'map') -> MapData:
             raise _fail(source, f'state.{name}', f'must be an integer >= 0, got {value!r}')
         counters[name] = value
     obstacles = _parse_obstacles(d.get('obstacles', []), source)
-    return MapData(frame, datum, params, nodes, edges, last, last_pos, counters, obstacles)
+    raw_trail = d.get('trail', [])
+    if not isinstance(raw_trail, list) or not all(
+            isinstance(t, list) and len(t) == 3 and all(is_finite_number(v) for v in t)
+            for t in raw_trail):
+        raise _fail(source, 'trail', 'must be a list of [x, y, z] finite numbers')
+    trail = tuple((float(t[0]), float(t[1]), float(t[2])) for t in raw_trail)
+    return MapData(frame, datum, params, nodes, edges, last, last_pos, counters, obstacles,
+                   trail)
 
 
 def _parse_obstacles(raw: Any, source: str) -> tuple[tuple[int, int, int], ...]:
