@@ -36,6 +36,7 @@ __all__ = [
     'build_map_markers',
     'build_navsatfix',
     'build_odometry',
+    'build_pose_with_covariance',
     'build_range',
     'build_time',
     'yaw_to_quaternion',
@@ -238,6 +239,37 @@ def build_odometry(
             pose=pose, covariance=_covariance6(T, pose_covariance, _PLANAR, unused_variance)),
         twist=T.TwistWithCovariance(
             twist=twist, covariance=_covariance6(T, twist_covariance, (0, 5), unused_variance)),
+    )
+
+
+def build_pose_with_covariance(
+    T: MessageTypes,
+    stamp_ns: int,
+    frame_id: str,
+    x: float,
+    y: float,
+    yaw: float,
+    cov3: Sequence[Sequence[float]],
+    *,
+    unused_variance: float = UNUSED_VARIANCE,
+) -> Any:
+    """geometry_msgs/PoseWithCovarianceStamped of a planar pose estimate (the mapper's).
+
+    The pose (x, y m, yaw rad) is in `frame_id` ('map') on the ground plane; `cov3` is the
+    3 x 3 covariance of (x, y, yaw) as rows (PoseEstimate.cov), placed on the x, y and yaw
+    axes of the 6 x 6 (indices 0, 1, 5); z, roll and pitch get `unused_variance`.
+    """
+    _finite('pose', x, y, yaw)
+    rows = [list(row) for row in cov3]
+    if len(rows) != 3 or any(len(row) != 3 for row in rows):
+        raise ValueError(f'cov3 must be 3 rows of 3 values, got {cov3!r}')
+    pose = T.Pose(position=_point(T, (x, y, 0.0)),
+                  orientation=_quaternion(T, yaw_to_quaternion(yaw)))
+    return T.PoseWithCovarianceStamped(
+        header=build_header(T, stamp_ns, frame_id),
+        pose=T.PoseWithCovariance(
+            pose=pose, covariance=_covariance6(T, [v for row in rows for v in row], _PLANAR,
+                                               unused_variance)),
     )
 
 

@@ -15,6 +15,9 @@ QoS choices (the reason for each is in `TopicSpec`'s docstring):
   sides, so RViz or the evaluator joining late still gets the last message.
 - `/clock`: publisher RELIABLE / VOLATILE depth 10; subscribers BEST_EFFORT depth 1,
   which is what rclpy's own TimeSource subscribes with.
+- `csom/pose` (the mapper's pose estimate, pose_source 'fused'): RELIABLE / VOLATILE keep
+  last 10 on both sides, like a sensor publisher; a pose that is stale is worth nothing to
+  a late joiner, so it is not latched.
 """
 
 from __future__ import annotations
@@ -49,6 +52,8 @@ __all__ = [
     'ODOM_FRAME',
     'PLAN_TO_VICTIM',
     'POSE',
+    'POSE_ESTIMATE',
+    'POSE_ESTIMATE_QOS',
     'RESET',
     'SAVE_MAP',
     'SENSOR_PUB_QOS',
@@ -111,6 +116,8 @@ LATCHED_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.TRANSIENT_LOCAL, 1
 """Markers and ground truth: the last message waits for late joiners (RViz, the evaluator)."""
 CLOCK_PUB_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 10)
 CLOCK_SUB_QOS: Final = QosSpec(Reliability.BEST_EFFORT, Durability.VOLATILE, 1)
+POSE_ESTIMATE_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 10)
+"""The mapper's pose estimate, both sides: every pose delivered, none kept for late joiners."""
 
 # Frames, REP 105 (coordinate frames for mobile platforms) and REP 103 (ENU, x forward).
 MAP_FRAME: Final = 'map'
@@ -265,8 +272,19 @@ MARKERS: Final = TopicSpec(
     'the map: waypoints light grey, victims dark grey, variable sphere, fixed cube,'
     ' edges one LINE_LIST, victim labels',
 )
+POSE_ESTIMATE: Final = TopicSpec(
+    'csom/pose',
+    'geometry_msgs/msg/PoseWithCovarianceStamped',
+    POSE_ESTIMATE_QOS,
+    POSE_ESTIMATE_QOS,
+    MAP_FRAME,
+    10.0,
+    "the mapper's fused pose estimate (pose_source=fused, once initialised), covariance of"
+    ' x, y, yaw; after an applied pose input, at most rate_hz by header time',
+)
 
-TOPICS: Final = (CLOCK, GPS_FIX, IMU, *IR_TOPICS, DETECTIONS, GROUND_TRUTH, MARKERS)
+TOPICS: Final = (CLOCK, GPS_FIX, IMU, *IR_TOPICS, DETECTIONS, GROUND_TRUTH, MARKERS,
+                 POSE_ESTIMATE)
 """Every topic the sim and the mapper publish (the optional pose sources are not here)."""
 
 GET_GRAPH: Final = ServiceSpec(

@@ -38,6 +38,7 @@ MESSAGE_NAMES: Final = {
     'Pose': 'geometry_msgs/msg/Pose',
     'PoseStamped': 'geometry_msgs/msg/PoseStamped',
     'PoseWithCovariance': 'geometry_msgs/msg/PoseWithCovariance',
+    'PoseWithCovarianceStamped': 'geometry_msgs/msg/PoseWithCovarianceStamped',
     'Twist': 'geometry_msgs/msg/Twist',
     'TwistWithCovariance': 'geometry_msgs/msg/TwistWithCovariance',
     'Odometry': 'nav_msgs/msg/Odometry',
@@ -75,6 +76,7 @@ class MessageTypes:
     Pose: Any
     PoseStamped: Any
     PoseWithCovariance: Any
+    PoseWithCovarianceStamped: Any
     Twist: Any
     TwistWithCovariance: Any
     Odometry: Any

@@ -55,6 +55,10 @@ def test_qos_choices():
             assert qos == QosSpec(Reliability.RELIABLE, Durability.TRANSIENT_LOCAL, 1)
     assert contract.DETECTIONS.frame_id == contract.BASE_FRAME == 'base_link'
     assert contract.MARKERS.frame_id == 'map'
+    pose = contract.POSE_ESTIMATE  # the mapper's estimate: every pose delivered, not latched
+    assert pose.pub_qos == pose.sub_qos == QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 10)
+    assert (pose.name, pose.frame_id, pose.rate_hz) == ('csom/pose', 'map', 10.0)
+    assert contract.topic_by_name('/csom/pose') is pose
     with pytest.raises(ValueError, match='depth'):
         QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 0)
 

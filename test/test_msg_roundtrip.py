@@ -128,6 +128,27 @@ def test_clock(T: MessageTypes):
         assert (m.clock.sec, m.clock.nanosec) == (12, 5)
 
 
+def test_pose_with_covariance(T: MessageTypes):
+    """PoseWithCovarianceStamped: x, y, yaw and the (x, y, yaw) block at 0, 1, 5 of the 6 x 6."""
+    stamp = 42 * 10**9 + 7
+    cov3 = ((0.11, 0.12, 0.15), (0.12, 0.22, 0.25), (0.15, 0.25, 0.55))
+    msg = builders.build_pose_with_covariance(T, stamp, contract.MAP_FRAME, 1.5, -2.25, 2.5,
+                                              cov3)
+    for m in decodings(T, msg, contract.POSE_ESTIMATE.msg_type):
+        assert m.header.frame_id == 'map'
+        assert parsers.stamp_ns(m.header) == stamp
+        p, q = m.pose.pose.position, m.pose.pose.orientation
+        assert (p.x, p.y, p.z) == (1.5, -2.25, 0.0)
+        assert parsers.quaternion_to_yaw(q.x, q.y, q.z, q.w) == pytest.approx(2.5)
+        c = [float(v) for v in m.pose.covariance]
+        assert (c[0], c[1], c[5]) == (0.11, 0.12, 0.15)
+        assert (c[6], c[7], c[11]) == (0.12, 0.22, 0.25)
+        assert (c[30], c[31], c[35]) == (0.15, 0.25, 0.55)
+        assert (c[14], c[21], c[28]) == (builders.UNUSED_VARIANCE,) * 3
+        placed = {0, 1, 5, 6, 7, 11, 30, 31, 35, 14, 21, 28}
+        assert all(v == 0.0 for i, v in enumerate(c) if i not in placed)
+
+
 class Node(NamedTuple):
     id: int
     kind: str
@@ -204,6 +225,10 @@ def test_map_markers_no_edges_and_bad_edge():
         lambda T: builders.build_navsatfix(T, 0, 'f', float('nan'), 0.0, 0.0, (1, 1, 1)),
         lambda T: builders.build_detections(T, 0, 'f', [(0, 0, 0, 1.5)]),
         lambda T: builders.build_header(T, -1, 'f'),
+        lambda T: builders.build_pose_with_covariance(T, 0, 'map', math.nan, 0.0, 0.0,
+                                                      ((1, 0, 0), (0, 1, 0), (0, 0, 1))),
+        lambda T: builders.build_pose_with_covariance(T, 0, 'map', 0.0, 0.0, 0.0,
+                                                      ((1, 0), (0, 1))),
     ],
 )
 def test_builders_refuse_invalid_arguments(call: Callable[[MessageTypes], Any]):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import random
 
 import pytest
@@ -101,3 +102,62 @@ def test_unknown_channel_is_refused() -> None:
     """A typo in a channel name is a programming error, said plainly."""
     with pytest.raises(ValueError, match='unknown channel'):
         MappingSession().handle('gsp', object())
+
+
+def pose_run(steps: int = 20) -> list[tuple[str, object]]:
+    """A straight drive along +x at 0.5 m/s: odometry, then a fix, every 0.1 s."""
+    out: list[tuple[str, object]] = []
+    for k in range(1, steps + 1):
+        stamp = k * 100_000_000
+        x = 0.05 * k
+        out.append(('odometry', builders.build_odometry(
+            T, stamp, 'odom', 'base_link', x, 0.0, 0.0, (1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4),
+            0.5, 0.0, (1e-3, 0, 0, 1e-3))))
+        lat, lon, alt = enu_to_geodetic(x, 0.0, 0.0, *DATUM)
+        out.append(('gps', builders.build_navsatfix(T, stamp, 'gps_link', lat, lon, alt,
+                                                    (0.04, 0.04, 0.1))))
+    return out
+
+
+def test_pose_estimate_follows_the_applied_messages() -> None:
+    """None before the first fix (no datum yet), then the filter's estimate of each step."""
+    session = MappingSession(options=SessionOptions(reorder_window=0.0))
+    run = pose_run()
+    session.handle(*run[0])  # odometry alone: dead reckoning, not a map position
+    assert session.pose_estimate() is None
+    for k, (channel, msg) in enumerate(run[1:], start=1):
+        session.handle(channel, msg)
+        est = session.pose_estimate()
+        assert est is not None and est.initialised
+        step = k // 2 + 1  # the step of the message just applied
+        assert est.stamp == pytest.approx(0.1 * step)
+        assert est.x == pytest.approx(0.05 * step, abs=0.05)
+        assert est.y == pytest.approx(0.0, abs=0.05)
+        assert est.yaw == pytest.approx(0.0, abs=0.05)
+        assert all(math.isfinite(v) for row in est.cov for v in row)
+    assert est.cov[0][0] < 0.04  # fused: tighter than a single fix
+
+
+def test_pose_estimate_waits_for_the_reorder_window() -> None:
+    """Held messages are not in the estimate yet; after flush it is at the last step."""
+    session = MappingSession(options=SessionOptions(reorder_window=5.0))
+    for channel, msg in pose_run():
+        session.handle(channel, msg)
+    assert session.held == 40 and session.pose_estimate() is None
+    session.flush()
+    est = session.pose_estimate()
+    assert est is not None
+    assert (est.stamp, est.x) == pytest.approx((2.0, 1.0), abs=0.05)
+    session.reset()
+    assert session.pose_estimate() is None  # a new filter
+
+
+@pytest.mark.parametrize('pose_source', ['gps', 'odometry'])
+def test_pose_estimate_is_none_without_the_filter(pose_source: str) -> None:
+    """Only 'fused' has an estimate to give."""
+    session = MappingSession(options=SessionOptions(pose_source=pose_source,
+                                                    reorder_window=0.0))
+    for channel, msg in pose_run(3):
+        session.handle(channel, msg)
+    assert session.used[pose_source] == 3
+    assert session.pose_estimate() is None

@@ -33,7 +33,7 @@ from csom_mapper.core.errors import CsomError
 from csom_mapper.core.observation import ObstacleSighting
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
-from csom_mapper.pipeline.pose_filter import PoseFilter
+from csom_mapper.pipeline.pose_filter import PoseEstimate, PoseFilter
 from csom_mapper.pipeline.settings import check_settings, datum_from, setting, settings_of
 from msg_defs.assembler import ObservationAssembler
 from msg_defs.parsers import Rejection, stamp_ns
@@ -128,12 +128,14 @@ class MappingSession:
     def _new_assembler(self) -> None:
         o = self.options
         datum = o.datum if o.datum is not None else self.som.datum
+        # the session keeps the filter it hands the assembler, to read its full estimate
+        self._pose_filter = PoseFilter() if o.pose_source == 'fused' else None
         self.assembler = ObservationAssembler(
             pose_source=o.pose_source,
             victim_mode=self.som.params.victim_position_mode,
             ir_count=list(o.ir_keys), datum=datum, free_space_from=o.free_space_from,
             default_free_confidence=o.default_free_confidence, clamp_ranges=o.clamp_ranges,
-            pose_estimator=PoseFilter() if o.pose_source == 'fused' else None,
+            pose_estimator=self._pose_filter,
             gps_fallback_sigma=o.gps_fallback_sigma, yaw_fallback_sigma=o.yaw_fallback_sigma,
             ir_angles=o.ir_angles if len(o.ir_angles) == len(o.ir_keys) else (),
             ir_offset=o.ir_offset,
@@ -143,6 +145,17 @@ class MappingSession:
     def rejections(self) -> dict[str, int]:
         """Rejected messages by reason (msg_defs.parsers.REASONS), sorted by reason."""
         return self.assembler.rejections.as_dict()
+
+    def pose_estimate(self) -> PoseEstimate | None:
+        """The pose filter's latest estimate, as of the messages applied (not those held).
+
+        None unless pose_source is 'fused' and the filter is initialised (the datum known
+        at the first input, or a first fix): before that x, y are no map position.
+        """
+        if self._pose_filter is None:
+            return None
+        estimate = self._pose_filter.state()
+        return estimate if estimate.initialised else None
 
     @property
     def held(self) -> int:

@@ -2,7 +2,10 @@
 
 Subscribes to the contract's sensor topics, feeds every message to a `MappingSession`
 (the same code `csom replay` runs offline), publishes the map as RViz markers and
-/diagnostics, answers the csom/* services, and keeps the map file saved.
+/diagnostics, answers the csom/* services, and keeps the map file saved. With
+pose_source 'fused' it publishes the pose filter's estimate on csom/pose: after a message
+the estimate has taken (checked after every input and every flush of the reorder window),
+at most at the contract's rate by header time, stamped with the estimate's own stamp.
 
 Input QoS ('input_qos' parameter): 'auto' (default) subscribes once a topic has a
 publisher, reliable when every publisher is reliable (no message lost under load) and
@@ -20,7 +23,7 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import SetParametersResult
@@ -49,7 +52,7 @@ from csom_mapper.ros.node_params import StartupError, declare
 from csom_mapper.ros.qos import to_rclpy_qos
 from csom_mapper.ros.rclpy_compat import take_queued
 from msg_defs import contract
-from msg_defs.builders import build_map_markers
+from msg_defs.builders import build_map_markers, build_pose_with_covariance
 from msg_defs.types import RclpyTypes
 
 _T = RclpyTypes()
@@ -59,6 +62,10 @@ _STEADY = ClockType.STEADY_TIME
 # executor itself takes: see csom_mapper.ros.rclpy_compat) keeps up far beyond.
 _TAKE_BATCH = 50  # fixed for a run: see MappingSession.set_params
 # The rclpy message type of each session channel (pipeline.channels.CHANNEL_TYPES's names).
+# csom/pose at most at the contract's rate by header time (None: every change); the slack
+# absorbs the rounding of float seconds, so a 10 Hz input is published every time.
+_POSE_PERIOD_NS = round(1e9 / (contract.POSE_ESTIMATE.rate_hz or math.inf))
+_POSE_SLACK_NS = 1_000
 _MSG_TYPES: dict[str, type] = {'gps': NavSatFix, 'odometry': Odometry, 'pose': PoseStamped,
                                'imu': Imu, 'range': Range, 'detections': PointCloud2}
 
@@ -101,6 +108,11 @@ class MapperNode(Node):
         latched = to_rclpy_qos(contract.LATCHED_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, contract.MARKERS.name, latched)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.pose_pub = (self.create_publisher(
+            PoseWithCovarianceStamped, contract.POSE_ESTIMATE.name,
+            to_rclpy_qos(contract.POSE_ESTIMATE.pub_qos)) if self.pose_source == 'fused'
+            else None)
+        self._pose_published_ns: int | None = None
         self.processed_pub = (self.create_publisher(Header, 'csom/processed', QoSProfile(
             depth=1000, reliability=ReliabilityPolicy.RELIABLE)) if self.echo_every > 0
             else None)
@@ -217,11 +229,13 @@ class MapperNode(Node):
         """The input went quiet (end of a run or a bag): apply what the window holds."""
         if self.session.held and time.monotonic() - self._last_input >= self.idle_flush:
             self.session.flush()
+            self._publish_pose()
 
     def _feed(self, channel: str, msg: Any, key: str | None = None) -> None:
         self._last_input = time.monotonic()
         before = self.session.assembler.rejections.total
         self.session.handle(channel, msg, key)
+        self._publish_pose()
         if self.processed_pub is not None and not self.session.held:
             self._echo_count += 1
             if self._echo_count % self.echo_every == 0:  # stamp as sent, frame_id = applied at
@@ -247,6 +261,21 @@ class MapperNode(Node):
         self.markers_pub.publish(build_map_markers(_T, stamp, som.nodes, som.edges,
                                                    frame_id=som.frame))
         self._published_version = version
+
+    def _publish_pose(self) -> None:
+        """The estimate on csom/pose when it moved on by a period of header time (or back)."""
+        if self.pose_pub is None:
+            return
+        est = self.session.pose_estimate()
+        if est is None or est.stamp is None:
+            return
+        stamp = round(est.stamp * 1e9)
+        last = self._pose_published_ns
+        if last is not None and last <= stamp < last + _POSE_PERIOD_NS - _POSE_SLACK_NS:
+            return
+        self.pose_pub.publish(build_pose_with_covariance(
+            _T, stamp, contract.POSE_ESTIMATE.frame_id, est.x, est.y, est.yaw, est.cov))
+        self._pose_published_ns = stamp
 
     def _publish_diagnostics(self) -> None:
         summary = self.session.summary()
@@ -322,6 +351,7 @@ class MapperNode(Node):
 
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self.session.reset()
+        self._pose_published_ns = None
         self._publish_markers(force=True)
         res.success, res.message = True, 'map reset to the fixed entrance node'
         self.get_logger().info('map reset')
