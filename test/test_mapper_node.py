@@ -13,6 +13,8 @@ from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
 from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -25,7 +27,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from csom_mapper import NodeClass
 from csom_mapper.core.geodesy import enu_to_geodetic
 from csom_mapper.formats.mapfile import load_som
-from msg_defs import builders
+from msg_defs import builders, contract
+from msg_defs.parsers import stamp_ns
 from msg_defs.types import RclpyTypes
 
 T = RclpyTypes()
@@ -361,6 +364,66 @@ def test_a_corrupt_map_file_stops_the_node_and_is_left_alone(tmp_path: Path) -> 
     assert 'refusing to start' in proc.output()
     assert 'Traceback' not in proc.output()
     assert path.read_text() == '{"schema": "csom_map", "nodes": ['
+
+
+def test_the_fused_pose_estimate_is_published_at_most_at_its_rate(tmp_path: Path) -> None:
+    """Odometry at 20 Hz and fixes at 5 Hz: csom/pose in 'map', finite, 10 Hz by header time.
+
+    reorder_window 0 applies each message on arrival (no window flush in bursts), so every
+    applied odometry is a chance to publish and only the rate cap thins them out.
+    """
+    ns = '/posed/'
+    proc = start_mapper(tmp_path, 'pose', '-p', 'reorder_window:=0.0', ns=ns)
+    client = TestClient()
+    try:
+        node = client.node
+        odom_pub = node.create_publisher(Odometry, f'{ns}odom', RELIABLE)
+        gps_pub = node.create_publisher(NavSatFix, f'{ns}gps/fix', RELIABLE)
+        got: list[PoseWithCovarianceStamped] = []
+        node.create_subscription(PoseWithCovarianceStamped, f'{ns}{contract.POSE_ESTIMATE.name}',
+                                 got.append, RELIABLE)
+        sent: list[int] = []
+        period = 50_000_000  # 20 Hz odometry
+
+        def step(x: float) -> None:
+            stamp = (len(sent) + 1) * period
+            sent.append(stamp)
+            odom_pub.publish(builders.build_odometry(
+                T, stamp, 'odom', 'base_link', x, 0.0, 0.0,
+                (1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4), 0.5, 0.0, (1e-3, 0, 0, 1e-3)))
+            if len(sent) % 4 == 0:  # 5 Hz fixes
+                lat, lon, alt = enu_to_geodetic(x, 0.0, 0.0, *DATUM)
+                gps_pub.publish(builders.build_navsatfix(T, stamp, 'gps_link', lat, lon, alt,
+                                                         (0.04, 0.04, 0.1)))
+            client.spin_until(lambda: False, 0.01)
+
+        client.require(lambda: odom_pub.get_subscription_count() > 0
+                       and gps_pub.get_subscription_count() > 0, 30.0, 'the mapper subscribing')
+        end = time.monotonic() + 30.0  # warm-up at the entrance until an estimate comes back
+        while not got and time.monotonic() < end:
+            step(0.0)
+        client.require(lambda: bool(got), 5.0, 'a first csom/pose')
+        first = len(sent)
+        for k in range(1, 41):  # 2 s of header time at 0.5 m/s
+            step(0.025 * k)
+        client.require(lambda: stamp_ns(got[-1].header) >= sent[-1] - 2 * period, 20.0,
+                       'the pose of the last steps')
+        run = [m for m in got if stamp_ns(m.header) > sent[first - 1]]
+        stamps = [stamp_ns(m.header) for m in got]
+        assert set(stamps) <= set(sent)  # the estimate's stamp: that of an input it took
+        gaps = [b - a for a, b in itertools.pairwise(stamps)]
+        assert min(gaps) >= 100_000_000 - 1_000, gaps  # never above 10 Hz of header time
+        assert len(run) >= 15, stamps  # and not much below: 2 s of odometry gives ~20
+        for m in got:
+            assert m.header.frame_id == 'map'
+            cov = list(m.pose.covariance)
+            assert all(math.isfinite(v) for v in cov)
+            assert cov[0] > 0.0 and cov[7] > 0.0 and cov[35] > 0.0
+            assert cov[14] == builders.UNUSED_VARIANCE
+        assert got[-1].pose.pose.position.x == pytest.approx(1.0, abs=0.3)
+    finally:
+        client.close()
+        assert proc.stop() == 0, proc.output()
 
 
 @pytest.mark.parametrize(('param', 'message'), [
