@@ -17,6 +17,15 @@ and as seeds the run.json seeds (the runs' indices 0..n-1 when those are not dis
 simulation options (--duration, --gps-noise, --gps-model, --gps-faults, --ir-noise,
 --odometry, --odom-slip) do not apply, the runs' own are in results.json. A missing or
 malformed world.yaml or run.json exits 2, a bag that cannot be read exits 1.
+
+`csom eval --sweep gps_noise=0.1,0.3,0.5,1.0` (or `odom_slip=0,0.02,0.05`) runs all of that
+once per level, the level replacing --gps-noise (--odom-slip), with the same seeds at each
+level (`csom_mapper.evaluation.sweep`). results.md has a section per level ("## gps_noise =
+0.3"), results.json every run with its level, DIR/sweep_gps_noise.png each metric against
+the level (a line per method) and DIR/gps_noise_0.3/seed_<n>.png the runs' figures. With
+--json the last line is {"scenario": ..., "seeds": [...], "sweep": {"gps_noise": [levels]},
+"methods": {"csom-robot": {"victim_error_m": [one mean per level], ...}, ...}}. A bad
+sweep, or one with its own single option or with --bags, exits 2 before any run.
 """
 
 from __future__ import annotations
@@ -25,6 +34,7 @@ import argparse
 import json
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +45,7 @@ from csom_mapper.evaluation.runner import (
     DATUMS,
     GPS_FAULTS,
     GPS_MODELS,
+    METRICS,
     SCENARIOS,
     EvalOptions,
     SeedResult,
@@ -48,7 +59,20 @@ from csom_mapper.evaluation.runner import (
     summarise,
     summary_json,
 )
+from csom_mapper.evaluation.sweep import (
+    METRIC_UNITS,
+    SWEEP_PARAMS,
+    Sweep,
+    check_sweep,
+    evaluate_sweep,
+    level_text,
+    parse_sweep,
+    sweep_document,
+    sweep_json,
+    sweep_series,
+)
 from csom_mapper.formats.io import write_text_atomic
+from csom_mapper.formats.plotting import save_sweep_figure
 
 DEFAULT_SEEDS = '0-9'
 _SOURCES = {'bags': '--bags', 'scenario': '--scenario', 'seeds': '--seeds'}
@@ -119,7 +143,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "'first-fix' (the live node's default)")
     parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
                         help='parallel runs (default: the number of cores)')
-    parser.add_argument('--no-figures', action='store_true', help='skip the seed_<n>.png files')
+    parser.add_argument('--sweep', default=None, metavar='NAME=L1,L2,...',
+                        help=f'evaluate at each level of one option, same seeds: NAME is '
+                             f'{" or ".join(SWEEP_PARAMS)} (e.g. gps_noise=0.1,0.3,0.5,1.0); '
+                             'replaces that option; a table per level and sweep_NAME.png')
+    parser.add_argument('--no-figures', action='store_true',
+                        help='skip the seed_<n>.png files (and sweep_NAME.png)')
 
 
 def _progress(done: int, total: int, result: SeedResult) -> None:
@@ -151,7 +180,13 @@ def run(args: argparse.Namespace) -> int:
                             'instead of --scenario')
         if args.jobs < 1:
             raise EvalError(f'--jobs must be >= 1, got {args.jobs}')
-        if not bags:
+        sweep = None if args.sweep is None else parse_sweep(args.sweep)
+        if sweep is not None and bags:
+            raise EvalError('--sweep is for simulated runs, not --bags (their sim options '
+                            'are fixed)')
+        if sweep is not None:
+            check_sweep(options, sweep)  # every level, before any run starts
+        elif not bags:
             sim_config(options)  # refuse what the sim refuses before any run starts
 
         seeds_text = args.seeds or DEFAULT_SEEDS
@@ -170,6 +205,8 @@ def run(args: argparse.Namespace) -> int:
         print(f'csom eval: cannot create {out}: {exc.strerror}', file=sys.stderr)
         return 1
     figures = None if args.no_figures else out
+    if sweep is not None:
+        return _run_sweep(args, options, sweep, seeds, seeds_text)
     try:
         if bags:
             results = evaluate_bags(options, runs, out_dir=figures, workers=args.jobs,
@@ -199,3 +236,49 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary_json(options.scenario, seeds, summary)))
     return 0
+
+
+def _level_progress(sweep: Sweep) -> Callable[[int, float], None]:
+    def report(index: int, level: float) -> None:
+        print(f'csom eval: {sweep.name} = {level_text(level)} ({index + 1} of '
+              f'{len(sweep.levels)})', file=sys.stderr, flush=True)
+    return report
+
+
+def _run_sweep(args: argparse.Namespace, options: EvalOptions, sweep: Sweep, seeds: list[int],
+               seeds_text: str) -> int:
+    """`run` with --sweep: every level, a table per level, the sweep figure, the JSON line."""
+    out: Path = args.out
+    try:
+        results = evaluate_sweep(options, sweep, seeds, out_dir=None if args.no_figures else out,
+                                 workers=args.jobs, progress=_progress,
+                                 on_level=_level_progress(sweep))
+    except (EvalError, ValueError, OSError) as exc:  # WorldError, SimConfigError are ValueErrors
+        print(f'csom eval: {type(exc).__name__}: {exc}', file=sys.stderr)
+        return 1
+    summaries = [summarise(level_results) for level_results in results]
+    what = (f'scenario {options.scenario}, seeds {seeds_text} ({len(seeds)} runs per level), '
+            f'{sweep.name} over {len(sweep.levels)} levels')
+    title = f'csom eval: {what}, mean ± std over the runs'
+    sections = [f'## {sweep.name} = {level_text(level)}\n\n{markdown_table(summary)}'
+                for level, summary in zip(sweep.levels, summaries, strict=True)]
+    text = '\n\n'.join([f'# {title}', *sections])
+    write_text_atomic(out / 'results.md', text + '\n')
+    write_text_atomic(out / 'results.json',
+                      json.dumps(sweep_document(options, sweep, seeds, results), indent=2) + '\n')
+    figure = out / f'sweep_{sweep.name}.png'
+    if not args.no_figures:
+        save_sweep_figure(
+            figure, levels=sweep.levels, series=sweep_series(summaries),
+            panels={k: f'{k} ({METRIC_UNITS[k]})' for k in METRICS},
+            x_label=f'{sweep.name} ({sweep.param.unit})',
+            title=f'{what}; gps_model {options.gps_model}, gps_faults {options.gps_faults}')
+    print(text)
+    wrote = [str(out / 'results.md'), str(out / 'results.json')]
+    if not args.no_figures:
+        wrote.append(f'{figure} and {len(seeds) * len(sweep.levels)} seed figures')
+    print(f'wrote {", ".join(wrote)}')
+    if args.json:
+        print(json.dumps(sweep_json(options.scenario, seeds, sweep, summaries)))
+    return 0
+

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from csom_mapper.core.observation import NodeClass
@@ -118,6 +118,52 @@ def save_comparison_figure(path: str | os.PathLike[str], *, world: Any,
         draw_csom(right, csom)
         _finish(left, titles[0])
         _finish(right, titles[1])
+        fig.savefig(path, bbox_inches='tight')
+    finally:
+        plt.close(fig)
+
+
+def save_sweep_figure(path: str | os.PathLike[str], *, levels: Sequence[float],
+                      series: Mapping[str, Mapping[str, Sequence[float | None]]],
+                      panels: Mapping[str, str], x_label: str, title: str = '',
+                      columns: int = 4) -> None:
+    """A sweep: one panel per key of `panels` (its value labels the y axis), in it one line
+    per line name of `series` (line -> panel -> one value per level) against the levels,
+    drawn in ascending order. A None value is left out; a line with no value in a panel is
+    not drawn there (a metric that does not apply to that method).
+    """
+    # Inside the function, not at the top: matplotlib is the optional 'plot' extra, and a
+    # sweep run with --no-figures (or a machine without it) must never import it.
+    plt = _pyplot()
+    order = sorted(range(len(levels)), key=lambda i: levels[i])
+    rows = max(1, math.ceil(len(panels) / columns))
+    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.2 * rows), dpi=100,
+                             squeeze=False)
+    try:
+        cells = list(axes.flat)
+        for ax, (panel, y_label) in zip(cells, panels.items(), strict=False):
+            drawn = 0
+            for colour, (name, values) in enumerate(series.items()):
+                points = [(levels[i], values[panel][i]) for i in order
+                          if values[panel][i] is not None]
+                if points:  # a line keeps its colour in every panel, drawn or not elsewhere
+                    ax.plot([x for x, _ in points], [y for _, y in points], marker='o', ms=4,
+                            lw=1.2, color=f'C{colour % 10}', label=name)
+                    drawn += 1
+            ax.set_title(panel, fontsize=10)
+            ax.set_xlabel(x_label)
+            ax.set_ylabel(y_label)
+            ax.grid(alpha=0.3)
+            if drawn:
+                ax.legend(fontsize=7, framealpha=0.8)
+            else:
+                ax.text(0.5, 0.5, 'not defined at any level', ha='center', va='center',
+                        transform=ax.transAxes, fontsize=8, color='grey')
+        for ax in cells[len(panels):]:
+            ax.set_visible(False)
+        if title:
+            fig.suptitle(title)
+        fig.tight_layout()
         fig.savefig(path, bbox_inches='tight')
     finally:
         plt.close(fig)
