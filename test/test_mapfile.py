@@ -42,7 +42,7 @@ def test_save_load_save_identical(tmp_path: Path) -> None:
     d = json.loads(first.read_text())
     assert d['schema_version'] == SCHEMA_VERSION
     assert list(d) == ['schema', 'schema_version', 'frame', 'datum', 'params', 'state',
-                       'nodes', 'edges', 'obstacles', 'trail']
+                       'nodes', 'edges', 'obstacles', 'trail', 'swept']
 
 
 def test_loaded_map_continues_like_the_original(tmp_path: Path) -> None:

@@ -68,9 +68,8 @@ IGNORED = 'ignored'
 _R_WON = 'winner within insertion distance'
 _R_NEW = 'no node of this class within insertion distance'
 _R_LOW = 'victim confidence below victim_confidence_threshold'
-#: The longest trail of positions kept for `_link_along_trail` (at 10 Hz, several metres).
+#: The longest trail of positions kept for `_link_path` (at 10 Hz, several metres).
 _TRAIL_MAX = 200
-_R_CHORD = 'crossed between two waypoints off their chord or through an obstacle'
 _R_WALL = 'the waypoints within insertion distance are behind an obstacle seen'
 
 
@@ -143,8 +142,11 @@ class ConstructiveSOM:
         self._last_wp = -1
         self._last_pos = (0.0, 0.0, 0.0)
         self._walls: dict[tuple[int, int], int] = {}  # obstacle cell -> IR hits in it
+        self._swept: set[tuple[int, int]] = set()  # cells the robot's body swept
         # waypoint observations since the robot entered the last winner's region
         self._trail: list[tuple[float, float, float]] = []
+        self._disc_cache: tuple[tuple[float, float], tuple[tuple[int, int], ...]] = (
+            (0.0, 0.0), ())
         self._n_obs = 0
         self._n_ins = 0
         self._n_upd = 0
@@ -205,10 +207,11 @@ class ConstructiveSOM:
             last = self._last_wp
             if last >= 0:
                 r = p.victim_link_radius
-                if self._dist2(node, last) <= r * r and not self._blocked(
-                        self._xs[last], self._ys[last], self._xs[node], self._ys[node]):
-                    self._add_evidence(last, node)
+                if self._dist2(node, last) <= r * r:
+                    self._link_victim(last, node)
         else:
+            if p.obstacle_cell > 0.0 and p.chord_tolerance > 0.0:
+                self._sweep(px, py)
             node, reason = self._waypoint_winner(px, py, pz)
             last = self._last_wp
             linked = last >= 0 and obs.continuous
@@ -216,24 +219,14 @@ class ConstructiveSOM:
                 lx, ly, lz = self._last_pos
                 dx, dy, dz = px - lx, py - ly, pz - lz
                 linked = dx * dx + dy * dy + dz * dz <= p.max_step * p.max_step
-            r2 = p.link_radius * p.link_radius
-            if node >= 0 and linked and node != last and self._dist2(node, last) <= r2 and (
-                    self._off_chord(last, node, px, py, pz)
-                    or self._blocked(self._xs[last], self._ys[last],
-                                     self._xs[node], self._ys[node])):
-                node, reason = -1, _R_CHORD
             if node >= 0:
                 self._learn(node, _WP, px, py, pz, conf, 1.0)
                 result = ObserveResult(UPDATED, node, _R_WON)
             else:
                 node = self._insert(_WP, px, py, pz, conf)
                 result = ObserveResult(INSERTED, node, reason)
-            if linked and last != node and self._dist2(node, last) <= r2:
-                if not self._blocked(self._xs[last], self._ys[last], self._xs[node],
-                                     self._ys[node]):
-                    self._add_evidence(last, node)
-                else:
-                    self._link_along_trail(last, node, conf)
+            if linked and last != node and self._dist2(node, last) <= p.link_radius ** 2:
+                self._link_path(last, node, [*self._trail, (px, py, pz)], conf)
             trail = self._trail
             if node != last or not linked:
                 trail.clear()
@@ -261,11 +254,35 @@ class ConstructiveSOM:
             walls[key] = walls.get(key, 0) + 1
         self._version += 1
 
-    def _blocked(self, ax: float, ay: float, bx: float, by: float) -> bool:
-        """A cell with an obstacle hit lies on segment ab (its end cells excepted: a node or
-        the robot stands there, so a hit in them is the noise of the pose)."""
+    def _sweep(self, px: float, py: float) -> None:
+        """Mark the cells within chord_tolerance of p: free space the robot's body swept."""
+        cell = self._params.obstacle_cell
+        inv = 1.0 / cell
+        i, j = math.floor(px * inv), math.floor(py * inv)
+        swept = self._swept
+        for di, dj in self._disc():
+            swept.add((i + di, j + dj))
+
+    def _disc(self) -> tuple[tuple[int, int], ...]:
+        """Cell offsets whose centres lie within chord_tolerance (+ half a cell) of a cell's."""
+        p = self._params
+        key = (p.obstacle_cell, p.chord_tolerance)
+        if self._disc_cache[0] != key:
+            r = p.chord_tolerance / p.obstacle_cell + 0.5
+            n = math.ceil(r)
+            offsets = tuple((di, dj) for di in range(-n, n + 1) for dj in range(-n, n + 1)
+                            if di * di + dj * dj <= r * r)
+            self._disc_cache = (key, offsets)
+        return self._disc_cache[1]
+
+    def _blocked(self, ax: float, ay: float, bx: float, by: float, *,
+                 swept: bool = False) -> bool:
+        """A cell with an obstacle hit lies on segment ab, or (with `swept`) a cell the robot
+        never swept; the end cells are excepted (a node or the robot stands there, so what
+        is in them is the noise of the pose)."""
         walls = self._walls
-        if not walls:
+        free = self._swept if swept else None
+        if not walls and not free:
             return False
         cell = self._params.obstacle_cell
         inv = 1.0 / cell
@@ -275,38 +292,92 @@ class ConstructiveSOM:
         for k in range(1, steps):
             t = k / steps
             key = (math.floor((ax + t * (bx - ax)) * inv), math.floor((ay + t * (by - ay)) * inv))
-            if key in walls and key != (ia, ja) and key != (ib, jb):
+            if key == (ia, ja) or key == (ib, jb):
+                continue
+            if key in walls or (free and key not in free):
                 return True
         return False
 
-    def _link_along_trail(self, a: int, b: int, conf: float) -> None:
-        """Link a to b where their segment crosses obstacle evidence (a corner between them):
-        along the robot's own path since it entered a's region, with waypoints inserted at
-        the farthest points of that path each previous one sees clear ("string pulling").
-        Gives up (no link) when no point of the path is clear from the current one."""
+    def _link_path(self, a: int, b: int, path: list[tuple[float, float, float]],
+                   conf: float) -> None:
+        """Link a to b as the robot went: its path since it entered a's region (and on to b).
+
+        The straight edge a-b stands for that path only if every point of it after its
+        closest approach to a lies within chord_tolerance of the segment and the segment
+        crosses no obstacle evidence. Else the path is simplified greedily ("string
+        pulling"): a waypoint is inserted at the farthest point that still satisfies this
+        from the previous one, and so on to b. Gives up (no link) when not even the next
+        point of the path is clear, which obstacle evidence on the robot's own path can do.
+        """
         xs, ys = self._xs, self._ys
-        trail = self._trail
-        anchor, start = a, 0
-        for _ in range(len(trail) + 1):
+        tol = self._params.chord_tolerance
+        if tol == 0.0 and not self._walls:
+            self._add_evidence(a, b)
+            return
+        ax, ay = xs[a], ys[a]
+        i0 = min(range(len(path)), key=lambda i: (path[i][0] - ax) ** 2 + (path[i][1] - ay) ** 2)
+        pts = path[i0 + 1:] if tol > 0.0 else []
+        anchor, i = a, 0
+        for _ in range(len(pts) + 1):
             ax, ay = xs[anchor], ys[anchor]
-            if not self._blocked(ax, ay, xs[b], ys[b]):
+            if self._clear_way(ax, ay, xs[b], ys[b], pts, i, len(pts)):
                 self._add_evidence(anchor, b)
                 return
-            k = len(trail) - 1
-            while k >= start and self._blocked(ax, ay, trail[k][0], trail[k][1]):
-                k -= 1
-            if k < start:
+            best = -1
+            for k in range(i, len(pts)):
+                if self._clear_way(ax, ay, pts[k][0], pts[k][1], pts, i, k):
+                    best = k
+                elif best >= 0:
+                    break
+            if best < 0:
                 return
-            tx, ty, tz = trail[k]
+            tx, ty, tz = pts[best]
             node = self._insert(_WP, tx, ty, tz, conf)
             self._add_evidence(anchor, node)
-            anchor, start = node, k + 1
+            anchor, i = node, best + 1
+
+    def _clear_way(self, ax: float, ay: float, bx: float, by: float,
+                   pts: list[tuple[float, float, float]], i: int, k: int, *,
+                   swept: bool = True) -> bool:
+        """Segment ab crosses no obstacle evidence (and, with `swept`, only cells the robot
+        swept), and pts[i:k] lie within chord_tolerance of it."""
+        if self._blocked(ax, ay, bx, by, swept=swept):
+            return False
+        tol2 = self._params.chord_tolerance ** 2
+        ex, ey = bx - ax, by - ay
+        ee = ex * ex + ey * ey
+        for j in range(i, k):
+            qx, qy = pts[j][0] - ax, pts[j][1] - ay
+            t = 0.0 if ee == 0.0 else min(1.0, max(0.0, (qx * ex + qy * ey) / ee))
+            dx, dy = qx - t * ex, qy - t * ey
+            if dx * dx + dy * dy > tol2:
+                return False
+        return True
+
+    def _link_victim(self, w: int, v: int) -> None:
+        """A victim seen from the robot, where waypoint w won last: the edge w-v stands for
+        the line of sight only if the robot (its latest waypoint observation) was within
+        chord_tolerance of it and it crosses no obstacle evidence; else a waypoint is put
+        where the robot was, linked to w as the robot went, and the victim to it."""
+        xs, ys = self._xs, self._ys
+        rx, ry, rz = self._last_pos
+        # a line of sight is not swept by the robot's body: obstacle evidence only
+        if self._clear_way(xs[w], ys[w], xs[v], ys[v], [self._last_pos], 0, 1, swept=False):
+            self._add_evidence(w, v)
+            return
+        if self._blocked(rx, ry, xs[v], ys[v]):
+            return  # not even from where the robot stood: no evidence of a way
+        node = self._insert(_WP, rx, ry, rz, self._conf[w])
+        self._link_path(w, node, self._trail or [self._last_pos], self._conf[w])
+        self._add_evidence(node, v)
+        self._last_wp = node
+        self._trail = [self._last_pos]
 
     def _may_move(self, v: int, nx: float, ny: float) -> bool:
         """Moving node v to (nx, ny) keeps each of its edges clear of obstacle evidence (a
         node never drags an edge through a wall the sensors saw)."""
         xs, ys = self._xs, self._ys
-        return not any(self._blocked(nx, ny, xs[u], ys[u]) for u in self._adj[v])
+        return not any(self._blocked(nx, ny, xs[u], ys[u], swept=True) for u in self._adj[v])
 
     def _waypoint_winner(self, px: float, py: float, pz: float) -> tuple[int, str]:
         """The nearest waypoint within insertion distance that is not behind an obstacle seen
@@ -325,21 +396,6 @@ class ConstructiveSOM:
                                                                          ys[last]):
                 return last, _R_NEW
         return -1, _R_WALL
-
-    def _off_chord(self, a: int, b: int, px: float, py: float, pz: float) -> bool:
-        """The robot crossed from a's region to b's at p farther than chord_tolerance from the
-        segment ab (ground plane): a corner or a wall end lies between a and b."""
-        tol = self._params.chord_tolerance
-        if tol == 0.0:
-            return False
-        xs, ys = self._xs, self._ys
-        ax, ay = xs[a], ys[a]
-        ex, ey = xs[b] - ax, ys[b] - ay
-        qx, qy = px - ax, py - ay
-        ee = ex * ex + ey * ey
-        t = 0.0 if ee == 0.0 else min(1.0, max(0.0, (qx * ex + qy * ey) / ee))
-        dx, dy = qx - t * ex, qy - t * ey
-        return dx * dx + dy * dy > tol * tol
 
     def _dist2(self, a: int, b: int) -> float:
         xs, ys, zs = self._xs, self._ys, self._zs
@@ -365,7 +421,7 @@ class ConstructiveSOM:
         a = p.learning_rate * scale
         if not fixed[w]:
             nx, ny = wx + a * (px - wx), wy + a * (py - wy)
-            if not self._walls or self._may_move(w, nx, ny):
+            if not (self._walls or self._swept) or self._may_move(w, nx, ny):
                 xs[w] = nx
                 ys[w] = ny
                 zs[w] = wz + a * (pz - wz)
@@ -403,7 +459,7 @@ class ConstructiveSOM:
                 if dx * dx + dy * dy + dz * dz > r2:
                     continue
                 nx, ny = vx + step * (px - vx), vy + step * (py - vy)
-                if self._walls and not self._may_move(v, nx, ny):
+                if (self._walls or self._swept) and not self._may_move(v, nx, ny):
                     continue
                 xs[v] = nx
                 ys[v] = ny
@@ -434,7 +490,7 @@ class ConstructiveSOM:
                     if dx * dx + dy * dy + dz * dz > r2:
                         continue
                     nx, ny = vx + step * (px - vx), vy + step * (py - vy)
-                    if self._walls and not self._may_move(v, nx, ny):
+                    if (self._walls or self._swept) and not self._may_move(v, nx, ny):
                         continue
                     xs[v] = nx
                     ys[v] = ny
@@ -478,8 +534,10 @@ class ConstructiveSOM:
         if (old.waypoint_insertion_distance != params.waypoint_insertion_distance
                 or old.victim_insertion_distance != params.victim_insertion_distance):
             self._make_indexes()
-        if old.obstacle_cell != params.obstacle_cell:
-            self._walls.clear()  # hits were binned in the old cells; new ones rebuild it
+        if (old.obstacle_cell, old.chord_tolerance) != (params.obstacle_cell,
+                                                        params.chord_tolerance):
+            self._walls.clear()  # binned in the old cells; new evidence rebuilds them
+            self._swept.clear()
         self._version += 1
 
     def with_params(self, params: CsomParams) -> ConstructiveSOM:
@@ -554,6 +612,7 @@ class ConstructiveSOM:
             'edges': self._n_edges,
             'trusted_edges': trusted,
             'obstacle_cells': len(self._walls),
+            'swept_cells': len(self._swept),
         }
 
     # --------------------------------------------------------------- queries
@@ -701,6 +760,7 @@ class ConstructiveSOM:
                       'updated': self._n_upd, 'ignored_low_confidence': self._n_ign},
             obstacles=tuple((i, j, n) for (i, j), n in sorted(self._walls.items())),
             trail=tuple(self._trail),
+            swept=tuple(sorted(self._swept)),
         )
 
     @classmethod
@@ -722,6 +782,7 @@ class ConstructiveSOM:
         som._n_ign = data.counters['ignored_low_confidence']
         som._walls = {(i, j): n for i, j, n in data.obstacles}
         som._trail = list(data.trail)
+        som._swept = set(data.swept)
         return som
 
     def summary(self) -> str:

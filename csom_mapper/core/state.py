@@ -49,6 +49,8 @@ class MapState(NamedTuple):
     obstacles: tuple[tuple[int, int, int], ...] = ()
     #: the waypoint observations since the robot entered the last winner's region
     trail: tuple[tuple[float, float, float], ...] = ()
+    #: the cells of params.obstacle_cell the robot's body swept (within chord_tolerance)
+    swept: tuple[tuple[int, int], ...] = ()
 
 
 class PriorNode(NamedTuple):

@@ -11,7 +11,8 @@ read too), keys in this order:
     node 0 the entrance, a fixed waypoint), edges ([{a, b, evidence}], a < b, sorted),
     obstacles ([[i, j, hits]]: the cells of params.obstacle_cell where range sensors hit
     something, sorted; version 2), trail ([[x, y, z]]: the waypoint observations since the
-    last winner changed, oldest first; version 2).
+    last winner changed, oldest first; version 2), swept ([[i, j_first, j_last]]: the
+    cells the robot's body swept, as runs along j; version 2).
 
 The top level is indented, each node, edge and obstacle cell is one line. Floats are written
 with Python's shortest round-trip repr, so save -> load -> save gives the identical bytes.
@@ -58,8 +59,8 @@ SCHEMA_VERSION = 2
 READABLE_VERSIONS: tuple[int, ...] = (1, 2)
 COUNTERS: tuple[str, ...] = ('observations', 'inserted', 'updated', 'ignored_low_confidence')
 _KEYS = ('schema', 'schema_version', 'frame', 'datum', 'params', 'state', 'nodes', 'edges',
-         'obstacles', 'trail')
-_V1_KEYS = _KEYS[:-2]
+         'obstacles', 'trail', 'swept')
+_V1_KEYS = _KEYS[:-3]
 
 
 #: A map file's content, validated: the core's snapshot of a map.
@@ -91,6 +92,7 @@ def map_to_dict(data: MapData) -> dict[str, Any]:
         'edges': [{'a': a, 'b': b, 'evidence': ev} for a, b, ev in data.edges],
         'obstacles': [[i, j, n] for i, j, n in data.obstacles],
         'trail': [list(t) for t in data.trail],
+        'swept': _runs(data.swept),
     }
 
 
@@ -98,7 +100,7 @@ def encode_map(d: Mapping[str, Any]) -> bytes:
     """The file's bytes: top level indented, one node or edge per line, trailing newline."""
     parts = []
     for key, value in d.items():
-        if key in ('nodes', 'edges', 'obstacles', 'trail') and value:
+        if key in ('nodes', 'edges', 'obstacles', 'trail', 'swept') and value:
             items = ',\n'.join('    ' + json.dumps(x, allow_nan=False) for x in value)
             text = '[\n' + items + '\n  ]'
         else:
@@ -196,8 +198,34 @@ def parse_map(d: Any, *, source: str = 'map') -> MapData:
             for t in raw_trail):
         raise _fail(source, 'trail', 'must be a list of [x, y, z] finite numbers')
     trail = tuple((float(t[0]), float(t[1]), float(t[2])) for t in raw_trail)
+    swept = _parse_runs(d.get('swept', []), source)
     return MapData(frame, datum, params, nodes, edges, last, last_pos, counters, obstacles,
-                   trail)
+                   trail, swept)
+
+
+def _runs(cells: tuple[tuple[int, int], ...]) -> list[list[int]]:
+    """Sorted cells as runs [i, j_first, j_last] of consecutive j in one column i."""
+    out: list[list[int]] = []
+    for i, j in cells:
+        if out and out[-1][0] == i and out[-1][2] == j - 1:
+            out[-1][2] = j
+        else:
+            out.append([i, j, j])
+    return out
+
+
+def _parse_runs(raw: object, source: str) -> tuple[tuple[int, int], ...]:
+    if not isinstance(raw, list):
+        raise _fail(source, 'swept', 'must be a list of [i, j_first, j_last]')
+    cells: list[tuple[int, int]] = []
+    for k, run in enumerate(raw):
+        if not (isinstance(run, list) and len(run) == 3 and all(is_int(v) for v in run)
+                and run[1] <= run[2]):
+            raise _fail(source, f'swept[{k}]', f'must be [i, j_first <= j_last], got {run!r}')
+        cells.extend((run[0], j) for j in range(run[1], run[2] + 1))
+    if cells != sorted(set(cells)):
+        raise _fail(source, 'swept', 'runs must be sorted and must not overlap')
+    return tuple(cells)
 
 
 def _parse_obstacles(raw: Any, source: str) -> tuple[tuple[int, int, int], ...]:
