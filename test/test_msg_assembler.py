@@ -9,7 +9,8 @@ import pytest
 from rclpy.serialization import serialize_message
 
 from csom_mapper.core.geodesy import enu_to_geodetic
-from csom_mapper.core.observation import NodeClass, Observation
+from csom_mapper.core.observation import NodeClass, Observation, ObstacleSighting
+from csom_mapper.pipeline.pose_filter import PoseFilter
 from msg_defs import builders, contract
 from msg_defs.assembler import ObservationAssembler
 from msg_defs.parsers import Rejection
@@ -243,3 +244,63 @@ def test_live_equals_offline(mode: str):
     assert live.rejections.as_dict() == offline.rejections.as_dict() == {'gps_no_fix': 1}
     # Built directly with rosbags types, too.
     assert run(ObservationAssembler(victim_mode=mode), script(ROSBAGS)) == a
+
+
+# -- the fused pose -----------------------------------------------------------------------
+
+def _fused(**kw: Any) -> ObservationAssembler:
+    return ObservationAssembler(pose_source='fused', pose_estimator=PoseFilter(), datum=DATUM,
+                                victim_mode='projected', **kw)
+
+
+def _odom(T: MessageTypes, t: float, x: float, y: float, yaw: float, var: float) -> Any:
+    cov = [0.0] * 9
+    cov[0] = cov[4] = var
+    cov[8] = var / 10
+    return builders.build_odometry(T, int(t * S), 'odom', 'base_link', x, y, yaw, cov, 0.3, 0.0,
+                                   [0.0] * 4)
+
+
+@pytest.mark.parametrize('T', [RCLPY, ROSBAGS], ids=['rclpy', 'rosbags'])
+def test_fused_pose_follows_odometry_and_gates_a_gps_outlier(T: MessageTypes) -> None:
+    """Odometry moves the estimate; a fix 6 m off is gated out (counted 'gps_outlier') and
+    does not move it; consistent fixes are taken. The robot starts at the entrance."""
+    a = _fused(free_space_from='pose')
+    a.on_imu(imu(T, 0.0, 0.0))
+    for k in range(11):  # 1 m east in 10 steps
+        out = a.on_odometry(_odom(T, 0.1 * k, 0.1 * k, 0.0, 0.0, 0.0004 * k))
+        assert isinstance(out, list) and len(out) == 1
+    assert a.position is not None
+    assert a.position[0] == pytest.approx(1.0, abs=1e-6) and a.position[2] == 0.0
+    out = a.on_navsatfix(gps(T, 1.05, 7.0, 0.0))
+    assert isinstance(out, Rejection) and out.reason == 'gps_outlier'
+    assert a.rejections.as_dict() == {'gps_outlier': 1}
+    assert a.position[0] == pytest.approx(1.0, abs=1e-6)
+    out = a.on_navsatfix(gps(T, 1.1, 1.05, 0.0))
+    assert isinstance(out, list) and len(out) == 1
+    assert out[0].continuous and 1.0 < out[0].position[0] < 1.05
+
+
+def test_fused_needs_its_estimator() -> None:
+    """'fused' without an estimator is a usage error, not a silent raw pipeline."""
+    with pytest.raises(ValueError, match='pose_estimator'):
+        ObservationAssembler(pose_source='fused')
+
+
+def test_ir_hits_become_obstacle_sightings() -> None:
+    """A complete IR set with a yaw gives the points it hit, in the map frame, before the
+    waypoint observation: pose + R(yaw + angle) (offset + range)."""
+    a = ObservationAssembler(pose_source='odometry')
+    a.on_odometry(odom(RCLPY, 0.0, 1.0, 2.0, math.pi / 2))
+    out: list[Any] = []
+    for i, value in enumerate([None, 0.05, None, None]):
+        res = a.on_range(i, ir(RCLPY, 0.1, value))
+        assert isinstance(res, list)
+        out += res
+    assert isinstance(out[0], ObstacleSighting) and isinstance(out[1], Observation)
+    (x, y), = out[0].points
+    d = contract.IR_OFFSET + 0.05
+    angle = math.pi / 2 + contract.IR_ANGLES[1]
+    assert (x, y) == pytest.approx((1.0 + d * math.cos(angle), 2.0 + d * math.sin(angle)))
+    with pytest.raises(ValueError, match='one angle per IR sensor'):
+        ObservationAssembler(ir_angles=[0.0, 1.0])

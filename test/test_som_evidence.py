@@ -1,0 +1,192 @@
+"""The linking rules that do not depend on the noise level (csom_mapper/core/som.py):
+continuity, obstacle evidence from range hits, the swept path, and line of sight to victims."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import pytest
+
+from csom_mapper import ConstructiveSOM, CsomParams, NodeClass, Observation
+from csom_mapper.core.errors import ObservationError
+from csom_mapper.formats.mapfile import som_from_dict, som_to_dict
+
+WP = NodeClass.WAYPOINT
+VI = NodeClass.VICTIM
+Point = tuple[float, float]
+
+
+def wp(x: float, y: float, *, continuous: bool = True) -> Observation:
+    return Observation(WP, (x, y, 0.0), 0.9, 0.0, continuous)
+
+
+def walk(som: ConstructiveSOM, points: list[Point], step: float = 0.03,
+         wall: list[Point] | None = None) -> None:
+    """Observe free space every `step` m along a polyline (a robot at 10 Hz, 0.3 m/s), seeing
+    the obstacle points of `wall` within 0.4 m (its IR) before each observation."""
+    for (x0, y0), (x1, y1) in itertools.pairwise(points):
+        n = max(1, round(math.hypot(x1 - x0, y1 - y0) / step))
+        for k in range(n):
+            x, y = x0 + k / n * (x1 - x0), y0 + k / n * (y1 - y0)
+            if wall:
+                som.see_obstacles([q for q in wall if math.dist(q, (x, y)) < 0.4])
+            som.observe(wp(x, y))
+    som.observe(wp(*points[-1]))
+
+
+def wall_points(a: Point, b: Point, spacing: float = 0.02) -> list[Point]:
+    n = round(math.dist(a, b) / spacing)
+    return [(a[0] + k / n * (b[0] - a[0]), a[1] + k / n * (b[1] - a[1])) for k in range(n + 1)]
+
+
+def crossing(som: ConstructiveSOM, a: Point, b: Point) -> list[tuple[int, int]]:
+    """Edges whose segment crosses segment ab (a wall)."""
+    def side(p: Point, q: Point, r: Point) -> float:
+        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+    out = []
+    for e in som.edges:
+        p, q = som.node(e.a).position[:2], som.node(e.b).position[:2]
+        if side(a, b, p) * side(a, b, q) < 0 and side(p, q, a) * side(p, q, b) < 0:
+            out.append((e.a, e.b))
+    return out
+
+
+def connected(som: ConstructiveSOM) -> bool:
+    seen, todo = {0}, [0]
+    while todo:
+        for v in som.neighbours(todo.pop()):
+            if v not in seen:
+                seen.add(v)
+                todo.append(v)
+    return len(seen) == len(som)
+
+
+def test_a_jump_of_the_estimate_links_nothing() -> None:
+    """An observation that is not continuous (a re-initialised pose filter) adds no edge,
+    however short the step; the next continuous one links again."""
+    som = ConstructiveSOM()
+    walk(som, [(0.0, 0.0), (1.0, 0.0)])
+    edges = len(som.edges)
+    som.observe(wp(1.6, 0.0, continuous=False))  # a new node, not linked
+    assert len(som.edges) == edges
+    walk(som, [(1.62, 0.0), (3.2, 0.0)])
+    assert len(som) > 3
+    assert len(som.edges) == edges + len(som) - 3  # a chain from node 2 on, none to it
+    assert 2 not in som.neighbours(1, trusted=False)
+    with pytest.raises(ObservationError, match='continuous'):
+        Observation(WP, (0.0, 0.0, 0.0), 1.0, 0.0, 'yes')  # type: ignore[arg-type]
+
+
+def test_a_u_turn_round_a_thin_wall_never_links_through_it() -> None:
+    """Along one side of a 1 m wall, round its end, back along the other side 0.3 m away:
+    the nodes on either side are within link and insertion distance, yet no edge crosses
+    the wall the IR saw, no node is dragged through it, and the graph stays one piece."""
+    wall = wall_points((0.0, 0.15), (1.0, 0.15))
+    som = ConstructiveSOM()
+    walk(som, [(0.0, 0.0), (1.2, 0.0), (1.2, 0.3), (0.0, 0.3)], wall=wall)
+    assert crossing(som, (0.0, 0.15), (1.0, 0.15)) == []
+    assert all(n.position[1] < 0.15 for n in som.nodes if n.position[0] < 0.9 and n.id < 3)
+    assert connected(som)
+    # the rules of the raw pipeline (no obstacle evidence, no swept path) link through it
+    raw = ConstructiveSOM(CsomParams(chord_tolerance=0.0, obstacle_cell=0.0))
+    walk(raw, [(0.0, 0.0), (1.2, 0.0), (1.2, 0.3), (0.0, 0.3)], wall=wall)
+    assert crossing(raw, (0.0, 0.15), (1.0, 0.15))
+
+
+def test_without_sensor_evidence_the_swept_path_keeps_edges_off_the_wall() -> None:
+    """The same U-turn with the IR blind: the swept path alone keeps the edges on it."""
+    som = ConstructiveSOM()
+    walk(som, [(0.0, 0.0), (1.2, 0.0), (1.2, 0.3), (0.0, 0.3)])
+    assert crossing(som, (0.0, 0.15), (1.0, 0.15)) == []
+    assert connected(som)
+
+
+def _off_path(som: ConstructiveSOM, path: list[Point]) -> float:
+    """How far (m) the farthest point of any edge lies from the walked polyline."""
+    def to_path(x: float, y: float) -> float:
+        best = math.inf
+        for (ax, ay), (bx, by) in itertools.pairwise(path):
+            ex, ey = bx - ax, by - ay
+            t = max(0.0, min(1.0, ((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey)))
+            best = min(best, math.hypot(x - ax - t * ex, y - ay - t * ey))
+        return best
+    worst = 0.0
+    for e in som.edges:
+        (ax, ay, _), (bx, by, _) = som.node(e.a).position, som.node(e.b).position
+        for t in (i / 50 for i in range(51)):
+            worst = max(worst, to_path(ax + t * (bx - ax), ay + t * (by - ay)))
+    return worst
+
+
+@pytest.mark.parametrize(('path', 'raw_cuts'), [
+    ([(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (2.0, 1.0)], True),  # two right angles
+    ([(0.0, 0.0), (1.2, 0.0), (1.2, 0.3), (0.0, 0.3)], True),  # a hairpin
+    ([(0.0, 0.0), (0.6, 0.6), (1.2, 0.0), (1.8, 0.6)], False),  # zigzag
+])
+def test_edges_follow_the_path_the_robot_swept(path: list[Point], raw_cuts: bool) -> None:
+    """Every edge lies within chord_tolerance (plus half a cell's diagonal, the grid's
+    resolution) of where the robot went, and the graph is one piece; the raw rules cut
+    the right-angled turns and the hairpin by more."""
+    som = ConstructiveSOM()
+    walk(som, path)
+    p = som.params
+    bound = p.chord_tolerance + p.obstacle_cell * math.sqrt(2) / 2
+    assert _off_path(som, path) <= bound
+    assert connected(som)
+    raw = ConstructiveSOM(CsomParams(chord_tolerance=0.0, obstacle_cell=0.0))
+    walk(raw, path)
+    assert (_off_path(raw, path) > bound) is raw_cuts
+
+
+def test_a_victim_behind_a_wall_is_linked_from_where_the_robot_stood() -> None:
+    """The victim is seen through a gap from the robot's position; the waypoint that won last
+    is behind the wall relative to the victim: the link goes from where the robot stood."""
+    wall = wall_points((0.6, -1.0), (0.6, 0.3))
+    som = ConstructiveSOM()
+    walk(som, [(0.0, 0.5), (0.9, 0.5)], wall=[])
+    som.see_obstacles(wall)
+    last = som.last_waypoint
+    assert last is not None
+    som.observe(Observation(VI, (1.8, -0.3, 0.0), 0.9))
+    victim = next(n.id for n in som.nodes if n.kind is VI)
+    assert crossing(som, (0.6, -1.0), (0.6, 0.3)) == []
+    assert som.neighbours(victim, trusted=False)
+    robot = som.node(som.neighbours(victim, trusted=False)[0]).position
+    assert math.dist(robot[:2], (0.9, 0.5)) < 0.15
+
+
+def test_obstacle_evidence_and_the_swept_path_survive_a_save() -> None:
+    """The map file keeps the hits, the swept cells and the trail: a reloaded map continues
+    exactly as the original (schema 2)."""
+    wall = wall_points((0.0, 0.15), (1.0, 0.15))
+    a = ConstructiveSOM()
+    walk(a, [(0.0, 0.0), (1.2, 0.0), (1.2, 0.3)], wall=wall)
+    d = som_to_dict(a)
+    assert d['schema_version'] == 2 and d['obstacles'] and d['swept'] and d['trail']
+    b = som_from_dict(d)
+    assert som_to_dict(b) == d
+    for som in (a, b):
+        walk(som, [(1.2, 0.3), (0.0, 0.3)], wall=wall)
+    assert som_to_dict(a) == som_to_dict(b)
+
+
+def test_a_version_1_map_file_still_loads() -> None:
+    """A map written before obstacle evidence (schema 1, no obstacles/trail/swept) loads."""
+    som = ConstructiveSOM()
+    walk(som, [(0.0, 0.0), (1.0, 0.0)])
+    d = som_to_dict(som)
+    for key in ('obstacles', 'trail', 'swept'):
+        del d[key]
+    d['schema_version'] = 1
+    for key in ('chord_tolerance', 'obstacle_cell'):
+        del d['params'][key]
+    old = som_from_dict(d)
+    assert [n.position for n in old.nodes] == [n.position for n in som.nodes]
+
+
+def test_obstacle_points_must_be_finite() -> None:
+    """A NaN hit is refused with a clear error and leaves the map as it was."""
+    som = ConstructiveSOM()
+    with pytest.raises(ObservationError, match='finite'):
+        som.see_obstacles([(math.nan, 0.0)])
