@@ -16,3 +16,7 @@
     link_radius: 4.0
     max_step: 4.0
     vicinity_radius: 4.0
+    # a road vehicle about 2 m wide: an edge stands for the way it drove within its
+    # half-width, on a grid of quarter metres (the defaults suit the 0.2 m sim robot)
+    chord_tolerance: 1.0
+    obstacle_cell: 0.25

@@ -210,15 +210,15 @@ class ConstructiveSOM:
                 if self._dist2(node, last) <= r * r:
                     self._link_victim(last, node)
         else:
-            if p.obstacle_cell > 0.0 and p.chord_tolerance > 0.0:
-                self._sweep(px, py)
-            node, reason = self._waypoint_winner(px, py, pz)
             last = self._last_wp
             linked = last >= 0 and obs.continuous
+            lx, ly, lz = self._last_pos
             if linked:
-                lx, ly, lz = self._last_pos
                 dx, dy, dz = px - lx, py - ly, pz - lz
                 linked = dx * dx + dy * dy + dz * dz <= p.max_step * p.max_step
+            if p.obstacle_cell > 0.0 and p.chord_tolerance > 0.0:
+                self._sweep(lx if linked else px, ly if linked else py, px, py)
+            node, reason = self._waypoint_winner(px, py, pz)
             if node >= 0:
                 self._learn(node, _WP, px, py, pz, conf, 1.0)
                 result = ObserveResult(UPDATED, node, _R_WON)
@@ -254,14 +254,24 @@ class ConstructiveSOM:
             walls[key] = walls.get(key, 0) + 1
         self._version += 1
 
-    def _sweep(self, px: float, py: float) -> None:
-        """Mark the cells within chord_tolerance of p: free space the robot's body swept."""
+    def _sweep(self, ax: float, ay: float, bx: float, by: float) -> None:
+        """Mark the cells within chord_tolerance of the step from a to b: free space the
+        robot's body swept (a = b for a first or discontinuous observation)."""
         cell = self._params.obstacle_cell
         inv = 1.0 / cell
-        i, j = math.floor(px * inv), math.floor(py * inv)
         swept = self._swept
-        for di, dj in self._disc():
-            swept.add((i + di, j + dj))
+        disc = self._disc()
+        steps = int(math.hypot(bx - ax, by - ay) * inv * 2.0) + 1
+        done: tuple[int, int] | None = None
+        for k in range(1, steps + 1):
+            t = k / steps
+            i = math.floor((ax + t * (bx - ax)) * inv)
+            j = math.floor((ay + t * (by - ay)) * inv)
+            if (i, j) == done:
+                continue
+            done = (i, j)
+            for di, dj in disc:
+                swept.add((i + di, j + dj))
 
     def _disc(self) -> tuple[tuple[int, int], ...]:
         """Cell offsets whose centres lie within chord_tolerance (+ half a cell) of a cell's."""
