@@ -744,6 +744,7 @@ class ConstructiveSOM:
                     continue
             mapping[rn.id] = self._add_node(kind, float(rn.x), float(rn.y), z, hits=rn.hits,
                                             confidence=rn.confidence, fixed=rn.fixed)
+        sweep = self._params.obstacle_cell > 0.0 and self._params.chord_tolerance > 0.0
         for re in edges:
             a, b = mapping[re.start], mapping[re.end]
             if a == b:
@@ -751,6 +752,8 @@ class ConstructiveSOM:
             have = self._adj[a].get(b, 0)
             if re.evidence > have:
                 self._add_evidence(a, b, re.evidence - have)
+            if sweep:  # a known way is free space, as if the robot had driven it
+                self._sweep(self._xs[a], self._ys[a], self._xs[b], self._ys[b])
         self._version += 1
         return mapping
 
