@@ -86,7 +86,7 @@ def test_a_u_turn_round_a_thin_wall_never_links_through_it() -> None:
     som = ConstructiveSOM()
     walk(som, [(0.0, 0.0), (1.2, 0.0), (1.2, 0.3), (0.0, 0.3)], wall=wall)
     assert crossing(som, (0.0, 0.15), (1.0, 0.15)) == []
-    assert all(n.position[1] < 0.15 for n in som.nodes if n.position[0] < 0.9 and n.id < 3)
+    assert not [n for n in som.nodes if n.position[0] <= 1.0 and abs(n.position[1] - 0.15) < 0.05]
     assert connected(som)
     # the rules of the raw pipeline (no obstacle evidence, no swept path) link through it
     raw = ConstructiveSOM(CsomParams(chord_tolerance=0.0, obstacle_cell=0.0))

@@ -54,13 +54,22 @@ def brute_nearest(som: ConstructiveSOM, kind: NodeClass, p: tuple[float, float, 
 @SETTINGS
 @given(params, streams)
 def test_invariants_hold_at_every_step(p: CsomParams, stream: list[Observation]) -> None:
-    """Fixed nodes never move, the other class never moves, steps are bounded, ids stable."""
+    """Fixed nodes never move, the other class never moves, steps are bounded, ids stable;
+    nodes are added only as the observation's own or as waypoints where the robot was."""
     som = ConstructiveSOM(p)
+    where_robot_was: set[tuple[float, float, float]] = set()
     for obs in stream:
         before = som.nodes
         res = som.observe(obs)
         after = som.nodes
-        assert len(after) - len(before) == (1 if res.action == 'inserted' else 0)
+        own = 1 if res.action == 'inserted' else 0
+        assert len(after) - len(before) >= own
+        path = [n for n in after[len(before):] if n.id != res.node_id]
+        assert len(path) == len(after) - len(before) - own
+        assert all(n.kind is NodeClass.WAYPOINT and n.position in where_robot_was
+                   for n in path)  # put on the robot's path by the linking rules
+        if obs.kind is NodeClass.WAYPOINT:
+            where_robot_was.add(obs.position)
         scale = obs.confidence if obs.kind is NodeClass.VICTIM else 1.0
         for old, new in zip(before, after, strict=False):
             assert (new.id, new.kind) == (old.id, old.kind)  # ids are stable
@@ -72,7 +81,9 @@ def test_invariants_hold_at_every_step(p: CsomParams, stream: list[Observation])
             limit = p.learning_rate * scale * math.dist(old.position, obs.position)
             assert moved <= limit * (1 + 1e-9) + 1e-12
         if res.action == 'inserted':
-            assert after[-1].position == obs.position and after[-1].kind is obs.kind
+            assert res.node_id is not None
+            mine = som.node(res.node_id)
+            assert mine.position == obs.position and mine.kind is obs.kind
         assert all(e.evidence >= 1 and e.a < e.b for e in som.edges)
         assert list(som.edges) == sorted(som.edges)
     assert som.node(0).position == (0.0, 0.0, 0.0) and som.node(0).fixed

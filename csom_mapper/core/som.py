@@ -143,6 +143,9 @@ class ConstructiveSOM:
         self._last_pos = (0.0, 0.0, 0.0)
         self._walls: dict[tuple[int, int], int] = {}  # obstacle cell -> IR hits in it
         self._swept: set[tuple[int, int]] = set()  # cells the robot's body swept
+        # the cell whose disc was marked last: a shortcut only (idempotent adds), so a
+        # reloaded map, which starts without it, continues exactly
+        self._swept_last: tuple[int, int] | None = None
         # waypoint observations since the robot entered the last winner's region
         self._trail: list[tuple[float, float, float]] = []
         self._disc_cache: tuple[tuple[float, float], tuple[tuple[int, int], ...]] = (
@@ -260,18 +263,31 @@ class ConstructiveSOM:
         cell = self._params.obstacle_cell
         inv = 1.0 / cell
         swept = self._swept
-        disc = self._disc()
-        steps = int(math.hypot(bx - ax, by - ay) * inv * 2.0) + 1
-        done: tuple[int, int] | None = None
-        for k in range(1, steps + 1):
-            t = k / steps
-            i = math.floor((ax + t * (bx - ax)) * inv)
-            j = math.floor((ay + t * (by - ay)) * inv)
-            if (i, j) == done:
-                continue
-            done = (i, j)
-            for di, dj in disc:
+        if math.floor(ax * inv) == math.floor(bx * inv) and \
+                math.floor(ay * inv) == math.floor(by * inv):
+            i, j = math.floor(bx * inv), math.floor(by * inv)
+            if (i, j) == self._swept_last:
+                return  # the same cell as the step before: its disc is marked
+            self._swept_last = (i, j)
+            for di, dj in self._disc():
                 swept.add((i + di, j + dj))
+            return
+        # every cell whose centre lies within chord_tolerance + half a cell of the segment
+        r = self._params.chord_tolerance + 0.5 * cell
+        ex, ey = bx - ax, by - ay
+        ee = ex * ex + ey * ey
+        r2 = r * r
+        for i in range(math.floor((min(ax, bx) - r) * inv),
+                       math.floor((max(ax, bx) + r) * inv) + 1):
+            cx = (i + 0.5) * cell - ax
+            for j in range(math.floor((min(ay, by) - r) * inv),
+                           math.floor((max(ay, by) + r) * inv) + 1):
+                cy = (j + 0.5) * cell - ay
+                t = min(1.0, max(0.0, (cx * ex + cy * ey) / ee))
+                dx, dy = cx - t * ex, cy - t * ey
+                if dx * dx + dy * dy <= r2:
+                    swept.add((i, j))
+        self._swept_last = None
 
     def _disc(self) -> tuple[tuple[int, int], ...]:
         """Cell offsets whose centres lie within chord_tolerance (+ half a cell) of a cell's."""
@@ -384,9 +400,17 @@ class ConstructiveSOM:
         self._trail = [self._last_pos]
 
     def _may_move(self, v: int, nx: float, ny: float) -> bool:
-        """Moving node v to (nx, ny) keeps each of its edges clear of obstacle evidence (a
-        node never drags an edge through a wall the sensors saw)."""
+        """Moving node v to (nx, ny) keeps each of its edges on the swept path and clear of
+        obstacle evidence (a node never drags an edge through a wall the sensors saw).
+
+        Checked only when the move takes the node into another cell of obstacle_cell: the
+        edges were clear from somewhere in this cell, and the evidence has no finer grain.
+        """
         xs, ys = self._xs, self._ys
+        inv = 1.0 / self._params.obstacle_cell
+        if (math.floor(nx * inv) == math.floor(xs[v] * inv)
+                and math.floor(ny * inv) == math.floor(ys[v] * inv)):
+            return True
         return not any(self._blocked(nx, ny, xs[u], ys[u], swept=True) for u in self._adj[v])
 
     def _waypoint_winner(self, px: float, py: float, pz: float) -> tuple[int, str]:
