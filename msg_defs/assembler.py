@@ -288,12 +288,17 @@ class ObservationAssembler:
         fix = parsers.parse_navsatfix(msg)
         if isinstance(fix, Rejection):
             return self._reject(fix)
+        self.position = self._to_enu(fix)
+        return self._after_pose(fix.stamp)
+
+    def _to_enu(self, fix: parsers.Fix) -> tuple[float, float, float]:
+        """A fix in local ENU metres; the first valid fix is the datum unless one was given.
+        A fix without altitude is taken at the datum's."""
         if self._frame is None:
             alt0 = fix.altitude if math.isfinite(fix.altitude) else 0.0
             self._frame = EnuFrame(fix.latitude, fix.longitude, alt0)
         alt = fix.altitude if math.isfinite(fix.altitude) else self._frame.datum.alt
-        self.position = self._frame.to_enu(fix.latitude, fix.longitude, alt)
-        return self._after_pose(fix.stamp)
+        return self._frame.to_enu(fix.latitude, fix.longitude, alt)
 
     def _on_pose_reading(self, reading: parsers.PoseReading | Rejection) -> Result:
         if isinstance(reading, Rejection):
@@ -358,12 +363,8 @@ class ObservationAssembler:
         fix = parsers.parse_navsatfix(msg)
         if isinstance(fix, Rejection):
             return self._reject(fix)
-        if self._frame is None:
-            alt0 = fix.altitude if math.isfinite(fix.altitude) else 0.0
-            self._frame = EnuFrame(fix.latitude, fix.longitude, alt0)
+        east, north, _ = self._to_enu(fix)
         self._start(fix.stamp)
-        alt = fix.altitude if math.isfinite(fix.altitude) else self._frame.datum.alt
-        east, north, _ = self._frame.to_enu(fix.latitude, fix.longitude, alt)
         cov = fix.covariance_diag
         vx = cov[0] if cov is not None and cov[0] > 0.0 else self._gps_fallback_var
         vy = cov[1] if cov is not None and cov[1] > 0.0 else self._gps_fallback_var

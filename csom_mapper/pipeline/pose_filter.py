@@ -65,6 +65,7 @@ from typing import Any, Final, NamedTuple
 import numpy as np
 
 from csom_mapper.core.errors import CsomError
+from csom_mapper.core.params import ParamSpec
 
 __all__ = [
     'FilterCounters',
@@ -137,20 +138,14 @@ class PoseFilterParams:
 
 
 def _checked_param(f: dataclasses.Field[Any], value: Any) -> float | int:
-    """The value as its field's type, or ValueError naming the field and its range."""
+    """The value as its field's type, or ValueError naming the field and its range (the
+    check of csom_mapper/core/params.py's ParamSpec, on the field's metadata)."""
     md = f.metadata
-    integer = str(f.type) == 'int'
-    left = '(' if md['low_open'] else '['
-    bad = ValueError(f"{f.name} must be {'an integer' if integer else 'a number'} in "
-                     f"{left}{md['low']:g}, {md['high']:g}], got {value!r}")
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise bad
-    if not math.isfinite(value) or (integer and not float(value).is_integer()):
-        raise bad
-    number = int(value) if integer else float(value)
-    if number > md['high'] or number < md['low'] or (md['low_open'] and number == md['low']):
-        raise bad
-    return number
+    spec = ParamSpec(name=f.name, type=int if str(f.type) == 'int' else float,
+                     default=f.default, low=md['low'], high=md['high'],
+                     low_open=md['low_open'], description=md['text'])
+    checked: float | int = spec.check(value)
+    return checked
 
 
 class Pose2D(NamedTuple):
