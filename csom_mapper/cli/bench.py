@@ -14,8 +14,12 @@ the map grows" means. Walking the block for long makes its nodes denser (Kohonen
 neighbours together, gaps get new nodes), the same at every size; the table shows the node
 count after the run. The stream is built before the clock starts; only observe() is timed,
 median of --repeats runs, after an untimed warm-up run.
-The last line with --json is one JSON object:
-{"sizes": [...], "obs_per_s": [...], "us_per_obs": [...]}.
+Each size is timed twice: with the defaults, and with the swept-path and obstacle evidence
+off (chord_tolerance 0, obstacle_cell 0: the CSOM's rules of before them), since that
+evidence costs in proportion to the distance moved per observation: this stream moves about
+0.5 m an observation, a robot at 10 Hz and 0.3 m/s moves 3 cm. The last line with --json
+is one JSON object: {"sizes": [...], "obs_per_s": [...], "us_per_obs": [...],
+"obs_per_s_raw_rules": [...], "us_per_obs_raw_rules": [...]}.
 
 `sim`: sim_bridge.bench (the paper world, camera 10 Hz). `replay`: `csom replay` on a
 simulated paper-world bag (bench_replay). Other benchmarks register in BENCHES.
@@ -46,13 +50,15 @@ BLOCK_NODES = BLOCK * BLOCK + N_BLOCK_VICTIMS
 # Defaults, except that a 1 m step between observations is a move, not a GPS jump (the lattice
 # is 1 m; with the default max_step of 0.5 m nothing would link and the vicinity would idle).
 BENCH_PARAMS = CsomParams(max_step=1.5)
+#: The same without the swept-path and obstacle evidence: the CSOM rules of before them.
+RAW_RULES = BENCH_PARAMS.replace(chord_tolerance=0.0, obstacle_cell=0.0)
 
 
-def build_map(size: int) -> ConstructiveSOM:
+def build_map(size: int, params: CsomParams = BENCH_PARAMS) -> ConstructiveSOM:
     """A map of exactly `size` nodes: the block, then waypoints over a large square lattice."""
     if size < BLOCK_NODES:
         raise ValueError(f'size must be at least {BLOCK_NODES} nodes, got {size}')
-    som = ConstructiveSOM(BENCH_PARAMS)
+    som = ConstructiveSOM(params)
     observe = som.observe
     for j in range(BLOCK):  # serpentine: consecutive points are neighbours and link
         for k in range(BLOCK):
@@ -103,19 +109,19 @@ def make_stream(count: int, seed: int) -> list[Observation]:
     return out
 
 
-def bench_core(args: argparse.Namespace) -> int:
-    """Time observe() at each map size; print a table and (with --json) the JSON line."""
-    sizes = [int(s) for s in args.sizes.split(',')]
+def _time_core(args: argparse.Namespace, sizes: list[int], params: CsomParams,
+               label: str) -> tuple[list[int], list[float]]:
+    """observe() per second and microseconds per observation at each size, with `params`."""
     obs_per_s: list[int] = []
     us_per_obs: list[float] = []
-    warm = build_map(BLOCK_NODES)  # untimed: the first loop of a process runs cold
+    warm = build_map(BLOCK_NODES, params)  # untimed: the first loop of a process runs cold
     for obs in make_stream(min(args.observations, 50_000), args.seed - 1):
         warm.observe(obs)
     for size in sizes:
         times = []
         som = None
         for rep in range(args.repeats):
-            som = build_map(size)
+            som = build_map(size, params)
             stream = make_stream(args.observations, args.seed + rep)
             observe = som.observe
             t0 = time.perf_counter()
@@ -127,13 +133,24 @@ def bench_core(args: argparse.Namespace) -> int:
         obs_per_s.append(round(args.observations / t))
         us_per_obs.append(round(t / args.observations * 1e6, 2))
         s = som.stats
-        print(f'{size:>8d} nodes: {obs_per_s[-1]:>9,d} obs/s  {us_per_obs[-1]:6.2f} us/obs  '
-              f'(after: {s["nodes"]} nodes, {s["trusted_edges"]} trusted edges; stream: '
-              f'{args.observations} obs, median of {args.repeats})', flush=True)
+        print(f'{label}: {size:>8d} nodes: {obs_per_s[-1]:>9,d} obs/s  {us_per_obs[-1]:6.2f} '
+              f'us/obs  (after: {s["nodes"]} nodes, {s["trusted_edges"]} trusted edges; '
+              f'stream: {args.observations} obs, median of {args.repeats})', flush=True)
     if len(sizes) > 1:
-        print(f'us/obs at {sizes[-1]} over {sizes[0]}: {us_per_obs[-1] / us_per_obs[0]:.2f}x')
+        print(f'{label}: us/obs at {sizes[-1]} over {sizes[0]}: '
+              f'{us_per_obs[-1] / us_per_obs[0]:.2f}x')
+    return obs_per_s, us_per_obs
+
+
+def bench_core(args: argparse.Namespace) -> int:
+    """Time observe() at each map size, with the default rules and with the rules of before
+    the evidence (RAW_RULES); print a table and (with --json) the JSON line."""
+    sizes = [int(s) for s in args.sizes.split(',')]
+    obs_per_s, us_per_obs = _time_core(args, sizes, BENCH_PARAMS, 'default rules')
+    raw_obs, raw_us = _time_core(args, sizes, RAW_RULES, 'no swept/obstacle evidence')
     if args.json:
-        print(json.dumps({'sizes': sizes, 'obs_per_s': obs_per_s, 'us_per_obs': us_per_obs}))
+        print(json.dumps({'sizes': sizes, 'obs_per_s': obs_per_s, 'us_per_obs': us_per_obs,
+                          'obs_per_s_raw_rules': raw_obs, 'us_per_obs_raw_rules': raw_us}))
     return 0
 
 

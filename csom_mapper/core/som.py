@@ -272,21 +272,36 @@ class ConstructiveSOM:
             for di, dj in self._disc():
                 swept.add((i + di, j + dj))
             return
-        # every cell whose centre lies within chord_tolerance + half a cell of the segment
+        # every cell whose centre lies within r = chord_tolerance + half a cell of the
+        # segment: column by column, the slice of that capsule (the band along the segment
+        # and the discs at its ends) is one interval of y
         r = self._params.chord_tolerance + 0.5 * cell
         ex, ey = bx - ax, by - ay
         ee = ex * ex + ey * ey
-        r2 = r * r
+        re = r * math.sqrt(ee)
         for i in range(math.floor((min(ax, bx) - r) * inv),
                        math.floor((max(ax, bx) + r) * inv) + 1):
             cx = (i + 0.5) * cell - ax
-            for j in range(math.floor((min(ay, by) - r) * inv),
-                           math.floor((max(ay, by) + r) * inv) + 1):
-                cy = (j + 0.5) * cell - ay
-                t = min(1.0, max(0.0, (cx * ex + cy * ey) / ee))
-                dx, dy = cx - t * ex, cy - t * ey
-                if dx * dx + dy * dy <= r2:
-                    swept.add((i, j))
+            lo, hi = math.inf, -math.inf
+            for dx, oy in ((cx, 0.0), (cx - ex, ey)):  # the end discs
+                if dx * dx <= r * r:
+                    h = math.sqrt(r * r - dx * dx)
+                    lo, hi = min(lo, oy - h), max(hi, oy + h)
+            # the band: 0 <= p.e <= |e|^2 and |p x e| <= r |e|, at p = (cx, y)
+            blo, bhi = -math.inf, math.inf
+            for k0, k1, slope in ((-cx * ex, ee - cx * ex, ey), (cx * ey - re, cx * ey + re, ex)):
+                if slope == 0.0:
+                    if not k0 <= 0.0 <= k1:
+                        blo, bhi = math.inf, -math.inf
+                    continue
+                y0, y1 = sorted((k0 / slope, k1 / slope))
+                blo, bhi = max(blo, y0), min(bhi, y1)
+            if blo <= bhi:
+                lo, hi = min(lo, blo), max(hi, bhi)
+            if lo > hi:
+                continue
+            for j in range(math.ceil((lo + ay) * inv - 0.5), math.floor((hi + ay) * inv - 0.5) + 1):
+                swept.add((i, j))
         self._swept_last = None
 
     def _disc(self) -> tuple[tuple[int, int], ...]:
