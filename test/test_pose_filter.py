@@ -179,8 +179,9 @@ def test_odometry_gap_carried_by_fixes_is_not_counted_twice() -> None:
 
 def test_agreeing_rejections_reinitialise_the_position() -> None:
     """A true divergence (odometry teleported 8 m) is not a lock-out: after reinit_count
-    agreeing rejected fixes the position is reset from the fixes and fusion resumes."""
-    f = PoseFilter(PoseFilterParams(reinit_count=4))
+    agreeing rejected fixes (here with no minimum time) the position is reset from the fixes
+    and fusion resumes."""
+    f = PoseFilter(PoseFilterParams(reinit_count=4, reinit_after=0.0))
     results = []
     for k in range(200):
         stamp = k * 0.1
@@ -195,6 +196,23 @@ def test_agreeing_rejections_reinitialise_the_position() -> None:
     assert all(res.accepted and not res.reset for res in after[4:])
     assert abs(f.state().x - 0.03 * 199) < 0.2
     assert f.counters().gps_resets == 2  # the first fix and the re-initialisation
+
+
+def test_a_one_second_multipath_jump_is_never_believed() -> None:
+    """Five agreeing fixes 5 m off for 1 s (the realistic preset's jump) stay rejected: a
+    re-initialisation needs its run to span reinit_after (5 s) as well."""
+    f = PoseFilter()
+    results = []
+    for k in range(100):
+        stamp = k * 0.1
+        f.predict_odometry(stamp, 0.03 * k, 0.0, 0.0)
+        if k % 2 == 0:
+            jump = 5.0 if 40 <= k < 50 else 0.0
+            results.append(f.update_gps(stamp, 0.03 * k, jump, [[0.09, 0.0], [0.0, 0.09]]))
+    assert [r.accepted for r in results[20:25]] == [False] * 5
+    assert all(r.accepted and not r.reset for r in results[25:])
+    assert abs(f.state().y) < 0.05
+    assert f.counters().gps_resets == 1  # the first fix only
 
 
 def test_disagreeing_outliers_never_reinitialise() -> None:

@@ -60,6 +60,8 @@ def test_invariants_hold_at_every_step(p: CsomParams, stream: list[Observation])
     where_robot_was: set[tuple[float, float, float]] = set()
     for obs in stream:
         before = som.nodes
+        if obs.kind is NodeClass.WAYPOINT:
+            where_robot_was.add(obs.position)
         res = som.observe(obs)
         after = som.nodes
         own = 1 if res.action == 'inserted' else 0
@@ -68,8 +70,6 @@ def test_invariants_hold_at_every_step(p: CsomParams, stream: list[Observation])
         assert len(path) == len(after) - len(before) - own
         assert all(n.kind is NodeClass.WAYPOINT and n.position in where_robot_was
                    for n in path)  # put on the robot's path by the linking rules
-        if obs.kind is NodeClass.WAYPOINT:
-            where_robot_was.add(obs.position)
         scale = obs.confidence if obs.kind is NodeClass.VICTIM else 1.0
         for old, new in zip(before, after, strict=False):
             assert (new.id, new.kind) == (old.id, old.kind)  # ids are stable

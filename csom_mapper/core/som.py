@@ -319,8 +319,9 @@ class ConstructiveSOM:
     def _blocked(self, ax: float, ay: float, bx: float, by: float, *,
                  swept: bool = False) -> bool:
         """A cell with an obstacle hit lies on segment ab, or (with `swept`) a cell the robot
-        never swept; the end cells are excepted (a node or the robot stands there, so what
-        is in them is the noise of the pose)."""
+        never swept. A hit in a swept cell does not count: the robot's body was there, so the
+        hit is the noise of the pose; for the same reason the end cells are excepted (a node
+        or the robot stands there)."""
         walls = self._walls
         free = self._swept if swept else None
         if not walls and not free:
@@ -335,7 +336,11 @@ class ConstructiveSOM:
             key = (math.floor((ax + t * (bx - ax)) * inv), math.floor((ay + t * (by - ay)) * inv))
             if key == (ia, ja) or key == (ib, jb):
                 continue
-            if key in walls or (free and key not in free):
+            if free is not None:
+                if key not in free:
+                    return True
+            elif key in walls and key not in self._swept:
+                return True
                 return True
         return False
 
@@ -344,7 +349,8 @@ class ConstructiveSOM:
         """Link a to b as the robot went: its path since it entered a's region (and on to b).
 
         The straight edge a-b stands for that path only if every point of it after its
-        closest approach to a lies within chord_tolerance of the segment and the segment
+        closest approach to a (up to the last, the robot's position now, in b's region) lies
+        within chord_tolerance of the segment and the segment
         crosses no obstacle evidence. Else the path is simplified greedily ("string
         pulling"): a waypoint is inserted at the farthest point that still satisfies this
         from the previous one, and so on to b. Gives up (no link) when not even the next
@@ -358,10 +364,11 @@ class ConstructiveSOM:
         ax, ay = xs[a], ys[a]
         i0 = min(range(len(path)), key=lambda i: (path[i][0] - ax) ** 2 + (path[i][1] - ay) ** 2)
         pts = path[i0 + 1:] if tol > 0.0 else []
+        bx, by = xs[b], ys[b]
         anchor, i = a, 0
         for _ in range(len(pts) + 1):
             ax, ay = xs[anchor], ys[anchor]
-            if self._clear_way(ax, ay, xs[b], ys[b], pts, i, len(pts)):
+            if self._clear_way(ax, ay, bx, by, pts, i, len(pts)):
                 self._add_evidence(anchor, b)
                 return
             best = -1
@@ -373,6 +380,9 @@ class ConstructiveSOM:
             if best < 0:
                 return
             tx, ty, tz = pts[best]
+            if (tx, ty) == (bx, by):  # b stands where the robot is: no second node there
+                self._add_evidence(anchor, b)
+                return
             node = self._insert(_WP, tx, ty, tz, conf)
             self._add_evidence(anchor, node)
             anchor, i = node, best + 1

@@ -23,7 +23,8 @@ transform (`map_from_odom`). Decisions the issue leaves open:
 - Lock-out rule. A rejected fix starts (or extends) a run; it extends the run when its
   innovation agrees with the run's first one (their difference within the same gate, under the
   sum of both fix covariances plus the position variance the prediction added since). After
-  `reinit_count` agreeing rejections in a row the position is re-initialised from the last fix
+  `reinit_count` agreeing rejections in a row spanning `reinit_after` seconds (5 s: longer
+  than a multipath jump) the position is re-initialised from the last fix
   (position covariance = that fix's, cross terms zero, yaw kept): a long dropout or a true
   divergence is a steady offset, an outlier is not. Yaw has the same rule with its own run. An
   accepted update ends the run. The price: GPS multipath that holds one offset for
@@ -127,6 +128,11 @@ class PoseFilterParams:
         default=1.0, metadata={'low': 0.0, 'high': 3600.0, 'low_open': True,
                                'text': 'odometry older than this (s) at an update counts as '
                                        'missing; set above the odometry period'})
+    reinit_after: float = dataclasses.field(
+        default=5.0, metadata={'low': 0.0, 'high': 3600.0, 'low_open': False,
+                               'text': 'a run of agreeing rejected fixes re-initialises the '
+                                       'position only once it spans this long (s): longer '
+                                       'than a multipath jump, which must not be believed'})
     reinit_count: int = dataclasses.field(
         default=5, metadata={'low': 2, 'high': 1_000_000, 'low_open': False,
                              'text': 'this many agreeing rejected updates in a row '
@@ -205,6 +211,7 @@ class _Run(NamedTuple):
     innovation: tuple[float, float]
     cov: tuple[float, float, float]  # the measurement's (xx, xy, yy), or (var, 0, 0) for yaw
     prior: tuple[float, float]  # the filter's variances then: (pxx, pyy), or (ptt, 0)
+    since: float = 0.0  # the first one's stamp (s)
 
 
 class _Odom(NamedTuple):
@@ -325,9 +332,10 @@ class PoseFilter:
         if d2 > self._gate2:
             run = self._gps_run
             if run is None or not _agrees(run, (nx, ny), r, (pxx, pyy), self._gate2, False):
-                run = _Run(0, (nx, ny), r, (pxx, pyy))
+                run = _Run(0, (nx, ny), r, (pxx, pyy), stamp)
             run = run._replace(length=run.length + 1)
-            if run.length >= self.params.reinit_count:
+            if (run.length >= self.params.reinit_count
+                    and stamp - run.since >= self.params.reinit_after):
                 self._reset_position(stamp, east, north, r)
                 self._counts[3] += 1
                 return UpdateResult(True, d2, True)
