@@ -20,7 +20,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_harness import NodeProcess, TestClient
-from sensor_msgs.msg import NavSatFix, PointCloud2, Range
+from sensor_msgs.msg import Imu, NavSatFix, PointCloud2, Range
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -43,12 +43,15 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 
 
 class Robot:
-    """Publishes a synthetic run: GPS fixes, four IR ranges and victim detections."""
+    """Publishes a synthetic run: GPS fixes, wheel odometry and IMU yaw (what the default
+    fused pose reads), four IR ranges and victim detections, all with one stamp a step."""
 
     def __init__(self, client: TestClient, ns: str = NS) -> None:
         node = client.node
         self.client = client
         self.gps = node.create_publisher(NavSatFix, f'{ns}gps/fix', RELIABLE)
+        self.odom = node.create_publisher(Odometry, f'{ns}odom', RELIABLE)
+        self.imu = node.create_publisher(Imu, f'{ns}imu/data', RELIABLE)
         self.ir = [node.create_publisher(Range, f'{ns}ir/front_{i}', RELIABLE)
                    for i in range(4)]
         self.det = node.create_publisher(PointCloud2, f'{ns}victim/detections', RELIABLE)
@@ -62,6 +65,11 @@ class Robot:
         lat, lon, alt = enu_to_geodetic(x, 0.0, 0.0, *DATUM)
         self.gps.publish(builders.build_navsatfix(T, stamp, 'gps_link', lat, lon, alt,
                                                   (0.01, 0.01, 0.04)))
+        self.odom.publish(builders.build_odometry(
+            T, stamp, 'odom', 'base_link', x, 0.0, 0.0, [1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4],
+            0.0, 0.0, [0.0] * 4))
+        self.imu.publish(builders.build_imu(T, stamp, 'imu_link',
+                                            builders.yaw_to_quaternion(0.0), 0.01))
         for i, pub in enumerate(self.ir):
             pub.publish(builders.build_range(T, stamp, f'ir_front_{i}_link', 0.6, 0.02, 1.0,
                                              0.2))
@@ -79,7 +87,7 @@ class Robot:
         warm-up that must come through (a free-space observation, and a detection too weak
         to make a victim) proves every topic is connected before the counted run.
         """
-        pubs = [self.gps, self.det, *self.ir]
+        pubs = [self.gps, self.odom, self.imu, self.det, *self.ir]
         assert self.client.spin_until(
             lambda: all(p.get_subscription_count() > 0 for p in pubs), timeout), \
             'mapper_node did not subscribe to every input'
