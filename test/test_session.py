@@ -98,6 +98,24 @@ def test_a_silent_topic_holds_nothing_back_longer_than_the_window() -> None:
     assert session.som.stats['observations'] >= 45
 
 
+def test_a_gps_only_run_is_not_held_for_the_odometry_it_never_gets() -> None:
+    """'fused' expects fixes, odometry and IMU; with fixes alone (a GPS-only robot) the
+    silent inputs hold messages back for one window of header time, then no longer: the
+    fixes and ranges are applied as they come, nothing waits for a flush."""
+    data = streams()
+    session = MappingSession(options=SessionOptions(reorder_window=1.0, pose_source='fused'))
+    held = []
+    for k in range(60):
+        session.handle('gps', data[('gps', None)][k])
+        session.handle('detections', data[('detections', None)][k])
+        for i in range(4):
+            session.handle('range', data[('range', f'front_{i}')][k], f'front_{i}')
+        held.append(session.held)
+    assert held[:10] == [6 * (k + 1) for k in range(10)]  # the first window: all held
+    assert max(held[10:]) <= 6  # then at most one step, until the next one completes it
+    assert session.som.stats['observations'] >= 55
+
+
 def test_unknown_channel_is_refused() -> None:
     """A typo in a channel name is a programming error, said plainly."""
     with pytest.raises(ValueError, match='unknown channel'):

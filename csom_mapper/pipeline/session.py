@@ -14,7 +14,9 @@ sorted by (header stamp, channel, sensor key, arrival within the topic) once eve
 a stamp at least as new (a watermark: nothing older can
 still come from a topic whose stamps rise), or once the message is `reorder_window`
 seconds of header time older than the newest stamp (a topic that fell silent must not
-hold the map back forever). Any interleaving of the same per-topic streams therefore
+hold the map back forever). An expected input that has not spoken once a whole window of
+header time has passed is taken as absent (a GPS-only robot under 'fused' has no odometry
+and no IMU) and no longer holds the watermark. Any interleaving of the same per-topic streams therefore
 gives the same sequence, hence the same map, live or offline. `flush` applies what is
 held (end of a bag, an input gone quiet, shutdown). A message whose stamp cannot be read
 is applied at once (its parser rejects it).
@@ -101,6 +103,7 @@ class MappingSession:
         self._held: list[tuple[int, int, str, int, str, Any, str | int | None]] = []
         self._seq = itertools.count()
         self._newest_ns = 0
+        self._first_ns: int | None = None  # the first stamp held
         self._last_ns: dict[tuple[str, str], int] = {}  # newest stamp of each input
         self._expect()
         self._window_ns = round(self.options.reorder_window * 1e9)
@@ -185,7 +188,14 @@ class MappingSession:
         if stamp > last.get(source, -1):
             last[source] = stamp
         self._newest_ns = max(self._newest_ns, stamp)
-        return self._release(max(min(last.values()), self._newest_ns - self._window_ns))
+        if self._first_ns is None:
+            self._first_ns = stamp
+        water = min(last.values())
+        if water < 0 and self._newest_ns - self._first_ns >= self._window_ns:
+            # an expected input silent for a whole window of header time is absent (a
+            # GPS-only run has no odometry): it no longer holds back the others
+            water = min((v for v in last.values() if v >= 0), default=water)
+        return self._release(max(water, self._newest_ns - self._window_ns))
 
     def flush(self) -> int:
         """Apply every held message, in order; returns observations applied."""
@@ -259,6 +269,7 @@ class MappingSession:
         self.som.reset()
         self._held.clear()
         self._last_ns.clear()
+        self._first_ns = None
         self._expect()
         self._newest_ns = 0
         self.received.clear()
