@@ -17,9 +17,9 @@ seconds of header time older than the newest stamp (a topic that fell silent mus
 hold the map back forever). An expected input that has not spoken once a whole window of
 header time has passed is taken as absent (a GPS-only robot under 'fused' has no odometry
 and no IMU) and no longer holds the watermark. Any interleaving of the same per-topic
-streams therefore gives the same sequence, hence the same map, live or offline. `flush` applies what is
-held (end of a bag, an input gone quiet, shutdown). A message whose stamp cannot be read
-is applied at once (its parser rejects it).
+streams therefore gives the same sequence, hence the same map, live or offline. `flush`
+applies what is held (end of a bag, an input gone quiet, shutdown). A message whose stamp
+cannot be read is applied at once (its parser rejects it).
 """
 
 from __future__ import annotations
