@@ -237,6 +237,8 @@ class ObservationAssembler:
         except ObservationError as exc:
             return self._reject(Rejection('observation_invalid', str(exc)))
         self.emitted[kind] += 1
+        if kind is NodeClass.WAYPOINT:
+            self._continuous = True  # a jump breaks one transition, the one it lands in
         return obs
 
     def _after_pose(self, stamp: float) -> Result:
@@ -245,10 +247,7 @@ class ObservationAssembler:
             obs = self._observation(
                 NodeClass.WAYPOINT, self.position, self.default_free_confidence, stamp
             )
-            if isinstance(obs, Rejection):
-                return obs
-            self._continuous = True
-            return [obs]
+            return obs if isinstance(obs, Rejection) else [obs]
         return self._try_free_space(stamp)
 
     def _try_free_space(self, stamp: float) -> Result:
@@ -259,7 +258,6 @@ class ObservationAssembler:
         obs = self._observation(NodeClass.WAYPOINT, self.position, 1.0 - gamma, stamp)
         if isinstance(obs, Rejection):
             return obs
-        self._continuous = True
         hits = self._hits()
         return [hits, obs] if hits is not None else [obs]
 

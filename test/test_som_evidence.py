@@ -189,4 +189,16 @@ def test_obstacle_points_must_be_finite() -> None:
     """A NaN hit is refused with a clear error and leaves the map as it was."""
     som = ConstructiveSOM()
     with pytest.raises(ObservationError, match='finite'):
-        som.see_obstacles([(math.nan, 0.0)])
+        som.see_obstacles([(0.5, 0.5), (math.nan, 0.0)])
+    assert som.stats['obstacle_cells'] == 0
+
+
+def test_a_new_grid_is_swept_again_from_the_next_step() -> None:
+    """Changing obstacle_cell or chord_tolerance live drops the old cells; the robot's next
+    observation, even in the same cell as the last, marks the new grid."""
+    som = ConstructiveSOM()
+    som.observe(wp(0.3, 0.0))
+    som.set_params(som.params.replace(chord_tolerance=0.2))
+    assert som.stats['swept_cells'] == 0
+    som.observe(wp(0.3, 0.0))
+    assert som.stats['swept_cells'] > 0

@@ -244,15 +244,17 @@ class ConstructiveSOM:
     def see_obstacles(self, points: Sequence[tuple[float, float]]) -> None:
         """Evidence of obstacles: points (m, map frame, ground plane) where a range sensor hit
         something (see `csom_mapper.core.params`: obstacle_cell). A segment through a cell with
-        a hit is not traversable: no edge along it, no winner behind it."""
+        a hit, unless the robot swept that cell, is not traversable: no edge along it, no
+        winner behind it."""
         cell = self._params.obstacle_cell
         if cell == 0.0 or not points:
             return
+        bad = [(x, y) for x, y in points if not (math.isfinite(x) and math.isfinite(y))]
+        if bad:  # refused whole, before any hit is kept
+            raise ObservationError(f'obstacle point must be finite, got {bad[0]}')
         inv = 1.0 / cell
         walls = self._walls
         for x, y in points:
-            if not (math.isfinite(x) and math.isfinite(y)):
-                raise ObservationError(f'obstacle point must be finite, got ({x}, {y})')
             key = (math.floor(x * inv), math.floor(y * inv))
             walls[key] = walls.get(key, 0) + 1
         self._version += 1
@@ -597,6 +599,7 @@ class ConstructiveSOM:
                                                         params.chord_tolerance):
             self._walls.clear()  # binned in the old cells; new evidence rebuilds them
             self._swept.clear()
+            self._swept_last = None
         self._version += 1
 
     def with_params(self, params: CsomParams) -> ConstructiveSOM:

@@ -232,10 +232,10 @@ class MappingSession:
             self.som.set_datum(tuple(assembler.datum))
         applied = 0
         for obs in result:
-            if isinstance(obs, ObstacleSighting):
-                self.som.see_obstacles(obs.points)
-                continue
             try:
+                if isinstance(obs, ObstacleSighting):
+                    self.som.see_obstacles(obs.points)
+                    continue
                 self.som.observe(obs)
             except CsomError as exc:  # validated upstream; kept so a callback never raises
                 assembler.rejections.add(Rejection('observation_invalid', str(exc)))
