@@ -45,6 +45,10 @@
     gps_fallback_sigma: 3.0
     # IMU yaw standard deviation (rad) for 'fused' when an Imu has no orientation covariance (> 0)
     yaw_fallback_sigma: 0.3
+    # for 'fused' with odometry: the share of a fix's reported variance that is a slowly wandering bias (multipath, atmosphere), estimated as two more filter states; the rest is white noise (0 = white only, as robot_localization) (a number in [0, 0.99])
+    gps_bias_share: 0.5
+    # time constant (s) of that bias (Gauss-Markov) (> 0)
+    gps_bias_tau: 30.0
     # 'ir': one free-space observation per set of IR readings; 'pose': every pose is free space (one of 'ir', 'pose')
     free_space_from: 'ir'
     # free-space confidence of a pose when free_space_from is 'pose' (no IR) (a number in [0, 1])

@@ -36,8 +36,11 @@ Decisions (the paper is silent on these):
   observation is emitted at the robot's position with confidence 1 - gamma, gamma = the
   mean Khepera-style reading (msg_defs.parsers.normalised_range). The check runs after
   every IR reading and every pose update; the stamp is that of the message that completed
-  the set. ('pose'): each pose update emits a WAYPOINT with `default_free_confidence`
-  (for bags with a pose source but no IR, such as the GPS-only bags); IR is then ignored.
+  the set. A reading stamped after it stays fresh for the next set: applied out of stamp
+  order (the session's idle flush can apply one topic ahead of another), it would else be
+  spent on this set and the next would never complete. ('pose'): each pose update emits a
+  WAYPOINT with `default_free_confidence` (for bags with a pose source but no IR, such as
+  the GPS-only bags); IR is then ignored.
 - Victims: one VICTIM observation per detection point with the detector's confidence, at
   the robot's position ('robot', the paper) or at pose + Rz(yaw) (x, y, z) ('projected';
   the cloud is in the robot frame, z is added to the robot's height). Yaw comes from the
@@ -183,6 +186,7 @@ class ObservationAssembler:
         self._ir_angles = dict(zip(keys, angles, strict=False))
         self._ir_offset = float(ir_offset)
         self._range: dict[str, float] = {}
+        self._range_stamp: dict[str, float] = {}
         self.rejections = RejectionCounter()
         self.emitted: dict[NodeClass, int] = {NodeClass.WAYPOINT: 0, NodeClass.VICTIM: 0}
         self.clamped_ranges = 0
@@ -254,7 +258,10 @@ class ObservationAssembler:
         if self.position is None or len(self._fresh) < len(self.ir_keys):
             return []
         gamma = sum(self._gamma[k] for k in self.ir_keys) / len(self.ir_keys)
-        self._fresh.clear()
+        # a reading newer than the one completing the set belongs to the next set (taken
+        # early: an idle flush applied one topic ahead of another); it stays fresh for it
+        ahead = self._range_stamp
+        self._fresh = {k for k in self._fresh if ahead[k] > stamp}
         obs = self._observation(NodeClass.WAYPOINT, self.position, 1.0 - gamma, stamp)
         if isinstance(obs, Rejection):
             return obs
@@ -420,6 +427,7 @@ class ObservationAssembler:
             self.clamped_ranges += 1
         self._gamma[key] = reading.gamma
         self._range[key] = reading.range
+        self._range_stamp[key] = reading.stamp
         self._fresh.add(key)
         return self._try_free_space(reading.stamp)
 

@@ -144,8 +144,10 @@ def wait_observed(client: TestClient, proc: NodeProcess, expected: int, ns: str 
         return proc.proc.poll() is not None or (
             get_graph(client, ns)['state']['observations'] >= expected)
     client.spin_until(done, 30.0)
-    made = get_graph(client, ns)['state']['observations']
-    assert made == expected, f'{made} observations made of {expected} sent'
+    state = get_graph(client, ns)['state']
+    made = state['observations']
+    assert made == expected, (f'{made} observations made of {expected} sent; state {state}; '
+                              f'mapper log:\n{proc.output()[-3000:]}')
     return proc.proc.poll() is None
 
 

@@ -75,6 +75,24 @@ def test_free_space_from_four_ir_readings():
     assert a.emitted[NodeClass.WAYPOINT] == 2
 
 
+def test_a_reading_applied_ahead_of_its_set_counts_for_the_next():
+    """Sensor 0's reading of the next cycle applied before the others' of this one (an idle
+    flush took one topic ahead): this set completes, and so does the next one."""
+    a = ObservationAssembler(datum=DATUM)
+    a.on_navsatfix(gps(RCLPY, 0.0, 0.0, 0.0))
+    assert a.on_range(0, ir(RCLPY, 1.0, None)) == []
+    assert a.on_range(1, ir(RCLPY, 1.0, None)) == []
+    assert a.on_range(0, ir(RCLPY, 1.1, None)) == []  # the next cycle's, early
+    assert len(a.on_range(2, ir(RCLPY, 1.0, None))) == 0
+    (first,) = a.on_range(3, ir(RCLPY, 1.0, None))
+    assert first.stamp == 1.0
+    assert a.on_range(1, ir(RCLPY, 1.1, None)) == []
+    assert a.on_range(2, ir(RCLPY, 1.1, None)) == []
+    (second,) = a.on_range(3, ir(RCLPY, 1.1, None))
+    assert second.stamp == pytest.approx(1.1)
+    assert a.emitted[NodeClass.WAYPOINT] == 2
+
+
 def test_free_space_waits_for_a_pose():
     """A complete IR set before any pose emits nothing; the first pose then emits it."""
     a = ObservationAssembler(datum=DATUM)

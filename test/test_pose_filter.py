@@ -145,7 +145,8 @@ def test_a_5_m_outlier_is_gated_out() -> None:
 def test_dropout_dead_reckons_and_recovers() -> None:
     """Through 10 s without fixes the estimate follows odometry, its sigma grows, fixes return."""
     tr = truth('L')
-    r = run('L', 'uniform', 4, dropout=(25.0, 35.0))
+    # the white model: a GPS bias state would start the position's sigma at the bias's own
+    r = run('L', 'uniform', 4, dropout=(25.0, 35.0), params=PoseFilterParams(gps_bias_share=0.0))
     sigma = [math.sqrt(max(np.linalg.eigvalsh(np.array(s[4])[:2, :2]))) for s in r.states]
     stamps = [s[0] for s in r.states]
     inside = [sg for st, sg in zip(stamps, sigma, strict=True) if 25.0 < st < 35.0]
@@ -248,6 +249,55 @@ def test_deterministic() -> None:
     assert a.states == b.states
     assert a.results == b.results
     assert a.filt.counters() == b.filt.counters()
+
+
+def biased_walk(share: float, *, odometry_on: bool = True, seed: int = 7) -> tuple[
+        PoseFilter, list[float], list[float]]:
+    """80 s of a 0.3 m/s L walk from a known start: exact odometry at 20 Hz (modelled as 1 cm
+    per metre), IMU yaw at 20 Hz, fixes at 5 Hz whose error is a bias wandering 0.5 m
+    (Gauss-Markov, 30 s) plus 0.1 m white noise, reported as the total (0.26 m^2). The
+    position errors and the bias's, per fix."""
+    rng = np.random.default_rng(seed)
+    tr = truth('L', 80.0)
+    f = PoseFilter(PoseFilterParams(gps_bias_share=share, odom_alpha_trans_trans=1e-4))
+    f.start_at(0.0, 0.0, 0.0, 0.05 ** 2)
+    bias = rng.normal(0.0, 0.5, 2)
+    decay = math.exp(-0.2 / 30.0)
+    errors, biases = [], []
+    for k, stamp in enumerate(tr.t.tolist()):
+        if odometry_on:
+            f.predict_odometry(stamp, tr.x[k], tr.y[k], tr.yaw[k])
+            f.update_yaw(stamp, tr.yaw[k] + rng.normal(0.0, 0.01), 0.01 ** 2)
+        if k % GPS_EVERY:
+            continue
+        bias = decay * bias + 0.5 * math.sqrt(1.0 - decay * decay) * rng.normal(0.0, 1.0, 2)
+        ex, ey = bias + rng.normal(0.0, 0.1, 2)
+        f.update_gps(stamp, tr.x[k] + ex, tr.y[k] + ey, [[0.26, 0.0], [0.0, 0.26]])
+        st = f.state()
+        errors.append(math.hypot(st.x - tr.x[k], st.y - tr.y[k]))
+        biases.append(float(np.hypot(*bias)))
+    return f, errors, biases
+
+
+def test_a_wandering_gps_bias_is_estimated_not_followed() -> None:
+    """With odometry and a known heading the bias is two states: the estimate stays on the
+    odometry while the fixes wander by the bias; the white model (share 0) follows them."""
+    f, errors, biases = biased_walk(0.5)
+    _, white_errors, _ = biased_walk(0.0)
+    assert rms([e * e for e in errors]) < 0.25 * rms([b * b for b in biases])
+    assert rms([e * e for e in white_errors]) > 0.5 * rms([b * b for b in biases])
+    assert max(errors) < 0.15
+    # the estimated bias is the fixes' offset
+    bx, by = f.gps_bias()
+    assert math.hypot(bx, by) == pytest.approx(biases[-1], abs=0.15)
+
+
+def test_without_odometry_the_bias_share_changes_nothing() -> None:
+    """GPS only: position and bias are one sum, so the fix is white noise whatever the share."""
+    a, errors_a, _ = biased_walk(0.5, odometry_on=False)
+    _, errors_b, _ = biased_walk(0.0, odometry_on=False)
+    assert errors_a == errors_b
+    assert a.gps_bias() == (0.0, 0.0)
 
 
 @pytest.mark.parametrize('rate', [1.0, 5.0])

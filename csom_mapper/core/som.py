@@ -343,7 +343,6 @@ class ConstructiveSOM:
                     return True
             elif key in walls and key not in self._swept:
                 return True
-                return True
         return False
 
     def _link_path(self, a: int, b: int, path: list[tuple[float, float, float]],

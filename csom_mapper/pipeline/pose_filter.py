@@ -1,4 +1,5 @@
-"""A 2-D EKF over the robot's (x, y, yaw) in the ENU `map` frame: wheel odometry, GPS and yaw.
+"""A 2-D EKF over the robot's (x, y, yaw) and the GPS bias in the ENU `map` frame: wheel
+odometry, GPS and yaw.
 
 No ROS here (issue 9 §2): the caller turns messages into floats and feeds them in stamp order.
 Frames follow REP 103/105 and robot_localization: `map` is ENU metres around the datum, wheel
@@ -18,6 +19,20 @@ transform (`map_from_odom`). Decisions the issue leaves open:
   squared motions shrink with the rate): along-track a_tt*d + a_tr*|dyaw|, yaw a_rr*|dyaw| +
   a_rt*d, cross-track a_tr*|dyaw| + d^2*var_yaw/4 (heading error at mid-step). The default
   a_tt = 0.004 m^2/m is about 2 % slip (sigma 0.2 m after 10 m).
+- GPS bias (issue 9: a wandering multipath bias was followed, 0.4-0.6 m off). A fix reads
+  position + bias + white noise. The bias (east, north) is two more states, a first-order
+  Gauss-Markov process with time constant `gps_bias_tau` whose stationary covariance is
+  `gps_bias_share` of the fix's reported covariance (receivers report their total error, and
+  most of it is slow: multipath, atmosphere); the fix's white noise is the rest. The bias is
+  aged at every input (b *= a, P_bb = a^2 P_bb + (1 - a^2) B, a = exp(-dt / tau)); its prior
+  (mean 0, covariance B) is set at the first fix that models it. It is modelled only while
+  odometry carries the position and the heading is known (yaw variance <= 0.01 rad^2):
+  without odometry, or along an unknown heading, position and bias are one sum that no input
+  tells apart, and the fix is then taken as white noise with its whole variance (so a
+  GPS-only run is exactly the white-noise filter). A fix alone (the first one, a
+  re-initialisation) sets p = fix - bias with the bias at its prior: P_pp = R_white + B,
+  P_pb = -B. With share 0 the bias states stay 0 and the filter is the white-noise EKF
+  robot_localization runs.
 - Gating. Squared Mahalanobis distance of the innovation against the chi-square quantile of
   `gate_probability` (2 dof for a fix, 1 dof for a yaw; 0.999 gives 13.82 and 10.83).
 - Lock-out rule. A rejected fix starts (or extends) a run; it extends the run when its
@@ -48,11 +63,11 @@ transform (`map_from_odom`). Decisions the issue leaves open:
   stamp earlier than the previous input's (equal is allowed), a covariance of the wrong shape,
   asymmetric or not positive semi-definite (odometry) or not positive definite (fix, yaw). A
   fix that fails the gate is not bad input: it is a rejected `UpdateResult`.
-- Speed. Plain Python floats on the six distinct covariance entries, and covariances unpacked
-  by hand (np.asarray on a 2x2 list costs more than the update): measured on CPython 3.11,
-  ~3-4 us a prediction and ~3-4 us a fix, where the same EKF in numpy 3x3 products took ~7-12
-  us a prediction and ~20 us a fix. Deterministic: no randomness, no clock; the same inputs
-  give bit-identical outputs.
+- Speed. The state in Python floats, the 5x5 covariance in numpy, updated by row and column
+  operations rather than matrix products (the prediction's F P F^T is one row and one column
+  operation), and input covariances unpacked by hand (np.asarray on a 2x2 list costs more than
+  the check). Deterministic: no randomness, no clock; the same inputs give bit-identical
+  outputs.
 """
 
 from __future__ import annotations
@@ -81,6 +96,7 @@ __all__ = [
 
 _TWO_PI: Final = 2.0 * math.pi
 _PSD_TOL: Final = 1e-9  # relative to the largest diagonal entry
+_HEADING_KNOWN: Final = 0.1 ** 2  # rad^2: the GPS bias is estimated only with a known heading
 
 
 class PoseFilterError(CsomError, ValueError):
@@ -137,6 +153,14 @@ class PoseFilterParams:
         default=5, metadata={'low': 2, 'high': 1_000_000, 'low_open': False,
                              'text': 'this many agreeing rejected updates in a row '
                                      're-initialise the position (or yaw) from the last'})
+    gps_bias_share: float = dataclasses.field(
+        default=0.5, metadata={'low': 0.0, 'high': 0.99, 'low_open': False,
+                               'text': 'share of a fix\'s reported variance that is a slowly '
+                                       'wandering bias (Gauss-Markov, gps_bias_tau), '
+                                       'estimated as two more states; 0: white noise only'})
+    gps_bias_tau: float = dataclasses.field(
+        default=30.0, metadata={'low': 0.0, 'high': 1e6, 'low_open': True,
+                                'text': 'time constant (s) of the GPS bias'})
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -250,10 +274,15 @@ class PoseFilter:
         p = self.params
         self._gate2 = chi2_quantile(p.gate_probability, 2)
         self._gate1 = chi2_quantile(p.gate_probability, 1)
+        self._share = p.gps_bias_share
+        # the state (x, y, yaw, bias east, bias north), and its 5x5 covariance
         self._x = self._y = self._yaw = 0.0
-        # the six distinct entries of the symmetric covariance of (x, y, yaw)
-        self._pxx = self._pxy = self._pxt = self._pyy = self._pyt = 0.0
-        self._ptt = p.initial_yaw_variance
+        self._bx = self._by = 0.0
+        self._p = np.zeros((5, 5))
+        self._p[2, 2] = p.initial_yaw_variance
+        self._bias_cov = np.zeros((2, 2))  # the bias's stationary covariance, from the last fix
+        self._bias_known = False  # its prior is set at the first fix (from that fix's covariance)
+        self._t_bias: float | None = None  # the bias is aged up to here
         self._stamp: float | None = None
         self._t_prop: float | None = None  # the state's process noise is accounted up to here
         self._odom: _Odom | None = None
@@ -273,7 +302,13 @@ class PoseFilter:
         if not variance > 0.0:
             raise PoseFilterError(f'start variance must be positive, got {variance!r}')
         self._stamp = stamp
-        self._reset_position(stamp, x, y, (variance, 0.0, variance))
+        self._age_bias(stamp)
+        self._x, self._y = x, y
+        pm = self._p
+        pm[0:2, :] = 0.0
+        pm[:, 0:2] = 0.0
+        pm[0, 0] = pm[1, 1] = variance
+        self._after_reset(stamp)
 
     def predict_odometry(self, stamp: float, x: float, y: float, yaw: float,
                          cov: Sequence[Sequence[float]] | np.ndarray | None = None) -> None:
@@ -285,6 +320,7 @@ class PoseFilter:
         self._stamp = stamp
         self._odom = _Odom(stamp, x, y, yaw, c6)
         self._counts[0] += 1
+        self._age_bias(stamp)
         if ref is None or self._walked:
             if ref is None and not self._yaw_measured:
                 self._yaw = _wrap(yaw)
@@ -304,11 +340,14 @@ class PoseFilter:
             q = self._default_increment_cov(dx, dy, dyaw)
         c, s = math.cos(self._yaw), math.sin(self._yaw)
         mx, my = c * dx - s * dy, s * dx + c * dy
-        pxx, pxy, pxt, pyy, pyt, ptt = _fpf(
-            (self._pxx, self._pxy, self._pxt, self._pyy, self._pyt, self._ptt), mx, my)
+        # P = F P F^T, F the identity but for d(x, y)/d(yaw) = (-my, mx): a row and a column op
+        pm = self._p
+        pm[0] -= my * pm[2]
+        pm[1] += mx * pm[2]
+        pm[:, 0] -= my * pm[:, 2]
+        pm[:, 1] += mx * pm[:, 2]
         qxx, qxy, qxt, qyy, qyt, qtt = _rotated(q, c, s)
-        self._pxx, self._pxy, self._pxt = pxx + qxx, pxy + qxy, pxt + qxt
-        self._pyy, self._pyt, self._ptt = pyy + qyy, pyt + qyt, ptt + qtt
+        pm[:3, :3] += ((qxx, qxy, qxt), (qxy, qyy, qyt), (qxt, qyt, qtt))
         self._x += mx
         self._y += my
         self._yaw = _wrap(self._yaw + dyaw)
@@ -321,44 +360,56 @@ class PoseFilter:
         east, north = _finite('fix', east, north)
         r = _pd2(cov, 'fix covariance')
         self._stamp = stamp
-        self._propagate_without_odometry(stamp)
+        # without odometry, or while the heading is unknown, position and bias cannot be told
+        # apart (odometry pins only the position's increments, and only along a known
+        # heading): the fix is then taken as white noise, its whole variance
+        share = (self._share if self._propagate_without_odometry(stamp)
+                 and self._p[2, 2] <= _HEADING_KNOWN else 0.0)
+        self._age_bias(stamp)
+        rw = (r[0] * (1.0 - share), r[1] * (1.0 - share), r[2] * (1.0 - share))
+        pm = self._p
+        if share > 0.0:
+            self._bias_cov = np.array(((r[0], r[1]), (r[1], r[2]))) * share
+            if not self._bias_known:
+                self._bias_known = True
+                pm[3:, :] = 0.0
+                pm[:, 3:] = 0.0
+                pm[3:, 3:] = self._bias_cov
         if not self._initialised:
-            self._reset_position(stamp, east, north, r)
+            self._reset_to_fix(stamp, east, north, rw)
             self._counts[3] += 1
             return UpdateResult(True, 0.0, True)
-        nx, ny = east - self._x, north - self._y
-        pxx, pxy, pyy = self._pxx, self._pxy, self._pyy
-        d2 = _mahalanobis_sq(nx, ny, pxx + r[0], pxy + r[1], pyy + r[2])
+        # the fix sees position + bias: H = [I2, 0, I2]
+        pht = pm[:, 0:2] + pm[:, 3:5]
+        hph = pht[0:2] + pht[3:5]
+        nx, ny = east - (self._x + self._bx), north - (self._y + self._by)
+        hxx, hxy, hyy = float(hph[0, 0]), float(hph[0, 1]), float(hph[1, 1])
+        s11, s12, s22 = hxx + rw[0], hxy + rw[1], hyy + rw[2]
+        d2 = _mahalanobis_sq(nx, ny, s11, s12, s22)
         if d2 > self._gate2:
             run = self._gps_run
-            if run is None or not _agrees(run, (nx, ny), r, (pxx, pyy), self._gate2, False):
-                run = _Run(0, (nx, ny), r, (pxx, pyy), stamp)
+            if run is None or not _agrees(run, (nx, ny), r, (hxx, hyy), self._gate2, False):
+                run = _Run(0, (nx, ny), r, (hxx, hyy), stamp)
             run = run._replace(length=run.length + 1)
             if (run.length >= self.params.reinit_count
                     and stamp - run.since >= self.params.reinit_after):
-                self._reset_position(stamp, east, north, r)
+                self._reset_to_fix(stamp, east, north, rw)
                 self._counts[3] += 1
                 return UpdateResult(True, d2, True)
             self._gps_run = run
             self._counts[2] += 1
             return UpdateResult(False, d2, False)
-        pxt, pyt, ptt = self._pxt, self._pyt, self._ptt
-        s11, s12, s22 = pxx + r[0], pxy + r[1], pyy + r[2]
         det = s11 * s22 - s12 * s12
-        i11, i12, i22 = s22 / det, -s12 / det, s11 / det
-        # K = P H^T S^-1 (rows x, y, yaw); P -= K H P
-        kx0, kx1 = pxx * i11 + pxy * i12, pxx * i12 + pxy * i22
-        ky0, ky1 = pxy * i11 + pyy * i12, pxy * i12 + pyy * i22
-        kt0, kt1 = pxt * i11 + pyt * i12, pxt * i12 + pyt * i22
-        self._x += kx0 * nx + kx1 * ny
-        self._y += ky0 * nx + ky1 * ny
-        self._yaw = _wrap(self._yaw + kt0 * nx + kt1 * ny)
-        self._pxx = pxx - (kx0 * pxx + kx1 * pxy)
-        self._pxy = pxy - (kx0 * pxy + kx1 * pyy)
-        self._pxt = pxt - (kx0 * pxt + kx1 * pyt)
-        self._pyy = pyy - (ky0 * pxy + ky1 * pyy)
-        self._pyt = pyt - (ky0 * pxt + ky1 * pyt)
-        self._ptt = ptt - (kt0 * pxt + kt1 * pyt)
+        gain = pht @ np.array(((s22, -s12), (-s12, s11))) / det  # K = P H^T S^-1, 5x2
+        dx, dy, dyaw, dbx, dby = (gain @ (nx, ny)).tolist()
+        self._x += dx
+        self._y += dy
+        self._yaw = _wrap(self._yaw + dyaw)
+        self._bx += dbx
+        self._by += dby
+        pm -= gain @ pht.T
+        pm += pm.T
+        pm *= 0.5
         self._gps_run = None
         self._counts[1] += 1
         return UpdateResult(True, d2, False)
@@ -371,7 +422,9 @@ class PoseFilter:
             raise PoseFilterError(f'yaw variance must be positive, got {variance!r}')
         self._stamp = stamp
         self._propagate_without_odometry(stamp)
-        pxt, pyt, ptt = self._pxt, self._pyt, self._ptt
+        self._age_bias(stamp)
+        pm = self._p
+        ptt = float(pm[2, 2])
         nu = _wrap(yaw - self._yaw)
         s = ptt + variance
         d2 = nu * nu / s
@@ -385,21 +438,23 @@ class PoseFilter:
                 self._yaw_run = run
                 self._counts[5] += 1
                 return UpdateResult(False, d2, False)
-            self._yaw, self._ptt, self._pxt, self._pyt = _wrap(yaw), variance, 0.0, 0.0
+            self._yaw = _wrap(yaw)
+            pm[2, :] = 0.0
+            pm[:, 2] = 0.0
+            pm[2, 2] = variance
             self._yaw_run = None
             self._yaw_measured = True
             self._counts[6] += 1
             return UpdateResult(True, d2, True)
-        kx, ky, kt = pxt / s, pyt / s, ptt / s
-        self._x += kx * nu
-        self._y += ky * nu
-        self._yaw = _wrap(self._yaw + kt * nu)
-        self._pxx -= kx * pxt
-        self._pxy -= kx * pyt
-        self._pxt -= kx * ptt
-        self._pyy -= ky * pyt
-        self._pyt -= ky * ptt
-        self._ptt -= kt * ptt
+        col = pm[:, 2].copy()
+        gain = col / s
+        dx, dy, dyaw, dbx, dby = (gain * nu).tolist()
+        self._x += dx
+        self._y += dy
+        self._yaw = _wrap(self._yaw + dyaw)
+        self._bx += dbx
+        self._by += dby
+        pm -= np.outer(gain, col)
         self._yaw_run = None
         self._yaw_measured = True
         self._counts[4] += 1
@@ -409,16 +464,21 @@ class PoseFilter:
 
     def state(self) -> PoseEstimate:
         """The current estimate, an immutable snapshot."""
-        pxx, pxy, pxt, pyy, pyt, ptt = (self._pxx, self._pxy, self._pxt,
-                                        self._pyy, self._pyt, self._ptt)
-        cov = ((pxx, pxy, pxt), (pxy, pyy, pyt), (pxt, pyt, ptt))
+        c = self._p[:3, :3].tolist()
+        cov = ((c[0][0], c[0][1], c[0][2]), (c[1][0], c[1][1], c[1][2]),
+               (c[2][0], c[2][1], c[2][2]))
         return PoseEstimate(self._stamp, self._x, self._y, self._yaw, cov, self._initialised)
+
+    def gps_bias(self) -> tuple[float, float]:
+        """The estimated GPS bias (east, north, m): a fix reads position + bias + noise."""
+        return (self._bx, self._by)
 
     def position_sigma(self) -> float:
         """The square root of the largest eigenvalue of the position covariance (m)."""
-        half_sum = 0.5 * (self._pxx + self._pyy)
-        half_diff = 0.5 * (self._pxx - self._pyy)
-        return math.sqrt(max(half_sum + math.hypot(half_diff, self._pxy), 0.0))
+        pxx, pxy, pyy = float(self._p[0, 0]), float(self._p[0, 1]), float(self._p[1, 1])
+        half_sum = 0.5 * (pxx + pyy)
+        half_diff = 0.5 * (pxx - pyy)
+        return math.sqrt(max(half_sum + math.hypot(half_diff, pxy), 0.0))
 
     def counters(self) -> FilterCounters:
         """How many inputs of each source were processed, accepted, rejected or reset."""
@@ -457,25 +517,58 @@ class PoseFilter:
         return (v_along * ux * ux + v_cross * uy * uy, (v_along - v_cross) * ux * uy, 0.0,
                 v_along * uy * uy + v_cross * ux * ux, 0.0, v_yaw)
 
-    def _propagate_without_odometry(self, stamp: float) -> None:
-        """The random walk of GPS-only mode, when no odometry came within the timeout."""
+    def _age_bias(self, stamp: float) -> None:
+        """The bias's Gauss-Markov step to `stamp`: b *= a, P_bb = a^2 P_bb + (1 - a^2) B."""
+        if self._t_bias is None or not self._bias_known:
+            self._t_bias = stamp
+            return
+        dt = stamp - self._t_bias
+        if dt <= 0.0:
+            return
+        self._t_bias = stamp
+        a = math.exp(-dt / self.params.gps_bias_tau)
+        self._bx *= a
+        self._by *= a
+        pm = self._p
+        pm[3:] *= a
+        pm[:, 3:] *= a
+        pm[3:, 3:] += (1.0 - a * a) * self._bias_cov
+
+    def _propagate_without_odometry(self, stamp: float) -> bool:
+        """The random walk of GPS-only mode, when no odometry came within the timeout;
+        True when odometry carries the position (nothing to do)."""
         odom = self._odom
         if odom is not None and stamp - odom.stamp <= self.params.odometry_timeout:
-            return
+            return True
         if self._t_prop is not None and stamp > self._t_prop:
             dt = stamp - self._t_prop
             q = self.params.gps_only_process_noise * dt
-            self._pxx += q
-            self._pyy += q
-            self._ptt += self.params.gps_only_yaw_noise * dt
+            pm = self._p
+            pm[0, 0] += q
+            pm[1, 1] += q
+            pm[2, 2] += self.params.gps_only_yaw_noise * dt
         self._t_prop = stamp
         self._walked = odom is not None
+        return False
 
-    def _reset_position(self, stamp: float, east: float, north: float,
-                        r: tuple[float, float, float]) -> None:
+    def _reset_to_fix(self, stamp: float, east: float, north: float,
+                      rw: tuple[float, float, float]) -> None:
+        """Position from a fix alone: p = fix - bias, the bias at its prior (mean 0, B), so
+        P_pp = R_white + B and P_pb = -B; the yaw and its variance kept, cross terms zero."""
+        b = self._bias_cov
         self._x, self._y = east, north
-        self._pxx, self._pxy, self._pyy = r
-        self._pxt = self._pyt = 0.0
+        self._bx = self._by = 0.0
+        pm = self._p
+        ptt = float(pm[2, 2])
+        pm[:] = 0.0
+        pm[2, 2] = ptt
+        pm[0:2, 0:2] = np.array(((rw[0], rw[1]), (rw[1], rw[2]))) + b
+        pm[0:2, 3:5] = -b
+        pm[3:5, 0:2] = -b
+        pm[3:5, 3:5] = b
+        self._after_reset(stamp)
+
+    def _after_reset(self, stamp: float) -> None:
         self._initialised = True
         self._gps_run = None
         self._t_prop = stamp

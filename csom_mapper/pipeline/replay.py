@@ -117,6 +117,8 @@ class ReplayConfig:
     reorder_window: float = setting('reorder_window').default
     gps_fallback_sigma: float = setting('gps_fallback_sigma').default
     yaw_fallback_sigma: float = setting('yaw_fallback_sigma').default
+    gps_bias_share: float = setting('gps_bias_share').default
+    gps_bias_tau: float = setting('gps_bias_tau').default
     ir_angles: tuple[float, ...] = setting('ir_angles').default
     ir_offset: float = setting('ir_offset').default
     topics: dict[str, str] = field(default_factory=dict)  # channel -> topic, given explicitly

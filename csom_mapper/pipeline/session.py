@@ -35,7 +35,7 @@ from csom_mapper.core.errors import CsomError
 from csom_mapper.core.observation import ObstacleSighting
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
-from csom_mapper.pipeline.pose_filter import PoseEstimate, PoseFilter
+from csom_mapper.pipeline.pose_filter import PoseEstimate, PoseFilter, PoseFilterParams
 from csom_mapper.pipeline.settings import check_settings, datum_from, setting, settings_of
 from msg_defs.assembler import ObservationAssembler
 from msg_defs.parsers import Rejection, stamp_ns
@@ -67,6 +67,8 @@ class SessionOptions:
     reorder_window: float = setting('reorder_window').default
     gps_fallback_sigma: float = setting('gps_fallback_sigma').default
     yaw_fallback_sigma: float = setting('yaw_fallback_sigma').default
+    gps_bias_share: float = setting('gps_bias_share').default
+    gps_bias_tau: float = setting('gps_bias_tau').default
     ir_angles: tuple[float, ...] = setting('ir_angles').default
     ir_offset: float = setting('ir_offset').default
     # (channel, key) of the inputs to wait for from the start (others count once they speak);
@@ -84,7 +86,8 @@ class SessionOptions:
                    clamp_ranges=v['clamp_ranges'], reorder_window=v['reorder_window'],
                    gps_fallback_sigma=v['gps_fallback_sigma'],
                    yaw_fallback_sigma=v['yaw_fallback_sigma'], ir_angles=v['ir_angles'],
-                   ir_offset=v['ir_offset'])
+                   ir_offset=v['ir_offset'], gps_bias_share=v['gps_bias_share'],
+                   gps_bias_tau=v['gps_bias_tau'])
 
 
 class MappingSession:
@@ -132,7 +135,9 @@ class MappingSession:
         o = self.options
         datum = o.datum if o.datum is not None else self.som.datum
         # the session keeps the filter it hands the assembler, to read its full estimate
-        self._pose_filter = PoseFilter() if o.pose_source == 'fused' else None
+        self._pose_filter = PoseFilter(PoseFilterParams(
+            gps_bias_share=o.gps_bias_share, gps_bias_tau=o.gps_bias_tau)
+        ) if o.pose_source == 'fused' else None
         self.assembler = ObservationAssembler(
             pose_source=o.pose_source,
             victim_mode=self.som.params.victim_position_mode,

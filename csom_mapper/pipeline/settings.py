@@ -22,6 +22,7 @@ from collections.abc import Mapping
 from typing import Any, Final
 
 from csom_mapper.core.params import FREE_SPACE_SOURCES, POSE_SOURCES, CsomParams, ParamSpec
+from csom_mapper.pipeline.pose_filter import PoseFilterParams
 from msg_defs import contract
 
 __all__ = [
@@ -38,6 +39,9 @@ __all__ = [
 INPUT_QOS: Final = ('auto', 'reliable', 'best_effort')
 # Declared by rclpy on every node: a parameter file may set them; they mean nothing offline.
 ROS_BUILTIN_PARAMETERS: Final = ('use_sim_time', 'start_type_description_service')
+
+
+_FILTER: Final = PoseFilterParams()  # the pose filter's defaults, for its settings
 
 
 def _setting(name: str, default: Any, text: str, *, scope: str, low: float | None = None,
@@ -60,6 +64,12 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              low=0.0, low_open=True),
     _setting('yaw_fallback_sigma', 0.3, "IMU yaw standard deviation (rad) for 'fused' when "
              'an Imu has no orientation covariance', scope='session', low=0.0, low_open=True),
+    _setting('gps_bias_share', _FILTER.gps_bias_share, "for 'fused' with odometry: the share "
+             "of a fix's reported variance that is a slowly wandering bias (multipath, "
+             'atmosphere), estimated as two more filter states; the rest is white noise '
+             '(0 = white only, as robot_localization)', scope='session', low=0.0, high=0.99),
+    _setting('gps_bias_tau', _FILTER.gps_bias_tau, 'time constant (s) of that bias '
+             '(Gauss-Markov)', scope='session', low=0.0, low_open=True),
     _setting('free_space_from', 'ir', "'ir': one free-space observation per set of IR "
              "readings; 'pose': every pose is free space", scope='session',
              choices=FREE_SPACE_SOURCES),
