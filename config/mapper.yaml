@@ -27,7 +27,7 @@
     link_radius: 1.2
     # a victim seen from a waypoint closer than this (m) adds evidence to their edge (a number in (0, 100])
     victim_link_radius: 3.0
-    # a move between consecutive waypoint observations longer than this (m) is a GPS jump: it links nothing (a number in (0, 100])
+    # a move between consecutive waypoint observations longer than this (m) is a GPS jump: it links nothing (poses other than 'fused', which reports its own jumps) (a number in (0, 100])
     max_step: 0.5
     # a move from one waypoint to another links them only if the robot crossed within this (m) of their segment, else a waypoint is inserted where it crossed; about the robot radius; 0 = off (a number in [0, 100])
     chord_tolerance: 0.1

@@ -29,8 +29,9 @@ Decisions (the paper is silent on these):
   them as evidence against edges through them (csom_mapper/core/som.py).
 - Continuity: every observation says whether the pose moved continuously since the one
   before (`Observation.continuous`). In 'fused' it is False right after the estimator was
-  re-initialised (a jump of the estimate, which must link nothing); in the other sources it
-  is always True and the core's `max_step` is the only jump test.
+  re-initialised (a jump of the estimate, which must link nothing), and observations are
+  `tracked` (the filter's continuity is the whole jump test); in the other sources it is
+  always True, they are not tracked, and the core's `max_step` is the only jump test.
 - Free space ('ir'): the latest reading of each IR sensor is kept; when every sensor has a
   reading newer than the last free-space observation and a pose is known, one WAYPOINT
   observation is emitted at the robot's position with confidence 1 - gamma, gamma = the
@@ -237,7 +238,8 @@ class ObservationAssembler:
         self, kind: NodeClass, position: tuple[float, float, float], conf: float, stamp: float
     ) -> Observation | Rejection:
         try:
-            obs = Observation(kind, position, conf, stamp, self._continuous)
+            obs = Observation(kind, position, conf, stamp, self._continuous,
+                              self._estimator is not None)
         except ObservationError as exc:
             return self._reject(Rejection('observation_invalid', str(exc)))
         self.emitted[kind] += 1

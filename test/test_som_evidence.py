@@ -62,6 +62,21 @@ def connected(som: ConstructiveSOM) -> bool:
     return len(seen) == len(som)
 
 
+@pytest.mark.parametrize('tracked', [False, True])
+def test_max_step_holds_untracked_poses_only(tracked: bool) -> None:
+    """A 0.7 m step (longer than max_step 0.5): a jump for a raw fix, which links nothing; a
+    step of a tracked estimate, which reports its jumps itself, links as the robot went."""
+    som = ConstructiveSOM()
+    for x in (0.0, 0.3, 0.6, 1.3, 1.6):
+        som.observe(Observation(WP, (x, 0.0, 0.0), 0.9, 0.0, True, tracked))
+    far = som.nearest('waypoint', (1.3, 0.0, 0.0))
+    near = som.nearest('waypoint', (0.6, 0.0, 0.0))
+    assert far is not None and near is not None and far.id != near.id
+    assert (som.route(near.id, far.id) is not None) == tracked
+    with pytest.raises(ObservationError, match='tracked'):
+        Observation(WP, (0.0, 0.0, 0.0), 1.0, 0.0, True, 1)  # type: ignore[arg-type]
+
+
 def test_a_jump_of_the_estimate_links_nothing() -> None:
     """An observation that is not continuous (a re-initialised pose filter) adds no edge,
     however short the step; the next continuous one links again."""

@@ -22,8 +22,12 @@ class Observation:
 
     `continuous`: the pose moved continuously since the previous observation; False right
     after a jump of the pose estimate (a re-initialised filter), so the transition links
-    nothing. Built by msg_defs from ROS messages, or by hand in users' scripts; `validate`
-    runs in the constructor, so an invalid observation never exists.
+    nothing. `tracked`: the pose comes from an estimator that tells its own jumps (the fused
+    filter gates every update and says when it re-initialised), so `continuous` is the whole
+    jump test; untracked poses (raw fixes, poses from elsewhere) are also held to the CSOM's
+    `max_step`, a fixed length that cannot know the noise. Built by msg_defs from ROS
+    messages, or by hand in users' scripts; `validate` runs in the constructor, so an invalid
+    observation never exists.
     """
 
     kind: NodeClass
@@ -31,6 +35,7 @@ class Observation:
     confidence: float = 1.0
     stamp: float = 0.0
     continuous: bool = True
+    tracked: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.kind, NodeClass):
@@ -65,6 +70,8 @@ class Observation:
         object.__setattr__(self, 'stamp', stamp)
         if not isinstance(self.continuous, bool):
             raise ObservationError(f'continuous must be True or False, got {self.continuous!r}')
+        if not isinstance(self.tracked, bool):
+            raise ObservationError(f'tracked must be True or False, got {self.tracked!r}')
 
 
 @dataclass(frozen=True, slots=True)

@@ -17,7 +17,10 @@ Defaults are in metres and suit a world of ~1 m wide corridors explored by a ~0.
   be apart and still be linked by one piece of evidence.
 - max_step 0.5 m: consecutive waypoint observations farther apart than this are a GPS jump
   (a slow robot with fixes at >= 1 Hz and ~0.1 m noise moves well under 0.5 m between two),
-  and the transition adds no evidence: a jump never links, even within link_radius.
+  and the transition adds no evidence: a jump never links, even within link_radius. Only
+  for untracked poses (`Observation.tracked` False: pose_source 'gps', 'pose', 'odometry');
+  the fused estimate says itself when it jumped (issue 9: at 0.3 m GPS alone its ordinary
+  steps passed 0.5 m and cut the map in two).
 - min_edge_evidence 1: edges with less evidence are kept but not used by the Kohonen vicinity
   or the graph queries. Not 2, on purpose: a count cannot tell a jump from a walk (a jump
   there and back is two transitions of one edge), while a corridor walked there and back
@@ -167,7 +170,8 @@ class CsomParams:
     max_step: float = dataclasses.field(
         default=0.5, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
                                'text': 'a move between consecutive waypoint observations longer '
-                                       'than this (m) is a GPS jump: it links nothing'})
+                                       'than this (m) is a GPS jump: it links nothing (poses '
+                                       "other than 'fused', which reports its own jumps)"})
     chord_tolerance: float = dataclasses.field(
         default=0.1, metadata={'low': 0.0, 'high': 100.0, 'low_open': False,
                                'text': 'a move from one waypoint to another links them only if '

@@ -21,9 +21,12 @@ Where the paper is silent (README "Decisions"; docs/architecture.md says where e
 
 - Edges come from evidence only. Waypoint-waypoint: when the waypoint node of this
   observation (winner or new node) differs from the previous one, they lie within
-  `link_radius`, and the robot moved at most `max_step` since the previous waypoint
-  observation (more is a GPS jump, not a traversal), their edge gains 1 evidence (one
-  transition = one piece of evidence).
+  `link_radius`, and the move was continuous (`Observation.continuous`: no re-initialised
+  estimate in between) and, for an untracked pose (a raw fix: `Observation.tracked` False),
+  at most `max_step` long (more is a GPS jump, not a traversal), their edge gains 1 evidence
+  (one transition = one piece of evidence). A tracked estimate (the fused filter) is not held
+  to max_step: its steps follow the noise level (GPS alone at 0.3 m moves 0.5 m between two
+  observations often), and it reports its jumps itself.
   Victim-waypoint: each accepted victim observation adds 1 evidence to the edge between its
   victim node and the last waypoint node (where the robot was), if within `victim_link_radius`.
 - Edges with evidence below `min_edge_evidence` (default 1, see `csom_mapper.core.params` for
@@ -216,7 +219,7 @@ class ConstructiveSOM:
             last = self._last_wp
             linked = last >= 0 and obs.continuous
             lx, ly, lz = self._last_pos
-            if linked:
+            if linked and not obs.tracked:
                 dx, dy, dz = px - lx, py - ly, pz - lz
                 linked = dx * dx + dy * dy + dz * dz <= p.max_step * p.max_step
             if p.obstacle_cell > 0.0 and p.chord_tolerance > 0.0:
