@@ -12,7 +12,24 @@ from typing import IO
 
 # ROS_DOMAIN_ID 0..101 is safe with Fast DDS default ports; 0 is everyone's default: skip it.
 _DOMAIN_RANGE = range(1, 102)
+# 'FIRST-LAST': reserve only ids in this range (people sharing a machine split the ids).
+DOMAIN_IDS_VAR = 'CSOM_DOMAIN_IDS'
 _held: list[IO[str]] = []
+
+
+def domain_range() -> range:
+    """The ids reserve_domain_id may hand out: CSOM_DOMAIN_IDS ('170-179') or 1..101."""
+    text = os.environ.get(DOMAIN_IDS_VAR, '').strip()
+    if not text:
+        return _DOMAIN_RANGE
+    first, sep, last = text.partition('-')
+    try:
+        ids = range(int(first), int(last if sep else first) + 1)
+    except ValueError:
+        ids = range(0)
+    if not ids or ids.start < 0 or ids.stop > 233:  # 232 is the highest id DDS allows
+        raise RuntimeError(f"{DOMAIN_IDS_VAR} must be 'FIRST-LAST' within 0..232, got {text!r}")
+    return ids
 
 
 def reserve_domain_id() -> int:
@@ -23,9 +40,10 @@ def reserve_domain_id() -> int:
     """
     lock_dir = Path(tempfile.gettempdir()) / 'csom_mapper_domains'
     lock_dir.mkdir(exist_ok=True)
-    start = os.getpid() % len(_DOMAIN_RANGE)
-    for k in range(len(_DOMAIN_RANGE)):
-        domain = _DOMAIN_RANGE[(start + k) % len(_DOMAIN_RANGE)]
+    ids = domain_range()
+    start = os.getpid() % len(ids)
+    for k in range(len(ids)):
+        domain = ids[(start + k) % len(ids)]
         handle = open(lock_dir / f'{domain}.lock', 'w')  # noqa: SIM115 - held until exit
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -34,7 +52,7 @@ def reserve_domain_id() -> int:
             continue
         _held.append(handle)
         return domain
-    raise RuntimeError('no free ROS_DOMAIN_ID in 1..101 on this machine')
+    raise RuntimeError(f'no free ROS_DOMAIN_ID in {ids.start}..{ids.stop - 1} on this machine')
 
 
 def isolated_ros_env(base: dict[str, str] | None = None) -> dict[str, str]:
