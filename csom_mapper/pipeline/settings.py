@@ -17,8 +17,10 @@ parameter declarations and descriptors, `csom replay`'s options and `--params` h
 
 from __future__ import annotations
 
+import difflib
 import math
-from collections.abc import Mapping
+import textwrap
+from collections.abc import Iterable, Mapping
 from typing import Any, Final
 
 from csom_mapper.core.params import FREE_SPACE_SOURCES, POSE_SOURCES, CsomParams, ParamSpec
@@ -30,6 +32,8 @@ __all__ = [
     'SETTINGS',
     'check_settings',
     'datum_from',
+    'nearest_name',
+    'parameters_help',
     'parameters_yaml',
     'setting',
     'settings_of',
@@ -163,6 +167,28 @@ def parameters_yaml() -> str:
             lines.append(f'    # {spec.description}' + (f' ({spec.allowed()})' if bounded else ''))
             lines.append(f'    {spec.name}: {_yaml_value(spec.default)}')
     return '\n'.join(lines) + '\n'
+
+
+def parameters_help(specs: Iterable[ParamSpec], *, width: int = 92) -> str:
+    """Every parameter with its type, default, allowed values and help: a node's --help."""
+    lines = []
+    for spec in specs:
+        kind = (f'list of {(spec.item or str).__name__}' if spec.type is list
+                else spec.type.__name__)
+        default = 'unset' if spec.default is None else _yaml_value(spec.default)
+        facts = [kind, f'default {default}']
+        facts += [spec.allowed()] if spec.choices or spec.low is not None else []
+        facts += ['read-only'] if spec.read_only else []
+        lines.append(f'  {spec.name} ({"; ".join(facts)})')
+        lines += textwrap.wrap(spec.description, width, initial_indent=' ' * 6,
+                               subsequent_indent=' ' * 6)
+    return '\n'.join(lines)
+
+
+def nearest_name(name: str, known: Iterable[str]) -> str | None:
+    """The known name most like `name` (a misspelt parameter's likely meaning), or None."""
+    close = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
+    return close[0] if close else None
 
 
 def _yaml_value(value: Any) -> str:

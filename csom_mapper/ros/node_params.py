@@ -20,6 +20,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from csom_mapper.core.params import ParamSpec
+from csom_mapper.pipeline.settings import nearest_name
+from csom_mapper.ros.rclpy_compat import override_names
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
@@ -84,6 +86,23 @@ def declare_parameter(node: Node, name: str, value: Any,
 def _is_float(value: Any) -> bool:
     """Whether a declaration with `value` makes a double parameter."""
     return value is Parameter.Type.DOUBLE or isinstance(value, float)
+
+
+def warn_unknown_overrides(node: Node) -> list[str]:
+    """One warning per override the node does not declare, with the nearest declared name.
+
+    rclpy ignores such an override without a word, so a misspelt `-p learnig_rate:=0.2` (or
+    a params file's key) would leave the default in force unseen. Call it once the node has
+    declared every parameter; returns the unknown names.
+    """
+    declared = node.list_parameters([], 0).names
+    unknown = [name for name in override_names(node) if not node.has_parameter(name)]
+    for name in unknown:
+        near = nearest_name(name, declared)
+        hint = f'did you mean {near!r}?' if near else f'{node.get_name()} --help lists them'
+        node.get_logger().warning(f'parameter {name!r} is not a parameter of '
+                                  f'{node.get_name()} ({hint}); ignored')
+    return unknown
 
 
 class StartupError(RuntimeError):

@@ -1,4 +1,4 @@
-"""The one thing the ROS layer takes from rclpy outside its public API.
+"""The two things the ROS layer takes from rclpy outside its public API.
 
 Taking the messages already queued on a subscription from inside its callback. Jazzy's
 Python executor tops out near 2,000-3,000 callbacks a second (one wait-set round trip per
@@ -7,8 +7,13 @@ rclpy's `Subscription` has no public take: the executor itself calls
 `sub.handle.take_message(sub.msg_type, sub.raw)`, where `handle` is the `_rclpy`
 (pybind11) subscription object, and that is what is done here.
 
+The parameter overrides a node was given (`-p`, `--params-file`, its constructor's), so
+that one it never declares can be reported instead of ignored unseen. rclpy keeps them in
+`Node._parameter_overrides` (name -> Parameter, what `declare_parameter` reads) and has no
+public getter.
+
 Checked against rclpy 7.1.6 (Jazzy); rclpy 8.0.0 (rolling, December 2024) has no public take
-either. test/test_library_compat.py fails when that call changes underneath.
+and no public getter either. test/test_library_compat.py fails when these change underneath.
 """
 
 from __future__ import annotations
@@ -16,9 +21,10 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Any
 
+from rclpy.node import Node
 from rclpy.subscription import Subscription
 
-__all__ = ['take_queued']
+__all__ = ['override_names', 'take_queued']
 
 
 def take_queued(sub: Subscription, limit: int) -> Iterator[Any]:
@@ -36,3 +42,8 @@ def take_queued(sub: Subscription, limit: int) -> Iterator[Any]:
             if msg_info is None:
                 return
             yield msg_info[0]
+
+
+def override_names(node: Node) -> list[str]:
+    """The names of the parameter overrides given to `node`, declared or not."""
+    return sorted(node._parameter_overrides)  # private: see the module docstring
