@@ -8,19 +8,23 @@ its integer step counter, and sim/ground_truth once, transient local.
 
 from __future__ import annotations
 
+import sys
 import time
+from collections.abc import Sequence
 from typing import Any, Final
 
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 
 from csom_mapper.core.params import ParamSpec
-from csom_mapper.ros.node_params import declare
+from csom_mapper.ros.node_cli import node_parser, split_ros_args
+from csom_mapper.ros.node_params import declare, warn_unknown_overrides
 from csom_mapper.ros.qos import to_rclpy_qos
+from csom_mapper.ros.shutdown import StopSignals, init, spin_until_stopped
 from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RclpyTypes
@@ -186,25 +190,32 @@ class SimNode(Node):
         self.sim.close()
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script `sim_node` (ros2 run csom_mapper sim_node)."""
-    rclpy.init(args=args)
-    node = None
+def main(args: Sequence[str] | None = None) -> int:
+    """Console script `sim_node` (ros2 run csom_mapper sim_node); `--help` lists the
+    parameters. SIGINT or SIGTERM stops it cleanly (csom_mapper.ros.shutdown), exit 0."""
+    own, ros_args = split_ros_args(sys.argv if args is None else args)
+    node_parser('sim_node', __doc__.splitlines()[0], PARAMETERS).parse_args(own)
     code = 0
-    try:
-        node = SimNode()
-        while rclpy.ok() and not node.finished:
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (SimError, ParameterException) as exc:
-        print(f'sim_node: {exc}', flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    with StopSignals() as stop:
+        init(ros_args)
+        node = None
+        executor = SingleThreadedExecutor()
+        try:
+            node = SimNode()
+            warn_unknown_overrides(node)
+            executor.add_node(node)
+            spin_until_stopped(executor, stop, done=lambda: node is not None and node.finished)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except (SimError, ParameterException) as exc:
+            print(f'sim_node: {exc}', flush=True)
+            code = 2
+        finally:
+            executor.shutdown()
+            if node is not None:
+                node.close()
+                node.destroy_node()
+            rclpy.try_shutdown()
     return code
 
 

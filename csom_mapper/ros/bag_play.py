@@ -36,7 +36,10 @@ from rosgraph_msgs.msg import Clock
 
 from csom_mapper.bags.errors import BagError
 from csom_mapper.bags.reader import BagReader, BagTopic, open_bag
-from csom_mapper.ros.bag_record import message_class, split_ros_args
+from csom_mapper.ros.bag_record import message_class
+from csom_mapper.ros.node_cli import split_ros_args
+from csom_mapper.ros.node_params import warn_unknown_overrides
+from csom_mapper.ros.shutdown import StopSignals, init, spin_until_stopped
 
 ACK_WAIT_S = 5.0  # cap on waiting for subscribers to acknowledge the last messages
 MIN_VOLATILE_DEPTH = 100  # a burst at high rate must not overwrite unsent samples
@@ -265,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Play the bag once (or in a loop) and exit; Ctrl-C stops it."""
+    """Play the bag once (or in a loop) and exit; SIGINT or SIGTERM stops it, exit 0."""
     own, ros_args = split_ros_args(sys.argv if args is None else args)
     opts = build_parser().parse_args(own)
     try:
@@ -274,48 +277,50 @@ def main(args: Sequence[str] | None = None) -> int:
     except BagError as err:
         print(f'bag_play: {err}', file=sys.stderr)
         return 1
-    rclpy.init(args=ros_args)
-    try:
-        node = BagPlayNode(
-            bag,
-            rate=opts.rate,
-            clock_hz=opts.clock,
-            topics=opts.topics,
-            remaps=remaps,
-            loop=opts.loop,
-            wait_for_subscribers=opts.wait_for_subscribers,
-            start_delay_s=opts.start_delay,
-        )
-    except BagError as err:
-        print(f'bag_play: {err}', file=sys.stderr)
-        bag.close()
-        rclpy.try_shutdown()
-        return 1
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    interrupted = False
-    try:
-        node.start()
-        while rclpy.ok() and not node.done.is_set():
-            executor.spin_once(timeout_sec=0.05)
-        interrupted = not rclpy.ok()
-        if not interrupted:
-            node.wait_for_acks()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        interrupted = True
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-        bag.close()
-    print(f'bag_play: published {node.published} message(s) from {opts.bag}', flush=True)
+    with StopSignals() as stop:
+        init(ros_args)
+        try:
+            node = BagPlayNode(
+                bag,
+                rate=opts.rate,
+                clock_hz=opts.clock,
+                topics=opts.topics,
+                remaps=remaps,
+                loop=opts.loop,
+                wait_for_subscribers=opts.wait_for_subscribers,
+                start_delay_s=opts.start_delay,
+            )
+        except BagError as err:
+            print(f'bag_play: {err}', file=sys.stderr)
+            bag.close()
+            rclpy.try_shutdown()
+            return 1
+        warn_unknown_overrides(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            node.start()
+            spin_until_stopped(executor, stop, done=node.done.is_set, poll_s=0.05)
+            interrupted = stop.requested or not rclpy.ok()
+            if not interrupted:
+                node.wait_for_acks()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            interrupted = True
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown()
+            bag.close()
+    stopped = ' (stopped by a signal)' if interrupted else ''
+    print(f'bag_play: published {node.published} message(s) from {opts.bag}{stopped}',
+          flush=True)
     if node.error:
         print(f'bag_play: {node.error}', file=sys.stderr)
         return 1
     if (short := bag.shortfall(list(node.publishers_by_topic))) and not interrupted:
         print(f'bag_play: {short}', file=sys.stderr)
         return 1
-    return 130 if interrupted else 0
+    return 0
 
 
 if __name__ == '__main__':

@@ -18,22 +18,18 @@ from __future__ import annotations
 import argparse
 import importlib
 import re
-import signal
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from datetime import datetime
 from functools import partial
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from rosbags.interfaces import Qos
@@ -41,7 +37,10 @@ from rosbags.interfaces import Qos
 from csom_mapper.bags.errors import BagError
 from csom_mapper.bags.writer import STORAGES, BagWriter, make_qos
 from csom_mapper.pipeline.channels import absolute_topic
+from csom_mapper.ros.node_cli import split_ros_args
+from csom_mapper.ros.node_params import warn_unknown_overrides
 from csom_mapper.ros.rclpy_compat import take_queued
+from csom_mapper.ros.shutdown import StopSignals, init, spin_until_stopped
 
 # Subscription history: deep enough that a burst at 5,000 msg/s never overwrites a sample
 # before the callback takes it (KEEP_LAST drops the oldest when the reader falls behind).
@@ -100,19 +99,6 @@ def subscription_qos(publishers: Sequence[TopicEndpointInfo]) -> QoSProfile:
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
     )
-
-
-def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
-    """(the tool's own arguments, the arguments for rclpy.init) from a full argv.
-
-    Only what follows `--ros-args` goes to rcl: the legacy `OLD:=NEW` form that
-    `remove_ros_args` strips and rcl applies would swallow bag_play's own `--remap OLD:=NEW`.
-    """
-    argv = list(argv)
-    if '--ros-args' in argv:
-        cut = argv.index('--ros-args')
-        return argv[1:cut], [argv[0], *argv[cut:]]
-    return argv[1:], argv[:1]
 
 
 class BagRecordNode(Node):
@@ -254,47 +240,41 @@ def main(args: Sequence[str] | None = None) -> int:
     """Record until SIGINT or SIGTERM, then close the bag properly.
 
     rclpy's own signal handler would shut the context down at once and lose the messages
-    still queued in DDS; here SIGINT/SIGTERM only set a flag, the loop then drains and
-    closes the bag.
+    still queued in DDS (csom_mapper.ros.shutdown); here SIGINT/SIGTERM only ask to stop,
+    the loop then drains and closes the bag.
     """
     own, ros_args = split_ros_args(sys.argv if args is None else args)
     opts = build_parser().parse_args(own)
     if not (opts.topics or opts.regex or opts.all):
         build_parser().error('choose what to record: --topics T ..., --regex RE or --all')
     output = opts.output or Path(datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S'))
-    stop = threading.Event()
-
-    def request_stop(signum: int, frame: FrameType | None) -> None:
-        stop.set()
-
-    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, request_stop)
-    signal.signal(signal.SIGTERM, request_stop)
-    try:
-        node = BagRecordNode(
-            output,
-            storage=opts.storage,
-            topics=opts.topics,
-            regex=opts.regex,
-            record_all=opts.all,
-            poll_s=opts.poll,
-        )
-    except BagError as err:
-        print(f'bag_record: {err}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-        _drain(executor, node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with StopSignals() as stop:
+        init(ros_args)
+        try:
+            node = BagRecordNode(
+                output,
+                storage=opts.storage,
+                topics=opts.topics,
+                regex=opts.regex,
+                record_all=opts.all,
+                poll_s=opts.poll,
+            )
+        except BagError as err:
+            print(f'bag_record: {err}', file=sys.stderr)
+            rclpy.try_shutdown()
+            return 1
+        warn_unknown_overrides(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            spin_until_stopped(executor, stop)
+            _drain(executor, node)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 

@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +31,7 @@ from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -48,9 +50,11 @@ from csom_mapper.formats.route_graph import export_route_graph
 from csom_mapper.pipeline.channels import topic_routes
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.settings import SETTINGS, check_settings, settings_of
-from csom_mapper.ros.node_params import StartupError, declare
+from csom_mapper.ros.node_cli import node_parser, split_ros_args
+from csom_mapper.ros.node_params import StartupError, declare, warn_unknown_overrides
 from csom_mapper.ros.qos import to_rclpy_qos
 from csom_mapper.ros.rclpy_compat import take_queued
+from csom_mapper.ros.shutdown import StopSignals, init, spin_until_stopped
 from msg_defs import contract
 from msg_defs.builders import build_map_markers, build_pose_with_covariance
 from msg_defs.types import RclpyTypes
@@ -368,24 +372,33 @@ class MapperNode(Node):
             print(f'[mapper_node] final save failed: {exc}', flush=True)
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script `mapper_node` (ros2 run csom_mapper mapper_node)."""
-    rclpy.init(args=args)
-    node = None
+def main(args: Sequence[str] | None = None) -> int:
+    """Console script `mapper_node` (ros2 run csom_mapper mapper_node); `--help` lists the
+    parameters. SIGINT or SIGTERM stops it cleanly (csom_mapper.ros.shutdown), exit 0."""
+    own, ros_args = split_ros_args(sys.argv if args is None else args)
+    node_parser('mapper_node', __doc__.splitlines()[0],
+                (*CsomParams.specs(), *SETTINGS)).parse_args(own)
     code = 0
-    try:
-        node = MapperNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (StartupError, ParameterException) as exc:
-        print(f'mapper_node: {exc}', flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            node.shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    with StopSignals() as stop:
+        init(ros_args)
+        node = None
+        executor = SingleThreadedExecutor()
+        try:
+            node = MapperNode()
+            warn_unknown_overrides(node)
+            executor.add_node(node)
+            spin_until_stopped(executor, stop)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except (StartupError, ParameterException) as exc:
+            print(f'mapper_node: {exc}', flush=True)
+            code = 2
+        finally:
+            executor.shutdown()
+            if node is not None:
+                node.shutdown()
+                node.destroy_node()
+            rclpy.try_shutdown()
     return code
 
 

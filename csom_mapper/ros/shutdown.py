@@ -1,0 +1,91 @@
+"""Stopping a node on SIGINT or SIGTERM without racing rclpy's own shutdown.
+
+The race (rclpy 7.1, Jazzy; ros2/rclpy#1166). `rclpy.init()` installs C handlers for
+SIGINT and SIGTERM. On a signal the handler first chains to the handler that was there
+before (SIGINT: Python's, which leaves a KeyboardInterrupt pending in the main thread;
+SIGTERM: none), then wakes a C++ thread of rclpy's that calls `rcl_shutdown` on every
+context (`shutdown_contexts` in signal_handler.cpp). That thread holds no lock the main
+thread takes: the main thread goes on with whatever it is doing, on a context that is
+being shut down under it. Whatever touches the context next raises, out of the executor
+or a callback: `RCLError: failed to initialize wait set` (the executor builds a wait set
+on the context for every wait), `Failed to publish: publisher's context is invalid`, or
+the timeout timer of `spin_once`. Under SIGTERM nothing else stops the main thread, so a
+busy node hits it about one stop in two (measured here: 9 of 18 sim_node and mapper_node
+stops under load). Under SIGINT the KeyboardInterrupt usually comes first, but only if it
+is raised where it propagates: Python checks for pending signals at almost any call, and
+one raised inside a `__del__` (rclpy's `Future.__del__` runs for every finished callback)
+is printed as "Exception ignored" and dropped; the node then runs on into the shut-down
+context in the same way.
+
+The remedy here: rclpy is initialised without its handlers (`init`), and while
+`StopSignals` is active SIGINT and SIGTERM only set a flag. `spin_until_stopped` reads the
+flag between callbacks (a callback is never cut short), returns, and the main thread then
+cleans up and shuts the context down itself, so nothing uses the context after it is shut
+down. A second signal raises KeyboardInterrupt, to get out of a cleanup that hangs.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Callable, Sequence
+from types import FrameType, TracebackType
+from typing import Any
+
+import rclpy
+from rclpy.executors import Executor
+from rclpy.signals import SignalHandlerOptions
+
+__all__ = ['STOP_SIGNALS', 'StopSignals', 'init', 'spin_until_stopped']
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+POLL_S = 0.1  # the longest a stop request waits for an idle executor to look at it
+
+
+def init(args: Sequence[str] | None = None) -> None:
+    """`rclpy.init` without rclpy's signal handlers (see the module docstring for why)."""
+    rclpy.init(args=None if args is None else list(args),
+               signal_handler_options=SignalHandlerOptions.NO)
+
+
+class StopSignals:
+    """While entered: SIGINT and SIGTERM ask to stop (a flag); a second one interrupts."""
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+        self._previous: dict[int, Any] = {}
+        self.received: int | None = None
+
+    @property
+    def requested(self) -> bool:
+        """Whether a stop signal came."""
+        return self._event.is_set()
+
+    def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
+        if self._event.is_set():
+            raise KeyboardInterrupt
+        self.received = signum
+        self._event.set()
+
+    def __enter__(self) -> StopSignals:
+        for sig in STOP_SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._on_signal)
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
+
+def spin_until_stopped(executor: Executor, stop: StopSignals, *,
+                       done: Callable[[], bool] = lambda: False,
+                       poll_s: float = POLL_S) -> None:
+    """Run the executor's callbacks until a stop signal, `done()` or the context's end.
+
+    The stop flag is read between callbacks, and at least every `poll_s` seconds when the
+    executor is idle (a Python signal handler runs only once the wait returns).
+    """
+    while not stop.requested and not done() and executor.context.ok():
+        executor.spin_once(timeout_sec=poll_s)
