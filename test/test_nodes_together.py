@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from ros_harness import ros_env
 
 from csom_mapper import NodeClass
+from csom_mapper.cli import launch
 from csom_mapper.formats.mapfile import load_som
 from sim_bridge.world import load_world
 
@@ -50,6 +53,41 @@ def test_launch_runs_both_nodes_and_stops_them_cleanly(tmp_path: Path) -> None:
     assert 'mapper 0' in text and 'sim 0' in text
     saved = load_som(tmp_path / 'map.json')  # saved on shutdown
     assert len(saved.nodes) > 1
+
+
+def test_launch_ends_at_the_end_of_the_path_as_the_demo_does(tmp_path: Path) -> None:
+    """No --duration: the sim exits at the path's end, the mapper is stopped and saves."""
+    result = subprocess.run([CSOM, 'launch', '--real-time-factor', '0',
+                             '--map-file', str(tmp_path / 'map.json')], env=ros_env(),
+                            text=True, capture_output=True, timeout=240, check=False)
+    text = result.stdout + result.stderr
+    assert result.returncode == 0, text[-4000:]
+    assert 'controller done' in text
+    assert 'csom launch: stopped (mapper 0, sim 0)' in text
+    assert 'Traceback' not in text
+    assert len(load_som(tmp_path / 'map.json').nodes) > 1
+
+
+def test_launch_continue_keeps_the_sim_past_the_path() -> None:
+    """--continue leaves exit_at_path_end off; a -p override still reaches the sim."""
+    parser = argparse.ArgumentParser()
+    launch.add_arguments(parser)
+    ends = parser.parse_args([])
+    goes_on = parser.parse_args(['--continue', '-p', 'sim:seed:=3'])
+    assert not ends.keep_going and goes_on.keep_going
+    assert 'exit_at_path_end:=true' in launch.sim_args(ends)
+    assert 'exit_at_path_end:=true' not in launch.sim_args(goes_on)
+    assert 'seed:=3' in launch.sim_args(goes_on)
+
+
+def test_launch_names_a_child_that_did_not_stop_cleanly(capsys: pytest.CaptureFixture[str]) -> None:
+    """Exit 1 with a line per child that failed, was killed or had to be terminated."""
+    assert launch.report_failures({'mapper': 0, 'sim': 0}, {}) == 0
+    assert launch.report_failures({'mapper': 0, 'sim': 1, 'record': -2},
+                                  {'mapper': 'SIGTERM'}) == 1
+    err = capsys.readouterr().err
+    assert 'mapper did not stop on SIGINT and was ended with SIGTERM' in err
+    assert 'sim failed (exit 1)' in err and 'record failed (killed by SIGINT)' in err
 
 
 def test_launch_refuses_a_bad_option() -> None:

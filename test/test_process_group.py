@@ -28,6 +28,7 @@ def test_output_is_prefixed_and_a_finished_required_child_stops_the_rest() -> No
     assert time.monotonic() - t0 < 20.0
     assert codes['short'] == 0
     assert codes['sleeper'] == 3
+    assert group.forced() == {}
     text = out.getvalue()
     assert '[short] hello' in text
     assert 'got sigint' in text
@@ -55,3 +56,4 @@ def test_a_child_that_ignores_sigint_is_terminated() -> None:
     assert group.wait_for_line('stubborn', 'ready', timeout_s=10.0)
     codes = group.wait(duration_s=0.5)
     assert codes['stubborn'] == -15
+    assert group.forced() == {'stubborn': 'SIGTERM'}

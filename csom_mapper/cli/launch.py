@@ -2,13 +2,18 @@
 
 On a pip install of ROS 2 there is no `launch` package; this starts the nodes' real console
 scripts as child processes with the package's parameter files, prefixes their output,
-forwards Ctrl-C, and stops them all when one ends or the duration is over. A full ROS
-install can use `ros2 launch csom_mapper csom_launch.py` instead.
+forwards Ctrl-C, and stops them all when one ends or the duration is over. As `csom demo`,
+the run ends when the robot reaches the end of the scripted path (the sim's
+exit_at_path_end); `--continue` keeps the sim running after it. Every child must exit 0
+(the nodes do when stopped by a signal); one that exits otherwise, or outlives its SIGINT
+and has to be terminated, is named and the launch exits 1. A full ROS install can use
+`ros2 launch csom_mapper csom_launch.py` instead.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -56,6 +61,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='sim speed: 1 = real time, 0 = as fast as possible')
     parser.add_argument('--duration', type=float, default=None,
                         help='wall seconds to run (default: until Ctrl-C or a node ends)')
+    parser.add_argument('--continue', dest='keep_going', action='store_true',
+                        help='keep the sim running after the end of the scripted path '
+                        '(default: stop there, as csom demo does)')
     parser.add_argument('--record', type=Path, default=None,
                         help='record every topic to this rosbag2 folder')
     parser.add_argument('--map-file', type=Path, default=None, help="mapper_node's map_file")
@@ -79,6 +87,14 @@ def _overrides(items: list[str], node: str) -> list[str]:
     return out
 
 
+def sim_args(args: argparse.Namespace) -> list[str]:
+    """The sim's command line for `csom launch ARGS`: to the path's end unless --continue."""
+    path_end = [] if args.keep_going else ['exit_at_path_end:=true']
+    return sim_argv(params=args.sim_params or config_file('sim.yaml'), world=args.world,
+                    seed=args.seed, rtf=args.real_time_factor,
+                    extra=[*path_end, *_overrides(args.param, 'sim')])
+
+
 def run(args: argparse.Namespace) -> int:
     """Start the nodes, forward their output, stop them together."""
     if args.duration is not None and args.duration <= 0:
@@ -92,13 +108,27 @@ def run(args: argparse.Namespace) -> int:
     group.start(ChildSpec('mapper', mapper_argv(
         params=args.mapper_params or config_file('mapper.yaml'), map_file=args.map_file,
         extra=_overrides(args.param, 'mapper')), env=env))
-    group.start(ChildSpec('sim', sim_argv(
-        params=args.sim_params or config_file('sim.yaml'), world=args.world, seed=args.seed,
-        rtf=args.real_time_factor, extra=_overrides(args.param, 'sim')), env=env))
+    group.start(ChildSpec('sim', sim_args(args), env=env))
     if args.record is not None:
         group.start(ChildSpec('record', [find_executable('bag_record'), '--all', '-o',
                                          str(args.record)], env=env))
     codes = group.wait(duration_s=args.duration)
-    failed = {name: code for name, code in codes.items() if code not in (0, -2, 130)}
-    print(f'csom launch: stopped ({", ".join(f"{k} {v}" for k, v in codes.items())})')
-    return 1 if failed else 0
+    print(f'csom launch: stopped ({", ".join(f"{k} {v}" for k, v in codes.items())})',
+          flush=True)
+    return report_failures(codes, group.forced())
+
+
+def report_failures(codes: dict[str, int], forced: dict[str, str]) -> int:
+    """One line on stderr per child that did not end cleanly; 1 if any, else 0."""
+    bad = 0
+    for name, code in codes.items():
+        if name in forced:
+            print(f'csom launch: {name} did not stop on SIGINT and was ended with '
+                  f'{forced[name]} (exit {code})', file=sys.stderr)
+        elif code != 0:
+            how = f'killed by {signal.Signals(-code).name}' if code < 0 else f'exit {code}'
+            print(f'csom launch: {name} failed ({how}); its output is above', file=sys.stderr)
+        else:
+            continue
+        bad += 1
+    return 1 if bad else 0

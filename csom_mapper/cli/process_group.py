@@ -54,6 +54,7 @@ class _Child:
     reader: threading.Thread
     returncode: int | None = None
     lines: list[str] = field(default_factory=list)
+    forced: str | None = None  # the signal that had to follow SIGINT, if any
 
 
 class ProcessGroup:
@@ -104,6 +105,10 @@ class ProcessGroup:
         """The last lines a child printed (for error messages and tests)."""
         return next((list(c.lines) for c in self._children if c.spec.name == name), [])
 
+    def forced(self) -> dict[str, str]:
+        """Children that outlived SIGINT's grace period, and the signal that ended them."""
+        return {c.spec.name: c.forced for c in self._children if c.forced}
+
     def wait(self, *, duration_s: float | None = None, poll_s: float = 0.1) -> dict[str, int]:
         """Run until a required child ends, the duration is over or SIGINT/SIGTERM; then stop all.
 
@@ -139,6 +144,8 @@ class ProcessGroup:
             if not live:
                 break
             for child in live:
+                if sig != signal.SIGINT:
+                    child.forced = signal.Signals(sig).name
                 with contextlib.suppress(ProcessLookupError):
                     os.kill(child.proc.pid, sig)
             end = time.monotonic() + (self._grace_s if sig != signal.SIGKILL else 5.0)
