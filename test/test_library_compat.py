@@ -1,9 +1,10 @@
 """What the project relies on in rclpy and rosbags beyond their documented use still holds.
 
-The private reaches live in csom_mapper/ros/rclpy_compat.py and
-csom_mapper/bags/rosbags_compat.py; the parameter helper (node_params) uses public rclpy but
-relies on the exception it raises for a mistyped override. Each test here fails loudly when
-the library changes underneath, on a real node in a private Context or a real written bag.
+The private reaches (the subscription take, a node's parameter overrides) live in
+csom_mapper/ros/rclpy_compat.py and csom_mapper/bags/rosbags_compat.py; the parameter
+helper (node_params) uses public rclpy but relies on the exception it raises for a mistyped
+override. Each test here fails loudly when the library changes underneath, on a real node
+in a private Context or a real written bag.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from std_msgs.msg import String
 
 from csom_mapper.bags.writer import BagWriter
 from csom_mapper.ros.node_params import declare_parameter
-from csom_mapper.ros.rclpy_compat import take_queued
+from csom_mapper.ros.rclpy_compat import override_names, take_queued
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -150,6 +151,22 @@ def test_other_overrides_and_defaults_behave_as_rclpy_declares_them(context: Con
         with pytest.raises(InvalidParameterValueException, match='out of range'):
             declare_parameter(node, 'big', 2.0, limited)
         assert not node.has_parameter('name') and not node.has_parameter('big')
+    finally:
+        node.destroy_node()
+
+
+def test_override_names_lists_every_override_of_this_node(context: Context,
+                                                          tmp_path: Path) -> None:
+    """-p and a params file's keys for this node (wildcard or its name), declared or not;
+    another node's section is not this node's."""
+    params = tmp_path / 'p.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    from_file: 1\n'
+                      'compat_test:\n  ros__parameters:\n    by_name: 2\n'
+                      'other_node:\n  ros__parameters:\n    not_mine: 3\n')
+    node = _node(context, '-p', 'given:=1.5', '--params-file', str(params))
+    try:
+        node.declare_parameter('given', 0.0)
+        assert set(override_names(node)) == {'given', 'from_file', 'by_name'}
     finally:
         node.destroy_node()
 

@@ -106,6 +106,7 @@ def test_an_unknown_key_is_named_and_a_node_only_key_is_not(tmp_path: Path) -> N
     config = load_params_file(path, ReplayConfig())
     assert len(config.notes) == 1 and "'lerning_rate' is not a mapper_node parameter" in \
         config.notes[0]
+    assert "did you mean 'learning_rate'?" in config.notes[0]
     assert config.reorder_window == 0.0 and config.params == {}
 
 

@@ -73,6 +73,7 @@ from csom_mapper.pipeline.session import MappingSession, SessionOptions, ir_keys
 from csom_mapper.pipeline.settings import (
     ROS_BUILTIN_PARAMETERS,
     check_settings,
+    nearest_name,
     setting,
     settings_of,
 )
@@ -141,8 +142,8 @@ def load_params_file(path: str | Path, config: ReplayConfig) -> ReplayConfig:
 
     Sections `/**` (first) and `mapper_node` / `/mapper_node` / `/**/mapper_node` are read;
     node-only parameters (and rclpy's own, use_sim_time) are accepted and not used; an
-    unknown name is ignored with a note in `config.notes` (as the node ignores parameters
-    it does not declare, but a typo must not pass unseen); a bad value is a ReplayError.
+    unknown name is ignored with a note in `config.notes` naming the nearest known one (as
+    the node warns about a parameter it does not declare); a bad value is a ReplayError.
     """
     where = str(path)
     try:
@@ -176,9 +177,11 @@ def load_params_file(path: str | Path, config: ReplayConfig) -> ReplayConfig:
             config.params[name] = value
         elif name in session_names:
             session[name] = value
-        elif name not in offline_unused:  # the node ignores it unseen; replay says so
+        elif name not in offline_unused:  # the node warns about it too
+            near = nearest_name(name, [*csom_names, *session_names, *offline_unused])
+            hint = f'did you mean {near!r}?' if near else 'a typo?'
             config.notes.append(f'parameter file {where}: {name!r} is not a mapper_node '
-                                'parameter (a typo?); ignored')
+                                f'parameter ({hint}); ignored')
             continue
         config.sources[name] = 'params file'
     try:
