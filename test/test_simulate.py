@@ -15,6 +15,8 @@ from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.typesys import Stores, get_typestore
 
 from csom_mapper import cli
+from csom_mapper.cli import replay as replay_cli
+from csom_mapper.cli import simulate as simulate_cli
 from csom_mapper.pipeline.simulate import BAG_DIR, RUN_FILE, WORLD_FILE, SimulateOptions, simulate
 from sim_bridge.world import load_world
 
@@ -123,3 +125,31 @@ def test_argparse_errors_without_traceback(tmp_path: Path) -> None:
             capture_output=True, text=True, timeout=60, env=env, check=False)
         assert proc.returncode == 2
         assert 'Traceback' not in proc.stderr and 'error:' in proc.stderr
+
+
+def test_without_out_simulate_and_replay_write_under_runs(tmp_path: Path,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """simulate: runs/WORLD_seedSEED; replay of that run: runs/replay/<run name>."""
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(['simulate', '--duration', '0.5', '--seed', '4', '--quiet']) == 0
+    run = tmp_path / 'runs' / 'paper_seed4'
+    assert (run / BAG_DIR / 'metadata.yaml').is_file() and (run / RUN_FILE).is_file()
+    assert cli.main(['replay', 'runs/paper_seed4', '--no-figure']) == 0
+    assert (tmp_path / 'runs' / 'replay' / 'paper_seed4' / 'map.json').is_file()
+
+
+@pytest.mark.parametrize(('bag', 'out'), [
+    ('runs/paper0', 'runs/replay/paper0'),
+    ('runs/paper0/bag', 'runs/replay/paper0'),
+    ('runs/paper0/bag/bag_0.mcap', 'runs/replay/paper0'),
+    ('../shared/data/realbags/webots_epuck_range', 'runs/replay/webots_epuck_range'),
+    ('talker.db3', f'runs/replay/{Path.cwd().name}'),
+])
+def test_replays_default_out_is_named_after_the_bag(bag: str, out: str) -> None:
+    """Never inside the bag folder: the run's or the bag folder's name under runs/replay."""
+    assert replay_cli.default_out(bag) == Path(out)
+
+
+def test_simulates_default_out_names_world_and_seed() -> None:
+    """A world file by its stem."""
+    assert simulate_cli.default_out('config/worlds/medium.yaml', 7) == Path('runs/medium_seed7')

@@ -19,7 +19,7 @@ from csom_mapper.pipeline.settings import parameters_yaml
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of `csom params`."""
     parser.add_argument('--out', type=Path, default=None,
-                        help='write the file here instead of printing it')
+                        help='write the file here (default: print it)')
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,7 +1,12 @@
-"""`csom replay BAG --out DIR`: the command line of `csom_mapper.pipeline.replay` (a rosbag2
+"""`csom replay BAG [--out DIR]`: the command line of `csom_mapper.pipeline.replay` (a rosbag2
 bag straight into the CSOM, no DDS; what it writes and checks is said there).
 
     csom replay runs/paper0/bag --out runs/paper0/replay
+    csom replay runs/paper0         # into runs/replay/paper0
+
+Without --out the outputs go to runs/replay/NAME, NAME the bag folder's name (for a csom
+simulate run, or its bag/ subfolder, the run's name): never into the bag, which may be
+read-only shared data.
 """
 
 from __future__ import annotations
@@ -30,6 +35,9 @@ from msg_defs import contract
 # How a session setting that is a list is given on the command line.
 _LISTS: dict[str, tuple[int | str, str | tuple[str, ...]]] = {
     'ir_topics': ('+', 'TOPIC'), 'datum': (3, ('LAT', 'LON', 'ALT')), 'ir_angles': ('+', 'RAD')}
+# The bag folder of a `csom simulate` run (pipeline.simulate.BAG_DIR, not imported here:
+# that module loads the simulator).
+_RUN_BAG = 'bag'
 # Where replay's default is not the node's default value (csom_mapper.pipeline.replay).
 _DEFAULT_TEXT = {'free_space_from': "'ir' when the bag has every IR topic, else 'pose'",
                  'datum': 'the first valid fix'}
@@ -76,8 +84,10 @@ def _text(value: Any) -> str:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of `csom replay`; the settings' defaults are the mapper node's parameters."""
     parser.add_argument('bag', help='rosbag2 folder, .db3/.mcap file, or a csom simulate run')
-    parser.add_argument('--out', required=True, help='output folder (map.json, map.geojson, '
-                        'map.png, replay.json)')
+    parser.add_argument('--out', type=Path, default=None,
+                        help='output folder (map.json, map.geojson, map.png, replay.json); '
+                        "default runs/replay/NAME, NAME the bag's folder (a csom simulate "
+                        "run's own name for its bag/)")
     parser.add_argument('--params', metavar='FILE',
                         help='ROS 2 parameter YAML of mapper_node (e.g. config/mapper.yaml)')
     for spec in settings_of('session'):
@@ -146,6 +156,16 @@ def _print_result(result: ReplayResult, out: Path) -> None:
     print(f'  {r["wall_seconds"]:.2f} s wall{speed}; wrote {files}')
 
 
+def default_out(bag: str | Path) -> Path:
+    """--out when it is not given: runs/replay/NAME (module docstring); never in the bag."""
+    path = Path(bag)
+    if path.suffix in ('.mcap', '.db3'):
+        path = path.parent
+    if path.name == _RUN_BAG and path.parent.name:
+        path = path.parent
+    return Path('runs') / 'replay' / (path.resolve().name or 'bag')
+
+
 def run(args: argparse.Namespace) -> int:
     """Run `csom replay`: 0 done, 1 the bag is unreadable or incomplete, 2 bad options."""
     try:
@@ -153,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
     except ReplayError as exc:
         print(f'csom replay: error: {exc}', file=sys.stderr)
         return 2
-    out = Path(args.out)
+    out = args.out if args.out is not None else default_out(args.bag)
     # The reader's warnings are printed here (and kept in replay.json): not twice.
     logging.getLogger('csom_mapper.bags.reader').addHandler(logging.NullHandler())
     try:

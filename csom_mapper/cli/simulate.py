@@ -2,6 +2,7 @@
 into a rosbag2 bag).
 
     csom simulate --world paper --seed 0 --duration 120 --out runs/paper0
+    csom simulate --seed 3          # into runs/paper_seed3
 """
 
 from __future__ import annotations
@@ -57,7 +58,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         'controller (default 0)')
     parser.add_argument('--duration', type=_duration, default=d.duration,
                         help='sim seconds to run at most (default 120)')
-    parser.add_argument('--out', required=True, help='output folder (bag/, world.yaml, run.json)')
+    parser.add_argument('--out', type=Path, default=None,
+                        help='output folder (bag/, world.yaml, run.json); default '
+                        'runs/WORLD_seedSEED, e.g. runs/paper_seed0')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace a run already in --out')
     parser.add_argument('--controller', choices=('path', 'explore', 'random'), default='path',
@@ -115,6 +118,11 @@ def options_from_args(args: argparse.Namespace) -> SimulateOptions:
         stop_at_path_end=args.stop_at_path_end, clock_every=args.clock_every)
 
 
+def default_out(world: str, seed: int) -> Path:
+    """--out when it is not given: runs/WORLD_seedSEED (a world file by its stem)."""
+    return Path('runs') / f'{Path(world).stem}_seed{seed}'
+
+
 def run(args: argparse.Namespace) -> int:
     """Run `csom simulate`; an expected failure is one line on stderr and exit status 2 or 1."""
     try:
@@ -123,13 +131,13 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, SimError) as exc:
         print(f'csom simulate: error: {exc}', file=sys.stderr)
         return 2
+    out = args.out if args.out is not None else default_out(args.world, args.seed)
     try:
-        info = simulate(args.out, options, progress=None if args.quiet else sys.stderr,
+        info = simulate(out, options, progress=None if args.quiet else sys.stderr,
                         overwrite=args.overwrite)
     except (SimError, BagError, FileExistsError, OSError) as exc:
         print(f'csom simulate: error: {exc}', file=sys.stderr)
         return 1
-    out = Path(args.out)
     counts = ', '.join(f'{k} {v}' for k, v in info['counts'].items())
     print(f'{out / BAG_DIR}: {info["storage"]}, {info["sim_seconds"]:.2f} s of world '
           f'{info["world"]!r} (seed {info["seed"]}, {info["ended"]}), '
