@@ -8,6 +8,7 @@ import time
 from dataclasses import replace
 from typing import Any
 
+from csom_mapper.formats.targets import SIM_X_REAL_TIME
 from sim_bridge.sim import SimConfig, Simulation
 from sim_bridge.world import load_world
 
@@ -35,13 +36,17 @@ def bench_sim(args: argparse.Namespace | None = None) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Print bench_sim's result as JSON: `python -m sim_bridge.bench [--duration 30]`."""
+    """Print the real-time factor (MISSED beside it below target), then bench_sim's result as
+    JSON: `python -m sim_bridge.bench [--duration 30]`."""
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument('--world', default='paper')
     ap.add_argument('--duration', type=float, default=30.0)
     ap.add_argument('--camera-rate', type=float, default=10.0)
     ap.add_argument('--seed', type=int, default=0)
-    print(json.dumps(bench_sim(ap.parse_args(argv))))
+    result = bench_sim(ap.parse_args(argv))
+    factor = result['real_time_factor']
+    print(f'{result["world"]}: {factor:.1f}x real time{SIM_X_REAL_TIME.mark(factor)}')
+    print(json.dumps(result))
 
 
 if __name__ == '__main__':

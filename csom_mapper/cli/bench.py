@@ -39,6 +39,14 @@ from collections.abc import Callable
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
+from csom_mapper.formats.targets import (
+    CORE_GROWTH,
+    CORE_OBS_PER_S,
+    LIVE_MSGS_PER_S,
+    LIVE_P99_MS,
+    REPLAY_X_REAL_TIME,
+    SIM_X_REAL_TIME,
+)
 from csom_mapper.pipeline.replay import ReplayConfig, replay
 
 _WP = NodeClass.WAYPOINT
@@ -135,10 +143,12 @@ def _time_core(args: argparse.Namespace, sizes: list[int], params: CsomParams,
         s = som.stats
         print(f'{label}: {size:>8d} nodes: {obs_per_s[-1]:>9,d} obs/s  {us_per_obs[-1]:6.2f} '
               f'us/obs  (after: {s["nodes"]} nodes, {s["trusted_edges"]} trusted edges; '
-              f'stream: {args.observations} obs, median of {args.repeats})', flush=True)
+              f'stream: {args.observations} obs, median of {args.repeats})'
+              f'{CORE_OBS_PER_S.mark(obs_per_s[-1])}', flush=True)
     if len(sizes) > 1:
-        print(f'{label}: us/obs at {sizes[-1]} over {sizes[0]}: '
-              f'{us_per_obs[-1] / us_per_obs[0]:.2f}x')
+        growth = us_per_obs[-1] / us_per_obs[0]
+        print(f'{label}: us/obs at {sizes[-1]} over {sizes[0]}: {growth:.2f}x'
+              f'{CORE_GROWTH.mark(growth)}')
     return obs_per_s, us_per_obs
 
 
@@ -162,7 +172,8 @@ def bench_sim(args: argparse.Namespace) -> int:
                                         camera_rate=10.0, seed=args.seed))
     print(f'{result["world"]}: {result["sim_seconds"]:g} s of sim time in '
           f'{result["wall_seconds"]:.2f} s wall, {result["steps"]} steps, camera '
-          f'{result["camera_rate_hz"]:g} Hz: {result["real_time_factor"]:.1f}x real time')
+          f'{result["camera_rate_hz"]:g} Hz: {result["real_time_factor"]:.1f}x real time'
+          f'{SIM_X_REAL_TIME.mark(result["real_time_factor"])}')
     if args.json:
         print(json.dumps({'real_time_factor': round(result['real_time_factor'], 2)}))
     return 0
@@ -194,7 +205,8 @@ def bench_replay(args: argparse.Namespace) -> int:
     x_real_time = report['duration_s'] / wall
     print(f'paper world, seed {args.seed}: {info["sim_seconds"]:.1f} s bag, {report["read"]} '
           f'messages ({report["storage"]}); replay {wall:.3f} s wall (median of {len(walls)}): '
-          f'{msgs_per_s:,.0f} msgs/s, {x_real_time:.0f}x real time (CPU {cpu:.3f} s: '
+          f'{msgs_per_s:,.0f} msgs/s, {x_real_time:.0f}x real time'
+          f'{REPLAY_X_REAL_TIME.mark(x_real_time)} (CPU {cpu:.3f} s: '
           f'{report["duration_s"] / cpu:.0f}x); map {report["nodes"]} '
           f'nodes, {report["edges"]} edges, {report["victims"]} victims')
     if args.json:
@@ -208,8 +220,10 @@ def bench_live(args: argparse.Namespace) -> int:
 
     result = run_live()
     best = result['max_msgs_per_s']
-    print(f'mapper_node keeps up with {best} msgs/s (reliable QoS, nothing lost), p99 publish '
-          f'-> map update {result["p99_latency_ms"]} ms')
+    p99 = result['p99_latency_ms']
+    print(f'mapper_node keeps up with {best} msgs/s (reliable QoS, nothing lost)'
+          f'{LIVE_MSGS_PER_S.mark(best)}; p99 publish -> map update {p99} ms'
+          f'{LIVE_P99_MS.mark(p99)}')
     if args.json:
         print(json.dumps({k: result[k] for k in ('max_msgs_per_s', 'lost', 'p99_latency_ms')}))
     return 0 if best else 1

@@ -31,6 +31,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
+from csom_mapper.formats.targets import LIVE_LOST, LIVE_P99_MS
 from csom_mapper.ros.ros_env import find_executable, isolated_ros_env
 
 RATES = (1000, 2000, 5000, 7500, 10000, 15000, 20000)
@@ -139,8 +140,9 @@ def bench_live(rates: tuple[int, ...] = RATES,
                    'p50_latency_ms': round(float(np.percentile(lat, 50)), 3) if len(lat) else None,
                    'p99_latency_ms': round(float(np.percentile(lat, 99)), 3) if len(lat) else None}
             results.append(row)
-            print(f'  {rate:6d} msg/s asked, {row["sent_per_s"]:6d} sent/s: lost {row["lost"]}, '
-                  f'p50 {row["p50_latency_ms"]} ms, p99 {row["p99_latency_ms"]} ms '
+            print(f'  {rate:6d} msg/s asked, {row["sent_per_s"]:6d} sent/s: lost {row["lost"]}'
+                  f'{LIVE_LOST.mark(row["lost"])}, p50 {row["p50_latency_ms"]} ms, p99 '
+                  f'{row["p99_latency_ms"]} ms{LIVE_P99_MS.mark(row["p99_latency_ms"])} '
                   f'({row["echoes"]} echoes)', flush=True)
             if row['lost'] > 0 or row['sent_per_s'] < 0.9 * rate:
                 break
