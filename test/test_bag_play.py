@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -109,6 +110,32 @@ def test_play_remapped_with_clock_and_timing(ros: TestClient, tmp_path: Path, st
     span = received[-1][0] - received[0][0]
     assert 0.15 < span < 3.0, span
     assert clocks and min(clocks) >= START_NS and max(clocks) <= START_NS + (n - 1) * STEP_NS
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_looping_play_stopped_by_a_signal_exits_0(ros: TestClient, tmp_path: Path,
+                                                    sig: signal.Signals) -> None:
+    """While it publishes (--loop at 20x), SIGINT or SIGTERM: exit 0, says so, no traceback."""
+    bag = tmp_path / 'bag'
+    _write_bag(bag, 200)
+    received: list[str] = []
+    ros.node.create_subscription(String, '/chatter', lambda m: received.append(m.data),
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    proc = subprocess.Popen([BAG_PLAY, str(bag), '--loop', '--rate', '20'],
+                            env=isolated_ros_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        ros.require(lambda: len(received) > 250 or proc.poll() is not None, 60,
+                    'a loop and more played')
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert '(stopped by a signal)' in out
+    assert 'Traceback' not in out + err
 
 
 def test_play_missing_bag_fails_cleanly(tmp_path: Path) -> None:
