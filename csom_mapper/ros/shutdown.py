@@ -11,7 +11,7 @@ or a callback: `RCLError: failed to initialize wait set` (the executor builds a 
 on the context for every wait), `Failed to publish: publisher's context is invalid`, or
 the timeout timer of `spin_once`. Under SIGTERM nothing else stops the main thread, so a
 busy node hits it about one stop in two (measured here: 9 of 18 sim_node and mapper_node
-stops under load). Under SIGINT the KeyboardInterrupt usually comes first (0 of 60 busy
+stops under load). Under SIGINT the KeyboardInterrupt usually comes first (none of about 200 busy
 stops failed here), but only if it is raised where it propagates: Python checks for pending
 signals at almost any call, and one raised inside a `__del__` (rclpy's `Future.__del__`
 runs for every finished callback) is printed as "Exception ignored" and dropped; the node
