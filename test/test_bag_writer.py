@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosDurability, QosReliability
+from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML
 
@@ -101,6 +102,28 @@ def test_round_trip(tmp_path: Path, storage: str) -> None:
     with open_bag(path) as back:  # our reader: distro from the metadata
         assert (back.distro, back.distro_source) == ('jazzy', 'metadata')
         assert sum(1 for _ in back.messages()) == 101 and back.shortfall() is None
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_custom_data_is_a_string_map_in_the_metadata_and_the_file(
+        tmp_path: Path, storage: str) -> None:
+    """custom_data reaches metadata.yaml and the storage file's copy, every value a string."""
+    path = tmp_path / 'bag'
+    with BagWriter(path, storage=storage) as bag:
+        bag.add_topic('/x', 'std_msgs/msg/String')
+        bag.set_custom_data('bag_record.lost./x', '12')
+        bag.set_custom_data('note', 'a lossy run')
+        with pytest.raises(BagError, match='strings to strings'):
+            bag.set_custom_data('count', 12)  # type: ignore[arg-type]
+    want = {'bag_record.lost./x': '12', 'note': 'a lossy run'}
+    meta = YAML(typ='safe').load((path / 'metadata.yaml').read_text())
+    assert meta['rosbag2_bagfile_information']['custom_data'] == want  # '12' stays a string
+    with Reader(path) as reader:
+        assert reader.storage.metadata.custom == want
+    stored = next(p for p in path.iterdir() if p.suffix in ('.mcap', '.db3')).read_bytes()
+    assert b"bag_record.lost./x: '12'" in stored  # the metadata copy inside the storage file
+    with pytest.raises(BagError, match='not open'):
+        bag.set_custom_data('late', 'x')
 
 
 def test_sqlite_schema_table_names_jazzy(tmp_path: Path) -> None:

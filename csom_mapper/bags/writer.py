@@ -9,6 +9,7 @@ What is recorded, as rosbag2 on Jazzy records it (metadata version 9):
   metadata.yaml, the MCAP `rosbag2` metadata record and the sqlite3 `schema` table);
 - `offered_qos_profiles` per topic as a YAML list with enum names (`reliability: reliable`),
   infinite durations as sec 9223372036 / nsec 854775807 (RMW_DURATION_INFINITE);
+- `custom_data` (`set_custom_data`): a flat map of strings, as rosbag2 reads it;
 - message definitions with their dependencies as `ros2msg` text (MCAP schemas, the sqlite3
   `message_definitions` table) and the RIHS01 `type_description_hash`, from the distro's
   rosbags type store (or a given definition and hash for types the store lacks).
@@ -222,6 +223,14 @@ class BagWriter:
             raise BagError(msg)
         writer.write(connection, timestamp_ns, rawdata)
         self.counts[topic] += 1
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Store `key: value` in the metadata's `custom_data` (rosbag2's string map) at close."""
+        writer = self._check_open()
+        if not isinstance(key, str) or not isinstance(value, str):
+            msg = f'custom_data maps strings to strings, got {key!r}: {value!r}'
+            raise BagError(msg)
+        writer.set_custom_data(key, value)
 
     def close(self) -> None:
         """Finish the storage file and write metadata.yaml; safe to call twice."""
