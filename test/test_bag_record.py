@@ -2,25 +2,32 @@
 
 from __future__ import annotations
 
+import os
+import re
 import shutil
 import signal
 import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import TestClient
+from ros_harness import NodeProcess, TestClient
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.typesys import Stores, get_typestore
+from ruamel.yaml import YAML
 from std_msgs.msg import String
 
 from csom_mapper.ros.ros_env import isolated_ros_env
 
 BAG_RECORD = shutil.which('bag_record', path=str(Path(sys.executable).parent)) or 'bag_record'
+STORE = get_typestore(Stores.ROS2_JAZZY)
+RELIABLE_ALL = QoSProfile(depth=1, history=HistoryPolicy.KEEP_ALL,
+                          reliability=ReliabilityPolicy.RELIABLE)
 
 
 @pytest.fixture
@@ -94,6 +101,8 @@ def test_record_until_signal_every_message_decodes(
     finally:
         out = _stop(proc, sig)
     assert f'wrote {n + 11} message(s) on 3 topic(s)' in out
+    assert 'DDS reported 0 sample(s) lost, 0 incompatible publisher(s)' in out
+    assert _custom_data(bag)['bag_record.lost./chatter'] == '0'
 
     store = get_typestore(Stores.ROS2_JAZZY)
     with AnyReader([bag], default_typestore=store) as reader:
@@ -122,3 +131,111 @@ def test_record_needs_a_selection(tmp_path: Path) -> None:
     )
     assert proc.returncode == 2 and 'choose what to record' in proc.stderr
     assert not (tmp_path / 'x').exists()
+
+
+def _custom_data(bag: Path) -> dict[str, str]:
+    """The bag's metadata custom_data as rosbag2 reads it (a string map)."""
+    meta = YAML(typ='safe').load((bag / 'metadata.yaml').read_text())
+    return meta['rosbag2_bagfile_information']['custom_data']
+
+
+def _recorded(bag: Path) -> dict[str, list[str]]:
+    """Topic -> the data of every String message in the bag, in log-time order."""
+    got: dict[str, list[str]] = {}
+    with AnyReader([bag], default_typestore=STORE) as reader:
+        for connection, _, raw in reader.messages():
+            got.setdefault(connection.topic, []).append(
+                reader.deserialize(raw, connection.msgtype).data)
+    return got
+
+
+def _stop_recorder(proc: NodeProcess) -> str:
+    code = proc.stop(signal.SIGINT)
+    out = proc.output()
+    assert code == 0, out
+    return out
+
+
+def _acked(pubs: list[Any], timeout: float = 30.0) -> None:
+    for pub in pubs:
+        assert pub.wait_for_all_acked(Duration(seconds=timeout)), f'{pub.topic_name} not acked'
+
+
+def test_samples_dds_reports_lost_are_counted_in_the_summary_and_the_bag(
+        ros: TestClient, tmp_path: Path) -> None:
+    """A recorder stalled through a burst: KEEP_LAST 1 loses samples, counted; KEEP_ALL none.
+
+    The recorder is stopped (SIGSTOP) while both publishers send, so it cannot keep up
+    however fast the machine is: the KEEP_LAST 1 writer overwrites what the recorder has
+    not acknowledged (more than the transport holds: 2 MB), and Fast DDS tells the
+    reliable reader which samples it will never get. The KEEP_ALL writer keeps them all
+    and repairs after SIGCONT. Each lossy sample is either in the bag or counted lost.
+    """
+    n = 2000
+    bag = tmp_path / 'rec'
+    proc = NodeProcess('bag_record', ['-o', str(bag), '--topics', '/lossy', '/whole'],
+                       tmp_path / 'record.log')
+    lossy = ros.node.create_publisher(String, '/lossy', QoSProfile(
+        depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE))
+    whole = ros.node.create_publisher(String, '/whole', RELIABLE_ALL)
+    pubs = [lossy, whole]
+    ros.require(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 20,
+                'bag_record to subscribe')
+    for pub in pubs:
+        pub.publish(String(data='warm-up'))
+    _acked(pubs)  # matched both ways: the recorder has the warm-up
+    pad = 'x' * 1000
+    os.kill(proc.proc.pid, signal.SIGSTOP)
+    try:
+        for i in range(n):
+            lossy.publish(String(data=f'{i} {pad}'))
+            whole.publish(String(data=f'{i} {pad}'))
+    finally:
+        os.kill(proc.proc.pid, signal.SIGCONT)
+    for pub in pubs:
+        pub.publish(String(data='tail'))
+    _acked(pubs)  # every sample delivered or, for /lossy, given up by the writer
+    out = _stop_recorder(proc)
+
+    got = _recorded(bag)
+    sent = [f'{i} {pad}' for i in range(n)]
+    assert got['/whole'] == ['warm-up', *sent, 'tail']
+    kept = got['/lossy']
+    assert kept[0] == 'warm-up' and kept[-1] == 'tail'
+    some = set(kept)
+    assert kept[1:-1] == [m for m in sent if m in some]  # in order, nothing twice
+    line = re.search(r'^  /lossy: (\d+), lost (\d+)$', out, re.MULTILINE)
+    assert line, out
+    lost = int(line[2])
+    assert int(line[1]) == len(kept) and lost > 0
+    assert len(kept) + lost == n + 2, f'{len(kept)} recorded + {lost} lost of {n + 2} sent'
+    assert re.search(rf'^  /whole: {n + 2}$', out, re.MULTILINE), out
+    assert f'DDS reported {lost} sample(s) lost, 0 incompatible publisher(s)' in out
+    assert _custom_data(bag) == {
+        'bag_record.lost./lossy': str(lost), 'bag_record.incompatible_qos./lossy': '0',
+        'bag_record.lost./whole': '0', 'bag_record.incompatible_qos./whole': '0'}
+
+
+def test_a_publisher_the_recorder_cannot_match_is_counted(
+        ros: TestClient, tmp_path: Path) -> None:
+    """A best-effort publisher joins a topic recorded reliably: counted, in sqlite3 too."""
+    bag = tmp_path / 'rec'
+    proc = NodeProcess('bag_record', ['-o', str(bag), '-s', 'sqlite3', '--topics', '/mixed'],
+                       tmp_path / 'record.log')
+    reliable = ros.node.create_publisher(String, '/mixed', RELIABLE_ALL)
+    ros.require(lambda: reliable.get_subscription_count() >= 1, 20, 'bag_record to subscribe')
+    for i in range(5):
+        reliable.publish(String(data=f'reliable {i}'))
+    _acked([reliable])
+    best_effort = ros.node.create_publisher(String, '/mixed', QoSProfile(
+        depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+    ros.require(lambda: 'offers incompatible QoS (RELIABILITY)' in proc.output(), 20,
+                'the recorder to see the best-effort publisher')
+    best_effort.publish(String(data='never recorded'))
+    out = _stop_recorder(proc)
+
+    assert _recorded(bag) == {'/mixed': [f'reliable {i}' for i in range(5)]}
+    assert re.search(r'^  /mixed: 5, 1 incompatible publisher\(s\)$', out, re.MULTILINE), out
+    assert 'DDS reported 0 sample(s) lost, 1 incompatible publisher(s)' in out
+    assert _custom_data(bag) == {'bag_record.lost./mixed': '0',
+                                 'bag_record.incompatible_qos./mixed': '1'}

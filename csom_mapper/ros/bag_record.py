@@ -11,6 +11,11 @@
 - The log time of a message is its receive time on the node's clock (honours use_sim_time).
 - SIGINT and SIGTERM stop the recording: messages already received by DDS are drained, the
   bag is closed (metadata written), and a summary of counts is printed.
+- What DDS reports missed is counted per topic (csom_mapper.ros.qos_events: samples lost,
+  publishers with incompatible QoS, whose messages never arrive: a best-effort publisher
+  that appears on a topic recorded reliably), printed in the summary and stored in the
+  bag's metadata `custom_data` as `bag_record.lost.<topic>` and
+  `bag_record.incompatible_qos.<topic>` (decimal strings) for every recorded topic.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ from rosbags.interfaces import Qos
 from csom_mapper.bags.errors import BagError
 from csom_mapper.bags.writer import STORAGES, BagWriter, make_qos
 from csom_mapper.pipeline.channels import absolute_topic
+from csom_mapper.ros.qos_events import DdsLosses
 from csom_mapper.ros.rclpy_compat import take_queued
 
 # Subscription history: deep enough that a burst at 5,000 msg/s never overwrites a sample
@@ -136,6 +142,7 @@ class BagRecordNode(Node):
         self.writer = BagWriter(output, storage=storage)
         self.writer.open()
         self.received = 0
+        self.losses = DdsLosses(self.get_logger())
         self._raw_subscriptions: dict[str, Any] = {}
         self._rejected: set[str] = set()
         self._closed = False
@@ -176,7 +183,8 @@ class BagRecordNode(Node):
         self.writer.add_topic(name, msgtype, qos=[offered_qos(p) for p in publishers])
         qos = subscription_qos(publishers)
         self._raw_subscriptions[name] = self.create_subscription(
-            cls, name, partial(self.on_message, name), qos, raw=True
+            cls, name, partial(self.on_message, name), qos, raw=True,
+            event_callbacks=self.losses.watch(name),
         )
         self.get_logger().info(
             f'recording {name} ({msgtype}, {qos.reliability.name.lower()}, '
@@ -203,14 +211,28 @@ class BagRecordNode(Node):
         if self._closed:
             return ''
         self._closed = True
+        losses = self.losses
+        for name in sorted(losses.lost):
+            self.writer.set_custom_data(f'bag_record.lost.{name}', str(losses.lost[name]))
+            self.writer.set_custom_data(f'bag_record.incompatible_qos.{name}',
+                                        str(losses.incompatible[name]))
         self.writer.close()
         lines = [
             f'bag_record: wrote {self.writer.message_count} message(s) on '
             f'{len(self.writer.counts)} topic(s) to {self.writer.path} ({self.writer.storage})'
         ]
-        lines += [f'  {name}: {count}' for name, count in sorted(self.writer.counts.items())]
+        lines += [f'  {name}: {count}{self._missed(name)}'
+                  for name, count in sorted(self.writer.counts.items())]
         lines += [f'  not recorded: {name}' for name in sorted(self._rejected)]
+        lines.append(f'bag_record: DDS reported {losses.describe()}')
         return '\n'.join(lines)
+
+    def _missed(self, name: str) -> str:
+        """', lost N, K incompatible publisher(s)' for a topic's summary line (nonzero only)."""
+        lost = self.losses.lost.get(name, 0)
+        incompatible = self.losses.incompatible.get(name, 0)
+        return ((f', lost {lost}' if lost else '')
+                + (f', {incompatible} incompatible publisher(s)' if incompatible else ''))
 
     def destroy_node(self) -> None:
         """Close the bag and print the summary before the node goes."""
@@ -241,13 +263,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _drain(executor: SingleThreadedExecutor, node: BagRecordNode) -> None:
-    """Take what DDS already delivered: spin until nothing new arrives (capped)."""
+    """Take what DDS already delivered (messages, loss events): spin until nothing new (capped)."""
     deadline = time.monotonic() + DRAIN_CAP_S
     idle = 0
     while idle < 3 and time.monotonic() < deadline:
-        before = node.received
+        before = (node.received, node.losses.events)
         executor.spin_once(timeout_sec=0.05)
-        idle = idle + 1 if node.received == before else 0
+        idle = idle + 1 if (node.received, node.losses.events) == before else 0
 
 
 def main(args: Sequence[str] | None = None) -> int:
