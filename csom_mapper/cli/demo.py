@@ -105,7 +105,9 @@ def run(args: argparse.Namespace) -> int:
                     title=f'CSOM on {world.name!r} (seed {args.seed}): {len(som.nodes)} nodes, '
                           f'{len(som.edges)} edges')
     print(summary(som, world, wall_s=wall))
-    print(f'wrote {saved.split()[0]}, {saved.split()[-1]}, {out / "map.png"}')
+    map_path, geojson = saved.split()[:2]
+    note = saved[saved.index(geojson) + len(geojson):]  # after a lossy run: what the map misses
+    print(f'wrote {map_path}, {geojson}, {out / "map.png"}{note}')
     return 0
 
 

@@ -11,6 +11,13 @@ Input QoS ('input_qos' parameter): 'auto' (default) subscribes once a topic has 
 publisher, reliable when every publisher is reliable (no message lost under load) and
 best effort otherwise (so a best-effort sensor driver still matches); 'best_effort'
 matches any publisher from the start; 'reliable' only reliable ones.
+
+What DDS reports the subscriptions missed (csom_mapper.ros.qos_events: samples lost,
+publishers with incompatible QoS) is counted per topic and published on /diagnostics beside
+the rejections (`lost.<topic>`, `incompatible_qos.<topic>`, level WARN when any), and the
+csom/save_map answer and the last save on shutdown say that the map misses them. In 'auto',
+a best-effort publisher joining a reliable subscription counts once as incompatible before
+the subscription is replaced by a best-effort one (its messages in between are missed).
 """
 
 from __future__ import annotations
@@ -50,6 +57,7 @@ from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.settings import SETTINGS, check_settings, settings_of
 from csom_mapper.ros.node_params import StartupError, declare
 from csom_mapper.ros.qos import to_rclpy_qos
+from csom_mapper.ros.qos_events import DdsLosses
 from csom_mapper.ros.rclpy_compat import take_queued
 from msg_defs import contract
 from msg_defs.builders import build_map_markers, build_pose_with_covariance
@@ -99,6 +107,7 @@ class MapperNode(Node):
 
         self._subs: dict[str, tuple[Any, bool, type, Any]] = {}
         self._pending: dict[str, tuple[type, Any]] = {}
+        self.losses = DdsLosses(self.get_logger())
         routes = topic_routes(self.pose_source, self.ir_topics,
                               imu=params.victim_position_mode == 'projected')
         for topic, (channel, key) in routes.items():
@@ -178,6 +187,16 @@ class MapperNode(Node):
         geojson = export_route_graph(self.session.som, path.with_suffix('.geojson'))
         return f'{path} {geojson}'
 
+    def _missed_note(self) -> str:
+        """'' when DDS reported nothing missed, else a sentence saying what the map lacks."""
+        losses = self.losses
+        if not losses.total_lost and not losses.total_incompatible:
+            return ''
+        topics = ', '.join(f'{t} {losses.lost[t]} lost, {losses.incompatible[t]} incompatible'
+                           for t in sorted(losses.lost)
+                           if losses.lost[t] or losses.incompatible[t])
+        return f'; inputs incomplete: DDS reported {losses.describe()} ({topics})'
+
     def _autosave(self) -> None:
         try:
             self.save_map()
@@ -222,7 +241,9 @@ class MapperNode(Node):
             for queued in take_queued(subs[0], _TAKE_BATCH):
                 callback(queued)
 
-        subs.append(self.create_subscription(msg_type, topic, on_message, qos))
+        events = self.losses.watch(self.resolve_topic_name(topic))
+        subs.append(self.create_subscription(msg_type, topic, on_message, qos,
+                                             event_callbacks=events))
         self._subs[topic] = (subs[0], reliable, msg_type, callback)
 
     def _flush_if_idle(self) -> None:
@@ -284,11 +305,18 @@ class MapperNode(Node):
                   for k, v in summary[group].items()]
         values += [KeyValue(key=k, value=str(summary[k]))
                    for k in ('nodes', 'waypoints', 'victims', 'edges', 'trusted_edges')]
+        losses = self.losses
+        values += [KeyValue(key=f'{group}.{topic}', value=str(n))
+                   for group, counts in (('lost', losses.lost),
+                                         ('incompatible_qos', losses.incompatible))
+                   for topic, n in sorted(counts.items())]
         rejected = sum(summary['rejected'].values())
+        missed = losses.total_lost + losses.total_incompatible
         status = DiagnosticStatus(
-            level=DiagnosticStatus.OK if not rejected else DiagnosticStatus.WARN,
+            level=DiagnosticStatus.OK if not rejected and not missed else DiagnosticStatus.WARN,
             name=f'csom_mapper: {self.get_fully_qualified_name()}', hardware_id='csom_mapper',
-            message=f'{summary["nodes"]} nodes, {rejected} messages rejected', values=values)
+            message=f'{summary["nodes"]} nodes, {rejected} messages rejected, DDS: '
+                    f'{losses.describe()}', values=values)
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(msg)
@@ -343,7 +371,7 @@ class MapperNode(Node):
             res.success, res.message = False, "no map_file parameter set ('' = none)"
             return res
         try:
-            res.message = self.save_map()
+            res.message = self.save_map() + self._missed_note()
             res.success = True
         except (OSError, CsomError) as exc:
             res.success, res.message = False, f'save failed: {exc}'
@@ -351,6 +379,7 @@ class MapperNode(Node):
 
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self.session.reset()
+        self.losses.clear()  # as the session's counts: what the new map misses
         self._pose_published_ns = None
         self._publish_markers(force=True)
         res.success, res.message = True, 'map reset to the fixed entrance node'
@@ -363,7 +392,7 @@ class MapperNode(Node):
         if not self.map_file:
             return
         try:  # the ROS context may be gone (Ctrl-C): say it on stdout, not /rosout
-            print(f'[mapper_node] saved {self.save_map()}', flush=True)
+            print(f'[mapper_node] saved {self.save_map()}{self._missed_note()}', flush=True)
         except (OSError, CsomError) as exc:
             print(f'[mapper_node] final save failed: {exc}', flush=True)
 

@@ -47,6 +47,11 @@ class DdsLosses:
         return SubscriptionEventCallbacks(message_lost=partial(self._on_lost, topic),
                                           incompatible_qos=partial(self._on_incompatible, topic))
 
+    def clear(self) -> None:
+        """Start counting again from 0 on every watched topic (a map reset)."""
+        self.lost = dict.fromkeys(self.lost, 0)
+        self.incompatible = dict.fromkeys(self.incompatible, 0)
+
     @property
     def total_lost(self) -> int:
         """Samples lost on every topic together."""
