@@ -134,7 +134,10 @@ def test_samples_lost_in_a_stall_are_on_diagnostics_and_in_the_save(tmp_path: Pa
 
 
 def test_a_publisher_a_reliable_only_mapper_cannot_match_is_counted(tmp_path: Path) -> None:
-    """input_qos 'reliable' and a best-effort GPS driver: one incompatible publisher, counted."""
+    """input_qos 'reliable' and a best-effort GPS driver: one incompatible publisher, counted.
+
+    csom/reset starts the counts again, as it does the session's: they say what the map lacks.
+    """
     ns = '/strict'
     proc = _start(tmp_path, ns, '-p', 'input_qos:=reliable')
     client = TestClient()
@@ -150,6 +153,9 @@ def test_a_publisher_a_reliable_only_mapper_cannot_match_is_counted(tmp_path: Pa
         assert 'DDS: 0 sample(s) lost, 1 incompatible publisher(s)' in diags.last.message
         res = client.call(Trigger, f'{ns}/csom/save_map', Trigger.Request())
         assert res.success and f'{ns}/gps/fix 0 lost, 1 incompatible' in res.message, res.message
+        assert client.call(Trigger, f'{ns}/csom/reset', Trigger.Request()).success
+        diags.wait(lambda v: v.get(f'incompatible_qos.{ns}/gps/fix') == '0',
+                   'the count to start again with the reset map')
     finally:
         client.close()
         code = proc.stop()
