@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import re
 import signal
 import time
 from collections.abc import Iterator
@@ -313,6 +314,11 @@ def test_malformed_messages_are_counted_and_the_node_keeps_running(
     assert proc.proc.poll() is None
     assert len(get_graph(client)['nodes']) == before
     assert 'Traceback' not in proc.output()
+    # the warning names the reasons that grew (a held message of another topic may be the
+    # one rejected), not the channel of the message that released it (throttled: the first
+    # may be a warm-up message that came late, so any reason)
+    assert re.search(r'rejected message\(s\): [a-z_]+ \+\d+', proc.output()), \
+        proc.output()[-2000:]
 
 
 def test_reset_leaves_one_fixed_node(mapped: tuple[TestClient, Path, NodeProcess]) -> None:

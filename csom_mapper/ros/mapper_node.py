@@ -106,6 +106,7 @@ class MapperNode(Node):
         self.idle_flush: float = settings['idle_flush']
         self.echo_every: int = settings['echo_every']
         self._echo_count = 0
+        self._reported_rejections: dict[str, int] = {}  # as of the last rejection warning
         self.session = MappingSession(params, options, som=self._load_map())
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -267,9 +268,15 @@ class MapperNode(Node):
                 self.processed_pub.publish(Header(stamp=msg.header.stamp,
                                                   frame_id=str(time.time_ns())))
         if self.session.assembler.rejections.total != before:
+            # the reasons that grew since the last report, not the channel fed: a message can
+            # release held ones of other topics (the reorder window) that are then rejected
             counts = self.session.rejections
-            self.get_logger().warning(
-                f'rejected {channel} message(s); so far {counts}', throttle_duration_sec=5.0)
+            seen = self._reported_rejections
+            grew = ', '.join(f'{r} +{n - seen.get(r, 0)}' for r, n in counts.items()
+                             if n != seen.get(r, 0))
+            if self.get_logger().warning(f'rejected message(s): {grew}; so far {counts}',
+                                         throttle_duration_sec=5.0):
+                self._reported_rejections = counts
 
     # ------------------------------------------------------------- outputs
 
@@ -384,6 +391,7 @@ class MapperNode(Node):
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self.session.reset()
         self.losses.clear()  # as the session's counts: what the new map misses
+        self._reported_rejections = {}
         self._pose_published_ns = None
         self._publish_markers(force=True)
         res.success, res.message = True, 'map reset to the fixed entrance node'
