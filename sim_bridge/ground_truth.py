@@ -24,6 +24,9 @@ from sim_bridge.world_spec import Vec2, Victim, WorldSpec
 CLEARANCE_CAP: Final = 1.0
 #: An end point inside an inflated obstacle is moved to the nearest free cell within this.
 MAX_SNAP: Final = 0.5
+#: A segment runs through a wall when more than this much of it (m) lies inside obstacle
+#: footprints: a 0.1 m wall crossed square-on is through it, a corner cut by 3 cm is not.
+THROUGH_WALL_M: Final = 0.05
 
 
 class GroundTruth:
@@ -177,6 +180,10 @@ class GroundTruth:
             inside += max(0.0, hi - max(lo, end))
             end = max(end, hi)
         return inside * math.dist(a, b)
+
+    def through_wall(self, a: Vec2, b: Vec2) -> bool:
+        """True when segment ab runs more than THROUGH_WALL_M inside the obstacle footprints."""
+        return self.segment_inside_length(a, b) > THROUGH_WALL_M
 
     def _segment_distances(self, a: Vec2, b: Vec2, victims: bool) -> np.ndarray:
         """Exact distances from segment ab to every rectangle (then circle); 0 if crossing."""

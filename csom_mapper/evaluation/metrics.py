@@ -7,7 +7,7 @@ the floor and the sims have no vertical displacement.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Final, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -16,11 +16,11 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-Point = tuple[float, float]
+# An edge runs through a wall when more than THROUGH_WALL_M (m) of it lies inside obstacle
+# footprints; defined with the ground truth so the figures of replay flag by the same rule.
+from sim_bridge.ground_truth import THROUGH_WALL_M
 
-#: An edge runs through a wall when more than this much of it (m) lies inside obstacle
-#: footprints: a 0.1 m wall crossed square-on is through it, a corner cut by 3 cm is not.
-THROUGH_WALL_M: Final = 0.05
+Point = tuple[float, float]
 
 
 class VictimMatch(NamedTuple):
