@@ -11,9 +11,10 @@ accepted and do not apply offline, and a name mapper_node does not declare is wa
 and ignored. So the same messages give the same map live and offline. Writes into DIR:
 
 - `map.json`: the map file (`save_som`), `map.geojson`: its Nav2 route graph;
-- `map.png`: the graph, over the world and the true trajectory when the bag comes from
-  `csom simulate` (`world.yaml` / `run.json` next to the bag folder); skip with
-  `--no-figure`;
+- `map.png`: the graph, over the world, the true trajectory and with its edges through walls
+  in red when the bag comes from `csom simulate` (`world.yaml` / `run.json` next to the bag
+  folder), else over the bag's raw trajectory; titled by the bag and the mode
+  (`csom_mapper.pipeline.figures`); skip with `--no-figure`;
 - `replay.json`: messages listed and read per topic, which topic fed which input, messages
   used per input, rejected per reason, skipped types, nodes, edges, victims, wall time and
   speed (messages per second, bag duration over wall time; wall and CPU time from opening
@@ -61,7 +62,6 @@ from csom_mapper.core.errors import CsomError
 from csom_mapper.core.params import CsomParams
 from csom_mapper.formats.io import write_text_atomic
 from csom_mapper.formats.mapfile import save_som
-from csom_mapper.formats.plotting import save_map_figure
 from csom_mapper.formats.route_graph import export_route_graph
 from csom_mapper.pipeline.channels import (
     CHANNEL_TYPES,
@@ -69,6 +69,7 @@ from csom_mapper.pipeline.channels import (
     FUSED_CHANNELS,
     absolute_topic,
 )
+from csom_mapper.pipeline.figures import save_replay_figure
 from csom_mapper.pipeline.session import MappingSession, SessionOptions, ir_keys_from
 from csom_mapper.pipeline.settings import (
     ROS_BUILTIN_PARAMETERS,
@@ -411,7 +412,10 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         if status == 0:
-            report['outputs'] = _write_outputs(session, out, path, config.figure, warn)
+            inputs = {topic: channel for topic, (channel, _) in mapping.items()}
+            figure = {'inputs': inputs, 'pose_source': config.pose_source,
+                      'free_space_from': free} if config.figure else None
+            report['outputs'] = _write_outputs(session, out, path, figure, warn)
         elif log is not None:
             print('csom replay: no map written (pass --allow-partial to map what was read)',
                   file=log, flush=True)
@@ -419,41 +423,18 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
     return ReplayResult(session, report, status)
 
 
-def _write_outputs(session: MappingSession, out: Path, bag_path: Path, figure: bool,
-                   warn: Any) -> list[str]:
+def _write_outputs(session: MappingSession, out: Path, bag_path: Path,
+                   figure: dict[str, Any] | None, warn: Any) -> list[str]:
+    """map.json, map.geojson and, unless `figure` is None, map.png (its keyword arguments)."""
     som = session.som
     save_som(som, out / MAP_FILE)
     written = [MAP_FILE]
     export_route_graph(som, out / GEOJSON_FILE)
     written.append(GEOJSON_FILE)
-    if figure:
+    if figure is not None:
         try:
-            _save_figure(som, out / FIGURE_FILE, bag_path)
+            save_replay_figure(out / FIGURE_FILE, som, bag_path, **figure)
             written.append(FIGURE_FILE)
         except ImportError as exc:
             warn(f'no {FIGURE_FILE}: matplotlib is missing ({exc}); install the plot extra')
     return written
-
-
-def _save_figure(som: Any, path: Path, bag_path: Path) -> None:
-    """map.png, over world.yaml and run.json's trajectory when they sit next to the bag."""
-    # The sim's modules only for the figure: at the top they would add pybullet and scipy
-    # (~0.3 s) to every replay.
-    from csom_mapper.pipeline.simulate import RUN_FILE, WORLD_FILE, RunFileError, read_run_file
-    from sim_bridge.world import load_world  # likewise (scipy.ndimage)
-
-    run_dir = bag_path.parent if bag_path.is_dir() else bag_path.parent.parent
-    world = None
-    trajectory: list[tuple[float, float]] = []
-    for folder in (bag_path if bag_path.is_dir() else bag_path.parent, run_dir):
-        if world is None and (folder / WORLD_FILE).is_file():
-            try:
-                world = load_world(folder / WORLD_FILE)
-            except Exception:  # a figure must not fail a replay: draw the graph alone
-                world = None
-        if not trajectory and (folder / RUN_FILE).is_file():
-            try:
-                trajectory = list(read_run_file(folder / RUN_FILE).trajectory)
-            except RunFileError:
-                trajectory = []
-    save_map_figure(path, som, world=world, trajectory=trajectory)
