@@ -100,6 +100,7 @@ from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ENTRANCE, ConstructiveSOM, ObserveResult
 from csom_mapper.evaluation.baselines import GngParams, GrowingNeuralGas, train_som_baseline
 from csom_mapper.evaluation.errors import EvalError
+from csom_mapper.evaluation.figures import save_seed_figure
 from csom_mapper.evaluation.metrics import (
     THROUGH_WALL_M,
     components,
@@ -111,7 +112,6 @@ from csom_mapper.evaluation.metrics import (
     route_ratio,
     victim_metrics,
 )
-from csom_mapper.formats.plotting import save_comparison_figure
 from csom_mapper.pipeline.channels import absolute_topic, topic_routes
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.simulate import (
@@ -495,14 +495,10 @@ def evaluate_messages(messages: Iterable[tuple[str, Any]], world: WorldSpec,
         'csom_edges': {name: maps[name].stats['edges'] for name in maps},
     })
     if figure is not None:
-        m_som, m_csom = methods['som'], methods['csom-robot']
-        save_comparison_figure(
-            figure, world=world, som_neurons=neurons.tolist(), csom=robot,
-            trajectory=list(path[::max(1, figure_every)]),
-            titles=(f'(a) SOM, 5x5, {options.epochs} epochs: '
-                    f'{_fmt(m_som["false_victims"], 0)} false victim nodes',
-                    f'(b) CSOM (robot mode), one pass: '
-                    f'{_fmt(m_csom["false_victims"], 0)} false victim nodes'))
+        save_seed_figure(figure, world=world, gt=gt, maps=maps, neurons=neurons.tolist(),
+                         methods=methods, trajectory=list(path[::max(1, figure_every)]),
+                         options=options, label=seed if label is None else label, info=info,
+                         pose_sources={name: source for name, _, source, _ in CSOM_METHODS})
         info['figure'] = Path(figure).name
     return SeedResult(seed if label is None else label, methods, info)
 
