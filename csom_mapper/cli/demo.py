@@ -16,7 +16,9 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+import yaml
 
 from csom_mapper.cli.launch import config_file, mapper_argv, sim_argv
 from csom_mapper.cli.process_group import ChildSpec, ProcessGroup
@@ -24,9 +26,11 @@ from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.formats.mapfile import load_som, som_to_dict
 from csom_mapper.formats.plotting import save_map_figure
+from csom_mapper.pipeline.figures import mode_text, noise_text, walls_crossed
 from csom_mapper.ros.ros_env import isolated_ros_env
 from csom_mapper.ros.service_client import query_mapper
 from sim_bridge.errors import SimError
+from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.sim import SimConfig, Simulation
 from sim_bridge.world import load_world
 
@@ -102,13 +106,30 @@ def run(args: argparse.Namespace) -> int:
         print('csom demo: warning: get_graph and the saved map differ', file=sys.stderr)
     save_map_figure(out / 'map.png', som, world=world,
                     trajectory=_true_trajectory(world, args.seed),
-                    title=f'CSOM on {world.name!r} (seed {args.seed}): {len(som.nodes)} nodes, '
-                          f'{len(som.edges)} edges')
+                    through_walls=walls_crossed(som, GroundTruth(world)),
+                    title=figure_title(world.name, args.seed, som))
     print(summary(som, world, wall_s=wall))
     map_path, geojson = saved.split()[:2]
     note = saved[saved.index(geojson) + len(geojson):]  # after a lossy run: what the map misses
     print(f'wrote {map_path}, {geojson}, {out / "map.png"}{note}')
     return 0
+
+
+def _ros_parameters(path: Path) -> dict[str, Any]:
+    """The `/**` ros__parameters of one of the package's parameter files."""
+    doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+    return dict(doc['/**']['ros__parameters'])
+
+
+def figure_title(world: str, seed: int, som: ConstructiveSOM) -> str:
+    """The run as map.png names it: world, seed, the sim's GPS (sim.yaml), the mapper's modes."""
+    sim = _ros_parameters(config_file('sim.yaml'))
+    node = _ros_parameters(config_file('mapper.yaml'))
+    sensed = noise_text(gps_noise=float(sim['gps_noise']), gps_model=str(sim['gps_model']),
+                        gps_faults=str(sim['gps_faults']), odometry=bool(sim['odometry']))
+    mode = mode_text(pose_source=str(node['pose_source']),
+                     victim_mode=som.params.victim_position_mode)
+    return f'csom demo: {world} world, seed {seed}: {sensed}\n{mode}'
 
 
 def summary(som: ConstructiveSOM, world: WorldSpec, *, wall_s: float) -> str:
