@@ -3,7 +3,8 @@
 `csom eval --scenario paper --seeds 0-9 --json --out DIR` simulates every seed, maps each run
 with csom-robot, csom-projected, som and gng on the same messages, and writes DIR/results.md
 (mean ± std over the seeds), DIR/results.json (options, summary, every run's values) and a
-figure DIR/seed_<n>.png per run like the paper's Fig. 3 (a: SOM, b: CSOM in robot mode).
+figure DIR/seed_<n>.png per run like the paper's Fig. 3 (a: SOM, b: CSOM robot mode, c: CSOM
+projected).
 The methods and every metric are defined in `csom_mapper.evaluation.runner`.
 With --json the last line printed is one JSON object:
 {"scenario": ..., "seeds": [...], "methods": {"csom-robot": {"victim_error_m": ..., ...}, ...}}
