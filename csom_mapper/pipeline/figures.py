@@ -7,9 +7,10 @@
   datum, or the odometry or pose positions in their frame), drawn faint beneath a map that
   has no true trajectory (the real bags).
 - `noise_text`, `mode_text`: the parts of a title that name how the run was sensed and mapped.
-- `save_replay_figure`: `csom replay`'s map.png. A bag from `csom simulate` (world.yaml,
-  run.json beside it) is drawn over its world and true trajectory, red edges through walls,
-  titled with its seed and noise; any other bag over its raw trajectory, titled by its name.
+- `replay_figure` (`save_replay_figure` writes it): `csom replay`'s map.png. A bag from
+  `csom simulate` (world.yaml, run.json beside it) is drawn over its world and true
+  trajectory, red edges through walls, titled with its seed and noise; any other bag over
+  its raw trajectory, titled by its name.
 """
 
 from __future__ import annotations
