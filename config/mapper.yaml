@@ -49,6 +49,8 @@
     gps_bias_share: 0.5
     # time constant (s) of that bias (Gauss-Markov) (> 0)
     gps_bias_tau: 30.0
+    # when an input's header time goes back by more than 1 s (a restarted sim, bag_play --loop): the held messages are applied, the reorder window and the pose estimate start again, and 'keep' maps on into the same map (nothing links across the jump) or 'reset' starts a new map (one of 'keep', 'reset')
+    on_time_jump: 'keep'
     # 'ir': one free-space observation per set of IR readings; 'pose': every pose is free space (one of 'ir', 'pose')
     free_space_from: 'ir'
     # free-space confidence of a pose when free_space_from is 'pose' (no IR) (a number in [0, 1])

@@ -206,6 +206,14 @@ class ObservationAssembler:
         self._gamma: dict[str, float] = {}
         self._fresh: set[str] = set()
 
+    def continue_from(self, previous: ObservationAssembler) -> None:
+        """Take over a previous assembler's counts after a restarted stream, and let the
+        first observation link nothing (the old stream's last pose is no step away)."""
+        self.rejections = previous.rejections
+        self.emitted = previous.emitted
+        self.clamped_ranges = previous.clamped_ranges
+        self._continuous = False
+
     def __repr__(self) -> str:
         return (
             f'ObservationAssembler(pose_source={self.pose_source!r}, '

@@ -179,3 +179,45 @@ def test_pose_estimate_is_none_without_the_filter(pose_source: str) -> None:
         session.handle(channel, msg)
     assert session.used[pose_source] == 3
     assert session.pose_estimate() is None
+
+
+def looped(passes: int, on_time_jump: str, window: float) -> MappingSession:
+    """The walk's streams played `passes` times in a row, stamps starting again each time
+    (bag_play --loop, a restarted sim)."""
+    session = MappingSession(options=SessionOptions(
+        reorder_window=window, expected_inputs=tuple(streams()), on_time_jump=on_time_jump))
+    for _ in range(passes):
+        data = {k: list(v) for k, v in streams().items()}
+        for channel, key in in_stamp_order():
+            session.handle(channel, data[(channel, key)].pop(0), key)
+    session.flush()
+    return session
+
+
+@pytest.mark.parametrize('window', [5.0, 0.0])
+def test_time_going_back_restarts_the_stream(window: float) -> None:
+    """A looped stream: the jump is detected once, nothing of the new stream is refused (the
+    pose filter starts again), every observation is made; 'reset' gives the one-pass map."""
+    once = looped(1, 'keep', window)
+    kept = looped(2, 'keep', window)
+    assert [j['input'] for j in kept.time_jumps] == ['gps']
+    assert kept.time_jumps[0]['from_s'] == pytest.approx(6.0)
+    assert kept.time_jumps[0]['to_s'] == pytest.approx(0.1)
+    assert kept.summary()['time_jumps'] == 1
+    assert kept.rejections == once.rejections == {}
+    assert kept.observations == {k: 2 * n for k, n in once.observations.items()}
+    estimate = kept.pose_estimate()
+    assert estimate is not None and estimate.x == pytest.approx(5.9, abs=0.05)
+    reset = looped(2, 'reset', window)
+    assert json.dumps(som_to_dict(reset.som), sort_keys=True) == \
+        json.dumps(som_to_dict(once.som), sort_keys=True)
+
+
+def test_a_late_message_within_a_second_is_no_restart() -> None:
+    """A fix 0.5 s older than its topic's newest is reordering, not a restart."""
+    session = MappingSession(options=SessionOptions(reorder_window=5.0))
+    lat, lon, alt = enu_to_geodetic(0.0, 0.0, 0.0, *DATUM)
+    for stamp in (2_000_000_000, 1_500_000_000):
+        session.handle('gps', builders.build_navsatfix(T, stamp, 'gps_link', lat, lon, alt,
+                                                       (0.01, 0.01, 0.01)))
+    assert session.time_jumps == []

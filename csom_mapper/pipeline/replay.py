@@ -121,6 +121,7 @@ class ReplayConfig:
     yaw_fallback_sigma: float = setting('yaw_fallback_sigma').default
     gps_bias_share: float = setting('gps_bias_share').default
     gps_bias_tau: float = setting('gps_bias_tau').default
+    on_time_jump: str = setting('on_time_jump').default
     ir_angles: tuple[float, ...] = setting('ir_angles').default
     ir_offset: float = setting('ir_offset').default
     topics: dict[str, str] = field(default_factory=dict)  # channel -> topic, given explicitly

@@ -20,6 +20,13 @@ and no IMU) and no longer holds the watermark. Any interleaving of the same per-
 streams therefore gives the same sequence, hence the same map, live or offline. `flush`
 applies what is held (end of a bag, an input gone quiet, shutdown). A message whose stamp
 cannot be read is applied at once (its parser rejects it).
+
+Time going back: an input whose header time steps back by more than TIME_JUMP_NS (1 s) has
+restarted (a restarted sim, `bag_play --loop`). The session applies what it holds, records
+the jump (`time_jumps`, in `summary`), and starts its reorder state and its pose estimate
+again, keeping the datum and the counts; the map maps on (`on_time_jump: keep`, nothing links
+across the jump) or starts again (`reset`). Without this the new stream's fixes would all be
+refused by the pose filter (time went backwards) and its observations placed at a stale pose.
 """
 
 from __future__ import annotations
@@ -39,6 +46,11 @@ from csom_mapper.pipeline.pose_filter import PoseEstimate, PoseFilter, PoseFilte
 from csom_mapper.pipeline.settings import check_settings, datum_from, setting, settings_of
 from msg_defs.assembler import ObservationAssembler
 from msg_defs.parsers import Rejection, stamp_ns
+
+#: An input whose header time goes back by more than this restarted (a sim, a looping bag):
+#: one topic's stamps rise (DDS keeps a topic's order), so a step back of a second is no
+#: reordering; see MappingSession._restart_stream.
+TIME_JUMP_NS = 1_000_000_000
 
 # The kinds of input a session understands; a channel names how a message is parsed.
 CHANNELS = ('gps', 'odometry', 'pose', 'imu', 'range', 'detections')
@@ -69,6 +81,7 @@ class SessionOptions:
     yaw_fallback_sigma: float = setting('yaw_fallback_sigma').default
     gps_bias_share: float = setting('gps_bias_share').default
     gps_bias_tau: float = setting('gps_bias_tau').default
+    on_time_jump: str = setting('on_time_jump').default
     ir_angles: tuple[float, ...] = setting('ir_angles').default
     ir_offset: float = setting('ir_offset').default
     # (channel, key) of the inputs to wait for from the start (others count once they speak);
@@ -87,7 +100,7 @@ class SessionOptions:
                    gps_fallback_sigma=v['gps_fallback_sigma'],
                    yaw_fallback_sigma=v['yaw_fallback_sigma'], ir_angles=v['ir_angles'],
                    ir_offset=v['ir_offset'], gps_bias_share=v['gps_bias_share'],
-                   gps_bias_tau=v['gps_bias_tau'])
+                   gps_bias_tau=v['gps_bias_tau'], on_time_jump=v['on_time_jump'])
 
 
 class MappingSession:
@@ -103,6 +116,8 @@ class MappingSession:
         self.received: Counter[str] = Counter()
         self.used: Counter[str] = Counter()
         self.observations: Counter[str] = Counter()
+        # header time going back (see _restart_stream): one entry per jump
+        self.time_jumps: list[dict[str, Any]] = []
         self._held: list[tuple[int, int, str, int, str, Any, str | int | None]] = []
         self._seq = itertools.count()
         self._newest_ns = 0
@@ -179,19 +194,22 @@ class MappingSession:
         if channel not in _RANK:
             raise ValueError(f'unknown channel {channel!r} (known: {", ".join(CHANNELS)})')
         self.received[channel] += 1
-        if self._window_ns == 0:
-            return self._apply(channel, msg, key)
         try:
             stamp = stamp_ns(msg.header)
         except (AttributeError, TypeError, ValueError, OverflowError):
             return self._apply(channel, msg, key)
         skey = str(key or '')
-        heapq.heappush(self._held, (stamp, _RANK[channel], skey, next(self._seq),
-                                    channel, msg, key))
-        last = self._last_ns
         source = (channel, skey)
+        last = self._last_ns
+        applied = 0
+        if stamp < last.get(source, -1) - TIME_JUMP_NS:
+            applied = self._restart_stream(source, last[source], stamp)
         if stamp > last.get(source, -1):
             last[source] = stamp
+        if self._window_ns == 0:
+            return applied + self._apply(channel, msg, key)
+        heapq.heappush(self._held, (stamp, _RANK[channel], skey, next(self._seq),
+                                    channel, msg, key))
         self._newest_ns = max(self._newest_ns, stamp)
         if self._first_ns is None:
             self._first_ns = stamp
@@ -200,7 +218,29 @@ class MappingSession:
             # an expected input silent for a whole window of header time is absent (a
             # GPS-only run has no odometry): it no longer holds back the others
             water = min((v for v in last.values() if v >= 0), default=water)
-        return self._release(max(water, self._newest_ns - self._window_ns))
+        return applied + self._release(max(water, self._newest_ns - self._window_ns))
+
+    def _restart_stream(self, source: tuple[str, str], newest_ns: int, stamp: int) -> int:
+        """Header time went back in one input: a restarted sim or a looping bag.
+
+        What is held (the old stream) is applied first, then the reorder state and the pose
+        estimate start again (the datum and the counts are kept, and the first observation
+        of the new stream links nothing to the last of the old); with on_time_jump 'reset'
+        the map starts again too. Returns the observations applied from the old stream.
+        """
+        applied = self._release(None)
+        self.time_jumps.append({'input': ':'.join(filter(None, source)),
+                                'from_s': newest_ns / 1e9, 'to_s': stamp / 1e9})
+        if self.options.on_time_jump == 'reset':
+            self.som.reset()
+        self._last_ns.clear()
+        self._first_ns = None
+        self._newest_ns = 0
+        self._expect()
+        previous = self.assembler
+        self._new_assembler()
+        self.assembler.continue_from(previous)
+        return applied
 
     def flush(self) -> int:
         """Apply every held message, in order; returns observations applied."""
@@ -280,6 +320,7 @@ class MappingSession:
         self.received.clear()
         self.used.clear()
         self.observations.clear()
+        self.time_jumps.clear()
         self._new_assembler()
 
     def summary(self) -> dict[str, Any]:
@@ -296,5 +337,6 @@ class MappingSession:
             'victims': stats['victims'],
             'edges': stats['edges'],
             'trusted_edges': stats['trusted_edges'],
+            'time_jumps': len(self.time_jumps),
         }
 

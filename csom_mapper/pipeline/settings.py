@@ -41,6 +41,7 @@ __all__ = [
 ]
 
 INPUT_QOS: Final = ('auto', 'reliable', 'best_effort')
+TIME_JUMP_ACTIONS: Final = ('keep', 'reset')
 # Declared by rclpy on every node: a parameter file may set them; they mean nothing offline.
 ROS_BUILTIN_PARAMETERS: Final = ('use_sim_time', 'start_type_description_service')
 
@@ -74,6 +75,11 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              '(0 = white only, as robot_localization)', scope='session', low=0.0, high=0.99),
     _setting('gps_bias_tau', _FILTER.gps_bias_tau, 'time constant (s) of that bias '
              '(Gauss-Markov)', scope='session', low=0.0, low_open=True),
+    _setting('on_time_jump', 'keep', "when an input's header time goes back by more than 1 s "
+             '(a restarted sim, bag_play --loop): the held messages are applied, the reorder '
+             "window and the pose estimate start again, and 'keep' maps on into the same map "
+             "(nothing links across the jump) or 'reset' starts a new map", scope='session',
+             choices=TIME_JUMP_ACTIONS),
     _setting('free_space_from', 'ir', "'ir': one free-space observation per set of IR "
              "readings; 'pose': every pose is free space", scope='session',
              choices=FREE_SPACE_SOURCES),

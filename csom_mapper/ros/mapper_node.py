@@ -260,7 +260,15 @@ class MapperNode(Node):
     def _feed(self, channel: str, msg: Any, key: str | None = None) -> None:
         self._last_input = time.monotonic()
         before = self.session.assembler.rejections.total
+        jumps = len(self.session.time_jumps)
         self.session.handle(channel, msg, key)
+        if len(self.session.time_jumps) != jumps:
+            jump = self.session.time_jumps[-1]
+            kept = 'reset' if self.session.options.on_time_jump == 'reset' else 'kept'
+            self.get_logger().warning(
+                f"header time went back on {jump['input']} ({jump['from_s']:.3f} s -> "
+                f"{jump['to_s']:.3f} s: a restarted sim or a looping bag); reorder window and "
+                f'pose estimate restarted, map {kept}')
         self._publish_pose()
         if self.processed_pub is not None and not self.session.held:
             self._echo_count += 1
