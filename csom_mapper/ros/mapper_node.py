@@ -107,6 +107,7 @@ class MapperNode(Node):
         self.echo_every: int = settings['echo_every']
         self._echo_count = 0
         self._reported_rejections: dict[str, int] = {}  # as of the last rejection warning
+        self._autosave_failures = 0  # in a row: the current episode of a failing disk
         self.session = MappingSession(params, options, som=self._load_map())
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -203,10 +204,22 @@ class MapperNode(Node):
         return f'; inputs incomplete: DDS reported {losses.describe()} ({topics})'
 
     def _autosave(self) -> None:
+        """Save every autosave_period; a failing disk (full, read-only, gone) is one error
+        per episode, the node maps on in memory and retries, and says when it saves again
+        (write_atomic leaves the last good file as it was)."""
         try:
             self.save_map()
         except (OSError, CsomError) as exc:
-            self.get_logger().error(f'autosave failed: {exc}', throttle_duration_sec=30.0)
+            if not self._autosave_failures:
+                self.get_logger().error(f'autosave failed: {exc}; mapping on in memory, '
+                                        f'retrying every {self.autosave_period:g} s (the last '
+                                        'saved map file is intact)')
+            self._autosave_failures += 1
+            return
+        if self._autosave_failures:
+            self.get_logger().info(f'autosave works again after {self._autosave_failures} '
+                                   f'failed attempt(s): {self.map_file}')
+            self._autosave_failures = 0
 
     # ------------------------------------------------------------- inputs
 
