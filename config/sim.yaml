@@ -44,5 +44,8 @@
     exit_at_path_end: false
     # hold sim time until every sensor topic has a subscriber
     wait_for_subscribers: false
+    # and until each of these nodes subscribes to every sensor topic (csom launch --record
+    # sets it, so the bag starts with the first message); unset = none
+    # wait_for_nodes: ['bag_record']
     # publish /clock every this many 10 ms steps
     clock_every: 1

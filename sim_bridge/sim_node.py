@@ -15,6 +15,7 @@ from typing import Any, Final
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -75,7 +76,17 @@ PARAMETERS: Final[tuple[ParamSpec, ...]] = (
     _param('clock_every', 1, 'publish /clock every this many steps', (1, 1000)),
     _param('wait_for_subscribers', False, 'hold time still until the GPS, IR and detection '
            'topics have a subscriber (so a mapper started alongside misses nothing)'),
+    ParamSpec(name='wait_for_nodes', type=list, default=None, low=None, high=None,
+              low_open=False, description='hold time still until each of these nodes (a name, '
+              "or /namespace/name) subscribes to every sensor topic, e.g. ['bag_record'] so "
+              "a recording starts with the first message; they do not count for "
+              'wait_for_subscribers', read_only=True, scope='sim', item=str),
 )
+# What wait_for_subscribers waits for: the inputs a mapper reads whatever its pose source.
+_ALWAYS_READ: Final = (contract.GPS_FIX.name, *(t.name for t in contract.IR_TOPICS),
+                       contract.DETECTIONS.name)
+_WAIT_CHECK_S = 0.05  # how often (wall) the graph is asked while time is held
+_ACK_WAIT_S = 2.0  # at most this long for the subscribers to acknowledge the last messages
 
 
 class SimNode(Node):
@@ -98,6 +109,10 @@ class SimNode(Node):
         self.exit_at_path_end = bool(v['exit_at_path_end'])
         clock_every = int(v['clock_every'])
         self.wait_for_subscribers = bool(v['wait_for_subscribers'])
+        self.wait_for_nodes: tuple[str, ...] = tuple(v['wait_for_nodes'] or ())
+        self._holding = self.wait_for_subscribers or bool(self.wait_for_nodes)
+        self._next_check = 0.0
+        self._last_wait_report = time.monotonic()
         if self.rtf < 0.0:
             raise SimError(f'real_time_factor must be >= 0, got {self.rtf}')
         if seed < 0:
@@ -162,18 +177,46 @@ class SimNode(Node):
             self._last_report = now
 
     def _started(self) -> bool:
-        if not self.wait_for_subscribers:
+        """Whether time runs: at once, or once every subscriber waited for is there."""
+        if not self._holding:
             return True
-        # Every input a mapper always reads; the IMU only serves the projected victim mode.
-        optional = (contract.CLOCK.name, contract.GROUND_TRUTH.name, contract.IMU.name,
-                    contract.ODOMETRY.name)
-        sensors = [pub for name, pub in self.pubs.items() if name not in optional]
-        if all(pub.get_subscription_count() > 0 for pub in sensors):
-            self.wait_for_subscribers = False
-            self._t0 = time.monotonic()
-            self.get_logger().info('every sensor topic has a subscriber: starting')
-            return True
-        return False
+        now = time.monotonic()
+        if now < self._next_check:
+            return False
+        self._next_check = now + _WAIT_CHECK_S
+        missing = self.missing_subscribers()
+        if missing:
+            if now - self._last_wait_report >= 5.0:
+                self.get_logger().info(f'holding time: waiting for {", ".join(missing)}')
+                self._last_wait_report = now
+            return False
+        self._holding = False
+        self._t0 = time.monotonic()
+        self.get_logger().info('every sensor topic has its subscribers: starting')
+        return True
+
+    def missing_subscribers(self) -> list[str]:
+        """'NODE on TOPIC' or 'a subscriber on TOPIC' for each one time still waits for."""
+        missing = []
+        for name, pub in self.pubs.items():
+            if name in (contract.CLOCK.name, contract.GROUND_TRUTH.name):
+                continue
+            infos = self.get_subscriptions_info_by_topic(pub.topic_name)
+            named = [i for i in infos if self._waited_node(i.node_namespace, i.node_name)]
+            present = {self._waited_node(i.node_namespace, i.node_name) for i in named}
+            missing += [f'{n} on {name}' for n in self.wait_for_nodes if n not in present]
+            others = self.wait_for_subscribers and name in _ALWAYS_READ
+            if others and len(infos) == len(named):
+                missing.append(f'a subscriber on {name}')
+            # the graph may list a subscription before the publisher has matched it
+            elif pub.get_subscription_count() < len(named) + int(others):
+                missing.append(f'a match on {name}')
+        return missing
+
+    def _waited_node(self, namespace: str, name: str) -> str | None:
+        """The wait_for_nodes entry that names this node ('name' or '/ns/name'), if any."""
+        full = f'{namespace.rstrip("/")}/{name}'
+        return next((n for n in self.wait_for_nodes if n in (name, full)), None)
 
     def _end_reached(self) -> bool:
         sim_s = self.sim.step_count * self.sim.dt
@@ -184,6 +227,14 @@ class SimNode(Node):
             self.get_logger().info(f'{why} at sim time {sim_s:.2f} s; stopping')
             return True
         return False
+
+    def wait_acknowledged(self, timeout_s: float = _ACK_WAIT_S) -> bool:
+        """Wait (bounded) until every reliable subscriber acknowledged what was published, so
+        a mapper and a recorder stopped after the sim still get its last messages."""
+        end = time.monotonic() + timeout_s
+        acked = [pub.wait_for_all_acked(Duration(seconds=max(0.0, end - time.monotonic())))
+                 for pub in self.pubs.values()]
+        return all(acked)
 
     def close(self) -> None:
         """Release the PyBullet client."""
@@ -205,6 +256,7 @@ def main(args: Sequence[str] | None = None) -> int:
             warn_unknown_overrides(node)
             executor.add_node(node)
             spin_until_stopped(executor, stop, done=lambda: node is not None and node.finished)
+            node.wait_acknowledged()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except (SimError, ParameterException) as exc:

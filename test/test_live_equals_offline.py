@@ -1,20 +1,25 @@
-"""Live equals offline: mapper_node fed by bag_play builds the map `csom replay` builds."""
+"""Live equals offline: mapper_node fed by bag_play builds the map `csom replay` builds, and
+a run recorded with `csom launch --record` replays to the live map."""
 
 from __future__ import annotations
 
 import json
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 from ros_harness import BIN, NodeProcess, TestClient, ros_env
 from std_srvs.srv import Trigger
 
+from csom_mapper.formats.io import read_json
 from csom_mapper.formats.mapfile import som_to_dict
-from csom_mapper.pipeline.replay import ReplayConfig, replay
+from csom_mapper.pipeline.replay import ReplayConfig, load_params_file, replay
 from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 
 NS = '/live'
+CSOM = str(Path(sys.executable).with_name('csom'))
+MAPPER_YAML = Path(__file__).resolve().parents[1] / 'config' / 'mapper.yaml'
 # What mapper_node reads by default: the fused pose's fixes, odometry and IMU, IR, detections.
 INPUTS = ('/gps/fix', '/odom', '/imu/data', '/ir/front_0', '/ir/front_1', '/ir/front_2',
           '/ir/front_3', '/victim/detections')
@@ -61,3 +66,36 @@ def test_bag_play_into_mapper_node_equals_replay(tmp_path: Path) -> None:
         assert a['confidence'] == pytest.approx(b['confidence'], abs=1e-12)
     assert live['edges'] == offline['edges']
     assert live['datum'] == pytest.approx(offline['datum'])
+
+
+def test_launch_record_replays_to_the_live_map(tmp_path: Path) -> None:
+    """`csom launch --record`: the sim waits for bag_record, so `csom replay` of the bag (with
+    --datum-from the live map, or with no datum at all) gives the live map file exactly."""
+    bag, out = tmp_path / 'rec', tmp_path / 'live'
+    run = subprocess.run([CSOM, 'launch', '--record', str(bag), '--out', str(out),
+                          '--real-time-factor', '8', '-p', 'sim:duration:=20'],
+                         env=ros_env(), text=True, capture_output=True, timeout=180, check=False)
+    text = run.stdout + run.stderr
+    assert run.returncode == 0, text[-4000:]
+    stopped = next(line for line in text.splitlines() if line.startswith('csom launch: stopped'))
+    assert all(f'{child} 0' in stopped for child in ('mapper', 'record', 'sim')), stopped
+    assert 'bag_record: DDS reported 0 sample(s) lost' in text, text[-3000:]
+    assert 'victims reachable from the entrance:' in text  # the summary at the end
+    assert (out / 'map.png').stat().st_size > 0
+    live = read_json(out / 'map.json', what='map file', error=AssertionError)
+    assert live['state']['observations'] > 100 and live['datum'] is not None
+
+    cli = subprocess.run([CSOM, 'replay', str(bag), '--params', str(MAPPER_YAML), '--out',
+                          str(tmp_path / 'replay'), '--datum-from', str(out / 'map.json'),
+                          '--no-figure'], env=ros_env(), text=True, capture_output=True,
+                         timeout=120, check=False)
+    assert cli.returncode == 0, cli.stdout[-3000:] + cli.stderr[-3000:]
+    offline = read_json(tmp_path / 'replay' / 'map.json', what='map file', error=AssertionError)
+    first_fix = som_to_dict(replay(bag, None, load_params_file(MAPPER_YAML, ReplayConfig())
+                                   ).session.som)
+    for other in (offline, first_fix):
+        assert other['datum'] == live['datum']
+        assert other['state'] == live['state']
+        assert other['nodes'] == live['nodes']
+        assert other['edges'] == live['edges']
+        assert other == live

@@ -8,6 +8,11 @@ exit_at_path_end); `--continue` keeps the sim running after it. Every child must
 (the nodes do when stopped by a signal); one that exits otherwise, or outlives its SIGINT
 and has to be terminated, is named and the launch exits 1. A full ROS install can use
 `ros2 launch csom_mapper csom_launch.py` instead.
+
+Sim time is held until the mapper subscribes (wait_for_subscribers) and, with --record,
+until bag_record subscribes to every sensor topic (wait_for_nodes), so the bag holds every
+message the mapper gets and `csom replay` of it builds the live map. At the end the map
+the mapper saved is summarised and drawn: OUT/map.json, map.geojson, map.png.
 """
 
 from __future__ import annotations
@@ -17,9 +22,16 @@ import signal
 import sys
 from pathlib import Path
 
+from csom_mapper.cli.map_summary import summary_text
 from csom_mapper.cli.process_group import ChildSpec, ProcessGroup
+from csom_mapper.formats.errors import MapFileError
+from csom_mapper.formats.mapfile import load_som
+from csom_mapper.formats.plotting import save_map_figure
 from csom_mapper.ros.ros_env import find_executable, isolated_ros_env
+from sim_bridge.errors import SimError
+from sim_bridge.world import load_world
 
+RECORDER = 'bag_record'  # the recorder's node name, which the sim waits for
 CONFIG_DIRS = (Path(__file__).resolve().parents[2] / 'config',
                Path(sys.prefix) / 'share' / 'csom_mapper' / 'config')
 
@@ -65,8 +77,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='keep the sim running after the end of the scripted path '
                         '(default: stop there, as csom demo does)')
     parser.add_argument('--record', type=Path, default=None,
-                        help='record every topic to this rosbag2 folder')
-    parser.add_argument('--map-file', type=Path, default=None, help="mapper_node's map_file")
+                        help='record every topic to this rosbag2 folder (the sim waits for '
+                        'the recorder, so the bag replays to the live map)')
+    parser.add_argument('--out', type=Path, default=Path('runs/launch'),
+                        help='folder for map.json, map.geojson and map.png (default: '
+                        'runs/launch)')
+    parser.add_argument('--map-file', type=Path, default=None,
+                        help="mapper_node's map_file, loaded when it exists (default: "
+                        'OUT/map.json, started afresh)')
     parser.add_argument('--mapper-params', type=Path, default=None,
                         help='mapper parameter YAML (default: config/mapper.yaml)')
     parser.add_argument('--sim-params', type=Path, default=None,
@@ -88,34 +106,77 @@ def _overrides(items: list[str], node: str) -> list[str]:
 
 
 def sim_args(args: argparse.Namespace) -> list[str]:
-    """The sim's command line for `csom launch ARGS`: to the path's end unless --continue."""
+    """The sim's command line for `csom launch ARGS`: to the path's end unless --continue;
+    time held until the mapper (and with --record bag_record) subscribes."""
     path_end = [] if args.keep_going else ['exit_at_path_end:=true']
+    waits = ['wait_for_subscribers:=true']
+    if args.record is not None:
+        waits.append(f'wait_for_nodes:=[{RECORDER}]')
     return sim_argv(params=args.sim_params or config_file('sim.yaml'), world=args.world,
                     seed=args.seed, rtf=args.real_time_factor,
-                    extra=[*path_end, *_overrides(args.param, 'sim')])
+                    extra=[*path_end, *waits, *_overrides(args.param, 'sim')])
+
+
+def map_file_of(args: argparse.Namespace) -> Path:
+    """The file the mapper saves: --map-file, a mapper:map_file override, or OUT/map.json."""
+    for item in reversed(_overrides(args.param, 'mapper')):
+        name, _, value = item.partition(':=')
+        if name == 'map_file' and value:
+            return Path(value)
+    return args.map_file if args.map_file is not None else args.out / 'map.json'
 
 
 def run(args: argparse.Namespace) -> int:
-    """Start the nodes, forward their output, stop them together."""
+    """Start the nodes, forward their output, stop them together; summarise and draw the map."""
     if args.duration is not None and args.duration <= 0:
         raise SystemExit('csom launch: --duration must be > 0 seconds')
     if args.real_time_factor < 0:
         raise SystemExit('csom launch: --real-time-factor must be >= 0')
+    map_file = map_file_of(args).resolve()
+    if args.map_file is None and map_file == (args.out / 'map.json').resolve():
+        for stale in (map_file, map_file.with_suffix('.geojson')):
+            stale.unlink(missing_ok=True)  # the mapper would resume from the last launch's map
     env = isolated_ros_env()
-    print(f'csom launch: ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, discovery on localhost only',
+    print(f'csom launch: ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, discovery on localhost only; '
+          f'query the mapper with: ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} csom map summary',
           flush=True)
     group = ProcessGroup()
     group.start(ChildSpec('mapper', mapper_argv(
-        params=args.mapper_params or config_file('mapper.yaml'), map_file=args.map_file,
+        params=args.mapper_params or config_file('mapper.yaml'), map_file=map_file,
         extra=_overrides(args.param, 'mapper')), env=env))
-    group.start(ChildSpec('sim', sim_args(args), env=env))
     if args.record is not None:
         group.start(ChildSpec('record', [find_executable('bag_record'), '--all', '-o',
                                          str(args.record)], env=env))
+    group.start(ChildSpec('sim', sim_args(args), env=env))
     codes = group.wait(duration_s=args.duration)
     print(f'csom launch: stopped ({", ".join(f"{k} {v}" for k, v in codes.items())})',
           flush=True)
+    report_map(map_file, args.out, world=args.world)
     return report_failures(codes, group.forced())
+
+
+def report_map(map_file: Path, out: Path, *, world: str) -> None:
+    """The saved map's summary on stdout and its figure in OUT/map.png (over the world)."""
+    try:
+        som = load_som(map_file)
+    except (MapFileError, OSError) as exc:
+        print(f'csom launch: no map to show ({exc})', file=sys.stderr)
+        return
+    print(summary_text(som), flush=True)
+    try:
+        spec = load_world(world)
+    except SimError:
+        spec = None  # a map still draws without its ground truth
+    out.mkdir(parents=True, exist_ok=True)
+    figure = out / 'map.png'
+    try:
+        save_map_figure(figure, som, world=spec, title=f'csom launch on {world!r}: '
+                        f'{len(som.nodes)} nodes, {len(som.edges)} edges')
+    except ImportError as exc:  # matplotlib is the optional 'plot' extra
+        print(f'csom launch: no figure ({exc}; pip install csom_mapper[plot])', file=sys.stderr)
+        return
+    print(f'csom launch: wrote {map_file}, {map_file.with_suffix(".geojson")}, {figure}',
+          flush=True)
 
 
 def report_failures(codes: dict[str, int], forced: dict[str, str]) -> int:

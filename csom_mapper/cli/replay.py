@@ -3,10 +3,14 @@ bag straight into the CSOM, no DDS; what it writes and checks is said there).
 
     csom replay runs/paper0/bag --out runs/paper0/replay
     csom replay runs/paper0         # into runs/replay/paper0
+    csom replay runs/rec1 --datum-from runs/launch/map.json   # the live map's datum
 
 Without --out the outputs go to runs/replay/NAME, NAME the bag folder's name (for a csom
 simulate run, or its bag/ subfolder, the run's name): never into the bag, which may be
 read-only shared data.
+
+`--datum-from MAP` takes the datum a map file was built with (the live mapper's first fix),
+for a bag that does not start with the fix the live mapper started from.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ from typing import Any
 
 from csom_mapper.bags.errors import BagError
 from csom_mapper.core.params import CsomParams, ParamSpec
+from csom_mapper.formats.errors import MapFileError
+from csom_mapper.formats.mapfile import read_map
 from csom_mapper.pipeline.replay import (
     FIGURE_FILE,
     REPORT_FILE,
@@ -102,6 +108,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--imu-topic', help=f'Imu topic (default /{contract.IMU.name})')
     parser.add_argument('--detections-topic',
                         help=f'PointCloud2 detections (default /{contract.DETECTIONS.name})')
+    parser.add_argument('--datum-from', metavar='MAP', type=Path, default=None,
+                        help="the datum of this map file (e.g. the live mapper's map.json) "
+                        'instead of --datum or the first fix')
     parser.add_argument('--allow-partial', action='store_true',
                         help='map what was read even when the bag yields fewer messages than '
                         'it lists (exit 0)')
@@ -127,6 +136,11 @@ def config_from_args(args: argparse.Namespace) -> ReplayConfig:
         config.sources[name] = 'option'
     if 'ir_topics' in given:
         config.ir_topics_given = True
+    if args.datum_from is not None:
+        if 'datum' in given:
+            raise ReplayError('give --datum or --datum-from, not both')
+        config.datum = datum_of_map(args.datum_from)
+        config.sources['datum'] = f'map file {args.datum_from}'
     for channel, name in (('gps', 'gps_topic'), ('odometry', 'odom_topic'),
                           ('pose', 'pose_topic'), ('imu', 'imu_topic'),
                           ('detections', 'detections_topic')):
@@ -136,6 +150,17 @@ def config_from_args(args: argparse.Namespace) -> ReplayConfig:
     if len(set(config.ir_topics)) != len(config.ir_topics):
         raise ReplayError(f'IR topics must be distinct: {list(config.ir_topics)}')
     return config
+
+
+def datum_of_map(path: Path) -> tuple[float, float, float]:
+    """The datum a map file was built with; ReplayError when it is unreadable or has none."""
+    try:
+        datum = read_map(path).datum
+    except (MapFileError, OSError) as exc:
+        raise ReplayError(f'--datum-from: {exc}') from None
+    if datum is None:
+        raise ReplayError(f'--datum-from: {path} has no datum (its mapper saw no fix)')
+    return datum
 
 
 def _print_result(result: ReplayResult, out: Path) -> None:

@@ -24,7 +24,6 @@ import argparse
 import importlib
 import re
 import sys
-import time
 from collections.abc import Sequence
 from datetime import datetime
 from functools import partial
@@ -46,13 +45,12 @@ from csom_mapper.ros.node_cli import split_ros_args
 from csom_mapper.ros.node_params import warn_unknown_overrides
 from csom_mapper.ros.qos_events import DdsLosses
 from csom_mapper.ros.rclpy_compat import take_queued
-from csom_mapper.ros.shutdown import StopSignals, init, spin_until_stopped
+from csom_mapper.ros.shutdown import StopSignals, drain, init, spin_until_stopped
 
 # Subscription history: deep enough that a burst at 5,000 msg/s never overwrites a sample
 # before the callback takes it (KEEP_LAST drops the oldest when the reader falls behind).
 SUBSCRIPTION_DEPTH = 5000
 TAKE_BATCH = 500  # queued messages taken per callback before other callbacks get a turn
-DRAIN_CAP_S = 3.0  # at most this long to take what DDS already holds after a stop request
 
 
 def message_class(msgtype: str) -> Any:
@@ -248,16 +246,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _drain(executor: SingleThreadedExecutor, node: BagRecordNode) -> None:
-    """Take what DDS already delivered (messages, loss events): spin until nothing new (capped)."""
-    deadline = time.monotonic() + DRAIN_CAP_S
-    idle = 0
-    while idle < 3 and time.monotonic() < deadline:
-        before = (node.received, node.losses.events)
-        executor.spin_once(timeout_sec=0.05)
-        idle = idle + 1 if (node.received, node.losses.events) == before else 0
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """Record until SIGINT or SIGTERM, then close the bag properly.
 
@@ -290,7 +278,8 @@ def main(args: Sequence[str] | None = None) -> int:
         executor.add_node(node)
         try:
             spin_until_stopped(executor, stop)
-            _drain(executor, node)
+            # what DDS already holds after a stop request: messages and loss events
+            drain(executor, lambda: (node.received, node.losses.events))
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:

@@ -62,7 +62,7 @@ from csom_mapper.ros.node_params import StartupError, declare, warn_unknown_over
 from csom_mapper.ros.qos import to_rclpy_qos
 from csom_mapper.ros.qos_events import DdsLosses
 from csom_mapper.ros.rclpy_compat import take_queued
-from csom_mapper.ros.shutdown import StopSignals, init, spin_until_stopped
+from csom_mapper.ros.shutdown import StopSignals, drain, init, spin_until_stopped
 from msg_defs import contract
 from msg_defs.builders import build_map_markers, build_pose_with_covariance
 from msg_defs.types import RclpyTypes
@@ -106,6 +106,7 @@ class MapperNode(Node):
         self.idle_flush: float = settings['idle_flush']
         self.echo_every: int = settings['echo_every']
         self._echo_count = 0
+        self.taken = 0  # messages taken from the subscriptions (the stop's drain watches it)
         self.session = MappingSession(params, options, som=self._load_map())
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -258,6 +259,7 @@ class MapperNode(Node):
 
     def _feed(self, channel: str, msg: Any, key: str | None = None) -> None:
         self._last_input = time.monotonic()
+        self.taken += 1
         before = self.session.assembler.rejections.total
         self.session.handle(channel, msg, key)
         self._publish_pose()
@@ -417,6 +419,8 @@ def main(args: Sequence[str] | None = None) -> int:
             warn_unknown_overrides(node)
             executor.add_node(node)
             spin_until_stopped(executor, stop)
+            # what DDS already delivered goes into the last save (a sim that just ended)
+            drain(executor, lambda: node.taken if node is not None else 0)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except (StartupError, ParameterException) as exc:

@@ -23,12 +23,17 @@ The remedy here: rclpy is initialised without its handlers (`init`), and while
 flag between callbacks (a callback is never cut short), returns, and the main thread then
 cleans up and shuts the context down itself, so nothing uses the context after it is shut
 down. A second signal raises KeyboardInterrupt, to get out of a cleanup that hangs.
+
+After the spin, `drain` takes what DDS already delivered (bag_record before it closes the
+bag, mapper_node before its last save), so a node stopped just after its publisher ended
+still has every message that publisher sent.
 """
 
 from __future__ import annotations
 
 import signal
 import threading
+import time
 from collections.abc import Callable, Sequence
 from types import FrameType, TracebackType
 from typing import Any
@@ -37,7 +42,7 @@ import rclpy
 from rclpy.executors import Executor
 from rclpy.signals import SignalHandlerOptions
 
-__all__ = ['STOP_SIGNALS', 'StopSignals', 'init', 'spin_until_stopped']
+__all__ = ['STOP_SIGNALS', 'StopSignals', 'drain', 'init', 'spin_until_stopped']
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 POLL_S = 0.1  # the longest a stop request waits for an idle executor to look at it
@@ -90,3 +95,19 @@ def spin_until_stopped(executor: Executor, stop: StopSignals, *,
     """
     while not stop.requested and not done() and executor.context.ok():
         executor.spin_once(timeout_sec=poll_s)
+
+
+def drain(executor: Executor, progress: Callable[[], object], *, cap_s: float = 3.0,
+          idle_spins: int = 5, spin_s: float = 0.05) -> None:
+    """Spin until `progress()` stays the same for `idle_spins` spins in a row, or `cap_s`.
+
+    `progress` is what the node has taken so far (a message count): what DDS already
+    delivered is taken, and a publisher that keeps sending cannot hold the stop past the cap.
+    Several idle spins, not one: a spin may run a due timer instead of a subscription.
+    """
+    deadline = time.monotonic() + cap_s
+    idle = 0
+    while idle < idle_spins and time.monotonic() < deadline and executor.context.ok():
+        before = progress()
+        executor.spin_once(timeout_sec=spin_s)
+        idle = idle + 1 if progress() == before else 0
