@@ -1,4 +1,4 @@
-"""`csom`: one command for the offline tools (demo, bench, simulate, replay, eval, launch, ...).
+"""`csom`: one command for the tools (demo, launch, simulate, replay, eval, map, param, ...).
 
 Each subcommand lives in its own module that provides `add_arguments(parser)` and
 `run(args) -> int`; modules are imported only when their subcommand runs, so
@@ -22,6 +22,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'launch': ('csom_mapper.cli.launch', 'sim_node and mapper_node together (no ros2 launch)'),
     'synthetic': ('csom_mapper.cli.synthetic', 'the core alone on a synthetic run (no DDS)'),
     'params': ('csom_mapper.cli.params', "print mapper_node's parameter file from the spec"),
+    'map': ('csom_mapper.cli.map_cmd', 'the running mapper (summary, get, route, save, reset) '
+            'or a figure of a map file (plot)'),
+    'param': ('csom_mapper.cli.param_cmd', "a running node's parameters: list, get, set, "
+              'describe (as ros2 param)'),
 }
 
 

@@ -68,6 +68,20 @@ def isolated_ros_env(base: dict[str, str] | None = None) -> dict[str, str]:
     return env
 
 
+def join_user_graph(domain_id: int | None = None) -> str:
+    """Set this process up to join the user's nodes (csom map, csom param); their domain id.
+
+    The domain is `domain_id`, else ROS_DOMAIN_ID (0 when unset, as ROS's); discovery stays on
+    localhost and Fast DDS is used unless the environment says otherwise (a robot on the
+    network: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET).
+    """
+    if domain_id is not None:
+        os.environ['ROS_DOMAIN_ID'] = str(domain_id)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    return os.environ.get('ROS_DOMAIN_ID') or '0'
+
+
 def find_executable(name: str) -> str:
     """A console script of this package: next to `csom` itself, in this Python's bin, or PATH."""
     for folder in (Path(sys.argv[0]).resolve().parent, Path(sys.executable).parent):

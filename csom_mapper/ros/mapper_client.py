@@ -1,0 +1,80 @@
+"""The running mapper's csom/* services as Python calls (for `csom map`), with bounded waits.
+
+The services are relative names, so a mapper in namespace /robot1 serves
+/robot1/csom/get_graph; `MapperClient(client, '/robot1')` talks to that one. Every call
+raises `NoAnswer` (csom_mapper.ros.service_client) when the mapper is absent or silent.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from typing import Any
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.srv import GetPlan
+from std_srvs.srv import Trigger
+
+from csom_mapper.ros.service_client import GraphClient
+from msg_defs import contract
+from msg_defs.contract import ServiceSpec
+
+__all__ = ['MapperClient', 'service_name']
+
+Point = tuple[float, float, float]
+
+
+def service_name(namespace: str, spec: ServiceSpec) -> str:
+    """The absolute name of a mapper service in a namespace ('/robot1' -> /robot1/csom/...)."""
+    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    return f'{ns}/{spec.name}'
+
+
+class MapperClient:
+    """get_graph, plan_to_victim, save_map and reset of the mapper in one namespace."""
+
+    def __init__(self, client: GraphClient, namespace: str = '/', *, timeout: float = 5.0) -> None:
+        self.client = client
+        self.namespace = namespace
+        self.timeout = timeout
+
+    def name(self, spec: ServiceSpec) -> str:
+        """The absolute name of one of this mapper's services."""
+        return service_name(self.namespace, spec)
+
+    def graph(self) -> dict[str, Any]:
+        """The map as the map-file dict (csom/get_graph)."""
+        res = self.client.call(Trigger, self.name(contract.GET_GRAPH), Trigger.Request(),
+                               timeout=self.timeout)
+        return dict(json.loads(res.message))
+
+    def trigger(self, spec: ServiceSpec) -> tuple[bool, str]:
+        """Call a Trigger service (csom/save_map, csom/reset): success and message."""
+        res = self.client.call(Trigger, self.name(spec), Trigger.Request(), timeout=self.timeout)
+        return bool(res.success), str(res.message)
+
+    def plan(self, *, start: Sequence[float] | None = None, goal: Sequence[float] | None = None,
+             tolerance: float = 0.0, frame: str = '') -> list[Point]:
+        """csom/plan_to_victim: the route's positions, entrance (or start) to victim; [] if none."""
+        req = GetPlan.Request()
+        for pose, point in ((req.start, start), (req.goal, goal)):
+            if point is not None:
+                pose.header.frame_id = frame
+                pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (
+                    float(v) for v in (*point[:2], point[2] if len(point) > 2 else 0.0))
+                pose.pose.orientation.w = 1.0
+        req.tolerance = float(tolerance)
+        res = self.client.call(GetPlan, self.name(contract.PLAN_TO_VICTIM), req,
+                               timeout=self.timeout)
+        return [_point(p) for p in res.plan.poses]
+
+    def mappers_seen(self) -> list[str]:
+        """The namespaces where some mapper serves csom/get_graph (to say where to look)."""
+        suffix = '/' + contract.GET_GRAPH.name
+        return [name[:-len(suffix)] or '/' for name in self.client.service_names(
+            contract.GET_GRAPH.srv_type) if name.endswith(suffix)]
+
+
+def _point(pose: PoseStamped) -> Point:
+    p = pose.pose.position
+    return (float(p.x), float(p.y), float(p.z))
