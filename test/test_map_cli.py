@@ -65,6 +65,15 @@ def test_summary_get_and_route_come_from_the_live_mapper(
     assert 'node 1 is not a victim (victims: 4)' in capsys.readouterr().err
 
 
+def test_diagnostics_shows_what_the_mapper_counts(
+        mapper: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The mapper's own /diagnostics status: its name, level, and the map's size."""
+    assert main(['map', 'diagnostics', '-n', NS, '--json', *WAIT]) == 0
+    status = json.loads(capsys.readouterr().out)
+    assert status['name'] == f'{NS}/mapper_node' and status['level'] == 'OK'
+    assert status['values']['nodes'] == '5' and status['values']['victims'] == '1'
+
+
 def test_param_lists_gets_sets_and_describes_over_the_parameter_services(
         mapper: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """The rcl_interfaces services: a valid change is taken, a bad one refused with the
@@ -88,17 +97,17 @@ def test_no_node_answering_is_one_line_and_exit_2(
         mapper: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A namespace without a mapper, a node that is not there: one line each naming what is
     there, exit 2 (the console script once, in-process once)."""
-    run = subprocess.run([CSOM, 'map', 'summary', '-n', '/nobody', '--timeout', '1.5'],
+    run = subprocess.run([CSOM, 'map', 'summary', '-n', '/nobody', '--timeout', '3'],
                          env=ros_env(), text=True, capture_output=True, timeout=60, check=False)
     assert run.returncode == 2, run.stdout + run.stderr
     assert run.stdout == '' and len(run.stderr.splitlines()) == 1, run.stderr
-    assert 'no service /nobody/csom/get_graph within 1.5 s' in run.stderr
-    assert f'mappers seen in namespaces: {NS}' in run.stderr
+    assert 'no service /nobody/csom/get_graph within 3 s' in run.stderr, run.stderr
+    assert f'mappers seen in namespaces: {NS}' in run.stderr, run.stderr
 
-    assert main(['param', 'get', '/nobody', 'x', '--timeout', '1.5']) == 2
+    assert main(['param', 'get', '/nobody', 'x', '--timeout', '3']) == 2
     err = capsys.readouterr().err
-    assert len(err.splitlines()) == 1 and 'no node /nobody answers' in err
-    assert f'{NS}/mapper_node' in err
+    assert len(err.splitlines()) == 1 and 'no node /nobody answers' in err, err
+    assert f'{NS}/mapper_node' in err, err
 
 
 def test_save_writes_the_map_file_and_reset_empties_the_map(

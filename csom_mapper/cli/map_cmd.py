@@ -5,6 +5,7 @@
     csom map route --victim 7         # victim, path and length (csom/plan_to_victim)
     csom map save                     # the mapper writes its map_file (csom/save_map)
     csom map reset                    # back to the entrance alone (csom/reset)
+    csom map diagnostics              # received, used, rejected, lost (/diagnostics)
     csom map plot runs/launch/map.json --world paper --out map.png   # no DDS
 
 The DDS commands talk to the mapper whose csom/* services are in `--namespace` (default /,
@@ -39,7 +40,6 @@ from sim_bridge.world import load_world
 if TYPE_CHECKING:  # the ROS layer is imported only by the commands that use DDS
     from csom_mapper.ros.mapper_client import MapperClient
 
-DDS_ACTIONS = ('summary', 'get', 'route', 'save', 'reset')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -69,6 +69,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     route.add_argument('--json', action='store_true', help='victim, path and length as JSON')
     actions.add_parser('save', parents=[dds], help="the mapper writes its map_file and GeoJSON")
     actions.add_parser('reset', parents=[dds], help='the map back to the entrance alone')
+    diag = actions.add_parser('diagnostics', parents=[dds],
+                              help="the mapper's next /diagnostics status: what it received, "
+                              'used, rejected and missed')
+    diag.add_argument('--json', action='store_true', help='the status as one JSON object')
     plot = actions.add_parser('plot', help='draw a map file (no DDS)')
     plot.add_argument('map', type=Path, help='a map file (map.json)')
     plot.add_argument('--world', default=None, help='draw it over this world (file or name)')
@@ -110,6 +114,12 @@ def _act(mapper: MapperClient, args: argparse.Namespace) -> int:
         print(message if ok else f'csom map: {args.action} refused: {message}',
               file=sys.stdout if ok else sys.stderr)
         return 0 if ok else 1
+    if args.action == 'diagnostics':
+        status = mapper.diagnostics()
+        print(json.dumps(status) if args.json else '\n'.join(
+            [f'{status["name"]}: {status["level"]}: {status["message"]}',
+             *(f'  {k}: {v}' for k, v in status['values'].items())]))
+        return 0
     graph = mapper.graph()
     if args.action == 'get':
         sys.stdout.write(encode_map(graph).decode('utf-8'))

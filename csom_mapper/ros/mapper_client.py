@@ -3,6 +3,8 @@
 The services are relative names, so a mapper in namespace /robot1 serves
 /robot1/csom/get_graph; `MapperClient(client, '/robot1')` talks to that one. Every call
 raises `NoAnswer` (csom_mapper.ros.service_client) when the mapper is absent or silent.
+`diagnostics` waits for the mapper's next status on /diagnostics (what it received, used
+and rejected, what DDS reported lost), the first thing to look at when nothing maps.
 """
 
 from __future__ import annotations
@@ -11,17 +13,19 @@ import json
 from collections.abc import Sequence
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.srv import GetPlan
 from std_srvs.srv import Trigger
 
-from csom_mapper.ros.service_client import GraphClient
+from csom_mapper.ros.service_client import GraphClient, NoAnswer
 from msg_defs import contract
 from msg_defs.contract import ServiceSpec
 
 __all__ = ['MapperClient', 'service_name']
 
 Point = tuple[float, float, float]
+LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}  # diagnostic_msgs/DiagnosticStatus
 
 
 def service_name(namespace: str, spec: ServiceSpec) -> str:
@@ -67,6 +71,29 @@ class MapperClient:
         res = self.client.call(GetPlan, self.name(contract.PLAN_TO_VICTIM), req,
                                timeout=self.timeout)
         return [_point(p) for p in res.plan.poses]
+
+    def diagnostics(self) -> dict[str, Any]:
+        """The mapper's next /diagnostics status: name, level, message and its key values."""
+        ns = self.namespace.strip('/')
+        prefix = f'csom_mapper: /{ns}/' if ns else 'csom_mapper: /'
+        got: list[DiagnosticStatus] = []
+
+        def take(msg: DiagnosticArray) -> None:
+            got.extend(s for s in msg.status
+                       if s.name.startswith(prefix) and '/' not in s.name[len(prefix):])
+
+        sub = self.client.node.create_subscription(DiagnosticArray, '/diagnostics', take, 10)
+        try:
+            if not self.client.spin_until(lambda: bool(got), self.timeout):
+                raise NoAnswer(f'no mapper status on /diagnostics within {self.timeout:g} s')
+        finally:
+            self.client.node.destroy_subscription(sub)
+        status = got[-1]
+        level = int.from_bytes(status.level, 'little') if isinstance(status.level, bytes) \
+            else int(status.level)
+        return {'name': status.name.removeprefix('csom_mapper: '),
+                'level': LEVELS.get(level, str(level)), 'message': status.message,
+                'values': {kv.key: kv.value for kv in status.values}}
 
     def mappers_seen(self) -> list[str]:
         """The namespaces where some mapper serves csom/get_graph (to say where to look)."""
