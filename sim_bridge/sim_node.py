@@ -8,6 +8,7 @@ its integer step counter, and sim/ground_truth once, transient local.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -112,7 +113,8 @@ class SimNode(Node):
         self.wait_for_nodes: tuple[str, ...] = tuple(v['wait_for_nodes'] or ())
         self._holding = self.wait_for_subscribers or bool(self.wait_for_nodes)
         self._next_check = 0.0
-        self._last_wait_report = time.monotonic()
+        self._waiting_for: list[str] | None = None  # what was last said to be missing
+        self._last_wait_report = -math.inf
         if self.rtf < 0.0:
             raise SimError(f'real_time_factor must be >= 0, got {self.rtf}')
         if seed < 0:
@@ -186,9 +188,9 @@ class SimNode(Node):
         self._next_check = now + _WAIT_CHECK_S
         missing = self.missing_subscribers()
         if missing:
-            if now - self._last_wait_report >= 5.0:
+            if missing != self._waiting_for and now - self._last_wait_report >= 1.0:
                 self.get_logger().info(f'holding time: waiting for {", ".join(missing)}')
-                self._last_wait_report = now
+                self._waiting_for, self._last_wait_report = missing, now
             return False
         self._holding = False
         self._t0 = time.monotonic()

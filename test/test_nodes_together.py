@@ -42,24 +42,28 @@ def test_demo_on_the_paper_world_finds_the_victims(tmp_path: Path) -> None:
 
 
 def test_launch_runs_both_nodes_and_stops_them_cleanly(tmp_path: Path) -> None:
-    """`csom launch --duration`: prefixed output of both nodes, both end with exit 0."""
+    """`csom launch --duration`: prefixed output of both nodes, both end with exit 0; the
+    map they saved is summarised and drawn into --out."""
+    out = tmp_path / 'launch'
     result = subprocess.run([CSOM, 'launch', '--duration', '6', '--real-time-factor', '2',
-                             '--map-file', str(tmp_path / 'map.json')], env=ros_env(),
+                             '--out', str(out)], env=ros_env(),
                             text=True, capture_output=True, timeout=120, check=False)
     text = result.stdout + result.stderr
     assert result.returncode == 0, text[-4000:]
     assert '[sim] ' in text and '[mapper] ' in text
     assert 'Traceback' not in text
     assert 'mapper 0' in text and 'sim 0' in text
-    saved = load_som(tmp_path / 'map.json')  # saved on shutdown
+    saved = load_som(out / 'map.json')  # saved on shutdown
     assert len(saved.nodes) > 1
+    assert f'map: {len(saved.nodes)} nodes' in result.stdout
+    assert (out / 'map.png').stat().st_size > 0
 
 
 def test_launch_ends_at_the_end_of_the_path_as_the_demo_does(tmp_path: Path) -> None:
     """No --duration: the sim exits at the path's end, the mapper is stopped and saves."""
-    result = subprocess.run([CSOM, 'launch', '--real-time-factor', '0',
-                             '--map-file', str(tmp_path / 'map.json')], env=ros_env(),
-                            text=True, capture_output=True, timeout=240, check=False)
+    result = subprocess.run([CSOM, 'launch', '--real-time-factor', '0', '--out', str(tmp_path),
+                             '--map-file', str(tmp_path / 'map.json')], env=ros_env(), text=True,
+                            capture_output=True, timeout=240, check=False)
     text = result.stdout + result.stderr
     assert result.returncode == 0, text[-4000:]
     assert 'controller done' in text

@@ -10,7 +10,7 @@ from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_harness import NodeProcess, TestClient
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import NavSatFix
+from sensor_msgs.msg import Imu, NavSatFix, PointCloud2, Range
 from visualization_msgs.msg import MarkerArray
 
 from sim_bridge.world import load_world
@@ -44,6 +44,36 @@ def test_sim_node_publishes_ground_truth_clock_and_gps(tmp_path: Path) -> None:
         assert fixes[-1].header.frame_id == 'gps_link'
         assert (odoms[-1].header.frame_id, odoms[-1].child_frame_id) == ('odom', 'base_link')
         assert odoms[-1].pose.covariance[14] == 1e6  # z: unused axis
+    finally:
+        client.close()
+        assert proc.stop() == 0, proc.output()
+
+
+def test_wait_for_nodes_holds_time_until_that_node_has_every_sensor_topic(
+        tmp_path: Path) -> None:
+    """Time stays at 0 while the named node lacks one sensor topic (the sim says which);
+    once it has them all, time starts and it gets the first fix."""
+    proc = NodeProcess('sim_node', ['--ros-args', '-r', '__ns:=/simwait', '-p',
+                                    'real_time_factor:=4', '-p', 'duration:=3.0', '-p',
+                                    'wait_for_nodes:=[csom_waiter]'], tmp_path / 'sim.log')
+    client = TestClient('csom_waiter')
+    try:
+        clocks: list[Clock] = []
+        fixes: list[NavSatFix] = []
+        node = client.node
+        node.create_subscription(Clock, '/clock', clocks.append, 1000)
+        node.create_subscription(NavSatFix, '/simwait/gps/fix', fixes.append, 100)
+        for msg_type, topic in [(Imu, 'imu/data'), (PointCloud2, 'victim/detections'),
+                                *((Range, f'ir/front_{i}') for i in range(4))]:
+            node.create_subscription(msg_type, f'/simwait/{topic}', lambda _m: None, 100)
+        client.require(lambda: proc.output().rstrip().endswith(
+            'holding time: waiting for csom_waiter on odom'), 30.0, 'the sim waiting for odom')
+        assert not clocks, 'time ran before the named node had every sensor topic'
+        node.create_subscription(Odometry, '/simwait/odom', lambda _m: None, 100)
+        client.require(lambda: bool(clocks) and bool(fixes), 30.0, 'time to start')
+        assert 'every sensor topic has its subscribers: starting' in proc.output()
+        stamp = fixes[0].header.stamp
+        assert (stamp.sec, stamp.nanosec) == (0, 0)  # the sim's first fix: none was missed
     finally:
         client.close()
         assert proc.stop() == 0, proc.output()
