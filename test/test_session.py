@@ -179,3 +179,21 @@ def test_pose_estimate_is_none_without_the_filter(pose_source: str) -> None:
         session.handle(channel, msg)
     assert session.used[pose_source] == 3
     assert session.pose_estimate() is None
+
+
+def test_fuzz_found_a_pose_beyond_float_cells() -> None:
+    """Odometry at x = 1e308 m (found by test_fuzz_msg_parsers.py) raised OverflowError out
+    of `handle` (the IR hits' grid cell); now its waypoint is a counted rejection and the
+    map goes on from the next pose."""
+    session = MappingSession(options=SessionOptions(pose_source='odometry'))
+    for k, x in enumerate((0.0, 1e308, 0.1)):
+        stamp = (k + 1) * 100_000_000
+        session.handle('odometry', builders.build_odometry(
+            T, stamp, 'odom', 'base_link', x, 0.0, 0.3, [1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4],
+            0.0, 0.0, [1e-3, 0, 0, 1e-3]))
+        for i in range(4):
+            session.handle('range', builders.build_range(
+                T, stamp, f'ir_front_{i}_link', 0.2, 0.02, 0.4, 0.3), f'front_{i}')
+    session.flush()
+    assert session.rejections == {'observation_invalid': 1}
+    assert session.observations['waypoint'] == 2

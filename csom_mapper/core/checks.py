@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import math
-from typing import Any, TypeGuard
+from typing import Any, Final, TypeGuard
 
-__all__ = ['check_datum', 'is_finite_number', 'is_int']
+__all__ = ['MAX_COORDINATE', 'check_datum', 'is_coordinate', 'is_finite_number', 'is_int']
+
+#: The largest |coordinate| (m) of a map position: 10,000 km, beyond any map around one
+#: entrance (a fix on the far side of the Earth from the datum is no map either). It keeps
+#: the grid arithmetic of the core finite: a cell index of 1e308 m is inf, and floor(inf)
+#: raises.
+MAX_COORDINATE: Final = 1e7
 
 
 def is_int(v: object) -> TypeGuard[int]:
@@ -14,8 +20,20 @@ def is_int(v: object) -> TypeGuard[int]:
 
 
 def is_finite_number(v: object) -> TypeGuard[float]:
-    """An int or float (not a bool) that is finite (typed float: an int is one to mypy)."""
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    """An int or float (not a bool) that is finite (typed float: an int is one to mypy).
+
+    An int too large for a float (JSON allows 10**400) is not: it has no float value."""
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
+def is_coordinate(v: object) -> TypeGuard[float]:
+    """A finite number within MAX_COORDINATE of 0: a usable map coordinate (m)."""
+    return is_finite_number(v) and abs(v) <= MAX_COORDINATE
 
 
 def check_datum(datum: Any) -> tuple[float, float, float] | None:

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 from enum import Enum
 
+from csom_mapper.core.checks import MAX_COORDINATE
 from csom_mapper.core.errors import ObservationError
 
 
@@ -49,6 +50,9 @@ class Observation:
             raise ObservationError(f'position must have 3 coordinates, got {len(pos)}')
         if not all(math.isfinite(v) for v in pos):
             raise ObservationError(f'position must be finite, got {pos}')
+        if not all(abs(v) <= MAX_COORDINATE for v in pos):
+            raise ObservationError(f'position must be within {MAX_COORDINATE:g} m of the '
+                                   f'origin on every axis, got {pos}')
         object.__setattr__(self, 'position', pos)
         try:
             conf = float(self.confidence)

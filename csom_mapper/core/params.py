@@ -246,7 +246,10 @@ def _scalar(kind: type, value: Any) -> Any:
         if isinstance(value, float) and not value.is_integer():  # also inf and nan
             raise TypeError
         return int(value)
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an int beyond float (10**400 from a JSON file)
+        raise TypeError from None
     if not math.isfinite(value):
         raise TypeError
     return value

@@ -48,7 +48,7 @@ from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 from csom_mapper.core import graph
-from csom_mapper.core.checks import check_datum
+from csom_mapper.core.checks import MAX_COORDINATE, check_datum
 from csom_mapper.core.errors import ObservationError
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
@@ -71,6 +71,10 @@ _R_LOW = 'victim confidence below victim_confidence_threshold'
 #: The longest trail of positions kept for `_link_path` (at 10 Hz, several metres).
 _TRAIL_MAX = 200
 _R_WALL = 'the waypoints within insertion distance are behind an obstacle seen'
+#: The most cells the edges of a prior graph may mark as swept (`add_prior`): 64 times what
+#: Nav2's AWS warehouse graph marks with the defaults (15,586). A graph beyond it is refused
+#: rather than filling the memory: one edge of 100 km would mark ten million cells.
+MAX_PRIOR_SWEPT_CELLS = 1_000_000
 
 
 class ObserveResult(NamedTuple):
@@ -90,10 +94,11 @@ def _check_frame(frame: object) -> str:
 def _check_position(position: Any, what: str = 'position') -> tuple[float, float, float]:
     try:
         p = tuple(float(v) for v in position)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError(f'{what} must be 3 numbers, got {position!r}') from None
-    if len(p) != 3 or not all(math.isfinite(v) for v in p):
-        raise ValueError(f'{what} must be 3 finite numbers, got {position!r}')
+    if len(p) != 3 or not all(math.isfinite(v) and abs(v) <= MAX_COORDINATE for v in p):
+        raise ValueError(f'{what} must be 3 finite numbers within {MAX_COORDINATE:g} m of the '
+                         f'origin, got {position!r}')
     return (p[0], p[1], p[2])
 
 
@@ -249,9 +254,12 @@ class ConstructiveSOM:
         cell = self._params.obstacle_cell
         if cell == 0.0 or not points:
             return
-        bad = [(x, y) for x, y in points if not (math.isfinite(x) and math.isfinite(y))]
+        bad = [(x, y) for x, y in points
+               if not (math.isfinite(x) and math.isfinite(y)
+                       and abs(x) <= MAX_COORDINATE and abs(y) <= MAX_COORDINATE)]
         if bad:  # refused whole, before any hit is kept
-            raise ObservationError(f'obstacle point must be finite, got {bad[0]}')
+            raise ObservationError(f'obstacle point must be finite and within '
+                                   f'{MAX_COORDINATE:g} m of the origin, got {bad[0]}')
         inv = 1.0 / cell
         walls = self._walls
         for x, y in points:
@@ -776,10 +784,15 @@ class ConstructiveSOM:
         and confidence if it was never observed; else it becomes a new node. Prior edges are
         undirected; an edge gets at least the prior's evidence. Reading a file's metadata into
         `PriorNode`s is the formats layer's job (`csom_mapper.formats.route_graph`).
-        Returns prior node id -> map node id.
+        Returns prior node id -> map node id. ValueError, before anything is added, for a
+        position beyond MAX_COORDINATE or edges that would sweep more than
+        MAX_PRIOR_SWEPT_CELLS cells.
         """
         if not (merge_distance >= 0.0 and math.isfinite(merge_distance)):
             raise ValueError(f'merge_distance must be a number >= 0, got {merge_distance!r}')
+        for rn in nodes:
+            _check_position((rn.x, rn.y, rn.z), f'prior node {rn.id}')
+        self._check_prior_sweep(nodes, edges)
         mapping: dict[int, int] = {}
         for rn in nodes:
             kind, z = rn.kind, rn.z
@@ -808,6 +821,23 @@ class ConstructiveSOM:
                 self._sweep(self._xs[a], self._ys[a], self._xs[b], self._ys[b])
         self._version += 1
         return mapping
+
+    def _check_prior_sweep(self, nodes: Sequence[PriorNode], edges: Sequence[PriorEdge]) -> None:
+        """ValueError when the prior edges would mark more than MAX_PRIOR_SWEPT_CELLS cells."""
+        p = self._params
+        if p.obstacle_cell == 0.0 or p.chord_tolerance == 0.0:
+            return
+        at = {rn.id: (rn.x, rn.y) for rn in nodes}
+        r = p.chord_tolerance + 0.5 * p.obstacle_cell
+        cells = 0.0
+        for re in edges:
+            if re.start in at and re.end in at:  # an edge to an unknown node fails below
+                length = math.dist(at[re.start], at[re.end])
+                cells += (length + 2.0 * r) / p.obstacle_cell * (2.0 * r / p.obstacle_cell + 1.0)
+        if cells > MAX_PRIOR_SWEPT_CELLS:
+            raise ValueError(f'the prior edges would mark about {cells:.3g} cells of '
+                             f'obstacle_cell {p.obstacle_cell:g} m as swept, more than '
+                             f'{MAX_PRIOR_SWEPT_CELLS:,} (edges too long for the grid)')
 
     # ------------------------------------------------------------- snapshot
 
