@@ -169,3 +169,34 @@ def test_synthetic_run_writes_map_and_route_graph(tmp_path: Path, capsys: pytest
     som = load_som(tmp_path / 'demo' / 'map.json')
     assert som.stats['victims'] == 3 and som.stats['ignored_low_confidence'] > 0
     assert (tmp_path / 'demo' / 'map.geojson').is_file()
+
+
+# Regressions: inputs the fuzz tests (test_fuzz_formats.py) found, each raised something
+# other than MapFileError, or hung, before the loader was fixed.
+@pytest.mark.parametrize(('path', 'value', 'match'), [
+    (['nodes', 1, 'kind'], [0.0, 0.0, 0.0], r"nodes\[1\]: unknown kind \[0.0"),  # TypeError
+    (['params', 'learning_rate'], 10**400, 'params: learning_rate must be'),  # OverflowError
+    (['datum'], {'latitude': 10**400, 'longitude': 0.0, 'altitude': 0.0},
+     'datum: values must be finite numbers'),  # OverflowError
+    (['nodes', 1, 'position'], [1e308, 0.0, 0.0], r'nodes\[1\]: position must be 3 finite '
+                                                   r'numbers within 1e\+07 m'),  # OverflowError
+    (['trail'], [[0.0, -1.7e308, 0.0]], 'trail: must be a list of'),
+    (['swept'], [[0, 0, 10**12]], r'swept: lists more than 10,000,000 cells'),  # hung
+], ids=['kind-list', 'param-10e400', 'datum-10e400', 'position-1e308', 'trail-1e308',
+        'swept-10e12'])
+def test_fuzz_found_inputs_raise_map_file_error(path: list[Any], value: Any, match: str) -> None:
+    """Each input the fuzzing found is a MapFileError that says what is wrong, at once."""
+    with pytest.raises(MapFileError, match=match):
+        som_from_dict(set_path(good_dict(), path, value))
+
+
+@pytest.mark.parametrize(('text', 'match'), [
+    ('[' * 100_000, 'nested too deeply'),  # RecursionError
+    ('{"schema": ' + '9' * 5000 + '}', 'Exceeds the limit'),  # ValueError of int()
+], ids=['nested', 'digits'])
+def test_json_beyond_python_raises_map_file_error(tmp_path: Path, text: str, match: str) -> None:
+    """Deep nesting and integers of thousands of digits are a MapFileError, not a crash."""
+    file = tmp_path / 'map.json'
+    file.write_text(text)
+    with pytest.raises(MapFileError, match=match):
+        load_som(file)

@@ -143,3 +143,34 @@ def test_file_errors(tmp_path: Path) -> None:
     file.write_text('{"type": "FeatureCollection", "features": [')
     with pytest.raises(RouteGraphError, match='not valid JSON'):
         load_route_graph(file)
+
+
+# Regressions: inputs the fuzz tests (test_fuzz_formats.py) found; each raised something
+# other than RouteGraphError, or ran out of memory, before the loader was fixed.
+def test_fuzz_found_coordinates_beyond_the_map(tmp_path: Path) -> None:
+    """A node at 1e308 m (OverflowError in the spatial index) is a RouteGraphError."""
+    with pytest.raises(RouteGraphError, match=r'features\[1\]: a Point needs coordinates'):
+        parse_route_graph(bad([point(0), point(1, 1e308, 0.0)]))
+
+
+def test_fuzz_found_an_edge_too_long_for_the_obstacle_grid() -> None:
+    """A 1000 km edge would mark 10^8 cells as swept (MemoryError): a RouteGraphError."""
+    graph = parse_route_graph(bad([point(0), point(1, 1e6, 0.0), line(2, 0, 1)]))
+    with pytest.raises(RouteGraphError, match='edges too long for the grid'):
+        som_from_route_graph(graph)
+
+
+def test_fuzz_found_metadata_numbers_beyond_float() -> None:
+    """metadata z = 10**400 (OverflowError in is_finite_number) is ignored, as any bad z is."""
+    feature = point(1, 1.0, 0.0)
+    feature['properties']['metadata'] = {'z': 10**400, 'confidence': 10**400}
+    som = som_from_route_graph(parse_route_graph(bad([point(0), feature])))
+    assert som.node(1).position == (1.0, 0.0, 0.0) and som.node(1).confidence == 1.0
+
+
+def test_fuzz_found_deep_nesting(tmp_path: Path) -> None:
+    """A file of 100,000 '[' (RecursionError in json) is a RouteGraphError."""
+    file = tmp_path / 'graph.geojson'
+    file.write_text('[' * 100_000)
+    with pytest.raises(RouteGraphError, match='nested too deeply'):
+        load_route_graph(file)

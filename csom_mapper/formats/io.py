@@ -55,8 +55,9 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
 def read_json(path: str | os.PathLike[str], *, what: str,
               error: Callable[[str], Exception]) -> Any:
     """The JSON document in the file `what` (e.g. 'map file') at `path`; `error(message)` is
-    raised when it is missing, unreadable, empty or not valid JSON, the message naming the
-    path and what is wrong."""
+    raised when it is missing, unreadable, empty, not valid JSON, or beyond what Python's json
+    reads (nested too deeply, an integer of over 4300 digits), the message naming the path
+    and what is wrong."""
     try:
         text = Path(path).read_text(encoding='utf-8')
     except FileNotFoundError:
@@ -70,3 +71,7 @@ def read_json(path: str | os.PathLike[str], *, what: str,
     except json.JSONDecodeError as exc:
         raise error(f'{path}: not valid JSON (truncated or corrupt?): {exc.msg} '
                     f'at line {exc.lineno} column {exc.colno}') from None
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise error(f'{path}: not a usable JSON {what}: {exc}') from None
+    except RecursionError:
+        raise error(f'{path}: not a usable JSON {what}: nested too deeply') from None

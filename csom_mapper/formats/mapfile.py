@@ -29,7 +29,13 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from csom_mapper.core.checks import check_datum, is_finite_number, is_int
+from csom_mapper.core.checks import (
+    MAX_COORDINATE,
+    check_datum,
+    is_coordinate,
+    is_finite_number,
+    is_int,
+)
 from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
@@ -61,6 +67,9 @@ COUNTERS: tuple[str, ...] = ('observations', 'inserted', 'updated', 'ignored_low
 _KEYS = ('schema', 'schema_version', 'frame', 'datum', 'params', 'state', 'nodes', 'edges',
          'obstacles', 'trail', 'swept')
 _V1_KEYS = _KEYS[:-3]
+#: The most swept cells a map file may list: a hundred times an hour's run of the paper's
+#: robot, and a bound on what a run [i, j_first, j_last] of a broken file expands to.
+MAX_SWEPT_CELLS = 10_000_000
 
 
 #: A map file's content, validated: the core's snapshot of a map.
@@ -179,9 +188,9 @@ def parse_map(d: Any, *, source: str = 'map') -> MapData:
     last_pos = None
     if raw_pos is not None:
         if not isinstance(raw_pos, list) or len(raw_pos) != 3 \
-                or not all(is_finite_number(v) for v in raw_pos):
+                or not all(is_coordinate(v) for v in raw_pos):
             raise _fail(source, 'state.last_position',
-                        f'must be null or 3 finite numbers, got {raw_pos!r}')
+                        f'must be null or 3 finite numbers{_WITHIN}, got {raw_pos!r}')
         last_pos = (float(raw_pos[0]), float(raw_pos[1]), float(raw_pos[2]))
     if (last is None) != (last_pos is None):
         raise _fail(source, 'state', 'last_waypoint and last_position must both be null or set')
@@ -194,13 +203,17 @@ def parse_map(d: Any, *, source: str = 'map') -> MapData:
     obstacles = _parse_obstacles(d.get('obstacles', []), source)
     raw_trail = d.get('trail', [])
     if not isinstance(raw_trail, list) or not all(
-            isinstance(t, list) and len(t) == 3 and all(is_finite_number(v) for v in t)
+            isinstance(t, list) and len(t) == 3 and all(is_coordinate(v) for v in t)
             for t in raw_trail):
-        raise _fail(source, 'trail', 'must be a list of [x, y, z] finite numbers')
+        raise _fail(source, 'trail', f'must be a list of [x, y, z] finite numbers{_WITHIN}')
     trail = tuple((float(t[0]), float(t[1]), float(t[2])) for t in raw_trail)
     swept = _parse_runs(d.get('swept', []), source)
     return MapData(frame, datum, params, nodes, edges, last, last_pos, counters, obstacles,
                    trail, swept)
+
+
+#: Where a coordinate must lie, for the messages.
+_WITHIN = f' within {MAX_COORDINATE:g} m of the origin'
 
 
 def _runs(cells: tuple[tuple[int, int], ...]) -> list[list[int]]:
@@ -222,6 +235,8 @@ def _parse_runs(raw: object, source: str) -> tuple[tuple[int, int], ...]:
         if not (isinstance(run, list) and len(run) == 3 and all(is_int(v) for v in run)
                 and run[1] <= run[2]):
             raise _fail(source, f'swept[{k}]', f'must be [i, j_first <= j_last], got {run!r}')
+        if len(cells) + run[2] - run[1] >= MAX_SWEPT_CELLS:  # before it is expanded
+            raise _fail(source, 'swept', f'lists more than {MAX_SWEPT_CELLS:,} cells')
         cells.extend((run[0], j) for j in range(run[1], run[2] + 1))
     if cells != sorted(set(cells)):
         raise _fail(source, 'swept', 'runs must be sorted and must not overlap')
@@ -272,12 +287,12 @@ def _parse_nodes(raw: Any, source: str) -> list[Node]:
         if n['id'] != i or not is_int(n['id']):
             raise _fail(source, where, f'id must be {i} (ids are 0..n-1 in order), '
                                        f'got {n["id"]!r}')
-        if n['kind'] not in kinds:
+        if not isinstance(n['kind'], str) or n['kind'] not in kinds:
             raise _fail(source, where, f'unknown kind {n["kind"]!r} '
                                        f'(allowed: {", ".join(kinds)})')
         pos = n['position']
-        if not isinstance(pos, list) or len(pos) != 3 or not all(is_finite_number(v) for v in pos):
-            raise _fail(source, where, f'position must be 3 finite numbers, got {pos!r}')
+        if not isinstance(pos, list) or len(pos) != 3 or not all(is_coordinate(v) for v in pos):
+            raise _fail(source, where, f'position must be 3 finite numbers{_WITHIN}, got {pos!r}')
         if not is_int(n['hits']) or n['hits'] < 0:
             raise _fail(source, where, f'hits must be an integer >= 0, got {n["hits"]!r}')
         conf = n['confidence']

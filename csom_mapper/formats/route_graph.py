@@ -24,7 +24,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from csom_mapper.core.checks import is_finite_number, is_int
+from csom_mapper.core.checks import MAX_COORDINATE, is_coordinate, is_finite_number, is_int
 from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
@@ -159,9 +159,9 @@ def parse_route_graph(d: Any, *, source: str = 'route graph') -> RouteGraph:
         if gtype == 'Point':
             coords = geom.get('coordinates')
             if not isinstance(coords, list) or len(coords) < 2 \
-                    or not all(is_finite_number(v) for v in coords[:2]):
-                raise RouteGraphError(f'{where}: a Point needs coordinates [x, y], '
-                                      f'got {coords!r}')
+                    or not all(is_coordinate(v) for v in coords[:2]):
+                raise RouteGraphError(f'{where}: a Point needs coordinates [x, y] (finite, '
+                                      f'|v| <= {MAX_COORDINATE:g} m), got {coords!r}')
             frame = props.get('frame')
             if frame is not None and not isinstance(frame, str):
                 raise RouteGraphError(f'{where}: properties.frame must be a string')
@@ -230,11 +230,17 @@ def add_route_graph(som: ConstructiveSOM, route_graph: RouteGraph, *, fixed: boo
                     evidence: int | None = None,
                     merge_distance: float = 1e-6) -> dict[int, int]:
     """Import a route graph into `som` as prior nodes and edges (`priors_from_route_graph`);
-    `evidence` defaults to min_edge_evidence (trusted). Returns route node id -> map node id."""
+    `evidence` defaults to min_edge_evidence (trusted). Returns route node id -> map node id.
+    RouteGraphError when the map refuses the graph (edges too long for its obstacle grid)."""
     if evidence is None:
         evidence = som.params.min_edge_evidence
     nodes, edges = priors_from_route_graph(route_graph, fixed=fixed, evidence=evidence)
-    return som.add_prior(nodes, edges, merge_distance=merge_distance)
+    if not (merge_distance >= 0.0 and math.isfinite(merge_distance)):  # misuse, not the file
+        raise ValueError(f'merge_distance must be a number >= 0, got {merge_distance!r}')
+    try:
+        return som.add_prior(nodes, edges, merge_distance=merge_distance)
+    except ValueError as exc:
+        raise RouteGraphError(f'the route graph cannot be added to the map: {exc}') from None
 
 
 def som_from_route_graph(route_graph: RouteGraph | str | os.PathLike[str],
