@@ -1,0 +1,305 @@
+"""Fuzz: msg_defs parsers, the point-cloud reader and the session fed mutated messages.
+
+The messages are rosbags messages (what `csom replay` and `csom eval` decode) of a short,
+plausible run, with fields replaced by NaN, infinities, extreme or wrongly typed values,
+arrays of the wrong length or type, clouds whose sizes disagree, and huge clouds. Nothing
+may raise: a parser returns its value or a Rejection with a reason of REASONS; a session
+counts every message, and its map and pose estimate stay finite.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import dataclasses
+import functools
+import json
+import math
+from typing import Any
+
+import numpy as np
+from fuzz_strategies import AWKWARD_FLOATS, awkward, floats, fuzz, ints, numbers
+from hypothesis import example, given
+from hypothesis import strategies as st
+
+from csom_mapper.core.geodesy import EnuFrame
+from csom_mapper.core.params import CsomParams
+from csom_mapper.formats.mapfile import encode_map, som_to_dict
+from csom_mapper.pipeline.session import MappingSession, SessionOptions
+from msg_defs import builders, parsers
+from msg_defs.parsers import REASONS, Rejection
+from msg_defs.pointcloud import PointCloudError, pack_points, unpack_points
+from msg_defs.types import RosbagsTypes, jazzy_typestore
+
+T = RosbagsTypes(jazzy_typestore())
+DATUM = (29.6, -82.3, 10.0)
+_FRAME = EnuFrame(*DATUM)
+_DIAG3 = (1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4)
+
+
+def _pose_stamped(stamp_ns: int, x: float, y: float, yaw: float) -> Any:
+    q = builders.yaw_to_quaternion(yaw)
+    return T.PoseStamped(header=builders.build_header(T, stamp_ns, 'map'),
+                         pose=T.Pose(position=T.Point(x=x, y=y, z=0.0),
+                                     orientation=T.Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])))
+
+
+def base_stream(steps: int = 8) -> list[tuple[str, str | None, Any]]:
+    """(channel, IR key, message) of a robot driving a straight line, 10 Hz, every input."""
+    out: list[tuple[str, str | None, Any]] = []
+    for k in range(steps):
+        t = 1_000_000_000 + k * 100_000_000
+        x, y, yaw = 0.05 * k, 0.02 * k, 0.4
+        lat, lon, alt = _FRAME.to_geodetic(x, y, 0.0)
+        out.append(('gps', None, builders.build_navsatfix(T, t, 'gps_link', lat, lon, alt,
+                                                          (0.09, 0.09, 0.25))))
+        out.append(('odometry', None, builders.build_odometry(
+            T, t, 'odom', 'base_link', x, y, yaw, _DIAG3, 0.5, 0.0, (1e-3, 0.0, 0.0, 1e-3))))
+        out.append(('pose', None, _pose_stamped(t, x, y, yaw)))
+        out.append(('imu', None, builders.build_imu(T, t, 'imu_link',
+                                                    builders.yaw_to_quaternion(yaw), 0.01)))
+        for i in range(4):
+            value = math.inf if i % 2 else 0.05 + 0.02 * (k % 5)
+            out.append(('range', f'front_{i}', builders.build_range(
+                T, t, f'ir_front_{i}_link', value, 0.02, 0.3, 0.26)))
+        if k % 4 == 1:
+            out.append(('detections', None, builders.build_detections(
+                T, t, 'base_link', [(0.6, 0.1, 0.0, 0.9), (1.2, -0.3, 0.1, 0.5)])))
+    return out
+
+
+BASE = base_stream()
+PARSERS = {
+    'gps': parsers.parse_navsatfix,
+    'odometry': parsers.parse_odometry,
+    'pose': parsers.parse_pose_stamped,
+    'imu': parsers.parse_imu,
+    'range': parsers.parse_range,
+    'detections': parsers.parse_detections,
+}
+#: One message of each channel, the templates of the single-message fuzz.
+TEMPLATES = {channel: msg for channel, _, msg in reversed(BASE)}
+
+
+def _fields(msg: Any) -> list[str]:
+    """The data fields of a rosbags message (not its constants, not __msgtype__)."""
+    return [f.name for f in dataclasses.fields(msg) if f.name[:1].islower()]
+
+
+def _array(draw: st.DrawFn, old: np.ndarray) -> Any:
+    """A replacement for an array field: an element made awkward, another length, another
+    type, or not an array at all."""
+    kind = draw(st.sampled_from(('element', 'length', 'list', 'other')))
+    if kind == 'element' and old.size:
+        new = old.copy()
+        value = draw(st.sampled_from(AWKWARD_FLOATS) if new.dtype.kind == 'f' else ints())
+        with contextlib.suppress(OverflowError, ValueError):  # not of this dtype: kept
+            new.flat[draw(st.integers(0, old.size - 1))] = value
+        return new
+    if kind == 'length':
+        n = draw(st.sampled_from((0, 1, max(old.size - 1, 0), old.size + 1, 4 * old.size + 7)))
+        return np.resize(old, n)
+    if kind == 'list':
+        return [draw(numbers()) for _ in range(draw(st.integers(0, 12)))]
+    return draw(awkward())
+
+
+def _scalar(draw: st.DrawFn, old: Any) -> Any:
+    """A replacement for a scalar field: something awkward, or another value of its kind."""
+    if draw(st.booleans()):
+        return draw(awkward())
+    if isinstance(old, bool):
+        return draw(st.booleans())
+    if isinstance(old, int):
+        return draw(ints())
+    if isinstance(old, float):
+        return draw(floats())
+    return draw(st.text(max_size=8))
+
+
+def _mutate_msg(draw: st.DrawFn, msg: Any) -> None:
+    """Replace one field somewhere inside `msg` (in place)."""
+    name = draw(st.sampled_from(_fields(msg)))
+    old = getattr(msg, name)
+    if dataclasses.is_dataclass(old) and draw(st.integers(0, 3)) > 0:
+        _mutate_msg(draw, old)
+    elif isinstance(old, list) and old and dataclasses.is_dataclass(old[0]) \
+            and draw(st.integers(0, 3)) > 0:  # PointCloud2.fields
+        i = draw(st.integers(0, len(old) - 1))
+        op = draw(st.sampled_from(('mutate', 'drop', 'duplicate', 'shuffle')))
+        if op == 'mutate':
+            _mutate_msg(draw, old[i])
+        elif op == 'drop':
+            setattr(msg, name, old[:i] + old[i + 1:])
+        elif op == 'duplicate':
+            setattr(msg, name, [*old, copy.deepcopy(old[i])])
+        else:
+            setattr(msg, name, list(draw(st.permutations(old))))
+    elif isinstance(old, np.ndarray):
+        setattr(msg, name, _array(draw, old))
+    else:
+        setattr(msg, name, _scalar(draw, old))
+
+
+@st.composite
+def mutated_msg(draw: st.DrawFn, msg: Any, max_mutations: int = 3) -> Any:
+    """A deep copy of `msg` with 1..max_mutations fields replaced."""
+    msg = copy.deepcopy(msg)
+    for _ in range(draw(st.integers(1, max_mutations))):
+        _mutate_msg(draw, msg)
+    return msg
+
+
+def _check_reading(channel: str, result: Any) -> None:
+    """A Rejection with a known reason, or a reading whose numbers are what it promises."""
+    if isinstance(result, Rejection):
+        assert result.reason in REASONS, result
+        assert isinstance(result.detail, str)
+        return
+    if channel == 'gps':
+        assert -90.0 <= result.latitude <= 90.0 and -180.0 <= result.longitude <= 180.0
+        assert not math.isinf(result.altitude) and math.isfinite(result.stamp)
+    elif channel == 'range':
+        assert 0.0 <= result.gamma <= 1.0 and not math.isnan(result.range)
+        assert 0.0 <= result.min_range < result.max_range < math.inf
+    elif channel == 'imu':
+        assert math.isfinite(result.yaw) and all(map(math.isfinite, result.quaternion))
+        assert math.isfinite(result.yaw_variance) and result.yaw_variance >= 0.0
+    elif channel in ('odometry', 'pose'):
+        assert all(map(math.isfinite, (result.x, result.y, result.z)))
+        assert result.yaw is None or math.isfinite(result.yaw)
+        assert result.planar_cov is None or all(map(math.isfinite, result.planar_cov))
+    else:
+        for d in result.points:
+            assert all(map(math.isfinite, d)) and 0.0 <= d.confidence <= 1.0
+    assert result.stamp >= 0.0 and isinstance(result.frame_id, str)
+
+
+@fuzz(250)
+@given(st.sampled_from(sorted(TEMPLATES)).flatmap(
+    lambda channel: st.tuples(st.just(channel), mutated_msg(TEMPLATES[channel]),
+                              st.booleans())))
+def test_every_parser_returns_a_value_or_a_rejection(case: tuple[str, Any, bool]) -> None:
+    """One field or three replaced by NaN, inf, a wrong type or a wrong-length array."""
+    channel, msg, clamp = case
+    parse = functools.partial(parsers.parse_range, clamp=clamp) if channel == 'range' \
+        else PARSERS[channel]
+    _check_reading(channel, parse(msg))
+
+
+@fuzz(40)
+@given(st.sampled_from(sorted(PARSERS)), awkward())
+def test_parsers_take_anything(channel: str, value: Any) -> None:
+    """Not a message at all (None, a number, a list): a rejection, never an exception."""
+    assert isinstance(PARSERS[channel](value), Rejection)
+
+
+def _cloud(points: list[tuple[float, ...]]) -> Any:
+    """A well-formed detection cloud of these points, whatever their values."""
+    msg = builders.build_detections(T, 1_000_000_000, 'base_link', [])
+    msg.width, msg.row_step = len(points), 16 * len(points)
+    msg.data = T.uint8_array(pack_points(points))
+    return msg
+
+
+_F32 = st.one_of(st.sampled_from((math.nan, math.inf, -math.inf, 3.4028234663852886e38,
+                                  -0.0, 1e-45)),
+                 st.floats(width=32))
+
+
+@fuzz(60)
+@given(st.lists(st.tuples(_F32, _F32, _F32, _F32), max_size=30))
+@example([(math.nan, 0.0, 0.0, 0.5)])
+@example([(0.0, 0.0, 0.0, 1.5)])
+def test_detection_points_of_any_value(points: list[tuple[float, ...]]) -> None:
+    """Any float32 in a well-formed cloud: the cloud, or cloud_nan / confidence_out_of_range."""
+    result = parsers.parse_detections(_cloud(points))
+    _check_reading('detections', result)
+    finite = all(math.isfinite(v) for p in points for v in p)
+    in_range = all(0.0 <= p[3] <= 1.0 for p in points)
+    assert isinstance(result, Rejection) == (not (finite and in_range))
+
+
+@fuzz(80)
+@given(height=ints(), width=ints(), point_step=ints(), row_step=ints(),
+       data=st.one_of(st.binary(max_size=200), st.sampled_from((b'\0' * (16 << 16),))))
+@example(height=1, width=1 << 40, point_step=16, row_step=16 << 40, data=b'\0' * 16)
+@example(height=1 << 20, width=1 << 20, point_step=0, row_step=0, data=b'')
+def test_cloud_sizes_that_disagree(height: int, width: int, point_step: int, row_step: int,
+                                   data: bytes) -> None:
+    """Sizes that overflow, lie or are negative, huge data: a PointCloudError or the points."""
+    msg = _cloud([])
+    msg.height, msg.width, msg.point_step, msg.row_step = height, width, point_step, row_step
+    msg.data = np.frombuffer(data, dtype=np.uint8)
+    try:
+        values = unpack_points(msg)
+    except PointCloudError as exc:
+        assert exc.reason in ('cloud_layout', 'cloud_fields')
+        return
+    assert values.shape == (height * width, 4)
+
+
+def test_a_huge_cloud_parses() -> None:
+    """65,536 detections in one cloud (1 MiB of data) are read, not refused."""
+    points = [(0.5, 0.0, 0.0, 0.75)] * 65_536
+    result = parsers.parse_detections(_cloud(points))
+    assert not isinstance(result, Rejection) and len(result.points) == 65_536
+
+
+def check_session(session: MappingSession, fed: int) -> None:
+    """Every message counted, every rejection known, the map and the pose estimate finite."""
+    session.flush()
+    assert sum(session.received.values()) == fed and session.held == 0
+    assert set(session.rejections) <= set(REASONS), session.rejections
+    encode_map(som_to_dict(session.som))  # allow_nan=False: no NaN or inf reached the map
+    estimate = session.pose_estimate()
+    if estimate is not None:
+        assert all(math.isfinite(v) for v in (estimate.x, estimate.y, estimate.yaw))
+    json.dumps(session.summary(), allow_nan=False)
+
+
+def new_session(pose_source: str, mode: str, datum: bool) -> MappingSession:
+    """A session as mapper_node and csom replay make one (the contract's IR sensors)."""
+    options = SessionOptions(pose_source=pose_source, datum=DATUM if datum else None)
+    return MappingSession(CsomParams(victim_position_mode=mode), options)
+
+
+#: The channels a session reads for each pose source (as mapper_node subscribes).
+READS = {'fused': ('gps', 'odometry', 'imu', 'range', 'detections'),
+         'gps': ('gps', 'imu', 'range', 'detections'),
+         'odometry': ('odometry', 'imu', 'range', 'detections'),
+         'pose': ('pose', 'imu', 'range', 'detections')}
+
+
+@st.composite
+def mutated_stream(draw: st.DrawFn, pose_source: str) -> list[tuple[str, str | None, Any]]:
+    """The base run's messages the session reads, a few mutated (each channel as often as
+    the others), dropped or repeated."""
+    stream = [m for m in BASE if m[0] in READS[pose_source]]
+    for _ in range(draw(st.integers(1, 6))):
+        channel = draw(st.sampled_from(READS[pose_source]))
+        i = draw(st.sampled_from([i for i, m in enumerate(stream) if m[0] == channel]
+                                 or range(len(stream))))
+        channel, key, msg = stream[i]
+        op = draw(st.sampled_from(('mutate', 'mutate', 'mutate', 'drop', 'repeat')))
+        if op == 'mutate':
+            stream[i] = (channel, key, draw(mutated_msg(msg)))
+        elif op == 'drop':
+            del stream[i]
+        else:
+            stream.insert(i, stream[i])
+    return stream
+
+
+@fuzz(200)
+@given(st.sampled_from(sorted(READS)).flatmap(lambda source: st.tuples(
+    st.just(source), mutated_stream(source))), st.sampled_from(('projected', 'robot')),
+    st.booleans())
+def test_a_session_fed_mutated_messages_never_raises(
+        case: tuple[str, list[tuple[str, str | None, Any]]], mode: str, datum: bool) -> None:
+    """A whole run with broken messages in it, through every pose source: counted, mapped."""
+    pose_source, stream = case
+    session = new_session(pose_source, mode, datum)
+    for channel, key, msg in stream:
+        session.handle(channel, msg, key)
+    check_session(session, len(stream))
