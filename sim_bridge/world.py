@@ -20,6 +20,7 @@ from typing import Any, Final, Literal, overload
 import numpy as np
 import yaml
 
+from csom_mapper.core.checks import MAX_COORDINATE, is_coordinate
 from csom_mapper.formats.io import write_text_atomic
 from sim_bridge.errors import WorldError
 from sim_bridge.ground_truth import GroundTruth
@@ -28,6 +29,11 @@ from sim_bridge.world_spec import Box, Vec2, Victim, WorldSpec
 WORLD_FORMAT: Final = 'csom_world'
 WORLD_VERSION: Final = 1
 WORLDS_DIR: Final = Path(__file__).resolve().parents[1] / 'config' / 'worlds'
+#: The ground truth's raster (m per cell) when a world is validated.
+VALIDATION_RESOLUTION: Final = 0.02
+#: The most cells of that raster a world may have: a 100 m x 100 m world. A larger one
+#: would take gigabytes to check (bounds of 1e6 m asked numpy for 373 GiB).
+MAX_WORLD_CELLS: Final = 25_000_000
 
 # --------------------------------------------------------------------------- generation
 
@@ -263,6 +269,10 @@ def validate_world(spec: WorldSpec) -> None:
     xmin, ymin, xmax, ymax = spec.bounds
     if not (xmax > xmin and ymax > ymin):
         raise WorldError(f'bounds {spec.bounds} are empty')
+    cells = (xmax - xmin) * (ymax - ymin) / VALIDATION_RESOLUTION ** 2
+    if not cells <= MAX_WORLD_CELLS:
+        raise WorldError(f'bounds {spec.bounds} are too large: at most {MAX_WORLD_CELLS:,} cells '
+                         f'of {VALIDATION_RESOLUTION} m (a 100 m x 100 m world), got {cells:.3g}')
     if spec.cell_size <= 0 or spec.robot_radius <= 0:
         raise WorldError('cell_size and robot_radius must be positive')
     for kind, boxes in (('wall', spec.walls), ('rubble', spec.rubble)):
@@ -274,7 +284,7 @@ def validate_world(spec: WorldSpec) -> None:
             raise WorldError(f'victim {k} has non-positive radius or height')
         if not (xmin < v.x < xmax and ymin < v.y < ymax):
             raise WorldError(f'victim {k} at ({v.x}, {v.y}) is outside the bounds {spec.bounds}')
-    gt = GroundTruth(spec, resolution=0.02)
+    gt = GroundTruth(spec, resolution=VALIDATION_RESOLUTION)
     ex, ey = spec.entrance
     name, dist = gt.nearest_obstacle(ex, ey, victims=True)
     if dist < spec.robot_radius:
@@ -325,8 +335,9 @@ def _get(d: Mapping[str, Any], key: str, where: str) -> Any:
 
 
 def _num(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise WorldError(f'{where} must be a finite number, got {value!r}')
+    if not is_coordinate(value):  # finite, within MAX_COORDINATE: 10**400 is no float
+        raise WorldError(f'{where} must be a finite number within {MAX_COORDINATE:g} of 0, '
+                         f'got {value!r}')
     return float(value)
 
 
@@ -420,9 +431,15 @@ def load_world(path: str | Path, *, validate: bool = True) -> WorldSpec:
     """Read a YAML world file (a path or a name in config/worlds) and validate it."""
     p = resolve_world(path)
     try:
-        data = yaml.safe_load(p.read_text())
+        text = p.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as exc:
+        raise WorldError(f'cannot read world file {p}: {exc}') from None
+    try:
+        data = yaml.safe_load(text)  # plain data only: no python/* tags, nothing runs
     except yaml.YAMLError as exc:
         raise WorldError(f'world file {p} is not valid YAML: {exc}') from None
+    except RecursionError:
+        raise WorldError(f'world file {p} is nested too deeply') from None
     if not isinstance(data, Mapping):
         raise WorldError(f'world file {p} must hold a mapping, got {type(data).__name__}')
     try:

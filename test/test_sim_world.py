@@ -155,3 +155,37 @@ def test_ground_truth_geometry() -> None:
     length = gt.shortest_path_length((0.5, 0.0), (1.5, 0.0))
     assert length == pytest.approx(2 * math.hypot(0.35, 0.6) + 0.3, abs=0.04)
     assert gt.shortest_path_length((0.5, 0.0), (0.5, 0.5)) == pytest.approx(0.5, abs=0.03)
+
+
+# Regressions: inputs the fuzz tests (test_fuzz_world.py) found; each raised something other
+# than WorldError, or asked for hundreds of GiB, before the loader was fixed.
+@pytest.mark.parametrize(('change', 'match'), [
+    ({'cell_size': 10**400}, 'cell_size must be a finite number'),  # OverflowError
+    ({'bounds': [-1e6, -1e6, 1e6, 1e6]}, 'bounds .* are too large'),  # MemoryError, 373 GiB
+    ({'bounds': [-1e308, -0.5, 1e308, 7.5]}, r'bounds\[0\] must be a finite number'),
+    ({'entrance': [1e308, 0.0]}, r'entrance\[0\] must be a finite number'),
+], ids=['10e400', 'bounds-1e6', 'bounds-1e308', 'entrance-1e308'])
+def test_fuzz_found_numbers_raise_world_error(change: dict[str, object], match: str) -> None:
+    """Each value the fuzzing found is a WorldError saying what is wrong, at once."""
+    with pytest.raises(WorldError, match=match):
+        world_from_dict({**world_to_dict(room()), **change})
+
+
+def test_fuzz_found_a_box_beyond_float_cells() -> None:
+    """A wall centred at 1e308 m (OverflowError in the ground truth): WorldError."""
+    d = world_to_dict(room())
+    d['walls'][0]['center'] = [1e308, 0.0, 0.1]
+    with pytest.raises(WorldError, match=r'walls\[0\].center\[0\] must be a finite number'):
+        world_from_dict(d)
+
+
+@pytest.mark.parametrize(('data', 'match'), [
+    (b'[' * 100_000, 'nested too deeply'),  # RecursionError in PyYAML
+    (b'format: csom_world\n\xff\xfe\n', 'cannot read world file'),  # UnicodeDecodeError
+], ids=['nested', 'not-utf8'])
+def test_fuzz_found_files_raise_world_error(tmp_path: Path, data: bytes, match: str) -> None:
+    """A world file PyYAML cannot take, or that is not text: WorldError."""
+    path = tmp_path / 'world.yaml'
+    path.write_bytes(data)
+    with pytest.raises(WorldError, match=match):
+        load_world(path)
