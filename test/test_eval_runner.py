@@ -22,6 +22,7 @@ from csom_mapper.evaluation.runner import (
     evaluate_seed,
     parse_seeds,
 )
+from sim_bridge.world import load_world, save_world
 
 # A short run on the paper world: the robot passes the first victim within ~25 s.
 SHORT = 30.0
@@ -255,3 +256,17 @@ def test_bags_excludes_scenario_and_seeds(other: list[str],
             cli.main(argv)
         assert exc.value.code == 2
         assert 'not allowed with argument' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('key', ['world_file', 'bag'])
+@pytest.mark.parametrize('name', ['../elsewhere/world.yaml', '/etc/hostname', 'sub/../../x', 7])
+def test_a_run_folder_names_only_files_inside_it(tmp_path: Path, key: str, name: object) -> None:
+    """run.json is data: a world_file or bag that points out of the run folder is an
+    EvalError, before anything there is read (it used to be loaded from wherever)."""
+    save_world(load_world('paper'), tmp_path / 'elsewhere' / 'world.yaml')
+    run = tmp_path / 'run'
+    save_world(load_world('paper'), run / 'world.yaml')
+    (run / 'run.json').write_text(json.dumps({'seed': 0, key: name,
+                                              'trajectory': [[0.0, 0.0, 0.0], [0.1, 0.1, 0.0]]}))
+    with pytest.raises(EvalError, match=f'{key} .* must name a file inside the run'):
+        runner.load_bag_run(run)

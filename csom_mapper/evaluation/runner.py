@@ -567,17 +567,29 @@ def load_bag_run(run_dir: str | Path) -> BagRun:
         datum = check_datum(doc.get('datum'))
     except ValueError as exc:
         raise EvalError(f'{run_file}: bad datum {doc.get("datum")!r} ({exc})') from None
-    world_file = folder / doc.get('world_file', WORLD_FILE)
+    world_file = _in_run_folder(folder, run_file, doc, 'world_file', WORLD_FILE)
     if not world_file.is_file():
         raise EvalError(f'{folder}: no {world_file.name} (the world csom simulate ran)')
     try:
         load_world(world_file)
     except (OSError, ValueError) as exc:  # WorldError is a ValueError
         raise EvalError(f'{world_file}: {exc}') from None
-    bag = folder / doc.get('bag', BAG_DIR)
+    bag = _in_run_folder(folder, run_file, doc, 'bag', BAG_DIR)
     with open_bag(bag):  # BagError: missing, truncated, corrupt
         pass
     return BagRun(str(folder), str(bag), str(world_file), seed, datum, path, doc)
+
+
+def _in_run_folder(folder: Path, run_file: Path, doc: dict[str, Any], key: str,
+                   default: str) -> Path:
+    """The file run.json names under `key`: inside the run folder, never a path elsewhere
+    (a run folder is data: '../x' or '/x' in it must not make the evaluation read x)."""
+    name = doc.get(key, default)
+    inside = isinstance(name, str) and name not in ('', '.') and not Path(name).is_absolute() \
+        and '..' not in Path(name).parts
+    if not inside or not (folder / name).resolve().is_relative_to(folder.resolve()):
+        raise EvalError(f'{run_file}: {key} {name!r} must name a file inside the run folder')
+    return folder / name
 
 
 def _bag_messages(bag: BagReader) -> Iterator[tuple[str, Any]]:
