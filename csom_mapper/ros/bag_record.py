@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import re
 import signal
 import sys
@@ -50,8 +51,44 @@ TAKE_BATCH = 500  # queued messages taken per callback before other callbacks ge
 DRAIN_CAP_S = 3.0  # at most this long to take what DDS already holds after a stop request
 
 
+#: 'pkg/msg/Type' (or srv, action): what a type name from a bag or the graph may look like.
+_TYPE_NAME = re.compile(r'([A-Za-z][A-Za-z0-9_]*)/(msg|srv|action)/[A-Za-z][A-Za-z0-9_]*')
+
+
+def _interface_package(package: str, kind: str) -> bool:
+    """Whether `package` is a rosidl-generated interface package with a `kind` module.
+
+    Decided from its files, without importing it: a type name comes from a bag or from the
+    graph, and importing the module it names runs that module's code ('this/msg/X' would
+    import `this`; any installed top-level module could be named so).
+    """
+    try:
+        spec = importlib.util.find_spec(package)  # a top-level name: found, not imported
+    except (ImportError, ValueError):
+        return False
+    for folder in (spec.submodule_search_locations or ()) if spec is not None else ():
+        init = Path(folder) / kind / '__init__.py'
+        try:
+            if f'from {package}.{kind}._' in init.read_text(encoding='utf-8'):
+                return True
+        except (OSError, UnicodeDecodeError):
+            continue
+    return False
+
+
 def message_class(msgtype: str) -> Any:
-    """The Python message class of 'pkg/msg/Type' (rosidl_runtime_py when present)."""
+    """The Python message class of 'pkg/msg/Type' (rosidl_runtime_py when present).
+
+    BagError unless the name is a ROS type name of an installed interface package (checked
+    before anything is imported, see `_interface_package`).
+    """
+    match = _TYPE_NAME.fullmatch(msgtype)
+    if match is None:
+        msg = f'not a ROS 2 message type name: {msgtype!r}'
+        raise BagError(msg)
+    if not _interface_package(match.group(1), match.group(2)):
+        msg = f'message type {msgtype} is not installed (no interface package {match.group(1)})'
+        raise BagError(msg)
     try:
         from rosidl_runtime_py.utilities import get_message  # optional: full ROS installs
     except ImportError:
