@@ -31,9 +31,10 @@ WORLD_VERSION: Final = 1
 WORLDS_DIR: Final = Path(__file__).resolve().parents[1] / 'config' / 'worlds'
 #: The ground truth's raster (m per cell) when a world is validated.
 VALIDATION_RESOLUTION: Final = 0.02
-#: The most cells of that raster a world may have: a 100 m x 100 m world. A larger one
-#: would take gigabytes to check (bounds of 1e6 m asked numpy for 373 GiB).
-MAX_WORLD_CELLS: Final = 25_000_000
+#: The most cells of that raster a world may have: a 40 m x 40 m world, whose check takes
+#: about 1 GB and 6 s here (the generated 'large' world is 14 m x 14 m). Bounds of 1e6 m
+#: asked numpy for 373 GiB.
+MAX_WORLD_CELLS: Final = 4_000_000
 
 # --------------------------------------------------------------------------- generation
 
@@ -272,7 +273,7 @@ def validate_world(spec: WorldSpec) -> None:
     cells = (xmax - xmin) * (ymax - ymin) / VALIDATION_RESOLUTION ** 2
     if not cells <= MAX_WORLD_CELLS:
         raise WorldError(f'bounds {spec.bounds} are too large: at most {MAX_WORLD_CELLS:,} cells '
-                         f'of {VALIDATION_RESOLUTION} m (a 100 m x 100 m world), got {cells:.3g}')
+                         f'of {VALIDATION_RESOLUTION} m (a 40 m x 40 m world), got {cells:.3g}')
     if spec.cell_size <= 0 or spec.robot_radius <= 0:
         raise WorldError('cell_size and robot_radius must be positive')
     for kind, boxes in (('wall', spec.walls), ('rubble', spec.rubble)):

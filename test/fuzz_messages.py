@@ -67,9 +67,11 @@ def check_session(session: MappingSession, fed: int) -> None:
     json.dumps(session.summary(), allow_nan=False)
 
 
-def new_session(pose_source: str, mode: str, datum: bool) -> MappingSession:
+def new_session(pose_source: str, mode: str, datum: bool, *, free_space_from: str = 'ir',
+                clamp_ranges: bool = False) -> MappingSession:
     """A session as mapper_node and csom replay make one (the contract's IR sensors)."""
-    options = SessionOptions(pose_source=pose_source, datum=DATUM if datum else None)
+    options = SessionOptions(pose_source=pose_source, datum=DATUM if datum else None,
+                             free_space_from=free_space_from, clamp_ranges=clamp_ranges)
     return MappingSession(CsomParams(victim_position_mode=mode), options)
 
 

@@ -62,12 +62,35 @@ def json_values(max_leaves: int = 12) -> st.SearchStrategy[Any]:
 
 @st.composite
 def mutated(draw: st.DrawFn, doc: Any, max_mutations: int = 3) -> Any:
-    """A deep copy of `doc` with 1..max_mutations edits somewhere inside it: a value
-    replaced, a key or item deleted, a key added, an item duplicated."""
+    """A deep copy of `doc` with 1..max_mutations edits: half of them to one of its values
+    (every value as likely as any other, numbers mostly by awkward numbers), half to its
+    structure (a value replaced, a key or item deleted, a key added, an item duplicated)."""
     doc = copy.deepcopy(doc)
     for _ in range(draw(st.integers(1, max_mutations))):
-        doc = _mutate(draw, doc)
+        leaves = list(_leaves(doc))
+        if leaves and draw(st.booleans()):
+            parent, key = draw(st.sampled_from(leaves))
+            parent[key] = draw(_replacement(parent[key]))
+        else:
+            doc = _mutate(draw, doc)
     return doc
+
+
+def _leaves(node: Any) -> Any:
+    """(container, key) of every scalar inside `node`."""
+    items = node.items() if isinstance(node, dict) else enumerate(node) \
+        if isinstance(node, list) else ()
+    for key, child in items:
+        if isinstance(child, dict | list):
+            yield from _leaves(child)
+        else:
+            yield node, key
+
+
+def _replacement(old: Any) -> st.SearchStrategy[Any]:
+    """What replaces a value: for a number another number, for anything something awkward."""
+    number = isinstance(old, int | float) and not isinstance(old, bool)
+    return st.one_of(awkward(), numbers() if number else json_values())
 
 
 def _mutate(draw: st.DrawFn, node: Any) -> Any:
@@ -83,9 +106,8 @@ def _mutate(draw: st.DrawFn, node: Any) -> Any:
     key = draw(st.sampled_from(keys))
     child = node[key]
     op = draw(st.sampled_from(('replace', 'replace', 'replace', 'delete', 'add', 'duplicate')))
-    if op == 'replace':  # a number mostly by another number, anything by something awkward
-        number = isinstance(child, int | float) and not isinstance(child, bool)
-        node[key] = draw(st.one_of(awkward(), numbers() if number else json_values()))
+    if op == 'replace':
+        node[key] = draw(_replacement(child))
     elif op == 'delete':
         del node[key]
     elif op == 'add':

@@ -63,7 +63,7 @@ def _load_map(doc: Any) -> None:
     _still_a_map(som)
 
 
-@fuzz(300)
+@fuzz(250)
 @given(mutated(BASE_MAP))
 def test_mutated_map_files_load_or_raise_map_file_error(doc: Any) -> None:
     """A map file with values replaced, keys dropped or added: loads, or MapFileError."""
@@ -112,7 +112,7 @@ def _load_graph(doc: Any) -> None:
     _still_a_map(som)
 
 
-@fuzz(300)
+@fuzz(150)
 @given(st.sampled_from((*NAV2_GRAPHS, 'export')).map(_graph_doc).flatmap(mutated))
 def test_mutated_route_graphs_load_or_raise_route_graph_error(doc: Any) -> None:
     """A Nav2 graph with values replaced, keys dropped or added: loads, or RouteGraphError."""

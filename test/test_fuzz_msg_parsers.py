@@ -14,6 +14,7 @@ import copy
 import dataclasses
 import functools
 import math
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -98,12 +99,30 @@ def _mutate_msg(draw: st.DrawFn, msg: Any) -> None:
         setattr(msg, name, _scalar(draw, old))
 
 
+def _leaf_fields(msg: Any) -> Iterator[tuple[Any, str]]:
+    """(message, field) of every scalar or array field inside `msg`, nested ones included."""
+    for name in _fields(msg):
+        value = getattr(msg, name)
+        if dataclasses.is_dataclass(value):
+            yield from _leaf_fields(value)
+        elif not isinstance(value, list):
+            yield msg, name
+
+
 @st.composite
 def mutated_msg(draw: st.DrawFn, msg: Any, max_mutations: int = 3) -> Any:
-    """A deep copy of `msg` with 1..max_mutations fields replaced."""
+    """A deep copy of `msg` with 1..max_mutations fields replaced: half of them chosen among
+    all its scalar and array fields alike (a nested position as often as the stamp), half
+    by walking down from the top (PointCloud2's list of fields included)."""
     msg = copy.deepcopy(msg)
     for _ in range(draw(st.integers(1, max_mutations))):
-        _mutate_msg(draw, msg)
+        if draw(st.booleans()):
+            owner, name = draw(st.sampled_from(list(_leaf_fields(msg))))
+            old = getattr(owner, name)
+            setattr(owner, name, _array(draw, old) if isinstance(old, np.ndarray)
+                    else _scalar(draw, old))
+        else:
+            _mutate_msg(draw, msg)
     return msg
 
 
@@ -226,12 +245,47 @@ def mutated_stream(draw: st.DrawFn, pose_source: str) -> list[tuple[str, str | N
 @fuzz(200)
 @given(st.sampled_from(sorted(READS)).flatmap(lambda source: st.tuples(
     st.just(source), mutated_stream(source))), st.sampled_from(('projected', 'robot')),
-    st.booleans())
+    st.booleans(), st.sampled_from(('ir', 'pose')), st.booleans())
 def test_a_session_fed_mutated_messages_never_raises(
-        case: tuple[str, list[tuple[str, str | None, Any]]], mode: str, datum: bool) -> None:
-    """A whole run with broken messages in it, through every pose source: counted, mapped."""
+        case: tuple[str, list[tuple[str, str | None, Any]]], mode: str, datum: bool,
+        free_space_from: str, clamp: bool) -> None:
+    """A whole run with broken messages in it, through every pose source and setting of the
+    assembler: every message counted, the map and the pose estimate finite."""
     pose_source, stream = case
-    session = new_session(pose_source, mode, datum)
+    session = new_session(pose_source, mode, datum, free_space_from=free_space_from,
+                          clamp_ranges=clamp)
     for channel, key, msg in stream:
         session.handle(channel, msg, key)
     check_session(session, len(stream))
+
+
+
+@fuzz(80)
+@given(st.sampled_from(('odometry', 'pose', 'fused')),
+       st.lists(st.tuples(floats(), floats(), floats()), min_size=1, max_size=8))
+@example('fused', [(0.0, 1e308, 0.01)])
+@example('odometry', [(0.0, 0.0, 0.01), (1e308, 0.0, 0.01), (0.1, 0.0, 0.01)])
+def test_poses_and_variances_of_any_magnitude(
+        pose_source: str, steps: list[tuple[float, float, float]]) -> None:
+    """The run's odometry and poses moved to any x, y, and the variances of its odometry and
+    fixes set to any value (1e308, 5e-324, NaN, ...): counted, mapped, finite."""
+    session = new_session(pose_source, 'projected', datum=False)
+    drawn = iter(steps)
+    fed = 0
+    for channel, key, msg in BASE:
+        if channel not in READS[pose_source]:
+            continue
+        if channel in ('odometry', 'pose', 'gps'):
+            x, y, variance = next(drawn, (None, None, None))
+            if x is not None:
+                msg = copy.deepcopy(msg)
+                if channel == 'gps':
+                    msg.position_covariance[0] = msg.position_covariance[4] = variance
+                else:
+                    pose = msg.pose.pose if channel == 'odometry' else msg.pose
+                    pose.position.x, pose.position.y = x, y
+                    if channel == 'odometry':
+                        msg.pose.covariance[0] = msg.pose.covariance[7] = variance
+        session.handle(channel, msg, key)
+        fed += 1
+    check_session(session, fed)

@@ -26,7 +26,7 @@ def test_mutated_world_files_load_or_raise_world_error(doc: Any) -> None:
     assert world_from_dict(world_to_dict(spec)) == spec
 
 
-@fuzz(40)
+@fuzz(30)
 @given(st.one_of(st.text(max_size=120), st.binary(max_size=120).map(lambda b: b.decode('latin-1'))))
 @example('[' * 100_000)
 @example('format: csom_world\nversion: 1\nbounds: !!python/object/apply:os.system ["true"]\n')

@@ -394,3 +394,19 @@ def test_gate_thresholds() -> None:
     assert chi2_quantile(0.999, 2) == pytest.approx(13.8155, abs=1e-4)
     assert chi2_quantile(0.999, 1) == pytest.approx(10.8276, abs=1e-4)
     assert chi2_quantile(0.95, 1) == pytest.approx(3.8415, abs=1e-4)
+
+
+def test_fuzz_found_an_odometry_pose_beyond_the_map() -> None:
+    """Odometry at y = 1e308 m (found by test_fuzz_msg_parsers.py) overflowed the covariance
+    to inf and NaN, and every later estimate was NaN; now it is refused and the filter is
+    as before it."""
+    f = PoseFilter()
+    f.start_at(0.0, 0.0, 0.0, 0.01)
+    f.predict_odometry(0.1, 0.0, 0.0, 0.4)
+    before = f.state()
+    with pytest.raises(PoseFilterError, match='within 1e\\+07 m'):
+        f.predict_odometry(0.2, 0.0, 1e308, 0.4)
+    f.predict_odometry(0.3, 0.05, 0.0, 0.4)
+    after = f.state()
+    assert (after.x, after.y) != (before.x, before.y)
+    assert all(math.isfinite(v) for v in (after.x, after.y, after.yaw, *sum(after.cov, ())))

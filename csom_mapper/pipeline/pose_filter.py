@@ -65,6 +65,7 @@ from typing import Any, Final, NamedTuple
 
 import numpy as np
 
+from csom_mapper.core.checks import MAX_COORDINATE
 from csom_mapper.core.errors import CsomError
 from csom_mapper.core.params import ParamSpec
 
@@ -269,7 +270,8 @@ class PoseFilter:
     def start_at(self, stamp: float, x: float, y: float, variance: float) -> None:
         """The robot is known to be at (x, y) (m, in `map`) within `variance` (m^2 per axis)."""
         stamp = self._checked_stamp(stamp)
-        x, y, variance = _finite('start', x, y, variance)
+        x, y = _position('start', x, y)
+        (variance,) = _finite('start', variance)
         if not variance > 0.0:
             raise PoseFilterError(f'start variance must be positive, got {variance!r}')
         self._stamp = stamp
@@ -279,7 +281,8 @@ class PoseFilter:
                          cov: Sequence[Sequence[float]] | np.ndarray | None = None) -> None:
         """A wheel-odometry pose in `odom` (its x, y, yaw covariance, if the driver gives one)."""
         stamp = self._checked_stamp(stamp)
-        x, y, yaw = _finite('odometry pose', x, y, yaw)
+        x, y = _position('odometry pose', x, y)
+        (yaw,) = _finite('odometry pose', yaw)
         c6 = None if cov is None else _psd3(cov, 'odometry covariance')
         ref = self._odom
         self._stamp = stamp
@@ -318,7 +321,7 @@ class PoseFilter:
                    cov: Sequence[Sequence[float]] | np.ndarray) -> UpdateResult:
         """A fix in local ENU metres with its 2x2 covariance (NavSatFix position_covariance)."""
         stamp = self._checked_stamp(stamp)
-        east, north = _finite('fix', east, north)
+        east, north = _position('fix', east, north)
         r = _pd2(cov, 'fix covariance')
         self._stamp = stamp
         self._propagate_without_odometry(stamp)
@@ -499,10 +502,20 @@ def _finite(what: str, *values: float) -> tuple[float, ...]:
     """The values as floats, or PoseFilterError if one is not a finite number."""
     try:
         out = tuple(map(float, values))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise PoseFilterError(f'{what} must be numbers, got {values!r}') from None
     if not all(map(math.isfinite, out)):
         raise PoseFilterError(f'{what} must be finite, got {values!r}')
+    return out
+
+
+def _position(what: str, *values: float) -> tuple[float, ...]:
+    """Coordinates as floats, or PoseFilterError beyond MAX_COORDINATE (an odometry pose at
+    1e308 m overflowed the covariance to inf and NaN for the rest of the run)."""
+    out = _finite(what, *values)
+    if not all(abs(v) <= MAX_COORDINATE for v in out):
+        raise PoseFilterError(f'{what} must be within {MAX_COORDINATE:g} m of the origin, '
+                              f'got {values!r}')
     return out
 
 
