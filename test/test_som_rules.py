@@ -348,3 +348,19 @@ def test_live_parameter_change_and_datum() -> None:
         som.set_datum((95.0, 0.0, 0.0))
     with pytest.raises(TypeError, match='CsomParams'):
         som.set_params({'learning_rate': 0.2})  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(('change', 'match'), [
+    ({'obstacle_cell': 5e-324}, r'obstacle_cell must be 0 \(off\) or at least 0.002 m'),
+    ({'obstacle_cell': 1e-300}, r'obstacle_cell must be 0 \(off\) or at least 0.002 m'),
+    ({'obstacle_cell': 0.01, 'chord_tolerance': 1.0}, 'obstacle_cell must be 0 .* at least 0.02'),
+    ({'waypoint_insertion_distance': 5e-324}, 'waypoint_insertion_distance must be at least'),
+    ({'victim_insertion_distance': 1e-300}, 'victim_insertion_distance must be at least'),
+], ids=['cell-5e-324', 'cell-1e-300', 'cell-chord', 'waypoint-5e-324', 'victim-1e-300'])
+def test_grids_too_fine_to_compute_are_refused(change: dict[str, float], match: str) -> None:
+    """Values in range that broke the map: an obstacle_cell of 5e-324 m raised OverflowError
+    at the first observation, 1e-300 m hung it sweeping; the insertion distances likewise.
+    Refused with the reason (a live `ros2 param set` gets it, a map file a MapFileError)."""
+    with pytest.raises(ValueError, match=match):
+        CsomParams(**change)
+    assert CsomParams(obstacle_cell=0.0).obstacle_cell == 0.0  # off stays allowed

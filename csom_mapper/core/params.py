@@ -52,6 +52,14 @@ FREE_SPACE_SOURCES: tuple[str, ...] = ('ir', 'pose')
 ParamValue = int | float | str
 """The value of a CSOM parameter once checked: int, float or str as its field says."""
 
+#: The grids of the map must stay grids: an insertion distance of 5e-324 m has an infinite
+#: inverse (OverflowError in the index), an obstacle_cell of 1e-300 m made the first step
+#: sweep 10^600 cells (the node hung). A step marks about (chord_tolerance / obstacle_cell)^2
+#: cells, so the obstacle grid is at least 1 mm and chord_tolerance / 50.
+MIN_INSERTION_DISTANCE = 1e-6
+MIN_OBSTACLE_CELL = 1e-3
+MAX_CHORD_CELLS = 50
+
 
 class ParamSpec(NamedTuple):
     """What a parameter is and what it may be: enough for a ROS ParameterDescriptor.
@@ -196,6 +204,16 @@ class CsomParams:
             raise ValueError(
                 f'link_radius must exceed waypoint_insertion_distance '
                 f'({self.waypoint_insertion_distance:g}), got {self.link_radius:g}'
+            )
+        for name in ('waypoint_insertion_distance', 'victim_insertion_distance'):
+            if getattr(self, name) < MIN_INSERTION_DISTANCE:
+                raise ValueError(f'{name} must be at least {MIN_INSERTION_DISTANCE:g} m, got '
+                                 f'{getattr(self, name):g}')
+        finest = max(MIN_OBSTACLE_CELL, self.chord_tolerance / MAX_CHORD_CELLS)
+        if self.obstacle_cell != 0.0 and self.obstacle_cell < finest:
+            raise ValueError(
+                f'obstacle_cell must be 0 (off) or at least {finest:g} m (1 mm, and '
+                f'chord_tolerance / {MAX_CHORD_CELLS}), got {self.obstacle_cell:g}'
             )
 
     @classmethod
