@@ -229,6 +229,8 @@ def stamp_ns(header: Any) -> int:
     """A header's stamp in integer nanoseconds (raises ValueError on an invalid stamp)."""
     sec = int(header.stamp.sec)
     nanosec = int(header.stamp.nanosec)
+    if not -2**31 <= sec < 2**31:  # builtin_interfaces/Time.sec is an int32
+        raise ValueError(f'sec {sec} outside the int32 range')
     if not 0 <= nanosec < 1_000_000_000:
         raise ValueError(f'nanosec {nanosec} outside [0, 1e9)')
     return sec * 1_000_000_000 + nanosec

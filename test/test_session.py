@@ -239,3 +239,17 @@ def test_fuzz_found_a_pose_beyond_float_cells() -> None:
     session.flush()
     assert session.rejections == {'observation_invalid': 1}
     assert session.observations['waypoint'] == 2
+
+
+def test_damaged_stamps_restart_nothing() -> None:
+    """A negative stamp or one beyond int32 seconds (found by the fuzz tests: a KeyError and
+    an OverflowError out of the time-jump check) is a counted rejection, not a restart."""
+    session = MappingSession(options=SessionOptions(reorder_window=5.0))
+    lat, lon, alt = enu_to_geodetic(0.0, 0.0, 0.0, *DATUM)
+    for sec in (-5, 10**12, 3):
+        fix = builders.build_navsatfix(T, 0, 'gps_link', lat, lon, alt, (0.01, 0.01, 0.01))
+        fix.header.stamp.sec = sec
+        session.handle('gps', fix)
+    session.flush()
+    assert session.time_jumps == []
+    assert sum(session.rejections.values()) >= 1

@@ -202,8 +202,9 @@ class MappingSession:
         source = (channel, skey)
         last = self._last_ns
         applied = 0
-        if stamp < last.get(source, -1) - TIME_JUMP_NS:
-            applied = self._restart_stream(source, last[source], stamp)
+        newest = last.get(source, -1)  # -1: not heard yet (a damaged stamp may be negative)
+        if newest >= 0 and stamp < newest - TIME_JUMP_NS:
+            applied = self._restart_stream(source, newest, stamp)
         if stamp > last.get(source, -1):
             last[source] = stamp
         if self._window_ns == 0:
