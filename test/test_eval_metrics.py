@@ -50,11 +50,41 @@ def test_victim_error_of_one_node_point_three_metres_away() -> None:
 
 
 def test_matching_is_optimal_not_greedy() -> None:
-    """Greedy nearest-first would pair node 0 with truth 1; the optimum pairs crosswise."""
-    nodes = [(0.0, 0.0), (2.1, 0.0)]
-    truth = [(-1.0, 0.0), (1.0, 0.0)]
-    pairs = sorted((m.node, m.truth) for m in match_victims(nodes, truth, radius=5.0))
-    assert pairs == [(0, 0), (1, 1)]
+    """Greedy nearest-first takes the 0.1 m pair and leaves a 2 m one (dropped at 1.5 m):
+    recall 0.5. The optimum (1.9 m summed against greedy's 2.1 m) matches both, crosswise."""
+    nodes = [(1.0, 0.0), (0.0, 0.0)]
+    truth = [(0.9, 0.0), (2.0, 0.0)]
+    pairs = sorted((m.node, m.truth) for m in match_victims(nodes, truth, radius=1.5))
+    assert pairs == [(0, 1), (1, 0)]
+    m = victim_metrics(nodes, truth, radius=1.5)
+    assert m['recall'] == 1.0 and m['false_victims'] == 0.0
+    assert m['victim_error_m'] == pytest.approx(0.95)
+
+
+def test_matching_is_one_to_one() -> None:
+    """One node between two victims matches one of them, not both (nearest-node-per-victim
+    would give recall 1 and no false node)."""
+    m = victim_metrics([(0.0, 0.0)], [(-0.4, 0.0), (0.5, 0.0)], radius=1.0)
+    assert m == {'victim_error_m': pytest.approx(0.4), 'recall': 0.5, 'false_victims': 0.0}
+
+
+def test_error_is_the_mean_of_the_kept_pairs_only() -> None:
+    """Pairs at 0.2 and 0.4 m kept, one at 3 m dropped: 0.3 m (0.4+ with the dropped pair)."""
+    nodes = [(0.2, 0.0), (5.0, 0.4), (10.0, 3.0)]
+    truth = [(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)]
+    m = victim_metrics(nodes, truth, radius=1.0)
+    assert m['victim_error_m'] == pytest.approx(0.3)
+    assert m['recall'] == pytest.approx(2 / 3) and m['false_victims'] == 1.0
+
+
+def test_recall_is_over_true_victims_and_false_victims_over_nodes() -> None:
+    """4 nodes, 2 true victims, 1 match: recall 1/2 (not 1/4), 3 false nodes (not 1 miss)."""
+    nodes = [(0.1, 0.0), (0.0, 20.0), (0.0, 30.0), (0.0, 40.0)]
+    truth = [(0.0, 0.0), (-20.0, 0.0)]
+    m = victim_metrics(nodes, truth, radius=1.0)
+    assert m['recall'] == 0.5 and m['false_victims'] == 3.0
+    three = victim_metrics(nodes[:1], [*truth, (-40.0, 0.0)], radius=1.0)
+    assert three['recall'] == pytest.approx(1 / 3) and three['false_victims'] == 0.0
 
 
 def test_pairs_beyond_the_radius_are_a_miss_and_a_false_node() -> None:
@@ -64,11 +94,14 @@ def test_pairs_beyond_the_radius_are_a_miss_and_a_false_node() -> None:
 
 
 def test_extra_nodes_count_as_false_victims() -> None:
-    """25 SOM neurons around 5 victims: at most 5 match, at least 20 are false."""
+    """25 neurons every 0.2 m, one on each of 5 victims: those 5 match at 0 m, 20 are false."""
     truth = [(float(i), 0.0) for i in range(5)]
     nodes = [(i * 0.2, 0.0) for i in range(25)]
     m = victim_metrics(nodes, truth, radius=0.5)
-    assert m['false_victims'] == 25 - 5 * m['recall']
+    assert m['recall'] == 1.0 and m['false_victims'] == 20.0
+    assert m['victim_error_m'] == pytest.approx(0.0, abs=1e-12)
+    assert victim_metrics(nodes, [], radius=0.5) == {
+        'victim_error_m': None, 'recall': None, 'false_victims': 25.0}
 
 
 def test_coverage_counts_arc_length_within_the_radius() -> None:
@@ -77,6 +110,13 @@ def test_coverage_counts_arc_length_within_the_radius() -> None:
     waypoints = [(0.0, 0.0), (2.0, 0.0), (4.0, 0.0)]
     assert coverage(path, waypoints, radius=1.0, spacing=0.01) == pytest.approx(0.5, abs=0.01)
     assert coverage(path, [], radius=1.0) == 0.0
+
+
+def test_coverage_weighs_length_not_logged_poses() -> None:
+    """11 poses on the first metre, one at 10 m: the first metre is 0.1 of the path, not 11/12."""
+    path = [(0.1 * k, 0.0) for k in range(11)] + [(10.0, 0.0)]
+    got = coverage(path, [(0.5, 0.0)], radius=0.5, spacing=0.01)
+    assert got == pytest.approx(0.1, abs=0.002)
 
 
 def test_an_edge_through_a_wall_counts_one() -> None:
@@ -149,6 +189,8 @@ def test_components_of_a_hand_built_graph() -> None:
 def test_route_ratio_leaves_out_unreachable_victims() -> None:
     """Routes of 12 m and 10 m over true paths of 10 m; an unreachable victim is left out."""
     assert route_ratio([12.0, None, 10.0], [10.0, 5.0, 10.0]) == pytest.approx(1.1)
+    # the mean of the ratios (1.2 and 2.0), not the ratio of the sums (14 / 11 = 1.27)
+    assert route_ratio([12.0, 2.0], [10.0, 1.0]) == pytest.approx(1.6)
     assert route_ratio([None], [3.0]) is None
     with pytest.raises(ValueError, match='one graph length per true length'):
         route_ratio([1.0], [1.0, 2.0])
@@ -158,4 +200,11 @@ def test_bad_position_arrays_are_refused() -> None:
     """A flat list of numbers is not a set of positions."""
     with pytest.raises(ValueError, match='n x 2'):
         victim_metrics([1.0, 2.0], [(0.0, 0.0)], radius=1.0)
-    assert math.isfinite(coverage([(0.0, 0.0)], [(0.0, 0.0)], radius=0.1))
+
+
+def test_coverage_of_a_path_that_never_moved() -> None:
+    """A robot that stood still: covered (1) by a waypoint on it, not (0) by one 1 m away."""
+    assert coverage([(0.0, 0.0), (0.0, 0.0)], [(0.05, 0.0)], radius=0.1) == 1.0
+    assert coverage([(0.0, 0.0)], [(1.0, 0.0)], radius=0.1) == 0.0
+    with pytest.raises(ValueError, match='non-empty true path'):
+        coverage([], [(0.0, 0.0)], radius=0.1)
