@@ -308,14 +308,19 @@ class GroundTruth:
         return bool((sub & near).any())
 
     def shortest_path(self, a: Vec2, b: Vec2, *, inflate: float | None = None) -> list[Vec2]:
-        """Grid shortest path from a to b (cell centres, ends replaced by a and b); [] if none."""
+        """Grid shortest path from a to b (cell centres, ends replaced by a and b); [] if none.
+
+        A b inside an (inflated) obstacle, such as a victim's centre, is reached from the
+        free cells nearest to it on the side the path comes from (`_approach`).
+        """
         inflate = self.world.robot_radius if inflate is None else inflate
         _, idx, graph, _ = self._prepared(inflate)
         sa, sb = self._snap(a, inflate), self._snap(b, inflate)
         if sa is None or sb is None:
             return []
-        na, nb = int(idx[sa[0], sa[1]]), int(idx[sb[0], sb[1]])
+        na = int(idx[sa[0], sa[1]])
         dist, pred = dijkstra(graph, directed=False, indices=na, return_predecessors=True)
+        nb = self._approach(b, sb, idx, dist)
         if not math.isfinite(dist[nb]):
             return []
         cells = np.argwhere(idx >= 0)  # node k -> (iy, ix), in index order
@@ -324,6 +329,27 @@ class GroundTruth:
             chain.append(int(pred[chain[-1]]))
         pts = [self.cell_center(int(cells[k][0]), int(cells[k][1])) for k in reversed(chain)]
         return [(float(a[0]), float(a[1])), *pts[1:-1], (float(b[0]), float(b[1]))]
+
+    def _approach(self, b: Vec2, snapped: tuple[int, int, float], idx: np.ndarray,
+                  dist: np.ndarray) -> int:
+        """The last node of a path to b: b's cell when free, else, of the free cells nearest
+        to b (within a cell and a half of the nearest), the one the path reaches first.
+
+        The nearest free cell alone is any point of the ring around an obstacle (the
+        distance transform picks one), so a path would go round a victim to its far side.
+        """
+        iy, ix, d = snapped
+        node = int(idx[iy, ix])
+        if idx[self.cell_of(*b)] >= 0:
+            return node
+        reach = d + 1.5 * self.resolution
+        j0, i0 = self.cell_of(b[0] - reach, b[1] - reach)
+        j1, i1 = self.cell_of(b[0] + reach, b[1] + reach)
+        sub = idx[j0:j1 + 1, i0:i1 + 1]
+        px, py = np.meshgrid(self._xs[i0:i1 + 1], self._ys[j0:j1 + 1])
+        ring = sub[(sub >= 0) & (np.hypot(px - b[0], py - b[1]) <= reach)]
+        best = int(ring[np.argmin(dist[ring])])
+        return best if math.isfinite(dist[best]) else node
 
     def segment_clear_on_grid(self, a: Vec2, b: Vec2, inflate: float) -> bool:
         """Fast conservative test: True only if segment ab surely keeps `inflate` clearance.

@@ -155,3 +155,15 @@ def test_ground_truth_geometry() -> None:
     length = gt.shortest_path_length((0.5, 0.0), (1.5, 0.0))
     assert length == pytest.approx(2 * math.hypot(0.35, 0.6) + 0.3, abs=0.04)
     assert gt.shortest_path_length((0.5, 0.0), (0.5, 0.5)) == pytest.approx(0.5, abs=0.03)
+
+
+@pytest.mark.parametrize('side', [1.0, -1.0])
+def test_a_victim_is_reached_from_the_side_the_path_comes_from(side: float) -> None:
+    """A victim 0.7 m away in the open, from either side: 0.7 m to its centre, never a detour
+    round it to whichever free cell of its ring the distance transform happens to name."""
+    spec = room(victims=(Victim(0.0, 0.0),))
+    gt = GroundTruth(spec, resolution=0.02)
+    start = (0.0, 0.7 * side)
+    assert gt.shortest_path_length(start, (0.0, 0.0)) == pytest.approx(0.7, abs=0.01)
+    path = gt.shortest_path(start, (0.0, 0.0))
+    assert all(y * side >= 0.0 for _, y in path)  # never past the victim
