@@ -6,6 +6,8 @@ import math
 
 import pytest
 
+from csom_mapper import CsomParams, NodeClass
+from csom_mapper.core.state import PriorEdge, PriorNode
 from csom_mapper.evaluation import (
     THROUGH_WALL_M,
     components,
@@ -15,6 +17,7 @@ from csom_mapper.evaluation import (
     match_victims,
     nodes_in_obstacles,
     route_ratio,
+    runner,
     victim_metrics,
 )
 from sim_bridge.ground_truth import GroundTruth
@@ -208,3 +211,68 @@ def test_coverage_of_a_path_that_never_moved() -> None:
     assert coverage([(0.0, 0.0)], [(1.0, 0.0)], radius=0.1) == 0.0
     with pytest.raises(ValueError, match='non-empty true path'):
         coverage([], [(0.0, 0.0)], radius=0.1)
+
+
+# --------------------------------------------------------------------------- as the runner scores
+
+WP, VI = NodeClass.WAYPOINT, NodeClass.VICTIM
+# A wall x in [1.95, 2.05], y in [-1, 3]; true victims at (1, 0), (3, 0) behind it, (0, 2.5).
+HAND_WORLD = WorldSpec(name='hand', bounds=(-3.0, -3.0, 5.0, 4.0), cell_size=1.0,
+                       entrance=(0.0, 0.0), walls=(Box((2.0, 1.0, H), (0.05, 2.0, H)),),
+                       victims=(Victim(1.0, 0.0), Victim(3.0, 0.0), Victim(0.0, 2.5)))
+HAND_NODES = [
+    (WP, 0.0, 0.0),    # 0 the entrance
+    (WP, 0.8, 0.0),    # 1
+    (VI, 1.0, 0.1),    # 2 victim (1, 0), 0.1 m off
+    (WP, 2.0, -1.5),   # 3 below the wall's end
+    (VI, 3.0, -0.2),   # 4 victim (3, 0), 0.2 m off, reached round the wall
+    (VI, 0.0, 2.6),    # 5 victim (0, 2.5), 0.1 m off, over an untrusted edge only
+    (WP, 3.0, 1.0),    # 6 linked to 1 through the wall by an untrusted edge
+    (WP, 2.5, 2.0),    # 7 } a trusted edge through the wall
+    (WP, 1.5, 2.0),    # 8 }
+    (VI, 0.0, -1.2),   # 9 a false victim, reachable
+    (VI, 2.0, 1.5),    # 10 a false victim inside the wall
+    (WP, 2.0, 0.5),    # 11 a waypoint inside the wall
+]
+TRUSTED, UNTRUSTED = 2, 1  # evidence, with min_edge_evidence 2
+HAND_EDGES = [(0, 1, TRUSTED), (1, 2, TRUSTED), (1, 3, TRUSTED), (3, 4, TRUSTED),
+              (0, 5, UNTRUSTED), (1, 6, UNTRUSTED), (7, 8, TRUSTED), (0, 9, TRUSTED)]
+
+
+def test_the_runner_scores_a_hand_built_map() -> None:
+    """Every CSOM metric of a hand-built map, against the rule it might be mistaken for.
+
+    Which nodes and edges each metric takes is the runner's choice (score_csom): waypoints
+    for coverage, every edge for invalid_edges, trusted ones for edges_through_walls,
+    components and routes, every node for nodes_in_obstacles, true victims for reachable.
+    """
+    som = runner._RecordingSOM(CsomParams(min_edge_evidence=2))
+    som.add_prior([PriorNode(i, kind, x, y, 0.0, 1, 1.0, i == 0)
+                   for i, (kind, x, y) in enumerate(HAND_NODES)],
+                  [PriorEdge(a, b, ev) for a, b, ev in HAND_EDGES])
+    assert len(som) == len(HAND_NODES)
+    gt = GroundTruth(HAND_WORLD)
+    path = [(0.0, 0.0), (0.0, -2.0)]  # the robot went 2 m south: only 0.5 m near a waypoint
+    got = runner.score_csom(som, HAND_WORLD, gt, path, runner.EvalOptions())
+    assert got['victim_error_m'] == pytest.approx((0.1 + 0.2 + 0.1) / 3)
+    assert got['recall'] == 1.0
+    assert got['false_victims'] == 2.0
+    # 11 of the 41 samples every 5 cm lie within 0.5 m of the entrance; victim node 9 on the
+    # path is no waypoint (with it: 0.78); the path's two vertices would give 0.5
+    assert got['coverage'] == pytest.approx(11 / 41)
+    assert got['invalid_edges'] == 2.0          # 1-6 (untrusted) and 7-8; trusted only: 1
+    assert got['edges_through_walls'] == 1.0    # 7-8; every edge: 2
+    assert got['nodes_in_obstacles'] == 2.0     # waypoint 11 and victim 10; one class: 1
+    # {0, 1, 2, 3, 4, 9}, {7, 8} and the lone 5, 6, 10, 11; over every edge: 4
+    assert got['components'] == 6.0
+    # victims (1, 0) and (3, 0) of three true ones; by victim nodes: 3 of 5
+    assert got['reachable'] == pytest.approx(2 / 3)
+    # routes 0-1-2 and 0-1-3-4 over the true paths: 1 m straight, and round the wall's end
+    # keeping the robot's 0.1 m (two legs to the inflated corners and 0.3 m across)
+    near = gt.shortest_path_length((0.0, 0.0), (1.0, 0.0))
+    far = gt.shortest_path_length((0.0, 0.0), (3.0, 0.0))
+    assert near == pytest.approx(1.0, abs=0.01)
+    assert far == pytest.approx(math.hypot(1.85, 1.1) + 0.3 + math.hypot(0.85, 1.1), abs=0.03)
+    routes = (0.8 + math.hypot(0.2, 0.1), 0.8 + math.hypot(1.2, 1.5) + math.hypot(1.0, 1.3))
+    assert got['route_ratio'] == pytest.approx((routes[0] / near + routes[1] / far) / 2)
+    assert got['route_ratio'] == pytest.approx(1.08, abs=0.01)
