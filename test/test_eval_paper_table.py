@@ -1,0 +1,77 @@
+"""The paper world's table over seeds 0-2 stays what it was measured to be (a regression pin)."""
+
+from __future__ import annotations
+
+import pytest
+
+from csom_mapper.evaluation.runner import METHODS, TIMING, EvalOptions, evaluate, summarise
+
+SEEDS = [0, 1, 2]
+# One edge or node more in one of the three runs moves a count's mean by 1/3.
+ONE_IN_THREE = 0.34
+
+# method -> metric -> (mean over SEEDS, tolerance); None: the metric does not apply.
+# Measured with `evaluate(EvalOptions(scenario='paper'), [0, 1, 2])`: the whole scripted path
+# (83.6 s of sim time), default noise (GPS 0.1 m uniform, odometry slip 0.02), about 15 s here.
+# Each seed gives the same messages to the bit, so here the values repeat exactly; the
+# tolerances only absorb float differences of another platform or library build, and stay
+# well inside what a regression moves: a missed or extra victim changes recall by 1/15 (or
+# false_victims by 1/3), robot-mode positions in projected mode put victim_error_m near
+# 0.77, a broken link splits the map (components >= 4/3, reachable < 1), a detour on one
+# route moves route_ratio by more than 0.02, and an edge dragged through a wall adds 1/3.
+PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
+    'csom-projected': {
+        'victim_error_m': (0.0876, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
+        'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
+        'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
+        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.223, 0.02),
+    },
+    'csom-robot': {  # the paper's mode: 3 of 5 victims within 1 m of where the robot stood
+        'victim_error_m': (0.7705, 0.03), 'recall': (0.6, 0.0), 'false_victims': (2.0, 0.0),
+        'coverage': (1.0, 0.01), 'invalid_edges': (0.667, ONE_IN_THREE),
+        'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
+        'components': (1.0, 0.0), 'reachable': (0.6, 0.0), 'route_ratio': (1.231, 0.02),
+    },
+    'csom-raw': {  # the GPS-only baseline: its edges cut corners and walls
+        'victim_error_m': (0.0945, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
+        'coverage': (1.0, 0.01), 'invalid_edges': (11.67, 2.0),
+        'edges_through_walls': (10.67, 2.0), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
+        'components': (1.0, ONE_IN_THREE), 'reachable': (1.0, 0.07), 'route_ratio': (1.226, 0.03),
+    },
+    'som': {
+        'victim_error_m': (0.700, 0.05), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
+        'coverage': None, 'invalid_edges': None, 'edges_through_walls': None,
+        'nodes_in_obstacles': (1.0, 2 * ONE_IN_THREE), 'components': None, 'reachable': None,
+        'route_ratio': None,
+    },
+    'gng': {
+        'victim_error_m': (0.658, 0.03), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
+        'coverage': None, 'invalid_edges': (0.0, ONE_IN_THREE),
+        'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
+        'components': None, 'reachable': None, 'route_ratio': None,
+    },
+}
+
+
+@pytest.fixture(scope='module')
+def table() -> dict[str, dict[str, float | None]]:
+    """method -> metric -> mean over SEEDS of the paper world, as `csom eval` prints it."""
+    summary = summarise(evaluate(EvalOptions(scenario='paper'), SEEDS))
+    return {m: {k: v['mean'] for k, v in metrics.items() if k not in TIMING}
+            for m, metrics in summary.items()}
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_the_paper_table_holds(table: dict[str, dict[str, float | None]], method: str) -> None:
+    """Every metric of the method within its tolerance of the pinned mean (or n/a as before)."""
+    got = table[method]
+    assert set(got) == set(PAPER[method])
+    off = {}
+    for metric, pin in PAPER[method].items():
+        value = got[metric]
+        if pin is None or value is None:
+            if pin is not value:
+                off[metric] = (value, pin)
+        elif abs(value - pin[0]) > pin[1] + 1e-9:
+            off[metric] = (round(value, 4), pin)
+    assert not off, f'{method}: (got, (pinned, tolerance)) {off}; whole table {table}'
