@@ -101,7 +101,12 @@ def test_eval_json_shape_and_nulls(short_run: tuple[str, Path]) -> None:
                 assert value is None, f'{method}.{name} should be null'
             elif name != 'victim_error_m':  # None only when nothing matched
                 assert isinstance(value, float), f'{method}.{name} = {value!r}'
-    assert summary['methods']['som']['false_victims'] >= 25 - 5
+    # 30 s pass two of the five victims: every method finds those two (robot mode one: its
+    # nodes stand where the robot saw them from); the SOM's other 23 neurons are false victims
+    recall = {m: summary['methods'][m]['recall'] for m in METHODS}
+    assert recall == {**dict.fromkeys(METHODS, 0.4), 'csom-robot': 0.2}
+    assert summary['methods']['som']['false_victims'] == 23.0
+    assert summary['methods']['csom-projected']['false_victims'] == 0.0
 
 
 def test_eval_writes_table_json_and_figure(short_run: tuple[str, Path]) -> None:
@@ -135,8 +140,9 @@ def test_som_baseline_in_runner_is_the_papers_setting(monkeypatch: pytest.Monkey
     assert len(calls) == 1
     assert calls[0]['epochs'] == 100 and calls[0]['shape'] == (25, 2)
     assert calls[0]['n'] == result.info['victim_samples'] > 0
-    assert result.methods['som']['false_victims'] == 25 - result.methods['som']['recall'] \
-        * result.info['true_victims']
+    # two victims seen in 30 s: one neuron matches each, the other 23 are false victims
+    assert result.methods['som']['recall'] == 0.4
+    assert result.methods['som']['false_victims'] == 23.0
 
 
 def test_results_are_deterministic_for_a_seed() -> None:
