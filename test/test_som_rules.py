@@ -14,6 +14,7 @@ from csom_mapper import (
     Observation,
     ObservationError,
 )
+from csom_mapper.core.state import PriorEdge, PriorNode
 from csom_mapper.formats.mapfile import som_to_dict
 from csom_mapper.formats.route_graph import RouteEdge, RouteGraph, RouteNode, add_route_graph
 
@@ -143,6 +144,31 @@ def test_fix_rule() -> None:
     assert not som.node(2).fixed
 
 
+def test_fix_rule_at_exactly_the_confidence_threshold() -> None:
+    """An average confidence equal to fix_confidence fixes (>=, not >), at the fix_hits-th hit."""
+    som = ConstructiveSOM(CsomParams(fix_hits=3, fix_confidence=0.6))
+    som.observe(wp(2.0, 0.0, conf=0.6))
+    som.observe(wp(2.0, 0.05, conf=0.6))
+    assert not som.node(1).fixed
+    som.observe(wp(2.0, 0.1, conf=0.6))
+    assert som.node(1).confidence == 0.6 and som.node(1).hits == 3
+    assert som.node(1).fixed
+    zero = ConstructiveSOM(CsomParams(fix_hits=2, fix_confidence=0.0))
+    zero.observe(wp(2.0, 0.0, conf=0.0))
+    zero.observe(wp(2.0, 0.1, conf=0.0))
+    assert zero.node(1).fixed  # 0.0 >= 0.0
+
+
+@pytest.mark.parametrize(('conf', 'fixed'), [(0.9, True), (0.6, True), (0.59, False)])
+def test_fix_hits_one_fixes_a_node_when_it_is_inserted(conf: float, fixed: bool) -> None:
+    """With fix_hits 1 the inserting observation is the first hit: fixed at once, never moved."""
+    som = ConstructiveSOM(CsomParams(fix_hits=1, fix_confidence=0.6))
+    res = som.observe(wp(2.0, 0.0, conf=conf))
+    assert res.action == 'inserted' and som.node(1).fixed is fixed
+    som.observe(wp(2.3, 0.0, conf=conf))  # wins node 1
+    assert (som.node(1).position == (2.0, 0.0, 0.0)) is fixed
+
+
 def test_fixed_nodes_never_move() -> None:
     """A fixed node is neither moved as the winner nor as a neighbour."""
     som = prior([(1.0, 0.0), (2.0, 0.0)], [(1, 2)], CsomParams(fix_hits=2))
@@ -187,6 +213,31 @@ def test_vicinity_hops_and_radius() -> None:
     som = prior(chain, links, CsomParams(vicinity_hops=0))
     som.observe(wp(1.0, 0.4))
     assert som.node(2).position == (2.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(('radius', 'moved'), [(0.8, False), (1.2, True)])
+def test_one_hop_vicinity_keeps_to_the_radius(radius: float, moved: bool) -> None:
+    """The default one-hop vicinity (its own fast path) moves no neighbour beyond the radius."""
+    params = CsomParams(vicinity_radius=radius)
+    assert params.vicinity_hops == 1
+    som = prior([(1.0, 0.0), (2.0, 0.0)], [(1, 2)], params)
+    assert som.observe(wp(1.0, 0.3)).node_id == 1
+    step = params.neighbour_factor * params.learning_rate
+    assert som.node(2).position[1] == (pytest.approx(step * 0.3) if moved else 0.0)
+
+
+def test_fixed_nodes_never_move_in_a_multi_hop_vicinity() -> None:
+    """Two hops: the fixed neighbour stays, the variable node beyond it moves with h = 0.25."""
+    params = CsomParams(vicinity_hops=2, vicinity_radius=5.0)
+    som = ConstructiveSOM(params)
+    som.add_prior([PriorNode(k, WP, x, 0.0, 0.0, 1, 0.9, k == 2)
+                   for k, x in ((1, 1.0), (2, 2.0), (3, 3.0))],
+                  [PriorEdge(1, 2, 1), PriorEdge(2, 3, 1)])
+    assert [n.fixed for n in som.nodes] == [True, False, True, False]
+    assert som.observe(wp(1.0, 0.4)).node_id == 1
+    assert som.node(2).position == (2.0, 0.0, 0.0)
+    a = params.learning_rate
+    assert som.node(3).position[1] == pytest.approx(0.25 * a * 0.4)
 
 
 def test_accessibility_edges_from_transitions() -> None:
