@@ -1,17 +1,26 @@
-"""Invariants of the CSOM over random observation streams (hypothesis)."""
+"""Invariants of the CSOM over random observation streams and robot-like walks (hypothesis).
+
+Independent random points seldom link two nodes, so they hardly ever reach the vicinity or
+the fix rule; the walks (a polyline driven back and forth, victims seen near it) do.
+derandomize: the same examples every run, so the suite is deterministic.
+"""
 
 from __future__ import annotations
 
+import itertools
 import math
+import random
+from collections.abc import Sequence
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from csom_mapper import ConstructiveSOM, CsomParams, NodeClass, Observation
+from csom_mapper import ConstructiveSOM, CsomParams, Node, NodeClass, Observation
 from csom_mapper.core.spatial_index import GridIndex, brute_force_nearest
 from csom_mapper.formats.mapfile import encode_map, som_from_dict, som_to_dict
 
-SETTINGS = settings(max_examples=60, deadline=None)
+SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None)
+WP, VI = NodeClass.WAYPOINT, NodeClass.VICTIM
 
 # Coordinates on a 0.25 m lattice (ties, points exactly on cell borders and at the insertion
 # distance) mixed with arbitrary floats.
@@ -26,18 +35,55 @@ observation = st.builds(
     position=st.tuples(coord, coord, zcoord),
     confidence=st.one_of(st.floats(0.0, 1.0), st.sampled_from([0.0, 0.3, 1.0])),
 )
-streams = st.lists(observation, min_size=1, max_size=60)
+points = st.lists(observation, min_size=1, max_size=60)
 params = st.builds(
     CsomParams,
     learning_rate=st.sampled_from([0.1, 0.5, 1.0]),
     vicinity_hops=st.integers(0, 3),
-    vicinity_radius=st.sampled_from([0.5, 1.5, 5.0]),
+    # 0.6 and 0.8 lie between the insertion distance and link_radius: linked neighbours
+    # on both sides of the radius
+    vicinity_radius=st.sampled_from([0.5, 0.6, 0.8, 1.5, 5.0]),
     neighbour_factor=st.sampled_from([0.0, 0.5, 1.0]),
-    fix_hits=st.integers(1, 4),
-    fix_confidence=st.sampled_from([0.0, 0.6]),
+    fix_hits=st.sampled_from([1, 2, 3, 5, 20]),
+    fix_confidence=st.sampled_from([0.0, 0.6, 1.0]),
     max_step=st.sampled_from([0.5, 3.0]),
+    chord_tolerance=st.sampled_from([0.0, 0.1]),  # 0: no swept-path evidence, exact moves
     min_edge_evidence=st.integers(1, 2),
 )
+# On walks, a vicinity that moves something: hops 0 and h = 0 are left to the point streams.
+walk_params = params.map(lambda p: p.replace(vicinity_hops=max(1, p.vicinity_hops),
+                                             neighbour_factor=p.neighbour_factor or 0.5))
+MAX_WALK = 100  # observations
+
+
+@st.composite
+def walks(draw: st.DrawFn) -> list[Observation]:
+    """A robot driving a polyline back and forth in steps, its position jittered, and victims
+    seen (now and then, with a confidence) while it is within 1.5 m of them."""
+    lattice = st.integers(-6, 6).map(lambda k: k * 0.5)
+    corners = draw(st.lists(st.tuples(lattice, lattice), min_size=2, max_size=4, unique=True))
+    step = draw(st.sampled_from([0.05, 0.1, 0.2, 0.35]))
+    jitter = draw(st.sampled_from([0.0, 0.02, 0.1]))
+    confidences = draw(st.lists(st.sampled_from([0.0, 0.3, 0.6, 1.0]), min_size=1, max_size=2))
+    victims = draw(st.lists(st.tuples(lattice, lattice), max_size=2))
+    rnd: random.Random = draw(st.randoms(use_true_random=False))
+    route = corners + corners[-2::-1] + corners[1:]  # there, back and there again
+    out: list[Observation] = []
+    for (x0, y0), (x1, y1) in itertools.pairwise(route):
+        n = max(1, math.ceil(math.hypot(x1 - x0, y1 - y0) / step))
+        for k in range(n):
+            x = x0 + (x1 - x0) * k / n + rnd.uniform(-jitter, jitter)
+            y = y0 + (y1 - y0) * k / n + rnd.uniform(-jitter, jitter)
+            out.append(Observation(WP, (x, y, 0.0), rnd.choice(confidences)))
+            for vx, vy in victims:
+                if math.hypot(vx - x, vy - y) < 1.5 and rnd.random() < 0.3:
+                    out.append(Observation(VI, (vx + rnd.uniform(-0.2, 0.2),
+                                                vy + rnd.uniform(-0.2, 0.2), 0.0),
+                                           rnd.choice([0.2, 0.6, 0.9])))
+    return out[:MAX_WALK]
+
+
+streams = st.one_of(points, walks())
 
 
 def brute_nearest(som: ConstructiveSOM, kind: NodeClass, p: tuple[float, float, float]) -> int:
@@ -89,8 +135,77 @@ def test_invariants_hold_at_every_step(p: CsomParams, stream: list[Observation])
     assert som.node(0).position == (0.0, 0.0, 0.0) and som.node(0).fixed
 
 
+def kohonen(before: Sequence[Node], trusted: Sequence[Sequence[int]], p: CsomParams,
+            obs: Observation, winner: int) -> dict[int, tuple[float, float, float]]:
+    """Where the rules put the winner and its vicinity: node id -> position (a model).
+
+    h = neighbour_factor ** hops over trusted edges through nodes of the winner's class
+    (each node at its fewest hops), never a fixed node, none farther than vicinity_radius
+    from the winner; a victim's step is weighted by the observation's confidence.
+    """
+    px, py, pz = obs.position
+    a = p.learning_rate * (obs.confidence if obs.kind is VI else 1.0)
+    w = before[winner]
+    wx, wy, wz = w.position
+
+    def toward(n: Node, step: float) -> tuple[float, float, float]:
+        x, y, z = n.position
+        return (x + step * (px - x), y + step * (py - y), z + step * (pz - z))
+
+    out = {} if w.fixed else {winner: toward(w, a)}
+    hops_of = {winner: 0}
+    frontier = [winner]
+    for hops in range(1, p.vicinity_hops + 1):
+        nxt = []
+        for u in frontier:
+            for v in trusted[u]:
+                if v in hops_of:
+                    continue
+                hops_of[v] = hops
+                n = before[v]
+                if n.kind is not w.kind:
+                    continue
+                nxt.append(v)
+                x, y, z = n.position
+                near = (x - wx) ** 2 + (y - wy) ** 2 + (z - wz) ** 2 <= p.vicinity_radius ** 2
+                if not n.fixed and near:
+                    out[v] = toward(n, p.neighbour_factor ** hops * a)
+        frontier = nxt
+    return out
+
+
 @SETTINGS
-@given(params, streams, st.lists(st.tuples(coord, coord, zcoord), min_size=1, max_size=10))
+@given(walk_params, walks())
+def test_walks_follow_the_kohonen_and_fix_rules(p: CsomParams,
+                                                stream: list[Observation]) -> None:
+    """At every step of a walk each node is where the model of the rules puts it (or, with
+    swept-path evidence, where it was: a refused move), hits grow on the winner only, and a
+    node is fixed exactly when it was or it now has fix_hits and fix_confidence."""
+    som = ConstructiveSOM(p)
+    for obs in stream:
+        before = som.nodes
+        trusted = [som.neighbours(n.id) for n in before]
+        res = som.observe(obs)
+        won = res.node_id if res.action == 'updated' else None
+        expected = {} if won is None else kohonen(before, trusted, p, obs, won)
+        refusable = som.stats['swept_cells'] > 0
+        after = som.nodes
+        for old, new in zip(before, after, strict=False):
+            want = expected.get(old.id, old.position)
+            if refusable and new.position == old.position:
+                want = old.position
+            assert new.position == want, (old, new, expected)
+            assert new.hits == old.hits + (old.id == won)
+        for n in after:
+            was = n.id < len(before) and before[n.id].fixed
+            assert n.fixed == (was or (n.hits >= p.fix_hits
+                                       and n.confidence >= p.fix_confidence)), n
+            if n.id >= len(before):
+                assert n.hits == 1
+
+
+@SETTINGS
+@given(params, points, st.lists(st.tuples(coord, coord, zcoord), min_size=1, max_size=10))
 def test_index_agrees_with_brute_force(p: CsomParams, stream: list[Observation],
                                        queries: list[tuple[float, float, float]]) -> None:
     """The winner search and nearest() return exactly what a brute-force search returns."""
