@@ -8,7 +8,9 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_harness import TestClient
@@ -17,8 +19,10 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from csom_mapper.bags.errors import BagError
+from csom_mapper.bags.reader import open_bag
 from csom_mapper.bags.writer import BagWriter, make_qos
 from csom_mapper.ros.bag_play import parse_remaps, publisher_qos
+from csom_mapper.ros.bag_record import message_class
 from csom_mapper.ros.ros_env import isolated_ros_env
 
 BAG_PLAY = shutil.which('bag_play', path=str(Path(sys.executable).parent)) or 'bag_play'
@@ -134,3 +138,52 @@ def test_publisher_qos_and_remaps() -> None:
     assert parse_remaps(['chatter:=/a/b']) == {'/chatter': '/a/b'}
     with pytest.raises(BagError, match='OLD:=NEW'):
         parse_remaps(['chatter'])
+
+
+# Of a Webots e-puck recorded on Humble (49 Hz each): a Range (no `variance`, which Jazzy's
+# has: played as recorded, no subscriber could decode it) and an Illuminance (the same layout
+# in both: played as recorded). At rate 10, ~800 messages/s: within a Python subscriber.
+REAL_TOPICS = {'/ps0': ('range', 'min_range', 'max_range', 'field_of_view', 'radiation_type'),
+               '/ls0': ('illuminance', 'variance')}
+
+
+def test_play_a_real_rosbag2_bag(ros: TestClient, shared_data: Path) -> None:
+    """Every message of a bag that `ros2 bag record` wrote arrives with the bag's values."""
+    path = shared_data / 'realbags' / 'webots_epuck_range'
+    want: dict[str, list[Any]] = {}
+    received: dict[str, list[Any]] = {}
+    with open_bag(path) as reader:
+        for topic in REAL_TOPICS:
+            want[topic] = [reader.deserialize(m) for m in reader.messages([topic])]
+            received[topic] = []
+            ros.node.create_subscription(
+                message_class(reader.topics[topic].msgtype), f'/played{topic}',
+                received[topic].append,
+                QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    proc = subprocess.Popen(
+        [BAG_PLAY, str(path), '--rate', '10', '--wait-for-subscribers', '--topics',
+         *REAL_TOPICS, '--remap', *(f'{t}:=/played{t}' for t in REAL_TOPICS)],
+        env=isolated_ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    total = sum(len(w) for w in want.values())
+    try:
+        # bag_play exits once every sample is acknowledged: all are in our queues by then
+        ros.require(lambda: proc.poll() is not None, 60, 'bag_play to finish')
+        out, err = proc.communicate(timeout=20)
+        ros.require(lambda: sum(len(r) for r in received.values()) >= total, 10,
+                    f'{total} messages')
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert f'published {total} message(s)' in out
+
+    def values(m: Any, fields: tuple[str, ...]) -> str:  # repr: a NaN equals a NaN
+        stamp = (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id)
+        return repr((*stamp, *(np.asarray(getattr(m, f)).tolist() for f in fields)))
+
+    for topic, fields in REAL_TOPICS.items():
+        assert len(received[topic]) == len(want[topic]) > 50, topic
+        assert [values(m, fields) for m in received[topic]] == \
+            [values(m, fields) for m in want[topic]], topic
+    assert {m.variance for m in received['/ps0']} == {0.0}  # Humble lacks it: the default

@@ -12,6 +12,10 @@
   `offered_qos_profiles` (reliable / transient local only when every recorded publisher was);
   a bag without profiles gets reliable, volatile.
 - Types the bag's type store lacks, or that are not installed, are skipped with a warning.
+- A type whose fields differ from the installed one (a Humble `sensor_msgs/Range` has no
+  `variance`) would reach no subscriber (its bytes do not decode as the installed type): its
+  messages are decoded with the bag's type store and published as the installed class, field
+  by field, a missing field at its default (`to_installed`). Equal layouts play as recorded.
 - Exits when done (after the subscribers acknowledged what was sent), unless `--loop`.
 """
 
@@ -23,7 +27,7 @@ import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -31,12 +35,16 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosbags.interfaces import Qos, QosDurability, QosReliability
+from rosbags.interfaces import Nodetype, Qos, QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock
 
 from csom_mapper.bags.errors import BagError
 from csom_mapper.bags.reader import BagReader, BagTopic, open_bag
 from csom_mapper.ros.bag_record import message_class, split_ros_args
+from msg_defs.types import jazzy_typestore
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
 
 ACK_WAIT_S = 5.0  # cap on waiting for subscribers to acknowledge the last messages
 MIN_VOLATILE_DEPTH = 100  # a burst at high rate must not overwrite unsent samples
@@ -68,6 +76,52 @@ def parse_remaps(items: Sequence[str]) -> dict[str, str]:
             raise BagError(msg)
         remaps['/' + old.lstrip('/')] = '/' + new.lstrip('/')
     return remaps
+
+
+def wire_layout(store: Typestore, msgtype: str) -> tuple[Any, ...] | None:
+    """The field names and types of a message type, nested types expanded, constants left
+    out: what its CDR bytes follow. None when the store lacks the type."""
+    if msgtype not in store.fielddefs:
+        return None
+    return tuple((name, _field_layout(store, desc)) for name, desc in store.fielddefs[msgtype][1])
+
+
+def _field_layout(store: Typestore, desc: Any) -> Any:
+    """One field's type: a base type, a nested message's layout, an array or sequence of one."""
+    kind, arg = desc
+    if kind == Nodetype.NAME:
+        return wire_layout(store, arg)
+    if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+        inner, size = arg
+        return (kind, _field_layout(store, inner), size)
+    return arg
+
+
+def _element_class(field_type: str) -> Any:
+    """The class of a message sequence's items ('sequence<pkg/Name, 3>', 'pkg/Name[2]')."""
+    name = field_type.removeprefix('sequence<').split(',')[0].split('[')[0].rstrip('>')
+    package, _, short = name.partition('/')
+    return message_class(f'{package}/msg/{short}')
+
+
+def to_installed(value: Any, cls: Any) -> Any:
+    """A message decoded with another distro's type store as an instance of the installed
+    class: fields by name, nested ones alike; a field `value` lacks keeps its default."""
+    msg = cls()
+    for name, field_type in cls.get_fields_and_field_types().items():
+        if not hasattr(value, name):
+            continue
+        item = getattr(value, name)
+        current = getattr(msg, name)
+        if hasattr(current, 'get_fields_and_field_types'):
+            item = to_installed(item, type(current))
+        elif '/' in field_type:  # a sequence or array of messages
+            element = _element_class(field_type)
+            item = [to_installed(v, element) for v in item]
+        elif hasattr(item, 'tolist'):  # numpy arrays of rosbags; rclpy takes lists
+            item = item.tolist()
+        setattr(msg, name, item)
+    return msg
 
 
 def _stamp(ns: int) -> Time:
@@ -111,10 +165,12 @@ class BagPlayNode(Node):
             msg = f'bag {bag.path.name} has no topic(s) {unknown}; it has {sorted(bag.topics)}'
             raise BagError(msg)
         self.publishers_by_topic: dict[str, Any] = {}
+        self._convert: dict[str, Any] = {}  # topic -> installed class its messages become
+        installed = jazzy_typestore()
         for name, topic in sorted(bag.topics.items()):
             if wanted and name not in wanted:
                 continue
-            self._add_publisher(topic, remaps.get(name, name))
+            self._add_publisher(topic, remaps.get(name, name), installed)
         if not self.publishers_by_topic:
             msg = f'nothing to play from bag {bag.path.name}'
             raise BagError(msg)
@@ -122,7 +178,7 @@ class BagPlayNode(Node):
             self.create_publisher(Clock, '/clock', QoSProfile(depth=10)) if clock_hz > 0 else None
         )
 
-    def _add_publisher(self, topic: BagTopic, out_name: str) -> None:
+    def _add_publisher(self, topic: BagTopic, out_name: str, installed: Typestore) -> None:
         if topic.skipped:
             self.get_logger().warning(f'not playing {topic.name}: {topic.skipped}')
             return
@@ -133,6 +189,13 @@ class BagPlayNode(Node):
             return
         qos = publisher_qos(topic.qos)
         self.publishers_by_topic[topic.name] = self.create_publisher(cls, out_name, qos)
+        theirs = wire_layout(self.bag.typestore, topic.msgtype)
+        ours = wire_layout(installed, topic.msgtype)
+        if theirs is not None and ours is not None and theirs != ours:
+            self._convert[topic.name] = cls
+            self.get_logger().info(
+                f'{topic.name}: {topic.msgtype} of {self.bag.distro} differs from the installed '
+                'one; converting each message (a field it lacks takes its default)')
 
     def start(self) -> None:
         """Begin playing in the worker thread."""
@@ -188,7 +251,10 @@ class BagPlayNode(Node):
             if not self._sleep_until(target, wall_start, bag_start):
                 return False
             self._publish_clock(message.timestamp_ns)
-            self.publishers_by_topic[message.topic].publish(message.rawdata)
+            cls = self._convert.get(message.topic)
+            data = message.rawdata if cls is None else to_installed(
+                self.bag.deserialize(message), cls)
+            self.publishers_by_topic[message.topic].publish(data)
             self.published += 1
         return True
 
