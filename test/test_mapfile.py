@@ -109,6 +109,7 @@ def set_path(d: dict[str, Any], path: list[Any], value: Any) -> dict[str, Any]:
     (['datum'], {'latitude': 1.0}, 'datum: must be null or'),
     (['params', 'learning_rate'], 7.0, r'params: learning_rate must be a number in \(0, 1\]'),
     (['params', 'learnig_rate'], 0.1, r'params: unknown parameter\(s\) learnig_rate'),
+    (['params', 'min_edge_evidence'], KeyError, r'params: missing parameter\(s\) min_edge_evid'),
     (['nodes', 1, 'id'], 5, r'nodes\[1\]: id must be 1'),
     (['nodes', 1, 'kind'], 'rubble', r"nodes\[1\]: unknown kind 'rubble'"),
     (['nodes', 1, 'position'], [0.0, 1.0], r'nodes\[1\]: position must be 3 finite numbers'),

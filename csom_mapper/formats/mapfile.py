@@ -14,6 +14,12 @@ read too), keys in this order:
     last winner changed, oldest first; version 2), swept ([[i, j_first, j_last]]: the
     cells the robot's body swept, as runs along j; version 2).
 
+`params` names every parameter: save_som writes them all, and a map continued with a default
+in place of the value it was built with (another min_edge_evidence, victim_position_mode,
+...) would learn by other rules than it shows, so a missing one is a MapFileError naming it.
+Version 1 files predate some parameters; what they lack takes its default. A parameter added
+to CsomParams later therefore comes with a new schema version (older files: its default).
+
 The top level is indented, each node, edge and obstacle cell is one line. Floats are written
 with Python's shortest round-trip repr, so save -> load -> save gives the identical bytes.
 `write_atomic` writes a temporary file in the target's folder, fsyncs it, `os.replace`s it
@@ -155,6 +161,10 @@ def parse_map(d: Any, *, source: str = 'map') -> MapData:
     datum = _parse_datum(d['datum'], source)
     if not isinstance(d['params'], dict):
         raise _fail(source, 'params', 'must be an object')
+    absent = [spec.name for spec in CsomParams.specs() if spec.name not in d['params']]
+    if absent and version == SCHEMA_VERSION:
+        raise _fail(source, 'params', f'missing parameter(s) {", ".join(absent)} (a map file '
+                                      'lists every parameter it was built with)')
     try:
         params = CsomParams.from_dict(d['params'])
     except (ValueError, TypeError) as exc:
