@@ -24,9 +24,9 @@ from sensor_msgs.msg import Imu, NavSatFix, PointCloud2, Range
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
-from csom_mapper import NodeClass
+from csom_mapper import ConstructiveSOM, CsomParams, NodeClass
 from csom_mapper.core.geodesy import enu_to_geodetic
-from csom_mapper.formats.mapfile import load_som
+from csom_mapper.formats.mapfile import encode_map, load_som, som_to_dict
 from msg_defs import builders, contract
 from msg_defs.parsers import stamp_ns
 from msg_defs.types import RclpyTypes
@@ -364,16 +364,27 @@ def test_sigkill_and_restart_restore_the_autosaved_map(tmp_path: Path) -> None:
         proc.stop()
 
 
-def test_a_corrupt_map_file_stops_the_node_and_is_left_alone(tmp_path: Path) -> None:
-    """A truncated map file: a clear error, exit code 2, and the file is not overwritten."""
+def _robot_mode_map() -> str:
+    """A map file built in the paper's robot mode (the node's default is projected)."""
+    return encode_map(som_to_dict(ConstructiveSOM(CsomParams(victim_position_mode='robot'))))\
+        .decode()
+
+
+@pytest.mark.parametrize(('content', 'message'), [
+    ('{"schema": "csom_map", "nodes": [', 'refusing to start'),
+    (_robot_mode_map(), "victim_position_mode cannot change from 'robot' to 'projected'"),
+])
+def test_a_map_file_it_cannot_continue_stops_the_node_and_is_left_alone(
+        tmp_path: Path, content: str, message: str) -> None:
+    """Truncated, or built in another victim mode: a clear error, exit 2, the file untouched."""
     path = tmp_path / 'map.json'
-    path.write_text('{"schema": "csom_map", "nodes": [')
+    path.write_text(content)
     proc = start_mapper(tmp_path, 'corrupt', ns='/corrupt/')
     proc.proc.wait(30)
     assert proc.stop() == 2
-    assert 'refusing to start' in proc.output()
+    assert message in proc.output()
     assert 'Traceback' not in proc.output()
-    assert path.read_text() == '{"schema": "csom_map", "nodes": ['
+    assert path.read_text() == content
 
 
 def test_the_fused_pose_estimate_is_published_at_most_at_its_rate(tmp_path: Path) -> None:

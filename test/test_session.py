@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from csom_mapper import ConstructiveSOM, CsomParams
 from csom_mapper.core.geodesy import enu_to_geodetic
 from csom_mapper.formats.mapfile import som_to_dict
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
@@ -179,3 +180,18 @@ def test_pose_estimate_is_none_without_the_filter(pose_source: str) -> None:
         session.handle(channel, msg)
     assert session.used[pose_source] == 3
     assert session.pose_estimate() is None
+
+
+def test_a_loaded_map_keeps_the_victim_mode_it_was_built_with() -> None:
+    """A robot-mode map handed to a projected-mode session is refused, as a live change is;
+    in its own mode the other parameters are taken."""
+    loaded = ConstructiveSOM(CsomParams(victim_position_mode='robot'))
+    with pytest.raises(ValueError, match="cannot change from 'robot' to 'projected'"):
+        MappingSession(CsomParams(), som=loaded)
+    assert loaded.params.victim_position_mode == 'robot'
+    session = MappingSession(CsomParams(victim_position_mode='robot', learning_rate=0.2),
+                             som=loaded)
+    assert session.som.params.learning_rate == 0.2
+    assert session.assembler.victim_mode == 'robot'
+    with pytest.raises(ValueError, match="cannot change from 'robot' to 'projected'"):
+        session.set_params(CsomParams())

@@ -99,7 +99,7 @@ class MappingSession:
         self.options = options or SessionOptions()
         self.som = som if som is not None else ConstructiveSOM(params or CsomParams())
         if som is not None and params is not None:
-            self.som.set_params(params)
+            self.set_params(params)  # a loaded map keeps the victim mode it was built with
         self.received: Counter[str] = Counter()
         self.used: Counter[str] = Counter()
         self.observations: Counter[str] = Counter()
@@ -260,9 +260,11 @@ class MappingSession:
 
     def set_params(self, params: CsomParams) -> None:
         """A live parameter change; the victim position mode is fixed for a session's life."""
-        if params.victim_position_mode != self.som.params.victim_position_mode:
-            raise ValueError('victim_position_mode cannot change during a run: the map would '
-                             'mix victims placed two ways (restart with the new mode)')
+        mode = self.som.params.victim_position_mode
+        if params.victim_position_mode != mode:
+            raise ValueError(f'victim_position_mode cannot change from {mode!r} to '
+                             f'{params.victim_position_mode!r} for this map: it would mix '
+                             'victims placed two ways (start a new map for the new mode)')
         self.som.set_params(params)
 
     def reset(self) -> None:

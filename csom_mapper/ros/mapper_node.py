@@ -94,7 +94,10 @@ class MapperNode(Node):
         self.idle_flush: float = settings['idle_flush']
         self.echo_every: int = settings['echo_every']
         self._echo_count = 0
-        self.session = MappingSession(params, options, som=self._load_map())
+        try:  # a loaded map keeps its victim mode: another one is refused
+            self.session = MappingSession(params, options, som=self._load_map())
+        except ValueError as exc:
+            raise StartupError(f'map file {self.map_file}: {exc}') from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._subs: dict[str, tuple[Any, bool, type, Any]] = {}
