@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -127,3 +128,46 @@ class TestClient:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+class MapperStatus:
+    """The latest /diagnostics values of the mapper_node in namespace `ns`, as strings."""
+
+    def __init__(self, client: TestClient, ns: str) -> None:
+        self.client = client
+        self.name = f'{ns.rstrip("/")}/mapper_node'
+        self.reports = 0
+        self.values: dict[str, str] = {}
+        client.node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 10)
+
+    def _on(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.endswith(self.name):
+                self.values = {v.key: v.value for v in status.values}
+                self.reports += 1
+
+    def received(self) -> int:
+        """Messages the mapper's session has taken, every input together."""
+        return sum(int(v) for k, v in self.values.items() if k.startswith('received.'))
+
+    def wait(self, condition: Callable[[MapperStatus], bool], timeout: float, what: str) -> None:
+        """Spin until a report satisfies `condition`; fail with the last report otherwise."""
+        if not self.client.spin_until(lambda: bool(self.values) and condition(self), timeout):
+            raise AssertionError(f'timed out after {timeout} s waiting for {what}; '
+                                 f'last report: {self.values}')
+
+    def settled(self, timeout: float = 30.0) -> None:
+        """Wait until the mapper holds nothing and took nothing between two of its reports
+        (1 s apart): the input has stopped and the reorder window is flushed."""
+        seen = [-1, -1]  # reports, messages taken at the last report that held nothing
+
+        def quiet(status: MapperStatus) -> bool:
+            if status.reports == seen[0]:
+                return False
+            if status.values.get('held') != '0':
+                seen[:] = [status.reports, -1]
+                return False
+            was, seen[:] = seen[1], [status.reports, status.received()]
+            return was == seen[1]
+
+        self.wait(quiet, timeout, 'the mapper to hold nothing and take nothing new')

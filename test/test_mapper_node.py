@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import shutil
 import signal
 import time
 from collections.abc import Iterator
@@ -19,7 +20,7 @@ from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import NodeProcess, TestClient
+from ros_harness import MapperStatus, NodeProcess, TestClient
 from sensor_msgs.msg import Imu, NavSatFix, PointCloud2, Range
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
@@ -56,6 +57,7 @@ class Robot:
                    for i in range(4)]
         self.det = node.create_publisher(PointCloud2, f'{ns}victim/detections', RELIABLE)
         self.ns = ns
+        self.status = MapperStatus(client, ns)
         self.stamp = 0
 
     def step(self, x: float, victim_confidence: float | None) -> int:
@@ -97,7 +99,8 @@ class Robot:
             if self.client.spin_until(lambda: _heard_everything(self.client, self.ns), 1.0):
                 break
         assert _heard_everything(self.client, self.ns), 'the warm-up never came through'
-        return settled(self.client, self.ns)
+        self.status.settled()
+        return int(get_graph(self.client, self.ns)['state']['observations'])
 
     def walk(self, passes: int = 2, step: float = 0.1, length: float = 5.0) -> int:
         """Back and forth along +x; sees the victim from within 0.6 m.
@@ -124,18 +127,6 @@ def get_graph(client: TestClient, ns: str = NS) -> dict[str, Any]:
 def _heard_everything(client: TestClient, ns: str) -> bool:
     state = get_graph(client, ns)['state']
     return state['observations'] > state['ignored_low_confidence'] > 0
-
-
-def settled(client: TestClient, ns: str = NS) -> int:
-    """The mapper's observation count once it stops changing (its window flushed)."""
-    last = -1
-    for _ in range(40):
-        count = get_graph(client, ns)['state']['observations']
-        if count == last:
-            return count
-        last = count
-        client.spin_until(lambda: False, 0.6)
-    raise AssertionError('the observation count never settled')
 
 
 def wait_observed(client: TestClient, proc: NodeProcess, expected: int, ns: str = NS) -> bool:
@@ -269,13 +260,20 @@ def _set(client: TestClient, name: str, value: float) -> Any:
 
 def test_a_bad_parameter_is_refused_and_a_good_one_taken(
         mapped: tuple[TestClient, Path, NodeProcess]) -> None:
-    """learning_rate 2 is out of range; link_radius under the insertion distance is refused."""
+    """learning_rate 2 is out of range; link_radius under the insertion distance is refused.
+
+    The module's mapper gets its learning rate back, whatever happens here.
+    """
     client, _, _ = mapped
-    assert not _set(client, 'learning_rate', 2.0).successful
-    bad = _set(client, 'link_radius', 0.2)
-    assert not bad.successful and 'waypoint_insertion_distance' in bad.reason
-    assert _set(client, 'learning_rate', 0.2).successful
-    assert get_graph(client)['params']['learning_rate'] == 0.2
+    before = get_graph(client)['params']['learning_rate']
+    try:
+        assert not _set(client, 'learning_rate', 2.0).successful
+        bad = _set(client, 'link_radius', 0.2)
+        assert not bad.successful and 'waypoint_insertion_distance' in bad.reason
+        assert _set(client, 'learning_rate', 0.2).successful
+        assert get_graph(client)['params']['learning_rate'] == 0.2
+    finally:
+        assert _set(client, 'learning_rate', before).successful
 
 
 def test_malformed_messages_are_counted_and_the_node_keeps_running(
@@ -315,12 +313,63 @@ def test_malformed_messages_are_counted_and_the_node_keeps_running(
     assert 'Traceback' not in proc.output()
 
 
-def test_reset_leaves_one_fixed_node(mapped: tuple[TestClient, Path, NodeProcess]) -> None:
-    """csom/reset: back to the single fixed entrance at the origin."""
-    client, _, _ = mapped
-    assert client.call(Trigger, f'{NS}csom/reset', Trigger.Request()).success
-    nodes = get_graph(client)['nodes']
-    assert len(nodes) == 1 and nodes[0]['fixed'] and nodes[0]['position'] == [0.0, 0.0, 0.0]
+def test_reset_leaves_one_fixed_node(mapped: tuple[TestClient, Path, NodeProcess],
+                                     tmp_path: Path) -> None:
+    """csom/reset: back to the single fixed entrance at the origin.
+
+    On a mapper of its own, started from the module's map (saved now), which stays as it is.
+    """
+    client, module_tmp, _ = mapped
+    assert client.call(Trigger, f'{NS}csom/save_map', Trigger.Request()).success
+    shutil.copy(module_tmp / 'map.json', tmp_path / 'map.json')
+    ns = '/reset/'
+    proc = start_mapper(tmp_path, 'reset', ns=ns)
+    try:
+        assert len(get_graph(client, ns)['nodes']) > 1
+        assert client.call(Trigger, f'{ns}csom/reset', Trigger.Request()).success
+        nodes = get_graph(client, ns)['nodes']
+        assert len(nodes) == 1 and nodes[0]['fixed'] and nodes[0]['position'] == [0.0, 0.0, 0.0]
+    finally:
+        assert proc.stop() == 0, proc.output()
+    assert len(get_graph(client)['nodes']) > 1
+
+
+def test_a_best_effort_publisher_makes_the_input_best_effort(tmp_path: Path) -> None:
+    """input_qos auto: a reliable GPS is read reliably; a best-effort driver joining makes the
+    mapper subscribe best effort (a reliable reader never matches a best-effort writer), and
+    then its fixes, and the reliable publisher's, reach the session."""
+    ns = '/qos/'
+    proc = start_mapper(tmp_path, 'qos', ns=ns)
+    client = TestClient()
+    try:
+        status = MapperStatus(client, ns)
+        reliable = client.node.create_publisher(NavSatFix, f'{ns}gps/fix', RELIABLE)
+        client.require(lambda: reliable.get_subscription_count() == 1, 30,
+                       'a subscription to the reliable GPS')
+        best_effort = client.node.create_publisher(
+            NavSatFix, f'{ns}gps/fix', QoSProfile(depth=10,
+                                                  reliability=ReliabilityPolicy.BEST_EFFORT))
+        client.require(lambda: best_effort.get_subscription_count() == 1, 30,
+                       'a subscription that matches the best-effort publisher')
+        client.require(lambda: 'a best-effort publisher appeared' in proc.output(), 10,
+                       'the warning that the subscription changed')
+        client.require(lambda: reliable.get_subscription_count() == 1, 10,
+                       'the new subscription matching the reliable publisher too')
+        lat, lon, alt = enu_to_geodetic(0.0, 0.0, 0.0, *DATUM)
+        sent = {'best': 0, 'reliable': 0}
+
+        def fixes_arrive() -> bool:  # best effort may drop some: keep sending until counted
+            for key, pub in (('best', best_effort), ('reliable', reliable)):
+                sent[key] += 1
+                pub.publish(builders.build_navsatfix(T, sum(sent.values()) * 1_000_000,
+                                                     'gps_link', lat, lon, alt, (0.01,) * 3))
+            client.spin_until(lambda: False, 0.1)
+            return int(status.values.get('received.gps', 0)) > sent['reliable']
+
+        client.require(fixes_arrive, 30, 'more fixes than the reliable publisher sent')
+    finally:
+        client.close()
+        assert proc.stop() == 0, proc.output()
 
 
 def test_sigkill_and_restart_restore_the_autosaved_map(tmp_path: Path) -> None:

@@ -285,6 +285,7 @@ class MapperNode(Node):
         values = [KeyValue(key=f'{group}.{k}', value=str(v))
                   for group in ('received', 'used', 'rejected', 'observations')
                   for k, v in summary[group].items()]
+        values.append(KeyValue(key='held', value=str(summary['held'])))  # in the reorder window
         values += [KeyValue(key=k, value=str(summary[k]))
                    for k in ('nodes', 'waypoints', 'victims', 'edges', 'trusted_edges')]
         rejected = sum(summary['rejected'].values())
