@@ -7,7 +7,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from ros_harness import BIN, NodeProcess, TestClient, ros_env
+from ros_harness import BIN, MapperStatus, NodeProcess, TestClient, ros_env
 from std_srvs.srv import Trigger
 
 from csom_mapper.formats.mapfile import som_to_dict
@@ -30,26 +30,25 @@ def test_bag_play_into_mapper_node_equals_replay(tmp_path: Path) -> None:
     """A 25 s paper run: the live map and the offline map have the same nodes and edges."""
     simulate(tmp_path / 'run', SimulateOptions(duration=25.0, seed=3))
     bag = tmp_path / 'run' / BAG_DIR
-    offline = som_to_dict(replay(bag, None, ReplayConfig()).session.som)
+    session = replay(bag, None, ReplayConfig()).session
+    offline = som_to_dict(session.som)
+    messages = sum(session.received.values())  # every one of them reaches the live mapper too
 
     config = Path(__file__).resolve().parents[1] / 'config' / 'mapper.yaml'
     mapper = NodeProcess('mapper_node', ['--ros-args', '--params-file', str(config),
                                          '-r', f'__ns:={NS}'], tmp_path / 'mapper.log')
     client = TestClient()
+    status = MapperStatus(client, NS)
     try:
         play = subprocess.run(
             [str(BIN / 'bag_play'), str(bag), '--rate', '4', '--wait-for-subscribers',
              '--topics', *INPUTS, '--remap', *(f'{t}:={NS}{t}' for t in INPUTS)],
             env=ros_env(), capture_output=True, text=True, timeout=180, check=False)
         assert play.returncode == 0, play.stdout[-3000:] + play.stderr[-3000:]
-        live, previous = _graph(client), None
-        for _ in range(40):  # the mapper flushes its reorder window once the input stops
-            if live == previous:
-                break
-            client.spin_until(lambda: False, 0.7)
-            live, previous = _graph(client), live
-        assert live == previous, 'the live map never settled'
-
+        # every message taken, and the reorder window flushed once the input stopped
+        status.wait(lambda st: st.received() == messages and st.values['held'] == '0', 30.0,
+                    f'the {messages} messages of the bag applied')
+        live = _graph(client)
     finally:
         client.close()
         assert mapper.stop() == 0, mapper.output()
