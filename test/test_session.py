@@ -58,7 +58,7 @@ def in_stamp_order() -> list[tuple[str, str | None]]:
     return [k for _ in range(60) for k in keys]
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=15, deadline=None, derandomize=True, database=None)
 @given(st.randoms(use_true_random=False))
 def test_any_interleaving_of_the_topics_gives_the_same_map(rnd: random.Random) -> None:
     """Shuffle which topic delivers next (each topic stays in order): the map is identical."""
