@@ -384,21 +384,16 @@ def test_sigkill_and_restart_restore_the_autosaved_map(tmp_path: Path) -> None:
         robot = Robot(client, ns)
         baseline = robot.wait_for_mapper()
         assert wait_observed(client, proc, baseline + robot.walk(passes=2), ns), proc.output()
-        saved: dict[str, Any] = {}
+        final = get_graph(client, ns)
+        assert any(n['kind'] == NodeClass.VICTIM.value for n in final['nodes'])
+        path = tmp_path / 'map.json'
 
-        def autosaved_with_victim() -> bool:
-            path = tmp_path / 'map.json'
-            if not path.exists():
-                return False
-            data = json.loads(path.read_text())
-            if any(n['kind'] == NodeClass.VICTIM.value for n in data['nodes']):
-                saved.update(data)
-                return True
-            return False
+        def autosaved_final() -> bool:  # os.replace: the file is the old one or the new one
+            data = json.loads(path.read_text()) if path.exists() else {}
+            return (data.get('nodes'), data.get('edges')) == (final['nodes'], final['edges'])
 
-        assert client.spin_until(autosaved_with_victim, 30.0), proc.output()
-        time.sleep(1.2)  # let one more autosave pass, so the file holds the final map
-        saved = json.loads((tmp_path / 'map.json').read_text())
+        client.require(autosaved_final, 30.0, 'an autosave of the final map')
+        saved = json.loads(path.read_text())
         proc.proc.send_signal(signal.SIGKILL)
         proc.proc.wait(10)
         restarted = start_mapper(tmp_path, 'second', ns=ns)
