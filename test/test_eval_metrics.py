@@ -6,6 +6,8 @@ import math
 
 import pytest
 
+from csom_mapper import CsomParams, NodeClass
+from csom_mapper.core.state import PriorEdge, PriorNode
 from csom_mapper.evaluation import (
     THROUGH_WALL_M,
     components,
@@ -15,6 +17,7 @@ from csom_mapper.evaluation import (
     match_victims,
     nodes_in_obstacles,
     route_ratio,
+    runner,
     victim_metrics,
 )
 from sim_bridge.ground_truth import GroundTruth
@@ -50,11 +53,41 @@ def test_victim_error_of_one_node_point_three_metres_away() -> None:
 
 
 def test_matching_is_optimal_not_greedy() -> None:
-    """Greedy nearest-first would pair node 0 with truth 1; the optimum pairs crosswise."""
-    nodes = [(0.0, 0.0), (2.1, 0.0)]
-    truth = [(-1.0, 0.0), (1.0, 0.0)]
-    pairs = sorted((m.node, m.truth) for m in match_victims(nodes, truth, radius=5.0))
-    assert pairs == [(0, 0), (1, 1)]
+    """Greedy nearest-first takes the 0.1 m pair and leaves a 2 m one (dropped at 1.5 m):
+    recall 0.5. The optimum (1.9 m summed against greedy's 2.1 m) matches both, crosswise."""
+    nodes = [(1.0, 0.0), (0.0, 0.0)]
+    truth = [(0.9, 0.0), (2.0, 0.0)]
+    pairs = sorted((m.node, m.truth) for m in match_victims(nodes, truth, radius=1.5))
+    assert pairs == [(0, 1), (1, 0)]
+    m = victim_metrics(nodes, truth, radius=1.5)
+    assert m['recall'] == 1.0 and m['false_victims'] == 0.0
+    assert m['victim_error_m'] == pytest.approx(0.95)
+
+
+def test_matching_is_one_to_one() -> None:
+    """One node between two victims matches one of them, not both (nearest-node-per-victim
+    would give recall 1 and no false node)."""
+    m = victim_metrics([(0.0, 0.0)], [(-0.4, 0.0), (0.5, 0.0)], radius=1.0)
+    assert m == {'victim_error_m': pytest.approx(0.4), 'recall': 0.5, 'false_victims': 0.0}
+
+
+def test_error_is_the_mean_of_the_kept_pairs_only() -> None:
+    """Pairs at 0.2 and 0.4 m kept, one at 3 m dropped: 0.3 m (0.4+ with the dropped pair)."""
+    nodes = [(0.2, 0.0), (5.0, 0.4), (10.0, 3.0)]
+    truth = [(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)]
+    m = victim_metrics(nodes, truth, radius=1.0)
+    assert m['victim_error_m'] == pytest.approx(0.3)
+    assert m['recall'] == pytest.approx(2 / 3) and m['false_victims'] == 1.0
+
+
+def test_recall_is_over_true_victims_and_false_victims_over_nodes() -> None:
+    """4 nodes, 2 true victims, 1 match: recall 1/2 (not 1/4), 3 false nodes (not 1 miss)."""
+    nodes = [(0.1, 0.0), (0.0, 20.0), (0.0, 30.0), (0.0, 40.0)]
+    truth = [(0.0, 0.0), (-20.0, 0.0)]
+    m = victim_metrics(nodes, truth, radius=1.0)
+    assert m['recall'] == 0.5 and m['false_victims'] == 3.0
+    three = victim_metrics(nodes[:1], [*truth, (-40.0, 0.0)], radius=1.0)
+    assert three['recall'] == pytest.approx(1 / 3) and three['false_victims'] == 0.0
 
 
 def test_pairs_beyond_the_radius_are_a_miss_and_a_false_node() -> None:
@@ -64,11 +97,14 @@ def test_pairs_beyond_the_radius_are_a_miss_and_a_false_node() -> None:
 
 
 def test_extra_nodes_count_as_false_victims() -> None:
-    """25 SOM neurons around 5 victims: at most 5 match, at least 20 are false."""
+    """25 neurons every 0.2 m, one on each of 5 victims: those 5 match at 0 m, 20 are false."""
     truth = [(float(i), 0.0) for i in range(5)]
     nodes = [(i * 0.2, 0.0) for i in range(25)]
     m = victim_metrics(nodes, truth, radius=0.5)
-    assert m['false_victims'] == 25 - 5 * m['recall']
+    assert m['recall'] == 1.0 and m['false_victims'] == 20.0
+    assert m['victim_error_m'] == pytest.approx(0.0, abs=1e-12)
+    assert victim_metrics(nodes, [], radius=0.5) == {
+        'victim_error_m': None, 'recall': None, 'false_victims': 25.0}
 
 
 def test_coverage_counts_arc_length_within_the_radius() -> None:
@@ -77,6 +113,13 @@ def test_coverage_counts_arc_length_within_the_radius() -> None:
     waypoints = [(0.0, 0.0), (2.0, 0.0), (4.0, 0.0)]
     assert coverage(path, waypoints, radius=1.0, spacing=0.01) == pytest.approx(0.5, abs=0.01)
     assert coverage(path, [], radius=1.0) == 0.0
+
+
+def test_coverage_weighs_length_not_logged_poses() -> None:
+    """11 poses on the first metre, one at 10 m: the first metre is 0.1 of the path, not 11/12."""
+    path = [(0.1 * k, 0.0) for k in range(11)] + [(10.0, 0.0)]
+    got = coverage(path, [(0.5, 0.0)], radius=0.5, spacing=0.01)
+    assert got == pytest.approx(0.1, abs=0.002)
 
 
 def test_an_edge_through_a_wall_counts_one() -> None:
@@ -149,6 +192,8 @@ def test_components_of_a_hand_built_graph() -> None:
 def test_route_ratio_leaves_out_unreachable_victims() -> None:
     """Routes of 12 m and 10 m over true paths of 10 m; an unreachable victim is left out."""
     assert route_ratio([12.0, None, 10.0], [10.0, 5.0, 10.0]) == pytest.approx(1.1)
+    # the mean of the ratios (1.2 and 2.0), not the ratio of the sums (14 / 11 = 1.27)
+    assert route_ratio([12.0, 2.0], [10.0, 1.0]) == pytest.approx(1.6)
     assert route_ratio([None], [3.0]) is None
     with pytest.raises(ValueError, match='one graph length per true length'):
         route_ratio([1.0], [1.0, 2.0])
@@ -158,4 +203,76 @@ def test_bad_position_arrays_are_refused() -> None:
     """A flat list of numbers is not a set of positions."""
     with pytest.raises(ValueError, match='n x 2'):
         victim_metrics([1.0, 2.0], [(0.0, 0.0)], radius=1.0)
-    assert math.isfinite(coverage([(0.0, 0.0)], [(0.0, 0.0)], radius=0.1))
+
+
+def test_coverage_of_a_path_that_never_moved() -> None:
+    """A robot that stood still: covered (1) by a waypoint on it, not (0) by one 1 m away."""
+    assert coverage([(0.0, 0.0), (0.0, 0.0)], [(0.05, 0.0)], radius=0.1) == 1.0
+    assert coverage([(0.0, 0.0)], [(1.0, 0.0)], radius=0.1) == 0.0
+    with pytest.raises(ValueError, match='non-empty true path'):
+        coverage([], [(0.0, 0.0)], radius=0.1)
+
+
+# --------------------------------------------------------------------------- as the runner scores
+
+WP, VI = NodeClass.WAYPOINT, NodeClass.VICTIM
+# A wall x in [1.95, 2.05], y in [-1, 3]; true victims at (1, 0), (3, 0) behind it, (0, 2.5).
+HAND_WORLD = WorldSpec(name='hand', bounds=(-3.0, -3.0, 5.0, 4.0), cell_size=1.0,
+                       entrance=(0.0, 0.0), walls=(Box((2.0, 1.0, H), (0.05, 2.0, H)),),
+                       victims=(Victim(1.0, 0.0), Victim(3.0, 0.0), Victim(0.0, 2.5)))
+HAND_NODES = [
+    (WP, 0.0, 0.0),    # 0 the entrance
+    (WP, 0.8, 0.0),    # 1
+    (VI, 1.0, 0.1),    # 2 victim (1, 0), 0.1 m off
+    (WP, 2.0, -1.5),   # 3 below the wall's end
+    (VI, 3.0, -0.2),   # 4 victim (3, 0), 0.2 m off, reached round the wall
+    (VI, 0.0, 2.6),    # 5 victim (0, 2.5), 0.1 m off, over an untrusted edge only
+    (WP, 3.0, 1.0),    # 6 linked to 1 through the wall by an untrusted edge
+    (WP, 2.5, 2.0),    # 7 } a trusted edge through the wall
+    (WP, 1.5, 2.0),    # 8 }
+    (VI, 0.0, -1.2),   # 9 a false victim, reachable
+    (VI, 2.0, 1.5),    # 10 a false victim inside the wall
+    (WP, 2.0, 0.5),    # 11 a waypoint inside the wall
+]
+TRUSTED, UNTRUSTED = 2, 1  # evidence, with min_edge_evidence 2
+HAND_EDGES = [(0, 1, TRUSTED), (1, 2, TRUSTED), (1, 3, TRUSTED), (3, 4, TRUSTED),
+              (0, 5, UNTRUSTED), (1, 6, UNTRUSTED), (7, 8, TRUSTED), (0, 9, TRUSTED)]
+
+
+def test_the_runner_scores_a_hand_built_map() -> None:
+    """Every CSOM metric of a hand-built map, against the rule it might be mistaken for.
+
+    Which nodes and edges each metric takes is the runner's choice (score_csom): waypoints
+    for coverage, every edge for invalid_edges, trusted ones for edges_through_walls,
+    components and routes, every node for nodes_in_obstacles, true victims for reachable.
+    """
+    som = runner._RecordingSOM(CsomParams(min_edge_evidence=2))
+    som.add_prior([PriorNode(i, kind, x, y, 0.0, 1, 1.0, i == 0)
+                   for i, (kind, x, y) in enumerate(HAND_NODES)],
+                  [PriorEdge(a, b, ev) for a, b, ev in HAND_EDGES])
+    assert len(som) == len(HAND_NODES)
+    gt = GroundTruth(HAND_WORLD)
+    path = [(0.0, 0.0), (0.0, -2.0)]  # the robot went 2 m south: only 0.5 m near a waypoint
+    got = runner.score_csom(som, HAND_WORLD, gt, path, runner.EvalOptions())
+    assert got['victim_error_m'] == pytest.approx((0.1 + 0.2 + 0.1) / 3)
+    assert got['recall'] == 1.0
+    assert got['false_victims'] == 2.0
+    # 11 of the 41 samples every 5 cm lie within 0.5 m of the entrance; victim node 9 on the
+    # path is no waypoint (with it: 0.78); the path's two vertices would give 0.5
+    assert got['coverage'] == pytest.approx(11 / 41)
+    assert got['invalid_edges'] == 2.0          # 1-6 (untrusted) and 7-8; trusted only: 1
+    assert got['edges_through_walls'] == 1.0    # 7-8; every edge: 2
+    assert got['nodes_in_obstacles'] == 2.0     # waypoint 11 and victim 10; one class: 1
+    # {0, 1, 2, 3, 4, 9}, {7, 8} and the lone 5, 6, 10, 11; over every edge: 4
+    assert got['components'] == 6.0
+    # victims (1, 0) and (3, 0) of three true ones; by victim nodes: 3 of 5
+    assert got['reachable'] == pytest.approx(2 / 3)
+    # routes 0-1-2 and 0-1-3-4 over the true paths: 1 m straight, and round the wall's end
+    # keeping the robot's 0.1 m (two legs to the inflated corners and 0.3 m across)
+    near = gt.shortest_path_length((0.0, 0.0), (1.0, 0.0))
+    far = gt.shortest_path_length((0.0, 0.0), (3.0, 0.0))
+    assert near == pytest.approx(1.0, abs=0.01)
+    assert far == pytest.approx(math.hypot(1.85, 1.1) + 0.3 + math.hypot(0.85, 1.1), abs=0.03)
+    routes = (0.8 + math.hypot(0.2, 0.1), 0.8 + math.hypot(1.2, 1.5) + math.hypot(1.0, 1.3))
+    assert got['route_ratio'] == pytest.approx((routes[0] / near + routes[1] / far) / 2)
+    assert got['route_ratio'] == pytest.approx(1.08, abs=0.01)

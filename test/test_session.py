@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from csom_mapper import ConstructiveSOM, CsomParams
 from csom_mapper.core.geodesy import enu_to_geodetic
 from csom_mapper.formats.mapfile import som_to_dict
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
@@ -57,7 +58,7 @@ def in_stamp_order() -> list[tuple[str, str | None]]:
     return [k for _ in range(60) for k in keys]
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=15, deadline=None, derandomize=True, database=None)
 @given(st.randoms(use_true_random=False))
 def test_any_interleaving_of_the_topics_gives_the_same_map(rnd: random.Random) -> None:
     """Shuffle which topic delivers next (each topic stays in order): the map is identical."""
@@ -253,3 +254,18 @@ def test_damaged_stamps_restart_nothing() -> None:
     session.flush()
     assert session.time_jumps == []
     assert sum(session.rejections.values()) >= 1
+
+
+def test_a_loaded_map_keeps_the_victim_mode_it_was_built_with() -> None:
+    """A robot-mode map handed to a projected-mode session is refused, as a live change is;
+    in its own mode the other parameters are taken."""
+    loaded = ConstructiveSOM(CsomParams(victim_position_mode='robot'))
+    with pytest.raises(ValueError, match="cannot change from 'robot' to 'projected'"):
+        MappingSession(CsomParams(), som=loaded)
+    assert loaded.params.victim_position_mode == 'robot'
+    session = MappingSession(CsomParams(victim_position_mode='robot', learning_rate=0.2),
+                             som=loaded)
+    assert session.som.params.learning_rate == 0.2
+    assert session.assembler.victim_mode == 'robot'
+    with pytest.raises(ValueError, match="cannot change from 'robot' to 'projected'"):
+        session.set_params(CsomParams())

@@ -189,3 +189,15 @@ def test_fuzz_found_files_raise_world_error(tmp_path: Path, data: bytes, match: 
     path.write_bytes(data)
     with pytest.raises(WorldError, match=match):
         load_world(path)
+
+
+@pytest.mark.parametrize('side', [1.0, -1.0])
+def test_a_victim_is_reached_from_the_side_the_path_comes_from(side: float) -> None:
+    """A victim 0.7 m away in the open, from either side: 0.7 m to its centre, never a detour
+    round it to whichever free cell of its ring the distance transform happens to name."""
+    spec = room(victims=(Victim(0.0, 0.0),))
+    gt = GroundTruth(spec, resolution=0.02)
+    start = (0.0, 0.7 * side)
+    assert gt.shortest_path_length(start, (0.0, 0.0)) == pytest.approx(0.7, abs=0.01)
+    path = gt.shortest_path(start, (0.0, 0.0))
+    assert all(y * side >= 0.0 for _, y in path)  # never past the victim

@@ -109,7 +109,10 @@ class MapperNode(Node):
         self._reported_rejections: dict[str, int] = {}  # as of the last rejection warning
         self._autosave_failures = 0  # in a row: the current episode of a failing disk
         self.taken = 0  # messages taken from the subscriptions (the stop's drain watches it)
-        self.session = MappingSession(params, options, som=self._load_map())
+        try:  # a loaded map keeps its victim mode: another one is refused
+            self.session = MappingSession(params, options, som=self._load_map())
+        except ValueError as exc:
+            raise StartupError(f'map file {self.map_file}: {exc}') from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._subs: dict[str, tuple[Any, bool, type, Any]] = {}
@@ -337,6 +340,7 @@ class MapperNode(Node):
         values = [KeyValue(key=f'{group}.{k}', value=str(v))
                   for group in ('received', 'used', 'rejected', 'observations')
                   for k, v in summary[group].items()]
+        values.append(KeyValue(key='held', value=str(summary['held'])))  # in the reorder window
         values += [KeyValue(key=k, value=str(summary[k]))
                    for k in ('nodes', 'waypoints', 'victims', 'edges', 'trusted_edges')]
         losses = self.losses
