@@ -1,7 +1,9 @@
 """ros2 launch csom_mapper csom_launch.py [world:=W] [seed:=0] [real_time_factor:=1] [record:=DIR]
 
 For full ROS 2 installs; on a pip install of ROS 2 (no `launch` package) use `csom launch`.
-Starts the simulated debris world and the CSOM mapper with the parameters in config/.
+Starts the simulated debris world and the CSOM mapper with the parameters in config/. Both
+respawn after 2 s when they die (the mapper resumes from its autosaved map_file), as
+`csom launch --respawn` does on a pip install.
 """
 
 import os
@@ -31,9 +33,11 @@ def generate_launch_description():
                          {'world_file': world,
                           'seed': LaunchConfiguration('seed'),
                           'real_time_factor': LaunchConfiguration('real_time_factor'),
-                          'use_sim_time': False}]),
+                          'use_sim_time': False}],
+             respawn=True, respawn_delay=2.0),
         Node(package='csom_mapper', executable='mapper_node', name='mapper_node', output='screen',
-             parameters=[os.path.join(share, 'config', 'mapper.yaml'), {'use_sim_time': True}]),
+             parameters=[os.path.join(share, 'config', 'mapper.yaml'), {'use_sim_time': True}],
+             respawn=True, respawn_delay=2.0),
         ExecuteProcess(
             cmd=['ros2', 'run', 'csom_mapper', 'bag_record', '--all', '-o', record],
             output='screen',

@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
+import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -101,3 +106,60 @@ def test_launch_refuses_a_bad_option() -> None:
     assert result.returncode != 0
     assert "want 'mapper:NAME:=VALUE'" in result.stderr
     assert 'Traceback' not in result.stderr
+
+
+def _pids_of(script: str, needle: str) -> list[int]:
+    """Processes running `script` whose command line holds `needle` (from /proc)."""
+    pids = []
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / 'cmdline').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        text = b' '.join(argv).decode(errors='replace')
+        if script in text and needle in text:
+            pids.append(int(entry.name))
+    return pids
+
+
+def test_launch_respawns_a_killed_mapper_that_resumes_its_autosave(tmp_path: Path) -> None:
+    """`csom launch --respawn`: the mapper SIGKILLed mid-run comes back, loads its autosave
+    and maps on; the final map holds every node the autosave held (ids are stable)."""
+    out = tmp_path / 'launch'
+    map_file = out / 'map.json'
+    proc = subprocess.Popen([CSOM, 'launch', '--respawn', '--respawn-delay', '0.5',
+                             '--real-time-factor', '4', '--out', str(out),
+                             '-p', 'mapper:autosave_period:=0.5'], env=ros_env(), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        end = time.monotonic() + 120.0
+        saved = None
+        while time.monotonic() < end and proc.poll() is None:
+            if map_file.exists():
+                with contextlib.suppress(Exception):  # a file being replaced: try again
+                    som = load_som(map_file)
+                    if len(som) >= 8:
+                        saved = som
+                        break
+            time.sleep(0.2)
+        assert saved is not None, 'no autosave with 8 nodes'
+        pids = _pids_of('mapper_node', str(map_file))
+        assert len(pids) == 1, pids
+        os.kill(pids[0], signal.SIGKILL)
+        text, _ = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, text[-4000:]
+    assert 'mapper died (exit -9); respawning in 0.5 s' in text, text[-4000:]
+    assert 'mapper respawned (1)' in text
+    # it loaded the autosave: at least what was read before the kill (one more autosave may
+    # have come between the read and the kill)
+    loaded = re.search(r'map: \S+ with (\d+) nodes', text.split('mapper respawned (1)')[1])
+    assert loaded is not None and int(loaded.group(1)) >= len(saved), text[-4000:]
+    final = load_som(map_file)
+    assert len(final) > len(saved)
+    for node in saved.nodes:
+        assert final.node(node.id).kind is node.kind

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import sys
 import time
+from pathlib import Path
 
 from csom_mapper.cli.process_group import ChildSpec, ProcessGroup
 
@@ -57,3 +58,30 @@ def test_a_child_that_ignores_sigint_is_terminated() -> None:
     codes = group.wait(duration_s=0.5)
     assert codes['stubborn'] == -15
     assert group.forced() == {'stubborn': 'SIGTERM'}
+
+
+def test_a_respawning_child_that_dies_is_started_again_and_one_that_ends_is_not(
+        tmp_path: Path) -> None:
+    """respawn: a child exiting 3 is started again after its delay, and its death does not
+    end the group; the third run exits 0, a chosen end, which ends the group."""
+    runs = tmp_path / 'runs'
+    crasher = [sys.executable, '-c',
+               'import pathlib, sys\n'
+               f'p = pathlib.Path({str(runs)!r})\n'
+               'n = len(p.read_text()) if p.exists() else 0\n'
+               'p.write_text("x" * (n + 1))\n'
+               'print("run", n + 1, flush=True)\n'
+               'sys.exit(0 if n + 1 == 3 else 3)\n']
+    out = io.StringIO()
+    group = ProcessGroup(out=out, grace_s=5.0)
+    group.start(ChildSpec('crasher', crasher, respawn=True, respawn_delay_s=0.2))
+    group.start(ChildSpec('sleeper', SLEEPER))
+    t0 = time.monotonic()
+    codes = group.wait(duration_s=30.0)
+    assert time.monotonic() - t0 < 20.0
+    assert runs.read_text() == 'xxx'
+    assert group.respawns() == {'crasher': 2, 'sleeper': 0}
+    assert codes == {'crasher': 0, 'sleeper': 3}
+    text = out.getvalue()
+    assert text.count('[launch] crasher died (exit 3); respawning in 0.2 s') == 2
+    assert '[launch] crasher respawned (2)' in text

@@ -76,6 +76,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--continue', dest='keep_going', action='store_true',
                         help='keep the sim running after the end of the scripted path '
                         '(default: stop there, as csom demo does)')
+    parser.add_argument('--respawn', action='store_true',
+                        help='start a node that died (mapper, sim) again after a delay, as '
+                        "launch_ros's respawn=True; the mapper resumes from its autosave")
+    parser.add_argument('--respawn-delay', type=float, default=2.0,
+                        help='seconds before a dead node is started again (default: 2)')
     parser.add_argument('--record', type=Path, default=None,
                         help='record every topic to this rosbag2 folder (the sim waits for '
                         'the recorder, so the bag replays to the live map)')
@@ -132,6 +137,8 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit('csom launch: --duration must be > 0 seconds')
     if args.real_time_factor < 0:
         raise SystemExit('csom launch: --real-time-factor must be >= 0')
+    if not args.respawn_delay >= 0:
+        raise SystemExit('csom launch: --respawn-delay must be >= 0 seconds')
     map_file = map_file_of(args).resolve()
     if args.map_file is None and map_file == (args.out / 'map.json').resolve():
         for stale in (map_file, map_file.with_suffix('.geojson')):
@@ -141,13 +148,14 @@ def run(args: argparse.Namespace) -> int:
           f'query the mapper with: ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} csom map summary',
           flush=True)
     group = ProcessGroup()
+    respawn = {'respawn': args.respawn, 'respawn_delay_s': args.respawn_delay}
     group.start(ChildSpec('mapper', mapper_argv(
         params=args.mapper_params or config_file('mapper.yaml'), map_file=map_file,
-        extra=_overrides(args.param, 'mapper')), env=env))
+        extra=_overrides(args.param, 'mapper')), env=env, **respawn))
     if args.record is not None:
         group.start(ChildSpec('record', [find_executable('bag_record'), '--all', '-o',
                                          str(args.record)], env=env))
-    group.start(ChildSpec('sim', sim_args(args), env=env))
+    group.start(ChildSpec('sim', sim_args(args), env=env, **respawn))
     codes = group.wait(duration_s=args.duration)
     print(f'csom launch: stopped ({", ".join(f"{k} {v}" for k, v in codes.items())})',
           flush=True)

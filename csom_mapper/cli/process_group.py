@@ -45,6 +45,10 @@ class ChildSpec:
     argv: Sequence[str]
     required: bool = True  # when a required child exits, the whole group shuts down
     env: Mapping[str, str] | None = None
+    # launch_ros's respawn: a child that dies (any exit but 0, a signal included) is started
+    # again after respawn_delay_s, and its end does not end the group; exit 0 is a chosen end
+    respawn: bool = False
+    respawn_delay_s: float = 2.0
 
 
 @dataclass
@@ -55,6 +59,8 @@ class _Child:
     returncode: int | None = None
     lines: list[str] = field(default_factory=list)
     forced: str | None = None  # the signal that had to follow SIGINT, if any
+    died_at: float | None = None  # monotonic time it died, awaiting its respawn
+    respawns: int = 0
 
 
 class ProcessGroup:
@@ -71,20 +77,56 @@ class ProcessGroup:
 
     def start(self, spec: ChildSpec) -> subprocess.Popen[str]:
         """Start one child in its own process group, so a terminal's Ctrl-C reaches us first."""
-        proc = subprocess.Popen(
+        child = _Child(spec, self._spawn(spec), threading.Thread(target=lambda: None))
+        self._read(child)
+        self._children.append(child)
+        return child.proc
+
+    @staticmethod
+    def _spawn(spec: ChildSpec) -> subprocess.Popen[str]:
+        return subprocess.Popen(
             list(spec.argv), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             bufsize=1, env=None if spec.env is None else dict(spec.env), start_new_session=True,
             preexec_fn=_die_with_parent,
         )
-        child = _Child(spec, proc, threading.Thread(target=lambda: None))
-        child.reader = threading.Thread(target=self._pump, args=(child,), daemon=True)
-        child.reader.start()
-        self._children.append(child)
-        return proc
 
-    def _pump(self, child: _Child) -> None:
-        assert child.proc.stdout is not None
-        for line in child.proc.stdout:
+    def _read(self, child: _Child) -> None:
+        child.reader = threading.Thread(target=self._pump, args=(child, child.proc),
+                                        daemon=True)
+        child.reader.start()
+
+    def _say(self, text: str) -> None:
+        with self._lock:
+            self._out.write(f'[launch] {text}\n')
+            self._out.flush()
+
+    def _respawn_dead(self) -> None:
+        """Start again, after their delay, the respawning children that died."""
+        now = time.monotonic()
+        for child in self._children:
+            spec = child.spec
+            code = child.proc.poll()
+            if not spec.respawn or code is None or code == 0:
+                continue
+            if child.died_at is None:
+                child.died_at = now
+                self._say(f'{spec.name} died (exit {code}); respawning in '
+                          f'{spec.respawn_delay_s:g} s')
+            elif now - child.died_at >= spec.respawn_delay_s:
+                child.reader.join(timeout=2.0)
+                child.proc = self._spawn(spec)
+                child.died_at = None
+                child.respawns += 1
+                self._read(child)
+                self._say(f'{spec.name} respawned ({child.respawns})')
+
+    def respawns(self) -> dict[str, int]:
+        """How many times each child was started again."""
+        return {c.spec.name: c.respawns for c in self._children}
+
+    def _pump(self, child: _Child, proc: subprocess.Popen[str]) -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
             text = line.rstrip('\n')
             child.lines.append(text)
             del child.lines[:-self._keep]
@@ -122,7 +164,10 @@ class ProcessGroup:
                 old[sig] = signal.signal(sig, lambda *_: stop.set())
         try:
             while not stop.is_set():
-                if any(c.spec.required and c.proc.poll() is not None for c in self._children):
+                self._respawn_dead()
+                if any(c.spec.required and c.proc.poll() is not None
+                       and not (c.spec.respawn and c.proc.returncode != 0)
+                       for c in self._children):
                     break
                 if deadline is not None and time.monotonic() >= deadline:
                     break
