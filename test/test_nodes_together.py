@@ -163,3 +163,34 @@ def test_launch_respawns_a_killed_mapper_that_resumes_its_autosave(tmp_path: Pat
     assert len(final) > len(saved)
     for node in saved.nodes:
         assert final.node(node.id).kind is node.kind
+
+
+def test_a_restarted_sim_is_a_new_stream_the_mapper_maps_on(tmp_path: Path) -> None:
+    """The sim SIGKILLed mid-run and respawned (`csom launch --respawn`): its time starts
+    again; the mapper says so once, restarts its stream and maps on to the path's end."""
+    out = tmp_path / 'launch'
+    proc = subprocess.Popen([CSOM, 'launch', '--respawn', '--respawn-delay', '0.5',
+                             '--real-time-factor', '4', '--out', str(out), '--seed', '4242',
+                             '-p', 'mapper:autosave_period:=0.5'], env=ros_env(), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    map_file = out / 'map.json'
+    try:
+        end = time.monotonic() + 120.0
+        while time.monotonic() < end and proc.poll() is None:
+            with contextlib.suppress(Exception):  # a file being replaced: try again
+                if map_file.exists() and len(load_som(map_file)) >= 8:
+                    break
+            time.sleep(0.2)
+        pids = _pids_of('sim_node', 'seed:=4242')  # this test's sim, no other
+        assert len(pids) == 1, pids
+        os.kill(pids[0], signal.SIGKILL)
+        text, _ = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, text[-4000:]
+    assert 'sim died (exit -9); respawning in 0.5 s' in text, text[-4000:]
+    assert text.count('header time went back') == 1, text[-4000:]
+    assert 'Traceback' not in text
+    final = load_som(map_file)
+    assert len(final.reachable_victims()) >= 4, final.summary()
