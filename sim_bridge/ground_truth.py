@@ -1,10 +1,16 @@
 """Ground truth of a world, for evaluation and for planning the scripted path only.
 
-Obstacles are the exact floor footprints of walls and rubble (oriented rectangles) and the
-victims (circles). From them: an occupancy grid at a few centimetres, exact clearances,
-a segment-crosses-obstacle test, and true shortest path lengths over free space inflated
-by the robot radius (8-connected Dijkstra on the grid, then line-of-sight shortening).
-Nothing here is ever given to the mapper.
+Obstacles are the exact floor footprints of walls and rubble (oriented rectangles), the
+victims (circles) and the decoys (rectangles or circles). From them: an occupancy grid at a
+few centimetres, exact clearances, a segment-crosses-obstacle test, and true shortest path
+lengths over free space inflated by the robot radius (8-connected Dijkstra on the grid,
+then line-of-sight shortening). Nothing here is ever given to the mapper.
+
+Decoys are marked apart from the victims (`decoys`, `decoy_distance`), so the evaluation
+tells a victim node on a person from one on person-coloured debris. Like the victims they
+block the robot (clearance, occupancy, paths) but are not walls: `victims=True` includes
+them, and the wall metrics (`inside_obstacle`, `segment_inside_length`) leave them out, since
+a victim node may sit on what it saw.
 """
 
 from __future__ import annotations
@@ -18,12 +24,14 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from sim_bridge.world_spec import Vec2, Victim, WorldSpec
+from sim_bridge.world_spec import Box, Decoy, Vec2, Victim, WorldSpec
 
 #: Clearances further than this from every obstacle are stored as this value (metres).
 CLEARANCE_CAP: Final = 1.0
 #: An end point inside an inflated obstacle is moved to the nearest free cell within this.
 MAX_SNAP: Final = 0.5
+#: Footprints closer than this (m) touch rather than overlap.
+_TOUCH: Final = 1e-9
 #: A segment runs through a wall when more than this much of it (m) lies inside obstacle
 #: footprints: a 0.1 m wall crossed square-on is through it, a corner cut by 3 cm is not.
 THROUGH_WALL_M: Final = 0.05
@@ -40,15 +48,22 @@ class GroundTruth:
         boxes = [('wall', k, b) for k, b in enumerate(world.walls)]
         boxes += [('rubble', k, b) for k, b in enumerate(world.rubble)]
         self.rect_names = [f'{kind} {k}' for kind, k, _ in boxes]
-        rects = []
-        for _, _, b in boxes:
-            hx, hy = b.footprint_half_extents()
-            rects.append((b.center[0], b.center[1], hx, hy, b.yaw))
+        rects = [_footprint(b) for _, _, b in boxes]
         #: (N, 5) rectangles: cx, cy, half x, half y, yaw (floor footprints of walls, rubble).
         self.rects = np.array(rects, dtype=float).reshape(-1, 5)
         #: (M, 3) circles: x, y, radius (victims).
         self.circles = np.array([(v.x, v.y, v.radius) for v in world.victims],
                                 dtype=float).reshape(-1, 3)
+        self.decoys: tuple[Decoy, ...] = world.decoys
+        boxy = [k for k, d in enumerate(world.decoys) if d.shape != 'cylinder']
+        round_ = [k for k, d in enumerate(world.decoys) if d.shape == 'cylinder']
+        #: Decoy footprints: box decoys as rectangles, cylinders as circles, with their names.
+        self.decoy_rects = np.array([_footprint(world.decoys[k]) for k in boxy],
+                                    dtype=float).reshape(-1, 5)
+        self.decoy_circles = np.array(
+            [(world.decoys[k].center[0], world.decoys[k].center[1], world.decoys[k].radius)
+             for k in round_], dtype=float).reshape(-1, 3)
+        self._decoy_names = [f'decoy {k}' for k in (*boxy, *round_)]
         xmin, ymin, xmax, ymax = world.bounds
         self.origin: Vec2 = (xmin, ymin)
         self.shape = (math.ceil((ymax - ymin) / resolution),
@@ -76,8 +91,8 @@ class GroundTruth:
         """Clearance of every grid cell, computed exactly near each obstacle."""
         grid = np.full(self.shape, CLEARANCE_CAP)
         res, (x0, y0) = self.resolution, self.origin
-        shapes = [(r, math.hypot(r[2], r[3])) for r in self.rects]
-        shapes += [(c, c[2]) for c in self.circles]
+        shapes = [(r, math.hypot(r[2], r[3])) for r in (*self.rects, *self.decoy_rects)]
+        shapes += [(c, c[2]) for c in (*self.circles, *self.decoy_circles)]
         for sh, reach in shapes:
             ext = reach + CLEARANCE_CAP
             i0 = max(0, int((sh[0] - ext - x0) / res))
@@ -94,28 +109,66 @@ class GroundTruth:
             np.minimum(grid[j0:j1, i0:i1], d, out=grid[j0:j1, i0:i1])
         return grid
 
+    def _names(self, victims: bool) -> list[str]:
+        """Obstacle names in the order of `_distances` and `_segment_distances`."""
+        if not victims:
+            return list(self.rect_names)
+        return [*self.rect_names, *(f'victim {k}' for k in range(len(self.circles))),
+                *self._decoy_names]
+
     def _distances(self, x: float, y: float, victims: bool) -> tuple[np.ndarray, list[str]]:
-        r = self.rects
-        c, s = np.cos(r[:, 4]), np.sin(r[:, 4])
-        dx, dy = x - r[:, 0], y - r[:, 1]
-        qx = np.abs(c * dx + s * dy) - r[:, 2]
-        qy = np.abs(-s * dx + c * dy) - r[:, 3]
-        d = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(
-            np.maximum(qx, qy), 0.0)
-        names = list(self.rect_names)
-        if victims and len(self.circles):
-            cc = self.circles
-            d = np.concatenate([d, np.hypot(x - cc[:, 0], y - cc[:, 1]) - cc[:, 2]])
-            names += [f'victim {k}' for k in range(len(cc))]
-        return d, names
+        d = _point_rect_distances(self.rects, x, y)
+        if victims:
+            d = np.concatenate([d, _point_circle_distances(self.circles, x, y),
+                                self._decoy_distances(x, y)])
+        return d, self._names(victims)
+
+    def _decoy_distances(self, x: float, y: float) -> np.ndarray:
+        """Signed distance to every decoy footprint, in `_decoy_names` order."""
+        return np.concatenate([_point_rect_distances(self.decoy_rects, x, y),
+                               _point_circle_distances(self.decoy_circles, x, y)])
+
+    def decoy_distance(self, x: float, y: float) -> float:
+        """Distance (m) from a point to the nearest decoy's footprint (0 inside; inf: none)."""
+        d = self._decoy_distances(x, y)
+        return max(0.0, float(d.min())) if d.size else math.inf
+
+    def decoy_overlap(self, k: int) -> str | None:
+        """Name of a wall, rubble, victim or other decoy that decoy k's footprint overlaps.
+
+        Touching is allowed (a decoy may lean on a wall); None when it overlaps nothing.
+        """
+        own, d = f'decoy {k}', self.decoys[k]
+        n_rect = len(self.decoy_rects)
+        rects = np.concatenate([self.rects, self.decoy_rects])
+        rect_names = [*self.rect_names, *self._decoy_names[:n_rect]]
+        circles = np.concatenate([self.circles, self.decoy_circles])
+        circle_names = [*(f'victim {i}' for i in range(len(self.circles))),
+                        *self._decoy_names[n_rect:]]
+        if d.shape == 'cylinder':
+            x, y, r = d.center[0], d.center[1], d.radius
+            hit_rect = _point_rect_distances(rects, x, y) < r - _TOUCH
+            hit_circle = _point_circle_distances(circles, x, y) < r - _TOUCH
+        else:
+            fp = np.array(_footprint(d))
+            hit_rect = np.array([_rects_overlap(fp, other) for other in rects], dtype=bool)
+            hit_circle = np.array([_point_rect_distances(fp[None, :], c[0], c[1])[0]
+                                   < c[2] - _TOUCH for c in circles], dtype=bool)
+        hits = [name for name, hit in (*zip(rect_names, hit_rect, strict=True),
+                                       *zip(circle_names, hit_circle, strict=True))
+                if hit and name != own]
+        return hits[0] if hits else None
 
     def obstacle_clearance(self, x: float, y: float, *, victims: bool = True) -> float:
-        """Exact distance (m) from a point to the nearest obstacle; negative inside one."""
+        """Exact distance (m) from a point to the nearest obstacle; negative inside one.
+
+        `victims` includes the victims and the decoys (what stands on the floor but is no wall).
+        """
         d, _ = self._distances(x, y, victims)
         return float(d.min()) if d.size else math.inf
 
     def clearance(self, x: float, y: float) -> float:
-        """Exact distance from a point to the nearest wall, rubble or victim."""
+        """Exact distance from a point to the nearest wall, rubble, victim or decoy."""
         return self.obstacle_clearance(x, y, victims=True)
 
     def inside_obstacle(self, p: Vec2) -> bool:
@@ -123,7 +176,8 @@ class GroundTruth:
         return self.obstacle_clearance(float(p[0]), float(p[1]), victims=False) < 0.0
 
     def nearest_obstacle(self, x: float, y: float, *, victims: bool = True) -> tuple[str, float]:
-        """Name ('wall 3', 'rubble 0', 'victim 2') and signed distance of the nearest obstacle."""
+        """Name ('wall 3', 'rubble 0', 'victim 2', 'decoy 1') and signed distance of the nearest
+        obstacle."""
         d, names = self._distances(x, y, victims)
         if not d.size:
             return 'nothing', math.inf
@@ -137,22 +191,24 @@ class GroundTruth:
             return False
         return self.clearance(x, y) > inflate
 
-    def _rect_frames(self, a: Vec2, b: Vec2) -> tuple[np.ndarray, ...]:
+    def _rect_frames(self, a: Vec2, b: Vec2,
+                     rects: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
         """End points a and b in every rectangle's own frame: lax, lay, lbx, lby (N each)."""
-        r = self.rects
+        r = self.rects if rects is None else rects
         c, s = np.cos(r[:, 4]), np.sin(r[:, 4])
         dax, day = float(a[0]) - r[:, 0], float(a[1]) - r[:, 1]
         dbx, dby = float(b[0]) - r[:, 0], float(b[1]) - r[:, 1]
         return c * dax + s * day, -s * dax + c * day, c * dbx + s * dby, -s * dbx + c * dby
 
     def _clip(self, lax: np.ndarray, lay: np.ndarray, lbx: np.ndarray,
-              lby: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+              lby: np.ndarray, rects: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Liang-Barsky: the parameters [t0, t1] of segment ab inside each rectangle.
 
         t runs from 0 at a to 1 at b; t0 > t1 where the segment misses the rectangle. Touching
         it (a boundary point, or a stretch of a side) gives t0 <= t1.
         """
-        hx, hy = self.rects[:, 2], self.rects[:, 3]
+        r = self.rects if rects is None else rects
+        hx, hy = r[:, 2], r[:, 3]
         t0, t1 = np.zeros(len(hx)), np.ones(len(hx))
         for p0, d, h in ((lax, lbx - lax, hx), (lay, lby - lay, hy)):
             small = np.abs(d) < 1e-12
@@ -185,36 +241,35 @@ class GroundTruth:
         """True when segment ab runs more than THROUGH_WALL_M inside the obstacle footprints."""
         return self.segment_inside_length(a, b) > THROUGH_WALL_M
 
+    def _segment_rect_distances(self, a: Vec2, b: Vec2, rects: np.ndarray) -> np.ndarray:
+        """Exact distances from segment ab to each rectangle; 0 where it touches or enters."""
+        if not len(rects):
+            return np.zeros(0)
+        lax, lay, lbx, lby = self._rect_frames(a, b, rects)
+        hx, hy = rects[:, 2], rects[:, 3]
+        t0, t1 = self._clip(lax, lay, lbx, lby, rects)
+        crossing = t0 <= t1  # the segment touches or enters the box: distance 0
+
+        def point_box(px: np.ndarray, py: np.ndarray) -> np.ndarray:
+            return np.hypot(np.maximum(np.abs(px) - hx, 0), np.maximum(np.abs(py) - hy, 0))
+
+        dist = np.minimum(point_box(lax, lay), point_box(lbx, lby))
+        ex, ey = lbx - lax, lby - lay
+        ll = np.maximum(ex * ex + ey * ey, 1e-18)
+        for sx, sy in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+            cx, cy = sx * hx, sy * hy
+            t = np.clip(((cx - lax) * ex + (cy - lay) * ey) / ll, 0, 1)
+            dist = np.minimum(dist, np.hypot(lax + t * ex - cx, lay + t * ey - cy))
+        return np.where(crossing, 0.0, dist)
+
     def _segment_distances(self, a: Vec2, b: Vec2, victims: bool) -> np.ndarray:
-        """Exact distances from segment ab to every rectangle (then circle); 0 if crossing."""
-        ax, ay = float(a[0]), float(a[1])
-        bx, by = float(b[0]), float(b[1])
-        out = []
-        if len(self.rects):
-            lax, lay, lbx, lby = self._rect_frames(a, b)
-            hx, hy = self.rects[:, 2], self.rects[:, 3]
-            t0, t1 = self._clip(lax, lay, lbx, lby)
-            crossing = t0 <= t1  # the segment touches or enters the box: distance 0
-
-            def point_box(px: np.ndarray, py: np.ndarray) -> np.ndarray:
-                return np.hypot(np.maximum(np.abs(px) - hx, 0), np.maximum(np.abs(py) - hy, 0))
-
-            dist = np.minimum(point_box(lax, lay), point_box(lbx, lby))
-            ex, ey = lbx - lax, lby - lay
-            ll = np.maximum(ex * ex + ey * ey, 1e-18)
-            for sx, sy in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
-                cx, cy = sx * hx, sy * hy
-                t = np.clip(((cx - lax) * ex + (cy - lay) * ey) / ll, 0, 1)
-                dist = np.minimum(dist, np.hypot(lax + t * ex - cx, lay + t * ey - cy))
-            out.append(np.where(crossing, 0.0, dist))
-        if victims and len(self.circles):
-            cc = self.circles
-            ex, ey = bx - ax, by - ay
-            ll = max(ex * ex + ey * ey, 1e-18)
-            t = np.clip(((cc[:, 0] - ax) * ex + (cc[:, 1] - ay) * ey) / ll, 0, 1)
-            d = np.hypot(ax + t * ex - cc[:, 0], ay + t * ey - cc[:, 1]) - cc[:, 2]
-            out.append(np.maximum(d, 0.0))
-        return np.concatenate(out) if out else np.zeros(0)
+        """Exact distances from segment ab to every obstacle of `_names(victims)`; 0 if crossing."""
+        out = [self._segment_rect_distances(a, b, self.rects)]
+        if victims:
+            out += [_segment_circle_distances(self.circles, a, b),
+                    self._segment_rect_distances(a, b, self.decoy_rects),
+                    _segment_circle_distances(self.decoy_circles, a, b)]
+        return np.concatenate(out)
 
     def segment_obstacle(self, a: Vec2, b: Vec2, *, inflate: float = 0.0,
                          victims: bool = False) -> str | None:
@@ -224,14 +279,14 @@ class GroundTruth:
         if not hits.size:
             return None
         k = int(hits[np.argmin(d[hits])])
-        names = self.rect_names + [f'victim {i}' for i in range(len(self.circles))]
-        return names[k]
+        return self._names(victims)[k]
 
     def segment_crosses_obstacle(self, a: Vec2, b: Vec2, *, inflate: float = 0.0,
                                  victims: bool = False) -> bool:
         """True when segment ab passes through (or within `inflate` of) a wall or rubble.
 
-        Victims count only with `victims=True`: an edge may end at a victim's position.
+        Victims and decoys count only with `victims=True`: an edge may end at a victim's
+        position.
         """
         return self.segment_obstacle(a, b, inflate=inflate, victims=victims) is not None
 
@@ -375,3 +430,55 @@ class GroundTruth:
             return math.inf
         path = self.simplify_path(path, inflate=inflate - self.resolution)
         return float(sum(math.dist(p, q) for p, q in itertools.pairwise(path)))
+
+
+# --------------------------------------------------------------------------- footprints
+
+def _footprint(shape: Box | Decoy) -> tuple[float, float, float, float, float]:
+    """The floor footprint (cx, cy, half x, half y, yaw) of a box-like shape."""
+    hx, hy = shape.footprint_half_extents()
+    return (shape.center[0], shape.center[1], hx, hy, shape.yaw)
+
+
+def _point_rect_distances(rects: np.ndarray, x: float, y: float) -> np.ndarray:
+    """Signed distance of one point to each rectangle (cx, cy, hx, hy, yaw); < 0 inside."""
+    c, s = np.cos(rects[:, 4]), np.sin(rects[:, 4])
+    dx, dy = x - rects[:, 0], y - rects[:, 1]
+    qx = np.abs(c * dx + s * dy) - rects[:, 2]
+    qy = np.abs(-s * dx + c * dy) - rects[:, 3]
+    return np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(
+        np.maximum(qx, qy), 0.0)
+
+
+def _point_circle_distances(circles: np.ndarray, x: float, y: float) -> np.ndarray:
+    """Signed distance of one point to each circle (x, y, radius); < 0 inside."""
+    return np.hypot(x - circles[:, 0], y - circles[:, 1]) - circles[:, 2]
+
+
+def _segment_circle_distances(circles: np.ndarray, a: Vec2, b: Vec2) -> np.ndarray:
+    """Distance from segment ab to each circle (x, y, radius); 0 where it touches or enters."""
+    ax, ay, bx, by = float(a[0]), float(a[1]), float(b[0]), float(b[1])
+    ex, ey = bx - ax, by - ay
+    ll = max(ex * ex + ey * ey, 1e-18)
+    t = np.clip(((circles[:, 0] - ax) * ex + (circles[:, 1] - ay) * ey) / ll, 0, 1)
+    d = np.hypot(ax + t * ex - circles[:, 0], ay + t * ey - circles[:, 1]) - circles[:, 2]
+    return np.maximum(d, 0.0)
+
+
+def _corners(r: np.ndarray) -> np.ndarray:
+    """The four corners (4 x 2) of a rectangle (cx, cy, hx, hy, yaw)."""
+    c, s = math.cos(r[4]), math.sin(r[4])
+    local = np.array([(-r[2], -r[3]), (r[2], -r[3]), (r[2], r[3]), (-r[2], r[3])])
+    return np.column_stack([r[0] + c * local[:, 0] - s * local[:, 1],
+                            r[1] + s * local[:, 0] + c * local[:, 1]])
+
+
+def _rects_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """True when two rectangles share more than a boundary (separating axis test)."""
+    ca, cb = _corners(a), _corners(b)
+    for yaw in (a[4], b[4]):
+        for axis in ((math.cos(yaw), math.sin(yaw)), (-math.sin(yaw), math.cos(yaw))):
+            pa, pb = ca @ axis, cb @ axis
+            if min(pa.max(), pb.max()) - max(pa.min(), pb.min()) <= _TOUCH:
+                return False
+    return True

@@ -1,5 +1,5 @@
-"""The PyBullet side of a world: one DIRECT client per instance, the static bodies, the
-robot's collision body, ray casts and TinyRenderer images.
+"""The PyBullet side of a world: one DIRECT client per instance, the static bodies (walls,
+rubble, victims, decoys), the robot's collision body, ray casts and TinyRenderer images.
 
 Every call passes this instance's `physicsClientId`, so several worlds live in one
 process without interfering. The robot is kinematic: nothing ever calls stepSimulation;
@@ -17,7 +17,7 @@ import numpy as np
 import pybullet as pb
 
 from sim_bridge.errors import SimError
-from sim_bridge.world_spec import Box, WorldSpec
+from sim_bridge.world_spec import Box, Decoy, WorldSpec
 
 # Indices into PyBullet's result tuples.
 RAY_OBJECT_UID: Final = 0
@@ -27,8 +27,10 @@ CONTACT_DISTANCE: Final = 8
 IMAGE_RGB: Final = 2
 IMAGE_DEPTH: Final = 3
 
-# Colours (RGBA): victims light grey (the paper); everything else clearly not grey.
+# Colours (RGBA): victims light grey (the paper), and decoys in the same grey, so the
+# detector cannot tell them apart; everything else clearly not grey.
 VICTIM_RGBA: Final = (0.8, 0.8, 0.8, 1.0)
+DECOY_RGBA: Final = VICTIM_RGBA
 WALL_RGBA: Final = (0.62, 0.32, 0.18, 1.0)
 RUBBLE_RGBA: Final = (0.55, 0.45, 0.12, 1.0)
 FLOOR_RGBA: Final = (0.30, 0.42, 0.22, 1.0)
@@ -40,8 +42,17 @@ MAX_COMPOUND_SHAPES: Final = 16
 ROBOT_COLLISION_HEIGHT: Final = 2.0
 
 
-def _quat(b: Box) -> list[float]:
+def _quat(b: Box | Decoy) -> list[float]:
     return list(pb.getQuaternionFromEuler([b.tilt, 0.0, b.yaw]))
+
+
+def _decoy_shape(d: Decoy) -> dict[str, Any]:
+    """One compound shape of a decoy: a box, or an upright cylinder."""
+    if d.shape == 'cylinder':
+        return {'type': pb.GEOM_CYLINDER, 'radius': d.radius, 'length': d.height,
+                'position': list(d.center)}
+    return {'type': pb.GEOM_BOX, 'half_extents': list(d.half_extents),
+            'position': list(d.center), 'orientation': _quat(d)}
 
 
 class PhysicsWorld:
@@ -104,9 +115,12 @@ class PhysicsWorld:
 
         victims = [{'type': pb.GEOM_CYLINDER, 'radius': v.radius, 'length': v.height,
                     'position': [v.x, v.y, v.height / 2]} for v in self.world.victims]
+        decoys = [_decoy_shape(d) for d in self.world.decoys]
+        # Decoys come last, so a world without them builds the very bodies it did before.
         for kind, shapes, rgba in (('wall', boxes(self.world.walls), WALL_RGBA),
                                    ('rubble', boxes(self.world.rubble), RUBBLE_RGBA),
-                                   ('victim', victims, VICTIM_RGBA)):
+                                   ('victim', victims, VICTIM_RGBA),
+                                   ('decoy', decoys, DECOY_RGBA)):
             for body in self._compound(shapes, rgba):
                 self.obstacle_bodies.append(body)
                 self.body_kind[body] = kind

@@ -1,5 +1,5 @@
-"""Debris worlds: the spec (walls, rubble, victims, entrance, scripted path), a seeded maze
-generator, and the YAML world file with an exact save/load round trip and validation.
+"""Debris worlds: the spec (walls, rubble, victims, decoys, entrance, scripted path), a seeded
+maze generator, and the YAML world file with an exact save/load round trip and validation.
 
 Coordinates are metres in the map frame (x east, y north, z up); the entrance is at the
 origin. The values themselves live in `world_spec` (plain data: PyBullet bodies are built from them
@@ -21,13 +21,20 @@ import numpy as np
 import yaml
 
 from csom_mapper.formats.io import write_text_atomic
+from sim_bridge.decoys import decoy_problem, decoy_views, random_decoy
 from sim_bridge.errors import WorldError
 from sim_bridge.ground_truth import GroundTruth
-from sim_bridge.world_spec import Box, Vec2, Victim, WorldSpec
+from sim_bridge.world_spec import DECOY_SHAPES, Box, Decoy, Vec2, Victim, WorldSpec
 
 WORLD_FORMAT: Final = 'csom_world'
 WORLD_VERSION: Final = 1
 WORLDS_DIR: Final = Path(__file__).resolve().parents[1] / 'config' / 'worlds'
+#: The decoys' own generator is default_rng([seed, DECOY_STREAM]): the maze, victims and
+#: rubble of a seed stay what they were without decoys.
+DECOY_STREAM: Final = 1
+#: Generated decoys keep this far (m, centre to centre) from every victim and other decoy,
+#: so the evaluation's 1 m match radius never has to choose between a person and a decoy.
+DECOY_GAP: Final = 1.0
 
 # --------------------------------------------------------------------------- generation
 
@@ -109,7 +116,7 @@ def generate_world(seed: int, size: tuple[int, int] = (8, 8), *, n_victims: int 
                    loop_fraction: float = 0.1, wall_thickness: float = 0.1,
                    wall_height: float = 0.4, robot_radius: float = 0.1,
                    rubble_margin: float = 0.08, with_path: bool = True,
-                   name: str | None = None) -> WorldSpec:
+                   name: str | None = None, n_decoys: int = 0) -> WorldSpec:
     """A seeded maze-like debris field of `size` = (nx, ny) cells of `cell_size` metres.
 
     Passages are carved by randomised DFS (every cell reachable from the entrance cell at
@@ -117,13 +124,18 @@ def generate_world(seed: int, size: tuple[int, int] = (8, 8), *, n_victims: int 
     loops. Victims go into dead ends first, against a closed side. Rubble (boxes and tilted
     slabs) is kept only if every cell and victim stays reachable with clearance
     `robot_radius + rubble_margin`, so no passage closes below the robot's width.
-    With `with_path`, a scripted tour past every victim is planned on the ground truth.
+    `n_decoys` person-coloured pieces of debris (sim_bridge.decoys) are placed last, from
+    their own generator, so with 0 the world is the one it always was. With `with_path`, a
+    scripted tour past every victim, and twice past every decoy, is planned on the ground truth.
     """
     nx, ny = int(size[0]), int(size[1])
     if nx < 2 or ny < 2:
         raise WorldError(f'world size must be at least 2 x 2 cells, got {nx} x {ny}')
     if n_victims > nx * ny - 1:
         raise WorldError(f'{n_victims} victims do not fit in {nx * ny - 1} non-entrance cells')
+    if n_decoys < 0 or n_decoys + n_victims > nx * ny - 3:
+        raise WorldError(f'{n_decoys} decoys do not fit beside {n_victims} victims in '
+                         f'{nx * ny - 3} cells away from the entrance')
     rng = np.random.default_rng(seed)
     cs = float(cell_size)
     open_pairs = _carve_maze(nx, ny, rng)
@@ -159,7 +171,8 @@ def generate_world(seed: int, size: tuple[int, int] = (8, 8), *, n_victims: int 
                      bounds=(-cs / 2, -cs / 2, (nx - 0.5) * cs, (ny - 0.5) * cs),
                      cell_size=cs, entrance=(0.0, 0.0), walls=tuple(walls),
                      victims=tuple(victims), robot_radius=robot_radius, seed=int(seed),
-                     description=f'generate_world(seed={seed}, size=({nx}, {ny}))')
+                     description=f'generate_world(seed={seed}, size=({nx}, {ny})'
+                                 + (f', n_decoys={n_decoys})' if n_decoys else ')'))
 
     # Rubble: try pieces one by one, keep those that leave everything reachable.
     n_try = (nx * ny) // 3 if n_rubble is None else n_rubble
@@ -191,10 +204,62 @@ def generate_world(seed: int, size: tuple[int, int] = (8, 8), *, n_victims: int 
         if _all_cells_reachable(gt, nx, ny, cs, clearance):
             rubble.append(piece)
     spec = replace(spec, rubble=tuple(rubble))
+    if n_decoys:
+        spec = _place_decoys(spec, n_decoys, victim_cells, open_pairs, wall_thickness,
+                             clearance, (nx, ny))
     if with_path:
         spec = replace(spec, path=tuple(plan_tour(spec)))
     validate_world(spec)
     return spec
+
+
+def _place_decoys(spec: WorldSpec, n_decoys: int, victim_cells: list[tuple[int, int]],
+                  open_pairs: set[tuple[int, int, int, int]], wall_thickness: float,
+                  clearance: float, size: tuple[int, int]) -> WorldSpec:
+    """`spec` with n_decoys decoys against closed sides of cells without a victim.
+
+    A candidate is kept when it overlaps nothing, keeps DECOY_GAP from victims and decoys,
+    leaves every cell and victim reachable with `clearance`, and can be viewed from two
+    reachable places (`decoy_views`); WorldError when too few candidates pass.
+    """
+    if spec.seed is None:
+        raise WorldError('decoys are generated from the world seed, which is missing')
+    nx, ny = size
+    rng = np.random.default_rng([spec.seed, DECOY_STREAM])
+    cs = spec.cell_size
+    cells = [(i, j) for i in range(nx) for j in range(ny)
+             if (i, j) not in ((0, 0), (1, 0), (0, 1)) and (i, j) not in victim_cells]
+    decoys: list[Decoy] = []
+    for k in rng.permutation(len(cells)):
+        if len(decoys) == n_decoys:
+            break
+        i, j = cells[int(k)]
+        sides = _open_sides(i, j, nx, ny, open_pairs)
+        closed = [d for d in ((1, 0), (-1, 0), (0, 1), (0, -1)) if d not in sides]
+        if not closed:
+            continue
+        side = closed[int(rng.integers(len(closed)))]
+        decoy = random_decoy(rng, (i * cs, j * cs), side, cs, wall_thickness)
+        x, y = decoy.center[0], decoy.center[1]
+        if any(math.hypot(x - o.x, y - o.y) < DECOY_GAP for o in spec.victims) or any(
+                math.hypot(x - o.center[0], y - o.center[1]) < DECOY_GAP for o in decoys):
+            continue
+        trial = replace(spec, decoys=(*decoys, decoy))
+        gt = GroundTruth(trial, resolution=0.04)
+        if decoy_problem(trial, gt, len(decoys)) is not None:
+            continue
+        if gt.clearance(*spec.entrance) < clearance + 0.1:
+            continue
+        if not _all_cells_reachable(gt, nx, ny, cs, clearance):
+            continue
+        reach = gt.reachable_mask(spec.entrance, inflate=clearance)
+        views = decoy_views(gt, decoy, spec.robot_radius + 0.06)
+        if len(views) == 2 and all(reach[gt.cell_of(*start)] for start, _ in views):
+            decoys.append(decoy)
+    if len(decoys) < n_decoys:
+        raise WorldError(f'only {len(decoys)} of {n_decoys} decoys found a place in this '
+                         f'{nx} x {ny} world; ask for fewer')
+    return replace(spec, decoys=tuple(decoys))
 
 
 def _box_distance(b: Box, x: float, y: float) -> float:
@@ -219,28 +284,40 @@ def _all_cells_reachable(gt: GroundTruth, nx: int, ny: int, cs: float, clearance
 
 def plan_tour(spec: WorldSpec, *, approach: float = 0.45, clearance_margin: float = 0.06,
               resolution: float = 0.02) -> list[Vec2]:
-    """A scripted route from the entrance that faces every victim from `approach` metres.
+    """A scripted route from the entrance that faces every victim from `approach` metres
+    and looks at every decoy from two places.
 
-    Greedy nearest-victim order by true path length; each leg is the ground-truth shortest
+    Greedy nearest-goal order by true path length; each leg is the ground-truth shortest
     path with clearance `robot_radius + clearance_margin`, shortened by line of sight. The
-    goal in front of a victim lies towards the free side, so the robot arrives facing it.
+    goal in front of a victim lies towards the free side, so the robot arrives facing it; a
+    decoy's two views (`decoy_views`) are goals of their own, each followed by its short
+    leg straight at the decoy.
     """
     gt = GroundTruth(spec, resolution=resolution)
     inflate = spec.robot_radius + clearance_margin
-    goals = [_approach_point(gt, v, approach, inflate) for v in spec.victims]
+    goals: list[tuple[Vec2, ...]] = [(_approach_point(gt, v, approach, inflate),)
+                                     for v in spec.victims]
+    names = [f'victim {k} at ({v.x:.2f}, {v.y:.2f})' for k, v in enumerate(spec.victims)]
+    for k, d in enumerate(spec.decoys):
+        views = decoy_views(gt, d, inflate)
+        where = f'decoy {k} at ({d.center[0]:.2f}, {d.center[1]:.2f})'
+        if len(views) < 2:
+            raise WorldError(f'{where} cannot be viewed from two places with robot clearance')
+        goals.extend(views)
+        names.extend(f'{where} (view {n})' for n in range(len(views)))
     route: list[Vec2] = [spec.entrance]
     here = spec.entrance
     todo = list(range(len(goals)))
     while todo:
-        lengths = [gt.shortest_path_length(here, goals[k], inflate=inflate) for k in todo]
+        lengths = [gt.shortest_path_length(here, goals[k][0], inflate=inflate) for k in todo]
         k = todo.pop(int(np.argmin(lengths)))
-        leg = gt.shortest_path(here, goals[k], inflate=inflate)
+        leg = gt.shortest_path(here, goals[k][0], inflate=inflate)
         if not leg:
-            raise WorldError(f'victim {k} at ({spec.victims[k].x:.2f}, {spec.victims[k].y:.2f}) '
-                             'cannot be approached with robot clearance')
+            raise WorldError(f'{names[k]} cannot be approached with robot clearance')
         leg = gt.simplify_path(leg, inflate=spec.robot_radius + clearance_margin / 2)
         route.extend(leg[1:])
-        here = goals[k]
+        route.extend(goals[k][1:])
+        here = goals[k][-1]
     return [(round(x, 3), round(y, 3)) for x, y in route]
 
 
@@ -259,7 +336,8 @@ def _approach_point(gt: GroundTruth, v: Victim, approach: float, inflate: float)
 
 
 def validate_world(spec: WorldSpec) -> None:
-    """Raise WorldError naming the first problem: overlap, buried/unreachable victim, bad path."""
+    """Raise WorldError naming the first problem: overlap, buried/unreachable victim, a decoy
+    off the floor or overlapping something, bad path."""
     xmin, ymin, xmax, ymax = spec.bounds
     if not (xmax > xmin and ymax > ymin):
         raise WorldError(f'bounds {spec.bounds} are empty')
@@ -275,6 +353,10 @@ def validate_world(spec: WorldSpec) -> None:
         if not (xmin < v.x < xmax and ymin < v.y < ymax):
             raise WorldError(f'victim {k} at ({v.x}, {v.y}) is outside the bounds {spec.bounds}')
     gt = GroundTruth(spec, resolution=0.02)
+    for k in range(len(spec.decoys)):
+        problem = decoy_problem(spec, gt, k)
+        if problem is not None:
+            raise WorldError(problem)
     ex, ey = spec.entrance
     name, dist = gt.nearest_obstacle(ex, ey, victims=True)
     if dist < spec.robot_radius:
@@ -304,7 +386,7 @@ def world_to_dict(spec: WorldSpec) -> dict[str, Any]:
         return {'center': list(b.center), 'half_extents': list(b.half_extents),
                 'yaw': b.yaw, 'tilt': b.tilt}
 
-    return {
+    out = {
         'format': WORLD_FORMAT, 'version': WORLD_VERSION, 'name': spec.name,
         'description': spec.description, 'seed': spec.seed,
         'bounds': list(spec.bounds), 'cell_size': spec.cell_size,
@@ -312,8 +394,45 @@ def world_to_dict(spec: WorldSpec) -> dict[str, Any]:
         'walls': [box(b) for b in spec.walls], 'rubble': [box(b) for b in spec.rubble],
         'victims': [{'x': v.x, 'y': v.y, 'radius': v.radius, 'height': v.height}
                     for v in spec.victims],
-        'path': [list(p) for p in spec.path],
     }
+    if spec.decoys:  # only then, so a world without decoys writes the file it always wrote
+        out['decoys'] = [_decoy_to_dict(d) for d in spec.decoys]
+    out['path'] = [list(p) for p in spec.path]
+    return out
+
+
+#: The fields of a decoy entry in a world file, by shape (yaw and tilt may be left out).
+DECOY_FIELDS: Final = {'box': ('shape', 'center', 'half_extents', 'yaw', 'tilt'),
+                       'cylinder': ('shape', 'center', 'radius', 'height')}
+
+
+def _decoy_to_dict(d: Decoy) -> dict[str, Any]:
+    """A decoy's world-file entry: a box with its half extents, a cylinder with radius, height."""
+    if d.shape == 'cylinder':
+        return {'shape': d.shape, 'center': list(d.center), 'radius': d.radius,
+                'height': d.height}
+    return {'shape': d.shape, 'center': list(d.center), 'half_extents': list(d.half_extents),
+            'yaw': d.yaw, 'tilt': d.tilt}
+
+
+def _decoy_from_dict(d: Any, where: str) -> Decoy:
+    """Parse one decoy entry; WorldError on an unknown shape, a missing or unknown field."""
+    shape = _get(d, 'shape', where)
+    if shape not in DECOY_SHAPES:
+        raise WorldError(f'{where}.shape must be one of {", ".join(DECOY_SHAPES)}, '
+                         f'got {shape!r}')
+    allowed = DECOY_FIELDS[shape]
+    unknown = [str(k) for k in d if k not in allowed]
+    if unknown:
+        raise WorldError(f'{where}: unknown field {unknown[0]!r} for a {shape} decoy '
+                         f'(its fields: {", ".join(allowed)})')
+    center = _vec(_get(d, 'center', where), 3, f'{where}.center')
+    if shape == 'cylinder':
+        radius = _num(_get(d, 'radius', where), f'{where}.radius')
+        height = _num(_get(d, 'height', where), f'{where}.height')
+        return Decoy('cylinder', center, (radius, radius, height / 2))
+    return Decoy('box', center, _vec(_get(d, 'half_extents', where), 3, f'{where}.half_extents'),
+                 _num(d.get('yaw', 0.0), f'{where}.yaw'), _num(d.get('tilt', 0.0), f'{where}.tilt'))
 
 
 def _get(d: Mapping[str, Any], key: str, where: str) -> Any:
@@ -388,6 +507,8 @@ def world_from_dict(d: Mapping[str, Any], *, validate: bool = True) -> WorldSpec
         robot_radius=_num(_get(d, 'robot_radius', where), 'robot_radius'),
         seed=seed,
         description=str(d.get('description', '') or ''),
+        decoys=tuple(_decoy_from_dict(v, f'decoys[{k}]')
+                     for k, v in enumerate(_list(d.get('decoys', []), 'decoys'))),
     )
     if validate:
         validate_world(spec)
@@ -437,14 +558,17 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--size', type=int, nargs=2, default=(8, 8))
     ap.add_argument('--victims', type=int, default=5)
+    ap.add_argument('--decoys', type=int, default=0, help='person-coloured debris to place')
     ap.add_argument('--name', default=None)
     ap.add_argument('--out', required=True)
     a = ap.parse_args(argv)
-    spec = generate_world(a.seed, tuple(a.size), n_victims=a.victims, name=a.name)
+    spec = generate_world(a.seed, tuple(a.size), n_victims=a.victims, name=a.name,
+                          n_decoys=a.decoys)
     save_world(spec, a.out)
     length = sum(math.dist(p, q) for p, q in zip(spec.path, spec.path[1:], strict=False))
     print(f'{a.out}: {len(spec.walls)} walls, {len(spec.rubble)} rubble, '
-          f'{len(spec.victims)} victims, path {len(spec.path)} points {length:.1f} m')
+          f'{len(spec.victims)} victims, {len(spec.decoys)} decoys, path {len(spec.path)} '
+          f'points {length:.1f} m')
 
 
 if __name__ == '__main__':

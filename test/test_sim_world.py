@@ -13,6 +13,7 @@ from sim_bridge.errors import WorldError
 from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.world import (
     Box,
+    Decoy,
     Victim,
     WorldSpec,
     generate_world,
@@ -22,6 +23,10 @@ from sim_bridge.world import (
     world_from_dict,
     world_to_dict,
 )
+
+CRATE = Decoy('box', (0.0, 0.6, 0.1), (0.1, 0.15, 0.1), 0.3)
+SLAB = Decoy('box', (2.0, -0.6, 0.1012), (0.25, 0.15, 0.02), 1.0, 0.6)  # centre z: on the floor
+DRUM = Decoy('cylinder', (2.5, 0.5, 0.2), (0.18, 0.18, 0.2))
 
 
 def room(**changes: object) -> WorldSpec:
@@ -155,3 +160,78 @@ def test_ground_truth_geometry() -> None:
     length = gt.shortest_path_length((0.5, 0.0), (1.5, 0.0))
     assert length == pytest.approx(2 * math.hypot(0.35, 0.6) + 0.3, abs=0.04)
     assert gt.shortest_path_length((0.5, 0.0), (0.5, 0.5)) == pytest.approx(0.5, abs=0.03)
+
+
+def test_world_file_decoys_round_trip(tmp_path: Path) -> None:
+    """A box, a slab and a drum: written as decoys entries (radius and height for a
+    cylinder), read back equal; a world without decoys writes no decoys key."""
+    spec = room(decoys=(CRATE, SLAB, DRUM))
+    validate_world(spec)
+    back = load_world(save_world(spec, tmp_path / 'd.yaml'))
+    assert back == spec and back.decoys == (CRATE, SLAB, DRUM)
+    entries = yaml.safe_load((tmp_path / 'd.yaml').read_text())['decoys']
+    assert entries[2] == {'shape': 'cylinder', 'center': [2.5, 0.5, 0.2], 'radius': 0.18,
+                          'height': 0.4}
+    assert entries[1]['tilt'] == 0.6 and entries[1]['half_extents'] == [0.25, 0.15, 0.02]
+    assert 'decoys' not in world_to_dict(room())
+
+
+@pytest.mark.parametrize(('entry', 'message'), [
+    ({'shape': 'person', 'center': [0, 0.6, 0.1]},
+     r'decoys\[0\]\.shape must be one of box, cylinder'),
+    ({'shape': 'box', 'half_extents': [0.1, 0.1, 0.1]}, r"decoys\[0\]: missing field 'center'"),
+    ({'shape': 'cylinder', 'center': [0, 0.6, 0.1], 'raduis': 0.1, 'height': 0.2},
+     r"decoys\[0\]: unknown field 'raduis' for a cylinder decoy"),
+    ({'shape': 'cylinder', 'center': [0, 0.6, 0.1], 'half_extents': [0.1, 0.1, 0.1]},
+     r"unknown field 'half_extents' for a cylinder"),
+    ({'shape': 'box', 'center': [0, 0.6, 0.1], 'half_extents': [0.1, 'x', 0.1]},
+     r'decoys\[0\]\.half_extents\[1\] must be a finite number'),
+    ({'shape': 'cylinder', 'center': [0, 0.6, 0.1], 'radius': -0.1, 'height': 0.2},
+     r'decoy 0 has non-positive sizes'),
+    ({'shape': 'box', 'center': [1.0, 0.3, 0.1], 'half_extents': [0.1, 0.1, 0.1]},
+     r'decoy 0 at \(1.0, 0.3\) overlaps wall 4'),
+    ({'shape': 'cylinder', 'center': [1.6, 0.1, 0.1], 'radius': 0.1, 'height': 0.2},
+     r'decoy 0 at \(1.6, 0.1\) overlaps victim 0'),
+    ({'shape': 'box', 'center': [0, 0.6, 0.0], 'half_extents': [0.1, 0.1, 0.1]},
+     r'does not stand on the floor: its lowest point is at z = -0.100'),
+    ({'shape': 'box', 'center': [5.0, 0.0, 0.1], 'half_extents': [0.1, 0.1, 0.1]},
+     r'decoy 0 at \(5.0, 0.0\) is outside the bounds'),
+    ({'shape': 'box', 'center': [0.05, 0.0, 0.1], 'half_extents': [0.05, 0.05, 0.1]},
+     r'entrance \(0.0, 0.0\) overlaps decoy 0'),
+])
+def test_world_file_refuses_bad_decoys(tmp_path: Path, entry: dict, message: str) -> None:
+    """Each bad decoy entry is refused with a message naming the entry and the problem."""
+    with pytest.raises(WorldError, match=message):
+        load_world(_write(tmp_path, {**world_to_dict(room()), 'decoys': [entry]}))
+
+
+def test_generated_decoys_are_deterministic_and_leave_the_world_as_it_was() -> None:
+    """n_decoys: the same seed gives the same decoys; maze, victims and rubble are those of
+    the world without decoys, which has none (and so is the world it always was)."""
+    plain = generate_world(3, (6, 6), n_victims=2, with_path=False)
+    a = generate_world(3, (6, 6), n_victims=2, n_decoys=2, with_path=False)
+    assert a == generate_world(3, (6, 6), n_victims=2, n_decoys=2, with_path=False)
+    assert plain.decoys == () and len(a.decoys) == 2
+    assert replace(a, decoys=(), description=plain.description) == plain
+    assert a.decoys != generate_world(4, (6, 6), n_victims=2, n_decoys=2, with_path=False).decoys
+    gt = GroundTruth(a)
+    for k, d in enumerate(a.decoys):
+        assert min(math.dist(d.center[:2], (v.x, v.y)) for v in a.victims) >= 1.0
+        assert gt.decoy_overlap(k) is None
+    with pytest.raises(WorldError, match='decoys do not fit'):
+        generate_world(3, (2, 2), n_victims=1, n_decoys=1)
+
+
+def test_ground_truth_marks_decoys() -> None:
+    """Decoys are obstacles for the robot but neither victims nor walls, named 'decoy k'."""
+    gt = GroundTruth(room(decoys=(CRATE, DRUM)))
+    assert gt.decoys == (CRATE, DRUM) and len(gt.victims) == 1
+    assert gt.decoy_distance(2.5, 0.5) == 0.0  # inside the drum
+    assert gt.decoy_distance(2.5, 0.0) == pytest.approx(0.5 - 0.18)
+    assert gt.decoy_distance(1.6, 0.0) > 0.3  # the victim is not a decoy
+    assert gt.nearest_obstacle(2.5, 0.45) == ('decoy 1', pytest.approx(-0.13))
+    assert gt.occupancy[gt.cell_of(0.0, 0.6)]
+    assert not gt.inside_obstacle((0.0, 0.6))  # a victim node may sit on what it saw
+    assert gt.segment_obstacle((2.0, 0.5), (2.8, 0.5), victims=True) == 'decoy 1'
+    assert gt.segment_obstacle((2.0, 0.5), (2.8, 0.5)) is None
+    assert GroundTruth(room()).decoy_distance(0.0, 0.0) == math.inf
