@@ -32,6 +32,10 @@
     # gps_dropout_duration: 3.0
     # IR range noise amplitude (m)
     ir_noise: 0.005
+    # victim detector's range limit (m): a grey blob deeper than this along the camera's
+    # optical axis is not reported (at most the far clip plane, 8 m, the default); the
+    # camera's image size and field of view are published on camera/camera_info
+    detection_range: 8.0
     # wheel odometry on odom (nav_msgs/Odometry, frame odom, child base_link), dead-reckoned
     # with wheel slip: std of each wheel's travel per 10 ms step, as a fraction of it
     odometry: true

@@ -28,6 +28,7 @@ __all__ = [
     'Box',
     'Colour',
     'VictimShape',
+    'build_camera_info',
     'build_clock',
     'build_detections',
     'build_ground_truth_markers',
@@ -39,6 +40,7 @@ __all__ = [
     'build_pose_with_covariance',
     'build_range',
     'build_time',
+    'pinhole_intrinsics',
     'yaw_to_quaternion',
 ]
 
@@ -64,6 +66,7 @@ TEXT_COLOUR: Final = Colour(1.0, 1.0, 1.0)
 # Marker namespaces; the ground-truth parser reads obstacles and victims back by these.
 NS_OBSTACLES: Final = 'obstacles'
 NS_VICTIMS: Final = 'victims'
+NS_DECOYS: Final = 'decoys'
 NS_ENTRANCE: Final = 'entrance'
 NS_WAYPOINT_NODES: Final = 'csom_waypoints'
 NS_VICTIM_NODES: Final = 'csom_victims'
@@ -387,6 +390,42 @@ def build_detections(
     )
 
 
+def pinhole_intrinsics(width: int, height: int, hfov: float) -> tuple[float, float, float]:
+    """(f, cx, cy) in pixels of a square-pixel pinhole with horizontal field of view `hfov` rad.
+
+    f = (width / 2) / tan(hfov / 2); the principal point is the image centre in the
+    CameraInfo convention (pixel centres at integers): ((width - 1) / 2, (height - 1) / 2).
+    """
+    if width < 1 or height < 1:
+        raise ValueError(f'image size must be positive, got {width} x {height}')
+    if not 0.0 < hfov < math.pi:
+        raise ValueError(f'horizontal field of view must be in (0, pi) rad, got {hfov}')
+    f = (width / 2.0) / math.tan(hfov / 2.0)
+    return f, (width - 1) / 2.0, (height - 1) / 2.0
+
+
+def build_camera_info(T: MessageTypes, stamp_ns: int, frame_id: str, width: int, height: int,
+                      hfov: float) -> Any:
+    """sensor_msgs/CameraInfo of an ideal camera: `width` x `height` pixels, horizontal field
+    of view `hfov` rad, no distortion ('plumb_bob', D all 0), R identity, P = [K | 0], full
+    image (no binning, no ROI). The vertical field of view follows from f and the height.
+    """
+    f, cx, cy = pinhole_intrinsics(int(width), int(height), float(hfov))
+    return T.CameraInfo(
+        header=build_header(T, stamp_ns, frame_id),
+        height=int(height),
+        width=int(width),
+        distortion_model='plumb_bob',
+        d=T.float64_sequence((0.0,) * 5),
+        k=T.float64_array((f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0)),
+        r=T.float64_array((1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)),
+        p=T.float64_array((f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0)),
+        binning_x=0,
+        binning_y=0,
+        roi=T.RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
+    )
+
+
 # -- markers ----------------------------------------------------------------------------------
 
 
@@ -478,6 +517,8 @@ def build_ground_truth_markers(
     victims: Iterable[Any],
     entrance: Sequence[float] = (0.0, 0.0, 0.0),
     frame_id: str = contract.MAP_FRAME,
+    *,
+    decoys: Iterable[Box | VictimShape] = (),
 ) -> Any:
     """visualization_msgs/MarkerArray of the sim's ground truth (for RViz and the evaluator).
 
@@ -485,7 +526,9 @@ def build_ground_truth_markers(
     `orientation`, or a plain (center, size[, yaw]) tuple -> CUBE markers in ns 'obstacles'
     (ids 0..). Victims: `VictimShape`, anything with `center`/`position` and optional
     `radius`, `height`, or a plain (x, y, z) -> light grey CYLINDER markers in ns 'victims'
-    (ids 0.., in the given order). Entrance: a flat green CYLINDER in ns 'entrance'.
+    (ids 0.., in the given order). Decoys (person-coloured debris): a `Box` is a CUBE, a
+    `VictimShape` an upright CYLINDER, light grey like the victims, in ns 'decoys' (ids 0..).
+    Entrance: a flat green CYLINDER in ns 'entrance'.
     `msg_defs.parsers.parse_ground_truth_markers` reads these back.
     """
     header = build_header(T, stamp_ns, frame_id)
@@ -523,6 +566,8 @@ def build_ground_truth_markers(
                 colour=LIGHT_GREY,
             )
         )
+    for i, decoy in enumerate(decoys):
+        markers.append(_decoy_marker(T, header, i, decoy))
     _finite('entrance', *entrance)
     markers.append(
         _marker(
@@ -537,6 +582,19 @@ def build_ground_truth_markers(
         )
     )
     return T.MarkerArray(markers=markers)
+
+
+def _decoy_marker(T: MessageTypes, header: Any, i: int, decoy: Box | VictimShape) -> Any:
+    """One decoy of the ground truth: a light grey CUBE or CYLINDER in ns 'decoys'."""
+    if isinstance(decoy, VictimShape):
+        _finite(f'decoy {i}', *decoy.center, decoy.radius, decoy.height)
+        d = 2.0 * decoy.radius
+        return _marker(T, header, ns=NS_DECOYS, marker_id=i, marker_type=T.Marker.CYLINDER,
+                       position=decoy.center, scale=(d, d, decoy.height), colour=LIGHT_GREY)
+    _finite(f'decoy {i}', *decoy.center, *decoy.size, decoy.yaw)
+    q = decoy.orientation if decoy.orientation is not None else yaw_to_quaternion(decoy.yaw)
+    return _marker(T, header, ns=NS_DECOYS, marker_id=i, marker_type=T.Marker.CUBE,
+                   position=decoy.center, orientation=q, scale=decoy.size, colour=LIGHT_GREY)
 
 
 def _kind_name(kind: Any) -> str:

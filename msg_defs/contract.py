@@ -6,11 +6,12 @@ global. Nothing here imports rclpy: `csom_mapper.ros.qos` turns a QosSpec into a
 
 QoS choices (the reason for each is in `TopicSpec`'s docstring):
 
-- sensor topics (`gps/fix`, `imu/data`, `ir/front_*`, `victim/detections`, the optional
-  pose sources): publishers RELIABLE / VOLATILE, subscribers BEST_EFFORT / VOLATILE, keep
-  last 10. A reliable publisher serves both reliable and best-effort subscribers, and a
-  best-effort subscriber matches any publisher, so nothing on the graph is ever
-  incompatible (the same idea as `rclpy.qos.qos_profile_sensor_data` on the reading side).
+- sensor topics (`gps/fix`, `imu/data`, `ir/front_*`, `victim/detections`,
+  `camera/camera_info`, the optional pose sources): publishers RELIABLE / VOLATILE,
+  subscribers BEST_EFFORT / VOLATILE, keep last 10. A reliable publisher serves both
+  reliable and best-effort subscribers, and a best-effort subscriber matches any publisher,
+  so nothing on the graph is ever incompatible (the same idea as
+  `rclpy.qos.qos_profile_sensor_data` on the reading side).
 - `sim/ground_truth`, `csom/markers`: RELIABLE / TRANSIENT_LOCAL, keep last 1 on both
   sides, so RViz or the evaluator joining late still gets the last message.
 - `/clock`: publisher RELIABLE / VOLATILE depth 10; subscribers BEST_EFFORT depth 1,
@@ -30,6 +31,8 @@ from typing import Final
 __all__ = [
     'BASE_FRAME',
     'CAMERA_FRAME',
+    'CAMERA_INFO',
+    'CAMERA_MOUNT',
     'CLOCK',
     'CLOCK_PUB_QOS',
     'CLOCK_SUB_QOS',
@@ -127,6 +130,15 @@ BASE_FRAME: Final = 'base_link'
 GPS_FRAME: Final = 'gps_link'
 IMU_FRAME: Final = 'imu_link'
 CAMERA_FRAME: Final = 'camera_link'
+"""The camera's optical frame, the header frame of `camera/camera_info`. As
+sensor_msgs/CameraInfo asks of its frame: origin at the optical centre, z along the optical
+axis, x right and y down in the image (REP 103's optical convention). Its optical axis is
+base_link's x axis: a point p of base_link is (m_y - p_y, m_z - p_z, p_x - m_x) in
+camera_link, m = CAMERA_MOUNT. Detections stay in base_link (their topic's frame)."""
+#: Where camera_link's origin sits in base_link (m: x forward, y left, z up). With no TF on a
+#: pip install the mapper takes this as a setting, like IR_ANGLES; these are the sim robot's
+#: (0.01 m outside its 0.1 m body, 0.08 m up: sim_bridge.sensors.Camera).
+CAMERA_MOUNT: Final = (0.11, 0.0, 0.08)
 
 IR_COUNT: Final = 4
 IR_KEYS: Final = tuple(f'front_{i}' for i in range(IR_COUNT))
@@ -234,6 +246,16 @@ DETECTIONS: Final = TopicSpec(
     'fields x, y, z, confidence (float32) in the robot frame, one point per detected person;'
     ' an empty cloud = looked and saw nobody',
 )
+CAMERA_INFO: Final = TopicSpec(
+    'camera/camera_info',
+    'sensor_msgs/msg/CameraInfo',
+    SENSOR_PUB_QOS,
+    SENSOR_SUB_QOS,
+    CAMERA_FRAME,
+    10.0,
+    "the detector's camera: width, height, K and P of a distortion-free pinhole from its"
+    ' horizontal field of view; one per camera frame, with the stamp of its detections',
+)
 ODOMETRY: Final = TopicSpec(
     'odom',
     'nav_msgs/msg/Odometry',
@@ -260,7 +282,8 @@ GROUND_TRUTH: Final = TopicSpec(
     LATCHED_QOS,
     MAP_FRAME,
     None,
-    'obstacles, victims, entrance; for evaluation and RViz only, never used by the mapper',
+    'obstacles, victims, decoys, entrance; for evaluation and RViz only, never used by the'
+    ' mapper',
 )
 MARKERS: Final = TopicSpec(
     'csom/markers',
@@ -283,8 +306,8 @@ POSE_ESTIMATE: Final = TopicSpec(
     ' x, y, yaw; after an applied pose input, at most rate_hz by header time',
 )
 
-TOPICS: Final = (CLOCK, GPS_FIX, IMU, *IR_TOPICS, DETECTIONS, GROUND_TRUTH, MARKERS,
-                 POSE_ESTIMATE)
+TOPICS: Final = (CLOCK, GPS_FIX, IMU, *IR_TOPICS, DETECTIONS, CAMERA_INFO, GROUND_TRUTH,
+                 MARKERS, POSE_ESTIMATE)
 """Every topic the sim and the mapper publish (the optional pose sources are not here)."""
 
 GET_GRAPH: Final = ServiceSpec(

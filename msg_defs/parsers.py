@@ -16,7 +16,7 @@ import struct
 from collections.abc import Callable, Iterable
 from typing import Any, Final, NamedTuple, ParamSpec, TypeVar
 
-from msg_defs.builders import NS_ENTRANCE, NS_OBSTACLES, NS_VICTIMS, Box, VictimShape
+from msg_defs.builders import NS_DECOYS, NS_ENTRANCE, NS_OBSTACLES, NS_VICTIMS, Box, VictimShape
 from msg_defs.pointcloud import DETECTION_FIELDS, PointCloudError, unpack_points
 
 __all__ = [
@@ -43,6 +43,9 @@ __all__ = [
     'stamp_ns',
     'stamp_seconds',
 ]
+
+#: visualization_msgs/Marker.CYLINDER (the parsers read messages of either world, so no T).
+MARKER_CYLINDER: Final = 3
 
 REASONS: Final = {
     'malformed_message': 'a field is missing or of the wrong type (not the expected message)',
@@ -191,6 +194,7 @@ class GroundTruth(NamedTuple):
     obstacles: tuple[Box, ...]
     victims: tuple[VictimShape, ...]
     entrance: tuple[float, float, float]
+    decoys: tuple[Box | VictimShape, ...] = ()
 
 
 class _Reject(Exception):
@@ -426,11 +430,13 @@ def parse_ground_truth_markers(msg: Any) -> GroundTruth:
     """visualization_msgs/MarkerArray from `build_ground_truth_markers` -> GroundTruth.
 
     Obstacles from ns 'obstacles' (CUBE: centre, scale as size, orientation), victims from
-    ns 'victims' (CYLINDER: centre, radius = scale.x / 2, height = scale.z), both sorted by
-    marker id; the entrance from ns 'entrance'. 'ground_truth_layout' when it has none.
+    ns 'victims' (CYLINDER: centre, radius = scale.x / 2, height = scale.z), decoys from ns
+    'decoys' (a CUBE as a Box, a CYLINDER as a VictimShape), each sorted by marker id; the
+    entrance from ns 'entrance'. 'ground_truth_layout' when it has none.
     """
     obstacles: list[tuple[int, Box]] = []
     victims: list[tuple[int, VictimShape]] = []
+    decoys: list[tuple[int, Box | VictimShape]] = []
     entrance: tuple[float, float, float] | None = None
     markers: Iterable[Any] = msg.markers
     for m in markers:
@@ -443,6 +449,8 @@ def parse_ground_truth_markers(msg: Any) -> GroundTruth:
         elif m.ns == NS_VICTIMS:
             shape = VictimShape(centre, float(m.scale.x) / 2.0, float(m.scale.z))
             victims.append((int(m.id), shape))
+        elif m.ns == NS_DECOYS:
+            decoys.append((int(m.id), _decoy_shape(m, centre)))
         elif m.ns == NS_ENTRANCE:
             entrance = centre
     if entrance is None:
@@ -451,4 +459,14 @@ def parse_ground_truth_markers(msg: Any) -> GroundTruth:
         tuple(b for _, b in sorted(obstacles, key=lambda t: t[0])),
         tuple(v for _, v in sorted(victims, key=lambda t: t[0])),
         entrance,
+        tuple(d for _, d in sorted(decoys, key=lambda t: t[0])),
     )
+
+
+def _decoy_shape(m: Any, centre: tuple[float, float, float]) -> Box | VictimShape:
+    """A decoy marker as the builder's shape: a CYLINDER a VictimShape, anything else a Box."""
+    if int(m.type) == MARKER_CYLINDER:
+        return VictimShape(centre, float(m.scale.x) / 2.0, float(m.scale.z))
+    q = m.pose.orientation
+    quat = (float(q.x), float(q.y), float(q.z), float(q.w))
+    return Box(centre, _xyz(m.scale), quaternion_to_yaw(*quat), quat)

@@ -38,19 +38,35 @@ def _box_quaternion(yaw: float, tilt: float) -> tuple[float, float, float, float
 
 
 class SimMessages:
-    """Builds the contract messages of sim frames with a message-type namespace `T`."""
+    """Builds the contract messages of sim frames with a message-type namespace `T`.
+
+    `camera` is the sim's camera config (anything with `width`, `height` and `hfov_deg`:
+    sim_bridge.sensors.CameraConfig); with it every camera frame also gets its
+    `camera/camera_info`, without it (a test of other topics) none is built.
+    """
 
     def __init__(self, T: MessageTypes, *, datum: tuple[float, float, float] = DEFAULT_DATUM,
-                 clock_every: int = 1) -> None:
+                 clock_every: int = 1, camera: Any = None) -> None:
         if clock_every < 1:
             raise ValueError(f'clock_every must be >= 1 step, got {clock_every}')
         self.T = T
         self.enu = EnuFrame(*datum)
         self.clock_every = clock_every
+        self.camera = None if camera is None else (
+            int(camera.width), int(camera.height), math.radians(float(camera.hfov_deg)))
+
+    def camera_info(self, stamp_ns: int) -> TopicMessage | None:
+        """camera/camera_info at `stamp_ns` (None without a camera config)."""
+        if self.camera is None:
+            return None
+        width, height, hfov = self.camera
+        return TopicMessage(contract.CAMERA_INFO.name, stamp_ns, builders.build_camera_info(
+            self.T, stamp_ns, contract.CAMERA_FRAME, width, height, hfov))
 
     def frame_messages(self, frame: Any) -> list[TopicMessage]:
         """Every message due at this frame, in a fixed order: clock, GPS, odometry, IMU, IR,
-        detections. A GPS reading in a dropout (`valid` False) is sent with status NO_FIX."""
+        camera info, detections. A GPS reading in a dropout (`valid` False) is sent with
+        status NO_FIX; the camera info of a camera frame has its detections' stamp."""
         T, stamp = self.T, int(frame.stamp_ns)
         out: list[TopicMessage] = []
         if frame.step % self.clock_every == 0:
@@ -76,21 +92,33 @@ class SimMessages:
                     T, stamp, contract.ir_frame(i), reading.range_m, reading.min_range,
                     reading.max_range, reading.fov)))
         if frame.detections is not None:
+            info = self.camera_info(stamp)
+            if info is not None:
+                out.append(info)
             points = [(d.x, d.y, d.z, d.confidence) for d in frame.detections]
             out.append(TopicMessage(contract.DETECTIONS.name, stamp, builders.build_detections(
                 T, stamp, contract.BASE_FRAME, points)))
         return out
 
     def ground_truth(self, world: Any, stamp_ns: int = 0) -> TopicMessage:
-        """sim/ground_truth: walls and rubble as boxes, victims as cylinders, the entrance."""
-        obstacles = [builders.Box(tuple(b.center), tuple(2.0 * h for h in b.half_extents),
-                                  float(b.yaw), _box_quaternion(float(b.yaw), float(b.tilt)))
-                     for b in _boxes(world)]
+        """sim/ground_truth: walls and rubble as boxes, victims as cylinders, decoys as boxes
+        or cylinders in their own namespace, the entrance."""
+        obstacles = [_marker_box(b) for b in _boxes(world)]
         victims = [builders.VictimShape((v.x, v.y, v.height / 2.0), v.radius, v.height)
                    for v in world.victims]
+        decoys = [builders.VictimShape(tuple(d.center), d.radius, d.height)
+                  if d.shape == 'cylinder' else _marker_box(d)
+                  for d in getattr(world, 'decoys', ())]
         entrance = (float(world.entrance[0]), float(world.entrance[1]), 0.0)
-        msg = builders.build_ground_truth_markers(self.T, stamp_ns, obstacles, victims, entrance)
+        msg = builders.build_ground_truth_markers(self.T, stamp_ns, obstacles, victims, entrance,
+                                                  decoys=decoys)
         return TopicMessage(contract.GROUND_TRUTH.name, stamp_ns, msg)
+
+
+def _marker_box(b: Any) -> builders.Box:
+    """A box of sim_bridge (centre, half extents, yaw, tilt) as the marker builder's Box."""
+    return builders.Box(tuple(b.center), tuple(2.0 * h for h in b.half_extents), float(b.yaw),
+                        _box_quaternion(float(b.yaw), float(b.tilt)))
 
 
 def _boxes(world: Any) -> Iterable[Any]:

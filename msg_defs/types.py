@@ -3,10 +3,10 @@
 `RclpyTypes()` holds the generated rclpy classes (imported when it is made, not when this
 module is); `RosbagsTypes(typestore)` holds the dataclasses of a rosbags type store. Both
 expose the same attribute names (`T.NavSatFix`, `T.Header`, ...), `T.get('pkg/msg/Name')`,
-and the two array helpers the worlds disagree on: rosbags wants numpy arrays for every
-array field, rclpy wants `array.array('B')` for a uint8 sequence and takes numpy for fixed
-float64 arrays. Builders pass every field by keyword, because the rosbags dataclasses have
-no defaults.
+and the array helpers the worlds disagree on: rosbags wants numpy arrays for every array
+field, rclpy wants `array.array('B')` for a uint8 sequence and `array.array('d')` for a
+variable-length float64 one, and takes numpy for fixed float64 arrays. Builders pass every
+field by keyword, because the rosbags dataclasses have no defaults.
 
 The names are the Jazzy definitions; a Humble store lacks `Range.variance` and the newer
 Marker fields, so builders are for Jazzy stores (parsers accept both).
@@ -48,6 +48,8 @@ MESSAGE_NAMES: Final = {
     'Imu': 'sensor_msgs/msg/Imu',
     'PointCloud2': 'sensor_msgs/msg/PointCloud2',
     'PointField': 'sensor_msgs/msg/PointField',
+    'CameraInfo': 'sensor_msgs/msg/CameraInfo',
+    'RegionOfInterest': 'sensor_msgs/msg/RegionOfInterest',
     'CompressedImage': 'sensor_msgs/msg/CompressedImage',
     'Clock': 'rosgraph_msgs/msg/Clock',
     'Marker': 'visualization_msgs/msg/Marker',
@@ -86,6 +88,8 @@ class MessageTypes:
     Imu: Any
     PointCloud2: Any
     PointField: Any
+    CameraInfo: Any
+    RegionOfInterest: Any
     CompressedImage: Any
     Clock: Any
     Marker: Any
@@ -122,6 +126,11 @@ class MessageTypes:
         """A uint8 sequence field (PointCloud2.data, ...)."""
         raise NotImplementedError
 
+    def float64_sequence(self, values: Iterable[float]) -> array.array[float] | npt.NDArray[
+            np.float64]:
+        """A variable-length float64 field (CameraInfo.d): numpy here, as rosbags wants."""
+        return np.array(list(values), dtype=np.float64)
+
 
 class RclpyTypes(MessageTypes):
     """The rclpy message classes (their packages are imported when this is made)."""
@@ -139,6 +148,10 @@ class RclpyTypes(MessageTypes):
     def uint8_array(self, data: bytes) -> array.array[int]:
         """array.array('B'): rclpy stores uint8 sequences so and accepts it without a check."""
         return array.array('B', bytes(data))
+
+    def float64_sequence(self, values: Iterable[float]) -> array.array[float]:
+        """array.array('d'): rclpy refuses numpy arrays for variable-length float64 fields."""
+        return array.array('d', [float(v) for v in values])
 
 
 class RosbagsTypes(MessageTypes):

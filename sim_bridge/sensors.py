@@ -277,6 +277,11 @@ class CameraConfig:
     full_fraction): `full_fraction` is the image fraction a victim must fill for full
     confidence (0.05: a 0.2 m victim about 1 m ahead at the defaults). Bearing and range
     get Gaussian noise with sigmas bearing_noise (rad) and range_noise (m).
+
+    Range limit: a blob is reported only when its median depth (the distance along the
+    optical axis, so the limit is the view frustum's far plane) is at most `detection_range`
+    m; the default is the far clip plane, beyond which nothing is rendered. The detector
+    sees colour, not people: a decoy in the victims' grey is reported like one.
     """
 
     width: int = 80
@@ -293,6 +298,7 @@ class CameraConfig:
     grey_max: int = 235
     bearing_noise: float = 0.01
     range_noise: float = 0.03
+    detection_range: float = 8.0
 
     def __post_init__(self) -> None:
         if self.width < 2 or self.height < 2:
@@ -303,6 +309,9 @@ class CameraConfig:
             raise SimConfigError('camera clip planes must satisfy 0 < near < far')
         if not (0 < self.full_fraction <= 1):
             raise SimConfigError('camera full_fraction must be in (0, 1]')
+        if not (self.near < self.detection_range <= self.far):
+            raise SimConfigError(f'camera detection_range must be in (near, far] = '
+                                 f'({self.near:g}, {self.far:g}] m, got {self.detection_range!r}')
 
 
 def victim_mask(rgb: np.ndarray, config: CameraConfig) -> np.ndarray:
@@ -355,6 +364,8 @@ class Camera:
             u = (cols.mean() + 0.5) / c.width * 2 - 1
             v = 1 - (rows.mean() + 0.5) / c.height * 2
             z_depth = float(np.median(depth[rows, cols]))
+            if z_depth > c.detection_range:
+                continue
             bearing = -math.atan(u * self._tan_h)
             rng_ = z_depth / math.cos(bearing)
             nb, nr = rng.normal(0.0, 1.0, 2)

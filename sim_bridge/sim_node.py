@@ -59,6 +59,9 @@ PARAMETERS: Final[tuple[ParamSpec, ...]] = (
     _param('gps_model', 'uniform', "'uniform' (the paper) or 'gaussian'"),
     _param('gps_noise', 0.1, 'GPS noise: uniform half-width or sigma (m)', (0.0, 100.0)),
     _param('ir_noise', 0.005, 'IR range noise amplitude (m)', (0.0, 1.0)),
+    _param('detection_range', 8.0, "victim detector's range limit (m): blobs deeper than this "
+           'along the optical axis are not reported; at most the far clip plane, 8 m',
+           (0.05, 8.0)),
     _param('gps_faults', 'none',
            'GPS fault preset: ' + ', '.join(f"'{k}'" for k in GPS_FAULT_PRESETS)),
     *(ParamSpec(name=f'gps_{name}', type=float, default=None, low=None, high=None,
@@ -89,6 +92,7 @@ class SimNode(Node):
         rates = {name: float(v[f'{name}_rate']) for name, _ in _RATES}
         gps_model, gps_faults = v['gps_model'], v['gps_faults']
         gps_noise, ir_noise = float(v['gps_noise']), float(v['ir_noise'])
+        detection_range = float(v['detection_range'])
         fault_knobs = {name: float(v[f'gps_{name}']) for name in FAULT_FIELDS
                        if v[f'gps_{name}'] is not None}
         odometry = bool(v['odometry'])
@@ -115,14 +119,15 @@ class SimNode(Node):
                     'faults': gps_faults, **fault_knobs},
             'ir': {'noise': ir_noise},
             'odom': {'slip': odom_slip},
+            'camera': {'detection_range': detection_range},
         })
         self.sim = Simulation(world, config, seed)
         self.messages = SimMessages(RclpyTypes(), datum=(datum[0], datum[1], datum[2]),
-                                    clock_every=clock_every)
+                                    clock_every=clock_every, camera=config.camera)
         self.pubs: dict[str, Publisher] = {}
         odom = (contract.ODOMETRY,) if config.odom_rate_hz > 0 else ()
         for spec in (contract.CLOCK, contract.GPS_FIX, *odom, contract.IMU, *contract.IR_TOPICS,
-                     contract.DETECTIONS, contract.GROUND_TRUTH):
+                     contract.CAMERA_INFO, contract.DETECTIONS, contract.GROUND_TRUTH):
             msg_type = self.messages.T.get(spec.msg_type)
             self.pubs[spec.name] = self.create_publisher(msg_type, spec.name,
                                                          to_rclpy_qos(spec.pub_qos))
@@ -135,7 +140,8 @@ class SimNode(Node):
         self.create_timer(period, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         odom_text = f'{config.odom_rate_hz:g} Hz' if config.odom_rate_hz > 0 else 'off'
         self.get_logger().info(
-            f'world {world.name!r} ({len(world.victims)} victims), seed {seed}, controller '
+            f'world {world.name!r} ({len(world.victims)} victims, {len(world.decoys)} decoys), '
+            f'seed {seed}, controller '
             f'{controller}, real_time_factor {self.rtf:g}, GPS faults {gps_faults!r}, '
             f'odometry {odom_text}')
 
@@ -166,7 +172,7 @@ class SimNode(Node):
             return True
         # Every input a mapper always reads; the IMU only serves the projected victim mode.
         optional = (contract.CLOCK.name, contract.GROUND_TRUTH.name, contract.IMU.name,
-                    contract.ODOMETRY.name)
+                    contract.ODOMETRY.name, contract.CAMERA_INFO.name)
         sensors = [pub for name, pub in self.pubs.items() if name not in optional]
         if all(pub.get_subscription_count() > 0 for pub in sensors):
             self.wait_for_subscribers = False

@@ -46,7 +46,8 @@ def test_namespaces_expose_the_same_names():
 
 def test_qos_choices():
     """Sensors: reliable pub / best-effort sub; markers and ground truth latched reliable."""
-    for spec in (contract.GPS_FIX, contract.IMU, *contract.IR_TOPICS, contract.DETECTIONS):
+    for spec in (contract.GPS_FIX, contract.IMU, *contract.IR_TOPICS, contract.DETECTIONS,
+                 contract.CAMERA_INFO):
         assert spec.pub_qos.reliability is Reliability.RELIABLE
         assert spec.sub_qos.reliability is Reliability.BEST_EFFORT
         assert spec.sub_qos.durability is Durability.VOLATILE
@@ -54,6 +55,9 @@ def test_qos_choices():
         for qos in (spec.pub_qos, spec.sub_qos):
             assert qos == QosSpec(Reliability.RELIABLE, Durability.TRANSIENT_LOCAL, 1)
     assert contract.DETECTIONS.frame_id == contract.BASE_FRAME == 'base_link'
+    info = contract.CAMERA_INFO  # the camera's frame, at the rate of its detections
+    assert (info.name, info.frame_id, info.rate_hz) == ('camera/camera_info', 'camera_link',
+                                                        contract.DETECTIONS.rate_hz)
     assert contract.MARKERS.frame_id == 'map'
     pose = contract.POSE_ESTIMATE  # the mapper's estimate: every pose delivered, not latched
     assert pose.pub_qos == pose.sub_qos == QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 10)

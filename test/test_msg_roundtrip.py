@@ -183,6 +183,40 @@ def test_ground_truth_markers(T: MessageTypes):
         assert gt.entrance == (0.0, 0.0, 0.0)
 
 
+def test_ground_truth_marks_decoys(T: MessageTypes):
+    """Decoys: a light grey CUBE and CYLINDER in ns 'decoys', read back apart from victims."""
+    slab = builders.Box((2.0, 1.0, 0.1), (0.5, 0.3, 0.04), 0.3, (0.28, 0.04, 0.15, 0.95))
+    drum = builders.VictimShape((3.0, 2.0, 0.2), 0.18, 0.4)
+    msg = builders.build_ground_truth_markers(T, 0, [], [(4.0, 1.0, 0.25)], (0.0, 0.0, 0.0),
+                                              decoys=[slab, drum])
+    for m in decodings(T, msg, contract.GROUND_TRUTH.msg_type):
+        kinds = [(k.ns, k.id, k.type) for k in m.markers]
+        assert kinds == [('victims', 0, 3), ('decoys', 0, 1), ('decoys', 1, 3), ('entrance', 0, 3)]
+        assert m.markers[1].color.r == m.markers[0].color.r == pytest.approx(0.8)
+        gt = parsers.parse_ground_truth_markers(m)
+        assert not isinstance(gt, Rejection)
+        assert len(gt.victims) == 1 and len(gt.decoys) == 2
+        box, cylinder = gt.decoys
+        assert isinstance(box, builders.Box) and box.size == pytest.approx((0.5, 0.3, 0.04))
+        assert box.orientation == pytest.approx(slab.orientation)
+        assert cylinder == builders.VictimShape((3.0, 2.0, 0.2), pytest.approx(0.18),
+                                                pytest.approx(0.4))
+
+
+def test_camera_info(T: MessageTypes):
+    """CameraInfo: size, K and P of the pinhole, plumb_bob with zero D, in both worlds."""
+    msg = builders.build_camera_info(T, 5, contract.CAMERA_FRAME, 80, 60, math.radians(60.0))
+    f = 40.0 / math.tan(math.radians(30.0))
+    for m in decodings(T, msg, contract.CAMERA_INFO.msg_type):
+        assert (m.width, m.height, m.header.frame_id) == (80, 60, 'camera_link')
+        assert list(m.k) == pytest.approx([f, 0, 39.5, 0, f, 29.5, 0, 0, 1])
+        assert list(m.p) == pytest.approx([f, 0, 39.5, 0, 0, f, 29.5, 0, 0, 0, 1, 0])
+        assert list(m.d) == [0.0] * 5 and m.distortion_model == 'plumb_bob'
+        assert list(m.r) == [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
+    with pytest.raises(ValueError, match='field of view'):
+        builders.build_camera_info(T, 5, contract.CAMERA_FRAME, 80, 60, math.pi)
+
+
 def test_map_markers(T: MessageTypes):
     """Map markers: DELETEALL first, shapes/colours by class and status, one LINE_LIST, labels."""
     nodes = [

@@ -1,8 +1,10 @@
-"""sim_node over loopback DDS: latched ground truth, /clock in steps, bad parameters refused."""
+"""sim_node over loopback DDS: latched ground truth, /clock in steps, camera info with the
+detections, bad parameters refused."""
 
 from __future__ import annotations
 
 import itertools
+import math
 from pathlib import Path
 
 import pytest
@@ -10,15 +12,17 @@ from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_harness import NodeProcess, TestClient
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import NavSatFix
+from sensor_msgs.msg import CameraInfo, NavSatFix, PointCloud2
 from visualization_msgs.msg import MarkerArray
 
+from sim_bridge.sensors import CameraConfig
 from sim_bridge.world import load_world
 
 
 def test_sim_node_publishes_ground_truth_clock_and_gps(tmp_path: Path) -> None:
     """Late joiners get sim/ground_truth; /clock advances in 10 ms steps; fixes and wheel
-    odometry (odom -> base_link) arrive."""
+    odometry (odom -> base_link) arrive; camera/camera_info states the camera (frame
+    camera_link, the configured size and field of view) at the stamps of the detections."""
     proc = NodeProcess('sim_node', ['--ros-args', '-r', '__ns:=/simtest', '-p',
                                     'real_time_factor:=2', '-p', 'duration:=20.0'],
                        tmp_path / 'sim.log')
@@ -28,6 +32,8 @@ def test_sim_node_publishes_ground_truth_clock_and_gps(tmp_path: Path) -> None:
         clocks: list[Clock] = []
         fixes: list[NavSatFix] = []
         odoms: list[Odometry] = []
+        infos: list[CameraInfo] = []
+        clouds: list[PointCloud2] = []
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         node = client.node
@@ -35,8 +41,11 @@ def test_sim_node_publishes_ground_truth_clock_and_gps(tmp_path: Path) -> None:
         node.create_subscription(Clock, '/clock', clocks.append, 100)
         node.create_subscription(NavSatFix, '/simtest/gps/fix', fixes.append, 100)
         node.create_subscription(Odometry, '/simtest/odom', odoms.append, 100)
+        node.create_subscription(CameraInfo, '/simtest/camera/camera_info', infos.append, 100)
+        node.create_subscription(PointCloud2, '/simtest/victim/detections', clouds.append, 100)
         client.require(lambda: bool(truth) and len(clocks) > 20 and len(fixes) > 3
-                       and len(odoms) > 3, 30.0, 'ground truth, clock, fixes and odometry')
+                       and len(odoms) > 3 and len(infos) > 3 and len(clouds) > 3, 30.0,
+                       'ground truth, clock, fixes, odometry, camera info and detections')
         victims = [m for m in truth[0].markers if m.ns == 'victims']
         assert len(victims) == len(load_world('paper').victims)
         ns = [c.clock.sec * 1_000_000_000 + c.clock.nanosec for c in clocks]
@@ -44,6 +53,14 @@ def test_sim_node_publishes_ground_truth_clock_and_gps(tmp_path: Path) -> None:
         assert fixes[-1].header.frame_id == 'gps_link'
         assert (odoms[-1].header.frame_id, odoms[-1].child_frame_id) == ('odom', 'base_link')
         assert odoms[-1].pose.covariance[14] == 1e6  # z: unused axis
+        camera, info = CameraConfig(), infos[-1]
+        assert (info.header.frame_id, info.width, info.height) == ('camera_link', camera.width,
+                                                                   camera.height)
+        hfov = 2 * math.degrees(math.atan(info.width / 2 / info.k[0]))
+        assert hfov == pytest.approx(camera.hfov_deg)
+        assert clouds[-1].header.frame_id == 'base_link'
+        stamp = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in (*infos, *clouds)]
+        assert set(stamp[:len(infos)]) & set(stamp[len(infos):])  # one camera frame, two topics
     finally:
         client.close()
         assert proc.stop() == 0, proc.output()

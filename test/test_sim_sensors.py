@@ -9,6 +9,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from msg_defs import contract
+from msg_defs.sim_messages import SimMessages
+from msg_defs.types import RosbagsTypes, jazzy_typestore
+from sim_bridge.errors import SimConfigError
 from sim_bridge.physics import PhysicsWorld
 from sim_bridge.robot import Pose2D
 from sim_bridge.sensors import (
@@ -22,7 +26,7 @@ from sim_bridge.sensors import (
     IrConfig,
     victim_mask,
 )
-from sim_bridge.world_spec import Box, Victim, WorldSpec
+from sim_bridge.world_spec import Box, Decoy, Victim, WorldSpec
 
 
 def room() -> WorldSpec:
@@ -120,3 +124,78 @@ def test_imu_orientation_quaternion() -> None:
     assert r.angular_velocity_z == 0.5
     assert Imu(replace(ImuConfig(), model='uniform', yaw_noise=0.3)).yaw_variance == \
         pytest.approx(0.03)
+
+
+DECOYS = {
+    'crate': Decoy('box', (1.7, 0.0, 0.12), (0.15, 0.2, 0.12), 0.4),
+    'slab': Decoy('box', (1.7, 0.0, 0.1012), (0.25, 0.15, 0.02), 1.4, 0.6),
+    'drum': Decoy('cylinder', (1.7, 0.0, 0.2), (0.18, 0.18, 0.2)),
+}
+
+
+@pytest.mark.parametrize('kind', DECOYS)
+def test_camera_takes_a_decoy_for_a_person(kind: str) -> None:
+    """A grey crate, slab or drum, and no victim in the room: the unchanged detector reports
+    one person where the decoy stands; nothing from behind the inner wall."""
+    world = replace(room(), victims=(), decoys=(DECOYS[kind],))
+    with PhysicsWorld(world) as ph:
+        cam = Camera(ph, CameraConfig(), 0.1)
+        rng = np.random.default_rng(4)
+        assert cam.detect(Pose2D(0.0, 0.0, 0.0), rng) == []
+        pose = Pose2D(2.6, 0.1, math.pi)
+        ph.robot_clearance(pose.x, pose.y)  # the robot's own body, behind its camera
+        dets = cam.detect(pose, rng)
+    assert len(dets) == 1, dets
+    d = dets[0]
+    x = pose.x + math.cos(pose.yaw) * d.x - math.sin(pose.yaw) * d.y
+    y = pose.y + math.sin(pose.yaw) * d.x + math.cos(pose.yaw) * d.y
+    # On the decoy's near side: within its footprint's reach of its centre.
+    reach = math.hypot(*DECOYS[kind].footprint_half_extents())
+    assert math.dist((x, y), DECOYS[kind].center[:2]) < reach + 0.05
+    assert d.confidence > 0.5
+
+
+def test_detection_range_limits_the_detector() -> None:
+    """The victim about 0.5 m ahead of the camera is reported with the default range, not
+    with a 0.4 m one; a range beyond the far clip plane is refused."""
+    pose = Pose2D(2.3, 0.0, math.pi)
+    with PhysicsWorld(room()) as ph:
+        ph.robot_clearance(pose.x, pose.y)  # the robot's own body, behind its camera
+        assert len(Camera(ph, CameraConfig(), 0.1).detect(pose, np.random.default_rng(5))) == 1
+        short = Camera(ph, CameraConfig(detection_range=0.4), 0.1)
+        assert short.detect(pose, np.random.default_rng(5)) == []
+    with pytest.raises(SimConfigError, match=r'detection_range must be in \(near, far\]'):
+        CameraConfig(detection_range=9.0)
+
+
+@pytest.mark.parametrize('config', [CameraConfig(), CameraConfig(width=64, height=48,
+                                                                 hfov_deg=75.0)])
+def test_camera_info_is_the_camera_that_renders(config: CameraConfig) -> None:
+    """camera/camera_info states the camera's size and field of view: the victim's centre,
+    put through CAMERA_MOUNT and K, lands on the pixels where the renderer drew it."""
+    info = SimMessages(RosbagsTypes(jazzy_typestore()), camera=config).camera_info(7)
+    assert info is not None and info.topic == contract.CAMERA_INFO.name == 'camera/camera_info'
+    msg = info.msg
+    assert (msg.width, msg.height, msg.header.frame_id) == (config.width, config.height,
+                                                            contract.CAMERA_FRAME)
+    assert msg.header.stamp.nanosec == 7 and msg.distortion_model == 'plumb_bob'
+    fx, fy, cx, cy = msg.k[0], msg.k[4], msg.k[2], msg.k[5]
+    assert 2 * math.degrees(math.atan(config.width / 2 / fx)) == pytest.approx(config.hfov_deg)
+    assert list(msg.p) == [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    pose = Pose2D(2.3, 0.1, math.pi - 0.15)
+    with PhysicsWorld(room()) as ph:
+        cam = Camera(ph, config, 0.1)
+        ph.robot_clearance(pose.x, pose.y)  # the robot's own body, behind its camera
+        rgb, _ = cam.render(pose)
+    assert 2 * math.degrees(math.atan(config.height / 2 / fy)) == pytest.approx(cam.vfov_deg)
+    assert pytest.approx((cam.forward, 0.0, config.mount_height)) == contract.CAMERA_MOUNT
+    rows, cols = np.nonzero(victim_mask(rgb, config))
+    # The victim's axis point at mid height, in base_link, then in camera_link (optical).
+    victim = room().victims[0]
+    dx, dy = victim.x - pose.x, victim.y - pose.y
+    bx = math.cos(pose.yaw) * dx + math.sin(pose.yaw) * dy
+    by = -math.sin(pose.yaw) * dx + math.cos(pose.yaw) * dy
+    mx, my, mz = contract.CAMERA_MOUNT
+    ox, oy, oz = my - by, mz - victim.height / 2, bx - mx
+    assert cols.mean() == pytest.approx(fx * ox / oz + cx, abs=1.0)
+    assert rows.mean() == pytest.approx(fy * oy / oz + cy, abs=2.0)

@@ -54,19 +54,25 @@ def test_same_seed_same_messages_to_the_bit(runs: tuple[Path, Path], tmp_path: P
 
 
 def test_bag_decodes_with_jazzy_store_and_counts_match_rates(runs: tuple[Path, Path]) -> None:
-    """AnyReader + Jazzy store: every message decodes; counts = rate x duration; QoS recorded."""
+    """AnyReader + Jazzy store: every message decodes; counts = rate x duration; QoS recorded;
+    a camera_info with each detection cloud, at its stamp."""
     counts: dict[str, int] = defaultdict(int)
+    stamps: dict[str, list[int]] = defaultdict(list)
     store = get_typestore(Stores.ROS2_JAZZY)
     with AnyReader([runs[0] / BAG_DIR], default_typestore=store) as reader:
         qos = {c.topic: c.ext.offered_qos_profiles[0] for c in reader.connections}
-        for connection, _, raw in reader.messages():
+        for connection, timestamp, raw in reader.messages():
             reader.deserialize(raw, connection.msgtype)
             counts[connection.topic] += 1
+            stamps[connection.topic].append(timestamp)
     steps = round(DURATION * 100)
     assert counts == {'/clock': steps, '/gps/fix': 5 * DURATION, '/imu/data': 20 * DURATION,
                       '/odom': 20 * DURATION,
                       **{f'/ir/front_{i}': 10 * DURATION for i in range(4)},
-                      '/victim/detections': 10 * DURATION, '/sim/ground_truth': 1}
+                      '/victim/detections': 10 * DURATION, '/camera/camera_info': 10 * DURATION,
+                      '/sim/ground_truth': 1}
+    assert stamps['/camera/camera_info'] == stamps['/victim/detections']
+    assert qos['/camera/camera_info'].reliability == QosReliability.RELIABLE
     assert qos['/sim/ground_truth'].durability == QosDurability.TRANSIENT_LOCAL
     assert qos['/gps/fix'].reliability == QosReliability.RELIABLE
     assert qos['/gps/fix'].durability == QosDurability.VOLATILE

@@ -79,6 +79,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         'sim_bridge/gps_faults.py)')
     parser.add_argument('--ir-noise', type=_noise, default=d.ir_noise,
                         help='IR range noise amplitude, m (default 0.005)')
+    parser.add_argument('--detection-range', type=float, default=d.detection_range,
+                        help='victim detector range limit, m along the optical axis '
+                        f'(default {d.detection_range:g}, the far clip plane)')
     parser.add_argument('--odometry', action=argparse.BooleanOptionalAction, default=d.odometry,
                         help='record wheel odometry on /odom (default: on)')
     parser.add_argument('--odom-slip', type=_fraction, default=d.odom_slip,
@@ -111,7 +114,8 @@ def options_from_args(args: argparse.Namespace) -> SimulateOptions:
     return SimulateOptions(
         world=args.world, seed=args.seed, duration=args.duration, controller=args.controller,
         gps_model=args.gps_model, gps_noise=args.gps_noise, gps_faults=args.gps_faults,
-        ir_noise=args.ir_noise, odometry=args.odometry, odom_rate=args.odom_rate,
+        ir_noise=args.ir_noise, detection_range=args.detection_range, odometry=args.odometry,
+        odom_rate=args.odom_rate,
         odom_slip=args.odom_slip, gps_rate=args.gps_rate, imu_rate=args.imu_rate,
         ir_rate=args.ir_rate, camera_rate=args.camera_rate, storage=args.storage,
         datum=datum,

@@ -6,8 +6,8 @@ writes, in the folder `--out`:
 
 - `bag/`: a rosbag2 recording (MCAP by default, `--storage sqlite3` on request, ROS 2 Jazzy
   metadata) with every contract topic the sim node publishes: /clock, /gps/fix, /odom (wheel
-  odometry, unless --no-odometry), /imu/data, /ir/front_0..3, /victim/detections, and
-  /sim/ground_truth once at sim time 0. The
+  odometry, unless --no-odometry), /imu/data, /ir/front_0..3, /camera/camera_info and
+  /victim/detections (one each per camera frame), and /sim/ground_truth once at sim time 0. The
   messages are built by msg_defs.sim_messages, the same builder the live sim node uses, and
   each topic records the publisher QoS the sim node offers (msg_defs.contract: sensors
   reliable / volatile, ground truth reliable / transient local, /clock reliable), so
@@ -57,7 +57,7 @@ TRAJECTORY_HZ = 10.0
 # /odom only when odometry is on (see `recorded`).
 RECORDED: tuple[contract.TopicSpec, ...] = (
     contract.CLOCK, contract.GPS_FIX, contract.ODOMETRY, contract.IMU, *contract.IR_TOPICS,
-    contract.DETECTIONS, contract.GROUND_TRUTH)
+    contract.CAMERA_INFO, contract.DETECTIONS, contract.GROUND_TRUTH)
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,6 +72,7 @@ class SimulateOptions:
     gps_noise: float = 0.1
     gps_faults: str = 'none'
     ir_noise: float = 0.005
+    detection_range: float = 8.0
     odometry: bool = True
     odom_rate: float = 20.0
     odom_slip: float = 0.02
@@ -96,6 +97,7 @@ class SimulateOptions:
                     'vertical': self.gps_noise, 'faults': self.gps_faults},
             'ir': {'noise': self.ir_noise},
             'odom': {'slip': self.odom_slip},
+            'camera': {'detection_range': self.detection_range},
         }
         if self.controller == 'explore':
             values['time_limit'] = self.duration
@@ -181,7 +183,7 @@ def simulate(out: str | Path, options: SimulateOptions, *,
     config = options.sim_config()
     store = jazzy_typestore()
     messages = SimMessages(RosbagsTypes(store), datum=options.datum,
-                           clock_every=options.clock_every)
+                           clock_every=options.clock_every, camera=config.camera)
     bag_path = out / BAG_DIR
     if bag_path.exists() or (out / RUN_FILE).exists():
         if not overwrite:
