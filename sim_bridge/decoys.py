@@ -26,9 +26,10 @@ __all__ = ['DECOY_KINDS', 'FACE_LENGTH', 'VIEW_DISTANCES', 'VIEW_SEPARATION', 'd
 
 DECOY_KINDS: Final = ('box', 'slab', 'drum')
 #: Distances (m) from a decoy's centre at which a view may start, in order of preference.
-VIEW_DISTANCES: Final = (0.9, 0.75, 1.1)
-#: Length (m) of a view's leg straight at the decoy.
-FACE_LENGTH: Final = 0.2
+VIEW_DISTANCES: Final = (1.0, 0.9, 1.2)
+#: Length (m) of a view's leg straight at the decoy: longer than pure pursuit's lookahead
+#: (0.15 m) and its corner slack, so the controller turns onto the leg, not past it.
+FACE_LENGTH: Final = 0.35
 #: The two views of a decoy start at least this far apart (m).
 VIEW_SEPARATION: Final = 0.4
 #: A decoy's lowest point must lie within this (m) of the floor.

@@ -63,7 +63,8 @@ class GroundTruth:
         self.decoy_circles = np.array(
             [(world.decoys[k].center[0], world.decoys[k].center[1], world.decoys[k].radius)
              for k in round_], dtype=float).reshape(-1, 3)
-        self._decoy_names = [f'decoy {k}' for k in (*boxy, *round_)]
+        self._decoy_order = np.array([*boxy, *round_], dtype=np.int64)
+        self._decoy_names = [f'decoy {k}' for k in self._decoy_order]
         xmin, ymin, xmax, ymax = world.bounds
         self.origin: Vec2 = (xmin, ymin)
         self.shape = (math.ceil((ymax - ymin) / resolution),
@@ -127,6 +128,12 @@ class GroundTruth:
         """Signed distance to every decoy footprint, in `_decoy_names` order."""
         return np.concatenate([_point_rect_distances(self.decoy_rects, x, y),
                                _point_circle_distances(self.decoy_circles, x, y)])
+
+    def decoy_distances(self, x: float, y: float) -> np.ndarray:
+        """Distance (m) from a point to each decoy's footprint (0 inside), by decoy index."""
+        out = np.empty(len(self.decoys))
+        out[self._decoy_order] = np.maximum(self._decoy_distances(x, y), 0.0)
+        return out
 
     def decoy_distance(self, x: float, y: float) -> float:
         """Distance (m) from a point to the nearest decoy's footprint (0 inside; inf: none)."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -10,6 +11,7 @@ from csom_mapper.evaluation import (
     THROUGH_WALL_M,
     components,
     coverage,
+    decoys_reported,
     edges_through_walls,
     invalid_edges,
     match_victims,
@@ -18,7 +20,7 @@ from csom_mapper.evaluation import (
     victim_metrics,
 )
 from sim_bridge.ground_truth import GroundTruth
-from sim_bridge.world import Box, Victim, WorldSpec
+from sim_bridge.world import Box, Decoy, Victim, WorldSpec
 
 H = 0.2  # half height of every box: footprints do not depend on it (no tilt)
 
@@ -69,6 +71,31 @@ def test_extra_nodes_count_as_false_victims() -> None:
     nodes = [(i * 0.2, 0.0) for i in range(25)]
     m = victim_metrics(nodes, truth, radius=0.5)
     assert m['false_victims'] == 25 - 5 * m['recall']
+
+
+def test_decoys_reported_are_the_false_victims_near_a_decoy() -> None:
+    """Two persons, a 1 m x 0.4 m slab at x = 4 and a drum at (0, 3); six victim nodes:
+    one on each person (matched), a second one 0.3 m from person 0 (false, no decoy near),
+    one on the slab's far end (1 m from its centre, on its footprint), one 0.8 m off the
+    drum's rim, one in the open (false, no decoy near): false_victims 4, decoys_reported 2."""
+    world = WorldSpec(name='decoys', bounds=(-2.0, -2.0, 7.0, 5.0), cell_size=1.0,
+                      entrance=(-1.0, -1.0), walls=(),
+                      victims=(Victim(0.0, 0.0), Victim(2.0, 0.0)),
+                      decoys=(Decoy('box', (4.0, 0.0, 0.02), (1.0, 0.2, 0.02), math.pi / 2),
+                              Decoy('cylinder', (0.0, 3.0, 0.2), (0.2, 0.2, 0.2))))
+    gt = GroundTruth(world, resolution=0.05)
+    truth = [(v.x, v.y) for v in world.victims]
+    nodes = [(0.05, 0.0), (2.0, 0.1), (0.0, 0.3), (4.0, 1.0), (0.0, 4.0), (6.0, 4.0)]
+    assert gt.decoy_distance(4.0, 1.0) == 0.0 and gt.decoy_distance(0.0, 4.0) == pytest.approx(0.8)
+    assert victim_metrics(nodes, truth, radius=1.0)['false_victims'] == 4.0
+    assert decoys_reported(nodes, truth, gt.decoy_distance, radius=1.0) == 2
+    # A tighter radius: the node off the drum is too far. Near a decoy but matched to a
+    # person, a node is no reported decoy; the unmatched one beside it is.
+    assert decoys_reported(nodes, truth, gt.decoy_distance, radius=0.5) == 1
+    near = [(2.0, 0.0), (2.9, 0.0)]  # the person's node, then one between person and slab
+    assert decoys_reported(near, truth, gt.decoy_distance, radius=1.0) == 1
+    assert decoys_reported(nodes, truth, GroundTruth(replace(world, decoys=())).decoy_distance,
+                           radius=1.0) == 0
 
 
 def test_coverage_counts_arc_length_within_the_radius() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -222,6 +223,15 @@ def test_generated_decoys_are_deterministic_and_leave_the_world_as_it_was() -> N
         generate_world(3, (2, 2), n_victims=1, n_decoys=1)
 
 
+def test_a_world_without_decoys_is_the_world_of_before() -> None:
+    """generate_world(0, (6, 6), 3 victims) writes the very file it wrote before decoys
+    existed (its digest, taken then): the eval's figures stand on these worlds."""
+    spec = generate_world(0, (6, 6), n_victims=3)
+    text = yaml.safe_dump(world_to_dict(spec), sort_keys=False)
+    digest = hashlib.sha256(text.encode()).hexdigest()
+    assert digest == '550be71cb250fce11db6f23f7298203fecbfe583c71191d1760ccf596434a525'
+
+
 def test_ground_truth_marks_decoys() -> None:
     """Decoys are obstacles for the robot but neither victims nor walls, named 'decoy k'."""
     gt = GroundTruth(room(decoys=(CRATE, DRUM)))
@@ -235,3 +245,5 @@ def test_ground_truth_marks_decoys() -> None:
     assert gt.segment_obstacle((2.0, 0.5), (2.8, 0.5), victims=True) == 'decoy 1'
     assert gt.segment_obstacle((2.0, 0.5), (2.8, 0.5)) is None
     assert GroundTruth(room()).decoy_distance(0.0, 0.0) == math.inf
+    swapped = GroundTruth(room(decoys=(DRUM, CRATE))).decoy_distances(2.5, 0.5)
+    assert swapped[0] == 0.0 and swapped[1] > 2.0  # by decoy index, whatever the shapes

@@ -98,7 +98,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--scenario', action=_Source, default=None,
                         help=f'world: {", ".join(SCENARIOS)} (paper = config/worlds/paper.yaml; '
                              'small/medium/large = generated 6x6/10x10/14x14 cells, world seed '
-                             '= run seed); default paper')
+                             '= run seed; decoys = medium with 5 person-coloured decoys viewed '
+                             'twice each); default paper')
     parser.add_argument('--seeds', action=_Source, default=None,
                         help=f"run seeds: '0-9' (inclusive), '0,2,5', '3' (default "
                              f"{DEFAULT_SEEDS})")

@@ -72,6 +72,22 @@ def victim_metrics(nodes: ArrayLike, truth: ArrayLike, *, radius: float) -> dict
     }
 
 
+def decoys_reported(nodes: ArrayLike, truth: ArrayLike,
+                    decoy_distance: Callable[[float, float], float], *, radius: float) -> int:
+    """Victim nodes matched to no true victim that lie within `radius` m of a decoy.
+
+    The matching is `match_victims`'s with the same radius, so these nodes are among the
+    false_victims: the false victims that person-coloured debris explains. `decoy_distance`
+    is the ground truth's distance from a point to the nearest decoy's floor footprint
+    (`GroundTruth.decoy_distance`: 0 on or inside it, inf in a world without decoys). Nodes
+    are counted, not decoys: two nodes on one decoy count two.
+    """
+    points = _xy(nodes)
+    matched = {m.node for m in match_victims(points, truth, radius=radius)}
+    return sum(1 for k, (x, y) in enumerate(points)
+               if k not in matched and decoy_distance(float(x), float(y)) <= radius)
+
+
 def coverage(path: ArrayLike, waypoints: ArrayLike, *, radius: float,
              spacing: float = 0.05) -> float:
     """Share of the true path that lies within `radius` metres of some waypoint node.

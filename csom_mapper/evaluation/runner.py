@@ -4,7 +4,9 @@ One run (a seed) goes like this:
 
 1. World: 'paper' is config/worlds/paper.yaml; 'small', 'medium', 'large' are
    `generate_world(seed, size)` with 6x6 / 10x10 / 14x14 cells of 1 m and 3 / 5 / 8
-   victims (the world seed is the run seed). The robot follows the world's scripted path
+   victims (the world seed is the run seed); 'decoys' is the medium world with 5 decoys
+   added (person-coloured debris, `generate_world(..., n_decoys=5)`), whose scripted path
+   also views each decoy from two places. The robot follows the world's scripted path
    (pure pursuit, the paper's remotely guided robot) until it ends, capped at `duration` s.
 2. Messages: every sim frame becomes its contract messages (`SimMessages.frame_messages`,
    rosbags' Jazzy types): exactly what a live run or a bag carries.
@@ -38,6 +40,10 @@ is undefined for a run, e.g. no matched victim):
   distance (m) of the kept pairs. Undefined when nothing matched.
 - recall: matched true victims / true victims.
 - false_victims: victim nodes not matched to any true victim (a count).
+- decoys_reported: the false victims that lie within `match_radius` of a decoy's floor
+  footprint (`GroundTruth.decoy_distance`), a count: what the detector's decoys cost the map.
+  0 in a world without decoys. (The issue's time_to_inactive_s needs the mapper's victim
+  states, which do not exist yet; it is not reported.)
 - coverage (CSOM only): the robot's true path (its ground-truth poses, resampled every
   0.05 m of arc length) is covered where it lies within `coverage_radius` (default 0.5 m,
   the waypoint insertion distance) of a waypoint node; coverage is the covered share.
@@ -105,6 +111,7 @@ from csom_mapper.evaluation.metrics import (
     THROUGH_WALL_M,
     components,
     coverage,
+    decoys_reported,
     edges_through_walls,
     invalid_edges,
     match_victims,
@@ -165,7 +172,10 @@ SCENARIOS: Final[dict[str, tuple[int, int, int] | None]] = {
     'small': (6, 6, 3),
     'medium': (10, 10, 5),
     'large': (14, 14, 8),
+    'decoys': (10, 10, 5),
 }
+#: scenario -> decoys its generated worlds hold (the others have none).
+SCENARIO_DECOYS: Final[dict[str, int]] = {'decoys': 5}
 METHODS: Final = ('csom-projected', 'csom-robot', 'csom-raw', 'som', 'gng')
 #: The CSOM methods: (name, victim position mode, pose source, parameter changes). csom-raw
 #: is the GPS-only pipeline as it was before the fused pose and the obstacle evidence (each
@@ -177,9 +187,9 @@ CSOM_METHODS: Final[tuple[tuple[str, str, str, dict[str, float]], ...]] = (
     ('csom-robot', 'robot', 'fused', {}),
     ('csom-raw', 'projected', 'gps', RAW_CHANGES),
 )
-METRICS: Final = ('victim_error_m', 'recall', 'false_victims', 'coverage', 'invalid_edges',
-                  'edges_through_walls', 'nodes_in_obstacles', 'components', 'reachable',
-                  'route_ratio', 'us_per_obs', 'train_s')
+METRICS: Final = ('victim_error_m', 'recall', 'false_victims', 'decoys_reported', 'coverage',
+                  'invalid_edges', 'edges_through_walls', 'nodes_in_obstacles', 'components',
+                  'reachable', 'route_ratio', 'us_per_obs', 'train_s')
 TIMING: Final = ('us_per_obs', 'train_s')
 GPS_MODELS: Final = ('uniform', 'gaussian')
 # sim_bridge.gps_faults.GPS_FAULT_PRESETS's names (a test keeps the two the same).
@@ -314,7 +324,8 @@ def make_world(scenario: str, seed: int) -> Any:
     if size is None:
         return load_world(scenario)
     nx, ny, n_victims = size
-    return generate_world(seed, size=(nx, ny), n_victims=n_victims, name=f'{scenario}_{seed}')
+    return generate_world(seed, size=(nx, ny), n_victims=n_victims, name=f'{scenario}_{seed}',
+                          n_decoys=SCENARIO_DECOYS.get(scenario, 0))
 
 
 def sim_config(options: EvalOptions) -> SimConfig:
@@ -335,10 +346,11 @@ def sim_config(options: EvalOptions) -> SimConfig:
 def simulate(world: WorldSpec, options: EvalOptions,
              seed: int) -> tuple[list[TopicMessage], Trajectory, dict[str, Any]]:
     """Run the sim: its contract messages (TopicMessage), the true trajectory, and facts."""
-    builder = SimMessages(RosbagsTypes(jazzy_typestore()))
+    config = sim_config(options)
+    builder = SimMessages(RosbagsTypes(jazzy_typestore()), camera=config.camera)
     messages: list[TopicMessage] = []
     path: list[tuple[float, float]] = []
-    with Simulation(world, sim_config(options), seed) as sim:
+    with Simulation(world, config, seed) as sim:
         for frame in sim.run(options.duration, stop_when_done=True):
             path.append((frame.true_pose.x, frame.true_pose.y))
             messages.extend(builder.frame_messages(frame))
@@ -386,6 +398,8 @@ def score_csom(som: _RecordingSOM, world: WorldSpec, gt: GroundTruth,
     victims_xy = positions[victim_ids, :2] if victim_ids else np.zeros((0, 2))
     waypoints_xy = np.array([n.position[:2] for n in nodes if n.kind is NodeClass.WAYPOINT])
     scores = victim_metrics(victims_xy, truth, radius=options.match_radius)
+    scores['decoys_reported'] = float(decoys_reported(victims_xy, truth, gt.decoy_distance,
+                                                      radius=options.match_radius))
     scores['coverage'] = coverage(path, waypoints_xy, radius=options.coverage_radius)
     scores['invalid_edges'] = float(invalid_edges(
         _segments(positions, [(e.a, e.b) for e in som.edges]), gt.segment_crosses_obstacle))
@@ -422,6 +436,8 @@ def score_points(nodes: np.ndarray, edges: Sequence[tuple[int, int]] | None, wor
     """The metrics of a method whose every node is a victim node (SOM: edges=None; GNG)."""
     truth = np.array([(v.x, v.y) for v in world.victims], dtype=float).reshape(-1, 2)
     scores = victim_metrics(nodes, truth, radius=options.match_radius)
+    scores['decoys_reported'] = float(decoys_reported(nodes, truth, gt.decoy_distance,
+                                                      radius=options.match_radius))
     scores['coverage'] = None
     scores['invalid_edges'] = None if edges is None else float(
         invalid_edges(_segments(nodes, edges), gt.segment_crosses_obstacle))
@@ -484,6 +500,7 @@ def evaluate_messages(messages: Iterable[tuple[str, Any]], world: WorldSpec,
     info.update({
         'world': world.name,
         'true_victims': len(world.victims),
+        'decoys': len(world.decoys),
         'victim_samples': len(samples),
         'csom_observations': robot.consumed,
         'som_neurons': len(neurons),
@@ -709,7 +726,8 @@ def summary_json(scenario: str, seeds: Sequence[int],
             'methods': {m: {k: summary[m][k]['mean'] for k in METRICS} for m in METHODS}}
 
 
-_DIGITS: Final = {'victim_error_m': 3, 'recall': 2, 'false_victims': 1, 'coverage': 3,
+_DIGITS: Final = {'victim_error_m': 3, 'recall': 2, 'false_victims': 1, 'decoys_reported': 1,
+                  'coverage': 3,
                   'invalid_edges': 1, 'edges_through_walls': 1, 'nodes_in_obstacles': 1,
                   'components': 1, 'reachable': 2, 'route_ratio': 2, 'us_per_obs': 1,
                   'train_s': 3}

@@ -37,6 +37,7 @@ EDGE_GREY = '#6a6a6a'
 WALL = '#8c5a3c'
 RUBBLE = '#c89650'
 TRUE_VICTIM = '#2a9d2a'
+DECOY = '#b03cb0'        # person-coloured debris: outlined, so a victim node on it shows
 TRUE_PATH = '#4a7fd0'
 RAW_PATH = '#7a7a7a'
 THROUGH_WALL = '#d62020'
@@ -85,22 +86,36 @@ def _new_figure(width: float, height: float) -> Figure:
     return fig
 
 
+def _footprint_corners(box: Any) -> list[tuple[float, float]]:
+    """The four floor corners of a box-like shape (centre, yaw, footprint half extents)."""
+    hx, hy = box.footprint_half_extents() if hasattr(box, 'footprint_half_extents') \
+        else box.half_extents[:2]
+    c, s = math.cos(box.yaw), math.sin(box.yaw)
+    cx, cy = box.center[0], box.center[1]
+    return [(cx + c * dx - s * dy, cy + s * dx + c * dy)
+            for dx, dy in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy))]
+
+
 def draw_world(ax: Axes, world: Any) -> None:
-    """Walls and rubble footprints (rotated rectangles) and true victims (green rings)."""
+    """Walls and rubble footprints (rotated rectangles), true victims (green rings) and
+    decoys (purple outlines of their footprints, when the world has any)."""
     from matplotlib.patches import Circle, Polygon  # optional: the plot extra
 
     for boxes, colour in ((world.walls, WALL), (world.rubble, RUBBLE)):
         for box in boxes:
-            hx, hy = box.footprint_half_extents() if hasattr(box, 'footprint_half_extents') \
-                else box.half_extents[:2]
-            c, s = math.cos(box.yaw), math.sin(box.yaw)
-            cx, cy = box.center[0], box.center[1]
-            corners = [(cx + c * dx - s * dy, cy + s * dx + c * dy)
-                       for dx, dy in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy))]
-            ax.add_patch(Polygon(corners, closed=True, color=colour, lw=0))
+            ax.add_patch(Polygon(_footprint_corners(box), closed=True, color=colour, lw=0))
     for v in world.victims:
         ax.add_patch(Circle((v.x, v.y), max(v.radius, 0.12), fill=False, ec=TRUE_VICTIM, lw=2))
     ax.plot([], [], 'o', mfc='none', mec=TRUE_VICTIM, mew=2, label='true victim')
+    decoys = getattr(world, 'decoys', ())
+    for d in decoys:
+        if d.shape == 'cylinder':
+            ax.add_patch(Circle(d.center[:2], d.radius, fill=False, ec=DECOY, lw=1.5))
+        else:
+            ax.add_patch(Polygon(_footprint_corners(d), closed=True, fill=False, ec=DECOY,
+                                 lw=1.5))
+    if decoys:
+        ax.plot([], [], 's', mfc='none', mec=DECOY, mew=1.5, label='decoy')
 
 
 def _normalised(pairs: Collection[Pair], edges: Collection[Pair]) -> set[Pair]:
