@@ -1,7 +1,8 @@
 """sim_bridge: the PyBullet debris world, the robot and its sensors (no rclpy here).
 
 Modules (imported on demand, so `import sim_bridge` stays cheap):
-  world         WorldSpec/Box/Victim, generate_world, save_world/load_world, validate_world
+  world         WorldSpec/Box/Victim/Decoy, generate_world, save_world/load_world, validate_world
+  decoys        person-grey debris: random_decoy, decoy_views (the tour's two views), checks
   ground_truth  GroundTruth: occupancy grid, clearance, segment test, shortest paths (eval only)
   physics       PhysicsWorld: one PyBullet DIRECT client, bodies, rays, TinyRenderer images
   robot         DiffDriveRobot, Pose2D, WheelCommand, RobotConfig

@@ -92,6 +92,16 @@ def test_paper_world() -> None:
         assert min(math.dist((v.x, v.y), p) for p in spec.path) < 0.6
 
 
+def test_decoys_world_file() -> None:
+    """decoys.yaml (the decoys scenario's seed 0): 5 persons and 5 decoys, boxes and drums,
+    each decoy passed within camera distance by the path."""
+    spec = load_world('decoys')
+    assert (len(spec.victims), len(spec.decoys)) == (5, 5)
+    assert {d.shape for d in spec.decoys} == {'box', 'cylinder'}
+    for d in spec.decoys:
+        assert min(math.dist(d.center[:2], p) for p in spec.path) < 1.3
+
+
 def _write(tmp_path: Path, data: dict) -> Path:
     p = tmp_path / 'bad.yaml'
     p.write_text(yaml.safe_dump(data))
