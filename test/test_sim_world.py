@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -13,6 +14,7 @@ from sim_bridge.errors import WorldError
 from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.world import (
     Box,
+    Decoy,
     Victim,
     WorldSpec,
     generate_world,
@@ -22,6 +24,10 @@ from sim_bridge.world import (
     world_from_dict,
     world_to_dict,
 )
+
+CRATE = Decoy('box', (0.0, 0.6, 0.1), (0.1, 0.15, 0.1), 0.3)
+SLAB = Decoy('box', (2.0, -0.6, 0.1012), (0.25, 0.15, 0.02), 1.0, 0.6)  # centre z: on the floor
+DRUM = Decoy('cylinder', (2.5, 0.5, 0.2), (0.18, 0.18, 0.2))
 
 
 def room(**changes: object) -> WorldSpec:
@@ -84,6 +90,16 @@ def test_paper_world() -> None:
     # The route passes within camera view of every victim.
     for v in spec.victims:
         assert min(math.dist((v.x, v.y), p) for p in spec.path) < 0.6
+
+
+def test_decoys_world_file() -> None:
+    """decoys.yaml (the decoys scenario's seed 0): 5 persons and 5 decoys, boxes and drums,
+    each decoy passed within camera distance by the path."""
+    spec = load_world('decoys')
+    assert (len(spec.victims), len(spec.decoys)) == (5, 5)
+    assert {d.shape for d in spec.decoys} == {'box', 'cylinder'}
+    for d in spec.decoys:
+        assert min(math.dist(d.center[:2], p) for p in spec.path) < 1.3
 
 
 def _write(tmp_path: Path, data: dict) -> Path:
@@ -201,3 +217,89 @@ def test_a_victim_is_reached_from_the_side_the_path_comes_from(side: float) -> N
     assert gt.shortest_path_length(start, (0.0, 0.0)) == pytest.approx(0.7, abs=0.01)
     path = gt.shortest_path(start, (0.0, 0.0))
     assert all(y * side >= 0.0 for _, y in path)  # never past the victim
+
+
+def test_world_file_decoys_round_trip(tmp_path: Path) -> None:
+    """A box, a slab and a drum: written as decoys entries (radius and height for a
+    cylinder), read back equal; a world without decoys writes no decoys key."""
+    spec = room(decoys=(CRATE, SLAB, DRUM))
+    validate_world(spec)
+    back = load_world(save_world(spec, tmp_path / 'd.yaml'))
+    assert back == spec and back.decoys == (CRATE, SLAB, DRUM)
+    entries = yaml.safe_load((tmp_path / 'd.yaml').read_text())['decoys']
+    assert entries[2] == {'shape': 'cylinder', 'center': [2.5, 0.5, 0.2], 'radius': 0.18,
+                          'height': 0.4}
+    assert entries[1]['tilt'] == 0.6 and entries[1]['half_extents'] == [0.25, 0.15, 0.02]
+    assert 'decoys' not in world_to_dict(room())
+
+
+@pytest.mark.parametrize(('entry', 'message'), [
+    ({'shape': 'person', 'center': [0, 0.6, 0.1]},
+     r'decoys\[0\]\.shape must be one of box, cylinder'),
+    ({'shape': 'box', 'half_extents': [0.1, 0.1, 0.1]}, r"decoys\[0\]: missing field 'center'"),
+    ({'shape': 'cylinder', 'center': [0, 0.6, 0.1], 'raduis': 0.1, 'height': 0.2},
+     r"decoys\[0\]: unknown field 'raduis' for a cylinder decoy"),
+    ({'shape': 'cylinder', 'center': [0, 0.6, 0.1], 'half_extents': [0.1, 0.1, 0.1]},
+     r"unknown field 'half_extents' for a cylinder"),
+    ({'shape': 'box', 'center': [0, 0.6, 0.1], 'half_extents': [0.1, 'x', 0.1]},
+     r'decoys\[0\]\.half_extents\[1\] must be a finite number'),
+    ({'shape': 'cylinder', 'center': [0, 0.6, 0.1], 'radius': -0.1, 'height': 0.2},
+     r'decoy 0 has non-positive sizes'),
+    ({'shape': 'box', 'center': [1.0, 0.3, 0.1], 'half_extents': [0.1, 0.1, 0.1]},
+     r'decoy 0 at \(1.0, 0.3\) overlaps wall 4'),
+    ({'shape': 'cylinder', 'center': [1.6, 0.1, 0.1], 'radius': 0.1, 'height': 0.2},
+     r'decoy 0 at \(1.6, 0.1\) overlaps victim 0'),
+    ({'shape': 'box', 'center': [0, 0.6, 0.0], 'half_extents': [0.1, 0.1, 0.1]},
+     r'does not stand on the floor: its lowest point is at z = -0.100'),
+    ({'shape': 'box', 'center': [5.0, 0.0, 0.1], 'half_extents': [0.1, 0.1, 0.1]},
+     r'decoy 0 at \(5.0, 0.0\) is outside the bounds'),
+    ({'shape': 'box', 'center': [0.05, 0.0, 0.1], 'half_extents': [0.05, 0.05, 0.1]},
+     r'entrance \(0.0, 0.0\) overlaps decoy 0'),
+])
+def test_world_file_refuses_bad_decoys(tmp_path: Path, entry: dict, message: str) -> None:
+    """Each bad decoy entry is refused with a message naming the entry and the problem."""
+    with pytest.raises(WorldError, match=message):
+        load_world(_write(tmp_path, {**world_to_dict(room()), 'decoys': [entry]}))
+
+
+def test_generated_decoys_are_deterministic_and_leave_the_world_as_it_was() -> None:
+    """n_decoys: the same seed gives the same decoys; maze, victims and rubble are those of
+    the world without decoys, which has none (and so is the world it always was)."""
+    plain = generate_world(3, (6, 6), n_victims=2, with_path=False)
+    a = generate_world(3, (6, 6), n_victims=2, n_decoys=2, with_path=False)
+    assert a == generate_world(3, (6, 6), n_victims=2, n_decoys=2, with_path=False)
+    assert plain.decoys == () and len(a.decoys) == 2
+    assert replace(a, decoys=(), description=plain.description) == plain
+    assert a.decoys != generate_world(4, (6, 6), n_victims=2, n_decoys=2, with_path=False).decoys
+    gt = GroundTruth(a)
+    for k, d in enumerate(a.decoys):
+        assert min(math.dist(d.center[:2], (v.x, v.y)) for v in a.victims) >= 1.0
+        assert gt.decoy_overlap(k) is None
+    with pytest.raises(WorldError, match='decoys do not fit'):
+        generate_world(3, (2, 2), n_victims=1, n_decoys=1)
+
+
+def test_a_world_without_decoys_is_the_world_of_before() -> None:
+    """generate_world(0, (6, 6), 3 victims) writes the very file it wrote before decoys
+    existed (its digest, taken then): the eval's figures stand on these worlds."""
+    spec = generate_world(0, (6, 6), n_victims=3)
+    text = yaml.safe_dump(world_to_dict(spec), sort_keys=False)
+    digest = hashlib.sha256(text.encode()).hexdigest()
+    assert digest == '550be71cb250fce11db6f23f7298203fecbfe583c71191d1760ccf596434a525'
+
+
+def test_ground_truth_marks_decoys() -> None:
+    """Decoys are obstacles for the robot but neither victims nor walls, named 'decoy k'."""
+    gt = GroundTruth(room(decoys=(CRATE, DRUM)))
+    assert gt.decoys == (CRATE, DRUM) and len(gt.victims) == 1
+    assert gt.decoy_distance(2.5, 0.5) == 0.0  # inside the drum
+    assert gt.decoy_distance(2.5, 0.0) == pytest.approx(0.5 - 0.18)
+    assert gt.decoy_distance(1.6, 0.0) > 0.3  # the victim is not a decoy
+    assert gt.nearest_obstacle(2.5, 0.45) == ('decoy 1', pytest.approx(-0.13))
+    assert gt.occupancy[gt.cell_of(0.0, 0.6)]
+    assert not gt.inside_obstacle((0.0, 0.6))  # a victim node may sit on what it saw
+    assert gt.segment_obstacle((2.0, 0.5), (2.8, 0.5), victims=True) == 'decoy 1'
+    assert gt.segment_obstacle((2.0, 0.5), (2.8, 0.5)) is None
+    assert GroundTruth(room()).decoy_distance(0.0, 0.0) == math.inf
+    swapped = GroundTruth(room(decoys=(DRUM, CRATE))).decoy_distances(2.5, 0.5)
+    assert swapped[0] == 0.0 and swapped[1] > 2.0  # by decoy index, whatever the shapes
