@@ -81,6 +81,7 @@ def test_wait_for_nodes_holds_time_until_that_node_has_every_sensor_topic(
         node.create_subscription(Clock, '/clock', clocks.append, 1000)
         node.create_subscription(NavSatFix, '/simwait/gps/fix', fixes.append, 100)
         for msg_type, topic in [(Imu, 'imu/data'), (PointCloud2, 'victim/detections'),
+                                (CameraInfo, 'camera/camera_info'),
                                 *((Range, f'ir/front_{i}') for i in range(4))]:
             node.create_subscription(msg_type, f'/simwait/{topic}', lambda _m: None, 100)
         client.require(lambda: proc.output().rstrip().endswith(
