@@ -63,10 +63,13 @@ transform (`map_from_odom`). Decisions the issue leaves open:
   stamp earlier than the previous input's (equal is allowed), a covariance of the wrong shape,
   asymmetric or not positive semi-definite (odometry) or not positive definite (fix, yaw). A
   fix that fails the gate is not bad input: it is a rejected `UpdateResult`.
-- Speed. The state in Python floats, the 5x5 covariance in numpy, updated by row and column
-  operations rather than matrix products (the prediction's F P F^T is one row and one column
-  operation), and input covariances unpacked by hand (np.asarray on a 2x2 list costs more than
-  the check). Deterministic: no randomness, no clock; the same inputs give bit-identical
+- Speed. The state in Python floats and the 5x5 covariance as rows of Python floats, updated
+  by row and column operations rather than matrix products (the prediction's F P F^T is one
+  row and one column operation); only a fix's update (5 Hz) goes through numpy. Measured here
+  (CPython 3.11, machine busy): ~10 us a prediction and ~6 us a yaw, where the same
+  operations on a numpy 5x5 took ~43 and ~24 us, with bit-identical results (elementwise, in
+  the same order). Input covariances are unpacked by hand (np.asarray on a 2x2 list costs more
+  than the check). Deterministic: no randomness, no clock; the same inputs give bit-identical
   outputs.
 """
 
@@ -279,9 +282,11 @@ class PoseFilter:
         # the state (x, y, yaw, bias east, bias north), and its 5x5 covariance
         self._x = self._y = self._yaw = 0.0
         self._bx = self._by = 0.0
-        self._p = np.zeros((5, 5))
-        self._p[2, 2] = p.initial_yaw_variance
-        self._bias_cov = np.zeros((2, 2))  # the bias's stationary covariance, from the last fix
+        # rows of Python floats: scalar work on them is several times faster than numpy's on
+        # a 5x5 array; only the fix's update goes through numpy (module docstring, Speed)
+        self._p = [[0.0] * 5 for _ in range(5)]
+        self._p[2][2] = p.initial_yaw_variance
+        self._bias_cov = ((0.0, 0.0), (0.0, 0.0))  # the bias's stationary covariance
         self._bias_known = False  # its prior is set at the first fix (from that fix's covariance)
         self._t_bias: float | None = None  # the bias is aged up to here
         self._stamp: float | None = None
@@ -307,9 +312,11 @@ class PoseFilter:
         self._age_bias(stamp)
         self._x, self._y = x, y
         pm = self._p
-        pm[0:2, :] = 0.0
-        pm[:, 0:2] = 0.0
-        pm[0, 0] = pm[1, 1] = variance
+        pm[0][:] = [0.0] * 5
+        pm[1][:] = [0.0] * 5
+        for row in pm:
+            row[0] = row[1] = 0.0
+        pm[0][0] = pm[1][1] = variance
         self._after_reset(stamp)
 
     def predict_odometry(self, stamp: float, x: float, y: float, yaw: float,
@@ -345,12 +352,23 @@ class PoseFilter:
         mx, my = c * dx - s * dy, s * dx + c * dy
         # P = F P F^T, F the identity but for d(x, y)/d(yaw) = (-my, mx): a row and a column op
         pm = self._p
-        pm[0] -= my * pm[2]
-        pm[1] += mx * pm[2]
-        pm[:, 0] -= my * pm[:, 2]
-        pm[:, 1] += mx * pm[:, 2]
+        r0, r1, r2 = pm[0], pm[1], pm[2]
+        for j in range(5):
+            r0[j] -= my * r2[j]
+            r1[j] += mx * r2[j]
+        for row in pm:
+            row[0] -= my * row[2]
+            row[1] += mx * row[2]
         qxx, qxy, qxt, qyy, qyt, qtt = _rotated(q, c, s)
-        pm[:3, :3] += ((qxx, qxy, qxt), (qxy, qyy, qyt), (qxt, qyt, qtt))
+        r0[0] += qxx
+        r0[1] += qxy
+        r0[2] += qxt
+        r1[0] += qxy
+        r1[1] += qyy
+        r1[2] += qyt
+        r2[0] += qxt
+        r2[1] += qyt
+        r2[2] += qtt
         self._x += mx
         self._y += my
         self._yaw = _wrap(self._yaw + dyaw)
@@ -367,21 +385,22 @@ class PoseFilter:
         # apart (odometry pins only the position's increments, and only along a known
         # heading): the fix is then taken as white noise, its whole variance
         share = (self._share if self._propagate_without_odometry(stamp)
-                 and self._p[2, 2] <= _HEADING_KNOWN else 0.0)
+                 and self._p[2][2] <= _HEADING_KNOWN else 0.0)
         self._age_bias(stamp)
         rw = (r[0] * (1.0 - share), r[1] * (1.0 - share), r[2] * (1.0 - share))
-        pm = self._p
         if share > 0.0:
-            self._bias_cov = np.array(((r[0], r[1]), (r[1], r[2]))) * share
+            self._bias_cov = ((r[0] * share, r[1] * share), (r[1] * share, r[2] * share))
             if not self._bias_known:
                 self._bias_known = True
-                pm[3:, :] = 0.0
-                pm[:, 3:] = 0.0
-                pm[3:, 3:] = self._bias_cov
+                for row in self._p[:3]:
+                    row[3:] = (0.0, 0.0)
+                self._p[3] = [0.0, 0.0, 0.0, *self._bias_cov[0]]
+                self._p[4] = [0.0, 0.0, 0.0, *self._bias_cov[1]]
         if not self._initialised:
             self._reset_to_fix(stamp, east, north, rw)
             self._counts[3] += 1
             return UpdateResult(True, 0.0, True)
+        pm = np.array(self._p)
         # the fix sees position + bias: H = [I2, 0, I2]
         pht = pm[:, 0:2] + pm[:, 3:5]
         hph = pht[0:2] + pht[3:5]
@@ -413,6 +432,7 @@ class PoseFilter:
         pm -= gain @ pht.T
         pm += pm.T
         pm *= 0.5
+        self._p = pm.tolist()
         self._gps_run = None
         self._counts[1] += 1
         return UpdateResult(True, d2, False)
@@ -427,7 +447,7 @@ class PoseFilter:
         self._propagate_without_odometry(stamp)
         self._age_bias(stamp)
         pm = self._p
-        ptt = float(pm[2, 2])
+        ptt = pm[2][2]
         nu = _wrap(yaw - self._yaw)
         s = ptt + variance
         d2 = nu * nu / s
@@ -442,22 +462,25 @@ class PoseFilter:
                 self._counts[5] += 1
                 return UpdateResult(False, d2, False)
             self._yaw = _wrap(yaw)
-            pm[2, :] = 0.0
-            pm[:, 2] = 0.0
-            pm[2, 2] = variance
+            pm[2][:] = [0.0] * 5
+            for row in pm:
+                row[2] = 0.0
+            pm[2][2] = variance
             self._yaw_run = None
             self._yaw_measured = True
             self._counts[6] += 1
             return UpdateResult(True, d2, True)
-        col = pm[:, 2].copy()
-        gain = col / s
-        dx, dy, dyaw, dbx, dby = (gain * nu).tolist()
+        col = [row[2] for row in pm]
+        gain = [c / s for c in col]
+        dx, dy, dyaw, dbx, dby = (g * nu for g in gain)
         self._x += dx
         self._y += dy
         self._yaw = _wrap(self._yaw + dyaw)
         self._bx += dbx
         self._by += dby
-        pm -= np.outer(gain, col)
+        for g, row in zip(gain, pm, strict=True):
+            for j in range(5):
+                row[j] -= g * col[j]
         self._yaw_run = None
         self._yaw_measured = True
         self._counts[4] += 1
@@ -467,7 +490,7 @@ class PoseFilter:
 
     def state(self) -> PoseEstimate:
         """The current estimate, an immutable snapshot."""
-        c = self._p[:3, :3].tolist()
+        c = self._p
         cov = ((c[0][0], c[0][1], c[0][2]), (c[1][0], c[1][1], c[1][2]),
                (c[2][0], c[2][1], c[2][2]))
         return PoseEstimate(self._stamp, self._x, self._y, self._yaw, cov, self._initialised)
@@ -478,7 +501,7 @@ class PoseFilter:
 
     def position_sigma(self) -> float:
         """The square root of the largest eigenvalue of the position covariance (m)."""
-        pxx, pxy, pyy = float(self._p[0, 0]), float(self._p[0, 1]), float(self._p[1, 1])
+        pxx, pxy, pyy = self._p[0][0], self._p[0][1], self._p[1][1]
         half_sum = 0.5 * (pxx + pyy)
         half_diff = 0.5 * (pxx - pyy)
         return math.sqrt(max(half_sum + math.hypot(half_diff, pxy), 0.0))
@@ -533,9 +556,18 @@ class PoseFilter:
         self._bx *= a
         self._by *= a
         pm = self._p
-        pm[3:] *= a
-        pm[:, 3:] *= a
-        pm[3:, 3:] += (1.0 - a * a) * self._bias_cov
+        for row in pm[3:]:
+            for j in range(5):
+                row[j] *= a
+        for row in pm:
+            row[3] *= a
+            row[4] *= a
+        grow = 1.0 - a * a
+        (b00, b01), (b10, b11) = self._bias_cov
+        pm[3][3] += grow * b00
+        pm[3][4] += grow * b01
+        pm[4][3] += grow * b10
+        pm[4][4] += grow * b11
 
     def _propagate_without_odometry(self, stamp: float) -> bool:
         """The random walk of GPS-only mode, when no odometry came within the timeout;
@@ -547,9 +579,9 @@ class PoseFilter:
             dt = stamp - self._t_prop
             q = self.params.gps_only_process_noise * dt
             pm = self._p
-            pm[0, 0] += q
-            pm[1, 1] += q
-            pm[2, 2] += self.params.gps_only_yaw_noise * dt
+            pm[0][0] += q
+            pm[1][1] += q
+            pm[2][2] += self.params.gps_only_yaw_noise * dt
         self._t_prop = stamp
         self._walked = odom is not None
         return False
@@ -558,17 +590,15 @@ class PoseFilter:
                       rw: tuple[float, float, float]) -> None:
         """Position from a fix alone: p = fix - bias, the bias at its prior (mean 0, B), so
         P_pp = R_white + B and P_pb = -B; the yaw and its variance kept, cross terms zero."""
-        b = self._bias_cov
+        (b00, b01), (b10, b11) = self._bias_cov
         self._x, self._y = east, north
         self._bx = self._by = 0.0
-        pm = self._p
-        ptt = float(pm[2, 2])
-        pm[:] = 0.0
-        pm[2, 2] = ptt
-        pm[0:2, 0:2] = np.array(((rw[0], rw[1]), (rw[1], rw[2]))) + b
-        pm[0:2, 3:5] = -b
-        pm[3:5, 0:2] = -b
-        pm[3:5, 3:5] = b
+        ptt = self._p[2][2]
+        self._p = [[rw[0] + b00, rw[1] + b01, 0.0, -b00, -b01],
+                   [rw[1] + b10, rw[2] + b11, 0.0, -b10, -b11],
+                   [0.0, 0.0, ptt, 0.0, 0.0],
+                   [-b00, -b01, 0.0, b00, b01],
+                   [-b10, -b11, 0.0, b10, b11]]
         self._after_reset(stamp)
 
     def _after_reset(self, stamp: float) -> None:
