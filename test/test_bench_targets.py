@@ -20,7 +20,7 @@ from csom_mapper.formats.targets import (
 @pytest.mark.parametrize(('target', 'value', 'met'), [
     (CORE_OBS_PER_S, 50_000, True), (CORE_OBS_PER_S, 49_999, False),
     (CORE_GROWTH, 1.5, True), (CORE_GROWTH, 1.51, False),
-    (LIVE_P99_MS, 19.9, True), (LIVE_P99_MS, 20.0, False), (LIVE_P99_MS, 27.8, False),
+    (LIVE_P99_MS, 9.9, True), (LIVE_P99_MS, 10.0, False), (LIVE_P99_MS, 27.8, False),
     (LIVE_LOST, 0, True), (LIVE_LOST, 3, False),
     (LIVE_P99_MS, None, False),
 ])
@@ -32,8 +32,8 @@ def test_a_target_is_met_on_its_side_of_the_limit(target: Target, value: float |
 
 
 def test_the_mark_names_the_target() -> None:
-    """What the line says when the figure misses (issue: p99 27.8 ms against 20 ms)."""
-    assert LIVE_P99_MS.mark(27.8) == '  MISSED (target < 20 ms)'
+    """What the line says when the figure misses (issue: p99 27.8 ms against, now, 10 ms)."""
+    assert LIVE_P99_MS.mark(27.8) == '  MISSED (target < 10 ms)'
     assert CORE_OBS_PER_S.mark(5_800) == '  MISSED (target >= 50,000 obs/s)'
 
 
@@ -52,3 +52,22 @@ def test_bench_core_marks_the_rows_that_miss() -> None:
         assert row.endswith('MISSED (target >= 50,000 obs/s)') is (obs_per_s < 50_000), row
     assert any('MISSED' in row for row in rows)
     assert 'MISSED' not in lines[-1]
+
+
+def test_bench_live_names_the_highest_rate_kept_up_with() -> None:
+    """Issue 11 §3: lossless is not enough, p99 must be under 10 ms; every row is reported
+    (measured rows of before: 5,000/s at p99 7 ms, 7,500/s at 55 ms, 10,000/s at 80 ms)."""
+    from csom_mapper.ros.bench_live import summary  # rclpy: the ROS layer's benchmark
+
+    def row(asked: int, sent: int, lost: int, p99: float | None) -> dict[str, object]:
+        return {'asked': asked, 'sent': sent, 'count': 3 * asked, 'lost': lost,
+                'p50_ms': None if p99 is None else p99 / 2, 'p99_ms': p99, 'echoes': 10}
+
+    rows = [row(2000, 2000, 0, 3.0), row(5000, 4990, 0, 7.0), row(7500, 7400, 0, 55.0),
+            row(10000, 9900, 0, 80.0), row(15000, 12000, 0, 5.0)]
+    result = summary(rows)
+    assert result['max_msgs_per_s'] == 5000  # 7,500 and 10,000 lossless but too slow
+    assert (result['lost'], result['p99_latency_ms']) == (0, 7.0)
+    assert result['rates'] == rows  # 15,000 asked, 12,000 sent: not kept up with either
+    assert set(rows[0]) >= {'asked', 'sent', 'lost', 'p50_ms', 'p99_ms'}
+    assert summary([row(1000, 1000, 2, 1.0), row(2000, 2000, 0, None)])['max_msgs_per_s'] == 0

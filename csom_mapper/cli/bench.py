@@ -221,11 +221,12 @@ def bench_live(args: argparse.Namespace) -> int:
     result = run_live()
     best = result['max_msgs_per_s']
     p99 = result['p99_latency_ms']
-    print(f'mapper_node keeps up with {best} msgs/s (reliable QoS, nothing lost)'
-          f'{LIVE_MSGS_PER_S.mark(best)}; p99 publish -> map update {p99} ms'
-          f'{LIVE_P99_MS.mark(p99)}')
+    print(f'mapper_node keeps up with {best} msgs/s (reliable QoS, nothing lost, p99 '
+          f'{LIVE_P99_MS.text()}){LIVE_MSGS_PER_S.mark(best)}; p99 publish -> map update '
+          f'{p99} ms{LIVE_P99_MS.mark(p99)}')
     if args.json:
-        print(json.dumps({k: result[k] for k in ('max_msgs_per_s', 'lost', 'p99_latency_ms')}))
+        print(json.dumps({k: result[k]
+                          for k in ('max_msgs_per_s', 'lost', 'p99_latency_ms', 'rates')}))
     return 0 if best else 1
 
 

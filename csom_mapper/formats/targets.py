@@ -49,6 +49,7 @@ CORE_OBS_PER_S: Final = Target('>=', 50_000, ' obs/s')  # observe(), at every ma
 CORE_GROWTH: Final = Target('<=', 1.5, 'x')  # us/obs of the largest map over the smallest
 SIM_X_REAL_TIME: Final = Target('>=', 20, 'x real time')  # paper world, camera 10 Hz
 REPLAY_X_REAL_TIME: Final = Target('>=', 200, 'x real time')  # the whole guided paper run
-LIVE_MSGS_PER_S: Final = Target('>=', 5_000, ' msgs/s')  # kept up with, nothing lost
-LIVE_P99_MS: Final = Target('<', 20, ' ms')  # publish -> map update, p99
+# issue 11 §3: 10,000 msgs/s (a team of robots at ~220 msgs/s each), lost 0, p99 < 10 ms
+LIVE_MSGS_PER_S: Final = Target('>=', 10_000, ' msgs/s')  # kept up with: lost 0, p99 met
+LIVE_P99_MS: Final = Target('<', 10, ' ms')  # publish -> map update, p99
 LIVE_LOST: Final = Target('<=', 0, ' lost')  # sent and never mapped, at each rate

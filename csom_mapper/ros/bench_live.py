@@ -9,6 +9,13 @@ each stamped with the wall time it was sent; and this process, which collects th
 and reads the mapper's observation count (csom/get_graph) before and after each rate:
 lost = sent - observations made; latency = applied - sent (publish -> map update, one
 machine, one clock).
+
+The result: one row per rate tried, `{"asked", "sent", "count", "lost", "p50_ms", "p99_ms",
+"echoes"}` (asked and sent in msgs/s, count the messages sent, lost those never mapped, the
+latencies in ms over the echoes), in `rates`; `max_msgs_per_s` is the highest rate kept up
+with (`kept_up`: nothing lost, at least 90 % of the asked rate sent, and p99 under the
+target of csom_mapper/formats/targets.py, LIVE_P99_MS), with its `lost` and `p99_latency_ms`.
+Rates are tried upwards until one loses messages or cannot be sent.
 """
 
 from __future__ import annotations
@@ -135,16 +142,17 @@ def bench_live(rates: tuple[int, ...] = RATES,
             made = observations() - before
             with lock:
                 lat = np.array(latencies, dtype=float) / 1e6
-            row = {'rate': rate, 'sent_per_s': round(count / report['sent_s']), 'sent': count,
-                   'lost': count - made, 'echoes': len(lat),
-                   'p50_latency_ms': round(float(np.percentile(lat, 50)), 3) if len(lat) else None,
-                   'p99_latency_ms': round(float(np.percentile(lat, 99)), 3) if len(lat) else None}
+            row = {'asked': rate, 'sent': round(count / report['sent_s']), 'count': count,
+                   'lost': count - made,
+                   'p50_ms': round(float(np.percentile(lat, 50)), 3) if len(lat) else None,
+                   'p99_ms': round(float(np.percentile(lat, 99)), 3) if len(lat) else None,
+                   'echoes': len(lat)}
             results.append(row)
-            print(f'  {rate:6d} msg/s asked, {row["sent_per_s"]:6d} sent/s: lost {row["lost"]}'
-                  f'{LIVE_LOST.mark(row["lost"])}, p50 {row["p50_latency_ms"]} ms, p99 '
-                  f'{row["p99_latency_ms"]} ms{LIVE_P99_MS.mark(row["p99_latency_ms"])} '
+            print(f'  {rate:6d} msg/s asked, {row["sent"]:6d} sent/s: lost {row["lost"]}'
+                  f'{LIVE_LOST.mark(row["lost"])}, p50 {row["p50_ms"]} ms, p99 '
+                  f'{row["p99_ms"]} ms{LIVE_P99_MS.mark(row["p99_ms"])} '
                   f'({row["echoes"]} echoes)', flush=True)
-            if row['lost'] > 0 or row['sent_per_s'] < 0.9 * rate:
+            if row['lost'] > 0 or row['sent'] < 0.9 * rate:
                 break
     finally:
         spinning.clear()
@@ -156,12 +164,22 @@ def bench_live(rates: tuple[int, ...] = RATES,
             mapper.wait(15)
         except subprocess.TimeoutExpired:
             mapper.kill()
-    kept = [r for r in results if r['lost'] == 0 and r['sent_per_s'] >= 0.9 * r['rate']]
-    best = kept[-1] if kept else None
-    return {'max_msgs_per_s': best['rate'] if best else 0,
+    return summary(results)
+
+
+def kept_up(row: dict[str, Any]) -> bool:
+    """A rate kept up with: nothing lost, 90 % of it sent, p99 under the target."""
+    return (row['lost'] == 0 and row['sent'] >= 0.9 * row['asked']
+            and LIVE_P99_MS.met(row['p99_ms']))
+
+
+def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The JSON of the benchmark: the highest rate kept up with, its figures, every row."""
+    best = max((r for r in rows if kept_up(r)), key=lambda r: r['asked'], default=None)
+    return {'max_msgs_per_s': best['asked'] if best else 0,
             'lost': best['lost'] if best else None,
-            'p99_latency_ms': best['p99_latency_ms'] if best else None,
-            'rates': results}
+            'p99_latency_ms': best['p99_ms'] if best else None,
+            'rates': rows}
 
 
 if __name__ == '__main__':
