@@ -123,14 +123,18 @@ class MappingSession:
         self._newest_ns = 0
         self._first_ns: int | None = None  # the first stamp held
         self._last_ns: dict[tuple[str, str], int] = {}  # newest stamp of each input
-        self._expect()
+        self._new_window()
         self._window_ns = round(self.options.reorder_window * 1e9)
         if self._window_ns < 0:
             raise ValueError(f'reorder_window must be >= 0 s, got {self.options.reorder_window}')
         self._new_assembler()
 
-    def _expect(self) -> None:
-        """Inputs known to come hold the watermark until they speak (or the window passes)."""
+    def _new_window(self) -> None:
+        """The reorder state of a new stream: no stamp heard yet, and the inputs known to come
+        hold the watermark until they speak (or the window passes)."""
+        self._newest_ns = 0
+        self._first_ns = None
+        self._last_ns.clear()
         o = self.options
         inputs = o.expected_inputs
         if inputs is None:
@@ -234,10 +238,7 @@ class MappingSession:
                                 'from_s': newest_ns / 1e9, 'to_s': stamp / 1e9})
         if self.options.on_time_jump == 'reset':
             self.som.reset()
-        self._last_ns.clear()
-        self._first_ns = None
-        self._newest_ns = 0
-        self._expect()
+        self._new_window()
         previous = self.assembler
         self._new_assembler()
         self.assembler.continue_from(previous)
@@ -316,10 +317,7 @@ class MappingSession:
         """
         self.som.reset()
         self._held.clear()
-        self._last_ns.clear()
-        self._first_ns = None
-        self._expect()
-        self._newest_ns = 0
+        self._new_window()
         self.received.clear()
         self.used.clear()
         self.observations.clear()
