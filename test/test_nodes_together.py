@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from ros_harness import ros_env
 
-from csom_mapper import NodeClass
+from csom_mapper import ConstructiveSOM, NodeClass
 from csom_mapper.cli import launch
 from csom_mapper.formats.mapfile import load_som
 from sim_bridge.world import load_world
@@ -124,27 +124,35 @@ def _pids_of(script: str, needle: str) -> list[int]:
     return pids
 
 
+def _respawning_launch(out: Path, *extra: str) -> subprocess.Popen[str]:
+    """`csom launch --respawn` at 4x with a 0.5 s autosave, its output in one pipe."""
+    return subprocess.Popen([CSOM, 'launch', '--respawn', '--respawn-delay', '0.5',
+                             '--real-time-factor', '4', '--out', str(out), *extra,
+                             '-p', 'mapper:autosave_period:=0.5'], env=ros_env(), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+
+def _autosave_with(proc: subprocess.Popen[str], map_file: Path, nodes: int) -> ConstructiveSOM:
+    """The first autosaved map with at least `nodes` nodes, while the launch runs."""
+    end = time.monotonic() + 120.0
+    while time.monotonic() < end and proc.poll() is None:
+        if map_file.exists():
+            with contextlib.suppress(Exception):  # a file being replaced: try again
+                som = load_som(map_file)
+                if len(som) >= nodes:
+                    return som
+        time.sleep(0.2)
+    raise AssertionError(f'no autosave with {nodes} nodes')
+
+
 def test_launch_respawns_a_killed_mapper_that_resumes_its_autosave(tmp_path: Path) -> None:
     """`csom launch --respawn`: the mapper SIGKILLed mid-run comes back, loads its autosave
     and maps on; the final map holds every node the autosave held (ids are stable)."""
     out = tmp_path / 'launch'
     map_file = out / 'map.json'
-    proc = subprocess.Popen([CSOM, 'launch', '--respawn', '--respawn-delay', '0.5',
-                             '--real-time-factor', '4', '--out', str(out),
-                             '-p', 'mapper:autosave_period:=0.5'], env=ros_env(), text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    proc = _respawning_launch(out)
     try:
-        end = time.monotonic() + 120.0
-        saved = None
-        while time.monotonic() < end and proc.poll() is None:
-            if map_file.exists():
-                with contextlib.suppress(Exception):  # a file being replaced: try again
-                    som = load_som(map_file)
-                    if len(som) >= 8:
-                        saved = som
-                        break
-            time.sleep(0.2)
-        assert saved is not None, 'no autosave with 8 nodes'
+        saved = _autosave_with(proc, map_file, 8)
         pids = _pids_of('mapper_node', str(map_file))
         assert len(pids) == 1, pids
         os.kill(pids[0], signal.SIGKILL)
@@ -169,18 +177,10 @@ def test_a_restarted_sim_is_a_new_stream_the_mapper_maps_on(tmp_path: Path) -> N
     """The sim SIGKILLed mid-run and respawned (`csom launch --respawn`): its time starts
     again; the mapper says so once, restarts its stream and maps on to the path's end."""
     out = tmp_path / 'launch'
-    proc = subprocess.Popen([CSOM, 'launch', '--respawn', '--respawn-delay', '0.5',
-                             '--real-time-factor', '4', '--out', str(out), '--seed', '4242',
-                             '-p', 'mapper:autosave_period:=0.5'], env=ros_env(), text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     map_file = out / 'map.json'
+    proc = _respawning_launch(out, '--seed', '4242')
     try:
-        end = time.monotonic() + 120.0
-        while time.monotonic() < end and proc.poll() is None:
-            with contextlib.suppress(Exception):  # a file being replaced: try again
-                if map_file.exists() and len(load_som(map_file)) >= 8:
-                    break
-            time.sleep(0.2)
+        _autosave_with(proc, map_file, 8)  # mapping under way before the sim dies
         pids = _pids_of('sim_node', 'seed:=4242')  # this test's sim, no other
         assert len(pids) == 1, pids
         os.kill(pids[0], signal.SIGKILL)
