@@ -27,6 +27,8 @@
     link_radius: 1.2
     # a victim seen from a waypoint closer than this (m) adds evidence to their edge (a number in (0, 100])
     victim_link_radius: 3.0
+    # obstacle hits within this (m) of a victim node are the person's body: they neither block nor refute its line of sight (a number in [0, 10])
+    victim_body_radius: 0.25
     # a move between consecutive waypoint observations longer than this (m) is a GPS jump: it links nothing (poses other than 'fused', which reports its own jumps) (a number in (0, 100])
     max_step: 0.5
     # a move from one waypoint to another links them only if the robot crossed within this (m) of their segment, else a waypoint is inserted where it crossed; about the robot radius; 0 = off (a number in [0, 100])

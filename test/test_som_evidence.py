@@ -10,6 +10,7 @@ import pytest
 
 from csom_mapper import ConstructiveSOM, CsomParams, NodeClass, Observation
 from csom_mapper.core.errors import ObservationError
+from csom_mapper.core.state import Node
 from csom_mapper.formats.mapfile import som_from_dict, som_to_dict
 
 WP = NodeClass.WAYPOINT
@@ -169,6 +170,86 @@ def test_a_victim_behind_a_wall_is_linked_from_where_the_robot_stood() -> None:
     assert som.neighbours(victim, trusted=False)
     robot = som.node(som.neighbours(victim, trusted=False)[0]).position
     assert math.dist(robot[:2], (0.9, 0.5)) < 0.15
+
+
+def test_a_node_of_an_earlier_pass_links_from_where_the_later_pass_entered_its_region() -> None:
+    """Issue 9's one split: a node A of the first pass wins on a second pass that touches the
+    first one, then runs off diagonally; the second pass's closest approach to A lies across
+    cells neither pass swept, so pulling the string from there finds no way. It starts again
+    from where the second pass entered A's region (A won there: the way was swept), and the
+    new node is linked to A."""
+    def arm(t: float) -> tuple[float, float, float]:
+        return (0.1 + 0.8 * t, 0.6 + 0.6 * t, 0.0)
+
+    swept = ConstructiveSOM()  # both passes' swept cells, made by walking them
+    walk(swept, [(0.0, 0.0), (0.0, 1.6)])
+    swept.observe(wp(arm(0.0)[0], arm(0.0)[1], continuous=False))
+    walk(swept, [arm(0.0)[:2], arm(0.53)[:2]])
+    trail = tuple(arm(0.03 * k) for k in range(17))  # the second pass while A won
+    state = swept.state()._replace(
+        nodes=[Node(0, WP, (0.0, 0.0, 0.0), 0, 1.0, True),
+               Node(1, WP, (0.0, 1.0, 0.0), 5, 0.9, False)],  # A, on the first pass
+        edges=[(0, 1, 1)], last_waypoint=1, last_position=trail[-1], trail=trail,
+        obstacles=())
+    som = ConstructiveSOM.from_state(state)
+    closest = min(trail, key=lambda q: math.dist(q[:2], (0.0, 1.0)))
+    after = trail[trail.index(closest) + 1]
+    assert som._blocked(0.0, 1.0, after[0], after[1], swept=True)  # the case: no way from there
+    assert not som._blocked(0.0, 1.0, trail[0][0], trail[0][1], swept=True)
+    result = som.observe(wp(*arm(0.53)[:2]))
+    assert result.action == 'inserted'
+    assert connected(som)
+    for e in som.edges:  # and every edge runs through swept cells only
+        (ax, ay, _), (bx, by, _) = som.node(e.a).position, som.node(e.b).position
+        assert not som._blocked(ax, ay, bx, by, swept=True), e
+
+
+def test_a_wall_seen_after_a_sight_line_refutes_its_edge() -> None:
+    """A victim seen past a corner the IR has not seen yet is linked by its line of sight;
+    when the IR then sees the wall between the two nodes, that edge goes (and is counted),
+    the waypoint edges along the swept path stay, and a sighting from a clear place links
+    the victim again."""
+    som = ConstructiveSOM()
+    walk(som, [(0.0, 0.0), (1.0, 0.0)])
+    som.observe(Observation(VI, (2.5, 1.0, 0.0), 0.9))
+    victim = next(n.id for n in som.nodes if n.kind is VI)
+    seen_from = som.neighbours(victim)
+    assert seen_from
+    waypoint_edges = [e for e in som.edges if victim not in (e.a, e.b)]
+    som.see_obstacles(wall_points((1.6, 0.2), (1.6, 1.2)))  # between them, off the path
+    assert som.neighbours(victim, trusted=False) == []
+    assert som.stats['refuted_edges'] == len(seen_from)
+    assert [e for e in som.edges if victim not in (e.a, e.b)] == waypoint_edges
+    assert crossing(som, (1.6, 0.2), (1.6, 1.2)) == []
+    walk(som, [(1.0, 0.0), (2.4, 0.0)])
+    som.observe(Observation(VI, (2.5, 1.0, 0.0), 0.9))
+    assert som.neighbours(victim)
+    assert crossing(som, (1.6, 0.2), (1.6, 1.2)) == []
+
+
+def test_a_hit_on_the_swept_path_or_beside_a_sight_line_refutes_nothing() -> None:
+    """Hits in cells the robot swept (the pose's noise) and hits off the line of sight leave
+    the victim's edge as it was."""
+    som = ConstructiveSOM()
+    walk(som, [(0.0, 0.0), (1.0, 0.0)])
+    som.observe(Observation(VI, (2.5, 1.0, 0.0), 0.9))
+    before = som.edges
+    som.see_obstacles([(0.5, 0.02), (0.8, -0.03)])  # on the swept path
+    som.see_obstacles(wall_points((1.6, -0.8), (1.6, -0.2)))  # below the line of sight
+    assert som.edges == before
+    assert som.stats['refuted_edges'] == 0
+
+
+def test_refuted_edges_are_counted_across_a_save() -> None:
+    """The count of refuted edges is kept in the map file; a file without it reads as 0."""
+    som = ConstructiveSOM()
+    walk(som, [(0.0, 0.0), (1.0, 0.0)])
+    som.observe(Observation(VI, (2.5, 1.0, 0.0), 0.9))
+    som.see_obstacles(wall_points((1.6, 0.2), (1.6, 1.2)))
+    d = som_to_dict(som)
+    assert som_from_dict(d).stats['refuted_edges'] == som.stats['refuted_edges'] > 0
+    del d['state']['refuted_edges']
+    assert som_from_dict(d).stats['refuted_edges'] == 0
 
 
 def test_obstacle_evidence_and_the_swept_path_survive_a_save() -> None:

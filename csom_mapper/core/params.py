@@ -15,6 +15,11 @@ Defaults are in metres and suit a world of ~1 m wide corridors explored by a ~0.
 - link_radius 1.2 m (> waypoint_insertion_distance, so consecutive winners on a walk link)
   and victim_link_radius 3.0 m (about the camera's useful range): the farthest two nodes may
   be apart and still be linked by one piece of evidence.
+- victim_body_radius 0.25 m: the IR sees the person too, and a victim node (the mean of the
+  surface points the camera saw) lies on the body, so the hits within this of the node are
+  the body, not a wall between the robot and the person: the last 0.25 m of a line of sight
+  is not checked against obstacle evidence. The sim's people are 0.1 m cylinders 5 cm from a
+  wall; a person lying on the floor wants about half a body length.
 - max_step 0.5 m: consecutive waypoint observations farther apart than this are a GPS jump
   (a slow robot with fixes at >= 1 Hz and ~0.1 m noise moves well under 0.5 m between two),
   and the transition adds no evidence: a jump never links, even within link_radius. Only
@@ -175,6 +180,11 @@ class CsomParams:
         default=3.0, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
                                'text': 'a victim seen from a waypoint closer than this (m) adds '
                                        'evidence to their edge'})
+    victim_body_radius: float = dataclasses.field(
+        default=0.25, metadata={'low': 0.0, 'high': 10.0, 'low_open': False,
+                                'text': 'obstacle hits within this (m) of a victim node are '
+                                        "the person's body: they neither block nor refute "
+                                        'its line of sight'})
     max_step: float = dataclasses.field(
         default=0.5, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
                                'text': 'a move between consecutive waypoint observations longer '

@@ -29,6 +29,8 @@ Where the paper is silent (README "Decisions"; docs/architecture.md says where e
   observations often), and it reports its jumps itself.
   Victim-waypoint: each accepted victim observation adds 1 evidence to the edge between its
   victim node and the last waypoint node (where the robot was), if within `victim_link_radius`.
+  Such an edge is a line of sight checked against the obstacles seen so far; an obstacle cell
+  seen later on it refutes it (the edge is dropped, `stats['refuted_edges']`).
 - Edges with evidence below `min_edge_evidence` (default 1, see `csom_mapper.core.params` for
   why) are kept (and saved) but not trusted: neither the Kohonen vicinity nor the graph
   queries use them.
@@ -163,6 +165,7 @@ class ConstructiveSOM:
         self._n_upd = 0
         self._n_ign = 0
         self._n_edges = 0
+        self._n_refuted = 0
         self._version = 0
         self._nodes_cache: tuple[int, tuple[Node, ...]] = (-1, ())
         self._graph_cache: tuple[int, _Edges] = (-1, ([], [], []))
@@ -265,10 +268,65 @@ class ConstructiveSOM:
                                    f'{MAX_COORDINATE:g} m of the origin, got {bad[0]}')
         inv = 1.0 / cell
         walls = self._walls
+        swept = self._swept
+        fresh: list[tuple[int, int]] = []
         for x, y in points:
             key = (math.floor(x * inv), math.floor(y * inv))
-            walls[key] = walls.get(key, 0) + 1
+            n = walls.get(key, 0)
+            walls[key] = n + 1
+            if n == 0 and key not in swept:
+                fresh.append(key)
+        if fresh and self._index[_VI]:
+            self._refute_sight_lines(fresh)
         self._version += 1
+
+    def _refute_sight_lines(self, cells: list[tuple[int, int]]) -> None:
+        """Drop the victim edges that run through an obstacle cell seen only now.
+
+        A victim edge stands for a line of sight, checked against the obstacle evidence of the
+        moment it was seen (`_link_victim`); a wall the IR sees later between the two nodes
+        is evidence against it (issue 9: most edges through walls were sight lines past a
+        corner the IR saw afterwards). Waypoint edges need no such check: they run through
+        swept cells only, where a hit does not count. Dropped edges are counted
+        (`stats['refuted_edges']`); the next sighting from a clear place links again.
+        """
+        cell = self._params.obstacle_cell
+        xs, ys, adj = self._xs, self._ys, self._adj
+        lo_i = min(i for i, _ in cells)
+        hi_i = max(i for i, _ in cells)
+        lo_j = min(j for _, j in cells)
+        hi_j = max(j for _, j in cells)
+        targets = set(cells)
+        inv = 1.0 / cell
+        for v in self._index[_VI].ids():
+            vx, vy = xs[v], ys[v]
+            for w in list(adj[v]):
+                wx, wy = xs[w], ys[w]
+                # cells are floor(coordinate / cell): a segment outside their box misses all
+                if (max(vx, wx) * inv < lo_i or min(vx, wx) * inv >= hi_i + 1
+                        or max(vy, wy) * inv < lo_j or min(vy, wy) * inv >= hi_j + 1):
+                    continue
+                end = self._sight_end(wx, wy, vx, vy)
+                if end is not None and self._crosses(wx, wy, end[0], end[1], targets):
+                    del adj[v][w]
+                    del adj[w][v]
+                    self._n_edges -= 1
+                    self._n_refuted += 1
+
+    def _crosses(self, ax: float, ay: float, bx: float, by: float,
+                 cells: set[tuple[int, int]]) -> bool:
+        """Segment ab passes through one of `cells`, its end cells excepted (as `_blocked`
+        walks it, so an edge `_blocked` would refuse now is the edge dropped)."""
+        inv = 1.0 / self._params.obstacle_cell
+        ends = ((math.floor(ax * inv), math.floor(ay * inv)),
+                (math.floor(bx * inv), math.floor(by * inv)))
+        steps = int(math.hypot(bx - ax, by - ay) * inv * 2.0) + 1
+        for k in range(1, steps):
+            t = k / steps
+            key = (math.floor((ax + t * (bx - ax)) * inv), math.floor((ay + t * (by - ay)) * inv))
+            if key in cells and key not in ends:
+                return True
+        return False
 
     def _sweep(self, ax: float, ay: float, bx: float, by: float) -> None:
         """Mark the cells within chord_tolerance of the step from a to b: free space the
@@ -365,24 +423,38 @@ class ConstructiveSOM:
         within chord_tolerance of the segment and the segment
         crosses no obstacle evidence. Else the path is simplified greedily ("string
         pulling"): a waypoint is inserted at the farthest point that still satisfies this
-        from the previous one, and so on to b. Gives up (no link) when not even the next
-        point of the path is clear, which obstacle evidence on the robot's own path can do.
+        from the previous one, and so on to b. When not even the first point after the closest
+        approach is clear of a, the pulling starts again from where the robot entered a's
+        region: a won there, so the way to it was clear (a node of an earlier pass wins on a
+        later one that never comes near it; its closest approach is then the far end of the
+        trail, across space the robot never swept: issue 9's one split). Gives up (no link)
+        when neither start is clear, which obstacle evidence on the robot's own path can do.
         """
         xs, ys = self._xs, self._ys
         tol = self._params.chord_tolerance
         if tol == 0.0 and not self._walls:
             self._add_evidence(a, b)
             return
+        if tol == 0.0:
+            self._pull(a, b, [], conf)
+            return
         ax, ay = xs[a], ys[a]
         i0 = min(range(len(path)), key=lambda i: (path[i][0] - ax) ** 2 + (path[i][1] - ay) ** 2)
-        pts = path[i0 + 1:] if tol > 0.0 else []
+        if not self._pull(a, b, path[i0 + 1:], conf) and i0 > 0:
+            self._pull(a, b, path, conf)
+
+    def _pull(self, a: int, b: int, pts: list[tuple[float, float, float]],
+              conf: float) -> bool:
+        """String pulling from a through pts to b (`_link_path`); False when not even the
+        first step from a is clear (nothing was linked), else True."""
+        xs, ys = self._xs, self._ys
         bx, by = xs[b], ys[b]
         anchor, i = a, 0
         for _ in range(len(pts) + 1):
             ax, ay = xs[anchor], ys[anchor]
             if self._clear_way(ax, ay, bx, by, pts, i, len(pts)):
                 self._add_evidence(anchor, b)
-                return
+                return True
             best = -1
             for k in range(i, len(pts)):
                 if self._clear_way(ax, ay, pts[k][0], pts[k][1], pts, i, k):
@@ -390,21 +462,23 @@ class ConstructiveSOM:
                 elif best >= 0:
                     break
             if best < 0:
-                return
+                return anchor != a
             tx, ty, tz = pts[best]
             if (tx, ty) == (bx, by):  # b stands where the robot is: no second node there
                 self._add_evidence(anchor, b)
-                return
+                return True
             node = self._insert(_WP, tx, ty, tz, conf)
             self._add_evidence(anchor, node)
             anchor, i = node, best + 1
+        return True
 
     def _clear_way(self, ax: float, ay: float, bx: float, by: float,
                    pts: list[tuple[float, float, float]], i: int, k: int, *,
-                   swept: bool = True) -> bool:
+                   swept: bool = True, walls: bool = True) -> bool:
         """Segment ab crosses no obstacle evidence (and, with `swept`, only cells the robot
-        swept), and pts[i:k] lie within chord_tolerance of it."""
-        if self._blocked(ax, ay, bx, by, swept=swept):
+        swept; without `walls`, the caller checked the evidence), and pts[i:k] lie within
+        chord_tolerance of it."""
+        if walls and self._blocked(ax, ay, bx, by, swept=swept):
             return False
         tol2 = self._params.chord_tolerance ** 2
         ex, ey = bx - ax, by - ay
@@ -424,17 +498,37 @@ class ConstructiveSOM:
         where the robot was, linked to w as the robot went, and the victim to it."""
         xs, ys = self._xs, self._ys
         rx, ry, rz = self._last_pos
-        # a line of sight is not swept by the robot's body: obstacle evidence only
-        if self._clear_way(xs[w], ys[w], xs[v], ys[v], [self._last_pos], 0, 1, swept=False):
+        vx, vy = xs[v], ys[v]
+        # a line of sight is not swept by the robot's body: obstacle evidence only, short of
+        # the person's body (victim_body_radius)
+        if self._sight_clear(xs[w], ys[w], vx, vy) and self._clear_way(
+                xs[w], ys[w], vx, vy, [self._last_pos], 0, 1, swept=False, walls=False):
             self._add_evidence(w, v)
             return
-        if self._blocked(rx, ry, xs[v], ys[v]):
+        if not self._sight_clear(rx, ry, vx, vy):
             return  # not even from where the robot stood: no evidence of a way
         node = self._insert(_WP, rx, ry, rz, self._conf[w])
         self._link_path(w, node, self._trail or [self._last_pos], self._conf[w])
         self._add_evidence(node, v)
         self._last_wp = node
         self._trail = [self._last_pos]
+
+    def _sight_end(self, ax: float, ay: float, vx: float,
+                   vy: float) -> tuple[float, float] | None:
+        """Where the line of sight from a to victim node v meets the person's body (the
+        point victim_body_radius short of v), or None when a is that close already."""
+        r = self._params.victim_body_radius
+        d = math.hypot(ax - vx, ay - vy)
+        if d <= r:
+            return None
+        t = r / d
+        return vx + t * (ax - vx), vy + t * (ay - vy)
+
+    def _sight_clear(self, ax: float, ay: float, vx: float, vy: float) -> bool:
+        """The line of sight from a to victim node v crosses no obstacle evidence short of
+        the person's body."""
+        end = self._sight_end(ax, ay, vx, vy)
+        return end is None or not self._blocked(ax, ay, end[0], end[1])
 
     def _may_move(self, v: int, nx: float, ny: float) -> bool:
         """Moving node v to (nx, ny) keeps each of its edges on the swept path and clear of
@@ -685,6 +779,7 @@ class ConstructiveSOM:
             'trusted_edges': trusted,
             'obstacle_cells': len(self._walls),
             'swept_cells': len(self._swept),
+            'refuted_edges': self._n_refuted,
         }
 
     # --------------------------------------------------------------- queries
@@ -854,7 +949,8 @@ class ConstructiveSOM:
             last_waypoint=self.last_waypoint,
             last_position=self._last_pos if self._last_wp >= 0 else None,
             counters={'observations': self._n_obs, 'inserted': self._n_ins,
-                      'updated': self._n_upd, 'ignored_low_confidence': self._n_ign},
+                      'updated': self._n_upd, 'ignored_low_confidence': self._n_ign,
+                      'refuted_edges': self._n_refuted},
             obstacles=tuple((i, j, n) for (i, j), n in sorted(self._walls.items())),
             trail=tuple(self._trail),
             swept=tuple(sorted(self._swept)),
@@ -877,6 +973,7 @@ class ConstructiveSOM:
         som._n_ins = data.counters['inserted']
         som._n_upd = data.counters['updated']
         som._n_ign = data.counters['ignored_low_confidence']
+        som._n_refuted = data.counters.get('refuted_edges', 0)  # absent before issue 9
         som._walls = {(i, j): n for i, j, n in data.obstacles}
         som._trail = list(data.trail)
         som._swept = set(data.swept)

@@ -69,7 +69,9 @@ SCHEMA = 'csom_mapper.map'
 SCHEMA_VERSION = 2
 #: The versions this module reads (1: before obstacle evidence).
 READABLE_VERSIONS: tuple[int, ...] = (1, 2)
-COUNTERS: tuple[str, ...] = ('observations', 'inserted', 'updated', 'ignored_low_confidence')
+#: refuted_edges came with issue 9; a file without it (any version) reads it as 0.
+COUNTERS: tuple[str, ...] = ('observations', 'inserted', 'updated', 'ignored_low_confidence',
+                             'refuted_edges')
 _KEYS = ('schema', 'schema_version', 'frame', 'datum', 'params', 'state', 'nodes', 'edges',
          'obstacles', 'trail', 'swept')
 _V1_KEYS = _KEYS[:-3]
