@@ -35,6 +35,28 @@
     obstacle_cell: 0.05
     # edges with less evidence are kept but not trusted by the vicinity and the graph queries (an integer in [1, 1e+06])
     min_edge_evidence: 1
+    # a victim node's support never exceeds this (each detection adds its confidence) (a number in (0, 1e+06])
+    victim_support_max: 10.0
+    # a candidate or revived victim with this support or more is active (reported) (a number in (0, 1e+06])
+    victim_activation_support: 0.75
+    # a victim whose support falls below this after negative evidence is inactive (kept, not reported); below victim_activation_support (a number in [0, 1e+06])
+    victim_inactive_support: 0.5
+    # support a victim node loses per camera frame that has it in view and no detection near it; 0 = no negative evidence (a number in [0, 1e+06])
+    victim_negative_support: 0.5
+    # negative evidence only for victim nodes at least this far (m) from the camera (a number in [0, 100])
+    victim_view_min_range: 0.1
+    # negative evidence only for victim nodes at most this far (m) from the camera, where a person is surely detected; above victim_view_min_range (a number in (0, 100])
+    victim_view_range: 1.6
+    # negative evidence only this far (rad) inside the camera frustum's edges (a number in [0, 1.5])
+    victim_view_margin: 0.1
+    # negative evidence only when the map's route from the robot to the node is at most this times the straight distance (+ waypoint_insertion_distance) (a number in [1, 100])
+    victim_view_route_factor: 1.5
+    # two victim nodes closer than this (m) after an update are one person and merge (the lower id stays); 0 = never (a number in [0, 100])
+    victim_merge_radius: 0.5
+    # a detection this close (m) to a discarded victim creates no node unless victim_discard_support is passed (a number in [0, 100])
+    discard_radius: 2.0
+    # the support that detections near a discarded victim must add up to before they make a new node; at least victim_activation_support (a number in (0, 1e+06])
+    victim_discard_support: 6.0
     # 'robot': a victim is where the robot stood (the paper); 'projected': bearing and range applied (one of 'robot', 'projected')
     victim_position_mode: 'projected'
 

@@ -48,6 +48,14 @@ Decisions (the paper is silent on these):
   pose source's orientation when it has one (odometry, pose), else from the latest IMU.
   An empty cloud gives no observation. Detections before any pose: Rejection('no_pose');
   projected without any yaw: Rejection('no_yaw').
+- Where the camera looked (issue 10, negative evidence): once a `camera/camera_info` has
+  been received (its pinhole is kept; CameraInfo is static on a real camera and comes with
+  every frame in the sim), every detection cloud, empty or not, with a pose and a yaw also
+  gives a `CameraSighting`, after its VICTIM observations: the view of a level camera at
+  pose + Rz(yaw) `camera_mount` (contract.CAMERA_MOUNT: no TF on a pip install, as for the
+  IR geometry) looking along the yaw, and every point of the cloud projected as above (of
+  any confidence, in either victim mode). The cloud is the frame: the CameraInfo's stamp
+  need not match it.
 """
 
 from __future__ import annotations
@@ -59,17 +67,18 @@ from typing import Any, Final, Protocol
 from csom_mapper.core.checks import check_datum
 from csom_mapper.core.errors import ObservationError
 from csom_mapper.core.geodesy import Datum, EnuFrame
-from csom_mapper.core.observation import NodeClass, Observation, ObstacleSighting
+from csom_mapper.core.observation import CameraSighting, NodeClass, Observation, ObstacleSighting
 from csom_mapper.core.params import FREE_SPACE_SOURCES, POSE_SOURCES, VICTIM_POSITION_MODES
+from csom_mapper.core.victims import camera_view
 from msg_defs import parsers
-from msg_defs.contract import IR_ANGLES, IR_COUNT, IR_OFFSET, ir_key
+from msg_defs.contract import CAMERA_MOUNT, IR_ANGLES, IR_COUNT, IR_OFFSET, ir_key
 from msg_defs.parsers import Rejection, RejectionCounter
 
 __all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_MODES', 'ObservationAssembler']
 
 VICTIM_MODES: Final = VICTIM_POSITION_MODES  # the choices live in csom_mapper.core.params
 
-Result = list[Observation | ObstacleSighting] | Rejection
+Result = list[Observation | ObstacleSighting | CameraSighting] | Rejection
 #: The start's standard deviation (m) when the datum is known: the robot is put down at the
 #: entrance, within a few centimetres.
 START_SIGMA: Final = 0.05
@@ -142,6 +151,7 @@ class ObservationAssembler:
         yaw_fallback_sigma: float = 0.3,
         ir_angles: Sequence[float] | None = None,
         ir_offset: float = IR_OFFSET,
+        camera_mount: Sequence[float] = CAMERA_MOUNT,
     ) -> None:
         if pose_source not in POSE_SOURCES:
             raise ValueError(f'pose_source must be one of {POSE_SOURCES}, got {pose_source!r}')
@@ -186,6 +196,11 @@ class ObservationAssembler:
             raise ValueError('ir_angles must be finite and ir_offset a number >= 0')
         self._ir_angles = dict(zip(keys, angles, strict=False))
         self._ir_offset = float(ir_offset)
+        mount = tuple(float(v) for v in camera_mount)
+        if len(mount) != 3 or not all(math.isfinite(v) for v in mount):
+            raise ValueError(f'camera_mount must be 3 finite numbers (m), got {camera_mount!r}')
+        self._camera_mount = mount
+        self._camera: parsers.CameraIntrinsics | None = None
         self._range: dict[str, float] = {}
         self._range_stamp: dict[str, float] = {}
         self.rejections = RejectionCounter()
@@ -441,13 +456,39 @@ class ObservationAssembler:
         self._fresh.add(key)
         return self._try_free_space(reading.stamp)
 
+    def on_camera_info(self, msg: Any) -> Result:
+        """sensor_msgs/CameraInfo: the camera's pinhole, for the views of later frames."""
+        info = parsers.parse_camera_info(msg)
+        if isinstance(info, Rejection):
+            return self._reject(info)
+        self._camera = info
+        return []
+
+    def _sighting(self, cloud: parsers.DetectionCloud) -> CameraSighting | None:
+        """Where the camera looked for this cloud, and where its points landed (None: no
+        CameraInfo, pose or yaw yet)."""
+        cam, yaw = self._camera, self.yaw
+        if cam is None or yaw is None or self.position is None:
+            return None
+        px, py, pz = self.position
+        c, s = math.cos(yaw), math.sin(yaw)
+        mx, my, mz = self._camera_mount
+        view = camera_view(px + c * mx - s * my, py + s * mx + c * my, pz + mz, yaw,
+                           width=cam.width, height=cam.height, fx=cam.fx, fy=cam.fy,
+                           cx=cam.cx, cy=cam.cy)
+        points = tuple((px + c * d.x - s * d.y, py + s * d.x + c * d.y, pz + d.z)
+                       for d in cloud.points)
+        return CameraSighting(view, points, cloud.stamp)
+
     def on_detections(self, msg: Any) -> Result:
-        """sensor_msgs/PointCloud2 of detections: one VICTIM observation per point."""
+        """sensor_msgs/PointCloud2 of detections: one VICTIM observation per point, then the
+        frame's CameraSighting (once a CameraInfo is known)."""
         cloud = parsers.parse_detections(msg)
         if isinstance(cloud, Rejection):
             return self._reject(cloud)
         if not cloud.points:
-            return []
+            sighting = self._sighting(cloud)
+            return [] if sighting is None else [sighting]
         if self.position is None:
             return self._reject(
                 Rejection('no_pose', f'{len(cloud.points)} detections before any pose')
@@ -464,10 +505,13 @@ class ObservationAssembler:
             positions = [
                 (px + c * d.x - s * d.y, py + s * d.x + c * d.y, pz + d.z) for d in cloud.points
             ]
-        out: list[Observation | ObstacleSighting] = []
+        out: list[Observation | ObstacleSighting | CameraSighting] = []
         for d, pos in zip(cloud.points, positions, strict=True):
             obs = self._observation(NodeClass.VICTIM, pos, d.confidence, cloud.stamp)
             if isinstance(obs, Rejection):
                 return obs
             out.append(obs)
+        sighting = self._sighting(cloud)
+        if sighting is not None:
+            out.append(sighting)
         return out

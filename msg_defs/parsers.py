@@ -21,6 +21,7 @@ from msg_defs.pointcloud import DETECTION_FIELDS, PointCloudError, unpack_points
 
 __all__ = [
     'REASONS',
+    'CameraIntrinsics',
     'Detection',
     'DetectionCloud',
     'Fix',
@@ -32,6 +33,7 @@ __all__ = [
     'RejectionCounter',
     'float32',
     'normalised_range',
+    'parse_camera_info',
     'parse_detections',
     'parse_ground_truth_markers',
     'parse_imu',
@@ -66,6 +68,8 @@ REASONS: Final = {
     'cloud_nan': 'PointCloud2 point with a non-finite coordinate or confidence',
     'confidence_out_of_range': 'detection confidence outside [0, 1]',
     'ground_truth_layout': 'ground-truth MarkerArray without the expected namespaces',
+    'camera_info_invalid': 'CameraInfo that is no pinhole: image size or focal length not'
+    ' positive, principal point off the image, K not 9 finite numbers',
     'no_pose': 'detections before any pose is known (assembler)',
     'no_yaw': 'projected victim mode without a yaw from the pose source or IMU (assembler)',
     'unknown_ir_sensor': 'Range for an IR key or index the assembler does not have',
@@ -184,6 +188,19 @@ class DetectionCloud(NamedTuple):
     """A parsed detection cloud; no points = looked and saw nobody."""
 
     points: tuple[Detection, ...]
+    stamp: float
+    frame_id: str
+
+
+class CameraIntrinsics(NamedTuple):
+    """The pinhole of a CameraInfo: image size (px) and K's focal lengths and principal point."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
     stamp: float
     frame_id: str
 
@@ -421,6 +438,27 @@ def parse_detections(msg: Any) -> DetectionCloud:
             raise _Reject('confidence_out_of_range', f'point {i} confidence {c}')
         points.append(Detection(x, y, z, c))
     return DetectionCloud(tuple(points), stamp, frame_id)
+
+
+@_guarded
+def parse_camera_info(msg: Any) -> CameraIntrinsics:
+    """sensor_msgs/CameraInfo -> CameraIntrinsics | Rejection ('camera_info_invalid').
+
+    Only the pinhole is read (width, height, K): the view's frustum. Distortion, binning and
+    ROI are not applied (the full image of an undistorted camera, as the sim's).
+    """
+    stamp, frame_id = _stamp(msg)
+    width, height = int(msg.width), int(msg.height)
+    k = [float(v) for v in msg.k]
+    if len(k) != 9 or not all(math.isfinite(v) for v in k):
+        raise _Reject('camera_info_invalid', f'K must be 9 finite numbers, got {k}')
+    fx, cx, fy, cy = k[0], k[2], k[4], k[5]
+    if width < 1 or height < 1 or fx <= 0.0 or fy <= 0.0:
+        raise _Reject('camera_info_invalid', f'{width} x {height} px, fx {fx}, fy {fy}')
+    if not (-0.5 < cx < width - 0.5 and -0.5 < cy < height - 0.5):
+        raise _Reject('camera_info_invalid',
+                      f'principal point ({cx}, {cy}) off the {width} x {height} image')
+    return CameraIntrinsics(width, height, fx, fy, cx, cy, stamp, frame_id)
 
 
 def _xyz(v: Any) -> tuple[float, float, float]:

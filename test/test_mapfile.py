@@ -42,7 +42,7 @@ def test_save_load_save_identical(tmp_path: Path) -> None:
     d = json.loads(first.read_text())
     assert d['schema_version'] == SCHEMA_VERSION
     assert list(d) == ['schema', 'schema_version', 'frame', 'datum', 'params', 'state',
-                       'nodes', 'edges', 'obstacles', 'trail', 'swept']
+                       'nodes', 'edges', 'obstacles', 'trail', 'swept', 'victims']
 
 
 def test_loaded_map_continues_like_the_original(tmp_path: Path) -> None:
@@ -101,7 +101,7 @@ def set_path(d: dict[str, Any], path: list[Any], value: Any) -> dict[str, Any]:
 
 
 @pytest.mark.parametrize(('path', 'value', 'match'), [
-    (['schema_version'], 3, r'schema version 3 is not supported \(this version reads 1, 2\)'),
+    (['schema_version'], 4, r'schema version 4 is not supported \(this version reads 1, 2, 3\)'),
     (['schema'], 'something', 'not a csom_mapper map file'),
     (['nodes'], KeyError, r'missing key\(s\): nodes'),
     (['colour'], 'red', r'unknown key\(s\): colour'),

@@ -173,12 +173,12 @@ def test_a_victim_behind_a_wall_is_linked_from_where_the_robot_stood() -> None:
 
 def test_obstacle_evidence_and_the_swept_path_survive_a_save() -> None:
     """The map file keeps the hits, the swept cells and the trail: a reloaded map continues
-    exactly as the original (schema 2)."""
+    exactly as the original (schema 2 on)."""
     wall = wall_points((0.0, 0.15), (1.0, 0.15))
     a = ConstructiveSOM()
     walk(a, [(0.0, 0.0), (1.2, 0.0), (1.2, 0.3)], wall=wall)
     d = som_to_dict(a)
-    assert d['schema_version'] == 2 and d['obstacles'] and d['swept'] and d['trail']
+    assert d['schema_version'] >= 2 and d['obstacles'] and d['swept'] and d['trail']
     b = som_from_dict(d)
     assert som_to_dict(b) == d
     for som in (a, b):
@@ -191,7 +191,7 @@ def test_a_version_1_map_file_still_loads() -> None:
     som = ConstructiveSOM()
     walk(som, [(0.0, 0.0), (1.0, 0.0)])
     d = som_to_dict(som)
-    for key in ('obstacles', 'trail', 'swept'):
+    for key in ('obstacles', 'trail', 'swept', 'victims'):
         del d[key]
     d['schema_version'] = 1
     for key in ('chord_tolerance', 'obstacle_cell'):

@@ -108,6 +108,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--imu-topic', help=f'Imu topic (default /{contract.IMU.name})')
     parser.add_argument('--detections-topic',
                         help=f'PointCloud2 detections (default /{contract.DETECTIONS.name})')
+    parser.add_argument('--camera-info-topic',
+                        help=f'CameraInfo of the detections camera, for negative evidence '
+                        f'(default /{contract.CAMERA_INFO.name})')
     parser.add_argument('--datum-from', metavar='MAP', type=Path, default=None,
                         help="the datum of this map file (e.g. the live mapper's map.json) "
                         'instead of --datum or the first fix')
@@ -143,7 +146,8 @@ def config_from_args(args: argparse.Namespace) -> ReplayConfig:
         config.sources['datum'] = f'map file {args.datum_from}'
     for channel, name in (('gps', 'gps_topic'), ('odometry', 'odom_topic'),
                           ('pose', 'pose_topic'), ('imu', 'imu_topic'),
-                          ('detections', 'detections_topic')):
+                          ('detections', 'detections_topic'),
+                          ('camera_info', 'camera_info_topic')):
         value = getattr(args, name)
         if value:
             config.topics[channel] = value

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ['CsomError', 'ObservationError']
+__all__ = ['CsomError', 'ObservationError', 'VictimError']
 
 
 class CsomError(Exception):
@@ -11,3 +11,8 @@ class CsomError(Exception):
 
 class ObservationError(CsomError, ValueError):
     """An observation that must not reach the map (NaN position, confidence outside [0, 1], ...)."""
+
+
+class VictimError(CsomError, ValueError):
+    """A victim command or record that does not apply (no such node, a waypoint, an unknown
+    command or state)."""

@@ -8,6 +8,7 @@ from enum import Enum
 
 from csom_mapper.core.checks import MAX_COORDINATE
 from csom_mapper.core.errors import ObservationError
+from csom_mapper.core.victims import CameraView
 
 
 class NodeClass(str, Enum):
@@ -84,3 +85,14 @@ class ObstacleSighting:
     evidence that no edge runs through them (`ConstructiveSOM.see_obstacles`)."""
 
     points: tuple[tuple[float, float], ...]
+
+
+@dataclass(frozen=True, slots=True)
+class CameraSighting:
+    """One camera frame: where the camera looked and where the frame's detections landed (m,
+    map frame, every confidence; none = it saw nobody): the negative evidence of
+    `ConstructiveSOM.look`."""
+
+    view: CameraView
+    points: tuple[tuple[float, float, float], ...]
+    stamp: float

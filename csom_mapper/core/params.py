@@ -31,6 +31,22 @@ Defaults are in metres and suit a world of ~1 m wide corridors explored by a ~0.
   the robot pose; the paper assumes a detector that returns the person's coordinates) or
   'robot' (the paper's experiments: a victim is where the robot stood); read by the message
   layer, stored here so a map file records how it was made.
+- Victim lifecycle (issue 10, `csom_mapper.core.victims` has the rules): a detection adds its
+  confidence to its node's support, capped at victim_support_max 10 (hector_object_tracker's
+  active support); a node is `active` from victim_activation_support 0.75 (one clear
+  detection, a person filling most of the image; weaker ones add up, and a flicker that the
+  next frames do not see is taken back by negative evidence) and `inactive` below
+  victim_inactive_support 0.5; in view and unseen it loses victim_negative_support 0.5 per
+  camera frame (hector's negative_support), within victim_view_min_range 0.1 m to
+  victim_view_range 1.6 m (hector's 0.1-1.6 m: a person there fills enough of the image to be
+  detected) and victim_view_margin 0.1 rad inside the frustum's edges (yaw error, a person
+  half out of the image); the sight line must cross no IR hit and the map's route from the
+  robot to the node be at most victim_view_route_factor 1.5 times the straight distance (plus
+  the waypoint insertion distance): a longer one says the graph knows of something between.
+  Two victim nodes closer than victim_merge_radius 0.5 m are one person and merge; a
+  detection within discard_radius 2.0 m of a discarded node (the DARPA SubT teams' ~2 m)
+  creates nothing until such detections add up to victim_discard_support 6.0 (eight times the
+  activation support: several frames of clear sightings).
 """
 
 from __future__ import annotations
@@ -195,6 +211,57 @@ class CsomParams:
         default=1, metadata={'low': 1, 'high': 1_000_000, 'low_open': False,
                              'text': 'edges with less evidence are kept but not trusted by the '
                                      'vicinity and the graph queries'})
+    victim_support_max: float = dataclasses.field(
+        default=10.0, metadata={'low': 0.0, 'high': 1e6, 'low_open': True,
+                                'text': "a victim node's support never exceeds this (each "
+                                        'detection adds its confidence)'})
+    victim_activation_support: float = dataclasses.field(
+        default=0.75, metadata={'low': 0.0, 'high': 1e6, 'low_open': True,
+                               'text': 'a candidate or revived victim with this support or '
+                                       'more is active (reported)'})
+    victim_inactive_support: float = dataclasses.field(
+        default=0.5, metadata={'low': 0.0, 'high': 1e6, 'low_open': False,
+                               'text': 'a victim whose support falls below this after negative '
+                                       'evidence is inactive (kept, not reported); below '
+                                       'victim_activation_support'})
+    victim_negative_support: float = dataclasses.field(
+        default=0.5, metadata={'low': 0.0, 'high': 1e6, 'low_open': False,
+                               'text': 'support a victim node loses per camera frame that has '
+                                       'it in view and no detection near it; 0 = no negative '
+                                       'evidence'})
+    victim_view_min_range: float = dataclasses.field(
+        default=0.1, metadata={'low': 0.0, 'high': 100.0, 'low_open': False,
+                               'text': 'negative evidence only for victim nodes at least this '
+                                       'far (m) from the camera'})
+    victim_view_range: float = dataclasses.field(
+        default=1.6, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
+                               'text': 'negative evidence only for victim nodes at most this '
+                                       'far (m) from the camera, where a person is surely '
+                                       'detected; above victim_view_min_range'})
+    victim_view_margin: float = dataclasses.field(
+        default=0.1, metadata={'low': 0.0, 'high': 1.5, 'low_open': False,
+                               'text': "negative evidence only this far (rad) inside the "
+                                       "camera frustum's edges"})
+    victim_view_route_factor: float = dataclasses.field(
+        default=1.5, metadata={'low': 1.0, 'high': 100.0, 'low_open': False,
+                               'text': "negative evidence only when the map's route from the "
+                                       'robot to the node is at most this times the straight '
+                                       'distance (+ waypoint_insertion_distance)'})
+    victim_merge_radius: float = dataclasses.field(
+        default=0.5, metadata={'low': 0.0, 'high': 100.0, 'low_open': False,
+                               'text': 'two victim nodes closer than this (m) after an update '
+                                       'are one person and merge (the lower id stays); 0 = '
+                                       'never'})
+    discard_radius: float = dataclasses.field(
+        default=2.0, metadata={'low': 0.0, 'high': 100.0, 'low_open': False,
+                               'text': 'a detection this close (m) to a discarded victim '
+                                       'creates no node unless victim_discard_support is '
+                                       'passed'})
+    victim_discard_support: float = dataclasses.field(
+        default=6.0, metadata={'low': 0.0, 'high': 1e6, 'low_open': True,
+                               'text': 'the support that detections near a discarded victim '
+                                       'must add up to before they make a new node; at least '
+                                       'victim_activation_support'})
     victim_position_mode: str = dataclasses.field(
         default='projected', metadata={'choices': VICTIM_POSITION_MODES, 'read_only': True,
                                    'text': "'robot': a victim is where the robot stood (the "
@@ -209,6 +276,22 @@ class CsomParams:
                 f'link_radius must exceed waypoint_insertion_distance '
                 f'({self.waypoint_insertion_distance:g}), got {self.link_radius:g}'
             )
+        if not self.victim_inactive_support < self.victim_activation_support:
+            raise ValueError(
+                f'victim_inactive_support must be below victim_activation_support '
+                f'({self.victim_activation_support:g}), got {self.victim_inactive_support:g}')
+        if not self.victim_activation_support <= self.victim_support_max:
+            raise ValueError(
+                f'victim_activation_support must be at most victim_support_max '
+                f'({self.victim_support_max:g}), got {self.victim_activation_support:g}')
+        if not self.victim_discard_support >= self.victim_activation_support:
+            raise ValueError(
+                f'victim_discard_support must be at least victim_activation_support '
+                f'({self.victim_activation_support:g}), got {self.victim_discard_support:g}')
+        if not self.victim_view_min_range < self.victim_view_range:
+            raise ValueError(
+                f'victim_view_range must exceed victim_view_min_range '
+                f'({self.victim_view_min_range:g}), got {self.victim_view_range:g}')
         for name in ('waypoint_insertion_distance', 'victim_insertion_distance'):
             if getattr(self, name) < MIN_INSERTION_DISTANCE:
                 raise ValueError(f'{name} must be at least {MIN_INSERTION_DISTANCE:g} m, got '

@@ -16,6 +16,11 @@ Rules of the paper, as implemented by `ConstructiveSOM.observe`:
   observation's class is created there (hits 1, confidence = the observation's).
 - Fix rule: a node with hits >= fix_hits and average confidence >= fix_confidence becomes
   fixed and never moves again (it still wins, counts hits and links).
+- Victim lifecycle (issue 10, the rules in csom_mapper.core.victims): each victim node has a
+  state and a support; only active and confirmed ones are shown (routes, `reachable_victims`,
+  `summary`); `look` applies a camera frame's negative evidence, `victim_command` the
+  operator's confirm / discard / reset; duplicates merge; discarded nodes win nothing and
+  hold back new nodes within discard_radius.
 
 Where the paper is silent (README "Decisions"; docs/architecture.md says where each lives):
 
@@ -52,11 +57,12 @@ from typing import Any, NamedTuple
 
 from csom_mapper.core import graph
 from csom_mapper.core.checks import MAX_COORDINATE, check_datum
-from csom_mapper.core.errors import ObservationError
+from csom_mapper.core.errors import ObservationError, VictimError
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.spatial_index import GridIndex
 from csom_mapper.core.state import Edge, MapState, Node, PriorEdge, PriorNode
+from csom_mapper.core.victims import CameraView, VictimBook, VictimRecord, VictimState, in_view
 
 __all__ = ['ENTRANCE', 'ConstructiveSOM', 'Edge', 'Node', 'ObserveResult']
 
@@ -74,6 +80,8 @@ _R_LOW = 'victim confidence below victim_confidence_threshold'
 #: The longest trail of positions kept for `_link_path` (at 10 Hz, several metres).
 _TRAIL_MAX = 200
 _R_WALL = 'the waypoints within insertion distance are behind an obstacle seen'
+_R_DISCARDED = 'within discard_radius of a discarded victim'
+_R_OVERRIDE = 'near a discarded victim, past victim_discard_support'
 #: The most cells the edges of a prior graph may mark as swept (`add_prior`): 64 times what
 #: Nav2's AWS warehouse graph marks with the defaults (15,586). A graph beyond it is refused
 #: rather than filling the memory: one edge of 100 km would mark ten million cells.
@@ -126,6 +134,7 @@ class ConstructiveSOM:
         self._fixed: list[bool] = []
         self._adj: list[dict[int, int]] = []
         self._index: dict[NodeClass, GridIndex] = {}
+        self._victims = VictimBook()
         self._make_indexes()
         self._clear()
         self._add_node(_WP, 0.0, 0.0, 0.0, hits=0, confidence=1.0, fixed=True)
@@ -139,7 +148,8 @@ class ConstructiveSOM:
             _VI: GridIndex(p.victim_insertion_distance, self._xs, self._ys, self._zs),
         }
         for i, kind in enumerate(self._kinds):
-            self._index[kind].insert(i)
+            if kind is _WP or self._victims.live(i):
+                self._index[kind].insert(i)
 
     def _clear(self) -> None:
         for lst in (self._kinds, self._xs, self._ys, self._zs, self._hits, self._conf,
@@ -147,6 +157,7 @@ class ConstructiveSOM:
             lst.clear()
         for index in self._index.values():
             index.clear()
+        self._victims.clear()
         self._last_wp = -1
         self._last_pos = (0.0, 0.0, 0.0)
         self._walls: dict[tuple[int, int], int] = {}  # obstacle cell -> IR hits in it
@@ -209,12 +220,18 @@ class ConstructiveSOM:
                 self._n_ign += 1
                 return ObserveResult(IGNORED, None, _R_LOW)
             node = self._index[_VI].within(px, py, pz)
+            support = None
             if node >= 0:
                 self._learn(node, _VI, px, py, pz, conf, conf)
                 result = ObserveResult(UPDATED, node, _R_WON)
             else:
+                area, support = self._discarded_area(px, py, pz, conf)
+                if area >= 0 and support is None:
+                    self._version += 1
+                    return ObserveResult(IGNORED, area, _R_DISCARDED)
                 node = self._insert(_VI, px, py, pz, conf)
-                result = ObserveResult(INSERTED, node, _R_NEW)
+                result = ObserveResult(INSERTED, node, _R_NEW if area < 0 else _R_OVERRIDE)
+            node = self._victim_seen(node, result.action == INSERTED, conf, obs.stamp, support)
             last = self._last_wp
             if last >= 0:
                 r = p.victim_link_radius
@@ -678,8 +695,9 @@ class ConstructiveSOM:
             'updated': self._n_upd,
             'ignored_low_confidence': self._n_ign,
             'nodes': len(self._kinds),
-            'waypoints': len(self._kinds) - n_vi,
+            'waypoints': len(self._index[_WP]),
             'victims': n_vi,
+            'shown_victims': len(self.shown_victims()),
             'fixed': sum(self._fixed),
             'edges': self._n_edges,
             'trusted_edges': trusted,
@@ -705,11 +723,12 @@ class ConstructiveSOM:
         cols: list[int] = []
         weights: list[float] = []
         kinds = self._kinds
+        shown = self._victims.shown
         for a, nbrs in enumerate(self._adj):
             if kinds[a] is not _WP:
                 continue
             for b, ev in nbrs.items():
-                if ev >= m:
+                if ev >= m and (kinds[b] is _WP or shown(b)):
                     rows.append(a)
                     cols.append(b)
                     weights.append(math.sqrt(self._dist2(a, b)))
@@ -821,6 +840,7 @@ class ConstructiveSOM:
                 self._add_evidence(a, b, re.evidence - have)
             if sweep:  # a known way is free space, as if the robot had driven it
                 self._sweep(self._xs[a], self._ys[a], self._xs[b], self._ys[b])
+        self._adopt_victims()
         self._version += 1
         return mapping
 
@@ -858,6 +878,7 @@ class ConstructiveSOM:
             obstacles=tuple((i, j, n) for (i, j), n in sorted(self._walls.items())),
             trail=tuple(self._trail),
             swept=tuple(sorted(self._swept)),
+            victims=self._victims.records(),
         )
 
     @classmethod
@@ -880,6 +901,7 @@ class ConstructiveSOM:
         som._walls = {(i, j): n for i, j, n in data.obstacles}
         som._trail = list(data.trail)
         som._swept = set(data.swept)
+        som._restore_victims(data.victims)
         return som
 
     def summary(self) -> str:
@@ -892,12 +914,212 @@ class ConstructiveSOM:
             f'observations: {s["observations"]} ({s["inserted"]} inserted, {s["updated"]} '
             f'updated, {s["ignored_low_confidence"]} ignored as low-confidence victims)',
         ]
-        for i in self._index[_VI].ids():
+        for i in self.shown_victims():
             n = self.node(i)
             x, y, z = n.position
             state = 'reachable' if i in reachable else 'NOT reachable'
             lines.append(f'victim {i}: ({x:.2f}, {y:.2f}, {z:.2f}) hits {n.hits} '
                          f'confidence {n.confidence:.2f} {"fixed" if n.fixed else "variable"},'
-                         f' {state} from the entrance')
+                         f' {self._victims.state(i).value}, {state} from the entrance')
         return '\n'.join(lines)
+
+    # ------------------------------------------------------- victim lifecycle
+
+    def _restore_victims(self, records: Sequence[VictimRecord]) -> None:
+        """The victim records of a snapshot (see `_adopt_victims` for nodes without one)."""
+        self._victims.restore(records)
+        self._adopt_victims()
+
+    def _adopt_victims(self) -> None:
+        """A record for each victim node without one (a map file from before victim states,
+        a prior graph): it was reported there, so it is active, with the support of its hits;
+        and out of the index each victim that is discarded or merged."""
+        p = self._params
+        book = self._victims
+        for i, kind in enumerate(self._kinds):
+            if kind is not _VI:
+                continue
+            if i not in book:
+                support = max(p.victim_activation_support,
+                              min(p.victim_support_max, self._hits[i] * self._conf[i]))
+                book.add(i, support, None, p, cause='loaded')
+            if not book.live(i):
+                self._index[_VI].remove(i)
+
+    def _discarded_area(self, px: float, py: float, pz: float,
+                        conf: float) -> tuple[int, float | None]:
+        """A detection that would make a new node: the nearest discarded victim within
+        discard_radius (-1: none) and, when the detections there now pass
+        victim_discard_support, their total support for the new node (else None)."""
+        book = self._victims
+        discarded = book.discarded()
+        if not discarded:
+            return -1, None
+        r2 = self._params.discard_radius ** 2
+        xs, ys, zs = self._xs, self._ys, self._zs
+        best, best_d2 = -1, r2
+        for i in discarded:
+            d2 = (xs[i] - px) ** 2 + (ys[i] - py) ** 2 + (zs[i] - pz) ** 2
+            if d2 <= best_d2 and (best < 0 or d2 < best_d2):
+                best, best_d2 = i, d2
+        if best < 0:
+            return -1, None
+        return best, book.suppress(best, conf, self._params)
+
+    def _victim_seen(self, node: int, new: bool, conf: float, stamp: float,
+                     support: float | None) -> int:
+        """Positive evidence on victim `node` (new: its record), then the merge of a
+        duplicate within victim_merge_radius; the id that stands for the person."""
+        p = self._params
+        book = self._victims
+        if new:
+            book.add(node, conf if support is None else support, stamp, p,
+                     cause='detection' if support is None else 'override')
+        else:
+            book.detected(node, conf, stamp, p)
+        r = p.victim_merge_radius
+        if r == 0.0:
+            return node
+        confirmed = book.state(node) is VictimState.CONFIRMED
+        for other in book.mergeable():
+            if other == node or self._dist2(node, other) >= r * r:
+                continue
+            other_confirmed = book.state(other) is VictimState.CONFIRMED
+            if confirmed and other_confirmed:
+                continue  # the operator said both are people
+            keep, gone = (node, other) if confirmed or (node < other and not other_confirmed) \
+                else (other, node)
+            self._merge_victims(keep, gone, stamp)
+            node, confirmed = keep, confirmed or other_confirmed
+        return node
+
+    def _merge_victims(self, keep: int, gone: int, stamp: float | None) -> None:
+        """Victim `gone` is `keep`'s person: hits-weighted position (unless keep is fixed),
+        summed hits, mean confidence, its edges; `gone` stays, frozen and unindexed."""
+        xs, ys, zs = self._xs, self._ys, self._zs
+        hk, hg = self._hits[keep], self._hits[gone]
+        total = hk + hg
+        w = hg / total if total else 0.5
+        if not self._fixed[keep]:
+            xs[keep] += w * (xs[gone] - xs[keep])
+            ys[keep] += w * (ys[gone] - ys[keep])
+            zs[keep] += w * (zs[gone] - zs[keep])
+            self._index[_VI].move(keep)
+        self._conf[keep] += w * (self._conf[gone] - self._conf[keep])
+        self._hits[keep] = total
+        p = self._params
+        if total >= p.fix_hits and self._conf[keep] >= p.fix_confidence:
+            self._fixed[keep] = True
+        for b, ev in sorted(self._adj[gone].items()):
+            del self._adj[b][gone]
+            self._n_edges -= 1
+            if b != keep:
+                self._add_evidence(keep, b, ev)
+        self._adj[gone].clear()
+        self._fixed[gone] = True
+        self._index[_VI].remove(gone)
+        self._victims.merge(keep, gone, stamp, p)
+        self._version += 1
+
+    def look(self, view: CameraView, seen: Sequence[Sequence[float]],
+             stamp: float | None = None) -> tuple[int, ...]:
+        """Negative evidence of one camera frame (csom_mapper.core.victims): `view` is where
+        the camera looked, `seen` the frame's detections (m, map frame, any confidence; empty:
+        it saw nobody). Each candidate or active victim in view, with no detection within
+        victim_insertion_distance and a sight line the map knows clear (`_sees`), loses
+        victim_negative_support. Returns those nodes' ids. Nothing in robot mode."""
+        if not isinstance(view, CameraView):
+            raise ObservationError(f'expected a CameraView, got {type(view).__name__}')
+        p = self._params
+        if p.victim_negative_support == 0.0 or p.victim_position_mode == 'robot':
+            return ()
+        points = [(float(q[0]), float(q[1]), float(q[2])) for q in seen]
+        r2 = p.victim_insertion_distance ** 2
+        xs, ys, zs = self._xs, self._ys, self._zs
+        distances = None
+        out = []
+        for v in self._victims.watched():
+            vx, vy, vz = xs[v], ys[v], zs[v]
+            if not in_view(view, (vx, vy, vz), p):
+                continue
+            if any((vx - q[0]) ** 2 + (vy - q[1]) ** 2 + (vz - q[2]) ** 2 < r2 for q in points):
+                continue
+            if distances is None:
+                distances = self._waypoint_distances()
+            if not self._sees(view, v, distances):
+                continue
+            self._victims.unseen(v, stamp, p)
+            out.append(v)
+        if out:
+            self._version += 1
+        return tuple(out)
+
+    def _waypoint_distances(self) -> graph.Distances | None:
+        """Route lengths from the robot's waypoint to every node (None: no waypoint yet)."""
+        if self._last_wp < 0:
+            return None
+        return self._shortest_from(self._last_wp)[0]
+
+    def _sees(self, view: CameraView, v: int, distances: graph.Distances | None) -> bool:
+        """The map knows nothing between the camera and victim v: no IR hit on the sight line,
+        and a route from the robot's waypoint over a waypoint linked to v at most
+        victim_view_route_factor times the straight distance, + waypoint_insertion_distance
+        (a longer way round says the graph knows of a wall between)."""
+        xs, ys = self._xs, self._ys
+        if distances is None or self._blocked(view.x, view.y, xs[v], ys[v]):
+            return False
+        p = self._params
+        last = self._last_wp
+        m = p.min_edge_evidence
+        via = min((float(distances[w]) + math.sqrt(self._dist2(w, v))
+                   for w, ev in self._adj[v].items() if ev >= m and self._kinds[w] is _WP),
+                  default=math.inf)
+        route = math.hypot(view.x - xs[last], view.y - ys[last]) + via
+        straight = math.hypot(view.x - xs[v], view.y - ys[v])
+        return route <= p.victim_view_route_factor * straight + p.waypoint_insertion_distance
+
+    def victim_command(self, node_id: int, command: str, stamp: float | None = None) -> bool:
+        """The operator's 'confirm', 'discard' or 'reset' of a victim node (see
+        csom_mapper.core.victims); True when anything changed, False for a repeat.
+        VictimError for an id that is no node, a waypoint, a merged node, a bad command."""
+        if isinstance(node_id, bool) or not isinstance(node_id, int) \
+                or not 0 <= node_id < len(self._kinds):
+            raise VictimError(f'no node with id {node_id!r}')
+        if self._kinds[node_id] is not _VI:
+            raise VictimError(f'node {node_id} is a waypoint, not a victim')
+        book = self._victims
+        was_live = book.live(node_id)
+        if not book.command(node_id, command, stamp, self._params):
+            return False
+        state = book.state(node_id)
+        p = self._params
+        self._fixed[node_id] = state in (VictimState.CONFIRMED, VictimState.DISCARDED) or (
+            self._hits[node_id] >= p.fix_hits and self._conf[node_id] >= p.fix_confidence)
+        live = book.live(node_id)
+        if live and not was_live:
+            self._index[_VI].insert(node_id)
+        elif was_live and not live:
+            self._index[_VI].remove(node_id)
+        self._version += 1
+        return True
+
+    def victim(self, node_id: int) -> VictimRecord:
+        """The lifecycle record of a victim node (VictimError: no such victim)."""
+        if isinstance(node_id, bool) or not isinstance(node_id, int) or node_id not in \
+                self._victims:
+            raise VictimError(f'node {node_id!r} is not a victim')
+        return self._victims.record(node_id)
+
+    @property
+    def victims(self) -> tuple[VictimRecord, ...]:
+        """Every victim node's record, by id (shown or not)."""
+        return self._victims.records()
+
+    def is_shown(self, node_id: int) -> bool:
+        """A waypoint, or a victim that is reported (active or confirmed, not merged)."""
+        return self.node(node_id).kind is _WP or self._victims.shown(node_id)
+
+    def shown_victims(self) -> list[int]:
+        """The ids of the reported victims (active or confirmed, not merged), ascending."""
+        return [i for i in self._index[_VI].ids() if self._victims.shown(i)]
 

@@ -100,6 +100,16 @@ class GridIndex:
             del self._cells[old]
         self._file(node_id, key)
 
+    def remove(self, node_id: int) -> None:
+        """Forget one node (a merged or discarded victim); nothing when it is not indexed."""
+        key = self._cell_of.pop(node_id, None)
+        if key is None:
+            return
+        cell = self._cells[key]
+        cell.remove(node_id)
+        if not cell:
+            del self._cells[key]
+
     def _file(self, node_id: int, key: int) -> None:
         """Put a node in the cell of `key` (the last of that cell's nodes)."""
         self._cell_of[node_id] = key

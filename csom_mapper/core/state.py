@@ -11,6 +11,7 @@ from typing import NamedTuple
 
 from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.params import CsomParams
+from csom_mapper.core.victims import VictimRecord
 
 __all__ = ['Edge', 'MapState', 'Node', 'PriorEdge', 'PriorNode']
 
@@ -51,6 +52,9 @@ class MapState(NamedTuple):
     trail: tuple[tuple[float, float, float], ...] = ()
     #: the cells of params.obstacle_cell the robot's body swept (within chord_tolerance)
     swept: tuple[tuple[int, int], ...] = ()
+    #: the lifecycle of every victim node (csom_mapper.core.victims), by id; a snapshot
+    #: without them (an old map file) has each victim active
+    victims: tuple[VictimRecord, ...] = ()
 
 
 class PriorNode(NamedTuple):

@@ -1,7 +1,7 @@
 """The map file: JSON with a schema version; atomic save; load errors that say what is wrong.
 
-Layout (schema 'csom_mapper.map', version 2; version 1 files, which have no obstacles, are
-read too), keys in this order:
+Layout (schema 'csom_mapper.map', version 3; version 1 files, which have no obstacles, and
+version 2 files, which have no victim states, are read too), keys in this order:
 
     schema, schema_version, frame, datum (null or {latitude, longitude, altitude}),
     params (CsomParams by name), state ({last_waypoint, last_position, observations,
@@ -12,12 +12,17 @@ read too), keys in this order:
     obstacles ([[i, j, hits]]: the cells of params.obstacle_cell where range sensors hit
     something, sorted; version 2), trail ([[x, y, z]]: the waypoint observations since the
     last winner changed, oldest first; version 2), swept ([[i, j_first, j_last]]: the
-    cells the robot's body swept, as runs along j; version 2).
+    cells the robot's body swept, as runs along j; version 2), victims ([{id, state, support,
+    first_seen, last_seen, suppressed, merged_into, merged_from, history}]: one per victim
+    node, by id, csom_mapper.core.victims' record; stamps in seconds or null; history
+    [[stamp, state, cause]]; version 3). A version 1 or 2 file's victims were all reported
+    then: they load active, with support = hits x confidence (at least the activation
+    support, at most victim_support_max), and no stamps.
 
 `params` names every parameter: save_som writes them all, and a map continued with a default
 in place of the value it was built with (another min_edge_evidence, victim_position_mode,
 ...) would learn by other rules than it shows, so a missing one is a MapFileError naming it.
-Version 1 files predate some parameters; what they lack takes its default. A parameter added
+Version 1 and 2 files predate some parameters; what they lack takes its default. A parameter added
 to CsomParams later therefore comes with a new schema version (older files: its default).
 
 The top level is indented, each node, edge and obstacle cell is one line. Floats are written
@@ -46,6 +51,7 @@ from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.core.state import MapState, Node
+from csom_mapper.core.victims import CAUSES, VictimRecord, VictimState
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.io import read_json, write_atomic
 
@@ -66,13 +72,15 @@ __all__ = [
 ]
 
 SCHEMA = 'csom_mapper.map'
-SCHEMA_VERSION = 2
-#: The versions this module reads (1: before obstacle evidence).
-READABLE_VERSIONS: tuple[int, ...] = (1, 2)
+SCHEMA_VERSION = 3
+#: The versions this module reads (1: before obstacle evidence, 2: before victim states).
+READABLE_VERSIONS: tuple[int, ...] = (1, 2, 3)
 COUNTERS: tuple[str, ...] = ('observations', 'inserted', 'updated', 'ignored_low_confidence')
 _KEYS = ('schema', 'schema_version', 'frame', 'datum', 'params', 'state', 'nodes', 'edges',
-         'obstacles', 'trail', 'swept')
-_V1_KEYS = _KEYS[:-3]
+         'obstacles', 'trail', 'swept', 'victims')
+#: The keys of each readable version.
+_VERSION_KEYS = {1: _KEYS[:-4], 2: _KEYS[:-1], 3: _KEYS}
+_LISTS = ('nodes', 'edges', 'obstacles', 'trail', 'swept', 'victims')
 #: The most swept cells a map file may list: a hundred times an hour's run of the paper's
 #: robot, and a bound on what a run [i, j_first, j_last] of a broken file expands to.
 MAX_SWEPT_CELLS = 10_000_000
@@ -108,14 +116,22 @@ def map_to_dict(data: MapData) -> dict[str, Any]:
         'obstacles': [[i, j, n] for i, j, n in data.obstacles],
         'trail': [list(t) for t in data.trail],
         'swept': _runs(data.swept),
+        'victims': [_victim_dict(r) for r in data.victims],
     }
+
+
+def _victim_dict(r: VictimRecord) -> dict[str, Any]:
+    return {'id': r.id, 'state': r.state.value, 'support': r.support,
+            'first_seen': r.first_seen, 'last_seen': r.last_seen, 'suppressed': r.suppressed,
+            'merged_into': r.merged_into, 'merged_from': list(r.merged_from),
+            'history': [list(h) for h in r.history]}
 
 
 def encode_map(d: Mapping[str, Any]) -> bytes:
     """The file's bytes: top level indented, one node or edge per line, trailing newline."""
     parts = []
     for key, value in d.items():
-        if key in ('nodes', 'edges', 'obstacles', 'trail', 'swept') and value:
+        if key in _LISTS and value:
             items = ',\n'.join('    ' + json.dumps(x, allow_nan=False) for x in value)
             text = '[\n' + items + '\n  ]'
         else:
@@ -156,7 +172,7 @@ def parse_map(d: Any, *, source: str = 'map') -> MapData:
             f'{source}: map schema version {version!r} is not supported '
             f'(this version reads {", ".join(map(str, READABLE_VERSIONS))})'
         )
-    keys = _KEYS if version == SCHEMA_VERSION else _V1_KEYS
+    keys = _VERSION_KEYS[version]
     missing = [k for k in keys if k not in d]
     if missing:
         raise MapFileError(f'{source}: missing key(s): {", ".join(missing)}')
@@ -218,8 +234,66 @@ def parse_map(d: Any, *, source: str = 'map') -> MapData:
         raise _fail(source, 'trail', f'must be a list of [x, y, z] finite numbers{_WITHIN}')
     trail = tuple((float(t[0]), float(t[1]), float(t[2])) for t in raw_trail)
     swept = _parse_runs(d.get('swept', []), source)
+    victims = _parse_victims(d['victims'], nodes, source) if 'victims' in d else ()
     return MapData(frame, datum, params, nodes, edges, last, last_pos, counters, obstacles,
-                   trail, swept)
+                   trail, swept, victims)
+
+
+_VICTIM_KEYS = ('id', 'state', 'support', 'first_seen', 'last_seen', 'suppressed',
+                'merged_into', 'merged_from', 'history')
+
+
+def _stamp(v: object) -> bool:
+    return v is None or is_finite_number(v)
+
+
+def _parse_victims(raw: Any, nodes: list[Node], source: str) -> tuple[VictimRecord, ...]:
+    """One record per victim node, by id (see the layout above)."""
+    victim_ids = [n.id for n in nodes if n.kind is NodeClass.VICTIM]
+    if not isinstance(raw, list) or len(raw) != len(victim_ids):
+        raise _fail(source, 'victims', f'must list one record per victim node '
+                                       f'({len(victim_ids)}), in id order')
+    states = {s.value: s for s in VictimState}
+    is_victim = set(victim_ids)
+    out = []
+    for k, (r, node_id) in enumerate(zip(raw, victim_ids, strict=True)):
+        where = f'victims[{k}]'
+        if not isinstance(r, dict) or set(r) != set(_VICTIM_KEYS):
+            raise _fail(source, where, f'keys must be {", ".join(sorted(_VICTIM_KEYS))}')
+        if r['id'] != node_id or not is_int(r['id']):
+            raise _fail(source, where, f'id must be {node_id} (the victim nodes in id order), '
+                                       f'got {r["id"]!r}')
+        if not isinstance(r['state'], str) or r['state'] not in states:
+            raise _fail(source, where, f'unknown state {r["state"]!r} (allowed: '
+                                       f'{", ".join(states)})')
+        for name in ('support', 'suppressed'):
+            if not is_finite_number(r[name]) or r[name] < 0:
+                raise _fail(source, where, f'{name} must be a number >= 0, got {r[name]!r}')
+        for name in ('first_seen', 'last_seen'):
+            if not _stamp(r[name]):
+                raise _fail(source, where, f'{name} must be null or a finite number, got '
+                                           f'{r[name]!r}')
+        into = r['merged_into']
+        if into is not None and (not is_int(into) or into not in is_victim or into == node_id):
+            raise _fail(source, where, f'merged_into must be null or another victim id, got '
+                                       f'{into!r}')
+        merged_from = r['merged_from']
+        if not isinstance(merged_from, list) or not all(
+                is_int(i) and i in is_victim and i != node_id for i in merged_from):
+            raise _fail(source, where, 'merged_from must be a list of other victim ids')
+        history = r['history']
+        if not isinstance(history, list) or not all(
+                isinstance(h, list) and len(h) == 3 and _stamp(h[0]) and h[1] in states
+                and h[2] in CAUSES for h in history):
+            raise _fail(source, where, 'history must be a list of [stamp or null, state, '
+                                       f'cause] (causes: {", ".join(CAUSES)})')
+        out.append(VictimRecord(
+            node_id, states[r['state']], float(r['support']),
+            None if r['first_seen'] is None else float(r['first_seen']),
+            None if r['last_seen'] is None else float(r['last_seen']),
+            float(r['suppressed']), into, tuple(merged_from),
+            tuple((None if h[0] is None else float(h[0]), h[1], h[2]) for h in history)))
+    return tuple(out)
 
 
 #: Where a coordinate must lie, for the messages.

@@ -8,8 +8,11 @@ features (`LineString` is accepted on import, as Nav2 does) with `properties.id`
 coordinates are metres in the map frame, [x, y].
 
 Export: every node of the map is a Point with id = the map's node id, `frame`, and metadata
-{kind, z, hits, confidence, fixed}; every *trusted* edge (evidence >= min_edge_evidence) is
-two directed edges (a -> b, b -> a) with cost = Euclidean length and metadata {evidence}.
+{kind, z, hits, confidence, fixed}, a victim's also {state, support, first_seen, last_seen,
+merged_into} (csom_mapper.core.victims; stamps in seconds or null); every *trusted* edge
+(evidence >= min_edge_evidence) is two directed edges (a -> b, b -> a) with cost = Euclidean
+length and metadata {evidence}, except the edges of a victim that is not reported (a
+candidate, inactive, discarded or merged one): Nav2 must not route to it.
 Edge ids follow the largest node id. Victims are included (Nav2 can route to them; they are
 dead ends in the map, a route never passes through one). Nothing time-dependent is written,
 so the same map gives the same file.
@@ -83,16 +86,23 @@ def route_graph_dict(som: ConstructiveSOM, *, name: str = 'graph',
     nodes = som.nodes
     for n in nodes:
         x, y, z = n.position
+        metadata: dict[str, Any] = {'kind': n.kind.value, 'z': z, 'hits': n.hits,
+                                    'confidence': n.confidence, 'fixed': n.fixed}
+        if n.kind is NodeClass.VICTIM:
+            r = som.victim(n.id)
+            metadata.update({'state': r.state.value, 'support': r.support,
+                             'first_seen': r.first_seen, 'last_seen': r.last_seen,
+                             'merged_into': r.merged_into})
         features.append({
             'type': 'Feature',
             'properties': {
                 'id': n.id, 'frame': som.frame,
-                'metadata': {'kind': n.kind.value, 'z': z, 'hits': n.hits,
-                             'confidence': n.confidence, 'fixed': n.fixed},
+                'metadata': metadata,
             },
             'geometry': {'type': 'Point', 'coordinates': [x, y]},
         })
-    edges = som.trusted_edges() if trusted_only else som.edges
+    edges = [e for e in (som.trusted_edges() if trusted_only else som.edges)
+             if som.is_shown(e.a) and som.is_shown(e.b)]
     next_id = len(nodes)
     for e in edges:
         pa, pb = nodes[e.a].position, nodes[e.b].position

@@ -27,6 +27,7 @@ CHANNEL_TYPES: Final[dict[str, str]] = {
     'imu': contract.IMU.msg_type,
     'range': contract.IR_TOPICS[0].msg_type,
     'detections': contract.DETECTIONS.msg_type,
+    'camera_info': contract.CAMERA_INFO.msg_type,
 }
 #: The contract's topic of every channel but 'range' (whose topics are IR_TOPICS).
 DEFAULT_TOPICS: Final[dict[str, str]] = {
@@ -35,6 +36,7 @@ DEFAULT_TOPICS: Final[dict[str, str]] = {
     'pose': contract.POSE.name,
     'imu': contract.IMU.name,
     'detections': contract.DETECTIONS.name,
+    'camera_info': contract.CAMERA_INFO.name,
 }
 #: The channels the 'fused' pose source reads besides the IMU.
 FUSED_CHANNELS: Final = ('gps', 'odometry')
@@ -52,7 +54,8 @@ def topic_routes(pose_source: str = 'gps', ir_topics: Sequence[str] = IR_TOPICS,
     """topic -> (channel, IR key or None): what the mapper reads with these settings.
 
     In this order: the IMU (with `imu`, or always for 'fused', which fuses its yaw;
-    otherwise its yaw serves the projected victim mode alone), the detections, the pose
+    otherwise its yaw serves the projected victim mode alone), the detections and the
+    camera's CameraInfo (the views of negative evidence), the pose
     source's topics ('fused': the fixes and the odometry) and every IR topic (names as
     given). ValueError for an unknown pose source.
     """
@@ -62,6 +65,7 @@ def topic_routes(pose_source: str = 'gps', ir_topics: Sequence[str] = IR_TOPICS,
     if imu or pose_source == 'fused':
         routes[DEFAULT_TOPICS['imu']] = ('imu', None)
     routes[DEFAULT_TOPICS['detections']] = ('detections', None)
+    routes[DEFAULT_TOPICS['camera_info']] = ('camera_info', None)
     for channel in FUSED_CHANNELS if pose_source == 'fused' else (pose_source,):
         routes[DEFAULT_TOPICS[channel]] = (channel, None)
     for topic, key in zip(ir_topics, ir_keys_from(ir_topics), strict=True):

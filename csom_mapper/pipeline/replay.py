@@ -236,7 +236,7 @@ def _pick_topics(bag: BagReader, config: ReplayConfig, notes: list[str], *,
     fused = pose == 'fused'
     required = 'gps' if fused else pose  # 'fused' without odometry is GPS alone
     inputs = (*(FUSED_CHANNELS if fused else (pose,)),
-              *(('imu',) if use_imu or fused else ()), 'detections')
+              *(('imu',) if use_imu or fused else ()), 'detections', 'camera_info')
     for channel in inputs:
         if channel in config.topics:
             topic = absolute_topic(config.topics[channel])
@@ -288,7 +288,8 @@ def _pick_topics(bag: BagReader, config: ReplayConfig, notes: list[str], *,
 
 
 _OPTION = {'gps': 'gps-topic', 'odometry': 'odom-topic', 'pose': 'pose-topic',
-           'imu': 'imu-topic', 'detections': 'detections-topic'}
+           'imu': 'imu-topic', 'detections': 'detections-topic',
+           'camera_info': 'camera-info-topic'}
 
 
 def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *,

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from csom_mapper.core.errors import CsomError
-from csom_mapper.core.observation import ObstacleSighting
+from csom_mapper.core.observation import CameraSighting, ObstacleSighting
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.pipeline.pose_filter import PoseEstimate, PoseFilter, PoseFilterParams
@@ -53,7 +53,8 @@ from msg_defs.parsers import Rejection, stamp_ns
 TIME_JUMP_NS = 1_000_000_000
 
 # The kinds of input a session understands; a channel names how a message is parsed.
-CHANNELS = ('gps', 'odometry', 'pose', 'imu', 'range', 'detections')
+# 'camera_info' before 'detections': a frame's CameraInfo is applied before its cloud.
+CHANNELS = ('gps', 'odometry', 'pose', 'imu', 'range', 'camera_info', 'detections')
 _RANK = {name: rank for rank, name in enumerate(CHANNELS)}
 
 
@@ -268,6 +269,8 @@ class MappingSession:
             result = assembler.on_imu(msg)
         elif channel == 'range':
             result = assembler.on_range(key if key is not None else 0, msg)
+        elif channel == 'camera_info':
+            result = assembler.on_camera_info(msg)
         else:
             result = assembler.on_detections(msg)
         if isinstance(result, Rejection):
@@ -282,6 +285,9 @@ class MappingSession:
             try:
                 if isinstance(obs, ObstacleSighting):
                     self.som.see_obstacles(obs.points)
+                    continue
+                if isinstance(obs, CameraSighting):  # negative evidence (issue 10)
+                    self.som.look(obs.view, obs.points, obs.stamp)
                     continue
                 self.som.observe(obs)
             except CsomError as exc:  # validated upstream; kept so a callback never raises

@@ -42,7 +42,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Imu, NavSatFix, PointCloud2, Range
+from sensor_msgs.msg import CameraInfo, Imu, NavSatFix, PointCloud2, Range
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -79,7 +79,8 @@ _TAKE_BATCH = 50  # fixed for a run: see MappingSession.set_params
 _POSE_PERIOD_NS = round(1e9 / (contract.POSE_ESTIMATE.rate_hz or math.inf))
 _POSE_SLACK_NS = 1_000
 _MSG_TYPES: dict[str, type] = {'gps': NavSatFix, 'odometry': Odometry, 'pose': PoseStamped,
-                               'imu': Imu, 'range': Range, 'detections': PointCloud2}
+                               'imu': Imu, 'range': Range, 'detections': PointCloud2,
+                               'camera_info': CameraInfo}
 
 
 class MapperNode(Node):
@@ -308,7 +309,8 @@ class MapperNode(Node):
 
     def _version(self) -> tuple[int, ...]:
         s = self.session.som.stats
-        return (s['inserted'], s['updated'], s['nodes'], s['edges'], s['trusted_edges'])
+        return (s['inserted'], s['updated'], s['nodes'], s['edges'], s['trusted_edges'],
+                s['shown_victims'])
 
     def _publish_markers(self, *, force: bool = False) -> None:
         version = self._version()
@@ -316,7 +318,11 @@ class MapperNode(Node):
             return
         som = self.session.som
         stamp = self.get_clock().now().nanoseconds
-        self.markers_pub.publish(build_map_markers(_T, stamp, som.nodes, som.edges,
+        # a victim not reported (candidate, inactive, discarded, merged) is no marker
+        nodes = [n for n in som.nodes if som.is_shown(n.id)]
+        shown = {n.id for n in nodes}
+        edges = [e for e in som.edges if e.a in shown and e.b in shown]
+        self.markers_pub.publish(build_map_markers(_T, stamp, nodes, edges,
                                                    frame_id=som.frame))
         self._published_version = version
 
