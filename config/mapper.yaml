@@ -49,10 +49,10 @@
     victim_view_range: 1.6
     # negative evidence only this far (rad) inside the camera frustum's edges (a number in [0, 1.5])
     victim_view_margin: 0.1
-    # negative evidence only when the map's route from the robot to the node is at most this times the straight distance (+ waypoint_insertion_distance) (a number in [1, 100])
+    # negative evidence only when the map's route from the robot's waypoint to the node is at most this times their straight distance (+ waypoint_insertion_distance) (a number in [1, 100])
     victim_view_route_factor: 1.5
     # two victim nodes closer than this (m) after an update are one person and merge (the lower id stays); 0 = never (a number in [0, 100])
-    victim_merge_radius: 0.5
+    victim_merge_radius: 1.0
     # a detection this close (m) to a discarded victim creates no node unless victim_discard_support is passed (a number in [0, 100])
     discard_radius: 2.0
     # the support that detections near a discarded victim must add up to before they make a new node; at least victim_activation_support (a number in (0, 1e+06])

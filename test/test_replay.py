@@ -74,8 +74,8 @@ def test_simulate_replay_round_trip(paper_run: Path, tmp_path: Path,
     report = json.loads((tmp_path / 'replay.json').read_text())
     assert report['complete'] and report['read'] == report['listed']
     # The fused pose (the default) reads the fixes, the odometry and the IMU.
-    assert report['used'] == {'camera_info': 200, 'detections': 200, 'gps': 100, 'imu': 400, 'odometry': 400,
-                              'range': 800}
+    assert report['used'] == {'camera_info': 200, 'detections': 200, 'gps': 100, 'imu': 400,
+                              'odometry': 400, 'range': 800}
     assert report['topics']['/imu/data']['input'] == 'imu'
     assert report['topics']['/odom']['input'] == 'odometry'
     assert report['rejected'] == {}

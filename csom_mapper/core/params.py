@@ -41,9 +41,11 @@ Defaults are in metres and suit a world of ~1 m wide corridors explored by a ~0.
   victim_view_range 1.6 m (hector's 0.1-1.6 m: a person there fills enough of the image to be
   detected) and victim_view_margin 0.1 rad inside the frustum's edges (yaw error, a person
   half out of the image); the sight line must cross no IR hit and the map's route from the
-  robot to the node be at most victim_view_route_factor 1.5 times the straight distance (plus
-  the waypoint insertion distance): a longer one says the graph knows of something between.
-  Two victim nodes closer than victim_merge_radius 0.5 m are one person and merge; a
+  robot's waypoint to the node be at most victim_view_route_factor 1.5 times their straight
+  distance (plus the waypoint insertion distance): a longer one says the graph knows of
+  something between, none that it knows nothing.
+  Two victim nodes closer than victim_merge_radius 1.0 m after an update are one person and
+  merge (the victim insertion distance: two people closer than a metre are one node anyway); a
   detection within discard_radius 2.0 m of a discarded node (the DARPA SubT teams' ~2 m)
   creates nothing until such detections add up to victim_discard_support 6.0 (eight times the
   activation support: several frames of clear sightings).
@@ -245,10 +247,11 @@ class CsomParams:
     victim_view_route_factor: float = dataclasses.field(
         default=1.5, metadata={'low': 1.0, 'high': 100.0, 'low_open': False,
                                'text': "negative evidence only when the map's route from the "
-                                       'robot to the node is at most this times the straight '
-                                       'distance (+ waypoint_insertion_distance)'})
+                                       "robot's waypoint to the node is at most this times "
+                                       'their straight distance (+ '
+                                       'waypoint_insertion_distance)'})
     victim_merge_radius: float = dataclasses.field(
-        default=0.5, metadata={'low': 0.0, 'high': 100.0, 'low_open': False,
+        default=1.0, metadata={'low': 0.0, 'high': 100.0, 'low_open': False,
                                'text': 'two victim nodes closer than this (m) after an update '
                                        'are one person and merge (the lower id stays); 0 = '
                                        'never'})

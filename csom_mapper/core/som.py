@@ -982,8 +982,8 @@ class ConstructiveSOM:
             return node
         confirmed = book.state(node) is VictimState.CONFIRMED
         for other in book.mergeable():
-            if other == node or self._dist2(node, other) >= r * r:
-                continue
+            if other == node or not book.live(other) or self._dist2(node, other) >= r * r:
+                continue  # (merged in this loop already, or apart)
             other_confirmed = book.state(other) is VictimState.CONFIRMED
             if confirmed and other_confirmed:
                 continue  # the operator said both are people
@@ -1062,9 +1062,10 @@ class ConstructiveSOM:
 
     def _sees(self, view: CameraView, v: int, distances: graph.Distances | None) -> bool:
         """The map knows nothing between the camera and victim v: no IR hit on the sight line,
-        and a route from the robot's waypoint over a waypoint linked to v at most
-        victim_view_route_factor times the straight distance, + waypoint_insertion_distance
-        (a longer way round says the graph knows of a wall between)."""
+        and a route from the robot's waypoint (where it is) to v, over the trusted edges and
+        a waypoint linked to v, at most victim_view_route_factor times their straight
+        distance, + waypoint_insertion_distance (a longer way round says the graph knows of
+        a wall between; no route, that it knows nothing)."""
         xs, ys = self._xs, self._ys
         if distances is None or self._blocked(view.x, view.y, xs[v], ys[v]):
             return False
@@ -1074,9 +1075,8 @@ class ConstructiveSOM:
         via = min((float(distances[w]) + math.sqrt(self._dist2(w, v))
                    for w, ev in self._adj[v].items() if ev >= m and self._kinds[w] is _WP),
                   default=math.inf)
-        route = math.hypot(view.x - xs[last], view.y - ys[last]) + via
-        straight = math.hypot(view.x - xs[v], view.y - ys[v])
-        return route <= p.victim_view_route_factor * straight + p.waypoint_insertion_distance
+        straight = math.sqrt(self._dist2(last, v))
+        return via <= p.victim_view_route_factor * straight + p.waypoint_insertion_distance
 
     def victim_command(self, node_id: int, command: str, stamp: float | None = None) -> bool:
         """The operator's 'confirm', 'discard' or 'reset' of a victim node (see

@@ -16,6 +16,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from csom_mapper.core.som import ConstructiveSOM
+from csom_mapper.core.victims import VictimState
+
 # An edge runs through a wall when more than THROUGH_WALL_M (m) of it lies inside obstacle
 # footprints; defined with the ground truth so the figures of replay flag by the same rule.
 from sim_bridge.ground_truth import THROUGH_WALL_M
@@ -86,6 +89,28 @@ def decoys_reported(nodes: ArrayLike, truth: ArrayLike,
     matched = {m.node for m in match_victims(points, truth, radius=radius)}
     return sum(1 for k, (x, y) in enumerate(points)
                if k not in matched and decoy_distance(float(x), float(y)) <= radius)
+
+
+def time_to_inactive(som: ConstructiveSOM, decoy_distance: Callable[[float, float], float], *,
+                     radius: float) -> float | None:
+    """Mean seconds from a decoy's first detection to its node becoming inactive.
+
+    A decoy's node: a victim node (not merged into another) within `radius` m of the decoy's
+    floor footprint that ended inactive; its time is (the stamp of its last change into
+    inactive) - first_seen. None when no such node exists (no decoys, or none inactive).
+    """
+    times = []
+    for record in som.victims:
+        if record.state is not VictimState.INACTIVE or record.merged_into is not None \
+                or record.first_seen is None:
+            continue
+        x, y, _ = som.node(record.id).position
+        if decoy_distance(float(x), float(y)) > radius:
+            continue
+        entered = [s for s, state, _ in record.history if state == 'inactive' and s is not None]
+        if entered:
+            times.append(entered[-1] - record.first_seen)
+    return float(np.mean(times)) if times else None
 
 
 def coverage(path: ArrayLike, waypoints: ArrayLike, *, radius: float,

@@ -42,8 +42,14 @@ is undefined for a run, e.g. no matched victim):
 - false_victims: victim nodes not matched to any true victim (a count).
 - decoys_reported: the false victims that lie within `match_radius` of a decoy's floor
   footprint (`GroundTruth.decoy_distance`), a count: what the detector's decoys cost the map.
-  0 in a world without decoys. (The issue's time_to_inactive_s needs the mapper's victim
-  states, which do not exist yet; it is not reported.)
+  0 in a world without decoys.
+  For the CSOM these three count its *reported* victim nodes only
+  (`ConstructiveSOM.shown_victims`: active or confirmed, csom_mapper.core.victims); the
+  candidates, the inactive, the discarded and the merged are not reported.
+- time_to_inactive_s (CSOM only): for each decoy whose victim node (within `match_radius`
+  of its footprint) ended inactive, the time from that node's first detection to its last
+  change into inactive (`time_to_inactive` in csom_mapper/evaluation/metrics.py); the mean
+  over those decoys, None when no decoy's node became inactive.
 - coverage (CSOM only): the robot's true path (its ground-truth poses, resampled every
   0.05 m of arc length) is covered where it lies within `coverage_radius` (default 0.5 m,
   the waypoint insertion distance) of a waypoint node; coverage is the covered share.
@@ -117,6 +123,7 @@ from csom_mapper.evaluation.metrics import (
     match_victims,
     nodes_in_obstacles,
     route_ratio,
+    time_to_inactive,
     victim_metrics,
 )
 from csom_mapper.pipeline.channels import absolute_topic, topic_routes
@@ -176,18 +183,22 @@ SCENARIOS: Final[dict[str, tuple[int, int, int] | None]] = {
 }
 #: scenario -> decoys its generated worlds hold (the others have none).
 SCENARIO_DECOYS: Final[dict[str, int]] = {'decoys': 5}
-METHODS: Final = ('csom-projected', 'csom-robot', 'csom-raw', 'som', 'gng')
+METHODS: Final = ('csom-projected', 'csom-no-negative', 'csom-robot', 'csom-raw', 'som', 'gng')
 #: The CSOM methods: (name, victim position mode, pose source, parameter changes). csom-raw
 #: is the GPS-only pipeline as it was before the fused pose and the obstacle evidence (each
 #: fix as it comes, the `max_step` jump filter, no chord test, no IR hits), with projected
 #: victims so that what tells it from csom-projected is the pose and the linking.
+#: csom-no-negative is csom-projected without negative evidence (victim_negative_support 0),
+#: so that the gain of the victim states' negative evidence shows.
 RAW_CHANGES: Final[dict[str, float]] = {'chord_tolerance': 0.0, 'obstacle_cell': 0.0}
 CSOM_METHODS: Final[tuple[tuple[str, str, str, dict[str, float]], ...]] = (
     ('csom-projected', 'projected', 'fused', {}),
+    ('csom-no-negative', 'projected', 'fused', {'victim_negative_support': 0.0}),
     ('csom-robot', 'robot', 'fused', {}),
     ('csom-raw', 'projected', 'gps', RAW_CHANGES),
 )
-METRICS: Final = ('victim_error_m', 'recall', 'false_victims', 'decoys_reported', 'coverage',
+METRICS: Final = ('victim_error_m', 'recall', 'false_victims', 'decoys_reported',
+                  'time_to_inactive_s', 'coverage',
                   'invalid_edges', 'edges_through_walls', 'nodes_in_obstacles', 'components',
                   'reachable', 'route_ratio', 'us_per_obs', 'train_s')
 TIMING: Final = ('us_per_obs', 'train_s')
@@ -393,13 +404,15 @@ def score_csom(som: _RecordingSOM, world: WorldSpec, gt: GroundTruth,
     """Every metric of a CSOM map (see the module docstring)."""
     truth = np.array([(v.x, v.y) for v in world.victims], dtype=float).reshape(-1, 2)
     nodes = som.nodes
-    victim_ids = [n.id for n in nodes if n.kind is NodeClass.VICTIM]
+    victim_ids = som.shown_victims()  # active or confirmed: what the map reports
     positions = np.array([n.position for n in nodes], dtype=float)
     victims_xy = positions[victim_ids, :2] if victim_ids else np.zeros((0, 2))
     waypoints_xy = np.array([n.position[:2] for n in nodes if n.kind is NodeClass.WAYPOINT])
     scores = victim_metrics(victims_xy, truth, radius=options.match_radius)
     scores['decoys_reported'] = float(decoys_reported(victims_xy, truth, gt.decoy_distance,
                                                       radius=options.match_radius))
+    scores['time_to_inactive_s'] = time_to_inactive(som, gt.decoy_distance,
+                                                    radius=options.match_radius)
     scores['coverage'] = coverage(path, waypoints_xy, radius=options.coverage_radius)
     scores['invalid_edges'] = float(invalid_edges(
         _segments(positions, [(e.a, e.b) for e in som.edges]), gt.segment_crosses_obstacle))
@@ -438,6 +451,7 @@ def score_points(nodes: np.ndarray, edges: Sequence[tuple[int, int]] | None, wor
     scores = victim_metrics(nodes, truth, radius=options.match_radius)
     scores['decoys_reported'] = float(decoys_reported(nodes, truth, gt.decoy_distance,
                                                       radius=options.match_radius))
+    scores['time_to_inactive_s'] = None  # no victim states
     scores['coverage'] = None
     scores['invalid_edges'] = None if edges is None else float(
         invalid_edges(_segments(nodes, edges), gt.segment_crosses_obstacle))
@@ -739,6 +753,7 @@ def summary_json(scenario: str, seeds: Sequence[int],
 
 
 _DIGITS: Final = {'victim_error_m': 3, 'recall': 2, 'false_victims': 1, 'decoys_reported': 1,
+                  'time_to_inactive_s': 1,
                   'coverage': 3,
                   'invalid_edges': 1, 'edges_through_walls': 1, 'nodes_in_obstacles': 1,
                   'components': 1, 'reachable': 2, 'route_ratio': 2, 'us_per_obs': 1,
