@@ -28,8 +28,8 @@ from sim_bridge.world import load_world, save_world
 SHORT = 30.0
 NOT_APPLICABLE = {
     'som': {'coverage', 'invalid_edges', 'edges_through_walls', 'components', 'reachable',
-            'route_ratio'},
-    'gng': {'coverage', 'components', 'reachable', 'route_ratio'},
+            'route_ratio', 'time_to_inactive_s'},
+    'gng': {'coverage', 'components', 'reachable', 'route_ratio', 'time_to_inactive_s'},
 }
 
 
@@ -100,7 +100,9 @@ def test_eval_json_shape_and_nulls(short_run: tuple[str, Path]) -> None:
         for name, value in metrics.items():
             if name in NOT_APPLICABLE.get(method, set()):
                 assert value is None, f'{method}.{name} should be null'
-            elif name != 'victim_error_m':  # None only when nothing matched
+            elif name not in ('victim_error_m', 'time_to_inactive_s'):
+                # victim_error_m is None only when nothing matched; time_to_inactive_s when
+                # no decoy's node became inactive (the paper world has no decoys)
                 assert isinstance(value, float), f'{method}.{name} = {value!r}'
     # 30 s pass two of the five victims: every method finds those two (robot mode one: its
     # nodes stand where the robot saw them from); the SOM's other 23 neurons are false victims

@@ -24,8 +24,8 @@ SECONDS = '20'
 LEVELS = (0.1, 0.6)
 NOT_APPLICABLE = {
     'som': {'coverage', 'invalid_edges', 'edges_through_walls', 'components', 'reachable',
-            'route_ratio'},
-    'gng': {'coverage', 'components', 'reachable', 'route_ratio'},
+            'route_ratio', 'time_to_inactive_s'},
+    'gng': {'coverage', 'components', 'reachable', 'route_ratio', 'time_to_inactive_s'},
 }
 PNG = b'\x89PNG\r\n\x1a\n'
 
@@ -137,8 +137,9 @@ def test_sweep_json_shape(gps_sweep: tuple[dict[str, Any], str, Path]) -> None:
             assert isinstance(values, list) and len(values) == len(LEVELS), (method, name)
             if name in NOT_APPLICABLE.get(method, set()):
                 assert values == [None] * len(LEVELS), f'{method}.{name} should be null'
-            else:  # victim_error_m, route_ratio: None when nothing matched (was reached)
-                defined = name not in ('victim_error_m', 'route_ratio')
+            else:  # victim_error_m, route_ratio: None when nothing matched (was reached);
+                # time_to_inactive_s when no decoy's node became inactive
+                defined = name not in ('victim_error_m', 'route_ratio', 'time_to_inactive_s')
                 assert all(isinstance(v, float) or (v is None and not defined)
                            for v in values), (method, name, values)
 

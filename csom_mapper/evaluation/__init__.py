@@ -14,6 +14,7 @@ from csom_mapper.evaluation.metrics import (
     match_victims,
     nodes_in_obstacles,
     route_ratio,
+    time_to_inactive,
     victim_metrics,
 )
 from csom_mapper.evaluation.runner import EvalOptions, SeedResult, evaluate, parse_seeds
@@ -36,6 +37,7 @@ __all__ = [
     'nodes_in_obstacles',
     'parse_seeds',
     'route_ratio',
+    'time_to_inactive',
     'train_som_baseline',
     'victim_metrics',
 ]
