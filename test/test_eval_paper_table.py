@@ -22,35 +22,44 @@ ONE_IN_THREE = 0.34
 PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     'csom-projected': {
         'victim_error_m': (0.0876, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
-        'decoys_reported': (0.0, 0.0),
+        'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
+        'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
+        'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
+        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.223, 0.02),
+    },
+    # csom-projected without negative evidence: the same map here (no victim of the paper world
+    # is ever in view and unseen; the victim states leave every map of it as it was)
+    'csom-no-negative': {
+        'victim_error_m': (0.0876, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
+        'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.223, 0.02),
     },
     'csom-robot': {  # the paper's mode: 3 of 5 victims within 1 m of where the robot stood
         'victim_error_m': (0.7705, 0.03), 'recall': (0.6, 0.0), 'false_victims': (2.0, 0.0),
-        'decoys_reported': (0.0, 0.0),
+        'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (0.667, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, 0.0), 'reachable': (0.6, 0.0), 'route_ratio': (1.231, 0.02),
     },
     'csom-raw': {  # the GPS-only baseline: its edges cut corners and walls
         'victim_error_m': (0.0945, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
-        'decoys_reported': (0.0, 0.0),
+        'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (11.67, 2.0),
         'edges_through_walls': (10.67, 2.0), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, ONE_IN_THREE), 'reachable': (1.0, 0.07), 'route_ratio': (1.226, 0.03),
     },
     'som': {
         'victim_error_m': (0.700, 0.05), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
-        'decoys_reported': (0.0, 0.0),
+        'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': None, 'invalid_edges': None, 'edges_through_walls': None,
         'nodes_in_obstacles': (1.0, 2 * ONE_IN_THREE), 'components': None, 'reachable': None,
         'route_ratio': None,
     },
     'gng': {
         'victim_error_m': (0.658, 0.03), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
-        'decoys_reported': (0.0, 0.0),
+        'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': None, 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': None, 'reachable': None, 'route_ratio': None,
