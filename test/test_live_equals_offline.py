@@ -20,9 +20,10 @@ from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 NS = '/live'
 CSOM = str(Path(sys.executable).with_name('csom'))
 MAPPER_YAML = Path(__file__).resolve().parents[1] / 'config' / 'mapper.yaml'
-# What mapper_node reads by default: the fused pose's fixes, odometry and IMU, IR, detections.
+# What mapper_node reads by default: the fused pose's fixes, odometry and IMU, IR, detections
+# and the camera's CameraInfo (the views of negative evidence).
 INPUTS = ('/gps/fix', '/odom', '/imu/data', '/ir/front_0', '/ir/front_1', '/ir/front_2',
-          '/ir/front_3', '/victim/detections')
+          '/ir/front_3', '/victim/detections', '/camera/camera_info')
 
 
 def _graph(client: TestClient) -> dict:
@@ -64,6 +65,7 @@ def test_bag_play_into_mapper_node_equals_replay(tmp_path: Path) -> None:
         assert a['position'] == pytest.approx(b['position'], abs=1e-9)
         assert a['confidence'] == pytest.approx(b['confidence'], abs=1e-12)
     assert live['edges'] == offline['edges']
+    assert live['victims'] == offline['victims']  # states, support, stamps, history
     assert live['datum'] == pytest.approx(offline['datum'])
 
 
