@@ -16,6 +16,10 @@ QoS choices (the reason for each is in `TopicSpec`'s docstring):
   sides, so RViz or the evaluator joining late still gets the last message.
 - `/clock`: publisher RELIABLE / VOLATILE depth 10; subscribers BEST_EFFORT depth 1,
   which is what rclpy's own TimeSource subscribes with.
+- `csom/victims/update` and `csom/victims/feedback` (the interactive marker protocol of the
+  operator's victim controls, msg_defs.victim_markers): RELIABLE / VOLATILE, keep last 100
+  for updates and 10 for feedback, as the interactive_markers library's server and client
+  use (a client that joins late asks `csom/victims/get_interactive_markers` instead).
 - `csom/pose` (the mapper's pose estimate, pose_source 'fused'): RELIABLE / VOLATILE keep
   last 10 on both sides, like a sensor publisher; a pose that is stale is worth nothing to
   a late joiner, so it is not latched.
@@ -38,6 +42,8 @@ __all__ = [
     'CLOCK_SUB_QOS',
     'DETECTIONS',
     'GET_GRAPH',
+    'GET_INTERACTIVE_MARKERS',
+    'GET_REPORT',
     'GPS_FIX',
     'GPS_FRAME',
     'GROUND_TRUTH',
@@ -63,6 +69,10 @@ __all__ = [
     'SENSOR_SUB_QOS',
     'SERVICES',
     'TOPICS',
+    'VICTIMS_FEEDBACK',
+    'VICTIMS_UPDATE',
+    'VICTIM_FEEDBACK_QOS',
+    'VICTIM_UPDATE_QOS',
     'Durability',
     'History',
     'QosSpec',
@@ -121,6 +131,10 @@ CLOCK_PUB_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 10)
 CLOCK_SUB_QOS: Final = QosSpec(Reliability.BEST_EFFORT, Durability.VOLATILE, 1)
 POSE_ESTIMATE_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 10)
 """The mapper's pose estimate, both sides: every pose delivered, none kept for late joiners."""
+VICTIM_UPDATE_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 100)
+"""Interactive marker updates, both sides (the interactive_markers library's default)."""
+VICTIM_FEEDBACK_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 10)
+"""Interactive marker feedback, both sides: RViz's clicks and `csom victim`'s commands."""
 
 # Frames, REP 105 (coordinate frames for mobile platforms) and REP 103 (ENU, x forward).
 MAP_FRAME: Final = 'map'
@@ -306,9 +320,30 @@ POSE_ESTIMATE: Final = TopicSpec(
     ' x, y, yaw; after an applied pose input, at most rate_hz by header time',
 )
 
+VICTIMS_UPDATE: Final = TopicSpec(
+    'csom/victims/update',
+    'visualization_msgs/msg/InteractiveMarkerUpdate',
+    VICTIM_UPDATE_QOS,
+    VICTIM_UPDATE_QOS,
+    MAP_FRAME,
+    None,
+    'interactive marker server (namespace csom/victims): one marker victim_<id> per reported'
+    ' victim with the menu Confirm, Discard, Reset; an UPDATE (seq_num + 1) on every change',
+)
+VICTIMS_FEEDBACK: Final = TopicSpec(
+    'csom/victims/feedback',
+    'visualization_msgs/msg/InteractiveMarkerFeedback',
+    VICTIM_FEEDBACK_QOS,
+    VICTIM_FEEDBACK_QOS,
+    '',
+    None,
+    "the operator's clicks (RViz) and commands (csom victim): MENU_SELECT on victim_<id>",
+)
+
 TOPICS: Final = (CLOCK, GPS_FIX, IMU, *IR_TOPICS, DETECTIONS, CAMERA_INFO, GROUND_TRUTH,
-                 MARKERS, POSE_ESTIMATE)
-"""Every topic the sim and the mapper publish (the optional pose sources are not here)."""
+                 MARKERS, POSE_ESTIMATE, VICTIMS_UPDATE, VICTIMS_FEEDBACK)
+"""Every topic the sim and the mapper publish, and the feedback the mapper takes (the
+optional pose sources are not here)."""
 
 GET_GRAPH: Final = ServiceSpec(
     'csom/get_graph', 'std_srvs/srv/Trigger', 'message = the graph as JSON (map file schema)'
@@ -324,7 +359,17 @@ SAVE_MAP: Final = ServiceSpec(
 RESET: Final = ServiceSpec(
     'csom/reset', 'std_srvs/srv/Trigger', 'back to the single fixed entrance node'
 )
-SERVICES: Final = (GET_GRAPH, PLAN_TO_VICTIM, SAVE_MAP, RESET)
+GET_INTERACTIVE_MARKERS: Final = ServiceSpec(
+    'csom/victims/get_interactive_markers',
+    'visualization_msgs/srv/GetInteractiveMarkers',
+    "the interactive marker server's markers now and the sequence number they are as of",
+)
+GET_REPORT: Final = ServiceSpec(
+    'csom/get_report', 'std_srvs/srv/Trigger',
+    'message = the report for responders as JSON (csom_mapper.formats.report)',
+)
+SERVICES: Final = (GET_GRAPH, PLAN_TO_VICTIM, SAVE_MAP, RESET, GET_INTERACTIVE_MARKERS,
+                   GET_REPORT)
 
 
 def topic_by_name(name: str) -> TopicSpec:

@@ -26,6 +26,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
             'or a figure of a map file (plot)'),
     'param': ('csom_mapper.cli.param_cmd', "a running node's parameters: list, get, set, "
               'describe (as ros2 param)'),
+    'victim': ('csom_mapper.cli.victim_cmd', "the running mapper's victims: list, and the "
+               "operator's confirm, discard, reset"),
+    'report': ('csom_mapper.cli.report_cmd', 'the report for responders (CSV, GeoJSON, '
+               'Markdown) of a map file or the running mapper'),
 }
 
 

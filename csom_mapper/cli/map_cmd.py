@@ -26,13 +26,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from csom_mapper.cli.map_summary import summary_dict, summary_text
+from csom_mapper.cli.mapper_cli import dds_options, with_mapper
 from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.planning import plan_to_victim
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import encode_map, load_som, som_from_dict
 from csom_mapper.formats.plotting import save_map_figure
-from csom_mapper.ros.ros_env import join_user_graph
 from msg_defs import contract
 from sim_bridge.errors import SimError
 from sim_bridge.world import load_world
@@ -41,16 +41,9 @@ if TYPE_CHECKING:  # the ROS layer is imported only by the commands that use DDS
     from csom_mapper.ros.mapper_client import MapperClient
 
 
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The actions of `csom map` and their options."""
-    dds = argparse.ArgumentParser(add_help=False)
-    dds.add_argument('-n', '--namespace', default='/',
-                     help="the mapper's namespace, where its csom/* services are (default /)")
-    dds.add_argument('--domain-id', type=int, default=None,
-                     help='ROS_DOMAIN_ID of the mapper (default: the environment, else 0)')
-    dds.add_argument('--timeout', type=float, default=5.0,
-                     help='seconds to wait for the mapper to appear and answer (default 5)')
+    dds = dds_options()
     actions = parser.add_subparsers(dest='action', required=True, metavar='ACTION')
     summary = actions.add_parser('summary', parents=[dds], help='sizes, datum, victims, routes')
     summary.add_argument('--json', action='store_true', help='the summary as one JSON object')
@@ -84,27 +77,7 @@ def run(args: argparse.Namespace) -> int:
     """Run one action; the exit codes are the module docstring's."""
     if args.action == 'plot':
         return plot(args.map, world=args.world, out=args.out)
-    # Imported here: rclpy loads only for the actions that talk to a mapper (plot needs none).
-    from csom_mapper.ros.mapper_client import MapperClient
-    from csom_mapper.ros.service_client import GraphClient, NoAnswer  # rclpy too
-
-    domain = join_user_graph(args.domain_id)
-    with GraphClient('csom_map') as client:
-        mapper = MapperClient(client, args.namespace, timeout=args.timeout)
-        try:
-            return _act(mapper, args)
-        except NoAnswer as exc:
-            print(f'csom map: {exc} ({_where(mapper, domain)})', file=sys.stderr)
-            return 2
-
-
-def _where(mapper: MapperClient, domain: str) -> str:
-    """Which mappers this domain has, for the line that says none answered."""
-    seen = mapper.mappers_seen()
-    if seen:
-        return f'ROS_DOMAIN_ID {domain}; mappers seen in namespaces: {", ".join(seen)}'
-    return (f'ROS_DOMAIN_ID {domain}: no mapper seen; csom launch prints the ROS_DOMAIN_ID of '
-            'its nodes')
+    return with_mapper(args, 'csom map', lambda mapper: _act(mapper, args))
 
 
 def _act(mapper: MapperClient, args: argparse.Namespace) -> int:

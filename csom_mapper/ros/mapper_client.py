@@ -5,31 +5,40 @@ The services are relative names, so a mapper in namespace /robot1 serves
 raises `NoAnswer` (csom_mapper.ros.service_client) when the mapper is absent or silent.
 `diagnostics` waits for the mapper's next status on /diagnostics (what it received, used
 and rejected, what DDS reported lost), the first thing to look at when nothing maps.
+`send_until` publishes an operator's command on the interactive marker feedback topic
+(what RViz's menu sends) until the mapper shows it applied: the commands are idempotent, so
+a resend is harmless, and it covers a first message sent before discovery completed.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.srv import GetPlan
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import InteractiveMarkerFeedback
 
+from csom_mapper.ros.qos import to_rclpy_qos
 from csom_mapper.ros.service_client import GraphClient, NoAnswer
 from msg_defs import contract
-from msg_defs.contract import ServiceSpec
+from msg_defs.contract import ServiceSpec, TopicSpec
 
 __all__ = ['MapperClient', 'service_name']
 
 Point = tuple[float, float, float]
 LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}  # diagnostic_msgs/DiagnosticStatus
+RESEND_S = 1.0  # how often send_until publishes its command again
+POLL_S = 0.2  # and asks the mapper whether it took it
 
 
-def service_name(namespace: str, spec: ServiceSpec) -> str:
-    """The absolute name of a mapper service in a namespace ('/robot1' -> /robot1/csom/...)."""
+def service_name(namespace: str, spec: ServiceSpec | TopicSpec) -> str:
+    """The absolute name of a mapper service (or topic) in a namespace ('/robot1' ->
+    /robot1/csom/...)."""
     ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
     return f'{ns}/{spec.name}'
 
@@ -42,8 +51,8 @@ class MapperClient:
         self.namespace = namespace
         self.timeout = timeout
 
-    def name(self, spec: ServiceSpec) -> str:
-        """The absolute name of one of this mapper's services."""
+    def name(self, spec: ServiceSpec | TopicSpec) -> str:
+        """The absolute name of one of this mapper's services or topics."""
         return service_name(self.namespace, spec)
 
     def graph(self) -> dict[str, Any]:
@@ -51,6 +60,38 @@ class MapperClient:
         res = self.client.call(Trigger, self.name(contract.GET_GRAPH), Trigger.Request(),
                                timeout=self.timeout)
         return dict(json.loads(res.message))
+
+    def report(self) -> dict[str, Any]:
+        """The report for responders (csom/get_report, csom_mapper.formats.report)."""
+        res = self.client.call(Trigger, self.name(contract.GET_REPORT), Trigger.Request(),
+                               timeout=self.timeout)
+        return dict(json.loads(res.message))
+
+    def send_until(self, feedback: InteractiveMarkerFeedback,
+                   applied: Callable[[], bool]) -> None:
+        """Publish `feedback` on csom/victims/feedback, again every RESEND_S, until
+        `applied()` (which asks the mapper) holds; NoAnswer when the mapper does not listen
+        or does not apply it within the timeout."""
+        topic = self.name(contract.VICTIMS_FEEDBACK)
+        node = self.client.node
+        pub = node.create_publisher(InteractiveMarkerFeedback, topic,
+                                    to_rclpy_qos(contract.VICTIMS_FEEDBACK.pub_qos))
+        end = time.monotonic() + self.timeout
+        try:
+            if not self.client.spin_until(lambda: pub.get_subscription_count() > 0,
+                                          self.timeout):
+                raise NoAnswer(f'nobody subscribes to {topic} within {self.timeout:g} s')
+            while time.monotonic() < end:
+                pub.publish(feedback)
+                resend = min(end, time.monotonic() + RESEND_S)
+                while time.monotonic() < resend:
+                    self.client.spin_until(lambda: False, POLL_S)  # DDS works meanwhile
+                    if applied():
+                        return
+            raise NoAnswer(f'the mapper did not apply the command sent on {topic} within '
+                           f'{self.timeout:g} s')
+        finally:
+            node.destroy_publisher(pub)
 
     def trigger(self, spec: ServiceSpec) -> tuple[bool, str]:
         """Call a Trigger service (csom/save_map, csom/reset): success and message."""

@@ -18,6 +18,15 @@ the rejections (`lost.<topic>`, `incompatible_qos.<topic>`, level WARN when any)
 csom/save_map answer and the last save on shutdown say that the map misses them. In 'auto',
 a best-effort publisher joining a reliable subscription counts once as incompatible before
 the subscription is replaced by a best-effort one (its messages in between are missed).
+
+The operator's controls (issue 10 §3): the node is the interactive marker server of
+namespace csom/victims (csom_mapper.ros.victim_server), one marker per reported victim with
+the menu Confirm, Discard, Reset. A command from that menu (RViz, or `csom victim`, which
+publishes the same feedback) is applied with ConstructiveSOM.victim_command at the node's
+clock, logged, and, when it changed anything, saved to map_file at once (an operator's word
+must survive a crash before the next autosave); a bad one (no such victim, a waypoint, a
+merged node) is logged as a warning and changes nothing. csom/get_report answers the report
+for responders (csom_mapper.formats.report) as JSON.
 """
 
 from __future__ import annotations
@@ -47,12 +56,13 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from csom_mapper.core.errors import CsomError
+from csom_mapper.core.errors import CsomError, VictimError
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.planning import plan_to_victim
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import load_som, save_som, som_to_dict
+from csom_mapper.formats.report import victim_report
 from csom_mapper.formats.route_graph import export_route_graph
 from csom_mapper.pipeline.channels import topic_routes
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
@@ -63,9 +73,11 @@ from csom_mapper.ros.qos import to_rclpy_qos
 from csom_mapper.ros.qos_events import DdsLosses
 from csom_mapper.ros.rclpy_compat import take_queued
 from csom_mapper.ros.shutdown import StopSignals, drain, init, spin_until_stopped
+from csom_mapper.ros.victim_server import VictimMarkerServer
 from msg_defs import contract
 from msg_defs.builders import build_map_markers, build_pose_with_covariance
 from msg_defs.types import RclpyTypes
+from msg_defs.victim_markers import VictimCommand
 
 _T = RclpyTypes()
 _STEADY = ClockType.STEADY_TIME
@@ -140,6 +152,8 @@ class MapperNode(Node):
         self.create_service(GetPlan, contract.PLAN_TO_VICTIM.name, self._on_plan)
         self.create_service(Trigger, contract.SAVE_MAP.name, self._on_save_map)
         self.create_service(Trigger, contract.RESET.name, self._on_reset)
+        self.create_service(Trigger, contract.GET_REPORT.name, self._on_get_report)
+        self.victim_markers = VictimMarkerServer(self, self._on_victim_command)
         steady = Clock(clock_type=_STEADY)
         self.create_timer(0.2, self._subscribe_pending, clock=steady)
         self._marker_timer = self.create_timer(1.0 / self.marker_rate, self._publish_markers,
@@ -313,6 +327,8 @@ class MapperNode(Node):
                 s['shown_victims'])
 
     def _publish_markers(self, *, force: bool = False) -> None:
+        # every tick: a victim's state and support change without the map's sizes changing
+        self.victim_markers.sync(self.session.som, self.get_clock().now().nanoseconds)
         version = self._version()
         if version == self._published_version and not force:
             return
@@ -409,6 +425,30 @@ class MapperNode(Node):
         if not all(math.isfinite(v) for v in xyz):
             return f'{what} position is not finite: {xyz}'
         return xyz
+
+    def _on_get_report(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        res.success = True
+        res.message = json.dumps(victim_report(self.session.som), allow_nan=False)
+        return res
+
+    def _on_victim_command(self, cmd: VictimCommand, client_id: str) -> None:
+        """An operator's command from the csom/victims menu (see the module docstring)."""
+        who = f' from {client_id}' if client_id else ''
+        stamp = self.get_clock().now().nanoseconds * 1e-9
+        try:
+            changed = self.session.som.victim_command(cmd.node_id, cmd.command, stamp)
+        except VictimError as exc:
+            self.get_logger().warning(f'victim {cmd.command}{who} refused: {exc}')
+            return
+        state = self.session.som.victim(cmd.node_id).state.value
+        if not changed:
+            self.get_logger().info(f'victim {cmd.node_id} {cmd.command}{who}: {state} '
+                                   'already, nothing changed')
+            return
+        self.get_logger().info(f'victim {cmd.node_id} {cmd.command}{who}: now {state}')
+        self._publish_markers(force=True)
+        if self.map_file:
+            self._autosave()
 
     def _on_save_map(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         if not self.map_file:
