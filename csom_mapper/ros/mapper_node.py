@@ -328,7 +328,7 @@ class MapperNode(Node):
 
     def _publish_markers(self, *, force: bool = False) -> None:
         # every tick: a victim's state and support change without the map's sizes changing
-        self.victim_markers.sync(self.session.som, self.get_clock().now().nanoseconds)
+        self.victim_markers.sync(self.session.som)
         version = self._version()
         if version == self._published_version and not force:
             return

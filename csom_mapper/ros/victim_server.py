@@ -56,8 +56,10 @@ class VictimMarkerServer:
         node.create_service(GetInteractiveMarkers, contract.GET_INTERACTIVE_MARKERS.name,
                             self._on_get)
 
-    def sync(self, som: ConstructiveSOM, stamp_ns: int) -> bool:
-        """Markers for the reported victims of `som`; True when an UPDATE went out."""
+    def sync(self, som: ConstructiveSOM) -> bool:
+        """Markers for the reported victims of `som`; True when an UPDATE went out. Their
+        headers have stamp 0, 'the latest transform' to RViz: a victim does not move with
+        time, and a stamped marker outside another fixed frame's TF buffer stops drawing."""
         wanted: dict[str, tuple[int, _Shown]] = {}
         for i in som.shown_victims():
             node, record = som.node(i), som.victim(i)
@@ -71,7 +73,7 @@ class VictimMarkerServer:
             return False
         markers = []
         for name, i, (position, state, confidence, support) in changed:
-            marker = build_victim_marker(_T, stamp_ns, som.frame, node_id=i,
+            marker = build_victim_marker(_T, 0, som.frame, node_id=i,
                                          position=position, state=state,
                                          confidence=confidence, support=support)
             self._markers[name], self._shown[name] = marker, (position, state, confidence,
