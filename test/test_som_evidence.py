@@ -204,6 +204,23 @@ def test_a_node_of_an_earlier_pass_links_from_where_the_later_pass_entered_its_r
         assert not som._blocked(ax, ay, bx, by, swept=True), e
 
 
+def test_a_node_is_not_dragged_onto_the_rim_of_the_swept_band() -> None:
+    """The swept band reaches half a cell past chord_tolerance; a Kohonen step that would put
+    one of a node's edges on the band's rim (a swept cell beside an unswept one) is not taken,
+    while the same step along the band's middle is."""
+    som = ConstructiveSOM()
+    walk(som, [(0.0, 0.0), (2.0, 0.0)])
+    rim = max(y for y in (0.08 + 0.005 * k for k in range(20))
+              if not som._blocked(0.5, y, 1.5, y, swept=True))
+    assert som._blocked(0.5, rim, 1.5, rim, swept=True, inner=True)
+    assert not som._blocked(0.5, 0.0, 1.5, 0.0, swept=True, inner=True)
+    v = next(n.id for n in som.nodes if 0.8 < n.position[0] < 1.2)
+    assert som.neighbours(v)
+    x, y, _ = som.node(v).position
+    assert not som._may_move(v, x, rim)
+    assert som._may_move(v, x + 0.06, 0.0)
+
+
 def test_a_wall_seen_after_a_sight_line_refutes_its_edge() -> None:
     """A victim seen past a corner the IR has not seen yet is linked by its line of sight;
     when the IR then sees the wall between the two nodes, that edge goes (and is counted),

@@ -405,11 +405,14 @@ class ConstructiveSOM:
         return self._disc_cache[1]
 
     def _blocked(self, ax: float, ay: float, bx: float, by: float, *,
-                 swept: bool = False) -> bool:
+                 swept: bool = False, inner: bool = False) -> bool:
         """A cell with an obstacle hit lies on segment ab, or (with `swept`) a cell the robot
-        never swept. A hit in a swept cell does not count: the robot's body was there, so the
-        hit is the noise of the pose; for the same reason the end cells are excepted (a node
-        or the robot stands there)."""
+        never swept or a cell on the rim of the swept band (one of its four neighbours
+        unswept) with a hit, or (with `inner` too) any cell on that rim. A hit in a swept cell
+        does not count, the rim's excepted: the robot's body was there, so the hit is the
+        noise of the pose; the rim reaches half a cell past the body, where a hit is a wall's
+        edge (a thin wall between two passes 0.3 m apart lies on both bands' rims). For the
+        same reason the end cells are excepted (a node or the robot stands there)."""
         walls = self._walls
         free = self._swept if swept else None
         if not walls and not free:
@@ -427,6 +430,11 @@ class ConstructiveSOM:
             if free is not None:
                 if key not in free:
                     return True
+                if inner or key in walls:
+                    i, j = key
+                    if ((i + 1, j) not in free or (i - 1, j) not in free or (i, j + 1) not in free
+                            or (i, j - 1) not in free):
+                        return True
             elif key in walls and key not in self._swept:
                 return True
         return False
@@ -549,7 +557,12 @@ class ConstructiveSOM:
 
     def _may_move(self, v: int, nx: float, ny: float) -> bool:
         """Moving node v to (nx, ny) keeps each of its edges on the swept path and clear of
-        obstacle evidence (a node never drags an edge through a wall the sensors saw).
+        obstacle evidence (a node never drags an edge through a wall the sensors saw), and
+        off the swept band's rim: the band takes every cell whose centre lies within
+        chord_tolerance + half a cell of the path, so its rim cells reach 0.16 m from it
+        with the defaults, past the clearance a robot keeps from a wall's end its IR never
+        saw; a node dragged there by Kohonen steps took its edges through those ends (issue
+        9: most edges through walls that remained after the sight lines were refuted).
 
         Checked only when the move takes the node into another cell of obstacle_cell: the
         edges were clear from somewhere in this cell, and the evidence has no finer grain.
@@ -559,7 +572,8 @@ class ConstructiveSOM:
         if (math.floor(nx * inv) == math.floor(xs[v] * inv)
                 and math.floor(ny * inv) == math.floor(ys[v] * inv)):
             return True
-        return not any(self._blocked(nx, ny, xs[u], ys[u], swept=True) for u in self._adj[v])
+        return not any(self._blocked(nx, ny, xs[u], ys[u], swept=True, inner=True)
+                       for u in self._adj[v])
 
     def _waypoint_winner(self, px: float, py: float, pz: float) -> tuple[int, str]:
         """The nearest waypoint within insertion distance that is not behind an obstacle seen
