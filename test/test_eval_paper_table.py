@@ -19,13 +19,16 @@ ONE_IN_THREE = 0.34
 # false_victims by 1/3), robot-mode positions in projected mode put victim_error_m near
 # 0.77, a broken link splits the map (components >= 4/3, reachable < 1), a detour on one
 # route moves route_ratio by more than 0.02, and an edge dragged through a wall adds 1/3.
+# Re-pinned for issue 9's last rules (a Kohonen step may not drag an edge onto the swept
+# band's rim, a hit on the rim blocks a swept way): csom-projected's route_ratio 1.223 ->
+# 1.277 (edges keep off the walls' ends, so some routes take the path's corners).
 PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     'csom-projected': {
         'victim_error_m': (0.0876, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
-        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.223, 0.02),
+        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.277, 0.02),
     },
     # csom-projected without negative evidence: the same map here (no victim of the paper world
     # is ever in view and unseen; the victim states leave every map of it as it was)
@@ -34,14 +37,17 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
         'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
-        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.223, 0.02),
+        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.277, 0.02),
     },
-    'csom-robot': {  # the paper's mode: 3 of 5 victims within 1 m of where the robot stood
-        'victim_error_m': (0.7705, 0.03), 'recall': (0.6, 0.0), 'false_victims': (2.0, 0.0),
+    # the paper's mode: 4 of 5 victims within 1 m of where the robot stood (3 of 5 before a
+    # node could no longer be dragged onto the swept band's rim: the robot-mode victims'
+    # waypoints stay where the robot drove)
+    'csom-robot': {
+        'victim_error_m': (0.7600, 0.03), 'recall': (0.8, 0.0), 'false_victims': (2.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
-        'coverage': (1.0, 0.01), 'invalid_edges': (0.667, ONE_IN_THREE),
+        'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
-        'components': (1.0, 0.0), 'reachable': (0.6, 0.0), 'route_ratio': (1.231, 0.02),
+        'components': (1.0, 0.0), 'reachable': (0.8, 0.0), 'route_ratio': (1.214, 0.02),
     },
     'csom-raw': {  # the GPS-only baseline: its edges cut corners and walls
         'victim_error_m': (0.0945, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
