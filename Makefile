@@ -49,6 +49,7 @@ bench: $(STAMP)
 	$(VENV)/bin/csom bench sim --json
 	$(VENV)/bin/csom bench replay --json
 	$(VENV)/bin/csom bench live --json
+	$(VENV)/bin/csom bench soak --minutes 1 --rate 5000 --json
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .ruff_cache .mypy_cache

@@ -13,6 +13,9 @@ from csom_mapper.formats.targets import (
     CORE_OBS_PER_S,
     LIVE_LOST,
     LIVE_P99_MS,
+    SOAK_LOST,
+    SOAK_P99_DRIFT,
+    SOAK_RSS_GROWTH,
     Target,
 )
 
@@ -23,6 +26,9 @@ from csom_mapper.formats.targets import (
     (LIVE_P99_MS, 9.9, True), (LIVE_P99_MS, 10.0, False), (LIVE_P99_MS, 27.8, False),
     (LIVE_LOST, 0, True), (LIVE_LOST, 3, False),
     (LIVE_P99_MS, None, False),
+    (SOAK_LOST, 0, True), (SOAK_LOST, 1, False),
+    (SOAK_RSS_GROWTH, 10.0, True), (SOAK_RSS_GROWTH, 10.1, False),
+    (SOAK_P99_DRIFT, 1.0, True), (SOAK_P99_DRIFT, 1.01, False),
 ])
 def test_a_target_is_met_on_its_side_of_the_limit(target: Target, value: float | None,
                                                   met: bool) -> None:

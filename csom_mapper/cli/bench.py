@@ -22,7 +22,10 @@ is one JSON object: {"sizes": [...], "obs_per_s": [...], "us_per_obs": [...],
 "obs_per_s_raw_rules": [...], "us_per_obs_raw_rules": [...]}.
 
 `sim`: sim_bridge.bench (the paper world, camera 10 Hz). `replay`: `csom replay` on a
-simulated paper-world bag (bench_replay). Other benchmarks register in BENCHES.
+simulated paper-world bag (bench_replay). `live`: a real mapper_node flooded over loopback
+DDS at rising rates (csom_mapper.ros.bench_live). `soak`: one rate for --minutes into
+mapper_node with bag_record recording (csom_mapper.ros.bench_soak). Other benchmarks
+register in BENCHES.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ import statistics
 import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
@@ -230,11 +234,24 @@ def bench_live(args: argparse.Namespace) -> int:
     return 0 if best else 1
 
 
+def bench_soak(args: argparse.Namespace) -> int:
+    """--minutes at --rate into mapper_node and bag_record (csom_mapper.ros.bench_soak)."""
+    from csom_mapper.ros.bench_soak import bench_soak as run_soak  # rclpy: `bench soak` alone
+    from csom_mapper.ros.bench_soak import describe
+
+    result = run_soak(args.minutes, args.rate, out=args.out)
+    print('\n'.join(describe(result)))
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
 BENCHES: dict[str, Callable[[argparse.Namespace], int]] = {
     'core': bench_core,
     'sim': bench_sim,
     'replay': bench_replay,
     'live': bench_live,
+    'soak': bench_soak,
 }
 
 
@@ -252,6 +269,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--duration', type=float, default=None,
                         help='sim, replay: sim seconds (default 30 for sim; the whole paper '
                         'run, at most 120, for replay)')
+    parser.add_argument('--minutes', type=float, default=10.0,
+                        help='soak: how long to send, in minutes')
+    parser.add_argument('--rate', type=int, default=5000, help='soak: poses per second')
+    parser.add_argument('--out', type=Path, default=None,
+                        help='soak: keep the bag, the map file and the logs in this folder')
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,6 +16,9 @@ latencies in ms over the echoes), in `rates`; `max_msgs_per_s` is the highest ra
 with (`kept_up`: nothing lost, at least 90 % of the asked rate sent, and p99 under the
 target of csom_mapper/formats/targets.py, LIVE_P99_MS), with its `lost` and `p99_latency_ms`.
 Rates are tried upwards until one loses messages or cannot be sent.
+
+The pieces (`start_mapper`, `flood_command`, `EchoCollector`) also serve `csom bench soak`
+(csom_mapper.ros.bench_soak), which runs one rate for minutes with bag_record beside.
 """
 
 from __future__ import annotations
@@ -27,14 +30,16 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any
+from collections.abc import Sequence
+from typing import IO, Any
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
@@ -45,20 +50,32 @@ RATES = (1000, 2000, 5000, 7500, 10000, 15000, 20000)
 SECONDS_PER_RATE = 3.0
 ECHO_EVERY = 10
 NS = '/bench'
+POSE_TOPIC = f'{NS}/pose'
+#: mapper_node's parameters in every flood: one observation per pose, applied on arrival.
+MAPPER_PARAMS = ('pose_source:=pose', 'free_space_from:=pose', 'reorder_window:=0.0',
+                 f'echo_every:={ECHO_EVERY}', 'input_qos:=reliable', 'marker_rate:=1.0')
 
 
-def _flood(rate: int, count: int) -> None:
-    """The flood publisher (a child process): `count` poses at `rate` per second, then a report."""
+def _flood(rate: int, count: int, readers: int = 1, keep_all: bool = False) -> None:
+    """The flood publisher (a child process): `count` poses at `rate` per second, then a report.
+
+    It waits for `readers` subscriptions, prints `{"started": wall ns}` as it starts sending
+    and `{"sent", "sent_s"}` once every reader acknowledged everything (or 10 s passed).
+    History keep-last 1000 (`csom bench live`, as before) or keep-all: a keep-all writer
+    never overwrites a sample a reader has not acknowledged, so a loss is the readers'.
+    """
     rclpy.init()
     node = rclpy.create_node('csom_bench_flood')
-    pub = node.create_publisher(PoseStamped, f'{NS}/pose', QoSProfile(
-        depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    history = HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST
+    pub = node.create_publisher(PoseStamped, POSE_TOPIC, QoSProfile(
+        history=history, depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     end = time.monotonic() + 30.0
-    while pub.get_subscription_count() == 0 and time.monotonic() < end:
+    while pub.get_subscription_count() < readers and time.monotonic() < end:
         time.sleep(0.01)
     time.sleep(0.5)  # let the reader side finish matching too
     msg = PoseStamped()
     msg.pose.orientation.w = 1.0
+    print(json.dumps({'started': time.time_ns()}), flush=True)
     t0 = time.monotonic()
     for i in range(count):
         ahead = t0 + i / rate - time.monotonic()
@@ -79,74 +96,156 @@ def _flood(rate: int, count: int) -> None:
     rclpy.try_shutdown()
 
 
+def flood_command(rate: int, count: int, *, readers: int = 1,
+                  keep_all: bool = False) -> list[str]:
+    """The command line of the flood publisher child (see `_flood`)."""
+    return [sys.executable, '-m', 'csom_mapper.ros.bench_live', 'flood', str(rate), str(count),
+            str(readers), 'keep_all' if keep_all else 'keep_last']
+
+
+def start_mapper(env: dict[str, str], *params: str,
+                 log: IO[str] | int = subprocess.DEVNULL) -> subprocess.Popen[bytes]:
+    """mapper_node (its console script) in NS with MAPPER_PARAMS and `params` ('name:=value')."""
+    args = [find_executable('mapper_node'), '--ros-args', '-r', f'__ns:={NS}']
+    for param in (*MAPPER_PARAMS, *params):
+        args += ['-p', param]
+    return subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT)
+
+
+def percentile_ms(latencies_ns: Sequence[int], q: float) -> float | None:
+    """The q-th percentile of latencies in ns, in ms rounded to µs (None: no latency)."""
+    if not latencies_ns:
+        return None
+    return round(float(np.percentile(np.asarray(latencies_ns, dtype=float), q)) / 1e6, 3)
+
+
+class EchoCollector:
+    """The benchmark's own node: the mapper's echoes, its observation count, its DDS losses.
+
+    Echoes are kept as (sent wall ns, latency ns). `observations()` spins the executor in
+    the calling thread, so call it while the echo spinner (`start`/`stop`) is stopped.
+    """
+
+    def __init__(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('csom_bench_live', context=self.context)
+        self._lock = threading.Lock()
+        self._echoes: list[tuple[int, int]] = []
+        self.diagnostics: dict[str, str] = {}  # the mapper's last /diagnostics key -> value
+        self.node.create_subscription(Header, f'{NS}/csom/processed', self._on_echo, QoSProfile(
+            depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+        self._graph = self.node.create_client(Trigger, f'{NS}/csom/get_graph')
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._spinning = threading.Event()
+        self._spinner: threading.Thread | None = None
+
+    def _on_echo(self, h: Header) -> None:
+        sent = h.stamp.sec * 1_000_000_000 + h.stamp.nanosec
+        with self._lock:
+            self._echoes.append((sent, int(h.frame_id) - sent))
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.hardware_id == 'csom_mapper':
+                self.diagnostics = {kv.key: kv.value for kv in status.values}
+
+    def wait_for_mapper(self, timeout_s: float = 60.0) -> None:
+        """Wait until the mapper answers csom/get_graph; RuntimeError when it never does."""
+        if not self._graph.wait_for_service(timeout_sec=timeout_s):
+            raise RuntimeError('mapper_node did not start')
+
+    def observations(self, timeout_s: float = 20.0, retry_s: float = 3.0) -> int:
+        """The observations the mapper's map has taken so far (csom/get_graph).
+
+        The request is sent again every `retry_s`: a service can see a client's request
+        before its response writer has matched the client's reader, and then drops the
+        response ('failed to send response (timeout)', seen here just after start).
+        """
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            future = self._graph.call_async(Trigger.Request())
+            wait = min(retry_s, max(0.0, end - time.monotonic()))
+            self.executor.spin_until_future_complete(future, timeout_sec=wait)
+            if future.done():
+                return int(json.loads(future.result().message)['state']['observations'])
+            self._graph.remove_pending_request(future)
+        raise RuntimeError('mapper_node did not answer csom/get_graph')
+
+    def echoes(self, *, clear: bool = False) -> list[tuple[int, int]]:
+        """The echoes collected so far (a copy), emptied with `clear`."""
+        with self._lock:
+            out = list(self._echoes)
+            if clear:
+                self._echoes.clear()
+        return out
+
+    def start(self) -> None:
+        """Spin in a thread of its own, collecting echoes, until `stop`."""
+        self._spinning.set()
+        self._spinner = threading.Thread(target=self._spin, daemon=True)
+        self._spinner.start()
+
+    def _spin(self) -> None:
+        while self._spinning.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def stop(self) -> None:
+        """Stop the spinner thread (after its current spin)."""
+        self._spinning.clear()
+        if self._spinner is not None:
+            self._spinner.join()
+            self._spinner = None
+
+    def close(self) -> None:
+        """Stop spinning and shut the node and its context down."""
+        self.stop()
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def stop_process(proc: subprocess.Popen[Any], timeout_s: float = 15.0) -> int:
+    """SIGTERM (a clean stop for the nodes here), SIGKILL after `timeout_s`; the exit code."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5.0)
+    return int(proc.returncode)
+
+
 def bench_live(rates: tuple[int, ...] = RATES,
                seconds: float = SECONDS_PER_RATE) -> dict[str, Any]:
     """Flood at each rate in turn; the highest rate with nothing lost, its figures, all rows."""
     env = isolated_ros_env()
     os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-    mapper = subprocess.Popen(
-        [find_executable('mapper_node'), '--ros-args', '-r', f'__ns:={NS}',
-         '-p', 'pose_source:=pose', '-p', 'free_space_from:=pose', '-p', 'reorder_window:=0.0',
-         '-p', f'echo_every:={ECHO_EVERY}', '-p', 'input_qos:=reliable', '-p', 'marker_rate:=1.0'],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
-    context = Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node('csom_bench_live', context=context)
-    lock = threading.Lock()
-    latencies: list[int] = []
-
-    def on_echo(h: Header) -> None:
-        with lock:
-            latencies.append(int(h.frame_id) - (h.stamp.sec * 1_000_000_000 + h.stamp.nanosec))
-
-    node.create_subscription(Header, f'{NS}/csom/processed', on_echo, QoSProfile(
-        depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    graph = node.create_client(Trigger, f'{NS}/csom/get_graph')
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-
-    def observations() -> int:
-        future = graph.call_async(Trigger.Request())
-        executor.spin_until_future_complete(future, timeout_sec=20.0)
-        if not future.done():
-            raise RuntimeError('mapper_node did not answer csom/get_graph')
-        return int(json.loads(future.result().message)['state']['observations'])
-
-    spinning = threading.Event()
-
-    def spin() -> None:
-        while spinning.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
+    mapper = start_mapper(env)
+    collector = EchoCollector()
     results: list[dict[str, Any]] = []
     try:
-        if not graph.wait_for_service(timeout_sec=60.0):
-            raise RuntimeError('mapper_node did not start')
+        collector.wait_for_mapper()
         for rate in rates:
-            before = observations()
-            with lock:
-                latencies.clear()
+            before = collector.observations()
+            collector.echoes(clear=True)
             count = int(rate * seconds)
-            spinning.set()
-            spinner = threading.Thread(target=spin, daemon=True)
-            spinner.start()
-            flood = subprocess.run(
-                [sys.executable, '-m', 'csom_mapper.ros.bench_live', 'flood', str(rate),
-                 str(count)], env=env, capture_output=True, text=True, timeout=120, check=False)
+            collector.start()
+            flood = subprocess.run(flood_command(rate, count), env=env, capture_output=True,
+                                   text=True, timeout=120, check=False)
             time.sleep(1.0)  # the last echoes
-            spinning.clear()
-            spinner.join()
+            collector.stop()
             if flood.returncode != 0:
                 raise RuntimeError(f'flood publisher failed: {flood.stderr[-2000:]}')
             report = json.loads(flood.stdout.strip().splitlines()[-1])
-            made = observations() - before
-            with lock:
-                lat = np.array(latencies, dtype=float) / 1e6
+            made = collector.observations() - before
+            lat = [lat for _, lat in collector.echoes()]
             row = {'asked': rate, 'sent': round(count / report['sent_s']), 'count': count,
-                   'lost': count - made,
-                   'p50_ms': round(float(np.percentile(lat, 50)), 3) if len(lat) else None,
-                   'p99_ms': round(float(np.percentile(lat, 99)), 3) if len(lat) else None,
-                   'echoes': len(lat)}
+                   'lost': count - made, 'p50_ms': percentile_ms(lat, 50),
+                   'p99_ms': percentile_ms(lat, 99), 'echoes': len(lat)}
             results.append(row)
             print(f'  {rate:6d} msg/s asked, {row["sent"]:6d} sent/s: lost {row["lost"]}'
                   f'{LIVE_LOST.mark(row["lost"])}, p50 {row["p50_ms"]} ms, p99 '
@@ -155,15 +254,8 @@ def bench_live(rates: tuple[int, ...] = RATES,
             if row['lost'] > 0 or row['sent'] < 0.9 * rate:
                 break
     finally:
-        spinning.clear()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        mapper.terminate()
-        try:
-            mapper.wait(15)
-        except subprocess.TimeoutExpired:
-            mapper.kill()
+        collector.close()
+        stop_process(mapper)
     return summary(results)
 
 
@@ -183,7 +275,7 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 if __name__ == '__main__':
-    if len(sys.argv) == 4 and sys.argv[1] == 'flood':
-        _flood(int(sys.argv[2]), int(sys.argv[3]))
+    if len(sys.argv) == 6 and sys.argv[1] == 'flood':
+        _flood(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5] == 'keep_all')
     else:
         print(json.dumps(bench_live()))
