@@ -71,6 +71,8 @@
     # --- The live node alone (read-only; csom replay accepts them: they do not apply offline).
     # the inputs' QoS: 'auto' = reliable when every publisher is, else best effort (see csom_mapper/ros/mapper_node.py) (one of 'auto', 'reliable', 'best_effort')
     input_qos: 'auto'
+    # the node's executor: 'events' = rclpy's EventsExecutor (half the CPU per message of 'single_threaded' below saturation), 'single_threaded' = rclpy's SingleThreadedExecutor (see csom_mapper/ros/rclpy_compat.py) (one of 'events', 'single_threaded')
+    executor: 'events'
     # csom/markers publish rate (Hz) (> 0)
     marker_rate: 2.0
     # map JSON to load at start and autosave ('' = none)
@@ -79,5 +81,5 @@
     autosave_period: 10.0
     # seconds without input after which held messages are applied (> 0)
     idle_flush: 0.5
-    # every n-th input, once applied, publish its stamp on csom/processed with the wall time (ns) it was applied as frame_id (latency benchmarks; 0 = off) (>= 0)
+    # every n-th input, once applied, echo its stamp and the wall time it was applied (ns) on csom/processed, pairs in a std_msgs/Int64MultiArray every 0.1 s (latency benchmarks; 0 = off) (>= 0)
     echo_every: 0

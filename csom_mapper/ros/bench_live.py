@@ -8,7 +8,7 @@ csom_mapper.ros.bench_live flood`) sending poses at a fixed rate over reliable Q
 each stamped with the wall time it was sent; and this process, which collects the echoes
 and reads the mapper's observation count (csom/get_graph) before and after each rate:
 lost = sent - observations made; latency = applied - sent (publish -> map update, one
-machine, one clock).
+machine, one clock). The mapper sends its echoes in batches (csom_mapper.ros.echoes).
 
 The result: one row per rate tried, `{"asked", "sent", "count", "lost", "p50_ms", "p99_ms",
 "echoes"}` (asked and sent in msgs/s, count the messages sent, lost those never mapped, the
@@ -40,10 +40,11 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Header
+from std_msgs.msg import Int64MultiArray
 from std_srvs.srv import Trigger
 
 from csom_mapper.formats.targets import LIVE_LOST, LIVE_P99_MS
+from csom_mapper.ros.echoes import TOPIC as ECHO_TOPIC
 from csom_mapper.ros.ros_env import find_executable, isolated_ros_env
 
 RATES = (1000, 2000, 5000, 7500, 10000, 15000, 20000)
@@ -133,8 +134,9 @@ class EchoCollector:
         self._lock = threading.Lock()
         self._echoes: list[tuple[int, int]] = []
         self.diagnostics: dict[str, str] = {}  # the mapper's last /diagnostics key -> value
-        self.node.create_subscription(Header, f'{NS}/csom/processed', self._on_echo, QoSProfile(
-            depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        self.node.create_subscription(Int64MultiArray, f'{NS}/{ECHO_TOPIC}', self._on_echo,
+                                      QoSProfile(depth=1000,
+                                                 reliability=ReliabilityPolicy.RELIABLE))
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self._graph = self.node.create_client(Trigger, f'{NS}/csom/get_graph')
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -142,10 +144,12 @@ class EchoCollector:
         self._spinning = threading.Event()
         self._spinner: threading.Thread | None = None
 
-    def _on_echo(self, h: Header) -> None:
-        sent = h.stamp.sec * 1_000_000_000 + h.stamp.nanosec
+    def _on_echo(self, msg: Int64MultiArray) -> None:
+        data = msg.data.tolist()  # [stamp0, applied0, stamp1, ...] (csom_mapper.ros.echoes)
+        pairs = [(sent, applied - sent) for sent, applied in zip(data[::2], data[1::2],
+                                                                 strict=True)]
         with self._lock:
-            self._echoes.append((sent, int(h.frame_id) - sent))
+            self._echoes += pairs
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

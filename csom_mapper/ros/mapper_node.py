@@ -18,6 +18,10 @@ the rejections (`lost.<topic>`, `incompatible_qos.<topic>`, level WARN when any)
 csom/save_map answer and the last save on shutdown say that the map misses them. In 'auto',
 a best-effort publisher joining a reliable subscription counts once as incompatible before
 the subscription is replaced by a best-effort one (its messages in between are missed).
+
+Inputs are taken raw and decoded by the rosbags type store that `csom replay` decodes bags
+with (csom_mapper.ros.raw_inputs: a third of rclpy's cost, and the same objects offline and
+live); each callback also takes what is already queued on its subscription (_TAKE_BATCH).
 """
 
 from __future__ import annotations
@@ -38,12 +42,11 @@ from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, NavSatFix, PointCloud2, Range
-from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -57,14 +60,17 @@ from csom_mapper.formats.route_graph import export_route_graph
 from csom_mapper.pipeline.channels import topic_routes
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.settings import SETTINGS, check_settings, settings_of
+from csom_mapper.ros.echoes import EchoPublisher
 from csom_mapper.ros.node_cli import node_parser, split_ros_args
 from csom_mapper.ros.node_params import StartupError, declare, warn_unknown_overrides
 from csom_mapper.ros.qos import to_rclpy_qos
 from csom_mapper.ros.qos_events import DdsLosses
-from csom_mapper.ros.rclpy_compat import take_queued
+from csom_mapper.ros.raw_inputs import channel_decoder
+from csom_mapper.ros.rclpy_compat import make_executor, take_queued
 from csom_mapper.ros.shutdown import StopSignals, drain, init, spin_until_stopped
 from msg_defs import contract
 from msg_defs.builders import build_map_markers, build_pose_with_covariance
+from msg_defs.parsers import Rejection
 from msg_defs.types import RclpyTypes
 
 _T = RclpyTypes()
@@ -100,12 +106,12 @@ class MapperNode(Node):
         self.free_space_from: str = settings['free_space_from']
         self.ir_topics: tuple[str, ...] = settings['ir_topics']
         self.input_qos: str = settings['input_qos']
+        self.executor_kind: str = settings['executor']
         self.marker_rate: float = settings['marker_rate']
         self.map_file: str = settings['map_file']
         self.autosave_period: float = settings['autosave_period']
         self.idle_flush: float = settings['idle_flush']
         self.echo_every: int = settings['echo_every']
-        self._echo_count = 0
         self._reported_rejections: dict[str, int] = {}  # as of the last rejection warning
         self._autosave_failures = 0  # in a row: the current episode of a failing disk
         self.taken = 0  # messages taken from the subscriptions (the stop's drain watches it)
@@ -121,8 +127,7 @@ class MapperNode(Node):
         routes = topic_routes(self.pose_source, self.ir_topics,
                               imu=params.victim_position_mode == 'projected')
         for topic, (channel, key) in routes.items():
-            self._want(topic, _MSG_TYPES[channel],
-                       lambda m, c=channel, k=key: self._feed(c, m, k))
+            self._want(topic, _MSG_TYPES[channel], self._feeder(channel, key))
 
         latched = to_rclpy_qos(contract.LATCHED_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, contract.MARKERS.name, latched)
@@ -132,9 +137,7 @@ class MapperNode(Node):
             to_rclpy_qos(contract.POSE_ESTIMATE.pub_qos)) if self.pose_source == 'fused'
             else None)
         self._pose_published_ns: int | None = None
-        self.processed_pub = (self.create_publisher(Header, 'csom/processed', QoSProfile(
-            depth=1000, reliability=ReliabilityPolicy.RELIABLE)) if self.echo_every > 0
-            else None)
+        self.echoes = EchoPublisher(self, self.echo_every) if self.echo_every > 0 else None
         self.create_service(Trigger, contract.GET_GRAPH.name, self._on_get_graph)
         self.create_service(GetPlan, contract.PLAN_TO_VICTIM.name, self._on_plan)
         self.create_service(Trigger, contract.SAVE_MAP.name, self._on_save_map)
@@ -253,19 +256,19 @@ class MapperNode(Node):
                 self._subscribe(topic, msg_type, callback, reliable=False)
 
     def _subscribe(self, topic: str, msg_type: type, callback: Any, *, reliable: bool) -> None:
-        """Subscribe; each callback also takes the topic's queued backlog (see _TAKE_BATCH)."""
+        """Subscribe raw; each callback also takes the topic's queued backlog (_TAKE_BATCH)."""
         policy = ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
         qos = QoSProfile(depth=1000, reliability=policy)
         subs: list[Any] = []
 
-        def on_message(msg: Any) -> None:
-            callback(msg)
+        def on_message(raw: bytes) -> None:
+            callback(raw)
             for queued in take_queued(subs[0], _TAKE_BATCH):
                 callback(queued)
 
         events = self.losses.watch(self.resolve_topic_name(topic))
         subs.append(self.create_subscription(msg_type, topic, on_message, qos,
-                                             event_callbacks=events))
+                                             event_callbacks=events, raw=True))
         self._subs[topic] = (subs[0], reliable, msg_type, callback)
 
     def _flush_if_idle(self) -> None:
@@ -274,35 +277,53 @@ class MapperNode(Node):
             self.session.flush()
             self._publish_pose()
 
+    def _feeder(self, channel: str, key: str | None) -> Any:
+        """The callback of one input topic: raw CDR -> decoded -> `_feed`."""
+        decode = channel_decoder(channel)
+        feed = self._feed
+
+        def on_raw(raw: bytes) -> None:
+            msg = decode(raw)
+            if isinstance(msg, Rejection):
+                self.taken += 1
+                self.session.assembler.rejections.add(msg)
+                self._warn_rejections()
+                return
+            feed(channel, msg, key)
+
+        return on_raw
+
     def _feed(self, channel: str, msg: Any, key: str | None = None) -> None:
         self._last_input = time.monotonic()
         self.taken += 1
-        before = self.session.assembler.rejections.total
-        jumps = len(self.session.time_jumps)
-        self.session.handle(channel, msg, key)
-        if len(self.session.time_jumps) != jumps:
-            jump = self.session.time_jumps[-1]
+        session = self.session
+        before = session.assembler.rejections.total
+        jumps = len(session.time_jumps)
+        session.handle(channel, msg, key)
+        if len(session.time_jumps) != jumps:
+            jump = session.time_jumps[-1]
             kept = 'reset' if self.session.options.on_time_jump == 'reset' else 'kept'
             self.get_logger().warning(
                 f"header time went back on {jump['input']} ({jump['from_s']:.3f} s -> "
                 f"{jump['to_s']:.3f} s: a restarted sim or a looping bag); reorder window and "
                 f'pose estimate restarted, map {kept}')
-        self._publish_pose()
-        if self.processed_pub is not None and not self.session.held:
-            self._echo_count += 1
-            if self._echo_count % self.echo_every == 0:  # stamp as sent, frame_id = applied at
-                self.processed_pub.publish(Header(stamp=msg.header.stamp,
-                                                  frame_id=str(time.time_ns())))
-        if self.session.assembler.rejections.total != before:
-            # the reasons that grew since the last report, not the channel fed: a message can
-            # release held ones of other topics (the reorder window) that are then rejected
-            counts = self.session.rejections
-            seen = self._reported_rejections
-            grew = ', '.join(f'{r} +{n - seen.get(r, 0)}' for r, n in counts.items()
-                             if n != seen.get(r, 0))
-            if self.get_logger().warning(f'rejected message(s): {grew}; so far {counts}',
-                                         throttle_duration_sec=5.0):
-                self._reported_rejections = counts
+        if self.pose_pub is not None:
+            self._publish_pose()
+        if self.echoes is not None and not session.held:
+            self.echoes.applied(msg.header.stamp)
+        if session.assembler.rejections.total != before:
+            self._warn_rejections()
+
+    def _warn_rejections(self) -> None:
+        """Log the reasons that grew since the last report (throttled), not the channel fed:
+        a message can release held ones of other topics (the reorder window) then rejected."""
+        counts = self.session.rejections
+        seen = self._reported_rejections
+        grew = ', '.join(f'{r} +{n - seen.get(r, 0)}' for r, n in counts.items()
+                         if n != seen.get(r, 0))
+        if self.get_logger().warning(f'rejected message(s): {grew}; so far {counts}',
+                                     throttle_duration_sec=5.0):
+            self._reported_rejections = counts
 
     # ------------------------------------------------------------- outputs
 
@@ -446,10 +467,11 @@ def main(args: Sequence[str] | None = None) -> int:
     with StopSignals() as stop:
         init(ros_args)
         node = None
-        executor = SingleThreadedExecutor()
+        executor: Executor | None = None
         try:
             node = MapperNode()
             warn_unknown_overrides(node)
+            executor = make_executor(node.executor_kind)
             executor.add_node(node)
             spin_until_stopped(executor, stop)
             # what DDS already delivered goes into the last save (a sim that just ended)
@@ -460,7 +482,8 @@ def main(args: Sequence[str] | None = None) -> int:
             print(f'mapper_node: {exc}', flush=True)
             code = 2
         finally:
-            executor.shutdown()
+            if executor is not None:
+                executor.shutdown()
             if node is not None:
                 node.shutdown()
                 node.destroy_node()
