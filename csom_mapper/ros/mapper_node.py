@@ -26,6 +26,7 @@ live); each callback also takes what is already queued on its subscription (_TAK
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import sys
@@ -79,6 +80,14 @@ _STEADY = ClockType.STEADY_TIME
 # executor; a callback that also takes what is already queued on its subscription (as the
 # executor itself takes: see csom_mapper.ros.rclpy_compat) keeps up far beyond.
 _TAKE_BATCH = 50  # fixed for a run: see MappingSession.set_params
+# Input history: 0.5 s at 10,000 msgs/s. A reliable KEEP_LAST reader that falls its depth
+# behind drops the oldest unread sample, and DDS reports nothing (qos_events); a pause of the
+# node (an autosave's fsync, a full collection of the garbage collector, another process on
+# the core) must not cost messages. And main() freezes what start-up allocated (rclpy,
+# numpy, the rosbags type store, a loaded map: most of the heap; the one full collection
+# seen in a run here, at start-up, took 21-58 ms), so a full collection in a long run scans
+# only what came after.
+_INPUT_DEPTH = 5000
 # The rclpy message type of each session channel (pipeline.channels.CHANNEL_TYPES's names).
 # csom/pose at most at the contract's rate by header time (None: every change); the slack
 # absorbs the rounding of float seconds, so a 10 Hz input is published every time.
@@ -258,7 +267,7 @@ class MapperNode(Node):
     def _subscribe(self, topic: str, msg_type: type, callback: Any, *, reliable: bool) -> None:
         """Subscribe raw; each callback also takes the topic's queued backlog (_TAKE_BATCH)."""
         policy = ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
-        qos = QoSProfile(depth=1000, reliability=policy)
+        qos = QoSProfile(depth=_INPUT_DEPTH, reliability=policy)
         subs: list[Any] = []
 
         def on_message(raw: bytes) -> None:
@@ -473,6 +482,7 @@ def main(args: Sequence[str] | None = None) -> int:
             warn_unknown_overrides(node)
             executor = make_executor(node.executor_kind)
             executor.add_node(node)
+            gc.freeze()  # what start-up made is not scanned again (see _INPUT_DEPTH)
             spin_until_stopped(executor, stop)
             # what DDS already delivered goes into the last save (a sim that just ended)
             drain(executor, lambda: node.taken if node is not None else 0)
