@@ -23,6 +23,9 @@ The remedy here: rclpy is initialised without its handlers (`init`), and while
 flag between callbacks (a callback is never cut short), returns, and the main thread then
 cleans up and shuts the context down itself, so nothing uses the context after it is shut
 down. A second signal raises KeyboardInterrupt, to get out of a cleanup that hangs.
+mapper_node's EventsExecutor needs this design: under rclpy's own handlers it never stops
+(csom_mapper.ros.rclpy_compat says why); its `spin_once(timeout_sec)` returns after one
+event or the timeout, so the flag is read as with the SingleThreadedExecutor.
 
 After the spin, `drain` takes what DDS already delivered (bag_record before it closes the
 bag, mapper_node before its last save), so a node stopped just after its publisher ended
