@@ -71,8 +71,6 @@
     # --- The live node alone (read-only; csom replay accepts them: they do not apply offline).
     # the inputs' QoS: 'auto' = reliable when every publisher is, else best effort (see csom_mapper/ros/mapper_node.py) (one of 'auto', 'reliable', 'best_effort')
     input_qos: 'auto'
-    # the node's executor: 'events' = rclpy's EventsExecutor (half the CPU per message of 'single_threaded' below saturation), 'single_threaded' = rclpy's SingleThreadedExecutor (see csom_mapper/ros/rclpy_compat.py) (one of 'events', 'single_threaded')
-    executor: 'events'
     # csom/markers publish rate (Hz) (> 0)
     marker_rate: 2.0
     # map JSON to load at start and autosave ('' = none)

@@ -20,8 +20,6 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.context import Context
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -34,7 +32,7 @@ from std_msgs.msg import String
 
 from csom_mapper.bags.writer import BagWriter
 from csom_mapper.ros.node_params import declare_parameter
-from csom_mapper.ros.rclpy_compat import make_executor, override_names, take_queued
+from csom_mapper.ros.rclpy_compat import override_names, take_queued
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -104,54 +102,6 @@ def test_take_queued_takes_the_backlog_without_an_executor(context: Context, raw
         assert take(10) == []
     finally:
         node.destroy_node()
-
-
-# ------------------------------------------------------- rclpy: executor
-
-
-def test_the_events_executor_runs_raw_callbacks_that_take_the_backlog(context: Context) -> None:
-    """mapper_node's executor (make_executor('events')): EventsExecutor, with `context`,
-    spin_once(timeout_sec) that returns when idle (the stop flag is read between calls), a
-    raw callback that takes the queued rest itself (the executor's own take then finds
-    nothing), and shutdown."""
-    node = _node(context)
-    executor = EventsExecutor(context=context)
-    try:
-        got: list[str] = []
-        subs: list[Subscription] = []
-
-        def on_raw(raw: bytes) -> None:
-            got.append(deserialize_message(raw, String).data)
-            got.extend(deserialize_message(m, String).data for m in take_queued(subs[0], 50))
-
-        subs.append(node.create_subscription(String, 'compat_events', on_raw, QOS, raw=True))
-        pub = node.create_publisher(String, 'compat_events', QOS)
-        executor.add_node(node)
-        assert executor.context is context
-        assert _until(lambda: pub.get_subscription_count() == 1), 'no match'
-        for i in range(20):
-            pub.publish(String(data=f'm{i}'))
-        end = time.monotonic() + 10.0
-        while len(got) < 20 and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-        assert got == [f'm{i}' for i in range(20)]
-        for _ in range(3):  # idle: every call comes back
-            executor.spin_once(timeout_sec=0.01)
-        assert got == [f'm{i}' for i in range(20)]
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-
-
-def test_make_executor_knows_two_kinds(context: Context) -> None:
-    """'events' and 'single_threaded' (the setting's choices) on the context given."""
-    single = make_executor('single_threaded', context)
-    assert type(single) is SingleThreadedExecutor and single.context is context
-    events = make_executor('events', context)
-    assert type(events).__name__ == 'EventsExecutor' and events.context is context
-    events.shutdown()
-    with pytest.raises(ValueError, match="executor must be 'events' or 'single_threaded'"):
-        make_executor('multi_threaded', context)
 
 
 # ------------------------------------------------------ rclpy: parameters

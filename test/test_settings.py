@@ -233,8 +233,7 @@ def test_the_choice_lists_are_defined_once() -> None:
     ({'datum': [47.0, 8.0]}, r'datum must be \[lat, lon, alt\] or \[0.0\]'),
     ({'datum': [95.0, 8.0, 0.0]}, r'datum must be \[lat, lon, alt\]'),
     ({'echo_every': 1.5}, 'echo_every must be >= 0, got 1.5'),
-    ({'executor': 'multi'}, "executor must be one of 'events', 'single_threaded'"),
-    ({'executors': 'events'}, "unknown setting 'executors'"),
+    ({'executor': 'multi'}, "unknown setting 'executor'"),
 ])
 def test_a_bad_setting_is_refused_with_what_it_may_be(values: dict[str, Any],
                                                       message: str) -> None:

@@ -28,7 +28,6 @@ from csom_mapper.pipeline.pose_filter import PoseFilterParams
 from msg_defs import contract
 
 __all__ = [
-    'EXECUTORS',
     'INPUT_QOS',
     'ROS_BUILTIN_PARAMETERS',
     'SETTINGS',
@@ -42,7 +41,6 @@ __all__ = [
 ]
 
 INPUT_QOS: Final = ('auto', 'reliable', 'best_effort')
-EXECUTORS: Final = ('events', 'single_threaded')
 TIME_JUMP_ACTIONS: Final = ('keep', 'reset')
 # Declared by rclpy on every node: a parameter file may set them; they mean nothing offline.
 ROS_BUILTIN_PARAMETERS: Final = ('use_sim_time', 'start_type_description_service')
@@ -104,10 +102,6 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
     _setting('input_qos', 'auto', "the inputs' QoS: 'auto' = reliable when every publisher "
              'is, else best effort (see csom_mapper/ros/mapper_node.py)', scope='node',
              choices=INPUT_QOS),
-    _setting('executor', 'events', "the node's executor: 'events' = rclpy's EventsExecutor "
-             "(half the CPU per message of 'single_threaded' below saturation), "
-             "'single_threaded' = rclpy's SingleThreadedExecutor (see "
-             'csom_mapper/ros/rclpy_compat.py)', scope='node', choices=EXECUTORS),
     _setting('marker_rate', contract.MARKERS.rate_hz or 2.0, 'csom/markers publish rate (Hz)',
              scope='node', low=0.0, low_open=True),
     _setting('map_file', '', "map JSON to load at start and autosave ('' = none)",

@@ -22,6 +22,20 @@ the subscription is replaced by a best-effort one (its messages in between are m
 Inputs are taken raw and decoded by the rosbags type store that `csom replay` decodes bags
 with (csom_mapper.ros.raw_inputs: a third of rclpy's cost, and the same objects offline and
 live); each callback also takes what is already queued on its subscription (_TAKE_BATCH).
+
+The executor is rclpy's SingleThreadedExecutor. Jazzy's EventsExecutor (rclpy.experimental)
+was measured here (issue 11 §3): below saturation it spent half the CPU per message (80-100
+against 150-200 µs at 5,000 poses/s; at saturation the take batch makes them equal), and it
+stops on SIGINT/SIGTERM with csom_mapper.ros.shutdown's flag (why it hangs under rclpy's own
+handlers: that module). It is not used, for two faults of Jazzy's stack seen with it:
+- a deadlock: under a flood that made DDS report lost samples, the node hung for good, its
+  executor in rmw_take_event (MESSAGE_LOST) waiting for the DataReader's mutex while a
+  Fast DDS receive thread, holding that mutex in on_sample_lost, waited for the rmw event's
+  mutex (gdb; once among some 30 floods run with it): the lock-order inversion that
+  ros2/rmw_fastrtps#890 fixes upstream (these wheels: rmw_fastrtps_cpp 8.4.3);
+- losses it does not report: a KEEP_LAST 10 publisher flooding the node for 6 s, 3 runs
+  each, DDS reported 84,000-100,000 lost samples to the SingleThreadedExecutor's node and
+  0 to the EventsExecutor's, so /diagnostics would have said a lossy map was whole.
 """
 
 from __future__ import annotations
@@ -43,7 +57,7 @@ from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -67,7 +81,7 @@ from csom_mapper.ros.node_params import StartupError, declare, warn_unknown_over
 from csom_mapper.ros.qos import to_rclpy_qos
 from csom_mapper.ros.qos_events import DdsLosses
 from csom_mapper.ros.raw_inputs import channel_decoder
-from csom_mapper.ros.rclpy_compat import make_executor, take_queued
+from csom_mapper.ros.rclpy_compat import take_queued
 from csom_mapper.ros.shutdown import StopSignals, drain, init, spin_until_stopped
 from msg_defs import contract
 from msg_defs.builders import build_map_markers, build_pose_with_covariance
@@ -115,7 +129,6 @@ class MapperNode(Node):
         self.free_space_from: str = settings['free_space_from']
         self.ir_topics: tuple[str, ...] = settings['ir_topics']
         self.input_qos: str = settings['input_qos']
-        self.executor_kind: str = settings['executor']
         self.marker_rate: float = settings['marker_rate']
         self.map_file: str = settings['map_file']
         self.autosave_period: float = settings['autosave_period']
@@ -476,11 +489,10 @@ def main(args: Sequence[str] | None = None) -> int:
     with StopSignals() as stop:
         init(ros_args)
         node = None
-        executor: Executor | None = None
+        executor = SingleThreadedExecutor()  # not the EventsExecutor: module docstring
         try:
             node = MapperNode()
             warn_unknown_overrides(node)
-            executor = make_executor(node.executor_kind)
             executor.add_node(node)
             gc.freeze()  # what start-up made is not scanned again (see _INPUT_DEPTH)
             spin_until_stopped(executor, stop)
@@ -492,8 +504,7 @@ def main(args: Sequence[str] | None = None) -> int:
             print(f'mapper_node: {exc}', flush=True)
             code = 2
         finally:
-            if executor is not None:
-                executor.shutdown()
+            executor.shutdown()
             if node is not None:
                 node.shutdown()
                 node.destroy_node()

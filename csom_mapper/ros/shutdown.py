@@ -23,9 +23,15 @@ The remedy here: rclpy is initialised without its handlers (`init`), and while
 flag between callbacks (a callback is never cut short), returns, and the main thread then
 cleans up and shuts the context down itself, so nothing uses the context after it is shut
 down. A second signal raises KeyboardInterrupt, to get out of a cleanup that hangs.
-mapper_node's EventsExecutor needs this design: under rclpy's own handlers it never stops
-(csom_mapper.ros.rclpy_compat says why); its `spin_once(timeout_sec)` returns after one
-event or the timeout, so the flag is read as with the SingleThreadedExecutor.
+
+Jazzy's EventsExecutor (rclpy.experimental; not used, see csom_mapper.ros.mapper_node) hangs
+on SIGINT under rclpy's own handlers, idle or busy (reproduced here, 2 of 2): rclpy's C
+handler shuts the context down from a thread of its own, and nothing wakes the executor's
+event loop (it has no SIGINT guard condition, and the Python `on_shutdown` callback that
+would wake it is not run on that path), so `spin()` never returns to Python and the pending
+KeyboardInterrupt never surfaces. With the flag here it stops: its `spin_once(timeout_sec)`
+returns after one event or the timeout (7 of 7 stops under a 10,000 msgs/s flood, in
+0.3-0.6 s).
 
 After the spin, `drain` takes what DDS already delivered (bag_record before it closes the
 bag, mapper_node before its last save), so a node stopped just after its publisher ended
