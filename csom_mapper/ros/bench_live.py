@@ -57,19 +57,19 @@ MAPPER_PARAMS = ('pose_source:=pose', 'free_space_from:=pose', 'reorder_window:=
                  f'echo_every:={ECHO_EVERY}', 'input_qos:=reliable', 'marker_rate:=1.0')
 
 
-def _flood(rate: int, count: int, readers: int = 1, keep_all: bool = False) -> None:
+def _flood(rate: int, count: int, readers: int = 1, depth: int = 1000) -> None:
     """The flood publisher (a child process): `count` poses at `rate` per second, then a report.
 
     It waits for `readers` subscriptions, prints `{"started": wall ns}` as it starts sending
     and `{"sent", "sent_s"}` once every reader acknowledged everything (or 10 s passed).
-    History keep-last 1000 (`csom bench live`, as before) or keep-all: a keep-all writer
-    never overwrites a sample a reader has not acknowledged, so a loss is the readers'.
+    Reliable, keep-last `depth` (1000 for `csom bench live`, as before). Not keep-all: a
+    keep-all writer whose readers' acknowledgements lag on a loaded machine fills its history
+    and then fails to publish ('cannot publish data', seen 2.5 minutes into a soak).
     """
     rclpy.init()
     node = rclpy.create_node('csom_bench_flood')
-    history = HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST
     pub = node.create_publisher(PoseStamped, POSE_TOPIC, QoSProfile(
-        history=history, depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE))
     end = time.monotonic() + 30.0
     while pub.get_subscription_count() < readers and time.monotonic() < end:
         time.sleep(0.01)
@@ -97,11 +97,10 @@ def _flood(rate: int, count: int, readers: int = 1, keep_all: bool = False) -> N
     rclpy.try_shutdown()
 
 
-def flood_command(rate: int, count: int, *, readers: int = 1,
-                  keep_all: bool = False) -> list[str]:
+def flood_command(rate: int, count: int, *, readers: int = 1, depth: int = 1000) -> list[str]:
     """The command line of the flood publisher child (see `_flood`)."""
     return [sys.executable, '-m', 'csom_mapper.ros.bench_live', 'flood', str(rate), str(count),
-            str(readers), 'keep_all' if keep_all else 'keep_last']
+            str(readers), str(depth)]
 
 
 def start_mapper(env: dict[str, str], *params: str,
@@ -280,6 +279,6 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 if __name__ == '__main__':
     if len(sys.argv) == 6 and sys.argv[1] == 'flood':
-        _flood(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5] == 'keep_all')
+        _flood(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5]))
     else:
         print(json.dumps(bench_live()))

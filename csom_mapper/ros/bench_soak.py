@@ -4,8 +4,10 @@ The set-up of `csom bench live` (csom_mapper.ros.bench_live: the same mapper_nod
 parameters, flood publisher and echo collector), held at one rate, with a bag_record (its
 real console script) recording the pose topic beside the mapper, and the mapper saving its
 map (map_file, autosave every 10 s as by default), so the soak runs what a deployment runs.
-The flood is keep-all here: its writer never overwrites a sample a reader has not
-acknowledged, so whatever is lost is lost by a reader.
+The flood keeps the last FLOOD_DEPTH samples (10 s at 5,000 msgs/s) where `bench live`'s keeps
+1000, so its writer overwrites a sample no reader acknowledged only when a reader is 10 s
+behind: what is lost is lost by a reader, and the writer never blocks (a keep-all one did,
+until it failed to publish).
 
 What is counted, and from what:
 - lost_mapper = sent - the observations the mapper's map took (csom/get_graph after the
@@ -48,6 +50,7 @@ from csom_mapper.ros.bench_live import (
 from csom_mapper.ros.ros_env import find_executable, isolated_ros_env
 
 WINDOWS = 10  # tenths of the run: p99 and RSS per tenth
+FLOOD_DEPTH = 50_000
 SAMPLE_S = 1.0  # RSS sampling period
 SETTLE_S = 5.0  # after the flood: the longest to wait for echoes that stopped coming
 
@@ -79,7 +82,7 @@ class _Flood:
     """The flood child: started, its start line read, then watched until it exits."""
 
     def __init__(self, rate: int, count: int, env: dict[str, str], log: IO[str]) -> None:
-        self.proc = subprocess.Popen(flood_command(rate, count, readers=2, keep_all=True),
+        self.proc = subprocess.Popen(flood_command(rate, count, readers=2, depth=FLOOD_DEPTH),
                                      env=env, stdout=subprocess.PIPE, stderr=log, text=True)
         assert self.proc.stdout is not None
         line = self.proc.stdout.readline()  # blocks until it sends (or dies)
