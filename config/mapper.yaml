@@ -103,5 +103,5 @@
     autosave_period: 10.0
     # seconds without input after which held messages are applied (> 0)
     idle_flush: 0.5
-    # every n-th input, once applied, publish its stamp on csom/processed with the wall time (ns) it was applied as frame_id (latency benchmarks; 0 = off) (>= 0)
+    # every n-th input, once applied, echo its stamp and the wall time it was applied (ns) on csom/processed, pairs in a std_msgs/Int64MultiArray every 0.1 s (latency benchmarks; 0 = off) (>= 0)
     echo_every: 0

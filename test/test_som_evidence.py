@@ -216,7 +216,7 @@ def test_a_node_is_not_dragged_onto_the_rim_of_the_swept_band() -> None:
     assert not som._blocked(0.5, 0.0, 1.5, 0.0, swept=True, inner=True)
     v = next(n.id for n in som.nodes if 0.8 < n.position[0] < 1.2)
     assert som.neighbours(v)
-    x, y, _ = som.node(v).position
+    x = som.node(v).position[0]
     assert not som._may_move(v, x, rim)
     assert som._may_move(v, x + 0.06, 0.0)
 

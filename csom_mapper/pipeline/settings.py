@@ -110,9 +110,9 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              low=0.0, low_open=True),
     _setting('idle_flush', 0.5, 'seconds without input after which held messages are applied',
              scope='node', low=0.0, low_open=True),
-    _setting('echo_every', 0, 'every n-th input, once applied, publish its stamp on '
-             'csom/processed with the wall time (ns) it was applied as frame_id (latency '
-             'benchmarks; 0 = off)', scope='node', low=0),
+    _setting('echo_every', 0, 'every n-th input, once applied, echo its stamp and the wall '
+             'time it was applied (ns) on csom/processed, pairs in a std_msgs/Int64MultiArray '
+             'every 0.1 s (latency benchmarks; 0 = off)', scope='node', low=0),
 )
 _BY_NAME: Final = {s.name: s for s in SETTINGS}
 
