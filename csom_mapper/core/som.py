@@ -53,6 +53,7 @@ from typing import Any, NamedTuple
 from csom_mapper.core import graph
 from csom_mapper.core.checks import MAX_COORDINATE, check_datum
 from csom_mapper.core.errors import ObservationError
+from csom_mapper.core.evidence_grid import EvidenceGrid
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.spatial_index import GridIndex
@@ -149,15 +150,10 @@ class ConstructiveSOM:
             index.clear()
         self._last_wp = -1
         self._last_pos = (0.0, 0.0, 0.0)
-        self._walls: dict[tuple[int, int], int] = {}  # obstacle cell -> IR hits in it
-        self._swept: set[tuple[int, int]] = set()  # cells the robot's body swept
-        # the cell whose disc was marked last: a shortcut only (idempotent adds), so a
-        # reloaded map, which starts without it, continues exactly
-        self._swept_last: tuple[int, int] | None = None
+        # obstacle hits and the cells the robot's body swept
+        self._grid = EvidenceGrid(self._params.obstacle_cell, self._params.chord_tolerance)
         # waypoint observations since the robot entered the last winner's region
         self._trail: list[tuple[float, float, float]] = []
-        self._disc_cache: tuple[tuple[float, float], tuple[tuple[int, int], ...]] = (
-            (0.0, 0.0), ())
         self._n_obs = 0
         self._n_ins = 0
         self._n_upd = 0
@@ -228,7 +224,7 @@ class ConstructiveSOM:
                 dx, dy, dz = px - lx, py - ly, pz - lz
                 linked = dx * dx + dy * dy + dz * dz <= p.max_step * p.max_step
             if p.obstacle_cell > 0.0 and p.chord_tolerance > 0.0:
-                self._sweep(lx if linked else px, ly if linked else py, px, py)
+                self._grid.sweep(lx if linked else px, ly if linked else py, px, py)
             node, reason = self._waypoint_winner(px, py, pz)
             if node >= 0:
                 self._learn(node, _WP, px, py, pz, conf, 1.0)
@@ -263,98 +259,8 @@ class ConstructiveSOM:
         if bad:  # refused whole, before any hit is kept
             raise ObservationError(f'obstacle point must be finite and within '
                                    f'{MAX_COORDINATE:g} m of the origin, got {bad[0]}')
-        inv = 1.0 / cell
-        walls = self._walls
-        for x, y in points:
-            key = (math.floor(x * inv), math.floor(y * inv))
-            walls[key] = walls.get(key, 0) + 1
+        self._grid.add_hits(points)
         self._version += 1
-
-    def _sweep(self, ax: float, ay: float, bx: float, by: float) -> None:
-        """Mark the cells within chord_tolerance of the step from a to b: free space the
-        robot's body swept (a = b for a first or discontinuous observation)."""
-        cell = self._params.obstacle_cell
-        inv = 1.0 / cell
-        swept = self._swept
-        if math.floor(ax * inv) == math.floor(bx * inv) and \
-                math.floor(ay * inv) == math.floor(by * inv):
-            i, j = math.floor(bx * inv), math.floor(by * inv)
-            if (i, j) == self._swept_last:
-                return  # the same cell as the step before: its disc is marked
-            self._swept_last = (i, j)
-            for di, dj in self._disc():
-                swept.add((i + di, j + dj))
-            return
-        # every cell whose centre lies within r = chord_tolerance + half a cell of the
-        # segment: column by column, the slice of that capsule (the band along the segment
-        # and the discs at its ends) is one interval of y
-        r = self._params.chord_tolerance + 0.5 * cell
-        ex, ey = bx - ax, by - ay
-        ee = ex * ex + ey * ey
-        re = r * math.sqrt(ee)
-        for i in range(math.floor((min(ax, bx) - r) * inv),
-                       math.floor((max(ax, bx) + r) * inv) + 1):
-            cx = (i + 0.5) * cell - ax
-            lo, hi = math.inf, -math.inf
-            for dx, oy in ((cx, 0.0), (cx - ex, ey)):  # the end discs
-                if dx * dx <= r * r:
-                    h = math.sqrt(r * r - dx * dx)
-                    lo, hi = min(lo, oy - h), max(hi, oy + h)
-            # the band: 0 <= p.e <= |e|^2 and |p x e| <= r |e|, at p = (cx, y)
-            blo, bhi = -math.inf, math.inf
-            for k0, k1, slope in ((-cx * ex, ee - cx * ex, ey), (cx * ey - re, cx * ey + re, ex)):
-                if slope == 0.0:
-                    if not k0 <= 0.0 <= k1:
-                        blo, bhi = math.inf, -math.inf
-                    continue
-                y0, y1 = sorted((k0 / slope, k1 / slope))
-                blo, bhi = max(blo, y0), min(bhi, y1)
-            if blo <= bhi:
-                lo, hi = min(lo, blo), max(hi, bhi)
-            if lo > hi:
-                continue
-            for j in range(math.ceil((lo + ay) * inv - 0.5), math.floor((hi + ay) * inv - 0.5) + 1):
-                swept.add((i, j))
-        self._swept_last = None
-
-    def _disc(self) -> tuple[tuple[int, int], ...]:
-        """Cell offsets whose centres lie within chord_tolerance (+ half a cell) of a cell's."""
-        p = self._params
-        key = (p.obstacle_cell, p.chord_tolerance)
-        if self._disc_cache[0] != key:
-            r = p.chord_tolerance / p.obstacle_cell + 0.5
-            n = math.ceil(r)
-            offsets = tuple((di, dj) for di in range(-n, n + 1) for dj in range(-n, n + 1)
-                            if di * di + dj * dj <= r * r)
-            self._disc_cache = (key, offsets)
-        return self._disc_cache[1]
-
-    def _blocked(self, ax: float, ay: float, bx: float, by: float, *,
-                 swept: bool = False) -> bool:
-        """A cell with an obstacle hit lies on segment ab, or (with `swept`) a cell the robot
-        never swept. A hit in a swept cell does not count: the robot's body was there, so the
-        hit is the noise of the pose; for the same reason the end cells are excepted (a node
-        or the robot stands there)."""
-        walls = self._walls
-        free = self._swept if swept else None
-        if not walls and not free:
-            return False
-        cell = self._params.obstacle_cell
-        inv = 1.0 / cell
-        ia, ja = math.floor(ax * inv), math.floor(ay * inv)
-        ib, jb = math.floor(bx * inv), math.floor(by * inv)
-        steps = int(math.hypot(bx - ax, by - ay) * inv * 2.0) + 1
-        for k in range(1, steps):
-            t = k / steps
-            key = (math.floor((ax + t * (bx - ax)) * inv), math.floor((ay + t * (by - ay)) * inv))
-            if key == (ia, ja) or key == (ib, jb):
-                continue
-            if free is not None:
-                if key not in free:
-                    return True
-            elif key in walls and key not in self._swept:
-                return True
-        return False
 
     def _link_path(self, a: int, b: int, path: list[tuple[float, float, float]],
                    conf: float) -> None:
@@ -370,7 +276,7 @@ class ConstructiveSOM:
         """
         xs, ys = self._xs, self._ys
         tol = self._params.chord_tolerance
-        if tol == 0.0 and not self._walls:
+        if tol == 0.0 and not self._grid.has_walls():
             self._add_evidence(a, b)
             return
         ax, ay = xs[a], ys[a]
@@ -404,7 +310,7 @@ class ConstructiveSOM:
                    swept: bool = True) -> bool:
         """Segment ab crosses no obstacle evidence (and, with `swept`, only cells the robot
         swept), and pts[i:k] lie within chord_tolerance of it."""
-        if self._blocked(ax, ay, bx, by, swept=swept):
+        if self._grid.blocked(ax, ay, bx, by, swept=swept):
             return False
         tol2 = self._params.chord_tolerance ** 2
         ex, ey = bx - ax, by - ay
@@ -428,7 +334,7 @@ class ConstructiveSOM:
         if self._clear_way(xs[w], ys[w], xs[v], ys[v], [self._last_pos], 0, 1, swept=False):
             self._add_evidence(w, v)
             return
-        if self._blocked(rx, ry, xs[v], ys[v]):
+        if self._grid.blocked(rx, ry, xs[v], ys[v], swept=False):
             return  # not even from where the robot stood: no evidence of a way
         node = self._insert(_WP, rx, ry, rz, self._conf[w])
         self._link_path(w, node, self._trail or [self._last_pos], self._conf[w])
@@ -448,23 +354,25 @@ class ConstructiveSOM:
         if (math.floor(nx * inv) == math.floor(xs[v] * inv)
                 and math.floor(ny * inv) == math.floor(ys[v] * inv)):
             return True
-        return not any(self._blocked(nx, ny, xs[u], ys[u], swept=True) for u in self._adj[v])
+        blocked = self._grid.blocked
+        return not any(blocked(nx, ny, xs[u], ys[u], swept=True) for u in self._adj[v])
 
     def _waypoint_winner(self, px: float, py: float, pz: float) -> tuple[int, str]:
         """The nearest waypoint within insertion distance that is not behind an obstacle seen
         from p; failing that the previous winner when it is within reach; else -1."""
         node = self._index[_WP].within(px, py, pz)
-        if node < 0 or not self._walls:
+        if node < 0 or not self._grid.has_walls():
             return node, _R_NEW
         xs, ys = self._xs, self._ys
-        if not self._blocked(px, py, xs[node], ys[node]):
+        blocked = self._grid.blocked
+        if not blocked(px, py, xs[node], ys[node], swept=False):
             return node, _R_NEW
         last = self._last_wp
         d = self._params.waypoint_insertion_distance
         if last >= 0 and last != node:
             dx, dy, dz = xs[last] - px, ys[last] - py, self._zs[last] - pz
-            if dx * dx + dy * dy + dz * dz < d * d and not self._blocked(px, py, xs[last],
-                                                                         ys[last]):
+            if dx * dx + dy * dy + dz * dz < d * d and not blocked(px, py, xs[last], ys[last],
+                                                                   swept=False):
                 return last, _R_NEW
         return -1, _R_WALL
 
@@ -492,7 +400,7 @@ class ConstructiveSOM:
         a = p.learning_rate * scale
         if not fixed[w]:
             nx, ny = wx + a * (px - wx), wy + a * (py - wy)
-            if not (self._walls or self._swept) or self._may_move(w, nx, ny):
+            if not self._grid or self._may_move(w, nx, ny):
                 xs[w] = nx
                 ys[w] = ny
                 zs[w] = wz + a * (pz - wz)
@@ -530,7 +438,7 @@ class ConstructiveSOM:
                 if dx * dx + dy * dy + dz * dz > r2:
                     continue
                 nx, ny = vx + step * (px - vx), vy + step * (py - vy)
-                if (self._walls or self._swept) and not self._may_move(v, nx, ny):
+                if self._grid and not self._may_move(v, nx, ny):
                     continue
                 xs[v] = nx
                 ys[v] = ny
@@ -561,7 +469,7 @@ class ConstructiveSOM:
                     if dx * dx + dy * dy + dz * dz > r2:
                         continue
                     nx, ny = vx + step * (px - vx), vy + step * (py - vy)
-                    if (self._walls or self._swept) and not self._may_move(v, nx, ny):
+                    if self._grid and not self._may_move(v, nx, ny):
                         continue
                     xs[v] = nx
                     ys[v] = ny
@@ -607,9 +515,8 @@ class ConstructiveSOM:
             self._make_indexes()
         if (old.obstacle_cell, old.chord_tolerance) != (params.obstacle_cell,
                                                         params.chord_tolerance):
-            self._walls.clear()  # binned in the old cells; new evidence rebuilds them
-            self._swept.clear()
-            self._swept_last = None
+            # binned in the old cells; new evidence rebuilds them
+            self._grid = EvidenceGrid(params.obstacle_cell, params.chord_tolerance)
         self._version += 1
 
     def with_params(self, params: CsomParams) -> ConstructiveSOM:
@@ -683,8 +590,8 @@ class ConstructiveSOM:
             'fixed': sum(self._fixed),
             'edges': self._n_edges,
             'trusted_edges': trusted,
-            'obstacle_cells': len(self._walls),
-            'swept_cells': len(self._swept),
+            'obstacle_cells': self._grid.n_walls(),
+            'swept_cells': self._grid.n_swept(),
         }
 
     # --------------------------------------------------------------- queries
@@ -820,7 +727,7 @@ class ConstructiveSOM:
             if re.evidence > have:
                 self._add_evidence(a, b, re.evidence - have)
             if sweep:  # a known way is free space, as if the robot had driven it
-                self._sweep(self._xs[a], self._ys[a], self._xs[b], self._ys[b])
+                self._grid.sweep(self._xs[a], self._ys[a], self._xs[b], self._ys[b])
         self._version += 1
         return mapping
 
@@ -855,9 +762,9 @@ class ConstructiveSOM:
             last_position=self._last_pos if self._last_wp >= 0 else None,
             counters={'observations': self._n_obs, 'inserted': self._n_ins,
                       'updated': self._n_upd, 'ignored_low_confidence': self._n_ign},
-            obstacles=tuple((i, j, n) for (i, j), n in sorted(self._walls.items())),
+            obstacles=self._grid.obstacles(),
             trail=tuple(self._trail),
-            swept=tuple(sorted(self._swept)),
+            swept=self._grid.swept_cells(),
         )
 
     @classmethod
@@ -877,9 +784,8 @@ class ConstructiveSOM:
         som._n_ins = data.counters['inserted']
         som._n_upd = data.counters['updated']
         som._n_ign = data.counters['ignored_low_confidence']
-        som._walls = {(i, j): n for i, j, n in data.obstacles}
         som._trail = list(data.trail)
-        som._swept = set(data.swept)
+        som._grid.load(data.obstacles, data.swept)
         return som
 
     def summary(self) -> str:

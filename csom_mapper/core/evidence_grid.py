@@ -1,0 +1,274 @@
+"""The grid of the CSOM's obstacle and swept-path evidence (docs/architecture.md).
+
+Cells of side `obstacle_cell` m: (i, j) holds the points with floor(x / cell) = i and
+floor(y / cell) = j (computed as floor(x * (1 / cell)), the map's rule since the evidence
+came in). Two sets of cells:
+
+- walls: cell -> how many range-sensor hits fell in it (`add_hits`);
+- swept: the cells whose centre lay within chord_tolerance + half a cell of a step of the
+  robot's body (`sweep`): free space, whatever a sensor said.
+
+`blocked(a, b)` walks segment ab at two samples per cell length and says whether a sample
+falls in a wall cell not swept (or, asked with `swept=True`, in any cell not swept), the end
+cells excepted. The rules are the map's (module csom_mapper.core.som); this module holds them
+apart because they are most of observe()'s cost (`csom bench core`), and keeps them bit for
+bit as they were when they lived in som.py.
+
+Speed, without changing one result:
+- A cell is one int, `i * _P + j` (unique while |j| < _P / 2, far beyond any cell of a
+  coordinate within MAX_COORDINATE at the finest cell), so a column of cells is a `range` of
+  keys and a capsule's column is marked by one C-level set update. Cells of a loaded map
+  beyond that bound (a hand-written file) are kept apart, as tuples, for the snapshot only:
+  no computation can reach them.
+- The walk skips a sample in the cell of the sample before (the same answer).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+
+__all__ = ['EvidenceGrid']
+
+#: Key of cell (i, j): i * _P + j. _P > 2 * 2**34 keeps keys unique for |j| < 2**34 (a
+#: coordinate of 1e7 m plus a chord of 100 m at the 1 mm finest cell is ~1e10 cells); its odd
+#: low part spreads neighbouring columns over a set's table.
+_P = (1 << 35) + 0x9E3779B1
+_HALF = _P // 2
+#: Cells beyond this (in i or j) are not keyed; only a loaded file can hold them.
+_LIMIT = 1 << 34
+
+
+def _key(i: int, j: int) -> int:
+    return i * _P + j
+
+
+def _cell(key: int) -> tuple[int, int]:
+    i = (key + _HALF) // _P
+    return i, key - i * _P
+
+
+def _keyable(i: int, j: int) -> bool:
+    return -_LIMIT < i < _LIMIT and -_LIMIT < j < _LIMIT
+
+
+class EvidenceGrid:
+    """Obstacle hits and swept cells on one grid; see the module docstring."""
+
+    __slots__ = ('_disc', '_far_swept', '_far_walls', '_last_disc', 'cell', 'chord_tolerance',
+                 'swept', 'walls')
+
+    def __init__(self, cell: float, chord_tolerance: float) -> None:
+        self.cell = cell
+        self.chord_tolerance = chord_tolerance
+        self.walls: dict[int, int] = {}
+        self.swept: set[int] = set()
+        self._far_walls: dict[tuple[int, int], int] = {}
+        self._far_swept: set[tuple[int, int]] = set()
+        # the cell whose disc was marked last: a shortcut only (idempotent adds)
+        self._last_disc: int | None = None
+        self._disc: tuple[tuple[int, int], ...] | None = None
+
+    # ------------------------------------------------------------- snapshot
+
+    def load(self, obstacles: Iterable[tuple[int, int, int]],
+             swept: Iterable[tuple[int, int]]) -> None:
+        """Replace the evidence by a snapshot's: (i, j, hits) and (i, j) cells."""
+        self.clear()
+        for i, j, n in obstacles:
+            if _keyable(i, j):
+                self.walls[_key(i, j)] = n
+            else:
+                self._far_walls[(i, j)] = n
+        for i, j in swept:
+            if _keyable(i, j):
+                self.swept.add(_key(i, j))
+            else:
+                self._far_swept.add((i, j))
+
+    def clear(self) -> None:
+        """Forget all evidence."""
+        self.walls.clear()
+        self.swept.clear()
+        self._far_walls.clear()
+        self._far_swept.clear()
+        self._last_disc = None
+
+    def obstacles(self) -> tuple[tuple[int, int, int], ...]:
+        """Every wall cell as (i, j, hits), sorted."""
+        cells = [(*_cell(k), n) for k, n in self.walls.items()]
+        cells.extend((i, j, n) for (i, j), n in self._far_walls.items())
+        return tuple(sorted(cells))
+
+    def swept_cells(self) -> tuple[tuple[int, int], ...]:
+        """Every swept cell as (i, j), sorted."""
+        cells = [_cell(k) for k in self.swept]
+        cells.extend(self._far_swept)
+        return tuple(sorted(cells))
+
+    def n_walls(self) -> int:
+        """How many cells hold a hit."""
+        return len(self.walls) + len(self._far_walls)
+
+    def n_swept(self) -> int:
+        """How many cells are swept."""
+        return len(self.swept) + len(self._far_swept)
+
+    def has_walls(self) -> bool:
+        """Whether any cell holds a hit."""
+        return bool(self.walls or self._far_walls)
+
+    def __bool__(self) -> bool:
+        return bool(self.walls or self.swept or self._far_walls or self._far_swept)
+
+    # ------------------------------------------------------------- evidence
+
+    def add_hits(self, points: Sequence[tuple[float, float]]) -> None:
+        """One hit in the cell of each point (the points are checked by the caller)."""
+        inv = 1.0 / self.cell
+        walls = self.walls
+        floor = math.floor
+        for x, y in points:
+            key = floor(x * inv) * _P + floor(y * inv)
+            walls[key] = walls.get(key, 0) + 1
+
+    def _disc_columns(self) -> tuple[tuple[int, int], ...]:
+        """The cells whose centres lie within chord_tolerance (+ half a cell) of a cell's, as
+        key ranges relative to that cell's key, one per column."""
+        if self._disc is None:
+            r = self.chord_tolerance / self.cell + 0.5
+            n = math.ceil(r)
+            columns = []
+            for di in range(-n, n + 1):
+                dj = [dj for dj in range(-n, n + 1) if di * di + dj * dj <= r * r]
+                if dj:
+                    columns.append((di * _P + dj[0], di * _P + dj[-1] + 1))
+            self._disc = tuple(columns)
+        return self._disc
+
+    def sweep(self, ax: float, ay: float, bx: float, by: float) -> None:
+        """Mark the cells within chord_tolerance of the step from a to b: free space the
+        robot's body swept (a = b for a first or discontinuous observation)."""
+        cell = self.cell
+        inv = 1.0 / cell
+        swept = self.swept
+        floor = math.floor
+        ia, ja = floor(ax * inv), floor(ay * inv)
+        ib, jb = floor(bx * inv), floor(by * inv)
+        if ia == ib and ja == jb:
+            base = ib * _P + jb
+            if base == self._last_disc:
+                return  # the same cell as the step before: its disc is marked
+            self._last_disc = base
+            for lo, hi in self._disc_columns():
+                swept.update(range(base + lo, base + hi))
+            return
+        self._last_disc = None
+        self._sweep_capsule(ax, ay, bx, by)
+
+    def _sweep_capsule(self, ax: float, ay: float, bx: float, by: float) -> None:
+        """Every cell whose centre lies within r = chord_tolerance + half a cell of segment ab:
+        column by column, the slice of that capsule (the band along the segment and the discs
+        at its ends) is one interval of y. The float operations are the map's since the
+        evidence came in, in the same order: the same cells to the last rounding."""
+        cell = self.cell
+        inv = 1.0 / cell
+        swept = self.swept
+        floor, ceil, sqrt = math.floor, math.ceil, math.sqrt
+        inf = math.inf
+        r = self.chord_tolerance + 0.5 * cell
+        rr = r * r
+        ex, ey = bx - ax, by - ay
+        ee = ex * ex + ey * ey
+        re = r * sqrt(ee)
+        x0 = bx if bx < ax else ax  # min(ax, bx), max(ax, bx)
+        x1 = bx if bx > ax else ax
+        for i in range(floor((x0 - r) * inv), floor((x1 + r) * inv) + 1):
+            cx = (i + 0.5) * cell - ax
+            lo, hi = inf, -inf
+            # the end discs, at (0, 0) and (ex, ey) relative to a
+            if cx * cx <= rr:
+                h = sqrt(rr - cx * cx)
+                lo, hi = 0.0 - h, 0.0 + h  # min(inf, 0.0 - h), max(-inf, 0.0 + h)
+            dx = cx - ex
+            if dx * dx <= rr:
+                h = sqrt(rr - dx * dx)
+                y = ey - h
+                if y < lo:
+                    lo = y
+                y = ey + h
+                if y > hi:
+                    hi = y
+            # the band: 0 <= p.e <= |e|^2 and |p x e| <= r |e|, at p = (cx, y)
+            blo, bhi = -inf, inf
+            m = cx * ex
+            k0, k1 = -m, ee - m
+            if ey == 0.0:
+                if not k0 <= 0.0 <= k1:
+                    blo, bhi = inf, -inf
+            else:
+                y0, y1 = k0 / ey, k1 / ey
+                if y1 < y0:
+                    y0, y1 = y1, y0
+                if y0 > blo:
+                    blo = y0
+                if y1 < bhi:
+                    bhi = y1
+            m = cx * ey
+            k0, k1 = m - re, m + re
+            if ex == 0.0:
+                if not k0 <= 0.0 <= k1:
+                    blo, bhi = inf, -inf
+            else:
+                y0, y1 = k0 / ex, k1 / ex
+                if y1 < y0:
+                    y0, y1 = y1, y0
+                if y0 > blo:
+                    blo = y0
+                if y1 < bhi:
+                    bhi = y1
+            if blo <= bhi:
+                if blo < lo:
+                    lo = blo
+                if bhi > hi:
+                    hi = bhi
+            if lo > hi:
+                continue
+            base = i * _P
+            swept.update(range(base + ceil((lo + ay) * inv - 0.5),
+                               base + floor((hi + ay) * inv - 0.5) + 1))
+
+    # ---------------------------------------------------------------- tests
+
+    def blocked(self, ax: float, ay: float, bx: float, by: float, *, swept: bool) -> bool:
+        """A cell with an obstacle hit lies on segment ab, or (with `swept`) a cell the robot
+        never swept. A hit in a swept cell does not count: the robot's body was there, so the
+        hit is the noise of the pose; for the same reason the end cells are excepted (a node
+        or the robot stands there)."""
+        walls = self.walls
+        free = self.swept
+        if not (walls or self._far_walls or (swept and (free or self._far_swept))):
+            return False
+        inv = 1.0 / self.cell
+        floor = math.floor
+        ia, ja = floor(ax * inv), floor(ay * inv)
+        ib, jb = floor(bx * inv), floor(by * inv)
+        ex, ey = bx - ax, by - ay
+        steps = int(math.hypot(ex, ey) * inv * 2.0) + 1
+        pi = pj = None
+        for k in range(1, steps):
+            t = k / steps
+            i = floor((ax + t * ex) * inv)
+            j = floor((ay + t * ey) * inv)
+            if i == pi and j == pj:
+                continue  # the cell of the sample before: it passed
+            pi, pj = i, j
+            if (i == ia and j == ja) or (i == ib and j == jb):
+                continue
+            key = i * _P + j
+            if swept:
+                if key not in free:
+                    return True
+            elif key in walls and key not in free:
+                return True
+        return False
