@@ -55,8 +55,8 @@ def _keyable(i: int, j: int) -> bool:
 class EvidenceGrid:
     """Obstacle hits and swept cells on one grid; see the module docstring."""
 
-    __slots__ = ('_disc', '_far_swept', '_far_walls', '_last_disc', 'cell', 'chord_tolerance',
-                 'swept', 'walls')
+    __slots__ = ('_disc', '_far_swept', '_far_walls', '_last_disc', 'active', 'cell',
+                 'chord_tolerance', 'swept', 'walls')
 
     def __init__(self, cell: float, chord_tolerance: float) -> None:
         self.cell = cell
@@ -68,6 +68,8 @@ class EvidenceGrid:
         # the cell whose disc was marked last: a shortcut only (idempotent adds)
         self._last_disc: int | None = None
         self._disc: tuple[tuple[int, int], ...] | None = None
+        #: any evidence at all (a cell is never taken back but by clear/load)
+        self.active = False
 
     # ------------------------------------------------------------- snapshot
 
@@ -85,6 +87,7 @@ class EvidenceGrid:
                 self.swept.add(_key(i, j))
             else:
                 self._far_swept.add((i, j))
+        self.active = bool(self)
 
     def clear(self) -> None:
         """Forget all evidence."""
@@ -93,6 +96,7 @@ class EvidenceGrid:
         self._far_walls.clear()
         self._far_swept.clear()
         self._last_disc = None
+        self.active = False
 
     def obstacles(self) -> tuple[tuple[int, int, int], ...]:
         """Every wall cell as (i, j, hits), sorted."""
@@ -131,6 +135,7 @@ class EvidenceGrid:
         for x, y in points:
             key = floor(x * inv) * _P + floor(y * inv)
             walls[key] = walls.get(key, 0) + 1
+        self.active = self.active or bool(points)
 
     def _disc_columns(self) -> tuple[tuple[int, int], ...]:
         """The cells whose centres lie within chord_tolerance (+ half a cell) of a cell's, as
@@ -149,6 +154,7 @@ class EvidenceGrid:
     def sweep(self, ax: float, ay: float, bx: float, by: float) -> None:
         """Mark the cells within chord_tolerance of the step from a to b: free space the
         robot's body swept (a = b for a first or discontinuous observation)."""
+        self.active = True
         cell = self.cell
         inv = 1.0 / cell
         swept = self.swept
@@ -272,3 +278,32 @@ class EvidenceGrid:
             elif key in walls and key not in free:
                 return True
         return False
+
+    def swept_to_all(self, ax: float, ay: float, xs: Sequence[float], ys: Sequence[float],
+                     ids: Iterable[int]) -> bool:
+        """`blocked(a, (xs[u], ys[u]), swept=True)` is False for every u of ids: the same
+        walks in one call (a node's move checks all its edges, `ConstructiveSOM._may_move`)."""
+        free = self.swept
+        if not (self.walls or self._far_walls or free or self._far_swept):
+            return True
+        inv = 1.0 / self.cell
+        floor, hypot = math.floor, math.hypot
+        ia, ja = floor(ax * inv), floor(ay * inv)
+        for u in ids:
+            bx, by = xs[u], ys[u]
+            ib, jb = floor(bx * inv), floor(by * inv)
+            ex, ey = bx - ax, by - ay
+            steps = int(hypot(ex, ey) * inv * 2.0) + 1
+            pi = pj = None
+            for k in range(1, steps):
+                t = k / steps
+                i = floor((ax + t * ex) * inv)
+                j = floor((ay + t * ey) * inv)
+                if i == pi and j == pj:
+                    continue
+                pi, pj = i, j
+                if (i == ia and j == ja) or (i == ib and j == jb):
+                    continue
+                if i * _P + j not in free:
+                    return False
+        return True

@@ -354,8 +354,7 @@ class ConstructiveSOM:
         if (math.floor(nx * inv) == math.floor(xs[v] * inv)
                 and math.floor(ny * inv) == math.floor(ys[v] * inv)):
             return True
-        blocked = self._grid.blocked
-        return not any(blocked(nx, ny, xs[u], ys[u], swept=True) for u in self._adj[v])
+        return self._grid.swept_to_all(nx, ny, xs, ys, self._adj[v])
 
     def _waypoint_winner(self, px: float, py: float, pz: float) -> tuple[int, str]:
         """The nearest waypoint within insertion distance that is not behind an obstacle seen
@@ -400,7 +399,7 @@ class ConstructiveSOM:
         a = p.learning_rate * scale
         if not fixed[w]:
             nx, ny = wx + a * (px - wx), wy + a * (py - wy)
-            if not self._grid or self._may_move(w, nx, ny):
+            if not self._grid.active or self._may_move(w, nx, ny):
                 xs[w] = nx
                 ys[w] = ny
                 zs[w] = wz + a * (pz - wz)
@@ -438,7 +437,7 @@ class ConstructiveSOM:
                 if dx * dx + dy * dy + dz * dz > r2:
                     continue
                 nx, ny = vx + step * (px - vx), vy + step * (py - vy)
-                if self._grid and not self._may_move(v, nx, ny):
+                if self._grid.active and not self._may_move(v, nx, ny):
                     continue
                 xs[v] = nx
                 ys[v] = ny
@@ -469,7 +468,7 @@ class ConstructiveSOM:
                     if dx * dx + dy * dy + dz * dz > r2:
                         continue
                     nx, ny = vx + step * (px - vx), vy + step * (py - vy)
-                    if self._grid and not self._may_move(v, nx, ny):
+                    if self._grid.active and not self._may_move(v, nx, ny):
                         continue
                     xs[v] = nx
                     ys[v] = ny
