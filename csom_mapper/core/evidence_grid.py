@@ -20,7 +20,15 @@ Speed, without changing one result:
   keys and a capsule's column is marked by one C-level set update. Cells of a loaded map
   beyond that bound (a hand-written file) are kept apart, as tuples, for the snapshot only:
   no computation can reach them.
-- The walk skips a sample in the cell of the sample before (the same answer).
+- The walk skips a sample in the cell of the sample before (the same answer); a node's move
+  walks all its edges in one call (`swept_to_all`).
+
+Measured and left out (CPython 3.11, `csom bench core` and a 3 cm stream, both slower):
+certifying that every cell meeting the hull of two end cells (or of two 2 x 2 / 4 x 4 blocks)
+is swept, so that walks between them can be skipped for good, and skipping a step's capsule
+when a cover of it is swept already. Either is exact, but a test of the 40 to 120 cells of a
+hull costs as much as the walk or the capsule it would spare (about 80 ns a cell in a set of
+a million), and the pairs recur too rarely for the certificates to pay.
 """
 
 from __future__ import annotations

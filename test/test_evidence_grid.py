@@ -1,0 +1,152 @@
+"""The evidence grid (csom_mapper/core/evidence_grid.py) marks and tests the very cells the map's
+rules of before did: a plain reference (tuple cells, one set add per cell, a walk of every
+sample) against the grid, on random steps and segments, borders and far coordinates included."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import pytest
+
+from csom_mapper.core.evidence_grid import EvidenceGrid
+
+Cell = tuple[int, int]
+
+
+class Reference:
+    """The swept and wall cells as som.py kept them before the grid: tuples, one add each."""
+
+    def __init__(self, cell: float, tol: float) -> None:
+        self.cell, self.tol = cell, tol
+        self.walls: dict[Cell, int] = {}
+        self.swept: set[Cell] = set()
+
+    def sweep(self, ax: float, ay: float, bx: float, by: float) -> None:
+        inv = 1.0 / self.cell
+        if math.floor(ax * inv) == math.floor(bx * inv) and \
+                math.floor(ay * inv) == math.floor(by * inv):
+            i, j = math.floor(bx * inv), math.floor(by * inv)
+            r = self.tol / self.cell + 0.5
+            n = math.ceil(r)
+            self.swept.update((i + di, j + dj) for di in range(-n, n + 1)
+                              for dj in range(-n, n + 1) if di * di + dj * dj <= r * r)
+            return
+        r = self.tol + 0.5 * self.cell
+        ex, ey = bx - ax, by - ay
+        ee = ex * ex + ey * ey
+        re = r * math.sqrt(ee)
+        for i in range(math.floor((min(ax, bx) - r) * inv),
+                       math.floor((max(ax, bx) + r) * inv) + 1):
+            cx = (i + 0.5) * self.cell - ax
+            lo, hi = math.inf, -math.inf
+            for dx, oy in ((cx, 0.0), (cx - ex, ey)):
+                if dx * dx <= r * r:
+                    h = math.sqrt(r * r - dx * dx)
+                    lo, hi = min(lo, oy - h), max(hi, oy + h)
+            blo, bhi = -math.inf, math.inf
+            for k0, k1, slope in ((-cx * ex, ee - cx * ex, ey), (cx * ey - re, cx * ey + re, ex)):
+                if slope == 0.0:
+                    if not k0 <= 0.0 <= k1:
+                        blo, bhi = math.inf, -math.inf
+                    continue
+                y0, y1 = sorted((k0 / slope, k1 / slope))
+                blo, bhi = max(blo, y0), min(bhi, y1)
+            if blo <= bhi:
+                lo, hi = min(lo, blo), max(hi, bhi)
+            if lo > hi:
+                continue
+            for j in range(math.ceil((lo + ay) * inv - 0.5), math.floor((hi + ay) * inv - 0.5) + 1):
+                self.swept.add((i, j))
+
+    def add_hits(self, points: list[tuple[float, float]]) -> None:
+        inv = 1.0 / self.cell
+        for x, y in points:
+            key = (math.floor(x * inv), math.floor(y * inv))
+            self.walls[key] = self.walls.get(key, 0) + 1
+
+    def blocked(self, ax: float, ay: float, bx: float, by: float, swept: bool) -> bool:
+        free = self.swept if swept else None
+        if not self.walls and not free:
+            return False
+        inv = 1.0 / self.cell
+        a = (math.floor(ax * inv), math.floor(ay * inv))
+        b = (math.floor(bx * inv), math.floor(by * inv))
+        steps = int(math.hypot(bx - ax, by - ay) * inv * 2.0) + 1
+        for k in range(1, steps):
+            t = k / steps
+            key = (math.floor((ax + t * (bx - ax)) * inv), math.floor((ay + t * (by - ay)) * inv))
+            if key in (a, b):
+                continue
+            if free is not None:
+                if key not in free:
+                    return True
+            elif key in self.walls and key not in self.swept:
+                return True
+        return False
+
+
+def _point(rnd: random.Random, scale: float, cell: float) -> tuple[float, float]:
+    x, y = rnd.uniform(-scale, scale), rnd.uniform(-scale, scale)
+    if rnd.random() < 0.3:  # on a cell border, where rounding decides
+        x = round(x / cell) * cell
+    if rnd.random() < 0.3:
+        y = round(y / cell) * cell
+    return x, y
+
+
+@pytest.mark.parametrize(('cell', 'tol', 'scale'), [
+    (0.05, 0.1, 3.0), (0.02, 0.3, 2.0), (0.1, 0.05, 5.0), (0.05, 0.1, 1e6), (0.001, 0.01, 0.3),
+])
+def test_the_grid_marks_and_tests_the_cells_of_before(cell: float, tol: float,
+                                                      scale: float) -> None:
+    """A random walk of short and long steps with hits beside it: the same swept and wall
+    cells, the same answer of every walk, and swept_to_all that of the walks it stands for."""
+    rnd = random.Random(f'{cell} {tol} {scale}')
+    grid, ref = EvidenceGrid(cell, tol), Reference(cell, tol)
+    ox, oy = _point(rnd, scale, cell)
+    x, y = ox, oy
+    for _ in range(300):
+        step = rnd.choice((0.0, 0.6, 6.0, 20.0)) * cell * rnd.random()  # up to 20 cells
+        h = rnd.uniform(-math.pi, math.pi)
+        nx, ny = x + step * math.cos(h), y + step * math.sin(h)
+        if rnd.random() < 0.2:
+            nx = round(nx / cell) * cell
+        grid.sweep(x, y, nx, ny)
+        ref.sweep(x, y, nx, ny)
+        x, y = nx, ny
+        hits = [(x + rnd.uniform(-10, 10) * cell, y + rnd.uniform(-10, 10) * cell)
+                for _ in range(rnd.randint(0, 3))]
+        grid.add_hits(hits)
+        ref.add_hits(hits)
+        reach = 24 * cell
+        others = [(x + rnd.uniform(-reach, reach), y + rnd.uniform(-reach, reach))
+                  for _ in range(3)]
+        for bx, by in others:
+            for swept in (True, False):
+                assert grid.blocked(x, y, bx, by, swept=swept) == ref.blocked(x, y, bx, by, swept)
+        xs, ys = [p[0] for p in others], [p[1] for p in others]
+        assert grid.swept_to_all(x, y, xs, ys, range(3)) == \
+            (not any(ref.blocked(x, y, bx, by, True) for bx, by in others))
+    assert grid.swept_cells() == tuple(sorted(ref.swept))
+    assert grid.obstacles() == tuple(sorted((i, j, n) for (i, j), n in ref.walls.items()))
+    assert (grid.n_swept(), grid.n_walls()) == (len(ref.swept), len(ref.walls))
+
+
+def test_a_snapshot_loads_back_far_cells_included() -> None:
+    """Cells beyond the keyed range (only a hand-written file holds them) round-trip and count,
+    and make the grid hold evidence, as they did."""
+    grid = EvidenceGrid(0.05, 0.1)
+    assert not grid.active and not grid
+    far = 1 << 40
+    obstacles = ((-far, 3, 2), (-1, -1, 1), (5, far, 4))
+    swept = ((-far, 0), (-2, 7), (0, 0), (far, -far))
+    grid.load(obstacles, swept)
+    assert grid.active and grid.has_walls()
+    assert grid.obstacles() == tuple(sorted(obstacles))
+    assert grid.swept_cells() == tuple(sorted(swept))
+    assert (grid.n_walls(), grid.n_swept()) == (3, 4)
+    grid.clear()
+    assert not grid and grid.swept_cells() == () and grid.obstacles() == ()
+    grid.load((), ((far, 0),))  # far cells only: the walks still run, and find every cell free
+    assert grid.blocked(0.0, 0.0, 1.0, 0.0, swept=True)
