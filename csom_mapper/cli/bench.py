@@ -17,9 +17,13 @@ median of --repeats runs, after an untimed warm-up run.
 Each size is timed twice: with the defaults, and with the swept-path and obstacle evidence
 off (chord_tolerance 0, obstacle_cell 0: the CSOM's rules of before them), since that
 evidence costs in proportion to the distance moved per observation: this stream moves about
-0.5 m an observation, a robot at 10 Hz and 0.3 m/s moves 3 cm. The last line with --json
+0.5 m an observation, a robot at 10 Hz and 0.3 m/s moves 3 cm. A third figure, labelled
+'3 cm steps' and not the target's, times the defaults on such a robot (`make_drive_stream`:
+the same block, the same kind of random walk from lattice point to lattice point, but driven
+at 3 cm an observation with 2 cm of pose noise, victims as above). The last line with --json
 is one JSON object: {"sizes": [...], "obs_per_s": [...], "us_per_obs": [...],
-"obs_per_s_raw_rules": [...], "us_per_obs_raw_rules": [...]}.
+"obs_per_s_raw_rules": [...], "us_per_obs_raw_rules": [...], "obs_per_s_3cm_steps": [...],
+"us_per_obs_3cm_steps": [...]}.
 
 `sim`: sim_bridge.bench (the paper world, camera 10 Hz). `replay`: `csom replay` on a
 simulated paper-world bag (bench_replay). Other benchmarks register in BENCHES.
@@ -60,6 +64,10 @@ BLOCK_NODES = BLOCK * BLOCK + N_BLOCK_VICTIMS
 BENCH_PARAMS = CsomParams(max_step=1.5)
 #: The same without the swept-path and obstacle evidence: the CSOM rules of before them.
 RAW_RULES = BENCH_PARAMS.replace(chord_tolerance=0.0, obstacle_cell=0.0)
+#: The robot of `make_drive_stream`: 0.3 m/s at 10 Hz, a fused pose within 2 cm.
+DRIVE_STEP = 0.03
+DRIVE_NOISE = 0.02
+Stream = Callable[[int, int], list[Observation]]
 
 
 def build_map(size: int, params: CsomParams = BENCH_PARAMS) -> ConstructiveSOM:
@@ -99,7 +107,6 @@ def make_stream(count: int, seed: int) -> list[Observation]:
     """The timed observations: a random walk in the block (module docstring)."""
     rnd = random.Random(seed)
     i = j = BLOCK // 2
-    top = VICTIM_SPACING * (BLOCK // VICTIM_SPACING - 1)
     out = []
     for k in range(count):
         if k % 5 == 0:
@@ -107,30 +114,65 @@ def make_stream(count: int, seed: int) -> list[Observation]:
             if 0 <= i + di < BLOCK and 0 <= j + dj < BLOCK:
                 i, j = i + di, j + dj
         if k % 10 == 9:
-            vx = min(max(VICTIM_SPACING * round(i / VICTIM_SPACING), 0), top) + 0.5
-            vy = min(max(VICTIM_SPACING * round(j / VICTIM_SPACING), 0), top) + 0.5
-            pos = (vx + rnd.uniform(-0.3, 0.3), vy + rnd.uniform(-0.3, 0.3), 0.0)
-            out.append(Observation(_VI, pos, rnd.random()))
+            out.append(_victim_near(rnd, i, j))
         else:
             pos = (i + rnd.uniform(-0.2, 0.2), j + rnd.uniform(-0.2, 0.2), 0.0)
             out.append(Observation(_WP, pos, rnd.uniform(0.5, 1.0)))
     return out
 
 
+def _victim_near(rnd: random.Random, x: float, y: float) -> Observation:
+    """A detection near the block's victim nearest to (x, y), of a uniform confidence."""
+    top = VICTIM_SPACING * (BLOCK // VICTIM_SPACING - 1)
+    vx = min(max(VICTIM_SPACING * round(x / VICTIM_SPACING), 0), top) + 0.5
+    vy = min(max(VICTIM_SPACING * round(y / VICTIM_SPACING), 0), top) + 0.5
+    pos = (vx + rnd.uniform(-0.3, 0.3), vy + rnd.uniform(-0.3, 0.3), 0.0)
+    return Observation(_VI, pos, rnd.random())
+
+
+def make_drive_stream(count: int, seed: int) -> list[Observation]:
+    """A robot driving the block at DRIVE_STEP an observation (module docstring): from lattice
+    point to a random neighbour in a straight line, DRIVE_NOISE of pose noise; every tenth
+    observation a victim detection, as in `make_stream`."""
+    rnd = random.Random(seed)
+    i = j = BLOCK // 2
+    x, y = float(i), float(j)
+    out = []
+    for k in range(count):
+        if (x, y) == (i, j):  # arrived: on to a neighbour inside the block
+            while True:
+                di, dj = rnd.choice(((1, 0), (-1, 0), (0, 1), (0, -1)))
+                if 0 <= i + di < BLOCK and 0 <= j + dj < BLOCK:
+                    i, j = i + di, j + dj
+                    break
+        dx, dy = i - x, j - y
+        d = math.hypot(dx, dy)
+        x, y = (float(i), float(j)) if d <= DRIVE_STEP else (x + dx / d * DRIVE_STEP,
+                                                              y + dy / d * DRIVE_STEP)
+        if k % 10 == 9:
+            out.append(_victim_near(rnd, x, y))
+        else:
+            pos = (x + rnd.uniform(-DRIVE_NOISE, DRIVE_NOISE),
+                   y + rnd.uniform(-DRIVE_NOISE, DRIVE_NOISE), 0.0)
+            out.append(Observation(_WP, pos, rnd.uniform(0.5, 1.0)))
+    return out
+
+
 def _time_core(args: argparse.Namespace, sizes: list[int], params: CsomParams,
-               label: str) -> tuple[list[int], list[float]]:
-    """observe() per second and microseconds per observation at each size, with `params`."""
+               label: str, make: Stream = make_stream) -> tuple[list[int], list[float]]:
+    """observe() per second and microseconds per observation at each size, with `params`,
+    on the stream `make` builds."""
     obs_per_s: list[int] = []
     us_per_obs: list[float] = []
     warm = build_map(BLOCK_NODES, params)  # untimed: the first loop of a process runs cold
-    for obs in make_stream(min(args.observations, 50_000), args.seed - 1):
+    for obs in make(min(args.observations, 50_000), args.seed - 1):
         warm.observe(obs)
     for size in sizes:
         times = []
         som = None
         for rep in range(args.repeats):
             som = build_map(size, params)
-            stream = make_stream(args.observations, args.seed + rep)
+            stream = make(args.observations, args.seed + rep)
             observe = som.observe
             t0 = time.perf_counter()
             for obs in stream:
@@ -154,13 +196,17 @@ def _time_core(args: argparse.Namespace, sizes: list[int], params: CsomParams,
 
 def bench_core(args: argparse.Namespace) -> int:
     """Time observe() at each map size, with the default rules and with the rules of before
-    the evidence (RAW_RULES); print a table and (with --json) the JSON line."""
+    the evidence (RAW_RULES), and the defaults on 3 cm steps; print a table and (with --json)
+    the JSON line."""
     sizes = [int(s) for s in args.sizes.split(',')]
     obs_per_s, us_per_obs = _time_core(args, sizes, BENCH_PARAMS, 'default rules')
     raw_obs, raw_us = _time_core(args, sizes, RAW_RULES, 'no swept/obstacle evidence')
+    drive_obs, drive_us = _time_core(args, sizes, BENCH_PARAMS, '3 cm steps, default rules',
+                                     make_drive_stream)
     if args.json:
         print(json.dumps({'sizes': sizes, 'obs_per_s': obs_per_s, 'us_per_obs': us_per_obs,
-                          'obs_per_s_raw_rules': raw_obs, 'us_per_obs_raw_rules': raw_us}))
+                          'obs_per_s_raw_rules': raw_obs, 'us_per_obs_raw_rules': raw_us,
+                          'obs_per_s_3cm_steps': drive_obs, 'us_per_obs_3cm_steps': drive_us}))
     return 0
 
 
