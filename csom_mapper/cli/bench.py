@@ -14,7 +14,7 @@ the map grows" means. Walking the block for long makes its nodes denser (Kohonen
 neighbours together, gaps get new nodes), the same at every size; the table shows the node
 count after the run. The stream is built before the clock starts; only observe() is timed,
 median of --repeats runs, after an untimed warm-up run.
-Each size is timed twice: with the defaults, and with the swept-path and obstacle evidence
+Each size is timed with the defaults, and with the swept-path and obstacle evidence
 off (chord_tolerance 0, obstacle_cell 0: the CSOM's rules of before them), since that
 evidence costs in proportion to the distance moved per observation: this stream moves about
 0.5 m an observation, a robot at 10 Hz and 0.3 m/s moves 3 cm. A third figure, labelled
