@@ -142,7 +142,7 @@ def test_a_snapshot_loads_back_far_cells_included() -> None:
     obstacles = ((-far, 3, 2), (-1, -1, 1), (5, far, 4))
     swept = ((-far, 0), (-2, 7), (0, 0), (far, -far))
     grid.load(obstacles, swept)
-    assert grid.active and grid.has_walls()
+    assert grid.active and grid.has_walls
     assert grid.obstacles() == tuple(sorted(obstacles))
     assert grid.swept_cells() == tuple(sorted(swept))
     assert (grid.n_walls(), grid.n_swept()) == (3, 4)

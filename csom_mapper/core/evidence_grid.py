@@ -64,7 +64,7 @@ class EvidenceGrid:
     """Obstacle hits and swept cells on one grid; see the module docstring."""
 
     __slots__ = ('_disc', '_far_swept', '_far_walls', '_last_disc', 'active', 'cell',
-                 'chord_tolerance', 'swept', 'walls')
+                 'chord_tolerance', 'has_walls', 'swept', 'walls')
 
     def __init__(self, cell: float, chord_tolerance: float) -> None:
         self.cell = cell
@@ -76,8 +76,10 @@ class EvidenceGrid:
         # the cell whose disc was marked last: a shortcut only (idempotent adds)
         self._last_disc: int | None = None
         self._disc: tuple[tuple[int, int], ...] | None = None
-        #: any evidence at all (a cell is never taken back but by clear/load)
+        #: any evidence at all, and any obstacle hit (a cell is never taken back but by
+        #: clear and load)
         self.active = False
+        self.has_walls = False
 
     # ------------------------------------------------------------- snapshot
 
@@ -96,6 +98,7 @@ class EvidenceGrid:
             else:
                 self._far_swept.add((i, j))
         self.active = bool(self)
+        self.has_walls = bool(self.walls or self._far_walls)
 
     def clear(self) -> None:
         """Forget all evidence."""
@@ -105,6 +108,7 @@ class EvidenceGrid:
         self._far_swept.clear()
         self._last_disc = None
         self.active = False
+        self.has_walls = False
 
     def obstacles(self) -> tuple[tuple[int, int, int], ...]:
         """Every wall cell as (i, j, hits), sorted."""
@@ -126,10 +130,6 @@ class EvidenceGrid:
         """How many cells are swept."""
         return len(self.swept) + len(self._far_swept)
 
-    def has_walls(self) -> bool:
-        """Whether any cell holds a hit."""
-        return bool(self.walls or self._far_walls)
-
     def __bool__(self) -> bool:
         return bool(self.walls or self.swept or self._far_walls or self._far_swept)
 
@@ -143,7 +143,8 @@ class EvidenceGrid:
         for x, y in points:
             key = floor(x * inv) * _P + floor(y * inv)
             walls[key] = walls.get(key, 0) + 1
-        self.active = self.active or bool(points)
+        if points:
+            self.active = self.has_walls = True
 
     def _disc_columns(self) -> tuple[tuple[int, int], ...]:
         """The cells whose centres lie within chord_tolerance (+ half a cell) of a cell's, as

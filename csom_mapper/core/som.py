@@ -276,7 +276,7 @@ class ConstructiveSOM:
         """
         xs, ys = self._xs, self._ys
         tol = self._params.chord_tolerance
-        if tol == 0.0 and not self._grid.has_walls():
+        if tol == 0.0 and not self._grid.has_walls:
             self._add_evidence(a, b)
             return
         ax, ay = xs[a], ys[a]
@@ -360,7 +360,7 @@ class ConstructiveSOM:
         """The nearest waypoint within insertion distance that is not behind an obstacle seen
         from p; failing that the previous winner when it is within reach; else -1."""
         node = self._index[_WP].within(px, py, pz)
-        if node < 0 or not self._grid.has_walls():
+        if node < 0 or not self._grid.has_walls:
             return node, _R_NEW
         xs, ys = self._xs, self._ys
         blocked = self._grid.blocked
