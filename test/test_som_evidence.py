@@ -194,14 +194,15 @@ def test_a_node_of_an_earlier_pass_links_from_where_the_later_pass_entered_its_r
     som = ConstructiveSOM.from_state(state)
     closest = min(trail, key=lambda q: math.dist(q[:2], (0.0, 1.0)))
     after = trail[trail.index(closest) + 1]
-    assert som._blocked(0.0, 1.0, after[0], after[1], swept=True)  # the case: no way from there
-    assert not som._blocked(0.0, 1.0, trail[0][0], trail[0][1], swept=True)
+    # the case: no way from there
+    assert som._grid.blocked(0.0, 1.0, after[0], after[1], swept=True)
+    assert not som._grid.blocked(0.0, 1.0, trail[0][0], trail[0][1], swept=True)
     result = som.observe(wp(*arm(0.53)[:2]))
     assert result.action == 'inserted'
     assert connected(som)
     for e in som.edges:  # and every edge runs through swept cells only
         (ax, ay, _), (bx, by, _) = som.node(e.a).position, som.node(e.b).position
-        assert not som._blocked(ax, ay, bx, by, swept=True), e
+        assert not som._grid.blocked(ax, ay, bx, by, swept=True), e
 
 
 def test_a_node_is_not_dragged_onto_the_rim_of_the_swept_band() -> None:
@@ -211,9 +212,9 @@ def test_a_node_is_not_dragged_onto_the_rim_of_the_swept_band() -> None:
     som = ConstructiveSOM()
     walk(som, [(0.0, 0.0), (2.0, 0.0)])
     rim = max(y for y in (0.08 + 0.005 * k for k in range(20))
-              if not som._blocked(0.5, y, 1.5, y, swept=True))
-    assert som._blocked(0.5, rim, 1.5, rim, swept=True, inner=True)
-    assert not som._blocked(0.5, 0.0, 1.5, 0.0, swept=True, inner=True)
+              if not som._grid.blocked(0.5, y, 1.5, y, swept=True))
+    assert som._grid.blocked(0.5, rim, 1.5, rim, swept=True, inner=True)
+    assert not som._grid.blocked(0.5, 0.0, 1.5, 0.0, swept=True, inner=True)
     v = next(n.id for n in som.nodes if 0.8 < n.position[0] < 1.2)
     assert som.neighbours(v)
     x = som.node(v).position[0]

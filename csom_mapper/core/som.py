@@ -60,6 +60,7 @@ from typing import Any, NamedTuple
 from csom_mapper.core import graph
 from csom_mapper.core.checks import MAX_COORDINATE, check_datum
 from csom_mapper.core.errors import ObservationError, VictimError
+from csom_mapper.core.evidence_grid import EvidenceGrid
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.spatial_index import GridIndex
@@ -162,15 +163,10 @@ class ConstructiveSOM:
         self._victims.clear()
         self._last_wp = -1
         self._last_pos = (0.0, 0.0, 0.0)
-        self._walls: dict[tuple[int, int], int] = {}  # obstacle cell -> IR hits in it
-        self._swept: set[tuple[int, int]] = set()  # cells the robot's body swept
-        # the cell whose disc was marked last: a shortcut only (idempotent adds), so a
-        # reloaded map, which starts without it, continues exactly
-        self._swept_last: tuple[int, int] | None = None
+        # obstacle hits and the cells the robot's body swept
+        self._grid = EvidenceGrid(self._params.obstacle_cell, self._params.chord_tolerance)
         # waypoint observations since the robot entered the last winner's region
         self._trail: list[tuple[float, float, float]] = []
-        self._disc_cache: tuple[tuple[float, float], tuple[tuple[int, int], ...]] = (
-            (0.0, 0.0), ())
         self._n_obs = 0
         self._n_ins = 0
         self._n_upd = 0
@@ -248,7 +244,7 @@ class ConstructiveSOM:
                 dx, dy, dz = px - lx, py - ly, pz - lz
                 linked = dx * dx + dy * dy + dz * dz <= p.max_step * p.max_step
             if p.obstacle_cell > 0.0 and p.chord_tolerance > 0.0:
-                self._sweep(lx if linked else px, ly if linked else py, px, py)
+                self._grid.sweep(lx if linked else px, ly if linked else py, px, py)
             node, reason = self._waypoint_winner(px, py, pz)
             if node >= 0:
                 self._learn(node, _WP, px, py, pz, conf, 1.0)
@@ -283,21 +279,12 @@ class ConstructiveSOM:
         if bad:  # refused whole, before any hit is kept
             raise ObservationError(f'obstacle point must be finite and within '
                                    f'{MAX_COORDINATE:g} m of the origin, got {bad[0]}')
-        inv = 1.0 / cell
-        walls = self._walls
-        swept = self._swept
-        fresh: list[tuple[int, int]] = []
-        for x, y in points:
-            key = (math.floor(x * inv), math.floor(y * inv))
-            n = walls.get(key, 0)
-            walls[key] = n + 1
-            if n == 0 and key not in swept:
-                fresh.append(key)
+        fresh = self._grid.add_hits(points)
         if fresh and self._index[_VI]:
             self._refute_sight_lines(fresh)
         self._version += 1
 
-    def _refute_sight_lines(self, cells: list[tuple[int, int]]) -> None:
+    def _refute_sight_lines(self, fresh: list[int]) -> None:
         """Drop the victim edges that run through an obstacle cell seen only now.
 
         A victim edge stands for a line of sight, checked against the obstacle evidence of the
@@ -309,11 +296,12 @@ class ConstructiveSOM:
         """
         cell = self._params.obstacle_cell
         xs, ys, adj = self._xs, self._ys, self._adj
+        cells = EvidenceGrid.cells_of(fresh)
         lo_i = min(i for i, _ in cells)
         hi_i = max(i for i, _ in cells)
         lo_j = min(j for _, j in cells)
         hi_j = max(j for _, j in cells)
-        targets = set(cells)
+        targets = set(fresh)
         inv = 1.0 / cell
         for v in self._index[_VI].ids():
             vx, vy = xs[v], ys[v]
@@ -324,120 +312,11 @@ class ConstructiveSOM:
                         or max(vy, wy) * inv < lo_j or min(vy, wy) * inv >= hi_j + 1):
                     continue
                 end = self._sight_end(wx, wy, vx, vy)
-                if end is not None and self._crosses(wx, wy, end[0], end[1], targets):
+                if end is not None and self._grid.crosses(wx, wy, end[0], end[1], targets):
                     del adj[v][w]
                     del adj[w][v]
                     self._n_edges -= 1
                     self._n_refuted += 1
-
-    def _crosses(self, ax: float, ay: float, bx: float, by: float,
-                 cells: set[tuple[int, int]]) -> bool:
-        """Segment ab passes through one of `cells`, its end cells excepted (as `_blocked`
-        walks it, so an edge `_blocked` would refuse now is the edge dropped)."""
-        inv = 1.0 / self._params.obstacle_cell
-        ends = ((math.floor(ax * inv), math.floor(ay * inv)),
-                (math.floor(bx * inv), math.floor(by * inv)))
-        steps = int(math.hypot(bx - ax, by - ay) * inv * 2.0) + 1
-        for k in range(1, steps):
-            t = k / steps
-            key = (math.floor((ax + t * (bx - ax)) * inv), math.floor((ay + t * (by - ay)) * inv))
-            if key in cells and key not in ends:
-                return True
-        return False
-
-    def _sweep(self, ax: float, ay: float, bx: float, by: float) -> None:
-        """Mark the cells within chord_tolerance of the step from a to b: free space the
-        robot's body swept (a = b for a first or discontinuous observation)."""
-        cell = self._params.obstacle_cell
-        inv = 1.0 / cell
-        swept = self._swept
-        if math.floor(ax * inv) == math.floor(bx * inv) and \
-                math.floor(ay * inv) == math.floor(by * inv):
-            i, j = math.floor(bx * inv), math.floor(by * inv)
-            if (i, j) == self._swept_last:
-                return  # the same cell as the step before: its disc is marked
-            self._swept_last = (i, j)
-            for di, dj in self._disc():
-                swept.add((i + di, j + dj))
-            return
-        # every cell whose centre lies within r = chord_tolerance + half a cell of the
-        # segment: column by column, the slice of that capsule (the band along the segment
-        # and the discs at its ends) is one interval of y
-        r = self._params.chord_tolerance + 0.5 * cell
-        ex, ey = bx - ax, by - ay
-        ee = ex * ex + ey * ey
-        re = r * math.sqrt(ee)
-        for i in range(math.floor((min(ax, bx) - r) * inv),
-                       math.floor((max(ax, bx) + r) * inv) + 1):
-            cx = (i + 0.5) * cell - ax
-            lo, hi = math.inf, -math.inf
-            for dx, oy in ((cx, 0.0), (cx - ex, ey)):  # the end discs
-                if dx * dx <= r * r:
-                    h = math.sqrt(r * r - dx * dx)
-                    lo, hi = min(lo, oy - h), max(hi, oy + h)
-            # the band: 0 <= p.e <= |e|^2 and |p x e| <= r |e|, at p = (cx, y)
-            blo, bhi = -math.inf, math.inf
-            for k0, k1, slope in ((-cx * ex, ee - cx * ex, ey), (cx * ey - re, cx * ey + re, ex)):
-                if slope == 0.0:
-                    if not k0 <= 0.0 <= k1:
-                        blo, bhi = math.inf, -math.inf
-                    continue
-                y0, y1 = sorted((k0 / slope, k1 / slope))
-                blo, bhi = max(blo, y0), min(bhi, y1)
-            if blo <= bhi:
-                lo, hi = min(lo, blo), max(hi, bhi)
-            if lo > hi:
-                continue
-            for j in range(math.ceil((lo + ay) * inv - 0.5), math.floor((hi + ay) * inv - 0.5) + 1):
-                swept.add((i, j))
-        self._swept_last = None
-
-    def _disc(self) -> tuple[tuple[int, int], ...]:
-        """Cell offsets whose centres lie within chord_tolerance (+ half a cell) of a cell's."""
-        p = self._params
-        key = (p.obstacle_cell, p.chord_tolerance)
-        if self._disc_cache[0] != key:
-            r = p.chord_tolerance / p.obstacle_cell + 0.5
-            n = math.ceil(r)
-            offsets = tuple((di, dj) for di in range(-n, n + 1) for dj in range(-n, n + 1)
-                            if di * di + dj * dj <= r * r)
-            self._disc_cache = (key, offsets)
-        return self._disc_cache[1]
-
-    def _blocked(self, ax: float, ay: float, bx: float, by: float, *,
-                 swept: bool = False, inner: bool = False) -> bool:
-        """A cell with an obstacle hit lies on segment ab, or (with `swept`) a cell the robot
-        never swept or a cell on the rim of the swept band (one of its four neighbours
-        unswept) with a hit, or (with `inner` too) any cell on that rim. A hit in a swept cell
-        does not count, the rim's excepted: the robot's body was there, so the hit is the
-        noise of the pose; the rim reaches half a cell past the body, where a hit is a wall's
-        edge (a thin wall between two passes 0.3 m apart lies on both bands' rims). For the
-        same reason the end cells are excepted (a node or the robot stands there)."""
-        walls = self._walls
-        free = self._swept if swept else None
-        if not walls and not free:
-            return False
-        cell = self._params.obstacle_cell
-        inv = 1.0 / cell
-        ia, ja = math.floor(ax * inv), math.floor(ay * inv)
-        ib, jb = math.floor(bx * inv), math.floor(by * inv)
-        steps = int(math.hypot(bx - ax, by - ay) * inv * 2.0) + 1
-        for k in range(1, steps):
-            t = k / steps
-            key = (math.floor((ax + t * (bx - ax)) * inv), math.floor((ay + t * (by - ay)) * inv))
-            if key == (ia, ja) or key == (ib, jb):
-                continue
-            if free is not None:
-                if key not in free:
-                    return True
-                if inner or key in walls:
-                    i, j = key
-                    if ((i + 1, j) not in free or (i - 1, j) not in free or (i, j + 1) not in free
-                            or (i, j - 1) not in free):
-                        return True
-            elif key in walls and key not in self._swept:
-                return True
-        return False
 
     def _link_path(self, a: int, b: int, path: list[tuple[float, float, float]],
                    conf: float) -> None:
@@ -457,7 +336,7 @@ class ConstructiveSOM:
         """
         xs, ys = self._xs, self._ys
         tol = self._params.chord_tolerance
-        if tol == 0.0 and not self._walls:
+        if tol == 0.0 and not self._grid.has_walls:
             self._add_evidence(a, b)
             return
         if tol == 0.0:
@@ -503,7 +382,7 @@ class ConstructiveSOM:
         """Segment ab crosses no obstacle evidence (and, with `swept`, only cells the robot
         swept; without `walls`, the caller checked the evidence), and pts[i:k] lie within
         chord_tolerance of it."""
-        if walls and self._blocked(ax, ay, bx, by, swept=swept):
+        if walls and self._grid.blocked(ax, ay, bx, by, swept=swept):
             return False
         tol2 = self._params.chord_tolerance ** 2
         ex, ey = bx - ax, by - ay
@@ -553,7 +432,7 @@ class ConstructiveSOM:
         """The line of sight from a to victim node v crosses no obstacle evidence short of
         the person's body."""
         end = self._sight_end(ax, ay, vx, vy)
-        return end is None or not self._blocked(ax, ay, end[0], end[1])
+        return end is None or not self._grid.blocked(ax, ay, end[0], end[1], swept=False)
 
     def _may_move(self, v: int, nx: float, ny: float) -> bool:
         """Moving node v to (nx, ny) keeps each of its edges on the swept path and clear of
@@ -572,24 +451,24 @@ class ConstructiveSOM:
         if (math.floor(nx * inv) == math.floor(xs[v] * inv)
                 and math.floor(ny * inv) == math.floor(ys[v] * inv)):
             return True
-        return not any(self._blocked(nx, ny, xs[u], ys[u], swept=True, inner=True)
-                       for u in self._adj[v])
+        return self._grid.swept_inside_to_all(nx, ny, xs, ys, self._adj[v])
 
     def _waypoint_winner(self, px: float, py: float, pz: float) -> tuple[int, str]:
         """The nearest waypoint within insertion distance that is not behind an obstacle seen
         from p; failing that the previous winner when it is within reach; else -1."""
         node = self._index[_WP].within(px, py, pz)
-        if node < 0 or not self._walls:
+        if node < 0 or not self._grid.has_walls:
             return node, _R_NEW
         xs, ys = self._xs, self._ys
-        if not self._blocked(px, py, xs[node], ys[node]):
+        blocked = self._grid.blocked
+        if not blocked(px, py, xs[node], ys[node], swept=False):
             return node, _R_NEW
         last = self._last_wp
         d = self._params.waypoint_insertion_distance
         if last >= 0 and last != node:
             dx, dy, dz = xs[last] - px, ys[last] - py, self._zs[last] - pz
-            if dx * dx + dy * dy + dz * dz < d * d and not self._blocked(px, py, xs[last],
-                                                                         ys[last]):
+            if dx * dx + dy * dy + dz * dz < d * d and not blocked(px, py, xs[last], ys[last],
+                                                                   swept=False):
                 return last, _R_NEW
         return -1, _R_WALL
 
@@ -617,7 +496,7 @@ class ConstructiveSOM:
         a = p.learning_rate * scale
         if not fixed[w]:
             nx, ny = wx + a * (px - wx), wy + a * (py - wy)
-            if not (self._walls or self._swept) or self._may_move(w, nx, ny):
+            if not self._grid.active or self._may_move(w, nx, ny):
                 xs[w] = nx
                 ys[w] = ny
                 zs[w] = wz + a * (pz - wz)
@@ -655,7 +534,7 @@ class ConstructiveSOM:
                 if dx * dx + dy * dy + dz * dz > r2:
                     continue
                 nx, ny = vx + step * (px - vx), vy + step * (py - vy)
-                if (self._walls or self._swept) and not self._may_move(v, nx, ny):
+                if self._grid.active and not self._may_move(v, nx, ny):
                     continue
                 xs[v] = nx
                 ys[v] = ny
@@ -686,7 +565,7 @@ class ConstructiveSOM:
                     if dx * dx + dy * dy + dz * dz > r2:
                         continue
                     nx, ny = vx + step * (px - vx), vy + step * (py - vy)
-                    if (self._walls or self._swept) and not self._may_move(v, nx, ny):
+                    if self._grid.active and not self._may_move(v, nx, ny):
                         continue
                     xs[v] = nx
                     ys[v] = ny
@@ -732,9 +611,8 @@ class ConstructiveSOM:
             self._make_indexes()
         if (old.obstacle_cell, old.chord_tolerance) != (params.obstacle_cell,
                                                         params.chord_tolerance):
-            self._walls.clear()  # binned in the old cells; new evidence rebuilds them
-            self._swept.clear()
-            self._swept_last = None
+            # binned in the old cells; new evidence rebuilds them
+            self._grid = EvidenceGrid(params.obstacle_cell, params.chord_tolerance)
         self._version += 1
 
     def with_params(self, params: CsomParams) -> ConstructiveSOM:
@@ -809,8 +687,8 @@ class ConstructiveSOM:
             'fixed': sum(self._fixed),
             'edges': self._n_edges,
             'trusted_edges': trusted,
-            'obstacle_cells': len(self._walls),
-            'swept_cells': len(self._swept),
+            'obstacle_cells': self._grid.n_walls(),
+            'swept_cells': self._grid.n_swept(),
             'refuted_edges': self._n_refuted,
         }
 
@@ -948,7 +826,7 @@ class ConstructiveSOM:
             if re.evidence > have:
                 self._add_evidence(a, b, re.evidence - have)
             if sweep:  # a known way is free space, as if the robot had driven it
-                self._sweep(self._xs[a], self._ys[a], self._xs[b], self._ys[b])
+                self._grid.sweep(self._xs[a], self._ys[a], self._xs[b], self._ys[b])
         self._adopt_victims()
         self._version += 1
         return mapping
@@ -985,9 +863,9 @@ class ConstructiveSOM:
             counters={'observations': self._n_obs, 'inserted': self._n_ins,
                       'updated': self._n_upd, 'ignored_low_confidence': self._n_ign,
                       'refuted_edges': self._n_refuted},
-            obstacles=tuple((i, j, n) for (i, j), n in sorted(self._walls.items())),
+            obstacles=self._grid.obstacles(),
             trail=tuple(self._trail),
-            swept=tuple(sorted(self._swept)),
+            swept=self._grid.swept_cells(),
             victims=self._victims.records(),
         )
 
@@ -1009,9 +887,8 @@ class ConstructiveSOM:
         som._n_upd = data.counters['updated']
         som._n_ign = data.counters['ignored_low_confidence']
         som._n_refuted = data.counters.get('refuted_edges', 0)  # absent before issue 9
-        som._walls = {(i, j): n for i, j, n in data.obstacles}
         som._trail = list(data.trail)
-        som._swept = set(data.swept)
+        som._grid.load(data.obstacles, data.swept)
         som._restore_victims(data.victims)
         return som
 
@@ -1178,7 +1055,7 @@ class ConstructiveSOM:
         distance, + waypoint_insertion_distance (a longer way round says the graph knows of
         a wall between; no route, that it knows nothing)."""
         xs, ys = self._xs, self._ys
-        if distances is None or self._blocked(view.x, view.y, xs[v], ys[v]):
+        if distances is None or self._grid.blocked(view.x, view.y, xs[v], ys[v], swept=False):
             return False
         p = self._params
         last = self._last_wp
