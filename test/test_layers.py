@@ -26,8 +26,9 @@ ALLOWED: dict[str, tuple[str, ...]] = {
                              'msg_defs', 'sim_bridge'),
     'csom_mapper.evaluation': ('csom_mapper.core', 'csom_mapper.formats', 'csom_mapper.bags',
                                'csom_mapper.pipeline', 'msg_defs', 'sim_bridge'),
+    'csom_mapper.view': ('csom_mapper.core', 'csom_mapper.formats', 'msg_defs'),
     'csom_mapper.ros': ('csom_mapper.core', 'csom_mapper.formats', 'csom_mapper.bags',
-                        'csom_mapper.pipeline', 'msg_defs'),
+                        'csom_mapper.pipeline', 'msg_defs', 'csom_mapper.view'),
     'sim_bridge.sim_node': ('csom_mapper.core', 'csom_mapper.ros', 'msg_defs', 'sim_bridge'),
     'csom_mapper.cli': ('csom_mapper', 'msg_defs', 'sim_bridge'),
     'csom_mapper': ('csom_mapper.core', 'csom_mapper.formats'),  # the package's re-exports

@@ -28,6 +28,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
               'describe (as ros2 param)'),
     'victim': ('csom_mapper.cli.victim_cmd', "the running mapper's victims: list, and the "
                "operator's confirm, discard, reset"),
+    'view': ('csom_mapper.cli.view_cmd', 'the live map in a browser: a small web server over '
+             'a ROS node (127.0.0.1 unless --host)'),
     'report': ('csom_mapper.cli.report_cmd', 'the report for responders (CSV, GeoJSON, '
                'Markdown) of a map file or the running mapper'),
 }

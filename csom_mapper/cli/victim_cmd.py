@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 from csom_mapper.cli.mapper_cli import dds_options, with_mapper
 from csom_mapper.core.errors import VictimError
 from csom_mapper.core.som import ConstructiveSOM
-from csom_mapper.core.victims import COMMANDS, VictimState
+from csom_mapper.core.victims import COMMANDS, VictimState, command_applied
 from csom_mapper.formats.mapfile import som_from_dict
 from msg_defs.types import RclpyTypes
 from msg_defs.victim_markers import build_menu_feedback
@@ -41,9 +41,6 @@ if TYPE_CHECKING:
 
 __all__ = ['add_arguments', 'run', 'victim_rows']
 
-#: The state a command leaves a node in (reset: whatever the support says, so neither).
-_TARGET = {'confirm': VictimState.CONFIRMED, 'discard': VictimState.DISCARDED}
-_FIXED = (VictimState.CONFIRMED, VictimState.DISCARDED)
 _DONE = {'confirm': 'confirmed', 'discard': 'discarded', 'reset': 'reset'}
 
 
@@ -96,8 +93,7 @@ def _command(mapper: MapperClient, som: ConstructiveSOM, node_id: int, command: 
     def applied() -> bool:
         state = som_from_dict(mapper.graph(), source='csom/get_graph').victim(node_id).state
         after[:] = [state]
-        target = _TARGET.get(command)
-        return state is target if target is not None else state not in _FIXED
+        return command_applied(state, command)
 
     feedback = build_menu_feedback(RclpyTypes(), node_id, command, client_id='csom victim')
     mapper.send_until(feedback, applied)

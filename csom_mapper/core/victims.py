@@ -63,7 +63,8 @@ from csom_mapper.core.errors import VictimError
 from csom_mapper.core.params import CsomParams
 
 __all__ = ['CAUSES', 'COMMANDS', 'HISTORY_KEEP', 'SHOWN', 'CameraView', 'VictimBook',
-           'VictimRecord', 'VictimState', 'camera_view', 'frames_to_inactive', 'in_view']
+           'VictimRecord', 'VictimState', 'camera_view', 'command_applied',
+           'frames_to_inactive', 'in_view']
 
 
 class VictimState(str, Enum):
@@ -120,6 +121,18 @@ class CameraView(NamedTuple):
     tan_right: float
     tan_up: float
     tan_down: float
+
+
+def command_applied(state: VictimState, command: str) -> bool:
+    """Whether a node in `state` shows the operator's `command` done: confirmed, discarded,
+    or for reset neither; how `csom victim` and `csom view` see that the mapper took it."""
+    if command == 'confirm':
+        return state is _CONF
+    if command == 'discard':
+        return state is _DISC
+    if command == 'reset':
+        return state not in (_CONF, _DISC)
+    raise VictimError(f'unknown victim command {command!r} (use one of {", ".join(COMMANDS)})')
 
 
 def camera_view(x: float, y: float, z: float, yaw: float, *, width: int, height: int,

@@ -1,0 +1,315 @@
+"""The ROS side of `csom view`: a node that listens to the mapper and fills the view's store.
+
+Thin, as every node here: it subscribes to the mapper's `csom/pose`, `/diagnostics`,
+`csom/markers` and `csom/victims/update` and to the sim's `sim/ground_truth` (when a sim
+publishes one), asks `csom/get_graph` every `period` seconds and at once when the markers
+say the map changed, and hands what it hears to csom_mapper.view.model.ViewStore. Every
+name is the mapper's, in its namespace (`service_name`).
+
+An operator's command from the page takes the road `csom victim` takes (its checks on the
+map's copy are the web server's): the InteractiveMarkerFeedback MENU_SELECT that RViz's menu
+sends (msg_defs.victim_markers.build_menu_feedback) on `csom/victims/feedback`, published
+again every RESEND_S until a fresh csom/get_graph shows the command applied
+(csom_mapper.core.victims.command_applied), or the command's deadline passes.
+
+`ViewRos` runs the node in a thread of its own, in a private Context initialised without
+rclpy's signal handlers (csom_mapper.ros.shutdown says why): the web server owns the main
+thread and its signals, and `close()` stops the spin, fails what is still pending and shuts
+the context down from the thread that made it.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Final
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import InteractiveMarkerFeedback, InteractiveMarkerUpdate, MarkerArray
+
+from csom_mapper.core.errors import VictimError
+from csom_mapper.core.victims import VictimState, command_applied
+from csom_mapper.formats.errors import MapFileError
+from csom_mapper.ros.mapper_client import LEVELS, service_name
+from csom_mapper.ros.qos import to_rclpy_qos
+from csom_mapper.view.model import BackendError, ViewStore
+from msg_defs import contract
+from msg_defs.parsers import Rejection, parse_ground_truth_markers, quaternion_to_yaw
+from msg_defs.types import RclpyTypes
+from msg_defs.victim_markers import build_menu_feedback
+
+__all__ = ['COMMAND_TIMEOUT_S', 'RESEND_S', 'ViewNode', 'ViewRos']
+
+RESEND_S: Final = 1.0  # as csom victim (csom_mapper.ros.mapper_client.RESEND_S)
+POLL_S: Final = 0.2  # how often a pending command asks for a fresh map
+COMMAND_TIMEOUT_S: Final = 20.0  # a command not applied by then is answered as failed
+CALL_TIMEOUT_S: Final = 10.0  # a download the mapper does not answer by then fails
+_T = RclpyTypes()
+
+
+@dataclass
+class _Pending:
+    """A command on its way: resent until the map shows it, or its deadline."""
+
+    node_id: int
+    command: str
+    future: concurrent.futures.Future[str]
+    deadline: float
+    next_send: float = 0.0
+    sent: int = 0
+
+
+@dataclass
+class _Call:
+    """A download's service call in flight."""
+
+    future: concurrent.futures.Future[dict[str, Any]]
+    deadline: float
+    ros_future: Any = field(default=None)
+
+
+class ViewNode(Node):
+    """Subscriptions and calls to one mapper; the store gets what they bring."""
+
+    def __init__(self, store: ViewStore, *, namespace: str = '/', period: float = 1.0,
+                 context: Context | None = None) -> None:
+        super().__init__('csom_view', context=context, start_parameter_services=False)
+        self.store = store
+        self.namespace = namespace
+        ns = namespace.strip('/')
+        self._status_name = f'csom_mapper: /{ns}/mapper_node' if ns else \
+            'csom_mapper: /mapper_node'
+        self._lock = threading.Lock()
+        self._commands: list[_Pending] = []  # added by the web thread, served here
+        self._calls: dict[str, list[_Call]] = {'graph': [], 'report': []}
+        self._graph_call: Any = None  # the store's refresh in flight
+        self._want_graph = True
+        name = lambda spec: service_name(namespace, spec)  # noqa: E731
+        self.graph_client = self.create_client(Trigger, name(contract.GET_GRAPH))
+        self.report_client = self.create_client(Trigger, name(contract.GET_REPORT))
+        self.feedback_pub = self.create_publisher(
+            InteractiveMarkerFeedback, name(contract.VICTIMS_FEEDBACK),
+            to_rclpy_qos(contract.VICTIMS_FEEDBACK.pub_qos))
+        self.create_subscription(PoseWithCovarianceStamped, name(contract.POSE_ESTIMATE),
+                                 self._on_pose, to_rclpy_qos(contract.POSE_ESTIMATE.sub_qos))
+        self.create_subscription(MarkerArray, name(contract.GROUND_TRUTH), self._on_truth,
+                                 to_rclpy_qos(contract.GROUND_TRUTH.sub_qos))
+        self.create_subscription(MarkerArray, name(contract.MARKERS), self._on_change,
+                                 to_rclpy_qos(contract.MARKERS.sub_qos))
+        self.create_subscription(InteractiveMarkerUpdate, name(contract.VICTIMS_UPDATE),
+                                 self._on_change, to_rclpy_qos(contract.VICTIMS_UPDATE.sub_qos))
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+        self.create_timer(period, self._refresh)
+        self.create_timer(0.05, self._serve)
+
+    # ------------------------------------------------------------ what it hears
+
+    def _on_pose(self, msg: PoseWithCovarianceStamped) -> None:
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        yaw = quaternion_to_yaw(float(q.x), float(q.y), float(q.z), float(q.w))
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if all(math.isfinite(v) for v in (p.x, p.y, yaw)):
+            self.store.set_pose(float(p.x), float(p.y), yaw, stamp)
+
+    def _on_truth(self, msg: MarkerArray) -> None:
+        truth = parse_ground_truth_markers(msg)
+        if isinstance(truth, Rejection):
+            self.get_logger().warning(f'sim/ground_truth not drawn: {truth.detail}')
+            return
+        self.store.set_ground_truth(truth)
+
+    def _on_change(self, _msg: Any) -> None:
+        self._want_graph = True  # markers or victim markers moved: ask for the map now
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name != self._status_name:
+                continue
+            level = int.from_bytes(status.level, 'little') if isinstance(status.level, bytes) \
+                else int(status.level)
+            self.store.set_diagnostics(LEVELS.get(level, str(level)), status.message,
+                                       {kv.key: kv.value for kv in status.values},
+                                       time.monotonic())
+
+    # ------------------------------------------------------------ the map
+
+    def _refresh(self) -> None:
+        self._want_graph = True
+
+    def _ask_graph(self) -> None:
+        if self._graph_call is not None or not self.graph_client.service_is_ready():
+            return
+        self._want_graph = False
+        future = self.graph_client.call_async(Trigger.Request())
+        self._graph_call = future
+        future.add_done_callback(self._on_graph)
+
+    def _on_graph(self, future: Any) -> None:
+        self._graph_call = None
+        graph = _trigger_json(future)
+        if graph is None:
+            return
+        try:
+            self.store.set_graph(graph)
+        except MapFileError as exc:
+            self.get_logger().warning(f'csom/get_graph answered no map: {exc}')
+
+    # ------------------------------------------------------------ commands, downloads
+
+    def command(self, node_id: int, command: str) -> concurrent.futures.Future[str]:
+        """Send an operator's command (any thread); the future is the state after it."""
+        future: concurrent.futures.Future[str] = concurrent.futures.Future()
+        with self._lock:
+            self._commands.append(_Pending(node_id, command, future,
+                                           time.monotonic() + COMMAND_TIMEOUT_S))
+        return future
+
+    def fetch(self, what: str) -> concurrent.futures.Future[dict[str, Any]]:
+        """A fresh map ('graph') or report ('report') from the mapper (any thread)."""
+        future: concurrent.futures.Future[dict[str, Any]] = concurrent.futures.Future()
+        with self._lock:
+            self._calls[what].append(_Call(future, time.monotonic() + CALL_TIMEOUT_S))
+        return future
+
+    def _serve(self) -> None:
+        """Every 50 ms: the map when wanted, the commands' resends and checks, the calls."""
+        now = time.monotonic()
+        with self._lock:
+            commands = list(self._commands)
+        if commands and now - (self.store.graph_at or 0.0) >= POLL_S:
+            self._want_graph = True
+        if self._want_graph:
+            self._ask_graph()
+        for pending in commands:
+            self._serve_command(pending, now)
+        for what, client in (('graph', self.graph_client), ('report', self.report_client)):
+            for call in list(self._calls[what]):
+                self._serve_call(what, client, call, now)
+
+    def _serve_command(self, pending: _Pending, now: float) -> None:
+        state = self.store.victim_state(pending.node_id)
+        done = ''
+        if pending.sent and state is not None and command_applied(VictimState(state),
+                                                                  pending.command):
+            pending.future.set_result(state)
+            done = 'applied'
+        elif now >= pending.deadline:
+            topic = service_name(self.namespace, contract.VICTIMS_FEEDBACK)
+            why = (f'nobody subscribes to {topic}' if not pending.sent else
+                   f'the mapper did not apply it (sent {pending.sent} times on {topic})')
+            pending.future.set_exception(BackendError(
+                f'victim {pending.node_id}: {pending.command} not done within '
+                f'{COMMAND_TIMEOUT_S:g} s: {why}'))
+            done = 'failed'
+        elif now >= pending.next_send and self.feedback_pub.get_subscription_count() > 0:
+            try:
+                self.feedback_pub.publish(build_menu_feedback(
+                    _T, pending.node_id, pending.command, client_id='csom view'))
+            except (ValueError, VictimError) as exc:  # checked before; kept as a last guard
+                pending.future.set_exception(BackendError(str(exc)))
+                done = 'refused'
+            pending.sent += 1
+            pending.next_send = now + RESEND_S
+        if done:
+            self.get_logger().info(f'victim {pending.node_id} {pending.command} from the '
+                                   f'page: {done}')
+            with self._lock:
+                self._commands.remove(pending)
+
+    def _serve_call(self, what: str, client: Any, call: _Call, now: float) -> None:
+        if call.ros_future is None and client.service_is_ready():
+            call.ros_future = client.call_async(Trigger.Request())
+        if call.ros_future is not None and call.ros_future.done():
+            answer = _trigger_json(call.ros_future)
+            if answer is None:
+                call.future.set_exception(BackendError(f'csom/get_{what} answered no JSON'))
+            else:
+                call.future.set_result(answer)
+        elif now >= call.deadline:
+            if call.ros_future is not None:
+                client.remove_pending_request(call.ros_future)
+            call.future.set_exception(BackendError(
+                f'the mapper did not answer csom/get_{what} within {CALL_TIMEOUT_S:g} s'))
+        else:
+            return
+        with self._lock:
+            self._calls[what].remove(call)
+
+    def fail_pending(self, why: str) -> None:
+        """Answer everything still pending with `why` (the view is stopping)."""
+        with self._lock:
+            futures: list[concurrent.futures.Future[Any]] = [p.future for p in self._commands]
+            futures += [c.future for calls in self._calls.values() for c in calls]
+            self._commands.clear()
+            for calls in self._calls.values():
+                calls.clear()
+        for future in futures:
+            if not future.done():
+                future.set_exception(BackendError(why))
+
+
+def _trigger_json(future: Any) -> dict[str, Any] | None:
+    """The JSON object a Trigger response carries, or None (failed, no JSON)."""
+    try:
+        res = future.result()
+        data = json.loads(res.message) if res is not None and res.success else None
+    except (ValueError, TypeError, AttributeError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+class ViewRos:
+    """The view's node spinning in a thread of its own, in a private Context."""
+
+    def __init__(self, store: ViewStore, *, namespace: str = '/', period: float = 1.0) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = ViewNode(store, namespace=namespace, period=period, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name='csom_view_ros', daemon=True)
+        self.error: BaseException | None = None
+
+    def start(self) -> None:
+        """Spin in the background until close()."""
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            while not self._stop.is_set() and self.context.ok():
+                self.executor.spin_once(timeout_sec=0.1)
+        except Exception as exc:  # reported by close(), never lost
+            self.error = exc
+
+    def command(self, node_id: int, command: str) -> concurrent.futures.Future[str]:
+        """The node's command (the web server's Backend)."""
+        return self.node.command(node_id, command)
+
+    def fetch(self, what: str) -> concurrent.futures.Future[dict[str, Any]]:
+        """The node's fetch (the web server's Backend)."""
+        return self.node.fetch(what)
+
+    def close(self, on_error: Callable[[str], None] | None = None) -> None:
+        """Stop the spin, answer what is pending, leave the graph."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        self.node.fail_pending('csom view is stopping')
+        if self.error is not None and on_error is not None:
+            on_error(f'the ROS side stopped: {self.error}')
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)

@@ -1,0 +1,291 @@
+"""What the browser view shows, as JSON-ready dicts, and the store the ROS side fills.
+
+The page draws four things, each from its own source: the map (csom/get_graph, the map-file
+dict, turned into nodes, edges and the victim list by `map_view`), the sim's ground truth
+(sim/ground_truth, `ground_truth_view`), the pose estimate and its trail (csom/pose) and the
+mapper's status (/diagnostics: map size, and message rates per input from the `received.*`
+counts, `DiagnosticRates`). `ViewStore` holds the latest of each under a lock, because the
+ROS thread writes and the web server's thread reads; a change bumps a version and calls the
+listeners, so every open tab is told at once.
+
+A command from the page is tried first on a copy of the latest map (`ViewStore.try_command`),
+as `csom victim` does: an id that is no victim, a waypoint or a merged node is refused with
+the core's one-line reason, a repeat changes nothing and sends nothing.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping
+from typing import Any, Final, NamedTuple
+
+from csom_mapper.core.errors import VictimError
+from csom_mapper.core.observation import NodeClass
+from csom_mapper.core.som import ConstructiveSOM
+from csom_mapper.core.victims import COMMANDS
+from csom_mapper.formats.errors import MapFileError
+from csom_mapper.formats.mapfile import som_from_dict
+from msg_defs.builders import Box, VictimShape
+from msg_defs.parsers import GroundTruth
+
+__all__ = ['TRAIL_MAX', 'TRAIL_STEP_M', 'BackendError', 'CommandCheck', 'DiagnosticRates',
+           'ViewStore', 'ground_truth_view', 'map_view']
+
+TRAIL_STEP_M: Final = 0.05  # a pose this close to the trail's last point adds no point
+TRAIL_MAX: Final = 20_000  # points kept; beyond, the older half goes (a new trail epoch)
+_ROUND: Final = 3  # mm: what the page needs of a position, and what keeps the JSON small
+
+
+class BackendError(RuntimeError):
+    """The mapper did not answer, or did not apply a command, in time (one line, for the page)."""
+
+
+def _r(v: float) -> float:
+    return round(float(v), _ROUND)
+
+
+def map_view(som: ConstructiveSOM) -> dict[str, Any]:
+    """The map as the page draws it: nodes [id, 'w'|'v', x, y, fixed], edges [a, b, trusted],
+    every victim node with its state, confidence, support and route from the entrance."""
+    trusted = {(e.a, e.b) for e in som.trusted_edges()}
+    nodes = [[n.id, 'w' if n.kind is NodeClass.WAYPOINT else 'v', _r(n.position[0]),
+              _r(n.position[1]), n.fixed] for n in som.nodes]
+    edges = [[e.a, e.b, (e.a, e.b) in trusted] for e in som.edges]
+    victims = []
+    for record in som.victims:
+        node = som.node(record.id)
+        shown = som.is_shown(record.id)
+        route = som.route_to_victim(record.id) if shown else None
+        victims.append({
+            'id': record.id, 'state': record.state.value, 'shown': shown,
+            'merged_into': record.merged_into, 'x': _r(node.position[0]),
+            'y': _r(node.position[1]), 'confidence': round(node.confidence, 3),
+            'support': round(record.support, 3), 'hits': node.hits, 'route': route,
+            'route_m': None if route is None else round(som.route_length(route), 2)})
+    stats = som.stats
+    return {'frame': som.frame, 'datum': None if som.datum is None else list(som.datum),
+            'nodes': nodes, 'edges': edges, 'victims': victims,
+            'counts': {k: stats[k] for k in ('nodes', 'waypoints', 'victims', 'edges',
+                                              'trusted_edges', 'shown_victims')}}
+
+
+def _corners(box: Box) -> list[list[float]]:
+    """The ground-plane footprint of a box: its four corners (the yaw only; a tilted slab's
+    footprint is drawn at its full size, a little larger than it is)."""
+    (cx, cy, _), (sx, sy, _) = box.center, box.size
+    c, s = math.cos(box.yaw), math.sin(box.yaw)
+    return [[_r(cx + c * dx - s * dy), _r(cy + s * dx + c * dy)]
+            for dx, dy in ((-sx / 2, -sy / 2), (sx / 2, -sy / 2), (sx / 2, sy / 2),
+                           (-sx / 2, sy / 2))]
+
+
+def _shape(shape: Box | VictimShape) -> dict[str, Any]:
+    if isinstance(shape, VictimShape):
+        return {'circle': [_r(shape.center[0]), _r(shape.center[1]), _r(shape.radius)]}
+    return {'polygon': _corners(shape)}
+
+
+def ground_truth_view(truth: GroundTruth) -> dict[str, Any]:
+    """The sim's ground truth as the page draws it: obstacle footprints, victims and decoys,
+    the entrance."""
+    return {'obstacles': [_corners(b) for b in truth.obstacles],
+            'victims': [[_r(v.center[0]), _r(v.center[1]), _r(v.radius)]
+                        for v in truth.victims],
+            'decoys': [_shape(d) for d in truth.decoys],
+            'entrance': [_r(truth.entrance[0]), _r(truth.entrance[1])]}
+
+
+class DiagnosticRates:
+    """Message rates per input from the mapper's successive `received.<channel>` counts, over
+    the view's own clock (wall seconds: under sim time at 8x a rate is 8 times the sim's)."""
+
+    def __init__(self) -> None:
+        self._last: tuple[float, dict[str, int]] | None = None
+        self.rates: dict[str, float] = {}
+
+    def update(self, values: Mapping[str, str], now: float) -> dict[str, float]:
+        """Take one status's values at time `now` (s); the rates since the previous one."""
+        counts = {k.removeprefix('received.'): _int(v) for k, v in values.items()
+                  if k.startswith('received.')}
+        last = self._last
+        if last is not None and now > last[0]:
+            dt = now - last[0]
+            self.rates = {k: round(max(0, n - last[1].get(k, 0)) / dt, 1)
+                          for k, n in sorted(counts.items())}
+        self._last = (now, counts)
+        return dict(self.rates)
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        return 0
+
+
+class CommandCheck(NamedTuple):
+    """What trying a command on the map's copy said: whether it changes anything, and the
+    state the node is in before."""
+
+    changes: bool
+    before: str
+
+
+class ViewStore:
+    """The latest map, ground truth, pose trail and status; thread-safe; versioned."""
+
+    def __init__(self, *, trail_max: int = TRAIL_MAX) -> None:
+        self._lock = threading.Lock()
+        self._listeners: list[Callable[[], None]] = []
+        self._trail_max = trail_max
+        self.graph: dict[str, Any] | None = None
+        self.graph_at: float | None = None  # monotonic time of the last graph received
+        self.map_version = 0
+        self._map_json: dict[str, Any] | None = None
+        self.live_version = 0
+        self.truth: dict[str, Any] | None = None
+        self.pose: dict[str, float] | None = None
+        self.trail: list[list[float]] = []
+        self.trail_epoch = 0
+        self.status: dict[str, Any] = {}
+        self._rates = DiagnosticRates()
+        self.source: dict[str, Any] = {}
+
+    # -------------------------------------------------------------- listeners
+
+    def listen(self, callback: Callable[[], None]) -> None:
+        """Call `callback()` (from the writer's thread) after every change."""
+        with self._lock:
+            self._listeners.append(callback)
+
+    def _changed(self) -> None:
+        with self._lock:
+            listeners = list(self._listeners)
+        for callback in listeners:
+            callback()
+
+    # ---------------------------------------------------------------- writers
+
+    def set_graph(self, graph: dict[str, Any]) -> None:
+        """A map from csom/get_graph; a map equal to the last one changes nothing.
+        MapFileError for a dict that is no map file."""
+        som = som_from_dict(graph, source='csom/get_graph')
+        view = map_view(som)
+        now = time.monotonic()
+        with self._lock:
+            self.graph_at = now
+            if graph == self.graph:
+                return
+            self.graph, self._map_json = graph, view
+            self.map_version += 1
+        self._changed()
+
+    def set_ground_truth(self, truth: GroundTruth) -> None:
+        """The sim's ground truth (it publishes it once, transient local)."""
+        with self._lock:
+            self.truth = ground_truth_view(truth)
+            self.map_version += 1
+        self._changed()
+
+    def set_pose(self, x: float, y: float, yaw: float, stamp: float) -> None:
+        """The pose estimate; the trail grows by a point once the robot moved TRAIL_STEP_M,
+        and starts again when time went back (a restarted sim or a reset map)."""
+        with self._lock:
+            last = self.pose
+            if last is not None and stamp < last['stamp']:
+                self.trail, self.trail_epoch = [], self.trail_epoch + 1
+            self.pose = {'x': _r(x), 'y': _r(y), 'yaw': round(yaw, 3), 'stamp': stamp}
+            tail = self.trail[-1] if self.trail else None
+            if tail is None or math.hypot(x - tail[0], y - tail[1]) >= TRAIL_STEP_M:
+                self.trail.append([_r(x), _r(y)])
+                if len(self.trail) > self._trail_max:
+                    self.trail = self.trail[len(self.trail) // 2:]
+                    self.trail_epoch += 1
+            self.live_version += 1
+        self._changed()
+
+    def set_diagnostics(self, level: str, message: str, values: Mapping[str, str],
+                        now: float) -> None:
+        """The mapper's status on /diagnostics at `now` (monotonic s)."""
+        rates = self._rates.update(values, now)
+        size = {k: _int(values[k]) for k in ('nodes', 'waypoints', 'victims', 'edges',
+                                              'trusted_edges') if k in values}
+        rejected = sum(_int(v) for k, v in values.items() if k.startswith('rejected.'))
+        lost = sum(_int(v) for k, v in values.items() if k.startswith('lost.'))
+        with self._lock:
+            self.status = {'level': level, 'message': message, 'size': size, 'rates': rates,
+                           'rejected': rejected, 'lost': lost, 'held': _int(values.get('held',
+                                                                                      '0'))}
+            self.live_version += 1
+        self._changed()
+
+    # ---------------------------------------------------------------- readers
+
+    def versions(self) -> tuple[int, int]:
+        """(map version, live version): what a tab compares with what it was sent."""
+        with self._lock:
+            return self.map_version, self.live_version
+
+    def map_message(self) -> dict[str, Any]:
+        """The map and the ground truth (None until heard), as one message to the page."""
+        with self._lock:
+            return {'type': 'map', 'version': self.map_version, 'map': self._map_json,
+                    'truth': self.truth}
+
+    def live_message(self, sent: tuple[int, int] | None = None) -> tuple[dict[str, Any],
+                                                                         tuple[int, int]]:
+        """Pose, trail and status; the trail from `sent` = (epoch, points) a tab already has,
+        all of it for a new tab or a new epoch. Also returns what the tab has after it."""
+        with self._lock:
+            start = sent[1] if sent is not None and sent[0] == self.trail_epoch else 0
+            start = min(start, len(self.trail))
+            message = {'type': 'live', 'version': self.live_version, 'pose': self.pose,
+                       'trail': {'epoch': self.trail_epoch, 'from': start,
+                                 'points': self.trail[start:]},
+                       'status': dict(self.status), 'mapper': self._mapper_state(),
+                       'source': dict(self.source)}
+            return message, (self.trail_epoch, len(self.trail))
+
+    def _mapper_state(self) -> dict[str, Any]:
+        age = None if self.graph_at is None else time.monotonic() - self.graph_at
+        return {'answering': age is not None and age < 5.0,
+                'last_answer_s': None if age is None else round(age, 1)}
+
+    def snapshot(self) -> dict[str, Any]:
+        """Everything at once (GET /api/state): the map message and the live one."""
+        live, _ = self.live_message()
+        return {'map': self.map_message(), 'live': live}
+
+    def som(self) -> ConstructiveSOM | None:
+        """A copy of the latest map (None before the mapper answered)."""
+        with self._lock:
+            graph = self.graph
+        if graph is None:
+            return None
+        try:
+            return som_from_dict(graph, source='csom/get_graph')
+        except MapFileError:
+            return None
+
+    def victim_state(self, node_id: int) -> str | None:
+        """A victim node's state in the latest map (None: no map, or no such victim)."""
+        with self._lock:
+            view = self._map_json
+        if view is None:
+            return None
+        return next((str(v['state']) for v in view['victims'] if v['id'] == node_id), None)
+
+    def try_command(self, node_id: int, command: str) -> CommandCheck:
+        """`command` tried on a copy of the latest map, as `csom victim` tries it. VictimError
+        with the core's reason for a bad id or command; LookupError before any map."""
+        if command not in COMMANDS:
+            raise VictimError(f'unknown victim command {command!r} (use one of '
+                              f'{", ".join(COMMANDS)})')
+        som = self.som()
+        if som is None:
+            raise LookupError('no map from the mapper yet')
+        changes = som.victim_command(node_id, command)
+        before = self.victim_state(node_id)
+        return CommandCheck(changes, before or '')
