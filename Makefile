@@ -15,13 +15,18 @@ export PYTHONUNBUFFERED := 1
 # In a sourced ROS 2 Jazzy install, use its rclpy and messages instead of the PyPI wheels.
 ifeq ($(ROS_DISTRO),jazzy)
 VENV_FLAGS := --system-site-packages
-EXTRAS := plot,eval,test
+EXTRAS := plot,eval,view,test
 else
 VENV_FLAGS :=
-EXTRAS := ros,plot,eval,test
+EXTRAS := ros,plot,eval,view,test
 endif
 
-.PHONY: venv test lint typecheck demo bench clean
+# The browser tests (test/test_view_browser.py) drive Debian's chromium through playwright
+# (playwright's own browser download cannot reach the network here). As root, `make test`
+# installs it when it is missing; otherwise those tests skip and say how to enable them.
+CHROMIUM := /usr/bin/chromium
+
+.PHONY: venv test lint typecheck demo bench clean browser
 
 venv: $(STAMP)
 
@@ -38,7 +43,16 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
-test: $(STAMP) lint typecheck
+browser:
+	@if [ ! -x $(CHROMIUM) ] && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo 'make: installing chromium for the browser tests (apt-get)'; \
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium >/dev/null \
+	    || { apt-get update -q >/dev/null \
+	         && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium >/dev/null; } \
+	    || echo 'make: chromium could not be installed; the browser tests will skip'; \
+	fi
+
+test: $(STAMP) lint typecheck browser
 	$(VENV)/bin/pytest -q test
 
 demo: $(STAMP)

@@ -12,7 +12,8 @@ and has to be terminated, is named and the launch exits 1. A full ROS install ca
 Sim time is held until the mapper subscribes (wait_for_subscribers) and, with --record,
 until bag_record subscribes to every sensor topic (wait_for_nodes), so the bag holds every
 message the mapper gets and `csom replay` of it builds the live map. At the end the map
-the mapper saved is summarised and drawn: OUT/map.json, map.geojson, map.png.
+the mapper saved is summarised and drawn: OUT/map.json, map.geojson, map.png. With --view,
+`csom view` runs beside the nodes (its first line gives the page's URL) and stops with them.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from pathlib import Path
 
 from csom_mapper.cli.map_summary import summary_text
 from csom_mapper.cli.process_group import ChildSpec, ProcessGroup
+from csom_mapper.cli.view_cmd import DEFAULT_PORT, ViewError, bind, check_host, port_number
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import load_som
 from csom_mapper.formats.plotting import save_map_figure
@@ -94,6 +96,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='mapper parameter YAML (default: config/mapper.yaml)')
     parser.add_argument('--sim-params', type=Path, default=None,
                         help='sim parameter YAML (default: config/sim.yaml)')
+    parser.add_argument('--view', action='store_true',
+                        help='also serve the live map to a browser (csom view; the URL is '
+                        'printed at the start)')
+    parser.add_argument('--view-host', default='127.0.0.1',
+                        help="csom view's --host (default 127.0.0.1: this machine only)")
+    parser.add_argument('--view-port', type=port_number, default=DEFAULT_PORT,
+                        help=f"csom view's --port (default {DEFAULT_PORT}; 0 = any free port)")
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
                         help="a parameter override, e.g. 'mapper:learning_rate:=0.2'")
 
@@ -122,6 +131,25 @@ def sim_args(args: argparse.Namespace) -> list[str]:
                     extra=[*path_end, *waits, *_overrides(args.param, 'sim')])
 
 
+def check_view(args: argparse.Namespace) -> None:
+    """Refuse a --view-host or --view-port the view could not listen on, before any node
+    starts (the port is tried and let go again)."""
+    try:
+        host = check_host(args.view_host)
+        if args.view_port != 0:
+            bind(host, args.view_port).close()
+    except ViewError as exc:
+        raise SystemExit(f'csom launch: {exc}'.replace('--host', '--view-host')
+                         .replace('--port', '--view-port')) from None
+
+
+def view_argv(args: argparse.Namespace) -> list[str]:
+    """`csom view` as a child, with this Python (and so this package): the nodes' domain comes
+    with the environment."""
+    return [sys.executable, '-m', 'csom_mapper.cli', 'view', '--host', args.view_host,
+            '--port', str(args.view_port)]
+
+
 def map_file_of(args: argparse.Namespace) -> Path:
     """The file the mapper saves: --map-file, a mapper:map_file override, or OUT/map.json."""
     for item in reversed(_overrides(args.param, 'mapper')):
@@ -139,6 +167,8 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit('csom launch: --real-time-factor must be >= 0')
     if not args.respawn_delay >= 0:
         raise SystemExit('csom launch: --respawn-delay must be >= 0 seconds')
+    if args.view:
+        check_view(args)
     map_file = map_file_of(args).resolve()
     if args.map_file is None and map_file == (args.out / 'map.json').resolve():
         for stale in (map_file, map_file.with_suffix('.geojson')):
@@ -155,6 +185,8 @@ def run(args: argparse.Namespace) -> int:
     if args.record is not None:
         group.start(ChildSpec('record', [find_executable('bag_record'), '--all', '-o',
                                          str(args.record)], env=env))
+    if args.view:  # before the sim, so the page sees the map from its first node
+        group.start(ChildSpec('view', view_argv(args), env=env))
     group.start(ChildSpec('sim', sim_args(args), env=env, **respawn))
     codes = group.wait(duration_s=args.duration)
     print(f'csom launch: stopped ({", ".join(f"{k} {v}" for k, v in codes.items())})',

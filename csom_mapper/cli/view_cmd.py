@@ -33,7 +33,8 @@ from csom_mapper.ros.shutdown import STOP_SIGNALS
 if TYPE_CHECKING:  # aiohttp is the optional 'view' extra; imported when the view runs
     from aiohttp import web
 
-__all__ = ['DEFAULT_PORT', 'add_arguments', 'bind', 'check_host', 'run']
+__all__ = ['DEFAULT_PORT', 'ViewError', 'add_arguments', 'bind', 'check_host', 'port_number',
+           'run']
 
 DEFAULT_PORT = 8765
 PROG = 'csom view'
@@ -43,7 +44,8 @@ class ViewError(Exception):
     """A bad option or a socket that cannot be had: one line, exit 2."""
 
 
-def _port(text: str) -> int:
+def port_number(text: str) -> int:
+    """argparse type of a TCP port, 0..65535 (0: any free one)."""
     try:
         port = int(text)
     except ValueError:
@@ -68,7 +70,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--host', default='127.0.0.1',
                         help='address to listen on (default 127.0.0.1, this machine only; '
                         '0.0.0.0 or an interface address opens it to a network)')
-    parser.add_argument('--port', type=_port, default=DEFAULT_PORT,
+    parser.add_argument('--port', type=port_number, default=DEFAULT_PORT,
                         help=f'TCP port (default {DEFAULT_PORT}; 0 = any free port)')
     parser.add_argument('-n', '--namespace', default='/',
                         help="the mapper's namespace (default /)")
