@@ -56,7 +56,8 @@ def test_setup_cfg_puts_scripts_where_ros2_run_looks() -> None:
 
 
 def test_colcon_build_installs_every_executable_and_the_ament_marker(tmp_path: Path) -> None:
-    """colcon build into a temporary folder; every console script lands in lib/csom_mapper."""
+    """colcon build into a temporary folder; every console script lands in lib/csom_mapper,
+    the view's page in the installed package."""
     colcon = Path(sys.executable).with_name('colcon')
     if not colcon.exists():
         pytest.fail(f'colcon is not installed next to {sys.executable} (test extra)')
@@ -74,6 +75,10 @@ def test_colcon_build_installs_every_executable_and_the_ament_marker(tmp_path: P
     assert (prefix / 'share' / PACKAGE / 'package.xml').is_file()
     scripts = console_scripts()
     assert 'csom' in scripts
+    # csom view serves its page from the install (package data), never from the network
+    for asset in ('index.html', 'view.js', 'view.css'):
+        found = list(prefix.rglob(f'csom_mapper/view/static/{asset}'))
+        assert found, f'the view asset {asset} is not installed'
     for name in scripts:
         exe = prefix / 'lib' / PACKAGE / name
         assert exe.is_file() and os.access(exe, os.X_OK), f'{exe} missing or not executable'

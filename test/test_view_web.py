@@ -7,9 +7,11 @@ import asyncio
 import json
 import math
 import re
+import signal
 import socket
 import subprocess
 import sys
+import urllib.request
 from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any
@@ -17,6 +19,7 @@ from typing import Any
 import pytest
 from aiohttp import WSMsgType
 from aiohttp.test_utils import TestClient, TestServer
+from ros_harness import ros_env
 from test_victim_ops import DATUM, four_victims
 
 from csom_mapper.core.errors import VictimError
@@ -303,3 +306,22 @@ def test_launch_refuses_a_view_port_in_use_before_starting_nodes() -> None:
     assert result.returncode != 0 and 'Traceback' not in result.stderr
     assert f'csom launch: port {port} on 127.0.0.1 is in use' in result.stderr
     assert '--view-port' in result.stderr and 'ROS_DOMAIN_ID' not in result.stdout
+
+
+def test_sigterm_stops_the_view_cleanly_with_no_mapper_around() -> None:
+    """The one test here that joins DDS (this run's domain, no mapper in NS): the view serves
+    and says the mapper is not heard; SIGTERM stops it with exit 0, no traceback."""
+    from test_view_browser import start, url_in  # its child-output reader
+
+    view = start(['view', '-n', '/nobody_here', '--port', '0'], ros_env())
+    try:
+        url = url_in(view.wait_for('csom view: http://127.0.0.1:', 60.0))
+        with urllib.request.urlopen(url + 'api/state', timeout=30) as res:
+            state = json.load(res)
+        assert state['live']['mapper'] == {'answering': False, 'last_answer_s': None}
+        assert state['live']['source']['namespace'] == '/nobody_here'
+        view.proc.send_signal(signal.SIGTERM)
+        assert view.proc.wait(30) == 0
+    finally:
+        view.stop()
+    assert view.lines[-1] == 'csom view: stopped' and 'Traceback' not in view.text()

@@ -22,13 +22,14 @@ import contextlib
 import errno
 import ipaddress
 import os
+import signal
 import socket
 import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from csom_mapper.ros.ros_env import join_user_graph
-from csom_mapper.ros.shutdown import STOP_SIGNALS
+from csom_mapper.view.model import ViewStore
 
 if TYPE_CHECKING:  # aiohttp is the optional 'view' extra; imported when the view runs
     from aiohttp import web
@@ -38,6 +39,8 @@ __all__ = ['DEFAULT_PORT', 'ViewError', 'add_arguments', 'bind', 'check_host', '
 
 DEFAULT_PORT = 8765
 PROG = 'csom view'
+# csom_mapper.ros.shutdown's; not imported from there, which would load rclpy for --help
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class ViewError(Exception):
@@ -131,8 +134,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     # Imported here: rclpy and aiohttp load only once the options are good.
     from csom_mapper.ros.view_node import ViewRos
-    from csom_mapper.view.model import ViewStore
-    from csom_mapper.view.server import create_app
+    from csom_mapper.view.server import create_app  # aiohttp, the optional 'view' extra
 
     domain = join_user_graph(args.domain_id)
     store = ViewStore()
