@@ -216,6 +216,21 @@ def test_a_repeated_command_changes_nothing_and_sends_nothing() -> None:
     serve(store_with_map(discard=5), check)
 
 
+def test_another_sites_page_cannot_command_or_listen() -> None:
+    """A command or a WebSocket with the Origin of another site: 403, nothing sent; the
+    page's own origin passes."""
+    async def check(client: TestClient[Any, Any]) -> None:
+        evil = {'Origin': 'http://attacker.example'}
+        res = await client.post('/api/victims/4/discard', headers=evil)
+        assert res.status == 403 and 'attacker.example' in (await res.json())['error']
+        assert (await client.get('/api/ws', headers=evil)).status == 403
+        own = {'Origin': f'http://{client.host}:{client.port}'}
+        res = await client.post('/api/victims/99/discard', headers=own)
+        assert res.status == 404  # past the origin check, refused as no victim
+
+    serve(store_with_map(), check)
+
+
 def test_a_command_before_any_map_is_503() -> None:
     """No map from the mapper yet: the page is told so."""
     async def check(client: TestClient[Any, Any]) -> None:

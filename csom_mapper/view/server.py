@@ -18,6 +18,10 @@ framework around it) serves:
 - `/download/<file>` the map file (map.json), its Nav2 route graph (map.geojson) and the
   report for responders (report.json, victims.csv, victims.geojson, victims.md), fetched
   from the mapper when asked (csom/get_graph, csom/get_report).
+
+There is no login: whoever reaches the port can act on the victims, which is why it binds
+127.0.0.1 unless told otherwise. A command or a WebSocket whose Origin header names another
+site is refused (403), so a web page open in the operator's browser cannot use the view.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import contextlib
 import json
 from importlib import resources
 from typing import Any, Final, Protocol
+from urllib.parse import urlsplit
 
 from aiohttp import WSCloseCode, web
 
@@ -134,8 +139,17 @@ async def _state(request: web.Request) -> web.Response:
     return web.json_response(request.app[_STORE].snapshot())
 
 
+def _same_origin(request: web.Request) -> None:
+    """403 for a request that another site's page makes (its Origin is not this server)."""
+    origin = request.headers.get('Origin')
+    if origin is not None and urlsplit(origin).netloc != request.host:
+        raise _error(web.HTTPForbidden, f'requests from {origin} are refused (open the '
+                     'page from this server)')
+
+
 async def _websocket(request: web.Request) -> web.WebSocketResponse:
     """One tab: the map when it changes, the live state when it changes (throttled)."""
+    _same_origin(request)
     ws = web.WebSocketResponse(heartbeat=20.0)
     await ws.prepare(request)
     app = request.app
@@ -178,6 +192,7 @@ def _error(status: type[web.HTTPException], text: str) -> web.HTTPException:
 
 async def _command(request: web.Request) -> web.Response:
     """The operator's command from the page (the module docstring says the answers)."""
+    _same_origin(request)
     store = request.app[_STORE]
     raw_id, command = request.match_info['node_id'], request.match_info['command']
     if not raw_id.isdigit():
