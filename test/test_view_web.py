@@ -297,10 +297,21 @@ def one_line_error(result: subprocess.CompletedProcess[str], text: str) -> None:
     (['--port', '70000'], 'port 70000 is outside 0..65535'),
     (['--port', 'http'], "not a port number: 'http'"),
     (['--period', '0'], '0 s is outside 0.05..60 s'),
+    (['--domain-id', '300'], 'domain id 300 is outside 0..232'),
+    (['--port', '0', '-n', 'not a name!'], "cannot join ROS with namespace 'not a name!'"),
 ])
 def test_bad_options_are_one_line_and_exit_2(args: list[str], text: str) -> None:
-    """A name, an address of another machine, a port out of range: one line, no traceback."""
+    """A name, an address of another machine, a port out of range, a namespace or domain
+    ROS cannot use: one line, no traceback."""
     one_line_error(view_cli(*args), text)
+
+
+def test_a_domain_id_dds_cannot_use_is_one_line_and_exit_2() -> None:
+    """ROS_DOMAIN_ID=250 in the environment: said before Fast DDS would end the process."""
+    result = subprocess.run([sys.executable, '-m', 'csom_mapper.cli', 'view', '--port', '0'],
+                            capture_output=True, text=True, timeout=60, check=False,
+                            env={**ros_env(), 'ROS_DOMAIN_ID': '250'})
+    one_line_error(result, 'ROS_DOMAIN_ID: domain id 250 is outside 0..232')
 
 
 def test_a_port_in_use_is_one_line_and_exit_2() -> None:

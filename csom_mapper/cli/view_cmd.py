@@ -58,6 +58,17 @@ def port_number(text: str) -> int:
     return port
 
 
+def domain_id(text: str) -> int:
+    """argparse type of a ROS_DOMAIN_ID: 0..232, what DDS allows."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a domain id: {text!r}') from None
+    if not 0 <= value <= 232:
+        raise argparse.ArgumentTypeError(f'domain id {value} is outside 0..232')
+    return value
+
+
 def _period(text: str) -> float:
     try:
         value = float(text)
@@ -77,7 +88,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f'TCP port (default {DEFAULT_PORT}; 0 = any free port)')
     parser.add_argument('-n', '--namespace', default='/',
                         help="the mapper's namespace (default /)")
-    parser.add_argument('--domain-id', type=int, default=None,
+    parser.add_argument('--domain-id', type=domain_id, default=None,
                         help='ROS_DOMAIN_ID of the mapper (default: the environment, else 0)')
     parser.add_argument('--period', type=_period, default=1.0,
                         help='seconds between two reads of the map (default 1; the markers '
@@ -133,13 +144,24 @@ def run(args: argparse.Namespace) -> int:
         print(f'{PROG}: {exc}', file=sys.stderr)
         return 2
     # Imported here: rclpy and aiohttp load only once the options are good.
-    from csom_mapper.ros.view_node import ViewRos
+    from csom_mapper.ros.view_node import ViewRos, ViewStartError
     from csom_mapper.view.server import create_app  # aiohttp, the optional 'view' extra
 
     domain = join_user_graph(args.domain_id)
+    try:  # Fast DDS ends the process (exit 1, no reason of ours) on an id it cannot use
+        domain_id(domain)
+    except argparse.ArgumentTypeError as exc:
+        sock.close()
+        print(f'{PROG}: ROS_DOMAIN_ID: {exc}', file=sys.stderr)
+        return 2
     store = ViewStore()
     store.source = {'namespace': args.namespace, 'domain_id': domain}
-    ros = ViewRos(store, namespace=args.namespace, period=args.period)
+    try:
+        ros = ViewRos(store, namespace=args.namespace, period=args.period)
+    except ViewStartError as exc:
+        sock.close()
+        print(f'{PROG}: {exc}', file=sys.stderr)
+        return 2
     ros.start()
     opened = '' if host.startswith('127.') or host == '::1' else \
         f' (listening on {host}: open to the network)'

@@ -33,6 +33,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from rclpy.context import Context
+from rclpy.exceptions import NameValidationException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -50,7 +51,7 @@ from msg_defs.parsers import Rejection, parse_ground_truth_markers, quaternion_t
 from msg_defs.types import RclpyTypes
 from msg_defs.victim_markers import build_menu_feedback
 
-__all__ = ['COMMAND_TIMEOUT_S', 'RESEND_S', 'ViewNode', 'ViewRos']
+__all__ = ['COMMAND_TIMEOUT_S', 'RESEND_S', 'ViewNode', 'ViewRos', 'ViewStartError']
 
 RESEND_S: Final = 1.0  # as csom victim (csom_mapper.ros.mapper_client.RESEND_S)
 POLL_S: Final = 0.2  # how often a pending command asks for a fresh map
@@ -95,6 +96,7 @@ class ViewNode(Node):
         self._commands: list[_Pending] = []  # added by the web thread, served here
         self._calls: dict[str, list[_Call]] = {'graph': [], 'report': []}
         self._graph_call: Any = None  # the store's refresh in flight
+        self._graph_asked = 0.0  # monotonic time it was sent
         self._want_graph = True
         name = lambda spec: service_name(namespace, spec)  # noqa: E731
         self.graph_client = self.create_client(Trigger, name(contract.GET_GRAPH))
@@ -149,14 +151,22 @@ class ViewNode(Node):
         self._want_graph = True
 
     def _ask_graph(self) -> None:
-        if self._graph_call is not None or not self.graph_client.service_is_ready():
+        if self._graph_call is not None:
+            if time.monotonic() - self._graph_asked < CALL_TIMEOUT_S:
+                return
+            # a mapper that died with our request: forget it, so a new mapper is asked
+            self.graph_client.remove_pending_request(self._graph_call)
+            self._graph_call = None
+        if not self.graph_client.service_is_ready():
             return
         self._want_graph = False
         future = self.graph_client.call_async(Trigger.Request())
-        self._graph_call = future
+        self._graph_call, self._graph_asked = future, time.monotonic()
         future.add_done_callback(self._on_graph)
 
     def _on_graph(self, future: Any) -> None:
+        if future is not self._graph_call:
+            return  # one given up on (see _ask_graph)
         self._graph_call = None
         graph = _trigger_json(future)
         if graph is None:
@@ -265,9 +275,13 @@ def _trigger_json(future: Any) -> dict[str, Any] | None:
     try:
         res = future.result()
         data = json.loads(res.message) if res is not None and res.success else None
-    except (ValueError, TypeError, AttributeError):
+    except Exception:  # the call's own failure, or no JSON: the caller says it failed
         return None
     return data if isinstance(data, dict) else None
+
+
+class ViewStartError(RuntimeError):
+    """The view could not join the ROS graph (a bad namespace or domain): one line."""
 
 
 class ViewRos:
@@ -275,8 +289,15 @@ class ViewRos:
 
     def __init__(self, store: ViewStore, *, namespace: str = '/', period: float = 1.0) -> None:
         self.context = Context()
-        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = ViewNode(store, namespace=namespace, period=period, context=self.context)
+        try:
+            rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+            self.node = ViewNode(store, namespace=namespace, period=period,
+                                 context=self.context)
+        except (RuntimeError, NameValidationException) as exc:  # RuntimeError: rclpy's RCLError
+            rclpy.try_shutdown(context=self.context)
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ViewStartError(f'cannot join ROS with namespace {namespace!r}: '
+                                 f'{first}') from None
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()

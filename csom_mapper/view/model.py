@@ -171,14 +171,16 @@ class ViewStore:
     def set_graph(self, graph: dict[str, Any]) -> None:
         """A map from csom/get_graph; a map equal to the last one changes nothing.
         MapFileError for a dict that is no map file."""
-        som = som_from_dict(graph, source='csom/get_graph')
-        view = map_view(som)
-        now = time.monotonic()
         with self._lock:
-            self.graph_at = now
-            if graph == self.graph:
-                return
+            same = graph == self.graph
+            if same:
+                self.graph_at = time.monotonic()
+        if same:
+            return
+        view = map_view(som_from_dict(graph, source='csom/get_graph'))
+        with self._lock:
             self.graph, self._map_json = graph, view
+            self.graph_at = time.monotonic()
             self.map_version += 1
         self._changed()
 

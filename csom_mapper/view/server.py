@@ -171,14 +171,17 @@ async def _push(ws: web.WebSocketResponse, store: ViewStore, pusher: _Pusher) ->
     while not ws.closed:
         wake = pusher.event
         map_version, live_version = store.versions()
-        if map_version != sent_map:
-            await ws.send_str(json.dumps(store.map_message(), allow_nan=False))
-            sent_map = map_version
         stale = loop.time() - last_live >= KEEPALIVE_S
-        if live_version != sent_live or stale:
-            message, trail = store.live_message(trail)
-            await ws.send_str(json.dumps(message, allow_nan=False))
-            sent_live, last_live = live_version, loop.time()
+        try:
+            if map_version != sent_map:
+                await ws.send_str(json.dumps(store.map_message(), allow_nan=False))
+                sent_map = map_version
+            if live_version != sent_live or stale:
+                message, trail = store.live_message(trail)
+                await ws.send_str(json.dumps(message, allow_nan=False))
+                sent_live, last_live = live_version, loop.time()
+        except ConnectionError:  # the tab went away between two messages
+            return
         await asyncio.sleep(PUSH_S)
         if store.versions() == (sent_map, sent_live):
             with contextlib.suppress(asyncio.TimeoutError):
