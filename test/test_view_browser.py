@@ -1,4 +1,5 @@
-"""`csom view` in a real browser: Debian's chromium, driven by playwright, over a live mapper.
+"""`csom view` in a real browser: Debian's chromium, driven by playwright, over a live mapper
+(and its downloads, which need no browser).
 
 The browser is the system's (`/usr/bin/chromium`, playwright's own download cannot reach the
 network here), headless, with a fresh profile and no background networking; `make test`
@@ -8,21 +9,26 @@ them, unless CSOM_BROWSER_TESTS=require (CI), where a missing browser fails.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
 import sys
 import threading
 import time
+import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 from ros_harness import TestClient, ros_env
+from std_srvs.srv import Trigger
 from test_victim_ops import four_victims, start_mapper, states
 
 from csom_mapper import save_som
+from csom_mapper.formats.mapfile import encode_map
+from csom_mapper.formats.report import report_csv
 
 CHROMIUM = Path('/usr/bin/chromium')
 # Without the background-networking flags this machine's closed network refuses chromium's
@@ -120,8 +126,7 @@ def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
 
 
 @pytest.fixture(scope='module')
-def live(tmp_path_factory: pytest.TempPathFactory, browser: Any) -> Iterator[tuple[str,
-                                                                                  TestClient]]:
+def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, TestClient]]:
     """A mapper in NS that loaded four_victims() (victims 4-7), `csom view` on it (any free
     port of 127.0.0.1), and a test client beside them; the view's URL."""
     folder = tmp_path_factory.mktemp('view')
@@ -252,3 +257,28 @@ def test_the_node_count_grows_during_a_sim_run(browser: Any, tmp_path: Path) -> 
     assert code == 0, launch.text()
     assert 'Traceback' not in launch.text(), launch.text()
     assert '[view] csom view: stopped' in launch.text()
+
+
+def test_the_downloads_are_what_the_mapper_answers(live: tuple[str, TestClient]) -> None:
+    """map.json is the map file of csom/get_graph, report.json the answer of csom/get_report,
+    victims.csv its CSV; each an attachment; an unknown file is 404 (no browser needed)."""
+    url, client = live
+
+    def get(name: str) -> tuple[bytes, str]:
+        with urllib.request.urlopen(f'{url}download/{name}', timeout=30) as res:
+            return res.read(), res.headers['Content-Disposition']
+
+    graph = json.loads(client.call(Trigger, f'{NS}/csom/get_graph', Trigger.Request()).message)
+    body, disposition = get('map.json')
+    assert body == encode_map(graph) and disposition == 'attachment; filename="map.json"'
+    report = json.loads(client.call(Trigger, f'{NS}/csom/get_report', Trigger.Request()).message)
+    assert json.loads(get('report.json')[0]) == report
+    assert get('victims.csv')[0].decode() == report_csv(report)
+    route_graph = json.loads(get('map.geojson')[0])
+    assert route_graph['type'] == 'FeatureCollection' and route_graph['features']
+    try:
+        urllib.request.urlopen(f'{url}download/secrets.txt', timeout=30)
+    except urllib.error.HTTPError as exc:
+        assert exc.code == 404
+    else:
+        raise AssertionError('an unknown download was served')
