@@ -37,6 +37,7 @@ from urllib.parse import urlsplit
 from aiohttp import WSCloseCode, web
 
 from csom_mapper.core.errors import VictimError
+from csom_mapper.core.victims import COMMANDS
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import encode_map, som_from_dict
 from csom_mapper.formats.report import report_csv, report_geojson, report_markdown
@@ -200,12 +201,14 @@ async def _command(request: web.Request) -> web.Response:
     raw_id, command = request.match_info['node_id'], request.match_info['command']
     if not raw_id.isdigit():
         raise _error(web.HTTPNotFound, f'no node with id {raw_id!r}')
+    if command not in COMMANDS:
+        raise _error(web.HTTPBadRequest, f'unknown victim command {command!r} (use one of '
+                     f'{", ".join(COMMANDS)})')
     node_id = int(raw_id)
     try:
         check = store.try_command(node_id, command)
-    except VictimError as exc:
-        status = web.HTTPBadRequest if 'command' in str(exc) else web.HTTPNotFound
-        raise _error(status, str(exc)) from None
+    except VictimError as exc:  # no such node, a waypoint, a merged node: the core's reason
+        raise _error(web.HTTPNotFound, str(exc)) from None
     except LookupError as exc:
         raise _error(web.HTTPServiceUnavailable, str(exc)) from None
     if not check.changes:
