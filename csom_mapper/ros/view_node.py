@@ -98,7 +98,10 @@ class ViewNode(Node):
         self._graph_call: Any = None  # the store's refresh in flight
         self._graph_asked = 0.0  # monotonic time it was sent
         self._want_graph = True
-        name = lambda spec: service_name(namespace, spec)  # noqa: E731
+
+        def name(spec: Any) -> str:
+            return service_name(namespace, spec)
+
         self.graph_client = self.create_client(Trigger, name(contract.GET_GRAPH))
         self.report_client = self.create_client(Trigger, name(contract.GET_REPORT))
         self.feedback_pub = self.create_publisher(

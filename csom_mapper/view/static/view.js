@@ -68,7 +68,7 @@ function onLive(message) {
   else setText('mapper', `mapper ${ns}: silent for ${mapper.last_answer_s} s`, 'bad');
   drawSize(message.status);
   drawRates(message.status);
-  if (!view.userBox && view.trail.length % 20 === 1) fit();
+  if (view.pose && outside(view.pose.x, view.pose.y)) fit(); // the robot left the box
 }
 
 // ---------------------------------------------------------------- drawing
@@ -255,6 +255,12 @@ function bounds() {
   view.trail.forEach(add);
   if (!xs.length) return [-1, -1, 1, 1];
   return [Math.min(...xs), Math.min(...ys), Math.max(...xs), Math.max(...ys)];
+}
+
+function outside(x, y) {
+  if (!view.box) return true;
+  const [bx, by, w, h] = view.box;
+  return x < bx || x > bx + w || -y < by || -y > by + h;
 }
 
 function setBox(box) {
