@@ -92,7 +92,7 @@ class Reference:
         return False
 
     def blocked(self, ax: float, ay: float, bx: float, by: float, swept: bool,
-                inner: bool = False) -> bool:
+                inner: bool = False, margin: bool = False) -> bool:
         free = self.swept if swept else None
         if not self.walls and not free:
             return False
@@ -115,6 +115,11 @@ class Reference:
                         return True
             elif key in self.walls and key not in self.swept:
                 return True
+            elif margin:
+                i, j = key
+                for n in ((i + di, j + dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)):
+                    if n in self.walls and n not in self.swept:
+                        return True
         return False
 
 
@@ -160,9 +165,10 @@ def test_the_grid_marks_and_tests_the_cells_of_before(cell: float, tol: float,
         cells = set(rnd.sample(walls, min(len(walls), 5)))
         keys = {i * grid_p + j for i, j in cells}
         for bx, by in others:
-            for swept, inner in ((True, False), (True, True), (False, False)):
-                assert grid.blocked(x, y, bx, by, swept=swept, inner=inner) == \
-                    ref.blocked(x, y, bx, by, swept, inner)
+            for swept, inner, margin in ((True, False, False), (True, True, False),
+                                         (False, False, False), (False, False, True)):
+                assert grid.blocked(x, y, bx, by, swept=swept, inner=inner, margin=margin) == \
+                    ref.blocked(x, y, bx, by, swept, inner, margin)
             assert grid.crosses(x, y, bx, by, keys) == ref.crosses(x, y, bx, by, cells)
         xs, ys = [p[0] for p in others], [p[1] for p in others]
         assert grid.swept_inside_to_all(x, y, xs, ys, range(3)) == \

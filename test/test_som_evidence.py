@@ -258,6 +258,28 @@ def test_a_hit_on_the_swept_path_or_beside_a_sight_line_refutes_nothing() -> Non
     assert som.stats['refuted_edges'] == 0
 
 
+def test_a_grazing_sight_line_links_only_until_a_clean_one_replaces_it() -> None:
+    """A line of sight that passes within a cell of a wall face the IR saw may cross the
+    wall's unseen far half: it links a victim that has no other line (weak evidence of a
+    way beats none), and the victim's first clean line of sight drops it."""
+    som = ConstructiveSOM()
+    walk(som, [(0.0, 0.0), (1.0, 0.0)])
+    # a wall face 0.05 m above the sight line from (1, 0) to the victim, off the path
+    ux, uy = 1.5 / math.hypot(1.5, 1.0), 1.0 / math.hypot(1.5, 1.0)
+    face = [(1.0 + t * ux - 0.05 * uy, t * uy + 0.05 * ux) for t in (0.7, 0.72, 0.74, 0.76)]
+    som.see_obstacles(face)
+    som.observe(Observation(VI, (2.5, 1.0, 0.0), 0.9))
+    victim = next(n.id for n in som.nodes if n.kind is VI)
+    grazing = som.neighbours(victim, trusted=False)
+    assert len(grazing) == 1 and som.stats['refuted_edges'] == 0
+    walk(som, [(1.0, 0.0), (2.5, 0.0)])
+    som.observe(Observation(VI, (2.5, 1.0, 0.0), 0.9))
+    now = som.neighbours(victim, trusted=False)
+    assert grazing[0] not in now and len(now) == 1
+    assert math.dist(som.node(now[0]).position[:2], (2.5, 0.0)) < 0.2
+    assert som.stats['refuted_edges'] == 1
+
+
 def test_refuted_edges_are_counted_across_a_save() -> None:
     """The count of refuted edges is kept in the map file; a file without it reads as 0."""
     som = ConstructiveSOM()

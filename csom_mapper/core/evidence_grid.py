@@ -47,6 +47,10 @@ _HALF = _P // 2
 _LIMIT = 1 << 34
 
 
+#: Key offsets of a cell's eight neighbours.
+_RING = (_P, -_P, 1, -1, _P + 1, _P - 1, -_P + 1, -_P - 1)
+
+
 def _key(i: int, j: int) -> int:
     return i * _P + j
 
@@ -268,14 +272,16 @@ class EvidenceGrid:
     # ---------------------------------------------------------------- tests
 
     def blocked(self, ax: float, ay: float, bx: float, by: float, *, swept: bool,
-                inner: bool = False) -> bool:
+                inner: bool = False, margin: bool = False) -> bool:
         """A cell with an obstacle hit lies on segment ab, or (with `swept`) a cell the robot
         never swept or a cell on the rim of the swept band (one of its four neighbours
         unswept) with a hit, or (with `inner` too) any cell on that rim. A hit in a swept cell
         does not count, the rim's excepted: the robot's body was there, so the hit is the
         noise of the pose; the rim reaches half a cell past the body, where a hit is a wall's
         edge (a thin wall between two passes 0.3 m apart lies on both bands' rims). For the
-        same reason the end cells are excepted (a node or the robot stands there)."""
+        same reason the end cells are excepted (a node or the robot stands there). With
+        `margin` (and not `swept`), a hit not swept in one of the eight cells around a cell
+        of the walk blocks too: the segment grazes what the sensor saw."""
         walls = self.walls
         free = self.swept
         if not (walls or self._far_walls or (swept and (free or self._far_swept))):
@@ -306,6 +312,10 @@ class EvidenceGrid:
                     return True
             elif key in walls and key not in free:
                 return True
+            elif margin:
+                for d in _RING:
+                    if key + d in walls and key + d not in free:
+                        return True
         return False
 
     def swept_inside_to_all(self, ax: float, ay: float, xs: Sequence[float],

@@ -399,23 +399,62 @@ class ConstructiveSOM:
         """A victim seen from the robot, where waypoint w won last: the edge w-v stands for
         the line of sight only if the robot (its latest waypoint observation) was within
         chord_tolerance of it and it crosses no obstacle evidence; else a waypoint is put
-        where the robot was, linked to w as the robot went, and the victim to it."""
+        where the robot was, linked to w as the robot went, and the victim to it.
+
+        A line that passes within one cell of a hit grazes a wall (`_sight_clear` with
+        `margin`): the IR sees a wall's near face only, so such a line may run through the
+        wall's far half (issue 9: the victim edges through walls that remained after the
+        refutation clipped the unseen half of a wall end by 0.06-0.1 m). A clean line is
+        taken first, the shortcut's, then the robot's own; a grazing line links a victim
+        only while it has no clean one (weak evidence of a way beats none: GPS alone smears
+        the hits over 0.2 m), and the victim's first clean line drops its grazing ones
+        (counted with the refuted edges).
+        """
         xs, ys = self._xs, self._ys
         rx, ry, rz = self._last_pos
         vx, vy = xs[v], ys[v]
         # a line of sight is not swept by the robot's body: obstacle evidence only, short of
         # the person's body (victim_body_radius)
-        if self._sight_clear(xs[w], ys[w], vx, vy) and self._clear_way(
-                xs[w], ys[w], vx, vy, [self._last_pos], 0, 1, swept=False, walls=False):
-            self._add_evidence(w, v)
+        short = self._sight_clear(xs[w], ys[w], vx, vy) and self._clear_way(
+            xs[w], ys[w], vx, vy, [self._last_pos], 0, 1, swept=False, walls=False)
+        if short and self._sight_clear(xs[w], ys[w], vx, vy, margin=True):
+            self._link_sight(w, v, clean=True)
             return
-        if not self._sight_clear(rx, ry, vx, vy):
-            return  # not even from where the robot stood: no evidence of a way
+        own = self._sight_clear(rx, ry, vx, vy)
+        if not own:
+            if short and not self._has_clean_sight(v):
+                self._link_sight(w, v, clean=False)
+            return  # else not even from where the robot stood: no evidence of a way
+        clean = self._sight_clear(rx, ry, vx, vy, margin=True)
+        if not clean and self._has_clean_sight(v):
+            return
+        if short and not clean:
+            self._link_sight(w, v, clean=False)
+            return
         node = self._insert(_WP, rx, ry, rz, self._conf[w])
         self._link_path(w, node, self._trail or [self._last_pos], self._conf[w])
-        self._add_evidence(node, v)
+        self._link_sight(node, v, clean=clean)
         self._last_wp = node
         self._trail = [self._last_pos]
+
+    def _has_clean_sight(self, v: int) -> bool:
+        """Victim v has an edge whose line of sight grazes no hit."""
+        xs, ys, vx, vy = self._xs, self._ys, self._xs[v], self._ys[v]
+        return any(self._sight_clear(xs[u], ys[u], vx, vy, margin=True) for u in self._adj[v])
+
+    def _link_sight(self, w: int, v: int, *, clean: bool) -> None:
+        """One more sighting of victim v over the line from w; a clean line drops v's
+        grazing ones (`_link_victim`)."""
+        if clean and len(self._adj[v]) > (1 if w in self._adj[v] else 0):
+            xs, ys, vx, vy = self._xs, self._ys, self._xs[v], self._ys[v]
+            adj = self._adj
+            for u in list(adj[v]):
+                if u != w and not self._sight_clear(xs[u], ys[u], vx, vy, margin=True):
+                    del adj[v][u]
+                    del adj[u][v]
+                    self._n_edges -= 1
+                    self._n_refuted += 1
+        self._add_evidence(w, v)
 
     def _sight_end(self, ax: float, ay: float, vx: float,
                    vy: float) -> tuple[float, float] | None:
@@ -428,11 +467,13 @@ class ConstructiveSOM:
         t = r / d
         return vx + t * (ax - vx), vy + t * (ay - vy)
 
-    def _sight_clear(self, ax: float, ay: float, vx: float, vy: float) -> bool:
+    def _sight_clear(self, ax: float, ay: float, vx: float, vy: float, *,
+                     margin: bool = False) -> bool:
         """The line of sight from a to victim node v crosses no obstacle evidence short of
-        the person's body."""
+        the person's body (with `margin`, none in a cell beside the line either)."""
         end = self._sight_end(ax, ay, vx, vy)
-        return end is None or not self._grid.blocked(ax, ay, end[0], end[1], swept=False)
+        return end is None or not self._grid.blocked(ax, ay, end[0], end[1], swept=False,
+                                                     margin=margin)
 
     def _may_move(self, v: int, nx: float, ny: float) -> bool:
         """Moving node v to (nx, ny) keeps each of its edges on the swept path and clear of
