@@ -87,6 +87,16 @@
     ir_offset: 0.1
     # take finite ranges outside [min, max] as +/-inf (sensors not following REP 117)
     clamp_ranges: false
+    # refuse a detection whose measured size (the cloud's span and top fields) is larger than a person can be: no observation, counted as 'not_a_person', and the frame counts as unseen there (negative evidence); see msg_defs/person.py
+    person_gate: true
+    # the widest person (m) across the camera's line of sight (the sim's persons: 0.2 m; a real person lying down: set 2.0) (>= 0)
+    person_max_span: 0.2
+    # the highest top of a person (m above the floor; the sim's: 0.25 m; real people sitting or kneeling: set 1.0, standing 1.9) (>= 0)
+    person_max_top: 0.25
+    # m allowed above person_max_span and person_max_top for the depth camera's error (>= 0)
+    person_size_tolerance: 0.05
+    # pixels allowed above them too, at the detection's range (an image measures a size to a pixel; needs camera_info) (>= 0)
+    person_pixel_tolerance: 1.0
     # [lat, lon, alt] of the entrance; [0.0] = the first valid fix
     datum: [0.0]
     # at most this many seconds of header time a message waits for slower topics, to be applied in stamp order (0 = arrival order; see csom_mapper/pipeline/session.py) (>= 0)

@@ -56,6 +56,13 @@ Decisions (the paper is silent on these):
   IR geometry) looking along the yaw, and every point of the cloud projected as above (of
   any confidence, in either victim mode). The cloud is the frame: the CameraInfo's stamp
   need not match it.
+- The person model (msg_defs.person): a detection whose measured span or top (the cloud's
+  optional fields) is larger than a person can be gives no observation and is counted as
+  Rejection('not_a_person'), one per detection; the cloud's other detections are used.
+  It is left out of the frame's CameraSighting too, so the frame counts as "looked and saw
+  nobody" there: a victim node on it is in view and unseen, and loses support. Its distance
+  from the camera (`camera_mount`) and the CameraInfo's focal length give the gate's pixel
+  tolerance. `person=None` turns the gate off.
 """
 
 from __future__ import annotations
@@ -73,6 +80,7 @@ from csom_mapper.core.victims import camera_view
 from msg_defs import parsers
 from msg_defs.contract import CAMERA_MOUNT, IR_ANGLES, IR_COUNT, IR_OFFSET, ir_key
 from msg_defs.parsers import Rejection, RejectionCounter
+from msg_defs.person import DEFAULT_PERSON, PersonModel
 
 __all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_MODES', 'ObservationAssembler']
 
@@ -133,7 +141,8 @@ class ObservationAssembler:
     'pose'), `clamp_ranges` (take finite Range readings outside the limits as +/-inf instead
     of rejecting them; for robots that do not follow REP 117), `pose_estimator` (required
     for 'fused'), `gps_fallback_sigma` and `yaw_fallback_sigma` (m and rad, for inputs that
-    carry no covariance).
+    carry no covariance), `person` (the person model that gates detections by their
+    measured size, msg_defs.person; None = no gate).
     """
 
     def __init__(
@@ -152,6 +161,7 @@ class ObservationAssembler:
         ir_angles: Sequence[float] | None = None,
         ir_offset: float = IR_OFFSET,
         camera_mount: Sequence[float] = CAMERA_MOUNT,
+        person: PersonModel | None = DEFAULT_PERSON,
     ) -> None:
         if pose_source not in POSE_SOURCES:
             raise ValueError(f'pose_source must be one of {POSE_SOURCES}, got {pose_source!r}')
@@ -200,6 +210,7 @@ class ObservationAssembler:
         if len(mount) != 3 or not all(math.isfinite(v) for v in mount):
             raise ValueError(f'camera_mount must be 3 finite numbers (m), got {camera_mount!r}')
         self._camera_mount = mount
+        self.person = person
         self._camera: parsers.CameraIntrinsics | None = None
         self._range: dict[str, float] = {}
         self._range_stamp: dict[str, float] = {}
@@ -480,12 +491,31 @@ class ObservationAssembler:
                        for d in cloud.points)
         return CameraSighting(view, points, cloud.stamp)
 
+    def _people(self, cloud: parsers.DetectionCloud) -> parsers.DetectionCloud:
+        """The cloud without the detections the person model refuses (each counted)."""
+        if self.person is None or not cloud.points:
+            return cloud
+        mx, my, mz = self._camera_mount
+        cam = self._camera
+        focal = None if cam is None else min(cam.fx, cam.fy)
+        kept = []
+        for d in cloud.points:
+            distance = math.dist((d.x, d.y, d.z), (mx, my, mz))
+            refused = self.person.rejection(d, distance, focal)
+            if refused is None:
+                kept.append(d)
+            else:
+                self.rejections.add(refused)
+        return cloud if len(kept) == len(cloud.points) else cloud._replace(points=tuple(kept))
+
     def on_detections(self, msg: Any) -> Result:
-        """sensor_msgs/PointCloud2 of detections: one VICTIM observation per point, then the
-        frame's CameraSighting (once a CameraInfo is known)."""
+        """sensor_msgs/PointCloud2 of detections: one VICTIM observation per point the person
+        model takes for a person, then the frame's CameraSighting (once a CameraInfo is
+        known) with those points only."""
         cloud = parsers.parse_detections(msg)
         if isinstance(cloud, Rejection):
             return self._reject(cloud)
+        cloud = self._people(cloud)
         if not cloud.points:
             sighting = self._sighting(cloud)
             return [] if sighting is None else [sighting]

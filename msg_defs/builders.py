@@ -15,7 +15,7 @@ from collections.abc import Iterable, Sequence
 from typing import Any, Final, NamedTuple
 
 from msg_defs import contract
-from msg_defs.pointcloud import DETECTION_POINT_STEP, detection_fields, pack_points
+from msg_defs.pointcloud import detection_fields, pack_points
 from msg_defs.types import MessageTypes
 
 __all__ = [
@@ -363,29 +363,36 @@ def build_detections(
     T: MessageTypes, stamp_ns: int, frame_id: str, points: Sequence[Sequence[float]]
 ) -> Any:
     """sensor_msgs/PointCloud2 of detections: fields x, y, z, confidence (FLOAT32), 16 bytes a
-    point, little endian, height 1, dense. An empty list gives an empty cloud with the same
-    fields (looked and saw nobody).
+    point, little endian, height 1, dense. Points of six values (x, y, z, confidence, span,
+    top: a detector that measured each detection's size, msg_defs.person) add the fields
+    span and top, 24 bytes a point; every point must then have them. An empty list gives an
+    empty cloud with the four fields (looked and saw nobody).
     """
+    extent = bool(points) and len(points[0]) == 6
     for i, p in enumerate(points):
-        if len(p) != 4:
-            raise ValueError(f'point {i} must be (x, y, z, confidence), got {p!r}')
+        if len(p) != (6 if extent else 4):
+            raise ValueError(f'point {i} must be (x, y, z, confidence) or, in every point, '
+                             f'(x, y, z, confidence, span, top), got {p!r}')
         _finite(f'point {i}', *p)
         if not 0.0 <= p[3] <= 1.0:
             raise ValueError(f'point {i} confidence must be in [0, 1], got {p[3]}')
+        if extent and p[4] < 0.0:
+            raise ValueError(f'point {i} span must be >= 0 m, got {p[4]}')
     fields = [
         T.PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count)
-        for f in detection_fields()
+        for f in detection_fields(extent=extent)
     ]
     n = len(points)
+    step = 4 * len(fields)
     return T.PointCloud2(
         header=build_header(T, stamp_ns, frame_id),
         height=1,
         width=n,
         fields=fields,
         is_bigendian=False,
-        point_step=DETECTION_POINT_STEP,
-        row_step=DETECTION_POINT_STEP * n,
-        data=T.uint8_array(pack_points(points)),
+        point_step=step,
+        row_step=step * n,
+        data=T.uint8_array(pack_points(points, extent=extent)),
         is_dense=True,
     )
 

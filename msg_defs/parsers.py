@@ -17,7 +17,13 @@ from collections.abc import Callable, Iterable
 from typing import Any, Final, NamedTuple, ParamSpec, TypeVar
 
 from msg_defs.builders import NS_DECOYS, NS_ENTRANCE, NS_OBSTACLES, NS_VICTIMS, Box, VictimShape
-from msg_defs.pointcloud import DETECTION_FIELDS, PointCloudError, unpack_points
+from msg_defs.pointcloud import (
+    DETECTION_FIELDS,
+    EXTENT_FIELDS,
+    PointCloudError,
+    field_names,
+    unpack_points,
+)
 
 __all__ = [
     'REASONS',
@@ -67,6 +73,10 @@ REASONS: Final = {
     'cloud_fields': 'PointCloud2 lacks x, y, z, confidence as FLOAT32 count 1',
     'cloud_nan': 'PointCloud2 point with a non-finite coordinate or confidence',
     'confidence_out_of_range': 'detection confidence outside [0, 1]',
+    'extent_invalid': 'PointCloud2 detection with an infinite or negative span or an infinite'
+    ' top (NaN = not measured)',
+    'not_a_person': 'a detection larger than a person can be (span or top beyond the person'
+    ' model, msg_defs.person; assembler, one per detection, the rest of the cloud is used)',
     'ground_truth_layout': 'ground-truth MarkerArray without the expected namespaces',
     'camera_info_invalid': 'CameraInfo that is no pinhole: image size or focal length not'
     ' positive, principal point off the image, K not 9 finite numbers',
@@ -176,12 +186,16 @@ class PoseReading(NamedTuple):
 
 
 class Detection(NamedTuple):
-    """One detected person in the robot frame (m) with the detector's confidence."""
+    """One detected person in the robot frame (m) with the detector's confidence, and its
+    measured span and top (m, msg_defs.person) when the cloud has them (None: not
+    measured)."""
 
     x: float
     y: float
     z: float
     confidence: float
+    span: float | None = None
+    top: float | None = None
 
 
 class DetectionCloud(NamedTuple):
@@ -425,18 +439,31 @@ def parse_detections(msg: Any) -> DetectionCloud:
     """sensor_msgs/PointCloud2 of detections -> DetectionCloud | Rejection.
 
     Rejections: 'cloud_layout', 'cloud_fields' (see msg_defs.pointcloud.unpack_points),
-    'cloud_nan' (any non-finite value), 'confidence_out_of_range'. The whole cloud is
-    refused on any bad point: a detector that emits NaN is not to be trusted for the rest.
+    'cloud_nan' (any non-finite value), 'confidence_out_of_range', 'extent_invalid'. The
+    whole cloud is refused on any bad point: a detector that emits NaN is not to be trusted
+    for the rest. A cloud with the fields span and top (msg_defs.person) gives them to
+    each detection, a NaN there meaning not measured (None); without them both are None.
     """
     stamp, frame_id = _stamp(msg)
     values = unpack_points(msg, DETECTION_FIELDS)
+    names = field_names(msg)
+    extents = (unpack_points(msg, EXTENT_FIELDS).tolist()
+               if all(n in names for n in EXTENT_FIELDS) and len(values) else None)
     points: list[Detection] = []
     for i, (x, y, z, c) in enumerate(values.tolist()):
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(c)):
             raise _Reject('cloud_nan', f'point {i} = ({x}, {y}, {z}, {c})')
         if not 0.0 <= c <= 1.0:
             raise _Reject('confidence_out_of_range', f'point {i} confidence {c}')
-        points.append(Detection(x, y, z, c))
+        span: float | None = None
+        top: float | None = None
+        if extents is not None:
+            span, top = extents[i]
+            if math.isinf(span) or span < 0.0 or math.isinf(top):
+                raise _Reject('extent_invalid', f'point {i} span {span}, top {top}')
+            span = None if math.isnan(span) else span
+            top = None if math.isnan(top) else top
+        points.append(Detection(x, y, z, c, span, top))
     return DetectionCloud(tuple(points), stamp, frame_id)
 
 

@@ -1,7 +1,9 @@
 """PointCloud2 packing and strictly validated unpacking, for either world's messages.
 
 The detection cloud of the contract has fields x, y, z, confidence, all FLOAT32 count 1,
-at offsets 0, 4, 8, 12, point_step 16, little endian, height 1. Unpacking accepts any
+at offsets 0, 4, 8, 12, point_step 16, little endian, height 1; a detector that measures
+each detection's size adds `EXTENT_FIELDS` span and top at 16 and 20 (point_step 24; see
+msg_defs.person for what they mean). Unpacking accepts any
 cloud whose layout is self-consistent and has the requested float32 fields (extra fields,
 padding, big endian and height > 1 are fine), and rejects everything else with a
 `PointCloudError` whose `reason` is a stable string ('cloud_layout', 'cloud_fields').
@@ -21,11 +23,13 @@ import numpy.typing as npt
 __all__ = [
     'DETECTION_FIELDS',
     'DETECTION_POINT_STEP',
+    'EXTENT_FIELDS',
     'FLOAT32',
     'FieldSpec',
     'PointCloudError',
     'cloud_bytes',
     'detection_fields',
+    'field_names',
     'pack_points',
     'unpack_points',
 ]
@@ -35,6 +39,8 @@ FLOAT32: Final = 7
 _DATATYPE_SIZES: Final = {1: 1, 2: 1, 3: 2, 4: 2, 5: 4, 6: 4, 7: 4, 8: 8}
 DETECTION_FIELDS: Final = ('x', 'y', 'z', 'confidence')
 DETECTION_POINT_STEP: Final = 16
+#: Optional fields of a detection: its measured span and top (m), after DETECTION_FIELDS.
+EXTENT_FIELDS: Final = ('span', 'top')
 
 
 class FieldSpec(NamedTuple):
@@ -46,9 +52,16 @@ class FieldSpec(NamedTuple):
     count: int = 1  # type: ignore[assignment]  # PointField's name; shadows tuple.count
 
 
-def detection_fields() -> tuple[FieldSpec, ...]:
-    """The fields of the contract's detection cloud, in order."""
-    return tuple(FieldSpec(name, 4 * i) for i, name in enumerate(DETECTION_FIELDS))
+def detection_fields(*, extent: bool = False) -> tuple[FieldSpec, ...]:
+    """The fields of the contract's detection cloud, in order; with `extent`, span and top
+    follow (point_step 24 then)."""
+    names = (*DETECTION_FIELDS, *EXTENT_FIELDS) if extent else DETECTION_FIELDS
+    return tuple(FieldSpec(name, 4 * i) for i, name in enumerate(names))
+
+
+def field_names(msg: Any) -> frozenset[str]:
+    """The names of a PointCloud2's fields (duck-typed; none when it has no `fields`)."""
+    return frozenset(str(getattr(f, 'name', '')) for f in getattr(msg, 'fields', None) or ())
 
 
 class PointCloudError(ValueError):
@@ -60,16 +73,17 @@ class PointCloudError(ValueError):
         self.detail = detail
 
 
-_PACK_LE: Final = struct.Struct('<4f')
-
-
-def pack_points(points: Sequence[Sequence[float]]) -> bytes:
-    """Little-endian float32 bytes of (x, y, z, confidence) points, 16 bytes each."""
-    out = bytearray(_PACK_LE.size * len(points))
+def pack_points(points: Sequence[Sequence[float]], *, extent: bool = False) -> bytes:
+    """Little-endian float32 bytes of (x, y, z, confidence) points, 16 bytes each, or with
+    `extent` of (x, y, z, confidence, span, top) points, 24 bytes each."""
+    size = len(DETECTION_FIELDS) + (len(EXTENT_FIELDS) if extent else 0)
+    packer = struct.Struct(f'<{size}f')
+    out = bytearray(packer.size * len(points))
     for i, point in enumerate(points):
-        if len(point) != 4:
-            raise ValueError(f'point {i} must be (x, y, z, confidence), got {point!r}')
-        _PACK_LE.pack_into(out, i * _PACK_LE.size, *point)
+        if len(point) != size:
+            what = '(x, y, z, confidence, span, top)' if extent else '(x, y, z, confidence)'
+            raise ValueError(f'point {i} must be {what}, got {point!r}')
+        packer.pack_into(out, i * packer.size, *point)
     return bytes(out)
 
 

@@ -95,7 +95,7 @@ class SimMessages:
             info = self.camera_info(stamp)
             if info is not None:
                 out.append(info)
-            points = [(d.x, d.y, d.z, d.confidence) for d in frame.detections]
+            points = [(d.x, d.y, d.z, d.confidence, d.span, d.top) for d in frame.detections]
             out.append(TopicMessage(contract.DETECTIONS.name, stamp, builders.build_detections(
                 T, stamp, contract.BASE_FRAME, points)))
         return out

@@ -253,7 +253,9 @@ class Detection(NamedTuple):
     """One detected person: a point (m) in the robot frame (base_link, REP 103: x forward,
     y left, z up), the detector's confidence in [0, 1], and the noisy bearing (rad, left
     positive) and range (m, horizontal, from the camera) it came from; `pixels` is the
-    blob's size."""
+    blob's size. `span` and `top` are the blob's measured extent (`blob_extent`): its
+    horizontal width across the line of sight (m) and its highest point above the floor
+    (m, base_link z), what the mapper's person gate reads."""
 
     x: float
     y: float
@@ -262,6 +264,8 @@ class Detection(NamedTuple):
     bearing: float
     range: float
     pixels: int
+    span: float = 0.0
+    top: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -277,6 +281,11 @@ class CameraConfig:
     full_fraction): `full_fraction` is the image fraction a victim must fill for full
     confidence (0.05: a 0.2 m victim about 1 m ahead at the defaults). Bearing and range
     get Gaussian noise with sigmas bearing_noise (rad) and range_noise (m).
+
+    Extent: each blob also gets its measured size (`blob_extent`, from the depth of its own
+    pixels, without noise and without a draw from the generator, so the other readings of a
+    seed are those of before): the mapper's person gate (msg_defs.assembler) reads it. The
+    detector itself still reports every grey blob.
 
     Range limit: a blob is reported only when its median depth (the distance along the
     optical axis, so the limit is the view frustum's far plane) is at most `detection_range`
@@ -373,10 +382,32 @@ class Camera:
             range_n = max(0.0, rng_ + c.range_noise * float(nr))
             z = c.mount_height + z_depth * v * self._tan_v
             conf = min(1.0, npx / total / c.full_fraction)
+            span, top = self.blob_extent(rows, cols, depth[rows, cols], bearing)
             out.append(Detection(self.forward + range_n * math.cos(bearing_n),
                                  range_n * math.sin(bearing_n), z, conf, bearing_n, range_n,
-                                 npx))
+                                 npx, span, top))
         return out
+
+    def blob_extent(self, rows: np.ndarray, cols: np.ndarray, depth: np.ndarray,
+                    bearing: float) -> tuple[float, float]:
+        """(span, top) in metres of one blob: its pixels' points, each at its own depth.
+
+        Every pixel centre is back-projected to the surface point it shows (forward = its
+        linear depth, left = -depth u tan(hfov/2), up = mount_height + depth v tan(vfov/2)).
+        `span` is the spread of those points across the blob's line of sight (`bearing`, the
+        noise-free one): horizontal, perpendicular to the ray to the blob; `top` is the
+        highest point's height above the floor. Pixel centres lie on the object, so both
+        are at most its true size (short of it by up to a pixel's footprint, 1.4 cm at 1 m
+        with the defaults): a blob cut by the image's edge or by an occluder only measures
+        smaller. Two grey objects that touch in the image are one blob, and measure as one.
+        """
+        c = self.config
+        u = (cols + 0.5) / c.width * 2.0 - 1.0
+        v = 1.0 - (rows + 0.5) / c.height * 2.0
+        left = -depth * u * self._tan_h
+        across = left * math.cos(bearing) - depth * math.sin(bearing)
+        up = c.mount_height + depth * v * self._tan_v
+        return float(across.max() - across.min()), float(up.max())
 
     def detect(self, pose: Pose2D, rng: np.random.Generator) -> list[Detection]:
         """Look from `pose` and report every person seen ([] = looked and saw nobody)."""

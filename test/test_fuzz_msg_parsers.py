@@ -147,7 +147,9 @@ def _check_reading(channel: str, result: Any) -> None:
         assert result.planar_cov is None or all(map(math.isfinite, result.planar_cov))
     else:
         for d in result.points:
-            assert all(map(math.isfinite, d)) and 0.0 <= d.confidence <= 1.0
+            assert all(map(math.isfinite, d[:4])) and 0.0 <= d.confidence <= 1.0
+            assert d.span is None or (math.isfinite(d.span) and d.span >= 0.0)
+            assert d.top is None or math.isfinite(d.top)
     assert result.stamp >= 0.0 and isinstance(result.frame_id, str)
 
 

@@ -118,7 +118,24 @@ def test_detections(T: MessageTypes, points: list[tuple[float, float, float, flo
         assert all(f.datatype == 7 and f.count == 1 for f in m.fields)
         cloud = parsers.parse_detections(m)
         assert not isinstance(cloud, Rejection)
-        assert [tuple(d) for d in cloud.points] == [tuple(map(float, p)) for p in points]
+        assert [tuple(d) for d in cloud.points] == [(*map(float, p), None, None)
+                                                    for p in points]
+
+
+def test_detections_with_extent(T: MessageTypes) -> None:
+    """Six-value points add the fields span and top (24-byte points), read back as such."""
+    points = [(1.5, -0.25, 0.375, 0.75, 0.25, 0.5), (1.0, 2.0, 3.0, 0.0, 0.0, 0.125)]
+    msg = builders.build_detections(T, 9, contract.BASE_FRAME, points)
+    for m in decodings(T, msg, contract.DETECTIONS.msg_type):
+        assert (m.point_step, m.row_step) == (24, 48)
+        assert [f.name for f in m.fields] == ['x', 'y', 'z', 'confidence', 'span', 'top']
+        cloud = parsers.parse_detections(m)
+        assert not isinstance(cloud, Rejection)
+        assert [tuple(d) for d in cloud.points] == points
+    with pytest.raises(ValueError, match='in every point'):
+        builders.build_detections(T, 9, 'b', [points[0], (1.0, 2.0, 3.0, 0.5)])
+    with pytest.raises(ValueError, match='span must be >= 0'):
+        builders.build_detections(T, 9, 'b', [(1.0, 2.0, 3.0, 0.5, -0.1, 0.2)])
 
 
 def test_clock(T: MessageTypes):

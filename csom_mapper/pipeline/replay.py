@@ -124,6 +124,11 @@ class ReplayConfig:
     on_time_jump: str = setting('on_time_jump').default
     ir_angles: tuple[float, ...] = setting('ir_angles').default
     ir_offset: float = setting('ir_offset').default
+    person_gate: bool = setting('person_gate').default
+    person_max_span: float = setting('person_max_span').default
+    person_max_top: float = setting('person_max_top').default
+    person_size_tolerance: float = setting('person_size_tolerance').default
+    person_pixel_tolerance: float = setting('person_pixel_tolerance').default
     topics: dict[str, str] = field(default_factory=dict)  # channel -> topic, given explicitly
     ir_topics_given: bool = False
     allow_partial: bool = False

@@ -43,9 +43,16 @@ from csom_mapper.core.observation import CameraSighting, ObstacleSighting
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.pipeline.pose_filter import PoseEstimate, PoseFilter, PoseFilterParams
-from csom_mapper.pipeline.settings import check_settings, datum_from, setting, settings_of
+from csom_mapper.pipeline.settings import (
+    check_settings,
+    datum_from,
+    person_model,
+    setting,
+    settings_of,
+)
 from msg_defs.assembler import ObservationAssembler
 from msg_defs.parsers import Rejection, stamp_ns
+from msg_defs.person import PersonModel
 
 #: An input whose header time goes back by more than this restarted (a sim, a looping bag):
 #: one topic's stamps rise (DDS keeps a topic's order), so a step back of a second is no
@@ -56,6 +63,8 @@ TIME_JUMP_NS = 1_000_000_000
 # 'camera_info' before 'detections': a frame's CameraInfo is applied before its cloud.
 CHANNELS = ('gps', 'odometry', 'pose', 'imu', 'range', 'camera_info', 'detections')
 _RANK = {name: rank for rank, name in enumerate(CHANNELS)}
+# the person model of the default settings
+_DEFAULT_PERSON = person_model({})
 
 
 def ir_keys_from(names: Sequence[str]) -> tuple[str, ...]:
@@ -85,6 +94,8 @@ class SessionOptions:
     on_time_jump: str = setting('on_time_jump').default
     ir_angles: tuple[float, ...] = setting('ir_angles').default
     ir_offset: float = setting('ir_offset').default
+    # the person model (msg_defs.person); None = no gate
+    person: PersonModel | None = _DEFAULT_PERSON
     # (channel, key) of the inputs to wait for from the start (others count once they speak);
     # None: the pose source, the IR sensors (free space from IR) and the detections
     expected_inputs: tuple[tuple[str, str | None], ...] | None = None
@@ -101,7 +112,8 @@ class SessionOptions:
                    gps_fallback_sigma=v['gps_fallback_sigma'],
                    yaw_fallback_sigma=v['yaw_fallback_sigma'], ir_angles=v['ir_angles'],
                    ir_offset=v['ir_offset'], gps_bias_share=v['gps_bias_share'],
-                   gps_bias_tau=v['gps_bias_tau'], on_time_jump=v['on_time_jump'])
+                   gps_bias_tau=v['gps_bias_tau'], on_time_jump=v['on_time_jump'],
+                   person=person_model(v))
 
 
 class MappingSession:
@@ -166,7 +178,7 @@ class MappingSession:
             pose_estimator=self._pose_filter,
             gps_fallback_sigma=o.gps_fallback_sigma, yaw_fallback_sigma=o.yaw_fallback_sigma,
             ir_angles=o.ir_angles if len(o.ir_angles) == len(o.ir_keys) else (),
-            ir_offset=o.ir_offset,
+            ir_offset=o.ir_offset, person=o.person,
         )
 
     @property

@@ -26,6 +26,7 @@ from typing import Any, Final
 from csom_mapper.core.params import FREE_SPACE_SOURCES, POSE_SOURCES, CsomParams, ParamSpec
 from csom_mapper.pipeline.pose_filter import PoseFilterParams
 from msg_defs import contract
+from msg_defs.person import PersonModel
 
 __all__ = [
     'INPUT_QOS',
@@ -36,6 +37,7 @@ __all__ = [
     'nearest_name',
     'parameters_help',
     'parameters_yaml',
+    'person_model',
     'setting',
     'settings_of',
 ]
@@ -94,6 +96,21 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              'ranges start', scope='session', low=0.0),
     _setting('clamp_ranges', False, 'take finite ranges outside [min, max] as +/-inf '
              '(sensors not following REP 117)', scope='session'),
+    _setting('person_gate', True, 'refuse a detection whose measured size (the cloud\'s span '
+             'and top fields) is larger than a person can be: no observation, counted as '
+             "'not_a_person', and the frame counts as unseen there (negative evidence); see "
+             'msg_defs/person.py', scope='session'),
+    _setting('person_max_span', 0.2, "the widest person (m) across the camera's line of sight "
+             "(the sim's persons: 0.2 m; a real person lying down: set 2.0)", scope='session',
+             low=0.0),
+    _setting('person_max_top', 0.25, 'the highest top of a person (m above the floor; the '
+             "sim's: 0.25 m; real people sitting or kneeling: set 1.0, standing 1.9)",
+             scope='session', low=0.0),
+    _setting('person_size_tolerance', 0.05, 'm allowed above person_max_span and '
+             "person_max_top for the depth camera's error", scope='session', low=0.0),
+    _setting('person_pixel_tolerance', 1.0, "pixels allowed above them too, at the detection's "
+             'range (an image measures a size to a pixel; needs camera_info)',
+             scope='session', low=0.0),
     _setting('datum', (0.0,), '[lat, lon, alt] of the entrance; [0.0] = the first valid fix',
              scope='session'),
     _setting('reorder_window', 5.0, 'at most this many seconds of header time a message waits '
@@ -153,6 +170,19 @@ def datum_from(value: tuple[float, ...]) -> tuple[float, float, float] | None:
     if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0 and math.isfinite(alt)):
         raise bad
     return (lat, lon, alt)
+
+
+def person_model(values: Mapping[str, Any]) -> PersonModel | None:
+    """The person settings (person_gate, person_max_span, ...) as the assembler's person
+    model, None when person_gate is off; settings not given take their defaults."""
+    v = {name: values.get(name, _BY_NAME[name].default)
+         for name in ('person_gate', 'person_max_span', 'person_max_top',
+                      'person_size_tolerance', 'person_pixel_tolerance')}
+    if not v['person_gate']:
+        return None
+    return PersonModel(max_span=float(v['person_max_span']), max_top=float(v['person_max_top']),
+                       tolerance=float(v['person_size_tolerance']),
+                       pixel_tolerance=float(v['person_pixel_tolerance']))
 
 
 _SECTIONS: Final = (

@@ -1,0 +1,91 @@
+"""The person model: how large a detection may be and still be a person.
+
+A camera detector that sees colour and depth reports anything of a person's colour (the
+sim's decoys: grey crates, slabs and drums). What it can also measure is each detection's
+size, from the depth of the pixels it found (`span` and `top` of the detection cloud,
+msg_defs.pointcloud.EXTENT_FIELDS):
+
+- span (m): the horizontal width of the detection's points across its line of sight (the
+  ray from the camera to it), perpendicular to that ray;
+- top (m): the height of its highest point above the floor (base_link z; a robot on the
+  floor it maps).
+
+`PersonModel.rejection` refuses a detection that is *larger* than a person can be: a span
+beyond `max_span` or a top above `max_top`, each with a tolerance (`tolerance` m for depth
+noise, plus `pixel_tolerance` pixels' footprint at the detection's range when the camera's
+focal length is known: an image measures a size to a pixel, 1.4 cm at 1 m and 6 cm at 4 m
+with the sim's camera). It never refuses a detection for being small: a person partly
+hidden by rubble or cut by the image's edge shows less of themselves, never more. The
+assembler turns a refused detection into no observation and leaves it out of the frame's
+sighting, so a victim node there is in view and unseen in that frame (negative evidence,
+csom_mapper/core/victims.py), and a decoy that is always refused never makes a node.
+
+Defaults (the settings `person_max_span` 0.2 m, `person_max_top` 0.25 m,
+`person_size_tolerance` 0.05 m, `person_pixel_tolerance` 1 px, csom_mapper/pipeline/
+settings.py): the sim's persons, upright cylinders 0.2 m across and 0.25 m tall, measured
+at most 0.63 px over their true size (pixel rounding; paper world seed 0, every detection).
+A real deployment sets the size of a real person as the camera may see one: lying down
+about 1.9 m long and 0.6 m across, so a span up to 2.0 m; sitting or kneeling a top up to
+about 1.0 m (1.9 m if a standing person must be reported); and the depth camera's error at
+its range as the tolerance (a stereo camera's 2 % at 2 m is 4 cm). The gate then refuses
+only what is bigger than any person (a wall, a car, a heap of debris of skin colour).
+`person_gate: false` turns it off; a cloud without the span and top fields (another
+detector, an old bag) is not gated.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Final
+
+from msg_defs.parsers import Detection, Rejection
+
+__all__ = ['DEFAULT_PERSON', 'NOT_A_PERSON', 'PersonModel']
+
+#: The rejection reason of a detection larger than a person (msg_defs.parsers.REASONS).
+NOT_A_PERSON: Final = 'not_a_person'
+
+
+@dataclass(frozen=True, slots=True)
+class PersonModel:
+    """The largest person the detector may see; see the module docstring for each field."""
+
+    max_span: float = 0.2
+    max_top: float = 0.25
+    tolerance: float = 0.05
+    pixel_tolerance: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ('max_span', 'max_top', 'tolerance', 'pixel_tolerance'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f'person model {name} must be a number >= 0, got {value!r}')
+
+    def slack(self, distance: float, focal_px: float | None) -> float:
+        """The tolerance (m) for a detection `distance` m from the camera: `tolerance`, plus
+        `pixel_tolerance` pixels' footprint there when the focal length (px) is known."""
+        pixels = 0.0 if focal_px is None else self.pixel_tolerance * distance / focal_px
+        return self.tolerance + pixels
+
+    def rejection(self, detection: Detection, distance: float,
+                  focal_px: float | None = None) -> Rejection | None:
+        """Rejection(NOT_A_PERSON) when the detection is larger than a person, else None.
+
+        `distance` (m) is the detection's distance from the camera and `focal_px` the
+        camera's focal length (px, None before a CameraInfo), for the pixel tolerance. A
+        detection without a measured span or top passes on that measure.
+        """
+        slack = self.slack(distance, focal_px)
+        span, top = detection.span, detection.top
+        if span is not None and span > self.max_span + slack:
+            return Rejection(NOT_A_PERSON, f'span {span:.3f} m > {self.max_span:g} + '
+                             f'{slack:.3f} m at {distance:.2f} m')
+        if top is not None and top > self.max_top + slack:
+            return Rejection(NOT_A_PERSON, f'top {top:.3f} m > {self.max_top:g} + '
+                             f'{slack:.3f} m at {distance:.2f} m')
+        return None
+
+
+#: The defaults: the sim's persons (see the module docstring).
+DEFAULT_PERSON: Final = PersonModel()
