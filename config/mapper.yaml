@@ -97,6 +97,8 @@
     person_size_tolerance: 0.05
     # pixels allowed above them too, at the detection's range (an image measures a size to a pixel; needs camera_info) (>= 0)
     person_pixel_tolerance: 1.0
+    # a later detection within this many m of one refused as larger than a person is refused too (a partial view of the same object; 0 = no memory) (>= 0)
+    person_memory_radius: 0.5
     # [lat, lon, alt] of the entrance; [0.0] = the first valid fix
     datum: [0.0]
     # at most this many seconds of header time a message waits for slower topics, to be applied in stamp order (0 = arrival order; see csom_mapper/pipeline/session.py) (>= 0)

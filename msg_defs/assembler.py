@@ -62,7 +62,9 @@ Decisions (the paper is silent on these):
   It is left out of the frame's CameraSighting too, so the frame counts as "looked and saw
   nobody" there: a victim node on it is in view and unseen, and loses support. Its distance
   from the camera (`camera_mount`) and the CameraInfo's focal length give the gate's pixel
-  tolerance. `person=None` turns the gate off.
+  tolerance. A later detection within the model's `memory_radius` of a refused one (map
+  frame, projected with the pose and yaw in either victim mode) is refused too: a partial
+  view of the same object. `person=None` turns the gate off.
 """
 
 from __future__ import annotations
@@ -80,7 +82,7 @@ from csom_mapper.core.victims import camera_view
 from msg_defs import parsers
 from msg_defs.contract import CAMERA_MOUNT, IR_ANGLES, IR_COUNT, IR_OFFSET, ir_key
 from msg_defs.parsers import Rejection, RejectionCounter
-from msg_defs.person import DEFAULT_PERSON, PersonModel
+from msg_defs.person import DEFAULT_PERSON, NOT_A_PERSON, PersonModel, RefusedPlaces
 
 __all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_MODES', 'ObservationAssembler']
 
@@ -211,6 +213,7 @@ class ObservationAssembler:
             raise ValueError(f'camera_mount must be 3 finite numbers (m), got {camera_mount!r}')
         self._camera_mount = mount
         self.person = person
+        self._refused = RefusedPlaces(person.memory_radius if person is not None else 0.0)
         self._camera: parsers.CameraIntrinsics | None = None
         self._range: dict[str, float] = {}
         self._range_stamp: dict[str, float] = {}
@@ -238,6 +241,7 @@ class ObservationAssembler:
         self.rejections = previous.rejections
         self.emitted = previous.emitted
         self.clamped_ranges = previous.clamped_ranges
+        self._refused = previous._refused
         self._continuous = False
 
     def __repr__(self) -> str:
@@ -492,21 +496,45 @@ class ObservationAssembler:
         return CameraSighting(view, points, cloud.stamp)
 
     def _people(self, cloud: parsers.DetectionCloud) -> parsers.DetectionCloud:
-        """The cloud without the detections the person model refuses (each counted)."""
-        if self.person is None or not cloud.points:
+        """The cloud without the detections the person model refuses (each counted): those
+        larger than a person, and those near where one was (the model's memory)."""
+        person = self.person
+        if person is None or not cloud.points:
             return cloud
         mx, my, mz = self._camera_mount
         cam = self._camera
         focal = None if cam is None else min(cam.fx, cam.fy)
-        kept = []
+        where = self._map_points(cloud)
+        large = []
         for d in cloud.points:
-            distance = math.dist((d.x, d.y, d.z), (mx, my, mz))
-            refused = self.person.rejection(d, distance, focal)
-            if refused is None:
-                kept.append(d)
-            else:
+            refused = person.rejection(d, math.dist((d.x, d.y, d.z), (mx, my, mz)), focal)
+            if refused is not None:
                 self.rejections.add(refused)
+            large.append(refused is not None)
+        if where is not None and person.memory_radius > 0.0:
+            for point, too_large in zip(where, large, strict=True):
+                if too_large:
+                    self._refused.add(point)
+        kept = []
+        for i, d in enumerate(cloud.points):
+            if large[i]:
+                continue
+            if where is not None and self._refused.near(where[i]):
+                self.rejections.add(Rejection(NOT_A_PERSON, (
+                    f'within {person.memory_radius:g} m of a detection larger than a person')))
+                continue
+            kept.append(d)
         return cloud if len(kept) == len(cloud.points) else cloud._replace(points=tuple(kept))
+
+    def _map_points(self, cloud: parsers.DetectionCloud) -> list[tuple[float, float]] | None:
+        """The cloud's detections on the map's ground plane (projected), None without a pose
+        or a yaw."""
+        yaw = self.yaw
+        if self.position is None or yaw is None:
+            return None
+        px, py, _ = self.position
+        c, s = math.cos(yaw), math.sin(yaw)
+        return [(px + c * d.x - s * d.y, py + s * d.x + c * d.y) for d in cloud.points]
 
     def on_detections(self, msg: Any) -> Result:
         """sensor_msgs/PointCloud2 of detections: one VICTIM observation per point the person

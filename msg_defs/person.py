@@ -20,17 +20,32 @@ assembler turns a refused detection into no observation and leaves it out of the
 sighting, so a victim node there is in view and unseen in that frame (negative evidence,
 csom_mapper/core/victims.py), and a decoy that is always refused never makes a node.
 
+An object does not change its size, but a view of it may show only part of it: a crate cut
+by the image's edge, a slab seen end-on, measure like a person. So the assembler remembers
+where it refused a detection (the map-frame point, projected with the pose and yaw, in
+either victim mode) and refuses, for the rest of the run, every later detection within
+`memory_radius` of such a point too, whatever its measured size: what was once seen larger
+than a person is not one. Without this, the partial views of a decoy (most of its views
+that pass the size test are cut by the image's edge, decoys scenario seeds 0-1) keep
+adding the support that its whole views take away. The radius (0.5 m) is about the half
+length of the largest debris the sim makes (slabs up to 0.6 m, whose detections scatter
+over their length) and half the victim insertion distance; a person within it of such
+debris is refused too (the sim keeps decoys 1 m from victims), so a real deployment sets it
+to the clearance it expects between a person and large debris of their colour, or 0 to
+remember nothing. The memory is the session's (a restarted stream keeps it, a restarted
+mapper forgets it).
+
 Defaults (the settings `person_max_span` 0.2 m, `person_max_top` 0.25 m,
-`person_size_tolerance` 0.05 m, `person_pixel_tolerance` 1 px, csom_mapper/pipeline/
-settings.py): the sim's persons, upright cylinders 0.2 m across and 0.25 m tall, measured
-at most 0.63 px over their true size (pixel rounding; paper world seed 0, every detection).
-A real deployment sets the size of a real person as the camera may see one: lying down
-about 1.9 m long and 0.6 m across, so a span up to 2.0 m; sitting or kneeling a top up to
-about 1.0 m (1.9 m if a standing person must be reported); and the depth camera's error at
-its range as the tolerance (a stereo camera's 2 % at 2 m is 4 cm). The gate then refuses
-only what is bigger than any person (a wall, a car, a heap of debris of skin colour).
-`person_gate: false` turns it off; a cloud without the span and top fields (another
-detector, an old bag) is not gated.
+`person_size_tolerance` 0.05 m, `person_pixel_tolerance` 1 px, `person_memory_radius` 0.5
+m, csom_mapper/pipeline/settings.py): the sim's persons, upright cylinders 0.2 m across and
+0.25 m tall, measured at most 0.63 px over their true size (pixel rounding; every detection
+of the paper world's seed 0). A real deployment sets the size of a real person as the
+camera may see one: lying down about 1.9 m long and 0.6 m across, so a span up to 2.0 m;
+sitting or kneeling a top up to about 1.0 m (1.9 m if a standing person must be reported);
+and the depth camera's error at its range as the tolerance (a stereo camera's 2 % at 2 m is
+4 cm). The gate then refuses only what is bigger than any person (a wall, a car, a heap of
+debris of skin colour). `person_gate: false` turns it off; a cloud without the span and top
+fields (another detector, an old bag) is not gated.
 """
 
 from __future__ import annotations
@@ -41,7 +56,7 @@ from typing import Final
 
 from msg_defs.parsers import Detection, Rejection
 
-__all__ = ['DEFAULT_PERSON', 'NOT_A_PERSON', 'PersonModel']
+__all__ = ['DEFAULT_PERSON', 'NOT_A_PERSON', 'PersonModel', 'RefusedPlaces']
 
 #: The rejection reason of a detection larger than a person (msg_defs.parsers.REASONS).
 NOT_A_PERSON: Final = 'not_a_person'
@@ -55,9 +70,10 @@ class PersonModel:
     max_top: float = 0.25
     tolerance: float = 0.05
     pixel_tolerance: float = 1.0
+    memory_radius: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ('max_span', 'max_top', 'tolerance', 'pixel_tolerance'):
+        for name in ('max_span', 'max_top', 'tolerance', 'pixel_tolerance', 'memory_radius'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'person model {name} must be a number >= 0, got {value!r}')
@@ -85,6 +101,40 @@ class PersonModel:
             return Rejection(NOT_A_PERSON, f'top {top:.3f} m > {self.max_top:g} + '
                              f'{slack:.3f} m at {distance:.2f} m')
         return None
+
+
+class RefusedPlaces:
+    """Where detections larger than a person were seen (map-frame ground points), for
+    `near`: a grid of cells `radius` wide, so a query looks at 3 x 3 cells. A point within
+    radius / 2 of one already kept adds nothing (a decoy seen in a hundred frames is a few
+    points); radius 0 keeps nothing."""
+
+    __slots__ = ('_cells', '_radius')
+
+    def __init__(self, radius: float) -> None:
+        self._radius = float(radius)
+        self._cells: dict[tuple[int, int], list[tuple[float, float]]] = {}
+
+    def __len__(self) -> int:
+        return sum(len(v) for v in self._cells.values())
+
+    def _cell(self, point: tuple[float, float]) -> tuple[int, int]:
+        return (math.floor(point[0] / self._radius), math.floor(point[1] / self._radius))
+
+    def _within(self, point: tuple[float, float], distance: float) -> bool:
+        i, j = self._cell(point)
+        return any(math.dist(point, q) <= distance
+                   for di in (-1, 0, 1) for dj in (-1, 0, 1)
+                   for q in self._cells.get((i + di, j + dj), ()))
+
+    def add(self, point: tuple[float, float]) -> None:
+        """Remember a refused detection's point (m)."""
+        if self._radius > 0.0 and not self._within(point, self._radius / 2.0):
+            self._cells.setdefault(self._cell(point), []).append(point)
+
+    def near(self, point: tuple[float, float]) -> bool:
+        """True when a remembered point lies within the radius of `point`."""
+        return self._radius > 0.0 and bool(self._cells) and self._within(point, self._radius)
 
 
 #: The defaults: the sim's persons (see the module docstring).

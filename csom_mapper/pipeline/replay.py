@@ -129,6 +129,7 @@ class ReplayConfig:
     person_max_top: float = setting('person_max_top').default
     person_size_tolerance: float = setting('person_size_tolerance').default
     person_pixel_tolerance: float = setting('person_pixel_tolerance').default
+    person_memory_radius: float = setting('person_memory_radius').default
     topics: dict[str, str] = field(default_factory=dict)  # channel -> topic, given explicitly
     ir_topics_given: bool = False
     allow_partial: bool = False

@@ -111,6 +111,9 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
     _setting('person_pixel_tolerance', 1.0, "pixels allowed above them too, at the detection's "
              'range (an image measures a size to a pixel; needs camera_info)',
              scope='session', low=0.0),
+    _setting('person_memory_radius', 0.5, 'a later detection within this many m of one refused '
+             'as larger than a person is refused too (a partial view of the same object; 0 = '
+             'no memory)', scope='session', low=0.0),
     _setting('datum', (0.0,), '[lat, lon, alt] of the entrance; [0.0] = the first valid fix',
              scope='session'),
     _setting('reorder_window', 5.0, 'at most this many seconds of header time a message waits '
@@ -177,12 +180,14 @@ def person_model(values: Mapping[str, Any]) -> PersonModel | None:
     model, None when person_gate is off; settings not given take their defaults."""
     v = {name: values.get(name, _BY_NAME[name].default)
          for name in ('person_gate', 'person_max_span', 'person_max_top',
-                      'person_size_tolerance', 'person_pixel_tolerance')}
+                      'person_size_tolerance', 'person_pixel_tolerance',
+                      'person_memory_radius')}
     if not v['person_gate']:
         return None
     return PersonModel(max_span=float(v['person_max_span']), max_top=float(v['person_max_top']),
                        tolerance=float(v['person_size_tolerance']),
-                       pixel_tolerance=float(v['person_pixel_tolerance']))
+                       pixel_tolerance=float(v['person_pixel_tolerance']),
+                       memory_radius=float(v['person_memory_radius']))
 
 
 _SECTIONS: Final = (
