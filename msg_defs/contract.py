@@ -257,7 +257,8 @@ DETECTIONS: Final = TopicSpec(
     SENSOR_SUB_QOS,
     BASE_FRAME,
     10.0,
-    'fields x, y, z, confidence (float32) in the robot frame, one point per detected person;'
+    'fields x, y, z, confidence (float32) in the robot frame, one point per detected person,'
+    " optionally span and top (float32, m: the detection's measured size, msg_defs.person);"
     ' an empty cloud = looked and saw nobody',
 )
 CAMERA_INFO: Final = TopicSpec(

@@ -155,6 +155,31 @@ def test_camera_takes_a_decoy_for_a_person(kind: str) -> None:
     assert d.confidence > 0.5
 
 
+def test_the_detector_measures_a_persons_size_and_a_decoys() -> None:
+    """A person 0.6 m ahead measures at most its 0.2 m x 0.25 m plus a pixel (its visible
+    side is less than its diameter), and the person model passes it; each decoy 0.8 m ahead
+    measures larger and is refused."""
+    from msg_defs.parsers import Detection as Seen
+    from msg_defs.person import DEFAULT_PERSON
+
+    def one(world: WorldSpec, pose: Pose2D) -> tuple[float, float, float]:
+        with PhysicsWorld(world) as ph:
+            ph.robot_clearance(pose.x, pose.y)
+            (d,) = Camera(ph, CameraConfig(), 0.1).detect(pose, np.random.default_rng(6))
+        return d.span, d.top, d.range
+
+    f = 40.0 / math.tan(math.radians(30.0))
+    span, top, rng = one(room(), Pose2D(2.3, 0.0, math.pi))
+    pixel = rng / f
+    assert 0.15 < span <= 0.2 + pixel and 0.25 - 2 * pixel < top <= 0.25 + pixel
+    assert DEFAULT_PERSON.rejection(Seen(0, 0, 0, 1, span, top), rng, f) is None
+    for decoy in DECOYS.values():
+        world = replace(room(), victims=(), decoys=(decoy,))
+        span, top, rng = one(world, Pose2D(2.6, 0.1, math.pi))
+        refused = DEFAULT_PERSON.rejection(Seen(0, 0, 0, 1, span, top), rng, f)
+        assert refused is not None and refused.reason == 'not_a_person', (decoy, span, top)
+
+
 def test_detection_range_limits_the_detector() -> None:
     """The victim about 0.5 m ahead of the camera is reported with the default range, not
     with a 0.4 m one; a range beyond the far clip plane is refused."""
