@@ -43,12 +43,13 @@ def _frames(world: WorldSpec, config: SimConfig, seed: int, seconds: float) -> l
 
 
 def _digest(frames: list[SensorFrame]) -> str:
-    """A hash of every pre-existing reading: pose, GPS, IMU yaw, IR ranges, detections."""
+    """A hash of every pre-existing reading: pose, GPS, IMU yaw, IR ranges, detections (their
+    fields before the measured span and top were added)."""
     h = hashlib.sha256()
     for f in frames:
         h.update(repr((f.step, f.true_pose, f.gps and tuple(f.gps.enu), f.imu and f.imu.yaw,
                        f.ir and [r.range_m for r in f.ir],
-                       f.detections and [tuple(d) for d in f.detections])).encode())
+                       f.detections and [tuple(d)[:7] for d in f.detections])).encode())
     return h.hexdigest()
 
 
