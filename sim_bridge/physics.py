@@ -40,6 +40,9 @@ MAX_COMPOUND_SHAPES: Final = 16
 #: The robot's collision body is taller than every obstacle, so a 3-D contact query is the
 #: same as the 2-D footprint test that the ground truth uses.
 ROBOT_COLLISION_HEIGHT: Final = 2.0
+#: Where the collision probe waits while the camera renders: far below the floor, beyond
+#: the far clip plane of any camera the sim has (see `PhysicsWorld.render`).
+PROBE_PARKED: Final = (0.0, 0.0, -1000.0)
 
 
 def _quat(b: Box | Decoy) -> list[float]:
@@ -164,9 +167,23 @@ class PhysicsWorld:
         view = pb.computeViewMatrix(eye, target, [0, 0, 1], physicsClientId=cid)
         proj = pb.computeProjectionMatrixFOV(vfov_deg, width / height, near, far,
                                              physicsClientId=cid)
-        img = pb.getCameraImage(width, height, view, proj, shadow=0,
-                                renderer=pb.ER_TINY_RENDERER,
-                                flags=pb.ER_NO_SEGMENTATION_MASK, physicsClientId=cid)
+        # The collision probe (`self.robot`) stays where the last clearance query put it,
+        # which the robot's free-disc shortcut leaves up to 0.3 m behind the robot; having
+        # no visual shape, the TinyRenderer draws its collision cylinder in white, which it
+        # shades to the victims' grey: a robot turning back saw a 2 m "person" at the near
+        # clip plane (decoys world seed 0: 7 frames, one of them revived a decoy's node).
+        # So it waits out of sight while the camera renders, and goes back where it was, so
+        # that the IR rays meet it as before (the readings of before, test_sim_odometry).
+        probe, orientation = pb.getBasePositionAndOrientation(self.robot, physicsClientId=cid)
+        pb.resetBasePositionAndOrientation(self.robot, PROBE_PARKED, orientation,
+                                           physicsClientId=cid)
+        try:
+            img = pb.getCameraImage(width, height, view, proj, shadow=0,
+                                    renderer=pb.ER_TINY_RENDERER,
+                                    flags=pb.ER_NO_SEGMENTATION_MASK, physicsClientId=cid)
+        finally:
+            pb.resetBasePositionAndOrientation(self.robot, probe, orientation,
+                                               physicsClientId=cid)
         rgb = np.asarray(img[IMAGE_RGB], dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
         d = np.asarray(img[IMAGE_DEPTH], dtype=np.float64).reshape(height, width)
         depth = far * near / (far - (far - near) * d)
