@@ -479,8 +479,10 @@ class ObservationAssembler:
         self._camera = info
         return []
 
-    def _sighting(self, cloud: parsers.DetectionCloud) -> CameraSighting | None:
-        """Where the camera looked for this cloud, and where its points landed (None: no
+    def _sighting(self, cloud: parsers.DetectionCloud,
+                  refuted: tuple[tuple[float, float], ...] = ()) -> CameraSighting | None:
+        """Where the camera looked for this cloud, where its points landed, and where the
+        detections measured larger than a person were (`refuted`, from `_people`; None: no
         CameraInfo, pose or yaw yet)."""
         cam, yaw = self._camera, self.yaw
         if cam is None or yaw is None or self.position is None:
@@ -493,14 +495,17 @@ class ObservationAssembler:
                            cx=cam.cx, cy=cam.cy)
         points = tuple((px + c * d.x - s * d.y, py + s * d.x + c * d.y, pz + d.z)
                        for d in cloud.points)
-        return CameraSighting(view, points, cloud.stamp)
+        radius = self.person.memory_radius if self.person is not None and refuted else 0.0
+        return CameraSighting(view, points, cloud.stamp, refuted, radius)
 
-    def _people(self, cloud: parsers.DetectionCloud) -> parsers.DetectionCloud:
+    def _people(self, cloud: parsers.DetectionCloud
+                ) -> tuple[parsers.DetectionCloud, tuple[tuple[float, float], ...]]:
         """The cloud without the detections the person model refuses (each counted): those
-        larger than a person, and those near where one was (the model's memory)."""
+        larger than a person, and those near where one was (the model's memory); and the
+        ground points of the larger ones (none without a pose and yaw)."""
         person = self.person
         if person is None or not cloud.points:
-            return cloud
+            return cloud, ()
         mx, my, mz = self._camera_mount
         cam = self._camera
         focal = None if cam is None else min(cam.fx, cam.fy)
@@ -524,7 +529,11 @@ class ObservationAssembler:
                     f'within {person.memory_radius:g} m of a detection larger than a person')))
                 continue
             kept.append(d)
-        return cloud if len(kept) == len(cloud.points) else cloud._replace(points=tuple(kept))
+        refuted = () if where is None else tuple(
+            point for point, too_large in zip(where, large, strict=True) if too_large)
+        if len(kept) == len(cloud.points):
+            return cloud, refuted
+        return cloud._replace(points=tuple(kept)), refuted
 
     def _map_points(self, cloud: parsers.DetectionCloud) -> list[tuple[float, float]] | None:
         """The cloud's detections on the map's ground plane (projected), None without a pose
@@ -543,9 +552,9 @@ class ObservationAssembler:
         cloud = parsers.parse_detections(msg)
         if isinstance(cloud, Rejection):
             return self._reject(cloud)
-        cloud = self._people(cloud)
+        cloud, refuted = self._people(cloud)
         if not cloud.points:
-            sighting = self._sighting(cloud)
+            sighting = self._sighting(cloud, refuted)
             return [] if sighting is None else [sighting]
         if self.position is None:
             return self._reject(
@@ -569,7 +578,7 @@ class ObservationAssembler:
             if isinstance(obs, Rejection):
                 return obs
             out.append(obs)
-        sighting = self._sighting(cloud)
+        sighting = self._sighting(cloud, refuted)
         if sighting is not None:
             out.append(sighting)
         return out

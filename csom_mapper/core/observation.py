@@ -91,8 +91,13 @@ class ObstacleSighting:
 class CameraSighting:
     """One camera frame: where the camera looked and where the frame's detections landed (m,
     map frame, every confidence; none = it saw nobody): the negative evidence of
-    `ConstructiveSOM.look`."""
+    `ConstructiveSOM.look`. `refuted` are the ground points (m, map frame) of the frame's
+    detections that were measured larger than a person (msg_defs.person), and
+    `refute_radius` how far from one a victim node stands on the same object: the evidence
+    of `ConstructiveSOM.refute`."""
 
     view: CameraView
     points: tuple[tuple[float, float, float], ...]
     stamp: float
+    refuted: tuple[tuple[float, float], ...] = ()
+    refute_radius: float = 0.0

@@ -1165,6 +1165,28 @@ class ConstructiveSOM:
             self._version += 1
         return tuple(out)
 
+    def refute(self, points: Sequence[Sequence[float]], radius: float,
+               stamp: float | None = None) -> tuple[int, ...]:
+        """Detections measured larger than a person at `points` (m, map frame, ground plane):
+        each candidate or active victim within `radius` of one is refuted (inactive, support
+        0; csom_mapper.core.victims). Returns those nodes' ids. Nothing in robot mode, without
+        negative evidence, or at radius 0."""
+        p = self._params
+        if p.victim_negative_support == 0.0 or p.victim_position_mode == 'robot' \
+                or not radius > 0.0:
+            return ()
+        where = [(float(q[0]), float(q[1])) for q in points]
+        r2 = float(radius) ** 2
+        xs, ys = self._xs, self._ys
+        out = []
+        for v in self._victims.watched():
+            if any((xs[v] - qx) ** 2 + (ys[v] - qy) ** 2 <= r2 for qx, qy in where):
+                self._victims.refute(v, stamp)
+                out.append(v)
+        if out:
+            self._version += 1
+        return tuple(out)
+
     def _waypoint_distances(self) -> graph.Distances | None:
         """Route lengths from the robot's waypoint to every node (None: no waypoint yet)."""
         if self._last_wp < 0:

@@ -31,6 +31,19 @@ history, and can come back (except a discarded or merged one).
   frame k = floor((s - victim_inactive_support) / victim_negative_support) + 1 (`frames_to_
   inactive`). In the paper's robot mode a victim node stands where the robot stood, not where
   the person is, so the camera cannot look at it: no negative evidence.
+- Refuted: a candidate or active node within the sighting's refute radius (the person
+  model's memory radius, msg_defs/person.py) of a detection that the frame measured larger
+  than a person is inactive at once, its support 0 (`refute`, cause 'refuted'). The
+  detection itself shows that the camera saw that spot, so neither the frustum test nor
+  the map's sight line is asked; what it saw is an object too large to be a person, and an
+  object does not change its size (the same reason the person model refuses later
+  detections near it). Without it, a node made from the views of a decoy that pass the
+  size test (far views within the pixel tolerance, views cut by the image's edge) loses
+  only victim_negative_support per refused frame, and only in the frames the view test
+  judges: a node first seen from 2.8 m is linked to that far waypoint only, so from close
+  by the graph's route to it is long and the test takes it for hidden (decoys scenario,
+  seed 3), and a node at the support cap needs 20 such frames (seed 6: 17). Not in robot
+  mode, nor without negative evidence (victim_negative_support 0).
 - Duplicates: after an update, two victim nodes closer than victim_merge_radius (neither
   discarded, not both confirmed) are one person. The lower id stays (a confirmed node stays
   whatever its id) and takes the other's support (summed, capped), the earlier first_seen,
@@ -83,9 +96,10 @@ SHOWN: Final = frozenset({_A, _CONF})
 #: The operator's commands.
 COMMANDS: Final = ('confirm', 'discard', 'reset')
 #: What changed a state: a detection, a frame that did not see it, the operator, a merge,
-#: detections past the bar of a discarded area, a map file that predates states.
+#: detections past the bar of a discarded area, a map file that predates states, a
+#: detection on it measured larger than a person (`VictimBook.refute`).
 CAUSES: Final = ('detection', 'unseen', 'confirm', 'discard', 'reset', 'merge', 'override',
-                 'loaded')
+                 'loaded', 'refuted')
 #: State changes kept per node (the first and the latest).
 HISTORY_KEEP: Final = 64
 
@@ -308,6 +322,15 @@ class VictimBook:
         if v.support < params.victim_inactive_support:
             return v.change(_I, stamp, 'unseen')
         return False
+
+    def refute(self, node_id: int, stamp: Stamp) -> bool:
+        """What stands at a candidate or active node measured larger than a person: support
+        0, inactive (cause 'refuted'); True when the node changed."""
+        v = self._get(node_id)
+        if v.state not in (_C, _A):
+            return False
+        v.support = 0.0
+        return v.change(_I, stamp, 'refuted')
 
     def suppress(self, node_id: int, confidence: float, params: CsomParams) -> float | None:
         """A detection in the discarded area of `node_id`: None while the detections there add

@@ -300,6 +300,8 @@ class MappingSession:
                     continue
                 if isinstance(obs, CameraSighting):  # negative evidence (issue 10)
                     self.som.look(obs.view, obs.points, obs.stamp)
+                    if obs.refuted:
+                        self.som.refute(obs.refuted, obs.refute_radius, obs.stamp)
                     continue
                 self.som.observe(obs)
             except CsomError as exc:  # validated upstream; kept so a callback never raises
