@@ -8,6 +8,7 @@ import math
 import pytest
 
 from csom_mapper.core.observation import CameraSighting, NodeClass, Observation
+from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.core.victims import VictimState, frames_to_inactive
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.settings import person_model, settings_of
@@ -152,25 +153,42 @@ PERSON = (AHEAD, 0.0, 0.1, 0.9, 0.18, 0.25)
 CRATE = (AHEAD, 0.0, 0.1, 0.9, 0.45, 0.4)
 
 
-def test_a_node_seen_too_large_goes_inactive_at_the_documented_frame() -> None:
-    """Six person-sized detections (a crate seen end-on, say) make an active node; from then
-    on the object measures 0.45 m x 0.4 m in every frame: those frames are in view and
-    unseen, and the node is inactive at frames_to_inactive's frame. Without the gate the
-    same frames keep it active."""
-    for gate in (True, False):
+def _far_frame(session: MappingSession, k: int, point: tuple[float, ...]) -> None:
+    """A frame like `_frame`'s, of a detection 2.5 m ahead: beyond victim_view_range (1.6
+    m), so the view test never judges a node there."""
+    _frame(session, k, (2.5 + contract.CAMERA_MOUNT[0],) + point[1:])
+
+
+def test_a_node_seen_too_large_is_refuted_at_once() -> None:
+    """Six person-sized detections (a crate seen end-on, say) make an active node; the first
+    frame in which the object measures 0.45 m x 0.4 m makes it inactive, support 0 (the
+    refute rule), though the view test alone would need frames_to_inactive's 10 such
+    frames. The same object 2.5 m off, beyond the view range: refuted at its first large
+    frame too; without the refute rule it stays active for ever. Without the gate the
+    close frames keep it active."""
+    refute = ConstructiveSOM.refute
+    cases = ((True, _frame, True), (True, _far_frame, True), (True, _far_frame, False),
+             (False, _frame, True))
+    for gate, frame, rule in cases:
         session = MappingSession(options=OPTIONS if gate else SessionOptions(
             pose_source='odometry', free_space_from='pose', reorder_window=0.0, person=None))
+        if not rule:
+            session.som.refute = lambda *args, **kw: ()  # type: ignore[method-assign]
         for k in range(6):
-            _frame(session, k, PERSON)
+            frame(session, k, PERSON)
         som = session.som
         (v,) = som.shown_victims()
-        k_inactive = frames_to_inactive(som.victim(v).support, som.params)
-        assert k_inactive == 10
-        for k in range(1, k_inactive + 1):
-            _frame(session, 5 + k, CRATE)
-        state = som.victim(v).state
-        assert state is (VictimState.INACTIVE if gate else VictimState.ACTIVE)
-        assert session.rejections.get(NOT_A_PERSON, 0) == (k_inactive if gate else 0)
+        assert frames_to_inactive(som.victim(v).support, som.params) == 10
+        frame(session, 6, CRATE)
+        record = som.victim(v)
+        if gate and rule:
+            assert record.state is VictimState.INACTIVE and record.support == 0.0
+            assert record.history[-1][2] == 'refuted'
+        else:
+            for k in range(7, 40):
+                frame(session, k, CRATE)
+            assert som.victim(v).state is VictimState.ACTIVE, (gate, frame, rule)
+    assert ConstructiveSOM.refute is refute
 
 
 def test_an_object_always_too_large_makes_no_node() -> None:

@@ -144,6 +144,42 @@ def test_robot_mode_and_no_negative_support_give_no_negative_evidence() -> None:
         assert som.victim(v).state is VictimState.ACTIVE
 
 
+def test_a_detection_larger_than_a_person_refutes_the_node_it_lands_near() -> None:
+    """refute: the active node 0.3 m from a point measured larger than a person is inactive
+    at once, support 0, cause 'refuted', though no view test could judge it (the camera
+    stands behind a jump, 2.5 m off); a node 0.6 m from the point and a confirmed one keep
+    theirs; robot mode, no negative support and radius 0 refute nothing."""
+    som, v = scene()
+    som.observe(Observation(VI, (2.0, 1.5, 0.12), 0.9, stamp=2.0))
+    (far,) = [n.id for n in som.nodes if n.kind is VI and n.id != v]
+    som.observe(Observation(VI, (2.0, 1.5, 0.12), 0.9, stamp=2.1))
+    assert som.victim(far).state is VictimState.ACTIVE
+    assert som.look(view_from(4.5, yaw=math.pi), [], stamp=2.5) == ()  # beyond the view range
+    before = som.victim(far).support
+    assert som.refute([(2.0, 0.3), (2.0, 0.9)], 0.5, stamp=3.0) == (v,)
+    record = som.victim(v)
+    assert record.state is VictimState.INACTIVE and record.support == 0.0
+    assert record.history[-1] == (3.0, 'inactive', 'refuted')
+    assert som.victim(far).support == before and som.shown_victims() == [far]
+    assert som.victim_command(far, 'confirm', stamp=3.1)
+    assert som.refute([(2.0, 1.5)], 0.5, stamp=3.2) == ()
+    assert som.victim(far).state is VictimState.CONFIRMED
+    for params, radius in ((CsomParams(victim_position_mode='robot'), 0.5),
+                           (CsomParams(victim_negative_support=0.0), 0.5),
+                           (CsomParams(), 0.0)):
+        som, v = scene(params)
+        assert som.refute([(2.0, 0.0)], radius, stamp=3.0) == ()
+        assert som.victim(v).state is VictimState.ACTIVE
+
+
+def test_a_refuted_map_round_trips() -> None:
+    """The cause 'refuted' is a map file's: saved and loaded back unchanged."""
+    som, v = scene()
+    som.refute([(2.0, 0.0)], 0.5, stamp=3.0)
+    again = som_from_dict(json.loads(json.dumps(som_to_dict(som))))
+    assert again.victim(v) == som.victim(v)
+
+
 def test_new_positive_evidence_revives_an_inactive_victim() -> None:
     """Inactive, then detected again: a candidate, active once its support is back."""
     som, v = scene()
