@@ -156,7 +156,7 @@ CRATE = (AHEAD, 0.0, 0.1, 0.9, 0.45, 0.4)
 def _far_frame(session: MappingSession, k: int, point: tuple[float, ...]) -> None:
     """A frame like `_frame`'s, of a detection 2.5 m ahead: beyond victim_view_range (1.6
     m), so the view test never judges a node there."""
-    _frame(session, k, (2.5 + contract.CAMERA_MOUNT[0],) + point[1:])
+    _frame(session, k, (2.5 + contract.CAMERA_MOUNT[0], *point[1:]))
 
 
 def test_a_node_seen_too_large_is_refuted_at_once() -> None:
