@@ -35,6 +35,26 @@ to the clearance it expects between a person and large debris of their colour, o
 remember nothing. The memory is the session's (a restarted stream keeps it, a restarted
 mapper forgets it).
 
+What was seen larger than a person also takes down the victim node it stands near: the
+assembler puts the ground points of the frame's too-large detections in the frame's
+CameraSighting (`refuted`, with `memory_radius` as its radius), and the SOM makes every
+candidate or active victim within that radius of one inactive at once
+(csom_mapper/core/victims.py, "Refuted"). Radius 0 turns off the memory and this with it.
+
+Why the cloud carries a size, a departure from issue 10 §1 ("the camera detector is
+unchanged; it simply sees them"). The detector still reports what it did: every grey blob,
+with the same x, y, z and confidence to the bit (test/test_sim_odometry.py keeps their
+digest), decoys included. What is new is two more numbers per detection, measured from the
+depth of the blob's own pixels. Without them the mapper cannot tell a decoy from a person:
+the detector reports a decoy in every frame that sees it, so negative evidence never fires
+(issue 10's victim states alone left 5.0 false victims per decoys world); a size from the
+confidence and the range overlaps between the two (the confidence saturates at 1 within
+about 1 m, and a partial view is smaller); and the spread of a node's detections is a
+decoy's only where the tour saw it from two sides. A real robot's detector that sees depth
+has the size: ROS's own 3-D detection message, vision_msgs/Detection3D, carries one
+(BoundingBox3D.size), of which span and top are two numbers. A detector without them sends
+the four fields of before and is not gated.
+
 Defaults (the settings `person_max_span` 0.2 m, `person_max_top` 0.25 m,
 `person_size_tolerance` 0.05 m, `person_pixel_tolerance` 1 px, `person_memory_radius` 0.5
 m, csom_mapper/pipeline/settings.py): the sim's persons, upright cylinders 0.2 m across and
