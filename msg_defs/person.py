@@ -49,8 +49,11 @@ depth of the blob's own pixels. Without them the mapper cannot tell a decoy from
 the detector reports a decoy in every frame that sees it, so negative evidence never fires
 (issue 10's victim states alone left 5.0 false victims per decoys world); a size from the
 confidence and the range overlaps between the two (the confidence saturates at 1 within
-about 1 m, and a partial view is smaller); and the spread of a node's detections is a
-decoy's only where the tour saw it from two sides. A real robot's detector that sees depth
+about 1 m, and a partial view is smaller); and so do the geometry of repeated views, the
+spread of the detections on one object and the shift of their centre between views from
+different sides (measured in the README's Evaluation: 4 of 50 decoys spread no more than a
+person, and most persons and many decoys are seen from one side only). A real robot's
+detector that sees depth
 has the size: ROS's own 3-D detection message, vision_msgs/Detection3D, carries one
 (BoundingBox3D.size), of which span and top are two numbers. A detector without them sends
 the four fields of before and is not gated.

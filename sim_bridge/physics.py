@@ -40,8 +40,8 @@ MAX_COMPOUND_SHAPES: Final = 16
 #: The robot's collision body is taller than every obstacle, so a 3-D contact query is the
 #: same as the 2-D footprint test that the ground truth uses.
 ROBOT_COLLISION_HEIGHT: Final = 2.0
-#: Where the collision probe waits while the camera renders: far below the floor, beyond
-#: the far clip plane of any camera the sim has (see `PhysicsWorld.render`).
+#: Where the collision probe waits while the camera renders: 1 km below the floor, far
+#: beyond the camera's far clip plane (8 m by default; see `PhysicsWorld.render`).
 PROBE_PARKED: Final = (0.0, 0.0, -1000.0)
 
 
