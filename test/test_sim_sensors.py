@@ -80,23 +80,24 @@ def test_camera_colours_only_victims_are_grey(physics: PhysicsWorld) -> None:
         assert not victim_mask(rgb, cfg).any(), pose
 
 
-def test_camera_does_not_see_the_collision_probe(physics: PhysicsWorld) -> None:
+def test_camera_does_not_see_the_collision_probe() -> None:
     """The collision probe left 0.25 m ahead of the camera (where the robot's last clearance
     query put it) is not rendered, so the detector reports nobody there; after the render the
     probe is back where it was, so the IR rays meet it as before."""
     import pybullet as pb
 
-    cam = Camera(physics, CameraConfig(), 0.1)
-    pose = Pose2D(0.0, 0.0, 0.0)
-    physics.robot_clearance(0.25, 0.0)
-    before = pb.getBasePositionAndOrientation(physics.robot, physicsClientId=physics.client)
-    rgb, _ = cam.render(pose)
-    assert not victim_mask(rgb, cam.config).any()
-    assert cam.detect(pose, np.random.default_rng(0)) == []
-    after = pb.getBasePositionAndOrientation(physics.robot, physicsClientId=physics.client)
-    assert after == before
-    (hit, _), = physics.cast_rays([[0.0, 0.0, 0.05]], [[0.5, 0.0, 0.05]])
-    assert hit == physics.robot
+    with PhysicsWorld(room()) as physics:  # its own world: the probe is left in the way
+        cam = Camera(physics, CameraConfig(), 0.1)
+        pose = Pose2D(0.0, 0.0, 0.0)
+        physics.robot_clearance(0.25, 0.0)
+        cid = physics.client
+        before = pb.getBasePositionAndOrientation(physics.robot, physicsClientId=cid)
+        rgb, _ = cam.render(pose)
+        assert not victim_mask(rgb, cam.config).any()
+        assert cam.detect(pose, np.random.default_rng(0)) == []
+        assert pb.getBasePositionAndOrientation(physics.robot, physicsClientId=cid) == before
+        ((hit, _),) = physics.cast_rays([[0.0, 0.0, 0.05]], [[0.5, 0.0, 0.05]])
+        assert hit == physics.robot
 
 
 def test_ir_close_wall_and_open_space(physics: PhysicsWorld) -> None:
