@@ -97,7 +97,7 @@
     person_size_tolerance: 0.05
     # pixels allowed above them too, at the detection's range (an image measures a size to a pixel; needs camera_info) (>= 0)
     person_pixel_tolerance: 1.0
-    # a later detection within this many m of one refused as larger than a person is refused too (a partial view of the same object; 0 = no memory) (>= 0)
+    # a later detection within this many m of one refused as larger than a person is refused too (a partial view of the same object), and a victim node within it is refuted (inactive at once); 0 = neither (>= 0)
     person_memory_radius: 0.5
     # [lat, lon, alt] of the entrance; [0.0] = the first valid fix
     datum: [0.0]

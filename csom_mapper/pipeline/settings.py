@@ -112,8 +112,9 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              'range (an image measures a size to a pixel; needs camera_info)',
              scope='session', low=0.0),
     _setting('person_memory_radius', 0.5, 'a later detection within this many m of one refused '
-             'as larger than a person is refused too (a partial view of the same object; 0 = '
-             'no memory)', scope='session', low=0.0),
+             'as larger than a person is refused too (a partial view of the same object), and a '
+             'victim node within it is refuted (inactive at once); 0 = neither',
+             scope='session', low=0.0),
     _setting('datum', (0.0,), '[lat, lon, alt] of the entrance; [0.0] = the first valid fix',
              scope='session'),
     _setting('reorder_window', 5.0, 'at most this many seconds of header time a message waits '
