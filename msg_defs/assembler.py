@@ -56,6 +56,15 @@ Decisions (the paper is silent on these):
   IR geometry) looking along the yaw, and every point of the cloud projected as above (of
   any confidence, in either victim mode). The cloud is the frame: the CameraInfo's stamp
   need not match it.
+- The person model (msg_defs.person): a detection whose measured span or top (the cloud's
+  optional fields) is larger than a person can be gives no observation and is counted as
+  Rejection('not_a_person'), one per detection; the cloud's other detections are used.
+  It is left out of the frame's CameraSighting too, so the frame counts as "looked and saw
+  nobody" there: a victim node on it is in view and unseen, and loses support. Its distance
+  from the camera (`camera_mount`) and the CameraInfo's focal length give the gate's pixel
+  tolerance. A later detection within the model's `memory_radius` of a refused one (map
+  frame, projected with the pose and yaw in either victim mode) is refused too: a partial
+  view of the same object. `person=None` turns the gate off.
 """
 
 from __future__ import annotations
@@ -73,6 +82,7 @@ from csom_mapper.core.victims import camera_view
 from msg_defs import parsers
 from msg_defs.contract import CAMERA_MOUNT, IR_ANGLES, IR_COUNT, IR_OFFSET, ir_key
 from msg_defs.parsers import Rejection, RejectionCounter
+from msg_defs.person import DEFAULT_PERSON, NOT_A_PERSON, PersonModel, RefusedPlaces
 
 __all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_MODES', 'ObservationAssembler']
 
@@ -133,7 +143,8 @@ class ObservationAssembler:
     'pose'), `clamp_ranges` (take finite Range readings outside the limits as +/-inf instead
     of rejecting them; for robots that do not follow REP 117), `pose_estimator` (required
     for 'fused'), `gps_fallback_sigma` and `yaw_fallback_sigma` (m and rad, for inputs that
-    carry no covariance).
+    carry no covariance), `person` (the person model that gates detections by their
+    measured size, msg_defs.person; None = no gate).
     """
 
     def __init__(
@@ -152,6 +163,7 @@ class ObservationAssembler:
         ir_angles: Sequence[float] | None = None,
         ir_offset: float = IR_OFFSET,
         camera_mount: Sequence[float] = CAMERA_MOUNT,
+        person: PersonModel | None = DEFAULT_PERSON,
     ) -> None:
         if pose_source not in POSE_SOURCES:
             raise ValueError(f'pose_source must be one of {POSE_SOURCES}, got {pose_source!r}')
@@ -200,6 +212,8 @@ class ObservationAssembler:
         if len(mount) != 3 or not all(math.isfinite(v) for v in mount):
             raise ValueError(f'camera_mount must be 3 finite numbers (m), got {camera_mount!r}')
         self._camera_mount = mount
+        self.person = person
+        self._refused = RefusedPlaces(person.memory_radius if person is not None else 0.0)
         self._camera: parsers.CameraIntrinsics | None = None
         self._range: dict[str, float] = {}
         self._range_stamp: dict[str, float] = {}
@@ -227,6 +241,7 @@ class ObservationAssembler:
         self.rejections = previous.rejections
         self.emitted = previous.emitted
         self.clamped_ranges = previous.clamped_ranges
+        self._refused = previous._refused
         self._continuous = False
 
     def __repr__(self) -> str:
@@ -464,8 +479,10 @@ class ObservationAssembler:
         self._camera = info
         return []
 
-    def _sighting(self, cloud: parsers.DetectionCloud) -> CameraSighting | None:
-        """Where the camera looked for this cloud, and where its points landed (None: no
+    def _sighting(self, cloud: parsers.DetectionCloud,
+                  refuted: tuple[tuple[float, float], ...] = ()) -> CameraSighting | None:
+        """Where the camera looked for this cloud, where its points landed, and where the
+        detections measured larger than a person were (`refuted`, from `_people`; None: no
         CameraInfo, pose or yaw yet)."""
         cam, yaw = self._camera, self.yaw
         if cam is None or yaw is None or self.position is None:
@@ -478,16 +495,66 @@ class ObservationAssembler:
                            cx=cam.cx, cy=cam.cy)
         points = tuple((px + c * d.x - s * d.y, py + s * d.x + c * d.y, pz + d.z)
                        for d in cloud.points)
-        return CameraSighting(view, points, cloud.stamp)
+        radius = self.person.memory_radius if self.person is not None and refuted else 0.0
+        return CameraSighting(view, points, cloud.stamp, refuted, radius)
+
+    def _people(self, cloud: parsers.DetectionCloud
+                ) -> tuple[parsers.DetectionCloud, tuple[tuple[float, float], ...]]:
+        """The cloud without the detections the person model refuses (each counted): those
+        larger than a person, and those near where one was (the model's memory); and the
+        ground points of the larger ones (none without a pose and yaw)."""
+        person = self.person
+        if person is None or not cloud.points:
+            return cloud, ()
+        mx, my, mz = self._camera_mount
+        cam = self._camera
+        focal = None if cam is None else min(cam.fx, cam.fy)
+        where = self._map_points(cloud)
+        large = []
+        for d in cloud.points:
+            refused = person.rejection(d, math.dist((d.x, d.y, d.z), (mx, my, mz)), focal)
+            if refused is not None:
+                self.rejections.add(refused)
+            large.append(refused is not None)
+        if where is not None and person.memory_radius > 0.0:
+            for point, too_large in zip(where, large, strict=True):
+                if too_large:
+                    self._refused.add(point)
+        kept = []
+        for i, d in enumerate(cloud.points):
+            if large[i]:
+                continue
+            if where is not None and self._refused.near(where[i]):
+                self.rejections.add(Rejection(NOT_A_PERSON, (
+                    f'within {person.memory_radius:g} m of a detection larger than a person')))
+                continue
+            kept.append(d)
+        refuted = () if where is None else tuple(
+            point for point, too_large in zip(where, large, strict=True) if too_large)
+        if len(kept) == len(cloud.points):
+            return cloud, refuted
+        return cloud._replace(points=tuple(kept)), refuted
+
+    def _map_points(self, cloud: parsers.DetectionCloud) -> list[tuple[float, float]] | None:
+        """The cloud's detections on the map's ground plane (projected), None without a pose
+        or a yaw."""
+        yaw = self.yaw
+        if self.position is None or yaw is None:
+            return None
+        px, py, _ = self.position
+        c, s = math.cos(yaw), math.sin(yaw)
+        return [(px + c * d.x - s * d.y, py + s * d.x + c * d.y) for d in cloud.points]
 
     def on_detections(self, msg: Any) -> Result:
-        """sensor_msgs/PointCloud2 of detections: one VICTIM observation per point, then the
-        frame's CameraSighting (once a CameraInfo is known)."""
+        """sensor_msgs/PointCloud2 of detections: one VICTIM observation per point the person
+        model takes for a person, then the frame's CameraSighting (once a CameraInfo is
+        known) with those points only."""
         cloud = parsers.parse_detections(msg)
         if isinstance(cloud, Rejection):
             return self._reject(cloud)
+        cloud, refuted = self._people(cloud)
         if not cloud.points:
-            sighting = self._sighting(cloud)
+            sighting = self._sighting(cloud, refuted)
             return [] if sighting is None else [sighting]
         if self.position is None:
             return self._reject(
@@ -511,7 +578,7 @@ class ObservationAssembler:
             if isinstance(obs, Rejection):
                 return obs
             out.append(obs)
-        sighting = self._sighting(cloud)
+        sighting = self._sighting(cloud, refuted)
         if sighting is not None:
             out.append(sighting)
         return out

@@ -80,6 +80,26 @@ def test_camera_colours_only_victims_are_grey(physics: PhysicsWorld) -> None:
         assert not victim_mask(rgb, cfg).any(), pose
 
 
+def test_camera_does_not_see_the_collision_probe() -> None:
+    """The collision probe left 0.25 m ahead of the camera (where the robot's last clearance
+    query put it) is not rendered, so the detector reports nobody there; after the render the
+    probe is back where it was, so the IR rays meet it as before."""
+    import pybullet as pb
+
+    with PhysicsWorld(room()) as physics:  # its own world: the probe is left in the way
+        cam = Camera(physics, CameraConfig(), 0.1)
+        pose = Pose2D(0.0, 0.0, 0.0)
+        physics.robot_clearance(0.25, 0.0)
+        cid = physics.client
+        before = pb.getBasePositionAndOrientation(physics.robot, physicsClientId=cid)
+        rgb, _ = cam.render(pose)
+        assert not victim_mask(rgb, cam.config).any()
+        assert cam.detect(pose, np.random.default_rng(0)) == []
+        assert pb.getBasePositionAndOrientation(physics.robot, physicsClientId=cid) == before
+        ((hit, _),) = physics.cast_rays([[0.0, 0.0, 0.05]], [[0.5, 0.0, 0.05]])
+        assert hit == physics.robot
+
+
 def test_ir_close_wall_and_open_space(physics: PhysicsWorld) -> None:
     """Facing the inner wall at min range the front IR reads ~1; in the open all read 0/+inf."""
     cfg = IrConfig()
@@ -153,6 +173,31 @@ def test_camera_takes_a_decoy_for_a_person(kind: str) -> None:
     reach = math.hypot(*DECOYS[kind].footprint_half_extents())
     assert math.dist((x, y), DECOYS[kind].center[:2]) < reach + 0.05
     assert d.confidence > 0.5
+
+
+def test_the_detector_measures_a_persons_size_and_a_decoys() -> None:
+    """A person 0.6 m ahead measures at most its 0.2 m x 0.25 m plus a pixel (its visible
+    side is less than its diameter), and the person model passes it; each decoy 0.8 m ahead
+    measures larger and is refused."""
+    from msg_defs.parsers import Detection as Seen
+    from msg_defs.person import DEFAULT_PERSON
+
+    def one(world: WorldSpec, pose: Pose2D) -> tuple[float, float, float]:
+        with PhysicsWorld(world) as ph:
+            ph.robot_clearance(pose.x, pose.y)
+            (d,) = Camera(ph, CameraConfig(), 0.1).detect(pose, np.random.default_rng(6))
+        return d.span, d.top, d.range
+
+    f = 40.0 / math.tan(math.radians(30.0))
+    span, top, rng = one(room(), Pose2D(2.3, 0.0, math.pi))
+    pixel = rng / f
+    assert 0.15 < span <= 0.2 + pixel and 0.25 - 2 * pixel < top <= 0.25 + pixel
+    assert DEFAULT_PERSON.rejection(Seen(0, 0, 0, 1, span, top), rng, f) is None
+    for decoy in DECOYS.values():
+        world = replace(room(), victims=(), decoys=(decoy,))
+        span, top, rng = one(world, Pose2D(2.6, 0.1, math.pi))
+        refused = DEFAULT_PERSON.rejection(Seen(0, 0, 0, 1, span, top), rng, f)
+        assert refused is not None and refused.reason == 'not_a_person', (decoy, span, top)
 
 
 def test_detection_range_limits_the_detector() -> None:
