@@ -9,10 +9,11 @@ came in). Two sets of cells:
   robot's body (`sweep`): free space, whatever a sensor said.
 
 `blocked(a, b)` walks segment ab at two samples per cell length and says whether a sample
-falls in a wall cell not swept (or, asked with `swept=True`, in any cell not swept), the end
-cells excepted. The rules are the map's (module csom_mapper.core.som); this module holds them
-apart because they are most of observe()'s cost (`csom bench core`), and keeps them bit for
-bit as they were when they lived in som.py.
+falls in a wall cell not swept (or, asked with `swept=True`, in any cell not swept or on the
+swept band's rim; with `margin`, beside a wall cell), the end cells excepted. The rules are
+the map's (module csom_mapper.core.som); this module holds them apart because they are most
+of observe()'s cost (`csom bench core`), and kept them bit for bit as they were when they
+lived in som.py (`test/test_evidence_grid.py` holds that reference).
 
 Speed, without changing one result:
 - A cell is one int, `i * _P + j` (unique while |j| < _P / 2, far beyond any cell of a
@@ -21,7 +22,7 @@ Speed, without changing one result:
   beyond that bound (a hand-written file) are kept apart, as tuples, for the snapshot only:
   no computation can reach them.
 - The walk skips a sample in the cell of the sample before (the same answer); a node's move
-  walks all its edges in one call (`swept_to_all`).
+  walks all its edges in one call (`swept_inside_to_all`).
 
 Measured and left out (CPython 3.11, `csom bench core` and a 3 cm stream, both slower):
 certifying that every cell meeting the hull of two end cells (or of two 2 x 2 / 4 x 4 blocks)
@@ -156,6 +157,13 @@ class EvidenceGrid:
         if points:
             self.active = self.has_walls = True
         return fresh
+
+    @staticmethod
+    def beside(keys: Iterable[int]) -> set[int]:
+        """The cells `keys` and the eight around each."""
+        out = set(keys)
+        out.update([k + d for k in out for d in _RING])
+        return out
 
     @staticmethod
     def cells_of(keys: Iterable[int]) -> list[tuple[int, int]]:

@@ -292,16 +292,20 @@ class ConstructiveSOM:
         is evidence against it (issue 9: most edges through walls were sight lines past a
         corner the IR saw afterwards). Waypoint edges need no such check: they run through
         swept cells only, where a hit does not count. Dropped edges are counted
-        (`stats['refuted_edges']`); the next sighting from a clear place links again.
+        (`stats['refuted_edges']`); the next sighting from a clear place links again. A wall
+        seen beside a line makes it grazing (`_link_victim`): it goes too when its victim has
+        a clean line.
         """
         cell = self._params.obstacle_cell
         xs, ys, adj = self._xs, self._ys, self._adj
         cells = EvidenceGrid.cells_of(fresh)
-        lo_i = min(i for i, _ in cells)
-        hi_i = max(i for i, _ in cells)
-        lo_j = min(j for _, j in cells)
-        hi_j = max(j for _, j in cells)
+        # the box of the fresh cells and the cells beside them
+        lo_i = min(i for i, _ in cells) - 1
+        hi_i = max(i for i, _ in cells) + 1
+        lo_j = min(j for _, j in cells) - 1
+        hi_j = max(j for _, j in cells) + 1
         targets = set(fresh)
+        beside = EvidenceGrid.beside(fresh)
         inv = 1.0 / cell
         for v in self._index[_VI].ids():
             vx, vy = xs[v], ys[v]
@@ -312,7 +316,10 @@ class ConstructiveSOM:
                         or max(vy, wy) * inv < lo_j or min(vy, wy) * inv >= hi_j + 1):
                     continue
                 end = self._sight_end(wx, wy, vx, vy)
-                if end is not None and self._grid.crosses(wx, wy, end[0], end[1], targets):
+                if end is None or not self._grid.crosses(wx, wy, end[0], end[1], beside):
+                    continue
+                if self._grid.crosses(wx, wy, end[0], end[1], targets) or \
+                        self._has_clean_sight(v, but=w):
                     del adj[v][w]
                     del adj[w][v]
                     self._n_edges -= 1
@@ -437,10 +444,12 @@ class ConstructiveSOM:
         self._last_wp = node
         self._trail = [self._last_pos]
 
-    def _has_clean_sight(self, v: int) -> bool:
-        """Victim v has an edge whose line of sight grazes no hit."""
+    def _has_clean_sight(self, v: int, but: int = -1) -> bool:
+        """Victim v has an edge (other than the one to `but`) whose line of sight grazes no
+        hit."""
         xs, ys, vx, vy = self._xs, self._ys, self._xs[v], self._ys[v]
-        return any(self._sight_clear(xs[u], ys[u], vx, vy, margin=True) for u in self._adj[v])
+        return any(self._sight_clear(xs[u], ys[u], vx, vy, margin=True)
+                   for u in self._adj[v] if u != but)
 
     def _link_sight(self, w: int, v: int, *, clean: bool) -> None:
         """One more sighting of victim v over the line from w; a clean line drops v's
