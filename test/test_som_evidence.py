@@ -280,21 +280,22 @@ def test_a_grazing_sight_line_links_only_until_a_clean_one_replaces_it() -> None
     assert som.stats['refuted_edges'] == 1
 
 
-@pytest.mark.parametrize('second_view', [False, True])
+@pytest.mark.parametrize('second_views', [0, 1, 3])
 def test_a_wall_seen_beside_a_sight_line_later_drops_it_when_a_clean_one_exists(
-        second_view: bool) -> None:
+        second_views: int) -> None:
     """Hits seen beside a victim's line of sight after it was linked make it grazing: the
-    edge goes when the victim has a clean line from elsewhere, and stays when it is the
-    victim's only way in."""
+    edge goes when the victim has a trusted clean line from elsewhere, seen more often, and
+    stays when it is the victim's only way in."""
     som = ConstructiveSOM()
     walk(som, [(0.0, 0.0), (1.0, 0.0)])
     som.observe(Observation(VI, (2.5, 1.0, 0.0), 0.9))
     victim = next(n.id for n in som.nodes if n.kind is VI)
     first = som.neighbours(victim, trusted=False)
     assert len(first) == 1
-    if second_view:
+    if second_views:
         walk(som, [(1.0, 0.0), (2.5, 0.0)])
-        som.observe(Observation(VI, (2.5, 1.0, 0.0), 0.9))
+        for _ in range(second_views):
+            som.observe(Observation(VI, (2.5, 1.0, 0.0), 0.9))
         assert len(som.neighbours(victim, trusted=False)) == 2
     a = som.node(first[0]).position
     dx, dy = 2.5 - a[0], 1.0 - a[1]
@@ -306,8 +307,9 @@ def test_a_wall_seen_beside_a_sight_line_later_drops_it_when_a_clean_one_exists(
     assert som._sight_clear(a[0], a[1], 2.5, 1.0)
     assert not som._sight_clear(a[0], a[1], 2.5, 1.0, margin=True)
     now = som.neighbours(victim, trusted=False)
-    assert (first[0] in now) is not second_view
-    assert som.stats['refuted_edges'] == int(second_view)
+    dropped = second_views == 3  # a clean line of one sighting is not trusted
+    assert (first[0] in now) is not dropped
+    assert som.stats['refuted_edges'] == int(dropped)
 
 
 def test_refuted_edges_are_counted_across_a_save() -> None:

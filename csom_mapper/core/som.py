@@ -294,7 +294,9 @@ class ConstructiveSOM:
         swept cells only, where a hit does not count. Dropped edges are counted
         (`stats['refuted_edges']`); the next sighting from a clear place links again. A wall
         seen beside a line makes it grazing (`_link_victim`): it goes too when its victim has
-        a clean line.
+        a clean line seen more often than it, and trusted (a line on the evidence of one
+        sighting can be refuted in turn; GPS alone, which smears the hits, split a victim
+        off that way).
         """
         cell = self._params.obstacle_cell
         xs, ys, adj = self._xs, self._ys, self._adj
@@ -319,7 +321,7 @@ class ConstructiveSOM:
                 if end is None or not self._grid.crosses(wx, wy, end[0], end[1], beside):
                     continue
                 if self._grid.crosses(wx, wy, end[0], end[1], targets) or \
-                        self._has_clean_sight(v, but=w):
+                        self._has_clean_sight(v, but=w, over=adj[v][w]):
                     del adj[v][w]
                     del adj[w][v]
                     self._n_edges -= 1
@@ -444,12 +446,13 @@ class ConstructiveSOM:
         self._last_wp = node
         self._trail = [self._last_pos]
 
-    def _has_clean_sight(self, v: int, but: int = -1) -> bool:
+    def _has_clean_sight(self, v: int, but: int = -1, over: int = 0) -> bool:
         """Victim v has an edge (other than the one to `but`) whose line of sight grazes no
-        hit."""
+        hit; with `over`, one of more evidence than that and trusted (min_edge_evidence)."""
         xs, ys, vx, vy = self._xs, self._ys, self._xs[v], self._ys[v]
+        m = max(over + 1, self._params.min_edge_evidence) if over else 0
         return any(self._sight_clear(xs[u], ys[u], vx, vy, margin=True)
-                   for u in self._adj[v] if u != but)
+                   for u, ev in self._adj[v].items() if u != but and ev >= m)
 
     def _link_sight(self, w: int, v: int, *, clean: bool) -> None:
         """One more sighting of victim v over the line from w; a clean line drops v's
