@@ -47,36 +47,31 @@ class ViewError(Exception):
     """A bad option or a socket that cannot be had: one line, exit 2."""
 
 
+def _bounded(text: str, parse: Callable[[str], float], what: str, lo: float, hi: float, *,
+             name: str = '', unit: str = '') -> float:
+    """`text` parsed by `parse` and within lo..hi, else argparse's error naming `what`."""
+    try:
+        value = parse(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not {what}: {text!r}') from None
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(
+            f'{name}{value:g}{unit} is outside {lo:g}..{hi:g}{unit}')
+    return value
+
+
 def port_number(text: str) -> int:
     """argparse type of a TCP port, 0..65535 (0: any free one)."""
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a port number: {text!r}') from None
-    if not 0 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f'port {port} is outside 0..65535')
-    return port
+    return int(_bounded(text, int, 'a port number', 0, 65535, name='port '))
 
 
 def domain_id(text: str) -> int:
     """argparse type of a ROS_DOMAIN_ID: 0..232, what DDS allows."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a domain id: {text!r}') from None
-    if not 0 <= value <= 232:
-        raise argparse.ArgumentTypeError(f'domain id {value} is outside 0..232')
-    return value
+    return int(_bounded(text, int, 'a domain id', 0, 232, name='domain id '))
 
 
 def _period(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number of seconds: {text!r}') from None
-    if not 0.05 <= value <= 60.0:
-        raise argparse.ArgumentTypeError(f'{value:g} s is outside 0.05..60 s')
-    return value
+    return _bounded(text, float, 'a number of seconds', 0.05, 60.0, unit=' s')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
