@@ -35,7 +35,7 @@ a million), and the pairs recur too rarely for the certificates to pay.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 
 __all__ = ['EvidenceGrid']
 
@@ -294,23 +294,7 @@ class EvidenceGrid:
         free = self.swept
         if not (walls or self._far_walls or (swept and (free or self._far_swept))):
             return False
-        inv = 1.0 / self.cell
-        floor = math.floor
-        ia, ja = floor(ax * inv), floor(ay * inv)
-        ib, jb = floor(bx * inv), floor(by * inv)
-        ex, ey = bx - ax, by - ay
-        steps = int(math.hypot(ex, ey) * inv * 2.0) + 1
-        pi = pj = None
-        for k in range(1, steps):
-            t = k / steps
-            i = floor((ax + t * ex) * inv)
-            j = floor((ay + t * ey) * inv)
-            if i == pi and j == pj:
-                continue  # the cell of the sample before: it passed
-            pi, pj = i, j
-            if (i == ia and j == ja) or (i == ib and j == jb):
-                continue
-            key = i * _P + j
+        for key in self._walk(ax, ay, bx, by):
             if swept:
                 if key not in free:
                     return True
@@ -361,16 +345,26 @@ class EvidenceGrid:
     def crosses(self, ax: float, ay: float, bx: float, by: float, keys: set[int]) -> bool:
         """Segment ab passes through one of the cells `keys`, its end cells excepted (walked as
         `blocked` walks it, so an edge `blocked` would refuse now is the edge found)."""
+        return any(key in keys for key in self._walk(ax, ay, bx, by))
+
+    def _walk(self, ax: float, ay: float, bx: float, by: float) -> Iterator[int]:
+        """The keys of the cells of segment ab, sampled at two points per cell length, each
+        once in a row, the end cells left out: the walk of `blocked` and `crosses`
+        (`swept_inside_to_all` repeats it inline, the hot path of `csom bench core`)."""
         inv = 1.0 / self.cell
         floor = math.floor
         ia, ja = floor(ax * inv), floor(ay * inv)
         ib, jb = floor(bx * inv), floor(by * inv)
         ex, ey = bx - ax, by - ay
         steps = int(math.hypot(ex, ey) * inv * 2.0) + 1
+        pi = pj = None
         for k in range(1, steps):
             t = k / steps
             i = floor((ax + t * ex) * inv)
             j = floor((ay + t * ey) * inv)
-            if i * _P + j in keys and not ((i == ia and j == ja) or (i == ib and j == jb)):
-                return True
-        return False
+            if i == pi and j == pj:
+                continue  # the cell of the sample before
+            pi, pj = i, j
+            if (i == ia and j == ja) or (i == ib and j == jb):
+                continue
+            yield i * _P + j

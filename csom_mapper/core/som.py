@@ -199,6 +199,13 @@ class ConstructiveSOM:
         self._adj[a][b] = ev
         self._adj[b][a] = ev
 
+    def _refute_edge(self, a: int, b: int) -> None:
+        """Drop edge a-b on evidence against it, counted in stats['refuted_edges']."""
+        del self._adj[a][b]
+        del self._adj[b][a]
+        self._n_edges -= 1
+        self._n_refuted += 1
+
     def reset(self) -> None:
         """Back to the single fixed entrance node; parameters, frame and datum are kept."""
         self._clear()
@@ -322,10 +329,7 @@ class ConstructiveSOM:
                     continue
                 if self._grid.crosses(wx, wy, end[0], end[1], targets) or \
                         self._has_clean_sight(v, but=w, over=adj[v][w]):
-                    del adj[v][w]
-                    del adj[w][v]
-                    self._n_edges -= 1
-                    self._n_refuted += 1
+                    self._refute_edge(v, w)
 
     def _link_path(self, a: int, b: int, path: list[tuple[float, float, float]],
                    conf: float) -> None:
@@ -457,15 +461,11 @@ class ConstructiveSOM:
     def _link_sight(self, w: int, v: int, *, clean: bool) -> None:
         """One more sighting of victim v over the line from w; a clean line drops v's
         grazing ones (`_link_victim`)."""
-        if clean and len(self._adj[v]) > (1 if w in self._adj[v] else 0):
+        if clean:
             xs, ys, vx, vy = self._xs, self._ys, self._xs[v], self._ys[v]
-            adj = self._adj
-            for u in list(adj[v]):
+            for u in list(self._adj[v]):
                 if u != w and not self._sight_clear(xs[u], ys[u], vx, vy, margin=True):
-                    del adj[v][u]
-                    del adj[u][v]
-                    self._n_edges -= 1
-                    self._n_refuted += 1
+                    self._refute_edge(v, u)
         self._add_evidence(w, v)
 
     def _sight_end(self, ax: float, ay: float, vx: float,
