@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 
 import pytest
@@ -14,6 +15,7 @@ from csom_mapper.evaluation import (
     components,
     coverage,
     decoys_reported,
+    driven_route_lengths,
     edges_through_walls,
     invalid_edges,
     match_victims,
@@ -226,6 +228,49 @@ def test_route_ratio_leaves_out_unreachable_victims() -> None:
         route_ratio([1.0], [1.0, 2.0])
 
 
+# A square tour of 4 m sides from the origin, east, north, west and back south to 0.05 m short
+# of where it began: its last pass meets its first there.
+LOOP = [(0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (0.0, 4.0), (0.0, 0.05)]
+
+
+def _left_of_x(x: float) -> Callable[[tuple[float, float], tuple[float, float]], bool]:
+    """A wall along x = `x`, of unlimited length: sight only between points on one side."""
+    return lambda a, b: (a[0] < x) == (b[0] < x)
+
+
+def test_driven_route_lengths_take_the_shorter_way_where_passes_meet() -> None:
+    """The way to (0, 4.5) goes back along the last pass (4 m, then 0.5 m by sight), not
+    round the tour (12 m); without the meeting (-0.5, 4) is 12.5 m away; sight stops at
+    walls and at range. The link, 0.06 m, joins the 5 cm samples and the meeting, not a corner's two
+    sides (0.07 m apart), so every way here is a sum of legs."""
+    clear = _left_of_x(100.0)
+    got = driven_route_lengths(LOOP, [(0.0, 4.5), (4.5, 0.0)], clear, link=0.06,
+                               sight_range=1.0)
+    assert got == [pytest.approx(4.5, abs=1e-9), pytest.approx(4.5, abs=1e-9)]
+    open_end = [*LOOP[:-1], (0.0, 0.5)]  # ends 0.5 m from the start: the passes never meet
+    assert driven_route_lengths(open_end, [(-0.5, 4.0)], clear, link=0.06,
+                                sight_range=1.0) == [pytest.approx(12.5, abs=1e-9)]
+    # a wall at x = 4.2 hides (4.5, 0) from every pose of the tour; (9, 9) is out of range
+    hidden = driven_route_lengths(LOOP, [(4.5, 0.0), (9.0, 9.0)], _left_of_x(4.2), link=0.06,
+                                  sight_range=1.0)
+    assert hidden == [None, None]
+    # a link wide enough to join a corner's two sides (0.07 m) cuts the corner at (4, 0): the
+    # two 5 cm steps round it become one of 0.07 m
+    cut = driven_route_lengths(open_end, [(4.0, 4.5)], clear, link=0.1, sight_range=1.0)
+    assert cut == [pytest.approx(8.5 - (0.1 - 0.05 * math.sqrt(2.0)), abs=1e-3)]
+
+
+def test_driven_route_lengths_refuse_bad_input() -> None:
+    """An empty path, or a link, range or spacing that is not positive."""
+    clear = _left_of_x(100.0)
+    with pytest.raises(ValueError, match='non-empty path'):
+        driven_route_lengths([], [(0.0, 0.0)], clear, link=0.1, sight_range=1.0)
+    for bad in ({'link': 0.0, 'sight_range': 1.0}, {'link': 0.1, 'sight_range': -1.0},
+                {'link': 0.1, 'sight_range': 1.0, 'spacing': 0.0}):
+        with pytest.raises(ValueError, match='> 0'):
+            driven_route_lengths(LOOP, [(0.0, 0.0)], clear, **bad)
+
+
 def test_bad_position_arrays_are_refused() -> None:
     """A flat list of numbers is not a set of positions."""
     with pytest.raises(ValueError, match='n x 2'):
@@ -280,7 +325,13 @@ def test_the_runner_scores_a_hand_built_map() -> None:
     assert len(som) == len(HAND_NODES)
     gt = GroundTruth(HAND_WORLD)
     path = [(0.0, 0.0), (0.0, -2.0)]  # the robot went 2 m south: only 0.5 m near a waypoint
-    got = runner.score_csom(som, HAND_WORLD, gt, path, runner.EvalOptions())
+    options = runner.EvalOptions()
+    # of the three victims only (1, 0) is within reach of the path (match_radius 1 m): from
+    # the entrance, 0 m along and 1 m by sight, over its true path of 1 m
+    driven = runner.driven_route_ratio(HAND_WORLD, gt, path, options)
+    assert driven == pytest.approx(1.0 / gt.shortest_path_length((0.0, 0.0), (1.0, 0.0)))
+    got = runner.score_csom(som, HAND_WORLD, gt, path, options, driven=driven)
+    assert got['driven_route_ratio'] == driven
     assert got['victim_error_m'] == pytest.approx((0.1 + 0.2 + 0.1) / 3)
     assert got['recall'] == 1.0
     assert got['false_victims'] == 2.0

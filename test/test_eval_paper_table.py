@@ -22,6 +22,9 @@ ONE_IN_THREE = 0.34
 # Re-pinned for issue 9's last rules (a Kohonen step may not drag an edge onto the swept
 # band's rim, a hit on the rim blocks a swept way): csom-projected's route_ratio 1.223 ->
 # 1.277 (edges keep off the walls' ends, so some routes take the path's corners).
+# The robot's own path (the same in every run and for every CSOM method): where the paper's
+# scripted path stands within 1 m of each victim, the way along it is 1.33 times the shortest.
+DRIVEN = 1.332
 PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     'csom-projected': {
         'victim_error_m': (0.0876, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
@@ -29,6 +32,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.277, 0.02),
+        'driven_route_ratio': (DRIVEN, 0.01),
     },
     # csom-projected without negative evidence: the same map here (no victim of the paper world
     # is ever in view and unseen; the victim states leave every map of it as it was)
@@ -38,6 +42,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.277, 0.02),
+        'driven_route_ratio': (DRIVEN, 0.01),
     },
     # the paper's mode: 4 of 5 victims within 1 m of where the robot stood (3 of 5 before a
     # node could no longer be dragged onto the swept band's rim: the robot-mode victims'
@@ -48,6 +53,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, 0.0), 'reachable': (0.8, 0.0), 'route_ratio': (1.214, 0.02),
+        'driven_route_ratio': (DRIVEN, 0.01),
     },
     'csom-raw': {  # the GPS-only baseline: its edges cut corners and walls
         'victim_error_m': (0.0945, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
@@ -55,13 +61,14 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
         'coverage': (1.0, 0.01), 'invalid_edges': (11.67, 2.0),
         'edges_through_walls': (10.67, 2.0), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, ONE_IN_THREE), 'reachable': (1.0, 0.07), 'route_ratio': (1.226, 0.03),
+        'driven_route_ratio': (DRIVEN, 0.01),
     },
     'som': {
         'victim_error_m': (0.700, 0.05), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': None, 'invalid_edges': None, 'edges_through_walls': None,
         'nodes_in_obstacles': (1.0, 2 * ONE_IN_THREE), 'components': None, 'reachable': None,
-        'route_ratio': None,
+        'route_ratio': None, 'driven_route_ratio': None,
     },
     'gng': {
         'victim_error_m': (0.658, 0.03), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
@@ -69,6 +76,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
         'coverage': None, 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': None, 'reachable': None, 'route_ratio': None,
+        'driven_route_ratio': None,
     },
 }
 

@@ -28,8 +28,9 @@ from sim_bridge.world import load_world, save_world
 SHORT = 30.0
 NOT_APPLICABLE = {
     'som': {'coverage', 'invalid_edges', 'edges_through_walls', 'components', 'reachable',
-            'route_ratio', 'time_to_inactive_s'},
-    'gng': {'coverage', 'components', 'reachable', 'route_ratio', 'time_to_inactive_s'},
+            'route_ratio', 'driven_route_ratio', 'time_to_inactive_s'},
+    'gng': {'coverage', 'components', 'reachable', 'route_ratio', 'driven_route_ratio',
+            'time_to_inactive_s'},
 }
 
 

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from csom_mapper.core.som import ConstructiveSOM
@@ -129,6 +129,48 @@ def coverage(path: ArrayLike, waypoints: ArrayLike, *, radius: float,
         return 0.0
     dist, _ = cKDTree(wps).query(samples)
     return float(np.mean(dist <= radius))
+
+
+def driven_route_lengths(path: ArrayLike, targets: ArrayLike,
+                         sees: Callable[[Point, Point], bool], *, link: float,
+                         sight_range: float, spacing: float = 0.05) -> list[float | None]:
+    """Per target, the length of the shortest way along the driven `path` and then by sight.
+
+    The path (a polyline from its first point) is resampled every `spacing` m of arc length;
+    a sample is linked to the next and to every sample within `link` m (where passes cross
+    or run side by side). The way ends at a sample within `sight_range` m of the target
+    from which `sees(sample, target)` holds, and goes straight from there to it: the way
+    the robot itself took there, its passes joined where they meet. None: no sample within
+    range sees the target.
+    """
+    if link <= 0.0 or sight_range <= 0.0 or spacing <= 0.0:
+        raise ValueError('driven_route_lengths needs link, sight_range and spacing > 0')
+    poly = _xy(path)
+    if len(poly) == 0:
+        raise ValueError('driven_route_lengths needs a non-empty path')
+    samples = _resample(poly, spacing)
+    n = len(samples)
+    near = cKDTree(samples).query_pairs(link, output_type='ndarray').reshape(-1, 2)
+    steps = np.column_stack([np.arange(n - 1), np.arange(1, n)])
+    # each pair once (query_pairs gives i < j): a sparse matrix sums duplicate entries
+    pairs = np.unique(np.concatenate([steps, near]).astype(np.int64), axis=0)
+    rows, cols = pairs[:, 0], pairs[:, 1]
+    # a zero weight would be no edge in a sparse matrix: coincident samples get a tiny one
+    weights = np.maximum(np.linalg.norm(samples[rows] - samples[cols], axis=1), 1e-12)
+    graph = coo_matrix((weights, (rows, cols)), shape=(n, n)).tocsr()
+    along = dijkstra(graph, directed=False, indices=0)
+    lengths: list[float | None] = []
+    for target in _xy(targets):
+        sight = np.linalg.norm(samples - target, axis=1)
+        within = np.nonzero((sight <= sight_range) & np.isfinite(along))[0]
+        found = None
+        for k in within[np.argsort(along[within] + sight[within], kind='stable')]:
+            if sees((float(samples[k, 0]), float(samples[k, 1])),
+                    (float(target[0]), float(target[1]))):
+                found = float(along[k] + sight[k])
+                break
+        lengths.append(found)
+    return lengths
 
 
 def _resample(poly: np.ndarray, spacing: float) -> np.ndarray:

@@ -80,6 +80,14 @@ is undefined for a run, e.g. no matched victim):
   the true shortest path length entrance -> the true victim (`GroundTruth.shortest_path_
   length`, obstacles inflated by the robot radius); the mean of those ratios. Below 1 is
   possible (in robot mode the node is where the robot stood, short of the victim).
+- driven_route_ratio (CSOM only; a fact of the run, the same for every CSOM method): the
+  same ratio for the robot's own true path (`driven_route_lengths` in
+  csom_mapper/evaluation/metrics.py): per true victim, the shortest way along the path
+  (resampled every 0.05 m; samples within `robot_radius` linked, where passes cross or run
+  side by side) to a pose within `match_radius` of the victim with a clear line to it, plus
+  that line, over the true shortest path; the mean over the victims the path reaches. It
+  says how much of a route_ratio is the tour's: a map reaches below it only by sight lines
+  and cut corners, and no map of the run knows a corridor the robot never drove.
 - train_s: the method's training time (s): for the CSOM the time spent in `observe` over the
   whole run (one pass, online); for SOM and GNG the time of their `epochs` passes.
 - us_per_obs: train_s / the number of observations the method consumed, in microseconds.
@@ -118,6 +126,7 @@ from csom_mapper.evaluation.metrics import (
     components,
     coverage,
     decoys_reported,
+    driven_route_lengths,
     edges_through_walls,
     invalid_edges,
     match_victims,
@@ -131,16 +140,18 @@ from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.simulate import (
     BAG_DIR,
     RUN_FILE,
+    TRAJECTORY_DIGITS,
     WORLD_FILE,
     RunFileError,
     read_run_file,
+    trajectory_stride,
 )
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RosbagsTypes, jazzy_typestore
 from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.odometry import OdometryConfig
 from sim_bridge.sensors import GpsConfig, IrConfig
-from sim_bridge.sim import SimConfig, Simulation, with_gps_faults
+from sim_bridge.sim import NS_PER_S, SimConfig, Simulation, with_gps_faults
 from sim_bridge.world import generate_world, load_world
 
 if TYPE_CHECKING:  # the sim and the bag reader are imported where a run needs them
@@ -200,7 +211,7 @@ CSOM_METHODS: Final[tuple[tuple[str, str, str, dict[str, float]], ...]] = (
 METRICS: Final = ('victim_error_m', 'recall', 'false_victims', 'decoys_reported',
                   'time_to_inactive_s', 'coverage',
                   'invalid_edges', 'edges_through_walls', 'nodes_in_obstacles', 'components',
-                  'reachable', 'route_ratio', 'us_per_obs', 'train_s')
+                  'reachable', 'route_ratio', 'driven_route_ratio', 'us_per_obs', 'train_s')
 TIMING: Final = ('us_per_obs', 'train_s')
 GPS_MODELS: Final = ('uniform', 'gaussian')
 # sim_bridge.gps_faults.GPS_FAULT_PRESETS's names (a test keeps the two the same).
@@ -360,13 +371,23 @@ def simulate(world: WorldSpec, options: EvalOptions,
     config = sim_config(options)
     builder = SimMessages(RosbagsTypes(jazzy_typestore()), camera=config.camera)
     messages: list[TopicMessage] = []
+    # the true path as run.json keeps it (`csom simulate`): TRAJECTORY_HZ, the last pose too,
+    # rounded alike, so that a recorded run scores exactly as this one
     path: list[tuple[float, float]] = []
+    every = trajectory_stride(config.dt_ns)
+    last_s = None
     with Simulation(world, config, seed) as sim:
         for frame in sim.run(options.duration, stop_when_done=True):
-            path.append((frame.true_pose.x, frame.true_pose.y))
+            if frame.step % every == 0:
+                path.append((round(frame.true_pose.x, TRAJECTORY_DIGITS),
+                             round(frame.true_pose.y, TRAJECTORY_DIGITS)))
+                last_s = frame.stamp_ns / NS_PER_S
             messages.extend(builder.frame_messages(frame))
         done = sim.done
-        sim_s = sim.stamp_ns / 1e9
+        sim_s = sim.stamp_ns / NS_PER_S
+        if last_s is None or last_s < sim_s:
+            pose = sim.robot.pose
+            path.append((round(pose.x, TRAJECTORY_DIGITS), round(pose.y, TRAJECTORY_DIGITS)))
     return messages, path, {'sim_s': sim_s, 'path_completed': bool(done),
                             'messages': len(messages)}
 
@@ -398,10 +419,27 @@ def _segments(points: np.ndarray, edges: Iterable[tuple[int, int]]) -> list[tupl
     return [(points[a][:2], points[b][:2]) for a, b in edges]
 
 
+def driven_route_ratio(world: WorldSpec, gt: GroundTruth, path: Sequence[tuple[float, float]],
+                       options: EvalOptions) -> float | None:
+    """The run's driven_route_ratio (module docstring); None without a path or a victim the
+    path reaches."""
+    if not path or not world.victims:
+        return None
+    truth = [(v.x, v.y) for v in world.victims]
+    driven = driven_route_lengths(
+        path, truth, lambda a, b: not gt.segment_crosses_obstacle(a, b),
+        link=world.robot_radius, sight_range=options.match_radius)
+    true_lengths = [gt.shortest_path_length(world.entrance, t) for t in truth]
+    return route_ratio([d if math.isfinite(t) else None for d, t in zip(driven, true_lengths,
+                                                                         strict=True)],
+                       [t if math.isfinite(t) else 0.0 for t in true_lengths])
+
+
 def score_csom(som: _RecordingSOM, world: WorldSpec, gt: GroundTruth,
-               path: Sequence[tuple[float, float]],
-               options: EvalOptions) -> dict[str, float | None]:
-    """Every metric of a CSOM map (see the module docstring)."""
+               path: Sequence[tuple[float, float]], options: EvalOptions, *,
+               driven: float | None) -> dict[str, float | None]:
+    """Every metric of a CSOM map (see the module docstring); `driven` is the run's
+    driven_route_ratio (`driven_route_ratio`, one per run)."""
     truth = np.array([(v.x, v.y) for v in world.victims], dtype=float).reshape(-1, 2)
     nodes = som.nodes
     victim_ids = som.shown_victims()  # active or confirmed: what the map reports
@@ -438,6 +476,7 @@ def score_csom(som: _RecordingSOM, world: WorldSpec, gt: GroundTruth,
             true_lengths.append(true_length)
     scores['reachable'] = n_reached / len(truth) if len(truth) else None
     scores['route_ratio'] = route_ratio(graph_lengths, true_lengths)
+    scores['driven_route_ratio'] = driven
     scores['train_s'] = som.train_ns / 1e9
     scores['us_per_obs'] = som.train_ns / 1e3 / som.consumed if som.consumed else None
     return scores
@@ -461,6 +500,7 @@ def score_points(nodes: np.ndarray, edges: Sequence[tuple[int, int]] | None, wor
     scores['components'] = None
     scores['reachable'] = None
     scores['route_ratio'] = None
+    scores['driven_route_ratio'] = None
     scores['train_s'] = train_s
     scores['us_per_obs'] = train_s * 1e6 / consumed if consumed else None
     return scores
@@ -479,16 +519,16 @@ def evaluate_messages(messages: Iterable[tuple[str, Any]], world: WorldSpec,
                       path: Sequence[tuple[float, float]], options: EvalOptions, *,
                       seed: int, datum: tuple[float, float, float] | None,
                       label: int | None = None, figure: str | Path | None = None,
-                      figure_every: int = 10,
                       info: dict[str, Any] | None = None) -> SeedResult:
     """Map one run's (topic, message) pairs with every method and score each against `world`
     and the true `path` (x, y); optionally save its figure.
 
     The one code path of a simulated run (`evaluate_seed`) and a recorded one
     (`evaluate_bag_run`). `seed` seeds the SOM and GNG, `label` (default `seed`) names the
-    run in the result; `datum` is the map's ENU origin (None: the first fix); the figure draws
-    every `figure_every`-th sample of `path`; `info` (facts of the run) is extended with the
-    mapping's facts and returned in the result.
+    run in the result; `datum` is the map's ENU origin (None: the first fix); `path` is the
+    true trajectory at TRAJECTORY_HZ (csom_mapper/pipeline/simulate.py), as run.json keeps
+    it; `info` (facts of the run) is extended with the mapping's facts and returned in the
+    result.
     """
     gt = GroundTruth(world)
     methods: dict[str, dict[str, float | None]] = {}
@@ -496,9 +536,10 @@ def evaluate_messages(messages: Iterable[tuple[str, Any]], world: WorldSpec,
                                    for _, mode, _, changes in CSOM_METHODS], datum=datum,
                         pose_sources=[source for _, _, source, _ in CSOM_METHODS])
     maps: dict[str, _RecordingSOM] = {}
+    driven = driven_route_ratio(world, gt, path, options)
     for (name, _, _, _), som in zip(CSOM_METHODS, soms, strict=True):
         maps[name] = som
-        methods[name] = score_csom(som, world, gt, path, options)
+        methods[name] = score_csom(som, world, gt, path, options, driven=driven)
     samples = np.array(maps['csom-robot'].victim_samples, dtype=float).reshape(-1, 2)
     start = time.perf_counter()
     neurons = (train_som_baseline(samples, epochs=options.epochs, seed=seed) if len(samples)
@@ -527,7 +568,7 @@ def evaluate_messages(messages: Iterable[tuple[str, Any]], world: WorldSpec,
     })
     if figure is not None:
         save_seed_figure(figure, world=world, gt=gt, maps=maps, neurons=neurons.tolist(),
-                         methods=methods, trajectory=list(path[::max(1, figure_every)]),
+                         methods=methods, trajectory=list(path),
                          options=options, label=seed if label is None else label, info=info,
                          pose_sources={name: source for name, _, source, _ in CSOM_METHODS})
         info['figure'] = Path(figure).name
@@ -648,7 +689,7 @@ def evaluate_bag_run(options: EvalOptions, run: BagRun, label: int,
     with open_bag(run.bag) as bag:
         result = evaluate_messages(_bag_messages(bag), world, run.path, options,
                                    seed=label if run.seed is None else run.seed, label=label,
-                                   datum=datum, figure=figure, figure_every=1, info=info)
+                                   datum=datum, figure=figure, info=info)
         shortfall = bag.shortfall([t for t in bag.topics if t in _ROUTES])
         if shortfall:
             raise BagError(shortfall)
@@ -756,7 +797,8 @@ _DIGITS: Final = {'victim_error_m': 3, 'recall': 2, 'false_victims': 1, 'decoys_
                   'time_to_inactive_s': 1,
                   'coverage': 3,
                   'invalid_edges': 1, 'edges_through_walls': 1, 'nodes_in_obstacles': 1,
-                  'components': 1, 'reachable': 2, 'route_ratio': 2, 'us_per_obs': 1,
+                  'components': 1, 'reachable': 2, 'route_ratio': 2, 'driven_route_ratio': 2,
+                  'us_per_obs': 1,
                   'train_s': 3}
 
 

@@ -71,7 +71,7 @@ METRIC_UNITS: Final[dict[str, str]] = {
     'time_to_inactive_s': 's',
     'coverage': 'fraction', 'invalid_edges': 'count', 'edges_through_walls': 'count',
     'nodes_in_obstacles': 'count', 'components': 'count', 'reachable': 'fraction',
-    'route_ratio': 'ratio', 'us_per_obs': 'µs', 'train_s': 's',
+    'route_ratio': 'ratio', 'driven_route_ratio': 'ratio', 'us_per_obs': 'µs', 'train_s': 's',
 }
 
 Summary = dict[str, dict[str, dict[str, float | int | None]]]

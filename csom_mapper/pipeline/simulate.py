@@ -46,11 +46,19 @@ from sim_bridge.sim import NS_PER_S, SimConfig, Simulation
 from sim_bridge.world import load_world, resolve_world
 
 __all__ = ['BAG_DIR', 'RECORDED', 'RUN_FILE', 'WORLD_FILE', 'RunFile', 'RunFileError',
-           'SimulateOptions', 'read_run_file', 'recorded', 'simulate']
+           'SimulateOptions', 'read_run_file', 'recorded', 'simulate', 'trajectory_stride']
 BAG_DIR = 'bag'
 WORLD_FILE = 'world.yaml'
 RUN_FILE = 'run.json'
 TRAJECTORY_HZ = 10.0
+#: Digits of the trajectory's values in run.json (1 µm, 1 µrad).
+TRAJECTORY_DIGITS = 6
+
+
+def trajectory_stride(dt_ns: int) -> int:
+    """Every how many sim steps of `dt_ns` the true trajectory takes a sample
+    (TRAJECTORY_HZ): run.json's and `csom eval`'s, so a bag scores as its simulated run."""
+    return max(1, round(NS_PER_S / (TRAJECTORY_HZ * dt_ns)))
 
 
 # What the sim node publishes (csom/markers is the mapper's output, not the sim's).
@@ -194,7 +202,7 @@ def simulate(out: str | Path, options: SimulateOptions, *,
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(world_path, out / WORLD_FILE)
 
-    sample_every = max(1, round(NS_PER_S / (TRAJECTORY_HZ * config.dt_ns)))
+    sample_every = trajectory_stride(config.dt_ns)
     trajectory: list[list[float]] = []
     bar = Progress(progress, options.duration)
     wall0 = time.perf_counter()
@@ -248,7 +256,7 @@ def simulate(out: str | Path, options: SimulateOptions, *,
         'real_time_factor': round(sim_s / wall, 2) if wall > 0 else None,
         'trajectory_note': 'ground truth for evaluation and figures; never used by the mapper',
         'trajectory_hz': TRAJECTORY_HZ,
-        'trajectory': [[round(v, 6) for v in row] for row in trajectory],
+        'trajectory': [[round(v, TRAJECTORY_DIGITS) for v in row] for row in trajectory],
     }
     _write_run_file(out / RUN_FILE, info)
     return info
