@@ -10,12 +10,14 @@ have it refused for its type).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, ParameterValue
 from rclpy.parameter import get_parameter_value, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.task import Future
 
 from csom_mapper.pipeline.settings import nearest_name
 from csom_mapper.ros.service_client import GraphClient, NoAnswer
@@ -66,16 +68,16 @@ class ParamClient:
             raise NoAnswer(f'no node {self.node_name} answers its parameter services within '
                            f'{self.timeout:g} s')
 
-    def _result(self, future: Any, what: str) -> Any:
-        if not self.client.spin_until(future.done, self.timeout):
-            raise NoAnswer(f'{self.node_name}/{what} did not answer within {self.timeout:g} s')
-        return future.result()
+    def _result(self, send: Callable[[], Future], what: str) -> Any:
+        """The answer to the request `send()` makes, sent again while unanswered
+        (`GraphClient.answer`)."""
+        return self.client.answer(send, self.timeout, f'{self.node_name}/{what}')
 
     def names(self) -> list[str]:
         """Every parameter the node declares, sorted (asked once per client)."""
         if self._names is None:
             self.wait()
-            res = self._result(self._remote.list_parameters(), 'list_parameters')
+            res = self._result(self._remote.list_parameters, 'list_parameters')
             self._names = sorted(res.result.names)
         return list(self._names)
 
@@ -86,21 +88,23 @@ class ParamClient:
             near = nearest_name(name, known)
             hint = f" (did you mean '{near}'?)" if near else ''
             raise UnknownParameter(f'{self.node_name} has no parameter {name!r}{hint}')
-        res = self._result(self._remote.describe_parameters([name]), 'describe_parameters')
+        res = self._result(lambda: self._remote.describe_parameters([name]),
+                           'describe_parameters')
         return res.descriptors[0]
 
     def get(self, name: str) -> Any:
         """The parameter's value as Python (None when declared without a value)."""
         self.describe(name)  # an unknown name is an error, not a silent None
-        res = self._result(self._remote.get_parameters([name]), 'get_parameters')
+        res = self._result(lambda: self._remote.get_parameters([name]), 'get_parameters')
         return parameter_value_to_python(res.values[0])
 
     def set(self, name: str, text: str) -> tuple[bool, str]:
         """Set one parameter from its text; (accepted, the node's reason when refused)."""
         desc = self.describe(name)
         value = parse_value(text, desc.type)
-        res = self._result(self._remote.set_parameters([ParameterMsg(name=name, value=value)]),
-                           'set_parameters')
+        res = self._result(
+            lambda: self._remote.set_parameters([ParameterMsg(name=name, value=value)]),
+            'set_parameters')
         outcome = res.results[0]
         return bool(outcome.successful), str(outcome.reason)
 

@@ -4,6 +4,15 @@
 domain and the discovery range), waits a bounded time for a service and its answer, and
 leaves again: `csom demo` asks the mapper for its map with it, `csom map` and `csom param`
 talk to any node. A service that does not appear or answer in time is `NoAnswer`.
+
+A request unanswered for RESEND_S is sent again (`GraphClient.answer`). Fast DDS drops a
+service's response when the service has not yet matched the client's response reader,
+though the client already sees the service (rmw_fastrtps waits 100 ms for that match, then
+logs "failed to send response (timeout): client will not receive response";
+ros2/rmw_fastrtps#842): the first request right after discovery can go unanswered for good,
+and on a busy machine it did (`csom map summary` in `make test`). Every request these
+clients make is a query, a save, a reset or a parameter set, which the node may safely get
+twice.
 """
 
 from __future__ import annotations
@@ -18,9 +27,13 @@ from typing import Any
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.task import Future
 from std_srvs.srv import Trigger
 
-__all__ = ['GraphClient', 'NoAnswer', 'query_mapper']
+__all__ = ['RESEND_S', 'GraphClient', 'NoAnswer', 'query_mapper']
+
+#: Seconds without an answer before a request is sent again (module docstring).
+RESEND_S = 1.0
 
 
 class NoAnswer(RuntimeError):
@@ -61,6 +74,22 @@ class GraphClient:
             self.executor.spin_once(timeout_sec=min(0.05, left))
         return True
 
+    def answer(self, send: Callable[[], Future], timeout: float, what: str, *,
+               end: float | None = None) -> Any:
+        """The result of the request `send()` makes, made again every RESEND_S s while it is
+        unanswered (the one unanswered before is cancelled, so a late answer to it is dropped);
+        NoAnswer naming `what` and `timeout` when nothing answers by `end` (time.monotonic;
+        default `timeout` s from now)."""
+        end = time.monotonic() + timeout if end is None else end
+        while True:
+            future = send()
+            left = end - time.monotonic()
+            if self.spin_until(future.done, max(0.0, min(RESEND_S, left))):
+                return future.result()
+            future.cancel()
+            if left <= RESEND_S:
+                raise NoAnswer(f'{what} did not answer within {timeout:g} s')
+
     def call(self, srv_type: Any, name: str, request: Any, *, timeout: float) -> Any:
         """The response of service `name`; NoAnswer when it is absent or silent for `timeout` s."""
         end = time.monotonic() + timeout
@@ -68,11 +97,7 @@ class GraphClient:
         try:
             if not self.spin_until(client.service_is_ready, timeout):
                 raise NoAnswer(f'no service {name} within {timeout:g} s')
-            future = client.call_async(request)
-            if not self.spin_until(future.done, max(0.0, end - time.monotonic())):
-                client.remove_pending_request(future)
-                raise NoAnswer(f'{name} did not answer within {timeout:g} s')
-            return future.result()
+            return self.answer(lambda: client.call_async(request), timeout, name, end=end)
         finally:
             self.node.destroy_client(client)
 
