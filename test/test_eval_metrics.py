@@ -328,9 +328,11 @@ def test_the_runner_scores_a_hand_built_map() -> None:
     options = runner.EvalOptions()
     # of the three victims only (1, 0) is within reach of the path (match_radius 1 m): from
     # the entrance, 0 m along and 1 m by sight, over its true path of 1 m
-    driven = runner.driven_route_ratio(HAND_WORLD, gt, path, options)
+    true_lengths = runner.true_route_lengths(HAND_WORLD, gt)
+    driven = runner.driven_route_ratio(HAND_WORLD, gt, path, options, true_lengths)
     assert driven == pytest.approx(1.0 / gt.shortest_path_length((0.0, 0.0), (1.0, 0.0)))
-    got = runner.score_csom(som, HAND_WORLD, gt, path, options, driven=driven)
+    got = runner.score_csom(som, HAND_WORLD, gt, path, options, true_lengths=true_lengths,
+                            driven=driven)
     assert got['driven_route_ratio'] == driven
     assert got['victim_error_m'] == pytest.approx((0.1 + 0.2 + 0.1) / 3)
     assert got['recall'] == 1.0

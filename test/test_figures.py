@@ -142,8 +142,10 @@ def eval_maps() -> dict[str, Any]:
     soms = runner.map_messages(((m.topic, m.msg) for m in messages), params,
                                datum=DEFAULT_DATUM, pose_sources=['gps', 'gps'])
     gt = GroundTruth(world)
-    driven = runner.driven_route_ratio(world, gt, path, options)
-    methods = {name: runner.score_csom(som, world, gt, path, options, driven=driven)
+    true_lengths = runner.true_route_lengths(world, gt)
+    driven = runner.driven_route_ratio(world, gt, path, options, true_lengths)
+    methods = {name: runner.score_csom(som, world, gt, path, options, true_lengths=true_lengths,
+                                       driven=driven)
                for name, som in zip(names, soms, strict=True)}
     samples = np.array(soms[0].victim_samples).reshape(-1, 2)
     neurons = train_som_baseline(samples, epochs=5, seed=1)

@@ -419,17 +419,22 @@ def _segments(points: np.ndarray, edges: Iterable[tuple[int, int]]) -> list[tupl
     return [(points[a][:2], points[b][:2]) for a, b in edges]
 
 
+def true_route_lengths(world: WorldSpec, gt: GroundTruth) -> list[float]:
+    """The true shortest path length entrance -> each true victim (inf: no way), once per
+    run: route_ratio and driven_route_ratio both divide by it, and a grid search is ~0.1 s."""
+    return [gt.shortest_path_length(world.entrance, (v.x, v.y)) for v in world.victims]
+
+
 def driven_route_ratio(world: WorldSpec, gt: GroundTruth, path: Sequence[tuple[float, float]],
-                       options: EvalOptions) -> float | None:
-    """The run's driven_route_ratio (module docstring); None without a path or a victim the
-    path reaches."""
+                       options: EvalOptions, true_lengths: Sequence[float]) -> float | None:
+    """The run's driven_route_ratio (module docstring), over `true_route_lengths`; None
+    without a path or a victim the path reaches."""
     if not path or not world.victims:
         return None
     truth = [(v.x, v.y) for v in world.victims]
     driven = driven_route_lengths(
         path, truth, lambda a, b: not gt.segment_crosses_obstacle(a, b),
         link=world.robot_radius, sight_range=options.match_radius)
-    true_lengths = [gt.shortest_path_length(world.entrance, t) for t in truth]
     return route_ratio([d if math.isfinite(t) else None for d, t in zip(driven, true_lengths,
                                                                          strict=True)],
                        [t if math.isfinite(t) else 0.0 for t in true_lengths])
@@ -437,9 +442,9 @@ def driven_route_ratio(world: WorldSpec, gt: GroundTruth, path: Sequence[tuple[f
 
 def score_csom(som: _RecordingSOM, world: WorldSpec, gt: GroundTruth,
                path: Sequence[tuple[float, float]], options: EvalOptions, *,
-               driven: float | None) -> dict[str, float | None]:
-    """Every metric of a CSOM map (see the module docstring); `driven` is the run's
-    driven_route_ratio (`driven_route_ratio`, one per run)."""
+               true_lengths: Sequence[float], driven: float | None) -> dict[str, float | None]:
+    """Every metric of a CSOM map (see the module docstring); `true_lengths` and `driven` are
+    the run's (`true_route_lengths`, `driven_route_ratio`: one per run)."""
     truth = np.array([(v.x, v.y) for v in world.victims], dtype=float).reshape(-1, 2)
     nodes = som.nodes
     victim_ids = som.shown_victims()  # active or confirmed: what the map reports
@@ -461,21 +466,21 @@ def score_csom(som: _RecordingSOM, world: WorldSpec, gt: GroundTruth,
     scores['components'] = float(components(len(nodes), trusted))
     reachable = set(som.reachable_victims())
     graph_lengths: list[float | None] = []
-    true_lengths: list[float] = []
+    matched_lengths: list[float] = []
     n_reached = 0
     for match in match_victims(victims_xy, truth, radius=options.match_radius):
         node_id = victim_ids[match.node]
         route = som.route(ENTRANCE, node_id) if node_id in reachable else None
         n_reached += route is not None
-        true_length = gt.shortest_path_length(world.entrance, tuple(truth[match.truth]))
+        true_length = true_lengths[match.truth]
         if route is None or not math.isfinite(true_length):
             graph_lengths.append(None)
-            true_lengths.append(0.0)
+            matched_lengths.append(0.0)
         else:
             graph_lengths.append(som.route_length(route))
-            true_lengths.append(true_length)
+            matched_lengths.append(true_length)
     scores['reachable'] = n_reached / len(truth) if len(truth) else None
-    scores['route_ratio'] = route_ratio(graph_lengths, true_lengths)
+    scores['route_ratio'] = route_ratio(graph_lengths, matched_lengths)
     scores['driven_route_ratio'] = driven
     scores['train_s'] = som.train_ns / 1e9
     scores['us_per_obs'] = som.train_ns / 1e3 / som.consumed if som.consumed else None
@@ -536,10 +541,12 @@ def evaluate_messages(messages: Iterable[tuple[str, Any]], world: WorldSpec,
                                    for _, mode, _, changes in CSOM_METHODS], datum=datum,
                         pose_sources=[source for _, _, source, _ in CSOM_METHODS])
     maps: dict[str, _RecordingSOM] = {}
-    driven = driven_route_ratio(world, gt, path, options)
+    true_lengths = true_route_lengths(world, gt)
+    driven = driven_route_ratio(world, gt, path, options, true_lengths)
     for (name, _, _, _), som in zip(CSOM_METHODS, soms, strict=True):
         maps[name] = som
-        methods[name] = score_csom(som, world, gt, path, options, driven=driven)
+        methods[name] = score_csom(som, world, gt, path, options, true_lengths=true_lengths,
+                                   driven=driven)
     samples = np.array(maps['csom-robot'].victim_samples, dtype=float).reshape(-1, 2)
     start = time.perf_counter()
     neurons = (train_som_baseline(samples, epochs=options.epochs, seed=seed) if len(samples)
