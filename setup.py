@@ -2,7 +2,7 @@
 
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 PACKAGE = 'csom_mapper'
 
@@ -20,12 +20,20 @@ ROS_WHEELS = [
     'ros-jazzy-diagnostic-msgs',
 ]
 
+# The evidence grid's hot paths in C (csom_mapper/core/_evidence_cells.c). Optional: without a
+# compiler the build goes on and the map uses the pure-Python grid, the same maps, slower.
+# -ffp-contract=off: no fused multiply-adds, which round differently from Python's floats.
+EVIDENCE_CELLS = Extension(
+    f'{PACKAGE}.core._evidence_cells', [f'{PACKAGE}/core/_evidence_cells.c'],
+    extra_compile_args=['-O2', '-ffp-contract=off', '-fno-fast-math'], optional=True)
+
 setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*', 'bench']),
+    ext_modules=[EVIDENCE_CELLS],
     # the page of `csom view` is package data: it is served from the install, no CDN
-    package_data={PACKAGE: ['py.typed', 'view/static/*'], 'sim_bridge': ['py.typed'],
+    package_data={PACKAGE: ['py.typed', 'view/static/*', 'core/*.pyi'], 'sim_bridge': ['py.typed'],
                   'msg_defs': ['py.typed']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
@@ -45,7 +53,7 @@ setup(
         'test': ['pytest', 'hypothesis', 'ruff', 'mypy', 'colcon-core', 'colcon-ros',
                  'colcon-python-setup-py', 'playwright'],
     },
-    zip_safe=True,
+    zip_safe=False,  # an extension module is not imported from a zip
     maintainer='csom_mapper developers',
     maintainer_email='csom@example.org',
     description='Constructive self-organizing map world modelling for search-and-rescue robots',

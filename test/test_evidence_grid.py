@@ -1,25 +1,44 @@
 """The evidence grid (csom_mapper/core/evidence_grid.py) marks and tests the very cells the map's
 rules of before did (som.py's, the swept band's rim rules included): a plain reference (tuple
 cells, one set add per cell, a walk of every sample) against the grid, on random steps and
-segments, borders and far coordinates included."""
+segments, borders and far coordinates included. Both grids, the Python one and the compiled
+one (csom_mapper/core/_evidence_cells.c), are held to it."""
 
 from __future__ import annotations
 
 import math
+import os
 import random
+import shutil
+import subprocess
+import sys
+import sysconfig
 
 import pytest
 
-from csom_mapper.core.evidence_grid import EvidenceGrid
+from csom_mapper.core import evidence_grid
+from csom_mapper.core.evidence_grid import Grid, PyEvidenceGrid
 
 Cell = tuple[int, int]
 
+GRIDS = ['python', 'compiled']
 
-def grid_key_base() -> int:
-    """The grid's key of cell (i, j) is i * base + j: base read from the keys of two cells."""
-    grid = EvidenceGrid(1.0, 0.0)
-    grid.add_hits([(0.5, 0.5), (1.5, 0.5)])
-    a, b = sorted(grid.walls)
+
+def make_grid(which: str, cell: float, tol: float) -> Grid:
+    """The grid named `which`; the compiled one must be built wherever a C compiler is
+    (test_the_compiled_grid_is_built), so a missing build fails rather than skips."""
+    if which == 'python':
+        return PyEvidenceGrid(cell, tol)
+    assert evidence_grid.CompiledEvidenceGrid is not None, \
+        'csom_mapper/core/_evidence_cells.c is not built: pip install -e . builds it'
+    return evidence_grid.CompiledEvidenceGrid(cell, tol)
+
+
+def grid_key_base(which: str) -> int:
+    """The grid's key of cell (i, j) is i * base + j: base read from the fresh keys of two
+    cells."""
+    grid = make_grid(which, 1.0, 0.0)
+    a, b = sorted(grid.add_hits([(0.5, 0.5), (1.5, 0.5)]))
     return b - a
 
 
@@ -132,17 +151,18 @@ def _point(rnd: random.Random, scale: float, cell: float) -> tuple[float, float]
     return x, y
 
 
+@pytest.mark.parametrize('which', GRIDS)
 @pytest.mark.parametrize(('cell', 'tol', 'scale'), [
     (0.05, 0.1, 3.0), (0.02, 0.3, 2.0), (0.1, 0.05, 5.0), (0.05, 0.1, 1e6), (0.001, 0.01, 0.3),
 ])
-def test_the_grid_marks_and_tests_the_cells_of_before(cell: float, tol: float,
+def test_the_grid_marks_and_tests_the_cells_of_before(which: str, cell: float, tol: float,
                                                       scale: float) -> None:
     """A random walk of short and long steps with hits beside it: the same swept, wall and
     fresh cells, the same answer of every walk (the rim rules too), and swept_inside_to_all
     that of the walks it stands for."""
     rnd = random.Random(f'{cell} {tol} {scale}')
-    grid_p = grid_key_base()
-    grid, ref = EvidenceGrid(cell, tol), Reference(cell, tol)
+    grid_p = grid_key_base(which)
+    grid, ref = make_grid(which, cell, tol), Reference(cell, tol)
     ox, oy = _point(rnd, scale, cell)
     x, y = ox, oy
     for _ in range(300):
@@ -171,17 +191,29 @@ def test_the_grid_marks_and_tests_the_cells_of_before(cell: float, tol: float,
                     ref.blocked(x, y, bx, by, swept, inner, margin)
             assert grid.crosses(x, y, bx, by, keys) == ref.crosses(x, y, bx, by, cells)
         xs, ys = [p[0] for p in others], [p[1] for p in others]
-        assert grid.swept_inside_to_all(x, y, xs, ys, range(3)) == \
-            (not any(ref.blocked(x, y, bx, by, True, True) for bx, by in others))
+        inside = not any(ref.blocked(x, y, bx, by, True, True) for bx, by in others)
+        assert grid.swept_inside_to_all(x, y, xs, ys, range(3)) == inside
+        # a move from (px, py) to here: free within one cell, else the walks decide
+        px, py = x + rnd.uniform(-2, 2) * cell, y + rnd.uniform(-2, 2) * cell
+        assert grid.moves_inside(px, py, x, y, xs, ys, range(3)) == \
+            ((math.floor(px * (1.0 / cell)) == math.floor(x * (1.0 / cell))
+              and math.floor(py * (1.0 / cell)) == math.floor(y * (1.0 / cell))) or inside)
+        for (bx, by), margin in zip(others, (False, True, True), strict=True):
+            body = rnd.choice((0.0, 0.15, 30 * cell))
+            d = math.hypot(x - bx, y - by)
+            want = d <= body or not ref.blocked(
+                x, y, bx + body / d * (x - bx), by + body / d * (y - by), False, False, margin)
+            assert grid.sight_clear(x, y, bx, by, body, margin) == want
     assert grid.swept_cells() == tuple(sorted(ref.swept))
     assert grid.obstacles() == tuple(sorted((i, j, n) for (i, j), n in ref.walls.items()))
     assert (grid.n_swept(), grid.n_walls()) == (len(ref.swept), len(ref.walls))
 
 
-def test_a_snapshot_loads_back_far_cells_included() -> None:
+@pytest.mark.parametrize('which', GRIDS)
+def test_a_snapshot_loads_back_far_cells_included(which: str) -> None:
     """Cells beyond the keyed range (only a hand-written file holds them) round-trip and count,
     and make the grid hold evidence, as they did."""
-    grid = EvidenceGrid(0.05, 0.1)
+    grid = make_grid(which, 0.05, 0.1)
     assert not grid.active and not grid
     far = 1 << 40
     obstacles = ((-far, 3, 2), (-1, -1, 1), (5, far, 4))
@@ -195,3 +227,96 @@ def test_a_snapshot_loads_back_far_cells_included() -> None:
     assert not grid and grid.swept_cells() == () and grid.obstacles() == ()
     grid.load((), ((far, 0),))  # far cells only: the walks still run, and find every cell free
     assert grid.blocked(0.0, 0.0, 1.0, 0.0, swept=True)
+
+
+def _near_whole_steps(rnd: random.Random, cell: float) -> tuple[float, float, float, float]:
+    """A segment whose length is within a few ulps of a whole number of half cells, where the
+    walk's step count int(hypot * 2 / cell) + 1 turns on hypot's last bits (CPython's
+    math.hypot rounds differently from libm's)."""
+    n = rnd.randint(1, 200)
+    h = rnd.uniform(-math.pi, math.pi)
+    length = n * cell / 2.0
+    for _ in range(rnd.randint(0, 3)):
+        length = math.nextafter(length, rnd.choice((0.0, math.inf)))
+    ax, ay = rnd.uniform(-5, 5), rnd.uniform(-5, 5)
+    return ax, ay, ax + length * math.cos(h), ay + length * math.sin(h)
+
+
+@pytest.mark.parametrize('cell', [0.05, 0.1, 0.02, 0.001])
+def test_the_compiled_walk_visits_the_cells_of_the_python_walk(cell: float) -> None:
+    """The compiled walk tests the same cells, in the same order, as PyEvidenceGrid's on
+    segments near a whole number of steps (where hypot's rounding decides), on Pythagorean
+    ones (3-4-5 scaled: hypot exact in both) and on random ones."""
+    rnd = random.Random(f'walk {cell}')
+    py = PyEvidenceGrid(cell, 0.1)
+    compiled = make_grid('compiled', cell, 0.1)
+    segments = [_near_whole_steps(rnd, cell) for _ in range(3000)]
+    for k in range(1, 200):
+        s = k * cell / 10.0
+        segments.append((0.0, 0.0, 3 * s, 4 * s))
+        segments.append((1.0, -2.0, 1.0 - 5 * s, -2.0 + 12 * s))
+    segments += [(rnd.uniform(-9, 9), rnd.uniform(-9, 9), rnd.uniform(-9, 9),
+                  rnd.uniform(-9, 9)) for _ in range(1000)]
+    for seg in segments:
+        assert compiled._walk_keys(*seg) == list(py._walk(*seg)), seg  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize('which', GRIDS)
+def test_the_grid_refuses_what_it_cannot_hold(which: str) -> None:
+    """A coordinate that is not finite is an error, not a wrong cell (the map checks its
+    inputs first; the grid does not guess)."""
+    grid = make_grid(which, 0.05, 0.1)
+    for bad in (math.nan, math.inf, -math.inf):
+        with pytest.raises((ValueError, OverflowError)):  # Python's floor: either
+            grid.sweep(0.0, 0.0, bad, 1.0)
+        with pytest.raises((ValueError, OverflowError)):
+            grid.add_hits([(bad, 0.0)])
+    grid.add_hits([(1.0, 1.0)])
+    with pytest.raises((ValueError, OverflowError)):
+        grid.blocked(0.0, 0.0, math.nan, 1.0, swept=False)
+
+
+def test_the_compiled_grid_refuses_bad_arguments_with_clear_errors() -> None:
+    """What Python would refuse, the compiled grid refuses too, with the method's name."""
+    grid = make_grid('compiled', 0.05, 0.1)
+    with pytest.raises(TypeError, match='sweep'):
+        grid.sweep(0.0, 0.0, 1.0)  # type: ignore[call-arg]
+    with pytest.raises(TypeError, match="'swept'"):
+        grid.blocked(0.0, 0.0, 1.0, 1.0)  # type: ignore[call-arg]
+    with pytest.raises(TypeError, match='unexpected keyword'):
+        grid.blocked(0.0, 0.0, 1.0, 1.0, swept=True, wide=True)  # type: ignore[call-arg]
+    with pytest.raises(ValueError, match='1e-06'):
+        make_grid('compiled', 1e-300, 0.1)
+    with pytest.raises(ValueError, match='chord_tolerance'):
+        make_grid('compiled', 0.05, -1.0)
+    with pytest.raises(ValueError, match='within'):
+        grid.sweep(0.0, 0.0, 1e13, 0.0)
+    with pytest.raises(ZeroDivisionError):
+        make_grid('compiled', 0.0, 0.0).sweep(0.0, 0.0, 1.0, 0.0)
+    with pytest.raises(IndexError):
+        grid.add_hits([(1.0, 1.0)])
+        grid.swept_inside_to_all(0.0, 0.0, [1.0], [1.0], [5])
+    with pytest.raises(ValueError, match=r'\(x, y\)'):
+        grid.add_hits([(1.0, 2.0, 3.0)])
+
+
+def test_the_compiled_grid_is_built() -> None:
+    """Where a C compiler is, `pip install` builds the compiled grid and the map uses it; the
+    Python grid serves only where none is (or CSOM_EVIDENCE_GRID=python asks for it)."""
+    cc = (sysconfig.get_config_var('CC') or 'cc').split()[0]
+    if shutil.which(cc) is None:
+        pytest.skip(f'no C compiler ({cc}): the Python grid serves')
+    assert evidence_grid.CompiledEvidenceGrid is not None, \
+        f'{cc} is here but csom_mapper/core/_evidence_cells.c is not built: pip install -e .'
+    wanted = os.environ.get('CSOM_EVIDENCE_GRID', 'compiled')
+    assert wanted == evidence_grid.BACKEND
+
+
+def test_a_bad_grid_choice_is_refused_at_import() -> None:
+    """CSOM_EVIDENCE_GRID takes 'compiled' or 'python'; anything else stops the import with
+    a message that says so."""
+    env = {**os.environ, 'CSOM_EVIDENCE_GRID': 'fast'}
+    done = subprocess.run([sys.executable, '-c', 'import csom_mapper.core.som'], env=env,
+                          capture_output=True, text=True, timeout=60, check=False)
+    assert done.returncode != 0
+    assert "CSOM_EVIDENCE_GRID must be 'compiled' or 'python', not 'fast'" in done.stderr

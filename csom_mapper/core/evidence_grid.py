@@ -35,9 +35,12 @@ a million), and the pairs recur too rarely for the certificates to pay.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator, Sequence
+import os
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from typing import Protocol
 
-__all__ = ['EvidenceGrid']
+__all__ = ['BACKEND', 'CompiledEvidenceGrid', 'EvidenceGrid', 'Grid', 'PyEvidenceGrid',
+           'beside', 'cells_of']
 
 #: Key of cell (i, j): i * _P + j. _P > 2 * 2**34 keeps keys unique for |j| < 2**34 (a
 #: coordinate of 1e7 m plus a chord of 100 m at the 1 mm finest cell is ~1e10 cells); its odd
@@ -65,8 +68,21 @@ def _keyable(i: int, j: int) -> bool:
     return -_LIMIT < i < _LIMIT and -_LIMIT < j < _LIMIT
 
 
-class EvidenceGrid:
-    """Obstacle hits and swept cells on one grid; see the module docstring."""
+def beside(keys: Iterable[int]) -> set[int]:
+    """The cells `keys` and the eight around each."""
+    out = set(keys)
+    out.update([k + d for k in out for d in _RING])
+    return out
+
+
+def cells_of(keys: Iterable[int]) -> list[tuple[int, int]]:
+    """The (i, j) of each cell key."""
+    return [_cell(k) for k in keys]
+
+
+class PyEvidenceGrid:
+    """Obstacle hits and swept cells on one grid, in Python: the reference of
+    CompiledEvidenceGrid; see the module docstring."""
 
     __slots__ = ('_disc', '_far_swept', '_far_walls', '_last_disc', 'active', 'cell',
                  'chord_tolerance', 'has_walls', 'swept', 'walls')
@@ -158,17 +174,8 @@ class EvidenceGrid:
             self.active = self.has_walls = True
         return fresh
 
-    @staticmethod
-    def beside(keys: Iterable[int]) -> set[int]:
-        """The cells `keys` and the eight around each."""
-        out = set(keys)
-        out.update([k + d for k in out for d in _RING])
-        return out
-
-    @staticmethod
-    def cells_of(keys: Iterable[int]) -> list[tuple[int, int]]:
-        """The (i, j) of each cell key."""
-        return [_cell(k) for k in keys]
+    beside = staticmethod(beside)
+    cells_of = staticmethod(cells_of)
 
     def _disc_columns(self) -> tuple[tuple[int, int], ...]:
         """The cells whose centres lie within chord_tolerance (+ half a cell) of a cell's, as
@@ -342,6 +349,32 @@ class EvidenceGrid:
                     return False
         return True
 
+    def moves_inside(self, ox: float, oy: float, nx: float, ny: float, xs: Sequence[float],
+                     ys: Sequence[float], ids: Iterable[int]) -> bool:
+        """A node moving from o to n keeps its edges, to (xs[u], ys[u]) for u of ids, inside
+        the swept band: at once while n stays in o's cell (the edges were clear from
+        somewhere in it, and the evidence has no finer grain), else
+        `swept_inside_to_all(n, ...)` (`ConstructiveSOM._may_move`)."""
+        inv = 1.0 / self.cell
+        if (math.floor(nx * inv) == math.floor(ox * inv)
+                and math.floor(ny * inv) == math.floor(oy * inv)):
+            return True
+        return self.swept_inside_to_all(nx, ny, xs, ys, ids)
+
+    def sight_clear(self, ax: float, ay: float, vx: float, vy: float, r: float,
+                    margin: bool) -> bool:
+        """The line of sight from a to a person at v, up to r short of v (the body), is not
+        `blocked` (swept=False, with `margin`); clear when a is within r of v
+        (`ConstructiveSOM._sight_clear`)."""
+        if not (self.walls or self._far_walls):
+            return True  # blocked(swept=False) finds nothing without a hit
+        d = math.hypot(ax - vx, ay - vy)
+        if d <= r:
+            return True
+        t = r / d
+        return not self.blocked(ax, ay, vx + t * (ax - vx), vy + t * (ay - vy), swept=False,
+                                margin=margin)
+
     def crosses(self, ax: float, ay: float, bx: float, by: float, keys: set[int]) -> bool:
         """Segment ab passes through one of the cells `keys`, its end cells excepted (walked as
         `blocked` walks it, so an edge `blocked` would refuse now is the edge found)."""
@@ -368,3 +401,128 @@ class EvidenceGrid:
             if (i == ia and j == ja) or (i == ib and j == jb):
                 continue
             yield i * _P + j
+
+
+# ------------------------------------------------------------------ the compiled grid
+
+try:
+    from csom_mapper.core._evidence_cells import KEY_P as _C_KEY_P
+    from csom_mapper.core._evidence_cells import Cells as _Cells
+except ImportError:  # not built (no C compiler at install): the Python grid serves
+    _Cells = None  # type: ignore[assignment,misc]
+    _C_KEY_P = _P
+
+
+if _Cells is not None:
+    class CompiledEvidenceGrid(_Cells):
+        """PyEvidenceGrid with its cells and walks in C (module _evidence_cells, built by
+        setup.py): the same cells and answers, bit for bit, about 10x faster. The cells
+        beyond the keyed range (a hand-written file's) are kept here, as PyEvidenceGrid
+        keeps them; the C walks only need to know they exist."""
+
+        __slots__ = ('_far_swept_cells', '_far_wall_cells')
+
+        beside = staticmethod(beside)
+        cells_of = staticmethod(cells_of)
+
+        def __init__(self, cell: float, chord_tolerance: float) -> None:
+            super().__init__(cell, chord_tolerance)
+            self._far_wall_cells: dict[tuple[int, int], int] = {}
+            self._far_swept_cells: set[tuple[int, int]] = set()
+
+        def load(self, obstacles: Iterable[tuple[int, int, int]],
+                 swept: Iterable[tuple[int, int]]) -> None:
+            """Replace the evidence by a snapshot's: (i, j, hits) and (i, j) cells."""
+            self.clear()
+            for i, j, n in obstacles:
+                if _keyable(i, j):
+                    self._put_wall(i, j, n)
+                else:
+                    self._far_wall_cells[(i, j)] = n
+            for i, j in swept:
+                if _keyable(i, j):
+                    self._put_swept(i, j)
+                else:
+                    self._far_swept_cells.add((i, j))
+            self._far_walls = bool(self._far_wall_cells)
+            self._far_swept = bool(self._far_swept_cells)
+            self.active = bool(self)
+            self.has_walls = self.n_walls() > 0
+
+        def clear(self) -> None:
+            """Forget all evidence."""
+            self._clear_cells()
+            self._far_wall_cells.clear()
+            self._far_swept_cells.clear()
+
+        def obstacles(self) -> tuple[tuple[int, int, int], ...]:
+            """Every wall cell as (i, j, hits), sorted."""
+            cells = self._wall_cells()
+            cells.extend((i, j, n) for (i, j), n in self._far_wall_cells.items())
+            return tuple(sorted(cells))
+
+        def swept_cells(self) -> tuple[tuple[int, int], ...]:
+            """Every swept cell as (i, j), sorted."""
+            cells = self._keyed_swept_cells()
+            cells.extend(self._far_swept_cells)
+            return tuple(sorted(cells))
+
+        def n_walls(self) -> int:
+            """How many cells hold a hit."""
+            return self._counts()[0] + len(self._far_wall_cells)
+
+        def n_swept(self) -> int:
+            """How many cells are swept."""
+            return self._counts()[1] + len(self._far_swept_cells)
+
+        def __bool__(self) -> bool:
+            return self.n_walls() + self.n_swept() > 0
+else:
+    CompiledEvidenceGrid = None  # type: ignore[assignment,misc]
+
+
+class Grid(Protocol):
+    """What the map asks of its evidence grid: PyEvidenceGrid and CompiledEvidenceGrid."""
+
+    cell: float
+    chord_tolerance: float
+    active: bool
+    has_walls: bool
+
+    def load(self, obstacles: Iterable[tuple[int, int, int]],
+             swept: Iterable[tuple[int, int]]) -> None: ...
+    def clear(self) -> None: ...
+    def obstacles(self) -> tuple[tuple[int, int, int], ...]: ...
+    def swept_cells(self) -> tuple[tuple[int, int], ...]: ...
+    def n_walls(self) -> int: ...
+    def n_swept(self) -> int: ...
+    def __bool__(self) -> bool: ...
+    def add_hits(self, points: Sequence[tuple[float, float]]) -> list[int]: ...
+    def sweep(self, ax: float, ay: float, bx: float, by: float) -> None: ...
+    def blocked(self, ax: float, ay: float, bx: float, by: float, *, swept: bool,
+                inner: bool = False, margin: bool = False) -> bool: ...
+    def swept_inside_to_all(self, ax: float, ay: float, xs: Sequence[float],
+                            ys: Sequence[float], ids: Iterable[int]) -> bool: ...
+    def moves_inside(self, ox: float, oy: float, nx: float, ny: float, xs: Sequence[float],
+                     ys: Sequence[float], ids: Iterable[int]) -> bool: ...
+    def sight_clear(self, ax: float, ay: float, vx: float, vy: float, r: float,
+                    margin: bool) -> bool: ...
+    def crosses(self, ax: float, ay: float, bx: float, by: float, keys: set[int]) -> bool: ...
+
+
+def _choose() -> Callable[[float, float], Grid]:
+    """The compiled grid unless it is missing (or built for other keys) or
+    CSOM_EVIDENCE_GRID=python asks for the reference: both give the same maps, the
+    reference is for checking and debugging."""
+    wanted = os.environ.get('CSOM_EVIDENCE_GRID', 'compiled')
+    if wanted not in ('compiled', 'python'):
+        raise ValueError(f"CSOM_EVIDENCE_GRID must be 'compiled' or 'python', not {wanted!r}")
+    if wanted == 'python' or CompiledEvidenceGrid is None or _C_KEY_P != _P:
+        return PyEvidenceGrid
+    return CompiledEvidenceGrid
+
+
+#: The grid the map uses: CompiledEvidenceGrid when built, else PyEvidenceGrid.
+EvidenceGrid = _choose()
+#: 'compiled' or 'python': which one EvidenceGrid is (`csom bench core` prints it).
+BACKEND = 'python' if EvidenceGrid is PyEvidenceGrid else 'compiled'

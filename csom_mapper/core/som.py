@@ -60,7 +60,8 @@ from typing import Any, NamedTuple
 from csom_mapper.core import graph
 from csom_mapper.core.checks import MAX_COORDINATE, check_datum
 from csom_mapper.core.errors import ObservationError, VictimError
-from csom_mapper.core.evidence_grid import EvidenceGrid
+from csom_mapper.core.evidence_grid import EvidenceGrid, Grid, cells_of
+from csom_mapper.core.evidence_grid import beside as cells_beside
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.spatial_index import GridIndex
@@ -164,7 +165,7 @@ class ConstructiveSOM:
         self._last_wp = -1
         self._last_pos = (0.0, 0.0, 0.0)
         # obstacle hits and the cells the robot's body swept
-        self._grid = EvidenceGrid(self._params.obstacle_cell, self._params.chord_tolerance)
+        self._grid: Grid = EvidenceGrid(self._params.obstacle_cell, self._params.chord_tolerance)
         # waypoint observations since the robot entered the last winner's region
         self._trail: list[tuple[float, float, float]] = []
         self._n_obs = 0
@@ -307,14 +308,14 @@ class ConstructiveSOM:
         """
         cell = self._params.obstacle_cell
         xs, ys, adj = self._xs, self._ys, self._adj
-        cells = EvidenceGrid.cells_of(fresh)
+        cells = cells_of(fresh)
         # the box of the fresh cells and the cells beside them
         lo_i = min(i for i, _ in cells) - 1
         hi_i = max(i for i, _ in cells) + 1
         lo_j = min(j for _, j in cells) - 1
         hi_j = max(j for _, j in cells) + 1
         targets = set(fresh)
-        beside = EvidenceGrid.beside(fresh)
+        beside = cells_beside(fresh)
         inv = 1.0 / cell
         for v in self._index[_VI].ids():
             vx, vy = xs[v], ys[v]
@@ -455,7 +456,8 @@ class ConstructiveSOM:
         hit; with `over`, one of more evidence than that and trusted (min_edge_evidence)."""
         xs, ys, vx, vy = self._xs, self._ys, self._xs[v], self._ys[v]
         m = max(over + 1, self._params.min_edge_evidence) if over else 0
-        return any(self._sight_clear(xs[u], ys[u], vx, vy, margin=True)
+        sight, r = self._grid.sight_clear, self._params.victim_body_radius  # _sight_clear
+        return any(sight(xs[u], ys[u], vx, vy, r, True)
                    for u, ev in self._adj[v].items() if u != but and ev >= m)
 
     def _link_sight(self, w: int, v: int, *, clean: bool) -> None:
@@ -463,8 +465,9 @@ class ConstructiveSOM:
         grazing ones (`_link_victim`)."""
         if clean:
             xs, ys, vx, vy = self._xs, self._ys, self._xs[v], self._ys[v]
+            sight, r = self._grid.sight_clear, self._params.victim_body_radius  # _sight_clear
             for u in list(self._adj[v]):
-                if u != w and not self._sight_clear(xs[u], ys[u], vx, vy, margin=True):
+                if u != w and not sight(xs[u], ys[u], vx, vy, r, True):
                     self._refute_edge(v, u)
         self._add_evidence(w, v)
 
@@ -483,9 +486,8 @@ class ConstructiveSOM:
                      margin: bool = False) -> bool:
         """The line of sight from a to victim node v crosses no obstacle evidence short of
         the person's body (with `margin`, none in a cell beside the line either)."""
-        end = self._sight_end(ax, ay, vx, vy)
-        return end is None or not self._grid.blocked(ax, ay, end[0], end[1], swept=False,
-                                                     margin=margin)
+        # = the segment from a to _sight_end(a, v) not blocked (swept=False, with margin)
+        return self._grid.sight_clear(ax, ay, vx, vy, self._params.victim_body_radius, margin)
 
     def _may_move(self, v: int, nx: float, ny: float) -> bool:
         """Moving node v to (nx, ny) keeps each of its edges on the swept path and clear of
@@ -500,11 +502,7 @@ class ConstructiveSOM:
         edges were clear from somewhere in this cell, and the evidence has no finer grain.
         """
         xs, ys = self._xs, self._ys
-        inv = 1.0 / self._params.obstacle_cell
-        if (math.floor(nx * inv) == math.floor(xs[v] * inv)
-                and math.floor(ny * inv) == math.floor(ys[v] * inv)):
-            return True
-        return self._grid.swept_inside_to_all(nx, ny, xs, ys, self._adj[v])
+        return self._grid.moves_inside(xs[v], ys[v], nx, ny, xs, ys, self._adj[v])
 
     def _waypoint_winner(self, px: float, py: float, pz: float) -> tuple[int, str]:
         """The nearest waypoint within insertion distance that is not behind an obstacle seen
@@ -549,7 +547,8 @@ class ConstructiveSOM:
         a = p.learning_rate * scale
         if not fixed[w]:
             nx, ny = wx + a * (px - wx), wy + a * (py - wy)
-            if not self._grid.active or self._may_move(w, nx, ny):
+            grid = self._grid  # _may_move inlined (the hot path of `csom bench core`)
+            if not grid.active or grid.moves_inside(wx, wy, nx, ny, xs, ys, self._adj[w]):
                 xs[w] = nx
                 ys[w] = ny
                 zs[w] = wz + a * (pz - wz)
@@ -575,6 +574,7 @@ class ConstructiveSOM:
         r2 = p.vicinity_radius * p.vicinity_radius
         # The default, 1 hop: the winner's direct neighbours, no search. The same result as
         # the loop below, kept apart because it saves ~12 % of observe() (csom bench core).
+        grid = self._grid  # _may_move is inlined below (the hot path of `csom bench core`)
         if p.vicinity_hops == 1:
             step = p.neighbour_factor * a
             if step == 0.0:
@@ -587,7 +587,7 @@ class ConstructiveSOM:
                 if dx * dx + dy * dy + dz * dz > r2:
                     continue
                 nx, ny = vx + step * (px - vx), vy + step * (py - vy)
-                if self._grid.active and not self._may_move(v, nx, ny):
+                if grid.active and not grid.moves_inside(vx, vy, nx, ny, xs, ys, adj[v]):
                     continue
                 xs[v] = nx
                 ys[v] = ny
@@ -618,7 +618,7 @@ class ConstructiveSOM:
                     if dx * dx + dy * dy + dz * dz > r2:
                         continue
                     nx, ny = vx + step * (px - vx), vy + step * (py - vy)
-                    if self._grid.active and not self._may_move(v, nx, ny):
+                    if grid.active and not grid.moves_inside(vx, vy, nx, ny, xs, ys, adj[v]):
                         continue
                     xs[v] = nx
                     ys[v] = ny

@@ -1,0 +1,1433 @@
+/* The evidence grid's hot paths compiled: csom_mapper.core._evidence_cells.Cells.
+ *
+ * The same cells and the same answers as the pure-Python EvidenceGrid
+ * (csom_mapper/core/evidence_grid.py), bit for bit: every float operation is the Python
+ * code's, in the same order, in IEEE double; the build turns off contraction into fused
+ * multiply-adds (-ffp-contract=off in setup.py), which would round differently. The one
+ * libm call whose rounding Python does not share is hypot (CPython has its own); where the
+ * walk's step count could depend on its last two ulps, the interpreter's math.hypot is asked.
+ * test/test_evidence_grid.py checks both grids against the reference of before.
+ *
+ * A cell (i, j) is kept as the pair in an open-addressing table (linear probing); the
+ * Python key i * P + j appears only where Python sees a cell (add_hits' fresh cells,
+ * crosses' key set). Cells beyond the keyed range (a loaded file's) stay in Python
+ * (CompiledEvidenceGrid); the flags far_walls / far_swept tell the walks they exist.
+ */
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <structmember.h>
+
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* evidence_grid._P: the key of cell (i, j) is i * KEY_P + j */
+#define KEY_P ((int64_t)(((int64_t)1 << 35) + 0x9E3779B1LL))
+/* |i| below this: i * KEY_P + j fits an int64 */
+#define KEY_FAST ((int64_t)1 << 27)
+#define EMPTY INT64_MIN
+#define MIN_SLOTS 64
+
+typedef struct {
+    int64_t i, j, n;
+} Slot;
+
+typedef struct {
+    Slot *slots;
+    size_t mask; /* slots - 1, a power of two minus one */
+    size_t used;
+} Table;
+
+static inline uint64_t
+mix(int64_t i, int64_t j)
+{
+    uint64_t h = (uint64_t)i * 0x9E3779B97F4A7C15ULL + (uint64_t)j * 0xC2B2AE3D27D4EB4FULL;
+    h ^= h >> 32;
+    h *= 0xD6E8FEB86659FD93ULL;
+    h ^= h >> 32;
+    return h;
+}
+
+static int
+table_init(Table *t, size_t n)
+{
+    Slot *s = PyMem_Malloc(n * sizeof(Slot));
+    if (s == NULL) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    for (size_t k = 0; k < n; k++) {
+        s[k].i = EMPTY;
+    }
+    t->slots = s;
+    t->mask = n - 1;
+    t->used = 0;
+    return 0;
+}
+
+static void
+table_free(Table *t)
+{
+    PyMem_Free(t->slots);
+    t->slots = NULL;
+    t->mask = 0;
+    t->used = 0;
+}
+
+static inline Slot *
+table_find(const Table *t, int64_t i, int64_t j)
+{
+    size_t k = (size_t)mix(i, j) & t->mask;
+    for (;;) {
+        Slot *s = &t->slots[k];
+        if (s->i == i && s->j == j) {
+            return s;
+        }
+        if (s->i == EMPTY) {
+            return NULL;
+        }
+        k = (k + 1) & t->mask;
+    }
+}
+
+static inline int
+table_has(const Table *t, int64_t i, int64_t j)
+{
+    return table_find(t, i, j) != NULL;
+}
+
+static int
+table_grow(Table *t)
+{
+    Table bigger;
+    if (table_init(&bigger, (t->mask + 1) * 2) < 0) {
+        return -1;
+    }
+    for (size_t k = 0; k <= t->mask; k++) {
+        Slot *s = &t->slots[k];
+        if (s->i == EMPTY) {
+            continue;
+        }
+        size_t m = (size_t)mix(s->i, s->j) & bigger.mask;
+        while (bigger.slots[m].i != EMPTY) {
+            m = (m + 1) & bigger.mask;
+        }
+        bigger.slots[m] = *s;
+    }
+    bigger.used = t->used;
+    PyMem_Free(t->slots);
+    *t = bigger;
+    return 0;
+}
+
+/* The slot of (i, j), put in with n = 0 when missing (*fresh = 1); NULL on no memory. */
+static inline Slot *
+table_put(Table *t, int64_t i, int64_t j, int *fresh)
+{
+    size_t k = (size_t)mix(i, j) & t->mask;
+    for (;;) {
+        Slot *s = &t->slots[k];
+        if (s->i == i && s->j == j) {
+            *fresh = 0;
+            return s;
+        }
+        if (s->i == EMPTY) {
+            break;
+        }
+        k = (k + 1) & t->mask;
+    }
+    if ((t->used + 1) * 2 > t->mask + 1) {
+        if (table_grow(t) < 0) {
+            return NULL;
+        }
+        return table_put(t, i, j, fresh);
+    }
+    Slot *s = &t->slots[k];
+    s->i = i;
+    s->j = j;
+    s->n = 0;
+    t->used++;
+    *fresh = 1;
+    return s;
+}
+
+/* A set of cells as 8 x 8 blocks of bits: block (i >> 3, j >> 3), bit (i & 7) * 8 + (j & 7).
+ * A walk's cells and their neighbours share few blocks, and a million swept cells take
+ * ~30,000 blocks (1 MB, in cache) where a table of cells takes 100 MB (a cache miss a test). */
+
+typedef struct {
+    int64_t bi, bj;
+    uint64_t bits;
+} Block;
+
+typedef struct {
+    Block *slots;
+    size_t mask;
+    size_t used;  /* blocks */
+    size_t cells; /* bits set */
+} Bits;
+
+static inline int64_t
+block_of(int64_t i)
+{
+    return i >= 0 ? i / 8 : -((-i + 7) / 8); /* floor(i / 8) */
+}
+
+static inline unsigned
+bit_of(int64_t i, int64_t j)
+{
+    return (unsigned)(((uint64_t)i & 7u) * 8u + ((uint64_t)j & 7u));
+}
+
+static inline unsigned
+popcount64(uint64_t v)
+{
+#if defined(__GNUC__) || defined(__clang__)
+    return (unsigned)__builtin_popcountll(v);
+#else
+    unsigned n = 0;
+    for (; v; v &= v - 1) {
+        n++;
+    }
+    return n;
+#endif
+}
+
+static int
+bits_init(Bits *t, size_t n)
+{
+    Block *s = PyMem_Malloc(n * sizeof(Block));
+    if (s == NULL) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    for (size_t k = 0; k < n; k++) {
+        s[k].bi = EMPTY;
+    }
+    t->slots = s;
+    t->mask = n - 1;
+    t->used = 0;
+    t->cells = 0;
+    return 0;
+}
+
+static void
+bits_free(Bits *t)
+{
+    PyMem_Free(t->slots);
+    t->slots = NULL;
+    t->mask = 0;
+    t->used = 0;
+    t->cells = 0;
+}
+
+static inline int
+bits_has(const Bits *t, int64_t i, int64_t j)
+{
+    int64_t bi = block_of(i), bj = block_of(j);
+    size_t k = (size_t)mix(bi, bj) & t->mask;
+    for (;;) {
+        const Block *s = &t->slots[k];
+        if (s->bi == bi && s->bj == bj) {
+            return (int)((s->bits >> bit_of(i, j)) & 1u);
+        }
+        if (s->bi == EMPTY) {
+            return 0;
+        }
+        k = (k + 1) & t->mask;
+    }
+}
+
+static int
+bits_grow(Bits *t)
+{
+    Bits bigger;
+    if (bits_init(&bigger, (t->mask + 1) * 2) < 0) {
+        return -1;
+    }
+    for (size_t k = 0; k <= t->mask; k++) {
+        Block *s = &t->slots[k];
+        if (s->bi == EMPTY) {
+            continue;
+        }
+        size_t m = (size_t)mix(s->bi, s->bj) & bigger.mask;
+        while (bigger.slots[m].bi != EMPTY) {
+            m = (m + 1) & bigger.mask;
+        }
+        bigger.slots[m] = *s;
+    }
+    bigger.used = t->used;
+    bigger.cells = t->cells;
+    PyMem_Free(t->slots);
+    *t = bigger;
+    return 0;
+}
+
+/* Set the bits `set` of block (bi, bj): 1 when a bit was new, 0 when not, -1 on no memory. */
+static int
+bits_or(Bits *t, int64_t bi, int64_t bj, uint64_t set)
+{
+    size_t k = (size_t)mix(bi, bj) & t->mask;
+    for (;;) {
+        Block *s = &t->slots[k];
+        if (s->bi == bi && s->bj == bj) {
+            uint64_t fresh = set & ~s->bits;
+            s->bits |= set;
+            t->cells += popcount64(fresh);
+            return fresh != 0;
+        }
+        if (s->bi == EMPTY) {
+            break;
+        }
+        k = (k + 1) & t->mask;
+    }
+    if ((t->used + 1) * 2 > t->mask + 1) {
+        if (bits_grow(t) < 0) {
+            return -1;
+        }
+        return bits_or(t, bi, bj, set);
+    }
+    Block *s = &t->slots[k];
+    s->bi = bi;
+    s->bj = bj;
+    s->bits = set;
+    t->used++;
+    t->cells += popcount64(set);
+    return 1;
+}
+
+static inline int
+bits_put(Bits *t, int64_t i, int64_t j)
+{
+    return bits_or(t, block_of(i), block_of(j), (uint64_t)1 << bit_of(i, j));
+}
+
+/* Cells (i, j0) .. (i, j1 - 1) put in, a block's row at a time. */
+static int
+bits_put_column(Bits *t, int64_t i, int64_t j0, int64_t j1)
+{
+    int64_t bi = block_of(i);
+    unsigned row = (unsigned)(((uint64_t)i & 7u) * 8u);
+    int64_t j = j0;
+    while (j < j1) {
+        int64_t bj = block_of(j);
+        int64_t end = bj * 8 + 8 < j1 ? bj * 8 + 8 : j1; /* this block's part: [j, end) */
+        unsigned lo = (unsigned)((uint64_t)j & 7u), n = (unsigned)(end - j);
+        uint64_t part = (n == 8 ? 0xFFu : (((uint64_t)1 << n) - 1u)) << lo;
+        if (bits_or(t, bi, bj, part << row) < 0) {
+            return -1;
+        }
+        j = end;
+    }
+    return 0;
+}
+
+/* Every cell of t as (i, j). */
+static PyObject *
+list_bits(const Bits *t)
+{
+    PyObject *out = PyList_New(0);
+    if (out == NULL) {
+        return NULL;
+    }
+    for (size_t k = 0; k <= t->mask; k++) {
+        const Block *s = &t->slots[k];
+        if (s->bi == EMPTY) {
+            continue;
+        }
+        for (unsigned b = 0; b < 64; b++) {
+            if (!((s->bits >> b) & 1u)) {
+                continue;
+            }
+            PyObject *item = Py_BuildValue("(LL)", (long long)(s->bi * 8 + b / 8),
+                                           (long long)(s->bj * 8 + b % 8));
+            if (item == NULL || PyList_Append(out, item) < 0) {
+                Py_XDECREF(item);
+                Py_DECREF(out);
+                return NULL;
+            }
+            Py_DECREF(item);
+        }
+    }
+    return out;
+}
+
+/* ------------------------------------------------------------------------------ Cells */
+
+typedef struct {
+    PyObject_HEAD
+    double cell;
+    double chord_tolerance;
+    Table walls;     /* cell -> hits */
+    Bits wall_bits;  /* the cells of walls, for the walks */
+    Bits swept;
+    char active;
+    char has_walls;
+    char far_walls;
+    char far_swept;
+    char last_disc_set;
+    int64_t last_i, last_j;
+    /* the disc of one cell: column di holds dj in [lo, hi) */
+    Py_ssize_t n_disc;
+    int64_t *disc; /* di, lo, hi triples */
+} Cells;
+
+static PyObject *math_hypot; /* the interpreter's math.hypot */
+
+static int
+no_cell(const Cells *self)
+{
+    if (self->cell == 0.0) {
+        PyErr_SetString(PyExc_ZeroDivisionError, "the evidence grid's cell is 0");
+        return 1;
+    }
+    return 0;
+}
+
+static PyObject *
+py_key(int64_t i, int64_t j)
+{
+    if (i > -KEY_FAST && i < KEY_FAST) {
+        return PyLong_FromLongLong(i * KEY_P + j);
+    }
+    PyObject *pi = PyLong_FromLongLong(i);
+    PyObject *pp = PyLong_FromLongLong(KEY_P);
+    PyObject *pj = PyLong_FromLongLong(j);
+    PyObject *out = NULL;
+    if (pi != NULL && pp != NULL && pj != NULL) {
+        PyObject *m = PyNumber_Multiply(pi, pp);
+        if (m != NULL) {
+            out = PyNumber_Add(m, pj);
+            Py_DECREF(m);
+        }
+    }
+    Py_XDECREF(pi);
+    Py_XDECREF(pp);
+    Py_XDECREF(pj);
+    return out;
+}
+
+/* floor and ceil as int64: exact (the cast truncates a double that fits, and the test
+ * corrects toward -inf or +inf), without a libm call in the walks' inner loop. */
+static inline int64_t
+ifloor(double x)
+{
+    int64_t t = (int64_t)x;
+    return t - (x < (double)t);
+}
+
+static inline int64_t
+iceil(double x)
+{
+    int64_t t = (int64_t)x;
+    return t + (x > (double)t);
+}
+
+/* Coordinates beyond this (m) are refused: the map's are within 1e7 m (core/checks.py), and
+ * at the finest cell (1e-6 m here) a cell index then fits an int64 with room to spare. The
+ * messages below spell both out. */
+#define MAX_GRID_COORDINATE 1e12
+#define MIN_GRID_CELL 1e-6
+
+static int
+get_double(PyObject *o, double *out)
+{
+    double v = PyFloat_CheckExact(o) ? PyFloat_AS_DOUBLE(o) : PyFloat_AsDouble(o);
+    if (v == -1.0 && PyErr_Occurred()) {
+        return -1;
+    }
+    if (!(fabs(v) <= MAX_GRID_COORDINATE)) { /* NaN too */
+        PyErr_Format(PyExc_ValueError,
+                     "the evidence grid takes finite coordinates within 1e12 m, got %R", o);
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
+static int
+get_doubles(PyObject *const *args, Py_ssize_t nargs, Py_ssize_t want, double *out,
+            const char *name)
+{
+    if (nargs != want) {
+        PyErr_Format(PyExc_TypeError, "%s() takes %zd positional arguments (%zd given)",
+                     name, want, nargs);
+        return -1;
+    }
+    for (Py_ssize_t k = 0; k < want; k++) {
+        if (get_double(args[k], &out[k]) < 0) {
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static PyObject *Cells_clear_cells(Cells *self, PyObject *unused);
+
+/* The tables exist from the start (a method never meets an unset one); __init__ sets the
+ * cell and the band and empties them. */
+static PyObject *
+Cells_new(PyTypeObject *type, PyObject *args, PyObject *kwds)
+{
+    (void)args;
+    (void)kwds;
+    Cells *self = (Cells *)type->tp_alloc(type, 0);
+    if (self == NULL) {
+        return NULL;
+    }
+    if (table_init(&self->walls, MIN_SLOTS) < 0 || bits_init(&self->wall_bits, MIN_SLOTS) < 0
+            || bits_init(&self->swept, MIN_SLOTS) < 0) {
+        Py_DECREF(self);
+        return NULL;
+    }
+    return (PyObject *)self;
+}
+
+static int
+Cells_init(Cells *self, PyObject *args, PyObject *kwds)
+{
+    static char *names[] = {"cell", "chord_tolerance", NULL};
+    double cell, tol;
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "dd", names, &cell, &tol)) {
+        return -1;
+    }
+    if (!(cell == 0.0 || (cell >= MIN_GRID_CELL && cell <= MAX_GRID_COORDINATE))
+            || !(tol >= 0.0 && tol <= MAX_GRID_COORDINATE)) {
+        char text[200]; /* PyErr_Format has no %g */
+        snprintf(text, sizeof text,
+                 "the evidence grid needs a cell of 0 (off) or 1e-06 to 1e12 m and a "
+                 "chord_tolerance of 0 to 1e12 m, got %g and %g", cell, tol);
+        PyErr_SetString(PyExc_ValueError, text);
+        return -1;
+    }
+    PyObject *done = Cells_clear_cells(self, NULL);
+    if (done == NULL) {
+        return -1;
+    }
+    Py_DECREF(done);
+    PyMem_Free(self->disc);
+    self->disc = NULL;
+    self->n_disc = 0;
+    self->cell = cell;
+    self->chord_tolerance = tol;
+    return 0;
+}
+
+static void
+Cells_dealloc(Cells *self)
+{
+    table_free(&self->walls);
+    bits_free(&self->wall_bits);
+    bits_free(&self->swept);
+    PyMem_Free(self->disc);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+/* evidence_grid.EvidenceGrid._disc_columns */
+static int
+make_disc(Cells *self)
+{
+    double r = self->chord_tolerance / self->cell + 0.5;
+    int64_t n = iceil(r);
+    int64_t *disc = PyMem_Malloc((size_t)(2 * n + 1) * 3 * sizeof(int64_t));
+    if (disc == NULL) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    Py_ssize_t m = 0;
+    for (int64_t di = -n; di <= n; di++) {
+        int64_t lo = 0, hi = -1;
+        int any = 0;
+        for (int64_t dj = -n; dj <= n; dj++) {
+            if ((double)(di * di + dj * dj) <= r * r) {
+                if (!any) {
+                    lo = dj;
+                    any = 1;
+                }
+                hi = dj;
+            }
+        }
+        if (any) {
+            disc[3 * m] = di;
+            disc[3 * m + 1] = lo;
+            disc[3 * m + 2] = hi + 1;
+            m++;
+        }
+    }
+    self->disc = disc;
+    self->n_disc = m;
+    return 0;
+}
+
+/* evidence_grid.EvidenceGrid._sweep_capsule, operation for operation */
+static int
+sweep_capsule(Cells *self, double ax, double ay, double bx, double by)
+{
+    double cell = self->cell;
+    double inv = 1.0 / cell;
+    double r = self->chord_tolerance + 0.5 * cell;
+    double rr = r * r;
+    double ex = bx - ax, ey = by - ay;
+    double ee = ex * ex + ey * ey;
+    double re = r * sqrt(ee);
+    double x0 = bx < ax ? bx : ax;
+    double x1 = bx > ax ? bx : ax;
+    int64_t i_end = ifloor((x1 + r) * inv);
+    for (int64_t i = ifloor((x0 - r) * inv); i <= i_end; i++) {
+        double cx = ((double)i + 0.5) * cell - ax;
+        double lo = INFINITY, hi = -INFINITY;
+        if (cx * cx <= rr) {
+            double h = sqrt(rr - cx * cx);
+            lo = 0.0 - h;
+            hi = 0.0 + h;
+        }
+        double dx = cx - ex;
+        if (dx * dx <= rr) {
+            double h = sqrt(rr - dx * dx);
+            double y = ey - h;
+            if (y < lo) {
+                lo = y;
+            }
+            y = ey + h;
+            if (y > hi) {
+                hi = y;
+            }
+        }
+        double blo = -INFINITY, bhi = INFINITY;
+        double m = cx * ex;
+        double k0 = -m, k1 = ee - m;
+        if (ey == 0.0) {
+            if (!(k0 <= 0.0 && 0.0 <= k1)) {
+                blo = INFINITY;
+                bhi = -INFINITY;
+            }
+        }
+        else {
+            double y0 = k0 / ey, y1 = k1 / ey;
+            if (y1 < y0) {
+                double t = y0;
+                y0 = y1;
+                y1 = t;
+            }
+            if (y0 > blo) {
+                blo = y0;
+            }
+            if (y1 < bhi) {
+                bhi = y1;
+            }
+        }
+        m = cx * ey;
+        k0 = m - re;
+        k1 = m + re;
+        if (ex == 0.0) {
+            if (!(k0 <= 0.0 && 0.0 <= k1)) {
+                blo = INFINITY;
+                bhi = -INFINITY;
+            }
+        }
+        else {
+            double y0 = k0 / ex, y1 = k1 / ex;
+            if (y1 < y0) {
+                double t = y0;
+                y0 = y1;
+                y1 = t;
+            }
+            if (y0 > blo) {
+                blo = y0;
+            }
+            if (y1 < bhi) {
+                bhi = y1;
+            }
+        }
+        if (blo <= bhi) {
+            if (blo < lo) {
+                lo = blo;
+            }
+            if (bhi > hi) {
+                hi = bhi;
+            }
+        }
+        if (lo > hi) {
+            continue;
+        }
+        int64_t j0 = iceil((lo + ay) * inv - 0.5);
+        int64_t j1 = ifloor((hi + ay) * inv - 0.5) + 1;
+        if (bits_put_column(&self->swept, i, j0, j1) < 0) {
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static PyObject *
+Cells_sweep(Cells *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    double v[4];
+    if (get_doubles(args, nargs, 4, v, "sweep") < 0 || no_cell(self)) {
+        return NULL;
+    }
+    double ax = v[0], ay = v[1], bx = v[2], by = v[3];
+    self->active = 1;
+    double inv = 1.0 / self->cell;
+    int64_t ia = ifloor(ax * inv), ja = ifloor(ay * inv);
+    int64_t ib = ifloor(bx * inv), jb = ifloor(by * inv);
+    if (ia == ib && ja == jb) {
+        if (self->last_disc_set && self->last_i == ib && self->last_j == jb) {
+            Py_RETURN_NONE;
+        }
+        self->last_disc_set = 1;
+        self->last_i = ib;
+        self->last_j = jb;
+        if (self->disc == NULL && make_disc(self) < 0) {
+            return NULL;
+        }
+        for (Py_ssize_t c = 0; c < self->n_disc; c++) {
+            int64_t *col = &self->disc[3 * c];
+            if (bits_put_column(&self->swept, ib + col[0], jb + col[1], jb + col[2]) < 0) {
+                return NULL;
+            }
+        }
+        Py_RETURN_NONE;
+    }
+    self->last_disc_set = 0;
+    if (sweep_capsule(self, ax, ay, bx, by) < 0) {
+        return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
+static PyObject *
+Cells_add_hits(Cells *self, PyObject *points)
+{
+    PyObject *seq = PySequence_Fast(points, "add_hits() takes a sequence of (x, y) points");
+    if (seq == NULL) {
+        return NULL;
+    }
+    PyObject *fresh = PyList_New(0);
+    if (fresh == NULL || no_cell(self)) {
+        goto fail;
+    }
+    double inv = 1.0 / self->cell;
+    Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
+    for (Py_ssize_t k = 0; k < n; k++) {
+        PyObject *p = PySequence_Fast(PySequence_Fast_GET_ITEM(seq, k),
+                                      "add_hits() takes (x, y) points");
+        if (p == NULL) {
+            goto fail;
+        }
+        double x, y;
+        if (PySequence_Fast_GET_SIZE(p) != 2) {
+            PyErr_SetString(PyExc_ValueError, "add_hits() takes (x, y) points");
+            Py_DECREF(p);
+            goto fail;
+        }
+        if (get_double(PySequence_Fast_GET_ITEM(p, 0), &x) < 0
+                || get_double(PySequence_Fast_GET_ITEM(p, 1), &y) < 0) {
+            Py_DECREF(p);
+            goto fail;
+        }
+        Py_DECREF(p);
+        int64_t i = ifloor(x * inv), j = ifloor(y * inv);
+        int is_new;
+        Slot *s = table_put(&self->walls, i, j, &is_new);
+        if (s == NULL) {
+            goto fail;
+        }
+        s->n += 1;
+        if (is_new && bits_put(&self->wall_bits, i, j) < 0) {
+            goto fail;
+        }
+        if (s->n == 1 && !bits_has(&self->swept, i, j)) {
+            PyObject *key = py_key(i, j);
+            if (key == NULL || PyList_Append(fresh, key) < 0) {
+                Py_XDECREF(key);
+                goto fail;
+            }
+            Py_DECREF(key);
+        }
+    }
+    if (n > 0) {
+        self->active = self->has_walls = 1;
+    }
+    Py_DECREF(seq);
+    return fresh;
+fail:
+    Py_DECREF(seq);
+    Py_XDECREF(fresh);
+    return NULL;
+}
+
+/* The walk's step count: int(math.hypot(ex, ey) * inv * 2.0) + 1, as Python computes it. */
+static int
+walk_steps(double ex, double ey, double inv, int64_t *steps)
+{
+    double h = hypot(ex, ey);
+    double lo = nextafter(nextafter(h, -INFINITY), -INFINITY);
+    double hi = nextafter(nextafter(h, INFINITY), INFINITY);
+    if ((int64_t)(lo * inv * 2.0) != (int64_t)(hi * inv * 2.0)) {
+        /* near a whole step: the last ulps decide, so take the interpreter's hypot */
+        PyObject *a[2] = {PyFloat_FromDouble(ex), PyFloat_FromDouble(ey)};
+        PyObject *res = NULL;
+        if (a[0] != NULL && a[1] != NULL) {
+            res = PyObject_Vectorcall(math_hypot, a, 2, NULL);
+        }
+        Py_XDECREF(a[0]);
+        Py_XDECREF(a[1]);
+        if (res == NULL) {
+            return -1;
+        }
+        h = PyFloat_AsDouble(res);
+        Py_DECREF(res);
+        if (h == -1.0 && PyErr_Occurred()) {
+            return -1;
+        }
+    }
+    *steps = (int64_t)(h * inv * 2.0) + 1;
+    return 0;
+}
+
+/* The cells of segment ab as _walk yields them: visit(i, j) returns 1 to stop (the answer
+ * is then 1), 0 to go on, -1 on an error. */
+typedef int (*Visit)(Cells *self, int64_t i, int64_t j, void *data);
+
+static int
+walk(Cells *self, double ax, double ay, double bx, double by, Visit visit, void *data)
+{
+    double inv = 1.0 / self->cell;
+    int64_t ia = ifloor(ax * inv), ja = ifloor(ay * inv);
+    int64_t ib = ifloor(bx * inv), jb = ifloor(by * inv);
+    double ex = bx - ax, ey = by - ay;
+    int64_t steps;
+    if (walk_steps(ex, ey, inv, &steps) < 0) {
+        return -1;
+    }
+    int have = 0;
+    int64_t pi = 0, pj = 0;
+    for (int64_t k = 1; k < steps; k++) {
+        double t = (double)k / (double)steps;
+        int64_t i = ifloor((ax + t * ex) * inv);
+        int64_t j = ifloor((ay + t * ey) * inv);
+        if (have && i == pi && j == pj) {
+            continue;
+        }
+        have = 1;
+        pi = i;
+        pj = j;
+        if ((i == ia && j == ja) || (i == ib && j == jb)) {
+            continue;
+        }
+        int r = visit(self, i, j, data);
+        if (r != 0) {
+            return r;
+        }
+    }
+    return 0;
+}
+
+/* The block a walk read last: its cells follow one another, so most tests read no table. */
+typedef struct {
+    int64_t bi, bj;
+    uint64_t bits;
+    int valid;
+} BlockCache;
+
+static inline uint64_t
+bits_block(const Bits *t, int64_t bi, int64_t bj)
+{
+    size_t k = (size_t)mix(bi, bj) & t->mask;
+    for (;;) {
+        const Block *s = &t->slots[k];
+        if (s->bi == bi && s->bj == bj) {
+            return s->bits;
+        }
+        if (s->bi == EMPTY) {
+            return 0;
+        }
+        k = (k + 1) & t->mask;
+    }
+}
+
+static inline uint64_t
+cached_block(const Bits *t, BlockCache *c, int64_t bi, int64_t bj)
+{
+    if (!(c->valid && c->bi == bi && c->bj == bj)) {
+        c->bits = bits_block(t, bi, bj);
+        c->bi = bi;
+        c->bj = bj;
+        c->valid = 1;
+    }
+    return c->bits;
+}
+
+/* Cell (i, j) is in `free`; with `inner`, its four neighbours too (it is inside the band,
+ * not on its rim). */
+static inline int
+swept_at(const Bits *free, BlockCache *c, int64_t i, int64_t j, int inner)
+{
+    unsigned ri = (unsigned)((uint64_t)i & 7u), rj = (unsigned)((uint64_t)j & 7u);
+    unsigned b = ri * 8u + rj;
+    uint64_t block = cached_block(free, c, block_of(i), block_of(j));
+    if (!((block >> b) & 1u)) {
+        return 0;
+    }
+    if (!inner) {
+        return 1;
+    }
+    if (ri >= 1 && ri <= 6 && rj >= 1 && rj <= 6) { /* the four neighbours in this block */
+        uint64_t want = ((uint64_t)1 << (b - 8)) | ((uint64_t)1 << (b + 8))
+                        | ((uint64_t)1 << (b - 1)) | ((uint64_t)1 << (b + 1));
+        return (block & want) == want;
+    }
+    return (ri < 7 ? (block >> (b + 8)) & 1u : (uint64_t)bits_has(free, i + 1, j))
+           && (ri > 0 ? (block >> (b - 8)) & 1u : (uint64_t)bits_has(free, i - 1, j))
+           && (rj < 7 ? (block >> (b + 1)) & 1u : (uint64_t)bits_has(free, i, j + 1))
+           && (rj > 0 ? (block >> (b - 1)) & 1u : (uint64_t)bits_has(free, i, j - 1));
+}
+
+typedef struct {
+    int swept, inner, margin;
+    BlockCache free;
+} BlockedRule;
+
+static int
+visit_blocked(Cells *self, int64_t i, int64_t j, void *data)
+{
+    BlockedRule *rule = data;
+    const Bits *walls = &self->wall_bits, *free = &self->swept;
+    if (rule->swept) {
+        if (!swept_at(free, &rule->free, i, j, 0)) {
+            return 1;
+        }
+        if ((rule->inner || bits_has(walls, i, j)) && !swept_at(free, &rule->free, i, j, 1)) {
+            return 1;
+        }
+    }
+    else if (bits_has(walls, i, j) && !bits_has(free, i, j)) {
+        return 1;
+    }
+    else if (rule->margin) {
+        static const int8_t ring[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1},
+                                          {1, 1}, {1, -1}, {-1, 1}, {-1, -1}};
+        for (int d = 0; d < 8; d++) {
+            int64_t u = i + ring[d][0], w = j + ring[d][1];
+            if (bits_has(walls, u, w) && !bits_has(free, u, w)) {
+                return 1;
+            }
+        }
+    }
+    return 0;
+}
+
+static int
+flag_arg(PyObject *o, int *out)
+{
+    int v = PyObject_IsTrue(o);
+    if (v < 0) {
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
+static PyObject *
+Cells_blocked(Cells *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
+{
+    double v[4];
+    BlockedRule rule = {-1, 0, 0, {0, 0, 0, 0}};
+    if (get_doubles(args, nargs, 4, v, "blocked") < 0) {
+        return NULL;
+    }
+    Py_ssize_t nkw = kwnames == NULL ? 0 : PyTuple_GET_SIZE(kwnames);
+    for (Py_ssize_t k = 0; k < nkw; k++) {
+        PyObject *name = PyTuple_GET_ITEM(kwnames, k);
+        int *slot = NULL;
+        if (PyUnicode_CompareWithASCIIString(name, "swept") == 0) {
+            slot = &rule.swept;
+        }
+        else if (PyUnicode_CompareWithASCIIString(name, "inner") == 0) {
+            slot = &rule.inner;
+        }
+        else if (PyUnicode_CompareWithASCIIString(name, "margin") == 0) {
+            slot = &rule.margin;
+        }
+        else {
+            PyErr_Format(PyExc_TypeError, "blocked() got an unexpected keyword argument %R",
+                         name);
+            return NULL;
+        }
+        if (flag_arg(args[nargs + k], slot) < 0) {
+            return NULL;
+        }
+    }
+    if (rule.swept < 0) {
+        PyErr_SetString(PyExc_TypeError, "blocked() needs the keyword argument 'swept'");
+        return NULL;
+    }
+    if (!(self->walls.used || self->far_walls
+          || (rule.swept && (self->swept.cells || self->far_swept)))) {
+        Py_RETURN_FALSE;
+    }
+    if (no_cell(self)) {
+        return NULL;
+    }
+    int r = walk(self, v[0], v[1], v[2], v[3], visit_blocked, &rule);
+    if (r < 0) {
+        return NULL;
+    }
+    return PyBool_FromLong(r);
+}
+
+static int
+visit_not_inside(Cells *self, int64_t i, int64_t j, void *data)
+{
+    return !swept_at(&self->swept, (BlockCache *)data, i, j, 1);
+}
+
+static int
+item_double(PyObject *seq, Py_ssize_t u, double *out)
+{
+    PyObject *o;
+    if (PyList_CheckExact(seq) && u >= 0 && u < PyList_GET_SIZE(seq)) {
+        o = PyList_GET_ITEM(seq, u);
+        Py_INCREF(o);
+    }
+    else {
+        o = PySequence_GetItem(seq, u);
+        if (o == NULL) {
+            return -1;
+        }
+    }
+    int bad = get_double(o, out);
+    Py_DECREF(o);
+    return bad;
+}
+
+/* one edge of swept_inside_to_all: 1 when it leaves the swept band's inside */
+static int
+edge_leaves(Cells *self, double ax, double ay, PyObject *xs, PyObject *ys, PyObject *u)
+{
+    Py_ssize_t k = PyLong_AsSsize_t(u);
+    if (k == -1 && PyErr_Occurred()) {
+        return -1;
+    }
+    double bx, by;
+    if (item_double(xs, k, &bx) < 0 || item_double(ys, k, &by) < 0) {
+        return -1;
+    }
+    BlockCache cache = {0, 0, 0, 0};
+    return walk(self, ax, ay, bx, by, visit_not_inside, &cache);
+}
+
+/* swept_inside_to_all(ax, ay, xs, ys, ids), the arguments parsed */
+static PyObject *
+inside_to_all(Cells *self, double ax, double ay, PyObject *xs, PyObject *ys, PyObject *ids)
+{
+    if (!(self->walls.used || self->far_walls || self->swept.cells || self->far_swept)) {
+        Py_RETURN_TRUE;
+    }
+    if (no_cell(self)) {
+        return NULL;
+    }
+    int r = 0;
+    if (PyDict_CheckExact(ids)) {
+        Py_ssize_t pos = 0;
+        PyObject *u, *value;
+        while (r == 0 && PyDict_Next(ids, &pos, &u, &value)) {
+            Py_INCREF(u);
+            r = edge_leaves(self, ax, ay, xs, ys, u);
+            Py_DECREF(u);
+        }
+    }
+    else {
+        PyObject *it = PyObject_GetIter(ids);
+        if (it == NULL) {
+            return NULL;
+        }
+        PyObject *u;
+        while (r == 0 && (u = PyIter_Next(it)) != NULL) {
+            r = edge_leaves(self, ax, ay, xs, ys, u);
+            Py_DECREF(u);
+        }
+        Py_DECREF(it);
+        if (r == 0 && PyErr_Occurred()) {
+            return NULL;
+        }
+    }
+    if (r < 0) {
+        return NULL;
+    }
+    return PyBool_FromLong(!r);
+}
+
+static PyObject *
+Cells_swept_inside_to_all(Cells *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    double a[2];
+    if (nargs != 5) {
+        PyErr_Format(PyExc_TypeError,
+                     "swept_inside_to_all() takes 5 positional arguments (%zd given)", nargs);
+        return NULL;
+    }
+    if (get_doubles(args, 2, 2, a, "swept_inside_to_all") < 0) {
+        return NULL;
+    }
+    return inside_to_all(self, a[0], a[1], args[2], args[3], args[4]);
+}
+
+/* PyEvidenceGrid.moves_inside */
+static PyObject *
+Cells_moves_inside(Cells *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    double v[4];
+    if (nargs != 7) {
+        PyErr_Format(PyExc_TypeError, "moves_inside() takes 7 positional arguments (%zd given)",
+                     nargs);
+        return NULL;
+    }
+    if (get_doubles(args, 4, 4, v, "moves_inside") < 0 || no_cell(self)) {
+        return NULL;
+    }
+    double inv = 1.0 / self->cell;
+    if (ifloor(v[2] * inv) == ifloor(v[0] * inv) && ifloor(v[3] * inv) == ifloor(v[1] * inv)) {
+        Py_RETURN_TRUE;
+    }
+    return inside_to_all(self, v[2], v[3], args[4], args[5], args[6]);
+}
+
+/* PyEvidenceGrid.sight_clear */
+static PyObject *
+Cells_sight_clear(Cells *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    double v[5];
+    int margin;
+    if (nargs != 6) {
+        PyErr_Format(PyExc_TypeError, "sight_clear() takes 6 positional arguments (%zd given)",
+                     nargs);
+        return NULL;
+    }
+    if (get_doubles(args, 5, 5, v, "sight_clear") < 0 || flag_arg(args[5], &margin) < 0) {
+        return NULL;
+    }
+    if (!(self->walls.used || self->far_walls)) {
+        Py_RETURN_TRUE; /* no hit anywhere: nothing blocks a sight line */
+    }
+    if (no_cell(self)) {
+        return NULL;
+    }
+    double ax = v[0], ay = v[1], vx = v[2], vy = v[3], r = v[4];
+    /* d = math.hypot(ax - vx, ay - vy), the interpreter's, as the end point depends on it */
+    PyObject *h[2] = {PyFloat_FromDouble(ax - vx), PyFloat_FromDouble(ay - vy)};
+    PyObject *res = NULL;
+    if (h[0] != NULL && h[1] != NULL) {
+        res = PyObject_Vectorcall(math_hypot, h, 2, NULL);
+    }
+    Py_XDECREF(h[0]);
+    Py_XDECREF(h[1]);
+    if (res == NULL) {
+        return NULL;
+    }
+    double d = PyFloat_AsDouble(res);
+    Py_DECREF(res);
+    if (d == -1.0 && PyErr_Occurred()) {
+        return NULL;
+    }
+    if (d <= r) {
+        Py_RETURN_TRUE;
+    }
+    double t = r / d;
+    BlockedRule rule = {0, 0, margin, {0, 0, 0, 0}};
+    int blocked = walk(self, ax, ay, vx + t * (ax - vx), vy + t * (ay - vy), visit_blocked,
+                       &rule);
+    if (blocked < 0) {
+        return NULL;
+    }
+    return PyBool_FromLong(!blocked);
+}
+
+static int
+visit_in_keys(Cells *self, int64_t i, int64_t j, void *data)
+{
+    (void)self;
+    PyObject *key = py_key(i, j);
+    if (key == NULL) {
+        return -1;
+    }
+    int r = PySequence_Contains((PyObject *)data, key);
+    Py_DECREF(key);
+    return r;
+}
+
+static PyObject *
+Cells_crosses(Cells *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    double v[4];
+    if (nargs != 5) {
+        PyErr_Format(PyExc_TypeError, "crosses() takes 5 positional arguments (%zd given)",
+                     nargs);
+        return NULL;
+    }
+    if (get_doubles(args, 4, 4, v, "crosses") < 0 || no_cell(self)) {
+        return NULL;
+    }
+    int r = walk(self, v[0], v[1], v[2], v[3], visit_in_keys, args[4]);
+    if (r < 0) {
+        return NULL;
+    }
+    return PyBool_FromLong(r);
+}
+
+static int
+visit_append(Cells *self, int64_t i, int64_t j, void *data)
+{
+    (void)self;
+    PyObject *key = py_key(i, j);
+    if (key == NULL || PyList_Append((PyObject *)data, key) < 0) {
+        Py_XDECREF(key);
+        return -1;
+    }
+    Py_DECREF(key);
+    return 0;
+}
+
+/* PyEvidenceGrid._walk as a list: what the tests hold the two walks to. */
+static PyObject *
+Cells_walk_keys(Cells *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    double v[4];
+    if (get_doubles(args, nargs, 4, v, "_walk_keys") < 0 || no_cell(self)) {
+        return NULL;
+    }
+    PyObject *out = PyList_New(0);
+    if (out == NULL) {
+        return NULL;
+    }
+    if (walk(self, v[0], v[1], v[2], v[3], visit_append, out) < 0) {
+        Py_DECREF(out);
+        return NULL;
+    }
+    return out;
+}
+
+/* ------------------------------------------------------- the keyed cells, for Python */
+
+static int
+get_cell(PyObject *const *args, Py_ssize_t nargs, Py_ssize_t want, int64_t *out,
+         const char *name)
+{
+    if (nargs != want) {
+        PyErr_Format(PyExc_TypeError, "%s() takes %zd positional arguments (%zd given)",
+                     name, want, nargs);
+        return -1;
+    }
+    for (Py_ssize_t k = 0; k < want; k++) {
+        long long v = PyLong_AsLongLong(args[k]);
+        if (v == -1 && PyErr_Occurred()) {
+            return -1;
+        }
+        out[k] = v;
+    }
+    return 0;
+}
+
+static PyObject *
+Cells_put_wall(Cells *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    int64_t c[3];
+    int fresh;
+    if (get_cell(args, nargs, 3, c, "put_wall") < 0) {
+        return NULL;
+    }
+    Slot *s = table_put(&self->walls, c[0], c[1], &fresh);
+    if (s == NULL || (fresh && bits_put(&self->wall_bits, c[0], c[1]) < 0)) {
+        return NULL;
+    }
+    s->n = c[2];
+    Py_RETURN_NONE;
+}
+
+static PyObject *
+Cells_put_swept(Cells *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    int64_t c[2];
+    if (get_cell(args, nargs, 2, c, "put_swept") < 0) {
+        return NULL;
+    }
+    if (bits_put(&self->swept, c[0], c[1]) < 0) {
+        return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
+/* Every cell of t as (i, j, n). */
+static PyObject *
+list_walls(const Table *t)
+{
+    PyObject *out = PyList_New(0);
+    if (out == NULL) {
+        return NULL;
+    }
+    for (size_t k = 0; k <= t->mask; k++) {
+        const Slot *s = &t->slots[k];
+        if (s->i == EMPTY) {
+            continue;
+        }
+        PyObject *item = Py_BuildValue("(LLL)", (long long)s->i, (long long)s->j,
+                                       (long long)s->n);
+        if (item == NULL || PyList_Append(out, item) < 0) {
+            Py_XDECREF(item);
+            Py_DECREF(out);
+            return NULL;
+        }
+        Py_DECREF(item);
+    }
+    return out;
+}
+
+static PyObject *
+Cells_wall_cells(Cells *self, PyObject *unused)
+{
+    (void)unused;
+    return list_walls(&self->walls);
+}
+
+static PyObject *
+Cells_keyed_swept_cells(Cells *self, PyObject *unused)
+{
+    (void)unused;
+    return list_bits(&self->swept);
+}
+
+static PyObject *
+Cells_counts(Cells *self, PyObject *unused)
+{
+    (void)unused;
+    return Py_BuildValue("(nn)", (Py_ssize_t)self->walls.used, (Py_ssize_t)self->swept.cells);
+}
+
+static PyObject *
+Cells_clear_cells(Cells *self, PyObject *unused)
+{
+    (void)unused;
+    Table walls;
+    Bits wall_bits, swept;
+    if (table_init(&walls, MIN_SLOTS) < 0) {
+        return NULL;
+    }
+    if (bits_init(&wall_bits, MIN_SLOTS) < 0) {
+        table_free(&walls);
+        return NULL;
+    }
+    if (bits_init(&swept, MIN_SLOTS) < 0) {
+        table_free(&walls);
+        bits_free(&wall_bits);
+        return NULL;
+    }
+    table_free(&self->walls);
+    bits_free(&self->wall_bits);
+    bits_free(&self->swept);
+    self->walls = walls;
+    self->wall_bits = wall_bits;
+    self->swept = swept;
+    self->last_disc_set = 0;
+    self->active = self->has_walls = self->far_walls = self->far_swept = 0;
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef Cells_methods[] = {
+    {"sweep", (PyCFunction)(void (*)(void))Cells_sweep, METH_FASTCALL,
+     "sweep(ax, ay, bx, by): mark the cells within chord_tolerance of the step a -> b."},
+    {"add_hits", (PyCFunction)Cells_add_hits, METH_O,
+     "add_hits(points): one hit in the cell of each point; the keys of the fresh walls."},
+    {"blocked", (PyCFunction)(void (*)(void))Cells_blocked, METH_FASTCALL | METH_KEYWORDS,
+     "blocked(ax, ay, bx, by, *, swept, inner=False, margin=False): evidence on segment ab."},
+    {"swept_inside_to_all", (PyCFunction)(void (*)(void))Cells_swept_inside_to_all,
+     METH_FASTCALL, "swept_inside_to_all(ax, ay, xs, ys, ids): every edge inside the band."},
+    {"moves_inside", (PyCFunction)(void (*)(void))Cells_moves_inside, METH_FASTCALL,
+     "moves_inside(ox, oy, nx, ny, xs, ys, ids): a node's move keeps its edges inside."},
+    {"sight_clear", (PyCFunction)(void (*)(void))Cells_sight_clear, METH_FASTCALL,
+     "sight_clear(ax, ay, vx, vy, r, margin): the sight line a -> v, r short of v, is clear."},
+    {"crosses", (PyCFunction)(void (*)(void))Cells_crosses, METH_FASTCALL,
+     "crosses(ax, ay, bx, by, keys): segment ab passes through a cell of keys."},
+    {"_walk_keys", (PyCFunction)(void (*)(void))Cells_walk_keys, METH_FASTCALL,
+     "_walk_keys(ax, ay, bx, by): the keys of the cells the walks of segment ab test."},
+    {"_put_wall", (PyCFunction)(void (*)(void))Cells_put_wall, METH_FASTCALL,
+     "_put_wall(i, j, n): cell (i, j) holds n hits."},
+    {"_put_swept", (PyCFunction)(void (*)(void))Cells_put_swept, METH_FASTCALL,
+     "_put_swept(i, j): cell (i, j) is swept."},
+    {"_wall_cells", (PyCFunction)Cells_wall_cells, METH_NOARGS,
+     "_wall_cells(): the wall cells as (i, j, hits), unsorted."},
+    {"_keyed_swept_cells", (PyCFunction)Cells_keyed_swept_cells, METH_NOARGS,
+     "_keyed_swept_cells(): the swept cells as (i, j), unsorted."},
+    {"_counts", (PyCFunction)Cells_counts, METH_NOARGS,
+     "_counts(): (wall cells, swept cells)."},
+    {"_clear_cells", (PyCFunction)Cells_clear_cells, METH_NOARGS,
+     "_clear_cells(): forget every cell and flag."},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyMemberDef Cells_members[] = {
+    {"cell", T_DOUBLE, offsetof(Cells, cell), READONLY, "side of a cell, m"},
+    {"chord_tolerance", T_DOUBLE, offsetof(Cells, chord_tolerance), READONLY,
+     "half-width of the swept band, m"},
+    {"active", T_BOOL, offsetof(Cells, active), 0, "any evidence at all"},
+    {"has_walls", T_BOOL, offsetof(Cells, has_walls), 0, "any obstacle hit"},
+    {"_far_walls", T_BOOL, offsetof(Cells, far_walls), 0, "wall cells kept in Python"},
+    {"_far_swept", T_BOOL, offsetof(Cells, far_swept), 0, "swept cells kept in Python"},
+    {NULL, 0, 0, 0, NULL},
+};
+
+static PyTypeObject CellsType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "csom_mapper.core._evidence_cells.Cells",
+    .tp_basicsize = sizeof(Cells),
+    .tp_dealloc = (destructor)Cells_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_BASETYPE,
+    .tp_doc = "The evidence grid's wall and swept cells, and its walks, compiled.",
+    .tp_methods = Cells_methods,
+    .tp_members = Cells_members,
+    .tp_init = (initproc)Cells_init,
+    .tp_new = Cells_new,
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT,
+    .m_name = "csom_mapper.core._evidence_cells",
+    .m_doc = "The evidence grid's hot paths compiled (csom_mapper/core/evidence_grid.py).",
+    .m_size = -1,
+};
+
+PyMODINIT_FUNC
+PyInit__evidence_cells(void)
+{
+    if (PyType_Ready(&CellsType) < 0) {
+        return NULL;
+    }
+    PyObject *math = PyImport_ImportModule("math");
+    if (math == NULL) {
+        return NULL;
+    }
+    math_hypot = PyObject_GetAttrString(math, "hypot");
+    Py_DECREF(math);
+    if (math_hypot == NULL) {
+        return NULL;
+    }
+    PyObject *m = PyModule_Create(&module);
+    if (m == NULL) {
+        return NULL;
+    }
+    Py_INCREF(&CellsType);
+    if (PyModule_AddObject(m, "Cells", (PyObject *)&CellsType) < 0) {
+        Py_DECREF(&CellsType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    PyObject *p = PyLong_FromLongLong(KEY_P);
+    if (p == NULL || PyModule_AddObject(m, "KEY_P", p) < 0) {
+        Py_XDECREF(p);
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}
