@@ -30,7 +30,7 @@ CHROMIUM := /usr/bin/chromium
 
 venv: $(STAMP)
 
-$(STAMP): setup.py csom_mapper/core/_evidence_cells.c
+$(STAMP): setup.py csom_mapper/core/_speedups.c
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV_FLAGS) $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip setuptools wheel
 	$(PY) -m pip install --quiet -e '.[$(EXTRAS)]'

@@ -20,11 +20,11 @@ ROS_WHEELS = [
     'ros-jazzy-diagnostic-msgs',
 ]
 
-# The evidence grid's hot paths in C (csom_mapper/core/_evidence_cells.c). Optional: without a
+# The evidence grid's hot paths in C (csom_mapper/core/_speedups.c). Optional: without a
 # compiler the build goes on and the map uses the pure-Python grid, the same maps, slower.
 # -ffp-contract=off: no fused multiply-adds, which round differently from Python's floats.
 EVIDENCE_CELLS = Extension(
-    f'{PACKAGE}.core._evidence_cells', [f'{PACKAGE}/core/_evidence_cells.c'],
+    f'{PACKAGE}.core._speedups', [f'{PACKAGE}/core/_speedups.c'],
     extra_compile_args=['-O2', '-ffp-contract=off', '-fno-fast-math'], optional=True)
 
 setup(

@@ -2,7 +2,7 @@
 rules of before did (som.py's, the swept band's rim rules included): a plain reference (tuple
 cells, one set add per cell, a walk of every sample) against the grid, on random steps and
 segments, borders and far coordinates included. Both grids, the Python one and the compiled
-one (csom_mapper/core/_evidence_cells.c), are held to it."""
+one (csom_mapper/core/_speedups.c), are held to it."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import sysconfig
 
 import pytest
 
-from csom_mapper.core import evidence_grid
+from csom_mapper.core import evidence_grid, speedups
 from csom_mapper.core.evidence_grid import Grid, PyEvidenceGrid
 
 Cell = tuple[int, int]
@@ -26,12 +26,13 @@ GRIDS = ['python', 'compiled']
 
 def make_grid(which: str, cell: float, tol: float) -> Grid:
     """The grid named `which`; the compiled one must be built wherever a C compiler is
-    (test_the_compiled_grid_is_built), so a missing build fails rather than skips."""
+    (test_the_compiled_code_is_built), so a missing build fails rather than skips."""
     if which == 'python':
         return PyEvidenceGrid(cell, tol)
     assert evidence_grid.CompiledEvidenceGrid is not None, \
-        'csom_mapper/core/_evidence_cells.c is not built: pip install -e . builds it'
-    return evidence_grid.CompiledEvidenceGrid(cell, tol)
+        'csom_mapper/core/_speedups.c is not built: pip install -e . builds it'
+    grid: Grid = evidence_grid.CompiledEvidenceGrid(cell, tol)
+    return grid
 
 
 def grid_key_base(which: str) -> int:
@@ -300,23 +301,38 @@ def test_the_compiled_grid_refuses_bad_arguments_with_clear_errors() -> None:
         grid.add_hits([(1.0, 2.0, 3.0)])
 
 
-def test_the_compiled_grid_is_built() -> None:
-    """Where a C compiler is, `pip install` builds the compiled grid and the map uses it; the
-    Python grid serves only where none is (or CSOM_EVIDENCE_GRID=python asks for it)."""
+def test_the_compiled_code_is_built() -> None:
+    """Where a C compiler is, `pip install` builds the compiled hot paths and the map uses
+    them; the Python code serves only where none is (or CSOM_SPEEDUPS=off asks for it)."""
     cc = (sysconfig.get_config_var('CC') or 'cc').split()[0]
     if shutil.which(cc) is None:
-        pytest.skip(f'no C compiler ({cc}): the Python grid serves')
+        pytest.skip(f'no C compiler ({cc}): the Python code serves')
     assert evidence_grid.CompiledEvidenceGrid is not None, \
-        f'{cc} is here but csom_mapper/core/_evidence_cells.c is not built: pip install -e .'
-    wanted = os.environ.get('CSOM_EVIDENCE_GRID', 'compiled')
-    assert wanted == evidence_grid.BACKEND
+        f'{cc} is here but csom_mapper/core/_speedups.c is not built: pip install -e .'
+    wanted = 'python' if os.environ.get('CSOM_SPEEDUPS') == 'off' else 'compiled'
+    assert wanted == evidence_grid.BACKEND == speedups.BACKEND
 
 
-def test_a_bad_grid_choice_is_refused_at_import() -> None:
-    """CSOM_EVIDENCE_GRID takes 'compiled' or 'python'; anything else stops the import with
-    a message that says so."""
-    env = {**os.environ, 'CSOM_EVIDENCE_GRID': 'fast'}
+@pytest.mark.parametrize(('setting', 'backend'), [('on', 'compiled'), ('off', 'python')])
+def test_csom_speedups_chooses_the_code(setting: str, backend: str) -> None:
+    """CSOM_SPEEDUPS=on (the default) uses the compiled code, off the Python code: both the
+    grid and the spatial index follow it."""
+    env = {**os.environ, 'CSOM_SPEEDUPS': setting}
+    probe = ('from csom_mapper.core import evidence_grid, speedups, som;'
+             'm = som.ConstructiveSOM();'
+             'print(speedups.BACKEND, type(m._grid).__name__, m._index[som._WP]._compiled)')
+    done = subprocess.run([sys.executable, '-c', probe], env=env, capture_output=True,
+                          text=True, timeout=60, check=False)
+    assert done.returncode == 0, done.stderr
+    grid = 'CompiledEvidenceGrid' if backend == 'compiled' else 'PyEvidenceGrid'
+    assert done.stdout.split() == [backend, grid, str(backend == 'compiled')]
+
+
+def test_a_bad_speedups_setting_is_refused_at_import() -> None:
+    """CSOM_SPEEDUPS takes 'on' or 'off'; anything else stops the import with a message that
+    says so."""
+    env = {**os.environ, 'CSOM_SPEEDUPS': 'fast'}
     done = subprocess.run([sys.executable, '-c', 'import csom_mapper.core.som'], env=env,
                           capture_output=True, text=True, timeout=60, check=False)
     assert done.returncode != 0
-    assert "CSOM_EVIDENCE_GRID must be 'compiled' or 'python', not 'fast'" in done.stderr
+    assert "CSOM_SPEEDUPS must be 'on' or 'off', not 'fast'" in done.stderr

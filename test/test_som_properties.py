@@ -16,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from csom_mapper import ConstructiveSOM, CsomParams, Node, NodeClass, Observation
+from csom_mapper.core import speedups
 from csom_mapper.core.spatial_index import GridIndex, brute_force_nearest
 from csom_mapper.formats.mapfile import encode_map, som_from_dict, som_to_dict
 
@@ -245,6 +246,7 @@ def test_grid_index_exact(cell: float, points: list[tuple[float, float, float]],
     ys = [p[1] for p in points]
     zs = [p[2] for p in points]
     index = GridIndex(cell, xs, ys, zs)
+    assert index._compiled == (speedups.compiled is not None)  # within is the compiled one
     for i in range(len(points)):
         index.insert(i)
     ids = list(range(len(points)))
@@ -257,6 +259,7 @@ def test_grid_index_exact(cell: float, points: list[tuple[float, float, float]],
         else:
             inside = False
         assert index.within(*q) == (best if inside else -1)
+        assert index.within_python(*q) == (best if inside else -1)  # the compiled one's reference
 
 
 @SETTINGS

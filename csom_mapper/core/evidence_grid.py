@@ -35,9 +35,10 @@ a million), and the pairs recur too rarely for the certificates to pay.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Protocol
+
+from csom_mapper.core import speedups
 
 __all__ = ['BACKEND', 'CompiledEvidenceGrid', 'EvidenceGrid', 'Grid', 'PyEvidenceGrid',
            'beside', 'cells_of']
@@ -405,9 +406,9 @@ class PyEvidenceGrid:
 
 # ------------------------------------------------------------------ the compiled grid
 
-try:
-    from csom_mapper.core._evidence_cells import KEY_P as _C_KEY_P
-    from csom_mapper.core._evidence_cells import Cells as _Cells
+try:  # built or not, whatever CSOM_SPEEDUPS says: the tests check it against the reference
+    from csom_mapper.core._speedups import KEY_P as _C_KEY_P
+    from csom_mapper.core._speedups import Cells as _Cells
 except ImportError:  # not built (no C compiler at install): the Python grid serves
     _Cells = None  # type: ignore[assignment,misc]
     _C_KEY_P = _P
@@ -415,7 +416,7 @@ except ImportError:  # not built (no C compiler at install): the Python grid ser
 
 if _Cells is not None:
     class CompiledEvidenceGrid(_Cells):
-        """PyEvidenceGrid with its cells and walks in C (module _evidence_cells, built by
+        """PyEvidenceGrid with its cells and walks in C (module _speedups, built by
         setup.py): the same cells and answers, bit for bit, about 10x faster. The cells
         beyond the keyed range (a hand-written file's) are kept here, as PyEvidenceGrid
         keeps them; the C walks only need to know they exist."""
@@ -511,13 +512,9 @@ class Grid(Protocol):
 
 
 def _choose() -> Callable[[float, float], Grid]:
-    """The compiled grid unless it is missing (or built for other keys) or
-    CSOM_EVIDENCE_GRID=python asks for the reference: both give the same maps, the
-    reference is for checking and debugging."""
-    wanted = os.environ.get('CSOM_EVIDENCE_GRID', 'compiled')
-    if wanted not in ('compiled', 'python'):
-        raise ValueError(f"CSOM_EVIDENCE_GRID must be 'compiled' or 'python', not {wanted!r}")
-    if wanted == 'python' or CompiledEvidenceGrid is None or _C_KEY_P != _P:
+    """The compiled grid unless it is not built (or was built for other keys) or
+    CSOM_SPEEDUPS=off asks for the Python one (module csom_mapper.core.speedups)."""
+    if CompiledEvidenceGrid is None or speedups.compiled is None or _C_KEY_P != _P:
         return PyEvidenceGrid
     return CompiledEvidenceGrid
 

@@ -25,6 +25,8 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 
+from csom_mapper.core import speedups
+
 __all__ = ['GridIndex', 'brute_force_nearest']
 
 # Cell (ix, iy) is the dict key ix * _K + iy. Two cells only collide when |iy| >= _K / 2
@@ -57,7 +59,7 @@ def brute_force_nearest(ids: Iterable[int], xs: Sequence[float], ys: Sequence[fl
 class GridIndex:
     """A uniform grid over the nodes of one class; see the module docstring."""
 
-    __slots__ = ('_cell_of', '_cells', '_inv', 'cell', 'xs', 'ys', 'zs')
+    __slots__ = ('_cell_of', '_cells', '_compiled', '_inv', 'cell', 'xs', 'ys', 'zs')
 
     def __init__(self, cell: float, xs: Sequence[float], ys: Sequence[float],
                  zs: Sequence[float]) -> None:
@@ -70,6 +72,9 @@ class GridIndex:
         self.zs = zs
         self._cells: dict[int, list[int]] = {}
         self._cell_of: dict[int, int] = {}
+        # `within` compiled (module csom_mapper.core.speedups), for the map's own lists
+        self._compiled = speedups.compiled is not None and all(
+            type(v) is list for v in (xs, ys, zs))
 
     def __len__(self) -> int:
         return len(self._cell_of)
@@ -125,7 +130,16 @@ class GridIndex:
         self._cell_of.clear()
 
     def within(self, px: float, py: float, pz: float) -> int:
-        """The nearest id strictly closer than `cell` to p (lowest id on a tie), else -1."""
+        """The nearest id strictly closer than `cell` to p (lowest id on a tie), else -1:
+        `within_python`, compiled when built (the same answer, ~10x faster)."""
+        if self._compiled:
+            found: int = speedups.compiled.within(  # type: ignore[union-attr]
+                self._cells, self.xs, self.ys, self.zs, px, py, pz, self._inv, self.cell)
+            return found
+        return self.within_python(px, py, pz)
+
+    def within_python(self, px: float, py: float, pz: float) -> int:
+        """`within` in Python: the reference of the compiled search."""
         inv, s = self._inv, self.cell
         # floor(x * inv) is monotonic in x, so these bounds hold every node with |x - px| < s
         # even where rounding moves a product across a cell border (normally 3 x 3 cells).

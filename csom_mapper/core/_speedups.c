@@ -1,11 +1,12 @@
-/* The evidence grid's hot paths compiled: csom_mapper.core._evidence_cells.Cells.
+/* The map's hot paths compiled (csom_mapper.core._speedups): the evidence grid's cells and
+ * walks (Cells), and the spatial index's winner search (within).
  *
  * The same cells and the same answers as the pure-Python EvidenceGrid
  * (csom_mapper/core/evidence_grid.py), bit for bit: every float operation is the Python
  * code's, in the same order, in IEEE double; the build turns off contraction into fused
  * multiply-adds (-ffp-contract=off in setup.py), which would round differently. The one
  * libm call whose rounding Python does not share is hypot (CPython has its own); where the
- * walk's step count could depend on its last two ulps, the interpreter's math.hypot is asked.
+ * walk's step count could depend on its last ulps, the interpreter's math.hypot is asked.
  * test/test_evidence_grid.py checks both grids against the reference of before.
  *
  * A cell (i, j) is kept as the pair in an open-addressing table (linear probing); the
@@ -18,6 +19,7 @@
 #include <Python.h>
 #include <structmember.h>
 
+#include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -160,6 +162,11 @@ table_put(Table *t, int64_t i, int64_t j, int *fresh)
 typedef struct {
     int64_t bi, bj;
     uint64_t bits;
+    /* of the swept set only: the cells of bits whose four neighbours are in the set too
+     * (inside the band, off its rim), valid while ok; a new bit here or in a block beside
+     * clears ok, the next walk that reads the block computes them again */
+    uint64_t inner;
+    int64_t ok;
 } Block;
 
 typedef struct {
@@ -293,6 +300,8 @@ bits_or(Bits *t, int64_t bi, int64_t bj, uint64_t set)
     s->bi = bi;
     s->bj = bj;
     s->bits = set;
+    s->inner = 0;
+    s->ok = 0;
     t->used++;
     t->cells += popcount64(set);
     return 1;
@@ -304,7 +313,70 @@ bits_put(Bits *t, int64_t i, int64_t j)
     return bits_or(t, block_of(i), block_of(j), (uint64_t)1 << bit_of(i, j));
 }
 
-/* Cells (i, j0) .. (i, j1 - 1) put in, a block's row at a time. */
+static inline Block *
+find_block(const Bits *t, int64_t bi, int64_t bj)
+{
+    size_t k = (size_t)mix(bi, bj) & t->mask;
+    for (;;) {
+        Block *s = &t->slots[k];
+        if (s->bi == bi && s->bj == bj) {
+            return s;
+        }
+        if (s->bi == EMPTY) {
+            return NULL;
+        }
+        k = (k + 1) & t->mask;
+    }
+}
+
+/* bits_or into the swept set: a new bit voids the inner cells of its block and of the four
+ * blocks beside it (theirs on the shared border may have gained a neighbour). */
+static int
+swept_or(Bits *t, int64_t bi, int64_t bj, uint64_t set)
+{
+    int fresh = bits_or(t, bi, bj, set);
+    if (fresh <= 0) {
+        return fresh;
+    }
+    static const int8_t beside[5][2] = {{0, 0}, {1, 0}, {-1, 0}, {0, 1}, {0, -1}};
+    for (int d = 0; d < 5; d++) {
+        Block *b = find_block(t, bi + beside[d][0], bj + beside[d][1]);
+        if (b != NULL) {
+            b->ok = 0;
+        }
+    }
+    return fresh;
+}
+
+#define COL0 0x0101010101010101ULL /* the cells of j & 7 == 0 */
+#define COL7 0x8080808080808080ULL
+#define ROW0 0x00000000000000FFULL /* i & 7 == 0 */
+#define ROW7 0xFF00000000000000ULL
+
+static inline uint64_t
+block_bits(const Bits *t, int64_t bi, int64_t bj)
+{
+    const Block *b = find_block(t, bi, bj);
+    return b == NULL ? 0 : b->bits;
+}
+
+/* b's inner cells (see Block), computed again when void. */
+static inline uint64_t
+inner_of(const Bits *t, Block *b)
+{
+    if (!b->ok) {
+        uint64_t s = b->bits;
+        uint64_t jp = ((s >> 1) & ~COL7) | ((block_bits(t, b->bi, b->bj + 1) & COL0) << 7);
+        uint64_t jm = ((s << 1) & ~COL0) | ((block_bits(t, b->bi, b->bj - 1) & COL7) >> 7);
+        uint64_t ip = (s >> 8) | ((block_bits(t, b->bi + 1, b->bj) & ROW0) << 56);
+        uint64_t im = (s << 8) | ((block_bits(t, b->bi - 1, b->bj) & ROW7) >> 56);
+        b->inner = s & jp & jm & ip & im;
+        b->ok = 1;
+    }
+    return b->inner;
+}
+
+/* Cells (i, j0) .. (i, j1 - 1) put in the swept set, a block's row at a time. */
 static int
 bits_put_column(Bits *t, int64_t i, int64_t j0, int64_t j1)
 {
@@ -316,7 +388,7 @@ bits_put_column(Bits *t, int64_t i, int64_t j0, int64_t j1)
         int64_t end = bj * 8 + 8 < j1 ? bj * 8 + 8 : j1; /* this block's part: [j, end) */
         unsigned lo = (unsigned)((uint64_t)j & 7u), n = (unsigned)(end - j);
         uint64_t part = (n == 8 ? 0xFFu : (((uint64_t)1 << n) - 1u)) << lo;
-        if (bits_or(t, bi, bj, part << row) < 0) {
+        if (swept_or(t, bi, bj, part << row) < 0) {
             return -1;
         }
         j = end;
@@ -759,15 +831,17 @@ fail:
     return NULL;
 }
 
-/* The walk's step count: int(math.hypot(ex, ey) * inv * 2.0) + 1, as Python computes it. */
+/* The walk's step count: int(math.hypot(ex, ey) * inv * 2.0) + 1, as Python computes it.
+ * sqrt(ex^2 + ey^2) is within 2 ulps of the true length, and CPython's hypot within 1: when
+ * every length within 16 * DBL_EPSILON of it (well over 4 ulps) gives the same count, so does
+ * CPython's; else (a length within ~1e-15 of a whole number of half cells) it is asked. */
 static int
 walk_steps(double ex, double ey, double inv, int64_t *steps)
 {
-    double h = hypot(ex, ey);
-    double lo = nextafter(nextafter(h, -INFINITY), -INFINITY);
-    double hi = nextafter(nextafter(h, INFINITY), INFINITY);
-    if ((int64_t)(lo * inv * 2.0) != (int64_t)(hi * inv * 2.0)) {
-        /* near a whole step: the last ulps decide, so take the interpreter's hypot */
+    double h = sqrt(ex * ex + ey * ey);
+    double lo = h * (1.0 - 16.0 * DBL_EPSILON) * inv * 2.0;
+    double hi = h * (1.0 + 16.0 * DBL_EPSILON) * inv * 2.0;
+    if ((int64_t)lo != (int64_t)hi) {
         PyObject *a[2] = {PyFloat_FromDouble(ex), PyFloat_FromDouble(ey)};
         PyObject *res = NULL;
         if (a[0] != NULL && a[1] != NULL) {
@@ -783,8 +857,10 @@ walk_steps(double ex, double ey, double inv, int64_t *steps)
         if (h == -1.0 && PyErr_Occurred()) {
             return -1;
         }
+        *steps = (int64_t)(h * inv * 2.0) + 1;
+        return 0;
     }
-    *steps = (int64_t)(h * inv * 2.0) + 1;
+    *steps = (int64_t)lo + 1;
     return 0;
 }
 
@@ -792,7 +868,14 @@ walk_steps(double ex, double ey, double inv, int64_t *steps)
  * is then 1), 0 to go on, -1 on an error. */
 typedef int (*Visit)(Cells *self, int64_t i, int64_t j, void *data);
 
-static int
+#if defined(__GNUC__) || defined(__clang__)
+#define INLINE_WALK static inline __attribute__((always_inline)) int
+#else
+#define INLINE_WALK static inline int
+#endif
+
+/* inlined into each caller, so its visit is inlined too (the walk is the hot loop) */
+INLINE_WALK
 walk(Cells *self, double ax, double ay, double bx, double by, Visit visit, void *data)
 {
     double inv = 1.0 / self->cell;
@@ -826,64 +909,37 @@ walk(Cells *self, double ax, double ay, double bx, double by, Visit visit, void 
     return 0;
 }
 
-/* The block a walk read last: its cells follow one another, so most tests read no table. */
+/* The block a walk read last: its cells follow one another, so most tests read no table
+ * (no cell is put in while a walk runs, so the pointer stays good). */
 typedef struct {
     int64_t bi, bj;
-    uint64_t bits;
+    Block *b;
     int valid;
 } BlockCache;
 
-static inline uint64_t
-bits_block(const Bits *t, int64_t bi, int64_t bj)
-{
-    size_t k = (size_t)mix(bi, bj) & t->mask;
-    for (;;) {
-        const Block *s = &t->slots[k];
-        if (s->bi == bi && s->bj == bj) {
-            return s->bits;
-        }
-        if (s->bi == EMPTY) {
-            return 0;
-        }
-        k = (k + 1) & t->mask;
-    }
-}
-
-static inline uint64_t
+static inline Block *
 cached_block(const Bits *t, BlockCache *c, int64_t bi, int64_t bj)
 {
     if (!(c->valid && c->bi == bi && c->bj == bj)) {
-        c->bits = bits_block(t, bi, bj);
+        c->b = find_block(t, bi, bj);
         c->bi = bi;
         c->bj = bj;
         c->valid = 1;
     }
-    return c->bits;
+    return c->b;
 }
 
-/* Cell (i, j) is in `free`; with `inner`, its four neighbours too (it is inside the band,
- * not on its rim). */
+/* Cell (i, j) is in the swept set `free`; with `inner`, inside the band (its four
+ * neighbours swept too, not on the rim). */
 static inline int
 swept_at(const Bits *free, BlockCache *c, int64_t i, int64_t j, int inner)
 {
-    unsigned ri = (unsigned)((uint64_t)i & 7u), rj = (unsigned)((uint64_t)j & 7u);
-    unsigned b = ri * 8u + rj;
-    uint64_t block = cached_block(free, c, block_of(i), block_of(j));
-    if (!((block >> b) & 1u)) {
+    Block *b = cached_block(free, c, block_of(i), block_of(j));
+    if (b == NULL) {
         return 0;
     }
-    if (!inner) {
-        return 1;
-    }
-    if (ri >= 1 && ri <= 6 && rj >= 1 && rj <= 6) { /* the four neighbours in this block */
-        uint64_t want = ((uint64_t)1 << (b - 8)) | ((uint64_t)1 << (b + 8))
-                        | ((uint64_t)1 << (b - 1)) | ((uint64_t)1 << (b + 1));
-        return (block & want) == want;
-    }
-    return (ri < 7 ? (block >> (b + 8)) & 1u : (uint64_t)bits_has(free, i + 1, j))
-           && (ri > 0 ? (block >> (b - 8)) & 1u : (uint64_t)bits_has(free, i - 1, j))
-           && (rj < 7 ? (block >> (b + 1)) & 1u : (uint64_t)bits_has(free, i, j + 1))
-           && (rj > 0 ? (block >> (b - 1)) & 1u : (uint64_t)bits_has(free, i, j - 1));
+    uint64_t bits = inner ? inner_of(free, b) : b->bits;
+    return (int)((bits >> bit_of(i, j)) & 1u);
 }
 
 typedef struct {
@@ -935,7 +991,7 @@ static PyObject *
 Cells_blocked(Cells *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     double v[4];
-    BlockedRule rule = {-1, 0, 0, {0, 0, 0, 0}};
+    BlockedRule rule = {-1, 0, 0, {0, 0, NULL, 0}};
     if (get_doubles(args, nargs, 4, v, "blocked") < 0) {
         return NULL;
     }
@@ -1016,7 +1072,7 @@ edge_leaves(Cells *self, double ax, double ay, PyObject *xs, PyObject *ys, PyObj
     if (item_double(xs, k, &bx) < 0 || item_double(ys, k, &by) < 0) {
         return -1;
     }
-    BlockCache cache = {0, 0, 0, 0};
+    BlockCache cache = {0, 0, NULL, 0};
     return walk(self, ax, ay, bx, by, visit_not_inside, &cache);
 }
 
@@ -1137,7 +1193,7 @@ Cells_sight_clear(Cells *self, PyObject *const *args, Py_ssize_t nargs)
         Py_RETURN_TRUE;
     }
     double t = r / d;
-    BlockedRule rule = {0, 0, margin, {0, 0, 0, 0}};
+    BlockedRule rule = {0, 0, margin, {0, 0, NULL, 0}};
     int blocked = walk(self, ax, ay, vx + t * (ax - vx), vy + t * (ay - vy), visit_blocked,
                        &rule);
     if (blocked < 0) {
@@ -1254,7 +1310,8 @@ Cells_put_swept(Cells *self, PyObject *const *args, Py_ssize_t nargs)
     if (get_cell(args, nargs, 2, c, "put_swept") < 0) {
         return NULL;
     }
-    if (bits_put(&self->swept, c[0], c[1]) < 0) {
+    if (swept_or(&self->swept, block_of(c[0]), block_of(c[1]),
+                 (uint64_t)1 << bit_of(c[0], c[1])) < 0) {
         return NULL;
     }
     Py_RETURN_NONE;
@@ -1380,7 +1437,7 @@ static PyMemberDef Cells_members[] = {
 
 static PyTypeObject CellsType = {
     PyVarObject_HEAD_INIT(NULL, 0)
-    .tp_name = "csom_mapper.core._evidence_cells.Cells",
+    .tp_name = "csom_mapper.core._speedups.Cells",
     .tp_basicsize = sizeof(Cells),
     .tp_dealloc = (destructor)Cells_dealloc,
     .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_BASETYPE,
@@ -1391,15 +1448,106 @@ static PyTypeObject CellsType = {
     .tp_new = Cells_new,
 };
 
+/* ------------------------------------------------------ the spatial index's winner search */
+
+/* A list item as a double (a float, or what converts to one). */
+static inline int
+list_double(PyObject *list, Py_ssize_t i, double *out)
+{
+    if (i < 0 || i >= PyList_GET_SIZE(list)) {
+        PyErr_SetString(PyExc_IndexError, "within(): a node id beyond the coordinate lists");
+        return -1;
+    }
+    PyObject *o = PyList_GET_ITEM(list, i);
+    double v = PyFloat_CheckExact(o) ? PyFloat_AS_DOUBLE(o) : PyFloat_AsDouble(o);
+    if (v == -1.0 && PyErr_Occurred()) {
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
+/* csom_mapper.core.spatial_index.GridIndex.within, operation for operation, on its own dict
+ * of cells (key ix * 2**31 + iy -> list of ids) and the owner's coordinate lists. */
+static PyObject *
+speedups_within(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)module;
+    if (nargs != 9) {
+        PyErr_Format(PyExc_TypeError, "within() takes 9 positional arguments (%zd given)",
+                     nargs);
+        return NULL;
+    }
+    PyObject *cells = args[0], *xs = args[1], *ys = args[2], *zs = args[3];
+    if (!PyDict_Check(cells) || !PyList_Check(xs) || !PyList_Check(ys) || !PyList_Check(zs)) {
+        PyErr_SetString(PyExc_TypeError, "within() takes a dict of cells and three lists");
+        return NULL;
+    }
+    double v[5];
+    if (get_doubles(args + 4, 5, 5, v, "within") < 0) {
+        return NULL;
+    }
+    double px = v[0], py = v[1], pz = v[2], inv = v[3], s = v[4];
+    int64_t ix0 = ifloor((px - s) * inv), ix1 = ifloor((px + s) * inv);
+    int64_t iy0 = ifloor((py - s) * inv), iy1 = ifloor((py + s) * inv) + 1;
+    long long best = -1;
+    double best_d2 = s * s;
+    for (int64_t ix = ix0; ix <= ix1; ix++) {
+        for (int64_t iy = iy0; iy < iy1; iy++) {
+            PyObject *key = PyLong_FromLongLong(ix * ((int64_t)1 << 31) + iy);
+            if (key == NULL) {
+                return NULL;
+            }
+            PyObject *members = PyDict_GetItemWithError(cells, key); /* borrowed */
+            Py_DECREF(key);
+            if (members == NULL) {
+                if (PyErr_Occurred()) {
+                    return NULL;
+                }
+                continue;
+            }
+            if (!PyList_Check(members)) {
+                PyErr_SetString(PyExc_TypeError, "within(): a cell that is not a list");
+                return NULL;
+            }
+            for (Py_ssize_t k = 0; k < PyList_GET_SIZE(members); k++) {
+                long long i = PyLong_AsLongLong(PyList_GET_ITEM(members, k));
+                if (i == -1 && PyErr_Occurred()) {
+                    return NULL;
+                }
+                double x, y, z;
+                if (list_double(xs, (Py_ssize_t)i, &x) < 0 || list_double(ys, (Py_ssize_t)i, &y) < 0
+                        || list_double(zs, (Py_ssize_t)i, &z) < 0) {
+                    return NULL;
+                }
+                double dx = x - px, dy = y - py, dz = z - pz;
+                double d2 = dx * dx + dy * dy + dz * dz;
+                if (d2 < best_d2 || (d2 == best_d2 && i < best)) {
+                    best = i;
+                    best_d2 = d2;
+                }
+            }
+        }
+    }
+    return PyLong_FromLongLong(best);
+}
+
+static PyMethodDef module_methods[] = {
+    {"within", (PyCFunction)(void (*)(void))speedups_within, METH_FASTCALL,
+     "within(cells, xs, ys, zs, px, py, pz, inv, cell): GridIndex.within compiled."},
+    {NULL, NULL, 0, NULL},
+};
+
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT,
-    .m_name = "csom_mapper.core._evidence_cells",
-    .m_doc = "The evidence grid's hot paths compiled (csom_mapper/core/evidence_grid.py).",
+    .m_name = "csom_mapper.core._speedups",
+    .m_doc = "The map's hot paths compiled (core/evidence_grid.py, core/spatial_index.py).",
     .m_size = -1,
+    .m_methods = module_methods,
 };
 
 PyMODINIT_FUNC
-PyInit__evidence_cells(void)
+PyInit__speedups(void)
 {
     if (PyType_Ready(&CellsType) < 0) {
         return NULL;
