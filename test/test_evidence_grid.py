@@ -143,6 +143,20 @@ class Reference:
         return False
 
 
+def _chord_holds(ax: float, ay: float, bx: float, by: float,
+                 pts: list[tuple[float, float, float]], tol2: float) -> bool:
+    """Every point within sqrt(tol2) of segment ab (som.py's rule before the grid held it)."""
+    ex, ey = bx - ax, by - ay
+    ee = ex * ex + ey * ey
+    for px, py, _ in pts:
+        qx, qy = px - ax, py - ay
+        t = 0.0 if ee == 0.0 else min(1.0, max(0.0, (qx * ex + qy * ey) / ee))
+        dx, dy = qx - t * ex, qy - t * ey
+        if dx * dx + dy * dy > tol2:
+            return False
+    return True
+
+
 def _point(rnd: random.Random, scale: float, cell: float) -> tuple[float, float]:
     x, y = rnd.uniform(-scale, scale), rnd.uniform(-scale, scale)
     if rnd.random() < 0.3:  # on a cell border, where rounding decides
@@ -205,6 +219,16 @@ def test_the_grid_marks_and_tests_the_cells_of_before(which: str, cell: float, t
             want = d <= body or not ref.blocked(
                 x, y, bx + body / d * (x - bx), by + body / d * (y - by), False, False, margin)
             assert grid.sight_clear(x, y, bx, by, body, margin) == want
+        # a way to each other point past a few points near the segment (the string pulling)
+        for bx, by in others:
+            pts = [(x + f * (bx - x) + rnd.uniform(-2, 2) * tol,
+                    y + f * (by - y) + rnd.uniform(-2, 2) * tol, 0.0)
+                   for f in sorted(rnd.random() for _ in range(rnd.randint(0, 4)))]
+            i, k = rnd.randint(0, len(pts)), len(pts)
+            for swept, walls in ((True, True), (False, True), (True, False)):
+                want = not (walls and ref.blocked(x, y, bx, by, swept)) and \
+                    _chord_holds(x, y, bx, by, pts[i:k], tol * tol)
+                assert grid.clear_way(x, y, bx, by, pts, i, k, tol * tol, swept, walls) == want
     assert grid.swept_cells() == tuple(sorted(ref.swept))
     assert grid.obstacles() == tuple(sorted((i, j, n) for (i, j), n in ref.walls.items()))
     assert (grid.n_swept(), grid.n_walls()) == (len(ref.swept), len(ref.walls))

@@ -1152,6 +1152,75 @@ Cells_moves_inside(Cells *self, PyObject *const *args, Py_ssize_t nargs)
     return inside_to_all(self, v[2], v[3], args[4], args[5], args[6]);
 }
 
+/* PyEvidenceGrid.clear_way */
+static PyObject *
+Cells_clear_way(Cells *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    double v[4], tol2;
+    Py_ssize_t i, k;
+    int swept, walls;
+    if (nargs != 10) {
+        PyErr_Format(PyExc_TypeError, "clear_way() takes 10 positional arguments (%zd given)",
+                     nargs);
+        return NULL;
+    }
+    PyObject *pts = args[4];
+    if (get_doubles(args, 4, 4, v, "clear_way") < 0 || !PyList_Check(pts)) {
+        if (!PyErr_Occurred()) {
+            PyErr_SetString(PyExc_TypeError, "clear_way() takes a list of points");
+        }
+        return NULL;
+    }
+    i = PyLong_AsSsize_t(args[5]);
+    k = PyLong_AsSsize_t(args[6]);
+    if (((i == -1 || k == -1) && PyErr_Occurred()) || get_double(args[7], &tol2) < 0
+            || flag_arg(args[8], &swept) < 0 || flag_arg(args[9], &walls) < 0) {
+        return NULL;
+    }
+    double ax = v[0], ay = v[1], bx = v[2], by = v[3];
+    if (walls && (self->walls.used || self->far_walls
+                  || (swept && (self->swept.cells || self->far_swept)))) {
+        if (no_cell(self)) {
+            return NULL;
+        }
+        BlockedRule rule = {swept, 0, 0, {0, 0, NULL, 0}};
+        int r = walk(self, ax, ay, bx, by, visit_blocked, &rule);
+        if (r != 0) {
+            return r < 0 ? NULL : Py_NewRef(Py_False);
+        }
+    }
+    double ex = bx - ax, ey = by - ay;
+    double ee = ex * ex + ey * ey;
+    if (i < 0 || k > PyList_GET_SIZE(pts)) {
+        PyErr_SetString(PyExc_IndexError, "clear_way(): i or k outside the points");
+        return NULL;
+    }
+    for (Py_ssize_t j = i; j < k; j++) {
+        PyObject *p = PyList_GET_ITEM(pts, j);
+        double px, py;
+        if (!PyTuple_Check(p) || PyTuple_GET_SIZE(p) < 2) {
+            PyErr_SetString(PyExc_TypeError, "clear_way() takes (x, y, ...) tuples");
+            return NULL;
+        }
+        if (get_double(PyTuple_GET_ITEM(p, 0), &px) < 0
+                || get_double(PyTuple_GET_ITEM(p, 1), &py) < 0) {
+            return NULL;
+        }
+        double qx = px - ax, qy = py - ay;
+        double t = 0.0;
+        if (ee != 0.0) { /* min(1.0, max(0.0, ...)) */
+            double m = (qx * ex + qy * ey) / ee;
+            m = m > 0.0 ? m : 0.0;
+            t = m < 1.0 ? m : 1.0;
+        }
+        double dx = qx - t * ex, dy = qy - t * ey;
+        if (dx * dx + dy * dy > tol2) {
+            Py_RETURN_FALSE;
+        }
+    }
+    Py_RETURN_TRUE;
+}
+
 /* PyEvidenceGrid.sight_clear */
 static PyObject *
 Cells_sight_clear(Cells *self, PyObject *const *args, Py_ssize_t nargs)
@@ -1403,6 +1472,8 @@ static PyMethodDef Cells_methods[] = {
      METH_FASTCALL, "swept_inside_to_all(ax, ay, xs, ys, ids): every edge inside the band."},
     {"moves_inside", (PyCFunction)(void (*)(void))Cells_moves_inside, METH_FASTCALL,
      "moves_inside(ox, oy, nx, ny, xs, ys, ids): a node's move keeps its edges inside."},
+    {"clear_way", (PyCFunction)(void (*)(void))Cells_clear_way, METH_FASTCALL,
+     "clear_way(ax, ay, bx, by, pts, i, k, tol2, swept, walls): the way a -> b is clear."},
     {"sight_clear", (PyCFunction)(void (*)(void))Cells_sight_clear, METH_FASTCALL,
      "sight_clear(ax, ay, vx, vy, r, margin): the sight line a -> v, r short of v, is clear."},
     {"crosses", (PyCFunction)(void (*)(void))Cells_crosses, METH_FASTCALL,
@@ -1450,6 +1521,11 @@ static PyTypeObject CellsType = {
 
 /* ------------------------------------------------------ the spatial index's winner search */
 
+/* GridIndex's key of cell (ix, iy) is ix * 2**31 + iy: an int64 while |ix|, |iy| < 2**30
+ * (beyond, at an insertion distance of a micrometre 1e3 km out, Python does the work). */
+#define INDEX_RANGE 1073741824.0
+#define INDEX_K ((int64_t)1 << 31)
+
 /* A list item as a double (a float, or what converts to one). */
 static inline int
 list_double(PyObject *list, Py_ssize_t i, double *out)
@@ -1488,13 +1564,16 @@ speedups_within(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         return NULL;
     }
     double px = v[0], py = v[1], pz = v[2], inv = v[3], s = v[4];
+    if (!(fabs((fabs(px) + s) * inv) < INDEX_RANGE && fabs((fabs(py) + s) * inv) < INDEX_RANGE)) {
+        Py_RETURN_NONE; /* keys beyond an int64: the Python search */
+    }
     int64_t ix0 = ifloor((px - s) * inv), ix1 = ifloor((px + s) * inv);
     int64_t iy0 = ifloor((py - s) * inv), iy1 = ifloor((py + s) * inv) + 1;
     long long best = -1;
     double best_d2 = s * s;
     for (int64_t ix = ix0; ix <= ix1; ix++) {
         for (int64_t iy = iy0; iy < iy1; iy++) {
-            PyObject *key = PyLong_FromLongLong(ix * ((int64_t)1 << 31) + iy);
+            PyObject *key = PyLong_FromLongLong(ix * INDEX_K + iy);
             if (key == NULL) {
                 return NULL;
             }
@@ -1532,9 +1611,106 @@ speedups_within(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     return PyLong_FromLongLong(best);
 }
 
+/* csom_mapper.core.spatial_index.GridIndex.move: re-file node `id` in the cell of its
+ * position; True when done, None when the key is beyond an int64 (Python does it). */
+static PyObject *
+speedups_refile(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)module;
+    if (nargs != 6) {
+        PyErr_Format(PyExc_TypeError, "refile() takes 6 positional arguments (%zd given)",
+                     nargs);
+        return NULL;
+    }
+    PyObject *cells = args[0], *cell_of = args[1], *xs = args[2], *ys = args[3];
+    PyObject *id = args[4];
+    if (!PyDict_Check(cells) || !PyDict_Check(cell_of) || !PyList_Check(xs)
+            || !PyList_Check(ys)) {
+        PyErr_SetString(PyExc_TypeError, "refile() takes two dicts and two lists");
+        return NULL;
+    }
+    Py_ssize_t i = PyLong_AsSsize_t(id);
+    double inv, x, y;
+    if ((i == -1 && PyErr_Occurred()) || get_double(args[5], &inv) < 0
+            || list_double(xs, i, &x) < 0 || list_double(ys, i, &y) < 0) {
+        return NULL;
+    }
+    if (!(fabs(x * inv) < INDEX_RANGE && fabs(y * inv) < INDEX_RANGE)) {
+        Py_RETURN_NONE;
+    }
+    PyObject *old = PyDict_GetItemWithError(cell_of, id); /* borrowed */
+    if (old == NULL) {
+        if (!PyErr_Occurred()) {
+            PyErr_SetObject(PyExc_KeyError, id);
+        }
+        return NULL;
+    }
+    long long was = PyLong_AsLongLong(old);
+    if (was == -1 && PyErr_Occurred()) {
+        PyErr_Clear(); /* a key beyond an int64: not this cell */
+        was = (long long)INT64_MIN;
+    }
+    int64_t key = ifloor(x * inv) * INDEX_K + ifloor(y * inv);
+    if (key == was) {
+        Py_RETURN_TRUE;
+    }
+    /* out of the old cell (its list loses the id; an empty list goes) */
+    PyObject *list = PyDict_GetItemWithError(cells, old);
+    if (list == NULL || !PyList_Check(list)) {
+        if (!PyErr_Occurred()) {
+            PyErr_SetString(PyExc_KeyError, "refile(): the node's cell is not filed");
+        }
+        return NULL;
+    }
+    Py_ssize_t at = PySequence_Index(list, id);
+    if (at < 0 || PySequence_DelItem(list, at) < 0) {
+        return NULL;
+    }
+    if (PyList_GET_SIZE(list) == 0 && PyDict_DelItem(cells, old) < 0) {
+        return NULL;
+    }
+    /* into the new one, last */
+    PyObject *k = PyLong_FromLongLong(key);
+    if (k == NULL) {
+        return NULL;
+    }
+    if (PyDict_SetItem(cell_of, id, k) < 0) {
+        Py_DECREF(k);
+        return NULL;
+    }
+    PyObject *dest = PyDict_GetItemWithError(cells, k);
+    int bad;
+    if (dest != NULL) {
+        bad = PyList_Append(dest, id);
+    }
+    else if (PyErr_Occurred()) {
+        bad = -1;
+    }
+    else {
+        PyObject *fresh = PyList_New(1);
+        if (fresh == NULL) {
+            Py_DECREF(k);
+            return NULL;
+        }
+        Py_INCREF(id);
+        PyList_SET_ITEM(fresh, 0, id);
+        bad = PyDict_SetItem(cells, k, fresh);
+        Py_DECREF(fresh);
+    }
+    Py_DECREF(k);
+    if (bad < 0) {
+        return NULL;
+    }
+    Py_RETURN_TRUE;
+}
+
 static PyMethodDef module_methods[] = {
     {"within", (PyCFunction)(void (*)(void))speedups_within, METH_FASTCALL,
-     "within(cells, xs, ys, zs, px, py, pz, inv, cell): GridIndex.within compiled."},
+     "within(cells, xs, ys, zs, px, py, pz, inv, cell): GridIndex.within compiled (None: "
+     "beyond its range)."},
+    {"refile", (PyCFunction)(void (*)(void))speedups_refile, METH_FASTCALL,
+     "refile(cells, cell_of, xs, ys, id, inv): GridIndex.move compiled (None: beyond its "
+     "range)."},
     {NULL, NULL, 0, NULL},
 };
 

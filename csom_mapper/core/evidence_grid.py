@@ -362,6 +362,23 @@ class PyEvidenceGrid:
             return True
         return self.swept_inside_to_all(nx, ny, xs, ys, ids)
 
+    def clear_way(self, ax: float, ay: float, bx: float, by: float,
+                  pts: list[tuple[float, float, float]], i: int, k: int, tol2: float,
+                  swept: bool, walls: bool) -> bool:
+        """Segment ab is not `blocked` (with `swept`; not asked without `walls`) and the
+        points pts[i:k] lie within sqrt(tol2) of it (`ConstructiveSOM._clear_way`)."""
+        if walls and self.blocked(ax, ay, bx, by, swept=swept):
+            return False
+        ex, ey = bx - ax, by - ay
+        ee = ex * ex + ey * ey
+        for j in range(i, k):
+            qx, qy = pts[j][0] - ax, pts[j][1] - ay
+            t = 0.0 if ee == 0.0 else min(1.0, max(0.0, (qx * ex + qy * ey) / ee))
+            dx, dy = qx - t * ex, qy - t * ey
+            if dx * dx + dy * dy > tol2:
+                return False
+        return True
+
     def sight_clear(self, ax: float, ay: float, vx: float, vy: float, r: float,
                     margin: bool) -> bool:
         """The line of sight from a to a person at v, up to r short of v (the body), is not
@@ -506,6 +523,9 @@ class Grid(Protocol):
                             ys: Sequence[float], ids: Iterable[int]) -> bool: ...
     def moves_inside(self, ox: float, oy: float, nx: float, ny: float, xs: Sequence[float],
                      ys: Sequence[float], ids: Iterable[int]) -> bool: ...
+    def clear_way(self, ax: float, ay: float, bx: float, by: float,
+                  pts: list[tuple[float, float, float]], i: int, k: int, tol2: float,
+                  swept: bool, walls: bool) -> bool: ...
     def sight_clear(self, ax: float, ay: float, vx: float, vy: float, r: float,
                     margin: bool) -> bool: ...
     def crosses(self, ax: float, ay: float, bx: float, by: float, keys: set[int]) -> bool: ...

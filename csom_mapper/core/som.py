@@ -396,18 +396,8 @@ class ConstructiveSOM:
         """Segment ab crosses no obstacle evidence (and, with `swept`, only cells the robot
         swept; without `walls`, the caller checked the evidence), and pts[i:k] lie within
         chord_tolerance of it."""
-        if walls and self._grid.blocked(ax, ay, bx, by, swept=swept):
-            return False
-        tol2 = self._params.chord_tolerance ** 2
-        ex, ey = bx - ax, by - ay
-        ee = ex * ex + ey * ey
-        for j in range(i, k):
-            qx, qy = pts[j][0] - ax, pts[j][1] - ay
-            t = 0.0 if ee == 0.0 else min(1.0, max(0.0, (qx * ex + qy * ey) / ee))
-            dx, dy = qx - t * ex, qy - t * ey
-            if dx * dx + dy * dy > tol2:
-                return False
-        return True
+        return self._grid.clear_way(ax, ay, bx, by, pts, i, k,
+                                    self._params.chord_tolerance ** 2, swept, walls)
 
     def _link_victim(self, w: int, v: int) -> None:
         """A victim seen from the robot, where waypoint w won last: the edge w-v stands for

@@ -94,7 +94,15 @@ class GridIndex:
         self._file(node_id, self._key(self.xs[node_id], self.ys[node_id]))
 
     def move(self, node_id: int) -> None:
-        """Re-file a node after its coordinates changed (cheap when it stays in its cell)."""
+        """Re-file a node after its coordinates changed (cheap when it stays in its cell):
+        `move_python`, compiled when built."""
+        if self._compiled and speedups.compiled.refile(  # type: ignore[union-attr]
+                self._cells, self._cell_of, self.xs, self.ys, node_id, self._inv):
+            return  # else (None) keys beyond an int64: Python does it
+        self.move_python(node_id)
+
+    def move_python(self, node_id: int) -> None:
+        """`move` in Python: the reference of the compiled one."""
         key = self._key(self.xs[node_id], self.ys[node_id])
         old = self._cell_of[node_id]
         if key == old:
@@ -133,9 +141,10 @@ class GridIndex:
         """The nearest id strictly closer than `cell` to p (lowest id on a tie), else -1:
         `within_python`, compiled when built (the same answer, ~10x faster)."""
         if self._compiled:
-            found: int = speedups.compiled.within(  # type: ignore[union-attr]
+            found: int | None = speedups.compiled.within(  # type: ignore[union-attr]
                 self._cells, self.xs, self.ys, self.zs, px, py, pz, self._inv, self.cell)
-            return found
+            if found is not None:  # None: keys beyond an int64, where Python searches
+                return found
         return self.within_python(px, py, pz)
 
     def within_python(self, px: float, py: float, pz: float) -> int:
