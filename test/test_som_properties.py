@@ -263,6 +263,35 @@ def test_grid_index_exact(cell: float, points: list[tuple[float, float, float]],
 
 
 @SETTINGS
+@given(
+    st.sampled_from([0.25, 0.5, 1.0, 0.3]),
+    st.lists(st.tuples(coord, coord, zcoord), min_size=1, max_size=30),
+    st.lists(st.tuples(st.integers(0, 29), coord, coord), min_size=1, max_size=60),
+)
+def test_grid_index_moves_file_nodes_as_python_does(
+        cell: float, points: list[tuple[float, float, float]],
+        moves: list[tuple[int, float, float]]) -> None:
+    """GridIndex.move (compiled where built) files every node in the cell, and in the order
+    within it, that move_python does; within agrees after the moves."""
+    indexes = []
+    for compiled in (True, False):
+        xs, ys, zs = [p[0] for p in points], [p[1] for p in points], [p[2] for p in points]
+        index = GridIndex(cell, xs, ys, zs)
+        index._compiled = compiled and speedups.compiled is not None
+        for i in range(len(points)):
+            index.insert(i)
+        for node, x, y in moves:
+            node %= len(points)
+            xs[node], ys[node] = x, y
+            index.move(node)
+        indexes.append(index)
+    fast, slow = indexes
+    assert fast._cells == slow._cells and fast._cell_of == slow._cell_of
+    for node, x, y in moves[:5]:
+        assert fast.within(x, y, 0.0) == slow.within_python(x, y, 0.0)
+
+
+@SETTINGS
 @given(params, streams)
 def test_deterministic_bit_for_bit(p: CsomParams, stream: list[Observation]) -> None:
     """The same observations give the same map, byte for byte, also across a save/load."""
