@@ -8,6 +8,7 @@ import sys
 
 import pytest
 
+from csom_mapper.core import speedups
 from csom_mapper.formats.targets import (
     CORE_GROWTH,
     CORE_OBS_PER_S,
@@ -44,8 +45,9 @@ def test_the_mark_names_the_target() -> None:
 
 
 def test_bench_core_marks_the_rows_that_miss() -> None:
-    """The default rules run near 6,000 obs/s here, far under 50,000: every row of theirs
-    says MISSED; the JSON line stays plain figures."""
+    """A default-rules row says MISSED exactly when its figure is under 50,000 obs/s (which
+    rows do depends on the machine's load, so the test asks no more); the first line names
+    the code timed; the JSON line stays plain figures."""
     proc = subprocess.run([sys.executable, '-m', 'csom_mapper.cli', 'bench', 'core', '--json',
                            '--sizes', '1000,1100', '--observations', '3000', '--repeats', '1'],
                           capture_output=True, text=True, timeout=300, check=False)
@@ -56,8 +58,9 @@ def test_bench_core_marks_the_rows_that_miss() -> None:
     figures = json.loads(lines[-1])
     for row, obs_per_s in zip(rows, figures['obs_per_s'], strict=True):
         assert row.endswith('MISSED (target >= 50,000 obs/s)') is (obs_per_s < 50_000), row
-    assert any('MISSED' in row for row in rows)
     assert 'MISSED' not in lines[-1]
+    assert lines[0].startswith(f'hot paths: {speedups.BACKEND} ')
+    assert figures['hot_paths'] == speedups.BACKEND
 
 
 def test_bench_live_names_the_highest_rate_kept_up_with() -> None:

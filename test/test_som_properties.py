@@ -287,7 +287,7 @@ def test_grid_index_moves_file_nodes_as_python_does(
         indexes.append(index)
     fast, slow = indexes
     assert fast._cells == slow._cells and fast._cell_of == slow._cell_of
-    for node, x, y in moves[:5]:
+    for _node, x, y in moves[:5]:
         assert fast.within(x, y, 0.0) == slow.within_python(x, y, 0.0)
 
 

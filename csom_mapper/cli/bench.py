@@ -21,9 +21,10 @@ evidence costs in proportion to the distance moved per observation: this stream 
 '3 cm steps' and not the target's, times the defaults on such a robot (`make_drive_stream`:
 the same block, the same kind of random walk from lattice point to lattice point, but driven
 at 3 cm an observation with 2 cm of pose noise, victims as above). The last line with --json
-is one JSON object: {"sizes": [...], "obs_per_s": [...], "us_per_obs": [...],
-"obs_per_s_raw_rules": [...], "us_per_obs_raw_rules": [...], "obs_per_s_3cm_steps": [...],
-"us_per_obs_3cm_steps": [...]}.
+is one JSON object: {"hot_paths": "compiled" or "python", "sizes": [...], "obs_per_s": [...],
+"us_per_obs": [...], "obs_per_s_raw_rules": [...], "us_per_obs_raw_rules": [...],
+"obs_per_s_3cm_steps": [...], "us_per_obs_3cm_steps": [...]}. The first line says whether the
+compiled hot paths ran (csom_mapper/core/speedups.py); CSOM_SPEEDUPS=off times the Python code.
 
 `sim`: sim_bridge.bench (the paper world, camera 10 Hz). `replay`: `csom replay` on a
 simulated paper-world bag (bench_replay). `live`: a real mapper_node flooded over loopback
@@ -44,6 +45,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from csom_mapper.core import speedups
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
@@ -203,12 +205,15 @@ def bench_core(args: argparse.Namespace) -> int:
     the evidence (RAW_RULES), and the defaults on 3 cm steps; print a table and (with --json)
     the JSON line."""
     sizes = [int(s) for s in args.sizes.split(',')]
+    print(f'hot paths: {speedups.BACKEND} (csom_mapper/core/_speedups.c; CSOM_SPEEDUPS=off '
+          f'times the Python code)', flush=True)
     obs_per_s, us_per_obs = _time_core(args, sizes, BENCH_PARAMS, 'default rules')
     raw_obs, raw_us = _time_core(args, sizes, RAW_RULES, 'no swept/obstacle evidence')
     drive_obs, drive_us = _time_core(args, sizes, BENCH_PARAMS, '3 cm steps, default rules',
                                      make_drive_stream)
     if args.json:
-        print(json.dumps({'sizes': sizes, 'obs_per_s': obs_per_s, 'us_per_obs': us_per_obs,
+        print(json.dumps({'hot_paths': speedups.BACKEND, 'sizes': sizes,
+                          'obs_per_s': obs_per_s, 'us_per_obs': us_per_obs,
                           'obs_per_s_raw_rules': raw_obs, 'us_per_obs_raw_rules': raw_us,
                           'obs_per_s_3cm_steps': drive_obs, 'us_per_obs_3cm_steps': drive_us}))
     return 0

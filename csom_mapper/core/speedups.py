@@ -21,7 +21,7 @@ def _load() -> ModuleType | None:
         raise ValueError(f"CSOM_SPEEDUPS must be 'on' or 'off', not {wanted!r}")
     if wanted == 'off':
         return None
-    try:
+    try:  # here, not at the top: CSOM_SPEEDUPS=off leaves the compiled module unloaded
         from csom_mapper.core import _speedups
     except ImportError:  # not built: the Python code serves
         return None
