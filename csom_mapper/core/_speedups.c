@@ -1,5 +1,6 @@
 /* The map's hot paths compiled (csom_mapper.core._speedups): the evidence grid's cells and
- * walks (Cells), and the spatial index's winner search (within).
+ * walks (Cells), the spatial index's winner search and re-filing (within, refile), and the
+ * vicinity's Kohonen step (vicinity), each the Python code's, which stays their reference.
  *
  * The same cells and the same answers as the pure-Python EvidenceGrid
  * (csom_mapper/core/evidence_grid.py), bit for bit: every float operation is the Python
@@ -1704,10 +1705,158 @@ speedups_refile(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     Py_RETURN_TRUE;
 }
 
+/* ------------------------------------------------------------- the vicinity's Kohonen step */
+
+/* refile() on a GridIndex object: its cells, its node -> cell map and 1 / cell read by name;
+ * beyond an int64's keys, its move_python does the work. 0 done, -1 error. */
+static int
+index_move(PyObject *index, PyObject *xs, PyObject *ys, PyObject *id)
+{
+    PyObject *cells = PyObject_GetAttrString(index, "_cells");
+    PyObject *cell_of = PyObject_GetAttrString(index, "_cell_of");
+    PyObject *inv = PyObject_GetAttrString(index, "_inv");
+    PyObject *res = NULL;
+    if (cells != NULL && cell_of != NULL && inv != NULL) {
+        PyObject *a[6] = {cells, cell_of, xs, ys, id, inv};
+        res = speedups_refile(NULL, a, 6);
+        if (res == Py_None) {
+            Py_DECREF(res);
+            res = PyObject_CallMethod(index, "move_python", "O", id);
+        }
+    }
+    Py_XDECREF(cells);
+    Py_XDECREF(cell_of);
+    Py_XDECREF(inv);
+    if (res == NULL) {
+        return -1;
+    }
+    Py_DECREF(res);
+    return 0;
+}
+
+static int
+set_float(PyObject *list, Py_ssize_t i, double v)
+{
+    PyObject *f = PyFloat_FromDouble(v);
+    if (f == NULL) {
+        return -1;
+    }
+    return PyList_SetItem(list, i, f); /* steals f, drops the old value */
+}
+
+/* ConstructiveSOM._update_vicinity's one-hop loop (its default), operation for operation:
+ * every same-class, variable neighbour v of w over an edge of at least min_ev, within
+ * sqrt(r2) of w, steps `step` of the way to p, unless `grid` (None while it holds no
+ * evidence) finds that the move takes one of v's edges off the swept band's inside
+ * (moves_inside); `index` re-files each node moved. None when done; NotImplemented (nothing
+ * done) for a grid that is not compiled. */
+static PyObject *
+speedups_vicinity(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)module;
+    if (nargs != 19) {
+        PyErr_Format(PyExc_TypeError, "vicinity() takes 19 positional arguments (%zd given)",
+                     nargs);
+        return NULL;
+    }
+    PyObject *adj_w = args[0], *adj = args[1], *kinds = args[2], *fixed = args[3];
+    PyObject *xs = args[4], *ys = args[5], *zs = args[6], *kind = args[7];
+    PyObject *grid = args[17], *index = args[18];
+    if (!PyDict_Check(adj_w) || !PyList_Check(adj) || !PyList_Check(kinds)
+            || !PyList_Check(fixed) || !PyList_Check(xs) || !PyList_Check(ys)
+            || !PyList_Check(zs)) {
+        PyErr_SetString(PyExc_TypeError, "vicinity() takes a dict and six lists");
+        return NULL;
+    }
+    if (grid != Py_None && !PyObject_TypeCheck(grid, &CellsType)) {
+        Py_RETURN_NOTIMPLEMENTED; /* the Python grid: the Python loop */
+    }
+    Cells *cells = grid == Py_None ? NULL : (Cells *)grid;
+    long long min_ev = PyLong_AsLongLong(args[8]);
+    double a[8];
+    if ((min_ev == -1 && PyErr_Occurred()) || get_doubles(args + 9, 8, 8, a, "vicinity") < 0) {
+        return NULL;
+    }
+    double r2 = a[0], step = a[1], wx = a[2], wy = a[3], wz = a[4];
+    double px = a[5], py = a[6], pz = a[7];
+    if (cells != NULL && no_cell(cells)) {
+        return NULL;
+    }
+    Py_ssize_t pos = 0;
+    PyObject *vo, *evo;
+    while (PyDict_Next(adj_w, &pos, &vo, &evo)) {
+        long long ev = PyLong_AsLongLong(evo);
+        Py_ssize_t vi = PyLong_AsSsize_t(vo);
+        if ((ev == -1 || vi == -1) && PyErr_Occurred()) {
+            return NULL;
+        }
+        if (vi < 0 || vi >= PyList_GET_SIZE(kinds) || vi >= PyList_GET_SIZE(fixed)) {
+            PyErr_SetString(PyExc_IndexError, "vicinity(): a neighbour beyond the lists");
+            return NULL;
+        }
+        if (ev < min_ev || PyList_GET_ITEM(kinds, vi) != kind) {
+            continue;
+        }
+        int is_fixed = PyObject_IsTrue(PyList_GET_ITEM(fixed, vi));
+        if (is_fixed < 0) {
+            return NULL;
+        }
+        if (is_fixed) {
+            continue;
+        }
+        double vx, vy, vz;
+        if (list_double(xs, vi, &vx) < 0 || list_double(ys, vi, &vy) < 0
+                || list_double(zs, vi, &vz) < 0) {
+            return NULL;
+        }
+        double dx = vx - wx, dy = vy - wy, dz = vz - wz;
+        if (dx * dx + dy * dy + dz * dz > r2) {
+            continue;
+        }
+        double nx = vx + step * (px - vx), ny = vy + step * (py - vy);
+        if (cells != NULL) {
+            double inv = 1.0 / cells->cell;
+            if (!(ifloor(nx * inv) == ifloor(vx * inv) && ifloor(ny * inv) == ifloor(vy * inv))) {
+                if (vi >= PyList_GET_SIZE(adj)) {
+                    PyErr_SetString(PyExc_IndexError, "vicinity(): a node beyond adj");
+                    return NULL;
+                }
+                /* nx, ny pass get_double's range test as the grid's other arguments do */
+                if (!(fabs(nx) <= MAX_GRID_COORDINATE && fabs(ny) <= MAX_GRID_COORDINATE)) {
+                    PyErr_SetString(PyExc_ValueError,
+                                    "vicinity(): a move beyond the grid's coordinates");
+                    return NULL;
+                }
+                PyObject *ok = inside_to_all(cells, nx, ny, xs, ys, PyList_GET_ITEM(adj, vi));
+                if (ok == NULL) {
+                    return NULL;
+                }
+                int inside = ok == Py_True;
+                Py_DECREF(ok);
+                if (!inside) {
+                    continue;
+                }
+            }
+        }
+        Py_INCREF(vo); /* the dict keeps it, but index_move may call back into Python */
+        int bad = set_float(xs, vi, nx) < 0 || set_float(ys, vi, ny) < 0
+                  || set_float(zs, vi, vz + step * (pz - vz)) < 0
+                  || index_move(index, xs, ys, vo) < 0;
+        Py_DECREF(vo);
+        if (bad) {
+            return NULL;
+        }
+    }
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef module_methods[] = {
     {"within", (PyCFunction)(void (*)(void))speedups_within, METH_FASTCALL,
      "within(cells, xs, ys, zs, px, py, pz, inv, cell): GridIndex.within compiled (None: "
      "beyond its range)."},
+    {"vicinity", (PyCFunction)(void (*)(void))speedups_vicinity, METH_FASTCALL,
+     "vicinity(adj_w, adj, kinds, fixed, xs, ys, zs, kind, min_ev, r2, step, wx, wy, wz, px, "
+     "py, pz, grid, index): ConstructiveSOM._update_vicinity's one-hop loop compiled."},
     {"refile", (PyCFunction)(void (*)(void))speedups_refile, METH_FASTCALL,
      "refile(cells, cell_of, xs, ys, id, inv): GridIndex.move compiled (None: beyond its "
      "range)."},

@@ -1,6 +1,7 @@
 """Types of the compiled hot paths (csom_mapper/core/_speedups.c)."""
 
 from collections.abc import Iterable, Sequence
+from typing import Any
 
 KEY_P: int
 
@@ -39,3 +40,7 @@ def within(cells: dict[int, list[int]], xs: list[float], ys: list[float], zs: li
            px: float, py: float, pz: float, inv: float, cell: float) -> int | None: ...
 def refile(cells: dict[int, list[int]], cell_of: dict[int, int], xs: list[float],
            ys: list[float], node_id: int, inv: float) -> bool | None: ...
+def vicinity(adj_w: dict[int, int], adj: list[dict[int, int]], kinds: list[Any],
+             fixed: list[bool], xs: list[float], ys: list[float], zs: list[float], kind: Any,
+             min_ev: int, r2: float, step: float, wx: float, wy: float, wz: float, px: float,
+             py: float, pz: float, grid: Cells | None, index: Any) -> Any: ...

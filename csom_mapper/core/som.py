@@ -57,7 +57,7 @@ import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
-from csom_mapper.core import graph
+from csom_mapper.core import graph, speedups
 from csom_mapper.core.checks import MAX_COORDINATE, check_datum
 from csom_mapper.core.errors import ObservationError, VictimError
 from csom_mapper.core.evidence_grid import EvidenceGrid, Grid, cells_of
@@ -569,6 +569,10 @@ class ConstructiveSOM:
             step = p.neighbour_factor * a
             if step == 0.0:
                 return
+            if index.compiled and speedups.compiled.vicinity(  # type: ignore[union-attr]
+                    adj[w], adj, kinds, fixed, xs, ys, zs, kind, min_ev, r2, step, wx, wy, wz,
+                    px, py, pz, grid if grid.active else None, index) is None:
+                return  # the loop below, compiled (NotImplemented: a Python grid)
             for v, ev in adj[w].items():
                 if ev < min_ev or kinds[v] is not kind or fixed[v]:
                     continue

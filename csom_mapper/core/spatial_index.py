@@ -76,6 +76,11 @@ class GridIndex:
         self._compiled = speedups.compiled is not None and all(
             type(v) is list for v in (xs, ys, zs))
 
+    @property
+    def compiled(self) -> bool:
+        """Its search and re-filing run compiled (module csom_mapper.core.speedups)."""
+        return self._compiled
+
     def __len__(self) -> int:
         return len(self._cell_of)
 
