@@ -31,6 +31,13 @@
 /* |i| below this: i * KEY_P + j fits an int64 */
 #define KEY_FAST ((int64_t)1 << 27)
 #define EMPTY INT64_MIN
+
+/* inlined where the walks call it (gcc and clang leave some of these out of line) */
+#if defined(__GNUC__) || defined(__clang__)
+#define HOT static inline __attribute__((always_inline))
+#else
+#define HOT static inline
+#endif
 #define MIN_SLOTS 64
 
 typedef struct {
@@ -231,7 +238,7 @@ bits_free(Bits *t)
     t->cells = 0;
 }
 
-static inline int
+HOT int
 bits_has(const Bits *t, int64_t i, int64_t j)
 {
     int64_t bi = block_of(i), bj = block_of(j);
@@ -314,7 +321,7 @@ bits_put(Bits *t, int64_t i, int64_t j)
     return bits_or(t, block_of(i), block_of(j), (uint64_t)1 << bit_of(i, j));
 }
 
-static inline Block *
+HOT Block *
 find_block(const Bits *t, int64_t bi, int64_t bj)
 {
     size_t k = (size_t)mix(bi, bj) & t->mask;
@@ -362,7 +369,7 @@ block_bits(const Bits *t, int64_t bi, int64_t bj)
 }
 
 /* b's inner cells (see Block), computed again when void. */
-static inline uint64_t
+HOT uint64_t
 inner_of(const Bits *t, Block *b)
 {
     if (!b->ok) {
@@ -918,7 +925,7 @@ typedef struct {
     int valid;
 } BlockCache;
 
-static inline Block *
+HOT Block *
 cached_block(const Bits *t, BlockCache *c, int64_t bi, int64_t bj)
 {
     if (!(c->valid && c->bi == bi && c->bj == bj)) {
@@ -932,7 +939,7 @@ cached_block(const Bits *t, BlockCache *c, int64_t bi, int64_t bj)
 
 /* Cell (i, j) is in the swept set `free`; with `inner`, inside the band (its four
  * neighbours swept too, not on the rim). */
-static inline int
+HOT int
 swept_at(const Bits *free, BlockCache *c, int64_t i, int64_t j, int inner)
 {
     Block *b = cached_block(free, c, block_of(i), block_of(j));
@@ -1707,26 +1714,18 @@ speedups_refile(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 
 /* ------------------------------------------------------------- the vicinity's Kohonen step */
 
-/* refile() on a GridIndex object: its cells, its node -> cell map and 1 / cell read by name;
+/* refile() on a GridIndex: `filing` is its (cells, node -> cell, 1 / cell), GridIndex.filing;
  * beyond an int64's keys, its move_python does the work. 0 done, -1 error. */
 static int
-index_move(PyObject *index, PyObject *xs, PyObject *ys, PyObject *id)
+index_move(PyObject *index, PyObject *filing, PyObject *xs, PyObject *ys, PyObject *id)
 {
-    PyObject *cells = PyObject_GetAttrString(index, "_cells");
-    PyObject *cell_of = PyObject_GetAttrString(index, "_cell_of");
-    PyObject *inv = PyObject_GetAttrString(index, "_inv");
-    PyObject *res = NULL;
-    if (cells != NULL && cell_of != NULL && inv != NULL) {
-        PyObject *a[6] = {cells, cell_of, xs, ys, id, inv};
-        res = speedups_refile(NULL, a, 6);
-        if (res == Py_None) {
-            Py_DECREF(res);
-            res = PyObject_CallMethod(index, "move_python", "O", id);
-        }
+    PyObject *a[6] = {PyTuple_GET_ITEM(filing, 0), PyTuple_GET_ITEM(filing, 1), xs, ys, id,
+                      PyTuple_GET_ITEM(filing, 2)};
+    PyObject *res = speedups_refile(NULL, a, 6);
+    if (res == Py_None) {
+        Py_DECREF(res);
+        res = PyObject_CallMethod(index, "move_python", "O", id);
     }
-    Py_XDECREF(cells);
-    Py_XDECREF(cell_of);
-    Py_XDECREF(inv);
     if (res == NULL) {
         return -1;
     }
@@ -1754,9 +1753,14 @@ static PyObject *
 speedups_vicinity(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)module;
-    if (nargs != 19) {
-        PyErr_Format(PyExc_TypeError, "vicinity() takes 19 positional arguments (%zd given)",
+    if (nargs != 20) {
+        PyErr_Format(PyExc_TypeError, "vicinity() takes 20 positional arguments (%zd given)",
                      nargs);
+        return NULL;
+    }
+    PyObject *filing = args[19];
+    if (!PyTuple_Check(filing) || PyTuple_GET_SIZE(filing) != 3) {
+        PyErr_SetString(PyExc_TypeError, "vicinity() takes the index's filing, a 3-tuple");
         return NULL;
     }
     PyObject *adj_w = args[0], *adj = args[1], *kinds = args[2], *fixed = args[3];
@@ -1841,7 +1845,7 @@ speedups_vicinity(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         Py_INCREF(vo); /* the dict keeps it, but index_move may call back into Python */
         int bad = set_float(xs, vi, nx) < 0 || set_float(ys, vi, ny) < 0
                   || set_float(zs, vi, vz + step * (pz - vz)) < 0
-                  || index_move(index, xs, ys, vo) < 0;
+                  || index_move(index, filing, xs, ys, vo) < 0;
         Py_DECREF(vo);
         if (bad) {
             return NULL;
@@ -1856,7 +1860,8 @@ static PyMethodDef module_methods[] = {
      "beyond its range)."},
     {"vicinity", (PyCFunction)(void (*)(void))speedups_vicinity, METH_FASTCALL,
      "vicinity(adj_w, adj, kinds, fixed, xs, ys, zs, kind, min_ev, r2, step, wx, wy, wz, px, "
-     "py, pz, grid, index): ConstructiveSOM._update_vicinity's one-hop loop compiled."},
+     "py, pz, grid, index, filing): ConstructiveSOM._update_vicinity's one-hop loop "
+     "compiled."},
     {"refile", (PyCFunction)(void (*)(void))speedups_refile, METH_FASTCALL,
      "refile(cells, cell_of, xs, ys, id, inv): GridIndex.move compiled (None: beyond its "
      "range)."},

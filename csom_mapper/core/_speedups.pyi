@@ -43,4 +43,5 @@ def refile(cells: dict[int, list[int]], cell_of: dict[int, int], xs: list[float]
 def vicinity(adj_w: dict[int, int], adj: list[dict[int, int]], kinds: list[Any],
              fixed: list[bool], xs: list[float], ys: list[float], zs: list[float], kind: Any,
              min_ev: int, r2: float, step: float, wx: float, wy: float, wz: float, px: float,
-             py: float, pz: float, grid: Cells | None, index: Any) -> Any: ...
+             py: float, pz: float, grid: Cells | None, index: Any,
+             filing: tuple[dict[int, list[int]], dict[int, int], float]) -> Any: ...

@@ -571,7 +571,7 @@ class ConstructiveSOM:
                 return
             if index.compiled and speedups.compiled.vicinity(  # type: ignore[union-attr]
                     adj[w], adj, kinds, fixed, xs, ys, zs, kind, min_ev, r2, step, wx, wy, wz,
-                    px, py, pz, grid if grid.active else None, index) is None:
+                    px, py, pz, grid if grid.active else None, index, index.filing()) is None:
                 return  # the loop below, compiled (NotImplemented: a Python grid)
             for v, ev in adj[w].items():
                 if ev < min_ev or kinds[v] is not kind or fixed[v]:

@@ -81,6 +81,11 @@ class GridIndex:
         """Its search and re-filing run compiled (module csom_mapper.core.speedups)."""
         return self._compiled
 
+    def filing(self) -> tuple[dict[int, list[int]], dict[int, int], float]:
+        """Its cells (key -> ids), each node's cell key and 1 / cell: what the compiled
+        vicinity step re-files moved nodes in (module csom_mapper.core.speedups)."""
+        return self._cells, self._cell_of, self._inv
+
     def __len__(self) -> int:
         return len(self._cell_of)
 
