@@ -11,6 +11,9 @@
   <maintainer email="csom@example.org">csom_mapper developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- the compiled hot paths (csom_mapper/core/_speedups.c; optional: without them the
+       Python code serves) need the Python headers and a C compiler -->
+  <build_depend>python3-dev</build_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

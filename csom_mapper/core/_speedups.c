@@ -1819,16 +1819,17 @@ speedups_vicinity(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         }
         double nx = vx + step * (px - vx), ny = vy + step * (py - vy);
         if (cells != NULL) {
+            /* the range test get_double puts moves_inside's arguments to */
+            if (!(fabs(nx) <= MAX_GRID_COORDINATE && fabs(ny) <= MAX_GRID_COORDINATE
+                  && fabs(vx) <= MAX_GRID_COORDINATE && fabs(vy) <= MAX_GRID_COORDINATE)) {
+                PyErr_SetString(PyExc_ValueError,
+                                "vicinity(): a move beyond the grid's coordinates");
+                return NULL;
+            }
             double inv = 1.0 / cells->cell;
             if (!(ifloor(nx * inv) == ifloor(vx * inv) && ifloor(ny * inv) == ifloor(vy * inv))) {
                 if (vi >= PyList_GET_SIZE(adj)) {
                     PyErr_SetString(PyExc_IndexError, "vicinity(): a node beyond adj");
-                    return NULL;
-                }
-                /* nx, ny pass get_double's range test as the grid's other arguments do */
-                if (!(fabs(nx) <= MAX_GRID_COORDINATE && fabs(ny) <= MAX_GRID_COORDINATE)) {
-                    PyErr_SetString(PyExc_ValueError,
-                                    "vicinity(): a move beyond the grid's coordinates");
                     return NULL;
                 }
                 PyObject *ok = inside_to_all(cells, nx, ny, xs, ys, PyList_GET_ITEM(adj, vi));

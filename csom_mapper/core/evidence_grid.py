@@ -15,7 +15,16 @@ the map's (module csom_mapper.core.som); this module holds them apart because th
 of observe()'s cost (`csom bench core`), and kept them bit for bit as they were when they
 lived in som.py (`test/test_evidence_grid.py` holds that reference).
 
-Speed, without changing one result:
+Two implementations, one behaviour: `PyEvidenceGrid`, in Python, the reference, and
+`CompiledEvidenceGrid`, its cells and walks in C (csom_mapper/core/_speedups.c), 5-8x faster on
+`csom bench core`'s streams; `EvidenceGrid` is the compiled one wherever it is built
+(module csom_mapper.core.speedups). Besides the rules above they answer, in one call each,
+the questions the map's hot loops asked of `blocked` in Python: `moves_inside` (a node's move
+keeps its edges inside the swept band), `clear_way` (the string pulling's way) and
+`sight_clear` (a line of sight short of the person). `test/test_evidence_grid.py` holds both
+to the reference of before; `test/test_speedups.py` maps real runs both ways.
+
+Speed in Python, without changing one result:
 - A cell is one int, `i * _P + j` (unique while |j| < _P / 2, far beyond any cell of a
   coordinate within MAX_COORDINATE at the finest cell), so a column of cells is a `range` of
   keys and a capsule's column is marked by one C-level set update. Cells of a loaded map
@@ -24,7 +33,8 @@ Speed, without changing one result:
 - The walk skips a sample in the cell of the sample before (the same answer); a node's move
   walks all its edges in one call (`swept_inside_to_all`).
 
-Measured and left out (CPython 3.11, `csom bench core` and a 3 cm stream, both slower):
+Measured and left out in Python (CPython 3.11, `csom bench core` and a 3 cm stream, both
+slower):
 certifying that every cell meeting the hull of two end cells (or of two 2 x 2 / 4 x 4 blocks)
 is swept, so that walks between them can be skipped for good, and skipping a step's capsule
 when a cover of it is swept already. Either is exact, but a test of the 40 to 120 cells of a
@@ -434,7 +444,7 @@ except ImportError:  # not built (no C compiler at install): the Python grid ser
 if _Cells is not None:
     class CompiledEvidenceGrid(_Cells):
         """PyEvidenceGrid with its cells and walks in C (module _speedups, built by
-        setup.py): the same cells and answers, bit for bit, about 10x faster. The cells
+        setup.py): the same cells and answers, bit for bit, several times faster. The cells
         beyond the keyed range (a hand-written file's) are kept here, as PyEvidenceGrid
         keeps them; the C walks only need to know they exist."""
 
