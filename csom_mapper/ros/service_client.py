@@ -5,14 +5,18 @@ domain and the discovery range), waits a bounded time for a service and its answ
 leaves again: `csom demo` asks the mapper for its map with it, `csom map` and `csom param`
 talk to any node. A service that does not appear or answer in time is `NoAnswer`.
 
-A request unanswered for RESEND_S is sent again (`GraphClient.answer`). Fast DDS drops a
+A request unanswered for RESEND_S is sent again, then after twice as long each time, every
+request kept open (`GraphClient.answer`): the first answer wins. Fast DDS drops a
 service's response when the service has not yet matched the client's response reader,
 though the client already sees the service (rmw_fastrtps waits 100 ms for that match, then
 logs "failed to send response (timeout): client will not receive response";
 ros2/rmw_fastrtps#842): the first request right after discovery can go unanswered for good,
 and on a busy machine it did (`csom map summary` in `make test`). Every request these
 clients make is a query, a save, a reset or a parameter set, which the node may safely get
-twice.
+twice. The backoff and the open requests are for slow answers: a get_graph of a large map
+takes seconds to serialize (3 s at 10,000 nodes and a million swept cells), and a client that
+gave up on each request after 1 s would never hear one, while asking every second would
+keep the mapper busy answering.
 """
 
 from __future__ import annotations
@@ -76,19 +80,29 @@ class GraphClient:
 
     def answer(self, send: Callable[[], Future], timeout: float, what: str, *,
                end: float | None = None) -> Any:
-        """The result of the request `send()` makes, made again every RESEND_S s while it is
-        unanswered (the one unanswered before is cancelled, so a late answer to it is dropped);
-        NoAnswer naming `what` and `timeout` when nothing answers by `end` (time.monotonic;
-        default `timeout` s from now)."""
+        """The result of the request `send()` makes, made again after RESEND_S s while it is
+        unanswered, then after twice as long each time; every request stays open and the
+        first answer to any of them is taken (the rest are cancelled), so a slow service (a
+        large map's get_graph takes seconds) is neither given up on nor asked again and
+        again. NoAnswer naming `what` and `timeout` when nothing answers by `end`
+        (time.monotonic; default `timeout` s from now)."""
         end = time.monotonic() + timeout if end is None else end
-        while True:
-            future = send()
-            left = end - time.monotonic()
-            if self.spin_until(future.done, max(0.0, min(RESEND_S, left))):
-                return future.result()
-            future.cancel()
-            if left <= RESEND_S:
-                raise NoAnswer(f'{what} did not answer within {timeout:g} s')
+        futures: list[Future] = []
+        wait = RESEND_S
+        try:
+            while True:
+                futures.append(send())
+                left = end - time.monotonic()
+                if self.spin_until(lambda: any(f.done() for f in futures),
+                                   max(0.0, min(wait, left))):
+                    return next(f for f in futures if f.done()).result()
+                if left <= wait:
+                    raise NoAnswer(f'{what} did not answer within {timeout:g} s')
+                wait *= 2.0
+        finally:
+            for future in futures:
+                if not future.done():
+                    future.cancel()
 
     def call(self, srv_type: Any, name: str, request: Any, *, timeout: float) -> Any:
         """The response of service `name`; NoAnswer when it is absent or silent for `timeout` s."""

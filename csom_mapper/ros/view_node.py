@@ -4,7 +4,9 @@ Thin, as every node here: it subscribes to the mapper's `csom/pose`, `/diagnosti
 `csom/markers` and `csom/victims/update` and to the sim's `sim/ground_truth` (when a sim
 publishes one), asks `csom/get_graph` every `period` seconds and at once when the markers
 say the map changed, and hands what it hears to csom_mapper.view.model.ViewStore. Every
-name is the mapper's, in its namespace (`service_name`).
+name is the mapper's, in its namespace (`service_name`). A service call unanswered is made
+again after RESEND_S, then after twice as long each time, the first answer to any of its
+requests taken (`_Asking`).
 
 An operator's command from the page takes the road `csom victim` takes (its checks on the
 map's copy are the web server's): the InteractiveMarkerFeedback MENU_SELECT that RViz's menu
@@ -73,12 +75,44 @@ class _Pending:
 
 
 @dataclass
+class _Asking:
+    """One Trigger call to the mapper, sent again while unanswered: after RESEND_S, then twice
+    as long each time, every request kept open and the first answer taken (as
+    `GraphClient.answer`, csom_mapper/ros/service_client.py: Fast DDS can drop a service's
+    first answers, ros2/rmw_fastrtps#842, and a large map's answer takes seconds)."""
+
+    client: Any
+    started: float
+    futures: list[Any] = field(default_factory=list)
+    next_send: float = 0.0
+    wait: float = RESEND_S
+
+    def serve(self, now: float) -> Any:
+        """The first request answered, else None (after asking again when it is time)."""
+        for future in self.futures:
+            if future.done():
+                return future
+        if now >= self.next_send and self.client.service_is_ready():
+            self.futures.append(self.client.call_async(Trigger.Request()))
+            self.next_send = now + self.wait
+            self.wait *= 2.0
+        return None
+
+    def drop(self) -> None:
+        """Forget every request still open (a late answer to one is then dropped)."""
+        for future in self.futures:
+            if not future.done():
+                self.client.remove_pending_request(future)
+        self.futures.clear()
+
+
+@dataclass
 class _Call:
-    """A download's service call in flight."""
+    """A download in flight: the web side's future and the mapper's requests."""
 
     future: concurrent.futures.Future[dict[str, Any]]
     deadline: float
-    ros_future: Any = field(default=None)
+    asking: _Asking
 
 
 class ViewNode(Node):
@@ -95,8 +129,7 @@ class ViewNode(Node):
         self._lock = threading.Lock()
         self._commands: list[_Pending] = []  # added by the web thread, served here
         self._calls: dict[str, list[_Call]] = {'graph': [], 'report': []}
-        self._graph_call: Any = None  # the store's refresh in flight
-        self._graph_asked = 0.0  # monotonic time it was sent
+        self._graph_asking: _Asking | None = None  # the store's refresh in flight
         self._want_graph = True
 
         def name(spec: Any) -> str:
@@ -153,25 +186,25 @@ class ViewNode(Node):
     def _refresh(self) -> None:
         self._want_graph = True
 
-    def _ask_graph(self) -> None:
-        if self._graph_call is not None:
-            if time.monotonic() - self._graph_asked < CALL_TIMEOUT_S:
+    def _serve_graph(self, now: float) -> None:
+        """Ask for the map when wanted (again while unanswered, `_Asking`); give the store
+        the first answer."""
+        asking = self._graph_asking
+        if asking is None:
+            if not self._want_graph or not self.graph_client.service_is_ready():
                 return
-            # a mapper that died with our request: forget it, so a new mapper is asked
-            self.graph_client.remove_pending_request(self._graph_call)
-            self._graph_call = None
-        if not self.graph_client.service_is_ready():
+            self._want_graph = False
+            asking = self._graph_asking = _Asking(self.graph_client, now)
+        answered = asking.serve(now)
+        if answered is None:
+            if now - asking.started >= CALL_TIMEOUT_S:
+                # a mapper that died with our requests: forget them, so a new mapper is asked
+                asking.drop()
+                self._graph_asking = None
             return
-        self._want_graph = False
-        future = self.graph_client.call_async(Trigger.Request())
-        self._graph_call, self._graph_asked = future, time.monotonic()
-        future.add_done_callback(self._on_graph)
-
-    def _on_graph(self, future: Any) -> None:
-        if future is not self._graph_call:
-            return  # one given up on (see _ask_graph)
-        self._graph_call = None
-        graph = _trigger_json(future)
+        asking.drop()
+        self._graph_asking = None
+        graph = _trigger_json(answered)
         if graph is None:
             return
         try:
@@ -192,8 +225,10 @@ class ViewNode(Node):
     def fetch(self, what: str) -> concurrent.futures.Future[dict[str, Any]]:
         """A fresh map ('graph') or report ('report') from the mapper (any thread)."""
         future: concurrent.futures.Future[dict[str, Any]] = concurrent.futures.Future()
+        client = self.graph_client if what == 'graph' else self.report_client
+        now = time.monotonic()
         with self._lock:
-            self._calls[what].append(_Call(future, time.monotonic() + CALL_TIMEOUT_S))
+            self._calls[what].append(_Call(future, now + CALL_TIMEOUT_S, _Asking(client, now)))
         return future
 
     def _serve(self) -> None:
@@ -203,13 +238,14 @@ class ViewNode(Node):
             commands = list(self._commands)
         if commands and now - (self.store.graph_at or 0.0) >= POLL_S:
             self._want_graph = True
-        if self._want_graph:
-            self._ask_graph()
+        self._serve_graph(now)
         for pending in commands:
             self._serve_command(pending, now)
-        for what, client in (('graph', self.graph_client), ('report', self.report_client)):
-            for call in list(self._calls[what]):
-                self._serve_call(what, client, call, now)
+        for what in ('graph', 'report'):
+            with self._lock:
+                calls = list(self._calls[what])
+            for call in calls:
+                self._serve_call(what, call, now)
 
     def _serve_command(self, pending: _Pending, now: float) -> None:
         state = self.store.victim_state(pending.node_id)
@@ -241,22 +277,20 @@ class ViewNode(Node):
             with self._lock:
                 self._commands.remove(pending)
 
-    def _serve_call(self, what: str, client: Any, call: _Call, now: float) -> None:
-        if call.ros_future is None and client.service_is_ready():
-            call.ros_future = client.call_async(Trigger.Request())
-        if call.ros_future is not None and call.ros_future.done():
-            answer = _trigger_json(call.ros_future)
+    def _serve_call(self, what: str, call: _Call, now: float) -> None:
+        answered = call.asking.serve(now)
+        if answered is not None:
+            answer = _trigger_json(answered)
             if answer is None:
                 call.future.set_exception(BackendError(f'csom/get_{what} answered no JSON'))
             else:
                 call.future.set_result(answer)
         elif now >= call.deadline:
-            if call.ros_future is not None:
-                client.remove_pending_request(call.ros_future)
             call.future.set_exception(BackendError(
                 f'the mapper did not answer csom/get_{what} within {CALL_TIMEOUT_S:g} s'))
         else:
             return
+        call.asking.drop()
         with self._lock:
             self._calls[what].remove(call)
 
