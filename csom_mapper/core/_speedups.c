@@ -10,9 +10,9 @@
  * walk's step count could depend on its last ulps, the interpreter's math.hypot is asked.
  * test/test_evidence_grid.py checks both grids against the reference of before.
  *
- * A cell (i, j) is kept as the pair in an open-addressing table (linear probing); the
- * Python key i * P + j appears only where Python sees a cell (add_hits' fresh cells,
- * crosses' key set). Cells beyond the keyed range (a loaded file's) stay in Python
+ * The swept cells and the cells of hits are sets of 8 x 8 blocks of bits in open-addressing
+ * tables (linear probing, `Bits`); the hits' counts are a dict keyed as PyEvidenceGrid keys
+ * cells, i * P + j (they are read only when a hit comes or a snapshot is taken). Cells beyond the keyed range (a loaded file's) stay in Python
  * (CompiledEvidenceGrid); the flags far_walls / far_swept tell the walks they exist.
  */
 
@@ -40,16 +40,6 @@
 #endif
 #define MIN_SLOTS 64
 
-typedef struct {
-    int64_t i, j, n;
-} Slot;
-
-typedef struct {
-    Slot *slots;
-    size_t mask; /* slots - 1, a power of two minus one */
-    size_t used;
-} Table;
-
 static inline uint64_t
 mix(int64_t i, int64_t j)
 {
@@ -58,109 +48,6 @@ mix(int64_t i, int64_t j)
     h *= 0xD6E8FEB86659FD93ULL;
     h ^= h >> 32;
     return h;
-}
-
-static int
-table_init(Table *t, size_t n)
-{
-    Slot *s = PyMem_Malloc(n * sizeof(Slot));
-    if (s == NULL) {
-        PyErr_NoMemory();
-        return -1;
-    }
-    for (size_t k = 0; k < n; k++) {
-        s[k].i = EMPTY;
-    }
-    t->slots = s;
-    t->mask = n - 1;
-    t->used = 0;
-    return 0;
-}
-
-static void
-table_free(Table *t)
-{
-    PyMem_Free(t->slots);
-    t->slots = NULL;
-    t->mask = 0;
-    t->used = 0;
-}
-
-static inline Slot *
-table_find(const Table *t, int64_t i, int64_t j)
-{
-    size_t k = (size_t)mix(i, j) & t->mask;
-    for (;;) {
-        Slot *s = &t->slots[k];
-        if (s->i == i && s->j == j) {
-            return s;
-        }
-        if (s->i == EMPTY) {
-            return NULL;
-        }
-        k = (k + 1) & t->mask;
-    }
-}
-
-static inline int
-table_has(const Table *t, int64_t i, int64_t j)
-{
-    return table_find(t, i, j) != NULL;
-}
-
-static int
-table_grow(Table *t)
-{
-    Table bigger;
-    if (table_init(&bigger, (t->mask + 1) * 2) < 0) {
-        return -1;
-    }
-    for (size_t k = 0; k <= t->mask; k++) {
-        Slot *s = &t->slots[k];
-        if (s->i == EMPTY) {
-            continue;
-        }
-        size_t m = (size_t)mix(s->i, s->j) & bigger.mask;
-        while (bigger.slots[m].i != EMPTY) {
-            m = (m + 1) & bigger.mask;
-        }
-        bigger.slots[m] = *s;
-    }
-    bigger.used = t->used;
-    PyMem_Free(t->slots);
-    *t = bigger;
-    return 0;
-}
-
-/* The slot of (i, j), put in with n = 0 when missing (*fresh = 1); NULL on no memory. */
-static inline Slot *
-table_put(Table *t, int64_t i, int64_t j, int *fresh)
-{
-    size_t k = (size_t)mix(i, j) & t->mask;
-    for (;;) {
-        Slot *s = &t->slots[k];
-        if (s->i == i && s->j == j) {
-            *fresh = 0;
-            return s;
-        }
-        if (s->i == EMPTY) {
-            break;
-        }
-        k = (k + 1) & t->mask;
-    }
-    if ((t->used + 1) * 2 > t->mask + 1) {
-        if (table_grow(t) < 0) {
-            return NULL;
-        }
-        return table_put(t, i, j, fresh);
-    }
-    Slot *s = &t->slots[k];
-    s->i = i;
-    s->j = j;
-    s->n = 0;
-    t->used++;
-    *fresh = 1;
-    return s;
 }
 
 /* A set of cells as 8 x 8 blocks of bits: block (i >> 3, j >> 3), bit (i & 7) * 8 + (j & 7).
@@ -440,8 +327,8 @@ typedef struct {
     PyObject_HEAD
     double cell;
     double chord_tolerance;
-    Table walls;     /* cell -> hits */
-    Bits wall_bits;  /* the cells of walls, for the walks */
+    PyObject *hits;  /* dict: key i * P + j -> hits in cell (i, j), PyEvidenceGrid.walls */
+    Bits wall_bits;  /* the cells of hits, for the walks */
     Bits swept;
     char active;
     char has_walls;
@@ -527,13 +414,23 @@ get_double(PyObject *o, double *out)
     return 0;
 }
 
+/* TypeError unless a method got `want` positional arguments. */
+static int
+arity(Py_ssize_t nargs, Py_ssize_t want, const char *name)
+{
+    if (nargs == want) {
+        return 0;
+    }
+    PyErr_Format(PyExc_TypeError, "%s() takes %zd positional arguments (%zd given)", name,
+                 want, nargs);
+    return -1;
+}
+
 static int
 get_doubles(PyObject *const *args, Py_ssize_t nargs, Py_ssize_t want, double *out,
             const char *name)
 {
-    if (nargs != want) {
-        PyErr_Format(PyExc_TypeError, "%s() takes %zd positional arguments (%zd given)",
-                     name, want, nargs);
+    if (arity(nargs, want, name) < 0) {
         return -1;
     }
     for (Py_ssize_t k = 0; k < want; k++) {
@@ -557,7 +454,8 @@ Cells_new(PyTypeObject *type, PyObject *args, PyObject *kwds)
     if (self == NULL) {
         return NULL;
     }
-    if (table_init(&self->walls, MIN_SLOTS) < 0 || bits_init(&self->wall_bits, MIN_SLOTS) < 0
+    self->hits = PyDict_New();
+    if (self->hits == NULL || bits_init(&self->wall_bits, MIN_SLOTS) < 0
             || bits_init(&self->swept, MIN_SLOTS) < 0) {
         Py_DECREF(self);
         return NULL;
@@ -598,14 +496,14 @@ Cells_init(Cells *self, PyObject *args, PyObject *kwds)
 static void
 Cells_dealloc(Cells *self)
 {
-    table_free(&self->walls);
+    Py_XDECREF(self->hits);
     bits_free(&self->wall_bits);
     bits_free(&self->swept);
     PyMem_Free(self->disc);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
-/* evidence_grid.EvidenceGrid._disc_columns */
+/* evidence_grid.PyEvidenceGrid._disc_columns */
 static int
 make_disc(Cells *self)
 {
@@ -641,7 +539,33 @@ make_disc(Cells *self)
     return 0;
 }
 
-/* evidence_grid.EvidenceGrid._sweep_capsule, operation for operation */
+/* Narrow [blo, bhi] to the y with k0 <= y * slope <= k1 (all y or none when slope is 0): one
+ * of the band's two conditions, as _sweep_capsule writes each out. */
+static inline void
+cut(double k0, double k1, double slope, double *blo, double *bhi)
+{
+    if (slope == 0.0) {
+        if (!(k0 <= 0.0 && 0.0 <= k1)) {
+            *blo = INFINITY;
+            *bhi = -INFINITY;
+        }
+        return;
+    }
+    double y0 = k0 / slope, y1 = k1 / slope;
+    if (y1 < y0) {
+        double t = y0;
+        y0 = y1;
+        y1 = t;
+    }
+    if (y0 > *blo) {
+        *blo = y0;
+    }
+    if (y1 < *bhi) {
+        *bhi = y1;
+    }
+}
+
+/* evidence_grid.PyEvidenceGrid._sweep_capsule, operation for operation */
 static int
 sweep_capsule(Cells *self, double ax, double ay, double bx, double by)
 {
@@ -675,52 +599,12 @@ sweep_capsule(Cells *self, double ax, double ay, double bx, double by)
                 hi = y;
             }
         }
+        /* the band: 0 <= p.e <= |e|^2 and |p x e| <= r |e|, at p = (cx, y) */
         double blo = -INFINITY, bhi = INFINITY;
         double m = cx * ex;
-        double k0 = -m, k1 = ee - m;
-        if (ey == 0.0) {
-            if (!(k0 <= 0.0 && 0.0 <= k1)) {
-                blo = INFINITY;
-                bhi = -INFINITY;
-            }
-        }
-        else {
-            double y0 = k0 / ey, y1 = k1 / ey;
-            if (y1 < y0) {
-                double t = y0;
-                y0 = y1;
-                y1 = t;
-            }
-            if (y0 > blo) {
-                blo = y0;
-            }
-            if (y1 < bhi) {
-                bhi = y1;
-            }
-        }
+        cut(-m, ee - m, ey, &blo, &bhi);
         m = cx * ey;
-        k0 = m - re;
-        k1 = m + re;
-        if (ex == 0.0) {
-            if (!(k0 <= 0.0 && 0.0 <= k1)) {
-                blo = INFINITY;
-                bhi = -INFINITY;
-            }
-        }
-        else {
-            double y0 = k0 / ex, y1 = k1 / ex;
-            if (y1 < y0) {
-                double t = y0;
-                y0 = y1;
-                y1 = t;
-            }
-            if (y0 > blo) {
-                blo = y0;
-            }
-            if (y1 < bhi) {
-                bhi = y1;
-            }
-        }
+        cut(m - re, m + re, ex, &blo, &bhi);
         if (blo <= bhi) {
             if (blo < lo) {
                 lo = blo;
@@ -778,6 +662,31 @@ Cells_sweep(Cells *self, PyObject *const *args, Py_ssize_t nargs)
     Py_RETURN_NONE;
 }
 
+/* One more hit in cell (i, j): its key goes into `fresh` when the cell held none and was
+ * never swept (PyEvidenceGrid.add_hits). */
+static int
+add_hit(Cells *self, int64_t i, int64_t j, PyObject *fresh)
+{
+    PyObject *key = py_key(i, j);
+    if (key == NULL) {
+        return -1;
+    }
+    long long n = 0;
+    PyObject *had = PyDict_GetItemWithError(self->hits, key); /* borrowed */
+    if (had != NULL) {
+        n = PyLong_AsLongLong(had);
+    }
+    PyObject *more = PyErr_Occurred() ? NULL : PyLong_FromLongLong(n + 1);
+    int bad = more == NULL || PyDict_SetItem(self->hits, key, more) < 0;
+    Py_XDECREF(more);
+    if (!bad && n == 0) {
+        bad = bits_put(&self->wall_bits, i, j) < 0
+              || (!bits_has(&self->swept, i, j) && PyList_Append(fresh, key) < 0);
+    }
+    Py_DECREF(key);
+    return bad ? -1 : 0;
+}
+
 static PyObject *
 Cells_add_hits(Cells *self, PyObject *points)
 {
@@ -810,22 +719,8 @@ Cells_add_hits(Cells *self, PyObject *points)
         }
         Py_DECREF(p);
         int64_t i = ifloor(x * inv), j = ifloor(y * inv);
-        int is_new;
-        Slot *s = table_put(&self->walls, i, j, &is_new);
-        if (s == NULL) {
+        if (add_hit(self, i, j, fresh) < 0) {
             goto fail;
-        }
-        s->n += 1;
-        if (is_new && bits_put(&self->wall_bits, i, j) < 0) {
-            goto fail;
-        }
-        if (s->n == 1 && !bits_has(&self->swept, i, j)) {
-            PyObject *key = py_key(i, j);
-            if (key == NULL || PyList_Append(fresh, key) < 0) {
-                Py_XDECREF(key);
-                goto fail;
-            }
-            Py_DECREF(key);
         }
     }
     if (n > 0) {
@@ -1029,7 +924,7 @@ Cells_blocked(Cells *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kw
         PyErr_SetString(PyExc_TypeError, "blocked() needs the keyword argument 'swept'");
         return NULL;
     }
-    if (!(self->walls.used || self->far_walls
+    if (!(self->wall_bits.cells || self->far_walls
           || (rule.swept && (self->swept.cells || self->far_swept)))) {
         Py_RETURN_FALSE;
     }
@@ -1088,7 +983,7 @@ edge_leaves(Cells *self, double ax, double ay, PyObject *xs, PyObject *ys, PyObj
 static PyObject *
 inside_to_all(Cells *self, double ax, double ay, PyObject *xs, PyObject *ys, PyObject *ids)
 {
-    if (!(self->walls.used || self->far_walls || self->swept.cells || self->far_swept)) {
+    if (!(self->wall_bits.cells || self->far_walls || self->swept.cells || self->far_swept)) {
         Py_RETURN_TRUE;
     }
     if (no_cell(self)) {
@@ -1129,9 +1024,7 @@ static PyObject *
 Cells_swept_inside_to_all(Cells *self, PyObject *const *args, Py_ssize_t nargs)
 {
     double a[2];
-    if (nargs != 5) {
-        PyErr_Format(PyExc_TypeError,
-                     "swept_inside_to_all() takes 5 positional arguments (%zd given)", nargs);
+    if (arity(nargs, 5, "swept_inside_to_all") < 0) {
         return NULL;
     }
     if (get_doubles(args, 2, 2, a, "swept_inside_to_all") < 0) {
@@ -1145,9 +1038,7 @@ static PyObject *
 Cells_moves_inside(Cells *self, PyObject *const *args, Py_ssize_t nargs)
 {
     double v[4];
-    if (nargs != 7) {
-        PyErr_Format(PyExc_TypeError, "moves_inside() takes 7 positional arguments (%zd given)",
-                     nargs);
+    if (arity(nargs, 7, "moves_inside") < 0) {
         return NULL;
     }
     if (get_doubles(args, 4, 4, v, "moves_inside") < 0 || no_cell(self)) {
@@ -1167,9 +1058,7 @@ Cells_clear_way(Cells *self, PyObject *const *args, Py_ssize_t nargs)
     double v[4], tol2;
     Py_ssize_t i, k;
     int swept, walls;
-    if (nargs != 10) {
-        PyErr_Format(PyExc_TypeError, "clear_way() takes 10 positional arguments (%zd given)",
-                     nargs);
+    if (arity(nargs, 10, "clear_way") < 0) {
         return NULL;
     }
     PyObject *pts = args[4];
@@ -1186,7 +1075,7 @@ Cells_clear_way(Cells *self, PyObject *const *args, Py_ssize_t nargs)
         return NULL;
     }
     double ax = v[0], ay = v[1], bx = v[2], by = v[3];
-    if (walls && (self->walls.used || self->far_walls
+    if (walls && (self->wall_bits.cells || self->far_walls
                   || (swept && (self->swept.cells || self->far_swept)))) {
         if (no_cell(self)) {
             return NULL;
@@ -1235,15 +1124,13 @@ Cells_sight_clear(Cells *self, PyObject *const *args, Py_ssize_t nargs)
 {
     double v[5];
     int margin;
-    if (nargs != 6) {
-        PyErr_Format(PyExc_TypeError, "sight_clear() takes 6 positional arguments (%zd given)",
-                     nargs);
+    if (arity(nargs, 6, "sight_clear") < 0) {
         return NULL;
     }
     if (get_doubles(args, 5, 5, v, "sight_clear") < 0 || flag_arg(args[5], &margin) < 0) {
         return NULL;
     }
-    if (!(self->walls.used || self->far_walls)) {
+    if (!(self->wall_bits.cells || self->far_walls)) {
         Py_RETURN_TRUE; /* no hit anywhere: nothing blocks a sight line */
     }
     if (no_cell(self)) {
@@ -1296,9 +1183,7 @@ static PyObject *
 Cells_crosses(Cells *self, PyObject *const *args, Py_ssize_t nargs)
 {
     double v[4];
-    if (nargs != 5) {
-        PyErr_Format(PyExc_TypeError, "crosses() takes 5 positional arguments (%zd given)",
-                     nargs);
+    if (arity(nargs, 5, "crosses") < 0) {
         return NULL;
     }
     if (get_doubles(args, 4, 4, v, "crosses") < 0 || no_cell(self)) {
@@ -1349,9 +1234,7 @@ static int
 get_cell(PyObject *const *args, Py_ssize_t nargs, Py_ssize_t want, int64_t *out,
          const char *name)
 {
-    if (nargs != want) {
-        PyErr_Format(PyExc_TypeError, "%s() takes %zd positional arguments (%zd given)",
-                     name, want, nargs);
+    if (arity(nargs, want, name) < 0) {
         return -1;
     }
     for (Py_ssize_t k = 0; k < want; k++) {
@@ -1368,15 +1251,16 @@ static PyObject *
 Cells_put_wall(Cells *self, PyObject *const *args, Py_ssize_t nargs)
 {
     int64_t c[3];
-    int fresh;
     if (get_cell(args, nargs, 3, c, "put_wall") < 0) {
         return NULL;
     }
-    Slot *s = table_put(&self->walls, c[0], c[1], &fresh);
-    if (s == NULL || (fresh && bits_put(&self->wall_bits, c[0], c[1]) < 0)) {
+    PyObject *key = py_key(c[0], c[1]);
+    int bad = key == NULL || PyDict_SetItem(self->hits, key, args[2]) < 0
+              || bits_put(&self->wall_bits, c[0], c[1]) < 0;
+    Py_XDECREF(key);
+    if (bad) {
         return NULL;
     }
-    s->n = c[2];
     Py_RETURN_NONE;
 }
 
@@ -1394,36 +1278,12 @@ Cells_put_swept(Cells *self, PyObject *const *args, Py_ssize_t nargs)
     Py_RETURN_NONE;
 }
 
-/* Every cell of t as (i, j, n). */
+/* (key, hits) of every wall cell, unsorted: CompiledEvidenceGrid.obstacles makes the cells. */
 static PyObject *
-list_walls(const Table *t)
-{
-    PyObject *out = PyList_New(0);
-    if (out == NULL) {
-        return NULL;
-    }
-    for (size_t k = 0; k <= t->mask; k++) {
-        const Slot *s = &t->slots[k];
-        if (s->i == EMPTY) {
-            continue;
-        }
-        PyObject *item = Py_BuildValue("(LLL)", (long long)s->i, (long long)s->j,
-                                       (long long)s->n);
-        if (item == NULL || PyList_Append(out, item) < 0) {
-            Py_XDECREF(item);
-            Py_DECREF(out);
-            return NULL;
-        }
-        Py_DECREF(item);
-    }
-    return out;
-}
-
-static PyObject *
-Cells_wall_cells(Cells *self, PyObject *unused)
+Cells_wall_items(Cells *self, PyObject *unused)
 {
     (void)unused;
-    return list_walls(&self->walls);
+    return PyDict_Items(self->hits);
 }
 
 static PyObject *
@@ -1437,31 +1297,24 @@ static PyObject *
 Cells_counts(Cells *self, PyObject *unused)
 {
     (void)unused;
-    return Py_BuildValue("(nn)", (Py_ssize_t)self->walls.used, (Py_ssize_t)self->swept.cells);
+    return Py_BuildValue("(nn)", (Py_ssize_t)self->wall_bits.cells, (Py_ssize_t)self->swept.cells);
 }
 
 static PyObject *
 Cells_clear_cells(Cells *self, PyObject *unused)
 {
     (void)unused;
-    Table walls;
     Bits wall_bits, swept;
-    if (table_init(&walls, MIN_SLOTS) < 0) {
-        return NULL;
-    }
     if (bits_init(&wall_bits, MIN_SLOTS) < 0) {
-        table_free(&walls);
         return NULL;
     }
     if (bits_init(&swept, MIN_SLOTS) < 0) {
-        table_free(&walls);
         bits_free(&wall_bits);
         return NULL;
     }
-    table_free(&self->walls);
+    PyDict_Clear(self->hits);
     bits_free(&self->wall_bits);
     bits_free(&self->swept);
-    self->walls = walls;
     self->wall_bits = wall_bits;
     self->swept = swept;
     self->last_disc_set = 0;
@@ -1492,8 +1345,8 @@ static PyMethodDef Cells_methods[] = {
      "_put_wall(i, j, n): cell (i, j) holds n hits."},
     {"_put_swept", (PyCFunction)(void (*)(void))Cells_put_swept, METH_FASTCALL,
      "_put_swept(i, j): cell (i, j) is swept."},
-    {"_wall_cells", (PyCFunction)Cells_wall_cells, METH_NOARGS,
-     "_wall_cells(): the wall cells as (i, j, hits), unsorted."},
+    {"_wall_items", (PyCFunction)Cells_wall_items, METH_NOARGS,
+     "_wall_items(): the wall cells as (key, hits), unsorted."},
     {"_keyed_swept_cells", (PyCFunction)Cells_keyed_swept_cells, METH_NOARGS,
      "_keyed_swept_cells(): the swept cells as (i, j), unsorted."},
     {"_counts", (PyCFunction)Cells_counts, METH_NOARGS,
@@ -1557,9 +1410,7 @@ static PyObject *
 speedups_within(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)module;
-    if (nargs != 9) {
-        PyErr_Format(PyExc_TypeError, "within() takes 9 positional arguments (%zd given)",
-                     nargs);
+    if (arity(nargs, 9, "within") < 0) {
         return NULL;
     }
     PyObject *cells = args[0], *xs = args[1], *ys = args[2], *zs = args[3];
@@ -1625,9 +1476,7 @@ static PyObject *
 speedups_refile(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)module;
-    if (nargs != 6) {
-        PyErr_Format(PyExc_TypeError, "refile() takes 6 positional arguments (%zd given)",
-                     nargs);
+    if (arity(nargs, 6, "refile") < 0) {
         return NULL;
     }
     PyObject *cells = args[0], *cell_of = args[1], *xs = args[2], *ys = args[3];
@@ -1753,9 +1602,7 @@ static PyObject *
 speedups_vicinity(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)module;
-    if (nargs != 20) {
-        PyErr_Format(PyExc_TypeError, "vicinity() takes 20 positional arguments (%zd given)",
-                     nargs);
+    if (arity(nargs, 20, "vicinity") < 0) {
         return NULL;
     }
     PyObject *filing = args[19];

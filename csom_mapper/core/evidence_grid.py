@@ -485,7 +485,7 @@ if _Cells is not None:
 
         def obstacles(self) -> tuple[tuple[int, int, int], ...]:
             """Every wall cell as (i, j, hits), sorted."""
-            cells = self._wall_cells()
+            cells = [(*_cell(k), n) for k, n in self._wall_items()]
             cells.extend((i, j, n) for (i, j), n in self._far_wall_cells.items())
             return tuple(sorted(cells))
 
