@@ -4,11 +4,14 @@ and the bench's streams with walls seen beside them, in one process."""
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import random
 import subprocess
 import sys
+import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -16,8 +19,10 @@ import pytest
 from csom_mapper.cli.bench import BENCH_PARAMS, build_map, make_drive_stream, make_stream
 from csom_mapper.core import som as som_module
 from csom_mapper.core import speedups
-from csom_mapper.core.evidence_grid import PyEvidenceGrid
+from csom_mapper.core.evidence_grid import CompiledEvidenceGrid, PyEvidenceGrid
+from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.som import ConstructiveSOM
+from csom_mapper.core.spatial_index import GridIndex
 from csom_mapper.formats.mapfile import encode_map, som_to_dict
 from csom_mapper.pipeline.simulate import SimulateOptions, simulate
 
@@ -77,3 +82,73 @@ def test_the_bench_streams_map_the_same_compiled_and_in_python(
     assert doc['obstacles'] and doc['swept']
     assert doc['state']['refuted_edges'] > 0 or stream_of != 'bench'
     assert compiled == python
+
+
+def _compiled_calls() -> dict[str, Callable[[], object]]:
+    """Each compiled entry point on a small grid and index, called the same way again and
+    again (every branch that makes Python objects: fresh keys, walks, hypot's fallback, a
+    re-filing that moves a node out of its cell and back, the vicinity's moves)."""
+    assert CompiledEvidenceGrid is not None and speedups.compiled is not None
+    grid = CompiledEvidenceGrid(0.05, 0.1)
+    for k in range(50):
+        grid.sweep(k * 0.03, 0.0, (k + 1) * 0.03, 0.01)
+    grid.add_hits([(0.5, 0.3), (0.7, -0.3)])
+    xs, ys, zs = [0.0, 1.0, 1.5, 0.4], [0.0, 0.0, 0.2, 0.1], [0.0] * 4
+    adj = [{1: 1, 2: 1, 3: 1}, {0: 1}, {0: 1}, {0: 1}]
+    index = GridIndex(0.5, xs, ys, zs)
+    for i in range(4):
+        index.insert(i)
+    pts = [(0.3, 0.0, 0.0), (0.6, 0.01, 0.0)]
+    kinds, fixed = [NodeClass.WAYPOINT] * 4, [False] * 4
+    compiled = speedups.compiled
+
+    def refile() -> None:
+        for x in (0.6, 0.4):
+            xs[3] = x
+            index.move(3)
+
+    def vicinity() -> None:
+        xs[1:] = [1.0, 1.5, 0.4]
+        for i in (1, 2, 3):
+            index.move(i)
+        compiled.vicinity(adj[0], adj, kinds, fixed, xs, ys, zs, NodeClass.WAYPOINT, 1, 4.0,
+                          0.3, 0.0, 0.0, 0.0, 0.05, 0.0, 0.0, grid, index, index.filing())
+
+    return {
+        'sweep': lambda: grid.sweep(0.1, 0.0, 0.9, 0.02),
+        'add_hits': lambda: grid.add_hits([(0.5, 0.3), (3.0, 3.0)]),
+        'blocked': lambda: grid.blocked(0.0, 0.0, 1.4, 0.01, swept=True, inner=True),
+        'blocked near a whole step': lambda: grid.blocked(0.0, 0.0, 0.3, 0.4, swept=True),
+        'blocked, margin': lambda: grid.blocked(0.0, 0.0, 1.4, 0.5, swept=False, margin=True),
+        'moves_inside': lambda: grid.moves_inside(0.0, 0.0, 0.2, 0.0, xs, ys, adj[0]),
+        'clear_way': lambda: grid.clear_way(0.0, 0.0, 1.0, 0.0, pts, 0, 2, 0.01, True, True),
+        'sight_clear': lambda: grid.sight_clear(0.0, 0.0, 1.0, 0.3, 0.15, True),
+        'crosses': lambda: grid.crosses(0.0, 0.0, 1.0, 0.3, {123, 456}),
+        'obstacles': grid.obstacles,
+        'swept_cells': grid.swept_cells,
+        'within': lambda: index.within(0.9, 0.1, 0.0),
+        'refile': refile,
+        'vicinity': vicinity,
+    }
+
+
+def test_the_compiled_calls_keep_no_memory() -> None:
+    """20,000 more of the same call leave Python's traced memory where it was (a reference
+    leaked a call, one int, would be 560 kB): no compiled entry point keeps what it made."""
+    if speedups.compiled is None:
+        pytest.fail('the compiled code is not built')
+    tracemalloc.start()
+    try:
+        grown = {}
+        for name, call in _compiled_calls().items():
+            for _ in range(2_000):
+                call()
+            gc.collect()
+            before = tracemalloc.get_traced_memory()[0]
+            for _ in range(20_000):
+                call()
+            gc.collect()
+            grown[name] = tracemalloc.get_traced_memory()[0] - before
+    finally:
+        tracemalloc.stop()
+    assert all(b < 16_384 for b in grown.values()), grown
