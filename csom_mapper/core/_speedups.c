@@ -2,18 +2,20 @@
  * walks (Cells), the spatial index's winner search and re-filing (within, refile), and the
  * vicinity's Kohonen step (vicinity), each the Python code's, which stays their reference.
  *
- * The same cells and the same answers as the pure-Python EvidenceGrid
- * (csom_mapper/core/evidence_grid.py), bit for bit: every float operation is the Python
- * code's, in the same order, in IEEE double; the build turns off contraction into fused
- * multiply-adds (-ffp-contract=off in setup.py), which would round differently. The one
- * libm call whose rounding Python does not share is hypot (CPython has its own); where the
- * walk's step count could depend on its last ulps, the interpreter's math.hypot is asked.
- * test/test_evidence_grid.py checks both grids against the reference of before.
+ * The same cells and the same answers as the Python code (PyEvidenceGrid in
+ * csom_mapper/core/evidence_grid.py, GridIndex in spatial_index.py, ConstructiveSOM in
+ * som.py), bit for bit: every float operation is the Python code's, in the same order, in
+ * IEEE double; the build turns off contraction into fused multiply-adds (-ffp-contract=off
+ * in setup.py), which would round differently. The one libm call whose rounding Python does
+ * not share is hypot (CPython has its own); where the walk's step count could depend on its
+ * last ulps, the interpreter's math.hypot is asked. test/test_evidence_grid.py checks both
+ * grids against the reference of before, test/test_speedups.py whole maps both ways.
  *
  * The swept cells and the cells of hits are sets of 8 x 8 blocks of bits in open-addressing
  * tables (linear probing, `Bits`); the hits' counts are a dict keyed as PyEvidenceGrid keys
- * cells, i * P + j (they are read only when a hit comes or a snapshot is taken). Cells beyond the keyed range (a loaded file's) stay in Python
- * (CompiledEvidenceGrid); the flags far_walls / far_swept tell the walks they exist.
+ * cells, i * P + j (read only when a hit comes or a snapshot is taken). Cells beyond the
+ * keyed range (a loaded file's) stay in Python (CompiledEvidenceGrid); the flags far_walls
+ * and far_swept tell the walks they exist.
  */
 
 #define PY_SSIZE_T_CLEAN
@@ -38,8 +40,10 @@
 #else
 #define HOT static inline
 #endif
-#define MIN_SLOTS 64
+#define MIN_SLOTS 64 /* a table's first size; it doubles when half full */
 
+/* The hash of block (i, j): multiplies and xor-shifts, so neighbouring blocks spread over a
+ * table (linear probing wants no runs of filled slots). */
 static inline uint64_t
 mix(int64_t i, int64_t j)
 {
