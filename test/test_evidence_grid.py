@@ -13,6 +13,7 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+from pathlib import Path
 
 import pytest
 
@@ -331,6 +332,9 @@ def test_the_compiled_code_is_built() -> None:
     cc = (sysconfig.get_config_var('CC') or 'cc').split()[0]
     if shutil.which(cc) is None:
         pytest.skip(f'no C compiler ({cc}): the Python code serves')
+    headers = Path(sysconfig.get_paths()['include']) / 'Python.h'
+    if not headers.exists():
+        pytest.skip(f'no Python headers ({headers}; python3-dev): the Python code serves')
     assert evidence_grid.CompiledEvidenceGrid is not None, \
         f'{cc} is here but csom_mapper/core/_speedups.c is not built: pip install -e .'
     wanted = 'python' if os.environ.get('CSOM_SPEEDUPS') == 'off' else 'compiled'
