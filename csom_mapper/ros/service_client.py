@@ -6,7 +6,8 @@ leaves again: `csom demo` asks the mapper for its map with it, `csom map` and `c
 talk to any node. A service that does not appear or answer in time is `NoAnswer`.
 
 A request unanswered for RESEND_S is sent again, then after twice as long each time, every
-request kept open (`GraphClient.answer`): the first answer wins. Fast DDS drops a
+request kept open (`Resender`, used by `GraphClient.answer` and `csom view`): the first
+answer wins. Fast DDS drops a
 service's response when the service has not yet matched the client's response reader,
 though the client already sees the service (rmw_fastrtps waits 100 ms for that match, then
 logs "failed to send response (timeout): client will not receive response";
@@ -34,10 +35,44 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
-__all__ = ['RESEND_S', 'GraphClient', 'NoAnswer', 'query_mapper']
+__all__ = ['RESEND_S', 'GraphClient', 'NoAnswer', 'Resender', 'query_mapper']
 
 #: Seconds without an answer before a request is sent again (module docstring).
 RESEND_S = 1.0
+
+
+class Resender:
+    """One request, made again while unanswered: after RESEND_S, then after twice as long each
+    time, every request kept open, the first answer to any of them taken (module docstring).
+    Polled, from a blocking wait (`GraphClient.answer`) or a node's timer (`csom view`'s
+    calls, csom_mapper/ros/view_node.py). `send()` makes a request (while `ready()`);
+    `forget(future)` gives an open one up (default: cancel it)."""
+
+    def __init__(self, send: Callable[[], Future], *,
+                 forget: Callable[[Future], Any] = Future.cancel,
+                 ready: Callable[[], bool] = lambda: True) -> None:
+        self._send, self._forget, self._ready = send, forget, ready
+        self._futures: list[Future] = []
+        self._next = 0.0  # time.monotonic() of the next request: at once, the first time
+        self._wait = RESEND_S
+
+    def poll(self, now: float) -> Future | None:
+        """The first request answered, else None (after asking again when it is time)."""
+        for future in self._futures:
+            if future.done():
+                return future
+        if now >= self._next and self._ready():
+            self._futures.append(self._send())
+            self._next = now + self._wait
+            self._wait *= 2.0
+        return None
+
+    def drop(self) -> None:
+        """Give up every request still open (a late answer to one is then dropped)."""
+        for future in self._futures:
+            if not future.done():
+                self._forget(future)
+        self._futures.clear()
 
 
 class NoAnswer(RuntimeError):
@@ -80,29 +115,26 @@ class GraphClient:
 
     def answer(self, send: Callable[[], Future], timeout: float, what: str, *,
                end: float | None = None) -> Any:
-        """The result of the request `send()` makes, made again after RESEND_S s while it is
-        unanswered, then after twice as long each time; every request stays open and the
-        first answer to any of them is taken (the rest are cancelled), so a slow service (a
-        large map's get_graph takes seconds) is neither given up on nor asked again and
-        again. NoAnswer naming `what` and `timeout` when nothing answers by `end`
-        (time.monotonic; default `timeout` s from now)."""
+        """The result of the request `send()` makes, made again while unanswered (`Resender`:
+        the first answer to any of them is taken, the rest are cancelled). NoAnswer naming
+        `what` and `timeout` when nothing answers by `end` (time.monotonic; default `timeout`
+        s from now)."""
         end = time.monotonic() + timeout if end is None else end
-        futures: list[Future] = []
-        wait = RESEND_S
+        resender = Resender(send)
+        answered: list[Future] = []
+
+        def done() -> bool:
+            future = resender.poll(time.monotonic())
+            if future is not None:
+                answered.append(future)
+            return future is not None
+
         try:
-            while True:
-                futures.append(send())
-                left = end - time.monotonic()
-                if self.spin_until(lambda: any(f.done() for f in futures),
-                                   max(0.0, min(wait, left))):
-                    return next(f for f in futures if f.done()).result()
-                if left <= wait:
-                    raise NoAnswer(f'{what} did not answer within {timeout:g} s')
-                wait *= 2.0
+            if not self.spin_until(done, max(0.0, end - time.monotonic())):
+                raise NoAnswer(f'{what} did not answer within {timeout:g} s')
+            return answered[0].result()
         finally:
-            for future in futures:
-                if not future.done():
-                    future.cancel()
+            resender.drop()
 
     def call(self, srv_type: Any, name: str, request: Any, *, timeout: float) -> Any:
         """The response of service `name`; NoAnswer when it is absent or silent for `timeout` s."""

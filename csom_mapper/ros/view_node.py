@@ -6,7 +6,7 @@ publishes one), asks `csom/get_graph` every `period` seconds and at once when th
 say the map changed, and hands what it hears to csom_mapper.view.model.ViewStore. Every
 name is the mapper's, in its namespace (`service_name`). A service call unanswered is made
 again after RESEND_S, then after twice as long each time, the first answer to any of its
-requests taken (`_Asking`).
+requests taken (`Resender`, csom_mapper/ros/service_client.py).
 
 An operator's command from the page takes the road `csom victim` takes (its checks on the
 map's copy are the web server's): the InteractiveMarkerFeedback MENU_SELECT that RViz's menu
@@ -28,7 +28,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Final
 
 import rclpy
@@ -47,6 +47,7 @@ from csom_mapper.core.victims import VictimState, command_applied
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.ros.mapper_client import LEVELS, service_name
 from csom_mapper.ros.qos import to_rclpy_qos
+from csom_mapper.ros.service_client import Resender
 from csom_mapper.view.model import BackendError, ViewStore
 from msg_defs import contract
 from msg_defs.parsers import Rejection, parse_ground_truth_markers, quaternion_to_yaw
@@ -75,44 +76,12 @@ class _Pending:
 
 
 @dataclass
-class _Asking:
-    """One Trigger call to the mapper, sent again while unanswered: after RESEND_S, then twice
-    as long each time, every request kept open and the first answer taken (as
-    `GraphClient.answer`, csom_mapper/ros/service_client.py: Fast DDS can drop a service's
-    first answers, ros2/rmw_fastrtps#842, and a large map's answer takes seconds)."""
-
-    client: Any
-    started: float
-    futures: list[Any] = field(default_factory=list)
-    next_send: float = 0.0
-    wait: float = RESEND_S
-
-    def serve(self, now: float) -> Any:
-        """The first request answered, else None (after asking again when it is time)."""
-        for future in self.futures:
-            if future.done():
-                return future
-        if now >= self.next_send and self.client.service_is_ready():
-            self.futures.append(self.client.call_async(Trigger.Request()))
-            self.next_send = now + self.wait
-            self.wait *= 2.0
-        return None
-
-    def drop(self) -> None:
-        """Forget every request still open (a late answer to one is then dropped)."""
-        for future in self.futures:
-            if not future.done():
-                self.client.remove_pending_request(future)
-        self.futures.clear()
-
-
-@dataclass
 class _Call:
     """A download in flight: the web side's future and the mapper's requests."""
 
     future: concurrent.futures.Future[dict[str, Any]]
     deadline: float
-    asking: _Asking
+    asking: Resender
 
 
 class ViewNode(Node):
@@ -129,7 +98,9 @@ class ViewNode(Node):
         self._lock = threading.Lock()
         self._commands: list[_Pending] = []  # added by the web thread, served here
         self._calls: dict[str, list[_Call]] = {'graph': [], 'report': []}
-        self._graph_asking: _Asking | None = None  # the store's refresh in flight
+        # the store's refresh in flight, and when it was first asked
+        self._graph_asking: Resender | None = None
+        self._graph_since = 0.0
         self._want_graph = True
 
         def name(spec: Any) -> str:
@@ -187,17 +158,18 @@ class ViewNode(Node):
         self._want_graph = True
 
     def _serve_graph(self, now: float) -> None:
-        """Ask for the map when wanted (again while unanswered, `_Asking`); give the store
+        """Ask for the map when wanted (again while unanswered, `Resender`); give the store
         the first answer."""
         asking = self._graph_asking
         if asking is None:
             if not self._want_graph or not self.graph_client.service_is_ready():
                 return
             self._want_graph = False
-            asking = self._graph_asking = _Asking(self.graph_client, now)
-        answered = asking.serve(now)
+            asking = self._graph_asking = self._resender(self.graph_client)
+            self._graph_since = now
+        answered = asking.poll(now)
         if answered is None:
-            if now - asking.started >= CALL_TIMEOUT_S:
+            if now - self._graph_since >= CALL_TIMEOUT_S:
                 # a mapper that died with our requests: forget them, so a new mapper is asked
                 asking.drop()
                 self._graph_asking = None
@@ -228,7 +200,8 @@ class ViewNode(Node):
         client = self.graph_client if what == 'graph' else self.report_client
         now = time.monotonic()
         with self._lock:
-            self._calls[what].append(_Call(future, now + CALL_TIMEOUT_S, _Asking(client, now)))
+            self._calls[what].append(_Call(future, now + CALL_TIMEOUT_S,
+                                           self._resender(client)))
         return future
 
     def _serve(self) -> None:
@@ -277,8 +250,14 @@ class ViewNode(Node):
             with self._lock:
                 self._commands.remove(pending)
 
+    @staticmethod
+    def _resender(client: Any) -> Resender:
+        """A Trigger call to the mapper through `client`, asked again while unanswered."""
+        return Resender(lambda: client.call_async(Trigger.Request()),
+                        forget=client.remove_pending_request, ready=client.service_is_ready)
+
     def _serve_call(self, what: str, call: _Call, now: float) -> None:
-        answered = call.asking.serve(now)
+        answered = call.asking.poll(now)
         if answered is not None:
             answer = _trigger_json(answered)
             if answer is None:
