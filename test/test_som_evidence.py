@@ -217,9 +217,10 @@ def test_a_node_is_not_dragged_onto_the_rim_of_the_swept_band() -> None:
     assert not som._grid.blocked(0.5, 0.0, 1.5, 0.0, swept=True, inner=True)
     v = next(n.id for n in som.nodes if 0.8 < n.position[0] < 1.2)
     assert som.neighbours(v)
-    x = som.node(v).position[0]
-    assert not som._may_move(v, x, rim)
-    assert som._may_move(v, x + 0.06, 0.0)
+    x, y = som.node(v).position[:2]
+    xs, ys, edges = som._xs, som._ys, som._adj[v]  # the move rule of ConstructiveSOM._learn
+    assert not som._grid.moves_inside(x, y, x, rim, xs, ys, edges)
+    assert som._grid.moves_inside(x, y, x + 0.06, 0.0, xs, ys, edges)
 
 
 def test_a_wall_seen_after_a_sight_line_refutes_its_edge() -> None:

@@ -331,8 +331,7 @@ class PyEvidenceGrid:
     def swept_inside_to_all(self, ax: float, ay: float, xs: Sequence[float],
                             ys: Sequence[float], ids: Iterable[int]) -> bool:
         """`blocked(a, (xs[u], ys[u]), swept=True, inner=True)` is False for every u of ids:
-        the same walks in one call (a node's move checks all its edges,
-        `ConstructiveSOM._may_move`)."""
+        the same walks in one call (a node's move checks all its edges, `moves_inside`)."""
         free = self.swept
         if not (self.walls or self._far_walls or free or self._far_swept):
             return True
@@ -365,7 +364,7 @@ class PyEvidenceGrid:
         """A node moving from o to n keeps its edges, to (xs[u], ys[u]) for u of ids, inside
         the swept band: at once while n stays in o's cell (the edges were clear from
         somewhere in it, and the evidence has no finer grain), else
-        `swept_inside_to_all(n, ...)` (`ConstructiveSOM._may_move`)."""
+        `swept_inside_to_all(n, ...)` (the move rule of `ConstructiveSOM._learn`)."""
         inv = 1.0 / self.cell
         if (math.floor(nx * inv) == math.floor(ox * inv)
                 and math.floor(ny * inv) == math.floor(oy * inv)):

@@ -479,21 +479,6 @@ class ConstructiveSOM:
         # = the segment from a to _sight_end(a, v) not blocked (swept=False, with margin)
         return self._grid.sight_clear(ax, ay, vx, vy, self._params.victim_body_radius, margin)
 
-    def _may_move(self, v: int, nx: float, ny: float) -> bool:
-        """Moving node v to (nx, ny) keeps each of its edges on the swept path and clear of
-        obstacle evidence (a node never drags an edge through a wall the sensors saw), and
-        off the swept band's rim: the band takes every cell whose centre lies within
-        chord_tolerance + half a cell of the path, so its rim cells reach 0.16 m from it
-        with the defaults, past the clearance a robot keeps from a wall's end its IR never
-        saw; a node dragged there by Kohonen steps took its edges through those ends (issue
-        9: most edges through walls that remained after the sight lines were refuted).
-
-        Checked only when the move takes the node into another cell of obstacle_cell: the
-        edges were clear from somewhere in this cell, and the evidence has no finer grain.
-        """
-        xs, ys = self._xs, self._ys
-        return self._grid.moves_inside(xs[v], ys[v], nx, ny, xs, ys, self._adj[v])
-
     def _waypoint_winner(self, px: float, py: float, pz: float) -> tuple[int, str]:
         """The nearest waypoint within insertion distance that is not behind an obstacle seen
         from p; failing that the previous winner when it is within reach; else -1."""
@@ -537,7 +522,18 @@ class ConstructiveSOM:
         a = p.learning_rate * scale
         if not fixed[w]:
             nx, ny = wx + a * (px - wx), wy + a * (py - wy)
-            grid = self._grid  # _may_move inlined (the hot path of `csom bench core`)
+            # The move rule (here and in _update_vicinity): a node moves only where each of
+            # its edges stays on the swept path, clear of obstacle evidence (a node never
+            # drags an edge through a wall the sensors saw) and off the swept band's rim. The
+            # band takes every cell whose centre lies within chord_tolerance + half a cell of
+            # the path, so its rim cells reach 0.16 m from it with the defaults, past the
+            # clearance a robot keeps from a wall's end its IR never saw; a node dragged there
+            # by Kohonen steps took its edges through those ends (issue 9: most edges through
+            # walls that remained after the sight lines were refuted). Checked only when the
+            # move takes the node into another cell of obstacle_cell: the edges were clear
+            # from somewhere in this cell, and the evidence has no finer grain
+            # (EvidenceGrid.moves_inside).
+            grid = self._grid
             if not grid.active or grid.moves_inside(wx, wy, nx, ny, xs, ys, self._adj[w]):
                 xs[w] = nx
                 ys[w] = ny
@@ -564,7 +560,7 @@ class ConstructiveSOM:
         r2 = p.vicinity_radius * p.vicinity_radius
         # The default, 1 hop: the winner's direct neighbours, no search. The same result as
         # the loop below, kept apart because it saves ~12 % of observe() (csom bench core).
-        grid = self._grid  # _may_move is inlined below (the hot path of `csom bench core`)
+        grid = self._grid  # the move rule of _learn: grid.moves_inside
         if p.vicinity_hops == 1:
             step = p.neighbour_factor * a
             if step == 0.0:
