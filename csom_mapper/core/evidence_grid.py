@@ -51,7 +51,7 @@ from typing import Protocol
 from csom_mapper.core import speedups
 
 __all__ = ['BACKEND', 'CompiledEvidenceGrid', 'EvidenceGrid', 'Grid', 'PyEvidenceGrid',
-           'beside', 'cells_of']
+           'beside', 'cells_of', 'sight_end']
 
 #: Key of cell (i, j): i * _P + j. _P > 2 * 2**34 keeps keys unique for |j| < 2**34 (a
 #: coordinate of 1e7 m plus a chord of 100 m at the 1 mm finest cell is ~1e10 cells); its odd
@@ -77,6 +77,18 @@ def _cell(key: int) -> tuple[int, int]:
 
 def _keyable(i: int, j: int) -> bool:
     return -_LIMIT < i < _LIMIT and -_LIMIT < j < _LIMIT
+
+
+def sight_end(ax: float, ay: float, vx: float, vy: float,
+              r: float) -> tuple[float, float] | None:
+    """Where the line of sight from a to a person at v meets the body (the point r short of
+    v), or None when a is that close already: the end of the walks of `sight_clear` (its
+    compiled twin computes it alike) and of the map's refutation of sight lines."""
+    d = math.hypot(ax - vx, ay - vy)
+    if d <= r:
+        return None
+    t = r / d
+    return vx + t * (ax - vx), vy + t * (ay - vy)
 
 
 def beside(keys: Iterable[int]) -> set[int]:
@@ -395,12 +407,9 @@ class PyEvidenceGrid:
         (`ConstructiveSOM._sight_clear`)."""
         if not (self.walls or self._far_walls):
             return True  # blocked(swept=False) finds nothing without a hit
-        d = math.hypot(ax - vx, ay - vy)
-        if d <= r:
-            return True
-        t = r / d
-        return not self.blocked(ax, ay, vx + t * (ax - vx), vy + t * (ay - vy), swept=False,
-                                margin=margin)
+        end = sight_end(ax, ay, vx, vy, r)
+        return end is None or not self.blocked(ax, ay, end[0], end[1], swept=False,
+                                               margin=margin)
 
     def crosses(self, ax: float, ay: float, bx: float, by: float, keys: set[int]) -> bool:
         """Segment ab passes through one of the cells `keys`, its end cells excepted (walked as

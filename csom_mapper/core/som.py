@@ -60,7 +60,7 @@ from typing import Any, NamedTuple
 from csom_mapper.core import graph, speedups
 from csom_mapper.core.checks import MAX_COORDINATE, check_datum
 from csom_mapper.core.errors import ObservationError, VictimError
-from csom_mapper.core.evidence_grid import EvidenceGrid, Grid, cells_of
+from csom_mapper.core.evidence_grid import EvidenceGrid, Grid, cells_of, sight_end
 from csom_mapper.core.evidence_grid import beside as cells_beside
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
@@ -465,12 +465,7 @@ class ConstructiveSOM:
                    vy: float) -> tuple[float, float] | None:
         """Where the line of sight from a to victim node v meets the person's body (the
         point victim_body_radius short of v), or None when a is that close already."""
-        r = self._params.victim_body_radius
-        d = math.hypot(ax - vx, ay - vy)
-        if d <= r:
-            return None
-        t = r / d
-        return vx + t * (ax - vx), vy + t * (ay - vy)
+        return sight_end(ax, ay, vx, vy, self._params.victim_body_radius)
 
     def _sight_clear(self, ax: float, ay: float, vx: float, vy: float, *,
                      margin: bool = False) -> bool:
