@@ -177,16 +177,9 @@ def unpack_points(msg: Any, names: Sequence[str] = DETECTION_FIELDS) -> npt.NDAr
     if n == 0:
         return np.empty((0, len(names)), dtype=np.float64)
     fmt = '>f4' if big else '<f4'
-    dtype = np.dtype(
-        {
-            'names': [f'f{i}' for i in range(len(names))],
-            'formats': [fmt] * len(names),
-            'offsets': offsets,
-            'itemsize': point_step,
-        }
-    )
-    records = np.frombuffer(data, dtype=dtype, count=n)
+    # Each field as a strided view of the bytes (one float32 every point_step bytes from its
+    # offset): the layout checks above keep every view inside the data.
     out = np.empty((n, len(names)), dtype=np.float64)
-    for i in range(len(names)):
-        out[:, i] = records[f'f{i}']
+    for i, offset in enumerate(offsets):
+        out[:, i] = np.ndarray((n,), dtype=fmt, buffer=data, offset=offset, strides=(point_step,))
     return out
