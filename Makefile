@@ -1,5 +1,5 @@
-# csom_mapper: `make demo` runs the paper world, `make test` the tests, `make bench` the benchmarks.
-# Every target creates .venv itself when it is missing.
+# csom_mapper: `make demo` runs the paper world, `make test` the tests, `make check` the quick
+# checks (no DDS), `make bench` the benchmarks. Every target creates .venv itself when it is missing.
 
 SHELL := /bin/bash
 PYTHON ?= python3
@@ -13,12 +13,17 @@ export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export PYTHONUNBUFFERED := 1
 
 # In a sourced ROS 2 Jazzy install, use its rclpy and messages instead of the PyPI wheels.
+# constraints.txt pins every package to the versions the tests passed with. A sourced Jazzy
+# install brings its own numpy and ROS packages (its compiled modules are built against them),
+# so there the pins of those are left out and the system's are used.
 ifeq ($(ROS_DISTRO),jazzy)
 VENV_FLAGS := --system-site-packages
-EXTRAS := plot,eval,view,test
+EXTRAS := sim,plot,eval,view,test
+PINS := $(VENV)/constraints-jazzy.txt
 else
 VENV_FLAGS :=
-EXTRAS := ros,plot,eval,view,test
+EXTRAS := ros,sim,plot,eval,view,test
+PINS := constraints.txt
 endif
 
 # The browser tests (test/test_view_browser.py) drive Debian's chromium through playwright
@@ -26,15 +31,34 @@ endif
 # installs it when it is missing; otherwise those tests skip and say how to enable them.
 CHROMIUM := /usr/bin/chromium
 
-.PHONY: venv test lint typecheck demo bench clean browser
+# The tests that need no DDS, no subprocess of ours and no browser, and are quick: `make check`.
+QUICK := not ros and not browser and not slow
+
+.PHONY: venv test check lint typecheck demo bench clean browser constraints
 
 venv: $(STAMP)
 
-$(STAMP): setup.py csom_mapper/core/_speedups.c
+$(STAMP): setup.py constraints.txt csom_mapper/core/_speedups.c
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV_FLAGS) $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip setuptools wheel
-	$(PY) -m pip install --quiet -e '.[$(EXTRAS)]'
+	@if [ "$(PINS)" != constraints.txt ]; then \
+	    grep -v -i -E '^(numpy|ros-|rclpy|rcl|rmw|rosidl|[a-z_]+_msgs|[a-z_]+_interfaces)' \
+	        constraints.txt > $(PINS); fi
+	$(PY) -m pip install --quiet -c $(PINS) --upgrade pip setuptools wheel
+	$(PY) -m pip install --quiet -c $(PINS) -e '.[$(EXTRAS)]'
 	@touch $(STAMP)
+
+# Moves the pins forward: a fresh venv without them, its versions written to constraints.txt.
+# Then run `make test` with PYTHON=python3.11 and PYTHON=python3.12 before committing the file.
+constraints:
+	rm -rf .venv-pins
+	$(PYTHON) -m venv .venv-pins
+	.venv-pins/bin/python -m pip install --quiet --upgrade pip setuptools wheel
+	.venv-pins/bin/python -m pip install --quiet -e '.[ros,sim,plot,eval,view,test]'
+	{ sed -n '/^#/p' constraints.txt; \
+	  .venv-pins/bin/python -m pip list --format=freeze 2>/dev/null | grep -i -E '^(pip|setuptools|wheel)=='; \
+	  .venv-pins/bin/python -m pip freeze --exclude-editable 2>/dev/null | grep -v -E '^(-e|#)'; } > constraints.new
+	mv constraints.new constraints.txt
+	rm -rf .venv-pins
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
@@ -55,6 +79,10 @@ browser:
 test: $(STAMP) lint typecheck browser
 	$(VENV)/bin/pytest -q test
 
+# The quick loop while changing the code: ruff, mypy and the tests without DDS (under 2 minutes).
+check: $(STAMP) lint typecheck
+	$(VENV)/bin/pytest -q -m '$(QUICK)' test
+
 demo: $(STAMP)
 	$(VENV)/bin/csom demo --out runs/demo
 
@@ -66,4 +94,4 @@ bench: $(STAMP)
 	$(VENV)/bin/csom bench soak --minutes 1 --rate 5000 --json
 
 clean:
-	rm -rf $(VENV) build install log .pytest_cache .ruff_cache .mypy_cache
+	rm -rf $(VENV) .venv-pins build install log .pytest_cache .ruff_cache .mypy_cache

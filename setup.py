@@ -43,9 +43,12 @@ setup(
         (f'share/{PACKAGE}/launch', glob('launch/*_launch.py')),
     ],
     python_requires='>=3.10',
-    install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'pybullet', 'rosbags>=0.10'],
+    # A robot that only maps needs no simulator: pybullet is the `sim` extra (sim_node, csom
+    # simulate, csom eval, csom demo), which `make` installs.
+    install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'rosbags>=0.10'],
     extras_require={
         'ros': ROS_WHEELS,
+        'sim': ['pybullet'],
         'plot': ['matplotlib'],
         'view': ['aiohttp>=3.9'],  # csom view's web server
         'eval': ['minisom'],
