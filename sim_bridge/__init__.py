@@ -11,6 +11,5 @@ Modules (imported on demand, so `import sim_bridge` stays cheap):
   odometry      WheelOdometer, OdometryConfig, OdometryReading (odom frame, slip)
   controllers   PurePursuit (scripted path), ReactiveExplorer (IR only), RandomWheels, Idle
   sim           Simulation, SimConfig, SensorFrame, with_rates, with_gps_faults
-  bench         bench_sim (`csom bench sim`)
   errors        SimError, WorldError, SimConfigError
 """

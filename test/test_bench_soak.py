@@ -9,7 +9,7 @@ from pathlib import Path
 
 from csom_mapper.bags.reader import open_bag
 from csom_mapper.formats.mapfile import read_map
-from csom_mapper.ros.bench_live import ECHO_EVERY, POSE_TOPIC
+from csom_mapper.ros.flood import ECHO_EVERY, POSE_TOPIC
 
 ISSUE_FIELDS = {'minutes', 'rate', 'lost', 'p99_latency_ms', 'rss_start_mb', 'rss_end_mb'}
 

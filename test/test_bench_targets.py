@@ -8,8 +8,7 @@ import sys
 
 import pytest
 
-from csom_mapper.core import speedups
-from csom_mapper.formats.targets import (
+from csom_mapper.benchmarks.targets import (
     CORE_GROWTH,
     CORE_OBS_PER_S,
     LIVE_LOST,
@@ -19,6 +18,7 @@ from csom_mapper.formats.targets import (
     SOAK_RSS_GROWTH,
     Target,
 )
+from csom_mapper.core import speedups
 
 
 @pytest.mark.parametrize(('target', 'value', 'met'), [
@@ -66,7 +66,7 @@ def test_bench_core_marks_the_rows_that_miss() -> None:
 def test_bench_live_names_the_highest_rate_kept_up_with() -> None:
     """Issue 11 §3: lossless is not enough, p99 must be under 10 ms; every row is reported
     (measured rows of before: 5,000/s at p99 7 ms, 7,500/s at 55 ms, 10,000/s at 80 ms)."""
-    from csom_mapper.ros.bench_live import summary  # rclpy: the ROS layer's benchmark
+    from csom_mapper.benchmarks.live import summary  # rclpy: the live benchmark's flood
 
     def row(asked: int, sent: int, lost: int, p99: float | None) -> dict[str, object]:
         return {'asked': asked, 'sent': sent, 'count': 3 * asked, 'lost': lost,

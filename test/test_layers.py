@@ -31,6 +31,7 @@ ALLOWED: dict[str, tuple[str, ...]] = {
                         'csom_mapper.pipeline', 'msg_defs', 'csom_mapper.view'),
     'sim_bridge.sim_node': ('csom_mapper.core', 'csom_mapper.ros', 'msg_defs', 'sim_bridge'),
     'csom_mapper.cli': ('csom_mapper', 'msg_defs', 'sim_bridge'),
+    'csom_mapper.benchmarks': ('csom_mapper', 'msg_defs', 'sim_bridge'),  # like cli: anything
     'csom_mapper': ('csom_mapper.core', 'csom_mapper.formats'),  # the package's re-exports
 }
 #: Only these may import rclpy (the ROS layer and the sim's node module).

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from csom_mapper.cli.bench import BENCH_PARAMS, build_map, make_drive_stream, make_stream
+from csom_mapper.benchmarks.core import BENCH_PARAMS, build_map, make_drive_stream, make_stream
 from csom_mapper.core import som as som_module
 from csom_mapper.core import speedups
 from csom_mapper.core.evidence_grid import CompiledEvidenceGrid, PyEvidenceGrid

@@ -1,9 +1,8 @@
 """The benchmarks' targets, in one place, and the mark a figure gets when it misses one.
 
-Every benchmark (csom_mapper/cli/bench.py, sim_bridge/bench.py,
-csom_mapper/ros/bench_live.py, csom_mapper/ros/bench_soak.py) prints its figures with
-`Target.mark` beside them, so a missed target reads "MISSED" on the line and never passes
-for a success. The README's benchmark table states the same targets.
+Every benchmark of csom_mapper/benchmarks/ (core, sim, replay, live, soak) prints its
+figures with `Target.mark` beside them, so a missed target reads "MISSED" on the line and
+never passes for a success. The README's benchmark table states the same targets.
 """
 
 from __future__ import annotations
@@ -52,11 +51,11 @@ CORE_OBS_PER_S: Final = Target('>=', 50_000, ' obs/s')  # observe(), at every ma
 CORE_GROWTH: Final = Target('<=', 1.5, 'x')  # us/obs of the largest map over the smallest
 SIM_X_REAL_TIME: Final = Target('>=', 20, 'x real time')  # paper world, camera 10 Hz
 REPLAY_X_REAL_TIME: Final = Target('>=', 200, 'x real time')  # the whole guided paper run
-# issue 11 §3: 10,000 msgs/s (a team of robots at ~220 msgs/s each), lost 0, p99 < 10 ms
+# The live mapper: 10,000 msgs/s (a team of robots at ~220 msgs/s each), lost 0, p99 < 10 ms
 LIVE_MSGS_PER_S: Final = Target('>=', 10_000, ' msgs/s')  # kept up with: lost 0, p99 met
 LIVE_P99_MS: Final = Target('<', 10, ' ms')  # publish -> map update, p99
 LIVE_LOST: Final = Target('<=', 0, ' lost')  # sent and never mapped, at each rate
-# issue 11 §4, the soak (10 min at 5,000 msgs/s into mapper_node with bag_record beside)
+# The soak: 10 min at 5,000 msgs/s into mapper_node with bag_record beside
 SOAK_LOST: Final = Target('<=', 0, ' lost')  # mapper and bag together
 SOAK_RSS_GROWTH: Final = Target('<=', 10, ' %')  # RSS at the end of sending over its start
 SOAK_P99_DRIFT: Final = Target('<=', 1, 'x')  # p99 of the last tenth over the first's

@@ -8,7 +8,7 @@ import time
 from dataclasses import replace
 from typing import Any
 
-from csom_mapper.formats.targets import SIM_X_REAL_TIME
+from csom_mapper.benchmarks.targets import SIM_X_REAL_TIME
 from sim_bridge.sim import SimConfig, Simulation
 from sim_bridge.world import load_world
 
@@ -35,15 +35,28 @@ def bench_sim(args: argparse.Namespace | None = None) -> dict[str, Any]:
             'detections': detections, 'world': world.name}
 
 
+def run(args: argparse.Namespace) -> int:
+    """`csom bench sim`: the paper world with the camera at 10 Hz; real_time_factor last."""
+    result = bench_sim(argparse.Namespace(world='paper', duration=args.duration or 30.0,
+                                          camera_rate=10.0, seed=args.seed))
+    print(f'{result["world"]}: {result["sim_seconds"]:g} s of sim time in '
+          f'{result["wall_seconds"]:.2f} s wall, {result["steps"]} steps, camera '
+          f'{result["camera_rate_hz"]:g} Hz: {result["real_time_factor"]:.1f}x real time'
+          f'{SIM_X_REAL_TIME.mark(result["real_time_factor"])}')
+    if args.json:
+        print(json.dumps({'real_time_factor': round(result['real_time_factor'], 2)}))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> None:
     """Print the real-time factor (MISSED beside it below target), then bench_sim's result as
-    JSON: `python -m sim_bridge.bench [--duration 30]`."""
-    ap = argparse.ArgumentParser(description=main.__doc__)
-    ap.add_argument('--world', default='paper')
-    ap.add_argument('--duration', type=float, default=30.0)
-    ap.add_argument('--camera-rate', type=float, default=10.0)
-    ap.add_argument('--seed', type=int, default=0)
-    result = bench_sim(ap.parse_args(argv))
+    JSON: `python -m csom_mapper.benchmarks.sim [--duration 30]`."""
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument('--world', default='paper')
+    parser.add_argument('--duration', type=float, default=30.0)
+    parser.add_argument('--camera-rate', type=float, default=10.0)
+    parser.add_argument('--seed', type=int, default=0)
+    result = bench_sim(parser.parse_args(argv))
     factor = result['real_time_factor']
     print(f'{result["world"]}: {factor:.1f}x real time{SIM_X_REAL_TIME.mark(factor)}')
     print(json.dumps(result))

@@ -1,39 +1,25 @@
-"""`csom bench live`: flood a real mapper_node over loopback DDS and measure what it keeps up with.
+"""The ROS side of `csom bench live` and `csom bench soak`: a pose flood into a mapper_node.
 
-Three processes, so none steals another's interpreter lock: a mapper_node (its real console
-script) mapping from PoseStamped (pose_source 'pose', every pose one free-space observation),
-applying on arrival (reorder_window 0) and echoing, for every 10th pose, its stamp and the
-wall time it was applied on csom/processed; a flood publisher (`python -m
-csom_mapper.ros.bench_live flood`) sending poses at a fixed rate over reliable QoS,
-each stamped with the wall time it was sent; and this process, which collects the echoes
-and reads the mapper's observation count (csom/get_graph) before and after each rate:
-lost = sent - observations made; latency = applied - sent (publish -> map update, one
-machine, one clock). The mapper sends its echoes in batches (csom_mapper.ros.echoes).
-
-The result: one row per rate tried, `{"asked", "sent", "count", "lost", "p50_ms", "p99_ms",
-"echoes"}` (asked and sent in msgs/s, count the messages sent, lost those never mapped, the
-latencies in ms over the echoes), in `rates`; `max_msgs_per_s` is the highest rate kept up
-with (`kept_up`: nothing lost, at least 90 % of the asked rate sent, and p99 under the
-target of csom_mapper/formats/targets.py, LIVE_P99_MS), with its `lost` and `p99_latency_ms`.
-Rates are tried upwards until one loses messages or cannot be sent.
-
-The pieces (`start_mapper`, `flood_command`, `EchoCollector`) also serve `csom bench soak`
-(csom_mapper.ros.bench_soak), which runs one rate for minutes with bag_record beside.
+A mapper_node (its real console script) in the namespace NS maps from PoseStamped
+(pose_source 'pose', every pose one free-space observation), applies on arrival
+(reorder_window 0) and echoes, for every ECHO_EVERY-th pose, its stamp and the wall time it
+was applied on csom/processed (csom_mapper.ros.echoes). The flood publisher, a child process
+(`python -m csom_mapper.ros.flood flood RATE COUNT READERS DEPTH`), sends poses at a fixed
+rate over reliable QoS, each stamped with the wall time it was sent. The `EchoCollector`
+node gathers the echoes and reads the mapper's observation count (csom/get_graph), so a
+benchmark can count what was lost and measure publish -> map update on one clock.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Sequence
 from typing import IO, Any
 
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -43,12 +29,9 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Int64MultiArray
 from std_srvs.srv import Trigger
 
-from csom_mapper.formats.targets import LIVE_LOST, LIVE_P99_MS
 from csom_mapper.ros.echoes import TOPIC as ECHO_TOPIC
-from csom_mapper.ros.ros_env import find_executable, isolated_ros_env
+from csom_mapper.ros.ros_env import find_executable
 
-RATES = (1000, 2000, 5000, 7500, 10000, 15000, 20000)
-SECONDS_PER_RATE = 3.0
 ECHO_EVERY = 10
 NS = '/bench'
 POSE_TOPIC = f'{NS}/pose'
@@ -62,7 +45,7 @@ def _flood(rate: int, count: int, readers: int = 1, depth: int = 1000) -> None:
 
     It waits for `readers` subscriptions, prints `{"started": wall ns}` as it starts sending
     and `{"sent", "sent_s"}` once every reader acknowledged everything (or 10 s passed).
-    Reliable, keep-last `depth` (1000 for `csom bench live`, as before). Not keep-all: a
+    Reliable, keep-last `depth` (1000 for `csom bench live`). Not keep-all: a
     keep-all writer whose readers' acknowledgements lag on a loaded machine fills its history
     and then fails to publish ('cannot publish data', seen 2.5 minutes into a soak).
     """
@@ -99,7 +82,7 @@ def _flood(rate: int, count: int, readers: int = 1, depth: int = 1000) -> None:
 
 def flood_command(rate: int, count: int, *, readers: int = 1, depth: int = 1000) -> list[str]:
     """The command line of the flood publisher child (see `_flood`)."""
-    return [sys.executable, '-m', 'csom_mapper.ros.bench_live', 'flood', str(rate), str(count),
+    return [sys.executable, '-m', 'csom_mapper.ros.flood', 'flood', str(rate), str(count),
             str(readers), str(depth)]
 
 
@@ -110,13 +93,6 @@ def start_mapper(env: dict[str, str], *params: str,
     for param in (*MAPPER_PARAMS, *params):
         args += ['-p', param]
     return subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT)
-
-
-def percentile_ms(latencies_ns: Sequence[int], q: float) -> float | None:
-    """The q-th percentile of latencies in ns, in ms rounded to µs (None: no latency)."""
-    if not latencies_ns:
-        return None
-    return round(float(np.percentile(np.asarray(latencies_ns, dtype=float), q)) / 1e6, 3)
 
 
 class EchoCollector:
@@ -222,63 +198,8 @@ def stop_process(proc: subprocess.Popen[Any], timeout_s: float = 15.0) -> int:
     return int(proc.returncode)
 
 
-def bench_live(rates: tuple[int, ...] = RATES,
-               seconds: float = SECONDS_PER_RATE) -> dict[str, Any]:
-    """Flood at each rate in turn; the highest rate with nothing lost, its figures, all rows."""
-    env = isolated_ros_env()
-    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-    mapper = start_mapper(env)
-    collector = EchoCollector()
-    results: list[dict[str, Any]] = []
-    try:
-        collector.wait_for_mapper()
-        for rate in rates:
-            before = collector.observations()
-            collector.echoes(clear=True)
-            count = int(rate * seconds)
-            collector.start()
-            flood = subprocess.run(flood_command(rate, count), env=env, capture_output=True,
-                                   text=True, timeout=120, check=False)
-            time.sleep(1.0)  # the last echoes
-            collector.stop()
-            if flood.returncode != 0:
-                raise RuntimeError(f'flood publisher failed: {flood.stderr[-2000:]}')
-            report = json.loads(flood.stdout.strip().splitlines()[-1])
-            made = collector.observations() - before
-            lat = [lat for _, lat in collector.echoes()]
-            row = {'asked': rate, 'sent': round(count / report['sent_s']), 'count': count,
-                   'lost': count - made, 'p50_ms': percentile_ms(lat, 50),
-                   'p99_ms': percentile_ms(lat, 99), 'echoes': len(lat)}
-            results.append(row)
-            print(f'  {rate:6d} msg/s asked, {row["sent"]:6d} sent/s: lost {row["lost"]}'
-                  f'{LIVE_LOST.mark(row["lost"])}, p50 {row["p50_ms"]} ms, p99 '
-                  f'{row["p99_ms"]} ms{LIVE_P99_MS.mark(row["p99_ms"])} '
-                  f'({row["echoes"]} echoes)', flush=True)
-            if row['lost'] > 0 or row['sent'] < 0.9 * rate:
-                break
-    finally:
-        collector.close()
-        stop_process(mapper)
-    return summary(results)
-
-
-def kept_up(row: dict[str, Any]) -> bool:
-    """A rate kept up with: nothing lost, 90 % of it sent, p99 under the target."""
-    return (row['lost'] == 0 and row['sent'] >= 0.9 * row['asked']
-            and LIVE_P99_MS.met(row['p99_ms']))
-
-
-def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """The JSON of the benchmark: the highest rate kept up with, its figures, every row."""
-    best = max((r for r in rows if kept_up(r)), key=lambda r: r['asked'], default=None)
-    return {'max_msgs_per_s': best['asked'] if best else 0,
-            'lost': best['lost'] if best else None,
-            'p99_latency_ms': best['p99_ms'] if best else None,
-            'rates': rows}
-
-
 if __name__ == '__main__':
     if len(sys.argv) == 6 and sys.argv[1] == 'flood':
         _flood(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5]))
     else:
-        print(json.dumps(bench_live()))
+        sys.exit('usage: python -m csom_mapper.ros.flood flood RATE COUNT READERS DEPTH')

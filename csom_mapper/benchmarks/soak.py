@@ -1,7 +1,7 @@
 """`csom bench soak`: one rate for minutes into mapper_node, with bag_record recording it.
 
-The set-up of `csom bench live` (csom_mapper.ros.bench_live: the same mapper_node
-parameters, flood publisher and echo collector), held at one rate, with a bag_record (its
+The set-up of `csom bench live` (csom_mapper.ros.flood: the same mapper_node parameters,
+flood publisher and echo collector), held at one rate, with a bag_record (its
 real console script) recording the pose topic beside the mapper, and the mapper saving its
 map (map_file, autosave every 10 s as by default), so the soak runs what a deployment runs.
 The flood keeps the last FLOOD_DEPTH samples (10 s at 5,000 msgs/s) where `bench live`'s keeps
@@ -28,6 +28,7 @@ What is counted, and from what:
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -37,13 +38,13 @@ from pathlib import Path
 from typing import IO, Any
 
 from csom_mapper.bags.reader import open_bag
-from csom_mapper.formats.targets import SOAK_LOST, SOAK_P99_DRIFT, SOAK_RSS_GROWTH
-from csom_mapper.ros.bench_live import (
+from csom_mapper.benchmarks.live import percentile_ms
+from csom_mapper.benchmarks.targets import SOAK_LOST, SOAK_P99_DRIFT, SOAK_RSS_GROWTH
+from csom_mapper.ros.flood import (
     ECHO_EVERY,
     POSE_TOPIC,
     EchoCollector,
     flood_command,
-    percentile_ms,
     start_mapper,
     stop_process,
 )
@@ -228,8 +229,17 @@ def _figures(minutes: float, rate: int, count: int, report: dict[str, Any], mapp
     }
 
 
+def run(args: argparse.Namespace) -> int:
+    """`csom bench soak`: --minutes at --rate into mapper_node and bag_record; the figures."""
+    result = bench_soak(args.minutes, args.rate, out=args.out)
+    print('\n'.join(describe(result)))
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
 def describe(result: dict[str, Any]) -> list[str]:
-    """The soak's figures as lines, with the MISSED marks of csom_mapper.formats.targets."""
+    """The soak's figures as lines, with the MISSED marks of csom_mapper.benchmarks.targets."""
     r = result
     return [
         f'{r["minutes"]:g} min at {r["rate"]:,d} msgs/s asked ({r["sent_per_s"]:,d} sent/s, '
