@@ -24,8 +24,8 @@ Defaults are in metres and suit a world of ~1 m wide corridors explored by a ~0.
   (a slow robot with fixes at >= 1 Hz and ~0.1 m noise moves well under 0.5 m between two),
   and the transition adds no evidence: a jump never links, even within link_radius. Only
   for untracked poses (`Observation.tracked` False: pose_source 'gps', 'pose', 'odometry');
-  the fused estimate says itself when it jumped (issue 9: at 0.3 m GPS alone its ordinary
-  steps passed 0.5 m and cut the map in two).
+  the fused estimate says itself when it jumped (on GPS alone with 0.3 m noise its ordinary
+  steps pass 0.5 m, and the step test would cut its map in two).
 - min_edge_evidence 1: edges with less evidence are kept but not used by the Kohonen vicinity
   or the graph queries. Not 2, on purpose: a count cannot tell a jump from a walk (a jump
   there and back is two transitions of one edge), while a corridor walked there and back
@@ -36,7 +36,7 @@ Defaults are in metres and suit a world of ~1 m wide corridors explored by a ~0.
   the robot pose; the paper assumes a detector that returns the person's coordinates) or
   'robot' (the paper's experiments: a victim is where the robot stood); read by the message
   layer, stored here so a map file records how it was made.
-- Victim lifecycle (issue 10, `csom_mapper.core.victims` has the rules): a detection adds its
+- Victim lifecycle (`csom_mapper.core.victims` has the rules): a detection adds its
   confidence to its node's support, capped at victim_support_max 10 (hector_object_tracker's
   active support); a node is `active` from victim_activation_support 0.75 (one clear
   detection, a person filling most of the image; weaker ones add up, and a flicker that the
@@ -58,13 +58,18 @@ Defaults are in metres and suit a world of ~1 m wide corridors explored by a ~0.
 
 from __future__ import annotations
 
-import array
-import builtins
 import dataclasses
-import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any
+
+from csom_mapper.core.param_spec import (
+    ParamSpec,
+    ParamValue,
+    check_fields,
+    field_specs,
+    param_field,
+)
 
 __all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_POSITION_MODES', 'CsomParams',
            'ParamSpec', 'ParamValue']
@@ -75,9 +80,6 @@ VICTIM_POSITION_MODES: tuple[str, ...] = ('robot', 'projected')
 POSE_SOURCES: tuple[str, ...] = ('fused', 'gps', 'odometry', 'pose')
 FREE_SPACE_SOURCES: tuple[str, ...] = ('ir', 'pose')
 
-ParamValue = int | float | str
-"""The value of a CSOM parameter once checked: int, float or str as its field says."""
-
 #: The grids of the map must stay grids: an insertion distance of 5e-324 m has an infinite
 #: inverse (OverflowError in the index), an obstacle_cell of 1e-300 m made the first step
 #: sweep 10^600 cells (the node hung). A step marks about (chord_tolerance / obstacle_cell)^2
@@ -87,203 +89,101 @@ MIN_OBSTACLE_CELL = 1e-3
 MAX_CHORD_CELLS = 50
 
 
-class ParamSpec(NamedTuple):
-    """What a parameter is and what it may be: enough for a ROS ParameterDescriptor.
-
-    `type` is bool, int, float, str, or list (of `item`: str or float); `low` and `high`
-    bound a number (None: unbounded on that side), `choices` a string. `read_only`: fixed
-    for a run (a live change is refused). `scope` says who reads it: 'csom' (CsomParams);
-    csom_mapper.pipeline.settings adds 'session' and 'node'.
-    """
-
-    name: str
-    type: type
-    # Any: a setting's default is a bool, number, string, tuple or None as its `type` says;
-    # the spec itself is what checks it (`check`)
-    default: Any
-    low: float | None
-    high: float | None
-    low_open: bool
-    description: str
-    choices: tuple[str, ...] = ()
-    read_only: bool = False
-    scope: str = 'csom'
-    item: builtins.type | None = None
-
-    def allowed(self) -> str:
-        """The allowed values in words, for error messages."""
-        if self.choices:
-            return 'one of ' + ', '.join(repr(c) for c in self.choices)
-        if self.type is list:
-            return 'a list of ' + {str: 'strings', float: 'numbers'}[self.item or str]
-        if self.type is bool:
-            return 'true or false'
-        if self.type is str:
-            return 'a string'
-        kind = 'an integer' if self.type is int else 'a number'
-        if self.low is None:
-            return kind
-        if self.high is None:
-            return f'{">" if self.low_open else ">="} {self.low:g}'
-        left = '(' if self.low_open else '['
-        return f'{kind} in {left}{self.low:g}, {self.high:g}]'
-
-    def check(self, value: Any) -> Any:
-        """The value converted to the parameter's type (a list becomes a tuple), or
-        ValueError naming the parameter and what it may be."""
-        bad = ValueError(f'{self.name} must be {self.allowed()}, got {value!r}')
-        try:
-            if self.type is list:
-                if isinstance(value, str) or not isinstance(value, (Sequence, array.array)):
-                    raise TypeError
-                return tuple(_scalar(self.item or str, v) for v in value)
-            value = _scalar(self.type, value)
-        except TypeError:
-            raise bad from None
-        if self.choices and value not in self.choices:
-            raise bad
-        if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
-            raise bad
-        if self.high is not None and value > self.high:
-            raise bad
-        return value
-
-
 @dataclass(frozen=True, slots=True)
 class CsomParams:
     """Every tunable of the constructive SOM; a bad value raises ValueError with its range."""
 
-    waypoint_insertion_distance: float = dataclasses.field(
-        default=0.5, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
-                               'text': 'a waypoint observation farther than this (m) from '
-                                       'every waypoint creates a new waypoint'})
-    victim_insertion_distance: float = dataclasses.field(
-        default=1.0, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
-                               'text': 'a victim observation farther than this (m) from every '
-                                       'victim creates a new victim'})
-    learning_rate: float = dataclasses.field(
-        default=0.1, metadata={'low': 0.0, 'high': 1.0, 'low_open': True,
-                               'text': "Kohonen's alpha: the winner moves this fraction of "
-                                       'the way to the observation'})
-    neighbour_factor: float = dataclasses.field(
-        default=0.5, metadata={'low': 0.0, 'high': 1.0, 'low_open': False,
-                               'text': 'h of a node k hops from the winner is '
-                                       'neighbour_factor ** k'})
-    vicinity_hops: int = dataclasses.field(
-        default=1, metadata={'low': 0, 'high': 10, 'low_open': False,
-                             'text': 'graph hops (over trusted edges) of the Kohonen '
-                                     'vicinity; 0 = winner only'})
-    vicinity_radius: float = dataclasses.field(
-        default=1.5, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
-                               'text': 'a neighbour farther than this (m) from the winner is '
-                                       'not updated'})
-    victim_confidence_threshold: float = dataclasses.field(
-        default=0.3, metadata={'low': 0.0, 'high': 1.0, 'low_open': False,
-                               'text': 'victim observations below this confidence are counted '
-                                       'and ignored'})
-    fix_hits: int = dataclasses.field(
-        default=20, metadata={'low': 1, 'high': 1_000_000_000, 'low_open': False,
-                              'text': 'a node won at least this many times (with fix_confidence) '
-                                      'becomes fixed'})
-    fix_confidence: float = dataclasses.field(
-        default=0.6, metadata={'low': 0.0, 'high': 1.0, 'low_open': False,
-                               'text': 'a node with this average confidence or more (and '
-                                       'fix_hits) becomes fixed'})
-    link_radius: float = dataclasses.field(
-        default=1.2, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
-                               'text': 'consecutive waypoint winners closer than this (m) add '
-                                       'evidence to their edge; must exceed '
-                                       'waypoint_insertion_distance'})
-    victim_link_radius: float = dataclasses.field(
-        default=3.0, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
-                               'text': 'a victim seen from a waypoint closer than this (m) adds '
-                                       'evidence to their edge'})
-    victim_body_radius: float = dataclasses.field(
-        default=0.25, metadata={'low': 0.0, 'high': 10.0, 'low_open': False,
-                                'text': 'obstacle hits within this (m) of a victim node are '
-                                        "the person's body: they neither block nor refute "
-                                        'its line of sight'})
-    max_step: float = dataclasses.field(
-        default=0.5, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
-                               'text': 'a move between consecutive waypoint observations longer '
-                                       'than this (m) is a GPS jump: it links nothing (poses '
-                                       "other than 'fused', which reports its own jumps)"})
-    chord_tolerance: float = dataclasses.field(
-        default=0.1, metadata={'low': 0.0, 'high': 100.0, 'low_open': False,
-                               'text': 'a move from one waypoint to another links them only if '
-                                       'the robot crossed within this (m) of their segment, '
-                                       'else a waypoint is inserted where it crossed; about '
-                                       'the robot radius; 0 = off'})
-    obstacle_cell: float = dataclasses.field(
-        default=0.05, metadata={'low': 0.0, 'high': 10.0, 'low_open': False,
-                                'text': 'cell (m) of the grid of range-sensor hits; a segment '
-                                        'through a cell with a hit neither links nor wins; '
-                                        '0 = off'})
-    min_edge_evidence: int = dataclasses.field(
-        default=1, metadata={'low': 1, 'high': 1_000_000, 'low_open': False,
-                             'text': 'edges with less evidence are kept but not trusted by the '
-                                     'vicinity and the graph queries'})
-    victim_support_max: float = dataclasses.field(
-        default=10.0, metadata={'low': 0.0, 'high': 1e6, 'low_open': True,
-                                'text': "a victim node's support never exceeds this (each "
-                                        'detection adds its confidence)'})
-    victim_activation_support: float = dataclasses.field(
-        default=0.75, metadata={'low': 0.0, 'high': 1e6, 'low_open': True,
-                               'text': 'a candidate or revived victim with this support or '
-                                       'more is active (reported)'})
-    victim_inactive_support: float = dataclasses.field(
-        default=0.5, metadata={'low': 0.0, 'high': 1e6, 'low_open': False,
-                               'text': 'a victim whose support falls below this after negative '
-                                       'evidence is inactive (kept, not reported); below '
-                                       'victim_activation_support'})
-    victim_negative_support: float = dataclasses.field(
-        default=0.5, metadata={'low': 0.0, 'high': 1e6, 'low_open': False,
-                               'text': 'support a victim node loses per camera frame that has '
-                                       'it in view and no detection near it; 0 = no negative '
-                                       'evidence'})
-    victim_view_min_range: float = dataclasses.field(
-        default=0.1, metadata={'low': 0.0, 'high': 100.0, 'low_open': False,
-                               'text': 'negative evidence only for victim nodes at least this '
-                                       'far (m) from the camera'})
-    victim_view_range: float = dataclasses.field(
-        default=1.6, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
-                               'text': 'negative evidence only for victim nodes at most this '
-                                       'far (m) from the camera, where a person is surely '
-                                       'detected; above victim_view_min_range'})
-    victim_view_margin: float = dataclasses.field(
-        default=0.1, metadata={'low': 0.0, 'high': 1.5, 'low_open': False,
-                               'text': "negative evidence only this far (rad) inside the "
-                                       "camera frustum's edges"})
-    victim_view_route_factor: float = dataclasses.field(
-        default=1.5, metadata={'low': 1.0, 'high': 100.0, 'low_open': False,
-                               'text': "negative evidence only when the map's route from the "
-                                       "robot's waypoint to the node is at most this times "
-                                       'their straight distance (+ '
-                                       'waypoint_insertion_distance)'})
-    victim_merge_radius: float = dataclasses.field(
-        default=1.0, metadata={'low': 0.0, 'high': 100.0, 'low_open': False,
-                               'text': 'two victim nodes closer than this (m) after an update '
-                                       'are one person and merge (the lower id stays); 0 = '
-                                       'never'})
-    discard_radius: float = dataclasses.field(
-        default=2.0, metadata={'low': 0.0, 'high': 100.0, 'low_open': False,
-                               'text': 'a detection this close (m) to a discarded victim '
-                                       'creates no node unless victim_discard_support is '
-                                       'passed'})
-    victim_discard_support: float = dataclasses.field(
-        default=6.0, metadata={'low': 0.0, 'high': 1e6, 'low_open': True,
-                               'text': 'the support that detections near a discarded victim '
-                                       'must add up to before they make a new node; at least '
-                                       'victim_activation_support'})
-    victim_position_mode: str = dataclasses.field(
-        default='projected', metadata={'choices': VICTIM_POSITION_MODES, 'read_only': True,
-                                   'text': "'robot': a victim is where the robot stood (the "
-                                           "paper); 'projected': bearing and range applied"})
+    waypoint_insertion_distance: float = param_field(
+        0.5, 'a waypoint observation farther than this (m) from every waypoint creates a new '
+        'waypoint', low=0.0, high=100.0, low_open=True)
+    victim_insertion_distance: float = param_field(
+        1.0, 'a victim observation farther than this (m) from every victim creates a new victim',
+        low=0.0, high=100.0, low_open=True)
+    learning_rate: float = param_field(
+        0.1, "Kohonen's alpha: the winner moves this fraction of the way to the observation",
+        low=0.0, high=1.0, low_open=True)
+    neighbour_factor: float = param_field(
+        0.5, 'h of a node k hops from the winner is neighbour_factor ** k', low=0.0, high=1.0)
+    vicinity_hops: int = param_field(
+        1, 'graph hops (over trusted edges) of the Kohonen vicinity; 0 = winner only',
+        low=0, high=10)
+    vicinity_radius: float = param_field(
+        1.5, 'a neighbour farther than this (m) from the winner is not updated',
+        low=0.0, high=100.0, low_open=True)
+    victim_confidence_threshold: float = param_field(
+        0.3, 'victim observations below this confidence are counted and ignored', low=0.0, high=1.0)
+    fix_hits: int = param_field(
+        20, 'a node won at least this many times (with fix_confidence) becomes fixed',
+        low=1, high=1_000_000_000)
+    fix_confidence: float = param_field(
+        0.6, 'a node with this average confidence or more (and fix_hits) becomes fixed',
+        low=0.0, high=1.0)
+    link_radius: float = param_field(
+        1.2, 'consecutive waypoint winners closer than this (m) add evidence to their edge; must '
+        'exceed waypoint_insertion_distance', low=0.0, high=100.0, low_open=True)
+    victim_link_radius: float = param_field(
+        3.0, 'a victim seen from a waypoint closer than this (m) adds evidence to their edge',
+        low=0.0, high=100.0, low_open=True)
+    victim_body_radius: float = param_field(
+        0.25, "obstacle hits within this (m) of a victim node are the person's body: they neither "
+        'block nor refute its line of sight', low=0.0, high=10.0)
+    max_step: float = param_field(
+        0.5, 'a move between consecutive waypoint observations longer than this (m) is a GPS '
+        "jump: it links nothing (poses other than 'fused', which reports its own jumps)",
+        low=0.0, high=100.0, low_open=True)
+    chord_tolerance: float = param_field(
+        0.1, 'a move from one waypoint to another links them only if the robot crossed within '
+        'this (m) of their segment, else a waypoint is inserted where it crossed; about the robot '
+        'radius; 0 = off', low=0.0, high=100.0)
+    obstacle_cell: float = param_field(
+        0.05, 'cell (m) of the grid of range-sensor hits; a segment through a cell with a hit '
+        'neither links nor wins; 0 = off', low=0.0, high=10.0)
+    min_edge_evidence: int = param_field(
+        1, 'edges with less evidence are kept but not trusted by the vicinity and the graph '
+        'queries', low=1, high=1_000_000)
+    victim_support_max: float = param_field(
+        10.0, "a victim node's support never exceeds this (each detection adds its confidence)",
+        low=0.0, high=1e6, low_open=True)
+    victim_activation_support: float = param_field(
+        0.75, 'a candidate or revived victim with this support or more is active (reported)',
+        low=0.0, high=1e6, low_open=True)
+    victim_inactive_support: float = param_field(
+        0.5, 'a victim whose support falls below this after negative evidence is inactive (kept, '
+        'not reported); below victim_activation_support', low=0.0, high=1e6)
+    victim_negative_support: float = param_field(
+        0.5, 'support a victim node loses per camera frame that has it in view and no detection '
+        'near it; 0 = no negative evidence', low=0.0, high=1e6)
+    victim_view_min_range: float = param_field(
+        0.1, 'negative evidence only for victim nodes at least this far (m) from the camera',
+        low=0.0, high=100.0)
+    victim_view_range: float = param_field(
+        1.6, 'negative evidence only for victim nodes at most this far (m) from the camera, where '
+        'a person is surely detected; above victim_view_min_range',
+        low=0.0, high=100.0, low_open=True)
+    victim_view_margin: float = param_field(
+        0.1, "negative evidence only this far (rad) inside the camera frustum's edges",
+        low=0.0, high=1.5)
+    victim_view_route_factor: float = param_field(
+        1.5, "negative evidence only when the map's route from the robot's waypoint to the node "
+        'is at most this times their straight distance (+ waypoint_insertion_distance)',
+        low=1.0, high=100.0)
+    victim_merge_radius: float = param_field(
+        1.0, 'two victim nodes closer than this (m) after an update are one person and merge (the '
+        'lower id stays); 0 = never', low=0.0, high=100.0)
+    discard_radius: float = param_field(
+        2.0, 'a detection this close (m) to a discarded victim creates no node unless '
+        'victim_discard_support is passed', low=0.0, high=100.0)
+    victim_discard_support: float = param_field(
+        6.0, 'the support that detections near a discarded victim must add up to before they make '
+        'a new node; at least victim_activation_support', low=0.0, high=1e6, low_open=True)
+    victim_position_mode: str = param_field(
+        'projected', "'robot': a victim is where the robot stood (the paper); 'projected': "
+        'bearing and range applied', choices=VICTIM_POSITION_MODES, read_only=True)
+
 
     def __post_init__(self) -> None:
-        for spec in self.specs():
-            value = getattr(self, spec.name)
-            object.__setattr__(self, spec.name, spec.check(value))
+        """Each value checked by its spec, then the rules between values."""
+        check_fields(self)
         if not self.link_radius > self.waypoint_insertion_distance:
             raise ValueError(
                 f'link_radius must exceed waypoint_insertion_distance '
@@ -319,18 +219,7 @@ class CsomParams:
     @classmethod
     def specs(cls) -> tuple[ParamSpec, ...]:
         """Name, type, default, range and description of every parameter, in field order."""
-        out = []
-        for f in dataclasses.fields(cls):
-            md = f.metadata
-            ftype = {'float': float, 'int': int, 'str': str}[str(f.type)]
-            assert f.default is not dataclasses.MISSING, f.name  # every field has a default
-            out.append(ParamSpec(
-                name=f.name, type=ftype, default=f.default, low=md.get('low'),
-                high=md.get('high'), low_open=bool(md.get('low_open', False)),
-                description=md['text'], choices=tuple(md.get('choices', ())),
-                read_only=bool(md.get('read_only', False)),
-            ))
-        return tuple(out)
+        return field_specs(cls)
 
     def to_dict(self) -> dict[str, ParamValue]:
         """Plain values by name, in field order (the map file's `params`)."""
@@ -351,23 +240,3 @@ class CsomParams:
         """A copy with some values changed, validated like a new one."""
         return self.from_dict({**self.to_dict(), **changes})
 
-
-def _scalar(kind: type, value: Any) -> Any:
-    """`value` as `kind` (bool, str, int, or a finite float); TypeError when it is not one."""
-    if kind is bool or kind is str:
-        if not isinstance(value, kind):
-            raise TypeError
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise TypeError
-    if kind is int:
-        if isinstance(value, float) and not value.is_integer():  # also inf and nan
-            raise TypeError
-        return int(value)
-    try:
-        value = float(value)
-    except OverflowError:  # an int beyond float (10**400 from a JSON file)
-        raise TypeError from None
-    if not math.isfinite(value):
-        raise TypeError
-    return value

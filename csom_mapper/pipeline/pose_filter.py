@@ -1,10 +1,10 @@
 """A 2-D EKF over the robot's (x, y, yaw) and the GPS bias in the ENU `map` frame: wheel
 odometry, GPS and yaw.
 
-No ROS here (issue 9 §2): the caller turns messages into floats and feeds them in stamp order.
+No ROS here: the caller turns messages into floats and feeds them in stamp order.
 Frames follow REP 103/105 and robot_localization: `map` is ENU metres around the datum, wheel
 odometry is in `odom`, and the estimate against the last odometry pose gives the `map -> odom`
-transform (`map_from_odom`). Decisions the issue leaves open:
+transform (`map_from_odom`). The decisions:
 
 - State and motion. The state is (x, y, yaw) in `map`, yaw wrapped to [-pi, pi). The input of a
   prediction is the increment between two consecutive odometry poses, expressed in the earlier
@@ -19,7 +19,7 @@ transform (`map_from_odom`). Decisions the issue leaves open:
   squared motions shrink with the rate): along-track a_tt*d + a_tr*|dyaw|, yaw a_rr*|dyaw| +
   a_rt*d, cross-track a_tr*|dyaw| + d^2*var_yaw/4 (heading error at mid-step). The default
   a_tt = 0.004 m^2/m is about 2 % slip (sigma 0.2 m after 10 m).
-- GPS bias (issue 9: a wandering multipath bias was followed, 0.4-0.6 m off). A fix reads
+- GPS bias (a white-noise filter follows a wandering multipath bias, 0.4-0.6 m off). A fix reads
   position + bias + white noise. The bias (east, north) is two more states, a first-order
   Gauss-Markov process with time constant `gps_bias_tau` whose stationary covariance is
   `gps_bias_share` of the fix's reported covariance (receivers report their total error, and
@@ -75,7 +75,6 @@ transform (`map_from_odom`). Decisions the issue leaves open:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -85,21 +84,13 @@ import numpy as np
 
 from csom_mapper.core.checks import MAX_COORDINATE
 from csom_mapper.core.errors import CsomError
-from csom_mapper.core.params import ParamSpec
+from csom_mapper.core.param_spec import check_fields, param_field
 
-__all__ = [
-    'FilterCounters',
-    'Pose2D',
-    'PoseEstimate',
-    'PoseFilter',
-    'PoseFilterError',
-    'PoseFilterParams',
-    'UpdateResult',
-    'chi2_quantile',
-]
+__all__ = ['FilterCounters', 'Pose2D', 'PoseEstimate', 'PoseFilter', 'PoseFilterError',
+           'PoseFilterParams', 'UpdateResult', 'chi2_quantile']
 
 _TWO_PI: Final = 2.0 * math.pi
-_PSD_TOL: Final = 1e-9  # relative to the largest diagonal entry
+_MATRIX_TOLERANCE: Final = 1e-9  # relative to the largest diagonal entry
 _HEADING_KNOWN: Final = 0.1 ** 2  # rad^2: the GPS bias is estimated only with a known heading
 
 
@@ -111,75 +102,49 @@ class PoseFilterError(CsomError, ValueError):
 class PoseFilterParams:
     """Every tunable of the pose filter; a bad value raises ValueError with its range."""
 
-    gate_probability: float = dataclasses.field(
-        default=0.999, metadata={'low': 0.5, 'high': 0.999999, 'low_open': False,
-                                 'text': 'an update whose squared Mahalanobis distance exceeds '
-                                         'the chi-square quantile of this probability is '
-                                         'rejected'})
-    odom_alpha_trans_trans: float = dataclasses.field(
-        default=0.004, metadata={'low': 0.0, 'high': 10.0, 'low_open': False,
-                                 'text': 'default odometry model: along-track variance per '
-                                         'metre travelled (m^2/m)'})
-    odom_alpha_trans_rot: float = dataclasses.field(
-        default=0.0005, metadata={'low': 0.0, 'high': 10.0, 'low_open': False,
-                                  'text': 'default odometry model: along- and cross-track '
-                                          'variance per radian turned (m^2/rad)'})
-    odom_alpha_rot_rot: float = dataclasses.field(
-        default=0.01, metadata={'low': 0.0, 'high': 10.0, 'low_open': False,
-                                'text': 'default odometry model: yaw variance per radian '
-                                        'turned (rad^2/rad)'})
-    odom_alpha_rot_trans: float = dataclasses.field(
-        default=0.0005, metadata={'low': 0.0, 'high': 10.0, 'low_open': False,
-                                  'text': 'default odometry model: yaw variance per metre '
-                                          'travelled (rad^2/m)'})
-    initial_yaw_variance: float = dataclasses.field(
-        default=math.pi ** 2 / 3.0, metadata={'low': 0.0, 'high': 100.0, 'low_open': True,
-                                              'text': 'yaw variance (rad^2) before any yaw '
-                                                      'is measured; pi^2/3 = unknown'})
-    gps_only_process_noise: float = dataclasses.field(
-        default=0.4, metadata={'low': 0.0, 'high': 1000.0, 'low_open': True,
-                               'text': 'without odometry, position variance added per second '
-                                       '(m^2/s) before an update'})
-    gps_only_yaw_noise: float = dataclasses.field(
-        default=0.5, metadata={'low': 0.0, 'high': 1000.0, 'low_open': True,
-                               'text': 'without odometry, yaw variance added per second '
-                                       '(rad^2/s) before an update'})
-    odometry_timeout: float = dataclasses.field(
-        default=1.0, metadata={'low': 0.0, 'high': 3600.0, 'low_open': True,
-                               'text': 'odometry older than this (s) at an update counts as '
-                                       'missing; set above the odometry period'})
-    reinit_after: float = dataclasses.field(
-        default=5.0, metadata={'low': 0.0, 'high': 3600.0, 'low_open': False,
-                               'text': 'a run of agreeing rejected fixes re-initialises the '
-                                       'position only once it spans this long (s): longer '
-                                       'than a multipath jump, which must not be believed'})
-    reinit_count: int = dataclasses.field(
-        default=5, metadata={'low': 2, 'high': 1_000_000, 'low_open': False,
-                             'text': 'this many agreeing rejected updates in a row '
-                                     're-initialise the position (or yaw) from the last'})
-    gps_bias_share: float = dataclasses.field(
-        default=0.5, metadata={'low': 0.0, 'high': 0.99, 'low_open': False,
-                               'text': 'share of a fix\'s reported variance that is a slowly '
-                                       'wandering bias (Gauss-Markov, gps_bias_tau), '
-                                       'estimated as two more states; 0: white noise only'})
-    gps_bias_tau: float = dataclasses.field(
-        default=30.0, metadata={'low': 0.0, 'high': 1e6, 'low_open': True,
-                                'text': 'time constant (s) of the GPS bias'})
+    gate_probability: float = param_field(
+        0.999, 'an update whose squared Mahalanobis distance exceeds the chi-square quantile of '
+        'this probability is rejected', low=0.5, high=0.999999)
+    odom_alpha_trans_trans: float = param_field(
+        0.004, 'default odometry model: along-track variance per metre travelled (m^2/m)',
+        low=0.0, high=10.0)
+    odom_alpha_trans_rot: float = param_field(
+        0.0005, 'default odometry model: along- and cross-track variance per radian turned '
+        '(m^2/rad)', low=0.0, high=10.0)
+    odom_alpha_rot_rot: float = param_field(
+        0.01, 'default odometry model: yaw variance per radian turned (rad^2/rad)',
+        low=0.0, high=10.0)
+    odom_alpha_rot_trans: float = param_field(
+        0.0005, 'default odometry model: yaw variance per metre travelled (rad^2/m)',
+        low=0.0, high=10.0)
+    initial_yaw_variance: float = param_field(
+        math.pi ** 2 / 3.0, 'yaw variance (rad^2) before any yaw is measured; pi^2/3 = unknown',
+        low=0.0, high=100.0, low_open=True)
+    gps_only_process_noise: float = param_field(
+        0.4, 'without odometry, position variance added per second (m^2/s) before an update',
+        low=0.0, high=1000.0, low_open=True)
+    gps_only_yaw_noise: float = param_field(
+        0.5, 'without odometry, yaw variance added per second (rad^2/s) before an update',
+        low=0.0, high=1000.0, low_open=True)
+    odometry_timeout: float = param_field(
+        1.0, 'odometry older than this (s) at an update counts as missing; set above the odometry '
+        'period', low=0.0, high=3600.0, low_open=True)
+    reinit_after: float = param_field(
+        5.0, 'a run of agreeing rejected fixes re-initialises the position only once it spans '
+        'this long (s): longer than a multipath jump, which must not be believed',
+        low=0.0, high=3600.0)
+    reinit_count: int = param_field(
+        5, 'this many agreeing rejected updates in a row re-initialise the position (or yaw) from '
+        'the last', low=2, high=1_000_000)
+    gps_bias_share: float = param_field(
+        0.5, "share of a fix's reported variance that is a slowly wandering bias (Gauss-Markov, "
+        'gps_bias_tau), estimated as two more states; 0: white noise only', low=0.0, high=0.99)
+    gps_bias_tau: float = param_field(
+        30.0, 'time constant (s) of the GPS bias', low=0.0, high=1e6, low_open=True)
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, _checked_param(f, getattr(self, f.name)))
-
-
-def _checked_param(f: dataclasses.Field[Any], value: Any) -> float | int:
-    """The value as its field's type, or ValueError naming the field and its range (the
-    check of csom_mapper/core/params.py's ParamSpec, on the field's metadata)."""
-    md = f.metadata
-    spec = ParamSpec(name=f.name, type=int if str(f.type) == 'int' else float,
-                     default=f.default, low=md['low'], high=md['high'],
-                     low_open=md['low_open'], description=md['text'])
-    checked: float | int = spec.check(value)
-    return checked
+        """Each value checked by its spec."""
+        check_fields(self)
 
 
 class Pose2D(NamedTuple):
@@ -237,17 +202,19 @@ class _Run(NamedTuple):
 
     length: int
     innovation: tuple[float, float]
-    cov: tuple[float, float, float]  # the measurement's (xx, xy, yy), or (var, 0, 0) for yaw
+    covariance: tuple[float, float, float]  # the measurement's (xx, xy, yy), or (var, 0, 0)
     prior: tuple[float, float]  # the filter's variances then: (pxx, pyy), or (ptt, 0)
     since: float = 0.0  # the first one's stamp (s)
 
 
-class _Odom(NamedTuple):
+class _OdometryPose(NamedTuple):
+    """The last odometry pose in `odom`, and its covariance if the driver gave one."""
+
     stamp: float
     x: float
     y: float
     yaw: float
-    cov: tuple[float, ...] | None  # (xx, xy, xt, yy, yt, tt)
+    covariance: tuple[float, ...] | None  # (xx, xy, xt, yy, yt, tt)
 
 
 def chi2_quantile(probability: float, dof: int) -> float:
@@ -276,28 +243,28 @@ class PoseFilter:
     def __init__(self, params: PoseFilterParams | None = None) -> None:
         self.params = params if params is not None else PoseFilterParams()
         p = self.params
-        self._gate2 = chi2_quantile(p.gate_probability, 2)
-        self._gate1 = chi2_quantile(p.gate_probability, 1)
-        self._share = p.gps_bias_share
+        self._fix_gate = chi2_quantile(p.gate_probability, 2)
+        self._yaw_gate = chi2_quantile(p.gate_probability, 1)
+        self._bias_share = p.gps_bias_share
         # the state (x, y, yaw, bias east, bias north), and its 5x5 covariance
         self._x = self._y = self._yaw = 0.0
-        self._bx = self._by = 0.0
+        self._bias_east = self._bias_north = 0.0
         # rows of Python floats: scalar work on them is several times faster than numpy's on
         # a 5x5 array; only the fix's update goes through numpy (module docstring, Speed)
-        self._p = [[0.0] * 5 for _ in range(5)]
-        self._p[2][2] = p.initial_yaw_variance
-        self._bias_cov = ((0.0, 0.0), (0.0, 0.0))  # the bias's stationary covariance
+        self._covariance = [[0.0] * 5 for _ in range(5)]
+        self._covariance[2][2] = p.initial_yaw_variance
+        self._bias_covariance = ((0.0, 0.0), (0.0, 0.0))  # the bias's stationary covariance
         self._bias_known = False  # its prior is set at the first fix (from that fix's covariance)
-        self._t_bias: float | None = None  # the bias is aged up to here
+        self._bias_aged_to: float | None = None  # the bias is aged up to here
         self._stamp: float | None = None
-        self._t_prop: float | None = None  # the state's process noise is accounted up to here
-        self._odom: _Odom | None = None
+        self._noise_added_to: float | None = None  # the process noise is accounted up to here
+        self._odometry: _OdometryPose | None = None
         self._walked = False  # updates carried the position while odometry was missing
         self._initialised = False
         self._yaw_measured = False
         self._gps_run: _Run | None = None
         self._yaw_run: _Run | None = None
-        self._counts = [0] * len(FilterCounters._fields)
+        self._counts = dict.fromkeys(FilterCounters._fields, 0)  # by FilterCounters' names
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -311,7 +278,7 @@ class PoseFilter:
         self._stamp = stamp
         self._age_bias(stamp)
         self._x, self._y = x, y
-        pm = self._p
+        pm = self._covariance
         pm[0][:] = [0.0] * 5
         pm[1][:] = [0.0] * 5
         for row in pm:
@@ -325,33 +292,33 @@ class PoseFilter:
         stamp = self._checked_stamp(stamp)
         x, y = _position('odometry pose', x, y)
         (yaw,) = _finite('odometry pose', yaw)
-        c6 = None if cov is None else _psd3(cov, 'odometry covariance')
-        ref = self._odom
+        c6 = None if cov is None else _semidefinite_3x3(cov, 'odometry covariance')
+        ref = self._odometry
         self._stamp = stamp
-        self._odom = _Odom(stamp, x, y, yaw, c6)
-        self._counts[0] += 1
+        self._odometry = _OdometryPose(stamp, x, y, yaw, c6)
+        self._counts['odometry'] += 1
         self._age_bias(stamp)
         if ref is None or self._walked:
             if ref is None and not self._yaw_measured:
                 self._yaw = _wrap(yaw)
             self._walked = False
-            self._t_prop = stamp
+            self._noise_added_to = stamp
             return
         ex, ey = x - ref.x, y - ref.y
         c, s = math.cos(ref.yaw), math.sin(ref.yaw)
         dx, dy, dyaw = c * ex + s * ey, c * ey - s * ex, _wrap(yaw - ref.yaw)
         q = None
-        if c6 is not None and ref.cov is not None:
-            grown = _fpf(ref.cov, ex, ey)
+        if c6 is not None and ref.covariance is not None:
+            grown = _propagated(ref.covariance, ex, ey)
             q = _rotated(tuple(a - b for a, b in zip(c6, grown, strict=True)), c, -s)
-            if not _is_psd(q):
+            if not _is_semidefinite(q):
                 q = None
         if q is None:
             q = self._default_increment_cov(dx, dy, dyaw)
         c, s = math.cos(self._yaw), math.sin(self._yaw)
         mx, my = c * dx - s * dy, s * dx + c * dy
         # P = F P F^T, F the identity but for d(x, y)/d(yaw) = (-my, mx): a row and a column op
-        pm = self._p
+        pm = self._covariance
         r0, r1, r2 = pm[0], pm[1], pm[2]
         for j in range(5):
             r0[j] -= my * r2[j]
@@ -372,54 +339,54 @@ class PoseFilter:
         self._x += mx
         self._y += my
         self._yaw = _wrap(self._yaw + dyaw)
-        self._t_prop = stamp
+        self._noise_added_to = stamp
 
     def update_gps(self, stamp: float, east: float, north: float,
                    cov: Sequence[Sequence[float]] | np.ndarray) -> UpdateResult:
         """A fix in local ENU metres with its 2x2 covariance (NavSatFix position_covariance)."""
         stamp = self._checked_stamp(stamp)
         east, north = _position('fix', east, north)
-        r = _pd2(cov, 'fix covariance')
+        r = _definite_2x2(cov, 'fix covariance')
         self._stamp = stamp
         # without odometry, or while the heading is unknown, position and bias cannot be told
         # apart (odometry pins only the position's increments, and only along a known
         # heading): the fix is then taken as white noise, its whole variance
-        share = (self._share if self._propagate_without_odometry(stamp)
-                 and self._p[2][2] <= _HEADING_KNOWN else 0.0)
+        share = (self._bias_share if self._propagate_without_odometry(stamp)
+                 and self._covariance[2][2] <= _HEADING_KNOWN else 0.0)
         self._age_bias(stamp)
         rw = (r[0] * (1.0 - share), r[1] * (1.0 - share), r[2] * (1.0 - share))
         if share > 0.0:
-            self._bias_cov = ((r[0] * share, r[1] * share), (r[1] * share, r[2] * share))
+            self._bias_covariance = ((r[0] * share, r[1] * share), (r[1] * share, r[2] * share))
             if not self._bias_known:
                 self._bias_known = True
-                for row in self._p[:3]:
+                for row in self._covariance[:3]:
                     row[3:] = (0.0, 0.0)
-                self._p[3] = [0.0, 0.0, 0.0, *self._bias_cov[0]]
-                self._p[4] = [0.0, 0.0, 0.0, *self._bias_cov[1]]
+                self._covariance[3] = [0.0, 0.0, 0.0, *self._bias_covariance[0]]
+                self._covariance[4] = [0.0, 0.0, 0.0, *self._bias_covariance[1]]
         if not self._initialised:
             self._reset_to_fix(stamp, east, north, rw)
-            self._counts[3] += 1
+            self._counts['gps_resets'] += 1
             return UpdateResult(True, 0.0, True)
-        pm = np.array(self._p)
+        pm = np.array(self._covariance)
         # the fix sees position + bias: H = [I2, 0, I2]
         pht = pm[:, 0:2] + pm[:, 3:5]
         hph = pht[0:2] + pht[3:5]
-        nx, ny = east - (self._x + self._bx), north - (self._y + self._by)
+        nx, ny = east - (self._x + self._bias_east), north - (self._y + self._bias_north)
         hxx, hxy, hyy = float(hph[0, 0]), float(hph[0, 1]), float(hph[1, 1])
         s11, s12, s22 = hxx + rw[0], hxy + rw[1], hyy + rw[2]
-        d2 = _mahalanobis_sq(nx, ny, s11, s12, s22)
-        if d2 > self._gate2:
+        d2 = _mahalanobis_squared(nx, ny, s11, s12, s22)
+        if d2 > self._fix_gate:
             run = self._gps_run
-            if run is None or not _agrees(run, (nx, ny), r, (hxx, hyy), self._gate2, False):
+            if run is None or not _agrees(run, (nx, ny), r, (hxx, hyy), self._fix_gate, False):
                 run = _Run(0, (nx, ny), r, (hxx, hyy), stamp)
             run = run._replace(length=run.length + 1)
             if (run.length >= self.params.reinit_count
                     and stamp - run.since >= self.params.reinit_after):
                 self._reset_to_fix(stamp, east, north, rw)
-                self._counts[3] += 1
+                self._counts['gps_resets'] += 1
                 return UpdateResult(True, d2, True)
             self._gps_run = run
-            self._counts[2] += 1
+            self._counts['gps_rejected'] += 1
             return UpdateResult(False, d2, False)
         det = s11 * s22 - s12 * s12
         gain = pht @ np.array(((s22, -s12), (-s12, s11))) / det  # K = P H^T S^-1, 5x2
@@ -427,14 +394,14 @@ class PoseFilter:
         self._x += dx
         self._y += dy
         self._yaw = _wrap(self._yaw + dyaw)
-        self._bx += dbx
-        self._by += dby
+        self._bias_east += dbx
+        self._bias_north += dby
         pm -= gain @ pht.T
         pm += pm.T
         pm *= 0.5
-        self._p = pm.tolist()
+        self._covariance = pm.tolist()
         self._gps_run = None
-        self._counts[1] += 1
+        self._counts['gps_accepted'] += 1
         return UpdateResult(True, d2, False)
 
     def update_yaw(self, stamp: float, yaw: float, variance: float) -> UpdateResult:
@@ -446,20 +413,20 @@ class PoseFilter:
         self._stamp = stamp
         self._propagate_without_odometry(stamp)
         self._age_bias(stamp)
-        pm = self._p
+        pm = self._covariance
         ptt = pm[2][2]
         nu = _wrap(yaw - self._yaw)
         s = ptt + variance
         d2 = nu * nu / s
-        if d2 > self._gate1:
+        if d2 > self._yaw_gate:
             run = self._yaw_run
             r = (variance, 0.0, 0.0)
-            if run is None or not _agrees(run, (nu, 0.0), r, (ptt, 0.0), self._gate1, True):
+            if run is None or not _agrees(run, (nu, 0.0), r, (ptt, 0.0), self._yaw_gate, True):
                 run = _Run(0, (nu, 0.0), r, (ptt, 0.0))
             run = run._replace(length=run.length + 1)
             if run.length < self.params.reinit_count:
                 self._yaw_run = run
-                self._counts[5] += 1
+                self._counts['yaw_rejected'] += 1
                 return UpdateResult(False, d2, False)
             self._yaw = _wrap(yaw)
             pm[2][:] = [0.0] * 5
@@ -468,7 +435,7 @@ class PoseFilter:
             pm[2][2] = variance
             self._yaw_run = None
             self._yaw_measured = True
-            self._counts[6] += 1
+            self._counts['yaw_resets'] += 1
             return UpdateResult(True, d2, True)
         col = [row[2] for row in pm]
         gain = [c / s for c in col]
@@ -476,45 +443,45 @@ class PoseFilter:
         self._x += dx
         self._y += dy
         self._yaw = _wrap(self._yaw + dyaw)
-        self._bx += dbx
-        self._by += dby
+        self._bias_east += dbx
+        self._bias_north += dby
         for g, row in zip(gain, pm, strict=True):
             for j in range(5):
                 row[j] -= g * col[j]
         self._yaw_run = None
         self._yaw_measured = True
-        self._counts[4] += 1
+        self._counts['yaw_accepted'] += 1
         return UpdateResult(True, d2, False)
 
     # -- outputs --------------------------------------------------------------------------
 
     def state(self) -> PoseEstimate:
         """The current estimate, an immutable snapshot."""
-        c = self._p
+        c = self._covariance
         cov = ((c[0][0], c[0][1], c[0][2]), (c[1][0], c[1][1], c[1][2]),
                (c[2][0], c[2][1], c[2][2]))
         return PoseEstimate(self._stamp, self._x, self._y, self._yaw, cov, self._initialised)
 
     def gps_bias(self) -> tuple[float, float]:
         """The estimated GPS bias (east, north, m): a fix reads position + bias + noise."""
-        return (self._bx, self._by)
+        return (self._bias_east, self._bias_north)
 
     def position_sigma(self) -> float:
         """The square root of the largest eigenvalue of the position covariance (m)."""
-        pxx, pxy, pyy = self._p[0][0], self._p[0][1], self._p[1][1]
+        pxx, pxy, pyy = self._covariance[0][0], self._covariance[0][1], self._covariance[1][1]
         half_sum = 0.5 * (pxx + pyy)
         half_diff = 0.5 * (pxx - pyy)
         return math.sqrt(max(half_sum + math.hypot(half_diff, pxy), 0.0))
 
     def counters(self) -> FilterCounters:
         """How many inputs of each source were processed, accepted, rejected or reset."""
-        return FilterCounters(*self._counts)
+        return FilterCounters(**self._counts)
 
     def map_from_odom(self) -> Pose2D | None:
         """The pose of `odom` in `map` (the TF map -> odom); None before a fix and an odometry."""
-        if self._odom is None or not self._initialised:
+        if self._odometry is None or not self._initialised:
             return None
-        o = self._odom
+        o = self._odometry
         yaw = _wrap(self._yaw - o.yaw)
         c, s = math.cos(yaw), math.sin(yaw)
         return Pose2D(self._x - (c * o.x - s * o.y), self._y - (s * o.x + c * o.y), yaw)
@@ -522,6 +489,7 @@ class PoseFilter:
     # -- internals ------------------------------------------------------------------------
 
     def _checked_stamp(self, stamp: float) -> float:
+        """The stamp as a float, or PoseFilterError when it is not finite or goes back."""
         (stamp,) = _finite('stamp', stamp)
         if self._stamp is not None and stamp < self._stamp:
             raise PoseFilterError(
@@ -545,17 +513,17 @@ class PoseFilter:
 
     def _age_bias(self, stamp: float) -> None:
         """The bias's Gauss-Markov step to `stamp`: b *= a, P_bb = a^2 P_bb + (1 - a^2) B."""
-        if self._t_bias is None or not self._bias_known:
-            self._t_bias = stamp
+        if self._bias_aged_to is None or not self._bias_known:
+            self._bias_aged_to = stamp
             return
-        dt = stamp - self._t_bias
+        dt = stamp - self._bias_aged_to
         if dt <= 0.0:
             return
-        self._t_bias = stamp
+        self._bias_aged_to = stamp
         a = math.exp(-dt / self.params.gps_bias_tau)
-        self._bx *= a
-        self._by *= a
-        pm = self._p
+        self._bias_east *= a
+        self._bias_north *= a
+        pm = self._covariance
         for row in pm[3:]:
             for j in range(5):
                 row[j] *= a
@@ -563,7 +531,7 @@ class PoseFilter:
             row[3] *= a
             row[4] *= a
         grow = 1.0 - a * a
-        (b00, b01), (b10, b11) = self._bias_cov
+        (b00, b01), (b10, b11) = self._bias_covariance
         pm[3][3] += grow * b00
         pm[3][4] += grow * b01
         pm[4][3] += grow * b10
@@ -572,17 +540,17 @@ class PoseFilter:
     def _propagate_without_odometry(self, stamp: float) -> bool:
         """The random walk of GPS-only mode, when no odometry came within the timeout;
         True when odometry carries the position (nothing to do)."""
-        odom = self._odom
+        odom = self._odometry
         if odom is not None and stamp - odom.stamp <= self.params.odometry_timeout:
             return True
-        if self._t_prop is not None and stamp > self._t_prop:
-            dt = stamp - self._t_prop
+        if self._noise_added_to is not None and stamp > self._noise_added_to:
+            dt = stamp - self._noise_added_to
             q = self.params.gps_only_process_noise * dt
-            pm = self._p
+            pm = self._covariance
             pm[0][0] += q
             pm[1][1] += q
             pm[2][2] += self.params.gps_only_yaw_noise * dt
-        self._t_prop = stamp
+        self._noise_added_to = stamp
         self._walked = odom is not None
         return False
 
@@ -590,11 +558,11 @@ class PoseFilter:
                       rw: tuple[float, float, float]) -> None:
         """Position from a fix alone: p = fix - bias, the bias at its prior (mean 0, B), so
         P_pp = R_white + B and P_pb = -B; the yaw and its variance kept, cross terms zero."""
-        (b00, b01), (b10, b11) = self._bias_cov
+        (b00, b01), (b10, b11) = self._bias_covariance
         self._x, self._y = east, north
-        self._bx = self._by = 0.0
-        ptt = self._p[2][2]
-        self._p = [[rw[0] + b00, rw[1] + b01, 0.0, -b00, -b01],
+        self._bias_east = self._bias_north = 0.0
+        ptt = self._covariance[2][2]
+        self._covariance = [[rw[0] + b00, rw[1] + b01, 0.0, -b00, -b01],
                    [rw[1] + b10, rw[2] + b11, 0.0, -b10, -b11],
                    [0.0, 0.0, ptt, 0.0, 0.0],
                    [-b00, -b01, 0.0, b00, b01],
@@ -602,9 +570,10 @@ class PoseFilter:
         self._after_reset(stamp)
 
     def _after_reset(self, stamp: float) -> None:
+        """The position is known from here: no run of rejections, noise added from now."""
         self._initialised = True
         self._gps_run = None
-        self._t_prop = stamp
+        self._noise_added_to = stamp
 
 
 def _agrees(run: _Run, innovation: tuple[float, float], r: tuple[float, float, float],
@@ -614,11 +583,11 @@ def _agrees(run: _Run, innovation: tuple[float, float], r: tuple[float, float, f
     gx = max(prior[0] - run.prior[0], 0.0)
     if angular:
         ax = _wrap(ax)
-        return ax * ax <= gate * (r[0] + run.cov[0] + gx)
+        return ax * ax <= gate * (r[0] + run.covariance[0] + gx)
     ay = innovation[1] - run.innovation[1]
     gy = max(prior[1] - run.prior[1], 0.0)
-    return _mahalanobis_sq(ax, ay, r[0] + run.cov[0] + gx, r[1] + run.cov[1],
-                           r[2] + run.cov[2] + gy) <= gate
+    return _mahalanobis_squared(ax, ay, r[0] + run.covariance[0] + gx, r[1] + run.covariance[1],
+                           r[2] + run.covariance[2] + gy) <= gate
 
 
 def _finite(what: str, *values: float) -> tuple[float, ...]:
@@ -642,7 +611,7 @@ def _position(what: str, *values: float) -> tuple[float, ...]:
     return out
 
 
-def _psd3(cov: Any, what: str) -> tuple[float, ...]:
+def _semidefinite_3x3(cov: Any, what: str) -> tuple[float, ...]:
     """A 3x3 positive semi-definite covariance as (xx, xy, xt, yy, yt, tt).
 
     Rows of numbers are unpacked by hand: through np.asarray the check would cost more than
@@ -658,17 +627,17 @@ def _psd3(cov: Any, what: str) -> tuple[float, ...]:
     values = (xx, xy, xt, yx, yy, yt, tx, ty, tt)
     if not all(map(math.isfinite, values)):
         raise PoseFilterError(f'{what} must be finite, got {values}')
-    tol = _PSD_TOL * max(abs(xx), abs(yy), abs(tt))
+    tol = _MATRIX_TOLERANCE * max(abs(xx), abs(yy), abs(tt))
     if abs(xy - yx) > tol or abs(xt - tx) > tol or abs(yt - ty) > tol:
         raise PoseFilterError(f'{what} must be symmetric, got {values}')
     c6 = (xx, xy, xt, yy, yt, tt)
-    if not _is_psd(c6):
+    if not _is_semidefinite(c6):
         raise PoseFilterError(f'{what} must be positive semi-definite, got {values}')
     return c6
 
 
-def _pd2(cov: Any, what: str) -> tuple[float, float, float]:
-    """A 2x2 positive definite covariance as (xx, xy, yy); unpacked by hand like _psd3."""
+def _definite_2x2(cov: Any, what: str) -> tuple[float, float, float]:
+    """A 2x2 positive definite covariance as (xx, xy, yy), unpacked by hand (as 3x3)."""
     try:
         (xx, xy), (yx, yy) = cov.tolist() if isinstance(cov, np.ndarray) else cov
         xx, xy, yx, yy = float(xx), float(xy), float(yx), float(yy)
@@ -677,18 +646,18 @@ def _pd2(cov: Any, what: str) -> tuple[float, float, float]:
     isfinite = math.isfinite
     if not (isfinite(xx) and isfinite(xy) and isfinite(yx) and isfinite(yy)):
         raise PoseFilterError(f'{what} must be finite, got {(xx, xy, yx, yy)}')
-    if abs(xy - yx) > _PSD_TOL * max(abs(xx), abs(yy)):
+    if abs(xy - yx) > _MATRIX_TOLERANCE * max(abs(xx), abs(yy)):
         raise PoseFilterError(f'{what} must be symmetric, got {(xx, xy, yx, yy)}')
     if not (xx > 0.0 and yy > 0.0 and xx * yy - xy * xy > 0.0):
         raise PoseFilterError(f'{what} must be positive definite, got {(xx, xy, yx, yy)}')
     return (xx, xy, yy)
 
 
-def _is_psd(c: tuple[float, ...]) -> bool:
+def _is_semidefinite(c: tuple[float, ...]) -> bool:
     """Whether a symmetric 3x3 (xx, xy, xt, yy, yt, tt) is PSD: all principal minors >= 0."""
     xx, xy, xt, yy, yt, tt = c
     scale = max(xx, yy, tt, 0.0)
-    tol = _PSD_TOL * scale
+    tol = _MATRIX_TOLERANCE * scale
     if min(xx, yy, tt) < -tol:
         return False
     tol2 = tol * scale
@@ -698,7 +667,7 @@ def _is_psd(c: tuple[float, ...]) -> bool:
     return det >= -tol2 * scale
 
 
-def _fpf(c: tuple[float, ...], mx: float, my: float) -> tuple[float, ...]:
+def _propagated(c: tuple[float, ...], mx: float, my: float) -> tuple[float, ...]:
     """F P F^T for the composition Jacobian F = [[1, 0, -my], [0, 1, mx], [0, 0, 1]]."""
     xx, xy, xt, yy, yt, tt = c
     return (xx - 2.0 * my * xt + my * my * tt,
@@ -721,7 +690,7 @@ def _rotated(c: tuple[float, ...], cos_a: float, sin_a: float) -> tuple[float, .
             tt)
 
 
-def _mahalanobis_sq(nx: float, ny: float, sxx: float, sxy: float, syy: float) -> float:
+def _mahalanobis_squared(nx: float, ny: float, sxx: float, sxy: float, syy: float) -> float:
     """v^T S^-1 v for a 2-vector and a symmetric positive definite 2x2 S."""
     det = sxx * syy - sxy * sxy
     return (nx * nx * syy - 2.0 * nx * ny * sxy + ny * ny * sxx) / det
