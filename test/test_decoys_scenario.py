@@ -9,13 +9,8 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
-from csom_mapper.evaluation.runner import (
-    SCENARIO_DECOYS,
-    SCENARIOS,
-    EvalOptions,
-    make_world,
-    sim_config,
-)
+from csom_mapper.evaluation.simulated import make_world, sim_config
+from csom_mapper.evaluation.spec import SCENARIO_DECOYS, SCENARIOS, EvalOptions
 from sim_bridge.decoys import VIEW_SEPARATION, decoy_views
 from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.sim import Simulation, with_rates

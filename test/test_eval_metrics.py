@@ -21,7 +21,8 @@ from csom_mapper.evaluation import (
     match_victims,
     nodes_in_obstacles,
     route_ratio,
-    runner,
+    scoring,
+    spec,
     victim_metrics,
 )
 from sim_bridge.ground_truth import GroundTruth
@@ -318,21 +319,21 @@ def test_the_runner_scores_a_hand_built_map() -> None:
     for coverage, every edge for invalid_edges, trusted ones for edges_through_walls,
     components and routes, every node for nodes_in_obstacles, true victims for reachable.
     """
-    som = runner._RecordingSOM(CsomParams(min_edge_evidence=2))
+    som = scoring.RecordingSOM(CsomParams(min_edge_evidence=2))
     som.add_prior([PriorNode(i, kind, x, y, 0.0, 1, 1.0, i == 0)
                    for i, (kind, x, y) in enumerate(HAND_NODES)],
                   [PriorEdge(a, b, ev) for a, b, ev in HAND_EDGES])
     assert len(som) == len(HAND_NODES)
     gt = GroundTruth(HAND_WORLD)
     path = [(0.0, 0.0), (0.0, -2.0)]  # the robot went 2 m south: only 0.5 m near a waypoint
-    options = runner.EvalOptions()
+    options = spec.EvalOptions()
     # of the three victims only (1, 0) is within reach of the path (match_radius 1 m): from
     # the entrance, 0 m along and 1 m by sight, over its true path of 1 m
-    true_lengths = runner.true_route_lengths(HAND_WORLD, gt)
-    driven = runner.driven_route_ratio(HAND_WORLD, gt, path, options, true_lengths)
+    true_lengths = scoring.true_route_lengths(HAND_WORLD, gt)
+    driven = scoring.driven_route_ratio(HAND_WORLD, gt, path, options, true_lengths)
     assert driven == pytest.approx(1.0 / gt.shortest_path_length((0.0, 0.0), (1.0, 0.0)))
-    got = runner.score_csom(som, HAND_WORLD, gt, path, options, true_lengths=true_lengths,
-                            driven=driven)
+    got = scoring.score_csom(som, HAND_WORLD, gt, path, options, true_lengths=true_lengths,
+                             driven=driven)
     assert got['driven_route_ratio'] == driven
     assert got['victim_error_m'] == pytest.approx((0.1 + 0.2 + 0.1) / 3)
     assert got['recall'] == 1.0

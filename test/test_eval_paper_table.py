@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from csom_mapper.evaluation.runner import METHODS, TIMING, EvalOptions, evaluate, summarise
+from csom_mapper.evaluation.runner import evaluate
+from csom_mapper.evaluation.spec import METHODS, TIMING, EvalOptions
+from csom_mapper.evaluation.table import summarise
 
 SEEDS = [0, 1, 2]
 # One edge or node more in one of the three runs moves a count's mean by 1/3.

@@ -12,14 +12,15 @@ import numpy as np
 import pytest
 
 from csom_mapper import cli
-from csom_mapper.evaluation import runner
+from csom_mapper.evaluation import runner, scoring
 from csom_mapper.evaluation.errors import EvalError
-from csom_mapper.evaluation.runner import (
+from csom_mapper.evaluation.recorded import evaluate_bag_run, load_bag_run
+from csom_mapper.evaluation.simulated import evaluate_seed
+from csom_mapper.evaluation.spec import (
     METHODS,
     METRICS,
     TIMING,
     EvalOptions,
-    evaluate_seed,
     parse_seeds,
 )
 from sim_bridge.world import load_world, save_world
@@ -131,7 +132,7 @@ def test_eval_writes_table_json_and_figure(short_run: tuple[str, Path]) -> None:
 def test_som_baseline_in_runner_is_the_papers_setting(monkeypatch: pytest.MonkeyPatch) -> None:
     """The runner trains MiniSom 5x5 for 100 epochs on the CSOM's victim samples."""
     calls: list[dict[str, Any]] = []
-    real = runner.train_som_baseline
+    real = scoring.train_som_baseline
 
     def spy(samples: np.ndarray, **kw: Any) -> np.ndarray:
         calls.append({'n': len(samples), **kw})
@@ -139,7 +140,7 @@ def test_som_baseline_in_runner_is_the_papers_setting(monkeypatch: pytest.Monkey
         calls[-1]['shape'] = weights.shape
         return weights
 
-    monkeypatch.setattr(runner, 'train_som_baseline', spy)
+    monkeypatch.setattr(scoring, 'train_som_baseline', spy)
     result = evaluate_seed(EvalOptions(duration=SHORT), 1)
     assert len(calls) == 1
     assert calls[0]['epochs'] == 100 and calls[0]['shape'] == (25, 2)
@@ -207,7 +208,7 @@ def test_bag_path_scores_equal_the_simulated_path(recorded_run: Path) -> None:
     """
     options = EvalOptions(duration=BAG_SECONDS)
     simulated = evaluate_seed(options, 1)
-    recorded = runner.evaluate_bag_run(options, runner.load_bag_run(recorded_run), 1)
+    recorded = evaluate_bag_run(options, load_bag_run(recorded_run), 1)
     assert recorded.seed == simulated.seed == 1
     for method in METHODS:
         want = {k: v for k, v in simulated.methods[method].items() if k not in TIMING}
@@ -220,7 +221,7 @@ def test_bag_path_scores_equal_the_simulated_path(recorded_run: Path) -> None:
 
 def test_eval_bags_in_parallel_names_duplicate_seeds_by_index(recorded_run: Path) -> None:
     """Two workers over the same run twice: two equal results, named 0 and 1 (seeds clash)."""
-    run = runner.load_bag_run(recorded_run)
+    run = load_bag_run(recorded_run)
     results = runner.evaluate_bags(EvalOptions(), [run, run], workers=2)
     assert [r.seed for r in results] == [0, 1]
     first, second = ({m: {k: v for k, v in vals.items() if k not in TIMING}
@@ -278,4 +279,4 @@ def test_a_run_folder_names_only_files_inside_it(tmp_path: Path, key: str, name:
     (run / 'run.json').write_text(json.dumps({'seed': 0, key: name,
                                               'trajectory': [[0.0, 0.0, 0.0], [0.1, 0.1, 0.0]]}))
     with pytest.raises(EvalError, match=f'{key} .* must name a file inside the run'):
-        runner.load_bag_run(run)
+        load_bag_run(run)

@@ -15,7 +15,7 @@ from csom_mapper import cli
 from csom_mapper.cli import eval as eval_cli
 from csom_mapper.evaluation import sweep as sweep_module
 from csom_mapper.evaluation.errors import EvalError
-from csom_mapper.evaluation.runner import METHODS, METRICS, TIMING
+from csom_mapper.evaluation.spec import METHODS, METRICS, TIMING
 from csom_mapper.evaluation.sweep import METRIC_UNITS, Sweep, parse_sweep
 from csom_mapper.formats.plotting import save_sweep_figure
 

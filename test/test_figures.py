@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from csom_mapper.evaluation import runner
+from csom_mapper.evaluation import recorded, scoring, simulated, spec
 from csom_mapper.evaluation.baselines import train_som_baseline
 from csom_mapper.evaluation.figures import run_title, seed_figure
 from csom_mapper.evaluation.metrics import THROUGH_WALL_M as METRIC_THRESHOLD
@@ -29,7 +29,7 @@ from sim_bridge.world import load_world
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 #: The raw GPS pipeline of before (csom-raw): many edges through walls, so red is tested.
-RAW = {'params': dict(runner.RAW_CHANGES), 'pose_source': 'gps'}
+RAW = {'params': dict(spec.RAW_CHANGES), 'pose_source': 'gps'}
 
 
 def _by_gid(ax: Any, gid: str) -> list[Any]:
@@ -133,23 +133,23 @@ def test_replay_figure_of_an_odometry_bag_is_in_odom(realbags: Path) -> None:
 @pytest.fixture(scope='module')
 def eval_maps() -> dict[str, Any]:
     """A 30 s paper run (seed 1) mapped in both victim modes by the raw pipeline, scored."""
-    options = runner.EvalOptions(duration=30.0, gps_noise=0.3)
-    world = runner.make_world('paper', 1)
-    messages, path, _ = runner.simulate(world, options, 1)
+    options = spec.EvalOptions(duration=30.0, gps_noise=0.3)
+    world = simulated.make_world('paper', 1)
+    messages, path, _ = simulated.simulate(world, options, 1)
     names = ('csom-robot', 'csom-projected')
-    params = [options.params.replace(victim_position_mode=mode, **runner.RAW_CHANGES)
+    params = [options.params.replace(victim_position_mode=mode, **spec.RAW_CHANGES)
               for mode in ('robot', 'projected')]
-    soms = runner.map_messages(((m.topic, m.msg) for m in messages), params,
-                               datum=DEFAULT_DATUM, pose_sources=['gps', 'gps'])
+    soms = scoring.map_messages(((m.topic, m.msg) for m in messages), params,
+                                datum=DEFAULT_DATUM, pose_sources=['gps', 'gps'])
     gt = GroundTruth(world)
-    true_lengths = runner.true_route_lengths(world, gt)
-    driven = runner.driven_route_ratio(world, gt, path, options, true_lengths)
-    methods = {name: runner.score_csom(som, world, gt, path, options, true_lengths=true_lengths,
-                                       driven=driven)
+    true_lengths = scoring.true_route_lengths(world, gt)
+    driven = scoring.driven_route_ratio(world, gt, path, options, true_lengths)
+    methods = {name: scoring.score_csom(som, world, gt, path, options,
+                                        true_lengths=true_lengths, driven=driven)
                for name, som in zip(names, soms, strict=True)}
     samples = np.array(soms[0].victim_samples).reshape(-1, 2)
     neurons = train_som_baseline(samples, epochs=5, seed=1)
-    methods['som'] = runner.score_points(neurons, None, world, gt, 0.0, len(samples), options)
+    methods['som'] = scoring.score_points(neurons, None, world, gt, 0.0, len(samples), options)
     return {'world': world, 'gt': gt, 'maps': dict(zip(names, soms, strict=True)),
             'neurons': neurons.tolist(), 'methods': methods, 'trajectory': path[::10],
             'options': options}
@@ -185,8 +185,8 @@ def test_eval_figure_has_three_panels_and_the_metrics_red_edges(eval_maps: dict[
 
 def test_recorded_run_title_names_the_folder_and_its_noise(sim_run: Path) -> None:
     """A `csom eval --bags` figure names the run folder and the noise it was recorded with."""
-    run = runner.load_bag_run(sim_run)
+    run = recorded.load_bag_run(sim_run)
     info = {'run_dir': run.run_dir, 'run_seed': run.seed, 'run_options': run.run_info['options']}
-    title = run_title(runner.EvalOptions(scenario='bags'), load_world(run.world_file), 0, info)
+    title = run_title(spec.EvalOptions(scenario='bags'), load_world(run.world_file), 0, info)
     assert title == ('recorded run paper_s2 (paper world, seed 2): GPS 0.3 m uniform, '
                      'faults none, odometry on')

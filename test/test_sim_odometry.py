@@ -14,7 +14,8 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from csom_mapper import cli
-from csom_mapper.evaluation.runner import GPS_FAULTS, EvalOptions, sim_config
+from csom_mapper.evaluation.simulated import sim_config
+from csom_mapper.evaluation.spec import GPS_FAULTS, EvalOptions
 from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 from msg_defs import builders, parsers
 from msg_defs.sim_messages import SimMessages

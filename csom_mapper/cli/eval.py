@@ -1,11 +1,11 @@
 """`csom eval`: the CSOM against the paper's SOM baseline and GNG, over seeded simulated runs.
 
 `csom eval --scenario paper --seeds 0-9 --json --out DIR` simulates every seed, maps each run
-with csom-robot, csom-projected, som and gng on the same messages, and writes DIR/results.md
-(mean ± std over the seeds), DIR/results.json (options, summary, every run's values) and a
-figure DIR/seed_<n>.png per run like the paper's Fig. 3 (a: SOM, b: CSOM robot mode, c: CSOM
-projected).
-The methods and every metric are defined in `csom_mapper.evaluation.runner`.
+with every method (csom-projected, csom-no-negative, csom-robot, csom-raw, som, gng) on the
+same messages, and writes DIR/results.md (mean ± std over the seeds), DIR/results.json
+(options, summary, every run's values) and a figure DIR/seed_<n>.png per run like the
+paper's Fig. 3 (a: SOM, b: CSOM robot mode, c: CSOM projected).
+The methods and every metric are defined in docs/evaluation.md.
 With --json the last line printed is one JSON object:
 {"scenario": ..., "seeds": [...], "methods": {"csom-robot": {"victim_error_m": ..., ...}, ...}}
 with the means over the seeds (null where a metric does not apply).
@@ -41,7 +41,10 @@ from typing import Any
 
 from csom_mapper.bags.errors import BagError
 from csom_mapper.evaluation.errors import EvalError
-from csom_mapper.evaluation.runner import (
+from csom_mapper.evaluation.recorded import load_bag_run
+from csom_mapper.evaluation.runner import evaluate, evaluate_bags
+from csom_mapper.evaluation.simulated import sim_config
+from csom_mapper.evaluation.spec import (
     BAGS_SCENARIO,
     DATUMS,
     GPS_FAULTS,
@@ -50,15 +53,7 @@ from csom_mapper.evaluation.runner import (
     SCENARIOS,
     EvalOptions,
     SeedResult,
-    evaluate,
-    evaluate_bags,
-    load_bag_run,
-    markdown_table,
     parse_seeds,
-    results_document,
-    sim_config,
-    summarise,
-    summary_json,
 )
 from csom_mapper.evaluation.sweep import (
     METRIC_UNITS,
@@ -71,6 +66,12 @@ from csom_mapper.evaluation.sweep import (
     sweep_document,
     sweep_json,
     sweep_series,
+)
+from csom_mapper.evaluation.table import (
+    markdown_table,
+    results_document,
+    summarise,
+    summary_json,
 )
 from csom_mapper.formats.io import write_text_atomic
 from csom_mapper.formats.plotting import save_sweep_figure
@@ -124,8 +125,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="GPS errors beyond white noise: 'none' (default) or 'realistic' "
                              '(wandering bias, outlier jumps, NO_FIX dropouts)')
     parser.add_argument('--odometry', action=argparse.BooleanOptionalAction, default=d.odometry,
-                        help='wheel odometry among the messages (default: on; the methods '
-                             'map from GPS, so scores do not change)')
+                        help='wheel odometry among the messages (default: on); the fused pose '
+                             '(csom-projected, csom-no-negative, csom-robot) predicts with '
+                             'it, so without it those map from GPS and yaw alone and score '
+                             'far worse (edges through walls, nodes in obstacles)')
     parser.add_argument('--odom-slip', type=float, default=None,
                         help="wheel slip, std of each wheel's travel per step as a fraction "
                              'of it (default: the sim default 0.02)')

@@ -18,7 +18,8 @@ from csom_mapper.evaluation.metrics import (
     time_to_inactive,
     victim_metrics,
 )
-from csom_mapper.evaluation.runner import EvalOptions, SeedResult, evaluate, parse_seeds
+from csom_mapper.evaluation.runner import evaluate
+from csom_mapper.evaluation.spec import EvalOptions, SeedResult, parse_seeds
 
 __all__ = [
     'THROUGH_WALL_M',

@@ -22,7 +22,7 @@ from sim_bridge.sensors import GpsConfig
 if TYPE_CHECKING:  # annotations only
     from matplotlib.figure import Figure
 
-    from csom_mapper.evaluation.runner import EvalOptions
+    from csom_mapper.evaluation.spec import EvalOptions
     from sim_bridge.ground_truth import GroundTruth
     from sim_bridge.world import WorldSpec
 

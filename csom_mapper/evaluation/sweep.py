@@ -24,15 +24,10 @@ from pathlib import Path
 from typing import Any, Final, NamedTuple
 
 from csom_mapper.evaluation.errors import EvalError
-from csom_mapper.evaluation.runner import (
-    METHODS,
-    METRICS,
-    EvalOptions,
-    SeedResult,
-    evaluate,
-    results_document,
-    sim_config,
-)
+from csom_mapper.evaluation.runner import evaluate
+from csom_mapper.evaluation.simulated import sim_config
+from csom_mapper.evaluation.spec import METHODS, METRICS, EvalOptions, SeedResult
+from csom_mapper.evaluation.table import results_document
 
 __all__ = [
     'METRIC_UNITS',

@@ -1,0 +1,101 @@
+"""`csom eval`'s simulated runs: a scenario's world, the sim as the options ask, its
+messages and true path, scored by every method (csom_mapper.evaluation.scoring)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from csom_mapper.evaluation.errors import EvalError
+from csom_mapper.evaluation.scoring import evaluate_messages
+from csom_mapper.evaluation.spec import (
+    BAGS_SCENARIO,
+    SCENARIO_DECOYS,
+    SCENARIOS,
+    EvalOptions,
+    SeedResult,
+)
+from csom_mapper.pipeline.simulate import TRAJECTORY_DIGITS, trajectory_stride
+from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
+from msg_defs.types import RosbagsTypes, jazzy_typestore
+from sim_bridge.odometry import OdometryConfig
+from sim_bridge.sensors import GpsConfig, IrConfig
+from sim_bridge.sim import NS_PER_S, SimConfig, Simulation, with_gps_faults
+from sim_bridge.world import generate_world, load_world
+
+if TYPE_CHECKING:  # annotations only
+    from msg_defs.sim_messages import TopicMessage
+    from sim_bridge.world import WorldSpec
+
+__all__ = ['Trajectory', 'evaluate_seed', 'make_world', 'sim_config', 'simulate']
+
+Trajectory = list[tuple[float, float]]
+
+
+def make_world(scenario: str, seed: int) -> Any:
+    """The world of a scenario and run seed (sim_bridge.world.WorldSpec)."""
+    size = SCENARIOS[scenario]
+    if size is None:
+        return load_world(scenario)
+    nx, ny, n_victims = size
+    return generate_world(seed, size=(nx, ny), n_victims=n_victims, name=f'{scenario}_{seed}',
+                          n_decoys=SCENARIO_DECOYS.get(scenario, 0))
+
+
+def sim_config(options: EvalOptions) -> SimConfig:
+    """The SimConfig of the options: path controller, noise, faults and odometry as asked,
+    defaults elsewhere (SimConfigError, a ValueError, on a value the sim refuses)."""
+    gps = GpsConfig(model=options.gps_model)
+    if options.gps_noise is not None:
+        gps = replace(gps, horizontal=options.gps_noise, vertical=options.gps_noise)
+    ir = IrConfig() if options.ir_noise is None else IrConfig(noise=options.ir_noise)
+    odom = OdometryConfig() if options.odom_slip is None else OdometryConfig(
+        slip=options.odom_slip)
+    config = SimConfig(controller='path', gps=gps, ir=ir, odom=odom)
+    if not options.odometry:
+        config = replace(config, odom_rate_hz=0.0)
+    return with_gps_faults(config, options.gps_faults)
+
+
+def simulate(world: WorldSpec, options: EvalOptions,
+             seed: int) -> tuple[list[TopicMessage], Trajectory, dict[str, Any]]:
+    """Run the sim: its contract messages (TopicMessage), the true trajectory, and facts."""
+    config = sim_config(options)
+    builder = SimMessages(RosbagsTypes(jazzy_typestore()), camera=config.camera)
+    messages: list[TopicMessage] = []
+    # the true path as run.json keeps it (`csom simulate`): TRAJECTORY_HZ, the last pose too,
+    # rounded alike, so that a recorded run scores exactly as this one
+    path: list[tuple[float, float]] = []
+    every = trajectory_stride(config.dt_ns)
+    last_s = None
+    with Simulation(world, config, seed) as sim:
+        for frame in sim.run(options.duration, stop_when_done=True):
+            if frame.step % every == 0:
+                path.append((round(frame.true_pose.x, TRAJECTORY_DIGITS),
+                             round(frame.true_pose.y, TRAJECTORY_DIGITS)))
+                last_s = frame.stamp_ns / NS_PER_S
+            messages.extend(builder.frame_messages(frame))
+        done = sim.done
+        sim_s = sim.stamp_ns / NS_PER_S
+        if last_s is None or last_s < sim_s:
+            pose = sim.robot.pose
+            path.append((round(pose.x, TRAJECTORY_DIGITS), round(pose.y, TRAJECTORY_DIGITS)))
+    return messages, path, {'sim_s': sim_s, 'path_completed': bool(done),
+                            'messages': len(messages)}
+
+
+def evaluate_seed(options: EvalOptions, seed: int,
+                  figure: str | Path | None = None) -> SeedResult:
+    """Simulate one run, map it with every method, score each; optionally save its figure."""
+    if options.scenario == BAGS_SCENARIO:
+        raise EvalError(f'scenario {BAGS_SCENARIO!r} is for recorded runs (evaluate_bags)')
+    wall_start = time.perf_counter()
+    world = make_world(options.scenario, seed)
+    messages, path, info = simulate(world, options, seed)
+    datum = DEFAULT_DATUM if options.datum == 'known' else None
+    result = evaluate_messages(((m.topic, m.msg) for m in messages), world, path, options,
+                               seed=seed, datum=datum, figure=figure, info=info)
+    result.info['wall_s'] = time.perf_counter() - wall_start
+    return result

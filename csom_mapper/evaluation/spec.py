@@ -1,0 +1,161 @@
+"""What `csom eval` runs and scores: its scenarios, methods and metrics, the options of an
+evaluation, one run's result and the seeds' syntax.
+
+What each scenario, method and metric means is in docs/evaluation.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Final
+
+from csom_mapper.core.params import CsomParams
+from csom_mapper.evaluation.errors import EvalError
+
+if TYPE_CHECKING:  # the noise model's type only; the sim is imported where a run needs it
+    from sim_bridge.sensors import NoiseModel
+
+__all__ = [
+    'BAGS_SCENARIO',
+    'CSOM_METHODS',
+    'DATUMS',
+    'GPS_FAULTS',
+    'GPS_MODELS',
+    'MAX_SEEDS',
+    'METHODS',
+    'METRICS',
+    'RAW_CHANGES',
+    'SCENARIOS',
+    'SCENARIO_DECOYS',
+    'TIMING',
+    'EvalOptions',
+    'SeedResult',
+    'parse_seeds',
+]
+
+# scenario -> (nx, ny, victims) of a generated world; None = the paper world file.
+SCENARIOS: Final[dict[str, tuple[int, int, int] | None]] = {
+    'paper': None,
+    'small': (6, 6, 3),
+    'medium': (10, 10, 5),
+    'large': (14, 14, 8),
+    'decoys': (10, 10, 5),
+}
+#: scenario -> decoys its generated worlds hold (the others have none).
+SCENARIO_DECOYS: Final[dict[str, int]] = {'decoys': 5}
+METHODS: Final = ('csom-projected', 'csom-no-negative', 'csom-robot', 'csom-raw', 'som', 'gng')
+#: The CSOM methods: (name, victim position mode, pose source, parameter changes). csom-raw
+#: is the GPS-only pipeline without the fused pose and the obstacle evidence (each fix as it
+#: comes, the `max_step` jump filter, no chord test, no IR hits), with projected victims so
+#: that what tells it from csom-projected is the pose and the linking.
+#: csom-no-negative is csom-projected without negative evidence (victim_negative_support 0),
+#: so that the gain of the victim states' negative evidence shows.
+RAW_CHANGES: Final[dict[str, float]] = {'chord_tolerance': 0.0, 'obstacle_cell': 0.0}
+CSOM_METHODS: Final[tuple[tuple[str, str, str, dict[str, float]], ...]] = (
+    ('csom-projected', 'projected', 'fused', {}),
+    ('csom-no-negative', 'projected', 'fused', {'victim_negative_support': 0.0}),
+    ('csom-robot', 'robot', 'fused', {}),
+    ('csom-raw', 'projected', 'gps', RAW_CHANGES),
+)
+METRICS: Final = ('victim_error_m', 'recall', 'false_victims', 'decoys_reported',
+                  'time_to_inactive_s', 'coverage',
+                  'invalid_edges', 'edges_through_walls', 'nodes_in_obstacles', 'components',
+                  'reachable', 'route_ratio', 'driven_route_ratio', 'us_per_obs', 'train_s')
+TIMING: Final = ('us_per_obs', 'train_s')
+GPS_MODELS: Final = ('uniform', 'gaussian')
+# sim_bridge.gps_faults.GPS_FAULT_PRESETS's names (a test keeps the two the same).
+GPS_FAULTS: Final = ('none', 'realistic')
+DATUMS: Final = ('known', 'first-fix')
+MAX_SEEDS: Final = 10_000
+# EvalOptions.scenario of an evaluation of recorded runs (`evaluate_bags`), not a world.
+BAGS_SCENARIO: Final = 'bags'
+
+
+@dataclass(frozen=True, slots=True)
+class EvalOptions:
+    """What to run and how to score it; None noise or slip = the simulator's default.
+
+    `odometry` adds the sim's wheel odometry to the messages: the fused pose (csom-projected,
+    csom-no-negative, csom-robot) predicts with it, so without it those map from GPS and yaw
+    alone and score far worse (edges through walls, nodes in obstacles); `gps_faults` is a
+    preset of sim_bridge.gps_faults.
+    """
+
+    scenario: str = 'paper'
+    duration: float = 1200.0         # s of sim time at most (the path usually ends first)
+    gps_noise: float | None = None   # m: +-scale (uniform) or sigma (gaussian), both axes
+    gps_model: NoiseModel = 'uniform'
+    gps_faults: str = 'none'
+    ir_noise: float | None = None    # m, uniform IR range noise amplitude
+    odometry: bool = True
+    odom_slip: float | None = None   # wheel slip, a fraction of each wheel's travel per step
+    match_radius: float = 1.0        # m, victim matching
+    coverage_radius: float = 0.5     # m, path coverage
+    epochs: int = 100                # SOM and GNG passes over their samples
+    datum: str = 'known'
+    params: CsomParams = field(default_factory=CsomParams)
+
+    def __post_init__(self) -> None:
+        if self.scenario not in SCENARIOS and self.scenario != BAGS_SCENARIO:
+            raise EvalError(f'unknown scenario {self.scenario!r} '
+                            f'(choose from {", ".join(SCENARIOS)})')
+        if self.gps_model not in GPS_MODELS:
+            raise EvalError(f'unknown GPS model {self.gps_model!r} (choose from '
+                            f'{", ".join(GPS_MODELS)})')
+        if self.gps_faults not in GPS_FAULTS:
+            raise EvalError(f'unknown GPS fault preset {self.gps_faults!r} (choose from '
+                            f'{", ".join(GPS_FAULTS)})')
+        if self.datum not in DATUMS:
+            raise EvalError(f'unknown datum {self.datum!r} (choose from {", ".join(DATUMS)})')
+        for name in ('duration', 'match_radius', 'coverage_radius'):
+            value = getattr(self, name)
+            if not (value > 0 and math.isfinite(value)):
+                raise EvalError(f'{name} must be a positive number, got {value!r}')
+        for name in ('gps_noise', 'ir_noise', 'odom_slip'):
+            value = getattr(self, name)
+            if value is not None and not (value >= 0 and math.isfinite(value)):
+                unit = '' if name == 'odom_slip' else ' m'
+                raise EvalError(f'{name} must be >= 0{unit}, got {value!r}')
+        if self.epochs < 1:
+            raise EvalError(f'epochs must be >= 1, got {self.epochs}')
+
+
+@dataclass(frozen=True, slots=True)
+class SeedResult:
+    """One run's scores: method -> metric -> value (None = not applicable), and its facts."""
+
+    seed: int
+    methods: dict[str, dict[str, float | None]]
+    info: dict[str, Any]
+
+
+def parse_seeds(text: str) -> list[int]:
+    """'0-9' (inclusive), '0,2,5', '3', or a mix ('0-2,7'): distinct seeds >= 0, in order."""
+    seeds: list[int] = []
+    seen: set[int] = set()
+    for part in str(text).split(','):
+        part = part.strip()
+        try:
+            if '-' in part:
+                first, last = part.split('-', 1)
+                lo, hi = int(first), int(last)
+                if hi < lo:
+                    raise EvalError(f'seed range {part!r} runs backwards (write {hi}-{lo})')
+                if hi - lo >= MAX_SEEDS:
+                    raise EvalError(f'too many seeds in {text!r} (at most {MAX_SEEDS})')
+                chunk = list(range(lo, hi + 1))
+            else:
+                chunk = [int(part)]
+        except ValueError as exc:
+            if isinstance(exc, EvalError):
+                raise
+            raise EvalError(f"bad seeds {text!r}: use '0-9', '0,2,5' or '3' "
+                            '(non-negative integers)') from None
+        for seed in chunk:
+            if seed not in seen:
+                seen.add(seed)
+                seeds.append(seed)
+        if len(seeds) > MAX_SEEDS:
+            raise EvalError(f'too many seeds in {text!r} (at most {MAX_SEEDS})')
+    return seeds
