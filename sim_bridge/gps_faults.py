@@ -31,14 +31,11 @@ Decisions the models leave open:
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Final, NamedTuple
+from typing import Final, NamedTuple, Protocol
 
 import numpy as np
 
 from sim_bridge.errors import SimConfigError
-
-if TYPE_CHECKING:
-    from sim_bridge.sensors import GpsConfig
 
 FAULT_FIELDS: Final = ('bias_sigma', 'bias_tau', 'outlier_rate', 'outlier_magnitude',
                        'outlier_duration', 'dropout_rate', 'dropout_duration')
@@ -59,6 +56,26 @@ GPS_FAULT_PRESETS: Final[dict[str, dict[str, float]]] = {
 """Named sets of the GPS fault knobs (`--gps-faults`, sim_node's `gps_faults`)."""
 
 
+class FaultSettings(Protocol):
+    """The fault knobs of FAULT_FIELDS, as `sensors.GpsConfig` holds them (read here by name,
+    so that this module needs nothing of the sensors)."""
+
+    @property
+    def bias_sigma(self) -> float: ...
+    @property
+    def bias_tau(self) -> float: ...
+    @property
+    def outlier_rate(self) -> float: ...
+    @property
+    def outlier_magnitude(self) -> float: ...
+    @property
+    def outlier_duration(self) -> float: ...
+    @property
+    def dropout_rate(self) -> float: ...
+    @property
+    def dropout_duration(self) -> float: ...
+
+
 def preset_values(name: str) -> dict[str, float]:
     """The GpsConfig fault fields of a preset (SimConfigError for an unknown name)."""
     values = GPS_FAULT_PRESETS.get(name)
@@ -68,7 +85,7 @@ def preset_values(name: str) -> dict[str, float]:
     return dict(values)
 
 
-def check_fault_fields(config: GpsConfig) -> None:
+def check_fault_fields(config: FaultSettings) -> None:
     """Refuse fault knobs outside their ranges (called by GpsConfig.__post_init__)."""
     for name in FAULT_FIELDS:
         value = getattr(config, name)
@@ -78,7 +95,7 @@ def check_fault_fields(config: GpsConfig) -> None:
         raise SimConfigError(f'GPS bias_tau must be > 0 s, got {config.bias_tau!r}')
 
 
-def faults_enabled(config: GpsConfig) -> bool:
+def faults_enabled(config: FaultSettings) -> bool:
     """Whether any fault is switched on (bias sigma, outlier or dropout rate > 0)."""
     return config.bias_sigma > 0 or config.outlier_rate > 0 or config.dropout_rate > 0
 
@@ -93,7 +110,8 @@ class FaultSample(NamedTuple):
 class GpsFaults:
     """The fault processes of one receiver, advanced once per fix (`period_s` apart)."""
 
-    def __init__(self, config: GpsConfig, period_s: float, rng: np.random.Generator) -> None:
+    def __init__(self, config: FaultSettings, period_s: float,
+                 rng: np.random.Generator) -> None:
         if not (period_s > 0 and math.isfinite(period_s)):
             raise SimConfigError(f'GPS fault period must be > 0 s, got {period_s!r}')
         self.config = config

@@ -1,4 +1,5 @@
-"""The layers of docs/architecture.md hold: every import points down, rclpy stays in the ROS layer.
+"""The layers of docs/architecture.md hold: every import points down, rclpy stays in the ROS layer,
+and no modules import each other (in a circle of any length).
 
 Reads the source (AST), so a forbidden import fails here even when no test runs that code path.
 """
@@ -6,6 +7,7 @@ Reads the source (AST), so a forbidden import fails here even when no test runs 
 from __future__ import annotations
 
 import ast
+import itertools
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -179,3 +181,121 @@ def test_the_check_catches_an_unexplained_import(tmp_path: Path,
     found = _unexplained_imports()
     assert [v.split(': ', 1)[0] for v in found] == [
         'csom_mapper/formats/lazy.py:7', 'csom_mapper/formats/lazy.py:19'], found
+
+
+def _import_graph() -> dict[str, dict[str, str]]:
+    """module -> {imported project module: where}, for every import at any depth (the
+    module's, `if TYPE_CHECKING:`, inside functions); `from pkg import name` points at
+    pkg.name when that is a module, else at pkg."""
+    paths = dict(_modules())
+    known = set(paths) | set(_compiled_modules())
+    graph: dict[str, dict[str, str]] = {module: {} for module in sorted(known)}
+    for module, path in paths.items():
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module is not None:
+                names = [f'{node.module}.{alias.name}' if f'{node.module}.{alias.name}' in known
+                         else node.module for alias in node.names]
+            else:
+                continue
+            for name in names:
+                while name and name not in known:  # `import a.b.c` of a name inside c
+                    name = name.rpartition('.')[0]
+                if name and name != module:
+                    graph[module].setdefault(name, f'{path.relative_to(ROOT)}:{node.lineno}')
+    return graph
+
+
+def _compiled_modules() -> Iterator[str]:
+    """The C extensions of the packages (by their stub or their built library): they import
+    nothing of the project, but are modules of their own, not their package."""
+    for package in PACKAGES:
+        for path in (ROOT / package).rglob('*'):
+            if path.suffix in ('.pyi', '.so', '.pyd'):
+                parts = list(path.relative_to(ROOT).parts)
+                parts[-1] = parts[-1].split('.')[0]
+                yield '.'.join(parts)
+
+
+def _cycles(graph: dict[str, dict[str, str]]) -> list[list[str]]:
+    """One circle of imports (its modules in order, the first repeated last) through each
+    group of modules that reach each other."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    groups: list[list[str]] = []
+
+    def connect(module: str) -> None:  # Tarjan's strongly connected components
+        index[module] = low[module] = len(index)
+        stack.append(module)
+        for other in graph[module]:
+            if other not in index:
+                connect(other)
+                low[module] = min(low[module], low[other])
+            elif other in stack:
+                low[module] = min(low[module], index[other])
+        if low[module] == index[module]:
+            group = []
+            while True:
+                member = stack.pop()
+                group.append(member)
+                if member == module:
+                    break
+            if len(group) > 1:
+                groups.append(sorted(group))
+
+    for module in sorted(graph):
+        if module not in index:
+            connect(module)
+    circles = []
+    for group in groups:
+        members = set(group)
+        path = [group[0]]
+        seen = {group[0]: 0}
+        while True:  # walk inside the group until a module repeats: that stretch is a circle
+            step = min(m for m in graph[path[-1]] if m in members)
+            if step in seen:
+                circles.append([*path[seen[step]:], step])
+                break
+            seen[step] = len(path)
+            path.append(step)
+    return circles
+
+
+def _circle_text(circle: list[str], graph: dict[str, dict[str, str]]) -> str:
+    return ' -> '.join(circle) + ' (' + ', '.join(
+        graph[a][b] for a, b in itertools.pairwise(circle)) + ')'
+
+
+def test_no_modules_import_each_other() -> None:
+    """No circle of imports, not even one closed under `if TYPE_CHECKING:` or inside a
+    function: shared types belong in the lower module (or a small one both import)."""
+    graph = _import_graph()
+    circles = [_circle_text(circle, graph) for circle in _cycles(graph)]
+    assert not circles, 'modules that import each other:\n' + '\n'.join(circles)
+
+
+def test_the_check_catches_a_circle(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A circle closed only under TYPE_CHECKING, and one of three closed inside a function,
+    are both found and named; a package importing its own modules is no circle."""
+    fake = tmp_path / 'csom_mapper'
+    (fake / 'formats').mkdir(parents=True)
+    (fake / '__init__.py').write_text('from csom_mapper.formats.a import A\n')
+    (fake / 'formats' / 'a.py').write_text(
+        'from typing import TYPE_CHECKING\n'
+        'if TYPE_CHECKING:\n'
+        '    from csom_mapper.formats.b import B\n')
+    (fake / 'formats' / 'b.py').write_text('from csom_mapper.formats import a\n')
+    (fake / 'formats' / 'c.py').write_text('import csom_mapper.formats.d\n')
+    (fake / 'formats' / 'd.py').write_text('from csom_mapper.formats.e import E\n')
+    (fake / 'formats' / 'e.py').write_text('def f():\n    import csom_mapper.formats.c.x\n')
+    monkeypatch.setattr(__import__(__name__), 'ROOT', tmp_path)
+    monkeypatch.setattr(__import__(__name__), 'PACKAGES', ('csom_mapper',))
+    graph = _import_graph()
+    assert _cycles(graph) == [
+        ['csom_mapper.formats.a', 'csom_mapper.formats.b', 'csom_mapper.formats.a'],
+        ['csom_mapper.formats.c', 'csom_mapper.formats.d', 'csom_mapper.formats.e',
+         'csom_mapper.formats.c']]
+    assert _circle_text(_cycles(graph)[0], graph).endswith(
+        '(csom_mapper/formats/a.py:3, csom_mapper/formats/b.py:1)')
