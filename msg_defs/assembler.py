@@ -48,7 +48,7 @@ Decisions (the paper is silent on these):
   pose source's orientation when it has one (odometry, pose), else from the latest IMU.
   An empty cloud gives no observation. Detections before any pose: Rejection('no_pose');
   projected without any yaw: Rejection('no_yaw').
-- Where the camera looked (issue 10, negative evidence): once a `camera/camera_info` has
+- Where the camera looked (negative evidence): once a `camera/camera_info` has
   been received (its pinhole is kept; CameraInfo is static on a real camera and comes with
   every frame in the sim), every detection cloud, empty or not, with a pose and a yaw also
   gives a `CameraSighting`, after its VICTIM observations: the view of a level camera at
@@ -65,26 +65,38 @@ Decisions (the paper is silent on these):
   tolerance. A later detection within the model's `memory_radius` of a refused one (map
   frame, projected with the pose and yaw in either victim mode) is refused too: a partial
   view of the same object. `person=None` turns the gate off.
+
+The options are one `AssemblerOptions`, checked once when it is made: the specs of its fields
+are mapper_node's session settings of those names (csom_mapper.pipeline.settings lists them),
+so their ranges, help and defaults are written here alone.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any, Final, Protocol
 
 from csom_mapper.core.checks import check_datum
 from csom_mapper.core.errors import ObservationError
 from csom_mapper.core.geodesy import Datum, EnuFrame
 from csom_mapper.core.observation import CameraSighting, NodeClass, Observation, ObstacleSighting
-from csom_mapper.core.params import FREE_SPACE_SOURCES, POSE_SOURCES, VICTIM_POSITION_MODES
+from csom_mapper.core.param_spec import check_fields, param_field, spec_field
+from csom_mapper.core.params import (
+    FREE_SPACE_SOURCES,
+    POSE_SOURCES,
+    VICTIM_POSITION_MODES,
+    CsomParams,
+)
 from csom_mapper.core.victims import camera_view
 from msg_defs import parsers
-from msg_defs.contract import CAMERA_MOUNT, IR_ANGLES, IR_COUNT, IR_OFFSET, ir_key
+from msg_defs.contract import CAMERA_MOUNT, IR_ANGLES, IR_COUNT, IR_KEYS, IR_OFFSET
 from msg_defs.parsers import Rejection, RejectionCounter
 from msg_defs.person import DEFAULT_PERSON, NOT_A_PERSON, PersonModel, RefusedPlaces
 
-__all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_MODES', 'ObservationAssembler']
+__all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_MODES', 'AssemblerOptions',
+           'ObservationAssembler']
 
 VICTIM_MODES: Final = VICTIM_POSITION_MODES  # the choices live in csom_mapper.core.params
 
@@ -92,6 +104,70 @@ Result = list[Observation | ObstacleSighting | CameraSighting] | Rejection
 #: The start's standard deviation (m) when the datum is known: the robot is put down at the
 #: entrance, within a few centimetres.
 START_SIGMA: Final = 0.05
+
+
+@dataclass(frozen=True, slots=True)
+class AssemblerOptions:
+    """How messages become observations; the defaults are mapper_node's, and a bad value
+    raises ValueError naming it.
+
+    `victim_mode` is the map's victim_position_mode; `ir_keys` name the IR sensors (the
+    contract's by default); `datum` None is the first valid fix; `ir_angles` None is the
+    contract's for its four sensors, none for another count; `camera_mount` is where the
+    camera sits on base_link (m); `person` the person model (msg_defs.person), None = no gate.
+    """
+
+    pose_source: str = param_field(
+        'fused', "where the robot's position comes from: 'fused' (wheel odometry, GPS and IMU "
+        'yaw in an EKF, csom_mapper/pipeline/pose_filter.py; GPS alone when there is no '
+        "odometry), 'gps' (each NavSatFix as it comes), 'odometry' or 'pose' (PoseStamped)",
+        choices=POSE_SOURCES)
+    victim_mode: str = spec_field(CsomParams.spec('victim_position_mode'))
+    ir_keys: tuple[str, ...] = IR_KEYS
+    datum: tuple[float, float, float] | None = None
+    free_space_from: str = param_field(
+        'ir', "'ir': one free-space observation per set of IR readings; 'pose': every pose is "
+        'free space', choices=FREE_SPACE_SOURCES)
+    default_free_confidence: float = param_field(
+        1.0, "free-space confidence of a pose when free_space_from is 'pose' (no IR)",
+        low=0.0, high=1.0)
+    clamp_ranges: bool = param_field(
+        False, 'take finite ranges outside [min, max] as +/-inf (sensors not following REP 117)')
+    gps_fallback_sigma: float = param_field(
+        3.0, "GPS standard deviation (m) for 'fused' when a NavSatFix has no covariance "
+        '(COVARIANCE_TYPE_UNKNOWN)', low=0.0, low_open=True)
+    yaw_fallback_sigma: float = param_field(
+        0.3, "IMU yaw standard deviation (rad) for 'fused' when an Imu has no orientation "
+        'covariance', low=0.0, low_open=True)
+    ir_angles: tuple[float, ...] | None = None
+    ir_offset: float = param_field(
+        IR_OFFSET, 'distance (m) from base_link at which the IR ranges start', low=0.0)
+    camera_mount: tuple[float, float, float] = CAMERA_MOUNT
+    person: PersonModel | None = DEFAULT_PERSON
+
+    def __post_init__(self) -> None:
+        """The fields with a spec checked by it; the IR keys, angles, datum and camera mount
+        checked and made tuples of str and float."""
+        check_fields(self)
+        keys = tuple(str(k) for k in self.ir_keys)
+        if not keys or len(set(keys)) != len(keys):
+            raise ValueError(f'IR keys must be a non-empty list of distinct names: {keys}')
+        given = self.ir_angles
+        angles = tuple(float(a) for a in (
+            given if given is not None else IR_ANGLES if len(keys) == IR_COUNT else ()))
+        if angles and len(angles) != len(keys):
+            raise ValueError(f'ir_angles must give one angle per IR sensor ({len(keys)}), '
+                             f'got {len(angles)}')
+        if not all(math.isfinite(a) for a in angles):
+            raise ValueError(f'ir_angles must be finite, got {angles}')
+        mount = tuple(float(v) for v in self.camera_mount)
+        if len(mount) != 3 or not all(math.isfinite(v) for v in mount):
+            raise ValueError(f'camera_mount must be 3 finite numbers (m), '
+                             f'got {self.camera_mount!r}')
+        object.__setattr__(self, 'ir_keys', keys)
+        object.__setattr__(self, 'ir_angles', angles)
+        object.__setattr__(self, 'datum', check_datum(self.datum))
+        object.__setattr__(self, 'camera_mount', mount)
 
 
 class UpdateOutcome(Protocol):
@@ -136,84 +212,19 @@ class PoseEstimator(Protocol):
 class ObservationAssembler:
     """Messages in, observations out; see the module docstring for every rule.
 
-    Keyword-only options: `pose_source` ('gps' | 'odometry' | 'pose'), `victim_mode`
-    ('robot' | 'projected'), `ir_count` (an int n for keys 'front_0'..'front_{n-1}', or a
-    list of keys such as ['ps0', 'ps1']), `datum` (None = first valid fix, or (lat0, lon0,
-    alt0)), `free_space_from` ('ir' | 'pose'), `default_free_confidence` (in [0, 1], for
-    'pose'), `clamp_ranges` (take finite Range readings outside the limits as +/-inf instead
-    of rejecting them; for robots that do not follow REP 117), `pose_estimator` (required
-    for 'fused'), `gps_fallback_sigma` and `yaw_fallback_sigma` (m and rad, for inputs that
-    carry no covariance), `person` (the person model that gates detections by their
-    measured size, msg_defs.person; None = no gate).
+    `options` say how (AssemblerOptions); `pose_estimator` is required for 'fused'.
     """
 
-    def __init__(
-        self,
-        *,
-        pose_source: str = 'gps',
-        victim_mode: str = 'robot',
-        ir_count: int | Sequence[str] = 4,
-        datum: Sequence[float] | None = None,
-        free_space_from: str = 'ir',
-        default_free_confidence: float = 1.0,
-        clamp_ranges: bool = False,
-        pose_estimator: PoseEstimator | None = None,
-        gps_fallback_sigma: float = 3.0,
-        yaw_fallback_sigma: float = 0.3,
-        ir_angles: Sequence[float] | None = None,
-        ir_offset: float = IR_OFFSET,
-        camera_mount: Sequence[float] = CAMERA_MOUNT,
-        person: PersonModel | None = DEFAULT_PERSON,
-    ) -> None:
-        if pose_source not in POSE_SOURCES:
-            raise ValueError(f'pose_source must be one of {POSE_SOURCES}, got {pose_source!r}')
-        if victim_mode not in VICTIM_MODES:
-            raise ValueError(f'victim_mode must be one of {VICTIM_MODES}, got {victim_mode!r}')
-        if free_space_from not in FREE_SPACE_SOURCES:
-            raise ValueError(
-                f'free_space_from must be one of {FREE_SPACE_SOURCES}, got {free_space_from!r}'
-            )
-        if not 0.0 <= float(default_free_confidence) <= 1.0:
-            raise ValueError(
-                f'default_free_confidence must be in [0, 1], got {default_free_confidence}'
-            )
-        if pose_source == 'fused' and pose_estimator is None:
+    def __init__(self, options: AssemblerOptions, *,
+                 pose_estimator: PoseEstimator | None = None) -> None:
+        if options.pose_source == 'fused' and pose_estimator is None:
             raise ValueError("pose_source 'fused' needs a pose_estimator")
-        for name, value in (('gps_fallback_sigma', gps_fallback_sigma),
-                            ('yaw_fallback_sigma', yaw_fallback_sigma)):
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f'{name} must be a number > 0, got {value!r}')
-        if isinstance(ir_count, int):
-            if ir_count < 1:
-                raise ValueError(f'ir_count must be >= 1, got {ir_count}')
-            keys = tuple(ir_key(i) for i in range(ir_count))
-        else:
-            keys = tuple(str(k) for k in ir_count)
-            if not keys or len(set(keys)) != len(keys):
-                raise ValueError(f'IR keys must be a non-empty list of distinct names: {keys}')
-        self.pose_source = pose_source
-        self.victim_mode = victim_mode
-        self.free_space_from = free_space_from
-        self.default_free_confidence = float(default_free_confidence)
-        self.clamp_ranges = bool(clamp_ranges)
-        self.ir_keys: tuple[str, ...] = keys
-        if ir_angles is None:
-            ir_angles = IR_ANGLES if len(keys) == IR_COUNT else ()
-        angles = tuple(float(a) for a in ir_angles)
-        if angles and len(angles) != len(keys):
-            raise ValueError(f'ir_angles must give one angle per IR sensor ({len(keys)}), '
-                             f'got {len(angles)}')
-        if not (all(math.isfinite(a) for a in angles) and math.isfinite(ir_offset)
-                and ir_offset >= 0.0):
-            raise ValueError('ir_angles must be finite and ir_offset a number >= 0')
-        self._ir_angles = dict(zip(keys, angles, strict=False))
-        self._ir_offset = float(ir_offset)
-        mount = tuple(float(v) for v in camera_mount)
-        if len(mount) != 3 or not all(math.isfinite(v) for v in mount):
-            raise ValueError(f'camera_mount must be 3 finite numbers (m), got {camera_mount!r}')
-        self._camera_mount = mount
-        self.person = person
-        self._refused = RefusedPlaces(person.memory_radius if person is not None else 0.0)
+        self.options = options
+        self.ir_keys: tuple[str, ...] = options.ir_keys
+        self._ir_angles = dict(zip(options.ir_keys, options.ir_angles or (), strict=False))
+        self.person = options.person
+        self._refused = RefusedPlaces(
+            options.person.memory_radius if options.person is not None else 0.0)
         self._camera: parsers.CameraIntrinsics | None = None
         self._range: dict[str, float] = {}
         self._range_stamp: dict[str, float] = {}
@@ -221,13 +232,12 @@ class ObservationAssembler:
         self.emitted: dict[NodeClass, int] = {NodeClass.WAYPOINT: 0, NodeClass.VICTIM: 0}
         self.clamped_ranges = 0
         self._frame: EnuFrame | None = None
-        checked = check_datum(datum)
-        if checked is not None:
-            self._frame = EnuFrame(*checked)
+        if options.datum is not None:
+            self._frame = EnuFrame(*options.datum)
         self.position: tuple[float, float, float] | None = None
-        self._estimator = pose_estimator if pose_source == 'fused' else None
-        self._gps_fallback_var = gps_fallback_sigma * gps_fallback_sigma
-        self._yaw_fallback_var = yaw_fallback_sigma * yaw_fallback_sigma
+        self._estimator = pose_estimator if options.pose_source == 'fused' else None
+        self._gps_fallback_var = options.gps_fallback_sigma * options.gps_fallback_sigma
+        self._yaw_fallback_var = options.yaw_fallback_sigma * options.yaw_fallback_sigma
         self._started = False
         self._continuous = True
         self._pose_yaw: float | None = None
@@ -245,13 +255,7 @@ class ObservationAssembler:
         self._continuous = False
 
     def __repr__(self) -> str:
-        return (
-            f'ObservationAssembler(pose_source={self.pose_source!r}, '
-            f'victim_mode={self.victim_mode!r}, ir_count={list(self.ir_keys)!r}, '
-            f'datum={self.datum!r}, free_space_from={self.free_space_from!r}, '
-            f'default_free_confidence={self.default_free_confidence!r}, '
-            f'clamp_ranges={self.clamp_ranges!r})'
-        )
+        return f'ObservationAssembler({self.options!r})'
 
     # -- state -----------------------------------------------------------------------------
 
@@ -286,10 +290,10 @@ class ObservationAssembler:
         return obs
 
     def _after_pose(self, stamp: float) -> Result:
-        if self.free_space_from == 'pose':
+        if self.options.free_space_from == 'pose':
             assert self.position is not None
             obs = self._observation(
-                NodeClass.WAYPOINT, self.position, self.default_free_confidence, stamp
+                NodeClass.WAYPOINT, self.position, self.options.default_free_confidence, stamp
             )
             return obs if isinstance(obs, Rejection) else [obs]
         return self._try_free_space(stamp)
@@ -318,7 +322,7 @@ class ObservationAssembler:
         for key, angle in self._ir_angles.items():
             r = self._range.get(key, math.inf)
             if math.isfinite(r):
-                d = self._ir_offset + max(r, 0.0)
+                d = self.options.ir_offset + max(r, 0.0)
                 points.append((px + d * math.cos(yaw + angle), py + d * math.sin(yaw + angle)))
         return ObstacleSighting(tuple(points)) if points else None
 
@@ -328,7 +332,7 @@ class ObservationAssembler:
         """sensor_msgs/NavSatFix: the pose ('gps'), or a fix for the estimator ('fused')."""
         if self._estimator is not None:
             return self._fuse_fix(msg)
-        if self.pose_source != 'gps':
+        if self.options.pose_source != 'gps':
             return []
         fix = parsers.parse_navsatfix(msg)
         if isinstance(fix, Rejection):
@@ -357,13 +361,13 @@ class ObservationAssembler:
         ('fused'); ignored otherwise."""
         if self._estimator is not None:
             return self._fuse_odometry(msg)
-        if self.pose_source != 'odometry':
+        if self.options.pose_source != 'odometry':
             return []
         return self._on_pose_reading(parsers.parse_odometry(msg))
 
     def on_pose(self, msg: Any) -> Result:
         """geometry_msgs/PoseStamped: the pose and yaw when pose_source='pose' (else ignored)."""
-        if self.pose_source != 'pose':
+        if self.options.pose_source != 'pose':
             return []
         return self._on_pose_reading(parsers.parse_pose_stamped(msg))
 
@@ -458,9 +462,9 @@ class ObservationAssembler:
                 return self._reject(
                     Rejection('unknown_ir_sensor', f'key {key!r} not in {list(self.ir_keys)}')
                 )
-        if self.free_space_from != 'ir':
+        if self.options.free_space_from != 'ir':
             return []
-        reading = parsers.parse_range(msg, clamp=self.clamp_ranges)
+        reading = parsers.parse_range(msg, clamp=self.options.clamp_ranges)
         if isinstance(reading, Rejection):
             return self._reject(reading)
         if reading.clamped:
@@ -489,7 +493,7 @@ class ObservationAssembler:
             return None
         px, py, pz = self.position
         c, s = math.cos(yaw), math.sin(yaw)
-        mx, my, mz = self._camera_mount
+        mx, my, mz = self.options.camera_mount
         view = camera_view(px + c * mx - s * my, py + s * mx + c * my, pz + mz, yaw,
                            width=cam.width, height=cam.height, fx=cam.fx, fy=cam.fy,
                            cx=cam.cx, cy=cam.cy)
@@ -506,7 +510,7 @@ class ObservationAssembler:
         person = self.person
         if person is None or not cloud.points:
             return cloud, ()
-        mx, my, mz = self._camera_mount
+        mx, my, mz = self.options.camera_mount
         cam = self._camera
         focal = None if cam is None else min(cam.fx, cam.fy)
         where = self._map_points(cloud)
@@ -561,7 +565,7 @@ class ObservationAssembler:
                 Rejection('no_pose', f'{len(cloud.points)} detections before any pose')
             )
         px, py, pz = self.position
-        if self.victim_mode == 'robot':
+        if self.options.victim_mode == 'robot':
             positions = [self.position] * len(cloud.points)
         else:
             yaw = self.yaw

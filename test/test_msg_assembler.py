@@ -12,7 +12,7 @@ from csom_mapper.core.geodesy import enu_to_geodetic
 from csom_mapper.core.observation import NodeClass, Observation, ObstacleSighting
 from csom_mapper.pipeline.pose_filter import PoseFilter
 from msg_defs import builders, contract
-from msg_defs.assembler import ObservationAssembler
+from msg_defs.assembler import AssemblerOptions, ObservationAssembler
 from msg_defs.parsers import Rejection
 from msg_defs.types import MessageTypes, RclpyTypes, RosbagsTypes, jazzy_typestore
 
@@ -21,6 +21,13 @@ RCLPY = RclpyTypes()
 ROSBAGS = RosbagsTypes(STORE)
 DATUM = (47.0, 8.0, 400.0)
 S = 1_000_000_000
+
+
+def raw(**options: Any) -> ObservationAssembler:
+    """An assembler of the raw GPS pipeline in the paper's victim mode, unless `options` say
+    otherwise."""
+    return ObservationAssembler(AssemblerOptions(**{'pose_source': 'gps', 'victim_mode': 'robot',
+                                                    **options}))
 
 
 def gps(T: MessageTypes, t: float, e: float, n: float, ok: bool = True) -> Any:
@@ -54,7 +61,7 @@ def odom(T: MessageTypes, t: float, x: float, y: float, yaw: float) -> Any:
 
 def test_free_space_from_four_ir_readings():
     """One WAYPOINT per complete set of fresh IR readings, confidence 1 - mean gamma."""
-    a = ObservationAssembler(datum=DATUM)
+    a = raw(datum=DATUM)
     assert a.on_navsatfix(gps(RCLPY, 0.0, 3.0, 4.0)) == []
     # gammas: +inf -> 0, 0.05 -> 0.5, 0.0 (min) -> 1, -inf... here 0.075 -> 0.25
     out: list[Any] = []
@@ -78,7 +85,7 @@ def test_free_space_from_four_ir_readings():
 def test_a_reading_applied_ahead_of_its_set_counts_for_the_next():
     """Sensor 0's reading of the next cycle applied before the others' of this one (an idle
     flush took one topic ahead): this set completes, and so does the next one."""
-    a = ObservationAssembler(datum=DATUM)
+    a = raw(datum=DATUM)
     a.on_navsatfix(gps(RCLPY, 0.0, 0.0, 0.0))
     assert a.on_range(0, ir(RCLPY, 1.0, None)) == []
     assert a.on_range(1, ir(RCLPY, 1.0, None)) == []
@@ -95,7 +102,7 @@ def test_a_reading_applied_ahead_of_its_set_counts_for_the_next():
 
 def test_free_space_waits_for_a_pose():
     """A complete IR set before any pose emits nothing; the first pose then emits it."""
-    a = ObservationAssembler(datum=DATUM)
+    a = raw(datum=DATUM)
     for i in range(4):
         assert a.on_range(i, ir(RCLPY, 1.0, None)) == []
     (obs,) = a.on_navsatfix(gps(RCLPY, 1.5, 0.0, 0.0))
@@ -105,7 +112,7 @@ def test_free_space_waits_for_a_pose():
 
 def test_rejected_ir_reading_does_not_count():
     """A Range outside its limits is rejected, counted, and does not refresh its sensor."""
-    a = ObservationAssembler(datum=DATUM)
+    a = raw(datum=DATUM)
     a.on_navsatfix(gps(RCLPY, 0.0, 0.0, 0.0))
     for i in range(3):
         a.on_range(i, ir(RCLPY, 1.0, None))
@@ -118,7 +125,7 @@ def test_rejected_ir_reading_does_not_count():
 
 def test_datum_from_first_valid_fix():
     """NO_FIX and NaN fixes are rejected; the first valid fix is the datum, at (0, 0, 0)."""
-    a = ObservationAssembler(free_space_from='pose', default_free_confidence=0.7)
+    a = raw(free_space_from='pose', default_free_confidence=0.7)
     assert a.on_navsatfix(gps(RCLPY, 0.0, 5.0, 5.0, ok=False)).reason == 'gps_no_fix'
     nan_fix = gps(RCLPY, 0.1, 5.0, 5.0)
     nan_fix.latitude = math.nan
@@ -137,7 +144,7 @@ def test_datum_from_first_valid_fix():
 
 def test_explicit_datum_and_ir_ignored_in_pose_mode():
     """With a datum given, positions are ENU around it; IR is ignored when free space is 'pose'."""
-    a = ObservationAssembler(datum=DATUM, free_space_from='pose')
+    a = raw(datum=DATUM, free_space_from='pose')
     (obs,) = a.on_navsatfix(gps(RCLPY, 0.0, 12.0, 34.0))
     assert obs.position == pytest.approx((12.0, 34.0, 0.0), abs=1e-6)
     assert a.on_range(0, ir(RCLPY, 0.0, None)) == []
@@ -145,7 +152,7 @@ def test_explicit_datum_and_ir_ignored_in_pose_mode():
 
 def test_victims_robot_mode():
     """Each detection becomes a VICTIM at the robot's position with its confidence."""
-    a = ObservationAssembler(datum=DATUM)
+    a = raw(datum=DATUM)
     assert a.on_detections(det(RCLPY, 0.0, [(1, 0, 0, 0.5)])).reason == 'no_pose'
     a.on_navsatfix(gps(RCLPY, 0.5, 2.0, 1.0))
     assert a.on_detections(det(RCLPY, 1.0, [])) == []
@@ -158,7 +165,7 @@ def test_victims_robot_mode():
 
 def test_victims_projected_with_imu_yaw():
     """GPS has no heading: projected victims use the IMU yaw, pose + Rz(yaw) (x, y, z)."""
-    a = ObservationAssembler(datum=DATUM, victim_mode='projected')
+    a = raw(datum=DATUM, victim_mode='projected')
     a.on_navsatfix(gps(RCLPY, 0.0, 2.0, 1.0))
     assert a.on_detections(det(RCLPY, 0.1, [(1, 0, 0, 0.5)])).reason == 'no_yaw'
     assert a.on_imu(imu(RCLPY, 0.2, math.pi / 2)) == []
@@ -168,7 +175,7 @@ def test_victims_projected_with_imu_yaw():
 
 def test_victims_projected_with_odometry_yaw():
     """Odometry's orientation wins over the IMU; the projection is checked numerically."""
-    a = ObservationAssembler(pose_source='odometry', victim_mode='projected')
+    a = raw(pose_source='odometry', victim_mode='projected')
     a.on_imu(imu(RCLPY, 0.0, 2.0))  # ignored while odometry has a yaw
     yaw = math.radians(30.0)
     a.on_odometry(odom(RCLPY, 1.0, 1.0, -1.0, yaw))
@@ -183,7 +190,7 @@ def test_victims_projected_with_odometry_yaw():
 
 def test_pose_source_pose_and_custom_ir_keys():
     """PoseStamped as pose source, e-puck style IR keys, clamped readings, unknown keys."""
-    a = ObservationAssembler(pose_source='pose', ir_count=['ps0', 'ps7'], clamp_ranges=True)
+    a = raw(pose_source='pose', ir_keys=('ps0', 'ps7'), clamp_ranges=True)
     pose = RCLPY.PoseStamped()
     pose.pose.position.x = 4.0
     pose.pose.orientation.w = 1.0
@@ -207,15 +214,19 @@ def test_pose_source_pose_and_custom_ir_keys():
         {'victim_mode': 'guess'},
         {'free_space_from': 'camera'},
         {'default_free_confidence': 1.5},
-        {'ir_count': 0},
-        {'ir_count': ['a', 'a']},
+        {'ir_keys': ()},
+        {'ir_keys': ('a', 'a')},
         {'datum': (1.0, 2.0)},
+        {'ir_offset': -0.1},
+        {'gps_fallback_sigma': 0.0},
+        {'ir_angles': (0.0, math.inf, 0.0, 0.0)},
+        {'camera_mount': (0.1, 0.0)},
     ],
 )
 def test_bad_options_refused(kwargs: dict[str, Any]):
-    """Misuse fails fast at construction."""
+    """Misuse fails fast when the options are made."""
     with pytest.raises(ValueError):
-        ObservationAssembler(**kwargs)
+        AssemblerOptions(**kwargs)
 
 
 def script(T: MessageTypes) -> list[tuple[str, Any, Any]]:
@@ -254,21 +265,22 @@ def test_live_equals_offline(mode: str):
             'on_detections': contract.DETECTIONS.msg_type,
         }[method]
         offline_steps.append((method, key, STORE.deserialize_cdr(serialize_message(msg), msgtype)))
-    live = ObservationAssembler(victim_mode=mode)
-    offline = ObservationAssembler(victim_mode=mode)
+    live = raw(victim_mode=mode)
+    offline = raw(victim_mode=mode)
     a, b = run(live, live_steps), run(offline, offline_steps)
     assert len(a) > 10
     assert a == b  # bit for bit
     assert live.rejections.as_dict() == offline.rejections.as_dict() == {'gps_no_fix': 1}
     # Built directly with rosbags types, too.
-    assert run(ObservationAssembler(victim_mode=mode), script(ROSBAGS)) == a
+    assert run(raw(victim_mode=mode), script(ROSBAGS)) == a
 
 
 # -- the fused pose -----------------------------------------------------------------------
 
 def _fused(**kw: Any) -> ObservationAssembler:
-    return ObservationAssembler(pose_source='fused', pose_estimator=PoseFilter(), datum=DATUM,
-                                victim_mode='projected', **kw)
+    return ObservationAssembler(AssemblerOptions(pose_source='fused', datum=DATUM,
+                                                 victim_mode='projected', **kw),
+                                pose_estimator=PoseFilter())
 
 
 def _odom(T: MessageTypes, t: float, x: float, y: float, yaw: float, var: float) -> Any:
@@ -302,13 +314,13 @@ def test_fused_pose_follows_odometry_and_gates_a_gps_outlier(T: MessageTypes) ->
 def test_fused_needs_its_estimator() -> None:
     """'fused' without an estimator is a usage error, not a silent raw pipeline."""
     with pytest.raises(ValueError, match='pose_estimator'):
-        ObservationAssembler(pose_source='fused')
+        ObservationAssembler(AssemblerOptions(pose_source='fused'))
 
 
 def test_ir_hits_become_obstacle_sightings() -> None:
     """A complete IR set with a yaw gives the points it hit, in the map frame, before the
     waypoint observation: pose + R(yaw + angle) (offset + range)."""
-    a = ObservationAssembler(pose_source='odometry')
+    a = raw(pose_source='odometry')
     a.on_odometry(odom(RCLPY, 0.0, 1.0, 2.0, math.pi / 2))
     out: list[Any] = []
     for i, value in enumerate([None, 0.05, None, None]):
@@ -321,4 +333,4 @@ def test_ir_hits_become_obstacle_sightings() -> None:
     angle = math.pi / 2 + contract.IR_ANGLES[1]
     assert (x, y) == pytest.approx((1.0 + d * math.cos(angle), 2.0 + d * math.sin(angle)))
     with pytest.raises(ValueError, match='one angle per IR sensor'):
-        ObservationAssembler(ir_angles=[0.0, 1.0])
+        AssemblerOptions(ir_angles=(0.0, 1.0))

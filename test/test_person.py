@@ -13,7 +13,7 @@ from csom_mapper.core.victims import VictimState, frames_to_inactive
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.settings import person_model, settings_of
 from msg_defs import builders, contract
-from msg_defs.assembler import ObservationAssembler
+from msg_defs.assembler import AssemblerOptions, ObservationAssembler
 from msg_defs.parsers import Detection
 from msg_defs.person import DEFAULT_PERSON, NOT_A_PERSON, PersonModel
 from msg_defs.types import RosbagsTypes, jazzy_typestore
@@ -34,8 +34,8 @@ def cloud(stamp_ns: int, *points: tuple[float, ...]) -> object:
 def assembler(person: PersonModel | None = DEFAULT_PERSON) -> ObservationAssembler:
     """A projected-mode assembler with a pose at the origin, heading east, and the sim's
     CameraInfo."""
-    a = ObservationAssembler(pose_source='odometry', victim_mode='projected',
-                             free_space_from='pose', person=person)
+    a = ObservationAssembler(AssemblerOptions(pose_source='odometry', victim_mode='projected',
+                                              free_space_from='pose', person=person))
     a.on_odometry(builders.build_odometry(T, 1, 'odom', 'base_link', 0.0, 0.0, 0.0, COV3,
                                           0.0, 0.0, (1e-4, 0, 0, 1e-4)))
     a.on_camera_info(builders.build_camera_info(T, 1, contract.CAMERA_FRAME, 80, 60,
@@ -116,8 +116,9 @@ def test_the_pixel_tolerance_grows_with_range() -> None:
     a = assembler()
     assert len(victims(a.on_detections(cloud(2, far)))) == 1
     assert victims(a.on_detections(cloud(3, near))) == []
-    blind = ObservationAssembler(pose_source='odometry', victim_mode='projected',
-                                 free_space_from='pose')
+    blind = ObservationAssembler(AssemblerOptions(pose_source='odometry',
+                                                  victim_mode='projected',
+                                                  free_space_from='pose'))
     blind.on_odometry(builders.build_odometry(T, 1, 'odom', 'base_link', 0.0, 0.0, 0.0, COV3,
                                           0.0, 0.0, (1e-4, 0, 0, 1e-4)))
     assert victims(blind.on_detections(cloud(2, far))) == []

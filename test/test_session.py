@@ -266,6 +266,6 @@ def test_a_loaded_map_keeps_the_victim_mode_it_was_built_with() -> None:
     session = MappingSession(CsomParams(victim_position_mode='robot', learning_rate=0.2),
                              som=loaded)
     assert session.som.params.learning_rate == 0.2
-    assert session.assembler.victim_mode == 'robot'
+    assert session.assembler.options.victim_mode == 'robot'
     with pytest.raises(ValueError, match="cannot change from 'robot' to 'projected'"):
         session.set_params(CsomParams())

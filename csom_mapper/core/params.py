@@ -221,6 +221,14 @@ class CsomParams:
         """Name, type, default, range and description of every parameter, in field order."""
         return field_specs(cls)
 
+    @classmethod
+    def spec(cls, name: str) -> ParamSpec:
+        """The spec of one parameter (KeyError for a name that is none)."""
+        for spec in field_specs(cls):
+            if spec.name == name:
+                return spec
+        raise KeyError(name)
+
     def to_dict(self) -> dict[str, ParamValue]:
         """Plain values by name, in field order (the map file's `params`)."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

@@ -31,6 +31,7 @@ refused by the pose filter (time went backwards) and its observations placed at 
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import itertools
 from collections import Counter
@@ -44,13 +45,15 @@ from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.pipeline.pose_filter import PoseEstimate, PoseFilter, PoseFilterParams
 from csom_mapper.pipeline.settings import (
+    PERSON_SETTINGS,
     check_settings,
     datum_from,
     person_model,
+    person_settings,
     setting,
     settings_of,
 )
-from msg_defs.assembler import ObservationAssembler
+from msg_defs.assembler import AssemblerOptions, ObservationAssembler
 from msg_defs.parsers import Rejection, stamp_ns
 from msg_defs.person import PersonModel
 
@@ -77,7 +80,8 @@ class SessionOptions:
     """How messages become observations (not CSOM parameters: those are CsomParams).
 
     The session settings of csom_mapper.pipeline.settings, as the session uses them: the
-    defaults are theirs; `from_settings` builds one from parameter values.
+    defaults are theirs, and an option holding a setting's value as it is is checked by its
+    spec. `from_settings` builds one from parameter values, `with_settings` changes some.
     """
 
     pose_source: str = setting('pose_source').default
@@ -100,20 +104,38 @@ class SessionOptions:
     # None: the pose source, the IR sensors (free space from IR) and the detections
     expected_inputs: tuple[tuple[str, str | None], ...] | None = None
 
+    def __post_init__(self) -> None:
+        """The options that hold a setting's value as it is, checked by its spec."""
+        for name in _AS_SET:
+            object.__setattr__(self, name, setting(name).check(getattr(self, name)))
+
     @classmethod
     def from_settings(cls, values: Mapping[str, Any]) -> SessionOptions:
         """From session setting values by name (ROS parameters, a parameter file, options);
         those not given take their defaults. A bad value raises ValueError naming it."""
-        v = {**{s.name: s.default for s in settings_of('session')}, **check_settings(values)}
-        return cls(pose_source=v['pose_source'], free_space_from=v['free_space_from'],
-                   default_free_confidence=v['default_free_confidence'],
-                   ir_keys=ir_keys_from(v['ir_topics']), datum=datum_from(v['datum']),
-                   clamp_ranges=v['clamp_ranges'], reorder_window=v['reorder_window'],
-                   gps_fallback_sigma=v['gps_fallback_sigma'],
-                   yaw_fallback_sigma=v['yaw_fallback_sigma'], ir_angles=v['ir_angles'],
-                   ir_offset=v['ir_offset'], gps_bias_share=v['gps_bias_share'],
-                   gps_bias_tau=v['gps_bias_tau'], on_time_jump=v['on_time_jump'],
-                   person=person_model(v))
+        return cls().with_settings(values)
+
+    def with_settings(self, values: Mapping[str, Any]) -> SessionOptions:
+        """A copy with the session settings given by name applied: ir_topics give the IR keys,
+        datum goes through datum_from and the person settings make the person model (those
+        not given are this one's). A bad value raises ValueError naming it; node settings
+        are checked and not used."""
+        given = check_settings(values)
+        changes: dict[str, Any] = {name: given[name] for name in _AS_SET if name in given}
+        if 'ir_topics' in given:
+            changes['ir_keys'] = ir_keys_from(given['ir_topics'])
+        if 'datum' in given:
+            changes['datum'] = datum_from(given['datum'])
+        person = {name: given[name] for name in ('person_gate', *PERSON_SETTINGS)
+                  if name in given}
+        if person:
+            changes['person'] = person_model({**person_settings(self.person), **person})
+        return dataclasses.replace(self, **changes)
+
+
+# The options that hold a session setting's value as it is (datum is datum_from's result).
+_AS_SET = tuple(f.name for f in dataclasses.fields(SessionOptions)
+                if f.name in {s.name for s in settings_of('session')} and f.name != 'datum')
 
 
 class MappingSession:
@@ -138,8 +160,6 @@ class MappingSession:
         self._last_ns: dict[tuple[str, str], int] = {}  # newest stamp of each input
         self._new_window()
         self._window_ns = round(self.options.reorder_window * 1e9)
-        if self._window_ns < 0:
-            raise ValueError(f'reorder_window must be >= 0 s, got {self.options.reorder_window}')
         self._new_assembler()
 
     def _new_window(self) -> None:
@@ -170,16 +190,14 @@ class MappingSession:
         self._pose_filter = PoseFilter(PoseFilterParams(
             gps_bias_share=o.gps_bias_share, gps_bias_tau=o.gps_bias_tau)
         ) if o.pose_source == 'fused' else None
-        self.assembler = ObservationAssembler(
-            pose_source=o.pose_source,
-            victim_mode=self.som.params.victim_position_mode,
-            ir_count=list(o.ir_keys), datum=datum, free_space_from=o.free_space_from,
+        self.assembler = ObservationAssembler(AssemblerOptions(
+            pose_source=o.pose_source, victim_mode=self.som.params.victim_position_mode,
+            ir_keys=o.ir_keys, datum=datum, free_space_from=o.free_space_from,
             default_free_confidence=o.default_free_confidence, clamp_ranges=o.clamp_ranges,
-            pose_estimator=self._pose_filter,
             gps_fallback_sigma=o.gps_fallback_sigma, yaw_fallback_sigma=o.yaw_fallback_sigma,
             ir_angles=o.ir_angles if len(o.ir_angles) == len(o.ir_keys) else (),
             ir_offset=o.ir_offset, person=o.person,
-        )
+        ), pose_estimator=self._pose_filter)
 
     @property
     def rejections(self) -> dict[str, int]:
@@ -298,7 +316,7 @@ class MappingSession:
                 if isinstance(obs, ObstacleSighting):
                     self.som.see_obstacles(obs.points)
                     continue
-                if isinstance(obs, CameraSighting):  # negative evidence (issue 10)
+                if isinstance(obs, CameraSighting):  # negative evidence
                     self.som.look(obs.view, obs.points, obs.stamp)
                     if obs.refuted:
                         self.som.refute(obs.refuted, obs.refute_radius, obs.stamp)

@@ -1,8 +1,11 @@
-"""Every setting of the mapper besides the CSOM's own, defined once: name, type, default,
-range or choices, help, and who reads it.
+"""Every setting of the mapper besides the CSOM's own: name, type, default, range or choices,
+help, and who reads it.
 
 The CSOM's parameters are `CsomParams` (csom_mapper.core.params); the settings here are the
-rest of mapper_node's parameters, as `ParamSpec`s with a scope:
+rest of mapper_node's parameters, as `ParamSpec`s with a scope. Those that are options of the
+message layer's assembler (pose_source, free_space_from, the fallback sigmas, ir_offset, ...)
+are declared by `AssemblerOptions` (msg_defs.assembler) and listed here; the others are
+declared here:
 
 - 'session': how messages become observations (`SessionOptions`); the live node and
   `csom replay` both read them, from ROS parameters or a parameter file and options.
@@ -23,13 +26,16 @@ import textwrap
 from collections.abc import Iterable, Mapping
 from typing import Any, Final
 
-from csom_mapper.core.params import FREE_SPACE_SOURCES, POSE_SOURCES, CsomParams, ParamSpec
+from csom_mapper.core.param_spec import ParamSpec, field_specs, param_spec
+from csom_mapper.core.params import CsomParams
 from csom_mapper.pipeline.pose_filter import PoseFilterParams
 from msg_defs import contract
+from msg_defs.assembler import AssemblerOptions
 from msg_defs.person import PersonModel
 
 __all__ = [
     'INPUT_QOS',
+    'PERSON_SETTINGS',
     'ROS_BUILTIN_PARAMETERS',
     'SETTINGS',
     'check_settings',
@@ -38,6 +44,7 @@ __all__ = [
     'parameters_help',
     'parameters_yaml',
     'person_model',
+    'person_settings',
     'setting',
     'settings_of',
 ]
@@ -49,28 +56,23 @@ ROS_BUILTIN_PARAMETERS: Final = ('use_sim_time', 'start_type_description_service
 
 
 _FILTER: Final = PoseFilterParams()  # the pose filter's defaults, for its settings
+_ASSEMBLER: Final = {spec.name: spec for spec in field_specs(AssemblerOptions)}
 
 
-def _setting(name: str, default: Any, text: str, *, scope: str, low: float | None = None,
-             high: float | None = None, low_open: bool = False,
-             choices: tuple[str, ...] = ()) -> ParamSpec:
-    """A read-only setting; its type is its default's (a tuple is a list of its items' type)."""
-    kind, item = (list, type(default[0])) if isinstance(default, tuple) else (type(default), None)
-    return ParamSpec(name=name, type=kind, default=default, low=low, high=high,
-                     low_open=low_open, description=text, choices=choices, read_only=True,
-                     scope=scope, item=item)
+def _assembler(name: str) -> ParamSpec:
+    """The assembler option `name` as a read-only session setting (its spec is the option's)."""
+    return _ASSEMBLER[name]._replace(read_only=True, scope='session')
+
+
+def _setting(name: str, default: Any, text: str, *, scope: str, **facts: Any) -> ParamSpec:
+    """A read-only setting declared here."""
+    return param_spec(name, default, text, read_only=True, scope=scope, **facts)
 
 
 SETTINGS: Final[tuple[ParamSpec, ...]] = (
-    _setting('pose_source', 'fused', "where the robot's position comes from: 'fused' (wheel "
-             'odometry, GPS and IMU yaw in an EKF, csom_mapper/pipeline/pose_filter.py; GPS '
-             "alone when there is no odometry), 'gps' (each NavSatFix as it comes), "
-             "'odometry' or 'pose' (PoseStamped)", scope='session', choices=POSE_SOURCES),
-    _setting('gps_fallback_sigma', 3.0, "GPS standard deviation (m) for 'fused' when a "
-             'NavSatFix has no covariance (COVARIANCE_TYPE_UNKNOWN)', scope='session',
-             low=0.0, low_open=True),
-    _setting('yaw_fallback_sigma', 0.3, "IMU yaw standard deviation (rad) for 'fused' when "
-             'an Imu has no orientation covariance', scope='session', low=0.0, low_open=True),
+    _assembler('pose_source'),
+    _assembler('gps_fallback_sigma'),
+    _assembler('yaw_fallback_sigma'),
     _setting('gps_bias_share', _FILTER.gps_bias_share, "for 'fused' with odometry: the share "
              "of a fix's reported variance that is a slowly wandering bias (multipath, "
              'atmosphere), estimated as two more filter states; the rest is white noise '
@@ -82,20 +84,15 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              "window and the pose estimate start again, and 'keep' maps on into the same map "
              "(nothing links across the jump) or 'reset' starts a new map", scope='session',
              choices=TIME_JUMP_ACTIONS),
-    _setting('free_space_from', 'ir', "'ir': one free-space observation per set of IR "
-             "readings; 'pose': every pose is free space", scope='session',
-             choices=FREE_SPACE_SOURCES),
-    _setting('default_free_confidence', 1.0, "free-space confidence of a pose when "
-             "free_space_from is 'pose' (no IR)", scope='session', low=0.0, high=1.0),
+    _assembler('free_space_from'),
+    _assembler('default_free_confidence'),
     _setting('ir_topics', tuple(t.name for t in contract.IR_TOPICS),
              'the IR Range topics whose mean reading is gamma', scope='session'),
     _setting('ir_angles', contract.IR_ANGLES, 'where each IR sensor looks (rad from '
              "base_link's x axis, left positive), for the obstacle evidence of its hits; "
              'off when ir_topics has another number of sensors', scope='session'),
-    _setting('ir_offset', contract.IR_OFFSET, "distance (m) from base_link at which the IR "
-             'ranges start', scope='session', low=0.0),
-    _setting('clamp_ranges', False, 'take finite ranges outside [min, max] as +/-inf '
-             '(sensors not following REP 117)', scope='session'),
+    _assembler('ir_offset'),
+    _assembler('clamp_ranges'),
     _setting('person_gate', True, 'refuse a detection whose measured size (the cloud\'s span '
              'and top fields) is larger than a person can be: no observation, counted as '
              "'not_a_person', and the frame counts as unseen there (negative evidence); see "
@@ -136,6 +133,11 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              'every 0.1 s (latency benchmarks; 0 = off)', scope='node', low=0),
 )
 _BY_NAME: Final = {s.name: s for s in SETTINGS}
+#: The person settings besides person_gate, and the PersonModel field each one sets.
+PERSON_SETTINGS: Final = {'person_max_span': 'max_span', 'person_max_top': 'max_top',
+                          'person_size_tolerance': 'tolerance',
+                          'person_pixel_tolerance': 'pixel_tolerance',
+                          'person_memory_radius': 'memory_radius'}
 
 
 def setting(name: str) -> ParamSpec:
@@ -180,15 +182,19 @@ def person_model(values: Mapping[str, Any]) -> PersonModel | None:
     """The person settings (person_gate, person_max_span, ...) as the assembler's person
     model, None when person_gate is off; settings not given take their defaults."""
     v = {name: values.get(name, _BY_NAME[name].default)
-         for name in ('person_gate', 'person_max_span', 'person_max_top',
-                      'person_size_tolerance', 'person_pixel_tolerance',
-                      'person_memory_radius')}
+         for name in ('person_gate', *PERSON_SETTINGS)}
     if not v['person_gate']:
         return None
-    return PersonModel(max_span=float(v['person_max_span']), max_top=float(v['person_max_top']),
-                       tolerance=float(v['person_size_tolerance']),
-                       pixel_tolerance=float(v['person_pixel_tolerance']),
-                       memory_radius=float(v['person_memory_radius']))
+    return PersonModel(**{field: float(v[name]) for name, field in PERSON_SETTINGS.items()})
+
+
+def person_settings(model: PersonModel | None) -> dict[str, Any]:
+    """The person settings of a person model (None: the gate off), as `person_model` reads
+    them back."""
+    if model is None:
+        return {'person_gate': False}
+    return {'person_gate': True,
+            **{name: getattr(model, field) for name, field in PERSON_SETTINGS.items()}}
 
 
 _SECTIONS: Final = (
