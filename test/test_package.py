@@ -108,11 +108,117 @@ def test_no_file_cites_a_document_outside_the_repository() -> None:
     assert not found, '\n'.join(found)
 
 
-def test_every_path_in_the_architecture_doc_exists() -> None:
-    """Each `dir/file.py|.md|.yaml` (or `dir/`) in backticks in docs/architecture.md is there."""
-    text = (REPO / 'docs' / 'architecture.md').read_text(encoding='utf-8')
-    quoted = re.findall(r'`([^`\s]+)`', text)
-    paths = [q for q in quoted if '/' in q and q.endswith(('.py', '.md', '.yaml', '/'))]
-    assert len(paths) >= 20, f'too few paths found, is the pattern right? {paths}'
-    missing = [p for p in paths if not (REPO / p).exists()]
-    assert not missing, f'docs/architecture.md names paths that do not exist: {missing}'
+#: The documentation: the README, the changelog, every page under docs/, the bench folder's note.
+PAGES = [REPO / 'README.md', REPO / 'CHANGELOG.md', *sorted((REPO / 'docs').glob('*.md')),
+         REPO / 'bench' / 'README.md']
+#: The endings of a repository path quoted in a page.
+PATH_ENDINGS = ('.py', '.pyi', '.c', '.md', '.yaml', '.txt', '.png', '.html', '.js', '.css', '/')
+#: Links out of the repository.
+EXTERNAL = ('http://', 'https://', 'mailto:')
+_FENCE = re.compile(r'^```.*?^```', re.MULTILINE | re.DOTALL)
+_LINK = re.compile(r'\]\(([^)\s]+)\)')
+#: What a page must not say: a reason stands on its own, not on a ticket or on the past.
+_STALE = re.compile(r'issue [0-9]+|of before', re.IGNORECASE)
+
+
+def page_id(page: Path) -> str:
+    """A page's path from the repository root, as a test id."""
+    return str(page.relative_to(REPO))
+
+
+def prose(page: Path) -> str:
+    """A page's text without its fenced code blocks (shell comments are no headings)."""
+    return _FENCE.sub('', page.read_text(encoding='utf-8'))
+
+
+def quoted_paths(text: str) -> list[str]:
+    """The repository paths a text quotes in backticks: `dir/file.py`, `dir/`.
+
+    A path into a user's own folders is not the repository's: under `runs/` or `../`, or under
+    a placeholder in capitals (`DIR/results.md`, `OUT/map.json`)."""
+    out = []
+    for q in re.findall(r'`([^`\s]+)`', text):
+        if '/' not in q or not q.endswith(PATH_ENDINGS) or q.startswith(('/', *EXTERNAL)):
+            continue
+        first = q.split('/')[0]
+        if first in ('runs', '..') or re.fullmatch(r'[A-Z_]+', first):
+            continue
+        out.append(q)
+    return out
+
+
+def in_repo(path: str) -> bool:
+    """The path exists in the repository; a pattern (`test/test_fuzz_*.py`) matches a file."""
+    return any(REPO.glob(path)) if '*' in path else (REPO / path).exists()
+
+
+def anchors(page: Path) -> set[str]:
+    """The anchors of a page's headings, as GitHub makes them (lower case, punctuation
+    dropped, spaces as hyphens, a repeated heading numbered -1, -2, ...)."""
+    seen: dict[str, int] = {}
+    for heading in re.findall(r'^#{1,6} +(.+?) *$', prose(page), re.MULTILINE):
+        slug = re.sub(r'[^\w\- ]', '', heading.lower()).replace(' ', '-')
+        n = seen.get(slug, 0)
+        seen[slug] = n + 1
+        if n:
+            slug = f'{slug}-{n}'
+        seen.setdefault(slug, 1)
+    return set(seen)
+
+
+def links(page: Path) -> list[str]:
+    """The link targets of a page's prose that stay in the repository."""
+    return [t for t in _LINK.findall(prose(page)) if not t.startswith(EXTERNAL)]
+
+
+def test_the_path_pattern_finds_what_the_pages_name() -> None:
+    """The pattern itself: repository paths kept, user folders and topics left out."""
+    text = ('`csom_mapper/core/som.py` `docs/` `runs/demo/` `DIR/results.md` `../shared/x.md` '
+            '`gps/fix` `map.json` `/csom/victims/`')
+    assert quoted_paths(text) == ['csom_mapper/core/som.py', 'docs/']
+    paths = [p for page in PAGES for p in quoted_paths(page.read_text(encoding='utf-8'))]
+    assert len(paths) >= 100, f'too few paths found, is the pattern right? {paths}'
+    architecture = quoted_paths((REPO / 'docs' / 'architecture.md').read_text(encoding='utf-8'))
+    assert len(architecture) >= 20, architecture
+
+
+@pytest.mark.parametrize('page', PAGES, ids=page_id)
+def test_every_path_a_page_names_exists(page: Path) -> None:
+    """Each `dir/file.py|.md|.yaml|...` (or `dir/`) a page quotes in backticks is there, so a
+    rename that forgets a page fails the tests."""
+    missing = [p for p in quoted_paths(page.read_text(encoding='utf-8')) if not in_repo(p)]
+    assert not missing, f'{page_id(page)} names paths that do not exist: {missing}'
+
+
+@pytest.mark.parametrize('page', PAGES, ids=page_id)
+def test_every_link_of_a_page_leads_somewhere(page: Path) -> None:
+    """Each relative link of a page names a file that exists and, with #anchor, a heading of
+    that file (the pages link each other's sections)."""
+    broken = []
+    for target in links(page):
+        path, _, anchor = target.partition('#')
+        dest = (page.parent / path).resolve() if path else page
+        if not dest.exists():
+            broken.append(f'{target}: no such file')
+        elif anchor and dest.suffix == '.md' and anchor not in anchors(dest):
+            broken.append(f'{target}: no heading #{anchor} in {dest.relative_to(REPO)}')
+    assert not broken, f'{page_id(page)}: ' + '; '.join(broken)
+
+
+def test_the_readme_links_every_docs_page() -> None:
+    """The README is the front page: every page under docs/ is linked from it."""
+    readme = REPO / 'README.md'
+    linked = {(REPO / t.partition('#')[0]).resolve() for t in links(readme)}
+    pages = sorted((REPO / 'docs').glob('*.md'))
+    assert pages, 'docs/ has no page'
+    unlinked = [page_id(p) for p in pages if p.resolve() not in linked]
+    assert not unlinked, f'README.md links no {unlinked}'
+
+
+@pytest.mark.parametrize('page', PAGES, ids=page_id)
+def test_no_page_leans_on_a_ticket_or_on_the_past(page: Path) -> None:
+    """No issue numbers and no "of before": each reason in the docs stands on its own."""
+    found = [f'{n}: {line.strip()}'
+             for n, line in enumerate(page.read_text(encoding='utf-8').splitlines(), 1)
+             if _STALE.search(line)]
+    assert not found, f'{page_id(page)}:\n' + '\n'.join(found)

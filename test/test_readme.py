@@ -1,4 +1,5 @@
-"""The README's Python examples run as written, so the README cannot rot unseen."""
+"""The Python examples of the README and the docs pages run as written, so they cannot rot
+unseen."""
 
 from __future__ import annotations
 
@@ -9,7 +10,10 @@ import pytest
 
 from csom_mapper import ConstructiveSOM, NodeClass
 
-README = Path(__file__).resolve().parents[1] / 'README.md'
+REPO = Path(__file__).resolve().parents[1]
+README = REPO / 'README.md'
+#: The pages whose examples run: the README and every page under docs/.
+PAGES = [README, *sorted((REPO / 'docs').glob('*.md'))]
 _BLOCK = re.compile(r'^```python\n(.*?)^```', re.MULTILINE | re.DOTALL)
 
 
@@ -18,23 +22,37 @@ def python_blocks(text: str) -> list[tuple[int, str]]:
     return [(text.count('\n', 0, m.start(1)) + 1, m.group(1)) for m in _BLOCK.finditer(text)]
 
 
+def pages_with_python() -> list[Path]:
+    """The pages that hold at least one python block."""
+    return [page for page in PAGES if python_blocks(page.read_text(encoding='utf-8'))]
+
+
 def test_python_blocks_are_found_where_they_are() -> None:
     """The extraction itself: two blocks, their code and their line numbers."""
     text = 'intro\n```python\na = 1\n```\n```sh\nno\n```\n```python\nb = 2\nc = 3\n```\n'
     assert python_blocks(text) == [(3, 'a = 1\n'), (9, 'b = 2\nc = 3\n')]
 
 
-def test_the_readme_python_runs_and_prints_the_route_to_the_victim(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+def test_the_readme_and_a_docs_page_have_examples() -> None:
+    """The README keeps its example, and the docs' examples are found where they live."""
+    found = pages_with_python()
+    assert README in found, 'README.md has no python example'
+    assert any(page.parent.name == 'docs' for page in found), 'no docs page has an example'
+
+
+@pytest.mark.parametrize('page', pages_with_python(), ids=lambda p: str(p.relative_to(REPO)))
+def test_the_python_of_every_page_runs(
+        page: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    """Every python block, in order, in one namespace (a traceback names README.md and its
-    line); the example walks, sees a victim, and prints its route from the entrance."""
-    blocks = python_blocks(README.read_text(encoding='utf-8'))
-    assert blocks, 'README.md has no python example'
-    monkeypatch.chdir(tmp_path)  # the example saves map.json where it runs
-    namespace: dict[str, object] = {'__name__': '__readme__'}
-    for line, code in blocks:
-        exec(compile('\n' * (line - 1) + code, str(README), 'exec'), namespace)
+    """Every python block of a page, in order, in one namespace (a traceback names the page
+    and its line). The README's example walks, sees a victim, and prints its route from the
+    entrance."""
+    monkeypatch.chdir(tmp_path)  # an example may save files where it runs (map.json)
+    namespace: dict[str, object] = {'__name__': '__docs__'}
+    for line, code in python_blocks(page.read_text(encoding='utf-8')):
+        exec(compile('\n' * (line - 1) + code, str(page), 'exec'), namespace)
+    if page != README:
+        return
     out = capsys.readouterr().out
     som = namespace.get('som')
     assert isinstance(som, ConstructiveSOM), 'the example names its map som'
