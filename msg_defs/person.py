@@ -41,13 +41,13 @@ CameraSighting (`refuted`, with `memory_radius` as its radius), and the SOM make
 candidate or active victim within that radius of one inactive at once
 (csom_mapper/core/victims.py, "Refuted"). Radius 0 turns off the memory and this with it.
 
-Why the cloud carries a size, a departure from issue 10 §1 ("the camera detector is
-unchanged; it simply sees them"). The detector still reports what it did: every grey blob,
+Why the cloud carries a size, when the camera detector itself is left as it was (it sees
+decoys as it sees people). The detector still reports what it did: every grey blob,
 with the same x, y, z and confidence to the bit (test/test_sim_odometry.py keeps their
 digest), decoys included. What is new is two more numbers per detection, measured from the
 depth of the blob's own pixels. Without them the mapper cannot tell a decoy from a person:
 the detector reports a decoy in every frame that sees it, so negative evidence never fires
-(issue 10's victim states alone left 5.0 false victims per decoys world); a size from the
+(the victim states alone left 5.0 false victims per decoys world); a size from the
 confidence and the range overlaps between the two (the confidence saturates at 1 within
 about 1 m, and a partial view is smaller); and so do the geometry of repeated views, the
 spread of the detections on one object and the shift of their centre between views from
@@ -56,7 +56,7 @@ person, and most persons and many decoys are seen from one side only). A real ro
 detector that sees depth
 has the size: ROS's own 3-D detection message, vision_msgs/Detection3D, carries one
 (BoundingBox3D.size), of which span and top are two numbers. A detector without them sends
-the four fields of before and is not gated.
+only the four fields (x, y, z, confidence) and is not gated.
 
 Defaults (the settings `person_max_span` 0.2 m, `person_max_top` 0.25 m,
 `person_size_tolerance` 0.05 m, `person_pixel_tolerance` 1 px, `person_memory_radius` 0.5

@@ -1,4 +1,4 @@
-"""The operator's victim controls as RViz interactive markers (issue 10 §3): pure functions.
+"""The operator's victim controls as RViz interactive markers: pure functions.
 
 No interactive_markers library is on PyPI, so the mapper speaks the protocol from its
 messages (visualization_msgs). This module builds and reads them; the server that publishes
@@ -51,7 +51,7 @@ __all__ = [
 MENU: Final = {1: ('Confirm', 'confirm'), 2: ('Discard', 'discard'), 3: ('Reset', 'reset')}
 _ENTRY_OF: Final = {command: entry for entry, (_, command) in MENU.items()}
 _NAME: Final = re.compile(r'victim_(0|[1-9][0-9]*)')
-_IM = 'visualization_msgs/msg/'
+_VISUALIZATION_MSGS = 'visualization_msgs/msg/'
 # InteractiveMarkerFeedback / MenuEntry / InteractiveMarkerControl / Update constants; the
 # rosbags classes carry them too, but numbers keep this module free of either world.
 MENU_SELECT: Final = 2
@@ -113,13 +113,13 @@ def build_victim_marker(T: MessageTypes, stamp_ns: int, frame_id: str, *, node_i
                     position=(0.0, 0.0, _SIZE + 0.15), scale=(0.0, 0.0, 0.12),
                     colour=TEXT_COLOUR,
                     text=victim_label(node_id, state, confidence, support))
-    control = T.get(_IM + 'InteractiveMarkerControl')(
+    control = T.get(_VISUALIZATION_MSGS + 'InteractiveMarkerControl')(
         name='menu', orientation=T.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
         orientation_mode=0, interaction_mode=_MENU_MODE, always_visible=True,
         markers=[shape, label], independent_marker_orientation=False,
         description=f'victim {node_id}')
-    entry = T.get(_IM + 'MenuEntry')
-    return T.get(_IM + 'InteractiveMarker')(
+    entry = T.get(_VISUALIZATION_MSGS + 'MenuEntry')
+    return T.get(_VISUALIZATION_MSGS + 'InteractiveMarker')(
         header=header,
         pose=T.Pose(position=T.Point(x=pos[0], y=pos[1], z=pos[2]),
                     orientation=T.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
@@ -133,7 +133,7 @@ def build_marker_update(T: MessageTypes, server_id: str, seq_num: int, markers: 
                         erases: Iterable[str]) -> Any:
     """visualization_msgs/InteractiveMarkerUpdate (type UPDATE): markers added or changed and
     the names of those erased, numbered `seq_num`."""
-    return T.get(_IM + 'InteractiveMarkerUpdate')(
+    return T.get(_VISUALIZATION_MSGS + 'InteractiveMarkerUpdate')(
         server_id=server_id, seq_num=int(seq_num), type=_UPDATE, markers=list(markers),
         poses=[], erases=list(erases))
 
@@ -145,7 +145,7 @@ def build_menu_feedback(T: MessageTypes, node_id: int, command: str, *,
     if command not in _ENTRY_OF:
         raise ValueError(f'unknown victim command {command!r} (use one of '
                          f'{", ".join(_ENTRY_OF)})')
-    return T.get(_IM + 'InteractiveMarkerFeedback')(
+    return T.get(_VISUALIZATION_MSGS + 'InteractiveMarkerFeedback')(
         header=build_header(T, 0, ''), client_id=client_id, marker_name=marker_name(node_id),
         control_name='menu', event_type=MENU_SELECT,
         pose=T.Pose(position=T.Point(x=0.0, y=0.0, z=0.0),

@@ -173,7 +173,7 @@ class PhysicsWorld:
         # shades to the victims' grey: a robot turning back saw a 2 m "person" at the near
         # clip plane (decoys world seed 0: 7 frames, one of them revived a decoy's node).
         # So it waits out of sight while the camera renders, and goes back where it was, so
-        # that the IR rays meet it as before (the readings of before, test_sim_odometry).
+        # that the IR rays meet it as if nothing had rendered (test_sim_odometry pins them).
         probe, orientation = pb.getBasePositionAndOrientation(self.robot, physicsClientId=cid)
         pb.resetBasePositionAndOrientation(self.robot, PROBE_PARKED, orientation,
                                            physicsClientId=cid)

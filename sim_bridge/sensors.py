@@ -283,8 +283,8 @@ class CameraConfig:
     get Gaussian noise with sigmas bearing_noise (rad) and range_noise (m).
 
     Extent: each blob also gets its measured size (`blob_extent`, from the depth of its own
-    pixels, without noise and without a draw from the generator, so the other readings of a
-    seed are those of before): the mapper's person gate (msg_defs.assembler) reads it. The
+    pixels, without noise and without a draw from the generator, so it changes none of the
+    other readings of a seed): the mapper's person gate (msg_defs.assembler) reads it. The
     detector itself still reports every grey blob.
 
     Range limit: a blob is reported only when its median depth (the distance along the

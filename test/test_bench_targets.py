@@ -39,7 +39,7 @@ def test_a_target_is_met_on_its_side_of_the_limit(target: Target, value: float |
 
 
 def test_the_mark_names_the_target() -> None:
-    """What the line says when the figure misses (issue: p99 27.8 ms against, now, 10 ms)."""
+    """What the line says when the figure misses (a p99 of 27.8 ms against the 10 ms target)."""
     assert LIVE_P99_MS.mark(27.8) == '  MISSED (target < 10 ms)'
     assert CORE_OBS_PER_S.mark(5_800) == '  MISSED (target >= 50,000 obs/s)'
 
@@ -64,8 +64,8 @@ def test_bench_core_marks_the_rows_that_miss() -> None:
 
 
 def test_bench_live_names_the_highest_rate_kept_up_with() -> None:
-    """Issue 11 §3: lossless is not enough, p99 must be under 10 ms; every row is reported
-    (measured rows of before: 5,000/s at p99 7 ms, 7,500/s at 55 ms, 10,000/s at 80 ms)."""
+    """Lossless is not enough, p99 must be under 10 ms; every row is reported (the rows below
+    are measured ones: 5,000/s at p99 7 ms, 7,500/s at 55 ms, 10,000/s at 80 ms)."""
     from csom_mapper.benchmarks.live import summary  # rclpy: the live benchmark's flood
 
     def row(asked: int, sent: int, lost: int, p99: float | None) -> dict[str, object]:

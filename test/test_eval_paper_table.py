@@ -21,9 +21,9 @@ ONE_IN_THREE = 0.34
 # false_victims by 1/3), robot-mode positions in projected mode put victim_error_m near
 # 0.77, a broken link splits the map (components >= 4/3, reachable < 1), a detour on one
 # route moves route_ratio by more than 0.02, and an edge dragged through a wall adds 1/3.
-# Re-pinned for issue 9's last rules (a Kohonen step may not drag an edge onto the swept
-# band's rim, a hit on the rim blocks a swept way): csom-projected's route_ratio 1.223 ->
-# 1.277 (edges keep off the walls' ends, so some routes take the path's corners).
+# Re-pinned for the rim rules (a Kohonen step may not drag an edge onto the swept band's
+# rim, a hit on the rim blocks a swept way): csom-projected's route_ratio 1.223 -> 1.277
+# (edges keep off the walls' ends, so some routes take the path's corners).
 # The robot's own path (the same in every run and for every CSOM method): where the paper's
 # scripted path stands within 1 m of each victim, the way along it is 1.33 times the shortest.
 DRIVEN = 1.332

@@ -22,14 +22,16 @@ from csom_mapper.formats.plotting import (
 )
 from csom_mapper.pipeline.figures import replay_figure
 from csom_mapper.pipeline.replay import ReplayConfig, load_params_file, replay
+from csom_mapper.pipeline.session import SessionOptions
 from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 from msg_defs.sim_messages import DEFAULT_DATUM
 from sim_bridge.ground_truth import THROUGH_WALL_M, GroundTruth
 from sim_bridge.world import load_world
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
-#: The raw GPS pipeline of before (csom-raw): many edges through walls, so red is tested.
-RAW = {'params': dict(spec.RAW_CHANGES), 'pose_source': 'gps'}
+#: The raw GPS pipeline (csom-raw: no fused pose, no obstacle evidence): many edges through
+#: walls, so red is tested.
+RAW = {'params': dict(spec.RAW_CHANGES), 'session': SessionOptions(pose_source='gps')}
 
 
 def _by_gid(ax: Any, gid: str) -> list[Any]:

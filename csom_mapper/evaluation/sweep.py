@@ -2,7 +2,7 @@
 
 `--sweep gps_noise=0.1,0.3,0.5,1.0` runs the whole evaluation (`runner.evaluate`) once per
 level with that option set to the level, so each level sees the same seeds, worlds and
-scripted path, and only the option differs. Decisions the issue leaves open:
+scripted path, and only the option differs. Decisions made here:
 
 - Parameters: `gps_noise` (m; +-scale for the uniform model, sigma for the gaussian one, as
   --gps-noise) and `odom_slip` (a fraction of each wheel's travel, as --odom-slip). Their

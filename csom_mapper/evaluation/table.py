@@ -45,7 +45,7 @@ _DIGITS: Final = {'victim_error_m': 3, 'recall': 2, 'false_victims': 1, 'decoys_
                   'train_s': 3}
 
 
-def _fmt(value: float | int | None, digits: int) -> str:
+def _formatted(value: float | int | None, digits: int) -> str:
     return '—' if value is None else f'{value:.{digits}f}'
 
 
@@ -61,7 +61,7 @@ def markdown_table(summary: dict[str, dict[str, dict[str, float | int | None]]])
             if s['mean'] is None:
                 cells.append('—')
             else:
-                cell = f'{_fmt(s["mean"], digits)} ± {_fmt(s["std"], digits)}'
+                cell = f'{_formatted(s["mean"], digits)} ± {_formatted(s["std"], digits)}'
                 n_runs = max(summary[method][k]['n'] or 0 for k in METRICS)
                 if s['n'] != n_runs:
                     cell += f' (n={s["n"]})'

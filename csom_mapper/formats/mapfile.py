@@ -75,7 +75,8 @@ SCHEMA = 'csom_mapper.map'
 SCHEMA_VERSION = 3
 #: The versions this module reads (1: before obstacle evidence, 2: before victim states).
 READABLE_VERSIONS: tuple[int, ...] = (1, 2, 3)
-#: refuted_edges came with issue 9; a file without it (any version) reads it as 0.
+#: refuted_edges is younger than the other counters: a file without it (of any version) reads
+#: it as 0.
 COUNTERS: tuple[str, ...] = ('observations', 'inserted', 'updated', 'ignored_low_confidence',
                              'refuted_edges')
 _KEYS = ('schema', 'schema_version', 'frame', 'datum', 'params', 'state', 'nodes', 'edges',

@@ -1,4 +1,4 @@
-"""The report for responders (issue 10 §4): every reported victim, where it is, how to get there.
+"""The report for responders: every reported victim, where it is, how to get there.
 
 `victim_report(som)` is a JSON-ready dict: the map's frame and datum and, for each active or
 confirmed victim (csom_mapper.core.victims: the ones a team should go to), by id: its state,
@@ -143,17 +143,17 @@ def report_markdown(report: Mapping[str, Any]) -> str:
         route = v['route']
         lines.append(
             f'| {v["id"]} | {v["state"]} | {x:.2f}, {y:.2f}, {z:.2f} | '
-            f'{_deg(v["lat"])}, {_deg(v["lon"])} | {_num(v["alt"], 2)} | '
-            f'{v["confidence"]:.2f} | {v["support"]:.1f} | {_num(v["first_seen"], 2)} | '
-            f'{_num(v["last_seen"], 2)} | '
+            f'{_degrees(v["lat"])}, {_degrees(v["lon"])} | {_number(v["alt"], 2)} | '
+            f'{v["confidence"]:.2f} | {v["support"]:.1f} | {_number(v["first_seen"], 2)} | '
+            f'{_number(v["last_seen"], 2)} | '
             f'{"no route" if route is None else format(route["length_m"], ".2f")} | '
             f'{"" if route is None else " ".join(str(n) for n in route["node_ids"])} |')
     return '\n'.join(lines) + '\n'
 
 
-def _deg(value: float | None) -> str:
+def _degrees(value: float | None) -> str:
     return '-' if value is None else f'{value:.7f}'
 
 
-def _num(value: float | None, digits: int) -> str:
+def _number(value: float | None, digits: int) -> str:
     return '-' if value is None else f'{value:.{digits}f}'

@@ -19,7 +19,7 @@ csom/save_map answer and the last save on shutdown say that the map misses them.
 a best-effort publisher joining a reliable subscription counts once as incompatible before
 the subscription is replaced by a best-effort one (its messages in between are missed).
 
-The operator's controls (issue 10 §3): the node is the interactive marker server of
+The operator's controls: the node is the interactive marker server of
 namespace csom/victims (csom_mapper.ros.victim_server), one marker per reported victim with
 the menu Confirm, Discard, Reset. A command from that menu (RViz, or `csom victim`, which
 publishes the same feedback) is applied with ConstructiveSOM.victim_command at the node's
@@ -33,7 +33,7 @@ with (csom_mapper.ros.raw_inputs: a third of rclpy's cost, and the same objects 
 live); each callback also takes what is already queued on its subscription (_TAKE_BATCH).
 
 The executor is rclpy's SingleThreadedExecutor. Jazzy's EventsExecutor (rclpy.experimental)
-was measured here (issue 11 §3): below saturation it spent half the CPU per message (80-100
+was measured here: below saturation it spent half the CPU per message (80-100
 against 150-200 µs at 5,000 poses/s; at saturation the take batch makes them equal), and it
 stops on SIGINT/SIGTERM with csom_mapper.ros.shutdown's flag (why it hangs under rclpy's own
 handlers: that module). It is not used, for two faults of Jazzy's stack seen with it:
@@ -100,7 +100,7 @@ from msg_defs.parsers import Rejection
 from msg_defs.types import RclpyTypes
 from msg_defs.victim_markers import VictimCommand
 
-_T = RclpyTypes()
+_MESSAGE_TYPES = RclpyTypes()
 _STEADY = ClockType.STEADY_TIME
 # One executor round trip per message tops out near 2,000-3,000 msg/s in Jazzy's Python
 # executor; a callback that also takes what is already queued on its subscription (as the
@@ -381,7 +381,7 @@ class MapperNode(Node):
         nodes = [n for n in som.nodes if som.is_shown(n.id)]
         shown = {n.id for n in nodes}
         edges = [e for e in som.edges if e.a in shown and e.b in shown]
-        self.markers_pub.publish(build_map_markers(_T, stamp, nodes, edges,
+        self.markers_pub.publish(build_map_markers(_MESSAGE_TYPES, stamp, nodes, edges,
                                                    frame_id=som.frame))
         self._published_version = version
 
@@ -397,7 +397,7 @@ class MapperNode(Node):
         if last is not None and last <= stamp < last + _POSE_PERIOD_NS - _POSE_SLACK_NS:
             return
         self.pose_pub.publish(build_pose_with_covariance(
-            _T, stamp, contract.POSE_ESTIMATE.frame_id, est.x, est.y, est.yaw, est.cov))
+            _MESSAGE_TYPES, stamp, contract.POSE_ESTIMATE.frame_id, est.x, est.y, est.yaw, est.cov))
         self._pose_published_ns = stamp
 
     def _publish_diagnostics(self) -> None:

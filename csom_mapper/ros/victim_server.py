@@ -32,7 +32,7 @@ from msg_defs.victim_markers import (
 
 __all__ = ['VictimMarkerServer']
 
-_T = RclpyTypes()
+_MESSAGE_TYPES = RclpyTypes()
 # What a marker shows, at the precision it shows it: a change below it sends no update.
 _Shown = tuple[tuple[float, float, float], str, float, float]
 
@@ -73,7 +73,7 @@ class VictimMarkerServer:
             return False
         markers = []
         for name, i, (position, state, confidence, support) in changed:
-            marker = build_victim_marker(_T, 0, som.frame, node_id=i,
+            marker = build_victim_marker(_MESSAGE_TYPES, 0, som.frame, node_id=i,
                                          position=position, state=state,
                                          confidence=confidence, support=support)
             self._markers[name], self._shown[name] = marker, (position, state, confidence,
@@ -82,8 +82,8 @@ class VictimMarkerServer:
         for name in erases:
             del self._markers[name], self._shown[name]
         self.seq_num += 1
-        self.update_pub.publish(build_marker_update(_T, self.server_id, self.seq_num, markers,
-                                                    erases))
+        self.update_pub.publish(build_marker_update(_MESSAGE_TYPES, self.server_id, self.seq_num,
+                                                    markers, erases))
         return True
 
     def _on_feedback(self, msg: InteractiveMarkerFeedback) -> None:

@@ -60,7 +60,7 @@ RESEND_S: Final = 1.0  # as csom victim (csom_mapper.ros.mapper_client.RESEND_S)
 POLL_S: Final = 0.2  # how often a pending command asks for a fresh map
 COMMAND_TIMEOUT_S: Final = 20.0  # a command not applied by then is answered as failed
 CALL_TIMEOUT_S: Final = 10.0  # a download the mapper does not answer by then fails
-_T = RclpyTypes()
+_MESSAGE_TYPES = RclpyTypes()
 
 
 @dataclass
@@ -238,7 +238,7 @@ class ViewNode(Node):
         elif now >= pending.next_send and self.feedback_pub.get_subscription_count() > 0:
             try:
                 self.feedback_pub.publish(build_menu_feedback(
-                    _T, pending.node_id, pending.command, client_id='csom view'))
+                    _MESSAGE_TYPES, pending.node_id, pending.command, client_id='csom view'))
             except (ValueError, VictimError) as exc:  # checked before; kept as a last guard
                 pending.future.set_exception(BackendError(str(exc)))
                 done = 'refused'

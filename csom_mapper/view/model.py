@@ -42,7 +42,8 @@ class BackendError(RuntimeError):
     """The mapper did not answer, or did not apply a command, in time (one line, for the page)."""
 
 
-def _r(v: float) -> float:
+def _rounded(v: float) -> float:
+    """A coordinate at the precision the page gets (_ROUND decimals)."""
     return round(float(v), _ROUND)
 
 
@@ -50,8 +51,8 @@ def map_view(som: ConstructiveSOM) -> dict[str, Any]:
     """The map as the page draws it: nodes [id, 'w'|'v', x, y, fixed], edges [a, b, trusted],
     every victim node with its state, confidence, support and route from the entrance."""
     trusted = {(e.a, e.b) for e in som.trusted_edges()}
-    nodes = [[n.id, 'w' if n.kind is NodeClass.WAYPOINT else 'v', _r(n.position[0]),
-              _r(n.position[1]), n.fixed] for n in som.nodes]
+    nodes = [[n.id, 'w' if n.kind is NodeClass.WAYPOINT else 'v', _rounded(n.position[0]),
+              _rounded(n.position[1]), n.fixed] for n in som.nodes]
     edges = [[e.a, e.b, (e.a, e.b) in trusted] for e in som.edges]
     victims = []
     for record in som.victims:
@@ -60,8 +61,8 @@ def map_view(som: ConstructiveSOM) -> dict[str, Any]:
         route = som.route_to_victim(record.id) if shown else None
         victims.append({
             'id': record.id, 'state': record.state.value, 'shown': shown,
-            'merged_into': record.merged_into, 'x': _r(node.position[0]),
-            'y': _r(node.position[1]), 'confidence': round(node.confidence, 3),
+            'merged_into': record.merged_into, 'x': _rounded(node.position[0]),
+            'y': _rounded(node.position[1]), 'confidence': round(node.confidence, 3),
             'support': round(record.support, 3), 'hits': node.hits, 'route': route,
             'route_m': None if route is None else round(som.route_length(route), 2)})
     stats = som.stats
@@ -76,14 +77,15 @@ def _corners(box: Box) -> list[list[float]]:
     footprint is drawn at its full size, a little larger than it is)."""
     (cx, cy, _), (sx, sy, _) = box.center, box.size
     c, s = math.cos(box.yaw), math.sin(box.yaw)
-    return [[_r(cx + c * dx - s * dy), _r(cy + s * dx + c * dy)]
+    return [[_rounded(cx + c * dx - s * dy), _rounded(cy + s * dx + c * dy)]
             for dx, dy in ((-sx / 2, -sy / 2), (sx / 2, -sy / 2), (sx / 2, sy / 2),
                            (-sx / 2, sy / 2))]
 
 
 def _shape(shape: Box | VictimShape) -> dict[str, Any]:
     if isinstance(shape, VictimShape):
-        return {'circle': [_r(shape.center[0]), _r(shape.center[1]), _r(shape.radius)]}
+        return {'circle': [_rounded(shape.center[0]), _rounded(shape.center[1]),
+                           _rounded(shape.radius)]}
     return {'polygon': _corners(shape)}
 
 
@@ -91,10 +93,10 @@ def ground_truth_view(truth: GroundTruth) -> dict[str, Any]:
     """The sim's ground truth as the page draws it: obstacle footprints, victims and decoys,
     the entrance."""
     return {'obstacles': [_corners(b) for b in truth.obstacles],
-            'victims': [[_r(v.center[0]), _r(v.center[1]), _r(v.radius)]
+            'victims': [[_rounded(v.center[0]), _rounded(v.center[1]), _rounded(v.radius)]
                         for v in truth.victims],
             'decoys': [_shape(d) for d in truth.decoys],
-            'entrance': [_r(truth.entrance[0]), _r(truth.entrance[1])]}
+            'entrance': [_rounded(truth.entrance[0]), _rounded(truth.entrance[1])]}
 
 
 class DiagnosticRates:
@@ -198,10 +200,10 @@ class ViewStore:
             last = self.pose
             if last is not None and stamp < last['stamp']:
                 self.trail, self.trail_epoch = [], self.trail_epoch + 1
-            self.pose = {'x': _r(x), 'y': _r(y), 'yaw': round(yaw, 3), 'stamp': stamp}
+            self.pose = {'x': _rounded(x), 'y': _rounded(y), 'yaw': round(yaw, 3), 'stamp': stamp}
             tail = self.trail[-1] if self.trail else None
             if tail is None or math.hypot(x - tail[0], y - tail[1]) >= TRAIL_STEP_M:
-                self.trail.append([_r(x), _r(y)])
+                self.trail.append([_rounded(x), _rounded(y)])
                 if len(self.trail) > self._trail_max:
                     self.trail = self.trail[len(self.trail) // 2:]
                     self.trail_epoch += 1
