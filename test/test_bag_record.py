@@ -57,7 +57,7 @@ def test_record_until_signal_every_message_decodes(
     n = 3000
     bag = tmp_path / 'rec'
     # KEEP_ALL: a KEEP_LAST writer overwrites samples the reader has not yet acknowledged
-    # when a burst outruns it, and wait_for_all_acked cannot bring them back (issue 11 §1).
+    # when a burst outruns it, and wait_for_all_acked cannot bring them back.
     reliable = QoSProfile(
         depth=1, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE
     )

@@ -1,4 +1,4 @@
-"""Faults a live mapper meets: a disk that fails at autosave, time going back (issue 11 §5)."""
+"""Faults a live mapper meets: a disk that fails at autosave, time going back."""
 
 from __future__ import annotations
 
