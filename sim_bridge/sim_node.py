@@ -22,7 +22,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 
-from csom_mapper.core.params import ParamSpec
+from csom_mapper.core.param_spec import ParamSpec, param_spec
 from csom_mapper.ros.node_cli import node_parser, split_ros_args
 from csom_mapper.ros.node_params import declare, warn_unknown_overrides
 from csom_mapper.ros.qos import to_rclpy_qos
@@ -38,53 +38,49 @@ from sim_bridge.world import load_world
 _BATCH_WALL_S = 0.02  # at most this much wall time stepping per timer callback
 
 
-def _param(name: str, default: Any, text: str,
-           limits: tuple[float, float] | None = None) -> ParamSpec:
-    """A read-only sim_node parameter, with its range when it has one."""
-    low, high = limits if limits is not None else (None, None)
-    item = type(default[0]) if isinstance(default, tuple) else None
-    return ParamSpec(name=name, type=list if item else type(default), default=default,
-                     low=low, high=high, low_open=False, description=text, read_only=True,
-                     scope='sim', item=item)
+def _param(name: str, default: Any, text: str, **facts: Any) -> ParamSpec:
+    """A read-only sim_node parameter (`param_spec`'s facts: its range, or its type when the
+    default is None)."""
+    return param_spec(name, default, text, read_only=True, scope='sim', **facts)
 
 
 _RATES: Final = (('gps', 5.0), ('imu', 20.0), ('ir', 10.0), ('camera', 10.0))
 
-# Every parameter sim_node declares (config/sim.yaml sets them), in declaration order.
+# Every parameter sim_node declares (config/sim.yaml sets them), in declaration order. The
+# descriptors' ranges are enforced by ROS when they are declared.
 PARAMETERS: Final[tuple[ParamSpec, ...]] = (
     _param('world_file', 'paper', 'world YAML path, or a name in config/worlds'),
-    _param('seed', 0, 'seed of all sensor noise and the controller', (0, 2**31 - 1)),
+    _param('seed', 0, 'seed of all sensor noise and the controller', low=0, high=2**31 - 1),
     _param('controller', 'path', "'path' (scripted), 'explore' (IR only), 'random' or 'idle'"),
-    _param('real_time_factor', 1.0, '1 = real time, 0 = as fast as possible', (0.0, 1000.0)),
-    *(_param(f'{name}_rate', default, f'{name} rate (Hz, 0 = off)', (0.0, 100.0))
+    _param('real_time_factor', 1.0, '1 = real time, 0 = as fast as possible',
+           low=0.0, high=1000.0),
+    *(_param(f'{name}_rate', default, f'{name} rate (Hz, 0 = off)', low=0.0, high=100.0)
       for name, default in _RATES),
     _param('gps_model', 'uniform', "'uniform' (the paper) or 'gaussian'"),
-    _param('gps_noise', 0.1, 'GPS noise: uniform half-width or sigma (m)', (0.0, 100.0)),
-    _param('ir_noise', 0.005, 'IR range noise amplitude (m)', (0.0, 1.0)),
+    _param('gps_noise', 0.1, 'GPS noise: uniform half-width or sigma (m)', low=0.0, high=100.0),
+    _param('ir_noise', 0.005, 'IR range noise amplitude (m)', low=0.0, high=1.0),
     _param('detection_range', 8.0, "victim detector's range limit (m): blobs deeper than this "
            'along the optical axis are not reported; at most the far clip plane, 8 m',
-           (0.05, 8.0)),
+           low=0.05, high=8.0),
     _param('gps_faults', 'none',
            'GPS fault preset: ' + ', '.join(f"'{k}'" for k in GPS_FAULT_PRESETS)),
-    *(ParamSpec(name=f'gps_{name}', type=float, default=None, low=None, high=None,
-                low_open=False, description=f'GPS fault knob {name}, overrides the gps_faults '
-                'preset when set', read_only=True, scope='sim')
+    *(_param(f'gps_{name}', None, f'GPS fault knob {name}, overrides the gps_faults preset '
+             'when set', kind=float)
       for name in FAULT_FIELDS),
     _param('odometry', True, 'publish wheel odometry on odom'),
-    _param('odom_rate', 20.0, 'odometry rate (Hz)', (0.0, 100.0)),
+    _param('odom_rate', 20.0, 'odometry rate (Hz)', low=0.0, high=100.0),
     _param('odom_slip', 0.02, "wheel slip: std of each wheel's travel per step, as a fraction "
-           'of it', (0.0, 0.5)),
+           'of it', low=0.0, high=0.5),
     _param('datum', tuple(DEFAULT_DATUM), '[lat, lon, alt] of the entrance'),
-    _param('duration', 0.0, 'sim seconds to run (0 = no limit)', (0.0, 1e9)),
+    _param('duration', 0.0, 'sim seconds to run (0 = no limit)', low=0.0, high=1e9),
     _param('exit_at_path_end', False, 'shut down when the controller is done'),
-    _param('clock_every', 1, 'publish /clock every this many steps', (1, 1000)),
+    _param('clock_every', 1, 'publish /clock every this many steps', low=1, high=1000),
     _param('wait_for_subscribers', False, 'hold time still until the GPS, IR and detection '
            'topics have a subscriber (so a mapper started alongside misses nothing)'),
-    ParamSpec(name='wait_for_nodes', type=list, default=None, low=None, high=None,
-              low_open=False, description='hold time still until each of these nodes (a name, '
-              "or /namespace/name) subscribes to every sensor topic, e.g. ['bag_record'] so "
-              "a recording starts with the first message; they do not count for "
-              'wait_for_subscribers', read_only=True, scope='sim', item=str),
+    _param('wait_for_nodes', None, 'hold time still until each of these nodes (a name, or '
+           "/namespace/name) subscribes to every sensor topic, e.g. ['bag_record'] so a "
+           'recording starts with the first message; they do not count for '
+           'wait_for_subscribers', kind=list, item=str),
 )
 # What wait_for_subscribers waits for: the inputs a mapper reads whatever its pose source.
 _ALWAYS_READ: Final = (contract.GPS_FIX.name, *(t.name for t in contract.IR_TOPICS),
@@ -119,12 +115,6 @@ class SimNode(Node):
         self._next_check = 0.0
         self._waiting_for: list[str] | None = None  # what was last said to be missing
         self._last_wait_report = -math.inf
-        if self.rtf < 0.0:
-            raise SimError(f'real_time_factor must be >= 0, got {self.rtf}')
-        if seed < 0:
-            raise SimError(f'seed must be >= 0, got {seed}')
-        if clock_every < 1:
-            raise SimError(f'clock_every must be >= 1, got {clock_every}')
         if len(datum) != 3:
             raise SimError(f'datum must be [lat, lon, alt], got {datum}')
         world = load_world(world_file)

@@ -1,6 +1,6 @@
 """Parameter helpers shared by the two nodes (rclpy adapters only; the cores never see them).
 
-A node's parameters are `ParamSpec`s (csom_mapper.core.params): `declare` turns one into a
+A node's parameters are `ParamSpec`s (csom_mapper.core.param_spec): `declare` turns one into a
 declared ROS parameter whose `descriptor` carries its type, range or choices, help text and
 read-only flag.
 """
@@ -19,7 +19,7 @@ from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from csom_mapper.core.params import ParamSpec
+from csom_mapper.core.param_spec import ParamSpec
 from csom_mapper.pipeline.settings import nearest_name
 from csom_mapper.ros.rclpy_compat import override_names
 
