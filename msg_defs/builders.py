@@ -1,4 +1,5 @@
-"""Pure functions from sensor data and map state to ROS messages, for either world.
+"""Pure functions from sensor data to ROS messages, for either world (the RViz markers of the
+map and the ground truth are msg_defs.markers).
 
 Each builder takes a message namespace `T` first (`RclpyTypes()` or `RosbagsTypes(store)`,
 see msg_defs.types) and passes every field by keyword, so the same call makes an rclpy
@@ -11,93 +12,38 @@ called by our own code, so a bad argument is a bug, not data.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
-from typing import Any, Final, NamedTuple
+from collections.abc import Sequence
+from typing import Any, Final
 
-from msg_defs import contract
 from msg_defs.pointcloud import detection_fields, pack_points
 from msg_defs.types import MessageTypes
 
 __all__ = [
-    'DARK_GREY',
-    'EDGE_COLOUR',
-    'ENTRANCE_COLOUR',
-    'LIGHT_GREY',
-    'OBSTACLE_COLOUR',
     'UNUSED_VARIANCE',
-    'Box',
-    'Colour',
-    'VictimShape',
     'build_camera_info',
     'build_clock',
     'build_detections',
-    'build_ground_truth_markers',
     'build_header',
     'build_imu',
-    'build_map_markers',
     'build_navsatfix',
     'build_odometry',
+    'build_point',
     'build_pose_with_covariance',
+    'build_quaternion',
     'build_range',
     'build_time',
+    'build_vector3',
+    'check_finite',
     'pinhole_intrinsics',
     'yaw_to_quaternion',
 ]
 
 
-class Colour(NamedTuple):
-    """An RGBA colour, components in [0, 1]."""
-
-    r: float
-    g: float
-    b: float
-    a: float = 1.0
-
-
-LIGHT_GREY: Final = Colour(0.8, 0.8, 0.8)
-"""Waypoints in the map and victims in the ground truth (the paper's light grey cylinders)."""
-DARK_GREY: Final = Colour(0.25, 0.25, 0.25)
-"""Victim nodes in the map."""
-EDGE_COLOUR: Final = Colour(0.2, 0.45, 0.9, 0.9)
-OBSTACLE_COLOUR: Final = Colour(0.55, 0.4, 0.3, 0.9)
-ENTRANCE_COLOUR: Final = Colour(0.1, 0.8, 0.2, 0.9)
-TEXT_COLOUR: Final = Colour(1.0, 1.0, 1.0)
-
-# Marker namespaces; the ground-truth parser reads obstacles and victims back by these.
-NS_OBSTACLES: Final = 'obstacles'
-NS_VICTIMS: Final = 'victims'
-NS_DECOYS: Final = 'decoys'
-NS_ENTRANCE: Final = 'entrance'
-NS_WAYPOINT_NODES: Final = 'csom_waypoints'
-NS_VICTIM_NODES: Final = 'csom_victims'
-NS_EDGES: Final = 'csom_edges'
-NS_LABELS: Final = 'csom_labels'
-
-
-class Box(NamedTuple):
-    """An obstacle as the ground truth draws it: centre (m), full size (m), yaw (rad).
-
-    `orientation` (quaternion x, y, z, w), when given, overrides `yaw` (tilted slabs).
-    """
-
-    center: tuple[float, float, float]
-    size: tuple[float, float, float]
-    yaw: float = 0.0
-    orientation: tuple[float, float, float, float] | None = None
-
-
-class VictimShape(NamedTuple):
-    """A victim as the ground truth draws it: an upright cylinder at `center` (m)."""
-
-    center: tuple[float, float, float]
-    radius: float = 0.15
-    height: float = 0.5
-
-
 # -- basics -----------------------------------------------------------------------------------
 
 
-def _finite(name: str, *values: float) -> None:
+def check_finite(name: str, *values: float) -> None:
+    """ValueError naming `name` unless every value is finite."""
     for v in values:
         if not math.isfinite(v):
             raise ValueError(f'{name} must be finite, got {values}')
@@ -128,20 +74,19 @@ def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, math.sin(half), math.cos(half))
 
 
-def _point(T: MessageTypes, p: Sequence[float]) -> Any:
+def build_point(T: MessageTypes, p: Sequence[float]) -> Any:
+    """geometry_msgs/Point of (x, y, z)."""
     return T.Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 
 
-def _quaternion(T: MessageTypes, q: Sequence[float]) -> Any:
+def build_quaternion(T: MessageTypes, q: Sequence[float]) -> Any:
+    """geometry_msgs/Quaternion of (x, y, z, w)."""
     return T.Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
 
 
-def _vector3(T: MessageTypes, v: Sequence[float]) -> Any:
+def build_vector3(T: MessageTypes, v: Sequence[float]) -> Any:
+    """geometry_msgs/Vector3 of (x, y, z)."""
     return T.Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
-
-
-def _colour(T: MessageTypes, c: Colour) -> Any:
-    return T.ColorRGBA(r=float(c.r), g=float(c.g), b=float(c.b), a=float(c.a))
 
 
 def _diag9(T: MessageTypes, diag: Sequence[float]) -> Any:
@@ -168,7 +113,7 @@ def build_navsatfix(
 
     `status_ok=False` gives STATUS_NO_FIX (what the sim sends when the fix is invalid).
     """
-    _finite('lat/lon/alt', lat, lon, alt)
+    check_finite('lat/lon/alt', lat, lon, alt)
     status = T.NavSatStatus(
         status=T.NavSatStatus.STATUS_FIX if status_ok else T.NavSatStatus.STATUS_NO_FIX,
         service=T.NavSatStatus.SERVICE_GPS,
@@ -198,7 +143,7 @@ def _covariance6(T: MessageTypes, planar: Sequence[float], axes: Sequence[int],
     n = len(axes)
     if len(planar) != n * n:
         raise ValueError(f'a {n} x {n} covariance has {n * n} values, got {len(planar)}')
-    _finite('covariance', *planar)
+    check_finite('covariance', *planar)
     cov = [0.0] * 36
     for i in range(6):
         cov[7 * i] = float(unused_variance)
@@ -230,11 +175,11 @@ def build_odometry(
     3 x 3 (x, y, yaw) and `twist_covariance` the 2 x 2 (vx, wz) block, row-major; z, roll
     and pitch (and vy, vz, wx, wy) get `unused_variance`.
     """
-    _finite('odometry pose/twist', x, y, yaw, linear, angular)
-    pose = T.Pose(position=_point(T, (x, y, 0.0)),
-                  orientation=_quaternion(T, yaw_to_quaternion(yaw)))
-    twist = T.Twist(linear=_vector3(T, (linear, 0.0, 0.0)),
-                    angular=_vector3(T, (0.0, 0.0, angular)))
+    check_finite('odometry pose/twist', x, y, yaw, linear, angular)
+    pose = T.Pose(position=build_point(T, (x, y, 0.0)),
+                  orientation=build_quaternion(T, yaw_to_quaternion(yaw)))
+    twist = T.Twist(linear=build_vector3(T, (linear, 0.0, 0.0)),
+                    angular=build_vector3(T, (0.0, 0.0, angular)))
     return T.Odometry(
         header=build_header(T, stamp_ns, frame_id),
         child_frame_id=str(child_frame_id),
@@ -262,12 +207,12 @@ def build_pose_with_covariance(
     3 x 3 covariance of (x, y, yaw) as rows (PoseEstimate.cov), placed on the x, y and yaw
     axes of the 6 x 6 (indices 0, 1, 5); z, roll and pitch get `unused_variance`.
     """
-    _finite('pose', x, y, yaw)
+    check_finite('pose', x, y, yaw)
     rows = [list(row) for row in cov3]
     if len(rows) != 3 or any(len(row) != 3 for row in rows):
         raise ValueError(f'cov3 must be 3 rows of 3 values, got {cov3!r}')
-    pose = T.Pose(position=_point(T, (x, y, 0.0)),
-                  orientation=_quaternion(T, yaw_to_quaternion(yaw)))
+    pose = T.Pose(position=build_point(T, (x, y, 0.0)),
+                  orientation=build_quaternion(T, yaw_to_quaternion(yaw)))
     return T.PoseWithCovarianceStamped(
         header=build_header(T, stamp_ns, frame_id),
         pose=T.PoseWithCovariance(
@@ -291,7 +236,7 @@ def build_range(
     `range_m` None (no hit) or above max_range gives +inf; below min_range gives -inf;
     an explicit +/-inf is kept. NaN is refused (a sensor model bug).
     """
-    _finite('min_range/max_range/fov', min_range, max_range, fov)
+    check_finite('min_range/max_range/fov', min_range, max_range, fov)
     if not 0.0 <= min_range < max_range:
         raise ValueError(f'need 0 <= min_range < max_range, got {min_range}, {max_range}')
     if range_m is None:
@@ -335,7 +280,7 @@ def build_imu(
     """
     if len(quaternion) != 4:
         raise ValueError(f'quaternion must be (x, y, z, w), got {quaternion!r}')
-    _finite('quaternion', *quaternion)
+    check_finite('quaternion', *quaternion)
     unknown = (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     if angular_velocity is None:
         angular_velocity = (0.0, 0.0, 0.0)
@@ -350,11 +295,11 @@ def build_imu(
     rp = orientation_var_roll_pitch
     return T.Imu(
         header=build_header(T, stamp_ns, frame_id),
-        orientation=_quaternion(T, quaternion),
+        orientation=build_quaternion(T, quaternion),
         orientation_covariance=_diag9(T, (rp, rp, orientation_var_yaw)),
-        angular_velocity=_vector3(T, angular_velocity),
+        angular_velocity=build_vector3(T, angular_velocity),
         angular_velocity_covariance=av_cov,
-        linear_acceleration=_vector3(T, linear_acceleration),
+        linear_acceleration=build_vector3(T, linear_acceleration),
         linear_acceleration_covariance=la_cov,
     )
 
@@ -373,7 +318,7 @@ def build_detections(
         if len(p) != (6 if extent else 4):
             raise ValueError(f'point {i} must be (x, y, z, confidence) or, in every point, '
                              f'(x, y, z, confidence, span, top), got {p!r}')
-        _finite(f'point {i}', *p)
+        check_finite(f'point {i}', *p)
         if not 0.0 <= p[3] <= 1.0:
             raise ValueError(f'point {i} confidence must be in [0, 1], got {p[3]}')
         if extent and p[4] < 0.0:
@@ -431,277 +376,3 @@ def build_camera_info(T: MessageTypes, stamp_ns: int, frame_id: str, width: int,
         binning_y=0,
         roi=T.RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
     )
-
-
-# -- markers ----------------------------------------------------------------------------------
-
-
-def _marker(
-    T: MessageTypes,
-    header: Any,
-    *,
-    ns: str,
-    marker_id: int,
-    marker_type: int,
-    action: int | None = None,
-    position: Sequence[float] = (0.0, 0.0, 0.0),
-    orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
-    scale: Sequence[float] = (1.0, 1.0, 1.0),
-    colour: Colour = LIGHT_GREY,
-    points: Iterable[Sequence[float]] = (),
-    colours: Iterable[Colour] = (),
-    text: str = '',
-) -> Any:
-    """A Marker with every field given (the rosbags dataclasses have no defaults)."""
-    return T.Marker(
-        header=header,
-        ns=ns,
-        id=int(marker_id),
-        type=int(marker_type),
-        action=T.Marker.ADD if action is None else int(action),
-        pose=T.Pose(position=_point(T, position), orientation=_quaternion(T, orientation)),
-        scale=_vector3(T, scale),
-        color=_colour(T, colour),
-        lifetime=T.Duration(sec=0, nanosec=0),
-        frame_locked=False,
-        points=[_point(T, p) for p in points],
-        colors=[_colour(T, c) for c in colours],
-        texture_resource='',
-        texture=T.CompressedImage(
-            header=T.Header(stamp=T.Time(sec=0, nanosec=0), frame_id=''),
-            format='',
-            data=T.uint8_array(b''),
-        ),
-        uv_coordinates=[],
-        text=text,
-        mesh_resource='',
-        mesh_file=T.MeshFile(filename='', data=T.uint8_array(b'')),
-        mesh_use_embedded_materials=False,
-    )
-
-
-def _get(obj: Any, *names: str, default: Any = None) -> Any:
-    for name in names:
-        value = getattr(obj, name, None)
-        if value is not None:
-            return value
-    return default
-
-
-def _as_box(obstacle: Any) -> Box:
-    if isinstance(obstacle, Box):
-        return obstacle
-    center = _get(obstacle, 'center', 'position')
-    size = _get(obstacle, 'size', 'extent')
-    if center is None or size is None:
-        # A plain tuple: (center, size[, yaw[, orientation]]).
-        return Box(*obstacle)
-    return Box(
-        tuple(center),
-        tuple(size),
-        float(_get(obstacle, 'yaw', default=0.0)),
-        _get(obstacle, 'orientation'),
-    )
-
-
-def _as_victim(victim: Any) -> VictimShape:
-    if isinstance(victim, VictimShape):
-        return victim
-    center = _get(victim, 'center', 'position')
-    if center is None:
-        return VictimShape(tuple(victim))  # a plain (x, y, z)
-    return VictimShape(
-        tuple(center),
-        float(_get(victim, 'radius', default=0.15)),
-        float(_get(victim, 'height', default=0.5)),
-    )
-
-
-def build_ground_truth_markers(
-    T: MessageTypes,
-    stamp_ns: int,
-    obstacles: Iterable[Any],
-    victims: Iterable[Any],
-    entrance: Sequence[float] = (0.0, 0.0, 0.0),
-    frame_id: str = contract.MAP_FRAME,
-    *,
-    decoys: Iterable[Box | VictimShape] = (),
-) -> Any:
-    """visualization_msgs/MarkerArray of the sim's ground truth (for RViz and the evaluator).
-
-    Obstacles: `Box` or anything with `center`/`position`, `size` and optional `yaw` /
-    `orientation`, or a plain (center, size[, yaw]) tuple -> CUBE markers in ns 'obstacles'
-    (ids 0..). Victims: `VictimShape`, anything with `center`/`position` and optional
-    `radius`, `height`, or a plain (x, y, z) -> light grey CYLINDER markers in ns 'victims'
-    (ids 0.., in the given order). Decoys (person-coloured debris): a `Box` is a CUBE, a
-    `VictimShape` an upright CYLINDER, light grey like the victims, in ns 'decoys' (ids 0..).
-    Entrance: a flat green CYLINDER in ns 'entrance'.
-    `msg_defs.parsers.parse_ground_truth_markers` reads these back.
-    """
-    header = build_header(T, stamp_ns, frame_id)
-    markers = []
-    for i, raw in enumerate(obstacles):
-        box = _as_box(raw)
-        _finite(f'obstacle {i}', *box.center, *box.size, box.yaw)
-        q = box.orientation if box.orientation is not None else yaw_to_quaternion(box.yaw)
-        markers.append(
-            _marker(
-                T,
-                header,
-                ns=NS_OBSTACLES,
-                marker_id=i,
-                marker_type=T.Marker.CUBE,
-                position=box.center,
-                orientation=q,
-                scale=box.size,
-                colour=OBSTACLE_COLOUR,
-            )
-        )
-    for i, raw in enumerate(victims):
-        victim = _as_victim(raw)
-        _finite(f'victim {i}', *victim.center, victim.radius, victim.height)
-        d = 2.0 * victim.radius
-        markers.append(
-            _marker(
-                T,
-                header,
-                ns=NS_VICTIMS,
-                marker_id=i,
-                marker_type=T.Marker.CYLINDER,
-                position=victim.center,
-                scale=(d, d, victim.height),
-                colour=LIGHT_GREY,
-            )
-        )
-    for i, decoy in enumerate(decoys):
-        markers.append(_decoy_marker(T, header, i, decoy))
-    _finite('entrance', *entrance)
-    markers.append(
-        _marker(
-            T,
-            header,
-            ns=NS_ENTRANCE,
-            marker_id=0,
-            marker_type=T.Marker.CYLINDER,
-            position=entrance,
-            scale=(0.3, 0.3, 0.01),
-            colour=ENTRANCE_COLOUR,
-        )
-    )
-    return T.MarkerArray(markers=markers)
-
-
-def _decoy_marker(T: MessageTypes, header: Any, i: int, decoy: Box | VictimShape) -> Any:
-    """One decoy of the ground truth: a light grey CUBE or CYLINDER in ns 'decoys'."""
-    if isinstance(decoy, VictimShape):
-        _finite(f'decoy {i}', *decoy.center, decoy.radius, decoy.height)
-        d = 2.0 * decoy.radius
-        return _marker(T, header, ns=NS_DECOYS, marker_id=i, marker_type=T.Marker.CYLINDER,
-                       position=decoy.center, scale=(d, d, decoy.height), colour=LIGHT_GREY)
-    _finite(f'decoy {i}', *decoy.center, *decoy.size, decoy.yaw)
-    q = decoy.orientation if decoy.orientation is not None else yaw_to_quaternion(decoy.yaw)
-    return _marker(T, header, ns=NS_DECOYS, marker_id=i, marker_type=T.Marker.CUBE,
-                   position=decoy.center, orientation=q, scale=decoy.size, colour=LIGHT_GREY)
-
-
-def _kind_name(kind: Any) -> str:
-    return str(getattr(kind, 'value', kind)).lower()
-
-
-def build_map_markers(
-    T: MessageTypes,
-    stamp_ns: int,
-    nodes: Iterable[Any],
-    edges: Iterable[Any],
-    *,
-    frame_id: str = contract.MAP_FRAME,
-    waypoint_scale: float = 0.08,
-    victim_scale: float = 0.2,
-    edge_width: float = 0.02,
-) -> Any:
-    """visualization_msgs/MarkerArray of the CSOM map, for `csom/markers`.
-
-    `nodes`: objects with `id`, `kind` (NodeClass or 'waypoint'/'victim'), `position`,
-    `hits`, `confidence`, `fixed`; `edges`: objects with `a`, `b` (node ids), `evidence`.
-    The first marker is DELETEALL, so nodes removed since the last message disappear; then
-    one marker per node (waypoints light grey, victims dark grey; variable = SPHERE, fixed =
-    CUBE; marker id = node id, ns 'csom_waypoints' / 'csom_victims'), all edges as one
-    LINE_LIST (ns 'csom_edges', omitted when there are none; per-vertex colours, more
-    opaque with more evidence), and a TEXT_VIEW_FACING label
-    per victim: 'victim <id>', its average confidence and hits (ns 'csom_labels').
-    """
-    header = build_header(T, stamp_ns, frame_id)
-    markers = [
-        _marker(
-            T,
-            header,
-            ns='',
-            marker_id=0,
-            marker_type=T.Marker.SPHERE,
-            action=T.Marker.DELETEALL,
-        )
-    ]
-    positions: dict[Any, tuple[float, float, float]] = {}
-    labels = []
-    for node in nodes:
-        p = node.position
-        pos = (float(p[0]), float(p[1]), float(p[2]))
-        _finite(f'node {node.id} position', *pos)
-        positions[node.id] = pos
-        victim = _kind_name(node.kind) == 'victim'
-        size = victim_scale if victim else waypoint_scale
-        markers.append(
-            _marker(
-                T,
-                header,
-                ns=NS_VICTIM_NODES if victim else NS_WAYPOINT_NODES,
-                marker_id=int(node.id),
-                marker_type=T.Marker.CUBE if node.fixed else T.Marker.SPHERE,
-                position=pos,
-                scale=(size, size, size),
-                colour=DARK_GREY if victim else LIGHT_GREY,
-            )
-        )
-        if victim:
-            labels.append(
-                _marker(
-                    T,
-                    header,
-                    ns=NS_LABELS,
-                    marker_id=int(node.id),
-                    marker_type=T.Marker.TEXT_VIEW_FACING,
-                    position=(pos[0], pos[1], pos[2] + victim_scale + 0.1),
-                    scale=(0.0, 0.0, 0.12),
-                    colour=TEXT_COLOUR,
-                    text=f'victim {node.id}\nconf {float(node.confidence):.2f} '
-                    f'hits {int(node.hits)}',
-                )
-            )
-    segment_points: list[tuple[float, float, float]] = []
-    segment_colours: list[Colour] = []
-    for edge in edges:
-        a = positions.get(edge.a)
-        b = positions.get(edge.b)
-        if a is None or b is None:
-            raise ValueError(f'edge ({edge.a}, {edge.b}) names a node that is not in the map')
-        segment_points.extend((a, b))
-        # More evidence, more opaque: an edge seen once is drawn faint.
-        alpha = min(1.0, 0.25 + 0.15 * max(0, int(edge.evidence)))
-        colour = EDGE_COLOUR._replace(a=alpha)
-        segment_colours.extend((colour, colour))
-    if segment_points:
-        markers.append(
-            _marker(
-                T,
-                header,
-                ns=NS_EDGES,
-                marker_id=0,
-                marker_type=T.Marker.LINE_LIST,
-                scale=(edge_width, 0.0, 0.0),
-                colour=EDGE_COLOUR,
-                points=segment_points,
-                colours=segment_colours,
-            )
-        )
-    markers.extend(labels)
-    return T.MarkerArray(markers=markers)

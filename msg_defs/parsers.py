@@ -16,7 +16,7 @@ import struct
 from collections.abc import Callable, Iterable
 from typing import Any, Final, NamedTuple, ParamSpec, TypeVar
 
-from msg_defs.builders import NS_DECOYS, NS_ENTRANCE, NS_OBSTACLES, NS_VICTIMS, Box, VictimShape
+from msg_defs.markers import NS_DECOYS, NS_ENTRANCE, NS_OBSTACLES, NS_VICTIMS, Box, VictimShape
 from msg_defs.pointcloud import (
     DETECTION_FIELDS,
     EXTENT_FIELDS,

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from csom_mapper.core.geodesy import EnuFrame
-from msg_defs import builders, contract
+from msg_defs import builders, contract, markers
 from msg_defs.types import MessageTypes
 
 # The datum of the simulated world's entrance when none is given: a documented, fixed
@@ -104,21 +104,21 @@ class SimMessages:
         """sim/ground_truth: walls and rubble as boxes, victims as cylinders, decoys as boxes
         or cylinders in their own namespace, the entrance."""
         obstacles = [_marker_box(b) for b in _boxes(world)]
-        victims = [builders.VictimShape((v.x, v.y, v.height / 2.0), v.radius, v.height)
+        victims = [markers.VictimShape((v.x, v.y, v.height / 2.0), v.radius, v.height)
                    for v in world.victims]
-        decoys = [builders.VictimShape(tuple(d.center), d.radius, d.height)
+        decoys = [markers.VictimShape(tuple(d.center), d.radius, d.height)
                   if d.shape == 'cylinder' else _marker_box(d)
                   for d in getattr(world, 'decoys', ())]
         entrance = (float(world.entrance[0]), float(world.entrance[1]), 0.0)
-        msg = builders.build_ground_truth_markers(self.T, stamp_ns, obstacles, victims, entrance,
-                                                  decoys=decoys)
+        msg = markers.build_ground_truth_markers(self.T, stamp_ns, obstacles, victims, entrance,
+                                                 decoys=decoys)
         return TopicMessage(contract.GROUND_TRUTH.name, stamp_ns, msg)
 
 
-def _marker_box(b: Any) -> builders.Box:
+def _marker_box(b: Any) -> markers.Box:
     """A box of sim_bridge (centre, half extents, yaw, tilt) as the marker builder's Box."""
-    return builders.Box(tuple(b.center), tuple(2.0 * h for h in b.half_extents), float(b.yaw),
-                        _box_quaternion(float(b.yaw), float(b.tilt)))
+    return markers.Box(tuple(b.center), tuple(2.0 * h for h in b.half_extents), float(b.yaw),
+                       _box_quaternion(float(b.yaw), float(b.tilt)))
 
 
 def _boxes(world: Any) -> Iterable[Any]:

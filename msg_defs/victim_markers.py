@@ -31,7 +31,8 @@ import re
 from collections.abc import Iterable, Sequence
 from typing import Any, Final, NamedTuple
 
-from msg_defs.builders import TEXT_COLOUR, Colour, _marker, build_header
+from msg_defs.builders import build_header
+from msg_defs.markers import TEXT_COLOUR, Colour, build_marker
 from msg_defs.types import MessageTypes
 
 __all__ = [
@@ -106,13 +107,13 @@ def build_victim_marker(T: MessageTypes, stamp_ns: int, frame_id: str, *, node_i
                          f'{", ".join(STYLES)})')
     header = build_header(T, stamp_ns, frame_id)
     pos = tuple(float(v) for v in position[:3])
-    shape = _marker(T, header, ns='', marker_id=0,
-                    marker_type=getattr(T.Marker, style.shape), scale=(_SIZE,) * 3,
-                    colour=style.colour)
-    label = _marker(T, header, ns='', marker_id=1, marker_type=T.Marker.TEXT_VIEW_FACING,
-                    position=(0.0, 0.0, _SIZE + 0.15), scale=(0.0, 0.0, 0.12),
-                    colour=TEXT_COLOUR,
-                    text=victim_label(node_id, state, confidence, support))
+    shape = build_marker(T, header, ns='', marker_id=0,
+                         marker_type=getattr(T.Marker, style.shape), scale=(_SIZE,) * 3,
+                         colour=style.colour)
+    label = build_marker(T, header, ns='', marker_id=1, marker_type=T.Marker.TEXT_VIEW_FACING,
+                         position=(0.0, 0.0, _SIZE + 0.15), scale=(0.0, 0.0, 0.12),
+                         colour=TEXT_COLOUR,
+                         text=victim_label(node_id, state, confidence, support))
     control = T.get(_VISUALIZATION_MSGS + 'InteractiveMarkerControl')(
         name='menu', orientation=T.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
         orientation_mode=0, interaction_mode=_MENU_MODE, always_visible=True,

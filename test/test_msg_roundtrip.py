@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from msg_defs import builders, contract, parsers
+from msg_defs import builders, contract, markers, parsers
 from msg_defs.parsers import Rejection
 from msg_defs.types import MessageTypes, RclpyTypes, RosbagsTypes, jazzy_typestore
 
@@ -183,9 +183,9 @@ class Edge(NamedTuple):
 
 def test_ground_truth_markers(T: MessageTypes):
     """Ground truth: obstacles as CUBEs, victims as light grey CYLINDERs, read back exactly."""
-    obstacles = [builders.Box((1.0, 2.0, 0.25), (2.0, 0.1, 0.5), 0.5), ((3, 3, 0.1), (1, 1, 0.2))]
-    victims = [(4.0, 1.0, 0.25), builders.VictimShape((0.0, 5.0, 0.25), 0.2, 0.5)]
-    msg = builders.build_ground_truth_markers(T, 0, obstacles, victims, (0.0, 0.0, 0.0))
+    obstacles = [markers.Box((1.0, 2.0, 0.25), (2.0, 0.1, 0.5), 0.5), ((3, 3, 0.1), (1, 1, 0.2))]
+    victims = [(4.0, 1.0, 0.25), markers.VictimShape((0.0, 5.0, 0.25), 0.2, 0.5)]
+    msg = markers.build_ground_truth_markers(T, 0, obstacles, victims, (0.0, 0.0, 0.0))
     for m in decodings(T, msg, contract.GROUND_TRUTH.msg_type):
         kinds = [(k.ns, k.type) for k in m.markers]
         assert kinds == [('obstacles', 1)] * 2 + [('victims', 3)] * 2 + [('entrance', 3)]
@@ -202,10 +202,10 @@ def test_ground_truth_markers(T: MessageTypes):
 
 def test_ground_truth_marks_decoys(T: MessageTypes):
     """Decoys: a light grey CUBE and CYLINDER in ns 'decoys', read back apart from victims."""
-    slab = builders.Box((2.0, 1.0, 0.1), (0.5, 0.3, 0.04), 0.3, (0.28, 0.04, 0.15, 0.95))
-    drum = builders.VictimShape((3.0, 2.0, 0.2), 0.18, 0.4)
-    msg = builders.build_ground_truth_markers(T, 0, [], [(4.0, 1.0, 0.25)], (0.0, 0.0, 0.0),
-                                              decoys=[slab, drum])
+    slab = markers.Box((2.0, 1.0, 0.1), (0.5, 0.3, 0.04), 0.3, (0.28, 0.04, 0.15, 0.95))
+    drum = markers.VictimShape((3.0, 2.0, 0.2), 0.18, 0.4)
+    msg = markers.build_ground_truth_markers(T, 0, [], [(4.0, 1.0, 0.25)], (0.0, 0.0, 0.0),
+                                             decoys=[slab, drum])
     for m in decodings(T, msg, contract.GROUND_TRUTH.msg_type):
         kinds = [(k.ns, k.id, k.type) for k in m.markers]
         assert kinds == [('victims', 0, 3), ('decoys', 0, 1), ('decoys', 1, 3), ('entrance', 0, 3)]
@@ -214,10 +214,10 @@ def test_ground_truth_marks_decoys(T: MessageTypes):
         assert not isinstance(gt, Rejection)
         assert len(gt.victims) == 1 and len(gt.decoys) == 2
         box, cylinder = gt.decoys
-        assert isinstance(box, builders.Box) and box.size == pytest.approx((0.5, 0.3, 0.04))
+        assert isinstance(box, markers.Box) and box.size == pytest.approx((0.5, 0.3, 0.04))
         assert box.orientation == pytest.approx(slab.orientation)
-        assert cylinder == builders.VictimShape((3.0, 2.0, 0.2), pytest.approx(0.18),
-                                                pytest.approx(0.4))
+        assert cylinder == markers.VictimShape((3.0, 2.0, 0.2), pytest.approx(0.18),
+                                               pytest.approx(0.4))
 
 
 def test_camera_info(T: MessageTypes):
@@ -242,7 +242,7 @@ def test_map_markers(T: MessageTypes):
         Node(5, 'victim', (1, 1, 0), 4, 0.62, False),
     ]
     edges = [Edge(0, 1, 5), Edge(1, 5, 1)]
-    msg = builders.build_map_markers(T, 3, nodes, edges)
+    msg = markers.build_map_markers(T, 3, nodes, edges)
     for m in decodings(T, msg, contract.MARKERS.msg_type):
         mk = m.markers
         assert mk[0].action == 3  # DELETEALL
@@ -262,10 +262,10 @@ def test_map_markers(T: MessageTypes):
 def test_map_markers_no_edges_and_bad_edge():
     """No edges: no LINE_LIST; an edge to an unknown node is a bug and raises."""
     nodes = [Node(0, 'waypoint', (0, 0, 0), 1, 1.0, True)]
-    msg = builders.build_map_markers(ROSBAGS, 0, nodes, [])
+    msg = markers.build_map_markers(ROSBAGS, 0, nodes, [])
     assert [k.type for k in msg.markers][1:] == [1]
     with pytest.raises(ValueError, match='not in the map'):
-        builders.build_map_markers(ROSBAGS, 0, nodes, [Edge(0, 7, 1)])
+        markers.build_map_markers(ROSBAGS, 0, nodes, [Edge(0, 7, 1)])
 
 
 @pytest.mark.parametrize(

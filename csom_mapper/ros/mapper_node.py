@@ -95,7 +95,8 @@ from csom_mapper.ros.rclpy_compat import take_queued
 from csom_mapper.ros.shutdown import StopSignals, drain, init, spin_until_stopped
 from csom_mapper.ros.victim_server import VictimMarkerServer
 from msg_defs import contract
-from msg_defs.builders import build_map_markers, build_pose_with_covariance
+from msg_defs.builders import build_pose_with_covariance
+from msg_defs.markers import build_map_markers
 from msg_defs.parsers import Rejection
 from msg_defs.types import RclpyTypes
 from msg_defs.victim_markers import VictimCommand

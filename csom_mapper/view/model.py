@@ -27,7 +27,7 @@ from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.core.victims import COMMANDS
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import som_from_dict
-from msg_defs.builders import Box, VictimShape
+from msg_defs.markers import Box, VictimShape
 from msg_defs.parsers import GroundTruth
 
 __all__ = ['TRAIL_MAX', 'TRAIL_STEP_M', 'BackendError', 'CommandCheck', 'DiagnosticRates',
