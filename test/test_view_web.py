@@ -27,7 +27,7 @@ from csom_mapper.core.victims import VictimState, command_applied
 from csom_mapper.formats.mapfile import som_to_dict
 from csom_mapper.view.model import DiagnosticRates, ViewStore, ground_truth_view, map_view
 from csom_mapper.view.server import ASSETS, create_app
-from msg_defs.builders import Box, VictimShape, build_ground_truth_markers
+from msg_defs.markers import Box, VictimShape, build_ground_truth_markers
 from msg_defs.parsers import parse_ground_truth_markers
 from msg_defs.types import RosbagsTypes, jazzy_typestore
 
