@@ -32,7 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='core: timed observations per run')
     parser.add_argument('--repeats', type=int, default=3,
                         help='core: runs per size; replay: timed replays (the median)')
-    parser.add_argument('--seed', type=int, default=1, help='random seed of the streams')
+    parser.add_argument('--seed', type=int, default=1,
+                        help='random seed: core, of the streams; sim and replay, of the run')
     parser.add_argument('--duration', type=float, default=None,
                         help='sim, replay: sim seconds (default 30 for sim; the whole paper '
                         'run, at most 120, for replay)')
