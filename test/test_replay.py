@@ -101,9 +101,7 @@ def test_mapper_yaml_is_the_default(paper_run: Path, tmp_path: Path) -> None:
     """config/mapper.yaml (the node's parameters) holds replay's defaults: the same map."""
     config = load_params_file(CONFIG / 'mapper.yaml', ReplayConfig(figure=False))
     default = ReplayConfig()
-    for name in ('pose_source', 'default_free_confidence', 'clamp_ranges', 'datum',
-                 'reorder_window'):
-        assert getattr(config, name) == getattr(default, name), name
+    assert config.session == default.session
     assert tuple(f'{t}' for t in config.ir_topics) == default.ir_topics
     a = replay(paper_run / BAG_DIR, tmp_path / 'a', config)
     b = replay(paper_run / BAG_DIR, tmp_path / 'b', ReplayConfig(figure=False))
@@ -192,7 +190,7 @@ def test_epuck_bag_waypoints_from_ir(realbags: Path, tmp_path: Path) -> None:
     assert r['observations']['waypoint'] > 700
     assert r['waypoints'] >= 5 and r['edges'] >= r['waypoints'] - 1
     # Without clamping, its finite above-max readings break REP 117 and are refused.
-    config.clamp_ranges = False
+    config.apply_settings({'clamp_ranges': False})
     strict = replay(realbags / 'webots_epuck_range', tmp_path / 'b', config).report
     assert strict['rejected']['range_outside_limits'] > 3000 and strict['waypoints'] == 1
 

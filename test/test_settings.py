@@ -25,11 +25,13 @@ from csom_mapper.pipeline.settings import (
     SETTINGS,
     check_settings,
     parameters_yaml,
+    setting,
     settings_of,
 )
 from csom_mapper.pipeline.simulate import SimulateOptions, simulate
 from csom_mapper.ros.node_params import descriptor
 from msg_defs import assembler
+from msg_defs.person import PersonModel
 from sim_bridge import sim_node
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
@@ -107,7 +109,7 @@ def test_an_unknown_key_is_named_and_a_node_only_key_is_not(tmp_path: Path) -> N
     assert len(config.notes) == 1 and "'lerning_rate' is not a mapper_node parameter" in \
         config.notes[0]
     assert "did you mean 'learning_rate'?" in config.notes[0]
-    assert config.reorder_window == 0.0 and config.params == {}
+    assert config.session.reorder_window == 0.0 and config.params == {}
 
 
 def test_a_bad_value_in_a_params_file_names_the_setting(tmp_path: Path) -> None:
@@ -141,6 +143,8 @@ def test_csom_replay_params_file_gives_no_parameter_warning(small_run: Path, tmp
         assert 'warning' not in proc.stderr, proc.stderr
 
 
+@pytest.mark.ros
+@pytest.mark.ros
 def test_mapper_node_starts_with_mapper_yaml_declaring_the_spec(tmp_path: Path) -> None:
     """The real node takes config/mapper.yaml without a warning; it declares exactly the spec,
     read-only where the spec says."""
@@ -185,13 +189,44 @@ def test_session_settings_are_read_only_and_csom_live_but_the_victim_mode() -> N
 
 
 def test_session_options_and_replay_config_defaults_are_the_specs() -> None:
-    """SessionOptions() is the defaults; ReplayConfig has a field per session setting."""
+    """SessionOptions() is the defaults, each option that is a setting's value its default;
+    ReplayConfig holds them, and the IR topics."""
     assert SessionOptions() == SessionOptions.from_settings({})
-    fields = {f.name: f for f in dataclasses.fields(ReplayConfig)}
+    options = {f.name for f in dataclasses.fields(SessionOptions)}
     for spec in settings_of('session'):
-        assert spec.name in fields, spec.name
-        if spec.name != 'free_space_from':  # None: the bag's choice
-            assert getattr(ReplayConfig(), spec.name) == spec.default, spec.name
+        if spec.name in options and spec.name != 'datum':
+            assert getattr(SessionOptions(), spec.name) == spec.default, spec.name
+    config = ReplayConfig()
+    assert config.session == SessionOptions() and not config.free_space_given
+    assert config.ir_topics == setting('ir_topics').default
+
+
+def test_session_options_take_settings_by_name() -> None:
+    """with_settings converts the settings that are not options as they are (IR topics,
+    datum, person) and keeps what is not given; a bad option is refused by its spec."""
+    options = SessionOptions().with_settings({'ir_topics': ['a/x', 'b/y'], 'datum': [0.0],
+                                              'person_gate': False, 'reorder_window': 1})
+    assert (options.ir_keys, options.datum, options.person, options.reorder_window) == (
+        ('x', 'y'), None, None, 1.0)
+    again = options.with_settings({'person_gate': True, 'person_max_span': 2.0})
+    assert again.person == PersonModel(max_span=2.0) and again.ir_keys == ('x', 'y')
+    with pytest.raises(ValueError, match='reorder_window must be >= 0'):
+        SessionOptions(reorder_window=-1.0)
+
+
+def test_replay_options_over_a_file_keep_its_other_person_settings(tmp_path: Path) -> None:
+    """--person-gate over a file that turned the gate off and set a span: the file's span."""
+    path = tmp_path / 'p.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    person_gate: false\n'
+                    '    person_max_span: 2.0\n    free_space_from: pose\n')
+    parser = argparse.ArgumentParser()
+    replay_cli.add_arguments(parser)
+    config = replay_cli.config_from_args(parser.parse_args(['bag', '--params', str(path),
+                                                            '--person-gate']))
+    assert config.session.person == PersonModel(max_span=2.0)
+    assert config.free_space_given and config.session.free_space_from == 'pose'
+    assert config.sources['person_gate'] == 'option'
+    assert config.sources['person_max_span'] == 'params file'
 
 
 def test_csom_replay_has_an_option_per_session_setting() -> None:
@@ -209,8 +244,9 @@ def test_csom_replay_has_an_option_per_session_setting() -> None:
     args = parser.parse_args(['bag', '--out', 'o', '--reorder-window', '0.5', '--datum', '47',
                               '8', '400', '--no-clamp-ranges', '--ir-topics', 'a/x', 'b/y'])
     config = replay_cli.config_from_args(args)
-    assert (config.reorder_window, config.datum, config.clamp_ranges, config.ir_topics) == (
-        0.5, (47.0, 8.0, 400.0), False, ('a/x', 'b/y'))
+    options = config.session
+    assert (options.reorder_window, options.datum, options.clamp_ranges, config.ir_topics,
+            options.ir_keys) == (0.5, (47.0, 8.0, 400.0), False, ('a/x', 'b/y'), ('x', 'y'))
     assert config.ir_topics_given and config.sources['datum'] == 'option'
 
 

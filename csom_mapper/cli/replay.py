@@ -23,7 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from csom_mapper.bags.errors import BagError
-from csom_mapper.core.params import CsomParams, ParamSpec
+from csom_mapper.core.param_spec import ParamSpec
+from csom_mapper.core.params import CsomParams
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import read_map
 from csom_mapper.pipeline.replay import (
@@ -32,7 +33,7 @@ from csom_mapper.pipeline.replay import (
     ReplayConfig,
     ReplayError,
     ReplayResult,
-    load_params_file,
+    read_params_file,
     replay,
 )
 from csom_mapper.pipeline.settings import check_settings, settings_of
@@ -98,7 +99,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='ROS 2 parameter YAML of mapper_node (e.g. config/mapper.yaml)')
     for spec in settings_of('session'):
         _add_setting(parser, spec)
-    mode = next(s for s in CsomParams.specs() if s.name == 'victim_position_mode')
+    mode = CsomParams.spec('victim_position_mode')
     parser.add_argument('--victim-mode', choices=mode.choices,
                         help=f'{mode.description} (default: {mode.default!r})')
     parser.add_argument('--gps-topic', help=f'NavSatFix topic (default /{contract.GPS_FIX.name};'
@@ -124,8 +125,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace) -> ReplayConfig:
     """ReplayConfig: defaults, then --params, then the options given (ReplayError if bad)."""
     config = ReplayConfig(allow_partial=args.allow_partial, figure=args.figure)
-    if args.params:
-        load_params_file(args.params, config)
+    settings = read_params_file(args.params, config) if args.params else {}
     if args.victim_mode is not None:
         config.params['victim_position_mode'] = args.victim_mode
     given = {s.name: getattr(args, s.name) for s in settings_of('session')
@@ -134,16 +134,18 @@ def config_from_args(args: argparse.Namespace) -> ReplayConfig:
         given = check_settings(given)
     except ValueError as exc:
         raise ReplayError(str(exc)) from None
-    for name, value in given.items():
-        setattr(config, name, value)
-        config.sources[name] = 'option'
+    config.sources.update(dict.fromkeys(given, 'option'))
     if 'ir_topics' in given:
         config.ir_topics_given = True
     if args.datum_from is not None:
         if 'datum' in given:
             raise ReplayError('give --datum or --datum-from, not both')
-        config.datum = datum_of_map(args.datum_from)
+        try:
+            given.update(check_settings({'datum': datum_of_map(args.datum_from)}))
+        except ValueError as exc:
+            raise ReplayError(str(exc)) from None
         config.sources['datum'] = f'map file {args.datum_from}'
+    config.apply_settings({**settings, **given})  # the file's, the options over them
     for channel, name in (('gps', 'gps_topic'), ('odometry', 'odom_topic'),
                           ('pose', 'pose_topic'), ('imu', 'imu_topic'),
                           ('detections', 'detections_topic'),

@@ -46,6 +46,7 @@ the entrance alone with exit status 0: the bag is fine, it just holds nothing to
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections import Counter
@@ -85,14 +86,13 @@ __all__ = [
     'ReplayError',
     'ReplayResult',
     'load_params_file',
+    'read_params_file',
     'replay',
 ]
 MAP_FILE = 'map.json'
 GEOJSON_FILE = 'map.geojson'
 FIGURE_FILE = 'map.png'
 REPORT_FILE = 'replay.json'
-
-
 
 
 class ReplayError(CsomError):
@@ -103,39 +103,32 @@ class ReplayError(CsomError):
 class ReplayConfig:
     """What a replay does besides reading the bag: the node's parameters, as values.
 
-    `params`: CSOM parameters given (CsomParams names). Then one field per session setting
-    (csom_mapper.pipeline.settings), as the node's parameter of that name, with its default;
-    `free_space_from` None is the bag's choice (module docstring), `datum` (0.0,) the first
-    valid fix. Topics not in `topics` are the contract's names.
+    `params`: CSOM parameters given (CsomParams names). `session`: how messages become
+    observations, the live node's SessionOptions; its free_space_from is the bag's choice
+    (module docstring) unless `free_space_given`. `ir_topics`: the IR Range topics read
+    (session.ir_keys are their last names: `apply_settings` sets both). Topics not in
+    `topics` are the contract's names.
     """
 
     params: dict[str, Any] = field(default_factory=dict)
-    pose_source: str = setting('pose_source').default
-    free_space_from: str | None = None
-    default_free_confidence: float = setting('default_free_confidence').default
+    session: SessionOptions = field(default_factory=SessionOptions)
     ir_topics: tuple[str, ...] = setting('ir_topics').default
-    clamp_ranges: bool = setting('clamp_ranges').default
-    datum: tuple[float, ...] = setting('datum').default
-    reorder_window: float = setting('reorder_window').default
-    gps_fallback_sigma: float = setting('gps_fallback_sigma').default
-    yaw_fallback_sigma: float = setting('yaw_fallback_sigma').default
-    gps_bias_share: float = setting('gps_bias_share').default
-    gps_bias_tau: float = setting('gps_bias_tau').default
-    on_time_jump: str = setting('on_time_jump').default
-    ir_angles: tuple[float, ...] = setting('ir_angles').default
-    ir_offset: float = setting('ir_offset').default
-    person_gate: bool = setting('person_gate').default
-    person_max_span: float = setting('person_max_span').default
-    person_max_top: float = setting('person_max_top').default
-    person_size_tolerance: float = setting('person_size_tolerance').default
-    person_pixel_tolerance: float = setting('person_pixel_tolerance').default
-    person_memory_radius: float = setting('person_memory_radius').default
+    free_space_given: bool = False
     topics: dict[str, str] = field(default_factory=dict)  # channel -> topic, given explicitly
     ir_topics_given: bool = False
     allow_partial: bool = False
     figure: bool = True
     sources: dict[str, str] = field(default_factory=dict)  # option -> where its value came from
     notes: list[str] = field(default_factory=list)  # warnings found while configuring
+
+    def apply_settings(self, values: Mapping[str, Any]) -> None:
+        """Session settings by name (a parameter file's, options) into `session`, the IR
+        topics and `free_space_given`; ValueError names a bad one."""
+        self.session = self.session.with_settings(values)
+        if 'ir_topics' in values:
+            self.ir_topics = setting('ir_topics').check(values['ir_topics'])
+        if 'free_space_from' in values:
+            self.free_space_given = True
 
 
 @dataclass(slots=True)
@@ -155,6 +148,14 @@ def load_params_file(path: str | Path, config: ReplayConfig) -> ReplayConfig:
     unknown name is ignored with a note in `config.notes` naming the nearest known one (as
     the node warns about a parameter it does not declare); a bad value is a ReplayError.
     """
+    config.apply_settings(read_params_file(path, config))
+    return config
+
+
+def read_params_file(path: str | Path, config: ReplayConfig) -> dict[str, Any]:
+    """`load_params_file` but for the session settings, which are returned (checked) instead
+    of applied: the command line applies them with its options in one step (a person setting
+    given over a file that turned the gate off keeps the file's other person settings)."""
     where = str(path)
     try:
         data = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
@@ -196,17 +197,9 @@ def load_params_file(path: str | Path, config: ReplayConfig) -> ReplayConfig:
         config.sources[name] = 'params file'
     try:
         CsomParams().replace(**config.params)
-        for name, value in check_settings(session).items():
-            setattr(config, name, value)
+        return check_settings(session)
     except ValueError as exc:
         raise ReplayError(f'parameter file {where}: {exc}') from None
-    return config
-
-
-def _session_settings(config: ReplayConfig) -> dict[str, Any]:
-    """The session settings of a replay by name (free_space_from only when given)."""
-    values = {s.name: getattr(config, s.name) for s in settings_of('session')}
-    return {k: v for k, v in values.items() if v is not None}
 
 
 def _resolve_bag(path: Path) -> Path:
@@ -238,7 +231,7 @@ def _pick_topics(bag: BagReader, config: ReplayConfig, notes: list[str], *,
             raise ReplayError(f'topic {topic} cannot be decoded: {bag.topics[topic].skipped}')
 
     mapping: dict[str, tuple[str, str | None]] = {}
-    pose = config.pose_source
+    pose = config.session.pose_source
     fused = pose == 'fused'
     required = 'gps' if fused else pose  # 'fused' without odometry is GPS alone
     inputs = (*(FUSED_CHANNELS if fused else (pose,)),
@@ -274,14 +267,16 @@ def _pick_topics(bag: BagReader, config: ReplayConfig, notes: list[str], *,
     if config.ir_topics_given:
         for t in ir_topics:
             check('range', t)
-    if config.free_space_from is not None:
-        free, why = config.free_space_from, config.sources.get('free_space_from', 'option')
+    if config.free_space_given:
+        free = config.session.free_space_from
+        why = config.sources.get('free_space_from', 'option')
     elif len(present) == len(ir_topics):
         free, why = 'ir', 'default: the bag has every IR topic'
     else:
         free, why = 'pose', (f'default: the bag lacks IR topic(s) '
                              f'{sorted(set(ir_topics) - set(present))}; every pose is free '
-                             f'space with confidence {config.default_free_confidence:g}')
+                             f'space with confidence '
+                             f'{config.session.default_free_confidence:g}')
     if free == 'ir':
         if len(present) < len(ir_topics):
             notes.append(f'free space from IR, but the bag lacks '
@@ -314,8 +309,7 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
 
     path = _resolve_bag(Path(bag_path))
     try:
-        params = CsomParams().replace(**config.params)
-        check_settings(_session_settings(config))  # before the bag is opened
+        params = CsomParams().replace(**config.params)  # before the bag is opened
     except ValueError as exc:
         raise ReplayError(str(exc)) from None
     wall0 = time.perf_counter()
@@ -329,8 +323,7 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
         for text in notes:
             warn(text)
         try:
-            options = SessionOptions.from_settings(
-                {**_session_settings(config), 'free_space_from': free})
+            options = dataclasses.replace(config.session, free_space_from=free)
             session = MappingSession(params, options)
         except ValueError as exc:
             raise ReplayError(str(exc)) from None
@@ -421,7 +414,7 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
         out.mkdir(parents=True, exist_ok=True)
         if status == 0:
             inputs = {topic: channel for topic, (channel, _) in mapping.items()}
-            figure = {'inputs': inputs, 'pose_source': config.pose_source,
+            figure = {'inputs': inputs, 'pose_source': config.session.pose_source,
                       'free_space_from': free} if config.figure else None
             report['outputs'] = _write_outputs(session, out, path, figure, warn)
         elif log is not None:
