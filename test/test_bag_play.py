@@ -26,6 +26,8 @@ from csom_mapper.ros.bag_play import parse_remaps, publisher_qos
 from csom_mapper.ros.bag_record import message_class
 from csom_mapper.ros.ros_env import isolated_ros_env
 
+pytestmark = pytest.mark.ros
+
 BAG_PLAY = shutil.which('bag_play', path=str(Path(sys.executable).parent)) or 'bag_play'
 STORE = get_typestore(Stores.ROS2_JAZZY)
 START_NS = 1_700_000_000_000_000_000

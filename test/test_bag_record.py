@@ -24,6 +24,8 @@ from std_msgs.msg import String
 
 from csom_mapper.ros.ros_env import isolated_ros_env
 
+pytestmark = pytest.mark.ros
+
 BAG_RECORD = shutil.which('bag_record', path=str(Path(sys.executable).parent)) or 'bag_record'
 STORE = get_typestore(Stores.ROS2_JAZZY)
 RELIABLE_ALL = QoSProfile(depth=1, history=HistoryPolicy.KEEP_ALL,

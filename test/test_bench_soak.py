@@ -7,9 +7,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from csom_mapper.bags.reader import open_bag
 from csom_mapper.formats.mapfile import read_map
 from csom_mapper.ros.flood import ECHO_EVERY, POSE_TOPIC
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 ISSUE_FIELDS = {'minutes', 'rate', 'lost', 'p99_latency_ms', 'rss_start_mb', 'rss_end_mb'}
 

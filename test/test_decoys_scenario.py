@@ -16,6 +16,8 @@ from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.sim import Simulation, with_rates
 from sim_bridge.world_spec import Vec2, WorldSpec
 
+pytestmark = pytest.mark.slow
+
 SEED = 1
 #: A detection is of a decoy when it lands this close (m) to the decoy's footprint.
 ON_DECOY = 0.25

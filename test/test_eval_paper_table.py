@@ -8,6 +8,8 @@ from csom_mapper.evaluation.runner import evaluate
 from csom_mapper.evaluation.spec import METHODS, TIMING, EvalOptions
 from csom_mapper.evaluation.table import summarise
 
+pytestmark = pytest.mark.slow
+
 SEEDS = [0, 1, 2]
 # One edge or node more in one of the three runs moves a count's mean by 1/3.
 ONE_IN_THREE = 0.34

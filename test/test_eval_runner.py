@@ -25,6 +25,8 @@ from csom_mapper.evaluation.spec import (
 )
 from sim_bridge.world import load_world, save_world
 
+pytestmark = pytest.mark.slow
+
 # A short run on the paper world: the robot passes the first victim within ~25 s.
 SHORT = 30.0
 NOT_APPLICABLE = {

@@ -19,6 +19,8 @@ from csom_mapper.evaluation.spec import METHODS, METRICS, TIMING
 from csom_mapper.evaluation.sweep import METRIC_UNITS, Sweep, parse_sweep
 from csom_mapper.formats.plotting import save_sweep_figure
 
+pytestmark = pytest.mark.slow
+
 # The paper world for 20 s: the robot reaches the first victim, and GPS noise changes the map.
 SECONDS = '20'
 LEVELS = (0.1, 0.6)

@@ -27,6 +27,8 @@ from csom_mapper.formats.route_graph import (
     som_from_route_graph,
 )
 
+pytestmark = pytest.mark.slow
+
 NAV2_GRAPHS = ('aws_graph.geojson', 'sample_graph.geojson', 'turtlebot3_graph.geojson')
 
 

@@ -12,6 +12,8 @@ from hypothesis import strategies as st
 from sim_bridge.errors import WorldError
 from sim_bridge.world import load_world, world_from_dict, world_to_dict
 
+pytestmark = pytest.mark.slow
+
 PAPER = world_to_dict(load_world('paper'))
 
 

@@ -34,6 +34,8 @@ from csom_mapper.bags.writer import BagWriter
 from csom_mapper.ros.node_params import declare_parameter
 from csom_mapper.ros.rclpy_compat import override_names, take_queued
 
+pytestmark = pytest.mark.ros
+
 STORE = get_typestore(Stores.ROS2_JAZZY)
 QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 

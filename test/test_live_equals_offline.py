@@ -17,6 +17,8 @@ from csom_mapper.formats.mapfile import som_to_dict
 from csom_mapper.pipeline.replay import ReplayConfig, load_params_file, replay
 from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 
+pytestmark = pytest.mark.ros
+
 NS = '/live'
 CSOM = str(Path(sys.executable).with_name('csom'))
 MAPPER_YAML = Path(__file__).resolve().parents[1] / 'config' / 'mapper.yaml'

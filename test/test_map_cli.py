@@ -15,6 +15,8 @@ from csom_mapper import ConstructiveSOM, CsomParams, NodeClass, Observation, loa
 from csom_mapper.cli import main
 from csom_mapper.formats.mapfile import som_to_dict
 
+pytestmark = pytest.mark.ros
+
 CSOM = str(Path(sys.executable).with_name('csom'))
 NS = '/mapcli'
 WAIT = ['--timeout', '20']  # discovery on a loaded machine; a missing node is tested apart

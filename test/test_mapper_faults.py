@@ -9,10 +9,13 @@ import textwrap
 import time
 from pathlib import Path
 
+import pytest
 from ros_harness import NodeProcess, TestClient
 from test_mapper_node import Robot, get_graph, start_mapper, wait_observed
 
 from csom_mapper.formats.mapfile import load_som
+
+pytestmark = pytest.mark.ros
 
 
 def test_a_full_disk_leaves_the_old_map_file_as_it_was(tmp_path: Path) -> None:

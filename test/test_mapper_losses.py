@@ -8,6 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
@@ -19,6 +20,8 @@ from std_srvs.srv import Trigger
 from csom_mapper.core.geodesy import enu_to_geodetic
 from msg_defs import builders
 from msg_defs.types import RclpyTypes
+
+pytestmark = pytest.mark.ros
 
 T = RclpyTypes()
 CONFIG = Path(__file__).parents[1] / 'config' / 'mapper.yaml'

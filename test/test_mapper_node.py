@@ -33,6 +33,8 @@ from msg_defs import builders, contract
 from msg_defs.parsers import stamp_ns
 from msg_defs.types import RclpyTypes
 
+pytestmark = pytest.mark.ros
+
 T = RclpyTypes()
 NS = '/mapped/'  # the module's mapper lives in a namespace, apart from other tests' nodes
 DATUM = (47.0, 8.0, 400.0)

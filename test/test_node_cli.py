@@ -14,6 +14,8 @@ from csom_mapper.core.params import CsomParams, ParamSpec
 from csom_mapper.pipeline.settings import SETTINGS, nearest_name, parameters_help
 from sim_bridge.sim_node import PARAMETERS as SIM_PARAMETERS
 
+pytestmark = pytest.mark.ros
+
 NODE_SPECS = {'mapper_node': (*CsomParams.specs(), *SETTINGS), 'sim_node': SIM_PARAMETERS}
 
 

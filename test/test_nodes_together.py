@@ -21,6 +21,8 @@ from csom_mapper.cli import launch
 from csom_mapper.formats.mapfile import load_som
 from sim_bridge.world import load_world
 
+pytestmark = pytest.mark.ros
+
 CSOM = str(Path(sys.executable).with_name('csom'))
 
 

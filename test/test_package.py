@@ -55,6 +55,7 @@ def test_setup_cfg_puts_scripts_where_ros2_run_looks() -> None:
     assert (REPO / 'resource' / PACKAGE).is_file()
 
 
+@pytest.mark.slow
 def test_colcon_build_installs_every_executable_and_the_ament_marker(tmp_path: Path) -> None:
     """colcon build into a temporary folder; every console script lands in lib/csom_mapper,
     the view's page in the installed package."""

@@ -28,6 +28,8 @@ from csom_mapper.ros.service_client import GraphClient, NoAnswer
 from csom_mapper.ros.view_node import CALL_TIMEOUT_S, ViewRos
 from csom_mapper.view.model import ViewStore
 
+pytestmark = pytest.mark.ros
+
 SERVICE = '/client_test/ask'
 
 

@@ -144,7 +144,6 @@ def test_csom_replay_params_file_gives_no_parameter_warning(small_run: Path, tmp
 
 
 @pytest.mark.ros
-@pytest.mark.ros
 def test_mapper_node_starts_with_mapper_yaml_declaring_the_spec(tmp_path: Path) -> None:
     """The real node takes config/mapper.yaml without a warning; it declares exactly the spec,
     read-only where the spec says."""

@@ -24,6 +24,8 @@ from ros_harness import NodeProcess, TestClient
 
 from csom_mapper.ros.shutdown import StopSignals, spin_until_stopped
 
+pytestmark = pytest.mark.ros
+
 SIMS = 4  # feeders: each a sim_node at 8x real time in a namespace of its own
 MAPPERS_PER_SIM = 5  # 20 mappers in all, each mapping its sim's stream
 STOP_GAP_S = 0.1  # one stop after the other: the rest stay busy while one stops

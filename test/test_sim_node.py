@@ -18,6 +18,8 @@ from visualization_msgs.msg import MarkerArray
 from sim_bridge.sensors import CameraConfig
 from sim_bridge.world import load_world
 
+pytestmark = pytest.mark.ros
+
 
 def test_sim_node_publishes_ground_truth_clock_and_gps(tmp_path: Path) -> None:
     """Late joiners get sim/ground_truth; /clock advances in 10 ms steps; fixes and wheel

@@ -93,6 +93,7 @@ def test_slip_zero_odometry_is_the_true_pose(paper: WorldSpec) -> None:
     assert math.hypot(odoms[-1].odom.x, odoms[-1].odom.y) > 5.0  # it did go somewhere
 
 
+@pytest.mark.slow
 def test_drift_grows_with_distance_and_covariance_is_honest() -> None:
     """Over many slip draws on one arc: the error spread grows with distance, and matches the
     propagated covariance; the covariance itself grows step by step."""

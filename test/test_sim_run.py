@@ -13,6 +13,8 @@ from sim_bridge.robot import RobotConfig
 from sim_bridge.sim import SimConfig, Simulation, with_rates
 from sim_bridge.world import WorldSpec, load_world
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope='module')
 def paper() -> WorldSpec:

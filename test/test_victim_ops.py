@@ -29,6 +29,8 @@ from msg_defs import contract
 from msg_defs.types import RclpyTypes
 from msg_defs.victim_markers import build_menu_feedback
 
+pytestmark = pytest.mark.ros
+
 T = RclpyTypes()
 CSOM = str(Path(sys.executable).with_name('csom'))
 NS = '/victimops'

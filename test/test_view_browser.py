@@ -30,6 +30,8 @@ from csom_mapper import save_som
 from csom_mapper.formats.mapfile import encode_map
 from csom_mapper.formats.report import report_csv
 
+pytestmark = [pytest.mark.ros, pytest.mark.browser]
+
 CHROMIUM = Path('/usr/bin/chromium')
 # Without the background-networking flags this machine's closed network refuses chromium's
 # own connections noisily; --disable-quic and a fresh profile keep it to the test's pages.

@@ -31,6 +31,8 @@ from msg_defs.markers import Box, VictimShape, build_ground_truth_markers
 from msg_defs.parsers import parse_ground_truth_markers
 from msg_defs.types import RosbagsTypes, jazzy_typestore
 
+pytestmark = pytest.mark.ros
+
 REPO = Path(__file__).resolve().parents[1]
 STATIC = REPO / 'csom_mapper' / 'view' / 'static'
 SVG_NS = 'http://www.w3.org/2000/svg'
