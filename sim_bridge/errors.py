@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+SIMULATOR_MISSING = ("the simulated world needs pybullet, the install's `sim` extra: "
+                     "pip install 'csom_mapper[sim]' (make installs it)")
+"""What an import of the simulator says on an install without pybullet."""
+
 
 class SimError(Exception):
     """Base of every error sim_bridge raises on purpose."""

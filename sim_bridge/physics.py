@@ -14,10 +14,14 @@ from types import TracebackType
 from typing import Any, Final
 
 import numpy as np
-import pybullet as pb
 
-from sim_bridge.errors import SimError
+from sim_bridge.errors import SIMULATOR_MISSING, SimError
 from sim_bridge.world_spec import Box, Decoy, WorldSpec
+
+try:
+    import pybullet as pb
+except ModuleNotFoundError:  # the simulator is the `sim` extra: a robot that only maps needs none
+    raise ModuleNotFoundError(SIMULATOR_MISSING, name='pybullet') from None
 
 # Indices into PyBullet's result tuples.
 RAY_OBJECT_UID: Final = 0

@@ -56,15 +56,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         choices = ', '.join(sorted(COMMANDS))
         build_parser().error(f'unknown command {name!r} (choose from {choices})')
     module_name, text = COMMANDS[name]
-    module = importlib.import_module(module_name)
-    sub = argparse.ArgumentParser(prog=f'csom {name}', description=text)
-    module.add_arguments(sub)
-    args = sub.parse_args(rest)
     try:
+        module = importlib.import_module(module_name)
+        sub = argparse.ArgumentParser(prog=f'csom {name}', description=text)
+        module.add_arguments(sub)
+        args = sub.parse_args(rest)
         return int(module.run(args) or 0)
     except KeyboardInterrupt:
         print(f'csom {name}: interrupted', file=sys.stderr)
         return 130
+    except ModuleNotFoundError as exc:
+        if exc.name != 'pybullet':
+            raise
+        print(f'csom {name}: {exc.msg}', file=sys.stderr)  # an install without the `sim` extra
+        return 2
 
 
 if __name__ == '__main__':
