@@ -2,10 +2,10 @@
 help, and who reads it.
 
 The CSOM's parameters are `CsomParams` (csom_mapper.core.params); the settings here are the
-rest of mapper_node's parameters, as `ParamSpec`s with a scope. Those that are options of the
-message layer's assembler (pose_source, free_space_from, the fallback sigmas, ir_offset, ...)
-are declared by `AssemblerOptions` (msg_defs.assembler) and listed here; the others are
-declared here:
+rest of mapper_node's parameters, as `ParamSpec`s (csom_mapper.core.param_spec) with a scope.
+The options of the message layer's assembler (pose_source, free_space_from, the fallback
+sigmas, ir_offset, ...) are declared once, by `AssemblerOptions` (msg_defs.assembler), and
+listed here among the others. The scopes:
 
 - 'session': how messages become observations (`SessionOptions`); the live node and
   `csom replay` both read them, from ROS parameters or a parameter file and options.
@@ -31,7 +31,7 @@ from csom_mapper.core.params import CsomParams
 from csom_mapper.pipeline.pose_filter import PoseFilterParams
 from msg_defs import contract
 from msg_defs.assembler import AssemblerOptions
-from msg_defs.person import PersonModel
+from msg_defs.person import DEFAULT_PERSON, PersonModel
 
 __all__ = [
     'INPUT_QOS',
@@ -97,21 +97,22 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              'and top fields) is larger than a person can be: no observation, counted as '
              "'not_a_person', and the frame counts as unseen there (negative evidence); see "
              'msg_defs/person.py', scope='session'),
-    _setting('person_max_span', 0.2, "the widest person (m) across the camera's line of sight "
-             "(the sim's persons: 0.2 m; a real person lying down: set 2.0)", scope='session',
-             low=0.0),
-    _setting('person_max_top', 0.25, 'the highest top of a person (m above the floor; the '
-             "sim's: 0.25 m; real people sitting or kneeling: set 1.0, standing 1.9)",
+    _setting('person_max_span', DEFAULT_PERSON.max_span, "the widest person (m) across the "
+             "camera's line of sight (the sim's persons: 0.2 m; a real person lying down: set "
+             '2.0)', scope='session', low=0.0),
+    _setting('person_max_top', DEFAULT_PERSON.max_top, 'the highest top of a person (m above '
+             "the floor; the sim's: 0.25 m; real people sitting or kneeling: set 1.0, standing "
+             '1.9)', scope='session', low=0.0),
+    _setting('person_size_tolerance', DEFAULT_PERSON.tolerance, 'm allowed above '
+             "person_max_span and person_max_top for the depth camera's error",
              scope='session', low=0.0),
-    _setting('person_size_tolerance', 0.05, 'm allowed above person_max_span and '
-             "person_max_top for the depth camera's error", scope='session', low=0.0),
-    _setting('person_pixel_tolerance', 1.0, "pixels allowed above them too, at the detection's "
-             'range (an image measures a size to a pixel; needs camera_info)',
-             scope='session', low=0.0),
-    _setting('person_memory_radius', 0.5, 'a later detection within this many m of one refused '
-             'as larger than a person is refused too (a partial view of the same object), and a '
-             'victim node within it is refuted (inactive at once); 0 = neither',
-             scope='session', low=0.0),
+    _setting('person_pixel_tolerance', DEFAULT_PERSON.pixel_tolerance, 'pixels allowed above '
+             "them too, at the detection's range (an image measures a size to a pixel; needs "
+             'camera_info)', scope='session', low=0.0),
+    _setting('person_memory_radius', DEFAULT_PERSON.memory_radius, 'a later detection within '
+             'this many m of one refused as larger than a person is refused too (a partial '
+             'view of the same object), and a victim node within it is refuted (inactive at '
+             'once); 0 = neither', scope='session', low=0.0),
     _setting('datum', (0.0,), '[lat, lon, alt] of the entrance; [0.0] = the first valid fix',
              scope='session'),
     _setting('reorder_window', 5.0, 'at most this many seconds of header time a message waits '
