@@ -348,7 +348,8 @@ def test_csom_speedups_chooses_the_code(setting: str, backend: str) -> None:
     env = {**os.environ, 'CSOM_SPEEDUPS': setting}
     probe = ('from csom_mapper.core import evidence_grid, speedups, som;'
              'm = som.ConstructiveSOM();'
-             'print(speedups.BACKEND, type(m._grid).__name__, m._index[som._WP]._compiled)')
+             'print(speedups.BACKEND, type(m._store.grid).__name__,'
+             ' m._store.indexes[som.NodeClass.WAYPOINT].compiled)')
     done = subprocess.run([sys.executable, '-c', probe], env=env, capture_output=True,
                           text=True, timeout=60, check=False)
     assert done.returncode == 0, done.stderr

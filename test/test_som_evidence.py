@@ -195,14 +195,14 @@ def test_a_node_of_an_earlier_pass_links_from_where_the_later_pass_entered_its_r
     closest = min(trail, key=lambda q: math.dist(q[:2], (0.0, 1.0)))
     after = trail[trail.index(closest) + 1]
     # the case: no way from there
-    assert som._grid.blocked(0.0, 1.0, after[0], after[1], swept=True)
-    assert not som._grid.blocked(0.0, 1.0, trail[0][0], trail[0][1], swept=True)
+    assert som._store.grid.blocked(0.0, 1.0, after[0], after[1], swept=True)
+    assert not som._store.grid.blocked(0.0, 1.0, trail[0][0], trail[0][1], swept=True)
     result = som.observe(wp(*arm(0.53)[:2]))
     assert result.action == 'inserted'
     assert connected(som)
     for e in som.edges:  # and every edge runs through swept cells only
         (ax, ay, _), (bx, by, _) = som.node(e.a).position, som.node(e.b).position
-        assert not som._grid.blocked(ax, ay, bx, by, swept=True), e
+        assert not som._store.grid.blocked(ax, ay, bx, by, swept=True), e
 
 
 def test_a_node_is_not_dragged_onto_the_rim_of_the_swept_band() -> None:
@@ -212,15 +212,16 @@ def test_a_node_is_not_dragged_onto_the_rim_of_the_swept_band() -> None:
     som = ConstructiveSOM()
     walk(som, [(0.0, 0.0), (2.0, 0.0)])
     rim = max(y for y in (0.08 + 0.005 * k for k in range(20))
-              if not som._grid.blocked(0.5, y, 1.5, y, swept=True))
-    assert som._grid.blocked(0.5, rim, 1.5, rim, swept=True, inner=True)
-    assert not som._grid.blocked(0.5, 0.0, 1.5, 0.0, swept=True, inner=True)
+              if not som._store.grid.blocked(0.5, y, 1.5, y, swept=True))
+    assert som._store.grid.blocked(0.5, rim, 1.5, rim, swept=True, inner=True)
+    assert not som._store.grid.blocked(0.5, 0.0, 1.5, 0.0, swept=True, inner=True)
     v = next(n.id for n in som.nodes if 0.8 < n.position[0] < 1.2)
     assert som.neighbours(v)
     x, y = som.node(v).position[:2]
-    xs, ys, edges = som._xs, som._ys, som._adj[v]  # the move rule of ConstructiveSOM._learn
-    assert not som._grid.moves_inside(x, y, x, rim, xs, ys, edges)
-    assert som._grid.moves_inside(x, y, x + 0.06, 0.0, xs, ys, edges)
+    store = som._store  # the move rule of Learner._move_toward
+    xs, ys, edges = store.xs, store.ys, store.adjacency[v]
+    assert not som._store.grid.moves_inside(x, y, x, rim, xs, ys, edges)
+    assert som._store.grid.moves_inside(x, y, x + 0.06, 0.0, xs, ys, edges)
 
 
 def test_a_wall_seen_after_a_sight_line_refutes_its_edge() -> None:
@@ -305,8 +306,8 @@ def test_a_wall_seen_beside_a_sight_line_later_drops_it_when_a_clean_one_exists(
     som.see_obstacles([(a[0] + t * ux - 0.065 * uy, a[1] + t * uy + 0.065 * ux)
                        for t in (0.7, 0.72, 0.74, 0.76)])
     # the premise: the face lies beside the line (in a cell next to one it crosses), not on it
-    assert som._sight_clear(a[0], a[1], 2.5, 1.0)
-    assert not som._sight_clear(a[0], a[1], 2.5, 1.0, margin=True)
+    assert som._linker.sight_clear(a[0], a[1], 2.5, 1.0)
+    assert not som._linker.sight_clear(a[0], a[1], 2.5, 1.0, margin=True)
     now = som.neighbours(victim, trusted=False)
     dropped = second_views == 3  # a clean line of one sighting is not trusted
     assert (first[0] in now) is not dropped

@@ -17,8 +17,7 @@ from pathlib import Path
 import pytest
 
 from csom_mapper.benchmarks.core import BENCH_PARAMS, build_map, make_drive_stream, make_stream
-from csom_mapper.core import som as som_module
-from csom_mapper.core import speedups
+from csom_mapper.core import node_store, speedups
 from csom_mapper.core.evidence_grid import CompiledEvidenceGrid, PyEvidenceGrid
 from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.som import ConstructiveSOM
@@ -73,10 +72,11 @@ def test_the_bench_streams_map_the_same_compiled_and_in_python(
     if speedups.compiled is None:
         pytest.fail('the compiled code is not built')
     compiled = _stream_map(stream_of, 1000)
-    monkeypatch.setattr(som_module, 'EvidenceGrid', PyEvidenceGrid)
+    monkeypatch.setattr(node_store, 'EvidenceGrid', PyEvidenceGrid)
     monkeypatch.setattr(speedups, 'compiled', None)
     som = ConstructiveSOM()
-    assert type(som._grid) is PyEvidenceGrid and not som._index[som_module._WP]._compiled
+    store = som._store
+    assert type(store.grid) is PyEvidenceGrid and not store.indexes[NodeClass.WAYPOINT]._compiled
     python = _stream_map(stream_of, 1000)
     doc = json.loads(compiled)
     assert doc['obstacles'] and doc['swept']

@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 from typing import Any, Final, TypeGuard
 
-__all__ = ['MAX_COORDINATE', 'check_datum', 'is_coordinate', 'is_finite_number', 'is_int']
+__all__ = ['MAX_COORDINATE', 'check_datum', 'check_frame', 'check_position', 'is_coordinate',
+           'is_finite_number', 'is_int']
 
 #: The largest |coordinate| (m) of a map position: 10,000 km, beyond any map around one
 #: entrance (a fix on the far side of the Earth from the datum is no map either). It keeps
@@ -52,3 +53,22 @@ def check_datum(datum: Any) -> tuple[float, float, float] | None:
         raise ValueError(f'datum latitude must be in [-90, 90] and longitude in [-180, 180], '
                          f'got {lat}, {lon}')
     return (lat, lon, alt)
+
+
+def check_frame(frame: object) -> str:
+    """A ROS frame id: a non-empty string; ValueError otherwise."""
+    if not isinstance(frame, str) or not frame:
+        raise ValueError(f'frame must be a non-empty string, got {frame!r}')
+    return frame
+
+
+def check_position(position: Any, what: str = 'position') -> tuple[float, float, float]:
+    """Three finite floats within MAX_COORDINATE of the origin; ValueError naming `what`."""
+    try:
+        p = tuple(float(v) for v in position)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f'{what} must be 3 numbers, got {position!r}') from None
+    if len(p) != 3 or not all(math.isfinite(v) and abs(v) <= MAX_COORDINATE for v in p):
+        raise ValueError(f'{what} must be 3 finite numbers within {MAX_COORDINATE:g} m of the '
+                         f'origin, got {position!r}')
+    return (p[0], p[1], p[2])
