@@ -1,9 +1,11 @@
 """The compiled hot paths (csom_mapper/core/_speedups.c) make the maps the Python code makes,
 bit for bit: a simulated run replayed both ways (CSOM_SPEEDUPS=on and off, real processes),
-and the bench's streams with walls seen beside them, in one process."""
+and the bench's streams with walls seen beside them, in one process. Their interface is the
+one _speedups.pyi declares, and the grid's half of it is the Grid protocol's."""
 
 from __future__ import annotations
 
+import ast
 import gc
 import json
 import os
@@ -17,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from csom_mapper.benchmarks.core import BENCH_PARAMS, build_map, make_drive_stream, make_stream
-from csom_mapper.core import node_store, speedups
+from csom_mapper.core import evidence_grid, node_store, speedups
 from csom_mapper.core.evidence_grid import CompiledEvidenceGrid, PyEvidenceGrid
 from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.som import ConstructiveSOM
@@ -101,6 +103,8 @@ def _compiled_calls() -> dict[str, Callable[[], object]]:
     pts = [(0.3, 0.0, 0.0), (0.6, 0.01, 0.0)]
     kinds, fixed = [NodeClass.WAYPOINT] * 4, [False] * 4
     compiled = speedups.compiled
+    step = compiled.Vicinity(xs, ys, zs, kinds, fixed, adj, NodeClass.WAYPOINT, index, grid, 1,
+                             4.0)
 
     def refile() -> None:
         for x in (0.6, 0.4):
@@ -111,8 +115,10 @@ def _compiled_calls() -> dict[str, Callable[[], object]]:
         xs[1:] = [1.0, 1.5, 0.4]
         for i in (1, 2, 3):
             index.move(i)
-        compiled.vicinity(adj[0], adj, kinds, fixed, xs, ys, zs, NodeClass.WAYPOINT, 1, 4.0,
-                          0.3, 0.0, 0.0, 0.0, 0.05, 0.0, 0.0, grid, index, index.filing())
+        step.move(0, 0.3, 0.0, 0.0, 0.0, 0.05, 0.0, 0.0)
+
+    def bind() -> None:
+        compiled.Vicinity(xs, ys, zs, kinds, fixed, adj, NodeClass.WAYPOINT, index, grid, 1, 4.0)
 
     return {
         'sweep': lambda: grid.sweep(0.1, 0.0, 0.9, 0.02),
@@ -129,6 +135,7 @@ def _compiled_calls() -> dict[str, Callable[[], object]]:
         'within': lambda: index.within(0.9, 0.1, 0.0),
         'refile': refile,
         'vicinity': vicinity,
+        'Vicinity()': bind,
     }
 
 
@@ -152,3 +159,72 @@ def test_the_compiled_calls_keep_no_memory() -> None:
     finally:
         tracemalloc.stop()
     assert all(b < 16_384 for b in grown.values()), grown
+
+
+# ------------------------------------------------------------------ the interface
+
+STUB = Path(speedups.__file__).with_name('_speedups.pyi')
+
+
+def _class(tree: ast.Module, name: str) -> ast.ClassDef:
+    """The class `name` defined anywhere in a module (CompiledEvidenceGrid is under an `if`)."""
+    found = [c for c in ast.walk(tree) if isinstance(c, ast.ClassDef) and c.name == name]
+    assert len(found) == 1, name
+    return found[0]
+
+
+def _members(cls: ast.ClassDef) -> dict[str, str]:
+    """A class's methods (name -> their signature as written) and annotated attributes
+    (name -> their type), __init__ left out."""
+    out = {}
+    for item in cls.body:
+        if isinstance(item, ast.FunctionDef) and item.name != '__init__':
+            returns = '' if item.returns is None else ast.unparse(item.returns)
+            out[item.name] = f'({ast.unparse(item.args)}) -> {returns}'
+        elif isinstance(item, ast.AnnAssign) and isinstance(item.target, ast.Name):
+            out[item.target.id] = ast.unparse(item.annotation)
+    return out
+
+
+def _public(members: dict[str, str]) -> dict[str, str]:
+    return {k: v for k, v in members.items()
+            if not k.startswith('_') or (k.startswith('__') and k.endswith('__'))}
+
+
+def test_the_stub_and_the_grid_protocol_declare_the_same_grid() -> None:
+    """The compiled grid is _speedups.pyi's Cells (in C) and CompiledEvidenceGrid's own
+    methods (in Python, evidence_grid.py); together they are the Grid protocol the map
+    uses, member for member, and what both declare they declare alike. A method one of them
+    gains and the other lacks fails here."""
+    stub = _public(_members(_class(ast.parse(STUB.read_text()), 'Cells')))
+    grid_source = ast.parse(Path(evidence_grid.__file__).read_text())
+    protocol = _members(_class(grid_source, 'Grid'))
+    python_half = _public(_members(_class(grid_source, 'CompiledEvidenceGrid')))
+    assert stub.keys().isdisjoint(python_half)  # each member lives in one half
+    assert sorted(stub.keys() | python_half.keys()) == sorted(protocol)
+    assert {**stub, **python_half} == protocol  # with the same arguments and types
+
+
+def test_the_stub_declares_what_the_module_has() -> None:
+    """_speedups.pyi names exactly the compiled module's functions, types and constants, and
+    each type's methods and members: a C entry point added, renamed or dropped without the
+    stub (or the other way round) fails here."""
+    try:  # built or not, whatever CSOM_SPEEDUPS says
+        from csom_mapper.core import _speedups as module
+    except ImportError:
+        pytest.fail('the compiled code is not built')
+    stub = ast.parse(STUB.read_text())
+    declared: dict[str, set[str]] = {}
+    names = set()
+    for item in stub.body:
+        if isinstance(item, ast.ClassDef):
+            names.add(item.name)
+            declared[item.name] = set(_members(item)) | {'__init__'}
+        elif isinstance(item, ast.FunctionDef):
+            names.add(item.name)
+        elif isinstance(item, ast.AnnAssign) and isinstance(item.target, ast.Name):
+            names.add(item.target.id)
+    assert names == {n for n in dir(module) if not n.startswith('__')}
+    for name, members in declared.items():
+        have = {n for n in vars(getattr(module, name)) if n not in ('__doc__', '__new__')}
+        assert members == have, name

@@ -1,15 +1,17 @@
 /* The map's hot paths compiled (csom_mapper.core._speedups): the evidence grid's cells and
  * walks (Cells), the spatial index's winner search and re-filing (within, refile), and the
- * vicinity's Kohonen step (vicinity), each the Python code's, which stays their reference.
+ * vicinity's Kohonen step (Vicinity, bound once to what it reads and moves), each the Python
+ * code's, which stays their reference. _speedups.pyi declares this interface, and
+ * test/test_speedups.py holds it to the Grid protocol and to this module.
  *
  * The same cells and the same answers as the Python code (PyEvidenceGrid in
- * csom_mapper/core/evidence_grid.py, GridIndex in spatial_index.py, ConstructiveSOM in
- * som.py), bit for bit: every float operation is the Python code's, in the same order, in
+ * csom_mapper/core/evidence_grid.py, GridIndex in spatial_index.py, Learner in
+ * learning.py), bit for bit: every float operation is the Python code's, in the same order, in
  * IEEE double; the build turns off contraction into fused multiply-adds (-ffp-contract=off
  * in setup.py), which would round differently. The one libm call whose rounding Python does
  * not share is hypot (CPython has its own); where the walk's step count could depend on its
  * last ulps, the interpreter's math.hypot is asked. test/test_evidence_grid.py checks both
- * grids against the reference of before, test/test_speedups.py whole maps both ways.
+ * grids against a plain reference of the rules, test/test_speedups.py whole maps both ways.
  *
  * The swept cells and the cells of hits are sets of 8 x 8 blocks of bits in open-addressing
  * tables (linear probing, `Bits`); the hits' counts are a dict keyed as PyEvidenceGrid keys
@@ -1596,65 +1598,184 @@ set_float(PyObject *list, Py_ssize_t i, double v)
     return PyList_SetItem(list, i, f); /* steals f, drops the old value */
 }
 
-/* ConstructiveSOM._update_vicinity's one-hop loop (its default), operation for operation:
- * every same-class, variable neighbour v of w over an edge of at least min_ev, within
- * sqrt(r2) of w, steps `step` of the way to p, unless `grid` (None while it holds no
- * evidence) finds that the move takes one of v's edges off the swept band's inside
- * (moves_inside); `index` re-files each node moved. None when done; NotImplemented (nothing
- * done) for a grid that is not compiled. */
-static PyObject *
-speedups_vicinity(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+/* What the vicinity's step reads and moves, bound once by the learning part (Learner._bind in
+ * csom_mapper/core/learning.py): the node store's columns (lists by node id: xs, ys, zs,
+ * kinds, fixed, and adjacency, each node's dict of neighbour -> evidence), the class whose
+ * nodes move and its GridIndex (with its filing, GridIndex.filing), the compiled grid, and
+ * the rule's two parameters (min_edge_evidence, vicinity_radius squared). Nothing else of the
+ * map reaches C; the learning part binds a new one when the store replaces the grid, an
+ * index or the parameters. */
+typedef struct {
+    PyObject_HEAD
+    PyObject *xs, *ys, *zs, *kinds, *fixed, *adjacency;
+    PyObject *kind;
+    PyObject *index;
+    PyObject *filing; /* index.filing(): (cells, node -> cell, 1 / cell) */
+    PyObject *grid;   /* a Cells */
+    long long min_evidence;
+    double radius2;
+} Vicinity;
+
+static int
+Vicinity_traverse(Vicinity *self, visitproc visit, void *arg)
 {
-    (void)module;
-    if (arity(nargs, 20, "vicinity") < 0) {
+    Py_VISIT(self->xs);
+    Py_VISIT(self->ys);
+    Py_VISIT(self->zs);
+    Py_VISIT(self->kinds);
+    Py_VISIT(self->fixed);
+    Py_VISIT(self->adjacency);
+    Py_VISIT(self->kind);
+    Py_VISIT(self->index);
+    Py_VISIT(self->filing);
+    Py_VISIT(self->grid);
+    return 0;
+}
+
+static int
+Vicinity_clear(Vicinity *self)
+{
+    Py_CLEAR(self->xs);
+    Py_CLEAR(self->ys);
+    Py_CLEAR(self->zs);
+    Py_CLEAR(self->kinds);
+    Py_CLEAR(self->fixed);
+    Py_CLEAR(self->adjacency);
+    Py_CLEAR(self->kind);
+    Py_CLEAR(self->index);
+    Py_CLEAR(self->filing);
+    Py_CLEAR(self->grid);
+    return 0;
+}
+
+static void
+Vicinity_dealloc(Vicinity *self)
+{
+    PyObject_GC_UnTrack(self);
+    Vicinity_clear(self);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+static int
+Vicinity_init(Vicinity *self, PyObject *args, PyObject *kwds)
+{
+    static char *names[] = {"xs", "ys", "zs", "kinds", "fixed", "adjacency", "kind", "index",
+                            "grid", "min_evidence", "radius2", NULL};
+    PyObject *xs, *ys, *zs, *kinds, *fixed, *adjacency, *kind, *index, *grid, *radius2;
+    long long min_evidence;
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "O!O!O!O!O!O!OOO!LO", names, &PyList_Type,
+                                     &xs, &PyList_Type, &ys, &PyList_Type, &zs, &PyList_Type,
+                                     &kinds, &PyList_Type, &fixed, &PyList_Type, &adjacency,
+                                     &kind, &index, &CellsType, &grid, &min_evidence,
+                                     &radius2)) {
+        return -1;
+    }
+    double r2;
+    if (get_double(radius2, &r2) < 0) {
+        return -1;
+    }
+    PyObject *filing = PyObject_CallMethod(index, "filing", NULL);
+    if (filing == NULL) {
+        return -1;
+    }
+    if (!PyTuple_Check(filing) || PyTuple_GET_SIZE(filing) != 3
+            || !PyDict_Check(PyTuple_GET_ITEM(filing, 0))
+            || !PyDict_Check(PyTuple_GET_ITEM(filing, 1))) {
+        Py_DECREF(filing);
+        PyErr_SetString(PyExc_TypeError,
+                        "Vicinity(): index.filing() must be (dict, dict, 1 / cell)");
+        return -1;
+    }
+    Py_INCREF(xs);
+    Py_INCREF(ys);
+    Py_INCREF(zs);
+    Py_INCREF(kinds);
+    Py_INCREF(fixed);
+    Py_INCREF(adjacency);
+    Py_INCREF(kind);
+    Py_INCREF(index);
+    Py_INCREF(grid);
+    Py_XSETREF(self->xs, xs);
+    Py_XSETREF(self->ys, ys);
+    Py_XSETREF(self->zs, zs);
+    Py_XSETREF(self->kinds, kinds);
+    Py_XSETREF(self->fixed, fixed);
+    Py_XSETREF(self->adjacency, adjacency);
+    Py_XSETREF(self->kind, kind);
+    Py_XSETREF(self->index, index);
+    Py_XSETREF(self->filing, filing);
+    Py_XSETREF(self->grid, grid);
+    self->min_evidence = min_evidence;
+    self->radius2 = r2;
+    return 0;
+}
+
+/* Learner._update_vicinity's one-hop loop (its default), operation for operation, with
+ * Learner._move_toward's step: every same-class, variable neighbour v of w over an edge of
+ * at least min_evidence, within sqrt(radius2) of the winner's position (wx, wy, wz) before
+ * its own step, steps `step` of the way to p, unless the grid (while it holds evidence) finds
+ * that the move takes one of v's edges off the swept band's inside (moves_inside); the index
+ * re-files each node moved. */
+static PyObject *
+Vicinity_move(Vicinity *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (self->adjacency == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "Vicinity.move(): not initialised");
         return NULL;
     }
-    PyObject *filing = args[19];
-    if (!PyTuple_Check(filing) || PyTuple_GET_SIZE(filing) != 3) {
-        PyErr_SetString(PyExc_TypeError, "vicinity() takes the index's filing, a 3-tuple");
+    if (arity(nargs, 8, "move") < 0) {
         return NULL;
     }
-    PyObject *adj_w = args[0], *adj = args[1], *kinds = args[2], *fixed = args[3];
-    PyObject *xs = args[4], *ys = args[5], *zs = args[6], *kind = args[7];
-    PyObject *grid = args[17], *index = args[18];
-    if (!PyDict_Check(adj_w) || !PyList_Check(adj) || !PyList_Check(kinds)
-            || !PyList_Check(fixed) || !PyList_Check(xs) || !PyList_Check(ys)
-            || !PyList_Check(zs)) {
-        PyErr_SetString(PyExc_TypeError, "vicinity() takes a dict and six lists");
+    PyObject *xs = self->xs, *ys = self->ys, *zs = self->zs, *kinds = self->kinds;
+    PyObject *fixed = self->fixed, *adj = self->adjacency, *kind = self->kind;
+    Py_ssize_t w = PyLong_AsSsize_t(args[0]);
+    if (w == -1 && PyErr_Occurred()) {
         return NULL;
     }
-    if (grid != Py_None && !PyObject_TypeCheck(grid, &CellsType)) {
-        Py_RETURN_NOTIMPLEMENTED; /* the Python grid: the Python loop */
-    }
-    Cells *cells = grid == Py_None ? NULL : (Cells *)grid;
-    long long min_ev = PyLong_AsLongLong(args[8]);
-    double a[8];
-    if ((min_ev == -1 && PyErr_Occurred()) || get_doubles(args + 9, 8, 8, a, "vicinity") < 0) {
+    if (w < 0 || w >= PyList_GET_SIZE(adj)) {
+        PyErr_SetString(PyExc_IndexError, "Vicinity.move(): a winner beyond adjacency");
         return NULL;
     }
-    double r2 = a[0], step = a[1], wx = a[2], wy = a[3], wz = a[4];
-    double px = a[5], py = a[6], pz = a[7];
+    PyObject *adj_w = PyList_GET_ITEM(adj, w);
+    if (!PyDict_Check(adj_w)) {
+        PyErr_SetString(PyExc_TypeError, "Vicinity.move(): adjacency holds a non-dict");
+        return NULL;
+    }
+    double a[7];
+    if (get_doubles(args + 1, 7, 7, a, "move") < 0) {
+        return NULL;
+    }
+    double step = a[0], wx = a[1], wy = a[2], wz = a[3];
+    double px = a[4], py = a[5], pz = a[6];
+    long long min_ev = self->min_evidence;
+    double r2 = self->radius2;
+    Cells *cells = (Cells *)self->grid;
+    if (!cells->active) {
+        cells = NULL; /* no evidence yet: no move rule */
+    }
     if (cells != NULL && no_cell(cells)) {
         return NULL;
     }
+    Py_INCREF(adj_w); /* kept while index_move may call back into Python */
     Py_ssize_t pos = 0;
     PyObject *vo, *evo;
+    PyObject *result = NULL;
     while (PyDict_Next(adj_w, &pos, &vo, &evo)) {
         long long ev = PyLong_AsLongLong(evo);
         Py_ssize_t vi = PyLong_AsSsize_t(vo);
         if ((ev == -1 || vi == -1) && PyErr_Occurred()) {
-            return NULL;
+            goto done;
         }
         if (vi < 0 || vi >= PyList_GET_SIZE(kinds) || vi >= PyList_GET_SIZE(fixed)) {
-            PyErr_SetString(PyExc_IndexError, "vicinity(): a neighbour beyond the lists");
-            return NULL;
+            PyErr_SetString(PyExc_IndexError, "Vicinity.move(): a neighbour beyond the lists");
+            goto done;
         }
         if (ev < min_ev || PyList_GET_ITEM(kinds, vi) != kind) {
             continue;
         }
         int is_fixed = PyObject_IsTrue(PyList_GET_ITEM(fixed, vi));
         if (is_fixed < 0) {
-            return NULL;
+            goto done;
         }
         if (is_fixed) {
             continue;
@@ -1662,7 +1783,7 @@ speedups_vicinity(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         double vx, vy, vz;
         if (list_double(xs, vi, &vx) < 0 || list_double(ys, vi, &vy) < 0
                 || list_double(zs, vi, &vz) < 0) {
-            return NULL;
+            goto done;
         }
         double dx = vx - wx, dy = vy - wy, dz = vz - wz;
         if (dx * dx + dy * dy + dz * dz > r2) {
@@ -1674,18 +1795,18 @@ speedups_vicinity(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
             if (!(fabs(nx) <= MAX_GRID_COORDINATE && fabs(ny) <= MAX_GRID_COORDINATE
                   && fabs(vx) <= MAX_GRID_COORDINATE && fabs(vy) <= MAX_GRID_COORDINATE)) {
                 PyErr_SetString(PyExc_ValueError,
-                                "vicinity(): a move beyond the grid's coordinates");
-                return NULL;
+                                "Vicinity.move(): a move beyond the grid's coordinates");
+                goto done;
             }
             double inv = 1.0 / cells->cell;
             if (!(ifloor(nx * inv) == ifloor(vx * inv) && ifloor(ny * inv) == ifloor(vy * inv))) {
                 if (vi >= PyList_GET_SIZE(adj)) {
-                    PyErr_SetString(PyExc_IndexError, "vicinity(): a node beyond adj");
-                    return NULL;
+                    PyErr_SetString(PyExc_IndexError, "Vicinity.move(): a node beyond adjacency");
+                    goto done;
                 }
                 PyObject *ok = inside_to_all(cells, nx, ny, xs, ys, PyList_GET_ITEM(adj, vi));
                 if (ok == NULL) {
-                    return NULL;
+                    goto done;
                 }
                 int inside = ok == Py_True;
                 Py_DECREF(ok);
@@ -1697,23 +1818,45 @@ speedups_vicinity(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         Py_INCREF(vo); /* the dict keeps it, but index_move may call back into Python */
         int bad = set_float(xs, vi, nx) < 0 || set_float(ys, vi, ny) < 0
                   || set_float(zs, vi, vz + step * (pz - vz)) < 0
-                  || index_move(index, filing, xs, ys, vo) < 0;
+                  || index_move(self->index, self->filing, xs, ys, vo) < 0;
         Py_DECREF(vo);
         if (bad) {
-            return NULL;
+            goto done;
         }
     }
-    Py_RETURN_NONE;
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    Py_DECREF(adj_w);
+    return result;
 }
+
+static PyMethodDef Vicinity_methods[] = {
+    {"move", (PyCFunction)(void (*)(void))Vicinity_move, METH_FASTCALL,
+     "move(w, step, wx, wy, wz, px, py, pz): the one-hop vicinity of winner w (at wx, wy, wz "
+     "before its step) steps `step` of the way to p: Learner._update_vicinity compiled."},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyTypeObject VicinityType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "csom_mapper.core._speedups.Vicinity",
+    .tp_basicsize = sizeof(Vicinity),
+    .tp_dealloc = (destructor)Vicinity_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC,
+    .tp_doc = "Vicinity(xs, ys, zs, kinds, fixed, adjacency, kind, index, grid, min_evidence, "
+              "radius2): the vicinity's Kohonen step, bound to what it reads and moves.",
+    .tp_traverse = (traverseproc)Vicinity_traverse,
+    .tp_clear = (inquiry)Vicinity_clear,
+    .tp_methods = Vicinity_methods,
+    .tp_init = (initproc)Vicinity_init,
+    .tp_new = PyType_GenericNew,
+};
 
 static PyMethodDef module_methods[] = {
     {"within", (PyCFunction)(void (*)(void))speedups_within, METH_FASTCALL,
      "within(cells, xs, ys, zs, px, py, pz, inv, cell): GridIndex.within compiled (None: "
      "beyond its range)."},
-    {"vicinity", (PyCFunction)(void (*)(void))speedups_vicinity, METH_FASTCALL,
-     "vicinity(adj_w, adj, kinds, fixed, xs, ys, zs, kind, min_ev, r2, step, wx, wy, wz, px, "
-     "py, pz, grid, index, filing): ConstructiveSOM._update_vicinity's one-hop loop "
-     "compiled."},
     {"refile", (PyCFunction)(void (*)(void))speedups_refile, METH_FASTCALL,
      "refile(cells, cell_of, xs, ys, id, inv): GridIndex.move compiled (None: beyond its "
      "range)."},
@@ -1723,7 +1866,8 @@ static PyMethodDef module_methods[] = {
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT,
     .m_name = "csom_mapper.core._speedups",
-    .m_doc = "The map's hot paths compiled (core/evidence_grid.py, core/spatial_index.py).",
+    .m_doc = "The map's hot paths compiled (core/evidence_grid.py, core/spatial_index.py, "
+             "core/learning.py).",
     .m_size = -1,
     .m_methods = module_methods,
 };
@@ -1731,7 +1875,7 @@ static struct PyModuleDef module = {
 PyMODINIT_FUNC
 PyInit__speedups(void)
 {
-    if (PyType_Ready(&CellsType) < 0) {
+    if (PyType_Ready(&CellsType) < 0 || PyType_Ready(&VicinityType) < 0) {
         return NULL;
     }
     PyObject *math = PyImport_ImportModule("math");
@@ -1750,6 +1894,12 @@ PyInit__speedups(void)
     Py_INCREF(&CellsType);
     if (PyModule_AddObject(m, "Cells", (PyObject *)&CellsType) < 0) {
         Py_DECREF(&CellsType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    Py_INCREF(&VicinityType);
+    if (PyModule_AddObject(m, "Vicinity", (PyObject *)&VicinityType) < 0) {
+        Py_DECREF(&VicinityType);
         Py_DECREF(m);
         return NULL;
     }

@@ -1,7 +1,9 @@
 """Types of the compiled hot paths (csom_mapper/core/_speedups.c)."""
 
 from collections.abc import Iterable, Sequence
-from typing import Any
+
+from csom_mapper.core.observation import NodeClass
+from csom_mapper.core.spatial_index import GridIndex
 
 KEY_P: int
 
@@ -40,8 +42,11 @@ def within(cells: dict[int, list[int]], xs: list[float], ys: list[float], zs: li
            px: float, py: float, pz: float, inv: float, cell: float) -> int | None: ...
 def refile(cells: dict[int, list[int]], cell_of: dict[int, int], xs: list[float],
            ys: list[float], node_id: int, inv: float) -> bool | None: ...
-def vicinity(adj_w: dict[int, int], adj: list[dict[int, int]], kinds: list[Any],
-             fixed: list[bool], xs: list[float], ys: list[float], zs: list[float], kind: Any,
-             min_ev: int, r2: float, step: float, wx: float, wy: float, wz: float, px: float,
-             py: float, pz: float, grid: Cells | None, index: Any,
-             filing: tuple[dict[int, list[int]], dict[int, int], float]) -> Any: ...
+
+class Vicinity:
+    def __init__(self, xs: list[float], ys: list[float], zs: list[float],
+                 kinds: list[NodeClass], fixed: list[bool], adjacency: list[dict[int, int]],
+                 kind: NodeClass, index: GridIndex, grid: Cells, min_evidence: int,
+                 radius2: float) -> None: ...
+    def move(self, w: int, step: float, wx: float, wy: float, wz: float, px: float, py: float,
+             pz: float) -> None: ...
