@@ -1,8 +1,8 @@
 """The evidence grid (csom_mapper/core/evidence_grid.py) marks and tests the very cells the map's
-rules of before did (som.py's, the swept band's rim rules included): a plain reference (tuple
-cells, one set add per cell, a walk of every sample) against the grid, on random steps and
-segments, borders and far coordinates included. Both grids, the Python one and the compiled
-one (csom_mapper/core/_speedups.c), are held to it."""
+rules, as first written in som.py (the swept band's rim rules included), did: a plain
+reference (tuple cells, one set add per cell, a walk of every sample) against the grid, on
+random steps and segments, borders and far coordinates included. Both grids, the Python one
+and the compiled one (csom_mapper/core/_speedups.c), are held to it."""
 
 from __future__ import annotations
 

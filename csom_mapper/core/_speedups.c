@@ -15,8 +15,8 @@
  *
  * The swept cells and the cells of hits are sets of 8 x 8 blocks of bits in open-addressing
  * tables (linear probing, `Bits`); the hits' counts are a dict keyed as PyEvidenceGrid keys
- * cells, i * P + j (read only when a hit comes or a snapshot is taken). Cells beyond the
- * keyed range (a loaded file's) stay in Python (CompiledEvidenceGrid); the flags far_walls
+ * cells, i * KEY_BASE + j (read only when a hit comes or a snapshot is taken). Cells beyond
+ * the keyed range (a loaded file's) stay in Python (CompiledEvidenceGrid); the flags far_walls
  * and far_swept tell the walks they exist.
  */
 
@@ -30,9 +30,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* evidence_grid._P: the key of cell (i, j) is i * KEY_P + j */
-#define KEY_P ((int64_t)(((int64_t)1 << 35) + 0x9E3779B1LL))
-/* |i| below this: i * KEY_P + j fits an int64 */
+/* evidence_grid._KEY_BASE: the key of cell (i, j) is i * KEY_BASE + j */
+#define KEY_BASE ((int64_t)(((int64_t)1 << 35) + 0x9E3779B1LL))
+/* |i| below this: i * KEY_BASE + j fits an int64 */
 #define KEY_FAST ((int64_t)1 << 27)
 #define EMPTY INT64_MIN
 
@@ -333,7 +333,7 @@ typedef struct {
     PyObject_HEAD
     double cell;
     double chord_tolerance;
-    PyObject *hits;  /* dict: key i * P + j -> hits in cell (i, j), PyEvidenceGrid.walls */
+    PyObject *hits;  /* dict: key i * KEY_BASE + j -> hits in (i, j), PyEvidenceGrid.walls */
     Bits wall_bits;  /* the cells of hits, for the walks */
     Bits swept;
     char active;
@@ -363,10 +363,10 @@ static PyObject *
 py_key(int64_t i, int64_t j)
 {
     if (i > -KEY_FAST && i < KEY_FAST) {
-        return PyLong_FromLongLong(i * KEY_P + j);
+        return PyLong_FromLongLong(i * KEY_BASE + j);
     }
     PyObject *pi = PyLong_FromLongLong(i);
-    PyObject *pp = PyLong_FromLongLong(KEY_P);
+    PyObject *pp = PyLong_FromLongLong(KEY_BASE);
     PyObject *pj = PyLong_FromLongLong(j);
     PyObject *out = NULL;
     if (pi != NULL && pp != NULL && pj != NULL) {
@@ -1903,8 +1903,8 @@ PyInit__speedups(void)
         Py_DECREF(m);
         return NULL;
     }
-    PyObject *p = PyLong_FromLongLong(KEY_P);
-    if (p == NULL || PyModule_AddObject(m, "KEY_P", p) < 0) {
+    PyObject *p = PyLong_FromLongLong(KEY_BASE);
+    if (p == NULL || PyModule_AddObject(m, "KEY_BASE", p) < 0) {
         Py_XDECREF(p);
         Py_DECREF(m);
         return NULL;

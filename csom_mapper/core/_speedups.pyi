@@ -5,7 +5,7 @@ from collections.abc import Iterable, Sequence
 from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.spatial_index import GridIndex
 
-KEY_P: int
+KEY_BASE: int
 
 class Cells:
     cell: float

@@ -22,10 +22,10 @@ Two implementations, one behaviour: `PyEvidenceGrid`, in Python, the reference, 
 the questions the map's hot loops asked of `blocked` in Python: `moves_inside` (a node's move
 keeps its edges inside the swept band), `clear_way` (the string pulling's way) and
 `sight_clear` (a line of sight short of the person). `test/test_evidence_grid.py` holds both
-to the reference of before; `test/test_speedups.py` maps real runs both ways.
+to a plain reference of the rules; `test/test_speedups.py` maps real runs both ways.
 
 Speed in Python, without changing one result:
-- A cell is one int, `i * _P + j` (unique while |j| < _P / 2, far beyond any cell of a
+- A cell is one int, `i * _KEY_BASE + j` (unique while |j| < _KEY_BASE / 2, far beyond any cell of a
   coordinate within MAX_COORDINATE at the finest cell), so a column of cells is a `range` of
   keys and a capsule's column is marked by one C-level set update. Cells of a loaded map
   beyond that bound (a hand-written file) are kept apart, as tuples, for the snapshot only:
@@ -53,30 +53,31 @@ from csom_mapper.core import speedups
 __all__ = ['BACKEND', 'CompiledEvidenceGrid', 'EvidenceGrid', 'Grid', 'PyEvidenceGrid',
            'beside', 'cells_of', 'sight_end']
 
-#: Key of cell (i, j): i * _P + j. _P > 2 * 2**34 keeps keys unique for |j| < 2**34 (a
+#: Key of cell (i, j): i * _KEY_BASE + j. _KEY_BASE > 2 * 2**34 keeps keys unique for |j| < 2**34 (a
 #: coordinate of 1e7 m plus a chord of 100 m at the 1 mm finest cell is ~1e10 cells); its odd
 #: low part spreads neighbouring columns over a set's table.
-_P = (1 << 35) + 0x9E3779B1
-_HALF = _P // 2
+_KEY_BASE = (1 << 35) + 0x9E3779B1
+_HALF_KEY_BASE = _KEY_BASE // 2
 #: Cells beyond this (in i or j) are not keyed; only a loaded file can hold them.
-_LIMIT = 1 << 34
+_KEY_LIMIT = 1 << 34
 
 
 #: Key offsets of a cell's eight neighbours.
-_RING = (_P, -_P, 1, -1, _P + 1, _P - 1, -_P + 1, -_P - 1)
+_NEIGHBOURS = (_KEY_BASE, -_KEY_BASE, 1, -1, _KEY_BASE + 1, _KEY_BASE - 1, -_KEY_BASE + 1,
+               -_KEY_BASE - 1)
 
 
 def _key(i: int, j: int) -> int:
-    return i * _P + j
+    return i * _KEY_BASE + j
 
 
 def _cell(key: int) -> tuple[int, int]:
-    i = (key + _HALF) // _P
-    return i, key - i * _P
+    i = (key + _HALF_KEY_BASE) // _KEY_BASE
+    return i, key - i * _KEY_BASE
 
 
 def _keyable(i: int, j: int) -> bool:
-    return -_LIMIT < i < _LIMIT and -_LIMIT < j < _LIMIT
+    return -_KEY_LIMIT < i < _KEY_LIMIT and -_KEY_LIMIT < j < _KEY_LIMIT
 
 
 def sight_end(ax: float, ay: float, vx: float, vy: float,
@@ -94,7 +95,7 @@ def sight_end(ax: float, ay: float, vx: float, vy: float,
 def beside(keys: Iterable[int]) -> set[int]:
     """The cells `keys` and the eight around each."""
     out = set(keys)
-    out.update([k + d for k in out for d in _RING])
+    out.update([k + d for k in out for d in _NEIGHBOURS])
     return out
 
 
@@ -188,7 +189,7 @@ class PyEvidenceGrid:
         floor = math.floor
         fresh: list[int] = []
         for x, y in points:
-            key = floor(x * inv) * _P + floor(y * inv)
+            key = floor(x * inv) * _KEY_BASE + floor(y * inv)
             n = walls.get(key, 0)
             walls[key] = n + 1
             if n == 0 and key not in swept:
@@ -210,7 +211,7 @@ class PyEvidenceGrid:
             for di in range(-n, n + 1):
                 dj = [dj for dj in range(-n, n + 1) if di * di + dj * dj <= r * r]
                 if dj:
-                    columns.append((di * _P + dj[0], di * _P + dj[-1] + 1))
+                    columns.append((di * _KEY_BASE + dj[0], di * _KEY_BASE + dj[-1] + 1))
             self._disc = tuple(columns)
         return self._disc
 
@@ -225,7 +226,7 @@ class PyEvidenceGrid:
         ia, ja = floor(ax * inv), floor(ay * inv)
         ib, jb = floor(bx * inv), floor(by * inv)
         if ia == ib and ja == jb:
-            base = ib * _P + jb
+            base = ib * _KEY_BASE + jb
             if base == self._last_disc:
                 return  # the same cell as the step before: its disc is marked
             self._last_disc = base
@@ -303,7 +304,7 @@ class PyEvidenceGrid:
                     hi = bhi
             if lo > hi:
                 continue
-            base = i * _P
+            base = i * _KEY_BASE
             swept.update(range(base + ceil((lo + ay) * inv - 0.5),
                                base + floor((hi + ay) * inv - 0.5) + 1))
 
@@ -329,13 +330,13 @@ class PyEvidenceGrid:
                 if key not in free:
                     return True
                 if (inner or key in walls) and not (
-                        key + _P in free and key - _P in free and key + 1 in free
+                        key + _KEY_BASE in free and key - _KEY_BASE in free and key + 1 in free
                         and key - 1 in free):
                     return True
             elif key in walls and key not in free:
                 return True
             elif margin:
-                for d in _RING:
+                for d in _NEIGHBOURS:
                     if key + d in walls and key + d not in free:
                         return True
         return False
@@ -365,8 +366,8 @@ class PyEvidenceGrid:
                 pi, pj = i, j
                 if (i == ia and j == ja) or (i == ib and j == jb):
                     continue
-                key = i * _P + j
-                if not (key in free and key + _P in free and key - _P in free
+                key = i * _KEY_BASE + j
+                if not (key in free and key + _KEY_BASE in free and key - _KEY_BASE in free
                         and key + 1 in free and key - 1 in free):
                     return False
         return True
@@ -376,7 +377,7 @@ class PyEvidenceGrid:
         """A node moving from o to n keeps its edges, to (xs[u], ys[u]) for u of ids, inside
         the swept band: at once while n stays in o's cell (the edges were clear from
         somewhere in it, and the evidence has no finer grain), else
-        `swept_inside_to_all(n, ...)` (the move rule of `ConstructiveSOM._learn`)."""
+        `swept_inside_to_all(n, ...)` (the move rule of `Learner._move_toward`)."""
         inv = 1.0 / self.cell
         if (math.floor(nx * inv) == math.floor(ox * inv)
                 and math.floor(ny * inv) == math.floor(oy * inv)):
@@ -387,7 +388,7 @@ class PyEvidenceGrid:
                   pts: list[tuple[float, float, float]], i: int, k: int, tol2: float,
                   swept: bool, walls: bool) -> bool:
         """Segment ab is not `blocked` (with `swept`; not asked without `walls`) and the
-        points pts[i:k] lie within sqrt(tol2) of it (`ConstructiveSOM._clear_way`)."""
+        points pts[i:k] lie within sqrt(tol2) of it (`Linker._clear_way`)."""
         if walls and self.blocked(ax, ay, bx, by, swept=swept):
             return False
         ex, ey = bx - ax, by - ay
@@ -404,7 +405,7 @@ class PyEvidenceGrid:
                     margin: bool) -> bool:
         """The line of sight from a to a person at v, up to r short of v (the body), is not
         `blocked` (swept=False, with `margin`); clear when a is within r of v
-        (`ConstructiveSOM._sight_clear`)."""
+        (`Linker.sight_clear`)."""
         if not (self.walls or self._far_walls):
             return True  # blocked(swept=False) finds nothing without a hit
         end = sight_end(ax, ay, vx, vy, r)
@@ -436,17 +437,17 @@ class PyEvidenceGrid:
             pi, pj = i, j
             if (i == ia and j == ja) or (i == ib and j == jb):
                 continue
-            yield i * _P + j
+            yield i * _KEY_BASE + j
 
 
 # ------------------------------------------------------------------ the compiled grid
 
 try:  # built or not, whatever CSOM_SPEEDUPS says: the tests check it against the reference
-    from csom_mapper.core._speedups import KEY_P as _C_KEY_P
+    from csom_mapper.core._speedups import KEY_BASE as _COMPILED_KEY_BASE
     from csom_mapper.core._speedups import Cells as _Cells
 except ImportError:  # not built (no C compiler at install): the Python grid serves
     _Cells = None  # type: ignore[assignment,misc]
-    _C_KEY_P = _P
+    _COMPILED_KEY_BASE = _KEY_BASE
 
 
 if _Cells is not None:
@@ -552,7 +553,7 @@ class Grid(Protocol):
 def _choose() -> Callable[[float, float], Grid]:
     """The compiled grid unless it is not built (or was built for other keys) or
     CSOM_SPEEDUPS=off asks for the Python one (module csom_mapper.core.speedups)."""
-    if CompiledEvidenceGrid is None or speedups.compiled is None or _C_KEY_P != _P:
+    if CompiledEvidenceGrid is None or speedups.compiled is None or _COMPILED_KEY_BASE != _KEY_BASE:
         return PyEvidenceGrid
     return CompiledEvidenceGrid
 

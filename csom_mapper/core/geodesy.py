@@ -36,9 +36,9 @@ WGS84_B: Final = WGS84_A * (1.0 - WGS84_F)
 """Semi-minor axis (m)."""
 WGS84_E2: Final = WGS84_F * (2.0 - WGS84_F)
 """First eccentricity squared."""
-_EP2: Final = WGS84_E2 / (1.0 - WGS84_E2)  # second eccentricity squared
-_A2: Final = WGS84_A * WGS84_A
-_B2: Final = WGS84_B * WGS84_B
+_SECOND_ECCENTRICITY_SQUARED: Final = WGS84_E2 / (1.0 - WGS84_E2)
+_A_SQUARED: Final = WGS84_A * WGS84_A
+_B_SQUARED: Final = WGS84_B * WGS84_B
 
 
 class Datum(NamedTuple):
@@ -74,8 +74,8 @@ def ecef_to_geodetic(x: float, y: float, z: float) -> tuple[float, float, float]
         lat = math.copysign(math.pi / 2.0, z) if z != 0.0 else math.pi / 2.0
         return (math.degrees(lat), math.degrees(lon), abs(z) - WGS84_B)
     z2 = z * z
-    f = 54.0 * _B2 * z2
-    g = p2 + (1.0 - WGS84_E2) * z2 - WGS84_E2 * (_A2 - _B2)
+    f = 54.0 * _B_SQUARED * z2
+    g = p2 + (1.0 - WGS84_E2) * z2 - WGS84_E2 * (_A_SQUARED - _B_SQUARED)
     c = WGS84_E2 * WGS84_E2 * f * p2 / (g * g * g)
     s = (1.0 + c + math.sqrt(c * c + 2.0 * c)) ** (1.0 / 3.0)
     k = s + 1.0 + 1.0 / s
@@ -84,15 +84,15 @@ def ecef_to_geodetic(x: float, y: float, z: float) -> tuple[float, float, float]
     r0 = -(pp * WGS84_E2 * p) / (1.0 + q) + math.sqrt(
         max(
             0.0,
-            0.5 * _A2 * (1.0 + 1.0 / q)
+            0.5 * _A_SQUARED * (1.0 + 1.0 / q)
             - pp * (1.0 - WGS84_E2) * z2 / (q * (1.0 + q))
             - 0.5 * pp * p2,
         )
     )
     t = p - WGS84_E2 * r0
     v = math.sqrt(t * t + (1.0 - WGS84_E2) * z2)
-    z0 = _B2 * z / (WGS84_A * v)
-    phi = math.atan2(z + _EP2 * z0, p)
+    z0 = _B_SQUARED * z / (WGS84_A * v)
+    phi = math.atan2(z + _SECOND_ECCENTRICITY_SQUARED * z0, p)
     # Two fixed-point steps on phi polish the last bits of the closed form (near poles, far out).
     for _ in range(2):
         sin_phi = math.sin(phi)
@@ -114,7 +114,8 @@ class EnuFrame:
     `geodetic_to_enu` / `enu_to_geodetic` build one of these per call.
     """
 
-    __slots__ = ('_cl', '_cp', '_ox', '_oy', '_oz', '_sl', '_sp', 'datum')
+    __slots__ = ('_cos_lat', '_cos_lon', '_origin_x', '_origin_y', '_origin_z', '_sin_lat',
+                 '_sin_lon', 'datum')
 
     def __init__(self, lat0: float, lon0: float, alt0: float = 0.0) -> None:
         for name, value in (('lat0', lat0), ('lon0', lon0), ('alt0', alt0)):
@@ -125,11 +126,11 @@ class EnuFrame:
         self.datum = Datum(float(lat0), float(lon0), float(alt0))
         phi = math.radians(lat0)
         lam = math.radians(lon0)
-        self._sp = math.sin(phi)
-        self._cp = math.cos(phi)
-        self._sl = math.sin(lam)
-        self._cl = math.cos(lam)
-        self._ox, self._oy, self._oz = geodetic_to_ecef(lat0, lon0, alt0)
+        self._sin_lat = math.sin(phi)
+        self._cos_lat = math.cos(phi)
+        self._sin_lon = math.sin(lam)
+        self._cos_lon = math.cos(lam)
+        self._origin_x, self._origin_y, self._origin_z = geodetic_to_ecef(lat0, lon0, alt0)
 
     def __repr__(self) -> str:
         d = self.datum
@@ -137,10 +138,10 @@ class EnuFrame:
 
     def ecef_to_enu(self, x: float, y: float, z: float) -> tuple[float, float, float]:
         """ECEF metres to (east, north, up) metres in this frame."""
-        dx = x - self._ox
-        dy = y - self._oy
-        dz = z - self._oz
-        sp, cp, sl, cl = self._sp, self._cp, self._sl, self._cl
+        dx = x - self._origin_x
+        dy = y - self._origin_y
+        dz = z - self._origin_z
+        sp, cp, sl, cl = self._sin_lat, self._cos_lat, self._sin_lon, self._cos_lon
         e = -sl * dx + cl * dy
         n = -sp * cl * dx - sp * sl * dy + cp * dz
         u = cp * cl * dx + cp * sl * dy + sp * dz
@@ -148,10 +149,10 @@ class EnuFrame:
 
     def enu_to_ecef(self, e: float, n: float, u: float) -> tuple[float, float, float]:
         """(east, north, up) metres in this frame to ECEF metres."""
-        sp, cp, sl, cl = self._sp, self._cp, self._sl, self._cl
-        x = -sl * e - sp * cl * n + cp * cl * u + self._ox
-        y = cl * e - sp * sl * n + cp * sl * u + self._oy
-        z = cp * n + sp * u + self._oz
+        sp, cp, sl, cl = self._sin_lat, self._cos_lat, self._sin_lon, self._cos_lon
+        x = -sl * e - sp * cl * n + cp * cl * u + self._origin_x
+        y = cl * e - sp * sl * n + cp * sl * u + self._origin_y
+        z = cp * n + sp * u + self._origin_z
         return (x, y, z)
 
     def to_enu(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:

@@ -29,13 +29,14 @@ from csom_mapper.core import speedups
 
 __all__ = ['GridIndex', 'brute_force_nearest']
 
-# Cell (ix, iy) is the dict key ix * _K + iy. Two cells only collide when |iy| >= _K / 2
-# (y beyond ~1e8 cells); a collision merely adds candidates, it never hides one.
-_K = 1 << 31
+# Cell (ix, iy) is the dict key ix * _KEY_BASE + iy. Two cells only collide when
+# |iy| >= _KEY_BASE / 2 (y beyond ~1e8 cells); a collision merely adds candidates, it never
+# hides one.
+_KEY_BASE = 1 << 31
 _MARGIN = 1e-9
 
 
-def _d2(xs: Sequence[float], ys: Sequence[float], zs: Sequence[float], i: int,
+def _squared_distance(xs: Sequence[float], ys: Sequence[float], zs: Sequence[float], i: int,
         px: float, py: float, pz: float) -> float:
     dx = xs[i] - px
     dy = ys[i] - py
@@ -50,7 +51,7 @@ def brute_force_nearest(ids: Iterable[int], xs: Sequence[float], ys: Sequence[fl
     best = -1
     best_d2 = math.inf
     for i in ids:
-        d2 = _d2(xs, ys, zs, i, px, py, pz)
+        d2 = _squared_distance(xs, ys, zs, i, px, py, pz)
         if d2 < best_d2 or (d2 == best_d2 and i < best):
             best, best_d2 = i, d2
     return best
@@ -59,14 +60,14 @@ def brute_force_nearest(ids: Iterable[int], xs: Sequence[float], ys: Sequence[fl
 class GridIndex:
     """A uniform grid over the nodes of one class; see the module docstring."""
 
-    __slots__ = ('_cell_of', '_cells', '_compiled', '_inv', 'cell', 'xs', 'ys', 'zs')
+    __slots__ = ('_cell_of', '_cells', '_compiled', '_inverse_cell', 'cell', 'xs', 'ys', 'zs')
 
     def __init__(self, cell: float, xs: Sequence[float], ys: Sequence[float],
                  zs: Sequence[float]) -> None:
         if not (cell > 0.0 and math.isfinite(cell)):
             raise ValueError(f'cell size must be a positive number, got {cell!r}')
         self.cell = float(cell)
-        self._inv = 1.0 / self.cell
+        self._inverse_cell = 1.0 / self.cell
         self.xs = xs
         self.ys = ys
         self.zs = zs
@@ -84,7 +85,7 @@ class GridIndex:
     def filing(self) -> tuple[dict[int, list[int]], dict[int, int], float]:
         """Its cells (key -> ids), each node's cell key and 1 / cell: what the compiled
         vicinity step re-files moved nodes in (module csom_mapper.core.speedups)."""
-        return self._cells, self._cell_of, self._inv
+        return self._cells, self._cell_of, self._inverse_cell
 
     def __len__(self) -> int:
         return len(self._cell_of)
@@ -97,7 +98,8 @@ class GridIndex:
         return sorted(self._cell_of)
 
     def _key(self, x: float, y: float) -> int:
-        return math.floor(x * self._inv) * _K + math.floor(y * self._inv)
+        inverse = self._inverse_cell
+        return math.floor(x * inverse) * _KEY_BASE + math.floor(y * inverse)
 
     def insert(self, node_id: int) -> None:
         """Index a node at its current position."""
@@ -107,7 +109,7 @@ class GridIndex:
         """Re-file a node after its coordinates changed (cheap when it stays in its cell):
         `move_python`, compiled when built."""
         if self._compiled and speedups.compiled.refile(  # type: ignore[union-attr]
-                self._cells, self._cell_of, self.xs, self.ys, node_id, self._inv):
+                self._cells, self._cell_of, self.xs, self.ys, node_id, self._inverse_cell):
             return  # else (None) keys beyond an int64: Python does it
         self.move_python(node_id)
 
@@ -152,14 +154,14 @@ class GridIndex:
         `within_python`, compiled when built (the same answer, ~10x faster)."""
         if self._compiled:
             found: int | None = speedups.compiled.within(  # type: ignore[union-attr]
-                self._cells, self.xs, self.ys, self.zs, px, py, pz, self._inv, self.cell)
+                self._cells, self.xs, self.ys, self.zs, px, py, pz, self._inverse_cell, self.cell)
             if found is not None:  # None: keys beyond an int64, where Python searches
                 return found
         return self.within_python(px, py, pz)
 
     def within_python(self, px: float, py: float, pz: float) -> int:
         """`within` in Python: the reference of the compiled search."""
-        inv, s = self._inv, self.cell
+        inv, s = self._inverse_cell, self.cell
         # floor(x * inv) is monotonic in x, so these bounds hold every node with |x - px| < s
         # even where rounding moves a product across a cell border (normally 3 x 3 cells).
         ix0 = math.floor((px - s) * inv)
@@ -171,7 +173,7 @@ class GridIndex:
         best = -1
         best_d2 = s * s
         for ix in range(ix0, ix1 + 1):
-            base = ix * _K
+            base = ix * _KEY_BASE
             for iy in range(iy0, iy1):
                 members = cells.get(base + iy)
                 if members is None:
@@ -190,7 +192,7 @@ class GridIndex:
         n = len(self._cell_of)
         if n == 0:
             return -1
-        inv, s = self._inv, self.cell
+        inv, s = self._inverse_cell, self.cell
         cx = math.floor(px * inv)
         cy = math.floor(py * inv)
         cells = self._cells
@@ -208,10 +210,10 @@ class GridIndex:
                 step = 1 if edge_x else 2 * r
                 iy = cy - r
                 while iy <= cy + r:
-                    members = cells.get(ix * _K + iy)
+                    members = cells.get(ix * _KEY_BASE + iy)
                     if members is not None:
                         for i in members:
-                            d2 = _d2(xs, ys, zs, i, px, py, pz)
+                            d2 = _squared_distance(xs, ys, zs, i, px, py, pz)
                             if d2 < best_d2 or (d2 == best_d2 and i < best):
                                 best, best_d2 = i, d2
                     iy += step

@@ -1,9 +1,9 @@
-"""Victim states and evidence (issue 10 §2): support, negative evidence, merges, the operator.
+"""Victim states and evidence: support, negative evidence, merges, the operator.
 
-Every VICTIM node of the map has a record in a `VictimBook`, keyed by node id. The SOM
-(csom_mapper/core/som.py) owns the nodes' positions and edges and calls this module when a
-detection wins or makes a node (`VictimBook.detected`, `add`), when a camera frame looked
-(`ConstructiveSOM.look`, which asks `in_view` for each node), when two nodes meet
+Every VICTIM node of the map has a record in a `VictimBook`, keyed by node id. The map's node
+store owns the nodes' positions and edges; its victim lifecycle (victim_lifecycle.py) calls
+this module when a detection wins or makes a node (`VictimBook.detected`, `add`), when a
+camera frame looked (`look`, which asks `in_view` for each node), when two nodes meet
 (`merge`) and on an operator's command (`command`). The numbers are CsomParams' (the
 reasons for their defaults are in csom_mapper/core/params.py); hector_object_tracker is the
 anchor (support, negative_support per frame in view at 0.1-1.6 m, its five states).
@@ -90,10 +90,10 @@ class VictimState(str, Enum):
     DISCARDED = 'discarded'
 
 
-_C, _A, _I = VictimState.CANDIDATE, VictimState.ACTIVE, VictimState.INACTIVE
-_CONF, _DISC = VictimState.CONFIRMED, VictimState.DISCARDED
+_CANDIDATE, _ACTIVE, _INACTIVE = VictimState.CANDIDATE, VictimState.ACTIVE, VictimState.INACTIVE
+_CONFIRMED, _DISCARDED = VictimState.CONFIRMED, VictimState.DISCARDED
 #: The states a node is reported in.
-SHOWN: Final = frozenset({_A, _CONF})
+SHOWN: Final = frozenset({_ACTIVE, _CONFIRMED})
 #: The operator's commands.
 COMMANDS: Final = ('confirm', 'discard', 'reset')
 #: What changed a state: a detection, a frame that did not see it, the operator, a merge,
@@ -141,11 +141,11 @@ def command_applied(state: VictimState, command: str) -> bool:
     """Whether a node in `state` shows the operator's `command` done: confirmed, discarded,
     or for reset neither; how `csom victim` and `csom view` see that the mapper took it."""
     if command == 'confirm':
-        return state is _CONF
+        return state is _CONFIRMED
     if command == 'discard':
-        return state is _DISC
+        return state is _DISCARDED
     if command == 'reset':
-        return state not in (_CONF, _DISC)
+        return state not in (_CONFIRMED, _DISCARDED)
     raise VictimError(f'unknown victim command {command!r} (use one of {", ".join(COMMANDS)})')
 
 
@@ -235,25 +235,25 @@ class _Victim:
 def _settled(support: float, params: CsomParams) -> VictimState:
     """The state support alone gives (a reset)."""
     if support >= params.victim_activation_support:
-        return _A
-    return _I if support < params.victim_inactive_support else _C
+        return _ACTIVE
+    return _INACTIVE if support < params.victim_inactive_support else _CANDIDATE
 
 
 class VictimBook:
     """The lifecycle records of a map's victim nodes; see the module docstring."""
 
     def __init__(self) -> None:
-        self._v: dict[int, _Victim] = {}
+        self._records: dict[int, _Victim] = {}
 
     def clear(self) -> None:
         """Forget every record (a map reset)."""
-        self._v.clear()
+        self._records.clear()
 
     def __contains__(self, node_id: object) -> bool:
-        return node_id in self._v
+        return node_id in self._records
 
     def _get(self, node_id: int) -> _Victim:
-        v = self._v.get(node_id)
+        v = self._records.get(node_id)
         if v is None:
             raise VictimError(f'node {node_id} is not a victim')
         return v
@@ -269,11 +269,11 @@ class VictimBook:
 
     def records(self) -> tuple[VictimRecord, ...]:
         """Every record, by id."""
-        return tuple(self.record(i) for i in sorted(self._v))
+        return tuple(self.record(i) for i in sorted(self._records))
 
     def shown(self, node_id: int) -> bool:
         """Reported: active or confirmed, and not merged into another node."""
-        v = self._v.get(node_id)
+        v = self._records.get(node_id)
         return v is not None and v.state in SHOWN and v.merged_into is None
 
     def state(self, node_id: int) -> VictimState:
@@ -283,21 +283,21 @@ class VictimBook:
     def live(self, node_id: int) -> bool:
         """In play (may win detections): neither discarded nor merged into another node."""
         v = self._get(node_id)
-        return v.state is not _DISC and v.merged_into is None
+        return v.state is not _DISCARDED and v.merged_into is None
 
     def watched(self) -> list[int]:
         """The nodes negative evidence applies to: candidate or active, not merged; by id."""
-        return [i for i in sorted(self._v) if self._v[i].state in (_C, _A)
-                and self._v[i].merged_into is None]
+        return [i for i, v in sorted(self._records.items())
+                if v.state in (_CANDIDATE, _ACTIVE) and v.merged_into is None]
 
     def mergeable(self) -> list[int]:
         """The nodes that may merge: not discarded, not merged already; by id."""
-        return [i for i in sorted(self._v) if self._v[i].state is not _DISC
-                and self._v[i].merged_into is None]
+        return [i for i, v in sorted(self._records.items())
+                if v.state is not _DISCARDED and v.merged_into is None]
 
     def discarded(self) -> list[int]:
         """The discarded nodes, by id."""
-        return [i for i in sorted(self._v) if self._v[i].state is _DISC]
+        return [i for i in sorted(self._records) if self._records[i].state is _DISCARDED]
 
     # ---------------------------------------------------------------- evidence
 
@@ -305,9 +305,10 @@ class VictimBook:
             cause: str = 'detection') -> None:
         """A new victim node with this support (a candidate, or active at enough)."""
         support = min(params.victim_support_max, max(0.0, support))
-        v = _Victim(_C, support, stamp, stamp)
-        v.change(_A if support >= params.victim_activation_support else _C, stamp, cause)
-        self._v[node_id] = v
+        v = _Victim(_CANDIDATE, support, stamp, stamp)
+        v.change(_ACTIVE if support >= params.victim_activation_support else _CANDIDATE, stamp,
+                 cause)
+        self._records[node_id] = v
 
     def detected(self, node_id: int, confidence: float, stamp: Stamp,
                  params: CsomParams) -> bool:
@@ -316,34 +317,34 @@ class VictimBook:
         v.last_seen = stamp
         if v.first_seen is None:
             v.first_seen = stamp
-        if v.state is _CONF:
+        if v.state is _CONFIRMED:
             return False
         v.support = min(params.victim_support_max, v.support + confidence)
         changed = False
-        if v.state is _I:
-            changed = v.change(_C, stamp, 'detection')
-        if v.state is _C and v.support >= params.victim_activation_support:
-            changed = v.change(_A, stamp, 'detection') or changed
+        if v.state is _INACTIVE:
+            changed = v.change(_CANDIDATE, stamp, 'detection')
+        if v.state is _CANDIDATE and v.support >= params.victim_activation_support:
+            changed = v.change(_ACTIVE, stamp, 'detection') or changed
         return changed
 
     def unseen(self, node_id: int, stamp: Stamp, params: CsomParams) -> bool:
         """Negative evidence: in view, not seen; True when the node became inactive."""
         v = self._get(node_id)
-        if v.state not in (_C, _A):
+        if v.state not in (_CANDIDATE, _ACTIVE):
             return False
         v.support = max(0.0, v.support - params.victim_negative_support)
         if v.support < params.victim_inactive_support:
-            return v.change(_I, stamp, 'unseen')
+            return v.change(_INACTIVE, stamp, 'unseen')
         return False
 
     def refute(self, node_id: int, stamp: Stamp) -> bool:
         """What stands at a candidate or active node measured larger than a person: support
         0, inactive (cause 'refuted'); True when the node changed."""
         v = self._get(node_id)
-        if v.state not in (_C, _A):
+        if v.state not in (_CANDIDATE, _ACTIVE):
             return False
         v.support = 0.0
-        return v.change(_I, stamp, 'refuted')
+        return v.change(_INACTIVE, stamp, 'refuted')
 
     def suppress(self, node_id: int, confidence: float, params: CsomParams) -> float | None:
         """A detection in the discarded area of `node_id`: None while the detections there add
@@ -366,8 +367,8 @@ class VictimBook:
         k.merged_from.append(gone)
         g.merged_into = keep
         g.history.append((stamp, g.state.value, 'merge'))
-        if k.state in (_C, _I) and k.support >= params.victim_activation_support:
-            k.change(_A, stamp, 'merge')
+        if k.state in (_CANDIDATE, _INACTIVE) and k.support >= params.victim_activation_support:
+            k.change(_ACTIVE, stamp, 'merge')
 
     def command(self, node_id: int, command: str, stamp: Stamp, params: CsomParams) -> bool:
         """The operator's confirm, discard or reset; True when anything changed."""
@@ -379,14 +380,14 @@ class VictimBook:
             raise VictimError(f'victim {node_id} was merged into victim {v.merged_into}; '
                               f'use that id')
         if command == 'confirm':
-            if v.state is _CONF:
+            if v.state is _CONFIRMED:
                 return False
             v.support = params.victim_support_max
-            return v.change(_CONF, stamp, 'confirm')
+            return v.change(_CONFIRMED, stamp, 'confirm')
         if command == 'discard':
             v.suppressed = 0.0
-            return v.change(_DISC, stamp, 'discard')
-        if v.state not in (_CONF, _DISC):
+            return v.change(_DISCARDED, stamp, 'discard')
+        if v.state not in (_CONFIRMED, _DISCARDED):
             return False  # the evidence decides already
         return v.change(_settled(v.support, params), stamp, 'reset')
 
@@ -394,11 +395,11 @@ class VictimBook:
 
     def restore(self, records: Iterable[VictimRecord]) -> None:
         """Replace every record by these (a loaded map)."""
-        self._v.clear()
+        self._records.clear()
         for r in sorted(records, key=lambda r: r.id):
             v = _Victim(r.state, r.support, r.first_seen, r.last_seen)
             v.suppressed = r.suppressed
             v.merged_into = r.merged_into
             v.merged_from = list(r.merged_from)
             v.history = list(r.history)
-            self._v[r.id] = v
+            self._records[r.id] = v
