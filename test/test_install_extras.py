@@ -40,7 +40,7 @@ def test_a_real_bag_replays_without_the_simulator(shared_data: Path, tmp_path: P
 
 
 def test_simulate_without_the_simulator_names_the_extra(tmp_path: Path) -> None:
-    """`csom simulate` on an install without pybullet: exit 2, the extra to install, no traceback."""
+    """`csom simulate` without pybullet: exit 2, the extra to install, no traceback."""
     done = _without_pybullet(
         'from csom_mapper.cli import main\n'
         f"sys.exit(main(['simulate', '--out', {str(tmp_path / 'sim')!r}]))\n")
