@@ -268,6 +268,7 @@ def _near_whole_steps(rnd: random.Random, cell: float) -> tuple[float, float, fl
     return ax, ay, ax + length * math.cos(h), ay + length * math.sin(h)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('cell', [0.05, 0.1, 0.02, 0.001])
 def test_the_compiled_walk_visits_the_cells_of_the_python_walk(cell: float) -> None:
     """The compiled walk tests the same cells, in the same order, as PyEvidenceGrid's on
