@@ -138,6 +138,7 @@ def _compiled_calls() -> dict[str, Callable[[], object]]:
         'Vicinity()': bind,
     }
 
+
 @pytest.mark.slow
 def test_the_compiled_calls_keep_no_memory() -> None:
     """20,000 more of the same call leave Python's traced memory where it was (a reference
