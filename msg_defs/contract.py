@@ -1,4 +1,4 @@
-"""The topic and service contract as code: names, types, QoS, frames, rates (README: Topics).
+"""The topic and service contract as code: names, types, QoS, frames, rates (docs/interfaces.md).
 
 One place; the nodes, the sim, the bag tools and the tests import it. Names are relative
 (no leading slash, so a node namespace applies) except `/clock`, which ROS defines as

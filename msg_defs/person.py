@@ -51,7 +51,7 @@ the detector reports a decoy in every frame that sees it, so negative evidence n
 confidence and the range overlaps between the two (the confidence saturates at 1 within
 about 1 m, and a partial view is smaller); and so do the geometry of repeated views, the
 spread of the detections on one object and the shift of their centre between views from
-different sides (measured in the README's Evaluation: 4 of 50 decoys spread no more than a
+different sides (measured in docs/evaluation.md, Decoys: 4 of 50 decoys spread no more than a
 person, and most persons and many decoys are seen from one side only). A real robot's
 detector that sees depth
 has the size: ROS's own 3-D detection message, vision_msgs/Detection3D, carries one

@@ -2,7 +2,7 @@
 
 Every benchmark of csom_mapper/benchmarks/ (core, sim, replay, live, soak) prints its
 figures with `Target.mark` beside them, so a missed target reads "MISSED" on the line and
-never passes for a success. The README's benchmark table states the same targets.
+never passes for a success. docs/benchmarks.md states the same targets.
 """
 
 from __future__ import annotations

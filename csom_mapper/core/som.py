@@ -22,7 +22,7 @@ Rules of the paper, as implemented by `ConstructiveSOM.observe`:
   operator's confirm / discard / reset; duplicates merge; discarded nodes win nothing and
   hold back new nodes within discard_radius.
 
-Where the paper is silent (README "Decisions"; docs/architecture.md says where each lives):
+Where the paper is silent (docs/decisions.md; docs/architecture.md says where each lives):
 
 - Edges come from evidence only. Waypoint-waypoint: when the waypoint node of this
   observation (winner or new node) differs from the previous one, they lie within

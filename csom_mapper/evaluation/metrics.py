@@ -1,4 +1,4 @@
-"""Map quality against ground truth; each metric is defined in its docstring (README repeats them).
+"""Map quality against ground truth; each metric is defined in its docstring (docs/evaluation.md).
 
 All positions are compared in the ground plane (x, y, metres, map frame): the victims lie on
 the floor and the sims have no vertical displacement.
