@@ -29,10 +29,12 @@ ONE_IN_THREE = 0.34
 # The robot's own path (the same in every run and for every CSOM method): where the paper's
 # scripted path stands within 1 m of each victim, the way along it is 1.33 times the shortest.
 DRIVEN = 1.332
+# missed_persons counts the true persons with no reported node: 5 x (1 - recall) per run, so
+# it moves with recall (csom-robot's one person in five of every run).
 PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     'csom-projected': {
         'victim_error_m': (0.0876, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
-        'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
+        'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.277, 0.02),
@@ -42,7 +44,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     # is ever in view and unseen; the victim states leave every map of it as it was)
     'csom-no-negative': {
         'victim_error_m': (0.0876, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
-        'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
+        'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.277, 0.02),
@@ -53,7 +55,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     # waypoints stay where the robot drove)
     'csom-robot': {
         'victim_error_m': (0.7600, 0.03), 'recall': (0.8, 0.0), 'false_victims': (2.0, 0.0),
-        'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
+        'decoys_reported': (0.0, 0.0), 'missed_persons': (1.0, 0.0), 'time_to_inactive_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, 0.0), 'reachable': (0.8, 0.0), 'route_ratio': (1.214, 0.02),
@@ -61,7 +63,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     },
     'csom-raw': {  # the GPS-only baseline: its edges cut corners and walls
         'victim_error_m': (0.0945, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
-        'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
+        'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (11.67, 2.0),
         'edges_through_walls': (10.67, 2.0), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, ONE_IN_THREE), 'reachable': (1.0, 0.07), 'route_ratio': (1.226, 0.03),
@@ -69,14 +71,14 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     },
     'som': {
         'victim_error_m': (0.700, 0.05), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
-        'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
+        'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': None, 'invalid_edges': None, 'edges_through_walls': None,
         'nodes_in_obstacles': (1.0, 2 * ONE_IN_THREE), 'components': None, 'reachable': None,
         'route_ratio': None, 'driven_route_ratio': None,
     },
     'gng': {
         'victim_error_m': (0.658, 0.03), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
-        'decoys_reported': (0.0, 0.0), 'time_to_inactive_s': None,
+        'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': None, 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': None, 'reachable': None, 'route_ratio': None,

@@ -91,6 +91,16 @@ def decoys_reported(nodes: ArrayLike, truth: ArrayLike,
                if k not in matched and decoy_distance(float(x), float(y)) <= radius)
 
 
+def missed_persons(nodes: ArrayLike, truth: ArrayLike, *, radius: float) -> int:
+    """True persons matched to no victim node: what the map would send no one to.
+
+    The matching is `match_victims`'s with the same radius, so this is true victims x
+    (1 - recall) as a count. Give it the reported nodes only (for the CSOM, active or
+    confirmed): a person under an inactive node is missed, as the operator sees no one there.
+    """
+    return len(_xy(truth)) - len(match_victims(nodes, truth, radius=radius))
+
+
 def time_to_inactive(som: ConstructiveSOM, decoy_distance: Callable[[float, float], float], *,
                      radius: float) -> float | None:
     """Mean seconds from a decoy's first detection to its node becoming inactive.

@@ -30,6 +30,7 @@ from csom_mapper.evaluation.metrics import (
     edges_through_walls,
     invalid_edges,
     match_victims,
+    missed_persons,
     nodes_in_obstacles,
     route_ratio,
     time_to_inactive,
@@ -145,6 +146,8 @@ def score_csom(som: RecordingSOM, world: WorldSpec, gt: GroundTruth,
     scores = victim_metrics(victims_xy, truth, radius=options.match_radius)
     scores['decoys_reported'] = float(decoys_reported(victims_xy, truth, gt.decoy_distance,
                                                       radius=options.match_radius))
+    scores['missed_persons'] = float(missed_persons(victims_xy, truth,
+                                                    radius=options.match_radius))
     scores['time_to_inactive_s'] = time_to_inactive(som, gt.decoy_distance,
                                                     radius=options.match_radius)
     scores['coverage'] = coverage(path, waypoints_xy, radius=options.coverage_radius)
@@ -186,6 +189,7 @@ def score_points(nodes: np.ndarray, edges: Sequence[tuple[int, int]] | None, wor
     scores = victim_metrics(nodes, truth, radius=options.match_radius)
     scores['decoys_reported'] = float(decoys_reported(nodes, truth, gt.decoy_distance,
                                                       radius=options.match_radius))
+    scores['missed_persons'] = float(missed_persons(nodes, truth, radius=options.match_radius))
     scores['time_to_inactive_s'] = None  # no victim states
     scores['coverage'] = None
     scores['invalid_edges'] = None if edges is None else float(

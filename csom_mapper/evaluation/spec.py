@@ -59,6 +59,7 @@ CSOM_METHODS: Final[tuple[tuple[str, str, str, dict[str, float]], ...]] = (
     ('csom-raw', 'projected', 'gps', RAW_CHANGES),
 )
 METRICS: Final = ('victim_error_m', 'recall', 'false_victims', 'decoys_reported',
+                  'missed_persons',
                   'time_to_inactive_s', 'coverage',
                   'invalid_edges', 'edges_through_walls', 'nodes_in_obstacles', 'components',
                   'reachable', 'route_ratio', 'driven_route_ratio', 'us_per_obs', 'train_s')

@@ -62,7 +62,7 @@ SWEEP_PARAMS: Final[dict[str, SweepParam]] = {
 #: The unit of each metric, for the figure's axes.
 METRIC_UNITS: Final[dict[str, str]] = {
     'victim_error_m': 'm', 'recall': 'fraction', 'false_victims': 'count',
-    'decoys_reported': 'count',
+    'decoys_reported': 'count', 'missed_persons': 'count',
     'time_to_inactive_s': 's',
     'coverage': 'fraction', 'invalid_edges': 'count', 'edges_through_walls': 'count',
     'nodes_in_obstacles': 'count', 'components': 'count', 'reachable': 'fraction',
