@@ -41,6 +41,27 @@
     odometry: true
     odom_rate: 20.0
     odom_slip: 0.02
+    # wheel errors beyond white slip (sim_bridge/odom_faults.py): 'none' (default) or
+    # 'realistic' = each wheel's radius off by 0.3 % (1 sigma, drawn per run), and a wheel
+    # spinning on debris about every 30 s for about 0.5 s, its encoder reading 30 % extra
+    odom_faults: 'none'
+    # Single knobs override the preset's value when set (a fraction, per second, s, a fraction):
+    # odom_radius_sigma: 0.003
+    # odom_burst_rate: 0.0333
+    # odom_burst_duration: 0.5
+    # odom_burst_slip: 0.3
+    # IMU errors (sim_bridge/imu_faults.py): 'none' (default: the true yaw plus white noise)
+    # or 'realistic' = the yaw of an integrated consumer MEMS gyro: a turn-on bias of
+    # 0.0005 rad/s (1 sigma) wandering 1e-5 rad/s per sqrt(s), an angle random walk of
+    # 0.0003 rad/sqrt(s) and a 0.5 % scale factor error (1 sigma); its variance is added to
+    # the orientation covariance
+    imu_faults: 'none'
+    # Single knobs override the preset's value when set (rad/s, rad/s/sqrt(s), rad/sqrt(s), a
+    # fraction):
+    # imu_gyro_bias_sigma: 0.0005
+    # imu_gyro_bias_walk: 0.00001
+    # imu_gyro_arw: 0.0003
+    # imu_gyro_scale_sigma: 0.005
     # [lat, lon, alt] of the entrance
     datum: [46.5191, 6.5668, 400.0]
     # sim seconds to run (0 = no limit); shut down when the controller is done

@@ -85,7 +85,8 @@ class SimMessages:
             imu = frame.imu
             out.append(TopicMessage(contract.IMU.name, stamp, builders.build_imu(
                 T, stamp, contract.IMU_FRAME, imu.orientation, imu.yaw_variance,
-                angular_velocity=(0.0, 0.0, imu.angular_velocity_z))))
+                angular_velocity=(0.0, 0.0, imu.angular_velocity_z),
+                angular_velocity_var=float(getattr(imu, 'angular_velocity_variance', 0.0)))))
         if frame.ir is not None:
             for i, reading in enumerate(frame.ir):
                 out.append(TopicMessage(contract.ir_topic(i), stamp, builders.build_range(

@@ -25,6 +25,9 @@ Decisions:
   the start pose is the origin by definition.
 - Twist (base_link: v ahead, w about z): the mean over the time since the previous
   reading, with the variance of that mean from the same wheel variances.
+- Errors beyond white slip (unequal wheel radii, slip in bursts; off by default, presets in
+  ODOM_FAULT_PRESETS): sim_bridge.odom_faults, from a stream of their own (`fault_rng`);
+  they multiply each wheel's travel after the slip, and are not in the covariance.
 """
 
 from __future__ import annotations
@@ -36,16 +39,26 @@ from typing import NamedTuple
 import numpy as np
 
 from sim_bridge.errors import SimConfigError
+from sim_bridge.odom_faults import WheelFaults, check_odom_fault_fields, odom_faults_enabled
 from sim_bridge.robot import Pose2D, wrap_angle
 
 
 @dataclass(frozen=True, slots=True)
 class OdometryConfig:
     """Wheel slip (std of each wheel's per-step travel, as a fraction of it) and a
-    constant scale error of both wheels (a fraction; 0.01 = wheels 1 % larger)."""
+    constant scale error of both wheels (a fraction; 0.01 = wheels 1 % larger).
+
+    Faults (sim_bridge.odom_faults; off by default): each wheel's radius off by a fraction
+    drawn with sigma `radius_sigma`; slip bursts at `burst_rate` per second lasting about
+    `burst_duration` s, in which one wheel's encoder reads (1 + `burst_slip`) times its travel.
+    """
 
     slip: float = 0.02
     scale_error: float = 0.0
+    radius_sigma: float = 0.0
+    burst_rate: float = 0.0
+    burst_duration: float = 0.5
+    burst_slip: float = 0.3
 
     def __post_init__(self) -> None:
         if not (isinstance(self.slip, (int, float)) and 0.0 <= self.slip <= 0.5):
@@ -53,6 +66,7 @@ class OdometryConfig:
         if not (isinstance(self.scale_error, (int, float)) and abs(self.scale_error) <= 0.5):
             raise SimConfigError('odometry scale_error must be in [-0.5, 0.5], got '
                                  f'{self.scale_error!r}')
+        check_odom_fault_fields(self)
 
 
 class OdometryReading(NamedTuple):
@@ -70,12 +84,21 @@ class OdometryReading(NamedTuple):
 
 
 class WheelOdometer:
-    """Dead reckoning of one robot; `update` every sim step, `reading` when due."""
+    """Dead reckoning of one robot; `update` every sim step, `reading` when due.
 
-    def __init__(self, config: OdometryConfig, wheel_base: float) -> None:
+    With faults on, `fault_rng` (their own stream) drives them (sim_bridge.odom_faults).
+    """
+
+    def __init__(self, config: OdometryConfig, wheel_base: float, *,
+                 fault_rng: np.random.Generator | None = None) -> None:
         if not wheel_base > 0:
             raise SimConfigError(f'wheel_base must be > 0, got {wheel_base!r}')
         self.config = config
+        self.faults: WheelFaults | None = None
+        if odom_faults_enabled(config):
+            if fault_rng is None:
+                raise SimConfigError('odometry faults need a fault_rng')
+            self.faults = WheelFaults(config, fault_rng)
         self.wheel_base = wheel_base
         self.x = self.y = self.yaw = 0.0
         self.covariance = np.zeros((3, 3))
@@ -95,6 +118,9 @@ class WheelOdometer:
         gain = 1.0 + c.scale_error
         left = (ds - 0.5 * b * turn) * gain * (1.0 + c.slip * float(noise[0]))
         right = (ds + 0.5 * b * turn) * gain * (1.0 + c.slip * float(noise[1]))
+        if self.faults is not None:
+            gain_l, gain_r = self.faults.gains(dt)
+            left, right = left * gain_l, right * gain_r
         var_l = (c.slip * left) ** 2
         var_r = (c.slip * right) ** 2
         dist = 0.5 * (left + right)

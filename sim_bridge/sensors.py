@@ -1,5 +1,6 @@
 """The robot's senses: four front IR rays, GPS (local ENU + covariance, optionally with the
-faults of sim_bridge.gps_faults), IMU (yaw), and a camera whose victim detector sees only
+faults of sim_bridge.gps_faults), IMU (yaw, optionally with the gyro drift of
+sim_bridge.imu_faults), and a camera whose victim detector sees only
 the RGB image and the depth buffer. Wheel odometry is in sim_bridge.odometry.
 
 Each sensor takes the true pose and a numpy Generator; the same generator state gives the
@@ -18,6 +19,7 @@ from scipy import ndimage
 
 from sim_bridge.errors import SimConfigError
 from sim_bridge.gps_faults import GpsFaults, check_fault_fields, faults_enabled
+from sim_bridge.imu_faults import GyroDrift, check_imu_fault_fields, imu_faults_enabled
 from sim_bridge.physics import PhysicsWorld, hfov_to_vfov
 from sim_bridge.robot import Pose2D
 
@@ -210,40 +212,70 @@ class Gps:
 
 class ImuReading(NamedTuple):
     """Orientation quaternion (x, y, z, w) from a noisy yaw, the yaw itself (rad), its
-    variance, and the angular velocity about z (rad/s, noise-free)."""
+    variance, and the angular velocity about z (rad/s; noise-free, variance 0, unless the
+    gyro's faults are on)."""
 
     orientation: tuple[float, float, float, float]
     yaw: float
     yaw_variance: float
     angular_velocity_z: float
+    angular_velocity_variance: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
 class ImuConfig:
-    """Yaw noise: gaussian (sigma = yaw_noise, rad) or uniform (+-yaw_noise)."""
+    """Yaw noise: gaussian (sigma = yaw_noise, rad) or uniform (+-yaw_noise).
+
+    Faults (sim_bridge.imu_faults; all off by default, presets in IMU_FAULT_PRESETS): the
+    yaw of an integrated gyro with a turn-on bias of sigma `gyro_bias_sigma` (rad/s), a bias
+    random walk `gyro_bias_walk` (rad/s per sqrt(s)), an angle random walk `gyro_arw`
+    (rad per sqrt(s)) and a scale factor error of sigma `gyro_scale_sigma` (a fraction).
+    """
 
     model: NoiseModel = 'gaussian'
     yaw_noise: float = 0.01
+    gyro_bias_sigma: float = 0.0
+    gyro_bias_walk: float = 0.0
+    gyro_arw: float = 0.0
+    gyro_scale_sigma: float = 0.0
 
     def __post_init__(self) -> None:
         _check_model(self.model, 'IMU')
         if self.yaw_noise < 0:
             raise SimConfigError('IMU yaw_noise must be >= 0')
+        check_imu_fault_fields(self)
 
 
 class Imu:
-    """Planar orientation sensor (roll = pitch = 0 on the flat floor)."""
+    """Planar orientation sensor (roll = pitch = 0 on the flat floor).
 
-    def __init__(self, config: ImuConfig) -> None:
+    The white yaw noise is drawn from the `rng` of `read` exactly as without faults; the
+    gyro's drift, when on, uses the generator given here (`fault_rng`, its own stream),
+    advanced once per sample of period `period_s` (s), and adds to that noise.
+    """
+
+    def __init__(self, config: ImuConfig, *, period_s: float = 0.05,
+                 fault_rng: np.random.Generator | None = None) -> None:
         self.config = config
         self.yaw_variance = noise_variance(config.model, config.yaw_noise)
+        self.drift: GyroDrift | None = None
+        if imu_faults_enabled(config):
+            if fault_rng is None:
+                raise SimConfigError('IMU faults need a fault_rng')
+            self.drift = GyroDrift(config, period_s, fault_rng)
 
     def read(self, pose: Pose2D, angular_z: float, rng: np.random.Generator) -> ImuReading:
         """One sample of orientation (noisy yaw) and yaw rate."""
         yaw = pose.yaw + float(_noise(rng, self.config.model, self.config.yaw_noise, 1)[0])
-        yaw = (yaw + math.pi) % (2 * math.pi) - math.pi
+        if self.drift is None:
+            yaw = (yaw + math.pi) % (2 * math.pi) - math.pi
+            q = (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+            return ImuReading(q, yaw, self.yaw_variance, float(angular_z))
+        gyro = self.drift.sample(pose.yaw, float(angular_z))
+        yaw = (yaw + gyro.yaw_error + math.pi) % (2 * math.pi) - math.pi
         q = (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
-        return ImuReading(q, yaw, self.yaw_variance, float(angular_z))
+        return ImuReading(q, yaw, self.yaw_variance + gyro.yaw_variance, gyro.rate,
+                          gyro.rate_variance)
 
 
 # --------------------------------------------------------------------------- camera

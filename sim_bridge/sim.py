@@ -5,9 +5,10 @@ for wheel speeds and moves the robot. One `SensorFrame` per step.
 All randomness comes from numpy Generators spawned from the seed (one per sensor and one
 for the controller), so the same world, config and seed give the same frames to the bit.
 The streams are the children of `np.random.SeedSequence(seed).spawn(STREAMS)` in a fixed
-order: GPS white noise, IMU, IR, camera, controller, then odometry slip and GPS faults.
-Spawned children depend only on their index, so the two added last leave the first five,
-and so every older reading, bit-identical to the runs before they existed.
+order: GPS white noise, IMU, IR, camera, controller, then odometry slip and GPS faults,
+then odometry faults and IMU (gyro) faults. Spawned children depend only on their index,
+so the streams added later leave the earlier ones, and so every older reading,
+bit-identical to the runs before they existed.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ import numpy as np
 from sim_bridge.controllers import Controller, Idle, PurePursuit, RandomWheels, ReactiveExplorer
 from sim_bridge.errors import SimConfigError
 from sim_bridge.gps_faults import FAULT_FIELDS, preset_values
+from sim_bridge.imu_faults import IMU_FAULT_FIELDS, imu_preset_values
+from sim_bridge.odom_faults import ODOM_FAULT_FIELDS, odom_preset_values
 from sim_bridge.odometry import OdometryConfig, OdometryReading, WheelOdometer
 from sim_bridge.physics import PhysicsWorld
 from sim_bridge.robot import DiffDriveRobot, Pose2D, RobotConfig, WheelCommand
@@ -46,7 +49,7 @@ ControllerName = Literal['path', 'explore', 'random', 'idle']
 NS_PER_S: Final = 1_000_000_000
 NO_COMMAND: Final = WheelCommand(0.0, 0.0)
 #: Generator streams spawned from the seed; see the module docstring for their order.
-STREAMS: Final = 7
+STREAMS: Final = 9
 SENSORS: Final = ('gps', 'imu', 'ir', 'camera', 'odom')
 
 
@@ -102,8 +105,8 @@ class SimConfig:
     def from_mapping(cls, values: Mapping[str, Any]) -> SimConfig:
         """Build from nested plain mappings (e.g. CLI or YAML): {'gps': {'model': ...}, ...}.
 
-        `gps` may name a fault preset, {'faults': 'realistic', ...}: its knobs are the base
-        that the other keys of the mapping override.
+        `gps`, `odom` and `imu` may name a fault preset, {'faults': 'realistic', ...}: its
+        knobs are the base that the other keys of the mapping override.
         """
         parts = {'robot': RobotConfig, 'ir': IrConfig, 'gps': GpsConfig, 'imu': ImuConfig,
                  'camera': CameraConfig, 'odom': OdometryConfig}
@@ -114,8 +117,8 @@ class SimConfig:
                 raise SimConfigError(f'unknown simulation parameter {key!r}')
             if key in parts and isinstance(val, Mapping):
                 sub = parts[key]
-                if key == 'gps' and 'faults' in val:
-                    val = _with_preset(val)
+                if key in _PRESETS and 'faults' in val:
+                    val = _with_preset(key, val)
                 sub_known = {f.name for f in fields(sub)}
                 bad = set(val) - sub_known
                 if bad:
@@ -127,10 +130,14 @@ class SimConfig:
         return cls(**kw)
 
 
-def _with_preset(gps: Mapping[str, Any]) -> dict[str, Any]:
-    """A gps mapping with its 'faults' preset expanded under its explicit keys."""
-    values = {k: v for k, v in gps.items() if k != 'faults'}
-    return {**preset_values(str(gps['faults'])), **values}
+# part -> the preset values of a fault preset's name, for `from_mapping`.
+_PRESETS: Final = {'gps': preset_values, 'odom': odom_preset_values, 'imu': imu_preset_values}
+
+
+def _with_preset(part: str, values: Mapping[str, Any]) -> dict[str, Any]:
+    """A part's mapping with its 'faults' preset expanded under its explicit keys."""
+    explicit = {k: v for k, v in values.items() if k != 'faults'}
+    return {**_PRESETS[part](str(values['faults'])), **explicit}
 
 
 def with_gps_faults(config: SimConfig, preset: str, **knobs: float) -> SimConfig:
@@ -140,6 +147,24 @@ def with_gps_faults(config: SimConfig, preset: str, **knobs: float) -> SimConfig
         raise SimConfigError(f'unknown GPS fault knob(s): {sorted(bad)}')
     fields: dict[str, Any] = {**preset_values(preset), **knobs}  # names checked by replace
     return replace(config, gps=replace(config.gps, **fields))
+
+
+def with_odom_faults(config: SimConfig, preset: str, **knobs: float) -> SimConfig:
+    """A copy of config with an odometry fault preset, and any single knobs over it."""
+    bad = set(knobs) - set(ODOM_FAULT_FIELDS)
+    if bad:
+        raise SimConfigError(f'unknown odometry fault knob(s): {sorted(bad)}')
+    fields: dict[str, Any] = {**odom_preset_values(preset), **knobs}
+    return replace(config, odom=replace(config.odom, **fields))
+
+
+def with_imu_faults(config: SimConfig, preset: str, **knobs: float) -> SimConfig:
+    """A copy of config with an IMU fault preset, and any single knobs over it."""
+    bad = set(knobs) - set(IMU_FAULT_FIELDS)
+    if bad:
+        raise SimConfigError(f'unknown IMU fault knob(s): {sorted(bad)}')
+    fields: dict[str, Any] = {**imu_preset_values(preset), **knobs}
+    return replace(config, imu=replace(config.imu, **fields))
 
 
 @dataclass(frozen=True, slots=True)
@@ -183,14 +208,16 @@ class Simulation:
         gens = [np.random.Generator(np.random.PCG64(s))
                 for s in np.random.SeedSequence(self.seed).spawn(STREAMS)]
         self._rng_gps, self._rng_imu, self._rng_ir, self._rng_cam, rng_ctl = gens[:5]
-        self._rng_odom, rng_gps_faults = gens[5:]
+        self._rng_odom, rng_gps_faults, rng_odom_faults, rng_imu_faults = gens[5:]
         self.physics = PhysicsWorld(world, robot_radius=c.robot.radius)
         try:
             self.ir = IrArray(self.physics, c.ir, c.robot.radius)
             gps_period = self.periods['gps'] * self.dt
             self.gps = Gps(c.gps, period_s=gps_period or self.dt, fault_rng=rng_gps_faults)
-            self.odometer = WheelOdometer(c.odom, c.robot.wheel_base)
-            self.imu = Imu(c.imu)
+            self.odometer = WheelOdometer(c.odom, c.robot.wheel_base,
+                                          fault_rng=rng_odom_faults)
+            imu_period = self.periods['imu'] * self.dt
+            self.imu = Imu(c.imu, period_s=imu_period or self.dt, fault_rng=rng_imu_faults)
             self.camera = Camera(self.physics, c.camera, c.robot.radius)
             if start_pose is None:
                 yaw = 0.0

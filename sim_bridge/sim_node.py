@@ -32,6 +32,8 @@ from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RclpyTypes
 from sim_bridge.errors import SimError
 from sim_bridge.gps_faults import FAULT_FIELDS, GPS_FAULT_PRESETS
+from sim_bridge.imu_faults import IMU_FAULT_FIELDS, IMU_FAULT_PRESETS, IMU_FAULT_SPECS
+from sim_bridge.odom_faults import ODOM_FAULT_FIELDS, ODOM_FAULT_PRESETS, ODOM_FAULT_SPECS
 from sim_bridge.sim import SimConfig, Simulation
 from sim_bridge.world import load_world
 
@@ -42,6 +44,14 @@ def _param(name: str, default: Any, text: str, **facts: Any) -> ParamSpec:
     """A read-only sim_node parameter (`param_spec`'s facts: its range, or its type when the
     default is None)."""
     return param_spec(name, default, text, read_only=True, scope='sim', **facts)
+
+
+def _knobs(prefix: str, specs: tuple[ParamSpec, ...], preset: str) -> tuple[ParamSpec, ...]:
+    """A knob per fault field, unset unless given (then it overrides the preset's value),
+    with the field's range."""
+    return tuple(_param(f'{prefix}_{s.name}', None, f'{s.description}; overrides the {preset} '
+                        'preset when set', kind=float, low=s.low, high=s.high,
+                        low_open=s.low_open) for s in specs)
 
 
 _RATES: Final = (('gps', 5.0), ('imu', 20.0), ('ir', 10.0), ('camera', 10.0))
@@ -71,6 +81,12 @@ PARAMETERS: Final[tuple[ParamSpec, ...]] = (
     _param('odom_rate', 20.0, 'odometry rate (Hz)', low=0.0, high=100.0),
     _param('odom_slip', 0.02, "wheel slip: std of each wheel's travel per step, as a fraction "
            'of it', low=0.0, high=0.5),
+    _param('odom_faults', 'none', 'odometry fault preset (unequal wheel radii, slip bursts): '
+           + ', '.join(f"'{k}'" for k in ODOM_FAULT_PRESETS)),
+    *_knobs('odom', ODOM_FAULT_SPECS, 'odom_faults'),
+    _param('imu_faults', 'none', "IMU fault preset (an integrated gyro's drift): "
+           + ', '.join(f"'{k}'" for k in IMU_FAULT_PRESETS)),
+    *_knobs('imu', IMU_FAULT_SPECS, 'imu_faults'),
     _param('datum', tuple(DEFAULT_DATUM), '[lat, lon, alt] of the entrance'),
     _param('duration', 0.0, 'sim seconds to run (0 = no limit)', low=0.0, high=1e9),
     _param('exit_at_path_end', False, 'shut down when the controller is done'),
@@ -105,6 +121,11 @@ class SimNode(Node):
                        if v[f'gps_{name}'] is not None}
         odometry = bool(v['odometry'])
         odom_rate, odom_slip = float(v['odom_rate']), float(v['odom_slip'])
+        odom_faults, imu_faults = v['odom_faults'], v['imu_faults']
+        odom_knobs = {name: float(v[f'odom_{name}']) for name in ODOM_FAULT_FIELDS
+                      if v[f'odom_{name}'] is not None}
+        imu_knobs = {name: float(v[f'imu_{name}']) for name in IMU_FAULT_FIELDS
+                     if v[f'imu_{name}'] is not None}
         datum = [float(x) for x in v['datum']]
         self.duration = float(v['duration'])
         self.exit_at_path_end = bool(v['exit_at_path_end'])
@@ -125,7 +146,8 @@ class SimNode(Node):
             'gps': {'model': gps_model, 'horizontal': gps_noise, 'vertical': gps_noise,
                     'faults': gps_faults, **fault_knobs},
             'ir': {'noise': ir_noise},
-            'odom': {'slip': odom_slip},
+            'odom': {'slip': odom_slip, 'faults': odom_faults, **odom_knobs},
+            'imu': {'faults': imu_faults, **imu_knobs},
             'camera': {'detection_range': detection_range},
         })
         self.sim = Simulation(world, config, seed)
@@ -150,7 +172,7 @@ class SimNode(Node):
             f'world {world.name!r} ({len(world.victims)} victims, {len(world.decoys)} decoys), '
             f'seed {seed}, controller '
             f'{controller}, real_time_factor {self.rtf:g}, GPS faults {gps_faults!r}, '
-            f'odometry {odom_text}')
+            f'odometry {odom_text}, odometry faults {odom_faults!r}, IMU faults {imu_faults!r}')
 
     def _tick(self) -> None:
         """Step until sim time catches up with rtf x wall time (or a wall-time batch ends)."""

@@ -15,9 +15,10 @@ RUN_DIR is what `csom simulate --out RUN_DIR` writes. Its bag/ is read (no DDS) 
 the same methods and metrics, against its world.yaml and the true trajectory of its run.json;
 the datum is run.json's (with --datum known). The output is the same, with scenario 'bags'
 and as seeds the run.json seeds (the runs' indices 0..n-1 when those are not distinct); the
-simulation options (--duration, --gps-noise, --gps-model, --gps-faults, --ir-noise,
---odometry, --odom-slip) do not apply, the runs' own are in results.json. A missing or
-malformed world.yaml or run.json exits 2, a bag that cannot be read exits 1.
+simulation options (--duration, --gps-noise, --gps-model, --gps-faults, --odom-faults,
+--imu-faults, --ir-noise, --odometry, --odom-slip) do not apply, the runs' own are in
+results.json. A missing or malformed world.yaml or run.json exits 2, a bag that cannot be
+read exits 1.
 
 `csom eval --sweep gps_noise=0.1,0.3,0.5,1.0` (or `odom_slip=0,0.02,0.05`) runs all of that
 once per level, the level replacing --gps-noise (--odom-slip), with the same seeds at each
@@ -49,7 +50,9 @@ from csom_mapper.evaluation.spec import (
     DATUMS,
     GPS_FAULTS,
     GPS_MODELS,
+    IMU_FAULTS,
     METRICS,
+    ODOM_FAULTS,
     SCENARIOS,
     EvalOptions,
     SeedResult,
@@ -124,6 +127,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--gps-faults', choices=GPS_FAULTS, default=d.gps_faults,
                         help="GPS errors beyond white noise: 'none' (default) or 'realistic' "
                              '(wandering bias, outlier jumps, NO_FIX dropouts)')
+    parser.add_argument('--odom-faults', choices=ODOM_FAULTS, default=d.odom_faults,
+                        help="wheel errors beyond white slip: 'none' (default) or 'realistic' "
+                             '(unequal wheel radii, slip bursts)')
+    parser.add_argument('--imu-faults', choices=IMU_FAULTS, default=d.imu_faults,
+                        help="IMU errors: 'none' (default: true yaw plus white noise) or "
+                             "'realistic' (an integrated MEMS gyro's drifting yaw)")
     parser.add_argument('--odometry', action=argparse.BooleanOptionalAction, default=d.odometry,
                         help='wheel odometry among the messages (default: on); the fused pose '
                              '(csom-projected, csom-no-negative, csom-robot) predicts with '
@@ -175,7 +184,8 @@ def run(args: argparse.Namespace) -> int:
         options = EvalOptions(scenario=BAGS_SCENARIO if bags else args.scenario or 'paper',
                               duration=args.duration,
                               gps_noise=args.gps_noise, gps_model=args.gps_model,
-                              gps_faults=args.gps_faults, ir_noise=args.ir_noise,
+                              gps_faults=args.gps_faults, odom_faults=args.odom_faults,
+                              imu_faults=args.imu_faults, ir_noise=args.ir_noise,
                               odometry=args.odometry, odom_slip=args.odom_slip,
                               match_radius=args.match_radius,
                               coverage_radius=args.coverage_radius, epochs=args.epochs,

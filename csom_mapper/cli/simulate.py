@@ -24,6 +24,8 @@ from csom_mapper.pipeline.simulate import (
 )
 from sim_bridge.errors import SimError
 from sim_bridge.gps_faults import GPS_FAULT_PRESETS
+from sim_bridge.imu_faults import IMU_FAULT_PRESETS
+from sim_bridge.odom_faults import ODOM_FAULT_PRESETS
 
 
 def _number(name: str, what: str, *, positive: bool = False) -> Callable[[str], float]:
@@ -77,6 +79,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="GPS errors beyond white noise: 'none' (default) or 'realistic' "
                         '(wandering bias, outlier jumps, NO_FIX dropouts; '
                         'sim_bridge/gps_faults.py)')
+    parser.add_argument('--odom-faults', choices=tuple(ODOM_FAULT_PRESETS),
+                        default=d.odom_faults,
+                        help="wheel errors beyond white slip: 'none' (default) or 'realistic' "
+                        '(unequal wheel radii, slip bursts; sim_bridge/odom_faults.py)')
+    parser.add_argument('--imu-faults', choices=tuple(IMU_FAULT_PRESETS), default=d.imu_faults,
+                        help="IMU errors: 'none' (default: true yaw plus white noise) or "
+                        "'realistic' (an integrated MEMS gyro's drifting yaw; "
+                        'sim_bridge/imu_faults.py)')
     parser.add_argument('--ir-noise', type=_noise, default=d.ir_noise,
                         help='IR range noise amplitude, m (default 0.005)')
     parser.add_argument('--detection-range', type=float, default=d.detection_range,
@@ -114,6 +124,7 @@ def options_from_args(args: argparse.Namespace) -> SimulateOptions:
     return SimulateOptions(
         world=args.world, seed=args.seed, duration=args.duration, controller=args.controller,
         gps_model=args.gps_model, gps_noise=args.gps_noise, gps_faults=args.gps_faults,
+        odom_faults=args.odom_faults, imu_faults=args.imu_faults,
         ir_noise=args.ir_noise, detection_range=args.detection_range, odometry=args.odometry,
         odom_rate=args.odom_rate,
         odom_slip=args.odom_slip, gps_rate=args.gps_rate, imu_rate=args.imu_rate,

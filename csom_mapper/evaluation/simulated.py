@@ -22,7 +22,14 @@ from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RosbagsTypes, jazzy_typestore
 from sim_bridge.odometry import OdometryConfig
 from sim_bridge.sensors import GpsConfig, IrConfig
-from sim_bridge.sim import NS_PER_S, SimConfig, Simulation, with_gps_faults
+from sim_bridge.sim import (
+    NS_PER_S,
+    SimConfig,
+    Simulation,
+    with_gps_faults,
+    with_imu_faults,
+    with_odom_faults,
+)
 from sim_bridge.world import generate_world, load_world
 
 if TYPE_CHECKING:  # annotations only
@@ -56,7 +63,8 @@ def sim_config(options: EvalOptions) -> SimConfig:
     config = SimConfig(controller='path', gps=gps, ir=ir, odom=odom)
     if not options.odometry:
         config = replace(config, odom_rate_hz=0.0)
-    return with_gps_faults(config, options.gps_faults)
+    config = with_odom_faults(with_gps_faults(config, options.gps_faults), options.odom_faults)
+    return with_imu_faults(config, options.imu_faults)
 
 
 def simulate(world: WorldSpec, options: EvalOptions,

@@ -22,9 +22,11 @@ __all__ = [
     'DATUMS',
     'GPS_FAULTS',
     'GPS_MODELS',
+    'IMU_FAULTS',
     'MAX_SEEDS',
     'METHODS',
     'METRICS',
+    'ODOM_FAULTS',
     'RAW_CHANGES',
     'SCENARIOS',
     'SCENARIO_DECOYS',
@@ -67,6 +69,10 @@ TIMING: Final = ('us_per_obs', 'train_s')
 GPS_MODELS: Final = ('uniform', 'gaussian')
 # sim_bridge.gps_faults.GPS_FAULT_PRESETS's names (a test keeps the two the same).
 GPS_FAULTS: Final = ('none', 'realistic')
+# sim_bridge.odom_faults.ODOM_FAULT_PRESETS's and sim_bridge.imu_faults.IMU_FAULT_PRESETS's
+# names (a test keeps them the same).
+ODOM_FAULTS: Final = ('none', 'realistic')
+IMU_FAULTS: Final = ('none', 'realistic')
 DATUMS: Final = ('known', 'first-fix')
 MAX_SEEDS: Final = 10_000
 # EvalOptions.scenario of an evaluation of recorded runs (`evaluate_bags`), not a world.
@@ -80,7 +86,8 @@ class EvalOptions:
     `odometry` adds the sim's wheel odometry to the messages: the fused pose (csom-projected,
     csom-no-negative, csom-robot) predicts with it, so without it those map from GPS and yaw
     alone and score far worse (edges through walls, nodes in obstacles); `gps_faults` is a
-    preset of sim_bridge.gps_faults.
+    preset of sim_bridge.gps_faults, `odom_faults` of sim_bridge.odom_faults (unequal wheel
+    radii, slip bursts) and `imu_faults` of sim_bridge.imu_faults (a drifting gyro).
     """
 
     scenario: str = 'paper'
@@ -88,6 +95,8 @@ class EvalOptions:
     gps_noise: float | None = None   # m: +-scale (uniform) or sigma (gaussian), both axes
     gps_model: NoiseModel = 'uniform'
     gps_faults: str = 'none'
+    odom_faults: str = 'none'
+    imu_faults: str = 'none'
     ir_noise: float | None = None    # m, uniform IR range noise amplitude
     odometry: bool = True
     odom_slip: float | None = None   # wheel slip, a fraction of each wheel's travel per step
@@ -107,6 +116,11 @@ class EvalOptions:
         if self.gps_faults not in GPS_FAULTS:
             raise EvalError(f'unknown GPS fault preset {self.gps_faults!r} (choose from '
                             f'{", ".join(GPS_FAULTS)})')
+        for what, name, presets in (('odometry', self.odom_faults, ODOM_FAULTS),
+                                    ('IMU', self.imu_faults, IMU_FAULTS)):
+            if name not in presets:
+                raise EvalError(f'unknown {what} fault preset {name!r} (choose from '
+                                f'{", ".join(presets)})')
         if self.datum not in DATUMS:
             raise EvalError(f'unknown datum {self.datum!r} (choose from {", ".join(DATUMS)})')
         for name in ('duration', 'match_radius', 'coverage_radius'):

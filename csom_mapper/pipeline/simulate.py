@@ -79,6 +79,8 @@ class SimulateOptions:
     gps_model: str = 'uniform'
     gps_noise: float = 0.1
     gps_faults: str = 'none'
+    odom_faults: str = 'none'  # a preset of sim_bridge.odom_faults
+    imu_faults: str = 'none'  # a preset of sim_bridge.imu_faults
     ir_noise: float = 0.005
     detection_range: float = 8.0
     odometry: bool = True
@@ -104,7 +106,8 @@ class SimulateOptions:
             'gps': {'model': self.gps_model, 'horizontal': self.gps_noise,
                     'vertical': self.gps_noise, 'faults': self.gps_faults},
             'ir': {'noise': self.ir_noise},
-            'odom': {'slip': self.odom_slip},
+            'odom': {'slip': self.odom_slip, 'faults': self.odom_faults},
+            'imu': {'faults': self.imu_faults},
             'camera': {'detection_range': self.detection_range},
         }
         if self.controller == 'explore':
