@@ -101,6 +101,7 @@ def test_each_preset_changes_its_own_sensor_only(paper: WorldSpec) -> None:
 # --------------------------------------------------------------------------- the gyro
 
 
+@pytest.mark.slow
 def test_gyro_drift_over_60_s_has_the_modelled_spread() -> None:
     """At rest for 60 s: angle random walk alone spreads the heading by arw sqrt(t), a turn-on
     bias alone by sigma_b t, and the preset by its reported variance (rel. 20 %, 300 runs)."""
@@ -162,8 +163,7 @@ def test_radius_errors_turn_the_heading_with_distance() -> None:
     poses = _arc(2000, w=0.0)  # 6 m straight
     base = 0.16
     slip = np.random.default_rng(0)
-    spread = []
-    for seed in range(200):
+    for seed in range(20):
         odo = WheelOdometer(OdometryConfig(slip=0.0, radius_sigma=0.003), base,
                             fault_rng=np.random.default_rng(seed))
         assert odo.faults is not None
@@ -175,11 +175,13 @@ def test_radius_errors_turn_the_heading_with_distance() -> None:
         distance = poses[-1].x
         assert odo.yaw == pytest.approx(distance * (er - el) / base, rel=0.01)
         assert odo.yaw == pytest.approx(2.0 * half, rel=0.01)  # linear in the distance
-        spread.append((el, er))
-    assert np.array(spread).std() == pytest.approx(0.003, rel=0.15)
+    cfg = OdometryConfig(radius_sigma=0.003)
+    spread = [WheelFaults(cfg, np.random.default_rng(seed)).radius_error for seed in range(400)]
+    assert np.array(spread).std() == pytest.approx(0.003, rel=0.1)
     assert odo.reading().pose_covariance == (0.0,) * 9  # a bias: not in the covariance
 
 
+@pytest.mark.slow
 def test_slip_bursts_at_their_rate_and_duration() -> None:
     """Bursts start at about their rate (none while one lasts), last [0.5, 1.5] x their mean
     duration (the mean about it), hit either wheel, and multiply its travel by 1 + slip."""
