@@ -103,7 +103,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f'world: {", ".join(SCENARIOS)} (paper = config/worlds/paper.yaml; '
                              'small/medium/large = generated 6x6/10x10/14x14 cells, world seed '
                              '= run seed; decoys = medium with 5 person-coloured decoys viewed '
-                             'twice each); default paper')
+                             'twice each; cluttered/cluttered-large = 10x10/14x14 cells whose '
+                             'persons stand against walls, in corners, half behind rubble and '
+                             'in narrowed corridors, with 5/8 decoys); default paper')
     parser.add_argument('--seeds', action=_Source, default=None,
                         help=f"run seeds: '0-9' (inclusive), '0,2,5', '3' (default "
                              f"{DEFAULT_SEEDS})")

@@ -3,6 +3,7 @@ into a rosbag2 bag).
 
     csom simulate --world paper --seed 0 --duration 120 --out runs/paper0
     csom simulate --seed 3          # into runs/paper_seed3
+    csom simulate --scenario cluttered --seed 2     # csom eval's world of seed 2
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from pathlib import Path
 
 from csom_mapper.bags.errors import BagError
 from csom_mapper.core.checks import check_datum
+from csom_mapper.evaluation.spec import SCENARIOS
 from csom_mapper.pipeline.simulate import (
     BAG_DIR,
     RUN_FILE,
@@ -49,13 +51,19 @@ _rate = _number('_rate', 'a rate must be a number {} (Hz)')
 _noise = _number('_noise', 'noise must be a number {} (m)')
 _fraction = _number('_fraction', 'a fraction must be a number {}')
 _duration = _number('_duration', 'duration must be a number {} (s)', positive=True)
+#: The scenarios of `csom eval` whose worlds are generated from the seed (--scenario).
+GENERATED = tuple(name for name, size in SCENARIOS.items() if size is not None)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of `csom simulate` (defaults are the sim node's, config/sim.yaml)."""
     d = SimulateOptions()
-    parser.add_argument('--world', default=d.world,
+    parser.add_argument('--world', default=None,
                         help="world file, or a name in config/worlds (default 'paper')")
+    parser.add_argument('--scenario', choices=GENERATED, default=None,
+                        help="instead of --world, the world `csom eval --scenario` generates "
+                        "for this run's --seed (the world seed is the run seed): "
+                        f'{", ".join(GENERATED)}')
     parser.add_argument('--seed', type=int, default=d.seed, help='seed of all noise and the '
                         'controller (default 0)')
     parser.add_argument('--duration', type=_duration, default=d.duration,
@@ -121,8 +129,12 @@ def options_from_args(args: argparse.Namespace) -> SimulateOptions:
     assert datum is not None  # nargs=3: always three values
     if args.clock_every < 1:
         raise ValueError(f'--clock-every must be >= 1, got {args.clock_every}')
+    scenario = getattr(args, 'scenario', None)
+    if scenario is not None and args.world is not None:
+        raise ValueError('--world and --scenario: give one of them')
     return SimulateOptions(
-        world=args.world, seed=args.seed, duration=args.duration, controller=args.controller,
+        world=scenario or args.world or SimulateOptions().world, seed=args.seed,
+        duration=args.duration, controller=args.controller,
         gps_model=args.gps_model, gps_noise=args.gps_noise, gps_faults=args.gps_faults,
         odom_faults=args.odom_faults, imu_faults=args.imu_faults,
         ir_noise=args.ir_noise, detection_range=args.detection_range, odometry=args.odometry,
@@ -146,10 +158,14 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, SimError) as exc:
         print(f'csom simulate: error: {exc}', file=sys.stderr)
         return 2
-    out = args.out if args.out is not None else default_out(args.world, args.seed)
+    out = args.out if args.out is not None else default_out(options.world, args.seed)
     try:
+        world = None
+        if getattr(args, 'scenario', None) is not None:
+            from csom_mapper.evaluation.simulated import make_world  # the sim's heavy imports
+            world = make_world(args.scenario, args.seed)
         info = simulate(out, options, progress=None if args.quiet else sys.stderr,
-                        overwrite=args.overwrite)
+                        overwrite=args.overwrite, world=world)
     except (SimError, BagError, FileExistsError, OSError) as exc:
         print(f'csom simulate: error: {exc}', file=sys.stderr)
         return 1

@@ -12,6 +12,7 @@ from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.scoring import evaluate_messages
 from csom_mapper.evaluation.spec import (
     BAGS_SCENARIO,
+    CLUTTERED_DECOYS,
     SCENARIO_DECOYS,
     SCENARIOS,
     EvalOptions,
@@ -20,6 +21,7 @@ from csom_mapper.evaluation.spec import (
 from csom_mapper.pipeline.simulate import TRAJECTORY_DIGITS, trajectory_stride
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RosbagsTypes, jazzy_typestore
+from sim_bridge.cluttered import generate_cluttered_world
 from sim_bridge.odometry import OdometryConfig
 from sim_bridge.sensors import GpsConfig, IrConfig
 from sim_bridge.sim import (
@@ -47,6 +49,10 @@ def make_world(scenario: str, seed: int) -> Any:
     if size is None:
         return load_world(scenario)
     nx, ny, n_victims = size
+    if scenario in CLUTTERED_DECOYS:
+        return generate_cluttered_world(seed, (nx, ny), n_victims=n_victims,
+                                        n_decoys=CLUTTERED_DECOYS[scenario],
+                                        name=f'{scenario}_{seed}')
     return generate_world(seed, size=(nx, ny), n_victims=n_victims, name=f'{scenario}_{seed}',
                           n_decoys=SCENARIO_DECOYS.get(scenario, 0))
 

@@ -18,6 +18,7 @@ if TYPE_CHECKING:  # the noise model's type only; the sim is imported where a ru
 
 __all__ = [
     'BAGS_SCENARIO',
+    'CLUTTERED_DECOYS',
     'CSOM_METHODS',
     'DATUMS',
     'GPS_FAULTS',
@@ -43,9 +44,14 @@ SCENARIOS: Final[dict[str, tuple[int, int, int] | None]] = {
     'medium': (10, 10, 5),
     'large': (14, 14, 8),
     'decoys': (10, 10, 5),
+    'cluttered': (10, 10, 5),
+    'cluttered-large': (14, 14, 8),
 }
 #: scenario -> decoys its generated worlds hold (the others have none).
 SCENARIO_DECOYS: Final[dict[str, int]] = {'decoys': 5}
+#: scenario -> decoys of a cluttered world (sim_bridge.cluttered: persons against walls, in
+#: corners, half behind rubble, in narrowed corridors, seen far and obliquely first).
+CLUTTERED_DECOYS: Final[dict[str, int]] = {'cluttered': 5, 'cluttered-large': 8}
 METHODS: Final = ('csom-projected', 'csom-no-negative', 'csom-robot', 'csom-raw', 'som', 'gng')
 #: The CSOM methods: (name, victim position mode, pose source, parameter changes). csom-raw
 #: is the GPS-only pipeline without the fused pose and the obstacle evidence (each fix as it

@@ -12,7 +12,8 @@ writes, in the folder `--out`:
   each topic records the publisher QoS the sim node offers (msg_defs.contract: sensors
   reliable / volatile, ground truth reliable / transient local, /clock reliable), so
   `ros2 bag play` republishes it as the node would. Log time = header stamp = sim time.
-- `world.yaml`: a copy of the world file, for plots and evaluation.
+- `world.yaml`: a copy of the world file, for plots and evaluation (or the world given to
+  `simulate`, e.g. a generated scenario's, saved as a world file).
 - `run.json`: the seed, the options, per-topic message counts, and the *true* trajectory
   sampled at 10 Hz (`[t_s, x, y, yaw]`): ground truth for evaluation and figures, never
   read by the mapper.
@@ -43,7 +44,8 @@ from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RosbagsTypes, jazzy_typestore
 from sim_bridge.sim import NS_PER_S, SimConfig, Simulation
-from sim_bridge.world import load_world, resolve_world
+from sim_bridge.world import load_world, resolve_world, save_world
+from sim_bridge.world_spec import WorldSpec
 
 __all__ = ['BAG_DIR', 'RECORDED', 'RUN_FILE', 'WORLD_FILE', 'RunFile', 'RunFileError',
            'SimulateOptions', 'read_run_file', 'recorded', 'simulate', 'trajectory_stride']
@@ -182,15 +184,20 @@ def _jsonable(value: Any) -> Any:
 
 
 def simulate(out: str | Path, options: SimulateOptions, *,
-             progress: TextIO | None = None, overwrite: bool = False) -> dict[str, Any]:
+             progress: TextIO | None = None, overwrite: bool = False,
+             world: WorldSpec | None = None) -> dict[str, Any]:
     """Run the simulation into `out` (bag/, world.yaml, run.json); returns run.json's content.
+
+    `world` runs that world (saved as world.yaml) instead of `options.world`'s file.
 
     Raises SimError (world, config), BagError (bag) or FileExistsError (`out` holds a run
     and not `overwrite`).
     """
     out = Path(out)
-    world_path = resolve_world(options.world)
-    world = load_world(world_path)
+    world_path: Path | None = None
+    if world is None:
+        world_path = resolve_world(options.world)
+        world = load_world(world_path)
     config = options.sim_config()
     store = jazzy_typestore()
     messages = SimMessages(RosbagsTypes(store), datum=options.datum,
@@ -203,7 +210,10 @@ def simulate(out: str | Path, options: SimulateOptions, *,
         shutil.rmtree(bag_path, ignore_errors=True)
         (out / RUN_FILE).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(world_path, out / WORLD_FILE)
+    if world_path is None:
+        save_world(world, out / WORLD_FILE)
+    else:
+        shutil.copyfile(world_path, out / WORLD_FILE)
 
     sample_every = trajectory_stride(config.dt_ns)
     trajectory: list[list[float]] = []
