@@ -8,6 +8,7 @@ its integer step counter, and sim/ground_truth once, transient local.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -103,6 +104,12 @@ _ALWAYS_READ: Final = (contract.GPS_FIX.name, *(t.name for t in contract.IR_TOPI
                        contract.DETECTIONS.name)
 _WAIT_CHECK_S = 0.05  # how often (wall) the graph is asked while time is held
 _ACK_WAIT_S = 2.0  # at most this long for the subscribers to acknowledge the last messages
+# The history the sim's publishers keep for DDS to resend from (keep last, reliable): the
+# contract's 10 is a driver's; a recorder that falls behind the sim, a process stalled on a
+# busy machine, would lose what a short history overwrote. 1,000 is 10 s of /clock (every
+# 10 ms step) and 100 s of a 10 Hz sensor: a recorder stalled 1 s at 8x real time loses
+# nothing. Latched topics keep their depth (the last message is what they promise).
+_SIM_HISTORY_DEPTH: Final = 1000
 
 
 class SimNode(Node):
@@ -158,8 +165,10 @@ class SimNode(Node):
         for spec in (contract.CLOCK, contract.GPS_FIX, *odom, contract.IMU, *contract.IR_TOPICS,
                      contract.CAMERA_INFO, contract.DETECTIONS, contract.GROUND_TRUTH):
             msg_type = self.messages.T.get(spec.msg_type)
-            self.pubs[spec.name] = self.create_publisher(msg_type, spec.name,
-                                                         to_rclpy_qos(spec.pub_qos))
+            qos = spec.pub_qos
+            if qos.durability is contract.Durability.VOLATILE:
+                qos = dataclasses.replace(qos, depth=max(qos.depth, _SIM_HISTORY_DEPTH))
+            self.pubs[spec.name] = self.create_publisher(msg_type, spec.name, to_rclpy_qos(qos))
         gt = self.messages.ground_truth(world)
         self.pubs[gt.topic].publish(gt.msg)
         self.finished = False
