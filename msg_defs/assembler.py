@@ -56,15 +56,18 @@ Decisions (the paper is silent on these):
   IR geometry) looking along the yaw, and every point of the cloud projected as above (of
   any confidence, in either victim mode). The cloud is the frame: the CameraInfo's stamp
   need not match it.
-- The person model (msg_defs.person): a detection whose measured span or top (the cloud's
-  optional fields) is larger than a person can be gives no observation and is counted as
-  Rejection('not_a_person'), one per detection; the cloud's other detections are used.
-  It is left out of the frame's CameraSighting too, so the frame counts as "looked and saw
-  nobody" there: a victim node on it is in view and unseen, and loses support. Its distance
-  from the camera (`camera_mount`) and the CameraInfo's focal length give the gate's pixel
-  tolerance. A later detection within the model's `memory_radius` of a refused one (map
-  frame, projected with the pose and yaw in either victim mode) is refused too: a partial
-  view of the same object. `person=None` turns the gate off.
+- The person model (msg_defs.person): each detection's measured span and top (the cloud's
+  optional fields) are size evidence, weighed by the view's quality (its distance from the
+  camera `camera_mount` and the CameraInfo's focal length give the expected error, the
+  detector's confidence and the distance of its extent to the image's side edge the
+  weight) and summed by place in the map frame (projected with the pose and yaw in either
+  victim mode). A detection where that evidence is against a person gives no observation
+  and is counted as Rejection('not_a_person'), one per detection; the cloud's other
+  detections are used. It is left out of the frame's CameraSighting too, so the frame counts
+  as "looked and saw nobody" there: a victim node on it is in view and unseen, and loses
+  support. A refused detection that its view alone measures larger than a person refutes
+  the nodes near it (the sighting's `refuted`) where the clear views of a person's size
+  are no more than the clear views larger than one. `person=None` turns the gate off.
 
 The options are one `AssemblerOptions`, checked once when it is made: the specs of its fields
 are mapper_node's session settings of those names (csom_mapper.pipeline.settings lists them),
@@ -93,7 +96,13 @@ from csom_mapper.core.victims import camera_view
 from msg_defs import parsers
 from msg_defs.contract import CAMERA_MOUNT, IR_ANGLES, IR_COUNT, IR_KEYS, IR_OFFSET
 from msg_defs.parsers import Rejection, RejectionCounter
-from msg_defs.person import DEFAULT_PERSON, NOT_A_PERSON, PersonModel, RefusedPlaces
+from msg_defs.person import (
+    DEFAULT_PERSON,
+    NOT_A_PERSON,
+    PersonModel,
+    PlaceEvidence,
+    SizeMemory,
+)
 
 __all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_MODES', 'AssemblerOptions',
            'ObservationAssembler']
@@ -223,8 +232,9 @@ class ObservationAssembler:
         self.ir_keys: tuple[str, ...] = options.ir_keys
         self._ir_angles = dict(zip(options.ir_keys, options.ir_angles or (), strict=False))
         self.person = options.person
-        self._refused = RefusedPlaces(
-            options.person.memory_radius if options.person is not None else 0.0)
+        self._sizes = SizeMemory(
+            options.person.memory_radius if options.person is not None else 0.0,
+            options.person.evidence_max if options.person is not None else math.inf)
         self._camera: parsers.CameraIntrinsics | None = None
         self._range: dict[str, float] = {}
         self._range_stamp: dict[str, float] = {}
@@ -251,7 +261,7 @@ class ObservationAssembler:
         self.rejections = previous.rejections
         self.emitted = previous.emitted
         self.clamped_ranges = previous.clamped_ranges
-        self._refused = previous._refused
+        self._sizes = previous._sizes
         self._continuous = False
 
     def __repr__(self) -> str:
@@ -505,8 +515,10 @@ class ObservationAssembler:
     def _people(self, cloud: parsers.DetectionCloud
                 ) -> tuple[parsers.DetectionCloud, tuple[tuple[float, float], ...]]:
         """The cloud without the detections the person model refuses (each counted): those
-        larger than a person, and those near where one was (the model's memory); and the
-        ground points of the larger ones (none without a pose and yaw)."""
+        where the size evidence gathered near them (this view's included) is against a
+        person; and the ground points of the refused ones that refute (this view measured
+        them larger than a person, and the place was not seen clearly as a person more often
+        than as a non-person). Without a pose and yaw each view stands alone."""
         person = self.person
         if person is None or not cloud.points:
             return cloud, ()
@@ -514,30 +526,38 @@ class ObservationAssembler:
         cam = self._camera
         focal = None if cam is None else min(cam.fx, cam.fy)
         where = self._map_points(cloud)
-        large = []
-        for d in cloud.points:
-            refused = person.rejection(d, math.dist((d.x, d.y, d.z), (mx, my, mz)), focal)
-            if refused is not None:
-                self.rejections.add(refused)
-            large.append(refused is not None)
-        if where is not None and person.memory_radius > 0.0:
-            for point, too_large in zip(where, large, strict=True):
-                if too_large:
-                    self._refused.add(point)
         kept = []
+        refuted = []
         for i, d in enumerate(cloud.points):
-            if large[i]:
+            distance = math.dist((d.x, d.y, d.z), (mx, my, mz))
+            too_large = person.rejection(d, distance, focal)
+            seen = person.evidence(d, distance, focal, self._edge_gap(d))
+            place = PlaceEvidence(seen.amount, 0, 0) if where is None \
+                else self._sizes.add(where[i], seen, too_large is not None)
+            if place.log_odds >= 0.0:
+                kept.append(d)
                 continue
-            if where is not None and self._refused.near(where[i]):
-                self.rejections.add(Rejection(NOT_A_PERSON, (
-                    f'within {person.memory_radius:g} m of a detection larger than a person')))
-                continue
-            kept.append(d)
-        refuted = () if where is None else tuple(
-            point for point, too_large in zip(where, large, strict=True) if too_large)
+            self.rejections.add(too_large if too_large is not None else Rejection(
+                NOT_A_PERSON, f'size evidence {place.log_odds:.2f} against a person here'))
+            if where is not None and too_large is not None \
+                    and place.clear_for <= place.clear_against:
+                refuted.append(where[i])
         if len(kept) == len(cloud.points):
-            return cloud, refuted
-        return cloud._replace(points=tuple(kept)), refuted
+            return cloud, tuple(refuted)
+        return cloud._replace(points=tuple(kept)), tuple(refuted)
+
+    def _edge_gap(self, d: parsers.Detection) -> float:
+        """Pixels between the detection's extent (its point's column, +- half its span) and
+        the nearer side edge of the image (<= 0: cut by it); inf before a CameraInfo or for a
+        point not ahead of the camera."""
+        cam = self._camera
+        mx, my, _ = self.options.camera_mount
+        forward = d.x - mx
+        if cam is None or forward <= 0.0:
+            return math.inf
+        column = cam.cx - cam.fx * (d.y - my) / forward
+        half = 0.0 if d.span is None else 0.5 * d.span * cam.fx / forward
+        return min(column - half + 0.5, cam.width - 0.5 - (column + half))
 
     def _map_points(self, cloud: parsers.DetectionCloud) -> list[tuple[float, float]] | None:
         """The cloud's detections on the map's ground plane (projected), None without a pose

@@ -10,36 +10,56 @@ msg_defs.pointcloud.EXTENT_FIELDS):
 - top (m): the height of its highest point above the floor (base_link z; a robot on the
   floor it maps).
 
-`PersonModel.rejection` refuses a detection that is *larger* than a person can be: a span
-beyond `max_span` or a top above `max_top`, each with a tolerance (`tolerance` m for depth
-noise, plus `pixel_tolerance` pixels' footprint at the detection's range when the camera's
-focal length is known: an image measures a size to a pixel, 1.4 cm at 1 m and 6 cm at 4 m
-with the sim's camera). It never refuses a detection for being small: a person partly
-hidden by rubble or cut by the image's edge shows less of themselves, never more. The
-assembler turns a refused detection into no observation and leaves it out of the frame's
-sighting, so a victim node there is in view and unseen in that frame (negative evidence,
-csom_mapper/core/victims.py), and a decoy that is always refused never makes a node.
+`PersonModel.rejection` is the one-view test: a span beyond `max_span` or a top above
+`max_top`, each with a tolerance (`tolerance` m for depth noise, plus `pixel_tolerance`
+pixels' footprint at the detection's range when the camera's focal length is known: an image
+measures a size to a pixel, 1.4 cm at 1 m and 6 cm at 4 m with the sim's camera), measures
+the detection larger than a person in that view. It never calls a detection too large for
+being small: a person partly hidden by rubble or cut by the image's edge shows less of
+themselves, never more.
 
-An object does not change its size, but a view of it may show only part of it: a crate cut
-by the image's edge, a slab seen end-on, measure like a person. So the assembler remembers
-where it refused a detection (the map-frame point, projected with the pose and yaw, in
-either victim mode) and refuses, for the rest of the run, every later detection within
-`memory_radius` of such a point too, whatever its measured size: what was once seen larger
-than a person is not one. Without this, the partial views of a decoy (most of its views
-that pass the size test are cut by the image's edge, decoys scenario seeds 0-1) keep
-adding the support that its whole views take away. The radius (0.5 m) is about the half
-length of the largest debris the sim makes (slabs up to 0.6 m, whose detections scatter
-over their length) and half the victim insertion distance; a person within it of such
-debris is refused too (the sim keeps decoys 1 m from victims), so a real deployment sets it
-to the clearance it expects between a person and large debris of their colour, or 0 to
-remember nothing. The memory is the session's (a restarted stream keeps it, a restarted
-mapper forgets it).
+Size evidence. No single view decides. `PersonModel.evidence` turns each view's size into
+a bounded log-odds for a person, weighed by what the view is worth:
 
-What was seen larger than a person also takes down the victim node it stands near: the
-assembler puts the ground points of the frame's too-large detections in the frame's
+- the expected error of a size measured `d` m off is e = tolerance + pixel_tolerance * d /
+  focal (the slack above), and what a person may measure is their size plus that pixel
+  footprint (pixel rounding); the view's `excess` is (size - max - footprint) / e for the
+  span and the top, the larger of the two (<= 0: a person's size);
+- a view larger than a person (excess > 0) counts against one by min(evidence_cap, excess)
+  times its weight, the detector's confidence squared: a detection of few pixels (far, small
+  in the image, a person merged with a wall's edge pixels) has an unreliable extent, and
+  the more so the fewer its pixels. The image's edge does not lessen it: a view cut by the
+  edge only measures smaller;
+- a view of a person's size counts for one by min(evidence_cap, 1 - excess) times its
+  weight, the confidence times min(1, edge / edge_margin), `edge` being the pixels between
+  the detection's extent (its point's image column, plus and minus half its span) and the
+  nearer side edge of the image: a view that touches the edge may be cut, and a cut view
+  of a large object measures like a person, so it says nothing.
+
+`SizeMemory` keeps the evidence of the run by place (map-frame ground points, the view
+projected with the pose and yaw in either victim mode): a view adds to the place within
+memory_radius / 2 of it (else starts one), a place's log-odds is bounded above by
+`evidence_max` (however many person-sized views a face of a crate gives, a few clear views
+of its whole length outweigh them), and a detection is judged by the log-odds of every place
+within `memory_radius` of it, its own view included. A detection whose places' log-odds is
+below 0 gives no observation, is counted as Rejection('not_a_person') and is left out of the
+frame's sighting, so a victim node there is in view and unseen in that frame (negative
+evidence, csom_mapper/core/victims.py); the others are persons. A decoy whose whole views
+are refused never makes a node; a person first seen far and obliquely, the wall's pixels
+widening their span, is refused at first, and the clear views from close by outweigh those
+few-pixel views at once. Without a pose or yaw (no place to keep) each view stands alone.
+
+The refute rule: a detection refused here that this view alone measures larger than a
+person (`rejection`) takes down the victim nodes near it, but only where the clear views
+(weight >= clear_weight) that measured a person's size are no more than the clear views that
+measured it larger than a person: the assembler puts its ground point in the frame's
 CameraSighting (`refuted`, with `memory_radius` as its radius), and the SOM makes every
-candidate or active victim within that radius of one inactive at once
-(csom_mapper/core/victims.py, "Refuted"). Radius 0 turns off the memory and this with it.
+candidate or active victim within that radius of one inactive, support 0
+(csom_mapper/core/victims.py, "Refuted"). Such a node, or one negative evidence made
+inactive, comes back as soon as the detections there count again (a detection revives an
+inactive node); only the operator's discard is final. Radius 0 keeps no places (each view
+alone) and refutes nothing. The memory is the session's (a restarted stream keeps it, a
+restarted mapper forgets it).
 
 Why the cloud carries a size, when the camera detector itself is left as it was (it sees
 decoys as it sees people). The detector still reports what it did: every grey blob,
@@ -59,57 +79,106 @@ has the size: ROS's own 3-D detection message, vision_msgs/Detection3D, carries 
 only the four fields (x, y, z, confidence) and is not gated.
 
 Defaults (the settings `person_max_span` 0.2 m, `person_max_top` 0.25 m,
-`person_size_tolerance` 0.05 m, `person_pixel_tolerance` 1 px, `person_memory_radius` 0.5
-m, csom_mapper/pipeline/settings.py): the sim's persons, upright cylinders 0.2 m across and
-0.25 m tall, measured at most 0.63 px over their true size (pixel rounding; every detection
-of the paper world's seed 0). A real deployment sets the size of a real person as the
-camera may see one: lying down about 1.9 m long and 0.6 m across, so a span up to 2.0 m;
-sitting or kneeling a top up to about 1.0 m (1.9 m if a standing person must be reported);
-and the depth camera's error at its range as the tolerance (a stereo camera's 2 % at 2 m is
-4 cm). The gate then refuses only what is bigger than any person (a wall, a car, a heap of
-debris of skin colour). `person_gate: false` turns it off; a cloud without the span and top
-fields (another detector, an old bag) is not gated.
+`person_size_tolerance` 0.05 m, `person_pixel_tolerance` 1 px, `person_memory_radius` 0.5 m,
+`person_evidence_cap` 3, `person_evidence_max` 4, `person_edge_margin` 4 px,
+`person_clear_weight` 0.5; csom_mapper/pipeline/settings.py): the sim's persons, upright
+cylinders 0.2 m across and 0.25 m tall, measured at most 0.63 px over their true size (pixel
+rounding; every detection of the paper world's seed 0). The radius (0.5 m) is about the half
+length of the largest debris the sim makes (slabs up to 0.6 m, whose detections scatter over
+their length) and half the victim insertion distance; the sim keeps decoys 1 m from victims.
+The evidence figures come from every detection of the cluttered scenario's seeds 0-3 and the
+decoys scenario's seeds 0-9 at 0.3 m GPS, each labelled by the object it lies on: a clear
+view of a person 1 m ahead gives 1.1-1.5 (its top is at the limit, its span 0.15-0.19 m), a
+whole view of a crate 1 m ahead -3 (the cap), the far views that a wall widens (0.6 m spans
+2.2-2.5 m off, confidence 0.25) -0.19; a box decoy seen end-on gave 20 person-sized views
+before 5 of its whole length, which the bound of 4 lets win; most person-sized views of
+decoys touch the image's edge or lie within a few pixels of it (a crate sweeping into or out
+of the view), while a person's clear views lie well inside. A real deployment sets the size
+of a real person as the camera may see one: lying down about 1.9 m long and 0.6 m across, so
+a span up to 2.0 m; sitting or kneeling a top up to about 1.0 m (1.9 m if a standing person
+must be reported); and the depth camera's error at its range as the tolerance (a stereo
+camera's 2 % at 2 m is 4 cm). The gate then refuses only what is bigger than any person (a
+wall, a car, a heap of debris of skin colour). `person_gate: false` turns it off; a cloud
+without the span and top fields (another detector, an old bag) is not gated.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final
+from typing import Final, NamedTuple
 
 from msg_defs.parsers import Detection, Rejection
 
-__all__ = ['DEFAULT_PERSON', 'NOT_A_PERSON', 'PersonModel', 'RefusedPlaces']
+__all__ = ['DEFAULT_PERSON', 'NOT_A_PERSON', 'PersonModel', 'PlaceEvidence', 'SizeEvidence',
+           'SizeMemory']
 
 #: The rejection reason of a detection larger than a person (msg_defs.parsers.REASONS).
 NOT_A_PERSON: Final = 'not_a_person'
 
 
+class SizeEvidence(NamedTuple):
+    """What one detection's measured size says (`PersonModel.evidence`): `excess` is its
+    size beyond a person's in units of its expected error (<= 0: a person's size), `weight`
+    its quality in [0, 1], `amount` the log-odds it adds for a person (< 0: against), and
+    `clear` whether it is a clear view (weight >= clear_weight)."""
+
+    excess: float
+    weight: float
+    amount: float
+    clear: bool
+
+
+class PlaceEvidence(NamedTuple):
+    """The size evidence gathered near a place: the summed log-odds for a person, and the
+    clear views that measured a person's size (`clear_for`) or larger than a person
+    (`clear_against`)."""
+
+    log_odds: float
+    clear_for: int
+    clear_against: int
+
+
 @dataclass(frozen=True, slots=True)
 class PersonModel:
-    """The largest person the detector may see; see the module docstring for each field."""
+    """The largest person the detector may see, and how much one view of a size counts; see
+    the module docstring for each field."""
 
     max_span: float = 0.2
     max_top: float = 0.25
     tolerance: float = 0.05
     pixel_tolerance: float = 1.0
     memory_radius: float = 0.5
+    evidence_cap: float = 3.0
+    evidence_max: float = 4.0
+    edge_margin: float = 4.0
+    clear_weight: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ('max_span', 'max_top', 'tolerance', 'pixel_tolerance', 'memory_radius'):
+        for name in ('max_span', 'max_top', 'tolerance', 'pixel_tolerance', 'memory_radius',
+                     'evidence_cap', 'evidence_max', 'edge_margin', 'clear_weight'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'person model {name} must be a number >= 0, got {value!r}')
+        if self.clear_weight > 1.0:
+            raise ValueError(f'person model clear_weight must be in [0, 1], got '
+                             f'{self.clear_weight!r}')
+
+    def footprint(self, distance: float, focal_px: float | None) -> float:
+        """`pixel_tolerance` pixels' footprint (m) `distance` m from the camera (0 without a
+        focal length): what pixel rounding may add to a size measured there."""
+        return 0.0 if focal_px is None else self.pixel_tolerance * distance / focal_px
 
     def slack(self, distance: float, focal_px: float | None) -> float:
         """The tolerance (m) for a detection `distance` m from the camera: `tolerance`, plus
-        `pixel_tolerance` pixels' footprint there when the focal length (px) is known."""
-        pixels = 0.0 if focal_px is None else self.pixel_tolerance * distance / focal_px
-        return self.tolerance + pixels
+        `pixel_tolerance` pixels' footprint there when the focal length (px) is known. It is
+        also a size measurement's expected error there."""
+        return self.tolerance + self.footprint(distance, focal_px)
 
     def rejection(self, detection: Detection, distance: float,
                   focal_px: float | None = None) -> Rejection | None:
-        """Rejection(NOT_A_PERSON) when the detection is larger than a person, else None.
+        """Rejection(NOT_A_PERSON) when this one view measures the detection larger than a
+        person (beyond max + slack), else None.
 
         `distance` (m) is the detection's distance from the camera and `focal_px` the
         camera's focal length (px, None before a CameraInfo), for the pixel tolerance. A
@@ -125,18 +194,48 @@ class PersonModel:
                              f'{slack:.3f} m at {distance:.2f} m')
         return None
 
+    def evidence(self, detection: Detection, distance: float, focal_px: float | None = None,
+                 edge_px: float = math.inf) -> SizeEvidence:
+        """What this view of the detection's size says for or against a person (see the
+        module docstring, "Size evidence"): `distance` m from the camera, `focal_px` its
+        focal length (None: unknown), `edge_px` the pixels between the detection's extent
+        and the nearer side edge of the image (<= 0: cut by it; inf: unknown)."""
+        footprint = self.footprint(distance, focal_px)
+        error = self.tolerance + footprint
+        excess: float | None = None
+        for size, largest in ((detection.span, self.max_span), (detection.top, self.max_top)):
+            if size is not None:
+                beyond = size - largest - footprint
+                ratio = beyond / error if error > 0.0 else math.copysign(
+                    math.inf if beyond else 0.0, beyond)
+                excess = ratio if excess is None else max(excess, ratio)
+        if excess is None:
+            return SizeEvidence(0.0, 0.0, 0.0, False)  # nothing measured
+        confidence = min(1.0, max(0.0, detection.confidence))
+        if excess > 0.0:
+            weight = confidence * confidence
+            amount = -weight * min(self.evidence_cap, excess)
+        else:
+            margin = self.edge_margin
+            weight = confidence * (1.0 if margin == 0.0 else min(1.0, max(0.0, edge_px / margin)))
+            amount = weight * min(self.evidence_cap, 1.0 - excess)
+        clear = weight >= self.clear_weight
+        return SizeEvidence(excess, weight, amount, clear)
 
-class RefusedPlaces:
-    """Where detections larger than a person were seen (map-frame ground points), for
-    `near`: a grid of cells `radius` wide, so a query looks at 3 x 3 cells. A point within
-    radius / 2 of one already kept adds nothing (a decoy seen in a hundred frames is a few
-    points); radius 0 keeps nothing."""
 
-    __slots__ = ('_cells', '_radius')
+class SizeMemory:
+    """The size evidence of the run, by place (map-frame ground points): each view adds to the
+    place within radius / 2 of it (else it starts a new one), and `add` answers with the
+    evidence of every place within `radius` of the view. A grid of cells `radius` wide, so a
+    query looks at 3 x 3 cells; radius 0 remembers nothing (each view stands alone)."""
 
-    def __init__(self, radius: float) -> None:
+    __slots__ = ('_cells', '_most', '_radius')
+
+    def __init__(self, radius: float, most: float = math.inf) -> None:
         self._radius = float(radius)
-        self._cells: dict[tuple[int, int], list[tuple[float, float]]] = {}
+        self._most = float(most)
+        # cell -> places: [x, y, log-odds, clear views for, clear views against]
+        self._cells: dict[tuple[int, int], list[list[float]]] = {}
 
     def __len__(self) -> int:
         return sum(len(v) for v in self._cells.values())
@@ -144,20 +243,33 @@ class RefusedPlaces:
     def _cell(self, point: tuple[float, float]) -> tuple[int, int]:
         return (math.floor(point[0] / self._radius), math.floor(point[1] / self._radius))
 
-    def _within(self, point: tuple[float, float], distance: float) -> bool:
+    def _near(self, point: tuple[float, float], distance: float) -> list[list[float]]:
         i, j = self._cell(point)
-        return any(math.dist(point, q) <= distance
-                   for di in (-1, 0, 1) for dj in (-1, 0, 1)
-                   for q in self._cells.get((i + di, j + dj), ()))
+        return [q for di in (-1, 0, 1) for dj in (-1, 0, 1)
+                for q in self._cells.get((i + di, j + dj), ())
+                if math.dist(point, (q[0], q[1])) <= distance]
 
-    def add(self, point: tuple[float, float]) -> None:
-        """Remember a refused detection's point (m)."""
-        if self._radius > 0.0 and not self._within(point, self._radius / 2.0):
-            self._cells.setdefault(self._cell(point), []).append(point)
-
-    def near(self, point: tuple[float, float]) -> bool:
-        """True when a remembered point lies within the radius of `point`."""
-        return self._radius > 0.0 and bool(self._cells) and self._within(point, self._radius)
+    def add(self, point: tuple[float, float], seen: SizeEvidence, too_large: bool
+            ) -> PlaceEvidence:
+        """Add one view's evidence at `point` (m); `too_large`: the view alone measured it
+        larger than a person (`PersonModel.rejection`). Returns the evidence near `point`,
+        this view's included."""
+        clear_for = int(seen.clear and seen.excess <= 0.0)
+        clear_against = int(seen.clear and too_large)
+        if self._radius <= 0.0:
+            return PlaceEvidence(seen.amount, clear_for, clear_against)
+        places = self._near(point, self._radius / 2.0)
+        if places:
+            place = min(places, key=lambda q: math.dist(point, (q[0], q[1])))
+        else:
+            place = [point[0], point[1], 0.0, 0.0, 0.0]
+            self._cells.setdefault(self._cell(point), []).append(place)
+        place[2] = min(self._most, place[2] + seen.amount)
+        place[3] += clear_for
+        place[4] += clear_against
+        near = self._near(point, self._radius)
+        return PlaceEvidence(sum(q[2] for q in near), int(sum(q[3] for q in near)),
+                             int(sum(q[4] for q in near)))
 
 
 #: The defaults: the sim's persons (see the module docstring).

@@ -86,7 +86,7 @@ def test_a_cloud_larger_than_a_person_is_refused_with_its_reason(
 
 @pytest.mark.parametrize(('span', 'top'), [
     (0.2, 0.25),     # the sim's person, whole
-    (0.26, 0.31),    # at the bar: 0.2 / 0.25 + 0.05 + one pixel at 1 m (0.0144 m)
+    (0.21, 0.26),    # within one pixel at 1 m (0.0144 m) of 0.2 / 0.25: pixel rounding
     (0.08, 0.12),    # partly hidden or cut by the image's edge: smaller, never refused
     (0.0, 0.0),
 ])
@@ -109,12 +109,18 @@ def test_only_the_large_detection_of_a_cloud_is_dropped() -> None:
 
 
 def test_the_pixel_tolerance_grows_with_range() -> None:
-    """0.3 m across passes at 4 m (one pixel is 5.8 cm there), not at 1 m; without a
-    CameraInfo only the metric tolerance applies; person None and extent-less clouds pass."""
+    """0.3 m across passes the one-view gate at 4 m (one pixel is 5.8 cm there), not at 1 m,
+    and as evidence it weighs far less at 4 m than at 1 m (its expected error is larger);
+    without a CameraInfo only the metric tolerance applies; person None and extent-less
+    clouds pass."""
     far = (4.0 + contract.CAMERA_MOUNT[0], 0.0, 0.08, 0.9, 0.3, 0.2)
     near = (AHEAD, 0.0, 0.08, 0.9, 0.3, 0.2)
+    assert DEFAULT_PERSON.rejection(Detection(*far), 4.0, F) is None
+    assert DEFAULT_PERSON.rejection(Detection(*near), 1.0, F) is not None
+    weak = DEFAULT_PERSON.evidence(Detection(*far), 4.0, F)
+    strong = DEFAULT_PERSON.evidence(Detection(*near), 1.0, F)
+    assert strong.amount < weak.amount < 0.0 and weak.excess < 0.5 < 1.0 < strong.excess
     a = assembler()
-    assert len(victims(a.on_detections(cloud(2, far)))) == 1
     assert victims(a.on_detections(cloud(3, near))) == []
     blind = ObservationAssembler(AssemblerOptions(pose_source='odometry',
                                                   victim_mode='projected',
@@ -160,11 +166,12 @@ def _far_frame(session: MappingSession, k: int, point: tuple[float, ...]) -> Non
     _frame(session, k, (2.5 + contract.CAMERA_MOUNT[0], *point[1:]))
 
 
-def test_a_node_seen_too_large_is_refuted_at_once() -> None:
-    """Six person-sized detections (a crate seen end-on, say) make an active node; the first
-    frame in which the object measures 0.45 m x 0.4 m makes it inactive, support 0 (the
+def test_a_node_seen_too_large_is_refuted_once_the_large_views_are_as_many() -> None:
+    """Six person-sized detections (a crate seen end-on, say) make an active node; the frames
+    in which the object measures 0.45 m x 0.4 m weigh against it, and at the sixth, as many
+    clear views larger than a person as person-sized ones, it is inactive, support 0 (the
     refute rule), though the view test alone would need frames_to_inactive's 10 such
-    frames. The same object 2.5 m off, beyond the view range: refuted at its first large
+    frames. The same object 2.5 m off, beyond the view range: refuted at its sixth large
     frame too; without the refute rule it stays active for ever. Without the gate the
     close frames keep it active."""
     refute = ConstructiveSOM.refute
@@ -180,13 +187,16 @@ def test_a_node_seen_too_large_is_refuted_at_once() -> None:
         som = session.som
         (v,) = som.shown_victims()
         assert frames_to_inactive(som.victim(v).support, som.params) == 10
-        frame(session, 6, CRATE)
+        for k in range(6, 11):
+            frame(session, k, CRATE)
+            assert som.victim(v).state is VictimState.ACTIVE, (gate, frame, rule, k)
+        frame(session, 11, CRATE)
         record = som.victim(v)
         if gate and rule:
             assert record.state is VictimState.INACTIVE and record.support == 0.0
             assert record.history[-1][2] == 'refuted'
         else:
-            for k in range(7, 40):
+            for k in range(12, 40):
                 frame(session, k, CRATE)
             assert som.victim(v).state is VictimState.ACTIVE, (gate, frame, rule)
     assert ConstructiveSOM.refute is refute

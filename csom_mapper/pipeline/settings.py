@@ -109,10 +109,24 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
     _setting('person_pixel_tolerance', DEFAULT_PERSON.pixel_tolerance, 'pixels allowed above '
              "them too, at the detection's range (an image measures a size to a pixel; needs "
              'camera_info)', scope='session', low=0.0),
-    _setting('person_memory_radius', DEFAULT_PERSON.memory_radius, 'a later detection within '
-             'this many m of one refused as larger than a person is refused too (a partial '
-             'view of the same object), and a victim node within it is refuted (inactive at '
-             'once); 0 = neither', scope='session', low=0.0),
+    _setting('person_memory_radius', DEFAULT_PERSON.memory_radius, 'the size evidence of '
+             'every view within this many m of a detection is summed to judge it (a view adds '
+             'to the place within half of it), and a victim node within it of a detection '
+             'judged larger than a person is refuted (inactive at once); 0 = each view alone, '
+             'no refuting', scope='session', low=0.0),
+    _setting('person_evidence_cap', DEFAULT_PERSON.evidence_cap, 'the most log-odds one view '
+             'of a size adds for or against a person (in expected errors beyond or within a '
+             "person's size, times the view's weight)", scope='session', low=0.0),
+    _setting('person_evidence_max', DEFAULT_PERSON.evidence_max, "the most log-odds a place's "
+             'views add up to for a person, so that a few clear views larger than a person '
+             'still outweigh many of a person-sized face', scope='session', low=0.0),
+    _setting('person_edge_margin', DEFAULT_PERSON.edge_margin, 'pixels from the side edge of '
+             'the image within which a person-sized view counts less (it may be cut), down '
+             'to nothing when it touches the edge', scope='session', low=0.0),
+    _setting('person_clear_weight', DEFAULT_PERSON.clear_weight, 'the weight from which a '
+             'view is clear; the refute rule acts only where the clear views larger than a '
+             'person are at least as many as the clear person-sized ones', scope='session',
+             low=0.0, high=1.0),
     _setting('datum', (0.0,), '[lat, lon, alt] of the entrance; [0.0] = the first valid fix',
              scope='session'),
     _setting('reorder_window', 5.0, 'at most this many seconds of header time a message waits '
@@ -138,7 +152,11 @@ _BY_NAME: Final = {s.name: s for s in SETTINGS}
 PERSON_SETTINGS: Final = {'person_max_span': 'max_span', 'person_max_top': 'max_top',
                           'person_size_tolerance': 'tolerance',
                           'person_pixel_tolerance': 'pixel_tolerance',
-                          'person_memory_radius': 'memory_radius'}
+                          'person_memory_radius': 'memory_radius',
+                          'person_evidence_cap': 'evidence_cap',
+                          'person_evidence_max': 'evidence_max',
+                          'person_edge_margin': 'edge_margin',
+                          'person_clear_weight': 'clear_weight'}
 
 
 def setting(name: str) -> ParamSpec:
