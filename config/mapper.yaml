@@ -97,7 +97,7 @@
     person_size_tolerance: 0.05
     # pixels allowed above them too, at the detection's range (an image measures a size to a pixel; needs camera_info) (>= 0)
     person_pixel_tolerance: 1.0
-    # the size evidence of every view within this many m of a detection is summed to judge it (a view adds to the place within half of it), and a victim node within it of a detection judged larger than a person is refuted (inactive at once); 0 = each view alone, no refuting (>= 0)
+    # the size evidence of every view within this many m of a detection is summed to judge it (a view adds to the place within half of it), and a victim node within it of a refused detection measured larger than a person is refuted (inactive at once); 0 = each view alone, no refuting (>= 0)
     person_memory_radius: 0.5
     # the most log-odds one view of a size adds for or against a person (in expected errors beyond or within a person's size, times the view's weight) (>= 0)
     person_evidence_cap: 3.0
@@ -105,8 +105,6 @@
     person_evidence_max: 4.0
     # pixels from the side edge of the image within which a person-sized view counts less (it may be cut), down to nothing when it touches the edge (>= 0)
     person_edge_margin: 4.0
-    # the weight from which a view is clear; the refute rule acts only where the clear views larger than a person are at least as many as the clear person-sized ones (a number in [0, 1])
-    person_clear_weight: 0.5
     # [lat, lon, alt] of the entrance; [0.0] = the first valid fix
     datum: [0.0]
     # at most this many seconds of header time a message waits for slower topics, to be applied in stamp order (0 = arrival order; see csom_mapper/pipeline/session.py) (>= 0)

@@ -66,8 +66,7 @@ Decisions (the paper is silent on these):
   detections are used. It is left out of the frame's CameraSighting too, so the frame counts
   as "looked and saw nobody" there: a victim node on it is in view and unseen, and loses
   support. A refused detection that its view alone measures larger than a person refutes
-  the nodes near it (the sighting's `refuted`) where the clear views of a person's size
-  are no more than the clear views larger than one. `person=None` turns the gate off.
+  the nodes near it (the sighting's `refuted`). `person=None` turns the gate off.
 
 The options are one `AssemblerOptions`, checked once when it is made: the specs of its fields
 are mapper_node's session settings of those names (csom_mapper.pipeline.settings lists them),
@@ -96,13 +95,7 @@ from csom_mapper.core.victims import camera_view
 from msg_defs import parsers
 from msg_defs.contract import CAMERA_MOUNT, IR_ANGLES, IR_COUNT, IR_KEYS, IR_OFFSET
 from msg_defs.parsers import Rejection, RejectionCounter
-from msg_defs.person import (
-    DEFAULT_PERSON,
-    NOT_A_PERSON,
-    PersonModel,
-    PlaceEvidence,
-    SizeMemory,
-)
+from msg_defs.person import DEFAULT_PERSON, NOT_A_PERSON, PersonModel, SizeMemory
 
 __all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_MODES', 'AssemblerOptions',
            'ObservationAssembler']
@@ -517,8 +510,7 @@ class ObservationAssembler:
         """The cloud without the detections the person model refuses (each counted): those
         where the size evidence gathered near them (this view's included) is against a
         person; and the ground points of the refused ones that refute (this view measured
-        them larger than a person, and the place was not seen clearly as a person more often
-        than as a non-person). Without a pose and yaw each view stands alone."""
+        them larger than a person). Without a pose and yaw each view stands alone."""
         person = self.person
         if person is None or not cloud.points:
             return cloud, ()
@@ -532,15 +524,13 @@ class ObservationAssembler:
             distance = math.dist((d.x, d.y, d.z), (mx, my, mz))
             too_large = person.rejection(d, distance, focal)
             seen = person.evidence(d, distance, focal, self._edge_gap(d))
-            place = PlaceEvidence(seen.amount, 0, 0) if where is None \
-                else self._sizes.add(where[i], seen, too_large is not None)
-            if place.log_odds >= 0.0:
+            log_odds = seen.amount if where is None else self._sizes.add(where[i], seen)
+            if log_odds >= 0.0:
                 kept.append(d)
                 continue
             self.rejections.add(too_large if too_large is not None else Rejection(
-                NOT_A_PERSON, f'size evidence {place.log_odds:.2f} against a person here'))
-            if where is not None and too_large is not None \
-                    and place.clear_for <= place.clear_against:
+                NOT_A_PERSON, f'size evidence {log_odds:.2f} against a person here'))
+            if where is not None and too_large is not None:
                 refuted.append(where[i])
         if len(kept) == len(cloud.points):
             return cloud, tuple(refuted)

@@ -49,10 +49,10 @@ are refused never makes a node; a person first seen far and obliquely, the wall'
 widening their span, is refused at first, and the clear views from close by outweigh those
 few-pixel views at once. Without a pose or yaw (no place to keep) each view stands alone.
 
-The refute rule: a detection refused here that this view alone measures larger than a
-person (`rejection`) takes down the victim nodes near it, but only where the clear views
-(weight >= clear_weight) that measured a person's size are no more than the clear views that
-measured it larger than a person: the assembler puts its ground point in the frame's
+The refute rule: a detection refused here (its place's evidence is against a person) that
+this view alone measures larger than a person (`rejection`) takes down the victim nodes near
+it, so a place seen as a person more, in these weighed and bounded terms, than as a
+non-person is never refuted: the assembler puts its ground point in the frame's
 CameraSighting (`refuted`, with `memory_radius` as its radius), and the SOM makes every
 candidate or active victim within that radius of one inactive, support 0
 (csom_mapper/core/victims.py, "Refuted"). Such a node, or one negative evidence made
@@ -80,26 +80,26 @@ only the four fields (x, y, z, confidence) and is not gated.
 
 Defaults (the settings `person_max_span` 0.2 m, `person_max_top` 0.25 m,
 `person_size_tolerance` 0.05 m, `person_pixel_tolerance` 1 px, `person_memory_radius` 0.5 m,
-`person_evidence_cap` 3, `person_evidence_max` 4, `person_edge_margin` 4 px,
-`person_clear_weight` 0.5; csom_mapper/pipeline/settings.py): the sim's persons, upright
-cylinders 0.2 m across and 0.25 m tall, measured at most 0.63 px over their true size (pixel
-rounding; every detection of the paper world's seed 0). The radius (0.5 m) is about the half
-length of the largest debris the sim makes (slabs up to 0.6 m, whose detections scatter over
-their length) and half the victim insertion distance; the sim keeps decoys 1 m from victims.
-The evidence figures come from every detection of the cluttered scenario's seeds 0-3 and the
-decoys scenario's seeds 0-9 at 0.3 m GPS, each labelled by the object it lies on: a clear
-view of a person 1 m ahead gives 1.1-1.5 (its top is at the limit, its span 0.15-0.19 m), a
-whole view of a crate 1 m ahead -3 (the cap), the far views that a wall widens (0.6 m spans
-2.2-2.5 m off, confidence 0.25) -0.19; a box decoy seen end-on gave 20 person-sized views
-before 5 of its whole length, which the bound of 4 lets win; most person-sized views of
-decoys touch the image's edge or lie within a few pixels of it (a crate sweeping into or out
-of the view), while a person's clear views lie well inside. A real deployment sets the size
-of a real person as the camera may see one: lying down about 1.9 m long and 0.6 m across, so
-a span up to 2.0 m; sitting or kneeling a top up to about 1.0 m (1.9 m if a standing person
-must be reported); and the depth camera's error at its range as the tolerance (a stereo
-camera's 2 % at 2 m is 4 cm). The gate then refuses only what is bigger than any person (a
-wall, a car, a heap of debris of skin colour). `person_gate: false` turns it off; a cloud
-without the span and top fields (another detector, an old bag) is not gated.
+`person_evidence_cap` 3, `person_evidence_max` 4, `person_edge_margin` 4 px;
+csom_mapper/pipeline/settings.py): the sim's persons, upright cylinders 0.2 m across and
+0.25 m tall, measured at most 0.63 px over their true size (pixel rounding; every detection
+of the paper world's seed 0). The radius (0.5 m) is about the half length of the largest
+debris the sim makes (slabs up to 0.6 m, whose detections scatter over their length) and
+half the victim insertion distance; the sim keeps decoys 1 m from victims. The evidence
+figures come from every detection of the cluttered scenario's seeds 0-3 and the decoys
+scenario's seeds 0-9 at 0.3 m GPS, each labelled by the object it lies on: a clear view of a
+person 1 m ahead gives 1.1-1.5 (its top is at the limit, its span 0.15-0.19 m), a whole view
+of a crate 1 m ahead -3 (the cap), the far views that a wall widens (0.6 m spans 2.2-2.5 m
+off, confidence 0.25) -0.19; a box decoy seen end-on gave 20 person-sized views before 5 of
+its whole length, which the bound of 4 lets win; most person-sized views of decoys touch the
+image's edge or lie within a few pixels of it (a crate sweeping into or out of the view),
+while a person's clear views lie well inside. A real deployment sets the size of a real
+person as the camera may see one: lying down about 1.9 m long and 0.6 m across, so a span up
+to 2.0 m; sitting or kneeling a top up to about 1.0 m (1.9 m if a standing person must be
+reported); and the depth camera's error at its range as the tolerance (a stereo camera's 2 %
+at 2 m is 4 cm). The gate then refuses only what is bigger than any person (a wall, a car, a
+heap of debris of skin colour). `person_gate: false` turns it off; a cloud without the span
+and top fields (another detector, an old bag) is not gated.
 """
 
 from __future__ import annotations
@@ -110,8 +110,7 @@ from typing import Final, NamedTuple
 
 from msg_defs.parsers import Detection, Rejection
 
-__all__ = ['DEFAULT_PERSON', 'NOT_A_PERSON', 'PersonModel', 'PlaceEvidence', 'SizeEvidence',
-           'SizeMemory']
+__all__ = ['DEFAULT_PERSON', 'NOT_A_PERSON', 'PersonModel', 'SizeEvidence', 'SizeMemory']
 
 #: The rejection reason of a detection larger than a person (msg_defs.parsers.REASONS).
 NOT_A_PERSON: Final = 'not_a_person'
@@ -120,23 +119,11 @@ NOT_A_PERSON: Final = 'not_a_person'
 class SizeEvidence(NamedTuple):
     """What one detection's measured size says (`PersonModel.evidence`): `excess` is its
     size beyond a person's in units of its expected error (<= 0: a person's size), `weight`
-    its quality in [0, 1], `amount` the log-odds it adds for a person (< 0: against), and
-    `clear` whether it is a clear view (weight >= clear_weight)."""
+    its quality in [0, 1] and `amount` the log-odds it adds for a person (< 0: against)."""
 
     excess: float
     weight: float
     amount: float
-    clear: bool
-
-
-class PlaceEvidence(NamedTuple):
-    """The size evidence gathered near a place: the summed log-odds for a person, and the
-    clear views that measured a person's size (`clear_for`) or larger than a person
-    (`clear_against`)."""
-
-    log_odds: float
-    clear_for: int
-    clear_against: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -152,17 +139,13 @@ class PersonModel:
     evidence_cap: float = 3.0
     evidence_max: float = 4.0
     edge_margin: float = 4.0
-    clear_weight: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ('max_span', 'max_top', 'tolerance', 'pixel_tolerance', 'memory_radius',
-                     'evidence_cap', 'evidence_max', 'edge_margin', 'clear_weight'):
+                     'evidence_cap', 'evidence_max', 'edge_margin'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'person model {name} must be a number >= 0, got {value!r}')
-        if self.clear_weight > 1.0:
-            raise ValueError(f'person model clear_weight must be in [0, 1], got '
-                             f'{self.clear_weight!r}')
 
     def footprint(self, distance: float, focal_px: float | None) -> float:
         """`pixel_tolerance` pixels' footprint (m) `distance` m from the camera (0 without a
@@ -210,7 +193,7 @@ class PersonModel:
                     math.inf if beyond else 0.0, beyond)
                 excess = ratio if excess is None else max(excess, ratio)
         if excess is None:
-            return SizeEvidence(0.0, 0.0, 0.0, False)  # nothing measured
+            return SizeEvidence(0.0, 0.0, 0.0)  # nothing measured
         confidence = min(1.0, max(0.0, detection.confidence))
         if excess > 0.0:
             weight = confidence * confidence
@@ -219,8 +202,7 @@ class PersonModel:
             margin = self.edge_margin
             weight = confidence * (1.0 if margin == 0.0 else min(1.0, max(0.0, edge_px / margin)))
             amount = weight * min(self.evidence_cap, 1.0 - excess)
-        clear = weight >= self.clear_weight
-        return SizeEvidence(excess, weight, amount, clear)
+        return SizeEvidence(excess, weight, amount)
 
 
 class SizeMemory:
@@ -234,7 +216,7 @@ class SizeMemory:
     def __init__(self, radius: float, most: float = math.inf) -> None:
         self._radius = float(radius)
         self._most = float(most)
-        # cell -> places: [x, y, log-odds, clear views for, clear views against]
+        # cell -> places: [x, y, log-odds]
         self._cells: dict[tuple[int, int], list[list[float]]] = {}
 
     def __len__(self) -> int:
@@ -249,27 +231,19 @@ class SizeMemory:
                 for q in self._cells.get((i + di, j + dj), ())
                 if math.dist(point, (q[0], q[1])) <= distance]
 
-    def add(self, point: tuple[float, float], seen: SizeEvidence, too_large: bool
-            ) -> PlaceEvidence:
-        """Add one view's evidence at `point` (m); `too_large`: the view alone measured it
-        larger than a person (`PersonModel.rejection`). Returns the evidence near `point`,
-        this view's included."""
-        clear_for = int(seen.clear and seen.excess <= 0.0)
-        clear_against = int(seen.clear and too_large)
+    def add(self, point: tuple[float, float], seen: SizeEvidence) -> float:
+        """Add one view's evidence at `point` (m); the log-odds for a person of every place
+        within the radius of `point`, this view's included."""
         if self._radius <= 0.0:
-            return PlaceEvidence(seen.amount, clear_for, clear_against)
+            return seen.amount
         places = self._near(point, self._radius / 2.0)
         if places:
             place = min(places, key=lambda q: math.dist(point, (q[0], q[1])))
         else:
-            place = [point[0], point[1], 0.0, 0.0, 0.0]
+            place = [point[0], point[1], 0.0]
             self._cells.setdefault(self._cell(point), []).append(place)
         place[2] = min(self._most, place[2] + seen.amount)
-        place[3] += clear_for
-        place[4] += clear_against
-        near = self._near(point, self._radius)
-        return PlaceEvidence(sum(q[2] for q in near), int(sum(q[3] for q in near)),
-                             int(sum(q[4] for q in near)))
+        return sum(q[2] for q in self._near(point, self._radius))
 
 
 #: The defaults: the sim's persons (see the module docstring).

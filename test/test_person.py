@@ -166,14 +166,14 @@ def _far_frame(session: MappingSession, k: int, point: tuple[float, ...]) -> Non
     _frame(session, k, (2.5 + contract.CAMERA_MOUNT[0], *point[1:]))
 
 
-def test_a_node_seen_too_large_is_refuted_once_the_large_views_are_as_many() -> None:
+def test_a_node_seen_too_large_is_refuted_once_the_evidence_is_against() -> None:
     """Six person-sized detections (a crate seen end-on, say) make an active node; the frames
-    in which the object measures 0.45 m x 0.4 m weigh against it, and at the sixth, as many
-    clear views larger than a person as person-sized ones, it is inactive, support 0 (the
-    refute rule), though the view test alone would need frames_to_inactive's 10 such
-    frames. The same object 2.5 m off, beyond the view range: refuted at its sixth large
-    frame too; without the refute rule it stays active for ever. Without the gate the
-    close frames keep it active."""
+    in which the object measures 0.45 m x 0.4 m weigh against it, and at the second, which
+    turns its place's evidence against a person (bounded above by evidence_max), it is
+    inactive, support 0 (the refute rule), though the view test alone would need
+    frames_to_inactive's 10 such frames. The same object 2.5 m off, beyond the view range:
+    refuted at its second large frame too; without the refute rule it stays active for
+    ever. Without the gate the close frames keep it active."""
     refute = ConstructiveSOM.refute
     cases = ((True, _frame, True), (True, _far_frame, True), (True, _far_frame, False),
              (False, _frame, True))
@@ -187,10 +187,9 @@ def test_a_node_seen_too_large_is_refuted_once_the_large_views_are_as_many() -> 
         som = session.som
         (v,) = som.shown_victims()
         assert frames_to_inactive(som.victim(v).support, som.params) == 10
-        for k in range(6, 11):
-            frame(session, k, CRATE)
-            assert som.victim(v).state is VictimState.ACTIVE, (gate, frame, rule, k)
-        frame(session, 11, CRATE)
+        frame(session, 6, CRATE)
+        assert som.victim(v).state is VictimState.ACTIVE, (gate, frame, rule)
+        frame(session, 7, CRATE)
         record = som.victim(v)
         if gate and rule:
             assert record.state is VictimState.INACTIVE and record.support == 0.0

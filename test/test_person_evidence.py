@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from csom_mapper.core.victims import VictimState
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from msg_defs import builders, contract
@@ -50,7 +52,7 @@ def test_a_far_oblique_view_weighs_less_than_a_clear_close_one() -> None:
     whole = DEFAULT_PERSON.evidence(Detection(1.0, 0.0, 0.1, 1.0, 0.44, 0.25), 1.0, F, 20.0)
     assert far.amount < 0.0 < close.amount and whole.amount == -DEFAULT_PERSON.evidence_cap
     assert abs(far.amount) < 0.1 * close.amount
-    assert not far.clear and close.clear and whole.clear
+    assert far.weight < 0.05 < 0.9 < close.weight == whole.weight
     # a person-sized view that touches the image's edge may be cut: it says nothing
     cut = DEFAULT_PERSON.evidence(Detection(1.0, 0.0, 0.1, 1.0, 0.18, 0.25), 1.0, F, 0.0)
     assert cut.amount == 0.0 and cut.weight == 0.0
@@ -66,13 +68,13 @@ def test_the_views_of_a_place_add_up_and_none_decides_alone() -> None:
     close = DEFAULT_PERSON.evidence(Detection(1.0, 0.0, 0.1, 1.0, 0.18, 0.25), 1.0, F, 20.0)
     whole = DEFAULT_PERSON.evidence(Detection(1.0, 0.0, 0.1, 1.0, 0.44, 0.25), 1.0, F, 20.0)
     for _ in range(10):
-        place = memory.add((0.0, 0.0), close, False)
-    assert place.log_odds == DEFAULT_PERSON.evidence_max and place.clear_for == 10
-    assert memory.add((0.3, 0.0), whole, True).log_odds > 0.0  # one view: not enough
-    assert memory.add((1.0, 0.0), close, False).log_odds == close.amount  # another place
-    assert memory.add((0.0, 0.3), whole, True).log_odds < 0.0  # two are
+        place = memory.add((0.0, 0.0), close)
+    assert place == DEFAULT_PERSON.evidence_max and len(memory) == 1
+    assert memory.add((0.3, 0.0), whole) > 0.0  # one whole view: not enough
+    assert memory.add((1.0, 0.0), close) == close.amount  # another place
+    assert memory.add((0.0, 0.3), whole) < 0.0  # two are
     alone = SizeMemory(0.0)
-    assert alone.add((0.0, 0.0), whole, True).log_odds == whole.amount and len(alone) == 0
+    assert alone.add((0.0, 0.0), whole) == whole.amount and len(alone) == 0
 
 
 def test_far_oblique_too_wide_views_are_outweighed_by_clear_close_ones() -> None:
@@ -93,21 +95,22 @@ def test_far_oblique_too_wide_views_are_outweighed_by_clear_close_ones() -> None
 
 def test_a_decoys_repeated_whole_views_still_refuse_it() -> None:
     """Six person-sized views of a crate end-on make an active node; its whole views (0.45 m
-    x 0.4 m) then outweigh them: from the second on they are refused, and once the clear
-    views larger than a person are as many as the person-sized ones the node is refuted
-    (inactive, support 0). The end-on views that come after are refused too."""
+    x 0.4 m) then outweigh them (a place's sum for a person is bounded by evidence_max): the
+    first is still taken, the second is refused and refutes the node (inactive, support 0),
+    and the end-on views that come after are refused too."""
     session = MappingSession(options=OPTIONS)
     for k in range(6):
         frame(session, k, CLEAR)
     (v,) = session.som.shown_victims()
     som = session.som
-    for k in range(6, 11):
-        frame(session, k, WHOLE)
-        assert som.victim(v).state is VictimState.ACTIVE, k
-    frame(session, 11, WHOLE)
+    frame(session, 6, WHOLE)
+    assert som.victim(v).state is VictimState.ACTIVE and not session.rejections
+    frame(session, 7, WHOLE)
     record = som.victim(v)
     assert record.state is VictimState.INACTIVE and record.support == 0.0
     assert record.history[-1][2] == 'refuted'
+    for k in range(8, 12):
+        frame(session, k, WHOLE)
     for k in range(12, 20):
         frame(session, k, CLEAR)
     assert som.shown_victims() == [] and som.victim(v).state is VictimState.INACTIVE
@@ -152,17 +155,7 @@ def test_discard_stays_final_and_reset_undoes_it() -> None:
 
 
 def test_the_new_fields_are_checked() -> None:
-    """The evidence fields are numbers >= 0, clear_weight at most 1."""
-    for name in ('evidence_cap', 'evidence_max', 'edge_margin', 'clear_weight'):
-        try:
+    """The evidence fields are numbers >= 0."""
+    for name in ('evidence_cap', 'evidence_max', 'edge_margin'):
+        with pytest.raises(ValueError, match=name):
             PersonModel(**{name: -1.0})
-        except ValueError as exc:
-            assert name in str(exc)
-        else:
-            raise AssertionError(name)
-    try:
-        PersonModel(clear_weight=1.5)
-    except ValueError as exc:
-        assert 'clear_weight' in str(exc)
-    else:
-        raise AssertionError('clear_weight 1.5')

@@ -111,9 +111,9 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              'camera_info)', scope='session', low=0.0),
     _setting('person_memory_radius', DEFAULT_PERSON.memory_radius, 'the size evidence of '
              'every view within this many m of a detection is summed to judge it (a view adds '
-             'to the place within half of it), and a victim node within it of a detection '
-             'judged larger than a person is refuted (inactive at once); 0 = each view alone, '
-             'no refuting', scope='session', low=0.0),
+             'to the place within half of it), and a victim node within it of a refused '
+             'detection measured larger than a person is refuted (inactive at once); 0 = each '
+             'view alone, no refuting', scope='session', low=0.0),
     _setting('person_evidence_cap', DEFAULT_PERSON.evidence_cap, 'the most log-odds one view '
              'of a size adds for or against a person (in expected errors beyond or within a '
              "person's size, times the view's weight)", scope='session', low=0.0),
@@ -123,10 +123,6 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
     _setting('person_edge_margin', DEFAULT_PERSON.edge_margin, 'pixels from the side edge of '
              'the image within which a person-sized view counts less (it may be cut), down '
              'to nothing when it touches the edge', scope='session', low=0.0),
-    _setting('person_clear_weight', DEFAULT_PERSON.clear_weight, 'the weight from which a '
-             'view is clear; the refute rule acts only where the clear views larger than a '
-             'person are at least as many as the clear person-sized ones', scope='session',
-             low=0.0, high=1.0),
     _setting('datum', (0.0,), '[lat, lon, alt] of the entrance; [0.0] = the first valid fix',
              scope='session'),
     _setting('reorder_window', 5.0, 'at most this many seconds of header time a message waits '
@@ -155,8 +151,7 @@ PERSON_SETTINGS: Final = {'person_max_span': 'max_span', 'person_max_top': 'max_
                           'person_memory_radius': 'memory_radius',
                           'person_evidence_cap': 'evidence_cap',
                           'person_evidence_max': 'evidence_max',
-                          'person_edge_margin': 'edge_margin',
-                          'person_clear_weight': 'clear_weight'}
+                          'person_edge_margin': 'edge_margin'}
 
 
 def setting(name: str) -> ParamSpec:
