@@ -233,8 +233,9 @@ class SizeMemory:
 
     def add(self, point: tuple[float, float], seen: SizeEvidence) -> float:
         """Add one view's evidence at `point` (m); the log-odds for a person of every place
-        within the radius of `point`, this view's included."""
-        if self._radius <= 0.0:
+        within the radius of `point`, this view's included. A point too far out for a grid
+        cell (a pose near the float range's end) stands alone."""
+        if self._radius <= 0.0 or not all(math.isfinite(v / self._radius) for v in point):
             return seen.amount
         places = self._near(point, self._radius / 2.0)
         if places:
