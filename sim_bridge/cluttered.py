@@ -32,6 +32,7 @@ from sim_bridge.world import (
     _place_decoys,
     _wall_boxes,
     plan_tour,
+    random_rubble_piece,
     validate_world,
 )
 from sim_bridge.world_spec import Box, Victim, WorldSpec
@@ -212,21 +213,7 @@ def generate_cluttered_world(seed: int, size: tuple[int, int] = (10, 10), *,
     # free rubble, as in every generated world, away from the persons
     free: list[Box] = []
     for _ in range((nx * ny) // 3):
-        i, j = int(rng.integers(nx)), int(rng.integers(ny))
-        slab = bool(rng.random() < 0.5)
-        cx = i * cs + float(rng.uniform(-0.3, 0.3)) * cs
-        cy = j * cs + float(rng.uniform(-0.3, 0.3)) * cs
-        yaw = float(rng.uniform(-math.pi, math.pi))
-        if slab:
-            hx, hy, hz = float(rng.uniform(0.12, 0.28)), float(rng.uniform(0.1, 0.2)), 0.02
-            tilt = float(rng.uniform(0.25, 0.6))
-            cz = hy * math.sin(tilt) + hz * math.cos(tilt)
-        else:
-            hx, hy = float(rng.uniform(0.06, 0.18)), float(rng.uniform(0.06, 0.18))
-            hz = float(rng.uniform(0.04, 0.12))
-            tilt, cz = 0.0, hz
-        piece = Box((round(cx, 4), round(cy, 4), round(cz, 4)),
-                    (round(hx, 4), round(hy, 4), round(hz, 4)), round(yaw, 4), round(tilt, 4))
+        piece = random_rubble_piece(rng, nx, ny, cs)
         if any(_box_distance(piece, v.x, v.y) < v.radius + 2 * clearance for v in victims):
             continue
         trial = replace(spec, rubble=(*spec.rubble, *free, piece))

@@ -187,21 +187,7 @@ def generate_world(seed: int, size: tuple[int, int] = (8, 8), *, n_victims: int 
     rubble: list[Box] = []
     clearance = robot_radius + rubble_margin
     for _ in range(n_try):
-        i, j = int(rng.integers(nx)), int(rng.integers(ny))
-        kind_slab = bool(rng.random() < 0.5)
-        cx = i * cs + float(rng.uniform(-0.3, 0.3)) * cs
-        cy = j * cs + float(rng.uniform(-0.3, 0.3)) * cs
-        yaw = float(rng.uniform(-math.pi, math.pi))
-        if kind_slab:
-            hx, hy, hz = float(rng.uniform(0.12, 0.28)), float(rng.uniform(0.1, 0.2)), 0.02
-            tilt = float(rng.uniform(0.25, 0.6))
-            cz = hy * math.sin(tilt) + hz * math.cos(tilt)
-        else:
-            hx, hy = float(rng.uniform(0.06, 0.18)), float(rng.uniform(0.06, 0.18))
-            hz = float(rng.uniform(0.04, 0.12))
-            tilt, cz = 0.0, hz
-        piece = Box((round(cx, 4), round(cy, 4), round(cz, 4)),
-                    (round(hx, 4), round(hy, 4), round(hz, 4)), round(yaw, 4), round(tilt, 4))
+        piece = random_rubble_piece(rng, nx, ny, cs)
         trial = replace(spec, rubble=(*rubble, piece))
         gt = GroundTruth(trial, resolution=0.04)
         if gt.clearance(*spec.entrance) < clearance + 0.1:
@@ -219,6 +205,26 @@ def generate_world(seed: int, size: tuple[int, int] = (8, 8), *, n_victims: int 
         spec = replace(spec, path=tuple(plan_tour(spec)))
     validate_world(spec)
     return spec
+
+
+def random_rubble_piece(rng: np.random.Generator, nx: int, ny: int, cs: float) -> Box:
+    """One piece of free rubble near a random cell's centre: a tilted slab or a low box, half
+    and half (the draws, in this order, are what every generated world's digest rests on)."""
+    i, j = int(rng.integers(nx)), int(rng.integers(ny))
+    slab = bool(rng.random() < 0.5)
+    cx = i * cs + float(rng.uniform(-0.3, 0.3)) * cs
+    cy = j * cs + float(rng.uniform(-0.3, 0.3)) * cs
+    yaw = float(rng.uniform(-math.pi, math.pi))
+    if slab:
+        hx, hy, hz = float(rng.uniform(0.12, 0.28)), float(rng.uniform(0.1, 0.2)), 0.02
+        tilt = float(rng.uniform(0.25, 0.6))
+        cz = hy * math.sin(tilt) + hz * math.cos(tilt)
+    else:
+        hx, hy = float(rng.uniform(0.06, 0.18)), float(rng.uniform(0.06, 0.18))
+        hz = float(rng.uniform(0.04, 0.12))
+        tilt, cz = 0.0, hz
+    return Box((round(cx, 4), round(cy, 4), round(cz, 4)),
+               (round(hx, 4), round(hy, 4), round(hz, 4)), round(yaw, 4), round(tilt, 4))
 
 
 def _place_decoys(spec: WorldSpec, n_decoys: int, victim_cells: list[tuple[int, int]],
