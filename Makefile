@@ -38,7 +38,7 @@ QUICK := not ros and not browser and not slow
 
 venv: $(STAMP)
 
-$(STAMP): setup.py constraints.txt csom_mapper/core/_speedups.c
+$(STAMP): setup.py constraints.txt csom_mapper/core/_speedups.c csom_mapper/ros/_exit_watchdog.c
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV_FLAGS) $(VENV)
 	@if [ "$(PINS)" != constraints.txt ]; then \
 	    grep -v -i -E '^(numpy|ros-|rclpy|rcl|rmw|rosidl|[a-z_]+_msgs|[a-z_]+_interfaces)' \

@@ -27,13 +27,20 @@ EVIDENCE_CELLS = Extension(
     f'{PACKAGE}.core._speedups', [f'{PACKAGE}/core/_speedups.c'],
     extra_compile_args=['-O2', '-ffp-contract=off', '-fno-fast-math'], optional=True)
 
+# A C thread that ends the process if DDS teardown livelocks holding the GIL
+# (csom_mapper/ros/shutdown.py). Optional: without it a hung teardown ends with exit 1.
+EXIT_WATCHDOG = Extension(
+    f'{PACKAGE}.ros._exit_watchdog', [f'{PACKAGE}/ros/_exit_watchdog.c'],
+    extra_compile_args=['-O2'], optional=True)
+
 setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*', 'bench']),
-    ext_modules=[EVIDENCE_CELLS],
+    ext_modules=[EVIDENCE_CELLS, EXIT_WATCHDOG],
     # the page of `csom view` is package data: it is served from the install, no CDN
-    package_data={PACKAGE: ['py.typed', 'view/static/*', 'core/*.pyi'], 'sim_bridge': ['py.typed'],
+    package_data={PACKAGE: ['py.typed', 'view/static/*', 'core/*.pyi', 'ros/*.pyi'],
+                  'sim_bridge': ['py.typed'],
                   'msg_defs': ['py.typed']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),

@@ -15,7 +15,6 @@ import time
 from collections.abc import Sequence
 from typing import Any, Final
 
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
@@ -27,7 +26,7 @@ from csom_mapper.core.param_spec import ParamSpec, param_spec
 from csom_mapper.ros.node_cli import node_parser, split_ros_args
 from csom_mapper.ros.node_params import declare, warn_unknown_overrides
 from csom_mapper.ros.qos import to_rclpy_qos
-from csom_mapper.ros.shutdown import StopSignals, init, spin_until_stopped
+from csom_mapper.ros.shutdown import StopSignals, init, release, spin_until_stopped
 from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RclpyTypes
@@ -292,11 +291,8 @@ def main(args: Sequence[str] | None = None) -> int:
             print(f'sim_node: {exc}', flush=True)
             code = 2
         finally:
-            executor.shutdown()
-            if node is not None:
-                node.close()
-                node.destroy_node()
-            rclpy.try_shutdown()
+            release('sim_node', executor, [node], code=code,
+                    close=None if node is None else node.close)
     return code
 
 

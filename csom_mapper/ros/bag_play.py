@@ -43,7 +43,7 @@ from csom_mapper.bags.reader import BagReader, BagTopic, open_bag
 from csom_mapper.ros.bag_record import message_class
 from csom_mapper.ros.node_cli import split_ros_args
 from csom_mapper.ros.node_params import warn_unknown_overrides
-from csom_mapper.ros.shutdown import StopSignals, init, spin_until_stopped
+from csom_mapper.ros.shutdown import StopSignals, init, release, spin_until_stopped
 from msg_defs.types import jazzy_typestore
 
 if TYPE_CHECKING:
@@ -364,6 +364,7 @@ def main(args: Sequence[str] | None = None) -> int:
         warn_unknown_overrides(node)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
+        interrupted = True  # until the spin says otherwise
         try:
             node.start()
             spin_until_stopped(executor, stop, done=node.done.is_set, poll_s=0.05)
@@ -373,18 +374,23 @@ def main(args: Sequence[str] | None = None) -> int:
         except (KeyboardInterrupt, ExternalShutdownException):
             interrupted = True
         finally:
-            executor.shutdown()
-            node.destroy_node()
-            rclpy.try_shutdown()
+            node.stop()
             bag.close()
+            code = _outcome(node, bag, opts.bag, interrupted)
+            # the outcome is known and said before DDS teardown, which has a watchdog
+            release('bag_play', executor, [node], code=code)
+    return code
+
+
+def _outcome(node: BagPlayNode, bag: BagReader, path: Path, interrupted: bool) -> int:
+    """Say what was played and return the exit code: 1 on an error or a shortfall."""
     stopped = ' (stopped by a signal)' if interrupted else ''
-    print(f'bag_play: published {node.published} message(s) from {opts.bag}{stopped}',
-          flush=True)
+    print(f'bag_play: published {node.published} message(s) from {path}{stopped}', flush=True)
     if node.error:
-        print(f'bag_play: {node.error}', file=sys.stderr)
+        print(f'bag_play: {node.error}', file=sys.stderr, flush=True)
         return 1
     if (short := bag.shortfall(list(node.publishers_by_topic))) and not interrupted:
-        print(f'bag_play: {short}', file=sys.stderr)
+        print(f'bag_play: {short}', file=sys.stderr, flush=True)
         return 1
     return 0
 

@@ -46,7 +46,7 @@ from csom_mapper.ros.node_cli import split_ros_args
 from csom_mapper.ros.node_params import warn_unknown_overrides
 from csom_mapper.ros.qos_events import DdsLosses
 from csom_mapper.ros.rclpy_compat import take_queued
-from csom_mapper.ros.shutdown import StopSignals, drain, init, spin_until_stopped
+from csom_mapper.ros.shutdown import StopSignals, drain, init, release, spin_until_stopped
 
 # Subscription history: deep enough that a burst at 5,000 msg/s never overwrites a sample
 # before the callback takes it (KEEP_LAST drops the oldest when the reader falls behind).
@@ -255,11 +255,15 @@ class BagRecordNode(Node):
         return ((f', lost {lost}' if lost else '')
                 + (f', {incompatible} incompatible publisher(s)' if incompatible else ''))
 
-    def destroy_node(self) -> None:
-        """Close the bag and print the summary before the node goes."""
+    def finish(self) -> None:
+        """Close the bag and print the summary (once)."""
         summary = self.close_bag()
         if summary:
             print(summary, flush=True)
+
+    def destroy_node(self) -> None:
+        """Close the bag and print the summary before the node goes."""
+        self.finish()
         super().destroy_node()
 
 
@@ -319,10 +323,8 @@ def main(args: Sequence[str] | None = None) -> int:
             drain(executor, lambda: (node.received, node.losses.events))
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
-        finally:
-            executor.shutdown()
-            node.destroy_node()
-            rclpy.try_shutdown()
+        finally:  # the bag is closed before DDS teardown, which has a watchdog
+            release('bag_record', executor, [node], close=node.finish)
     return 0
 
 

@@ -58,7 +58,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
@@ -92,7 +91,7 @@ from csom_mapper.ros.qos import to_rclpy_qos
 from csom_mapper.ros.qos_events import DdsLosses
 from csom_mapper.ros.raw_inputs import channel_decoder
 from csom_mapper.ros.rclpy_compat import take_queued
-from csom_mapper.ros.shutdown import StopSignals, drain, init, spin_until_stopped
+from csom_mapper.ros.shutdown import StopSignals, drain, init, release, spin_until_stopped
 from csom_mapper.ros.victim_server import VictimMarkerServer
 from msg_defs import contract
 from msg_defs.builders import build_pose_with_covariance
@@ -550,12 +549,9 @@ def main(args: Sequence[str] | None = None) -> int:
         except (StartupError, ParameterException) as exc:
             print(f'mapper_node: {exc}', flush=True)
             code = 2
-        finally:
-            executor.shutdown()
-            if node is not None:
-                node.shutdown()
-                node.destroy_node()
-            rclpy.try_shutdown()
+        finally:  # the last save first, then DDS teardown under its watchdog
+            release('mapper_node', executor, [node], code=code,
+                    close=None if node is None else node.shutdown)
     return code
 
 

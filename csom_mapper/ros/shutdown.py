@@ -36,25 +36,56 @@ returns after one event or the timeout (7 of 7 stops under a 10,000 msgs/s flood
 After the spin, `drain` takes what DDS already delivered (bag_record before it closes the
 bag, mapper_node before its last save), so a node stopped just after its publisher ended
 still has every message that publisher sent.
+
+The teardown can hang (Fast DDS 2.14.5, the wheels' and Jazzy's; seen here in 2 of 6 runs of
+test/test_shutdown.py, 20 mappers and 4 sims stopped 0.1 s apart with both cores busy, and
+once in CI). Destroying the last node destroys the DDS participant, and rmw_fastrtps first
+calls `DomainParticipant::set_listener(nullptr)` with its default timeout,
+`std::chrono::seconds::max()`. That waits on a condition variable until no discovery callback
+is running, with a deadline at `system_clock`'s maximum; libstdc++ turns such a deadline into
+one on its steady clock by adding the difference, which overflows into the past, so the wait
+returns at once and the predicate loop spins, taking and dropping the participant's mutex
+(gdb: the main thread in `system_clock::now()` under `set_listener`, from `rcl_node_fini`).
+A discovery callback that arrived at that moment (another node leaving: `onWriterDiscovery`
+from `removeWriterProxyData`) needs that mutex to finish, and on a busy machine it rarely wins
+it: the node hangs, holding the GIL, so neither a Python thread nor a second signal gets it
+out; only SIGKILL did. `release` therefore ends the node in two halves: first what must not
+be cut (the caller's `close`: the last map save, the bag's index), then the DDS teardown under
+a watchdog thread in C (csom_mapper/ros/_exit_watchdog.c, which needs no GIL). If the teardown
+has not finished after `TEARDOWN_LIMIT_S`, the watchdog says so on stderr and exits with the
+node's own exit code: what the node owed is already on disk, and only the participant's
+goodbye is lost (its peers drop it when its lease runs out, as after a crash).
 """
 
 from __future__ import annotations
 
+import faulthandler
 import signal
+import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from types import FrameType, TracebackType
 from typing import Any
 
 import rclpy
 from rclpy.executors import Executor
+from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-__all__ = ['STOP_SIGNALS', 'StopSignals', 'drain', 'init', 'spin_until_stopped']
+try:
+    from csom_mapper.ros import _exit_watchdog
+except ImportError:  # built without a compiler (setup.py: optional)
+    _exit_watchdog = None  # type: ignore[assignment]
+
+__all__ = ['STOP_SIGNALS', 'TEARDOWN_LIMIT_S', 'StopSignals', 'drain', 'init', 'release',
+           'spin_until_stopped']
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 POLL_S = 0.1  # the longest a stop request waits for an idle executor to look at it
+# A healthy teardown takes well under a second here, even with both cores busy; the limit
+# only ends one that has livelocked (module docstring).
+TEARDOWN_LIMIT_S = 10.0
 
 
 def init(args: Sequence[str] | None = None) -> None:
@@ -120,3 +151,33 @@ def drain(executor: Executor, progress: Callable[[], object], *, cap_s: float = 
         before = progress()
         executor.spin_once(timeout_sec=spin_s)
         idle = idle + 1 if progress() == before else 0
+
+
+def release(name: str, executor: Executor, nodes: Iterable[Node | None], *, code: int = 0,
+            close: Callable[[], object] | None = None,
+            limit_s: float = TEARDOWN_LIMIT_S) -> None:
+    """Stop the executor, run `close` (what must not be cut short), then destroy the nodes and
+    shut rclpy down under the exit watchdog: if that has not returned within `limit_s`, the
+    process exits with `code` (module docstring: the Fast DDS teardown livelock)."""
+    executor.shutdown()
+    if close is not None:
+        close()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    message = (f'{name}: DDS teardown still running after {limit_s:g} s (the Fast DDS 2.14 '
+               f'participant-listener livelock, csom_mapper/ros/shutdown.py); exiting with '
+               f'{code}: everything was saved before it\n')
+    if _exit_watchdog is not None:
+        _exit_watchdog.arm(limit_s, code, message.encode())
+    else:  # no C thread: faulthandler's own (exit 1, with the threads' stacks)
+        faulthandler.dump_traceback_later(limit_s, exit=True)
+    try:
+        for node in nodes:
+            if node is not None:
+                node.destroy_node()
+        rclpy.try_shutdown()
+    finally:
+        if _exit_watchdog is not None:
+            _exit_watchdog.disarm()
+        else:
+            faulthandler.cancel_dump_traceback_later()
