@@ -73,6 +73,10 @@
     gps_bias_share: 0.5
     # time constant (s) of that bias (Gauss-Markov) (> 0)
     gps_bias_tau: 30.0
+    # for 'fused': which fields of the Odometry are used, as robot_localization's odom0_config: 'pose' (x, y, yaw, by their increments), 'twist' (vx, vy, vyaw integrated in child_frame_id, base_link when empty), 'twist_yaw' (vx, vy along the pose's yaw) or 'auto' (the pose, unless its position never moves while the twist drives; see csom_mapper/pipeline/twist_odometry.py) (one of 'auto', 'pose', 'twist', 'twist_yaw')
+    odometry_fields: 'auto'
+    # for 'fused', where the Odometry's twist is used: its linear velocity times this (a driver's speed calibration, as diff_drive_controller's wheel_radius_multiplier; measure it as the fixes' distance over the twist's, docs/own-robot.md) (a number in (0, 10])
+    odometry_speed_scale: 1.0
     # when an input's header time goes back by more than 1 s (a restarted sim, bag_play --loop): the held messages are applied, the reorder window and the pose estimate start again, and 'keep' maps on into the same map (nothing links across the jump) or 'reset' starts a new map (one of 'keep', 'reset')
     on_time_jump: 'keep'
     # 'ir': one free-space observation per set of IR readings; 'pose': every pose is free space (one of 'ir', 'pose')

@@ -211,14 +211,46 @@ class PoseEstimator(Protocol):
     def state(self) -> PlanarEstimate: ...
 
 
+class OdometryPose(Protocol):
+    """An odometry pose in `odom` to predict with, and its (x, y, yaw) covariance or None."""
+
+    @property
+    def stamp(self) -> float: ...
+
+    @property
+    def x(self) -> float: ...
+
+    @property
+    def y(self) -> float: ...
+
+    @property
+    def yaw(self) -> float: ...
+
+    @property
+    def cov(self) -> Sequence[Sequence[float]] | None: ...
+
+
+class OdometryFieldChooser(Protocol):
+    """Which fields of an Odometry are used, the twist integrated (the pipeline's
+    `OdometryFields`, csom_mapper/pipeline/twist_odometry.py)."""
+
+    @property
+    def uses_twist(self) -> bool: ...
+
+    def step(self, pose: parsers.PoseReading | Rejection,
+             twist: parsers.TwistReading | Rejection | None) -> OdometryPose | Rejection: ...
+
+
 class ObservationAssembler:
     """Messages in, observations out; see the module docstring for every rule.
 
-    `options` say how (AssemblerOptions); `pose_estimator` is required for 'fused'.
+    `options` say how (AssemblerOptions); `pose_estimator` is required for 'fused';
+    `odometry_fields` chooses the Odometry's fields for it (None: the pose, its increments).
     """
 
     def __init__(self, options: AssemblerOptions, *,
-                 pose_estimator: PoseEstimator | None = None) -> None:
+                 pose_estimator: PoseEstimator | None = None,
+                 odometry_fields: OdometryFieldChooser | None = None) -> None:
         if options.pose_source == 'fused' and pose_estimator is None:
             raise ValueError("pose_source 'fused' needs a pose_estimator")
         self.options = options
@@ -239,6 +271,7 @@ class ObservationAssembler:
             self._frame = EnuFrame(*options.datum)
         self.position: tuple[float, float, float] | None = None
         self._estimator = pose_estimator if options.pose_source == 'fused' else None
+        self._odometry_fields = odometry_fields if self._estimator is not None else None
         self._gps_fallback_var = options.gps_fallback_sigma * options.gps_fallback_sigma
         self._yaw_fallback_var = options.yaw_fallback_sigma * options.yaw_fallback_sigma
         self._started = False
@@ -430,6 +463,9 @@ class ObservationAssembler:
 
     def _fuse_odometry(self, msg: Any) -> Result:
         assert self._estimator is not None
+        chooser = self._odometry_fields
+        if chooser is not None:
+            return self._fuse_odometry_fields(msg, chooser)
         reading = parsers.parse_odometry(msg)
         if isinstance(reading, Rejection):
             return self._reject(reading)
@@ -444,6 +480,21 @@ class ObservationAssembler:
         except ValueError as exc:
             return self._reject(Rejection('pose_filter', str(exc)))
         return self._estimated(reading.stamp, False)
+
+    def _fuse_odometry_fields(self, msg: Any, chooser: OdometryFieldChooser) -> Result:
+        """The Odometry's fields the chooser uses (its pose, its twist integrated), as the
+        odometry pose the estimator predicts with."""
+        assert self._estimator is not None
+        twist = parsers.parse_odometry_twist(msg) if chooser.uses_twist else None
+        step = chooser.step(parsers.parse_odometry(msg), twist)
+        if isinstance(step, Rejection):
+            return self._reject(step)
+        self._start(step.stamp)
+        try:
+            self._estimator.predict_odometry(step.stamp, step.x, step.y, step.yaw, step.cov)
+        except ValueError as exc:
+            return self._reject(Rejection('pose_filter', str(exc)))
+        return self._estimated(step.stamp, False)
 
     # -- sensors ---------------------------------------------------------------------------
 

@@ -27,6 +27,7 @@ from msg_defs.pointcloud import (
 
 __all__ = [
     'REASONS',
+    'TWIST_DEFAULT_FRAME',
     'CameraIntrinsics',
     'Detection',
     'DetectionCloud',
@@ -37,6 +38,7 @@ __all__ = [
     'RangeReading',
     'Rejection',
     'RejectionCounter',
+    'TwistReading',
     'float32',
     'normalised_range',
     'parse_camera_info',
@@ -45,6 +47,7 @@ __all__ = [
     'parse_imu',
     'parse_navsatfix',
     'parse_odometry',
+    'parse_odometry_twist',
     'parse_pose_stamped',
     'parse_range',
     'quaternion_to_yaw',
@@ -69,6 +72,7 @@ REASONS: Final = {
     'imu_nan': 'Imu orientation not finite',
     'imu_orientation_invalid': 'Imu orientation quaternion of zero length',
     'pose_nan': 'Odometry / PoseStamped position or orientation not finite',
+    'twist_nan': 'Odometry twist (linear x, y, angular z) not finite, where the twist is used',
     'cloud_layout': 'PointCloud2 sizes disagree (offsets, point_step, row_step, data length)',
     'cloud_fields': 'PointCloud2 lacks x, y, z, confidence as FLOAT32 count 1',
     'cloud_nan': 'PointCloud2 point with a non-finite coordinate or confidence',
@@ -180,6 +184,21 @@ class PoseReading(NamedTuple):
     y: float
     z: float
     yaw: float | None
+    stamp: float
+    frame_id: str
+    planar_cov: tuple[float, ...] | None = None
+
+
+class TwistReading(NamedTuple):
+    """The planar part of an Odometry's twist: vx, vy (m/s) and wz (rad/s) in `frame_id`
+    (the message's child_frame_id, 'base_link' when empty, REP 105).
+
+    `planar_cov`: the (vx, vy, wz) block of twist.covariance, row-major, or None when it is
+    all zero (unknown, as for a pose: see csom_mapper/pipeline/twist_odometry.py)."""
+
+    vx: float
+    vy: float
+    wz: float
     stamp: float
     frame_id: str
     planar_cov: tuple[float, ...] | None = None
@@ -403,6 +422,18 @@ def parse_imu(msg: Any) -> ImuReading:
 _PLANAR = (0, 1, 5)
 
 
+#: The frame a twist is in when child_frame_id is empty (REP 105: the body frame).
+TWIST_DEFAULT_FRAME: Final = 'base_link'
+
+
+def _planar_block(covariance: Any) -> tuple[float, ...] | None:
+    """The (x, y, yaw) block of a 6x6 covariance, None when all zero or not finite."""
+    block = tuple(float(covariance[6 * a + b]) for a in _PLANAR for b in _PLANAR)
+    if all(math.isfinite(v) for v in block) and any(v != 0.0 for v in block):
+        return block
+    return None
+
+
 def _pose(pose: Any, stamp: float, frame_id: str,
           covariance: Any = None) -> PoseReading:
     p = pose.position
@@ -411,11 +442,7 @@ def _pose(pose: Any, stamp: float, frame_id: str,
         raise _Reject('pose_nan', f'position ({x}, {y}, {z})')
     q = _quaternion(pose.orientation, 'pose_nan')
     yaw = None if q is None else quaternion_to_yaw(*q)
-    planar = None
-    if covariance is not None:
-        block = tuple(float(covariance[6 * a + b]) for a in _PLANAR for b in _PLANAR)
-        if all(math.isfinite(v) for v in block) and any(v != 0.0 for v in block):
-            planar = block
+    planar = None if covariance is None else _planar_block(covariance)
     return PoseReading(x, y, z, yaw, stamp, frame_id, planar)
 
 
@@ -425,6 +452,21 @@ def parse_odometry(msg: Any) -> PoseReading:
     the (x, y, yaw) block of pose.covariance as `planar_cov` (None when all zero)."""
     stamp, frame_id = _stamp(msg)
     return _pose(msg.pose.pose, stamp, frame_id, msg.pose.covariance)
+
+
+@_guarded
+def parse_odometry_twist(msg: Any) -> TwistReading:
+    """nav_msgs/Odometry's twist -> TwistReading | Rejection ('twist_nan'); its frame is
+    child_frame_id ('base_link' when empty), the (vx, vy, wz) block of twist.covariance as
+    `planar_cov` (None when all zero). Read only where the twist is used: a driver that
+    leaves it NaN loses nothing where the pose is taken."""
+    stamp, _ = _stamp(msg)
+    linear, angular = msg.twist.twist.linear, msg.twist.twist.angular
+    vx, vy, wz = float(linear.x), float(linear.y), float(angular.z)
+    if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(wz)):
+        raise _Reject('twist_nan', f'twist ({vx}, {vy}, {wz})')
+    frame = str(msg.child_frame_id).lstrip('/') or TWIST_DEFAULT_FRAME
+    return TwistReading(vx, vy, wz, stamp, frame, _planar_block(msg.twist.covariance))
 
 
 @_guarded

@@ -178,6 +178,13 @@ def _print_result(result: ReplayResult, out: Path) -> None:
     print(f'  free space from {r["free_space_from"]} ({r["free_space_from_reason"]})')
     print(f'  used: {r["used"] or "nothing"}; rejected: {r["rejected"] or "none"}'
           + (f'; {r["clamped_ranges"]} ranges clamped' if r['clamped_ranges'] else ''))
+    for text in r['odometry_choices']:
+        print(f'  {text}')
+    if r['odometry']:
+        counts = {k: v for k, v in r['odometry'].items()
+                  if k not in ('setting', 'fields', 'decided')}
+        print(f'  odometry: fields {r["odometry"]["fields"]} ({r["odometry"]["setting"]}), '
+              f'messages {counts}')
     print(f'  map: {r["nodes"]} nodes ({r["waypoints"]} waypoints, {r["victims"]} victims, '
           f'{r["reachable_victims"]} reachable), {r["edges"]} edges ({r["trusted_edges"]} '
           'trusted)')

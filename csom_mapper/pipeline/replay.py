@@ -394,6 +394,8 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
             'skipped_types': dict(bag.skipped_types),
             **{k: summary[k] for k in ('received', 'used', 'rejected', 'observations')},
             'clamped_ranges': session.assembler.clamped_ranges,
+            'odometry': summary['odometry'],
+            'odometry_choices': session.odometry_choices(),
             'datum': list(session.som.datum) if session.som.datum else None,
             **{k: summary[k] for k in ('nodes', 'waypoints', 'victims', 'edges',
                                        'trusted_edges')},

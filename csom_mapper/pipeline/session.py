@@ -53,6 +53,7 @@ from csom_mapper.pipeline.settings import (
     setting,
     settings_of,
 )
+from csom_mapper.pipeline.twist_odometry import OdometryFields
 from msg_defs.assembler import AssemblerOptions, ObservationAssembler
 from msg_defs.parsers import Rejection, stamp_ns
 from msg_defs.person import PersonModel
@@ -95,6 +96,8 @@ class SessionOptions:
     yaw_fallback_sigma: float = setting('yaw_fallback_sigma').default
     gps_bias_share: float = setting('gps_bias_share').default
     gps_bias_tau: float = setting('gps_bias_tau').default
+    odometry_fields: str = setting('odometry_fields').default
+    odometry_speed_scale: float = setting('odometry_speed_scale').default
     on_time_jump: str = setting('on_time_jump').default
     ir_angles: tuple[float, ...] = setting('ir_angles').default
     ir_offset: float = setting('ir_offset').default
@@ -190,6 +193,9 @@ class MappingSession:
         self._pose_filter = PoseFilter(PoseFilterParams(
             gps_bias_share=o.gps_bias_share, gps_bias_tau=o.gps_bias_tau)
         ) if o.pose_source == 'fused' else None
+        self.odometry_fields = (OdometryFields(o.odometry_fields,
+                                               speed_scale=o.odometry_speed_scale)
+                                if o.pose_source == 'fused' else None)
         self.assembler = ObservationAssembler(AssemblerOptions(
             pose_source=o.pose_source, victim_mode=self.som.params.victim_position_mode,
             ir_keys=o.ir_keys, datum=datum, free_space_from=o.free_space_from,
@@ -197,7 +203,7 @@ class MappingSession:
             gps_fallback_sigma=o.gps_fallback_sigma, yaw_fallback_sigma=o.yaw_fallback_sigma,
             ir_angles=o.ir_angles if len(o.ir_angles) == len(o.ir_keys) else (),
             ir_offset=o.ir_offset, person=o.person,
-        ), pose_estimator=self._pose_filter)
+        ), pose_estimator=self._pose_filter, odometry_fields=self.odometry_fields)
 
     @property
     def rejections(self) -> dict[str, int]:
@@ -270,9 +276,11 @@ class MappingSession:
         if self.options.on_time_jump == 'reset':
             self.som.reset()
         self._new_window()
-        previous = self.assembler
+        previous, fields = self.assembler, self.odometry_fields
         self._new_assembler()
         self.assembler.continue_from(previous)
+        if fields is not None and self.odometry_fields is not None:
+            self.odometry_fields.continue_from(fields)
         return applied
 
     def flush(self) -> int:
@@ -377,5 +385,19 @@ class MappingSession:
             'edges': stats['edges'],
             'trusted_edges': stats['trusted_edges'],
             'time_jumps': len(self.time_jumps),
+            'odometry': self.odometry_report(),
         }
+
+    def odometry_report(self) -> dict[str, Any]:
+        """Which Odometry fields the fused pose uses and how many messages were used so
+        (csom_mapper/pipeline/twist_odometry.py); empty unless 'fused' has had odometry."""
+        fields = self.odometry_fields
+        if fields is None or not fields.counts:
+            return {}
+        return fields.report()
+
+    def odometry_choices(self) -> list[str]:
+        """What was chosen about the Odometry's fields, each choice once, in order (the node
+        logs them, replay prints them)."""
+        return [] if self.odometry_fields is None else list(self.odometry_fields.said)
 

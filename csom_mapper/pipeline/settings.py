@@ -29,6 +29,7 @@ from typing import Any, Final
 from csom_mapper.core.param_spec import ParamSpec, field_specs, param_spec
 from csom_mapper.core.params import CsomParams
 from csom_mapper.pipeline.pose_filter import PoseFilterParams
+from csom_mapper.pipeline.twist_odometry import ODOMETRY_FIELDS
 from msg_defs import contract
 from msg_defs.assembler import AssemblerOptions
 from msg_defs.person import DEFAULT_PERSON, PersonModel
@@ -79,6 +80,18 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              '(0 = white only, as robot_localization)', scope='session', low=0.0, high=0.99),
     _setting('gps_bias_tau', _FILTER.gps_bias_tau, 'time constant (s) of that bias '
              '(Gauss-Markov)', scope='session', low=0.0, low_open=True),
+    _setting('odometry_fields', 'auto', "for 'fused': which fields of the Odometry are "
+             "used, as robot_localization's odom0_config: 'pose' (x, y, yaw, by their "
+             "increments), 'twist' (vx, vy, vyaw integrated in child_frame_id, base_link when "
+             "empty), 'twist_yaw' (vx, vy along the pose's yaw) or 'auto' (the pose, unless "
+             'its position never moves while the twist drives; see '
+             'csom_mapper/pipeline/twist_odometry.py)', scope='session',
+             choices=ODOMETRY_FIELDS),
+    _setting('odometry_speed_scale', 1.0, "for 'fused', where the Odometry's twist is used: "
+             "its linear velocity times this (a driver's speed calibration, as "
+             "diff_drive_controller's wheel_radius_multiplier; measure it as the fixes' "
+             "distance over the twist's, docs/own-robot.md)", scope='session', low=0.0,
+             high=10.0, low_open=True),
     _setting('on_time_jump', 'keep', "when an input's header time goes back by more than 1 s "
              '(a restarted sim, bag_play --loop): the held messages are applied, the reorder '
              "window and the pose estimate start again, and 'keep' maps on into the same map "
