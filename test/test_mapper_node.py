@@ -311,6 +311,16 @@ def test_malformed_messages_are_counted_and_the_node_keeps_running(
                 and int(values.get('rejected.range_outside_limits', 0)) >= 300)
 
     assert client.spin_until(counted, 30.0), diags[-1] if diags else 'no diagnostics'
+    mine = [st for d in diags for st in d.status if st.name.endswith(f'{NS}mapper_node')]
+    values = {v.key: v.value for v in mine[-1].values}
+    # the odometry's pose moves: 'auto' keeps it, said once in the log and on /diagnostics
+    # (the flood's fixes, stamped at 0 s, restarted the stream: it decides again when
+    # odometry comes, so it has not yet)
+    assert (values['odometry.setting'], values['odometry.fields'],
+            values['odometry.decided']) == ('auto', 'pose', 'false')
+    assert int(values['odometry.pose']) >= 4 * 51  # the walk's odometry at least
+    assert proc.output().count("odometry fields: pose (x, y, yaw), auto: the pose's position "
+                               'moved') == 1
     assert proc.proc.poll() is None
     assert len(get_graph(client)['nodes']) == before
     assert 'Traceback' not in proc.output()
