@@ -19,17 +19,19 @@ which returns the odometry pose in `odom` to predict with, or a Rejection. The d
   whose position never changed while the twist has driven `DECIDE_DISTANCE` is not used:
   the position comes from the twist from then on, the motion since the first message
   included (the integration runs from the first message, at the first pose). The yaw then
-  comes from the pose when its orientation turned while the twist's vyaw never did
-  ('twist_yaw'), from the twist when the twist turned while the pose's orientation never did
-  ('twist'); while neither has turned both say the same (the first yaw) and 'twist' is used,
-  and the later of the two decisions is made when one of them turns.
+  comes from the pose when its orientation turned ('twist_yaw'; also when the twist's vyaw
+  turned too: the pose's heading is then the driver's own estimate), from the twist when only
+  its vyaw turned ('twist'); while neither has turned both say the same (the first yaw),
+  'twist' is used and the yaw is chosen when one of them turns. A stream that restarts (the
+  session's time jump) decides again.
 - The twist is in the message's child_frame_id ('base_link' when it is empty, REP 105). No
   TF is looked up (the mapper has none on a pip install): it is taken as the body frame of a
   planar robot, whatever its name, which is said once.
 - Integration: the latest twist is held over the interval to the next message (a zero-order
   hold, as a filter predicts with its velocity state) and integrated at the interval's
   mid-heading: x += R(yaw_mid) (vx, vy) dt; in 'twist' yaw += wz dt, in 'twist_yaw' the
-  heading is the pose's (its mid-heading the mean of the two poses' yaws). An interval longer
+  heading is the pose's (its mid-heading the mean of the two poses' yaws; so it is before
+  'auto' has chosen the yaw, once the pose's orientation has turned). An interval longer
   than `MAX_HOLD` (a driver that stalled) integrates nothing: the filter's GPS-only rule
   carries the position across the gap. A message stamped earlier than the previous one is
   rejected ('pose_filter', as the filter would) and changes nothing.
