@@ -22,7 +22,7 @@ EXTRAS := sim,plot,eval,view,test
 PINS := $(VENV)/constraints-jazzy.txt
 else
 VENV_FLAGS :=
-EXTRAS := ros,sim,plot,eval,view,test
+EXTRAS := ros,interfaces,sim,plot,eval,view,test
 PINS := constraints.txt
 endif
 
@@ -38,13 +38,21 @@ QUICK := not ros and not browser and not slow
 
 venv: $(STAMP)
 
-$(STAMP): setup.py constraints.txt csom_mapper/core/_speedups.c csom_mapper/ros/_exit_watchdog.c
+# The typed interfaces (msg_defs/csom_msgs) are generated and built into the venv from the
+# rosidl wheels (tools/build_interfaces.py); in a sourced ROS install colcon builds them.
+INTERFACE_FILES := $(wildcard msg_defs/csom_msgs/*.txt msg_defs/csom_msgs/*.xml \
+    msg_defs/csom_msgs/msg/*.msg msg_defs/csom_msgs/srv/*.srv) tools/build_interfaces.py \
+    tools/rosidl_wheels.cmake
+
+$(STAMP): setup.py constraints.txt csom_mapper/core/_speedups.c csom_mapper/ros/_exit_watchdog.c \
+    $(INTERFACE_FILES)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV_FLAGS) $(VENV)
 	@if [ "$(PINS)" != constraints.txt ]; then \
 	    grep -v -i -E '^(numpy|ros-|rclpy|rcl|rmw|rosidl|[a-z_]+_msgs|[a-z_]+_interfaces)' \
 	        constraints.txt > $(PINS); fi
 	$(PY) -m pip install --quiet -c $(PINS) --upgrade pip setuptools wheel
 	$(PY) -m pip install --quiet -c $(PINS) -e '.[$(EXTRAS)]'
+	$(PY) tools/build_interfaces.py
 	@touch $(STAMP)
 
 # Moves the pins forward: a fresh venv without them, its versions written to constraints.txt.
@@ -53,7 +61,7 @@ constraints:
 	rm -rf .venv-pins
 	$(PYTHON) -m venv .venv-pins
 	.venv-pins/bin/python -m pip install --quiet --upgrade pip setuptools wheel
-	.venv-pins/bin/python -m pip install --quiet -e '.[ros,sim,plot,eval,view,test]'
+	.venv-pins/bin/python -m pip install --quiet -e '.[ros,interfaces,sim,plot,eval,view,test]'
 	{ sed -n '/^#/p' constraints.txt; \
 	  .venv-pins/bin/python -m pip list --format=freeze 2>/dev/null | grep -i -E '^(pip|setuptools|wheel)=='; \
 	  .venv-pins/bin/python -m pip freeze --exclude-editable 2>/dev/null | grep -v -E '^(-e|#)'; } > constraints.new

@@ -14,6 +14,8 @@
   <!-- the compiled hot paths (csom_mapper/core/_speedups.c; optional: without them the
        Python code serves) need the Python headers and a C compiler -->
   <build_depend>python3-dev</build_depend>
+  <!-- the typed interfaces (msg_defs/csom_msgs), built first: docs/interfaces.md says how -->
+  <depend>csom_msgs</depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

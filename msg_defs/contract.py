@@ -46,6 +46,7 @@ __all__ = [
     'GET_REPORT',
     'GPS_FIX',
     'GPS_FRAME',
+    'GRAPH',
     'GROUND_TRUTH',
     'IMU',
     'IMU_FRAME',
@@ -60,6 +61,7 @@ __all__ = [
     'ODOMETRY',
     'ODOM_FRAME',
     'PLAN_TO_VICTIM',
+    'PLAN_VICTIM_ROUTE',
     'POSE',
     'POSE_ESTIMATE',
     'POSE_ESTIMATE_QOS',
@@ -68,7 +70,10 @@ __all__ = [
     'SENSOR_PUB_QOS',
     'SENSOR_SUB_QOS',
     'SERVICES',
+    'SET_VICTIM_STATE',
     'TOPICS',
+    'TYPED_SERVICES',
+    'VICTIMS',
     'VICTIMS_FEEDBACK',
     'VICTIMS_UPDATE',
     'VICTIM_FEEDBACK_QOS',
@@ -369,8 +374,22 @@ GET_REPORT: Final = ServiceSpec(
     'csom/get_report', 'std_srvs/srv/Trigger',
     'message = the report for responders as JSON (csom_mapper.formats.report)',
 )
+GRAPH: Final = ServiceSpec(
+    'csom/map/get_graph', 'csom_msgs/srv/GetGraph',
+    'the typed graph: nodes, edges, datum and frame')
+VICTIMS: Final = ServiceSpec(
+    'csom/map/get_victims', 'csom_msgs/srv/GetVictims',
+    'the reported victims: state, position, confidence, support, geodetic position, route')
+PLAN_VICTIM_ROUTE: Final = ServiceSpec(
+    'csom/map/plan_victim_route', 'csom_msgs/srv/PlanVictimRoute',
+    'the route over the trusted graph from the entrance to a victim, by its id')
+SET_VICTIM_STATE: Final = ServiceSpec(
+    'csom/map/set_victim_state', 'csom_msgs/srv/SetVictimState',
+    "the operator's confirm, discard or reset of a victim, with success and reason")
+TYPED_SERVICES: Final = (GRAPH, VICTIMS, PLAN_VICTIM_ROUTE, SET_VICTIM_STATE)
+"""The typed contract (csom_msgs, msg_defs/csom_msgs); served where the package is built."""
 SERVICES: Final = (GET_GRAPH, PLAN_TO_VICTIM, SAVE_MAP, RESET, GET_INTERACTIVE_MARKERS,
-                   GET_REPORT)
+                   GET_REPORT, *TYPED_SERVICES)
 
 
 def topic_by_name(name: str) -> TopicSpec:

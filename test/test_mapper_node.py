@@ -254,6 +254,86 @@ def test_save_map_writes_files_that_load(mapped: tuple[TestClient, Path, NodePro
     assert som.datum == pytest.approx(DATUM)
 
 
+def test_the_typed_graph_is_the_json_graph(mapped: Mapped) -> None:
+    """csom/map/get_graph (csom_msgs/GetGraph) holds every node and edge get_graph has."""
+    from csom_msgs.msg import GraphNode
+    from csom_msgs.srv import GetGraph
+
+    client, _, _ = mapped
+    res = client.call(GetGraph, f'{NS}csom/map/get_graph', GetGraph.Request())
+    graph = get_graph(client)
+    assert res.success, res.message
+    typed = res.graph
+    assert typed.header.frame_id == graph['frame'] == 'map'
+    assert typed.has_datum and (typed.datum_latitude, typed.datum_longitude,
+                                typed.datum_altitude) == pytest.approx(DATUM)
+    kinds = {'waypoint': GraphNode.KIND_WAYPOINT, 'victim': GraphNode.KIND_VICTIM}
+    assert [(n.id, n.kind, (n.position.x, n.position.y, n.position.z), n.hits, n.confidence,
+             n.fixed) for n in typed.nodes] == [
+        (n['id'], kinds[n['kind']], tuple(n['position']), n['hits'], n['confidence'],
+         n['fixed']) for n in graph['nodes']]
+    states = {v['id']: v['state'] for v in graph['victims']}
+    for n in typed.nodes:
+        expected = GraphNode.STATE_NONE if n.kind == GraphNode.KIND_WAYPOINT else {
+            'active': GraphNode.STATE_ACTIVE, 'candidate': GraphNode.STATE_CANDIDATE,
+            'confirmed': GraphNode.STATE_CONFIRMED}[states[n.id]]
+        assert n.victim_state == expected
+    least = graph['params']['min_edge_evidence']
+    assert sorted((e.a, e.b, e.evidence, e.trusted) for e in typed.edges) == sorted(
+        (min(e['a'], e['b']), max(e['a'], e['b']), e['evidence'], e['evidence'] >= least)
+        for e in graph['edges'])
+
+
+def test_typed_victims_and_their_route(mapped: Mapped) -> None:
+    """csom/map/get_victims lists the victim with its route; plan_victim_route gives the
+    same route as a nav_msgs/Path; an unknown id is refused with a reason."""
+    from csom_msgs.msg import GraphNode
+    from csom_msgs.srv import GetVictims, PlanVictimRoute
+
+    client, _, _ = mapped
+    res = client.call(GetVictims, f'{NS}csom/map/get_victims', GetVictims.Request())
+    assert res.success, res.message
+    (victim,) = res.victims.victims
+    assert victim.state == GraphNode.STATE_ACTIVE
+    assert math.dist((victim.position.x, victim.position.y), VICTIM_AT) < 0.7
+    assert victim.has_geodetic and abs(victim.latitude - DATUM[0]) < 1e-3
+    assert victim.has_route and victim.route_node_ids[0] == 0
+    assert victim.route_node_ids[-1] == victim.id and victim.route_length > 2.0
+    route = client.call(PlanVictimRoute, f'{NS}csom/map/plan_victim_route',
+                        PlanVictimRoute.Request(victim_id=victim.id))
+    assert route.success, route.message
+    assert list(route.node_ids) == list(victim.route_node_ids)
+    assert route.length == pytest.approx(victim.route_length)
+    assert route.path.header.frame_id == 'map' and len(route.path.poses) == len(route.node_ids)
+    assert (route.path.poses[-1].pose.position.x, route.path.poses[-1].pose.position.y) == (
+        pytest.approx((victim.position.x, victim.position.y)))
+    missing = client.call(PlanVictimRoute, f'{NS}csom/map/plan_victim_route',
+                          PlanVictimRoute.Request(victim_id=99999))
+    assert not missing.success and '99999' in missing.message
+
+
+def test_set_victim_state_confirms_refuses_and_resets(mapped: Mapped) -> None:
+    """csom/map/set_victim_state: CONFIRM changes the map (the JSON graph says confirmed), a
+    repeat changes nothing, a bad command or id is refused with a reason; RESET puts it back."""
+    from csom_msgs.msg import GraphNode
+    from csom_msgs.srv import SetVictimState
+
+    client, _, _ = mapped
+    name, srv = f'{NS}csom/map/set_victim_state', SetVictimState
+    (vid,) = [n['id'] for n in get_graph(client)['nodes'] if n['kind'] == 'victim']
+    done = client.call(srv, name, srv.Request(victim_id=vid, command=srv.Request.CONFIRM))
+    assert done.success and 'now confirmed' in done.reason
+    assert done.victim.id == vid and done.victim.state == GraphNode.STATE_CONFIRMED
+    assert {v['id']: v['state'] for v in get_graph(client)['victims']}[vid] == 'confirmed'
+    again = client.call(srv, name, srv.Request(victim_id=vid, command=srv.Request.CONFIRM))
+    assert again.success and 'nothing changed' in again.reason
+    bad = client.call(srv, name, srv.Request(victim_id=vid, command=9))
+    assert not bad.success and 'unknown command 9' in bad.reason
+    nobody = client.call(srv, name, srv.Request(victim_id=0, command=srv.Request.DISCARD))
+    assert not nobody.success and nobody.reason
+    back = client.call(srv, name, srv.Request(victim_id=vid, command=srv.Request.RESET))
+    assert back.success and back.victim.state == GraphNode.STATE_ACTIVE
+
 def _set(client: TestClient, name: str, value: float) -> Any:
     param = Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
                                                       double_value=value))

@@ -85,6 +85,27 @@ def test_colcon_build_installs_every_executable_and_the_ament_marker(tmp_path: P
         assert exe.is_file() and os.access(exe, os.X_OK), f'{exe} missing or not executable'
 
 
+def test_colcon_finds_both_packages_the_interfaces_first(tmp_path: Path) -> None:
+    """colcon stops crawling at the repository's own package.xml; naming both folders as base
+    paths (docs/interfaces.md) finds csom_msgs and csom_mapper, csom_msgs first because
+    csom_mapper depends on it."""
+    colcon = Path(sys.executable).with_name('colcon')
+    if not colcon.exists():
+        pytest.fail(f'colcon is not installed next to {sys.executable} (test extra)')
+    env = dict(os.environ, COLCON_HOME=str(tmp_path / 'colcon_home'))
+    alone = subprocess.run([str(colcon), 'list', '--names-only', '--base-paths', str(REPO)],
+                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+                           check=False)
+    assert alone.stdout.split() == [PACKAGE], alone.stderr
+    both = subprocess.run(
+        [str(colcon), 'list', '--topological-order', '--base-paths', str(REPO),
+         str(REPO / 'msg_defs' / 'csom_msgs')],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120, check=False)
+    assert both.returncode == 0, both.stderr
+    rows = [line.split() for line in both.stdout.splitlines()]
+    assert [(r[0], r[2]) for r in rows] == [('csom_msgs', '(ros.ament_cmake)'),
+                                             (PACKAGE, '(ros.ament_python)')], both.stdout
+
 def repository_files(*suffixes: str) -> list[Path]:
     """The repository's files with these suffixes, without hidden folders or build output."""
     out = []

@@ -92,6 +92,7 @@ from csom_mapper.ros.qos_events import DdsLosses
 from csom_mapper.ros.raw_inputs import channel_decoder
 from csom_mapper.ros.rclpy_compat import take_queued
 from csom_mapper.ros.shutdown import StopSignals, drain, init, release, spin_until_stopped
+from csom_mapper.ros.typed_services import TypedMapServices
 from csom_mapper.ros.victim_server import VictimMarkerServer
 from msg_defs import contract
 from msg_defs.builders import build_pose_with_covariance
@@ -180,6 +181,8 @@ class MapperNode(Node):
         self.create_service(Trigger, contract.RESET.name, self._on_reset)
         self.create_service(Trigger, contract.GET_REPORT.name, self._on_get_report)
         self.victim_markers = VictimMarkerServer(self, self._on_victim_command)
+        self.typed = TypedMapServices.create(self, lambda: self.session.som,
+                                             self._after_victim_change)
         steady = Clock(clock_type=_STEADY)
         self.create_timer(0.2, self._subscribe_pending, clock=steady)
         self._marker_timer = self.create_timer(1.0 / self.marker_rate, self._publish_markers,
@@ -502,6 +505,10 @@ class MapperNode(Node):
                                    'already, nothing changed')
             return
         self.get_logger().info(f'victim {cmd.node_id} {cmd.command}{who}: now {state}')
+        self._after_victim_change(cmd.node_id)
+
+    def _after_victim_change(self, _node_id: int) -> None:
+        """An operator's command changed a victim: the markers now, and the map file."""
         self._publish_markers(force=True)
         if self.map_file:
             self._autosave()
