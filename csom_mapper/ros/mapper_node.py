@@ -82,6 +82,7 @@ from csom_mapper.formats.mapfile import load_som, save_som, som_to_dict
 from csom_mapper.formats.report import victim_report
 from csom_mapper.formats.route_graph import export_route_graph
 from csom_mapper.pipeline.channels import topic_routes
+from csom_mapper.pipeline.health import RejectionRate
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.settings import SETTINGS, check_settings, settings_of
 from csom_mapper.ros.echoes import EchoPublisher
@@ -161,6 +162,7 @@ class MapperNode(Node):
         self._subs: dict[str, tuple[Any, bool, type, Any]] = {}
         self._pending: dict[str, tuple[type, Any]] = {}
         self.losses = DdsLosses(self.get_logger())
+        self._rejection_rate = RejectionRate()  # /diagnostics' level (csom_mapper.pipeline.health)
         routes = topic_routes(self.pose_source, self.ir_topics,
                               imu=params.victim_position_mode == 'projected')
         for topic, (channel, key) in routes.items():
@@ -431,11 +433,14 @@ class MapperNode(Node):
                    for topic, n in sorted(counts.items())]
         rejected = sum(summary['rejected'].values())
         missed = losses.total_lost + losses.total_incompatible
+        # a rejection rate that means something is wrong warns; lost input always does
+        rate = self._rejection_rate.update(time.monotonic(), sum(summary['received'].values()),
+                                           rejected)
         status = DiagnosticStatus(
-            level=DiagnosticStatus.OK if not rejected and not missed else DiagnosticStatus.WARN,
+            level=DiagnosticStatus.WARN if rate.warn or missed else DiagnosticStatus.OK,
             name=f'csom_mapper: {self.get_fully_qualified_name()}', hardware_id='csom_mapper',
-            message=f'{summary["nodes"]} nodes, {rejected} messages rejected, DDS: '
-                    f'{losses.describe()}', values=values)
+            message=f'{summary["nodes"]} nodes, {rejected} messages rejected ({rate.text}), '
+                    f'DDS: {losses.describe()}', values=values)
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(msg)
