@@ -47,6 +47,7 @@ __all__ = [
     'GPS_FIX',
     'GPS_FRAME',
     'GRAPH',
+    'GRAPH_TOPIC',
     'GROUND_TRUTH',
     'IMU',
     'IMU_FRAME',
@@ -344,6 +345,17 @@ VICTIMS_FEEDBACK: Final = TopicSpec(
     '',
     None,
     "the operator's clicks (RViz) and commands (csom victim): MENU_SELECT on victim_<id>",
+)
+
+GRAPH_TOPIC: Final = TopicSpec(
+    'csom/map/graph',
+    'csom_msgs/msg/Graph',
+    LATCHED_QOS,
+    LATCHED_QOS,
+    MAP_FRAME,
+    1.0,
+    'the typed graph (as csom/map/get_graph answers), transient local: when the map changed, '
+    'at most graph_rate; a late joiner gets the last one',
 )
 
 TOPICS: Final = (CLOCK, GPS_FIX, IMU, *IR_TOPICS, DETECTIONS, CAMERA_INFO, GROUND_TRUTH,

@@ -63,15 +63,15 @@ def _time(t: Any, seconds: float | None) -> None:
 
 def graph_message(som: ConstructiveSOM, types: CsomTypes, stamp_ns: int) -> Any:
     """csom_msgs/Graph of the whole map: every node and edge, the datum and the frame."""
-    state = som.state()
     graph = types.Graph()
-    _header(graph.header, state.frame, stamp_ns)
-    graph.has_datum = state.datum is not None
-    lat, lon, alt = state.datum if state.datum is not None else (math.nan,) * 3
+    _header(graph.header, som.frame, stamp_ns)
+    datum = som.datum
+    graph.has_datum = datum is not None
+    lat, lon, alt = datum if datum is not None else (math.nan,) * 3
     graph.datum_latitude, graph.datum_longitude, graph.datum_altitude = lat, lon, alt
-    victim_states = {r.id: r.state for r in state.victims}
+    victim_states = {r.id: r.state for r in som.victims}
     nodes = []
-    for n in state.nodes:
+    for n in som.nodes:
         node = types.GraphNode()
         node.id = n.id
         victim = n.kind is NodeClass.VICTIM
@@ -83,9 +83,9 @@ def graph_message(som: ConstructiveSOM, types: CsomTypes, stamp_ns: int) -> Any:
         node.victim_state = state_code(victim_states.get(n.id, VictimState.ACTIVE)
                                        if victim else None)
         nodes.append(node)
-    least = state.params.min_edge_evidence
+    least = som.params.min_edge_evidence
     edges = []
-    for a, b, evidence in state.edges:
+    for a, b, evidence in som.edges:
         edge = types.GraphEdge()
         edge.a, edge.b = (a, b) if a < b else (b, a)
         edge.evidence = int(evidence)

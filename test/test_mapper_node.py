@@ -284,6 +284,26 @@ def test_the_typed_graph_is_the_json_graph(mapped: Mapped) -> None:
         for e in graph['edges'])
 
 
+def test_the_graph_topic_holds_the_map_for_a_late_joiner(mapped: Mapped) -> None:
+    """csom/map/graph is transient local: a subscriber joining now gets the last graph at
+    once, and within a publish period (1 s) the one of the settled map get_graph serves."""
+    from csom_msgs.msg import Graph
+    from csom_msgs.srv import GetGraph
+
+    client, _, _ = mapped
+    served = client.call(GetGraph, f'{NS}csom/map/get_graph', GetGraph.Request()).graph
+
+    def key(graph: Any) -> tuple[list[Any], list[Any]]:
+        return ([(n.id, n.position.x, n.position.y, n.hits) for n in graph.nodes],
+                [(e.a, e.b, e.evidence) for e in graph.edges])
+
+    got: list[Any] = []
+    sub = client.node.create_subscription(Graph, f'{NS}csom/map/graph', got.append, LATCHED)
+    client.require(lambda: bool(got), 15.0, 'the latched graph')
+    client.require(lambda: key(got[-1]) == key(served), 15.0, 'the graph of the settled map')
+    client.node.destroy_subscription(sub)
+    assert got[-1].header.frame_id == 'map' and len(got[-1].nodes) == len(served.nodes) > 1
+
 def test_typed_victims_and_their_route(mapped: Mapped) -> None:
     """csom/map/get_victims lists the victim with its route; plan_victim_route gives the
     same route as a nav_msgs/Path; an unknown id is refused with a reason."""

@@ -185,7 +185,14 @@ class MapperNode(Node):
         self.victim_markers = VictimMarkerServer(self, self._on_victim_command)
         self.typed = TypedMapServices.create(self, lambda: self.session.som,
                                              self._after_victim_change)
+        self.graph_rate: float = settings['graph_rate']
+        self.graph_pub = (self.create_publisher(self.typed.types.Graph, contract.GRAPH_TOPIC.name,
+                                                latched)
+                          if self.typed is not None and self.graph_rate > 0.0 else None)
+        self._graph_due = True
         steady = Clock(clock_type=_STEADY)
+        if self.graph_pub is not None:
+            self.create_timer(1.0 / self.graph_rate, self._publish_graph, clock=steady)
         self.create_timer(0.2, self._subscribe_pending, clock=steady)
         self._marker_timer = self.create_timer(1.0 / self.marker_rate, self._publish_markers,
                                                clock=steady)
@@ -399,6 +406,14 @@ class MapperNode(Node):
         self.markers_pub.publish(build_map_markers(_MESSAGE_TYPES, stamp, nodes, edges,
                                                    frame_id=som.frame))
         self._published_version = version
+        self._graph_due = True
+
+    def _publish_graph(self) -> None:
+        """The typed graph on csom/map/graph once the map changed, at most graph_rate."""
+        if self.typed is None or self.graph_pub is None or not self._graph_due:
+            return
+        self._graph_due = False
+        self.graph_pub.publish(self.typed.graph(self.get_clock().now().nanoseconds))
 
     def _publish_pose(self) -> None:
         """The estimate on csom/pose when it moved on by a period of header time (or back)."""

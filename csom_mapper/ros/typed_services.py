@@ -55,6 +55,15 @@ class TypedMapServices:
             return None
         return cls(node, types, som, changed)
 
+    @property
+    def types(self) -> CsomTypes:
+        """The generated classes the services use."""
+        return self._types
+
+    def graph(self, stamp_ns: int) -> Any:
+        """The typed graph of the map now (csom/map/graph, csom/map/get_graph)."""
+        return graph_message(self._som(), self._types, stamp_ns)
+
     def _now_ns(self) -> int:
         return int(self._node.get_clock().now().nanoseconds)
 
