@@ -38,10 +38,10 @@ QUICK := not ros and not browser and not slow
 
 venv: $(STAMP)
 
-# The typed interfaces (msg_defs/csom_msgs) are generated and built into the venv from the
+# The typed interfaces (msg_defs/csom_msgs, and tf2_msgs where none is installed) are generated and built into the venv from the
 # rosidl wheels (tools/build_interfaces.py); in a sourced ROS install colcon builds them.
-INTERFACE_FILES := $(wildcard msg_defs/csom_msgs/*.txt msg_defs/csom_msgs/*.xml \
-    msg_defs/csom_msgs/msg/*.msg msg_defs/csom_msgs/srv/*.srv) tools/build_interfaces.py \
+INTERFACE_FILES := $(wildcard msg_defs/*_msgs/*.txt msg_defs/*_msgs/*.xml \
+    msg_defs/*_msgs/msg/*.msg msg_defs/*_msgs/srv/*.srv) tools/build_interfaces.py \
     tools/rosidl_wheels.cmake
 
 $(STAMP): setup.py constraints.txt csom_mapper/core/_speedups.c csom_mapper/ros/_exit_watchdog.c \

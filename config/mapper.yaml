@@ -119,6 +119,8 @@
     input_qos: 'auto'
     # csom/markers publish rate (Hz) (> 0)
     marker_rate: 2.0
+    # broadcast map -> odom on /tf from the fused pose, at the rate of csom/pose (pose_source fused; off when AMCL or robot_localization publishes it)
+    publish_tf: false
     # csom/map/graph (the typed graph, transient local) publish rate when the map changed (Hz); 0 = off (>= 0)
     graph_rate: 1.0
     # map JSON to load at start and autosave ('' = none)

@@ -43,7 +43,8 @@ def generate_launch_description():
                           'use_sim_time': False}],
              respawn=True, respawn_delay=2.0),
         Node(package='csom_mapper', executable='mapper_node', name='mapper_node', output='screen',
-             parameters=[os.path.join(share, 'config', 'mapper.yaml'), {'use_sim_time': True}],
+             parameters=[os.path.join(share, 'config', 'mapper.yaml'),
+                         {'use_sim_time': True, 'publish_tf': True}],
              respawn=True, respawn_delay=2.0),
         ExecuteProcess(
             cmd=['ros2', 'run', 'csom_mapper', 'bag_record', '--all', '-o', record],

@@ -72,6 +72,10 @@ __all__ = [
     'SENSOR_SUB_QOS',
     'SERVICES',
     'SET_VICTIM_STATE',
+    'TF',
+    'TF_QOS',
+    'TF_STATIC',
+    'TF_STATIC_QOS',
     'TOPICS',
     'TYPED_SERVICES',
     'VICTIMS',
@@ -347,6 +351,28 @@ VICTIMS_FEEDBACK: Final = TopicSpec(
     "the operator's clicks (RViz) and commands (csom victim): MENU_SELECT on victim_<id>",
 )
 
+TF_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 100)
+"""/tf, both sides (tf2's broadcaster and listener)."""
+TF_STATIC_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.TRANSIENT_LOCAL, 1)
+"""/tf_static, both sides: one message with every static transform, kept for late joiners."""
+TF: Final = TopicSpec(
+    '/tf',
+    'tf2_msgs/msg/TFMessage',
+    TF_QOS,
+    TF_QOS,
+    '',
+    None,
+    "what moves: map -> odom (the mapper's publish_tf), odom -> base_link (the sim's wheels)",
+)
+TF_STATIC: Final = TopicSpec(
+    '/tf_static',
+    'tf2_msgs/msg/TFMessage',
+    TF_STATIC_QOS,
+    TF_STATIC_QOS,
+    '',
+    None,
+    "the sim's sensor frames under base_link, all in one message, transient local",
+)
 GRAPH_TOPIC: Final = TopicSpec(
     'csom/map/graph',
     'csom_msgs/msg/Graph',

@@ -39,6 +39,8 @@ MESSAGE_NAMES: Final = {
     'PoseStamped': 'geometry_msgs/msg/PoseStamped',
     'PoseWithCovariance': 'geometry_msgs/msg/PoseWithCovariance',
     'PoseWithCovarianceStamped': 'geometry_msgs/msg/PoseWithCovarianceStamped',
+    'Transform': 'geometry_msgs/msg/Transform',
+    'TransformStamped': 'geometry_msgs/msg/TransformStamped',
     'Twist': 'geometry_msgs/msg/Twist',
     'TwistWithCovariance': 'geometry_msgs/msg/TwistWithCovariance',
     'Odometry': 'nav_msgs/msg/Odometry',
@@ -78,6 +80,8 @@ class MessageTypes:
     Pose: Any
     PoseStamped: Any
     PoseWithCovariance: Any
+    Transform: Any
+    TransformStamped: Any
     PoseWithCovarianceStamped: Any
     Twist: Any
     TwistWithCovariance: Any

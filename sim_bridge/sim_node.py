@@ -29,6 +29,7 @@ from csom_mapper.ros.qos import to_rclpy_qos
 from csom_mapper.ros.shutdown import StopSignals, init, release, spin_until_stopped
 from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
+from msg_defs.transforms import build_transform, static_transforms
 from msg_defs.types import RclpyTypes
 from sim_bridge.errors import SimError
 from sim_bridge.gps_faults import FAULT_FIELDS, GPS_FAULT_PRESETS
@@ -78,6 +79,8 @@ PARAMETERS: Final[tuple[ParamSpec, ...]] = (
              'when set', kind=float)
       for name in FAULT_FIELDS),
     _param('odometry', True, 'publish wheel odometry on odom'),
+    _param('publish_tf', True, 'broadcast odom -> base_link on /tf (with the odometry) and the '
+           'sensor frames on /tf_static'),
     _param('odom_rate', 20.0, 'odometry rate (Hz)', low=0.0, high=100.0),
     _param('odom_slip', 0.02, "wheel slip: std of each wheel's travel per step, as a fraction "
            'of it', low=0.0, high=0.5),
@@ -170,6 +173,7 @@ class SimNode(Node):
             self.pubs[spec.name] = self.create_publisher(msg_type, spec.name, to_rclpy_qos(qos))
         gt = self.messages.ground_truth(world)
         self.pubs[gt.topic].publish(gt.msg)
+        self._tf = self._tf_publishers(bool(v['publish_tf']))
         self.finished = False
         self._t0 = time.monotonic()
         self._last_report = self._t0
@@ -181,6 +185,34 @@ class SimNode(Node):
             f'seed {seed}, controller '
             f'{controller}, real_time_factor {self.rtf:g}, GPS faults {gps_faults!r}, '
             f'odometry {odom_text}, odometry faults {odom_faults!r}, IMU faults {imu_faults!r}')
+
+    def _tf_publishers(self, wanted: bool) -> tuple[Publisher, Any] | None:
+        """/tf's publisher and TFMessage, the sensor frames sent on /tf_static; None when
+        off or when no tf2_msgs is installed (said once)."""
+        if not wanted:
+            return None
+        try:
+            from tf2_msgs.msg import TFMessage
+        except ImportError as exc:
+            self.get_logger().warning(f'publish_tf: no tf2_msgs ({exc}); `make` builds one')
+            return None
+        T = self.messages.T
+        static = self.create_publisher(TFMessage, contract.TF_STATIC.name,
+                                       to_rclpy_qos(contract.TF_STATIC.pub_qos))
+        static.publish(TFMessage(transforms=static_transforms(T, 0)))
+        self._static_tf_pub = static  # kept: transient local serves late joiners from it
+        return self.create_publisher(TFMessage, contract.TF.name,
+                                     to_rclpy_qos(contract.TF.pub_qos)), TFMessage
+
+    def _broadcast_odometry(self, odom: Any) -> None:
+        """odom -> base_link of an odometry message, with its stamp, on /tf."""
+        assert self._tf is not None
+        pub, tf_message = self._tf
+        p, q = odom.pose.pose.position, odom.pose.pose.orientation
+        t = build_transform(self.messages.T, 0, contract.ODOM_FRAME, contract.BASE_FRAME,
+                            (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+        t.header.stamp = odom.header.stamp
+        pub.publish(tf_message(transforms=[t]))
 
     def _tick(self) -> None:
         """Step until sim time catches up with rtf x wall time (or a wall-time batch ends)."""
@@ -197,6 +229,8 @@ class SimNode(Node):
             frame = self.sim.step()
             for m in self.messages.frame_messages(frame):
                 self.pubs[m.topic].publish(m.msg)
+                if m.topic == contract.ODOMETRY.name and self._tf is not None:
+                    self._broadcast_odometry(m.msg)
         now = time.monotonic()
         if now - self._last_report >= 5.0:
             sim_s = self.sim.step_count * self.sim.dt

@@ -6,6 +6,7 @@ test/test_mapper_node.py use); here only its decisions, which take no minute of 
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -23,10 +24,26 @@ def _run(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedP
 def test_the_venvs_package_is_up_to_date_and_imports() -> None:
     done = _run()
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == f'build_interfaces: csom_msgs is up to date in {sys.prefix}'
+    assert done.stdout.splitlines() == [f'build_interfaces: {name} is up to date in {sys.prefix}'
+                                        for name in ('tf2_msgs', 'csom_msgs')]
     from csom_msgs.msg import Graph, GraphNode  # built from msg_defs/csom_msgs
 
     assert GraphNode.KIND_VICTIM == 1 and Graph().header.frame_id == ''
+
+
+def test_our_tf2_msgs_has_the_real_type_hash() -> None:
+    """msg_defs/tf2_msgs/TFMessage, as generated, hashes (RIHS01) as the upstream definition
+    does: rosbags' Jazzy type store, written apart from ROS's generators, gives the same."""
+    from rosbags.typesys import Stores, get_typestore
+    from tf2_msgs.msg import TFMessage
+
+    generated = json.loads((Path(sys.prefix) / 'share' / 'tf2_msgs' / 'msg' /
+                            'TFMessage.json').read_text())
+    hashes = {h['type_name']: h['hash_string'] for h in generated['type_hashes']}
+    upstream = get_typestore(Stores.ROS2_JAZZY).hash_rihs01('tf2_msgs/msg/TFMessage')
+    assert hashes['tf2_msgs/msg/TFMessage'] == upstream == (
+        'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087')
+    assert TFMessage().transforms == []
 
 
 def test_no_compiler_is_one_line_naming_what_to_install(tmp_path: Path) -> None:
@@ -36,7 +53,7 @@ def test_no_compiler_is_one_line_naming_what_to_install(tmp_path: Path) -> None:
     done = _run('--force', env=env)
     assert done.returncode == 2
     assert done.stdout == ''
-    assert done.stderr == ('build_interfaces: cannot build csom_msgs: no C compiler found '
+    assert done.stderr == ('build_interfaces: cannot build tf2_msgs: no C compiler found '
                            "(install gcc and g++, for example Debian's build-essential, or set "
                            'CC)\n')
 

@@ -1,14 +1,18 @@
-"""Build csom_mapper's interface package (msg_defs/csom_msgs) into a venv from the ROS 2 wheels.
+"""Build csom_mapper's interface packages (msg_defs/) into a venv from the ROS 2 wheels.
 
 A pip install has no colcon workspace, but the rosidl generators come as wheels (setup.py's
-`interfaces` extra), so `make` generates and builds the package with cmake and ninja and
+`interfaces` extra), so `make` generates and builds each package with cmake and ninja and
 installs it into the venv's own prefix, where rclpy's bootstrap finds its type support
 without any environment variable. The wheels' exported CMake targets name their build
 machine's Python include paths; tools/rosidl_wheels.cmake maps them to this machine's.
 
-Usage: python tools/build_interfaces.py [--force]  (run with the venv's python). It does
-nothing when the installed package was built from the same files; with ROS_DISTRO set (a
-sourced ROS install) it says to use colcon and stops. Exit 2 names what is missing.
+The packages: `tf2_msgs` (msg_defs/tf2_msgs, TFMessage with the upstream fields), only where
+no tf2_msgs is installed, as on every pip install (no ROS 2 Jazzy wheel provides it); then
+`csom_msgs` (msg_defs/csom_msgs), the map's own interfaces.
+
+Usage: python tools/build_interfaces.py [--force]  (run with the venv's python). A package
+built from the same files is left as it is; with ROS_DISTRO set (a sourced ROS install) it
+says to use colcon and stops. Exit 2 names what is missing.
 """
 
 from __future__ import annotations
@@ -24,9 +28,9 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-PACKAGE = REPO / 'msg_defs' / 'csom_msgs'
 FIXUP = REPO / 'tools' / 'rosidl_wheels.cmake'
-NAME = 'csom_msgs'
+PACKAGES = ('tf2_msgs', 'csom_msgs')  # in build order; each is msg_defs/<name>
+OURS = 'csom_build_digest'  # the stamp in share/<name> of a package this tool built
 
 
 def _say(text: str) -> None:
@@ -38,10 +42,10 @@ def _fail(text: str) -> int:
     return 2
 
 
-def _digest() -> str:
+def _digest(package: Path) -> str:
     """What the build is made from: the package's files and this tool's."""
     h = hashlib.sha256()
-    files = sorted(p for p in PACKAGE.rglob('*') if p.is_file())
+    files = sorted(p for p in package.rglob('*') if p.is_file())
     for path in [*files, FIXUP, Path(__file__).resolve()]:
         h.update(str(path.relative_to(REPO)).encode())
         h.update(path.read_bytes())
@@ -82,25 +86,38 @@ def _run(cmd: list[str], env: dict[str, str], log: Path) -> int:
                               check=False).returncode
 
 
-def build(prefix: Path, *, force: bool = False) -> int:
-    """Generate, build and install csom_msgs into `prefix`; the exit code."""
-    stamp = prefix / 'share' / NAME / 'csom_build_digest'
-    digest = _digest()
+def _installed_elsewhere(name: str, prefix: Path) -> bool:
+    """A package of this name that this tool did not build is importable (the real one)."""
+    if (prefix / 'share' / name / OURS).is_file():
+        return False
+    check = subprocess.run([sys.executable, '-c', f'import {name}.msg'], capture_output=True,
+                           check=False)
+    return check.returncode == 0
+
+
+def build(prefix: Path, name: str, *, force: bool = False) -> int:
+    """Generate, build and install msg_defs/<name> into `prefix`; the exit code."""
+    package = REPO / 'msg_defs' / name
+    stamp = prefix / 'share' / name / OURS
+    digest = _digest(package)
     if not force and stamp.is_file() and stamp.read_text().strip() == digest:
-        _say(f'{NAME} is up to date in {prefix}')
+        _say(f'{name} is up to date in {prefix}')
+        return 0
+    if name == 'tf2_msgs' and _installed_elsewhere(name, prefix):
+        _say('tf2_msgs is installed: the real one is used')
         return 0
     if (why := _missing(prefix)) is not None:
-        return _fail(f'cannot build {NAME}: {why}')
+        return _fail(f'cannot build {name}: {why}')
     import numpy
 
-    work = prefix / 'build' / NAME
+    work = prefix / 'build' / name
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
     log = work / 'build.log'
     env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix),
                PATH=f'{prefix / "bin"}{os.pathsep}{os.environ.get("PATH", "")}')
     configure = [
-        _tool('cmake', prefix) or 'cmake', str(PACKAGE), '-G', 'Ninja', '-B', str(work),
+        _tool('cmake', prefix) or 'cmake', str(package), '-G', 'Ninja', '-B', str(work),
         f'-DCMAKE_PREFIX_PATH={prefix}', f'-DCMAKE_INSTALL_PREFIX={prefix}',
         f'-DPython3_EXECUTABLE={sys.executable}', '-DBUILD_TESTING=OFF',
         f'-DCMAKE_PROJECT_INCLUDE={FIXUP}',
@@ -112,17 +129,17 @@ def build(prefix: Path, *, force: bool = False) -> int:
               [_tool('ninja', prefix) or 'ninja', '-C', str(work), 'install']))
     t0 = time.monotonic()
     for what, cmd in steps:
-        _say(f'{NAME}: {what}')
+        _say(f'{name}: {what}')
         if _run(cmd, env, log) != 0:
             tail = log.read_text(errors='replace').splitlines()[-25:]
             print('\n'.join(tail), file=sys.stderr)
-            return _fail(f'{what} {NAME} failed; the whole log is {log}')
-    check = subprocess.run([sys.executable, '-c', f'import {NAME}.msg, {NAME}.srv'],
+            return _fail(f'{what} {name} failed; the whole log is {log}')
+    check = subprocess.run([sys.executable, '-c', f'import {name}.msg'],
                            env=dict(os.environ), capture_output=True, text=True, check=False)
     if check.returncode != 0:
-        return _fail(f'{NAME} was built but does not import: {check.stderr.strip()}')
+        return _fail(f'{name} was built but does not import: {check.stderr.strip()}')
     stamp.write_text(digest + '\n')
-    _say(f'{NAME} installed into {prefix} in {time.monotonic() - t0:.0f} s')
+    _say(f'{name} installed into {prefix} in {time.monotonic() - t0:.0f} s')
     return 0
 
 
@@ -132,12 +149,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--force', action='store_true', help='build even if up to date')
     opts = parser.parse_args(argv)
     if os.environ.get('ROS_DISTRO'):
-        _say(f'ROS_DISTRO={os.environ["ROS_DISTRO"]}: build {NAME} with colcon '
+        _say(f'ROS_DISTRO={os.environ["ROS_DISTRO"]}: build csom_msgs with colcon '
              '(docs/interfaces.md), not into a venv')
         return 0
     if sys.prefix == sys.base_prefix:
         return _fail('run me with the venv\'s python: it installs into the venv\'s prefix')
-    return build(Path(sys.prefix), force=bool(opts.force))
+    for name in PACKAGES:
+        if (code := build(Path(sys.prefix), name, force=bool(opts.force))) != 0:
+            return code
+    return 0
 
 
 if __name__ == '__main__':

@@ -47,9 +47,10 @@ def config_file(name: str) -> Path:
 
 
 def mapper_argv(*, params: Path, map_file: Path | None, extra: list[str]) -> list[str]:
-    """The mapper_node command line: the params file, sim time, and overrides."""
+    """The mapper_node command line: the params file, sim time, map -> odom on /tf (with the
+    sim's odom -> base_link, the whole tree for RViz), and overrides."""
     argv = [find_executable('mapper_node'), '--ros-args', '--params-file', str(params),
-            '-p', 'use_sim_time:=true']
+            '-p', 'use_sim_time:=true', '-p', 'publish_tf:=true']
     if map_file is not None:
         argv += ['-p', f'map_file:={map_file}']
     for item in extra:

@@ -221,6 +221,15 @@ class MappingSession:
         estimate = self._pose_filter.state()
         return estimate if estimate.initialised else None
 
+    def map_from_odom(self) -> tuple[float, float, float] | None:
+        """The pose (x, y, yaw) of the odometry frame in the map's: the TF map -> odom, by
+        robot_localization's division of labour (the odometry driver sends odom -> base_link).
+        None unless fused, initialised, with odometry."""
+        if self._pose_filter is None or self.pose_estimate() is None:
+            return None
+        pose = self._pose_filter.map_from_odom()
+        return None if pose is None else (pose.x, pose.y, pose.yaw)
+
     @property
     def held(self) -> int:
         """Messages received but not yet applied (inside the reorder window)."""

@@ -146,6 +146,9 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              choices=INPUT_QOS),
     _setting('marker_rate', contract.MARKERS.rate_hz or 2.0, 'csom/markers publish rate (Hz)',
              scope='node', low=0.0, low_open=True),
+    _setting('publish_tf', False, 'broadcast map -> odom on /tf from the fused pose, at the rate '
+             "of csom/pose (pose_source fused; off when AMCL or robot_localization publishes it)",
+             scope='node'),
     _setting('graph_rate', contract.GRAPH_TOPIC.rate_hz or 1.0, 'csom/map/graph (the typed '
              'graph, transient local) publish rate when the map changed (Hz); 0 = off',
              scope='node', low=0.0),

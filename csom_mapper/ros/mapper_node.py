@@ -99,6 +99,7 @@ from msg_defs import contract
 from msg_defs.builders import build_pose_with_covariance
 from msg_defs.markers import build_map_markers
 from msg_defs.parsers import Rejection
+from msg_defs.transforms import map_odom_transform
 from msg_defs.types import RclpyTypes
 from msg_defs.victim_markers import VictimCommand
 
@@ -176,6 +177,7 @@ class MapperNode(Node):
             to_rclpy_qos(contract.POSE_ESTIMATE.pub_qos)) if self.pose_source == 'fused'
             else None)
         self._pose_published_ns: int | None = None
+        self.tf_pub, self._tf_message = self._tf_publisher(bool(settings['publish_tf']))
         self.echoes = EchoPublisher(self, self.echo_every) if self.echo_every > 0 else None
         self.create_service(Trigger, contract.GET_GRAPH.name, self._on_get_graph)
         self.create_service(GetPlan, contract.PLAN_TO_VICTIM.name, self._on_plan)
@@ -415,6 +417,21 @@ class MapperNode(Node):
         self._graph_due = False
         self.graph_pub.publish(self.typed.graph(self.get_clock().now().nanoseconds))
 
+    def _tf_publisher(self, wanted: bool) -> tuple[Any, Any]:
+        """/tf's publisher and TFMessage for map -> odom (publish_tf, fused only), or Nones."""
+        if not wanted:
+            return None, None
+        if self.pose_pub is None:
+            self.get_logger().warning('publish_tf needs pose_source fused: no map -> odom')
+            return None, None
+        try:
+            from tf2_msgs.msg import TFMessage
+        except ImportError as exc:
+            self.get_logger().warning(f'publish_tf: no tf2_msgs ({exc}); `make` builds one')
+            return None, None
+        pub = self.create_publisher(TFMessage, contract.TF.name, to_rclpy_qos(contract.TF.pub_qos))
+        return pub, TFMessage
+
     def _publish_pose(self) -> None:
         """The estimate on csom/pose when it moved on by a period of header time (or back)."""
         if self.pose_pub is None:
@@ -429,6 +446,9 @@ class MapperNode(Node):
         self.pose_pub.publish(build_pose_with_covariance(
             _MESSAGE_TYPES, stamp, contract.POSE_ESTIMATE.frame_id, est.x, est.y, est.yaw, est.cov))
         self._pose_published_ns = stamp
+        if self.tf_pub is not None and (odom := self.session.map_from_odom()) is not None:
+            self.tf_pub.publish(self._tf_message(
+                transforms=[map_odom_transform(_MESSAGE_TYPES, stamp, *odom)]))
 
     def _publish_diagnostics(self) -> None:
         summary = self.session.summary()
