@@ -61,7 +61,8 @@ setup(
     # the page of `csom view` is package data: it is served from the install, no CDN
     package_data={PACKAGE: ['py.typed', 'view/static/*', 'core/*.pyi', 'ros/*.pyi'],
                   'sim_bridge': ['py.typed'],
-                  'msg_defs': ['py.typed']},
+                  # the interface packages' definitions: rosbags type stores read them
+                  'msg_defs': ['py.typed', '*_msgs/msg/*.msg']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),

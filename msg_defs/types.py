@@ -182,11 +182,14 @@ class RosbagsTypes(MessageTypes):
 
 
 def jazzy_typestore() -> Typestore:
-    """The rosbags type store of ROS 2 Jazzy (what this project writes)."""
+    """The rosbags type store of ROS 2 Jazzy (what this project writes), with our interface
+    packages' messages registered (msg_defs.interface_defs)."""
     # rosbags is not in package.xml: on a ROS install the nodes (RclpyTypes) run without it
     from rosbags.typesys import Stores, get_typestore
 
-    return get_typestore(Stores.ROS2_JAZZY)
+    from msg_defs.interface_defs import register_interfaces
+
+    return register_interfaces(get_typestore(Stores.ROS2_JAZZY))
 
 
 def _split(msgtype: str) -> tuple[str, str, str]:

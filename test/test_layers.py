@@ -21,7 +21,8 @@ PACKAGES = ('csom_mapper', 'msg_defs', 'sim_bridge')
 ALLOWED: dict[str, tuple[str, ...]] = {
     'csom_mapper.core': (),
     'csom_mapper.formats': ('csom_mapper.core',),
-    'csom_mapper.bags': ('csom_mapper.core', 'csom_mapper.formats'),
+    # msg_defs for our interface packages' definitions (msg_defs.interface_defs)
+    'csom_mapper.bags': ('csom_mapper.core', 'csom_mapper.formats', 'msg_defs'),
     'msg_defs': ('csom_mapper.core',),
     'sim_bridge': ('csom_mapper.core', 'csom_mapper.formats'),
     'csom_mapper.pipeline': ('csom_mapper.core', 'csom_mapper.formats', 'csom_mapper.bags',

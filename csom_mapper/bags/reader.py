@@ -39,6 +39,7 @@ from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_
 from rosbags.typesys.store import Typestore
 
 from csom_mapper.bags.errors import BagError
+from msg_defs.interface_defs import register_interfaces
 
 __all__ = [
     'DEFAULT_DISTRO',
@@ -103,6 +104,7 @@ _SHARED_STORES: dict[str, Typestore] = {}
 def typestore_for_distro(distro: str | None, *, shared: bool = False) -> tuple[str, Typestore]:
     """The rosbags type store of a ROS 2 distro name; unknown names get the Jazzy store.
 
+    Our interface packages' messages are registered in it (msg_defs.interface_defs).
     Returns the distro whose store is used and the store: a fresh one that callers may
     register types in, or with `shared` one cached per distro (never register in it), whose
     generated decoders are reused by every bag of that distro (a replay saves ~15 % of its
@@ -112,9 +114,9 @@ def typestore_for_distro(distro: str | None, *, shared: bool = False) -> tuple[s
     if name not in DISTRO_STORES:
         name = DEFAULT_DISTRO
     if not shared:
-        return name, get_typestore(DISTRO_STORES[name])
+        return name, register_interfaces(get_typestore(DISTRO_STORES[name]))
     if name not in _SHARED_STORES:
-        _SHARED_STORES[name] = get_typestore(DISTRO_STORES[name])
+        _SHARED_STORES[name] = register_interfaces(get_typestore(DISTRO_STORES[name]))
     return name, _SHARED_STORES[name]
 
 
