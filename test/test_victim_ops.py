@@ -228,6 +228,20 @@ def test_a_bad_id_is_one_line_and_exit_2(mapper: TestClient, node_id: str, messa
     assert captured.out == '' and captured.err == f'csom victim: {message}\n'
 
 
+def test_without_csom_msgs_a_command_goes_as_menu_feedback(mapper: TestClient,
+                                                            tmp_path: Path) -> None:
+    """Where csom_msgs cannot be imported (a shadow package that refuses on PYTHONPATH), the
+    console script sends RViz's menu feedback instead of the typed service, and it applies."""
+    shadow = tmp_path / 'shadow' / 'csom_msgs'
+    shadow.mkdir(parents=True)
+    (shadow / '__init__.py').write_text("raise ImportError('csom_msgs hidden by the test')\n")
+    env = dict(ros_env(), PYTHONPATH=str(shadow.parent))
+    for command, line in (('confirm', 'victim 5: confirmed, active -> confirmed'),
+                          ('reset', 'victim 5: reset, confirmed -> active')):
+        run = subprocess.run([CSOM, 'victim', command, '5', '-n', NS, *WAIT], env=env,
+                             text=True, capture_output=True, timeout=120, check=False)
+        assert (run.returncode, run.stdout.strip()) == (0, line), run.stderr
+
 def test_no_mapper_answering_is_one_line_and_exit_2(mapper: TestClient) -> None:
     """The console script against a namespace without a mapper: one line, exit 2."""
     run = subprocess.run([CSOM, 'victim', 'confirm', '4', '-n', '/nobody', '--timeout', '3'],

@@ -9,13 +9,15 @@
 objects: id, state, shown (reported: active or confirmed), position [x, y, z] (m, map
 frame), confidence, support, hits, first_seen, last_seen (s), merged_into.
 
-The commands go the way RViz's clicks go: an InteractiveMarkerFeedback MENU_SELECT on
+The commands go over the typed service `csom/map/set_victim_state` (csom_msgs/SetVictimState),
+which answers with success and the reason. Where the mapper does not serve it (csom_msgs not
+built there), they go the way RViz's clicks go: an InteractiveMarkerFeedback MENU_SELECT on
 `csom/victims/feedback` naming marker `victim_<ID>` and menu entry 1 Confirm, 2 Discard or
-3 Reset (msg_defs.victim_markers), which the mapper takes for any victim node, shown or not.
-Before sending, the command is tried on a copy of the mapper's map (csom/get_graph), so an
-unknown id, a waypoint or a merged node is refused with the core's own one-line reason, and a
-repeat is answered 'nothing changed' without sending anything. Then the feedback is sent,
-once a second, until the map shows the command applied.
+3 Reset (msg_defs.victim_markers), which the mapper takes for any victim node, shown or not,
+sent once a second until the map shows the command applied. Before either, the command is
+tried on a copy of the mapper's map (csom/get_graph), so an unknown id, a waypoint or a
+merged node is refused with the core's own one-line reason, and a repeat is answered
+'nothing changed' without sending anything.
 
 Exit 0 done (or nothing to change); 2 an id that is no victim, or no mapper answering
 within `--timeout` (one line on stderr).
@@ -95,8 +97,15 @@ def _command(mapper: MapperClient, som: ConstructiveSOM, node_id: int, command: 
         after[:] = [state]
         return command_applied(state, command)
 
-    feedback = build_menu_feedback(RclpyTypes(), node_id, command, client_id='csom victim')
-    mapper.send_until(feedback, applied)
+    typed = mapper.set_victim_state(node_id, command)
+    if typed is not None and not typed[0]:
+        print(f'csom victim: the mapper refused: {typed[1]}', file=sys.stderr)
+        return 2
+    if typed is None:  # no typed service: the way RViz's menu goes
+        feedback = build_menu_feedback(RclpyTypes(), node_id, command, client_id='csom victim')
+        mapper.send_until(feedback, applied)
+    else:
+        applied()
     print(f'victim {node_id}: {_DONE[command]}, {states[node_id].value} -> {after[-1].value}')
     return 0
 

@@ -93,6 +93,25 @@ class MapperClient:
         finally:
             node.destroy_publisher(pub)
 
+    def set_victim_state(self, node_id: int, command: str) -> tuple[bool, str] | None:
+        """The typed csom/map/set_victim_state: (success, reason); None where the mapper does
+        not serve it (csom_msgs not built there or here), so the caller sends feedback."""
+        try:
+            from csom_msgs.srv import SetVictimState
+        except ImportError:
+            return None
+        from msg_defs.typed_map import VICTIM_COMMANDS
+
+        codes = {word: code for code, word in VICTIM_COMMANDS.items()}
+        name = self.name(contract.SET_VICTIM_STATE)
+        served = lambda: name in self.client.service_names('csom_msgs/srv/SetVictimState')  # noqa: E731
+        if not self.client.spin_until(served, min(self.timeout, 2.0)):
+            return None
+        res = self.client.call(SetVictimState, name,
+                               SetVictimState.Request(victim_id=node_id, command=codes[command]),
+                               timeout=self.timeout)
+        return bool(res.success), str(res.reason)
+
     def trigger(self, spec: ServiceSpec) -> tuple[bool, str]:
         """Call a Trigger service (csom/save_map, csom/reset): success and message."""
         res = self.client.call(Trigger, self.name(spec), Trigger.Request(), timeout=self.timeout)
