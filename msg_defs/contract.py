@@ -46,6 +46,8 @@ __all__ = [
     'GET_REPORT',
     'GPS_FIX',
     'GPS_FRAME',
+    'GRAPH',
+    'GRAPH_TOPIC',
     'GROUND_TRUTH',
     'IMU',
     'IMU_FRAME',
@@ -60,6 +62,7 @@ __all__ = [
     'ODOMETRY',
     'ODOM_FRAME',
     'PLAN_TO_VICTIM',
+    'PLAN_VICTIM_ROUTE',
     'POSE',
     'POSE_ESTIMATE',
     'POSE_ESTIMATE_QOS',
@@ -68,7 +71,14 @@ __all__ = [
     'SENSOR_PUB_QOS',
     'SENSOR_SUB_QOS',
     'SERVICES',
+    'SET_VICTIM_STATE',
+    'TF',
+    'TF_QOS',
+    'TF_STATIC',
+    'TF_STATIC_QOS',
     'TOPICS',
+    'TYPED_SERVICES',
+    'VICTIMS',
     'VICTIMS_FEEDBACK',
     'VICTIMS_UPDATE',
     'VICTIM_FEEDBACK_QOS',
@@ -341,6 +351,39 @@ VICTIMS_FEEDBACK: Final = TopicSpec(
     "the operator's clicks (RViz) and commands (csom victim): MENU_SELECT on victim_<id>",
 )
 
+TF_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 100)
+"""/tf, both sides (tf2's broadcaster and listener)."""
+TF_STATIC_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.TRANSIENT_LOCAL, 1)
+"""/tf_static, both sides: one message with every static transform, kept for late joiners."""
+TF: Final = TopicSpec(
+    '/tf',
+    'tf2_msgs/msg/TFMessage',
+    TF_QOS,
+    TF_QOS,
+    '',
+    None,
+    "what moves: map -> odom (the mapper's publish_tf), odom -> base_link (the sim's wheels)",
+)
+TF_STATIC: Final = TopicSpec(
+    '/tf_static',
+    'tf2_msgs/msg/TFMessage',
+    TF_STATIC_QOS,
+    TF_STATIC_QOS,
+    '',
+    None,
+    "the sim's sensor frames under base_link, all in one message, transient local",
+)
+GRAPH_TOPIC: Final = TopicSpec(
+    'csom/map/graph',
+    'csom_msgs/msg/Graph',
+    LATCHED_QOS,
+    LATCHED_QOS,
+    MAP_FRAME,
+    1.0,
+    'the typed graph (as csom/map/get_graph answers), transient local: when the map changed, '
+    'at most graph_rate; a late joiner gets the last one',
+)
+
 TOPICS: Final = (CLOCK, GPS_FIX, IMU, *IR_TOPICS, DETECTIONS, CAMERA_INFO, GROUND_TRUTH,
                  MARKERS, POSE_ESTIMATE, VICTIMS_UPDATE, VICTIMS_FEEDBACK)
 """Every topic the sim and the mapper publish, and the feedback the mapper takes (the
@@ -369,8 +412,22 @@ GET_REPORT: Final = ServiceSpec(
     'csom/get_report', 'std_srvs/srv/Trigger',
     'message = the report for responders as JSON (csom_mapper.formats.report)',
 )
+GRAPH: Final = ServiceSpec(
+    'csom/map/get_graph', 'csom_msgs/srv/GetGraph',
+    'the typed graph: nodes, edges, datum and frame')
+VICTIMS: Final = ServiceSpec(
+    'csom/map/get_victims', 'csom_msgs/srv/GetVictims',
+    'the reported victims: state, position, confidence, support, geodetic position, route')
+PLAN_VICTIM_ROUTE: Final = ServiceSpec(
+    'csom/map/plan_victim_route', 'csom_msgs/srv/PlanVictimRoute',
+    'the route over the trusted graph from the entrance to a victim, by its id')
+SET_VICTIM_STATE: Final = ServiceSpec(
+    'csom/map/set_victim_state', 'csom_msgs/srv/SetVictimState',
+    "the operator's confirm, discard or reset of a victim, with success and reason")
+TYPED_SERVICES: Final = (GRAPH, VICTIMS, PLAN_VICTIM_ROUTE, SET_VICTIM_STATE)
+"""The typed contract (csom_msgs, msg_defs/csom_msgs); served where the package is built."""
 SERVICES: Final = (GET_GRAPH, PLAN_TO_VICTIM, SAVE_MAP, RESET, GET_INTERACTIVE_MARKERS,
-                   GET_REPORT)
+                   GET_REPORT, *TYPED_SERVICES)
 
 
 def topic_by_name(name: str) -> TopicSpec:

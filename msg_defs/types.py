@@ -39,6 +39,8 @@ MESSAGE_NAMES: Final = {
     'PoseStamped': 'geometry_msgs/msg/PoseStamped',
     'PoseWithCovariance': 'geometry_msgs/msg/PoseWithCovariance',
     'PoseWithCovarianceStamped': 'geometry_msgs/msg/PoseWithCovarianceStamped',
+    'Transform': 'geometry_msgs/msg/Transform',
+    'TransformStamped': 'geometry_msgs/msg/TransformStamped',
     'Twist': 'geometry_msgs/msg/Twist',
     'TwistWithCovariance': 'geometry_msgs/msg/TwistWithCovariance',
     'Odometry': 'nav_msgs/msg/Odometry',
@@ -78,6 +80,8 @@ class MessageTypes:
     Pose: Any
     PoseStamped: Any
     PoseWithCovariance: Any
+    Transform: Any
+    TransformStamped: Any
     PoseWithCovarianceStamped: Any
     Twist: Any
     TwistWithCovariance: Any
@@ -178,11 +182,14 @@ class RosbagsTypes(MessageTypes):
 
 
 def jazzy_typestore() -> Typestore:
-    """The rosbags type store of ROS 2 Jazzy (what this project writes)."""
+    """The rosbags type store of ROS 2 Jazzy (what this project writes), with our interface
+    packages' messages registered (msg_defs.interface_defs)."""
     # rosbags is not in package.xml: on a ROS install the nodes (RclpyTypes) run without it
     from rosbags.typesys import Stores, get_typestore
 
-    return get_typestore(Stores.ROS2_JAZZY)
+    from msg_defs.interface_defs import register_interfaces
+
+    return register_interfaces(get_typestore(Stores.ROS2_JAZZY))
 
 
 def _split(msgtype: str) -> tuple[str, str, str]:

@@ -82,6 +82,7 @@ from csom_mapper.formats.mapfile import load_som, save_som, som_to_dict
 from csom_mapper.formats.report import victim_report
 from csom_mapper.formats.route_graph import export_route_graph
 from csom_mapper.pipeline.channels import topic_routes
+from csom_mapper.pipeline.health import RejectionRate
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.settings import SETTINGS, check_settings, settings_of
 from csom_mapper.ros.echoes import EchoPublisher
@@ -92,11 +93,13 @@ from csom_mapper.ros.qos_events import DdsLosses
 from csom_mapper.ros.raw_inputs import channel_decoder
 from csom_mapper.ros.rclpy_compat import take_queued
 from csom_mapper.ros.shutdown import StopSignals, drain, init, release, spin_until_stopped
+from csom_mapper.ros.typed_services import TypedMapServices
 from csom_mapper.ros.victim_server import VictimMarkerServer
 from msg_defs import contract
 from msg_defs.builders import build_pose_with_covariance
 from msg_defs.markers import build_map_markers
 from msg_defs.parsers import Rejection
+from msg_defs.transforms import map_odom_transform
 from msg_defs.types import RclpyTypes
 from msg_defs.victim_markers import VictimCommand
 
@@ -160,6 +163,7 @@ class MapperNode(Node):
         self._subs: dict[str, tuple[Any, bool, type, Any]] = {}
         self._pending: dict[str, tuple[type, Any]] = {}
         self.losses = DdsLosses(self.get_logger())
+        self._rejection_rate = RejectionRate()  # /diagnostics' level (csom_mapper.pipeline.health)
         routes = topic_routes(self.pose_source, self.ir_topics,
                               imu=params.victim_position_mode == 'projected')
         for topic, (channel, key) in routes.items():
@@ -173,6 +177,7 @@ class MapperNode(Node):
             to_rclpy_qos(contract.POSE_ESTIMATE.pub_qos)) if self.pose_source == 'fused'
             else None)
         self._pose_published_ns: int | None = None
+        self.tf_pub, self._tf_message = self._tf_publisher(bool(settings['publish_tf']))
         self.echoes = EchoPublisher(self, self.echo_every) if self.echo_every > 0 else None
         self.create_service(Trigger, contract.GET_GRAPH.name, self._on_get_graph)
         self.create_service(GetPlan, contract.PLAN_TO_VICTIM.name, self._on_plan)
@@ -180,7 +185,16 @@ class MapperNode(Node):
         self.create_service(Trigger, contract.RESET.name, self._on_reset)
         self.create_service(Trigger, contract.GET_REPORT.name, self._on_get_report)
         self.victim_markers = VictimMarkerServer(self, self._on_victim_command)
+        self.typed = TypedMapServices.create(self, lambda: self.session.som,
+                                             self._after_victim_change)
+        self.graph_rate: float = settings['graph_rate']
+        self.graph_pub = (self.create_publisher(self.typed.types.Graph, contract.GRAPH_TOPIC.name,
+                                                latched)
+                          if self.typed is not None and self.graph_rate > 0.0 else None)
+        self._graph_due = True
         steady = Clock(clock_type=_STEADY)
+        if self.graph_pub is not None:
+            self.create_timer(1.0 / self.graph_rate, self._publish_graph, clock=steady)
         self.create_timer(0.2, self._subscribe_pending, clock=steady)
         self._marker_timer = self.create_timer(1.0 / self.marker_rate, self._publish_markers,
                                                clock=steady)
@@ -394,6 +408,29 @@ class MapperNode(Node):
         self.markers_pub.publish(build_map_markers(_MESSAGE_TYPES, stamp, nodes, edges,
                                                    frame_id=som.frame))
         self._published_version = version
+        self._graph_due = True
+
+    def _publish_graph(self) -> None:
+        """The typed graph on csom/map/graph once the map changed, at most graph_rate."""
+        if self.typed is None or self.graph_pub is None or not self._graph_due:
+            return
+        self._graph_due = False
+        self.graph_pub.publish(self.typed.graph(self.get_clock().now().nanoseconds))
+
+    def _tf_publisher(self, wanted: bool) -> tuple[Any, Any]:
+        """/tf's publisher and TFMessage for map -> odom (publish_tf, fused only), or Nones."""
+        if not wanted:
+            return None, None
+        if self.pose_pub is None:
+            self.get_logger().warning('publish_tf needs pose_source fused: no map -> odom')
+            return None, None
+        try:
+            from tf2_msgs.msg import TFMessage
+        except ImportError as exc:
+            self.get_logger().warning(f'publish_tf: no tf2_msgs ({exc}); `make` builds one')
+            return None, None
+        pub = self.create_publisher(TFMessage, contract.TF.name, to_rclpy_qos(contract.TF.pub_qos))
+        return pub, TFMessage
 
     def _publish_pose(self) -> None:
         """The estimate on csom/pose when it moved on by a period of header time (or back)."""
@@ -409,6 +446,9 @@ class MapperNode(Node):
         self.pose_pub.publish(build_pose_with_covariance(
             _MESSAGE_TYPES, stamp, contract.POSE_ESTIMATE.frame_id, est.x, est.y, est.yaw, est.cov))
         self._pose_published_ns = stamp
+        if self.tf_pub is not None and (odom := self.session.map_from_odom()) is not None:
+            self.tf_pub.publish(self._tf_message(
+                transforms=[map_odom_transform(_MESSAGE_TYPES, stamp, *odom)]))
 
     def _publish_diagnostics(self) -> None:
         summary = self.session.summary()
@@ -428,11 +468,14 @@ class MapperNode(Node):
                    for topic, n in sorted(counts.items())]
         rejected = sum(summary['rejected'].values())
         missed = losses.total_lost + losses.total_incompatible
+        # a rejection rate that means something is wrong warns; lost input always does
+        rate = self._rejection_rate.update(time.monotonic(), sum(summary['received'].values()),
+                                           rejected)
         status = DiagnosticStatus(
-            level=DiagnosticStatus.OK if not rejected and not missed else DiagnosticStatus.WARN,
+            level=DiagnosticStatus.WARN if rate.warn or missed else DiagnosticStatus.OK,
             name=f'csom_mapper: {self.get_fully_qualified_name()}', hardware_id='csom_mapper',
-            message=f'{summary["nodes"]} nodes, {rejected} messages rejected, DDS: '
-                    f'{losses.describe()}', values=values)
+            message=f'{summary["nodes"]} nodes, {rejected} messages rejected ({rate.text}), '
+                    f'DDS: {losses.describe()}', values=values)
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(msg)
@@ -502,6 +545,10 @@ class MapperNode(Node):
                                    'already, nothing changed')
             return
         self.get_logger().info(f'victim {cmd.node_id} {cmd.command}{who}: now {state}')
+        self._after_victim_change(cmd.node_id)
+
+    def _after_victim_change(self, _node_id: int) -> None:
+        """An operator's command changed a victim: the markers now, and the map file."""
         self._publish_markers(force=True)
         if self.map_file:
             self._autosave()
