@@ -52,6 +52,8 @@ def _last_json(stdout: str) -> dict[str, Any]:
     (' odom_slip = 0, 0.02 ,0.05 ', Sweep('odom_slip', (0.0, 0.02, 0.05))),
     ('gps_noise=1', Sweep('gps_noise', (1.0,))),
     ('gps_noise=0.5,0.1', Sweep('gps_noise', (0.5, 0.1))),
+    ('imu_faults=none, realistic', Sweep('imu_faults', ('none', 'realistic'))),
+    ('odom_faults=realistic,none', Sweep('odom_faults', ('realistic', 'none'))),
 ])
 def test_parse_sweep(text: str, want: Sweep) -> None:
     """NAME=L1,L2,...: spaces allowed, levels as floats in the order given."""
@@ -70,6 +72,8 @@ def test_parse_sweep(text: str, want: Sweep) -> None:
     ('odom_slip=nan', "'nan' must be a number >= 0"),
     ('gps_noise=inf', "'inf' must be a number >= 0"),
     ('gps_noise=0.1,0.10', "'0.10' is given twice"),
+    ('imu_faults=none,bad', "'bad' is no preset \\(one of none, realistic\\)"),
+    ('gps_faults=realistic,realistic', "'realistic' is given twice"),
 ])
 def test_parse_sweep_rejects(text: str, match: str) -> None:
     """Bad sweep syntax raises EvalError saying what is wrong."""
@@ -91,6 +95,9 @@ def test_every_metric_has_a_unit() -> None:
     (['--odom-slip', '0.01', '--sweep', 'odom_slip=0,0.02'], 'replaces --odom-slip'),
     (['--sweep', 'odom_slip=0,0.02', '--no-odometry'], 'needs the odometry'),
     (['--sweep', 'odom_slip=0.02,0.9'], r'odom_slip = 0\.9: odometry slip must be in'),
+    (['--sweep', 'imu_faults=none,realistic', '--imu-faults', 'realistic'],
+     'replaces --imu-faults'),
+    (['--sweep', 'odom_faults=none,realistic', '--no-odometry'], 'needs the odometry'),
 ])
 def test_cli_sweep_errors_exit_2_before_any_run(argv: list[str], match: str, tmp_path: Path,
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
@@ -219,6 +226,44 @@ def test_odom_slip_sweep_without_figures(tmp_path: Path) -> None:
     assert summary['sweep'] == {'odom_slip': [0.05]}
     assert all(len(v) == 1 for metrics in summary['methods'].values() for v in metrics.values())
     assert sorted(p.name for p in out.iterdir()) == ['results.json', 'results.md']
+
+
+def test_imu_faults_sweep_names_its_levels(tmp_path: Path) -> None:
+    """`--sweep imu_faults=none,realistic`: a section and a JSON entry per preset, in order,
+    and the drifting gyro's level is not the fault-free one's."""
+    out = tmp_path / 'out'
+    code, stdout, err = _eval(['--sweep', 'imu_faults=none,realistic', '--json', '--no-figures',
+                               '--out', str(out)])
+    assert code == 0, err
+    summary = _last_json(stdout)
+    assert summary['sweep'] == {'imu_faults': ['none', 'realistic']}
+    assert '## imu_faults = none' in stdout and '## imu_faults = realistic' in stdout
+    doc = json.loads((out / 'results.json').read_text())
+    assert [level['level'] for level in doc['levels']] == ['none', 'realistic']
+    assert {run['level'] for run in doc['runs']} == {'none', 'realistic'}
+    none, drifting = summary['methods']['csom-projected']['victim_error_m']
+    assert none != drifting
+
+
+def test_a_preset_sweep_figure_spaces_its_names(tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """Named levels are drawn at even steps, in the order given, labelled by name."""
+    import matplotlib.pyplot as plt
+
+    figures: list[Any] = []
+    real_close = plt.close
+
+    def keep(fig: Any) -> None:
+        figures.append(fig)
+        real_close(fig)
+
+    monkeypatch.setattr(plt, 'close', keep)
+    save_sweep_figure(tmp_path / 'sweep.png', levels=['none', 'realistic'],
+                      series={'a': {'err': [0.1, 0.2]}}, panels={'err': 'err (m)'},
+                      x_label='imu_faults (preset)')
+    ax = figures[0].axes[0]
+    assert list(ax.lines[0].get_xdata()) == [0.0, 1.0]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ['none', 'realistic']
 
 
 def test_sweep_figure_skips_undefined_means(tmp_path: Path,

@@ -61,6 +61,7 @@ from csom_mapper.evaluation.spec import (
 from csom_mapper.evaluation.sweep import (
     METRIC_UNITS,
     SWEEP_PARAMS,
+    Level,
     Sweep,
     check_sweep,
     evaluate_sweep,
@@ -255,8 +256,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _level_progress(sweep: Sweep) -> Callable[[int, float], None]:
-    def report(index: int, level: float) -> None:
+def _level_progress(sweep: Sweep) -> Callable[[int, Level], None]:
+    def report(index: int, level: Level) -> None:
         print(f'csom eval: {sweep.name} = {level_text(level)} ({index + 1} of '
               f'{len(sweep.levels)})', file=sys.stderr, flush=True)
     return report

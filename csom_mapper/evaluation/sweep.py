@@ -5,12 +5,16 @@ level with that option set to the level, so each level sees the same seeds, worl
 scripted path, and only the option differs. Decisions made here:
 
 - Parameters: `gps_noise` (m; +-scale for the uniform model, sigma for the gaussian one, as
-  --gps-noise) and `odom_slip` (a fraction of each wheel's travel, as --odom-slip). Their
-  table is `SWEEP_PARAMS`; another option is one more row.
-- Levels: numbers >= 0 (finite), at least one, no level twice; they run in the order given,
-  and the figure draws them in ascending order.
-- A sweep replaces the single option: `--sweep gps_noise=...` with `--gps-noise` is refused,
-  and so is a sweep of recorded runs (`--bags`: their sim options are fixed).
+  --gps-noise) and `odom_slip` (a fraction of each wheel's travel, as --odom-slip), and the
+  fault presets `gps_faults`, `odom_faults` and `imu_faults` (as --gps-faults, --odom-faults,
+  --imu-faults: `--sweep imu_faults=none,realistic`). Their table is `SWEEP_PARAMS`; another
+  option is one more row.
+- Levels: numbers >= 0 (finite) or, for a preset, its names; at least one, no level twice;
+  they run in the order given. The figure draws numbers in ascending order, presets in the
+  order given.
+- A sweep replaces the single option: `--sweep gps_noise=...` with `--gps-noise` (or a preset
+  sweep with its preset set to other than 'none') is refused, and so is a sweep of recorded
+  runs (`--bags`: their sim options are fixed).
 - Output: `sweep_document` is results.json (every run with its level, each level's summary),
   `sweep_json` the `--json` line (one mean per level), `sweep_series` the figure's data.
 """
@@ -26,12 +30,21 @@ from typing import Any, Final, NamedTuple
 from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.runner import evaluate
 from csom_mapper.evaluation.simulated import sim_config
-from csom_mapper.evaluation.spec import METHODS, METRICS, EvalOptions, SeedResult
+from csom_mapper.evaluation.spec import (
+    GPS_FAULTS,
+    IMU_FAULTS,
+    METHODS,
+    METRICS,
+    ODOM_FAULTS,
+    EvalOptions,
+    SeedResult,
+)
 from csom_mapper.evaluation.table import results_document
 
 __all__ = [
     'METRIC_UNITS',
     'SWEEP_PARAMS',
+    'Level',
     'Sweep',
     'SweepParam',
     'check_sweep',
@@ -47,17 +60,24 @@ __all__ = [
 
 
 class SweepParam(NamedTuple):
-    """An option a sweep can vary: its EvalOptions field, single-value flag and unit."""
+    """An option a sweep can vary: its EvalOptions field, single-value flag and unit, and
+    for a preset its names (empty: the levels are numbers)."""
 
     field: str
     option: str
     unit: str
+    presets: tuple[str, ...] = ()
 
 
 SWEEP_PARAMS: Final[dict[str, SweepParam]] = {
     'gps_noise': SweepParam('gps_noise', '--gps-noise', 'm'),
     'odom_slip': SweepParam('odom_slip', '--odom-slip', 'fraction'),
+    'gps_faults': SweepParam('gps_faults', '--gps-faults', 'preset', GPS_FAULTS),
+    'odom_faults': SweepParam('odom_faults', '--odom-faults', 'preset', ODOM_FAULTS),
+    'imu_faults': SweepParam('imu_faults', '--imu-faults', 'preset', IMU_FAULTS),
 }
+#: A sweep level: a number, or a preset's name.
+Level = float | str
 
 #: The unit of each metric, for the figure's axes.
 METRIC_UNITS: Final[dict[str, str]] = {
@@ -76,7 +96,7 @@ class Sweep(NamedTuple):
     """A parsed `--sweep NAME=L1,L2,...`: the parameter's name and its levels."""
 
     name: str
-    levels: tuple[float, ...]
+    levels: tuple[Level, ...]
 
     @property
     def param(self) -> SweepParam:
@@ -96,7 +116,16 @@ def parse_sweep(text: str) -> Sweep:
     parts = [part.strip() for part in rest.split(',')]
     if parts == ['']:
         raise EvalError(f'sweep {name}: no levels ({usage})')
-    levels: list[float] = []
+    presets = SWEEP_PARAMS[name].presets
+    if presets:
+        for part in parts:
+            if part not in presets:
+                raise EvalError(f'sweep {name}: level {part!r} is no preset (one of '
+                                f'{", ".join(presets)})')
+            if parts.count(part) > 1:
+                raise EvalError(f'sweep {name}: level {part!r} is given twice')
+        return Sweep(name, tuple(parts))
+    levels: list[Level] = []
     for part in parts:
         try:
             level = float(part)
@@ -110,17 +139,17 @@ def parse_sweep(text: str) -> Sweep:
     return Sweep(name, tuple(levels))
 
 
-def level_text(level: float) -> str:
-    """A level as the tables, folders and progress lines name it: 0.3, 1, 0.05."""
-    return f'{level:g}'
+def level_text(level: Level) -> str:
+    """A level as the tables, folders and progress lines name it: 0.3, 1, 0.05, realistic."""
+    return level if isinstance(level, str) else f'{level:g}'
 
 
-def level_dir(sweep: Sweep, level: float) -> str:
+def level_dir(sweep: Sweep, level: Level) -> str:
     """The folder of one level's seed figures: 'gps_noise_0.3'."""
     return f'{sweep.name}_{level_text(level)}'
 
 
-def level_options(options: EvalOptions, sweep: Sweep, level: float) -> EvalOptions:
+def level_options(options: EvalOptions, sweep: Sweep, level: Level) -> EvalOptions:
     """The options of one level: `options` with the swept field set to `level`."""
     changes: dict[str, Any] = {sweep.param.field: level}
     return replace(options, **changes)
@@ -131,10 +160,11 @@ def check_sweep(options: EvalOptions, sweep: Sweep) -> None:
     odometry slip without odometry, a level the options or the sim refuse (EvalError,
     SimConfigError: ValueErrors)."""
     param = sweep.param
-    if getattr(options, param.field) is not None:
+    unset = 'none' if param.presets else None
+    if getattr(options, param.field) != unset:
         raise EvalError(f'--sweep {sweep.name} replaces {param.option}: give one of the two')
-    if sweep.name == 'odom_slip' and not options.odometry:
-        raise EvalError('--sweep odom_slip needs the odometry (drop --no-odometry)')
+    if sweep.name in ('odom_slip', 'odom_faults') and not options.odometry:
+        raise EvalError(f'--sweep {sweep.name} needs the odometry (drop --no-odometry)')
     for level in sweep.levels:
         try:
             sim_config(level_options(options, sweep, level))
@@ -145,7 +175,7 @@ def check_sweep(options: EvalOptions, sweep: Sweep) -> None:
 def evaluate_sweep(options: EvalOptions, sweep: Sweep, seeds: Sequence[int], *,
                    out_dir: str | Path | None = None, workers: int = 1,
                    progress: Callable[[int, int, SeedResult], None] | None = None,
-                   on_level: Callable[[int, float], None] | None = None,
+                   on_level: Callable[[int, Level], None] | None = None,
                    ) -> list[list[SeedResult]]:
     """`evaluate` at every level, in order: one result list (by seed) per level.
 

@@ -305,19 +305,23 @@ def _pyplot() -> Any:
     return plt
 
 
-def save_sweep_figure(path: str | os.PathLike[str], *, levels: Sequence[float],
+def save_sweep_figure(path: str | os.PathLike[str], *, levels: Sequence[float | str],
                       series: Mapping[str, Mapping[str, Sequence[float | None]]],
                       panels: Mapping[str, str], x_label: str, title: str = '',
                       columns: int = 4) -> None:
     """A sweep: one panel per key of `panels` (its value labels the y axis), in it one line
     per line name of `series` (line -> panel -> one value per level) against the levels,
-    drawn in ascending order. A None value is left out; a line with no value in a panel is
-    not drawn there (a metric that does not apply to that method).
+    drawn in ascending order (names, a preset's levels, at even steps in the order given). A
+    None value is left out; a line with no value in a panel is not drawn there (a metric
+    that does not apply to that method).
     """
     # Inside the function, not at the top: matplotlib is the optional 'plot' extra, and a
     # sweep run with --no-figures (or a machine without it) must never import it.
     plt = _pyplot()
-    order = sorted(range(len(levels)), key=lambda i: levels[i])
+    named = any(isinstance(level, str) for level in levels)
+    xs: list[float] = ([float(i) for i in range(len(levels))] if named
+                       else [float(level) for level in levels])
+    order = sorted(range(len(levels)), key=lambda i: xs[i])
     rows = max(1, math.ceil(len(panels) / columns))
     fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.2 * rows), dpi=100,
                              squeeze=False)
@@ -326,13 +330,15 @@ def save_sweep_figure(path: str | os.PathLike[str], *, levels: Sequence[float],
         for ax, (panel, y_label) in zip(cells, panels.items(), strict=False):
             drawn = 0
             for colour, (name, values) in enumerate(series.items()):
-                points = [(levels[i], values[panel][i]) for i in order
+                points = [(xs[i], values[panel][i]) for i in order
                           if values[panel][i] is not None]
                 if points:  # a line keeps its colour in every panel, drawn or not elsewhere
                     ax.plot([x for x, _ in points], [y for _, y in points], marker='o', ms=4,
                             lw=1.2, color=f'C{colour % 10}', label=name)
                     drawn += 1
             ax.set_title(panel, fontsize=10)
+            if named:
+                ax.set_xticks(xs, [str(level) for level in levels])
             ax.set_xlabel(x_label)
             ax.set_ylabel(y_label)
             ax.grid(alpha=0.3)
