@@ -75,6 +75,7 @@ so their ranges, help and defaults are written here alone.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -97,10 +98,13 @@ from msg_defs.contract import CAMERA_MOUNT, IR_ANGLES, IR_COUNT, IR_KEYS, IR_OFF
 from msg_defs.parsers import Rejection, RejectionCounter
 from msg_defs.person import DEFAULT_PERSON, NOT_A_PERSON, PersonModel, SizeMemory
 
-__all__ = ['FREE_SPACE_SOURCES', 'POSE_SOURCES', 'VICTIM_MODES', 'AssemblerOptions',
-           'ObservationAssembler']
+__all__ = ['FREE_SPACE_SOURCES', 'IMU_MODES', 'POSE_SOURCES', 'VICTIM_MODES',
+           'AssemblerOptions', 'ObservationAssembler']
+
+_LOG = logging.getLogger(__name__)
 
 VICTIM_MODES: Final = VICTIM_POSITION_MODES  # the choices live in csom_mapper.core.params
+IMU_MODES: Final = ('differential', 'rate', 'absolute')
 
 Result = list[Observation | ObstacleSighting | CameraSighting] | Rejection
 #: The start's standard deviation (m) when the datum is known: the robot is put down at the
@@ -141,6 +145,17 @@ class AssemblerOptions:
     yaw_fallback_sigma: float = param_field(
         0.3, "IMU yaw standard deviation (rad) for 'fused' when an Imu has no orientation "
         'covariance', low=0.0, low_open=True)
+    imu_mode: str = param_field(
+        'differential', "how 'fused' uses the IMU (robot_localization's imuN_differential): "
+        "'differential', the change of its yaw between messages turns the heading (an "
+        "integrated gyro's drift is a bias the filter estimates); 'rate', its angular_velocity.z "
+        "integrated does; 'absolute', its yaw is a measurement of the heading (a drift-free, "
+        "magnetometer-referenced IMU). An IMU without orientation is taken as 'rate'",
+        choices=IMU_MODES)
+    imu_relative: bool = param_field(
+        False, "the IMU's yaw has no fixed zero (robot_localization's imuN_relative): it is "
+        "taken relative to its first reading ('absolute'), and that reading does not set the "
+        "heading ('differential'); false: its yaw is ENU, the first reading sets the heading")
     ir_angles: tuple[float, ...] | None = None
     ir_offset: float = param_field(
         IR_OFFSET, 'distance (m) from base_link at which the IR ranges start', low=0.0)
@@ -208,6 +223,8 @@ class PoseEstimator(Protocol):
 
     def update_yaw(self, stamp: float, yaw: float, variance: float) -> UpdateOutcome: ...
 
+    def predict_turn(self, stamp: float, turn: float) -> bool: ...
+
     def state(self) -> PlanarEstimate: ...
 
 
@@ -245,6 +262,13 @@ class ObservationAssembler:
         self._continuous = True
         self._pose_yaw: float | None = None
         self._imu_yaw: float | None = None
+        self._imu_use: str | None = None  # how the estimator takes the IMU, fixed at its first
+        self._imu_zero: tuple[float, float] | None = None  # (first IMU yaw, heading then)
+        self._imu_last: tuple[float, float | None, float | None] | None = None  # stamp, yaw, rate
+        #: IMU messages by how the estimator took them (and 'heading_at_start', once)
+        self.imu_usage: dict[str, int] = {}
+        #: each choice made about the inputs, said once (and logged once)
+        self.notes: list[str] = []
         self._gamma: dict[str, float] = {}
         self._fresh: set[str] = set()
 
@@ -255,6 +279,8 @@ class ObservationAssembler:
         self.emitted = previous.emitted
         self.clamped_ranges = previous.clamped_ranges
         self._sizes = previous._sizes
+        self.imu_usage = previous.imu_usage
+        self.notes = previous.notes
         self._continuous = False
 
     def __repr__(self) -> str:
@@ -375,21 +401,101 @@ class ObservationAssembler:
         return self._on_pose_reading(parsers.parse_pose_stamped(msg))
 
     def on_imu(self, msg: Any) -> Result:
-        """sensor_msgs/Imu: remembers the yaw (used when the pose source has none)."""
+        """sensor_msgs/Imu: remembers the yaw (used when the pose source has none); in
+        'fused' the estimator takes it as `imu_mode` says (see `_imu_mode`)."""
         reading = parsers.parse_imu(msg)
         if isinstance(reading, Rejection):
             return self._reject(reading)
-        self._imu_yaw = reading.yaw
-        if self._estimator is not None:
-            var = reading.yaw_variance or self._yaw_fallback_var
-            try:
-                outcome = self._estimator.update_yaw(reading.stamp, reading.yaw, var)
-            except ValueError as exc:
-                return self._reject(Rejection('pose_filter', str(exc)))
-            if not outcome.accepted:
-                return self._reject(Rejection('yaw_outlier', 'gated out by the pose filter'))
-            if self.position is not None:
-                return self._estimated(reading.stamp, outcome.reset, emit=False)
+        if reading.yaw is not None:
+            self._imu_yaw = reading.yaw
+        if self._estimator is None:
+            return []
+        mode = self._imu_mode(reading)
+        try:
+            if mode == 'absolute':
+                return self._imu_absolute(reading)
+            return self._imu_turn(reading, mode)
+        except ValueError as exc:
+            return self._reject(Rejection('pose_filter', str(exc)))
+
+    def _note(self, text: str) -> None:
+        """Say a choice once: kept in `notes` and logged at INFO."""
+        if text not in self.notes:
+            self.notes.append(text)
+            _LOG.info(text)
+
+    def _imu_mode(self, reading: parsers.ImuReading) -> str:
+        """How the estimator takes this IMU: `imu_mode`, or 'rate' for an IMU whose first
+        message has no orientation (orientation_covariance[0] -1); fixed at the first message,
+        said once."""
+        if self._imu_use is None:
+            mode = self.options.imu_mode
+            if reading.yaw is None and mode != 'rate':
+                mode = 'rate'
+                self._note(f"IMU: no orientation (orientation_covariance[0] -1): its "
+                           f"angular_velocity.z is integrated ('rate'), not imu_mode "
+                           f"{self.options.imu_mode!r}")
+            else:
+                self._note(f'IMU: imu_mode {mode!r}'
+                           + (', relative' if self.options.imu_relative else ''))
+            self._imu_use = mode
+        return self._imu_use
+
+    def _count_imu(self, use: str) -> None:
+        self.imu_usage[use] = self.imu_usage.get(use, 0) + 1
+
+    def _imu_absolute(self, reading: parsers.ImuReading) -> Result:
+        """The IMU's yaw as a measurement of the heading (relative: its change since the
+        first reading, added to the heading then)."""
+        assert self._estimator is not None
+        if reading.yaw is None:
+            return self._reject(Rejection('imu_no_orientation', "imu_mode 'absolute'"))
+        yaw = reading.yaw
+        if self.options.imu_relative:
+            if self._imu_zero is None:
+                self._imu_zero = (yaw, self._estimator.state().yaw)
+            yaw = self._imu_zero[1] + (yaw - self._imu_zero[0])
+        var = reading.yaw_variance or self._yaw_fallback_var
+        outcome = self._estimator.update_yaw(reading.stamp, yaw, var)
+        if not outcome.accepted:
+            return self._reject(Rejection('yaw_outlier', 'gated out by the pose filter'))
+        self._count_imu('absolute')
+        if self.position is not None:
+            return self._estimated(reading.stamp, outcome.reset, emit=False)
+        return []
+
+    def _imu_turn(self, reading: parsers.ImuReading, mode: str) -> Result:
+        """The IMU's turn since its previous message as the estimator's heading motion:
+        its yaw's change ('differential') or its rate integrated by the trapezoid ('rate').
+        In 'differential' and not relative, the first reading sets the heading once (as
+        robot_localization's navsat_transform_node takes its yaw from the IMU)."""
+        assert self._estimator is not None
+        if mode == 'differential' and reading.yaw is None:
+            return self._reject(Rejection('imu_no_orientation', "imu_mode 'differential'"))
+        if mode == 'rate' and reading.rate is None:
+            return self._reject(Rejection('imu_no_rate', "imu_mode 'rate'"))
+        last, stamp = self._imu_last, reading.stamp
+        self._imu_last = (stamp, reading.yaw, reading.rate)
+        if last is None:
+            if mode == 'differential' and not self.options.imu_relative:
+                assert reading.yaw is not None
+                var = reading.yaw_variance or self._yaw_fallback_var
+                outcome = self._estimator.update_yaw(stamp, reading.yaw, var)
+                self._count_imu('heading_at_start')
+                self._note('IMU: its first yaw sets the heading (imu_relative false)')
+                if not outcome.accepted:
+                    return self._reject(Rejection('yaw_outlier', 'gated out by the pose filter'))
+            turn = 0.0
+        elif mode == 'differential':
+            assert reading.yaw is not None and last[1] is not None
+            turn = math.remainder(reading.yaw - last[1], 2.0 * math.pi)
+        else:
+            assert reading.rate is not None and last[2] is not None
+            turn = 0.5 * (reading.rate + last[2]) * (stamp - last[0])
+        self._estimator.predict_turn(stamp, turn)
+        self._count_imu(mode)
+        if self.position is not None:
+            return self._estimated(stamp, False, emit=False)
         return []
 
     # -- the fused pose ----------------------------------------------------------------------

@@ -65,8 +65,10 @@ REASONS: Final = {
     'range_limits_invalid': 'Range min_range/max_range not finite, negative or min > max',
     'range_outside_limits': 'finite Range reading outside [min_range, max_range] (REP 117'
     ' says +inf / -inf there)',
-    'imu_no_orientation': 'Imu orientation_covariance[0] == -1 (no orientation estimate)',
-    'imu_nan': 'Imu orientation not finite',
+    'imu_no_orientation': 'Imu with neither an orientation nor an angular velocity (both'
+    ' covariances\' first element -1), or without the orientation imu_mode needs (assembler)',
+    'imu_no_rate': "Imu without the angular velocity imu_mode 'rate' needs (assembler)",
+    'imu_nan': 'Imu orientation not finite, or no orientation and angular_velocity.z not finite',
     'imu_orientation_invalid': 'Imu orientation quaternion of zero length',
     'pose_nan': 'Odometry / PoseStamped position or orientation not finite',
     'cloud_layout': 'PointCloud2 sizes disagree (offsets, point_step, row_step, data length)',
@@ -161,13 +163,17 @@ class RangeReading(NamedTuple):
 
 
 class ImuReading(NamedTuple):
-    """An orientation from an Imu: yaw (rad, about +z, ENU) and the normalised quaternion."""
+    """What an Imu gives the planar pose: yaw (rad, about +z, ENU) and the normalised
+    quaternion (both None when orientation_covariance[0] is -1: no orientation), and the rate
+    about z (rad/s; None when angular_velocity_covariance[0] is -1 or it is not finite)."""
 
-    yaw: float
-    quaternion: tuple[float, float, float, float]
+    yaw: float | None
+    quaternion: tuple[float, float, float, float] | None
     stamp: float
     frame_id: str
     yaw_variance: float = 0.0  # orientation_covariance[8], rad^2; 0 = not given
+    rate: float | None = None  # angular_velocity.z
+    rate_variance: float = 0.0  # angular_velocity_covariance[8], (rad/s)^2; 0 = not given
 
 
 class PoseReading(NamedTuple):
@@ -387,16 +393,35 @@ def parse_range(msg: Any, *, clamp: bool = False) -> RangeReading:
 @_guarded
 def parse_imu(msg: Any) -> ImuReading:
     """sensor_msgs/Imu -> ImuReading | Rejection ('imu_no_orientation', 'imu_nan',
-    'imu_orientation_invalid')."""
+    'imu_orientation_invalid').
+
+    A covariance whose first element is -1 means that field is not given (sensor_msgs/Imu): an
+    IMU without orientation (a bare gyro) still gives its rate about z. A rate that is not
+    finite is not given, unless it is all the message has ('imu_nan').
+    """
     stamp, frame_id = _stamp(msg)
+    rate: float | None = None
+    rate_var = 0.0
+    if float(msg.angular_velocity_covariance[0]) != -1.0:
+        rate = float(msg.angular_velocity.z)
+        rate_var = float(msg.angular_velocity_covariance[8])
+        rate_var = rate_var if math.isfinite(rate_var) and rate_var > 0.0 else 0.0
+        if not math.isfinite(rate):
+            rate = None
     if float(msg.orientation_covariance[0]) == -1.0:
-        raise _Reject('imu_no_orientation', 'orientation_covariance[0] == -1')
+        if rate is None:
+            if float(msg.angular_velocity_covariance[0]) != -1.0:
+                raise _Reject('imu_nan', f'no orientation, angular_velocity.z '
+                              f'{float(msg.angular_velocity.z)}')
+            raise _Reject('imu_no_orientation', 'orientation_covariance[0] == -1 and '
+                          'angular_velocity_covariance[0] == -1')
+        return ImuReading(None, None, stamp, frame_id, 0.0, rate, rate_var)
     q = _quaternion(msg.orientation, 'imu_nan')
     if q is None:
         raise _Reject('imu_orientation_invalid', 'zero quaternion')
     yaw_var = float(msg.orientation_covariance[8])
     yaw_var = yaw_var if math.isfinite(yaw_var) and yaw_var > 0.0 else 0.0
-    return ImuReading(quaternion_to_yaw(*q), q, stamp, frame_id, yaw_var)
+    return ImuReading(quaternion_to_yaw(*q), q, stamp, frame_id, yaw_var, rate, rate_var)
 
 
 #: Indices of x, y and yaw in a 6x6 pose covariance (x, y, z, roll, pitch, yaw).

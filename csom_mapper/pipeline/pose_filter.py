@@ -92,6 +92,7 @@ __all__ = ['FilterCounters', 'Pose2D', 'PoseEstimate', 'PoseFilter', 'PoseFilter
 _TWO_PI: Final = 2.0 * math.pi
 _MATRIX_TOLERANCE: Final = 1e-9  # relative to the largest diagonal entry
 _HEADING_KNOWN: Final = 0.1 ** 2  # rad^2: the GPS bias is estimated only with a known heading
+_N: Final = 6  # states: x, y, yaw, GPS bias east, north, gyro bias
 
 
 class PoseFilterError(CsomError, ValueError):
@@ -141,6 +142,17 @@ class PoseFilterParams:
         'gps_bias_tau), estimated as two more states; 0: white noise only', low=0.0, high=0.99)
     gps_bias_tau: float = param_field(
         30.0, 'time constant (s) of the GPS bias', low=0.0, high=1e6, low_open=True)
+    gyro_noise: float = param_field(
+        1e-6, "a turn input's yaw variance per second (rad^2/s: the gyro's angle random walk "
+        'squared)', low=0.0, high=1.0)
+    gyro_scale_noise: float = param_field(
+        1e-4, "a turn input's yaw variance per radian turned (rad^2/rad: a 1 % scale error)",
+        low=0.0, high=1.0)
+    gyro_bias_sigma: float = param_field(
+        0.002, "the gyro bias's prior standard deviation (rad/s) at the first turn input",
+        low=0.0, high=1.0)
+    gyro_bias_walk: float = param_field(
+        5e-5, 'how fast the gyro bias wanders (rad/s per sqrt(s))', low=0.0, high=1.0)
 
     def __post_init__(self) -> None:
         """Each value checked by its spec."""
@@ -195,6 +207,8 @@ class FilterCounters(NamedTuple):
     yaw_accepted: int
     yaw_rejected: int
     yaw_resets: int
+    turns: int = 0
+    turn_gaps: int = 0
 
 
 class _Run(NamedTuple):
@@ -251,8 +265,11 @@ class PoseFilter:
         self._bias_east = self._bias_north = 0.0
         # rows of Python floats: scalar work on them is several times faster than numpy's on
         # a 5x5 array; only the fix's update goes through numpy (module docstring, Speed)
-        self._covariance = [[0.0] * 5 for _ in range(5)]
+        self._covariance = [[0.0] * _N for _ in range(_N)]
         self._covariance[2][2] = p.initial_yaw_variance
+        self._gyro_bias = 0.0  # rad/s, the sixth state: it joins at the first turn input
+        self._gyro_known = False
+        self._turn_stamp: float | None = None  # the last turn input's stamp
         self._bias_covariance = ((0.0, 0.0), (0.0, 0.0))  # the bias's stationary covariance
         self._bias_known = False  # its prior is set at the first fix (from that fix's covariance)
         self._bias_aged_to: float | None = None  # the bias is aged up to here
@@ -279,8 +296,8 @@ class PoseFilter:
         self._age_bias(stamp)
         self._x, self._y = x, y
         pm = self._covariance
-        pm[0][:] = [0.0] * 5
-        pm[1][:] = [0.0] * 5
+        pm[0][:] = [0.0] * _N
+        pm[1][:] = [0.0] * _N
         for row in pm:
             row[0] = row[1] = 0.0
         pm[0][0] = pm[1][1] = variance
@@ -315,12 +332,16 @@ class PoseFilter:
                 q = None
         if q is None:
             q = self._default_increment_cov(dx, dy, dyaw)
+        if self._gyro_carries(stamp):
+            # the IMU's turns carry the yaw: the wheels' turn and its noise are left out
+            dyaw = 0.0
+            q = (q[0], q[1], 0.0, q[3], 0.0, 0.0)
         c, s = math.cos(self._yaw), math.sin(self._yaw)
         mx, my = c * dx - s * dy, s * dx + c * dy
         # P = F P F^T, F the identity but for d(x, y)/d(yaw) = (-my, mx): a row and a column op
         pm = self._covariance
         r0, r1, r2 = pm[0], pm[1], pm[2]
-        for j in range(5):
+        for j in range(_N):
             r0[j] -= my * r2[j]
             r1[j] += mx * r2[j]
         for row in pm:
@@ -341,6 +362,36 @@ class PoseFilter:
         self._yaw = _wrap(self._yaw + dyaw)
         self._noise_added_to = stamp
 
+    def predict_turn(self, stamp: float, turn: float) -> bool:
+        """The IMU's turn (rad) since its previous turn input (its yaw's change, or its rate
+        integrated): yaw += turn - gyro_bias dt. False when it only set the reference (the
+        first, or after a gap longer than `odometry_timeout`, when the wheels carried the yaw)."""
+        stamp = self._checked_stamp(stamp)
+        (turn,) = _finite('turn', turn)
+        p = self.params
+        self._stamp = stamp
+        self._age_bias(stamp)
+        previous, self._turn_stamp = self._turn_stamp, stamp
+        self._counts['turns'] += 1
+        pm = self._covariance
+        if not self._gyro_known:
+            self._gyro_known = True
+            pm[5][5] = p.gyro_bias_sigma * p.gyro_bias_sigma
+        if previous is None or stamp - previous > p.odometry_timeout:
+            self._counts['turn_gaps'] += previous is not None
+            return False
+        dt = stamp - previous
+        # P = F P F^T, F the identity but for d(yaw)/d(gyro bias) = -dt: a row and a column op
+        r2, r5 = pm[2], pm[5]
+        for j in range(_N):
+            r2[j] -= dt * r5[j]
+        for row in pm:
+            row[2] -= dt * row[5]
+        r2[2] += p.gyro_noise * dt + p.gyro_scale_noise * abs(turn)
+        r5[5] += p.gyro_bias_walk * p.gyro_bias_walk * dt
+        self._yaw = _wrap(self._yaw + turn - self._gyro_bias * dt)
+        return True
+
     def update_gps(self, stamp: float, east: float, north: float,
                    cov: Sequence[Sequence[float]] | np.ndarray) -> UpdateResult:
         """A fix in local ENU metres with its 2x2 covariance (NavSatFix position_covariance)."""
@@ -359,16 +410,19 @@ class PoseFilter:
             self._bias_covariance = ((r[0] * share, r[1] * share), (r[1] * share, r[2] * share))
             if not self._bias_known:
                 self._bias_known = True
-                for row in self._covariance[:3]:
-                    row[3:] = (0.0, 0.0)
-                self._covariance[3] = [0.0, 0.0, 0.0, *self._bias_covariance[0]]
-                self._covariance[4] = [0.0, 0.0, 0.0, *self._bias_covariance[1]]
+                for row in (*self._covariance[:3], self._covariance[5]):
+                    row[3:5] = (0.0, 0.0)
+                self._covariance[3] = [0.0, 0.0, 0.0, *self._bias_covariance[0], 0.0]
+                self._covariance[4] = [0.0, 0.0, 0.0, *self._bias_covariance[1], 0.0]
         if not self._initialised:
             self._reset_to_fix(stamp, east, north, rw)
             self._counts['gps_resets'] += 1
             return UpdateResult(True, 0.0, True)
-        pm = np.array(self._covariance)
-        # the fix sees position + bias: H = [I2, 0, I2]
+        # until the gyro bias joins (the first turn input) its row and column are zero: the
+        # update runs on the first five states, the same products as a 5-state filter's
+        n = _N if self._gyro_known else 5
+        pm = np.array(self._covariance if n == _N else [row[:5] for row in self._covariance[:5]])
+        # the fix sees position + bias: H = [I2, 0, I2, 0]
         pht = pm[:, 0:2] + pm[:, 3:5]
         hph = pht[0:2] + pht[3:5]
         nx, ny = east - (self._x + self._bias_east), north - (self._y + self._bias_north)
@@ -390,16 +444,19 @@ class PoseFilter:
             return UpdateResult(False, d2, False)
         det = s11 * s22 - s12 * s12
         gain = pht @ np.array(((s22, -s12), (-s12, s11))) / det  # K = P H^T S^-1, 5x2
-        dx, dy, dyaw, dbx, dby = (gain @ (nx, ny)).tolist()
+        dx, dy, dyaw, dbx, dby, *dbg = (gain @ (nx, ny)).tolist()
         self._x += dx
         self._y += dy
         self._yaw = _wrap(self._yaw + dyaw)
         self._bias_east += dbx
         self._bias_north += dby
+        if dbg:
+            self._gyro_bias += dbg[0]
         pm -= gain @ pht.T
         pm += pm.T
         pm *= 0.5
-        self._covariance = pm.tolist()
+        rows = pm.tolist()
+        self._covariance = rows if n == _N else [[*row, 0.0] for row in rows] + [[0.0] * _N]
         self._gps_run = None
         self._counts['gps_accepted'] += 1
         return UpdateResult(True, d2, False)
@@ -429,7 +486,7 @@ class PoseFilter:
                 self._counts['yaw_rejected'] += 1
                 return UpdateResult(False, d2, False)
             self._yaw = _wrap(yaw)
-            pm[2][:] = [0.0] * 5
+            pm[2][:] = [0.0] * _N
             for row in pm:
                 row[2] = 0.0
             pm[2][2] = variance
@@ -439,14 +496,15 @@ class PoseFilter:
             return UpdateResult(True, d2, True)
         col = [row[2] for row in pm]
         gain = [c / s for c in col]
-        dx, dy, dyaw, dbx, dby = (g * nu for g in gain)
+        dx, dy, dyaw, dbx, dby, dbg = (g * nu for g in gain)
         self._x += dx
         self._y += dy
         self._yaw = _wrap(self._yaw + dyaw)
         self._bias_east += dbx
         self._bias_north += dby
+        self._gyro_bias += dbg
         for g, row in zip(gain, pm, strict=True):
-            for j in range(5):
+            for j in range(_N):
                 row[j] -= g * col[j]
         self._yaw_run = None
         self._yaw_measured = True
@@ -461,6 +519,10 @@ class PoseFilter:
         cov = ((c[0][0], c[0][1], c[0][2]), (c[1][0], c[1][1], c[1][2]),
                (c[2][0], c[2][1], c[2][2]))
         return PoseEstimate(self._stamp, self._x, self._y, self._yaw, cov, self._initialised)
+
+    def gyro_bias(self) -> tuple[float, float]:
+        """The estimated gyro bias (rad/s) and its variance; (0, 0) before a turn input."""
+        return (self._gyro_bias, self._covariance[5][5])
 
     def gps_bias(self) -> tuple[float, float]:
         """The estimated GPS bias (east, north, m): a fix reads position + bias + noise."""
@@ -511,6 +573,11 @@ class PoseFilter:
         return (v_along * ux * ux + v_cross * uy * uy, (v_along - v_cross) * ux * uy, 0.0,
                 v_along * uy * uy + v_cross * ux * ux, 0.0, v_yaw)
 
+    def _gyro_carries(self, stamp: float) -> bool:
+        """Whether the IMU's turns carry the yaw: one came within `odometry_timeout`."""
+        turned = self._turn_stamp
+        return turned is not None and stamp - turned <= self.params.odometry_timeout
+
     def _age_bias(self, stamp: float) -> None:
         """The bias's Gauss-Markov step to `stamp`: b *= a, P_bb = a^2 P_bb + (1 - a^2) B."""
         if self._bias_aged_to is None or not self._bias_known:
@@ -524,8 +591,8 @@ class PoseFilter:
         self._bias_east *= a
         self._bias_north *= a
         pm = self._covariance
-        for row in pm[3:]:
-            for j in range(5):
+        for row in pm[3:5]:
+            for j in range(_N):
                 row[j] *= a
         for row in pm:
             row[3] *= a
@@ -549,7 +616,8 @@ class PoseFilter:
             pm = self._covariance
             pm[0][0] += q
             pm[1][1] += q
-            pm[2][2] += self.params.gps_only_yaw_noise * dt
+            if not self._gyro_carries(stamp):
+                pm[2][2] += self.params.gps_only_yaw_noise * dt
         self._noise_added_to = stamp
         self._walked = odom is not None
         return False
@@ -561,12 +629,14 @@ class PoseFilter:
         (b00, b01), (b10, b11) = self._bias_covariance
         self._x, self._y = east, north
         self._bias_east = self._bias_north = 0.0
-        ptt = self._covariance[2][2]
-        self._covariance = [[rw[0] + b00, rw[1] + b01, 0.0, -b00, -b01],
-                   [rw[1] + b10, rw[2] + b11, 0.0, -b10, -b11],
-                   [0.0, 0.0, ptt, 0.0, 0.0],
-                   [-b00, -b01, 0.0, b00, b01],
-                   [-b10, -b11, 0.0, b10, b11]]
+        pm = self._covariance
+        ptt, ptg, pgg = pm[2][2], pm[2][5], pm[5][5]
+        self._covariance = [[rw[0] + b00, rw[1] + b01, 0.0, -b00, -b01, 0.0],
+                   [rw[1] + b10, rw[2] + b11, 0.0, -b10, -b11, 0.0],
+                   [0.0, 0.0, ptt, 0.0, 0.0, ptg],
+                   [-b00, -b01, 0.0, b00, b01, 0.0],
+                   [-b10, -b11, 0.0, b10, b11, 0.0],
+                   [0.0, 0.0, ptg, 0.0, 0.0, pgg]]
         self._after_reset(stamp)
 
     def _after_reset(self, stamp: float) -> None:

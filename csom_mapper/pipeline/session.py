@@ -93,6 +93,12 @@ class SessionOptions:
     reorder_window: float = setting('reorder_window').default
     gps_fallback_sigma: float = setting('gps_fallback_sigma').default
     yaw_fallback_sigma: float = setting('yaw_fallback_sigma').default
+    imu_mode: str = setting('imu_mode').default
+    imu_relative: bool = setting('imu_relative').default
+    gyro_noise: float = setting('gyro_noise').default
+    gyro_scale_noise: float = setting('gyro_scale_noise').default
+    gyro_bias_sigma: float = setting('gyro_bias_sigma').default
+    gyro_bias_walk: float = setting('gyro_bias_walk').default
     gps_bias_share: float = setting('gps_bias_share').default
     gps_bias_tau: float = setting('gps_bias_tau').default
     on_time_jump: str = setting('on_time_jump').default
@@ -188,13 +194,16 @@ class MappingSession:
         datum = o.datum if o.datum is not None else self.som.datum
         # the session keeps the filter it hands the assembler, to read its full estimate
         self._pose_filter = PoseFilter(PoseFilterParams(
-            gps_bias_share=o.gps_bias_share, gps_bias_tau=o.gps_bias_tau)
+            gps_bias_share=o.gps_bias_share, gps_bias_tau=o.gps_bias_tau,
+            gyro_noise=o.gyro_noise, gyro_scale_noise=o.gyro_scale_noise,
+            gyro_bias_sigma=o.gyro_bias_sigma, gyro_bias_walk=o.gyro_bias_walk)
         ) if o.pose_source == 'fused' else None
         self.assembler = ObservationAssembler(AssemblerOptions(
             pose_source=o.pose_source, victim_mode=self.som.params.victim_position_mode,
             ir_keys=o.ir_keys, datum=datum, free_space_from=o.free_space_from,
             default_free_confidence=o.default_free_confidence, clamp_ranges=o.clamp_ranges,
             gps_fallback_sigma=o.gps_fallback_sigma, yaw_fallback_sigma=o.yaw_fallback_sigma,
+            imu_mode=o.imu_mode, imu_relative=o.imu_relative,
             ir_angles=o.ir_angles if len(o.ir_angles) == len(o.ir_keys) else (),
             ir_offset=o.ir_offset, person=o.person,
         ), pose_estimator=self._pose_filter)

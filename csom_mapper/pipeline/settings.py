@@ -73,6 +73,18 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
     _assembler('pose_source'),
     _assembler('gps_fallback_sigma'),
     _assembler('yaw_fallback_sigma'),
+    _assembler('imu_mode'),
+    _assembler('imu_relative'),
+    _setting('gyro_noise', _FILTER.gyro_noise, "for 'fused' with imu_mode 'differential' or "
+             "'rate': the heading variance a turn input adds per second (rad^2/s, the gyro's "
+             'angle random walk squared)', scope='session', low=0.0, high=1.0),
+    _setting('gyro_scale_noise', _FILTER.gyro_scale_noise, 'and per radian turned '
+             '(rad^2/rad, a scale error)', scope='session', low=0.0, high=1.0),
+    _setting('gyro_bias_sigma', _FILTER.gyro_bias_sigma, "the gyro bias's prior standard "
+             'deviation (rad/s), estimated as a filter state', scope='session', low=0.0,
+             high=1.0),
+    _setting('gyro_bias_walk', _FILTER.gyro_bias_walk, 'how fast that bias wanders (rad/s '
+             'per sqrt(s))', scope='session', low=0.0, high=1.0),
     _setting('gps_bias_share', _FILTER.gps_bias_share, "for 'fused' with odometry: the share "
              "of a fix's reported variance that is a slowly wandering bias (multipath, "
              'atmosphere), estimated as two more filter states; the rest is white noise '
