@@ -69,6 +69,18 @@
     gps_fallback_sigma: 3.0
     # IMU yaw standard deviation (rad) for 'fused' when an Imu has no orientation covariance (> 0)
     yaw_fallback_sigma: 0.3
+    # how 'fused' uses the IMU (robot_localization's imuN_differential): 'differential', the change of its yaw between messages turns the heading (an integrated gyro's drift is a bias the filter estimates); 'rate', its angular_velocity.z integrated does; 'absolute', its yaw is a measurement of the heading (a drift-free, magnetometer-referenced IMU). An IMU without orientation is taken as 'rate' (one of 'differential', 'rate', 'absolute')
+    imu_mode: 'differential'
+    # the IMU's yaw has no fixed zero (robot_localization's imuN_relative): it is taken relative to its first reading ('absolute'), and that reading does not set the heading ('differential'); false: its yaw is ENU, the first reading sets the heading
+    imu_relative: false
+    # for 'fused' with imu_mode 'differential' or 'rate': the gyro's angle random walk (rad/sqrt(s)); a turn adds its square per second to the heading's variance (a number in [0, 1])
+    gyro_arw: 0.001
+    # the gyro's scale error (a fraction, 1 sigma); a turn adds its square per radian turned (a number in [0, 1])
+    gyro_scale_error: 0.01
+    # the gyro bias's prior standard deviation (rad/s), estimated as a filter state (a number in [0, 1])
+    gyro_bias_sigma: 0.002
+    # how fast that bias wanders (rad/s per sqrt(s)) (a number in [0, 1])
+    gyro_bias_walk: 5.0e-05
     # for 'fused' with odometry: the share of a fix's reported variance that is a slowly wandering bias (multipath, atmosphere), estimated as two more filter states; the rest is white noise (0 = white only, as robot_localization) (a number in [0, 0.99])
     gps_bias_share: 0.5
     # time constant (s) of that bias (Gauss-Markov) (> 0)

@@ -142,12 +142,12 @@ class PoseFilterParams:
         'gps_bias_tau), estimated as two more states; 0: white noise only', low=0.0, high=0.99)
     gps_bias_tau: float = param_field(
         30.0, 'time constant (s) of the GPS bias', low=0.0, high=1e6, low_open=True)
-    gyro_noise: float = param_field(
-        1e-6, "a turn input's yaw variance per second (rad^2/s: the gyro's angle random walk "
-        'squared)', low=0.0, high=1.0)
-    gyro_scale_noise: float = param_field(
-        1e-4, "a turn input's yaw variance per radian turned (rad^2/rad: a 1 % scale error)",
-        low=0.0, high=1.0)
+    gyro_arw: float = param_field(
+        0.001, "the gyro's angle random walk (rad/sqrt(s)): a turn input's heading variance is "
+        'gyro_arw^2 per second', low=0.0, high=1.0)
+    gyro_scale_error: float = param_field(
+        0.01, "the gyro's scale error (a fraction, 1 sigma): plus gyro_scale_error^2 per radian "
+        'turned', low=0.0, high=1.0)
     gyro_bias_sigma: float = param_field(
         0.002, "the gyro bias's prior standard deviation (rad/s) at the first turn input",
         low=0.0, high=1.0)
@@ -387,7 +387,8 @@ class PoseFilter:
             r2[j] -= dt * r5[j]
         for row in pm:
             row[2] -= dt * row[5]
-        r2[2] += p.gyro_noise * dt + p.gyro_scale_noise * abs(turn)
+        arw, scale = p.gyro_arw, p.gyro_scale_error
+        r2[2] += arw * arw * dt + scale * scale * abs(turn)
         r5[5] += p.gyro_bias_walk * p.gyro_bias_walk * dt
         self._yaw = _wrap(self._yaw + turn - self._gyro_bias * dt)
         return True

@@ -95,8 +95,8 @@ class SessionOptions:
     yaw_fallback_sigma: float = setting('yaw_fallback_sigma').default
     imu_mode: str = setting('imu_mode').default
     imu_relative: bool = setting('imu_relative').default
-    gyro_noise: float = setting('gyro_noise').default
-    gyro_scale_noise: float = setting('gyro_scale_noise').default
+    gyro_arw: float = setting('gyro_arw').default
+    gyro_scale_error: float = setting('gyro_scale_error').default
     gyro_bias_sigma: float = setting('gyro_bias_sigma').default
     gyro_bias_walk: float = setting('gyro_bias_walk').default
     gps_bias_share: float = setting('gps_bias_share').default
@@ -195,7 +195,7 @@ class MappingSession:
         # the session keeps the filter it hands the assembler, to read its full estimate
         self._pose_filter = PoseFilter(PoseFilterParams(
             gps_bias_share=o.gps_bias_share, gps_bias_tau=o.gps_bias_tau,
-            gyro_noise=o.gyro_noise, gyro_scale_noise=o.gyro_scale_noise,
+            gyro_arw=o.gyro_arw, gyro_scale_error=o.gyro_scale_error,
             gyro_bias_sigma=o.gyro_bias_sigma, gyro_bias_walk=o.gyro_bias_walk)
         ) if o.pose_source == 'fused' else None
         self.assembler = ObservationAssembler(AssemblerOptions(

@@ -75,11 +75,12 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
     _assembler('yaw_fallback_sigma'),
     _assembler('imu_mode'),
     _assembler('imu_relative'),
-    _setting('gyro_noise', _FILTER.gyro_noise, "for 'fused' with imu_mode 'differential' or "
-             "'rate': the heading variance a turn input adds per second (rad^2/s, the gyro's "
-             'angle random walk squared)', scope='session', low=0.0, high=1.0),
-    _setting('gyro_scale_noise', _FILTER.gyro_scale_noise, 'and per radian turned '
-             '(rad^2/rad, a scale error)', scope='session', low=0.0, high=1.0),
+    _setting('gyro_arw', _FILTER.gyro_arw, "for 'fused' with imu_mode 'differential' or "
+             "'rate': the gyro's angle random walk (rad/sqrt(s)); a turn adds its square per "
+             "second to the heading's variance", scope='session', low=0.0, high=1.0),
+    _setting('gyro_scale_error', _FILTER.gyro_scale_error, "the gyro's scale error (a "
+             'fraction, 1 sigma); a turn adds its square per radian turned', scope='session',
+             low=0.0, high=1.0),
     _setting('gyro_bias_sigma', _FILTER.gyro_bias_sigma, "the gyro bias's prior standard "
              'deviation (rad/s), estimated as a filter state', scope='session', low=0.0,
              high=1.0),
@@ -283,4 +284,7 @@ def _yaml_value(value: Any) -> str:
         return "'" + value.replace("'", "''") + "'"
     if isinstance(value, tuple):
         return '[' + ', '.join(_yaml_value(v) for v in value) + ']'
-    return repr(value)
+    text = repr(value)
+    # YAML 1.1 (PyYAML, ROS parameter files) reads 5e-05 as a string: a float needs its dot
+    return text.replace('e', '.0e', 1) if isinstance(value, float) and 'e' in text and (
+        '.' not in text) else text
