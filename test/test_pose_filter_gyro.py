@@ -3,13 +3,21 @@ state, the heading from GPS course, and a heading covariance that grows through 
 
 from __future__ import annotations
 
+import itertools
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
 
 from csom_mapper.pipeline.pose_filter import PoseFilter, PoseFilterError, PoseFilterParams
+from msg_defs import builders, parsers
+from msg_defs.assembler import AssemblerOptions, ObservationAssembler
+from msg_defs.parsers import Rejection
+from msg_defs.types import RclpyTypes
+
+RCLPY = RclpyTypes()
+DATUM = (47.0, 8.0, 400.0)
 
 DT = 0.05  # 20 Hz wheel odometry and IMU
 GPS_EVERY = 4  # a fix every 4th step: 5 Hz
@@ -111,7 +119,7 @@ def test_heading_from_gps_course() -> None:
     """The heading is unknown at the start (no IMU yaw; the odom frame is 40 deg off): the
     fixes along the track give it, and its variance shrinks from the prior's."""
     path = square_path(40.0, heading=math.radians(40.0))
-    f, trace = drive(path, gyro_bias=0.0, seed=5)
+    _, trace = drive(path, gyro_bias=0.0, seed=5)
     first_var = trace[0][2]
     assert first_var > 1.0  # pi^2/3: unknown
     after = [(abs(e), v) for t, e, v, _ in trace if t > 15.0]
@@ -125,7 +133,7 @@ def test_heading_covariance_grows_through_a_dropout() -> None:
     path = square_path(120.0)
     f, trace = drive(path, gyro_bias=0.001, seed=6, start_yaw=0.0, dropout=(60.0, 100.0))
     inside = [v for t, _, v, _ in trace if 60.0 <= t < 100.0]
-    assert all(b > a for a, b in zip(inside, inside[1:], strict=False))
+    assert all(b > a for a, b in itertools.pairwise(inside))
     before = next(v for t, _, v, _ in trace if t >= 59.0)
     assert inside[-1] > 4.0 * before
     sigma_bias = math.sqrt(f.params.gyro_bias_walk ** 2 * 40.0)  # at least the walk's part
@@ -149,3 +157,62 @@ def test_a_gap_in_the_turns_hands_the_heading_to_the_wheels() -> None:
         f.predict_turn(6.0, math.nan)
     with pytest.raises(PoseFilterError):
         f.predict_turn(4.0, 0.0)
+
+
+# -- the IMU's messages into the filter (msg_defs.assembler) --------------------------------
+
+def _assembler(**options: Any) -> tuple[ObservationAssembler, PoseFilter]:
+    f = PoseFilter()
+    a = ObservationAssembler(AssemblerOptions(pose_source='fused', datum=DATUM,
+                                              victim_mode='projected', **options),
+                             pose_estimator=f)
+    return a, f
+
+
+def _imu(t: float, yaw: float | None, rate: float | None = None) -> Any:
+    q = builders.yaw_to_quaternion(0.0 if yaw is None else yaw)
+    msg = builders.build_imu(RCLPY, int(t * 1e9), 'imu_link', q, 1e-4,
+                             angular_velocity=None if rate is None else (0.0, 0.0, rate),
+                             angular_velocity_var=1e-6)
+    if yaw is None:
+        msg.orientation_covariance[0] = -1.0
+    return msg
+
+
+def test_an_imu_without_orientation_gives_its_rate() -> None:
+    """orientation_covariance[0] -1: its angular_velocity.z is integrated (trapezoid), the
+    choice is said once and every message counted; without a rate too it is refused."""
+    a, f = _assembler(imu_mode='differential')
+    for k in range(11):
+        assert a.on_imu(_imu(0.1 * k, None, rate=0.5)) == []
+    assert f.state().yaw == pytest.approx(0.5, abs=1e-9)  # 1 s at 0.5 rad/s
+    assert a.imu_usage == {'rate': 11}
+    assert len(a.notes) == 1 and 'no orientation' in a.notes[0]
+    reading = parsers.parse_imu(_imu(2.0, None))
+    assert isinstance(reading, Rejection) and reading.reason == 'imu_no_orientation'
+    reading = parsers.parse_imu(_imu(2.0, None, rate=0.1))
+    assert not isinstance(reading, Rejection)
+    assert (reading.yaw, reading.rate, reading.rate_variance) == (None, 0.1, 1e-6)
+
+
+def test_differential_takes_the_change_of_a_drifting_yaw() -> None:
+    """'differential': the first yaw sets the heading once, then only its changes turn it
+    (a yaw that jumps by 1 rad between two messages turns the heading by 1 rad, where
+    'absolute' gates the jump out); 'relative' leaves the first yaw out."""
+    a, f = _assembler()
+    assert a.options.imu_mode == 'differential'
+    a.on_imu(_imu(0.0, 0.3))
+    assert f.state().yaw == pytest.approx(0.3, abs=1e-3)
+    a.on_imu(_imu(0.05, 1.3))
+    assert f.state().yaw == pytest.approx(1.3, abs=1e-3)
+    assert a.imu_usage == {'heading_at_start': 1, 'differential': 2}
+    b, g = _assembler(imu_mode='absolute')
+    b.on_imu(_imu(0.0, 0.3))
+    b.on_imu(_imu(0.05, 1.3))
+    assert g.state().yaw == pytest.approx(0.3, abs=1e-3)
+    assert b.rejections.as_dict() == {'yaw_outlier': 1}
+    c, h = _assembler(imu_relative=True)
+    c.on_imu(_imu(0.0, 0.3))
+    c.on_imu(_imu(0.05, 0.4))
+    assert h.state().yaw == pytest.approx(0.1, abs=1e-9)  # from the prior's 0
+    assert 'heading_at_start' not in c.imu_usage
