@@ -22,6 +22,16 @@ Decisions (the paper is silent on these):
   same point. A fix the estimator gates out (Mahalanobis distance) is counted as the
   rejection 'gps_outlier'; a fix without covariance (COVARIANCE_TYPE_UNKNOWN) is taken with
   `gps_fallback_sigma`; an IMU without orientation covariance with `yaw_fallback_sigma`.
+- The IMU in 'fused' (`imu_mode`, robot_localization's `imuN_differential` and
+  `imuN_relative`): 'differential' (the default) gives the estimator the change of the IMU's
+  yaw since its previous message as a turn (`predict_turn`; the filter estimates the gyro's
+  bias), and its first yaw as the heading at the start unless `imu_relative`; 'rate'
+  integrates angular_velocity.z by the trapezoid; 'absolute' fuses the yaw as a measurement
+  of the heading (relative: its change since the first reading, added to the heading then).
+  An IMU whose first message has no orientation (orientation_covariance[0] -1) is taken as
+  'rate'. The mode is fixed at the IMU's first message and said once (`notes`, logged);
+  `imu_usage` counts the messages by how they were taken; a later message without what the
+  mode needs is refused ('imu_no_orientation', 'imu_no_rate').
 - Obstacles: when a set of IR readings completes and the yaw is known, every finite reading
   gives the point it hit, pose + R(yaw + angle) (offset + range) with the sensors' angles and
   offset (`ir_angles`, `ir_offset`; the contract's robot by default, none for other sensor

@@ -1,5 +1,5 @@
-"""A 2-D EKF over the robot's (x, y, yaw) and the GPS bias in the ENU `map` frame: wheel
-odometry, GPS and yaw.
+"""A 2-D EKF over the robot's (x, y, yaw), the GPS bias and the gyro bias in the ENU `map`
+frame: wheel odometry, GPS, the IMU's turn or yaw.
 
 No ROS here: the caller turns messages into floats and feeds them in stamp order.
 Frames follow REP 103/105 and robot_localization: `map` is ENU metres around the datum, wheel
@@ -19,6 +19,30 @@ transform (`map_from_odom`). The decisions:
   squared motions shrink with the rate): along-track a_tt*d + a_tr*|dyaw|, yaw a_rr*|dyaw| +
   a_rt*d, cross-track a_tr*|dyaw| + d^2*var_yaw/4 (heading error at mid-step). The default
   a_tt = 0.004 m^2/m is about 2 % slip (sigma 0.2 m after 10 m).
+- The heading's motion (robot_localization's `imuN_differential`; msg_defs/assembler.py
+  chooses by `imu_mode`). A real IMU's yaw is an integrated gyro's: its error is a slow
+  drift, not white noise, so taken as an absolute measurement at 20 Hz it is believed far
+  more than it deserves and the map bends with it. `predict_turn` takes instead the IMU's turn
+  since its previous message (the change of its yaw, or its rate integrated) as the yaw's
+  motion: yaw += turn - b_g dt, where b_g (rad/s) is a sixth state, the gyro's bias, a random
+  walk (`gyro_bias_walk`) from a prior of `gyro_bias_sigma` set at the first turn input. Its
+  noise is the filter's model of a gyro, not the message's covariance (an integrated yaw's
+  covariance is its whole error since the start, not the increment's): `gyro_arw`^2 dt plus
+  `gyro_scale_error`^2 |turn|. Nothing measures b_g directly: the fixes do, through the
+  heading, as the wheels carry the position along it (the GPS course: a heading off by e
+  moves the dead reckoning across the track by e times the distance, which the fixes see;
+  the motion builds the position-yaw-bias covariance that turns that into a heading and a
+  bias correction). No separate course measurement: it would count the same fixes twice.
+  While the IMU's turns carry the yaw (one within `odometry_timeout`) the wheels' turn and
+  its noise are left out of the odometry prediction: unequal wheel radii turn the
+  odometry's heading by about 0.025 rad a metre (0.4 % on a 0.16 m wheel base), far more
+  than a calibrated MEMS gyro's bias (0.0005 rad/s) at 0.3 m/s. A turn after a longer gap
+  only sets the reference (counted as `turn_gaps`: the wheels carried the yaw meanwhile).
+  Through a GPS dropout the heading's variance grows by the gyro's noise and by the bias's
+  uncertainty (b_g's variance times dt^2 per step, correlated: time squared), so the fixes
+  that come back are weighed against an honest heading. Without turn inputs the filter is
+  the 5-state one bit for bit (the sixth row and column stay zero, and the fix's update
+  runs on the first five).
 - GPS bias (a white-noise filter follows a wandering multipath bias, 0.4-0.6 m off). A fix reads
   position + bias + white noise. The bias (east, north) is two more states, a first-order
   Gauss-Markov process with time constant `gps_bias_tau` whose stationary covariance is
@@ -48,12 +72,16 @@ transform (`map_from_odom`). The decisions:
   position is a random walk: the update first adds gps_only_process_noise * dt (m^2/s, dt since
   the state was last propagated) to each position variance, and gps_only_yaw_noise * dt to the
   yaw's (without odometry nothing else turns it, and a yaw that only shrinks would lock IMU yaw
-  out on the first turn). The default 0.4 m^2/s suits 0.3-1 m/s at 1-5 Hz: with 0.3 m fixes at
+  out on the first turn; not while the IMU's turns carry the yaw). The default 0.4 m^2/s suits 0.3-1 m/s at 1-5 Hz: with 0.3 m fixes at
   1 Hz the predicted innovation covariance settles near 0.6 m^2, so a 5 m jump is d^2 ~ 40 and a
   0.3 m/s walk lags at d^2 ~ 0.2. When odometry comes back after updates carried the position,
   its first pose only resets the reference (its increment would count the same motion twice).
   Within the timeout after the last odometry the position is held: a stalled driver costs up
   to `odometry_timeout` of motion before the fixes take over.
+- The absolute yaw (`update_yaw`, `imu_mode` 'absolute': a drift-free, magnetometer-
+  referenced heading) is a measurement with the variance given, gated and locked out as
+  below; in 'differential' the assembler takes the IMU's first yaw as one such measurement
+  (the heading at the start, as navsat_transform_node takes the IMU's).
 - Initialisation. `start_at` puts the robot at a known place (the entrance, when the datum is
   known: csom_mapper's map starts there); else the first fix sets the position and its
   covariance; before either, `initialised` is False and x, y are dead reckoning from (0, 0).
@@ -63,7 +91,7 @@ transform (`map_from_odom`). The decisions:
   stamp earlier than the previous input's (equal is allowed), a covariance of the wrong shape,
   asymmetric or not positive semi-definite (odometry) or not positive definite (fix, yaw). A
   fix that fails the gate is not bad input: it is a rejected `UpdateResult`.
-- Speed. The state in Python floats and the 5x5 covariance as rows of Python floats, updated
+- Speed. The state in Python floats and the 6x6 covariance as rows of Python floats, updated
   by row and column operations rather than matrix products (the prediction's F P F^T is one
   row and one column operation); only a fix's update (5 Hz) goes through numpy. Measured here
   (CPython 3.11, machine busy): ~10 us a prediction and ~6 us a yaw, where the same
