@@ -24,14 +24,17 @@ transform (`map_from_odom`). The decisions:
   drift, not white noise, so taken as an absolute measurement at 20 Hz it is believed far
   more than it deserves and the map bends with it. `predict_turn` takes instead the IMU's turn
   since its previous message (the change of its yaw, or its rate integrated) as the yaw's
-  motion: yaw += turn - b_g dt, where b_g (rad/s) is a sixth state, the gyro's bias, a random
-  walk (`gyro_bias_walk`) from a prior of `gyro_bias_sigma` set at the first turn input. Its
-  noise is the filter's model of a gyro, not the message's covariance (an integrated yaw's
-  covariance is its whole error since the start, not the increment's): `gyro_arw`^2 dt plus
-  `gyro_scale_error`^2 |turn|. Nothing measures b_g directly: the fixes do, through the
+  motion: yaw += turn (1 - k_g) - b_g dt, where b_g (rad/s) is a sixth state, the gyro's bias,
+  a random walk (`gyro_bias_walk`) from a prior of `gyro_bias_sigma`, and k_g a seventh, its
+  scale error (constant, prior `gyro_scale_error`), both set at the first turn input (a 0.8 %
+  scale error turns the heading 0.013 rad a right angle, the same way at every left turn: as
+  white noise per radian it would never be learnt). The turn's noise is the filter's model of
+  a gyro, not the message's covariance (an integrated yaw's covariance is its whole error
+  since the start, not the increment's): `gyro_arw`^2 dt. Nothing measures b_g and k_g
+  directly: the fixes do, through the
   heading, as the wheels carry the position along it (the GPS course: a heading off by e
   moves the dead reckoning across the track by e times the distance, which the fixes see;
-  the motion builds the position-yaw-bias covariance that turns that into a heading and a
+  the motion builds the position-yaw-bias-scale covariance that turns that into a heading and a
   bias correction). No separate course measurement: it would count the same fixes twice.
   While the IMU's turns carry the yaw (one within `odometry_timeout`) the wheels' turn and
   its noise are left out of the odometry prediction: unequal wheel radii turn the
@@ -39,10 +42,10 @@ transform (`map_from_odom`). The decisions:
   than a calibrated MEMS gyro's bias (0.0005 rad/s) at 0.3 m/s. A turn after a longer gap
   only sets the reference (counted as `turn_gaps`: the wheels carried the yaw meanwhile).
   Through a GPS dropout the heading's variance grows by the gyro's noise and by the bias's
-  uncertainty (b_g's variance times dt^2 per step, correlated: time squared), so the fixes
-  that come back are weighed against an honest heading. Without turn inputs the filter is
-  the 5-state one bit for bit (the sixth row and column stay zero, and the fix's update
-  runs on the first five).
+  uncertainty (b_g's variance times dt^2 per step, correlated: time squared) and the scale's
+  (k_g's variance times the turn squared), so the fixes that come back are weighed against an
+  honest heading. Without turn inputs the filter is the 5-state one bit for bit (the last two
+  rows and columns stay zero, and the fix's update runs on the first five).
 - GPS bias (a white-noise filter follows a wandering multipath bias, 0.4-0.6 m off). A fix reads
   position + bias + white noise. The bias (east, north) is two more states, a first-order
   Gauss-Markov process with time constant `gps_bias_tau` whose stationary covariance is
@@ -72,10 +75,11 @@ transform (`map_from_odom`). The decisions:
   position is a random walk: the update first adds gps_only_process_noise * dt (m^2/s, dt since
   the state was last propagated) to each position variance, and gps_only_yaw_noise * dt to the
   yaw's (without odometry nothing else turns it, and a yaw that only shrinks would lock IMU yaw
-  out on the first turn; not while the IMU's turns carry the yaw). The default 0.4 m^2/s suits 0.3-1 m/s at 1-5 Hz: with 0.3 m fixes at
-  1 Hz the predicted innovation covariance settles near 0.6 m^2, so a 5 m jump is d^2 ~ 40 and a
-  0.3 m/s walk lags at d^2 ~ 0.2. When odometry comes back after updates carried the position,
-  its first pose only resets the reference (its increment would count the same motion twice).
+  out on the first turn; not while the IMU's turns carry the yaw). The default 0.4 m^2/s suits
+  0.3-1 m/s at 1-5 Hz: with 0.3 m fixes at 1 Hz the predicted innovation covariance settles
+  near 0.6 m^2, so a 5 m jump is d^2 ~ 40 and a 0.3 m/s walk lags at d^2 ~ 0.2. When odometry
+  comes back after updates carried the position, its first pose only resets the reference (its
+  increment would count the same motion twice).
   Within the timeout after the last odometry the position is held: a stalled driver costs up
   to `odometry_timeout` of motion before the fixes take over.
 - The absolute yaw (`update_yaw`, `imu_mode` 'absolute': a drift-free, magnetometer-
@@ -91,7 +95,7 @@ transform (`map_from_odom`). The decisions:
   stamp earlier than the previous input's (equal is allowed), a covariance of the wrong shape,
   asymmetric or not positive semi-definite (odometry) or not positive definite (fix, yaw). A
   fix that fails the gate is not bad input: it is a rejected `UpdateResult`.
-- Speed. The state in Python floats and the 6x6 covariance as rows of Python floats, updated
+- Speed. The state in Python floats and the 7x7 covariance as rows of Python floats, updated
   by row and column operations rather than matrix products (the prediction's F P F^T is one
   row and one column operation); only a fix's update (5 Hz) goes through numpy. Measured here
   (CPython 3.11, machine busy): ~10 us a prediction and ~6 us a yaw, where the same
@@ -120,7 +124,7 @@ __all__ = ['FilterCounters', 'Pose2D', 'PoseEstimate', 'PoseFilter', 'PoseFilter
 _TWO_PI: Final = 2.0 * math.pi
 _MATRIX_TOLERANCE: Final = 1e-9  # relative to the largest diagonal entry
 _HEADING_KNOWN: Final = 0.1 ** 2  # rad^2: the GPS bias is estimated only with a known heading
-_N: Final = 6  # states: x, y, yaw, GPS bias east, north, gyro bias
+_N: Final = 7  # states: x, y, yaw, GPS bias east, north, gyro bias, gyro scale error
 
 
 class PoseFilterError(CsomError, ValueError):
@@ -174,8 +178,8 @@ class PoseFilterParams:
         0.001, "the gyro's angle random walk (rad/sqrt(s)): a turn input's heading variance is "
         'gyro_arw^2 per second', low=0.0, high=1.0)
     gyro_scale_error: float = param_field(
-        0.01, "the gyro's scale error (a fraction, 1 sigma): plus gyro_scale_error^2 per radian "
-        'turned', low=0.0, high=1.0)
+        0.01, "the gyro's scale error's prior (a fraction, 1 sigma), estimated as a state",
+        low=0.0, high=1.0)
     gyro_bias_sigma: float = param_field(
         0.002, "the gyro bias's prior standard deviation (rad/s) at the first turn input",
         low=0.0, high=1.0)
@@ -296,6 +300,7 @@ class PoseFilter:
         self._covariance = [[0.0] * _N for _ in range(_N)]
         self._covariance[2][2] = p.initial_yaw_variance
         self._gyro_bias = 0.0  # rad/s, the sixth state: it joins at the first turn input
+        self._gyro_scale = 0.0  # the gyro's scale error (a fraction), the seventh: with it
         self._gyro_known = False
         self._turn_stamp: float | None = None  # the last turn input's stamp
         self._bias_covariance = ((0.0, 0.0), (0.0, 0.0))  # the bias's stationary covariance
@@ -392,8 +397,9 @@ class PoseFilter:
 
     def predict_turn(self, stamp: float, turn: float) -> bool:
         """The IMU's turn (rad) since its previous turn input (its yaw's change, or its rate
-        integrated): yaw += turn - gyro_bias dt. False when it only set the reference (the
-        first, or after a gap longer than `odometry_timeout`, when the wheels carried the yaw)."""
+        integrated): yaw += turn (1 - scale error) - gyro bias dt. False when it only set the
+        reference (the first, or after a gap longer than `odometry_timeout`, when the wheels
+        carried the yaw)."""
         stamp = self._checked_stamp(stamp)
         (turn,) = _finite('turn', turn)
         p = self.params
@@ -405,20 +411,21 @@ class PoseFilter:
         if not self._gyro_known:
             self._gyro_known = True
             pm[5][5] = p.gyro_bias_sigma * p.gyro_bias_sigma
+            pm[6][6] = p.gyro_scale_error * p.gyro_scale_error
         if previous is None or stamp - previous > p.odometry_timeout:
             self._counts['turn_gaps'] += previous is not None
             return False
         dt = stamp - previous
-        # P = F P F^T, F the identity but for d(yaw)/d(gyro bias) = -dt: a row and a column op
-        r2, r5 = pm[2], pm[5]
+        # P = F P F^T, F the identity but for d(yaw)/d(gyro bias) = -dt and d(yaw)/d(scale
+        # error) = -turn: a row and a column op
+        r2, r5, r6 = pm[2], pm[5], pm[6]
         for j in range(_N):
-            r2[j] -= dt * r5[j]
+            r2[j] -= dt * r5[j] + turn * r6[j]
         for row in pm:
-            row[2] -= dt * row[5]
-        arw, scale = p.gyro_arw, p.gyro_scale_error
-        r2[2] += arw * arw * dt + scale * scale * abs(turn)
+            row[2] -= dt * row[5] + turn * row[6]
+        r2[2] += p.gyro_arw * p.gyro_arw * dt
         r5[5] += p.gyro_bias_walk * p.gyro_bias_walk * dt
-        self._yaw = _wrap(self._yaw + turn - self._gyro_bias * dt)
+        self._yaw = _wrap(self._yaw + turn * (1.0 - self._gyro_scale) - self._gyro_bias * dt)
         return True
 
     def update_gps(self, stamp: float, east: float, north: float,
@@ -439,10 +446,10 @@ class PoseFilter:
             self._bias_covariance = ((r[0] * share, r[1] * share), (r[1] * share, r[2] * share))
             if not self._bias_known:
                 self._bias_known = True
-                for row in (*self._covariance[:3], self._covariance[5]):
+                for row in (*self._covariance[:3], *self._covariance[5:]):
                     row[3:5] = (0.0, 0.0)
-                self._covariance[3] = [0.0, 0.0, 0.0, *self._bias_covariance[0], 0.0]
-                self._covariance[4] = [0.0, 0.0, 0.0, *self._bias_covariance[1], 0.0]
+                self._covariance[3] = [0.0, 0.0, 0.0, *self._bias_covariance[0], 0.0, 0.0]
+                self._covariance[4] = [0.0, 0.0, 0.0, *self._bias_covariance[1], 0.0, 0.0]
         if not self._initialised:
             self._reset_to_fix(stamp, east, north, rw)
             self._counts['gps_resets'] += 1
@@ -481,11 +488,13 @@ class PoseFilter:
         self._bias_north += dby
         if dbg:
             self._gyro_bias += dbg[0]
+            self._gyro_scale += dbg[1]
         pm -= gain @ pht.T
         pm += pm.T
         pm *= 0.5
         rows = pm.tolist()
-        self._covariance = rows if n == _N else [[*row, 0.0] for row in rows] + [[0.0] * _N]
+        self._covariance = rows if n == _N else (
+            [[*row, 0.0, 0.0] for row in rows] + [[0.0] * _N, [0.0] * _N])
         self._gps_run = None
         self._counts['gps_accepted'] += 1
         return UpdateResult(True, d2, False)
@@ -525,13 +534,14 @@ class PoseFilter:
             return UpdateResult(True, d2, True)
         col = [row[2] for row in pm]
         gain = [c / s for c in col]
-        dx, dy, dyaw, dbx, dby, dbg = (g * nu for g in gain)
+        dx, dy, dyaw, dbx, dby, dbg, dks = (g * nu for g in gain)
         self._x += dx
         self._y += dy
         self._yaw = _wrap(self._yaw + dyaw)
         self._bias_east += dbx
         self._bias_north += dby
         self._gyro_bias += dbg
+        self._gyro_scale += dks
         for g, row in zip(gain, pm, strict=True):
             for j in range(_N):
                 row[j] -= g * col[j]
@@ -552,6 +562,11 @@ class PoseFilter:
     def gyro_bias(self) -> tuple[float, float]:
         """The estimated gyro bias (rad/s) and its variance; (0, 0) before a turn input."""
         return (self._gyro_bias, self._covariance[5][5])
+
+    def gyro_scale_error(self) -> tuple[float, float]:
+        """The estimated gyro scale error (a fraction: it reads (1 + e) times the true turn)
+        and its variance; (0, 0) before a turn input."""
+        return (self._gyro_scale, self._covariance[6][6])
 
     def gps_bias(self) -> tuple[float, float]:
         """The estimated GPS bias (east, north, m): a fix reads position + bias + noise."""
@@ -659,13 +674,15 @@ class PoseFilter:
         self._x, self._y = east, north
         self._bias_east = self._bias_north = 0.0
         pm = self._covariance
-        ptt, ptg, pgg = pm[2][2], pm[2][5], pm[5][5]
-        self._covariance = [[rw[0] + b00, rw[1] + b01, 0.0, -b00, -b01, 0.0],
-                   [rw[1] + b10, rw[2] + b11, 0.0, -b10, -b11, 0.0],
-                   [0.0, 0.0, ptt, 0.0, 0.0, ptg],
-                   [-b00, -b01, 0.0, b00, b01, 0.0],
-                   [-b10, -b11, 0.0, b10, b11, 0.0],
-                   [0.0, 0.0, ptg, 0.0, 0.0, pgg]]
+        # the heading and the gyro's states keep their block (yaw, bias, scale)
+        (t2, t5, t6), (_, g5, g6), (_, _, k6) = ((pm[i][2], pm[i][5], pm[i][6]) for i in (2, 5, 6))
+        self._covariance = [[rw[0] + b00, rw[1] + b01, 0.0, -b00, -b01, 0.0, 0.0],
+                   [rw[1] + b10, rw[2] + b11, 0.0, -b10, -b11, 0.0, 0.0],
+                   [0.0, 0.0, t2, 0.0, 0.0, t5, t6],
+                   [-b00, -b01, 0.0, b00, b01, 0.0, 0.0],
+                   [-b10, -b11, 0.0, b10, b11, 0.0, 0.0],
+                   [0.0, 0.0, t5, 0.0, 0.0, g5, g6],
+                   [0.0, 0.0, t6, 0.0, 0.0, g6, k6]]
         self._after_reset(stamp)
 
     def _after_reset(self, stamp: float) -> None:
