@@ -23,6 +23,9 @@ DT = 0.05  # 20 Hz wheel odometry and IMU
 GPS_EVERY = 4  # a fix every 4th step: 5 Hz
 SPEED = 0.3
 FIX_VAR = 0.03  # 0.3 m uniform GPS noise: sigma 0.17 m
+# the filter's gyro model here, whatever the defaults: a gyro of 7 deg a minute or less
+GYRO = PoseFilterParams(gyro_arw=0.001, gyro_bias_sigma=0.002, gyro_bias_walk=5e-5,
+                        gyro_scale_error=0.01)
 
 
 class Path(NamedTuple):
@@ -49,7 +52,7 @@ def square_path(duration: float, heading: float = 0.0) -> Path:
 
 def drive(path: Path, *, gyro_bias: float, seed: int, gps: bool = True,
           dropout: tuple[float, float] | None = None, start_yaw: float | None = None,
-          params: PoseFilterParams | None = None) -> tuple[PoseFilter, list[tuple[float, ...]]]:
+          params: PoseFilterParams = GYRO) -> tuple[PoseFilter, list[tuple[float, ...]]]:
     """Wheel odometry (2 % long, its own heading off by a radius difference) and the gyro's
     turn (true turn + gyro_bias * DT + 1 mrad/sqrt(s) noise) every step, fixes at 5 Hz
     outside the dropout; the filter and (t, yaw error, yaw variance, gyro bias) per step."""
