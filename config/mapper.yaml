@@ -74,11 +74,11 @@
     # the IMU's yaw has no fixed zero (robot_localization's imuN_relative): it is taken relative to its first reading ('absolute'), and that reading does not set the heading ('differential'); false: its yaw is ENU, the first reading sets the heading
     imu_relative: false
     # for 'fused' with imu_mode 'differential' or 'rate': the gyro's angle random walk (rad/sqrt(s)); a turn adds its square per second to the heading's variance (a number in [0, 1])
-    gyro_arw: 0.001
+    gyro_arw: 0.0005
     # the gyro's scale error (a fraction, 1 sigma); a turn adds its square per radian turned (a number in [0, 1])
     gyro_scale_error: 0.01
     # the gyro bias's prior standard deviation (rad/s), estimated as a filter state (a number in [0, 1])
-    gyro_bias_sigma: 0.002
+    gyro_bias_sigma: 0.001
     # how fast that bias wanders (rad/s per sqrt(s)) (a number in [0, 1])
     gyro_bias_walk: 5.0e-05
     # for 'fused' with odometry: the share of a fix's reported variance that is a slowly wandering bias (multipath, atmosphere), estimated as two more filter states; the rest is white noise (0 = white only, as robot_localization) (a number in [0, 0.99])

@@ -29,11 +29,10 @@ ONE_IN_THREE = 0.34
 # Re-pinned for the IMU's turn as the heading's motion (imu_mode 'differential', the default):
 # the sim's IMU with its faults off is a drift-free absolute heading, which 'differential' no
 # longer fuses as one, so the heading is the fixes' and the gyro's and a little noisier:
-# csom-projected's victim_error_m 0.0876 -> 0.0936 and route_ratio 1.277 -> 1.255; csom-robot
-# misses one person more in fifteen (recall and reachable 0.8 -> 0.733, missed_persons 1.0 ->
-# 1.333, victim_error_m 0.760 -> 0.770); som 0.700 -> 0.682 m, one node more in an obstacle in
-# three runs; gng 0.658 -> 0.657 m, one edge through a wall in three runs. imu_mode 'absolute'
-# gives the old table.
+# csom-projected's victim_error_m 0.0876 -> 0.0928 and route_ratio 1.277 -> 1.251; csom-robot
+# victim_error_m 0.760 -> 0.748, route_ratio 1.214 -> 1.218; som 0.700 -> 0.682 m, one node
+# more in an obstacle in three runs; gng 0.658 -> 0.657 m, one edge through a wall in three
+# runs. imu_mode 'absolute' gives the old table.
 # The robot's own path (the same in every run and for every CSOM method): where the paper's
 # scripted path stands within 1 m of each victim, the way along it is 1.33 times the shortest.
 DRIVEN = 1.332
@@ -41,34 +40,32 @@ DRIVEN = 1.332
 # it moves with recall (csom-robot's one person in five of every run).
 PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     'csom-projected': {
-        'victim_error_m': (0.0936, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
+        'victim_error_m': (0.0928, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
-        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.255, 0.02),
+        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.251, 0.02),
         'driven_route_ratio': (DRIVEN, 0.01),
     },
     # csom-projected without negative evidence: the same map here (no victim of the paper world
     # is ever in view and unseen; the victim states leave every map of it as it was)
     'csom-no-negative': {
-        'victim_error_m': (0.0936, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
+        'victim_error_m': (0.0928, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
-        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.255, 0.02),
+        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.251, 0.02),
         'driven_route_ratio': (DRIVEN, 0.01),
     },
-    # the paper's mode: 11 of the three runs' 15 victims within 1 m of where the robot stood
-    # (12 with imu_mode 'absolute'; 3 of 5 a run before a
+    # the paper's mode: 4 of 5 victims within 1 m of where the robot stood (3 of 5 before a
     # node could no longer be dragged onto the swept band's rim: the robot-mode victims'
     # waypoints stay where the robot drove)
     'csom-robot': {
-        'victim_error_m': (0.7699, 0.03), 'recall': (11 / 15, 0.0), 'false_victims': (2.0, 0.0),
-        'decoys_reported': (0.0, 0.0), 'missed_persons': (4 / 3, 0.0),
-        'time_to_inactive_s': None,
+        'victim_error_m': (0.748, 0.03), 'recall': (0.8, 0.0), 'false_victims': (2.0, 0.0),
+        'decoys_reported': (0.0, 0.0), 'missed_persons': (1.0, 0.0), 'time_to_inactive_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
-        'components': (1.0, 0.0), 'reachable': (11 / 15, 0.0), 'route_ratio': (1.224, 0.02),
+        'components': (1.0, 0.0), 'reachable': (0.8, 0.0), 'route_ratio': (1.218, 0.02),
         'driven_route_ratio': (DRIVEN, 0.01),
     },
     'csom-raw': {  # the GPS-only baseline: its edges cut corners and walls

@@ -174,14 +174,17 @@ class PoseFilterParams:
         'gps_bias_tau), estimated as two more states; 0: white noise only', low=0.0, high=0.99)
     gps_bias_tau: float = param_field(
         30.0, 'time constant (s) of the GPS bias', low=0.0, high=1e6, low_open=True)
+    # a consumer MEMS gyro (MPU-6050 class): noise density 0.005 deg/s/sqrt(Hz), 8.7e-5
+    # rad/sqrt(s), taken five times over for a chassis shaken on rubble; a calibration at rest
+    # leaves a bias of about 0.0005 rad/s, taken twice over
     gyro_arw: float = param_field(
-        0.001, "the gyro's angle random walk (rad/sqrt(s)): a turn input's heading variance is "
+        0.0005, "the gyro's angle random walk (rad/sqrt(s)): a turn input's heading variance is "
         'gyro_arw^2 per second', low=0.0, high=1.0)
     gyro_scale_error: float = param_field(
         0.01, "the gyro's scale error's prior (a fraction, 1 sigma), estimated as a state",
         low=0.0, high=1.0)
     gyro_bias_sigma: float = param_field(
-        0.002, "the gyro bias's prior standard deviation (rad/s) at the first turn input",
+        0.001, "the gyro bias's prior standard deviation (rad/s) at the first turn input",
         low=0.0, high=1.0)
     gyro_bias_walk: float = param_field(
         5e-5, 'how fast the gyro bias wanders (rad/s per sqrt(s))', low=0.0, high=1.0)
