@@ -1,5 +1,5 @@
-"""A 2-D EKF over the robot's (x, y, yaw) and the GPS bias in the ENU `map` frame: wheel
-odometry, GPS and yaw.
+"""A 2-D EKF over the robot's (x, y, yaw), the GPS bias and the gyro bias in the ENU `map`
+frame: wheel odometry, GPS, the IMU's turn or yaw.
 
 No ROS here: the caller turns messages into floats and feeds them in stamp order.
 Frames follow REP 103/105 and robot_localization: `map` is ENU metres around the datum, wheel
@@ -19,6 +19,33 @@ transform (`map_from_odom`). The decisions:
   squared motions shrink with the rate): along-track a_tt*d + a_tr*|dyaw|, yaw a_rr*|dyaw| +
   a_rt*d, cross-track a_tr*|dyaw| + d^2*var_yaw/4 (heading error at mid-step). The default
   a_tt = 0.004 m^2/m is about 2 % slip (sigma 0.2 m after 10 m).
+- The heading's motion (robot_localization's `imuN_differential`; msg_defs/assembler.py
+  chooses by `imu_mode`). A real IMU's yaw is an integrated gyro's: its error is a slow
+  drift, not white noise, so taken as an absolute measurement at 20 Hz it is believed far
+  more than it deserves and the map bends with it. `predict_turn` takes instead the IMU's turn
+  since its previous message (the change of its yaw, or its rate integrated) as the yaw's
+  motion: yaw += turn (1 - k_g) - b_g dt, where b_g (rad/s) is a sixth state, the gyro's bias,
+  a random walk (`gyro_bias_walk`) from a prior of `gyro_bias_sigma`, and k_g a seventh, its
+  scale error (constant, prior `gyro_scale_error`), both set at the first turn input (a 0.8 %
+  scale error turns the heading 0.013 rad a right angle, the same way at every left turn: as
+  white noise per radian it would never be learnt). The turn's noise is the filter's model of
+  a gyro, not the message's covariance (an integrated yaw's covariance is its whole error
+  since the start, not the increment's): `gyro_arw`^2 dt. Nothing measures b_g and k_g
+  directly: the fixes do, through the
+  heading, as the wheels carry the position along it (the GPS course: a heading off by e
+  moves the dead reckoning across the track by e times the distance, which the fixes see;
+  the motion builds the position-yaw-bias-scale covariance that turns that into a heading and a
+  bias correction). No separate course measurement: it would count the same fixes twice.
+  While the IMU's turns carry the yaw (one within `odometry_timeout`) the wheels' turn and
+  its noise are left out of the odometry prediction: unequal wheel radii turn the
+  odometry's heading by about 0.025 rad a metre (0.4 % on a 0.16 m wheel base), far more
+  than a calibrated MEMS gyro's bias (0.0005 rad/s) at 0.3 m/s. A turn after a longer gap
+  only sets the reference (counted as `turn_gaps`: the wheels carried the yaw meanwhile).
+  Through a GPS dropout the heading's variance grows by the gyro's noise and by the bias's
+  uncertainty (b_g's variance times dt^2 per step, correlated: time squared) and the scale's
+  (k_g's variance times the turn squared), so the fixes that come back are weighed against an
+  honest heading. Without turn inputs the filter is the 5-state one bit for bit (the last two
+  rows and columns stay zero, and the fix's update runs on the first five).
 - GPS bias (a white-noise filter follows a wandering multipath bias, 0.4-0.6 m off). A fix reads
   position + bias + white noise. The bias (east, north) is two more states, a first-order
   Gauss-Markov process with time constant `gps_bias_tau` whose stationary covariance is
@@ -48,12 +75,17 @@ transform (`map_from_odom`). The decisions:
   position is a random walk: the update first adds gps_only_process_noise * dt (m^2/s, dt since
   the state was last propagated) to each position variance, and gps_only_yaw_noise * dt to the
   yaw's (without odometry nothing else turns it, and a yaw that only shrinks would lock IMU yaw
-  out on the first turn). The default 0.4 m^2/s suits 0.3-1 m/s at 1-5 Hz: with 0.3 m fixes at
-  1 Hz the predicted innovation covariance settles near 0.6 m^2, so a 5 m jump is d^2 ~ 40 and a
-  0.3 m/s walk lags at d^2 ~ 0.2. When odometry comes back after updates carried the position,
-  its first pose only resets the reference (its increment would count the same motion twice).
+  out on the first turn; not while the IMU's turns carry the yaw). The default 0.4 m^2/s suits
+  0.3-1 m/s at 1-5 Hz: with 0.3 m fixes at 1 Hz the predicted innovation covariance settles
+  near 0.6 m^2, so a 5 m jump is d^2 ~ 40 and a 0.3 m/s walk lags at d^2 ~ 0.2. When odometry
+  comes back after updates carried the position, its first pose only resets the reference (its
+  increment would count the same motion twice).
   Within the timeout after the last odometry the position is held: a stalled driver costs up
   to `odometry_timeout` of motion before the fixes take over.
+- The absolute yaw (`update_yaw`, `imu_mode` 'absolute': a drift-free, magnetometer-
+  referenced heading) is a measurement with the variance given, gated and locked out as
+  below; in 'differential' the assembler takes the IMU's first yaw as one such measurement
+  (the heading at the start, as navsat_transform_node takes the IMU's).
 - Initialisation. `start_at` puts the robot at a known place (the entrance, when the datum is
   known: csom_mapper's map starts there); else the first fix sets the position and its
   covariance; before either, `initialised` is False and x, y are dead reckoning from (0, 0).
@@ -63,7 +95,7 @@ transform (`map_from_odom`). The decisions:
   stamp earlier than the previous input's (equal is allowed), a covariance of the wrong shape,
   asymmetric or not positive semi-definite (odometry) or not positive definite (fix, yaw). A
   fix that fails the gate is not bad input: it is a rejected `UpdateResult`.
-- Speed. The state in Python floats and the 5x5 covariance as rows of Python floats, updated
+- Speed. The state in Python floats and the 7x7 covariance as rows of Python floats, updated
   by row and column operations rather than matrix products (the prediction's F P F^T is one
   row and one column operation); only a fix's update (5 Hz) goes through numpy. Measured here
   (CPython 3.11, machine busy): ~10 us a prediction and ~6 us a yaw, where the same
@@ -92,6 +124,7 @@ __all__ = ['FilterCounters', 'Pose2D', 'PoseEstimate', 'PoseFilter', 'PoseFilter
 _TWO_PI: Final = 2.0 * math.pi
 _MATRIX_TOLERANCE: Final = 1e-9  # relative to the largest diagonal entry
 _HEADING_KNOWN: Final = 0.1 ** 2  # rad^2: the GPS bias is estimated only with a known heading
+_N: Final = 7  # states: x, y, yaw, GPS bias east, north, gyro bias, gyro scale error
 
 
 class PoseFilterError(CsomError, ValueError):
@@ -141,6 +174,20 @@ class PoseFilterParams:
         'gps_bias_tau), estimated as two more states; 0: white noise only', low=0.0, high=0.99)
     gps_bias_tau: float = param_field(
         30.0, 'time constant (s) of the GPS bias', low=0.0, high=1e6, low_open=True)
+    # a consumer MEMS gyro (MPU-6050 class): noise density 0.005 deg/s/sqrt(Hz), 8.7e-5
+    # rad/sqrt(s), taken five times over for a chassis shaken on rubble; a calibration at rest
+    # leaves a bias of about 0.0005 rad/s, taken twice over
+    gyro_arw: float = param_field(
+        0.0005, "the gyro's angle random walk (rad/sqrt(s)): a turn input's heading variance is "
+        'gyro_arw^2 per second', low=0.0, high=1.0)
+    gyro_scale_error: float = param_field(
+        0.01, "the gyro's scale error's prior (a fraction, 1 sigma), estimated as a state",
+        low=0.0, high=1.0)
+    gyro_bias_sigma: float = param_field(
+        0.001, "the gyro bias's prior standard deviation (rad/s) at the first turn input",
+        low=0.0, high=1.0)
+    gyro_bias_walk: float = param_field(
+        5e-5, 'how fast the gyro bias wanders (rad/s per sqrt(s))', low=0.0, high=1.0)
 
     def __post_init__(self) -> None:
         """Each value checked by its spec."""
@@ -195,6 +242,8 @@ class FilterCounters(NamedTuple):
     yaw_accepted: int
     yaw_rejected: int
     yaw_resets: int
+    turns: int = 0
+    turn_gaps: int = 0
 
 
 class _Run(NamedTuple):
@@ -251,8 +300,12 @@ class PoseFilter:
         self._bias_east = self._bias_north = 0.0
         # rows of Python floats: scalar work on them is several times faster than numpy's on
         # a 5x5 array; only the fix's update goes through numpy (module docstring, Speed)
-        self._covariance = [[0.0] * 5 for _ in range(5)]
+        self._covariance = [[0.0] * _N for _ in range(_N)]
         self._covariance[2][2] = p.initial_yaw_variance
+        self._gyro_bias = 0.0  # rad/s, the sixth state: it joins at the first turn input
+        self._gyro_scale = 0.0  # the gyro's scale error (a fraction), the seventh: with it
+        self._gyro_known = False
+        self._turn_stamp: float | None = None  # the last turn input's stamp
         self._bias_covariance = ((0.0, 0.0), (0.0, 0.0))  # the bias's stationary covariance
         self._bias_known = False  # its prior is set at the first fix (from that fix's covariance)
         self._bias_aged_to: float | None = None  # the bias is aged up to here
@@ -279,8 +332,8 @@ class PoseFilter:
         self._age_bias(stamp)
         self._x, self._y = x, y
         pm = self._covariance
-        pm[0][:] = [0.0] * 5
-        pm[1][:] = [0.0] * 5
+        pm[0][:] = [0.0] * _N
+        pm[1][:] = [0.0] * _N
         for row in pm:
             row[0] = row[1] = 0.0
         pm[0][0] = pm[1][1] = variance
@@ -315,12 +368,16 @@ class PoseFilter:
                 q = None
         if q is None:
             q = self._default_increment_cov(dx, dy, dyaw)
+        if self._gyro_carries(stamp):
+            # the IMU's turns carry the yaw: the wheels' turn and its noise are left out
+            dyaw = 0.0
+            q = (q[0], q[1], 0.0, q[3], 0.0, 0.0)
         c, s = math.cos(self._yaw), math.sin(self._yaw)
         mx, my = c * dx - s * dy, s * dx + c * dy
         # P = F P F^T, F the identity but for d(x, y)/d(yaw) = (-my, mx): a row and a column op
         pm = self._covariance
         r0, r1, r2 = pm[0], pm[1], pm[2]
-        for j in range(5):
+        for j in range(_N):
             r0[j] -= my * r2[j]
             r1[j] += mx * r2[j]
         for row in pm:
@@ -341,6 +398,39 @@ class PoseFilter:
         self._yaw = _wrap(self._yaw + dyaw)
         self._noise_added_to = stamp
 
+    def predict_turn(self, stamp: float, turn: float) -> bool:
+        """The IMU's turn (rad) since its previous turn input (its yaw's change, or its rate
+        integrated): yaw += turn (1 - scale error) - gyro bias dt. False when it only set the
+        reference (the first, or after a gap longer than `odometry_timeout`, when the wheels
+        carried the yaw)."""
+        stamp = self._checked_stamp(stamp)
+        (turn,) = _finite('turn', turn)
+        p = self.params
+        self._stamp = stamp
+        self._age_bias(stamp)
+        previous, self._turn_stamp = self._turn_stamp, stamp
+        self._counts['turns'] += 1
+        pm = self._covariance
+        if not self._gyro_known:
+            self._gyro_known = True
+            pm[5][5] = p.gyro_bias_sigma * p.gyro_bias_sigma
+            pm[6][6] = p.gyro_scale_error * p.gyro_scale_error
+        if previous is None or stamp - previous > p.odometry_timeout:
+            self._counts['turn_gaps'] += previous is not None
+            return False
+        dt = stamp - previous
+        # P = F P F^T, F the identity but for d(yaw)/d(gyro bias) = -dt and d(yaw)/d(scale
+        # error) = -turn: a row and a column op
+        r2, r5, r6 = pm[2], pm[5], pm[6]
+        for j in range(_N):
+            r2[j] -= dt * r5[j] + turn * r6[j]
+        for row in pm:
+            row[2] -= dt * row[5] + turn * row[6]
+        r2[2] += p.gyro_arw * p.gyro_arw * dt
+        r5[5] += p.gyro_bias_walk * p.gyro_bias_walk * dt
+        self._yaw = _wrap(self._yaw + turn * (1.0 - self._gyro_scale) - self._gyro_bias * dt)
+        return True
+
     def update_gps(self, stamp: float, east: float, north: float,
                    cov: Sequence[Sequence[float]] | np.ndarray) -> UpdateResult:
         """A fix in local ENU metres with its 2x2 covariance (NavSatFix position_covariance)."""
@@ -359,16 +449,19 @@ class PoseFilter:
             self._bias_covariance = ((r[0] * share, r[1] * share), (r[1] * share, r[2] * share))
             if not self._bias_known:
                 self._bias_known = True
-                for row in self._covariance[:3]:
-                    row[3:] = (0.0, 0.0)
-                self._covariance[3] = [0.0, 0.0, 0.0, *self._bias_covariance[0]]
-                self._covariance[4] = [0.0, 0.0, 0.0, *self._bias_covariance[1]]
+                for row in (*self._covariance[:3], *self._covariance[5:]):
+                    row[3:5] = (0.0, 0.0)
+                self._covariance[3] = [0.0, 0.0, 0.0, *self._bias_covariance[0], 0.0, 0.0]
+                self._covariance[4] = [0.0, 0.0, 0.0, *self._bias_covariance[1], 0.0, 0.0]
         if not self._initialised:
             self._reset_to_fix(stamp, east, north, rw)
             self._counts['gps_resets'] += 1
             return UpdateResult(True, 0.0, True)
-        pm = np.array(self._covariance)
-        # the fix sees position + bias: H = [I2, 0, I2]
+        # until the gyro bias joins (the first turn input) its row and column are zero: the
+        # update runs on the first five states, the same products as a 5-state filter's
+        n = _N if self._gyro_known else 5
+        pm = np.array(self._covariance if n == _N else [row[:5] for row in self._covariance[:5]])
+        # the fix sees position + bias: H = [I2, 0, I2, 0]
         pht = pm[:, 0:2] + pm[:, 3:5]
         hph = pht[0:2] + pht[3:5]
         nx, ny = east - (self._x + self._bias_east), north - (self._y + self._bias_north)
@@ -390,16 +483,21 @@ class PoseFilter:
             return UpdateResult(False, d2, False)
         det = s11 * s22 - s12 * s12
         gain = pht @ np.array(((s22, -s12), (-s12, s11))) / det  # K = P H^T S^-1, 5x2
-        dx, dy, dyaw, dbx, dby = (gain @ (nx, ny)).tolist()
+        dx, dy, dyaw, dbx, dby, *dbg = (gain @ (nx, ny)).tolist()
         self._x += dx
         self._y += dy
         self._yaw = _wrap(self._yaw + dyaw)
         self._bias_east += dbx
         self._bias_north += dby
+        if dbg:
+            self._gyro_bias += dbg[0]
+            self._gyro_scale += dbg[1]
         pm -= gain @ pht.T
         pm += pm.T
         pm *= 0.5
-        self._covariance = pm.tolist()
+        rows = pm.tolist()
+        self._covariance = rows if n == _N else (
+            [[*row, 0.0, 0.0] for row in rows] + [[0.0] * _N, [0.0] * _N])
         self._gps_run = None
         self._counts['gps_accepted'] += 1
         return UpdateResult(True, d2, False)
@@ -429,7 +527,7 @@ class PoseFilter:
                 self._counts['yaw_rejected'] += 1
                 return UpdateResult(False, d2, False)
             self._yaw = _wrap(yaw)
-            pm[2][:] = [0.0] * 5
+            pm[2][:] = [0.0] * _N
             for row in pm:
                 row[2] = 0.0
             pm[2][2] = variance
@@ -439,14 +537,16 @@ class PoseFilter:
             return UpdateResult(True, d2, True)
         col = [row[2] for row in pm]
         gain = [c / s for c in col]
-        dx, dy, dyaw, dbx, dby = (g * nu for g in gain)
+        dx, dy, dyaw, dbx, dby, dbg, dks = (g * nu for g in gain)
         self._x += dx
         self._y += dy
         self._yaw = _wrap(self._yaw + dyaw)
         self._bias_east += dbx
         self._bias_north += dby
+        self._gyro_bias += dbg
+        self._gyro_scale += dks
         for g, row in zip(gain, pm, strict=True):
-            for j in range(5):
+            for j in range(_N):
                 row[j] -= g * col[j]
         self._yaw_run = None
         self._yaw_measured = True
@@ -461,6 +561,15 @@ class PoseFilter:
         cov = ((c[0][0], c[0][1], c[0][2]), (c[1][0], c[1][1], c[1][2]),
                (c[2][0], c[2][1], c[2][2]))
         return PoseEstimate(self._stamp, self._x, self._y, self._yaw, cov, self._initialised)
+
+    def gyro_bias(self) -> tuple[float, float]:
+        """The estimated gyro bias (rad/s) and its variance; (0, 0) before a turn input."""
+        return (self._gyro_bias, self._covariance[5][5])
+
+    def gyro_scale_error(self) -> tuple[float, float]:
+        """The estimated gyro scale error (a fraction: it reads (1 + e) times the true turn)
+        and its variance; (0, 0) before a turn input."""
+        return (self._gyro_scale, self._covariance[6][6])
 
     def gps_bias(self) -> tuple[float, float]:
         """The estimated GPS bias (east, north, m): a fix reads position + bias + noise."""
@@ -511,6 +620,11 @@ class PoseFilter:
         return (v_along * ux * ux + v_cross * uy * uy, (v_along - v_cross) * ux * uy, 0.0,
                 v_along * uy * uy + v_cross * ux * ux, 0.0, v_yaw)
 
+    def _gyro_carries(self, stamp: float) -> bool:
+        """Whether the IMU's turns carry the yaw: one came within `odometry_timeout`."""
+        turned = self._turn_stamp
+        return turned is not None and stamp - turned <= self.params.odometry_timeout
+
     def _age_bias(self, stamp: float) -> None:
         """The bias's Gauss-Markov step to `stamp`: b *= a, P_bb = a^2 P_bb + (1 - a^2) B."""
         if self._bias_aged_to is None or not self._bias_known:
@@ -524,8 +638,8 @@ class PoseFilter:
         self._bias_east *= a
         self._bias_north *= a
         pm = self._covariance
-        for row in pm[3:]:
-            for j in range(5):
+        for row in pm[3:5]:
+            for j in range(_N):
                 row[j] *= a
         for row in pm:
             row[3] *= a
@@ -549,7 +663,8 @@ class PoseFilter:
             pm = self._covariance
             pm[0][0] += q
             pm[1][1] += q
-            pm[2][2] += self.params.gps_only_yaw_noise * dt
+            if not self._gyro_carries(stamp):
+                pm[2][2] += self.params.gps_only_yaw_noise * dt
         self._noise_added_to = stamp
         self._walked = odom is not None
         return False
@@ -561,12 +676,16 @@ class PoseFilter:
         (b00, b01), (b10, b11) = self._bias_covariance
         self._x, self._y = east, north
         self._bias_east = self._bias_north = 0.0
-        ptt = self._covariance[2][2]
-        self._covariance = [[rw[0] + b00, rw[1] + b01, 0.0, -b00, -b01],
-                   [rw[1] + b10, rw[2] + b11, 0.0, -b10, -b11],
-                   [0.0, 0.0, ptt, 0.0, 0.0],
-                   [-b00, -b01, 0.0, b00, b01],
-                   [-b10, -b11, 0.0, b10, b11]]
+        pm = self._covariance
+        # the heading and the gyro's states keep their block (yaw, bias, scale)
+        (t2, t5, t6), (_, g5, g6), (_, _, k6) = ((pm[i][2], pm[i][5], pm[i][6]) for i in (2, 5, 6))
+        self._covariance = [[rw[0] + b00, rw[1] + b01, 0.0, -b00, -b01, 0.0, 0.0],
+                   [rw[1] + b10, rw[2] + b11, 0.0, -b10, -b11, 0.0, 0.0],
+                   [0.0, 0.0, t2, 0.0, 0.0, t5, t6],
+                   [-b00, -b01, 0.0, b00, b01, 0.0, 0.0],
+                   [-b10, -b11, 0.0, b10, b11, 0.0, 0.0],
+                   [0.0, 0.0, t5, 0.0, 0.0, g5, g6],
+                   [0.0, 0.0, t6, 0.0, 0.0, g6, k6]]
         self._after_reset(stamp)
 
     def _after_reset(self, stamp: float) -> None:

@@ -94,6 +94,12 @@ class SessionOptions:
     reorder_window: float = setting('reorder_window').default
     gps_fallback_sigma: float = setting('gps_fallback_sigma').default
     yaw_fallback_sigma: float = setting('yaw_fallback_sigma').default
+    imu_mode: str = setting('imu_mode').default
+    imu_relative: bool = setting('imu_relative').default
+    gyro_arw: float = setting('gyro_arw').default
+    gyro_scale_error: float = setting('gyro_scale_error').default
+    gyro_bias_sigma: float = setting('gyro_bias_sigma').default
+    gyro_bias_walk: float = setting('gyro_bias_walk').default
     gps_bias_share: float = setting('gps_bias_share').default
     gps_bias_tau: float = setting('gps_bias_tau').default
     odometry_fields: str = setting('odometry_fields').default
@@ -191,7 +197,9 @@ class MappingSession:
         datum = o.datum if o.datum is not None else self.som.datum
         # the session keeps the filter it hands the assembler, to read its full estimate
         self._pose_filter = PoseFilter(PoseFilterParams(
-            gps_bias_share=o.gps_bias_share, gps_bias_tau=o.gps_bias_tau)
+            gps_bias_share=o.gps_bias_share, gps_bias_tau=o.gps_bias_tau,
+            gyro_arw=o.gyro_arw, gyro_scale_error=o.gyro_scale_error,
+            gyro_bias_sigma=o.gyro_bias_sigma, gyro_bias_walk=o.gyro_bias_walk)
         ) if o.pose_source == 'fused' else None
         self.odometry_fields = (OdometryFields(o.odometry_fields,
                                                speed_scale=o.odometry_speed_scale)
@@ -201,6 +209,7 @@ class MappingSession:
             ir_keys=o.ir_keys, datum=datum, free_space_from=o.free_space_from,
             default_free_confidence=o.default_free_confidence, clamp_ranges=o.clamp_ranges,
             gps_fallback_sigma=o.gps_fallback_sigma, yaw_fallback_sigma=o.yaw_fallback_sigma,
+            imu_mode=o.imu_mode, imu_relative=o.imu_relative,
             ir_angles=o.ir_angles if len(o.ir_angles) == len(o.ir_keys) else (),
             ir_offset=o.ir_offset, person=o.person,
         ), pose_estimator=self._pose_filter, odometry_fields=self.odometry_fields)
