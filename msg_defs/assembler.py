@@ -315,6 +315,12 @@ class ObservationAssembler:
         self._gamma: dict[str, float] = {}
         self._fresh: set[str] = set()
 
+    @property
+    def imu_use(self) -> str | None:
+        """How the estimator takes the IMU ('absolute', 'differential', 'rate'), fixed at
+        its first message; None before one."""
+        return self._imu_use
+
     def continue_from(self, previous: ObservationAssembler) -> None:
         """Take over a previous assembler's counts after a restarted stream, and let the
         first observation link nothing (the old stream's last pose is no step away)."""

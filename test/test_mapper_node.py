@@ -419,6 +419,9 @@ def test_malformed_messages_are_counted_and_the_node_keeps_running(
     assert (values['odometry.setting'], values['odometry.fields'],
             values['odometry.decided']) == ('auto', 'pose', 'false')
     assert int(values['odometry.pose']) >= 4 * 51  # the walk's odometry at least
+    # the IMU's mode, fixed at its first message: on /diagnostics and in the log once
+    assert values['imu.mode'] == 'differential'
+    assert proc.output().count("IMU: imu_mode 'differential'") == 1
     assert proc.output().count("odometry fields: pose (x, y, yaw), auto: the pose's position "
                                'moved') == 1
     assert proc.proc.poll() is None

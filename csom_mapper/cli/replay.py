@@ -178,7 +178,7 @@ def _print_result(result: ReplayResult, out: Path) -> None:
     print(f'  free space from {r["free_space_from"]} ({r["free_space_from_reason"]})')
     print(f'  used: {r["used"] or "nothing"}; rejected: {r["rejected"] or "none"}'
           + (f'; {r["clamped_ranges"]} ranges clamped' if r['clamped_ranges'] else ''))
-    for text in r['odometry_choices']:
+    for text in [*r['odometry_choices'], *r.get('imu_choices', [])]:
         print(f'  {text}')
     if r['odometry']:
         counts = {k: v for k, v in r['odometry'].items()

@@ -404,7 +404,17 @@ class MappingSession:
             'trusted_edges': stats['trusted_edges'],
             'time_jumps': len(self.time_jumps),
             'odometry': self.odometry_report(),
+            'imu': self.imu_report(),
         }
+
+    def imu_report(self) -> dict[str, Any]:
+        """How the fused pose takes the IMU (`mode`, fixed at its first message) and the IMU
+        messages by how they were taken (msg_defs.assembler); empty before any IMU."""
+        usage = self.assembler.imu_usage
+        mode = self.assembler.imu_use
+        if mode is None and not usage:
+            return {}
+        return {'mode': mode or '', **dict(sorted(usage.items()))}
 
     def odometry_report(self) -> dict[str, Any]:
         """Which Odometry fields the fused pose uses and how many messages were used so
@@ -418,4 +428,9 @@ class MappingSession:
         """What was chosen about the Odometry's fields, each choice once, in order (the node
         logs them, replay prints them)."""
         return [] if self.odometry_fields is None else list(self.odometry_fields.said)
+
+    def input_choices(self) -> list[str]:
+        """Every choice made about the inputs so far, each once: the Odometry's fields and
+        the IMU's mode (the node logs each once, replay prints them)."""
+        return [*self.odometry_choices(), *self.assembler.notes]
 

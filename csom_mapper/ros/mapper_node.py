@@ -151,7 +151,7 @@ class MapperNode(Node):
         self.idle_flush: float = settings['idle_flush']
         self.echo_every: int = settings['echo_every']
         self._reported_rejections: dict[str, int] = {}  # as of the last rejection warning
-        self._said_odometry = 0  # the session's odometry choices logged so far
+        self._said_choices: set[str] = set()  # the session's input choices logged so far
         self._autosave_failures = 0  # in a row: the current episode of a failing disk
         self.taken = 0  # messages taken from the subscriptions (the stop's drain watches it)
         try:  # a loaded map keeps its victim mode: another one is refused
@@ -365,15 +365,17 @@ class MapperNode(Node):
             self.echoes.applied(msg.header.stamp)
         if session.assembler.rejections.total != before:
             self._warn_rejections()
-        choices = session.odometry_choices()
-        if len(choices) > self._said_odometry:
-            self._log_odometry_choices(choices)
+        choices = session.input_choices()
+        if len(choices) > len(self._said_choices):
+            self._log_input_choices(choices)
 
-    def _log_odometry_choices(self, choices: list[str]) -> None:
-        """Each choice about the Odometry's fields, once (pipeline/twist_odometry.py)."""
-        for text in choices[self._said_odometry:]:
-            self.get_logger().info(text)
-        self._said_odometry = len(choices)
+    def _log_input_choices(self, choices: list[str]) -> None:
+        """Each choice about the inputs, once: the Odometry's fields
+        (pipeline/twist_odometry.py), the IMU's mode (msg_defs/assembler.py)."""
+        for text in choices:
+            if text not in self._said_choices:
+                self.get_logger().info(text)
+                self._said_choices.add(text)
 
     def _warn_rejections(self) -> None:
         """Log the reasons that grew since the last report (throttled), not the channel fed:
@@ -461,6 +463,8 @@ class MapperNode(Node):
         # which Odometry fields the fused pose uses, and the messages used so
         values += [KeyValue(key=f'odometry.{k}', value=str(v).lower() if isinstance(v, bool)
                             else str(v)) for k, v in summary['odometry'].items()]
+        # how the fused pose takes the IMU, and the messages taken so
+        values += [KeyValue(key=f'imu.{k}', value=str(v)) for k, v in summary['imu'].items()]
         losses = self.losses
         values += [KeyValue(key=f'{group}.{topic}', value=str(n))
                    for group, counts in (('lost', losses.lost),
@@ -568,7 +572,7 @@ class MapperNode(Node):
         self.session.reset()
         self.losses.clear()  # as the session's counts: what the new map misses
         self._reported_rejections = {}
-        self._said_odometry = 0
+        self._said_choices = set()
         self._pose_published_ns = None
         self._publish_markers(force=True)
         res.success, res.message = True, 'map reset to the fixed entrance node'
