@@ -69,7 +69,7 @@
     gps_fallback_sigma: 3.0
     # IMU yaw standard deviation (rad) for 'fused' when an Imu has no orientation covariance (> 0)
     yaw_fallback_sigma: 0.3
-    # how 'fused' uses the IMU (robot_localization's imuN_differential): 'differential', the change of its yaw between messages turns the heading (an integrated gyro's drift is a bias the filter estimates); 'rate', its angular_velocity.z integrated does; 'absolute', its yaw is a measurement of the heading (a drift-free, magnetometer-referenced IMU). An IMU without orientation is taken as 'rate' (one of 'differential', 'rate', 'absolute')
+    # how 'fused' uses the IMU (robot_localization's imuN_differential): 'differential', the change of its yaw between messages turns the heading (an integrated gyro's drift is a bias the filter estimates); 'rate', its angular_velocity.z integrated does; 'absolute', its yaw is a measurement of the heading (a drift-free IMU, its heading referenced to a magnetometer). An IMU without orientation is taken as 'rate' (one of 'differential', 'rate', 'absolute')
     imu_mode: 'differential'
     # the IMU's yaw has no fixed zero (robot_localization's imuN_relative): it is taken relative to its first reading ('absolute'), and that reading does not set the heading ('differential'); false: its yaw is ENU, the first reading sets the heading
     imu_relative: false

@@ -159,8 +159,9 @@ class AssemblerOptions:
         'differential', "how 'fused' uses the IMU (robot_localization's imuN_differential): "
         "'differential', the change of its yaw between messages turns the heading (an "
         "integrated gyro's drift is a bias the filter estimates); 'rate', its angular_velocity.z "
-        "integrated does; 'absolute', its yaw is a measurement of the heading (a drift-free, "
-        "magnetometer-referenced IMU). An IMU without orientation is taken as 'rate'",
+        "integrated does; 'absolute', its yaw is a measurement of the heading (a drift-free "
+        "IMU, its heading referenced to a magnetometer). An IMU without orientation is taken "
+        "as 'rate'",
         choices=IMU_MODES)
     imu_relative: bool = param_field(
         False, "the IMU's yaw has no fixed zero (robot_localization's imuN_relative): it is "

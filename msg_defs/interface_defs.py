@@ -33,7 +33,7 @@ def interface_types() -> dict[str, str]:
 
 def register_interfaces(store: Typestore) -> Typestore:
     """Register our messages the store does not have yet (in place); the store."""
-    from rosbags.typesys import get_types_from_msg
+    from rosbags.typesys import get_types_from_msg  # rosbags: only where stores are made
 
     types = {}
     for name, text in interface_types().items():

@@ -187,7 +187,7 @@ def jazzy_typestore() -> Typestore:
     # rosbags is not in package.xml: on a ROS install the nodes (RclpyTypes) run without it
     from rosbags.typesys import Stores, get_typestore
 
-    from msg_defs.interface_defs import register_interfaces
+    from msg_defs.interface_defs import register_interfaces  # it imports rosbags, as here
 
     return register_interfaces(get_typestore(Stores.ROS2_JAZZY))
 

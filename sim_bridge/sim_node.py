@@ -191,7 +191,7 @@ class SimNode(Node):
         off or when no tf2_msgs is installed (said once)."""
         if not wanted:
             return None
-        try:
+        try:  # tf2_msgs is built by make where no ROS install has it; without it, no TF
             from tf2_msgs.msg import TFMessage
         except ImportError as exc:
             self.get_logger().warning(f'publish_tf: no tf2_msgs ({exc}); `make` builds one')

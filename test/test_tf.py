@@ -58,8 +58,14 @@ def test_map_odom_base_link_composes_to_the_fused_pose(tmp_path: Path) -> None:
                                  to_rclpy_qos(contract.TF_STATIC.sub_qos))
         node.create_subscription(PoseWithCovarianceStamped, f'{ns}/csom/pose', poses.append,
                                  QoSProfile(depth=1000))
-        client.require(lambda: len(poses) >= POSES and bool(static), 120.0,
-                       f'{POSES} fused poses and the static frames')
+        def paired() -> bool:  # each pose's map -> odom follows it: wait for the last one's
+            stamps = {_ns(t.header.stamp) for msg in tf for t in msg.transforms
+                      if t.child_frame_id == 'odom'}
+            return _ns(poses[-1].header.stamp) in stamps
+
+        client.require(lambda: len(poses) >= 2 * POSES and bool(static) and paired(), 120.0,
+                       f'{2 * POSES} fused poses, each with its map -> odom, and the static '
+                       'frames')
     finally:
         client.close()
         codes = (mapper.stop(), sim.stop())
@@ -78,9 +84,14 @@ def test_map_odom_base_link_composes_to_the_fused_pose(tmp_path: Path) -> None:
     odom_base = sorted((_ns(t.header.stamp), _planar(t)) for msg in tf for t in msg.transforms
                        if (t.header.frame_id, t.child_frame_id) == ('odom', 'base_link'))
     assert odom_base and map_odom
+    # /tf is volatile: what the sim sent before this client matched is not here, so a pose
+    # is checked once the odometry it was built on is (its first capture, one period on)
+    first = odom_base[1][0]
     checked = 0
     for pose in poses:
         stamp = _ns(pose.header.stamp)
+        if stamp < first:
+            continue
         assert stamp in map_odom, f'no map -> odom at the pose stamp {stamp}'
         before = [p for s, p in odom_base if s <= stamp]
         p = pose.pose.pose

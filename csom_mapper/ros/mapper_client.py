@@ -96,11 +96,11 @@ class MapperClient:
     def set_victim_state(self, node_id: int, command: str) -> tuple[bool, str] | None:
         """The typed csom/map/set_victim_state: (success, reason); None where the mapper does
         not serve it (csom_msgs not built there or here), so the caller sends feedback."""
-        try:
+        try:  # csom_msgs is built by make or colcon; without it the feedback way serves
             from csom_msgs.srv import SetVictimState
         except ImportError:
             return None
-        from msg_defs.typed_map import VICTIM_COMMANDS
+        from msg_defs.typed_map import VICTIM_COMMANDS  # with csom_msgs only
 
         codes = {word: code for code, word in VICTIM_COMMANDS.items()}
         name = self.name(contract.SET_VICTIM_STATE)

@@ -426,7 +426,7 @@ class MapperNode(Node):
         if self.pose_pub is None:
             self.get_logger().warning('publish_tf needs pose_source fused: no map -> odom')
             return None, None
-        try:
+        try:  # tf2_msgs is built by make where no ROS install has it; without it, no TF
             from tf2_msgs.msg import TFMessage
         except ImportError as exc:
             self.get_logger().warning(f'publish_tf: no tf2_msgs ({exc}); `make` builds one')
