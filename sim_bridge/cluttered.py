@@ -20,6 +20,7 @@ from typing import Final
 
 import numpy as np
 
+from sim_bridge.decoys import FACE_LENGTH
 from sim_bridge.errors import WorldError
 from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.world import (
@@ -227,7 +228,7 @@ def generate_cluttered_world(seed: int, size: tuple[int, int] = (10, 10), *,
         cells = [(round(v.x / cs), round(v.y / cs)) for v in victims]
         spec = _place_decoys(spec, n_decoys, cells, open_pairs, wall_thickness, clearance,
                              (nx, ny))
-    spec = replace(spec, path=tuple(plan_tour(spec)))
+    spec = replace(spec, path=tuple(plan_tour(spec, face=FACE_LENGTH)))
     validate_world(spec)
     return spec
 

@@ -16,6 +16,8 @@ from typing import Final, Literal, NamedTuple
 
 import numpy as np
 from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from sim_bridge.errors import SimConfigError
 from sim_bridge.gps_faults import GpsFaults, check_fault_fields, faults_enabled
@@ -317,7 +319,10 @@ class CameraConfig:
     Extent: each blob also gets its measured size (`blob_extent`, from the depth of its own
     pixels, without noise and without a draw from the generator, so it changes none of the
     other readings of a seed): the mapper's person gate (msg_defs.assembler) reads it. The
-    detector itself still reports every grey blob.
+    detector itself still reports every grey blob. The size is that of the blob's object at
+    its reported range: the Euclidean cluster (`cluster_tolerance` m between neighbouring
+    pixels' points) of its median-depth pixel, as a depth detector clusters its points; a
+    grey object farther back that touches it in the image is not measured with it.
 
     Range limit: a blob is reported only when its median depth (the distance along the
     optical axis, so the limit is the view frustum's far plane) is at most `detection_range`
@@ -340,6 +345,7 @@ class CameraConfig:
     bearing_noise: float = 0.01
     range_noise: float = 0.03
     detection_range: float = 8.0
+    cluster_tolerance: float = 0.12
 
     def __post_init__(self) -> None:
         if self.width < 2 or self.height < 2:
@@ -353,6 +359,9 @@ class CameraConfig:
         if not (self.near < self.detection_range <= self.far):
             raise SimConfigError(f'camera detection_range must be in (near, far] = '
                                  f'({self.near:g}, {self.far:g}] m, got {self.detection_range!r}')
+        if not self.cluster_tolerance > 0:
+            raise SimConfigError(f'camera cluster_tolerance must be > 0 m (inf: the whole '
+                                 f'blob), got {self.cluster_tolerance!r}')
 
 
 def victim_mask(rgb: np.ndarray, config: CameraConfig) -> np.ndarray:
@@ -362,6 +371,36 @@ def victim_mask(rgb: np.ndarray, config: CameraConfig) -> np.ndarray:
     lo = np.minimum(np.minimum(r, g), b)
     return ((hi - lo) <= config.grey_tolerance) & (lo >= config.grey_min) & (
         hi <= config.grey_max)
+
+
+def object_pixels(rows: np.ndarray, cols: np.ndarray, points: np.ndarray, seed: int,
+                  tolerance: float) -> np.ndarray:
+    """Boolean mask of a blob's pixels (image `rows`, `cols`; `points` their (n, 3) surface
+    points, m) on the object of pixel `seed`: linked to it through 4-connected neighbours
+    whose points lie within `tolerance` m of each other.
+
+    Modelled on the Euclidean clustering of a depth camera's people detector: PCL's
+    ground-based people detector (pcl::people::GroundBasedPeopleDetectionApp) joins points
+    within twice its 0.06 m voxel, 0.12 m, into one cluster. Neighbouring pixels on one
+    object lie closer than that within the camera's range (a person's limb at 4 m: 0.12 m
+    at most), two objects one behind the other do not: a person against a wall with another
+    person or a decoy farther along it, touching them in the image, is measured alone.
+    """
+    n = len(rows)
+    if n < 2 or not math.isfinite(tolerance):
+        return np.ones(n, dtype=bool)
+    r0, c0 = int(rows.min()), int(cols.min())
+    index = np.full((int(rows.max()) - r0 + 1, int(cols.max()) - c0 + 1), -1, dtype=np.intp)
+    index[rows - r0, cols - c0] = np.arange(n)
+    pairs = [np.stack([index[:, :-1].ravel(), index[:, 1:].ravel()], axis=1),
+             np.stack([index[:-1, :].ravel(), index[1:, :].ravel()], axis=1)]
+    ab = np.concatenate(pairs)
+    ab = ab[(ab[:, 0] >= 0) & (ab[:, 1] >= 0)]
+    near = np.linalg.norm(points[ab[:, 0]] - points[ab[:, 1]], axis=1) <= tolerance
+    ab = ab[near]
+    graph = coo_matrix((np.ones(len(ab)), (ab[:, 0], ab[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    return np.asarray(labels == labels[seed])
 
 
 class Camera:
@@ -422,23 +461,30 @@ class Camera:
 
     def blob_extent(self, rows: np.ndarray, cols: np.ndarray, depth: np.ndarray,
                     bearing: float) -> tuple[float, float]:
-        """(span, top) in metres of one blob: its pixels' points, each at its own depth.
+        """(span, top) in metres of one blob: the points of its object at its reported range.
 
         Every pixel centre is back-projected to the surface point it shows (forward = its
         linear depth, left = -depth u tan(hfov/2), up = mount_height + depth v tan(vfov/2)).
-        `span` is the spread of those points across the blob's line of sight (`bearing`, the
-        noise-free one): horizontal, perpendicular to the ray to the blob; `top` is the
-        highest point's height above the floor. Pixel centres lie on the object, so both
-        are at most its true size (short of it by up to a pixel's footprint, 1.4 cm at 1 m
-        with the defaults): a blob cut by the image's edge or by an occluder only measures
-        smaller. Two grey objects that touch in the image are one blob, and measure as one.
+        The object is the blob's pixels linked, 4-connected neighbour to neighbour, by points
+        within `cluster_tolerance` of each other (`object_pixels`) that hold the pixel nearest
+        the blob's median depth (the depth its range is reported from). `span` is the spread
+        of its points across the blob's line of sight (`bearing`, the noise-free one):
+        horizontal, perpendicular to the ray to the blob; `top` is the highest point's height
+        above the floor. Pixel centres lie on the object, so both are at most its true size
+        (short of it by up to a pixel's footprint, 1.4 cm at 1 m with the defaults): a blob cut
+        by the image's edge or by an occluder only measures smaller. Two grey objects that
+        touch in the image without a depth step between them measure as one.
         """
         c = self.config
         u = (cols + 0.5) / c.width * 2.0 - 1.0
         v = 1.0 - (rows + 0.5) / c.height * 2.0
         left = -depth * u * self._tan_h
-        across = left * math.cos(bearing) - depth * math.sin(bearing)
         up = c.mount_height + depth * v * self._tan_v
+        keep = object_pixels(rows, cols, np.stack([depth, left, up], axis=1),
+                             int(np.argmin(np.abs(depth - np.median(depth)))),
+                             c.cluster_tolerance)
+        depth, left, up = depth[keep], left[keep], up[keep]
+        across = left * math.cos(bearing) - depth * math.sin(bearing)
         return float(across.max() - across.min()), float(up.max())
 
     def detect(self, pose: Pose2D, rng: np.random.Generator) -> list[Detection]:

@@ -297,20 +297,24 @@ def _all_cells_reachable(gt: GroundTruth, nx: int, ny: int, cs: float, clearance
 
 
 def plan_tour(spec: WorldSpec, *, approach: float = 0.45, clearance_margin: float = 0.06,
-              resolution: float = 0.02) -> list[Vec2]:
-    """A scripted route from the entrance that faces every victim from `approach` metres
-    and looks at every decoy from two places.
+              resolution: float = 0.02, face: float = 0.0) -> list[Vec2]:
+    """A scripted route from the entrance that comes within `approach` metres of every
+    victim and looks at every decoy from two places.
 
     Greedy nearest-goal order by true path length; each leg is the ground-truth shortest
     path with clearance `robot_radius + clearance_margin`, shortened by line of sight. The
-    goal in front of a victim lies towards the free side, so the robot arrives facing it; a
-    decoy's two views (`decoy_views`) are goals of their own, each followed by its short
-    leg straight at the decoy.
+    goal in front of a victim lies towards the free side (`_approach_point`); the robot
+    arrives there on the heading of the leg it came by, which need not point at the victim.
+    With `face` > 0 each victim's goal is a leg of that length straight at it, ending
+    `approach` m from it (`victim_view`; the plain approach point where no such leg fits),
+    so the camera is on the victim as the robot closes in, as a decoy's two views
+    (`decoy_views`) are goals of their own, each followed by its short leg straight at it.
     """
     gt = GroundTruth(spec, resolution=resolution)
     inflate = spec.robot_radius + clearance_margin
-    goals: list[tuple[Vec2, ...]] = [(_approach_point(gt, v, approach, inflate),)
-                                     for v in spec.victims]
+    goals: list[tuple[Vec2, ...]] = [
+        (victim_view(gt, v, approach, face, inflate) if face > 0.0 else None)
+        or (_approach_point(gt, v, approach, inflate),) for v in spec.victims]
     names = [f'victim {k} at ({v.x:.2f}, {v.y:.2f})' for k, v in enumerate(spec.victims)]
     for k, d in enumerate(spec.decoys):
         views = decoy_views(gt, d, inflate)
@@ -333,6 +337,30 @@ def plan_tour(spec: WorldSpec, *, approach: float = 0.45, clearance_margin: floa
         route.extend(goals[k][1:])
         here = goals[k][-1]
     return [(round(x, 3), round(y, 3)) for x, y in route]
+
+
+def victim_view(gt: GroundTruth, v: Victim, approach: float, length: float,
+                inflate: float) -> tuple[Vec2, Vec2] | None:
+    """A leg (start, end) straight at victim `v`: it starts `approach + length` m from the
+    victim and ends `approach` m from it, both ends and the leg with `inflate` clearance and
+    a line of sight to the victim past every wall and rubble; of the 72 directions the one
+    with the most room. None when no direction has one."""
+    best: tuple[Vec2, Vec2] | None = None
+    best_c = -1.0
+    far = approach + length
+    for a in np.linspace(-math.pi, math.pi, 72, endpoint=False):
+        ux, uy = math.cos(a), math.sin(a)
+        start = (v.x + far * ux, v.y + far * uy)
+        end = (v.x + approach * ux, v.y + approach * uy)
+        room = min(gt.clearance(*start), gt.clearance(*end))
+        if room <= inflate or room <= best_c:
+            continue
+        if gt.segment_obstacle(start, end, inflate=inflate, victims=True) is not None:
+            continue
+        if any(gt.segment_crosses_obstacle(p, (v.x, v.y)) for p in (start, end)):
+            continue
+        best, best_c = (start, end), room
+    return best
 
 
 def _approach_point(gt: GroundTruth, v: Victim, approach: float, inflate: float) -> Vec2:
