@@ -99,7 +99,7 @@
     person_pixel_tolerance: 1.0
     # the size evidence of every view within this many m of a detection is summed to judge it (a view adds to the place within half of it), and a victim node within it of a refused detection measured larger than a person is refuted (inactive at once); 0 = each view alone, no refuting (>= 0)
     person_memory_radius: 0.5
-    # the most log-odds one view of a size adds for or against a person (in expected errors beyond or within a person's size, times the view's weight) (>= 0)
+    # the most log-odds one view of a size larger than a person adds against one (in expected errors beyond a person's size, times the view's weight); a person-sized view adds its weight (>= 0)
     person_evidence_cap: 3.0
     # the most log-odds a place's views add up to for a person, so that a few clear views larger than a person still outweigh many of a person-sized face (>= 0)
     person_evidence_max: 4.0

@@ -27,14 +27,18 @@ a bounded log-odds for a person, weighed by what the view is worth:
   span and the top, the larger of the two (<= 0: a person's size);
 - a view larger than a person (excess > 0) counts against one by min(evidence_cap, excess)
   times its weight, the detector's confidence squared: a detection of few pixels (far, small
-  in the image, a person merged with a wall's edge pixels) has an unreliable extent, and
+  in the image, a person merged with an object beside them) has an unreliable extent, and
   the more so the fewer its pixels. The image's edge does not lessen it: a view cut by the
   edge only measures smaller;
-- a view of a person's size counts for one by min(evidence_cap, 1 - excess) times its
-  weight, the confidence times min(1, edge / edge_margin), `edge` being the pixels between
-  the detection's extent (its point's image column, plus and minus half its span) and the
-  nearer side edge of the image: a view that touches the edge may be cut, and a cut view
-  of a large object measures like a person, so it says nothing.
+- a view of a person's size counts for one by its weight (one unit: the most a view
+  can say for a person), the confidence times min(1, edge / edge_margin), `edge` being
+  the pixels between the detection's extent (its point's image column, plus and minus half
+  its span) and the nearer side edge of the image: a view that touches the edge may be
+  cut, and a cut view of a large object measures like a person, so it says nothing. How
+  far below a person's size it measures adds nothing: a measured size is a lower bound of
+  the object's (pixel centres lie on it), so a size at or below a person's is what a person
+  shows seen whole and what anything larger shows seen in part (a crate end-on, half behind
+  rubble); only a size beyond a person's, which no person shows, grows with its excess.
 
 `SizeMemory` keeps the evidence of the run by place (map-frame ground points, the view
 projected with the pose and yaw in either victim mode): a view adds to the place within
@@ -45,9 +49,10 @@ within `memory_radius` of it, its own view included. A detection whose places' l
 below 0 gives no observation, is counted as Rejection('not_a_person') and is left out of the
 frame's sighting, so a victim node there is in view and unseen in that frame (negative
 evidence, csom_mapper/core/victims.py); the others are persons. A decoy whose whole views
-are refused never makes a node; a person first seen far and obliquely, the wall's pixels
-widening their span, is refused at first, and the clear views from close by outweigh those
-few-pixel views at once. Without a pose or yaw (no place to keep) each view stands alone.
+are refused never makes a node; a person first seen far and obliquely, few pixels merged
+with something beside them widening their span, is refused at first, and the clear views
+from close by outweigh those few-pixel views at once. Without a pose or yaw (no place to
+keep) each view stands alone.
 
 The refute rule: a detection refused here (its place's evidence is against a person) that
 this view alone measures larger than a person (`rejection`) takes down the victim nodes near
@@ -88,12 +93,18 @@ debris the sim makes (slabs up to 0.6 m, whose detections scatter over their len
 half the victim insertion distance; the sim keeps decoys 1 m from victims. The evidence
 figures come from every detection of the cluttered scenario's seeds 0-3 and the decoys
 scenario's seeds 0-9 at 0.3 m GPS, each labelled by the object it lies on: a clear view of a
-person 1 m ahead gives 1.1-1.5 (its top is at the limit, its span 0.15-0.19 m), a whole view
-of a crate 1 m ahead -3 (the cap), the far views that a wall widens (0.6 m spans 2.2-2.5 m
-off, confidence 0.25) -0.19; a box decoy seen end-on gave 20 person-sized views before 5 of
-its whole length, which the bound of 4 lets win; most person-sized views of decoys touch the
-image's edge or lie within a few pixels of it (a crate sweeping into or out of the view),
-while a person's clear views lie well inside. A real deployment sets the size of a real
+person 1 m ahead gives its weight, up to 1, a whole view of a crate 1 m ahead -3 (the cap),
+a person's far views merged with grey farther back (0.6 m spans 2.2-2.5 m off, confidence
+0.25) -0.19; a box decoy seen end-on gave 20 person-sized views before 5 of its whole length,
+which the bound of 4 lets win; most person-sized views of decoys touch the image's edge or
+lie within a few pixels of it (a crate sweeping into or out of the view), while a person's
+clear views lie well inside. A person-sized view counts one unit, not more the smaller it
+measures: a crate 0.32 m long seen end-on from 0.5-3 m (cluttered seed 5) measured 0.16-0.22
+m across and 0.18 m high, and counted 1.3-1.9 a view as 1 - excess, more than a person's own
+clear views (1.1-1.5, their top at the limit); one such view after its whole views brought
+its refuted node back. The sim's detector measures each blob on its own object's points
+(sim_bridge.sensors.object_pixels), so a person does not measure larger for the grey
+objects behind them. A real deployment sets the size of a real
 person as the camera may see one: lying down about 1.9 m long and 0.6 m across, so a span up
 to 2.0 m; sitting or kneeling a top up to about 1.0 m (1.9 m if a standing person must be
 reported); and the depth camera's error at its range as the tolerance (a stereo camera's 2 %
@@ -201,7 +212,7 @@ class PersonModel:
         else:
             margin = self.edge_margin
             weight = confidence * (1.0 if margin == 0.0 else min(1.0, max(0.0, edge_px / margin)))
-            amount = weight * min(self.evidence_cap, 1.0 - excess)
+            amount = weight
         return SizeEvidence(excess, weight, amount)
 
 

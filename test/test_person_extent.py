@@ -120,3 +120,58 @@ def test_no_leg_fits_a_person_boxed_in() -> None:
                       entrance=(0.0, 0.0), walls=walls, victims=(Victim(0.2, 0.2),))
     gt = GroundTruth(world, resolution=0.02)
     assert victim_view(gt, world.victims[0], 0.45, FACE_LENGTH, 0.16) is None
+
+
+def test_a_person_sized_view_counts_its_weight_however_small() -> None:
+    """A clear view of a person's size, one of half of it and one of a crate's end (0.2 m x
+    0.18 m) each count their weight for a person, the confidence here: one unit at most, the
+    smaller no more; a view beyond a person's size counts against by its excess."""
+    from msg_defs.parsers import Detection
+    from msg_defs.person import DEFAULT_PERSON
+
+    f = 40.0 / math.tan(math.radians(30.0))
+    views = [(0.18, 0.25), (0.09, 0.12), (0.2, 0.18)]
+    amounts = [DEFAULT_PERSON.evidence(Detection(1.0, 0.0, 0.1, 0.9, span, top), 1.0, f, 20.0)
+               .amount for span, top in views]
+    assert amounts == [0.9, 0.9, 0.9]
+    whole = DEFAULT_PERSON.evidence(Detection(0.5, 0.0, 0.1, 1.0, 0.30, 0.18), 0.5, f, 20.0)
+    assert -2.0 < whole.amount < -1.5 and whole.excess > 1.5
+
+
+def test_a_crate_seen_end_on_then_whole_then_in_part_stays_refuted() -> None:
+    """Cluttered seed 5's crate in one place: 20 views of its end (0.2 m x 0.18 m) make an
+    active node, four whole views from 0.5 m (0.30 m across) refute it, and two partial views
+    of it after them (0.125 m across) do not bring it back: each counts one unit, not the 2.3
+    that 1 - excess gave (the second would have revived it)."""
+    from csom_mapper.core.victims import VictimState
+    from csom_mapper.pipeline.session import MappingSession, SessionOptions
+    from msg_defs import builders, contract
+    from msg_defs.types import RosbagsTypes, jazzy_typestore
+
+    types = RosbagsTypes(jazzy_typestore())
+    cov = (1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4)
+    mount = contract.CAMERA_MOUNT[0]
+    session = MappingSession(options=SessionOptions(pose_source='odometry',
+                                                    free_space_from='pose',
+                                                    reorder_window=0.0))
+
+    def frame(k: int, ahead: float, span: float, top: float) -> None:
+        stamp = 1_000_000_000 + k * 100_000_000
+        session.handle('odometry', builders.build_odometry(
+            types, stamp, 'odom', 'base_link', 4.0 - ahead - mount, 0.0, 0.0, cov, 0.0, 0.0,
+            (1e-4, 0, 0, 1e-4)))
+        session.handle('camera_info', builders.build_camera_info(
+            types, stamp, contract.CAMERA_FRAME, 80, 60, math.radians(60.0)))
+        session.handle('detections', builders.build_detections(
+            types, stamp, contract.BASE_FRAME, [(ahead + mount, 0.0, 0.1, 1.0, span, top)]))
+
+    for k in range(20):
+        frame(k, 1.0, 0.2, 0.18)
+    (v,) = session.som.shown_victims()
+    for k in range(20, 24):
+        frame(k, 0.5, 0.30, 0.18)
+    assert session.som.victim(v).state is VictimState.INACTIVE
+    for k in range(24, 26):
+        frame(k, 0.5, 0.125, 0.18)
+    assert session.som.victim(v).state is VictimState.INACTIVE
+    assert session.som.shown_victims() == []

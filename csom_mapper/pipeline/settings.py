@@ -115,8 +115,9 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              'detection measured larger than a person is refuted (inactive at once); 0 = each '
              'view alone, no refuting', scope='session', low=0.0),
     _setting('person_evidence_cap', DEFAULT_PERSON.evidence_cap, 'the most log-odds one view '
-             'of a size adds for or against a person (in expected errors beyond or within a '
-             "person's size, times the view's weight)", scope='session', low=0.0),
+             'of a size larger than a person adds against one (in expected errors beyond a '
+             "person's size, times the view's weight); a person-sized view adds its weight",
+             scope='session', low=0.0),
     _setting('person_evidence_max', DEFAULT_PERSON.evidence_max, "the most log-odds a place's "
              'views add up to for a person, so that a few clear views larger than a person '
              'still outweigh many of a person-sized face', scope='session', low=0.0),
