@@ -4,8 +4,11 @@ Each person stands in a straight corridor at least `MIN_RUN` cells long, in one 
 settings taken in turn (`SETTINGS`): against a side wall, in a corner at the corridor's end,
 half behind a low piece of rubble on the side the corridor runs on, or opposite rubble that
 narrows the corridor. Driving down the corridor to it, the robot's camera sees the person far
-away and obliquely first, then from the tour's approach point 0.45 m away. Decoys are placed
-as in every world with decoys (`world._place_decoys`), and the tour views them twice.
+away and obliquely first, then face on: the tour ends its way to each person with a leg
+straight at them, from 0.8 m to its approach point 0.45 m away (`world.plan_tour` with
+`face=FACE_LENGTH`; arriving at the approach point on the heading of the way there, two
+persons in ten worlds were never in the camera's view). Decoys are placed as in every world
+with decoys (`world._place_decoys`), and the tour views them twice.
 
 The generator (`generate_cluttered_world`) draws from default_rng([seed, CLUTTERED_STREAM])
 only, so a seed gives the same world bit for bit, and the other generated worlds, made by
@@ -47,8 +50,13 @@ CLUTTERED_STREAM: Final = 2
 SETTINGS: Final = ('wall', 'corner', 'rubble', 'narrow')
 #: A person's corridor: at least this many cells in a straight line through its cell.
 MIN_RUN: Final = 3
-#: Persons keep this far apart (m, centre to centre), so one match radius holds one person.
-PERSON_GAP: Final = 1.0
+#: Persons keep this far apart (m, centre to centre), beyond the reach of one victim node: the
+#: map makes one node of the detections within victim_insertion_distance (1 m,
+#: csom_mapper/core/params.py) of it, and a detection lies on its person's near surface
+#: (0.1 m from the centre) scattered by the pose's error (a person's detections spread
+#: 0.05-0.13 m, docs/decisions.md); at 1.01 m apart two persons against one wall made one node
+#: (cluttered-large seed 1). 1.5 m also keeps one match radius (1 m) to one person.
+PERSON_GAP: Final = 1.5
 #: A person's surface stands this far (m) from its wall: drawn in [lo, hi).
 WALL_GAP: Final = (0.01, 0.04)
 _AXES: Final = ((1, 0), (0, 1))

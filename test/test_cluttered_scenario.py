@@ -96,7 +96,7 @@ def test_the_same_seed_gives_the_same_world(small: WorldSpec) -> None:
 
 
 def test_a_world_too_small_for_the_settings_is_refused() -> None:
-    """A 3 x 3 maze has no room for four persons 1 m apart in long corridors."""
+    """A 3 x 3 maze has no room for four persons 1.5 m apart in long corridors."""
     with pytest.raises(WorldError, match='setting'):
         generate_cluttered_world(0, (3, 3), n_victims=4, n_decoys=0)
     with pytest.raises(WorldError, match='3 x 3'):
