@@ -39,10 +39,10 @@ from sim_bridge.world import (
     random_rubble_piece,
     validate_world,
 )
-from sim_bridge.world_spec import Box, Victim, WorldSpec
+from sim_bridge.world_spec import Box, Decoy, Victim, WorldSpec
 
-__all__ = ['CLUTTERED_STREAM', 'MIN_RUN', 'PERSON_GAP', 'SETTINGS', 'generate_cluttered_world',
-           'person_settings']
+__all__ = ['CLUTTERED_STREAM', 'MIN_RUN', 'PERSON_GAP', 'PERSON_SIZE', 'SETTINGS',
+           'generate_cluttered_world', 'larger_than_a_person', 'person_settings']
 
 #: The generator of a cluttered world is default_rng([seed, CLUTTERED_STREAM]).
 CLUTTERED_STREAM: Final = 2
@@ -60,6 +60,9 @@ PERSON_GAP: Final = 1.5
 #: A person's surface stands this far (m) from its wall: drawn in [lo, hi).
 WALL_GAP: Final = (0.01, 0.04)
 _AXES: Final = ((1, 0), (0, 1))
+#: The largest a person may measure to the person model (m, span and top): its defaults'
+#: person (0.2 m x 0.25 m, msg_defs/person.py) plus their size tolerance (0.05 m).
+PERSON_SIZE: Final = (0.25, 0.30)
 #: The tour's approach distance and clearance margin (`world.plan_tour`'s defaults).
 _APPROACH, _MARGIN = 0.45, 0.06
 
@@ -235,10 +238,25 @@ def generate_cluttered_world(seed: int, size: tuple[int, int] = (10, 10), *,
     if n_decoys:
         cells = [(round(v.x / cs), round(v.y / cs)) for v in victims]
         spec = _place_decoys(spec, n_decoys, cells, open_pairs, wall_thickness, clearance,
-                             (nx, ny))
+                             (nx, ny), keep=larger_than_a_person)
     spec = replace(spec, path=tuple(plan_tour(spec, face=FACE_LENGTH)))
     validate_world(spec)
     return spec
+
+
+def larger_than_a_person(decoy: Decoy) -> bool:
+    """True when some view of the decoy shows more than a person: its widest horizontal
+    extent (a box's footprint diagonal, a drum's diameter) or its top beyond PERSON_SIZE.
+
+    The generator's boxes may be as small as 0.12 m x 0.12 m x 0.1 m, smaller than a
+    person in every view: a person to any size gate, however it is seen (a 0.14 m x 0.19 m
+    x 0.19 m box, 0.24 m across its diagonal, measured 0.21-0.23 m from every side and stayed
+    reported in cluttered-large seed 1). The cluttered worlds test telling persons from
+    debris, so their decoys are debris a person's size cannot be.
+    """
+    hx, hy = decoy.footprint_half_extents()
+    widest = 2.0 * (decoy.radius if decoy.shape == 'cylinder' else math.hypot(hx, hy))
+    return widest > PERSON_SIZE[0] or 2.0 * decoy.center[2] > PERSON_SIZE[1]
 
 
 def person_settings(spec: WorldSpec) -> list[str]:

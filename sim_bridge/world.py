@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Final, Literal, overload
@@ -229,12 +229,13 @@ def random_rubble_piece(rng: np.random.Generator, nx: int, ny: int, cs: float) -
 
 def _place_decoys(spec: WorldSpec, n_decoys: int, victim_cells: list[tuple[int, int]],
                   open_pairs: set[tuple[int, int, int, int]], wall_thickness: float,
-                  clearance: float, size: tuple[int, int]) -> WorldSpec:
+                  clearance: float, size: tuple[int, int],
+                  keep: Callable[[Decoy], bool] | None = None) -> WorldSpec:
     """`spec` with n_decoys decoys against closed sides of cells without a victim.
 
-    A candidate is kept when it overlaps nothing, keeps DECOY_GAP from victims and decoys,
-    leaves every cell and victim reachable with `clearance`, and can be viewed from two
-    reachable places (`decoy_views`); WorldError when too few candidates pass.
+    A candidate is kept when `keep` (if given) takes it, it overlaps nothing, keeps DECOY_GAP
+    from victims and decoys, leaves every cell and victim reachable with `clearance`, and can
+    be viewed from two reachable places (`decoy_views`); WorldError when too few pass.
     """
     if spec.seed is None:
         raise WorldError('decoys are generated from the world seed, which is missing')
@@ -254,6 +255,8 @@ def _place_decoys(spec: WorldSpec, n_decoys: int, victim_cells: list[tuple[int, 
             continue
         side = closed[int(rng.integers(len(closed)))]
         decoy = random_decoy(rng, (i * cs, j * cs), side, cs, wall_thickness)
+        if keep is not None and not keep(decoy):
+            continue
         x, y = decoy.center[0], decoy.center[1]
         if any(math.hypot(x - o.x, y - o.y) < DECOY_GAP for o in spec.victims) or any(
                 math.hypot(x - o.center[0], y - o.center[1]) < DECOY_GAP for o in decoys):

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.cluttered import generate_cluttered_world
+from sim_bridge.cluttered import generate_cluttered_world, larger_than_a_person
 from sim_bridge.decoys import FACE_LENGTH
 from sim_bridge.errors import SimConfigError
 from sim_bridge.ground_truth import GroundTruth
@@ -17,7 +17,7 @@ from sim_bridge.physics import PhysicsWorld
 from sim_bridge.robot import Pose2D
 from sim_bridge.sensors import Camera, CameraConfig, object_pixels
 from sim_bridge.world import victim_view
-from sim_bridge.world_spec import Box, Victim, WorldSpec
+from sim_bridge.world_spec import Box, Decoy, Victim, WorldSpec
 
 #: A pixel's footprint (m) 1 m from the sim's camera (80 px over a 60 degree view).
 PIXEL_AT_1M = 2.0 * math.tan(math.radians(30.0)) / 80.0
@@ -97,8 +97,9 @@ def test_a_person_against_a_wall_with_another_behind_measures_as_one() -> None:
 
 def test_the_cluttered_tour_drives_straight_at_each_person() -> None:
     """A small cluttered world's tour has, for every person, a leg FACE_LENGTH long on the
-    line to the person that ends 0.45 m from them."""
-    world = generate_cluttered_world(0, (6, 6), n_victims=4, n_decoys=1)
+    line to the person that ends 0.45 m from them; its decoys are larger than a person."""
+    world = generate_cluttered_world(0, (6, 6), n_victims=4, n_decoys=2)
+    assert len(world.decoys) == 2 and all(larger_than_a_person(d) for d in world.decoys)
     legs = list(zip(world.path, world.path[1:], strict=False))
     for k, v in enumerate(world.victims):
         def at(a: tuple[float, float], b: tuple[float, float], v: Victim = v) -> bool:
@@ -175,3 +176,14 @@ def test_a_crate_seen_end_on_then_whole_then_in_part_stays_refuted() -> None:
         frame(k, 0.5, 0.125, 0.18)
     assert session.som.victim(v).state is VictimState.INACTIVE
     assert session.som.shown_victims() == []
+
+
+def test_a_decoy_no_larger_than_a_person_is_no_cluttered_decoy() -> None:
+    """cluttered-large seed 1's box (0.14 m x 0.19 m x 0.19 m, 0.24 m across its diagonal) is
+    a person's size from every side; a crate 0.3 m long, a drum 0.26 m across and a post
+    0.4 m high are larger than a person in some view."""
+    small = Decoy('box', (0.0, 0.0, 0.094), (0.0689, 0.0959, 0.094), -0.0047)
+    assert not larger_than_a_person(small)
+    assert larger_than_a_person(Decoy('box', (0.0, 0.0, 0.1), (0.15, 0.1, 0.1)))
+    assert larger_than_a_person(Decoy('cylinder', (0.0, 0.0, 0.1), (0.13, 0.13, 0.1)))
+    assert larger_than_a_person(Decoy('box', (0.0, 0.0, 0.2), (0.06, 0.06, 0.2)))
