@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Final, Literal, overload
@@ -229,12 +229,13 @@ def random_rubble_piece(rng: np.random.Generator, nx: int, ny: int, cs: float) -
 
 def _place_decoys(spec: WorldSpec, n_decoys: int, victim_cells: list[tuple[int, int]],
                   open_pairs: set[tuple[int, int, int, int]], wall_thickness: float,
-                  clearance: float, size: tuple[int, int]) -> WorldSpec:
+                  clearance: float, size: tuple[int, int],
+                  keep: Callable[[Decoy], bool] | None = None) -> WorldSpec:
     """`spec` with n_decoys decoys against closed sides of cells without a victim.
 
-    A candidate is kept when it overlaps nothing, keeps DECOY_GAP from victims and decoys,
-    leaves every cell and victim reachable with `clearance`, and can be viewed from two
-    reachable places (`decoy_views`); WorldError when too few candidates pass.
+    A candidate is kept when `keep` (if given) takes it, it overlaps nothing, keeps DECOY_GAP
+    from victims and decoys, leaves every cell and victim reachable with `clearance`, and can
+    be viewed from two reachable places (`decoy_views`); WorldError when too few pass.
     """
     if spec.seed is None:
         raise WorldError('decoys are generated from the world seed, which is missing')
@@ -254,6 +255,8 @@ def _place_decoys(spec: WorldSpec, n_decoys: int, victim_cells: list[tuple[int, 
             continue
         side = closed[int(rng.integers(len(closed)))]
         decoy = random_decoy(rng, (i * cs, j * cs), side, cs, wall_thickness)
+        if keep is not None and not keep(decoy):
+            continue
         x, y = decoy.center[0], decoy.center[1]
         if any(math.hypot(x - o.x, y - o.y) < DECOY_GAP for o in spec.victims) or any(
                 math.hypot(x - o.center[0], y - o.center[1]) < DECOY_GAP for o in decoys):
@@ -297,20 +300,24 @@ def _all_cells_reachable(gt: GroundTruth, nx: int, ny: int, cs: float, clearance
 
 
 def plan_tour(spec: WorldSpec, *, approach: float = 0.45, clearance_margin: float = 0.06,
-              resolution: float = 0.02) -> list[Vec2]:
-    """A scripted route from the entrance that faces every victim from `approach` metres
-    and looks at every decoy from two places.
+              resolution: float = 0.02, face: float = 0.0) -> list[Vec2]:
+    """A scripted route from the entrance that comes within `approach` metres of every
+    victim and looks at every decoy from two places.
 
     Greedy nearest-goal order by true path length; each leg is the ground-truth shortest
     path with clearance `robot_radius + clearance_margin`, shortened by line of sight. The
-    goal in front of a victim lies towards the free side, so the robot arrives facing it; a
-    decoy's two views (`decoy_views`) are goals of their own, each followed by its short
-    leg straight at the decoy.
+    goal in front of a victim lies towards the free side (`_approach_point`); the robot
+    arrives there on the heading of the leg it came by, which need not point at the victim.
+    With `face` > 0 each victim's goal is a leg of that length straight at it, ending
+    `approach` m from it (`victim_view`; the plain approach point where no such leg fits),
+    so the camera is on the victim as the robot closes in, as a decoy's two views
+    (`decoy_views`) are goals of their own, each followed by its short leg straight at it.
     """
     gt = GroundTruth(spec, resolution=resolution)
     inflate = spec.robot_radius + clearance_margin
-    goals: list[tuple[Vec2, ...]] = [(_approach_point(gt, v, approach, inflate),)
-                                     for v in spec.victims]
+    goals: list[tuple[Vec2, ...]] = [
+        (victim_view(gt, v, approach, face, inflate) if face > 0.0 else None)
+        or (_approach_point(gt, v, approach, inflate),) for v in spec.victims]
     names = [f'victim {k} at ({v.x:.2f}, {v.y:.2f})' for k, v in enumerate(spec.victims)]
     for k, d in enumerate(spec.decoys):
         views = decoy_views(gt, d, inflate)
@@ -333,6 +340,30 @@ def plan_tour(spec: WorldSpec, *, approach: float = 0.45, clearance_margin: floa
         route.extend(goals[k][1:])
         here = goals[k][-1]
     return [(round(x, 3), round(y, 3)) for x, y in route]
+
+
+def victim_view(gt: GroundTruth, v: Victim, approach: float, length: float,
+                inflate: float) -> tuple[Vec2, Vec2] | None:
+    """A leg (start, end) straight at victim `v`: it starts `approach + length` m from the
+    victim and ends `approach` m from it, both ends and the leg with `inflate` clearance and
+    a line of sight to the victim past every wall and rubble; of the 72 directions the one
+    with the most room. None when no direction has one."""
+    best: tuple[Vec2, Vec2] | None = None
+    best_c = -1.0
+    far = approach + length
+    for a in np.linspace(-math.pi, math.pi, 72, endpoint=False):
+        ux, uy = math.cos(a), math.sin(a)
+        start = (v.x + far * ux, v.y + far * uy)
+        end = (v.x + approach * ux, v.y + approach * uy)
+        room = min(gt.clearance(*start), gt.clearance(*end))
+        if room <= inflate or room <= best_c:
+            continue
+        if gt.segment_obstacle(start, end, inflate=inflate, victims=True) is not None:
+            continue
+        if any(gt.segment_crosses_obstacle(p, (v.x, v.y)) for p in (start, end)):
+            continue
+        best, best_c = (start, end), room
+    return best
 
 
 def _approach_point(gt: GroundTruth, v: Victim, approach: float, inflate: float) -> Vec2:
