@@ -58,14 +58,21 @@ def test_map_odom_base_link_composes_to_the_fused_pose(tmp_path: Path) -> None:
                                  to_rclpy_qos(contract.TF_STATIC.sub_qos))
         node.create_subscription(PoseWithCovarianceStamped, f'{ns}/csom/pose', poses.append,
                                  QoSProfile(depth=1000))
-        def paired() -> bool:  # each pose's map -> odom follows it: wait for the last one's
-            stamps = {_ns(t.header.stamp) for msg in tf for t in msg.transforms
+        def enough() -> bool:
+            """POSES poses after the second odom -> base_link this client caught (/tf is
+            volatile, and its publisher may match later than csom/pose's), the last one's
+            map -> odom in (it follows its pose), and the static frames."""
+            odom = sorted(_ns(t.header.stamp) for msg in tf for t in msg.transforms
+                          if t.child_frame_id == 'base_link')
+            if len(odom) < 2 or not poses or not static:
+                return False
+            later = [p for p in poses if _ns(p.header.stamp) >= odom[1]]
+            paired = {_ns(t.header.stamp) for msg in tf for t in msg.transforms
                       if t.child_frame_id == 'odom'}
-            return _ns(poses[-1].header.stamp) in stamps
+            return len(later) >= POSES and _ns(poses[-1].header.stamp) in paired
 
-        client.require(lambda: len(poses) >= 2 * POSES and bool(static) and paired(), 120.0,
-                       f'{2 * POSES} fused poses, each with its map -> odom, and the static '
-                       'frames')
+        client.require(enough, 120.0, f'{POSES} fused poses after the first odometry caught, '
+                       'each with its map -> odom, and the static frames')
     finally:
         client.close()
         codes = (mapper.stop(), sim.stop())
