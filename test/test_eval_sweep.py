@@ -245,9 +245,9 @@ def test_imu_faults_sweep_names_its_levels(tmp_path: Path) -> None:
     assert none != drifting
 
 
-def test_a_preset_sweep_figure_spaces_its_names(tmp_path: Path,
-                                                monkeypatch: pytest.MonkeyPatch) -> None:
-    """Named levels are drawn at even steps, in the order given, labelled by name."""
+@pytest.fixture
+def closed_figures(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
+    """The figures save_sweep_figure closes, kept for the test to look at."""
     import matplotlib.pyplot as plt
 
     figures: list[Any] = []
@@ -258,28 +258,24 @@ def test_a_preset_sweep_figure_spaces_its_names(tmp_path: Path,
         real_close(fig)
 
     monkeypatch.setattr(plt, 'close', keep)
+    return figures
+
+
+def test_a_preset_sweep_figure_spaces_its_names(tmp_path: Path,
+                                                closed_figures: list[Any]) -> None:
+    """Named levels are drawn at even steps, in the order given, labelled by name."""
     save_sweep_figure(tmp_path / 'sweep.png', levels=['none', 'realistic'],
                       series={'a': {'err': [0.1, 0.2]}}, panels={'err': 'err (m)'},
                       x_label='imu_faults (preset)')
-    ax = figures[0].axes[0]
+    ax = closed_figures[0].axes[0]
     assert list(ax.lines[0].get_xdata()) == [0.0, 1.0]
     assert [t.get_text() for t in ax.get_xticklabels()] == ['none', 'realistic']
 
 
 def test_sweep_figure_skips_undefined_means(tmp_path: Path,
-                                            monkeypatch: pytest.MonkeyPatch) -> None:
+                                            closed_figures: list[Any]) -> None:
     """A None mean is left out, a line with none is not drawn, levels are drawn ascending,
     each line keeps its colour, and both axes are labelled."""
-    import matplotlib.pyplot as plt
-
-    figures: list[Any] = []
-    real_close = plt.close
-
-    def keep(fig: Any) -> None:
-        figures.append(fig)
-        real_close(fig)
-
-    monkeypatch.setattr(plt, 'close', keep)
     path = tmp_path / 'sweep.png'
     save_sweep_figure(path, levels=[0.5, 0.1, 1.0],
                       series={'a': {'err': [2.0, 1.0, None], 'ratio': [None, None, None]},
@@ -287,7 +283,7 @@ def test_sweep_figure_skips_undefined_means(tmp_path: Path,
                       panels={'err': 'err (m)', 'ratio': 'ratio (ratio)'},
                       x_label='gps_noise (m)')
     assert path.read_bytes()[:8] == PNG
-    err, ratio = figures[0].axes[:2]
+    err, ratio = closed_figures[0].axes[:2]
     assert [line.get_label() for line in err.lines] == ['a', 'b']
     assert list(err.lines[0].get_xdata()) == [0.1, 0.5]
     assert list(err.lines[0].get_ydata()) == [1.0, 2.0]
@@ -295,4 +291,4 @@ def test_sweep_figure_skips_undefined_means(tmp_path: Path,
     assert [line.get_label() for line in ratio.lines] == ['b']
     assert ratio.lines[0].get_color() == err.lines[1].get_color()
     assert err.get_xlabel() == 'gps_noise (m)' and err.get_ylabel() == 'err (m)'
-    assert not figures[0].axes[2].get_visible()  # 2 panels on a 4-wide row
+    assert not closed_figures[0].axes[2].get_visible()  # 2 panels on a 4-wide row
