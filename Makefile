@@ -87,7 +87,7 @@ browser:
 test: $(STAMP) lint typecheck browser
 	$(VENV)/bin/pytest -q test
 
-# The quick loop while changing the code: ruff, mypy and the tests without DDS (under 2 minutes).
+# The quick loop while changing the code: ruff, mypy and the tests without DDS (about 2 minutes).
 check: $(STAMP) lint typecheck
 	$(VENV)/bin/pytest -q -m '$(QUICK)' test
 
