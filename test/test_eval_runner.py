@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from csom_mapper import cli
+from csom_mapper.cli.eval import parse_params
 from csom_mapper.evaluation import runner, scoring
 from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.recorded import evaluate_bag_run, load_bag_run
@@ -343,3 +344,12 @@ def test_bad_methods_and_params_are_one_line(argv: list[str], match: str, tmp_pa
     err = capsys.readouterr().err
     assert err.startswith('csom eval: ') and match in err and 'Traceback' not in err
     assert not (tmp_path / 'out').exists()
+
+
+def test_param_values_read_as_yaml_numbers_and_exponents() -> None:
+    """--param values are YAML, and a number in exponent form without a dot ('1e-5', a
+    string to YAML 1.1) is a number too; a word stays a word."""
+    params, session = parse_params(['gyro_bias_walk=1e-5', 'gps_bias_tau=60',
+                                    'imu_mode=absolute', 'min_edge_evidence=2'])
+    assert session == {'gyro_bias_walk': 1e-5, 'gps_bias_tau': 60, 'imu_mode': 'absolute'}
+    assert params.min_edge_evidence == 2

@@ -192,6 +192,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'imu_mode=absolute; repeatable; the value is read as YAML')
 
 
+def _number(text: str) -> float | str:
+    """`text` as a float when it reads as one: YAML 1.1 takes '1e-5' (no dot) for a string."""
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def parse_params(items: list[str]) -> tuple[CsomParams, dict[str, Any]]:
     """--param NAME=VALUE items: the CsomParams and the session settings they give
     (EvalError naming a bad one)."""
@@ -208,6 +216,8 @@ def parse_params(items: list[str]) -> tuple[CsomParams, dict[str, Any]]:
             value = yaml.safe_load(text) if text.strip() else text
         except yaml.YAMLError:
             value = text
+        if isinstance(value, str):
+            value = _number(value)
         if name in csom_names:
             csom[name] = value
         elif name in session_names:
