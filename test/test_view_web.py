@@ -11,6 +11,7 @@ import signal
 import socket
 import subprocess
 import sys
+import urllib.error
 import urllib.request
 from collections.abc import Awaitable, Callable
 from pathlib import Path
@@ -233,6 +234,65 @@ def test_another_sites_page_cannot_command_or_listen() -> None:
     serve(store_with_map(), check)
 
 
+def test_a_token_guards_every_request_and_websocket() -> None:
+    """With a token: the page, the state, a command and a WebSocket without it are refused
+    (401, one line saying so, nothing sent); a wrong token is refused; the token in the
+    address is served and sets the cookie that the page's own requests then carry; a Bearer
+    header is served."""
+    token = 'T0ken-for-the-base-station'
+
+    async def main() -> None:
+        app = create_app(store_with_map(), Unreachable(), token=token)
+        async with TestClient(TestServer(app, host='127.0.0.1')) as client:
+            for path in ('/', '/api/state', '/static/view.js', '/download/map.json'):
+                res = await client.get(path)
+                assert res.status == 401, path
+                assert (await res.text()).count('\n') == 1
+            assert (await client.post('/api/victims/99/discard')).status == 401
+            assert (await client.get('/api/ws')).status == 401
+            assert (await client.get('/api/state?token=' + token[:-1] + 'x')).status == 401
+            bad = {'Authorization': 'Bearer ' + token.upper()}
+            assert (await client.get('/api/state', headers=bad)).status == 401
+            good = {'Authorization': f'Bearer {token}'}
+            assert (await client.get('/api/state', headers=good)).status == 200
+            assert 'csom_view_token' not in client.session.cookie_jar.filter_cookies(
+                client.make_url('/'))
+            res = await client.get('/?token=' + token)
+            assert res.status == 200 and 'HttpOnly' in res.headers['Set-Cookie']
+            assert 'SameSite=Strict' in res.headers['Set-Cookie']
+            assert (await client.get('/api/state')).status == 200  # the cookie now
+            res = await client.post('/api/victims/99/discard')
+            assert res.status == 404  # past the token, refused as no victim
+            ws = await client.ws_connect('/api/ws')
+            first = await ws.receive(timeout=10)
+            assert first.type is WSMsgType.TEXT and json.loads(first.data)['type'] == 'map'
+            await ws.close()
+
+    asyncio.run(main())
+
+
+def test_a_view_open_to_the_network_makes_its_token_and_a_bad_token_file_is_refused(
+        tmp_path: Path) -> None:
+    """Bound to a network address without a token file the view makes a token (printed once,
+    in the address); on loopback it needs none; a token file that is missing, empty, short or
+    spaced is one line, exit 2, before anything is bound."""
+    from csom_mapper.cli.view_cmd import ViewError, view_token
+
+    made, fresh = view_token('0.0.0.0', None)
+    assert fresh and made is not None and len(made) >= 32
+    assert view_token('0.0.0.0', None)[0] != made
+    assert view_token('127.0.0.1', None) == (None, False)
+    assert view_token('::1', None) == (None, False)
+    (tmp_path / 'short').write_text('abc\n', encoding='utf-8')
+    (tmp_path / 'spaced').write_text('a token with spaces in it\n', encoding='utf-8')
+    (tmp_path / 'empty').write_text('', encoding='utf-8')
+    for name in ('short', 'spaced', 'empty', 'missing'):
+        with pytest.raises(ViewError, match='--token-file'):
+            view_token('0.0.0.0', str(tmp_path / name))
+    one_line_error(view_cli('--port', '0', '--token-file', str(tmp_path / 'short')),
+                   'must be a token of at least 16 characters')
+
+
 def test_a_command_before_any_map_is_503() -> None:
     """No map from the mapper yet: the page is told so."""
     async def check(client: TestClient[Any, Any]) -> None:
@@ -336,15 +396,27 @@ def test_launch_refuses_a_view_port_in_use_before_starting_nodes() -> None:
     assert '--view-port' in result.stderr and 'ROS_DOMAIN_ID' not in result.stdout
 
 
-def test_sigterm_stops_the_view_cleanly_with_no_mapper_around() -> None:
+def test_sigterm_stops_the_view_cleanly_with_no_mapper_around(tmp_path: Path) -> None:
     """The one test here that joins DDS (this run's domain, no mapper in NS): the view serves
-    and says the mapper is not heard; SIGTERM stops it with exit 0, no traceback."""
+    behind the token of its --token-file (refused without it, served with it) and says the
+    mapper is not heard; SIGTERM stops it with exit 0, no traceback."""
     from test_view_browser import start, url_in  # its child-output reader
 
-    view = start(['view', '-n', '/nobody_here', '--port', '0'], ros_env())
+    token = 'k' * 20 + '-view'
+    (tmp_path / 'token').write_text(token + '\n', encoding='utf-8')
+    view = start(['view', '-n', '/nobody_here', '--port', '0', '--token-file',
+                  str(tmp_path / 'token')], ros_env())
     try:
-        url = url_in(view.wait_for('csom view: http://127.0.0.1:', 60.0))
-        with urllib.request.urlopen(url + 'api/state', timeout=30) as res:
+        line = view.wait_for('csom view: http://127.0.0.1:', 60.0)
+        assert ', token required,' in line and token not in line
+        url = url_in(line)
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            urllib.request.urlopen(url + 'api/state', timeout=30)
+        assert refused.value.code == 401
+        assert b'needs its token' in refused.value.read()
+        ask = urllib.request.Request(url + 'api/state',
+                                     headers={'Authorization': f'Bearer {token}'})
+        with urllib.request.urlopen(ask, timeout=30) as res:
             state = json.load(res)
         assert state['live']['mapper'] == {'answering': False, 'last_answer_s': None}
         assert state['live']['source']['namespace'] == '/nobody_here'

@@ -25,7 +25,14 @@ from pathlib import Path
 
 from csom_mapper.cli.map_summary import summary_text
 from csom_mapper.cli.process_group import ChildSpec, ProcessGroup
-from csom_mapper.cli.view_cmd import DEFAULT_PORT, ViewError, bind, check_host, port_number
+from csom_mapper.cli.view_cmd import (
+    DEFAULT_PORT,
+    ViewError,
+    bind,
+    check_host,
+    port_number,
+    read_token,
+)
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import load_som
 from csom_mapper.formats.plotting import save_map_figure
@@ -104,6 +111,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="csom view's --host (default 127.0.0.1: this machine only)")
     parser.add_argument('--view-port', type=port_number, default=DEFAULT_PORT,
                         help=f"csom view's --port (default {DEFAULT_PORT}; 0 = any free port)")
+    parser.add_argument('--view-token-file', default=None, metavar='PATH',
+                        help="csom view's --token-file (a view on a network address without "
+                        'one makes its token and prints it once)')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
                         help="a parameter override, e.g. 'mapper:learning_rate:=0.2'")
 
@@ -137,6 +147,8 @@ def check_view(args: argparse.Namespace) -> None:
     starts (the port is tried and let go again)."""
     try:
         host = check_host(args.view_host)
+        if args.view_token_file is not None:
+            read_token(args.view_token_file)
         if args.view_port != 0:
             bind(host, args.view_port).close()
     except ViewError as exc:
@@ -147,8 +159,9 @@ def check_view(args: argparse.Namespace) -> None:
 def view_argv(args: argparse.Namespace) -> list[str]:
     """`csom view` as a child, with this Python (and so this package): the nodes' domain comes
     with the environment."""
+    token = [] if args.view_token_file is None else ['--token-file', args.view_token_file]
     return [sys.executable, '-m', 'csom_mapper.cli', 'view', '--host', args.view_host,
-            '--port', str(args.view_port)]
+            '--port', str(args.view_port), *token]
 
 
 def map_file_of(args: argparse.Namespace) -> Path:

@@ -2,16 +2,21 @@
 
     csom view                       # http://127.0.0.1:8765/, the mapper in namespace /
     csom view --port 0              # any free port (the first line names it)
-    csom view --host 0.0.0.0        # open to the base-station network (every interface)
+    csom view --host 0.0.0.0        # open to the base-station network, behind a token
+    csom view --host 0.0.0.0 --token-file ~/.csom/view_token
     csom view -n /robot1 --domain-id 17
 
 The server (csom_mapper.view.server, aiohttp) binds 127.0.0.1 unless `--host` names another
 address of this machine; the ROS side (csom_mapper.ros.view_node) joins the domain as
 `csom map` does (`--domain-id`, else ROS_DOMAIN_ID; discovery on localhost unless
 ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise). It waits for the mapper rather than giving up:
-the page says whether the mapper answers. SIGINT or SIGTERM stops it, exit 0; a second one
-ends it at once. Exit 2: a bad --host, a port in use or refused, aiohttp missing (one line
-on stderr).
+the page says whether the mapper answers. Bound to anything but loopback it requires a token:
+read from `--token-file` (its first line), else made at start (`secrets.token_urlsafe`) and
+printed once, in the address to open; a request or WebSocket without it is refused
+(csom_mapper/view/server.py). On loopback none is needed unless `--token-file` gives one.
+SIGINT or SIGTERM stops it, exit 0; a second one
+ends it at once. Exit 2: a bad --host, a port in use or refused, a token file missing or too
+short, aiohttp missing (one line on stderr).
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import contextlib
 import errno
 import ipaddress
 import os
+import secrets
 import signal
 import socket
 import sys
@@ -29,13 +35,14 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from csom_mapper.ros.ros_env import join_user_graph
+from csom_mapper.view import MIN_TOKEN_LENGTH
 from csom_mapper.view.model import ViewStore
 
 if TYPE_CHECKING:  # aiohttp is the optional 'view' extra; imported when the view runs
     from aiohttp import web
 
-__all__ = ['DEFAULT_PORT', 'ViewError', 'add_arguments', 'bind', 'check_host', 'port_number',
-           'run']
+__all__ = ['DEFAULT_PORT', 'ViewError', 'add_arguments', 'bind', 'check_host', 'is_loopback',
+           'port_number', 'read_token', 'run', 'view_token']
 
 DEFAULT_PORT = 8765
 PROG = 'csom view'
@@ -85,6 +92,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the mapper's namespace (default /)")
     parser.add_argument('--domain-id', type=domain_id, default=None,
                         help='ROS_DOMAIN_ID of the mapper (default: the environment, else 0)')
+    parser.add_argument('--token-file', default=None, metavar='PATH',
+                        help='the view token, its first line (at least 16 characters); '
+                        'without it a view bound to a network address makes one and prints '
+                        'it once')
     parser.add_argument('--period', type=_period, default=1.0,
                         help='seconds between two reads of the map (default 1; the markers '
                         'changing also triggers one)')
@@ -118,6 +129,36 @@ def bind(host: str, port: int) -> socket.socket:
         raise ViewError(f'cannot listen on {host}:{port}: {exc.strerror}') from None
 
 
+def is_loopback(host: str) -> bool:
+    """True for an address only this machine reaches (127.0.0.0/8, ::1)."""
+    return ipaddress.ip_address(host).is_loopback
+
+
+def read_token(path: str) -> str:
+    """The token in the first line of `path`; ViewError when unreadable or too short."""
+    try:
+        with open(os.path.expanduser(path), encoding='utf-8') as f:
+            token = f.readline().strip()
+    except OSError as exc:
+        raise ViewError(f'--token-file {path}: {exc.strerror}') from None
+    except UnicodeDecodeError:
+        raise ViewError(f'--token-file {path}: not UTF-8 text') from None
+    if len(token) < MIN_TOKEN_LENGTH or any(c.isspace() for c in token):
+        raise ViewError(f'--token-file {path}: its first line must be a token of at least '
+                        f'{MIN_TOKEN_LENGTH} characters, without spaces')
+    return token
+
+
+def view_token(host: str, token_file: str | None) -> tuple[str | None, bool]:
+    """The token the view requires (None: none, on loopback without a file) and whether it
+    was made here (then it is printed once)."""
+    if token_file is not None:
+        return read_token(token_file), False
+    if is_loopback(host):
+        return None, False
+    return secrets.token_urlsafe(24), True
+
+
 def url_of(sock: socket.socket) -> str:
     """The page's address for a listening socket (a wildcard shown as localhost)."""
     host, port = sock.getsockname()[:2]
@@ -134,6 +175,7 @@ def run(args: argparse.Namespace) -> int:
             from aiohttp import web  # noqa: F401 - the optional 'view' extra: say so when absent
         except ImportError:
             raise ViewError('needs aiohttp: pip install csom_mapper[view]') from None
+        token, made = view_token(host, args.token_file)
         sock = bind(host, args.port)
     except ViewError as exc:
         print(f'{PROG}: {exc}', file=sys.stderr)
@@ -158,13 +200,15 @@ def run(args: argparse.Namespace) -> int:
         print(f'{PROG}: {exc}', file=sys.stderr)
         return 2
     ros.start()
-    opened = '' if host.startswith('127.') or host == '::1' else \
-        f' (listening on {host}: open to the network)'
-    ready = (f'{PROG}: {url_of(sock)}{opened}, the mapper in namespace {args.namespace}, '
+    opened = '' if is_loopback(host) else f' (listening on {host}: open to the network)'
+    address = url_of(sock) + (f'?token={token}' if made else '')
+    guard = (', token required' if token is not None and not made else
+             ', token required (printed here once)' if made else '')
+    ready = (f'{PROG}: {address}{opened}{guard}, the mapper in namespace {args.namespace}, '
              f'ROS_DOMAIN_ID {domain}; Ctrl-C stops')
     code = 0
     try:
-        code = asyncio.run(_serve(create_app(store, ros), sock,
+        code = asyncio.run(_serve(create_app(store, ros, token=token), sock,
                                   lambda: print(ready, flush=True), ros_failed=lambda: ros.error))
     finally:
         ros.node.fail_pending('csom view is stopping')

@@ -7,4 +7,10 @@ page, its assets (`static/`, package data) and that JSON, and hands commands and
 a `Backend` (the ROS adapter csom_mapper.ros.view_node). May import core, formats, msg_defs.
 """
 
-__all__: list[str] = []
+from typing import Final
+
+__all__ = ['MIN_TOKEN_LENGTH']
+
+#: The shortest view token accepted (characters): `secrets.token_urlsafe(24)` gives 32. Here,
+#: not in `server`, so that a command line can check a token file without aiohttp.
+MIN_TOKEN_LENGTH: Final = 16

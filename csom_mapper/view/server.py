@@ -21,9 +21,15 @@ framework around it) serves:
   from the mapper when asked (csom/map/get_map where served, else csom/get_graph;
   csom/get_report).
 
-There is no login: whoever reaches the port can act on the victims, which is why it binds
-127.0.0.1 unless told otherwise. A command or a WebSocket whose Origin header names another
-site is refused (403), so a web page open in the operator's browser cannot use the view.
+On 127.0.0.1 there is no login: only this machine reaches the port. Bound to any other
+address (the base station's laptop on the team's network) the view requires a token
+(`create_app(..., token=...)`; `csom view` makes one at start and prints it once, or reads it
+from `--token-file`): every request and every WebSocket without it is refused (401, with one
+line saying so). The token comes as `?token=...` in the address the operator opens (the
+answer then sets it as a cookie, HttpOnly and SameSite=Strict, so the page's own requests and
+its WebSocket carry it), as the cookie, or as `Authorization: Bearer ...` for scripts; it is
+compared in constant time. A command or a WebSocket whose Origin header names another site is
+refused (403) too, so a web page open in the operator's browser cannot use the view.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import contextlib
+import hmac
 import json
 from importlib import resources
 from typing import Any, Final, Protocol
@@ -44,15 +51,18 @@ from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import encode_map, som_from_dict
 from csom_mapper.formats.report import report_csv, report_geojson, report_markdown
 from csom_mapper.formats.route_graph import route_graph_dict
+from csom_mapper.view import MIN_TOKEN_LENGTH
 from csom_mapper.view.model import BackendError, RefusedError, ViewStore
 
-__all__ = ['ASSETS', 'PUSH_S', 'Backend', 'BackendError', 'create_app']
+__all__ = ['ASSETS', 'MIN_TOKEN_LENGTH', 'PUSH_S', 'TOKEN_COOKIE', 'Backend', 'BackendError',
+           'create_app']
 
 PUSH_S: Final = 0.2  # the shortest time between two messages to one tab
 KEEPALIVE_S: Final = 10.0  # a live message at least this often, so a tab sees the view is up
 #: The page's files: name -> content type. Nothing else is served from the package.
 ASSETS: Final = {'index.html': 'text/html', 'view.js': 'text/javascript',
                  'view.css': 'text/css'}
+TOKEN_COOKIE: Final = 'csom_view_token'
 _DONE: Final = {'confirm': 'confirmed', 'discard': 'discarded', 'reset': 'reset'}
 _DOWNLOADS: Final = {'map.json': 'application/json', 'map.geojson': 'application/geo+json',
                      'report.json': 'application/json', 'victims.csv': 'text/csv',
@@ -92,9 +102,13 @@ _PUSHER: Final = web.AppKey('pusher', _Pusher)
 _SOCKETS: Final[web.AppKey[set[web.WebSocketResponse]]] = web.AppKey('sockets')
 
 
-def create_app(store: ViewStore, backend: Backend) -> web.Application:
-    """The application over `store`, sending commands and fetching downloads via `backend`."""
-    app = web.Application()
+def create_app(store: ViewStore, backend: Backend, *,
+               token: str | None = None) -> web.Application:
+    """The application over `store`, sending commands and fetching downloads via `backend`;
+    with `token`, every request must carry it (the module docstring says how)."""
+    if token is not None and len(token) < MIN_TOKEN_LENGTH:
+        raise ValueError(f'a view token must have at least {MIN_TOKEN_LENGTH} characters')
+    app = web.Application(middlewares=[_token_check(token)] if token is not None else [])
     app[_STORE] = store
     app[_BACKEND] = backend
     app[_SOCKETS] = set()
@@ -107,6 +121,32 @@ def create_app(store: ViewStore, backend: Backend) -> web.Application:
     app.on_startup.append(_start_pusher)
     app.on_shutdown.append(_close_sockets)
     return app
+
+
+def _token_check(token: str) -> Any:
+    """The middleware that refuses a request without `token` (401) and sets the cookie when
+    it came in the address."""
+    expected = token.encode()
+
+    def matches(given: str | None) -> bool:
+        return given is not None and hmac.compare_digest(given.encode(), expected)
+
+    @web.middleware
+    async def check(request: web.Request, handler: Any) -> web.StreamResponse:
+        bearer = request.headers.get('Authorization', '')
+        in_query = matches(request.query.get('token'))
+        if not (in_query or matches(request.cookies.get(TOKEN_COOKIE))
+                or (bearer.startswith('Bearer ') and matches(bearer[7:].strip()))):
+            raise web.HTTPUnauthorized(
+                text='csom view: this view needs its token: open the address csom view '
+                     'printed at start (with ?token=...), or send Authorization: Bearer TOKEN\n')
+        response = await handler(request)
+        if in_query and not response.prepared:
+            response.set_cookie(TOKEN_COOKIE, token, httponly=True, samesite='Strict',
+                                path='/')
+        return response
+
+    return check
 
 
 async def _start_pusher(app: web.Application) -> None:
