@@ -16,6 +16,7 @@ from csom_mapper.evaluation import (
     coverage,
     decoys_reported,
     driven_route_lengths,
+    duplicate_reports,
     edges_through_walls,
     invalid_edges,
     match_victims,
@@ -23,6 +24,7 @@ from csom_mapper.evaluation import (
     route_ratio,
     scoring,
     spec,
+    time_to_all_victims,
     victim_metrics,
 )
 from sim_bridge.ground_truth import GroundTruth
@@ -357,3 +359,45 @@ def test_the_runner_scores_a_hand_built_map() -> None:
     routes = (0.8 + math.hypot(0.2, 0.1), 0.8 + math.hypot(1.2, 1.5) + math.hypot(1.0, 1.3))
     assert got['route_ratio'] == pytest.approx((routes[0] / near + routes[1] / far) / 2)
     assert got['route_ratio'] == pytest.approx(1.08, abs=0.01)
+
+
+# --------------------------------------------------------------- time to all victims
+
+
+def test_time_to_all_victims_is_the_first_stamp_that_matches_every_true_victim() -> None:
+    """Two true victims 4 m apart: at 3 s one is reported, at 5 s both but one 0.9 m off
+    (beyond the 0.5 m radius), at 7 s both within it: 7 s. A later loss does not undo it."""
+    truth = [(0.0, 0.0), (4.0, 0.0)]
+    timeline = [(1.0, []), (3.0, [(0.1, 0.0)]), (5.0, [(0.1, 0.0), (4.9, 0.0)]),
+                (7.0, [(0.1, 0.0), (4.2, 0.1)]), (9.0, [(0.1, 0.0)])]
+    assert time_to_all_victims(timeline, truth, radius=0.5) == 7.0
+    assert time_to_all_victims(timeline, truth, radius=1.0) == 5.0
+
+
+def test_time_to_all_victims_needs_one_node_per_victim_and_is_none_when_never() -> None:
+    """Two nodes on one victim do not cover two victims (the matching is one to one); a run
+    that never covers them all, and a world without victims, give None."""
+    truth = [(0.0, 0.0), (4.0, 0.0)]
+    assert time_to_all_victims([(2.0, [(0.0, 0.1), (0.1, 0.0)])], truth, radius=0.5) is None
+    assert time_to_all_victims([], truth, radius=0.5) is None
+    assert time_to_all_victims([(2.0, [(0.0, 0.0)])], [], radius=0.5) is None
+
+
+# ------------------------------------------------------------------- duplicate reports
+
+
+def test_duplicate_reports_counts_reports_per_person_found() -> None:
+    """Three nodes on person A, one on B, one far from both (a false victim, not a
+    duplicate), person C unfound: 4 reports of 2 persons found, 2.0. One node each: 1.0."""
+    truth = [(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)]
+    nodes = [(0.1, 0.0), (-0.2, 0.1), (0.0, 0.3), (5.1, 0.0), (7.5, 3.0)]
+    assert duplicate_reports(nodes, truth, radius=0.5) == 2.0
+    assert duplicate_reports([(0.1, 0.0), (5.0, 0.2)], truth, radius=0.5) == 1.0
+
+
+def test_duplicate_reports_gives_a_node_to_its_nearest_person_and_none_without_finds() -> None:
+    """A node between two persons counts for the nearer; nothing found gives None."""
+    truth = [(0.0, 0.0), (0.8, 0.0)]
+    assert duplicate_reports([(0.3, 0.0), (0.0, 0.0)], truth, radius=0.5) == 2.0
+    assert duplicate_reports([(3.0, 3.0)], truth, radius=0.5) is None
+    assert duplicate_reports([], truth, radius=0.5) is None

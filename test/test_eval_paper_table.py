@@ -36,12 +36,15 @@ ONE_IN_THREE = 0.34
 # The robot's own path (the same in every run and for every CSOM method): where the paper's
 # scripted path stands within 1 m of each victim, the way along it is 1.33 times the shortest.
 DRIVEN = 1.332
+# time_to_all_victims_s: the scripted path shows the robot the last of the five at 81.4 s in
+# every seed; csom-robot reports four of five, the SOM and GNG have no time.
 # missed_persons counts the true persons with no reported node: 5 x (1 - recall) per run, so
 # it moves with recall (csom-robot's one person in five of every run).
 PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     'csom-projected': {
         'victim_error_m': (0.0928, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
+        'time_to_all_victims_s': (81.4, 0.5),
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.251, 0.02),
@@ -52,6 +55,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     'csom-no-negative': {
         'victim_error_m': (0.0928, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
+        'time_to_all_victims_s': (81.4, 0.5),
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.251, 0.02),
@@ -63,6 +67,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     'csom-robot': {
         'victim_error_m': (0.748, 0.03), 'recall': (0.8, 0.0), 'false_victims': (2.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'missed_persons': (1.0, 0.0), 'time_to_inactive_s': None,
+        'time_to_all_victims_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, 0.0), 'reachable': (0.8, 0.0), 'route_ratio': (1.218, 0.02),
@@ -71,6 +76,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     'csom-raw': {  # the GPS-only baseline: its edges cut corners and walls
         'victim_error_m': (0.0945, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
+        'time_to_all_victims_s': (81.4, 0.5),
         'coverage': (1.0, 0.01), 'invalid_edges': (11.67, 2.0),
         'edges_through_walls': (10.67, 2.0), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': (1.0, ONE_IN_THREE), 'reachable': (1.0, 0.07), 'route_ratio': (1.226, 0.03),
@@ -79,6 +85,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     'som': {
         'victim_error_m': (0.682, 0.05), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
+        'time_to_all_victims_s': None,
         'coverage': None, 'invalid_edges': None, 'edges_through_walls': None,
         'nodes_in_obstacles': (1.33, 2 * ONE_IN_THREE), 'components': None, 'reachable': None,
         'route_ratio': None, 'driven_route_ratio': None,
@@ -86,6 +93,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     'gng': {
         'victim_error_m': (0.657, 0.03), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
+        'time_to_all_victims_s': None,
         'coverage': None, 'invalid_edges': (0.33, ONE_IN_THREE),
         'edges_through_walls': (0.33, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
         'components': None, 'reachable': None, 'route_ratio': None,

@@ -32,9 +32,9 @@ pytestmark = pytest.mark.slow
 SHORT = 30.0
 NOT_APPLICABLE = {
     'som': {'coverage', 'invalid_edges', 'edges_through_walls', 'components', 'reachable',
-            'route_ratio', 'driven_route_ratio', 'time_to_inactive_s'},
+            'route_ratio', 'driven_route_ratio', 'time_to_inactive_s', 'time_to_all_victims_s'},
     'gng': {'coverage', 'components', 'reachable', 'route_ratio', 'driven_route_ratio',
-            'time_to_inactive_s'},
+            'time_to_inactive_s', 'time_to_all_victims_s'},
 }
 
 
@@ -105,6 +105,9 @@ def test_eval_json_shape_and_nulls(short_run: tuple[str, Path]) -> None:
         for name, value in metrics.items():
             if name in NOT_APPLICABLE.get(method, set()):
                 assert value is None, f'{method}.{name} should be null'
+            elif name == 'time_to_all_victims_s':
+                # 30 s pass two of the five victims: never all of them
+                assert value is None, f'{method}.{name} = {value!r}'
             elif name not in ('victim_error_m', 'time_to_inactive_s'):
                 # victim_error_m is None only when nothing matched; time_to_inactive_s when
                 # no decoy's node became inactive (the paper world has no decoys)

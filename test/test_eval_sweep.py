@@ -26,9 +26,9 @@ SECONDS = '20'
 LEVELS = (0.1, 0.6)
 NOT_APPLICABLE = {
     'som': {'coverage', 'invalid_edges', 'edges_through_walls', 'components', 'reachable',
-            'route_ratio', 'driven_route_ratio', 'time_to_inactive_s'},
+            'route_ratio', 'driven_route_ratio', 'time_to_inactive_s', 'time_to_all_victims_s'},
     'gng': {'coverage', 'components', 'reachable', 'route_ratio', 'driven_route_ratio',
-            'time_to_inactive_s'},
+            'time_to_inactive_s', 'time_to_all_victims_s'},
 }
 PNG = b'\x89PNG\r\n\x1a\n'
 
@@ -149,9 +149,10 @@ def test_sweep_json_shape(gps_sweep: tuple[dict[str, Any], str, Path]) -> None:
                 assert values == [None] * len(LEVELS), f'{method}.{name} should be null'
             else:  # victim_error_m, route_ratio: None when nothing matched (was reached);
                 # driven_route_ratio when the path came within reach of no victim;
-                # time_to_inactive_s when no decoy's node became inactive
+                # time_to_inactive_s when no decoy's node became inactive;
+                # time_to_all_victims_s when some victim was never reported
                 defined = name not in ('victim_error_m', 'route_ratio', 'driven_route_ratio',
-                                       'time_to_inactive_s')
+                                       'time_to_inactive_s', 'time_to_all_victims_s')
                 assert all(isinstance(v, float) or (v is None and not defined)
                            for v in values), (method, name, values)
 

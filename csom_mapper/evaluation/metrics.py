@@ -6,7 +6,7 @@ the floor and the sims have no vertical displacement.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -73,6 +73,38 @@ def victim_metrics(nodes: ArrayLike, truth: ArrayLike, *, radius: float) -> dict
         'recall': len(matches) / n_truth if n_truth else None,
         'false_victims': float(n_nodes - len(matches)),
     }
+
+
+def time_to_all_victims(timeline: Iterable[tuple[float, ArrayLike]], truth: ArrayLike, *,
+                        radius: float) -> float | None:
+    """time_to_all_victims_s: the first sim time (s) at which the map's reported victim nodes
+    (active or confirmed) match every true victim, one to one within `radius` (recall 1 by
+    `match_victims`). `timeline` is (stamp, reported victim positions) in stamp order, taken
+    whenever a victim observation may have changed them; None if it never holds, or there is
+    no true victim."""
+    n_truth = len(_xy(truth))
+    if n_truth == 0:
+        return None
+    for stamp, nodes in timeline:
+        if len(_xy(nodes)) >= n_truth and \
+                len(match_victims(nodes, truth, radius=radius)) == n_truth:
+            return float(stamp)
+    return None
+
+
+def duplicate_reports(nodes: ArrayLike, truth: ArrayLike, *, radius: float) -> float | None:
+    """duplicate_reports: reported victim nodes per true victim found (SubT's duplicate
+    count; 1.0 is one report per person). Each node is attributed to the nearest true victim
+    within `radius` (none: a false victim, counted by false_victims); the figure is the
+    attributed nodes over the true victims with at least one. None when none was found."""
+    a, b = _xy(nodes), _xy(truth)
+    if len(a) == 0 or len(b) == 0:
+        return None
+    cost = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
+    nearest = np.argmin(cost, axis=1)
+    near = cost[np.arange(len(a)), nearest] <= radius
+    found = len(set(nearest[near].tolist()))
+    return float(np.count_nonzero(near)) / found if found else None
 
 
 def decoys_reported(nodes: ArrayLike, truth: ArrayLike,

@@ -34,6 +34,7 @@ from csom_mapper.evaluation.metrics import (
     missed_persons,
     nodes_in_obstacles,
     route_ratio,
+    time_to_all_victims,
     time_to_inactive,
     victim_metrics,
 )
@@ -77,16 +78,22 @@ class RecordingSOM(ConstructiveSOM):
         self.train_ns = 0
         self.consumed = 0
         self.victim_samples: list[tuple[float, float]] = []
+        #: (stamp, the reported victims' positions) after each victim observation: what
+        #: time_to_all_victims_s reads (only a victim observation makes a node active)
+        self.victim_timeline: list[tuple[float, list[tuple[float, float]]]] = []
 
     def observe(self, obs: Observation) -> ObserveResult:
-        """ConstructiveSOM.observe, timed; victim samples above the threshold are recorded."""
+        """ConstructiveSOM.observe, timed; victim samples above the threshold are recorded,
+        and after each victim observation the reported victims' positions."""
         start = time.perf_counter_ns()
         result = super().observe(obs)
         self.train_ns += time.perf_counter_ns() - start
         self.consumed += 1
-        if obs.kind is NodeClass.VICTIM \
-                and obs.confidence >= self.params.victim_confidence_threshold:
-            self.victim_samples.append((obs.position[0], obs.position[1]))
+        if obs.kind is NodeClass.VICTIM:
+            if obs.confidence >= self.params.victim_confidence_threshold:
+                self.victim_samples.append((obs.position[0], obs.position[1]))
+            self.victim_timeline.append(
+                (obs.stamp, [self.node(i).position[:2] for i in self.shown_victims()]))
         return result
 
 
@@ -160,6 +167,8 @@ def score_csom(som: RecordingSOM, world: WorldSpec, gt: GroundTruth,
                                                     radius=options.match_radius))
     scores['time_to_inactive_s'] = time_to_inactive(som, gt.decoy_distance,
                                                     radius=options.match_radius)
+    scores['time_to_all_victims_s'] = time_to_all_victims(som.victim_timeline, truth,
+                                                          radius=options.match_radius)
     scores['coverage'] = coverage(path, waypoints_xy, radius=options.coverage_radius)
     scores['invalid_edges'] = float(invalid_edges(
         _segments(positions, [(e.a, e.b) for e in som.edges]), gt.segment_crosses_obstacle))
@@ -201,6 +210,7 @@ def score_points(nodes: np.ndarray, edges: Sequence[tuple[int, int]] | None, wor
                                                       radius=options.match_radius))
     scores['missed_persons'] = float(missed_persons(nodes, truth, radius=options.match_radius))
     scores['time_to_inactive_s'] = None  # no victim states
+    scores['time_to_all_victims_s'] = None  # no time: the nodes are the end of training
     scores['coverage'] = None
     scores['invalid_edges'] = None if edges is None else float(
         invalid_edges(_segments(nodes, edges), gt.segment_crosses_obstacle))

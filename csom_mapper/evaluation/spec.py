@@ -78,7 +78,7 @@ CSOM_METHODS: Final[tuple[tuple[str, str, str, dict[str, float]], ...]] = (
 )
 METRICS: Final = ('victim_error_m', 'recall', 'false_victims', 'decoys_reported',
                   'missed_persons',
-                  'time_to_inactive_s', 'coverage',
+                  'time_to_inactive_s', 'time_to_all_victims_s', 'coverage',
                   'invalid_edges', 'edges_through_walls', 'nodes_in_obstacles', 'components',
                   'reachable', 'route_ratio', 'driven_route_ratio', 'us_per_obs', 'train_s')
 TIMING: Final = ('us_per_obs', 'train_s')

@@ -86,6 +86,7 @@ METRIC_UNITS: Final[dict[str, str]] = {
     'victim_error_m': 'm', 'recall': 'fraction', 'false_victims': 'count',
     'decoys_reported': 'count', 'missed_persons': 'count',
     'time_to_inactive_s': 's',
+    'time_to_all_victims_s': 's',
     'coverage': 'fraction', 'invalid_edges': 'count', 'edges_through_walls': 'count',
     'nodes_in_obstacles': 'count', 'components': 'count', 'reachable': 'fraction',
     'route_ratio': 'ratio', 'driven_route_ratio': 'ratio', 'us_per_obs': 'µs', 'train_s': 's',

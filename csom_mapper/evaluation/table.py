@@ -39,7 +39,7 @@ def summary_json(scenario: str, seeds: Sequence[int],
 
 _DIGITS: Final = {'victim_error_m': 3, 'recall': 2, 'false_victims': 1, 'decoys_reported': 1,
                   'missed_persons': 1,
-                  'time_to_inactive_s': 1,
+                  'time_to_inactive_s': 1, 'time_to_all_victims_s': 1,
                   'coverage': 3,
                   'invalid_edges': 1, 'edges_through_walls': 1, 'nodes_in_obstacles': 1,
                   'components': 1, 'reachable': 2, 'route_ratio': 2, 'driven_route_ratio': 2,
