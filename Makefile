@@ -18,11 +18,11 @@ export PYTHONUNBUFFERED := 1
 # so there the pins of those are left out and the system's are used.
 ifeq ($(ROS_DISTRO),jazzy)
 VENV_FLAGS := --system-site-packages
-EXTRAS := sim,plot,eval,view,test
+EXTRAS := sim,plot,eval,cluster,view,test
 PINS := $(VENV)/constraints-jazzy.txt
 else
 VENV_FLAGS :=
-EXTRAS := ros,interfaces,sim,plot,eval,view,test
+EXTRAS := ros,interfaces,sim,plot,eval,cluster,view,test
 PINS := constraints.txt
 endif
 
@@ -61,7 +61,7 @@ constraints:
 	rm -rf .venv-pins
 	$(PYTHON) -m venv .venv-pins
 	.venv-pins/bin/python -m pip install --quiet --upgrade pip setuptools wheel
-	.venv-pins/bin/python -m pip install --quiet -e '.[ros,interfaces,sim,plot,eval,view,test]'
+	.venv-pins/bin/python -m pip install --quiet -e '.[ros,interfaces,sim,plot,eval,cluster,view,test]'
 	{ sed -n '/^#/p' constraints.txt; \
 	  .venv-pins/bin/python -m pip list --format=freeze 2>/dev/null | grep -i -E '^(pip|setuptools|wheel)=='; \
 	  .venv-pins/bin/python -m pip freeze --exclude-editable 2>/dev/null | grep -v -E '^(-e|#)'; } > constraints.new

@@ -81,6 +81,8 @@ setup(
         'plot': ['matplotlib'],
         'view': ['aiohttp>=3.9'],  # csom view's web server
         'eval': ['minisom'],
+        # csom eval --cluster: a dask distributed cluster (csom_mapper/evaluation/cluster.py)
+        'cluster': ['distributed'],
         # playwright drives the system's chromium in the browser tests (no browser download)
         'test': ['pytest', 'hypothesis', 'ruff', 'mypy', 'colcon-core', 'colcon-ros',
                  'colcon-package-information',

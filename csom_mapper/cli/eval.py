@@ -37,6 +37,7 @@ setting for every CSOM method (docs/evaluation.md). A bad one exits 2 before any
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -48,6 +49,7 @@ import yaml
 
 from csom_mapper.bags.errors import BagError
 from csom_mapper.core.params import CsomParams
+from csom_mapper.evaluation.cluster import Cluster, parse_cluster
 from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.recorded import load_bag_run
 from csom_mapper.evaluation.runner import evaluate, evaluate_bags
@@ -176,6 +178,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "'first-fix' (the live node's default)")
     parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
                         help='parallel runs (default: the number of cores)')
+    parser.add_argument('--cluster', default=None, metavar='local:N|tcp://HOST:PORT',
+                        help='run the runs on a dask distributed cluster instead of --jobs: '
+                             'local:N starts N worker processes here, tcp://HOST:PORT uses a '
+                             'running scheduler (docs/evaluation.md); the results are the '
+                             "same as --jobs 1's, timings aside")
     parser.add_argument('--sweep', default=None, metavar='NAME=L1,L2,...',
                         help=f'evaluate at each level of one option, same seeds: NAME is '
                              f'{" or ".join(SWEEP_PARAMS)} (e.g. gps_noise=0.1,0.3,0.5,1.0); '
@@ -270,6 +277,7 @@ def run(args: argparse.Namespace) -> int:
                             'instead of --scenario')
         if args.jobs < 1:
             raise EvalError(f'--jobs must be >= 1, got {args.jobs}')
+        cluster = None if args.cluster is None else parse_cluster(args.cluster)
         sweep = None if args.sweep is None else parse_sweep(args.sweep)
         if sweep is not None and bags:
             raise EvalError('--sweep is for simulated runs, not --bags (their sim options '
@@ -298,16 +306,18 @@ def run(args: argparse.Namespace) -> int:
         print(f'csom eval: no seed figures: they draw {", ".join(FIGURE_METHODS)}, and '
               f'--methods runs {", ".join(options.methods)}', file=sys.stderr)
     figures = None if args.no_figures else out
-    if sweep is not None:
-        return _run_sweep(args, options, sweep, seeds, seeds_text)
     try:
-        if bags:
-            results = evaluate_bags(options, runs, out_dir=figures, workers=args.jobs,
-                                    progress=_progress)
-            seeds = [r.seed for r in results]
-        else:
-            results = evaluate(options, seeds, out_dir=figures, workers=args.jobs,
-                               progress=_progress)
+        with contextlib.ExitStack() as stack:
+            engine = None if cluster is None else stack.enter_context(Cluster(cluster))
+            if sweep is not None:
+                return _run_sweep(args, options, sweep, seeds, seeds_text, engine)
+            if bags:
+                results = evaluate_bags(options, runs, out_dir=figures, workers=args.jobs,
+                                        progress=_progress, cluster=engine)
+                seeds = [r.seed for r in results]
+            else:
+                results = evaluate(options, seeds, out_dir=figures, workers=args.jobs,
+                                   progress=_progress, cluster=engine)
     except BagError as exc:
         print(f'csom eval: {exc}', file=sys.stderr)
         return 1
@@ -339,13 +349,13 @@ def _level_progress(sweep: Sweep) -> Callable[[int, Level], None]:
 
 
 def _run_sweep(args: argparse.Namespace, options: EvalOptions, sweep: Sweep, seeds: list[int],
-               seeds_text: str) -> int:
+               seeds_text: str, cluster: Cluster | None) -> int:
     """`run` with --sweep: every level, a table per level, the sweep figure, the JSON line."""
     out: Path = args.out
     try:
         results = evaluate_sweep(options, sweep, seeds, out_dir=None if args.no_figures else out,
                                  workers=args.jobs, progress=_progress,
-                                 on_level=_level_progress(sweep))
+                                 on_level=_level_progress(sweep), cluster=cluster)
     except (EvalError, ValueError, OSError) as exc:  # WorldError, SimConfigError are ValueErrors
         print(f'csom eval: {type(exc).__name__}: {exc}', file=sys.stderr)
         return 1

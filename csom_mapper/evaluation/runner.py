@@ -14,6 +14,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from csom_mapper.evaluation.cluster import Cluster
 from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.recorded import BagRun, bag_run_labels, evaluate_bag_run
 from csom_mapper.evaluation.simulated import evaluate_seed
@@ -55,13 +56,18 @@ def _run_all(jobs: Sequence[tuple[Any, ...]], job: Callable[..., SeedResult], la
 
 def evaluate(options: EvalOptions, seeds: Sequence[int], *, out_dir: str | Path | None = None,
              workers: int = 1,
-             progress: Callable[[int, int, SeedResult], None] | None = None) -> list[SeedResult]:
-    """Every seed, in `workers` processes (spawned: one PyBullet client each); by seed."""
+             progress: Callable[[int, int, SeedResult], None] | None = None,
+             cluster: Cluster | None = None) -> list[SeedResult]:
+    """Every seed, in `workers` processes (spawned: one PyBullet client each), or on
+    an open `cluster` (csom_mapper/evaluation/cluster.py); by seed."""
     if not seeds:
         raise EvalError('no seeds to run')
     if options.scenario == BAGS_SCENARIO:
         raise EvalError(f'scenario {BAGS_SCENARIO!r} is for recorded runs (evaluate_bags)')
     out = None if out_dir is None else str(out_dir)
+    if cluster is not None:
+        return cluster.run([(options, seed) for seed in seeds], _run_one, list(seeds),
+                           out_dir=out, progress=progress)
     return _run_all([(options, seed, out) for seed in seeds], _run_one, list(seeds), workers,
                     progress)
 
@@ -69,8 +75,9 @@ def evaluate(options: EvalOptions, seeds: Sequence[int], *, out_dir: str | Path 
 def evaluate_bags(options: EvalOptions, runs: Sequence[BagRun], *,
                   out_dir: str | Path | None = None, workers: int = 1,
                   progress: Callable[[int, int, SeedResult], None] | None = None,
-                  ) -> list[SeedResult]:
-    """Every recorded run (see `load_bag_run`), in `workers` processes; in the runs' order.
+                  cluster: Cluster | None = None) -> list[SeedResult]:
+    """Every recorded run (see `load_bag_run`), in `workers` processes or on `cluster` (the
+    bags must be at the same paths on its workers); in the runs' order.
 
     Results are named by `bag_run_labels` (run.json seeds, or indices).
     """
@@ -78,5 +85,9 @@ def evaluate_bags(options: EvalOptions, runs: Sequence[BagRun], *,
         raise EvalError('no runs to evaluate')
     out = None if out_dir is None else str(out_dir)
     labels = bag_run_labels(runs)
+    if cluster is not None:
+        return cluster.run([(options, run, label) for run, label in
+                            zip(runs, labels, strict=True)], _run_bag, labels, out_dir=out,
+                           progress=progress)
     return _run_all([(options, run, label, out) for run, label in zip(runs, labels, strict=True)],
                     _run_bag, labels, workers, progress)

@@ -28,6 +28,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, Final, NamedTuple
 
+from csom_mapper.evaluation.cluster import Cluster
 from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.runner import evaluate
 from csom_mapper.evaluation.simulated import sim_config
@@ -179,7 +180,7 @@ def evaluate_sweep(options: EvalOptions, sweep: Sweep, seeds: Sequence[int], *,
                    out_dir: str | Path | None = None, workers: int = 1,
                    progress: Callable[[int, int, SeedResult], None] | None = None,
                    on_level: Callable[[int, Level], None] | None = None,
-                   ) -> list[list[SeedResult]]:
+                   cluster: Cluster | None = None) -> list[list[SeedResult]]:
     """`evaluate` at every level, in order: one result list (by seed) per level.
 
     `on_level(i, level)` is called before level i (0-based) starts; `progress` is passed on
@@ -194,7 +195,7 @@ def evaluate_sweep(options: EvalOptions, sweep: Sweep, seeds: Sequence[int], *,
         if figures is not None:
             figures.mkdir(parents=True, exist_ok=True)
         out.append(evaluate(level_options(options, sweep, level), seeds, out_dir=figures,
-                            workers=workers, progress=progress))
+                            workers=workers, progress=progress, cluster=cluster))
     return out
 
 
