@@ -51,7 +51,7 @@ import dataclasses
 import json
 import time
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -306,8 +306,11 @@ _OPTION = {'gps': 'gps-topic', 'odometry': 'odom-topic', 'pose': 'pose-topic',
 
 
 def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *,
-           log: TextIO | None = None) -> ReplayResult:
+           log: TextIO | None = None,
+           on_message: Callable[[int, MappingSession], None] | None = None) -> ReplayResult:
     """Replay one bag into a MappingSession; write the outputs into `out` (None: nothing).
+    `on_message(log time ns, session)` after each message fed to the mapper (e.g. to take the map's
+    snapshots as the bag plays: the radio's deltas, docs/team.md).
 
     Raises BagError (cannot open), ReplayError (options); a shortfall or damage part way
     is reported in the result (status 1 unless config.allow_partial).
@@ -362,6 +365,8 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
                     undecodable[topic] += 1
                     continue
                 handle(route[0], msg, route[1])
+                if on_message is not None:
+                    on_message(message.timestamp_ns, session)
         except BagError as exc:
             damage = str(exc)
         session.flush()
