@@ -686,8 +686,11 @@ class _Reader:
             return SetVictim(self.victim())
         if code in (_C_DROP_VICTIM, _C_COUNT, _C_CUT):
             (v,) = self.take(_U32)
-            cls = {_C_DROP_VICTIM: DropVictim, _C_COUNT: NodeCount, _C_CUT: CutTrail}[code]
-            return cls(_id(v, cls.__name__))
+            if code == _C_DROP_VICTIM:
+                return DropVictim(_id(v, 'victim id'))
+            if code == _C_COUNT:
+                return NodeCount(_id(v, 'node count'))
+            return CutTrail(_id(v, 'trail length'))
         if code == _C_EDGE:
             a, b, ev = self.take(_U32X3)
             if not (a < b and ev >= 1):

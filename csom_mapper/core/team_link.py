@@ -1,0 +1,551 @@
+"""The radio protocol between a robot and its base: numbered deltas, acknowledgements,
+resends, catch-up, authentication (`DeltaSender`, `DeltaReceiver`).
+
+A robot's `DeltaSender` diffs its map against what it last sent (`update`), encodes the
+delta in chunks (csom_mapper/core/team_delta.py) and numbers each packet by (robot, boot
+epoch, sequence). The epoch is the robot's boot count: the caller reads it from a file,
+adds one and writes it back (atomically, fsync'd: `next_boot_epoch` in
+csom_mapper/formats/team_files.py) before the first packet of the boot, and the sequence
+starts at 0 in each epoch; so a number is never used twice, even by a robot that restarts
+from a map autosaved before its last packets. Every packet, not every delta, has its own
+sequence number: one counter, one cumulative acknowledgement, and a chunk lost is resent
+alone. A packet carries its delta's flags (full, first, last); the base's mirror of the
+robot is a whole map again after each delta's last chunk.
+
+The base's `DeltaReceiver` applies each robot's packets exactly once, in sequence order,
+whatever order and however often they arrive: per robot, the epoch it follows and the next
+sequence it expects; packets ahead wait in a reorder buffer (bounded); packets behind are
+duplicates, counted and dropped; packets of an older epoch are stale. A full delta's first
+packet beyond the expected one, or of a newer epoch, is a fresh start: the mirror is
+rebuilt from it and everything before it is superseded. Its acknowledgement (`ack`) says,
+for the robot's epoch, the last sequence applied, which of the next 64 it holds (a
+selective acknowledgement, so a robot resends only what is missing), and whether it needs
+a full delta (a delta that did not fit the mirror). Acks carry the base's own boot epoch
+and a counter, so a robot ignores an ack older than one it has seen (reordered on the
+radio) instead of taking it for a base that went back.
+
+The robot keeps each packet until it is acknowledged, and resends one not acknowledged
+after `resend_after` seconds, doubling up to `resend_max` (a link that is down is not
+flooded), back to `resend_after` whenever an ack arrives (the link is up). When the base is
+behind what the robot still holds (a base restarted from its autosave, which lost the
+packets after it), or knows nothing of the robot's epoch, and no full delta is on its way,
+the robot sends a full snapshot: the base jumps to it. The outbox is bounded the same way:
+when what waits there exceeds twice the last full snapshot, a new full snapshot of the map
+replaces it if it is smaller (a robot reconnecting after minutes sends its map, not every
+second of those minutes).
+
+The base accepts packets only from the robots of its team. With a team key every packet
+carries an HMAC-SHA256 tag over all its bytes before the tag (the robot, epoch, sequence,
+flags and payload; acks likewise), compared with hmac.compare_digest; an unsigned packet or
+one whose tag does not verify is rejected before its payload is read. A replayed packet is
+a duplicate or stale by its number. Every rejection is counted by its reason
+(`REJECTIONS`) and returned in a `Receipt`, never raised: a truncated, garbled, forged or
+absurd packet never reaches the mirror. The key is one per team (bytes from a key file):
+a robot of the team could sign another's packets; per-robot keys would close that.
+
+The base's state (each robot's mirror at its last whole delta, the epoch and sequence
+there, the counters) saves to a dict (`to_dict`, the mirrors as full deltas' chunks, so the
+restore is exact and as strictly checked as the radio) for an atomic autosave
+(csom_mapper/formats/team_files.py); a restarted base acks from there, and its robots
+resend or snapshot what it lacks. The team map is `merge_maps` over the mirrors
+(`team_map`).
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import hmac
+import struct
+from collections import Counter
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, NamedTuple
+
+from csom_mapper.core.errors import CsomError
+from csom_mapper.core.params import CsomParams
+from csom_mapper.core.state import MapState, Node
+from csom_mapper.core.team_delta import (
+    CHUNK_LIMIT,
+    Chunk,
+    DeltaError,
+    Mirror,
+    decode,
+    diff_states,
+    encode,
+)
+from csom_mapper.core.team_merge import RobotMap, TeamMap, merge_maps
+from csom_mapper.core.victims import VictimRecord
+
+__all__ = ['LINK_VERSION', 'REJECTIONS', 'Ack', 'DeltaReceiver', 'DeltaSender', 'LinkError',
+           'Receipt', 'read_ack']
+
+MAGIC = b'CT'
+#: The version byte of every packet; another version is refused.
+LINK_VERSION = 1
+#: Bytes of an HMAC-SHA256 tag.
+TAG_SIZE = 32
+#: The longest robot name (UTF-8 bytes).
+MAX_NAME = 32
+#: Held packets of one robot at most (the reorder buffer).
+MAX_BUFFER = 4096
+#: The reasons a packet is rejected, each counted.
+REJECTIONS = ('malformed', 'version', 'wrong_kind', 'unknown_robot', 'unsigned', 'bad_tag',
+              'bad_payload', 'inconsistent', 'buffer_full', 'ack_ahead', 'other_robot')
+
+_DELTA, _ACK = 1, 2
+_TAGGED = 1
+_HEAD = struct.Struct('<2sBBB')
+_SEQ = struct.Struct('<II')
+_ACK_BODY = struct.Struct('<IIBIIQ')
+_KNOWN, _APPLIED, _NEED_FULL = 1, 2, 4
+_HELD_BITS = 64
+_SCHEMA = 'csom_mapper.team_base'
+
+
+class LinkError(CsomError, ValueError):
+    """A packet refused: `reason` (one of REJECTIONS) and what is wrong."""
+
+    def __init__(self, reason: str, message: str) -> None:
+        super().__init__(f'{reason}: {message}')
+        self.reason = reason
+
+
+def _tag(key: bytes, data: bytes) -> bytes:
+    return hmac.new(key, data, hashlib.sha256).digest()
+
+
+def _packet(kind: int, robot: str, body: bytes, key: bytes | None) -> bytes:
+    name = robot.encode('utf-8')
+    head = _HEAD.pack(MAGIC, LINK_VERSION, kind, _TAGGED if key is not None else 0)
+    data = head + bytes([len(name)]) + name + body
+    return data + _tag(key, data) if key is not None else data
+
+
+def _overhead(robot: str, key: bytes | None) -> int:
+    return _HEAD.size + 1 + len(robot.encode('utf-8')) + _SEQ.size + \
+        (TAG_SIZE if key is not None else 0)
+
+
+def _open(data: bytes, key: bytes | None, kind: int,
+          team: Iterable[str] | None = None) -> tuple[str, bytes]:
+    """(robot, body) of a packet of `kind`, checked: header, robot (in `team`), tag."""
+    if len(data) < _HEAD.size + 2:
+        raise LinkError('malformed', f'{len(data)} bytes, shorter than a header')
+    magic, version, got, flags = _HEAD.unpack_from(data)
+    if magic != MAGIC:
+        raise LinkError('malformed', 'not a csom_mapper team packet')
+    if version != LINK_VERSION:
+        raise LinkError('version', f'packet version {version} (this base reads {LINK_VERSION})')
+    if got != kind:
+        raise LinkError('wrong_kind', f'packet kind {got}, expected {kind}')
+    if flags & ~_TAGGED:
+        raise LinkError('malformed', f'unknown flags {flags:#x}')
+    n = data[_HEAD.size]
+    end = _HEAD.size + 1 + n
+    if not 1 <= n <= MAX_NAME or len(data) < end:
+        raise LinkError('malformed', f'robot name of {n} bytes')
+    try:
+        robot = data[_HEAD.size + 1:end].decode('utf-8')
+    except UnicodeDecodeError:
+        raise LinkError('malformed', 'robot name is not UTF-8') from None
+    if team is not None and robot not in team:
+        raise LinkError('unknown_robot', f'{robot!r} is not in the team')
+    tagged = bool(flags & _TAGGED)
+    if key is not None:
+        if not tagged:
+            raise LinkError('unsigned', f'{robot!r}: a packet without a tag (the team has a key)')
+        if len(data) < end + TAG_SIZE or not hmac.compare_digest(
+                _tag(key, data[:-TAG_SIZE]), data[-TAG_SIZE:]):
+            raise LinkError('bad_tag', f'{robot!r}: the tag does not verify')
+    if tagged:
+        if len(data) < end + TAG_SIZE:
+            raise LinkError('malformed', 'shorter than its tag')
+        return robot, data[end:-TAG_SIZE]
+    return robot, data[end:]
+
+
+class Ack(NamedTuple):
+    """A base's acknowledgement to one robot (module docstring)."""
+
+    robot: str
+    base_epoch: int
+    number: int  # increasing within base_epoch
+    epoch: int | None  # the robot's epoch the base follows (None: none)
+    applied: int | None  # the last sequence applied in it (None: none)
+    held: int  # bit k: sequence applied + 1 + k is held
+    need_full: bool
+
+
+def read_ack(data: bytes, key: bytes | None) -> Ack:
+    """An ack, checked (its tag too with a key); LinkError otherwise."""
+    robot, body = _open(data, key, _ACK)
+    if len(body) != _ACK_BODY.size:
+        raise LinkError('malformed', f'an ack body of {len(body)} bytes ({_ACK_BODY.size})')
+    base_epoch, number, flags, epoch, applied, held = _ACK_BODY.unpack(body)
+    if flags & ~(_KNOWN | _APPLIED | _NEED_FULL) or (flags & _APPLIED and not flags & _KNOWN):
+        raise LinkError('malformed', f'ack flags {flags:#x}')
+    return Ack(robot, base_epoch, number, epoch if flags & _KNOWN else None,
+               applied if flags & _APPLIED else None, held, bool(flags & _NEED_FULL))
+
+
+def _ack_bytes(ack: Ack, key: bytes | None) -> bytes:
+    flags = (_KNOWN if ack.epoch is not None else 0) | \
+        (_APPLIED if ack.applied is not None else 0) | (_NEED_FULL if ack.need_full else 0)
+    body = _ACK_BODY.pack(ack.base_epoch, ack.number, flags, ack.epoch or 0, ack.applied or 0,
+                          ack.held)
+    return _packet(_ACK, ack.robot, body, key)
+
+
+# ---------------------------------------------------------------------------- robot side
+
+
+class _Out:
+    """A packet in the outbox."""
+
+    __slots__ = ('data', 'held', 'interval', 'sent_at', 'seq', 'start')
+
+    def __init__(self, seq: int, data: bytes, start: bool, interval: float) -> None:
+        self.seq, self.data, self.start = seq, data, start  # start: a full delta's first
+        self.sent_at: float | None = None
+        self.interval = interval
+        self.held = False
+
+
+class DeltaSender:
+    """A robot's side: its map's deltas numbered, kept until acknowledged, resent."""
+
+    def __init__(self, robot: str, epoch: int, *, key: bytes | None = None,
+                 resend_after: float = 2.0, resend_max: float = 30.0,
+                 limit: int = CHUNK_LIMIT) -> None:
+        if not 1 <= len(robot.encode('utf-8')) <= MAX_NAME:
+            raise ValueError(f'robot name {robot!r}: 1 to {MAX_NAME} UTF-8 bytes')
+        if not 0 <= epoch < 2 ** 32:
+            raise ValueError(f'epoch {epoch}: 0 to 2**32 - 1')
+        if not 0.0 < resend_after <= resend_max:
+            raise ValueError('resend_after must be > 0 and at most resend_max')
+        self.robot, self.epoch, self.key = robot, epoch, key
+        self.resend_after, self.resend_max = resend_after, resend_max
+        self.chunk_limit = limit - _overhead(robot, key)
+        self.next_seq = 0
+        self.outbox: list[_Out] = []
+        #: sent, resent, snapshots, acks, stale_acks, rejected_<reason>
+        self.counts: Counter[str] = Counter()
+        self._last: MapState | None = None  # the map as the packets sent so far leave it
+        self._full_bytes = 0
+        self._newest_ack: tuple[int, int] = (-1, -1)
+
+    @property
+    def outbox_bytes(self) -> int:
+        """Bytes waiting for an acknowledgement."""
+        return sum(len(o.data) for o in self.outbox)
+
+    def update(self, state: MapState) -> int:
+        """Queue the delta from what was sent to `state` (the first of the epoch: full);
+        the number of packets queued."""
+        if self._last is None:
+            return self._snapshot(state)
+        chunks = encode(diff_states(self._last, state), self.chunk_limit)
+        self._last = state
+        self._queue(chunks, start=False)
+        if self.outbox_bytes > 2 * self._full_bytes:
+            full = encode(diff_states(None, state), self.chunk_limit)
+            self._full_bytes = sum(map(len, full))
+            if self._full_bytes < self.outbox_bytes:
+                self.outbox.clear()
+                self.counts['snapshots'] += 1
+                self._queue(full, start=True)
+                return len(full)
+        return len(chunks)
+
+    def _snapshot(self, state: MapState) -> int:
+        """Replace the outbox with a full delta of `state` (the base jumps to it)."""
+        chunks = encode(diff_states(None, state), self.chunk_limit)
+        self._last = state
+        self._full_bytes = sum(map(len, chunks))
+        self.outbox.clear()
+        self.counts['snapshots'] += 1
+        self._queue(chunks, start=True)
+        return len(chunks)
+
+    def _queue(self, chunks: Sequence[bytes], *, start: bool) -> None:
+        for k, chunk in enumerate(chunks):
+            body = _SEQ.pack(self.epoch, self.next_seq) + chunk
+            self.outbox.append(_Out(self.next_seq, _packet(_DELTA, self.robot, body, self.key),
+                                    start and k == 0, self.resend_after))
+            self.next_seq += 1
+        if self.next_seq >= 2 ** 32:
+            raise OverflowError('sequence numbers of this epoch used up: restart (new epoch)')
+
+    def due(self, now: float, budget: int | None = None) -> list[bytes]:
+        """The packets to transmit at `now` (new ones, and resends whose time came), in
+        sequence order; at most `budget` bytes when given."""
+        out: list[bytes] = []
+        used = 0
+        for o in self.outbox:
+            if o.held or (o.sent_at is not None and now - o.sent_at < o.interval):
+                continue
+            if budget is not None and used + len(o.data) > budget:
+                break
+            if o.sent_at is None:
+                self.counts['sent'] += 1
+            else:
+                self.counts['resent'] += 1
+                o.interval = min(2.0 * o.interval, self.resend_max)
+            o.sent_at = now
+            used += len(o.data)
+            out.append(o.data)
+        return out
+
+    def on_ack(self, data: bytes) -> bool:
+        """Take a base's ack: drop what it applied, mark what it holds, resend sooner, and
+        queue a full snapshot when the base cannot go on otherwise. False (counted): a
+        packet refused."""
+        try:
+            ack = read_ack(data, self.key)
+            if ack.robot != self.robot:
+                raise LinkError('other_robot', f'an ack for {ack.robot!r}')
+            order = (ack.base_epoch, ack.number)
+            if order <= self._newest_ack:  # reordered on the radio: harmless, not a rejection
+                self.counts['stale_acks'] += 1
+                return False
+            same = ack.epoch == self.epoch
+            applied = ack.applied if same and ack.applied is not None else -1
+            if applied >= self.next_seq:
+                raise LinkError('ack_ahead', f'sequence {applied} acknowledged, '
+                                             f'{self.next_seq} sent')
+        except LinkError as exc:
+            self.counts[f'rejected_{exc.reason}'] += 1
+            return False
+        self._newest_ack = order
+        self.counts['acks'] += 1
+        self.outbox = [o for o in self.outbox if o.seq > applied]
+        for o in self.outbox:
+            k = o.seq - applied - 1
+            o.held = same and 0 <= k < _HELD_BITS and bool(ack.held >> k & 1)
+            o.interval = self.resend_after
+        need_full = ack.need_full and same
+        starts = any(o.start for o in self.outbox)
+        go_on = starts if need_full else \
+            starts or bool(self.outbox and self.outbox[0].seq == applied + 1)
+        if self._last is not None and (need_full or applied < self.next_seq - 1) \
+                and not go_on:
+            self._snapshot(self._last)
+        return True
+
+
+# ---------------------------------------------------------------------------- base side
+
+
+class Receipt(NamedTuple):
+    """What a packet did: its robot (None: unreadable), the outcome ('applied', 'buffered',
+    'duplicate', 'stale', 'rejected'), the rejection's reason and detail, and the ack to
+    send back (None for a rejected packet)."""
+
+    robot: str | None
+    outcome: str
+    reason: str
+    detail: str
+    ack: bytes | None
+
+
+class _Stream:
+    """One robot at the base."""
+
+    def __init__(self) -> None:
+        self.epoch = -1  # none yet
+        self.expected = 0
+        self.buffer: dict[tuple[int, int], Chunk] = {}
+        self.working = Mirror()
+        self.state: MapState | None = None
+        self.whole = (-1, -1)  # (epoch, sequence) of the last chunk of the last whole delta
+        self.in_delta = False
+        self.need_full = False
+        self.acks = 0
+
+
+class DeltaReceiver:
+    """The base's side: per team robot the mirror of its map, rebuilt from its deltas."""
+
+    def __init__(self, team: Iterable[str], *, key: bytes | None = None, base_epoch: int = 0,
+                 max_buffer: int = MAX_BUFFER) -> None:
+        self.team = tuple(team)
+        if len(set(self.team)) != len(self.team) or not self.team:
+            raise ValueError('the team is a list of distinct robot names')
+        self.key, self.base_epoch, self.max_buffer = key, base_epoch, max_buffer
+        self.streams = {r: _Stream() for r in self.team}
+        self.counts: Counter[str] = Counter()  # outcomes
+        self.rejected: Counter[str] = Counter()  # by reason
+
+    def receive(self, data: bytes) -> Receipt:
+        """Take one packet off the radio; never raises for what is in it."""
+        try:
+            robot, body = _open(data, self.key, _DELTA, self.team)
+        except LinkError as exc:
+            return self._reject(None, exc)
+        try:
+            if len(body) < _SEQ.size:
+                raise LinkError('malformed', 'no epoch and sequence')
+            epoch, seq = _SEQ.unpack_from(body)
+            chunk = decode(body[_SEQ.size:])
+        except LinkError as exc:
+            return self._reject(robot, exc)
+        except DeltaError as exc:
+            return self._reject(robot, LinkError('bad_payload', str(exc)))
+        st = self.streams[robot]
+        key = (epoch, seq)
+        if key < (st.epoch, st.expected) or key in st.buffer:
+            outcome = 'stale' if epoch < st.epoch else 'duplicate'
+            self.counts[outcome] += 1
+            return Receipt(robot, outcome, '', '', self.ack(robot))
+        if len(st.buffer) >= self.max_buffer:
+            return self._reject(robot, LinkError('buffer_full', f'{len(st.buffer)} held'))
+        st.buffer[key] = chunk
+        applied, problem = self._drain(st)
+        if problem:
+            self.rejected['inconsistent'] += 1
+            return Receipt(robot, 'rejected', 'inconsistent', problem, self.ack(robot))
+        outcome = 'applied' if applied else 'buffered'
+        self.counts[outcome] += 1
+        return Receipt(robot, outcome, '', '', self.ack(robot))
+
+    def _reject(self, robot: str | None, exc: LinkError) -> Receipt:
+        self.rejected[exc.reason] += 1
+        return Receipt(robot, 'rejected', exc.reason, str(exc), None)
+
+    def _drain(self, st: _Stream) -> tuple[int, str]:
+        """Apply what is next in order (jumping to a fresh start when stuck); the number
+        applied and a problem ('' if none)."""
+        applied, problem = 0, ''
+        while True:
+            here = (st.epoch, st.expected)
+            chunk = st.buffer.pop(here, None)
+            if chunk is None:
+                starts = [k for k, c in st.buffer.items() if c.full and c.first and k > here]
+                if not starts:
+                    break
+                st.epoch, st.expected = min(starts)
+                continue
+            st.expected += 1
+            applied += 1
+            problem = self._apply(st, chunk) or problem
+        for k in [k for k in st.buffer if k < (st.epoch, st.expected)]:
+            del st.buffer[k]  # superseded by a fresh start
+            self.counts['superseded'] += 1
+        return applied, problem
+
+    def _apply(self, st: _Stream, chunk: Chunk) -> str:
+        if chunk.full and chunk.first:
+            st.working, st.in_delta, st.need_full = Mirror(), True, False
+        elif st.need_full:
+            self.counts['skipped'] += 1  # waiting for a full delta
+            return ''
+        elif chunk.first == st.in_delta:
+            return self._broken(st, 'a delta began before the last one ended' if chunk.first
+                                else 'a chunk outside any delta')
+        st.working.apply(chunk.items)
+        st.in_delta = not chunk.last
+        if chunk.last:
+            try:
+                st.state = st.working.state()
+            except DeltaError as exc:
+                return self._broken(st, str(exc))
+            st.whole = (st.epoch, st.expected - 1)
+        return ''
+
+    def _broken(self, st: _Stream, why: str) -> str:
+        """A delta that does not fit: back to the last whole map, and ask for a full one."""
+        st.working = Mirror() if st.state is None else Mirror.of(st.state)
+        st.in_delta, st.need_full = False, True
+        return why
+
+    def ack(self, robot: str) -> bytes:
+        """The ack of `robot` now (sent after each packet, and at times to every robot:
+        a base restarted from its autosave asks for what it lacks)."""
+        st = self.streams[robot]
+        st.acks += 1
+        known = st.epoch >= 0
+        applied = st.expected - 1 if known and st.expected > 0 else None
+        held = 0
+        if known:
+            start = st.expected
+            for k in range(_HELD_BITS):
+                if (st.epoch, start + k) in st.buffer:
+                    held |= 1 << k
+        return _ack_bytes(Ack(robot, self.base_epoch, st.acks, st.epoch if known else None,
+                              applied, held, st.need_full), self.key)
+
+    def acks(self) -> dict[str, bytes]:
+        """An ack for every robot of the team."""
+        return {r: self.ack(r) for r in self.team}
+
+    def mirror(self, robot: str) -> MapState | None:
+        """The robot's map at its last whole delta (None: nothing yet)."""
+        return self.streams[robot].state
+
+    def victims_under_way(self, robot: str) -> list[tuple[Node, VictimRecord | None]]:
+        """The robot's victim nodes and records as received so far, a delta under way
+        included (they come first: shown before the rest of a large delta is in)."""
+        return self.streams[robot].working.victims_shown()
+
+    def team_map(self, *, datum: tuple[float, float, float] | None = None,
+                 params: CsomParams | None = None) -> TeamMap | None:
+        """merge_maps over the mirrors, in team order (None: no robot's map yet)."""
+        maps = [RobotMap(r, st.state) for r, st in self.streams.items() if st.state is not None]
+        return merge_maps(maps, datum=datum, params=params) if maps else None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The base's state to autosave: each mirror at its last whole delta as a full
+        delta's chunks (base64), its epoch and last sequence, the counters."""
+        robots = {}
+        for r, st in self.streams.items():
+            if st.state is None:
+                continue
+            chunks = encode(diff_states(None, st.state), 1 << 16)
+            robots[r] = {'epoch': st.whole[0], 'applied': st.whole[1],
+                         'map': [base64.b64encode(c).decode('ascii') for c in chunks]}
+        return {'schema': _SCHEMA, 'version': LINK_VERSION, 'base_epoch': self.base_epoch,
+                'robots': robots, 'counts': dict(sorted(self.counts.items())),
+                'rejected': dict(sorted(self.rejected.items()))}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], team: Iterable[str], *, key: bytes | None = None,
+                  base_epoch: int = 0, max_buffer: int = MAX_BUFFER) -> DeltaReceiver:
+        """A base restored from `to_dict`'s dict (a new `base_epoch`: the restarted base's);
+        DeltaError saying what is wrong. Robots saved but no longer in the team are left."""
+        if not isinstance(d, Mapping) or d.get('schema') != _SCHEMA \
+                or d.get('version') != LINK_VERSION:
+            raise DeltaError(f'not a version {LINK_VERSION} {_SCHEMA} autosave')
+        out = cls(team, key=key, base_epoch=base_epoch, max_buffer=max_buffer)
+        robots = d.get('robots')
+        if not isinstance(robots, Mapping):
+            raise DeltaError('robots: must be an object')
+        for r, saved in robots.items():
+            if r not in out.streams:
+                continue
+            if not isinstance(saved, Mapping) or set(saved) != {'epoch', 'applied', 'map'} \
+                    or not all(_is_u32(saved[k]) for k in ('epoch', 'applied')) \
+                    or not isinstance(saved['map'], list) or not saved['map']:
+                raise DeltaError(f'robots.{r}: needs epoch, applied (integers) and map')
+            mirror = Mirror()
+            try:
+                chunks = [decode(base64.b64decode(c, validate=True)) for c in saved['map']]
+            except (ValueError, TypeError) as exc:
+                raise DeltaError(f'robots.{r}: map: {exc}') from None
+            for c in chunks:
+                mirror.apply(c.items)
+            st = out.streams[r]
+            st.state = mirror.state()
+            st.working = mirror
+            st.epoch, st.expected = saved['epoch'], saved['applied'] + 1
+            st.whole = (st.epoch, saved['applied'])
+        for name in ('counts', 'rejected'):
+            values = d.get(name, {})
+            if not isinstance(values, Mapping) or not all(
+                    isinstance(k, str) and _is_u32(v) for k, v in values.items()):
+                raise DeltaError(f'{name}: must map names to counts')
+            getattr(out, name).update(values)
+        return out
+
+
+def _is_u32(v: object) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2 ** 32
