@@ -180,3 +180,17 @@ def test_an_item_too_large_for_a_chunk_is_an_error() -> None:
         encode(MapDelta(False, (SetVictim(record),)))
     with pytest.raises(DeltaError, match='needs the map'):
         apply_delta(None, MapDelta(False, ()))
+
+
+def test_a_sliding_trail_and_counters_send_only_what_changed() -> None:
+    """The trail is a window (the oldest point dropped as one is added): the delta drops
+    its head and sends the new points only; counters send their changed values only."""
+    old = big_map(40, 8)._replace(trail=tuple((0.1 * k, 0.0, 0.0) for k in range(200)))
+    new = old._replace(trail=(*old.trail[3:], (9.0, 1.0, 0.0), (9.1, 1.0, 0.0), (9.2, 1.0, 0.0)),
+                       counters={**old.counters, 'observations': 9003})
+    delta = diff_states(old, new)
+    assert [type(i).__name__ for i in delta.items] == ['SetCounterValues', 'DropTrailHead',
+                                                       'AddTrail']
+    assert len(delta.items[2].points) == 3  # type: ignore[union-attr]
+    assert _bytes(apply_delta(old, delta)) == _bytes(new)
+    assert sum(map(len, encode(delta))) < 120

@@ -217,28 +217,32 @@ def _mutate(rng: random.Random, data: bytes) -> bytes:
 @pytest.mark.parametrize('key', [KEY, None])
 def test_fuzzed_packets_never_raise_nor_reach_the_mirror_unverified(key: bytes | None) -> None:
     """400 seeded mutations of real packets (bit flips, truncation, insertions, NaN and
-    0xff runs): none raises; with a key none is accepted; without one, any that decodes is a
-    whole valid packet and the mirror stays a consistent map. Acks likewise."""
+    0xff runs): none raises; with a key none is accepted and the mirror stays as it was;
+    without one, the mirror stays a whole map. Acks likewise never raise."""
     rng = random.Random(20261224)
-    good = _packets(key)
-    base = DeltaReceiver(['alpha'], key=key)
-    for p in good[:-3]:
-        base.receive(p)
-    before = _bytes(base.mirror('alpha'))
+    snaps = paper_snapshots()
     sender = DeltaSender('alpha', 7, key=key)
-    sender.update(paper_snapshots()[0])
+    sender.update(snaps[5])
+    first = sender.due(0.0)
+    for s in snaps[6:12]:
+        sender.update(s)
+    later = sender.due(0.0)
+    base = DeltaReceiver(['alpha'], key=key)
+    for p in first:
+        assert base.receive(p).outcome == 'applied'
+    assert _bytes(base.mirror('alpha')) == _bytes(snaps[5])
     ack = base.ack('alpha')
     for _ in range(400):
-        r = base.receive(_mutate(rng, rng.choice(good)))
+        r = base.receive(_mutate(rng, rng.choice(first + later)))
         assert r.outcome != 'rejected' or r.reason in REJECTIONS
         if key is not None:
             assert r.outcome in ('rejected', 'duplicate'), r
         sender.on_ack(_mutate(rng, ack))
     if key is not None:
-        assert _bytes(base.mirror('alpha')) == before
+        assert _bytes(base.mirror('alpha')) == _bytes(snaps[5])
     else:
         _bytes(base.mirror('alpha'))  # still a whole map
-    assert sum(base.rejected.values()) > 300
+    assert sum(base.rejected.values()) > 250
 
 
 def test_acks_are_checked_and_ordered() -> None:

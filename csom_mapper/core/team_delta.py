@@ -180,6 +180,18 @@ class CutTrail(NamedTuple):
     keep: int
 
 
+class DropTrailHead(NamedTuple):
+    """The trail loses its first `n` points (it is a sliding window)."""
+
+    n: int
+
+
+class SetCounterValues(NamedTuple):
+    """Counters changed, by their index in the map's order (the names as before)."""
+
+    values: tuple[tuple[int, int], ...]
+
+
 class AddTrail(NamedTuple):
     """Points appended to the trail."""
 
@@ -194,7 +206,8 @@ class SetVictimFrame(NamedTuple):
 
 Item = (SetNode | SetVictim | DropVictim | NodeCount | SetEdge | DropEdge | SetObstacle
         | DropObstacle | AddSwept | DropSwept | SetFrame | SetDatum | SetParams | SetWalk
-        | SetCounters | CutTrail | AddTrail | SetVictimFrame)
+        | SetCounters | SetCounterValues | CutTrail | DropTrailHead | AddTrail
+        | SetVictimFrame)
 
 
 class MapDelta(NamedTuple):
@@ -236,7 +249,7 @@ _U64 = struct.Struct('<Q')
 
 (_C_NODE, _C_VICTIM, _C_DROP_VICTIM, _C_COUNT, _C_EDGE, _C_DROP_EDGE, _C_OBST,
  _C_DROP_OBST, _C_SWEPT, _C_DROP_SWEPT, _C_FRAME, _C_DATUM, _C_PARAMS, _C_WALK,
- _C_COUNTERS, _C_CUT, _C_TRAIL, _C_VFRAME) = range(1, 19)
+ _C_COUNTERS, _C_CUT, _C_TRAIL, _C_VFRAME, _C_HEAD, _C_VALUES) = range(1, 21)
 
 
 def _opt(v: float | None) -> tuple[int, float]:
@@ -286,7 +299,7 @@ def _body(item: Item) -> bytes:
         return _node_bytes(item.node)
     if isinstance(item, SetVictim):
         return _victim_bytes(item.record)
-    if isinstance(item, (DropVictim, NodeCount, CutTrail)):
+    if isinstance(item, (DropVictim, NodeCount, CutTrail, DropTrailHead)):
         return _U32.pack(item[0])
     if isinstance(item, SetEdge):
         return _U32X3.pack(*item)
@@ -313,6 +326,9 @@ def _body(item: Item) -> bytes:
     if isinstance(item, SetCounters):
         return bytes([len(item.counters)]) + b''.join(
             _short_str(name) + _U64.pack(value) for name, value in item.counters)
+    if isinstance(item, SetCounterValues):
+        return bytes([len(item.values)]) + b''.join(
+            bytes([k]) + _U64.pack(v) for k, v in item.values)
     if isinstance(item, AddTrail):
         return _U16.pack(len(item.points)) + b''.join(_POINT.pack(*p) for p in item.points)
     assert isinstance(item, SetVictimFrame)
@@ -327,7 +343,8 @@ _CODES: dict[type, int] = {
     SetEdge: _C_EDGE, DropEdge: _C_DROP_EDGE, SetObstacle: _C_OBST, DropObstacle: _C_DROP_OBST,
     AddSwept: _C_SWEPT, DropSwept: _C_DROP_SWEPT, SetFrame: _C_FRAME, SetDatum: _C_DATUM,
     SetParams: _C_PARAMS, SetWalk: _C_WALK, SetCounters: _C_COUNTERS, CutTrail: _C_CUT,
-    AddTrail: _C_TRAIL, SetVictimFrame: _C_VFRAME}
+    AddTrail: _C_TRAIL, SetVictimFrame: _C_VFRAME, DropTrailHead: _C_HEAD,
+    SetCounterValues: _C_VALUES}
 
 
 # ---------------------------------------------------------------------------- diff
@@ -398,22 +415,49 @@ def diff_states(old: MapState | None, new: MapState) -> MapDelta:
             or not _same_opt_floats(old.last_position, new.last_position):
         items.append(SetWalk(new.last_waypoint, new.last_position))
     counters = tuple(new.counters.items())
-    if old is None or tuple(old.counters.items()) != counters:
+    if old is None or list(old.counters) != list(new.counters):
         items.append(SetCounters(counters))
-    keep = 0
+    elif tuple(old.counters.items()) != counters:
+        before = list(old.counters.values())
+        items.append(SetCounterValues(tuple((k, v) for k, (_, v) in enumerate(counters)
+                                            if before[k] != v)))
+    rest: Sequence[tuple[float, float, float]] = new.trail
     if old is not None:
-        for p, q in zip(old.trail, new.trail, strict=False):
-            if not _same_floats(p, q):
-                break
-            keep += 1
-        if keep < len(old.trail):
-            items.append(CutTrail(keep))
-    rest = new.trail[keep:]
+        rest = _trail_items(old.trail, new.trail, items)
     items.extend(AddTrail(tuple(rest[k:k + TRAIL_PER_ITEM]))
                  for k in range(0, len(rest), TRAIL_PER_ITEM))
     if not _same_victim_frame(None if old is None else old.victim_frame, new.victim_frame):
         items.append(SetVictimFrame(new.victim_frame))
     return MapDelta(full, tuple(items))
+
+
+def _trail_items(old: Sequence[tuple[float, float, float]],
+                 new: Sequence[tuple[float, float, float]], items: list[Item],
+                 ) -> Sequence[tuple[float, float, float]]:
+    """Append the item that makes `new` from `old` with the fewest points to send (keep a
+    prefix, or drop a head: the trail is a sliding window), and return those points."""
+    packed_old = [_POINT.pack(*p) for p in old]
+    packed_new = [_POINT.pack(*p) for p in new]
+    keep = 0
+    for p, q in zip(packed_old, packed_new, strict=False):
+        if p != q:
+            break
+        keep += 1
+    best = ('keep', keep, len(new) - keep)
+    if packed_new:
+        for drop in range(1, len(old) + 1):
+            tail = packed_old[drop:]
+            if len(tail) <= len(packed_new) and packed_new[:len(tail)] == tail \
+                    and len(new) - len(tail) < best[2]:
+                best = ('drop', drop, len(new) - len(tail))
+                break  # the first match keeps the most points
+    how, n, _ = best
+    if how == 'drop':
+        items.append(DropTrailHead(n))
+        return new[len(old) - n:]
+    if n < len(old):
+        items.append(CutTrail(n))
+    return new[n:]
 
 
 def _params_bytes(params: CsomParams) -> bytes:
@@ -496,6 +540,14 @@ class Mirror:
             self.last_waypoint, self.last_position = item.last_waypoint, item.last_position
         elif isinstance(item, SetCounters):
             self.counters = dict(item.counters)
+        elif isinstance(item, SetCounterValues):
+            names = list(self.counters)
+            if any(k >= len(names) for k, _ in item.values):
+                raise DeltaError('a counter index beyond the counters held')
+            for k, v in item.values:
+                self.counters[names[k]] = v
+        elif isinstance(item, DropTrailHead):
+            del self.trail[:item.n]
         elif isinstance(item, CutTrail):
             del self.trail[item.keep:]
         elif isinstance(item, AddTrail):
@@ -684,12 +736,14 @@ class _Reader:
                                 _flag(fixed, 'fixed')))
         if code == _C_VICTIM:
             return SetVictim(self.victim())
-        if code in (_C_DROP_VICTIM, _C_COUNT, _C_CUT):
+        if code in (_C_DROP_VICTIM, _C_COUNT, _C_CUT, _C_HEAD):
             (v,) = self.take(_U32)
             if code == _C_DROP_VICTIM:
                 return DropVictim(_id(v, 'victim id'))
             if code == _C_COUNT:
                 return NodeCount(_id(v, 'node count'))
+            if code == _C_HEAD:
+                return DropTrailHead(_id(v, 'trail points'))
             return CutTrail(_id(v, 'trail length'))
         if code == _C_EDGE:
             a, b, ev = self.take(_U32X3)
@@ -747,6 +801,17 @@ class _Reader:
             if len({c for c, _ in counters}) != n:
                 raise DeltaError('a counter is listed twice')
             return SetCounters(tuple(counters))
+        if code == _C_VALUES:
+            (n,) = self.take(_BYTE)
+            values = []
+            for _ in range(n):
+                k, value = self.take(_INDEXED)
+                if value >= 2 ** 63:
+                    raise DeltaError(f'counter {k} = {value}')
+                values.append((k, value))
+            if len({k for k, _ in values}) != n:
+                raise DeltaError('a counter is listed twice')
+            return SetCounterValues(tuple(values))
         if code == _C_TRAIL:
             (n,) = self.take(_U16)
             pts = []
@@ -810,3 +875,4 @@ class _Reader:
 
 
 _BYTE = struct.Struct('<B')
+_INDEXED = struct.Struct('<BQ')

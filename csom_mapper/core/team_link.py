@@ -442,7 +442,10 @@ class DeltaReceiver:
         elif chunk.first == st.in_delta:
             return self._broken(st, 'a delta began before the last one ended' if chunk.first
                                 else 'a chunk outside any delta')
-        st.working.apply(chunk.items)
+        try:
+            st.working.apply(chunk.items)
+        except DeltaError as exc:
+            return self._broken(st, str(exc))
         st.in_delta = not chunk.last
         if chunk.last:
             try:
