@@ -6,7 +6,7 @@ from __future__ import annotations
 import struct
 
 import pytest
-from team_runs import paper_snapshots
+from team_runs import big_map, paper_snapshots
 
 from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.params import CsomParams
@@ -24,7 +24,7 @@ from csom_mapper.core.team_delta import (
     diff_states,
     encode,
 )
-from csom_mapper.core.victims import HISTORY_KEEP, VictimRecord, VictimState
+from csom_mapper.core.victims import VictimRecord, VictimState
 from csom_mapper.formats.mapfile import encode_map, map_to_dict
 
 WP, VI = NodeClass.WAYPOINT, NodeClass.VICTIM
@@ -33,34 +33,6 @@ WP, VI = NodeClass.WAYPOINT, NodeClass.VICTIM
 def _bytes(state: MapState) -> bytes:
     """The map file's bytes: equal bytes are equal maps, floats to the bit."""
     return encode_map(map_to_dict(state))
-
-
-def big_map(n_nodes: int = 4000, n_victims: int = 300) -> MapState:
-    """A large synthetic map: a grid of waypoints, victims with full histories, set apart and
-    merged, a chain of edges, obstacle and swept cells, a trail and a camera frame."""
-    nodes = [Node(0, WP, (0.0, 0.0, 0.0), 0, 1.0, True)]
-    victim_ids = set(range(n_nodes - n_victims, n_nodes))
-    for i in range(1, n_nodes):
-        nodes.append(Node(i, VI if i in victim_ids else WP,
-                          (0.37 * (i % 97), -0.41 * (i // 97), 0.01 * (i % 3)),
-                          i % 50, (i % 11) / 10.0, i % 7 == 0))
-    vids = sorted(victim_ids)
-    victims = []
-    for k, i in enumerate(vids):
-        history = tuple((None if h == 0 else 10.0 + h * 0.5, 'active' if h % 2 else 'candidate',
-                         'detection') for h in range(HISTORY_KEEP))
-        apart = tuple(v for v in vids[max(0, k - 3):k + 4] if v != i)
-        victims.append(VictimRecord(i, VictimState.ACTIVE, 3.25 + k * 0.01, 1.0 + k, 2.0 + k,
-                                    0.0, vids[0] if k == 5 else None,
-                                    (vids[5],) if k == 0 else (), history, apart))
-    edges = [(i, i + 1, 1 + i % 4) for i in range(n_nodes - 1)]
-    obstacles = tuple((i, j, 1 + (i * j) % 9) for i in range(-40, 40) for j in range(0, 50, 7))
-    swept = tuple((i, j) for i in range(-30, 30) for j in range(-20, 20) if (i + j) % 5)
-    return MapState('map', (47.0, 8.0, 400.0), CsomParams(), nodes, edges, 12, (1.5, 2.0, 0.0),
-                    {'observations': 9000, 'inserted': 4000, 'updated': 5000,
-                     'ignored_low_confidence': 3, 'refuted_edges': 1},
-                    obstacles, tuple((0.1 * k, 0.2, 0.0) for k in range(70)), swept,
-                    tuple(victims), (55.5, ((vids[0], 1.0, 2.0, 0.3), (vids[1], -1.0, 2.5, 0.3))))
 
 
 def _chunked(old: MapState | None, new: MapState, mirror: Mirror) -> list[bytes]:

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
-from team_runs import paper_snapshots
+from team_runs import big_map, paper_snapshots
 
 from csom_mapper.core.state import MapState
 from csom_mapper.core.team_delta import MapDelta, SetEdge, encode
@@ -42,19 +42,19 @@ class Team:
     """One robot, its base and the relay between them, run in STEP turns of sim time."""
 
     def __init__(self, model: LinkModel, *, seed: int = 1, key: bytes | None = KEY,
-                 epoch: int = 1) -> None:
-        self.key = key
-        self.sender = DeltaSender('alpha', epoch, key=key)
-        self.base = DeltaReceiver(['alpha', 'bravo'], key=key)
+                 epoch: int = 1, robot: str = 'alpha', budget: int | None = None) -> None:
+        self.key, self.robot, self.budget = key, robot, budget
+        self.sender = DeltaSender(robot, epoch, key=key)
+        self.base = DeltaReceiver([robot, 'bravo'], key=key)
         self.relay = Relay(model, seed=seed)
         self.t = 0.0
         self.ask_every = 2.0  # s: the base acks every robot (a link back is found at once)
         self.numbers: dict[tuple[int, int], bytes] = {}  # (epoch, seq) -> its payload
 
     def turn(self) -> None:
-        for p in self.sender.due(self.t):
-            self.relay.send(self.t, 'alpha', p)
-            head = 6 + len('alpha')
+        for p in self.sender.due(self.t, self.budget):
+            self.relay.send(self.t, self.robot, p)
+            head = 6 + len(self.robot)
             self.numbers.setdefault((int.from_bytes(p[head:head + 4], 'little'),
                                      int.from_bytes(p[head + 4:head + 8], 'little')), p)
         for d in self.relay.deliver(self.t):
@@ -63,7 +63,7 @@ class Team:
                 assert r.outcome != 'rejected', r
                 if r.ack is not None:
                     self.relay.send(self.t, d.robot, r.ack, uplink=False)
-            elif d.robot == 'alpha':
+            elif d.robot == self.robot:
                 assert self.sender.on_ack(d.data) or self.sender.counts['stale_acks']
         if self.t % self.ask_every < STEP / 2:
             for robot, ack in self.base.acks().items():
@@ -106,6 +106,27 @@ def test_loss_reorder_duplicates_and_resends_give_the_exact_mirror(seed: int) ->
     assert team.relay.counts['lost'] > 0
     assert team.base.counts['applied'] + team.base.counts['buffered'] \
         <= team.sender.next_seq + team.base.counts['superseded']
+
+
+def test_large_map_packets_fit_the_radio_over_a_capped_link() -> None:
+    """A 4,000-node map with 300 victims from a robot of a 32-byte name, signed: every
+    packet at most 1,500 bytes with its header and tag; paced to the building preset's
+    25,000 bytes/s, the victims are at the base well before the waypoints, and the mirror
+    ends exact."""
+    name = 'r' * 32
+    state = big_map()
+    model = dataclasses.replace(PRESETS['building'], range_m=None, loss=0.0)
+    team = Team(model, robot=name, budget=2500)  # 25,000 bytes/s in turns of 0.1 s
+    team.sender.update(state)
+    assert len(team.sender.outbox) > 100
+    assert max(len(o.data) for o in team.sender.outbox) <= 1500
+    victims_at = None
+    while team.base.mirror(name) is None and team.t < 120.0:
+        team.turn()
+        if victims_at is None and len(team.base.victims_under_way(name)) == len(state.victims):
+            victims_at = team.t
+    assert victims_at is not None and victims_at < team.t / 2
+    assert _bytes(team.base.mirror(name)) == _bytes(state)
 
 
 def test_a_link_down_for_minutes_catches_up_with_a_snapshot() -> None:

@@ -59,6 +59,11 @@ CHUNK_LIMIT = 1500
 #: times the nodes of the largest map a long run of the large worlds makes, and far below
 #: what would fill a base's memory.
 MAX_ID = 10_000_000
+#: The longest run of swept cells one item may carry: 5 km of 0.05 m cells (a run is a column
+#: of cells the robot's body swept). A map holds at most MAX_SWEPT_CELLS (the map file's
+#: bound): an item beyond is refused before it fills the base's memory.
+MAX_RUN = 100_000
+MAX_SWEPT_CELLS = 10_000_000
 #: Trail points per item (768 bytes of them).
 TRAIL_PER_ITEM = 32
 
@@ -527,6 +532,8 @@ class Mirror:
         elif isinstance(item, DropObstacle):
             self.obstacles.pop((item.i, item.j), None)
         elif isinstance(item, AddSwept):
+            if len(self.swept) + item.j1 - item.j0 >= MAX_SWEPT_CELLS:
+                raise DeltaError(f'more than {MAX_SWEPT_CELLS:,} swept cells')
             self.swept.update((item.i, j) for j in range(item.j0, item.j1 + 1))
         elif isinstance(item, DropSwept):
             self.swept.difference_update((item.i, j) for j in range(item.j0, item.j1 + 1))
@@ -764,8 +771,9 @@ class _Reader:
             return DropObstacle(*self.take(_CELL))
         if code in (_C_SWEPT, _C_DROP_SWEPT):
             i, j0, j1 = self.take(_RUN)
-            if not 0 <= j1 - j0 < MAX_ID:
-                raise DeltaError(f'swept run ({i}, {j0}, {j1}): needs j0 <= j1, not too long')
+            if not 0 <= j1 - j0 < MAX_RUN:
+                raise DeltaError(f'swept run ({i}, {j0}, {j1}): needs j0 <= j1 and at most '
+                                 f'{MAX_RUN:,} cells')
             return (AddSwept if code == _C_SWEPT else DropSwept)(i, j0, j1)
         if code == _C_FRAME:
             frame = self.text('frame')
