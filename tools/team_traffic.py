@@ -26,7 +26,7 @@ from typing import Any
 
 from csom_mapper.bags.reader import open_bag
 from csom_mapper.core.state import MapState
-from csom_mapper.core.team_delta import diff_states, encode
+from csom_mapper.core.team_delta import MapDelta, diff_states, encode
 from csom_mapper.core.team_link import DeltaReceiver, DeltaSender
 from csom_mapper.core.team_radio import PRESETS, Relay
 from csom_mapper.pipeline.replay import ReplayConfig, replay
@@ -119,14 +119,21 @@ def main(argv: list[str] | None = None) -> int:
     sensors = sum(n for t, n in sizes.items() if t not in NOT_SENSORS)
     mapper = sum(sizes[t] for t in MAPPER_TOPICS)
     key = KEY if args.key else None
-    deltas = sum(len(c) for a, b in zip([None, *snaps[:-1]], snaps, strict=True)
-                 for c in encode(diff_states(a, b)))
+    deltas = 0
+    by_item: Counter[str] = Counter()
+    for a, b in zip([None, *snaps[:-1]], snaps, strict=True):
+        delta = diff_states(a, b)
+        deltas += sum(len(c) for c in encode(delta))
+        for item in delta.items:
+            by_item[type(item).__name__] += len(encode(MapDelta(False, (item,)))[0]) - 2
     full = sum(len(c) for c in encode(diff_states(None, snaps[-1])))
     out: dict[str, Any] = {'run': str(run), 'duration_s': duration, 'snapshots': len(snaps),
            'nodes': len(snaps[-1].nodes), 'victims': len(snaps[-1].victims),
            'sensor_bytes_per_min': round(sensors / minutes),
            'mapper_input_bytes_per_min': round(mapper / minutes),
+           'delta_payload_bytes': deltas,
            'delta_payload_bytes_per_min': round(deltas / minutes),
+           'payload_bytes_by_item': dict(by_item.most_common()),
            'final_full_snapshot_bytes': full,
            'topics_bytes_per_min': {t: round(n / minutes) for t, n in sorted(sizes.items())}}
     for model in ('perfect', 'lossy'):
