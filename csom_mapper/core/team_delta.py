@@ -871,7 +871,9 @@ class _Reader:
 
         try:
             values = json.loads(raw.decode('utf-8'), parse_constant=refuse)
-        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        except DeltaError:
+            raise
+        except (ValueError, RecursionError):  # not UTF-8, not JSON, an integer too long
             raise DeltaError('parameters: not UTF-8 JSON') from None
         names = [s.name for s in CsomParams.specs()]
         if not isinstance(values, dict) or sorted(values) != sorted(names):

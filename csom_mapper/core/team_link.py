@@ -90,7 +90,8 @@ MAX_NAME = 32
 MAX_BUFFER = 4096
 #: The reasons a packet is rejected, each counted.
 REJECTIONS = ('malformed', 'version', 'wrong_kind', 'unknown_robot', 'unsigned', 'bad_tag',
-              'bad_payload', 'inconsistent', 'buffer_full', 'ack_ahead', 'other_robot')
+              'bad_payload', 'inconsistent', 'buffer_full', 'ack_ahead', 'other_robot',
+              'epoch_behind')
 
 _DELTA, _ACK = 1, 2
 _TAGGED = 1
@@ -308,6 +309,10 @@ class DeltaSender:
             if order <= self._newest_ack:  # reordered on the radio: harmless, not a rejection
                 self.counts['stale_acks'] += 1
                 return False
+            if ack.epoch is not None and ack.epoch > self.epoch:
+                raise LinkError('epoch_behind', f'the base follows epoch {ack.epoch} of this '
+                                f'robot, newer than {self.epoch}: its boot epoch file was '
+                                'lost; restart it with a higher epoch')
             same = ack.epoch == self.epoch
             applied = ack.applied if same and ack.applied is not None else -1
             if applied >= self.next_seq:

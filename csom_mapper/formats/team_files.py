@@ -44,8 +44,11 @@ def next_boot_epoch(path: str | os.PathLike[str]) -> int:
     p = Path(path)
     previous = -1
     if p.exists():
-        text = p.read_text(encoding='utf-8').strip()
-        if not text.isdigit() or int(text) >= 2 ** 32 - 1:
+        try:
+            text = p.read_text(encoding='utf-8').strip()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise TeamFileError(f'{p}: cannot read the boot epoch: {exc}') from None
+        if not (text.isascii() and text.isdigit()) or int(text) >= 2 ** 32 - 1:
             raise TeamFileError(f'{p}: the boot epoch file must hold one integer below '
                                 f'2**32 - 1, got {text[:40]!r}')
         previous = int(text)
