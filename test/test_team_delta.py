@@ -105,6 +105,7 @@ def test_removals_and_signs_of_zero_round_trip() -> None:
     for old, new in ((big, small), (small, big)):
         assert _bytes(apply_delta(old, diff_states(old, new))) == _bytes(new)
         mirror = Mirror.of(old)
+        assert mirror.state() == old  # then the swept cells change by insertion
         _chunked(old, new, mirror)
         assert _bytes(mirror.state()) == _bytes(new)
     flipped = small._replace(nodes=[small.nodes[0]._replace(position=(-0.0, 0.0, 0.0)),

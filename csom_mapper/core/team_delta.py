@@ -35,6 +35,7 @@ it: nodes by id, edges, obstacle and swept cells sorted, victim records by id.
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import struct
@@ -493,6 +494,11 @@ class Mirror:
         self.victims: dict[int, VictimRecord] = {}
         self.obstacles: dict[tuple[int, int], int] = {}
         self.swept: set[tuple[int, int]] = set()
+        # the swept cells sorted as `state` last gave them, and the changes since (a map's
+        # swept cells grow by a few per delta: inserting them beats sorting them all)
+        self._swept_sorted: list[tuple[int, int]] = []
+        self._swept_added: set[tuple[int, int]] = set()
+        self._swept_dropped: set[tuple[int, int]] = set()
         self.last_waypoint: int | None = None
         self.last_position: tuple[float, float, float] | None = None
         self.counters: dict[str, int] = {}
@@ -534,9 +540,15 @@ class Mirror:
         elif isinstance(item, AddSwept):
             if len(self.swept) + item.j1 - item.j0 >= MAX_SWEPT_CELLS:
                 raise DeltaError(f'more than {MAX_SWEPT_CELLS:,} swept cells')
-            self.swept.update((item.i, j) for j in range(item.j0, item.j1 + 1))
+            cells = {(item.i, j) for j in range(item.j0, item.j1 + 1)} - self.swept
+            self.swept |= cells
+            self._swept_added |= cells
+            self._swept_dropped -= cells
         elif isinstance(item, DropSwept):
-            self.swept.difference_update((item.i, j) for j in range(item.j0, item.j1 + 1))
+            cells = {(item.i, j) for j in range(item.j0, item.j1 + 1)} & self.swept
+            self.swept -= cells
+            self._swept_dropped |= cells
+            self._swept_added -= cells
         elif isinstance(item, SetFrame):
             self.frame = item.frame
         elif isinstance(item, SetDatum):
@@ -567,6 +579,21 @@ class Mirror:
         delta under way is complete (the victims come first: a base shows them early)."""
         return [(n, self.victims.get(i)) for i, n in sorted(self.nodes.items())
                 if n.kind is NodeClass.VICTIM]
+
+    def _sorted_swept(self) -> list[tuple[int, int]]:
+        """The swept cells, sorted: the last sorted list with the changes since merged in
+        (a full sort when they are many)."""
+        cells = self._swept_sorted
+        if len(self._swept_added) + len(self._swept_dropped) > len(cells) // 8:
+            cells = sorted(self.swept)
+        else:
+            for c in self._swept_dropped:
+                del cells[bisect.bisect_left(cells, c)]
+            for c in self._swept_added:
+                bisect.insort(cells, c)
+        self._swept_sorted = cells
+        self._swept_added, self._swept_dropped = set(), set()
+        return cells
 
     def state(self) -> MapState:
         """The map this mirror holds; DeltaError when it is not a whole, consistent map (a
@@ -604,7 +631,7 @@ class Mirror:
             edges=edges, last_waypoint=lw, last_position=self.last_position,
             counters=dict(self.counters),
             obstacles=tuple(sorted((i, j, h) for (i, j), h in self.obstacles.items())),
-            trail=tuple(self.trail), swept=tuple(sorted(self.swept)),
+            trail=tuple(self.trail), swept=tuple(self._sorted_swept()),
             victims=tuple(self.victims[i] for i in victim_ids),
             victim_frame=self.victim_frame)
 
