@@ -7,6 +7,7 @@ docstring says."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import random
 from collections.abc import Sequence
@@ -18,6 +19,7 @@ from team_runs import big_map, paper_snapshots
 from csom_mapper.core.state import MapState
 from csom_mapper.core.team_delta import MapDelta, SetEdge, encode
 from csom_mapper.core.team_link import REJECTIONS, DeltaReceiver, DeltaSender, read_ack
+from csom_mapper.core.team_merge import RobotMap, merge_maps
 from csom_mapper.core.team_radio import PRESETS, LinkModel, Relay
 from csom_mapper.formats.mapfile import encode_map, map_to_dict
 from csom_mapper.formats.team_files import (
@@ -189,6 +191,27 @@ def test_restarted_base_catches_up_from_its_autosave(tmp_path: Path) -> None:
         load_base(tmp_path / 'bad.json', ['alpha'])
     merged = team.base.team_map()
     assert merged is not None and len(merged.state.nodes) == len(snaps[-1].nodes)
+
+
+def test_team_map_is_the_merge_of_the_mirrors() -> None:
+    """Two robots' deltas, interleaved at the base: its team map is merge_maps of their maps
+    (bravo's map growing at half alpha's pace)."""
+    snaps = paper_snapshots()
+    base = DeltaReceiver(['alpha', 'bravo'], key=KEY)
+    alpha, bravo = DeltaSender('alpha', 4, key=KEY), DeltaSender('bravo', 9, key=KEY)
+    for k, s in enumerate(snaps):
+        alpha.update(s)
+        bravo.update(snaps[k // 2])
+        a, b = alpha.due(k), bravo.due(k)
+        for p in [x for pair in itertools.zip_longest(b, a) for x in pair if x is not None]:
+            r = base.receive(p)
+            assert r.outcome == 'applied' and r.ack is not None
+            assert (alpha if r.robot == 'alpha' else bravo).on_ack(r.ack)
+    last_b = snaps[(len(snaps) - 1) // 2]
+    want = merge_maps([RobotMap('alpha', snaps[-1]), RobotMap('bravo', last_b)])
+    got = base.team_map()
+    assert got is not None and _bytes(got.state) == _bytes(want.state)
+    assert got.node_map == want.node_map
 
 
 def _packets(key: bytes | None, robot: str = 'alpha') -> list[bytes]:

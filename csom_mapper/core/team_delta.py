@@ -7,7 +7,9 @@ delta is a list of items, each a whole fact of the new map: a node, a victim rec
 edge, an obstacle cell, a run of swept cells, the node count, the frame, datum, parameters,
 walk (last waypoint and position), counters, the trail and the camera frame under way.
 Removals are items too (a victim record, an edge, an obstacle cell, a run of swept cells;
-nodes above the count). A full delta (`diff_states(None, new)`, `MapDelta.full`) starts
+nodes above the count). A list of items rather than a record of lists (nodes added,
+changed, removed, ...) because it cuts into packets between any two items and each packet
+then applies alone, in order. A full delta (`diff_states(None, new)`, `MapDelta.full`) starts
 from an empty map: a robot's first message of a boot, or a base that knows nothing of it.
 
 Order: the victims first (their nodes, then their records), then the other nodes, the
