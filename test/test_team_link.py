@@ -189,6 +189,8 @@ def test_restarted_base_catches_up_from_its_autosave(tmp_path: Path) -> None:
     (tmp_path / 'bad.json').write_text(json.dumps({'schema': 'x'}))
     with pytest.raises(TeamFileError, match='autosave'):
         load_base(tmp_path / 'bad.json', ['alpha'])
+    with pytest.raises(TeamFileError, match='boot epoch above'):
+        load_base(tmp_path / 'base.json', ['alpha'], key=KEY, base_epoch=0)
     merged = team.base.team_map()
     assert merged is not None and len(merged.state.nodes) == len(snaps[-1].nodes)
 

@@ -59,7 +59,7 @@ import hmac
 import struct
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeGuard
 
 from csom_mapper.core.errors import CsomError
 from csom_mapper.core.params import CsomParams
@@ -523,6 +523,11 @@ class DeltaReceiver:
         if not isinstance(d, Mapping) or d.get('schema') != _SCHEMA \
                 or d.get('version') != LINK_VERSION:
             raise DeltaError(f'not a version {LINK_VERSION} {_SCHEMA} autosave')
+        saved_epoch = d.get('base_epoch')
+        if not _is_u32(saved_epoch) or not base_epoch > saved_epoch:
+            raise DeltaError(f'the restarted base needs a boot epoch above the saved one '
+                             f'({saved_epoch!r}), got {base_epoch}: its robots ignore acks '
+                             'older than the newest they took')
         out = cls(team, key=key, base_epoch=base_epoch, max_buffer=max_buffer)
         robots = d.get('robots')
         if not isinstance(robots, Mapping):
@@ -555,5 +560,5 @@ class DeltaReceiver:
         return out
 
 
-def _is_u32(v: object) -> bool:
+def _is_u32(v: object) -> TypeGuard[int]:
     return isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2 ** 32
