@@ -248,19 +248,18 @@ class DeltaSender:
         chunks = encode(diff_states(self._last, state), self.chunk_limit)
         self._last = state
         self._queue(chunks, start=False)
-        if self.outbox_bytes > 2 * self._full_bytes:
+        if self.outbox_bytes > 2 * self._full_bytes:  # waiting for long: the map instead?
             full = encode(diff_states(None, state), self.chunk_limit)
             self._full_bytes = sum(map(len, full))
             if self._full_bytes < self.outbox_bytes:
-                self.outbox.clear()
-                self.counts['snapshots'] += 1
-                self._queue(full, start=True)
-                return len(full)
+                return self._snapshot(state, full)
         return len(chunks)
 
-    def _snapshot(self, state: MapState) -> int:
-        """Replace the outbox with a full delta of `state` (the base jumps to it)."""
-        chunks = encode(diff_states(None, state), self.chunk_limit)
+    def _snapshot(self, state: MapState, chunks: Sequence[bytes] | None = None) -> int:
+        """Replace the outbox with a full delta of `state` (`chunks`: already encoded); the
+        base jumps to it."""
+        if chunks is None:
+            chunks = encode(diff_states(None, state), self.chunk_limit)
         self._last = state
         self._full_bytes = sum(map(len, chunks))
         self.outbox.clear()
