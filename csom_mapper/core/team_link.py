@@ -343,7 +343,8 @@ class DeltaSender:
 class Receipt(NamedTuple):
     """What a packet did: its robot (None: unreadable), the outcome ('applied', 'buffered',
     'duplicate', 'stale', 'rejected'), the rejection's reason and detail, and the ack to
-    send back (None for a rejected packet)."""
+    send back (None for a packet refused before its payload was read: no answer to a
+    forgery; an inconsistent delta's ack asks for a full one)."""
 
     robot: str | None
     outcome: str
