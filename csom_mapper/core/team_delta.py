@@ -625,6 +625,8 @@ class Mirror:
         lw = self.last_waypoint
         if lw is not None and (lw >= n or nodes[lw].kind is not NodeClass.WAYPOINT):
             raise DeltaError(f'last waypoint {lw} is not a waypoint')
+        if (lw is None) != (self.last_position is None):
+            raise DeltaError('the last waypoint and the last position are both set or neither')
         if self.victim_frame is not None and any(w[0] not in is_victim
                                                  for w in self.victim_frame[1]):
             raise DeltaError('the camera frame under way refers to a node that is no victim')
