@@ -63,8 +63,9 @@ def parse_cluster(text: str) -> ClusterSpec:
 
 
 def _imports() -> Any:
+    """The distributed module, or EvalError naming the extra to install."""
     try:
-        import distributed
+        import distributed  # the optional `cluster` extra, needed only with --cluster
     except ImportError:
         raise EvalError('--cluster needs dask distributed: pip install csom_mapper[cluster]'
                         ) from None
