@@ -73,8 +73,8 @@ ROUTES: Final = {absolute_topic(t): route
 class RecordingSOM(ConstructiveSOM):
     """The CSOM, timing observe() and keeping the victim samples it learned from."""
 
-    def __init__(self, params: CsomParams) -> None:
-        super().__init__(params)
+    def __init__(self, params: CsomParams, **where: Any) -> None:
+        super().__init__(params, **where)  # frame, datum (from_state gives them)
         self.train_ns = 0
         self.consumed = 0
         self.victim_samples: list[tuple[float, float]] = []

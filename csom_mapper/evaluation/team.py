@@ -1,0 +1,311 @@
+"""`csom eval --robots N --comms C`: a team's run, each robot mapping on board, its map's
+deltas over a radio with a link model to a base, scored at the base (docs/team.md).
+
+One run, all in one process and deterministic (a seed gives the same team map to the bit):
+
+- The world and N robots in it (sim_bridge.team.TeamSimulation, the scripted tours split
+  among them); each robot's messages go to its own MappingSession (the live mapper's code,
+  csom-projected's settings, the team datum the sim's entrance), as they are made.
+- Every DELTA_PERIOD_S of sim time each robot that has entered sends what its map changed
+  (csom_mapper/core/team_link.py DeltaSender, at most one link budget of bytes), through the
+  relay (csom_mapper/core/team_radio.py) to the base's DeltaReceiver, which acknowledges
+  every ACK_PERIOD_S back through the relay. After every BASE_TICK_S in which a packet was
+  applied the base merges its mirrors into the team map (merge_maps) and notes the victims
+  it reports.
+- Links (`COMMS`): `perfect` (every packet at once), `dropout` (the relay's `building`
+  preset: a 2.4 GHz mesh's range through walls, 2 % loss, 20 ms delay, 25,000 bytes/s per
+  robot, with the walls between a robot and the base at the entrance counted from the world's
+  footprints, WALL_THICKNESS_M each) and `rendezvous` (no link until the last
+  RENDEZVOUS_SHARE of `duration`, then the building link without range: the run lasts the
+  whole `duration`, robots waiting where their tours end).
+
+Methods (`TEAM_METHODS`): `team`, the base's team map, scored as one robot's map is
+(csom_mapper/evaluation/scoring.py; coverage over every robot's true path, no driven route
+ratio: no one robot drove it); `team-no-merge`, each robot's map side by side as a base
+without the merge would report them: their victims together (so every person seen twice is a
+duplicate and a false victim), no graph metrics (there is no one graph). `central-raw`, one
+mapper fed every robot's raw topics, is not built: the map's learning follows one robot's walk
+(its last waypoint and trail), and two interleaved walks would link across robots.
+
+Metrics beyond a map's (each defined in csom_mapper/evaluation/metrics.py or here):
+duplicate_reports; time_to_all_victims_s at the base (after each base tick);
+report_latency_p50_s / p95_s: per true victim, from the first time any robot's own map
+reported it (a reported node within the match radius) to the first base tick at which the
+team map did; bytes_per_robot_min: every packet a robot handed the radio, resends included,
+per robot per minute of the run; raw_bytes_per_robot_min: the robot's sensor messages
+serialized as CDR (what a central mapper would need over the radio), and their ratio.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Final
+
+import numpy as np
+from sim_bridge.team import START_DELAY_S, TeamSimulation, check_robots, robot_name
+
+from csom_mapper.core.state import MapState
+from csom_mapper.core.team_link import DeltaReceiver, DeltaSender
+from csom_mapper.core.team_radio import PRESETS, LinkModel, Relay
+from csom_mapper.core.victims import SHOWN
+from csom_mapper.evaluation.errors import EvalError
+from csom_mapper.evaluation.metrics import (
+    coverage,
+    duplicate_reports,
+    time_to_all_victims,
+    victim_metrics,
+)
+from csom_mapper.evaluation.scoring import (
+    ROUTES,
+    RecordingSOM,
+    score_csom,
+    true_route_lengths,
+)
+from csom_mapper.evaluation.simulated import make_world, sim_config
+from csom_mapper.evaluation.spec import METRICS, EvalOptions, SeedResult
+from csom_mapper.pipeline.channels import absolute_topic
+from csom_mapper.pipeline.session import MappingSession, SessionOptions
+from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
+from msg_defs.types import RosbagsTypes, jazzy_typestore
+from sim_bridge.ground_truth import GroundTruth
+from sim_bridge.sim import NS_PER_S
+
+__all__ = ['COMMS', 'TEAM_METHODS', 'TEAM_METRICS', 'TeamOptions', 'evaluate_team_seed',
+           'link_model']
+
+COMMS: Final = ('perfect', 'dropout', 'rendezvous')
+TEAM_METHODS: Final = ('team', 'team-no-merge')
+TEAM_EXTRA: Final = ('duplicate_reports', 'report_latency_p50_s', 'report_latency_p95_s',
+                     'bytes_per_robot_min', 'raw_bytes_per_robot_min', 'raw_to_team_ratio')
+TEAM_METRICS: Final = (*[m for m in METRICS if m not in ('us_per_obs', 'train_s')],
+                       *TEAM_EXTRA)
+#: s between two deltas of a robot, two acknowledgements of the base, two merges at it
+DELTA_PERIOD_S: Final = 1.0
+ACK_PERIOD_S: Final = 1.0
+BASE_TICK_S: Final = 0.5
+#: the share of `duration` at the end of a `rendezvous` run when the link is up
+RENDEZVOUS_SHARE: Final = 0.1
+#: the generated worlds' wall thickness (sim_bridge.world.generate_world): a segment's
+#: length inside the footprints over it is the walls it crosses, for the range model
+WALL_THICKNESS_M: Final = 0.1
+#: bytes a robot may hand the radio per delta period (the building link's burst)
+SEND_BUDGET: Final = 3000
+#: the relay's seed stream, apart from the sim's (a seed gives one link as one world)
+_RELAY_SEED: Final = 7919
+
+
+@dataclass(frozen=True, slots=True)
+class TeamOptions:
+    """How many robots and which link (`COMMS`)."""
+
+    robots: int = 2
+    comms: str = 'perfect'
+
+    def __post_init__(self) -> None:
+        check_robots(self.robots)
+        if self.comms not in COMMS:
+            raise EvalError(f'comms {self.comms!r}: use one of {", ".join(COMMS)}')
+
+
+def link_model(comms: str, duration: float, robots: Sequence[str]) -> LinkModel:
+    """The relay's model of `comms` (module docstring)."""
+    if comms == 'perfect':
+        return PRESETS['perfect']
+    if comms == 'dropout':
+        return PRESETS['building']
+    if comms == 'rendezvous':
+        opens = (1.0 - RENDEZVOUS_SHARE) * duration
+        return replace(PRESETS['rendezvous'],
+                       schedule={r: ((opens, duration + 3600.0),) for r in robots})
+    raise EvalError(f'comms {comms!r}: use one of {", ".join(COMMS)}')
+
+
+def _shown(state: MapState) -> list[tuple[float, float]]:
+    """The positions of a map's reported victims (active or confirmed, not merged)."""
+    shown = {r.id for r in state.victims if r.state in SHOWN and r.merged_into is None}
+    return [(n.position[0], n.position[1]) for n in state.nodes if n.id in shown]
+
+
+def _first_reported(timeline: Sequence[tuple[float, Sequence[tuple[float, float]]]],
+                    truth: np.ndarray, radius: float) -> list[float | None]:
+    """Per true victim the first stamp of `timeline` with a reported node within `radius`."""
+    first: list[float | None] = [None] * len(truth)
+    for stamp, nodes in timeline:
+        if not len(nodes):
+            continue
+        pts = np.asarray(nodes, dtype=float)[:, :2]
+        for j, t in enumerate(truth):
+            if first[j] is None and np.min(np.hypot(*(pts - t).T)) <= radius:
+                first[j] = float(stamp)
+        if all(f is not None for f in first):
+            break
+    return first
+
+
+def _percentile(values: Sequence[float], q: float) -> float | None:
+    """The q-th percentile (linear, numpy's default) of `values`; None when empty."""
+    return float(np.percentile(values, q)) if values else None
+
+
+def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> SeedResult:
+    """One team run (module docstring): its methods' scores and its facts."""
+    wall_start = time.perf_counter()
+    world = make_world(options.scenario, seed)
+    gt = GroundTruth(world)
+    config = sim_config(options)
+    names = [robot_name(k + 1) for k in range(team.robots)]
+    types = RosbagsTypes(jazzy_typestore())
+    builders = [SimMessages(types, camera=config.camera, frame_prefix=f'{r}/') for r in names]
+    serialize = types.store.serialize_cdr
+    params = options.params.replace(victim_position_mode='projected')
+    session_options = SessionOptions(datum=DEFAULT_DATUM).with_settings(options.session)
+    soms = [RecordingSOM(params) for _ in names]
+    sessions = [MappingSession(options=session_options, som=som) for som in soms]
+    senders = [DeltaSender(r, epoch=1) for r in names]
+    receiver = DeltaReceiver(names)
+    model = link_model(team.comms, options.duration, names)
+    entrance = (world.entrance[0], world.entrance[1], 0.0)
+    poses: dict[str, tuple[float, float, float]] = dict.fromkeys(names, entrance)
+
+    def where(robot: str, _t: float) -> tuple[float, float, float]:
+        return poses[robot]
+
+    def walls(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
+        return gt.segment_inside_length(a[:2], b[:2]) / WALL_THICKNESS_M
+
+    relay = Relay(model, seed=seed * 1000 + _RELAY_SEED, position=where, base=entrance,
+                  walls=walls)
+    raw_bytes = [0] * len(names)
+    sent_bytes = [0] * len(names)
+    paths: list[list[tuple[float, float]]] = [[] for _ in names]
+    base_timeline: list[tuple[float, list[tuple[float, float]]]] = []
+    team_state: MapState | None = None
+    rendezvous = team.comms == 'rendezvous'
+    next_send, next_ack, next_tick = DELTA_PERIOD_S, ACK_PERIOD_S, BASE_TICK_S
+    fresh = False
+    every = round(0.1 * NS_PER_S / config.dt_ns)  # the true paths at 10 Hz
+
+    def deliver(now: float) -> bool:
+        applied = False
+        for d in relay.deliver(now):
+            if d.uplink:
+                applied = receiver.receive(d.data).outcome == 'applied' or applied
+            else:
+                senders[names.index(d.robot)].on_ack(d.data)
+        return applied
+
+    def send(now: float) -> None:
+        for k, robot in enumerate(names):
+            if not soms[k].consumed:
+                continue  # not entered yet: no map to send
+            senders[k].update(soms[k].state())
+            for packet in senders[k].due(now, SEND_BUDGET):
+                sent_bytes[k] += len(packet)
+                relay.send(now, robot, packet)
+
+    with TeamSimulation(world, config, seed, robots=team.robots,
+                        start_delay=START_DELAY_S) as sim:
+        for frames in sim.run(options.duration, stop_when_done=not rendezvous):
+            now = 0.0
+            for k, frame in enumerate(frames):
+                if frame is None:
+                    continue
+                now = frame.stamp_ns / NS_PER_S
+                poses[names[k]] = (frame.true_pose.x, frame.true_pose.y, 0.0)
+                if frame.step % every == 0:
+                    paths[k].append((frame.true_pose.x, frame.true_pose.y))
+                for m in builders[k].frame_messages(frame):
+                    route = ROUTES.get(absolute_topic(m.topic))
+                    if route is None:
+                        continue
+                    raw_bytes[k] += len(serialize(m.msg, m.msgtype))
+                    sessions[k].handle(route[0], m.msg, route[1])
+            now = sim.stamp_ns / NS_PER_S
+            if now >= next_send:
+                send(now)
+                next_send += DELTA_PERIOD_S
+            fresh = deliver(now) or fresh
+            if now >= next_ack:
+                for robot, ack in receiver.acks().items():
+                    relay.send(now, robot, ack, uplink=False)
+                next_ack += ACK_PERIOD_S
+            if now >= next_tick:
+                if fresh:
+                    team_state = receiver.team_map(datum=DEFAULT_DATUM).state
+                    base_timeline.append((now, _shown(team_state)))
+                    fresh = False
+                next_tick += BASE_TICK_S
+        end = sim.stamp_ns / NS_PER_S
+    for session in sessions:
+        session.flush()
+    send(end)
+    if deliver(end + 1.0) or team_state is None:  # what was in flight at the end lands
+        team_state = receiver.team_map(datum=DEFAULT_DATUM).state
+        base_timeline.append((end, _shown(team_state)))
+    radius = options.match_radius
+    truth = np.array([(v.x, v.y) for v in world.victims], dtype=float).reshape(-1, 2)
+    minutes = end / 60.0 if end > 0 else math.nan
+
+    # the base's team map, scored as a map
+    base_map = RecordingSOM.from_state(team_state)
+    base_map.victim_timeline = base_timeline
+    scores = score_csom(base_map, world, gt, [], options,
+                        true_lengths=true_route_lengths(world, gt), driven=None)
+    waypoints = np.array([n.position[:2] for n in team_state.nodes
+                          if n.kind.value == 'waypoint'], dtype=float).reshape(-1, 2)
+    covered = [coverage(p, waypoints, radius=options.coverage_radius) for p in paths if p]
+    scores['coverage'] = statistics.fmean(covered) if covered else None
+    shown = _shown(team_state)
+    scores['duplicate_reports'] = duplicate_reports(shown, truth, radius=radius)
+    robot_first = [min((t for t in ts if t is not None), default=None) for ts in zip(
+        *[_first_reported(s.victim_timeline, truth, radius) for s in soms], strict=True)]
+    base_first = _first_reported(base_timeline, truth, radius)
+    latencies = [b - r for r, b in zip(robot_first, base_first, strict=True)
+                 if r is not None and b is not None]
+    scores['report_latency_p50_s'] = _percentile(latencies, 50)
+    scores['report_latency_p95_s'] = _percentile(latencies, 95)
+    per_robot = statistics.fmean(sent_bytes) / minutes
+    raw = statistics.fmean(raw_bytes) / minutes
+    scores['bytes_per_robot_min'] = per_robot
+    scores['raw_bytes_per_robot_min'] = raw
+    scores['raw_to_team_ratio'] = raw / per_robot if per_robot > 0 else None
+    methods: dict[str, dict[str, float | None]] = {
+        'team': {k: scores.get(k) for k in TEAM_METRICS}}
+
+    # each robot's map side by side: their victims together, no graph
+    apart = [p for s in soms for p in _shown(s.state())]
+    side = dict.fromkeys(TEAM_METRICS)
+    side.update(victim_metrics(apart, truth, radius=radius))
+    side['duplicate_reports'] = duplicate_reports(apart, truth, radius=radius)
+    together = sorted(((t, k) for k, s in enumerate(soms) for t, _ in s.victim_timeline))
+    latest: list[list[tuple[float, float]]] = [[] for _ in soms]
+    union_timeline = []
+    cursor = [0] * len(soms)
+    for t, k in together:
+        latest[k] = soms[k].victim_timeline[cursor[k]][1]
+        cursor[k] += 1
+        union_timeline.append((t, [p for ps in latest for p in ps]))
+    side['time_to_all_victims_s'] = time_to_all_victims(union_timeline, truth, radius=radius)
+    side['missed_persons'] = float(len(truth) - round((side['recall'] or 0.0) * len(truth)))
+    side['bytes_per_robot_min'] = per_robot
+    side['raw_bytes_per_robot_min'] = raw
+    side['raw_to_team_ratio'] = scores['raw_to_team_ratio']
+    methods['team-no-merge'] = side
+
+    info: dict[str, Any] = {
+        'world': world.name, 'true_victims': len(world.victims), 'robots': team.robots,
+        'comms': team.comms, 'sim_s': end,
+        'robot_nodes': [len(s.nodes) for s in soms],
+        'robot_victims': [len(_shown(s.state())) for s in soms],
+        'team_nodes': len(team_state.nodes),
+        'senders': [dict(sorted(s.counts.items())) for s in senders],
+        'relay': dict(sorted(relay.counts.items())),
+        'base': dict(sorted(receiver.counts.items())),
+        'base_rejections': dict(sorted(receiver.rejected.items())),
+        'wall_s': time.perf_counter() - wall_start,
+    }
+    return SeedResult(seed, methods, info)
