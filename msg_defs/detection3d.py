@@ -20,7 +20,9 @@ What the mapper takes from each Detection3D (the frame is the array's header fra
 
 Frames: base_link, camera_link (REP 103 body frame at the camera mount) or
 camera_optical_frame (z forward, x right, y down; contract.CAMERA_OPTICAL_FRAME); a
-detection's own header frame, when set, must be the array's. An array with no person
+detection's own header frame, when set, must be the array's. A frame may carry a TF prefix
+('robot_2/base_link', a team robot's: sim_bridge.team), which is dropped, as the mapper has
+no TF and takes each frame as its own robot's. An array with no person
 detection is a camera frame that saw nobody (negative evidence), as an empty cloud.
 
 Bad input is a counted rejection: 'detection_frame' (another frame) and 'detection_invalid'
@@ -78,6 +80,11 @@ def _rotation(q: Any, what: str) -> tuple[Vec, Vec, Vec]:
             (2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)))
 
 
+def _unprefixed(frame_id: str) -> str:
+    """A frame id without its leading slash and TF prefix: 'robot_2/base_link' -> 'base_link'."""
+    return frame_id.lstrip('/').rsplit('/', 1)[-1]
+
+
 def _to_base(frame: str, v: Vec, mount: Vec, *, direction: bool = False) -> Vec:
     """A point (or, with `direction`, a direction) of `frame` in base_link. base_link's are
     returned as they are (no arithmetic: the sim's values pass to the bit)."""
@@ -127,13 +134,13 @@ def parse_detection3d_array(msg: Any, person_class: str = DEFAULT_PERSON_CLASS,
     """vision_msgs/Detection3DArray -> DetectionCloud | Rejection: its person detections as
     the cloud form's Detection points, in base_link (module docstring)."""
     stamp, raw_frame = _stamp(msg)
-    frame = raw_frame.lstrip('/')
+    frame = _unprefixed(raw_frame)
     if frame not in DETECTION3D_FRAMES:
         raise _Reject('detection_frame', f'frame {raw_frame!r} is none of {DETECTION3D_FRAMES}')
     mount = (float(camera_mount[0]), float(camera_mount[1]), float(camera_mount[2]))
     points: list[Detection] = []
     for i, det in enumerate(msg.detections):
-        own = str(det.header.frame_id).lstrip('/')
+        own = _unprefixed(str(det.header.frame_id))
         if own and own != frame:
             raise _Reject('detection_frame', f'detection {i} in {own!r}, its array in {frame!r}')
         hypothesis = _person(det.results, person_class, i)
@@ -172,7 +179,7 @@ def build_detection3d_array(T: MessageTypes, stamp_ns: int, frame_id: str,
     """vision_msgs/Detection3DArray of (x, y, z, confidence, span, top) detections in
     base_link, each value first rounded to float32 as the cloud form packs it (module
     docstring); [] gives an empty array (looked and saw nobody)."""
-    if frame_id != contract.BASE_FRAME:
+    if _unprefixed(frame_id) != contract.BASE_FRAME:
         raise ValueError(f'the sim builds its detections in {contract.BASE_FRAME}, '
                          f'not {frame_id!r}')
     mx, my = float(camera_mount[0]), float(camera_mount[1])

@@ -46,22 +46,32 @@ class SimMessages:
     `camera/camera_info`, without it (a test of other topics) none is built. `detections`
     is the form of `victim/detections` (contract.DETECTION_FORMS): 'pointcloud' or
     'detection3d', the latter filled from the cloud's float32 values (msg_defs/detection3d.py).
+    `frame_prefix` goes before every frame id a robot's messages name ('robot_2/' gives
+    'robot_2/base_link'): a team's robots share one TF tree (sim_bridge.team); '' for one.
     """
 
     def __init__(self, T: MessageTypes, *, datum: tuple[float, float, float] = DEFAULT_DATUM,
                  clock_every: int = 1, camera: Any = None,
-                 detections: str = 'pointcloud') -> None:
+                 detections: str = 'pointcloud', frame_prefix: str = '') -> None:
         if clock_every < 1:
             raise ValueError(f'clock_every must be >= 1 step, got {clock_every}')
         if detections not in contract.DETECTION_FORMS:
             raise ValueError(f'detections must be one of {tuple(contract.DETECTION_FORMS)}, '
                              f'got {detections!r}')
         self.detections = detections
+        self.prefix = frame_prefix
+        f = self.frame
+        self._frames = (f(contract.GPS_FRAME), f(contract.ODOM_FRAME), f(contract.BASE_FRAME),
+                        f(contract.IMU_FRAME), f(contract.CAMERA_OPTICAL_FRAME))
         self.T = T
         self.enu = EnuFrame(*datum)
         self.clock_every = clock_every
         self.camera = None if camera is None else (
             int(camera.width), int(camera.height), math.radians(float(camera.hfov_deg)))
+
+    def frame(self, name: str) -> str:
+        """A frame id of this robot's: `name` behind the frame prefix."""
+        return self.prefix + name
 
     def camera_info(self, stamp_ns: int) -> TopicMessage | None:
         """camera/camera_info at `stamp_ns` (None without a camera config)."""
@@ -69,7 +79,7 @@ class SimMessages:
             return None
         width, height, hfov = self.camera
         return TopicMessage(contract.CAMERA_INFO.name, stamp_ns, builders.build_camera_info(
-            self.T, stamp_ns, contract.CAMERA_OPTICAL_FRAME, width, height, hfov))
+            self.T, stamp_ns, self._frames[4], width, height, hfov))
 
     def frame_messages(self, frame: Any) -> list[TopicMessage]:
         """Every message due at this frame, in a fixed order: clock, GPS, odometry, IMU, the
@@ -77,33 +87,34 @@ class SimMessages:
         (`valid` False) is sent with status NO_FIX; the camera info of a camera frame has its
         detections' stamp."""
         T, stamp = self.T, int(frame.stamp_ns)
+        gps_frame, odom_frame, base_frame, imu_frame, _ = self._frames
         out: list[TopicMessage] = []
         if frame.step % self.clock_every == 0:
             out.append(TopicMessage(contract.CLOCK.name, stamp, builders.build_clock(T, stamp)))
         if frame.gps is not None:
             lat, lon, alt = self.enu.to_geodetic(*frame.gps.enu)
             out.append(TopicMessage(contract.GPS_FIX.name, stamp, builders.build_navsatfix(
-                T, stamp, contract.GPS_FRAME, lat, lon, alt, frame.gps.covariance_diag,
+                T, stamp, gps_frame, lat, lon, alt, frame.gps.covariance_diag,
                 status_ok=bool(getattr(frame.gps, 'valid', True)))))
         odom = getattr(frame, 'odom', None)
         if odom is not None:
             out.append(TopicMessage(contract.ODOMETRY.name, stamp, builders.build_odometry(
-                T, stamp, contract.ODOM_FRAME, contract.BASE_FRAME, odom.x, odom.y, odom.yaw,
+                T, stamp, odom_frame, base_frame, odom.x, odom.y, odom.yaw,
                 odom.pose_covariance, odom.linear, odom.angular, odom.twist_covariance)))
         if frame.imu is not None:
             imu = frame.imu
             out.append(TopicMessage(contract.IMU.name, stamp, builders.build_imu(
-                T, stamp, contract.IMU_FRAME, imu.orientation, imu.yaw_variance,
+                T, stamp, imu_frame, imu.orientation, imu.yaw_variance,
                 angular_velocity=(0.0, 0.0, imu.angular_velocity_z),
                 angular_velocity_var=float(getattr(imu, 'angular_velocity_variance', 0.0)))))
         heading = getattr(frame, 'heading', None)
         if heading is not None:
             out.append(TopicMessage(contract.HEADING.name, stamp, builders.build_imu(
-                T, stamp, contract.IMU_FRAME, heading.orientation, heading.variance)))
+                T, stamp, imu_frame, heading.orientation, heading.variance)))
         if frame.ir is not None:
             for i, reading in enumerate(frame.ir):
                 out.append(TopicMessage(contract.ir_topic(i), stamp, builders.build_range(
-                    T, stamp, contract.ir_frame(i), reading.range_m, reading.min_range,
+                    T, stamp, self.frame(contract.ir_frame(i)), reading.range_m, reading.min_range,
                     reading.max_range, reading.fov)))
         if frame.detections is not None:
             info = self.camera_info(stamp)
@@ -111,9 +122,9 @@ class SimMessages:
                 out.append(info)
             points = [(d.x, d.y, d.z, d.confidence, d.span, d.top) for d in frame.detections]
             if self.detections == 'detection3d':
-                msg = build_detection3d_array(T, stamp, contract.BASE_FRAME, points)
+                msg = build_detection3d_array(T, stamp, base_frame, points)
             else:
-                msg = builders.build_detections(T, stamp, contract.BASE_FRAME, points)
+                msg = builders.build_detections(T, stamp, base_frame, points)
             out.append(TopicMessage(contract.DETECTIONS.name, stamp, msg))
         return out
 

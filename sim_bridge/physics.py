@@ -47,6 +47,12 @@ ROBOT_COLLISION_HEIGHT: Final = 2.0
 #: Where the collision probe waits while the camera renders: 1 km below the floor, far
 #: beyond the camera's far clip plane (8 m by default; see `PhysicsWorld.render`).
 PROBE_PARKED: Final = (0.0, 0.0, -1000.0)
+#: A team's robot bodies (sim_bridge.team): blue, so no detector takes one for a person, and
+#: 0.1 m tall, a Khepera III-sized body with its camera mount (0.08 m) under its top.
+TEAM_ROBOT_RGBA: Final = (0.15, 0.3, 0.75, 1.0)
+TEAM_ROBOT_HEIGHT: Final = 0.1
+#: Where a team robot's body waits before it enters the world: 2 km below the floor, apart.
+TEAM_ROBOT_PARKED_Z: Final = -2000.0
 
 
 def _quat(b: Box | Decoy) -> list[float]:
@@ -138,6 +144,46 @@ class PhysicsWorld:
                                         physicsClientId=cid)
         self.robot_radius = robot_radius
 
+    def add_team_robots(self, n: int) -> list[int]:
+        """Bodies for a team's n robots (sim_bridge.team), parked until `place_team_robot`:
+        each a cylinder of the robot's radius with a visual shape, so the other robots' IR rays
+        and cameras meet it. They are not obstacles of the clearance probe: the team checks
+        robot against robot as discs. A run of one robot never calls this."""
+        cid = self.client
+        r, h = self.robot_radius, TEAM_ROBOT_HEIGHT
+        self.team_bodies: list[int] = []
+        for k in range(n):
+            col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=r, height=h,
+                                          physicsClientId=cid)
+            vis = pb.createVisualShape(pb.GEOM_CYLINDER, radius=r, length=h,
+                                       rgbaColor=list(TEAM_ROBOT_RGBA), physicsClientId=cid)
+            if col < 0 or vis < 0:
+                raise SimError('PyBullet refused a team robot body')
+            body = pb.createMultiBody(0, col, vis, self._team_parked(k), physicsClientId=cid)
+            self.team_bodies.append(body)
+            self.body_kind[body] = 'robot'
+        return self.team_bodies
+
+    @staticmethod
+    def _team_parked(k: int) -> list[float]:
+        return [10.0 * k, 0.0, TEAM_ROBOT_PARKED_Z]
+
+    def place_team_robot(self, k: int, x: float, y: float) -> None:
+        """Team robot k's body at (x, y) on the floor."""
+        pb.resetBasePositionAndOrientation(self.team_bodies[k], [x, y, TEAM_ROBOT_HEIGHT / 2],
+                                           [0, 0, 0, 1], physicsClientId=self.client)
+
+    def park_team_robot(self, k: int) -> None:
+        """Team robot k's body out of every sensor's reach (before it enters)."""
+        pb.resetBasePositionAndOrientation(self.team_bodies[k], self._team_parked(k),
+                                           [0, 0, 0, 1], physicsClientId=self.client)
+
+    def park_probe(self) -> None:
+        """The clearance probe out of sight and out of every ray's way (a team parks it
+        after each query, so that no robot's IR meets another's probe)."""
+        pb.resetBasePositionAndOrientation(self.robot, PROBE_PARKED, [0, 0, 0, 1],
+                                           physicsClientId=self.client)
+
     # ------------------------------------------------------------------ queries
 
     def robot_clearance(self, x: float, y: float, *, horizon: float = 0.5) -> float:
@@ -165,8 +211,10 @@ class PhysicsWorld:
         return [(r[RAY_OBJECT_UID], r[RAY_HIT_FRACTION]) for r in res]
 
     def render(self, eye: list[float], target: list[float], *, width: int, height: int,
-               vfov_deg: float, near: float, far: float) -> tuple[np.ndarray, np.ndarray]:
-        """RGB (h, w, 3) uint8 and linear depth (h, w) metres from a TinyRenderer image."""
+               vfov_deg: float, near: float, far: float,
+               hide: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """RGB (h, w, 3) uint8 and linear depth (h, w) metres from a TinyRenderer image;
+        `hide` is a body parked while it renders (a team robot's own, behind its camera)."""
         cid = self.client
         view = pb.computeViewMatrix(eye, target, [0, 0, 1], physicsClientId=cid)
         proj = pb.computeProjectionMatrixFOV(vfov_deg, width / height, near, far,
@@ -181,6 +229,11 @@ class PhysicsWorld:
         probe, orientation = pb.getBasePositionAndOrientation(self.robot, physicsClientId=cid)
         pb.resetBasePositionAndOrientation(self.robot, PROBE_PARKED, orientation,
                                            physicsClientId=cid)
+        hidden = None
+        if hide is not None:
+            hidden = pb.getBasePositionAndOrientation(hide, physicsClientId=cid)
+            pb.resetBasePositionAndOrientation(hide, [0.0, 0.0, TEAM_ROBOT_PARKED_Z - 100.0],
+                                               hidden[1], physicsClientId=cid)
         try:
             img = pb.getCameraImage(width, height, view, proj, shadow=0,
                                     renderer=pb.ER_TINY_RENDERER,
@@ -188,6 +241,9 @@ class PhysicsWorld:
         finally:
             pb.resetBasePositionAndOrientation(self.robot, probe, orientation,
                                                physicsClientId=cid)
+            if hide is not None and hidden is not None:
+                pb.resetBasePositionAndOrientation(hide, hidden[0], hidden[1],
+                                                   physicsClientId=cid)
         rgb = np.asarray(img[IMAGE_RGB], dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
         d = np.asarray(img[IMAGE_DEPTH], dtype=np.float64).reshape(height, width)
         depth = far * near / (far - (far - near) * d)

@@ -7,6 +7,7 @@ body is a cylinder).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -64,6 +65,9 @@ class DiffDriveRobot:
         self.commanded = 0.0  # the linear speed (m/s) of the last step's clipped command
         # A disc of centres known to be collision-free: (x, y, radius); see _free.
         self._safe = (pose.x, pose.y, -1.0)
+        # In a team (sim_bridge.team): whether the body at (x, y) would touch another robot's.
+        # Checked before the static disc above, which the other robots' moves would stale.
+        self.blocked_by: Callable[[float, float], bool] | None = None
 
     def _free(self, x: float, y: float) -> bool:
         """Collision check of the body at (x, y), keeping `collision_margin` from obstacles.
@@ -71,6 +75,8 @@ class DiffDriveRobot:
         A getClosestPoints query at p that finds clearance c proves every centre within
         c - margin of p free (the body is a disc), so most steps need no query at all.
         """
+        if self.blocked_by is not None and self.blocked_by(x, y):
+            return False
         sx, sy, sr = self._safe
         if math.hypot(x - sx, y - sy) < sr:
             return True

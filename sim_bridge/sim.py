@@ -15,7 +15,7 @@ so every older reading, bit-identical to the runs before they existed.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from types import TracebackType
 from typing import Any, Final, Literal
@@ -204,8 +204,15 @@ class Simulation:
 
     def __init__(self, world: WorldSpec, config: SimConfig | None = None, seed: int = 0, *,
                  controller: Controller | None = None,
-                 start_pose: Pose2D | None = None) -> None:
+                 start_pose: Pose2D | None = None,
+                 streams: np.random.SeedSequence | None = None,
+                 physics: PhysicsWorld | None = None,
+                 path: Sequence[tuple[float, float]] | None = None) -> None:
+        """`streams` is the root the generators spawn from (default SeedSequence(seed)),
+        `physics` a world another owner shares (sim_bridge.team: a robot's view of it), `path`
+        the scripted route instead of the world's own."""
         self.world = world
+        self.path = tuple(world.path if path is None else path)
         self.config = config = config or SimConfig()
         self.seed = int(seed)
         c = config
@@ -214,11 +221,11 @@ class Simulation:
         self.periods = {name: c.period_steps(getattr(c, f'{name}_rate_hz'), f'{name}_rate_hz')
                         for name in SENSORS}
         gens = [np.random.Generator(np.random.PCG64(s))
-                for s in np.random.SeedSequence(self.seed).spawn(STREAMS)]
+                for s in (np.random.SeedSequence(self.seed) if streams is None else streams).spawn(STREAMS)]
         self._rng_gps, self._rng_imu, self._rng_ir, self._rng_cam, rng_ctl = gens[:5]
         self._rng_odom, rng_gps_faults, rng_odom_faults, rng_imu_faults = gens[5:9]
         rng_contact, rng_magnetometer = gens[9], gens[10]
-        self.physics = PhysicsWorld(world, robot_radius=c.robot.radius)
+        self.physics = physics or PhysicsWorld(world, robot_radius=c.robot.radius)
         try:
             self.ir = IrArray(self.physics, c.ir, c.robot.radius)
             gps_period = self.periods['gps'] * self.dt
@@ -232,8 +239,8 @@ class Simulation:
                                  if self.periods['heading'] > 0 else None)
             if start_pose is None:
                 yaw = 0.0
-                if len(world.path) >= 2:
-                    (ax, ay), (bx, by) = world.path[0], world.path[1]
+                if len(self.path) >= 2:
+                    (ax, ay), (bx, by) = self.path[0], self.path[1]
                     yaw = math.atan2(by - ay, bx - ax)
                 start_pose = Pose2D(world.entrance[0], world.entrance[1], yaw)
             self.robot = DiffDriveRobot(self.physics, c.robot, start_pose)
@@ -247,10 +254,10 @@ class Simulation:
     def _make_controller(self, rng: np.random.Generator) -> Controller:
         c = self.config
         if c.controller == 'path':
-            if len(self.world.path) < 2:
+            if len(self.path) < 2:
                 raise SimConfigError(f'world {self.world.name!r} has no scripted path; '
                                      "use controller='explore'")
-            return PurePursuit(self.world.path, c.robot, speed=c.speed)
+            return PurePursuit(self.path, c.robot, speed=c.speed)
         if c.controller == 'explore':
             return ReactiveExplorer(c.robot, rng, speed=c.speed, time_limit=c.time_limit)
         if c.controller == 'random':

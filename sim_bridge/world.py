@@ -315,17 +315,7 @@ def plan_tour(spec: WorldSpec, *, approach: float = 0.45, clearance_margin: floa
     """
     gt = GroundTruth(spec, resolution=resolution)
     inflate = spec.robot_radius + clearance_margin
-    goals: list[tuple[Vec2, ...]] = [
-        (victim_view(gt, v, approach, face, inflate) if face > 0.0 else None)
-        or (_approach_point(gt, v, approach, inflate),) for v in spec.victims]
-    names = [f'victim {k} at ({v.x:.2f}, {v.y:.2f})' for k, v in enumerate(spec.victims)]
-    for k, d in enumerate(spec.decoys):
-        views = decoy_views(gt, d, inflate)
-        where = f'decoy {k} at ({d.center[0]:.2f}, {d.center[1]:.2f})'
-        if len(views) < 2:
-            raise WorldError(f'{where} cannot be viewed from two places with robot clearance')
-        goals.extend(views)
-        names.extend(f'{where} (view {n})' for n in range(len(views)))
+    goals, names = tour_goals(gt, approach, face, inflate)
     route: list[Vec2] = [spec.entrance]
     here = spec.entrance
     todo = list(range(len(goals)))
@@ -340,6 +330,25 @@ def plan_tour(spec: WorldSpec, *, approach: float = 0.45, clearance_margin: floa
         route.extend(goals[k][1:])
         here = goals[k][-1]
     return [(round(x, 3), round(y, 3)) for x, y in route]
+
+
+def tour_goals(gt: GroundTruth, approach: float, face: float,
+                inflate: float) -> tuple[list[tuple[Vec2, ...]], list[str]]:
+    """`plan_tour`'s goals (each a point, or a short leg to drive in order) and their names:
+    a place in front of every victim, then two views of every decoy."""
+    spec = gt.world
+    goals: list[tuple[Vec2, ...]] = [
+        (victim_view(gt, v, approach, face, inflate) if face > 0.0 else None)
+        or (_approach_point(gt, v, approach, inflate),) for v in spec.victims]
+    names = [f'victim {k} at ({v.x:.2f}, {v.y:.2f})' for k, v in enumerate(spec.victims)]
+    for k, d in enumerate(spec.decoys):
+        views = decoy_views(gt, d, inflate)
+        where = f'decoy {k} at ({d.center[0]:.2f}, {d.center[1]:.2f})'
+        if len(views) < 2:
+            raise WorldError(f'{where} cannot be viewed from two places with robot clearance')
+        goals.extend(views)
+        names.extend(f'{where} (view {n})' for n in range(len(views)))
+    return goals, names
 
 
 def victim_view(gt: GroundTruth, v: Victim, approach: float, length: float,

@@ -46,6 +46,7 @@ from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RosbagsTypes, jazzy_typestore
 from sim_bridge.sim import NS_PER_S, SimConfig, Simulation
+from sim_bridge.team import START_DELAY_S, TeamSimulation, check_robots, robot_name
 from sim_bridge.world import load_world, resolve_world, save_world
 from sim_bridge.world_spec import WorldSpec
 
@@ -105,6 +106,8 @@ class SimulateOptions:
     stop_at_path_end: bool | None = None  # None: on for the path controller, off otherwise
     clock_every: int = 1
     detections: str = 'pointcloud'  # the form of victim/detections (contract.DETECTION_FORMS)
+    robots: int = 1  # robots in the world (sim_bridge.team); each under robot_K/ when > 1
+    start_delay: float = START_DELAY_S  # s between two robots' earliest entries
     extra: dict[str, Any] = field(default_factory=dict)  # more SimConfig.from_mapping values
 
     def sim_config(self) -> SimConfig:
@@ -213,6 +216,7 @@ def simulate(out: str | Path, options: SimulateOptions, *,
         world_path = resolve_world(options.world)
         world = load_world(world_path)
     config = options.sim_config()
+    check_robots(options.robots)
     store = jazzy_typestore()
     messages = SimMessages(RosbagsTypes(store), datum=options.datum,
                            clock_every=options.clock_every, camera=config.camera,
@@ -230,6 +234,8 @@ def simulate(out: str | Path, options: SimulateOptions, *,
     else:
         shutil.copyfile(world_path, out / WORLD_FILE)
 
+    if options.robots != 1:
+        return _simulate_team(out, options, world, config, store, messages, progress)
     sample_every = trajectory_stride(config.dt_ns)
     trajectory: list[list[float]] = []
     bar = Progress(progress, options.duration)
@@ -273,7 +279,7 @@ def simulate(out: str | Path, options: SimulateOptions, *,
         'bag': BAG_DIR,
         'storage': options.storage,
         'seed': options.seed,
-        'options': _jsonable({k: v for k, v in asdict(options).items() if k != 'extra'}),
+        'options': _options_json(options),
         'sim_config': _jsonable(asdict(config)),
         'datum': list(options.datum),
         'steps': steps,
@@ -290,10 +296,136 @@ def simulate(out: str | Path, options: SimulateOptions, *,
     return info
 
 
+def _options_json(options: SimulateOptions) -> dict[str, Any]:
+    """run.json's options: all but `extra`, and the team's only for a team (so a run of one
+    robot's run.json is what it was before teams)."""
+    team = () if options.robots != 1 else ('robots', 'start_delay')
+    return _jsonable({k: v for k, v in asdict(options).items()
+                      if k != 'extra' and k not in team})
+
+
+def team_topic(robot: str, spec: contract.TopicSpec) -> str:
+    """A team bag's name of a contract topic: global ones (/clock, sim/ground_truth) as they
+    are, the others under the robot's namespace ('/robot_2/gps/fix')."""
+    if spec.name.startswith('/') or spec is contract.GROUND_TRUTH:
+        return absolute_topic(spec.name)
+    return f'/{robot}/{spec.name}'
+
+
+def _simulate_team(out: Path, options: SimulateOptions, world: WorldSpec, config: SimConfig,
+                   store: Any, messages: SimMessages, progress: TextIO | None) -> dict[str, Any]:
+    """`simulate` of several robots (sim_bridge.team) into one bag: each robot's topics under
+    robot_K/, its frames prefixed robot_K/, /clock and /sim/ground_truth once."""
+    bag_path = out / BAG_DIR
+    sample_every = trajectory_stride(config.dt_ns)
+    team = TeamSimulation(world, config, options.seed, robots=options.robots,
+                          start_delay=options.start_delay)
+    n = team.n
+    robots = [robot_name(k + 1) for k in range(n)]
+    per_robot = [SimMessages(RosbagsTypes(store), datum=options.datum,
+                             clock_every=options.clock_every, camera=config.camera,
+                             detections=options.detections, frame_prefix=f'{r}/')
+                 for r in robots]
+    trajectories: list[list[list[float]]] = [[] for _ in range(n)]
+    bar = Progress(progress, options.duration)
+    wall0 = time.perf_counter()
+    specs = recorded(config, options.detections)
+    with BagWriter(bag_path, storage=options.storage, typestore=store) as bag, team:
+        serialize = store.serialize_cdr
+        names: list[dict[str, tuple[str, str]]] = [{} for _ in range(n)]
+        shared = [spec for spec in specs if team_topic('', spec) == absolute_topic(spec.name)]
+        order = [(None, spec) for spec in shared if spec is not contract.GROUND_TRUTH]
+        order += [(k, spec) for k in range(n) for spec in specs if spec not in shared]
+        order += [(None, spec) for spec in shared if spec is contract.GROUND_TRUTH]
+        for k_or_none, spec in order:
+            name = team_topic('' if k_or_none is None else robots[k_or_none], spec)
+            bag.add_topic(name, spec.msg_type, qos=_qos(spec.pub_qos))
+            for k in range(n) if k_or_none is None else (k_or_none,):
+                names[k][spec.name] = (name, spec.msg_type)
+        gt = messages.ground_truth(world)
+        name, msgtype = names[0][gt.topic]
+        bag.write(name, gt.stamp_ns, serialize(gt.msg, msgtype))
+        write = bag.write
+        for frames in team.run(options.duration, stop_when_done=options.stops_at_path_end):
+            for k, frame in enumerate(frames):
+                if frame is None:
+                    continue
+                for m in per_robot[k].frame_messages(frame):
+                    if k > 0 and m.topic == contract.CLOCK.name:
+                        continue  # one clock: robot 1's, which runs from step 0
+                    name, msgtype = names[k][m.topic]
+                    write(name, m.stamp_ns, serialize(m.msg, msgtype))
+                if frame.step % sample_every == 0:
+                    p = frame.true_pose
+                    trajectories[k].append([frame.stamp_ns / NS_PER_S, p.x, p.y, p.yaw])
+            if team.step_count % 100 == 0:
+                bar.update(team.stamp_ns / NS_PER_S)
+        sim_s = team.stamp_ns / NS_PER_S
+        ended = 'controller done' if team.done and options.stops_at_path_end and \
+            sim_s < options.duration - 1e-9 else 'duration reached'
+        for k, m in enumerate(team.members):
+            p = m.robot.pose
+            if team.entered_ns[k] is not None and (not trajectories[k]
+                                                   or trajectories[k][-1][0] < sim_s):
+                trajectories[k].append([sim_s, p.x, p.y, p.yaw])
+        counts = dict(bag.counts)
+    wall = time.perf_counter() - wall0
+    bar.done(sim_s, f'; {n} robots, {sum(counts.values())} messages, {ended}')
+
+    def seconds(ns: int | None) -> float | None:
+        return None if ns is None else ns / NS_PER_S
+
+    members = []
+    for k in range(n):
+        tour = None if team.tours is None else team.tours[k]
+        members.append({
+            'name': robots[k], 'namespace': f'/{robots[k]}', 'frame_prefix': f'{robots[k]}/',
+            'entered_s': seconds(team.entered_ns[k]), 'done_s': seconds(team.done_ns[k]),
+            'tour_length_m': None if tour is None else round(tour.length, 3),
+            'goals': None if tour is None else list(tour.goals),
+            'trajectory': [[round(v, TRAJECTORY_DIGITS) for v in row]
+                           for row in trajectories[k]],
+        })
+    info: dict[str, Any] = {
+        'tool': 'csom simulate',
+        'world': world.name,
+        'world_file': WORLD_FILE,
+        'bag': BAG_DIR,
+        'storage': options.storage,
+        'seed': options.seed,
+        'options': _options_json(options),
+        'sim_config': _jsonable(asdict(config)),
+        'datum': list(options.datum),
+        'steps': team.step_count,
+        'sim_seconds': sim_s,
+        'ended': ended,
+        'counts': counts,
+        'wall_seconds': round(wall, 3),
+        'real_time_factor': round(sim_s / wall, 2) if wall > 0 else None,
+        'trajectory_note': 'ground truth for evaluation and figures; never used by the mapper; '
+                           "'trajectory' is robot_1's, each robot's is under 'robots'",
+        'trajectory_hz': TRAJECTORY_HZ,
+        'robots': members,
+        'trajectory': members[0]['trajectory'],
+    }
+    _write_run_file(out / RUN_FILE, info)
+    return info
+
+
 def _write_run_file(path: Path, info: dict[str, Any]) -> None:
-    """run.json, atomically: indented, one trajectory sample per line."""
-    head = {k: v for k, v in info.items() if k != 'trajectory'}
+    """run.json, atomically: indented, one trajectory sample per line (a team's robots each
+    with their trajectory likewise, under 'robots')."""
+    head = {k: v for k, v in info.items() if k not in ('trajectory', 'robots')}
     text = json.dumps(head, indent=1, allow_nan=False)[:-2]
+    if 'robots' in info:
+        parts = []
+        for member in info['robots']:
+            facts = {k: v for k, v in member.items() if k != 'trajectory'}
+            inner = json.dumps(facts, indent=1, allow_nan=False)[:-2].replace('\n', '\n  ')
+            rows = ',\n'.join('    ' + json.dumps(row, allow_nan=False)
+                              for row in member['trajectory'])
+            parts.append(f'  {inner},\n   "trajectory": [\n{rows}\n   ]\n  }}')
+        text += ',\n "robots": [\n' + ',\n'.join(parts) + '\n ]'
     rows = ',\n'.join('  ' + json.dumps(row, allow_nan=False) for row in info['trajectory'])
     text += f',\n "trajectory": [\n{rows}\n ]\n}}\n'
     write_text_atomic(path, text)

@@ -1,0 +1,327 @@
+"""Several robots in one world: one PyBullet client, a `Simulation` per robot, stepped in turn.
+
+Robot 1 of a team is the run of one robot: its generators spawn from `SeedSequence(seed)`
+as `Simulation`'s do, and a team of one is that `Simulation` itself, so `robots=1` gives
+today's frames to the bit. Robot k > 1 spawns the same eleven streams from
+`SeedSequence(seed, spawn_key=(TEAM_SPAWN_KEY, k))`: its own GPS, IMU, IR, camera,
+odometry and fault noise, independent of robot 1's and of each other's, the same for a seed.
+
+How they share the world (`robots` > 1):
+
+- **Bodies.** Each robot has a blue cylinder body (physics.TEAM_ROBOT_HEIGHT, the robot's
+  radius) at its pose, so another robot's IR rays stop on it and another's camera sees it
+  (and not what it hides; blue is no person's grey). A robot's own rays start inside its own
+  body, which Bullet does not report, and its body is parked while its own camera renders.
+  The drive's collision check also refuses a move that brings two bodies closer than
+  twice the radius plus `collision_margin` (discs, checked exactly each step); the shared
+  clearance probe is parked after every query so no robot's rays meet it.
+- **Turns.** In every 10 ms step the robots sense and move in order, robot 1 first: robot
+  k sees robots 1..k-1 where this step's moves put them.
+- **Entry.** Every robot starts at the entrance. Robot k enters no earlier than
+  `(k - 1) * start_delay` s (START_DELAY_S, 5 s, by default: at the path controller's 0.3
+  m/s the one before is some 1.5 m in), and only when the entrance is clear of every body
+  already in (`ENTRANCE_CLEARANCE`); until then it is nowhere: parked, no frames. Its
+  odometry starts at its entry.
+- **Tours.** With the path controller the world's goals (a place in front of every victim,
+  two views of every decoy: `world.tour_goals`) are split by `plan_team_tours`, greedily:
+  first each robot in turn takes the remaining goal nearest the entrance (true path
+  length), so every robot has one; then, goal by goal, the (robot, goal) pair whose tour
+  would be shortest with it is assigned, the goal appended to that robot's tour (ties: the
+  lower robot, then the goal first in the world's order). Every goal is visited by exactly
+  one robot, and no robot's tour grows while another's would stay shorter. A team of one
+  keeps the world's own path (`world.plan_tour`, or the path a world file holds).
+
+Robots never talk here: no radio, no shared map. Those are csom_mapper's (docs/team.md).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Final
+
+import numpy as np
+
+from sim_bridge.errors import SimConfigError, WorldError
+from sim_bridge.ground_truth import GroundTruth
+from sim_bridge.physics import PhysicsWorld
+from sim_bridge.robot import Pose2D
+from sim_bridge.sim import NS_PER_S, SensorFrame, SimConfig, Simulation
+from sim_bridge.world import tour_goals
+from sim_bridge.world_spec import Vec2, WorldSpec
+
+__all__ = ['ENTRANCE_CLEARANCE', 'MAX_ROBOTS', 'START_DELAY_S', 'TEAM_SPAWN_KEY', 'RobotView',
+           'TeamSimulation', 'TeamTour', 'check_robots', 'plan_team_tours', 'robot_name',
+           'robot_streams']
+
+#: The most robots one world takes: each renders its own camera every frame, so the run
+#: slows in proportion; eight already share a 10 x 10 world's five victims out thinly.
+MAX_ROBOTS: Final = 8
+#: Robot k enters no earlier than (k - 1) times this (s).
+START_DELAY_S: Final = 5.0
+#: A robot enters only when every body already in is this far (m) beyond touching its own.
+ENTRANCE_CLEARANCE: Final = 0.05
+#: The first spawn-key element of robot k > 1's seed root (beyond Simulation's 11 streams).
+TEAM_SPAWN_KEY: Final = 1000
+
+
+def robot_name(k: int) -> str:
+    """The namespace and TF prefix of robot k (1-based): 'robot_1', 'robot_2', ..."""
+    return f'robot_{k}'
+
+
+def check_robots(robots: object) -> int:
+    """The number of robots as an int in 1..MAX_ROBOTS, else SimConfigError saying why."""
+    if isinstance(robots, bool) or not isinstance(robots, (int, np.integer)):
+        raise SimConfigError(f'robots must be a whole number from 1 to {MAX_ROBOTS}, '
+                             f'got {robots!r}')
+    n = int(robots)
+    if not 1 <= n <= MAX_ROBOTS:
+        raise SimConfigError(f'robots must be from 1 to {MAX_ROBOTS} (one world takes at most '
+                             f'{MAX_ROBOTS}), got {n}')
+    return n
+
+
+def robot_streams(seed: int, k: int) -> np.random.SeedSequence:
+    """The seed root of robot k (1-based): the run's own for robot 1, a spawn of it beyond
+    Simulation's streams for the others (module docstring)."""
+    if k == 1:
+        return np.random.SeedSequence(int(seed))
+    return np.random.SeedSequence(int(seed), spawn_key=(TEAM_SPAWN_KEY, k))
+
+
+@dataclass(frozen=True, slots=True)
+class TeamTour:
+    """One robot's share: its route from the entrance, the goals it visits (their names,
+    in order) and the route's length (m)."""
+
+    route: tuple[Vec2, ...]
+    goals: tuple[str, ...]
+    length: float
+
+
+def _polyline_length(points: Sequence[Vec2]) -> float:
+    return sum(math.hypot(bx - ax, by - ay)
+               for (ax, ay), (bx, by) in zip(points, points[1:], strict=False))
+
+
+def plan_team_tours(spec: WorldSpec, robots: int, *, approach: float = 0.45,
+                    clearance_margin: float = 0.06, resolution: float = 0.02,
+                    face: float = 0.0) -> list[TeamTour]:
+    """The world's goals split among `robots` tours by the greedy rule of the module
+    docstring, each leg as `plan_tour` makes it (a shortest path shortened by line of sight).
+
+    WorldError when a goal cannot be reached or there are fewer goals than robots (a robot
+    would have nothing to visit).
+    """
+    gt = GroundTruth(spec, resolution=resolution)
+    inflate = spec.robot_radius + clearance_margin
+    goals, names = tour_goals(gt, approach, face, inflate)
+    if len(goals) < robots:
+        raise WorldError(f'world {spec.name!r} has {len(goals)} goal(s) for {robots} robots: '
+                         'a robot would have nothing to visit; ask for fewer robots')
+    routes: list[list[Vec2]] = [[spec.entrance] for _ in range(robots)]
+    shares: list[list[str]] = [[] for _ in range(robots)]
+    ends: list[Vec2] = [spec.entrance] * robots
+    cost = [0.0] * robots
+    todo = list(range(len(goals)))
+    # from[r][k]: true path length from robot r's tour end to goal k (kept until r moves on)
+    reach: list[dict[int, float]] = [{} for _ in range(robots)]
+    while todo:
+        best: tuple[float, int, int] | None = None
+        idle = [r for r in range(robots) if not shares[r]]
+        for r in idle[:1] or range(robots):  # every robot has a goal before any has two
+            for k in todo:
+                if k not in reach[r]:
+                    reach[r][k] = gt.shortest_path_length(ends[r], goals[k][0],
+                                                          inflate=inflate)
+                total = cost[r] + reach[r][k]
+                if best is None or total < best[0]:
+                    best = (total, r, k)
+        assert best is not None
+        _, r, k = best
+        todo.remove(k)
+        length = reach[r][k]
+        leg = gt.shortest_path(ends[r], goals[k][0], inflate=inflate)
+        if not leg:
+            raise WorldError(f'{names[k]} cannot be approached with robot clearance')
+        leg = gt.simplify_path(leg, inflate=spec.robot_radius + clearance_margin / 2)
+        routes[r].extend(leg[1:])
+        routes[r].extend(goals[k][1:])
+        cost[r] += length + _polyline_length(goals[k])
+        ends[r] = goals[k][-1]
+        reach[r] = {}
+        shares[r].append(names[k])
+    out = []
+    for route, share in zip(routes, shares, strict=True):
+        rounded = tuple((round(x, 3), round(y, 3)) for x, y in route)
+        out.append(TeamTour(rounded, tuple(share), _polyline_length(rounded)))
+    return out
+
+
+class RobotView:
+    """Team robot k's side of the shared PhysicsWorld, what its drive and sensors call: the
+    clearance probe parked after each query, its own body hidden from its own camera."""
+
+    def __init__(self, physics: PhysicsWorld, k: int) -> None:
+        self.physics = physics
+        self.world = physics.world
+        self.robot_radius = physics.robot_radius
+        self.body = physics.team_bodies[k]
+
+    def robot_clearance(self, x: float, y: float, *, horizon: float = 0.5) -> float:
+        """The static world's clearance at (x, y) (PhysicsWorld.robot_clearance)."""
+        try:
+            return self.physics.robot_clearance(x, y, horizon=horizon)
+        finally:
+            self.physics.park_probe()
+
+    def robot_collides(self, x: float, y: float, *, margin: float = 0.0) -> bool:
+        """True when the body at (x, y) would come closer than `margin` to an obstacle."""
+        return self.robot_clearance(x, y, horizon=margin) < margin
+
+    def cast_rays(self, starts: list[list[float]],
+                  ends: list[list[float]]) -> list[tuple[int, float]]:
+        """PhysicsWorld.cast_rays: walls, rubble, persons, decoys and the other robots."""
+        return self.physics.cast_rays(starts, ends)
+
+    def render(self, eye: list[float], target: list[float], *, width: int, height: int,
+               vfov_deg: float, near: float, far: float) -> tuple[np.ndarray, np.ndarray]:
+        """PhysicsWorld.render with this robot's own body out of the picture."""
+        return self.physics.render(eye, target, width=width, height=height, vfov_deg=vfov_deg,
+                                   near=near, far=far, hide=self.body)
+
+    def close(self) -> None:
+        """Nothing: the team closes the shared world."""
+
+
+class TeamSimulation:
+    """`robots` robots in one world (module docstring); `step()` returns each robot's frame
+    (None while it waits to enter), `run(duration_s)` yields those lists."""
+
+    def __init__(self, world: WorldSpec, config: SimConfig | None = None, seed: int = 0, *,
+                 robots: int = 1, start_delay: float = START_DELAY_S,
+                 tours: Sequence[TeamTour] | None = None) -> None:
+        self.world = world
+        self.config = config = config or SimConfig()
+        self.seed = int(seed)
+        self.n = n = check_robots(robots)
+        if not (math.isfinite(start_delay) and start_delay >= 0.0):
+            raise SimConfigError(f'start_delay must be a number >= 0 (s), got {start_delay!r}')
+        self.dt_ns = config.dt_ns
+        self.step_count = 0
+        self.members: list[Simulation] = []
+        self.tours: list[TeamTour] | None = None
+        self.physics: PhysicsWorld | None = None
+        delay_steps = round(start_delay * NS_PER_S / config.dt_ns)
+        self.entry_step = [k * delay_steps for k in range(n)]
+        self.entered_ns: list[int | None] = [None] * n
+        self.done_ns: list[int | None] = [None] * n
+        if n == 1:
+            self.members.append(Simulation(world, config, seed))
+            self.entered_ns[0] = 0
+            return
+        if config.controller == 'path':
+            self.tours = list(tours) if tours is not None else plan_team_tours(world, n)
+            if len(self.tours) != n:
+                raise SimConfigError(f'{len(self.tours)} tours for {n} robots')
+        self.physics = physics = PhysicsWorld(world, robot_radius=config.robot.radius)
+        try:
+            physics.add_team_robots(n)
+            for k in range(n):
+                view = RobotView(physics, k)
+                path = None if self.tours is None else self.tours[k].route
+                sim = Simulation(world, config, seed, streams=robot_streams(seed, k + 1),
+                                 physics=view, path=path)  # type: ignore[arg-type]  # duck
+                sim.robot.blocked_by = self._blocker(k)
+                self.members.append(sim)
+        except Exception:
+            physics.close()
+            raise
+        self._enter(0)
+
+    def _others(self, k: int) -> list[Pose2D]:
+        return [m.robot.pose for i, m in enumerate(self.members)
+                if i != k and self.entered_ns[i] is not None]
+
+    def _blocker(self, k: int) -> Callable[[float, float], bool]:
+        """Robot k's `blocked_by`: its body at (x, y) would touch another's."""
+        limit = 2.0 * self.config.robot.radius + self.config.robot.collision_margin
+
+        def blocked(x: float, y: float) -> bool:
+            return any(math.hypot(x - p.x, y - p.y) < limit for p in self._others(k))
+        return blocked
+
+    def _enter(self, k: int) -> None:
+        m = self.members[k]
+        m.step_count = self.step_count
+        self.entered_ns[k] = self.step_count * self.dt_ns
+        assert self.physics is not None
+        p = m.robot.pose
+        self.physics.place_team_robot(k, p.x, p.y)
+
+    def _entrance_clear(self, k: int) -> bool:
+        p = self.members[k].robot.pose
+        limit = 2.0 * self.config.robot.radius + ENTRANCE_CLEARANCE
+        return all(math.hypot(p.x - o.x, p.y - o.y) >= limit for o in self._others(k))
+
+    @property
+    def stamp_ns(self) -> int:
+        """Sim time of the next step (ns)."""
+        return self.step_count * self.dt_ns
+
+    @property
+    def done(self) -> bool:
+        """True once every robot has entered and its controller is done."""
+        return all(t is not None for t in self.done_ns)
+
+    def step(self) -> list[SensorFrame | None]:
+        """Every robot in turn: enter if due and clear, sense, move. Its frame or None."""
+        if self.n == 1:
+            m = self.members[0]
+            frame = m.step()
+            if m.done and self.done_ns[0] is None:
+                self.done_ns[0] = m.stamp_ns
+            self.step_count = m.step_count
+            return [frame]
+        assert self.physics is not None
+        frames: list[SensorFrame | None] = []
+        for k, m in enumerate(self.members):
+            if self.entered_ns[k] is None:
+                if self.step_count < self.entry_step[k] or not self._entrance_clear(k):
+                    frames.append(None)
+                    continue
+                self._enter(k)
+            frame = m.step()
+            p = m.robot.pose
+            self.physics.place_team_robot(k, p.x, p.y)
+            if m.done and self.done_ns[k] is None:
+                self.done_ns[k] = m.stamp_ns
+            frames.append(frame)
+        self.step_count += 1
+        return frames
+
+    def run(self, duration_s: float, *,
+            stop_when_done: bool = False) -> Iterator[list[SensorFrame | None]]:
+        """Yield each step's frames for the next `duration_s` s of sim time (whole steps)."""
+        n = round(duration_s * NS_PER_S / self.dt_ns)
+        for _ in range(n):
+            if stop_when_done and self.done:
+                return
+            yield self.step()
+
+    def close(self) -> None:
+        """Release the PyBullet client(s)."""
+        for m in self.members:
+            m.close()
+        if self.physics is not None:
+            self.physics.close()
+
+    def __enter__(self) -> TeamSimulation:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
