@@ -220,8 +220,8 @@ class Simulation:
         self.dt = c.dt_ns / NS_PER_S
         self.periods = {name: c.period_steps(getattr(c, f'{name}_rate_hz'), f'{name}_rate_hz')
                         for name in SENSORS}
-        gens = [np.random.Generator(np.random.PCG64(s))
-                for s in (np.random.SeedSequence(self.seed) if streams is None else streams).spawn(STREAMS)]
+        root = np.random.SeedSequence(self.seed) if streams is None else streams
+        gens = [np.random.Generator(np.random.PCG64(s)) for s in root.spawn(STREAMS)]
         self._rng_gps, self._rng_imu, self._rng_ir, self._rng_cam, rng_ctl = gens[:5]
         self._rng_odom, rng_gps_faults, rng_odom_faults, rng_imu_faults = gens[5:9]
         rng_contact, rng_magnetometer = gens[9], gens[10]

@@ -36,6 +36,7 @@ Robots never talk here: no radio, no shared map. Those are csom_mapper's (docs/t
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -104,7 +105,7 @@ class TeamTour:
 
 def _polyline_length(points: Sequence[Vec2]) -> float:
     return sum(math.hypot(bx - ax, by - ay)
-               for (ax, ay), (bx, by) in zip(points, points[1:], strict=False))
+               for (ax, ay), (bx, by) in itertools.pairwise(points))
 
 
 def plan_team_tours(spec: WorldSpec, robots: int, *, approach: float = 0.45,

@@ -4,6 +4,7 @@ bag straight into the CSOM, no DDS; what it writes and checks is said there).
     csom replay runs/paper0/bag --out runs/paper0/replay
     csom replay runs/paper0         # into runs/replay/paper0
     csom replay runs/rec1 --datum-from runs/launch/map.json   # the live map's datum
+    csom replay runs/team2 --namespace robot_2     # one robot of a team's bag
 
 Without --out the outputs go to runs/replay/NAME, NAME the bag folder's name (for a csom
 simulate run, or its bag/ subfolder, the run's name): never into the bag, which may be
@@ -27,6 +28,7 @@ from csom_mapper.core.param_spec import ParamSpec
 from csom_mapper.core.params import CsomParams
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import read_map
+from csom_mapper.pipeline.channels import check_namespace
 from csom_mapper.pipeline.replay import (
     FIGURE_FILE,
     REPORT_FILE,
@@ -102,6 +104,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     mode = CsomParams.spec('victim_position_mode')
     parser.add_argument('--victim-mode', choices=mode.choices,
                         help=f'{mode.description} (default: {mode.default!r})')
+    parser.add_argument('--namespace', default=None, metavar='NS',
+                        help="a team bag's robot (csom simulate --robots N): read its topics "
+                        "under /NS/ (e.g. robot_2: /robot_2/gps/fix, /robot_2/ir/front_0, "
+                        '...); the --*-topic options are taken as they are')
     parser.add_argument('--gps-topic', help=f'NavSatFix topic (default /{contract.GPS_FIX.name};'
                         ' auto-detected when absent and the bag has exactly one)')
     parser.add_argument('--odom-topic', help=f'Odometry topic (default /{contract.ODOMETRY.name})')
@@ -154,6 +160,11 @@ def config_from_args(args: argparse.Namespace) -> ReplayConfig:
         value = getattr(args, name)
         if value:
             config.topics[channel] = value
+    if args.namespace is not None:
+        try:
+            config.namespace = check_namespace(args.namespace)
+        except ValueError as exc:
+            raise ReplayError(f'--namespace: {exc}') from None
     if len(set(config.ir_topics)) != len(config.ir_topics):
         raise ReplayError(f'IR topics must be distinct: {list(config.ir_topics)}')
     return config
@@ -198,14 +209,16 @@ def _print_result(result: ReplayResult, out: Path) -> None:
     print(f'  {r["wall_seconds"]:.2f} s wall{speed}; wrote {files}')
 
 
-def default_out(bag: str | Path) -> Path:
+def default_out(bag: str | Path, namespace: str | None = None) -> Path:
     """--out when it is not given: runs/replay/NAME (module docstring); never in the bag."""
     path = Path(bag)
     if path.suffix in ('.mcap', '.db3'):
         path = path.parent
     if path.name == _RUN_BAG and path.parent.name:
         path = path.parent
-    return Path('runs') / 'replay' / (path.resolve().name or 'bag')
+    name = path.resolve().name or 'bag'
+    return Path('runs') / 'replay' / (f'{name}_{namespace.strip("/").replace("/", "_")}'
+                                      if namespace else name)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -215,7 +228,7 @@ def run(args: argparse.Namespace) -> int:
     except ReplayError as exc:
         print(f'csom replay: error: {exc}', file=sys.stderr)
         return 2
-    out = args.out if args.out is not None else default_out(args.bag)
+    out = args.out if args.out is not None else default_out(args.bag, args.namespace)
     # The reader's warnings are printed here (and kept in replay.json): not twice.
     logging.getLogger('csom_mapper.bags.reader').addHandler(logging.NullHandler())
     try:

@@ -4,6 +4,7 @@ into a rosbag2 bag).
     csom simulate --world paper --seed 0 --duration 120 --out runs/paper0
     csom simulate --seed 3          # into runs/paper_seed3
     csom simulate --scenario cluttered --seed 2     # csom eval's world of seed 2
+    csom simulate --scenario medium --robots 2      # two robots in one world, one bag
 """
 
 from __future__ import annotations
@@ -29,6 +30,20 @@ from sim_bridge.errors import SimError
 from sim_bridge.gps_faults import GPS_FAULT_PRESETS
 from sim_bridge.imu_faults import IMU_FAULT_PRESETS
 from sim_bridge.odom_faults import ODOM_FAULT_PRESETS
+from sim_bridge.team import MAX_ROBOTS
+
+
+def _robots(text: str) -> int:
+    """An argparse type: the number of robots, a whole number in 1..MAX_ROBOTS."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'the number of robots must be a whole number from 1 '
+                                         f'to {MAX_ROBOTS}, got {text!r}') from None
+    if not 1 <= value <= MAX_ROBOTS:
+        raise argparse.ArgumentTypeError(f'the number of robots must be from 1 to {MAX_ROBOTS} '
+                                         f'(one world takes at most {MAX_ROBOTS}), got {text!r}')
+    return value
 
 
 def _number(name: str, what: str, *, positive: bool = False) -> Callable[[str], float]:
@@ -127,6 +142,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--datum', type=float, nargs=3, metavar=('LAT', 'LON', 'ALT'),
                         default=list(d.datum), help='geodetic position of the entrance '
                         f'(default {" ".join(f"{v:g}" for v in d.datum)})')
+    parser.add_argument('--robots', type=_robots, default=d.robots, metavar='N',
+                        help='robots in the one world (default 1): each under its namespace '
+                        'robot_K/ with its frames prefixed robot_K/, its own noise seeds, '
+                        f'its share of the goals (sim_bridge/team.py); at most {MAX_ROBOTS}')
+    parser.add_argument('--start-delay', type=_number('_delay', 'the start delay must be a '
+                                                      'number {} (s)'), default=d.start_delay,
+                        help='seconds between two robots\' earliest entries at the entrance '
+                        f'(default {d.start_delay:g}); a robot also waits for the entrance '
+                        'to be clear')
     parser.add_argument('--quiet', action='store_true', help='no progress line')
 
 
@@ -154,7 +178,9 @@ def options_from_args(args: argparse.Namespace) -> SimulateOptions:
         ir_rate=args.ir_rate, camera_rate=args.camera_rate, storage=args.storage,
         datum=datum,
         stop_at_path_end=args.stop_at_path_end, clock_every=args.clock_every,
-        detections=getattr(args, 'detections', SimulateOptions().detections))
+        detections=getattr(args, 'detections', SimulateOptions().detections),
+        robots=getattr(args, 'robots', 1),
+        start_delay=getattr(args, 'start_delay', SimulateOptions().start_delay))
 
 
 def default_out(world: str, seed: int) -> Path:
@@ -185,6 +211,15 @@ def run(args: argparse.Namespace) -> int:
     print(f'{out / BAG_DIR}: {info["storage"]}, {info["sim_seconds"]:.2f} s of world '
           f'{info["world"]!r} (seed {info["seed"]}, {info["ended"]}), '
           f'{info["real_time_factor"]}x real time')
+    if 'robots' in info:
+        for r in info['robots']:
+            done = 'not done' if r['done_s'] is None else f'done at {r["done_s"]:.2f} s'
+            tour = '' if r['tour_length_m'] is None else (
+                f', tour {r["tour_length_m"]:.2f} m to {len(r["goals"])} goal(s)')
+            entered = ('never entered' if r['entered_s'] is None
+                       else f'entered at {r["entered_s"]:.2f} s')
+            print(f'  {r["namespace"]}: {entered}, {done}{tour}')
+        counts = f'{sum(info["counts"].values())} in {len(info["counts"])} topics'
     print(f'  messages: {counts}')
     print(f'  also: {out / WORLD_FILE}, {out / RUN_FILE}')
     return 0

@@ -2,12 +2,18 @@
 
     csom team merge runs/r1/map.json runs/r2/map.json --out runs/team
     csom team merge alpha=a.json bravo=b.json --datum 47.37,8.54,408 --out runs/team
+    csom team merge --bag runs/team2 --out runs/team2_merged   # a team bag, robot by robot
 
 Each MAP is a map file (`csom replay BAG` makes one of a bag), named ROBOT=MAP or by its
 position (robot_1, robot_2, ...). Writes OUT/map.json (the team map: a map file like any
 other, for `csom report`, `csom map plot`, a mapper's `map_file`) and OUT/team.json (each
 robot's datum offset in the team frame, where its nodes went, who saw each victim, the robots
 refused and why), and prints a summary. The team datum is --datum, else the first robot's.
+
+`--bag BAG` takes a team's bag instead of map files (`csom simulate --robots N`): each robot
+namespace in it (robot_1, robot_2, ...) is replayed as `csom replay BAG --namespace NS` does,
+with the replay's defaults, into OUT/robots/NS/ (its map.json, replay.json, ...), and those
+maps are merged, named by their namespaces.
 
 Exit 0 merged; 1 a map file that cannot be read or an output that cannot be written; 2 bad
 arguments or nothing to merge.
@@ -33,8 +39,11 @@ __all__ = ['add_arguments', 'run']
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """`merge MAP [MAP ...] --out DIR [--datum LAT,LON,ALT]`."""
     parser.add_argument('action', choices=('merge',), help='merge: map files into a team map')
-    parser.add_argument('maps', nargs='+', metavar='[ROBOT=]MAP',
+    parser.add_argument('maps', nargs='*', metavar='[ROBOT=]MAP',
                         help='map files (map.json), optionally named ROBOT=PATH')
+    parser.add_argument('--bag', default=None, metavar='BAG',
+                        help="instead of map files, a team's bag (or its csom simulate run "
+                        'folder): every robot namespace in it replayed, then merged')
     parser.add_argument('--out', type=Path, required=True,
                         help='folder for map.json and team.json (made if missing)')
     parser.add_argument('--datum', default=None, metavar='LAT,LON,ALT',
@@ -52,12 +61,54 @@ def _datum(text: str) -> tuple[float, float, float]:
     return lat, lon, alt
 
 
+def _replay_team_bag(bag: str, out: Path) -> list[str]:
+    """Replay each robot namespace of a team bag into out/robots/NS; ROBOT=MAP items of the
+    maps written. TeamMergeError when it holds no team, BagError / ReplayError as replay's."""
+    from csom_mapper.bags.reader import open_bag  # the replay's imports only for --bag
+    from csom_mapper.pipeline.channels import bag_namespaces
+    from csom_mapper.pipeline.replay import ReplayConfig, replay, resolve_bag
+
+    path = resolve_bag(Path(bag))
+    with open_bag(path) as reader:
+        robots = bag_namespaces(sorted(reader.topics))
+    if not robots:
+        raise TeamMergeError(f'{bag}: no robot namespace in this bag (a team bag holds '
+                             '/robot_1/gps/fix, /robot_2/gps/fix, ...: csom simulate --robots N)')
+    items = []
+    for ns in robots:
+        where = out / 'robots' / ns
+        result = replay(path, where, ReplayConfig(namespace=ns, figure=False))
+        if result.status != 0:
+            raise TeamMergeError(f'{bag}: the replay of {ns} is incomplete '
+                                 f'({where / "replay.json"})')
+        r = result.report
+        print(f'{ns}: {r["nodes"]} nodes ({r["victims"]} victims), {r["edges"]} edges '
+              f'from {r["read"]} messages')
+        items.append(f'{ns}={where / "map.json"}')
+    return items
+
+
 def run(args: argparse.Namespace) -> int:
     """Merge, write, print; the exit codes are the module docstring's."""
     robots: list[RobotMap] = []
     try:
         datum = None if args.datum is None else _datum(args.datum)
-        for k, item in enumerate(args.maps):
+        maps = list(args.maps)
+        if args.bag is not None:
+            if maps:
+                raise TeamMergeError('give map files or --bag, not both')
+            from csom_mapper.bags.errors import BagError
+            from csom_mapper.pipeline.replay import ReplayError
+            try:
+                maps = _replay_team_bag(args.bag, args.out)
+            except ReplayError as exc:
+                raise TeamMergeError(f'--bag: {exc}') from None
+            except (BagError, OSError) as exc:
+                print(f'csom team: {exc}', file=sys.stderr)
+                return 1
+        elif not maps:
+            raise TeamMergeError('nothing to merge: give map files or --bag')
+        for k, item in enumerate(maps):
             name, sep, path = item.partition('=')
             if not sep:
                 name, path = f'robot_{k + 1}', item

@@ -4,7 +4,9 @@ replay` and `csom eval`.
 A channel names how a message is parsed (`session.CHANNELS`); the 'range' channel also
 takes the IR sensor's key, the last element of its topic ('ir/front_2' -> 'front_2',
 `session.ir_keys_from`). The contract's names are relative ('gps/fix'), so a node's
-namespace applies to them; a bag stores absolute ones ('/gps/fix'): `absolute_topic`.
+namespace applies to them; a bag stores absolute ones ('/gps/fix'): `absolute_topic`. A
+team's bag (`csom simulate --robots N`) holds each robot's under its namespace
+('/robot_2/gps/fix': `namespaced`, `bag_namespaces`).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from msg_defs import contract
 from msg_defs.assembler import POSE_SOURCES
 
 __all__ = ['CHANNEL_TYPES', 'DEFAULT_TOPICS', 'FUSED_CHANNELS', 'IR_TOPICS', 'absolute_topic',
-           'topic_routes']
+           'bag_namespaces', 'check_namespace', 'namespaced', 'topic_routes']
 
 #: The message type each session channel parses.
 CHANNEL_TYPES: Final[dict[str, str]] = {
@@ -49,6 +51,38 @@ IR_TOPICS: Final[tuple[str, ...]] = tuple(t.name for t in contract.IR_TOPICS)
 def absolute_topic(name: str) -> str:
     """The absolute form of a topic name, as a bag stores it ('gps/fix' -> '/gps/fix')."""
     return name if name.startswith('/') else f'/{name}'
+
+
+def check_namespace(namespace: str) -> str:
+    """A robot namespace as given ('robot_2', '/robot_2/'), bare ('robot_2'); ValueError when
+    it is no ROS name (letters, digits, '_' and '/' between them, no leading digit)."""
+    bare = namespace.strip('/')
+    parts = bare.split('/')
+    if not bare or not all(p and (p[0].isalpha() or p[0] == '_') and
+                           all(c.isalnum() or c == '_' for c in p) for p in parts):
+        raise ValueError(f'namespace {namespace!r} is no ROS namespace (e.g. robot_2)')
+    return bare
+
+
+def namespaced(namespace: str, name: str) -> str:
+    """The absolute name of a relative topic under a namespace ('' for none):
+    ('robot_2', 'gps/fix') -> '/robot_2/gps/fix'; a global name ('/clock') stays."""
+    if name.startswith('/') or not namespace:
+        return absolute_topic(name)
+    return f'/{namespace.strip("/")}/{name}'
+
+
+def bag_namespaces(topics: Sequence[str]) -> list[str]:
+    """The namespaces of a bag's topics under which a contract GPS fix or IR range is
+    recorded ('/robot_2/gps/fix' -> 'robot_2'), sorted by name and number."""
+    marks = (DEFAULT_TOPICS['gps'], IR_TOPICS[0])
+    found = {t.strip('/')[:-len(m) - 1] for t in topics for m in marks
+             if t.startswith('/') and t.endswith('/' + m) and len(t.strip('/')) > len(m) + 1}
+
+    def key(ns: str) -> tuple[str, int]:
+        head, _, tail = ns.rpartition('_')
+        return (head, int(tail)) if tail.isdigit() else (ns, -1)
+    return sorted(found, key=key)
 
 
 def topic_routes(pose_source: str = 'gps', ir_topics: Sequence[str] = IR_TOPICS, *,

@@ -26,6 +26,7 @@ from csom_mapper.bags.reader import open_bag
 from csom_mapper.core.geodesy import EnuFrame
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.formats.plotting import map_figure, save_figure
+from csom_mapper.pipeline.channels import bag_namespaces
 from msg_defs import parsers
 
 if TYPE_CHECKING:  # the ground truth is imported where a simulated run's figure needs it
@@ -90,8 +91,10 @@ def mode_text(*, pose_source: str, victim_mode: str, free_space_from: str | None
     return f'pose {pose_source}{free}, victims {victim_mode}'
 
 
-def _simulated_run(bag_path: Path) -> tuple[Any, list[Point], dict[str, Any]]:
-    """world.yaml, run.json's true trajectory and facts, where they sit next to the bag."""
+def _simulated_run(bag_path: Path,
+                   robot: str | None = None) -> tuple[Any, list[Point], dict[str, Any]]:
+    """world.yaml, run.json's true trajectory and facts, where they sit next to the bag (a
+    team run's: the `robot`'s trajectory)."""
     # The sim's modules only for a simulated run's figure: at the top they would add pybullet
     # (~0.3 s) to every replay.
     from csom_mapper.pipeline.simulate import RUN_FILE, WORLD_FILE, RunFileError, read_run_file
@@ -109,7 +112,7 @@ def _simulated_run(bag_path: Path) -> tuple[Any, list[Point], dict[str, Any]]:
                 world = None
         if not trajectory and (folder / RUN_FILE).is_file():
             try:
-                run = read_run_file(folder / RUN_FILE)
+                run = read_run_file(folder / RUN_FILE, robot=robot)
                 trajectory, info = list(run.trajectory), run.info
             except RunFileError:
                 trajectory, info = [], {}
@@ -126,7 +129,8 @@ def replay_figure(som: ConstructiveSOM, bag_path: str | os.PathLike[str], *,
                   inputs: Mapping[str, str], pose_source: str, free_space_from: str) -> Figure:
     """The figure of a replay (module docstring); `inputs` maps each topic read to its channel."""
     bag = Path(bag_path)
-    world, trajectory, info = _simulated_run(bag)
+    robots = bag_namespaces(sorted(inputs))  # a team bag's robot, by the topics it read
+    world, trajectory, info = _simulated_run(bag, robots[0] if len(robots) == 1 else None)
     name = _run_name(bag, info)
     mode = mode_text(pose_source=pose_source, victim_mode=som.params.victim_position_mode,
                      free_space_from=free_space_from)

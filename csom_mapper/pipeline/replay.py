@@ -69,7 +69,10 @@ from csom_mapper.pipeline.channels import (
     CHANNEL_TYPES,
     DEFAULT_TOPICS,
     FUSED_CHANNELS,
+    IR_TOPICS,
     absolute_topic,
+    bag_namespaces,
+    namespaced,
 )
 from csom_mapper.pipeline.figures import save_replay_figure
 from csom_mapper.pipeline.session import MappingSession, SessionOptions, ir_keys_from
@@ -109,7 +112,8 @@ class ReplayConfig:
     observations, the live node's SessionOptions; its free_space_from is the bag's choice
     (module docstring) unless `free_space_given`. `ir_topics`: the IR Range topics read
     (session.ir_keys are their last names: `apply_settings` sets both). Topics not in
-    `topics` are the contract's names.
+    `topics` are the contract's names, under `namespace` when one is given (a team bag's
+    robot, 'robot_2': '/robot_2/gps/fix'); the given ones are taken as they are.
     """
 
     params: dict[str, Any] = field(default_factory=dict)
@@ -121,6 +125,7 @@ class ReplayConfig:
     allow_partial: bool = False
     figure: bool = True
     sources: dict[str, str] = field(default_factory=dict)  # option -> where its value came from
+    namespace: str = ''  # a team bag's robot (its topics' namespace), '' = the bare names
     notes: list[str] = field(default_factory=list)  # warnings found while configuring
 
     def apply_settings(self, values: Mapping[str, Any]) -> None:
@@ -204,7 +209,7 @@ def read_params_file(path: str | Path, config: ReplayConfig) -> dict[str, Any]:
         raise ReplayError(f'parameter file {where}: {exc}') from None
 
 
-def _resolve_bag(path: Path) -> Path:
+def resolve_bag(path: Path) -> Path:
     """A `csom simulate` run folder stands for its bag/ subfolder."""
     if path.is_dir() and not (path / 'metadata.yaml').exists() and \
             (path / 'bag' / 'metadata.yaml').is_file():
@@ -220,6 +225,15 @@ def _pick_topics(bag: BagReader, config: ReplayConfig, notes: list[str], *,
     not read, as mapper_node does not subscribe to it then.
     """
     types = {name: t.msgtype for name, t in bag.topics.items()}
+    ns = config.namespace
+    teams = bag_namespaces(sorted(types))
+    if ns and ns not in teams:
+        raise ReplayError(f'namespace {ns!r}: the bag has no robot under it (its robots: '
+                          f'{", ".join(teams) or "none, the bare contract names"})')
+    if not ns and teams and absolute_topic(DEFAULT_TOPICS['gps']) not in types and \
+            absolute_topic(IR_TOPICS[0]) not in types and not config.topics:
+        raise ReplayError(f'a team bag (robots {", ".join(teams)}): choose one with '
+                          f'--namespace, e.g. --namespace {teams[0]}')
 
     def accepted(channel: str) -> tuple[str, ...]:
         """The message types a channel reads (detections: either form, by the bag's type)."""
@@ -250,7 +264,7 @@ def _pick_topics(bag: BagReader, config: ReplayConfig, notes: list[str], *,
             topic = absolute_topic(config.topics[channel])
             check(channel, topic)
         else:
-            topic = absolute_topic(DEFAULT_TOPICS[channel])
+            topic = namespaced(ns, DEFAULT_TOPICS[channel])
             if types.get(topic) not in accepted(channel) or bag.topics[topic].skipped:
                 if channel == 'heading':
                     continue  # optional: no magnetometer (never another Imu topic guessed)
@@ -272,7 +286,8 @@ def _pick_topics(bag: BagReader, config: ReplayConfig, notes: list[str], *,
                              f'{want} topic (auto-detected)')
                 topic = same[0]
         mapping[topic] = (channel, None)
-    ir_topics = [absolute_topic(t) for t in config.ir_topics]
+    ir_topics = [absolute_topic(t) if config.ir_topics_given else namespaced(ns, t)
+                 for t in config.ir_topics]
     keys = ir_keys_from(ir_topics)
     present = [t for t in ir_topics if types.get(t) == CHANNEL_TYPES['range']
                and not bag.topics[t].skipped]
@@ -319,7 +334,7 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
         if log is not None:
             print(f'csom replay: warning: {text}', file=log, flush=True)
 
-    path = _resolve_bag(Path(bag_path))
+    path = resolve_bag(Path(bag_path))
     try:
         params = CsomParams().replace(**config.params)  # before the bag is opened
     except ValueError as exc:
@@ -383,6 +398,7 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
         report: dict[str, Any] = {
             'tool': 'csom replay',
             'bag': str(path),
+            **({'namespace': config.namespace} if config.namespace else {}),
             'storage': bag.storage,
             'ros_distro': bag.distro,
             'distro_source': bag.distro_source,

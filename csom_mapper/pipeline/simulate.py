@@ -442,12 +442,25 @@ class RunFile(NamedTuple):
     trajectory: tuple[tuple[float, float], ...]  # the true (x, y), TRAJECTORY_HZ
 
 
-def read_run_file(path: str | Path) -> RunFile:
-    """Read a run.json (`_write_run_file`'s); RunFileError says what is wrong."""
+def read_run_file(path: str | Path, *, robot: str | None = None) -> RunFile:
+    """Read a run.json (`_write_run_file`'s); RunFileError says what is wrong. `robot` (a
+    team run's 'robot_2') takes that robot's trajectory; a run of one robot has only
+    robot_1's, the top-level one."""
     doc = read_json(path, what='run file', error=RunFileError)
     try:
-        trajectory = tuple((float(r[1]), float(r[2])) for r in doc['trajectory'])
+        rows = doc['trajectory']
+        if robot is not None:
+            members = {m['name']: m for m in doc.get('robots', ())}
+            if robot in members:
+                rows = members[robot]['trajectory']
+            elif members or robot != 'robot_1':
+                raise RunFileError(f'{path}: no robot {robot!r} in this run (its robots: '
+                                   f'{", ".join(members) or "robot_1"})')
+        trajectory = tuple((float(r[1]), float(r[2])) for r in rows)
     except (ValueError, KeyError, TypeError, IndexError) as exc:
+        if isinstance(exc, RunFileError):
+            raise
         raise RunFileError(f'{path}: not a csom simulate run file '
                            f'({type(exc).__name__}: {exc})') from None
-    return RunFile({k: v for k, v in doc.items() if k != 'trajectory'}, trajectory)
+    return RunFile({k: v for k, v in doc.items() if k not in ('trajectory', 'robots')},
+                   trajectory)
