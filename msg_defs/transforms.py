@@ -54,21 +54,24 @@ def static_transforms(T: MessageTypes, stamp_ns: int, *,
                       ir_angles: Sequence[float] = contract.IR_ANGLES,
                       ir_offset: float = contract.IR_OFFSET,
                       camera_mount: Sequence[float] = contract.CAMERA_MOUNT,
-                      antenna_height: float = 0.0) -> list[Any]:
+                      antenna_height: float = 0.0, prefix: str = '') -> list[Any]:
     """Every sensor frame under base_link: gps_link, imu_link, ir_front_<i>_link (at
     `ir_offset` along its angle, facing out), camera_link (at `camera_mount`, x forward) and
-    below it camera_optical_frame (the optical rotation, same origin)."""
-    base = contract.BASE_FRAME
-    out = [build_transform(T, stamp_ns, base, contract.GPS_FRAME, (0.0, 0.0, antenna_height)),
-           build_transform(T, stamp_ns, base, contract.IMU_FRAME, (0.0, 0.0, 0.0))]
+    below it camera_optical_frame (the optical rotation, same origin). `prefix` goes before
+    every frame id (a team robot's, 'robot_2/': sim_bridge.team)."""
+    base = prefix + contract.BASE_FRAME
+    camera = prefix + contract.CAMERA_FRAME
+    out = [build_transform(T, stamp_ns, base, prefix + contract.GPS_FRAME,
+                           (0.0, 0.0, antenna_height)),
+           build_transform(T, stamp_ns, base, prefix + contract.IMU_FRAME, (0.0, 0.0, 0.0))]
     for i, angle in enumerate(ir_angles):
         out.append(build_transform(
-            T, stamp_ns, base, contract.ir_frame(i),
+            T, stamp_ns, base, prefix + contract.ir_frame(i),
             (ir_offset * math.cos(angle), ir_offset * math.sin(angle), 0.0),
             yaw_to_quaternion(angle)))
-    out.append(build_transform(T, stamp_ns, base, contract.CAMERA_FRAME, camera_mount))
-    out.append(build_transform(T, stamp_ns, contract.CAMERA_FRAME,
-                               contract.CAMERA_OPTICAL_FRAME, (0.0, 0.0, 0.0), OPTICAL_ROTATION))
+    out.append(build_transform(T, stamp_ns, base, camera, camera_mount))
+    out.append(build_transform(T, stamp_ns, camera, prefix + contract.CAMERA_OPTICAL_FRAME,
+                               (0.0, 0.0, 0.0), OPTICAL_ROTATION))
     return out
 
 

@@ -4,6 +4,12 @@ Steps the simulation on a steady-clock timer, `real_time_factor` times real time
 fast as the machine goes), and publishes every contract topic through
 msg_defs.sim_messages (the same messages `csom simulate` writes to bags), /clock from
 its integer step counter, and sim/ground_truth once, transient local.
+
+With `robots` N > 1 it steps N robots in one world (sim_bridge.team): robot K's topics are
+under the relative namespace robot_K/ (in a node namespace /ns: /ns/robot_2/gps/fix), its
+frame ids and TF frames prefixed robot_K/ (robot_2/odom -> robot_2/base_link on /tf, its
+sensor frames on /tf_static with every other robot's); /clock and sim/ground_truth are
+published once for the team. `robots` 1 publishes what it always did.
 """
 
 from __future__ import annotations
@@ -35,7 +41,8 @@ from sim_bridge.errors import SimError
 from sim_bridge.gps_faults import FAULT_FIELDS, GPS_FAULT_PRESETS
 from sim_bridge.imu_faults import IMU_FAULT_FIELDS, IMU_FAULT_PRESETS, IMU_FAULT_SPECS
 from sim_bridge.odom_faults import ODOM_FAULT_FIELDS, ODOM_FAULT_PRESETS, ODOM_FAULT_SPECS
-from sim_bridge.sim import SimConfig, Simulation
+from sim_bridge.sim import SimConfig
+from sim_bridge.team import MAX_ROBOTS, START_DELAY_S, TeamSimulation, robot_name
 from sim_bridge.world import load_world
 
 _BATCH_WALL_S = 0.02  # at most this much wall time stepping per timer callback
@@ -101,6 +108,10 @@ PARAMETERS: Final[tuple[ParamSpec, ...]] = (
     _param('magnetometer_disturbance_range', 0.2, "the distance (m) at which one obstacle's "
            "field equals the Earth's; 0 = no disturbance", low=0.0, high=5.0),
     _param('datum', tuple(DEFAULT_DATUM), '[lat, lon, alt] of the entrance'),
+    _param('robots', 1, 'robots in the one world, each under robot_K/ with frames robot_K/... '
+           '(sim_bridge/team.py); 1 = the bare contract names', low=1, high=MAX_ROBOTS),
+    _param('start_delay', START_DELAY_S, "s between two robots' earliest entries at the "
+           'entrance (robots > 1)', low=0.0, high=3600.0),
     _param('duration', 0.0, 'sim seconds to run (0 = no limit)', low=0.0, high=1e9),
     _param('exit_at_path_end', False, 'shut down when the controller is done'),
     _param('clock_every', 1, 'publish /clock every this many steps', low=1, high=1000),
@@ -173,11 +184,19 @@ class SimNode(Node):
             'imu': {'faults': imu_faults, **imu_knobs},
             'camera': {'detection_range': detection_range},
         })
-        self.sim = Simulation(world, config, seed)
+        self.robots = int(v['robots'])
+        self.sim = TeamSimulation(world, config, seed, robots=self.robots,
+                                  start_delay=float(v['start_delay']))
         detections = contract.DETECTION_FORMS[str(v['detections'])]
-        self.messages = SimMessages(RclpyTypes(), datum=(datum[0], datum[1], datum[2]),
-                                    clock_every=clock_every, camera=config.camera,
-                                    detections=str(v['detections']))
+        # each robot's relative topic and frame prefix: '' alone, 'robot_K/' in a team
+        self.prefixes = [''] if self.robots == 1 else [
+            f'{robot_name(k + 1)}/' for k in range(self.robots)]
+        self.robot_messages = [
+            SimMessages(RclpyTypes(), datum=(datum[0], datum[1], datum[2]),
+                        clock_every=clock_every, camera=config.camera,
+                        detections=str(v['detections']), frame_prefix=prefix)
+            for prefix in self.prefixes]
+        self.messages = self.robot_messages[0]
         self.pubs: dict[str, Publisher] = {}
         odom = (contract.ODOMETRY,) if config.odom_rate_hz > 0 else ()
         heading = (contract.HEADING,) if config.heading_rate_hz > 0 else ()
@@ -192,7 +211,10 @@ class SimNode(Node):
             qos = spec.pub_qos
             if qos.durability is contract.Durability.VOLATILE:
                 qos = dataclasses.replace(qos, depth=max(qos.depth, _SIM_HISTORY_DEPTH))
-            self.pubs[spec.name] = self.create_publisher(msg_type, spec.name, to_rclpy_qos(qos))
+            shared = spec.name.startswith('/') or spec is contract.GROUND_TRUTH
+            for prefix in [''] if shared else self.prefixes:
+                self.pubs[prefix + spec.name] = self.create_publisher(
+                    msg_type, prefix + spec.name, to_rclpy_qos(qos))
         gt = self.messages.ground_truth(world)
         self.pubs[gt.topic].publish(gt.msg)
         self._tf = self._tf_publishers(bool(v['publish_tf']))
@@ -222,17 +244,19 @@ class SimNode(Node):
         T = self.messages.T
         static = self.create_publisher(TFMessage, contract.TF_STATIC.name,
                                        to_rclpy_qos(contract.TF_STATIC.pub_qos))
-        static.publish(TFMessage(transforms=static_transforms(T, 0)))
+        static.publish(TFMessage(transforms=[
+            t for prefix in self.prefixes for t in static_transforms(T, 0, prefix=prefix)]))
         self._static_tf_pub = static  # kept: transient local serves late joiners from it
         return self.create_publisher(TFMessage, contract.TF.name,
                                      to_rclpy_qos(contract.TF.pub_qos)), TFMessage
 
     def _broadcast_odometry(self, odom: Any) -> None:
-        """odom -> base_link of an odometry message, with its stamp, on /tf."""
+        """odom -> base_link of an odometry message (its frames, a team robot's prefixed),
+        with its stamp, on /tf."""
         assert self._tf is not None
         pub, tf_message = self._tf
         p, q = odom.pose.pose.position, odom.pose.pose.orientation
-        t = build_transform(self.messages.T, 0, contract.ODOM_FRAME, contract.BASE_FRAME,
+        t = build_transform(self.messages.T, 0, odom.header.frame_id, odom.child_frame_id,
                             (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
         t.header.stamp = odom.header.stamp
         pub.publish(tf_message(transforms=[t]))
@@ -249,11 +273,19 @@ class SimNode(Node):
         while self.sim.step_count < target and time.monotonic() - start < _BATCH_WALL_S:
             if self._end_reached():
                 return
-            frame = self.sim.step()
-            for m in self.messages.frame_messages(frame):
-                self.pubs[m.topic].publish(m.msg)
-                if m.topic == contract.ODOMETRY.name and self._tf is not None:
-                    self._broadcast_odometry(m.msg)
+            for k, frame in enumerate(self.sim.step()):
+                if frame is None:  # a team robot still waiting to enter
+                    continue
+                prefix = self.prefixes[k]
+                for m in self.robot_messages[k].frame_messages(frame):
+                    if m.topic == contract.CLOCK.name:
+                        if k > 0:
+                            continue  # one clock: robot 1's, which runs from step 0
+                        self.pubs[m.topic].publish(m.msg)
+                        continue
+                    self.pubs[prefix + m.topic].publish(m.msg)
+                    if m.topic == contract.ODOMETRY.name and self._tf is not None:
+                        self._broadcast_odometry(m.msg)
         now = time.monotonic()
         if now - self._last_report >= 5.0:
             sim_s = self.sim.step_count * self.sim.dt
@@ -290,7 +322,8 @@ class SimNode(Node):
             named = [i for i in infos if self._waited_node(i.node_namespace, i.node_name)]
             present = {self._waited_node(i.node_namespace, i.node_name) for i in named}
             missing += [f'{n} on {name}' for n in self.wait_for_nodes if n not in present]
-            others = self.wait_for_subscribers and name in _ALWAYS_READ
+            bare = name.split('/', 1)[1] if name.startswith('robot_') else name
+            others = self.wait_for_subscribers and bare in _ALWAYS_READ
             if others and len(infos) == len(named):
                 missing.append(f'a subscriber on {name}')
             # the graph may list a subscription before the publisher has matched it

@@ -212,6 +212,7 @@ class TeamSimulation:
         if not (math.isfinite(start_delay) and start_delay >= 0.0):
             raise SimConfigError(f'start_delay must be a number >= 0 (s), got {start_delay!r}')
         self.dt_ns = config.dt_ns
+        self.dt = config.dt_ns / NS_PER_S
         self.step_count = 0
         self.members: list[Simulation] = []
         self.tours: list[TeamTour] | None = None

@@ -99,8 +99,52 @@ def test_wait_for_nodes_holds_time_until_that_node_has_every_sensor_topic(
         assert proc.stop() == 0, proc.output()
 
 
+def test_two_robots_publish_under_their_namespaces_with_prefixed_frames(tmp_path: Path) -> None:
+    """robots:=2: /ns/robot_K/... topics, their frames and TF prefixed robot_K/, one /clock;
+    robot 2's first fix at its entry (start_delay)."""
+    from tf2_msgs.msg import TFMessage
+
+    proc = NodeProcess('sim_node', ['--ros-args', '-r', '__ns:=/simteam', '-p',
+                                    'real_time_factor:=4', '-p', 'duration:=60.0', '-p',
+                                    'robots:=2', '-p', 'start_delay:=1.0'], tmp_path / 'sim.log')
+    client = TestClient()
+    try:
+        fixes: dict[int, list[NavSatFix]] = {1: [], 2: []}
+        odoms: list[Odometry] = []
+        tf: list[TFMessage] = []
+        static: list[TFMessage] = []
+        node = client.node
+        for k in (1, 2):
+            node.create_subscription(NavSatFix, f'/simteam/robot_{k}/gps/fix', fixes[k].append,
+                                     100)
+        node.create_subscription(Odometry, '/simteam/robot_2/odom', odoms.append, 100)
+        node.create_subscription(TFMessage, '/tf', tf.append, 100)
+        node.create_subscription(TFMessage, '/tf_static', static.append, QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        client.require(lambda: len(fixes[1]) > 3 and len(fixes[2]) > 3 and len(odoms) > 3
+                       and bool(tf) and bool(static), 40.0, 'both robots, TF')
+        assert fixes[1][-1].header.frame_id == 'robot_1/gps_link'
+        assert fixes[2][-1].header.frame_id == 'robot_2/gps_link'
+        assert fixes[2][0].header.stamp.sec >= 1  # robot 2 enters after start_delay
+        assert (odoms[-1].header.frame_id, odoms[-1].child_frame_id) == (
+            'robot_2/odom', 'robot_2/base_link')
+        moving = {(t.header.frame_id, t.child_frame_id) for m in tf for t in m.transforms}
+        assert ('robot_2/odom', 'robot_2/base_link') in moving
+        assert moving <= {('robot_1/odom', 'robot_1/base_link'),
+                          ('robot_2/odom', 'robot_2/base_link')}
+        fixed = {(t.header.frame_id, t.child_frame_id) for t in static[0].transforms}
+        for k in (1, 2):
+            assert (f'robot_{k}/base_link', f'robot_{k}/camera_link') in fixed
+            assert (f'robot_{k}/camera_link', f'robot_{k}/camera_optical_frame') in fixed
+    finally:
+        client.close()
+        assert proc.stop() == 0, proc.output()
+
+
 @pytest.mark.parametrize(('param', 'message'), [
     ('seed:=-1', 'out of range'),
+    ('robots:=0', 'out of range'),
     ('world_file:=no_such_world', 'no_such_world'),
     ('gps_rate:=3.0', 'gps_rate'),
     ('gps_faults:=bogus', "unknown GPS fault preset 'bogus'"),
