@@ -78,8 +78,13 @@
     magnetometer_rate: 10.0
     magnetometer_noise: 0.0349
     magnetometer_disturbance_range: 0.2
-    # [lat, lon, alt] of the entrance
+    # [lat, lon, alt] of the entrance (one datum for a whole team)
     datum: [46.5191, 6.5668, 400.0]
+    # robots in the one world (sim_bridge/team.py): with more than 1, robot K's topics are
+    # under robot_K/ and its frames prefixed robot_K/; the world's goals are split among them,
+    # and robot K enters the entrance no earlier than (K - 1) * start_delay s
+    robots: 1
+    start_delay: 5.0
     # sim seconds to run (0 = no limit); shut down when the controller is done
     duration: 0.0
     exit_at_path_end: false

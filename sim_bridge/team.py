@@ -23,13 +23,18 @@ How they share the world (`robots` > 1):
   already in (`ENTRANCE_CLEARANCE`); until then it is nowhere: parked, no frames. Its
   odometry starts at its entry.
 - **Tours.** With the path controller the world's goals (a place in front of every victim,
-  two views of every decoy: `world.tour_goals`) are split by `plan_team_tours`, greedily:
-  first each robot in turn takes the remaining goal nearest the entrance (true path
-  length), so every robot has one; then, goal by goal, the (robot, goal) pair whose tour
-  would be shortest with it is assigned, the goal appended to that robot's tour (ties: the
-  lower robot, then the goal first in the world's order). Every goal is visited by exactly
-  one robot, and no robot's tour grows while another's would stay shorter. A team of one
-  keeps the world's own path (`world.plan_tour`, or the path a world file holds).
+  two views of every decoy: `world.tour_goals`) are shared out by `plan_team_tours`, route
+  first, split second: the goals in `plan_tour`'s order (the nearest goal from the entrance,
+  then the nearest from there, by true path length) are cut into one run of consecutive
+  goals per robot, the cuts chosen (exhaustively, by dynamic programming) so that the
+  longest tour, from the entrance through its run, is as short as it can be; the longest
+  tour goes to robot 1, who enters first, the next longest to robot 2, and so on. Every
+  goal is visited by exactly one robot, every robot has at least one. A team of one keeps
+  the world's own path (`world.plan_tour`, or the path a world file holds).
+- **No avoidance.** The path controller drives its route and knows nothing of the others:
+  where two robots meet, the drive slides one along the other where there is room (x only,
+  y only, as along a wall) or holds it until the other has passed; two that meet head on in
+  a corridor too narrow for both hold each other until the run's duration ends.
 
 Robots never talk here: no radio, no shared map. Those are csom_mapper's (docs/team.md).
 """
@@ -111,8 +116,9 @@ def _polyline_length(points: Sequence[Vec2]) -> float:
 def plan_team_tours(spec: WorldSpec, robots: int, *, approach: float = 0.45,
                     clearance_margin: float = 0.06, resolution: float = 0.02,
                     face: float = 0.0) -> list[TeamTour]:
-    """The world's goals split among `robots` tours by the greedy rule of the module
-    docstring, each leg as `plan_tour` makes it (a shortest path shortened by line of sight).
+    """The world's goals split among `robots` tours by the rule of the module docstring
+    (plan_tour's order cut into runs), each leg as `plan_tour` makes it (a shortest path
+    shortened by line of sight).
 
     WorldError when a goal cannot be reached or there are fewer goals than robots (a robot
     would have nothing to visit).
@@ -123,42 +129,59 @@ def plan_team_tours(spec: WorldSpec, robots: int, *, approach: float = 0.45,
     if len(goals) < robots:
         raise WorldError(f'world {spec.name!r} has {len(goals)} goal(s) for {robots} robots: '
                          'a robot would have nothing to visit; ask for fewer robots')
-    routes: list[list[Vec2]] = [[spec.entrance] for _ in range(robots)]
-    shares: list[list[str]] = [[] for _ in range(robots)]
-    ends: list[Vec2] = [spec.entrance] * robots
-    cost = [0.0] * robots
+    # plan_tour's order: the nearest goal from the entrance, then from each goal's end
+    order: list[int] = []
+    gaps: list[float] = []  # path length to order[i] from the end of order[i - 1]
+    here = spec.entrance
     todo = list(range(len(goals)))
-    # from[r][k]: true path length from robot r's tour end to goal k (kept until r moves on)
-    reach: list[dict[int, float]] = [{} for _ in range(robots)]
     while todo:
-        best: tuple[float, int, int] | None = None
-        idle = [r for r in range(robots) if not shares[r]]
-        for r in idle[:1] or range(robots):  # every robot has a goal before any has two
-            for k in todo:
-                if k not in reach[r]:
-                    reach[r][k] = gt.shortest_path_length(ends[r], goals[k][0],
-                                                          inflate=inflate)
-                total = cost[r] + reach[r][k]
-                if best is None or total < best[0]:
-                    best = (total, r, k)
-        assert best is not None
-        _, r, k = best
-        todo.remove(k)
-        length = reach[r][k]
-        leg = gt.shortest_path(ends[r], goals[k][0], inflate=inflate)
-        if not leg:
-            raise WorldError(f'{names[k]} cannot be approached with robot clearance')
-        leg = gt.simplify_path(leg, inflate=spec.robot_radius + clearance_margin / 2)
-        routes[r].extend(leg[1:])
-        routes[r].extend(goals[k][1:])
-        cost[r] += length + _polyline_length(goals[k])
-        ends[r] = goals[k][-1]
-        reach[r] = {}
-        shares[r].append(names[k])
+        lengths = [gt.shortest_path_length(here, goals[k][0], inflate=inflate) for k in todo]
+        j = int(np.argmin(lengths))
+        order.append(todo.pop(j))
+        gaps.append(lengths[j])
+        here = goals[order[-1]][-1]
+    start = [gaps[0], *(gt.shortest_path_length(spec.entrance, goals[k][0], inflate=inflate)
+                        for k in order[1:])]
+    own = [_polyline_length(goals[k]) for k in order]
+
+    def run_cost(i: int, j: int) -> float:
+        """Length of a tour from the entrance through order[i:j]."""
+        return start[i] + sum(own[i:j]) + sum(gaps[i + 1:j])
+
+    g = len(order)
+    # best[m][j]: the least longest tour of order[:j] cut into m runs; cut[m][j] its last cut
+    best = [[math.inf] * (g + 1) for _ in range(robots + 1)]
+    cut = [[0] * (g + 1) for _ in range(robots + 1)]
+    best[0][0] = 0.0
+    for m in range(1, robots + 1):
+        for j in range(m, g + 1):
+            for i in range(m - 1, j):
+                c = max(best[m - 1][i], run_cost(i, j))
+                if c < best[m][j]:
+                    best[m][j], cut[m][j] = c, i
+    runs: list[tuple[int, int]] = []
+    j = g
+    for m in range(robots, 0, -1):
+        runs.append((cut[m][j], j))
+        j = cut[m][j]
+    runs.reverse()
+    # the longest tour to the robot that enters first
+    runs.sort(key=lambda r: -run_cost(*r))
     out = []
-    for route, share in zip(routes, shares, strict=True):
+    for i, j in runs:
+        route: list[Vec2] = [spec.entrance]
+        here = spec.entrance
+        for k in order[i:j]:
+            leg = gt.shortest_path(here, goals[k][0], inflate=inflate)
+            if not leg:
+                raise WorldError(f'{names[k]} cannot be approached with robot clearance')
+            leg = gt.simplify_path(leg, inflate=spec.robot_radius + clearance_margin / 2)
+            route.extend(leg[1:])
+            route.extend(goals[k][1:])
+            here = goals[k][-1]
         rounded = tuple((round(x, 3), round(y, 3)) for x, y in route)
-        out.append(TeamTour(rounded, tuple(share), _polyline_length(rounded)))
+        out.append(TeamTour(rounded, tuple(names[k] for k in order[i:j]),
+                            _polyline_length(rounded)))
     return out
 
 

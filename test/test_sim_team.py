@@ -5,6 +5,7 @@ each namespace replays into a map and the bag merges into one team map; bad inpu
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections import defaultdict
@@ -24,7 +25,7 @@ from csom_mapper.pipeline.simulate import (
     read_run_file,
     simulate,
 )
-from sim_bridge.errors import SimConfigError
+from sim_bridge.errors import SimConfigError, WorldError
 from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.robot import Pose2D
 from sim_bridge.sim import SimConfig, Simulation
@@ -150,7 +151,8 @@ def test_each_robot_has_its_own_noise_robot_1_the_runs(team_run: Path, small: Wo
 def test_the_goals_are_shared_out_each_visited_by_exactly_one_robot(
         small: WorldSpec, robots: int) -> None:
     """Every goal in exactly one robot's share, every robot with one; each route starts at
-    the entrance and passes through its share's goals."""
+    the entrance and passes through its share's goals; the longest is shorter than the
+    tour of one robot; more robots than goals refused."""
     tours = plan_team_tours(small, robots)
     gt = GroundTruth(small, resolution=0.02)
     goals, names = tour_goals(gt, 0.45, 0.0, small.robot_radius + 0.06)
@@ -161,7 +163,9 @@ def test_the_goals_are_shared_out_each_visited_by_exactly_one_robot(
         for name in tour.goals:
             x, y = goals[names.index(name)][0]
             assert (round(x, 3), round(y, 3)) in tour.route
-    with pytest.raises(Exception, match='nothing to visit'):
+    solo = sum(math.dist(a, b) for a, b in itertools.pairwise(small.path))
+    assert max(t.length for t in tours) < solo  # every goal reached sooner than by one
+    with pytest.raises(WorldError, match='nothing to visit'):
         plan_team_tours(small, len(names) + 1)
 
 

@@ -131,7 +131,7 @@ def replay_figure(som: ConstructiveSOM, bag_path: str | os.PathLike[str], *,
     bag = Path(bag_path)
     robots = bag_namespaces(sorted(inputs))  # a team bag's robot, by the topics it read
     world, trajectory, info = _simulated_run(bag, robots[0] if len(robots) == 1 else None)
-    name = _run_name(bag, info)
+    name = _run_name(bag, info) + (f' {robots[0]}' if len(robots) == 1 else '')
     mode = mode_text(pose_source=pose_source, victim_mode=som.params.victim_position_mode,
                      free_space_from=free_space_from)
     options = info.get('options') if isinstance(info.get('options'), dict) else None

@@ -20,6 +20,14 @@ writes, in the folder `--out`:
   sampled at 10 Hz (`[t_s, x, y, yaw]`): ground truth for evaluation and figures, never
   read by the mapper.
 
+With `robots` N > 1 (`--robots N`) N robots share the world (sim_bridge.team) and the ONE
+bag holds them all: robot K's topics under /robot_K/ ('/robot_2/gps/fix', '/robot_2/odom',
+...), its header frames prefixed 'robot_K/' ('robot_2/base_link'), /clock and
+/sim/ground_truth once; one GPS datum for the team. run.json then also holds `robots`: per
+robot its namespace, when it entered and finished its tour, its tour's length and goals, and
+its true trajectory (the top-level `trajectory` is robot_1's). A run of one robot writes
+what it always did, byte for byte, and its run.json has no team keys.
+
 The options mirror the sim node's parameters (config/sim.yaml). Same world, options and
 seed give the same messages, to the bit (all randomness comes from the seed; no wall clock
 reaches a message). Progress (sim time, x real time) goes to stderr, updated in place on a
@@ -334,7 +342,8 @@ def _simulate_team(out: Path, options: SimulateOptions, world: WorldSpec, config
         serialize = store.serialize_cdr
         names: list[dict[str, tuple[str, str]]] = [{} for _ in range(n)]
         shared = [spec for spec in specs if team_topic('', spec) == absolute_topic(spec.name)]
-        order = [(None, spec) for spec in shared if spec is not contract.GROUND_TRUTH]
+        order: list[tuple[int | None, contract.TopicSpec]] = [
+            (None, spec) for spec in shared if spec is not contract.GROUND_TRUTH]
         order += [(k, spec) for k in range(n) for spec in specs if spec not in shared]
         order += [(None, spec) for spec in shared if spec is contract.GROUND_TRUTH]
         for k_or_none, spec in order:
@@ -363,8 +372,8 @@ def _simulate_team(out: Path, options: SimulateOptions, world: WorldSpec, config
         sim_s = team.stamp_ns / NS_PER_S
         ended = 'controller done' if team.done and options.stops_at_path_end and \
             sim_s < options.duration - 1e-9 else 'duration reached'
-        for k, m in enumerate(team.members):
-            p = m.robot.pose
+        for k, member in enumerate(team.members):
+            p = member.robot.pose
             if team.entered_ns[k] is not None and (not trajectories[k]
                                                    or trajectories[k][-1][0] < sim_s):
                 trajectories[k].append([sim_s, p.x, p.y, p.yaw])
