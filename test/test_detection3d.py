@@ -200,6 +200,27 @@ def test_damaged_arrays_never_raise() -> None:
     assert decoded > 100 and set(session.rejections) <= set(REASONS), session.rejections
 
 
+def test_a_team_robots_prefixed_frame_reads_as_its_own() -> None:
+    """'robot_2/base_link' (a team's TF prefix, sim_bridge.team) reads as base_link, and
+    'robot_2/camera_optical_frame' as the optical frame; 'robot_2/map' stays refused."""
+    T = ROSBAGS
+    plain = parse_detection3d_array(build_detection3d_array(
+        T, 0, 'base_link', [(2.0, 0.1, 0.1, 0.5, 0.2, 0.3)]))
+    team = parse_detection3d_array(build_detection3d_array(
+        T, 0, 'robot_2/base_link', [(2.0, 0.1, 0.1, 0.5, 0.2, 0.3)]))
+    assert not isinstance(plain, Rejection) and not isinstance(team, Rejection)
+    assert team.points == plain.points
+    mx, my, mz = MOUNT
+    optical = parse_detection3d_array(_array(T, 'robot_2/camera_optical_frame', _box_detection(
+        T, '', (my, mz - 0.1, 2.0 - mx), (0.0, mz - 0.15, 2.0), (0.2, 0.3, 0.4))))
+    assert not isinstance(optical, Rejection)
+    assert (optical.points[0].x, optical.points[0].y) == pytest.approx((2.0, 0.0), abs=1e-12)
+    good = _box_detection(T, 'robot_2/base_link', (1.0, 0.0, 0.1), (1.0, 0.0, 0.1),
+                          (0.2, 0.2, 0.2))
+    refused = parse_detection3d_array(_array(T, 'robot_2/map', good))
+    assert isinstance(refused, Rejection) and refused.reason == 'detection_frame'
+
+
 def test_the_sim_builds_only_base_link_detections() -> None:
     with pytest.raises(ValueError, match='base_link'):
         build_detection3d_array(ROSBAGS, 0, 'camera_link', [])

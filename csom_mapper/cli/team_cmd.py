@@ -28,10 +28,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from csom_mapper.bags.errors import BagError
+from csom_mapper.bags.reader import open_bag
 from csom_mapper.core.team_merge import RobotMap, TeamMergeError, merge_maps, shown_victims
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.io import write_atomic, write_text_atomic
 from csom_mapper.formats.mapfile import encode_map, map_to_dict, read_map
+from csom_mapper.pipeline.channels import bag_namespaces
+from csom_mapper.pipeline.replay import ReplayConfig, ReplayError, replay, resolve_bag
 
 __all__ = ['add_arguments', 'run']
 
@@ -64,10 +68,6 @@ def _datum(text: str) -> tuple[float, float, float]:
 def _replay_team_bag(bag: str, out: Path) -> list[str]:
     """Replay each robot namespace of a team bag into out/robots/NS; ROBOT=MAP items of the
     maps written. TeamMergeError when it holds no team, BagError / ReplayError as replay's."""
-    from csom_mapper.bags.reader import open_bag  # the replay's imports only for --bag
-    from csom_mapper.pipeline.channels import bag_namespaces
-    from csom_mapper.pipeline.replay import ReplayConfig, replay, resolve_bag
-
     path = resolve_bag(Path(bag))
     with open_bag(path) as reader:
         robots = bag_namespaces(sorted(reader.topics))
@@ -97,8 +97,6 @@ def run(args: argparse.Namespace) -> int:
         if args.bag is not None:
             if maps:
                 raise TeamMergeError('give map files or --bag, not both')
-            from csom_mapper.bags.errors import BagError
-            from csom_mapper.pipeline.replay import ReplayError
             try:
                 maps = _replay_team_bag(args.bag, args.out)
             except ReplayError as exc:

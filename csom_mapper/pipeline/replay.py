@@ -230,7 +230,7 @@ def _pick_topics(bag: BagReader, config: ReplayConfig, notes: list[str], *,
     if ns and ns not in teams:
         raise ReplayError(f'namespace {ns!r}: the bag has no robot under it (its robots: '
                           f'{", ".join(teams) or "none, the bare contract names"})')
-    if not ns and teams and absolute_topic(DEFAULT_TOPICS['gps']) not in types and \
+    if not ns and len(teams) > 1 and absolute_topic(DEFAULT_TOPICS['gps']) not in types and \
             absolute_topic(IR_TOPICS[0]) not in types and not config.topics:
         raise ReplayError(f'a team bag (robots {", ".join(teams)}): choose one with '
                           f'--namespace, e.g. --namespace {teams[0]}')

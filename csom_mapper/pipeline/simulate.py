@@ -326,9 +326,7 @@ def _simulate_team(out: Path, options: SimulateOptions, world: WorldSpec, config
     robot_K/, its frames prefixed robot_K/, /clock and /sim/ground_truth once."""
     bag_path = out / BAG_DIR
     sample_every = trajectory_stride(config.dt_ns)
-    team = TeamSimulation(world, config, options.seed, robots=options.robots,
-                          start_delay=options.start_delay)
-    n = team.n
+    n = options.robots
     robots = [robot_name(k + 1) for k in range(n)]
     per_robot = [SimMessages(RosbagsTypes(store), datum=options.datum,
                              clock_every=options.clock_every, camera=config.camera,
@@ -338,7 +336,9 @@ def _simulate_team(out: Path, options: SimulateOptions, world: WorldSpec, config
     bar = Progress(progress, options.duration)
     wall0 = time.perf_counter()
     specs = recorded(config, options.detections)
-    with BagWriter(bag_path, storage=options.storage, typestore=store) as bag, team:
+    with TeamSimulation(world, config, options.seed, robots=n,
+                        start_delay=options.start_delay) as team, \
+            BagWriter(bag_path, storage=options.storage, typestore=store) as bag:
         serialize = store.serialize_cdr
         names: list[dict[str, tuple[str, str]]] = [{} for _ in range(n)]
         shared = [spec for spec in specs if team_topic('', spec) == absolute_topic(spec.name)]
