@@ -166,16 +166,12 @@ class PhysicsWorld:
 
     @staticmethod
     def _team_parked(k: int) -> list[float]:
+        """Where team robot k's body waits before it enters: far below, 10 m from the next."""
         return [10.0 * k, 0.0, TEAM_ROBOT_PARKED_Z]
 
     def place_team_robot(self, k: int, x: float, y: float) -> None:
         """Team robot k's body at (x, y) on the floor."""
         pb.resetBasePositionAndOrientation(self.team_bodies[k], [x, y, TEAM_ROBOT_HEIGHT / 2],
-                                           [0, 0, 0, 1], physicsClientId=self.client)
-
-    def park_team_robot(self, k: int) -> None:
-        """Team robot k's body out of every sensor's reach (before it enters)."""
-        pb.resetBasePositionAndOrientation(self.team_bodies[k], self._team_parked(k),
                                            [0, 0, 0, 1], physicsClientId=self.client)
 
     def park_probe(self) -> None:

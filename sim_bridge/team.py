@@ -30,7 +30,8 @@ How they share the world (`robots` > 1):
   longest tour, from the entrance through its run, is as short as it can be; the longest
   tour goes to robot 1, who enters first, the next longest to robot 2, and so on. Every
   goal is visited by exactly one robot, every robot has at least one. A team of one keeps
-  the world's own path (`world.plan_tour`, or the path a world file holds).
+  the world's own path (`world.plan_tour`, or the path a world file holds). In a cluttered
+  world each person's goal is the leg straight at them its one-robot tour has (`tour_face`).
 - **No avoidance.** The path controller drives its route and knows nothing of the others:
   where two robots meet, the drive slides one along the other where there is room (x only,
   y only, as along a wall) or holds it until the other has passed; two that meet head on in
@@ -50,6 +51,7 @@ from typing import Final
 
 import numpy as np
 
+from sim_bridge.decoys import FACE_LENGTH
 from sim_bridge.errors import SimConfigError, WorldError
 from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.physics import PhysicsWorld
@@ -60,7 +62,7 @@ from sim_bridge.world_spec import Vec2, WorldSpec
 
 __all__ = ['ENTRANCE_CLEARANCE', 'MAX_ROBOTS', 'START_DELAY_S', 'TEAM_SPAWN_KEY', 'RobotView',
            'TeamSimulation', 'TeamTour', 'check_robots', 'plan_team_tours', 'robot_name',
-           'robot_streams']
+           'robot_streams', 'tour_face']
 
 #: The most robots one world takes: each renders its own camera every frame, so the run
 #: slows in proportion; eight already share a 10 x 10 world's five victims out thinly.
@@ -88,6 +90,12 @@ def check_robots(robots: object) -> int:
         raise SimConfigError(f'robots must be from 1 to {MAX_ROBOTS} (one world takes at most '
                              f'{MAX_ROBOTS}), got {n}')
     return n
+
+
+def tour_face(spec: WorldSpec) -> float:
+    """`plan_tour`'s `face` for a world's team tours: the cluttered generator's tours end each
+    person's way with a leg straight at them (sim_bridge.cluttered), the others have none."""
+    return FACE_LENGTH if spec.description.startswith('generate_cluttered_world(') else 0.0
 
 
 def robot_streams(seed: int, k: int) -> np.random.SeedSequence:
@@ -249,7 +257,8 @@ class TeamSimulation:
             self.entered_ns[0] = 0
             return
         if config.controller == 'path':
-            self.tours = list(tours) if tours is not None else plan_team_tours(world, n)
+            self.tours = list(tours) if tours is not None else plan_team_tours(
+                world, n, face=tour_face(world))
             if len(self.tours) != n:
                 raise SimConfigError(f'{len(self.tours)} tours for {n} robots')
         self.physics = physics = PhysicsWorld(world, robot_radius=config.robot.radius)

@@ -17,6 +17,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from csom_mapper import cli
+from csom_mapper.evaluation.errors import EvalError
+from csom_mapper.evaluation.recorded import load_bag_run
 from csom_mapper.pipeline.replay import ReplayConfig, ReplayError, replay
 from csom_mapper.pipeline.simulate import (
     BAG_DIR,
@@ -272,3 +274,9 @@ def test_more_robots_than_goals_is_one_line(tmp_path: Path,
                      '--out', str(tmp_path / 'x')]) == 1
     err = capsys.readouterr().err
     assert 'nothing to visit' in err and 'Traceback' not in err
+
+
+def test_csom_eval_refuses_a_team_run(team_run: Path) -> None:
+    """csom eval scores the run of one robot: a team's run folder is one clear refusal."""
+    with pytest.raises(EvalError, match='a team run of 2 robots'):
+        load_bag_run(team_run)

@@ -64,6 +64,12 @@ def load_bag_run(run_dir: str | Path) -> BagRun:
         raise EvalError(str(exc)) from None
     if not path:
         raise EvalError(f'{run_file}: the trajectory is empty')
+    options = doc.get('options')
+    robots = options.get('robots', 1) if isinstance(options, dict) else 1
+    if robots != 1:
+        raise EvalError(f'{folder}: a team run of {robots} robots; csom eval scores the run of '
+                        'one robot (map one with csom replay --namespace, all with csom team '
+                        'merge --bag)')
     seed = doc.get('seed')
     if not is_int(seed) or seed < 0:
         seed = None
