@@ -52,7 +52,7 @@ from csom_mapper.core.params import CsomParams
 from csom_mapper.evaluation.cluster import Cluster, parse_cluster
 from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.recorded import load_bag_run
-from csom_mapper.evaluation.runner import evaluate, evaluate_bags
+from csom_mapper.evaluation.runner import evaluate, evaluate_bags, evaluate_team
 from csom_mapper.evaluation.simulated import sim_config
 from csom_mapper.evaluation.spec import (
     BAGS_SCENARIO,
@@ -90,6 +90,7 @@ from csom_mapper.evaluation.table import (
     summarise,
     summary_json,
 )
+from csom_mapper.evaluation.team import COMMS, TEAM_METHODS, TEAM_METRICS, TeamOptions
 from csom_mapper.formats.io import write_text_atomic
 from csom_mapper.formats.plotting import save_sweep_figure
 from csom_mapper.pipeline.settings import nearest_name, settings_of
@@ -183,6 +184,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'local:N starts N worker processes here, tcp://HOST:PORT uses a '
                              'running scheduler (docs/evaluation.md); the results are the '
                              "same as --jobs 1's, timings aside")
+    parser.add_argument('--robots', type=int, default=None, metavar='N',
+                        help='evaluate a team of N robots in each world: each maps on board, '
+                             'its map\'s deltas go over --comms to a base, whose team map is '
+                             'scored (methods team and team-no-merge; docs/team.md)')
+    parser.add_argument('--comms', choices=COMMS, default=None,
+                        help="the team's link with --robots (default perfect): dropout (range "
+                             'through walls with losses) or rendezvous (no link until the last '
+                             '10 %% of the run)')
     parser.add_argument('--sweep', default=None, metavar='NAME=L1,L2,...',
                         help=f'evaluate at each level of one option, same seeds: NAME is '
                              f'{" or ".join(SWEEP_PARAMS)} (e.g. gps_noise=0.1,0.3,0.5,1.0); '
@@ -278,6 +287,7 @@ def run(args: argparse.Namespace) -> int:
         if args.jobs < 1:
             raise EvalError(f'--jobs must be >= 1, got {args.jobs}')
         cluster = None if args.cluster is None else parse_cluster(args.cluster)
+        team = _team_options(args, bags)
         sweep = None if args.sweep is None else parse_sweep(args.sweep)
         if sweep is not None and bags:
             raise EvalError('--sweep is for simulated runs, not --bags (their sim options '
@@ -311,6 +321,8 @@ def run(args: argparse.Namespace) -> int:
             engine = None if cluster is None else stack.enter_context(Cluster(cluster))
             if sweep is not None:
                 return _run_sweep(args, options, sweep, seeds, seeds_text, engine)
+            if team is not None:
+                return _run_team(args, options, team, seeds, seeds_text, engine)
             if bags:
                 results = evaluate_bags(options, runs, out_dir=figures, workers=args.jobs,
                                         progress=_progress, cluster=engine)
@@ -338,6 +350,52 @@ def run(args: argparse.Namespace) -> int:
           + ('' if args.no_figures else f' and {len(results)} figures'))
     if args.json:
         print(json.dumps(summary_json(options.scenario, seeds, summary)))
+    return 0
+
+
+def _team_options(args: argparse.Namespace, bags: list[Path] | None) -> TeamOptions | None:
+    """The team of --robots and --comms (None without --robots); EvalError for a team with
+    --bags, --sweep or --methods, or --comms alone."""
+    if args.robots is None:
+        if args.comms is not None:
+            raise EvalError('--comms is the link of a team: give --robots N too')
+        return None
+    for given, name in ((bags, '--bags'), (args.sweep, '--sweep'), (args.methods, '--methods')):
+        if given:
+            raise EvalError(f'--robots evaluates a team on simulated runs with its own methods '
+                            f'({", ".join(TEAM_METHODS)}): not with {name}')
+    try:
+        return TeamOptions(robots=args.robots, comms=args.comms or 'perfect')
+    except ValueError as exc:  # SimConfigError of a robot count the sim refuses
+        raise EvalError(f'--robots: {exc}') from None
+
+
+def _run_team(args: argparse.Namespace, options: EvalOptions, team: TeamOptions,
+              seeds: list[int], seeds_text: str, cluster: Cluster | None) -> int:
+    """`run` with --robots: the team's runs, the table of its methods, the files."""
+    out: Path = args.out
+    try:
+        results = evaluate_team(options, team, seeds, workers=args.jobs, progress=_progress,
+                                cluster=cluster)
+    except (EvalError, ValueError, OSError) as exc:
+        print(f'csom eval: {type(exc).__name__}: {exc}', file=sys.stderr)
+        return 1
+    summary = summarise(results, methods=TEAM_METHODS, metrics=TEAM_METRICS)
+    table = markdown_table(summary)
+    title = (f'csom eval: scenario {options.scenario}, seeds {seeds_text} ({len(seeds)} runs), '
+             f'{team.robots} robots, comms {team.comms}, at the base; mean ± std over the runs')
+    document = results_document(options, seeds, results, methods=TEAM_METHODS,
+                                metrics=TEAM_METRICS)
+    document['team'] = {'robots': team.robots, 'comms': team.comms}
+    write_text_atomic(out / 'results.md', f'# {title}\n\n{table}\n')
+    write_text_atomic(out / 'results.json', json.dumps(document, indent=2) + '\n')
+    print(title)
+    print(table)
+    print(f'wrote {out / "results.md"}, {out / "results.json"}')
+    if args.json:
+        line = summary_json(options.scenario, seeds, summary)
+        line['team'] = document['team']
+        print(json.dumps(line))
     return 0
 
 

@@ -19,13 +19,19 @@ from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.recorded import BagRun, bag_run_labels, evaluate_bag_run
 from csom_mapper.evaluation.simulated import evaluate_seed
 from csom_mapper.evaluation.spec import BAGS_SCENARIO, EvalOptions, SeedResult
+from csom_mapper.evaluation.team import TeamOptions, evaluate_team_seed
 
-__all__ = ['evaluate', 'evaluate_bags']
+__all__ = ['evaluate', 'evaluate_bags', 'evaluate_team']
 
 
 def _run_one(options: EvalOptions, seed: int, out_dir: str | None) -> SeedResult:
     figure = None if out_dir is None else Path(out_dir) / f'seed_{seed}.png'
     return evaluate_seed(options, seed, figure)
+
+
+def _run_team(options: EvalOptions, team: TeamOptions, seed: int,
+              _out_dir: str | None) -> SeedResult:
+    return evaluate_team_seed(options, team, seed)
 
 
 def _run_bag(options: EvalOptions, run: BagRun, label: int, out_dir: str | None) -> SeedResult:
@@ -91,3 +97,20 @@ def evaluate_bags(options: EvalOptions, runs: Sequence[BagRun], *,
                            progress=progress)
     return _run_all([(options, run, label, out) for run, label in zip(runs, labels, strict=True)],
                     _run_bag, labels, workers, progress)
+
+
+def evaluate_team(options: EvalOptions, team: TeamOptions, seeds: Sequence[int], *,
+                  workers: int = 1,
+                  progress: Callable[[int, int, SeedResult], None] | None = None,
+                  cluster: Cluster | None = None) -> list[SeedResult]:
+    """Every seed as a team's run (csom_mapper/evaluation/team.py), in `workers` processes
+    or on `cluster`; by seed."""
+    if not seeds:
+        raise EvalError('no seeds to run')
+    if options.scenario == BAGS_SCENARIO:
+        raise EvalError('a team is evaluated on simulated runs, not --bags')
+    if cluster is not None:
+        return cluster.run([(options, team, seed) for seed in seeds], _run_team, list(seeds),
+                           out_dir=None, progress=progress)
+    return _run_all([(options, team, seed, None) for seed in seeds], _run_team, list(seeds),
+                    workers, progress)

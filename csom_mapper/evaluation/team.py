@@ -12,12 +12,12 @@ One run, all in one process and deterministic (a seed gives the same team map to
   every ACK_PERIOD_S back through the relay. After every BASE_TICK_S in which a packet was
   applied the base merges its mirrors into the team map (merge_maps) and notes the victims
   it reports.
-- Links (`COMMS`): `perfect` (every packet at once), `dropout` (the relay's `building`
-  preset: a 2.4 GHz mesh's range through walls, 2 % loss, 20 ms delay, 25,000 bytes/s per
-  robot, with the walls between a robot and the base at the entrance counted from the world's
-  footprints, WALL_THICKNESS_M each) and `rendezvous` (no link until the last
-  RENDEZVOUS_SHARE of `duration`, then the building link without range: the run lasts the
-  whole `duration`, robots waiting where their tours end).
+- Links (`COMMS`): `perfect` (every packet at once), `dropout` (`DROPOUT`: a 2.4 GHz mesh's
+  range through walls, 2 % loss, 20 ms delay, 25,000 bytes/s per robot, with the walls
+  between a robot and the base at the entrance counted from the world's footprints,
+  WALL_THICKNESS_M each) and `rendezvous` (no link until the last RENDEZVOUS_SHARE of the
+  run's planned length, the latest robot's entry plus its tour at the controller's speed, as
+  an operator plans a rendezvous; then the building link without range until the run ends).
 
 Methods (`TEAM_METHODS`): `team`, the base's team map, scored as one robot's map is
 (csom_mapper/evaluation/scoring.py; coverage over every robot's true path, no driven route
@@ -38,6 +38,7 @@ serialized as CDR (what a central mapper would need over the radio), and their r
 
 from __future__ import annotations
 
+import itertools
 import math
 import statistics
 import time
@@ -46,8 +47,9 @@ from dataclasses import dataclass, replace
 from typing import Any, Final
 
 import numpy as np
-from sim_bridge.team import START_DELAY_S, TeamSimulation, check_robots, robot_name
 
+from csom_mapper.core.params import CsomParams
+from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.core.state import MapState
 from csom_mapper.core.team_link import DeltaReceiver, DeltaSender
 from csom_mapper.core.team_radio import PRESETS, LinkModel, Relay
@@ -73,6 +75,7 @@ from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RosbagsTypes, jazzy_typestore
 from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.sim import NS_PER_S
+from sim_bridge.team import START_DELAY_S, TeamSimulation, check_robots, robot_name
 
 __all__ = ['COMMS', 'TEAM_METHODS', 'TEAM_METRICS', 'TeamOptions', 'evaluate_team_seed',
            'link_model']
@@ -94,6 +97,11 @@ RENDEZVOUS_SHARE: Final = 0.1
 WALL_THICKNESS_M: Final = 0.1
 #: bytes a robot may hand the radio per delta period (the building link's burst)
 SEND_BUDGET: Final = 3000
+#: `dropout`: the relay's building preset with walls of 3 dB (interior partitions of
+#: plasterboard or thin block at 2.4 GHz; an assumption, as the preset's 10 dB of brick and
+#: concrete leaves no link at all a few walls into the generated mazes, whose walls stand 1 m
+#: apart): through w walls the 30 m range falls to 30 / 10 ** (w / 10) m, 9.5 m at five.
+DROPOUT: Final = replace(PRESETS['building'], wall_db=3.0)
 #: the relay's seed stream, apart from the sim's (a seed gives one link as one world)
 _RELAY_SEED: Final = 7919
 
@@ -111,16 +119,17 @@ class TeamOptions:
             raise EvalError(f'comms {self.comms!r}: use one of {", ".join(COMMS)}')
 
 
-def link_model(comms: str, duration: float, robots: Sequence[str]) -> LinkModel:
-    """The relay's model of `comms` (module docstring)."""
+def link_model(comms: str, planned_s: float, robots: Sequence[str]) -> LinkModel:
+    """The relay's model of `comms` (module docstring); `planned_s` is the run's planned
+    length, whose last RENDEZVOUS_SHARE is the rendezvous."""
     if comms == 'perfect':
         return PRESETS['perfect']
     if comms == 'dropout':
-        return PRESETS['building']
+        return DROPOUT
     if comms == 'rendezvous':
-        opens = (1.0 - RENDEZVOUS_SHARE) * duration
+        opens = (1.0 - RENDEZVOUS_SHARE) * planned_s
         return replace(PRESETS['rendezvous'],
-                       schedule={r: ((opens, duration + 3600.0),) for r in robots})
+                       schedule={r: ((opens, opens + 3600.0),) for r in robots})
     raise EvalError(f'comms {comms!r}: use one of {", ".join(COMMS)}')
 
 
@@ -146,6 +155,24 @@ def _first_reported(timeline: Sequence[tuple[float, Sequence[tuple[float, float]
     return first
 
 
+def _planned_length(sim: TeamSimulation, speed: float) -> float:
+    """The run's planned length (s): the latest robot's entry plus its tour at the path
+    controller's speed (a team of one: its path's length)."""
+    if sim.tours is None:
+        path = sim.world.path
+        return sum(math.dist(a, b) for a, b in itertools.pairwise(path)) / speed
+    return max(k * START_DELAY_S + tour.length / speed for k, tour in enumerate(sim.tours))
+
+
+def _team_state(receiver: DeltaReceiver, params: CsomParams) -> MapState:
+    """The base's team map now: the merge of its mirrors, or an empty map in the team datum
+    before any robot's map arrived."""
+    merged = receiver.team_map(datum=DEFAULT_DATUM)
+    if merged is None:
+        return ConstructiveSOM(params, datum=DEFAULT_DATUM).state()
+    return merged.state
+
+
 def _percentile(values: Sequence[float], q: float) -> float | None:
     """The q-th percentile (linear, numpy's default) of `values`; None when empty."""
     return float(np.percentile(values, q)) if values else None
@@ -158,16 +185,16 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
     gt = GroundTruth(world)
     config = sim_config(options)
     names = [robot_name(k + 1) for k in range(team.robots)]
-    types = RosbagsTypes(jazzy_typestore())
+    store = jazzy_typestore()
+    types = RosbagsTypes(store)
     builders = [SimMessages(types, camera=config.camera, frame_prefix=f'{r}/') for r in names]
-    serialize = types.store.serialize_cdr
+    serialize = store.serialize_cdr
     params = options.params.replace(victim_position_mode='projected')
     session_options = SessionOptions(datum=DEFAULT_DATUM).with_settings(options.session)
     soms = [RecordingSOM(params) for _ in names]
     sessions = [MappingSession(options=session_options, som=som) for som in soms]
     senders = [DeltaSender(r, epoch=1) for r in names]
     receiver = DeltaReceiver(names)
-    model = link_model(team.comms, options.duration, names)
     entrance = (world.entrance[0], world.entrance[1], 0.0)
     poses: dict[str, tuple[float, float, float]] = dict.fromkeys(names, entrance)
 
@@ -177,17 +204,16 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
     def walls(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
         return gt.segment_inside_length(a[:2], b[:2]) / WALL_THICKNESS_M
 
-    relay = Relay(model, seed=seed * 1000 + _RELAY_SEED, position=where, base=entrance,
-                  walls=walls)
     raw_bytes = [0] * len(names)
     sent_bytes = [0] * len(names)
     paths: list[list[tuple[float, float]]] = [[] for _ in names]
     base_timeline: list[tuple[float, list[tuple[float, float]]]] = []
     team_state: MapState | None = None
-    rendezvous = team.comms == 'rendezvous'
     next_send, next_ack, next_tick = DELTA_PERIOD_S, ACK_PERIOD_S, BASE_TICK_S
     fresh = False
     every = round(0.1 * NS_PER_S / config.dt_ns)  # the true paths at 10 Hz
+
+    relay: Relay
 
     def deliver(now: float) -> bool:
         applied = False
@@ -209,7 +235,10 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
 
     with TeamSimulation(world, config, seed, robots=team.robots,
                         start_delay=START_DELAY_S) as sim:
-        for frames in sim.run(options.duration, stop_when_done=not rendezvous):
+        planned = min(_planned_length(sim, config.speed), options.duration)
+        relay = Relay(link_model(team.comms, planned, names), seed=seed * 1000 + _RELAY_SEED,
+                      position=where, base=entrance, walls=walls)
+        for frames in sim.run(options.duration, stop_when_done=True):
             now = 0.0
             for k, frame in enumerate(frames):
                 if frame is None:
@@ -222,7 +251,7 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
                     route = ROUTES.get(absolute_topic(m.topic))
                     if route is None:
                         continue
-                    raw_bytes[k] += len(serialize(m.msg, m.msgtype))
+                    raw_bytes[k] += len(serialize(m.msg, m.msg.__msgtype__))
                     sessions[k].handle(route[0], m.msg, route[1])
             now = sim.stamp_ns / NS_PER_S
             if now >= next_send:
@@ -235,7 +264,7 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
                 next_ack += ACK_PERIOD_S
             if now >= next_tick:
                 if fresh:
-                    team_state = receiver.team_map(datum=DEFAULT_DATUM).state
+                    team_state = _team_state(receiver, params)
                     base_timeline.append((now, _shown(team_state)))
                     fresh = False
                 next_tick += BASE_TICK_S
@@ -244,7 +273,7 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
         session.flush()
     send(end)
     if deliver(end + 1.0) or team_state is None:  # what was in flight at the end lands
-        team_state = receiver.team_map(datum=DEFAULT_DATUM).state
+        team_state = _team_state(receiver, params)
         base_timeline.append((end, _shown(team_state)))
     radius = options.match_radius
     truth = np.array([(v.x, v.y) for v in world.victims], dtype=float).reshape(-1, 2)
@@ -252,8 +281,10 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
 
     # the base's team map, scored as a map
     base_map = RecordingSOM.from_state(team_state)
+    assert isinstance(base_map, RecordingSOM)  # from_state builds its own class
     base_map.victim_timeline = base_timeline
-    scores = score_csom(base_map, world, gt, [], options,
+    first_path = next((p for p in paths if p), [(world.entrance[0], world.entrance[1])])
+    scores = score_csom(base_map, world, gt, first_path, options,
                         true_lengths=true_route_lengths(world, gt), driven=None)
     waypoints = np.array([n.position[:2] for n in team_state.nodes
                           if n.kind.value == 'waypoint'], dtype=float).reshape(-1, 2)
@@ -298,7 +329,7 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
 
     info: dict[str, Any] = {
         'world': world.name, 'true_victims': len(world.victims), 'robots': team.robots,
-        'comms': team.comms, 'sim_s': end,
+        'comms': team.comms, 'sim_s': end, 'planned_s': planned,
         'robot_nodes': [len(s.nodes) for s in soms],
         'robot_victims': [len(_shown(s.state())) for s in soms],
         'team_nodes': len(team_state.nodes),

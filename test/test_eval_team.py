@@ -1,0 +1,91 @@
+"""`csom eval --robots N --comms C`: a team's run scored at its base (csom_mapper/evaluation/
+team.py): the paper world with two robots over a perfect link and over a rendezvous."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from csom_mapper import cli
+from csom_mapper.evaluation.spec import EvalOptions, SeedResult
+from csom_mapper.evaluation.team import (
+    RENDEZVOUS_SHARE,
+    TEAM_METHODS,
+    TEAM_METRICS,
+    TeamOptions,
+    evaluate_team_seed,
+)
+
+pytestmark = pytest.mark.slow
+
+OPTIONS = EvalOptions(scenario='paper', gps_noise=0.3)
+#: one robot's time to every victim in the paper world (test/test_eval_paper_table.py's pin)
+ONE_ROBOT_S = 81.4
+Pair = tuple[SeedResult, SeedResult]
+
+
+@pytest.fixture(scope='module')
+def perfect() -> Pair:
+    """Seed 0, two robots, a perfect link, run twice."""
+    return (evaluate_team_seed(OPTIONS, TeamOptions(2, 'perfect'), 0),
+            evaluate_team_seed(OPTIONS, TeamOptions(2, 'perfect'), 0))
+
+
+def test_two_robots_report_every_person_once_and_sooner(perfect: Pair) -> None:
+    """At the base: every person, one report each, reachable over one graph, nothing through
+    a wall; every person known within 2 s of a robot's map reporting it; all of them sooner
+    than one robot finds them; the radio carries a small part of the sensors' bytes."""
+    result = perfect[0]
+    assert list(result.methods) == list(TEAM_METHODS)
+    team = result.methods['team']
+    assert list(team) == list(TEAM_METRICS)
+    assert team['recall'] == 1.0 and team['false_victims'] == 0.0
+    assert team['duplicate_reports'] == 1.0
+    assert team['reachable'] == 1.0 and team['components'] == 1.0
+    assert team['edges_through_walls'] == 0.0
+    assert team['report_latency_p95_s'] is not None and team['report_latency_p95_s'] <= 2.0
+    assert team['time_to_all_victims_s'] is not None
+    assert team['time_to_all_victims_s'] < 0.8 * ONE_ROBOT_S
+    assert team['raw_to_team_ratio'] > 10.0
+    assert result.info['robots'] == 2 and len(result.info['robot_nodes']) == 2
+    assert all(n > 0 for n in result.info['robot_nodes'])
+    assert result.info['base_rejections'] == {}
+    side = result.methods['team-no-merge']
+    assert side['recall'] == 1.0 and side['components'] is None
+
+
+def test_a_team_run_is_deterministic(perfect: Pair) -> None:
+    """The same seed gives the same scores and facts, the wall time aside."""
+    a, b = perfect
+    assert a.methods == b.methods
+    assert {k: v for k, v in a.info.items() if k != 'wall_s'} == \
+        {k: v for k, v in b.info.items() if k != 'wall_s'}
+
+
+def test_a_rendezvous_brings_every_person_to_the_base_at_contact() -> None:
+    """No link until the last tenth of the planned run: the base learns of the persons only
+    then, and knows all of them within 30 s of contact."""
+    result = evaluate_team_seed(OPTIONS, TeamOptions(2, 'rendezvous'), 0)
+    team = result.methods['team']
+    contact = (1.0 - RENDEZVOUS_SHARE) * result.info['planned_s']
+    assert team['recall'] == 1.0 and team['duplicate_reports'] == 1.0
+    assert team['time_to_all_victims_s'] is not None
+    assert contact <= team['time_to_all_victims_s'] <= contact + 30.0
+    assert team['report_latency_p50_s'] > 5.0  # held by the radio, not by the maps
+    assert result.info['relay'].get('no_link', 0) > 0
+
+
+@pytest.mark.parametrize(('argv', 'match'), [
+    (['--comms', 'dropout'], '--comms is the link of a team: give --robots N too'),
+    (['--robots', '0'], '--robots:'),
+    (['--robots', '9'], '--robots:'),
+    (['--robots', '2', '--methods', 'gng'], 'not with --methods'),
+    (['--robots', '2', '--sweep', 'gps_noise=0.1,0.3'], 'not with --sweep'),
+])
+def test_a_bad_team_is_one_line_and_exit_2(argv: list[str], match: str, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(['eval', '--seeds', '0', '--out', str(tmp_path / 'out'), *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('csom eval: ') and match in err and 'Traceback' not in err
+    assert not (tmp_path / 'out').exists()
