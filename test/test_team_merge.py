@@ -168,3 +168,53 @@ def test_cli_writes_the_team_map_and_its_provenance(tmp_path: Path,
                      '--out', str(out)]) == 2
     err = capsys.readouterr().err
     assert 'Traceback' not in err and 'latitude' in err
+
+
+def test_the_indexed_nearest_is_the_scan_in_id_order() -> None:
+    """The team's nearest-node query over its cells gives what a scan of every node in id
+    order gives (the nearest strictly within the radius, not the robot's own, not set apart,
+    not walled off; the lowest id on a tie), also after joins moved nodes across cells and
+    with walls in the grid: 2,000 seeded queries."""
+    import math
+    import random
+
+    from csom_mapper.core.state import Node
+    from csom_mapper.core.team_merge import _Team
+
+    rng = random.Random(5)
+    params = CsomParams()
+    team = _Team(params)
+    team.grid.load([(i, 40, 1) for i in range(0, 200)], [])  # a wall along y = 2.0..2.05
+    kinds = (NodeClass.WAYPOINT, NodeClass.VICTIM)
+
+    def scan(kind: NodeClass, p: tuple[float, float, float], radius: float, robot: str,
+             apart: set[int]) -> int:
+        best, best_d2 = -1, radius * radius
+        body = params.victim_body_radius if kind is NodeClass.VICTIM else 0.0
+        for i, k in enumerate(team.kinds):
+            if k is not kind or robot in team.members[i] or i in apart:
+                continue
+            q = team.pos[i]
+            d2 = (q[0] - p[0]) ** 2 + (q[1] - p[1]) ** 2 + (q[2] - p[2]) ** 2
+            if d2 < best_d2 and not team._walled(p, q, body):
+                best, best_d2 = i, d2
+        return best
+
+    checked = 0
+    for step in range(2000):
+        kind = kinds[step % 2]
+        p = (round(rng.uniform(0, 4), 1), round(rng.uniform(0, 4), 1), rng.choice((0.0, 0.1)))
+        robot = rng.choice(('a', 'b', 'c'))
+        radius = params.waypoint_insertion_distance if kind is NodeClass.WAYPOINT \
+            else params.victim_merge_radius
+        apart = set(rng.sample(range(len(team.kinds)), min(2, len(team.kinds))))
+        got = team.nearest(kind, p, radius, robot, apart)
+        assert got == scan(kind, p, radius, robot, apart), (step, p, kind)
+        checked += got >= 0
+        node = Node(len(team.kinds), kind, p, rng.randint(1, 5), 0.9, False)
+        if got >= 0 and rng.random() < 0.5:
+            team.join(got, node, p, robot)
+        else:
+            team.add(node, p, robot)
+    assert checked > 300  # most queries found a node: the tie and wall rules were exercised
+    assert not math.isnan(team.pos[-1][0])

@@ -33,7 +33,8 @@ offline on map files and, later, at a base on the maps its robots' deltas rebuil
   where two robots have the same edge).
 - Counters are summed; the team map has no last waypoint and no trail (it is no robot's walk).
 
-Deterministic: the same maps in the same order give the same team map, to the bit. Not
+Deterministic: the same maps in the same order give the same team map, to the bit (the nearest
+node is found over cells of the search radius, the same node a scan in id order finds). Not
 independent of the order where places merge: the first robot's node is the one the others
 join (its id comes first, a merged position is a mean in merge order); the victims, their
 states and supports, the edges and the evidence do not depend on it.
@@ -124,23 +125,60 @@ class _Team:
         self.victims: dict[int, list[tuple[str, int, VictimRecord]]] = {}
         self.edges: dict[tuple[int, int], int] = {}
         self.grid = EvidenceGrid(params.obstacle_cell, params.chord_tolerance)
+        #: per (kind, search radius) the team nodes by cell of that side (`_near`)
+        self._cells: dict[tuple[NodeClass, float], dict[tuple[int, int], list[int]]] = {}
 
     def nearest(self, kind: NodeClass, p: Vec3, radius: float, robot: str,
                 apart: Iterable[int] = ()) -> int:
         """The nearest team node of `kind` strictly within `radius` of p that holds no node of
         `robot`, is not in `apart`, and is not behind an obstacle seen (lowest id on a tie);
-        -1: none."""
-        best, best_d2 = -1, radius * radius
+        -1: none. The candidates come from the cells of side `radius` around p (`_cells`):
+        every node within `radius` lies in those nine, whatever its height."""
         excluded = set(apart)
         body = self.params.victim_body_radius if kind is _VICTIM else 0.0
-        for i, k in enumerate(self.kinds):
-            if k is not kind or robot in self.members[i] or i in excluded:
+        r2 = radius * radius
+        found = []
+        for i in self._near(kind, p, radius):
+            if robot in self.members[i] or i in excluded:
                 continue
             q = self.pos[i]
             d2 = (q[0] - p[0]) ** 2 + (q[1] - p[1]) ** 2 + (q[2] - p[2]) ** 2
-            if d2 < best_d2 and not self._walled(p, q, body):
-                best, best_d2 = i, d2
-        return best
+            if d2 < r2:
+                found.append((d2, i))
+        # the nearest not walled off, the lowest id on a tie: what a scan in id order keeping
+        # the first strictly nearer node gives
+        for _, i in sorted(found):
+            if not self._walled(p, self.pos[i], body):
+                return i
+        return -1
+
+    def _near(self, kind: NodeClass, p: Vec3, radius: float) -> list[int]:
+        """The team nodes of `kind` in the 3 x 3 cells of side `radius` around p."""
+        cells = self._cells.get((kind, radius))
+        if cells is None:  # a first query at this radius: index every node of the kind
+            cells = self._cells[(kind, radius)] = {}
+            for i, k in enumerate(self.kinds):
+                if k is kind:
+                    cells.setdefault(_cell(self.pos[i], radius), []).append(i)
+        ci, cj = _cell(p, radius)
+        out: list[int] = []
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                out.extend(cells.get((ci + di, cj + dj), ()))
+        return out
+
+    def _moved(self, i: int, before: Vec3 | None) -> None:
+        """Node i is new (`before` None) or moved from `before`: its cells follow."""
+        p, kind = self.pos[i], self.kinds[i]
+        for (k, radius), cells in self._cells.items():
+            if k is not kind:
+                continue
+            if before is not None:
+                old = _cell(before, radius)
+                if old == _cell(p, radius):
+                    continue
+                cells[old].remove(i)
+            cells.setdefault(_cell(p, radius), []).append(i)
 
     def _walled(self, p: Vec3, q: Vec3, body: float) -> bool:
         """An obstacle cell not swept lies on segment pq, short of `body` at each end (a
@@ -164,7 +202,9 @@ class _Team:
         self.conf.append(node.confidence)
         self.fixed.append(node.fixed)
         self.members.append({robot})
-        return len(self.kinds) - 1
+        i = len(self.kinds) - 1
+        self._moved(i, None)
+        return i
 
     def join(self, i: int, node: Node, p: Vec3, robot: str) -> None:
         total = self.hits[i] + node.hits
@@ -173,10 +213,16 @@ class _Team:
             q = self.pos[i]
             self.pos[i] = (q[0] + w * (p[0] - q[0]), q[1] + w * (p[1] - q[1]),
                            q[2] + w * (p[2] - q[2]))
+            self._moved(i, q)
         self.conf[i] += w * (node.confidence - self.conf[i])
         self.hits[i] = total
         self.fixed[i] = self.fixed[i] or node.fixed
         self.members[i].add(robot)
+
+
+def _cell(p: Vec3, size: float) -> tuple[int, int]:
+    """The cell of side `size` (m) that holds p's ground-plane position."""
+    return (math.floor(p[0] / size), math.floor(p[1] / size))
 
 
 def _rebinned(cells: Iterable[tuple[int, ...]], cell_in: float, cell_out: float,
