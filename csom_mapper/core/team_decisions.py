@@ -1,0 +1,106 @@
+"""The operator's decisions at a team's base: kept by the robots' nodes they were about, laid
+over every new team map, and sent back to the robots (`TeamDecisions`).
+
+A team map is merged anew from the robots' maps whenever one changes (merge_maps), and its
+victim ids follow the merge order, so a decision cannot be kept by team id. It is kept by the
+sightings of the team victim it was made on (robot, that robot's node id) and laid over each
+new merge (`apply`):
+
+- a team victim holding a decided sighting takes that decision: confirm, discard or reset,
+  applied by the map's own rule (ConstructiveSOM.victim_command), so a confirmed victim has
+  the full support, a discarded one stays discarded whatever a robot later reports of it
+  (its node active again in the robot's map, more support), and a reset gives it back to the
+  evidence;
+- a robot's node that joins a decided victim later (another robot saw the same person)
+  takes its decision too, and is kept with it: the decision follows the person;
+- several decisions over one team victim: the latest (by stamp, then by the order made).
+
+`for_robot(robot)` gives what the base sends back: each of the robot's decided nodes with
+its command, until the robot's map shows it done (`command_applied` on the robot's own
+record), so no robot goes on reporting a person the operator has settled. Deterministic:
+the same decisions and maps give the same team map.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from csom_mapper.core.errors import VictimError
+from csom_mapper.core.som import ConstructiveSOM
+from csom_mapper.core.state import MapState
+from csom_mapper.core.team_merge import TeamMap
+from csom_mapper.core.victims import COMMANDS, command_applied
+
+__all__ = ['Decision', 'TeamDecisions']
+
+
+class Decision(NamedTuple):
+    """An operator's command, when (s, None: unknown) and its place in the order made."""
+
+    command: str
+    stamp: float | None
+    order: int
+
+
+class TeamDecisions:
+    """The base's decisions by sighting (robot, robot node id)."""
+
+    def __init__(self) -> None:
+        self._by_sighting: dict[tuple[str, int], Decision] = {}
+        self._made = 0
+
+    def __len__(self) -> int:
+        return len(self._by_sighting)
+
+    def decide(self, team: TeamMap, victim: int, command: str, stamp: float | None) -> None:
+        """The operator's `command` on team victim `victim` of `team`; VictimError for an
+        unknown command or an id that is no team victim."""
+        if command not in COMMANDS:
+            raise VictimError(f'unknown victim command {command!r} (use one of '
+                              f'{", ".join(COMMANDS)})')
+        sightings = team.sightings.get(victim)
+        if not sightings:
+            raise VictimError(f'team node {victim} is no victim of the team map')
+        self._made += 1
+        decision = Decision(command, stamp, self._made)
+        for s in sightings:
+            self._by_sighting[(s.robot, s.node)] = decision
+
+    def _latest(self, team: TeamMap, victim: int) -> Decision | None:
+        found = [self._by_sighting[(s.robot, s.node)] for s in team.sightings.get(victim, ())
+                 if (s.robot, s.node) in self._by_sighting]
+        if not found:
+            return None
+        return max(found, key=lambda d: (-1e300 if d.stamp is None else d.stamp, d.order))
+
+    def apply(self, team: TeamMap) -> MapState:
+        """The team map with every decision laid over it (module docstring); the robots'
+        nodes that joined a decided victim are kept with its decision."""
+        decided = {}
+        for victim in sorted(team.sightings):
+            latest = self._latest(team, victim)
+            if latest is None:
+                continue
+            decided[victim] = latest
+            for s in team.sightings[victim]:
+                self._by_sighting.setdefault((s.robot, s.node), latest)
+        if not decided:
+            return team.state
+        som = ConstructiveSOM.from_state(team.state)
+        for victim, d in decided.items():
+            som.victim_command(victim, d.command, d.stamp)
+        return som.state()
+
+    def for_robot(self, robot: str, state: MapState | None) -> list[tuple[int, str]]:
+        """The (node id, command) pairs to send `robot`: its decided nodes whose record in
+        its map `state` (the base's mirror; None: nothing known) does not show them done."""
+        records = {} if state is None else {r.id: r for r in state.victims}
+        out = []
+        for (who, node), d in sorted(self._by_sighting.items()):
+            if who != robot:
+                continue
+            record = records.get(node)
+            if record is None or record.merged_into is not None or \
+                    not command_applied(record.state, d.command):
+                out.append((node, d.command))
+        return out
