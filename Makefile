@@ -101,6 +101,7 @@ bench: $(STAMP)
 	$(VENV)/bin/csom bench live --json
 	$(VENV)/bin/csom bench soak --minutes 1 --rate 5000 --json
 	$(VENV)/bin/csom bench view --json
+	$(VENV)/bin/csom bench team --robots 20 --json
 
 clean:
 	rm -rf $(VENV) .venv-pins build install log .pytest_cache .ruff_cache .mypy_cache

@@ -20,6 +20,8 @@ __all__ = [
     'SOAK_LOST',
     'SOAK_P99_DRIFT',
     'SOAK_RSS_GROWTH',
+    'TEAM_LOST',
+    'TEAM_P99_MS',
     'Target',
 ]
 
@@ -59,3 +61,6 @@ LIVE_LOST: Final = Target('<=', 0, ' lost')  # sent and never mapped, at each ra
 SOAK_LOST: Final = Target('<=', 0, ' lost')  # mapper and bag together
 SOAK_RSS_GROWTH: Final = Target('<=', 10, ' %')  # RSS at the end of sending over its start
 SOAK_P99_DRIFT: Final = Target('<=', 1, 'x')  # p99 of the last tenth over the first's
+# The team's base: 20 robots' deltas in real time, nothing lost, p99 delta -> team map
+TEAM_LOST: Final = Target('<=', 0, ' lost')
+TEAM_P99_MS: Final = Target('<', 100, ' ms')

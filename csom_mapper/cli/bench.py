@@ -19,6 +19,7 @@ BENCHES: dict[str, str] = {
     'live': 'csom_mapper.benchmarks.live',
     'soak': 'csom_mapper.benchmarks.soak',
     'view': 'csom_mapper.benchmarks.view',
+    'team': 'csom_mapper.benchmarks.team',
 }
 
 
@@ -43,6 +44,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--rate', type=int, default=5000, help='soak: poses per second')
     parser.add_argument('--nodes', type=int, default=10_000,
                         help='view: the map size in nodes')
+    parser.add_argument('--robots', type=int, default=20,
+                        help="team: robots whose deltas feed the base (default 20)")
     parser.add_argument('--out', type=Path, default=None,
                         help='soak: keep the bag, the map file and the logs in this folder')
 

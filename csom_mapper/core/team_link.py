@@ -73,7 +73,7 @@ from csom_mapper.core.team_delta import (
     diff_states,
     encode,
 )
-from csom_mapper.core.team_merge import RobotMap, TeamMap, merge_maps
+from csom_mapper.core.team_merge import EvidenceCache, RobotMap, TeamMap, merge_maps
 from csom_mapper.core.victims import VictimRecord
 
 __all__ = ['LINK_VERSION', 'REJECTIONS', 'Ack', 'DeltaReceiver', 'DeltaSender', 'LinkError',
@@ -378,6 +378,7 @@ class DeltaReceiver:
             raise ValueError('the team is a list of distinct robot names')
         self.key, self.base_epoch, self.max_buffer = key, base_epoch, max_buffer
         self.streams = {r: _Stream() for r in self.team}
+        self._evidence = EvidenceCache()  # the robots' evidence on the team grid, per merge
         self.counts: Counter[str] = Counter()  # outcomes
         self.rejected: Counter[str] = Counter()  # by reason
 
@@ -499,7 +500,8 @@ class DeltaReceiver:
                  params: CsomParams | None = None) -> TeamMap | None:
         """merge_maps over the mirrors, in team order (None: no robot's map yet)."""
         maps = [RobotMap(r, st.state) for r, st in self.streams.items() if st.state is not None]
-        return merge_maps(maps, datum=datum, params=params) if maps else None
+        return merge_maps(maps, datum=datum, params=params, cache=self._evidence) \
+            if maps else None
 
     def to_dict(self) -> dict[str, Any]:
         """The base's state to autosave: each mirror at its last whole delta as a full

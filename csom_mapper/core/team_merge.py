@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from csom_mapper.core.evidence_grid import EvidenceGrid
 from csom_mapper.core.geodesy import EnuFrame
@@ -53,7 +53,8 @@ from csom_mapper.core.params import CsomParams
 from csom_mapper.core.state import MapState, Node
 from csom_mapper.core.victims import HISTORY_KEEP, SHOWN, VictimRecord, VictimState
 
-__all__ = ['RobotMap', 'Sighting', 'TeamMap', 'TeamMergeError', 'merge_maps', 'shown_victims']
+__all__ = ['EvidenceCache', 'RobotMap', 'Sighting', 'TeamMap', 'TeamMergeError', 'merge_maps',
+           'shown_victims']
 
 _WAYPOINT, _VICTIM = NodeClass.WAYPOINT, NodeClass.VICTIM
 Datum = tuple[float, float, float]
@@ -265,10 +266,32 @@ def _datum_of(m: RobotMap) -> Datum:
     return d
 
 
+class EvidenceCache:
+    """Each robot's evidence cells on the team grid, kept between merges of maps that did not
+    change (a base merges again whenever one robot's map did): the cells of another datum are
+    re-expressed one by one (exactly, through geodetic coordinates), which dominates a merge of
+    many robots. Keyed by the cells' own objects, which it holds, so a key is never reused."""
+
+    def __init__(self) -> None:
+        self._cells: dict[tuple[str, str], tuple[object, Any, list[tuple[int, ...]]]] = {}
+
+    def rebinned(self, robot: str, what: str, cells: Any, cell_in: float, cell_out: float,
+                 move: _Transform, key: tuple[object, ...]) -> list[tuple[int, ...]]:
+        """`_rebinned(cells, ...)`, from the cache when the same cells, grid and datums."""
+        held = self._cells.get((robot, what))
+        if held is not None and held[0] == key and held[1] is cells:
+            return held[2]
+        out = _rebinned(cells, cell_in, cell_out, move)
+        self._cells[(robot, what)] = (key, cells, out)
+        return out
+
+
 def merge_maps(maps: Sequence[RobotMap], *, datum: Datum | None = None,
-               params: CsomParams | None = None) -> TeamMap:
+               params: CsomParams | None = None,
+               cache: EvidenceCache | None = None) -> TeamMap:
     """The team map of `maps` (the module docstring has the rules); TeamMergeError when no
-    robot can be merged or two share a name. `params` default: the first merged robot's."""
+    robot can be merged or two share a name. `params` default: the first merged robot's.
+    `cache` keeps the robots' re-expressed evidence between merges (the same team map)."""
     names = [m.robot for m in maps]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
@@ -293,11 +316,19 @@ def merge_maps(maps: Sequence[RobotMap], *, datum: Datum | None = None,
     for m in usable:
         cell_in = m.state.params.obstacle_cell
         if cell_in > 0.0 and params.obstacle_cell > 0.0:
-            for i, j, n in _rebinned(m.state.obstacles, cell_in, params.obstacle_cell,
-                                     moves[m.robot]):
+            move = moves[m.robot]
+            if cache is None:
+                hits = _rebinned(m.state.obstacles, cell_in, params.obstacle_cell, move)
+                cells = _rebinned(m.state.swept, cell_in, params.obstacle_cell, move)
+            else:
+                grids = (_datum_of(m), team_datum, cell_in, params.obstacle_cell)
+                hits = cache.rebinned(m.robot, 'obstacles', m.state.obstacles, cell_in,
+                                      params.obstacle_cell, move, grids)
+                cells = cache.rebinned(m.robot, 'swept', m.state.swept, cell_in,
+                                       params.obstacle_cell, move, grids)
+            for i, j, n in hits:
                 obstacles[(i, j)] = obstacles.get((i, j), 0) + n
-            swept.update((c[0], c[1]) for c in _rebinned(
-                m.state.swept, cell_in, params.obstacle_cell, moves[m.robot]))
+            swept.update((c[0], c[1]) for c in cells)
     team.grid.load(sorted((i, j, n) for (i, j), n in obstacles.items()), sorted(swept))
 
     node_map: dict[str, dict[int, int]] = {}
