@@ -89,3 +89,24 @@ def test_a_bad_team_is_one_line_and_exit_2(argv: list[str], match: str, tmp_path
     err = capsys.readouterr().err
     assert err.startswith('csom eval: ') and match in err and 'Traceback' not in err
     assert not (tmp_path / 'out').exists()
+
+
+def test_the_command_line_writes_the_team_table_and_its_json(
+        perfect: Pair, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`csom eval --robots 2 --json`: results.md with the team's methods and metrics,
+    results.json with the team, the JSON line last; the scores are evaluate_team_seed's."""
+    import json
+
+    out = tmp_path / 'out'
+    assert cli.main(['eval', '--scenario', 'paper', '--seeds', '0', '--gps-noise', '0.3',
+                     '--robots', '2', '--jobs', '1', '--json', '--out', str(out)]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line['team'] == {'robots': 2, 'comms': 'perfect'}
+    assert list(line['methods']) == list(TEAM_METHODS)
+    assert list(line['methods']['team']) == list(TEAM_METRICS)
+    document = json.loads((out / 'results.json').read_text(encoding='utf-8'))
+    assert document['team'] == line['team'] and document['runs'][0]['seed'] == 0
+    assert document['runs'][0]['methods'] == json.loads(json.dumps(perfect[0].methods))
+    table = (out / 'results.md').read_text(encoding='utf-8')
+    assert '| team |' in table and '| team-no-merge |' in table
+    assert 'duplicate_reports' in table.splitlines()[2]
