@@ -101,6 +101,8 @@ def test_a_worker_killed_mid_run_loses_nothing(alone: tuple[list[SeedResult], Pa
     ('ray://h:1', 'use local:N'),
 ])
 def test_a_bad_cluster_is_refused_naming_the_forms(text: str, match: str) -> None:
+    """No worker count, a count that is no number, a tcp:// without a port or with one out
+    of range, another scheme: EvalError naming the forms."""
     with pytest.raises(EvalError, match=match):
         parse_cluster(text)
 

@@ -85,6 +85,8 @@ def test_a_rendezvous_brings_every_person_to_the_base_at_contact() -> None:
 ])
 def test_a_bad_team_is_one_line_and_exit_2(argv: list[str], match: str, tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """--comms alone, a robot count the sim refuses, a team with --methods or --sweep: one
+    line, exit 2, nothing written."""
     assert cli.main(['eval', '--seeds', '0', '--out', str(tmp_path / 'out'), *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith('csom eval: ') and match in err and 'Traceback' not in err
@@ -110,3 +112,15 @@ def test_the_command_line_writes_the_team_table_and_its_json(
     table = (out / 'results.md').read_text(encoding='utf-8')
     assert '| team |' in table and '| team-no-merge |' in table
     assert 'duplicate_reports' in table.splitlines()[2]
+
+
+def test_without_the_merge_a_base_reports_only_what_reached_it() -> None:
+    """Over the dropout link robot 1's last persons never reach the base: the team map and
+    the unmerged mirrors hold the same persons, fewer than the robots found on board."""
+    result = evaluate_team_seed(OPTIONS, TeamOptions(2, 'dropout'), 0)
+    team, side = result.methods['team'], result.methods['team-no-merge']
+    on_board = sum(result.info['robot_victims'])
+    assert team['recall'] is not None and side['recall'] is not None
+    assert side['recall'] == team['recall'] < 1.0
+    assert round(side['recall'] * result.info['true_victims']) < on_board
+    assert result.info['relay'].get('no_link', 0) > 0

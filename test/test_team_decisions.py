@@ -58,6 +58,7 @@ def test_a_confirm_is_sent_back_until_the_robots_map_shows_it() -> None:
 
 
 def test_a_bad_decision_is_refused_naming_it() -> None:
+    """An unknown command and a team node that is no victim: VictimError, nothing kept."""
     team = merge_maps([RobotMap('a', robot_map(0.0).state())])
     decisions = TeamDecisions()
     with pytest.raises(VictimError, match='unknown victim command'):

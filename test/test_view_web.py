@@ -237,8 +237,9 @@ def test_another_sites_page_cannot_command_or_listen() -> None:
 def test_a_token_guards_every_request_and_websocket() -> None:
     """With a token: the page, the state, a command and a WebSocket without it are refused
     (401, one line saying so, nothing sent); a wrong token is refused; the token in the
-    address is served and sets the cookie that the page's own requests then carry; a Bearer
-    header is served."""
+    address sets the cookie (named by the port) and sends the browser on to the address
+    without it, whose page, requests and WebSocket the cookie then carries; a Bearer header
+    is served."""
     token = 'T0ken-for-the-base-station'
 
     async def main() -> None:
@@ -248,6 +249,7 @@ def test_a_token_guards_every_request_and_websocket() -> None:
                 res = await client.get(path)
                 assert res.status == 401, path
                 assert (await res.text()).count('\n') == 1
+                assert res.headers['WWW-Authenticate'].startswith('Bearer')
             assert (await client.post('/api/victims/99/discard')).status == 401
             assert (await client.get('/api/ws')).status == 401
             assert (await client.get('/api/state?token=' + token[:-1] + 'x')).status == 401
@@ -255,12 +257,15 @@ def test_a_token_guards_every_request_and_websocket() -> None:
             assert (await client.get('/api/state', headers=bad)).status == 401
             good = {'Authorization': f'Bearer {token}'}
             assert (await client.get('/api/state', headers=good)).status == 200
-            assert 'csom_view_token' not in client.session.cookie_jar.filter_cookies(
-                client.make_url('/'))
-            res = await client.get('/?token=' + token)
-            assert res.status == 200 and 'HttpOnly' in res.headers['Set-Cookie']
+            cookie = f'csom_view_token_{client.port}'
+            assert cookie not in client.session.cookie_jar.filter_cookies(client.make_url('/'))
+            res = await client.get('/?token=' + token + '&x=1', allow_redirects=False)
+            assert res.status == 303 and res.headers['Location'] == '/?x=1'
+            assert res.headers['Set-Cookie'].startswith(f'{cookie}=')
+            assert 'HttpOnly' in res.headers['Set-Cookie']
             assert 'SameSite=Strict' in res.headers['Set-Cookie']
-            assert (await client.get('/api/state')).status == 200  # the cookie now
+            assert (await client.get('/')).status == 200  # the cookie now
+            assert (await client.get('/api/state')).status == 200
             res = await client.post('/api/victims/99/discard')
             assert res.status == 404  # past the token, refused as no victim
             ws = await client.ws_connect('/api/ws')

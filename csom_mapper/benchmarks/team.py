@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import sys
 import tempfile
 import time
 import tracemalloc
@@ -84,11 +86,16 @@ def _packets(robot: str, growth: list[MapState]) -> list[list[bytes]]:
     return out
 
 
+def _rounded(value: float | None) -> float | None:
+    """`value` to 0.01 (None stays None)."""
+    return None if value is None else round(value, 2)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark; print its figures (and the JSON line)."""
     n = int(getattr(args, 'robots', 20) or 20)
     if not 1 <= n <= 200:
-        print(f'csom bench team: --robots {n}: 1 to 200', flush=True)
+        print(f'csom bench team: --robots {n}: 1 to 200', file=sys.stderr, flush=True)
         return 2
     print(f'csom bench team: {n} robots; the maps of {RUNS} paper runs of {RUN_S:g} s ...',
           flush=True)
@@ -141,14 +148,17 @@ def run(args: argparse.Namespace) -> int:
     tracemalloc.stop()
     latencies.sort()
 
-    def pct(q: float) -> float:
-        return 1000.0 * latencies[min(len(latencies) - 1, int(q * len(latencies)))]
+    def pct(q: float) -> float | None:
+        """The q-quantile of the latencies (ms), the nearest rank; None without one."""
+        if not latencies:
+            return None
+        return 1000.0 * latencies[max(0, math.ceil(q * len(latencies)) - 1)]
 
     lost = total_packets - applied
     final = receiver.team_map()
     figures = {
-        'robots': n, 'lost': lost, 'p99_latency_ms': round(pct(0.99), 2),
-        'p50_latency_ms': round(pct(0.50), 2), 'deltas': len(latencies), 'packets':
+        'robots': n, 'lost': lost, 'p99_latency_ms': _rounded(pct(0.99)),
+        'p50_latency_ms': _rounded(pct(0.50)), 'deltas': len(latencies), 'packets':
         total_packets, 'bytes': total_bytes, 'merges': merges, 'run_s': round(wall, 2),
         'base_cpu_s_per_robot_min': round(cpu / n / (wall / 60.0), 3),
         'base_peak_mib_per_robot': round(peak / n / 2 ** 20, 3),

@@ -387,6 +387,7 @@ def _run_team(args: argparse.Namespace, options: EvalOptions, team: TeamOptions,
     document = results_document(options, seeds, results, methods=TEAM_METHODS,
                                 metrics=TEAM_METRICS)
     document['team'] = {'robots': team.robots, 'comms': team.comms}
+    document['options']['methods'] = list(TEAM_METHODS)  # what ran, not the one-robot set
     write_text_atomic(out / 'results.md', f'# {title}\n\n{table}\n')
     write_text_atomic(out / 'results.json', json.dumps(document, indent=2) + '\n')
     print(title)

@@ -14,6 +14,8 @@ new merge (`apply`):
 - a robot's node that joins a decided victim later (another robot saw the same person)
   takes its decision too, and is kept with it: the decision follows the person;
 - several decisions over one team victim: the latest (by stamp, then by the order made).
+- a sighting once joined to a decided victim keeps that decision, also if a later merge
+  puts it with another person: the decision was made about what the base showed then.
 
 `for_robot(robot)` gives what the base sends back: each of the robot's decided nodes with
 its command, until the robot's map shows it done (`command_applied` on the robot's own
@@ -67,6 +69,7 @@ class TeamDecisions:
             self._by_sighting[(s.robot, s.node)] = decision
 
     def _latest(self, team: TeamMap, victim: int) -> Decision | None:
+        """The latest decision over the sightings of team victim `victim` (None: none)."""
         found = [self._by_sighting[(s.robot, s.node)] for s in team.sightings.get(victim, ())
                  if (s.robot, s.node) in self._by_sighting]
         if not found:
@@ -93,14 +96,21 @@ class TeamDecisions:
 
     def for_robot(self, robot: str, state: MapState | None) -> list[tuple[int, str]]:
         """The (node id, command) pairs to send `robot`: its decided nodes whose record in
-        its map `state` (the base's mirror; None: nothing known) does not show them done."""
+        its map `state` (the base's mirror; None: nothing known) does not show them done. A
+        node the robot has since merged into another is the other's: the command goes to
+        that one (the robot's map refuses commands on a merged node), once per node."""
         records = {} if state is None else {r.id: r for r in state.victims}
-        out = []
-        for (who, node), d in sorted(self._by_sighting.items()):
+        out: dict[int, str] = {}
+        for (who, node), d in sorted(self._by_sighting.items(), key=lambda e: (e[0], e[1].order)):
             if who != robot:
                 continue
             record = records.get(node)
-            if record is None or record.merged_into is not None or \
-                    not command_applied(record.state, d.command):
-                out.append((node, d.command))
-        return out
+            seen = {node}
+            while record is not None and record.merged_into is not None and \
+                    record.merged_into not in seen:
+                node = record.merged_into
+                seen.add(node)
+                record = records.get(node)
+            if record is None or not command_applied(record.state, d.command):
+                out[node] = d.command  # the later decision of the same node wins
+        return sorted(out.items())

@@ -8,8 +8,10 @@ dependencies), where Ray brings a native core and its own object store of some h
 megabytes; a local cluster is up in about a second; a worker on another machine is one
 command (`dask worker tcp://HOST:8786` in a venv with csom_mapper installed, docs/evaluation.md);
 and when a worker dies the scheduler runs its tasks again on the others (a task is given up
-only after `distributed.scheduler.allowed-failures` workers, 3 by default, died running it),
-so a killed worker loses nothing but time.
+only when more workers died running it than `distributed.scheduler.allowed-failures`, 3 by
+default), so a killed worker loses nothing but time. The workers must run the same code (a
+run is the same to the bit only with the same code): `Cluster` compares a digest of the
+sources each worker imports with this process's and refuses a cluster that differs.
 
 Each run is one task: the same function and arguments as `--jobs`, so a run's result is the
 same to the bit wherever it runs (all its randomness comes from its seed); only its timings
@@ -20,6 +22,7 @@ worker and sent back as PNG bytes, written here: a remote worker's disk is not o
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
 import uuid
@@ -27,10 +30,12 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
+import msg_defs
+import sim_bridge
 from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.spec import SeedResult
 
-__all__ = ['Cluster', 'ClusterSpec', 'parse_cluster']
+__all__ = ['Cluster', 'ClusterSpec', 'code_fingerprint', 'parse_cluster']
 
 #: The most worker processes `local:N` starts.
 MAX_LOCAL_WORKERS = 64
@@ -44,8 +49,10 @@ class ClusterSpec(NamedTuple):
 
 
 def parse_cluster(text: str) -> ClusterSpec:
-    """`local:N` or `tcp://HOST:PORT`; EvalError naming the form otherwise."""
+    """`local:N` or `tcp://HOST:PORT`; EvalError naming the form otherwise, or the extra to
+    install when dask distributed is missing (before any run, so it is a usage error)."""
     text = text.strip()
+    _imports()
     if text.startswith('local:'):
         count = text[len('local:'):]
         if not count.isdigit() or not 1 <= int(count) <= MAX_LOCAL_WORKERS:
@@ -70,6 +77,19 @@ def _imports() -> Any:
         raise EvalError('--cluster needs dask distributed: pip install csom_mapper[cluster]'
                         ) from None
     return distributed
+
+
+def code_fingerprint() -> str:
+    """A digest of the Python sources of csom_mapper, msg_defs and sim_bridge as the process
+    it runs in imports them (on each worker, and here): equal digests, the same code."""
+    digest = hashlib.sha256()
+    packages = (Path(__file__).resolve().parents[1], *(Path(next(iter(p.__path__)))
+                                                        for p in (msg_defs, sim_bridge)))
+    for root in packages:
+        for path in sorted(root.rglob('*.py')):
+            digest.update(str(path.relative_to(root.parent)).encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def _task(job: Callable[..., SeedResult], args: tuple[Any, ...],
@@ -107,10 +127,17 @@ class Cluster:
             else:
                 self._client = distributed.Client(spec.address,
                                                   timeout=f'{self.connect_timeout}s')
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, RuntimeError) as exc:  # a nanny that fails to start
             self.close()
             raise EvalError(f'--cluster {self.where}: cannot reach the cluster: {exc}'
                             ) from None
+        here = code_fingerprint()
+        there = set(self._client.run(code_fingerprint).values())
+        if there - {here}:
+            self.close()
+            raise EvalError(f'--cluster {self.where}: its workers run other code (sources '
+                            f'{", ".join(sorted(there))}, here {here}): install the same '
+                            'csom_mapper on every worker, as the same code gives the same runs')
         return self
 
     def __exit__(self, *exc: object) -> None:

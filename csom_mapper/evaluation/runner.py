@@ -31,6 +31,7 @@ def _run_one(options: EvalOptions, seed: int, out_dir: str | None) -> SeedResult
 
 def _run_team(options: EvalOptions, team: TeamOptions, seed: int,
               _out_dir: str | None) -> SeedResult:
+    """One team run (no figure: a team's is not drawn yet)."""
     return evaluate_team_seed(options, team, seed)
 
 

@@ -21,9 +21,10 @@ One run, all in one process and deterministic (a seed gives the same team map to
 
 Methods (`TEAM_METHODS`): `team`, the base's team map, scored as one robot's map is
 (csom_mapper/evaluation/scoring.py; coverage over every robot's true path, no driven route
-ratio: no one robot drove it); `team-no-merge`, each robot's map side by side as a base
-without the merge would report them: their victims together (so every person seen twice is a
-duplicate and a false victim), no graph metrics (there is no one graph). `central-raw`, one
+ratio: no one robot drove it); `team-no-merge`, the base's mirrors of the robots' maps side by
+side, as a base without the merge would report them (what reached it over the same radio):
+their victims together (so every person seen twice is a duplicate and a false victim), no
+graph metrics (there is no one graph). `central-raw`, one
 mapper fed every robot's raw topics, is not built: the map's learning follows one robot's walk
 (its last waypoint and trail), and two interleaved walks would link across robots.
 
@@ -31,7 +32,8 @@ Metrics beyond a map's (each defined in csom_mapper/evaluation/metrics.py or her
 duplicate_reports; time_to_all_victims_s at the base (after each base tick);
 report_latency_p50_s / p95_s: per true victim, from the first time any robot's own map
 reported it (a reported node within the match radius) to the first base tick at which the
-team map did; bytes_per_robot_min: every packet a robot handed the radio, resends included,
+team map did (the packets still in flight when the run ends land within a second, stamped
+when they land); bytes_per_robot_min: every packet a robot handed the radio, resends included,
 per robot per minute of the run; raw_bytes_per_robot_min: the robot's sensor messages
 serialized as CDR (what a central mapper would need over the radio), and their ratio.
 """
@@ -139,6 +141,11 @@ def _shown(state: MapState) -> list[tuple[float, float]]:
     return [(n.position[0], n.position[1]) for n in state.nodes if n.id in shown]
 
 
+def _shown_of(state: MapState | None) -> list[tuple[float, float]]:
+    """`_shown` of a mirror the base may not have yet (None: nothing)."""
+    return [] if state is None else _shown(state)
+
+
 def _first_reported(timeline: Sequence[tuple[float, Sequence[tuple[float, float]]]],
                     truth: np.ndarray, radius: float) -> list[float | None]:
     """Per true victim the first stamp of `timeline` with a reported node within `radius`."""
@@ -199,15 +206,19 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
     poses: dict[str, tuple[float, float, float]] = dict.fromkeys(names, entrance)
 
     def where(robot: str, _t: float) -> tuple[float, float, float]:
+        """The robot's true position now, for the range model."""
         return poses[robot]
 
     def walls(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
+        """The walls between a and b: their length inside the footprints over one wall's."""
         return gt.segment_inside_length(a[:2], b[:2]) / WALL_THICKNESS_M
 
     raw_bytes = [0] * len(names)
     sent_bytes = [0] * len(names)
     paths: list[list[tuple[float, float]]] = [[] for _ in names]
     base_timeline: list[tuple[float, list[tuple[float, float]]]] = []
+    # what a base without the merge reports: every mirror's victims side by side
+    apart_timeline: list[tuple[float, list[tuple[float, float]]]] = []
     team_state: MapState | None = None
     next_send, next_ack, next_tick = DELTA_PERIOD_S, ACK_PERIOD_S, BASE_TICK_S
     fresh = False
@@ -215,16 +226,27 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
 
     relay: Relay
 
-    def deliver(now: float) -> bool:
-        applied = False
+    def deliver(now: float) -> float | None:
+        """The packets arriving by `now` applied (uplink) or acknowledged (downlink); the
+        arrival time of the last one the base applied (None: none)."""
+        applied = None
         for d in relay.deliver(now):
             if d.uplink:
-                applied = receiver.receive(d.data).outcome == 'applied' or applied
+                if receiver.receive(d.data).outcome == 'applied':
+                    applied = d.time
             else:
                 senders[names.index(d.robot)].on_ack(d.data)
         return applied
 
+    def note(now: float) -> None:
+        """The base's team map now, and what it reports with and without the merge."""
+        nonlocal team_state
+        team_state = _team_state(receiver, params)
+        base_timeline.append((now, _shown(team_state)))
+        apart_timeline.append((now, [p for r in names for p in _shown_of(receiver.mirror(r))]))
+
     def send(now: float) -> None:
+        """Each entered robot's delta of the last period, as much as its budget lets go."""
         for k, robot in enumerate(names):
             if not soms[k].consumed:
                 continue  # not entered yet: no map to send
@@ -257,24 +279,25 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
             if now >= next_send:
                 send(now)
                 next_send += DELTA_PERIOD_S
-            fresh = deliver(now) or fresh
+            fresh = deliver(now) is not None or fresh
             if now >= next_ack:
                 for robot, ack in receiver.acks().items():
                     relay.send(now, robot, ack, uplink=False)
                 next_ack += ACK_PERIOD_S
             if now >= next_tick:
                 if fresh:
-                    team_state = _team_state(receiver, params)
-                    base_timeline.append((now, _shown(team_state)))
+                    note(now)
                     fresh = False
                 next_tick += BASE_TICK_S
         end = sim.stamp_ns / NS_PER_S
     for session in sessions:
         session.flush()
     send(end)
-    if deliver(end + 1.0) or team_state is None:  # what was in flight at the end lands
-        team_state = _team_state(receiver, params)
-        base_timeline.append((end, _shown(team_state)))
+    # what was in flight at the end lands (within a second), stamped when it landed
+    landed = deliver(end + 1.0)
+    if landed is not None or fresh or team_state is None:
+        note(end if landed is None else max(end, landed))
+    assert team_state is not None
     radius = options.match_radius
     truth = np.array([(v.x, v.y) for v in world.victims], dtype=float).reshape(-1, 2)
     minutes = end / 60.0 if end > 0 else math.nan
@@ -307,20 +330,12 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
     methods: dict[str, dict[str, float | None]] = {
         'team': {k: scores.get(k) for k in TEAM_METRICS}}
 
-    # each robot's map side by side: their victims together, no graph
-    apart = [p for s in soms for p in _shown(s.state())]
+    # the base's mirrors side by side, unmerged: their victims together, no graph
+    apart = apart_timeline[-1][1]
     side = dict.fromkeys(TEAM_METRICS)
     side.update(victim_metrics(apart, truth, radius=radius))
     side['duplicate_reports'] = duplicate_reports(apart, truth, radius=radius)
-    together = sorted(((t, k) for k, s in enumerate(soms) for t, _ in s.victim_timeline))
-    latest: list[list[tuple[float, float]]] = [[] for _ in soms]
-    union_timeline = []
-    cursor = [0] * len(soms)
-    for t, k in together:
-        latest[k] = soms[k].victim_timeline[cursor[k]][1]
-        cursor[k] += 1
-        union_timeline.append((t, [p for ps in latest for p in ps]))
-    side['time_to_all_victims_s'] = time_to_all_victims(union_timeline, truth, radius=radius)
+    side['time_to_all_victims_s'] = time_to_all_victims(apart_timeline, truth, radius=radius)
     side['missed_persons'] = float(len(truth) - round((side['recall'] or 0.0) * len(truth)))
     side['bytes_per_robot_min'] = per_robot
     side['raw_bytes_per_robot_min'] = raw

@@ -26,10 +26,13 @@ address (the base station's laptop on the team's network) the view requires a to
 (`create_app(..., token=...)`; `csom view` makes one at start and prints it once, or reads it
 from `--token-file`): every request and every WebSocket without it is refused (401, with one
 line saying so). The token comes as `?token=...` in the address the operator opens (the
-answer then sets it as a cookie, HttpOnly and SameSite=Strict, so the page's own requests and
-its WebSocket carry it), as the cookie, or as `Authorization: Bearer ...` for scripts; it is
-compared in constant time. A command or a WebSocket whose Origin header names another site is
-refused (403) too, so a web page open in the operator's browser cannot use the view.
+answer sets it as a cookie named by the port, HttpOnly and SameSite=Strict, and sends the
+browser on to the address without it, so the page's own requests and its WebSocket carry it
+and the address bar does not), as the cookie, or as `Authorization: Bearer ...` for scripts;
+it is compared in constant time. Over plain HTTP the token crosses the network in clear: on
+an untrusted network put the view behind TLS (a reverse proxy). A command or a WebSocket
+whose Origin header names another site is refused (403) too, so a web page open in the
+operator's browser cannot use the view.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ import concurrent.futures
 import contextlib
 import hmac
 import json
+from collections.abc import Awaitable, Callable
 from importlib import resources
 from typing import Any, Final, Protocol
 from urllib.parse import urlsplit
@@ -55,7 +59,7 @@ from csom_mapper.view import MIN_TOKEN_LENGTH
 from csom_mapper.view.model import BackendError, RefusedError, ViewStore
 
 __all__ = ['ASSETS', 'MIN_TOKEN_LENGTH', 'PUSH_S', 'TOKEN_COOKIE', 'Backend', 'BackendError',
-           'create_app']
+           'cookie_name', 'create_app']
 
 PUSH_S: Final = 0.2  # the shortest time between two messages to one tab
 KEEPALIVE_S: Final = 10.0  # a live message at least this often, so a tab sees the view is up
@@ -123,28 +127,46 @@ def create_app(store: ViewStore, backend: Backend, *,
     return app
 
 
+Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
+
+
+def cookie_name(request: web.Request) -> str:
+    """The token's cookie for this server: named by its port, as browsers keep one cookie
+    jar per host whatever the port (two views on one laptop must not share one)."""
+    return f'{TOKEN_COOKIE}_{request.url.port or 0}'
+
+
 def _token_check(token: str) -> Any:
-    """The middleware that refuses a request without `token` (401) and sets the cookie when
-    it came in the address."""
+    """The middleware that refuses a request without `token` (401); the token in the
+    address of a GET is set as the cookie and the browser sent on to the address without it
+    (303), so that it stays out of the address bar and the history."""
     expected = token.encode()
 
     def matches(given: str | None) -> bool:
-        return given is not None and hmac.compare_digest(given.encode(), expected)
+        """Whether `given` is the token (compared in constant time)."""
+        try:
+            return given is not None and hmac.compare_digest(given.encode(), expected)
+        except UnicodeEncodeError:  # a lone surrogate from a garbled header
+            return False
 
     @web.middleware
-    async def check(request: web.Request, handler: Any) -> web.StreamResponse:
+    async def check(request: web.Request, handler: Handler) -> web.StreamResponse:
+        """Let a request with the token through; refuse every other."""
         bearer = request.headers.get('Authorization', '')
         in_query = matches(request.query.get('token'))
-        if not (in_query or matches(request.cookies.get(TOKEN_COOKIE))
+        if not (in_query or matches(request.cookies.get(cookie_name(request)))
                 or (bearer.startswith('Bearer ') and matches(bearer[7:].strip()))):
             raise web.HTTPUnauthorized(
                 text='csom view: this view needs its token: open the address csom view '
-                     'printed at start (with ?token=...), or send Authorization: Bearer TOKEN\n')
-        response = await handler(request)
-        if in_query and not response.prepared:
-            response.set_cookie(TOKEN_COOKIE, token, httponly=True, samesite='Strict',
-                                path='/')
-        return response
+                     'printed at start (with ?token=...), or send Authorization: Bearer TOKEN\n',
+                headers={'WWW-Authenticate': 'Bearer realm="csom view"'})
+        if in_query and request.method == 'GET':
+            query = {k: v for k, v in request.query.items() if k != 'token'}
+            away = web.HTTPSeeOther(location=str(request.rel_url.with_query(query)))
+            away.set_cookie(cookie_name(request), token, httponly=True, samesite='Strict',
+                            path='/')
+            raise away
+        return await handler(request)
 
     return check
 
