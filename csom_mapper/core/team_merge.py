@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 from csom_mapper.core.evidence_grid import EvidenceGrid
 from csom_mapper.core.geodesy import EnuFrame
@@ -267,22 +267,32 @@ def _datum_of(m: RobotMap) -> Datum:
 
 
 class EvidenceCache:
-    """Each robot's evidence cells on the team grid, kept between merges of maps that did not
-    change (a base merges again whenever one robot's map did): the cells of another datum are
-    re-expressed one by one (exactly, through geodetic coordinates), which dominates a merge of
-    many robots. Keyed by the cells' own objects, which it holds, so a key is never reused."""
+    """Each robot's evidence cells on the team grid, remembered between merges (a base merges
+    again whenever one robot's map changed): the cells of another datum are re-expressed one
+    by one, exactly, through geodetic coordinates, which would dominate a merge of many
+    robots. A robot's map only gains cells, so each cell is re-expressed once: the cache
+    keeps, per robot, datums and grids, where each of its cells went."""
 
     def __init__(self) -> None:
-        self._cells: dict[tuple[str, str], tuple[object, Any, list[tuple[int, ...]]]] = {}
+        self._where: dict[tuple[str, tuple[object, ...]], dict[tuple[int, int], tuple[int, int]]]
+        self._where = {}
 
-    def rebinned(self, robot: str, what: str, cells: Any, cell_in: float, cell_out: float,
-                 move: _Transform, key: tuple[object, ...]) -> list[tuple[int, ...]]:
-        """`_rebinned(cells, ...)`, from the cache when the same cells, grid and datums."""
-        held = self._cells.get((robot, what))
-        if held is not None and held[0] == key and held[1] is cells:
-            return held[2]
-        out = _rebinned(cells, cell_in, cell_out, move)
-        self._cells[(robot, what)] = (key, cells, out)
+    def rebinned(self, robot: str, cells: Iterable[tuple[int, ...]], cell_in: float,
+                 cell_out: float, move: _Transform,
+                 key: tuple[object, ...]) -> list[tuple[int, ...]]:
+        """`_rebinned(cells, cell_in, cell_out, move)`, each cell's place looked up when
+        `robot` had it before under the same `key` (its datum, the team's, both grids)."""
+        if move.identity and cell_in == cell_out:
+            return [tuple(c) for c in cells]
+        where = self._where.setdefault((robot, key), {})
+        out = []
+        for c in cells:
+            ij = (c[0], c[1])
+            place = where.get(ij)
+            if place is None:
+                x, y, _ = move((c[0] + 0.5) * cell_in, (c[1] + 0.5) * cell_in, 0.0)
+                place = where[ij] = (math.floor(x / cell_out), math.floor(y / cell_out))
+            out.append((*place, *c[2:]))
         return out
 
 
@@ -322,10 +332,10 @@ def merge_maps(maps: Sequence[RobotMap], *, datum: Datum | None = None,
                 cells = _rebinned(m.state.swept, cell_in, params.obstacle_cell, move)
             else:
                 grids = (_datum_of(m), team_datum, cell_in, params.obstacle_cell)
-                hits = cache.rebinned(m.robot, 'obstacles', m.state.obstacles, cell_in,
+                hits = cache.rebinned(m.robot, m.state.obstacles, cell_in,
                                       params.obstacle_cell, move, grids)
-                cells = cache.rebinned(m.robot, 'swept', m.state.swept, cell_in,
-                                       params.obstacle_cell, move, grids)
+                cells = cache.rebinned(m.robot, m.state.swept, cell_in, params.obstacle_cell,
+                                       move, grids)
             for i, j, n in hits:
                 obstacles[(i, j)] = obstacles.get((i, j), 0) + n
             swept.update((c[0], c[1]) for c in cells)
