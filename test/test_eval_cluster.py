@@ -8,6 +8,7 @@ import os
 import signal
 import socket
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -38,6 +39,13 @@ def comparable(results: list[SeedResult]) -> str:
 
 
 @pytest.fixture(scope='module')
+def cluster() -> Iterator[Cluster]:
+    """One two-worker cluster for the module (starting one costs seconds)."""
+    with Cluster(ClusterSpec(2, None)) as running:
+        yield running
+
+
+@pytest.fixture(scope='module')
 def alone(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[SeedResult], Path]:
     """The seeds in this process (--jobs 1), with their figures."""
     figures = tmp_path_factory.mktemp('alone')
@@ -45,16 +53,15 @@ def alone(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[SeedResult], P
 
 
 def test_a_local_cluster_gives_the_results_of_one_process(
-        alone: tuple[list[SeedResult], Path], tmp_path: Path) -> None:
+        cluster: Cluster, alone: tuple[list[SeedResult], Path], tmp_path: Path) -> None:
     """Three seeds on two workers: the results of --jobs 1, in seed order, with each run's
     figure written here from the bytes the worker drew: the figure one process draws."""
     reference, figures = alone
     seen: list[int] = []
-    with Cluster(ClusterSpec(2, None)) as cluster:
-        assert len(cluster.client.scheduler_info()['workers']) == 2
-        assert cluster.client.scheduler.address.startswith('tcp://127.0.0.1:')
-        spread = evaluate(OPTIONS, SEEDS, out_dir=tmp_path, cluster=cluster,
-                          progress=lambda done, total, r: seen.append(done))
+    assert len(cluster.client.scheduler_info()['workers']) == 2
+    assert cluster.client.scheduler.address.startswith('tcp://127.0.0.1:')
+    spread = evaluate(OPTIONS, SEEDS, out_dir=tmp_path, cluster=cluster,
+                      progress=lambda done, total, r: seen.append(done))
     assert comparable(spread) == comparable(reference)
     assert seen == [1, 2, 3]
     names = sorted(p.name for p in tmp_path.glob('seed_*.png'))
@@ -63,31 +70,32 @@ def test_a_local_cluster_gives_the_results_of_one_process(
         assert (tmp_path / name).read_bytes() == (figures / name).read_bytes()
 
 
-def test_a_worker_killed_mid_run_loses_nothing(alone: tuple[list[SeedResult], Path]) -> None:
+def test_a_worker_killed_mid_run_loses_nothing(
+        cluster: Cluster, alone: tuple[list[SeedResult], Path]) -> None:
     """The worker that holds the last seed killed (SIGKILL) once the first seed is done, so
     while that seed runs or waits on it: the scheduler runs it again on the other worker (or
-    the restarted one), and every result is the one of one process."""
-    with Cluster(ClusterSpec(2, None)) as cluster:
-        client = cluster.client
-        pids = client.run(os.getpid)
-        killed: list[int] = []
+    the restarted one), and every result is the one of one process. (The module's last use
+    of its cluster.)"""
+    client = cluster.client
+    pids = client.run(os.getpid)
+    killed: list[int] = []
 
-        def kill_the_last_seeds_worker(done: int, total: int, result: SeedResult) -> None:
-            if killed:
-                return
-            deadline = time.monotonic() + 60.0
-            while time.monotonic() < deadline:
-                for worker, keys in client.processing().items():
-                    if any(str(key).startswith(f'csom-eval-{SEEDS[-1]}-') for key in keys):
-                        killed.append(pids[worker])
-                        os.kill(pids[worker], signal.SIGKILL)
-                        return
-                time.sleep(0.02)
+    def kill_the_last_seeds_worker(done: int, total: int, result: SeedResult) -> None:
+        """After the first result, kill the worker holding the last seed."""
+        if killed:
+            return
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            for worker, keys in client.processing().items():
+                if any(str(key).startswith(f'csom-eval-{SEEDS[-1]}-') for key in keys):
+                    killed.append(pids[worker])
+                    os.kill(pids[worker], signal.SIGKILL)
+                    return
+            time.sleep(0.02)
 
-        spread = evaluate(OPTIONS, SEEDS, cluster=cluster,
-                          progress=kill_the_last_seeds_worker)
-        redone = client.run_on_scheduler(
-            lambda dask_scheduler: sum(ts.suspicious for ts in dask_scheduler.tasks.values()))
+    spread = evaluate(OPTIONS, SEEDS, cluster=cluster, progress=kill_the_last_seeds_worker)
+    redone = client.run_on_scheduler(
+        lambda dask_scheduler: sum(ts.suspicious for ts in dask_scheduler.tasks.values()))
     assert killed, 'the last seed was never seen on a worker after the first result'
     assert redone >= 1  # its task was lost with its worker and run again
     assert comparable(spread) == comparable(alone[0])
