@@ -12,8 +12,7 @@ from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.state import MapState, Node
 from csom_mapper.core.victims import HISTORY_KEEP, VictimRecord, VictimState
-from csom_mapper.pipeline.replay import ReplayConfig, replay
-from csom_mapper.pipeline.session import MappingSession
+from csom_mapper.pipeline.replay import ReplayConfig, map_snapshots
 from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 
 DURATION = 40.0
@@ -23,21 +22,10 @@ WP, VI = NodeClass.WAYPOINT, NodeClass.VICTIM
 @functools.lru_cache(maxsize=1)
 def paper_snapshots() -> tuple[MapState, ...]:
     """The map of the paper run (seed 1, 0.3 m GPS) every 1 s of bag time, oldest first."""
-    snaps: list[MapState] = []
-    due: list[int] = []
-
-    def take(t_ns: int, session: MappingSession) -> None:
-        if not due:
-            due.append(t_ns)
-        if t_ns >= due[0]:
-            snaps.append(session.som.state())
-            due[0] += 1_000_000_000
-
     with tempfile.TemporaryDirectory(prefix='csom_team_') as tmp:
         run = Path(tmp) / 'run'
         simulate(run, SimulateOptions(duration=DURATION, seed=1, gps_noise=0.3))
-        result = replay(run / BAG_DIR, None, ReplayConfig(), on_message=take)
-    snaps.append(result.session.som.state())
+        snaps, _ = map_snapshots(run / BAG_DIR, 1.0, ReplayConfig())
     return tuple(snaps)
 
 

@@ -29,8 +29,7 @@ from csom_mapper.core.state import MapState
 from csom_mapper.core.team_delta import MapDelta, diff_states, encode
 from csom_mapper.core.team_link import DeltaReceiver, DeltaSender
 from csom_mapper.core.team_radio import PRESETS, Relay
-from csom_mapper.pipeline.replay import ReplayConfig, replay
-from csom_mapper.pipeline.session import MappingSession
+from csom_mapper.pipeline.replay import ReplayConfig, map_snapshots
 from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 
 #: What the mapper reads of a sim bag by default (the fused pose's inputs, IR, detections).
@@ -42,18 +41,7 @@ KEY = b'team traffic measurement key 32b'
 
 def snapshots(bag: Path, every_s: float) -> tuple[list[MapState], float]:
     """The map every `every_s` s of bag time (and at the end), and the bag's duration (s)."""
-    snaps: list[MapState] = []
-    due: list[int] = []
-
-    def take(t_ns: int, session: MappingSession) -> None:
-        if not due:
-            due.append(t_ns)
-        if t_ns >= due[0]:
-            snaps.append(session.som.state())
-            due[0] += round(every_s * 1e9)
-
-    result = replay(bag, None, ReplayConfig(), on_message=take)
-    snaps.append(result.session.som.state())
+    snaps, result = map_snapshots(bag, every_s, ReplayConfig())
     return snaps, result.report['duration_s']
 
 

@@ -28,7 +28,7 @@ import tempfile
 import time
 import tracemalloc
 from pathlib import Path
-from typing import Any, Final
+from typing import Final
 
 from csom_mapper.benchmarks.targets import TEAM_LOST, TEAM_P99_MS
 from csom_mapper.core.geodesy import EnuFrame
@@ -45,21 +45,13 @@ LAP_EAST_M: Final = 30.0
 
 def _growth(seed: int) -> list[MapState]:
     """The map of the paper run of `seed` every second of its bag, oldest first."""
-    from csom_mapper.pipeline.replay import ReplayConfig, replay  # pybullet: the run needs it
+    from csom_mapper.pipeline.replay import map_snapshots  # pybullet: the run needs it
     from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
-
-    snaps: list[MapState] = []
-    due = [1_000_000_000]
-
-    def take(t_ns: int, session: Any) -> None:
-        if t_ns >= due[0]:
-            snaps.append(session.som.state())
-            due[0] += 1_000_000_000
 
     with tempfile.TemporaryDirectory(prefix='csom_bench_team_') as tmp:
         run = Path(tmp) / 'run'
         simulate(run, SimulateOptions(duration=RUN_S, seed=seed, gps_noise=GPS_NOISE))
-        replay(run / BAG_DIR, None, ReplayConfig(figure=False), on_message=take)
+        snaps, _ = map_snapshots(run / BAG_DIR, 1.0)
     return snaps
 
 

@@ -62,6 +62,7 @@ from csom_mapper.bags.errors import BagError
 from csom_mapper.bags.reader import BagReader, open_bag
 from csom_mapper.core.errors import CsomError
 from csom_mapper.core.params import CsomParams
+from csom_mapper.core.state import MapState
 from csom_mapper.formats.io import write_text_atomic
 from csom_mapper.formats.mapfile import save_som
 from csom_mapper.formats.route_graph import export_route_graph
@@ -91,6 +92,7 @@ __all__ = [
     'ReplayError',
     'ReplayResult',
     'load_params_file',
+    'map_snapshots',
     'read_params_file',
     'replay',
 ]
@@ -477,3 +479,27 @@ def _write_outputs(session: MappingSession, out: Path, bag_path: Path,
         except ImportError as exc:
             warn(f'no {FIGURE_FILE}: matplotlib is missing ({exc}); install the plot extra')
     return written
+
+
+def map_snapshots(bag_path: str | Path, every_s: float, config: ReplayConfig | None = None,
+                  ) -> tuple[list[MapState], ReplayResult]:
+    """The map as a bag replays into it: a snapshot (`MapState`) at the first message, then
+    every `every_s` s of bag time, and one at the end; with the replay's result. What the
+    team radio's tests, `tools/team_traffic.py` and `csom bench team` send as deltas."""
+    if not every_s > 0.0:
+        raise ReplayError(f'snapshots every {every_s!r} s: the period must be positive')
+    snaps: list[MapState] = []
+    due: list[int] = []
+    step = round(every_s * 1e9)
+
+    def take(t_ns: int, session: MappingSession) -> None:
+        """Take the map when its next snapshot is due."""
+        if not due:
+            due.append(t_ns)
+        if t_ns >= due[0]:
+            snaps.append(session.som.state())
+            due[0] += step
+
+    result = replay(bag_path, None, config or ReplayConfig(figure=False), on_message=take)
+    snaps.append(result.session.som.state())
+    return snaps, result
