@@ -57,7 +57,7 @@ from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.physics import PhysicsWorld
 from sim_bridge.robot import Pose2D
 from sim_bridge.sim import NS_PER_S, SensorFrame, SimConfig, Simulation
-from sim_bridge.world import tour_goals
+from sim_bridge.world import tour_goals, tour_route
 from sim_bridge.world_spec import Vec2, WorldSpec
 
 __all__ = ['ENTRANCE_CLEARANCE', 'MAX_ROBOTS', 'START_DELAY_S', 'TEAM_SPAWN_KEY', 'RobotView',
@@ -177,17 +177,9 @@ def plan_team_tours(spec: WorldSpec, robots: int, *, approach: float = 0.45,
     runs.sort(key=lambda r: -run_cost(*r))
     out = []
     for i, j in runs:
-        route: list[Vec2] = [spec.entrance]
-        here = spec.entrance
-        for k in order[i:j]:
-            leg = gt.shortest_path(here, goals[k][0], inflate=inflate)
-            if not leg:
-                raise WorldError(f'{names[k]} cannot be approached with robot clearance')
-            leg = gt.simplify_path(leg, inflate=spec.robot_radius + clearance_margin / 2)
-            route.extend(leg[1:])
-            route.extend(goals[k][1:])
-            here = goals[k][-1]
-        rounded = tuple((round(x, 3), round(y, 3)) for x, y in route)
+        rounded = tuple(tour_route(gt, [goals[k] for k in order[i:j]],
+                                   [names[k] for k in order[i:j]], inflate=inflate,
+                                   simplify=spec.robot_radius + clearance_margin / 2))
         out.append(TeamTour(rounded, tuple(names[k] for k in order[i:j]),
                             _polyline_length(rounded)))
     return out

@@ -316,19 +316,32 @@ def plan_tour(spec: WorldSpec, *, approach: float = 0.45, clearance_margin: floa
     gt = GroundTruth(spec, resolution=resolution)
     inflate = spec.robot_radius + clearance_margin
     goals, names = tour_goals(gt, approach, face, inflate)
-    route: list[Vec2] = [spec.entrance]
+    order: list[int] = []
     here = spec.entrance
     todo = list(range(len(goals)))
     while todo:
         lengths = [gt.shortest_path_length(here, goals[k][0], inflate=inflate) for k in todo]
-        k = todo.pop(int(np.argmin(lengths)))
-        leg = gt.shortest_path(here, goals[k][0], inflate=inflate)
+        order.append(todo.pop(int(np.argmin(lengths))))
+        here = goals[order[-1]][-1]
+    return tour_route(gt, [goals[k] for k in order], [names[k] for k in order],
+                      inflate=inflate, simplify=spec.robot_radius + clearance_margin / 2)
+
+
+def tour_route(gt: GroundTruth, goals: Sequence[tuple[Vec2, ...]], names: Sequence[str], *,
+               inflate: float, simplify: float) -> list[Vec2]:
+    """The route from the entrance through `goals` in their order: to each goal's first point
+    the shortest path with `inflate` clearance, shortened by line of sight with `simplify`,
+    then the goal's own leg; rounded to the millimetre. WorldError naming a goal that cannot
+    be approached."""
+    route: list[Vec2] = [gt.world.entrance]
+    here = gt.world.entrance
+    for goal, name in zip(goals, names, strict=True):
+        leg = gt.shortest_path(here, goal[0], inflate=inflate)
         if not leg:
-            raise WorldError(f'{names[k]} cannot be approached with robot clearance')
-        leg = gt.simplify_path(leg, inflate=spec.robot_radius + clearance_margin / 2)
-        route.extend(leg[1:])
-        route.extend(goals[k][1:])
-        here = goals[k][-1]
+            raise WorldError(f'{name} cannot be approached with robot clearance')
+        route.extend(gt.simplify_path(leg, inflate=simplify)[1:])
+        route.extend(goal[1:])
+        here = goal[-1]
     return [(round(x, 3), round(y, 3)) for x, y in route]
 
 
