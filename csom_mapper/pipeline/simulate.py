@@ -280,7 +280,21 @@ def simulate(out: str | Path, options: SimulateOptions, *,
         counts = dict(bag.counts)
     wall = time.perf_counter() - wall0
     bar.done(sim_s, f'; {sum(counts.values())} messages, {ended}')
-    info: dict[str, Any] = {
+    info = _run_info(options, world, config, steps=steps, sim_s=sim_s, ended=ended,
+                     counts=counts, wall=wall)
+    info.update({
+        'trajectory_note': 'ground truth for evaluation and figures; never used by the mapper',
+        'trajectory_hz': TRAJECTORY_HZ,
+        'trajectory': [[round(v, TRAJECTORY_DIGITS) for v in row] for row in trajectory],
+    })
+    _write_run_file(out / RUN_FILE, info)
+    return info
+
+
+def _run_info(options: SimulateOptions, world: WorldSpec, config: SimConfig, *, steps: int,
+              sim_s: float, ended: str, counts: dict[str, int], wall: float) -> dict[str, Any]:
+    """run.json's facts of a run, in their order, before its trajectories."""
+    return {
         'tool': 'csom simulate',
         'world': world.name,
         'world_file': WORLD_FILE,
@@ -296,12 +310,7 @@ def simulate(out: str | Path, options: SimulateOptions, *,
         'counts': counts,
         'wall_seconds': round(wall, 3),
         'real_time_factor': round(sim_s / wall, 2) if wall > 0 else None,
-        'trajectory_note': 'ground truth for evaluation and figures; never used by the mapper',
-        'trajectory_hz': TRAJECTORY_HZ,
-        'trajectory': [[round(v, TRAJECTORY_DIGITS) for v in row] for row in trajectory],
     }
-    _write_run_file(out / RUN_FILE, info)
-    return info
 
 
 def _options_json(options: SimulateOptions) -> dict[str, Any]:
@@ -395,28 +404,15 @@ def _simulate_team(out: Path, options: SimulateOptions, world: WorldSpec, config
             'trajectory': [[round(v, TRAJECTORY_DIGITS) for v in row]
                            for row in trajectories[k]],
         })
-    info: dict[str, Any] = {
-        'tool': 'csom simulate',
-        'world': world.name,
-        'world_file': WORLD_FILE,
-        'bag': BAG_DIR,
-        'storage': options.storage,
-        'seed': options.seed,
-        'options': _options_json(options),
-        'sim_config': _jsonable(asdict(config)),
-        'datum': list(options.datum),
-        'steps': team.step_count,
-        'sim_seconds': sim_s,
-        'ended': ended,
-        'counts': counts,
-        'wall_seconds': round(wall, 3),
-        'real_time_factor': round(sim_s / wall, 2) if wall > 0 else None,
+    info = _run_info(options, world, config, steps=team.step_count, sim_s=sim_s, ended=ended,
+                     counts=counts, wall=wall)
+    info.update({
         'trajectory_note': 'ground truth for evaluation and figures; never used by the mapper; '
                            "'trajectory' is robot_1's, each robot's is under 'robots'",
         'trajectory_hz': TRAJECTORY_HZ,
         'robots': members,
         'trajectory': members[0]['trajectory'],
-    }
+    })
     _write_run_file(out / RUN_FILE, info)
     return info
 
