@@ -387,3 +387,21 @@ def test_team_key_file(tmp_path: Path) -> None:
     (tmp_path / 'short').write_bytes(b'abc')
     with pytest.raises(TeamFileError, match='at least 16'):
         read_team_key(tmp_path / 'short')
+
+
+def test_a_base_whose_robots_have_no_datum_yet_has_no_team_map() -> None:
+    """A robot's first map, before its first fix, has no datum: the base shows no team map
+    (None) rather than failing, and has one as soon as a map with a datum arrives."""
+    snaps = paper_snapshots()
+    first = snaps[0]._replace(datum=None)
+    base = DeltaReceiver(['alpha'])
+    sender = DeltaSender('alpha', 1)
+    sender.update(first)
+    for p in sender.due(0.0):
+        assert base.receive(p).outcome == 'applied'
+    assert base.mirror('alpha') is not None and base.team_map() is None
+    sender.update(snaps[-1])
+    for p in sender.due(1.0):
+        base.receive(p)
+    got = base.team_map()
+    assert got is not None and got.state.datum == snaps[-1].datum

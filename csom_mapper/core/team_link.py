@@ -498,10 +498,12 @@ class DeltaReceiver:
 
     def team_map(self, *, datum: tuple[float, float, float] | None = None,
                  params: CsomParams | None = None) -> TeamMap | None:
-        """merge_maps over the mirrors, in team order (None: no robot's map yet)."""
+        """merge_maps over the mirrors, in team order (None: no robot's map yet, or none with
+        a datum yet: a robot's first map, before its first fix, has none)."""
         maps = [RobotMap(r, st.state) for r, st in self.streams.items() if st.state is not None]
-        return merge_maps(maps, datum=datum, params=params, cache=self._evidence) \
-            if maps else None
+        if not any(m.state.datum is not None for m in maps):
+            return None
+        return merge_maps(maps, datum=datum, params=params, cache=self._evidence)
 
     def to_dict(self) -> dict[str, Any]:
         """The base's state to autosave: each mirror at its last whole delta as a full
