@@ -59,6 +59,8 @@ __all__ = ['EvidenceCache', 'RobotMap', 'Sighting', 'TeamMap', 'TeamMergeError',
 _WAYPOINT, _VICTIM = NodeClass.WAYPOINT, NodeClass.VICTIM
 Datum = tuple[float, float, float]
 Vec3 = tuple[float, float, float]
+#: where each cell (i, j) of a robot's grid lies on the team grid
+Places = dict[tuple[int, int], tuple[int, int]]
 
 
 class TeamMergeError(ValueError):
@@ -227,14 +229,21 @@ def _cell(p: Vec3, size: float) -> tuple[int, int]:
 
 
 def _rebinned(cells: Iterable[tuple[int, ...]], cell_in: float, cell_out: float,
-              move: _Transform) -> list[tuple[int, ...]]:
-    """Cells (i, j, rest...) of one grid on the team grid, by their centres."""
+              move: _Transform,
+              where: Places | None = None) -> list[tuple[int, ...]]:
+    """Cells (i, j, rest...) of one grid on the team grid, by their centres; `where` (an
+    EvidenceCache's) remembers each cell's place, so a cell is re-expressed once."""
     if move.identity and cell_in == cell_out:
         return [tuple(c) for c in cells]
+    where = {} if where is None else where
     out = []
     for c in cells:
-        x, y, _ = move((c[0] + 0.5) * cell_in, (c[1] + 0.5) * cell_in, 0.0)
-        out.append((math.floor(x / cell_out), math.floor(y / cell_out), *c[2:]))
+        ij = (c[0], c[1])
+        place = where.get(ij)
+        if place is None:
+            x, y, _ = move((c[0] + 0.5) * cell_in, (c[1] + 0.5) * cell_in, 0.0)
+            place = where[ij] = (math.floor(x / cell_out), math.floor(y / cell_out))
+        out.append((*place, *c[2:]))
     return out
 
 
@@ -274,26 +283,12 @@ class EvidenceCache:
     keeps, per robot, datums and grids, where each of its cells went."""
 
     def __init__(self) -> None:
-        self._where: dict[tuple[str, tuple[object, ...]], dict[tuple[int, int], tuple[int, int]]]
-        self._where = {}
+        self._where: dict[tuple[str, tuple[object, ...]], Places] = {}
 
-    def rebinned(self, robot: str, cells: Iterable[tuple[int, ...]], cell_in: float,
-                 cell_out: float, move: _Transform,
-                 key: tuple[object, ...]) -> list[tuple[int, ...]]:
-        """`_rebinned(cells, cell_in, cell_out, move)`, each cell's place looked up when
-        `robot` had it before under the same `key` (its datum, the team's, both grids)."""
-        if move.identity and cell_in == cell_out:
-            return [tuple(c) for c in cells]
-        where = self._where.setdefault((robot, key), {})
-        out = []
-        for c in cells:
-            ij = (c[0], c[1])
-            place = where.get(ij)
-            if place is None:
-                x, y, _ = move((c[0] + 0.5) * cell_in, (c[1] + 0.5) * cell_in, 0.0)
-                place = where[ij] = (math.floor(x / cell_out), math.floor(y / cell_out))
-            out.append((*place, *c[2:]))
-        return out
+    def places(self, robot: str, key: tuple[object, ...]) -> Places:
+        """Where `robot`'s cells went under `key` (its datum, the team's, both grids), for
+        `_rebinned` to look up and fill."""
+        return self._where.setdefault((robot, key), {})
 
 
 def merge_maps(maps: Sequence[RobotMap], *, datum: Datum | None = None,
@@ -327,15 +322,10 @@ def merge_maps(maps: Sequence[RobotMap], *, datum: Datum | None = None,
         cell_in = m.state.params.obstacle_cell
         if cell_in > 0.0 and params.obstacle_cell > 0.0:
             move = moves[m.robot]
-            if cache is None:
-                hits = _rebinned(m.state.obstacles, cell_in, params.obstacle_cell, move)
-                cells = _rebinned(m.state.swept, cell_in, params.obstacle_cell, move)
-            else:
-                grids = (_datum_of(m), team_datum, cell_in, params.obstacle_cell)
-                hits = cache.rebinned(m.robot, m.state.obstacles, cell_in,
-                                      params.obstacle_cell, move, grids)
-                cells = cache.rebinned(m.robot, m.state.swept, cell_in, params.obstacle_cell,
-                                       move, grids)
+            where = None if cache is None else cache.places(
+                m.robot, (_datum_of(m), team_datum, cell_in, params.obstacle_cell))
+            hits = _rebinned(m.state.obstacles, cell_in, params.obstacle_cell, move, where)
+            cells = _rebinned(m.state.swept, cell_in, params.obstacle_cell, move, where)
             for i, j, n in hits:
                 obstacles[(i, j)] = obstacles.get((i, j), 0) + n
             swept.update((c[0], c[1]) for c in cells)
