@@ -60,6 +60,7 @@ from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.metrics import (
     coverage,
     duplicate_reports,
+    missed_persons,
     time_to_all_victims,
     victim_metrics,
 )
@@ -336,7 +337,7 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
     side.update(victim_metrics(apart, truth, radius=radius))
     side['duplicate_reports'] = duplicate_reports(apart, truth, radius=radius)
     side['time_to_all_victims_s'] = time_to_all_victims(apart_timeline, truth, radius=radius)
-    side['missed_persons'] = float(len(truth) - round((side['recall'] or 0.0) * len(truth)))
+    side['missed_persons'] = float(missed_persons(apart, truth, radius=radius))
     side['bytes_per_robot_min'] = per_robot
     side['raw_bytes_per_robot_min'] = raw
     side['raw_to_team_ratio'] = scores['raw_to_team_ratio']
