@@ -337,19 +337,28 @@ def run(args: argparse.Namespace) -> int:
         print(f'csom eval: {type(exc).__name__}: {exc}', file=sys.stderr)
         return 1
     summary = summarise(results)
-    table = markdown_table(summary)
     what = (f'{len(runs)} recorded runs (--bags)' if bags
             else f'scenario {options.scenario}, seeds {seeds_text} ({len(seeds)} runs)')
-    title = f'csom eval: {what}, mean ± std over the runs'
+    return _write_results(args, f'csom eval: {what}, mean ± std over the runs', summary,
+                          results_document(options, seeds, results),
+                          summary_json(options.scenario, seeds, summary),
+                          '' if args.no_figures else f' and {len(results)} figures')
+
+
+def _write_results(args: argparse.Namespace, title: str,
+                   summary: dict[str, dict[str, dict[str, float | int | None]]],
+                   document: dict[str, Any], line: dict[str, Any], wrote: str = '') -> int:
+    """results.md (the title and the summary's table) and results.json (`document`) in
+    --out, the table printed, and with --json the JSON `line` last."""
+    out: Path = args.out
+    table = markdown_table(summary)
     write_text_atomic(out / 'results.md', f'# {title}\n\n{table}\n')
-    write_text_atomic(out / 'results.json',
-                      json.dumps(results_document(options, seeds, results), indent=2) + '\n')
+    write_text_atomic(out / 'results.json', json.dumps(document, indent=2) + '\n')
     print(title)
     print(table)
-    print(f'wrote {out / "results.md"}, {out / "results.json"}'
-          + ('' if args.no_figures else f' and {len(results)} figures'))
+    print(f'wrote {out / "results.md"}, {out / "results.json"}{wrote}')
     if args.json:
-        print(json.dumps(summary_json(options.scenario, seeds, summary)))
+        print(json.dumps(line))
     return 0
 
 
@@ -373,7 +382,6 @@ def _team_options(args: argparse.Namespace, bags: list[Path] | None) -> TeamOpti
 def _run_team(args: argparse.Namespace, options: EvalOptions, team: TeamOptions,
               seeds: list[int], seeds_text: str, cluster: Cluster | None) -> int:
     """`run` with --robots: the team's runs, the table of its methods, the files."""
-    out: Path = args.out
     try:
         results = evaluate_team(options, team, seeds, workers=args.jobs, progress=_progress,
                                 cluster=cluster)
@@ -381,23 +389,15 @@ def _run_team(args: argparse.Namespace, options: EvalOptions, team: TeamOptions,
         print(f'csom eval: {type(exc).__name__}: {exc}', file=sys.stderr)
         return 1
     summary = summarise(results, methods=TEAM_METHODS, metrics=TEAM_METRICS)
-    table = markdown_table(summary)
     title = (f'csom eval: scenario {options.scenario}, seeds {seeds_text} ({len(seeds)} runs), '
              f'{team.robots} robots, comms {team.comms}, at the base; mean ± std over the runs')
     document = results_document(options, seeds, results, methods=TEAM_METHODS,
                                 metrics=TEAM_METRICS)
     document['team'] = {'robots': team.robots, 'comms': team.comms}
     document['options']['methods'] = list(TEAM_METHODS)  # what ran, not the one-robot set
-    write_text_atomic(out / 'results.md', f'# {title}\n\n{table}\n')
-    write_text_atomic(out / 'results.json', json.dumps(document, indent=2) + '\n')
-    print(title)
-    print(table)
-    print(f'wrote {out / "results.md"}, {out / "results.json"}')
-    if args.json:
-        line = summary_json(options.scenario, seeds, summary)
-        line['team'] = document['team']
-        print(json.dumps(line))
-    return 0
+    line = summary_json(options.scenario, seeds, summary)
+    line['team'] = document['team']
+    return _write_results(args, title, summary, document, line)
 
 
 def _level_progress(sweep: Sweep) -> Callable[[int, Level], None]:
