@@ -228,6 +228,21 @@ class PlanarEstimate(Protocol):
     @property
     def yaw(self) -> float: ...
 
+    @property
+    def stamp(self) -> float | None: ...
+
+    @property
+    def cov(self) -> Sequence[Sequence[float]]: ...
+
+
+class WallHeadingFinder(Protocol):
+    """Walls from the IR's hits and the heading each measures (csom_mapper/core/
+    wall_heading.py)."""
+
+    def observe(self, stamp: float, local: tuple[float, float, float],
+                hits: list[tuple[str, float, float | None]], map_yaw: float,
+                yaw_variance: float) -> Sequence[Any]: ...
+
 
 class PoseEstimator(Protocol):
     """A planar pose filter (the pipeline's `PoseFilter`); raises ValueError on bad input."""
@@ -244,9 +259,14 @@ class PoseEstimator(Protocol):
 
     def update_heading(self, stamp: float, yaw: float, variance: float) -> UpdateOutcome: ...
 
+    def update_wall_heading(self, stamp: float, yaw: float,
+                            variance: float) -> UpdateOutcome: ...
+
     def predict_turn(self, stamp: float, turn: float) -> bool: ...
 
     def state(self) -> PlanarEstimate: ...
+
+    def local_pose(self) -> tuple[float, float, float]: ...
 
 
 class OdometryPose(Protocol):
@@ -290,7 +310,8 @@ class ObservationAssembler:
 
     def __init__(self, options: AssemblerOptions, *,
                  pose_estimator: PoseEstimator | None = None,
-                 odometry_fields: OdometryFieldChooser | None = None) -> None:
+                 odometry_fields: OdometryFieldChooser | None = None,
+                 wall_heading: WallHeadingFinder | None = None) -> None:
         if options.pose_source == 'fused' and pose_estimator is None:
             raise ValueError("pose_source 'fused' needs a pose_estimator")
         self.options = options
@@ -312,6 +333,7 @@ class ObservationAssembler:
         self.position: tuple[float, float, float] | None = None
         self._estimator = pose_estimator if options.pose_source == 'fused' else None
         self._odometry_fields = odometry_fields if self._estimator is not None else None
+        self._walls = wall_heading if self._estimator is not None else None
         self._gps_fallback_var = options.gps_fallback_sigma * options.gps_fallback_sigma
         self._yaw_fallback_var = options.yaw_fallback_sigma * options.yaw_fallback_sigma
         self._started = False
@@ -402,7 +424,27 @@ class ObservationAssembler:
         if isinstance(obs, Rejection):
             return obs
         hits = self._hits()
+        if self._walls is not None:
+            self._wall_headings()
         return [hits, obs] if hits is not None else [obs]
+
+    def _wall_headings(self) -> None:
+        """The latest IR readings to the wall finder; each wall it completes is a heading
+        for the estimator (after this set's observations: they keep the pose they saw)."""
+        assert self._estimator is not None and self._walls is not None
+        est = self._estimator.state()
+        if est.stamp is None or not self._ir_angles:
+            return
+        offset = self.options.ir_offset
+        hits = []
+        for key, angle in self._ir_angles.items():
+            r = self._range.get(key, math.inf)
+            hits.append((key, angle, offset + max(r, 0.0) if math.isfinite(r) else None))
+        for wall in self._walls.observe(est.stamp, self._estimator.local_pose(), hits,
+                                        est.yaw, est.cov[2][2]):
+            self._estimator.update_wall_heading(est.stamp, wall.yaw, wall.variance)
+        est = self._estimator.state()
+        self.position = (est.x, est.y, 0.0)
 
     def _hits(self) -> ObstacleSighting | None:
         """The points the latest IR readings hit, in the map frame (None: no yaw, no geometry)."""

@@ -251,17 +251,21 @@ def test_deterministic() -> None:
     assert a.filt.counters() == b.filt.counters()
 
 
-def biased_walk(share: float, *, odometry_on: bool = True, seed: int = 7) -> tuple[
-        PoseFilter, list[float], list[float]]:
+def biased_walk(share: float, *, odometry_on: bool = True, seed: int = 7, bias_sigma: float = 0.5,
+                white_sigma: float = 0.1, window: int = 0,
+                outliers: tuple[int, ...] = ()) -> tuple[PoseFilter, list[float], list[float]]:
     """80 s of a 0.3 m/s L walk from a known start: exact odometry at 20 Hz (modelled as 1 cm
-    per metre), IMU yaw at 20 Hz, fixes at 5 Hz whose error is a bias wandering 0.5 m
-    (Gauss-Markov, 30 s) plus 0.1 m white noise, reported as the total (0.26 m^2). The
-    position errors and the bias's, per fix."""
+    per metre), IMU yaw at 20 Hz, fixes at 5 Hz whose error is a bias wandering `bias_sigma`
+    (Gauss-Markov, 30 s) plus `white_sigma` of white noise, reported as the total (0.26 m^2 by
+    default), and a 20 m jump at the fixes numbered in `outliers`. The position errors and
+    the bias's, per fix."""
     rng = np.random.default_rng(seed)
     tr = truth('L', 80.0)
-    f = PoseFilter(PoseFilterParams(gps_bias_share=share, odom_alpha_trans_trans=1e-4))
+    f = PoseFilter(PoseFilterParams(gps_bias_share=share, odom_alpha_trans_trans=1e-4,
+                                    gps_share_window=window))
+    reported = bias_sigma ** 2 + white_sigma ** 2
     f.start_at(0.0, 0.0, 0.0, 0.05 ** 2)
-    bias = rng.normal(0.0, 0.5, 2)
+    bias = rng.normal(0.0, bias_sigma, 2)
     decay = math.exp(-0.2 / 30.0)
     errors, biases = [], []
     for k, stamp in enumerate(tr.t.tolist()):
@@ -270,9 +274,11 @@ def biased_walk(share: float, *, odometry_on: bool = True, seed: int = 7) -> tup
             f.update_yaw(stamp, tr.yaw[k] + rng.normal(0.0, 0.01), 0.01 ** 2)
         if k % GPS_EVERY:
             continue
-        bias = decay * bias + 0.5 * math.sqrt(1.0 - decay * decay) * rng.normal(0.0, 1.0, 2)
-        ex, ey = bias + rng.normal(0.0, 0.1, 2)
-        f.update_gps(stamp, tr.x[k] + ex, tr.y[k] + ey, [[0.26, 0.0], [0.0, 0.26]])
+        bias = decay * bias + bias_sigma * math.sqrt(1.0 - decay * decay) * rng.normal(0.0, 1.0, 2)
+        ex, ey = bias + rng.normal(0.0, white_sigma, 2)
+        if k // GPS_EVERY in outliers:
+            ex += 20.0
+        f.update_gps(stamp, tr.x[k] + ex, tr.y[k] + ey, [[reported, 0.0], [0.0, reported]])
         st = f.state()
         errors.append(math.hypot(st.x - tr.x[k], st.y - tr.y[k]))
         biases.append(float(np.hypot(*bias)))
@@ -290,6 +296,48 @@ def test_a_wandering_gps_bias_is_estimated_not_followed() -> None:
     # the estimated bias is the fixes' offset
     bx, by = f.gps_bias()
     assert math.hypot(bx, by) == pytest.approx(biases[-1], abs=0.15)
+
+
+@pytest.mark.parametrize(('bias_sigma', 'white_sigma'), [(0.5, 0.17), (0.5, 2.0), (0.0, 0.3),
+                                                        (0.5, 0.5)])
+def test_the_bias_share_is_estimated_from_pairs_of_fixes(bias_sigma: float,
+                                                         white_sigma: float) -> None:
+    """With `gps_share_window` the share is 1 - white / reported, the white variance from
+    consecutive fixes less the odometry between them: 0.9 for a 0.5 m bias under 0.17 m of
+    white noise (the sim's realistic receiver at 0.3 m uniform), 0.06 under 2 m, 0 without a
+    bias; whatever the prior."""
+    truth_share = bias_sigma ** 2 / (bias_sigma ** 2 + white_sigma ** 2)
+    for prior in (0.0, 0.5, 0.9):
+        f, _, _ = biased_walk(prior, bias_sigma=bias_sigma, white_sigma=white_sigma, window=500)
+        assert f.gps_share() == pytest.approx(truth_share, abs=0.08)
+
+
+def test_the_estimated_share_starts_from_the_prior_and_ignores_outliers() -> None:
+    """Before 20 pairs the prior holds, then the pairs' white variance sets it; a 20 m jump
+    is gated out and makes no pair, so the estimate stays what it is without the jump."""
+    f = PoseFilter(PoseFilterParams(gps_bias_share=0.7, gps_share_window=100))
+    f.start_at(0.0, 0.0, 0.0, 0.01)
+    for k in range(21):  # 21 fixes 0.2 m either side of the odometry: 20 pairs
+        f.predict_odometry(0.2 * k, 0.06 * k, 0.0, 0.0)
+        f.update_yaw(0.2 * k, 0.0, 1e-4)
+        assert f.gps_share() == (0.7 if k else 0.0)  # the first fix: the heading unknown yet
+        f.update_gps(0.2 * k, 0.06 * k + 0.2 * (-1) ** k, 0.0, [[0.1, 0.0], [0.0, 0.1]])
+    # each pair differs by 0.4 m east and 0 north: white variance 0.16 / 2 / 2, share 0.6
+    assert f.gps_share() == pytest.approx(0.6, abs=1e-9)
+    clean, _, _ = biased_walk(0.5, window=500, seed=3)
+    jumped, _, _ = biased_walk(0.5, window=500, seed=3, outliers=(150,))
+    assert jumped.counters().gps_rejected >= 1
+    # two pairs fewer (the jump's, before and after), never the jump's 400 m^2
+    assert jumped.gps_share() == pytest.approx(clean.gps_share(), abs=0.02)
+    assert clean.gps_share() > 0.85
+
+
+def test_without_the_window_the_share_is_the_prior_throughout() -> None:
+    """`gps_share_window` 0 (the default) is the fixed share, bit for bit."""
+    f, errors, _ = biased_walk(0.5)
+    g, errors_g, _ = biased_walk(0.5, window=0)
+    assert f.gps_share() == 0.5
+    assert errors == errors_g
 
 
 def test_without_odometry_the_bias_share_changes_nothing() -> None:

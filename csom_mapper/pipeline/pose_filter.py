@@ -60,6 +60,20 @@ transform (`map_from_odom`). The decisions:
   re-initialisation) sets p = fix - bias with the bias at its prior: P_pp = R_white + B,
   P_pb = -B. With share 0 the bias states stay 0 and the filter is the white-noise EKF
   robot_localization runs.
+- The bias's share, estimated (`gps_share_window` > 0). Receivers report their total error,
+  and how much of it is slow depends on the receiver and the site: a fixed share that is right
+  at 0.3 m (a 0.5 m bias under 0.17 m of white noise: 0.9) is wrong at 2 m (0.06), and a share
+  too low lets the filter follow a wandering bias into walls. Two consecutive accepted fixes
+  (at most `_PAIR_GAP` apart, odometry carrying the position between them) differ by the
+  robot's motion, which the odometry measures to millimetres over a fix period, by the bias's
+  change (1 - a^2 of its variance, 1 % at 5 Hz and 30 s) and by two draws of the white noise.
+  So the difference less the odometry's motion is the white noise's, twice its variance; the
+  mean square over the last `gps_share_window` pairs (both axes; a mean, not a median, so that
+  uniform and Gaussian noise alike give their variance, each square capped at the 1-dof gate
+  of twice the reported variance) gives the white variance, and the share is 1 - white /
+  reported, within [0, 0.99]. The prior `gps_bias_share` holds until 20 pairs are in. A
+  rejected fix, a reset, or odometry that lost its reference ends a pair. With the window 0
+  (the default) the share is `gps_bias_share` throughout, bit for bit.
 - Gating. Squared Mahalanobis distance of the innovation against the chi-square quantile of
   `gate_probability` (2 dof for a fix, 1 dof for a yaw; 0.999 gives 13.82 and 10.83).
 - Lock-out rule. A rejected fix starts (or extends) a run; it extends the run when its
@@ -145,6 +159,9 @@ __all__ = ['FilterCounters', 'Pose2D', 'PoseEstimate', 'PoseFilter', 'PoseFilter
 _TWO_PI: Final = 2.0 * math.pi
 _MATRIX_TOLERANCE: Final = 1e-9  # relative to the largest diagonal entry
 _HEADING_KNOWN: Final = 0.1 ** 2  # rad^2: the GPS bias is estimated only with a known heading
+_PAIR_GAP: Final = 2.0  # s: two fixes further apart make no pair for the share's estimate
+_PAIRS_NEEDED: Final = 20  # pairs before the estimated share replaces the prior
+_MAX_SHARE: Final = 0.99  # gps_bias_share's own upper bound
 _N: Final = 7  # states: x, y, yaw, GPS bias east, north, gyro bias, gyro scale error
 
 
@@ -195,6 +212,10 @@ class PoseFilterParams:
         'gps_bias_tau), estimated as two more states; 0: white noise only', low=0.0, high=0.99)
     gps_bias_tau: float = param_field(
         30.0, 'time constant (s) of the GPS bias', low=0.0, high=1e6, low_open=True)
+    gps_share_window: int = param_field(
+        0, "estimate the bias's share from the last this many pairs of consecutive fixes (their "
+        'difference against the odometry between them is white noise only); 0: the share is '
+        'gps_bias_share throughout', low=0, high=100_000)
     # a consumer MEMS gyro (MPU-6050 class): noise density 0.005 deg/s/sqrt(Hz), 8.7e-5
     # rad/sqrt(s), taken five times over for a chassis shaken on rubble; a calibration at rest
     # leaves a bias of about 0.0005 rad/s, taken twice over
@@ -274,6 +295,8 @@ class FilterCounters(NamedTuple):
     turn_gaps: int = 0
     heading_accepted: int = 0
     heading_rejected: int = 0
+    wall_accepted: int = 0
+    wall_rejected: int = 0
 
 
 class _Run(NamedTuple):
@@ -325,6 +348,15 @@ class PoseFilter:
         self._fix_gate = chi2_quantile(p.gate_probability, 2)
         self._yaw_gate = chi2_quantile(p.gate_probability, 1)
         self._bias_share = p.gps_bias_share
+        # the share's estimate: the last fix and the position after it (both None when the
+        # next fix makes no pair), and the squared white differences of the window
+        self._pair_from: tuple[float, float, float, float, float, float] | None = None
+        self._white_sq: deque[float] = deque(maxlen=2 * p.gps_share_window)
+        self._dead_east = self._dead_north = 0.0  # the odometry's motion summed (m, in map)
+        self._share_taken = 0.0  # the bias's share of the last fix's variance
+        # the robot's dead reckoning alone (the filter's motion, never its updates): a frame
+        # that drifts over minutes but holds over seconds, for shapes seen along the way
+        self._local_x = self._local_y = self._local_yaw = 0.0
         # the state (x, y, yaw, bias east, bias north), and its 5x5 covariance
         self._x = self._y = self._yaw = 0.0
         self._bias_east = self._bias_north = 0.0
@@ -384,6 +416,7 @@ class PoseFilter:
         self._counts['odometry'] += 1
         self._age_bias(stamp)
         if ref is None or self._walked:
+            self._pair_from = None  # the motion since the last fix is not all in the state
             if ref is None and not self._yaw_measured:
                 self._yaw = _wrap(yaw)
             self._walked = False
@@ -427,7 +460,13 @@ class PoseFilter:
         r2[2] += qtt
         self._x += mx
         self._y += my
+        self._dead_east += mx
+        self._dead_north += my
         self._yaw = _wrap(self._yaw + dyaw)
+        lc, ls = math.cos(self._local_yaw), math.sin(self._local_yaw)
+        self._local_x += lc * dx - ls * dy
+        self._local_y += ls * dx + lc * dy
+        self._local_yaw = _wrap(self._local_yaw + dyaw)
         self._noise_added_to = stamp
 
     def predict_turn(self, stamp: float, turn: float) -> bool:
@@ -460,7 +499,9 @@ class PoseFilter:
             row[2] -= dt * row[5] + turn * row[6]
         r2[2] += p.gyro_arw * p.gyro_arw * dt
         r5[5] += p.gyro_bias_walk * p.gyro_bias_walk * dt
-        self._yaw = _wrap(self._yaw + turn * (1.0 - self._gyro_scale) - self._gyro_bias * dt)
+        step = turn * (1.0 - self._gyro_scale) - self._gyro_bias * dt
+        self._yaw = _wrap(self._yaw + step)
+        self._local_yaw = _wrap(self._local_yaw + step)
         return True
 
     def update_gps(self, stamp: float, east: float, north: float,
@@ -473,11 +514,17 @@ class PoseFilter:
         # without odometry, or while the heading is unknown, position and bias cannot be told
         # apart (odometry pins only the position's increments, and only along a known
         # heading): the fix is then taken as white noise, its whole variance
-        share = (self._bias_share if self._propagate_without_odometry(stamp)
-                 and self._covariance[2][2] <= _HEADING_KNOWN else 0.0)
+        carried = self._propagate_without_odometry(stamp)
+        estimating = self.params.gps_share_window > 0
+        if estimating:
+            self._pair_with(stamp, east, north, carried)
+        known = carried and self._covariance[2][2] <= _HEADING_KNOWN
+        share = (self._estimated_share(r) if estimating else self._bias_share) if known else 0.0
+        self._share_taken = share
         self._age_bias(stamp)
         rw = (r[0] * (1.0 - share), r[1] * (1.0 - share), r[2] * (1.0 - share))
-        if share > 0.0:
+        # an estimated share of 0 still sets the bias's covariance (to 0): the bias then decays
+        if share > 0.0 or (estimating and known and self._bias_known):
             self._bias_covariance = ((r[0] * share, r[1] * share), (r[1] * share, r[2] * share))
             if not self._bias_known:
                 self._bias_known = True
@@ -511,6 +558,7 @@ class PoseFilter:
                 self._counts['gps_resets'] += 1
                 return UpdateResult(True, d2, True)
             self._gps_run = run
+            self._pair_from = None  # a rejected fix makes no pair with the next
             self._counts['gps_rejected'] += 1
             return UpdateResult(False, d2, False)
         det = s11 * s22 - s12 * s12
@@ -531,6 +579,11 @@ class PoseFilter:
         self._covariance = rows if n == _N else (
             [[*row, 0.0, 0.0] for row in rows] + [[0.0] * _N, [0.0] * _N])
         self._gps_run = None
+        if estimating and carried:
+            # a white difference is two draws of at most the reported variance: one beyond
+            # the 1-dof gate of that is no white noise (an outlier the fix gate let through)
+            cap = self._yaw_gate * (r[0] + r[2])
+            self._pair_from = (stamp, east, north, self._dead_east, self._dead_north, cap)
         self._counts['gps_accepted'] += 1
         return UpdateResult(True, d2, False)
 
@@ -538,14 +591,20 @@ class PoseFilter:
         """An absolute yaw in `map` (rad, e.g. an ENU IMU orientation) with its variance."""
         return self._update_yaw(stamp, yaw, variance, heading=False)
 
+    def update_wall_heading(self, stamp: float, yaw: float, variance: float) -> UpdateResult:
+        """A heading from a wall along one of the building's axes (pipeline/wall_heading.py):
+        gated as a yaw, but never a run (a wall off the axes must not re-initialise the yaw)."""
+        return self._update_yaw(stamp, yaw, variance, heading=True, counter='wall')
+
     def update_heading(self, stamp: float, yaw: float, variance: float) -> UpdateResult:
         """A magnetometer's absolute heading in `map` (rad) with its variance: gated as a yaw,
         but a refused one never starts a run (module docstring, Magnetometer)."""
         return self._update_yaw(stamp, yaw, variance, heading=True)
 
     def _update_yaw(self, stamp: float, yaw: float, variance: float, *,
-                    heading: bool) -> UpdateResult:
-        """The absolute yaw's update; `heading`: the magnetometer's (no lock-out rule)."""
+                    heading: bool, counter: str = 'heading') -> UpdateResult:
+        """The absolute yaw's update; `heading`: the magnetometer's or a wall's (no lock-out
+        rule; the magnetometer's `counter` also asks for a steady field)."""
         stamp = self._checked_stamp(stamp)
         yaw, variance = _finite('yaw', yaw, variance)
         if not variance > 0.0:
@@ -558,8 +617,9 @@ class PoseFilter:
         nu = _wrap(yaw - self._yaw)
         s = ptt + variance
         d2 = nu * nu / s
-        if heading and (not self._steady_field(stamp, nu, variance) or d2 > self._yaw_gate):
-            self._counts['heading_rejected'] += 1
+        if heading and ((counter == 'heading' and not self._steady_field(stamp, nu, variance))
+                        or d2 > self._yaw_gate):
+            self._counts[f'{counter}_rejected'] += 1
             return UpdateResult(False, d2, False)
         if d2 > self._yaw_gate:
             run = self._yaw_run
@@ -595,7 +655,7 @@ class PoseFilter:
                 row[j] -= g * col[j]
         self._yaw_measured = True
         if heading:
-            self._counts['heading_accepted'] += 1
+            self._counts[f'{counter}_accepted'] += 1
             return UpdateResult(True, d2, False)
         self._yaw_run = None
         self._counts['yaw_accepted'] += 1
@@ -622,6 +682,17 @@ class PoseFilter:
     def gps_bias(self) -> tuple[float, float]:
         """The estimated GPS bias (east, north, m): a fix reads position + bias + noise."""
         return (self._bias_east, self._bias_north)
+
+    def local_pose(self) -> Pose2D:
+        """The dead reckoning alone (the filter's own motion from odometry and gyro, never an
+        update's correction), from (0, 0, 0): it drifts over minutes but not over the seconds a
+        wall takes to pass; the map's yaw less its yaw turns it into `map`."""
+        return Pose2D(self._local_x, self._local_y, self._local_yaw)
+
+    def gps_share(self) -> float:
+        """The bias's share of the last fix's reported variance (0 when that fix was taken as
+        white noise: no odometry, or an unknown heading; estimated with gps_share_window)."""
+        return self._share_taken
 
     def position_sigma(self) -> float:
         """The square root of the largest eigenvalue of the position covariance (m)."""
@@ -714,6 +785,29 @@ class PoseFilter:
         pm[3][4] += grow * b01
         pm[4][3] += grow * b10
         pm[4][4] += grow * b11
+
+    def _pair_with(self, stamp: float, east: float, north: float, carried: bool) -> None:
+        """The white noise of this fix and the last: their difference less the odometry's
+        motion between them, squared per axis, into the share's window."""
+        last, self._pair_from = self._pair_from, None
+        if last is None or not carried:
+            return
+        t0, e0, n0, de0, dn0, cap = last
+        if stamp - t0 > _PAIR_GAP:
+            return
+        self._white_sq.append(min(cap, ((east - e0) - (self._dead_east - de0)) ** 2))
+        self._white_sq.append(min(cap, ((north - n0) - (self._dead_north - dn0)) ** 2))
+
+    def _estimated_share(self, r: tuple[float, float, float]) -> float:
+        """The bias's share of this fix's reported variance: 1 - white / reported, the white
+        variance half the window's mean squared difference; the prior `gps_bias_share` until
+        the window holds `_PAIRS_NEEDED` pairs."""
+        window = self._white_sq
+        if len(window) < 2 * min(_PAIRS_NEEDED, self.params.gps_share_window):
+            return self._bias_share
+        white = 0.5 * math.fsum(window) / len(window)
+        share = 1.0 - white / (0.5 * (r[0] + r[2]))
+        return min(_MAX_SHARE, max(0.0, share))
 
     def _propagate_without_odometry(self, stamp: float) -> bool:
         """The random walk of GPS-only mode, when no odometry came within the timeout;

@@ -43,6 +43,7 @@ from csom_mapper.core.errors import CsomError
 from csom_mapper.core.observation import CameraSighting, ObstacleSighting
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
+from csom_mapper.core.wall_heading import WallHeading
 from csom_mapper.pipeline.pose_filter import PoseEstimate, PoseFilter, PoseFilterParams
 from csom_mapper.pipeline.settings import (
     PERSON_SETTINGS,
@@ -102,6 +103,9 @@ class SessionOptions:
     gyro_bias_walk: float = setting('gyro_bias_walk').default
     gps_bias_share: float = setting('gps_bias_share').default
     gps_bias_tau: float = setting('gps_bias_tau').default
+    gps_share_window: int = setting('gps_share_window').default
+    wall_heading: str = setting('wall_heading').default
+    wall_axis: float = setting('wall_axis').default
     odometry_fields: str = setting('odometry_fields').default
     odometry_speed_scale: float = setting('odometry_speed_scale').default
     odometry_speed_scale_auto: bool = setting('odometry_speed_scale_auto').default
@@ -200,6 +204,7 @@ class MappingSession:
         # the session keeps the filter it hands the assembler, to read its full estimate
         self._pose_filter = PoseFilter(PoseFilterParams(
             gps_bias_share=o.gps_bias_share, gps_bias_tau=o.gps_bias_tau,
+            gps_share_window=o.gps_share_window,
             gyro_arw=o.gyro_arw, gyro_scale_error=o.gyro_scale_error,
             gyro_bias_sigma=o.gyro_bias_sigma, gyro_bias_walk=o.gyro_bias_walk)
         ) if o.pose_source == 'fused' else None
@@ -215,7 +220,9 @@ class MappingSession:
             imu_mode=o.imu_mode, imu_relative=o.imu_relative,
             ir_angles=o.ir_angles if len(o.ir_angles) == len(o.ir_keys) else (),
             ir_offset=o.ir_offset, person=o.person, person_class=o.person_class,
-        ), pose_estimator=self._pose_filter, odometry_fields=self.odometry_fields)
+        ), pose_estimator=self._pose_filter, odometry_fields=self.odometry_fields,
+            wall_heading=None if o.wall_heading == 'off' else WallHeading(
+                axis_deg=o.wall_axis if o.wall_heading == 'axis' else None))
 
     @property
     def rejections(self) -> dict[str, int]:

@@ -28,6 +28,7 @@ from typing import Any, Final
 
 from csom_mapper.core.param_spec import ParamSpec, field_specs, param_spec
 from csom_mapper.core.params import CsomParams
+from csom_mapper.core.wall_heading import WALL_HEADING_MODES
 from csom_mapper.pipeline.pose_filter import PoseFilterParams
 from csom_mapper.pipeline.twist_odometry import ODOMETRY_FIELDS
 from msg_defs import contract
@@ -93,6 +94,18 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              '(0 = white only, as robot_localization)', scope='session', low=0.0, high=0.99),
     _setting('gps_bias_tau', _FILTER.gps_bias_tau, 'time constant (s) of that bias '
              '(Gauss-Markov)', scope='session', low=0.0, low_open=True),
+    _setting('gps_share_window', _FILTER.gps_share_window, "for 'fused' with odometry: "
+             "estimate the bias's share from the last this many pairs of consecutive fixes "
+             '(their difference less the odometry between them is white noise); 0 = '
+             'gps_bias_share throughout', scope='session', low=0, high=100_000),
+    _setting('wall_heading', 'off', "for 'fused': the IR's hits along straight walls as a "
+             "heading reference (walls run along the building's axes, 90 degrees apart: "
+             "csom_mapper/core/wall_heading.py): 'off', 'auto' (the axes learnt from the first "
+             "walls) or 'axis' (the axes at wall_axis)", scope='session',
+             choices=WALL_HEADING_MODES),
+    _setting('wall_axis', 0.0, "for wall_heading 'axis': the building's axes (deg from "
+             'east, counter-clockwise; they repeat every 90)', scope='session', low=-360.0,
+             high=360.0),
     _setting('odometry_fields', 'auto', "for 'fused': which fields of the Odometry are "
              "used, as robot_localization's odom0_config: 'pose' (x, y, yaw, by their "
              "increments), 'twist' (vx, vy, vyaw integrated in child_frame_id, base_link when "

@@ -1,0 +1,143 @@
+"""The wall heading: straight walls seen by the IR measure the heading against the building's
+axes; corners, rubble, short walls and walls off the axes measure nothing."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from csom_mapper.core.wall_heading import WallHeading, WallHeadingParams, WallSighting
+from csom_mapper.pipeline.pose_filter import PoseFilter, PoseFilterParams
+
+LEFT = math.pi / 2
+
+
+def drive_along(finder: WallHeading, wall_y: float, *, steps: int = 40, speed: float = 0.03,
+                map_yaw: float = 0.0, yaw_variance: float = 1e-4, local_yaw: float = 0.0,
+                start: float = 0.0, noise: float = 0.0, seed: int = 0) -> list[WallSighting]:
+    """The robot drives along the local x axis at 0.3 m/s (10 Hz), its left beam hitting a
+    wall at y = `wall_y` of its dead-reckoning frame (whose yaw is `local_yaw`); the walls
+    found, with the filter's map yaw `map_yaw`."""
+    rng = np.random.default_rng(seed)
+    out: list[WallSighting] = []
+    c, s = math.cos(local_yaw), math.sin(local_yaw)
+    for k in range(steps):
+        t = start + 0.1 * k
+        ax = speed * k  # along the wall, in the wall's frame
+        x, y = c * ax, s * ax
+        d = wall_y + float(rng.uniform(-noise, noise))
+        out += finder.observe(t, (x, y, local_yaw), [('left', LEFT, d), ('front', 0.0, None)],
+                              map_yaw, yaw_variance)
+    return out
+
+
+def test_a_straight_wall_measures_the_heading_error() -> None:
+    """The map's yaw 0.05 rad off a wall along the axis: the wall says the heading is 0."""
+    finder = WallHeading(axis_deg=0.0)
+    walls = drive_along(finder, 0.4, map_yaw=0.05)
+    assert len(walls) >= 2
+    for w in walls:
+        assert w.yaw == pytest.approx(0.0, abs=1e-9)
+        assert w.local_direction == pytest.approx(0.0, abs=1e-9) or \
+            w.local_direction == pytest.approx(math.pi, abs=1e-9)
+        # the wall's straying from the axes, and the line's own: 12 sigma^2 / (n span^2)
+        # with sigma the IR's 3 mm, n >= 11 hits and a span of 0.3 m or more
+        assert math.radians(1.0) ** 2 < w.variance < math.radians(1.0) ** 2 + 1.1e-4
+
+
+def test_the_axes_repeat_every_90_degrees() -> None:
+    """A wall along north (local yaw 90 deg) measures against the same axes."""
+    finder = WallHeading(axis_deg=0.0)
+    walls = drive_along(finder, 0.4, local_yaw=math.pi / 2, map_yaw=math.pi / 2 - 0.03)
+    assert walls and all(w.yaw == pytest.approx(math.pi / 2, abs=1e-9) for w in walls)
+
+
+def test_the_axes_are_learnt_while_the_heading_is_good() -> None:
+    """'auto': nothing is measured until `learn_lines` walls gave the axes (a building at
+    30 degrees); a heading sigma above `learn_yaw_sigma` teaches nothing."""
+    finder = WallHeading(WallHeadingParams(learn_lines=3))
+    tilt = math.radians(30.0)
+    assert drive_along(finder, 0.4, local_yaw=tilt, map_yaw=tilt,
+                       yaw_variance=math.radians(5.0) ** 2) == []
+    assert finder.axis is None
+    assert finder.walls >= 1
+    learnt = drive_along(finder, 0.4, local_yaw=tilt, map_yaw=tilt, steps=120, start=10.0)
+    assert finder.axis == pytest.approx(tilt, abs=1e-9)
+    assert learnt  # the walls after the third measure
+    later = drive_along(finder, 0.4, local_yaw=tilt, map_yaw=tilt + 0.02, start=30.0)
+    assert later and all(w.yaw == pytest.approx(tilt, abs=1e-9) for w in later)
+
+
+def test_short_walls_rubble_and_no_hits_measure_nothing() -> None:
+    """A wall shorter than `min_span`, hits scattered 3 cm off a line, a beam that reads
+    nothing: no wall."""
+    assert drive_along(WallHeading(axis_deg=0.0), 0.4, steps=9) == []  # 0.24 m
+    assert drive_along(WallHeading(axis_deg=0.0), 0.4, noise=0.05, steps=60) == []
+    finder = WallHeading(axis_deg=0.0)
+    for k in range(60):
+        assert finder.observe(0.1 * k, (0.03 * k, 0.0, 0.0), [('left', LEFT, None)], 0.0,
+                              1e-4) == []
+    assert finder.walls == 0
+
+
+def test_a_corner_is_not_a_wall_but_the_wall_after_it_is() -> None:
+    """Hits along a wall, then round a corner: the mixed window is no line; once the second
+    wall fills the window it is one, along the other axis."""
+    finder = WallHeading(WallHeadingParams(min_points=8, window_s=4.0), axis_deg=0.0)
+    out = []
+    for k in range(80):
+        t = 0.1 * k
+        if k < 8:  # the first wall, 0.21 m of it: too short alone
+            point = (0.03 * k, 0.4)
+        else:  # round the corner: the next wall runs north, 4 cm beyond the first's end
+            point = (0.25, 0.4 + 0.03 * (k - 7))
+        # the robot stands still and its beam sweeps (its local pose at the origin, yaw 0)
+        d = math.hypot(*point)
+        angle = math.atan2(point[1], point[0])
+        out += finder.observe(t, (0.0, 0.0, 0.0), [('left', angle, d)], 0.01, 1e-4)
+    assert out
+    assert all(abs(math.remainder(w.local_direction - math.pi / 2, math.pi)) < 1e-6
+               for w in out)
+    assert all(w.yaw == pytest.approx(0.0, abs=1e-9) for w in out)
+
+
+def test_the_filter_takes_a_wall_heading_and_gates_one_off_the_axes() -> None:
+    """A wall 0.02 rad off pulls the yaw; one 0.5 rad off (a wall that is not on the axes)
+    is refused and counted, and no number of them re-initialises the yaw."""
+    f = PoseFilter(PoseFilterParams())
+    f.start_at(0.0, 0.0, 0.0, 0.01)
+    f.predict_odometry(0.0, 0.0, 0.0, 0.0)  # odometry: the yaw is no GPS-only random walk
+    f.update_yaw(0.0, 0.0, 1e-4)
+    r = f.update_wall_heading(0.1, 0.02, 1e-4)
+    assert r.accepted and 0.005 < f.state().yaw < 0.02
+    yaw = f.state().yaw
+    for k in range(20):
+        f.predict_odometry(0.2 + 0.1 * k, 0.0, 0.0, 0.0)
+        assert not f.update_wall_heading(0.2 + 0.1 * k, 0.5, 1e-4).accepted
+    assert f.state().yaw == yaw
+    counts = f.counters()
+    assert (counts.wall_accepted, counts.wall_rejected) == (1, 20)
+    assert (counts.heading_accepted, counts.yaw_resets) == (0, 0)
+
+
+def test_the_local_pose_is_the_motion_alone() -> None:
+    """The dead-reckoning frame follows the odometry and the gyro, never a fix's correction."""
+    f = PoseFilter(PoseFilterParams())
+    f.start_at(0.0, 0.0, 0.0, 0.01)
+    f.update_yaw(0.0, 0.0, 1e-4)
+    for k in range(1, 11):
+        f.predict_odometry(0.1 * k, 0.1 * k, 0.0, 0.0)
+    f.update_gps(1.0, 1.5, 0.3, [[0.09, 0.0], [0.0, 0.09]])
+    assert f.state().x > 0.95  # the fix pulled the estimate
+    local = f.local_pose()  # from the first odometry pose (the reference) on: 0.9 m
+    assert (local.x, local.y, local.yaw) == pytest.approx((0.9, 0.0, 0.0), abs=1e-12)
+
+
+def test_bad_params_are_refused() -> None:
+    """Each tunable's range is checked."""
+    with pytest.raises(ValueError, match='min_points'):
+        WallHeadingParams(min_points=1)
+    with pytest.raises(ValueError, match='wall_sigma'):
+        WallHeadingParams(wall_sigma=0.0)
