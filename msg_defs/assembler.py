@@ -239,6 +239,12 @@ class WallHeadingFinder(Protocol):
     """Walls from the IR's hits and the heading each measures (csom_mapper/core/
     wall_heading.py)."""
 
+    @property
+    def axis(self) -> float | None: ...
+
+    @property
+    def walls(self) -> int: ...
+
     def observe(self, stamp: float, local: tuple[float, float, float],
                 hits: list[tuple[str, float, float | None]], map_yaw: float,
                 yaw_variance: float) -> Sequence[Any]: ...
@@ -266,7 +272,7 @@ class PoseEstimator(Protocol):
 
     def state(self) -> PlanarEstimate: ...
 
-    def local_pose(self) -> tuple[float, float, float]: ...
+    def local_pose(self) -> tuple[float, float, float] | None: ...
 
 
 class OdometryPose(Protocol):
@@ -334,6 +340,7 @@ class ObservationAssembler:
         self._estimator = pose_estimator if options.pose_source == 'fused' else None
         self._odometry_fields = odometry_fields if self._estimator is not None else None
         self._walls = wall_heading if self._estimator is not None else None
+        self._axis_said = False
         self._gps_fallback_var = options.gps_fallback_sigma * options.gps_fallback_sigma
         self._yaw_fallback_var = options.yaw_fallback_sigma * options.yaw_fallback_sigma
         self._started = False
@@ -349,6 +356,11 @@ class ObservationAssembler:
         self.notes: list[str] = []
         self._gamma: dict[str, float] = {}
         self._fresh: set[str] = set()
+
+    @property
+    def wall_heading(self) -> WallHeadingFinder | None:
+        """The wall finder the fused pose takes headings from (None: `wall_heading` off)."""
+        return self._walls
 
     @property
     def imu_use(self) -> str | None:
@@ -433,16 +445,20 @@ class ObservationAssembler:
         for the estimator (after this set's observations: they keep the pose they saw)."""
         assert self._estimator is not None and self._walls is not None
         est = self._estimator.state()
-        if est.stamp is None or not self._ir_angles:
+        local = self._estimator.local_pose()
+        if est.stamp is None or local is None or not self._ir_angles:
             return
         offset = self.options.ir_offset
         hits = []
         for key, angle in self._ir_angles.items():
             r = self._range.get(key, math.inf)
             hits.append((key, angle, offset + max(r, 0.0) if math.isfinite(r) else None))
-        for wall in self._walls.observe(est.stamp, self._estimator.local_pose(), hits,
-                                        est.yaw, est.cov[2][2]):
+        for wall in self._walls.observe(est.stamp, local, hits, est.yaw, est.cov[2][2]):
             self._estimator.update_wall_heading(est.stamp, wall.yaw, wall.variance)
+        if not self._axis_said and self._walls.axis is not None:
+            self._axis_said = True
+            self._note(f"walls: the building's axes at {math.degrees(self._walls.axis):.1f} "
+                       f'deg, the heading held to its walls from here')
         est = self._estimator.state()
         self.position = (est.x, est.y, 0.0)
 

@@ -3,13 +3,17 @@ axes; corners, rubble, short walls and walls off the axes measure nothing."""
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from csom_mapper import cli
 from csom_mapper.core.wall_heading import WallHeading, WallHeadingParams, WallSighting
 from csom_mapper.pipeline.pose_filter import PoseFilter, PoseFilterParams
+from csom_mapper.pipeline.simulate import BAG_DIR, RUN_FILE
 
 LEFT = math.pi / 2
 
@@ -89,10 +93,9 @@ def test_a_corner_is_not_a_wall_but_the_wall_after_it_is() -> None:
     out = []
     for k in range(80):
         t = 0.1 * k
-        if k < 8:  # the first wall, 0.21 m of it: too short alone
-            point = (0.03 * k, 0.4)
-        else:  # round the corner: the next wall runs north, 4 cm beyond the first's end
-            point = (0.25, 0.4 + 0.03 * (k - 7))
+        # the first wall, 0.21 m of it (too short alone), then round the corner the next
+        # runs north, 4 cm beyond the first's end
+        point = (0.03 * k, 0.4) if k < 8 else (0.25, 0.4 + 0.03 * (k - 7))
         # the robot stands still and its beam sweeps (its local pose at the origin, yaw 0)
         d = math.hypot(*point)
         angle = math.atan2(point[1], point[0])
@@ -132,7 +135,10 @@ def test_the_local_pose_is_the_motion_alone() -> None:
     f.update_gps(1.0, 1.5, 0.3, [[0.09, 0.0], [0.0, 0.09]])
     assert f.state().x > 0.95  # the fix pulled the estimate
     local = f.local_pose()  # from the first odometry pose (the reference) on: 0.9 m
+    assert local is not None
     assert (local.x, local.y, local.yaw) == pytest.approx((0.9, 0.0, 0.0), abs=1e-12)
+    f.update_gps(2.5, 1.0, 0.0, [[0.09, 0.0], [0.0, 0.09]])  # 1.5 s without odometry
+    assert f.local_pose() is None
 
 
 def test_bad_params_are_refused() -> None:
@@ -141,3 +147,42 @@ def test_bad_params_are_refused() -> None:
         WallHeadingParams(min_points=1)
     with pytest.raises(ValueError, match='wall_sigma'):
         WallHeadingParams(wall_sigma=0.0)
+
+
+def test_a_wall_off_the_axes_does_not_tilt_the_learnt_axes() -> None:
+    """'auto' with a leaning slab among the first walls: the axes come from the walls that
+    agree (modulo 90 degrees), not from their mean with the slab."""
+    finder = WallHeading(WallHeadingParams(learn_lines=4))
+    t = 0.0
+    for yaw in (0.0, math.radians(30.0), math.pi / 2, 0.0):
+        drive_along(finder, 0.4, steps=12, local_yaw=yaw, map_yaw=yaw, start=t)
+        t += 10.0
+    assert finder.walls == 4
+    assert finder.axis == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.slow
+def test_a_drifting_gyro_is_held_to_the_walls_in_a_replay(tmp_path: Path) -> None:
+    """The paper world with the realistic gyro and wheels: `csom replay --wall-heading auto`
+    learns the world's axes (0 deg) from its walls, fuses their headings, and the fused
+    heading ends closer to the truth than without them; off, the report has no walls."""
+    run = tmp_path / 'run'
+    assert cli.main(['simulate', '--duration', '60', '--quiet', '--camera-rate', '0',
+                     '--imu-faults', 'realistic', '--odom-faults', 'realistic', '--seed', '2',
+                     '--out', str(run)]) == 0
+    truth_yaw = json.loads((run / RUN_FILE).read_text())['trajectory'][-1][3]
+    reports = {}
+    for mode in ('off', 'auto'):
+        out = tmp_path / mode
+        assert cli.main(['replay', str(run / BAG_DIR), '--pose-source', 'fused',
+                         '--wall-heading', mode, '--no-figure',
+                         '--out', str(out)]) == 0
+        reports[mode] = json.loads((out / 'replay.json').read_text())
+    assert reports['off']['walls'] == {}
+    walls = reports['auto']['walls']
+    assert walls['walls'] >= 20 and walls['accepted'] >= 10
+    assert walls['axis_deg'] == pytest.approx(0.0, abs=1.0) or \
+        walls['axis_deg'] == pytest.approx(90.0, abs=1.0)
+    errors = {mode: abs(math.remainder(r['final_pose']['yaw'] - truth_yaw, 2 * math.pi))
+              for mode, r in reports.items()}
+    assert errors['auto'] < errors['off']

@@ -200,6 +200,11 @@ def _print_result(result: ReplayResult, out: Path) -> None:
     if r.get('heading'):
         print(f'  magnetometer headings: {r["heading"]["accepted"]} fused, '
               f'{r["heading"]["rejected"]} gated out')
+    if r.get('walls'):
+        w = r['walls']
+        axis = 'not learnt' if w['axis_deg'] is None else f"axes at {w['axis_deg']} deg"
+        print(f"  wall headings: {w['walls']} walls seen, {w['accepted']} fused, "
+              f"{w['rejected']} gated out ({axis})")
     print(f'  map: {r["nodes"]} nodes ({r["waypoints"]} waypoints, {r["victims"]} victims, '
           f'{r["reachable_victims"]} reachable), {r["edges"]} edges ({r["trusted_edges"]} '
           'trusted)')

@@ -24,10 +24,12 @@ How:
   12 sigma^2 / (n span^2) (a line through n points spread over the span, sigma the RMS
   residual or the IR's noise, `range_sigma`, whichever is larger). The beam then starts over: each
   hit is in one wall only, so two walls are independent measurements.
-- The axes: `axis` in degrees (the building's axes, 90 degrees apart, in `map`), or learnt
-  ('auto') as the circular mean of four times the first `learn_lines` walls' directions in
-  `map`, taken only while the heading's sigma is within `learn_yaw_sigma` degrees (early in a
-  run, before the gyro drifted).
+- The axes: `axis` in degrees (the building's axes, 90 degrees apart, in `map`: from its
+  plan, or an aerial image of its footprint), or learnt ('auto') from the first
+  `learn_lines` walls' directions in `map`, taken only while the heading's sigma is within
+  `learn_yaw_sigma` degrees (early in a run, before the gyro drifted): the circular mean
+  (of four times the angle) of the largest set of them that agree within 3 degrees, once it
+  holds half of them.
 - A wall whose direction in `map` (its local direction turned by the map's yaw less the
   local yaw) is e off the nearest axis gives the heading measurement yaw - e, with the
   variance of its direction plus `wall_sigma`^2 (how far real walls stray from the axes).
@@ -52,6 +54,7 @@ __all__ = ['WALL_HEADING_MODES', 'WallHeading', 'WallHeadingParams', 'WallSighti
 WALL_HEADING_MODES: Final = ('off', 'auto', 'axis')
 
 _QUARTER: Final = 0.5 * math.pi
+_LEARN_TOLERANCE: Final = math.radians(3.0)  # walls of one axis agree within this when learnt
 
 
 @dataclass(frozen=True, slots=True)
@@ -192,10 +195,21 @@ class WallHeading:
         return out
 
     def _learn(self, direction: float) -> None:
-        """One wall towards the axes: their circular mean (four times the angle: the axes
-        repeat every 90 degrees) once `learn_lines` are in."""
-        self._learnt.append(direction)
-        if len(self._learnt) >= self.params.learn_lines:
-            s = sum(math.sin(4.0 * d) for d in self._learnt)
-            c = sum(math.cos(4.0 * d) for d in self._learnt)
-            self._axis = (0.25 * math.atan2(s, c)) % _QUARTER
+        """One wall towards the axes. Once `learn_lines` are in, the largest set of them
+        within `_LEARN_TOLERANCE` of one another (modulo 90 degrees: a piece of rubble or a
+        leaning slab must not tilt the axes) gives them, by its circular mean (four times
+        the angle), if it holds half of the walls or more; else learning goes on."""
+        learnt = self._learnt
+        learnt.append(direction % _QUARTER)
+        if len(learnt) < self.params.learn_lines:
+            return
+        best: list[float] = []
+        for centre in learnt:
+            near = [d for d in learnt if abs(_off_axis(d, centre)) <= _LEARN_TOLERANCE]
+            if len(near) > len(best):
+                best = near
+        if 2 * len(best) < len(learnt):
+            return
+        s = sum(math.sin(4.0 * d) for d in best)
+        c = sum(math.cos(4.0 * d) for d in best)
+        self._axis = (0.25 * math.atan2(s, c)) % _QUARTER

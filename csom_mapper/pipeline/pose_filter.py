@@ -683,10 +683,15 @@ class PoseFilter:
         """The estimated GPS bias (east, north, m): a fix reads position + bias + noise."""
         return (self._bias_east, self._bias_north)
 
-    def local_pose(self) -> Pose2D:
+    def local_pose(self) -> Pose2D | None:
         """The dead reckoning alone (the filter's own motion from odometry and gyro, never an
         update's correction), from (0, 0, 0): it drifts over minutes but not over the seconds a
-        wall takes to pass; the map's yaw less its yaw turns it into `map`."""
+        wall takes to pass; the map's yaw less its yaw turns it into `map`. None while no
+        odometry carries the position (within `odometry_timeout`): nothing moves it then."""
+        odom = self._odometry
+        if odom is None or self._stamp is None or (
+                self._stamp - odom.stamp > self.params.odometry_timeout):
+            return None
         return Pose2D(self._local_x, self._local_y, self._local_yaw)
 
     def gps_share(self) -> float:

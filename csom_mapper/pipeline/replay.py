@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping
@@ -432,6 +433,8 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
             'odometry': summary['odometry'],
             'imu': summary['imu'],
             'heading': summary['heading'],
+            'walls': summary['walls'],
+            'final_pose': _final_pose(session),
             'odometry_choices': session.odometry_choices(),
             'imu_choices': list(session.assembler.notes),
             'datum': list(session.som.datum) if session.som.datum else None,
@@ -462,6 +465,17 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
                   file=log, flush=True)
         write_text_atomic(out / REPORT_FILE, json.dumps(report, indent=1, allow_nan=False) + '\n')
     return ReplayResult(session, report, status)
+
+
+def _final_pose(session: MappingSession) -> dict[str, float] | None:
+    """The fused pose at the bag's end (x, y m; yaw rad; their sigmas), None without one."""
+    est = session.pose_estimate()
+    if est is None or est.stamp is None:
+        return None
+    c = est.cov
+    return {'stamp': est.stamp, 'x': est.x, 'y': est.y, 'yaw': est.yaw,
+            'position_sigma': math.sqrt(max(c[0][0] + c[1][1], 0.0) / 2.0),
+            'yaw_sigma': math.sqrt(max(c[2][2], 0.0))}
 
 
 def _write_outputs(session: MappingSession, out: Path, bag_path: Path,

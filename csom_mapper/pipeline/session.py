@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import heapq
 import itertools
+import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -418,7 +419,20 @@ class MappingSession:
             'odometry': self.odometry_report(),
             'imu': self.imu_report(),
             'heading': self.heading_report(),
+            'walls': self.walls_report(),
         }
+
+    def walls_report(self) -> dict[str, Any]:
+        """The wall heading (`wall_heading`): walls seen, the headings the fused pose took
+        from them and refused, the building's axis (deg, None until learnt); empty when off."""
+        finder = self.assembler.wall_heading
+        if finder is None or self._pose_filter is None:
+            return {}
+        counts = self._pose_filter.counters()
+        axis = finder.axis
+        return {'walls': finder.walls, 'accepted': counts.wall_accepted,
+                'rejected': counts.wall_rejected,
+                'axis_deg': None if axis is None else round(math.degrees(axis), 3)}
 
     def heading_report(self) -> dict[str, int]:
         """The magnetometer headings the fused pose took and refused (its gate); empty

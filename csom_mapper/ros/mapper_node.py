@@ -490,6 +490,9 @@ class MapperNode(Node):
         # the magnetometer headings the fused pose took and refused (its gate)
         values += [KeyValue(key=f'heading.{k}', value=str(v))
                    for k, v in summary['heading'].items()]
+        # the wall heading: walls seen, headings taken and refused, the building's axes
+        values += [KeyValue(key=f'walls.{k}', value=str(v))
+                   for k, v in summary['walls'].items()]
         losses = self.losses
         values += [KeyValue(key=f'{group}.{topic}', value=str(n))
                    for group, counts in (('lost', losses.lost),
