@@ -33,6 +33,11 @@ ONE_IN_THREE = 0.34
 # victim_error_m 0.760 -> 0.748, route_ratio 1.214 -> 1.218; som 0.700 -> 0.682 m, one node
 # more in an obstacle in three runs; gng 0.658 -> 0.657 m, one edge through a wall in three
 # runs. imu_mode 'absolute' gives the old table.
+# Re-pinned for the wall heading (wall_heading 'auto', the default: the IR's straight walls
+# hold the heading to the building's axes, learnt from the first walls): the paper world's
+# heading was not drifting (the IMU's faults are off), so the maps barely move:
+# csom-projected's victim_error_m 0.0928 -> 0.0974, route_ratio 1.251 -> 1.253; csom-robot
+# 0.748 -> 0.752 m; som 0.682 -> 0.675 m; gng 0.657 -> 0.656 m. 'off' gives the old table.
 # The robot's own path (the same in every run and for every CSOM method): where the paper's
 # scripted path stands within 1 m of each victim, the way along it is 1.33 times the shortest.
 DRIVEN = 1.332
@@ -42,30 +47,30 @@ DRIVEN = 1.332
 # it moves with recall (csom-robot's one person in five of every run).
 PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
     'csom-projected': {
-        'victim_error_m': (0.0928, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
+        'victim_error_m': (0.0974, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
         'time_to_all_victims_s': (81.4, 0.5),
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
-        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.251, 0.02),
+        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.253, 0.02),
         'driven_route_ratio': (DRIVEN, 0.01),
     },
     # csom-projected without negative evidence: the same map here (no victim of the paper world
     # is ever in view and unseen; the victim states leave every map of it as it was)
     'csom-no-negative': {
-        'victim_error_m': (0.0928, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
+        'victim_error_m': (0.0974, 0.015), 'recall': (1.0, 0.0), 'false_victims': (0.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
         'time_to_all_victims_s': (81.4, 0.5),
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
         'edges_through_walls': (0.0, ONE_IN_THREE), 'nodes_in_obstacles': (0.0, ONE_IN_THREE),
-        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.251, 0.02),
+        'components': (1.0, 0.0), 'reachable': (1.0, 0.0), 'route_ratio': (1.253, 0.02),
         'driven_route_ratio': (DRIVEN, 0.01),
     },
     # the paper's mode: 4 of 5 victims within 1 m of where the robot stood (3 of 5 before a
     # node could no longer be dragged onto the swept band's rim: the robot-mode victims'
     # waypoints stay where the robot drove)
     'csom-robot': {
-        'victim_error_m': (0.748, 0.03), 'recall': (0.8, 0.0), 'false_victims': (2.0, 0.0),
+        'victim_error_m': (0.752, 0.03), 'recall': (0.8, 0.0), 'false_victims': (2.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'missed_persons': (1.0, 0.0), 'time_to_inactive_s': None,
         'time_to_all_victims_s': None,
         'coverage': (1.0, 0.01), 'invalid_edges': (0.0, ONE_IN_THREE),
@@ -83,7 +88,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
         'driven_route_ratio': (DRIVEN, 0.01),
     },
     'som': {
-        'victim_error_m': (0.682, 0.05), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
+        'victim_error_m': (0.675, 0.05), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
         'time_to_all_victims_s': None,
         'coverage': None, 'invalid_edges': None, 'edges_through_walls': None,
@@ -91,7 +96,7 @@ PAPER: dict[str, dict[str, tuple[float, float] | None]] = {
         'route_ratio': None, 'driven_route_ratio': None,
     },
     'gng': {
-        'victim_error_m': (0.657, 0.03), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
+        'victim_error_m': (0.656, 0.03), 'recall': (1.0, 0.0), 'false_victims': (20.0, 0.0),
         'decoys_reported': (0.0, 0.0), 'missed_persons': (0.0, 0.0), 'time_to_inactive_s': None,
         'time_to_all_victims_s': None,
         'coverage': None, 'invalid_edges': (0.33, ONE_IN_THREE),

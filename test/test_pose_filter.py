@@ -333,11 +333,13 @@ def test_the_estimated_share_starts_from_the_prior_and_ignores_outliers() -> Non
 
 
 def test_without_the_window_the_share_is_the_prior_throughout() -> None:
-    """`gps_share_window` 0 (the default) is the fixed share, bit for bit."""
+    """`gps_share_window` 0 (the default) keeps the prior to the last fix, where the window
+    estimates another share and so another path."""
     f, errors, _ = biased_walk(0.5)
-    g, errors_g, _ = biased_walk(0.5, window=0)
+    g, errors_g, _ = biased_walk(0.5, window=500)
     assert f.gps_share() == 0.5
-    assert errors == errors_g
+    assert g.gps_share() > 0.9
+    assert errors != errors_g
 
 
 def test_without_odometry_the_bias_share_changes_nothing() -> None:

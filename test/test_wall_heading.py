@@ -47,8 +47,8 @@ def test_a_straight_wall_measures_the_heading_error() -> None:
         assert w.local_direction == pytest.approx(0.0, abs=1e-9) or \
             w.local_direction == pytest.approx(math.pi, abs=1e-9)
         # the wall's straying from the axes, and the line's own: 12 sigma^2 / (n span^2)
-        # with sigma the IR's 3 mm, n >= 11 hits and a span of 0.3 m or more
-        assert math.radians(1.0) ** 2 < w.variance < math.radians(1.0) ** 2 + 1.1e-4
+        # with sigma the IR's 3 mm, n >= 6 hits and a span of 0.2 m or more
+        assert math.radians(1.0) ** 2 < w.variance < math.radians(1.0) ** 2 + 4.5e-4
 
 
 def test_the_axes_repeat_every_90_degrees() -> None:
@@ -77,7 +77,7 @@ def test_the_axes_are_learnt_while_the_heading_is_good() -> None:
 def test_short_walls_rubble_and_no_hits_measure_nothing() -> None:
     """A wall shorter than `min_span`, hits scattered 3 cm off a line, a beam that reads
     nothing: no wall."""
-    assert drive_along(WallHeading(axis_deg=0.0), 0.4, steps=9) == []  # 0.24 m
+    assert drive_along(WallHeading(axis_deg=0.0), 0.4, steps=7) == []  # 0.18 m
     assert drive_along(WallHeading(axis_deg=0.0), 0.4, noise=0.05, steps=60) == []
     finder = WallHeading(axis_deg=0.0)
     for k in range(60):
@@ -89,13 +89,13 @@ def test_short_walls_rubble_and_no_hits_measure_nothing() -> None:
 def test_a_corner_is_not_a_wall_but_the_wall_after_it_is() -> None:
     """Hits along a wall, then round a corner: the mixed window is no line; once the second
     wall fills the window it is one, along the other axis."""
-    finder = WallHeading(WallHeadingParams(min_points=8, window_s=4.0), axis_deg=0.0)
+    finder = WallHeading(WallHeadingParams(min_points=6, window_s=4.0), axis_deg=0.0)
     out = []
     for k in range(80):
         t = 0.1 * k
-        # the first wall, 0.21 m of it (too short alone), then round the corner the next
+        # the first wall, 0.15 m of it (too short alone), then round the corner the next
         # runs north, 4 cm beyond the first's end
-        point = (0.03 * k, 0.4) if k < 8 else (0.25, 0.4 + 0.03 * (k - 7))
+        point = (0.03 * k, 0.4) if k < 6 else (0.19, 0.4 + 0.03 * (k - 5))
         # the robot stands still and its beam sweeps (its local pose at the origin, yaw 0)
         d = math.hypot(*point)
         angle = math.atan2(point[1], point[0])

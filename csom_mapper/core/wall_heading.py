@@ -18,7 +18,8 @@ How:
   to pass: a gyro bias of 0.0005 rad/s turns it 0.1 degree in 3 s). The last `window_s` of
   each beam's hits are fitted with a line (principal axis); a beam that reads nothing, or
   hits farther than `max_gap` from the previous one, starts over.
-- A fit is a wall when it has `min_points` hits or more, spans `min_span` m or more and
+- A fit is a wall when it has `min_points` hits or more (6), spans `min_span` m or more (0.2
+  m: with the sim's 3 mm of IR noise its direction is then good to about a degree) and
   every hit lies within `max_residual` m of the line (else its oldest hit is dropped: a
   corner passes out of the window); its direction's variance is
   12 sigma^2 / (n span^2) (a line through n points spread over the span, sigma the RMS
@@ -64,9 +65,9 @@ class WallHeadingParams:
     window_s: float = param_field(
         4.0, "a beam's hits of the last this many seconds make a wall", low=0.0, high=60.0,
         low_open=True)
-    min_points: int = param_field(8, 'hits a wall needs at least', low=3, high=10_000)
+    min_points: int = param_field(6, 'hits a wall needs at least', low=3, high=10_000)
     min_span: float = param_field(
-        0.3, 'a wall spans at least this (m) along its line', low=0.0, high=100.0, low_open=True)
+        0.2, 'a wall spans at least this (m) along its line', low=0.0, high=100.0, low_open=True)
     max_residual: float = param_field(
         0.012, "every hit of a wall lies within this (m) of its line (a corner's last hits "
         'would tilt a line that only asked it of their RMS)', low=0.0, high=1.0,

@@ -98,7 +98,7 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              "estimate the bias's share from the last this many pairs of consecutive fixes "
              '(their difference less the odometry between them is white noise); 0 = '
              'gps_bias_share throughout', scope='session', low=0, high=100_000),
-    _setting('wall_heading', 'off', "for 'fused': the IR's hits along straight walls as a "
+    _setting('wall_heading', 'auto', "for 'fused': the IR's hits along straight walls as a "
              "heading reference (walls run along the building's axes, 90 degrees apart: "
              "csom_mapper/core/wall_heading.py): 'off', 'auto' (the axes learnt from the first "
              "walls) or 'axis' (the axes at wall_axis)", scope='session',
