@@ -179,7 +179,7 @@ def test_the_indexed_nearest_is_the_scan_in_id_order() -> None:
     import random
 
     from csom_mapper.core.state import Node
-    from csom_mapper.core.team_merge import _Team
+    from csom_mapper.core.team_merge import _Team, _walled
 
     rng = random.Random(5)
     params = CsomParams()
@@ -196,7 +196,7 @@ def test_the_indexed_nearest_is_the_scan_in_id_order() -> None:
                 continue
             q = team.pos[i]
             d2 = (q[0] - p[0]) ** 2 + (q[1] - p[1]) ** 2 + (q[2] - p[2]) ** 2
-            if d2 < best_d2 and not team._walled(p, q, body):
+            if d2 < best_d2 and not _walled(team.grid, p, q, body):
                 best, best_d2 = i, d2
         return best
 

@@ -157,6 +157,24 @@ class PyEvidenceGrid:
         self.active = bool(self)
         self.has_walls = bool(self.walls or self._far_walls)
 
+    def add_cells(self, obstacles: Iterable[tuple[int, int, int]],
+                  swept: Iterable[tuple[int, int]]) -> None:
+        """Set the hits of the cells (i, j, hits) and mark the cells (i, j) swept, every other
+        cell kept: what `load` of the union would hold (a grid that only gains cells, the
+        team merge's, grows without being loaded again)."""
+        for i, j, n in obstacles:
+            if _keyable(i, j):
+                self.walls[_key(i, j)] = n
+            else:
+                self._far_walls[(i, j)] = n
+        for i, j in swept:
+            if _keyable(i, j):
+                self.swept.add(_key(i, j))
+            else:
+                self._far_swept.add((i, j))
+        self.active = bool(self)
+        self.has_walls = bool(self.walls or self._far_walls)
+
     def clear(self) -> None:
         """Forget all evidence."""
         self.walls.clear()
@@ -498,6 +516,25 @@ if _Cells is not None:
             self.active = bool(self)
             self.has_walls = self.n_walls() > 0
 
+        def add_cells(self, obstacles: Iterable[tuple[int, int, int]],
+                      swept: Iterable[tuple[int, int]]) -> None:
+            """Set the hits of the cells (i, j, hits) and mark the cells (i, j) swept, every
+            other cell kept (PyEvidenceGrid.add_cells)."""
+            for i, j, n in obstacles:
+                if _keyable(i, j):
+                    self._put_wall(i, j, n)
+                else:
+                    self._far_wall_cells[(i, j)] = n
+            for i, j in swept:
+                if _keyable(i, j):
+                    self._put_swept(i, j)
+                else:
+                    self._far_swept_cells.add((i, j))
+            self._far_walls = bool(self._far_wall_cells)
+            self._far_swept = bool(self._far_swept_cells)
+            self.active = bool(self)
+            self.has_walls = self.n_walls() > 0
+
         def clear(self) -> None:
             """Forget all evidence."""
             self._clear_cells()
@@ -540,6 +577,8 @@ class Grid(Protocol):
 
     def load(self, obstacles: Iterable[tuple[int, int, int]],
              swept: Iterable[tuple[int, int]]) -> None: ...
+    def add_cells(self, obstacles: Iterable[tuple[int, int, int]],
+                  swept: Iterable[tuple[int, int]]) -> None: ...
     def clear(self) -> None: ...
     def obstacles(self) -> tuple[tuple[int, int, int], ...]: ...
     def swept_cells(self) -> tuple[tuple[int, int], ...]: ...

@@ -48,7 +48,8 @@ there, the counters) saves to a dict (`to_dict`, the mirrors as full deltas' chu
 restore is exact and as strictly checked as the radio) for an atomic autosave
 (csom_mapper/formats/team_files.py); a restarted base acks from there, and its robots
 resend or snapshot what it lacks. The team map is `merge_maps` over the mirrors
-(`team_map`).
+(`team_map`), merged incrementally (`TeamMerger`: only the robots from the first changed one
+on are merged again, the same team map to the bit).
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ from csom_mapper.core.team_delta import (
     diff_states,
     encode,
 )
-from csom_mapper.core.team_merge import EvidenceCache, RobotMap, TeamMap, merge_maps
+from csom_mapper.core.team_merge import RobotMap, TeamMap, TeamMerger
 from csom_mapper.core.victims import VictimRecord
 
 __all__ = ['LINK_VERSION', 'REJECTIONS', 'Ack', 'DeltaReceiver', 'DeltaSender', 'LinkError',
@@ -378,7 +379,7 @@ class DeltaReceiver:
             raise ValueError('the team is a list of distinct robot names')
         self.key, self.base_epoch, self.max_buffer = key, base_epoch, max_buffer
         self.streams = {r: _Stream() for r in self.team}
-        self._evidence = EvidenceCache()  # the robots' evidence on the team grid, per merge
+        self._merger = TeamMerger()  # merge_maps of the mirrors, from what changed
         self.counts: Counter[str] = Counter()  # outcomes
         self.rejected: Counter[str] = Counter()  # by reason
 
@@ -498,12 +499,13 @@ class DeltaReceiver:
 
     def team_map(self, *, datum: tuple[float, float, float] | None = None,
                  params: CsomParams | None = None) -> TeamMap | None:
-        """merge_maps over the mirrors, in team order (None: no robot's map yet, or none with
-        a datum yet: a robot's first map, before its first fix, has none)."""
+        """merge_maps over the mirrors, in team order, by the base's TeamMerger (None: no
+        robot's map yet, or none with a datum yet: a robot's first map, before its first
+        fix, has none)."""
         maps = [RobotMap(r, st.state) for r, st in self.streams.items() if st.state is not None]
         if not any(m.state.datum is not None for m in maps):
             return None
-        return merge_maps(maps, datum=datum, params=params, cache=self._evidence)
+        return self._merger.merge(maps, datum=datum, params=params)
 
     def to_dict(self) -> dict[str, Any]:
         """The base's state to autosave: each mirror at its last whole delta as a full

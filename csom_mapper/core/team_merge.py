@@ -42,19 +42,20 @@ states and supports, the edges and the evidence do not depend on it.
 
 from __future__ import annotations
 
+import bisect
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import NamedTuple
 
-from csom_mapper.core.evidence_grid import EvidenceGrid
+from csom_mapper.core.evidence_grid import EvidenceGrid, Grid
 from csom_mapper.core.geodesy import EnuFrame
 from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.state import MapState, Node
 from csom_mapper.core.victims import HISTORY_KEEP, SHOWN, VictimRecord, VictimState
 
-__all__ = ['EvidenceCache', 'RobotMap', 'Sighting', 'TeamMap', 'TeamMergeError', 'merge_maps',
-           'shown_victims']
+__all__ = ['EvidenceCache', 'RobotMap', 'Sighting', 'TeamMap', 'TeamMergeError', 'TeamMerger',
+           'merge_maps', 'shown_victims']
 
 _WAYPOINT, _VICTIM = NodeClass.WAYPOINT, NodeClass.VICTIM
 Datum = tuple[float, float, float]
@@ -114,22 +115,44 @@ _PRECEDENCE = (VictimState.CONFIRMED, VictimState.DISCARDED, VictimState.ACTIVE,
                VictimState.CANDIDATE, VictimState.INACTIVE)
 
 
-class _Team:
-    """The team map under construction."""
+#: A wall test a robot's merge asked (`_Team.log`): p, q, the body radius, the answer.
+WallTest = tuple[Vec3, Vec3, float, bool]
 
-    def __init__(self, params: CsomParams) -> None:
+
+class _Team:
+    """The team map under construction (on `grid`, the robots' evidence on the team grid; an
+    empty one when not given)."""
+
+    def __init__(self, params: CsomParams, grid: Grid | None = None) -> None:
         self.params = params
         self.kinds: list[NodeClass] = [_WAYPOINT]
         self.pos: list[Vec3] = [(0.0, 0.0, 0.0)]
         self.hits: list[int] = [0]
         self.conf: list[float] = [1.0]
         self.fixed: list[bool] = [True]
-        self.members: list[set[str]] = [set()]  # the robots whose nodes each team node holds
+        #: the robots whose nodes each team node holds
+        self.members: list[frozenset[str]] = [frozenset()]
         self.victims: dict[int, list[tuple[str, int, VictimRecord]]] = {}
         self.edges: dict[tuple[int, int], int] = {}
-        self.grid = EvidenceGrid(params.obstacle_cell, params.chord_tolerance)
+        self.grid = EvidenceGrid(params.obstacle_cell, params.chord_tolerance) \
+            if grid is None else grid
         #: per (kind, search radius) the team nodes by cell of that side (`_near`)
         self._cells: dict[tuple[NodeClass, float], dict[tuple[int, int], list[int]]] = {}
+        #: when a list, every wall test asked is appended to it (TeamMerger)
+        self.log: list[WallTest] | None = None
+
+    def copy(self) -> _Team:
+        """The same team map, sharing nothing that changes but the grid (TeamMerger keeps
+        one after each robot)."""
+        out = _Team.__new__(_Team)
+        out.params, out.grid, out.log = self.params, self.grid, None
+        out.kinds, out.pos, out.hits = list(self.kinds), list(self.pos), list(self.hits)
+        out.conf, out.fixed, out.members = list(self.conf), list(self.fixed), list(self.members)
+        out.victims = {i: list(v) for i, v in self.victims.items()}
+        out.edges = dict(self.edges)
+        out._cells = {key: {c: list(ids) for c, ids in cells.items()}
+                      for key, cells in self._cells.items()}
+        return out
 
     def nearest(self, kind: NodeClass, p: Vec3, radius: float, robot: str,
                 apart: Iterable[int] = ()) -> int:
@@ -151,7 +174,10 @@ class _Team:
         # the nearest not walled off, the lowest id on a tie: what a scan in id order keeping
         # the first strictly nearer node gives
         for _, i in sorted(found):
-            if not self._walled(p, self.pos[i], body):
+            walled = _walled(self.grid, p, self.pos[i], body)
+            if self.log is not None:
+                self.log.append((p, self.pos[i], body, walled))
+            if not walled:
                 return i
         return -1
 
@@ -183,28 +209,13 @@ class _Team:
                 cells[old].remove(i)
             cells.setdefault(_cell(p, radius), []).append(i)
 
-    def _walled(self, p: Vec3, q: Vec3, body: float) -> bool:
-        """An obstacle cell not swept lies on segment pq, short of `body` at each end (a
-        victim node is on the person, whose own hits the IR saw: victim_body_radius)."""
-        grid = self.grid
-        if not grid.has_walls:
-            return False
-        dx, dy = q[0] - p[0], q[1] - p[1]
-        length = math.hypot(dx, dy)
-        if body > 0.0:
-            if length <= 2.0 * body:
-                return False
-            ux, uy = dx / length * body, dy / length * body
-            return grid.blocked(p[0] + ux, p[1] + uy, q[0] - ux, q[1] - uy, swept=False)
-        return grid.blocked(p[0], p[1], q[0], q[1], swept=False)
-
     def add(self, node: Node, p: Vec3, robot: str) -> int:
         self.kinds.append(node.kind)
         self.pos.append(p)
         self.hits.append(node.hits)
         self.conf.append(node.confidence)
         self.fixed.append(node.fixed)
-        self.members.append({robot})
+        self.members.append(frozenset((robot,)))
         i = len(self.kinds) - 1
         self._moved(i, None)
         return i
@@ -220,7 +231,24 @@ class _Team:
         self.conf[i] += w * (node.confidence - self.conf[i])
         self.hits[i] = total
         self.fixed[i] = self.fixed[i] or node.fixed
-        self.members[i].add(robot)
+        self.members[i] = self.members[i] | {robot}
+
+
+def _walled(grid: Grid, p: Vec3, q: Vec3, body: float) -> bool:
+    """An obstacle cell not swept lies on segment pq, short of `body` at each end (a victim
+    node is on the person, whose own hits the IR saw: victim_body_radius). The answer
+    depends on the grid only through the cells that are walls and not swept (TeamMerger
+    relies on it)."""
+    if not grid.has_walls:
+        return False
+    dx, dy = q[0] - p[0], q[1] - p[1]
+    length = math.hypot(dx, dy)
+    if body > 0.0:
+        if length <= 2.0 * body:
+            return False
+        ux, uy = dx / length * body, dy / length * body
+        return grid.blocked(p[0] + ux, p[1] + uy, q[0] - ux, q[1] - uy, swept=False)
+    return grid.blocked(p[0], p[1], q[0], q[1], swept=False)
 
 
 def _cell(p: Vec3, size: float) -> tuple[int, int]:
@@ -291,12 +319,10 @@ class EvidenceCache:
         return self._where.setdefault((robot, key), {})
 
 
-def merge_maps(maps: Sequence[RobotMap], *, datum: Datum | None = None,
-               params: CsomParams | None = None,
-               cache: EvidenceCache | None = None) -> TeamMap:
-    """The team map of `maps` (the module docstring has the rules); TeamMergeError when no
-    robot can be merged or two share a name. `params` default: the first merged robot's.
-    `cache` keeps the robots' re-expressed evidence between merges (the same team map)."""
+def _prepared(maps: Sequence[RobotMap], datum: Datum | None, params: CsomParams | None
+              ) -> tuple[list[RobotMap], tuple[tuple[str, str], ...], Datum, CsomParams]:
+    """The robots to merge (those with a datum, in order), the refused with the reason, the
+    team datum and the params; TeamMergeError when none can be merged or two share a name."""
     names = [m.robot for m in maps]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
@@ -312,7 +338,76 @@ def merge_maps(maps: Sequence[RobotMap], *, datum: Datum | None = None,
     assert first is not None
     team_datum: Datum = first if datum is None else (float(datum[0]), float(datum[1]),
                                                      float(datum[2]))
-    params = params if params is not None else usable[0].state.params
+    return usable, refused, team_datum, params if params is not None else usable[0].state.params
+
+
+def _take(team: _Team, m: RobotMap, positions: Sequence[Vec3], params: CsomParams
+          ) -> dict[int, int]:
+    """Merge robot `m`'s nodes (at `positions` in the team frame, one per node), victims and
+    edges into `team` (the module docstring's rules); where each of its nodes went."""
+    records = {r.id: r for r in m.state.victims}
+    mapping: dict[int, int] = {}
+    for node, p in zip(m.state.nodes, positions, strict=True):
+        if node.kind is _WAYPOINT:
+            i = team.nearest(_WAYPOINT, p, params.waypoint_insertion_distance, m.robot)
+        else:
+            record = records.get(node.id)
+            if record is not None and record.merged_into is not None:
+                continue  # its person is the node it was merged into
+            apart = [mapping[a] for a in (record.apart_from if record else ()) if a in mapping]
+            i = team.nearest(_VICTIM, p, params.victim_merge_radius, m.robot, apart) \
+                if params.victim_merge_radius > 0.0 else -1
+        if i < 0:
+            i = team.add(node, p, m.robot)
+        else:
+            team.join(i, node, p, m.robot)
+        mapping[node.id] = i
+        if node.kind is _VICTIM:
+            fallback = VictimRecord(node.id, VictimState.ACTIVE, node.hits * node.confidence,
+                                    None, None)
+            team.victims.setdefault(i, []).append(
+                (m.robot, node.id, records.get(node.id, fallback)))
+    for a, b, evidence in m.state.edges:
+        if a in mapping and b in mapping and mapping[a] != mapping[b]:
+            key = (min(mapping[a], mapping[b]), max(mapping[a], mapping[b]))
+            team.edges[key] = team.edges.get(key, 0) + evidence
+    return mapping
+
+
+def _finished(team: _Team, usable: Sequence[RobotMap], node_map: dict[str, dict[int, int]],
+              team_datum: Datum, params: CsomParams,
+              evidence: tuple[tuple[tuple[int, int, int], ...], tuple[tuple[int, int], ...]],
+              offsets: dict[str, Vec3], refused: tuple[tuple[str, str], ...]) -> TeamMap:
+    """The TeamMap of a team map merged (its evidence: obstacles and swept cells, sorted)."""
+    nodes = [Node(i, k, team.pos[i], team.hits[i], team.conf[i], team.fixed[i])
+             for i, k in enumerate(team.kinds)]
+    victims = []
+    for i in sorted(team.victims):
+        record = _merged_record(i, team.victims[i], params)
+        apart = sorted({node_map[robot][a] for robot, _, r in team.victims[i]
+                        for a in r.apart_from if a in node_map[robot]} - {i})
+        victims.append(record._replace(apart_from=tuple(apart)))
+    counters: dict[str, int] = {}
+    for m in usable:
+        for name, value in m.state.counters.items():
+            counters[name] = counters.get(name, 0) + value
+    state = MapState(
+        frame=usable[0].state.frame, datum=team_datum, params=params, nodes=nodes,
+        edges=[(a, b, ev) for (a, b), ev in sorted(team.edges.items())],
+        last_waypoint=None, last_position=None, counters=counters,
+        obstacles=evidence[0], trail=(), swept=evidence[1], victims=tuple(victims))
+    sightings = {i: tuple(Sighting(robot, node, r.first_seen, r.last_seen)
+                          for robot, node, r in team.victims[i]) for i in sorted(team.victims)}
+    return TeamMap(state, node_map, sightings, offsets, refused)
+
+
+def merge_maps(maps: Sequence[RobotMap], *, datum: Datum | None = None,
+               params: CsomParams | None = None,
+               cache: EvidenceCache | None = None) -> TeamMap:
+    """The team map of `maps` (the module docstring has the rules); TeamMergeError when no
+    robot can be merged or two share a name. `params` default: the first merged robot's.
+    `cache` keeps the robots' re-expressed evidence between merges (the same team map)."""
+    usable, refused, team_datum, params = _prepared(maps, datum, params)
     team = _Team(params)
     moves = {m.robot: _Transform(_datum_of(m), team_datum) for m in usable}
     offsets = {m.robot: moves[m.robot](0.0, 0.0, 0.0) for m in usable}
@@ -334,58 +429,284 @@ def merge_maps(maps: Sequence[RobotMap], *, datum: Datum | None = None,
     node_map: dict[str, dict[int, int]] = {}
     for m in usable:
         move = moves[m.robot]
-        records = {r.id: r for r in m.state.victims}
-        mapping: dict[int, int] = {}
-        for node in m.state.nodes:
-            p = move(*node.position)
-            if node.kind is _WAYPOINT:
-                i = team.nearest(_WAYPOINT, p, params.waypoint_insertion_distance, m.robot)
-            else:
-                record = records.get(node.id)
-                if record is not None and record.merged_into is not None:
-                    continue  # its person is the node it was merged into
-                apart = [mapping[a] for a in (record.apart_from if record else ())
-                         if a in mapping]
-                i = team.nearest(_VICTIM, p, params.victim_merge_radius, m.robot, apart) \
-                    if params.victim_merge_radius > 0.0 else -1
-            if i < 0:
-                i = team.add(node, p, m.robot)
-            else:
-                team.join(i, node, p, m.robot)
-            mapping[node.id] = i
-            if node.kind is _VICTIM:
-                fallback = VictimRecord(node.id, VictimState.ACTIVE, node.hits * node.confidence,
-                                        None, None)
-                team.victims.setdefault(i, []).append(
-                    (m.robot, node.id, records.get(node.id, fallback)))
-        for a, b, evidence in m.state.edges:
-            if a in mapping and b in mapping and mapping[a] != mapping[b]:
-                key = (min(mapping[a], mapping[b]), max(mapping[a], mapping[b]))
-                team.edges[key] = team.edges.get(key, 0) + evidence
-        node_map[m.robot] = mapping
+        node_map[m.robot] = _take(team, m, [move(*n.position) for n in m.state.nodes], params)
+    return _finished(team, usable, node_map, team_datum, params,
+                     (team.grid.obstacles(), team.grid.swept_cells()), offsets, refused)
 
-    nodes = [Node(i, k, team.pos[i], team.hits[i], team.conf[i], team.fixed[i])
-             for i, k in enumerate(team.kinds)]
-    victims = []
-    for i in sorted(team.victims):
-        record = _merged_record(i, team.victims[i], params)
-        apart = sorted({node_map[robot][a] for robot, _, r in team.victims[i]
-                        for a in r.apart_from if a in node_map[robot]} - {i})
-        victims.append(record._replace(apart_from=tuple(apart)))
-    counters: dict[str, int] = {}
-    for m in usable:
-        for name, value in m.state.counters.items():
-            counters[name] = counters.get(name, 0) + value
-    state = MapState(
-        frame=usable[0].state.frame, datum=team_datum, params=params, nodes=nodes,
-        edges=[(a, b, ev) for (a, b), ev in sorted(team.edges.items())],
-        last_waypoint=None, last_position=None, counters=counters,
-        obstacles=team.grid.obstacles(), trail=(), swept=team.grid.swept_cells(),
-        victims=tuple(victims))
-    sightings = {i: tuple(Sighting(robot, node, r.first_seen, r.last_seen)
-                          for robot, node, r in team.victims[i]) for i in sorted(team.victims)}
-    return TeamMap(state, node_map, sightings, offsets, refused)
 
+class _Robot:
+    """What a TeamMerger keeps of one robot: the map it last merged, its transform to the
+    team frame, and its evidence cells, each with the team cell it went to."""
+
+    __slots__ = ('key', 'move', 'obstacles', 'offset', 'positions', 'state', 'swept')
+
+    def __init__(self, key: tuple[object, ...], move: _Transform) -> None:
+        self.key, self.move = key, move  # key: (its datum, the team's, both cells)
+        self.offset = move(0.0, 0.0, 0.0)
+        self.state: MapState | None = None
+        #: its cell (i, j) -> (the team cell, its hits) and -> the team cell
+        self.obstacles: dict[tuple[int, int], tuple[tuple[int, int], int]] = {}
+        self.swept: dict[tuple[int, int], tuple[int, int]] = {}
+        #: its node positions in the team frame, by its own position (the last map's)
+        self.positions: dict[tuple[float, ...], Vec3] = {}
+
+    def placed(self, nodes: Sequence[Node]) -> list[Vec3]:
+        """The nodes' positions in the team frame (each re-expressed once while it stays)."""
+        if self.move.identity:
+            return [(n.position[0], n.position[1], n.position[2]) for n in nodes]
+        known, move = self.positions, self.move
+        fresh = {}
+        for n in nodes:
+            p = tuple(n.position)
+            q = known.get(p)
+            fresh[p] = q if q is not None else move(*p)
+        self.positions = fresh
+        return [fresh[tuple(n.position)] for n in nodes]
+
+
+class _Step:
+    """One robot of a TeamMerger's last merge: the robot, its map then, the team map after
+    it (`team`), where its nodes went and the wall tests it asked."""
+
+    __slots__ = ('log', 'mapping', 'robot', 'state', 'team')
+
+    def __init__(self, robot: str, state: MapState, team: _Team, mapping: dict[int, int],
+                 log: list[WallTest]) -> None:
+        self.robot, self.state, self.team, self.mapping, self.log = \
+            robot, state, team, mapping, log
+
+
+class TeamMerger:
+    """merge_maps again and again as the robots' maps change (a base's mirrors), taking in
+    only what changed: the same team map, to the bit, as merge_maps of the same maps.
+
+    The evidence is kept summed per team cell (how many robot cells hold a wall or a swept
+    cell there, and the hits): a robot's changed map adds and takes out only its changed
+    cells, and the team grid gains them in place (it is loaded again only when a cell goes).
+    The places are greedy in robot order, so the merger keeps the team map after each robot
+    of the last merge with the wall tests that robot asked; a merge starts again from the
+    first robot whose map is another object than the one merged last (or that is another
+    robot) or one of whose wall tests the changed evidence answers otherwise, and takes the
+    robots before it as they were. Exact: a robot's joins depend only on the team map before
+    it, its own map and the answers of its wall tests, and a wall test depends only on the
+    cells that are walls and not swept, so a test is asked again only where such a cell
+    changed. A map is a snapshot: a changed map must be a new MapState (the base's mirrors
+    are), one changed in place is not seen."""
+
+    def __init__(self) -> None:
+        self._config: tuple[Datum, CsomParams] | None = None
+        self._places = EvidenceCache()
+        self._reset()
+
+    def _reset(self) -> None:
+        """Forget every robot (another team datum or params: everything is merged again)."""
+        self._robots: dict[str, _Robot] = {}
+        self._steps: list[_Step] = []
+        self._hits: dict[tuple[int, int], int] = {}
+        self._walls: dict[tuple[int, int], int] = {}  # team cell -> robot cells there
+        self._swept: dict[tuple[int, int], int] = {}
+        self._grid: Grid | None = None
+        self._obstacle_keys: list[tuple[int, int]] = []  # sorted, with _obstacle_items
+        self._obstacle_items: list[tuple[int, int, int]] = []
+        self._swept_cells: list[tuple[int, int]] = []  # sorted
+
+    def merge(self, maps: Sequence[RobotMap], *, datum: Datum | None = None,
+              params: CsomParams | None = None) -> TeamMap:
+        """merge_maps(maps, datum=datum, params=params), from what changed since the last
+        merge; TeamMergeError as merge_maps."""
+        usable, refused, team_datum, params = _prepared(maps, datum, params)
+        if self._config != (team_datum, params):
+            self._config = (team_datum, params)
+            self._reset()
+        flipped, gone = self._evidence(usable, team_datum, params)
+        grid = self._grid
+        if grid is None or gone:
+            grid = self._grid = EvidenceGrid(params.obstacle_cell, params.chord_tolerance)
+            grid.load(self._obstacle_items, self._swept_cells)
+        start = self._start(usable, flipped, params.obstacle_cell)
+        del self._steps[start:]
+        team = _Team(params, grid) if start == 0 else self._steps[start - 1].team.copy()
+        team.grid = grid
+        for k in range(start, len(usable)):
+            m = usable[k]
+            team.log = []
+            mapping = _take(team, m, self._robots[m.robot].placed(m.state.nodes), params)
+            log, team.log = team.log, None
+            last = k == len(usable) - 1
+            self._steps.append(_Step(m.robot, m.state, team, mapping, log))
+            if not last:
+                team = team.copy()
+        if self._steps:
+            team = self._steps[-1].team
+        node_map = {s.robot: dict(s.mapping) for s in self._steps}
+        offsets = {m.robot: self._robots[m.robot].offset for m in usable}
+        return _finished(team, usable, node_map, team_datum, params,
+                         (tuple(self._obstacle_items), tuple(self._swept_cells)), offsets,
+                         refused)
+
+    def _start(self, usable: Sequence[RobotMap], flipped: set[tuple[int, int]],
+               cell: float) -> int:
+        """The first robot to merge again: the first that is not the last merge's robot at
+        its place with the same map, or whose wall tests the cells `flipped` (a wall not
+        swept before and not now, or now and not before) answer otherwise."""
+        start = 0
+        steps = self._steps
+        while start < min(len(steps), len(usable)) and steps[start].robot == \
+                usable[start].robot and steps[start].state is usable[start].state:
+            start += 1
+        if not flipped or start == 0:
+            return start
+        inv = 1.0 / cell
+        i0 = min(c[0] for c in flipped) - 1
+        i1 = max(c[0] for c in flipped) + 1
+        j0 = min(c[1] for c in flipped) - 1
+        j1 = max(c[1] for c in flipped) + 1
+        grid = self._grid
+        assert grid is not None
+        for k in range(start):
+            for p, q, body, walled in steps[k].log:
+                # the walk's cells lie in the box of its ends (one cell more for rounding)
+                if math.floor(max(p[0], q[0]) * inv) < i0 or \
+                        math.floor(min(p[0], q[0]) * inv) > i1 or \
+                        math.floor(max(p[1], q[1]) * inv) < j0 or \
+                        math.floor(min(p[1], q[1]) * inv) > j1:
+                    continue
+                if _walled(grid, p, q, body) != walled:
+                    return k
+        return start
+
+    def _evidence(self, usable: Sequence[RobotMap], team_datum: Datum, params: CsomParams
+                  ) -> tuple[set[tuple[int, int]], bool]:
+        """Bring the summed evidence and the grid to `usable`'s maps: the team cells that
+        became or stopped being a wall not swept, and whether a cell went (the grid must be
+        loaded again)."""
+        wall_before: dict[tuple[int, int], bool] = {}  # touched cell -> a wall not swept
+        hits, walls, swept = self._hits, self._walls, self._swept
+
+        def touch(c: tuple[int, int]) -> None:
+            if c not in wall_before:
+                wall_before[c] = c in walls and c not in swept
+
+        new_walls: dict[tuple[int, int], int] = {}
+        new_swept: list[tuple[int, int]] = []
+        gone = False
+        names = {m.robot for m in usable}
+        for name in [r for r in self._robots if r not in names]:  # a robot that left
+            robot = self._robots.pop(name)
+            gone |= bool(robot.obstacles or robot.swept)
+            self._drop(robot, robot.obstacles, robot.swept, touch)
+        for m in usable:
+            robot = self._robots.get(m.robot)
+            cell_in = m.state.params.obstacle_cell
+            key = (_datum_of(m), team_datum, cell_in, params.obstacle_cell)
+            if robot is not None and robot.state is m.state:
+                continue
+            if robot is not None and robot.key != key:  # another datum or cell: all again
+                gone |= bool(robot.obstacles or robot.swept)
+                self._drop(robot, robot.obstacles, robot.swept, touch)
+                robot = None
+            if robot is None:
+                robot = self._robots[m.robot] = _Robot(key, _Transform(key[0], team_datum))
+            robot.state = m.state
+            if not (cell_in > 0.0 and params.obstacle_cell > 0.0):
+                continue
+            where = self._places.places(m.robot, key)
+            cells: dict[tuple[int, int], int] = {}
+            for i, j, n in m.state.obstacles:
+                cells[(i, j)] = cells.get((i, j), 0) + n
+            old = robot.obstacles
+            fresh = [(i, j, n) for (i, j), n in cells.items() if (i, j) not in old]
+            for (i, j), n in cells.items():
+                was = old.get((i, j))
+                if was is not None and was[1] != n:
+                    hits[was[0]] += n - was[1]
+                    new_walls[was[0]] = hits[was[0]]
+                    old[(i, j)] = (was[0], n)
+            left = [c for c in old if c not in cells]
+            for c in left:
+                t, n = old.pop(c)
+                touch(t)
+                hits[t] -= n
+                walls[t] -= 1
+                if walls[t] == 0:
+                    del walls[t], hits[t]
+                    new_walls.pop(t, None)
+                    gone = True
+                else:
+                    new_walls[t] = hits[t]
+            for (i, j, n), (ti, tj, _) in zip(
+                    fresh, _rebinned(fresh, cell_in, params.obstacle_cell, robot.move, where),
+                    strict=True):
+                t = (ti, tj)
+                touch(t)
+                old[(i, j)] = (t, n)
+                hits[t] = hits.get(t, 0) + n
+                walls[t] = walls.get(t, 0) + 1
+                new_walls[t] = hits[t]
+            had = robot.swept
+            now = set(m.state.swept)
+            for c in [c for c in had if c not in now]:
+                t = had.pop(c)
+                touch(t)
+                swept[t] -= 1
+                if swept[t] == 0:
+                    del swept[t]
+                    gone = True
+            added = [c for c in now if c not in had]
+            for c, (ti, tj) in zip(added, _rebinned(added, cell_in, params.obstacle_cell,
+                                                    robot.move, where), strict=True):
+                t = (ti, tj)
+                touch(t)
+                had[(c[0], c[1])] = t
+                if t not in swept:
+                    swept[t] = 0
+                    new_swept.append(t)
+                swept[t] += 1
+        self._sorted_evidence(new_walls, new_swept, gone)
+        if self._grid is not None and not gone:
+            self._grid.add_cells([(i, j, n) for (i, j), n in new_walls.items()], new_swept)
+        flipped = {c for c, was in wall_before.items()
+                   if was != (c in walls and c not in swept)}
+        return flipped, gone
+
+    def _drop(self, robot: _Robot, obstacles: dict[tuple[int, int], tuple[tuple[int, int], int]],
+              cells: dict[tuple[int, int], tuple[int, int]],
+              touch: Callable[[tuple[int, int]], None]) -> None:
+        """Take a robot's evidence cells out of the sums (the grid is loaded again after)."""
+        hits, walls, swept = self._hits, self._walls, self._swept
+        for t, n in obstacles.values():
+            touch(t)
+            hits[t] -= n
+            walls[t] -= 1
+            if walls[t] == 0:
+                del walls[t], hits[t]
+        for t in cells.values():
+            touch(t)
+            swept[t] -= 1
+            if swept[t] == 0:
+                del swept[t]
+        robot.obstacles, robot.swept = {}, {}
+
+    def _sorted_evidence(self, new_walls: dict[tuple[int, int], int],
+                         new_swept: Sequence[tuple[int, int]], gone: bool) -> None:
+        """The team map's obstacles and swept cells, sorted, brought up to the sums: changed
+        in place, or sorted again when a cell went."""
+        if gone:
+            self._obstacle_items = sorted((i, j, n) for (i, j), n in self._hits.items())
+            self._obstacle_keys = [(i, j) for i, j, _ in self._obstacle_items]
+            self._swept_cells = sorted(self._swept)
+            return
+        keys, items = self._obstacle_keys, self._obstacle_items
+        for (i, j), n in new_walls.items():
+            k = bisect.bisect_left(keys, (i, j))
+            if k < len(keys) and keys[k] == (i, j):
+                items[k] = (i, j, n)
+            else:
+                keys.insert(k, (i, j))
+                items.insert(k, (i, j, n))
+        cells = self._swept_cells
+        for c in new_swept:
+            bisect.insort(cells, c)
 
 def shown_victims(team: TeamMap) -> list[int]:
     """The team victims reported (active or confirmed), by id."""
