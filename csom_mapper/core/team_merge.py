@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from typing import NamedTuple
 
@@ -496,6 +497,9 @@ class TeamMerger:
     def __init__(self) -> None:
         self._config: tuple[Datum, CsomParams] | None = None
         self._places = EvidenceCache()
+        #: merges; robots merged again (summed over the merges); merges started before the
+        #: first changed robot (a wall test answered otherwise); grids loaded again
+        self.counts: Counter[str] = Counter()
         self._reset()
 
     def _reset(self) -> None:
@@ -523,7 +527,11 @@ class TeamMerger:
         if grid is None or gone:
             grid = self._grid = EvidenceGrid(params.obstacle_cell, params.chord_tolerance)
             grid.load(self._obstacle_items, self._swept_cells)
-        start = self._start(usable, flipped, params.obstacle_cell)
+            self.counts['grids_loaded'] += 1
+        changed, start = self._start(usable, flipped, params.obstacle_cell)
+        self.counts['merges'] += 1
+        self.counts['robots_merged'] += len(usable) - start
+        self.counts['wall_tests_changed'] += start < changed
         del self._steps[start:]
         team = _Team(params, grid) if start == 0 else self._steps[start - 1].team.copy()
         team.grid = grid
@@ -545,17 +553,18 @@ class TeamMerger:
                          refused)
 
     def _start(self, usable: Sequence[RobotMap], flipped: set[tuple[int, int]],
-               cell: float) -> int:
-        """The first robot to merge again: the first that is not the last merge's robot at
-        its place with the same map, or whose wall tests the cells `flipped` (a wall not
-        swept before and not now, or now and not before) answer otherwise."""
+               cell: float) -> tuple[int, int]:
+        """The first robot that is not the last merge's robot at its place with the same map,
+        and the first to merge again: that one, or one before it whose wall tests the cells
+        `flipped` (a wall not swept before and not now, or now and not before) answer
+        otherwise."""
         start = 0
         steps = self._steps
         while start < min(len(steps), len(usable)) and steps[start].robot == \
                 usable[start].robot and steps[start].state is usable[start].state:
             start += 1
         if not flipped or start == 0:
-            return start
+            return start, start
         inv = 1.0 / cell
         i0 = min(c[0] for c in flipped) - 1
         i1 = max(c[0] for c in flipped) + 1
@@ -572,8 +581,8 @@ class TeamMerger:
                         math.floor(min(p[1], q[1]) * inv) > j1:
                     continue
                 if _walled(grid, p, q, body) != walled:
-                    return k
-        return start
+                    return start, k
+        return start, start
 
     def _evidence(self, usable: Sequence[RobotMap], team_datum: Datum, params: CsomParams
                   ) -> tuple[set[tuple[int, int]], bool]:
