@@ -14,8 +14,13 @@ s at s + r / N (the robots spread over the second), and the base applies each pa
 comes and merges its mirrors into the team map whenever one changed. A delta's latency is
 from the moment its last packet was handed over to the end of the first merge that includes
 it. The figures: lost (packets the base did not apply), the latencies' p50 and p99, the base's
-CPU (process time over the run) per robot per minute of the run, and its peak of Python memory
-(tracemalloc) per robot. The JSON line's first keys are robots, lost and p99_latency_ms.
+CPU (process time over the run) per robot per minute of the run, how many robots a merge took
+in again on average (the base's TeamMerger merges again from the first changed robot on), and
+its peak of Python memory (tracemalloc) per robot. tracemalloc hooks every allocation (it made
+the merges several times slower), so the memory is measured apart, after the timed run: a
+second base is fed the same packets in the same batches, merging after each batch as the
+timed base did, as fast as it goes. The JSON line's first keys are robots, lost and
+p99_latency_ms.
 """
 
 from __future__ import annotations
@@ -78,6 +83,33 @@ def _packets(robot: str, growth: list[MapState]) -> list[list[bytes]]:
     return out
 
 
+def _hand_over(receiver: DeltaReceiver, packets: list[bytes]) -> int:
+    """Give the base one robot's delta of one second; the packets applied."""
+    applied = 0
+    for p in packets:
+        receipt = receiver.receive(p)
+        applied += receipt.outcome == 'applied'
+        if receipt.ack is not None:
+            read_ack(receipt.ack, None)  # the ack the base would send back
+    return applied
+
+
+def _peak_memory(names: list[str], deltas: list[list[bytes]], batches: list[int]) -> int:
+    """The peak of Python memory (bytes, tracemalloc) of a base fed `deltas` in `batches`,
+    merging after each batch: the timed run's work again, untimed."""
+    receiver = DeltaReceiver(names)
+    tracemalloc.start()
+    i = 0
+    for size in batches:
+        for packets in deltas[i:i + size]:
+            _hand_over(receiver, packets)
+        i += size
+        receiver.team_map()
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return peak
+
+
 def _rounded(value: float | None) -> float | None:
     """`value` to 0.01 (None stays None)."""
     return None if value is None else round(value, 2)
@@ -108,36 +140,31 @@ def run(args: argparse.Namespace) -> int:
           'feeding the base in real time', flush=True)
 
     receiver = DeltaReceiver(names)
-    tracemalloc.start()
     latencies: list[float] = []
     waiting: list[float] = []  # hand-over times of the deltas not yet in a merge
-    merges = 0
+    batches: list[int] = []  # per merge, the schedule's entries it took in
     applied = 0
     cpu0, wall0 = time.process_time(), time.perf_counter()
     i = 0
     while i < len(schedule) or waiting:
         now = time.perf_counter() - wall0
         while i < len(schedule) and schedule[i][0] <= now:
-            _, r, _, packets = schedule[i]
-            for p in packets:
-                receipt = receiver.receive(p)
-                applied += receipt.outcome == 'applied'
-                if receipt.ack is not None:
-                    read_ack(receipt.ack, None)  # the ack the base would send back
+            applied += _hand_over(receiver, schedule[i][3])
             waiting.append(wall0 + schedule[i][0])
             i += 1
         if waiting:
             receiver.team_map()
-            merges += 1
             done = time.perf_counter()
+            batches.append(len(waiting))
             latencies.extend(done - t for t in waiting)
             waiting.clear()
         elif i < len(schedule):
             time.sleep(max(0.0, schedule[i][0] - (time.perf_counter() - wall0)))
     wall = time.perf_counter() - wall0
     cpu = time.process_time() - cpu0
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
+    merges = len(batches)
+    merged = receiver.merger_counts()
+    peak = _peak_memory(names, [e[3] for e in schedule], batches)
     latencies.sort()
 
     def pct(q: float) -> float | None:
@@ -153,13 +180,15 @@ def run(args: argparse.Namespace) -> int:
         'p50_latency_ms': _rounded(pct(0.50)), 'deltas': len(latencies), 'packets':
         total_packets, 'bytes': total_bytes, 'merges': merges, 'run_s': round(wall, 2),
         'base_cpu_s_per_robot_min': round(cpu / n / (wall / 60.0), 3),
+        'robots_merged_per_merge': round(merged['robots_merged'] / max(1, merged['merges']), 2),
         'base_peak_mib_per_robot': round(peak / n / 2 ** 20, 3),
         'team_nodes': 0 if final is None else len(final.state.nodes),
     }
     print(f'csom bench team: {n} robots, {len(latencies)} deltas ({total_packets} packets) in '
           f'{wall:.1f} s: lost {lost}{TEAM_LOST.mark(lost)}, delta to team map p50 '
           f'{figures["p50_latency_ms"]} ms, p99 {figures["p99_latency_ms"]} ms'
-          f'{TEAM_P99_MS.mark(figures["p99_latency_ms"])}; {merges} merges; '
+          f'{TEAM_P99_MS.mark(figures["p99_latency_ms"])}; {merges} merges (each took in '
+          f'{figures["robots_merged_per_merge"]} robots again); '
           f'base CPU {figures["base_cpu_s_per_robot_min"]} s per robot-minute, Python memory '
           f'peak {figures["base_peak_mib_per_robot"]} MiB per robot; team map '
           f'{figures["team_nodes"]} nodes', flush=True)

@@ -507,6 +507,11 @@ class DeltaReceiver:
             return None
         return self._merger.merge(maps, datum=datum, params=params)
 
+    def merger_counts(self) -> dict[str, int]:
+        """What the base's merges did so far (TeamMerger.counts: merges, robots merged again,
+        ...)."""
+        return dict(self._merger.counts)
+
     def to_dict(self) -> dict[str, Any]:
         """The base's state to autosave: each mirror at its last whole delta as a full
         delta's chunks (base64), its epoch and last sequence, the counters."""

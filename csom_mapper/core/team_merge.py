@@ -133,12 +133,13 @@ class _Team:
         self.fixed: list[bool] = [True]
         #: the robots whose nodes each team node holds
         self.members: list[frozenset[str]] = [frozenset()]
-        self.victims: dict[int, list[tuple[str, int, VictimRecord]]] = {}
+        self.victims: dict[int, tuple[tuple[str, int, VictimRecord], ...]] = {}
         self.edges: dict[tuple[int, int], int] = {}
         self.grid = EvidenceGrid(params.obstacle_cell, params.chord_tolerance) \
             if grid is None else grid
-        #: per (kind, search radius) the team nodes by cell of that side (`_near`)
-        self._cells: dict[tuple[NodeClass, float], dict[tuple[int, int], list[int]]] = {}
+        #: per (kind, search radius) the team nodes by cell of that side (`_near`), in the
+        #: order they came (tuples, so that a copy of the team shares them)
+        self._cells: dict[tuple[NodeClass, float], dict[tuple[int, int], tuple[int, ...]]] = {}
         #: when a list, every wall test asked is appended to it (TeamMerger)
         self.log: list[WallTest] | None = None
 
@@ -149,10 +150,8 @@ class _Team:
         out.params, out.grid, out.log = self.params, self.grid, None
         out.kinds, out.pos, out.hits = list(self.kinds), list(self.pos), list(self.hits)
         out.conf, out.fixed, out.members = list(self.conf), list(self.fixed), list(self.members)
-        out.victims = {i: list(v) for i, v in self.victims.items()}
-        out.edges = dict(self.edges)
-        out._cells = {key: {c: list(ids) for c, ids in cells.items()}
-                      for key, cells in self._cells.items()}
+        out.victims, out.edges = dict(self.victims), dict(self.edges)
+        out._cells = {key: dict(cells) for key, cells in self._cells.items()}
         return out
 
     def nearest(self, kind: NodeClass, p: Vec3, radius: float, robot: str,
@@ -161,41 +160,43 @@ class _Team:
         `robot`, is not in `apart`, and is not behind an obstacle seen (lowest id on a tie);
         -1: none. The candidates come from the cells of side `radius` around p (`_cells`):
         every node within `radius` lies in those nine, whatever its height."""
-        excluded = set(apart)
+        excluded = set(apart) if apart else ()
         body = self.params.victim_body_radius if kind is _VICTIM else 0.0
         r2 = radius * radius
+        pos, members = self.pos, self.members
+        px, py, pz = p[0], p[1], p[2]
         found = []
-        for i in self._near(kind, p, radius):
-            if robot in self.members[i] or i in excluded:
-                continue
-            q = self.pos[i]
-            d2 = (q[0] - p[0]) ** 2 + (q[1] - p[1]) ** 2 + (q[2] - p[2]) ** 2
-            if d2 < r2:
-                found.append((d2, i))
-        # the nearest not walled off, the lowest id on a tie: what a scan in id order keeping
-        # the first strictly nearer node gives
-        for _, i in sorted(found):
-            walled = _walled(self.grid, p, self.pos[i], body)
+        for ids in self._near(kind, p, radius):
+            for i in ids:
+                q = pos[i]
+                d2 = (q[0] - px) ** 2 + (q[1] - py) ** 2 + (q[2] - pz) ** 2
+                if d2 < r2 and robot not in members[i] and i not in excluded:
+                    found.append((d2, i))
+        if len(found) > 1:
+            # the nearest not walled off, the lowest id on a tie: what a scan in id order
+            # keeping the first strictly nearer node gives
+            found.sort()
+        for _, i in found:
+            walled = _walled(self.grid, p, pos[i], body)
             if self.log is not None:
-                self.log.append((p, self.pos[i], body, walled))
+                self.log.append((p, pos[i], body, walled))
             if not walled:
                 return i
         return -1
 
-    def _near(self, kind: NodeClass, p: Vec3, radius: float) -> list[int]:
-        """The team nodes of `kind` in the 3 x 3 cells of side `radius` around p."""
+    def _near(self, kind: NodeClass, p: Vec3, radius: float) -> list[tuple[int, ...]]:
+        """The team nodes of `kind` in the 3 x 3 cells of side `radius` around p, by cell."""
         cells = self._cells.get((kind, radius))
         if cells is None:  # a first query at this radius: index every node of the kind
-            cells = self._cells[(kind, radius)] = {}
+            lists: dict[tuple[int, int], list[int]] = {}
             for i, k in enumerate(self.kinds):
                 if k is kind:
-                    cells.setdefault(_cell(self.pos[i], radius), []).append(i)
+                    lists.setdefault(_cell(self.pos[i], radius), []).append(i)
+            cells = self._cells[(kind, radius)] = {c: tuple(ids) for c, ids in lists.items()}
         ci, cj = _cell(p, radius)
-        out: list[int] = []
-        for di in (-1, 0, 1):
-            for dj in (-1, 0, 1):
-                out.extend(cells.get((ci + di, cj + dj), ()))
-        return out
+        get = cells.get
+        out = [get((ci + di, cj + dj)) for di in (-1, 0, 1) for dj in (-1, 0, 1)]
+        return [ids for ids in out if ids]
 
     def _moved(self, i: int, before: Vec3 | None) -> None:
         """Node i is new (`before` None) or moved from `before`: its cells follow."""
@@ -207,8 +208,11 @@ class _Team:
                 old = _cell(before, radius)
                 if old == _cell(p, radius):
                     continue
-                cells[old].remove(i)
-            cells.setdefault(_cell(p, radius), []).append(i)
+                ids = cells[old]
+                k = ids.index(i)
+                cells[old] = ids[:k] + ids[k + 1:]
+            c = _cell(p, radius)
+            cells[c] = (*cells.get(c, ()), i)
 
     def add(self, node: Node, p: Vec3, robot: str) -> int:
         self.kinds.append(node.kind)
@@ -366,8 +370,8 @@ def _take(team: _Team, m: RobotMap, positions: Sequence[Vec3], params: CsomParam
         if node.kind is _VICTIM:
             fallback = VictimRecord(node.id, VictimState.ACTIVE, node.hits * node.confidence,
                                     None, None)
-            team.victims.setdefault(i, []).append(
-                (m.robot, node.id, records.get(node.id, fallback)))
+            team.victims[i] = (*team.victims.get(i, ()),
+                               (m.robot, node.id, records.get(node.id, fallback)))
     for a, b, evidence in m.state.edges:
         if a in mapping and b in mapping and mapping[a] != mapping[b]:
             key = (min(mapping[a], mapping[b]), max(mapping[a], mapping[b]))
