@@ -255,6 +255,41 @@ def test_a_snapshot_loads_back_far_cells_included(which: str) -> None:
     assert grid.blocked(0.0, 0.0, 1.0, 0.0, swept=True)
 
 
+@pytest.mark.parametrize('which', GRIDS)
+def test_cells_added_to_a_grid_are_the_load_of_the_union(which: str) -> None:
+    """add_cells (the team merge's grid growing) leaves the grid holding what load of all the
+    cells gives: the same cells, hits, flags and walls, far cells included; a cell added again
+    takes its new hits."""
+    rnd = random.Random(3)
+    far = 1 << 40
+    first = [(rnd.randint(-30, 30), rnd.randint(-30, 30), rnd.randint(1, 5)) for _ in range(80)]
+    walls = {(i, j): n for i, j, n in first}
+    swept = {(rnd.randint(-30, 30), rnd.randint(-30, 30)) for _ in range(300)}
+    grown = make_grid(which, 0.1, 0.1)
+    grown.load(sorted((i, j, n) for (i, j), n in walls.items()), sorted(swept))
+    more = [(rnd.randint(-30, 30), rnd.randint(-30, 30), rnd.randint(1, 5)) for _ in range(40)]
+    more += [(-far, 2, 3), (*next(iter(walls)), 9)]
+    more_swept = [(rnd.randint(-30, 30), rnd.randint(-30, 30)) for _ in range(200)] + [(far, 1)]
+    grown.add_cells(more, more_swept)
+    walls.update({(i, j): n for i, j, n in more})
+    swept.update(more_swept)
+    loaded = make_grid(which, 0.1, 0.1)
+    loaded.load(sorted((i, j, n) for (i, j), n in walls.items()), sorted(swept))
+    assert grown.obstacles() == loaded.obstacles()
+    assert grown.swept_cells() == loaded.swept_cells()
+    assert (grown.n_walls(), grown.n_swept(), grown.has_walls, grown.active) == \
+        (loaded.n_walls(), loaded.n_swept(), loaded.has_walls, loaded.active)
+    for _ in range(300):
+        a = (rnd.uniform(-3, 3), rnd.uniform(-3, 3), rnd.uniform(-3, 3), rnd.uniform(-3, 3))
+        for kw in ({'swept': False}, {'swept': True}, {'swept': False, 'margin': True}):
+            assert grown.blocked(*a, **kw) == loaded.blocked(*a, **kw)
+    empty = make_grid(which, 0.1, 0.1)
+    empty.add_cells([], [(0, 0)])
+    assert empty.active and not empty.has_walls
+    empty.add_cells([(1, 1, 1)], [])
+    assert empty.has_walls
+
+
 def _near_whole_steps(rnd: random.Random, cell: float) -> tuple[float, float, float, float]:
     """A segment whose length is within a few ulps of a whole number of half cells, where the
     walk's step count int(hypot * 2 / cell) + 1 turns on hypot's last bits (CPython's

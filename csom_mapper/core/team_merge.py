@@ -209,8 +209,8 @@ class _Team:
                 if old == _cell(p, radius):
                     continue
                 ids = cells[old]
-                k = ids.index(i)
-                cells[old] = ids[:k] + ids[k + 1:]
+                at = ids.index(i)
+                cells[old] = ids[:at] + ids[at + 1:]
             c = _cell(p, radius)
             cells[c] = (*cells.get(c, ()), i)
 
@@ -605,9 +605,9 @@ class TeamMerger:
         gone = False
         names = {m.robot for m in usable}
         for name in [r for r in self._robots if r not in names]:  # a robot that left
-            robot = self._robots.pop(name)
-            gone |= bool(robot.obstacles or robot.swept)
-            self._drop(robot, robot.obstacles, robot.swept, touch)
+            left_team = self._robots.pop(name)
+            gone |= bool(left_team.obstacles or left_team.swept)
+            self._drop(left_team, touch)
         for m in usable:
             robot = self._robots.get(m.robot)
             cell_in = m.state.params.obstacle_cell
@@ -616,7 +616,7 @@ class TeamMerger:
                 continue
             if robot is not None and robot.key != key:  # another datum or cell: all again
                 gone |= bool(robot.obstacles or robot.swept)
-                self._drop(robot, robot.obstacles, robot.swept, touch)
+                self._drop(robot, touch)
                 robot = None
             if robot is None:
                 robot = self._robots[m.robot] = _Robot(key, _Transform(key[0], team_datum))
@@ -682,18 +682,16 @@ class TeamMerger:
                    if was != (c in walls and c not in swept)}
         return flipped, gone
 
-    def _drop(self, robot: _Robot, obstacles: dict[tuple[int, int], tuple[tuple[int, int], int]],
-              cells: dict[tuple[int, int], tuple[int, int]],
-              touch: Callable[[tuple[int, int]], None]) -> None:
+    def _drop(self, robot: _Robot, touch: Callable[[tuple[int, int]], None]) -> None:
         """Take a robot's evidence cells out of the sums (the grid is loaded again after)."""
         hits, walls, swept = self._hits, self._walls, self._swept
-        for t, n in obstacles.values():
+        for t, n in robot.obstacles.values():
             touch(t)
             hits[t] -= n
             walls[t] -= 1
             if walls[t] == 0:
                 del walls[t], hits[t]
-        for t in cells.values():
+        for t in robot.swept.values():
             touch(t)
             swept[t] -= 1
             if swept[t] == 0:
