@@ -38,6 +38,11 @@ node is found over cells of the search radius, the same node a scan in id order 
 independent of the order where places merge: the first robot's node is the one the others
 join (its id comes first, a merged position is a mean in merge order); the victims, their
 states and supports, the edges and the evidence do not depend on it.
+
+A base merges again whenever one robot's map changed: `TeamMerger` gives merge_maps's team
+map, to the bit, from what changed (the evidence summed per team cell, the team map kept
+after each robot and merged again from the first robot it must; its docstring says why that
+is exact).
 """
 
 from __future__ import annotations
