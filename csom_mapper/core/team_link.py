@@ -74,10 +74,12 @@ from csom_mapper.core.team_delta import (
     encode,
 )
 from csom_mapper.core.team_merge import EvidenceCache, RobotMap, TeamMap, merge_maps
-from csom_mapper.core.victims import VictimRecord
+from csom_mapper.core.victims import COMMANDS, VictimRecord
 
-__all__ = ['LINK_VERSION', 'REJECTIONS', 'Ack', 'DeltaReceiver', 'DeltaSender', 'LinkError',
-           'Receipt', 'read_ack']
+__all__ = ['ACK_KIND', 'DECISIONS_KIND', 'DELTA_KIND', 'LINK_VERSION', 'MAX_DECISIONS',
+           'REJECTIONS', 'Ack', 'DecisionInbox', 'Decisions', 'DeltaReceiver', 'DeltaSender',
+           'Frame', 'LinkError', 'Receipt', 'decisions_packet', 'join_packet', 'read_ack',
+           'read_decisions', 'split_packet']
 
 MAGIC = b'CT'
 #: The version byte of every packet; another version is refused.
@@ -93,13 +95,19 @@ REJECTIONS = ('malformed', 'version', 'wrong_kind', 'unknown_robot', 'unsigned',
               'bad_payload', 'inconsistent', 'buffer_full', 'ack_ahead', 'other_robot',
               'epoch_behind')
 
-_DELTA, _ACK = 1, 2
+#: The packet kinds: a robot's delta, the base's ack, the operator's decisions to a robot.
+DELTA_KIND, ACK_KIND, DECISIONS_KIND = 1, 2, 3
+_DELTA, _ACK, _DECISIONS = DELTA_KIND, ACK_KIND, DECISIONS_KIND
 _TAGGED = 1
 _HEAD = struct.Struct('<2sBBB')
 _SEQ = struct.Struct('<II')
 _ACK_BODY = struct.Struct('<IIBIIQ')
 _KNOWN, _APPLIED, _NEED_FULL = 1, 2, 4
 _HELD_BITS = 64
+_DECISION = struct.Struct('<IB')  # a decided node's id, its command's index in COMMANDS
+#: Decisions in one packet at most (within CHUNK_LIMIT with the longest name and a tag).
+MAX_DECISIONS = (CHUNK_LIMIT - _HEAD.size - 1 - MAX_NAME - _SEQ.size - TAG_SIZE - 2) \
+    // _DECISION.size
 _SCHEMA = 'csom_mapper.team_base'
 
 
@@ -195,6 +203,120 @@ def _ack_bytes(ack: Ack, key: bytes | None) -> bytes:
     body = _ACK_BODY.pack(ack.base_epoch, ack.number, flags, ack.epoch or 0, ack.applied or 0,
                           ack.held)
     return _packet(_ACK, ack.robot, body, key)
+
+
+class Frame(NamedTuple):
+    """A packet's parts as its bytes hold them (`split_packet`, `join_packet`): what a typed
+    message carries (msg_defs/team_packets.py). Every kind's body starts with two u32."""
+
+    version: int
+    kind: int
+    robot: str
+    epoch: int  # a delta: the robot's boot epoch; an ack, decisions: the base's
+    sequence: int  # a delta: its sequence; an ack, decisions: the base's count
+    payload: bytes  # the rest of the body
+    tag: bytes  # b'': unsigned
+
+
+def split_packet(data: bytes) -> Frame:
+    """The parts of a packet's bytes, by structure only (the receiver checks version, kind
+    and tag); LinkError 'malformed' for bytes that are no packet."""
+    if len(data) < _HEAD.size + 2:
+        raise LinkError('malformed', f'{len(data)} bytes, shorter than a header')
+    magic, version, kind, flags = _HEAD.unpack_from(data)
+    if magic != MAGIC:
+        raise LinkError('malformed', 'not a csom_mapper team packet')
+    if flags & ~_TAGGED:
+        raise LinkError('malformed', f'unknown flags {flags:#x}')
+    n = data[_HEAD.size]
+    end = _HEAD.size + 1 + n
+    tag_size = TAG_SIZE if flags & _TAGGED else 0
+    if not 1 <= n <= MAX_NAME or len(data) < end + _SEQ.size + tag_size:
+        raise LinkError('malformed', f'a robot name of {n} bytes in {len(data)} bytes')
+    try:
+        robot = data[_HEAD.size + 1:end].decode('utf-8')
+    except UnicodeDecodeError:
+        raise LinkError('malformed', 'robot name is not UTF-8') from None
+    epoch, sequence = _SEQ.unpack_from(data, end)
+    body_end = len(data) - tag_size
+    return Frame(version, kind, robot, epoch, sequence, data[end + _SEQ.size:body_end],
+                 data[body_end:])
+
+
+def join_packet(frame: Frame) -> bytes:
+    """The bytes of a packet's parts, `split_packet`'s inverse to the bit; LinkError
+    'malformed' for parts no packet has."""
+    name = frame.robot.encode('utf-8')
+    if not 1 <= len(name) <= MAX_NAME:
+        raise LinkError('malformed', f'a robot name of {len(name)} bytes (1 to {MAX_NAME})')
+    if not (0 <= frame.version < 256 and 0 <= frame.kind < 256):
+        raise LinkError('malformed', f'version {frame.version}, kind {frame.kind}: one byte')
+    if not (_is_u32(frame.epoch) and _is_u32(frame.sequence)):
+        raise LinkError('malformed', f'epoch {frame.epoch}, sequence {frame.sequence}: u32')
+    if len(frame.tag) not in (0, TAG_SIZE):
+        raise LinkError('malformed', f'a tag of {len(frame.tag)} bytes (0 or {TAG_SIZE})')
+    head = _HEAD.pack(MAGIC, frame.version, frame.kind, _TAGGED if frame.tag else 0)
+    return head + bytes([len(name)]) + name + _SEQ.pack(frame.epoch, frame.sequence) + \
+        bytes(frame.payload) + bytes(frame.tag)
+
+
+class Decisions(NamedTuple):
+    """The operator's decisions the base sends one robot: (node id, command) pairs of the
+    robot's own nodes (TeamDecisions.for_robot), numbered like acks."""
+
+    robot: str
+    base_epoch: int
+    number: int
+    commands: tuple[tuple[int, str], ...]
+
+
+def decisions_packet(decisions: Decisions, key: bytes | None) -> bytes:
+    """The packet of `decisions` (at most MAX_DECISIONS), signed with a key."""
+    if len(decisions.commands) > MAX_DECISIONS:
+        raise ValueError(f'{len(decisions.commands)} decisions: at most {MAX_DECISIONS} a packet')
+    body = _SEQ.pack(decisions.base_epoch, decisions.number) + b''.join(
+        _DECISION.pack(node, COMMANDS.index(command)) for node, command in decisions.commands)
+    return _packet(_DECISIONS, decisions.robot, body, key)
+
+
+def read_decisions(data: bytes, key: bytes | None) -> Decisions:
+    """Decisions, checked (their tag too with a key); LinkError otherwise."""
+    robot, body = _open(data, key, _DECISIONS)
+    if len(body) < _SEQ.size or (len(body) - _SEQ.size) % _DECISION.size:
+        raise LinkError('malformed', f'a decisions body of {len(body)} bytes')
+    base_epoch, number = _SEQ.unpack_from(body)
+    commands = []
+    for node, code in _DECISION.iter_unpack(body[_SEQ.size:]):
+        if code >= len(COMMANDS):
+            raise LinkError('malformed', f'decision command {code}')
+        commands.append((node, COMMANDS[code]))
+    return Decisions(robot, base_epoch, number, tuple(commands))
+
+
+class DecisionInbox:
+    """A robot's side of the decisions: the newest packet taken, older ones (reordered on the
+    radio, replayed) left; a refused one counted by reason, never raised."""
+
+    def __init__(self, robot: str, key: bytes | None) -> None:
+        self.robot, self.key = robot, key
+        self.counts: Counter[str] = Counter()  # taken, stale, rejected_<reason>
+        self._newest: tuple[int, int] = (-1, -1)
+
+    def take(self, data: bytes) -> tuple[tuple[int, str], ...] | None:
+        """The (node, command) pairs to apply, or None: refused or not newer."""
+        try:
+            d = read_decisions(data, self.key)
+            if d.robot != self.robot:
+                raise LinkError('other_robot', f'decisions for {d.robot!r}')
+        except LinkError as exc:
+            self.counts[f'rejected_{exc.reason}'] += 1
+            return None
+        if (d.base_epoch, d.number) <= self._newest:
+            self.counts['stale'] += 1
+            return None
+        self._newest = (d.base_epoch, d.number)
+        self.counts['taken'] += 1
+        return d.commands
 
 
 # ---------------------------------------------------------------------------- robot side

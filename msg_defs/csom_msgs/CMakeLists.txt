@@ -20,6 +20,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/VictimEvent.msg"
   "msg/VictimRecord.msg"
   "msg/Map.msg"
+  "msg/TeamPacket.msg"
   "srv/GetGraph.srv"
   "srv/GetVictims.srv"
   "srv/PlanVictimRoute.srv"
