@@ -149,5 +149,15 @@
     autosave_period: 10.0
     # seconds without input after which held messages are applied (> 0)
     idle_flush: 0.5
+    # team mode: every team_period s the map's delta goes to the team's base on team/out (csom_msgs/TeamPacket), acknowledged on team/ack, and the operator's decisions come back on team/decisions (docs/team.md); off: no team topic at all
+    team: false
+    # this robot's name in the team ('' = the node's namespace, e.g. robot_1)
+    team_robot: ''
+    # team mode: seconds (steady clock) between deltas (> 0)
+    team_period: 1.0
+    # team mode: the team key's file (every packet signed, HMAC-SHA256); '' = unsigned
+    team_key_file: ''
+    # team mode: the boot epoch file, counted up at each start so that no packet number is used twice ('' = map_file's stem + .epoch; without a map_file the wall clock in seconds)
+    team_epoch_file: ''
     # every n-th input, once applied, echo its stamp and the wall time it was applied (ns) on csom/processed, pairs in a std_msgs/Int64MultiArray every 0.1 s (latency benchmarks; 0 = off) (>= 0)
     echo_every: 0

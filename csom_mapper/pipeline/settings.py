@@ -182,6 +182,19 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              low=0.0, low_open=True),
     _setting('idle_flush', 0.5, 'seconds without input after which held messages are applied',
              scope='node', low=0.0, low_open=True),
+    _setting('team', False, "team mode: every team_period s the map's delta goes to the team's "
+             'base on team/out (csom_msgs/TeamPacket), acknowledged on team/ack, and the '
+             "operator's decisions come back on team/decisions (docs/team.md); off: no team "
+             'topic at all', scope='node'),
+    _setting('team_robot', '', "this robot's name in the team ('' = the node's namespace, "
+             'e.g. robot_1)', scope='node'),
+    _setting('team_period', 1.0, 'team mode: seconds (steady clock) between deltas',
+             scope='node', low=0.0, low_open=True),
+    _setting('team_key_file', '', "team mode: the team key's file (every packet signed, "
+             "HMAC-SHA256); '' = unsigned", scope='node'),
+    _setting('team_epoch_file', '', "team mode: the boot epoch file, counted up at each start "
+             "so that no packet number is used twice ('' = map_file's stem + .epoch; without "
+             'a map_file the wall clock in seconds)', scope='node'),
     _setting('echo_every', 0, 'every n-th input, once applied, echo its stamp and the wall '
              'time it was applied (ns) on csom/processed, pairs in a std_msgs/Int64MultiArray '
              'every 0.1 s (latency benchmarks; 0 = off)', scope='node', low=0),

@@ -26,7 +26,13 @@ publishes the same feedback) is applied with ConstructiveSOM.victim_command at t
 clock, logged, and, when it changed anything, saved to map_file at once (an operator's word
 must survive a crash before the next autosave); a bad one (no such victim, a waypoint, a
 merged node) is logged as a warning and changes nothing. csom/get_report answers the report
-for responders (csom_mapper.formats.report) as JSON.
+for responders (csom_mapper.formats.report) as JSON. The markers, the services, the menu and
+the map file are csom_mapper.ros.map_outputs, which the team's base (team_node) serves too.
+
+Team mode (`team`, off by default: then no team topic exists): every `team_period` s the
+map's delta goes to the team's base on team/out through a DeltaSender, the base's acks come
+on team/ack, and the operator's decisions at the base on team/decisions are applied to this
+map as the robot's own operator's would be (csom_mapper.ros.team_topics, docs/team.md).
 
 Inputs are taken raw and decoded by the rosbags type store that `csom replay` decodes bags
 with (csom_mapper.ros.raw_inputs: a third of rclpy's cost, and the same objects offline and
@@ -50,7 +56,6 @@ handlers: that module). It is not used, for two faults of Jazzy's stack seen wit
 from __future__ import annotations
 
 import gc
-import json
 import math
 import sys
 import time
@@ -61,7 +66,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
-from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
@@ -71,21 +75,19 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Imu, NavSatFix, PointCloud2, Range
 from std_srvs.srv import Trigger
-from visualization_msgs.msg import MarkerArray
 
-from csom_mapper.core.errors import CsomError, VictimError
+from csom_mapper.core.errors import CsomError
 from csom_mapper.core.params import CsomParams
-from csom_mapper.core.planning import plan_to_victim
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.formats.errors import MapFileError
-from csom_mapper.formats.mapfile import load_som, save_som, som_to_dict
-from csom_mapper.formats.report import victim_report
-from csom_mapper.formats.route_graph import export_route_graph
+from csom_mapper.formats.mapfile import load_som
+from csom_mapper.formats.team_files import TeamFileError, next_boot_epoch, read_team_key
 from csom_mapper.pipeline.channels import topic_routes
 from csom_mapper.pipeline.health import RejectionRate
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.settings import SETTINGS, check_settings, settings_of
 from csom_mapper.ros.echoes import EchoPublisher
+from csom_mapper.ros.map_outputs import MapOutputs
 from csom_mapper.ros.node_cli import node_parser, split_ros_args
 from csom_mapper.ros.node_params import StartupError, declare, warn_unknown_overrides
 from csom_mapper.ros.qos import to_rclpy_qos
@@ -93,15 +95,12 @@ from csom_mapper.ros.qos_events import DdsLosses
 from csom_mapper.ros.raw_inputs import channel_decoder
 from csom_mapper.ros.rclpy_compat import take_queued
 from csom_mapper.ros.shutdown import StopSignals, drain, init, release, spin_until_stopped
-from csom_mapper.ros.typed_services import TypedMapServices
-from csom_mapper.ros.victim_server import VictimMarkerServer
+from csom_mapper.ros.team_topics import TEAM_OUT, RobotRadio
 from msg_defs import contract
 from msg_defs.builders import build_pose_with_covariance
-from msg_defs.markers import build_map_markers
 from msg_defs.parsers import Rejection
 from msg_defs.transforms import map_odom_transform
 from msg_defs.types import RclpyTypes
-from msg_defs.victim_markers import VictimCommand
 
 _MESSAGE_TYPES = RclpyTypes()
 _STEADY = ClockType.STEADY_TIME
@@ -152,7 +151,6 @@ class MapperNode(Node):
         self.echo_every: int = settings['echo_every']
         self._reported_rejections: dict[str, int] = {}  # as of the last rejection warning
         self._said_choices: set[str] = set()  # the session's input choices logged so far
-        self._autosave_failures = 0  # in a row: the current episode of a failing disk
         self.taken = 0  # messages taken from the subscriptions (the stop's drain watches it)
         try:  # a loaded map keeps its victim mode: another one is refused
             self.session = MappingSession(params, options, som=self._load_map())
@@ -174,8 +172,6 @@ class MapperNode(Node):
                 continue
             self._want(topic, _MSG_TYPES[channel], self._feeder(channel, key))
 
-        latched = to_rclpy_qos(contract.LATCHED_QOS)
-        self.markers_pub = self.create_publisher(MarkerArray, contract.MARKERS.name, latched)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.pose_pub = (self.create_publisher(
             PoseWithCovarianceStamped, contract.POSE_ESTIMATE.name,
@@ -184,37 +180,48 @@ class MapperNode(Node):
         self._pose_published_ns: int | None = None
         self.tf_pub, self._tf_message = self._tf_publisher(bool(settings['publish_tf']))
         self.echoes = EchoPublisher(self, self.echo_every) if self.echo_every > 0 else None
-        self.create_service(Trigger, contract.GET_GRAPH.name, self._on_get_graph)
-        self.create_service(GetPlan, contract.PLAN_TO_VICTIM.name, self._on_plan)
-        self.create_service(Trigger, contract.SAVE_MAP.name, self._on_save_map)
         self.create_service(Trigger, contract.RESET.name, self._on_reset)
-        self.create_service(Trigger, contract.GET_REPORT.name, self._on_get_report)
-        self.victim_markers = VictimMarkerServer(self, self._on_victim_command)
-        self.typed = TypedMapServices.create(self, lambda: self.session.som,
-                                             self._after_victim_change)
-        self.graph_rate: float = settings['graph_rate']
-        self.graph_pub = (self.create_publisher(self.typed.types.Graph, contract.GRAPH_TOPIC.name,
-                                                latched)
-                          if self.typed is not None and self.graph_rate > 0.0 else None)
-        self._graph_due = True
+        self.outputs = MapOutputs(self, lambda: self.session.som, marker_rate=self.marker_rate,
+                                  graph_rate=settings['graph_rate'], map_file=self.map_file,
+                                  autosave_period=self.autosave_period,
+                                  missed_note=self._missed_note)
+        self.radio = self._team_radio(settings) if settings['team'] else None
         steady = Clock(clock_type=_STEADY)
-        if self.graph_pub is not None:
-            self.create_timer(1.0 / self.graph_rate, self._publish_graph, clock=steady)
         self.create_timer(0.2, self._subscribe_pending, clock=steady)
-        self._marker_timer = self.create_timer(1.0 / self.marker_rate, self._publish_markers,
-                                               clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.create_timer(0.1, self._flush_if_idle, clock=steady)
         self._last_input = time.monotonic()
-        if self.map_file:
-            self.create_timer(self.autosave_period, self._autosave, clock=steady)
-        self._published_version: tuple[int, ...] | None = None
         self._subscribe_pending()
-        self._publish_markers()
+        self.outputs.publish_markers()
         self.get_logger().info(
             f'mapping from {self.pose_source} ({self.free_space_from} free space, victims '
             f'{self.session.som.params.victim_position_mode}); map: '
             f'{self.map_file or "(no file)"} with {len(self.session.som)} nodes')
+
+    def _team_radio(self, settings: dict[str, Any]) -> RobotRadio:
+        """Team mode's radio (csom_mapper/ros/team_topics.py): the robot's name, key and
+        boot epoch from the settings; StartupError saying what is wrong."""
+        robot = settings['team_robot'] or self.get_namespace().strip('/').replace('/', '_')
+        if not robot:
+            raise StartupError("team mode needs the robot's name: team_robot, or a namespace "
+                               '(-r __ns:=/robot_1)')
+        epoch_file = settings['team_epoch_file'] or (
+            str(Path(self.map_file).with_suffix('.epoch')) if self.map_file else '')
+        try:
+            key = read_team_key(settings['team_key_file']) if settings['team_key_file'] \
+                else None
+            # without a file: the wall clock's seconds, which a restart does not repeat
+            epoch = next_boot_epoch(epoch_file) if epoch_file else int(time.time()) % 2 ** 32
+            radio = RobotRadio(self, lambda: self.session.som, self.outputs.after_victim_change,
+                               robot=robot, epoch=epoch, key=key,
+                               period=settings['team_period'])
+        except (TeamFileError, ImportError, ValueError) as exc:
+            raise StartupError(f'team mode: {exc}') from None
+        self.get_logger().info(f'team mode: robot {robot!r}, boot epoch {epoch}, a delta every '
+                               f"{settings['team_period']:g} s on "
+                               f'{self.resolve_topic_name(TEAM_OUT)}'
+                               f"{', signed' if key is not None else ', unsigned'}")
+        return radio
 
     # ------------------------------------------------------------ parameters
 
@@ -249,14 +256,6 @@ class MapperNode(Node):
         self.get_logger().info(f'loaded {self.map_file}: {len(som)} nodes')
         return som
 
-    def save_map(self) -> str:
-        """Write the map file and its Nav2 route graph next to it, atomically; the paths."""
-        path = Path(self.map_file)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        save_som(self.session.som, path)
-        geojson = export_route_graph(self.session.som, path.with_suffix('.geojson'))
-        return f'{path} {geojson}'
-
     def _missed_note(self) -> str:
         """'' when DDS reported nothing missed, else a sentence saying what the map lacks."""
         losses = self.losses
@@ -266,24 +265,6 @@ class MapperNode(Node):
                            for t in sorted(losses.lost)
                            if losses.lost[t] or losses.incompatible[t])
         return f'; inputs incomplete: DDS reported {losses.describe()} ({topics})'
-
-    def _autosave(self) -> None:
-        """Save every autosave_period; a failing disk (full, read-only, gone) is one error
-        per episode, the node maps on in memory and retries, and says when it saves again
-        (write_atomic leaves the last good file as it was)."""
-        try:
-            self.save_map()
-        except (OSError, CsomError) as exc:
-            if not self._autosave_failures:
-                self.get_logger().error(f'autosave failed: {exc}; mapping on in memory, '
-                                        f'retrying every {self.autosave_period:g} s (the last '
-                                        'saved map file is intact)')
-            self._autosave_failures += 1
-            return
-        if self._autosave_failures:
-            self.get_logger().info(f'autosave works again after {self._autosave_failures} '
-                                   f'failed attempt(s): {self.map_file}')
-            self._autosave_failures = 0
 
     # ------------------------------------------------------------- inputs
 
@@ -412,35 +393,6 @@ class MapperNode(Node):
 
     # ------------------------------------------------------------- outputs
 
-    def _version(self) -> tuple[int, ...]:
-        s = self.session.som.stats
-        return (s['inserted'], s['updated'], s['nodes'], s['edges'], s['trusted_edges'],
-                s['shown_victims'])
-
-    def _publish_markers(self, *, force: bool = False) -> None:
-        # every tick: a victim's state and support change without the map's sizes changing
-        self.victim_markers.sync(self.session.som)
-        version = self._version()
-        if version == self._published_version and not force:
-            return
-        som = self.session.som
-        stamp = self.get_clock().now().nanoseconds
-        # a victim not reported (candidate, inactive, discarded, merged) is no marker
-        nodes = [n for n in som.nodes if som.is_shown(n.id)]
-        shown = {n.id for n in nodes}
-        edges = [e for e in som.edges if e.a in shown and e.b in shown]
-        self.markers_pub.publish(build_map_markers(_MESSAGE_TYPES, stamp, nodes, edges,
-                                                   frame_id=som.frame))
-        self._published_version = version
-        self._graph_due = True
-
-    def _publish_graph(self) -> None:
-        """The typed graph on csom/map/graph once the map changed, at most graph_rate."""
-        if self.typed is None or self.graph_pub is None or not self._graph_due:
-            return
-        self._graph_due = False
-        self.graph_pub.publish(self.typed.graph(self.get_clock().now().nanoseconds))
-
     def _tf_publisher(self, wanted: bool) -> tuple[Any, Any]:
         """/tf's publisher and TFMessage for map -> odom (publish_tf, fused only), or Nones."""
         if not wanted:
@@ -480,6 +432,8 @@ class MapperNode(Node):
                   for group in ('received', 'used', 'rejected', 'observations')
                   for k, v in summary[group].items()]
         values.append(KeyValue(key='held', value=str(summary['held'])))  # in the reorder window
+        if self.radio is not None:
+            values += [KeyValue(key=k, value=v) for k, v in self.radio.diagnostics()]
         values += [KeyValue(key=k, value=str(summary[k]))
                    for k in ('nodes', 'waypoints', 'victims', 'edges', 'trusted_edges')]
         # which Odometry fields the fused pose uses, and the messages used so
@@ -511,95 +465,13 @@ class MapperNode(Node):
 
     # ------------------------------------------------------------- services
 
-    def _on_get_graph(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        res.success = True
-        res.message = json.dumps(som_to_dict(self.session.som), allow_nan=False)
-        return res
-
-    def _on_plan(self, req: GetPlan.Request, res: GetPlan.Response) -> GetPlan.Response:
-        som = self.session.som
-        res.plan.header.frame_id = som.frame
-        res.plan.header.stamp = self.get_clock().now().to_msg()
-        start = self._request_point(req.start, 'start')
-        goal = self._request_point(req.goal, 'goal')
-        if isinstance(start, str) or isinstance(goal, str):
-            refused = start if isinstance(start, str) else goal
-            self.get_logger().warning(f'plan_to_victim refused: {refused}')
-            return res
-        plan = plan_to_victim(som, start=start, goal=goal, tolerance=float(req.tolerance))
-        if not plan.node_ids:
-            self.get_logger().warning(f'plan_to_victim: empty plan: {plan.reason}')
-            return res
-        for node_id in plan.node_ids:
-            pose = PoseStamped()
-            pose.header = res.plan.header
-            x, y, z = som.node(node_id).position
-            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = x, y, z
-            pose.pose.orientation.w = 1.0
-            res.plan.poses.append(pose)
-        self.get_logger().info(f'plan_to_victim: {plan.reason}')
-        return res
-
-    def _request_point(self, pose: PoseStamped,
-                       what: str) -> tuple[float, float, float] | str | None:
-        """None for an empty pose (no frame, all zeros), the point, or why it is refused."""
-        p = pose.pose.position
-        xyz = (float(p.x), float(p.y), float(p.z))
-        frame = pose.header.frame_id
-        if not frame and xyz == (0.0, 0.0, 0.0):
-            return None
-        if frame and frame.lstrip('/') != self.session.som.frame:
-            return f'{what} is in frame {frame!r}, the map is in {self.session.som.frame!r}'
-        if not all(math.isfinite(v) for v in xyz):
-            return f'{what} position is not finite: {xyz}'
-        return xyz
-
-    def _on_get_report(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        res.success = True
-        res.message = json.dumps(victim_report(self.session.som), allow_nan=False)
-        return res
-
-    def _on_victim_command(self, cmd: VictimCommand, client_id: str) -> None:
-        """An operator's command from the csom/victims menu (see the module docstring)."""
-        who = f' from {client_id}' if client_id else ''
-        stamp = self.get_clock().now().nanoseconds * 1e-9
-        try:
-            changed = self.session.som.victim_command(cmd.node_id, cmd.command, stamp)
-        except VictimError as exc:
-            self.get_logger().warning(f'victim {cmd.command}{who} refused: {exc}')
-            return
-        state = self.session.som.victim(cmd.node_id).state.value
-        if not changed:
-            self.get_logger().info(f'victim {cmd.node_id} {cmd.command}{who}: {state} '
-                                   'already, nothing changed')
-            return
-        self.get_logger().info(f'victim {cmd.node_id} {cmd.command}{who}: now {state}')
-        self._after_victim_change(cmd.node_id)
-
-    def _after_victim_change(self, _node_id: int) -> None:
-        """An operator's command changed a victim: the markers now, and the map file."""
-        self._publish_markers(force=True)
-        if self.map_file:
-            self._autosave()
-
-    def _on_save_map(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        if not self.map_file:
-            res.success, res.message = False, "no map_file parameter set ('' = none)"
-            return res
-        try:
-            res.message = self.save_map() + self._missed_note()
-            res.success = True
-        except (OSError, CsomError) as exc:
-            res.success, res.message = False, f'save failed: {exc}'
-        return res
-
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self.session.reset()
         self.losses.clear()  # as the session's counts: what the new map misses
         self._reported_rejections = {}
         self._said_choices = set()
         self._pose_published_ns = None
-        self._publish_markers(force=True)
+        self.outputs.publish_markers(force=True)
         res.success, res.message = True, 'map reset to the fixed entrance node'
         self.get_logger().info('map reset')
         return res
@@ -610,7 +482,8 @@ class MapperNode(Node):
         if not self.map_file:
             return
         try:  # the ROS context may be gone (Ctrl-C): say it on stdout, not /rosout
-            print(f'[mapper_node] saved {self.save_map()}{self._missed_note()}', flush=True)
+            print(f'[mapper_node] saved {self.outputs.save_map()}{self._missed_note()}',
+                  flush=True)
         except (OSError, CsomError) as exc:
             print(f'[mapper_node] final save failed: {exc}', flush=True)
 

@@ -32,11 +32,15 @@ __all__ = ['TypedMapServices']
 
 class TypedMapServices:
     """The typed services on `node`, answering from `som()`; `changed(node_id)` runs
-    after a victim command changed the map (markers, autosave)."""
+    after a victim command changed the map (markers, autosave). A victim command goes to
+    `command(node_id, command, stamp) -> changed` (default: the map's own victim_command; a
+    team base keeps it as a team decision)."""
 
     def __init__(self, node: Node, types: CsomTypes, som: Callable[[], ConstructiveSOM],
-                 changed: Callable[[int], None]) -> None:
+                 changed: Callable[[int], None],
+                 command: Callable[[int, str, float], bool] | None = None) -> None:
         self._node, self._types, self._som, self._changed = node, types, som, changed
+        self._command = command or (lambda i, c, stamp: self._som().victim_command(i, c, stamp))
         node.create_service(types.GetGraph, contract.GRAPH.name, self._on_graph)
         node.create_service(types.GetVictims, contract.VICTIMS.name, self._on_victims)
         node.create_service(types.PlanVictimRoute, contract.PLAN_VICTIM_ROUTE.name,
@@ -48,7 +52,9 @@ class TypedMapServices:
 
     @classmethod
     def create(cls, node: Node, som: Callable[[], ConstructiveSOM],
-               changed: Callable[[int], None]) -> TypedMapServices | None:
+               changed: Callable[[int], None],
+               command: Callable[[int, str, float], bool] | None = None,
+               ) -> TypedMapServices | None:
         """The services, or None (said once in the log) when csom_msgs is not built."""
         try:
             types = CsomTypes()
@@ -57,7 +63,7 @@ class TypedMapServices:
                 f'typed services off: csom_msgs is not built ({exc}); `make` builds it into '
                 'the venv, colcon into a workspace (docs/interfaces.md)')
             return None
-        return cls(node, types, som, changed)
+        return cls(node, types, som, changed, command)
 
     @property
     def types(self) -> CsomTypes:
@@ -123,7 +129,6 @@ class TypedMapServices:
         return res
 
     def _on_set_state(self, req: Any, res: Any) -> Any:
-        som = self._som()
         victim, code = int(req.victim_id), int(req.command)
         command = VICTIM_COMMANDS.get(code)
         if command is None:
@@ -132,11 +137,12 @@ class TypedMapServices:
             return res
         stamp = self._now_ns() * 1e-9
         try:
-            changed = som.victim_command(victim, command, stamp)
+            changed = self._command(victim, command, stamp)
         except VictimError as exc:
             res.success, res.reason = False, str(exc)
             self._node.get_logger().warning(f'set_victim_state {command} refused: {exc}')
             return res
+        som = self._som()
         state = som.victim(victim).state.value
         res.success = True
         res.reason = (f'victim {victim} now {state}' if changed
