@@ -99,6 +99,7 @@ setup(
             'bag_record = csom_mapper.ros.bag_record:main',
             'bag_play = csom_mapper.ros.bag_play:main',
             'mapper_node = csom_mapper.ros.mapper_node:main',
+            'team_node = csom_mapper.ros.team_node:main',
             'sim_node = sim_bridge.sim_node:main',
         ],
     },

@@ -41,7 +41,8 @@ def _no_node_outlives_its_test() -> Iterator[None]:
 
 
 # The commands that talk DDS: the nodes and the csom subcommands that start or ask them.
-_DDS_SCRIPTS = frozenset({'mapper_node', 'sim_node', 'bag_record', 'bag_play'})
+_DDS_SCRIPTS = frozenset({'mapper_node', 'sim_node', 'bag_record', 'bag_play', 'team_node',
+                          'team_relay'})
 _DDS_SUBCOMMANDS = frozenset({'demo', 'launch', 'map', 'param', 'victim', 'view'})
 _ROS_ALLOWED = {'now': True}
 

@@ -1,0 +1,161 @@
+"""The team live: two mappers in team mode, each in its robot's namespace, and team_node
+merging them over signed csom_msgs/TeamPacket topics (remapped straight to the base, no
+relay). Each mapper starts from its robot's map file (a corridor both walked, three persons:
+A seen by robot 1, B by both, C by robot 2), so the run is seconds long and the same every
+time: the base's team map holds A, B and C, one node each; the operator's discard of C at
+the base reaches robot 2's map and stays in the team map; a forged packet (a wrong HMAC) is
+refused and counted on the live base.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ros_harness import MapperStatus, NodeProcess, TestClient
+from std_srvs.srv import Trigger
+
+from csom_mapper.core.observation import NodeClass, Observation
+from csom_mapper.core.params import CsomParams
+from csom_mapper.core.som import ConstructiveSOM
+from csom_mapper.core.team_link import DeltaSender
+from csom_mapper.evaluation.metrics import duplicate_reports
+from csom_mapper.formats.mapfile import save_som
+from csom_mapper.ros.team_topics import TEAM_QOS
+from msg_defs.team_packets import packet_message
+
+csom_msgs = pytest.importorskip('csom_msgs')
+from csom_msgs.msg import TeamPacket  # noqa: E402
+from csom_msgs.srv import SetVictimState  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+REPO = Path(__file__).resolve().parents[1]
+ROBOTS = ('robot_1', 'robot_2')
+BASE = '/base'
+MATCH_RADIUS = 1.0  # m, the evaluation's victim matching (csom_mapper/evaluation/spec.py)
+DATUM = (47.0, 8.0, 400.0)
+PERSONS = np.array([(1.0, -0.1), (3.0, -0.1), (5.5, -0.1)])  # A, B, C
+SEEN = {'robot_1': (0, 1), 'robot_2': (1, 2)}  # who saw whom
+
+
+def _robot_map(noise: float, length: float, persons: tuple[int, ...]) -> ConstructiveSOM:
+    """A walk east along a corridor (a wall 0.5 m north) of `length` m, the `persons` seen
+    from it; `noise` shifts it north (two robots' GPS disagreeing)."""
+    som = ConstructiveSOM(CsomParams(), datum=DATUM)
+    som.see_obstacles([(0.1 * k, 0.5 + noise) for k in range(-5, round(length * 10) + 5)])
+    for k in range(round(length * 10) + 1):
+        som.observe(Observation(NodeClass.WAYPOINT, (0.1 * k, noise, 0.0), 0.9, stamp=0.1 * k))
+    for j, p in enumerate(persons):
+        x, y = PERSONS[p]
+        for k in range(6):
+            t = 10.0 + 10.0 * j + k
+            som.observe(Observation(NodeClass.VICTIM, (x, y + noise, 0.12), 0.9, stamp=t,
+                                    frame=t))
+    return som
+
+
+def _start(tmp: Path, key: Path) -> list[NodeProcess]:
+    """The base and the two mappers, each from its map file, remapped to the base."""
+    base = NodeProcess(Path(sys.executable).name, [
+        '-m', 'csom_mapper.ros.team_node', '--ros-args', '-r', f'__ns:={BASE}',
+        '-p', f'robots:=[{",".join(ROBOTS)}]', '-p', f'team_key_file:={key}',
+        '-p', f'map_file:={tmp / "team.json"}', '-p', 'ack_period:=0.5'], tmp / 'base.log')
+    nodes = [base]
+    for robot, (noise, length) in zip(ROBOTS, ((0.0, 4.0), (0.05, 6.0)), strict=True):
+        map_file = tmp / f'{robot}.json'
+        save_som(_robot_map(noise, length, SEEN[robot]), map_file)
+        nodes.append(NodeProcess('mapper_node', [
+            '--ros-args', '--params-file', str(REPO / 'config' / 'mapper.yaml'),
+            '-r', f'__ns:=/{robot}', '-p', f'map_file:={map_file}', '-p', 'team:=true',
+            '-p', f'team_key_file:={key}', '-p', 'team_period:=0.5',
+            '-r', f'team/out:={BASE}/team/in', '-r', f'team/ack:={BASE}/team/ack',
+            '-r', f'team/decisions:={BASE}/team/decisions'], tmp / f'{robot}.log'))
+    return nodes
+
+
+def _graph(client: TestClient, ns: str) -> dict:
+    res = client.call(Trigger, f'{ns}/csom/get_graph', Trigger.Request(), timeout=30.0)
+    assert res.success, res.message
+    return json.loads(res.message)
+
+
+def _reported(graph: dict) -> np.ndarray:
+    """The xy of the map's reported victims (active or confirmed)."""
+    states = {v['id']: v['state'] for v in graph['victims']}
+    return np.array([n['position'][:2] for n in graph['nodes']
+                     if n['kind'] == 'victim' and states.get(n['id']) in ('active', 'confirmed')],
+                    dtype=float).reshape(-1, 2)
+
+
+def _found(points: np.ndarray, truth: np.ndarray) -> set[int]:
+    """The true victims with a reported node within MATCH_RADIUS."""
+    if not len(points):
+        return set()
+    cost = np.linalg.norm(points[:, None, :] - truth[None, :, :], axis=2)
+    return {int(j) for i, j in enumerate(np.argmin(cost, axis=1))
+            if cost[i, j] <= MATCH_RADIUS}
+
+
+def _victim_at(graph: dict, person: int) -> tuple[int, str]:
+    """The id and state of the map's victim node nearest the person."""
+    states = {v['id']: v['state'] for v in graph['victims']}
+    victims = [n for n in graph['nodes'] if n['kind'] == 'victim' and n['id'] in states]
+    nearest = min(victims, key=lambda n: float(np.hypot(*(np.array(n['position'][:2])
+                                                          - PERSONS[person]))))
+    return nearest['id'], states[nearest['id']]
+
+
+def test_two_robots_one_team_map_decisions_back_and_a_forged_packet_refused(
+        tmp_path: Path) -> None:
+    key = tmp_path / 'team.key'
+    key.write_bytes(b'the team key of this test: 32 b!')
+    nodes = _start(tmp_path, key)
+    client = TestClient()
+    base = MapperStatus(client, BASE)
+    base.name = f'{BASE}/team_node'
+    team: dict = {}
+
+    def team_holds(persons: set[int]) -> bool:
+        for n in nodes:  # a node that died says why at once, not at the timeout
+            assert n.proc.poll() is None, n.output()[-3000:]
+        team.clear()
+        team.update(_graph(client, BASE))
+        return _found(_reported(team), PERSONS) == persons
+
+    try:
+        # every person either robot found, one node each (B, seen by both, once)
+        assert client.spin_until(lambda: team_holds({0, 1, 2}), 60.0), _reported(team)
+        assert len(_reported(team)) == 3
+        assert duplicate_reports(_reported(team), PERSONS, radius=MATCH_RADIUS) == 1.0
+        base.wait(lambda st: st.values.get('forged') == '0'
+                  and st.values.get('robot.robot_2.nodes', '0') != '0', 10.0,
+                  'the base reporting both robots and no forgery')
+
+        # the operator discards C at the base: robot 2's map takes it, the team map keeps it
+        c_team, _ = _victim_at(team, 2)
+        res = client.call(SetVictimState, f'{BASE}/csom/map/set_victim_state',
+                          SetVictimState.Request(victim_id=c_team, command=2))
+        assert res.success, res.reason
+        assert client.spin_until(lambda: _victim_at(_graph(client, '/robot_2'), 2)[1]
+                                 == 'discarded', 30.0), 'robot 2 never took the discard'
+        assert _victim_at(_graph(client, '/robot_1'), 1)[1] == 'active'  # robot 1 untouched
+        assert client.spin_until(lambda: team_holds({0, 1}), 30.0), _reported(team)
+
+        # a packet signed with another key, in robot_1's name: refused, counted, not applied
+        forger = DeltaSender('robot_1', 4000, key=b'not the team key, but 32 bytes!!')
+        forger.update(ConstructiveSOM(CsomParams(), datum=DATUM).state())
+        pub = client.node.create_publisher(TeamPacket, f'{BASE}/team/in', TEAM_QOS)
+        client.require(lambda: pub.get_subscription_count() >= 1, 10.0, 'the base to match')
+        pub.publish(packet_message(TeamPacket, forger.due(0.0)[0]))
+        base.wait(lambda st: st.values.get('forged') == '1'
+                  and st.values.get('rejected.bad_tag') == '1', 20.0, 'the forgery counted')
+        assert base.values['robot.robot_1.epoch'] != '4000'
+        assert team_holds({0, 1})
+    finally:
+        client.close()
+        codes = {n.log.stem: n.stop() for n in reversed(nodes)}
+    assert codes == dict.fromkeys(codes, 0), {n.log.stem: n.output()[-2000:] for n in nodes}
