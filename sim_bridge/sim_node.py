@@ -24,15 +24,14 @@ from typing import Any, Final
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 
 from csom_mapper.core.param_spec import ParamSpec, param_spec
 from csom_mapper.ros.node_cli import node_parser, split_ros_args
-from csom_mapper.ros.node_params import declare, warn_unknown_overrides
+from csom_mapper.ros.node_params import declare
 from csom_mapper.ros.qos import to_rclpy_qos
-from csom_mapper.ros.shutdown import StopSignals, init, release, spin_until_stopped
+from csom_mapper.ros.shutdown import run_node
 from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.transforms import build_transform, static_transforms
@@ -364,26 +363,10 @@ def main(args: Sequence[str] | None = None) -> int:
     parameters. SIGINT or SIGTERM stops it cleanly (csom_mapper.ros.shutdown), exit 0."""
     own, ros_args = split_ros_args(sys.argv if args is None else args)
     node_parser('sim_node', __doc__.splitlines()[0], PARAMETERS).parse_args(own)
-    code = 0
-    with StopSignals() as stop:
-        init(ros_args)
-        node = None
-        executor = SingleThreadedExecutor()
-        try:
-            node = SimNode()
-            warn_unknown_overrides(node)
-            executor.add_node(node)
-            spin_until_stopped(executor, stop, done=lambda: node is not None and node.finished)
-            node.wait_acknowledged()
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except (SimError, ParameterException) as exc:
-            print(f'sim_node: {exc}', flush=True)
-            code = 2
-        finally:
-            release('sim_node', executor, [node], code=code,
-                    close=None if node is None else node.close)
-    return code
+    return run_node('sim_node', ros_args, SimNode, errors=(SimError, ParameterException),
+                    done=lambda node: node.finished,
+                    stopping=lambda executor, node: node.wait_acknowledged(),
+                    close=lambda node: node.close)
 
 
 if __name__ == '__main__':

@@ -69,7 +69,6 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -89,12 +88,12 @@ from csom_mapper.pipeline.settings import SETTINGS, check_settings, settings_of
 from csom_mapper.ros.echoes import EchoPublisher
 from csom_mapper.ros.map_outputs import MapOutputs
 from csom_mapper.ros.node_cli import node_parser, split_ros_args
-from csom_mapper.ros.node_params import StartupError, declare, warn_unknown_overrides
+from csom_mapper.ros.node_params import StartupError, declare
 from csom_mapper.ros.qos import to_rclpy_qos
 from csom_mapper.ros.qos_events import DdsLosses
 from csom_mapper.ros.raw_inputs import channel_decoder
 from csom_mapper.ros.rclpy_compat import take_queued
-from csom_mapper.ros.shutdown import StopSignals, drain, init, release, spin_until_stopped
+from csom_mapper.ros.shutdown import drain, run_node
 from csom_mapper.ros.team_topics import TEAM_OUT, RobotRadio
 from msg_defs import contract
 from msg_defs.builders import build_pose_with_covariance
@@ -494,28 +493,12 @@ def main(args: Sequence[str] | None = None) -> int:
     own, ros_args = split_ros_args(sys.argv if args is None else args)
     node_parser('mapper_node', __doc__.splitlines()[0],
                 (*CsomParams.specs(), *SETTINGS)).parse_args(own)
-    code = 0
-    with StopSignals() as stop:
-        init(ros_args)
-        node = None
-        executor = SingleThreadedExecutor()  # not the EventsExecutor: module docstring
-        try:
-            node = MapperNode()
-            warn_unknown_overrides(node)
-            executor.add_node(node)
-            gc.freeze()  # what start-up made is not scanned again (see _INPUT_DEPTH)
-            spin_until_stopped(executor, stop)
-            # what DDS already delivered goes into the last save (a sim that just ended)
-            drain(executor, lambda: node.taken if node is not None else 0)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except (StartupError, ParameterException) as exc:
-            print(f'mapper_node: {exc}', flush=True)
-            code = 2
-        finally:  # the last save first, then DDS teardown under its watchdog
-            release('mapper_node', executor, [node], code=code,
-                    close=None if node is None else node.shutdown)
-    return code
+    return run_node('mapper_node', ros_args, MapperNode, errors=(StartupError, ParameterException),
+                    # what start-up made is not scanned again (see _INPUT_DEPTH)
+                    started=lambda node: gc.freeze(),
+                    # what DDS already delivered goes into the last save (a sim that just ended)
+                    stopping=lambda executor, node: drain(executor, lambda: node.taken),
+                    close=lambda node: node.shutdown)
 
 
 if __name__ == '__main__':

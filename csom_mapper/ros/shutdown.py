@@ -66,10 +66,10 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from types import FrameType, TracebackType
-from typing import Any
+from typing import Any, TypeVar
 
 import rclpy
-from rclpy.executors import Executor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -181,3 +181,41 @@ def release(name: str, executor: Executor, nodes: Iterable[Node | None], *, code
             _exit_watchdog.disarm()
         else:
             faulthandler.cancel_dump_traceback_later()
+
+
+NodeT = TypeVar('NodeT', bound=Node)
+
+
+def run_node(name: str, ros_args: Sequence[str], make: Callable[[], NodeT], *,
+             errors: tuple[type[Exception], ...], close: Callable[[NodeT], Callable[[], object]],
+             started: Callable[[NodeT], object] = lambda node: None,
+             done: Callable[[NodeT], bool] = lambda node: False,
+             stopping: Callable[[Executor, NodeT], object] = lambda executor, node: None) -> int:
+    """A node's console script from start to a clean stop; its exit code. rclpy without its
+    signal handlers (`init`), the node made (one of `errors`: printed as one line, exit 2),
+    unknown overrides warned, `started(node)`, spun until a stop signal or `done(node)`,
+    `stopping(executor, node)`, then `close(node)()` and the DDS teardown (`release`). The
+    executor is rclpy's SingleThreadedExecutor (not the EventsExecutor: mapper_node says why)."""
+    from csom_mapper.ros.node_params import warn_unknown_overrides  # rclpy's parameter layer
+
+    code = 0
+    with StopSignals() as stop:
+        init(ros_args)
+        node: NodeT | None = None
+        executor = SingleThreadedExecutor()
+        try:
+            made = node = make()
+            warn_unknown_overrides(made)
+            executor.add_node(made)
+            started(made)
+            spin_until_stopped(executor, stop, done=lambda: done(made))
+            stopping(executor, made)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except errors as exc:
+            print(f'{name}: {exc}', flush=True)
+            code = 2
+        finally:  # the node's last saves first, then DDS teardown under its watchdog
+            release(name, executor, [node], code=code,
+                    close=None if node is None else close(node))
+    return code

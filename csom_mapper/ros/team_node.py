@@ -36,7 +36,6 @@ from typing import Any, Final
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from csom_mapper.core.errors import CsomError, VictimError
@@ -62,9 +61,9 @@ from csom_mapper.formats.team_files import (
 from csom_mapper.pipeline.settings import datum_from, setting
 from csom_mapper.ros.map_outputs import MapOutputs
 from csom_mapper.ros.node_cli import node_parser, split_ros_args
-from csom_mapper.ros.node_params import StartupError, declare, warn_unknown_overrides
+from csom_mapper.ros.node_params import StartupError, declare
 from csom_mapper.ros.qos_events import DdsLosses
-from csom_mapper.ros.shutdown import StopSignals, init, release, spin_until_stopped
+from csom_mapper.ros.shutdown import run_node
 from csom_mapper.ros.team_topics import (
     BASE_IN,
     TEAM_ACK,
@@ -297,25 +296,8 @@ def main(args: Sequence[str] | None = None) -> int:
     parameters. SIGINT or SIGTERM stops it cleanly, exit 0; a bad parameter exits 2."""
     own, ros_args = split_ros_args(sys.argv if args is None else args)
     node_parser('team_node', __doc__.splitlines()[0], TEAM_NODE_PARAMETERS).parse_args(own)
-    code = 0
-    with StopSignals() as stop:
-        init(ros_args)
-        node = None
-        executor = SingleThreadedExecutor()
-        try:
-            node = TeamNode()
-            warn_unknown_overrides(node)
-            executor.add_node(node)
-            spin_until_stopped(executor, stop)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except (StartupError, ParameterException) as exc:
-            print(f'team_node: {exc}', flush=True)
-            code = 2
-        finally:
-            release('team_node', executor, [node], code=code,
-                    close=None if node is None else node.shutdown)
-    return code
+    return run_node('team_node', ros_args, TeamNode, errors=(StartupError, ParameterException),
+                    close=lambda node: node.shutdown)
 
 
 if __name__ == '__main__':

@@ -42,7 +42,7 @@ TEAM_QOS: Final = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
 def team_packet_type() -> Any:
     """csom_msgs/TeamPacket (ImportError naming the build when csom_msgs lacks it)."""
     try:
-        from csom_msgs.msg import TeamPacket
+        from csom_msgs.msg import TeamPacket  # built by make: a node without it says so
     except ImportError as exc:
         raise ImportError(f'csom_msgs/TeamPacket is not built ({exc}); `make` builds csom_msgs '
                           'into the venv, colcon into a workspace (docs/interfaces.md)') from None
