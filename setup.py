@@ -100,6 +100,7 @@ setup(
             'bag_play = csom_mapper.ros.bag_play:main',
             'mapper_node = csom_mapper.ros.mapper_node:main',
             'team_node = csom_mapper.ros.team_node:main',
+            'team_relay = sim_bridge.team_relay:main',
             'sim_node = sim_bridge.sim_node:main',
         ],
     },

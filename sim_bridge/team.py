@@ -60,9 +60,22 @@ from sim_bridge.sim import NS_PER_S, SensorFrame, SimConfig, Simulation
 from sim_bridge.world import tour_goals, tour_route
 from sim_bridge.world_spec import Vec2, WorldSpec
 
-__all__ = ['ENTRANCE_CLEARANCE', 'MAX_ROBOTS', 'START_DELAY_S', 'TEAM_SPAWN_KEY', 'RobotView',
-           'TeamSimulation', 'TeamTour', 'check_robots', 'plan_team_tours', 'robot_name',
-           'robot_streams', 'tour_face']
+__all__ = [
+    'ENTRANCE_CLEARANCE',
+    'MAX_ROBOTS',
+    'START_DELAY_S',
+    'TEAM_SPAWN_KEY',
+    'WALL_THICKNESS_M',
+    'RobotView',
+    'TeamSimulation',
+    'TeamTour',
+    'check_robots',
+    'plan_team_tours',
+    'robot_name',
+    'robot_streams',
+    'tour_face',
+    'wall_counter',
+]
 
 #: The most robots one world takes: each renders its own camera every frame, so the run
 #: slows in proportion; eight already share a 10 x 10 world's five victims out thinly.
@@ -351,3 +364,19 @@ class TeamSimulation:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+
+
+#: the generated worlds' wall thickness (sim_bridge.world.generate_world): a segment's
+#: length inside the footprints over it is the walls it crosses, for the radio's range model
+WALL_THICKNESS_M: Final = 0.1
+
+
+def wall_counter(gt: GroundTruth) -> Callable[[tuple[float, float, float],
+                                               tuple[float, float, float]], float]:
+    """The walls between two points of `gt`'s world (their segment's length inside the
+    footprints over WALL_THICKNESS_M), the link model's wall count (core/team_radio.py)."""
+
+    def walls(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
+        return gt.segment_inside_length(a[:2], b[:2]) / WALL_THICKNESS_M
+
+    return walls

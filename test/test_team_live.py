@@ -1,8 +1,8 @@
-"""The team live: two mappers in team mode, each in its robot's namespace, and team_node
-merging them over signed csom_msgs/TeamPacket topics (remapped straight to the base, no
-relay). Each mapper starts from its robot's map file (a corridor both walked, three persons:
-A seen by robot 1, B by both, C by robot 2), so the run is seconds long and the same every
-time: the base's team map holds A, B and C, one node each; the operator's discard of C at
+"""The team live: two mappers in team mode, each in its robot's namespace, team_node merging
+them over signed csom_msgs/TeamPacket topics, and team_relay between them (the `building`
+link model: 2 % loss, a delay, a bandwidth cap; no world, so no walls). Each mapper starts
+from its robot's map file (a corridor both walked, three persons: A seen by robot 1, B by
+both, C by robot 2), so the run is seconds long and what it asserts the same every time: the base's team map holds A, B and C, one node each; the operator's discard of C at
 the base reaches robot 2's map and stays in the team map; a forged packet (a wrong HMAC) is
 refused and counted on the live base.
 """
@@ -59,7 +59,7 @@ def _robot_map(noise: float, length: float, persons: tuple[int, ...]) -> Constru
 
 
 def _start(tmp: Path, key: Path) -> list[NodeProcess]:
-    """The base and the two mappers, each from its map file, remapped to the base."""
+    """The base, the two mappers (each from its map file) and the relay between them."""
     base = NodeProcess(Path(sys.executable).name, [
         '-m', 'csom_mapper.ros.team_node', '--ros-args', '-r', f'__ns:={BASE}',
         '-p', f'robots:=[{",".join(ROBOTS)}]', '-p', f'team_key_file:={key}',
@@ -71,9 +71,11 @@ def _start(tmp: Path, key: Path) -> list[NodeProcess]:
         nodes.append(NodeProcess('mapper_node', [
             '--ros-args', '--params-file', str(REPO / 'config' / 'mapper.yaml'),
             '-r', f'__ns:=/{robot}', '-p', f'map_file:={map_file}', '-p', 'team:=true',
-            '-p', f'team_key_file:={key}', '-p', 'team_period:=0.5',
-            '-r', f'team/out:={BASE}/team/in', '-r', f'team/ack:={BASE}/team/ack',
-            '-r', f'team/decisions:={BASE}/team/decisions'], tmp / f'{robot}.log'))
+            '-p', f'team_key_file:={key}', '-p', 'team_period:=0.5'], tmp / f'{robot}.log'))
+    nodes.append(NodeProcess(Path(sys.executable).name, [
+        '-m', 'sim_bridge.team_relay', '--ros-args', '-p', f'robots:=[{",".join(ROBOTS)}]',
+        '-p', f'base_namespace:={BASE}', '-p', 'preset:=building', '-p', 'seed:=1'],
+        tmp / 'relay.log'))
     return nodes
 
 

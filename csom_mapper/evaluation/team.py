@@ -15,9 +15,10 @@ One run, all in one process and deterministic (a seed gives the same team map to
 - Links (`COMMS`): `perfect` (every packet at once), `dropout` (`DROPOUT`: a 2.4 GHz mesh's
   range through walls, 2 % loss, 20 ms delay, 25,000 bytes/s per robot, with the walls
   between a robot and the base at the entrance counted from the world's footprints,
-  WALL_THICKNESS_M each) and `rendezvous` (no link until the last RENDEZVOUS_SHARE of the
-  run's planned length, the latest robot's entry plus its tour at the controller's speed, as
-  an operator plans a rendezvous; then the building link without range until the run ends).
+  sim_bridge.team.WALL_THICKNESS_M each) and `rendezvous` (no link until the last
+  RENDEZVOUS_SHARE of the run's planned length, the latest robot's entry plus its tour at
+  the controller's speed, as an operator plans a rendezvous; then the building link without
+  range until the run ends).
 
 Methods (`TEAM_METHODS`): `team`, the base's team map, scored as one robot's map is
 (csom_mapper/evaluation/scoring.py; coverage over every robot's true path, no driven route
@@ -78,7 +79,13 @@ from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RosbagsTypes, jazzy_typestore
 from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.sim import NS_PER_S
-from sim_bridge.team import START_DELAY_S, TeamSimulation, check_robots, robot_name
+from sim_bridge.team import (
+    START_DELAY_S,
+    TeamSimulation,
+    check_robots,
+    robot_name,
+    wall_counter,
+)
 
 __all__ = ['COMMS', 'TEAM_METHODS', 'TEAM_METRICS', 'TeamOptions', 'evaluate_team_seed',
            'link_model']
@@ -95,9 +102,6 @@ ACK_PERIOD_S: Final = 1.0
 BASE_TICK_S: Final = 0.5
 #: the share of `duration` at the end of a `rendezvous` run when the link is up
 RENDEZVOUS_SHARE: Final = 0.1
-#: the generated worlds' wall thickness (sim_bridge.world.generate_world): a segment's
-#: length inside the footprints over it is the walls it crosses, for the range model
-WALL_THICKNESS_M: Final = 0.1
 #: bytes a robot may hand the radio per delta period (the building link's burst)
 SEND_BUDGET: Final = 3000
 #: `dropout`: the relay's building preset with walls of 3 dB (interior partitions of
@@ -210,9 +214,7 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
         """The robot's true position now, for the range model."""
         return poses[robot]
 
-    def walls(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
-        """The walls between a and b: their length inside the footprints over one wall's."""
-        return gt.segment_inside_length(a[:2], b[:2]) / WALL_THICKNESS_M
+    walls = wall_counter(gt)
 
     raw_bytes = [0] * len(names)
     sent_bytes = [0] * len(names)
