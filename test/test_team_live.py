@@ -2,9 +2,10 @@
 them over signed csom_msgs/TeamPacket topics, and team_relay between them (the `building`
 link model: 2 % loss, a delay, a bandwidth cap; no world, so no walls). Each mapper starts
 from its robot's map file (a corridor both walked, three persons: A seen by robot 1, B by
-both, C by robot 2), so the run is seconds long and what it asserts the same every time: the base's team map holds A, B and C, one node each; the operator's discard of C at
-the base reaches robot 2's map and stays in the team map; a forged packet (a wrong HMAC) is
-refused and counted on the live base.
+both, C by robot 2), so the run is seconds long and what it asserts the same every time:
+the base's team map holds A, B and C, one node each; the operator's discard of C at the base
+reaches robot 2's map and stays in the team map; a forged packet (a wrong HMAC) is refused
+and counted on the live base.
 """
 
 from __future__ import annotations
