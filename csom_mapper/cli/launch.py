@@ -33,11 +33,13 @@ from csom_mapper.cli.view_cmd import (
     port_number,
     read_token,
 )
+from csom_mapper.core.team_radio import PRESETS
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import load_som
 from csom_mapper.formats.plotting import save_map_figure
 from csom_mapper.ros.ros_env import find_executable, isolated_ros_env
-from sim_bridge.errors import SimError
+from sim_bridge.errors import SimConfigError, SimError
+from sim_bridge.team import check_robots, robot_name
 from sim_bridge.world import load_world
 
 RECORDER = 'bag_record'  # the recorder's node name, which the sim waits for
@@ -116,6 +118,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         'one makes its token and prints it once)')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
                         help="a parameter override, e.g. 'mapper:learning_rate:=0.2'")
+    team = parser.add_argument_group('a team (docs/team.md)')
+    team.add_argument('--robots', type=int, default=1,
+                      help='robots in the world (default 1); more: a mapper in team mode in '
+                      'each robot_K namespace, team_relay and the base team_node (/base), the '
+                      'team map in OUT/team.json')
+    team.add_argument('--comms', default='perfect', choices=tuple(PRESETS),
+                      help="with --robots: the relay's link model (default perfect)")
+    team.add_argument('--link-schedule', default=None, metavar='PATH',
+                      help='--comms rendezvous: the robots\' up intervals (YAML or JSON)')
+    team.add_argument('--team-key-file', default=None, metavar='PATH',
+                      help='with --robots: the team key every packet is signed with')
 
 
 def _overrides(items: list[str], node: str) -> list[str]:
@@ -156,12 +169,12 @@ def check_view(args: argparse.Namespace) -> None:
                          .replace('--port', '--view-port')) from None
 
 
-def view_argv(args: argparse.Namespace) -> list[str]:
+def view_argv(args: argparse.Namespace, namespace: str = '/') -> list[str]:
     """`csom view` as a child, with this Python (and so this package): the nodes' domain comes
-    with the environment."""
+    with the environment; `namespace` is the map's node's (the team's base: /base)."""
     token = [] if args.view_token_file is None else ['--token-file', args.view_token_file]
     return [sys.executable, '-m', 'csom_mapper.cli', 'view', '--host', args.view_host,
-            '--port', str(args.view_port), *token]
+            '--port', str(args.view_port), '-n', namespace, *token]
 
 
 def map_file_of(args: argparse.Namespace) -> Path:
@@ -183,6 +196,8 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit('csom launch: --respawn-delay must be >= 0 seconds')
     if args.view:
         check_view(args)
+    if args.robots != 1:
+        return run_team(args)
     map_file = map_file_of(args).resolve()
     if args.map_file is None and map_file == (args.out / 'map.json').resolve():
         for stale in (map_file, map_file.with_suffix('.geojson')):
@@ -209,8 +224,79 @@ def run(args: argparse.Namespace) -> int:
     return report_failures(codes, group.forced())
 
 
-def report_map(map_file: Path, out: Path, *, world: str) -> None:
-    """The saved map's summary on stdout and its figure in OUT/map.png (over the world)."""
+BASE_NS = '/base'  # the team's base station
+#: After the sim's end, the team nodes run on this long (wall s): the robots' last deltas (one a
+#: second), the base's merge (every 0.5 s) and its ack, before everything stops.
+TEAM_LINGER_S = 3.0
+
+
+def team_argv(args: argparse.Namespace, names: list[str], team_map: Path) -> dict[str, list[str]]:
+    """The command lines of a team's nodes besides the sim: the base (team_node in /base), the
+    relay and a mapper in team mode in each robot's namespace, by child name."""
+    robots = f'robots:=[{",".join(names)}]'
+    key = [] if args.team_key_file is None else [
+        f'team_key_file:={Path(args.team_key_file).resolve()}']
+    schedule = [] if args.link_schedule is None else [
+        f'schedule_file:={Path(args.link_schedule).resolve()}']
+    out = {'base': [sys.executable, '-m', 'csom_mapper.ros.team_node', '--ros-args',
+                    '-r', f'__ns:={BASE_NS}', '-p', 'use_sim_time:=true', '-p', robots,
+                    '-p', f'map_file:={team_map}', *(a for k in key for a in ('-p', k))],
+           'relay': [sys.executable, '-m', 'sim_bridge.team_relay', '--ros-args',
+                     '-p', 'use_sim_time:=true', '-p', robots, '-p', f'preset:={args.comms}',
+                     '-p', f'seed:={args.seed}', '-p', f'world_file:={args.world}',
+                     '-p', f'base_namespace:={BASE_NS}',
+                     *(a for k in schedule for a in ('-p', k))]}
+    for name in names:  # map -> odom on /tf is one robot's: off in a team (frames collide)
+        out[name] = [*mapper_argv(
+            params=args.mapper_params or config_file('mapper.yaml'),
+            map_file=(args.out / name / 'map.json').resolve(),
+            extra=['publish_tf:=false', 'team:=true', *key, *_overrides(args.param, 'mapper')]),
+            '-r', f'__ns:=/{name}']
+    return out
+
+
+def run_team(args: argparse.Namespace) -> int:
+    """`csom launch --robots N`: the sim with N robots, their mappers in team mode, the relay
+    and the base; the team map summarised and drawn at the end (OUT/team.json, team.png)."""
+    try:
+        n = check_robots(args.robots)
+    except SimConfigError as exc:
+        raise SystemExit(f'csom launch: --robots: {exc}') from None
+    if args.map_file is not None:
+        raise SystemExit('csom launch: --map-file is one robot\'s; a team writes OUT/team.json '
+                         'and OUT/robot_K/map.json')
+    if args.comms == 'rendezvous' and args.link_schedule is None:
+        raise SystemExit('csom launch: --comms rendezvous needs --link-schedule')
+    names = [robot_name(k + 1) for k in range(n)]
+    team_map = (args.out / 'team.json').resolve()
+    stale = [team_map, team_map.with_suffix('.geojson'), team_map.with_suffix('.base.json')]
+    stale += [(args.out / r / f'map.{ext}').resolve() for r in names for ext in ('json',
+                                                                                 'geojson')]
+    for path in stale:
+        path.unlink(missing_ok=True)  # the nodes would resume from the last launch's maps
+    env = isolated_ros_env()
+    print(f'csom launch: ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, discovery on localhost only; '
+          f'{n} robots, the team map with: ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} csom map '
+          f'summary -n {BASE_NS}', flush=True)
+    group = ProcessGroup()
+    respawn = {'respawn': args.respawn, 'respawn_delay_s': args.respawn_delay}
+    for name, argv in team_argv(args, names, team_map).items():
+        group.start(ChildSpec(name, argv, env=env, **respawn))
+    if args.record is not None:
+        group.start(ChildSpec('record', [find_executable('bag_record'), '--all', '-o',
+                                         str(args.record)], env=env))
+    if args.view:
+        group.start(ChildSpec('view', view_argv(args, BASE_NS), env=env))
+    group.start(ChildSpec('sim', [*sim_args(args), '-p', f'robots:={n}'], env=env, **respawn))
+    codes = group.wait(duration_s=args.duration, linger_s=TEAM_LINGER_S)
+    print(f'csom launch: stopped ({", ".join(f"{k} {v}" for k, v in codes.items())})',
+          flush=True)
+    report_map(team_map, args.out, world=args.world, figure='team.png')
+    return report_failures(codes, group.forced())
+
+
+def report_map(map_file: Path, out: Path, *, world: str, figure: str = 'map.png') -> None:
+    """The saved map's summary on stdout and its figure in OUT/`figure` (over the world)."""
     try:
         som = load_som(map_file)
     except (MapFileError, OSError) as exc:
@@ -222,14 +308,14 @@ def report_map(map_file: Path, out: Path, *, world: str) -> None:
     except SimError:
         spec = None  # a map still draws without its ground truth
     out.mkdir(parents=True, exist_ok=True)
-    figure = out / 'map.png'
+    path = out / figure
     try:
-        save_map_figure(figure, som, world=spec, title=f'csom launch on {world!r}: '
+        save_map_figure(path, som, world=spec, title=f'csom launch on {world!r}: '
                         f'{len(som.nodes)} nodes, {len(som.edges)} edges')
     except ImportError as exc:  # matplotlib is the optional 'plot' extra
         print(f'csom launch: no figure ({exc}; pip install csom_mapper[plot])', file=sys.stderr)
         return
-    print(f'csom launch: wrote {map_file}, {map_file.with_suffix(".geojson")}, {figure}',
+    print(f'csom launch: wrote {map_file}, {map_file.with_suffix(".geojson")}, {path}',
           flush=True)
 
 

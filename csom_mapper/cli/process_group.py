@@ -151,8 +151,11 @@ class ProcessGroup:
         """Children that outlived SIGINT's grace period, and the signal that ended them."""
         return {c.spec.name: c.forced for c in self._children if c.forced}
 
-    def wait(self, *, duration_s: float | None = None, poll_s: float = 0.1) -> dict[str, int]:
-        """Run until a required child ends, the duration is over or SIGINT/SIGTERM; then stop all.
+    def wait(self, *, duration_s: float | None = None, poll_s: float = 0.1,
+             linger_s: float = 0.0) -> dict[str, int]:
+        """Run until a required child ends, the duration is over or SIGINT/SIGTERM; then stop all
+        (`linger_s` after a required child ended, unless a signal comes: a team's last deltas
+        reach the base after the sim's end).
 
         Returns each child's exit code by name.
         """
@@ -168,6 +171,7 @@ class ProcessGroup:
                 if any(c.spec.required and c.proc.poll() is not None
                        and not (c.spec.respawn and c.proc.returncode != 0)
                        for c in self._children):
+                    stop.wait(linger_s)
                     break
                 if deadline is not None and time.monotonic() >= deadline:
                     break

@@ -39,9 +39,15 @@ class TeamFileError(CsomError):
     """A team file that cannot be read or written; the message names it and says why."""
 
 
-def next_boot_epoch(path: str | os.PathLike[str]) -> int:
-    """The epoch of this boot: the file's number plus one (0 without a file), saved first."""
+def next_boot_epoch(path: str | os.PathLike[str], *, make_folder: bool = False) -> int:
+    """The epoch of this boot: the file's number plus one (0 without a file), saved first
+    (`make_folder`: its folder made if missing, as a node's first start wants)."""
     p = Path(path)
+    if make_folder:
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise TeamFileError(f'{p}: cannot make its folder: {exc}') from None
     previous = -1
     if p.exists():
         try:

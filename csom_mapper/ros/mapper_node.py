@@ -210,7 +210,8 @@ class MapperNode(Node):
             key = read_team_key(settings['team_key_file']) if settings['team_key_file'] \
                 else None
             # without a file: the wall clock's seconds, which a restart does not repeat
-            epoch = next_boot_epoch(epoch_file) if epoch_file else int(time.time()) % 2 ** 32
+            epoch = (next_boot_epoch(epoch_file, make_folder=True) if epoch_file
+                     else int(time.time()) % 2 ** 32)
             radio = RobotRadio(self, lambda: self.session.som, self.outputs.after_victim_change,
                                robot=robot, epoch=epoch, key=key,
                                period=settings['team_period'])

@@ -125,7 +125,8 @@ class TeamNode(Node):
         epoch_file = v['epoch_file'] or (str(stem.with_suffix('.base_epoch')) if stem else '')
         try:
             self.key = read_team_key(v['team_key_file']) if v['team_key_file'] else None
-            epoch = next_boot_epoch(epoch_file) if epoch_file else int(time.time()) % 2 ** 32
+            epoch = (next_boot_epoch(epoch_file, make_folder=True) if epoch_file
+                     else int(time.time()) % 2 ** 32)
             if self.base_file and Path(self.base_file).exists():
                 self.receiver = load_base(self.base_file, self.robots, key=self.key,
                                           base_epoch=epoch)
