@@ -196,3 +196,30 @@ def test_a_restarted_sim_is_a_new_stream_the_mapper_maps_on(tmp_path: Path) -> N
     assert 'Traceback' not in text
     final = load_som(map_file)
     assert len(final.reachable_victims()) >= 4, final.summary()
+
+
+def test_launch_of_a_team_runs_a_mapper_per_robot_the_relay_and_the_base(tmp_path: Path) -> None:
+    """`csom launch --robots N`'s command lines: a mapper in team mode in each robot's
+    namespace (its own map file, no map -> odom of its own), the relay with the link model,
+    the base in /base; a team it cannot run is refused before any node starts."""
+    parser = argparse.ArgumentParser()
+    launch.add_arguments(parser)
+    args = parser.parse_args(['--robots', '3', '--comms', 'lossy', '--team-key-file', 'team.key',
+                              '--seed', '4', '--out', str(tmp_path)])
+    names = ['robot_1', 'robot_2', 'robot_3']
+    argv = launch.team_argv(args, names, tmp_path / 'team.json')
+    assert list(argv) == ['base', 'relay', *names]
+    key = f'team_key_file:={Path("team.key").resolve()}'
+    for name in names:
+        a = argv[name]
+        assert a[-2:] == ['-r', f'__ns:=/{name}'] and 'team:=true' in a and key in a
+        assert f'map_file:={(tmp_path / name / "map.json").resolve()}' in a
+        assert a.index('publish_tf:=false') > a.index('publish_tf:=true')  # the last one wins
+    assert '__ns:=/base' in argv['base'] and 'robots:=[robot_1,robot_2,robot_3]' in argv['base']
+    assert key in argv['base'] and f'map_file:={tmp_path / "team.json"}' in argv['base']
+    assert {'preset:=lossy', 'seed:=4', 'robots:=[robot_1,robot_2,robot_3]'} <= set(argv['relay'])
+    for bad, why in ((['--robots', '9'], 'robots must be from 1 to'),
+                     (['--robots', '2', '--comms', 'rendezvous'], 'needs --link-schedule'),
+                     (['--robots', '2', '--map-file', 'm.json'], "one robot's")):
+        with pytest.raises(SystemExit, match=why):
+            launch.run(parser.parse_args(bad))
