@@ -3,12 +3,12 @@
 Every robot's mapper in team mode publishes its packets on `team/out` and reads `team/ack`
 and `team/decisions`, relative names, so that its namespace (`/robot_K`) applies; the base
 (team_node) reads every robot's packets on `team/in` and answers every robot on `team/ack`
-and `team/decisions`, each packet naming its robot. Between them a relay (team_relay) carries
-the packets through a link model; without one, remappings join them (a robot's
-`team/out:=/team/in`, `team/ack:=/team/ack`, `team/decisions:=/team/decisions`), and a robot
-leaves the packets that name another robot. All are csom_msgs/TeamPacket
-(msg_defs/team_packets.py), reliable: the protocol resends what a radio loses, and DDS on one
-machine should not lose more.
+and `team/decisions`, each packet naming its robot. Between them the sim's relay
+(sim_bridge/team_relay.py) carries the packets through a link model; without one,
+remappings join them (a robot's `team/out:=/base/team/in`, `team/ack:=/base/team/ack`,
+`team/decisions:=/base/team/decisions`), and a robot leaves the packets that name another
+robot. All are csom_msgs/TeamPacket (msg_defs/team_packets.py), reliable: the protocol
+resends what a radio loses, and DDS on one machine should not lose more.
 """
 
 from __future__ import annotations
