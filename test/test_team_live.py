@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from csom_msgs.msg import TeamPacket  # built by make from msg_defs/csom_msgs
+from csom_msgs.srv import SetVictimState
 from ros_harness import MapperStatus, NodeProcess, TestClient
 from std_srvs.srv import Trigger
 
@@ -27,10 +29,6 @@ from csom_mapper.evaluation.metrics import duplicate_reports
 from csom_mapper.formats.mapfile import save_som
 from csom_mapper.ros.team_topics import TEAM_QOS
 from msg_defs.team_packets import packet_message
-
-csom_msgs = pytest.importorskip('csom_msgs')
-from csom_msgs.msg import TeamPacket  # noqa: E402
-from csom_msgs.srv import SetVictimState  # noqa: E402
 
 pytestmark = pytest.mark.ros
 

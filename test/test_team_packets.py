@@ -5,6 +5,7 @@ a tag that still verifies, a forged or malformed message refused, and the decisi
 from __future__ import annotations
 
 import pytest
+from csom_msgs.msg import TeamPacket  # built by make from msg_defs/csom_msgs
 
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
@@ -21,7 +22,6 @@ from csom_mapper.core.team_link import (
 )
 from msg_defs.team_packets import packet_bytes, packet_message
 
-TeamPacket = pytest.importorskip('csom_msgs.msg').TeamPacket
 KEY = b'a team key of thirty-two bytes!!'
 
 
