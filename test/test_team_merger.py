@@ -72,9 +72,10 @@ def test_the_incremental_merge_is_merge_maps_to_the_bit() -> None:
     and 8 s behind; delta 30 m west, without a datum at first) change one at a time over 40
     s, as a base's mirrors do: bravo restarts from an early map (its cells taken out),
     charlie's datum moves, delta leaves and comes back, a last robot's swept cells free every
-    wall charlie saw (the walls its joins were refused at), and the operator confirms, discards and resets victims (sent back to
-    the robots' maps). After every change the merger's team map, with the decisions laid
-    over it, is merge_maps's to the bit; it merged again only the robots it had to."""
+    wall charlie saw (the walls its joins were refused at), and the operator confirms,
+    discards and resets victims (sent back to the robots' maps). After every change the
+    merger's team map, with the decisions laid over it, is merge_maps's to the bit; it
+    merged again only the robots it had to."""
     snaps = paper_snapshots()
     assert snaps[0].datum is None  # the run's first map, before its first fix
     merger, book, book_ref = TeamMerger(), TeamDecisions(), TeamDecisions()
