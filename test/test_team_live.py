@@ -5,7 +5,8 @@ from its robot's map file (a corridor both walked, three persons: A seen by robo
 both, C by robot 2), so the run is seconds long and what it asserts the same every time:
 the base's team map holds A, B and C, one node each; the operator's discard of C at the base
 reaches robot 2's map and stays in the team map; a forged packet (a wrong HMAC) is refused
-and counted on the live base.
+and counted on the live base; `csom view` on the base shows the team map, each robot's
+position and its link, connected, and silent once its mapper stopped.
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ from csom_mapper.core.team_link import DeltaSender
 from csom_mapper.evaluation.metrics import duplicate_reports
 from csom_mapper.formats.mapfile import save_som
 from csom_mapper.ros.team_topics import TEAM_QOS
+from csom_mapper.ros.view_node import ViewRos
+from csom_mapper.view.model import ViewStore
 from msg_defs.team_packets import packet_message
 
 pytestmark = pytest.mark.ros
@@ -62,7 +65,8 @@ def _start(tmp: Path, key: Path) -> list[NodeProcess]:
     base = NodeProcess(Path(sys.executable).name, [
         '-m', 'csom_mapper.ros.team_node', '--ros-args', '-r', f'__ns:={BASE}',
         '-p', f'robots:=[{",".join(ROBOTS)}]', '-p', f'team_key_file:={key}',
-        '-p', f'map_file:={tmp / "team.json"}', '-p', 'ack_period:=0.5'], tmp / 'base.log')
+        '-p', f'map_file:={tmp / "team.json"}', '-p', 'ack_period:=0.5',
+        '-p', 'silent_after:=3.0'], tmp / 'base.log')
     nodes = [base]
     for robot, (noise, length) in zip(ROBOTS, ((0.0, 4.0), (0.05, 6.0)), strict=True):
         map_file = tmp / f'{robot}.json'
@@ -110,6 +114,12 @@ def _victim_at(graph: dict, person: int) -> tuple[int, str]:
     return nearest['id'], states[nearest['id']]
 
 
+def _view_team(view: ViewRos) -> dict[str, tuple[str, bool]]:
+    """What the view shows of each team robot: its link, and whether it has a position."""
+    message, _ = view.node.store.team_message()
+    return {r['robot']: (r['link'], r['position'] is not None) for r in message['robots']}
+
+
 def test_two_robots_one_team_map_decisions_back_and_a_forged_packet_refused(
         tmp_path: Path) -> None:
     key = tmp_path / 'team.key'
@@ -119,6 +129,7 @@ def test_two_robots_one_team_map_decisions_back_and_a_forged_packet_refused(
     base = MapperStatus(client, BASE)
     base.name = f'{BASE}/team_node'
     team: dict = {}
+    views: list[ViewRos] = []
 
     def team_holds(persons: set[int]) -> bool:
         for n in nodes:  # a node that died says why at once, not at the timeout
@@ -135,6 +146,19 @@ def test_two_robots_one_team_map_decisions_back_and_a_forged_packet_refused(
         base.wait(lambda st: st.values.get('forged') == '0'
                   and st.values.get('robot.robot_2.nodes', '0') != '0', 10.0,
                   'the base reporting both robots and no forgery')
+
+        # csom view on the base: the team map, each robot's position and link
+        view = ViewRos(ViewStore(), namespace=BASE)
+        view.start()
+        views.append(view)
+        assert client.spin_until(lambda: _view_team(view) == {
+            'robot_1': ('connected', True), 'robot_2': ('connected', True)}
+            and view.node.store.map_message()['map'] is not None, 20.0), _view_team(view)
+        drawn = view.node.store.map_message()['map']
+        assert len(drawn['nodes']) == len(team['nodes'])
+        robot_2 = next(r for r in view.node.store.team_message()[0]['robots']
+                       if r['robot'] == 'robot_2')
+        assert 5.5 <= robot_2['position']['x'] <= 6.5, robot_2  # its walk ended at 6 m
 
         # the operator discards C at the base: robot 2's map takes it, the team map keeps it
         c_team, _ = _victim_at(team, 2)
@@ -156,7 +180,16 @@ def test_two_robots_one_team_map_decisions_back_and_a_forged_packet_refused(
                   and st.values.get('rejected.bad_tag') == '1', 20.0, 'the forgery counted')
         assert base.values['robot.robot_1.epoch'] != '4000'
         assert team_holds({0, 1})
+
+        # robot 1 goes: the view says its link is silent, robot 2's (idle, its heartbeat)
+        # stays connected
+        nodes[1].stop()
+        assert client.spin_until(lambda: _view_team(view) == {
+            'robot_1': ('silent', True), 'robot_2': ('connected', True)}, 20.0), \
+            _view_team(view)
     finally:
+        for view in views:
+            view.close()
         client.close()
         codes = {n.log.stem: n.stop() for n in reversed(nodes)}
     assert codes == dict.fromkeys(codes, 0), {n.log.stem: n.output()[-2000:] for n in nodes}

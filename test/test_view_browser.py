@@ -304,3 +304,67 @@ def test_the_downloads_are_what_the_mapper_answers(live: tuple[str, TestClient])
         assert exc.code == 404
     else:
         raise AssertionError('an unknown download was served')
+
+
+@pytest.fixture
+def base_page_url() -> Iterator[str]:
+    """The view's server over a store as a team's base fills it (no DDS: test_view_team's
+    status of three robots, two with a position), on a free port of 127.0.0.1."""
+    import asyncio
+
+    from aiohttp import web
+    from test_view_team import BASE_VALUES
+    from test_view_web import Unreachable, store_with_map
+
+    from csom_mapper.view.model import team_links
+    from csom_mapper.view.server import create_app
+
+    store = store_with_map()
+    store.set_diagnostics('WARN', 'team map of 3 robots', BASE_VALUES, 1.0)
+    store.set_team(team_links(BASE_VALUES))
+    for k, x in enumerate((0.0, 0.5, 1.0)):
+        store.set_robot_position('robot_1', x, 0.0, float(k))
+    store.set_robot_position('robot_2', 2.0, 0.5, 0.0)
+    # the server's loop in a thread of its own: playwright's sync API holds this thread's
+    loop = asyncio.new_event_loop()
+    runner = web.AppRunner(create_app(store, Unreachable()))
+    ready = threading.Event()
+
+    def serve() -> None:
+        asyncio.set_event_loop(loop)
+        loop.run_until_complete(runner.setup())
+        loop.run_until_complete(web.TCPSite(runner, '127.0.0.1', 0).start())
+        ready.set()
+        loop.run_forever()
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    assert ready.wait(30)
+    try:
+        yield f'http://127.0.0.1:{runner.addresses[0][1]}/'
+    finally:
+        asyncio.run_coroutine_threadsafe(runner.cleanup(), loop).result(10)
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(10)
+        loop.close()
+
+
+def test_a_bases_page_draws_each_robots_trail_and_link(browser: Any,
+                                                       base_page_url: str) -> None:
+    """On a team's base the page lists every robot with its link (connected, silent since
+    N s, never heard) and draws each one's trail and position in its own colour."""
+    page, errors = open_page(browser, base_page_url)
+    page.wait_for_selector('#team tr[data-robot="robot_3"]', timeout=WAIT_MS)
+    links = {r: page.inner_text(f'#team tr[data-robot="{r}"] td.link')
+             for r in ('robot_1', 'robot_2', 'robot_3')}
+    assert links == {'robot_1': 'connected', 'robot_2': 'silent since 12 s',
+                     'robot_3': 'never heard'}
+    assert page.is_visible('#team-panel')
+    trails = page.eval_on_selector_all(
+        '#team-layer .team-trail', 'els => els.map(e => [e.getAttribute("stroke"), '
+        'e.getAttribute("points")])')
+    assert trails[0][1] == '0,0 0.5,0 1,0' and trails[1][1] == '2,0.5' and trails[2][1] == ''
+    assert len({stroke for stroke, _ in trails}) == 3  # a colour each
+    assert page.locator('#team-layer .team-position').count() == 2
+    page.close()
+    assert errors == []

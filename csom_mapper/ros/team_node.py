@@ -21,8 +21,17 @@ With `team_key_file` every packet must carry a valid HMAC tag; a forged, unsigne
 or malformed packet is refused and counted by its reason, never reaching a mirror.
 /diagnostics has the counters: `received.<outcome>`, `rejected.<reason>`, `forged` (tags
 that do not verify and unsigned packets), `lost` (what DDS reported lost on team/in) and
-each robot's mirror. `base_file` autosaves the receiver (each mirror at its last whole
-delta) atomically, and a restarted base continues from it under a new boot epoch.
+each robot's mirror and link: `robot.<name>.link` is `connected` while a packet of it came
+within `silent_after` s, else `silent` (WARN), or `never heard`, and `.silent_s` the seconds
+since its last packet. The link is health, so it goes where ROS puts health (REP 107's
+/diagnostics, which rqt_robot_monitor and the diagnostic aggregator show as they are, and
+`csom view` reads already), not on a topic of its own. Each robot's last position its map
+holds (the map's last waypoint observation, re-expressed in the team frame) is a
+geometry_msgs/PointStamped on `team/robots/<name>/position` (transient local), published
+after a merge when it moved: what the base knows of the robot over the radio, not the
+robot's own pose topic, which stays on the robot. `base_file` autosaves the receiver (each
+mirror at its last whole delta) atomically, and a restarted base continues from it under a
+new boot epoch.
 """
 
 from __future__ import annotations
@@ -34,6 +43,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
@@ -66,9 +76,11 @@ from csom_mapper.ros.qos_events import DdsLosses
 from csom_mapper.ros.shutdown import run_node
 from csom_mapper.ros.team_topics import (
     BASE_IN,
+    POSITION_QOS,
     TEAM_ACK,
     TEAM_DECISIONS,
     TEAM_QOS,
+    robot_position_topic,
     team_packet_type,
 )
 from msg_defs.team_packets import packet_bytes, packet_message
@@ -100,6 +112,9 @@ TEAM_NODE_PARAMETERS: Final[tuple[ParamSpec, ...]] = (
           'one changed', low=0.0, low_open=True),
     _spec('ack_period', 2.0, "seconds (steady clock) between acks to every robot and the "
           "operator's decisions each robot's map does not show yet", low=0.0, low_open=True),
+    _spec('silent_after', 5.0, "seconds (steady clock) without a packet from a robot after "
+          "which its link is reported silent (Swarm-SLAM drops a peer after 5 s)", low=0.0,
+          low_open=True),
     setting('marker_rate'),
     setting('graph_rate'),
 )
@@ -150,6 +165,18 @@ class TeamNode(Node):
         self.ack_pub = self.create_publisher(self.packet, TEAM_ACK, TEAM_QOS)
         self.decisions_pub = self.create_publisher(self.packet, TEAM_DECISIONS, TEAM_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.silent_after = v['silent_after']
+        self._heard: dict[str, float] = {}  # robot -> steady time of its last packet
+        self._positions: dict[str, tuple[float, float, float]] = {}  # the last published
+        self.position_pubs: dict[str, Any] = {}
+        for robot in self.robots:
+            topic = robot_position_topic(robot)
+            if topic is None:
+                self.get_logger().warning(f'robot {robot!r}: no ROS name, its position is '
+                                          'not published')
+                continue
+            self.position_pubs[robot] = self.create_publisher(PointStamped, topic,
+                                                              POSITION_QOS)
         self.outputs = MapOutputs(self, lambda: self.som, command=self._command,
                                   marker_rate=v['marker_rate'], graph_rate=v['graph_rate'],
                                   map_file=v['map_file'], autosave_period=v['autosave_period'])
@@ -175,6 +202,8 @@ class TeamNode(Node):
             self._warn_rejected(str(msg.robot)[:40], exc.reason, str(exc))
             return
         receipt = self.receiver.receive(data)
+        if receipt.robot is not None:  # it passed the tag check: the robot's link is up
+            self._heard[receipt.robot] = _STEADY.now().nanoseconds * 1e-9
         if receipt.outcome == 'rejected':
             self._warn_rejected(receipt.robot, receipt.reason, receipt.detail)
         if receipt.ack is not None:
@@ -224,6 +253,26 @@ class TeamNode(Node):
                 self.get_logger().warning(f'robot {robot} left out of the team map: {why}')
         self.team = team
         self.som = ConstructiveSOM.from_state(self.decisions.apply(team))
+        self._publish_positions(team)
+
+    def _publish_positions(self, team: TeamMap) -> None:
+        """Each robot's last position its map holds, in the team frame, when it moved."""
+        stamp = self.get_clock().now().to_msg()
+        for robot, pub in self.position_pubs.items():
+            mirror = self.receiver.mirror(robot)
+            offset = team.offsets.get(robot)
+            if mirror is None or mirror.last_position is None or offset is None:
+                continue
+            (px, py, pz), (ox, oy, oz) = mirror.last_position, offset
+            at = (px + ox, py + oy, pz + oz)
+            if self._positions.get(robot) == at:
+                continue
+            self._positions[robot] = at
+            msg = PointStamped()
+            msg.header.stamp = stamp
+            msg.header.frame_id = team.state.frame
+            msg.point.x, msg.point.y, msg.point.z = at
+            pub.publish(msg)
 
     def _command(self, victim: int, command: str, stamp: float) -> bool:
         """An operator's command on a team victim: a team decision, shown now, sent on."""
@@ -258,22 +307,36 @@ class TeamNode(Node):
                    KeyValue(key='forged', value=str(forged)),
                    KeyValue(key='lost', value=str(lost)),
                    KeyValue(key='incompatible_qos', value=str(self.losses.total_incompatible))]
+        now = _STEADY.now().nanoseconds * 1e-9
+        silent = []
         for robot in self.robots:
             mirror = r.mirror(robot)
             st = r.streams[robot]
+            heard = self._heard.get(robot)
+            quiet = None if heard is None else now - heard
+            link = ('never heard' if quiet is None else
+                    'connected' if quiet < self.silent_after else 'silent')
+            if link != 'connected':
+                silent.append(robot)
             values += [KeyValue(key=f'robot.{robot}.nodes',
                                 value=str(0 if mirror is None else len(mirror.nodes))),
                        KeyValue(key=f'robot.{robot}.epoch', value=str(st.epoch)),
-                       KeyValue(key=f'robot.{robot}.applied', value=str(st.expected - 1))]
+                       KeyValue(key=f'robot.{robot}.applied', value=str(st.expected - 1)),
+                       KeyValue(key=f'robot.{robot}.link', value=link),
+                       KeyValue(key=f'robot.{robot}.silent_s',
+                                value='' if quiet is None else f'{quiet:.1f}')]
         stats = self.som.stats
         values += [KeyValue(key=k, value=str(stats[k]))
                    for k in ('nodes', 'victims', 'shown_victims', 'edges')]
         values.append(KeyValue(key='decisions', value=str(len(self.decisions))))
+        links = f'{len(self.robots) - len(silent)} of {len(self.robots)} links up'
+        if silent:
+            links += f' ({", ".join(silent)} not)'
         status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if forged or lost else DiagnosticStatus.OK,
+            level=DiagnosticStatus.WARN if forged or lost or silent else DiagnosticStatus.OK,
             name=f'csom_mapper: {self.get_fully_qualified_name()}', hardware_id='csom_mapper',
             message=f'team map of {len(self.robots)} robots: {stats["nodes"]} nodes, '
-                    f'{stats["shown_victims"]} victims; {rejected} packets rejected '
+                    f'{stats["shown_victims"]} victims; {links}; {rejected} packets rejected '
                     f'({forged} forged), DDS: {self.losses.describe()}', values=values)
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -13,6 +13,7 @@ resends what a radio loses, and DDS on one machine should not lose more.
 
 from __future__ import annotations
 
+import re
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -20,15 +21,15 @@ from typing import Any, Final
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from csom_mapper.core.errors import VictimError
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.core.team_link import DecisionInbox, DeltaSender, LinkError
 from msg_defs.team_packets import packet_bytes, packet_message
 
-__all__ = ['BASE_IN', 'TEAM_ACK', 'TEAM_DECISIONS', 'TEAM_OUT', 'TEAM_QOS', 'RobotRadio',
-           'team_packet_type']
+__all__ = ['BASE_IN', 'HEARTBEAT_S', 'POSITION_QOS', 'TEAM_ACK', 'TEAM_DECISIONS', 'TEAM_OUT',
+           'TEAM_QOS', 'RobotRadio', 'robot_position_topic', 'team_packet_type']
 
 TEAM_OUT: Final = 'team/out'  # a robot's packets (relative: under its namespace)
 TEAM_ACK: Final = 'team/ack'  # the base's acks
@@ -37,6 +38,24 @@ BASE_IN: Final = 'team/in'  # every robot's packets, at the base
 #: Reliable, a few seconds of packets deep (a delta a second, a few packets each).
 TEAM_QOS: Final = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
                              history=HistoryPolicy.KEEP_LAST)
+#: A team robot's position at the base: the latest one, kept for a view that joins late.
+POSITION_QOS: Final = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                                 history=HistoryPolicy.KEEP_LAST)
+#: A robot that sent nothing for this long sends its last packet again (s, steady clock): the
+#: base takes it as a duplicate, applies nothing and acks, and hears the link up. A robot
+#: whose map stands still has no delta to send, and the base could not tell its silence
+#: from a link down; 2 s is well within team_node's `silent_after` (5 s).
+HEARTBEAT_S: Final = 2.0
+_NAME_TOKEN: Final = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
+
+
+def robot_position_topic(robot: str) -> str | None:
+    """The base's topic of a robot's position (relative: under the base's namespace), None
+    for a robot name that is no ROS name token."""
+    if not _NAME_TOKEN.fullmatch(robot) or '__' in robot:
+        return None
+    return f'team/robots/{robot}/position'
 
 
 def team_packet_type() -> Any:
@@ -62,19 +81,31 @@ class RobotRadio:
         self.sender = DeltaSender(robot, epoch, key=key)
         self.inbox = DecisionInbox(robot, key)
         self.counts: Counter[str] = Counter()  # malformed messages, decisions applied/refused
+        self._last_packet: bytes | None = None  # the last packet published, and when
+        self._last_sent = 0.0
         self.pub = node.create_publisher(self.packet, TEAM_OUT, TEAM_QOS)
         node.create_subscription(self.packet, TEAM_ACK, self._on_ack, TEAM_QOS)
         node.create_subscription(self.packet, TEAM_DECISIONS, self._on_decisions, TEAM_QOS)
         node.create_timer(period, self.tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def tick(self) -> None:
-        """The delta since the last one, queued, and what is due sent."""
+        """The delta since the last one, queued, and what is due sent; the last packet
+        again after HEARTBEAT_S of silence (a heartbeat)."""
         self.sender.update(self._som().state())
         self._send()
+        now = time.monotonic()
+        if self._last_packet is not None and now - self._last_sent >= HEARTBEAT_S:
+            self.counts['heartbeats'] += 1
+            self._publish(self._last_packet, now)
 
     def _send(self) -> None:
-        for data in self.sender.due(time.monotonic()):
-            self.pub.publish(packet_message(self.packet, data))
+        now = time.monotonic()
+        for data in self.sender.due(now):
+            self._publish(data, now)
+
+    def _publish(self, data: bytes, now: float) -> None:
+        self.pub.publish(packet_message(self.packet, data))
+        self._last_packet, self._last_sent = data, now
 
     def _bytes(self, msg: Any) -> bytes | None:
         """The packet of a message for this robot (None: another robot's, or malformed)."""

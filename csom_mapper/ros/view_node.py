@@ -3,7 +3,10 @@
 Thin, as every node here: it subscribes to the mapper's `csom/pose`, `/diagnostics`,
 `csom/markers` and `csom/victims/update` and to the sim's `sim/ground_truth` (when a sim
 publishes one), and hands what it hears to csom_mapper.view.model.ViewStore. Every name is
-the mapper's, in its namespace (`service_name`).
+the mapper's, in its namespace (`service_name`). Pointed at a team's base (`-n /base`), the
+map is the team map, served as a mapper's is; the base's /diagnostics (team_node's status)
+name its robots and their links, and for each robot the view follows the base's
+`team/robots/<name>/position`, which gives its trail.
 
 The map: where csom_msgs is built here, the view follows `csom/map/graph` (transient local,
 so a view started late hears the latest map at once; the mapper publishes it when the map
@@ -46,7 +49,7 @@ from typing import Any, Final
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseWithCovarianceStamped
+from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
 from rclpy.context import Context
 from rclpy.exceptions import NameValidationException
 from rclpy.executors import SingleThreadedExecutor
@@ -62,7 +65,8 @@ from csom_mapper.formats.mapfile import map_to_dict
 from csom_mapper.ros.mapper_client import LEVELS, service_name
 from csom_mapper.ros.qos import to_rclpy_qos
 from csom_mapper.ros.service_client import Resender
-from csom_mapper.view.model import BackendError, RefusedError, ViewStore, graph_view
+from csom_mapper.ros.team_topics import POSITION_QOS, robot_position_topic
+from csom_mapper.view.model import BackendError, RefusedError, ViewStore, graph_view, team_links
 from msg_defs import contract
 from msg_defs.parsers import Rejection, parse_ground_truth_markers, quaternion_to_yaw
 from msg_defs.typed_map import (
@@ -118,8 +122,11 @@ class ViewNode(Node):
         self.store = store
         self.namespace = namespace
         ns = namespace.strip('/')
-        self._status_name = f'csom_mapper: /{ns}/mapper_node' if ns else \
-            'csom_mapper: /mapper_node'
+        here = f'/{ns}' if ns else ''
+        # a robot's mapper, or a team's base (team_node: its robots' links beside the map)
+        self._status_names = {f'csom_mapper: {here}/mapper_node': False,
+                              f'csom_mapper: {here}/team_node': True}
+        self._robot_subs: dict[str, Any] = {}  # a team robot's position at the base
         self._lock = threading.Lock()
         self._commands: list[_Pending] = []  # added by the web thread, served here
         self._calls: dict[str, list[_Call]] = {'graph': [], 'report': []}
@@ -214,15 +221,44 @@ class ViewNode(Node):
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if status.name != self._status_name:
+            base = self._status_names.get(status.name)
+            if base is None:
                 continue
             if self.following:
                 self.store.mapper_heard()
             level = int.from_bytes(status.level, 'little') if isinstance(status.level, bytes) \
                 else int(status.level)
-            self.store.set_diagnostics(LEVELS.get(level, str(level)), status.message,
-                                       {kv.key: kv.value for kv in status.values},
+            values = {kv.key: kv.value for kv in status.values}
+            self.store.set_diagnostics(LEVELS.get(level, str(level)), status.message, values,
                                        time.monotonic())
+            if base:
+                links = team_links(values)
+                for robot in links:
+                    self._follow_robot(robot)
+                self.store.set_team(links)
+
+    def _follow_robot(self, robot: str) -> None:
+        """Subscribe to a team robot's position at the base (once; none for a name that is
+        no ROS name: the base publishes none either)."""
+        if robot in self._robot_subs:
+            return
+        topic = robot_position_topic(robot)
+        if topic is None:
+            self._robot_subs[robot] = None
+            return
+        ns = self.namespace.strip('/')
+
+        def heard(msg: PointStamped) -> None:
+            self._on_robot_position(robot, msg)
+
+        self._robot_subs[robot] = self.create_subscription(
+            PointStamped, f'/{ns}/{topic}' if ns else f'/{topic}', heard, POSITION_QOS)
+
+    def _on_robot_position(self, robot: str, msg: PointStamped) -> None:
+        p = msg.point
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if math.isfinite(p.x) and math.isfinite(p.y):
+            self.store.set_robot_position(robot, float(p.x), float(p.y), stamp)
 
     # ------------------------------------------------------------ the map
 

@@ -33,8 +33,8 @@ from msg_defs.parsers import GroundTruth
 from msg_defs.typed_map import GraphData, VictimExtra
 
 __all__ = ['TRAIL_MAX', 'TRAIL_STEP_M', 'BackendError', 'CommandCheck', 'DiagnosticRates',
-           'RefusedError',
-           'ViewStore', 'graph_view', 'ground_truth_view', 'map_view']
+           'RefusedError', 'TeamTrails',
+           'ViewStore', 'graph_view', 'ground_truth_view', 'map_view', 'team_links']
 
 TRAIL_STEP_M: Final = 0.05  # a pose this close to the trail's last point adds no point
 TRAIL_MAX: Final = 20_000  # points kept; beyond, the older half goes (a new trail epoch)
@@ -164,6 +164,58 @@ def _int(text: str) -> int:
         return 0
 
 
+def team_links(values: Mapping[str, str]) -> dict[str, dict[str, Any]]:
+    """Each robot's link as the base's /diagnostics reports it (team_node's
+    `robot.<name>.link`, `.silent_s`, `.nodes`): {robot: {'link', 'silent_s', 'nodes'}}, in
+    the base's order; {} for a mapper's status (no robots)."""
+    out: dict[str, dict[str, Any]] = {}
+    for key, value in values.items():
+        if not (key.startswith('robot.') and key.endswith('.link')):
+            continue
+        robot = key[len('robot.'):-len('.link')]
+        silent = values.get(f'robot.{robot}.silent_s', '')
+        try:
+            silent_s: float | None = round(float(silent), 1)
+        except ValueError:
+            silent_s = None  # never heard
+        out[robot] = {'link': value, 'silent_s': silent_s,
+                      'nodes': _int(values.get(f'robot.{robot}.nodes', '0'))}
+    return out
+
+
+class _Trail:
+    """One robot's position and trail (points TRAIL_STEP_M apart, a new epoch when time went
+    back or the oldest half went)."""
+
+    def __init__(self) -> None:
+        self.pose: dict[str, float] | None = None
+        self.points: list[list[float]] = []
+        self.epoch = 0
+
+    def add(self, x: float, y: float, yaw: float, stamp: float, trail_max: int) -> None:
+        """A pose at `stamp`; the trail grows once the robot moved TRAIL_STEP_M."""
+        last = self.pose
+        if last is not None and stamp < last['stamp']:
+            self.points, self.epoch = [], self.epoch + 1
+        self.pose = {'x': _rounded(x), 'y': _rounded(y), 'yaw': round(yaw, 3), 'stamp': stamp}
+        tail = self.points[-1] if self.points else None
+        if tail is None or math.hypot(x - tail[0], y - tail[1]) >= TRAIL_STEP_M:
+            self.points.append([_rounded(x), _rounded(y)])
+            if len(self.points) > trail_max:
+                self.points = self.points[len(self.points) // 2:]
+                self.epoch += 1
+
+    def since(self, sent: tuple[int, int] | None) -> dict[str, Any]:
+        """The trail from `sent` = (epoch, points) a tab has; all of it for a new epoch."""
+        start = sent[1] if sent is not None and sent[0] == self.epoch else 0
+        start = min(start, len(self.points))
+        return {'epoch': self.epoch, 'from': start, 'points': self.points[start:]}
+
+
+#: What a tab has of each team robot's trail: robot -> (epoch, points).
+TeamTrails = dict[str, tuple[int, int]]
+
+
 class CommandCheck(NamedTuple):
     """What trying a command on the map's copy said: whether it changes anything, and the
     state the node is in before."""
@@ -191,6 +243,9 @@ class ViewStore:
         self.status: dict[str, Any] = {}
         self._rates = DiagnosticRates()
         self.source: dict[str, Any] = {}
+        # a base's team (team_node): each robot's link and its position as the base knows it
+        self.links: dict[str, dict[str, Any]] = {}
+        self._robots: dict[str, _Trail] = {}
 
     # -------------------------------------------------------------- listeners
 
@@ -268,8 +323,9 @@ class ViewStore:
                         now: float) -> None:
         """The mapper's status on /diagnostics at `now` (monotonic s)."""
         rates = self._rates.update(values, now)
-        size = {k: _int(values[k]) for k in ('nodes', 'waypoints', 'victims', 'edges',
-                                              'trusted_edges') if k in values}
+        keys = ('nodes', 'waypoints', 'victims', 'edges', 'trusted_edges')
+        # a base's status counts no waypoints: the page then counts the map it draws
+        size = {k: _int(values[k]) for k in keys} if all(k in values for k in keys) else {}
         rejected = sum(_int(v) for k, v in values.items() if k.startswith('rejected.'))
         lost = sum(_int(v) for k, v in values.items() if k.startswith('lost.'))
         with self._lock:
@@ -279,7 +335,44 @@ class ViewStore:
             self.live_version += 1
         self._changed()
 
+    def set_team(self, links: Mapping[str, Mapping[str, Any]]) -> None:
+        """The base's robots and their links (`team_links` of its /diagnostics)."""
+        with self._lock:
+            self.links = {r: dict(v) for r, v in links.items()}
+            for robot in self.links:
+                self._robots.setdefault(robot, _Trail())
+            self.live_version += 1
+        self._changed()
+
+    def set_robot_position(self, robot: str, x: float, y: float, stamp: float) -> None:
+        """A team robot's position in the team map's frame, as the base knows it."""
+        with self._lock:
+            self._robots.setdefault(robot, _Trail()).add(x, y, 0.0, stamp, self._trail_max)
+            self.live_version += 1
+        self._changed()
+
     # ---------------------------------------------------------------- readers
+
+    def has_team(self) -> bool:
+        """Whether the view is pointed at a team's base (its robots heard)."""
+        with self._lock:
+            return bool(self._robots)
+
+    def team_message(self, sent: TeamTrails | None = None) -> tuple[dict[str, Any], TeamTrails]:
+        """Each team robot (in the base's order, then as heard): its link, position and the
+        trail points a tab lacks after `sent`; also what the tab has after it."""
+        with self._lock:
+            robots = list(self.links) + [r for r in self._robots if r not in self.links]
+            out, after = [], {}
+            for robot in robots:
+                trail = self._robots.get(robot) or _Trail()
+                link = self.links.get(robot, {'link': 'unknown', 'silent_s': None, 'nodes': 0})
+                out.append({'robot': robot, **link,
+                            'position': None if trail.pose is None else
+                            {'x': trail.pose['x'], 'y': trail.pose['y']},
+                            'trail': trail.since((sent or {}).get(robot))})
+                after[robot] = (trail.epoch, len(trail.points))
+            return {'type': 'team', 'version': self.live_version, 'robots': out}, after
 
     def versions(self) -> tuple[int, int]:
         """(map version, live version): what a tab compares with what it was sent."""
@@ -314,7 +407,8 @@ class ViewStore:
     def snapshot(self) -> dict[str, Any]:
         """Everything at once (GET /api/state): the map message and the live one."""
         live, _ = self.live_message()
-        return {'map': self.map_message(), 'live': live}
+        team, _ = self.team_message()
+        return {'map': self.map_message(), 'live': live, 'team': team}
 
     def som(self) -> ConstructiveSOM | None:
         """A copy of the latest map (None before the mapper answered)."""

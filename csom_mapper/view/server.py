@@ -8,9 +8,10 @@ framework around it) serves:
 - `/api/state` everything the page shows, as JSON (what the tests without a browser read);
 - `/api/ws` a WebSocket per tab: a `map` message whenever the map or the ground truth
   changed, a `live` message (pose, the new trail points, the mapper's status) at most every
-  `PUSH_S`. A WebSocket, not an EventSource: browsers hold at most six HTTP/1.1 connections
-  per host, and an EventSource per tab would use them up at six tabs, while WebSockets have
-  a pool of their own;
+  `PUSH_S`, and beside it, on a team's base, a `team` message (each robot's link, position
+  and the new points of its trail). A WebSocket, not an EventSource: browsers hold at most
+  six HTTP/1.1 connections per host, and an EventSource per tab would use them up at six
+  tabs, while WebSockets have a pool of their own;
 - `POST /api/victims/<id>/<command>` the operator's confirm, discard, reset: tried on the
   map's copy first (ViewStore.try_command; 404 with the core's reason for an id that is no
   victim, 400 for an unknown command, 200 'nothing changed' for a repeat), then handed to the
@@ -56,7 +57,7 @@ from csom_mapper.formats.mapfile import encode_map, som_from_dict
 from csom_mapper.formats.report import report_csv, report_geojson, report_markdown
 from csom_mapper.formats.route_graph import route_graph_dict
 from csom_mapper.view import MIN_TOKEN_LENGTH
-from csom_mapper.view.model import BackendError, RefusedError, ViewStore
+from csom_mapper.view.model import BackendError, RefusedError, TeamTrails, ViewStore
 
 __all__ = ['ASSETS', 'MIN_TOKEN_LENGTH', 'PUSH_S', 'TOKEN_COOKIE', 'Backend', 'BackendError',
            'cookie_name', 'create_app']
@@ -231,6 +232,7 @@ async def _websocket(request: web.Request) -> web.WebSocketResponse:
 
 async def _push(ws: web.WebSocketResponse, store: ViewStore, pusher: _Pusher) -> None:
     sent_map, sent_live, trail = -1, -1, None
+    team_trails: TeamTrails | None = None
     loop = asyncio.get_running_loop()
     last_live = 0.0
     while not ws.closed:
@@ -244,6 +246,9 @@ async def _push(ws: web.WebSocketResponse, store: ViewStore, pusher: _Pusher) ->
             if live_version != sent_live or stale:
                 message, trail = store.live_message(trail)
                 await ws.send_str(json.dumps(message, allow_nan=False))
+                if store.has_team():  # a base's view: its robots and links beside it
+                    team, team_trails = store.team_message(team_trails)
+                    await ws.send_str(json.dumps(team, allow_nan=False))
                 sent_live, last_live = live_version, loop.time()
         except ConnectionError:  # the tab went away between two messages
             return

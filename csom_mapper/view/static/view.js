@@ -7,7 +7,11 @@ const SVG_NS = 'http://www.w3.org/2000/svg'; // a namespace name, never fetched
 const COMMANDS = ['confirm', 'discard', 'reset'];
 const view = {
   map: null, truth: null, pose: null, trail: [], selected: null, box: null, userBox: false,
+  team: new Map(), // a base's robots: name -> {link, silent_s, nodes, position, trail}
 };
+// a team robot's colour, by its place in the base's list (none of them a victim state's)
+const TEAM_COLOURS = ['#1f77b4', '#ff7f0e', '#9467bd', '#17becf', '#8c564b', '#e377c2',
+  '#7f7f7f', '#bcbd22'];
 
 function svg(tag, attrs, parent) {
   const node = document.createElementNS(SVG_NS, tag);
@@ -30,6 +34,7 @@ function connect() {
     const message = JSON.parse(event.data);
     if (message.type === 'map') onMap(message);
     else if (message.type === 'live') onLive(message);
+    else if (message.type === 'team') onTeam(message);
   };
   ws.onclose = () => {
     setText('connection', 'disconnected: retrying', 'bad');
@@ -69,6 +74,66 @@ function onLive(message) {
   drawSize(message.status);
   drawRates(message.status);
   if (view.pose && outside(view.pose.x, view.pose.y)) fit(); // the robot left the box
+}
+
+function onTeam(message) {
+  const seen = new Map();
+  for (const robot of message.robots) {
+    const before = view.team.get(robot.robot);
+    const old = before ? before.trail : [];
+    const trail = robot.trail.from === 0 ? robot.trail.points.slice()
+      : old.slice(0, robot.trail.from).concat(robot.trail.points);
+    seen.set(robot.robot, { ...robot, trail });
+  }
+  view.team = seen;
+  drawTeam();
+  for (const robot of seen.values()) {
+    if (robot.position && outside(robot.position.x, robot.position.y)) { fit(); break; }
+  }
+}
+
+function linkText(robot) {
+  if (robot.link === 'connected') return 'connected';
+  if (robot.link === 'silent') return `silent since ${robot.silent_s} s`;
+  return robot.link;
+}
+
+function drawTeam() {
+  const layer = byId('team-layer');
+  clear(layer);
+  const panel = byId('team-panel');
+  panel.hidden = view.team.size === 0;
+  const body = byId('team').tBodies[0];
+  clear(body);
+  let k = 0;
+  for (const robot of view.team.values()) {
+    const colour = TEAM_COLOURS[k % TEAM_COLOURS.length];
+    k += 1;
+    const group = svg('g', { id: `team-robot-${robot.robot}`, class: 'team-robot' }, layer);
+    svg('polyline', {
+      class: 'team-trail', stroke: colour,
+      points: robot.trail.map((p) => p.join(',')).join(' '),
+    }, group);
+    if (robot.position) {
+      const mark = svg('circle', {
+        class: 'team-position', fill: colour, cx: robot.position.x, cy: robot.position.y,
+        r: 0.12,
+      }, group);
+      svg('title', {}, mark).textContent = `${robot.robot}: ${linkText(robot)}`;
+    }
+    const row = body.insertRow();
+    row.dataset.robot = robot.robot;
+    const name = row.insertCell();
+    const key = document.createElement('span');
+    key.className = 'key';
+    key.style.background = colour;
+    name.appendChild(key);
+    name.appendChild(document.createTextNode(` ${robot.robot}`));
+    const link = row.insertCell();
+    link.className = robot.link === 'connected' ? 'link ok' : 'link bad';
+    link.textContent = linkText(robot);
+    row.insertCell().textContent = String(robot.nodes);
+  }
 }
 
 // ---------------------------------------------------------------- drawing
@@ -253,6 +318,7 @@ function bounds() {
   }
   if (view.map) view.map.nodes.forEach(([, , x, y]) => add([x, y]));
   view.trail.forEach(add);
+  for (const robot of view.team.values()) robot.trail.forEach(add);
   if (!xs.length) return [-1, -1, 1, 1];
   return [Math.min(...xs), Math.min(...ys), Math.max(...xs), Math.max(...ys)];
 }
