@@ -25,13 +25,13 @@ from std_srvs.srv import Trigger
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
-from csom_mapper.core.team_link import DeltaSender
+from csom_mapper.core.team_link import DecisionInbox, DeltaSender
 from csom_mapper.evaluation.metrics import duplicate_reports
 from csom_mapper.formats.mapfile import save_som
 from csom_mapper.ros.team_topics import TEAM_QOS
 from csom_mapper.ros.view_node import ViewRos
 from csom_mapper.view.model import ViewStore
-from msg_defs.team_packets import packet_message
+from msg_defs.team_packets import packet_bytes, packet_message
 
 pytestmark = pytest.mark.ros
 
@@ -193,3 +193,58 @@ def test_two_robots_one_team_map_decisions_back_and_a_forged_packet_refused(
         client.close()
         codes = {n.log.stem: n.stop() for n in reversed(nodes)}
     assert codes == dict.fromkeys(codes, 0), {n.log.stem: n.output()[-2000:] for n in nodes}
+
+
+def _base(tmp: Path, log: str) -> NodeProcess:
+    """A base of robot_1 alone, unsigned, with its map file (and so its autosave) in `tmp`."""
+    return NodeProcess(Path(sys.executable).name, [
+        '-m', 'csom_mapper.ros.team_node', '--ros-args', '-r', f'__ns:={BASE}',
+        '-p', 'robots:=[robot_1]', '-p', f'map_file:={tmp / "team.json"}',
+        '-p', 'ack_period:=0.5'], tmp / log)
+
+
+def test_a_restarted_base_still_shows_a_discarded_victim_discarded(tmp_path: Path) -> None:
+    """Robot 1 (this test, sending its map's deltas) reports A and B, then goes out of reach;
+    the operator discards A at the base, and the base restarts: from its autosave it shows A
+    discarded still, and sends the discard on to robot 1, whose map never took it."""
+    client = TestClient()
+    base = _base(tmp_path, 'base.log')
+    decisions: list[tuple[int, str]] = []
+    inbox = DecisionInbox('robot_1', None)
+
+    def on_decisions(msg: TeamPacket) -> None:
+        decisions.extend(inbox.take(packet_bytes(msg)) or ())
+
+    client.node.create_subscription(TeamPacket, f'{BASE}/team/decisions', on_decisions,
+                                    TEAM_QOS)
+    pub = client.node.create_publisher(TeamPacket, f'{BASE}/team/in', TEAM_QOS)
+    robot = _robot_map(0.0, 4.0, (0, 1))
+    sender = DeltaSender('robot_1', 1)
+    sender.update(robot.state())
+    try:
+        client.require(lambda: pub.get_subscription_count() >= 1, 20.0, 'the base to match')
+        for packet in sender.due(0.0):
+            pub.publish(packet_message(TeamPacket, packet))
+        assert client.spin_until(lambda: _found(_reported(_graph(client, BASE)), PERSONS)
+                                 == {0, 1}, 30.0)
+        a_team, _ = _victim_at(_graph(client, BASE), 0)
+        res = client.call(SetVictimState, f'{BASE}/csom/map/set_victim_state',
+                          SetVictimState.Request(victim_id=a_team, command=2))
+        assert res.success, res.reason
+        assert client.spin_until(lambda: decisions, 10.0), 'the base never sent the discard'
+        assert base.stop() == 0, base.output()
+        decisions.clear()
+
+        base = _base(tmp_path, 'base_again.log')
+        assert client.spin_until(lambda: _found(_reported(_graph(client, BASE)), PERSONS)
+                                 == {1}, 30.0), _reported(_graph(client, BASE))
+        assert _victim_at(_graph(client, BASE), 0)[1] == 'discarded'
+        assert 'restored the base from' in base.output()
+        a_robot = min(robot.shown_victims(), key=lambda i: float(np.hypot(
+            *(np.array(robot.node(i).position[:2]) - PERSONS[0]))))
+        assert client.spin_until(lambda: (a_robot, 'discard') in decisions, 10.0), decisions
+        assert robot.victim(a_robot).state.value == 'active'  # robot 1 never took it
+    finally:
+        client.close()
+        code = base.stop()
+    assert code == 0, base.output()

@@ -21,11 +21,17 @@ new merge (`apply`):
 its command, until the robot's map shows it done (`command_applied` on the robot's own
 record), so no robot goes on reporting a person the operator has settled. Deterministic:
 the same decisions and maps give the same team map.
+
+`to_dict` / `from_dict` keep the book in the base's autosave (csom_mapper/formats/team_files.py):
+a restarted base lays the same decisions over its mirrors, and sends them on, also those no
+robot had taken yet (a robot out of reach when the operator decided).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import math
+from collections.abc import Mapping
+from typing import Any, NamedTuple
 
 from csom_mapper.core.errors import VictimError
 from csom_mapper.core.som import ConstructiveSOM
@@ -53,6 +59,41 @@ class TeamDecisions:
 
     def __len__(self) -> int:
         return len(self._by_sighting)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The book as JSON-ready data: every (robot, node) with its decision, in the order
+        made, and how many were made."""
+        rows = sorted(self._by_sighting.items(), key=lambda e: (e[1].order, e[0]))
+        return {'made': self._made,
+                'sightings': [[robot, node, d.command, d.stamp, d.order]
+                              for (robot, node), d in rows]}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> TeamDecisions:
+        """The book `to_dict` wrote; ValueError saying what is wrong."""
+        if not isinstance(d, Mapping) or set(d) != {'made', 'sightings'}:
+            raise ValueError('decisions: needs made and sightings')
+        made, rows = d['made'], d['sightings']
+        if not _count(made) or not isinstance(rows, list):
+            raise ValueError('decisions: made is a count, sightings a list')
+        out = cls()
+        out._made = made
+        for k, row in enumerate(rows):
+            if not (isinstance(row, list) and len(row) == 5):
+                raise ValueError(f'decisions.sightings[{k}]: [robot, node, command, stamp, '
+                                 'order]')
+            robot, node, command, stamp, order = row
+            good_stamp = stamp is None or (isinstance(stamp, (int, float))
+                                           and not isinstance(stamp, bool)
+                                           and math.isfinite(stamp))
+            if not (isinstance(robot, str) and robot and _count(node) and command in COMMANDS
+                    and good_stamp and _count(order) and 1 <= order <= made):
+                raise ValueError(f'decisions.sightings[{k}]: {row!r} is no decision')
+            if (robot, node) in out._by_sighting:
+                raise ValueError(f'decisions.sightings[{k}]: {robot} node {node} twice')
+            out._by_sighting[(robot, node)] = Decision(
+                command, None if stamp is None else float(stamp), order)
+        return out
 
     def decide(self, team: TeamMap, victim: int, command: str, stamp: float | None) -> None:
         """The operator's `command` on team victim `victim` of `team`; VictimError for an
@@ -114,3 +155,8 @@ class TeamDecisions:
             if record is None or not command_applied(record.state, d.command):
                 out[node] = d.command  # the later decision of the same node wins
         return sorted(out.items())
+
+
+def _count(v: object) -> bool:
+    """Whether `v` is a non-negative int (not a bool)."""
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0

@@ -8,7 +8,8 @@ team_radio.py hold the protocol; this module only reads and writes).
   are never used twice.
 - Team key: the raw bytes of a file (at least 16: an HMAC-SHA256 key shorter than that is
   guessable).
-- Base autosave: JSON (`DeltaReceiver.to_dict`), written atomically.
+- Base autosave: JSON (`DeltaReceiver.to_dict`, and under `decisions` the operator's
+  decisions, `TeamDecisions.to_dict`), written atomically.
 - Link schedule: YAML or JSON, `{robots: {name: [[start_s, end_s], ...]}}`, each robot's
   up intervals sorted.
 """
@@ -23,13 +24,14 @@ from pathlib import Path
 import yaml
 
 from csom_mapper.core.errors import CsomError
+from csom_mapper.core.team_decisions import TeamDecisions
 from csom_mapper.core.team_delta import DeltaError
 from csom_mapper.core.team_link import DeltaReceiver
 from csom_mapper.core.team_radio import check_schedule
 from csom_mapper.formats.io import read_json, write_text_atomic
 
-__all__ = ['MIN_KEY_BYTES', 'TeamFileError', 'load_base', 'next_boot_epoch', 'read_link_schedule',
-           'read_team_key', 'save_base']
+__all__ = ['MIN_KEY_BYTES', 'TeamFileError', 'load_base', 'load_base_decisions', 'next_boot_epoch',
+           'read_link_schedule', 'read_team_key', 'save_base']
 
 #: The shortest team key accepted (bytes).
 MIN_KEY_BYTES = 16
@@ -78,9 +80,14 @@ def read_team_key(path: str | os.PathLike[str]) -> bytes:
     return key
 
 
-def save_base(path: str | os.PathLike[str], base: DeltaReceiver) -> Path:
-    """Autosave the base's state atomically (a crash leaves the old file or the new one)."""
-    text = json.dumps(base.to_dict(), indent=1, allow_nan=False) + '\n'
+def save_base(path: str | os.PathLike[str], base: DeltaReceiver,
+              decisions: TeamDecisions | None = None) -> Path:
+    """Autosave the base's state, and the operator's `decisions` with it, atomically (a crash
+    leaves the old file or the new one)."""
+    d = base.to_dict()
+    if decisions is not None:
+        d['decisions'] = decisions.to_dict()
+    text = json.dumps(d, indent=1, allow_nan=False) + '\n'
     try:
         return write_text_atomic(path, text)
     except OSError as exc:
@@ -91,11 +98,22 @@ def load_base(path: str | os.PathLike[str], team: Iterable[str], *, key: bytes |
               base_epoch: int = 0) -> DeltaReceiver:
     """A base restored from its autosave, with this boot's `base_epoch` (greater than the
     saved one's, or its robots ignore its acks as old: next_boot_epoch)."""
+    return load_base_decisions(path, team, key=key, base_epoch=base_epoch)[0]
+
+
+def load_base_decisions(path: str | os.PathLike[str], team: Iterable[str], *,
+                        key: bytes | None = None,
+                        base_epoch: int = 0) -> tuple[DeltaReceiver, TeamDecisions]:
+    """`load_base`, and the operator's decisions the autosave holds (none in an autosave
+    written without them)."""
     d = read_json(path, what='team base autosave', error=TeamFileError)
     try:
-        return DeltaReceiver.from_dict(d, team, key=key, base_epoch=base_epoch)
+        base = DeltaReceiver.from_dict(d, team, key=key, base_epoch=base_epoch)
+        decisions = (TeamDecisions.from_dict(d['decisions']) if 'decisions' in d
+                     else TeamDecisions())
     except (DeltaError, ValueError) as exc:
         raise TeamFileError(f'{path}: {exc}') from None
+    return base, decisions
 
 
 def read_link_schedule(path: str | os.PathLike[str]) -> dict[str, tuple[tuple[float, float], ...]]:

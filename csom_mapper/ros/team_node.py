@@ -30,8 +30,9 @@ holds (the map's last waypoint observation, re-expressed in the team frame) is a
 geometry_msgs/PointStamped on `team/robots/<name>/position` (transient local), published
 after a merge when it moved: what the base knows of the robot over the radio, not the
 robot's own pose topic, which stays on the robot. `base_file` autosaves the receiver (each
-mirror at its last whole delta) atomically, and a restarted base continues from it under a
-new boot epoch.
+mirror at its last whole delta) and the operator's decisions atomically (at once after a
+decision), and a restarted base continues from it under a new boot epoch: the same
+decisions over the same mirrors, and sent on to the robots that have not taken them.
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ from csom_mapper.core.team_link import (
 from csom_mapper.core.team_merge import TeamMap, TeamMergeError
 from csom_mapper.formats.team_files import (
     TeamFileError,
-    load_base,
+    load_base_decisions,
     next_boot_epoch,
     read_team_key,
     save_base,
@@ -142,15 +143,16 @@ class TeamNode(Node):
             self.key = read_team_key(v['team_key_file']) if v['team_key_file'] else None
             epoch = (next_boot_epoch(epoch_file, make_folder=True) if epoch_file
                      else int(time.time()) % 2 ** 32)
+            self.decisions = TeamDecisions()
             if self.base_file and Path(self.base_file).exists():
-                self.receiver = load_base(self.base_file, self.robots, key=self.key,
-                                          base_epoch=epoch)
-                self.get_logger().info(f'restored the base from {self.base_file}')
+                self.receiver, self.decisions = load_base_decisions(
+                    self.base_file, self.robots, key=self.key, base_epoch=epoch)
+                self.get_logger().info(f'restored the base from {self.base_file} '
+                                       f'({len(self.decisions)} decided sightings)')
             else:
                 self.receiver = DeltaReceiver(self.robots, key=self.key, base_epoch=epoch)
         except (TeamFileError, ValueError) as exc:
             raise StartupError(str(exc)) from None
-        self.decisions = TeamDecisions()
         self.team: TeamMap | None = None
         self.som = ConstructiveSOM(CsomParams(), datum=self.team_datum)
         self._dirty = any(self.receiver.mirror(r) is not None for r in self.robots)
@@ -281,13 +283,15 @@ class TeamNode(Node):
         self.decisions.decide(self.team, victim, command, stamp)
         changed = self.som.victim_command(victim, command, stamp)
         self._send_decisions()
+        if self.base_file:  # kept at once: a decision is rare, and an operator's word
+            self._save_base()
         return changed
 
     # ------------------------------------------------------------ files, diagnostics
 
     def _save_base(self) -> None:
         try:
-            save_base(self.base_file, self.receiver)
+            save_base(self.base_file, self.receiver, self.decisions)
         except TeamFileError as exc:
             if not self._base_save_failed:
                 self.get_logger().error(f'{exc}; retrying every autosave')
