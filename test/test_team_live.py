@@ -248,3 +248,35 @@ def test_a_restarted_base_still_shows_a_discarded_victim_discarded(tmp_path: Pat
         client.close()
         code = base.stop()
     assert code == 0, base.output()
+
+
+def test_a_robot_stopping_sends_its_last_delta(tmp_path: Path) -> None:
+    """A mapper in team mode whose next delta is ten minutes away: stopped cleanly, it sends
+    its map's last delta before it goes, and the base holds its map (A and B)."""
+    client = TestClient()
+    base = _base(tmp_path, 'base.log')
+    status = MapperStatus(client, BASE)
+    status.name = f'{BASE}/team_node'
+    robot = _robot_map(0.0, 4.0, (0, 1))
+    save_som(robot, tmp_path / 'robot_1.json')
+    mapper = NodeProcess('mapper_node', [
+        '--ros-args', '--params-file', str(REPO / 'config' / 'mapper.yaml'),
+        '-r', '__ns:=/robot_1', '-p', f'map_file:={tmp_path / "robot_1.json"}',
+        '-p', 'team:=true', '-p', 'team_period:=600.0',
+        '-r', f'team/out:={BASE}/team/in', '-r', f'team/ack:={BASE}/team/ack',
+        '-r', f'team/decisions:={BASE}/team/decisions'], tmp_path / 'robot_1.log')
+    try:
+        status.wait(lambda st: st.values.get('robot.robot_1.link') == 'never heard', 20.0,
+                    'the base up, robot 1 never heard')
+        robot_status = MapperStatus(client, '/robot_1')
+        robot_status.wait(lambda st: st.values.get('team.readers') == '1', 20.0,
+                          "robot 1's packets matched with the base's reader")
+        assert mapper.stop() == 0, mapper.output()
+        assert 'the last delta: ' in mapper.output()
+        status.wait(lambda st: st.values.get('robot.robot_1.nodes') == str(len(robot)), 20.0,
+                    "robot 1's map at the base")
+        assert _found(_reported(_graph(client, BASE)), PERSONS) == {0, 1}
+    finally:
+        client.close()
+        codes = (mapper.stop(), base.stop())
+    assert codes == (0, 0), base.output()[-2000:] + mapper.output()[-2000:]

@@ -32,7 +32,10 @@ the map file are csom_mapper.ros.map_outputs, which the team's base (team_node) 
 Team mode (`team`, off by default: then no team topic exists): every `team_period` s the
 map's delta goes to the team's base on team/out through a DeltaSender, the base's acks come
 on team/ack, and the operator's decisions at the base on team/decisions are applied to this
-map as the robot's own operator's would be (csom_mapper.ros.team_topics, docs/team.md).
+map as the robot's own operator's would be (csom_mapper.ros.team_topics, docs/team.md). On a
+clean stop (SIGINT, SIGTERM), once the inputs DDS delivered are taken, the map's last delta
+goes out before the node does (up to a second for DDS to deliver it), so a base that hears
+it holds the map this robot saves.
 
 Inputs are taken raw and decoded by the rosbags type store that `csom replay` decodes bags
 with (csom_mapper.ros.raw_inputs: a third of rclpy's cost, and the same objects offline and
@@ -69,6 +72,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -479,6 +483,14 @@ class MapperNode(Node):
         self.get_logger().info('map reset')
         return res
 
+    def send_last_delta(self) -> None:
+        """Team mode, on a clean stop (the inputs DDS delivered taken): the map's last delta
+        to the base before the node goes, so the base holds the map this robot saves."""
+        if self.radio is None:
+            return
+        self.session.flush()
+        self.get_logger().info(f'team mode: the last delta: {self.radio.last_delta()}')
+
     def shutdown(self) -> None:
         """Last save on the way out (Ctrl-C, SIGTERM), so nothing since the autosave is lost."""
         self.session.flush()
@@ -491,6 +503,13 @@ class MapperNode(Node):
             print(f'[mapper_node] final save failed: {exc}', flush=True)
 
 
+def _stopping(executor: Executor, node: MapperNode) -> None:
+    """On a clean stop: what DDS already delivered goes into the last save (a sim that just
+    ended), and in team mode the map's last delta to the base."""
+    drain(executor, lambda: node.taken)
+    node.send_last_delta()
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Console script `mapper_node` (ros2 run csom_mapper mapper_node); `--help` lists the
     parameters. SIGINT or SIGTERM stops it cleanly (csom_mapper.ros.shutdown), exit 0."""
@@ -500,8 +519,7 @@ def main(args: Sequence[str] | None = None) -> int:
     return run_node('mapper_node', ros_args, MapperNode, errors=(StartupError, ParameterException),
                     # what start-up made is not scanned again (see _INPUT_DEPTH)
                     started=lambda node: gc.freeze(),
-                    # what DDS already delivered goes into the last save (a sim that just ended)
-                    stopping=lambda executor, node: drain(executor, lambda: node.taken),
+                    stopping=_stopping,
                     close=lambda node: node.shutdown)
 
 

@@ -20,6 +20,7 @@ from collections.abc import Callable
 from typing import Any, Final
 
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -28,8 +29,9 @@ from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.core.team_link import DecisionInbox, DeltaSender, LinkError
 from msg_defs.team_packets import packet_bytes, packet_message
 
-__all__ = ['BASE_IN', 'HEARTBEAT_S', 'POSITION_QOS', 'TEAM_ACK', 'TEAM_DECISIONS', 'TEAM_OUT',
-           'TEAM_QOS', 'RobotRadio', 'robot_position_topic', 'team_packet_type']
+__all__ = ['BASE_IN', 'HEARTBEAT_S', 'LAST_DELTA_WAIT_S', 'POSITION_QOS', 'TEAM_ACK',
+           'TEAM_DECISIONS', 'TEAM_OUT', 'TEAM_QOS', 'RobotRadio', 'robot_position_topic',
+           'team_packet_type']
 
 TEAM_OUT: Final = 'team/out'  # a robot's packets (relative: under its namespace)
 TEAM_ACK: Final = 'team/ack'  # the base's acks
@@ -47,6 +49,11 @@ POSITION_QOS: Final = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE
 #: whose map stands still has no delta to send, and the base could not tell its silence
 #: from a link down; 2 s is well within team_node's `silent_after` (5 s).
 HEARTBEAT_S: Final = 2.0
+#: How long a stopping robot waits for the base's DDS reader to acknowledge its last delta
+#: (s): a reliable writer's data is acknowledged at its next heartbeat, and Fast DDS's
+#: heartbeat period is 3 s by default (here a 1 s wait ended before the acknowledgement of a
+#: delta the base had taken). Bounded: the stop must not hang on a base that is gone.
+LAST_DELTA_WAIT_S: Final = 4.0
 _NAME_TOKEN: Final = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
 
 
@@ -98,6 +105,21 @@ class RobotRadio:
             self.counts['heartbeats'] += 1
             self._publish(self._last_packet, now)
 
+    def last_delta(self, wait_s: float = LAST_DELTA_WAIT_S) -> str:
+        """On a clean stop: the map's delta since the last tick sent now (and what else is
+        due), then up to `wait_s` for DDS to deliver it; what happened, in words."""
+        self.sender.update(self._som().state())
+        before = self.sender.counts['sent'] + self.sender.counts['resent']
+        self._send()
+        sent = self.sender.counts['sent'] + self.sender.counts['resent'] - before
+        if not sent:
+            return 'nothing new to send'
+        self.counts['last_delta_packets'] += sent
+        readers = self.pub.get_subscription_count()
+        delivered = self.pub.wait_for_all_acked(Duration(nanoseconds=round(wait_s * 1e9)))
+        return (f'{sent} packets to {readers} reader(s), '
+                f'{"delivered" if delivered else f"not delivered within {wait_s:g} s"}')
+
     def _send(self) -> None:
         now = time.monotonic()
         for data in self.sender.due(now):
@@ -147,5 +169,6 @@ class RobotRadio:
         out += [(f'team.decisions.{k}', str(v)) for k, v in sorted(self.inbox.counts.items())]
         out += [(f'team.{k}', str(v)) for k, v in sorted(self.counts.items())]
         out += [('team.epoch', str(self.sender.epoch)),
-                ('team.outbox_bytes', str(self.sender.outbox_bytes))]
+                ('team.outbox_bytes', str(self.sender.outbox_bytes)),
+                ('team.readers', str(self.pub.get_subscription_count()))]
         return out
