@@ -1,19 +1,29 @@
 """Live equals offline for a team: a bag of a team run (`csom simulate --robots 2`, every
-namespace in it), merged offline by `csom team merge --bag`, is to the bit the team map a base
-builds from the same robots' deltas as they map the run, sent signed through
-DeltaSender -> a lossy relay -> DeltaReceiver and merged by the base's TeamMerger every half
-second, as team_node does.
+namespace in it), merged offline by `csom team merge --bag`, is the team map a base builds
+from the same robots as they map the run:
 
-In process and seconds long: the live half of the chain is held elsewhere (mapper_node fed a
-bag builds `csom replay`'s map, test/test_live_equals_offline.py; team_node's base is this
-DeltaReceiver and merge, test/test_team_live.py). The figures are pinned: a change that moves
+- in process, to the bit: the robots' maps every second as signed deltas through
+  DeltaSender -> the lossy relay -> DeltaReceiver, merged by the base's TeamMerger every half
+  second as team_node does;
+- live: the bag played (bag_play) into a mapper_node in team mode per namespace, sending to a
+  team_node; the base's team map (csom/get_graph) is the merged map file.
+
+One simulated run for both (a module fixture). The figures are pinned: a change that moves
 them changes the team run's map, and must say so here and in CHANGELOG.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
+import sys
 from pathlib import Path
+from typing import NamedTuple
+
+import pytest
+from ros_harness import BIN, MapperStatus, NodeProcess, TestClient, ros_env
+from std_srvs.srv import Trigger
 
 from csom_mapper.bags.reader import open_bag
 from csom_mapper.cli import team_cmd
@@ -21,11 +31,19 @@ from csom_mapper.core.state import MapState
 from csom_mapper.core.team_link import DeltaReceiver, DeltaSender
 from csom_mapper.core.team_merge import TeamMap, shown_victims
 from csom_mapper.core.team_radio import PRESETS, Relay
+from csom_mapper.formats.io import read_json
 from csom_mapper.formats.mapfile import encode_map, map_to_dict
 from csom_mapper.pipeline.channels import bag_namespaces
-from csom_mapper.pipeline.replay import ReplayConfig, map_snapshots
+from csom_mapper.pipeline.replay import ReplayConfig, ReplayResult, map_snapshots
 from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 
+pytestmark = pytest.mark.slow
+
+REPO = Path(__file__).resolve().parents[1]
+BASE = '/base'
+# A robot's inputs by default (as test/test_live_equals_offline.py's), under its namespace.
+INPUTS = ('/gps/fix', '/odom', '/imu/data', '/ir/front_0', '/ir/front_1', '/ir/front_2',
+          '/ir/front_3', '/victim/detections', '/camera/camera_info')
 KEY = b'the key of the team bag test 32b'
 STEP_S = 0.1  # the radio's clock
 DELTA_S, MERGE_S, ACK_S = 1.0, 0.5, 2.0  # mapper_node's team_period, team_node's periods
@@ -77,29 +95,91 @@ def _base_over_the_radio(snaps: dict[str, list[MapState]]) -> tuple[DeltaReceive
     return base, team
 
 
-def test_team_merge_of_the_team_bag_is_the_bases_team_map(tmp_path: Path) -> None:
-    run = tmp_path / 'run'
+class TeamRun(NamedTuple):
+    """The simulated team run, its robots, `csom team merge --bag`'s output folder, and each
+    robot's replay (its map every second, and the replay's result)."""
+
+    bag: Path
+    robots: list[str]
+    merged: Path
+    snaps: dict[str, list[MapState]]
+    replays: dict[str, ReplayResult]
+
+
+@pytest.fixture(scope='module')
+def team_run(tmp_path_factory: pytest.TempPathFactory) -> TeamRun:
+    """A 25 s paper run of two robots, merged by `csom team merge --bag`, and replayed."""
+    run = tmp_path_factory.mktemp('team_bag') / 'run'
     simulate(run, SimulateOptions(duration=25.0, seed=1, robots=2, start_delay=2.0))
     with open_bag(run / BAG_DIR) as reader:
         robots = bag_namespaces(sorted(reader.topics))
     assert robots == ['robot_1', 'robot_2']
-
-    out = tmp_path / 'merged'
-    assert team_cmd.run(argparse.Namespace(action='merge', maps=[], bag=str(run), out=out,
+    merged = run.parent / 'merged'
+    assert team_cmd.run(argparse.Namespace(action='merge', maps=[], bag=str(run), out=merged,
                                            datum=None)) == 0
-    offline = (out / 'map.json').read_bytes()
+    snaps, replays = {}, {}
+    for r in robots:
+        snaps[r], replays[r] = map_snapshots(run / BAG_DIR, DELTA_S,
+                                             ReplayConfig(namespace=r, figure=False))
+    return TeamRun(run / BAG_DIR, robots, merged, snaps, replays)
 
-    snaps = {r: map_snapshots(run / BAG_DIR, DELTA_S, ReplayConfig(namespace=r, figure=False)
-                              )[0] for r in robots}
+
+def test_team_merge_of_the_team_bag_is_the_bases_team_map(team_run: TeamRun) -> None:
+    out, robots, snaps = team_run.merged, team_run.robots, team_run.snaps
     base, team = _base_over_the_radio(snaps)
     for r in robots:  # each mirror is the robot's map csom team merge replayed, to the bit
         mirror = base.mirror(r)
         assert mirror is not None
         assert encode_map(map_to_dict(mirror)) == \
             (out / 'robots' / r / 'map.json').read_bytes(), r
-    assert encode_map(map_to_dict(team.state)) == offline
+    assert encode_map(map_to_dict(team.state)) == (out / 'map.json').read_bytes()
 
     figures = {'nodes': len(team.state.nodes), 'edges': len(team.state.edges),
                'victims': len(shown_victims(team)),
                'robot_nodes': {r: len(snaps[r][-1].nodes) for r in robots}}
     assert figures == PINNED
+
+
+@pytest.mark.ros
+def test_the_team_bag_played_live_builds_the_merged_team_map(team_run: TeamRun,
+                                                             tmp_path: Path) -> None:
+    """bag_play of the team bag into a mapper per namespace (config/mapper.yaml, team mode,
+    a delta every half second, remapped straight to the base) and team_node: once every
+    message is taken, the base's team map is the merged map file, every field of it."""
+    offline = read_json(team_run.merged / 'map.json', what='map file', error=AssertionError)
+    messages = {r: sum(res.session.received.values()) for r, res in team_run.replays.items()}
+    robots = team_run.robots
+    nodes = [NodeProcess(Path(sys.executable).name, [
+        '-m', 'csom_mapper.ros.team_node', '--ros-args', '-r', f'__ns:={BASE}',
+        '-p', f'robots:=[{",".join(robots)}]', '-p', 'ack_period:=0.5'], tmp_path / 'base.log')]
+    for robot in robots:
+        nodes.append(NodeProcess('mapper_node', [
+            '--ros-args', '--params-file', str(REPO / 'config' / 'mapper.yaml'),
+            '-r', f'__ns:=/{robot}', '-p', 'team:=true', '-p', 'team_period:=0.5',
+            '-r', f'team/out:={BASE}/team/in', '-r', f'team/ack:={BASE}/team/ack',
+            '-r', f'team/decisions:={BASE}/team/decisions'], tmp_path / f'{robot}.log'))
+    client = TestClient()
+    live: dict = {}
+
+    def same() -> bool:
+        res = client.call(Trigger, f'{BASE}/csom/get_graph', Trigger.Request(), timeout=30.0)
+        live.clear()
+        live.update(json.loads(res.message) if res.success else {})
+        return live == offline
+
+    try:
+        play = subprocess.run(
+            [str(BIN / 'bag_play'), str(team_run.bag), '--rate', '4', '--wait-for-subscribers',
+             '--topics', *(f'/{r}{t}' for r in robots for t in INPUTS)],
+            env=ros_env(), capture_output=True, text=True, timeout=180, check=False)
+        assert play.returncode == 0, play.stdout[-3000:] + play.stderr[-3000:]
+        for robot in robots:  # every message taken, the reorder window flushed
+            MapperStatus(client, f'/{robot}').wait(
+                lambda st, r=robot: st.received() == messages[r] and st.values['held'] == '0',
+                30.0, f"{robot}'s {messages[robot]} messages applied")
+        assert client.spin_until(same, 30.0), (len(live.get('nodes', ())),
+                                               len(offline['nodes']))
+    finally:
+        client.close()
+        codes = {n.log.stem: n.stop() for n in reversed(nodes)}
+    assert codes == dict.fromkeys(codes, 0), {n.log.stem: n.output()[-2000:] for n in nodes}
