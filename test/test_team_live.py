@@ -151,11 +151,13 @@ def test_two_robots_one_team_map_decisions_back_and_a_forged_packet_refused(
         view = ViewRos(ViewStore(), namespace=BASE)
         view.start()
         views.append(view)
+        def drawn() -> int:
+            shown = view.node.store.map_message()['map']
+            return -1 if shown is None else len(shown['nodes'])
+
         assert client.spin_until(lambda: _view_team(view) == {
             'robot_1': ('connected', True), 'robot_2': ('connected', True)}
-            and view.node.store.map_message()['map'] is not None, 20.0), _view_team(view)
-        drawn = view.node.store.map_message()['map']
-        assert len(drawn['nodes']) == len(team['nodes'])
+            and drawn() == len(team['nodes']), 20.0), (_view_team(view), drawn())
         robot_2 = next(r for r in view.node.store.team_message()[0]['robots']
                        if r['robot'] == 'robot_2')
         assert 5.5 <= robot_2['position']['x'] <= 6.5, robot_2  # its walk ended at 6 m

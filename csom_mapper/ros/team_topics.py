@@ -44,10 +44,11 @@ TEAM_QOS: Final = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
 POSITION_QOS: Final = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                  history=HistoryPolicy.KEEP_LAST)
-#: A robot that sent nothing for this long sends its last packet again (s, steady clock): the
-#: base takes it as a duplicate, applies nothing and acks, and hears the link up. A robot
-#: whose map stands still has no delta to send, and the base could not tell its silence
-#: from a link down; 2 s is well within team_node's `silent_after` (5 s).
+#: A robot that sent nothing for this long sends a packet it sent before again (s, steady
+#: clock; the smallest of this boot, a few dozen bytes): the base takes it as a duplicate,
+#: applies nothing and acks, and hears the link up. A robot whose map stands still has no
+#: delta to send, and the base could not tell its silence from a link down; 2 s is well
+#: within team_node's `silent_after` (5 s).
 HEARTBEAT_S: Final = 2.0
 #: How long a stopping robot waits for the base's DDS reader to acknowledge its last delta
 #: (s): a reliable writer's data is acknowledged at its next heartbeat, and Fast DDS's
@@ -88,22 +89,22 @@ class RobotRadio:
         self.sender = DeltaSender(robot, epoch, key=key)
         self.inbox = DecisionInbox(robot, key)
         self.counts: Counter[str] = Counter()  # malformed messages, decisions applied/refused
-        self._last_packet: bytes | None = None  # the last packet published, and when
-        self._last_sent = 0.0
+        self._heartbeat: bytes | None = None  # the smallest packet published this boot
+        self._last_sent = 0.0  # when the last packet was published
         self.pub = node.create_publisher(self.packet, TEAM_OUT, TEAM_QOS)
         node.create_subscription(self.packet, TEAM_ACK, self._on_ack, TEAM_QOS)
         node.create_subscription(self.packet, TEAM_DECISIONS, self._on_decisions, TEAM_QOS)
         node.create_timer(period, self.tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def tick(self) -> None:
-        """The delta since the last one, queued, and what is due sent; the last packet
+        """The delta since the last one, queued, and what is due sent; a packet sent before
         again after HEARTBEAT_S of silence (a heartbeat)."""
         self.sender.update(self._som().state())
         self._send()
         now = time.monotonic()
-        if self._last_packet is not None and now - self._last_sent >= HEARTBEAT_S:
+        if self._heartbeat is not None and now - self._last_sent >= HEARTBEAT_S:
             self.counts['heartbeats'] += 1
-            self._publish(self._last_packet, now)
+            self._publish(self._heartbeat, now)
 
     def last_delta(self, wait_s: float = LAST_DELTA_WAIT_S) -> str:
         """On a clean stop: the map's delta since the last tick sent now (and what else is
@@ -127,7 +128,9 @@ class RobotRadio:
 
     def _publish(self, data: bytes, now: float) -> None:
         self.pub.publish(packet_message(self.packet, data))
-        self._last_packet, self._last_sent = data, now
+        self._last_sent = now
+        if self._heartbeat is None or len(data) < len(self._heartbeat):
+            self._heartbeat = data
 
     def _bytes(self, msg: Any) -> bytes | None:
         """The packet of a message for this robot (None: another robot's, or malformed)."""
