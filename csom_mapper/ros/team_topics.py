@@ -45,8 +45,9 @@ POSITION_QOS: Final = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                  history=HistoryPolicy.KEEP_LAST)
 #: A robot that sent nothing for this long sends a packet it sent before again (s, steady
-#: clock; the smallest of this boot, a few dozen bytes): the base takes it as a duplicate,
-#: applies nothing and acks, and hears the link up. A robot whose map stands still has no
+#: clock; the smallest of this boot: 465 bytes signed, against 1,497 for the largest, over a
+#: 20 s paper run of csom simulate --robots 2): the base takes it as a duplicate, applies
+#: nothing and acks, and hears the link up. A robot whose map stands still has no
 #: delta to send, and the base could not tell its silence from a link down; 2 s is well
 #: within team_node's `silent_after` (5 s).
 HEARTBEAT_S: Final = 2.0
