@@ -58,8 +58,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from csom_mapper.core import persistence
+from csom_mapper.core import graph, persistence
 from csom_mapper.core.checks import check_datum, check_frame
+from csom_mapper.core.evidence_grid import Grid
 from csom_mapper.core.learning import Learner, ObserveResult
 from csom_mapper.core.linking import Linker
 from csom_mapper.core.node_store import ENTRANCE, NodeStore
@@ -235,6 +236,18 @@ class ConstructiveSOM:
     def reachable_victims(self) -> list[int]:
         """Ids of the victims with a trusted route from the entrance, ascending."""
         return self._router.reachable_victims()
+
+    def shortest_from(self, source: int) -> tuple[graph.Distances, graph.Predecessors]:
+        """Route lengths (m, inf: no route) and predecessors from node `source` to every node,
+        over the edges `route` uses: one search for many targets (csom_mapper.core.frontiers)."""
+        self._store.node(source)
+        return self._router.shortest_from(source)
+
+    @property
+    def evidence(self) -> Grid:
+        """The grid of obstacle hits and swept cells (csom_mapper.core.evidence_grid), to read:
+        only the map writes it."""
+        return self._store.grid
 
     # ------------------------------------------------- prior graph, snapshot
 

@@ -1,0 +1,321 @@
+"""Frontier places from the map's evidence, and the next goal of a robot that explores.
+
+The map keeps the cells the robot's body swept and the cells its IR hit
+(csom_mapper.core.evidence_grid), not the IR's free rays, so the frontiers are found from
+the waypoints: a waypoint whose neighbourhood in some direction was neither driven nor seen
+blocked is a way into the unknown. The rule, with the defaults of `FrontierParams`:
+
+- Probe: from each waypoint with a trusted route from the robot's waypoint, and from points
+  every `origin_spacing` (0.25 m) along each trusted edge between two waypoints (the driven
+  way, where the nodes lie up to a metre apart), in `directions` (8) directions at equal
+  angles from east, the point p = `probe_distance` (0.6 m) away in that direction.
+- Open: p lies farther than `explored_radius` (0.35 m) from the centre of every swept cell,
+  and the leg from the probe's origin to p passes no seen obstacle (a hit cell the robot
+  never swept) closer than `block_radius` (0.15 m).
+- Gain: the unknown area (m^2) around p: the points of a square lattice of `gain_spacing`
+  (0.1 m) within `gain_radius` (0.5 m) of p that are farther than `explored_radius` from
+  every swept cell and farther than `block_radius` from every seen obstacle, times the area of
+  one lattice cell. A probe gaining less than `min_gain` (0.1 m^2) is no frontier.
+- Route: the trusted route's length from the robot's waypoint to the origin (an edge's point
+  through the end nearer by route), plus the leg.
+- Cost = route length - `gain_weight` (2 m per m^2) x gain; the frontiers come lowest cost
+  first (ties: the lower waypoint id, then the lower probe index). A frontier closer than
+  `merge_radius` (0.3 m) to a cheaper one is that one.
+
+`FrontierPlanner.next_goal` keeps its goal while the goal is still a frontier and the robot
+gets closer to it: the way still to go (the goal's path from the robot, the straight line
+once within `probe_distance`) falls by `progress_step` (0.1 m) at least once every
+`progress_timeout` (15 s). A goal without progress is dropped for good (no frontier within
+`merge_radius` of it is offered again); a goal reached (within `reached_radius`, 0.2 m) or
+no longer a frontier gives way to the cheapest frontier. With no frontier left the planner
+is `finished`. explore_lite's rule is the same shape (cost = potential_scale x distance -
+gain_scale x frontier size, a goal dropped after progress_timeout 30 s); here the distance
+is a route over the map's trusted graph and the gain an area.
+
+With IR of 0.4 m a robot driving down the middle of a 1 m passage does not see the side
+walls, so the sides of every passage look open until the robot turns to them: the
+frontiers are confirmed or closed by looking, which the controller does on its way.
+
+Deterministic: no randomness, no iteration over sets; scipy's k-d tree answers the distance
+questions exactly.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial import cKDTree
+
+from csom_mapper.core.observation import NodeClass
+from csom_mapper.core.som import ConstructiveSOM
+
+__all__ = ['Frontier', 'FrontierParams', 'FrontierPlanner', 'find_frontiers']
+
+_Points = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class FrontierParams:
+    """The frontier rule's distances (m), gain (m^2), weight (m per m^2) and times (s); see
+    the module docstring for each one's part and default."""
+
+    probe_distance: float = 0.6
+    directions: int = 8
+    origin_spacing: float = 0.25
+    explored_radius: float = 0.35
+    block_radius: float = 0.15
+    gain_radius: float = 0.5
+    gain_spacing: float = 0.1
+    min_gain: float = 0.1
+    merge_radius: float = 0.3
+    gain_weight: float = 2.0
+    progress_step: float = 0.1
+    progress_timeout: float = 15.0
+    reached_radius: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in ('probe_distance', 'origin_spacing', 'explored_radius', 'gain_radius',
+                     'gain_spacing', 'merge_radius', 'progress_step', 'progress_timeout',
+                     'reached_radius'):
+            value = getattr(self, name)
+            if not (value > 0 and math.isfinite(value)):
+                raise ValueError(f'{name} must be a positive number, got {value!r}')
+        for name in ('block_radius', 'min_gain', 'gain_weight'):
+            value = getattr(self, name)
+            if not (value >= 0 and math.isfinite(value)):
+                raise ValueError(f'{name} must be >= 0, got {value!r}')
+        if not (isinstance(self.directions, int) and 1 <= self.directions <= 64):
+            raise ValueError(f'directions must be an integer in 1..64, got {self.directions!r}')
+
+
+@dataclass(frozen=True, slots=True)
+class Frontier:
+    """A frontier place: its point, the waypoint its route ends at, its probe's index (origin
+    x directions + direction), its gain (m^2), the route (node ids from the robot's waypoint
+    to that waypoint), its length with the way on to the point (m), its cost, and the route
+    as points from the robot's position to the frontier."""
+
+    point: tuple[float, float]
+    waypoint: int
+    direction: int
+    gain: float
+    route: tuple[int, ...]
+    route_length: float
+    cost: float
+    path: tuple[tuple[float, float], ...] = field(default=())
+
+
+def _centres(cells: Sequence[Sequence[int]], size: float) -> _Points:
+    """The centres (x, y) of grid cells (i, j, ...)."""
+    if not cells:
+        return np.zeros((0, 2))
+    ij = np.array([(c[0], c[1]) for c in cells], dtype=float)
+    out: _Points = (ij + 0.5) * size
+    return out
+
+
+def _far_from(tree: cKDTree | None, points: _Points, radius: float) -> npt.NDArray[np.bool_]:
+    """Whether each point lies farther than `radius` from every point of the tree."""
+    if tree is None or radius <= 0 or not len(points):
+        return np.ones(len(points), dtype=bool)
+    distances, _ = tree.query(points, k=1, distance_upper_bound=radius)
+    return np.asarray(distances >= radius)
+
+
+def _lattice(params: FrontierParams) -> _Points:
+    """The gain lattice's offsets from a probe point (within gain_radius)."""
+    s, r = params.gain_spacing, params.gain_radius
+    n = math.floor(r / s)
+    grid = np.arange(-n, n + 1, dtype=float) * s
+    xs, ys = np.meshgrid(grid, grid, indexing='ij')
+    offsets = np.column_stack([xs.ravel(), ys.ravel()])
+    out: _Points = offsets[np.hypot(offsets[:, 0], offsets[:, 1]) <= r + 1e-9]
+    return out
+
+
+def start_waypoint(som: ConstructiveSOM, position: Sequence[float]) -> int:
+    """The robot's waypoint: the map's last one (where the robot is) when it lies within the
+    link radius of `position`, else the waypoint nearest to it."""
+    x, y = float(position[0]), float(position[1])
+    last = som.last_waypoint
+    if last is not None:
+        lx, ly, _ = som.node(last).position
+        if math.hypot(lx - x, ly - y) <= som.params.link_radius:
+            return last
+    return som.nearest_waypoint_id((x, y, 0.0))
+
+
+def _origins(som: ConstructiveSOM, distances: npt.NDArray[np.float64],
+             spacing: float) -> list[tuple[float, float, int, float]]:
+    """Where probes start: (x, y, the node the route reaches it through, the length from that
+    node): every waypoint with a route, then points every `spacing` m along each trusted edge
+    between two waypoints, through the end with the shorter route (the lower id on a tie)."""
+    nodes = som.nodes
+    out = [(n.position[0], n.position[1], n.id, 0.0) for n in nodes
+           if n.kind is NodeClass.WAYPOINT and math.isfinite(float(distances[n.id]))]
+    for e in som.trusted_edges():
+        a, b = nodes[e.a], nodes[e.b]
+        if a.kind is not NodeClass.WAYPOINT or b.kind is not NodeClass.WAYPOINT:
+            continue
+        da, db = float(distances[e.a]), float(distances[e.b])
+        if not (math.isfinite(da) or math.isfinite(db)):
+            continue
+        (ax, ay, _), (bx, by, _) = a.position, b.position
+        length = math.hypot(bx - ax, by - ay)
+        n = int(length // spacing)
+        for k in range(1, n):
+            t = k / n
+            via_a, via_b = da + t * length, db + (1 - t) * length
+            node, extra = (e.a, t * length) if via_a <= via_b else (e.b, (1 - t) * length)
+            out.append((ax + t * (bx - ax), ay + t * (by - ay), node, extra))
+    return out
+
+
+def find_frontiers(som: ConstructiveSOM, position: Sequence[float],
+                   params: FrontierParams | None = None, *,
+                   exclude: Sequence[tuple[float, float]] = ()) -> list[Frontier]:
+    """Every frontier of the map seen from a robot at `position` (x, y; m, map frame), cheapest
+    first (the module docstring's rule); none within merge_radius of a point of `exclude`."""
+    p = params or FrontierParams()
+    x0, y0 = float(position[0]), float(position[1])
+    start = start_waypoint(som, (x0, y0))
+    distances, predecessors = som.shortest_from(start)
+    grid = som.evidence
+    cell = float(grid.cell)
+    swept = grid.swept_cells()
+    swept_set = set(swept)
+    walls = [c for c in grid.obstacles() if (c[0], c[1]) not in swept_set] if cell > 0 else []
+    swept_xy = _centres(swept, cell) if cell > 0 else np.zeros((0, 2))
+    walls_xy = _centres(walls, cell)
+    swept_tree = cKDTree(swept_xy) if len(swept_xy) else None
+    walls_tree = cKDTree(walls_xy) if len(walls_xy) else None
+
+    origins = _origins(som, distances, p.origin_spacing)
+    if not origins:
+        return []
+    origin_xy = np.array([(o[0], o[1]) for o in origins], dtype=float)
+    angles = 2 * math.pi * np.arange(p.directions) / p.directions
+    unit = np.column_stack([np.cos(angles), np.sin(angles)])
+    # probe k = (origin k // directions, direction k % directions)
+    probes = (origin_xy[:, None, :] + p.probe_distance * unit[None, :, :]).reshape(-1, 2)
+    open_ = _far_from(swept_tree, probes, p.explored_radius)
+    if walls_tree is not None and p.block_radius > 0:
+        samples = max(2, math.ceil(p.probe_distance / min(cell, p.block_radius)))
+        ts = np.arange(1, samples + 1) / samples
+        legs = np.repeat(origin_xy, p.directions, axis=0)
+        for t in ts:  # a leg is blocked when any of its samples is near a seen obstacle
+            where = np.nonzero(open_)[0]
+            if not len(where):
+                break
+            pts = legs[where] + t * (probes[where] - legs[where])
+            open_[where] = _far_from(walls_tree, pts, p.block_radius)
+    lattice = _lattice(p)
+    area = p.gain_spacing ** 2
+    found: list[Frontier] = []
+    for index in np.nonzero(open_)[0]:
+        k = int(index)
+        o, d = k // p.directions, k % p.directions
+        ox, oy, w, to_origin = origins[o]
+        px, py = float(probes[k, 0]), float(probes[k, 1])
+        around = lattice + np.array([px, py])
+        unknown = _far_from(swept_tree, around, p.explored_radius)
+        unknown &= _far_from(walls_tree, around, p.block_radius)
+        gain = float(np.count_nonzero(unknown)) * area
+        if gain < p.min_gain:
+            continue
+        length = float(distances[w]) + to_origin + p.probe_distance
+        found.append(Frontier((px, py), w, o * p.directions + d, gain, (), length,
+                              length - p.gain_weight * gain, ((ox, oy),)))
+    found.sort(key=lambda f: (f.cost, f.waypoint, f.direction))
+    kept: list[Frontier] = []
+    r2 = p.merge_radius ** 2
+    for f in found:
+        fx, fy = f.point
+        if any((fx - ex) ** 2 + (fy - ey) ** 2 < r2 for ex, ey in exclude):
+            continue
+        if any((fx - g.point[0]) ** 2 + (fy - g.point[1]) ** 2 < r2 for g in kept):
+            continue
+        kept.append(f)
+    return [_with_route(som, f, start, predecessors, (x0, y0)) for f in kept]
+
+
+def _with_route(som: ConstructiveSOM, f: Frontier, start: int, predecessors: npt.NDArray[np.int32],
+                position: tuple[float, float]) -> Frontier:
+    """The frontier with its route's node ids and points (the robot's position, the route's
+    nodes after the robot's own, the frontier)."""
+    route = [f.waypoint]
+    while route[-1] != start:
+        route.append(int(predecessors[route[-1]]))
+    route.reverse()
+    origin = f.path[0]
+    nodes = [som.node(i).position[:2] for i in (route[1:] if len(route) > 1 else route)]
+    points = [position, *nodes]
+    if math.dist(origin, points[-1]) > 1e-9:
+        points.append(origin)
+    points.append(f.point)
+    path = tuple((float(a), float(b)) for a, b in points)
+    return Frontier(f.point, f.waypoint, f.direction, f.gain, tuple(route), f.route_length,
+                    f.cost, path)
+
+
+class FrontierPlanner:
+    """The goal of a robot that explores: the cheapest frontier, kept while it progresses (the
+    module docstring's rule); `finished` once no frontier is left."""
+
+    def __init__(self, params: FrontierParams | None = None) -> None:
+        self.params = params or FrontierParams()
+        self.goal: Frontier | None = None
+        self.dropped: list[tuple[float, float]] = []
+        self.finished = False
+        self.goals = 0  # goals chosen
+        self._best = math.inf
+        self._progress_t = 0.0
+
+    def next_goal(self, som: ConstructiveSOM, position: Sequence[float],
+                  t: float) -> Frontier | None:
+        """The goal for a robot at `position` (x, y) at time `t` (s): the current one while it
+        holds, else the cheapest frontier not dropped; None (and `finished`) when none is left."""
+        p = self.params
+        x, y = float(position[0]), float(position[1])
+        frontiers = find_frontiers(som, (x, y), p, exclude=self.dropped)
+        goal = self.goal
+        if goal is not None:
+            gx, gy = goal.point
+            same = [f for f in frontiers
+                    if (f.point[0] - gx) ** 2 + (f.point[1] - gy) ** 2 < p.merge_radius ** 2]
+            if math.hypot(gx - x, gy - y) <= p.reached_radius or not same:
+                goal = None
+            else:
+                match = min(same, key=lambda f: ((f.point[0] - gx) ** 2
+                                                 + (f.point[1] - gy) ** 2, f.cost))
+                remaining = self._remaining(match, x, y)
+                if remaining <= self._best - p.progress_step:
+                    self._best, self._progress_t = remaining, t
+                if t - self._progress_t > p.progress_timeout:
+                    self.dropped.append(goal.point)
+                    frontiers = [f for f in frontiers if (f.point[0] - gx) ** 2
+                                 + (f.point[1] - gy) ** 2 >= p.merge_radius ** 2]
+                    goal = None
+                else:
+                    goal = match
+        if goal is None and frontiers:
+            goal = frontiers[0]
+            self._best, self._progress_t = self._remaining(goal, x, y), t
+            self.goals += 1
+        self.goal = goal
+        self.finished = goal is None
+        return goal
+
+    def _remaining(self, goal: Frontier, x: float, y: float) -> float:
+        """How far the robot at (x, y) still is from the goal: the length of the goal's path
+        (from the robot over the route), or once within probe_distance the straight way."""
+        gx, gy = goal.point
+        straight = math.hypot(x - gx, y - gy)
+        if straight <= self.params.probe_distance:
+            return straight
+        return sum(math.dist(a, b) for a, b in itertools.pairwise(goal.path))

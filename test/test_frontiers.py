@@ -1,0 +1,139 @@
+"""Frontier places and the next goal (csom_mapper/core/frontiers.py) on small hand-made maps:
+a corridor with one opening, a dead end, a room driven all over; the timeout; determinism."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import pytest
+
+from csom_mapper import ConstructiveSOM, CsomParams, NodeClass, Observation
+from csom_mapper.core.frontiers import FrontierParams, FrontierPlanner, find_frontiers
+
+Point = tuple[float, float]
+
+
+def wall_points(a: Point, b: Point, spacing: float = 0.02) -> list[Point]:
+    """Obstacle points every `spacing` m along a wall from a to b."""
+    n = max(1, round(math.dist(a, b) / spacing))
+    return [(a[0] + k / n * (b[0] - a[0]), a[1] + k / n * (b[1] - a[1])) for k in range(n + 1)]
+
+
+def drive(points: list[Point], walls: list[Point], step: float = 0.03) -> ConstructiveSOM:
+    """A map of a robot walking the polyline from the entrance, one free-space observation
+    every `step` m, seeing every wall point within 0.5 m of it (0.1 m body + 0.4 m IR) first."""
+    som = ConstructiveSOM(CsomParams())
+    t = 0.0
+    for (x0, y0), (x1, y1) in itertools.pairwise(points):
+        n = max(1, round(math.hypot(x1 - x0, y1 - y0) / step))
+        for k in range(n + 1):
+            x, y = x0 + k / n * (x1 - x0), y0 + k / n * (y1 - y0)
+            som.see_obstacles([q for q in walls if math.dist(q, (x, y)) < 0.5])
+            som.observe(Observation(NodeClass.WAYPOINT, (x, y, 0.0), 0.9, t))
+            t += 0.1
+    return som
+
+
+def corridor(*, south_gap: tuple[float, float] | None, west_open: bool) -> list[Point]:
+    """A 0.9 m corridor along y = 0 from x = -0.45 to 2.45, its walls seen in full; the south
+    wall has an opening between the x of `south_gap`, the west end is open or closed."""
+    walls = wall_points((-0.45, 0.45), (2.45, 0.45)) + wall_points((2.45, -0.45), (2.45, 0.45))
+    if south_gap is None:
+        walls += wall_points((-0.45, -0.45), (2.45, -0.45))
+    else:
+        walls += wall_points((-0.45, -0.45), (south_gap[0], -0.45))
+        walls += wall_points((south_gap[1], -0.45), (2.45, -0.45))
+    if not west_open:
+        walls += wall_points((-0.45, -0.45), (-0.45, 0.45))
+    return walls
+
+
+def test_corridor_with_one_opening_leads_through_it() -> None:
+    """Every frontier of a closed corridor with a gap in its south wall lies in the gap, and
+    the goal is one of them, reached over the driven waypoints."""
+    som = drive([(0.0, 0.0), (2.0, 0.0)], corridor(south_gap=(0.9, 1.8), west_open=False))
+    frontiers = find_frontiers(som, (2.0, 0.0))
+    assert frontiers, 'the opening is a frontier'
+    for f in frontiers:
+        x, y = f.point
+        assert y < -0.45 and 0.8 < x < 1.9, f.point
+    assert [f.cost for f in frontiers] == sorted(f.cost for f in frontiers)
+    goal = FrontierPlanner().next_goal(som, (2.0, 0.0), 0.0)
+    assert goal == frontiers[0]
+    assert goal.path[0] == (2.0, 0.0) and goal.path[-1] == goal.point
+    assert goal.route[-1] == goal.waypoint
+
+
+def test_closing_the_opening_leaves_no_frontier() -> None:
+    """The control: the same corridor with its south wall whole and its ends closed has no
+    frontier, so the planner is finished."""
+    som = drive([(0.0, 0.0), (2.0, 0.0)], corridor(south_gap=None, west_open=False))
+    assert find_frontiers(som, (2.0, 0.0)) == []
+    planner = FrontierPlanner()
+    assert planner.next_goal(som, (2.0, 0.0), 0.0) is None
+    assert planner.finished
+
+
+def test_dead_end_sends_the_robot_back_the_way_it_came() -> None:
+    """At the closed end of a corridor whose only way out is behind the entrance, the goal is
+    beyond the entrance, over the driven route (longer than the straight line's 2 m)."""
+    som = drive([(0.0, 0.0), (2.0, 0.0)], corridor(south_gap=None, west_open=True))
+    goal = FrontierPlanner().next_goal(som, (2.0, 0.0), 0.0)
+    assert goal is not None
+    assert goal.point[0] < -0.3 and abs(goal.point[1]) < 0.45
+    assert goal.route_length > 2.0
+    assert len(goal.route) >= 3  # through waypoints of the corridor
+
+
+def test_room_driven_all_over_is_finished() -> None:
+    """A closed 1.1 m room the robot drove around in has no frontier."""
+    corners = [(-0.55, -0.55), (0.55, -0.55), (0.55, 0.55), (-0.55, 0.55), (-0.55, -0.55)]
+    walls = [q for a, b in itertools.pairwise(corners) for q in wall_points(a, b)]
+    loop = [(0.0, 0.0), (0.25, -0.25), (0.25, 0.25), (-0.25, 0.25), (-0.25, -0.25), (0.25, -0.25)]
+    som = drive(loop, walls)
+    planner = FrontierPlanner()
+    assert planner.next_goal(som, (0.25, -0.25), 0.0) is None
+    assert planner.finished
+    # the control: the room before the robot moved has frontiers all round
+    assert find_frontiers(ConstructiveSOM(CsomParams()), (0.0, 0.0))
+
+
+def test_goal_without_progress_is_dropped_for_good() -> None:
+    """A goal kept while the robot does not get closer is dropped after the timeout and never
+    offered again; a goal with progress is kept."""
+    som = drive([(0.0, 0.0), (2.0, 0.0)], corridor(south_gap=(0.9, 1.8), west_open=True))
+    params = FrontierParams(progress_timeout=10.0)
+    planner = FrontierPlanner(params)
+    first = planner.next_goal(som, (2.0, 0.0), 0.0)
+    assert first is not None
+    assert planner.next_goal(som, (2.0, 0.0), 9.0) == first
+    second = planner.next_goal(som, (2.0, 0.0), 10.5)
+    assert second is not None and second.point != first.point
+    assert planner.dropped == [first.point]
+    assert all(math.dist(f.point, first.point) >= params.merge_radius
+               for f in find_frontiers(som, (2.0, 0.0), params, exclude=planner.dropped))
+    # progress keeps the goal past the timeout
+    planner = FrontierPlanner(params)
+    goal = planner.next_goal(som, (2.0, 0.0), 0.0)
+    assert goal is not None
+    wx, wy = som.node(goal.waypoint).position[:2]
+    assert planner.next_goal(som, (wx, wy), 11.0) == planner.goal
+    assert planner.goal is not None and math.dist(planner.goal.point, goal.point) < 0.3
+    assert planner.dropped == []
+
+
+def test_frontiers_are_deterministic() -> None:
+    """The same map gives the same frontiers, to the bit."""
+    walls = corridor(south_gap=(0.9, 1.8), west_open=True)
+    a = find_frontiers(drive([(0.0, 0.0), (2.0, 0.0)], walls), (2.0, 0.0))
+    b = find_frontiers(drive([(0.0, 0.0), (2.0, 0.0)], walls), (2.0, 0.0))
+    assert a == b and a
+
+
+@pytest.mark.parametrize('field, value', [('probe_distance', 0.0), ('gain_weight', -1.0),
+                                          ('directions', 0), ('progress_timeout', math.inf)])
+def test_bad_parameters_are_refused(field: str, value: float) -> None:
+    """A parameter outside its range is a clear ValueError."""
+    with pytest.raises(ValueError, match=field):
+        FrontierParams(**{field: value})
