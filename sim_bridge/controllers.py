@@ -1,6 +1,8 @@
 """Who drives: pure pursuit along the world's scripted path (the paper's remotely guided
 run; it stands in for the human operator and so may use the true pose), a reactive
-explorer that uses only the robot's IR readings, and seeded random wheel commands (tests).
+explorer that uses only the robot's IR readings, a frontier explorer that drives to the
+mapper's goals from the mapper's own pose estimate (`FrontierExplorer`, fed by a
+`GoalSource`: csom_mapper/pipeline/exploring.py), and seeded random wheel commands (tests).
 
 All controllers answer `command(pose, ir, t)` every sim step; `ir` is the latest IR
 reading (None until the first one arrives); `done` tells the sim to stop early.
@@ -178,3 +180,158 @@ class RandomWheels:
             self._cmd = WheelCommand(float(a), float(b))
             self._next = t + self.hold
         return self._cmd
+
+
+class GoalSource(Protocol):
+    """The mapper's side of an exploring robot: where the robot believes it is, and the way to
+    its next goal (csom_mapper.pipeline.exploring.MapGoals)."""
+
+    finished: bool  # no goal is left: the map has no frontier
+
+    def pose(self) -> tuple[float, float, float] | None:
+        """The robot's pose (x, y, yaw) in the map's frame as the mapper estimates it; None
+        before the estimate is a map position."""
+        ...
+
+    def plan(self, t: float) -> Sequence[tuple[float, float]] | None:
+        """The way (points, from the robot) to the goal at sim time t; None: no goal."""
+        ...
+
+
+#: The frontier explorer's stall watch (s): the window it must have moved in (0.05 m, with
+#: 0.1 m commanded), then how long it backs off and turns.
+STALL_WINDOW = 2.0
+RECOVER_BACK = 0.8
+RECOVER_TURN = 0.6
+
+
+def _same_way(follow: PurePursuit | None, path: Sequence[tuple[float, float]],
+              tolerance: float = 0.1) -> bool:
+    """Whether a follower under way already drives `path`: the same points after the first
+    (the robot's position when asked), each within `tolerance` (the map's nodes move a
+    little as it learns), so that a new ask does not start the way over."""
+    if follow is None or follow.done or len(follow.path) != len(path):
+        return False
+    return all(math.dist(a, b) <= tolerance for a, b in zip(follow.path[1:], path[1:], strict=True))
+
+
+class FrontierExplorer:
+    """Drives to the mapper's goals: pure pursuit along each route the source gives, from the
+    mapper's pose estimate (never the true pose), with local avoidance from the IR.
+
+    A new route is asked for every `replan_every` s and as soon as a route's end is reached.
+    Avoidance: a front IR value above `blocked_value` (the obstacle within about 0.17 m of
+    the body) turns the robot on the spot to the freer side; otherwise it veers from the side
+    whose IR is higher and slows down near obstacles. Stalled (its pose estimate still over
+    STALL_WINDOW s while commanded forward) it backs off and turns. Done when the source has
+    no goal left, or at `time_limit`.
+    """
+
+    def __init__(self, robot: RobotConfig, source: GoalSource, *, speed: float = 0.3,
+                 replan_every: float = 1.0, time_limit: float = math.inf,
+                 blocked_value: float = 0.6) -> None:
+        self.robot = robot
+        self.source = source
+        self.speed = speed
+        self.replan_every = replan_every
+        self.time_limit = time_limit
+        self.blocked_value = blocked_value
+        self.done = False
+        self.plans = 0  # routes asked for
+        self._follow: PurePursuit | None = None
+        self._next_plan = 0.0
+        self._last_plan = -math.inf
+        # stall watch: where the estimate was at the window's start, the forward travel
+        # commanded since, the last call's time; a recovery under way until _recover_until
+        self._watch: tuple[float, float, float] | None = None
+        self._commanded = 0.0
+        self._last_t = 0.0
+        self._recover_until = -math.inf
+        self._recover_sign = 1.0
+        self.stalls = 0
+
+    def _replan(self, t: float) -> None:
+        """Ask the source for the way to its goal; the follower of that way, or none."""
+        self.plans += 1
+        self._last_plan = t
+        self._next_plan = t + self.replan_every
+        path = self.source.plan(t)
+        if self.source.finished:
+            self.done = True
+            self._follow = None
+            return
+        if path is None or len(path) < 2:
+            self._follow = None
+        elif not _same_way(self._follow, path):
+            self._follow = PurePursuit(path, self.robot, speed=self.speed)
+
+    def command(self, pose: Pose2D, ir: Sequence[IrReading] | None, t: float) -> WheelCommand:
+        """Wheel speeds towards the goal from the mapper's pose (the true `pose` is unused)."""
+        if self.done:
+            return WheelCommand(0.0, 0.0)
+        if t >= self.time_limit:
+            self.done = True
+            return WheelCommand(0.0, 0.0)
+        estimate = self.source.pose()
+        if estimate is None:
+            return WheelCommand(0.0, 0.0)
+        follow = self._follow
+        if t >= self._next_plan or ((follow is None or follow.done)
+                                    and t >= self._last_plan + 0.2):
+            self._replan(t)
+            follow = self._follow
+        if self.done or follow is None or follow.done:
+            return WheelCommand(0.0, 0.0)
+        if t < self._recover_until:
+            return self._recover(t)
+        if self._stalled(estimate, t):
+            return self._recover(t)
+        cmd = self._avoid(follow.command(Pose2D(*estimate), ir, t), ir)
+        self._commanded += max(0.0, (cmd.left + cmd.right) / 2) * (t - self._last_t)
+        self._last_t = t
+        return cmd
+
+    def _stalled(self, estimate: tuple[float, float, float], t: float) -> bool:
+        """Whether the robot has not moved over the last `STALL_WINDOW` s while commanded
+        forward (pushing against what its IR cannot see: a slab above the rays); it then
+        backs off and turns (`_recover`), each time the other way."""
+        x, y, _ = estimate
+        watch = self._watch
+        if watch is None or t - watch[0] >= STALL_WINDOW:
+            moved = math.inf if watch is None else math.hypot(x - watch[1], y - watch[2])
+            stalled = watch is not None and self._commanded > 0.1 and moved < 0.05
+            self._watch = (t, x, y)
+            self._commanded = 0.0
+            self._last_t = t
+            if stalled:
+                self.stalls += 1
+                self._recover_until = t + RECOVER_BACK + RECOVER_TURN
+                self._recover_sign = -self._recover_sign
+                return True
+        return False
+
+    def _recover(self, t: float) -> WheelCommand:
+        """Back off for RECOVER_BACK s, then turn on the spot for RECOVER_TURN s."""
+        self._last_t = t
+        if t < self._recover_until - RECOVER_TURN:
+            return _wheels(-0.5 * self.speed, 0.0, self.robot)
+        max_w = 2 * self.robot.max_wheel_speed / self.robot.wheel_base
+        return _wheels(0.0, self._recover_sign * 0.4 * max_w, self.robot)
+
+    def _avoid(self, cmd: WheelCommand, ir: Sequence[IrReading] | None) -> WheelCommand:
+        """The pursuit's command with the IR's local avoidance."""
+        if not ir:
+            return cmd
+        left = max((r.value for r in ir if r.angle > 0), default=0.0)
+        right = max((r.value for r in ir if r.angle <= 0), default=0.0)
+        front = max((r.value for r in ir if abs(r.angle) < math.radians(30)), default=0.0)
+        v = (cmd.left + cmd.right) / 2
+        w = (cmd.right - cmd.left) / self.robot.wheel_base
+        max_w = 2 * self.robot.max_wheel_speed / self.robot.wheel_base
+        if front > self.blocked_value and v > 0:
+            sign = right - left if abs(right - left) > 0.05 else (w or 1.0)
+            return _wheels(0.0, math.copysign(0.4 * max_w, sign), self.robot)
+        if v > 0:
+            v *= 1.0 - 0.5 * max(left, right)
+            w += 1.5 * (right - left)
+        return _wheels(v, w, self.robot)

@@ -71,8 +71,12 @@ def _decoy_shape(d: Decoy) -> dict[str, Any]:
 class PhysicsWorld:
     """Static world bodies plus a cylindrical robot collision body in a private DIRECT client."""
 
-    def __init__(self, world: WorldSpec, *, robot_radius: float | None = None) -> None:
+    def __init__(self, world: WorldSpec, *, robot_radius: float | None = None,
+                 park_after_query: bool = False) -> None:
+        """`park_after_query`: the clearance probe is parked after every query, so no IR ray
+        meets it (a frontier run, whose robot turns back often; `park_probe`)."""
         self.world = world
+        self.park_after_query = park_after_query
         self.client = pb.connect(pb.DIRECT)
         if self.client < 0:
             raise SimError('could not connect a PyBullet DIRECT client')
@@ -193,6 +197,8 @@ class PhysicsWorld:
             for p in pb.getClosestPoints(self.robot, body, horizon, physicsClientId=cid):
                 if p[CONTACT_DISTANCE] < best:
                     best = p[CONTACT_DISTANCE]
+        if self.park_after_query:
+            self.park_probe()
         return best
 
     def robot_collides(self, x: float, y: float, *, margin: float = 0.0) -> bool:

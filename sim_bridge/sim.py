@@ -47,7 +47,8 @@ from sim_bridge.sensors import (
 )
 from sim_bridge.world_spec import WorldSpec
 
-ControllerName = Literal['path', 'explore', 'random', 'idle']
+ControllerName = Literal['path', 'explore', 'frontier', 'random', 'idle']
+CONTROLLERS: Final = ('path', 'explore', 'frontier', 'random', 'idle')
 NS_PER_S: Final = 1_000_000_000
 NO_COMMAND: Final = WheelCommand(0.0, 0.0)
 #: Generator streams spawned from the seed; see the module docstring for their order.
@@ -64,7 +65,9 @@ class SimConfig:
     integrates every step whatever its rate), `heading_rate_hz` the magnetometer's absolute
     heading (sim_bridge.magnetometer; 0, off, by default). `controller` is 'path' (pure
     pursuit through the world's scripted path), 'explore' (IR-only reactive explorer),
-    'random' or 'idle'; `time_limit` (s) ends the explorer's run.
+    'frontier' (to the mapper's goals: the Simulation is given the controller, built with its
+    map by csom_mapper.pipeline.exploring), 'random' or 'idle'; `time_limit` (s) ends the
+    explorers' runs.
     """
 
     dt_ns: int = 10_000_000
@@ -90,7 +93,7 @@ class SimConfig:
             raise SimConfigError(f'dt_ns must be a positive integer, got {self.dt_ns!r}')
         for name in SENSORS:
             self.period_steps(getattr(self, f'{name}_rate_hz'), f'{name}_rate_hz')
-        if self.controller not in ('path', 'explore', 'random', 'idle'):
+        if self.controller not in CONTROLLERS:
             raise SimConfigError(f'unknown controller {self.controller!r}')
 
     def period_steps(self, rate_hz: float, name: str = 'rate') -> int:
@@ -260,6 +263,9 @@ class Simulation:
             return PurePursuit(self.path, c.robot, speed=c.speed)
         if c.controller == 'explore':
             return ReactiveExplorer(c.robot, rng, speed=c.speed, time_limit=c.time_limit)
+        if c.controller == 'frontier':
+            raise SimConfigError("controller 'frontier' drives to a map's goals: run it with its "
+                                 'mapper (csom_mapper.pipeline.exploring.exploring_simulation)')
         if c.controller == 'random':
             return RandomWheels(c.robot, rng)
         return Idle()

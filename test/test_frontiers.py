@@ -22,14 +22,15 @@ def wall_points(a: Point, b: Point, spacing: float = 0.02) -> list[Point]:
 
 def drive(points: list[Point], walls: list[Point], step: float = 0.03) -> ConstructiveSOM:
     """A map of a robot walking the polyline from the entrance, one free-space observation
-    every `step` m, seeing every wall point within 0.5 m of it (0.1 m body + 0.4 m IR) first."""
+    every `step` m, seeing every wall point within 0.7 m of it first (its IR reaches 0.5 m
+    from its centre: it looked about as it went, into the corners)."""
     som = ConstructiveSOM(CsomParams())
     t = 0.0
     for (x0, y0), (x1, y1) in itertools.pairwise(points):
         n = max(1, round(math.hypot(x1 - x0, y1 - y0) / step))
         for k in range(n + 1):
             x, y = x0 + k / n * (x1 - x0), y0 + k / n * (y1 - y0)
-            som.see_obstacles([q for q in walls if math.dist(q, (x, y)) < 0.5])
+            som.see_obstacles([q for q in walls if math.dist(q, (x, y)) < 0.7])
             som.observe(Observation(NodeClass.WAYPOINT, (x, y, 0.0), 0.9, t))
             t += 0.1
     return som
@@ -83,7 +84,7 @@ def test_dead_end_sends_the_robot_back_the_way_it_came() -> None:
     assert goal is not None
     assert goal.point[0] < -0.3 and abs(goal.point[1]) < 0.45
     assert goal.route_length > 2.0
-    assert len(goal.route) >= 3  # through waypoints of the corridor
+    assert len(goal.route) >= 2 and len(goal.path) >= 3  # over the corridor's waypoints
 
 
 def test_room_driven_all_over_is_finished() -> None:
@@ -131,7 +132,7 @@ def test_frontiers_are_deterministic() -> None:
     assert a == b and a
 
 
-@pytest.mark.parametrize('field, value', [('probe_distance', 0.0), ('gain_weight', -1.0),
+@pytest.mark.parametrize('field, value', [('probe_range', 0.0), ('gain_weight', -1.0),
                                           ('directions', 0), ('progress_timeout', math.inf)])
 def test_bad_parameters_are_refused(field: str, value: float) -> None:
     """A parameter outside its range is a clear ValueError."""

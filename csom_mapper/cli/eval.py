@@ -56,6 +56,7 @@ from csom_mapper.evaluation.runner import evaluate, evaluate_bags, evaluate_team
 from csom_mapper.evaluation.simulated import sim_config
 from csom_mapper.evaluation.spec import (
     BAGS_SCENARIO,
+    CONTROLLERS,
     DATUMS,
     FIGURE_METHODS,
     GPS_FAULTS,
@@ -155,6 +156,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the sim's magnetometer heading on imu/heading: 'none' (default) "
                              "or 'on' (a 9-axis IMU's heading, disturbed near steel; the "
                              'fused pose takes it gated)')
+    parser.add_argument('--controller', choices=CONTROLLERS, default=d.controller,
+                        help="who drives: 'path' (default: the scripted tour past the goals, "
+                             "which knows where the victims are), 'frontier' (the goals of "
+                             "the map the robot builds as it drives, from its own pose) or "
+                             "'explore' (the IR-only wanderer, for --duration)")
     parser.add_argument('--odometry', action=argparse.BooleanOptionalAction, default=d.odometry,
                         help='wheel odometry among the messages (default: on); the fused pose '
                              '(csom-projected, csom-no-negative, csom-robot) predicts with '
@@ -279,6 +285,7 @@ def run(args: argparse.Namespace) -> int:
                               match_radius=args.match_radius,
                               coverage_radius=args.coverage_radius, epochs=args.epochs,
                               datum=args.datum, params=params, session=session,
+                              controller=args.controller,
                               methods=METHODS if args.methods is None else
                               parse_methods(args.methods))
         if not bags and options.scenario == BAGS_SCENARIO:

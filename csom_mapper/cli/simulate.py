@@ -89,12 +89,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         'runs/WORLD_seedSEED, e.g. runs/paper_seed0')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace a run already in --out')
-    parser.add_argument('--controller', choices=('path', 'explore', 'random'), default='path',
+    parser.add_argument('--controller', choices=('path', 'explore', 'frontier', 'random'),
+                        default='path',
                         help="'path': the world's scripted path (the paper's guided run); "
-                        "'explore': IR-only reactive; 'random'")
+                        "'explore': IR-only reactive; 'frontier': to the goals of the map "
+                        "the robot builds as it drives (one robot); 'random'")
     parser.add_argument('--stop-at-path-end', action=argparse.BooleanOptionalAction,
                         default=None, help='end when the controller is done (default: on '
-                        'for the path controller)')
+                        'for the path controller, and for frontier once no frontier is left)')
     parser.add_argument('--gps-model', choices=('uniform', 'gaussian'), default=d.gps_model,
                         help="GPS noise model (default 'uniform', the paper)")
     parser.add_argument('--gps-noise', type=_noise, default=d.gps_noise,

@@ -5,26 +5,28 @@ The map keeps the cells the robot's body swept and the cells its IR hit
 the waypoints: a waypoint whose neighbourhood in some direction was neither driven nor seen
 blocked is a way into the unknown. The rule, with the defaults of `FrontierParams`:
 
-- Probe: from each waypoint with a trusted route from the robot's waypoint, and from points
-  every `origin_spacing` (0.25 m) along each trusted edge between two waypoints (the driven
-  way, where the nodes lie up to a metre apart), in `directions` (8) directions at equal
-  angles from east, the point p = `probe_distance` (0.6 m) away in that direction.
-- Open: p lies farther than `explored_radius` (0.35 m) from the centre of every swept cell,
-  and the leg from the probe's origin to p passes no seen obstacle (a hit cell the robot
-  never swept) closer than `block_radius` (0.15 m).
+- Probe: from the robot's position, from each waypoint with a trusted route from the
+  robot's waypoint, and from points every `origin_spacing` (0.25 m) along each trusted edge
+  between two waypoints (the driven way, where the nodes lie up to a metre apart), a ray in
+  each of `directions` (8) directions at equal angles from east, sampled every `probe_step`
+  (0.1 m) out to `probe_range` (1.2 m).
+- Frontier point: the ray's first sample farther than `explored_radius` (0.35 m) from the
+  centre of every swept cell, if no sample up to it lies closer than `block_radius`
+  (0.15 m) to a seen obstacle (a hit cell the robot never swept).
 - Gain: the unknown area (m^2) around p: the points of a square lattice of `gain_spacing`
   (0.1 m) within `gain_radius` (0.5 m) of p that are farther than `explored_radius` from
   every swept cell and farther than `block_radius` from every seen obstacle, times the area of
-  one lattice cell. A probe gaining less than `min_gain` (0.1 m^2) is no frontier.
-- Route: the trusted route's length from the robot's waypoint to the origin (an edge's point
-  through the end nearer by route), plus the leg.
+  one lattice cell. A point gaining less than `min_gain` (0.1 m^2) is no frontier.
+- Route: the trusted route's length from the robot's waypoint to the ray's origin (an
+  edge's point through the end nearer by route), plus the ray out to the point; from the
+  robot itself, the ray alone.
 - Cost = route length - `gain_weight` (2 m per m^2) x gain; the frontiers come lowest cost
   first (ties: the lower waypoint id, then the lower probe index). A frontier closer than
   `merge_radius` (0.3 m) to a cheaper one is that one.
 
 `FrontierPlanner.next_goal` keeps its goal while the goal is still a frontier and the robot
 gets closer to it: the way still to go (the goal's path from the robot, the straight line
-once within `probe_distance`) falls by `progress_step` (0.1 m) at least once every
+once within `probe_range`) falls by `progress_step` (0.1 m) at least once every
 `progress_timeout` (15 s). A goal without progress is dropped for good (no frontier within
 `merge_radius` of it is offered again); a goal reached (within `reached_radius`, 0.2 m) or
 no longer a frontier gives way to the cheapest frontier. With no frontier left the planner
@@ -64,7 +66,8 @@ class FrontierParams:
     """The frontier rule's distances (m), gain (m^2), weight (m per m^2) and times (s); see
     the module docstring for each one's part and default."""
 
-    probe_distance: float = 0.6
+    probe_step: float = 0.1
+    probe_range: float = 1.2
     directions: int = 8
     origin_spacing: float = 0.25
     explored_radius: float = 0.35
@@ -79,9 +82,9 @@ class FrontierParams:
     reached_radius: float = 0.2
 
     def __post_init__(self) -> None:
-        for name in ('probe_distance', 'origin_spacing', 'explored_radius', 'gain_radius',
-                     'gain_spacing', 'merge_radius', 'progress_step', 'progress_timeout',
-                     'reached_radius'):
+        for name in ('probe_step', 'probe_range', 'origin_spacing', 'explored_radius',
+                     'gain_radius', 'gain_spacing', 'merge_radius', 'progress_step',
+                     'progress_timeout', 'reached_radius'):
             value = getattr(self, name)
             if not (value > 0 and math.isfinite(value)):
                 raise ValueError(f'{name} must be a positive number, got {value!r}')
@@ -195,42 +198,39 @@ def find_frontiers(som: ConstructiveSOM, position: Sequence[float],
     swept_tree = cKDTree(swept_xy) if len(swept_xy) else None
     walls_tree = cKDTree(walls_xy) if len(walls_xy) else None
 
-    origins = _origins(som, distances, p.origin_spacing)
-    if not origins:
-        return []
+    # the robot itself first: its probes need no route
+    origins = [(x0, y0, start, 0.0), *_origins(som, distances, p.origin_spacing)]
     origin_xy = np.array([(o[0], o[1]) for o in origins], dtype=float)
     angles = 2 * math.pi * np.arange(p.directions) / p.directions
     unit = np.column_stack([np.cos(angles), np.sin(angles)])
-    # probe k = (origin k // directions, direction k % directions)
-    probes = (origin_xy[:, None, :] + p.probe_distance * unit[None, :, :]).reshape(-1, 2)
-    open_ = _far_from(swept_tree, probes, p.explored_radius)
-    if walls_tree is not None and p.block_radius > 0:
-        samples = max(2, math.ceil(p.probe_distance / min(cell, p.block_radius)))
-        ts = np.arange(1, samples + 1) / samples
-        legs = np.repeat(origin_xy, p.directions, axis=0)
-        for t in ts:  # a leg is blocked when any of its samples is near a seen obstacle
-            where = np.nonzero(open_)[0]
-            if not len(where):
-                break
-            pts = legs[where] + t * (probes[where] - legs[where])
-            open_[where] = _far_from(walls_tree, pts, p.block_radius)
+    steps = np.arange(1, math.floor(p.probe_range / p.probe_step + 1e-9) + 1) * p.probe_step
+    n_probes, n_steps = len(origins) * p.directions, len(steps)
+    # sample [probe, k]: origin probe // directions, direction probe % directions, step k
+    samples = (origin_xy[:, None, None, :] + steps[None, None, :, None]
+               * unit[None, :, None, :]).reshape(-1, 2)
+    unexplored = _far_from(swept_tree, samples, p.explored_radius).reshape(n_probes, n_steps)
+    near_wall = ~_far_from(walls_tree, samples, p.block_radius).reshape(n_probes, n_steps)
+    first = np.argmax(unexplored, axis=1)
+    rows = np.arange(n_probes)
+    reach = unexplored[rows, first] & ~np.cumsum(near_wall, axis=1).astype(bool)[rows, first]
     lattice = _lattice(p)
     area = p.gain_spacing ** 2
     found: list[Frontier] = []
-    for index in np.nonzero(open_)[0]:
+    for index in np.nonzero(reach)[0]:
         k = int(index)
-        o, d = k // p.directions, k % p.directions
+        o = k // p.directions
         ox, oy, w, to_origin = origins[o]
-        px, py = float(probes[k, 0]), float(probes[k, 1])
+        leg = float(steps[first[k]])
+        px, py = (float(v) for v in samples[k * n_steps + int(first[k])])
         around = lattice + np.array([px, py])
         unknown = _far_from(swept_tree, around, p.explored_radius)
         unknown &= _far_from(walls_tree, around, p.block_radius)
         gain = float(np.count_nonzero(unknown)) * area
         if gain < p.min_gain:
             continue
-        length = float(distances[w]) + to_origin + p.probe_distance
-        found.append(Frontier((px, py), w, o * p.directions + d, gain, (), length,
-                              length - p.gain_weight * gain, ((ox, oy),)))
+        length = leg if o == 0 else float(distances[w]) + to_origin + leg
+        found.append(Frontier((px, py), w, k, gain, (), length,
+                              length - p.gain_weight * gain, ((ox, oy),) if o else ()))
     found.sort(key=lambda f: (f.cost, f.waypoint, f.direction))
     kept: list[Frontier] = []
     r2 = p.merge_radius ** 2
@@ -246,18 +246,25 @@ def find_frontiers(som: ConstructiveSOM, position: Sequence[float],
 
 def _with_route(som: ConstructiveSOM, f: Frontier, start: int, predecessors: npt.NDArray[np.int32],
                 position: tuple[float, float]) -> Frontier:
-    """The frontier with its route's node ids and points (the robot's position, the route's
-    nodes after the robot's own, the frontier)."""
-    route = [f.waypoint]
+    """The frontier with its route's node ids and points: the robot's position, the route's
+    nodes after the robot's own (and those the robot is past), the ray's origin, the point."""
+    route = [start if not f.path else f.waypoint]
     while route[-1] != start:
         route.append(int(predecessors[route[-1]]))
     route.reverse()
-    origin = f.path[0]
-    nodes = [som.node(i).position[:2] for i in (route[1:] if len(route) > 1 else route)]
-    points = [position, *nodes]
-    if math.dist(origin, points[-1]) > 1e-9:
-        points.append(origin)
-    points.append(f.point)
+    if not f.path:  # probed from the robot itself
+        points = [position, f.point]
+    else:
+        origin = f.path[0]
+        nodes = [som.node(i).position[:2] for i in (route[1:] if len(route) > 1 else route)]
+        if math.dist(origin, nodes[-1]) > 1e-9:
+            nodes.append(origin)
+        nodes.append(f.point)
+        # a leading point the robot is already past (it is nearer to the next one than that
+        # point is) is left out: the robot does not turn back to the node it is leaving
+        while len(nodes) > 1 and math.dist(position, nodes[1]) <= math.dist(nodes[0], nodes[1]):
+            nodes.pop(0)
+        points = [position, *nodes]
     path = tuple((float(a), float(b)) for a, b in points)
     return Frontier(f.point, f.waypoint, f.direction, f.gain, tuple(route), f.route_length,
                     f.cost, path)
@@ -313,9 +320,9 @@ class FrontierPlanner:
 
     def _remaining(self, goal: Frontier, x: float, y: float) -> float:
         """How far the robot at (x, y) still is from the goal: the length of the goal's path
-        (from the robot over the route), or once within probe_distance the straight way."""
+        (from the robot over the route), or once within probe_range the straight way."""
         gx, gy = goal.point
         straight = math.hypot(x - gx, y - gy)
-        if straight <= self.params.probe_distance:
+        if straight <= self.params.probe_range:
             return straight
         return sum(math.dist(a, b) for a, b in itertools.pairwise(goal.path))

@@ -3,11 +3,14 @@ messages and true path, scored by every method (csom_mapper.evaluation.scoring).
 
 from __future__ import annotations
 
+import itertools
+import math
 import time
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.evaluation.errors import EvalError
 from csom_mapper.evaluation.scoring import evaluate_messages
 from csom_mapper.evaluation.spec import (
@@ -18,6 +21,8 @@ from csom_mapper.evaluation.spec import (
     EvalOptions,
     SeedResult,
 )
+from csom_mapper.pipeline.exploring import exploring_simulation
+from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.simulate import HEADING_RATE_HZ, TRAJECTORY_DIGITS, trajectory_stride
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RosbagsTypes, jazzy_typestore
@@ -38,7 +43,8 @@ if TYPE_CHECKING:  # annotations only
     from msg_defs.sim_messages import TopicMessage
     from sim_bridge.world import WorldSpec
 
-__all__ = ['Trajectory', 'evaluate_seed', 'make_world', 'sim_config', 'simulate']
+__all__ = ['Trajectory', 'evaluate_seed', 'make_world', 'path_length', 'robot_session',
+           'sim_config', 'simulate']
 
 Trajectory = list[tuple[float, float]]
 
@@ -58,15 +64,18 @@ def make_world(scenario: str, seed: int) -> Any:
 
 
 def sim_config(options: EvalOptions) -> SimConfig:
-    """The SimConfig of the options: path controller, noise, faults and odometry as asked,
-    defaults elsewhere (SimConfigError, a ValueError, on a value the sim refuses)."""
+    """The SimConfig of the options: their controller (the explorers until the duration),
+    noise, faults and odometry as asked, defaults elsewhere (SimConfigError, a ValueError, on
+    a value the sim refuses)."""
     gps = GpsConfig(model=options.gps_model)
     if options.gps_noise is not None:
         gps = replace(gps, horizontal=options.gps_noise, vertical=options.gps_noise)
     ir = IrConfig() if options.ir_noise is None else IrConfig(noise=options.ir_noise)
     odom = OdometryConfig() if options.odom_slip is None else OdometryConfig(
         slip=options.odom_slip)
-    config = SimConfig(controller='path', gps=gps, ir=ir, odom=odom)
+    config = SimConfig(controller=options.controller,  # type: ignore[arg-type]  # checked
+                       gps=gps, ir=ir, odom=odom,
+                       time_limit=math.inf if options.controller == 'path' else options.duration)
     if not options.odometry:
         config = replace(config, odom_rate_hz=0.0)
     config = with_odom_faults(with_gps_faults(config, options.gps_faults), options.odom_faults)
@@ -86,20 +95,46 @@ def simulate(world: WorldSpec, options: EvalOptions,
     path: list[tuple[float, float]] = []
     every = trajectory_stride(config.dt_ns)
     last_s = None
-    with Simulation(world, config, seed) as sim:
+    goals = None
+    if options.controller == 'frontier':
+        sim, goals = exploring_simulation(world, config, seed, robot_session(options))
+    else:
+        sim = Simulation(world, config, seed)
+    with sim:
         for frame in sim.run(options.duration, stop_when_done=True):
             if frame.step % every == 0:
                 path.append((round(frame.true_pose.x, TRAJECTORY_DIGITS),
                              round(frame.true_pose.y, TRAJECTORY_DIGITS)))
                 last_s = frame.stamp_ns / NS_PER_S
-            messages.extend(builder.frame_messages(frame))
+            made = builder.frame_messages(frame)
+            messages.extend(made)
+            if goals is not None:
+                goals.feed(made)
         done = sim.done
         sim_s = sim.stamp_ns / NS_PER_S
         if last_s is None or last_s < sim_s:
             pose = sim.robot.pose
             path.append((round(pose.x, TRAJECTORY_DIGITS), round(pose.y, TRAJECTORY_DIGITS)))
-    return messages, path, {'sim_s': sim_s, 'path_completed': bool(done),
-                            'messages': len(messages)}
+    info: dict[str, Any] = {'sim_s': sim_s, 'path_completed': bool(done),
+                            'messages': len(messages), 'controller': options.controller,
+                            'path_length_m': path_length(path)}
+    if goals is not None:
+        info.update(goals.facts())
+    return messages, path, info
+
+
+def path_length(path: Trajectory) -> float:
+    """The length (m) of the true trajectory as sampled (TRAJECTORY_HZ): path_length_m."""
+    return float(sum(math.dist(a, b) for a, b in itertools.pairwise(path)))
+
+
+def robot_session(options: EvalOptions) -> MappingSession:
+    """The robot's own mapper in a frontier run: csom-projected's session (its parameters,
+    fused pose and the options' session settings), which the sim feeds as it runs."""
+    datum = DEFAULT_DATUM if options.datum == 'known' else None
+    base = SessionOptions(datum=datum).with_settings(options.session)
+    som = ConstructiveSOM(options.params.replace(victim_position_mode='projected'))
+    return MappingSession(options=replace(base, pose_source='fused'), som=som)
 
 
 def evaluate_seed(options: EvalOptions, seed: int,

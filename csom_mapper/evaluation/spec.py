@@ -22,6 +22,7 @@ __all__ = [
     'BAGS_SCENARIO',
     'BASELINES',
     'CLUTTERED_DECOYS',
+    'CONTROLLERS',
     'CSOM_METHODS',
     'DATUMS',
     'FIGURE_METHODS',
@@ -92,6 +93,10 @@ IMU_FAULTS: Final = ('none', 'realistic')
 # 'on': the sim's magnetometer heading on imu/heading (sim_bridge.magnetometer), fused gated.
 MAGNETOMETERS: Final = ('none', 'on')
 DATUMS: Final = ('known', 'first-fix')
+#: Who drives a simulated run: the scripted tour past the goals ('path', which knows where the
+#: victims are), the mapper's frontier goals ('frontier', csom_mapper.pipeline.exploring) or
+#: the IR-only wanderer ('explore', until the duration).
+CONTROLLERS: Final = ('path', 'frontier', 'explore')
 #: Session settings an evaluation decides itself: each method's pose source, the datum.
 SESSION_FIXED: Final = ('pose_source', 'datum')
 MAX_SEEDS: Final = 10_000
@@ -134,8 +139,12 @@ class EvalOptions:
     # the methods run and scored, in METHODS order (som and gng learn from csom-robot's
     # samples, so csom-robot is mapped, unscored, when only they need it)
     methods: tuple[str, ...] = METHODS
+    controller: str = 'path'  # who drives a simulated run (CONTROLLERS)
 
     def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise EvalError(f'unknown controller {self.controller!r} (choose from '
+                            f'{", ".join(CONTROLLERS)})')
         if self.scenario not in SCENARIOS and self.scenario != BAGS_SCENARIO:
             raise EvalError(f'unknown scenario {self.scenario!r} '
                             f'(choose from {", ".join(SCENARIOS)})')

@@ -20,6 +20,11 @@ writes, in the folder `--out`:
   sampled at 10 Hz (`[t_s, x, y, yaw]`): ground truth for evaluation and figures, never
   read by the mapper.
 
+With `controller` 'frontier' the robot drives to the goals of the map it builds as it runs
+(csom_mapper.pipeline.exploring: a MappingSession with the mapper node's defaults, fed each
+frame's messages as they are written), and run.json's `exploration` says how many goals it
+asked for, chose and dropped, and when the map had no frontier left (the run then ends).
+
 With `robots` N > 1 (`--robots N`) N robots share the world (sim_bridge.team) and the ONE
 bag holds them all: robot K's topics under /robot_K/ ('/robot_2/gps/fix', '/robot_2/odom',
 ...), its header frames prefixed 'robot_K/' ('robot_2/base_link'), /clock and
@@ -50,9 +55,12 @@ from csom_mapper.bags.writer import BagWriter, make_qos
 from csom_mapper.core.errors import CsomError
 from csom_mapper.formats.io import read_json, write_text_atomic
 from csom_mapper.pipeline.channels import absolute_topic
+from csom_mapper.pipeline.exploring import exploring_simulation
+from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RosbagsTypes, jazzy_typestore
+from sim_bridge.errors import SimConfigError
 from sim_bridge.sim import NS_PER_S, SimConfig, Simulation
 from sim_bridge.team import START_DELAY_S, TeamSimulation, check_robots, robot_name
 from sim_bridge.world import load_world, resolve_world, save_world
@@ -133,16 +141,17 @@ class SimulateOptions:
             'imu': {'faults': self.imu_faults},
             'camera': {'detection_range': self.detection_range},
         }
-        if self.controller == 'explore':
+        if self.controller in ('explore', 'frontier'):
             values['time_limit'] = self.duration
         values.update(self.extra)
         return SimConfig.from_mapping(values)
 
     @property
     def stops_at_path_end(self) -> bool:
-        """Whether the run ends when the controller is done (default: path controller)."""
+        """Whether the run ends when the controller is done (default: the path controller, and
+        the frontier explorer once the map has no frontier left)."""
         if self.stop_at_path_end is None:
-            return self.controller == 'path'
+            return self.controller in ('path', 'frontier')
         return self.stop_at_path_end
 
 
@@ -225,6 +234,9 @@ def simulate(out: str | Path, options: SimulateOptions, *,
         world = load_world(world_path)
     config = options.sim_config()
     check_robots(options.robots)
+    if options.robots != 1 and options.controller == 'frontier':
+        raise SimConfigError("controller 'frontier' drives one robot (a team's allocation of "
+                             'frontiers is not built); use --robots 1')
     store = jazzy_typestore()
     messages = SimMessages(RosbagsTypes(store), datum=options.datum,
                            clock_every=options.clock_every, camera=config.camera,
@@ -244,13 +256,19 @@ def simulate(out: str | Path, options: SimulateOptions, *,
 
     if options.robots != 1:
         return _simulate_team(out, options, world, config, store, messages, progress)
+    goals = None
+    if options.controller == 'frontier':
+        # the robot's own mapper, the live node's defaults, fed as the sim runs
+        session = MappingSession(options=SessionOptions(datum=options.datum))
+        sim, goals = exploring_simulation(world, config, options.seed, session)
+    else:
+        sim = Simulation(world, config, options.seed)
     sample_every = trajectory_stride(config.dt_ns)
     trajectory: list[list[float]] = []
     bar = Progress(progress, options.duration)
     wall0 = time.perf_counter()
     steps = 0
-    with BagWriter(bag_path, storage=options.storage, typestore=store) as bag, \
-            Simulation(world, config, options.seed) as sim:
+    with BagWriter(bag_path, storage=options.storage, typestore=store) as bag, sim:
         serialize = store.serialize_cdr
         names: dict[str, tuple[str, str]] = {}
         for spec in recorded(config, options.detections):
@@ -262,9 +280,12 @@ def simulate(out: str | Path, options: SimulateOptions, *,
         bag.write(name, gt.stamp_ns, serialize(gt.msg, msgtype))
         write = bag.write
         for frame in sim.run(options.duration, stop_when_done=options.stops_at_path_end):
-            for m in messages.frame_messages(frame):
+            made = list(messages.frame_messages(frame))
+            for m in made:
                 name, msgtype = names[m.topic]
                 write(name, m.stamp_ns, serialize(m.msg, msgtype))
+            if goals is not None:
+                goals.feed(made)
             if frame.step % sample_every == 0:
                 p = frame.true_pose
                 trajectory.append([frame.stamp_ns / NS_PER_S, p.x, p.y, p.yaw])
@@ -282,6 +303,8 @@ def simulate(out: str | Path, options: SimulateOptions, *,
     bar.done(sim_s, f'; {sum(counts.values())} messages, {ended}')
     info = _run_info(options, world, config, steps=steps, sim_s=sim_s, ended=ended,
                      counts=counts, wall=wall)
+    if goals is not None:
+        info['exploration'] = goals.facts()
     info.update({
         'trajectory_note': 'ground truth for evaluation and figures; never used by the mapper',
         'trajectory_hz': TRAJECTORY_HZ,

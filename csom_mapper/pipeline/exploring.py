@@ -1,0 +1,95 @@
+"""The frontier loop in one process: a simulation whose robot drives to the goals of the map
+it is building (`csom simulate --controller frontier`, `csom eval --controller frontier`).
+
+`exploring_simulation` gives a Simulation driven by a FrontierExplorer
+(sim_bridge.controllers) that asks a `MapGoals` where the robot is and where to go. The
+caller hands `MapGoals.feed` every frame's contract messages (msg_defs.sim_messages, the ones
+the sim node publishes and a bag records), and MapGoals passes them to a MappingSession,
+the live node's and `csom replay`'s code: the map the robot explores from is, at each
+instant, the map a replay of the run's bag holds at that sim time (as far as the session's
+reorder window has released the messages). The goal is the map's cheapest frontier
+(csom_mapper.core.frontiers), the pose the session's fused estimate, never the true pose.
+
+The controller runs inside the sim's step, before that step's messages exist, so the map it
+reads is the one of the frames before: the same seed gives the same run, map and goals, to
+the bit. The live loop over DDS (the mapper publishing its goal) is not here.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Any
+
+from csom_mapper.core.frontiers import FrontierParams, FrontierPlanner
+from csom_mapper.pipeline.channels import absolute_topic, topic_routes
+from csom_mapper.pipeline.session import MappingSession
+from sim_bridge.controllers import FrontierExplorer
+from sim_bridge.physics import PhysicsWorld
+from sim_bridge.sim import SimConfig, Simulation
+
+if TYPE_CHECKING:  # annotations only
+    from msg_defs.sim_messages import TopicMessage
+    from sim_bridge.world_spec import WorldSpec
+
+__all__ = ['MapGoals', 'exploring_simulation']
+
+#: topic (absolute) -> (session channel, IR key): what the fused session reads of the sim's
+#: messages, the IMU included (csom_mapper.evaluation.scoring's routes)
+_ROUTES = {absolute_topic(t): route for t, route in topic_routes('fused', imu=True).items()}
+
+
+class MapGoals:
+    """The mapper's side of the loop: a session fed as the sim runs, its map's next goal."""
+
+    def __init__(self, session: MappingSession, params: FrontierParams | None = None) -> None:
+        self.session = session
+        self.planner = FrontierPlanner(params)
+        self.finished = False
+        self.finished_s: float | None = None  # sim time the map had no frontier left
+        self.requests = 0
+
+    def feed(self, messages: Iterable[TopicMessage]) -> None:
+        """One frame's messages, to the session (topics it does not read are skipped)."""
+        handle = self.session.handle
+        for m in messages:
+            route = _ROUTES.get(absolute_topic(m.topic))
+            if route is not None:
+                handle(route[0], m.msg, route[1])
+
+    def pose(self) -> tuple[float, float, float] | None:
+        """The session's fused pose (x, y, yaw), None until it is a map position."""
+        estimate = self.session.pose_estimate()
+        return None if estimate is None else (estimate.x, estimate.y, estimate.yaw)
+
+    def plan(self, t: float) -> Sequence[tuple[float, float]] | None:
+        """The way from the robot to its goal at sim time t; None (and `finished`) when the
+        map has no frontier left, or the robot has no pose yet."""
+        pose = self.pose()
+        if pose is None:
+            return None
+        self.requests += 1
+        goal = self.planner.next_goal(self.session.som, pose[:2], t)
+        self.finished = self.planner.finished
+        if self.finished and self.finished_s is None:
+            self.finished_s = t
+        return None if goal is None else goal.path
+
+    def facts(self) -> dict[str, Any]:
+        """What the loop did, for run.json and csom eval's info."""
+        return {'goal_requests': self.requests, 'goals': self.planner.goals,
+                'goals_dropped': len(self.planner.dropped), 'finished_s': self.finished_s}
+
+
+def exploring_simulation(world: WorldSpec, config: SimConfig, seed: int,
+                         session: MappingSession, *, params: FrontierParams | None = None,
+                         time_limit: float = math.inf) -> tuple[Simulation, MapGoals]:
+    """A Simulation (config's rates and noise, seed's streams) driven to `session`'s map's
+    goals, and the MapGoals to feed each frame's messages to."""
+    goals = MapGoals(session, params)
+    controller = FrontierExplorer(config.robot, goals, speed=config.speed,
+                                  time_limit=min(time_limit, config.time_limit))
+    # the clearance probe parked after each query: a robot that turns back (as an explorer
+    # does at every look) would otherwise meet it with its IR (sim_bridge.physics)
+    physics = PhysicsWorld(world, robot_radius=config.robot.radius, park_after_query=True)
+    return Simulation(world, config, seed, controller=controller, physics=physics), goals
