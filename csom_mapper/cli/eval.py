@@ -371,7 +371,7 @@ def _write_results(args: argparse.Namespace, title: str,
 
 def _team_options(args: argparse.Namespace, bags: list[Path] | None) -> TeamOptions | None:
     """The team of --robots and --comms (None without --robots); EvalError for a team with
-    --bags, --sweep or --methods, or --comms alone."""
+    --bags, --sweep, --methods or another controller than the tour, or --comms alone."""
     if args.robots is None:
         if args.comms is not None:
             raise EvalError('--comms is the link of a team: give --robots N too')
@@ -380,6 +380,9 @@ def _team_options(args: argparse.Namespace, bags: list[Path] | None) -> TeamOpti
         if given:
             raise EvalError(f'--robots evaluates a team on simulated runs with its own methods '
                             f'({", ".join(TEAM_METHODS)}): not with {name}')
+    if args.controller != 'path':
+        raise EvalError(f'--robots drives each robot on its share of the scripted tour: not '
+                        f'with --controller {args.controller} (a team explores nothing yet)')
     try:
         return TeamOptions(robots=args.robots, comms=args.comms or 'perfect')
     except ValueError as exc:  # SimConfigError of a robot count the sim refuses
