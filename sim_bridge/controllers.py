@@ -197,12 +197,18 @@ class GoalSource(Protocol):
         """The way (points, from the robot) to the goal at sim time t; None: no goal."""
         ...
 
+    def drop(self) -> None:
+        """Give the goal up: the robot found it closed (an obstacle just before it)."""
+        ...
+
 
 #: The frontier explorer's stall watch (s): the window it must have moved in (0.05 m, with
 #: 0.1 m commanded), then how long it backs off and turns.
 STALL_WINDOW = 2.0
 RECOVER_BACK = 0.8
 RECOVER_TURN = 0.6
+#: How near its goal (m) a frontier explorer facing an obstacle gives the goal up.
+CLOSED_RANGE = 0.45
 
 
 def _same_way(follow: PurePursuit | None, path: Sequence[tuple[float, float]],
@@ -222,7 +228,8 @@ class FrontierExplorer:
     A new route is asked for every `replan_every` s and as soon as a route's end is reached.
     Avoidance: a front IR value above `blocked_value` (the obstacle within about 0.17 m of
     the body) turns the robot on the spot to the freer side; otherwise it veers from the side
-    whose IR is higher and slows down near obstacles. Stalled (its pose estimate still over
+    whose IR is higher and slows down near obstacles. Facing an obstacle within CLOSED_RANGE
+    of the goal, it gives the goal up (`GoalSource.drop`). Stalled (its pose estimate still over
     STALL_WINDOW s while commanded forward) it backs off and turns. Done when the source has
     no goal left, or at `time_limit`.
     """
@@ -249,6 +256,7 @@ class FrontierExplorer:
         self._recover_until = -math.inf
         self._recover_sign = 1.0
         self.stalls = 0
+        self.dropped = 0  # goals found closed
 
     def _replan(self, t: float) -> None:
         """Ask the source for the way to its goal; the follower of that way, or none."""
@@ -286,10 +294,33 @@ class FrontierExplorer:
             return self._recover(t)
         if self._stalled(estimate, t):
             return self._recover(t)
+        if self._closed_ahead(follow, estimate, ir):
+            self.source.drop()
+            self.dropped += 1
+            self._replan(t)
+            follow = self._follow
+            if self.done or follow is None:
+                return WheelCommand(0.0, 0.0)
         cmd = self._avoid(follow.command(Pose2D(*estimate), ir, t), ir)
         self._commanded += max(0.0, (cmd.left + cmd.right) / 2) * (t - self._last_t)
         self._last_t = t
         return cmd
+
+    def _closed_ahead(self, follow: PurePursuit, estimate: tuple[float, float, float],
+                      ir: Sequence[IrReading] | None) -> bool:
+        """Whether the goal is closed: the robot, within CLOSED_RANGE of it and facing it
+        (within 30 degrees), has an obstacle just ahead (a front IR value above
+        blocked_value)."""
+        if not ir:
+            return False
+        x, y, yaw = estimate
+        gx, gy = follow.path[-1]
+        if math.hypot(gx - x, gy - y) > CLOSED_RANGE:
+            return False
+        if abs(wrap_angle(math.atan2(gy - y, gx - x) - yaw)) > math.radians(30):
+            return False
+        front = max((r.value for r in ir if abs(r.angle) < math.radians(30)), default=0.0)
+        return front > self.blocked_value
 
     def _stalled(self, estimate: tuple[float, float, float], t: float) -> bool:
         """Whether the robot has not moved over the last `STALL_WINDOW` s while commanded

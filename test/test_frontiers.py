@@ -138,3 +138,16 @@ def test_bad_parameters_are_refused(field: str, value: float) -> None:
     """A parameter outside its range is a clear ValueError."""
     with pytest.raises(ValueError, match=field):
         FrontierParams(**{field: value})
+
+
+def test_a_goal_found_closed_is_dropped_at_once() -> None:
+    """`drop` (the robot saw an obstacle just before its goal) gives the goal up for good: the
+    next goal is another frontier, and the dropped one is never offered again."""
+    som = drive([(0.0, 0.0), (2.0, 0.0)], corridor(south_gap=(0.9, 1.8), west_open=True))
+    planner = FrontierPlanner()
+    first = planner.next_goal(som, (2.0, 0.0), 0.0)
+    assert first is not None
+    planner.drop()
+    assert planner.goal is None and planner.dropped == [first.point]
+    second = planner.next_goal(som, (2.0, 0.0), 0.5)
+    assert second is not None and math.dist(second.point, first.point) >= 0.3

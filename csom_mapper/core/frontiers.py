@@ -27,9 +27,10 @@ blocked is a way into the unknown. The rule, with the defaults of `FrontierParam
 `FrontierPlanner.next_goal` keeps its goal while the goal is still a frontier and the robot
 gets closer to it: the way still to go (the goal's path from the robot, the straight line
 once within `probe_range`) falls by `progress_step` (0.1 m) at least once every
-`progress_timeout` (15 s). A goal without progress is dropped for good (no frontier within
+`progress_timeout` (8 s). A goal without progress is dropped for good (no frontier within
 `merge_radius` of it is offered again); a goal reached (within `reached_radius`, 0.2 m) or
-no longer a frontier gives way to the cheapest frontier. With no frontier left the planner
+no longer a frontier gives way to the cheapest frontier; `drop` drops the goal at once (the
+robot saw it closed). With no frontier left the planner
 is `finished`. explore_lite's rule is the same shape (cost = potential_scale x distance -
 gain_scale x frontier size, a goal dropped after progress_timeout 30 s); here the distance
 is a route over the map's trusted graph and the gain an area.
@@ -78,7 +79,7 @@ class FrontierParams:
     merge_radius: float = 0.3
     gain_weight: float = 2.0
     progress_step: float = 0.1
-    progress_timeout: float = 15.0
+    progress_timeout: float = 8.0
     reached_radius: float = 0.2
 
     def __post_init__(self) -> None:
@@ -317,6 +318,12 @@ class FrontierPlanner:
         self.goal = goal
         self.finished = goal is None
         return goal
+
+    def drop(self) -> None:
+        """Drop the goal for good (the robot saw it closed: an obstacle just before it)."""
+        if self.goal is not None:
+            self.dropped.append(self.goal.point)
+            self.goal = None
 
     def _remaining(self, goal: Frontier, x: float, y: float) -> float:
         """How far the robot at (x, y) still is from the goal: the length of the goal's path

@@ -48,6 +48,7 @@ class MapGoals:
         self.finished = False
         self.finished_s: float | None = None  # sim time the map had no frontier left
         self.requests = 0
+        self.closed = 0  # goals the robot found closed
 
     def feed(self, messages: Iterable[TopicMessage]) -> None:
         """One frame's messages, to the session (topics it does not read are skipped)."""
@@ -75,10 +76,16 @@ class MapGoals:
             self.finished_s = t
         return None if goal is None else goal.path
 
+    def drop(self) -> None:
+        """The robot found its goal closed: the planner drops it for good."""
+        self.planner.drop()
+        self.closed += 1
+
     def facts(self) -> dict[str, Any]:
         """What the loop did, for run.json and csom eval's info."""
         return {'goal_requests': self.requests, 'goals': self.planner.goals,
-                'goals_dropped': len(self.planner.dropped), 'finished_s': self.finished_s}
+                'goals_dropped': len(self.planner.dropped), 'goals_closed': self.closed,
+                'finished_s': self.finished_s}
 
 
 def exploring_simulation(world: WorldSpec, config: SimConfig, seed: int,
