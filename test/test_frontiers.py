@@ -100,20 +100,25 @@ def test_room_driven_all_over_is_finished() -> None:
     assert find_frontiers(ConstructiveSOM(CsomParams()), (0.0, 0.0))
 
 
-def test_goal_without_progress_is_dropped_for_good() -> None:
-    """A goal kept while the robot does not get closer is dropped after the timeout and never
-    offered again; a goal with progress is kept."""
+def test_goal_without_progress_is_paused() -> None:
+    """A goal kept while the robot does not get closer is paused after the timeout: another
+    frontier is chosen while the pause lasts, and the paused one comes back after it; a goal
+    with progress is kept."""
     som = drive([(0.0, 0.0), (2.0, 0.0)], corridor(south_gap=(0.9, 1.8), west_open=True))
-    params = FrontierParams(progress_timeout=10.0)
+    params = FrontierParams(progress_timeout=10.0, retry_after=50.0)
     planner = FrontierPlanner(params)
     first = planner.next_goal(som, (2.0, 0.0), 0.0)
     assert first is not None
     assert planner.next_goal(som, (2.0, 0.0), 9.0) == first
     second = planner.next_goal(som, (2.0, 0.0), 10.5)
-    assert second is not None and second.point != first.point
-    assert planner.dropped == [first.point]
-    assert all(math.dist(f.point, first.point) >= params.merge_radius
-               for f in find_frontiers(som, (2.0, 0.0), params, exclude=planner.dropped))
+    assert second is not None and math.dist(second.point, first.point) >= params.merge_radius
+    assert planner.timeouts == 1 and planner.paused == [(first.point, 60.5)]
+    assert planner.dropped == []
+    third = planner.next_goal(som, (2.0, 0.0), 26.0)  # the second paused too
+    assert third is not None and planner.timeouts == 2
+    assert math.dist(third.point, first.point) >= params.merge_radius
+    planner.goal = None  # after the pauses, the cheapest is the first again
+    assert planner.next_goal(som, (2.0, 0.0), 80.0) == first
     # progress keeps the goal past the timeout
     planner = FrontierPlanner(params)
     goal = planner.next_goal(som, (2.0, 0.0), 0.0)
@@ -121,7 +126,7 @@ def test_goal_without_progress_is_dropped_for_good() -> None:
     wx, wy = som.node(goal.waypoint).position[:2]
     assert planner.next_goal(som, (wx, wy), 11.0) == planner.goal
     assert planner.goal is not None and math.dist(planner.goal.point, goal.point) < 0.3
-    assert planner.dropped == []
+    assert planner.timeouts == 0
 
 
 def test_frontiers_are_deterministic() -> None:

@@ -27,11 +27,11 @@ blocked is a way into the unknown. The rule, with the defaults of `FrontierParam
 `FrontierPlanner.next_goal` keeps its goal while the goal is still a frontier and the robot
 gets closer to it: the way still to go (the goal's path from the robot, the straight line
 once within `probe_range`) falls by `progress_step` (0.1 m) at least once every
-`progress_timeout` (8 s). A goal without progress is dropped for good (no frontier within
-`merge_radius` of it is offered again); a goal reached (within `reached_radius`, 0.2 m) or
-no longer a frontier gives way to the cheapest frontier; `drop` drops the goal at once (the
-robot saw it closed). With no frontier left the planner
-is `finished`. explore_lite's rule is the same shape (cost = potential_scale x distance -
+`progress_timeout` (15 s). A goal without progress is paused: no frontier within
+`merge_radius` of it is chosen for `retry_after` (120 s) while another is left. `drop`
+drops the goal for good (the robot saw it closed). A goal reached (within `reached_radius`,
+0.2 m) or no longer a frontier gives way to the cheapest frontier. With no frontier left the
+planner is `finished`. explore_lite's rule is the same shape (cost = potential_scale x distance -
 gain_scale x frontier size, a goal dropped after progress_timeout 30 s); here the distance
 is a route over the map's trusted graph and the gain an area.
 
@@ -79,13 +79,14 @@ class FrontierParams:
     merge_radius: float = 0.3
     gain_weight: float = 2.0
     progress_step: float = 0.1
-    progress_timeout: float = 8.0
+    progress_timeout: float = 15.0
+    retry_after: float = 120.0
     reached_radius: float = 0.2
 
     def __post_init__(self) -> None:
         for name in ('probe_step', 'probe_range', 'origin_spacing', 'explored_radius',
                      'gain_radius', 'gain_spacing', 'merge_radius', 'progress_step',
-                     'progress_timeout', 'reached_radius'):
+                     'progress_timeout', 'retry_after', 'reached_radius'):
             value = getattr(self, name)
             if not (value > 0 and math.isfinite(value)):
                 raise ValueError(f'{name} must be a positive number, got {value!r}')
@@ -278,24 +279,32 @@ class FrontierPlanner:
     def __init__(self, params: FrontierParams | None = None) -> None:
         self.params = params or FrontierParams()
         self.goal: Frontier | None = None
-        self.dropped: list[tuple[float, float]] = []
+        self.dropped: list[tuple[float, float]] = []  # found closed: never again
+        self.paused: list[tuple[tuple[float, float], float]] = []  # (point, until): no progress
+        self.timeouts = 0  # goals paused for want of progress
         self.finished = False
         self.goals = 0  # goals chosen
         self._best = math.inf
         self._progress_t = 0.0
 
+    def _near(self, f: Frontier, points: Sequence[tuple[float, float]]) -> bool:
+        """Whether a frontier lies within merge_radius of one of the points."""
+        r2 = self.params.merge_radius ** 2
+        return any((f.point[0] - px) ** 2 + (f.point[1] - py) ** 2 < r2 for px, py in points)
+
     def next_goal(self, som: ConstructiveSOM, position: Sequence[float],
                   t: float) -> Frontier | None:
         """The goal for a robot at `position` (x, y) at time `t` (s): the current one while it
-        holds, else the cheapest frontier not dropped; None (and `finished`) when none is left."""
+        holds, else the cheapest frontier neither dropped nor paused (a paused one when no
+        other is left); None (and `finished`) when no frontier is left."""
         p = self.params
         x, y = float(position[0]), float(position[1])
         frontiers = find_frontiers(som, (x, y), p, exclude=self.dropped)
+        self.paused = [(q, until) for q, until in self.paused if t < until]
         goal = self.goal
         if goal is not None:
+            same = [f for f in frontiers if self._near(f, [goal.point])]
             gx, gy = goal.point
-            same = [f for f in frontiers
-                    if (f.point[0] - gx) ** 2 + (f.point[1] - gy) ** 2 < p.merge_radius ** 2]
             if math.hypot(gx - x, gy - y) <= p.reached_radius or not same:
                 goal = None
             else:
@@ -305,14 +314,15 @@ class FrontierPlanner:
                 if remaining <= self._best - p.progress_step:
                     self._best, self._progress_t = remaining, t
                 if t - self._progress_t > p.progress_timeout:
-                    self.dropped.append(goal.point)
-                    frontiers = [f for f in frontiers if (f.point[0] - gx) ** 2
-                                 + (f.point[1] - gy) ** 2 >= p.merge_radius ** 2]
+                    self.paused.append((goal.point, t + p.retry_after))
+                    self.timeouts += 1
                     goal = None
                 else:
                     goal = match
         if goal is None and frontiers:
-            goal = frontiers[0]
+            paused = [q for q, _ in self.paused]
+            free = [f for f in frontiers if not self._near(f, paused)]
+            goal = (free or frontiers)[0]
             self._best, self._progress_t = self._remaining(goal, x, y), t
             self.goals += 1
         self.goal = goal

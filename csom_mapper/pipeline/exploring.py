@@ -84,7 +84,7 @@ class MapGoals:
     def facts(self) -> dict[str, Any]:
         """What the loop did, for run.json and csom eval's info."""
         return {'goal_requests': self.requests, 'goals': self.planner.goals,
-                'goals_dropped': len(self.planner.dropped), 'goals_closed': self.closed,
+                'goals_paused': self.planner.timeouts, 'goals_closed': self.closed,
                 'finished_s': self.finished_s}
 
 
