@@ -123,8 +123,8 @@ def test_goal_without_progress_is_paused() -> None:
     planner = FrontierPlanner(params)
     goal = planner.next_goal(som, (2.0, 0.0), 0.0)
     assert goal is not None
-    wx, wy = som.node(goal.waypoint).position[:2]
-    assert planner.next_goal(som, (wx, wy), 11.0) == planner.goal
+    (ax, ay), (bx, by) = goal.path[-2], goal.point  # half way along the goal's last leg
+    assert planner.next_goal(som, ((ax + bx) / 2, (ay + by) / 2), 11.0) == planner.goal
     assert planner.goal is not None and math.dist(planner.goal.point, goal.point) < 0.3
     assert planner.timeouts == 0
 

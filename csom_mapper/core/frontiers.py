@@ -8,11 +8,13 @@ blocked is a way into the unknown. The rule, with the defaults of `FrontierParam
 - Probe: from the robot's position, from each waypoint with a trusted route from the
   robot's waypoint, and from points every `origin_spacing` (0.25 m) along each trusted edge
   between two waypoints (the driven way, where the nodes lie up to a metre apart), a ray in
-  each of `directions` (8) directions at equal angles from east, sampled every `probe_step`
+  each of `directions` (16) directions at equal angles from east, sampled every `probe_step`
   (0.1 m) out to `probe_range` (1.2 m).
 - Frontier point: the ray's first sample farther than `explored_radius` (0.35 m) from the
-  centre of every swept cell, if no sample up to it lies closer than `block_radius`
-  (0.15 m) to a seen obstacle (a hit cell the robot never swept).
+  centre of every swept cell, if no sample up to it lies closer than `block_radius` (0.1 m,
+  the robot's radius) to a seen obstacle (a hit cell the robot never swept) and the point
+  itself is `point_clearance` (0.15 m) clear of them: a way between obstacles as narrow as
+  0.3 m stays open, a corner the robot's body cannot reach does not.
 - Gain: the unknown area (m^2) around p: the points of a square lattice of `gain_spacing`
   (0.1 m) within `gain_radius` (0.5 m) of p that are farther than `explored_radius` from
   every swept cell and farther than `block_radius` from every seen obstacle, times the area of
@@ -28,7 +30,9 @@ blocked is a way into the unknown. The rule, with the defaults of `FrontierParam
 gets closer to it: the way still to go (the goal's path from the robot, the straight line
 once within `probe_range`) falls by `progress_step` (0.1 m) at least once every
 `progress_timeout` (15 s). A goal without progress is paused: no frontier within
-`merge_radius` of it is chosen for `retry_after` (120 s) while another is left. `drop`
+`merge_radius` of it is chosen for `retry_after` s while another is left (by default for
+ever: retried after 120 s, the false frontiers behind walls that the robot cannot reach
+took the time of medium seeds 0-1, recall 0.6 and 0.2 against 0.8 and 0.8 for ever). `drop`
 drops the goal for good (the robot saw it closed). A goal reached (within `reached_radius`,
 0.2 m) or no longer a frontier gives way to the cheapest frontier. With no frontier left the
 planner is `finished`. explore_lite's rule is the same shape (cost = potential_scale x distance -
@@ -69,10 +73,11 @@ class FrontierParams:
 
     probe_step: float = 0.1
     probe_range: float = 1.2
-    directions: int = 8
+    directions: int = 16
     origin_spacing: float = 0.25
     explored_radius: float = 0.35
-    block_radius: float = 0.15
+    block_radius: float = 0.1
+    point_clearance: float = 0.15
     gain_radius: float = 0.5
     gain_spacing: float = 0.1
     min_gain: float = 0.1
@@ -80,17 +85,19 @@ class FrontierParams:
     gain_weight: float = 2.0
     progress_step: float = 0.1
     progress_timeout: float = 15.0
-    retry_after: float = 120.0
+    retry_after: float = math.inf
     reached_radius: float = 0.2
 
     def __post_init__(self) -> None:
         for name in ('probe_step', 'probe_range', 'origin_spacing', 'explored_radius',
                      'gain_radius', 'gain_spacing', 'merge_radius', 'progress_step',
-                     'progress_timeout', 'retry_after', 'reached_radius'):
+                     'progress_timeout', 'reached_radius'):
             value = getattr(self, name)
             if not (value > 0 and math.isfinite(value)):
                 raise ValueError(f'{name} must be a positive number, got {value!r}')
-        for name in ('block_radius', 'min_gain', 'gain_weight'):
+        if not self.retry_after > 0:  # inf: a goal without progress is dropped for good
+            raise ValueError(f'retry_after must be > 0 s, got {self.retry_after!r}')
+        for name in ('block_radius', 'point_clearance', 'min_gain', 'gain_weight'):
             value = getattr(self, name)
             if not (value >= 0 and math.isfinite(value)):
                 raise ValueError(f'{name} must be >= 0, got {value!r}')
@@ -215,6 +222,8 @@ def find_frontiers(som: ConstructiveSOM, position: Sequence[float],
     first = np.argmax(unexplored, axis=1)
     rows = np.arange(n_probes)
     reach = unexplored[rows, first] & ~np.cumsum(near_wall, axis=1).astype(bool)[rows, first]
+    points = samples.reshape(n_probes, n_steps, 2)[rows, first]
+    reach &= _far_from(walls_tree, points, p.point_clearance)
     lattice = _lattice(p)
     area = p.gain_spacing ** 2
     found: list[Frontier] = []
