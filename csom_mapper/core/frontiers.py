@@ -31,9 +31,9 @@ gets closer to it: the way still to go (the goal's path from the robot, the stra
 once within `probe_range`) falls by `progress_step` (0.1 m) at least once every
 `progress_timeout` (15 s). A goal without progress is paused: no frontier within
 `merge_radius` of it is chosen for `retry_after` s while another is left (by default for
-ever: retried after 120 s, the false frontiers behind walls that the robot cannot reach
-took the time of medium seeds 0-1, recall 0.6 and 0.2 against 0.8 and 0.8 for ever). `drop`
-drops the goal for good (the robot saw it closed). A goal reached (within `reached_radius`,
+ever: a goal retried is most often one behind a wall that the robot cannot reach, and it
+comes back again and again, taking the time the rest of the building needs). `drop` drops
+the goal for good (the robot saw it closed). A goal reached (within `reached_radius`,
 0.2 m) or no longer a frontier gives way to the cheapest frontier. With no frontier left the
 planner is `finished`. explore_lite's rule is the same shape (cost = potential_scale x distance -
 gain_scale x frontier size, a goal dropped after progress_timeout 30 s); here the distance
