@@ -56,6 +56,7 @@ from csom_mapper.evaluation.runner import evaluate, evaluate_bags, evaluate_team
 from csom_mapper.evaluation.simulated import sim_config
 from csom_mapper.evaluation.spec import (
     BAGS_SCENARIO,
+    CONTROLLERS,
     DATUMS,
     FIGURE_METHODS,
     GPS_FAULTS,
@@ -155,6 +156,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the sim's magnetometer heading on imu/heading: 'none' (default) "
                              "or 'on' (a 9-axis IMU's heading, disturbed near steel; the "
                              'fused pose takes it gated)')
+    parser.add_argument('--controller', choices=CONTROLLERS, default=d.controller,
+                        help="who drives: 'path' (default: the scripted tour past the goals, "
+                             "which knows where the victims are), 'frontier' (the goals of "
+                             "the map the robot builds as it drives, from its own pose) or "
+                             "'explore' (the IR-only wanderer, for --duration)")
     parser.add_argument('--odometry', action=argparse.BooleanOptionalAction, default=d.odometry,
                         help='wheel odometry among the messages (default: on); the fused pose '
                              '(csom-projected, csom-no-negative, csom-robot) predicts with '
@@ -279,6 +285,7 @@ def run(args: argparse.Namespace) -> int:
                               match_radius=args.match_radius,
                               coverage_radius=args.coverage_radius, epochs=args.epochs,
                               datum=args.datum, params=params, session=session,
+                              controller=args.controller,
                               methods=METHODS if args.methods is None else
                               parse_methods(args.methods))
         if not bags and options.scenario == BAGS_SCENARIO:
@@ -364,7 +371,7 @@ def _write_results(args: argparse.Namespace, title: str,
 
 def _team_options(args: argparse.Namespace, bags: list[Path] | None) -> TeamOptions | None:
     """The team of --robots and --comms (None without --robots); EvalError for a team with
-    --bags, --sweep or --methods, or --comms alone."""
+    --bags, --sweep, --methods or another controller than the tour, or --comms alone."""
     if args.robots is None:
         if args.comms is not None:
             raise EvalError('--comms is the link of a team: give --robots N too')
@@ -373,6 +380,9 @@ def _team_options(args: argparse.Namespace, bags: list[Path] | None) -> TeamOpti
         if given:
             raise EvalError(f'--robots evaluates a team on simulated runs with its own methods '
                             f'({", ".join(TEAM_METHODS)}): not with {name}')
+    if args.controller != 'path':
+        raise EvalError(f'--robots drives each robot on its share of the scripted tour: not '
+                        f'with --controller {args.controller} (a team explores nothing yet)')
     try:
         return TeamOptions(robots=args.robots, comms=args.comms or 'perfect')
     except ValueError as exc:  # SimConfigError of a robot count the sim refuses
