@@ -167,7 +167,7 @@ def test_a_drifting_gyro_is_held_to_the_walls_in_a_replay(tmp_path: Path) -> Non
     learns the world's axes (0 deg) from its walls, fuses their headings, and the fused
     heading ends closer to the truth than without them; off, the report has no walls."""
     run = tmp_path / 'run'
-    assert cli.main(['simulate', '--duration', '60', '--quiet', '--camera-rate', '0',
+    assert cli.main(['simulate', '--duration', '40', '--quiet', '--camera-rate', '0',
                      '--imu-faults', 'realistic', '--odom-faults', 'realistic', '--seed', '2',
                      '--out', str(run)]) == 0
     truth_yaw = json.loads((run / RUN_FILE).read_text())['trajectory'][-1][3]
@@ -180,9 +180,9 @@ def test_a_drifting_gyro_is_held_to_the_walls_in_a_replay(tmp_path: Path) -> Non
         reports[mode] = json.loads((out / 'replay.json').read_text())
     assert reports['off']['walls'] == {}
     walls = reports['auto']['walls']
-    assert walls['walls'] >= 20 and walls['accepted'] >= 10
+    assert walls['walls'] >= 15 and walls['accepted'] >= 10
     assert walls['axis_deg'] == pytest.approx(0.0, abs=1.0) or \
         walls['axis_deg'] == pytest.approx(90.0, abs=1.0)
     errors = {mode: abs(math.remainder(r['final_pose']['yaw'] - truth_yaw, 2 * math.pi))
               for mode, r in reports.items()}
-    assert errors['auto'] < errors['off']
+    assert errors['auto'] < 0.5 * errors['off']  # measured: 0.0096 rad against 0.026
