@@ -33,6 +33,11 @@ CHROMIUM := /usr/bin/chromium
 
 # The tests that need no DDS, no subprocess of ours and no browser, and are quick: `make check`.
 QUICK := not ros and not browser and not slow
+# `make test` runs the tests without DDS or a browser in TEST_JOBS processes (pytest-xdist, a
+# test file's tests in one process, so its module fixtures run once), then the DDS and browser
+# tests one at a time: they start nodes and time their answers, and must not share the cores
+# with another test's nodes. Each process reserves a ROS_DOMAIN_ID of its own (test/conftest.py).
+TEST_JOBS ?= 2
 
 .PHONY: venv test check lint typecheck demo bench clean browser constraints
 
@@ -85,7 +90,8 @@ browser:
 	fi
 
 test: $(STAMP) lint typecheck browser
-	$(VENV)/bin/pytest -q test
+	$(VENV)/bin/pytest -q -n $(TEST_JOBS) --dist loadfile -m 'not ros and not browser' test
+	$(VENV)/bin/pytest -q -m 'ros or browser' test
 
 # The quick loop while changing the code: ruff, mypy and the tests without DDS (about 2 minutes).
 check: $(STAMP) lint typecheck

@@ -84,7 +84,8 @@ setup(
         # csom eval --cluster: a dask distributed cluster (csom_mapper/evaluation/cluster.py)
         'cluster': ['distributed'],
         # playwright drives the system's chromium in the browser tests (no browser download)
-        'test': ['pytest', 'hypothesis', 'ruff', 'mypy', 'colcon-core', 'colcon-ros',
+        'test': ['pytest', 'pytest-xdist', 'hypothesis', 'ruff', 'mypy', 'colcon-core',
+                 'colcon-ros',
                  'colcon-package-information',
                  'colcon-python-setup-py', 'playwright'],
     },
