@@ -501,20 +501,7 @@ if _Cells is not None:
                  swept: Iterable[tuple[int, int]]) -> None:
             """Replace the evidence by a snapshot's: (i, j, hits) and (i, j) cells."""
             self.clear()
-            for i, j, n in obstacles:
-                if _keyable(i, j):
-                    self._put_wall(i, j, n)
-                else:
-                    self._far_wall_cells[(i, j)] = n
-            for i, j in swept:
-                if _keyable(i, j):
-                    self._put_swept(i, j)
-                else:
-                    self._far_swept_cells.add((i, j))
-            self._far_walls = bool(self._far_wall_cells)
-            self._far_swept = bool(self._far_swept_cells)
-            self.active = bool(self)
-            self.has_walls = self.n_walls() > 0
+            self.add_cells(obstacles, swept)
 
         def add_cells(self, obstacles: Iterable[tuple[int, int, int]],
                       swept: Iterable[tuple[int, int]]) -> None:
