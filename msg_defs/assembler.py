@@ -40,6 +40,11 @@ Decisions (the paper is silent on these):
   offset (`ir_angles`, `ir_offset`; the contract's robot by default, none for other sensor
   counts), emitted as an `ObstacleSighting` before the waypoint observation; the core keeps
   them as evidence against edges through them (csom_mapper/core/som.py).
+- Walls (`wall_heading`, 'fused' only): after those observations the same readings, as
+  distances from base_link (None where nothing was hit), go with the estimator's
+  dead-reckoning pose to the wall finder (csom_mapper/core/wall_heading.py); each wall it
+  completes is a heading for `update_wall_heading`, and the position is taken again. Without
+  odometry there is no dead reckoning and no wall. The learnt axes are said once.
 - Continuity: every observation says whether the pose moved continuously since the one
   before (`Observation.continuous`). In 'fused' it is False right after the estimator was
   re-initialised (a jump of the estimate, which must link nothing), and observations are
