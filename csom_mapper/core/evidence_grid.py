@@ -144,18 +144,7 @@ class PyEvidenceGrid:
              swept: Iterable[tuple[int, int]]) -> None:
         """Replace the evidence by a snapshot's: (i, j, hits) and (i, j) cells."""
         self.clear()
-        for i, j, n in obstacles:
-            if _keyable(i, j):
-                self.walls[_key(i, j)] = n
-            else:
-                self._far_walls[(i, j)] = n
-        for i, j in swept:
-            if _keyable(i, j):
-                self.swept.add(_key(i, j))
-            else:
-                self._far_swept.add((i, j))
-        self.active = bool(self)
-        self.has_walls = bool(self.walls or self._far_walls)
+        self.add_cells(obstacles, swept)
 
     def add_cells(self, obstacles: Iterable[tuple[int, int, int]],
                   swept: Iterable[tuple[int, int]]) -> None:
