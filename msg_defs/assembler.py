@@ -458,14 +458,16 @@ class ObservationAssembler:
         for key, angle in self._ir_angles.items():
             r = self._range.get(key, math.inf)
             hits.append((key, angle, offset + max(r, 0.0) if math.isfinite(r) else None))
-        for wall in self._walls.observe(est.stamp, local, hits, est.yaw, est.cov[2][2]):
+        walls = self._walls.observe(est.stamp, local, hits, est.yaw, est.cov[2][2])
+        for wall in walls:
             self._estimator.update_wall_heading(est.stamp, wall.yaw, wall.variance)
         if not self._axis_said and self._walls.axis is not None:
             self._axis_said = True
             self._note(f"walls: the building's axes at {math.degrees(self._walls.axis):.1f} "
                        f'deg, the heading held to its walls from here')
-        est = self._estimator.state()
-        self.position = (est.x, est.y, 0.0)
+        if walls:
+            est = self._estimator.state()
+            self.position = (est.x, est.y, 0.0)
 
     def _hits(self) -> ObstacleSighting | None:
         """The points the latest IR readings hit, in the map frame (None: no yaw, no geometry)."""

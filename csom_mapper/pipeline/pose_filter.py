@@ -348,11 +348,10 @@ class PoseFilter:
         self._fix_gate = chi2_quantile(p.gate_probability, 2)
         self._yaw_gate = chi2_quantile(p.gate_probability, 1)
         self._bias_share = p.gps_bias_share
-        # the share's estimate: the last fix and the position after it (both None when the
-        # next fix makes no pair), and the squared white differences of the window
+        # the share's estimate: the last accepted fix, the dead reckoning then and the cap of
+        # its squares (None when the next fix makes no pair), and the window's white squares
         self._pair_from: tuple[float, float, float, float, float, float] | None = None
         self._white_sq: deque[float] = deque(maxlen=2 * p.gps_share_window)
-        self._dead_east = self._dead_north = 0.0  # the odometry's motion summed (m, in map)
         self._share_taken = 0.0  # the bias's share of the last fix's variance
         # the robot's dead reckoning alone (the filter's motion, never its updates): a frame
         # that drifts over minutes but holds over seconds, for shapes seen along the way
@@ -460,8 +459,6 @@ class PoseFilter:
         r2[2] += qtt
         self._x += mx
         self._y += my
-        self._dead_east += mx
-        self._dead_north += my
         self._yaw = _wrap(self._yaw + dyaw)
         lc, ls = math.cos(self._local_yaw), math.sin(self._local_yaw)
         self._local_x += lc * dx - ls * dy
@@ -583,7 +580,7 @@ class PoseFilter:
             # a white difference is two draws of at most the reported variance: one beyond
             # the 1-dof gate of that is no white noise (an outlier the fix gate let through)
             cap = self._yaw_gate * (r[0] + r[2])
-            self._pair_from = (stamp, east, north, self._dead_east, self._dead_north, cap)
+            self._pair_from = (stamp, east, north, self._local_x, self._local_y, cap)
         self._counts['gps_accepted'] += 1
         return UpdateResult(True, d2, False)
 
@@ -797,11 +794,15 @@ class PoseFilter:
         last, self._pair_from = self._pair_from, None
         if last is None or not carried:
             return
-        t0, e0, n0, de0, dn0, cap = last
+        t0, e0, n0, lx0, ly0, cap = last
         if stamp - t0 > _PAIR_GAP:
             return
-        self._white_sq.append(min(cap, ((east - e0) - (self._dead_east - de0)) ** 2))
-        self._white_sq.append(min(cap, ((north - n0) - (self._dead_north - dn0)) ** 2))
+        # the dead reckoning's motion since, turned from its frame into `map`
+        turn = self._yaw - self._local_yaw
+        c, s = math.cos(turn), math.sin(turn)
+        lx, ly = self._local_x - lx0, self._local_y - ly0
+        self._white_sq.append(min(cap, ((east - e0) - (c * lx - s * ly)) ** 2))
+        self._white_sq.append(min(cap, ((north - n0) - (s * lx + c * ly)) ** 2))
 
     def _estimated_share(self, r: tuple[float, float, float]) -> float:
         """The bias's share of this fix's reported variance: 1 - white / reported, the white
