@@ -89,8 +89,10 @@
     gps_bias_tau: 30.0
     # for 'fused' with odometry: estimate the bias's share from the last this many pairs of consecutive fixes (their difference less the odometry between them is white noise); 0 = gps_bias_share throughout (an integer in [0, 100000])
     gps_share_window: 0
-    # for 'fused': the IR's hits along straight walls as a heading reference (walls run along the building's axes, 90 degrees apart: csom_mapper/core/wall_heading.py): 'off', 'auto' (the axes learnt from the first walls) or 'axis' (the axes at wall_axis) (one of 'off', 'auto', 'axis')
+    # for 'fused': the IR's hits along straight walls as a heading reference (walls run along the building's axes, 90 degrees apart: csom_mapper/core/wall_heading.py): 'off', 'auto' (the axes learnt from the first walls), 'auto_state' (learnt, then estimated by the fused pose as a state) or 'axis' (the axes at wall_axis) (one of 'off', 'auto', 'auto_state', 'axis')
     wall_heading: 'auto'
+    # for 'fused' with wall_heading: a wall seen again measures the position along its normal against where it was kept (loop closures in one dimension: csom_mapper/core/wall_map.py)
+    wall_position: false
     # for wall_heading 'axis': the building's axes (deg from east, counter-clockwise; they repeat every 90) (a number in [-360, 360])
     wall_axis: 0.0
     # for 'fused': which fields of the Odometry are used, as robot_localization's odom0_config: 'pose' (x, y, yaw, by their increments), 'twist' (vx, vy, vyaw integrated in child_frame_id, base_link when empty), 'twist_yaw' (vx, vy along the pose's yaw) or 'auto' (the pose, unless its position never moves while the twist drives; see csom_mapper/pipeline/twist_odometry.py) (one of 'auto', 'pose', 'twist', 'twist_yaw')

@@ -44,7 +44,9 @@ Decisions (the paper is silent on these):
   distances from base_link (None where nothing was hit), go with the estimator's
   dead-reckoning pose to the wall finder (csom_mapper/core/wall_heading.py); each wall it
   completes is a heading for `update_wall_heading`, and the position is taken again. Without
-  odometry there is no dead reckoning and no wall. The learnt axes are said once.
+  odometry there is no dead reckoning and no wall. The learnt axes are said once, and go to
+  the estimator as a state of its own (`learn_wall_axis`); the finder then follows the
+  estimator's axis (`follow`).
 - Continuity: every observation says whether the pose moved continuously since the one
   before (`Observation.continuous`). In 'fused' it is False right after the estimator was
   re-initialised (a jump of the estimate, which must link nothing), and observations are
@@ -250,9 +252,28 @@ class WallHeadingFinder(Protocol):
     @property
     def walls(self) -> int: ...
 
+    @property
+    def learnt(self) -> bool: ...
+
+    @property
+    def axis_variance(self) -> float: ...
+
+    def follow(self, axis: float) -> None: ...
+
     def observe(self, stamp: float, local: tuple[float, float, float],
                 hits: list[tuple[str, float, float | None]], map_yaw: float,
                 yaw_variance: float) -> Sequence[Any]: ...
+
+
+class WallMapper(Protocol):
+    """The walls seen, kept in `map`, and the offset a wall seen again measures
+    (csom_mapper/core/wall_map.py)."""
+
+    def observe(self, stamp: float, direction: float, centre: tuple[float, float],
+                half_span: float, robot: tuple[float, float], variance: float) -> Any: ...
+
+    @property
+    def matched(self) -> int: ...
 
 
 class PoseEstimator(Protocol):
@@ -270,8 +291,15 @@ class PoseEstimator(Protocol):
 
     def update_heading(self, stamp: float, yaw: float, variance: float) -> UpdateOutcome: ...
 
-    def update_wall_heading(self, stamp: float, yaw: float,
-                            variance: float) -> UpdateOutcome: ...
+    def update_wall_heading(self, stamp: float, yaw: float, variance: float,
+                            axis: float | None = None) -> UpdateOutcome: ...
+
+    def learn_wall_axis(self, axis: float, variance: float) -> None: ...
+
+    def update_wall_offset(self, stamp: float, normal: float, innovation: float,
+                           variance: float) -> UpdateOutcome: ...
+
+    def wall_axis(self) -> tuple[float, float] | None: ...
 
     def predict_turn(self, stamp: float, turn: float) -> bool: ...
 
@@ -322,7 +350,8 @@ class ObservationAssembler:
     def __init__(self, options: AssemblerOptions, *,
                  pose_estimator: PoseEstimator | None = None,
                  odometry_fields: OdometryFieldChooser | None = None,
-                 wall_heading: WallHeadingFinder | None = None) -> None:
+                 wall_heading: WallHeadingFinder | None = None,
+                 wall_map: WallMapper | None = None) -> None:
         if options.pose_source == 'fused' and pose_estimator is None:
             raise ValueError("pose_source 'fused' needs a pose_estimator")
         self.options = options
@@ -345,6 +374,7 @@ class ObservationAssembler:
         self._estimator = pose_estimator if options.pose_source == 'fused' else None
         self._odometry_fields = odometry_fields if self._estimator is not None else None
         self._walls = wall_heading if self._estimator is not None else None
+        self._wall_map = wall_map if self._walls is not None else None
         self._axis_said = False
         self._gps_fallback_var = options.gps_fallback_sigma * options.gps_fallback_sigma
         self._yaw_fallback_var = options.yaw_fallback_sigma * options.yaw_fallback_sigma
@@ -361,6 +391,11 @@ class ObservationAssembler:
         self.notes: list[str] = []
         self._gamma: dict[str, float] = {}
         self._fresh: set[str] = set()
+
+    @property
+    def wall_map(self) -> WallMapper | None:
+        """The walls kept for the position (`wall_position`; None: off)."""
+        return self._wall_map
 
     @property
     def wall_heading(self) -> WallHeadingFinder | None:
@@ -458,9 +493,18 @@ class ObservationAssembler:
         for key, angle in self._ir_angles.items():
             r = self._range.get(key, math.inf)
             hits.append((key, angle, offset + max(r, 0.0) if math.isfinite(r) else None))
+        held = self._estimator.wall_axis()
+        if held is not None:  # a learnt axis as the filter now has it
+            self._walls.follow(held[0])
         walls = self._walls.observe(est.stamp, local, hits, est.yaw, est.cov[2][2])
         for wall in walls:
-            self._estimator.update_wall_heading(est.stamp, wall.yaw, wall.variance)
+            self._estimator.update_wall_heading(est.stamp, wall.yaw, wall.variance, wall.axis)
+        if walls and self._wall_map is not None:
+            self._wall_offsets(walls, local)
+        if held is None and self._walls.learnt:
+            axis = self._walls.axis
+            assert axis is not None
+            self._estimator.learn_wall_axis(axis, self._walls.axis_variance)
         if not self._axis_said and self._walls.axis is not None:
             self._axis_said = True
             self._note(f"walls: the building's axes at {math.degrees(self._walls.axis):.1f} "
@@ -468,6 +512,28 @@ class ObservationAssembler:
         if walls:
             est = self._estimator.state()
             self.position = (est.x, est.y, 0.0)
+
+    def _wall_offsets(self, walls: Sequence[Any], local: tuple[float, float, float]) -> None:
+        """Each wall, put in `map` by the pose now, to the wall map; a wall seen again is the
+        position's offset along its normal for the estimator."""
+        assert self._estimator is not None and self._wall_map is not None
+        lx, ly, lyaw = local
+        for wall in walls:
+            est = self._estimator.state()
+            turn = est.yaw - lyaw
+            c, s = math.cos(turn), math.sin(turn)
+            ex, ey = wall.local_centre[0] - lx, wall.local_centre[1] - ly
+            centre = (est.x + c * ex - s * ey, est.y + s * ex + c * ey)
+            direction = wall.local_direction + turn
+            nx, ny = -math.sin(direction), math.cos(direction)
+            cov = est.cov
+            variance = (nx * nx * cov[0][0] + 2.0 * nx * ny * cov[0][1]
+                        + ny * ny * cov[1][1])
+            found = self._wall_map.observe(est.stamp, direction, centre, wall.half_span,
+                                           (est.x, est.y), variance)
+            if found is not None:
+                self._estimator.update_wall_offset(est.stamp, found.normal, found.innovation,
+                                                   found.variance)
 
     def _hits(self) -> ObstacleSighting | None:
         """The points the latest IR readings hit, in the map frame (None: no yaw, no geometry)."""

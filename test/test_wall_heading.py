@@ -125,6 +125,99 @@ def test_the_filter_takes_a_wall_heading_and_gates_one_off_the_axes() -> None:
     assert (counts.heading_accepted, counts.yaw_resets) == (0, 0)
 
 
+def test_a_learnt_axis_says_so_and_follows_the_filter() -> None:
+    """'auto_state': a learnt axis is `learnt`, its variance the walls' scatter over their
+    number (at least wall_sigma's), and it follows the filter's estimate; 'auto' keeps its
+    axis; given axes are exact and stay."""
+    kept = WallHeading(WallHeadingParams(learn_lines=3))  # 'auto': learnt and kept
+    drive_along(kept, 0.4, steps=120)
+    assert kept.axis is not None and not kept.learnt
+    kept.follow(0.3)
+    assert kept.axis == pytest.approx(0.0, abs=1e-9)
+    finder = WallHeading(WallHeadingParams(learn_lines=3), as_state=True)  # 'auto_state'
+    assert not finder.learnt
+    drive_along(finder, 0.4, steps=120)
+    assert finder.learnt and finder.axis == pytest.approx(0.0, abs=1e-9)
+    assert finder.axis_variance == pytest.approx(math.radians(1.0) ** 2 / 3, rel=1e-9)
+    finder.follow(-0.01)  # the filter's axis, just below 0: the axes repeat every right angle
+    assert finder.axis == pytest.approx(LEFT - 0.01, abs=1e-12)
+    walls = drive_along(finder, 0.4, map_yaw=0.02, start=20.0)
+    assert walls and all(w.axis == finder.axis for w in walls)
+    given = WallHeading(axis_deg=10.0, as_state=True)
+    given.follow(0.3)
+    assert not given.learnt and given.axis == pytest.approx(math.radians(10.0))
+    assert given.axis_variance == 0.0
+
+
+def _filter_off_by(error: float, sigma: float) -> PoseFilter:
+    """A filter at rest whose heading is `error` rad off the truth (0), with that sigma."""
+    f = PoseFilter(PoseFilterParams())
+    f.start_at(0.0, 0.0, 0.0, 0.01)
+    f.predict_odometry(0.0, 0.0, 0.0, 0.0)
+    f.update_yaw(0.0, error, sigma * sigma)
+    return f
+
+
+def test_a_learnt_axis_is_a_state_that_what_corrects_the_heading_corrects() -> None:
+    """Walls learnt while the heading was 1 degree off give an axis 1 degree off. As a state
+    (its error the heading's) the walls hold the heading only against it, and headings that
+    know better (here absolute ones, as the GPS course along a long leg is) bring both back;
+    a fixed axis would hold the heading near its own error."""
+    off, sigma = math.radians(1.0), math.radians(1.5)
+    true_headings = [(0.1 * k, 0.0) for k in range(1, 200)]
+
+    def run(as_state: bool) -> PoseFilter:
+        f = _filter_off_by(off, sigma)
+        axis = off  # a wall along the true axis, turned into map by the heading off by `off`
+        if as_state:
+            f.learn_wall_axis(axis, math.radians(1.0) ** 2 / 8)
+            held = f.wall_axis()
+            assert held is not None and held[0] == pytest.approx(off)
+            # the axis's error is the heading's: yaw - axis is known to the scatter alone
+            pm = f._covariance
+            assert pm[2][2] - 2 * pm[2][7] + pm[7][7] == pytest.approx(
+                math.radians(1.0) ** 2 / 8)
+        for stamp, truth in true_headings:
+            f.predict_odometry(stamp, 0.0, 0.0, 0.0)
+            # the wall's direction against the robot is the truth's: yaw_m = axis - 0
+            assert f.update_wall_heading(stamp, axis, math.radians(1.0) ** 2, axis).accepted
+            f.update_yaw(stamp, truth, math.radians(3.0) ** 2)
+        return f
+
+    held = run(True)
+    axis = held.wall_axis()
+    assert axis is not None
+    assert abs(math.remainder(axis[0], LEFT)) < math.radians(0.1)
+    assert abs(held.state().yaw) < math.radians(0.1)
+    fixed = run(False)
+    assert fixed.wall_axis() is None
+    assert fixed.state().yaw > math.radians(0.3)  # the fixed axis holds it off
+
+
+def test_the_axis_state_is_taken_once_and_checked() -> None:
+    """A second `learn_wall_axis` is ignored; a bad variance or a NaN axis is refused."""
+    from csom_mapper.pipeline.pose_filter import PoseFilterError
+    f = _filter_off_by(0.0, 0.01)
+    with pytest.raises(PoseFilterError, match='variance'):
+        f.learn_wall_axis(0.0, -1.0)
+    with pytest.raises(PoseFilterError):
+        f.learn_wall_axis(math.nan, 0.0)
+    assert f.wall_axis() is None
+    f.learn_wall_axis(0.1, 1e-5)
+    f.learn_wall_axis(0.5, 1e-5)
+    held = f.wall_axis()
+    assert held is not None and held[0] == pytest.approx(0.1)
+    # the position's reset from a fix keeps the axis's block with the heading's
+    f.update_gps(1.0, 50.0, 50.0, [[0.01, 0.0], [0.0, 0.01]])
+    for k in range(6):
+        f.predict_odometry(1.0 + k, 0.0, 0.0, 0.0)
+        f.update_gps(1.0 + k, 50.0, 50.0, [[0.01, 0.0], [0.0, 0.01]])
+    assert f.counters().gps_resets >= 1
+    again = f.wall_axis()
+    assert again is not None and again[1] == pytest.approx(held[1])
+    assert len(f._covariance) == 8 and all(len(row) == 8 for row in f._covariance)
+
+
 def test_the_local_pose_is_the_motion_alone() -> None:
     """The dead-reckoning frame follows the odometry and the gyro, never a fix's correction."""
     f = PoseFilter(PoseFilterParams())

@@ -30,7 +30,10 @@ How:
   `learn_lines` walls' directions in `map`, taken only while the heading's sigma is within
   `learn_yaw_sigma` degrees (early in a run, before the gyro drifted): the circular mean
   (of four times the angle) of the largest set of them that agree within 3 degrees, once it
-  holds half of them.
+  holds half of them. A learnt axis carries the heading's error while its walls were seen;
+  'auto' keeps it, 'auto_state' gives it to the pose filter as a state whose error is the
+  heading's (`learnt`, `axis_variance`, `follow`; pipeline/pose_filter.py, Walls), which
+  later fixes correct (docs/evaluation.md measures both).
 - A wall whose direction in `map` (its local direction turned by the map's yaw less the
   local yaw) is e off the nearest axis gives the heading measurement yaw - e, with the
   variance of its direction plus `wall_sigma`^2 (how far real walls stray from the axes).
@@ -51,8 +54,9 @@ from csom_mapper.core.param_spec import check_fields, param_field
 
 __all__ = ['WALL_HEADING_MODES', 'WallHeading', 'WallHeadingParams', 'WallSighting']
 
-#: the session's `wall_heading` setting: off, the axes learnt, or given (`wall_axis`)
-WALL_HEADING_MODES: Final = ('off', 'auto', 'axis')
+#: the session's `wall_heading` setting: off, the axes learnt (and kept, or estimated by the
+#: pose filter as a state), or given (`wall_axis`)
+WALL_HEADING_MODES: Final = ('off', 'auto', 'auto_state', 'axis')
 
 _QUARTER: Final = 0.5 * math.pi
 _LEARN_TOLERANCE: Final = math.radians(3.0)  # walls of one axis agree within this when learnt
@@ -93,16 +97,21 @@ class WallHeadingParams:
 
 
 class WallSighting(NamedTuple):
-    """A wall seen: the heading it measures (rad, in `map`) and that measurement's variance
-    (rad^2), with the wall's direction in the dead-reckoning frame (rad, in [0, pi))."""
+    """A wall seen: the heading it measures (rad, in `map`) against the axis `axis` (rad) and
+    that measurement's variance (rad^2), with the wall's direction in the dead-reckoning
+    frame (rad, in [0, pi))."""
 
     yaw: float
     variance: float
     local_direction: float
+    axis: float
+    local_centre: tuple[float, float] = (0.0, 0.0)  # m: its hits' mean, dead-reckoning frame
+    half_span: float = 0.0  # m: half its length
 
 
 class _Fit(NamedTuple):
     direction: float  # rad in [0, pi)
+    centre: tuple[float, float]  # m: the points' mean
     span: float  # m
     residual: float  # m, RMS
     worst: float  # m, the farthest hit from the line
@@ -122,7 +131,8 @@ def _fit(points: deque[tuple[float, float, float]]) -> _Fit:
     along = [(p[1] - mx) * c + (p[2] - my) * s for p in points]
     across = [(p[2] - my) * c - (p[1] - mx) * s for p in points]
     rms = math.sqrt(sum(a * a for a in across) / n)
-    return _Fit(direction % math.pi, max(along) - min(along), rms, max(map(abs, across)))
+    return _Fit(direction % math.pi, (mx, my), max(along) - min(along), rms,
+                max(map(abs, across)))
 
 
 def _off_axis(direction: float, axis: float) -> float:
@@ -135,9 +145,11 @@ class WallHeading:
     """Walls from the IR's hits, and the heading each one measures (module docstring)."""
 
     def __init__(self, params: WallHeadingParams | None = None, *,
-                 axis_deg: float | None = None) -> None:
+                 axis_deg: float | None = None, as_state: bool = False) -> None:
         self.params = params if params is not None else WallHeadingParams()
         self._axis = None if axis_deg is None else math.radians(axis_deg) % _QUARTER
+        self._axis_variance = 0.0  # rad^2: a learnt axis's scatter (given axes are exact)
+        self._as_state = as_state and axis_deg is None
         self._learnt: list[float] = []
         self._beams: dict[str, deque[tuple[float, float, float]]] = {}
         self.walls = 0  # walls seen (a fit that passed), whether or not the axes are known
@@ -146,6 +158,24 @@ class WallHeading:
     def axis(self) -> float | None:
         """The building's axis (rad, in [0, pi/2)), None until learnt."""
         return self._axis
+
+    @property
+    def learnt(self) -> bool:
+        """Whether the axis was learnt from walls for the pose filter to estimate ('auto_state':
+        it carries the heading's error while they were seen; `follow`)."""
+        return self._as_state and self._axis is not None
+
+    @property
+    def axis_variance(self) -> float:
+        """A learnt axis's variance (rad^2) beyond the heading's error while it was learnt:
+        the scatter of its walls' directions over their number; 0 for given axes."""
+        return self._axis_variance
+
+    def follow(self, axis: float) -> None:
+        """A learnt axis as the pose filter now estimates it (rad): later walls are taken
+        against it. Ignored unless `learnt`."""
+        if self.learnt:
+            self._axis = axis % _QUARTER
 
     def observe(self, stamp: float, local: tuple[float, float, float],
                 hits: list[tuple[str, float, float | None]], map_yaw: float,
@@ -157,7 +187,7 @@ class WallHeading:
         are unknown)."""
         p = self.params
         lx, ly, lyaw = local
-        found: list[tuple[float, float]] = []  # (local direction, its variance)
+        found: list[tuple[_Fit, float]] = []  # (the line, its direction's variance)
         for beam, angle, distance in hits:
             points = self._beams.setdefault(beam, deque())
             if distance is None:
@@ -179,20 +209,26 @@ class WallHeading:
             if fit.span < p.min_span:
                 continue
             sigma = max(fit.residual, p.range_sigma)
-            found.append((fit.direction, 12.0 * sigma * sigma / (len(points) * fit.span ** 2)))
+            found.append((fit, 12.0 * sigma * sigma / (len(points) * fit.span ** 2)))
             points.clear()
             self.walls += 1
-        out = []
+        out: list[WallSighting] = []
         turn = map_yaw - lyaw
-        for direction, variance in found:
+        axis = self._axis
+        for fit, variance in found:
+            direction = fit.direction
             in_map = (direction + turn) % math.pi
-            if self._axis is None:
-                if yaw_variance <= math.radians(p.learn_yaw_sigma) ** 2:
+            if axis is None:
+                if self._axis is None and yaw_variance <= math.radians(p.learn_yaw_sigma) ** 2:
                     self._learn(in_map)
+                # this set's later walls measure against axes just learnt, unless the filter
+                # is to estimate them: it takes them after this set
+                if not self._as_state:
+                    axis = self._axis
                 continue
-            error = _off_axis(in_map, self._axis)
-            out.append(WallSighting(map_yaw - error,
-                                    variance + math.radians(p.wall_sigma) ** 2, direction))
+            error = _off_axis(in_map, axis)
+            out.append(WallSighting(map_yaw - error, variance + math.radians(p.wall_sigma) ** 2,
+                                    direction, axis, fit.centre, 0.5 * fit.span))
         return out
 
     def _learn(self, direction: float) -> None:
@@ -213,4 +249,8 @@ class WallHeading:
             return
         s = sum(math.sin(4.0 * d) for d in best)
         c = sum(math.cos(4.0 * d) for d in best)
-        self._axis = (0.25 * math.atan2(s, c)) % _QUARTER
+        axis = (0.25 * math.atan2(s, c)) % _QUARTER
+        # each wall strays from the axis by wall_sigma (or by what their scatter shows)
+        scatter = sum(_off_axis(d, axis) ** 2 for d in best) / max(len(best) - 1, 1)
+        self._axis_variance = max(scatter, math.radians(self.params.wall_sigma) ** 2) / len(best)
+        self._axis = axis

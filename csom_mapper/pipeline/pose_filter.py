@@ -120,6 +120,18 @@ transform (`map_from_odom`). The decisions:
   beam for a minute agrees with itself the whole time. An accepted one pulls the heading, and
   through the heading's covariance with the gyro's bias and scale states it also corrects
   them.
+- Walls (`update_wall_heading`, core/wall_heading.py). A wall along one of the building's
+  axes measures the heading against the axis; gated like the magnetometer, never a run. Given
+  axes (the building's plan) are exact: the wall is then an absolute yaw. Learnt axes are
+  not: they are the walls' directions turned into `map` by the heading while they were seen,
+  so they carry that heading's error, and walls held to them would hold every later heading
+  to it (a learnt axis 1 degree off bent a large world's map by a degree for 20 minutes).
+  So a learnt axis becomes an eighth state, added as landmarks are in EKF SLAM
+  (`learn_wall_axis`): its covariance row is the yaw's, its variance the yaw's plus the
+  walls' scatter; a wall then measures yaw - axis (its innovation's variance at first only
+  that scatter plus its own), and what corrects the heading later (the GPS course along a
+  long leg) corrects the axis through their covariance. Until then the filter has seven
+  states, bit for bit the same.
 - Initialisation. `start_at` puts the robot at a known place (the entrance, when the datum is
   known: csom_mapper's map starts there); else the first fix sets the position and its
   covariance; before either, `initialised` is False and x, y are dead reckoning from (0, 0).
@@ -129,7 +141,7 @@ transform (`map_from_odom`). The decisions:
   stamp earlier than the previous input's (equal is allowed), a covariance of the wrong shape,
   asymmetric or not positive semi-definite (odometry) or not positive definite (fix, yaw). A
   fix that fails the gate is not bad input: it is a rejected `UpdateResult`.
-- Speed. The state in Python floats and the 7x7 covariance as rows of Python floats, updated
+- Speed. The state in Python floats and the 7x7 (8x8) covariance as rows of Python floats, updated
   by row and column operations rather than matrix products (the prediction's F P F^T is one
   row and one column operation); only a fix's update (5 Hz) goes through numpy. Measured here
   (CPython 3.11, machine busy): ~10 us a prediction and ~6 us a yaw, where the same
@@ -163,6 +175,7 @@ _PAIR_GAP: Final = 2.0  # s: two fixes further apart make no pair for the share'
 _PAIRS_NEEDED: Final = 20  # pairs before the estimated share replaces the prior
 _MAX_SHARE: Final = 0.99  # gps_bias_share's own upper bound
 _N: Final = 7  # states: x, y, yaw, GPS bias east, north, gyro bias, gyro scale error
+_AXIS: Final = 7  # the eighth, the building's axis, once learnt (`learn_wall_axis`)
 
 
 class PoseFilterError(CsomError, ValueError):
@@ -297,6 +310,8 @@ class FilterCounters(NamedTuple):
     heading_rejected: int = 0
     wall_accepted: int = 0
     wall_rejected: int = 0
+    wall_offset_accepted: int = 0
+    wall_offset_rejected: int = 0
 
 
 class _Run(NamedTuple):
@@ -366,6 +381,8 @@ class PoseFilter:
         self._gyro_bias = 0.0  # rad/s, the sixth state: it joins at the first turn input
         self._gyro_scale = 0.0  # the gyro's scale error (a fraction), the seventh: with it
         self._gyro_known = False
+        self._axis = 0.0  # rad: the building's axis, the eighth state once learnt
+        self._axis_known = False
         self._turn_stamp: float | None = None  # the last turn input's stamp
         self._bias_covariance = ((0.0, 0.0), (0.0, 0.0))  # the bias's stationary covariance
         self._bias_known = False  # its prior is set at the first fix (from that fix's covariance)
@@ -395,8 +412,8 @@ class PoseFilter:
         self._age_bias(stamp)
         self._x, self._y = x, y
         pm = self._covariance
-        pm[0][:] = [0.0] * _N
-        pm[1][:] = [0.0] * _N
+        pm[0][:] = [0.0] * len(pm)
+        pm[1][:] = [0.0] * len(pm)
         for row in pm:
             row[0] = row[1] = 0.0
         pm[0][0] = pm[1][1] = variance
@@ -441,7 +458,7 @@ class PoseFilter:
         # P = F P F^T, F the identity but for d(x, y)/d(yaw) = (-my, mx): a row and a column op
         pm = self._covariance
         r0, r1, r2 = pm[0], pm[1], pm[2]
-        for j in range(_N):
+        for j in range(len(pm)):
             r0[j] -= my * r2[j]
             r1[j] += mx * r2[j]
         for row in pm:
@@ -490,7 +507,7 @@ class PoseFilter:
         # P = F P F^T, F the identity but for d(yaw)/d(gyro bias) = -dt and d(yaw)/d(scale
         # error) = -turn: a row and a column op
         r2, r5, r6 = pm[2], pm[5], pm[6]
-        for j in range(_N):
+        for j in range(len(pm)):
             r2[j] -= dt * r5[j] + turn * r6[j]
         for row in pm:
             row[2] -= dt * row[5] + turn * row[6]
@@ -527,16 +544,19 @@ class PoseFilter:
                 self._bias_known = True
                 for row in (*self._covariance[:3], *self._covariance[5:]):
                     row[3:5] = (0.0, 0.0)
-                self._covariance[3] = [0.0, 0.0, 0.0, *self._bias_covariance[0], 0.0, 0.0]
-                self._covariance[4] = [0.0, 0.0, 0.0, *self._bias_covariance[1], 0.0, 0.0]
+                tail = [0.0] * (len(self._covariance) - 5)
+                self._covariance[3] = [0.0, 0.0, 0.0, *self._bias_covariance[0], *tail]
+                self._covariance[4] = [0.0, 0.0, 0.0, *self._bias_covariance[1], *tail]
         if not self._initialised:
             self._reset_to_fix(stamp, east, north, rw)
             self._counts['gps_resets'] += 1
             return UpdateResult(True, 0.0, True)
         # until the gyro bias joins (the first turn input) its row and column are zero: the
-        # update runs on the first five states, the same products as a 5-state filter's
-        n = _N if self._gyro_known else 5
-        pm = np.array(self._covariance if n == _N else [row[:5] for row in self._covariance[:5]])
+        # update runs on the first five states, the same products as a 5-state filter's (the
+        # axis, once learnt, joins with the gyro's two, zero or not)
+        size = len(self._covariance)
+        n = size if self._gyro_known or size > _N else 5
+        pm = np.array(self._covariance if n == size else [row[:5] for row in self._covariance[:5]])
         # the fix sees position + bias: H = [I2, 0, I2, 0]
         pht = pm[:, 0:2] + pm[:, 3:5]
         hph = pht[0:2] + pht[3:5]
@@ -569,11 +589,13 @@ class PoseFilter:
         if dbg:
             self._gyro_bias += dbg[0]
             self._gyro_scale += dbg[1]
+            if len(dbg) > 2:
+                self._axis += dbg[2]
         pm -= gain @ pht.T
         pm += pm.T
         pm *= 0.5
         rows = pm.tolist()
-        self._covariance = rows if n == _N else (
+        self._covariance = rows if n == size else (
             [[*row, 0.0, 0.0] for row in rows] + [[0.0] * _N, [0.0] * _N])
         self._gps_run = None
         if estimating and carried:
@@ -588,10 +610,80 @@ class PoseFilter:
         """An absolute yaw in `map` (rad, e.g. an ENU IMU orientation) with its variance."""
         return self._update_yaw(stamp, yaw, variance, heading=False)
 
-    def update_wall_heading(self, stamp: float, yaw: float, variance: float) -> UpdateResult:
-        """A heading from a wall along one of the building's axes (pipeline/wall_heading.py):
-        gated as a yaw, but never a run (a wall off the axes must not re-initialise the yaw)."""
+    def update_wall_heading(self, stamp: float, yaw: float, variance: float,
+                            axis: float | None = None) -> UpdateResult:
+        """A heading from a wall along one of the building's axes (core/wall_heading.py):
+        gated as a yaw, but never a run (a wall off the axes must not re-initialise the yaw).
+        Once the axis is a state (`learn_wall_axis`) the wall measures the heading against
+        it (H = yaw - axis), and `axis` is the one the wall's `yaw` was taken against (rad,
+        it is moved to the state's)."""
+        if self._axis_known and axis is not None:
+            (axis,) = _finite('wall axis', axis)
+            quarter = 0.5 * math.pi  # the axes repeat every right angle
+            yaw += (self._axis - axis + 0.5 * quarter) % quarter - 0.5 * quarter
         return self._update_yaw(stamp, yaw, variance, heading=True, counter='wall')
+
+    def update_wall_offset(self, stamp: float, normal: float, innovation: float,
+                           variance: float) -> UpdateResult:
+        """A wall seen again (core/wall_map.py): the position's error along the unit normal
+        (cos normal, sin normal) is `innovation` (m) with `variance` (m^2); H = n^T on the
+        position. Gated (1 dof); a refused one is counted and never starts a run."""
+        stamp = self._checked_stamp(stamp)
+        normal, innovation, variance = _finite('wall offset', normal, innovation, variance)
+        if not variance > 0.0:
+            raise PoseFilterError(f'wall offset variance must be positive, got {variance!r}')
+        self._stamp = stamp
+        self._propagate_without_odometry(stamp)
+        self._age_bias(stamp)
+        pm = self._covariance
+        nx, ny = math.cos(normal), math.sin(normal)
+        col = [row[0] * nx + row[1] * ny for row in pm]
+        s = col[0] * nx + col[1] * ny + variance
+        d2 = innovation * innovation / s
+        if d2 > self._yaw_gate:
+            self._counts['wall_offset_rejected'] += 1
+            return UpdateResult(False, d2, False)
+        gain = [c / s for c in col]
+        dx, dy, dyaw, dbx, dby, dbg, dks, *daxis = (g * innovation for g in gain)
+        if daxis:
+            self._axis += daxis[0]
+        self._x += dx
+        self._y += dy
+        self._yaw = _wrap(self._yaw + dyaw)
+        self._bias_east += dbx
+        self._bias_north += dby
+        self._gyro_bias += dbg
+        self._gyro_scale += dks
+        for g, row in zip(gain, pm, strict=True):
+            for j in range(len(pm)):
+                row[j] -= g * col[j]
+        self._counts['wall_offset_accepted'] += 1
+        return UpdateResult(True, d2, False)
+
+    def learn_wall_axis(self, axis: float, variance: float) -> None:
+        """The building's axis (rad, in `map`), learnt from walls turned into `map` by the
+        heading now, becomes the eighth state: its error is the heading's (its covariance
+        row is the yaw's) plus `variance` (rad^2, the walls' own scatter). Later walls then
+        measure the heading against it, and the fixes that correct the heading correct it
+        too (module docstring, Walls). Once only; a second call is ignored."""
+        (axis, variance) = _finite('wall axis', axis, variance)
+        if not variance >= 0.0:
+            raise PoseFilterError(f'wall axis variance must not be negative, got {variance!r}')
+        if self._axis_known:
+            return
+        pm = self._covariance
+        for row in pm:
+            row.append(row[2])
+        pm.append([*pm[2][:_N], pm[2][2] + variance])
+        self._axis = axis
+        self._axis_known = True
+
+    def wall_axis(self) -> tuple[float, float] | None:
+        """The building's axis as the filter holds it (rad, in [0, pi/2)) and its variance;
+        None until `learn_wall_axis`."""
+        if not self._axis_known:
+            return None
+        return (self._axis % (0.5 * math.pi), self._covariance[_AXIS][_AXIS])
 
     def update_heading(self, stamp: float, yaw: float, variance: float) -> UpdateResult:
         """A magnetometer's absolute heading in `map` (rad) with its variance: gated as a yaw,
@@ -610,7 +702,9 @@ class PoseFilter:
         self._propagate_without_odometry(stamp)
         self._age_bias(stamp)
         pm = self._covariance
-        ptt = pm[2][2]
+        # a wall against the axis state measures yaw - axis: H = e_yaw - e_axis
+        against = counter == 'wall' and self._axis_known
+        ptt = pm[2][2] - 2.0 * pm[2][_AXIS] + pm[_AXIS][_AXIS] if against else pm[2][2]
         nu = _wrap(yaw - self._yaw)
         s = ptt + variance
         d2 = nu * nu / s
@@ -629,7 +723,7 @@ class PoseFilter:
                 self._counts['yaw_rejected'] += 1
                 return UpdateResult(False, d2, False)
             self._yaw = _wrap(yaw)
-            pm[2][:] = [0.0] * _N
+            pm[2][:] = [0.0] * len(pm)
             for row in pm:
                 row[2] = 0.0
             pm[2][2] = variance
@@ -637,9 +731,11 @@ class PoseFilter:
             self._yaw_measured = True
             self._counts['yaw_resets'] += 1
             return UpdateResult(True, d2, True)
-        col = [row[2] for row in pm]
+        col = [row[2] - row[_AXIS] for row in pm] if against else [row[2] for row in pm]
         gain = [c / s for c in col]
-        dx, dy, dyaw, dbx, dby, dbg, dks = (g * nu for g in gain)
+        dx, dy, dyaw, dbx, dby, dbg, dks, *daxis = (g * nu for g in gain)
+        if daxis:
+            self._axis += daxis[0]
         self._x += dx
         self._y += dy
         self._yaw = _wrap(self._yaw + dyaw)
@@ -648,7 +744,7 @@ class PoseFilter:
         self._gyro_bias += dbg
         self._gyro_scale += dks
         for g, row in zip(gain, pm, strict=True):
-            for j in range(_N):
+            for j in range(len(pm)):
                 row[j] -= g * col[j]
         self._yaw_measured = True
         if heading:
@@ -776,7 +872,7 @@ class PoseFilter:
         self._bias_north *= a
         pm = self._covariance
         for row in pm[3:5]:
-            for j in range(_N):
+            for j in range(len(pm)):
                 row[j] *= a
         for row in pm:
             row[3] *= a
@@ -843,13 +939,20 @@ class PoseFilter:
         pm = self._covariance
         # the heading and the gyro's states keep their block (yaw, bias, scale)
         (t2, t5, t6), (_, g5, g6), (_, _, k6) = ((pm[i][2], pm[i][5], pm[i][6]) for i in (2, 5, 6))
-        self._covariance = [[rw[0] + b00, rw[1] + b01, 0.0, -b00, -b01, 0.0, 0.0],
-                   [rw[1] + b10, rw[2] + b11, 0.0, -b10, -b11, 0.0, 0.0],
-                   [0.0, 0.0, t2, 0.0, 0.0, t5, t6],
-                   [-b00, -b01, 0.0, b00, b01, 0.0, 0.0],
-                   [-b10, -b11, 0.0, b10, b11, 0.0, 0.0],
-                   [0.0, 0.0, t5, 0.0, 0.0, g5, g6],
-                   [0.0, 0.0, t6, 0.0, 0.0, g6, k6]]
+        covariance = [[rw[0] + b00, rw[1] + b01, 0.0, -b00, -b01, 0.0, 0.0],
+                      [rw[1] + b10, rw[2] + b11, 0.0, -b10, -b11, 0.0, 0.0],
+                      [0.0, 0.0, t2, 0.0, 0.0, t5, t6],
+                      [-b00, -b01, 0.0, b00, b01, 0.0, 0.0],
+                      [-b10, -b11, 0.0, b10, b11, 0.0, 0.0],
+                      [0.0, 0.0, t5, 0.0, 0.0, g5, g6],
+                      [0.0, 0.0, t6, 0.0, 0.0, g6, k6]]
+        if self._axis_known:  # so does the axis, with the heading's and the gyro's
+            axis_row = [0.0, 0.0, pm[_AXIS][2], 0.0, 0.0, pm[_AXIS][5], pm[_AXIS][6],
+                        pm[_AXIS][_AXIS]]
+            for row, a in zip(covariance, axis_row, strict=False):
+                row.append(a)
+            covariance.append(axis_row)
+        self._covariance = covariance
         self._after_reset(stamp)
 
     def _after_reset(self, stamp: float) -> None:

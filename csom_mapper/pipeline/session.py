@@ -45,6 +45,7 @@ from csom_mapper.core.observation import CameraSighting, ObstacleSighting
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.core.wall_heading import WallHeading
+from csom_mapper.core.wall_map import WallMap
 from csom_mapper.pipeline.pose_filter import PoseEstimate, PoseFilter, PoseFilterParams
 from csom_mapper.pipeline.settings import (
     PERSON_SETTINGS,
@@ -107,6 +108,7 @@ class SessionOptions:
     gps_share_window: int = setting('gps_share_window').default
     wall_heading: str = setting('wall_heading').default
     wall_axis: float = setting('wall_axis').default
+    wall_position: bool = setting('wall_position').default
     odometry_fields: str = setting('odometry_fields').default
     odometry_speed_scale: float = setting('odometry_speed_scale').default
     odometry_speed_scale_auto: bool = setting('odometry_speed_scale_auto').default
@@ -223,7 +225,9 @@ class MappingSession:
             ir_offset=o.ir_offset, person=o.person, person_class=o.person_class,
         ), pose_estimator=self._pose_filter, odometry_fields=self.odometry_fields,
             wall_heading=None if o.wall_heading == 'off' else WallHeading(
-                axis_deg=o.wall_axis if o.wall_heading == 'axis' else None))
+                axis_deg=o.wall_axis if o.wall_heading == 'axis' else None,
+                as_state=o.wall_heading == 'auto_state'),
+            wall_map=WallMap() if o.wall_position else None)
 
     @property
     def rejections(self) -> dict[str, int]:
@@ -424,15 +428,24 @@ class MappingSession:
 
     def walls_report(self) -> dict[str, Any]:
         """The wall heading (`wall_heading`): walls seen, the headings the fused pose took
-        from them and refused, the building's axis (deg, None until learnt); empty when off."""
+        from them and refused, the building's axis and its sigma (deg, None until learnt; a
+        given axis is exact, a learnt one the filter's state); empty when off."""
         finder = self.assembler.wall_heading
         if finder is None or self._pose_filter is None:
             return {}
         counts = self._pose_filter.counters()
-        axis = finder.axis
+        held = self._pose_filter.wall_axis()  # a learnt axis, as the filter now holds it
+        axis = finder.axis if held is None else held[0]
+        offsets = {} if self.assembler.wall_map is None else {
+            'seen_again': self.assembler.wall_map.matched,
+            'offsets_accepted': counts.wall_offset_accepted,
+            'offsets_rejected': counts.wall_offset_rejected}
         return {'walls': finder.walls, 'accepted': counts.wall_accepted,
-                'rejected': counts.wall_rejected,
-                'axis_deg': None if axis is None else round(math.degrees(axis), 3)}
+                'rejected': counts.wall_rejected, **offsets,
+                'axis_deg': None if axis is None else round(math.degrees(axis), 3),
+                # given axes are exact; learnt and kept ('auto'), their error is unknown
+                'axis_sigma_deg': (0.0 if self.options.wall_heading == 'axis' else None)
+                if held is None else round(math.degrees(math.sqrt(held[1])), 3)}
 
     def heading_report(self) -> dict[str, int]:
         """The magnetometer headings the fused pose took and refused (its gate); empty

@@ -101,8 +101,12 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
     _setting('wall_heading', 'auto', "for 'fused': the IR's hits along straight walls as a "
              "heading reference (walls run along the building's axes, 90 degrees apart: "
              "csom_mapper/core/wall_heading.py): 'off', 'auto' (the axes learnt from the first "
-             "walls) or 'axis' (the axes at wall_axis)", scope='session',
+             "walls), 'auto_state' (learnt, then estimated by the fused pose as a state) or "
+             "'axis' (the axes at wall_axis)", scope='session',
              choices=WALL_HEADING_MODES),
+    _setting('wall_position', False, "for 'fused' with wall_heading: a wall seen again "
+             'measures the position along its normal against where it was kept (loop '
+             'closures in one dimension: csom_mapper/core/wall_map.py)', scope='session'),
     _setting('wall_axis', 0.0, "for wall_heading 'axis': the building's axes (deg from "
              'east, counter-clockwise; they repeat every 90)', scope='session', low=-360.0,
              high=360.0),
