@@ -520,6 +520,8 @@ class ObservationAssembler:
         lx, ly, lyaw = local
         for wall in walls:
             est = self._estimator.state()
+            stamp = est.stamp
+            assert stamp is not None  # the caller had an estimate
             turn = est.yaw - lyaw
             c, s = math.cos(turn), math.sin(turn)
             ex, ey = wall.local_centre[0] - lx, wall.local_centre[1] - ly
@@ -529,10 +531,10 @@ class ObservationAssembler:
             cov = est.cov
             variance = (nx * nx * cov[0][0] + 2.0 * nx * ny * cov[0][1]
                         + ny * ny * cov[1][1])
-            found = self._wall_map.observe(est.stamp, direction, centre, wall.half_span,
+            found = self._wall_map.observe(stamp, direction, centre, wall.half_span,
                                            (est.x, est.y), variance)
             if found is not None:
-                self._estimator.update_wall_offset(est.stamp, found.normal, found.innovation,
+                self._estimator.update_wall_offset(stamp, found.normal, found.innovation,
                                                    found.variance)
 
     def _hits(self) -> ObstacleSighting | None:

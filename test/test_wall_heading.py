@@ -265,10 +265,11 @@ def test_a_drifting_gyro_is_held_to_the_walls_in_a_replay(tmp_path: Path) -> Non
                      '--out', str(run)]) == 0
     truth_yaw = json.loads((run / RUN_FILE).read_text())['trajectory'][-1][3]
     reports = {}
-    for mode in ('off', 'auto'):
+    for mode in ('off', 'auto', 'auto_state'):
         out = tmp_path / mode
+        extra = ['--wall-position'] if mode == 'auto_state' else []
         assert cli.main(['replay', str(run / BAG_DIR), '--pose-source', 'fused',
-                         '--wall-heading', mode, '--no-figure',
+                         '--wall-heading', mode, '--no-figure', *extra,
                          '--out', str(out)]) == 0
         reports[mode] = json.loads((out / 'replay.json').read_text())
     assert reports['off']['walls'] == {}
@@ -276,6 +277,14 @@ def test_a_drifting_gyro_is_held_to_the_walls_in_a_replay(tmp_path: Path) -> Non
     assert walls['walls'] >= 15 and walls['accepted'] >= 10
     assert walls['axis_deg'] == pytest.approx(0.0, abs=1.0) or \
         walls['axis_deg'] == pytest.approx(90.0, abs=1.0)
+    assert walls['axis_sigma_deg'] is None and 'seen_again' not in walls
+    # the axis as the filter's state: its sigma said, and the walls seen again counted
+    held = reports['auto_state']['walls']
+    assert held['accepted'] >= 10 and 0.0 < held['axis_sigma_deg'] < 2.0
+    assert held['offsets_accepted'] + held['offsets_rejected'] <= held['seen_again']
+    assert abs(math.remainder(math.radians(held['axis_deg']), math.pi / 2)) < math.radians(1.0)
     errors = {mode: abs(math.remainder(r['final_pose']['yaw'] - truth_yaw, 2 * math.pi))
               for mode, r in reports.items()}
     assert errors['auto'] < 0.5 * errors['off']  # measured: 0.0096 rad against 0.026
+    # the axis held only as well as the fixes' course holds it: measured 0.019 rad here
+    assert errors['auto_state'] < errors['off']
