@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import logging
 import sqlite3
-from collections.abc import Collection, Iterator
+from collections.abc import Callable, Collection, Iterator
 from contextlib import suppress
 from pathlib import Path
 from types import TracebackType
@@ -38,7 +38,9 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from csom_mapper.bags.batch import Batch, read_batch
 from csom_mapper.bags.errors import BagError
+from csom_mapper.bags.fast_cdr import decoder_for
 from msg_defs.interface_defs import register_interfaces
 
 __all__ = [
@@ -377,6 +379,40 @@ class BagReader:
                 f'{type(err).__name__}: {err}'
             )
             raise BagError(msg) from None
+
+    def read_batch(self, keep: Collection[str]) -> Batch | None:
+        """Every readable message at once (csom_mapper/bags/batch.py): the count of each
+        topic's and the bytes of those in `keep`, in the order `messages()` yields them (the
+        counts are then yielded as by a full iteration). None when the bag is not one the
+        batch reader reads (then iterate `messages()`); it reads nothing then."""
+        reader = self._check_open()
+        wanted = [c for c in self._connections if not self.topics[c.topic].skipped]
+        batch = read_batch(reader, wanted, keep)
+        if batch is not None:
+            for topic, n in batch.counts.items():
+                self._yielded[topic] += n
+        return batch
+
+    def decoder(self, topic: str) -> Callable[[bytes], Any]:
+        """A decoder of the topic's CDR bytes: the flat one (csom_mapper/bags/fast_cdr.py)
+        where the store defines the type as it reads it, the store's (`deserialize`, with its
+        BagError) for every other type and for any message the flat one does not read."""
+        msgtype = self.topics[topic].msgtype
+
+        def plain(raw: bytes) -> Any:
+            return self.deserialize(BagMessage(topic, msgtype, 0, raw))
+
+        flat = decoder_for(self.typestore, msgtype)
+        if flat is None:
+            return plain
+
+        def decode(raw: bytes) -> Any:
+            try:
+                return flat(raw)
+            except Exception:  # DecodeError, struct.error, UnicodeDecodeError: rosbags says
+                return plain(raw)
+
+        return decode
 
     def deserialize(self, message: BagMessage) -> Any:
         """Decode one message with the bag's type store; BagError names topic, type and distro."""

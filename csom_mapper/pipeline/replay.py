@@ -130,6 +130,9 @@ class ReplayConfig:
     sources: dict[str, str] = field(default_factory=dict)  # option -> where its value came from
     namespace: str = ''  # a team bag's robot (its topics' namespace), '' = the bare names
     notes: list[str] = field(default_factory=list)  # warnings found while configuring
+    # read an MCAP bag whole and decode the mapper's types flat (csom_mapper/bags/batch.py,
+    # fast_cdr.py): the same messages in the same order, the same map; False: rosbags alone
+    fast_read: bool = True
 
     def apply_settings(self, values: Mapping[str, Any]) -> None:
         """Session settings by name (a parameter file's, options) into `session`, the IR
@@ -368,23 +371,42 @@ def replay(bag_path: str | Path, out: str | Path | None, config: ReplayConfig, *
         first_error: dict[str, str] = {}
         damage: str | None = None
         handle = session.handle
-        decode = bag.deserialize
+        batch = bag.read_batch(mapping) if config.fast_read else None
         try:
-            for message in bag.messages():
-                topic = message.topic
-                read[topic] += 1
-                route = mapping.get(topic)
-                if route is None:
-                    continue
-                try:
-                    msg = decode(message)
-                except BagError as exc:
-                    first_error.setdefault(topic, str(exc))
-                    undecodable[topic] += 1
-                    continue
-                handle(route[0], msg, route[1])
-                if on_message is not None:
-                    on_message(message.timestamp_ns, session)
+            if batch is not None:
+                read.update({topic: n for topic, n in batch.counts.items() if n})
+                decoders = {topic: bag.decoder(topic) for topic in mapping}
+                for stamp_ns, topic, raw in batch.messages:
+                    try:
+                        msg = decoders[topic](raw)
+                    except BagError as exc:
+                        first_error.setdefault(topic, str(exc))
+                        undecodable[topic] += 1
+                        continue
+                    channel, key = mapping[topic]
+                    handle(channel, msg, key)
+                    if on_message is not None:
+                        on_message(stamp_ns, session)
+            else:
+                plain = bag.deserialize
+                fast = {topic: bag.decoder(topic) for topic in mapping} if config.fast_read \
+                    else {}
+                for message in bag.messages():
+                    topic = message.topic
+                    read[topic] += 1
+                    route = mapping.get(topic)
+                    if route is None:
+                        continue
+                    decode = fast.get(topic)
+                    try:
+                        msg = plain(message) if decode is None else decode(message.rawdata)
+                    except BagError as exc:
+                        first_error.setdefault(topic, str(exc))
+                        undecodable[topic] += 1
+                        continue
+                    handle(route[0], msg, route[1])
+                    if on_message is not None:
+                        on_message(message.timestamp_ns, session)
         except BagError as exc:
             damage = str(exc)
         session.flush()
