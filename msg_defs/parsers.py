@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import math
+import operator
 import struct
 from collections.abc import Callable, Iterable
 from typing import Any, Final, NamedTuple, ParamSpec, TypeVar
@@ -311,7 +312,7 @@ def stamp_seconds(header: Any) -> float:
 def _stamp(msg: Any) -> tuple[float, str]:
     header = msg.header
     try:
-        seconds = stamp_seconds(header)
+        seconds = stamp_ns(header) * 1e-9  # stamp_seconds, inlined (a call per message)
     except ValueError as exc:
         raise _Reject('stamp_invalid', str(exc)) from None
     if seconds < 0.0:
@@ -355,7 +356,8 @@ def normalised_range(value: float, min_range: float, max_range: float) -> float:
 
 def _quaternion(q: Any, reason: str) -> tuple[float, float, float, float] | None:
     x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)
-    if not all(math.isfinite(v) for v in (x, y, z, w)):
+    isfinite = math.isfinite
+    if not (isfinite(x) and isfinite(y) and isfinite(z) and isfinite(w)):
         raise _Reject(reason, f'orientation ({x}, {y}, {z}, {w})')
     norm = math.sqrt(x * x + y * y + z * z + w * w)
     if norm < 1e-9:
@@ -452,6 +454,8 @@ def parse_imu(msg: Any) -> ImuReading:
 
 #: Indices of x, y and yaw in a 6x6 pose covariance (x, y, z, roll, pitch, yaw).
 _PLANAR = (0, 1, 5)
+#: Their 3 x 3 block's indices in the row-major 6 x 6 covariance.
+_planar_items = operator.itemgetter(*(6 * a + b for a in _PLANAR for b in _PLANAR))
 
 
 #: The frame a twist is in when child_frame_id is empty (REP 105: the body frame).
@@ -460,8 +464,9 @@ TWIST_DEFAULT_FRAME: Final = 'base_link'
 
 def _planar_block(covariance: Any) -> tuple[float, ...] | None:
     """The (x, y, yaw) block of a 6x6 covariance, None when all zero or not finite."""
-    block = tuple(float(covariance[6 * a + b]) for a in _PLANAR for b in _PLANAR)
-    if all(math.isfinite(v) for v in block) and any(v != 0.0 for v in block):
+    block = tuple(map(float, _planar_items(covariance)))
+    # any() of finite floats is any(v != 0.0): -0.0 and 0.0 are false
+    if all(map(math.isfinite, block)) and any(block):
         return block
     return None
 
