@@ -40,6 +40,8 @@ class DecodeError(ValueError):
 class Time(NamedTuple):
     """builtin_interfaces/Time."""
 
+    __msgtype__ = 'builtin_interfaces/msg/Time'
+
     sec: int
     nanosec: int
 
@@ -47,12 +49,26 @@ class Time(NamedTuple):
 class Header(NamedTuple):
     """std_msgs/Header."""
 
+    __msgtype__ = 'std_msgs/msg/Header'
+
     stamp: Time
     frame_id: str
 
 
 class Vector3(NamedTuple):
-    """geometry_msgs/Vector3 (and Point: the same three float64)."""
+    """geometry_msgs/Vector3."""
+
+    __msgtype__ = 'geometry_msgs/msg/Vector3'
+
+    x: float
+    y: float
+    z: float
+
+
+class Point(NamedTuple):
+    """geometry_msgs/Point."""
+
+    __msgtype__ = 'geometry_msgs/msg/Point'
 
     x: float
     y: float
@@ -61,6 +77,8 @@ class Vector3(NamedTuple):
 
 class Quaternion(NamedTuple):
     """geometry_msgs/Quaternion."""
+
+    __msgtype__ = 'geometry_msgs/msg/Quaternion'
 
     x: float
     y: float
@@ -71,12 +89,16 @@ class Quaternion(NamedTuple):
 class Pose(NamedTuple):
     """geometry_msgs/Pose."""
 
-    position: Vector3
+    __msgtype__ = 'geometry_msgs/msg/Pose'
+
+    position: Point
     orientation: Quaternion
 
 
 class PoseWithCovariance(NamedTuple):
     """geometry_msgs/PoseWithCovariance."""
+
+    __msgtype__ = 'geometry_msgs/msg/PoseWithCovariance'
 
     pose: Pose
     covariance: Sequence[float]
@@ -85,6 +107,8 @@ class PoseWithCovariance(NamedTuple):
 class Twist(NamedTuple):
     """geometry_msgs/Twist."""
 
+    __msgtype__ = 'geometry_msgs/msg/Twist'
+
     linear: Vector3
     angular: Vector3
 
@@ -92,12 +116,16 @@ class Twist(NamedTuple):
 class TwistWithCovariance(NamedTuple):
     """geometry_msgs/TwistWithCovariance."""
 
+    __msgtype__ = 'geometry_msgs/msg/TwistWithCovariance'
+
     twist: Twist
     covariance: Sequence[float]
 
 
 class Odometry(NamedTuple):
     """nav_msgs/Odometry."""
+
+    __msgtype__ = 'nav_msgs/msg/Odometry'
 
     header: Header
     child_frame_id: str
@@ -108,6 +136,8 @@ class Odometry(NamedTuple):
 class PoseStamped(NamedTuple):
     """geometry_msgs/PoseStamped."""
 
+    __msgtype__ = 'geometry_msgs/msg/PoseStamped'
+
     header: Header
     pose: Pose
 
@@ -115,12 +145,16 @@ class PoseStamped(NamedTuple):
 class NavSatStatus(NamedTuple):
     """sensor_msgs/NavSatStatus."""
 
+    __msgtype__ = 'sensor_msgs/msg/NavSatStatus'
+
     status: int
     service: int
 
 
 class NavSatFix(NamedTuple):
     """sensor_msgs/NavSatFix."""
+
+    __msgtype__ = 'sensor_msgs/msg/NavSatFix'
 
     header: Header
     status: NavSatStatus
@@ -134,6 +168,8 @@ class NavSatFix(NamedTuple):
 class Imu(NamedTuple):
     """sensor_msgs/Imu."""
 
+    __msgtype__ = 'sensor_msgs/msg/Imu'
+
     header: Header
     orientation: Quaternion
     orientation_covariance: Sequence[float]
@@ -145,6 +181,8 @@ class Imu(NamedTuple):
 
 class Range(NamedTuple):
     """sensor_msgs/Range (Jazzy; a Humble message has variance 0.0 here: nothing reads it)."""
+
+    __msgtype__ = 'sensor_msgs/msg/Range'
 
     header: Header
     radiation_type: int
@@ -158,6 +196,8 @@ class Range(NamedTuple):
 class RegionOfInterest(NamedTuple):
     """sensor_msgs/RegionOfInterest."""
 
+    __msgtype__ = 'sensor_msgs/msg/RegionOfInterest'
+
     x_offset: int
     y_offset: int
     height: int
@@ -167,6 +207,8 @@ class RegionOfInterest(NamedTuple):
 
 class CameraInfo(NamedTuple):
     """sensor_msgs/CameraInfo."""
+
+    __msgtype__ = 'sensor_msgs/msg/CameraInfo'
 
     header: Header
     height: int
@@ -184,6 +226,8 @@ class CameraInfo(NamedTuple):
 class PointField(NamedTuple):
     """sensor_msgs/PointField."""
 
+    __msgtype__ = 'sensor_msgs/msg/PointField'
+
     name: str
     offset: int
     datatype: int
@@ -192,6 +236,8 @@ class PointField(NamedTuple):
 
 class PointCloud2(NamedTuple):
     """sensor_msgs/PointCloud2 (data as bytes)."""
+
+    __msgtype__ = 'sensor_msgs/msg/PointCloud2'
 
     header: Header
     height: int
@@ -297,7 +343,7 @@ def decode_odometry(raw: bytes) -> Odometry:
     v = _ODOM.unpack_from(raw, pos)
     _done(raw, pos + 680)
     view = memoryview(raw)
-    pose = PoseWithCovariance(Pose(Vector3(v[0], v[1], v[2]), Quaternion(v[3], v[4], v[5], v[6])),
+    pose = PoseWithCovariance(Pose(Point(v[0], v[1], v[2]), Quaternion(v[3], v[4], v[5], v[6])),
                               _floats(view, pos + 56, 36))
     twist = TwistWithCovariance(Twist(Vector3(v[7], v[8], v[9]), Vector3(v[10], v[11], v[12])),
                                 _floats(view, pos + 392, 36))
@@ -310,7 +356,7 @@ def decode_pose_stamped(raw: bytes) -> PoseStamped:
     pos = _align(pos, 8)
     v = _D7.unpack_from(raw, pos)
     _done(raw, pos + 56)
-    return PoseStamped(header, Pose(Vector3(v[0], v[1], v[2]), Quaternion(v[3], v[4], v[5], v[6])))
+    return PoseStamped(header, Pose(Point(v[0], v[1], v[2]), Quaternion(v[3], v[4], v[5], v[6])))
 
 
 def decode_imu(raw: bytes) -> Imu:
