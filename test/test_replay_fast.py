@@ -18,10 +18,12 @@ import pytest
 
 from csom_mapper.bags.errors import BagError
 from csom_mapper.bags.fast_cdr import decoder_for, fast_types
-from csom_mapper.bags.reader import BagMessage, BagReader, open_bag
+from csom_mapper.bags.reader import BagMessage, BagReader, open_bag, typestore_for_distro
 from csom_mapper.pipeline.replay import ReplayConfig, replay
 from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 
+#: The store whose definitions the flat decoders read.
+JAZZY = typestore_for_distro('jazzy', shared=True)[1]
 #: The replay report's fields that are timings (they differ from run to run).
 TIMINGS = ('wall_seconds', 'cpu_seconds', 'msgs_per_s', 'x_real_time')
 
@@ -66,7 +68,7 @@ def _same_values(rosbags_msg: Any, flat: Any, path: str = 'msg') -> None:
             assert rosbags_msg.tobytes() == flat, path
         else:
             assert list(flat) == rosbags_msg.tolist() or all(
-                math.isnan(a) and math.isnan(b) or a == b
+                (math.isnan(a) and math.isnan(b)) or a == b
                 for a, b in zip(rosbags_msg.tolist(), flat, strict=True)), path
     elif isinstance(rosbags_msg, list):
         assert len(rosbags_msg) == len(flat), path
@@ -95,7 +97,7 @@ def test_real_bags_same_map_to_the_bit(realbags: Path, tmp_path: Path, folder: s
     decoded flat, the same map file and report as decoded by rosbags."""
     with open_bag(realbags / folder) as bag:
         flat = [t for t, info in bag.topics.items()
-                if decoder_for(bag.typestore, info.msgtype) is not None]
+                if decoder_for(bag.typestore, info.msgtype, JAZZY) is not None]
         assert flat, f'no flat decoder applies to {folder}'
     (plain_map, plain, plain_status), (fast_map, fast, fast_status) = _both(
         realbags / folder, tmp_path)
@@ -111,7 +113,8 @@ def test_flat_values_are_rosbags_values(sim_bag: Path, realbags: Path, which: st
     path = sim_bag if which == 'sim' else realbags / which
     seen: set[str] = set()
     with open_bag(path) as bag:
-        decoders = {t: decoder_for(bag.typestore, info.msgtype) for t, info in bag.topics.items()}
+        decoders = {t: decoder_for(bag.typestore, info.msgtype, JAZZY)
+                    for t, info in bag.topics.items()}
         for message in bag.messages([t for t, d in decoders.items() if d is not None]):
             decoder = decoders[message.topic]
             assert decoder is not None
@@ -168,7 +171,7 @@ def test_damaged_bytes_decode_as_rosbags_decodes(sim_bag: Path, msgtype: str) ->
     with open_bag(sim_bag) as bag:
         message = _first(bag, msgtype)
         fast = bag.decoder(message.topic)
-        assert decoder_for(bag.typestore, msgtype) is not None
+        assert decoder_for(bag.typestore, msgtype, JAZZY) is not None
 
         def plain(raw: bytes) -> Any:
             return bag.deserialize(message._replace(rawdata=raw))

@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     session()
     profile.disable()
     split: dict[str, float] = {}
-    stats: Any = pstats.Stats(profile).stats
+    stats: Any = getattr(pstats.Stats(profile), 'stats')  # noqa: B009 (not in the stubs)
     for (filename, _, _), (_, _, own, _, _) in stats.items():
         where = filename.replace('\\', '/')
         part = next((name for name, prefix in PARTS if prefix in where),

@@ -40,8 +40,6 @@ class DecodeError(ValueError):
 class Time(NamedTuple):
     """builtin_interfaces/Time."""
 
-    __msgtype__ = 'builtin_interfaces/msg/Time'
-
     sec: int
     nanosec: int
 
@@ -49,16 +47,12 @@ class Time(NamedTuple):
 class Header(NamedTuple):
     """std_msgs/Header."""
 
-    __msgtype__ = 'std_msgs/msg/Header'
-
     stamp: Time
     frame_id: str
 
 
 class Vector3(NamedTuple):
     """geometry_msgs/Vector3."""
-
-    __msgtype__ = 'geometry_msgs/msg/Vector3'
 
     x: float
     y: float
@@ -68,8 +62,6 @@ class Vector3(NamedTuple):
 class Point(NamedTuple):
     """geometry_msgs/Point."""
 
-    __msgtype__ = 'geometry_msgs/msg/Point'
-
     x: float
     y: float
     z: float
@@ -77,8 +69,6 @@ class Point(NamedTuple):
 
 class Quaternion(NamedTuple):
     """geometry_msgs/Quaternion."""
-
-    __msgtype__ = 'geometry_msgs/msg/Quaternion'
 
     x: float
     y: float
@@ -89,16 +79,12 @@ class Quaternion(NamedTuple):
 class Pose(NamedTuple):
     """geometry_msgs/Pose."""
 
-    __msgtype__ = 'geometry_msgs/msg/Pose'
-
     position: Point
     orientation: Quaternion
 
 
 class PoseWithCovariance(NamedTuple):
     """geometry_msgs/PoseWithCovariance."""
-
-    __msgtype__ = 'geometry_msgs/msg/PoseWithCovariance'
 
     pose: Pose
     covariance: Sequence[float]
@@ -107,8 +93,6 @@ class PoseWithCovariance(NamedTuple):
 class Twist(NamedTuple):
     """geometry_msgs/Twist."""
 
-    __msgtype__ = 'geometry_msgs/msg/Twist'
-
     linear: Vector3
     angular: Vector3
 
@@ -116,16 +100,12 @@ class Twist(NamedTuple):
 class TwistWithCovariance(NamedTuple):
     """geometry_msgs/TwistWithCovariance."""
 
-    __msgtype__ = 'geometry_msgs/msg/TwistWithCovariance'
-
     twist: Twist
     covariance: Sequence[float]
 
 
 class Odometry(NamedTuple):
     """nav_msgs/Odometry."""
-
-    __msgtype__ = 'nav_msgs/msg/Odometry'
 
     header: Header
     child_frame_id: str
@@ -136,8 +116,6 @@ class Odometry(NamedTuple):
 class PoseStamped(NamedTuple):
     """geometry_msgs/PoseStamped."""
 
-    __msgtype__ = 'geometry_msgs/msg/PoseStamped'
-
     header: Header
     pose: Pose
 
@@ -145,16 +123,12 @@ class PoseStamped(NamedTuple):
 class NavSatStatus(NamedTuple):
     """sensor_msgs/NavSatStatus."""
 
-    __msgtype__ = 'sensor_msgs/msg/NavSatStatus'
-
     status: int
     service: int
 
 
 class NavSatFix(NamedTuple):
     """sensor_msgs/NavSatFix."""
-
-    __msgtype__ = 'sensor_msgs/msg/NavSatFix'
 
     header: Header
     status: NavSatStatus
@@ -168,8 +142,6 @@ class NavSatFix(NamedTuple):
 class Imu(NamedTuple):
     """sensor_msgs/Imu."""
 
-    __msgtype__ = 'sensor_msgs/msg/Imu'
-
     header: Header
     orientation: Quaternion
     orientation_covariance: Sequence[float]
@@ -181,8 +153,6 @@ class Imu(NamedTuple):
 
 class Range(NamedTuple):
     """sensor_msgs/Range (Jazzy; a Humble message has variance 0.0 here: nothing reads it)."""
-
-    __msgtype__ = 'sensor_msgs/msg/Range'
 
     header: Header
     radiation_type: int
@@ -196,8 +166,6 @@ class Range(NamedTuple):
 class RegionOfInterest(NamedTuple):
     """sensor_msgs/RegionOfInterest."""
 
-    __msgtype__ = 'sensor_msgs/msg/RegionOfInterest'
-
     x_offset: int
     y_offset: int
     height: int
@@ -207,8 +175,6 @@ class RegionOfInterest(NamedTuple):
 
 class CameraInfo(NamedTuple):
     """sensor_msgs/CameraInfo."""
-
-    __msgtype__ = 'sensor_msgs/msg/CameraInfo'
 
     header: Header
     height: int
@@ -226,8 +192,6 @@ class CameraInfo(NamedTuple):
 class PointField(NamedTuple):
     """sensor_msgs/PointField."""
 
-    __msgtype__ = 'sensor_msgs/msg/PointField'
-
     name: str
     offset: int
     datatype: int
@@ -236,8 +200,6 @@ class PointField(NamedTuple):
 
 class PointCloud2(NamedTuple):
     """sensor_msgs/PointCloud2 (data as bytes)."""
-
-    __msgtype__ = 'sensor_msgs/msg/PointCloud2'
 
     header: Header
     height: int
@@ -248,6 +210,31 @@ class PointCloud2(NamedTuple):
     row_step: int
     data: bytes
     is_dense: bool
+
+
+# Each class's ROS type name as rosbags' messages carry it (`msg.__msgtype__`).
+for _cls, _name in (
+        (Time, 'builtin_interfaces/msg/Time'),
+        (Header, 'std_msgs/msg/Header'),
+        (Vector3, 'geometry_msgs/msg/Vector3'),
+        (Point, 'geometry_msgs/msg/Point'),
+        (Quaternion, 'geometry_msgs/msg/Quaternion'),
+        (Pose, 'geometry_msgs/msg/Pose'),
+        (PoseWithCovariance, 'geometry_msgs/msg/PoseWithCovariance'),
+        (Twist, 'geometry_msgs/msg/Twist'),
+        (TwistWithCovariance, 'geometry_msgs/msg/TwistWithCovariance'),
+        (Odometry, 'nav_msgs/msg/Odometry'),
+        (PoseStamped, 'geometry_msgs/msg/PoseStamped'),
+        (NavSatStatus, 'sensor_msgs/msg/NavSatStatus'),
+        (NavSatFix, 'sensor_msgs/msg/NavSatFix'),
+        (Imu, 'sensor_msgs/msg/Imu'),
+        (Range, 'sensor_msgs/msg/Range'),
+        (RegionOfInterest, 'sensor_msgs/msg/RegionOfInterest'),
+        (CameraInfo, 'sensor_msgs/msg/CameraInfo'),
+        (PointField, 'sensor_msgs/msg/PointField'),
+        (PointCloud2, 'sensor_msgs/msg/PointCloud2'),
+):
+    setattr(_cls, '__msgtype__', _name)  # noqa: B010 (mypy knows no such attribute)
 
 
 _HEAD: Final = struct.Struct('<iII')  # stamp.sec, stamp.nanosec, frame_id's length
@@ -299,7 +286,7 @@ def _header(raw: bytes) -> tuple[Header, int]:
     return Header(Time(sec, nanosec), raw[16:end - 1].decode()), end
 
 
-def _floats(view: memoryview, pos: int, count: int) -> memoryview:
+def _floats(view: memoryview, pos: int, count: int) -> Sequence[float]:
     """`count` float64 at `pos` as a read-only sequence of floats (a view of the message's
     bytes, indexed like rosbags' numpy array), checked to be inside the buffer."""
     end = pos + 8 * count
@@ -453,7 +440,7 @@ _JAZZY_DECODERS: Final[dict[str, Decoder]] = {
     'sensor_msgs/msg/PointCloud2': decode_point_cloud2,
 }
 _HUMBLE_RANGE: Final = _range_decoder(with_variance=False)
-_SIGNATURES: dict[str, Any] = {}
+_SIGNATURES: dict[tuple[int, str], Any] = {}
 
 
 def fast_types() -> tuple[str, ...]:
@@ -481,18 +468,17 @@ def _expand(store: Typestore, desc: Any) -> Any:
     return (kind.name, tuple(rest))
 
 
-def _jazzy_signature(msgtype: str) -> Any:
-    """The Jazzy store's signature of a type, computed once."""
-    if msgtype not in _SIGNATURES:
-        from csom_mapper.bags.reader import typestore_for_distro
-        _, store = typestore_for_distro('jazzy', shared=True)
-        _SIGNATURES[msgtype] = _signature(store, msgtype)
-    return _SIGNATURES[msgtype]
+def _reference_signature(reference: Typestore, msgtype: str) -> Any:
+    """The reference (Jazzy) store's signature of a type, computed once per store."""
+    key = (id(reference), msgtype)
+    if key not in _SIGNATURES:
+        _SIGNATURES[key] = _signature(reference, msgtype)
+    return _SIGNATURES[key]
 
 
-def decoder_for(store: Typestore, msgtype: str) -> Decoder | None:
-    """The flat decoder of `msgtype` when `store` defines it as the decoder reads it; None
-    (decode with rosbags) otherwise."""
+def decoder_for(store: Typestore, msgtype: str, jazzy: Typestore) -> Decoder | None:
+    """The flat decoder of `msgtype` when `store` defines it as the decoder reads it (as the
+    `jazzy` store does; Range also without variance); None (decode with rosbags) otherwise."""
     decoder = _JAZZY_DECODERS.get(msgtype)
     if decoder is None or msgtype not in store.fielddefs or sys.byteorder != 'little':
         return None
@@ -500,10 +486,11 @@ def decoder_for(store: Typestore, msgtype: str) -> Decoder | None:
         return None
     try:
         mine = _signature(store, msgtype)
+        want = _reference_signature(jazzy, msgtype)
     except KeyError:  # a nested type the store lacks
         return None
-    if mine == _jazzy_signature(msgtype):
+    if mine == want:
         return decoder
-    if msgtype == 'sensor_msgs/msg/Range' and mine == _jazzy_signature(msgtype)[:-1]:
+    if msgtype == 'sensor_msgs/msg/Range' and mine == want[:-1] and want[-1][0] == 'variance':
         return _HUMBLE_RANGE
     return None

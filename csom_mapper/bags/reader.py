@@ -402,7 +402,7 @@ class BagReader:
         def plain(raw: bytes) -> Any:
             return self.deserialize(BagMessage(topic, msgtype, 0, raw))
 
-        flat = decoder_for(self.typestore, msgtype)
+        flat = decoder_for(self.typestore, msgtype, typestore_for_distro('jazzy', shared=True)[1])
         if flat is None:
             return plain
 
