@@ -295,13 +295,14 @@ def _guarded(func: Callable[_P, _R]) -> Callable[_P, _R | Rejection]:
 
 def stamp_ns(header: Any) -> int:
     """A header's stamp in integer nanoseconds (raises ValueError on an invalid stamp)."""
-    sec = int(header.stamp.sec)
-    nanosec = int(header.stamp.nanosec)
-    if not -2**31 <= sec < 2**31:  # builtin_interfaces/Time.sec is an int32
+    stamp = header.stamp
+    sec = int(stamp.sec)
+    nanosec = int(stamp.nanosec)
+    if -2**31 <= sec < 2**31 and 0 <= nanosec < 1_000_000_000:  # Time.sec is an int32
+        return sec * 1_000_000_000 + nanosec
+    if not -2**31 <= sec < 2**31:
         raise ValueError(f'sec {sec} outside the int32 range')
-    if not 0 <= nanosec < 1_000_000_000:
-        raise ValueError(f'nanosec {nanosec} outside [0, 1e9)')
-    return sec * 1_000_000_000 + nanosec
+    raise ValueError(f'nanosec {nanosec} outside [0, 1e9)')
 
 
 def stamp_seconds(header: Any) -> float:
@@ -334,6 +335,17 @@ def float32(value: float) -> float:
         return _F32.unpack(_F32.pack(value))[0]
     except OverflowError:
         return math.copysign(math.inf, value)
+
+
+_F32X3: Final = struct.Struct('<3f')
+
+
+def _float32s(a: float, b: float, c: float) -> tuple[float, float, float]:
+    """`float32` of three values in one round trip (each alone when one overflows)."""
+    try:
+        return _F32X3.unpack(_F32X3.pack(a, b, c))
+    except OverflowError:
+        return float32(a), float32(b), float32(c)
 
 
 def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
@@ -400,9 +412,7 @@ def parse_range(msg: Any, *, clamp: bool = False) -> RangeReading:
     read (Humble has none). The float32 fields are rounded to float32 first (see `float32`).
     """
     stamp, frame_id = _stamp(msg)
-    value = float32(float(msg.range))
-    lo = float32(float(msg.min_range))
-    hi = float32(float(msg.max_range))
+    value, lo, hi = _float32s(float(msg.range), float(msg.min_range), float(msg.max_range))
     if math.isnan(value):
         raise _Reject('range_nan', f'range NaN in frame {frame_id!r}')
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo < 0.0 or hi <= lo:
