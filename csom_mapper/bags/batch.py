@@ -23,6 +23,7 @@ import struct
 from collections.abc import Collection
 from typing import Any, Final, NamedTuple
 
+from rosbags.rosbag2 import ReaderError
 from rosbags.rosbag2.storage_mcap import McapReader, decompress
 
 __all__ = ['MAX_BYTES', 'Batch', 'read_batch']
@@ -53,14 +54,8 @@ def read_batch(reader: Any, connections: Collection[Any], wanted: Collection[str
     `Reader`), the bytes of those whose topic is in `wanted`; None: read the plain way."""
     try:
         return _read(reader, connections, wanted)
-    except _Decline:
-        return None
-    except (OSError, ValueError, struct.error, IndexError, KeyError):
-        return None
-    except Exception as exc:  # rosbags' ReaderError from decompress (size, CRC)
-        if type(exc).__name__ == 'ReaderError':
-            return None
-        raise
+    except (_Decline, ReaderError, OSError, ValueError, struct.error, IndexError, KeyError):
+        return None  # ReaderError: rosbags' decompress (size, CRC); the rest: a damaged file
 
 
 def _storage(reader: Any) -> McapReader:
@@ -99,6 +94,8 @@ def _read(reader: Any, connections: Collection[Any], wanted: Collection[str]) ->
     channels = _channels(storage, connections)
     keep = {cid for cid, topic in channels.items() if topic in wanted}
     chunks = [c for c in chunks if any(c.channel_count.get(cid, 0) for cid in channels)]
+    if len({c.chunk_start_offset for c in chunks}) != len(chunks):
+        raise _Decline('a chunk indexed twice')
     if sum(c.uncompressed_size for c in chunks) > MAX_BYTES:
         raise _Decline('too large to read whole')
     counts = dict.fromkeys(channels.values(), 0)
