@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import math
+import operator
 import struct
 from collections.abc import Callable, Iterable
 from typing import Any, Final, NamedTuple, ParamSpec, TypeVar
@@ -294,13 +295,14 @@ def _guarded(func: Callable[_P, _R]) -> Callable[_P, _R | Rejection]:
 
 def stamp_ns(header: Any) -> int:
     """A header's stamp in integer nanoseconds (raises ValueError on an invalid stamp)."""
-    sec = int(header.stamp.sec)
-    nanosec = int(header.stamp.nanosec)
-    if not -2**31 <= sec < 2**31:  # builtin_interfaces/Time.sec is an int32
+    stamp = header.stamp
+    sec = int(stamp.sec)
+    nanosec = int(stamp.nanosec)
+    if -2**31 <= sec < 2**31 and 0 <= nanosec < 1_000_000_000:  # Time.sec is an int32
+        return sec * 1_000_000_000 + nanosec
+    if not -2**31 <= sec < 2**31:
         raise ValueError(f'sec {sec} outside the int32 range')
-    if not 0 <= nanosec < 1_000_000_000:
-        raise ValueError(f'nanosec {nanosec} outside [0, 1e9)')
-    return sec * 1_000_000_000 + nanosec
+    raise ValueError(f'nanosec {nanosec} outside [0, 1e9)')
 
 
 def stamp_seconds(header: Any) -> float:
@@ -311,7 +313,7 @@ def stamp_seconds(header: Any) -> float:
 def _stamp(msg: Any) -> tuple[float, str]:
     header = msg.header
     try:
-        seconds = stamp_seconds(header)
+        seconds = stamp_ns(header) * 1e-9  # stamp_seconds, inlined (a call per message)
     except ValueError as exc:
         raise _Reject('stamp_invalid', str(exc)) from None
     if seconds < 0.0:
@@ -335,6 +337,17 @@ def float32(value: float) -> float:
         return math.copysign(math.inf, value)
 
 
+_F32X3: Final = struct.Struct('<3f')
+
+
+def _float32s(a: float, b: float, c: float) -> tuple[float, float, float]:
+    """`float32` of three values in one round trip (each alone when one overflows)."""
+    try:
+        return _F32X3.unpack(_F32X3.pack(a, b, c))
+    except OverflowError:
+        return float32(a), float32(b), float32(c)
+
+
 def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
     """The yaw (rad, about +z) of a quaternion, which need not be normalised."""
     return math.atan2(2.0 * (w * z + x * y), (w * w + x * x) - (y * y + z * z))
@@ -355,7 +368,8 @@ def normalised_range(value: float, min_range: float, max_range: float) -> float:
 
 def _quaternion(q: Any, reason: str) -> tuple[float, float, float, float] | None:
     x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)
-    if not all(math.isfinite(v) for v in (x, y, z, w)):
+    isfinite = math.isfinite
+    if not (isfinite(x) and isfinite(y) and isfinite(z) and isfinite(w)):
         raise _Reject(reason, f'orientation ({x}, {y}, {z}, {w})')
     norm = math.sqrt(x * x + y * y + z * z + w * w)
     if norm < 1e-9:
@@ -398,9 +412,7 @@ def parse_range(msg: Any, *, clamp: bool = False) -> RangeReading:
     read (Humble has none). The float32 fields are rounded to float32 first (see `float32`).
     """
     stamp, frame_id = _stamp(msg)
-    value = float32(float(msg.range))
-    lo = float32(float(msg.min_range))
-    hi = float32(float(msg.max_range))
+    value, lo, hi = _float32s(float(msg.range), float(msg.min_range), float(msg.max_range))
     if math.isnan(value):
         raise _Reject('range_nan', f'range NaN in frame {frame_id!r}')
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo < 0.0 or hi <= lo:
@@ -452,6 +464,8 @@ def parse_imu(msg: Any) -> ImuReading:
 
 #: Indices of x, y and yaw in a 6x6 pose covariance (x, y, z, roll, pitch, yaw).
 _PLANAR = (0, 1, 5)
+#: Their 3 x 3 block's indices in the row-major 6 x 6 covariance.
+_planar_items = operator.itemgetter(*(6 * a + b for a in _PLANAR for b in _PLANAR))
 
 
 #: The frame a twist is in when child_frame_id is empty (REP 105: the body frame).
@@ -460,8 +474,9 @@ TWIST_DEFAULT_FRAME: Final = 'base_link'
 
 def _planar_block(covariance: Any) -> tuple[float, ...] | None:
     """The (x, y, yaw) block of a 6x6 covariance, None when all zero or not finite."""
-    block = tuple(float(covariance[6 * a + b]) for a in _PLANAR for b in _PLANAR)
-    if all(math.isfinite(v) for v in block) and any(v != 0.0 for v in block):
+    block = tuple(map(float, _planar_items(covariance)))
+    # any() of finite floats is any(v != 0.0): -0.0 and 0.0 are false
+    if all(map(math.isfinite, block)) and any(block):
         return block
     return None
 
