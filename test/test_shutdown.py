@@ -46,15 +46,24 @@ def _start_burning(procs: list[subprocess.Popen[bytes]]) -> None:
         procs.append(subprocess.Popen([sys.executable, '-c', 'while True: pass']))
 
 
-def _received(diags: list[DiagnosticArray]) -> dict[str, int]:
-    """Messages received so far per mapper (the last /diagnostics of each)."""
-    out: dict[str, int] = {}
-    for array in diags:
+class Received:
+    """Messages received so far per mapper, as its latest /diagnostics says.
+
+    Kept up to date in the subscription's callback, so a check costs a look-up per mapper
+    however many reports came. The client takes one message per spin and checks between two:
+    a check that re-read every report so far, once per mapper, took 0.3-0.5 s here with both
+    cores busy, so the client took 2-4 of the 20 reports a second, each from a mapper at
+    random, and some mapper's next report could go unseen past the wait's minute.
+    """
+
+    def __init__(self) -> None:
+        self.counts: dict[str, int] = {}
+
+    def on_diagnostics(self, array: DiagnosticArray) -> None:
         for status in array.status:
             if status.name.startswith('csom_mapper: /stop'):
-                out[status.name.split(': ', 1)[1]] = sum(
+                self.counts[status.name.split(': ', 1)[1]] = sum(
                     int(kv.value) for kv in status.values if kv.key.startswith('received.'))
-    return out
 
 
 def test_twenty_mappers_and_four_sims_stop_cleanly_under_load(
@@ -70,14 +79,16 @@ def test_twenty_mappers_and_four_sims_stop_cleanly_under_load(
     client = TestClient('csom_stop_watcher')
     t0 = time.monotonic()
     try:
-        diags: list[DiagnosticArray] = []
-        client.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 100)
-        client.require(lambda: all(_received(diags).get(n, 0) > 0 for n in mappers), 120.0,
+        received = Received()
+        counts = received.counts
+        client.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                        received.on_diagnostics, 100)
+        client.require(lambda: all(counts.get(n, 0) > 0 for n in mappers), 120.0,
                        'every mapper receiving its sim')
         started = time.monotonic() - t0
         _start_burning(burners)
-        seen = _received(diags)
-        client.require(lambda: all(_received(diags)[n] > seen[n] for n in mappers), 60.0,
+        seen = dict(counts)
+        client.require(lambda: all(counts[n] > seen[n] for n in mappers), 60.0,
                        'every mapper receiving more under load')
         stops = [*mappers.values(), *sims]
         signals = [signal.SIGINT if j % 2 == 0 else signal.SIGTERM for j in range(len(stops))]
