@@ -35,8 +35,10 @@ CHROMIUM := /usr/bin/chromium
 QUICK := not ros and not browser and not slow
 # `make test` runs the tests without DDS or a browser in TEST_JOBS processes (pytest-xdist, a
 # test file's tests in one process, so its module fixtures run once), then the DDS and browser
-# tests one at a time: they start nodes and time their answers, and must not share the cores
-# with another test's nodes. Each process reserves a ROS_DOMAIN_ID of its own (test/conftest.py).
+# tests the same way: each process reserves a ROS_DOMAIN_ID of its own (test/conftest.py), so
+# the two never hear each other's nodes; their files, ports (the view's port 0) and locks are
+# their own; and their waits allow for a busy machine, which a second process is. Last, alone,
+# the test marked `alone` (test/test_shutdown.py): it loads every core on purpose.
 TEST_JOBS ?= 2
 
 .PHONY: venv test check lint typecheck demo bench clean browser constraints
@@ -91,7 +93,8 @@ browser:
 
 test: $(STAMP) lint typecheck browser
 	$(VENV)/bin/pytest -q -n $(TEST_JOBS) --dist loadfile -m 'not ros and not browser' test
-	$(VENV)/bin/pytest -q -m 'ros or browser' test
+	$(VENV)/bin/pytest -q -n $(TEST_JOBS) --dist loadfile -m '(ros or browser) and not alone' test
+	$(VENV)/bin/pytest -q -m alone test
 
 # The quick loop while changing the code: ruff, mypy and the tests without DDS (about 2 minutes).
 check: $(STAMP) lint typecheck

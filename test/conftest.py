@@ -101,6 +101,21 @@ def _guard_dds() -> None:
         rclpy.init = guarded_init
 
 
+# The files that take longest here (30-70 s each, in this order), run first: `make test`
+# runs the DDS tests in two processes with xdist's loadfile, which hands the files out in
+# collection order, so a long file begun last would leave one process working alone.
+_LONGEST_FIRST = ('test_launch_respawn.py', 'test_nodes_together.py',
+                  'test_live_equals_offline.py', 'test_team_live.py', 'test_view_browser.py',
+                  'test_mapper_node.py', 'test_team_bag_equals_base.py', 'test_victim_ops.py',
+                  'test_bag_record.py', 'test_map_cli.py', 'test_bag_play.py')
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The longest files first (above); a file's tests stay together and in their order."""
+    rank = {name: k for k, name in enumerate(_LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
     """Each test may use DDS only when it is marked `ros`."""

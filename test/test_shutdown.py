@@ -66,6 +66,7 @@ class Received:
                     int(kv.value) for kv in status.values if kv.key.startswith('received.'))
 
 
+@pytest.mark.alone  # its burners and 24 nodes would starve the tests beside it
 def test_twenty_mappers_and_four_sims_stop_cleanly_under_load(
         tmp_path: Path, burners: list[subprocess.Popen[bytes]]) -> None:
     """Every node busy (mapping, simulating) with every core burning; SIGINT or SIGTERM,
