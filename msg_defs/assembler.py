@@ -650,12 +650,20 @@ class ObservationAssembler:
 
     # -- the fused pose ----------------------------------------------------------------------
 
-    def _start(self, stamp: float) -> None:
-        """With a known datum the robot starts at the entrance (the origin), see the module."""
+    def _start(self, stamp: float) -> Rejection | None:
+        """With a known datum the robot starts at the entrance (the origin), see the module.
+
+        A Rejection when the filter's time is already past `stamp` (the IMU moved it on and
+        the first fix or odometry came later than the reorder window holds): not started yet.
+        """
         if not self._started:
-            self._started = True
             if self._frame is not None and self._estimator is not None:
-                self._estimator.start_at(stamp, 0.0, 0.0, START_SIGMA * START_SIGMA)
+                try:
+                    self._estimator.start_at(stamp, 0.0, 0.0, START_SIGMA * START_SIGMA)
+                except ValueError as exc:
+                    return Rejection('pose_filter', str(exc))
+            self._started = True
+        return None
 
     def _estimated(self, stamp: float, reset: bool, *, emit: bool = True) -> Result:
         """Take the estimator's position; a re-initialisation breaks continuity."""
@@ -672,7 +680,8 @@ class ObservationAssembler:
         if isinstance(fix, Rejection):
             return self._reject(fix)
         east, north, _ = self._to_enu(fix)
-        self._start(fix.stamp)
+        if (late := self._start(fix.stamp)) is not None:
+            return self._reject(late)
         cov = fix.covariance_diag
         vx = cov[0] if cov is not None and cov[0] > 0.0 else self._gps_fallback_var
         vy = cov[1] if cov is not None and cov[1] > 0.0 else self._gps_fallback_var
@@ -696,7 +705,8 @@ class ObservationAssembler:
             return self._reject(reading)
         if reading.yaw is None:
             return self._reject(Rejection('pose_nan', 'odometry without an orientation'))
-        self._start(reading.stamp)
+        if (late := self._start(reading.stamp)) is not None:
+            return self._reject(late)
         c = reading.planar_cov
         cov = None if c is None else ((c[0], c[1], c[2]), (c[3], c[4], c[5]), (c[6], c[7], c[8]))
         try:
@@ -714,7 +724,8 @@ class ObservationAssembler:
         step = chooser.step(parsers.parse_odometry(msg), twist)
         if isinstance(step, Rejection):
             return self._reject(step)
-        self._start(step.stamp)
+        if (late := self._start(step.stamp)) is not None:
+            return self._reject(late)
         try:
             self._estimator.predict_odometry(step.stamp, step.x, step.y, step.yaw, step.cov)
         except ValueError as exc:

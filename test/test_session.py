@@ -138,6 +138,26 @@ def pose_run(steps: int = 20) -> list[tuple[str, object]]:
     return out
 
 
+def test_a_first_fix_later_than_the_window_is_a_rejection_not_a_crash() -> None:
+    """The IMU moves the fused filter's time on while the fixes and odometry are late (a
+    reader DDS matched late, on a busy machine): those older than the filter's time are
+    counted as rejected, and the first fix after it starts the filter."""
+    session = MappingSession(options=SessionOptions(reorder_window=1.0, pose_source='fused'))
+    for k in range(1, 31):  # 3 s of IMU, no fix: past the window, the IMU is applied
+        session.handle('imu', builders.build_imu(T, k * 100_000_000, 'imu_link',
+                                                 (0.0, 0.0, 0.0, 1.0), 1e-4))
+    for channel, msg in pose_run(40):  # the fix of each step before its odometry
+        if channel == 'gps':
+            session.handle(channel, msg)
+    for channel, msg in pose_run(40):
+        if channel == 'odometry':
+            session.handle(channel, msg)
+    session.flush()
+    assert session.rejections.get('pose_filter', 0) > 0, session.rejections
+    est = session.pose_estimate()
+    assert est is not None and est.initialised and est.stamp == pytest.approx(4.0)
+
+
 def test_pose_estimate_follows_the_applied_messages() -> None:
     """None before the first fix (no datum yet), then the filter's estimate of each step."""
     session = MappingSession(options=SessionOptions(reorder_window=0.0))
