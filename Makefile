@@ -39,7 +39,9 @@ QUICK := not ros and not browser and not slow
 # the two never hear each other's nodes; their files, ports (the view's port 0) and locks are
 # their own; and their waits allow for a busy machine, which a second process is. Last, alone,
 # the test marked `alone` (test/test_shutdown.py): it loads every core on purpose.
+# DDS_JOBS=1 runs the DDS and browser tests one at a time.
 TEST_JOBS ?= 2
+DDS_JOBS ?= $(TEST_JOBS)
 
 .PHONY: venv test check lint typecheck demo bench clean browser constraints
 
@@ -93,7 +95,7 @@ browser:
 
 test: $(STAMP) lint typecheck browser
 	$(VENV)/bin/pytest -q -n $(TEST_JOBS) --dist loadfile -m 'not ros and not browser' test
-	$(VENV)/bin/pytest -q -n $(TEST_JOBS) --dist loadfile -m '(ros or browser) and not alone' test
+	$(VENV)/bin/pytest -q -n $(DDS_JOBS) --dist loadfile -m '(ros or browser) and not alone' test
 	$(VENV)/bin/pytest -q -m alone test
 
 # The quick loop while changing the code: ruff, mypy and the tests without DDS (about 2 minutes).
