@@ -209,6 +209,16 @@ RECOVER_BACK = 0.8
 RECOVER_TURN = 0.6
 #: How near its goal (m) a frontier explorer facing an obstacle gives the goal up.
 CLOSED_RANGE = 0.45
+#: A frontier explorer farther than this (m) from every place it looked around at turns once
+#: on the spot there: the four front IR reach 0.4 m past the body (0.5 m from the centre), so a
+#: robot driving down the middle of a 0.9 m passage sees neither side wall (0.45 m away) until
+#: it turns; one turn shows every side of the place at once (and the camera every way out of
+#: it), where a goal per side would take a drive each.
+LOOK_SPACING = 0.5
+#: The look's turn rate, a fraction of the fastest (0.4: 2.5 rad/s with the Khepera-like
+#: drive, a full turn in 2.5 s; the IR's 10 Hz then hit a wall 0.45 m away every 0.11 m,
+#: closer than the frontier rule's rays can pass between hits).
+LOOK_RATE = 0.4
 
 
 def _same_way(follow: PurePursuit | None, path: Sequence[tuple[float, float]],
@@ -230,14 +240,18 @@ class FrontierExplorer:
     the body) turns the robot on the spot to the freer side; otherwise it veers from the side
     whose IR is higher and slows down near obstacles. Facing an obstacle within CLOSED_RANGE
     of the goal, it gives the goal up (`GoalSource.drop`). Stalled (its pose estimate still over
-    STALL_WINDOW s while commanded forward) it backs off and turns. Done when the source has
-    no goal left, or at `time_limit`.
+    STALL_WINDOW s while commanded forward) it backs off and turns. Farther than LOOK_SPACING
+    from every place it looked around at (the start included), it turns once on the spot
+    (`look`, False: never). Done when the source has no goal left, or at `time_limit`.
     """
 
     def __init__(self, robot: RobotConfig, source: GoalSource, *, speed: float = 0.3,
                  replan_every: float = 1.0, time_limit: float = math.inf,
-                 blocked_value: float = 0.6) -> None:
+                 blocked_value: float = 0.6, look: bool = True) -> None:
         self.robot = robot
+        self.look = look
+        self.looks: list[tuple[float, float]] = []  # where it turned once on the spot
+        self._look_until = -math.inf
         self.source = source
         self.speed = speed
         self.replan_every = replan_every
@@ -290,8 +304,16 @@ class FrontierExplorer:
             follow = self._follow
         if self.done or follow is None or follow.done:
             return WheelCommand(0.0, 0.0)
+        if t < self._look_until:
+            return self._turn(LOOK_RATE, 1.0)
         if t < self._recover_until:
             return self._recover(t)
+        if self.look and self._new_place(estimate):
+            self.looks.append((estimate[0], estimate[1]))
+            max_w = 2 * self.robot.max_wheel_speed / self.robot.wheel_base
+            self._look_until = t + 2 * math.pi / (LOOK_RATE * max_w)
+            self._watch = None  # a turn on the spot is no stall
+            return self._turn(LOOK_RATE, 1.0)
         if self._stalled(estimate, t):
             return self._recover(t)
         if self._closed_ahead(follow, estimate, ir):
@@ -305,6 +327,17 @@ class FrontierExplorer:
         self._commanded += max(0.0, (cmd.left + cmd.right) / 2) * (t - self._last_t)
         self._last_t = t
         return cmd
+
+    def _new_place(self, estimate: tuple[float, float, float]) -> bool:
+        """Whether the robot is farther than LOOK_SPACING from every place it looked at."""
+        x, y, _ = estimate
+        r2 = LOOK_SPACING ** 2
+        return all((x - lx) ** 2 + (y - ly) ** 2 > r2 for lx, ly in self.looks)
+
+    def _turn(self, rate: float, sign: float) -> WheelCommand:
+        """On the spot, at `rate` of the fastest turn, left for a positive sign."""
+        max_w = 2 * self.robot.max_wheel_speed / self.robot.wheel_base
+        return _wheels(0.0, math.copysign(rate * max_w, sign), self.robot)
 
     def _closed_ahead(self, follow: PurePursuit, estimate: tuple[float, float, float],
                       ir: Sequence[IrReading] | None) -> bool:
