@@ -149,6 +149,10 @@
     publish_tf: false
     # csom/map/graph (the typed graph, transient local) publish rate when the map changed (Hz); 0 = off (>= 0)
     graph_rate: 1.0
+    # publish the exploring robot's next goal from the map's frontiers: csom/next_goal (PoseStamped, a NavigateToPose goal), its route on csom/next_goal_path (Path) and csom/exploration_finish (Bool), every explore_period s (pose_source fused; docs/exploration.md); off: none of them
+    explore: false
+    # explore: seconds (steady clock) between two goal updates (> 0)
+    explore_period: 1.0
     # map JSON to load at start and autosave ('' = none)
     map_file: ''
     # seconds (steady clock) between autosaves (> 0)

@@ -27,7 +27,9 @@ __all__ = [
     'build_imu',
     'build_navsatfix',
     'build_odometry',
+    'build_path',
     'build_point',
+    'build_pose_stamped',
     'build_pose_with_covariance',
     'build_quaternion',
     'build_range',
@@ -219,6 +221,31 @@ def build_pose_with_covariance(
             pose=pose, covariance=_covariance6(T, [v for row in rows for v in row], _PLANAR,
                                                unused_variance)),
     )
+
+
+def build_pose_stamped(T: MessageTypes, stamp_ns: int, frame_id: str, x: float, y: float,
+                       yaw: float) -> Any:
+    """geometry_msgs/PoseStamped of a planar pose (x, y m, yaw rad) on the ground plane."""
+    check_finite('pose', x, y, yaw)
+    return T.PoseStamped(header=build_header(T, stamp_ns, frame_id),
+                         pose=T.Pose(position=build_point(T, (x, y, 0.0)),
+                                     orientation=build_quaternion(T, yaw_to_quaternion(yaw))))
+
+
+def build_path(T: MessageTypes, stamp_ns: int, frame_id: str,
+               points: Sequence[Sequence[float]]) -> Any:
+    """nav_msgs/Path through planar points (x, y m): each pose faces the next point (the
+    last faces as the one before it), all stamped alike."""
+    yaws: list[float] = []
+    for k, p in enumerate(points):
+        q = points[k + 1] if k + 1 < len(points) else None
+        if q is not None and (q[0], q[1]) != (p[0], p[1]):
+            yaws.append(math.atan2(q[1] - p[1], q[0] - p[0]))
+        else:
+            yaws.append(yaws[-1] if yaws else 0.0)
+    poses = [build_pose_stamped(T, stamp_ns, frame_id, float(p[0]), float(p[1]), yaw)
+             for p, yaw in zip(points, yaws, strict=True)]
+    return T.get('nav_msgs/msg/Path')(header=build_header(T, stamp_ns, frame_id), poses=poses)
 
 
 def build_range(

@@ -44,6 +44,8 @@ __all__ = [
     'DETECTIONS',
     'DETECTIONS_3D',
     'DETECTION_FORMS',
+    'EXPLORATION_FINISH',
+    'EXPLORATION_TOPICS',
     'GET_GRAPH',
     'GET_INTERACTIVE_MARKERS',
     'GET_REPORT',
@@ -64,6 +66,8 @@ __all__ = [
     'MAP',
     'MAP_FRAME',
     'MARKERS',
+    'NEXT_GOAL',
+    'NEXT_GOAL_PATH',
     'ODOMETRY',
     'ODOM_FRAME',
     'PLAN_TO_VICTIM',
@@ -384,6 +388,37 @@ VICTIMS_FEEDBACK: Final = TopicSpec(
     None,
     "the operator's clicks (RViz) and commands (csom victim): MENU_SELECT on victim_<id>",
 )
+
+NEXT_GOAL: Final = TopicSpec(
+    'csom/next_goal',
+    'geometry_msgs/msg/PoseStamped',
+    LATCHED_QOS,
+    LATCHED_QOS,
+    MAP_FRAME,
+    1.0,
+    "the exploring robot's next goal (explore on): the map's cheapest frontier, facing along "
+    "its route's last leg, stamped with the pose estimate's stamp; a NavigateToPose goal",
+)
+NEXT_GOAL_PATH: Final = TopicSpec(
+    'csom/next_goal_path',
+    'nav_msgs/msg/Path',
+    LATCHED_QOS,
+    LATCHED_QOS,
+    MAP_FRAME,
+    1.0,
+    "the route to csom/next_goal over the map's trusted graph, from the robot (explore on)",
+)
+EXPLORATION_FINISH: Final = TopicSpec(
+    'csom/exploration_finish',
+    'std_msgs/msg/Bool',
+    LATCHED_QOS,
+    LATCHED_QOS,
+    '',
+    None,
+    'true once the map has no frontier left, false while it has (explore on); on change',
+)
+EXPLORATION_TOPICS: Final = (NEXT_GOAL, NEXT_GOAL_PATH, EXPLORATION_FINISH)
+"""What mapper_node publishes with explore on (and only then)."""
 
 TF_QOS: Final = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 100)
 """/tf, both sides (tf2's broadcaster and listener)."""

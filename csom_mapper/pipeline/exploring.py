@@ -12,17 +12,18 @@ reorder window has released the messages). The goal is the map's cheapest fronti
 
 The controller runs inside the sim's step, before that step's messages exist, so the map it
 reads is the one of the frames before: the same seed gives the same run, map and goals, to
-the bit. The live loop over DDS (the mapper publishing its goal) is not here.
+the bit. The live node publishes the same goals (csom_mapper.ros.mapper_node, `explore`).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-from csom_mapper.core.frontiers import FrontierParams, FrontierPlanner
+from csom_mapper.core.frontiers import FrontierParams
 from csom_mapper.pipeline.channels import absolute_topic, topic_routes
+from csom_mapper.pipeline.goals import SessionGoals
 from csom_mapper.pipeline.session import MappingSession
 from sim_bridge.controllers import FrontierExplorer
 from sim_bridge.physics import PhysicsWorld
@@ -39,16 +40,9 @@ __all__ = ['MapGoals', 'exploring_simulation']
 _ROUTES = {absolute_topic(t): route for t, route in topic_routes('fused', imu=True).items()}
 
 
-class MapGoals:
-    """The mapper's side of the loop: a session fed as the sim runs, its map's next goal."""
-
-    def __init__(self, session: MappingSession, params: FrontierParams | None = None) -> None:
-        self.session = session
-        self.planner = FrontierPlanner(params)
-        self.finished = False
-        self.finished_s: float | None = None  # sim time the map had no frontier left
-        self.requests = 0
-        self.closed = 0  # goals the robot found closed
+class MapGoals(SessionGoals):
+    """The mapper's side of the loop: a session fed as the sim runs, its map's next goal
+    (csom_mapper.pipeline.goals, the live node's code)."""
 
     def feed(self, messages: Iterable[TopicMessage]) -> None:
         """One frame's messages, to the session (topics it does not read are skipped)."""
@@ -58,34 +52,11 @@ class MapGoals:
             if route is not None:
                 handle(route[0], m.msg, route[1])
 
-    def pose(self) -> tuple[float, float, float] | None:
-        """The session's fused pose (x, y, yaw), None until it is a map position."""
-        estimate = self.session.pose_estimate()
-        return None if estimate is None else (estimate.x, estimate.y, estimate.yaw)
-
     def plan(self, t: float) -> Sequence[tuple[float, float]] | None:
         """The way from the robot to its goal at sim time t; None (and `finished`) when the
         map has no frontier left, or the robot has no pose yet."""
-        pose = self.pose()
-        if pose is None:
-            return None
-        self.requests += 1
-        goal = self.planner.next_goal(self.session.som, pose[:2], t)
-        self.finished = self.planner.finished
-        if self.finished and self.finished_s is None:
-            self.finished_s = t
+        goal = self.next_goal(t)
         return None if goal is None else goal.path
-
-    def drop(self) -> None:
-        """The robot found its goal closed: the planner drops it for good."""
-        self.planner.drop()
-        self.closed += 1
-
-    def facts(self) -> dict[str, Any]:
-        """What the loop did, for run.json and csom eval's info."""
-        return {'goal_requests': self.requests, 'goals': self.planner.goals,
-                'goals_paused': self.planner.timeouts, 'goals_closed': self.closed,
-                'finished_s': self.finished_s}
 
 
 def exploring_simulation(world: WorldSpec, config: SimConfig, seed: int,

@@ -189,6 +189,13 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
     _setting('graph_rate', contract.GRAPH_TOPIC.rate_hz or 1.0, 'csom/map/graph (the typed '
              'graph, transient local) publish rate when the map changed (Hz); 0 = off',
              scope='node', low=0.0),
+    _setting('explore', False, "publish the exploring robot's next goal from the map's "
+             'frontiers: csom/next_goal (PoseStamped, a NavigateToPose goal), its route on '
+             'csom/next_goal_path (Path) and csom/exploration_finish (Bool), every '
+             "explore_period s (pose_source fused; docs/exploration.md); off: none of them",
+             scope='node'),
+    _setting('explore_period', 1.0, 'explore: seconds (steady clock) between two goal '
+             'updates', scope='node', low=0.0, low_open=True),
     _setting('map_file', '', "map JSON to load at start and autosave ('' = none)",
              scope='node'),
     _setting('autosave_period', 10.0, 'seconds (steady clock) between autosaves', scope='node',

@@ -26,7 +26,9 @@ publishes the same feedback) is applied with ConstructiveSOM.victim_command at t
 clock, logged, and, when it changed anything, saved to map_file at once (an operator's word
 must survive a crash before the next autosave); a bad one (no such victim, a waypoint, a
 merged node) is logged as a warning and changes nothing. csom/get_report answers the report
-for responders (csom_mapper.formats.report) as JSON. The markers, the services, the menu and
+for responders (csom_mapper.formats.report) as JSON. With `explore` on (and pose_source fused)
+it publishes the exploring robot's next goal, its route and exploration_finish
+(csom_mapper.ros.goal_outputs). The markers, the services, the menu and
 the map file are csom_mapper.ros.map_outputs, which the team's base (team_node) serves too.
 
 Team mode (`team`, off by default: then no team topic exists): every `team_period` s the
@@ -90,6 +92,7 @@ from csom_mapper.pipeline.health import RejectionRate
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.settings import SETTINGS, check_settings, settings_of
 from csom_mapper.ros.echoes import EchoPublisher
+from csom_mapper.ros.goal_outputs import GoalOutputs
 from csom_mapper.ros.map_outputs import MapOutputs
 from csom_mapper.ros.node_cli import node_parser, split_ros_args
 from csom_mapper.ros.node_params import StartupError, declare
@@ -190,6 +193,8 @@ class MapperNode(Node):
                                   missed_note=self._missed_note)
         self.radio = self._team_radio(settings) if settings['team'] else None
         steady = Clock(clock_type=_STEADY)
+        self.goal_outputs = self._exploration(settings['explore_period'], steady) \
+            if settings['explore'] else None
         self.create_timer(0.2, self._subscribe_pending, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.create_timer(0.1, self._flush_if_idle, clock=steady)
@@ -226,6 +231,19 @@ class MapperNode(Node):
                                f'{self.resolve_topic_name(TEAM_OUT)}'
                                f"{', signed' if key is not None else ', unsigned'}")
         return radio
+
+    def _exploration(self, period: float, clock: Clock) -> GoalOutputs | None:
+        """explore's outputs and their timer (csom_mapper/ros/goal_outputs.py); None, said
+        once, without the fused pose the goals start from."""
+        if self.pose_source != 'fused':
+            self.get_logger().warning(f'explore needs pose_source fused (not '
+                                      f'{self.pose_source!r}): no goals published')
+            return None
+        outputs = GoalOutputs(self, self.session)
+        self.create_timer(period, outputs.update, clock=clock)
+        topic = self.resolve_topic_name(contract.NEXT_GOAL.name)
+        self.get_logger().info(f'explore: the next goal on {topic} every {period:g} s')
+        return outputs
 
     # ------------------------------------------------------------ parameters
 
@@ -366,6 +384,8 @@ class MapperNode(Node):
                 f"header time went back on {jump['input']} ({jump['from_s']:.3f} s -> "
                 f"{jump['to_s']:.3f} s: a restarted sim or a looping bag); reorder window and "
                 f'pose estimate restarted, map {kept}')
+            if self.goal_outputs is not None:  # the goals' progress clock went back too
+                self.goal_outputs.reset()
         if self.pose_pub is not None:
             self._publish_pose()
         if self.echoes is not None and not session.held:
@@ -438,6 +458,8 @@ class MapperNode(Node):
         values.append(KeyValue(key='held', value=str(summary['held'])))  # in the reorder window
         if self.radio is not None:
             values += [KeyValue(key=k, value=v) for k, v in self.radio.diagnostics()]
+        if self.goal_outputs is not None:
+            values += [KeyValue(key=k, value=str(v)) for k, v in self.goal_outputs.diagnostics()]
         values += [KeyValue(key=k, value=str(summary[k]))
                    for k in ('nodes', 'waypoints', 'victims', 'edges', 'trusted_edges')]
         # which Odometry fields the fused pose uses, and the messages used so
@@ -478,6 +500,8 @@ class MapperNode(Node):
         self._reported_rejections = {}
         self._said_choices = set()
         self._pose_published_ns = None
+        if self.goal_outputs is not None:
+            self.goal_outputs.reset()
         self.outputs.publish_markers(force=True)
         res.success, res.message = True, 'map reset to the fixed entrance node'
         self.get_logger().info('map reset')

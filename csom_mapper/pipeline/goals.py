@@ -1,0 +1,70 @@
+"""The next goal of a robot that explores, from a mapping session: the live node's and the
+in-process sim loop's one code (no rclpy, no sim).
+
+`SessionGoals` asks the session's map for its cheapest frontier (csom_mapper.core.frontiers)
+from the session's fused pose estimate, at a time the caller gives (the estimate's own stamp
+in mapper_node, the sim time in `csom eval --controller frontier`), so the goals follow the
+data's clock and a recorded run gives the same goals again. `finished` once the map has no
+frontier left; a frontier can come back (a new way seen), and `finished` with it goes.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from csom_mapper.core.frontiers import Frontier, FrontierParams, FrontierPlanner
+from csom_mapper.pipeline.session import MappingSession
+
+__all__ = ['SessionGoals', 'goal_heading']
+
+
+class SessionGoals:
+    """A session's map's next goal for the robot at the session's pose estimate."""
+
+    def __init__(self, session: MappingSession, params: FrontierParams | None = None) -> None:
+        self.session = session
+        self.planner = FrontierPlanner(params)
+        self.finished = False
+        self.finished_s: float | None = None  # the first time the map had no frontier left
+        self.requests = 0
+        self.closed = 0  # goals the robot found closed
+
+    def pose(self) -> tuple[float, float, float] | None:
+        """The session's fused pose (x, y, yaw), None until it is a map position."""
+        estimate = self.session.pose_estimate()
+        return None if estimate is None else (estimate.x, estimate.y, estimate.yaw)
+
+    def next_goal(self, t: float) -> Frontier | None:
+        """The goal at time t (s) for the robot at the pose estimate; None when the map has
+        no frontier left (`finished`) or the robot has no pose yet (not `finished`)."""
+        pose = self.pose()
+        if pose is None:
+            return None
+        self.requests += 1
+        goal = self.planner.next_goal(self.session.som, pose[:2], t)
+        self.finished = self.planner.finished
+        if self.finished and self.finished_s is None:
+            self.finished_s = t
+        return goal
+
+    def drop(self) -> None:
+        """The robot found its goal closed: the planner drops it for good."""
+        self.planner.drop()
+        self.closed += 1
+
+    def facts(self) -> dict[str, Any]:
+        """What the loop did, for run.json and csom eval's info."""
+        return {'goal_requests': self.requests, 'goals': self.planner.goals,
+                'goals_paused': self.planner.timeouts, 'goals_closed': self.closed,
+                'finished_s': self.finished_s}
+
+
+def goal_heading(goal: Frontier) -> float:
+    """The yaw (rad, from east) a robot arriving at the goal faces: along the route's last
+    leg, out into the unknown (0 for a route of one point)."""
+    path = goal.path
+    if len(path) < 2:
+        return 0.0
+    (ax, ay), (bx, by) = path[-2], path[-1]
+    return math.atan2(by - ay, bx - ax) if (ax, ay) != (bx, by) else 0.0

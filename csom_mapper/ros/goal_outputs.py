@@ -1,0 +1,104 @@
+"""The exploring robot's goals on DDS: mapper_node's `explore` outputs.
+
+Every `explore_period` s (steady clock) the node asks its session's map for the next goal
+(csom_mapper.pipeline.goals, the code `csom eval --controller frontier` drives the sim
+with) at the fused pose estimate, timed by the estimate's stamp, and publishes, all latched
+(reliable, transient local, depth 1: a late joiner gets the goal of now):
+
+- csom/next_goal (geometry_msgs/PoseStamped, 'map'): the cheapest frontier, facing along the
+  route's last leg: a NavigateToPose goal as it stands;
+- csom/next_goal_path (nav_msgs/Path): the route to it over the map's trusted graph, from
+  the robot (a Nav2 user may follow it with FollowPath, or leave it to the planner);
+- csom/exploration_finish (std_msgs/Bool): true once the map has no frontier left, false
+  while it has, on change.
+
+A goal is published once, when the planner chooses it (a Nav2 bridge sends one
+NavigateToPose per message, and a relay to Nav2's goal_pose preempts nothing on its own);
+its route whenever it changed (the map's nodes move a little as it learns). The messages are built by msg_defs.builders (the message layer).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from std_msgs.msg import Bool
+
+from csom_mapper.core.frontiers import Frontier
+from csom_mapper.pipeline.goals import SessionGoals, goal_heading
+from csom_mapper.pipeline.session import MappingSession
+from csom_mapper.ros.qos import to_rclpy_qos
+from msg_defs import contract
+from msg_defs.builders import build_path, build_pose_stamped
+from msg_defs.types import RclpyTypes
+
+__all__ = ['GoalOutputs']
+
+_TYPES = RclpyTypes()
+
+
+def _qos(spec: contract.TopicSpec) -> QoSProfile:
+    return to_rclpy_qos(spec.pub_qos)
+
+
+class GoalOutputs:
+    """csom/next_goal, csom/next_goal_path and csom/exploration_finish of one session."""
+
+    def __init__(self, node: Node, session: MappingSession) -> None:
+        self.node = node
+        self.session = session
+        self.goals = SessionGoals(session)
+        NextGoal = _TYPES.get(contract.NEXT_GOAL.msg_type)
+        Path = _TYPES.get(contract.NEXT_GOAL_PATH.msg_type)
+        self.goal_pub = node.create_publisher(NextGoal, contract.NEXT_GOAL.name,
+                                              _qos(contract.NEXT_GOAL))
+        self.path_pub = node.create_publisher(Path, contract.NEXT_GOAL_PATH.name,
+                                              _qos(contract.NEXT_GOAL_PATH))
+        self.finish_pub = node.create_publisher(Bool, contract.EXPLORATION_FINISH.name,
+                                                _qos(contract.EXPLORATION_FINISH))
+        self.published = 0  # goals published
+        self._last_path: tuple[tuple[float, float], ...] | None = None
+        self._last_goal = -1  # the planner's goal count at the last goal published
+        self._finished: bool | None = None
+
+    def reset(self) -> None:
+        """A new map (csom/reset, a restarted sim): the planner starts over too."""
+        self.goals = SessionGoals(self.session)
+        self._last_path = None
+        self._last_goal = -1
+        self._finished = None
+
+    def update(self) -> Frontier | None:
+        """Ask for the goal now and publish what changed; the goal, or None."""
+        estimate = self.session.pose_estimate()
+        if estimate is None or estimate.stamp is None:
+            return None
+        goal = self.goals.next_goal(float(estimate.stamp))
+        finished = self.goals.finished
+        if finished != self._finished:
+            self.finish_pub.publish(Bool(data=finished))
+            self._finished = finished
+            if finished:
+                self.node.get_logger().info('exploration finished: the map has no frontier left')
+        if goal is None:
+            self._last_path = None
+            return None
+        stamp = round(float(estimate.stamp) * 1e9)
+        frame = contract.NEXT_GOAL.frame_id
+        chosen = self.goals.planner.goals
+        if chosen != self._last_goal:
+            self.goal_pub.publish(build_pose_stamped(_TYPES, stamp, frame, goal.point[0],
+                                                     goal.point[1], goal_heading(goal)))
+            self._last_goal = chosen
+            self.published += 1
+        if goal.path != self._last_path:
+            self.path_pub.publish(build_path(_TYPES, stamp, frame, goal.path))
+            self._last_path = goal.path
+        return goal
+
+    def diagnostics(self) -> list[tuple[str, Any]]:
+        """The loop's counts for /diagnostics (explore.*)."""
+        facts = self.goals.facts()
+        return [(f'explore.{k}', v) for k, v in facts.items()] + [
+            ('explore.published', self.published), ('explore.finished', self.goals.finished)]

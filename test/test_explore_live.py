@@ -1,0 +1,104 @@
+"""mapper_node's exploration outputs over real DDS: fed a short sim's bag with explore on, it
+publishes a goal in the map frame with its route and exploration_finish false; without
+explore it has no such topic."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path as PathMsg
+from ros_harness import BIN, NodeProcess, TestClient, ros_env
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
+from csom_mapper.ros.qos import to_rclpy_qos
+from msg_defs import contract
+
+pytestmark = pytest.mark.ros
+
+NS = '/explorer'
+MAPPER_YAML = Path(__file__).resolve().parents[1] / 'config' / 'mapper.yaml'
+INPUTS = ('/gps/fix', '/odom', '/imu/data', '/ir/front_0', '/ir/front_1', '/ir/front_2',
+          '/ir/front_3', '/victim/detections', '/camera/camera_info')
+
+
+def _mapper(tmp_path: Path, ns: str, *params: str) -> NodeProcess:
+    extra = [a for p in params for a in ('-p', p)]
+    return NodeProcess('mapper_node', ['--ros-args', '--params-file', str(MAPPER_YAML), *extra,
+                                       '-r', f'__ns:={ns}'], tmp_path / f'{ns.strip("/")}.log')
+
+
+def test_a_mapper_fed_a_short_sim_publishes_its_next_goal(tmp_path: Path) -> None:
+    """4 s of the paper world played into a mapper with explore on: a PoseStamped goal in
+    'map', finite, published with a Path from near the robot to it, exploration_finish
+    false."""
+    simulate(tmp_path / 'run', SimulateOptions(duration=4.0, seed=0))
+    mapper = _mapper(tmp_path, NS, 'explore:=true', 'explore_period:=0.2')
+    client = TestClient()
+    goals: list[PoseStamped] = []
+    paths: list[PathMsg] = []
+    finish: list[Bool] = []
+    node = client.node
+    node.create_subscription(PoseStamped, f'{NS}/{contract.NEXT_GOAL.name}', goals.append,
+                             to_rclpy_qos(contract.NEXT_GOAL.sub_qos))
+    node.create_subscription(PathMsg, f'{NS}/{contract.NEXT_GOAL_PATH.name}', paths.append,
+                             to_rclpy_qos(contract.NEXT_GOAL_PATH.sub_qos))
+    node.create_subscription(Bool, f'{NS}/{contract.EXPLORATION_FINISH.name}', finish.append,
+                             to_rclpy_qos(contract.EXPLORATION_FINISH.sub_qos))
+    try:
+        # spun while the bag plays: the topics keep one message each (latched, depth 1)
+        play = subprocess.Popen(
+            [str(BIN / 'bag_play'), str(tmp_path / 'run' / BAG_DIR), '--rate', '4',
+             '--wait-for-subscribers', '--topics', *INPUTS,
+             '--remap', *(f'{t}:={NS}{t}' for t in INPUTS)],
+            env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        client.spin_until(lambda: play.poll() is not None, 120.0)
+        out = play.communicate(timeout=10)[0]
+        assert play.returncode == 0, out[-3000:]
+        client.require(lambda: bool(goals) and bool(paths) and bool(finish), 20.0,
+                       f'a goal, its route and exploration_finish; mapper log:\n'
+                       f'{mapper.output()[-3000:]}')
+        goal, path = goals[-1], paths[-1]
+        assert goal.header.frame_id == path.header.frame_id == 'map'
+        p = goal.pose.position
+        assert math.isfinite(p.x) and math.isfinite(p.y) and p.z == 0.0
+        q = goal.pose.orientation
+        assert q.x == q.y == 0.0 and q.z ** 2 + q.w ** 2 == pytest.approx(1.0)
+        # the route published with the goal (later ones follow the map's nodes as they move)
+        route = next(r for r in paths if r.header.stamp == goal.header.stamp)
+        end = route.poses[-1].pose.position
+        assert (end.x, end.y) == (p.x, p.y)
+        assert len(route.poses) >= 2 and all(r.header.frame_id == 'map' for r in paths)
+        assert finish[0].data is False  # 4 s into a building: far from explored
+        # the paper world's run starts at the entrance (0, 0) and drives 4 s at 0.3 m/s
+        start = route.poses[0].pose.position
+        assert math.hypot(start.x, start.y) < 2.0
+    finally:
+        client.close()
+        assert mapper.stop() == 0, mapper.output()
+
+
+def test_without_explore_there_is_no_goal_topic(tmp_path: Path) -> None:
+    """The default (explore off) publishes none of the exploration topics."""
+    ns = '/quiet'
+    mapper = _mapper(tmp_path, ns)
+    client = TestClient()
+    try:
+        assert client.call(Trigger, f'{ns}/csom/get_graph', Trigger.Request()).success
+        for spec in contract.EXPLORATION_TOPICS:
+            assert client.node.get_publishers_info_by_topic(f'{ns}/{spec.name}') == []
+        # the control: the node's own outputs are seen by the same query
+        assert client.node.get_publishers_info_by_topic(f'{ns}/{contract.MARKERS.name}')
+    finally:
+        client.close()
+        assert mapper.stop() == 0, mapper.output()
+
+
+if __name__ == '__main__':
+    sys.exit(pytest.main([__file__, '-q']))
