@@ -213,12 +213,16 @@ CLOSED_RANGE = 0.45
 #: on the spot there: the four front IR reach 0.4 m past the body (0.5 m from the centre), so a
 #: robot driving down the middle of a 0.9 m passage sees neither side wall (0.45 m away) until
 #: it turns; one turn shows every side of the place at once (and the camera every way out of
-#: it), where a goal per side would take a drive each.
-LOOK_SPACING = 0.5
-#: The look's turn rate, a fraction of the fastest (0.4: 2.5 rad/s with the Khepera-like
-#: drive, a full turn in 2.5 s; the IR's 10 Hz then hit a wall 0.45 m away every 0.11 m,
-#: closer than the frontier rule's rays can pass between hits).
-LOOK_RATE = 0.4
+#: it), where a goal per side would take a drive each. A turn sees a wall 0.45 m away along
+#: 0.44 m of it, so turns 0.6 m apart leave gaps of 0.16 m between their hits, which the
+#: frontier rule's rays (blocked within 0.1 m of a hit) do not pass.
+LOOK_SPACING = 0.6
+#: The look's turn rate, a fraction of the fastest: 0.6, 3.75 rad/s with the Khepera-like
+#: drive, a full turn in 1.7 s. The four beams (45, 15, -15, -45 deg) read at 10 Hz while the
+#: robot turns 21.5 deg a reading, so their hits interleave at most 8.5 deg apart, 0.07 m on
+#: a wall 0.45 m away: closer than the frontier rule's rays pass between hits. (0.4 turns
+#: 14.3 deg a reading and pairs the beams, 0.8 turns 28.6 deg and bunches them: 0.19 m gaps.)
+LOOK_RATE = 0.6
 
 
 def _same_way(follow: PurePursuit | None, path: Sequence[tuple[float, float]],

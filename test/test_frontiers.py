@@ -156,3 +156,20 @@ def test_a_goal_found_closed_is_dropped_at_once() -> None:
     assert planner.goal is None and planner.dropped == [first.point]
     second = planner.next_goal(som, (2.0, 0.0), 0.5)
     assert second is not None and math.dist(second.point, first.point) >= 0.3
+
+
+def test_the_strip_before_a_seen_wall_is_no_frontier() -> None:
+    """A closed 1.3 m corridor driven down its middle: the floor between the swept band and
+    the side walls (0.65 m out) is no way anywhere, so no frontier lies along the sides (the
+    undriven ends may keep some); the control: without looking past the point (depth 0)
+    that strip is a frontier all along."""
+    walls = [q for a, b in itertools.pairwise([(-0.65, -0.65), (2.65, -0.65), (2.65, 0.65),
+                                               (-0.65, 0.65), (-0.65, -0.65)])
+             for q in wall_points(a, b)]
+    som = drive([(0.0, 0.0), (2.0, 0.0)], walls)
+    def sides(frontiers: list) -> list:
+        return [f for f in frontiers if 0.2 < f.point[0] < 1.8]
+
+    assert sides(find_frontiers(som, (2.0, 0.0))) == []
+    strip = sides(find_frontiers(som, (2.0, 0.0), FrontierParams(depth=0.0)))
+    assert len(strip) >= 3 and all(0.45 <= abs(f.point[1]) < 0.65 for f in strip), strip

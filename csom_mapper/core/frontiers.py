@@ -11,10 +11,12 @@ blocked is a way into the unknown. The rule, with the defaults of `FrontierParam
   each of `directions` (16) directions at equal angles from east, sampled every `probe_step`
   (0.1 m) out to `probe_range` (1.2 m).
 - Frontier point: the ray's first sample farther than `explored_radius` (0.35 m) from the
-  centre of every swept cell, if no sample up to it lies closer than `block_radius` (0.1 m,
-  the robot's radius) to a seen obstacle (a hit cell the robot never swept) and the point
-  itself is `point_clearance` (0.15 m) clear of them: a way between obstacles as narrow as
-  0.3 m stays open, a corner the robot's body cannot reach does not.
+  centre of every swept cell, if no sample up to it, nor on past it for `depth` (0.3 m),
+  lies closer than `block_radius` (0.1 m, the robot's radius) to a seen obstacle (a hit cell
+  the robot never swept), and the point itself is `point_clearance` (0.15 m) clear of them:
+  a way between obstacles as narrow as 0.3 m stays open, a corner the robot's body cannot
+  reach does not, nor does the strip of floor between the swept band and a wall seen just
+  beyond it (the side of a passage wider than the band: nothing lies behind it).
 - Gain: the unknown area (m^2) around p: the points of a square lattice of `gain_spacing`
   (0.1 m) within `gain_radius` (0.5 m) of p that are farther than `explored_radius` from
   every swept cell and farther than `block_radius` from every seen obstacle, times the area of
@@ -73,6 +75,7 @@ class FrontierParams:
 
     probe_step: float = 0.1
     probe_range: float = 1.2
+    depth: float = 0.3
     directions: int = 16
     origin_spacing: float = 0.25
     explored_radius: float = 0.35
@@ -97,7 +100,7 @@ class FrontierParams:
                 raise ValueError(f'{name} must be a positive number, got {value!r}')
         if not self.retry_after > 0:  # inf: a goal without progress is dropped for good
             raise ValueError(f'retry_after must be > 0 s, got {self.retry_after!r}')
-        for name in ('block_radius', 'point_clearance', 'min_gain', 'gain_weight'):
+        for name in ('block_radius', 'point_clearance', 'min_gain', 'gain_weight', 'depth'):
             value = getattr(self, name)
             if not (value >= 0 and math.isfinite(value)):
                 raise ValueError(f'{name} must be >= 0, got {value!r}')
@@ -212,16 +215,21 @@ def find_frontiers(som: ConstructiveSOM, position: Sequence[float],
     origin_xy = np.array([(o[0], o[1]) for o in origins], dtype=float)
     angles = 2 * math.pi * np.arange(p.directions) / p.directions
     unit = np.column_stack([np.cos(angles), np.sin(angles)])
-    steps = np.arange(1, math.floor(p.probe_range / p.probe_step + 1e-9) + 1) * p.probe_step
+    n_reach = math.floor(p.probe_range / p.probe_step + 1e-9)
+    n_depth = round(p.depth / p.probe_step)
+    steps = np.arange(1, n_reach + n_depth + 1) * p.probe_step
     n_probes, n_steps = len(origins) * p.directions, len(steps)
     # sample [probe, k]: origin probe // directions, direction probe % directions, step k
     samples = (origin_xy[:, None, None, :] + steps[None, None, :, None]
                * unit[None, :, None, :]).reshape(-1, 2)
     unexplored = _far_from(swept_tree, samples, p.explored_radius).reshape(n_probes, n_steps)
+    unexplored[:, n_reach:] = False  # a frontier point lies within probe_range
     near_wall = ~_far_from(walls_tree, samples, p.block_radius).reshape(n_probes, n_steps)
     first = np.argmax(unexplored, axis=1)
     rows = np.arange(n_probes)
-    reach = unexplored[rows, first] & ~np.cumsum(near_wall, axis=1).astype(bool)[rows, first]
+    # open up to the point and `depth` on past it: a way, not the strip before a seen wall
+    clear_to = np.minimum(first + n_depth, n_steps - 1)
+    reach = unexplored[rows, first] & ~np.cumsum(near_wall, axis=1).astype(bool)[rows, clear_to]
     points = samples.reshape(n_probes, n_steps, 2)[rows, first]
     reach &= _far_from(walls_tree, points, p.point_clearance)
     lattice = _lattice(p)
