@@ -246,14 +246,18 @@ class FrontierExplorer:
     of the goal, it gives the goal up (`GoalSource.drop`). Stalled (its pose estimate still over
     STALL_WINDOW s while commanded forward) it backs off and turns. Farther than LOOK_SPACING
     from every place it looked around at (the start included), it turns once on the spot
-    (`look`, False: never). Done when the source has no goal left, or at `time_limit`.
+    (`look`, False: never; `look_first`: also before it asks for its first goal, for a goal
+    source that knows nothing until it has looked). Done when the source has no goal left,
+    or at `time_limit`.
     """
 
     def __init__(self, robot: RobotConfig, source: GoalSource, *, speed: float = 0.3,
                  replan_every: float = 1.0, time_limit: float = math.inf,
-                 blocked_value: float = 0.6, look: bool = True) -> None:
+                 blocked_value: float = 0.6, look: bool = True,
+                 look_first: bool = False) -> None:
         self.robot = robot
         self.look = look
+        self.look_first = look_first  # turn once before the first ask (a grid's first view)
         self.looks: list[tuple[float, float]] = []  # where it turned once on the spot
         self._look_until = -math.inf
         self.source = source
@@ -301,6 +305,12 @@ class FrontierExplorer:
         estimate = self.source.pose()
         if estimate is None:
             return WheelCommand(0.0, 0.0)
+        if self.look_first and not self.looks:
+            self.looks.append((estimate[0], estimate[1]))
+            max_w = 2 * self.robot.max_wheel_speed / self.robot.wheel_base
+            self._look_until = t + 2 * math.pi / (LOOK_RATE * max_w)
+        if t < self._look_until:
+            return self._turn(LOOK_RATE, 1.0)
         follow = self._follow
         if t >= self._next_plan or ((follow is None or follow.done)
                                     and t >= self._last_plan + 0.2):

@@ -87,3 +87,16 @@ def test_frontier_needs_its_map() -> None:
     with pytest.raises(SimConfigError, match='one robot'):
         simulate_to_bag('/nonexistent/never/made', SimulateOptions(
             world='paper', controller='frontier', robots=2))
+
+
+def test_the_grid_frontier_baseline_drives_the_same_controller_deterministically() -> None:
+    """`grid-frontier` (explore_lite's rule on an occupancy grid of the same IR) drives the
+    frontier controller: a short run chooses goals and is the same run twice."""
+    options = EvalOptions(scenario='small', controller='grid-frontier', duration=12.0,
+                          gps_noise=0.3)
+    first = simulate(make_world('small', 0), options, 0)
+    again = simulate(make_world('small', 0), options, 0)
+    assert first[1] == again[1] and first[2] == again[2]
+    info = first[2]
+    assert info['controller'] == 'grid-frontier' and info['goals'] >= 1
+    assert info['path_length_m'] > 0.3

@@ -159,7 +159,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--controller', choices=CONTROLLERS, default=d.controller,
                         help="who drives: 'path' (default: the scripted tour past the goals, "
                              "which knows where the victims are), 'frontier' (the goals of "
-                             "the map the robot builds as it drives, from its own pose) or "
+                             "the map the robot builds as it drives, from its own pose), "
+                             "'grid-frontier' (the baseline: explore_lite's rule on an "
+                             'occupancy grid of the same IR, the same controller) or '
                              "'explore' (the IR-only wanderer, for --duration)")
     parser.add_argument('--odometry', action=argparse.BooleanOptionalAction, default=d.odometry,
                         help='wheel odometry among the messages (default: on); the fused pose '

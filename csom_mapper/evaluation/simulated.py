@@ -73,7 +73,9 @@ def sim_config(options: EvalOptions) -> SimConfig:
     ir = IrConfig() if options.ir_noise is None else IrConfig(noise=options.ir_noise)
     odom = OdometryConfig() if options.odom_slip is None else OdometryConfig(
         slip=options.odom_slip)
-    config = SimConfig(controller=options.controller,  # type: ignore[arg-type]  # checked
+    # the grid-frontier baseline drives the frontier controller, to another goal source
+    controller = 'frontier' if options.controller == 'grid-frontier' else options.controller
+    config = SimConfig(controller=controller,  # type: ignore[arg-type]  # checked
                        gps=gps, ir=ir, odom=odom,
                        time_limit=math.inf if options.controller == 'path' else options.duration)
     if not options.odometry:
@@ -96,8 +98,9 @@ def simulate(world: WorldSpec, options: EvalOptions,
     every = trajectory_stride(config.dt_ns)
     last_s = None
     goals = None
-    if options.controller == 'frontier':
-        sim, goals = exploring_simulation(world, config, seed, robot_session(options))
+    if options.controller in ('frontier', 'grid-frontier'):
+        sim, goals = exploring_simulation(world, config, seed, robot_session(options),
+                                          grid=options.controller == 'grid-frontier')
     else:
         sim = Simulation(world, config, seed)
     with sim:

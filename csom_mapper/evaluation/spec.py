@@ -94,9 +94,11 @@ IMU_FAULTS: Final = ('none', 'realistic')
 MAGNETOMETERS: Final = ('none', 'on')
 DATUMS: Final = ('known', 'first-fix')
 #: Who drives a simulated run: the scripted tour past the goals ('path', which knows where the
-#: victims are), the mapper's frontier goals ('frontier', csom_mapper.pipeline.exploring) or
-#: the IR-only wanderer ('explore', until the duration).
-CONTROLLERS: Final = ('path', 'frontier', 'explore')
+#: victims are), the mapper's frontier goals ('frontier', csom_mapper.pipeline.exploring),
+#: explore_lite's rule on an occupancy grid of the same IR driven by the same controller
+#: ('grid-frontier', csom_mapper.core.grid_frontiers) or the IR-only wanderer ('explore',
+#: until the duration).
+CONTROLLERS: Final = ('path', 'frontier', 'grid-frontier', 'explore')
 #: Session settings an evaluation decides itself: each method's pose source, the datum.
 SESSION_FIXED: Final = ('pose_source', 'datum')
 MAX_SEEDS: Final = 10_000

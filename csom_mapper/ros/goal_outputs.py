@@ -14,7 +14,8 @@ with) at the fused pose estimate, timed by the estimate's stamp, and publishes, 
 
 A goal is published once, when the planner chooses it (a Nav2 bridge sends one
 NavigateToPose per message, and a relay to Nav2's goal_pose preempts nothing on its own);
-its route whenever it changed (the map's nodes move a little as it learns). The messages are built by msg_defs.builders (the message layer).
+its route whenever it changed (the map's nodes move a little as it learns). The messages
+are built by msg_defs.builders (the message layer).
 """
 
 from __future__ import annotations
