@@ -260,6 +260,7 @@ class FrontierExplorer:
         self.look_first = look_first  # turn once before the first ask (a grid's first view)
         self.looks: list[tuple[float, float]] = []  # where it turned once on the spot
         self._look_until = -math.inf
+        self._first_until = -math.inf
         self.source = source
         self.speed = speed
         self.replan_every = replan_every
@@ -308,8 +309,8 @@ class FrontierExplorer:
         if self.look_first and not self.looks:
             self.looks.append((estimate[0], estimate[1]))
             max_w = 2 * self.robot.max_wheel_speed / self.robot.wheel_base
-            self._look_until = t + 2 * math.pi / (LOOK_RATE * max_w)
-        if t < self._look_until:
+            self._first_until = t + 2 * math.pi / (LOOK_RATE * max_w)
+        if t < self._first_until:  # the look before the first ask
             return self._turn(LOOK_RATE, 1.0)
         follow = self._follow
         if t >= self._next_plan or ((follow is None or follow.done)
