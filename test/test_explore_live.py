@@ -52,6 +52,13 @@ def test_a_mapper_fed_a_short_sim_publishes_its_next_goal(tmp_path: Path) -> Non
     node.create_subscription(Bool, f'{NS}/{contract.EXPLORATION_FINISH.name}', finish.append,
                              to_rclpy_qos(contract.EXPLORATION_FINISH.sub_qos))
     try:
+        # the client must have matched the mapper's goal publishers before the first goal
+        # and its route go out (0.6 s into the bag): a route is published with its goal and
+        # again as the map moves, and a late match would see only a later route
+        topics = [f'{NS}/{t.name}' for t in (contract.NEXT_GOAL, contract.NEXT_GOAL_PATH,
+                                              contract.EXPLORATION_FINISH)]
+        client.require(lambda: all(node.count_publishers(t) > 0 for t in topics), 20.0,
+                       "the mapper's goal topics")
         # spun while the bag plays: the topics keep one message each (latched, depth 1)
         play = subprocess.Popen(
             [str(BIN / 'bag_play'), str(tmp_path / 'run' / BAG_DIR), '--rate', '4',
@@ -61,17 +68,21 @@ def test_a_mapper_fed_a_short_sim_publishes_its_next_goal(tmp_path: Path) -> Non
         client.spin_until(lambda: play.poll() is not None, 120.0)
         out = play.communicate(timeout=10)[0]
         assert play.returncode == 0, out[-3000:]
-        client.require(lambda: bool(goals) and bool(paths) and bool(finish), 20.0,
+        def paired() -> list[tuple[PoseStamped, PathMsg]]:
+            """Each goal with the route published with it (the same stamp). The two topics
+            arrive on their own: the last goal's route may not be in yet when the goal is."""
+            return [(g, r) for g in goals for r in paths if r.header.stamp == g.header.stamp]
+
+        client.require(lambda: bool(paired()) and bool(finish), 20.0,
                        f'a goal, its route and exploration_finish; mapper log:\n'
                        f'{mapper.output()[-3000:]}')
-        goal, path = goals[-1], paths[-1]
-        assert goal.header.frame_id == path.header.frame_id == 'map'
+        goal, route = paired()[-1]
+        assert goal.header.frame_id == route.header.frame_id == 'map'
         p = goal.pose.position
         assert math.isfinite(p.x) and math.isfinite(p.y) and p.z == 0.0
         q = goal.pose.orientation
         assert q.x == q.y == 0.0 and q.z ** 2 + q.w ** 2 == pytest.approx(1.0)
         # the route published with the goal (later ones follow the map's nodes as they move)
-        route = next(r for r in paths if r.header.stamp == goal.header.stamp)
         end = route.poses[-1].pose.position
         assert (end.x, end.y) == (p.x, p.y)
         assert len(route.poses) >= 2 and all(r.header.frame_id == 'map' for r in paths)
