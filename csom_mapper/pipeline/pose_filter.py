@@ -643,20 +643,7 @@ class PoseFilter:
         if d2 > self._yaw_gate:
             self._counts['wall_offset_rejected'] += 1
             return UpdateResult(False, d2, False)
-        gain = [c / s for c in col]
-        dx, dy, dyaw, dbx, dby, dbg, dks, *daxis = (g * innovation for g in gain)
-        if daxis:
-            self._axis += daxis[0]
-        self._x += dx
-        self._y += dy
-        self._yaw = _wrap(self._yaw + dyaw)
-        self._bias_east += dbx
-        self._bias_north += dby
-        self._gyro_bias += dbg
-        self._gyro_scale += dks
-        for g, row in zip(gain, pm, strict=True):
-            for j in range(len(pm)):
-                row[j] -= g * col[j]
+        self._scalar_update(col, s, innovation)
         self._counts['wall_offset_accepted'] += 1
         return UpdateResult(True, d2, False)
 
@@ -732,6 +719,18 @@ class PoseFilter:
             self._counts['yaw_resets'] += 1
             return UpdateResult(True, d2, True)
         col = [row[2] - row[_AXIS] for row in pm] if against else [row[2] for row in pm]
+        self._scalar_update(col, s, nu)
+        self._yaw_measured = True
+        if heading:
+            self._counts[f'{counter}_accepted'] += 1
+            return UpdateResult(True, d2, False)
+        self._yaw_run = None
+        self._counts['yaw_accepted'] += 1
+        return UpdateResult(True, d2, False)
+
+    def _scalar_update(self, col: list[float], s: float, nu: float) -> None:
+        """A scalar measurement's Kalman step: `col` = P H^T, `s` its innovation variance,
+        `nu` the innovation; the state moves by K nu (K = col / s), P -= K col^T."""
         gain = [c / s for c in col]
         dx, dy, dyaw, dbx, dby, dbg, dks, *daxis = (g * nu for g in gain)
         if daxis:
@@ -743,16 +742,10 @@ class PoseFilter:
         self._bias_north += dby
         self._gyro_bias += dbg
         self._gyro_scale += dks
+        pm = self._covariance
         for g, row in zip(gain, pm, strict=True):
             for j in range(len(pm)):
                 row[j] -= g * col[j]
-        self._yaw_measured = True
-        if heading:
-            self._counts[f'{counter}_accepted'] += 1
-            return UpdateResult(True, d2, False)
-        self._yaw_run = None
-        self._counts['yaw_accepted'] += 1
-        return UpdateResult(True, d2, False)
 
     # -- outputs --------------------------------------------------------------------------
 
