@@ -96,6 +96,20 @@ transform (`map_from_odom`). The decisions:
   increment would count the same motion twice).
   Within the timeout after the last odometry the position is held: a stalled driver costs up
   to `odometry_timeout` of motion before the fixes take over.
+- GPS-only with a gyro (`gps_only_speed_noise` > 0, the default; while the IMU's turns carry
+  the yaw). A random walk jumps with every fix and lags behind a moving robot (0.2 m at
+  0.3 m/s with 1 m fixes), and nothing in it measures the heading. A wheeled robot drives
+  along its heading, so the speed along it becomes a state (robot_localization's state holds
+  the body-frame velocity; here only the forward one, as its `two_d_mode` and a robot that
+  cannot move sideways give): x += v cos(yaw) dt, y += v sin(yaw) dt at every input (the
+  IMU's turns, 20 Hz, and the fixes), v a random walk of `gps_only_speed_noise`, the
+  position a little noise of its own (`gps_only_side_noise`: slip, pushes). The fixes then
+  measure the speed and, through the motion's position-yaw covariance, the heading (the GPS
+  course). The speed joins as the last state when it first carries the position, from a
+  prior of mean 0 and 1 (m/s)^2, and starts from that prior again whenever odometry or the
+  random walk carried the step before. With 1 m Gaussian fixes at 5 Hz (test/
+  test_pose_filter_speed.py) the position's error is about 0.6 of the random walk's. Without
+  a gyro the heading is unknown and the random walk serves, as with the value 0.
 - The absolute yaw (`update_yaw`, `imu_mode` 'absolute': a drift-free, magnetometer-
   referenced heading) is a measurement with the variance given, gated and locked out as
   below; in 'differential' the assembler takes the IMU's first yaw as one such measurement
@@ -120,18 +134,17 @@ transform (`map_from_odom`). The decisions:
   beam for a minute agrees with itself the whole time. An accepted one pulls the heading, and
   through the heading's covariance with the gyro's bias and scale states it also corrects
   them.
-- Walls (`update_wall_heading`, core/wall_heading.py). A wall along one of the building's
-  axes measures the heading against the axis; gated like the magnetometer, never a run. Given
-  axes (the building's plan) are exact: the wall is then an absolute yaw. Learnt axes are
-  not: they are the walls' directions turned into `map` by the heading while they were seen,
-  so they carry that heading's error, and walls held to them would hold every later heading
-  to it (a learnt axis 1 degree off bent a large world's map by a degree for 20 minutes).
-  So a learnt axis becomes an eighth state, added as landmarks are in EKF SLAM
-  (`learn_wall_axis`): its covariance row is the yaw's, its variance the yaw's plus the
-  walls' scatter; a wall then measures yaw - axis (its innovation's variance at first only
-  that scatter plus its own), and what corrects the heading later (the GPS course along a
-  long leg) corrects the axis through their covariance. Until then the filter has seven
-  states, bit for bit the same.
+- Walls (`update_wall_heading`, core/wall_heading.py). A wall along one of the building's axes
+  measures the heading against the axis; gated like the magnetometer, never a run. Given axes (the
+  building's plan) are exact: the wall is then an absolute yaw. Learnt axes are not: they are the
+  walls' directions turned into `map` by the heading while they were seen, so they carry that
+  heading's error, and walls held to them would hold every later heading to it (a learnt axis 1
+  degree off bent a large world's map by a degree for 20 minutes). So a learnt axis becomes a
+  state (the eighth, or the ninth after the speed), added as landmarks are in EKF SLAM
+  (`learn_wall_axis`): its covariance row is the yaw's, its variance the yaw's plus the walls'
+  scatter; a wall then measures yaw - axis (its innovation's variance at first only that scatter
+  plus its own), and what corrects the heading later (the GPS course along a long leg) corrects
+  the axis through their covariance. Until then the filter has seven states, bit for bit the same.
 - Initialisation. `start_at` puts the robot at a known place (the entrance, when the datum is
   known: csom_mapper's map starts there); else the first fix sets the position and its
   covariance; before either, `initialised` is False and x, y are dead reckoning from (0, 0).
@@ -141,14 +154,13 @@ transform (`map_from_odom`). The decisions:
   stamp earlier than the previous input's (equal is allowed), a covariance of the wrong shape,
   asymmetric or not positive semi-definite (odometry) or not positive definite (fix, yaw). A
   fix that fails the gate is not bad input: it is a rejected `UpdateResult`.
-- Speed. The state in Python floats and the 7x7 (8x8) covariance as rows of Python floats, updated
-  by row and column operations rather than matrix products (the prediction's F P F^T is one
-  row and one column operation); only a fix's update (5 Hz) goes through numpy. Measured here
-  (CPython 3.11, machine busy): ~10 us a prediction and ~6 us a yaw, where the same
-  operations on a numpy 5x5 took ~43 and ~24 us, with bit-identical results (elementwise, in
-  the same order). Input covariances are unpacked by hand (np.asarray on a 2x2 list costs more
-  than the check). Deterministic: no randomness, no clock; the same inputs give bit-identical
-  outputs.
+- Speed. The state in Python floats and the 7x7 (up to 9x9) covariance as rows of Python floats,
+  updated by row and column operations rather than matrix products (the prediction's F P F^T is
+  one row and one column operation); only a fix's update (5 Hz) goes through numpy. Measured here
+  (CPython 3.11, machine busy): ~10 us a prediction and ~6 us a yaw, where the same operations on
+  a numpy 5x5 took ~43 and ~24 us, with bit-identical results (elementwise, in the same order).
+  Input covariances are unpacked by hand (np.asarray on a 2x2 list costs more than the check).
+  Deterministic: no randomness, no clock; the same inputs give bit-identical outputs.
 """
 
 from __future__ import annotations
@@ -175,7 +187,7 @@ _PAIR_GAP: Final = 2.0  # s: two fixes further apart make no pair for the share'
 _PAIRS_NEEDED: Final = 20  # pairs before the estimated share replaces the prior
 _MAX_SHARE: Final = 0.99  # gps_bias_share's own upper bound
 _N: Final = 7  # states: x, y, yaw, GPS bias east, north, gyro bias, gyro scale error
-_AXIS: Final = 7  # the eighth, the building's axis, once learnt (`learn_wall_axis`)
+_SPEED_PRIOR: Final = 1.0  # (m/s)^2: the speed state's prior (mean 0), up to a brisk walk
 
 
 class PoseFilterError(CsomError, ValueError):
@@ -210,6 +222,16 @@ class PoseFilterParams:
     gps_only_yaw_noise: float = param_field(
         0.5, 'without odometry, yaw variance added per second (rad^2/s) before an update',
         low=0.0, high=1000.0, low_open=True)
+    # a ground robot's speed changes by about 0.3 m/s within a second when it starts or
+    # stops (0.3 m/s^2; a Pioneer 3-DX's default acceleration limit is 0.3 m/s^2)
+    gps_only_speed_noise: float = param_field(
+        0.05, 'without odometry, with the gyro carrying the heading: the speed along the '
+        'heading becomes a state that wanders by this (m/s per sqrt(s)), so the fixes move a '
+        'robot that can only drive forwards; 0: the position is a random walk '
+        '(gps_only_process_noise)', low=0.0, high=100.0)
+    gps_only_side_noise: float = param_field(
+        0.01, 'with gps_only_speed_noise: position variance added per second (m^2/s) beyond '
+        'the speed model (wheel slip, pushes sideways)', low=0.0, high=1000.0)
     odometry_timeout: float = param_field(
         1.0, 'odometry older than this (s) at an update counts as missing; set above the odometry '
         'period', low=0.0, high=3600.0, low_open=True)
@@ -381,8 +403,13 @@ class PoseFilter:
         self._gyro_bias = 0.0  # rad/s, the sixth state: it joins at the first turn input
         self._gyro_scale = 0.0  # the gyro's scale error (a fraction), the seventh: with it
         self._gyro_known = False
-        self._axis = 0.0  # rad: the building's axis, the eighth state once learnt
-        self._axis_known = False
+        # states that join later, at the end in the order they join (their index, or None):
+        # the building's axis (`learn_wall_axis`) and the speed without odometry (`_coast`)
+        self._axis = 0.0  # rad
+        self._axis_at: int | None = None
+        self._speed = 0.0  # m/s along the heading
+        self._speed_at: int | None = None
+        self._coasting = False  # the speed model carried the last step
         self._turn_stamp: float | None = None  # the last turn input's stamp
         self._bias_covariance = ((0.0, 0.0), (0.0, 0.0))  # the bias's stationary covariance
         self._bias_known = False  # its prior is set at the first fix (from that fix's covariance)
@@ -430,6 +457,7 @@ class PoseFilter:
         self._stamp = stamp
         self._odometry = _OdometryPose(stamp, x, y, yaw, c6)
         self._counts['odometry'] += 1
+        self._coasting = False
         self._age_bias(stamp)
         if ref is None or self._walked:
             self._pair_from = None  # the motion since the last fix is not all in the state
@@ -491,6 +519,8 @@ class PoseFilter:
         stamp = self._checked_stamp(stamp)
         (turn,) = _finite('turn', turn)
         p = self.params
+        if p.gps_only_speed_noise > 0.0:  # the speed model carries the position to here
+            self._propagate_without_odometry(stamp)
         self._stamp = stamp
         self._age_bias(stamp)
         previous, self._turn_stamp = self._turn_stamp, stamp
@@ -589,8 +619,7 @@ class PoseFilter:
         if dbg:
             self._gyro_bias += dbg[0]
             self._gyro_scale += dbg[1]
-            if len(dbg) > 2:
-                self._axis += dbg[2]
+            self._step_late_states(dbg[2:])
         pm -= gain @ pht.T
         pm += pm.T
         pm *= 0.5
@@ -617,7 +646,7 @@ class PoseFilter:
         Once the axis is a state (`learn_wall_axis`) the wall measures the heading against
         it (H = yaw - axis), and `axis` is the one the wall's `yaw` was taken against (rad,
         it is moved to the state's)."""
-        if self._axis_known and axis is not None:
+        if self._axis_at is not None and axis is not None:
             (axis,) = _finite('wall axis', axis)
             quarter = 0.5 * math.pi  # the axes repeat every right angle
             yaw += (self._axis - axis + 0.5 * quarter) % quarter - 0.5 * quarter
@@ -649,28 +678,30 @@ class PoseFilter:
 
     def learn_wall_axis(self, axis: float, variance: float) -> None:
         """The building's axis (rad, in `map`), learnt from walls turned into `map` by the
-        heading now, becomes the eighth state: its error is the heading's (its covariance
+        heading now, becomes a state (the last): its error is the heading's (its covariance
         row is the yaw's) plus `variance` (rad^2, the walls' own scatter). Later walls then
         measure the heading against it, and the fixes that correct the heading correct it
         too (module docstring, Walls). Once only; a second call is ignored."""
         (axis, variance) = _finite('wall axis', axis, variance)
         if not variance >= 0.0:
             raise PoseFilterError(f'wall axis variance must not be negative, got {variance!r}')
-        if self._axis_known:
+        if self._axis_at is not None:
             return
         pm = self._covariance
+        n = len(pm)
         for row in pm:
             row.append(row[2])
-        pm.append([*pm[2][:_N], pm[2][2] + variance])
+        pm.append([*pm[2][:n], pm[2][2] + variance])
         self._axis = axis
-        self._axis_known = True
+        self._axis_at = n
 
     def wall_axis(self) -> tuple[float, float] | None:
         """The building's axis as the filter holds it (rad, in [0, pi/2)) and its variance;
         None until `learn_wall_axis`."""
-        if not self._axis_known:
+        a = self._axis_at
+        if a is None:
             return None
-        return (self._axis % (0.5 * math.pi), self._covariance[_AXIS][_AXIS])
+        return (self._axis % (0.5 * math.pi), self._covariance[a][a])
 
     def update_heading(self, stamp: float, yaw: float, variance: float) -> UpdateResult:
         """A magnetometer's absolute heading in `map` (rad) with its variance: gated as a yaw,
@@ -690,8 +721,9 @@ class PoseFilter:
         self._age_bias(stamp)
         pm = self._covariance
         # a wall against the axis state measures yaw - axis: H = e_yaw - e_axis
-        against = counter == 'wall' and self._axis_known
-        ptt = pm[2][2] - 2.0 * pm[2][_AXIS] + pm[_AXIS][_AXIS] if against else pm[2][2]
+        a = self._axis_at
+        against = counter == 'wall' and a is not None
+        ptt = pm[2][2] - 2.0 * pm[2][a] + pm[a][a] if a is not None and against else pm[2][2]
         nu = _wrap(yaw - self._yaw)
         s = ptt + variance
         d2 = nu * nu / s
@@ -718,7 +750,8 @@ class PoseFilter:
             self._yaw_measured = True
             self._counts['yaw_resets'] += 1
             return UpdateResult(True, d2, True)
-        col = [row[2] - row[_AXIS] for row in pm] if against else [row[2] for row in pm]
+        col = [row[2] - row[a] for row in pm] if a is not None and against else \
+            [row[2] for row in pm]
         self._scalar_update(col, s, nu)
         self._yaw_measured = True
         if heading:
@@ -732,9 +765,8 @@ class PoseFilter:
         """A scalar measurement's Kalman step: `col` = P H^T, `s` its innovation variance,
         `nu` the innovation; the state moves by K nu (K = col / s), P -= K col^T."""
         gain = [c / s for c in col]
-        dx, dy, dyaw, dbx, dby, dbg, dks, *daxis = (g * nu for g in gain)
-        if daxis:
-            self._axis += daxis[0]
+        dx, dy, dyaw, dbx, dby, dbg, dks, *late = (g * nu for g in gain)
+        self._step_late_states(late)
         self._x += dx
         self._y += dy
         self._yaw = _wrap(self._yaw + dyaw)
@@ -764,6 +796,12 @@ class PoseFilter:
         """The estimated gyro scale error (a fraction: it reads (1 + e) times the true turn)
         and its variance; (0, 0) before a turn input."""
         return (self._gyro_scale, self._covariance[6][6])
+
+    def speed(self) -> tuple[float, float] | None:
+        """The speed along the heading (m/s) and its variance, estimated without odometry
+        (`gps_only_speed_noise`); None until the speed model first carried the position."""
+        k = self._speed_at
+        return None if k is None else (self._speed, self._covariance[k][k])
 
     def gps_bias(self) -> tuple[float, float]:
         """The estimated GPS bias (east, north, m): a fix reads position + bias + noise."""
@@ -910,17 +948,72 @@ class PoseFilter:
         odom = self._odometry
         if odom is not None and stamp - odom.stamp <= self.params.odometry_timeout:
             return True
+        p = self.params
         if self._noise_added_to is not None and stamp > self._noise_added_to:
             dt = stamp - self._noise_added_to
-            q = self.params.gps_only_process_noise * dt
-            pm = self._covariance
-            pm[0][0] += q
-            pm[1][1] += q
-            if not self._gyro_carries(stamp):
-                pm[2][2] += self.params.gps_only_yaw_noise * dt
+            if p.gps_only_speed_noise > 0.0 and self._initialised and self._gyro_carries(stamp):
+                self._coast(dt)
+            else:
+                self._coasting = False
+                q = p.gps_only_process_noise * dt
+                pm = self._covariance
+                pm[0][0] += q
+                pm[1][1] += q
+                if not self._gyro_carries(stamp):
+                    pm[2][2] += p.gps_only_yaw_noise * dt
         self._noise_added_to = stamp
         self._walked = odom is not None
         return False
+
+    def _coast(self, dt: float) -> None:
+        """GPS-only motion with the speed state v (m/s along the heading): x += v cos(yaw) dt,
+        y += v sin(yaw) dt, v a random walk (`gps_only_speed_noise`). The speed joins at the
+        first step, and starts again from its prior whenever odometry or the random walk
+        carried the step before (its last value says nothing about the speed now)."""
+        p = self.params
+        pm = self._covariance
+        k = self._speed_at
+        if k is None:
+            k = self._speed_at = len(pm)
+            for row in pm:
+                row.append(0.0)
+            pm.append([0.0] * (k + 1))
+        if not self._coasting:
+            self._speed = 0.0
+            pm[k][:] = [0.0] * len(pm)
+            for row in pm:
+                row[k] = 0.0
+            pm[k][k] = _SPEED_PRIOR
+            self._coasting = True
+        v, yaw = self._speed, self._yaw
+        cdt, sdt = math.cos(yaw) * dt, math.sin(yaw) * dt
+        mx, my = v * cdt, v * sdt
+        # P = F P F^T, F the identity but for d(x, y)/d(yaw) = (-my, mx) and d(x, y)/dv =
+        # (cos, sin) dt: a row and a column op
+        r0, r1, r2, rk = pm[0], pm[1], pm[2], pm[k]
+        for j in range(len(pm)):
+            r0[j] += cdt * rk[j] - my * r2[j]
+            r1[j] += sdt * rk[j] + mx * r2[j]
+        for row in pm:
+            row[0] += cdt * row[k] - my * row[2]
+            row[1] += sdt * row[k] + mx * row[2]
+        side = p.gps_only_side_noise * dt
+        r0[0] += side
+        r1[1] += side
+        rk[k] += p.gps_only_speed_noise * p.gps_only_speed_noise * dt
+        self._x += mx
+        self._y += my
+        lc, ls = math.cos(self._local_yaw), math.sin(self._local_yaw)
+        self._local_x += v * lc * dt
+        self._local_y += v * ls * dt
+
+    def _step_late_states(self, steps: Sequence[float]) -> None:
+        """An update's steps of the late states (index _N on, in the order they joined)."""
+        for i, d in enumerate(steps, _N):
+            if i == self._axis_at:
+                self._axis += d
+            elif i == self._speed_at:
+                self._speed += d
 
     def _reset_to_fix(self, stamp: float, east: float, north: float,
                       rw: tuple[float, float, float]) -> None:
@@ -930,7 +1023,8 @@ class PoseFilter:
         self._x, self._y = east, north
         self._bias_east = self._bias_north = 0.0
         pm = self._covariance
-        # the heading and the gyro's states keep their block (yaw, bias, scale)
+        # the heading and the gyro's states keep their block (yaw, bias, scale), and so do
+        # the late states (the axis, the speed) with them
         (t2, t5, t6), (_, g5, g6), (_, _, k6) = ((pm[i][2], pm[i][5], pm[i][6]) for i in (2, 5, 6))
         covariance = [[rw[0] + b00, rw[1] + b01, 0.0, -b00, -b01, 0.0, 0.0],
                       [rw[1] + b10, rw[2] + b11, 0.0, -b10, -b11, 0.0, 0.0],
@@ -939,12 +1033,11 @@ class PoseFilter:
                       [-b10, -b11, 0.0, b10, b11, 0.0, 0.0],
                       [0.0, 0.0, t5, 0.0, 0.0, g5, g6],
                       [0.0, 0.0, t6, 0.0, 0.0, g6, k6]]
-        if self._axis_known:  # so does the axis, with the heading's and the gyro's
-            axis_row = [0.0, 0.0, pm[_AXIS][2], 0.0, 0.0, pm[_AXIS][5], pm[_AXIS][6],
-                        pm[_AXIS][_AXIS]]
-            for row, a in zip(covariance, axis_row, strict=False):
-                row.append(a)
-            covariance.append(axis_row)
+        late = [[0.0, 0.0, pm[e][2], 0.0, 0.0, pm[e][5], pm[e][6], *pm[e][_N:]]
+                for e in range(_N, len(pm))]
+        for i, row in enumerate(covariance):
+            row.extend(r[i] for r in late)
+        covariance.extend(late)
         self._covariance = covariance
         self._after_reset(stamp)
 

@@ -103,6 +103,7 @@ class SessionOptions:
     gyro_scale_error: float = setting('gyro_scale_error').default
     gyro_bias_sigma: float = setting('gyro_bias_sigma').default
     gyro_bias_walk: float = setting('gyro_bias_walk').default
+    gps_only_speed_noise: float = setting('gps_only_speed_noise').default
     gps_bias_share: float = setting('gps_bias_share').default
     gps_bias_tau: float = setting('gps_bias_tau').default
     gps_share_window: int = setting('gps_share_window').default
@@ -207,7 +208,7 @@ class MappingSession:
         # the session keeps the filter it hands the assembler, to read its full estimate
         self._pose_filter = PoseFilter(PoseFilterParams(
             gps_bias_share=o.gps_bias_share, gps_bias_tau=o.gps_bias_tau,
-            gps_share_window=o.gps_share_window,
+            gps_share_window=o.gps_share_window, gps_only_speed_noise=o.gps_only_speed_noise,
             gyro_arw=o.gyro_arw, gyro_scale_error=o.gyro_scale_error,
             gyro_bias_sigma=o.gyro_bias_sigma, gyro_bias_walk=o.gyro_bias_walk)
         ) if o.pose_source == 'fused' else None

@@ -88,6 +88,11 @@ SETTINGS: Final[tuple[ParamSpec, ...]] = (
              high=1.0),
     _setting('gyro_bias_walk', _FILTER.gyro_bias_walk, 'how fast that bias wanders (rad/s '
              'per sqrt(s))', scope='session', low=0.0, high=1.0),
+    _setting('gps_only_speed_noise', _FILTER.gps_only_speed_noise, "for 'fused' without "
+             'odometry, with the IMU turning the heading: the speed along the heading is a '
+             'filter state that wanders by this (m/s per sqrt(s)), so the fixes move a robot '
+             'that drives forwards; 0 = the position is a random walk', scope='session',
+             low=0.0, high=100.0),
     _setting('gps_bias_share', _FILTER.gps_bias_share, "for 'fused' with odometry: the share "
              "of a fix's reported variance that is a slowly wandering bias (multipath, "
              'atmosphere), estimated as two more filter states; the rest is white noise '
