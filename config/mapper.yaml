@@ -83,6 +83,8 @@
     gyro_bias_sigma: 0.001
     # how fast that bias wanders (rad/s per sqrt(s)) (a number in [0, 1])
     gyro_bias_walk: 5.0e-05
+    # for 'fused' without odometry, with the IMU turning the heading: the speed along the heading is a filter state that wanders by this (m/s per sqrt(s)), so the fixes move a robot that drives forwards; 0 = the position is a random walk (a number in [0, 100])
+    gps_only_speed_noise: 0.05
     # for 'fused' with odometry: the share of a fix's reported variance that is a slowly wandering bias (multipath, atmosphere), estimated as two more filter states; the rest is white noise (0 = white only, as robot_localization) (a number in [0, 0.99])
     gps_bias_share: 0.5
     # time constant (s) of that bias (Gauss-Markov) (> 0)
