@@ -195,7 +195,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--robots', type=int, default=None, metavar='N',
                         help='evaluate a team of N robots in each world: each maps on board, '
                              'its map\'s deltas go over --comms to a base, whose team map is '
-                             'scored (methods team and team-no-merge; docs/team.md)')
+                             'scored (methods team, team-no-merge and central-raw; '
+                             'docs/team.md)')
     parser.add_argument('--comms', choices=COMMS, default=None,
                         help="the team's link with --robots (default perfect): dropout (range "
                              'through walls with losses) or rendezvous (no link until the last '

@@ -11,6 +11,8 @@ again. `version` grows with every change the queries' caches depend on.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 from csom_mapper.core.evidence_grid import EvidenceGrid, Grid
 from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.params import CsomParams
@@ -18,12 +20,26 @@ from csom_mapper.core.spatial_index import GridIndex
 from csom_mapper.core.state import Edge, Node
 from csom_mapper.core.victims import VictimBook
 
-__all__ = ['ENTRANCE', 'NodeStore']
+__all__ = ['ENTRANCE', 'NodeStore', 'Walk']
 
 #: The id of the entrance: the fixed waypoint at (0, 0, 0) every map starts from.
 ENTRANCE = 0
 _WAYPOINT = NodeClass.WAYPOINT
 _VICTIM = NodeClass.VICTIM
+
+
+@dataclass(slots=True)
+class Walk:
+    """What the map keeps of one robot's walk, not of the world: the waypoint it won last
+    and where it was (-1, the origin: no waypoint yet), its trail since it entered that
+    waypoint's region, and its camera frame under way (the separation rule). A new Walk is
+    the walk of a map that has just started. One map fed several robots keeps one per robot
+    (`NodeStore.swap_walk`): each robot's moves link its own waypoints, never another's."""
+
+    last_waypoint: int = -1
+    last_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    trail: list[tuple[float, float, float]] = field(default_factory=list)
+    victim_frame: tuple[float, list[tuple[int, float, float, float]]] | None = None
 
 
 class NodeStore:
@@ -159,6 +175,20 @@ class NodeStore:
         del self.adjacency[b][a]
         self.edge_count -= 1
         self.refuted_edges += 1
+
+    def swap_walk(self, walk: Walk) -> Walk:
+        """Make `walk` the one the map follows and hand back the one it followed: its very
+        objects, moved, not copied, so that swapping back continues it exactly. The nodes,
+        edges and evidence are the world's and stay; no query's cache depends on the walk."""
+        previous = Walk(self.last_waypoint, self.last_position, self.trail, self.victim_frame)
+        if walk.last_waypoint >= len(self.kinds):
+            raise ValueError(f'walk at waypoint {walk.last_waypoint}: the map has '
+                             f'{len(self.kinds)} nodes')
+        self.last_waypoint = walk.last_waypoint
+        self.last_position = walk.last_position
+        self.trail = walk.trail
+        self.victim_frame = walk.victim_frame
+        return previous
 
     # ---------------------------------------------------------------- reading
 

@@ -63,7 +63,7 @@ from csom_mapper.core.checks import check_datum, check_frame
 from csom_mapper.core.evidence_grid import Grid
 from csom_mapper.core.learning import Learner, ObserveResult
 from csom_mapper.core.linking import Linker
-from csom_mapper.core.node_store import ENTRANCE, NodeStore
+from csom_mapper.core.node_store import ENTRANCE, NodeStore, Walk
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.routing import Router
@@ -71,7 +71,7 @@ from csom_mapper.core.state import Edge, MapState, Node, PriorEdge, PriorNode
 from csom_mapper.core.victim_lifecycle import VictimLifecycle
 from csom_mapper.core.victims import CameraView, VictimRecord
 
-__all__ = ['ENTRANCE', 'ConstructiveSOM', 'Edge', 'Node', 'ObserveResult']
+__all__ = ['ENTRANCE', 'ConstructiveSOM', 'Edge', 'Node', 'ObserveResult', 'Walk']
 
 _VICTIM = NodeClass.VICTIM
 
@@ -181,6 +181,13 @@ class ConstructiveSOM:
         """The waypoint node of the latest waypoint observation (where the robot is), or None."""
         last = self._store.last_waypoint
         return None if last < 0 else last
+
+    def swap_walk(self, walk: Walk) -> Walk:
+        """Follow another robot's walk (`Walk`: its last waypoint, trail and camera frame)
+        and hand back the one followed until now, to swap back later: one map learning from
+        several robots, each robot's moves linking its own way. `Walk()` is a robot that has
+        not moved yet. ValueError for a walk at a node the map does not have."""
+        return self._store.swap_walk(walk)
 
     @property
     def stats(self) -> dict[str, int]:

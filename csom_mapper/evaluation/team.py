@@ -25,9 +25,13 @@ Methods (`TEAM_METHODS`): `team`, the base's team map, scored as one robot's map
 ratio: no one robot drove it); `team-no-merge`, the base's mirrors of the robots' maps side by
 side, as a base without the merge would report them (what reached it over the same radio):
 their victims together (so every person seen twice is a duplicate and a false victim), no
-graph metrics (there is no one graph). `central-raw`, one
-mapper fed every robot's raw topics, is not built: the map's learning follows one robot's walk
-(its last waypoint and trail), and two interleaved walks would link across robots.
+graph metrics (there is no one graph); `central-raw`, one map fed every robot's raw sensor
+messages over a perfect link in time order (csom_mapper/pipeline/central.py: one graph,
+victim set and evidence grid, each robot with its own pose filter and its own walk), the
+quality ceiling of the team's design, from the same run's messages: its time_to_all_victims_s
+is the stamp of the observation that completed its victims (nothing in flight), no report
+latency (no robot reports on board), and its radio is the sensor messages themselves
+(bytes_per_robot_min = raw_bytes_per_robot_min, raw_to_team_ratio 1).
 
 Metrics beyond a map's (each defined in csom_mapper/evaluation/metrics.py or here):
 duplicate_reports; time_to_all_victims_s at the base (after each base tick);
@@ -73,6 +77,7 @@ from csom_mapper.evaluation.scoring import (
 )
 from csom_mapper.evaluation.simulated import make_world, sim_config
 from csom_mapper.evaluation.spec import METRICS, EvalOptions, SeedResult
+from csom_mapper.pipeline.central import CentralSession
 from csom_mapper.pipeline.channels import absolute_topic
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
@@ -91,7 +96,7 @@ __all__ = ['COMMS', 'TEAM_METHODS', 'TEAM_METRICS', 'TeamOptions', 'evaluate_tea
            'link_model']
 
 COMMS: Final = ('perfect', 'dropout', 'rendezvous')
-TEAM_METHODS: Final = ('team', 'team-no-merge')
+TEAM_METHODS: Final = ('team', 'team-no-merge', 'central-raw')
 TEAM_EXTRA: Final = ('duplicate_reports', 'report_latency_p50_s', 'report_latency_p95_s',
                      'bytes_per_robot_min', 'raw_bytes_per_robot_min', 'raw_to_team_ratio')
 TEAM_METRICS: Final = (*[m for m in METRICS if m not in ('us_per_obs', 'train_s')],
@@ -206,6 +211,9 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
     soms = [RecordingSOM(params) for _ in names]
     sessions = [MappingSession(options=session_options, som=som) for som in soms]
     senders = [DeltaSender(r, epoch=1) for r in names]
+    # central-raw: one map fed every robot's messages as they are made (a perfect link)
+    central_som = RecordingSOM(params)
+    central = CentralSession(names, options=session_options, som=central_som)
     receiver = DeltaReceiver(names)
     entrance = (world.entrance[0], world.entrance[1], 0.0)
     poses: dict[str, tuple[float, float, float]] = dict.fromkeys(names, entrance)
@@ -278,6 +286,7 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
                         continue
                     raw_bytes[k] += len(serialize(m.msg, m.msg.__msgtype__))
                     sessions[k].handle(route[0], m.msg, route[1])
+                    central.handle(names[k], route[0], m.msg, route[1])
             now = sim.stamp_ns / NS_PER_S
             if now >= next_send:
                 send(now)
@@ -295,6 +304,7 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
         end = sim.stamp_ns / NS_PER_S
     for session in sessions:
         session.flush()
+    central.flush()
     send(end)
     # what was in flight at the end lands (within a second), stamped when it landed
     landed = deliver(end + 1.0)
@@ -310,8 +320,9 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
     assert isinstance(base_map, RecordingSOM)  # from_state builds its own class
     base_map.victim_timeline = base_timeline
     first_path = next((p for p in paths if p), [(world.entrance[0], world.entrance[1])])
+    true_lengths = true_route_lengths(world, gt)
     scores = score_csom(base_map, world, gt, first_path, options,
-                        true_lengths=true_route_lengths(world, gt), driven=None)
+                        true_lengths=true_lengths, driven=None)
     waypoints = np.array([n.position[:2] for n in team_state.nodes
                           if n.kind.value == 'waypoint'], dtype=float).reshape(-1, 2)
     covered = [coverage(p, waypoints, radius=options.coverage_radius) for p in paths if p]
@@ -345,12 +356,28 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
     side['raw_to_team_ratio'] = scores['raw_to_team_ratio']
     methods['team-no-merge'] = side
 
+    # one map of every robot's raw messages, scored as the team map is
+    mid = score_csom(central_som, world, gt, first_path, options,
+                     true_lengths=true_lengths, driven=None)
+    central_waypoints = np.array([n.position[:2] for n in central_som.nodes
+                                  if n.kind.value == 'waypoint'], dtype=float).reshape(-1, 2)
+    covered = [coverage(p, central_waypoints, radius=options.coverage_radius)
+               for p in paths if p]
+    mid['coverage'] = statistics.fmean(covered) if covered else None
+    mid['duplicate_reports'] = duplicate_reports(_shown(central_som.state()), truth,
+                                                 radius=radius)
+    mid['report_latency_p50_s'] = mid['report_latency_p95_s'] = None
+    mid['bytes_per_robot_min'] = mid['raw_bytes_per_robot_min'] = raw
+    mid['raw_to_team_ratio'] = 1.0
+    methods['central-raw'] = {k: mid.get(k) for k in TEAM_METRICS}
+
     info: dict[str, Any] = {
         'world': world.name, 'true_victims': len(world.victims), 'robots': team.robots,
         'comms': team.comms, 'sim_s': end, 'planned_s': planned,
         'robot_nodes': [len(s.nodes) for s in soms],
         'robot_victims': [len(_shown(s.state())) for s in soms],
         'team_nodes': len(team_state.nodes),
+        'central_nodes': len(central_som),
         'senders': [dict(sorted(s.counts.items())) for s in senders],
         'relay': dict(sorted(relay.counts.items())),
         'base': dict(sorted(receiver.counts.items())),

@@ -186,6 +186,13 @@ class MappingSession:
         self._newest_ns = 0
         self._first_ns = None
         self._last_ns.clear()
+        for channel, key in self.expected_inputs():
+            self._last_ns[(channel, str(key or ''))] = -1
+
+    def expected_inputs(self) -> tuple[tuple[str, str | None], ...]:
+        """The (channel, key) inputs that hold the watermark from the start: the options'
+        `expected_inputs`, else the pose source's, the IR sensors' (free space from IR) and
+        the detections. ValueError for an unknown channel."""
         o = self.options
         inputs = o.expected_inputs
         if inputs is None:
@@ -196,10 +203,10 @@ class MappingSession:
                 [('gps', None), ('odometry', None), ('imu', None)] if o.pose_source == 'fused'
                 else [(o.pose_source, None)])
             inputs = (*pose, *ir, ('detections', None))
-        for channel, key in inputs:
+        for channel, _ in inputs:
             if channel not in _RANK:
                 raise ValueError(f'unknown channel {channel!r} in expected_inputs')
-            self._last_ns[(channel, str(key or ''))] = -1
+        return tuple(inputs)
 
     def _new_assembler(self) -> None:
         o = self.options
