@@ -28,7 +28,13 @@ How they share the world (`robots` > 1):
   then the nearest from there, by true path length) are cut into one run of consecutive
   goals per robot, the cuts chosen (exhaustively, by dynamic programming) so that the
   longest tour, from the entrance through its run, is as short as it can be; the longest
-  tour goes to robot 1, who enters first, the next longest to robot 2, and so on. Every
+  tour goes to robot 1, who enters first, the next longest to robot 2, and so on. Then,
+  where the world's goals split into the robots' shares in at most MAX_SPLITS ways, every
+  split is tried, each share driven in its best order (`best_split`): the team's planned
+  time is the latest end of a tour, robot k's starting (k - 1) * start_delay s late, and a
+  split that ends it more than SPLIT_MARGIN_M of route sooner than the runs replaces them
+  (the greedy order can put two persons who lie on opposite sides of the entrance next to
+  each other, and a run then crosses the entrance between them). Every
   goal is visited by exactly one robot, every robot has at least one. A team of one keeps
   the world's own path (`world.plan_tour`, or the path a world file holds). In a cluttered
   world each person's goal is the leg straight at them its one-robot tour has (`tour_face`).
@@ -69,10 +75,12 @@ __all__ = [
     'RobotView',
     'TeamSimulation',
     'TeamTour',
+    'best_split',
     'check_robots',
     'plan_team_tours',
     'robot_name',
     'robot_streams',
+    'stirling2',
     'tour_face',
     'wall_counter',
 ]
@@ -86,6 +94,14 @@ START_DELAY_S: Final = 5.0
 ENTRANCE_CLEARANCE: Final = 0.05
 #: The first spawn-key element of robot k > 1's seed root (beyond Simulation's 11 streams).
 TEAM_SPAWN_KEY: Final = 1000
+#: The most splits of the goals `plan_team_tours` tries one by one (any split into the
+#: robots' shares); beyond it only the greedy order's runs (a 10 x 10 world's five persons
+#: among four robots make 10 splits, a 14 x 14 world's eight 1,701, fifteen goals 42 million).
+MAX_SPLITS: Final = 100_000
+#: A split other than the greedy order's runs is taken only when it shortens the team's
+#: planned time by more than this (m of route): beyond the difference between a grid path's
+#: length and the simplified route a robot drives (some tenths of a metre).
+SPLIT_MARGIN_M: Final = 1.0
 
 
 def robot_name(k: int) -> str:
@@ -134,12 +150,84 @@ def _polyline_length(points: Sequence[Vec2]) -> float:
                for (ax, ay), (bx, by) in itertools.pairwise(points))
 
 
+def stirling2(n: int, k: int) -> int:
+    """How many ways n goals split into k non-empty shares (a Stirling number of the second
+    kind)."""
+    row = [1] + [0] * k
+    for _ in range(n):
+        row = [0] + [j * row[j] + row[j - 1] for j in range(1, k + 1)]
+    return row[k]
+
+
+def best_split(start: Sequence[float], gap: Sequence[Sequence[float]], own: Sequence[float],
+                robots: int, offset: float) -> tuple[float, list[list[int]]]:
+    """The split of goals 0..g-1 into `robots` shares, each driven in its best order, with
+    the least team time: the longest of k * offset + share k's route from the entrance, the
+    shares longest first (robot 1 enters first). `start[a]` is the route from the entrance to
+    goal a, `gap[a][b]` from a's end to b's start, `own[a]` a's own leg. Returns that time
+    (m) and each share's goals in order, longest share first; ties keep the first found."""
+    g = len(start)
+    full = 1 << g
+    inf = math.inf
+    # route[mask][last]: the shortest route from the entrance through the goals of mask
+    # ending at goal last (Held-Karp), back[mask][last] the goal before last
+    route = [[inf] * g for _ in range(full)]
+    back = [[-1] * g for _ in range(full)]
+    for a in range(g):
+        route[1 << a][a] = start[a] + own[a]
+    for mask in range(1, full):
+        row = route[mask]
+        for last in range(g):
+            here = row[last]
+            if here == inf:
+                continue
+            for b in range(g):
+                if not mask >> b & 1:
+                    c = here + gap[last][b] + own[b]
+                    if c < route[mask | 1 << b][b]:
+                        route[mask | 1 << b][b] = c
+                        back[mask | 1 << b][b] = last
+    cost = [min(route[m]) if m else inf for m in range(full)]
+    best_time, best_masks = inf, [full - 1]
+    labels = [0] * g  # each goal's share: goal 0 in share 0, then a used share or the next
+
+    def split(i: int, used: int) -> None:
+        nonlocal best_time, best_masks
+        if i == g:
+            masks = [0] * robots
+            for a, r in enumerate(labels):
+                masks[r] |= 1 << a
+            masks.sort(key=lambda m: -cost[m])
+            team = max(cost[m] + k * offset for k, m in enumerate(masks))
+            if team < best_time:
+                best_time, best_masks = team, masks
+            return
+        for r in range(min(used + 1, robots)):
+            if g - i - 1 >= robots - max(used, r + 1):  # enough goals left for every share
+                labels[i] = r
+                split(i + 1, max(used, r + 1))
+
+    split(1, 1)
+    shares = []
+    for mask in best_masks:
+        last = min(range(g), key=lambda a: route[mask][a])
+        share: list[int] = []
+        while mask:
+            share.append(last)
+            last, mask = back[mask][last], mask & ~(1 << last)
+        shares.append(share[::-1])
+    return best_time, shares
+
+
 def plan_team_tours(spec: WorldSpec, robots: int, *, approach: float = 0.45,
                     clearance_margin: float = 0.06, resolution: float = 0.02,
-                    face: float = 0.0) -> list[TeamTour]:
+                    face: float = 0.0, start_delay: float = START_DELAY_S,
+                    speed: float = 0.3) -> list[TeamTour]:
     """The world's goals split among `robots` tours by the rule of the module docstring
-    (plan_tour's order cut into runs), each leg as `plan_tour` makes it (a shortest path
-    shortened by line of sight).
+    (plan_tour's order cut into runs, or a better split of any shares), each leg as
+    `plan_tour` makes it (a shortest path shortened by line of sight); the team's planned
+    time counts robot k's entry delay, (k - 1) * `start_delay` s, at the path controller's
+    `speed` (m/s).
 
     WorldError when a goal cannot be reached or there are fewer goals than robots (a robot
     would have nothing to visit).
@@ -150,19 +238,26 @@ def plan_team_tours(spec: WorldSpec, robots: int, *, approach: float = 0.45,
     if len(goals) < robots:
         raise WorldError(f'world {spec.name!r} has {len(goals)} goal(s) for {robots} robots: '
                          'a robot would have nothing to visit; ask for fewer robots')
+    known: dict[tuple[Vec2, Vec2], float] = {}
+
+    def length(a: Vec2, b: Vec2) -> float:
+        """The shortest route from a to b, each searched once."""
+        if (a, b) not in known:
+            known[(a, b)] = gt.shortest_path_length(a, b, inflate=inflate)
+        return known[(a, b)]
+
     # plan_tour's order: the nearest goal from the entrance, then from each goal's end
     order: list[int] = []
     gaps: list[float] = []  # path length to order[i] from the end of order[i - 1]
     here = spec.entrance
     todo = list(range(len(goals)))
     while todo:
-        lengths = [gt.shortest_path_length(here, goals[k][0], inflate=inflate) for k in todo]
+        lengths = [length(here, goals[k][0]) for k in todo]
         j = int(np.argmin(lengths))
         order.append(todo.pop(j))
         gaps.append(lengths[j])
         here = goals[order[-1]][-1]
-    start = [gaps[0], *(gt.shortest_path_length(spec.entrance, goals[k][0], inflate=inflate)
-                        for k in order[1:])]
+    start = [gaps[0], *(length(spec.entrance, goals[k][0]) for k in order[1:])]
     own = [_polyline_length(goals[k]) for k in order]
 
     def run_cost(i: int, j: int) -> float:
@@ -188,13 +283,22 @@ def plan_team_tours(spec: WorldSpec, robots: int, *, approach: float = 0.45,
     runs.reverse()
     # the longest tour to the robot that enters first
     runs.sort(key=lambda r: -run_cost(*r))
+    shares = [order[i:j] for i, j in runs]
+    offset = start_delay * speed
+    if robots > 1 and stirling2(g, robots) <= MAX_SPLITS:
+        # any split of the goals, each share in its best order, against the runs' time
+        runs_time = max(run_cost(*r) + k * offset for k, r in enumerate(runs))
+        gap = [[0.0 if a == b else length(goals[order[a]][-1], goals[order[b]][0])
+                for b in range(g)] for a in range(g)]
+        best_time, best = best_split(start, gap, own, robots, offset)
+        if best_time < runs_time - SPLIT_MARGIN_M:
+            shares = [[order[i] for i in share] for share in best]
     out = []
-    for i, j in runs:
-        rounded = tuple(tour_route(gt, [goals[k] for k in order[i:j]],
-                                   [names[k] for k in order[i:j]], inflate=inflate,
+    for share in shares:
+        rounded = tuple(tour_route(gt, [goals[k] for k in share], [names[k] for k in share],
+                                   inflate=inflate,
                                    simplify=spec.robot_radius + clearance_margin / 2))
-        out.append(TeamTour(rounded, tuple(names[k] for k in order[i:j]),
-                            _polyline_length(rounded)))
+        out.append(TeamTour(rounded, tuple(names[k] for k in share), _polyline_length(rounded)))
     return out
 
 
@@ -263,7 +367,7 @@ class TeamSimulation:
             return
         if config.controller == 'path':
             self.tours = list(tours) if tours is not None else plan_team_tours(
-                world, n, face=tour_face(world))
+                world, n, face=tour_face(world), start_delay=start_delay, speed=config.speed)
             if len(self.tours) != n:
                 raise SimConfigError(f'{len(self.tours)} tours for {n} robots')
         self.physics = physics = PhysicsWorld(world, robot_radius=config.robot.radius)

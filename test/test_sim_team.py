@@ -34,9 +34,11 @@ from sim_bridge.sim import SimConfig, Simulation
 from sim_bridge.team import (
     START_DELAY_S,
     TeamSimulation,
+    best_split,
     check_robots,
     plan_team_tours,
     robot_streams,
+    stirling2,
 )
 from sim_bridge.world import generate_world, tour_goals
 from sim_bridge.world_spec import WorldSpec
@@ -280,3 +282,21 @@ def test_csom_eval_refuses_a_team_run(team_run: Path) -> None:
     """csom eval scores the run of one robot: a team's run folder is one clear refusal."""
     with pytest.raises(EvalError, match='a team run of 2 robots'):
         load_bag_run(team_run)
+
+
+def test_a_split_of_any_shares_beats_the_greedy_runs_across_the_entrance() -> None:
+    """Four persons on one corridor through the entrance, 1 m and 10 m east and west: the
+    greedy order (1 E, 1 W, 10 E, 10 W) cut into two runs at best ends 14 m out; any split
+    sends one robot east and one west, both 10 m, the second entering 1.5 m of route late:
+    11.5 m. The count of splits is the Stirling number (what MAX_SPLITS bounds)."""
+    where = [1.0, -1.0, 10.0, -10.0]
+    start = [abs(p) for p in where]
+    gap = [[abs(p - q) for q in where] for p in where]
+    time, shares = best_split(start, gap, [0.0] * 4, 2, 1.5)
+    assert time == 11.5
+    assert sorted(sorted(s) for s in shares) == [[0, 2], [1, 3]]
+    assert [len(s) for s in shares] == [2, 2] and shares[0][0] in (0, 1)  # the near one first
+    time, shares = best_split(start, gap, [0.0] * 4, 4, 1.5)
+    assert sorted(len(s) for s in shares) == [1, 1, 1, 1] and time == 10.0 + 1.5
+    assert [stirling2(n, k) for n, k in ((4, 1), (4, 4), (5, 2), (5, 4), (8, 4), (15, 4))] == \
+        [1, 1, 15, 10, 1701, 42355950]
