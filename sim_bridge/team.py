@@ -290,9 +290,9 @@ def plan_team_tours(spec: WorldSpec, robots: int, *, approach: float = 0.45,
         runs_time = max(run_cost(*r) + k * offset for k, r in enumerate(runs))
         gap = [[0.0 if a == b else length(goals[order[a]][-1], goals[order[b]][0])
                 for b in range(g)] for a in range(g)]
-        best_time, best = best_split(start, gap, own, robots, offset)
-        if best_time < runs_time - SPLIT_MARGIN_M:
-            shares = [[order[i] for i in share] for share in best]
+        split_time, split = best_split(start, gap, own, robots, offset)
+        if split_time < runs_time - SPLIT_MARGIN_M:
+            shares = [[order[i] for i in share] for share in split]
     out = []
     for share in shares:
         rounded = tuple(tour_route(gt, [goals[k] for k in share], [names[k] for k in share],
