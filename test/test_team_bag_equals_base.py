@@ -48,8 +48,10 @@ KEY = b'the key of the team bag test 32b'
 STEP_S = 0.1  # the radio's clock
 DELTA_S, MERGE_S, ACK_S = 1.0, 0.5, 2.0  # mapper_node's team_period, team_node's periods
 #: The pinned team map of the run below: nodes, edges, victims reported, and the robots' own
-#: maps' nodes.
-PINNED = {'nodes': 15, 'edges': 15, 'victims': 1, 'robot_nodes': {'robot_1': 13,
+#: maps' nodes. Two victims since the team tours try every split of the goals
+#: (sim_bridge/team.py, best_split): the paper world's two tours changed (18.1 and 11.9 m to
+#: 16.0 and 14.1 m), and in its first 25 s robot 2 now reports a person too (one before).
+PINNED = {'nodes': 15, 'edges': 15, 'victims': 2, 'robot_nodes': {'robot_1': 13,
                                                                   'robot_2': 11}}
 
 
