@@ -51,6 +51,7 @@ from csom_mapper.bags.errors import BagError
 from csom_mapper.core.params import CsomParams
 from csom_mapper.evaluation.cluster import Cluster, parse_cluster
 from csom_mapper.evaluation.errors import EvalError
+from csom_mapper.evaluation.explored import mean_series
 from csom_mapper.evaluation.recorded import load_bag_run
 from csom_mapper.evaluation.runner import evaluate, evaluate_bags, evaluate_team
 from csom_mapper.evaluation.simulated import sim_config
@@ -58,6 +59,7 @@ from csom_mapper.evaluation.spec import (
     BAGS_SCENARIO,
     CONTROLLERS,
     DATUMS,
+    EXPLORATION_BASELINES,
     FIGURE_METHODS,
     GPS_FAULTS,
     GPS_MODELS,
@@ -93,10 +95,12 @@ from csom_mapper.evaluation.table import (
 )
 from csom_mapper.evaluation.team import COMMS, TEAM_METHODS, TEAM_METRICS, TeamOptions
 from csom_mapper.formats.io import write_text_atomic
-from csom_mapper.formats.plotting import save_sweep_figure
+from csom_mapper.formats.plotting import save_series_figure, save_sweep_figure
 from csom_mapper.pipeline.settings import nearest_name, settings_of
 
 DEFAULT_SEEDS = '0-9'
+#: The figure of explored_fraction over time, in --out, of an evaluation whose runs explore.
+EXPLORED_FIGURE = 'explored_fraction.png'
 _SOURCES = {'bags': '--bags', 'scenario': '--scenario', 'seeds': '--seeds'}
 
 
@@ -163,6 +167,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "'grid-frontier' (the baseline: explore_lite's rule on an "
                              'occupancy grid of the same IR, the same controller) or '
                              "'explore' (the IR-only wanderer, for --duration)")
+    parser.add_argument('--exploration-baselines', action='store_true',
+                        help='with --controller frontier: also run, per seed, each exploration '
+                             "baseline (grid-frontier, reactive: the 'explore' wanderer, and "
+                             "scripted-oracle: the 'path' tour, which knows the goals), each "
+                             'mapped by csom-projected and scored as a method of its name '
+                             '(four runs per seed; docs/exploration.md)')
     parser.add_argument('--odometry', action=argparse.BooleanOptionalAction, default=d.odometry,
                         help='wheel odometry among the messages (default: on); the fused pose '
                              '(csom-projected, csom-no-negative, csom-robot) predicts with '
@@ -288,6 +298,7 @@ def run(args: argparse.Namespace) -> int:
                               coverage_radius=args.coverage_radius, epochs=args.epochs,
                               datum=args.datum, params=params, session=session,
                               controller=args.controller,
+                              exploration_baselines=args.exploration_baselines,
                               methods=METHODS if args.methods is None else
                               parse_methods(args.methods))
         if not bags and options.scenario == BAGS_SCENARIO:
@@ -345,13 +356,35 @@ def run(args: argparse.Namespace) -> int:
     except (EvalError, ValueError, OSError) as exc:  # WorldError, SimConfigError are ValueErrors
         print(f'csom eval: {type(exc).__name__}: {exc}', file=sys.stderr)
         return 1
-    summary = summarise(results)
+    methods = (*METHODS, *EXPLORATION_BASELINES)
+    summary = summarise(results, methods=methods, metrics=options.scored_metrics)
     what = (f'{len(runs)} recorded runs (--bags)' if bags
             else f'scenario {options.scenario}, seeds {seeds_text} ({len(seeds)} runs)')
+    wrote = '' if args.no_figures else f' and {len(results)} figures'
+    if options.exploring and not args.no_figures:
+        drawn = _explored_figure(out / EXPLORED_FIGURE, results, options.controller,
+                                 f'{options.scenario}, seeds {seeds_text}')
+        wrote += f', {out / EXPLORED_FIGURE}' if drawn else ''
     return _write_results(args, f'csom eval: {what}, mean ± std over the runs', summary,
-                          results_document(options, seeds, results),
-                          summary_json(options.scenario, seeds, summary),
-                          '' if args.no_figures else f' and {len(results)} figures')
+                          results_document(options, seeds, results, methods=methods,
+                                           metrics=options.scored_metrics),
+                          summary_json(options.scenario, seeds, summary), wrote)
+
+
+def _explored_figure(path: Path, results: list[SeedResult], controller: str,
+                     what: str) -> bool:
+    """explored_fraction.png: explored_fraction over sim time, the mean over the runs, a line
+    per method (the methods of one run share one, named by its controller: 'frontier run:
+    csom-projected'); False when no run has the series."""
+    times, lines = mean_series([r.info for r in results])
+    if not lines:
+        return False
+    lines = {name if name in EXPLORATION_BASELINES else f'{controller} run: {name}': values
+             for name, values in lines.items()}
+    save_series_figure(path, times=times, series=lines, x_label='sim time (s)',
+                       y_label='explored_fraction (mean over the runs)',
+                       title=f'explored_fraction over time: {what}')
+    return True
 
 
 def _write_results(args: argparse.Namespace, title: str,

@@ -10,12 +10,16 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.evaluation.errors import EvalError
+from csom_mapper.evaluation.explored import ExploredArea, explored_series
 from csom_mapper.evaluation.scoring import evaluate_messages
 from csom_mapper.evaluation.spec import (
     BAGS_SCENARIO,
     CLUTTERED_DECOYS,
+    EXPLORATION_BASELINES,
     SCENARIO_DECOYS,
     SCENARIOS,
     EvalOptions,
@@ -43,8 +47,8 @@ if TYPE_CHECKING:  # annotations only
     from msg_defs.sim_messages import TopicMessage
     from sim_bridge.world import WorldSpec
 
-__all__ = ['Trajectory', 'evaluate_seed', 'make_world', 'path_length', 'robot_session',
-           'sim_config', 'simulate']
+__all__ = ['Trajectory', 'evaluate_seed', 'explored_reach', 'make_world', 'path_length',
+           'robot_session', 'sim_config', 'simulate', 'simulate_timed']
 
 Trajectory = list[tuple[float, float]]
 
@@ -89,12 +93,20 @@ def sim_config(options: EvalOptions) -> SimConfig:
 def simulate(world: WorldSpec, options: EvalOptions,
              seed: int) -> tuple[list[TopicMessage], Trajectory, dict[str, Any]]:
     """Run the sim: its contract messages (TopicMessage), the true trajectory, and facts."""
+    messages, path, _, info = simulate_timed(world, options, seed)
+    return messages, path, info
+
+
+def simulate_timed(world: WorldSpec, options: EvalOptions, seed: int
+                   ) -> tuple[list[TopicMessage], Trajectory, list[float], dict[str, Any]]:
+    """`simulate`, and the sim time (s) of each point of the true trajectory."""
     config = sim_config(options)
     builder = SimMessages(RosbagsTypes(jazzy_typestore()), camera=config.camera)
     messages: list[TopicMessage] = []
     # the true path as run.json keeps it (`csom simulate`): TRAJECTORY_HZ, the last pose too,
     # rounded alike, so that a recorded run scores exactly as this one
     path: list[tuple[float, float]] = []
+    times: list[float] = []
     every = trajectory_stride(config.dt_ns)
     last_s = None
     goals = None
@@ -109,6 +121,7 @@ def simulate(world: WorldSpec, options: EvalOptions,
                 path.append((round(frame.true_pose.x, TRAJECTORY_DIGITS),
                              round(frame.true_pose.y, TRAJECTORY_DIGITS)))
                 last_s = frame.stamp_ns / NS_PER_S
+                times.append(last_s)
             made = builder.frame_messages(frame)
             messages.extend(made)
             if goals is not None:
@@ -118,12 +131,13 @@ def simulate(world: WorldSpec, options: EvalOptions,
         if last_s is None or last_s < sim_s:
             pose = sim.robot.pose
             path.append((round(pose.x, TRAJECTORY_DIGITS), round(pose.y, TRAJECTORY_DIGITS)))
+            times.append(sim_s)
     info: dict[str, Any] = {'sim_s': sim_s, 'path_completed': bool(done),
                             'messages': len(messages), 'controller': options.controller,
                             'path_length_m': path_length(path)}
     if goals is not None:
         info.update(goals.facts())
-    return messages, path, info
+    return messages, path, times, info
 
 
 def path_length(path: Trajectory) -> float:
@@ -140,16 +154,70 @@ def robot_session(options: EvalOptions) -> MappingSession:
     return MappingSession(options=replace(base, pose_source='fused'), som=som)
 
 
+def explored_reach(options: EvalOptions) -> float:
+    """explored_fraction's reach (m from the robot's centre): the body's radius and the IR's
+    maximum range of the options' sim (csom_mapper/evaluation/explored.py)."""
+    config = sim_config(options)
+    return float(config.robot.radius + config.ir.max_range)
+
+
+def _run_and_score(world: WorldSpec, options: EvalOptions, seed: int,
+                   figure: str | Path | None) -> tuple[SeedResult, Trajectory, list[float]]:
+    """One run of `options`' controller, mapped and scored by its methods; its true path and
+    the path's sim times."""
+    messages, path, times, info = simulate_timed(world, options, seed)
+    datum = DEFAULT_DATUM if options.datum == 'known' else None
+    result = evaluate_messages(((m.topic, m.msg) for m in messages), world, path, options,
+                               seed=seed, datum=datum, figure=figure, info=info)
+    return result, path, times
+
+
+def _exploration_scores(area: ExploredArea, path: Trajectory, times: list[float],
+                        info: dict[str, Any], until: float) -> tuple[dict[str, float], list[float],
+                                                                     list[float]]:
+    """EXPLORATION_METRICS of one run, and its explored_fraction series (times, values)."""
+    seen = area.first_seen(path, times)
+    series_t, series = explored_series(seen, until)
+    final = float(np.isfinite(seen).mean()) if len(seen) else 0.0
+    return ({'path_length_m': float(info['path_length_m']), 'explored_fraction': final},
+            series_t, series)
+
+
 def evaluate_seed(options: EvalOptions, seed: int,
                   figure: str | Path | None = None) -> SeedResult:
-    """Simulate one run, map it with every method, score each; optionally save its figure."""
+    """Simulate one run, map it with every method, score each; optionally save its figure.
+
+    A run that explores (`EvalOptions.exploring`) adds EXPLORATION_METRICS to every method
+    and info['explored_fraction'] (`t_s` and one series per method); with
+    `exploration_baselines` each baseline (EXPLORATION_BASELINES) is a run of its own,
+    mapped by csom-projected, scored as a method of the same name, its run's facts in
+    info['baseline_runs'].
+    """
     if options.scenario == BAGS_SCENARIO:
         raise EvalError(f'scenario {BAGS_SCENARIO!r} is for recorded runs (evaluate_bags)')
     wall_start = time.perf_counter()
     world = make_world(options.scenario, seed)
-    messages, path, info = simulate(world, options, seed)
-    datum = DEFAULT_DATUM if options.datum == 'known' else None
-    result = evaluate_messages(((m.topic, m.msg) for m in messages), world, path, options,
-                               seed=seed, datum=datum, figure=figure, info=info)
+    result, path, times = _run_and_score(world, options, seed, figure)
+    if options.exploring:
+        area = ExploredArea(world, reach=explored_reach(options))
+        extra, series_t, series = _exploration_scores(area, path, times, result.info,
+                                                      options.duration)
+        curves: dict[str, list[float]] = {}
+        for name, scores in result.methods.items():
+            scores.update(extra)
+            curves[name] = series
+        runs: dict[str, dict[str, Any]] = {}
+        for name, controller in (EXPLORATION_BASELINES.items()
+                                 if options.exploration_baselines else ()):
+            own = replace(options, controller=controller, methods=('csom-projected',),
+                          exploration_baselines=False)
+            base, base_path, base_times = _run_and_score(world, own, seed, None)
+            extra, _, curves[name] = _exploration_scores(area, base_path, base_times,
+                                                         base.info, options.duration)
+            result.methods[name] = {**base.methods['csom-projected'], **extra}
+            runs[name] = base.info
+        result.info['explored_fraction'] = {'t_s': series_t, **curves}
+        if runs:
+            result.info['baseline_runs'] = runs
     result.info['wall_s'] = time.perf_counter() - wall_start
     return result

@@ -25,6 +25,8 @@ __all__ = [
     'CONTROLLERS',
     'CSOM_METHODS',
     'DATUMS',
+    'EXPLORATION_BASELINES',
+    'EXPLORATION_METRICS',
     'FIGURE_METHODS',
     'GPS_FAULTS',
     'GPS_MODELS',
@@ -99,6 +101,16 @@ DATUMS: Final = ('known', 'first-fix')
 #: ('grid-frontier', csom_mapper.core.grid_frontiers) or the IR-only wanderer ('explore',
 #: until the duration).
 CONTROLLERS: Final = ('path', 'frontier', 'grid-frontier', 'explore')
+#: The exploration baselines of `--exploration-baselines` (with --controller frontier): method
+#: -> the controller of its own run, whose csom-projected map it is scored by: explore_lite's
+#: rule on an occupancy grid, the IR-only wanderer, and the scripted tour past the world's
+#: goal points (an oracle: it knows where the victims are).
+EXPLORATION_BASELINES: Final[dict[str, str]] = {
+    'grid-frontier': 'grid-frontier', 'reactive': 'explore', 'scripted-oracle': 'path'}
+#: The metrics of every method of a run that explores (a controller other than 'path'):
+#: the true path's length and explored_fraction at the run's end
+#: (csom_mapper/evaluation/explored.py), the time series of the latter in the run's info.
+EXPLORATION_METRICS: Final = ('path_length_m', 'explored_fraction')
 #: Session settings an evaluation decides itself: each method's pose source, the datum.
 SESSION_FIXED: Final = ('pose_source', 'datum')
 MAX_SEEDS: Final = 10_000
@@ -142,11 +154,16 @@ class EvalOptions:
     # samples, so csom-robot is mapped, unscored, when only they need it)
     methods: tuple[str, ...] = METHODS
     controller: str = 'path'  # who drives a simulated run (CONTROLLERS)
+    # with controller 'frontier': each of EXPLORATION_BASELINES from a run of its own too
+    exploration_baselines: bool = False
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
             raise EvalError(f'unknown controller {self.controller!r} (choose from '
                             f'{", ".join(CONTROLLERS)})')
+        if self.exploration_baselines and self.controller != 'frontier':
+            raise EvalError('the exploration baselines are measured beside --controller '
+                            f'frontier, not {self.controller}')
         if self.scenario not in SCENARIOS and self.scenario != BAGS_SCENARIO:
             raise EvalError(f'unknown scenario {self.scenario!r} '
                             f'(choose from {", ".join(SCENARIOS)})')
@@ -188,6 +205,23 @@ class EvalOptions:
             object.__setattr__(self, 'session', dict(check_settings(self.session)))
         except ValueError as exc:
             raise EvalError(str(exc)) from None
+
+
+    @property
+    def exploring(self) -> bool:
+        """Whether the runs explore (a controller other than the scripted tour): their
+        methods carry EXPLORATION_METRICS."""
+        return self.controller != 'path'
+
+    @property
+    def scored_methods(self) -> tuple[str, ...]:
+        """The methods of a run's result: `methods`, then the exploration baselines."""
+        return (*self.methods, *(EXPLORATION_BASELINES if self.exploration_baselines else ()))
+
+    @property
+    def scored_metrics(self) -> tuple[str, ...]:
+        """The metrics of a run's methods: METRICS, and EXPLORATION_METRICS when exploring."""
+        return (*METRICS, *(EXPLORATION_METRICS if self.exploring else ()))
 
 
 @dataclass(frozen=True, slots=True)

@@ -48,6 +48,8 @@ _DIGITS: Final = {'victim_error_m': 3, 'recall': 2, 'false_victims': 1, 'decoys_
                   'components': 1, 'reachable': 2, 'route_ratio': 2, 'driven_route_ratio': 2,
                   'us_per_obs': 1,
                   'train_s': 3,
+                  # a run that explores (csom_mapper/evaluation/explored.py)
+                  'path_length_m': 1, 'explored_fraction': 3,
                   # a team's (csom_mapper/evaluation/team.py)
                   'duplicate_reports': 2, 'report_latency_p50_s': 2, 'report_latency_p95_s': 2,
                   'bytes_per_robot_min': 0, 'raw_bytes_per_robot_min': 0,

@@ -355,3 +355,30 @@ def save_sweep_figure(path: str | os.PathLike[str], *, levels: Sequence[float | 
         fig.savefig(path, bbox_inches='tight')
     finally:
         plt.close(fig)
+
+
+def save_series_figure(path: str | os.PathLike[str], *, times: Sequence[float],
+                       series: Mapping[str, Sequence[float]], x_label: str, y_label: str,
+                       title: str = '') -> None:
+    """Values over time: one line per name of `series` (one value per time of `times`), the
+    names in the legend, in the order given (`csom eval`'s explored_fraction.png)."""
+    plt = _pyplot()  # matplotlib is the optional 'plot' extra: imported only here
+    fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=100)
+    try:
+        for colour, (name, values) in enumerate(series.items()):
+            if len(values) != len(times):
+                raise ValueError(f'series {name!r} has {len(values)} values for '
+                                 f'{len(times)} times')
+            ax.plot(list(times), list(values), lw=1.5, color=f'C{colour % 10}', label=name)
+        ax.set_xlabel(x_label)
+        ax.set_ylabel(y_label)
+        ax.set_ylim(0.0, 1.0)
+        ax.grid(alpha=0.3)
+        if series:
+            ax.legend(fontsize=8, framealpha=0.8, loc='lower right')
+        if title:
+            ax.set_title(title, fontsize=9)
+        fig.tight_layout()
+        fig.savefig(path, bbox_inches='tight')
+    finally:
+        plt.close(fig)
