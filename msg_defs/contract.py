@@ -48,6 +48,7 @@ __all__ = [
     'EXPLORATION_TOPICS',
     'GET_GRAPH',
     'GET_INTERACTIVE_MARKERS',
+    'GET_NEXT_GOAL',
     'GET_REPORT',
     'GPS_FIX',
     'GPS_FRAME',
@@ -499,8 +500,12 @@ SET_VICTIM_STATE: Final = ServiceSpec(
     "the operator's confirm, discard or reset of a victim, with success and reason")
 TYPED_SERVICES: Final = (GRAPH, MAP, VICTIMS, PLAN_VICTIM_ROUTE, SET_VICTIM_STATE)
 """The typed contract (csom_msgs, msg_defs/csom_msgs); served where the package is built."""
+GET_NEXT_GOAL: Final = ServiceSpec(
+    'csom/get_next_goal', 'std_srvs/srv/Trigger',
+    "the exploring robot's next goal asked now (explore on): success and message = the goal, "
+    'its route and exploration_finish as JSON (csom_mapper.pipeline.goals.goal_reply)')
 SERVICES: Final = (GET_GRAPH, PLAN_TO_VICTIM, SAVE_MAP, RESET, GET_INTERACTIVE_MARKERS,
-                   GET_REPORT, *TYPED_SERVICES)
+                   GET_REPORT, *TYPED_SERVICES, GET_NEXT_GOAL)
 
 
 def topic_by_name(name: str) -> TopicSpec:

@@ -1,9 +1,11 @@
 """mapper_node's exploration outputs over real DDS: fed a short sim's bag with explore on, it
-publishes a goal in the map frame with its route and exploration_finish false; without
-explore it has no such topic."""
+publishes a goal in the map frame with its route and exploration_finish false, and
+csom/get_next_goal answers with that goal; before any pose it answers why not; without
+explore it has no such topic or service."""
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -16,6 +18,8 @@ from ros_harness import BIN, NodeProcess, TestClient, ros_env
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
+from csom_mapper.core.frontiers import FrontierParams
+from csom_mapper.pipeline.goals import NO_POSE
 from csom_mapper.pipeline.simulate import BAG_DIR, SimulateOptions, simulate
 from csom_mapper.ros.qos import to_rclpy_qos
 from msg_defs import contract
@@ -90,13 +94,45 @@ def test_a_mapper_fed_a_short_sim_publishes_its_next_goal(tmp_path: Path) -> Non
         # the paper world's run starts at the entrance (0, 0) and drives 4 s at 0.3 m/s
         start = route.poses[0].pose.position
         assert math.hypot(start.x, start.y) < 2.0
+        # asked for now: the goal the topic published last, as the planner holds it now (a
+        # goal kept is the frontier within merge_radius of it, which moves a little as the
+        # map learns; the PoseStamped goes out once, when chosen), with its latest route
+        res = client.call(Trigger, f'{NS}/{contract.GET_NEXT_GOAL.name}', Trigger.Request())
+        assert res.success, res.message
+        reply = json.loads(res.message)
+        assert reply['frame_id'] == 'map' and reply['finished'] is False
+        asked = (reply['goal']['x'], reply['goal']['y'])
+        assert all(math.isfinite(v) for v in asked) and reply['path'][-1] == list(asked)
+        client.require(lambda: bool(paths) and [[r.pose.position.x, r.pose.position.y]
+                                                for r in paths[-1].poses] == reply['path'],
+                       10.0, 'the route the service gave, last on csom/next_goal_path')
+        last = goals[-1].pose.position
+        assert math.dist(asked, (last.x, last.y)) <= FrontierParams().merge_radius
+    finally:
+        client.close()
+        assert mapper.stop() == 0, mapper.output()
+
+
+def test_the_goal_service_says_why_there_is_no_goal_before_a_pose(tmp_path: Path) -> None:
+    """A mapper with explore on and no input yet: csom/get_next_goal answers success false,
+    goal null, not finished, and the reason (no pose estimate)."""
+    ns = '/waiting'
+    mapper = _mapper(tmp_path, ns, 'explore:=true')
+    client = TestClient()
+    try:
+        res = client.call(Trigger, f'{ns}/{contract.GET_NEXT_GOAL.name}', Trigger.Request())
+        reply = json.loads(res.message)
+        assert res.success is False
+        assert reply['goal'] is None and reply['path'] == [] and reply['finished'] is False
+        assert reply['reason'] == NO_POSE and reply['stamp'] is None
     finally:
         client.close()
         assert mapper.stop() == 0, mapper.output()
 
 
 def test_without_explore_there_is_no_goal_topic(tmp_path: Path) -> None:
-    """The default (explore off) publishes none of the exploration topics."""
+    """The default (explore off) publishes none of the exploration topics and serves no
+    csom/get_next_goal."""
     ns = '/quiet'
     mapper = _mapper(tmp_path, ns)
     client = TestClient()
@@ -106,6 +142,9 @@ def test_without_explore_there_is_no_goal_topic(tmp_path: Path) -> None:
             assert client.node.get_publishers_info_by_topic(f'{ns}/{spec.name}') == []
         # the control: the node's own outputs are seen by the same query
         assert client.node.get_publishers_info_by_topic(f'{ns}/{contract.MARKERS.name}')
+        services = {name for name, _ in client.node.get_service_names_and_types()}
+        assert f'{ns}/{contract.GET_GRAPH.name}' in services
+        assert f'{ns}/{contract.GET_NEXT_GOAL.name}' not in services
     finally:
         client.close()
         assert mapper.stop() == 0, mapper.output()

@@ -11,12 +11,17 @@ frontier left; a frontier can come back (a new way seen), and `finished` with it
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Final
 
 from csom_mapper.core.frontiers import Frontier, FrontierParams, FrontierPlanner
 from csom_mapper.pipeline.session import MappingSession
 
-__all__ = ['SessionGoals', 'goal_heading']
+__all__ = ['FINISHED', 'NO_POSE', 'SessionGoals', 'goal_heading', 'goal_reply']
+
+#: goal_reply's reason before the session has a pose estimate in the map
+NO_POSE: Final = 'no pose estimate yet: the goals start from the fused pose'
+#: goal_reply's reason once the map has no frontier left
+FINISHED: Final = 'exploration finished: the map has no frontier left'
 
 
 class SessionGoals:
@@ -68,3 +73,20 @@ def goal_heading(goal: Frontier) -> float:
         return 0.0
     (ax, ay), (bx, by) = path[-2], path[-1]
     return math.atan2(by - ay, bx - ax) if (ax, ay) != (bx, by) else 0.0
+
+
+def goal_reply(goal: Frontier | None, *, finished: bool, stamp: float | None,
+               frame: str) -> tuple[bool, dict[str, Any]]:
+    """csom/get_next_goal's answer (std_srvs/Trigger: success and the message's JSON object,
+    docs/exploration.md): the goal (x, y and the yaw of `goal_heading`), its route as [x, y]
+    points from the robot, its gain (m^2) and route length (m), `finished`, the frame and
+    the pose estimate's stamp (s); without a goal success is false, goal null, path empty,
+    and `reason` says why (NO_POSE, FINISHED)."""
+    reply: dict[str, Any] = {'frame_id': frame, 'stamp': stamp, 'finished': bool(finished)}
+    if goal is None:
+        reply.update(goal=None, path=[], reason=FINISHED if finished else NO_POSE)
+        return False, reply
+    reply.update(goal={'x': goal.point[0], 'y': goal.point[1], 'yaw': goal_heading(goal)},
+                 path=[[x, y] for x, y in goal.path], gain_m2=goal.gain,
+                 route_length_m=goal.route_length)
+    return True, reply

@@ -10,7 +10,12 @@ with) at the fused pose estimate, timed by the estimate's stamp, and publishes, 
 - csom/next_goal_path (nav_msgs/Path): the route to it over the map's trusted graph, from
   the robot (a Nav2 user may follow it with FollowPath, or leave it to the planner);
 - csom/exploration_finish (std_msgs/Bool): true once the map has no frontier left, false
-  while it has, on change.
+  while it has, on change;
+
+and serves csom/get_next_goal (std_srvs/Trigger): on each request it asks for the goal now,
+as the timer does (publishing what changed), and answers with it as JSON
+(csom_mapper.pipeline.goals.goal_reply): success false, with the reason, before the first
+pose estimate and once the map has no frontier left.
 
 A goal is published once, when the planner chooses it (a Nav2 bridge sends one
 NavigateToPose per message, and a relay to Nav2's goal_pose preempts nothing on its own);
@@ -20,14 +25,16 @@ are built by msg_defs.builders (the message layer).
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
 
 from csom_mapper.core.frontiers import Frontier
-from csom_mapper.pipeline.goals import SessionGoals, goal_heading
+from csom_mapper.pipeline.goals import SessionGoals, goal_heading, goal_reply
 from csom_mapper.pipeline.session import MappingSession
 from csom_mapper.ros.qos import to_rclpy_qos
 from msg_defs import contract
@@ -44,7 +51,8 @@ def _qos(spec: contract.TopicSpec) -> QoSProfile:
 
 
 class GoalOutputs:
-    """csom/next_goal, csom/next_goal_path and csom/exploration_finish of one session."""
+    """csom/next_goal, csom/next_goal_path, csom/exploration_finish and the service
+    csom/get_next_goal of one session."""
 
     def __init__(self, node: Node, session: MappingSession) -> None:
         self.node = node
@@ -58,7 +66,9 @@ class GoalOutputs:
                                               _qos(contract.NEXT_GOAL_PATH))
         self.finish_pub = node.create_publisher(Bool, contract.EXPLORATION_FINISH.name,
                                                 _qos(contract.EXPLORATION_FINISH))
+        node.create_service(Trigger, contract.GET_NEXT_GOAL.name, self._on_get_next_goal)
         self.published = 0  # goals published
+        self.served = 0  # csom/get_next_goal requests answered
         self._last_path: tuple[tuple[float, float], ...] | None = None
         self._last_goal = -1  # the planner's goal count at the last goal published
         self._finished: bool | None = None
@@ -98,8 +108,21 @@ class GoalOutputs:
             self._last_path = goal.path
         return goal
 
+    def _on_get_next_goal(self, _req: Trigger.Request,
+                          res: Trigger.Response) -> Trigger.Response:
+        """csom/get_next_goal: the goal asked for now (`update`), as goal_reply's JSON."""
+        goal = self.update()
+        estimate = self.session.pose_estimate()
+        stamp = None if estimate is None or estimate.stamp is None else float(estimate.stamp)
+        res.success, reply = goal_reply(goal, finished=self.goals.finished, stamp=stamp,
+                                        frame=contract.NEXT_GOAL.frame_id)
+        res.message = json.dumps(reply, allow_nan=False)
+        self.served += 1
+        return res
+
     def diagnostics(self) -> list[tuple[str, Any]]:
         """The loop's counts for /diagnostics (explore.*)."""
         facts = self.goals.facts()
         return [(f'explore.{k}', v) for k, v in facts.items()] + [
-            ('explore.published', self.published), ('explore.finished', self.goals.finished)]
+            ('explore.published', self.published), ('explore.served', self.served),
+            ('explore.finished', self.goals.finished)]
