@@ -74,7 +74,8 @@ class SightRaster:
         s = np.linspace(0.0, 1.0, steps)[None, :, None]
         o = np.asarray(origin, dtype=float)[None, None, :2]
         samples = o + s * (targets[:, None, :] - o)
-        return ~self.occupied_at(samples).any(axis=1)
+        blocked: np.ndarray = np.asarray(self.occupied_at(samples).any(axis=1), dtype=bool)
+        return ~blocked
 
 
 class ExploredArea:
