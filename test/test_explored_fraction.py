@@ -1,5 +1,6 @@
 """explored_fraction (csom_mapper/evaluation/explored.py) on hand-made worlds whose lattice
-can be counted: an open room, a room split by a wall, a wall with a gap, and a drive."""
+can be counted: an open room, a room split by a wall, a wall with a gap, and a drive; and
+path_length_m of a hand-made trajectory."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 
 from csom_mapper.evaluation.explored import ExploredArea, explored_series, mean_series
+from csom_mapper.evaluation.simulated import path_length
 from sim_bridge.world import Box, WorldSpec
 
 H = 0.2  # half height of every box (footprints do not depend on it)
@@ -103,3 +105,10 @@ def test_bad_input_is_a_clear_error() -> None:
         area.first_seen([(1.0, 0.5), (1.1, 0.5)], [0.0])
     with pytest.raises(ValueError, match='reach'):
         ExploredArea(_room(), reach=0.0)
+
+
+def test_path_length_is_the_sampled_trajectorys_length() -> None:
+    """path_length_m of a hand-made trajectory: 3 m east, 4 m north, a point repeated (a
+    turn on the spot adds nothing): 7 m; one point or none: 0."""
+    assert path_length([(0.0, 0.0), (3.0, 0.0), (3.0, 0.0), (3.0, 4.0)]) == pytest.approx(7.0)
+    assert path_length([(1.0, 1.0)]) == 0.0 and path_length([]) == 0.0
