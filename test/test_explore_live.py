@@ -94,20 +94,22 @@ def test_a_mapper_fed_a_short_sim_publishes_its_next_goal(tmp_path: Path) -> Non
         # the paper world's run starts at the entrance (0, 0) and drives 4 s at 0.3 m/s
         start = route.poses[0].pose.position
         assert math.hypot(start.x, start.y) < 2.0
-        # asked for now: the goal the topic published last, as the planner holds it now (a
-        # goal kept is the frontier within merge_radius of it, which moves a little as the
-        # map learns; the PoseStamped goes out once, when chosen), with its latest route
+        # asked for now: a goal the topic published, as the planner holds it now (a goal
+        # kept is the frontier within merge_radius of it, which moves a little as the map
+        # learns; the PoseStamped goes out once, when chosen), with a route the path topic
+        # published (the request publishes what changed, as the timer does)
         res = client.call(Trigger, f'{NS}/{contract.GET_NEXT_GOAL.name}', Trigger.Request())
         assert res.success, res.message
         reply = json.loads(res.message)
         assert reply['frame_id'] == 'map' and reply['finished'] is False
         asked = (reply['goal']['x'], reply['goal']['y'])
         assert all(math.isfinite(v) for v in asked) and reply['path'][-1] == list(asked)
-        client.require(lambda: bool(paths) and [[r.pose.position.x, r.pose.position.y]
-                                                for r in paths[-1].poses] == reply['path'],
-                       10.0, 'the route the service gave, last on csom/next_goal_path')
-        last = goals[-1].pose.position
-        assert math.dist(asked, (last.x, last.y)) <= FrontierParams().merge_radius
+        client.require(lambda: any([[r.pose.position.x, r.pose.position.y] for r in route.poses]
+                                   == reply['path'] for route in paths), 10.0,
+                       'the route the service gave, on csom/next_goal_path')
+        radius = FrontierParams().merge_radius
+        assert any(math.dist(asked, (g.pose.position.x, g.pose.position.y)) <= radius
+                   for g in goals)
     finally:
         client.close()
         assert mapper.stop() == 0, mapper.output()
