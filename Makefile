@@ -53,7 +53,7 @@ INTERFACE_FILES := $(wildcard msg_defs/*_msgs/*.txt msg_defs/*_msgs/*.xml \
     msg_defs/*_msgs/msg/*.msg msg_defs/*_msgs/srv/*.srv) tools/build_interfaces.py \
     tools/rosidl_wheels.cmake
 
-$(STAMP): setup.py constraints.txt csom_mapper/core/_speedups.c csom_mapper/ros/_exit_watchdog.c \
+$(STAMP): setup.py constraints.txt pyproject.toml csom_mapper/core/*.pxd csom_mapper/ros/_exit_watchdog.c \
     $(INTERFACE_FILES)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV_FLAGS) $(VENV)
 	@if [ "$(PINS)" != constraints.txt ]; then \

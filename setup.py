@@ -20,12 +20,28 @@ ROS_WHEELS = [
     'ros-jazzy-diagnostic-msgs',
 ]
 
-# The evidence grid's hot paths in C (csom_mapper/core/_speedups.c). Optional: without a
-# compiler the build goes on and the map uses the pure-Python grid, the same maps, slower.
-# -ffp-contract=off: no fused multiply-adds, which round differently from Python's floats.
-EVIDENCE_CELLS = Extension(
-    f'{PACKAGE}.core._speedups', [f'{PACKAGE}/core/_speedups.c'],
-    extra_compile_args=['-O2', '-ffp-contract=off', '-fno-fast-math'], optional=True)
+# The map's hot paths compiled from their one Python source by Cython (pure-Python mode: each
+# module's C types are in its .pxd beside it). Optional twice over: without Cython (a build
+# outside pip, colcon's) or without a C compiler the install goes on and the same modules run
+# as Python, the same maps bit for bit, slower (csom_mapper/core/speedups.py). The float flags:
+# no fused multiply-adds and no fast-math, which round differently from Python's floats.
+COMPILED_CORE = ['evidence_grid', 'spatial_index', 'learning']
+FLOAT_FLAGS = ['-O2', '-ffp-contract=off', '-fno-fast-math']
+
+
+def compiled_core() -> list[Extension]:
+    """The core's compiled modules, or none when Cython is not importable."""
+    try:
+        from Cython.Build import cythonize
+    except ImportError:
+        return []
+    modules = [Extension(f'{PACKAGE}.core.{name}', [f'{PACKAGE}/core/{name}.py'],
+                         extra_compile_args=FLOAT_FLAGS, optional=True)
+               for name in COMPILED_CORE]
+    return cythonize(modules, quiet=True, compiler_directives={
+        'language_level': 3, 'annotation_typing': False, 'cdivision': False,
+        'embedsignature': True})
+
 
 # A C thread that ends the process if DDS teardown livelocks holding the GIL
 # (csom_mapper/ros/shutdown.py). Optional: without it a hung teardown ends with exit 1.
@@ -57,9 +73,9 @@ setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*', 'bench']),
-    ext_modules=[EVIDENCE_CELLS, EXIT_WATCHDOG],
+    ext_modules=[*compiled_core(), EXIT_WATCHDOG],
     # the page of `csom view` is package data: it is served from the install, no CDN
-    package_data={PACKAGE: ['py.typed', 'view/static/*', 'core/*.pyi', 'ros/*.pyi'],
+    package_data={PACKAGE: ['py.typed', 'view/static/*', 'ros/*.pyi'],
                   'sim_bridge': ['py.typed'],
                   # the interface packages' definitions: rosbags type stores read them
                   'msg_defs': ['py.typed', '*_msgs/msg/*.msg']},

@@ -18,22 +18,27 @@ from pathlib import Path
 import pytest
 
 from csom_mapper.core import evidence_grid, speedups
-from csom_mapper.core.evidence_grid import Grid, PyEvidenceGrid
+from csom_mapper.core.evidence_grid import Grid
 
 Cell = tuple[int, int]
 
 GRIDS = ['python', 'compiled']
 
 
+#: The module run as Python, whatever is built: the compiled one is held to the same rules.
+PYTHON_GRID = speedups.python_module('evidence_grid')
+
+
 def make_grid(which: str, cell: float, tol: float) -> Grid:
-    """The grid named `which`; the compiled one must be built wherever a C compiler is
-    (test_the_compiled_code_is_built), so a missing build fails rather than skips."""
+    """The grid named `which`: evidence_grid.py run as Python, or the module the map imports,
+    which must be the compiled one wherever a C compiler is (test_the_compiled_code_is_built),
+    so a missing build fails rather than skips."""
     if which == 'python':
-        return PyEvidenceGrid(cell, tol)
-    assert evidence_grid.CompiledEvidenceGrid is not None, \
-        'csom_mapper/core/_speedups.c is not built: pip install -e . builds it'
-    grid: Grid = evidence_grid.CompiledEvidenceGrid(cell, tol)
-    return grid
+        grid: Grid = PYTHON_GRID.EvidenceGrid(cell, tol)
+        return grid
+    assert speedups.is_compiled(evidence_grid), \
+        'csom_mapper/core/evidence_grid.py is not compiled: pip install -e . builds it'
+    return evidence_grid.EvidenceGrid(cell, tol)
 
 
 def grid_key_base(which: str) -> int:

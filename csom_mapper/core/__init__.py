@@ -5,6 +5,8 @@ May import: the standard library, numpy and scipy; nothing else of the project (
 test/test_layers.py, fails when it does). Everything above builds on it.
 """
 
+# first: CSOM_SPEEDUPS chooses the compiled or the Python hot paths before they are imported
+from csom_mapper.core import speedups  # noqa: F401
 from csom_mapper.core.errors import CsomError, ObservationError
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams, ParamSpec

@@ -13,45 +13,52 @@ falls in a wall cell not swept (or, asked with `swept=True`, in any cell not swe
 swept band's rim; with `margin`, beside a wall cell), the end cells excepted. The rules are
 the map's (module csom_mapper.core.som); this module holds them apart because they are most
 of observe()'s cost (`csom bench core`), and kept them bit for bit as they were when they
-lived in som.py (`test/test_evidence_grid.py` holds that reference).
+lived in som.py (`test/test_evidence_grid.py` holds that reference). Besides the rules above
+it answers, in one call each, the questions the map's hot loops ask of `blocked`:
+`moves_inside` (a node's move keeps its edges inside the swept band), `clear_way` (the string
+pulling's way) and `sight_clear` (a line of sight short of the person).
 
-Two implementations, one behaviour: `PyEvidenceGrid`, in Python, the reference, and
-`CompiledEvidenceGrid`, its cells and walks in C (csom_mapper/core/_speedups.c), 5-8x faster on
-`csom bench core`'s streams; `EvidenceGrid` is the compiled one wherever it is built
-(module csom_mapper.core.speedups). Besides the rules above they answer, in one call each,
-the questions the map's hot loops asked of `blocked` in Python: `moves_inside` (a node's move
-keeps its edges inside the swept band), `clear_way` (the string pulling's way) and
-`sight_clear` (a line of sight short of the person). `test/test_evidence_grid.py` holds both
-to a plain reference of the rules; `test/test_speedups.py` maps real runs both ways.
+One source, compiled where it can be: setup.py compiles this file with Cython (its types are
+in evidence_grid.pxd, beside it; the Python here is the code, not a model of it), and where it
+is not compiled it runs as it is, the same cells and answers, slower
+(csom_mapper/core/speedups.py; `test/test_speedups.py` maps real runs both ways). Hence the
+style: every float operation is written once, in the order the rules fix; math.floor and
+math.sqrt are libc's where compiled (exact, and correctly rounded, as Python's), each floor
+stored in an integer; the walk's step count is `_steps`, which takes CPython's math.hypot
+(whose rounding libm's does not share) where its last bits could matter; and every
+coordinate is checked to be within _MAX_COORDINATE, where the compiled integers hold it.
 
-Speed in Python, without changing one result:
-- A cell is one int, `i * _KEY_BASE + j` (unique while |j| < _KEY_BASE / 2, far beyond any cell of a
-  coordinate within MAX_COORDINATE at the finest cell), so a column of cells is a `range` of
-  keys and a capsule's column is marked by one C-level set update. Cells of a loaded map
-  beyond that bound (a hand-written file) are kept apart, as tuples, for the snapshot only:
-  no computation can reach them.
-- The walk skips a sample in the cell of the sample before (the same answer); a node's move
-  walks all its edges in one call (`swept_inside_to_all`).
+How the cells are kept, for speed in both forms and the same results:
+- A cell key, `i * _KEY_BASE + j`, names the wall cells (their hit counts) and what
+  `add_hits` returns; cells beyond |i|, |j| < _KEY_LIMIT (only a hand-written file holds them)
+  are kept apart, as tuples, for the snapshot only: no computation can reach them.
+- The swept cells and the cells of hits are also 8 x 8 blocks of bits, a dict from the block
+  key `(i >> 3) * _BLOCK_BASE + (j >> 3)` to a 64-bit int, bit (i & 7) * 8 + (j & 7): a walk's
+  cells and their neighbours share few blocks, and a million swept cells take ~30,000 entries
+  where a set of cells takes 100 MB (a cache miss a test). Each block's inner cells (its cells
+  whose four neighbours are swept too: inside the band, off its rim) are kept while valid; a
+  new swept bit voids those of its block and of the four blocks beside it.
+- The walk skips a sample in the cell of the sample before (the same answer) and reads a
+  block once while its samples stay in it; a node's move walks all its edges in one call
+  (`swept_inside_to_all`).
 
-Measured and left out in Python (CPython 3.11, `csom bench core` and a 3 cm stream, both
-slower):
-certifying that every cell meeting the hull of two end cells (or of two 2 x 2 / 4 x 4 blocks)
-is swept, so that walks between them can be skipped for good, and skipping a step's capsule
-when a cover of it is swept already. Either is exact, but a test of the 40 to 120 cells of a
-hull costs as much as the walk or the capsule it would spare (about 80 ns a cell in a set of
-a million), and the pairs recur too rarely for the certificates to pay.
+Measured and left out (CPython 3.11, `csom bench core` and a 3 cm stream, both slower):
+certifying that every cell meeting the hull of two end cells is swept, so that walks between
+them can be skipped for good, and skipping a step's capsule when a cover of it is swept
+already. Either is exact, but a test of the 40 to 120 cells of a hull costs as much as the
+walk or the capsule it would spare, and the pairs recur too rarely for the certificates to
+pay.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Iterator, Sequence
+import sys
+from collections.abc import Iterable, Sequence
+from math import hypot as _py_hypot
 from typing import Protocol
 
-from csom_mapper.core import speedups
-
-__all__ = ['BACKEND', 'CompiledEvidenceGrid', 'EvidenceGrid', 'Grid', 'PyEvidenceGrid',
-           'beside', 'cell_runs', 'cells_of', 'sight_end']
+__all__ = ['EvidenceGrid', 'Grid', 'beside', 'cell_runs', 'cells_of', 'sight_end']
 
 #: Key of cell (i, j): i * _KEY_BASE + j. _KEY_BASE > 2 * 2**34 keeps keys unique for |j| < 2**34 (a
 #: coordinate of 1e7 m plus a chord of 100 m at the 1 mm finest cell is ~1e10 cells); its odd
@@ -60,11 +67,39 @@ _KEY_BASE = (1 << 35) + 0x9E3779B1
 _HALF_KEY_BASE = _KEY_BASE // 2
 #: Cells beyond this (in i or j) are not keyed; only a loaded file can hold them.
 _KEY_LIMIT = 1 << 34
-
+#: Key of the block of 8 x 8 cells (i >> 3, j >> 3): bi * _BLOCK_BASE + bj, unique and within
+#: an int64 for the keyed cells (|bi|, |bj| < 2**31).
+_BLOCK_BASE = 1 << 32
+#: Coordinates beyond this (m) are refused: the map's are within 1e7 m (core/checks.py), and
+#: at the finest cell a cell index then stays far inside an int64.
+_MAX_COORDINATE = 1e12
+_MIN_CELL = 1e-6
+#: The bounds of the walk's step count around sqrt(ex^2 + ey^2) (`_steps`).
+_LOW = 1.0 - 16.0 * sys.float_info.epsilon
+_HIGH = 1.0 + 16.0 * sys.float_info.epsilon
+#: A block's bits: all, the cells of j & 7 == 0 and == 7, of i & 7 == 0 and == 7, and the rest.
+_ALL = 0xFFFFFFFFFFFFFFFF
+_COL0 = 0x0101010101010101
+_COL7 = 0x8080808080808080
+_ROW0 = 0x00000000000000FF
+_ROW7 = 0xFF00000000000000
+_NOT_COL0 = _ALL ^ _COL0
+_NOT_COL7 = _ALL ^ _COL7
+#: 1, to shift into a block's bits (a 64-bit one where compiled)
+_ONE = 1
+_INF = math.inf
+#: What a walk looks for (`_walk_finds`): a wall cell not swept; that or one beside the cell;
+#: a cell not swept or a wall cell on the band's rim; any cell not inside the band.
+_WALLS = 0
+_MARGIN = 1
+_SWEPT = 2
+_INSIDE = 3
 
 #: Key offsets of a cell's eight neighbours.
 _NEIGHBOURS = (_KEY_BASE, -_KEY_BASE, 1, -1, _KEY_BASE + 1, _KEY_BASE - 1, -_KEY_BASE + 1,
                -_KEY_BASE - 1)
+#: (di, dj) of a cell's eight neighbours.
+_RING = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
 
 
 def _key(i: int, j: int) -> int:
@@ -80,12 +115,32 @@ def _keyable(i: int, j: int) -> bool:
     return -_KEY_LIMIT < i < _KEY_LIMIT and -_KEY_LIMIT < j < _KEY_LIMIT
 
 
+def _refuse(*values: float) -> None:
+    """ValueError for the first of `values` that is not a grid coordinate: finite and within
+    _MAX_COORDINATE (the compiled walks' integers hold no more)."""
+    bad = next(v for v in values if not abs(v) <= _MAX_COORDINATE)  # NaN too
+    raise ValueError(f'the evidence grid takes finite coordinates within 1e12 m, got {bad!r}')
+
+
+def _steps(ex: float, ey: float, inv: float) -> int:
+    """The walk's sample count, int(math.hypot(ex, ey) * inv * 2.0) + 1: sqrt(ex^2 + ey^2) is
+    within 2 ulps of the length and CPython's hypot within 1, so when every length within 16
+    epsilons of it gives the same count, so does CPython's; else (a length within ~1e-15 of a
+    whole number of half cells) math.hypot is asked."""
+    h = math.sqrt(ex * ex + ey * ey)
+    lo = int(h * _LOW * inv * 2.0)
+    hi = int(h * _HIGH * inv * 2.0)
+    if lo == hi:
+        return lo + 1
+    return int(_py_hypot(ex, ey) * inv * 2.0) + 1
+
+
 def sight_end(ax: float, ay: float, vx: float, vy: float,
               r: float) -> tuple[float, float] | None:
     """Where the line of sight from a to a person at v meets the body (the point r short of
-    v), or None when a is that close already: the end of the walks of `sight_clear` (its
-    compiled twin computes it alike) and of the map's refutation of sight lines."""
-    d = math.hypot(ax - vx, ay - vy)
+    v), or None when a is that close already: the end of the walks of `sight_clear` and of
+    the map's refutation of sight lines."""
+    d = _py_hypot(ax - vx, ay - vy)
     if d <= r:
         return None
     t = r / d
@@ -116,23 +171,49 @@ def cell_runs(cells: Iterable[tuple[int, int]]) -> list[list[int]]:
     return out
 
 
-class PyEvidenceGrid:
-    """Obstacle hits and swept cells on one grid, in Python: the reference of
-    CompiledEvidenceGrid; see the module docstring."""
+def _bits_cells(blocks: dict[int, int]) -> list[tuple[int, int]]:
+    """Every cell of a dict of blocks as (i, j), unsorted."""
+    out = []
+    half = _BLOCK_BASE // 2
+    for key, bits in blocks.items():
+        bi = (key + half) // _BLOCK_BASE
+        bj = key - bi * _BLOCK_BASE
+        for b in range(64):
+            if (bits >> b) & 1:
+                out.append((bi * 8 + b // 8, bj * 8 + b % 8))
+    return out
 
-    __slots__ = ('_disc', '_far_swept', '_far_walls', '_last_disc', 'active', 'cell',
-                 'chord_tolerance', 'has_walls', 'swept', 'walls')
+
+class EvidenceGrid:
+    """Obstacle hits and swept cells on one grid; see the module docstring."""
+
+    __slots__ = ('_disc', '_far_swept', '_far_walls', '_inner', '_last_disc', '_last_i',
+                 '_last_j', '_swept', '_wall_bits', 'active', 'cell', 'chord_tolerance',
+                 'has_walls', 'walls')
 
     def __init__(self, cell: float, chord_tolerance: float) -> None:
+        if not (cell == 0.0 or _MIN_CELL <= cell <= _MAX_COORDINATE) \
+                or not 0.0 <= chord_tolerance <= _MAX_COORDINATE:
+            raise ValueError(f'the evidence grid needs a cell of 0 (off) or 1e-06 to 1e12 m and '
+                             f'a chord_tolerance of 0 to 1e12 m, got {cell:g} and '
+                             f'{chord_tolerance:g}')
         self.cell = cell
         self.chord_tolerance = chord_tolerance
+        #: cell key -> hits in that cell
         self.walls: dict[int, int] = {}
-        self.swept: set[int] = set()
+        #: block key -> the bits of its cells of hits, and of its swept cells
+        self._wall_bits: dict[int, int] = {}
+        self._swept: dict[int, int] = {}
+        #: block key -> its inner swept cells, for the blocks whose are known
+        self._inner: dict[int, int] = {}
         self._far_walls: dict[tuple[int, int], int] = {}
         self._far_swept: set[tuple[int, int]] = set()
         # the cell whose disc was marked last: a shortcut only (idempotent adds)
-        self._last_disc: int | None = None
-        self._disc: tuple[tuple[int, int], ...] | None = None
+        self._last_disc = False
+        self._last_i = 0
+        self._last_j = 0
+        #: the disc of one cell: (di, dj_first, dj_last + 1) of each column
+        self._disc: list[tuple[int, int, int]] = []
         #: any evidence at all, and any obstacle hit (a cell is never taken back but by
         #: clear and load)
         self.active = False
@@ -154,11 +235,14 @@ class PyEvidenceGrid:
         for i, j, n in obstacles:
             if _keyable(i, j):
                 self.walls[_key(i, j)] = n
+                key = (i >> 3) * _BLOCK_BASE + (j >> 3)
+                bit = _ONE << ((i & 7) * 8 + (j & 7))
+                self._wall_bits[key] = self._wall_bits.get(key, 0) | bit
             else:
                 self._far_walls[(i, j)] = n
         for i, j in swept:
             if _keyable(i, j):
-                self.swept.add(_key(i, j))
+                self._put_swept((i >> 3) * _BLOCK_BASE + (j >> 3), _ONE << ((i & 7) * 8 + (j & 7)))
             else:
                 self._far_swept.add((i, j))
         self.active = bool(self)
@@ -167,10 +251,12 @@ class PyEvidenceGrid:
     def clear(self) -> None:
         """Forget all evidence."""
         self.walls.clear()
-        self.swept.clear()
+        self._wall_bits.clear()
+        self._swept.clear()
+        self._inner.clear()
         self._far_walls.clear()
         self._far_swept.clear()
-        self._last_disc = None
+        self._last_disc = False
         self.active = False
         self.has_walls = False
 
@@ -182,7 +268,7 @@ class PyEvidenceGrid:
 
     def swept_cells(self) -> tuple[tuple[int, int], ...]:
         """Every swept cell as (i, j), sorted."""
-        cells = [_cell(k) for k in self.swept]
+        cells = _bits_cells(self._swept)
         cells.extend(self._far_swept)
         return tuple(sorted(cells))
 
@@ -192,10 +278,10 @@ class PyEvidenceGrid:
 
     def n_swept(self) -> int:
         """How many cells are swept."""
-        return len(self.swept) + len(self._far_swept)
+        return sum(bits.bit_count() for bits in self._swept.values()) + len(self._far_swept)
 
     def __bool__(self) -> bool:
-        return bool(self.walls or self.swept or self._far_walls or self._far_swept)
+        return bool(self.walls or self._swept or self._far_walls or self._far_swept)
 
     # ------------------------------------------------------------- evidence
 
@@ -204,15 +290,21 @@ class PyEvidenceGrid:
         of the cells that held no hit before and were never swept (a wall seen only now)."""
         inv = 1.0 / self.cell
         walls = self.walls
-        swept = self.swept
-        floor = math.floor
         fresh: list[int] = []
         for x, y in points:
-            key = floor(x * inv) * _KEY_BASE + floor(y * inv)
+            if not (abs(x) <= _MAX_COORDINATE and abs(y) <= _MAX_COORDINATE):
+                _refuse(x, y)
+            i = math.floor(x * inv)
+            j = math.floor(y * inv)
+            key = _key(i, j)
             n = walls.get(key, 0)
             walls[key] = n + 1
-            if n == 0 and key not in swept:
-                fresh.append(key)
+            if n == 0:
+                block = (i >> 3) * _BLOCK_BASE + (j >> 3)
+                bit = _ONE << ((i & 7) * 8 + (j & 7))
+                self._wall_bits[block] = self._wall_bits.get(block, 0) | bit
+                if not self._swept.get(block, 0) & bit:
+                    fresh.append(key)
         if points:
             self.active = self.has_walls = True
         return fresh
@@ -220,39 +312,74 @@ class PyEvidenceGrid:
     beside = staticmethod(beside)
     cells_of = staticmethod(cells_of)
 
-    def _disc_columns(self) -> tuple[tuple[int, int], ...]:
+    def _make_disc(self) -> None:
         """The cells whose centres lie within chord_tolerance (+ half a cell) of a cell's, as
-        key ranges relative to that cell's key, one per column."""
-        if self._disc is None:
-            r = self.chord_tolerance / self.cell + 0.5
-            n = math.ceil(r)
-            columns = []
-            for di in range(-n, n + 1):
-                dj = [dj for dj in range(-n, n + 1) if di * di + dj * dj <= r * r]
-                if dj:
-                    columns.append((di * _KEY_BASE + dj[0], di * _KEY_BASE + dj[-1] + 1))
-            self._disc = tuple(columns)
-        return self._disc
+        (di, dj_first, dj_last + 1) relative to that cell, one per column."""
+        r = self.chord_tolerance / self.cell + 0.5
+        n = math.ceil(r)
+        for di in range(-n, n + 1):
+            lo = 0
+            hi = -1
+            for dj in range(-n, n + 1):
+                if di * di + dj * dj <= r * r:
+                    if hi < lo:
+                        lo = dj
+                    hi = dj
+            if hi >= lo:
+                self._disc.append((di, lo, hi + 1))
+
+    def _put_swept(self, key: int, bits: int) -> None:
+        """Mark the cells `bits` of block `key` swept; a new one voids the inner cells of its
+        block and of the four blocks beside it (theirs on the shared border may have gained a
+        neighbour)."""
+        old = self._swept.get(key, 0)
+        if bits & ~old:
+            self._swept[key] = old | bits
+            inner = self._inner
+            if inner:
+                inner.pop(key, None)
+                inner.pop(key + 1, None)
+                inner.pop(key - 1, None)
+                inner.pop(key + _BLOCK_BASE, None)
+                inner.pop(key - _BLOCK_BASE, None)
+
+    def _put_column(self, i: int, j0: int, j1: int) -> None:
+        """Mark cells (i, j0) .. (i, j1 - 1) swept, a block's row at a time."""
+        base = (i >> 3) * _BLOCK_BASE
+        row = (i & 7) * 8
+        j = j0
+        while j < j1:
+            end = (j & -8) + 8
+            if end > j1:
+                end = j1
+            part = (_ONE << (end - j)) - 1
+            self._put_swept(base + (j >> 3), (part << (j & 7)) << row)
+            j = end
 
     def sweep(self, ax: float, ay: float, bx: float, by: float) -> None:
         """Mark the cells within chord_tolerance of the step from a to b: free space the
         robot's body swept (a = b for a first or discontinuous observation)."""
+        if not (abs(ax) <= _MAX_COORDINATE and abs(ay) <= _MAX_COORDINATE
+                and abs(bx) <= _MAX_COORDINATE and abs(by) <= _MAX_COORDINATE):
+            _refuse(ax, ay, bx, by)
         self.active = True
-        cell = self.cell
-        inv = 1.0 / cell
-        swept = self.swept
-        floor = math.floor
-        ia, ja = floor(ax * inv), floor(ay * inv)
-        ib, jb = floor(bx * inv), floor(by * inv)
+        inv = 1.0 / self.cell
+        ia = math.floor(ax * inv)
+        ja = math.floor(ay * inv)
+        ib = math.floor(bx * inv)
+        jb = math.floor(by * inv)
         if ia == ib and ja == jb:
-            base = ib * _KEY_BASE + jb
-            if base == self._last_disc:
+            if self._last_disc and ib == self._last_i and jb == self._last_j:
                 return  # the same cell as the step before: its disc is marked
-            self._last_disc = base
-            for lo, hi in self._disc_columns():
-                swept.update(range(base + lo, base + hi))
+            self._last_disc = True
+            self._last_i = ib
+            self._last_j = jb
+            if not self._disc:
+                self._make_disc()
+            for di, lo, hi in self._disc:
+                self._put_column(ib + di, jb + lo, jb + hi)
             return
-        self._last_disc = None
+        self._last_disc = False
         self._sweep_capsule(ax, ay, bx, by)
 
     def _sweep_capsule(self, ax: float, ay: float, bx: float, by: float) -> None:
@@ -262,26 +389,29 @@ class PyEvidenceGrid:
         evidence came in, in the same order: the same cells to the last rounding."""
         cell = self.cell
         inv = 1.0 / cell
-        swept = self.swept
-        floor, ceil, sqrt = math.floor, math.ceil, math.sqrt
-        inf = math.inf
+        inf = _INF
         r = self.chord_tolerance + 0.5 * cell
         rr = r * r
-        ex, ey = bx - ax, by - ay
+        ex = bx - ax
+        ey = by - ay
         ee = ex * ex + ey * ey
-        re = r * sqrt(ee)
+        re = r * math.sqrt(ee)
         x0 = bx if bx < ax else ax  # min(ax, bx), max(ax, bx)
         x1 = bx if bx > ax else ax
-        for i in range(floor((x0 - r) * inv), floor((x1 + r) * inv) + 1):
+        i0 = math.floor((x0 - r) * inv)
+        i1 = math.floor((x1 + r) * inv) + 1
+        for i in range(i0, i1):
             cx = (i + 0.5) * cell - ax
-            lo, hi = inf, -inf
+            lo = inf
+            hi = -inf
             # the end discs, at (0, 0) and (ex, ey) relative to a
             if cx * cx <= rr:
-                h = sqrt(rr - cx * cx)
-                lo, hi = 0.0 - h, 0.0 + h  # min(inf, 0.0 - h), max(-inf, 0.0 + h)
+                h = math.sqrt(rr - cx * cx)
+                lo = 0.0 - h  # min(inf, 0.0 - h), max(-inf, 0.0 + h)
+                hi = 0.0 + h
             dx = cx - ex
             if dx * dx <= rr:
-                h = sqrt(rr - dx * dx)
+                h = math.sqrt(rr - dx * dx)
                 y = ey - h
                 if y < lo:
                     lo = y
@@ -289,14 +419,18 @@ class PyEvidenceGrid:
                 if y > hi:
                     hi = y
             # the band: 0 <= p.e <= |e|^2 and |p x e| <= r |e|, at p = (cx, y)
-            blo, bhi = -inf, inf
+            blo = -inf
+            bhi = inf
             m = cx * ex
-            k0, k1 = -m, ee - m
+            k0 = -m
+            k1 = ee - m
             if ey == 0.0:
                 if not k0 <= 0.0 <= k1:
-                    blo, bhi = inf, -inf
+                    blo = inf
+                    bhi = -inf
             else:
-                y0, y1 = k0 / ey, k1 / ey
+                y0 = k0 / ey
+                y1 = k1 / ey
                 if y1 < y0:
                     y0, y1 = y1, y0
                 if y0 > blo:
@@ -304,12 +438,15 @@ class PyEvidenceGrid:
                 if y1 < bhi:
                     bhi = y1
             m = cx * ey
-            k0, k1 = m - re, m + re
+            k0 = m - re
+            k1 = m + re
             if ex == 0.0:
                 if not k0 <= 0.0 <= k1:
-                    blo, bhi = inf, -inf
+                    blo = inf
+                    bhi = -inf
             else:
-                y0, y1 = k0 / ex, k1 / ex
+                y0 = k0 / ex
+                y1 = k1 / ex
                 if y1 < y0:
                     y0, y1 = y1, y0
                 if y0 > blo:
@@ -323,11 +460,98 @@ class PyEvidenceGrid:
                     hi = bhi
             if lo > hi:
                 continue
-            base = i * _KEY_BASE
-            swept.update(range(base + ceil((lo + ay) * inv - 0.5),
-                               base + floor((hi + ay) * inv - 0.5) + 1))
+            j0 = math.ceil((lo + ay) * inv - 0.5)
+            j1 = math.floor((hi + ay) * inv - 0.5) + 1
+            self._put_column(i, j0, j1)
 
     # ---------------------------------------------------------------- tests
+
+    def _inner_bits(self, key: int) -> int:
+        """The inner cells of block `key` (its swept cells whose four neighbours are swept),
+        computed again when void."""
+        found = self._inner.get(key)
+        if found is not None:
+            return found
+        swept = self._swept
+        s = swept.get(key, 0)
+        jp = swept.get(key + 1, 0)
+        jm = swept.get(key - 1, 0)
+        ip = swept.get(key + _BLOCK_BASE, 0)
+        im = swept.get(key - _BLOCK_BASE, 0)
+        jp = ((s >> 1) & _NOT_COL7) | ((jp & _COL0) << 7)
+        jm = ((s << 1) & _NOT_COL0) | ((jm & _COL7) >> 7)
+        ip = (s >> 8) | ((ip & _ROW0) << 56)
+        im = ((s << 8) & _ALL) | ((im & _ROW7) >> 56)
+        inner = s & jp & jm & ip & im
+        self._inner[key] = inner
+        return inner
+
+    def _walls_beside(self, i: int, j: int) -> bool:
+        """One of the eight cells around (i, j) holds a hit and is not swept."""
+        walls = self._wall_bits
+        swept = self._swept
+        for di, dj in _RING:
+            u = i + di
+            w = j + dj
+            key = (u >> 3) * _BLOCK_BASE + (w >> 3)
+            bit = (u & 7) * 8 + (w & 7)
+            if (walls.get(key, 0) >> bit) & 1 and not (swept.get(key, 0) >> bit) & 1:
+                return True
+        return False
+
+    def _walk_finds(self, ax: float, ay: float, bx: float, by: float, rule: int) -> bool:
+        """The walk of segment ab (`walk_keys`) meets a cell `rule` looks for (_WALLS,
+        _MARGIN, _SWEPT or _INSIDE); the one walk of every test."""
+        inv = 1.0 / self.cell
+        ia = math.floor(ax * inv)
+        ja = math.floor(ay * inv)
+        ib = math.floor(bx * inv)
+        jb = math.floor(by * inv)
+        ex = bx - ax
+        ey = by - ay
+        steps = _steps(ex, ey, inv)
+        swept = self._swept
+        walls = self._wall_bits
+        seen = False
+        pi = pj = 0
+        block = 0  # the block read last: its key, swept bits, wall bits and inner bits
+        have = False
+        free = 0
+        wall = 0
+        inner = 0
+        inner_known = False
+        for k in range(1, steps):
+            t = k / steps
+            i = math.floor((ax + t * ex) * inv)
+            j = math.floor((ay + t * ey) * inv)
+            if seen and i == pi and j == pj:
+                continue  # the cell of the sample before
+            seen = True
+            pi = i
+            pj = j
+            if (i == ia and j == ja) or (i == ib and j == jb):
+                continue
+            key = (i >> 3) * _BLOCK_BASE + (j >> 3)
+            bit = (i & 7) * 8 + (j & 7)
+            if not have or key != block:
+                block = key
+                have = True
+                free = swept.get(key, 0)
+                wall = walls.get(key, 0)
+                inner_known = False
+            if rule >= _SWEPT:
+                if not (free >> bit) & 1:
+                    return True
+                if rule == _INSIDE or (wall >> bit) & 1:
+                    if not inner_known:
+                        inner = self._inner_bits(key)
+                        inner_known = True
+                    if not (inner >> bit) & 1:
+                        return True
+            elif ((wall >> bit) & 1 and not (free >> bit) & 1) \
+                    or (rule == _MARGIN and self._walls_beside(i, j)):
+                return True
+        return False
 
     def blocked(self, ax: float, ay: float, bx: float, by: float, *, swept: bool,
                 inner: bool = False, margin: bool = False) -> bool:
@@ -340,55 +564,35 @@ class PyEvidenceGrid:
         same reason the end cells are excepted (a node or the robot stands there). With
         `margin` (and not `swept`), a hit not swept in one of the eight cells around a cell
         of the walk blocks too: the segment grazes what the sensor saw."""
-        walls = self.walls
-        free = self.swept
-        if not (walls or self._far_walls or (swept and (free or self._far_swept))):
+        return self._blocked(ax, ay, bx, by, swept, inner, margin)
+
+    def _blocked(self, ax: float, ay: float, bx: float, by: float, swept: bool, inner: bool,
+                 margin: bool) -> bool:
+        """`blocked`, its flags positional (what the grid's own tests call)."""
+        if not (abs(ax) <= _MAX_COORDINATE and abs(ay) <= _MAX_COORDINATE
+                and abs(bx) <= _MAX_COORDINATE and abs(by) <= _MAX_COORDINATE):
+            _refuse(ax, ay, bx, by)
+        if not (self.walls or self._far_walls
+                or (swept and (self._swept or self._far_swept))):
             return False
-        for key in self._walk(ax, ay, bx, by):
-            if swept:
-                if key not in free:
-                    return True
-                if (inner or key in walls) and not (
-                        key + _KEY_BASE in free and key - _KEY_BASE in free and key + 1 in free
-                        and key - 1 in free):
-                    return True
-            elif key in walls and key not in free:
-                return True
-            elif margin:
-                for d in _NEIGHBOURS:
-                    if key + d in walls and key + d not in free:
-                        return True
-        return False
+        rule = (_INSIDE if inner else _SWEPT) if swept else (_MARGIN if margin else _WALLS)
+        return self._walk_finds(ax, ay, bx, by, rule)
 
     def swept_inside_to_all(self, ax: float, ay: float, xs: Sequence[float],
                             ys: Sequence[float], ids: Iterable[int]) -> bool:
         """`blocked(a, (xs[u], ys[u]), swept=True, inner=True)` is False for every u of ids:
         the same walks in one call (a node's move checks all its edges, `moves_inside`)."""
-        free = self.swept
-        if not (self.walls or self._far_walls or free or self._far_swept):
+        if not (abs(ax) <= _MAX_COORDINATE and abs(ay) <= _MAX_COORDINATE):
+            _refuse(ax, ay)
+        if not (self.walls or self._far_walls or self._swept or self._far_swept):
             return True
-        inv = 1.0 / self.cell
-        floor, hypot = math.floor, math.hypot
-        ia, ja = floor(ax * inv), floor(ay * inv)
         for u in ids:
-            bx, by = xs[u], ys[u]
-            ib, jb = floor(bx * inv), floor(by * inv)
-            ex, ey = bx - ax, by - ay
-            steps = int(hypot(ex, ey) * inv * 2.0) + 1
-            pi = pj = None
-            for k in range(1, steps):
-                t = k / steps
-                i = floor((ax + t * ex) * inv)
-                j = floor((ay + t * ey) * inv)
-                if i == pi and j == pj:
-                    continue
-                pi, pj = i, j
-                if (i == ia and j == ja) or (i == ib and j == jb):
-                    continue
-                key = i * _KEY_BASE + j
-                if not (key in free and key + _KEY_BASE in free and key - _KEY_BASE in free
-                        and key + 1 in free and key - 1 in free):
-                    return False
+            bx = xs[u]
+            by = ys[u]
+            if not (abs(bx) <= _MAX_COORDINATE and abs(by) <= _MAX_COORDINATE):
+                _refuse(bx, by)
+            if self._walk_finds(ax, ay, bx, by, _INSIDE):
+                return False
         return True
 
     def moves_inside(self, ox: float, oy: float, nx: float, ny: float, xs: Sequence[float],
@@ -397,6 +601,9 @@ class PyEvidenceGrid:
         the swept band: at once while n stays in o's cell (the edges were clear from
         somewhere in it, and the evidence has no finer grain), else
         `swept_inside_to_all(n, ...)` (the move rule of `Learner._move_toward`)."""
+        if not (abs(ox) <= _MAX_COORDINATE and abs(oy) <= _MAX_COORDINATE
+                and abs(nx) <= _MAX_COORDINATE and abs(ny) <= _MAX_COORDINATE):
+            _refuse(ox, oy, nx, ny)
         inv = 1.0 / self.cell
         if (math.floor(nx * inv) == math.floor(ox * inv)
                 and math.floor(ny * inv) == math.floor(oy * inv)):
@@ -408,14 +615,24 @@ class PyEvidenceGrid:
                   swept: bool, walls: bool) -> bool:
         """Segment ab is not `blocked` (with `swept`; not asked without `walls`) and the
         points pts[i:k] lie within sqrt(tol2) of it (`Linker._clear_way`)."""
-        if walls and self.blocked(ax, ay, bx, by, swept=swept):
+        if walls and self._blocked(ax, ay, bx, by, swept, False, False):
             return False
-        ex, ey = bx - ax, by - ay
+        ex = bx - ax
+        ey = by - ay
         ee = ex * ex + ey * ey
-        for j in range(i, k):
-            qx, qy = pts[j][0] - ax, pts[j][1] - ay
-            t = 0.0 if ee == 0.0 else min(1.0, max(0.0, (qx * ex + qy * ey) / ee))
-            dx, dy = qx - t * ex, qy - t * ey
+        for n in range(i, k):
+            p = pts[n]
+            qx = p[0] - ax
+            qy = p[1] - ay
+            t = 0.0
+            if ee != 0.0:  # min(1.0, max(0.0, (qx * ex + qy * ey) / ee))
+                t = (qx * ex + qy * ey) / ee
+                if not t > 0.0:
+                    t = 0.0
+                if not t < 1.0:
+                    t = 1.0
+            dx = qx - t * ex
+            dy = qy - t * ey
             if dx * dx + dy * dy > tol2:
                 return False
         return True
@@ -428,123 +645,48 @@ class PyEvidenceGrid:
         if not (self.walls or self._far_walls):
             return True  # blocked(swept=False) finds nothing without a hit
         end = sight_end(ax, ay, vx, vy, r)
-        return end is None or not self.blocked(ax, ay, end[0], end[1], swept=False,
-                                               margin=margin)
+        return end is None or not self._blocked(ax, ay, end[0], end[1], False, False, margin)
 
     def crosses(self, ax: float, ay: float, bx: float, by: float, keys: set[int]) -> bool:
         """Segment ab passes through one of the cells `keys`, its end cells excepted (walked as
         `blocked` walks it, so an edge `blocked` would refuse now is the edge found)."""
-        return any(key in keys for key in self._walk(ax, ay, bx, by))
+        return any(key in keys for key in self.walk_keys(ax, ay, bx, by))
 
-    def _walk(self, ax: float, ay: float, bx: float, by: float) -> Iterator[int]:
+    def walk_keys(self, ax: float, ay: float, bx: float, by: float) -> list[int]:
         """The keys of the cells of segment ab, sampled at two points per cell length, each
         once in a row, the end cells left out: the walk of `blocked` and `crosses`
-        (`swept_inside_to_all` repeats it inline, the hot path of `csom bench core`)."""
+        (`_walk_finds` walks it, the hot path of `csom bench core`)."""
+        if not (abs(ax) <= _MAX_COORDINATE and abs(ay) <= _MAX_COORDINATE
+                and abs(bx) <= _MAX_COORDINATE and abs(by) <= _MAX_COORDINATE):
+            _refuse(ax, ay, bx, by)
         inv = 1.0 / self.cell
-        floor = math.floor
-        ia, ja = floor(ax * inv), floor(ay * inv)
-        ib, jb = floor(bx * inv), floor(by * inv)
-        ex, ey = bx - ax, by - ay
-        steps = int(math.hypot(ex, ey) * inv * 2.0) + 1
-        pi = pj = None
+        ia = math.floor(ax * inv)
+        ja = math.floor(ay * inv)
+        ib = math.floor(bx * inv)
+        jb = math.floor(by * inv)
+        ex = bx - ax
+        ey = by - ay
+        steps = _steps(ex, ey, inv)
+        out: list[int] = []
+        seen = False
+        pi = pj = 0
         for k in range(1, steps):
             t = k / steps
-            i = floor((ax + t * ex) * inv)
-            j = floor((ay + t * ey) * inv)
-            if i == pi and j == pj:
+            i = math.floor((ax + t * ex) * inv)
+            j = math.floor((ay + t * ey) * inv)
+            if seen and i == pi and j == pj:
                 continue  # the cell of the sample before
-            pi, pj = i, j
+            seen = True
+            pi = i
+            pj = j
             if (i == ia and j == ja) or (i == ib and j == jb):
                 continue
-            yield i * _KEY_BASE + j
-
-
-# ------------------------------------------------------------------ the compiled grid
-
-try:  # built or not, whatever CSOM_SPEEDUPS says: the tests check it against the reference
-    from csom_mapper.core._speedups import KEY_BASE as _COMPILED_KEY_BASE
-    from csom_mapper.core._speedups import Cells as _Cells
-except ImportError:  # not built (no C compiler at install): the Python grid serves
-    _Cells = None  # type: ignore[assignment,misc]
-    _COMPILED_KEY_BASE = _KEY_BASE
-
-
-if _Cells is not None:
-    class CompiledEvidenceGrid(_Cells):
-        """PyEvidenceGrid with its cells and walks in C (module _speedups, built by
-        setup.py): the same cells and answers, bit for bit, several times faster. The cells
-        beyond the keyed range (a hand-written file's) are kept here, as PyEvidenceGrid
-        keeps them; the C walks only need to know they exist."""
-
-        __slots__ = ('_far_swept_cells', '_far_wall_cells')
-
-        beside = staticmethod(beside)
-        cells_of = staticmethod(cells_of)
-
-        def __init__(self, cell: float, chord_tolerance: float) -> None:
-            super().__init__(cell, chord_tolerance)
-            self._far_wall_cells: dict[tuple[int, int], int] = {}
-            self._far_swept_cells: set[tuple[int, int]] = set()
-
-        def load(self, obstacles: Iterable[tuple[int, int, int]],
-                 swept: Iterable[tuple[int, int]]) -> None:
-            """Replace the evidence by a snapshot's: (i, j, hits) and (i, j) cells."""
-            self.clear()
-            self.add_cells(obstacles, swept)
-
-        def add_cells(self, obstacles: Iterable[tuple[int, int, int]],
-                      swept: Iterable[tuple[int, int]]) -> None:
-            """Set the hits of the cells (i, j, hits) and mark the cells (i, j) swept, every
-            other cell kept (PyEvidenceGrid.add_cells)."""
-            for i, j, n in obstacles:
-                if _keyable(i, j):
-                    self._put_wall(i, j, n)
-                else:
-                    self._far_wall_cells[(i, j)] = n
-            for i, j in swept:
-                if _keyable(i, j):
-                    self._put_swept(i, j)
-                else:
-                    self._far_swept_cells.add((i, j))
-            self._far_walls = bool(self._far_wall_cells)
-            self._far_swept = bool(self._far_swept_cells)
-            self.active = bool(self)
-            self.has_walls = self.n_walls() > 0
-
-        def clear(self) -> None:
-            """Forget all evidence."""
-            self._clear_cells()
-            self._far_wall_cells.clear()
-            self._far_swept_cells.clear()
-
-        def obstacles(self) -> tuple[tuple[int, int, int], ...]:
-            """Every wall cell as (i, j, hits), sorted."""
-            cells = [(*_cell(k), n) for k, n in self._wall_items()]
-            cells.extend((i, j, n) for (i, j), n in self._far_wall_cells.items())
-            return tuple(sorted(cells))
-
-        def swept_cells(self) -> tuple[tuple[int, int], ...]:
-            """Every swept cell as (i, j), sorted."""
-            cells = self._keyed_swept_cells()
-            cells.extend(self._far_swept_cells)
-            return tuple(sorted(cells))
-
-        def n_walls(self) -> int:
-            """How many cells hold a hit."""
-            return self._counts()[0] + len(self._far_wall_cells)
-
-        def n_swept(self) -> int:
-            """How many cells are swept."""
-            return self._counts()[1] + len(self._far_swept_cells)
-
-        def __bool__(self) -> bool:
-            return self.n_walls() + self.n_swept() > 0
-else:
-    CompiledEvidenceGrid = None  # type: ignore[assignment,misc]
+            out.append(_key(i, j))
+        return out
 
 
 class Grid(Protocol):
-    """What the map asks of its evidence grid: PyEvidenceGrid and CompiledEvidenceGrid."""
+    """What the map asks of its evidence grid (EvidenceGrid, compiled or not)."""
 
     cell: float
     chord_tolerance: float
@@ -575,17 +717,3 @@ class Grid(Protocol):
     def sight_clear(self, ax: float, ay: float, vx: float, vy: float, r: float,
                     margin: bool) -> bool: ...
     def crosses(self, ax: float, ay: float, bx: float, by: float, keys: set[int]) -> bool: ...
-
-
-def _choose() -> Callable[[float, float], Grid]:
-    """The compiled grid unless it is not built (or was built for other keys) or
-    CSOM_SPEEDUPS=off asks for the Python one (module csom_mapper.core.speedups)."""
-    if CompiledEvidenceGrid is None or speedups.compiled is None or _COMPILED_KEY_BASE != _KEY_BASE:
-        return PyEvidenceGrid
-    return CompiledEvidenceGrid
-
-
-#: The grid the map uses: CompiledEvidenceGrid when built, else PyEvidenceGrid.
-EvidenceGrid = _choose()
-#: 'compiled' or 'python': which one EvidenceGrid is (`csom bench core` prints it).
-BACKEND = 'python' if EvidenceGrid is PyEvidenceGrid else 'compiled'

@@ -2,26 +2,20 @@
 new nodes and the fix rule; then the edge the move or the sighting earns (linking.py) and
 the victim's record (victim_lifecycle.py). som.py's module docstring has the rules.
 
-The hot path of `csom bench core`. The vicinity's default one-hop step runs compiled where
-it is built (csom_mapper/core/_speedups.c, `Vicinity`): bound once to the node store's
-columns, a class's index, the compiled grid and the two parameters it reads, and bound again
-when the store replaces one of them (`NodeStore.layout`); the Python loop is its reference.
+The hot path of `csom bench core`: compiled by Cython where it is built (its types in
+learning.pxd; csom_mapper/core/speedups.py), the same code.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
-from csom_mapper.core import speedups
 from csom_mapper.core.errors import ObservationError
 from csom_mapper.core.linking import Linker
 from csom_mapper.core.node_store import NodeStore
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.spatial_index import GridIndex
 from csom_mapper.core.victim_lifecycle import VictimLifecycle
-
-if TYPE_CHECKING:
-    from csom_mapper.core._speedups import Vicinity
 
 __all__ = ['IGNORED', 'INSERTED', 'UPDATED', 'Learner', 'ObserveResult']
 
@@ -52,14 +46,12 @@ class ObserveResult(NamedTuple):
 class Learner:
     """The learning rules on a node store; linking and the victims' records are delegated."""
 
-    __slots__ = ('_compiled', '_layout', '_lifecycle', '_linker', '_store')
+    __slots__ = ('_lifecycle', '_linker', '_store')
 
     def __init__(self, store: NodeStore, linker: Linker, lifecycle: VictimLifecycle) -> None:
         self._store = store
         self._linker = linker
         self._lifecycle = lifecycle
-        self._compiled: dict[NodeClass, Vicinity] = {}
-        self._layout = -1  # the store's layout the compiled steps are bound to
 
     def observe(self, obs: Observation) -> ObserveResult:
         """Learn from one observation (the rules of som.py's module docstring)."""
@@ -218,12 +210,6 @@ class Learner:
             step = params.neighbour_factor * rate
             if step == 0.0:
                 return
-            if self._layout != store.layout:
-                self._bind()
-            compiled = self._compiled.get(kind)
-            if compiled is not None:
-                compiled.move(w, step, wx, wy, wz, px, py, pz)  # the loop below, compiled
-                return
             for v, evidence in adjacency[w].items():
                 if evidence < least or kinds[v] is not kind or fixed[v]:
                     continue
@@ -258,22 +244,3 @@ class Learner:
             if not following:
                 return
             frontier = following
-
-    def _bind(self) -> None:
-        """The compiled one-hop step of each class whose index runs compiled, on a compiled
-        grid: the store's columns, the class's index, the grid and the parameters in force
-        (none where the Python loop serves)."""
-        store = self._store
-        self._layout = store.layout
-        self._compiled = {}
-        compiled = speedups.compiled
-        grid = store.grid
-        if compiled is None or not isinstance(grid, compiled.Cells):
-            return
-        params = store.params
-        radius2 = params.vicinity_radius * params.vicinity_radius
-        for kind, index in store.indexes.items():
-            if index.compiled:
-                self._compiled[kind] = compiled.Vicinity(
-                    store.xs, store.ys, store.zs, store.kinds, store.fixed, store.adjacency,
-                    kind, index, grid, params.min_edge_evidence, radius2)

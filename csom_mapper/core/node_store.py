@@ -4,9 +4,8 @@ indexes, the victims' records, the evidence grid, where the robot is, and the co
 Every part of the map (learning.py, linking.py, routing.py, persistence.py,
 victim_lifecycle.py) reads and changes this one object; `ConstructiveSOM` (som.py) is their
 facade. The columns are parallel lists by node id that are cleared in place, never replaced,
-so a part may hold them in locals. The grid, the indexes and the parameters are replaced;
-each replacement bumps `layout`, which tells the learning part to bind its compiled step
-again. `version` grows with every change the queries' caches depend on.
+so a part may hold them in locals (the grid, the indexes and the parameters are replaced).
+`version` grows with every change the queries' caches depend on.
 """
 
 from __future__ import annotations
@@ -31,7 +30,7 @@ class NodeStore:
 
     __slots__ = ('_nodes_cache', 'adjacency', 'confidences', 'datum', 'edge_count', 'fixed',
                  'frame', 'grid', 'hits', 'ignored_low_confidence', 'indexes', 'inserted',
-                 'kinds', 'last_position', 'last_waypoint', 'layout', 'observations', 'params',
+                 'kinds', 'last_position', 'last_waypoint', 'observations', 'params',
                  'refuted_edges', 'trail', 'updated', 'version', 'victim_frame', 'victims', 'xs',
                  'ys', 'zs')
 
@@ -52,7 +51,6 @@ class NodeStore:
         self.indexes: dict[NodeClass, GridIndex] = {}
         self.victims = VictimBook()
         self.version = 0
-        self.layout = 0
         self.make_indexes()
         self.reset()
 
@@ -69,7 +67,6 @@ class NodeStore:
         for i, kind in enumerate(self.kinds):
             if kind is _WAYPOINT or self.victims.live(i):
                 self.indexes[kind].insert(i)
-        self.layout += 1
 
     def clear(self) -> None:
         """No node, no edge, no evidence, no counts; parameters, frame and datum are kept."""
@@ -95,7 +92,6 @@ class NodeStore:
         self.edge_count = 0
         self.refuted_edges = 0
         self.version += 1
-        self.layout += 1
         self._nodes_cache: tuple[int, tuple[Node, ...]] = (-1, ())
 
     def reset(self) -> None:
@@ -115,7 +111,6 @@ class NodeStore:
                                                         params.chord_tolerance):
             # binned in the old cells; new evidence rebuilds them
             self.grid = EvidenceGrid(params.obstacle_cell, params.chord_tolerance)
-        self.layout += 1
         self.version += 1
 
     # ---------------------------------------------------------------- changes

@@ -17,15 +17,14 @@ candidate's squared distance is computed with the same expression, and a ring se
 stops with a safety margin far above rounding error.
 
 Positions are not copied: the index reads the owner's coordinate lists by node id, and the
-owner calls `move` after changing a node's coordinates.
+owner calls `move` after changing a node's coordinates. Compiled by Cython where it is built
+(its types in spatial_index.pxd; csom_mapper/core/speedups.py), the same code.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-
-from csom_mapper.core import speedups
 
 __all__ = ['GridIndex', 'brute_force_nearest']
 
@@ -60,7 +59,7 @@ def brute_force_nearest(ids: Iterable[int], xs: Sequence[float], ys: Sequence[fl
 class GridIndex:
     """A uniform grid over the nodes of one class; see the module docstring."""
 
-    __slots__ = ('_cell_of', '_cells', '_compiled', '_inverse_cell', 'cell', 'xs', 'ys', 'zs')
+    __slots__ = ('_cell_of', '_cells', '_inverse_cell', 'cell', 'xs', 'ys', 'zs')
 
     def __init__(self, cell: float, xs: Sequence[float], ys: Sequence[float],
                  zs: Sequence[float]) -> None:
@@ -73,19 +72,6 @@ class GridIndex:
         self.zs = zs
         self._cells: dict[int, list[int]] = {}
         self._cell_of: dict[int, int] = {}
-        # `within` compiled (module csom_mapper.core.speedups), for the map's own lists
-        self._compiled = speedups.compiled is not None and all(
-            type(v) is list for v in (xs, ys, zs))
-
-    @property
-    def compiled(self) -> bool:
-        """Its search and re-filing run compiled (module csom_mapper.core.speedups)."""
-        return self._compiled
-
-    def filing(self) -> tuple[dict[int, list[int]], dict[int, int], float]:
-        """Its cells (key -> ids), each node's cell key and 1 / cell: what the compiled
-        vicinity step re-files moved nodes in (module csom_mapper.core.speedups)."""
-        return self._cells, self._cell_of, self._inverse_cell
 
     def __len__(self) -> int:
         return len(self._cell_of)
@@ -106,15 +92,7 @@ class GridIndex:
         self._file(node_id, self._key(self.xs[node_id], self.ys[node_id]))
 
     def move(self, node_id: int) -> None:
-        """Re-file a node after its coordinates changed (cheap when it stays in its cell):
-        `move_python`, compiled when built."""
-        if self._compiled and speedups.compiled.refile(  # type: ignore[union-attr]
-                self._cells, self._cell_of, self.xs, self.ys, node_id, self._inverse_cell):
-            return  # else (None) keys beyond an int64: Python does it
-        self.move_python(node_id)
-
-    def move_python(self, node_id: int) -> None:
-        """`move` in Python: the reference of the compiled one."""
+        """Re-file a node after its coordinates changed (cheap when it stays in its cell)."""
         key = self._key(self.xs[node_id], self.ys[node_id])
         old = self._cell_of[node_id]
         if key == old:
@@ -150,17 +128,7 @@ class GridIndex:
         self._cell_of.clear()
 
     def within(self, px: float, py: float, pz: float) -> int:
-        """The nearest id strictly closer than `cell` to p (lowest id on a tie), else -1:
-        `within_python`, compiled when built (the same answer, ~10x faster)."""
-        if self._compiled:
-            found: int | None = speedups.compiled.within(  # type: ignore[union-attr]
-                self._cells, self.xs, self.ys, self.zs, px, py, pz, self._inverse_cell, self.cell)
-            if found is not None:  # None: keys beyond an int64, where Python searches
-                return found
-        return self.within_python(px, py, pz)
-
-    def within_python(self, px: float, py: float, pz: float) -> int:
-        """`within` in Python: the reference of the compiled search."""
+        """The nearest id strictly closer than `cell` to p (lowest id on a tie), else -1."""
         inv, s = self._inverse_cell, self.cell
         # floor(x * inv) is monotonic in x, so these bounds hold every node with |x - px| < s
         # even where rounding moves a product across a cell border (normally 3 x 3 cells).
@@ -179,9 +147,12 @@ class GridIndex:
                 if members is None:
                     continue
                 for i in members:
-                    dx = xs[i] - px
-                    dy = ys[i] - py
-                    dz = zs[i] - pz
+                    x = xs[i]  # a float of the node's own (a C double where compiled)
+                    y = ys[i]
+                    z = zs[i]
+                    dx = x - px
+                    dy = y - py
+                    dz = z - pz
                     d2 = dx * dx + dy * dy + dz * dz
                     if d2 < best_d2 or (d2 == best_d2 and i < best):
                         best, best_d2 = i, d2
