@@ -25,7 +25,7 @@ ROS_WHEELS = [
 # outside pip, colcon's) or without a C compiler the install goes on and the same modules run
 # as Python, the same maps bit for bit, slower (csom_mapper/core/speedups.py). The float flags:
 # no fused multiply-adds and no fast-math, which round differently from Python's floats.
-COMPILED_CORE = ['evidence_grid', 'spatial_index', 'learning']
+COMPILED_CORE = ['evidence_grid', 'spatial_index', 'node_store', 'learning']
 FLOAT_FLAGS = ['-O2', '-ffp-contract=off', '-fno-fast-math']
 
 

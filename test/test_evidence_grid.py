@@ -2,7 +2,7 @@
 rules, as first written in som.py (the swept band's rim rules included), did: a plain
 reference (tuple cells, one set add per cell, a walk of every sample) against the grid, on
 random steps and segments, borders and far coordinates included. Both grids, the Python one
-and the compiled one (csom_mapper/core/_speedups.c), are held to it."""
+the module run as Python and the same module compiled by Cython (setup.py), are held to it."""
 
 from __future__ import annotations
 
@@ -311,11 +311,11 @@ def _near_whole_steps(rnd: random.Random, cell: float) -> tuple[float, float, fl
 @pytest.mark.slow
 @pytest.mark.parametrize('cell', [0.05, 0.1, 0.02, 0.001])
 def test_the_compiled_walk_visits_the_cells_of_the_python_walk(cell: float) -> None:
-    """The compiled walk tests the same cells, in the same order, as PyEvidenceGrid's on
+    """The compiled walk tests the same cells, in the same order, as the Python one's on
     segments near a whole number of steps (where hypot's rounding decides), on Pythagorean
     ones (3-4-5 scaled: hypot exact in both) and on random ones."""
     rnd = random.Random(f'walk {cell}')
-    py = PyEvidenceGrid(cell, 0.1)
+    py = make_grid('python', cell, 0.1)
     compiled = make_grid('compiled', cell, 0.1)
     segments = [_near_whole_steps(rnd, cell) for _ in range(3000)]
     for k in range(1, 200):
@@ -325,7 +325,7 @@ def test_the_compiled_walk_visits_the_cells_of_the_python_walk(cell: float) -> N
     segments += [(rnd.uniform(-9, 9), rnd.uniform(-9, 9), rnd.uniform(-9, 9),
                   rnd.uniform(-9, 9)) for _ in range(1000)]
     for seg in segments:
-        assert compiled._walk_keys(*seg) == list(py._walk(*seg)), seg  # type: ignore[attr-defined]
+        assert compiled.walk_keys(*seg) == py.walk_keys(*seg), seg  # type: ignore[attr-defined]
 
 
 @pytest.mark.parametrize('which', GRIDS)
@@ -343,32 +343,35 @@ def test_the_grid_refuses_what_it_cannot_hold(which: str) -> None:
         grid.blocked(0.0, 0.0, math.nan, 1.0, swept=False)
 
 
-def test_the_compiled_grid_refuses_bad_arguments_with_clear_errors() -> None:
-    """What Python would refuse, the compiled grid refuses too, with the method's name."""
-    grid = make_grid('compiled', 0.05, 0.1)
+@pytest.mark.parametrize('which', GRIDS)
+def test_the_grid_refuses_bad_arguments_with_clear_errors(which: str) -> None:
+    """Both forms refuse the same arguments, with the method's name or the range."""
+    grid = make_grid(which, 0.05, 0.1)
     with pytest.raises(TypeError, match='sweep'):
         grid.sweep(0.0, 0.0, 1.0)  # type: ignore[call-arg]
-    with pytest.raises(TypeError, match="'swept'"):
+    with pytest.raises(TypeError, match='argument.*swept'):
         grid.blocked(0.0, 0.0, 1.0, 1.0)  # type: ignore[call-arg]
     with pytest.raises(TypeError, match='unexpected keyword'):
         grid.blocked(0.0, 0.0, 1.0, 1.0, swept=True, wide=True)  # type: ignore[call-arg]
     with pytest.raises(ValueError, match='1e-06'):
-        make_grid('compiled', 1e-300, 0.1)
+        make_grid(which, 1e-300, 0.1)
     with pytest.raises(ValueError, match='chord_tolerance'):
-        make_grid('compiled', 0.05, -1.0)
+        make_grid(which, 0.05, -1.0)
     with pytest.raises(ValueError, match='within'):
         grid.sweep(0.0, 0.0, 1e13, 0.0)
     with pytest.raises(ZeroDivisionError):
-        make_grid('compiled', 0.0, 0.0).sweep(0.0, 0.0, 1.0, 0.0)
+        make_grid(which, 0.0, 0.0).sweep(0.0, 0.0, 1.0, 0.0)
+    grid.add_hits([(1.0, 1.0)])
+    with pytest.raises(ValueError, match='within'):
+        grid.moves_inside(0.0, 0.0, 1.0, 1.0, [1e13], [0.0], [0])
     with pytest.raises(IndexError):
-        grid.add_hits([(1.0, 1.0)])
         grid.swept_inside_to_all(0.0, 0.0, [1.0], [1.0], [5])
-    with pytest.raises(ValueError, match=r'\(x, y\)'):
+    with pytest.raises(ValueError, match='unpack'):
         grid.add_hits([(1.0, 2.0, 3.0)])
 
 
 def test_the_compiled_code_is_built() -> None:
-    """Where a C compiler is, `pip install` builds the compiled hot paths and the map uses
+    """Where a C compiler is, `pip install` compiles the hot paths' modules and the map uses
     them; the Python code serves only where none is (or CSOM_SPEEDUPS=off asks for it)."""
     cc = (sysconfig.get_config_var('CC') or 'cc').split()[0]
     if shutil.which(cc) is None:
@@ -376,26 +379,25 @@ def test_the_compiled_code_is_built() -> None:
     headers = Path(sysconfig.get_paths()['include']) / 'Python.h'
     if not headers.exists():
         pytest.skip(f'no Python headers ({headers}; python3-dev): the Python code serves')
-    assert evidence_grid.CompiledEvidenceGrid is not None, \
-        f'{cc} is here but csom_mapper/core/_speedups.c is not built: pip install -e .'
     wanted = 'python' if os.environ.get('CSOM_SPEEDUPS') == 'off' else 'compiled'
-    assert wanted == evidence_grid.BACKEND == speedups.BACKEND
+    assert speedups.BACKEND == wanted, \
+        f'{cc} is here but the core is not compiled (setup.py, Cython): pip install -e .'
+    assert speedups.is_compiled(evidence_grid) == (wanted == 'compiled')
 
 
 @pytest.mark.parametrize(('setting', 'backend'), [('on', 'compiled'), ('off', 'python')])
 def test_csom_speedups_chooses_the_code(setting: str, backend: str) -> None:
-    """CSOM_SPEEDUPS=on (the default) uses the compiled code, off the Python code: both the
-    grid and the spatial index follow it."""
+    """CSOM_SPEEDUPS=on (the default) imports the compiled modules, off their .py: the grid,
+    the spatial index, the node store and the learning step all follow it."""
     env = {**os.environ, 'CSOM_SPEEDUPS': setting}
-    probe = ('from csom_mapper.core import evidence_grid, speedups, som;'
-             'm = som.ConstructiveSOM();'
-             'print(speedups.BACKEND, type(m._store.grid).__name__,'
-             ' m._store.indexes[som.NodeClass.WAYPOINT].compiled)')
+    probe = ('from csom_mapper.core import evidence_grid, learning, node_store, spatial_index,'
+             ' speedups;'
+             'print(speedups.BACKEND, *(m.__file__.endswith(".py") for m in'
+             ' (evidence_grid, learning, node_store, spatial_index)))')
     done = subprocess.run([sys.executable, '-c', probe], env=env, capture_output=True,
                           text=True, timeout=60, check=False)
     assert done.returncode == 0, done.stderr
-    grid = 'CompiledEvidenceGrid' if backend == 'compiled' else 'PyEvidenceGrid'
-    assert done.stdout.split() == [backend, grid, str(backend == 'compiled')]
+    assert done.stdout.split() == [backend, *[str(backend == 'python')] * 4]
 
 
 def test_a_bad_speedups_setting_is_refused_at_import() -> None:

@@ -18,13 +18,24 @@ cdef long long _steps(double ex, double ey, double inv) except? -1
 
 cdef object _key(object i, object j)
 
+cdef class _Block:
+    cdef unsigned long long swept
+    cdef unsigned long long walls
+    cdef unsigned long long inner
+    cdef bint known
+
+@cython.locals(block=_Block, bits=cython.ulonglong, key=cython.longlong, half=cython.longlong,
+               bi=cython.longlong, bj=cython.longlong, b=cython.int)
+cpdef list _swept_cells(dict blocks)
+
 cdef class EvidenceGrid:
     cdef public double cell
     cdef public double chord_tolerance
     cdef public dict walls
-    cdef dict _wall_bits
-    cdef dict _swept
-    cdef dict _inner
+    cdef dict _blocks
+    cdef bint _has_swept
+    cdef _Block _near
+    cdef long long _near_key
     cdef dict _far_walls
     cdef set _far_swept
     cdef bint _last_disc
@@ -34,16 +45,25 @@ cdef class EvidenceGrid:
     cdef public bint active
     cdef public bint has_walls
 
+    @cython.locals(block=_Block)
+    cpdef add_cells(self, obstacles, swept)
+
     @cython.locals(inv=cython.double, walls=dict, fresh=list, x=cython.double,
-                   y=cython.double, i=cython.longlong, j=cython.longlong,
-                   block=cython.longlong, bit=cython.ulonglong)
+                   y=cython.double, i=cython.longlong, j=cython.longlong, block=_Block,
+                   bit=cython.ulonglong)
     cpdef list add_hits(self, points)
 
     @cython.locals(r=cython.double, n=cython.longlong, di=cython.longlong,
                    dj=cython.longlong, lo=cython.longlong, hi=cython.longlong)
     cdef int _make_disc(self) except -1
 
-    @cython.locals(old=cython.ulonglong, inner=dict)
+    @cython.locals(n=cython.Py_ssize_t, block=_Block)
+    cpdef Py_ssize_t n_swept(self) except -1
+
+    @cython.locals(block=_Block)
+    cdef _Block _block(self, long long key)
+
+    @cython.locals(block=_Block, fresh=cython.ulonglong, blocks=dict, other=_Block)
     cdef int _put_swept(self, long long key, unsigned long long bits) except -1
 
     @cython.locals(base=cython.longlong, row=cython.int, j=cython.longlong,
@@ -66,23 +86,24 @@ cdef class EvidenceGrid:
                    y1=cython.double)
     cdef int _sweep_capsule(self, double ax, double ay, double bx, double by) except -1
 
-    @cython.locals(swept=dict, s=cython.ulonglong, jp=cython.ulonglong, jm=cython.ulonglong,
-                   ip=cython.ulonglong, im=cython.ulonglong, inner=cython.ulonglong)
-    cdef unsigned long long _inner_bits(self, long long key) except? 0
+    @cython.locals(block=_Block)
+    cdef unsigned long long _swept_bits(self, long long key) except? 0
 
-    @cython.locals(walls=dict, swept=dict, u=cython.longlong, w=cython.longlong,
-                   di=cython.longlong, dj=cython.longlong, key=cython.longlong,
-                   bit=cython.int)
+    @cython.locals(s=cython.ulonglong, jp=cython.ulonglong, jm=cython.ulonglong,
+                   ip=cython.ulonglong, im=cython.ulonglong)
+    cdef unsigned long long _inner_bits(self, _Block block, long long key) except? 0
+
+    @cython.locals(blocks=dict, u=cython.longlong, w=cython.longlong, di=cython.longlong,
+                   dj=cython.longlong, block=_Block, bit=cython.int)
     cdef bint _walls_beside(self, long long i, long long j) except -1
 
     @cython.locals(inv=cython.double, ia=cython.longlong, ja=cython.longlong,
                    ib=cython.longlong, jb=cython.longlong, ex=cython.double, ey=cython.double,
-                   steps=cython.longlong, swept=dict, walls=dict, seen=cython.bint,
-                   pi=cython.longlong, pj=cython.longlong, block=cython.longlong,
-                   have=cython.bint, free=cython.ulonglong, wall=cython.ulonglong,
-                   inner=cython.ulonglong, inner_known=cython.bint, k=cython.longlong,
-                   t=cython.double, i=cython.longlong, j=cython.longlong, key=cython.longlong,
-                   bit=cython.int)
+                   steps=cython.longlong, blocks=dict, seen=cython.bint, pi=cython.longlong,
+                   pj=cython.longlong, key_read=cython.longlong, read=cython.bint,
+                   block=_Block, free=cython.ulonglong, wall=cython.ulonglong,
+                   k=cython.longlong, t=cython.double, i=cython.longlong, j=cython.longlong,
+                   key=cython.longlong, bit=cython.int)
     cdef bint _walk_finds(self, double ax, double ay, double bx, double by,
                           int rule) except -1
 

@@ -171,11 +171,26 @@ def cell_runs(cells: Iterable[tuple[int, int]]) -> list[list[int]]:
     return out
 
 
-def _bits_cells(blocks: dict[int, int]) -> list[tuple[int, int]]:
-    """Every cell of a dict of blocks as (i, j), unsorted."""
+class _Block:
+    """8 x 8 cells (i >> 3, j >> 3) of the grid, cell (i, j) at bit (i & 7) * 8 + (j & 7): which
+    are swept, which hold hits, and which are inner (swept, and their four neighbours too:
+    inside the band, off its rim), the last valid while `known`."""
+
+    __slots__ = ('inner', 'known', 'swept', 'walls')
+
+    def __init__(self) -> None:
+        self.swept = 0
+        self.walls = 0
+        self.inner = 0
+        self.known = False
+
+
+def _swept_cells(blocks: dict[int, _Block]) -> list[tuple[int, int]]:
+    """Every swept cell of the blocks as (i, j), unsorted."""
     out = []
     half = _BLOCK_BASE // 2
-    for key, bits in blocks.items():
+    for key, block in blocks.items():
+        bits = block.swept
         bi = (key + half) // _BLOCK_BASE
         bj = key - bi * _BLOCK_BASE
         for b in range(64):
@@ -187,8 +202,8 @@ def _bits_cells(blocks: dict[int, int]) -> list[tuple[int, int]]:
 class EvidenceGrid:
     """Obstacle hits and swept cells on one grid; see the module docstring."""
 
-    __slots__ = ('_disc', '_far_swept', '_far_walls', '_inner', '_last_disc', '_last_i',
-                 '_last_j', '_swept', '_wall_bits', 'active', 'cell', 'chord_tolerance',
+    __slots__ = ('_blocks', '_disc', '_far_swept', '_far_walls', '_has_swept', '_last_disc',
+                 '_last_i', '_last_j', '_near', '_near_key', 'active', 'cell', 'chord_tolerance',
                  'has_walls', 'walls')
 
     def __init__(self, cell: float, chord_tolerance: float) -> None:
@@ -201,11 +216,11 @@ class EvidenceGrid:
         self.chord_tolerance = chord_tolerance
         #: cell key -> hits in that cell
         self.walls: dict[int, int] = {}
-        #: block key -> the bits of its cells of hits, and of its swept cells
-        self._wall_bits: dict[int, int] = {}
-        self._swept: dict[int, int] = {}
-        #: block key -> its inner swept cells, for the blocks whose are known
-        self._inner: dict[int, int] = {}
+        #: block key -> its cells (_Block), for every block with a swept cell or a hit
+        self._blocks: dict[int, _Block] = {}
+        self._has_swept = False
+        self._near: _Block | None = None  # the block _block gave last, and its key
+        self._near_key = 0
         self._far_walls: dict[tuple[int, int], int] = {}
         self._far_swept: set[tuple[int, int]] = set()
         # the cell whose disc was marked last: a shortcut only (idempotent adds)
@@ -235,9 +250,8 @@ class EvidenceGrid:
         for i, j, n in obstacles:
             if _keyable(i, j):
                 self.walls[_key(i, j)] = n
-                key = (i >> 3) * _BLOCK_BASE + (j >> 3)
-                bit = _ONE << ((i & 7) * 8 + (j & 7))
-                self._wall_bits[key] = self._wall_bits.get(key, 0) | bit
+                block = self._block((i >> 3) * _BLOCK_BASE + (j >> 3))
+                block.walls |= _ONE << ((i & 7) * 8 + (j & 7))
             else:
                 self._far_walls[(i, j)] = n
         for i, j in swept:
@@ -251,9 +265,9 @@ class EvidenceGrid:
     def clear(self) -> None:
         """Forget all evidence."""
         self.walls.clear()
-        self._wall_bits.clear()
-        self._swept.clear()
-        self._inner.clear()
+        self._blocks.clear()
+        self._has_swept = False
+        self._near = None
         self._far_walls.clear()
         self._far_swept.clear()
         self._last_disc = False
@@ -268,7 +282,7 @@ class EvidenceGrid:
 
     def swept_cells(self) -> tuple[tuple[int, int], ...]:
         """Every swept cell as (i, j), sorted."""
-        cells = _bits_cells(self._swept)
+        cells = _swept_cells(self._blocks)
         cells.extend(self._far_swept)
         return tuple(sorted(cells))
 
@@ -278,10 +292,13 @@ class EvidenceGrid:
 
     def n_swept(self) -> int:
         """How many cells are swept."""
-        return sum(bits.bit_count() for bits in self._swept.values()) + len(self._far_swept)
+        n = len(self._far_swept)
+        for block in self._blocks.values():
+            n += bin(block.swept).count('1')
+        return n
 
     def __bool__(self) -> bool:
-        return bool(self.walls or self._swept or self._far_walls or self._far_swept)
+        return bool(self.walls or self._has_swept or self._far_walls or self._far_swept)
 
     # ------------------------------------------------------------- evidence
 
@@ -300,10 +317,10 @@ class EvidenceGrid:
             n = walls.get(key, 0)
             walls[key] = n + 1
             if n == 0:
-                block = (i >> 3) * _BLOCK_BASE + (j >> 3)
+                block = self._block((i >> 3) * _BLOCK_BASE + (j >> 3))
                 bit = _ONE << ((i & 7) * 8 + (j & 7))
-                self._wall_bits[block] = self._wall_bits.get(block, 0) | bit
-                if not self._swept.get(block, 0) & bit:
+                block.walls |= bit
+                if not block.swept & bit:
                     fresh.append(key)
         if points:
             self.active = self.has_walls = True
@@ -328,20 +345,46 @@ class EvidenceGrid:
             if hi >= lo:
                 self._disc.append((di, lo, hi + 1))
 
+    def _block(self, key: int) -> _Block:
+        """The block of key `key`, made empty when it has no cell yet (the last one asked for
+        is kept at hand: a capsule's columns fall in a few blocks)."""
+        block = self._near
+        if block is not None and key == self._near_key:
+            return block
+        block = self._blocks.get(key)
+        if block is None:
+            block = self._blocks[key] = _Block()
+        self._near = block
+        self._near_key = key
+        return block
+
     def _put_swept(self, key: int, bits: int) -> None:
-        """Mark the cells `bits` of block `key` swept; a new one voids the inner cells of its
-        block and of the four blocks beside it (theirs on the shared border may have gained a
-        neighbour)."""
-        old = self._swept.get(key, 0)
-        if bits & ~old:
-            self._swept[key] = old | bits
-            inner = self._inner
-            if inner:
-                inner.pop(key, None)
-                inner.pop(key + 1, None)
-                inner.pop(key - 1, None)
-                inner.pop(key + _BLOCK_BASE, None)
-                inner.pop(key - _BLOCK_BASE, None)
+        """Mark the cells `bits` of block `key` swept. A new one voids the block's inner cells,
+        and those of the block beside it when it lies on their shared border (theirs there
+        may have gained a neighbour)."""
+        block = self._block(key)
+        fresh = bits & ~block.swept
+        if fresh:
+            block.swept |= fresh
+            block.known = False
+            self._has_swept = True
+            blocks = self._blocks
+            if fresh & _COL7:
+                other = blocks.get(key + 1)
+                if other is not None:
+                    other.known = False
+            if fresh & _COL0:
+                other = blocks.get(key - 1)
+                if other is not None:
+                    other.known = False
+            if fresh & _ROW7:
+                other = blocks.get(key + _BLOCK_BASE)
+                if other is not None:
+                    other.known = False
+            if fresh & _ROW0:
+                other = blocks.get(key - _BLOCK_BASE)
+                if other is not None:
+                    other.known = False
 
     def _put_column(self, i: int, j0: int, j1: int) -> None:
         """Mark cells (i, j0) .. (i, j1 - 1) swept, a block's row at a time."""
@@ -466,37 +509,39 @@ class EvidenceGrid:
 
     # ---------------------------------------------------------------- tests
 
-    def _inner_bits(self, key: int) -> int:
-        """The inner cells of block `key` (its swept cells whose four neighbours are swept),
-        computed again when void."""
-        found = self._inner.get(key)
-        if found is not None:
-            return found
-        swept = self._swept
-        s = swept.get(key, 0)
-        jp = swept.get(key + 1, 0)
-        jm = swept.get(key - 1, 0)
-        ip = swept.get(key + _BLOCK_BASE, 0)
-        im = swept.get(key - _BLOCK_BASE, 0)
+    def _swept_bits(self, key: int) -> int:
+        """The swept cells of block `key` (none when it has no cell)."""
+        block = self._blocks.get(key)
+        return 0 if block is None else block.swept
+
+    def _inner_bits(self, block: _Block, key: int) -> int:
+        """The inner cells of block `block` (of key `key`), computed again when void."""
+        if block.known:
+            return block.inner
+        s = block.swept
+        jp = self._swept_bits(key + 1)
+        jm = self._swept_bits(key - 1)
+        ip = self._swept_bits(key + _BLOCK_BASE)
+        im = self._swept_bits(key - _BLOCK_BASE)
         jp = ((s >> 1) & _NOT_COL7) | ((jp & _COL0) << 7)
         jm = ((s << 1) & _NOT_COL0) | ((jm & _COL7) >> 7)
         ip = (s >> 8) | ((ip & _ROW0) << 56)
         im = ((s << 8) & _ALL) | ((im & _ROW7) >> 56)
-        inner = s & jp & jm & ip & im
-        self._inner[key] = inner
-        return inner
+        block.inner = s & jp & jm & ip & im
+        block.known = True
+        return block.inner
 
     def _walls_beside(self, i: int, j: int) -> bool:
         """One of the eight cells around (i, j) holds a hit and is not swept."""
-        walls = self._wall_bits
-        swept = self._swept
+        blocks = self._blocks
         for di, dj in _RING:
             u = i + di
             w = j + dj
-            key = (u >> 3) * _BLOCK_BASE + (w >> 3)
-            bit = (u & 7) * 8 + (w & 7)
-            if (walls.get(key, 0) >> bit) & 1 and not (swept.get(key, 0) >> bit) & 1:
-                return True
+            block = blocks.get((u >> 3) * _BLOCK_BASE + (w >> 3))
+            if block is not None:
+                bit = (u & 7) * 8 + (w & 7)
+                if (block.walls >> bit) & 1 and not (block.swept >> bit) & 1:
+                    return True
         return False
 
     def _walk_finds(self, ax: float, ay: float, bx: float, by: float, rule: int) -> bool:
@@ -510,16 +555,15 @@ class EvidenceGrid:
         ex = bx - ax
         ey = by - ay
         steps = _steps(ex, ey, inv)
-        swept = self._swept
-        walls = self._wall_bits
+        blocks = self._blocks
         seen = False
         pi = pj = 0
-        block = 0  # the block read last: its key, swept bits, wall bits and inner bits
-        have = False
+        # the block read last: its key, its cells (None: no cell), and its bits
+        key_read = 0
+        read = False
+        block: _Block | None = None
         free = 0
         wall = 0
-        inner = 0
-        inner_known = False
         for k in range(1, steps):
             t = k / steps
             i = math.floor((ax + t * ex) * inv)
@@ -533,21 +577,20 @@ class EvidenceGrid:
                 continue
             key = (i >> 3) * _BLOCK_BASE + (j >> 3)
             bit = (i & 7) * 8 + (j & 7)
-            if not have or key != block:
-                block = key
-                have = True
-                free = swept.get(key, 0)
-                wall = walls.get(key, 0)
-                inner_known = False
+            if not read or key != key_read:
+                key_read = key
+                read = True
+                block = blocks.get(key)
+                free = wall = 0
+                if block is not None:
+                    free = block.swept
+                    wall = block.walls
             if rule >= _SWEPT:
                 if not (free >> bit) & 1:
                     return True
-                if rule == _INSIDE or (wall >> bit) & 1:
-                    if not inner_known:
-                        inner = self._inner_bits(key)
-                        inner_known = True
-                    if not (inner >> bit) & 1:
-                        return True
+                if (rule == _INSIDE or (wall >> bit) & 1) \
+                        and not (self._inner_bits(block, key) >> bit) & 1:  # type: ignore[arg-type]
+                    return True
             elif ((wall >> bit) & 1 and not (free >> bit) & 1) \
                     or (rule == _MARGIN and self._walls_beside(i, j)):
                 return True
@@ -573,7 +616,7 @@ class EvidenceGrid:
                 and abs(bx) <= _MAX_COORDINATE and abs(by) <= _MAX_COORDINATE):
             _refuse(ax, ay, bx, by)
         if not (self.walls or self._far_walls
-                or (swept and (self._swept or self._far_swept))):
+                or (swept and (self._has_swept or self._far_swept))):
             return False
         rule = (_INSIDE if inner else _SWEPT) if swept else (_MARGIN if margin else _WALLS)
         return self._walk_finds(ax, ay, bx, by, rule)
@@ -584,7 +627,7 @@ class EvidenceGrid:
         the same walks in one call (a node's move checks all its edges, `moves_inside`)."""
         if not (abs(ax) <= _MAX_COORDINATE and abs(ay) <= _MAX_COORDINATE):
             _refuse(ax, ay)
-        if not (self.walls or self._far_walls or self._swept or self._far_swept):
+        if not (self.walls or self._far_walls or self._has_swept or self._far_swept):
             return True
         for u in ids:
             bx = xs[u]

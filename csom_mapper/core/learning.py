@@ -181,8 +181,10 @@ class Learner:
         """
         store = self._store
         xs, ys, zs = store.xs, store.ys, store.zs
-        vx, vy = xs[v], ys[v]
-        nx, ny = vx + rate * (px - vx), vy + rate * (py - vy)
+        vx = xs[v]
+        vy = ys[v]
+        nx = vx + rate * (px - vx)
+        ny = vy + rate * (py - vy)
         grid = store.grid
         if grid.active and not grid.moves_inside(vx, vy, nx, ny, xs, ys, store.adjacency[v]):
             return
@@ -203,7 +205,6 @@ class Learner:
         index = store.indexes[kind]
         least = params.min_edge_evidence
         r2 = params.vicinity_radius * params.vicinity_radius
-        move = self._move_toward
         # The default, 1 hop: the winner's direct neighbours, no search. The same result as
         # the loop below, kept apart because it saves ~12 % of observe() (csom bench core).
         if params.vicinity_hops == 1:
@@ -213,10 +214,15 @@ class Learner:
             for v, evidence in adjacency[w].items():
                 if evidence < least or kinds[v] is not kind or fixed[v]:
                     continue
-                dx, dy, dz = xs[v] - wx, ys[v] - wy, zs[v] - wz
+                vx = xs[v]  # floats (C doubles where compiled)
+                vy = ys[v]
+                vz = zs[v]
+                dx = vx - wx
+                dy = vy - wy
+                dz = vz - wz
                 if dx * dx + dy * dy + dz * dz > r2:
                     continue
-                move(v, step, px, py, pz, index)
+                self._move_toward(v, step, px, py, pz, index)
             return
         frontier = [w]
         seen = {w}  # membership only, never iterated: order stays deterministic
@@ -237,10 +243,15 @@ class Learner:
                     following.append(v)
                     if fixed[v]:
                         continue
-                    dx, dy, dz = xs[v] - wx, ys[v] - wy, zs[v] - wz
+                    vx = xs[v]
+                    vy = ys[v]
+                    vz = zs[v]
+                    dx = vx - wx
+                    dy = vy - wy
+                    dz = vz - wz
                     if dx * dx + dy * dy + dz * dz > r2:
                         continue
-                    move(v, step, px, py, pz, index)
+                    self._move_toward(v, step, px, py, pz, index)
             if not following:
                 return
             frontier = following

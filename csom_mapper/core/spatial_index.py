@@ -28,11 +28,16 @@ from collections.abc import Iterable, Sequence
 
 __all__ = ['GridIndex', 'brute_force_nearest']
 
-# Cell (ix, iy) is the dict key ix * _KEY_BASE + iy. Two cells only collide when
-# |iy| >= _KEY_BASE / 2 (y beyond ~1e8 cells); a collision merely adds candidates, it never
-# hides one.
-_KEY_BASE = 1 << 31
+# Cell (ix, iy) is the dict key (ix mod 2**32) * 2**32 + (iy mod 2**32), a 64-bit int (a C one
+# where compiled). Two cells only collide when 2**32 cells apart (4 km at the finest cell); a
+# collision merely adds candidates, it never hides one.
+_FOLD = 0xFFFFFFFF
 _MARGIN = 1e-9
+#: The coordinates (m) and cells the index takes: a cell index then stays far inside an int64
+#: (floor(x / cell) is a C integer where compiled); the map's coordinates are within 1e7 m and
+#: its insertion distances at least 1e-6 m (core/checks.py, core/params.py).
+_MAX_COORDINATE = 1e12
+_MIN_CELL = 1e-6
 
 
 def _squared_distance(xs: Sequence[float], ys: Sequence[float], zs: Sequence[float], i: int,
@@ -63,8 +68,8 @@ class GridIndex:
 
     def __init__(self, cell: float, xs: Sequence[float], ys: Sequence[float],
                  zs: Sequence[float]) -> None:
-        if not (cell > 0.0 and math.isfinite(cell)):
-            raise ValueError(f'cell size must be a positive number, got {cell!r}')
+        if not _MIN_CELL <= cell <= _MAX_COORDINATE:
+            raise ValueError(f'cell size must be a number of 1e-06 to 1e12 m, got {cell!r}')
         self.cell = float(cell)
         self._inverse_cell = 1.0 / self.cell
         self.xs = xs
@@ -85,7 +90,11 @@ class GridIndex:
 
     def _key(self, x: float, y: float) -> int:
         inverse = self._inverse_cell
-        return math.floor(x * inverse) * _KEY_BASE + math.floor(y * inverse)
+        if not (abs(x) <= _MAX_COORDINATE and abs(y) <= _MAX_COORDINATE):
+            raise ValueError(f'the spatial index takes coordinates within 1e12 m, got {x!r}, {y!r}')
+        i = math.floor(x * inverse)
+        j = math.floor(y * inverse)
+        return ((i & _FOLD) << 32) | (j & _FOLD)
 
     def insert(self, node_id: int) -> None:
         """Index a node at its current position."""
@@ -129,6 +138,9 @@ class GridIndex:
 
     def within(self, px: float, py: float, pz: float) -> int:
         """The nearest id strictly closer than `cell` to p (lowest id on a tie), else -1."""
+        if not (abs(px) <= _MAX_COORDINATE and abs(py) <= _MAX_COORDINATE):
+            raise ValueError(f'the spatial index takes coordinates within 1e12 m, got {px!r}, '
+                             f'{py!r}')
         inv, s = self._inverse_cell, self.cell
         # floor(x * inv) is monotonic in x, so these bounds hold every node with |x - px| < s
         # even where rounding moves a product across a cell border (normally 3 x 3 cells).
@@ -141,9 +153,9 @@ class GridIndex:
         best = -1
         best_d2 = s * s
         for ix in range(ix0, ix1 + 1):
-            base = ix * _KEY_BASE
+            base = (ix & _FOLD) << 32
             for iy in range(iy0, iy1):
-                members = cells.get(base + iy)
+                members = cells.get(base | (iy & _FOLD))
                 if members is None:
                     continue
                 for i in members:
@@ -164,6 +176,9 @@ class GridIndex:
         if n == 0:
             return -1
         inv, s = self._inverse_cell, self.cell
+        if not (abs(px) <= _MAX_COORDINATE and abs(py) <= _MAX_COORDINATE):
+            raise ValueError(f'the spatial index takes coordinates within 1e12 m, got {px!r}, '
+                             f'{py!r}')
         cx = math.floor(px * inv)
         cy = math.floor(py * inv)
         cells = self._cells
@@ -181,7 +196,7 @@ class GridIndex:
                 step = 1 if edge_x else 2 * r
                 iy = cy - r
                 while iy <= cy + r:
-                    members = cells.get(ix * _KEY_BASE + iy)
+                    members = cells.get(((ix & _FOLD) << 32) | (iy & _FOLD))
                     if members is not None:
                         for i in members:
                             d2 = _squared_distance(xs, ys, zs, i, px, py, pz)

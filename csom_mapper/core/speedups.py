@@ -1,8 +1,8 @@
 """Which form of the map's hot paths runs: compiled or Python.
 
-The modules of `COMPILED` (the evidence grid, the spatial index, the learning step) are one
-Python source each, which setup.py compiles with Cython where it can (their C types are in the
-.pxd beside each; docs/decisions.md says why Cython). Built, the compiled module is the one
+The modules of `COMPILED` (the evidence grid, the spatial index, the node store and the
+learning step) are one Python source each, which setup.py compiles with Cython where it can
+(their C types are in the .pxd beside each; docs/decisions.md says why Cython). Built, the compiled module is the one
 imported; without Cython or a C compiler at install the .py serves, the same maps bit for bit,
 slower (`csom bench core`). CSOM_SPEEDUPS=off imports the .py even where the compiled modules
 are built (to check the two against each other, or to debug in Python); it must be set
@@ -24,7 +24,7 @@ from types import ModuleType
 __all__ = ['BACKEND', 'COMPILED', 'is_compiled', 'python_module']
 
 #: The core's modules setup.py compiles (csom_mapper/core/<name>.py).
-COMPILED = ('evidence_grid', 'spatial_index', 'learning')
+COMPILED = ('evidence_grid', 'spatial_index', 'node_store', 'learning')
 _HERE = Path(__file__).resolve().parent
 _PACKAGE = __name__.rpartition('.')[0]
 
@@ -70,9 +70,9 @@ if _wanted() == 'off' and not any(isinstance(f, _PythonSource) for f in sys.meta
     sys.meta_path.insert(0, _PythonSource())
 
 # the core's other modules import these, so `BACKEND` says what they got
-from csom_mapper.core import evidence_grid, learning, spatial_index  # noqa: E402
+from csom_mapper.core import evidence_grid, learning, node_store, spatial_index  # noqa: E402
 
 #: 'compiled' when every module of COMPILED runs compiled, else 'python' (`csom bench core`
 #: prints it).
-BACKEND = 'compiled' if all(map(is_compiled, (evidence_grid, spatial_index, learning))) \
-    else 'python'
+BACKEND = 'compiled' if all(map(is_compiled, (evidence_grid, spatial_index, node_store,
+                                               learning))) else 'python'
