@@ -349,7 +349,7 @@ def test_the_grid_refuses_bad_arguments_with_clear_errors(which: str) -> None:
     grid = make_grid(which, 0.05, 0.1)
     with pytest.raises(TypeError, match='sweep'):
         grid.sweep(0.0, 0.0, 1.0)  # type: ignore[call-arg]
-    with pytest.raises(TypeError, match='argument.*swept'):
+    with pytest.raises(TypeError, match=r'argument.*swept'):
         grid.blocked(0.0, 0.0, 1.0, 1.0)  # type: ignore[call-arg]
     with pytest.raises(TypeError, match='unexpected keyword'):
         grid.blocked(0.0, 0.0, 1.0, 1.0, swept=True, wide=True)  # type: ignore[call-arg]
@@ -380,7 +380,7 @@ def test_the_compiled_code_is_built() -> None:
     if not headers.exists():
         pytest.skip(f'no Python headers ({headers}; python3-dev): the Python code serves')
     wanted = 'python' if os.environ.get('CSOM_SPEEDUPS') == 'off' else 'compiled'
-    assert speedups.BACKEND == wanted, \
+    assert wanted == speedups.BACKEND, \
         f'{cc} is here but the core is not compiled (setup.py, Cython): pip install -e .'
     assert speedups.is_compiled(evidence_grid) == (wanted == 'compiled')
 

@@ -21,6 +21,8 @@ from csom_mapper.core.spatial_index import GridIndex, brute_force_nearest
 from csom_mapper.formats.mapfile import encode_map, som_from_dict, som_to_dict
 
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None)
+#: spatial_index.py run as Python, whatever is built: the compiled index is held to it.
+PYTHON_INDEX = speedups.python_module('spatial_index')
 WP, VI = NodeClass.WAYPOINT, NodeClass.VICTIM
 
 # Coordinates on a 0.25 m lattice (ties, points exactly on cell borders and at the insertion
@@ -241,14 +243,16 @@ def test_index_agrees_with_brute_force(p: CsomParams, stream: list[Observation],
 )
 def test_grid_index_exact(cell: float, points: list[tuple[float, float, float]],
                           queries: list[tuple[float, float, float]]) -> None:
-    """GridIndex.within / nearest equal brute force (far queries, duplicates, borders)."""
+    """GridIndex.within / nearest equal brute force (far queries, duplicates, borders), in
+    both forms (compiled where built, and run as Python)."""
     xs = [p[0] for p in points]
     ys = [p[1] for p in points]
     zs = [p[2] for p in points]
     index = GridIndex(cell, xs, ys, zs)
-    assert index._compiled == (speedups.compiled is not None)  # within is the compiled one
+    python = PYTHON_INDEX.GridIndex(cell, xs, ys, zs)
     for i in range(len(points)):
         index.insert(i)
+        python.insert(i)
     ids = list(range(len(points)))
     for q in queries + points[:5]:
         best = brute_force_nearest(ids, xs, ys, zs, q)
@@ -258,8 +262,8 @@ def test_grid_index_exact(cell: float, points: list[tuple[float, float, float]],
             inside = dx * dx + dy * dy + dz * dz < cell * cell
         else:
             inside = False
-        assert index.within(*q) == (best if inside else -1)
-        assert index.within_python(*q) == (best if inside else -1)  # the compiled one's reference
+        assert index.within(*q) == python.within(*q) == (best if inside else -1)
+        assert python.nearest(*q) == best
 
 
 @SETTINGS
@@ -272,12 +276,11 @@ def test_grid_index_moves_file_nodes_as_python_does(
         cell: float, points: list[tuple[float, float, float]],
         moves: list[tuple[int, float, float]]) -> None:
     """GridIndex.move (compiled where built) files every node in the cell, and in the order
-    within it, that move_python does; within agrees after the moves."""
+    within it, that the Python form does; within agrees after the moves."""
     indexes = []
-    for compiled in (True, False):
+    for form in (GridIndex, PYTHON_INDEX.GridIndex):
         xs, ys, zs = [p[0] for p in points], [p[1] for p in points], [p[2] for p in points]
-        index = GridIndex(cell, xs, ys, zs)
-        index._compiled = compiled and speedups.compiled is not None
+        index = form(cell, xs, ys, zs)
         for i in range(len(points)):
             index.insert(i)
         for node, x, y in moves:
@@ -288,7 +291,7 @@ def test_grid_index_moves_file_nodes_as_python_does(
     fast, slow = indexes
     assert fast._cells == slow._cells and fast._cell_of == slow._cell_of
     for _node, x, y in moves[:5]:
-        assert fast.within(x, y, 0.0) == slow.within_python(x, y, 0.0)
+        assert fast.within(x, y, 0.0) == slow.within(x, y, 0.0)
 
 
 @SETTINGS

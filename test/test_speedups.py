@@ -1,31 +1,40 @@
-"""The compiled hot paths (csom_mapper/core/_speedups.c) make the maps the Python code makes,
-bit for bit: a simulated run replayed both ways (CSOM_SPEEDUPS=on and off, real processes),
-and the bench's streams with walls seen beside them, in one process. Their interface is the
-one _speedups.pyi declares, and the grid's half of it is the Grid protocol's."""
+"""The compiled hot paths (the core's modules compiled by Cython from their own source,
+setup.py) make the maps the Python code makes, bit for bit: a simulated run replayed both ways
+(CSOM_SPEEDUPS=on and off, real processes), and the bench's streams with walls seen beside
+them. The compiled modules are their .py's: the same names, classes, methods and signatures;
+and the grid is the Grid protocol's."""
 
 from __future__ import annotations
 
-import ast
 import gc
+import inspect
 import json
 import os
-import random
 import subprocess
 import sys
 import tracemalloc
 from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
-from csom_mapper.benchmarks.core import BENCH_PARAMS, build_map, make_drive_stream, make_stream
-from csom_mapper.core import evidence_grid, node_store, speedups
-from csom_mapper.core.evidence_grid import CompiledEvidenceGrid, PyEvidenceGrid
+from csom_mapper.core import evidence_grid, speedups
+from csom_mapper.core.evidence_grid import EvidenceGrid, Grid
+from csom_mapper.core.learning import Learner
+from csom_mapper.core.linking import Linker
+from csom_mapper.core.node_store import NodeStore
 from csom_mapper.core.observation import NodeClass
-from csom_mapper.core.som import ConstructiveSOM
-from csom_mapper.core.spatial_index import GridIndex
-from csom_mapper.formats.mapfile import encode_map, som_to_dict
+from csom_mapper.core.params import CsomParams
 from csom_mapper.pipeline.simulate import SimulateOptions, simulate
+
+
+def _compiled() -> None:
+    """Fail (not skip) where the core is not compiled: test_evidence_grid's
+    test_the_compiled_code_is_built says why it must be."""
+    if speedups.BACKEND != 'compiled':
+        pytest.fail('the core is not compiled (test_evidence_grid: '
+                    'test_the_compiled_code_is_built says why)')
 
 
 def _replay(run: Path, out: Path, setting: str) -> bytes:
@@ -40,9 +49,7 @@ def _replay(run: Path, out: Path, setting: str) -> bytes:
 def test_a_replayed_run_maps_the_same_compiled_and_in_python(tmp_path: Path) -> None:
     """A 40 s paper-world run: the same map file, byte for byte, whichever code ran; the run
     holds walls, swept cells and refuted edges, so every rule of the grid was at work."""
-    if speedups.compiled is None:
-        pytest.fail('the compiled code is not built (test_evidence_grid: '
-                    'test_the_compiled_code_is_built says why)')
+    _compiled()
     run = tmp_path / 'run'
     simulate(run, SimulateOptions(duration=40.0, seed=1))
     compiled = _replay(run, tmp_path / 'on', 'on')
@@ -52,34 +59,46 @@ def test_a_replayed_run_maps_the_same_compiled_and_in_python(tmp_path: Path) -> 
     assert compiled == python
 
 
-def _stream_map(stream_of: str, size: int) -> bytes:
-    """The bench's map of `size` nodes fed its stream, with walls seen beside the robot every
-    tenth observation (the bench itself sees none); the map's bytes."""
-    som = build_map(size, BENCH_PARAMS)
-    make = make_stream if stream_of == 'bench' else make_drive_stream
-    rnd = random.Random(7)
-    for k, obs in enumerate(make(3000, 11)):
-        som.observe(obs)
-        if k % 10 == 0:
-            x, y = obs.position[0], obs.position[1]
-            som.see_obstacles([(x + rnd.uniform(-1.5, 1.5), y + rnd.uniform(-1.5, 1.5))
-                               for _ in range(4)])
-    return encode_map(som_to_dict(som))
+#: The bench's map of 1,000 nodes fed one of its streams, with walls seen beside the robot
+#: every tenth observation (the bench itself sees none); the map file's bytes on stdout.
+STREAM_MAP = """
+import random, sys
+from csom_mapper.benchmarks.core import BENCH_PARAMS, build_map, make_drive_stream, make_stream
+from csom_mapper.core import speedups
+from csom_mapper.formats.mapfile import encode_map, som_to_dict
+som = build_map(1000, BENCH_PARAMS)
+make = make_stream if sys.argv[1] == 'bench' else make_drive_stream
+rnd = random.Random(7)
+for k, obs in enumerate(make(3000, 11)):
+    som.observe(obs)
+    if k % 10 == 0:
+        x, y = obs.position[0], obs.position[1]
+        som.see_obstacles([(x + rnd.uniform(-1.5, 1.5), y + rnd.uniform(-1.5, 1.5))
+                           for _ in range(4)])
+print(speedups.BACKEND)
+sys.stdout.write(encode_map(som_to_dict(som)).decode())
+"""
+
+
+def _stream_map(stream_of: str, setting: str) -> tuple[str, bytes]:
+    """STREAM_MAP in a process of its own with CSOM_SPEEDUPS=setting: the form that ran, and
+    the map's bytes."""
+    done = subprocess.run([sys.executable, '-c', STREAM_MAP, stream_of],
+                          env={**os.environ, 'CSOM_SPEEDUPS': setting}, capture_output=True,
+                          timeout=300, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    backend, _, doc = done.stdout.partition(b'\n')
+    return backend.decode(), doc
 
 
 @pytest.mark.parametrize('stream_of', ['bench', '3 cm steps'])
-def test_the_bench_streams_map_the_same_compiled_and_in_python(
-        stream_of: str, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_bench_streams_map_the_same_compiled_and_in_python(stream_of: str) -> None:
     """`csom bench core`'s streams on a 1,000-node map: the same map, byte for byte."""
-    if speedups.compiled is None:
-        pytest.fail('the compiled code is not built')
-    compiled = _stream_map(stream_of, 1000)
-    monkeypatch.setattr(node_store, 'EvidenceGrid', PyEvidenceGrid)
-    monkeypatch.setattr(speedups, 'compiled', None)
-    som = ConstructiveSOM()
-    store = som._store
-    assert type(store.grid) is PyEvidenceGrid and not store.indexes[NodeClass.WAYPOINT]._compiled
-    python = _stream_map(stream_of, 1000)
+    _compiled()
+    backend, compiled = _stream_map(stream_of, 'on')
+    assert backend == 'compiled'
+    backend, python = _stream_map(stream_of, 'off')
+    assert backend == 'python'
     doc = json.loads(compiled)
     assert doc['obstacles'] and doc['swept']
     assert doc['state']['refuted_edges'] > 0 or stream_of != 'bench'
@@ -87,24 +106,23 @@ def test_the_bench_streams_map_the_same_compiled_and_in_python(
 
 
 def _compiled_calls() -> dict[str, Callable[[], object]]:
-    """Each compiled entry point on a small grid and index, called the same way again and
-    again (every branch that makes Python objects: fresh keys, walks, hypot's fallback, a
+    """Each compiled entry point on a small grid, index and store, called the same way again
+    and again (every branch that makes Python objects: fresh keys, walks, hypot's fallback, a
     re-filing that moves a node out of its cell and back, the vicinity's moves)."""
-    assert CompiledEvidenceGrid is not None and speedups.compiled is not None
-    grid = CompiledEvidenceGrid(0.05, 0.1)
+    grid = EvidenceGrid(0.05, 0.1)
     for k in range(50):
         grid.sweep(k * 0.03, 0.0, (k + 1) * 0.03, 0.01)
     grid.add_hits([(0.5, 0.3), (0.7, -0.3)])
-    xs, ys, zs = [0.0, 1.0, 1.5, 0.4], [0.0, 0.0, 0.2, 0.1], [0.0] * 4
-    adj = [{1: 1, 2: 1, 3: 1}, {0: 1}, {0: 1}, {0: 1}]
-    index = GridIndex(0.5, xs, ys, zs)
-    for i in range(4):
-        index.insert(i)
+    store = NodeStore(CsomParams(), 'map', None)
+    for x, y in ((1.0, 0.0), (1.5, 0.2), (0.4, 0.1)):
+        store.add_node(NodeClass.WAYPOINT, x, y, 0.0, hits=1, confidence=1.0, fixed=False)
+    for v in (1, 2, 3):
+        store.add_evidence(0, v, 5)
+    store.grid = grid
+    xs, ys, adj = store.xs, store.ys, store.adjacency
+    index = store.indexes[NodeClass.WAYPOINT]
+    learner = Learner(store, Linker(store), None)  # type: ignore[arg-type]
     pts = [(0.3, 0.0, 0.0), (0.6, 0.01, 0.0)]
-    kinds, fixed = [NodeClass.WAYPOINT] * 4, [False] * 4
-    compiled = speedups.compiled
-    step = compiled.Vicinity(xs, ys, zs, kinds, fixed, adj, NodeClass.WAYPOINT, index, grid, 1,
-                             4.0)
 
     def refile() -> None:
         for x in (0.6, 0.4):
@@ -115,10 +133,7 @@ def _compiled_calls() -> dict[str, Callable[[], object]]:
         xs[1:] = [1.0, 1.5, 0.4]
         for i in (1, 2, 3):
             index.move(i)
-        step.move(0, 0.3, 0.0, 0.0, 0.0, 0.05, 0.0, 0.0)
-
-    def bind() -> None:
-        compiled.Vicinity(xs, ys, zs, kinds, fixed, adj, NodeClass.WAYPOINT, index, grid, 1, 4.0)
+        learner._update_vicinity(0, NodeClass.WAYPOINT, 0.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.3)
 
     return {
         'sweep': lambda: grid.sweep(0.1, 0.0, 0.9, 0.02),
@@ -132,10 +147,10 @@ def _compiled_calls() -> dict[str, Callable[[], object]]:
         'crosses': lambda: grid.crosses(0.0, 0.0, 1.0, 0.3, {123, 456}),
         'obstacles': grid.obstacles,
         'swept_cells': grid.swept_cells,
+        'n_swept': grid.n_swept,
         'within': lambda: index.within(0.9, 0.1, 0.0),
         'refile': refile,
         'vicinity': vicinity,
-        'Vicinity()': bind,
     }
 
 
@@ -143,8 +158,7 @@ def _compiled_calls() -> dict[str, Callable[[], object]]:
 def test_the_compiled_calls_keep_no_memory() -> None:
     """20,000 more of the same call leave Python's traced memory where it was (a reference
     leaked a call, one int, would be 560 kB): no compiled entry point keeps what it made."""
-    if speedups.compiled is None:
-        pytest.fail('the compiled code is not built')
+    _compiled()
     tracemalloc.start()
     try:
         grown = {}
@@ -164,68 +178,57 @@ def test_the_compiled_calls_keep_no_memory() -> None:
 
 # ------------------------------------------------------------------ the interface
 
-STUB = Path(speedups.__file__).with_name('_speedups.pyi')
+
+def _arguments(item: object) -> str:
+    """A callable's arguments, name and kind (its types are the .pxd's where compiled), or
+    'attribute'."""
+    try:
+        found = inspect.signature(item)  # type: ignore[arg-type]
+    except (TypeError, ValueError):  # an attribute, not a callable
+        return 'attribute'
+    return ', '.join(f'{p.kind.name} {p.name}' for p in found.parameters.values())
 
 
-def _class(tree: ast.Module, name: str) -> ast.ClassDef:
-    """The class `name` defined anywhere in a module (CompiledEvidenceGrid is under an `if`)."""
-    found = [c for c in ast.walk(tree) if isinstance(c, ast.ClassDef) and c.name == name]
-    assert len(found) == 1, name
-    return found[0]
-
-
-def _members(cls: ast.ClassDef) -> dict[str, str]:
-    """A class's methods (name -> their signature as written) and annotated attributes
-    (name -> their type), __init__ left out."""
+def _interface(module: ModuleType) -> dict[str, str]:
+    """The module's own public functions and classes, and each class's methods and
+    attributes, with their arguments (__init__ left out: a compiled class's shows none)."""
     out = {}
-    for item in cls.body:
-        if isinstance(item, ast.FunctionDef) and item.name != '__init__':
-            returns = '' if item.returns is None else ast.unparse(item.returns)
-            out[item.name] = f'({ast.unparse(item.args)}) -> {returns}'
-        elif isinstance(item, ast.AnnAssign) and isinstance(item.target, ast.Name):
-            out[item.target.id] = ast.unparse(item.annotation)
+    for name, value in vars(module).items():
+        if name.startswith('__') or getattr(value, '__module__', None) != module.__name__:
+            continue
+        if inspect.isclass(value):
+            out[name] = 'class'
+            for member, item in vars(value).items():
+                if not member.startswith('__'):
+                    out[f'{name}.{member}'] = _arguments(item)
+        elif callable(value):
+            out[name] = _arguments(value)
     return out
 
 
-def _public(members: dict[str, str]) -> dict[str, str]:
-    return {k: v for k, v in members.items()
-            if not k.startswith('_') or (k.startswith('__') and k.endswith('__'))}
+@pytest.mark.parametrize('name', speedups.COMPILED)
+def test_a_compiled_module_is_its_python_source(name: str) -> None:
+    """Each compiled module holds what its .py holds, public name for public name, and each
+    function and method takes the same arguments: the compiled code is the Python code, not
+    a twin of it. (Private helpers the .pxd makes C functions are not Python-visible there.)"""
+    _compiled()
+    compiled = sys.modules[f'csom_mapper.core.{name}']
+    assert speedups.is_compiled(compiled)
+    python = speedups.python_module(name)
+    assert not speedups.is_compiled(python)
+    ours, theirs = _interface(compiled), _interface(python)
+    public = {k: v for k, v in theirs.items()
+              if not any(part.startswith('_') and not part.startswith('__')
+                         for part in k.split('.'))}
+    assert {k: ours.get(k) for k in public} == public
 
 
-def test_the_stub_and_the_grid_protocol_declare_the_same_grid() -> None:
-    """The compiled grid is _speedups.pyi's Cells (in C) and CompiledEvidenceGrid's own
-    methods (in Python, evidence_grid.py); together they are the Grid protocol the map
-    uses, member for member, and what both declare they declare alike. A method one of them
-    gains and the other lacks fails here."""
-    stub = _public(_members(_class(ast.parse(STUB.read_text()), 'Cells')))
-    grid_source = ast.parse(Path(evidence_grid.__file__).read_text())
-    protocol = _members(_class(grid_source, 'Grid'))
-    python_half = _public(_members(_class(grid_source, 'CompiledEvidenceGrid')))
-    assert stub.keys().isdisjoint(python_half)  # each member lives in one half
-    assert sorted(stub.keys() | python_half.keys()) == sorted(protocol)
-    assert {**stub, **python_half} == protocol  # with the same arguments and types
-
-
-def test_the_stub_declares_what_the_module_has() -> None:
-    """_speedups.pyi names exactly the compiled module's functions, types and constants, and
-    each type's methods and members: a C entry point added, renamed or dropped without the
-    stub (or the other way round) fails here."""
-    try:  # built or not, whatever CSOM_SPEEDUPS says
-        from csom_mapper.core import _speedups as module
-    except ImportError:
-        pytest.fail('the compiled code is not built')
-    stub = ast.parse(STUB.read_text())
-    declared: dict[str, set[str]] = {}
-    names = set()
-    for item in stub.body:
-        if isinstance(item, ast.ClassDef):
-            names.add(item.name)
-            declared[item.name] = set(_members(item)) | {'__init__'}
-        elif isinstance(item, ast.FunctionDef):
-            names.add(item.name)
-        elif isinstance(item, ast.AnnAssign) and isinstance(item.target, ast.Name):
-            names.add(item.target.id)
-    assert names == {n for n in dir(module) if not n.startswith('__')}
-    for name, members in declared.items():
-        have = {n for n in vars(getattr(module, name)) if n not in ('__doc__', '__new__')}
-        assert members == have, name
+def test_the_grid_is_the_grid_protocol() -> None:
+    """EvidenceGrid, compiled or not, has every member the Grid protocol names (the map's
+    other parts call no other), and the protocol names no member it lacks."""
+    protocol = {m for m in vars(Grid) if not m.startswith('_')} | {'__bool__'}
+    protocol |= set(Grid.__annotations__)
+    for form in (EvidenceGrid, speedups.python_module('evidence_grid').EvidenceGrid):
+        grid = form(0.05, 0.1)
+        assert all(hasattr(grid, m) for m in protocol), form
+    assert evidence_grid.EvidenceGrid is EvidenceGrid

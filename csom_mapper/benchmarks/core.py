@@ -187,8 +187,8 @@ def run(args: argparse.Namespace) -> int:
     evidence (RAW_RULES) and with the defaults on 3 cm steps; print a table and (with --json)
     the JSON line."""
     sizes = [int(s) for s in args.sizes.split(',')]
-    print(f'hot paths: {speedups.BACKEND} (csom_mapper/core/_speedups.c; CSOM_SPEEDUPS=off '
-          f'times the Python code)', flush=True)
+    print(f'hot paths: {speedups.BACKEND} (the core compiled by Cython, '
+          f'csom_mapper/core/speedups.py; CSOM_SPEEDUPS=off times the Python code)', flush=True)
     obs_per_s, us_per_obs = _time_core(args, sizes, BENCH_PARAMS, 'default rules')
     raw_obs, raw_us = _time_core(args, sizes, RAW_RULES, 'no swept/obstacle evidence')
     drive_obs, drive_us = _time_core(args, sizes, BENCH_PARAMS, '3 cm steps, default rules',

@@ -111,7 +111,7 @@ cdef class EvidenceGrid:
     cdef bint _blocked(self, double ax, double ay, double bx, double by, bint swept,
                        bint inner, bint margin) except -1
 
-    @cython.locals(bx=cython.double, by=cython.double)
+    @cython.locals(u=cython.Py_ssize_t, bx=cython.double, by=cython.double)
     cpdef bint swept_inside_to_all(self, double ax, double ay, xs, ys, ids) except -1
 
     @cython.locals(inv=cython.double)

@@ -2,13 +2,12 @@
 
 The modules of `COMPILED` (the evidence grid, the spatial index, the node store and the
 learning step) are one Python source each, which setup.py compiles with Cython where it can
-(their C types are in the .pxd beside each; docs/decisions.md says why Cython). Built, the compiled module is the one
-imported; without Cython or a C compiler at install the .py serves, the same maps bit for bit,
-slower (`csom bench core`). CSOM_SPEEDUPS=off imports the .py even where the compiled modules
-are built (to check the two against each other, or to debug in Python); it must be set
-before the core is imported, and csom_mapper.core imports this module first. The tests hold
-both forms to the same results.
-"""
+(their C types are in the .pxd beside each; docs/decisions.md says why Cython). Built, the
+compiled module is the one imported; without Cython or a C compiler at install the .py
+serves, the same maps bit for bit, slower (`csom bench core`). CSOM_SPEEDUPS=off imports the
+.py even where the compiled modules are built (to check the two against each other, or to
+debug in Python); it must be set before the core is imported, and csom_mapper.core imports
+this module first. The tests hold both forms to the same results."""
 
 from __future__ import annotations
 
