@@ -12,6 +12,7 @@ cdef long long _BLOCK_BASE
 cdef double _MAX_COORDINATE, _MIN_CELL, _LOW, _HIGH, _INF
 cdef unsigned long long _ALL, _COL0, _COL7, _ROW0, _ROW7, _NOT_COL0, _NOT_COL7, _ONE
 cdef int _WALLS, _MARGIN, _SWEPT, _INSIDE
+cdef long long _RECENT
 
 @cython.locals(h=cython.double, lo=cython.longlong, hi=cython.longlong)
 cdef long long _steps(double ex, double ey, double inv) except? -1
@@ -19,6 +20,7 @@ cdef long long _steps(double ex, double ey, double inv) except? -1
 cdef object _key(object i, object j)
 
 cdef class _Block:
+    cdef long long key
     cdef unsigned long long swept
     cdef unsigned long long walls
     cdef unsigned long long inner
@@ -34,8 +36,7 @@ cdef class EvidenceGrid:
     cdef public dict walls
     cdef dict _blocks
     cdef bint _has_swept
-    cdef _Block _near
-    cdef long long _near_key
+    cdef list _recent
     cdef dict _far_walls
     cdef set _far_swept
     cdef bint _last_disc
@@ -60,10 +61,13 @@ cdef class EvidenceGrid:
     @cython.locals(n=cython.Py_ssize_t, block=_Block)
     cpdef Py_ssize_t n_swept(self) except -1
 
+    @cython.locals(slot=cython.longlong, block=_Block)
+    cdef _Block _find(self, long long key)
+
     @cython.locals(block=_Block)
     cdef _Block _block(self, long long key)
 
-    @cython.locals(block=_Block, fresh=cython.ulonglong, blocks=dict, other=_Block)
+    @cython.locals(block=_Block, fresh=cython.ulonglong, other=_Block)
     cdef int _put_swept(self, long long key, unsigned long long bits) except -1
 
     @cython.locals(base=cython.longlong, row=cython.int, j=cython.longlong,
@@ -93,13 +97,13 @@ cdef class EvidenceGrid:
                    ip=cython.ulonglong, im=cython.ulonglong)
     cdef unsigned long long _inner_bits(self, _Block block, long long key) except? 0
 
-    @cython.locals(blocks=dict, u=cython.longlong, w=cython.longlong, di=cython.longlong,
+    @cython.locals(u=cython.longlong, w=cython.longlong, di=cython.longlong,
                    dj=cython.longlong, block=_Block, bit=cython.int)
     cdef bint _walls_beside(self, long long i, long long j) except -1
 
     @cython.locals(inv=cython.double, ia=cython.longlong, ja=cython.longlong,
                    ib=cython.longlong, jb=cython.longlong, ex=cython.double, ey=cython.double,
-                   steps=cython.longlong, blocks=dict, seen=cython.bint, pi=cython.longlong,
+                   steps=cython.longlong, seen=cython.bint, pi=cython.longlong,
                    pj=cython.longlong, key_read=cython.longlong, read=cython.bint,
                    block=_Block, free=cython.ulonglong, wall=cython.ulonglong,
                    k=cython.longlong, t=cython.double, i=cython.longlong, j=cython.longlong,

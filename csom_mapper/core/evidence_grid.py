@@ -88,6 +88,8 @@ _NOT_COL7 = _ALL ^ _COL7
 #: 1, to shift into a block's bits (a 64-bit one where compiled)
 _ONE = 1
 _INF = math.inf
+#: Slots of a grid's cache of the blocks read lately (a power of 2).
+_RECENT = 1024
 #: What a walk looks for (`_walk_finds`): a wall cell not swept; that or one beside the cell;
 #: a cell not swept or a wall cell on the band's rim; any cell not inside the band.
 _WALLS = 0
@@ -176,9 +178,10 @@ class _Block:
     are swept, which hold hits, and which are inner (swept, and their four neighbours too:
     inside the band, off its rim), the last valid while `known`."""
 
-    __slots__ = ('inner', 'known', 'swept', 'walls')
+    __slots__ = ('inner', 'key', 'known', 'swept', 'walls')
 
-    def __init__(self) -> None:
+    def __init__(self, key: int) -> None:
+        self.key = key
         self.swept = 0
         self.walls = 0
         self.inner = 0
@@ -203,7 +206,7 @@ class EvidenceGrid:
     """Obstacle hits and swept cells on one grid; see the module docstring."""
 
     __slots__ = ('_blocks', '_disc', '_far_swept', '_far_walls', '_has_swept', '_last_disc',
-                 '_last_i', '_last_j', '_near', '_near_key', 'active', 'cell', 'chord_tolerance',
+                 '_last_i', '_last_j', '_recent', 'active', 'cell', 'chord_tolerance',
                  'has_walls', 'walls')
 
     def __init__(self, cell: float, chord_tolerance: float) -> None:
@@ -219,8 +222,8 @@ class EvidenceGrid:
         #: block key -> its cells (_Block), for every block with a swept cell or a hit
         self._blocks: dict[int, _Block] = {}
         self._has_swept = False
-        self._near: _Block | None = None  # the block _block gave last, and its key
-        self._near_key = 0
+        #: the blocks read lately, by a hash of their keys (`_find`)
+        self._recent: list[_Block | None] = [None] * _RECENT
         self._far_walls: dict[tuple[int, int], int] = {}
         self._far_swept: set[tuple[int, int]] = set()
         # the cell whose disc was marked last: a shortcut only (idempotent adds)
@@ -267,7 +270,7 @@ class EvidenceGrid:
         self.walls.clear()
         self._blocks.clear()
         self._has_swept = False
-        self._near = None
+        self._recent = [None] * _RECENT
         self._far_walls.clear()
         self._far_swept.clear()
         self._last_disc = False
@@ -345,17 +348,24 @@ class EvidenceGrid:
             if hi >= lo:
                 self._disc.append((di, lo, hi + 1))
 
-    def _block(self, key: int) -> _Block:
-        """The block of key `key`, made empty when it has no cell yet (the last one asked for
-        is kept at hand: a capsule's columns fall in a few blocks)."""
-        block = self._near
-        if block is not None and key == self._near_key:
+    def _find(self, key: int) -> _Block | None:
+        """The block of key `key`, None when it has no cell: looked for among the blocks read
+        lately (a walk's and a capsule's recur), then in the dict."""
+        slot = (key ^ (key >> 29)) & (_RECENT - 1)
+        block = self._recent[slot]
+        if block is not None and block.key == key:
             return block
         block = self._blocks.get(key)
+        if block is not None:
+            self._recent[slot] = block
+        return block
+
+    def _block(self, key: int) -> _Block:
+        """The block of key `key`, made empty when it has no cell yet."""
+        block = self._find(key)
         if block is None:
-            block = self._blocks[key] = _Block()
-        self._near = block
-        self._near_key = key
+            block = self._blocks[key] = _Block(key)
+            self._recent[(key ^ (key >> 29)) & (_RECENT - 1)] = block
         return block
 
     def _put_swept(self, key: int, bits: int) -> None:
@@ -368,21 +378,20 @@ class EvidenceGrid:
             block.swept |= fresh
             block.known = False
             self._has_swept = True
-            blocks = self._blocks
             if fresh & _COL7:
-                other = blocks.get(key + 1)
+                other = self._find(key + 1)
                 if other is not None:
                     other.known = False
             if fresh & _COL0:
-                other = blocks.get(key - 1)
+                other = self._find(key - 1)
                 if other is not None:
                     other.known = False
             if fresh & _ROW7:
-                other = blocks.get(key + _BLOCK_BASE)
+                other = self._find(key + _BLOCK_BASE)
                 if other is not None:
                     other.known = False
             if fresh & _ROW0:
-                other = blocks.get(key - _BLOCK_BASE)
+                other = self._find(key - _BLOCK_BASE)
                 if other is not None:
                     other.known = False
 
@@ -511,7 +520,7 @@ class EvidenceGrid:
 
     def _swept_bits(self, key: int) -> int:
         """The swept cells of block `key` (none when it has no cell)."""
-        block = self._blocks.get(key)
+        block = self._find(key)
         return 0 if block is None else block.swept
 
     def _inner_bits(self, block: _Block, key: int) -> int:
@@ -533,11 +542,10 @@ class EvidenceGrid:
 
     def _walls_beside(self, i: int, j: int) -> bool:
         """One of the eight cells around (i, j) holds a hit and is not swept."""
-        blocks = self._blocks
         for di, dj in _RING:
             u = i + di
             w = j + dj
-            block = blocks.get((u >> 3) * _BLOCK_BASE + (w >> 3))
+            block = self._find((u >> 3) * _BLOCK_BASE + (w >> 3))
             if block is not None:
                 bit = (u & 7) * 8 + (w & 7)
                 if (block.walls >> bit) & 1 and not (block.swept >> bit) & 1:
@@ -555,7 +563,6 @@ class EvidenceGrid:
         ex = bx - ax
         ey = by - ay
         steps = _steps(ex, ey, inv)
-        blocks = self._blocks
         seen = False
         pi = pj = 0
         # the block read last: its key, its cells (None: no cell), and its bits
@@ -580,7 +587,7 @@ class EvidenceGrid:
             if not read or key != key_read:
                 key_read = key
                 read = True
-                block = blocks.get(key)
+                block = self._find(key)
                 free = wall = 0
                 if block is not None:
                     free = block.swept
