@@ -53,7 +53,12 @@ INTERFACE_FILES := $(wildcard msg_defs/*_msgs/*.txt msg_defs/*_msgs/*.xml \
     msg_defs/*_msgs/msg/*.msg msg_defs/*_msgs/srv/*.srv) tools/build_interfaces.py \
     tools/rosidl_wheels.cmake
 
-$(STAMP): setup.py constraints.txt pyproject.toml csom_mapper/core/*.pxd csom_mapper/ros/_exit_watchdog.c \
+# The core's compiled modules are built from their .py and .pxd (setup.py: COMPILED_CORE), so
+# an edit of either rebuilds them (a stale build would shadow the edited .py).
+COMPILED_CORE := $(addprefix csom_mapper/core/,evidence_grid spatial_index node_store learning)
+
+$(STAMP): setup.py constraints.txt pyproject.toml $(addsuffix .py,$(COMPILED_CORE)) \
+    $(wildcard csom_mapper/core/*.pxd) csom_mapper/ros/_exit_watchdog.c \
     $(INTERFACE_FILES)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV_FLAGS) $(VENV)
 	@if [ "$(PINS)" != constraints.txt ]; then \

@@ -99,8 +99,10 @@ setup(
         'eval': ['minisom'],
         # csom eval --cluster: a dask distributed cluster (csom_mapper/evaluation/cluster.py)
         'cluster': ['distributed'],
-        # playwright drives the system's chromium in the browser tests (no browser download)
-        'test': ['pytest', 'pytest-xdist', 'hypothesis', 'ruff', 'mypy', 'colcon-core',
+        # playwright drives the system's chromium in the browser tests (no browser download);
+        # cython rebuilds the core's compiled modules in a checkout (setup.py build_ext
+        # --inplace), as the build requirement of pyproject.toml builds them at install
+        'test': ['cython', 'pytest', 'pytest-xdist', 'hypothesis', 'ruff', 'mypy', 'colcon-core',
                  'colcon-ros',
                  'colcon-package-information',
                  'colcon-python-setup-py', 'playwright'],

@@ -223,6 +223,21 @@ def test_a_compiled_module_is_its_python_source(name: str) -> None:
     assert {k: ours.get(k) for k in public} == public
 
 
+@pytest.mark.parametrize('name', speedups.COMPILED)
+def test_the_compiled_modules_are_built_from_the_source_as_it_is(name: str) -> None:
+    """A compiled module beside its .py (an editable install, a checkout) is newer than the
+    .py and the .pxd it was built from: an edit without a rebuild (make does it; or python
+    setup.py build_ext --inplace) would leave the old code running under the new source."""
+    _compiled()
+    module = sys.modules[f'csom_mapper.core.{name}']
+    built = Path(module.__file__ or '')
+    for source in (built.with_name(f'{name}.py'), built.with_name(f'{name}.pxd')):
+        if source.exists():
+            assert built.stat().st_mtime >= source.stat().st_mtime, \
+                f'{built.name} is older than {source.name}: rebuild (make, or python setup.py ' \
+                f'build_ext --inplace)'
+
+
 def test_the_grid_is_the_grid_protocol() -> None:
     """EvidenceGrid, compiled or not, has every member the Grid protocol names (the map's
     other parts call no other), and the protocol names no member it lacks."""

@@ -12,7 +12,7 @@ cdef long long _BLOCK_BASE
 cdef double _MAX_COORDINATE, _MIN_CELL, _LOW, _HIGH, _INF
 cdef unsigned long long _ALL, _COL0, _COL7, _ROW0, _ROW7, _NOT_COL0, _NOT_COL7, _ONE
 cdef int _WALLS, _MARGIN, _SWEPT, _INSIDE
-cdef long long _RECENT
+cdef long long _RECENT, _SPREAD
 
 @cython.locals(h=cython.double, lo=cython.longlong, hi=cython.longlong)
 cdef long long _steps(double ex, double ey, double inv) except? -1

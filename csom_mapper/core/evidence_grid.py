@@ -88,8 +88,10 @@ _NOT_COL7 = _ALL ^ _COL7
 #: 1, to shift into a block's bits (a 64-bit one where compiled)
 _ONE = 1
 _INF = math.inf
-#: Slots of a grid's cache of the blocks read lately (a power of 2).
-_RECENT = 1024
+#: Slots of a grid's cache of the blocks read lately (a power of 2: 16,384 blocks of 0.4 m at
+#: the default cell, a 50 m square), and the multiplier of its hash.
+_RECENT = 1 << 14
+_SPREAD = 1031
 #: What a walk looks for (`_walk_finds`): a wall cell not swept; that or one beside the cell;
 #: a cell not swept or a wall cell on the band's rim; any cell not inside the band.
 _WALLS = 0
@@ -351,7 +353,7 @@ class EvidenceGrid:
     def _find(self, key: int) -> _Block | None:
         """The block of key `key`, None when it has no cell: looked for among the blocks read
         lately (a walk's and a capsule's recur), then in the dict."""
-        slot = (key ^ (key >> 29)) & (_RECENT - 1)
+        slot = ((key >> 32) * _SPREAD + key) & (_RECENT - 1)
         block = self._recent[slot]
         if block is not None and block.key == key:
             return block
@@ -365,7 +367,7 @@ class EvidenceGrid:
         block = self._find(key)
         if block is None:
             block = self._blocks[key] = _Block(key)
-            self._recent[(key ^ (key >> 29)) & (_RECENT - 1)] = block
+            self._recent[((key >> 32) * _SPREAD + key) & (_RECENT - 1)] = block
         return block
 
     def _put_swept(self, key: int, bits: int) -> None:
