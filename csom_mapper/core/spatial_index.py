@@ -17,7 +17,8 @@ candidate's squared distance is computed with the same expression, and a ring se
 stops with a safety margin far above rounding error.
 
 Positions are not copied: the index reads the owner's coordinate lists by node id, and the
-owner calls `move` after changing a node's coordinates.
+owner calls `move` after changing a node's coordinates. Compiled by Cython where it is built
+(its types in spatial_index.pxd; csom_mapper/core/speedups.py), the same code.
 """
 
 from __future__ import annotations
@@ -25,15 +26,18 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 
-from csom_mapper.core import speedups
-
 __all__ = ['GridIndex', 'brute_force_nearest']
 
-# Cell (ix, iy) is the dict key ix * _KEY_BASE + iy. Two cells only collide when
-# |iy| >= _KEY_BASE / 2 (y beyond ~1e8 cells); a collision merely adds candidates, it never
-# hides one.
-_KEY_BASE = 1 << 31
+# Cell (ix, iy) is the dict key (ix mod 2**32) * 2**32 + (iy mod 2**32), a 64-bit int (a C one
+# where compiled). Two cells only collide when 2**32 cells apart (4 km at the finest cell); a
+# collision merely adds candidates, it never hides one.
+_FOLD = 0xFFFFFFFF
 _MARGIN = 1e-9
+#: The coordinates (m) and cells the index takes: a cell index then stays far inside an int64
+#: (floor(x / cell) is a C integer where compiled); the map's coordinates are within 1e7 m and
+#: its insertion distances at least 1e-6 m (core/checks.py, core/params.py).
+_MAX_COORDINATE = 1e12
+_MIN_CELL = 1e-6
 
 
 def _squared_distance(xs: Sequence[float], ys: Sequence[float], zs: Sequence[float], i: int,
@@ -60,12 +64,12 @@ def brute_force_nearest(ids: Iterable[int], xs: Sequence[float], ys: Sequence[fl
 class GridIndex:
     """A uniform grid over the nodes of one class; see the module docstring."""
 
-    __slots__ = ('_cell_of', '_cells', '_compiled', '_inverse_cell', 'cell', 'xs', 'ys', 'zs')
+    __slots__ = ('_cell_of', '_cells', '_inverse_cell', 'cell', 'xs', 'ys', 'zs')
 
     def __init__(self, cell: float, xs: Sequence[float], ys: Sequence[float],
                  zs: Sequence[float]) -> None:
-        if not (cell > 0.0 and math.isfinite(cell)):
-            raise ValueError(f'cell size must be a positive number, got {cell!r}')
+        if not _MIN_CELL <= cell <= _MAX_COORDINATE:
+            raise ValueError(f'cell size must be a number of 1e-06 to 1e12 m, got {cell!r}')
         self.cell = float(cell)
         self._inverse_cell = 1.0 / self.cell
         self.xs = xs
@@ -73,19 +77,6 @@ class GridIndex:
         self.zs = zs
         self._cells: dict[int, list[int]] = {}
         self._cell_of: dict[int, int] = {}
-        # `within` compiled (module csom_mapper.core.speedups), for the map's own lists
-        self._compiled = speedups.compiled is not None and all(
-            type(v) is list for v in (xs, ys, zs))
-
-    @property
-    def compiled(self) -> bool:
-        """Its search and re-filing run compiled (module csom_mapper.core.speedups)."""
-        return self._compiled
-
-    def filing(self) -> tuple[dict[int, list[int]], dict[int, int], float]:
-        """Its cells (key -> ids), each node's cell key and 1 / cell: what the compiled
-        vicinity step re-files moved nodes in (module csom_mapper.core.speedups)."""
-        return self._cells, self._cell_of, self._inverse_cell
 
     def __len__(self) -> int:
         return len(self._cell_of)
@@ -99,22 +90,18 @@ class GridIndex:
 
     def _key(self, x: float, y: float) -> int:
         inverse = self._inverse_cell
-        return math.floor(x * inverse) * _KEY_BASE + math.floor(y * inverse)
+        if not (abs(x) <= _MAX_COORDINATE and abs(y) <= _MAX_COORDINATE):
+            raise ValueError(f'the spatial index takes coordinates within 1e12 m, got {x!r}, {y!r}')
+        i = math.floor(x * inverse)
+        j = math.floor(y * inverse)
+        return ((i & _FOLD) << 32) | (j & _FOLD)
 
     def insert(self, node_id: int) -> None:
         """Index a node at its current position."""
         self._file(node_id, self._key(self.xs[node_id], self.ys[node_id]))
 
     def move(self, node_id: int) -> None:
-        """Re-file a node after its coordinates changed (cheap when it stays in its cell):
-        `move_python`, compiled when built."""
-        if self._compiled and speedups.compiled.refile(  # type: ignore[union-attr]
-                self._cells, self._cell_of, self.xs, self.ys, node_id, self._inverse_cell):
-            return  # else (None) keys beyond an int64: Python does it
-        self.move_python(node_id)
-
-    def move_python(self, node_id: int) -> None:
-        """`move` in Python: the reference of the compiled one."""
+        """Re-file a node after its coordinates changed (cheap when it stays in its cell)."""
         key = self._key(self.xs[node_id], self.ys[node_id])
         old = self._cell_of[node_id]
         if key == old:
@@ -150,17 +137,10 @@ class GridIndex:
         self._cell_of.clear()
 
     def within(self, px: float, py: float, pz: float) -> int:
-        """The nearest id strictly closer than `cell` to p (lowest id on a tie), else -1:
-        `within_python`, compiled when built (the same answer, ~10x faster)."""
-        if self._compiled:
-            found: int | None = speedups.compiled.within(  # type: ignore[union-attr]
-                self._cells, self.xs, self.ys, self.zs, px, py, pz, self._inverse_cell, self.cell)
-            if found is not None:  # None: keys beyond an int64, where Python searches
-                return found
-        return self.within_python(px, py, pz)
-
-    def within_python(self, px: float, py: float, pz: float) -> int:
-        """`within` in Python: the reference of the compiled search."""
+        """The nearest id strictly closer than `cell` to p (lowest id on a tie), else -1."""
+        if not (abs(px) <= _MAX_COORDINATE and abs(py) <= _MAX_COORDINATE):
+            raise ValueError(f'the spatial index takes coordinates within 1e12 m, got {px!r}, '
+                             f'{py!r}')
         inv, s = self._inverse_cell, self.cell
         # floor(x * inv) is monotonic in x, so these bounds hold every node with |x - px| < s
         # even where rounding moves a product across a cell border (normally 3 x 3 cells).
@@ -173,15 +153,18 @@ class GridIndex:
         best = -1
         best_d2 = s * s
         for ix in range(ix0, ix1 + 1):
-            base = ix * _KEY_BASE
+            base = (ix & _FOLD) << 32
             for iy in range(iy0, iy1):
-                members = cells.get(base + iy)
+                members = cells.get(base | (iy & _FOLD))
                 if members is None:
                     continue
                 for i in members:
-                    dx = xs[i] - px
-                    dy = ys[i] - py
-                    dz = zs[i] - pz
+                    x = xs[i]  # a float of the node's own (a C double where compiled)
+                    y = ys[i]
+                    z = zs[i]
+                    dx = x - px
+                    dy = y - py
+                    dz = z - pz
                     d2 = dx * dx + dy * dy + dz * dz
                     if d2 < best_d2 or (d2 == best_d2 and i < best):
                         best, best_d2 = i, d2
@@ -193,6 +176,9 @@ class GridIndex:
         if n == 0:
             return -1
         inv, s = self._inverse_cell, self.cell
+        if not (abs(px) <= _MAX_COORDINATE and abs(py) <= _MAX_COORDINATE):
+            raise ValueError(f'the spatial index takes coordinates within 1e12 m, got {px!r}, '
+                             f'{py!r}')
         cx = math.floor(px * inv)
         cy = math.floor(py * inv)
         cells = self._cells
@@ -210,7 +196,7 @@ class GridIndex:
                 step = 1 if edge_x else 2 * r
                 iy = cy - r
                 while iy <= cy + r:
-                    members = cells.get(ix * _KEY_BASE + iy)
+                    members = cells.get(((ix & _FOLD) << 32) | (iy & _FOLD))
                     if members is not None:
                         for i in members:
                             d2 = _squared_distance(xs, ys, zs, i, px, py, pz)
