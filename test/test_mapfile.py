@@ -184,8 +184,10 @@ def test_synthetic_run_writes_map_and_route_graph(tmp_path: Path, capsys: pytest
                                                    r'numbers within 1e\+07 m'),  # OverflowError
     (['trail'], [[0.0, -1.7e308, 0.0]], 'trail: must be a list of'),
     (['swept'], [[0, 0, 10**12]], r'swept: lists more than 10,000,000 cells'),  # hung
+    (['victims', 0, 'history'], [[0.0, ['active'], 'detection']],
+     'history must be a list of'),  # TypeError: unhashable type: 'list'
 ], ids=['kind-list', 'param-10e400', 'datum-10e400', 'position-1e308', 'trail-1e308',
-        'swept-10e12'])
+        'swept-10e12', 'history-state-list'])
 def test_fuzz_found_inputs_raise_map_file_error(path: list[Any], value: Any, match: str) -> None:
     """Each input the fuzzing found is a MapFileError that says what is wrong, at once."""
     with pytest.raises(MapFileError, match=match):

@@ -326,7 +326,8 @@ def _parse_victims(raw: Any, nodes: list[Node], source: str,
             raise _fail(source, where, 'apart_from must be a list of other victim ids')
         history = r['history']
         if not isinstance(history, list) or not all(
-                isinstance(h, list) and len(h) == 3 and _stamp(h[0]) and h[1] in states
+                isinstance(h, list) and len(h) == 3 and _stamp(h[0])
+                and isinstance(h[1], str) and h[1] in states
                 and h[2] in CAUSES for h in history):
             raise _fail(source, where, 'history must be a list of [stamp or null, state, '
                                        f'cause] (causes: {", ".join(CAUSES)})')
