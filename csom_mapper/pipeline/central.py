@@ -39,7 +39,13 @@ from typing import Any
 
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM, Walk
-from csom_mapper.pipeline.session import CHANNELS, TIME_JUMP_NS, MappingSession, SessionOptions
+from csom_mapper.pipeline.session import (
+    CHANNELS,
+    TIME_JUMP_NS,
+    MappingSession,
+    SessionOptions,
+    release_until,
+)
 from msg_defs.parsers import stamp_ns
 
 __all__ = ['CentralSession']
@@ -140,10 +146,8 @@ class CentralSession:
         self._newest_ns = max(self._newest_ns, stamp)
         if self._first_ns is None:
             self._first_ns = stamp
-        water = min(last.values())
-        if water < 0 and self._newest_ns - self._first_ns >= self._window_ns:
-            water = min((v for v in last.values() if v >= 0), default=water)
-        return applied + self._release(max(water, self._newest_ns - self._window_ns))
+        return applied + self._release(release_until(last, self._newest_ns, self._first_ns,
+                                                     self._window_ns))
 
     def flush(self) -> int:
         """Apply every held message, in order; returns observations applied."""

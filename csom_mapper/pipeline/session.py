@@ -74,6 +74,17 @@ _RANK = {name: rank for rank, name in enumerate(CHANNELS)}
 _DEFAULT_PERSON = person_model({})
 
 
+def release_until(last: dict[Any, int], newest_ns: int, first_ns: int, window_ns: int) -> int:
+    """The reorder window's watermark (ns): held messages up to it can go. The oldest of each
+    expected input's newest stamp (`last`, -1 for one not heard yet), or the window behind
+    the newest stamp if that is later. An expected input silent for a whole window of header
+    time is absent (a GPS-only run has no odometry): it no longer holds back the others."""
+    water = min(last.values())
+    if water < 0 and newest_ns - first_ns >= window_ns:
+        water = min((v for v in last.values() if v >= 0), default=water)
+    return max(water, newest_ns - window_ns)
+
+
 def ir_keys_from(names: Sequence[str]) -> tuple[str, ...]:
     """IR sensor keys from topic names: the last path element ('ir/front_0' -> 'front_0')."""
     return tuple(name.rstrip('/').rsplit('/', 1)[-1] for name in names)
@@ -296,12 +307,8 @@ class MappingSession:
         self._newest_ns = max(self._newest_ns, stamp)
         if self._first_ns is None:
             self._first_ns = stamp
-        water = min(last.values())
-        if water < 0 and self._newest_ns - self._first_ns >= self._window_ns:
-            # an expected input silent for a whole window of header time is absent (a
-            # GPS-only run has no odometry): it no longer holds back the others
-            water = min((v for v in last.values() if v >= 0), default=water)
-        return applied + self._release(max(water, self._newest_ns - self._window_ns))
+        return applied + self._release(release_until(last, self._newest_ns, self._first_ns,
+                                                     self._window_ns))
 
     def _restart_stream(self, source: tuple[str, str], newest_ns: int, stamp: int) -> int:
         """Header time went back in one input: a restarted sim or a looping bag.
