@@ -107,9 +107,13 @@ def test_a_mapper_fed_a_short_sim_publishes_its_next_goal(tmp_path: Path) -> Non
         client.require(lambda: any([[r.pose.position.x, r.pose.position.y] for r in route.poses]
                                    == reply['path'] for route in paths), 10.0,
                        'the route the service gave, on csom/next_goal_path')
+        # a goal the request chose anew goes out on csom/next_goal as it did on the path
+        # topic, each on its own: wait for it as for the route, do not read it at once
         radius = FrontierParams().merge_radius
-        assert any(math.dist(asked, (g.pose.position.x, g.pose.position.y)) <= radius
-                   for g in goals)
+        client.require(lambda: any(math.dist(asked, (g.pose.position.x, g.pose.position.y))
+                                   <= radius for g in goals), 10.0,
+                       f'a goal within {radius} m of the one the service gave, on '
+                       f'csom/next_goal')
     finally:
         client.close()
         assert mapper.stop() == 0, mapper.output()
