@@ -95,9 +95,10 @@ def test_a_mapper_fed_a_short_sim_publishes_its_next_goal(tmp_path: Path) -> Non
         start = route.poses[0].pose.position
         assert math.hypot(start.x, start.y) < 2.0
         # asked for now: a goal the topic published, as the planner holds it now (a goal
-        # kept is the frontier within merge_radius of it, which moves a little as the map
-        # learns; the PoseStamped goes out once, when chosen), with a route the path topic
-        # published (the request publishes what changed, as the timer does)
+        # kept is the frontier within merge_radius of it, which moves as the map learns; the
+        # PoseStamped goes out when chosen and again when it moved farther than that), with
+        # a route the path topic published (the request publishes what changed, as the
+        # timer does)
         res = client.call(Trigger, f'{NS}/{contract.GET_NEXT_GOAL.name}', Trigger.Request())
         assert res.success, res.message
         reply = json.loads(res.message)

@@ -17,7 +17,8 @@ as the timer does (publishing what changed), and answers with it as JSON
 (csom_mapper.pipeline.goals.goal_reply): success false, with the reason, before the first
 pose estimate and once the map has no frontier left.
 
-A goal is published once, when the planner chooses it (a Nav2 bridge sends one
+A goal is published when the planner chooses it, and again only when its frontier has
+moved farther than the planner's merge radius as the map learns (a Nav2 bridge sends one
 NavigateToPose per message, and a relay to Nav2's goal_pose preempts nothing on its own);
 its route whenever it changed (the map's nodes move a little as it learns). The messages
 are built by msg_defs.builders (the message layer).
@@ -26,6 +27,7 @@ are built by msg_defs.builders (the message layer).
 from __future__ import annotations
 
 import json
+import math
 from typing import Any
 
 from rclpy.node import Node
@@ -71,6 +73,7 @@ class GoalOutputs:
         self.served = 0  # csom/get_next_goal requests answered
         self._last_path: tuple[tuple[float, float], ...] | None = None
         self._last_goal = -1  # the planner's goal count at the last goal published
+        self._last_point: tuple[float, float] | None = None  # where that goal was published
         self._finished: bool | None = None
 
     def reset(self) -> None:
@@ -78,6 +81,7 @@ class GoalOutputs:
         self.goals = SessionGoals(self.session)
         self._last_path = None
         self._last_goal = -1
+        self._last_point = None
         self._finished = None
 
     def update(self) -> Frontier | None:
@@ -98,10 +102,16 @@ class GoalOutputs:
         stamp = round(float(estimate.stamp) * 1e9)
         frame = contract.NEXT_GOAL.frame_id
         chosen = self.goals.planner.goals
-        if chosen != self._last_goal:
+        # a kept goal follows its frontier as the map learns: once it has moved farther than
+        # the planner's merge radius from the point published, it goes out again, so that a
+        # consumer of the topic (a Nav2 bridge) never drives to a stale point
+        moved = self._last_point is not None and math.dist(
+            goal.point[:2], self._last_point) > self.goals.planner.params.merge_radius
+        if chosen != self._last_goal or moved:
             self.goal_pub.publish(build_pose_stamped(_TYPES, stamp, frame, goal.point[0],
                                                      goal.point[1], goal_heading(goal)))
             self._last_goal = chosen
+            self._last_point = (goal.point[0], goal.point[1])
             self.published += 1
         if goal.path != self._last_path:
             self.path_pub.publish(build_path(_TYPES, stamp, frame, goal.path))
