@@ -90,7 +90,7 @@
     # time constant (s) of that bias (Gauss-Markov) (> 0)
     gps_bias_tau: 30.0
     # for 'fused' with odometry: estimate the bias's share from the last this many pairs of consecutive fixes (their difference less the odometry between them is white noise); 0 = gps_bias_share throughout (an integer in [0, 100000])
-    gps_share_window: 0
+    gps_share_window: 100
     # for 'fused': the IR's hits along straight walls as a heading reference (walls run along the building's axes, 90 degrees apart: csom_mapper/core/wall_heading.py): 'off', 'auto' (the axes learnt from the first walls), 'auto_state' (learnt, then estimated by the fused pose as a state) or 'axis' (the axes at wall_axis) (one of 'off', 'auto', 'auto_state', 'axis')
     wall_heading: 'auto'
     # for 'fused' with wall_heading: a wall seen again measures the position along its normal against where it was kept (loop closures in one dimension: csom_mapper/core/wall_map.py)

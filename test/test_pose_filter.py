@@ -333,7 +333,7 @@ def test_the_estimated_share_starts_from_the_prior_and_ignores_outliers() -> Non
 
 
 def test_without_the_window_the_share_is_the_prior_throughout() -> None:
-    """`gps_share_window` 0 (the default) keeps the prior to the last fix, where the window
+    """`gps_share_window` 0 keeps the prior to the last fix, where the window
     estimates another share and so another path."""
     f, errors, _ = biased_walk(0.5)
     g, errors_g, _ = biased_walk(0.5, window=500)

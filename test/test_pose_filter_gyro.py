@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -23,9 +24,12 @@ DT = 0.05  # 20 Hz wheel odometry and IMU
 GPS_EVERY = 4  # a fix every 4th step: 5 Hz
 SPEED = 0.3
 FIX_VAR = 0.03  # 0.3 m uniform GPS noise: sigma 0.17 m
-# the filter's gyro model here, whatever the defaults: a gyro of 7 deg a minute or less
+# the filter's gyro model here, whatever the defaults: a gyro of 7 deg a minute or less; and
+# its GPS model: half of a fix's variance taken for a slow bias, not estimated (these fixes
+# are white, so an estimated share is 0, a model of its own: see
+# test_the_default_filter_gives_the_gyro_bias_within_its_own_sigma)
 GYRO = PoseFilterParams(gyro_arw=0.001, gyro_bias_sigma=0.002, gyro_bias_walk=5e-5,
-                        gyro_scale_error=0.01)
+                        gyro_scale_error=0.01, gps_bias_share=0.5, gps_share_window=0)
 
 
 class Path(NamedTuple):
@@ -129,6 +133,21 @@ def test_heading_from_gps_course() -> None:
     after = [(abs(e), v) for t, e, v, _ in trace if t > 15.0]
     assert max(e for e, _ in after) < math.radians(5.0)
     assert max(v for _, v in after) < 0.01
+
+
+@pytest.mark.parametrize('bias', [0.002, -0.0015])
+def test_the_default_filter_gives_the_gyro_bias_within_its_own_sigma(bias: float) -> None:
+    """With the GPS bias's share estimated (the default), white fixes give a share of 0, and
+    the gyro bias learnt from them lies within two of the filter's own sigmas of the truth,
+    a sigma at most half the prior's."""
+    params = replace(GYRO, gps_bias_share=PoseFilterParams().gps_bias_share,
+                     gps_share_window=PoseFilterParams().gps_share_window)
+    assert params.gps_share_window > 0
+    f, _ = drive(square_path(200.0), gyro_bias=bias, seed=3, start_yaw=0.0, params=params)
+    estimate, variance = f.gyro_bias()
+    assert f.gps_share() < 0.1
+    assert abs(estimate - bias) < 2.0 * math.sqrt(variance)
+    assert variance < (f.params.gyro_bias_sigma / 2.0) ** 2
 
 
 def test_heading_covariance_grows_through_a_dropout() -> None:

@@ -51,8 +51,12 @@ DELTA_S, MERGE_S, ACK_S = 1.0, 0.5, 2.0  # mapper_node's team_period, team_node'
 #: maps' nodes. Two victims since the team tours try every split of the goals
 #: (sim_bridge/team.py, best_split): the paper world's two tours changed (18.1 and 11.9 m to
 #: 16.0 and 14.1 m), and in its first 25 s robot 2 now reports a person too (one before).
-PINNED = {'nodes': 15, 'edges': 15, 'victims': 2, 'robot_nodes': {'robot_1': 13,
-                                                                  'robot_2': 11}}
+#: 13 nodes and 13 edges (15 and 15 before, the robots' maps 13 and 11 nodes) since the fused
+#: pose estimates the GPS bias's share (gps_share_window 100): the sim's fixes here are white,
+#: so the share is estimated at 0 instead of the prior's 0.5, each robot's pose path changes,
+#: and its map holds one waypoint fewer.
+PINNED = {'nodes': 13, 'edges': 13, 'victims': 2, 'robot_nodes': {'robot_1': 12,
+                                                               'robot_2': 10}}
 
 
 def _base_over_the_radio(snaps: dict[str, list[MapState]]) -> tuple[DeltaReceiver, TeamMap]:

@@ -265,12 +265,15 @@ def test_a_drifting_gyro_is_held_to_the_walls_in_a_replay(tmp_path: Path) -> Non
                      '--out', str(run)]) == 0
     truth_yaw = json.loads((run / RUN_FILE).read_text())['trajectory'][-1][3]
     reports = {}
-    for mode in ('off', 'auto', 'auto_state'):
+    # the walls against none under one GPS model, the bias's share fixed at its prior (the
+    # estimated share, the default, holds the heading better without walls too: the last mode)
+    for mode in ('off', 'auto', 'auto_state', 'auto_estimated_share'):
         out = tmp_path / mode
         extra = ['--wall-position'] if mode == 'auto_state' else []
+        share = [] if mode == 'auto_estimated_share' else ['--gps-share-window', '0']
         assert cli.main(['replay', str(run / BAG_DIR), '--pose-source', 'fused',
-                         '--wall-heading', mode, '--no-figure', *extra,
-                         '--out', str(out)]) == 0
+                         '--wall-heading', mode.removesuffix('_estimated_share'),
+                         '--no-figure', *extra, *share, '--out', str(out)]) == 0
         reports[mode] = json.loads((out / 'replay.json').read_text())
     assert reports['off']['walls'] == {}
     walls = reports['auto']['walls']
@@ -288,3 +291,5 @@ def test_a_drifting_gyro_is_held_to_the_walls_in_a_replay(tmp_path: Path) -> Non
     assert errors['auto'] < 0.5 * errors['off']  # measured: 0.0096 rad against 0.026
     # the axis held only as well as the fixes' course holds it: measured 0.019 rad here
     assert errors['auto_state'] < errors['off']
+    # measured: 0.0082 rad, and 0.016 rad with the share estimated and no walls
+    assert errors['auto_estimated_share'] < errors['auto']

@@ -73,7 +73,8 @@ transform (`map_from_odom`). The decisions:
   of twice the reported variance) gives the white variance, and the share is 1 - white /
   reported, within [0, 0.99]. The prior `gps_bias_share` holds until 20 pairs are in. A
   rejected fix, a reset, or odometry that lost its reference ends a pair. With the window 0
-  (the default) the share is `gps_bias_share` throughout, bit for bit.
+  the share is `gps_bias_share` throughout, bit for bit; the default is 100 pairs (20 s at
+  5 Hz; docs/decisions.md says why it is on).
 - Gating. Squared Mahalanobis distance of the innovation against the chi-square quantile of
   `gate_probability` (2 dof for a fix, 1 dof for a yaw; 0.999 gives 13.82 and 10.83).
 - Lock-out rule. A rejected fix starts (or extends) a run; it extends the run when its
@@ -248,7 +249,7 @@ class PoseFilterParams:
     gps_bias_tau: float = param_field(
         30.0, 'time constant (s) of the GPS bias', low=0.0, high=1e6, low_open=True)
     gps_share_window: int = param_field(
-        0, "estimate the bias's share from the last this many pairs of consecutive fixes (their "
+        100, "estimate the bias's share from the last this many pairs of consecutive fixes (their "
         'difference against the odometry between them is white noise only); 0: the share is '
         'gps_bias_share throughout', low=0, high=100_000)
     # a consumer MEMS gyro (MPU-6050 class): noise density 0.005 deg/s/sqrt(Hz), 8.7e-5
