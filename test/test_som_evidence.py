@@ -172,6 +172,43 @@ def test_a_victim_behind_a_wall_is_linked_from_where_the_robot_stood() -> None:
     assert math.dist(robot[:2], (0.9, 0.5)) < 0.15
 
 
+def test_a_victim_seen_from_a_waypoint_follows_its_later_detections() -> None:
+    """A projected victim linked by its line of sight moves to where it is seen from then on:
+    its edge is a line of sight, never swept, so the swept band's rule held it in its first
+    cell, 0.4 m from where every later detection put the person."""
+    som = ConstructiveSOM()
+    walk(som, [(0.0, 0.0), (1.0, 0.0)])
+    som.observe(Observation(VI, (2.4, 0.6, 0.0), 0.9))
+    victim = next(n.id for n in som.nodes if n.kind is VI)
+    assert som.neighbours(victim)
+    for _ in range(15):
+        som.observe(Observation(VI, (2.0, 0.6, 0.0), 0.9))
+    x, y, _ = som.node(victim).position
+    assert math.dist((x, y), (2.0, 0.6)) < 0.1
+    assert som.neighbours(victim)
+
+
+def test_a_victim_is_not_moved_where_a_wall_hides_it_from_its_waypoints() -> None:
+    """The same victim, a wall the IR saw below its line of sight, and detections that pull it
+    behind that wall as its waypoint sees it: it moves only while the line stays clear, so it
+    ends with its line of sight over the wall's end, and linked."""
+    som = ConstructiveSOM()
+    walk(som, [(0.0, 0.0), (1.0, 0.0)])
+    som.observe(Observation(VI, (2.0, 0.6, 0.0), 0.9))
+    victim = next(n.id for n in som.nodes if n.kind is VI)
+    (waypoint,) = som.neighbours(victim)
+    som.see_obstacles(wall_points((1.9, -0.6), (1.9, 0.35)))
+    assert som.neighbours(victim) == [waypoint]
+    for _ in range(30):
+        som.observe(Observation(VI, (2.3, -0.2, 0.0), 0.9))
+    p = som.node(victim).position[:2]
+    w = som.node(waypoint).position[:2]
+    assert p[1] < 0.5  # it did move towards the detections
+    assert som.evidence.sight_clear(w[0], w[1], p[0], p[1], som.params.victim_body_radius,
+                                    False)
+    assert som.neighbours(victim) == [waypoint]
+
+
 def test_a_node_of_an_earlier_pass_links_from_where_the_later_pass_entered_its_region() -> None:
     """Issue 9's one split: a node A of the first pass wins on a second pass that touches the
     first one, then runs off diagonally; the second pass's closest approach to A lies across

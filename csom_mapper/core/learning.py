@@ -177,7 +177,11 @@ class Learner:
         node dragged there by Kohonen steps took its edges through those ends (most of the
         edges through walls left once the sight lines were refuted). Checked only when the
         move takes the node into another cell of obstacle_cell: the edges were clear from
-        somewhere in this cell, and the evidence has no finer grain (`moves_inside`).
+        somewhere in this cell, and the evidence has no finer grain (`moves_inside`). A victim
+        placed where the camera saw it (`projected`) has lines of sight for edges, which the
+        robot never sweeps: it moves where each of them stays clear by the sight rule
+        (`Linker.sights_stay_clear`). A victim where the robot stood ('robot') stands on the
+        swept path, and the band's rule holds it there.
         """
         store = self._store
         xs, ys, zs = store.xs, store.ys, store.zs
@@ -186,8 +190,12 @@ class Learner:
         nx = vx + rate * (px - vx)
         ny = vy + rate * (py - vy)
         grid = store.grid
-        if grid.active and not grid.moves_inside(vx, vy, nx, ny, xs, ys, store.adjacency[v]):
-            return
+        if grid.active:
+            if store.kinds[v] is _VICTIM and store.params.victim_position_mode == 'projected':
+                if not self._linker.sights_stay_clear(v, nx, ny):
+                    return
+            elif not grid.moves_inside(vx, vy, nx, ny, xs, ys, store.adjacency[v]):
+                return
         xs[v] = nx
         ys[v] = ny
         vz = zs[v]

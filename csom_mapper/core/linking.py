@@ -212,6 +212,24 @@ class Linker:
         store.last_waypoint = node
         store.trail = [robot]
 
+    def sights_stay_clear(self, v: int, nx: float, ny: float) -> bool:
+        """Victim v may move to n: at once while n stays in v's cell of obstacle_cell (as
+        `moves_inside`), else while the line of sight from each of its waypoints to n crosses
+        no obstacle evidence short of the person's body (`sight_clear`, the rule that linked
+        them). The swept band's rule held a victim in its first cell once it had an edge (its
+        lines of sight are never swept), so a node placed behind the wall its person stands
+        against by an early pose error stayed there, and the wall's hits refuted every line
+        of sight to it."""
+        store = self._store
+        vx, vy = store.xs[v], store.ys[v]
+        inv = 1.0 / store.params.obstacle_cell
+        if math.floor(nx * inv) == math.floor(vx * inv) and \
+                math.floor(ny * inv) == math.floor(vy * inv):
+            return True
+        xs, ys = store.xs, store.ys
+        sight, radius = store.grid.sight_clear, store.params.victim_body_radius
+        return all(sight(xs[u], ys[u], nx, ny, radius, False) for u in store.adjacency[v])
+
     def _has_clean_sight(self, v: int, but: int = -1, over: int = 0) -> bool:
         """Victim v has an edge (other than the one to `but`) whose line of sight grazes no
         hit; with `over`, one of more evidence than that and trusted (min_edge_evidence)."""
