@@ -8,7 +8,7 @@ from dataclasses import replace
 
 import pytest
 
-from csom_mapper import CsomParams, NodeClass
+from csom_mapper import CsomParams, NodeClass, Observation
 from csom_mapper.core.state import PriorEdge, PriorNode
 from csom_mapper.evaluation import (
     THROUGH_WALL_M,
@@ -401,3 +401,29 @@ def test_duplicate_reports_gives_a_node_to_its_nearest_person_and_none_without_f
     assert duplicate_reports([(0.3, 0.0), (0.0, 0.0)], truth, radius=0.5) == 2.0
     assert duplicate_reports([(3.0, 3.0)], truth, radius=0.5) is None
     assert duplicate_reports([], truth, radius=0.5) is None
+
+
+def test_a_victim_merged_into_another_is_no_component_of_its_own() -> None:
+    """Two nodes of one person merge (the second, made by a detection 1.05 m off, is pulled
+    within victim_merge_radius): the one merged away keeps its record, out of every query and
+    without edges, and the map is one component, not two (without the obstacle grid, as
+    test_victims' merge, so the nodes move freely)."""
+    world = WorldSpec(name='open', bounds=(-3.0, -3.0, 5.0, 4.0), cell_size=1.0,
+                      entrance=(0.0, 0.0), walls=(), victims=(Victim(2.0, 0.0),))
+    som = scoring.RecordingSOM(CsomParams(obstacle_cell=0.0))
+    for k in range(11):
+        som.observe(Observation(WP, (0.1 * k, 0.0, 0.0), 0.9, stamp=0.1 * k))
+    for k in range(2):
+        som.observe(Observation(VI, (2.0, 0.0, 0.12), 0.9, stamp=1.1 + 0.1 * k))
+    som.observe(Observation(VI, (3.05, 0.0, 0.12), 0.9, stamp=2.0))
+    gone = max(n.id for n in som.nodes if n.kind is VI)
+    for k in range(20):
+        som.observe(Observation(VI, (2.6, 0.0, 0.12), 0.9, stamp=3.0 + 0.1 * k))
+    assert som.victim(gone).merged_into is not None
+    assert som.neighbours(gone, trusted=False) == []
+    gt = GroundTruth(world)
+    path = [(0.0, 0.0), (1.0, 0.0)]
+    got = scoring.score_csom(som, world, gt, path, spec.EvalOptions(),
+                             true_lengths=scoring.true_route_lengths(world, gt), driven=None)
+    assert got['components'] == 1.0
+    assert got['false_victims'] == 0.0 and got['reachable'] == 1.0

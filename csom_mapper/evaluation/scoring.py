@@ -176,7 +176,13 @@ def score_csom(som: RecordingSOM, world: WorldSpec, gt: GroundTruth,
     scores['edges_through_walls'] = float(edges_through_walls(
         _segments(positions, trusted), gt.segment_inside_length, min_inside=THROUGH_WALL_M))
     scores['nodes_in_obstacles'] = float(nodes_in_obstacles(positions, gt.inside_obstacle))
-    scores['components'] = float(components(len(nodes), trusted))
+    # a victim merged into another is a record of the merge, out of every query: not a node
+    # of the graph (its edges went to the node kept), so not a component of its own
+    merged = {r.id for r in som.victims if r.merged_into is not None}
+    graph_ids = {n.id: k for k, n in enumerate(n for n in nodes if n.id not in merged)}
+    scores['components'] = float(components(
+        len(graph_ids), [(graph_ids[a], graph_ids[b]) for a, b in trusted
+                         if a in graph_ids and b in graph_ids]))
     reachable = set(som.reachable_victims())
     graph_lengths: list[float | None] = []
     matched_lengths: list[float] = []
