@@ -173,3 +173,41 @@ def test_the_strip_before_a_seen_wall_is_no_frontier() -> None:
     assert sides(find_frontiers(som, (2.0, 0.0))) == []
     strip = sides(find_frontiers(som, (2.0, 0.0), FrontierParams(depth=0.0)))
     assert len(strip) >= 3 and all(0.45 <= abs(f.point[1]) < 0.65 for f in strip), strip
+
+
+def spur_walls(*, side_open: bool) -> list[Point]:
+    """A dead-end corridor 0.9 m wide up x = 0 from y = -0.45 to 1.9; with `side_open` its west
+    wall ends at y = 1.4, and a 0.5 m passage leads west from there (y 1.4 to 1.9)."""
+    walls = wall_points((0.45, -0.45), (0.45, 1.9)) + wall_points((-0.45, -0.45), (0.45, -0.45))
+    if side_open:
+        return (walls + wall_points((-0.45, -0.45), (-0.45, 1.4))
+                + wall_points((-2.5, 1.9), (0.45, 1.9)) + wall_points((-2.5, 1.4), (-0.45, 1.4)))
+    return walls + wall_points((-0.45, -0.45), (-0.45, 1.9)) + wall_points((-0.45, 1.9),
+                                                                          (0.45, 1.9))
+
+
+def spur_drive(walls: list[Point]) -> ConstructiveSOM:
+    """The robot stops (looking round) at y = 0, 0.55 and 1.1, drives on to y = 1.55, less
+    than the insertion distance past its last waypoint, and turns back to y = 0.9."""
+    stops = [(0.0, 0.0)] * 25 + [(0.0, 0.55)] * 25 + [(0.0, 1.1)] * 25
+    return drive([*stops, (0.0, 1.55), (0.0, 0.9)], walls)
+
+
+def test_a_way_seen_from_the_tip_of_a_drive_is_a_frontier() -> None:
+    """The way on of a drive's tip, where no waypoint is (medium seed 4's entrance: no
+    frontier left at 16 s): the side passage at the corridor's end is seen along the rays
+    of the swept band's tip, not from the waypoint 0.45 m back nor its edges; its goal's way
+    runs over the waypoints and the band. The control: the corridor closed has none."""
+    som = spur_drive(spur_walls(side_open=True))
+    waypoints = [n.position[1] for n in som.nodes if n.kind is NodeClass.WAYPOINT]
+    assert max(waypoints) < 1.2, waypoints  # the tip has no waypoint of its own
+    frontiers = find_frontiers(som, (0.0, 0.9))
+    assert frontiers, 'the side passage is a way on'
+    for f in frontiers:
+        x, y = f.point
+        assert x < -0.4 and 1.4 < y < 1.9, f.point
+    goal = frontiers[0]
+    assert goal.path[0] == (0.0, 0.9) and goal.path[-1] == goal.point
+    assert max(y for _, y in goal.path[:-1]) > 1.2  # out along the band to its tip
+    assert goal.route_length >= math.dist(goal.path[0], goal.point)
+    assert find_frontiers(spur_drive(spur_walls(side_open=False)), (0.0, 0.9)) == []

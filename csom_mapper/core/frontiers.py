@@ -7,8 +7,12 @@ blocked is a way into the unknown. The rule, with the defaults of `FrontierParam
 
 - Probe: from the robot's position, from each waypoint with a trusted route from the
   robot's waypoint, and from points every `origin_spacing` (0.25 m) along each trusted edge
-  between two waypoints (the driven way, where the nodes lie up to a metre apart), a ray in
-  each of `directions` (16) directions at equal angles from east, sampled every `probe_step`
+  between two waypoints (the driven way, where the nodes lie up to a metre apart), and from
+  the swept band away from those (one swept cell per `origin_spacing` square, farther than
+  that from them: the tip of a drive that turned back within the insertion distance of its
+  last waypoint, the side of a wide sweep; reached from the origin within `probe_range`
+  with the shortest route whose straight way to it stays in the band), a ray in each of
+  `directions` (16) directions at equal angles from east, sampled every `probe_step`
   (0.1 m) out to `probe_range` (1.2 m).
 - Frontier point: the ray's first sample farther than `explored_radius` (0.35 m) from the
   centre of every swept cell, if no sample up to it, nor on past it for `depth` (0.3 m),
@@ -22,8 +26,8 @@ blocked is a way into the unknown. The rule, with the defaults of `FrontierParam
   every swept cell and farther than `block_radius` from every seen obstacle, times the area of
   one lattice cell. A point gaining less than `min_gain` (0.1 m^2) is no frontier.
 - Route: the trusted route's length from the robot's waypoint to the ray's origin (an
-  edge's point through the end nearer by route), plus the ray out to the point; from the
-  robot itself, the ray alone.
+  edge's point through the end nearer by route, a band's point through the origin it is
+  reached from), plus the ray out to the point; from the robot itself, the ray alone.
 - Cost = route length - `gain_weight` (2 m per m^2) x gain; the frontiers come lowest cost
   first (ties: the lower waypoint id, then the lower probe index). A frontier closer than
   `merge_radius` (0.3 m) to a cheaper one is that one.
@@ -60,6 +64,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
 
+from csom_mapper.core.evidence_grid import Grid
 from csom_mapper.core.observation import NodeClass
 from csom_mapper.core.som import ConstructiveSOM
 
@@ -191,6 +196,44 @@ def _origins(som: ConstructiveSOM, distances: npt.NDArray[np.float64],
     return out
 
 
+def _band_origins(grid: Grid, swept: Sequence[tuple[int, int]],
+                  routed: list[tuple[float, float, int, float]],
+                  distances: npt.NDArray[np.float64], spacing: float, reach: float
+                  ) -> list[tuple[float, float, int, float, tuple[float, float]]]:
+    """Probe origins in the swept band away from the graph: one swept cell per square of
+    `spacing` (the one nearest the square's centre) farther than `spacing` from every origin
+    of `routed`, reached from the routed origin within `reach` with the shortest route whose
+    straight way to it stays in the band; as (x, y, node, length from node, that origin)."""
+    cell = float(grid.cell)
+    if not swept or not routed:
+        return []
+    k = max(1, round(spacing / cell))
+    ij = np.array([(c[0], c[1]) for c in swept], dtype=np.int64)
+    squares = np.floor_divide(ij, k)
+    offset = (ij - squares * k + 0.5) - 0.5 * k  # the cell centre from its square's, in cells
+    d2 = offset[:, 0] ** 2 + offset[:, 1] ** 2
+    order = np.lexsort((ij[:, 1], ij[:, 0], d2, squares[:, 1], squares[:, 0]))
+    ranked = squares[order]
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = np.any(ranked[1:] != ranked[:-1], axis=1)
+    chosen = (ij[order[first]] + 0.5) * cell
+    routed_xy = np.array([(o[0], o[1]) for o in routed], dtype=float)
+    tree = cKDTree(routed_xy)
+    chosen = chosen[_far_from(tree, chosen, spacing)]
+    out: list[tuple[float, float, int, float, tuple[float, float]]] = []
+    for bx, by in chosen:
+        x, y = float(bx), float(by)
+        ways = sorted((float(distances[routed[i][2]]) + routed[i][3]
+                       + math.hypot(x - routed[i][0], y - routed[i][1]), i)
+                      for i in tree.query_ball_point((x, y), reach))
+        for length, index in ways:
+            ox, oy, node, _ = routed[index]
+            if not grid.blocked(ox, oy, x, y, swept=True):
+                out.append((x, y, node, length - float(distances[node]), (ox, oy)))
+                break
+    return out
+
+
 def find_frontiers(som: ConstructiveSOM, position: Sequence[float],
                    params: FrontierParams | None = None, *,
                    exclude: Sequence[tuple[float, float]] = ()) -> list[Frontier]:
@@ -211,7 +254,14 @@ def find_frontiers(som: ConstructiveSOM, position: Sequence[float],
     walls_tree = cKDTree(walls_xy) if len(walls_xy) else None
 
     # the robot itself first: its probes need no route
-    origins = [(x0, y0, start, 0.0), *_origins(som, distances, p.origin_spacing)]
+    routed = _origins(som, distances, p.origin_spacing)
+    band = _band_origins(grid, swept, routed, distances, p.origin_spacing, p.probe_range) \
+        if cell > 0 else []
+    origins = [(x0, y0, start, 0.0), *routed, *((b[0], b[1], b[2], b[3]) for b in band)]
+    # each origin's way from its route's node: none (the robot), the origin, or the routed
+    # origin a band origin is reached from and the origin
+    ways: list[tuple[tuple[float, float], ...]] = [(), *(((o[0], o[1]),) for o in routed),
+                                                   *((b[4], (b[0], b[1])) for b in band)]
     origin_xy = np.array([(o[0], o[1]) for o in origins], dtype=float)
     angles = 2 * math.pi * np.arange(p.directions) / p.directions
     unit = np.column_stack([np.cos(angles), np.sin(angles)])
@@ -238,7 +288,7 @@ def find_frontiers(som: ConstructiveSOM, position: Sequence[float],
     for index in np.nonzero(reach)[0]:
         k = int(index)
         o = k // p.directions
-        ox, oy, w, to_origin = origins[o]
+        w, to_origin = origins[o][2], origins[o][3]
         leg = float(steps[first[k]])
         px, py = (float(v) for v in samples[k * n_steps + int(first[k])])
         around = lattice + np.array([px, py])
@@ -249,7 +299,7 @@ def find_frontiers(som: ConstructiveSOM, position: Sequence[float],
             continue
         length = leg if o == 0 else float(distances[w]) + to_origin + leg
         found.append(Frontier((px, py), w, k, gain, (), length,
-                              length - p.gain_weight * gain, ((ox, oy),) if o else ()))
+                              length - p.gain_weight * gain, ways[o]))
     found.sort(key=lambda f: (f.cost, f.waypoint, f.direction))
     kept: list[Frontier] = []
     r2 = p.merge_radius ** 2
@@ -274,10 +324,10 @@ def _with_route(som: ConstructiveSOM, f: Frontier, start: int, predecessors: npt
     if not f.path:  # probed from the robot itself
         points = [position, f.point]
     else:
-        origin = f.path[0]
         nodes = [som.node(i).position[:2] for i in (route[1:] if len(route) > 1 else route)]
-        if math.dist(origin, nodes[-1]) > 1e-9:
-            nodes.append(origin)
+        for way in f.path:  # the ray's origin, after the routed origin a band origin is from
+            if math.dist(way, nodes[-1]) > 1e-9:
+                nodes.append(way)
         nodes.append(f.point)
         # a leading point the robot is already past (it is nearer to the next one than that
         # point is) is left out: the robot does not turn back to the node it is leaving
