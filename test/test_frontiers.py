@@ -211,3 +211,25 @@ def test_a_way_seen_from_the_tip_of_a_drive_is_a_frontier() -> None:
     assert max(y for _, y in goal.path[:-1]) > 1.2  # out along the band to its tip
     assert goal.route_length >= math.dist(goal.path[0], goal.point)
     assert find_frontiers(spur_drive(spur_walls(side_open=False)), (0.0, 0.9)) == []
+
+
+def test_a_goal_path_goes_round_a_wall_the_route_goes_round() -> None:
+    """Two passages one above the other, a wall between them open at its west end: back at the
+    first stop of the lower one, the robot's way to the frontier at the upper one's open east
+    end follows the route round the wall's end (medium seed 1: the way cut across rubble
+    from a node the robot was near, and the robot drove to and fro there for 800 s). The
+    path's points before the frontier's ray pass no seen obstacle."""
+    walls = (wall_points((-0.5, 0.4), (3.0, 0.4)) + wall_points((0.4, -0.4), (0.4, 0.4))
+             + wall_points((-1.3, -0.4), (0.4, -0.4)) + wall_points((-1.3, 1.2), (3.0, 1.2))
+             + wall_points((-1.3, -0.4), (-1.3, 1.2)))
+    a, b, c, d = (0.0, 0.0), (-0.85, 0.4), (0.0, 0.8), (0.8, 0.8)
+    som = drive([*[a] * 40, *[b] * 40, *[c] * 40, *[d] * 40, c, b, a, (0.05, 0.0)], walls)
+    grid = som.evidence
+    for position in [(0.05, 0.0), (0.0, 0.05), (-0.1, 0.0), (-0.15, 0.1)]:
+        east = [f for f in find_frontiers(som, position) if f.point[0] > 1.0]
+        assert east, position
+        for f in east:
+            assert f.path[0] == position and f.path[-1] == f.point
+            assert min(x for x, _ in f.path) < -0.5, f.path  # round the wall's west end
+            for (ax, ay), (bx, by) in itertools.pairwise(f.path[:-1]):
+                assert not grid.blocked(ax, ay, bx, by, swept=False), (position, f.path)

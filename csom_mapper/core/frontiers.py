@@ -316,7 +316,7 @@ def find_frontiers(som: ConstructiveSOM, position: Sequence[float],
 def _with_route(som: ConstructiveSOM, f: Frontier, start: int, predecessors: npt.NDArray[np.int32],
                 position: tuple[float, float]) -> Frontier:
     """The frontier with its route's node ids and points: the robot's position, the route's
-    nodes after the robot's own (and those the robot is past), the ray's origin, the point."""
+    nodes but those the robot is past, the ray's origin, the point."""
     route = [start if not f.path else f.waypoint]
     while route[-1] != start:
         route.append(int(predecessors[route[-1]]))
@@ -324,14 +324,20 @@ def _with_route(som: ConstructiveSOM, f: Frontier, start: int, predecessors: npt
     if not f.path:  # probed from the robot itself
         points = [position, f.point]
     else:
-        nodes = [som.node(i).position[:2] for i in (route[1:] if len(route) > 1 else route)]
+        nodes = [som.node(i).position[:2] for i in route]
         for way in f.path:  # the ray's origin, after the routed origin a band origin is from
             if math.dist(way, nodes[-1]) > 1e-9:
                 nodes.append(way)
         nodes.append(f.point)
-        # a leading point the robot is already past (it is nearer to the next one than that
-        # point is) is left out: the robot does not turn back to the node it is leaving
-        while len(nodes) > 1 and math.dist(position, nodes[1]) <= math.dist(nodes[0], nodes[1]):
+        # a leading point the robot is past (it is nearer to the next one than that point is,
+        # and its straight way there stays in the swept band, or for the frontier point
+        # passes no seen obstacle) is left out: the robot does not turn back to the node it
+        # is leaving, nor cut across a wall the route goes round
+        grid = som.evidence
+        x, y = position
+        while len(nodes) > 1 and math.dist(position, nodes[1]) <= math.dist(nodes[0], nodes[1]) \
+                and not (grid.cell > 0 and grid.blocked(x, y, nodes[1][0], nodes[1][1],
+                                                         swept=len(nodes) > 2)):
             nodes.pop(0)
         points = [position, *nodes]
     path = tuple((float(a), float(b)) for a, b in points)
