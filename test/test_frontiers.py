@@ -10,6 +10,7 @@ import pytest
 
 from csom_mapper import ConstructiveSOM, CsomParams, NodeClass, Observation
 from csom_mapper.core.frontiers import FrontierParams, FrontierPlanner, find_frontiers
+from csom_mapper.core.state import PriorEdge, PriorNode
 
 Point = tuple[float, float]
 
@@ -233,3 +234,28 @@ def test_a_goal_path_goes_round_a_wall_the_route_goes_round() -> None:
             assert min(x for x, _ in f.path) < -0.5, f.path  # round the wall's west end
             for (ax, ay), (bx, by) in itertools.pairwise(f.path[:-1]):
                 assert not grid.blocked(ax, ay, bx, by, swept=False), (position, f.path)
+
+
+def test_the_route_starts_at_the_best_waypoint_the_robot_can_drive_to() -> None:
+    """A corridor east, its waypoints known (a prior graph): the entrance, a stub 0.2 m from
+    it linked to it alone, and two on east, the frontier beyond the last. The robot stands
+    between the stub (its nearest waypoint, so its own) and the next one east: its way
+    starts east along the band, not back over the stub and the entrance (medium seed 0:
+    the two ways took turns as the robot moved, and it drove to and fro for 150 s)."""
+    walls = (wall_points((-0.45, -0.45), (1.9, -0.45)) + wall_points((-0.45, 0.45), (1.9, 0.45))
+             + wall_points((-0.45, -0.45), (-0.45, 0.45)))
+    som = ConstructiveSOM(CsomParams())
+    w = NodeClass.WAYPOINT
+    places = [(0.0, 0.0), (0.2, 0.05), (0.6, 0.0), (1.2, 0.0)]
+    som.add_prior([PriorNode(i, w, x, y, 0.0, 30, 0.9, True) for i, (x, y) in enumerate(places)],
+                  [PriorEdge(0, 1, 5), PriorEdge(0, 2, 5), PriorEdge(2, 3, 5)])
+    som.see_obstacles(walls)
+    robot = (0.3, 0.05)
+    som.observe(Observation(w, (*robot, 0.0), 0.9, 0.0))
+    assert som.last_waypoint == 1  # the stub
+    frontiers = find_frontiers(som, robot)
+    assert frontiers and all(f.point[0] > 1.4 for f in frontiers), frontiers
+    for f in frontiers:
+        assert f.path[0] == robot and min(x for x, _ in f.path) >= robot[0], f.path
+        assert f.route[0] == 2 and f.route_length == pytest.approx(
+            math.dist(robot, places[2]) + 0.6 + math.dist(places[3], f.point), abs=1e-9)

@@ -25,9 +25,13 @@ blocked is a way into the unknown. The rule, with the defaults of `FrontierParam
   (0.1 m) within `gain_radius` (0.5 m) of p that are farther than `explored_radius` from
   every swept cell and farther than `block_radius` from every seen obstacle, times the area of
   one lattice cell. A point gaining less than `min_gain` (0.1 m^2) is no frontier.
-- Route: the trusted route's length from the robot's waypoint to the ray's origin (an
-  edge's point through the end nearer by route, a band's point through the origin it is
-  reached from), plus the ray out to the point; from the robot itself, the ray alone.
+- Route: from the robot straight to a waypoint it can drive to (its own, or one within the
+  insertion distance whose straight way from it stays in the swept band: the one that
+  makes the route shortest), then the trusted route to the ray's origin (an edge's point
+  through the end nearer by route, a band's point through the origin it is reached from),
+  plus the ray out to the point; from the robot itself, the ray alone. The goal's way is
+  the route's points from the robot, without a leading one it is past (nearer to the next
+  one than that one is, and the straight way there stays in the band).
 - Cost = route length - `gain_weight` (2 m per m^2) x gain; the frontiers come lowest cost
   first (ties: the lower waypoint id, then the lower probe index). A frontier closer than
   `merge_radius` (0.3 m) to a cheaper one is that one.
@@ -170,6 +174,52 @@ def start_waypoint(som: ConstructiveSOM, position: Sequence[float]) -> int:
     return som.nearest_waypoint_id((x, y, 0.0))
 
 
+class _Routes:
+    """Routes from a robot: over the trusted graph from the best of the waypoints it can drive
+    to straight (its own, and those within the insertion distance whose straight way from it
+    stays in the swept band), the straight way counted; per node its length and start."""
+
+    def __init__(self, som: ConstructiveSOM, position: tuple[float, float], start: int) -> None:
+        x, y = position
+        grid = som.evidence
+        reach2 = som.params.waypoint_insertion_distance ** 2
+        starts = [start]
+        for n in som.nodes:
+            if n.kind is NodeClass.WAYPOINT and n.id != start:
+                nx, ny, _ = n.position
+                if (nx - x) ** 2 + (ny - y) ** 2 <= reach2 and grid.cell > 0 \
+                        and not grid.blocked(x, y, nx, ny, swept=True):
+                    starts.append(n.id)
+        self.starts = starts
+        self.predecessors: list[npt.NDArray[np.int32]] = []
+        best: npt.NDArray[np.float64] | None = None
+        choice = np.zeros(0, dtype=np.int64)
+        for k, node in enumerate(starts):
+            distances, predecessors = som.shortest_from(node)
+            nx, ny, _ = som.node(node).position
+            total = np.asarray(distances, dtype=float) + math.hypot(nx - x, ny - y)
+            self.predecessors.append(predecessors)
+            if best is None:
+                best, choice = total, np.zeros(len(total), dtype=np.int64)
+            else:
+                better = total < best
+                best = np.where(better, total, best)
+                choice = np.where(better, k, choice)
+        assert best is not None
+        self.distances = best
+        self.choice = choice
+
+    def route(self, node: int) -> list[int]:
+        """The node ids from the chosen start to `node` (which has a route)."""
+        k = int(self.choice[node])
+        start, predecessors = self.starts[k], self.predecessors[k]
+        route = [node]
+        while route[-1] != start:
+            route.append(int(predecessors[route[-1]]))
+        route.reverse()
+        return route
+
+
 def _origins(som: ConstructiveSOM, distances: npt.NDArray[np.float64],
              spacing: float) -> list[tuple[float, float, int, float]]:
     """Where probes start: (x, y, the node the route reaches it through, the length from that
@@ -242,7 +292,8 @@ def find_frontiers(som: ConstructiveSOM, position: Sequence[float],
     p = params or FrontierParams()
     x0, y0 = float(position[0]), float(position[1])
     start = start_waypoint(som, (x0, y0))
-    distances, predecessors = som.shortest_from(start)
+    routes = _Routes(som, (x0, y0), start)
+    distances = routes.distances
     grid = som.evidence
     cell = float(grid.cell)
     swept = grid.swept_cells()
@@ -310,17 +361,14 @@ def find_frontiers(som: ConstructiveSOM, position: Sequence[float],
         if any((fx - g.point[0]) ** 2 + (fy - g.point[1]) ** 2 < r2 for g in kept):
             continue
         kept.append(f)
-    return [_with_route(som, f, start, predecessors, (x0, y0)) for f in kept]
+    return [_with_route(som, f, start, routes, (x0, y0)) for f in kept]
 
 
-def _with_route(som: ConstructiveSOM, f: Frontier, start: int, predecessors: npt.NDArray[np.int32],
+def _with_route(som: ConstructiveSOM, f: Frontier, start: int, routes: _Routes,
                 position: tuple[float, float]) -> Frontier:
     """The frontier with its route's node ids and points: the robot's position, the route's
     nodes but those the robot is past, the ray's origin, the point."""
-    route = [start if not f.path else f.waypoint]
-    while route[-1] != start:
-        route.append(int(predecessors[route[-1]]))
-    route.reverse()
+    route = [start] if not f.path else routes.route(f.waypoint)
     if not f.path:  # probed from the robot itself
         points = [position, f.point]
     else:
