@@ -192,22 +192,16 @@ class _Routes:
                     starts.append(n.id)
         self.starts = starts
         self.predecessors: list[npt.NDArray[np.int32]] = []
-        best: npt.NDArray[np.float64] | None = None
-        choice = np.zeros(0, dtype=np.int64)
-        for k, node in enumerate(starts):
+        totals = []
+        for node in starts:
             distances, predecessors = som.shortest_from(node)
             nx, ny, _ = som.node(node).position
-            total = np.asarray(distances, dtype=float) + math.hypot(nx - x, ny - y)
+            totals.append(np.asarray(distances, dtype=float) + math.hypot(nx - x, ny - y))
             self.predecessors.append(predecessors)
-            if best is None:
-                best, choice = total, np.zeros(len(total), dtype=np.int64)
-            else:
-                better = total < best
-                best = np.where(better, total, best)
-                choice = np.where(better, k, choice)
-        assert best is not None
-        self.distances = best
-        self.choice = choice
+        stacked = np.vstack(totals)
+        self.choice = np.argmin(stacked, axis=0)  # ties: the earlier start, the robot's own first
+        self.distances: npt.NDArray[np.float64] = stacked[self.choice,
+                                                          np.arange(stacked.shape[1])]
 
     def route(self, node: int) -> list[int]:
         """The node ids from the chosen start to `node` (which has a route)."""
