@@ -10,6 +10,7 @@ import pytest
 
 from csom_mapper import ConstructiveSOM, CsomParams, NodeClass, Observation
 from csom_mapper.core.frontiers import FrontierParams, FrontierPlanner, find_frontiers
+from csom_mapper.core.state import PriorEdge, PriorNode
 
 Point = tuple[float, float]
 
@@ -173,3 +174,88 @@ def test_the_strip_before_a_seen_wall_is_no_frontier() -> None:
     assert sides(find_frontiers(som, (2.0, 0.0))) == []
     strip = sides(find_frontiers(som, (2.0, 0.0), FrontierParams(depth=0.0)))
     assert len(strip) >= 3 and all(0.45 <= abs(f.point[1]) < 0.65 for f in strip), strip
+
+
+def spur_walls(*, side_open: bool) -> list[Point]:
+    """A dead-end corridor 0.9 m wide up x = 0 from y = -0.45 to 1.9; with `side_open` its west
+    wall ends at y = 1.4, and a 0.5 m passage leads west from there (y 1.4 to 1.9)."""
+    walls = wall_points((0.45, -0.45), (0.45, 1.9)) + wall_points((-0.45, -0.45), (0.45, -0.45))
+    if side_open:
+        return (walls + wall_points((-0.45, -0.45), (-0.45, 1.4))
+                + wall_points((-2.5, 1.9), (0.45, 1.9)) + wall_points((-2.5, 1.4), (-0.45, 1.4)))
+    return walls + wall_points((-0.45, -0.45), (-0.45, 1.9)) + wall_points((-0.45, 1.9),
+                                                                          (0.45, 1.9))
+
+
+def spur_drive(walls: list[Point]) -> ConstructiveSOM:
+    """The robot stops (looking round) at y = 0, 0.55 and 1.1, drives on to y = 1.55, less
+    than the insertion distance past its last waypoint, and turns back to y = 0.9."""
+    stops = [(0.0, 0.0)] * 25 + [(0.0, 0.55)] * 25 + [(0.0, 1.1)] * 25
+    return drive([*stops, (0.0, 1.55), (0.0, 0.9)], walls)
+
+
+def test_a_way_seen_from_the_tip_of_a_drive_is_a_frontier() -> None:
+    """The way on of a drive's tip, where no waypoint is (medium seed 4's entrance: no
+    frontier left at 16 s): the side passage at the corridor's end is seen along the rays
+    of the swept band's tip, not from the waypoint 0.45 m back nor its edges; its goal's way
+    runs over the waypoints and the band. The control: the corridor closed has none."""
+    som = spur_drive(spur_walls(side_open=True))
+    waypoints = [n.position[1] for n in som.nodes if n.kind is NodeClass.WAYPOINT]
+    assert max(waypoints) < 1.2, waypoints  # the tip has no waypoint of its own
+    frontiers = find_frontiers(som, (0.0, 0.9))
+    assert frontiers, 'the side passage is a way on'
+    for f in frontiers:
+        x, y = f.point
+        assert x < -0.4 and 1.4 < y < 1.9, f.point
+    goal = frontiers[0]
+    assert goal.path[0] == (0.0, 0.9) and goal.path[-1] == goal.point
+    assert max(y for _, y in goal.path[:-1]) > 1.2  # out along the band to its tip
+    assert goal.route_length >= math.dist(goal.path[0], goal.point)
+    assert find_frontiers(spur_drive(spur_walls(side_open=False)), (0.0, 0.9)) == []
+
+
+def test_a_goal_path_goes_round_a_wall_the_route_goes_round() -> None:
+    """Two passages one above the other, a wall between them open at its west end: back at the
+    first stop of the lower one, the robot's way to the frontier at the upper one's open east
+    end follows the route round the wall's end (medium seed 1: the way cut across rubble
+    from a node the robot was near, and the robot drove to and fro there for 800 s). The
+    path's points before the frontier's ray pass no seen obstacle."""
+    walls = (wall_points((-0.5, 0.4), (3.0, 0.4)) + wall_points((0.4, -0.4), (0.4, 0.4))
+             + wall_points((-1.3, -0.4), (0.4, -0.4)) + wall_points((-1.3, 1.2), (3.0, 1.2))
+             + wall_points((-1.3, -0.4), (-1.3, 1.2)))
+    a, b, c, d = (0.0, 0.0), (-0.85, 0.4), (0.0, 0.8), (0.8, 0.8)
+    som = drive([*[a] * 40, *[b] * 40, *[c] * 40, *[d] * 40, c, b, a, (0.05, 0.0)], walls)
+    grid = som.evidence
+    for position in [(0.05, 0.0), (0.0, 0.05), (-0.1, 0.0), (-0.15, 0.1)]:
+        east = [f for f in find_frontiers(som, position) if f.point[0] > 1.0]
+        assert east, position
+        for f in east:
+            assert f.path[0] == position and f.path[-1] == f.point
+            assert min(x for x, _ in f.path) < -0.5, f.path  # round the wall's west end
+            for (ax, ay), (bx, by) in itertools.pairwise(f.path[:-1]):
+                assert not grid.blocked(ax, ay, bx, by, swept=False), (position, f.path)
+
+
+def test_the_route_starts_at_the_best_waypoint_the_robot_can_drive_to() -> None:
+    """A corridor east, its waypoints known (a prior graph): the entrance, a stub 0.2 m from
+    it linked to it alone, and two on east, the frontier beyond the last. The robot stands
+    between the stub (its nearest waypoint, so its own) and the next one east: its way
+    starts east along the band, not back over the stub and the entrance (medium seed 0:
+    the two ways took turns as the robot moved, and it drove to and fro for 150 s)."""
+    walls = (wall_points((-0.45, -0.45), (1.9, -0.45)) + wall_points((-0.45, 0.45), (1.9, 0.45))
+             + wall_points((-0.45, -0.45), (-0.45, 0.45)))
+    som = ConstructiveSOM(CsomParams())
+    w = NodeClass.WAYPOINT
+    places = [(0.0, 0.0), (0.2, 0.05), (0.6, 0.0), (1.2, 0.0)]
+    som.add_prior([PriorNode(i, w, x, y, 0.0, 30, 0.9, True) for i, (x, y) in enumerate(places)],
+                  [PriorEdge(0, 1, 5), PriorEdge(0, 2, 5), PriorEdge(2, 3, 5)])
+    som.see_obstacles(walls)
+    robot = (0.3, 0.05)
+    som.observe(Observation(w, (*robot, 0.0), 0.9, 0.0))
+    assert som.last_waypoint == 1  # the stub
+    frontiers = find_frontiers(som, robot)
+    assert frontiers and all(f.point[0] > 1.4 for f in frontiers), frontiers
+    for f in frontiers:
+        assert f.path[0] == robot and min(x for x, _ in f.path) >= robot[0], f.path
+        assert f.route[0] == 2 and f.route_length == pytest.approx(
+            math.dist(robot, places[2]) + 0.6 + math.dist(places[3], f.point), abs=1e-9)
