@@ -54,8 +54,10 @@ DELTA_S, MERGE_S, ACK_S = 1.0, 0.5, 2.0  # mapper_node's team_period, team_node'
 #: 13 nodes and 13 edges (15 and 15 before, the robots' maps 13 and 11 nodes) since the fused
 #: pose estimates the GPS bias's share (gps_share_window 100): the sim's fixes here are white,
 #: so the share is estimated at 0 instead of the prior's 0.5, each robot's pose path changes,
-#: and its map holds one waypoint fewer.
-PINNED = {'nodes': 13, 'edges': 13, 'victims': 2, 'robot_nodes': {'robot_1': 12,
+#: and its map holds one waypoint fewer. 12 edges since an edge with an end that both robots'
+#: nodes joined is left out where, between the merged positions, it crosses a wall either
+#: robot saw (csom_mapper/core/team_merge.py).
+PINNED = {'nodes': 13, 'edges': 12, 'victims': 2, 'robot_nodes': {'robot_1': 12,
                                                                'robot_2': 10}}
 
 

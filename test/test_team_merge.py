@@ -14,7 +14,7 @@ from csom_mapper.core.geodesy import EnuFrame
 from csom_mapper.core.observation import NodeClass, Observation
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
-from csom_mapper.core.state import MapState
+from csom_mapper.core.state import MapState, PriorEdge, PriorNode
 from csom_mapper.core.team_merge import (
     RobotMap,
     TeamMergeError,
@@ -218,3 +218,37 @@ def test_the_indexed_nearest_is_the_scan_in_id_order() -> None:
             team.add(node, p, robot)
     assert checked > 300  # most queries found a node: the tie and wall rules were exercised
     assert not math.isnan(team.pos[-1][0])
+
+
+def _prior_map(nodes: list[tuple[float, float]], edges: list[tuple[int, int]],
+               hits: list[tuple[float, float]] = ()) -> ConstructiveSOM:
+    """A robot's map of waypoints at `nodes` (the first its entrance), `edges` between them,
+    and obstacle hits at `hits`."""
+    som = ConstructiveSOM(CsomParams(), datum=DATUM)
+    som.add_prior([PriorNode(k, WP, x, y, 0.0, 1, 0.9, k == 0) for k, (x, y) in enumerate(nodes)],
+                  [PriorEdge(a, b, 1) for a, b in edges])
+    if hits:
+        som.see_obstacles(list(hits))
+    return som
+
+
+def test_an_edge_moved_by_a_join_across_a_wall_is_not_kept() -> None:
+    """Robot a's corridor (0, 0)-(1, 0)-(2, 0); robot b's place at (1, 0.48) joins a's (1, 0)
+    (in reach, nothing between), so the team node lies at their mean, (1, 0.24), and a's
+    edge from the entrance would run through the wall b saw at x = 0.9 beside the corridor,
+    off the band a swept: the team map leaves it out and keeps a's other edge; without the
+    wall it keeps both."""
+    a = _prior_map([(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)], [(0, 1), (1, 2)])
+    wall = [(0.9, 0.18 + 0.02 * k) for k in range(17)]
+    b = _prior_map([(0.0, 0.0), (1.0, 0.48)], [], wall)
+    team = merge_maps([RobotMap('a', a.state()), RobotMap('b', b.state())])
+    joined = team.node_map['a'][1]
+    assert team.node_map['b'][1] == joined
+    assert team.state.nodes[joined].position[:2] == pytest.approx((1.0, 0.24))
+    entrance, far = team.node_map['a'][0], team.node_map['a'][2]
+    edges = {(x, y) for x, y, _ in team.state.edges}
+    assert (min(entrance, joined), max(entrance, joined)) not in edges
+    assert (min(joined, far), max(joined, far)) in edges
+    control = merge_maps([RobotMap('a', a.state()),
+                          RobotMap('b', _prior_map([(0.0, 0.0), (1.0, 0.48)], []).state())])
+    assert len(control.state.edges) == 2

@@ -30,7 +30,10 @@ offline on map files and, later, at a base on the maps its robots' deltas rebuil
   Each team victim lists who saw it (`Sighting`: robot, that robot's node id, first and last
   seen). Two nodes one robot set apart (victim_separation) stay apart in the team map.
 - Edges: every robot edge between the team nodes its ends became, with its evidence (summed
-  where two robots have the same edge).
+  where two robots have the same edge), except one with a joined end (a node of several
+  robots, at their mean) that crosses an obstacle cell no robot swept between the merged
+  positions (`_walled`; checked on the finished team map, so the same in any merge order
+  that gives those positions).
 - Counters are summed; the team map has no last waypoint and no trail (it is no robot's walk).
 
 Deterministic: the same maps in the same order give the same team map, to the bit (the nearest
@@ -384,6 +387,20 @@ def _take(team: _Team, m: RobotMap, positions: Sequence[Vec3], params: CsomParam
     return mapping
 
 
+def _moved_through_a_wall(team: _Team, a: int, b: int) -> bool:
+    """Team edge a-b has an end that several robots' nodes joined (its position their mean,
+    not where its robot linked it) and, between the merged positions, crosses an obstacle
+    cell no robot swept (`_walled`, victim_body_radius short of a victim end). A robot's
+    edge stands for a way or a line of sight between its own nodes; moved with a joined end
+    it may cross a wall either robot saw, which the merge never trusts."""
+    members = team.members
+    if len(members[a]) < 2 and len(members[b]) < 2:
+        return False
+    victim = team.kinds[a] is _VICTIM or team.kinds[b] is _VICTIM
+    body = team.params.victim_body_radius if victim else 0.0
+    return _walled(team.grid, team.pos[a], team.pos[b], body)
+
+
 def _finished(team: _Team, usable: Sequence[RobotMap], node_map: dict[str, dict[int, int]],
               team_datum: Datum, params: CsomParams,
               evidence: tuple[tuple[tuple[int, int, int], ...], tuple[tuple[int, int], ...]],
@@ -403,7 +420,8 @@ def _finished(team: _Team, usable: Sequence[RobotMap], node_map: dict[str, dict[
             counters[name] = counters.get(name, 0) + value
     state = MapState(
         frame=usable[0].state.frame, datum=team_datum, params=params, nodes=nodes,
-        edges=[(a, b, ev) for (a, b), ev in sorted(team.edges.items())],
+        edges=[(a, b, ev) for (a, b), ev in sorted(team.edges.items())
+               if not _moved_through_a_wall(team, a, b)],
         last_waypoint=None, last_position=None, counters=counters,
         obstacles=evidence[0], trail=(), swept=evidence[1], victims=tuple(victims))
     sightings = {i: tuple(Sighting(robot, node, r.first_seen, r.last_seen)
