@@ -232,23 +232,28 @@ def _prior_map(nodes: list[tuple[float, float]], edges: list[tuple[int, int]],
     return som
 
 
-def test_an_edge_moved_by_a_join_across_a_wall_is_not_kept() -> None:
-    """Robot a's corridor (0, 0)-(1, 0)-(2, 0); robot b's place at (1, 0.48) joins a's (1, 0)
-    (in reach, nothing between), so the team node lies at their mean, (1, 0.24), and a's
-    edge from the entrance would run through the wall b saw at x = 0.9 beside the corridor,
-    off the band a swept: the team map leaves it out and keeps a's other edge; without the
-    wall it keeps both."""
-    a = _prior_map([(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)], [(0, 1), (1, 2)])
+def test_an_edge_moved_by_a_join_across_a_wall_is_not_kept_unless_it_alone_connects() -> None:
+    """Robot a's corridor (0, 0)-(1, 0)-(2, 0), and a way round from the entrance below it
+    through (0.5, -0.4); robot b's place at (1, 0.48) joins a's (1, 0) (in reach, nothing
+    between), so the team node lies at their mean, (1, 0.24), and a's edge from the
+    entrance would run through the wall b saw at x = 0.9 beside the corridor, off the band
+    a swept: the team map leaves it out and keeps the others. Without the way round that
+    edge alone joins the entrance to the rest: it stays. Without the wall every edge stays."""
+    corridor = [(0.0, 0.0), (1.0, 0.0), (2.0, 0.0), (0.5, -0.4)]
+    a = _prior_map(corridor, [(0, 1), (1, 2), (0, 3), (1, 3)])
     wall = [(0.9, 0.18 + 0.02 * k) for k in range(17)]
     b = _prior_map([(0.0, 0.0), (1.0, 0.48)], [], wall)
     team = merge_maps([RobotMap('a', a.state()), RobotMap('b', b.state())])
     joined = team.node_map['a'][1]
     assert team.node_map['b'][1] == joined
     assert team.state.nodes[joined].position[:2] == pytest.approx((1.0, 0.24))
-    entrance, far = team.node_map['a'][0], team.node_map['a'][2]
+    entrance = team.node_map['a'][0]
     edges = {(x, y) for x, y, _ in team.state.edges}
     assert (min(entrance, joined), max(entrance, joined)) not in edges
-    assert (min(joined, far), max(joined, far)) in edges
+    assert len(edges) == 3
+    alone = _prior_map(corridor[:3], [(0, 1), (1, 2)])
+    bridged = merge_maps([RobotMap('a', alone.state()), RobotMap('b', b.state())])
+    assert len(bridged.state.edges) == 2
     control = merge_maps([RobotMap('a', a.state()),
                           RobotMap('b', _prior_map([(0.0, 0.0), (1.0, 0.48)], []).state())])
-    assert len(control.state.edges) == 2
+    assert len(control.state.edges) == 4

@@ -32,8 +32,9 @@ offline on map files and, later, at a base on the maps its robots' deltas rebuil
 - Edges: every robot edge between the team nodes its ends became, with its evidence (summed
   where two robots have the same edge), except one with a joined end (a node of several
   robots, at their mean) that crosses an obstacle cell no robot swept between the merged
-  positions (`_walled`; checked on the finished team map, so the same in any merge order
-  that gives those positions).
+  positions (`_walled`) while the other edges still connect its ends (`_edges_kept`;
+  checked on the finished team map, so the same in any merge order that gives those
+  positions).
 - Counters are summed; the team map has no last waypoint and no trail (it is no robot's walk).
 
 Deterministic: the same maps in the same order give the same team map, to the bit (the nearest
@@ -401,6 +402,47 @@ def _moved_through_a_wall(team: _Team, a: int, b: int) -> bool:
     return _walled(team.grid, team.pos[a], team.pos[b], body)
 
 
+def _edges_kept(team: _Team) -> list[tuple[int, int, int]]:
+    """The team map's edges, (a, b, evidence) sorted: every one but those moved through a
+    wall (`_moved_through_a_wall`) whose ends the other edges still connect. An edge that
+    alone joins two parts stays: its robot went that way (or saw the person from there),
+    and only its merged ends put it across the wall; dropping it would cut the map."""
+    edges = sorted(team.edges.items())
+    walled = [k for k, _ in edges if _moved_through_a_wall(team, *k)]
+    if not walled:
+        return [(a, b, ev) for (a, b), ev in edges]
+    adjacency: dict[int, set[int]] = {}
+    for (a, b), _ in edges:
+        adjacency.setdefault(a, set()).add(b)
+        adjacency.setdefault(b, set()).add(a)
+    dropped = set()
+    for a, b in walled:  # in key order: deterministic
+        adjacency[a].discard(b)
+        adjacency[b].discard(a)
+        if _connected(adjacency, a, b):
+            dropped.add((a, b))
+        else:
+            adjacency[a].add(b)
+            adjacency[b].add(a)
+    return [(a, b, ev) for (a, b), ev in edges if (a, b) not in dropped]
+
+
+def _connected(adjacency: dict[int, set[int]], a: int, b: int) -> bool:
+    """A path from a to b over `adjacency` (breadth first)."""
+    seen, todo = {a}, [a]
+    while todo:
+        nxt = []
+        for u in todo:
+            for w in adjacency[u]:
+                if w == b:
+                    return True
+                if w not in seen:
+                    seen.add(w)
+                    nxt.append(w)
+        todo = nxt
+    return False
+
+
 def _finished(team: _Team, usable: Sequence[RobotMap], node_map: dict[str, dict[int, int]],
               team_datum: Datum, params: CsomParams,
               evidence: tuple[tuple[tuple[int, int, int], ...], tuple[tuple[int, int], ...]],
@@ -420,8 +462,7 @@ def _finished(team: _Team, usable: Sequence[RobotMap], node_map: dict[str, dict[
             counters[name] = counters.get(name, 0) + value
     state = MapState(
         frame=usable[0].state.frame, datum=team_datum, params=params, nodes=nodes,
-        edges=[(a, b, ev) for (a, b), ev in sorted(team.edges.items())
-               if not _moved_through_a_wall(team, a, b)],
+        edges=_edges_kept(team),
         last_waypoint=None, last_position=None, counters=counters,
         obstacles=evidence[0], trail=(), swept=evidence[1], victims=tuple(victims))
     sightings = {i: tuple(Sighting(robot, node, r.first_seen, r.last_seen)
