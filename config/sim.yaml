@@ -93,5 +93,8 @@
     # and until each of these nodes subscribes to every sensor topic (csom launch --record
     # sets it, so the bag starts with the first message); unset = none
     # wait_for_nodes: ['bag_record']
+    # with wait_for_nodes: until those nodes subscribe to each of these topics as well (csom
+    # launch --record sets the mapper's outputs); unset = none
+    # wait_for_topics: ['/csom/map/graph', '/csom/markers']
     # publish /clock every this many 10 ms steps
     clock_every: 1

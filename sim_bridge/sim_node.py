@@ -120,6 +120,10 @@ PARAMETERS: Final[tuple[ParamSpec, ...]] = (
            "/namespace/name) subscribes to every sensor topic, e.g. ['bag_record'] so a "
            'recording starts with the first message; they do not count for '
            'wait_for_subscribers', kind=list, item=str),
+    _param('wait_for_topics', None, 'with wait_for_nodes: hold time still until each of those '
+           'nodes also subscribes to each of these topics (absolute names), e.g. the '
+           "mapper's outputs, so a recorder that found their publishers late misses none",
+           kind=list, item=str),
 )
 # What wait_for_subscribers waits for: the inputs a mapper reads whatever its pose source.
 _ALWAYS_READ: Final = (contract.GPS_FIX.name, *(t.name for t in contract.IR_TOPICS),
@@ -162,6 +166,7 @@ class SimNode(Node):
         clock_every = int(v['clock_every'])
         self.wait_for_subscribers = bool(v['wait_for_subscribers'])
         self.wait_for_nodes: tuple[str, ...] = tuple(v['wait_for_nodes'] or ())
+        self.wait_for_topics: tuple[str, ...] = tuple(v['wait_for_topics'] or ())
         self._holding = self.wait_for_subscribers or bool(self.wait_for_nodes)
         self._next_check = 0.0
         self._waiting_for: list[str] | None = None  # what was last said to be missing
@@ -328,6 +333,10 @@ class SimNode(Node):
             # the graph may list a subscription before the publisher has matched it
             elif pub.get_subscription_count() < len(named) + int(others):
                 missing.append(f'a match on {name}')
+        for topic in self.wait_for_topics:  # another node's topics: its subscribers only
+            present = {self._waited_node(i.node_namespace, i.node_name)
+                       for i in self.get_subscriptions_info_by_topic(topic)}
+            missing += [f'{n} on {topic}' for n in self.wait_for_nodes if n not in present]
         return missing
 
     def _waited_node(self, namespace: str, name: str) -> str | None:

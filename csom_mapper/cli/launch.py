@@ -22,6 +22,7 @@ import argparse
 import signal
 import sys
 from pathlib import Path
+from typing import Final
 
 from csom_mapper.cli.map_summary import summary_text
 from csom_mapper.cli.process_group import ChildSpec, ProcessGroup
@@ -38,11 +39,15 @@ from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import load_som
 from csom_mapper.formats.plotting import save_map_figure
 from csom_mapper.ros.ros_env import find_executable, isolated_ros_env
+from msg_defs import contract
 from sim_bridge.errors import SimConfigError, SimError
 from sim_bridge.team import check_robots, robot_name
 from sim_bridge.world import load_world
 
 RECORDER = 'bag_record'  # the recorder's node name, which the sim waits for
+# the mapper's outputs the sim also waits for the recorder on (with --record)
+MAPPER_OUTPUTS: Final = (contract.GRAPH_TOPIC, contract.MARKERS, contract.POSE_ESTIMATE,
+                         contract.VICTIMS_UPDATE)
 CONFIG_DIRS = (Path(__file__).resolve().parents[2] / 'config',
                Path(sys.prefix) / 'share' / 'csom_mapper' / 'config')
 
@@ -149,7 +154,11 @@ def sim_args(args: argparse.Namespace) -> list[str]:
     path_end = [] if args.keep_going else ['exit_at_path_end:=true']
     waits = ['wait_for_subscribers:=true']
     if args.record is not None:
-        waits.append(f'wait_for_nodes:=[{RECORDER}]')
+        # the mapper's outputs too: a recorder that finds their publishers after the first
+        # publications (discovery is slow on a loaded machine) joins a depth-1 history late
+        # and DDS reports the samples it replaced as lost
+        outputs = ','.join(f'/{t.name}' for t in MAPPER_OUTPUTS)
+        waits += [f'wait_for_nodes:=[{RECORDER}]', f'wait_for_topics:=[{outputs}]']
     return sim_argv(params=args.sim_params or config_file('sim.yaml'), world=args.world,
                     seed=args.seed, rtf=args.real_time_factor,
                     extra=[*path_end, *waits, *_overrides(args.param, 'sim')])
