@@ -148,16 +148,17 @@ def _overrides(items: list[str], node: str) -> list[str]:
     return out
 
 
-def sim_args(args: argparse.Namespace) -> list[str]:
+def sim_args(args: argparse.Namespace, namespaces: tuple[str, ...] = ('',)) -> list[str]:
     """The sim's command line for `csom launch ARGS`: to the path's end unless --continue;
-    time held until the mapper (and with --record bag_record) subscribes."""
+    time held until the mapper (and with --record bag_record) subscribes; `namespaces` are
+    the mappers' (a team's robots')."""
     path_end = [] if args.keep_going else ['exit_at_path_end:=true']
     waits = ['wait_for_subscribers:=true']
     if args.record is not None:
-        # the mapper's outputs too: a recorder that finds their publishers after the first
+        # the mappers' outputs too: a recorder that finds their publishers after the first
         # publications (discovery is slow on a loaded machine) joins a depth-1 history late
         # and DDS reports the samples it replaced as lost
-        outputs = ','.join(f'/{t.name}' for t in MAPPER_OUTPUTS)
+        outputs = ','.join(f'{ns}/{t.name}' for ns in namespaces for t in MAPPER_OUTPUTS)
         waits += [f'wait_for_nodes:=[{RECORDER}]', f'wait_for_topics:=[{outputs}]']
     return sim_argv(params=args.sim_params or config_file('sim.yaml'), world=args.world,
                     seed=args.seed, rtf=args.real_time_factor,
@@ -296,7 +297,8 @@ def run_team(args: argparse.Namespace) -> int:
                                          str(args.record)], env=env))
     if args.view:
         group.start(ChildSpec('view', view_argv(args, BASE_NS), env=env))
-    group.start(ChildSpec('sim', [*sim_args(args), '-p', f'robots:={n}'], env=env, **respawn))
+    group.start(ChildSpec('sim', [*sim_args(args, tuple(f'/{r}' for r in names)), '-p',
+                                  f'robots:={n}'], env=env, **respawn))
     codes = group.wait(duration_s=args.duration, linger_s=TEAM_LINGER_S)
     print(f'csom launch: stopped ({", ".join(f"{k} {v}" for k, v in codes.items())})',
           flush=True)
