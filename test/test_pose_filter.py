@@ -332,6 +332,18 @@ def test_the_estimated_share_starts_from_the_prior_and_ignores_outliers() -> Non
     assert clean.gps_share() > 0.85
 
 
+@pytest.mark.parametrize('seed', [3, 7, 11])
+def test_rejected_fixes_make_no_pair_for_the_share(seed: int) -> None:
+    """A 20 m jump every 30th fix (13 of 400, each gated out): the share is that of the same
+    walk without them. A jump that paired with the fix before it put a capped square (5.6
+    m^2, some 100 times a white one) into the window, and three or four of those in a window of 100
+    pairs took the share from 0.95 to 0.8: an outlier made the receiver look white."""
+    jumped, _, _ = biased_walk(0.5, window=100, seed=seed, outliers=tuple(range(25, 400, 30)))
+    clean, _, _ = biased_walk(0.5, window=100, seed=seed)
+    assert jumped.counters().gps_rejected >= 13
+    assert jumped.gps_share() == pytest.approx(clean.gps_share(), abs=0.02)
+
+
 def test_without_the_window_the_share_is_the_prior_throughout() -> None:
     """`gps_share_window` 0 keeps the prior to the last fix, where the window
     estimates another share and so another path."""

@@ -71,8 +71,9 @@ transform (`map_from_odom`). The decisions:
   mean square over the last `gps_share_window` pairs (both axes; a mean, not a median, so that
   uniform and Gaussian noise alike give their variance, each square capped at the 1-dof gate
   of twice the reported variance) gives the white variance, and the share is 1 - white /
-  reported, within [0, 0.99]. The prior `gps_bias_share` holds until 20 pairs are in. A
-  rejected fix, a reset, or odometry that lost its reference ends a pair. With the window 0
+  reported, within [0, 0.99]. The prior `gps_bias_share` holds until 20 pairs are in. A fix
+  joins its pair to the window only once it is accepted: a rejected fix (an outlier), a
+  reset, or odometry that lost its reference makes no pair. With the window 0
   the share is `gps_bias_share` throughout, bit for bit; the default is 100 pairs (20 s at
   5 Hz; docs/decisions.md says why it is on).
 - Gating. Squared Mahalanobis distance of the innovation against the chi-square quantile of
@@ -561,10 +562,11 @@ class PoseFilter:
         # heading): the fix is then taken as white noise, its whole variance
         carried = self._propagate_without_odometry(stamp)
         estimating = self.params.gps_share_window > 0
-        if estimating:
-            self._pair_with(stamp, east, north, carried)
+        # this fix's pair with the last joins the share's window only once the fix is accepted
+        pair = self._pair_with(stamp, east, north, carried) if estimating else None
         known = carried and self._covariance[2][2] <= _HEADING_KNOWN
-        share = (self._estimated_share(r) if estimating else self._bias_share) if known else 0.0
+        share = (self._estimated_share(r, pair) if estimating else self._bias_share) if known \
+            else 0.0
         self._share_taken = share
         self._age_bias(stamp)
         rw = (r[0] * (1.0 - share), r[1] * (1.0 - share), r[2] * (1.0 - share))
@@ -628,6 +630,8 @@ class PoseFilter:
         self._covariance = rows if n == size else (
             [[*row, 0.0, 0.0] for row in rows] + [[0.0] * _N, [0.0] * _N])
         self._gps_run = None
+        if pair is not None:
+            self._white_sq.extend(pair)
         if estimating and carried:
             # a white difference is two draws of at most the reported variance: one beyond
             # the 1-dof gate of that is no white noise (an outlier the fix gate let through)
@@ -916,30 +920,37 @@ class PoseFilter:
         pm[4][3] += grow * b10
         pm[4][4] += grow * b11
 
-    def _pair_with(self, stamp: float, east: float, north: float, carried: bool) -> None:
+    def _pair_with(self, stamp: float, east: float, north: float,
+                   carried: bool) -> tuple[float, float] | None:
         """The white noise of this fix and the last: their difference less the odometry's
-        motion between them, squared per axis, into the share's window."""
+        motion between them, squared per axis (each capped), for the share's window; None
+        when they make no pair."""
         last, self._pair_from = self._pair_from, None
         if last is None or not carried:
-            return
+            return None
         t0, e0, n0, lx0, ly0, cap = last
         if stamp - t0 > _PAIR_GAP:
-            return
+            return None
         # the dead reckoning's motion since, turned from its frame into `map`
         turn = self._yaw - self._local_yaw
         c, s = math.cos(turn), math.sin(turn)
         lx, ly = self._local_x - lx0, self._local_y - ly0
-        self._white_sq.append(min(cap, ((east - e0) - (c * lx - s * ly)) ** 2))
-        self._white_sq.append(min(cap, ((north - n0) - (s * lx + c * ly)) ** 2))
+        return (min(cap, ((east - e0) - (c * lx - s * ly)) ** 2),
+                min(cap, ((north - n0) - (s * lx + c * ly)) ** 2))
 
-    def _estimated_share(self, r: tuple[float, float, float]) -> float:
+    def _estimated_share(self, r: tuple[float, float, float],
+                         pair: tuple[float, float] | None) -> float:
         """The bias's share of this fix's reported variance: 1 - white / reported, the white
-        variance half the window's mean squared difference; the prior `gps_bias_share` until
-        the window holds `_PAIRS_NEEDED` pairs."""
-        window = self._white_sq
-        if len(window) < 2 * min(_PAIRS_NEEDED, self.params.gps_share_window):
+        variance half the mean squared difference of the window with this fix's own pair in
+        it (it joins for good once the fix is accepted); the prior `gps_bias_share` until
+        that holds `_PAIRS_NEEDED` pairs."""
+        squares = list(self._white_sq)
+        if pair is not None:
+            squares.extend(pair)
+            del squares[:max(0, len(squares) - 2 * self.params.gps_share_window)]
+        if len(squares) < 2 * min(_PAIRS_NEEDED, self.params.gps_share_window):
             return self._bias_share
-        white = 0.5 * math.fsum(window) / len(window)
+        white = 0.5 * math.fsum(squares) / len(squares)
         share = 1.0 - white / (0.5 * (r[0] + r[2]))
         return min(_MAX_SHARE, max(0.0, share))
 
