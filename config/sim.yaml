@@ -85,6 +85,9 @@
     # and robot K enters the entrance no earlier than (K - 1) * start_delay s
     robots: 1
     start_delay: 5.0
+    # robots > 1: each tour ends with the way back to the entrance (what a robot found out of
+    # the radio's range then reaches the base; sim_bridge/team.py)
+    return_home: false
     # sim seconds to run (0 = no limit); shut down when the controller is done
     duration: 0.0
     exit_at_path_end: false

@@ -111,6 +111,8 @@ PARAMETERS: Final[tuple[ParamSpec, ...]] = (
            '(sim_bridge/team.py); 1 = the bare contract names', low=1, high=MAX_ROBOTS),
     _param('start_delay', START_DELAY_S, "s between two robots' earliest entries at the "
            'entrance (robots > 1)', low=0.0, high=3600.0),
+    _param('return_home', False, "robots > 1 on the path controller: each robot's tour ends "
+           'with the way back to the entrance (sim_bridge/team.py)'),
     _param('duration', 0.0, 'sim seconds to run (0 = no limit)', low=0.0, high=1e9),
     _param('exit_at_path_end', False, 'shut down when the controller is done'),
     _param('clock_every', 1, 'publish /clock every this many steps', low=1, high=1000),
@@ -189,8 +191,11 @@ class SimNode(Node):
             'camera': {'detection_range': detection_range},
         })
         self.robots = int(v['robots'])
+        if bool(v['return_home']) and self.robots == 1:
+            raise SimError('return_home ends the tours of a team: give robots > 1')
         self.sim = TeamSimulation(world, config, seed, robots=self.robots,
-                                  start_delay=float(v['start_delay']))
+                                  start_delay=float(v['start_delay']),
+                                  return_home=bool(v['return_home']))
         detections = contract.DETECTION_FORMS[str(v['detections'])]
         # each robot's relative topic and frame prefix: '' alone, 'robot_K/' in a team
         self.prefixes = [''] if self.robots == 1 else [

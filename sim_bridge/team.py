@@ -42,6 +42,11 @@ How they share the world (`robots` > 1):
   where two robots meet, the drive slides one along the other where there is room (x only,
   y only, as along a wall) or holds it until the other has passed; two that meet head on in
   a corridor too narrow for both hold each other until the run's duration ends.
+- **The way home** (`return_home`, off by default). Each tour ends with the way back to
+  the entrance, the shortest path made as the legs to the goals are, after the split (the
+  split weighs the tours without it). It is what a team over a radio that drops does: a
+  robot brings what it found back into range of the base (a SubT robot returned to its
+  comms node, or dropped one). A team of one is unchanged.
 
 Robots never talk here: no radio, no shared map. Those are csom_mapper's (docs/team.md).
 """
@@ -222,12 +227,13 @@ def best_split(start: Sequence[float], gap: Sequence[Sequence[float]], own: Sequ
 def plan_team_tours(spec: WorldSpec, robots: int, *, approach: float = 0.45,
                     clearance_margin: float = 0.06, resolution: float = 0.02,
                     face: float = 0.0, start_delay: float = START_DELAY_S,
-                    speed: float = 0.3) -> list[TeamTour]:
+                    speed: float = 0.3, return_home: bool = False) -> list[TeamTour]:
     """The world's goals split among `robots` tours by the rule of the module docstring
     (plan_tour's order cut into runs, or a better split of any shares), each leg as
     `plan_tour` makes it (a shortest path shortened by line of sight); the team's planned
     time counts robot k's entry delay, (k - 1) * `start_delay` s, at the path controller's
-    `speed` (m/s).
+    `speed` (m/s). With `return_home` each route ends back at the entrance (the split is
+    the same).
 
     WorldError when a goal cannot be reached or there are fewer goals than robots (a robot
     would have nothing to visit).
@@ -297,7 +303,8 @@ def plan_team_tours(spec: WorldSpec, robots: int, *, approach: float = 0.45,
     for share in shares:
         rounded = tuple(tour_route(gt, [goals[k] for k in share], [names[k] for k in share],
                                    inflate=inflate,
-                                   simplify=spec.robot_radius + clearance_margin / 2))
+                                   simplify=spec.robot_radius + clearance_margin / 2,
+                                   home=return_home))
         out.append(TeamTour(rounded, tuple(names[k] for k in share), _polyline_length(rounded)))
     return out
 
@@ -344,7 +351,7 @@ class TeamSimulation:
 
     def __init__(self, world: WorldSpec, config: SimConfig | None = None, seed: int = 0, *,
                  robots: int = 1, start_delay: float = START_DELAY_S,
-                 tours: Sequence[TeamTour] | None = None) -> None:
+                 tours: Sequence[TeamTour] | None = None, return_home: bool = False) -> None:
         self.world = world
         self.config = config = config or SimConfig()
         self.seed = int(seed)
@@ -367,7 +374,8 @@ class TeamSimulation:
             return
         if config.controller == 'path':
             self.tours = list(tours) if tours is not None else plan_team_tours(
-                world, n, face=tour_face(world), start_delay=start_delay, speed=config.speed)
+                world, n, face=tour_face(world), start_delay=start_delay, speed=config.speed,
+                return_home=return_home)
             if len(self.tours) != n:
                 raise SimConfigError(f'{len(self.tours)} tours for {n} robots')
         self.physics = physics = PhysicsWorld(world, robot_radius=config.robot.radius)

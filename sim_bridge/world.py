@@ -328,14 +328,17 @@ def plan_tour(spec: WorldSpec, *, approach: float = 0.45, clearance_margin: floa
 
 
 def tour_route(gt: GroundTruth, goals: Sequence[tuple[Vec2, ...]], names: Sequence[str], *,
-               inflate: float, simplify: float) -> list[Vec2]:
+               inflate: float, simplify: float, home: bool = False) -> list[Vec2]:
     """The route from the entrance through `goals` in their order: to each goal's first point
     the shortest path with `inflate` clearance, shortened by line of sight with `simplify`,
-    then the goal's own leg; rounded to the millimetre. WorldError naming a goal that cannot
-    be approached."""
-    route: list[Vec2] = [gt.world.entrance]
-    here = gt.world.entrance
-    for goal, name in zip(goals, names, strict=True):
+    then the goal's own leg; with `home`, the way back to the entrance after the last, made
+    the same way; rounded to the millimetre. WorldError naming a goal that cannot be
+    approached."""
+    entrance = gt.world.entrance
+    route: list[Vec2] = [entrance]
+    here = entrance
+    stops = [*zip(goals, names, strict=True), *([((entrance,), 'the entrance')] if home else [])]
+    for goal, name in stops:
         leg = gt.shortest_path(here, goal[0], inflate=inflate)
         if not leg:
             raise WorldError(f'{name} cannot be approached with robot clearance')

@@ -77,7 +77,8 @@ def test_a_rendezvous_brings_every_person_to_the_base_at_contact() -> None:
 
 
 @pytest.mark.parametrize(('argv', 'match'), [
-    (['--comms', 'dropout'], '--comms is the link of a team: give --robots N too'),
+    (['--comms', 'dropout'], '--comms is for a team: give --robots N too'),
+    (['--return-home'], '--return-home is for a team: give --robots N too'),
     (['--robots', '0'], '--robots:'),
     (['--robots', '9'], '--robots:'),
     (['--robots', '2', '--methods', 'gng'], 'not with --methods'),
@@ -104,7 +105,7 @@ def test_the_command_line_writes_the_team_table_and_its_json(
     assert cli.main(['eval', '--scenario', 'paper', '--seeds', '0', '--gps-noise', '0.3',
                      '--robots', '2', '--jobs', '1', '--json', '--out', str(out)]) == 0
     line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert line['team'] == {'robots': 2, 'comms': 'perfect'}
+    assert line['team'] == {'robots': 2, 'comms': 'perfect', 'return_home': False}
     assert list(line['methods']) == list(TEAM_METHODS)
     assert list(line['methods']['team']) == list(TEAM_METRICS)
     document = json.loads((out / 'results.json').read_text(encoding='utf-8'))
@@ -125,3 +126,14 @@ def test_without_the_merge_a_base_reports_only_what_reached_it() -> None:
     assert side['recall'] == team['recall'] < 1.0
     assert round(side['recall'] * result.info['true_victims']) < on_board
     assert result.info['relay'].get('no_link', 0) > 0
+
+
+def test_robots_that_come_home_bring_their_persons_to_the_base() -> None:
+    """The same dropout run with each tour ending back at the entrance: what the robots
+    found out of range reaches the base when they come back into it, every person once."""
+    away = evaluate_team_seed(OPTIONS, TeamOptions(2, 'dropout'), 0)
+    home = evaluate_team_seed(OPTIONS, TeamOptions(2, 'dropout', return_home=True), 0)
+    assert away.methods['team']['recall'] < 1.0
+    assert home.methods['team']['recall'] == 1.0
+    assert home.methods['team']['duplicate_reports'] == 1.0
+    assert home.info['relay'].get('no_link', 0) > 0  # the link did drop on the way

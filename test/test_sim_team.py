@@ -173,6 +173,20 @@ def test_the_goals_are_shared_out_each_visited_by_exactly_one_robot(
         plan_team_tours(small, len(names) + 1)
 
 
+def test_the_way_home_ends_each_tour_at_the_entrance(small: WorldSpec) -> None:
+    """`return_home`: the same shares, each route the tour without it and then a way back
+    that ends at the entrance and runs through no wall."""
+    away = plan_team_tours(small, 2)
+    home = plan_team_tours(small, 2, return_home=True)
+    gt = GroundTruth(small, resolution=0.02)
+    for a, h in zip(away, home, strict=True):
+        assert h.goals == a.goals
+        assert h.route[:len(a.route)] == a.route and h.route[-1] == small.entrance
+        assert h.length > a.length
+        for p, q in itertools.pairwise(h.route[len(a.route) - 1:]):
+            assert not gt.through_wall(p, q)
+
+
 def test_each_robot_drives_its_tour_to_its_end(team_run: Path, small: WorldSpec) -> None:
     """Both tours end (the run ends at the last one), each robot's true path comes within
     the approach distance of every victim in its share, and of none of the other's."""

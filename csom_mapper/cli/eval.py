@@ -211,6 +211,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the team's link with --robots (default perfect): dropout (range "
                              'through walls with losses) or rendezvous (no link until the last '
                              '10 %% of the run)')
+    parser.add_argument('--return-home', action='store_true',
+                        help='with --robots: each robot\'s tour ends with the way back to the '
+                             'entrance, bringing what it found back into range of the base '
+                             '(for --comms dropout)')
     parser.add_argument('--sweep', default=None, metavar='NAME=L1,L2,...',
                         help=f'evaluate at each level of one option, same seeds: NAME is '
                              f'{" or ".join(SWEEP_PARAMS)} (e.g. gps_noise=0.1,0.3,0.5,1.0); '
@@ -409,8 +413,10 @@ def _team_options(args: argparse.Namespace, bags: list[Path] | None) -> TeamOpti
     """The team of --robots and --comms (None without --robots); EvalError for a team with
     --bags, --sweep, --methods or another controller than the tour, or --comms alone."""
     if args.robots is None:
-        if args.comms is not None:
-            raise EvalError('--comms is the link of a team: give --robots N too')
+        for given, name in ((args.comms is not None, '--comms'),
+                            (args.return_home, '--return-home')):
+            if given:
+                raise EvalError(f'{name} is for a team: give --robots N too')
         return None
     for given, name in ((bags, '--bags'), (args.sweep, '--sweep'), (args.methods, '--methods')):
         if given:
@@ -420,7 +426,8 @@ def _team_options(args: argparse.Namespace, bags: list[Path] | None) -> TeamOpti
         raise EvalError(f'--robots drives each robot on its share of the scripted tour: not '
                         f'with --controller {args.controller} (a team explores nothing yet)')
     try:
-        return TeamOptions(robots=args.robots, comms=args.comms or 'perfect')
+        return TeamOptions(robots=args.robots, comms=args.comms or 'perfect',
+                           return_home=args.return_home)
     except ValueError as exc:  # SimConfigError of a robot count the sim refuses
         raise EvalError(f'--robots: {exc}') from None
 
@@ -436,10 +443,13 @@ def _run_team(args: argparse.Namespace, options: EvalOptions, team: TeamOptions,
         return 1
     summary = summarise(results, methods=TEAM_METHODS, metrics=TEAM_METRICS)
     title = (f'csom eval: scenario {options.scenario}, seeds {seeds_text} ({len(seeds)} runs), '
-             f'{team.robots} robots, comms {team.comms}, at the base; mean ± std over the runs')
+             f'{team.robots} robots, comms {team.comms}'
+             f'{", tours back to the entrance" if team.return_home else ""}, at the base; '
+             'mean ± std over the runs')
     document = results_document(options, seeds, results, methods=TEAM_METHODS,
                                 metrics=TEAM_METRICS)
-    document['team'] = {'robots': team.robots, 'comms': team.comms}
+    document['team'] = {'robots': team.robots, 'comms': team.comms,
+                        'return_home': team.return_home}
     document['options']['methods'] = list(TEAM_METHODS)  # what ran, not the one-robot set
     line = summary_json(options.scenario, seeds, summary)
     line['team'] = document['team']

@@ -153,6 +153,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='seconds between two robots\' earliest entries at the entrance '
                         f'(default {d.start_delay:g}); a robot also waits for the entrance '
                         'to be clear')
+    parser.add_argument('--return-home', action='store_true',
+                        help='with --robots N > 1: each tour ends with the way back to the '
+                        'entrance (sim_bridge/team.py)')
     parser.add_argument('--quiet', action='store_true', help='no progress line')
 
 
@@ -182,7 +185,8 @@ def options_from_args(args: argparse.Namespace) -> SimulateOptions:
         stop_at_path_end=args.stop_at_path_end, clock_every=args.clock_every,
         detections=getattr(args, 'detections', SimulateOptions().detections),
         robots=getattr(args, 'robots', 1),
-        start_delay=getattr(args, 'start_delay', SimulateOptions().start_delay))
+        start_delay=getattr(args, 'start_delay', SimulateOptions().start_delay),
+        return_home=getattr(args, 'return_home', False))
 
 
 def default_out(world: str, seed: int) -> Path:

@@ -120,10 +120,12 @@ _RELAY_SEED: Final = 7919
 
 @dataclass(frozen=True, slots=True)
 class TeamOptions:
-    """How many robots and which link (`COMMS`)."""
+    """How many robots, which link (`COMMS`), and whether each tour ends with the way back
+    to the entrance (`return_home`: sim_bridge/team.py)."""
 
     robots: int = 2
     comms: str = 'perfect'
+    return_home: bool = False
 
     def __post_init__(self) -> None:
         check_robots(self.robots)
@@ -266,8 +268,8 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
                 sent_bytes[k] += len(packet)
                 relay.send(now, robot, packet)
 
-    with TeamSimulation(world, config, seed, robots=team.robots,
-                        start_delay=START_DELAY_S) as sim:
+    with TeamSimulation(world, config, seed, robots=team.robots, start_delay=START_DELAY_S,
+                        return_home=team.return_home) as sim:
         planned = min(_planned_length(sim, config.speed), options.duration)
         relay = Relay(link_model(team.comms, planned, names), seed=seed * 1000 + _RELAY_SEED,
                       position=where, base=entrance, walls=walls)

@@ -124,6 +124,7 @@ class SimulateOptions:
     detections: str = 'pointcloud'  # the form of victim/detections (contract.DETECTION_FORMS)
     robots: int = 1  # robots in the world (sim_bridge.team); each under robot_K/ when > 1
     start_delay: float = START_DELAY_S  # s between two robots' earliest entries
+    return_home: bool = False  # a team's tours end back at the entrance (sim_bridge.team)
     extra: dict[str, Any] = field(default_factory=dict)  # more SimConfig.from_mapping values
 
     def sim_config(self) -> SimConfig:
@@ -234,6 +235,9 @@ def simulate(out: str | Path, options: SimulateOptions, *,
         world = load_world(world_path)
     config = options.sim_config()
     check_robots(options.robots)
+    if options.return_home and options.robots == 1:
+        raise SimConfigError('return_home ends the tours of a team: give robots > 1 (one '
+                             "robot's tour is the world's own path)")
     if options.robots != 1 and options.controller == 'frontier':
         raise SimConfigError("controller 'frontier' drives one robot (a team's allocation of "
                              'frontiers is not built); use --robots 1')
@@ -339,7 +343,7 @@ def _run_info(options: SimulateOptions, world: WorldSpec, config: SimConfig, *, 
 def _options_json(options: SimulateOptions) -> dict[str, Any]:
     """run.json's options: all but `extra`, and the team's only for a team (so a run of one
     robot's run.json is what it was before teams)."""
-    team = () if options.robots != 1 else ('robots', 'start_delay')
+    team = () if options.robots != 1 else ('robots', 'start_delay', 'return_home')
     return _jsonable({k: v for k, v in asdict(options).items()
                       if k != 'extra' and k not in team})
 
@@ -369,7 +373,8 @@ def _simulate_team(out: Path, options: SimulateOptions, world: WorldSpec, config
     wall0 = time.perf_counter()
     specs = recorded(config, options.detections)
     with TeamSimulation(world, config, options.seed, robots=n,
-                        start_delay=options.start_delay) as team, \
+                        start_delay=options.start_delay,
+                        return_home=options.return_home) as team, \
             BagWriter(bag_path, storage=options.storage, typestore=store) as bag:
         serialize = store.serialize_cdr
         names: list[dict[str, tuple[str, str]]] = [{} for _ in range(n)]
