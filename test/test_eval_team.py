@@ -116,10 +116,16 @@ def test_the_command_line_writes_the_team_table_and_its_json(
     assert 'duplicate_reports' in table.splitlines()[2]
 
 
-def test_without_the_merge_a_base_reports_only_what_reached_it() -> None:
+@pytest.fixture(scope='module')
+def dropout() -> SeedResult:
+    """Seed 0, two robots, the dropout link, the tours as they are (no way home)."""
+    return evaluate_team_seed(OPTIONS, TeamOptions(2, 'dropout'), 0)
+
+
+def test_without_the_merge_a_base_reports_only_what_reached_it(dropout: SeedResult) -> None:
     """Over the dropout link robot 1's last persons never reach the base: the team map and
     the unmerged mirrors hold the same persons, fewer than the robots found on board."""
-    result = evaluate_team_seed(OPTIONS, TeamOptions(2, 'dropout'), 0)
+    result = dropout
     team, side = result.methods['team'], result.methods['team-no-merge']
     on_board = sum(result.info['robot_victims'])
     assert team['recall'] is not None and side['recall'] is not None
@@ -128,12 +134,11 @@ def test_without_the_merge_a_base_reports_only_what_reached_it() -> None:
     assert result.info['relay'].get('no_link', 0) > 0
 
 
-def test_robots_that_come_home_bring_their_persons_to_the_base() -> None:
+def test_robots_that_come_home_bring_their_persons_to_the_base(dropout: SeedResult) -> None:
     """The same dropout run with each tour ending back at the entrance: what the robots
     found out of range reaches the base when they come back into it, every person once."""
-    away = evaluate_team_seed(OPTIONS, TeamOptions(2, 'dropout'), 0)
     home = evaluate_team_seed(OPTIONS, TeamOptions(2, 'dropout', return_home=True), 0)
-    assert away.methods['team']['recall'] < 1.0
+    assert dropout.methods['team']['recall'] < 1.0
     assert home.methods['team']['recall'] == 1.0
     assert home.methods['team']['duplicate_reports'] == 1.0
     assert home.info['relay'].get('no_link', 0) > 0  # the link did drop on the way
