@@ -46,7 +46,7 @@ How they share the world (`robots` > 1):
   the entrance, the shortest path made as the legs to the goals are, after the split (the
   split weighs the tours without it). It is what a team over a radio that drops does: a
   robot brings what it found back into range of the base (a SubT robot returned to its
-  comms node, or dropped one). A team of one is unchanged.
+  comms node, or dropped one). A team of one refuses it: its tour is the world's own path.
 
 Robots never talk here: no radio, no shared map. Those are csom_mapper's (docs/team.md).
 """
@@ -358,6 +358,9 @@ class TeamSimulation:
         self.n = n = check_robots(robots)
         if not (math.isfinite(start_delay) and start_delay >= 0.0):
             raise SimConfigError(f'start_delay must be a number >= 0 (s), got {start_delay!r}')
+        if return_home and n == 1:
+            raise SimConfigError('return_home ends the tours of a team: give robots > 1 (one '
+                                 "robot's tour is the world's own path)")
         self.dt_ns = config.dt_ns
         self.dt = config.dt_ns / NS_PER_S
         self.step_count = 0

@@ -79,6 +79,7 @@ def test_a_rendezvous_brings_every_person_to_the_base_at_contact() -> None:
 @pytest.mark.parametrize(('argv', 'match'), [
     (['--comms', 'dropout'], '--comms is for a team: give --robots N too'),
     (['--return-home'], '--return-home is for a team: give --robots N too'),
+    (['--robots', '1', '--return-home'], '--return-home ends the tours of a team'),
     (['--robots', '0'], '--robots:'),
     (['--robots', '9'], '--robots:'),
     (['--robots', '2', '--methods', 'gng'], 'not with --methods'),

@@ -185,6 +185,8 @@ def test_the_way_home_ends_each_tour_at_the_entrance(small: WorldSpec) -> None:
         assert h.length > a.length
         for p, q in itertools.pairwise(h.route[len(a.route) - 1:]):
             assert not gt.through_wall(p, q)
+    with pytest.raises(SimConfigError, match='return_home ends the tours of a team'):
+        TeamSimulation(small, robots=1, return_home=True)
 
 
 def test_each_robot_drives_its_tour_to_its_end(team_run: Path, small: WorldSpec) -> None:

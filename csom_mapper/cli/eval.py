@@ -428,6 +428,8 @@ def _team_options(args: argparse.Namespace, bags: list[Path] | None) -> TeamOpti
     try:
         return TeamOptions(robots=args.robots, comms=args.comms or 'perfect',
                            return_home=args.return_home)
+    except EvalError:
+        raise
     except ValueError as exc:  # SimConfigError of a robot count the sim refuses
         raise EvalError(f'--robots: {exc}') from None
 

@@ -129,6 +129,8 @@ class TeamOptions:
 
     def __post_init__(self) -> None:
         check_robots(self.robots)
+        if self.return_home and self.robots == 1:
+            raise EvalError('--return-home ends the tours of a team: give --robots 2 or more')
         if self.comms not in COMMS:
             raise EvalError(f'comms {self.comms!r}: use one of {", ".join(COMMS)}')
 
