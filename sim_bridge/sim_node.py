@@ -191,8 +191,6 @@ class SimNode(Node):
             'camera': {'detection_range': detection_range},
         })
         self.robots = int(v['robots'])
-        if bool(v['return_home']) and self.robots == 1:
-            raise SimError('return_home ends the tours of a team: give robots > 1')
         self.sim = TeamSimulation(world, config, seed, robots=self.robots,
                                   start_delay=float(v['start_delay']),
                                   return_home=bool(v['return_home']))

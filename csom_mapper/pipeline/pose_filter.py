@@ -167,6 +167,7 @@ transform (`map_from_odom`). The decisions:
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 from collections.abc import Sequence
@@ -944,13 +945,15 @@ class PoseFilter:
         variance half the mean squared difference of the window with this fix's own pair in
         it (it joins for good once the fix is accepted); the prior `gps_bias_share` until
         that holds `_PAIRS_NEEDED` pairs."""
-        squares = list(self._white_sq)
-        if pair is not None:
-            squares.extend(pair)
-            del squares[:max(0, len(squares) - 2 * self.params.gps_share_window)]
-        if len(squares) < 2 * min(_PAIRS_NEEDED, self.params.gps_share_window):
+        window = self._white_sq
+        joined = () if pair is None else pair
+        # the squares the window would hold with the pair in: its oldest ones pushed out
+        dropped = max(0, len(window) + len(joined) - 2 * self.params.gps_share_window)
+        n = len(window) - dropped + len(joined)
+        if n < 2 * min(_PAIRS_NEEDED, self.params.gps_share_window):
             return self._bias_share
-        white = 0.5 * math.fsum(squares) / len(squares)
+        white = 0.5 * math.fsum(itertools.chain(itertools.islice(window, dropped, None),
+                                                joined)) / n
         share = 1.0 - white / (0.5 * (r[0] + r[2]))
         return min(_MAX_SHARE, max(0.0, share))
 
