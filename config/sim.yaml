@@ -91,7 +91,8 @@
     # sim seconds to run (0 = no limit); shut down when the controller is done
     duration: 0.0
     exit_at_path_end: false
-    # hold sim time until every sensor topic has a subscriber
+    # hold sim time until the GPS, IR and detection topics have a subscriber and every other
+    # sensor topic a subscriber is seen on (odometry, IMU) has its match
     wait_for_subscribers: false
     # and until each of these nodes subscribes to every sensor topic (csom launch --record
     # sets it, so the bag starts with the first message); unset = none

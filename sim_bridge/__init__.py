@@ -13,3 +13,9 @@ Modules (imported on demand, so `import sim_bridge` stays cheap):
   sim           Simulation, SimConfig, SensorFrame, with_rates, with_gps_faults
   errors        SimError, WorldError, SimConfigError
 """
+
+from typing import Final
+
+#: What sim_node logs when its held time starts (every awaited subscriber is there): `csom
+#: launch` counts --duration from this line (csom_mapper/cli/process_group.py, ready_line).
+TIME_STARTS_LOG: Final = 'every sensor topic has its subscribers: starting'

@@ -36,6 +36,7 @@ from msg_defs import contract
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.transforms import build_transform, static_transforms
 from msg_defs.types import RclpyTypes
+from sim_bridge import TIME_STARTS_LOG
 from sim_bridge.errors import SimError
 from sim_bridge.gps_faults import FAULT_FIELDS, GPS_FAULT_PRESETS
 from sim_bridge.imu_faults import IMU_FAULT_FIELDS, IMU_FAULT_PRESETS, IMU_FAULT_SPECS
@@ -117,7 +118,8 @@ PARAMETERS: Final[tuple[ParamSpec, ...]] = (
     _param('exit_at_path_end', False, 'shut down when the controller is done'),
     _param('clock_every', 1, 'publish /clock every this many steps', low=1, high=1000),
     _param('wait_for_subscribers', False, 'hold time still until the GPS, IR and detection '
-           'topics have a subscriber (so a mapper started alongside misses nothing)'),
+           'topics have a subscriber, and every other sensor topic a subscriber is seen on '
+           'has its match (so a mapper started alongside misses nothing)'),
     _param('wait_for_nodes', None, 'hold time still until each of these nodes (a name, or '
            "/namespace/name) subscribes to every sensor topic, e.g. ['bag_record'] so a "
            'recording starts with the first message; they do not count for '
@@ -316,7 +318,7 @@ class SimNode(Node):
             return False
         self._holding = False
         self._t0 = time.monotonic()
-        self.get_logger().info('every sensor topic has its subscribers: starting')
+        self.get_logger().info(TIME_STARTS_LOG)
         return True
 
     def missing_subscribers(self) -> list[str]:
@@ -331,10 +333,13 @@ class SimNode(Node):
             missing += [f'{n} on {name}' for n in self.wait_for_nodes if n not in present]
             bare = name.split('/', 1)[1] if name.startswith('robot_') else name
             others = self.wait_for_subscribers and bare in _ALWAYS_READ
+            # another topic a subscriber already reads (a fused mapper's odometry and IMU,
+            # subscribed before its fix: csom_mapper/ros/mapper_node.py) is matched first too
+            listed = self.wait_for_subscribers and len(infos) > len(named)
             if others and len(infos) == len(named):
                 missing.append(f'a subscriber on {name}')
             # the graph may list a subscription before the publisher has matched it
-            elif pub.get_subscription_count() < len(named) + int(others):
+            elif pub.get_subscription_count() < len(named) + int(others or listed):
                 missing.append(f'a match on {name}')
         for topic in self.wait_for_topics:  # another node's topics: its subscribers only
             present = {self._waited_node(i.node_namespace, i.node_name)

@@ -20,6 +20,7 @@ pytestmark = pytest.mark.ros
 CSOM = str(Path(sys.executable).with_name('csom'))
 NS = '/mapcli'
 WAIT = ['--timeout', '20']  # discovery on a loaded machine; a missing node is tested apart
+NOBODY_WAIT = '5'  # how long the missing node is waited for (the commands' default)
 
 
 def _walk_and_victim() -> ConstructiveSOM:
@@ -99,14 +100,16 @@ def test_no_node_answering_is_one_line_and_exit_2(
         mapper: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A namespace without a mapper, a node that is not there: one line each naming what is
     there, exit 2 (the console script once, in-process once)."""
-    run = subprocess.run([CSOM, 'map', 'summary', '-n', '/nobody', '--timeout', '3'],
+    # Longer than Fast DDS's 3 s heartbeat period, after which a lost discovery sample is
+    # sent again: within 3 s a busy machine may not have heard of the mapper yet.
+    run = subprocess.run([CSOM, 'map', 'summary', '-n', '/nobody', '--timeout', NOBODY_WAIT],
                          env=ros_env(), text=True, capture_output=True, timeout=60, check=False)
     assert run.returncode == 2, run.stdout + run.stderr
     assert run.stdout == '' and len(run.stderr.splitlines()) == 1, run.stderr
-    assert 'no service /nobody/csom/get_graph within 3 s' in run.stderr, run.stderr
+    assert f'no service /nobody/csom/get_graph within {NOBODY_WAIT} s' in run.stderr, run.stderr
     assert f'mappers seen in namespaces: {NS}' in run.stderr, run.stderr
 
-    assert main(['param', 'get', '/nobody', 'x', '--timeout', '3']) == 2
+    assert main(['param', 'get', '/nobody', 'x', '--timeout', NOBODY_WAIT]) == 2
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1 and 'no node /nobody answers' in err, err
     assert f'{NS}/mapper_node' in err, err

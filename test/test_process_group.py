@@ -47,6 +47,34 @@ def test_duration_ends_the_group() -> None:
     assert group.output('sleeper')[0] == 'ready'
 
 
+LATE_CLOCK = [sys.executable, '-c',
+              'import time\nprint("starting", flush=True)\ntime.sleep(1.5)\n'
+              'print("the clock runs", flush=True)\ntime.sleep(60)\n']
+
+
+def test_the_duration_counts_from_the_ready_line() -> None:
+    """A child with a ready_line: its 1.5 s start-up is not taken from a 1 s duration."""
+    out = io.StringIO()
+    group = ProcessGroup(out=out, grace_s=5.0)
+    t0 = time.monotonic()
+    group.start(ChildSpec('sim', LATE_CLOCK, ready_line='the clock runs'))
+    codes = group.wait(duration_s=1.0)
+    assert time.monotonic() - t0 >= 2.5  # 1.5 s to the line, then the whole second
+    assert codes['sim'] == -2  # SIGINT, no handler
+    assert '[launch] sim ready after ' in out.getvalue()
+
+
+def test_a_child_never_ready_gets_its_duration_after_ready_within() -> None:
+    """No ready line ever: the duration counts from ready_within_s on, and a line says so."""
+    out = io.StringIO()
+    group = ProcessGroup(out=out, grace_s=5.0)
+    t0 = time.monotonic()
+    group.start(ChildSpec('sim', LATE_CLOCK, ready_line='never printed'))
+    group.wait(duration_s=0.5, ready_within_s=1.0)
+    assert 1.5 <= time.monotonic() - t0 < 30.0
+    assert '[launch] sim not ready after 1 s; stopping in 0.5 s' in out.getvalue()
+
+
 def test_a_child_that_ignores_sigint_is_terminated() -> None:
     """A stuck child does not hang the group: SIGTERM follows after the grace period."""
     stubborn = [sys.executable, '-c',

@@ -244,12 +244,14 @@ def test_without_csom_msgs_a_command_goes_as_menu_feedback(mapper: TestClient,
 
 def test_no_mapper_answering_is_one_line_and_exit_2(mapper: TestClient) -> None:
     """The console script against a namespace without a mapper: one line, exit 2."""
-    run = subprocess.run([CSOM, 'victim', 'confirm', '4', '-n', '/nobody', '--timeout', '3'],
+    # 5 s: longer than Fast DDS's 3 s heartbeat period, after which a lost discovery sample
+    # is sent again (within 3 s a busy machine may not have heard of the mapper yet)
+    run = subprocess.run([CSOM, 'victim', 'confirm', '4', '-n', '/nobody', '--timeout', '5'],
                          env=ros_env(), text=True, capture_output=True, timeout=60,
                          check=False)
     assert run.returncode == 2, run.stdout + run.stderr
     assert run.stdout == '' and len(run.stderr.splitlines()) == 1, run.stderr
-    assert 'no service /nobody/csom/get_graph within 3 s' in run.stderr
+    assert 'no service /nobody/csom/get_graph within 5 s' in run.stderr
     assert f'mappers seen in namespaces: {NS}' in run.stderr
 
 

@@ -11,7 +11,9 @@ and has to be terminated, is named and the launch exits 1. A full ROS install ca
 
 Sim time is held until the mapper subscribes (wait_for_subscribers) and, with --record,
 until bag_record subscribes to every sensor topic (wait_for_nodes), so the bag holds every
-message the mapper gets and `csom replay` of it builds the live map. At the end the map
+message the mapper gets and `csom replay` of it builds the live map. `--duration` counts
+from then (the sim's line that its time starts), so a busy machine's slow start-up does not
+shorten the run. At the end the map
 the mapper saved is summarised and drawn: OUT/map.json, map.geojson, map.png. With --view,
 `csom view` runs beside the nodes (its first line gives the page's URL) and stops with them.
 """
@@ -40,6 +42,7 @@ from csom_mapper.formats.mapfile import load_som
 from csom_mapper.formats.plotting import save_map_figure
 from csom_mapper.ros.ros_env import find_executable, isolated_ros_env
 from msg_defs import contract
+from sim_bridge import TIME_STARTS_LOG
 from sim_bridge.errors import SimConfigError, SimError
 from sim_bridge.team import check_robots, robot_name
 from sim_bridge.world import load_world
@@ -89,7 +92,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--real-time-factor', type=float, default=1.0,
                         help='sim speed: 1 = real time, 0 = as fast as possible')
     parser.add_argument('--duration', type=float, default=None,
-                        help='wall seconds to run (default: until Ctrl-C or a node ends)')
+                        help="wall seconds to run once the sim's time starts (its subscribers "
+                        'are there), not counting start-up (default: until Ctrl-C or a node '
+                        'ends)')
     parser.add_argument('--continue', dest='keep_going', action='store_true',
                         help='keep the sim running after the end of the scripted path '
                         '(default: stop there, as csom demo does)')
@@ -226,7 +231,7 @@ def run(args: argparse.Namespace) -> int:
                                          str(args.record)], env=env))
     if args.view:  # before the sim, so the page sees the map from its first node
         group.start(ChildSpec('view', view_argv(args), env=env))
-    group.start(ChildSpec('sim', sim_args(args), env=env, **respawn))
+    group.start(ChildSpec('sim', sim_args(args), env=env, ready_line=TIME_STARTS_LOG, **respawn))
     codes = group.wait(duration_s=args.duration)
     print(f'csom launch: stopped ({", ".join(f"{k} {v}" for k, v in codes.items())})',
           flush=True)
@@ -298,7 +303,8 @@ def run_team(args: argparse.Namespace) -> int:
     if args.view:
         group.start(ChildSpec('view', view_argv(args, BASE_NS), env=env))
     group.start(ChildSpec('sim', [*sim_args(args, tuple(f'/{r}' for r in names)), '-p',
-                                  f'robots:={n}'], env=env, **respawn))
+                                  f'robots:={n}'], env=env, ready_line=TIME_STARTS_LOG,
+                          **respawn))
     codes = group.wait(duration_s=args.duration, linger_s=TEAM_LINGER_S)
     print(f'csom launch: stopped ({", ".join(f"{k} {v}" for k, v in codes.items())})',
           flush=True)

@@ -52,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run one action; the exit codes are the module docstring's."""
     # Imported here: rclpy loads only when a node is asked, not for `csom --help`.
-    from csom_mapper.ros.param_client import ParamClient, UnknownParameter
+    from csom_mapper.ros.param_client import ParamClient, UnknownParameter, nodes_seen
     from csom_mapper.ros.service_client import GraphClient, NoAnswer  # rclpy too
 
     domain = join_user_graph(args.domain_id)
@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             return _act(params, args)
         except NoAnswer as exc:
-            nodes = client.node_names()
+            nodes = nodes_seen(client)
             seen = f'nodes seen: {", ".join(nodes)}' if nodes else 'no node seen'
             print(f'csom param: {exc} (ROS_DOMAIN_ID {domain}; {seen})', file=sys.stderr)
             return 2

@@ -4,6 +4,12 @@
 nodes run as their real console scripts, each line of their output prefixed with the
 node name, and when one of them ends (or the duration is over, or the user presses
 Ctrl-C) every other one is asked to stop with SIGINT, then SIGTERM, then SIGKILL.
+
+A duration counts from when the children are ready, not from their start: a child with a
+`ready_line` is ready when it first prints a line holding it (the sim, once its clock
+runs), so the seconds a busy machine spends importing and discovering are not taken from
+the run. A child that never prints it cannot hold the group forever: after
+READY_WITHIN_S the duration counts from then on, and a line says so.
 """
 
 from __future__ import annotations
@@ -18,7 +24,10 @@ import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TextIO
+from typing import Final, TextIO
+
+#: Wall seconds a group waits for its children's ready lines before its duration counts anyway.
+READY_WITHIN_S: Final = 60.0
 
 
 def _die_with_parent() -> None:
@@ -49,6 +58,9 @@ class ChildSpec:
     # again after respawn_delay_s, and its end does not end the group; exit 0 is a chosen end
     respawn: bool = False
     respawn_delay_s: float = 2.0
+    # a duration counts from the first line holding this text (module docstring); None: ready
+    # when started
+    ready_line: str | None = None
 
 
 @dataclass
@@ -61,6 +73,7 @@ class _Child:
     forced: str | None = None  # the signal that had to follow SIGINT, if any
     died_at: float | None = None  # monotonic time it died, awaiting its respawn
     respawns: int = 0
+    ready_at: float | None = None  # monotonic time it first printed its ready_line
 
 
 class ProcessGroup:
@@ -74,9 +87,12 @@ class ProcessGroup:
         self._children: list[_Child] = []
         self._lock = threading.Lock()
         self._stopping = False
+        self._first_start: float | None = None  # monotonic time the first child started
 
     def start(self, spec: ChildSpec) -> subprocess.Popen[str]:
         """Start one child in its own process group, so a terminal's Ctrl-C reaches us first."""
+        if self._first_start is None:
+            self._first_start = time.monotonic()
         child = _Child(spec, self._spawn(spec), threading.Thread(target=lambda: None))
         self._read(child)
         self._children.append(child)
@@ -126,8 +142,11 @@ class ProcessGroup:
 
     def _pump(self, child: _Child, proc: subprocess.Popen[str]) -> None:
         assert proc.stdout is not None
+        ready = child.spec.ready_line
         for line in proc.stdout:
             text = line.rstrip('\n')
+            if ready is not None and child.ready_at is None and ready in text:
+                child.ready_at = time.monotonic()
             child.lines.append(text)
             del child.lines[:-self._keep]
             with self._lock:
@@ -152,14 +171,16 @@ class ProcessGroup:
         return {c.spec.name: c.forced for c in self._children if c.forced}
 
     def wait(self, *, duration_s: float | None = None, poll_s: float = 0.1,
-             linger_s: float = 0.0) -> dict[str, int]:
+             linger_s: float = 0.0, ready_within_s: float = READY_WITHIN_S) -> dict[str, int]:
         """Run until a required child ends, the duration is over or SIGINT/SIGTERM; then stop all
         (`linger_s` after a required child ended, unless a signal comes: a team's last deltas
-        reach the base after the sim's end).
+        reach the base after the sim's end). The duration counts from when every child is
+        ready, or from `ready_within_s` on if one is not by then (module docstring).
 
         Returns each child's exit code by name.
         """
-        deadline = None if duration_s is None else time.monotonic() + duration_s
+        started = time.monotonic()
+        deadline = None
         stop = threading.Event()
         old = {}
         if threading.current_thread() is threading.main_thread():
@@ -173,6 +194,8 @@ class ProcessGroup:
                        for c in self._children):
                     stop.wait(linger_s)
                     break
+                if duration_s is not None and deadline is None:
+                    deadline = self._deadline(duration_s, started, ready_within_s)
                 if deadline is not None and time.monotonic() >= deadline:
                     break
                 stop.wait(poll_s)
@@ -182,6 +205,26 @@ class ProcessGroup:
                 signal.signal(sig, handler)
         return {c.spec.name: c.returncode if c.returncode is not None else -1
                 for c in self._children}
+
+    def _deadline(self, duration_s: float, started: float, ready_within_s: float) -> float | None:
+        """When the duration ends: `duration_s` after the last child became ready; None while
+        one is not yet, until `ready_within_s` after `started` (then from now, said once)."""
+        waited = [c for c in self._children if c.spec.ready_line is not None]
+        late = [c.spec.name for c in waited if c.ready_at is None]
+        now = time.monotonic()
+        if not late:
+            ready = max((c.ready_at for c in waited if c.ready_at is not None), default=started)
+            if waited:
+                first = started if self._first_start is None else self._first_start
+                self._say(f'{", ".join(c.spec.name for c in waited)} ready after '
+                          f'{ready - first:.1f} s; stopping in '
+                          f'{max(0.0, ready + duration_s - now):.1f} s')
+            return ready + duration_s
+        if now - started < ready_within_s:
+            return None
+        self._say(f'{", ".join(late)} not ready after {ready_within_s:g} s; stopping in '
+                  f'{duration_s:g} s')
+        return now + duration_s
 
     def stop_all(self) -> None:
         """SIGINT every live child (a ROS node's clean shutdown), then SIGTERM, then SIGKILL."""

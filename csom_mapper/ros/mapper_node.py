@@ -12,6 +12,14 @@ publisher, reliable when every publisher is reliable (no message lost under load
 best effort otherwise (so a best-effort sensor driver still matches); 'best_effort'
 matches any publisher from the start; 'reliable' only reliable ones.
 
+The GPS fix is subscribed last: once every other input it is read with has a publisher (the
+magnetometer's heading, which a robot may not have, aside), or _GPS_LAST_WAIT_S after the
+fix's own publisher appeared. A sim that holds its time until the fix has a subscriber
+(sim_node's wait_for_subscribers) then finds the odometry and the IMU subscribed too, since
+the endpoints of one participant are announced, and heard, in the order they are made;
+subscribed as their publishers appeared, they could come seconds after the fix on a busy
+machine, and their first seconds were lost (a launch on a busy machine mapped nothing).
+
 What DDS reports the subscriptions missed (csom_mapper.ros.qos_events: samples lost,
 publishers with incompatible QoS) is counted per topic and published on /diagnostics beside
 the rejections (`lost.<topic>`, `incompatible_qos.<topic>`, level WARN when any), and the
@@ -66,7 +74,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
@@ -87,7 +95,7 @@ from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.formats.errors import MapFileError
 from csom_mapper.formats.mapfile import load_som
 from csom_mapper.formats.team_files import TeamFileError, next_boot_epoch, read_team_key
-from csom_mapper.pipeline.channels import topic_routes
+from csom_mapper.pipeline.channels import DEFAULT_TOPICS, topic_routes
 from csom_mapper.pipeline.health import RejectionRate
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from csom_mapper.pipeline.settings import SETTINGS, check_settings, settings_of
@@ -127,6 +135,10 @@ _INPUT_DEPTH = 5000
 # absorbs the rounding of float seconds, so a 10 Hz input is published every time.
 _POSE_PERIOD_NS = round(1e9 / (contract.POSE_ESTIMATE.rate_hz or math.inf))
 _POSE_SLACK_NS = 1_000
+# How long the GPS fix waits for the other inputs' publishers (module docstring): the 3 s of
+# Fast DDS's heartbeat period, after which a lost announcement is sent again.
+_GPS_LAST_WAIT_S = 3.0
+_OPTIONAL_INPUTS: Final = frozenset({DEFAULT_TOPICS['heading']})  # not waited for by the fix
 _MSG_TYPES: dict[str, type] = {'gps': NavSatFix, 'odometry': Odometry, 'pose': PoseStamped,
                                'imu': Imu, 'heading': Imu, 'range': Range,
                                'detections': PointCloud2, 'camera_info': CameraInfo}
@@ -166,6 +178,7 @@ class MapperNode(Node):
 
         self._subs: dict[str, tuple[Any, bool, type, Any]] = {}
         self._pending: dict[str, tuple[type, Any]] = {}
+        self._gps_seen_at: float | None = None  # when the fix first had a publisher (monotonic)
         self.losses = DdsLosses(self.get_logger())
         self._rejection_rate = RejectionRate()  # /diagnostics' level (csom_mapper.pipeline.health)
         routes = topic_routes(self.pose_source, self.ir_topics,
@@ -294,15 +307,14 @@ class MapperNode(Node):
         self._pending[topic] = (msg_type, callback)
 
     def _subscribe_pending(self) -> None:
-        """Create subscriptions whose QoS suits the publishers seen (see module docstring)."""
+        """Create subscriptions whose QoS suits the publishers seen (see module docstring), the
+        GPS fix's last."""
+        gps = DEFAULT_TOPICS['gps']
         for topic, (msg_type, callback) in list(self._pending.items()):
-            infos = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
-            if self.input_qos == 'auto' and not infos:
-                continue
-            reliable = self.input_qos == 'reliable' or (self.input_qos == 'auto' and all(
-                i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos))
-            self._subscribe(topic, msg_type, callback, reliable=reliable)
-            del self._pending[topic]
+            if topic != gps:
+                self._subscribe_seen(topic, msg_type, callback)
+        if gps in self._pending and not self._gps_waits(gps):
+            self._subscribe_seen(gps, *self._pending[gps])
         if self.input_qos != 'auto':
             return
         for topic, (sub, reliable, msg_type, callback) in list(self._subs.items()):
@@ -314,6 +326,28 @@ class MapperNode(Node):
                                           'subscribing best effort from now on')
                 self.destroy_subscription(sub)
                 self._subscribe(topic, msg_type, callback, reliable=False)
+
+    def _subscribe_seen(self, topic: str, msg_type: type, callback: Any) -> None:
+        """Subscribe to a pending topic; in 'auto' once it has a publisher (reliable if all are)."""
+        infos = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
+        if self.input_qos == 'auto' and not infos:
+            return
+        reliable = self.input_qos == 'reliable' or (self.input_qos == 'auto' and all(
+            i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos))
+        self._subscribe(topic, msg_type, callback, reliable=reliable)
+        del self._pending[topic]
+
+    def _gps_waits(self, gps: str) -> bool:
+        """Whether the fix's subscription still waits for the other inputs' (module docstring)."""
+        others = [t for t in self._pending if t != gps and t not in _OPTIONAL_INPUTS]
+        if not others:
+            return False
+        if self._gps_seen_at is None:
+            if not self.get_publishers_info_by_topic(self.resolve_topic_name(gps)) \
+                    and self.input_qos == 'auto':
+                return True  # its own publisher first: subscribing then waits for nothing
+            self._gps_seen_at = time.monotonic()
+        return time.monotonic() - self._gps_seen_at < _GPS_LAST_WAIT_S
 
     def _subscribe(self, topic: str, msg_type: type, callback: Any, *, reliable: bool) -> None:
         """Subscribe raw; each callback also takes the topic's queued backlog (_TAKE_BATCH)."""

@@ -22,7 +22,8 @@ from rclpy.task import Future
 from csom_mapper.pipeline.settings import nearest_name
 from csom_mapper.ros.service_client import GraphClient, NoAnswer
 
-__all__ = ['ParamClient', 'UnknownParameter', 'parse_value', 'type_name']
+__all__ = ['ParamClient', 'UnknownParameter', 'nodes_seen', 'parse_value', 'serving_nodes',
+           'type_name']
 
 _TYPE_NAMES = {getattr(ParameterType, n): n.removeprefix('PARAMETER_').lower()
                for n in dir(ParameterType) if n.startswith('PARAMETER_')}
@@ -38,6 +39,25 @@ class UnknownParameter(KeyError):
 def type_name(kind: int) -> str:
     """'double', 'string_array', ... for a ParameterType value."""
     return _TYPE_NAMES.get(kind, f'type {kind}')
+
+
+def serving_nodes(service_names: list[str]) -> list[str]:
+    """The nodes whose NODE/get_parameters service is among these names, sorted."""
+    suffix = '/get_parameters'
+    return sorted({name[:-len(suffix)] for name in service_names
+                   if name.endswith(suffix) and len(name) > len(suffix)})
+
+
+def nodes_seen(client: GraphClient) -> list[str]:
+    """The other nodes of the graph: those its node list names and those serving parameters.
+
+    A node's parameter services are known once its endpoints are discovered; its name in
+    the node list comes later, with its graph message (ros_discovery_info), which a busy
+    machine delivered after the 3 s `csom param` waited (Fast DDS resends a lost sample
+    after its 3 s heartbeat period), so a node that was there went unnamed.
+    """
+    served = serving_nodes(client.service_names('rcl_interfaces/srv/GetParameters'))
+    return sorted(set(client.node_names()) | set(served))
 
 
 def parse_value(text: str, kind: int) -> ParameterValue:
