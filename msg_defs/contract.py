@@ -44,6 +44,7 @@ __all__ = [
     'DETECTIONS',
     'DETECTIONS_3D',
     'DETECTION_FORMS',
+    'DROP_GOAL',
     'EXPLORATION_FINISH',
     'EXPLORATION_TOPICS',
     'GET_GRAPH',
@@ -504,8 +505,12 @@ GET_NEXT_GOAL: Final = ServiceSpec(
     'csom/get_next_goal', 'std_srvs/srv/Trigger',
     "the exploring robot's next goal asked now (explore on): success and message = the goal, "
     'its route and exploration_finish as JSON (csom_mapper.pipeline.goals.goal_reply)')
+DROP_GOAL: Final = ServiceSpec(
+    'csom/drop_goal', 'std_srvs/srv/Trigger',
+    'the exploring robot found its goal closed (explore on): the planner drops it for good and '
+    'chooses the next; success false, with the reason, when it has no goal')
 SERVICES: Final = (GET_GRAPH, PLAN_TO_VICTIM, SAVE_MAP, RESET, GET_INTERACTIVE_MARKERS,
-                   GET_REPORT, *TYPED_SERVICES, GET_NEXT_GOAL)
+                   GET_REPORT, *TYPED_SERVICES, GET_NEXT_GOAL, DROP_GOAL)
 
 
 def topic_by_name(name: str) -> TopicSpec:

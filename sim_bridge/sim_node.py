@@ -37,9 +37,11 @@ from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.transforms import build_transform, static_transforms
 from msg_defs.types import RclpyTypes
 from sim_bridge import TIME_STARTS_LOG
+from sim_bridge.controllers import FrontierExplorer
 from sim_bridge.errors import SimError
 from sim_bridge.gps_faults import FAULT_FIELDS, GPS_FAULT_PRESETS
 from sim_bridge.imu_faults import IMU_FAULT_FIELDS, IMU_FAULT_PRESETS, IMU_FAULT_SPECS
+from sim_bridge.live_goals import LiveGoals
 from sim_bridge.odom_faults import ODOM_FAULT_FIELDS, ODOM_FAULT_PRESETS, ODOM_FAULT_SPECS
 from sim_bridge.sim import SimConfig
 from sim_bridge.team import MAX_ROBOTS, START_DELAY_S, TeamSimulation, robot_name
@@ -69,7 +71,9 @@ _RATES: Final = (('gps', 5.0), ('imu', 20.0), ('ir', 10.0), ('camera', 10.0))
 PARAMETERS: Final[tuple[ParamSpec, ...]] = (
     _param('world_file', 'paper', 'world YAML path, or a name in config/worlds'),
     _param('seed', 0, 'seed of all sensor noise and the controller', low=0, high=2**31 - 1),
-    _param('controller', 'path', "'path' (scripted), 'explore' (IR only), 'random' or 'idle'"),
+    _param('controller', 'path', "'path' (scripted), 'explore' (IR only), 'frontier' (to a "
+           "live mapper's goals, its explore on: sim_bridge/live_goals.py), 'random' or "
+           "'idle'"),
     _param('real_time_factor', 1.0, '1 = real time, 0 = as fast as possible',
            low=0.0, high=1000.0),
     *(_param(f'{name}_rate', default, f'{name} rate (Hz, 0 = off)', low=0.0, high=100.0)
@@ -193,9 +197,18 @@ class SimNode(Node):
             'camera': {'detection_range': detection_range},
         })
         self.robots = int(v['robots'])
+        self.goals: LiveGoals | None = None
+        explorer = None
+        if controller == 'frontier':
+            if self.robots != 1:
+                raise SimError("controller 'frontier' drives one robot: a team's frontiers "
+                               'are not shared out yet (give robots 1)')
+            self.goals = LiveGoals(self)
+            explorer = FrontierExplorer(config.robot, self.goals, speed=config.speed,
+                                        time_limit=config.time_limit)
         self.sim = TeamSimulation(world, config, seed, robots=self.robots,
                                   start_delay=float(v['start_delay']),
-                                  return_home=bool(v['return_home']))
+                                  return_home=bool(v['return_home']), controller=explorer)
         detections = contract.DETECTION_FORMS[str(v['detections'])]
         # each robot's relative topic and frame prefix: '' alone, 'robot_K/' in a team
         self.prefixes = [''] if self.robots == 1 else [
@@ -359,8 +372,18 @@ class SimNode(Node):
             self.finished = True
             why = 'controller done' if self.sim.done else 'duration reached'
             self.get_logger().info(f'{why} at sim time {sim_s:.2f} s; stopping')
+            self.log_goals()
             return True
         return False
+
+    def log_goals(self) -> None:
+        """With controller 'frontier': what the mapper sent and what the robot made of it."""
+        if self.goals is None:
+            return
+        g = self.goals
+        self.get_logger().info(f'frontier: {g.poses} pose estimates and {g.routes} routes '
+                               f'from the mapper, {g.drops} goals found closed, exploration '
+                               f'{"finished" if g.finished else "not finished"}')
 
     def wait_acknowledged(self, timeout_s: float = _ACK_WAIT_S) -> bool:
         """Wait (bounded) until every reliable subscriber acknowledged what was published, so
@@ -371,7 +394,9 @@ class SimNode(Node):
         return all(acked)
 
     def close(self) -> None:
-        """Release the PyBullet client."""
+        """Release the PyBullet client (a run stopped by a signal says what its goals were)."""
+        if not self.finished:
+            self.log_goals()
         self.sim.close()
 
 

@@ -62,6 +62,7 @@ from typing import Final
 
 import numpy as np
 
+from sim_bridge.controllers import Controller
 from sim_bridge.decoys import FACE_LENGTH
 from sim_bridge.errors import SimConfigError, WorldError
 from sim_bridge.ground_truth import GroundTruth
@@ -351,7 +352,8 @@ class TeamSimulation:
 
     def __init__(self, world: WorldSpec, config: SimConfig | None = None, seed: int = 0, *,
                  robots: int = 1, start_delay: float = START_DELAY_S,
-                 tours: Sequence[TeamTour] | None = None, return_home: bool = False) -> None:
+                 tours: Sequence[TeamTour] | None = None, return_home: bool = False,
+                 controller: Controller | None = None) -> None:
         self.world = world
         self.config = config = config or SimConfig()
         self.seed = int(seed)
@@ -371,8 +373,16 @@ class TeamSimulation:
         self.entry_step = [k * delay_steps for k in range(n)]
         self.entered_ns: list[int | None] = [None] * n
         self.done_ns: list[int | None] = [None] * n
+        if controller is not None and n > 1:
+            raise SimConfigError('a controller given drives one robot: give robots 1')
         if n == 1:
-            self.members.append(Simulation(world, config, seed))
+            # a controller given (the frontier explorer, sim_bridge/live_goals.py) turns back
+            # at its looks: the clearance probe is parked after each query, as
+            # csom_mapper/pipeline/exploring.py's loop parks it
+            physics = None if controller is None else PhysicsWorld(
+                world, robot_radius=config.robot.radius, park_after_query=True)
+            self.members.append(Simulation(world, config, seed, controller=controller,
+                                           physics=physics))
             self.entered_ns[0] = 0
             return
         if config.controller == 'path':

@@ -115,6 +115,12 @@ def test_a_mapper_fed_a_short_sim_publishes_its_next_goal(tmp_path: Path) -> Non
                                    <= radius for g in goals), 10.0,
                        f'a goal within {radius} m of the one the service gave, on '
                        f'csom/next_goal')
+        # the robot found it closed: dropped for good, the next goal is elsewhere
+        res = client.call(Trigger, f'{NS}/{contract.DROP_GOAL.name}', Trigger.Request())
+        assert res.success and res.message.startswith('goal dropped; '), res.message
+        res = client.call(Trigger, f'{NS}/{contract.GET_NEXT_GOAL.name}', Trigger.Request())
+        after = json.loads(res.message)['goal']
+        assert after is None or math.dist(asked, (after['x'], after['y'])) > radius, after
     finally:
         client.close()
         assert mapper.stop() == 0, mapper.output()
@@ -122,7 +128,8 @@ def test_a_mapper_fed_a_short_sim_publishes_its_next_goal(tmp_path: Path) -> Non
 
 def test_the_goal_service_says_why_there_is_no_goal_before_a_pose(tmp_path: Path) -> None:
     """A mapper with explore on and no input yet: csom/get_next_goal answers success false,
-    goal null, not finished, and the reason (no pose estimate)."""
+    goal null, not finished, and the reason (no pose estimate); csom/drop_goal has nothing to
+    drop."""
     ns = '/waiting'
     mapper = _mapper(tmp_path, ns, 'explore:=true')
     client = TestClient()
@@ -132,6 +139,8 @@ def test_the_goal_service_says_why_there_is_no_goal_before_a_pose(tmp_path: Path
         assert res.success is False
         assert reply['goal'] is None and reply['path'] == [] and reply['finished'] is False
         assert reply['reason'] == NO_POSE and reply['stamp'] is None
+        res = client.call(Trigger, f'{ns}/{contract.DROP_GOAL.name}', Trigger.Request())
+        assert (res.success, res.message) == (False, 'no goal is held: nothing to drop')
     finally:
         client.close()
         assert mapper.stop() == 0, mapper.output()

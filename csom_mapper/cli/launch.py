@@ -51,6 +51,8 @@ RECORDER = 'bag_record'  # the recorder's node name, which the sim waits for
 # the mapper's outputs the sim also waits for the recorder on (with --record)
 MAPPER_OUTPUTS: Final = (contract.GRAPH_TOPIC, contract.MARKERS, contract.POSE_ESTIMATE,
                          contract.VICTIMS_UPDATE)
+#: sim_node's controllers (sim_bridge.sim.CONTROLLERS, whose module imports PyBullet).
+LAUNCH_CONTROLLERS: Final = ('path', 'explore', 'frontier', 'random', 'idle')
 CONFIG_DIRS = (Path(__file__).resolve().parents[2] / 'config',
                Path(sys.prefix) / 'share' / 'csom_mapper' / 'config')
 
@@ -95,6 +97,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="wall seconds to run once the sim's time starts (its subscribers "
                         'are there), not counting start-up (default: until Ctrl-C or a node '
                         'ends)')
+    parser.add_argument('--controller', default='path', choices=LAUNCH_CONTROLLERS,
+                        help="the sim's controller (default path: the scripted tour); "
+                        "frontier: to the mapper's goals, its explore on, over DDS "
+                        '(docs/exploration.md)')
     parser.add_argument('--continue', dest='keep_going', action='store_true',
                         help='keep the sim running after the end of the scripted path '
                         '(default: stop there, as csom demo does)')
@@ -167,7 +173,13 @@ def sim_args(args: argparse.Namespace, namespaces: tuple[str, ...] = ('',)) -> l
         waits += [f'wait_for_nodes:=[{RECORDER}]', f'wait_for_topics:=[{outputs}]']
     return sim_argv(params=args.sim_params or config_file('sim.yaml'), world=args.world,
                     seed=args.seed, rtf=args.real_time_factor,
-                    extra=[*path_end, *waits, *_overrides(args.param, 'sim')])
+                    extra=[f'controller:={args.controller}', *path_end, *waits,
+                           *_overrides(args.param, 'sim')])
+
+
+def explore_args(args: argparse.Namespace) -> list[str]:
+    """The mapper's overrides the controller needs: explore on for 'frontier'."""
+    return ['explore:=true'] if args.controller == 'frontier' else []
 
 
 def check_view(args: argparse.Namespace) -> None:
@@ -212,6 +224,9 @@ def run(args: argparse.Namespace) -> int:
     if args.view:
         check_view(args)
     if args.robots != 1:
+        if args.controller == 'frontier':
+            raise SystemExit("csom launch: --controller frontier drives one robot: a team's "
+                             'frontiers are not shared out yet (give --robots 1)')
         return run_team(args)
     map_file = map_file_of(args).resolve()
     if args.map_file is None and map_file == (args.out / 'map.json').resolve():
@@ -225,7 +240,7 @@ def run(args: argparse.Namespace) -> int:
     respawn = {'respawn': args.respawn, 'respawn_delay_s': args.respawn_delay}
     group.start(ChildSpec('mapper', mapper_argv(
         params=args.mapper_params or config_file('mapper.yaml'), map_file=map_file,
-        extra=_overrides(args.param, 'mapper')), env=env, **respawn))
+        extra=[*explore_args(args), *_overrides(args.param, 'mapper')]), env=env, **respawn))
     if args.record is not None:
         group.start(ChildSpec('record', [find_executable('bag_record'), '--all', '-o',
                                          str(args.record)], env=env))

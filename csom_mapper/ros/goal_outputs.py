@@ -15,7 +15,10 @@ with) at the fused pose estimate, timed by the estimate's stamp, and publishes, 
 and serves csom/get_next_goal (std_srvs/Trigger): on each request it asks for the goal now,
 as the timer does (publishing what changed), and answers with it as JSON
 (csom_mapper.pipeline.goals.goal_reply): success false, with the reason, before the first
-pose estimate and once the map has no frontier left.
+pose estimate and once the map has no frontier left. csom/drop_goal (std_srvs/Trigger) is
+the robot's word that it found its goal closed (an obstacle just before it: the sim's
+frontier controller calls it, as `csom eval`'s loop drops the goal in process): the planner
+drops it for good and the next goal goes out at once.
 
 A goal is published when the planner chooses it, and again only when its frontier has
 moved farther than the planner's merge radius as the map learns (a Nav2 bridge sends one
@@ -69,6 +72,7 @@ class GoalOutputs:
         self.finish_pub = node.create_publisher(Bool, contract.EXPLORATION_FINISH.name,
                                                 _qos(contract.EXPLORATION_FINISH))
         node.create_service(Trigger, contract.GET_NEXT_GOAL.name, self._on_get_next_goal)
+        node.create_service(Trigger, contract.DROP_GOAL.name, self._on_drop_goal)
         self.published = 0  # goals published
         self.served = 0  # csom/get_next_goal requests answered
         self._last_path: tuple[tuple[float, float], ...] | None = None
@@ -128,6 +132,21 @@ class GoalOutputs:
                                         frame=contract.NEXT_GOAL.frame_id)
         res.message = json.dumps(reply, allow_nan=False)
         self.served += 1
+        return res
+
+    def _on_drop_goal(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        """csom/drop_goal: the goal held is dropped for good (SessionGoals.drop) and the next
+        one published (`update`); success false when no goal is held."""
+        if self.goals.planner.goal is None:
+            res.success, res.message = False, 'no goal is held: nothing to drop'
+            return res
+        self.goals.drop()
+        self._last_goal = -1  # the next goal goes out even where it is the dropped one's
+        goal = self.update()
+        res.success = True
+        res.message = 'goal dropped; ' + ('no goal left' if goal is None else
+                                         f'next goal ({goal.point[0]:.2f}, {goal.point[1]:.2f})')
+        self.node.get_logger().info(f'csom/drop_goal: {res.message}')
         return res
 
     def diagnostics(self) -> list[tuple[str, Any]]:
