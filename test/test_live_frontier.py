@@ -44,17 +44,20 @@ def test_a_team_on_frontier_is_refused_before_any_node_starts() -> None:
 
 @pytest.mark.ros
 def test_the_sim_drives_to_the_live_mappers_goals(tmp_path: Path) -> None:
-    """20 s of the paper world on the frontier controller: the sim hears the mapper's pose
-    and routes and the robot leaves the entrance (the controller drives nowhere without a
-    route), both nodes stop cleanly."""
+    """40 s of sim time in the paper world on the frontier controller: the sim hears the
+    mapper's pose and routes and the robot leaves the entrance (the controller drives nowhere
+    without a route), both nodes stop cleanly."""
     out = tmp_path / 'launch'
-    result = subprocess.run([CSOM, 'launch', '--controller', 'frontier', '--duration', '20',
-                             '--real-time-factor', '2', '--out', str(out)], env=ros_env(),
-                            text=True, capture_output=True, timeout=180, check=False)
+    # sim seconds, not wall ones: how far the robot gets must not depend on the machine's load
+    result = subprocess.run([CSOM, 'launch', '--controller', 'frontier', '-p',
+                             'sim:duration:=40', '--real-time-factor', '2', '--out', str(out)],
+                            env=ros_env(), text=True, capture_output=True, timeout=240,
+                            check=False)
     text = result.stdout + result.stderr
     assert result.returncode == 0, text[-4000:]
     assert 'Traceback' not in text
     assert 'controller frontier' in text and 'explore: the next goal' in text, text[-4000:]
+    assert 'duration reached at sim time 40.00 s' in text, text[-4000:]
     heard = re.search(r'frontier: (\d+) pose estimates and (\d+) routes', text)
     assert heard is not None, text[-4000:]
     assert int(heard.group(1)) > 0 and int(heard.group(2)) > 0, heard.group(0)
