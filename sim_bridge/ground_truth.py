@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections import OrderedDict
 from typing import Final
 
 import numpy as np
@@ -35,6 +36,9 @@ _TOUCH: Final = 1e-9
 #: A segment runs through a wall when more than this much of it (m) lies inside obstacle
 #: footprints: a 0.1 m wall crossed square-on is through it, a corner cut by 3 cm is not.
 THROUGH_WALL_M: Final = 0.05
+#: Searches from a start kept for the next ask (`GroundTruth._search`): a medium world's at
+#: 2 cm is some 10 MB (distances and predecessors of every free cell).
+SEARCHES_KEPT: Final = 4
 
 
 class GroundTruth:
@@ -76,6 +80,9 @@ class GroundTruth:
         #: Occupancy grid, indexed [iy, ix]: True where a wall, rubble or victim is.
         self.occupancy = self.clearance_grid <= 0.0
         self._cache: dict[float, tuple[np.ndarray, np.ndarray, object, np.ndarray]] = {}
+        # the last searches from a start node (_search): (inflate key, node) -> (dist, pred)
+        self._searches: OrderedDict[tuple[float, int], tuple[np.ndarray, np.ndarray]] = \
+            OrderedDict()
 
     # ------------------------------------------------------------------ geometry
 
@@ -388,7 +395,7 @@ class GroundTruth:
         if sa is None or sb is None:
             return []
         na = int(idx[sa[0], sa[1]])
-        dist, pred = dijkstra(graph, directed=False, indices=na, return_predecessors=True)
+        dist, pred = self._search(inflate, na, graph)
         nb = self._approach(b, sb, idx, dist)
         if not math.isfinite(dist[nb]):
             return []
@@ -398,6 +405,23 @@ class GroundTruth:
             chain.append(int(pred[chain[-1]]))
         pts = [self.cell_center(int(cells[k][0]), int(cells[k][1])) for k in reversed(chain)]
         return [(float(a[0]), float(a[1])), *pts[1:-1], (float(b[0]), float(b[1]))]
+
+    def _search(self, inflate: float, node: int, graph: object) -> tuple[np.ndarray, np.ndarray]:
+        """Dijkstra's distances and predecessors from `node`, kept for the last SEARCHES_KEPT
+        starts: plan_tour asks for the way from one place to every goal left, then drives the
+        nearest's way from there, and the scoring asks from the entrance to every victim, each
+        a whole search before (a tenth of a second on a medium world). The same search gives
+        the same arrays, so a kept one gives the same paths to the bit."""
+        key = (round(float(inflate), 6), node)
+        found = self._searches.get(key)
+        if found is None:
+            found = dijkstra(graph, directed=False, indices=node, return_predecessors=True)
+            self._searches[key] = found
+            while len(self._searches) > SEARCHES_KEPT:
+                self._searches.popitem(last=False)
+        else:
+            self._searches.move_to_end(key)
+        return found
 
     def _approach(self, b: Vec2, snapped: tuple[int, int, float], idx: np.ndarray,
                   dist: np.ndarray) -> int:

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from sim_bridge import ground_truth
 from sim_bridge.errors import WorldError
 from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.world import (
@@ -19,6 +20,7 @@ from sim_bridge.world import (
     WorldSpec,
     generate_world,
     load_world,
+    plan_tour,
     save_world,
     validate_world,
     world_from_dict,
@@ -303,3 +305,20 @@ def test_ground_truth_marks_decoys() -> None:
     assert GroundTruth(room()).decoy_distance(0.0, 0.0) == math.inf
     swapped = GroundTruth(room(decoys=(DRUM, CRATE))).decoy_distances(2.5, 0.5)
     assert swapped[0] == 0.0 and swapped[1] > 2.0  # by decoy index, whatever the shapes
+
+
+def test_kept_searches_give_the_tour_and_the_lengths_of_fresh_ones(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """GroundTruth keeps its last searches from a start (SEARCHES_KEPT): a tour and the
+    entrance's lengths to the victims come out the same, to the bit, as with none kept."""
+    spec = generate_world(3, size=(6, 6))
+    kept = GroundTruth(spec)
+    ends = [(v.x, v.y) for v in spec.victims]
+    lengths = [kept.shortest_path_length(spec.entrance, e) for e in ends]
+    assert len(kept._searches) == 1  # one search from the entrance served every victim
+    tour = plan_tour(spec)
+    monkeypatch.setattr(ground_truth, 'SEARCHES_KEPT', 0)
+    fresh = GroundTruth(spec)
+    assert [fresh.shortest_path_length(spec.entrance, e) for e in ends] == lengths
+    assert not fresh._searches
+    assert plan_tour(spec) == tour
