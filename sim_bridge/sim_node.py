@@ -137,6 +137,8 @@ PARAMETERS: Final[tuple[ParamSpec, ...]] = (
 _ALWAYS_READ: Final = (contract.GPS_FIX.name, *(t.name for t in contract.IR_TOPICS),
                        contract.DETECTIONS.name)
 _WAIT_CHECK_S = 0.05  # how often (wall) the graph is asked while time is held
+# controller 'frontier': sim seconds without a route from the mapper before a warning
+NO_ROUTE_WARN_S: Final = 10.0
 _ACK_WAIT_S = 2.0  # at most this long for the subscribers to acknowledge the last messages
 # The history the sim's publishers keep for DDS to resend from (keep last, reliable): the
 # contract's 10 is a driver's; a recorder that falls behind the sim, a process stalled on a
@@ -198,6 +200,7 @@ class SimNode(Node):
         })
         self.robots = int(v['robots'])
         self.goals: LiveGoals | None = None
+        self._said_no_route = False
         explorer = None
         if controller == 'frontier':
             if self.robots != 1:
@@ -314,6 +317,7 @@ class SimNode(Node):
             self.get_logger().info(f'sim time {sim_s:.1f} s ({sim_s / (now - self._t0):.1f}x '
                                    'real time)')
             self._last_report = now
+            self._warn_no_route(sim_s)
 
     def _started(self) -> bool:
         """Whether time runs: at once, or once every subscriber waited for is there."""
@@ -375,6 +379,18 @@ class SimNode(Node):
             self.log_goals()
             return True
         return False
+
+    def _warn_no_route(self, sim_s: float) -> None:
+        """With controller 'frontier': say once that no route came in NO_ROUTE_WARN_S of sim
+        time (the robot stands still without one)."""
+        if self.goals is None or self._said_no_route or self.goals.routes \
+                or sim_s < NO_ROUTE_WARN_S:
+            return
+        self._said_no_route = True
+        self.get_logger().warning(
+            f"controller 'frontier': no route from the mapper in {sim_s:.0f} s of sim time, so "
+            'the robot stands still: does a mapper_node run with explore on and the fused pose '
+            '(csom launch --controller frontier sets both)?')
 
     def log_goals(self) -> None:
         """With controller 'frontier': what the mapper sent and what the robot made of it."""

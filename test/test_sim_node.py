@@ -158,3 +158,27 @@ def test_a_bad_sim_parameter_is_one_clear_line(tmp_path: Path, param: str, messa
     assert proc.stop() == 2
     assert message in proc.output()
     assert 'Traceback' not in proc.output()
+
+
+def test_frontier_alone_warns_once_that_no_route_came(tmp_path: Path) -> None:
+    """controller 'frontier' with no mapper to give routes: the robot stands still, one
+    warning says why, and the end counts no route."""
+    proc = NodeProcess('sim_node', ['--ros-args', '-r', '__ns:=/lonely', '-p',
+                                    'controller:=frontier', '-p', 'real_time_factor:=2',
+                                    '-p', 'duration:=30.0'], tmp_path / 'sim.log')
+    proc.proc.wait(120)
+    assert proc.stop() == 0, proc.output()
+    out = proc.output()
+    assert out.count("controller 'frontier': no route from the mapper in") == 1, out
+    assert 'frontier: 0 pose estimates and 0 routes from the mapper' in out, out
+
+
+def test_frontier_refuses_a_team(tmp_path: Path) -> None:
+    """A team's frontiers are not shared out: exit 2 with the reason."""
+    proc = NodeProcess('sim_node', ['--ros-args', '-r', '__ns:=/frontierteam', '-p',
+                                    'controller:=frontier', '-p', 'robots:=2'],
+                       tmp_path / 'sim.log')
+    proc.proc.wait(60)
+    assert proc.stop() == 2
+    assert "controller 'frontier' drives one robot" in proc.output()
+    assert 'Traceback' not in proc.output()
