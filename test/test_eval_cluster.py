@@ -20,6 +20,7 @@ from csom_mapper.evaluation.runner import evaluate
 from csom_mapper.evaluation.spec import TIMING, EvalOptions, SeedResult
 
 pytest.importorskip('distributed', reason='the cluster extra (dask distributed) is missing')
+import dask
 
 pytestmark = pytest.mark.slow
 
@@ -40,8 +41,12 @@ def comparable(results: list[SeedResult]) -> str:
 
 @pytest.fixture(scope='module')
 def cluster() -> Iterator[Cluster]:
-    """One two-worker cluster for the module (starting one costs seconds)."""
-    with Cluster(ClusterSpec(2, None)) as running:
+    """One two-worker cluster for the module (starting one costs seconds). Its scheduler
+    steals no work: the killed worker's last seed must stay where the test saw it, and a
+    steal between that look and the kill moved it to the other worker, so nothing died with
+    the worker but a finished result (a CI run: 'redone' 0)."""
+    with dask.config.set({'distributed.scheduler.work-stealing': False}), \
+            Cluster(ClusterSpec(2, None)) as running:
         yield running
 
 
