@@ -6,7 +6,7 @@
     # seed of all sensor noise and the controller
     seed: 0
     # 'path' (the world's scripted path, like the paper's remotely guided run), 'explore',
-    # 'frontier' (to a live mapper's goals, its explore on: sim_bridge/live_goals.py),
+    # 'frontier' (to a live mapper's goals, its explore on: csom_mapper/ros/live_goals.py),
     # 'random', 'idle'
     controller: 'path'
     # 1 = real time, 0 = as fast as possible

@@ -28,6 +28,7 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 
 from csom_mapper.core.param_spec import ParamSpec, param_spec
+from csom_mapper.ros.live_goals import LiveGoals
 from csom_mapper.ros.node_cli import node_parser, split_ros_args
 from csom_mapper.ros.node_params import declare
 from csom_mapper.ros.qos import to_rclpy_qos
@@ -41,7 +42,6 @@ from sim_bridge.controllers import FrontierExplorer
 from sim_bridge.errors import SimError
 from sim_bridge.gps_faults import FAULT_FIELDS, GPS_FAULT_PRESETS
 from sim_bridge.imu_faults import IMU_FAULT_FIELDS, IMU_FAULT_PRESETS, IMU_FAULT_SPECS
-from sim_bridge.live_goals import LiveGoals
 from sim_bridge.odom_faults import ODOM_FAULT_FIELDS, ODOM_FAULT_PRESETS, ODOM_FAULT_SPECS
 from sim_bridge.sim import SimConfig
 from sim_bridge.team import MAX_ROBOTS, START_DELAY_S, TeamSimulation, robot_name
@@ -72,7 +72,7 @@ PARAMETERS: Final[tuple[ParamSpec, ...]] = (
     _param('world_file', 'paper', 'world YAML path, or a name in config/worlds'),
     _param('seed', 0, 'seed of all sensor noise and the controller', low=0, high=2**31 - 1),
     _param('controller', 'path', "'path' (scripted), 'explore' (IR only), 'frontier' (to a "
-           "live mapper's goals, its explore on: sim_bridge/live_goals.py), 'random' or "
+           "live mapper's goals, its explore on: csom_mapper/ros/live_goals.py), 'random' or "
            "'idle'"),
     _param('real_time_factor', 1.0, '1 = real time, 0 = as fast as possible',
            low=0.0, high=1000.0),

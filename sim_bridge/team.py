@@ -376,7 +376,7 @@ class TeamSimulation:
         if controller is not None and n > 1:
             raise SimConfigError('a controller given drives one robot: give robots 1')
         if n == 1:
-            # a controller given (the frontier explorer, sim_bridge/live_goals.py) turns back
+            # a controller given (the frontier explorer, csom_mapper/ros/live_goals.py) turns back
             # at its looks: the clearance probe is parked after each query, as
             # csom_mapper/pipeline/exploring.py's loop parks it
             physics = None if controller is None else PhysicsWorld(

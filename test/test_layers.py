@@ -36,15 +36,12 @@ ALLOWED: dict[str, tuple[str, ...]] = {
     # the sim's radio between the robots and their base: a node, as sim_node
     'sim_bridge.team_relay': ('csom_mapper.core', 'csom_mapper.formats', 'csom_mapper.ros',
                               'msg_defs', 'sim_bridge'),
-    # the frontier controller's goals from a live mapper: part of sim_node
-    'sim_bridge.live_goals': ('csom_mapper.ros', 'msg_defs'),
     'csom_mapper.cli': ('csom_mapper', 'msg_defs', 'sim_bridge'),
     'csom_mapper.benchmarks': ('csom_mapper', 'msg_defs', 'sim_bridge'),  # like cli: anything
     'csom_mapper': ('csom_mapper.core', 'csom_mapper.formats'),  # the package's re-exports
 }
 #: Only these may import rclpy (the ROS layer and the sim's node module).
-RCLPY_ALLOWED = ('csom_mapper.ros', 'sim_bridge.sim_node', 'sim_bridge.team_relay',
-                 'sim_bridge.live_goals')
+RCLPY_ALLOWED = ('csom_mapper.ros', 'sim_bridge.sim_node', 'sim_bridge.team_relay')
 #: Third-party modules the core may use.
 CORE_THIRD_PARTY = ('numpy', 'scipy')
 

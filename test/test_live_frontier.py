@@ -1,5 +1,5 @@
 """The frontier controller closed over DDS: `csom launch --controller frontier` drives the sim
-to the live mapper's goals (sim_bridge/live_goals.py), and its command lines."""
+to the live mapper's goals (csom_mapper/ros/live_goals.py), and its command lines."""
 
 from __future__ import annotations
 
