@@ -353,7 +353,8 @@ class TeamSimulation:
     def __init__(self, world: WorldSpec, config: SimConfig | None = None, seed: int = 0, *,
                  robots: int = 1, start_delay: float = START_DELAY_S,
                  tours: Sequence[TeamTour] | None = None, return_home: bool = False,
-                 controller: Controller | None = None) -> None:
+                 controller: Controller | None = None,
+                 controllers: Sequence[Controller] | None = None) -> None:
         self.world = world
         self.config = config = config or SimConfig()
         self.seed = int(seed)
@@ -374,7 +375,15 @@ class TeamSimulation:
         self.entered_ns: list[int | None] = [None] * n
         self.done_ns: list[int | None] = [None] * n
         if controller is not None and n > 1:
-            raise SimConfigError('a controller given drives one robot: give robots 1')
+            raise SimConfigError('a controller given drives one robot: give robots 1, or '
+                                 'one controller per robot (controllers)')
+        if controllers is not None:
+            if controller is not None or n == 1 or len(controllers) != n:
+                raise SimConfigError(f'controllers: one per robot of a team ({n} robots, '
+                                     f'{len(controllers)} controllers); one robot takes '
+                                     'controller')
+            if return_home or tours is not None:
+                raise SimConfigError('controllers drive the team: no tours, no way home')
         if n == 1:
             # a controller given (the frontier explorer, csom_mapper/ros/live_goals.py) turns back
             # at its looks: the clearance probe is parked after each query, as
@@ -385,20 +394,23 @@ class TeamSimulation:
                                            physics=physics))
             self.entered_ns[0] = 0
             return
-        if config.controller == 'path':
+        if config.controller == 'path' and controllers is None:
             self.tours = list(tours) if tours is not None else plan_team_tours(
                 world, n, face=tour_face(world), start_delay=start_delay, speed=config.speed,
                 return_home=return_home)
             if len(self.tours) != n:
                 raise SimConfigError(f'{len(self.tours)} tours for {n} robots')
-        self.physics = physics = PhysicsWorld(world, robot_radius=config.robot.radius)
+        # explorers turn back at their looks: the clearance probe parked after each query
+        self.physics = physics = PhysicsWorld(world, robot_radius=config.robot.radius,
+                                              park_after_query=controllers is not None)
         try:
             physics.add_team_robots(n)
             for k in range(n):
                 view = RobotView(physics, k)
                 path = None if self.tours is None else self.tours[k].route
                 sim = Simulation(world, config, seed, streams=robot_streams(seed, k + 1),
-                                 physics=view, path=path)  # type: ignore[arg-type]  # duck
+                                 physics=view, path=path,  # type: ignore[arg-type]  # duck
+                                 controller=None if controllers is None else controllers[k])
                 sim.robot.blocked_by = self._blocker(k)
                 self.members.append(sim)
         except Exception:

@@ -93,7 +93,13 @@ from csom_mapper.evaluation.table import (
     summarise,
     summary_json,
 )
-from csom_mapper.evaluation.team import COMMS, TEAM_METHODS, TEAM_METRICS, TeamOptions
+from csom_mapper.evaluation.team import (
+    COMMS,
+    TEAM_CONTROLLERS,
+    TEAM_METHODS,
+    TEAM_METRICS,
+    TeamOptions,
+)
 from csom_mapper.formats.io import write_text_atomic
 from csom_mapper.formats.plotting import save_series_figure, save_sweep_figure
 from csom_mapper.pipeline.settings import nearest_name, settings_of
@@ -206,7 +212,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='evaluate a team of N robots in each world: each maps on board, '
                              'its map\'s deltas go over --comms to a base, whose team map is '
                              'scored (methods team, team-no-merge and central-raw; '
-                             'docs/team.md)')
+                             'docs/team.md); with --controller frontier each robot explores '
+                             'its own map, the goals shared out at the base')
     parser.add_argument('--comms', choices=COMMS, default=None,
                         help="the team's link with --robots (default perfect): dropout (range "
                              'through walls with losses) or rendezvous (no link until the last '
@@ -411,7 +418,7 @@ def _write_results(args: argparse.Namespace, title: str,
 
 def _team_options(args: argparse.Namespace, bags: list[Path] | None) -> TeamOptions | None:
     """The team of --robots and --comms (None without --robots); EvalError for a team with
-    --bags, --sweep, --methods or another controller than the tour, or --comms alone."""
+    --bags, --sweep, --methods, a controller not in TEAM_CONTROLLERS, or --comms alone."""
     if args.robots is None:
         for given, name in ((args.comms is not None, '--comms'),
                             (args.return_home, '--return-home')):
@@ -422,9 +429,16 @@ def _team_options(args: argparse.Namespace, bags: list[Path] | None) -> TeamOpti
         if given:
             raise EvalError(f'--robots evaluates a team on simulated runs with its own methods '
                             f'({", ".join(TEAM_METHODS)}): not with {name}')
-    if args.controller != 'path':
-        raise EvalError(f'--robots drives each robot on its share of the scripted tour: not '
-                        f'with --controller {args.controller} (a team explores nothing yet)')
+    if args.controller not in TEAM_CONTROLLERS:
+        raise EvalError(f'--robots drives each robot on its share of the scripted tour (path) '
+                        f"or to its own map's frontier goals, shared out at the base "
+                        f'(frontier): not with --controller {args.controller}')
+    if args.exploration_baselines:
+        raise EvalError('--exploration-baselines runs one robot: not with --robots (a '
+                        "team's baselines are not built)")
+    if args.return_home and args.controller != 'path':
+        raise EvalError('--return-home ends the tours of a team: not with --controller '
+                        f'{args.controller}')
     try:
         return TeamOptions(robots=args.robots, comms=args.comms or 'perfect',
                            return_home=args.return_home)

@@ -43,7 +43,9 @@ once within `probe_range`) falls by `progress_step` (0.1 m) at least once every
 `merge_radius` of it is chosen for `retry_after` s while another is left (by default for
 ever: a goal retried is most often one behind a wall that the robot cannot reach, and it
 comes back again and again, taking the time the rest of the building needs). `drop` drops
-the goal for good (the robot saw it closed). A goal reached (within `reached_radius`,
+the goal for good (the robot saw it closed). In a team, goals near the ones other robots
+keep (`avoid`, csom_mapper/core/team_goals.py) are not chosen, and one held there is given
+up. A goal reached (within `reached_radius`,
 0.2 m) or no longer a frontier gives way to the cheapest frontier. With no frontier left the
 planner is `finished`. explore_lite's rule is the same shape (cost = potential_scale x distance -
 gain_scale x frontier size, a goal dropped after progress_timeout 30 s); here the distance
@@ -399,6 +401,7 @@ class FrontierPlanner:
         self.timeouts = 0  # goals paused for want of progress
         self.finished = False
         self.goals = 0  # goals chosen
+        self.yielded = 0  # goals given up to another robot that keeps them (a team)
         self._best = math.inf
         self._progress_t = 0.0
 
@@ -407,18 +410,30 @@ class FrontierPlanner:
         r2 = self.params.merge_radius ** 2
         return any((f.point[0] - px) ** 2 + (f.point[1] - py) ** 2 < r2 for px, py in points)
 
-    def next_goal(self, som: ConstructiveSOM, position: Sequence[float],
-                  t: float) -> Frontier | None:
+    def next_goal(self, som: ConstructiveSOM, position: Sequence[float], t: float, *,
+                  avoid: Sequence[tuple[float, float]] = (),
+                  avoid_radius: float = 1.0) -> Frontier | None:
         """The goal for a robot at `position` (x, y) at time `t` (s): the current one while it
         holds, else the cheapest frontier neither dropped nor paused (a paused one when no
-        other is left); None (and `finished`) when no frontier is left."""
+        other is left); None (and `finished`) when no frontier is left. In a team, no goal
+        within `avoid_radius` (m) of a point of `avoid` (the goals other robots keep,
+        csom_mapper/core/team_goals.py): a goal held there is given up (`yielded`), and
+        with only such frontiers left the robot has no goal but is not `finished`."""
         p = self.params
         x, y = float(position[0]), float(position[1])
         frontiers = find_frontiers(som, (x, y), p, exclude=self.dropped)
         self.paused = [(q, until) for q, until in self.paused if t < until]
+        a2 = avoid_radius ** 2
+        taken = [f for f in frontiers
+                 if any((f.point[0] - ax) ** 2 + (f.point[1] - ay) ** 2 < a2 for ax, ay in avoid)]
+        open_ = [f for f in frontiers if f not in taken] if taken else frontiers
         goal = self.goal
+        if goal is not None and any((goal.point[0] - ax) ** 2 + (goal.point[1] - ay) ** 2 < a2
+                                    for ax, ay in avoid):
+            self.yielded += 1
+            goal = None
         if goal is not None:
-            same = [f for f in frontiers if self._near(f, [goal.point])]
+            same = [f for f in open_ if self._near(f, [goal.point])]
             gx, gy = goal.point
             if math.hypot(gx - x, gy - y) <= p.reached_radius or not same:
                 goal = None
@@ -434,14 +449,14 @@ class FrontierPlanner:
                     goal = None
                 else:
                     goal = match
-        if goal is None and frontiers:
+        if goal is None and open_:
             paused = [q for q, _ in self.paused]
-            free = [f for f in frontiers if not self._near(f, paused)]
-            goal = (free or frontiers)[0]
+            free = [f for f in open_ if not self._near(f, paused)]
+            goal = (free or open_)[0]
             self._best, self._progress_t = self._remaining(goal, x, y), t
             self.goals += 1
         self.goal = goal
-        self.finished = goal is None
+        self.finished = not frontiers
         return goal
 
     def drop(self) -> None:

@@ -57,6 +57,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import hmac
+import math
 import struct
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
@@ -77,10 +78,12 @@ from csom_mapper.core.team_delta import (
 from csom_mapper.core.team_merge import RobotMap, TeamMap, TeamMerger
 from csom_mapper.core.victims import COMMANDS, VictimRecord
 
-__all__ = ['ACK_KIND', 'DECISIONS_KIND', 'DELTA_KIND', 'LINK_VERSION', 'MAX_DECISIONS',
-           'REJECTIONS', 'Ack', 'DecisionInbox', 'Decisions', 'DeltaReceiver', 'DeltaSender',
-           'Frame', 'LinkError', 'Receipt', 'decisions_packet', 'join_packet', 'read_ack',
-           'read_decisions', 'split_packet']
+__all__ = ['ACK_KIND', 'BOARD_KIND', 'CLAIM_KIND', 'DECISIONS_KIND', 'DELTA_KIND',
+           'LINK_VERSION', 'MAX_BOARD', 'MAX_DECISIONS', 'REJECTIONS', 'Ack', 'Board', 'Claim',
+           'DecisionInbox', 'Decisions', 'DeltaReceiver', 'DeltaSender', 'Frame', 'LinkError',
+           'Receipt', 'board_packet', 'claim_packet', 'decisions_packet', 'join_packet',
+           'packet_kind', 'read_ack', 'read_board', 'read_claim', 'read_decisions',
+           'split_packet']
 
 MAGIC = b'CT'
 #: The version byte of every packet; another version is refused.
@@ -96,8 +99,10 @@ REJECTIONS = ('malformed', 'version', 'wrong_kind', 'unknown_robot', 'unsigned',
               'bad_payload', 'inconsistent', 'buffer_full', 'ack_ahead', 'other_robot',
               'epoch_behind')
 
-#: The packet kinds: a robot's delta, the base's ack, the operator's decisions to a robot.
-DELTA_KIND, ACK_KIND, DECISIONS_KIND = 1, 2, 3
+#: The packet kinds: a robot's delta, the base's ack, the operator's decisions to a robot, a
+#: robot's goal claim, the base's board of the goals a robot keeps away from
+#: (csom_mapper/core/team_goals.py).
+DELTA_KIND, ACK_KIND, DECISIONS_KIND, CLAIM_KIND, BOARD_KIND = 1, 2, 3, 4, 5
 _DELTA, _ACK, _DECISIONS = DELTA_KIND, ACK_KIND, DECISIONS_KIND
 _TAGGED = 1
 _HEAD = struct.Struct('<2sBBB')
@@ -109,6 +114,12 @@ _DECISION = struct.Struct('<IB')  # a decided node's id, its command's index in 
 #: Decisions in one packet at most (within CHUNK_LIMIT with the longest name and a tag).
 MAX_DECISIONS = (CHUNK_LIMIT - _HEAD.size - 1 - MAX_NAME - _SEQ.size - TAG_SIZE - 2) \
     // _DECISION.size
+_CLAIM = struct.Struct('<Bddd')  # has a goal, its x, y (m, the team frame) and cost (m)
+_POINT = struct.Struct('<dd')
+_COUNT = struct.Struct('<H')
+#: Points in one board packet at most (within CHUNK_LIMIT with the longest name and a tag).
+MAX_BOARD = (CHUNK_LIMIT - _HEAD.size - 1 - MAX_NAME - _SEQ.size - _COUNT.size - TAG_SIZE) \
+    // _POINT.size
 _SCHEMA = 'csom_mapper.team_base'
 
 
@@ -318,6 +329,88 @@ class DecisionInbox:
         self._newest = (d.base_epoch, d.number)
         self.counts['taken'] += 1
         return d.commands
+
+
+def packet_kind(data: bytes) -> int | None:
+    """The kind byte of a packet's bytes (None: too short or not a team packet), for a base
+    that takes several kinds off one radio; the kind's reader checks the rest."""
+    if len(data) < _HEAD.size or data[:2] != MAGIC:
+        return None
+    return data[3]
+
+
+def _finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+class Claim(NamedTuple):
+    """A robot's goal as it tells the base (csom_mapper/core/team_goals.py): numbered within
+    the robot's boot epoch; `point` None when it holds no goal."""
+
+    robot: str
+    epoch: int
+    number: int
+    point: tuple[float, float] | None
+    cost: float  # the planner's cost (m): route length - gain weight x gain; 0 without goal
+
+
+def claim_packet(claim: Claim, key: bytes | None) -> bytes:
+    """The packet of `claim`, signed with a key; ValueError for a point or cost not finite."""
+    x, y = claim.point if claim.point is not None else (0.0, 0.0)
+    cost = claim.cost if claim.point is not None else 0.0
+    if not _finite(x, y, cost):
+        raise ValueError(f'a claim of ({x}, {y}) at cost {cost}: finite numbers only')
+    body = _SEQ.pack(claim.epoch, claim.number) + _CLAIM.pack(claim.point is not None, x, y, cost)
+    return _packet(CLAIM_KIND, claim.robot, body, key)
+
+
+def read_claim(data: bytes, key: bytes | None, team: Iterable[str] | None = None) -> Claim:
+    """A claim, checked (its robot in `team`, its tag with a key); LinkError otherwise."""
+    robot, body = _open(data, key, CLAIM_KIND, team)
+    if len(body) != _SEQ.size + _CLAIM.size:
+        raise LinkError('malformed', f'a claim body of {len(body)} bytes')
+    epoch, number = _SEQ.unpack_from(body)
+    has, x, y, cost = _CLAIM.unpack_from(body, _SEQ.size)
+    if has > 1 or not _finite(x, y, cost):
+        raise LinkError('bad_payload', f'a claim of ({x}, {y}) at cost {cost}, flag {has}')
+    return Claim(robot, epoch, number, (x, y) if has else None, cost)
+
+
+class Board(NamedTuple):
+    """The goals the base tells one robot to keep away from: the other robots' claims it
+    does not win (csom_mapper/core/team_goals.py), numbered like acks."""
+
+    robot: str
+    base_epoch: int
+    number: int
+    points: tuple[tuple[float, float], ...]
+
+
+def board_packet(board: Board, key: bytes | None) -> bytes:
+    """The packet of `board` (at most MAX_BOARD points), signed with a key."""
+    if len(board.points) > MAX_BOARD:
+        raise ValueError(f'{len(board.points)} points: at most {MAX_BOARD} a board')
+    if not all(_finite(x, y) for x, y in board.points):
+        raise ValueError('a board of points that are not finite')
+    body = _SEQ.pack(board.base_epoch, board.number) + _COUNT.pack(len(board.points)) + \
+        b''.join(_POINT.pack(x, y) for x, y in board.points)
+    return _packet(BOARD_KIND, board.robot, body, key)
+
+
+def read_board(data: bytes, key: bytes | None) -> Board:
+    """A board, checked (its tag too with a key); LinkError otherwise."""
+    robot, body = _open(data, key, BOARD_KIND)
+    head = _SEQ.size + _COUNT.size
+    if len(body) < head:
+        raise LinkError('malformed', f'a board body of {len(body)} bytes')
+    base_epoch, number = _SEQ.unpack_from(body)
+    (n,) = _COUNT.unpack_from(body, _SEQ.size)
+    if n > MAX_BOARD or len(body) != head + n * _POINT.size:
+        raise LinkError('malformed', f'a board of {n} points in {len(body)} bytes')
+    points = tuple(_POINT.iter_unpack(body[head:]))
+    if not all(_finite(x, y) for x, y in points):
+        raise LinkError('bad_payload', 'a board point that is not finite')
+    return Board(robot, base_epoch, number, points)
 
 
 # ---------------------------------------------------------------------------- robot side

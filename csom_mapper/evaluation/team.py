@@ -58,7 +58,14 @@ import numpy as np
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.core.state import MapState
-from csom_mapper.core.team_link import DeltaReceiver, DeltaSender
+from csom_mapper.core.team_goals import CLAIM_RADIUS, GoalBoard, GoalClaimer
+from csom_mapper.core.team_link import (
+    BOARD_KIND,
+    CLAIM_KIND,
+    DeltaReceiver,
+    DeltaSender,
+    packet_kind,
+)
 from csom_mapper.core.team_radio import PRESETS, LinkModel, Relay
 from csom_mapper.core.victims import SHOWN
 from csom_mapper.evaluation.errors import EvalError
@@ -75,13 +82,15 @@ from csom_mapper.evaluation.scoring import (
     score_csom,
     true_route_lengths,
 )
-from csom_mapper.evaluation.simulated import make_world, sim_config
+from csom_mapper.evaluation.simulated import make_world, path_length, sim_config
 from csom_mapper.evaluation.spec import METRICS, EvalOptions, SeedResult
 from csom_mapper.pipeline.central import CentralSession
 from csom_mapper.pipeline.channels import absolute_topic
+from csom_mapper.pipeline.exploring import MapGoals
 from csom_mapper.pipeline.session import MappingSession, SessionOptions
 from msg_defs.sim_messages import DEFAULT_DATUM, SimMessages
 from msg_defs.types import RosbagsTypes, jazzy_typestore
+from sim_bridge.controllers import FrontierExplorer
 from sim_bridge.ground_truth import GroundTruth
 from sim_bridge.sim import NS_PER_S
 from sim_bridge.team import (
@@ -92,10 +101,13 @@ from sim_bridge.team import (
     wall_counter,
 )
 
-__all__ = ['COMMS', 'TEAM_METHODS', 'TEAM_METRICS', 'TeamOptions', 'evaluate_team_seed',
-           'link_model']
+__all__ = ['COMMS', 'TEAM_CONTROLLERS', 'TEAM_METHODS', 'TEAM_METRICS', 'TeamOptions',
+           'evaluate_team_seed', 'link_model']
 
 COMMS: Final = ('perfect', 'dropout', 'rendezvous')
+#: What drives a team: its shares of the scripted tour, or each robot its own map's frontier
+#: goals, shared out at the base (csom_mapper/core/team_goals.py)
+TEAM_CONTROLLERS: Final = ('path', 'frontier')
 TEAM_METHODS: Final = ('team', 'team-no-merge', 'central-raw')
 TEAM_EXTRA: Final = ('duplicate_reports', 'report_latency_p50_s', 'report_latency_p95_s',
                      'bytes_per_robot_min', 'raw_bytes_per_robot_min', 'raw_to_team_ratio')
@@ -227,6 +239,15 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
         return poses[robot]
 
     walls = wall_counter(gt)
+    # --controller frontier: each robot drives to its own map's goals, claimed at the base
+    exploring = options.controller == 'frontier'
+    goals = [MapGoals(s) for s in sessions] if exploring else []
+    for g in goals:
+        g.avoid_radius = CLAIM_RADIUS
+    claimers = [GoalClaimer(r) for r in names] if exploring else []
+    board = GoalBoard(names) if exploring else None
+    explorers = [FrontierExplorer(config.robot, g, speed=config.speed,
+                                  time_limit=config.time_limit) for g in goals] or None
 
     raw_bytes = [0] * len(names)
     sent_bytes = [0] * len(names)
@@ -246,9 +267,14 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
         arrival time of the last one the base applied (None: none)."""
         applied = None
         for d in relay.deliver(now):
-            if d.uplink:
+            kind = packet_kind(d.data)
+            if d.uplink and board is not None and kind == CLAIM_KIND:
+                board.receive(d.data, d.time)
+            elif d.uplink:
                 if receiver.receive(d.data).outcome == 'applied':
                     applied = d.time
+            elif claimers and kind == BOARD_KIND:
+                claimers[names.index(d.robot)].take(d.data, d.time)
             else:
                 senders[names.index(d.robot)].on_ack(d.data)
         return applied
@@ -269,10 +295,18 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
             for packet in senders[k].due(now, SEND_BUDGET):
                 sent_bytes[k] += len(packet)
                 relay.send(now, robot, packet)
+            if claimers:  # the robot's goal, claimed
+                goal = goals[k].planner.goal
+                packet = claimers[k].claim(None if goal is None else goal.point,
+                                           0.0 if goal is None else goal.cost)
+                sent_bytes[k] += len(packet)
+                relay.send(now, robot, packet)
 
     with TeamSimulation(world, config, seed, robots=team.robots, start_delay=START_DELAY_S,
-                        return_home=team.return_home) as sim:
-        planned = min(_planned_length(sim, config.speed), options.duration)
+                        return_home=team.return_home, controllers=explorers) as sim:
+        # explorers have no plan: their run is the duration
+        planned = options.duration if exploring else min(_planned_length(sim, config.speed),
+                                                         options.duration)
         relay = Relay(link_model(team.comms, planned, names), seed=seed * 1000 + _RELAY_SEED,
                       position=where, base=entrance, walls=walls)
         for frames in sim.run(options.duration, stop_when_done=True):
@@ -299,7 +333,12 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
             if now >= next_ack:
                 for robot, ack in receiver.acks().items():
                     relay.send(now, robot, ack, uplink=False)
+                if board is not None:  # with every ack, the goals each robot keeps away from
+                    for robot, packet in board.packets(now).items():
+                        relay.send(now, robot, packet, uplink=False)
                 next_ack += ACK_PERIOD_S
+            for k, g in enumerate(goals):  # the board each robot holds, for its next ask
+                g.avoid = claimers[k].keep_away(now)
             if now >= next_tick:
                 if fresh:
                     note(now)
@@ -388,4 +427,11 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
         'base_rejections': dict(sorted(receiver.rejected.items())),
         'wall_s': time.perf_counter() - wall_start,
     }
+    if exploring:
+        assert board is not None
+        info.update(controller='frontier',
+                    path_length_m=[path_length(p) for p in paths],
+                    robot_goals=[g.facts() for g in goals],
+                    claims=dict(sorted(board.counts.items())),
+                    boards=[dict(sorted(c.counts.items())) for c in claimers])
     return SeedResult(seed, methods, info)

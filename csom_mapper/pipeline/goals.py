@@ -34,6 +34,10 @@ class SessionGoals:
         self.finished_s: float | None = None  # the first time the map had no frontier left
         self.requests = 0
         self.closed = 0  # goals the robot found closed
+        # a team's robot: the goals other robots keep (csom_mapper/core/team_goals.py), and
+        # the distance (m) its goals keep from them
+        self.avoid: tuple[tuple[float, float], ...] = ()
+        self.avoid_radius = 1.0
 
     def pose(self) -> tuple[float, float, float] | None:
         """The session's fused pose (x, y, yaw), None until it is a map position."""
@@ -47,7 +51,8 @@ class SessionGoals:
         if pose is None:
             return None
         self.requests += 1
-        goal = self.planner.next_goal(self.session.som, pose[:2], t)
+        goal = self.planner.next_goal(self.session.som, pose[:2], t, avoid=self.avoid,
+                                      avoid_radius=self.avoid_radius)
         self.finished = self.planner.finished
         if self.finished and self.finished_s is None:
             self.finished_s = t
@@ -62,7 +67,8 @@ class SessionGoals:
         """What the loop did, for run.json and csom eval's info."""
         return {'goal_requests': self.requests, 'goals': self.planner.goals,
                 'goals_paused': self.planner.timeouts, 'goals_closed': self.closed,
-                'finished_s': self.finished_s}
+                'finished_s': self.finished_s,
+                **({'goals_yielded': self.planner.yielded} if self.planner.yielded else {})}
 
 
 def goal_heading(goal: Frontier) -> float:

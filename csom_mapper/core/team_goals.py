@@ -1,0 +1,161 @@
+"""Frontier goals shared out among a team: each robot claims its goal, the base settles
+who keeps a goal that two want, and tells each robot which goals to keep away from.
+
+Each robot explores from its own map (csom_mapper/core/frontiers.py), as one robot alone
+does, so it goes on when the link is down. What the team adds is a claim: every
+DELTA period the robot sends the base its goal (`Claim`: the point and the planner's cost,
+route length minus gain weight x gain, numbered within its boot epoch) over the same radio
+as its map's deltas (csom_mapper/core/team_link.py, CLAIM_KIND). The base's `GoalBoard`
+keeps each robot's newest claim for `claim_ttl` s from its arrival (a robot out of range
+holds no goal there for ever) and, with every ack, sends each robot a `Board`: the points of
+the other robots' claims that it must keep away from. Two claims closer than `radius` are
+one goal: the one with the lower cost keeps it (ties: the robot first in the team's order),
+and only the other is told to keep away, so no two robots head for the same frontier. A
+robot's `GoalInbox` takes the newest board and holds its points for `claim_ttl` s from
+their arrival (a link that went down leaves the robot alone again, on its own map, after
+that); its planner then chooses no frontier within `radius` of them (FrontierPlanner's
+`avoid`), and gives up a goal it holds there.
+
+The radius is two gain radii (CLAIM_RADIUS, 1 m: frontiers that close share the unknown
+area each is worth, so a second robot there finds it already seen). Deterministic: the
+team's order settles ties, no set is iterated. No rclpy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Iterable, Sequence
+from typing import Final
+
+from csom_mapper.core.team_link import (
+    MAX_BOARD,
+    Board,
+    Claim,
+    LinkError,
+    board_packet,
+    claim_packet,
+    read_board,
+    read_claim,
+)
+
+__all__ = ['CLAIM_RADIUS', 'CLAIM_TTL_S', 'GoalBoard', 'GoalClaimer']
+
+#: Two goals closer than this (m) are one (module docstring).
+CLAIM_RADIUS: Final = 1.0
+#: How long (s) a claim holds at the base, and a board at a robot, from its arrival: twice
+#: the frontier planner's progress timeout (15 s), so a claim lives through a goal's pause.
+CLAIM_TTL_S: Final = 30.0
+
+
+def _check(radius: float, ttl: float) -> None:
+    if not (math.isfinite(radius) and radius > 0):
+        raise ValueError(f'radius must be a positive number (m), got {radius!r}')
+    if not ttl > 0:
+        raise ValueError(f'claim_ttl must be > 0 s, got {ttl!r}')
+
+
+class GoalBoard:
+    """The base's side: each robot's newest claim, settled into each robot's board."""
+
+    def __init__(self, team: Iterable[str], *, key: bytes | None = None, base_epoch: int = 0,
+                 radius: float = CLAIM_RADIUS, claim_ttl: float = CLAIM_TTL_S) -> None:
+        self.team = tuple(team)
+        if len(set(self.team)) != len(self.team) or not self.team:
+            raise ValueError('the team is a list of distinct robot names')
+        _check(radius, claim_ttl)
+        self.key, self.base_epoch = key, base_epoch
+        self.radius, self.claim_ttl = radius, claim_ttl
+        self.claims: dict[str, tuple[Claim, float]] = {}  # robot: (newest claim, arrival s)
+        self.counts: Counter[str] = Counter()  # taken, stale, rejected_<reason>
+        self._number = 0
+
+    def receive(self, data: bytes, now: float) -> bool:
+        """Take one claim packet off the radio at `now` (s); whether it was newer than the
+        robot's last. Never raises for what is in it: a refusal is counted by its reason."""
+        try:
+            claim = read_claim(data, self.key, self.team)
+        except LinkError as exc:
+            self.counts[f'rejected_{exc.reason}'] += 1
+            return False
+        held = self.claims.get(claim.robot)
+        if held is not None and (claim.epoch, claim.number) <= (held[0].epoch, held[0].number):
+            self.counts['stale'] += 1
+            return False
+        self.claims[claim.robot] = (claim, now)
+        self.counts['taken'] += 1
+        return True
+
+    def _live(self, now: float) -> dict[str, Claim]:
+        """The claims with a goal that arrived within claim_ttl of `now`."""
+        return {r: c for r, (c, at) in self.claims.items()
+                if c.point is not None and now - at < self.claim_ttl}
+
+    def keep_away(self, robot: str, now: float) -> list[tuple[float, float]]:
+        """The points `robot` keeps away from at `now`: every other robot's live claim but
+        those within `radius` of its own that it wins (the lower cost, then the team's
+        order), in the team's order, at most MAX_BOARD."""
+        live = self._live(now)
+        own = live.get(robot)
+        rank = {r: k for k, r in enumerate(self.team)}
+        points: list[tuple[float, float]] = []
+        for other in self.team:
+            c = live.get(other)
+            if other == robot or c is None or c.point is None:
+                continue
+            if own is not None and own.point is not None \
+                    and math.dist(own.point, c.point) < self.radius \
+                    and (own.cost, rank[robot]) < (c.cost, rank[other]):
+                continue  # the same goal, and `robot` keeps it
+            points.append(c.point)
+        return points[:MAX_BOARD]
+
+    def packets(self, now: float) -> dict[str, bytes]:
+        """Each robot's board packet at `now`, numbered (one count for the team)."""
+        self._number += 1
+        return {r: board_packet(Board(r, self.base_epoch, self._number,
+                                      tuple(self.keep_away(r, now))), self.key)
+                for r in self.team}
+
+
+class GoalClaimer:
+    """A robot's side: its claims numbered, and the newest board's points, held for
+    claim_ttl s from their arrival; a refused board is counted, never raised."""
+
+    def __init__(self, robot: str, *, epoch: int = 1, key: bytes | None = None,
+                 claim_ttl: float = CLAIM_TTL_S) -> None:
+        _check(CLAIM_RADIUS, claim_ttl)
+        self.robot, self.epoch, self.key, self.claim_ttl = robot, epoch, key, claim_ttl
+        self.counts: Counter[str] = Counter()  # taken, stale, rejected_<reason>
+        self._number = 0
+        self._newest: tuple[int, int] = (-1, -1)
+        self._points: tuple[tuple[float, float], ...] = ()
+        self._at = -math.inf
+
+    def claim(self, point: Sequence[float] | None, cost: float) -> bytes:
+        """The packet claiming `point` (x, y; None: no goal) at `cost` (m)."""
+        self._number += 1
+        goal = None if point is None else (float(point[0]), float(point[1]))
+        return claim_packet(Claim(self.robot, self.epoch, self._number, goal,
+                                  float(cost) if goal is not None else 0.0), self.key)
+
+    def take(self, data: bytes, now: float) -> bool:
+        """Take a board packet at `now` (s); whether it was the newest for this robot."""
+        try:
+            board = read_board(data, self.key)
+            if board.robot != self.robot:
+                raise LinkError('other_robot', f'a board for {board.robot!r}')
+        except LinkError as exc:
+            self.counts[f'rejected_{exc.reason}'] += 1
+            return False
+        if (board.base_epoch, board.number) <= self._newest:
+            self.counts['stale'] += 1
+            return False
+        self._newest = (board.base_epoch, board.number)
+        self._points, self._at = board.points, now
+        self.counts['taken'] += 1
+        return True
+
+    def keep_away(self, now: float) -> tuple[tuple[float, float], ...]:
+        """The newest board's points while it is younger than claim_ttl; none after."""
+        return self._points if now - self._at < self.claim_ttl else ()
