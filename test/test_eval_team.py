@@ -84,12 +84,18 @@ def test_a_rendezvous_brings_every_person_to_the_base_at_contact() -> None:
     (['--robots', '9'], '--robots:'),
     (['--robots', '2', '--methods', 'gng'], 'not with --methods'),
     (['--robots', '2', '--sweep', 'gps_noise=0.1,0.3'], 'not with --sweep'),
-    (['--robots', '2', '--controller', 'frontier'], 'not with --controller frontier'),
+    (['--robots', '2', '--controller', 'explore'], 'not with --controller explore'),
+    (['--robots', '2', '--controller', 'grid-frontier'], 'not with --controller grid-frontier'),
+    (['--robots', '2', '--controller', 'frontier', '--exploration-baselines'],
+     'not with --robots'),
+    (['--robots', '2', '--controller', 'frontier', '--return-home'],
+     'not with --controller frontier'),
 ])
 def test_a_bad_team_is_one_line_and_exit_2(argv: list[str], match: str, tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
-    """--comms alone, a robot count the sim refuses, a team with --methods, --sweep or an
-    explorer: one line, exit 2, nothing written."""
+    """--comms alone, a robot count the sim refuses, a team with --methods, --sweep, an
+    explorer other than the frontier one, or the frontier one with the baselines or the way
+    home: one line, exit 2, nothing written."""
     assert cli.main(['eval', '--seeds', '0', '--out', str(tmp_path / 'out'), *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith('csom eval: ') and match in err and 'Traceback' not in err

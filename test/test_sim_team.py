@@ -29,7 +29,7 @@ from csom_mapper.pipeline.simulate import (
 )
 from sim_bridge.errors import SimConfigError, WorldError
 from sim_bridge.ground_truth import GroundTruth
-from sim_bridge.robot import Pose2D
+from sim_bridge.robot import Pose2D, WheelCommand
 from sim_bridge.sim import SimConfig, Simulation
 from sim_bridge.team import (
     START_DELAY_S,
@@ -270,6 +270,41 @@ def test_a_bad_number_of_robots_is_refused(robots: object) -> None:
     """Not a whole number in 1..8: a SimConfigError saying so."""
     with pytest.raises(SimConfigError, match='robots must'):
         check_robots(robots)
+
+
+def test_controllers_drive_a_team_one_each(small: WorldSpec) -> None:
+    """One controller per robot of a team, none with a controller or tours; each robot's
+    own drives it: robot 1's holds it at the entrance, so robot 2 waits outside (no calls
+    to its controller) and the run has no tours."""
+    idle = SimConfig(controller='idle')
+    for robots, given, extra, match in (
+            (2, 1, {}, 'one per robot'), (1, 1, {}, 'one per robot'),
+            (2, 2, {'return_home': True}, 'no tours'),
+            (2, 2, {'controller': _Still()}, 'drives one robot')):
+        with pytest.raises(SimConfigError, match=match):
+            TeamSimulation(small, idle, 0, robots=robots,
+                           controllers=[_Still() for _ in range(given)], **extra)
+    still = [_Still(), _Still()]
+    with TeamSimulation(small, SimConfig(controller='frontier'), 0, robots=2,
+                        controllers=still) as team:
+        for _ in team.run(8.0):
+            pass
+        assert team.tours is None
+        assert [s.calls for s in still] == [800, 0] and team.entered_ns[1] is None
+        assert team.members[0].robot.pose.x == small.entrance[0]
+
+
+class _Still:
+    """A controller that holds the robot where it is, counting its calls."""
+
+    done = False
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def command(self, pose: Pose2D, ir: object, t: float) -> WheelCommand:
+        self.calls += 1
+        return WheelCommand(0.0, 0.0)
 
 
 @pytest.mark.parametrize(('value', 'message'), [

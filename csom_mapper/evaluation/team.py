@@ -138,6 +138,9 @@ class TeamOptions:
     robots: int = 2
     comms: str = 'perfect'
     return_home: bool = False
+    # --controller frontier: the goals shared out at the base (False: each robot on its own
+    # map's goals alone, the claims not sent; what the sharing is measured against)
+    share_goals: bool = True
 
     def __post_init__(self) -> None:
         check_robots(self.robots)
@@ -244,8 +247,10 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
     goals = [MapGoals(s) for s in sessions] if exploring else []
     for g in goals:
         g.avoid_radius = CLAIM_RADIUS
-    claimers = [GoalClaimer(r) for r in names] if exploring else []
-    board = GoalBoard(names) if exploring else None
+    claimers = [GoalClaimer(r) for r in names] if exploring and team.share_goals else []
+    board = GoalBoard(names) if exploring and team.share_goals else None
+    # sim time in which two robots' goals lay within CLAIM_RADIUS: in all, the longest stretch
+    shared_s = shared_run = shared_longest = 0.0
     explorers = [FrontierExplorer(config.robot, g, speed=config.speed,
                                   time_limit=config.time_limit) for g in goals] or None
 
@@ -337,8 +342,16 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
                     for robot, packet in board.packets(now).items():
                         relay.send(now, robot, packet, uplink=False)
                 next_ack += ACK_PERIOD_S
-            for k, g in enumerate(goals):  # the board each robot holds, for its next ask
-                g.avoid = claimers[k].keep_away(now)
+            for k, claimer in enumerate(claimers):  # each robot's board, for its next ask
+                goals[k].avoid = claimer.keep_away(now)
+            if exploring:
+                held = [g.planner.goal.point for g in goals if g.planner.goal is not None]
+                if any(math.dist(a, b) < CLAIM_RADIUS for a, b in itertools.combinations(held, 2)):
+                    shared_s += config.dt_ns / NS_PER_S
+                    shared_run += config.dt_ns / NS_PER_S
+                    shared_longest = max(shared_longest, shared_run)
+                else:
+                    shared_run = 0.0
             if now >= next_tick:
                 if fresh:
                     note(now)
@@ -428,10 +441,10 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
         'wall_s': time.perf_counter() - wall_start,
     }
     if exploring:
-        assert board is not None
-        info.update(controller='frontier',
+        info.update(controller='frontier', share_goals=team.share_goals,
                     path_length_m=[path_length(p) for p in paths],
-                    robot_goals=[g.facts() for g in goals],
-                    claims=dict(sorted(board.counts.items())),
+                    robot_goals=[g.facts() for g in goals], shared_goal_s=shared_s,
+                    shared_goal_longest_s=shared_longest,
+                    claims={} if board is None else dict(sorted(board.counts.items())),
                     boards=[dict(sorted(c.counts.items())) for c in claimers])
     return SeedResult(seed, methods, info)
