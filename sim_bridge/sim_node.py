@@ -204,8 +204,9 @@ class SimNode(Node):
         explorer = None
         if controller == 'frontier':
             if self.robots != 1:
-                raise SimError("controller 'frontier' drives one robot: a team's frontiers "
-                               'are not shared out yet (give robots 1)')
+                raise SimError("controller 'frontier' drives one robot here: a team's "
+                               'frontiers are shared out in csom eval --robots N, not over '
+                               'DDS yet (give robots 1)')
             self.goals = LiveGoals(self)
             explorer = FrontierExplorer(config.robot, self.goals, speed=config.speed,
                                         time_limit=config.time_limit)

@@ -38,6 +38,9 @@ How they share the world (`robots` > 1):
   goal is visited by exactly one robot, every robot has at least one. A team of one keeps
   the world's own path (`world.plan_tour`, or the path a world file holds). In a cluttered
   world each person's goal is the leg straight at them its one-robot tour has (`tour_face`).
+- **Controllers of their own** (`controllers`, one per robot: csom_mapper's frontier
+  explorers, csom_mapper/evaluation/team.py). Each robot drives by its own; there are no
+  tours and no way home. A robot waits outside while the entrance is not clear.
 - **No avoidance.** The path controller drives its route and knows nothing of the others:
   where two robots meet, the drive slides one along the other where there is room (x only,
   y only, as along a wall) or holds it until the other has passed; two that meet head on in

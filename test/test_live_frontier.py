@@ -37,7 +37,7 @@ def test_frontier_turns_the_mappers_explore_on_and_the_sims_controller() -> None
 
 
 def test_a_team_on_frontier_is_refused_before_any_node_starts() -> None:
-    """A team's frontiers are not shared out: one line, no node started."""
+    """A team's frontiers are not shared out over DDS: one line, no node started."""
     with pytest.raises(SystemExit, match='drives one robot'):
         launch.run(_args('--controller', 'frontier', '--robots', '2'))
 

@@ -174,7 +174,7 @@ def test_frontier_alone_warns_once_that_no_route_came(tmp_path: Path) -> None:
 
 
 def test_frontier_refuses_a_team(tmp_path: Path) -> None:
-    """A team's frontiers are not shared out: exit 2 with the reason."""
+    """A team's frontiers are not shared out over DDS: exit 2 with the reason."""
     proc = NodeProcess('sim_node', ['--ros-args', '-r', '__ns:=/frontierteam', '-p',
                                     'controller:=frontier', '-p', 'robots:=2'],
                        tmp_path / 'sim.log')

@@ -225,8 +225,9 @@ def run(args: argparse.Namespace) -> int:
         check_view(args)
     if args.robots != 1:
         if args.controller == 'frontier':
-            raise SystemExit("csom launch: --controller frontier drives one robot: a team's "
-                             'frontiers are not shared out yet (give --robots 1)')
+            raise SystemExit("csom launch: --controller frontier drives one robot here: a "
+                             "team's frontiers are shared out in csom eval --robots N, not "
+                             'over DDS yet (give --robots 1)')
         return run_team(args)
     map_file = map_file_of(args).resolve()
     if args.map_file is None and map_file == (args.out / 'map.json').resolve():

@@ -43,6 +43,12 @@ a duplicate or stale by its number. Every rejection is counted by its reason
 absurd packet never reaches the mirror. The key is one per team (bytes from a key file):
 a robot of the team could sign another's packets; per-robot keys would close that.
 
+A team that explores also sends goal claims up (CLAIM_KIND: the robot's goal point and
+cost, numbered within its epoch) and boards down (BOARD_KIND: the goals the robot keeps
+away from, numbered like acks), in the same header, checked the same way; what they mean
+is csom_mapper/core/team_goals.py's. `packet_kind` tells one kind from another on a radio
+that carries several.
+
 The base's state (each robot's mirror at its last whole delta, the epoch and sequence
 there, the counters) saves to a dict (`to_dict`, the mirrors as full deltas' chunks, so the
 restore is exact and as strictly checked as the radio) for an atomic autosave

@@ -12,6 +12,15 @@ One run, all in one process and deterministic (a seed gives the same team map to
   every ACK_PERIOD_S back through the relay. After every BASE_TICK_S in which a packet was
   applied the base merges its mirrors into the team map (merge_maps) and notes the victims
   it reports.
+- `--controller frontier` (TEAM_CONTROLLERS): no tours; each robot drives to its own
+  map's frontier goals (csom_mapper/pipeline/exploring.py's MapGoals over its session, a
+  FrontierExplorer). With every delta it claims its goal at the base, and with every ack
+  the base's GoalBoard tells it the goals other robots keep, which its planner keeps
+  CLAIM_RADIUS away from (csom_mapper/core/team_goals.py). The info has each robot's path
+  length and goal counts, and `shared_goal_s` / `shared_goal_longest_s`: the sim time in
+  which two robots' goals lay within CLAIM_RADIUS (in all, the longest stretch).
+  `TeamOptions.share_goals` False runs the same team without the claims (each robot on
+  its own map's goals alone), what the sharing is measured against.
 - Links (`COMMS`): `perfect` (every packet at once), `dropout` (`DROPOUT`: a 2.4 GHz mesh's
   range through walls, 2 % loss, 20 ms delay, 25,000 bytes/s per robot, with the walls
   between a robot and the base at the entrance counted from the world's footprints,
