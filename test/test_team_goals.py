@@ -11,7 +11,13 @@ import pytest
 from test_frontiers import corridor, drive
 
 from csom_mapper.core.frontiers import FrontierPlanner, find_frontiers
-from csom_mapper.core.team_goals import CLAIM_RADIUS, CLAIM_TTL_S, GoalBoard, GoalClaimer
+from csom_mapper.core.team_goals import (
+    CLAIM_RADIUS,
+    CLAIM_TTL_S,
+    SEEN_RADIUS,
+    GoalBoard,
+    GoalClaimer,
+)
 from csom_mapper.core.team_link import (
     MAX_BOARD,
     Board,
@@ -40,11 +46,13 @@ TEAM = ('robot1', 'robot2', 'robot3')
 def test_a_claim_and_a_board_come_back_as_sent() -> None:
     """Both packets read back to the bit, signed and unsigned, with and without a goal."""
     for key in (None, KEY):
-        for claim in (Claim('robot1', 2, 7, (1.25, -3.5), 4.75), Claim('robot2', 1, 1, None, 0.0)):
+        for claim in (Claim('robot1', 2, 7, (1.25, -3.5), 4.75, (0.5, 0.25)),
+                      Claim('robot2', 1, 1, None, 0.0, (-2.0, 3.0))):
             assert read_claim(claim_packet(claim, key), key) == claim
-        board = Board('robot3', 1, 9, ((0.1, 0.2), (-5.0, 7.5)))
+        board = Board('robot3', 1, 9, ((0.1, 0.2), (-5.0, 7.5)), ((1.0, 1.5),))
         assert read_board(board_packet(board, key), key) == board
-    full = Board('robot1', 0, 1, tuple((float(k), 0.0) for k in range(MAX_BOARD)))
+    full = Board('robot1', 0, 1, tuple((float(k), 0.0) for k in range(MAX_BOARD - 3)),
+                 ((0.0, 1.0),) * 3)
     assert read_board(board_packet(full, None), None) == full
 
 
@@ -81,15 +89,18 @@ def test_points_that_are_not_finite_are_not_sent() -> None:
     with pytest.raises(ValueError, match='finite'):
         board_packet(Board('robot1', 1, 1, ((0.0, math.inf),)), None)
     with pytest.raises(ValueError, match='at most'):
-        board_packet(Board('robot1', 1, 1, ((0.0, 0.0),) * (MAX_BOARD + 1)), None)
+        board_packet(Board('robot1', 1, 1, ((0.0, 0.0),) * MAX_BOARD, ((1.0, 1.0),)), None)
+    with pytest.raises(ValueError, match='finite'):
+        claim_packet(Claim('robot1', 1, 1, None, 0.0, (math.inf, 0.0)), None)
 
 
 # ------------------------------------------------------------------------ the base's board
 
 
 def _claim(board: GoalBoard, robot: str, number: int, point: tuple[float, float] | None,
-           cost: float, now: float = 0.0) -> bool:
-    return board.receive(claim_packet(Claim(robot, 1, number, point, cost), board.key), now)
+           cost: float, now: float = 0.0, at: tuple[float, float] = (0.0, 0.0)) -> bool:
+    return board.receive(claim_packet(Claim(robot, 1, number, point, cost, at), board.key),
+                         now)
 
 
 def test_two_claims_on_one_goal_the_cheaper_keeps_it() -> None:
@@ -132,6 +143,29 @@ def test_an_old_claim_lapses_and_a_stale_one_is_not_taken() -> None:
     assert board.keep_away('robot2', 11.0) == [(1.0, 1.0)]
     assert _claim(board, 'robot1', 6, None, 0.0, now=12.0)
     assert board.keep_away('robot2', 12.0) == []
+
+
+def test_the_board_says_where_the_others_drove_nearest_first() -> None:
+    """The other robots' waypoints nearest to the robot's claimed position, as many as the
+    packet has room for beside the goals; none of its own; none once its claim lapsed."""
+    board = GoalBoard(TEAM)
+    _claim(board, 'robot1', 1, (9.0, 9.0), 1.0, at=(0.0, 0.0))
+    _claim(board, 'robot2', 1, (-9.0, 9.0), 1.0, at=(5.0, 0.0))
+    driven = {'robot1': [(0.0, 0.0), (0.5, 0.0)],
+              'robot2': [(5.0, 0.0), (1.0, 0.0), (3.0, 0.0)],
+              'robot3': [(0.2, 0.0), (20.0, 0.0)]}
+    assert board.seen_near('robot1', 0.0, driven, 3) == [(0.2, 0.0), (1.0, 0.0), (3.0, 0.0)]
+    assert board.seen_near('robot2', 0.0, driven, 2) == [(0.5, 0.0), (0.2, 0.0)]
+    assert board.seen_near('robot3', 0.0, driven, 5) == []  # no claim: no position
+    assert board.seen_near('robot1', CLAIM_TTL_S, driven, 3) == []
+    many = {'robot2': [(float(k), 0.0) for k in range(2 * MAX_BOARD)]}
+    packet = board.packets(0.0, many)['robot1']
+    got = read_board(packet, None)
+    assert got.points == ((-9.0, 9.0),) and len(got.seen) == MAX_BOARD - 1
+    assert got.seen[:2] == ((0.0, 0.0), (1.0, 0.0))
+    robot1 = GoalClaimer('robot1')
+    assert robot1.take(packet, 0.0) and robot1.seen(1.0) == got.seen
+    assert robot1.seen(CLAIM_TTL_S) == ()
 
 
 def test_the_base_counts_what_it_refuses() -> None:
@@ -200,6 +234,14 @@ def test_the_planner_keeps_away_from_a_goal_another_keeps() -> None:
     assert held.next_goal(som, at, 0.0) == alone
     moved = held.next_goal(som, at, 1.0, avoid=[alone.point], avoid_radius=CLAIM_RADIUS)
     assert moved == others[0] and held.yielded == 1
+    # where another robot drove, within SEEN_RADIUS, is no goal either
+    drove = FrontierPlanner()
+    goal = drove.next_goal(som, at, 0.0, seen=[alone.point], seen_radius=SEEN_RADIUS)
+    assert goal is not None and math.dist(goal.point, alone.point) >= SEEN_RADIUS
+    assert goal == next(f for f in frontiers if math.dist(f.point, alone.point) >= SEEN_RADIUS)
+    # every frontier where others drove: the robot goes on through there
+    assert FrontierPlanner().next_goal(som, at, 0.0, seen=[f.point for f in frontiers],
+                                       seen_radius=SEEN_RADIUS) == alone
     # every frontier kept by others: no goal, not finished
     everything = [f.point for f in frontiers]
     none = FrontierPlanner()
@@ -229,8 +271,8 @@ def test_no_two_robots_head_for_one_frontier_longer_than_the_radio_takes() -> No
     assert alone.info['shared_goal_longest_s'] > 3 * bound, alone.info
     assert alone.info['shared_goal_s'] > 5 * shared.info['shared_goal_s'], (shared.info,
                                                                             alone.info)
-    assert sum(g.get('goals_yielded', 0) for g in shared.info['robot_goals']) >= 1
     assert shared.info['claims']['taken'] > 0 and not alone.info['claims']
+    assert all(b['taken'] > 0 for b in shared.info['boards'])
     for info in (shared.info, alone.info):
         assert all(length > 1.0 for length in info['path_length_m']), info  # both explored
 

@@ -411,25 +411,43 @@ class FrontierPlanner:
         return any((f.point[0] - px) ** 2 + (f.point[1] - py) ** 2 < r2 for px, py in points)
 
     def next_goal(self, som: ConstructiveSOM, position: Sequence[float], t: float, *,
-                  avoid: Sequence[tuple[float, float]] = (),
-                  avoid_radius: float = 1.0) -> Frontier | None:
+                  avoid: Sequence[tuple[float, float]] = (), avoid_radius: float = 1.0,
+                  seen: Sequence[tuple[float, float]] = (),
+                  seen_radius: float = 0.5) -> Frontier | None:
         """The goal for a robot at `position` (x, y) at time `t` (s): the current one while it
         holds, else the cheapest frontier neither dropped nor paused (a paused one when no
         other is left); None (and `finished`) when no frontier is left. In a team, no goal
         within `avoid_radius` (m) of a point of `avoid` (the goals other robots keep,
-        csom_mapper/core/team_goals.py): a goal held there is given up (`yielded`), and
-        with only such frontiers left the robot has no goal but is not `finished`."""
+        csom_mapper/core/team_goals.py), and while there is another, none within
+        `seen_radius` of a point of `seen` (where other robots drove): a goal held there is
+        given up (`yielded`); with only frontiers others keep left the robot has no goal but
+        is not `finished`."""
         p = self.params
         x, y = float(position[0]), float(position[1])
         frontiers = find_frontiers(som, (x, y), p, exclude=self.dropped)
         self.paused = [(q, until) for q, until in self.paused if t < until]
-        a2 = avoid_radius ** 2
-        taken = [f for f in frontiers
-                 if any((f.point[0] - ax) ** 2 + (f.point[1] - ay) ** 2 < a2 for ax, ay in avoid)]
-        open_ = [f for f in frontiers if f not in taken] if taken else frontiers
+        a2, s2 = avoid_radius ** 2, seen_radius ** 2
+
+        def kept(q: tuple[float, float]) -> bool:
+            """Whether another robot keeps a goal near q."""
+            return any((q[0] - ax) ** 2 + (q[1] - ay) ** 2 < a2 for ax, ay in avoid)
+
+        def driven(q: tuple[float, float]) -> bool:
+            """Whether another robot drove near q."""
+            return any((q[0] - sx) ** 2 + (q[1] - sy) ** 2 < s2 for sx, sy in seen)
+
+        open_ = frontiers
+        fresh: list[Frontier] = []
+        if avoid or seen:
+            # the frontiers no other robot keeps, those it has not driven by first: a robot
+            # whose every frontier lies where others drove goes on through there (its own
+            # map knows no way beyond)
+            open_ = [f for f in frontiers if not kept(f.point)]
+            fresh = [f for f in open_ if not driven(f.point)]
+            open_ = fresh or open_
         goal = self.goal
-        if goal is not None and any((goal.point[0] - ax) ** 2 + (goal.point[1] - ay) ** 2 < a2
-                                    for ax, ay in avoid):
+        if goal is not None and (avoid or seen) and (
+                kept(goal.point) or (fresh and driven(goal.point))):
             self.yielded += 1
             goal = None
         if goal is not None:

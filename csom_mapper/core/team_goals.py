@@ -16,6 +16,15 @@ their arrival (a link that went down leaves the robot alone again, on its own ma
 that); its planner then chooses no frontier within `radius` of them (FrontierPlanner's
 `avoid`), and gives up a goal it holds there.
 
+The board also carries where the others have been: the waypoints of the other robots'
+maps as the base holds them (its mirrors), the nearest to the robot's position (which its
+claim carries) first, as many as the packet has room for (MAX_BOARD with the goals). The
+robot's planner takes no frontier within SEEN_RADIUS of one (another robot drove there and
+its IR saw that far round it) while it has another, so each robot explores the unknown
+beyond its own map and the places no other robot has driven; a robot whose every frontier
+lies where others drove goes on through there (its own map knows no way beyond). With the
+link down it has only its own map again.
+
 The radius is two gain radii (CLAIM_RADIUS, 1 m: frontiers that close share the unknown
 area each is worth, so a second robot there finds it already seen). Deterministic: the
 team's order settles ties, no set is iterated. No rclpy.
@@ -25,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Final
 
 from csom_mapper.core.team_link import (
@@ -39,13 +48,17 @@ from csom_mapper.core.team_link import (
     read_claim,
 )
 
-__all__ = ['CLAIM_RADIUS', 'CLAIM_TTL_S', 'GoalBoard', 'GoalClaimer']
+__all__ = ['CLAIM_RADIUS', 'CLAIM_TTL_S', 'SEEN_RADIUS', 'GoalBoard', 'GoalClaimer']
 
 #: Two goals closer than this (m) are one (module docstring).
 CLAIM_RADIUS: Final = 1.0
 #: How long (s) a claim holds at the base, and a board at a robot, from its arrival: twice
 #: the frontier planner's progress timeout (15 s), so a claim lives through a goal's pause.
 CLAIM_TTL_S: Final = 30.0
+#: A frontier closer than this (m) to another robot's waypoint is no goal: the sim's IR
+#: reaches 0.5 m from the robot's centre (0.1 m body, 0.4 m range), and waypoints lie along
+#: the way it drove.
+SEEN_RADIUS: Final = 0.5
 
 
 def _check(radius: float, ttl: float) -> None:
@@ -110,12 +123,34 @@ class GoalBoard:
             points.append(c.point)
         return points[:MAX_BOARD]
 
-    def packets(self, now: float) -> dict[str, bytes]:
-        """Each robot's board packet at `now`, numbered (one count for the team)."""
+    def seen_near(self, robot: str, now: float,
+                  driven: Mapping[str, Sequence[tuple[float, float]]],
+                  room: int) -> list[tuple[float, float]]:
+        """At most `room` of the other robots' waypoints (`driven`, by robot) nearest to
+        `robot`'s position in its live claim (none without one); ties in the team's order."""
+        held = self.claims.get(robot)
+        if held is None or now - held[1] >= self.claim_ttl or room <= 0:
+            return []
+        px, py = held[0].position
+        near = [((x - px) ** 2 + (y - py) ** 2, k, j, (float(x), float(y)))
+                for k, other in enumerate(self.team) if other != robot
+                for j, (x, y) in enumerate(driven.get(other, ()))]
+        near.sort(key=lambda e: e[:3])
+        return [e[3] for e in near[:room]]
+
+    def packets(self, now: float, driven: Mapping[str, Sequence[tuple[float, float]]]
+                | None = None) -> dict[str, bytes]:
+        """Each robot's board packet at `now`, numbered (one count for the team): the goals
+        it keeps away from and, from `driven` (each robot's waypoints, as the base's mirrors
+        hold them), the places near it that others drove."""
         self._number += 1
-        return {r: board_packet(Board(r, self.base_epoch, self._number,
-                                      tuple(self.keep_away(r, now))), self.key)
-                for r in self.team}
+        out = {}
+        for r in self.team:
+            points = tuple(self.keep_away(r, now))
+            seen = tuple(self.seen_near(r, now, driven or {}, MAX_BOARD - len(points)))
+            out[r] = board_packet(Board(r, self.base_epoch, self._number, points, seen),
+                                  self.key)
+        return out
 
 
 class GoalClaimer:
@@ -130,14 +165,18 @@ class GoalClaimer:
         self._number = 0
         self._newest: tuple[int, int] = (-1, -1)
         self._points: tuple[tuple[float, float], ...] = ()
+        self._seen: tuple[tuple[float, float], ...] = ()
         self._at = -math.inf
 
-    def claim(self, point: Sequence[float] | None, cost: float) -> bytes:
-        """The packet claiming `point` (x, y; None: no goal) at `cost` (m)."""
+    def claim(self, point: Sequence[float] | None, cost: float,
+              position: Sequence[float] = (0.0, 0.0)) -> bytes:
+        """The packet claiming `point` (x, y; None: no goal) at `cost` (m), from the robot's
+        `position` (x, y)."""
         self._number += 1
         goal = None if point is None else (float(point[0]), float(point[1]))
         return claim_packet(Claim(self.robot, self.epoch, self._number, goal,
-                                  float(cost) if goal is not None else 0.0), self.key)
+                                  float(cost) if goal is not None else 0.0,
+                                  (float(position[0]), float(position[1]))), self.key)
 
     def take(self, data: bytes, now: float) -> bool:
         """Take a board packet at `now` (s); whether it was the newest for this robot."""
@@ -152,10 +191,14 @@ class GoalClaimer:
             self.counts['stale'] += 1
             return False
         self._newest = (board.base_epoch, board.number)
-        self._points, self._at = board.points, now
+        self._points, self._seen, self._at = board.points, board.seen, now
         self.counts['taken'] += 1
         return True
 
     def keep_away(self, now: float) -> tuple[tuple[float, float], ...]:
-        """The newest board's points while it is younger than claim_ttl; none after."""
+        """The newest board's goals while it is younger than claim_ttl; none after."""
         return self._points if now - self._at < self.claim_ttl else ()
+
+    def seen(self, now: float) -> tuple[tuple[float, float], ...]:
+        """The newest board's places others drove, while it is younger than claim_ttl."""
+        return self._seen if now - self._at < self.claim_ttl else ()

@@ -120,12 +120,14 @@ _DECISION = struct.Struct('<IB')  # a decided node's id, its command's index in 
 #: Decisions in one packet at most (within CHUNK_LIMIT with the longest name and a tag).
 MAX_DECISIONS = (CHUNK_LIMIT - _HEAD.size - 1 - MAX_NAME - _SEQ.size - TAG_SIZE - 2) \
     // _DECISION.size
-_CLAIM = struct.Struct('<Bddd')  # has a goal, its x, y (m, the team frame) and cost (m)
+# has a goal, its x, y (m, the team frame) and cost (m), the robot's x, y
+_CLAIM = struct.Struct('<Bddddd')
 _POINT = struct.Struct('<dd')
-_COUNT = struct.Struct('<H')
-#: Points in one board packet at most (within CHUNK_LIMIT with the longest name and a tag).
-MAX_BOARD = (CHUNK_LIMIT - _HEAD.size - 1 - MAX_NAME - _SEQ.size - _COUNT.size - TAG_SIZE) \
-    // _POINT.size
+_COUNTS = struct.Struct('<HH')
+#: Points in one board packet at most, kept and seen together (within CHUNK_LIMIT with the
+#: longest name and a tag).
+MAX_BOARD = (CHUNK_LIMIT - _HEAD.size - 1 - MAX_NAME - _SEQ.size - _COUNTS.size
+             - TAG_SIZE) // _POINT.size
 _SCHEMA = 'csom_mapper.team_base'
 
 
@@ -351,22 +353,27 @@ def _finite(*values: float) -> bool:
 
 class Claim(NamedTuple):
     """A robot's goal as it tells the base (csom_mapper/core/team_goals.py): numbered within
-    the robot's boot epoch; `point` None when it holds no goal."""
+    the robot's boot epoch; `point` None when it holds no goal; where the robot is (its pose
+    estimate, the team frame)."""
 
     robot: str
     epoch: int
     number: int
     point: tuple[float, float] | None
     cost: float  # the planner's cost (m): route length - gain weight x gain; 0 without goal
+    position: tuple[float, float] = (0.0, 0.0)
 
 
 def claim_packet(claim: Claim, key: bytes | None) -> bytes:
-    """The packet of `claim`, signed with a key; ValueError for a point or cost not finite."""
+    """The packet of `claim`, signed with a key; ValueError for a number not finite."""
     x, y = claim.point if claim.point is not None else (0.0, 0.0)
     cost = claim.cost if claim.point is not None else 0.0
-    if not _finite(x, y, cost):
-        raise ValueError(f'a claim of ({x}, {y}) at cost {cost}: finite numbers only')
-    body = _SEQ.pack(claim.epoch, claim.number) + _CLAIM.pack(claim.point is not None, x, y, cost)
+    px, py = claim.position
+    if not _finite(x, y, cost, px, py):
+        raise ValueError(f'a claim of ({x}, {y}) at cost {cost} from ({px}, {py}): finite '
+                         'numbers only')
+    body = _SEQ.pack(claim.epoch, claim.number) + _CLAIM.pack(claim.point is not None, x, y,
+                                                              cost, px, py)
     return _packet(CLAIM_KIND, claim.robot, body, key)
 
 
@@ -376,47 +383,53 @@ def read_claim(data: bytes, key: bytes | None, team: Iterable[str] | None = None
     if len(body) != _SEQ.size + _CLAIM.size:
         raise LinkError('malformed', f'a claim body of {len(body)} bytes')
     epoch, number = _SEQ.unpack_from(body)
-    has, x, y, cost = _CLAIM.unpack_from(body, _SEQ.size)
-    if has > 1 or not _finite(x, y, cost):
-        raise LinkError('bad_payload', f'a claim of ({x}, {y}) at cost {cost}, flag {has}')
-    return Claim(robot, epoch, number, (x, y) if has else None, cost)
+    has, x, y, cost, px, py = _CLAIM.unpack_from(body, _SEQ.size)
+    if has > 1 or not _finite(x, y, cost, px, py):
+        raise LinkError('bad_payload', f'a claim of ({x}, {y}) at cost {cost} from '
+                                       f'({px}, {py}), flag {has}')
+    return Claim(robot, epoch, number, (x, y) if has else None, cost, (px, py))
 
 
 class Board(NamedTuple):
-    """The goals the base tells one robot to keep away from: the other robots' claims it
-    does not win (csom_mapper/core/team_goals.py), numbered like acks."""
+    """What the base tells one robot (csom_mapper/core/team_goals.py), numbered like acks:
+    the goals to keep away from (the other robots' claims it does not win), and places near
+    it that other robots have driven (their waypoints)."""
 
     robot: str
     base_epoch: int
     number: int
     points: tuple[tuple[float, float], ...]
+    seen: tuple[tuple[float, float], ...] = ()
 
 
 def board_packet(board: Board, key: bytes | None) -> bytes:
-    """The packet of `board` (at most MAX_BOARD points), signed with a key."""
-    if len(board.points) > MAX_BOARD:
-        raise ValueError(f'{len(board.points)} points: at most {MAX_BOARD} a board')
-    if not all(_finite(x, y) for x, y in board.points):
+    """The packet of `board` (at most MAX_BOARD points, both lists), signed with a key."""
+    n = len(board.points) + len(board.seen)
+    if n > MAX_BOARD:
+        raise ValueError(f'{n} points: at most {MAX_BOARD} a board')
+    if not all(_finite(x, y) for x, y in (*board.points, *board.seen)):
         raise ValueError('a board of points that are not finite')
-    body = _SEQ.pack(board.base_epoch, board.number) + _COUNT.pack(len(board.points)) + \
-        b''.join(_POINT.pack(x, y) for x, y in board.points)
+    body = _SEQ.pack(board.base_epoch, board.number) + \
+        _COUNTS.pack(len(board.points), len(board.seen)) + \
+        b''.join(_POINT.pack(x, y) for x, y in (*board.points, *board.seen))
     return _packet(BOARD_KIND, board.robot, body, key)
 
 
 def read_board(data: bytes, key: bytes | None) -> Board:
     """A board, checked (its tag too with a key); LinkError otherwise."""
     robot, body = _open(data, key, BOARD_KIND)
-    head = _SEQ.size + _COUNT.size
+    head = _SEQ.size + _COUNTS.size
     if len(body) < head:
         raise LinkError('malformed', f'a board body of {len(body)} bytes')
     base_epoch, number = _SEQ.unpack_from(body)
-    (n,) = _COUNT.unpack_from(body, _SEQ.size)
+    kept, seen = _COUNTS.unpack_from(body, _SEQ.size)
+    n = kept + seen
     if n > MAX_BOARD or len(body) != head + n * _POINT.size:
         raise LinkError('malformed', f'a board of {n} points in {len(body)} bytes')
     points = tuple(_POINT.iter_unpack(body[head:]))
     if not all(_finite(x, y) for x, y in points):
         raise LinkError('bad_payload', 'a board point that is not finite')
-    return Board(robot, base_epoch, number, points)
+    return Board(robot, base_epoch, number, points[:kept], points[kept:])
 
 
 # ---------------------------------------------------------------------------- robot side

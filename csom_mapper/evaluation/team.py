@@ -67,7 +67,7 @@ import numpy as np
 from csom_mapper.core.params import CsomParams
 from csom_mapper.core.som import ConstructiveSOM
 from csom_mapper.core.state import MapState
-from csom_mapper.core.team_goals import CLAIM_RADIUS, GoalBoard, GoalClaimer
+from csom_mapper.core.team_goals import CLAIM_RADIUS, SEEN_RADIUS, GoalBoard, GoalClaimer
 from csom_mapper.core.team_link import (
     BOARD_KIND,
     CLAIM_KIND,
@@ -209,6 +209,17 @@ def _planned_length(sim: TeamSimulation, speed: float) -> float:
     return max(k * START_DELAY_S + tour.length / speed for k, tour in enumerate(sim.tours))
 
 
+def _driven(receiver: DeltaReceiver, names: Sequence[str]) -> dict[str, list[tuple[float,
+                                                                                  float]]]:
+    """Each robot's waypoints (x, y) as the base's mirror of its map holds them."""
+    out: dict[str, list[tuple[float, float]]] = {}
+    for r in names:
+        mirror = receiver.mirror(r)
+        out[r] = [] if mirror is None else [(n.position[0], n.position[1]) for n in mirror.nodes
+                                            if n.kind.value == 'waypoint']
+    return out
+
+
 def _team_state(receiver: DeltaReceiver, params: CsomParams) -> MapState:
     """The base's team map now: the merge of its mirrors, or an empty map in the team datum
     before any robot's map arrived."""
@@ -255,7 +266,7 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
     exploring = options.controller == 'frontier'
     goals = [MapGoals(s) for s in sessions] if exploring else []
     for g in goals:
-        g.avoid_radius = CLAIM_RADIUS
+        g.avoid_radius, g.seen_radius = CLAIM_RADIUS, SEEN_RADIUS
     claimers = [GoalClaimer(r) for r in names] if exploring and team.share_goals else []
     board = GoalBoard(names) if exploring and team.share_goals else None
     # sim time in which two robots' goals lay within CLAIM_RADIUS: in all, the longest stretch
@@ -311,8 +322,10 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
                 relay.send(now, robot, packet)
             if claimers:  # the robot's goal, claimed
                 goal = goals[k].planner.goal
+                pose = goals[k].pose()
                 packet = claimers[k].claim(None if goal is None else goal.point,
-                                           0.0 if goal is None else goal.cost)
+                                           0.0 if goal is None else goal.cost,
+                                           (0.0, 0.0) if pose is None else pose[:2])
                 sent_bytes[k] += len(packet)
                 relay.send(now, robot, packet)
 
@@ -347,12 +360,12 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
             if now >= next_ack:
                 for robot, ack in receiver.acks().items():
                     relay.send(now, robot, ack, uplink=False)
-                if board is not None:  # with every ack, the goals each robot keeps away from
-                    for robot, packet in board.packets(now).items():
+                if board is not None:  # with every ack: the others' goals and ways
+                    for robot, packet in board.packets(now, _driven(receiver, names)).items():
                         relay.send(now, robot, packet, uplink=False)
                 next_ack += ACK_PERIOD_S
             for k, claimer in enumerate(claimers):  # each robot's board, for its next ask
-                goals[k].avoid = claimer.keep_away(now)
+                goals[k].avoid, goals[k].seen = claimer.keep_away(now), claimer.seen(now)
             if exploring:
                 held = [g.planner.goal.point for g in goals if g.planner.goal is not None]
                 if any(math.dist(a, b) < CLAIM_RADIUS for a, b in itertools.combinations(held, 2)):

@@ -38,6 +38,8 @@ class SessionGoals:
         # the distance (m) its goals keep from them
         self.avoid: tuple[tuple[float, float], ...] = ()
         self.avoid_radius = 1.0
+        self.seen: tuple[tuple[float, float], ...] = ()  # where other robots drove
+        self.seen_radius = 0.5
 
     def pose(self) -> tuple[float, float, float] | None:
         """The session's fused pose (x, y, yaw), None until it is a map position."""
@@ -52,7 +54,8 @@ class SessionGoals:
             return None
         self.requests += 1
         goal = self.planner.next_goal(self.session.som, pose[:2], t, avoid=self.avoid,
-                                      avoid_radius=self.avoid_radius)
+                                      avoid_radius=self.avoid_radius, seen=self.seen,
+                                      seen_radius=self.seen_radius)
         self.finished = self.planner.finished
         if self.finished and self.finished_s is None:
             self.finished_s = t
