@@ -42,6 +42,7 @@ from csom_mapper.core.team_link import (
     Board,
     Claim,
     LinkError,
+    NewestInbox,
     board_packet,
     claim_packet,
     read_board,
@@ -161,9 +162,9 @@ class GoalClaimer:
                  claim_ttl: float = CLAIM_TTL_S) -> None:
         _check(CLAIM_RADIUS, claim_ttl)
         self.robot, self.epoch, self.key, self.claim_ttl = robot, epoch, key, claim_ttl
-        self.counts: Counter[str] = Counter()  # taken, stale, rejected_<reason>
+        self._inbox = NewestInbox(robot, key, read_board)
+        self.counts = self._inbox.counts  # boards taken, stale, rejected_<reason>
         self._number = 0
-        self._newest: tuple[int, int] = (-1, -1)
         self._points: tuple[tuple[float, float], ...] = ()
         self._seen: tuple[tuple[float, float], ...] = ()
         self._at = -math.inf
@@ -180,19 +181,10 @@ class GoalClaimer:
 
     def take(self, data: bytes, now: float) -> bool:
         """Take a board packet at `now` (s); whether it was the newest for this robot."""
-        try:
-            board = read_board(data, self.key)
-            if board.robot != self.robot:
-                raise LinkError('other_robot', f'a board for {board.robot!r}')
-        except LinkError as exc:
-            self.counts[f'rejected_{exc.reason}'] += 1
+        board = self._inbox.take_packet(data)
+        if board is None:
             return False
-        if (board.base_epoch, board.number) <= self._newest:
-            self.counts['stale'] += 1
-            return False
-        self._newest = (board.base_epoch, board.number)
         self._points, self._seen, self._at = board.points, board.seen, now
-        self.counts['taken'] += 1
         return True
 
     def keep_away(self, now: float) -> tuple[tuple[float, float], ...]:

@@ -66,8 +66,8 @@ import hmac
 import math
 import struct
 from collections import Counter
-from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, NamedTuple, TypeGuard
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any, Generic, NamedTuple, Protocol, TypeGuard, TypeVar
 
 from csom_mapper.core.errors import CsomError
 from csom_mapper.core.params import CsomParams
@@ -87,9 +87,9 @@ from csom_mapper.core.victims import COMMANDS, VictimRecord
 __all__ = ['ACK_KIND', 'BOARD_KIND', 'CLAIM_KIND', 'DECISIONS_KIND', 'DELTA_KIND',
            'LINK_VERSION', 'MAX_BOARD', 'MAX_DECISIONS', 'REJECTIONS', 'Ack', 'Board', 'Claim',
            'DecisionInbox', 'Decisions', 'DeltaReceiver', 'DeltaSender', 'Frame', 'LinkError',
-           'Receipt', 'board_packet', 'claim_packet', 'decisions_packet', 'join_packet',
-           'packet_kind', 'read_ack', 'read_board', 'read_claim', 'read_decisions',
-           'split_packet']
+           'NewestInbox', 'Receipt', 'board_packet', 'claim_packet', 'decisions_packet',
+           'join_packet', 'packet_kind', 'read_ack', 'read_board', 'read_claim',
+           'read_decisions', 'split_packet']
 
 MAGIC = b'CT'
 #: The version byte of every packet; another version is refused.
@@ -313,30 +313,58 @@ def read_decisions(data: bytes, key: bytes | None) -> Decisions:
     return Decisions(robot, base_epoch, number, tuple(commands))
 
 
-class DecisionInbox:
-    """A robot's side of the decisions: the newest packet taken, older ones (reordered on the
-    radio, replayed) left; a refused one counted by reason, never raised."""
+class _FromBase(Protocol):
+    """A packet the base numbers for one robot (decisions, a board)."""
 
-    def __init__(self, robot: str, key: bytes | None) -> None:
-        self.robot, self.key = robot, key
+    @property
+    def robot(self) -> str: ...
+    @property
+    def base_epoch(self) -> int: ...
+    @property
+    def number(self) -> int: ...
+
+
+_P = TypeVar('_P', bound=_FromBase)
+
+
+class NewestInbox(Generic[_P]):
+    """A robot's side of a kind the base numbers: the newest packet for this robot taken,
+    older ones (reordered on the radio, replayed) left; a refused one counted by reason,
+    never raised. `read` checks the packet (read_decisions, read_board)."""
+
+    def __init__(self, robot: str, key: bytes | None,
+                 read: Callable[[bytes, bytes | None], _P]) -> None:
+        self.robot, self.key, self._read = robot, key, read
         self.counts: Counter[str] = Counter()  # taken, stale, rejected_<reason>
         self._newest: tuple[int, int] = (-1, -1)
 
-    def take(self, data: bytes) -> tuple[tuple[int, str], ...] | None:
-        """The (node, command) pairs to apply, or None: refused or not newer."""
+    def take_packet(self, data: bytes) -> _P | None:
+        """The packet, or None: refused or not newer."""
         try:
-            d = read_decisions(data, self.key)
-            if d.robot != self.robot:
-                raise LinkError('other_robot', f'decisions for {d.robot!r}')
+            packet = self._read(data, self.key)
+            if packet.robot != self.robot:
+                raise LinkError('other_robot', f'a packet for {packet.robot!r}')
         except LinkError as exc:
             self.counts[f'rejected_{exc.reason}'] += 1
             return None
-        if (d.base_epoch, d.number) <= self._newest:
+        if (packet.base_epoch, packet.number) <= self._newest:
             self.counts['stale'] += 1
             return None
-        self._newest = (d.base_epoch, d.number)
+        self._newest = (packet.base_epoch, packet.number)
         self.counts['taken'] += 1
-        return d.commands
+        return packet
+
+
+class DecisionInbox(NewestInbox[Decisions]):
+    """A robot's side of the decisions (NewestInbox of read_decisions)."""
+
+    def __init__(self, robot: str, key: bytes | None) -> None:
+        super().__init__(robot, key, read_decisions)
+
+    def take(self, data: bytes) -> tuple[tuple[int, str], ...] | None:
+        """The (node, command) pairs to apply, or None: refused or not newer."""
+        d = self.take_packet(data)
+        return None if d is None else d.commands
 
 
 def packet_kind(data: bytes) -> int | None:
