@@ -90,6 +90,8 @@ def test_a_rendezvous_brings_every_person_to_the_base_at_contact() -> None:
      'not with --robots'),
     (['--robots', '2', '--controller', 'frontier', '--return-home'],
      'not with --controller frontier'),
+    (['--goal-sharing', 'off'], '--goal-sharing is for a team: give --robots N too'),
+    (['--robots', '2', '--goal-sharing', 'on'], 'give --controller frontier too'),
 ])
 def test_a_bad_team_is_one_line_and_exit_2(argv: list[str], match: str, tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
@@ -149,3 +151,23 @@ def test_robots_that_come_home_bring_their_persons_to_the_base(dropout: SeedResu
     assert home.methods['team']['recall'] == 1.0
     assert home.methods['team']['duplicate_reports'] == 1.0
     assert home.info['relay'].get('no_link', 0) > 0  # the link did drop on the way
+
+
+def test_the_command_line_runs_a_team_that_explores(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """`--robots 2 --controller frontier --goal-sharing off`: the team explores, the goals
+    not shared (no claim taken at the base), and results.json says so."""
+    import json
+
+    out = tmp_path / 'out'
+    assert cli.main(['eval', '--scenario', 'paper', '--seeds', '0', '--gps-noise', '0.3',
+                     '--odometry', '--robots', '2', '--controller', 'frontier',
+                     '--goal-sharing', 'off', '--duration', '12', '--jobs', '1', '--json',
+                     '--out', str(out)]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line['team'] == {'robots': 2, 'comms': 'perfect', 'return_home': False,
+                            'controller': 'frontier', 'goal_sharing': False}
+    info = json.loads((out / 'results.json').read_text(encoding='utf-8'))['runs'][0]['info']
+    assert info['controller'] == 'frontier' and info['share_goals'] is False
+    assert info['claims'] == {} and info['boards'] == []
+    assert info['sim_s'] == 12.0 and info['path_length_m'][0] > 0.5

@@ -222,6 +222,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='with --robots: each robot\'s tour ends with the way back to the '
                              'entrance, bringing what it found back into range of the base '
                              '(for --comms dropout)')
+    parser.add_argument('--goal-sharing', choices=('on', 'off'), default=None,
+                        help='with --robots N --controller frontier: the goals shared out at '
+                             "the base (on, the default) or each robot on its own map's goals "
+                             'alone (off; docs/team.md)')
     parser.add_argument('--sweep', default=None, metavar='NAME=L1,L2,...',
                         help=f'evaluate at each level of one option, same seeds: NAME is '
                              f'{" or ".join(SWEEP_PARAMS)} (e.g. gps_noise=0.1,0.3,0.5,1.0); '
@@ -421,7 +425,8 @@ def _team_options(args: argparse.Namespace, bags: list[Path] | None) -> TeamOpti
     --bags, --sweep, --methods, a controller not in TEAM_CONTROLLERS, or --comms alone."""
     if args.robots is None:
         for given, name in ((args.comms is not None, '--comms'),
-                            (args.return_home, '--return-home')):
+                            (args.return_home, '--return-home'),
+                            (args.goal_sharing is not None, '--goal-sharing')):
             if given:
                 raise EvalError(f'{name} is for a team: give --robots N too')
         return None
@@ -439,9 +444,13 @@ def _team_options(args: argparse.Namespace, bags: list[Path] | None) -> TeamOpti
     if args.return_home and args.controller != 'path':
         raise EvalError('--return-home ends the tours of a team: not with --controller '
                         f'{args.controller}')
+    if args.goal_sharing is not None and args.controller != 'frontier':
+        raise EvalError('--goal-sharing shares out the frontier goals: give --controller '
+                        'frontier too')
     try:
         return TeamOptions(robots=args.robots, comms=args.comms or 'perfect',
-                           return_home=args.return_home)
+                           return_home=args.return_home,
+                           share_goals=args.goal_sharing != 'off')
     except EvalError:
         raise
     except ValueError as exc:  # SimConfigError of a robot count the sim refuses
@@ -465,7 +474,9 @@ def _run_team(args: argparse.Namespace, options: EvalOptions, team: TeamOptions,
     document = results_document(options, seeds, results, methods=TEAM_METHODS,
                                 metrics=TEAM_METRICS)
     document['team'] = {'robots': team.robots, 'comms': team.comms,
-                        'return_home': team.return_home}
+                        'return_home': team.return_home,
+                        **({'controller': 'frontier', 'goal_sharing': team.share_goals}
+                           if options.controller == 'frontier' else {})}
     document['options']['methods'] = list(TEAM_METHODS)  # what ran, not the one-robot set
     line = summary_json(options.scenario, seeds, summary)
     line['team'] = document['team']
