@@ -283,3 +283,13 @@ def test_a_team_that_explores_is_the_same_run_for_a_seed() -> None:
     assert first.methods == second.methods
     assert {k: v for k, v in first.info.items() if k != 'wall_s'} == \
         {k: v for k, v in second.info.items() if k != 'wall_s'}
+
+
+def test_a_team_of_one_explores_alone() -> None:
+    """One robot on frontier as a team: it drives (its one Simulation takes the explorer),
+    claims its goals, and its boards name no goal to keep away from."""
+    options = EvalOptions(scenario='paper', controller='frontier', odometry=True,
+                          gps_noise=0.3, duration=10.0)
+    result = evaluate_team_seed(options, TeamOptions(robots=1), 0)
+    assert result.info['path_length_m'][0] > 0.5 and result.info['claims']['taken'] >= 9
+    assert result.info['shared_goal_s'] == 0.0 and result.info['boards'][0]['taken'] >= 9

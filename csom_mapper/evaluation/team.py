@@ -16,7 +16,8 @@ One run, all in one process and deterministic (a seed gives the same team map to
   map's frontier goals (csom_mapper/pipeline/exploring.py's MapGoals over its session, a
   FrontierExplorer). With every delta it claims its goal at the base, and with every ack
   the base's GoalBoard tells it the goals other robots keep, which its planner keeps
-  CLAIM_RADIUS away from (csom_mapper/core/team_goals.py). The info has each robot's path
+  CLAIM_RADIUS away from, and where they drove, which it keeps SEEN_RADIUS away from while
+  it has another frontier (csom_mapper/core/team_goals.py). The info has each robot's path
   length and goal counts, and `shared_goal_s` / `shared_goal_longest_s`: the sim time in
   which two robots' goals lay within CLAIM_RADIUS (in all, the longest stretch).
   `TeamOptions.share_goals` False runs the same team without the claims (each robot on
@@ -329,8 +330,11 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
                 sent_bytes[k] += len(packet)
                 relay.send(now, robot, packet)
 
+    # a team of one is one Simulation, driven by its controller
+    one = explorers[0] if explorers is not None and team.robots == 1 else None
     with TeamSimulation(world, config, seed, robots=team.robots, start_delay=START_DELAY_S,
-                        return_home=team.return_home, controllers=explorers) as sim:
+                        return_home=team.return_home, controller=one,
+                        controllers=explorers if one is None else None) as sim:
         # explorers have no plan: their run is the duration
         planned = options.duration if exploring else min(_planned_length(sim, config.speed),
                                                          options.duration)
