@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import signal
 import sys
 import time
 from pathlib import Path
@@ -62,6 +63,20 @@ def test_the_duration_counts_from_the_ready_line() -> None:
     assert time.monotonic() - t0 >= 2.5  # 1.5 s to the line, then the whole second
     assert codes['sim'] == -2  # SIGINT, no handler
     assert '[launch] sim ready after ' in out.getvalue()
+
+
+def test_a_launcher_that_ignores_sigint_still_stops_its_children_with_it() -> None:
+    """Started with SIGINT ignored (in the background by a shell without job control, as a
+    CI script may), the group's children still take its SIGINT: the default action, not
+    SIGTERM after the grace period."""
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        group = ProcessGroup(out=io.StringIO(), grace_s=5.0)
+        group.start(ChildSpec('sim', LATE_CLOCK, ready_line='the clock runs'))
+        codes = group.wait(duration_s=0.5)
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert codes['sim'] == -2 and group.forced() == {}
 
 
 def test_a_child_never_ready_gets_its_duration_after_ready_within() -> None:

@@ -31,19 +31,27 @@ READY_WITHIN_S: Final = 60.0
 
 
 def _die_with_parent() -> None:
-    """In the child: get SIGTERM when the parent dies, even by SIGKILL (Linux prctl).
+    """In the child: get SIGTERM when the parent dies, even by SIGKILL (Linux prctl), and
+    SIGINT's default action back.
 
     The children run in sessions of their own (so a terminal's Ctrl-C reaches the group
-    first); without this, a killed `csom launch` would leave its nodes running.
+    first); without this, a killed `csom launch` would leave its nodes running. A launcher
+    started in the background by a shell without job control (`nohup csom launch &` in a
+    script) has SIGINT ignored, and an ignored signal stays ignored across exec: its
+    children would ignore the group's SIGINT and be stopped only by SIGTERM after the grace
+    period. So the child's SIGINT is set back to the default before exec (libc's signal,
+    as the child's Python state does not matter past exec).
     """
     try:
         libc = ctypes.CDLL('libc.so.6', use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        libc.signal(signal.SIGINT, _SIG_DFL)
     except OSError:  # not Linux: the group's own shutdown still stops them
         pass
 
 
 _PR_SET_PDEATHSIG = 1
+_SIG_DFL = 0
 
 
 @dataclass
