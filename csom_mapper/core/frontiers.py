@@ -43,13 +43,14 @@ once within `probe_range`) falls by `progress_step` (0.1 m) at least once every
 `merge_radius` of it is chosen for `retry_after` s while another is left (by default for
 ever: a goal retried is most often one behind a wall that the robot cannot reach, and it
 comes back again and again, taking the time the rest of the building needs). `drop` drops
-the goal for good (the robot saw it closed). In a team, goals near the ones other robots
-keep (`avoid`, csom_mapper/core/team_goals.py) are not chosen, and one held there is given
-up. A goal reached (within `reached_radius`,
+the goal for good (the robot saw it closed). A goal reached (within `reached_radius`,
 0.2 m) or no longer a frontier gives way to the cheapest frontier. With no frontier left the
-planner is `finished`. explore_lite's rule is the same shape (cost = potential_scale x distance -
-gain_scale x frontier size, a goal dropped after progress_timeout 30 s); here the distance
-is a route over the map's trusted graph and the gain an area.
+planner is `finished`. In a team (csom_mapper/core/team_goals.py) no goal is chosen near
+one another robot keeps (`avoid`), nor, while there is another, near where others drove
+(`seen`); a goal held there is given up. explore_lite's rule is the same shape
+(cost = potential_scale x distance - gain_scale x frontier size, a goal dropped after
+progress_timeout 30 s); here the distance is a route over the map's trusted graph and the
+gain an area.
 
 With IR of 0.4 m a robot driving down the middle of a 1 m passage does not see the side
 walls, so the sides of every passage look open until the robot turns to them: the
