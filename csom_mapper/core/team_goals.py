@@ -11,7 +11,7 @@ holds no goal there for ever) and, with every ack, sends each robot a `Board`: t
 the other robots' claims that it must keep away from. Two claims closer than `radius` are
 one goal: the one with the lower cost keeps it (ties: the robot first in the team's order),
 and only the other is told to keep away, so no two robots head for the same frontier. A
-robot's `GoalInbox` takes the newest board and holds its points for `claim_ttl` s from
+robot's `GoalClaimer` takes the newest board and holds its points for `claim_ttl` s from
 their arrival (a link that went down leaves the robot alone again, on its own map, after
 that); its planner then chooses no frontier within `radius` of them (FrontierPlanner's
 `avoid`), and gives up a goal it holds there.
@@ -62,9 +62,7 @@ CLAIM_TTL_S: Final = 30.0
 SEEN_RADIUS: Final = 0.5
 
 
-def _check(radius: float, ttl: float) -> None:
-    if not (math.isfinite(radius) and radius > 0):
-        raise ValueError(f'radius must be a positive number (m), got {radius!r}')
+def _check_ttl(ttl: float) -> None:
     if not ttl > 0:
         raise ValueError(f'claim_ttl must be > 0 s, got {ttl!r}')
 
@@ -77,7 +75,9 @@ class GoalBoard:
         self.team = tuple(team)
         if len(set(self.team)) != len(self.team) or not self.team:
             raise ValueError('the team is a list of distinct robot names')
-        _check(radius, claim_ttl)
+        if not (math.isfinite(radius) and radius > 0):
+            raise ValueError(f'radius must be a positive number (m), got {radius!r}')
+        _check_ttl(claim_ttl)
         self.key, self.base_epoch = key, base_epoch
         self.radius, self.claim_ttl = radius, claim_ttl
         self.claims: dict[str, tuple[Claim, float]] = {}  # robot: (newest claim, arrival s)
@@ -160,7 +160,7 @@ class GoalClaimer:
 
     def __init__(self, robot: str, *, epoch: int = 1, key: bytes | None = None,
                  claim_ttl: float = CLAIM_TTL_S) -> None:
-        _check(CLAIM_RADIUS, claim_ttl)
+        _check_ttl(claim_ttl)
         self.robot, self.epoch, self.key, self.claim_ttl = robot, epoch, key, claim_ttl
         self._inbox = NewestInbox(robot, key, read_board)
         self.counts = self._inbox.counts  # boards taken, stale, rejected_<reason>

@@ -45,9 +45,9 @@ a robot of the team could sign another's packets; per-robot keys would close tha
 
 A team that explores also sends goal claims up (CLAIM_KIND: the robot's goal point and
 cost, numbered within its epoch) and boards down (BOARD_KIND: the goals the robot keeps
-away from, numbered like acks), in the same header, checked the same way; what they mean
-is csom_mapper/core/team_goals.py's. `packet_kind` tells one kind from another on a radio
-that carries several.
+away from and where the others drove, numbered like acks), in the same header, checked the
+same way; what they mean is csom_mapper/core/team_goals.py's. `packet_kind` tells one kind
+from another on a radio that carries several.
 
 The base's state (each robot's mirror at its last whole delta, the epoch and sequence
 there, the counters) saves to a dict (`to_dict`, the mirrors as full deltas' chunks, so the
@@ -106,8 +106,8 @@ REJECTIONS = ('malformed', 'version', 'wrong_kind', 'unknown_robot', 'unsigned',
               'epoch_behind')
 
 #: The packet kinds: a robot's delta, the base's ack, the operator's decisions to a robot, a
-#: robot's goal claim, the base's board of the goals a robot keeps away from
-#: (csom_mapper/core/team_goals.py).
+#: robot's goal claim, the base's board of the goals a robot keeps away from and of where
+#: the others drove (csom_mapper/core/team_goals.py).
 DELTA_KIND, ACK_KIND, DECISIONS_KIND, CLAIM_KIND, BOARD_KIND = 1, 2, 3, 4, 5
 _DELTA, _ACK, _DECISIONS = DELTA_KIND, ACK_KIND, DECISIONS_KIND
 _TAGGED = 1

@@ -272,6 +272,7 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
     board = GoalBoard(names) if exploring and team.share_goals else None
     # sim time in which two robots' goals lay within CLAIM_RADIUS: in all, the longest stretch
     shared_s = shared_run = shared_longest = 0.0
+    step_s = config.dt_ns / NS_PER_S
     explorers = [FrontierExplorer(config.robot, g, speed=config.speed,
                                   time_limit=config.time_limit) for g in goals] or None
 
@@ -373,8 +374,8 @@ def evaluate_team_seed(options: EvalOptions, team: TeamOptions, seed: int) -> Se
             if exploring:
                 held = [g.planner.goal.point for g in goals if g.planner.goal is not None]
                 if any(math.dist(a, b) < CLAIM_RADIUS for a, b in itertools.combinations(held, 2)):
-                    shared_s += config.dt_ns / NS_PER_S
-                    shared_run += config.dt_ns / NS_PER_S
+                    shared_s += step_s
+                    shared_run += step_s
                     shared_longest = max(shared_longest, shared_run)
                 else:
                     shared_run = 0.0
